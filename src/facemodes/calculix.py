@@ -1,0 +1,491 @@
+"""CalculiX (ccx) as an alternative modal solver and as an export format.
+
+Units throughout: mm, tonne, s, N, MPa (= N/mm^2), density in t/mm^3, so
+ccx's eigenfrequencies come out in Hz and its mass-normalised shapes in
+mm/sqrt(t).
+
+Facts this module relies on (measured with ccx 2.20):
+
+* ccx expands shell elements into solids (S3 -> C3D6 wedges, S6 -> C3D15).
+  Linear S3 wedges lock in bending (50-115 % too stiff on a clamped plate),
+  quadratic S6 is within about 1 %, hence S6 is the default.  S6 needs one
+  midside node per edge; these are added here and shared between the two
+  faces of an edge.
+* With ``*NODE FILE, OUTPUT=2D`` ccx maps the results back onto the shell's
+  own nodes; only translations are written (no rotations).
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import shutil
+import subprocess
+import tempfile
+import time
+
+import numpy as np
+
+__all__ = [
+    "CalculixError",
+    "DEFAULT_MATERIAL",
+    "write_deck",
+    "run_ccx",
+    "parse_dat_frequencies",
+    "parse_frd_displacements",
+    "ccx_version",
+    "solve",
+]
+
+# Structural steel in mm / t / s / MPa.
+DEFAULT_MATERIAL = {"E": 210000.0, "nu": 0.3, "rho": 7.85e-9}
+
+# DOFs ccx fixes per boundary kind.  On an expanded shell, fixing 1-3 of a
+# shell node holds only its mid-surface point (a hinge line); fixing the
+# rotations 4-6 as well makes ccx tie the expanded nodes to the shell node
+# as a rigid "knot", which is what clamps the edge.
+_BOUNDARY_DOFS = {"clamped": (1, 6), "pinned": (1, 3), "free": None}
+_ELEMENTS = ("S6", "S3")
+_PER_LINE = 16  # ccx reads at most 16 entries per *NSET/*ELSET data line
+
+
+class CalculixError(RuntimeError):
+    """ccx is missing, failed, or wrote output this module cannot read."""
+
+
+# --------------------------------------------------------------------------
+# small helpers
+
+
+def _num(x) -> str:
+    # Shortest exact round-trip text: deterministic and lossless.
+    return repr(float(x))
+
+
+def _atomic_write_text(path, text: str) -> None:
+    # Temporary name in the same folder, then os.replace: readers never see
+    # a half-written deck.
+    path = os.fspath(path)
+    folder = os.path.dirname(os.path.abspath(path))
+    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=".inp", dir=folder)
+    try:
+        with os.fdopen(fd, "w", encoding="ascii", newline="\n") as fh:
+            fh.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except FileNotFoundError:
+            pass
+        raise
+
+
+def _id_lines(ids) -> list[str]:
+    ids = [str(int(i)) for i in ids]
+    return [", ".join(ids[k:k + _PER_LINE]) + ","
+            for k in range(0, len(ids), _PER_LINE)]
+
+
+def _check_mesh(vertices, faces, thickness):
+    v = np.asarray(vertices, dtype=float)
+    f = np.asarray(faces)
+    if v.ndim != 2 or v.shape[1] != 3:
+        raise ValueError(f"vertices must be (n, 3), got {v.shape}")
+    if f.ndim != 2 or f.shape[1] != 3:
+        raise ValueError(f"faces must be (m, 3), got {f.shape}")
+    if not np.issubdtype(f.dtype, np.integer):
+        if not np.all(f == np.round(f)):
+            raise ValueError("faces must hold integer vertex indices")
+    f = f.astype(np.int64)
+    if f.size and (f.min() < 0 or f.max() >= len(v)):
+        raise ValueError("faces index a vertex out of range")
+    if not np.all(np.isfinite(v)):
+        raise ValueError("vertices must be finite")
+    t = np.asarray(thickness, dtype=float)
+    if t.ndim == 0:
+        t = np.full(len(f), float(t))
+    if t.shape != (len(f),):
+        raise ValueError(f"thickness must be (m,) = ({len(f)},), got {t.shape}")
+    if not np.all(np.isfinite(t) & (t > 0)):
+        raise ValueError("thickness must be finite and > 0 mm")
+    return v, f, t
+
+
+def edge_midside_table(faces):
+    """Unique edges of a triangle mesh and each face's edge indices.
+
+    Returns ``(edges, face_edges)``: ``edges`` (e, 2) 0-based vertex pairs in
+    order of first appearance (faces in order, edges 01, 12, 20), sorted
+    within the pair; ``face_edges`` (m, 3) the edge index of each face's
+    edges 01, 12, 20.  Deterministic for a given ``faces``.
+    """
+    f = np.asarray(faces, dtype=np.int64)
+    pairs = np.stack([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]], axis=1)
+    pairs = np.sort(pairs.reshape(-1, 2), axis=1)
+    _, first, inverse = np.unique(pairs, axis=0, return_index=True,
+                                  return_inverse=True)
+    inverse = inverse.reshape(-1)
+    # Renumber unique edges by first appearance rather than lexical order.
+    order = np.argsort(first, kind="stable")
+    rank = np.empty_like(order)
+    rank[order] = np.arange(len(order))
+    edges = pairs[first[order]]
+    face_edges = rank[inverse].reshape(-1, 3)
+    return edges, face_edges
+
+
+def _fixed_midside(edges, face_edges, fixed_mask):
+    # A midside node is on the supported border when both its corners are
+    # fixed AND the edge is a mesh border edge (one face).  The second test
+    # keeps e.g. a corner triangle's interior diagonal between two border
+    # nodes free.
+    uses = np.bincount(face_edges.reshape(-1), minlength=len(edges))
+    both = fixed_mask[edges[:, 0]] & fixed_mask[edges[:, 1]]
+    return np.flatnonzero(both & (uses == 1))
+
+
+# --------------------------------------------------------------------------
+# deck
+
+
+def write_deck(path, vertices, faces, thickness, fixed_nodes,
+               boundary="clamped", material=None, n_modes=20, element="S6"):
+    """Write a ccx ``*FREQUENCY`` deck for a triangle shell.
+
+    vertices (n, 3) mm; faces (m, 3) 0-based; thickness (m,) mm per face (a
+    scalar is broadcast); fixed_nodes: 0-based vertex indices on the border.
+    boundary: "clamped" (DOFs 1-6), "pinned" (translations 1-3 only) or
+    "free".  For S6 the midside nodes of border edges (both corners fixed,
+    edge used by one face) get the same constraint.  material: dict(E=MPa,
+    nu, rho=t/mm^3), default steel.  element: "S6" (default) or "S3".
+
+    Node numbers: corners 1..n in input order, then S6 midside nodes
+    n+1..n+e in order of ``midside_edges``.  Element numbers 1..m in face
+    order.  Same input -> byte-identical deck.
+
+    Returns dict(n_nodes, n_corner_nodes, n_midside_nodes, n_elements,
+    element, midside_edges (e, 2) 0-based corner pairs of node n+1+i,
+    thickness_sets {elset name: thickness mm}, n_fixed_nodes, path).
+    """
+    v, f, t = _check_mesh(vertices, faces, thickness)
+    element = str(element).upper()
+    if element not in _ELEMENTS:
+        raise ValueError(f"element must be one of {_ELEMENTS}, got {element!r}")
+    if boundary not in _BOUNDARY_DOFS:
+        raise ValueError(
+            f"boundary must be one of {tuple(_BOUNDARY_DOFS)}, got {boundary!r}")
+    n_modes = int(n_modes)
+    if n_modes < 1:
+        raise ValueError("n_modes must be >= 1")
+    mat = dict(DEFAULT_MATERIAL)
+    if material:
+        unknown = set(material) - set(mat)
+        if unknown:
+            raise ValueError(f"unknown material keys {sorted(unknown)}")
+        mat.update({k: float(x) for k, x in material.items()})
+
+    n, m = len(v), len(f)
+    fixed = np.unique(np.asarray(fixed_nodes, dtype=np.int64).reshape(-1))
+    if fixed.size and (fixed.min() < 0 or fixed.max() >= n):
+        raise ValueError("fixed_nodes index a vertex out of range")
+    fixed_mask = np.zeros(n, dtype=bool)
+    fixed_mask[fixed] = True
+
+    if element == "S6":
+        edges, face_edges = edge_midside_table(f)
+        mid_xyz = 0.5 * (v[edges[:, 0]] + v[edges[:, 1]])  # straight edges
+        # S6 connectivity: corners 1-3, then midside of 12, 23, 31.
+        conn = np.hstack([f + 1, face_edges + n + 1])
+        fixed_mid = _fixed_midside(edges, face_edges, fixed_mask)
+    else:
+        edges = np.zeros((0, 2), dtype=np.int64)
+        mid_xyz = np.zeros((0, 3))
+        conn = f + 1
+        fixed_mid = np.zeros(0, dtype=np.int64)
+
+    xyz = np.vstack([v, mid_xyz])
+    fixed_ids = np.concatenate([fixed + 1, fixed_mid + n + 1])
+    thick_values = np.unique(t)
+    sets = {f"T{k + 1}": float(tv) for k, tv in enumerate(thick_values)}
+
+    out = [
+        "** CalculiX deck written by facemodes.calculix.write_deck",
+        "** units: mm, tonne, s, N, MPa (N/mm^2); density t/mm^3;"
+        " eigenfrequencies in Hz",
+        f"** {len(xyz)} nodes ({n} corners 1..{n}, {len(edges)} midside"
+        f" after), {m} {element} elements, {len(sets)} thickness region(s)",
+        f"** boundary: {boundary} on {len(fixed_ids)} nodes",
+        "*NODE, NSET=NALL",
+    ]
+    out += [f"{i + 1}, {_num(x)}, {_num(y)}, {_num(z)}"
+            for i, (x, y, z) in enumerate(xyz)]
+    out.append(f"*ELEMENT, TYPE={element}, ELSET=EALL")
+    out += [f"{e + 1}, " + ", ".join(str(int(c)) for c in row)
+            for e, row in enumerate(conn)]
+    for name, tv in sets.items():
+        out.append(f"*ELSET, ELSET={name}")
+        out += _id_lines(np.flatnonzero(t == tv) + 1)
+    dofs = _BOUNDARY_DOFS[boundary]
+    if dofs is not None and len(fixed_ids):
+        out.append("*NSET, NSET=NFIXED")
+        out += _id_lines(fixed_ids)
+    out += [
+        "*MATERIAL, NAME=MAT1",
+        "*ELASTIC",
+        f"{_num(mat['E'])}, {_num(mat['nu'])}",
+        "*DENSITY",
+        _num(mat["rho"]),
+    ]
+    for name, tv in sets.items():
+        # Default offset 0: the triangles are the mid-surface.
+        out += [f"*SHELL SECTION, ELSET={name}, MATERIAL=MAT1", _num(tv)]
+    if dofs is not None and len(fixed_ids):
+        out += ["*BOUNDARY", f"NFIXED, {dofs[0]}, {dofs[1]}"]
+    out += [
+        "*STEP",
+        # The eigenvalue table goes to the .dat file on its own.
+        "*FREQUENCY",
+        str(n_modes),
+        # OUTPUT=2D: results on the shell nodes, not the expanded solid.
+        "*NODE FILE, OUTPUT=2D",
+        "U",
+        "*END STEP",
+        "",
+    ]
+    _atomic_write_text(path, "\n".join(out))
+    return {
+        "path": os.fspath(path),
+        "n_nodes": len(xyz),
+        "n_corner_nodes": n,
+        "n_midside_nodes": len(edges),
+        "n_elements": m,
+        "element": element,
+        "midside_edges": edges,
+        "thickness_sets": sets,
+        "n_fixed_nodes": len(fixed_ids),
+    }
+
+
+# --------------------------------------------------------------------------
+# running ccx
+
+
+def _tail(text: str, n_lines: int = 20) -> str:
+    lines = (text or "").rstrip().splitlines()
+    return "\n".join(lines[-n_lines:])
+
+
+def _resolve_ccx(ccx: str) -> str | None:
+    return shutil.which(ccx)
+
+
+def run_ccx(deck_path, ccx="ccx", timeout_s=None, threads=None):
+    """Run ccx on ``deck_path`` (.inp) in the deck's folder.
+
+    threads: if given, sets OMP_NUM_THREADS and ccx's CCX_NPROC_* variables
+    for this run (otherwise the environment is passed through).  Returns
+    dict(process=CompletedProcess, dat, frd, sta paths, wall_time_s).
+    Raises CalculixError naming the deck and quoting the tail of ccx's
+    output if ccx is missing, times out, fails or writes no results.
+    """
+    deck_path = os.path.abspath(os.fspath(deck_path))
+    if not deck_path.endswith(".inp"):
+        raise ValueError(f"deck must be an .inp file: {deck_path}")
+    if not os.path.isfile(deck_path):
+        raise CalculixError(f"deck not found: {deck_path}")
+    exe = _resolve_ccx(ccx)
+    if exe is None:
+        raise CalculixError(
+            f"CalculiX executable {ccx!r} not found on PATH; cannot run "
+            f"{deck_path} (Debian: apt-get install calculix-ccx)")
+    folder, name = os.path.split(deck_path)
+    job = name[:-4]
+    env = dict(os.environ)
+    if threads is not None:
+        k = str(max(1, int(threads)))
+        for var in ("OMP_NUM_THREADS", "CCX_NPROC_EQUATION_SOLVER",
+                    "CCX_NPROC_STIFFNESS", "CCX_NPROC_RESULTS"):
+            env[var] = k
+    paths = {ext: os.path.join(folder, job + "." + ext)
+             for ext in ("dat", "frd", "sta")}
+    # Stale results from an earlier run must not pass for this one.
+    for p in paths.values():
+        if os.path.exists(p):
+            os.unlink(p)
+    t0 = time.perf_counter()
+    try:
+        proc = subprocess.run([exe, "-i", job], cwd=folder, env=env,
+                              capture_output=True, text=True,
+                              timeout=timeout_s)
+    except subprocess.TimeoutExpired as exc:
+        out = exc.stdout or ""
+        if isinstance(out, bytes):
+            out = out.decode(errors="replace")
+        raise CalculixError(
+            f"ccx timed out after {timeout_s} s on {deck_path}; output "
+            f"tail:\n{_tail(out)}") from None
+    wall = time.perf_counter() - t0
+    out = (proc.stdout or "") + (proc.stderr or "")
+    # ccx 2.20 can exit 0 after an *ERROR, so look at the text as well.
+    failed = (proc.returncode != 0 or "*ERROR" in out
+              or not os.path.isfile(paths["dat"])
+              or not os.path.isfile(paths["frd"]))
+    if failed:
+        raise CalculixError(
+            f"ccx failed on {deck_path} (exit code {proc.returncode}); "
+            f"output tail:\n{_tail(out)}")
+    return {"process": proc, **paths, "wall_time_s": wall}
+
+
+def ccx_version(ccx="ccx") -> str | None:
+    """ccx's version number as text (e.g. "2.20"), None if not runnable."""
+    exe = _resolve_ccx(ccx)
+    if exe is None:
+        return None
+    try:
+        proc = subprocess.run([exe, "-v"], capture_output=True, text=True,
+                              timeout=30)
+    except (OSError, subprocess.SubprocessError):
+        return None
+    m = re.search(r"Version\s+(\S+)", proc.stdout + proc.stderr)
+    return m.group(1) if m else None
+
+
+# --------------------------------------------------------------------------
+# result files
+
+
+def parse_dat_frequencies(dat_path) -> np.ndarray:
+    """Eigenfrequencies in Hz (ascending) from a ccx .dat file.
+
+    Reads the "E I G E N V A L U E   O U T P U T" table (columns: mode no,
+    eigenvalue, rad/time, cycles/time, ...), taking the cycles/time column.
+    Tables from several *FREQUENCY steps are concatenated.
+    """
+    return np.sort(_dat_frequencies_in_file_order(dat_path))
+
+
+def _dat_frequencies_in_file_order(dat_path) -> np.ndarray:
+    # Same order as the .frd DISP blocks, which solve() needs to pair them.
+    with open(dat_path, encoding="ascii", errors="replace") as fh:
+        lines = fh.read().splitlines()
+    freqs = []
+    i = 0
+    while i < len(lines):
+        if "E I G E N V A L U E   O U T P U T" not in lines[i]:
+            i += 1
+            continue
+        i += 1
+        started = False
+        while i < len(lines):
+            parts = lines[i].split()
+            row = None
+            if len(parts) >= 4 and parts[0].isdigit():
+                try:
+                    row = [float(p) for p in parts[1:4]]
+                except ValueError:
+                    row = None
+            if row is not None:
+                started = True
+                freqs.append(row[2])
+            elif started and (parts or i + 1 >= len(lines)):
+                break  # first non-row line after the rows: table done
+            i += 1
+    if not freqs:
+        raise CalculixError(f"no eigenvalue table found in {dat_path}")
+    return np.asarray(freqs, dtype=float)
+
+
+def _frd_floats(line: str, start: int, count: int, width: int = 12):
+    # .frd fields are fixed width and may run together ("-1.2E-01-4.5E+00"):
+    # slice by column, never split on whitespace.
+    return [float(line[start + k * width:start + (k + 1) * width])
+            for k in range(count)]
+
+
+def parse_frd_displacements(frd_path, n_nodes) -> np.ndarray:
+    """Mode shapes (k, n_nodes, 3) from the DISP blocks of a ccx .frd file.
+
+    Nodes 1..n_nodes (the input vertices, in input order) are returned; any
+    further nodes (S6 midside nodes) are dropped.  Values as ccx writes them
+    (mass-normalised, mm/sqrt(t)).  Raises if a requested node is missing.
+    """
+    n_nodes = int(n_nodes)
+    with open(frd_path, encoding="ascii", errors="replace") as fh:
+        lines = fh.read().splitlines()
+    shapes = []
+    i = 0
+    while i < len(lines):
+        line = lines[i]
+        if not (line.startswith(" -4") and line[3:].split()[:1] == ["DISP"]):
+            i += 1
+            continue
+        block = np.full((n_nodes, 3), np.nan)
+        seen = np.zeros(n_nodes, dtype=bool)
+        i += 1
+        while i < len(lines) and not lines[i].startswith(" -3"):
+            rec = lines[i]
+            if rec.startswith(" -1"):
+                # " -1" + node I10 + values E12.5 (long ascii format).
+                node = int(rec[3:13])
+                if 1 <= node <= n_nodes:
+                    block[node - 1] = _frd_floats(rec, 13, 3)
+                    seen[node - 1] = True
+            i += 1
+        if not seen.all():
+            missing = np.flatnonzero(~seen)[:5] + 1
+            raise CalculixError(
+                f"{frd_path}: DISP block {len(shapes) + 1} lacks nodes "
+                f"{missing.tolist()} (of 1..{n_nodes})")
+        shapes.append(block)
+    if not shapes:
+        raise CalculixError(f"no DISP blocks found in {frd_path}")
+    return np.stack(shapes)
+
+
+# --------------------------------------------------------------------------
+# one call
+
+
+def solve(vertices, faces, thickness, fixed_nodes, boundary="clamped",
+          material=None, n_modes=20, element="S6", workdir=None, keep=False,
+          threads=None, ccx="ccx", timeout_s=None):
+    """Natural modes of the shell by ccx.
+
+    Writes ``facemodes.inp`` into ``workdir`` (a fresh temporary folder if
+    None; that folder is removed afterwards unless keep=True), runs ccx and
+    reads the results.  Returns dict(frequency_hz (k,), shapes (k, n, 3)
+    translations at the input vertices, mass-normalised as ccx gives them,
+    solver_version, wall_time_s (ccx run), deck (path, None if removed),
+    deck_info (write_deck's dict)).
+    """
+    own_dir = workdir is None
+    folder = tempfile.mkdtemp(prefix="facemodes-ccx-") if own_dir else \
+        os.fspath(workdir)
+    os.makedirs(folder, exist_ok=True)
+    deck = os.path.join(folder, "facemodes.inp")
+    try:
+        info = write_deck(deck, vertices, faces, thickness, fixed_nodes,
+                          boundary=boundary, material=material,
+                          n_modes=n_modes, element=element)
+        run = run_ccx(deck, ccx=ccx, timeout_s=timeout_s, threads=threads)
+        freq = _dat_frequencies_in_file_order(run["dat"])
+        shapes = parse_frd_displacements(run["frd"], info["n_corner_nodes"])
+        if len(shapes) != len(freq):
+            raise CalculixError(
+                f"{deck}: {len(freq)} eigenvalues in .dat but "
+                f"{len(shapes)} shapes in .frd")
+        order = np.argsort(freq, kind="stable")  # ccx writes them ascending
+        freq, shapes = freq[order], shapes[order]
+        version = ccx_version(ccx)
+    finally:
+        if own_dir and not keep:
+            shutil.rmtree(folder, ignore_errors=True)
+    return {
+        "frequency_hz": freq,
+        "shapes": shapes,
+        "solver_version": f"CalculiX ccx {version}" if version else "CalculiX ccx",
+        "wall_time_s": run["wall_time_s"],
+        "deck": deck if (keep or not own_dir) else None,
+        "deck_info": info,
+    }

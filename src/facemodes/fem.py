@@ -1,0 +1,163 @@
+"""The natural modal basis of a face surface: assembly, boundary conditions and the eigen solution.
+
+The model: every triangle a flat shell element (see :mod:`facemodes.shell`), 6 DOF per node, global DOF order
+node-major ``ux0 uy0 uz0 rx0 ry0 rz0 ux1 ...``. Units: mm, MPa, t/mm^3, so frequencies come out in Hz.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.linalg
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from . import shell
+from .mesh import border_vertices
+
+BOUNDARIES = ("clamped", "pinned", "free")
+
+
+@dataclass(frozen=True)
+class Material:
+    """Isotropic elastic material; the default is the steel-like one the method uses."""
+
+    E_mpa: float = 210000.0
+    nu: float = 0.3
+    rho_t_per_mm3: float = 7.85e-9
+
+
+@dataclass
+class ModalBasis:
+    """Mass-orthonormal mode shapes of a shell surface, in the input's vertex order."""
+
+    vertices: np.ndarray  # (n, 3) mm
+    faces: np.ndarray  # (m, 3)
+    border: np.ndarray  # vertex indices
+    thickness: np.ndarray  # (m,) mm
+    frequency_hz: np.ndarray  # (k,) ascending
+    shapes: np.ndarray  # (k, n, 3) translations, mass-normalised over all DOFs
+    rotations: np.ndarray | None  # (k, n, 3) rad, or None when the solver has none
+    mass_translational: sp.csr_matrix  # (3n, 3n), DOF order x0 y0 z0 x1 ...
+    provenance: dict = field(default_factory=dict)
+
+    @property
+    def n_modes(self) -> int:
+        return len(self.frequency_hz)
+
+
+def assemble(vertices, faces, thickness, material=Material(), mass="lumped", drilling_factor=1e-2):
+    """Global stiffness and mass (6n x 6n CSR)."""
+    p = vertices[faces]
+    Ke = shell.element_stiffness(p, thickness, material.E_mpa, material.nu, drilling_factor)
+    Me = shell.element_mass(p, thickness, material.rho_t_per_mm3, mass)
+    dofs = (6 * faces[:, :, None] + np.arange(6)).reshape(len(faces), 18)
+    rows = np.broadcast_to(dofs[:, :, None], Ke.shape).ravel()
+    cols = np.broadcast_to(dofs[:, None, :], Ke.shape).ravel()
+    n = 6 * len(vertices)
+    K = sp.csr_matrix((Ke.ravel(), (rows, cols)), shape=(n, n))
+    if mass == "lumped":
+        diag = np.zeros(n)
+        np.add.at(diag, dofs.ravel(), np.einsum("mii->mi", Me).ravel())
+        M = sp.diags(diag, format="csr")
+    else:
+        M = sp.csr_matrix((Me.ravel(), (rows, cols)), shape=(n, n))
+    # Symmetrise away the round-off of the element transformations.
+    return (K + K.T) * 0.5, (M + M.T) * 0.5
+
+
+def fixed_dofs(n_vertices: int, border: np.ndarray, boundary: str) -> np.ndarray:
+    if boundary not in BOUNDARIES:
+        raise ValueError(f"boundary must be one of {BOUNDARIES}, not {boundary!r}")
+    per_node = {"clamped": np.arange(6), "pinned": np.arange(3), "free": np.arange(0)}[boundary]
+    return (6 * np.asarray(border)[:, None] + per_node).ravel()
+
+
+def thickness_by_region(vertices, faces, default_mm=1.0, upper_mm=None, above_nose_tip_mm=5.0,
+                        up=(0.0, 1.0, 0.0), front=(0.0, 0.0, 1.0), plane=None):
+    """Thickness per face: `default_mm`, and `upper_mm` on the upper face.
+
+    The upper face is where the face centroid lies above a plane: either `plane` = (point, normal) given in the
+    mesh's frame, or the plane normal to `up` at `above_nose_tip_mm` above the nose tip (the vertex furthest along
+    `front`). `upper_mm` None gives a uniform thickness.
+    """
+    thickness = np.full(len(faces), float(default_mm))
+    if upper_mm is None:
+        return thickness
+    centroids = vertices[faces].mean(axis=1)
+    if plane is not None:
+        point, normal = (np.asarray(v, float) for v in plane)
+    else:
+        normal = np.asarray(up, float)
+        nose_tip = vertices[np.argmax(vertices @ np.asarray(front, float))]
+        point = nose_tip + above_nose_tip_mm * normal / np.linalg.norm(normal)
+    thickness[(centroids - point) @ normal > 0] = float(upper_mm)
+    return thickness
+
+
+def _shift_invert_solver(A):
+    """Factor the shifted stiffness once; SuperLU with MMD on A^T + A was the fastest measured here."""
+    lu = spla.splu(A.tocsc(), permc_spec="MMD_AT_PLUS_A", options={"SymmetricMode": True})
+    return spla.LinearOperator(A.shape, matvec=lu.solve, matmat=lu.solve, dtype=float)
+
+
+def solve_eigen(K, M, n_modes, shift=None, tol=0.0):
+    """Lowest `n_modes` eigenpairs of K x = lambda M x by shift-invert Lanczos, then a Rayleigh-Ritz step that
+    makes the vectors M-orthonormal to round-off. Returns (lambda (k,), X (ndof, k))."""
+    ndof = K.shape[0]
+    if n_modes >= ndof - 1:
+        raise ValueError(f"{n_modes} modes asked of a model with only {ndof} free degrees of freedom")
+    if shift is None:
+        # A small negative shift keeps K - shift M regular when rigid-body modes exist (free boundary).
+        shift = -1e-6 * abs(K.diagonal().mean() / M.diagonal().mean())
+    op = _shift_invert_solver(K - shift * M)
+    lam, X = spla.eigsh(K, k=n_modes, M=M, sigma=shift, which="LM", OPinv=op, tol=tol)
+    Kr = X.T @ (K @ X)
+    Mr = X.T @ (M @ X)
+    lam, Y = scipy.linalg.eigh((Kr + Kr.T) / 2, (Mr + Mr.T) / 2)
+    return lam, X @ Y
+
+
+def modal_basis(vertices, faces, thickness=1.0, n_modes=50, boundary="clamped", material=Material(),
+                mass="lumped", border=None, drilling_factor=1e-2) -> ModalBasis:
+    """The natural vibration modes of the shell: the product's basis (scipy reference solver)."""
+    from . import __version__
+
+    started = time.perf_counter()
+    vertices = np.asarray(vertices, float)
+    faces = np.asarray(faces, np.int64)
+    thickness = np.broadcast_to(np.asarray(thickness, float), (len(faces),)).copy()
+    border = border_vertices(faces) if border is None else np.asarray(border, np.int64)
+    K, M = assemble(vertices, faces, thickness, material, mass, drilling_factor)
+    n = len(vertices)
+    free = np.setdiff1d(np.arange(6 * n), fixed_dofs(n, border, boundary))
+    lam, X = solve_eigen(K[free][:, free], M[free][:, free], n_modes)
+    full = np.zeros((6 * n, len(lam)))
+    full[free] = X
+    per_node = full.T.reshape(len(lam), n, 6)
+    translational = (6 * np.arange(n)[:, None] + np.arange(3)).ravel()
+    return ModalBasis(
+        vertices=vertices,
+        faces=faces,
+        border=border,
+        thickness=thickness,
+        frequency_hz=np.sqrt(np.clip(lam, 0.0, None)) / (2 * np.pi),
+        shapes=per_node[:, :, :3].copy(),
+        rotations=per_node[:, :, 3:].copy(),
+        mass_translational=M[translational][:, translational].tocsr(),
+        provenance={
+            "solver": "scipy",
+            "solver_version": f"scipy {scipy.__version__}",
+            "element": "CST+DKT flat shell, drilling penalty",
+            "mass": mass,
+            "boundary": boundary,
+            "drilling_factor": drilling_factor,
+            "E_mpa": material.E_mpa,
+            "nu": material.nu,
+            "rho_t_per_mm3": material.rho_t_per_mm3,
+            "package_version": __version__,
+            "wall_time_s": time.perf_counter() - started,
+        },
+    )

@@ -1,0 +1,157 @@
+"""Triangle surfaces: reading, checking and the topology the shell model needs.
+
+Every mesh enters the package through :func:`read_surface`, so every stage refuses the same bad meshes with the
+same messages. Units are millimetres throughout.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+import scipy.sparse as sp
+
+
+class MeshError(ValueError):
+    """A surface that the shell model cannot use; the message names the file and the problem."""
+
+
+def read_surface(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray]:
+    """Read a triangle surface with meshio and check it: returns vertices (n, 3) float64 mm, faces (m, 3) int64."""
+    import meshio
+
+    path = Path(path)
+    if not path.is_file():
+        raise MeshError(f"{path}: no such file")
+    try:
+        mesh = meshio.read(path)
+    except Exception as exc:  # meshio raises many types for unreadable input
+        raise MeshError(f"{path}: cannot be read as a mesh ({exc})") from exc
+    faces = [block.data for block in mesh.cells if block.type == "triangle"]
+    faces = np.concatenate(faces).astype(np.int64) if faces else np.zeros((0, 3), np.int64)
+    vertices = np.asarray(mesh.points, dtype=np.float64)
+    if vertices.ndim == 2 and vertices.shape[1] == 2:
+        vertices = np.column_stack([vertices, np.zeros(len(vertices))])
+    check_surface(vertices, faces, name=str(path))
+    return vertices, faces
+
+
+def write_surface(path: str | os.PathLike, vertices: np.ndarray, faces: np.ndarray, point_data=None) -> None:
+    """Write a triangle surface atomically (temporary name in the same folder, then rename)."""
+    import meshio
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.stem}.tmp{path.suffix}")
+    meshio.write(tmp, meshio.Mesh(vertices, [("triangle", np.asarray(faces))], point_data=point_data or {}))
+    os.replace(tmp, path)
+
+
+def edges_of(faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Unique undirected edges (e, 2) sorted per row, and how many faces use each."""
+    all_edges = np.sort(faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
+    edges, counts = np.unique(all_edges, axis=0, return_counts=True)
+    return edges, counts
+
+
+def border_loops(faces: np.ndarray) -> list[np.ndarray]:
+    """The border as closed loops of vertex indices, longest first (edges used by one face only)."""
+    edges, counts = edges_of(faces)
+    border = edges[counts == 1]
+    if len(border) == 0:
+        return []
+    nxt: dict[int, list[int]] = {}
+    for a, b in border:
+        nxt.setdefault(int(a), []).append(int(b))
+        nxt.setdefault(int(b), []).append(int(a))
+    loops, seen = [], set()
+    for start in sorted(nxt):
+        if start in seen:
+            continue
+        loop, prev, cur = [start], -1, start
+        seen.add(start)
+        while True:
+            cand = [v for v in nxt[cur] if v != prev and (v not in seen or v == start)]
+            if not cand or cand[0] == start:
+                break
+            prev, cur = cur, cand[0]
+            loop.append(cur)
+            seen.add(cur)
+        loops.append(np.array(loop, dtype=np.int64))
+    return sorted(loops, key=len, reverse=True)
+
+
+def border_vertices(faces: np.ndarray) -> np.ndarray:
+    """Sorted indices of all vertices on any border loop."""
+    edges, counts = edges_of(faces)
+    return np.unique(edges[counts == 1])
+
+
+def n_components(n_vertices: int, faces: np.ndarray) -> int:
+    """Connected components of the vertex graph spanned by the faces."""
+    from scipy.sparse.csgraph import connected_components
+
+    e = faces[:, [0, 1, 1, 2]].reshape(-1, 2)
+    graph = sp.coo_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(n_vertices, n_vertices))
+    return connected_components(graph, directed=False)[0]
+
+
+def face_areas(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    p = vertices[faces]
+    return 0.5 * np.linalg.norm(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), axis=1)
+
+
+def min_angles_deg(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Smallest interior angle of every triangle, degrees."""
+    p = vertices[faces]
+    angles = []
+    for i in range(3):
+        a = p[:, (i + 1) % 3] - p[:, i]
+        b = p[:, (i + 2) % 3] - p[:, i]
+        cos = np.einsum("ij,ij->i", a, b) / (np.linalg.norm(a, axis=1) * np.linalg.norm(b, axis=1))
+        angles.append(np.degrees(np.arccos(np.clip(cos, -1.0, 1.0))))
+    return np.min(angles, axis=0)
+
+
+def check_surface(vertices: np.ndarray, faces: np.ndarray, name: str = "mesh", need_border: bool = False) -> None:
+    """Raise :class:`MeshError` naming `name` and the first problem found; silent when the surface is usable."""
+    if vertices.ndim != 2 or vertices.shape[1] != 3:
+        raise MeshError(f"{name}: vertices must be an (n, 3) array, got shape {vertices.shape}")
+    if faces.ndim != 2 or faces.shape[1] != 3 or len(faces) == 0:
+        raise MeshError(f"{name}: no triangles (the shell model needs a triangle surface)")
+    bad = ~np.isfinite(vertices).all(axis=1)
+    if bad.any():
+        raise MeshError(f"{name}: {bad.sum()} vertices have NaN or infinite coordinates (first: vertex {np.flatnonzero(bad)[0]})")
+    if faces.min() < 0 or faces.max() >= len(vertices):
+        raise MeshError(f"{name}: faces refer to vertices outside 0..{len(vertices) - 1}")
+    unused = np.setdiff1d(np.arange(len(vertices)), faces)
+    if len(unused):
+        raise MeshError(f"{name}: {len(unused)} vertices belong to no triangle (first: vertex {unused[0]})")
+    repeated = (faces[:, 0] == faces[:, 1]) | (faces[:, 1] == faces[:, 2]) | (faces[:, 0] == faces[:, 2])
+    area = face_areas(vertices, faces)
+    degenerate = repeated | (area <= 1e-12 * max(np.ptp(vertices, axis=0).max(), 1.0) ** 2)
+    if degenerate.any():
+        raise MeshError(f"{name}: {degenerate.sum()} degenerate triangles of zero area (first: face {np.flatnonzero(degenerate)[0]})")
+    edges, counts = edges_of(faces)
+    if (counts > 2).any():
+        a, b = edges[counts > 2][0]
+        raise MeshError(f"{name}: {np.sum(counts > 2)} non-manifold edges shared by more than two triangles (first: {a}-{b})")
+    components = n_components(len(vertices), faces)
+    if components > 1:
+        raise MeshError(f"{name}: {components} separate components; the shell model needs one connected surface")
+    if need_border and not (counts == 1).any():
+        raise MeshError(f"{name}: no border (a closed surface); a clamped or pinned border needs one")
+
+
+def structured_plate(a_mm: float, b_mm: float, nx: int, ny: int) -> tuple[np.ndarray, np.ndarray]:
+    """A flat a x b rectangle in the z = 0 plane, nx x ny cells each cut into two triangles (alternating diagonals)."""
+    x, y = np.meshgrid(np.linspace(0, a_mm, nx + 1), np.linspace(0, b_mm, ny + 1), indexing="xy")
+    vertices = np.column_stack([x.ravel(), y.ravel(), np.zeros(x.size)])
+    idx = np.arange((nx + 1) * (ny + 1)).reshape(ny + 1, nx + 1)
+    v00, v10, v01, v11 = idx[:-1, :-1], idx[:-1, 1:], idx[1:, :-1], idx[1:, 1:]
+    flip = ((np.arange(ny)[:, None] + np.arange(nx)[None, :]) % 2).astype(bool)
+    t1 = np.where(flip[..., None], np.stack([v00, v10, v11], -1), np.stack([v00, v10, v01], -1))
+    t2 = np.where(flip[..., None], np.stack([v00, v11, v01], -1), np.stack([v10, v11, v01], -1))
+    faces = np.concatenate([t1.reshape(-1, 3), t2.reshape(-1, 3)])
+    return vertices, faces.astype(np.int64)
