@@ -71,6 +71,7 @@ def _atomic_write_text(path, text: str) -> None:
     try:
         with os.fdopen(fd, "w", encoding="ascii", newline="\n") as fh:
             fh.write(text)
+        os.chmod(tmp, 0o644)  # mkstemp makes 0600; a deck is for sharing
         os.replace(tmp, path)
     except BaseException:
         try:
@@ -204,7 +205,10 @@ def write_deck(path, vertices, faces, thickness, fixed_nodes,
         fixed_mid = np.zeros(0, dtype=np.int64)
 
     xyz = np.vstack([v, mid_xyz])
+    dofs = _BOUNDARY_DOFS[boundary]
     fixed_ids = np.concatenate([fixed + 1, fixed_mid + n + 1])
+    if dofs is None:
+        fixed_ids = fixed_ids[:0]
     thick_values = np.unique(t)
     sets = {f"T{k + 1}": float(tv) for k, tv in enumerate(thick_values)}
 
@@ -225,8 +229,7 @@ def write_deck(path, vertices, faces, thickness, fixed_nodes,
     for name, tv in sets.items():
         out.append(f"*ELSET, ELSET={name}")
         out += _id_lines(np.flatnonzero(t == tv) + 1)
-    dofs = _BOUNDARY_DOFS[boundary]
-    if dofs is not None and len(fixed_ids):
+    if len(fixed_ids):
         out.append("*NSET, NSET=NFIXED")
         out += _id_lines(fixed_ids)
     out += [
@@ -239,7 +242,7 @@ def write_deck(path, vertices, faces, thickness, fixed_nodes,
     for name, tv in sets.items():
         # Default offset 0: the triangles are the mid-surface.
         out += [f"*SHELL SECTION, ELSET={name}, MATERIAL=MAT1", _num(tv)]
-    if dofs is not None and len(fixed_ids):
+    if len(fixed_ids):
         out += ["*BOUNDARY", f"NFIXED, {dofs[0]}, {dofs[1]}"]
     out += [
         "*STEP",

@@ -1,0 +1,97 @@
+$schema: "http://json-schema.org/draft-07/schema#"
+description: >
+  facemodes configuration. Every key has a default, so an empty file is a valid configuration.
+  Units: millimetres, seconds, hertz, MPa, t/mm^3.
+type: object
+additionalProperties: false
+properties:
+  face:
+    description: the embedded procedural faces used when no dataset is given
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      actors:
+        description: actor names; each gets its own procedural face shape (seeded by its position)
+        type: array
+        items: {type: string, pattern: "^[A-Za-z0-9_-]+$"}
+        minItems: 1
+        default: [actor1, actor2]
+      nodes:
+        description: node count of the FE surface
+        type: integer
+        minimum: 100
+        maximum: 200000
+        default: 3000
+  modes:
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      n_modes: {type: integer, minimum: 1, maximum: 5000, default: 50}
+      solver:
+        description: scipy (the reference, everywhere), calculix (ccx), auto (calculix when ccx is on PATH)
+        enum: [scipy, calculix, auto]
+        default: scipy
+      boundary: {enum: [clamped, pinned, free], default: clamped}
+      mass:
+        description: lumped (diagonal) or consistent (linear-interpolation) mass; see docs/modal-basis.md
+        enum: [lumped, consistent]
+        default: lumped
+      drilling_factor:
+        description: drilling penalty as a fraction of G * thickness
+        type: number
+        exclusiveMinimum: 0
+        maximum: 1
+        default: 0.01
+      calculix_element:
+        description: CalculiX shell element of the exported deck; S6 (midside nodes added) is accurate, S3 is 50-115 % too stiff
+        enum: [S6, S3]
+        default: S6
+  material:
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      E_mpa: {type: number, exclusiveMinimum: 0, default: 210000.0}
+      nu: {type: number, exclusiveMinimum: -1, exclusiveMaximum: 0.5, default: 0.3}
+      rho_t_per_mm3: {type: number, exclusiveMinimum: 0, default: 7.85e-9}
+  thickness:
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      default_mm: {type: number, exclusiveMinimum: 0, maximum: 50, default: 1.0}
+      upper_mm:
+        description: thickness of the upper face (null for a uniform shell)
+        type: [number, "null"]
+        exclusiveMinimum: 0
+        maximum: 50
+        default: 3.0
+      above_nose_tip_mm:
+        description: the upper face starts this far above the nose tip, along `up`
+        type: number
+        default: 5.0
+      up:
+        description: the face's up direction in the mesh's frame
+        type: array
+        items: {type: number}
+        minItems: 3
+        maxItems: 3
+        default: [0.0, 1.0, 0.0]
+      front:
+        description: the direction the face looks at, in the mesh's frame (the nose tip is furthest along it)
+        type: array
+        items: {type: number}
+        minItems: 3
+        maxItems: 3
+        default: [0.0, 0.0, 1.0]
+      plane:
+        description: instead of the nose-tip rule, faces whose centroid is on the normal's side of this plane are upper
+        type: ["object", "null"]
+        additionalProperties: false
+        required: [point, normal]
+        properties:
+          point: {type: array, items: {type: number}, minItems: 3, maxItems: 3}
+          normal: {type: array, items: {type: number}, minItems: 3, maxItems: 3}
+        default: null

@@ -1,0 +1,123 @@
+"""The modes file (HDF5): the one place that writes and reads it. Layout: docs/modes-file.md."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from pathlib import Path
+
+import h5py
+import numpy as np
+import scipy.sparse as sp
+
+from .fem import ModalBasis
+
+FORMAT = "facemodes-modes"
+FORMAT_VERSION = 1
+
+
+class ModesFileError(ValueError):
+    """A modes file that is missing, of another format or version, or lacks a dataset."""
+
+
+def mesh_sha256(vertices: np.ndarray, faces: np.ndarray) -> str:
+    h = hashlib.sha256()
+    h.update(np.ascontiguousarray(vertices, "<f8").tobytes())
+    h.update(np.ascontiguousarray(faces, "<i8").tobytes())
+    return h.hexdigest()
+
+
+def _atomic_h5(path: Path):
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp")
+    return tmp, h5py.File(tmp, "w", track_order=True)
+
+
+def write_modes(path: str | os.PathLike, basis: ModalBasis, extra_provenance: dict | None = None) -> None:
+    """Write `basis` to `path` atomically (a temporary name, then rename), with provenance attributes."""
+    path = Path(path)
+    tmp, f = _atomic_h5(path)
+    opts = dict(track_times=False)
+    with f:
+        f.attrs["format"] = FORMAT
+        f.attrs["format_version"] = FORMAT_VERSION
+        prov = dict(basis.provenance)
+        prov.update(extra_provenance or {})
+        prov["mesh_sha256"] = mesh_sha256(basis.vertices, basis.faces)
+        prov["thickness_mm_values"] = json.dumps(sorted(set(np.round(basis.thickness, 9).tolist())))
+        for key, value in prov.items():
+            f.attrs[key] = value if not isinstance(value, (dict, list)) else json.dumps(value, sort_keys=True)
+        mesh = f.create_group("mesh")
+        mesh.create_dataset("vertices", data=np.asarray(basis.vertices, "<f8"), **opts).attrs["units"] = "mm"
+        mesh.create_dataset("faces", data=np.asarray(basis.faces, "<i8"), **opts)
+        mesh.create_dataset("border", data=np.asarray(basis.border, "<i8"), **opts)
+        mesh.create_dataset("thickness", data=np.asarray(basis.thickness, "<f8"), **opts).attrs["units"] = "mm"
+        modes = f.create_group("modes")
+        modes.create_dataset("frequency_hz", data=np.asarray(basis.frequency_hz, "<f8"), **opts).attrs["units"] = "Hz"
+        modes.create_dataset("shapes", data=np.asarray(basis.shapes, "<f8"), **opts).attrs["units"] = "mm per sqrt(t mm^2)"
+        if basis.rotations is not None:
+            modes.create_dataset("rotations", data=np.asarray(basis.rotations, "<f8"), **opts).attrs["units"] = "rad"
+        mass = f.create_group("mass/translational")
+        M = sp.csr_matrix(basis.mass_translational)
+        M.sort_indices()
+        mass.attrs["units"] = "t"
+        mass.attrs["dof_order"] = "x0 y0 z0 x1 y1 z1 ..."
+        mass.create_dataset("data", data=M.data.astype("<f8"), **opts)
+        mass.create_dataset("indices", data=M.indices.astype("<i8"), **opts)
+        mass.create_dataset("indptr", data=M.indptr.astype("<i8"), **opts)
+        mass.create_dataset("shape", data=np.asarray(M.shape, "<i8"), **opts)
+    os.replace(tmp, path)
+
+
+def read_modes(path: str | os.PathLike) -> ModalBasis:
+    path = Path(path)
+    if not path.is_file():
+        raise ModesFileError(f"{path}: no such modes file")
+    try:
+        f = h5py.File(path, "r")
+    except OSError as exc:
+        raise ModesFileError(f"{path}: not an HDF5 file ({exc})") from exc
+    with f:
+        if f.attrs.get("format") != FORMAT:
+            raise ModesFileError(f"{path}: not a facemodes modes file (format attribute {f.attrs.get('format')!r})")
+        version = int(f.attrs.get("format_version", -1))
+        if version != FORMAT_VERSION:
+            raise ModesFileError(f"{path}: modes file version {version}, this facemodes reads version {FORMAT_VERSION}")
+        try:
+            g = f["mass/translational"]
+            M = sp.csr_matrix((g["data"][()], g["indices"][()], g["indptr"][()]), shape=tuple(g["shape"][()]))
+            basis = ModalBasis(
+                vertices=f["mesh/vertices"][()],
+                faces=f["mesh/faces"][()],
+                border=f["mesh/border"][()],
+                thickness=f["mesh/thickness"][()],
+                frequency_hz=f["modes/frequency_hz"][()],
+                shapes=f["modes/shapes"][()],
+                rotations=f["modes/rotations"][()] if "modes/rotations" in f else None,
+                mass_translational=M,
+                provenance={k: (v.item() if hasattr(v, "item") else v) for k, v in f.attrs.items()},
+            )
+        except KeyError as exc:
+            raise ModesFileError(f"{path}: missing dataset ({exc})") from exc
+    return basis
+
+
+def write_vtu(path: str | os.PathLike, basis: ModalBasis) -> None:
+    """Mode shapes as VTU point data (mode_001, ...), thickness as cell data, so ParaView shows them."""
+    import meshio
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    width = max(3, len(str(basis.n_modes)))
+    point_data = {f"mode_{i + 1:0{width}d}": basis.shapes[i] for i in range(basis.n_modes)}
+    mesh = meshio.Mesh(
+        basis.vertices,
+        [("triangle", basis.faces)],
+        point_data=point_data,
+        cell_data={"thickness_mm": [basis.thickness]},
+        field_data={"frequency_hz": np.asarray(basis.frequency_hz)},
+    )
+    tmp = path.with_name(f".{path.stem}.tmp.vtu")
+    meshio.write(tmp, mesh)
+    os.replace(tmp, path)
