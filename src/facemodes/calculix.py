@@ -12,7 +12,15 @@ Facts this module relies on (measured with ccx 2.20):
   midside node per edge; these are added here and shared between the two
   faces of an edge.
 * With ``*NODE FILE, OUTPUT=2D`` ccx maps the results back onto the shell's
-  own nodes; only translations are written (no rotations).
+  own nodes; only translations are written (no rotations).  Shapes are
+  mass-normalised over the expanded solid (ccx prints U^T*M*U=1).
+* Boundary conditions on an expanded shell: DOFs 1-3 alone hold the
+  mid-surface only, i.e. a hinge (a "pinned" square plate gives the simply
+  supported value); adding rotations 4-6 makes ccx build a rigid knot
+  through the thickness, i.e. a clamp.
+* A free shell's rigid-body modes come out near 0 Hz; a slightly negative
+  eigenvalue is listed with 0 in the cycles/time column.
+* ccx uses 1 thread unless OMP_NUM_THREADS / CCX_NPROC_* say otherwise.
 """
 
 from __future__ import annotations
@@ -35,6 +43,7 @@ __all__ = [
     "parse_frd_displacements",
     "ccx_version",
     "solve",
+    "edge_midside_table",
 ]
 
 # Structural steel in mm / t / s / MPa.
@@ -102,6 +111,14 @@ def _check_mesh(vertices, faces, thickness):
         raise ValueError("faces index a vertex out of range")
     if not np.all(np.isfinite(v)):
         raise ValueError("vertices must be finite")
+    if np.any((f[:, 0] == f[:, 1]) | (f[:, 1] == f[:, 2]) | (f[:, 2] == f[:, 0])):
+        raise ValueError("faces must have three distinct vertices")
+    unused = np.setdiff1d(np.arange(len(v)), f.reshape(-1))
+    if unused.size:
+        # ccx writes no results for nodes outside every element.
+        raise ValueError(
+            f"{unused.size} vertices are in no face (first: "
+            f"{unused[:5].tolist()}); drop them before calling ccx")
     t = np.asarray(thickness, dtype=float)
     if t.ndim == 0:
         t = np.full(len(f), float(t))

@@ -18,13 +18,11 @@ from dataclasses import dataclass, fields, replace
 
 import numpy as np
 from scipy.optimize import minimize_scalar
-from scipy.sparse import coo_matrix
 from scipy.spatial import Delaunay, cKDTree
 
 # Integer labels returned by regions(); -1 means outside the outline.
 REGIONS = {"skin": 0, "eye": 1, "brow": 2, "lips": 3, "nostril": 4}
 OUTSIDE = -1
-SMOOTH = 4
 
 
 @dataclass(frozen=True)
@@ -32,18 +30,18 @@ class FaceShape:
     """Shape parameters; the defaults are an average adult face (mm)."""
     width_mm: float = 150.0           # outline width (x)
     height_mm: float = 200.0          # outline height (y), chin to hairline
-    depth_mm: float = 30.0            # how far the outline rim curves back (z)
+    depth_mm: float = 32.0            # how far the outline rim curves back (z)
     jaw_taper: float = 0.14           # outline narrowing toward the chin (0 = ellipse)
     eye_spacing_mm: float = 64.0      # interpupillary distance
     eye_socket_depth_mm: float = 11.0
     brow_ridge_mm: float = 5.0        # brow ridge height above the shell
     nose_length_mm: float = 46.0      # nasion to tip, vertical
-    nose_projection_mm: float = 24.0  # tip height above the shell
+    nose_projection_mm: float = 22.0  # tip height above the shell
     nose_width_mm: float = 34.0       # alar width
-    lip_fullness_mm: float = 4.5
+    lip_fullness_mm: float = 6.0
     mouth_width_mm: float = 50.0
-    chin_projection_mm: float = 8.0
-    cheek_fullness_mm: float = 7.0
+    chin_projection_mm: float = 10.0
+    cheek_fullness_mm: float = 9.0
 
 
 def actor_shape(seed: int) -> FaceShape:
@@ -57,6 +55,11 @@ def actor_shape(seed: int) -> FaceShape:
 
 def _g(x, y, x0, y0, sx, sy):
     return np.exp(-0.5 * (((x - x0) / sx) ** 2 + ((y - y0) / sy) ** 2))
+
+
+def _pair(x, y, x0, y0, sx, sy):
+    """Mirror pair of bumps at +-x0 (a bump in |x| would have a kink at x = 0)."""
+    return _g(x, y, x0, y0, sx, sy) + _g(x, y, -x0, y0, sx, sy)
 
 
 def _layout(s: FaceShape) -> dict:
@@ -94,41 +97,41 @@ def height(x, y, shape: FaceShape = FaceShape()):
     """z(x, y) in mm, vectorised; finite everywhere (defined beyond the outline too)."""
     s, L = shape, _layout(shape)
     x, y = np.broadcast_arrays(np.asarray(x, float), np.asarray(y, float))
-    ax_ = abs(x)  # left/right symmetric pieces
     v, ax = _outline_scale(y, s)
     u = x / ax
-    rho = u * u + v * v
     # Shell: curves back toward the rim, more sideways (toward the ears) than up/down.
-    z = -s.depth_mm * (0.8 * u * u + 0.7 * v * v + 0.2 * rho ** 3)
+    cv = np.where(v > 0, 0.45, 0.35)   # C1 at v = 0; the forehead recedes a bit more
+    z = -s.depth_mm * (u * u + cv * v * v)
     # Forehead/brow ridges with a glabella between them.
     z += s.brow_ridge_mm * np.exp(-0.5 * ((y - L["brow_y"]) / 6.5) ** 2) * (
-        np.exp(-0.5 * ((ax_ - 28.0) / 17.0) ** 2) + 0.5 * np.exp(-0.5 * (x / 9.0) ** 2))
+        np.exp(-0.5 * ((x - 28.0) / 17.0) ** 2) + np.exp(-0.5 * ((x + 28.0) / 17.0) ** 2)
+        + 0.6 * np.exp(-0.5 * (x / 10.0) ** 2))
     # Eye sockets (concave), with the eyeball/lids bulging inside them.
     ex, ey = L["eye_x"], L["eye_y"]
-    z -= s.eye_socket_depth_mm * _g(ax_, y, ex - 1.0, ey - 1.0, 14.0, 11.0)
-    z += 0.35 * s.eye_socket_depth_mm * _g(ax_, y, ex, ey, 9.0, 5.5)
+    z -= s.eye_socket_depth_mm * _pair(x, y, ex - 2.0, ey + 2.0, 14.0, 10.0)
+    z += 0.5 * s.eye_socket_depth_mm * _pair(x, y, ex, ey, 10.0, 6.0)
     # Cheeks and cheekbones.
-    z += s.cheek_fullness_mm * _g(ax_, y, 44.0, L["cheek_y"], 17.0, 15.0)
-    z += 0.6 * s.cheek_fullness_mm * _g(ax_, y, 50.0, ey - 14.0, 14.0, 8.0)
+    z += s.cheek_fullness_mm * _pair(x, y, 44.0, L["cheek_y"], 17.0, 15.0)
+    z += 0.6 * s.cheek_fullness_mm * _pair(x, y, 50.0, ey - 14.0, 14.0, 8.0)
     # Nose: a ridge rising from the nasion to the tip, widening toward the tip;
     # asymmetric in y (long dorsum above the tip, short underside below it).
     tip, P = L["tip"], s.nose_projection_mm
     t = (y - tip) / (L["nasion"] - tip)
-    sy = np.where(y > tip, 0.6 * s.nose_length_mm, 8.0)
+    sy = np.where(y > tip, 0.5 * s.nose_length_mm, 8.5)
     wx = 10.0 - 5.0 * _smoothstep(t)
     z += P * np.exp(-0.5 * ((y - tip) / sy) ** 2) * np.exp(-0.5 * (x / wx) ** 2)
     z += 0.12 * P * _g(x, y, 0.0, tip, 6.0, 5.0)                # rounded tip lobule
     alx = s.nose_width_mm / 2 - 5.5
-    z += 0.3 * P * _g(ax_, y, alx, tip - 7.0, 5.0, 5.0)         # alae
-    z -= 3.0 * _g(ax_, y, 6.0, tip - 9.5, 2.8, 2.2)              # nostrils
+    z += 0.3 * P * _pair(x, y, alx, tip - 7.0, 5.0, 5.0)         # alae
+    z -= 2.5 * _pair(x, y, 6.0, tip - 9.5, 2.8, 2.8)              # nostrils
     # Mouth: the dental arch pushes the lips forward; upper and lower lip with a
     # mouth line between them that fades out at the corners.
     m, hw, lf = L["mouth"], L["mouth_hw"], s.lip_fullness_mm
     line = m + 0.0015 * x * x
     z += 9.0 * _g(x, y, 0.0, m + 3.0, 26.0, 20.0)
-    z += lf * _g(x, y, 0.0, m + 4.0, 0.36 * hw * 2, 3.5)
-    z += 1.1 * lf * _g(x, y, 0.0, m - 5.0, 0.32 * hw * 2, 4.0)
-    z -= 2.0 * np.exp(-0.5 * ((y - line) / 1.6) ** 2 - (x / (0.85 * hw)) ** 4)
+    z += 1.2 * lf * _g(x, y, 0.0, m + 3.5, 0.7 * hw, 3.2)
+    z += 1.3 * lf * _g(x, y, 0.0, m - 4.5, 0.6 * hw, 4.0)
+    z -= 2.5 * np.exp(-0.5 * ((y - line) / 1.5) ** 2 - (x / (0.85 * hw)) ** 4)
     # Chin.
     z += s.chin_projection_mm * _g(x, y, 0.0, L["chin"], 16.0, 10.0)
     return z
@@ -166,7 +169,7 @@ def regions(x, y, shape: FaceShape = FaceShape()):
     hw, lf = L["mouth_hw"], shape.lip_fullness_mm
     line = L["mouth"] + 0.0015 * x * x
     taper = np.sqrt(np.clip(1 - (x / hw) ** 2, 0, 1))
-    lab[(y < line + 1.8 * lf * taper) & (y > line - 2.2 * lf * taper)] = REGIONS["lips"]
+    lab[(y < line + 1.4 * lf * taper) & (y > line - 1.7 * lf * taper)] = REGIONS["lips"]
     lab[((ax_ - 6.0) / 4.0) ** 2 + ((y - (L["tip"] - 9.5)) / 2.5) ** 2 < 1] = REGIONS["nostril"]
     lab[~inside(x, y, shape)] = OUTSIDE
     return lab
@@ -184,7 +187,7 @@ def _outline(shape: FaceShape, n: int) -> tuple[np.ndarray, float]:
 
 
 def _lattice(h: float, shape: FaceShape, tree: cKDTree) -> np.ndarray:
-    """Equilateral lattice points inside the outline, at least ~0.6 h from the border."""
+    """Equilateral lattice points inside the outline, at least 0.65 h from the border."""
     dy = h * np.sqrt(3) / 2
     rows = np.arange(-int(shape.height_mm / 2 / dy) - 1, int(shape.height_mm / 2 / dy) + 2)
     nx = int(0.6 * shape.width_mm / h) + 2
@@ -194,7 +197,7 @@ def _lattice(h: float, shape: FaceShape, tree: cKDTree) -> np.ndarray:
     keep = inside(X, Y, shape)
     P = np.column_stack([X[keep], Y[keep]])
     # Only nearness matters: the bounded query is fast and returns inf for far points.
-    return P[np.isinf(tree.query(P, distance_upper_bound=0.6 * h)[0])]
+    return P[np.isinf(tree.query(P, distance_upper_bound=0.65 * h)[0])]
 
 
 def face_mesh(n_nodes: int, shape: FaceShape = FaceShape()) -> tuple[np.ndarray, np.ndarray]:
@@ -209,26 +212,39 @@ def face_mesh(n_nodes: int, shape: FaceShape = FaceShape()) -> tuple[np.ndarray,
     h = np.sqrt(area / (n_nodes * np.sqrt(3) / 2))
     for _ in range(8):                                           # fit the node count
         n_in = len(_lattice(h, shape, tree))
-        h *= np.sqrt((n_in + per / h) / n_nodes)
+        h *= np.sqrt((n_in + 1.1 * per / h) / n_nodes)   # border ~10 % denser: better band
     interior = _lattice(h, shape, tree)
-    # The border takes up the remainder so the total is exact, within +-20 % spacing.
-    n_b = int(np.clip(n_nodes - len(interior), 0.8 * per / h, 1.25 * per / h))
+    # The border takes up the remainder so the total is exact (spacing within limits).
+    n_b = int(np.clip(n_nodes - len(interior), 0.9 * per / h, 1.35 * per / h))
     border, _ = _outline(shape, max(n_b, 12))
     pts = np.vstack([border, interior])
     nb = len(border)
+    # A few optimal-Delaunay (ODT) passes even out the band next to the border;
+    # the equilateral interior is a fixed point, so only the band is triangulated
+    # (the hole it leaves only touches nodes that do not move).  Topology rarely
+    # changes, so it is kept fixed until the final triangulation.
+    depth = tree.query(pts, distance_upper_bound=3.5 * h)[0]
+    band = np.flatnonzero(depth < 3.5 * h)
+    tri = band[_triangulate(pts[band], shape)]
+    move = np.flatnonzero(depth[nb:] < 2.0 * h) + nb
+    for _ in range(3):
+        pts[move] = _odt_targets(pts, tri)[move]
     tri = _triangulate(pts, shape)
-    # Laplacian smoothing of the interior (topology fixed) evens out the band
-    # next to the border; the lattice interior is a fixed point of it.
-    e = np.vstack([tri[:, [0, 1]], tri[:, [1, 2]], tri[:, [2, 0]]])
-    A = coo_matrix((np.ones(2 * len(e)), (np.r_[e[:, 0], e[:, 1]], np.r_[e[:, 1], e[:, 0]])),
-                   shape=(len(pts),) * 2).tocsr()
-    A.data[:] = 1.0                                              # shared edges count once
-    deg = np.asarray(A.sum(axis=1))
-    for _ in range(SMOOTH):
-        pts[nb:] = ((A @ pts) / deg)[nb:]
-    tri = _triangulate(pts, shape)                               # restore Delaunay
     verts = np.column_stack([pts, height(pts[:, 0], pts[:, 1], shape)])
     return verts, tri
+
+
+def _odt_targets(pts: np.ndarray, tri: np.ndarray) -> np.ndarray:
+    """Area-weighted mean of the circumcentres of the triangles around each node."""
+    P = pts[tri]
+    l2 = np.stack([((P[:, (k + 1) % 3] - P[:, (k + 2) % 3]) ** 2).sum(1) for k in range(3)], 1)
+    lam = l2 * (l2.sum(1, keepdims=True) - 2 * l2)       # barycentrics of the circumcentre
+    cc = (lam[:, :, None] * P).sum(1) / lam.sum(1, keepdims=True)
+    d = P[:, 1] - P[:, 0], P[:, 2] - P[:, 0]
+    area = np.repeat(0.5 * np.abs(d[0][:, 0] * d[1][:, 1] - d[0][:, 1] * d[1][:, 0]), 3)
+    w = np.bincount(tri.ravel(), area, len(pts))
+    out = [np.bincount(tri.ravel(), area * np.repeat(cc[:, k], 3), len(pts)) for k in range(2)]
+    return np.column_stack(out) / np.maximum(w, 1e-300)[:, None]
 
 
 def _triangulate(pts: np.ndarray, shape: FaceShape) -> np.ndarray:

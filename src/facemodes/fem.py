@@ -10,11 +10,10 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
-import scipy.linalg
+import scipy
 import scipy.sparse as sp
-import scipy.sparse.linalg as spla
 
-from . import shell
+from . import eigen, shell
 from .mesh import border_vertices
 
 BOUNDARIES = ("clamped", "pinned", "free")
@@ -97,31 +96,18 @@ def thickness_by_region(vertices, faces, default_mm=1.0, upper_mm=None, above_no
     return thickness
 
 
-def _shift_invert_solver(A):
-    """Factor the shifted stiffness once; SuperLU with MMD on A^T + A was the fastest measured here."""
-    lu = spla.splu(A.tocsc(), permc_spec="MMD_AT_PLUS_A", options={"SymmetricMode": True})
-    return spla.LinearOperator(A.shape, matvec=lu.solve, matmat=lu.solve, dtype=float)
-
-
-def solve_eigen(K, M, n_modes, shift=None, tol=0.0):
-    """Lowest `n_modes` eigenpairs of K x = lambda M x by shift-invert Lanczos, then a Rayleigh-Ritz step that
-    makes the vectors M-orthonormal to round-off. Returns (lambda (k,), X (ndof, k))."""
+def solve_eigen(K, M, n_modes, log=None):
+    """Lowest `n_modes` eigenpairs of K x = lambda M x, M-orthonormal (see :mod:`facemodes.eigen`)."""
     ndof = K.shape[0]
     if n_modes >= ndof - 1:
         raise ValueError(f"{n_modes} modes asked of a model with only {ndof} free degrees of freedom")
-    if shift is None:
-        # A small negative shift keeps K - shift M regular when rigid-body modes exist (free boundary).
-        shift = -1e-6 * abs(K.diagonal().mean() / M.diagonal().mean())
-    op = _shift_invert_solver(K - shift * M)
-    lam, X = spla.eigsh(K, k=n_modes, M=M, sigma=shift, which="LM", OPinv=op, tol=tol)
-    Kr = X.T @ (K @ X)
-    Mr = X.T @ (M @ X)
-    lam, Y = scipy.linalg.eigh((Kr + Kr.T) / 2, (Mr + Mr.T) / 2)
-    return lam, X @ Y
+    # A small negative shift keeps K - shift M positive definite when rigid-body modes exist (free boundary).
+    shift = -1e-6 * abs(K.diagonal().mean() / M.diagonal().mean())
+    return eigen.lowest_modes(K, M, n_modes, shift=shift, log=log)
 
 
 def modal_basis(vertices, faces, thickness=1.0, n_modes=50, boundary="clamped", material=Material(),
-                mass="lumped", border=None, drilling_factor=1e-2) -> ModalBasis:
+                mass="lumped", border=None, drilling_factor=1e-2, log=None) -> ModalBasis:
     """The natural vibration modes of the shell: the product's basis (scipy reference solver)."""
     from . import __version__
 
@@ -133,7 +119,7 @@ def modal_basis(vertices, faces, thickness=1.0, n_modes=50, boundary="clamped", 
     K, M = assemble(vertices, faces, thickness, material, mass, drilling_factor)
     n = len(vertices)
     free = np.setdiff1d(np.arange(6 * n), fixed_dofs(n, border, boundary))
-    lam, X = solve_eigen(K[free][:, free], M[free][:, free], n_modes)
+    lam, X, info = solve_eigen(K[free][:, free], M[free][:, free], n_modes, log=log)
     full = np.zeros((6 * n, len(lam)))
     full[free] = X
     per_node = full.T.reshape(len(lam), n, 6)
@@ -149,11 +135,96 @@ def modal_basis(vertices, faces, thickness=1.0, n_modes=50, boundary="clamped", 
         mass_translational=M[translational][:, translational].tocsr(),
         provenance={
             "solver": "scipy",
-            "solver_version": f"scipy {scipy.__version__}",
+            "solver_version": f"scipy {scipy.__version__}, numpy {np.__version__}",
+            "eigen_method": info["method"],
+            "factorization": info["factorization"],
             "element": "CST+DKT flat shell, drilling penalty",
             "mass": mass,
             "boundary": boundary,
             "drilling_factor": drilling_factor,
+            "E_mpa": material.E_mpa,
+            "nu": material.nu,
+            "rho_t_per_mm3": material.rho_t_per_mm3,
+            "package_version": __version__,
+            "wall_time_s": time.perf_counter() - started,
+        },
+    )
+
+
+def thickness_from_config(vertices, faces, thickness_cfg: dict) -> np.ndarray:
+    plane = thickness_cfg.get("plane")
+    return thickness_by_region(
+        vertices,
+        faces,
+        default_mm=thickness_cfg["default_mm"],
+        upper_mm=thickness_cfg["upper_mm"],
+        above_nose_tip_mm=thickness_cfg["above_nose_tip_mm"],
+        up=thickness_cfg["up"],
+        front=thickness_cfg["front"],
+        plane=(plane["point"], plane["normal"]) if plane else None,
+    )
+
+
+def choose_solver(solver: str) -> tuple[str, str]:
+    """The solver that runs for a configured `solver`, and why."""
+    import shutil
+
+    if solver == "auto":
+        if shutil.which("ccx"):
+            return "calculix", "auto: ccx found on PATH"
+        return "scipy", "auto: ccx not on PATH"
+    return solver, "configured"
+
+
+def build_modal_basis(vertices, faces, config: dict, n_modes: int | None = None, solver: str | None = None,
+                      log=None) -> ModalBasis:
+    """The modal basis of a checked surface with a validated configuration (see facemodes.config)."""
+    mcfg, tcfg = config["modes"], config["thickness"]
+    material = Material(**config["material"])
+    n_modes = n_modes or mcfg["n_modes"]
+    thickness = thickness_from_config(vertices, faces, tcfg)
+    border = border_vertices(faces)
+    which, why = choose_solver(solver or mcfg["solver"])
+    if log:
+        log(f"solver: {which} ({why})")
+    if which == "scipy":
+        basis = modal_basis(vertices, faces, thickness, n_modes, mcfg["boundary"], material, mcfg["mass"], border,
+                            mcfg["drilling_factor"], log=log)
+    else:
+        basis = calculix_modal_basis(vertices, faces, thickness, n_modes, mcfg["boundary"], material, mcfg["mass"],
+                                     border, mcfg["calculix_element"])
+    basis.provenance["solver_choice"] = why
+    return basis
+
+
+def calculix_modal_basis(vertices, faces, thickness, n_modes, boundary, material, mass, border, element="S6",
+                         workdir=None, threads=None) -> ModalBasis:
+    """The same model solved by CalculiX ccx. Shapes are ccx's (translations only, mass-normalised over ccx's
+    expanded solid); the stored translational mass is this package's, so projections use one mass everywhere."""
+    from . import __version__, calculix
+
+    started = time.perf_counter()
+    result = calculix.solve(vertices, faces, thickness, border if boundary != "free" else [], boundary=boundary,
+                            material={"E": material.E_mpa, "nu": material.nu, "rho": material.rho_t_per_mm3},
+                            n_modes=n_modes, element=element, workdir=workdir, threads=threads)
+    _, M = assemble(vertices, faces, thickness, material, mass)
+    n = len(vertices)
+    translational = (6 * np.arange(n)[:, None] + np.arange(3)).ravel()
+    return ModalBasis(
+        vertices=np.asarray(vertices, float),
+        faces=np.asarray(faces, np.int64),
+        border=np.asarray(border, np.int64),
+        thickness=np.asarray(thickness, float),
+        frequency_hz=result["frequency_hz"],
+        shapes=result["shapes"],
+        rotations=None,
+        mass_translational=M[translational][:, translational].tocsr(),
+        provenance={
+            "solver": "calculix",
+            "solver_version": result["solver_version"],
+            "element": f"CalculiX {element} (expanded to solids by ccx)",
+            "mass": f"ccx consistent (stored translational mass: {mass})",
+            "boundary": boundary,
             "E_mpa": material.E_mpa,
             "nu": material.nu,
             "rho_t_per_mm3": material.rho_t_per_mm3,

@@ -53,7 +53,7 @@ def membrane_drilling_stiffness(xy, area, h, E, nu, drilling_factor):
     B[:, 2, 0::3] = c
     B[:, 2, 1::3] = b
     B /= (2 * area)[:, None, None]
-    K = np.einsum("mki,kl,mlj->mij", B, plane_stress(E, nu), B) * (h * area)[:, None, None]
+    K = np.swapaxes(B, 1, 2) @ plane_stress(E, nu) @ B * (h * area)[:, None, None]
     # omega = (dv/dx - du/dy) / 2 is constant on a CST; g maps the 9 DOFs to (rz at node i) - omega.
     omega = np.zeros((m, 9))
     omega[:, 1::3] = 0.5 * b / (2 * area)[:, None]
@@ -105,7 +105,7 @@ def dkt_bending_stiffness(xy, area, h, E, nu):
         Bq[:, 2, 0::2] = dN[:, :, 1]
         Bq[:, 2, 1::2] = dN[:, :, 0]
         B = Bq @ G
-        K += np.einsum("mki,mkl,mlj->mij", B, D, B) * (area / 3)[:, None, None]
+        K += np.swapaxes(B, 1, 2) @ D @ B * (area / 3)[:, None, None]
     return K
 
 
@@ -118,7 +118,7 @@ def _to_global(K_local: np.ndarray, R: np.ndarray) -> np.ndarray:
     T = np.zeros((m, 18, 18))
     for block in range(6):
         T[:, 3 * block : 3 * block + 3, 3 * block : 3 * block + 3] = R
-    return np.einsum("mki,mkl,mlj->mij", T, K_local, T)
+    return np.swapaxes(T, 1, 2) @ K_local @ T
 
 
 def element_stiffness(p, h, E, nu, drilling_factor=1e-2):

@@ -1,0 +1,143 @@
+"""The `facemodes` command: one subcommand per pipeline stage, thin over the package."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+from . import __version__
+
+
+def _log(message: str) -> None:
+    print(f"[{time.strftime('%H:%M:%S')}] {message}", file=sys.stderr, flush=True)
+
+
+def cmd_face(args) -> None:
+    from . import face
+    from .mesh import write_surface
+
+    shape = face.actor_shape(args.seed) if args.seed is not None else face.FaceShape()
+    vertices, faces = face.face_mesh(args.nodes, shape)
+    write_surface(args.out, vertices, faces)
+    _log(f"wrote {args.out}: {len(vertices)} nodes, {len(faces)} triangles")
+
+
+def cmd_modes(args) -> None:
+    from . import config as cfg
+    from .fem import build_modal_basis
+    from .mesh import read_surface
+    from .modes_file import write_modes, write_vtu
+
+    config = cfg.load(args.config)
+    vertices, faces = read_surface(args.mesh)
+    if config["modes"]["boundary"] != "free":
+        from .mesh import check_surface
+
+        check_surface(vertices, faces, name=str(args.mesh), need_border=True)
+    basis = build_modal_basis(vertices, faces, config, n_modes=args.n_modes, solver=args.solver, log=_log)
+    write_modes(args.out, basis, {"config_sha256": cfg.checksum(config), "mesh_file": str(args.mesh)})
+    if args.vtu:
+        write_vtu(args.vtu, basis)
+    f = basis.frequency_hz
+    _log(f"wrote {args.out}: {basis.n_modes} modes, {f[0]:.1f} to {f[-1]:.1f} Hz, "
+         f"{basis.provenance['wall_time_s']:.1f} s ({basis.provenance['solver']})")
+
+
+def cmd_deck(args) -> None:
+    from . import calculix
+    from . import config as cfg
+    from .fem import thickness_from_config
+    from .mesh import border_vertices, read_surface
+
+    config = cfg.load(args.config)
+    vertices, faces = read_surface(args.mesh)
+    thickness = thickness_from_config(vertices, faces, config["thickness"])
+    m = config["material"]
+    info = calculix.write_deck(args.out, vertices, faces, thickness, border_vertices(faces),
+                               boundary=config["modes"]["boundary"],
+                               material={"E": m["E_mpa"], "nu": m["nu"], "rho": m["rho_t_per_mm3"]},
+                               n_modes=args.n_modes or config["modes"]["n_modes"],
+                               element=config["modes"]["calculix_element"])
+    _log(f"wrote {args.out}: {info['n_nodes']} nodes, {info['n_elements']} {info['element']} elements")
+
+
+def cmd_plot_modes(args) -> None:
+    from . import report
+    from .modes_file import read_modes
+
+    basis = read_modes(args.modes)
+    if args.shapes:
+        report.plot_mode_shapes(basis, args.shapes, n=args.n)
+    if args.frequencies:
+        report.plot_frequencies(basis, args.frequencies)
+
+
+def cmd_info(args) -> None:
+    from .modes_file import read_modes
+
+    basis = read_modes(args.modes)
+    print(f"{args.modes}: {len(basis.vertices)} nodes, {len(basis.faces)} triangles, {basis.n_modes} modes")
+    print("frequencies (Hz): " + " ".join(f"{f:.1f}" for f in basis.frequency_hz[:10]) + (" ..." if basis.n_modes > 10 else ""))
+    for key, value in sorted(basis.provenance.items()):
+        print(f"  {key}: {value}")
+
+
+def parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="facemodes", description=__doc__)
+    p.add_argument("--version", action="version", version=f"facemodes {__version__}")
+    sub = p.add_subparsers(dest="command", required=True)
+
+    s = sub.add_parser("face", help="write the embedded procedural face surface (PLY, mm)")
+    s.add_argument("--out", required=True, type=Path)
+    s.add_argument("--nodes", type=int, default=3000)
+    s.add_argument("--seed", type=int, default=None, help="actor seed (omitted: the average face)")
+    s.set_defaults(run=cmd_face)
+
+    s = sub.add_parser("modes", help="the natural modal basis of a surface (HDF5)")
+    s.add_argument("mesh", type=Path, help="triangle surface meshio reads (PLY, OBJ, STL, VTU...), mm")
+    s.add_argument("--out", required=True, type=Path)
+    s.add_argument("--n-modes", type=int, default=None)
+    s.add_argument("--solver", choices=["scipy", "calculix", "auto"], default=None)
+    s.add_argument("--config", type=Path, default=None)
+    s.add_argument("--vtu", type=Path, default=None, help="also write the modes as VTU point data")
+    s.set_defaults(run=cmd_modes)
+
+    s = sub.add_parser("deck", help="write the shell model as a CalculiX input deck")
+    s.add_argument("mesh", type=Path)
+    s.add_argument("--out", required=True, type=Path)
+    s.add_argument("--n-modes", type=int, default=None)
+    s.add_argument("--config", type=Path, default=None)
+    s.set_defaults(run=cmd_deck)
+
+    s = sub.add_parser("plot-modes", help="pictures of a modes file")
+    s.add_argument("modes", type=Path)
+    s.add_argument("--shapes", type=Path, help="PNG of the first mode shapes")
+    s.add_argument("--frequencies", type=Path, help="PNG of frequency against mode number")
+    s.add_argument("-n", type=int, default=6)
+    s.set_defaults(run=cmd_plot_modes)
+
+    s = sub.add_parser("info", help="summary and provenance of a modes file")
+    s.add_argument("modes", type=Path)
+    s.set_defaults(run=cmd_info)
+    return p
+
+
+def main(argv=None) -> int:
+    from .calculix import CalculixError
+    from .config import ConfigError
+    from .mesh import MeshError
+    from .modes_file import ModesFileError
+
+    args = parser().parse_args(argv)
+    try:
+        args.run(args)
+    except (MeshError, ConfigError, ModesFileError, CalculixError, ValueError) as exc:
+        print(f"facemodes {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

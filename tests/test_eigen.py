@@ -1,0 +1,44 @@
+"""The block Lanczos eigen solver against ARPACK on the same pencil."""
+
+import numpy as np
+import scipy.sparse.linalg as spla
+
+from facemodes import eigen, fem
+from facemodes.mesh import border_vertices, structured_plate
+
+
+def curved_plate_pencil(n=16):
+    v, f = structured_plate(100.0, 80.0, n, n)
+    v[:, 2] = 2e-3 * (v[:, 0] - 50) ** 2 - 1e-3 * (v[:, 1] - 40) ** 2
+    K, M = fem.assemble(v, f, 1.0)
+    free = np.setdiff1d(np.arange(K.shape[0]), fem.fixed_dofs(len(v), border_vertices(f), "clamped"))
+    return K[free][:, free], M[free][:, free]
+
+
+def test_block_lanczos_agrees_with_arpack():
+    K, M = curved_plate_pencil()
+    lam, X, info = eigen.lowest_modes(K, M, 40)
+    assert info["method"].startswith("block Lanczos")
+    ref = spla.eigsh(K, k=40, M=M, sigma=0.0, which="LM", return_eigenvectors=False)
+    assert np.allclose(lam, np.sort(ref), rtol=1e-9)
+    assert np.abs(X.T @ (M @ X) - np.eye(40)).max() < 1e-10
+    residual = np.linalg.norm(K @ X - (M @ X) * lam, axis=0) / np.linalg.norm(K @ X, axis=0)
+    assert residual.max() < 1e-8
+
+
+def test_superlu_fallback_gives_the_same_modes(monkeypatch):
+    import builtins
+
+    K, M = curved_plate_pencil(10)
+    with_default = eigen.lowest_modes(K, M, 12)[0]
+    real_import = builtins.__import__
+
+    def no_cholespy(name, *args, **kwargs):
+        if name == "cholespy":
+            raise ImportError("hidden for this test")
+        return real_import(name, *args, **kwargs)
+
+    monkeypatch.setattr(builtins, "__import__", no_cholespy)
+    lam, _, info = eigen.lowest_modes(K, M, 12)
+    assert info["factorization"].startswith("SuperLU")
+    assert np.allclose(lam, with_default, rtol=1e-10)
