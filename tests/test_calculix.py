@@ -126,8 +126,8 @@ def test_deck_counts_sections_and_midside_nodes(tmp_path, tiny):
     assert block_rows(blocks, "*FREQUENCY") == [["20"]]
     assert block_rows(blocks, "*NODE FILE") == [["U"]]
     assert any(k.startswith("*MATERIAL") for k in keys)
-    assert block_rows(blocks, "*ELASTIC") == [[repr(E), repr(NU)]]
-    assert block_rows(blocks, "*DENSITY") == [[repr(RHO)]]
+    assert [[float(x) for x in row] for row in block_rows(blocks, "*ELASTIC")] == [[E, NU]]
+    assert [[float(x) for x in row] for row in block_rows(blocks, "*DENSITY")] == [[RHO]]
 
 
 def test_deck_boundary_sets(tmp_path, tiny):
@@ -378,3 +378,15 @@ def test_pinned_plate_is_simply_supported(tmp_path):
     assert abs(res["frequency_hz"][0] / leissa_hz(2 * math.pi**2) - 1) < 0.02
     assert (tmp_path / "facemodes.inp").is_file()
     assert res["deck"] == str(tmp_path / "facemodes.inp")
+
+
+def test_deck_fields_fit_ccx_20_character_limit(tmp_path):
+    """ccx refuses fields longer than 20 characters ("*ERROR reading *NODE"); coordinates like -5.72e-14 and 1/3
+    must still fit."""
+    v = np.array([[0.0, 0.0, -5.720231550808323e-14], [1.0 / 3.0, 0.0, 0.0], [0.0, 2.0 / 3.0, -0.1234567890123456]])
+    f = np.array([[0, 1, 2]])
+    path = tmp_path / "deck.inp"
+    cx.write_deck(path, v, f, 1.0, [0, 1, 2])
+    for line in path.read_text().splitlines():
+        if line and not line.startswith("*"):
+            assert all(len(field.strip()) <= 20 for field in line.split(",")), line

@@ -201,6 +201,7 @@ def test_outline_size_default():
 def test_regions():
     L = landmarks()
     pts = {"left_eye": "eye", "right_eye": "eye", "nose_tip": "skin", "forehead": "skin",
+           "left_brow": "brow", "right_brow": "brow",
            "left_cheek": "skin", "chin": "skin", "upper_lip": "lips", "lower_lip": "lips"}
     for k, name in pts.items():
         assert regions(L[k][0], L[k][1]) == REGIONS[name], k

@@ -67,8 +67,9 @@ class CalculixError(RuntimeError):
 
 
 def _num(x) -> str:
-    # Shortest exact round-trip text: deterministic and lossless.
-    return repr(float(x))
+    # ccx reads at most 20 characters per field ("*ERROR reading *NODE" on longer ones, such as
+    # repr(-5.720231550808323e-14)); 13 significant digits fit in 20 and are deterministic.
+    return format(float(x), ".13g")
 
 
 def _atomic_write_text(path, text: str) -> None:

@@ -9,7 +9,8 @@ the nose).  The surface is a single-valued height field seen from +z, so a
 camera pair in front of the face sees all of it (no overhangs).
 
 Built from smooth analytic pieces (Gaussian bumps and grooves on a curved-back
-shell), so it is C-infinity inside the outline, with slopes kept moderate
+shell): C1 everywhere (smooth except for curvature jumps on a few seams, e.g.
+the nose's asymmetric profile at the tip row), with slopes kept moderate
 (< ~65 deg) so lifted triangles stay well shaped.
 """
 from __future__ import annotations
@@ -84,6 +85,7 @@ def _outline_scale(y, s: FaceShape):
 
 
 def inside(x, y, shape: FaceShape = FaceShape()):
+    """Boolean array: strictly inside the face outline (width_mm x height_mm egg)."""
     v, ax = _outline_scale(np.asarray(y, float), shape)
     return (np.asarray(x, float) / ax) ** 2 + v ** 2 < 1.0
 

@@ -26,7 +26,7 @@ def read_surface(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray]:
         raise MeshError(f"{path}: no such file")
     try:
         mesh = meshio.read(path)
-    except Exception as exc:  # meshio raises many types for unreadable input
+    except (Exception, SystemExit) as exc:  # meshio raises many types, and some readers call sys.exit
         raise MeshError(f"{path}: cannot be read as a mesh ({exc})") from exc
     faces = [block.data for block in mesh.cells if block.type == "triangle"]
     faces = np.concatenate(faces).astype(np.int64) if faces else np.zeros((0, 3), np.int64)
