@@ -46,20 +46,12 @@ def cmd_modes(args) -> None:
 
 
 def cmd_deck(args) -> None:
-    from . import calculix
     from . import config as cfg
-    from .fem import thickness_from_config
-    from .mesh import border_vertices, read_surface
+    from .fem import write_calculix_deck
+    from .mesh import read_surface
 
-    config = cfg.load(args.config)
     vertices, faces = read_surface(args.mesh)
-    thickness = thickness_from_config(vertices, faces, config["thickness"])
-    m = config["material"]
-    info = calculix.write_deck(args.out, vertices, faces, thickness, border_vertices(faces),
-                               boundary=config["modes"]["boundary"],
-                               material={"E": m["E_mpa"], "nu": m["nu"], "rho": m["rho_t_per_mm3"]},
-                               n_modes=args.n_modes or config["modes"]["n_modes"],
-                               element=config["modes"]["calculix_element"])
+    info = write_calculix_deck(args.out, vertices, faces, cfg.load(args.config), args.n_modes)
     _log(f"wrote {args.out}: {info['n_nodes']} nodes, {info['n_elements']} {info['element']} elements")
 
 

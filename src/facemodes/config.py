@@ -37,7 +37,7 @@ def _with_defaults(validator_class):
 def validate(config: dict | None, source: str = "config") -> dict:
     """A copy of `config` with the schema's defaults filled in; raises ConfigError naming the offending key."""
     config = copy.deepcopy(config or {})
-    validator = _with_defaults(jsonschema.Draft7Validator)(schema())
+    validator = _with_defaults(jsonschema.Draft202012Validator)(schema())
     errors = sorted(validator.iter_errors(config), key=lambda e: list(e.absolute_path))
     if errors:
         e = errors[0]

@@ -1,4 +1,4 @@
-$schema: "http://json-schema.org/draft-07/schema#"
+$schema: "https://json-schema.org/draft/2020-12/schema"
 description: >
   facemodes configuration. Every key has a default, so an empty file is a valid configuration.
   Units: millimetres, seconds, hertz, MPa, t/mm^3.

@@ -232,3 +232,15 @@ def calculix_modal_basis(vertices, faces, thickness, n_modes, boundary, material
             "wall_time_s": time.perf_counter() - started,
         },
     )
+
+
+def write_calculix_deck(path, vertices, faces, config: dict, n_modes: int | None = None) -> dict:
+    """The configured shell model as a CalculiX deck, so a user can rerun it in ccx or CGX."""
+    from . import calculix
+
+    m = config["material"]
+    return calculix.write_deck(path, vertices, faces, thickness_from_config(vertices, faces, config["thickness"]),
+                               border_vertices(faces), boundary=config["modes"]["boundary"],
+                               material={"E": m["E_mpa"], "nu": m["nu"], "rho": m["rho_t_per_mm3"]},
+                               n_modes=n_modes or config["modes"]["n_modes"],
+                               element=config["modes"]["calculix_element"])

@@ -1,0 +1,22 @@
+# facemodes: the whole pipeline as one DAG. Stages live in workflow/rules/, the science in src/facemodes/.
+from snakemake.utils import min_version
+
+min_version("9.0")
+
+
+configfile: os.path.join(workflow.basedir, "config", "config.yaml")
+
+
+report: "workflow/report/workflow.rst"
+
+
+include: "workflow/rules/common.smk"
+include: "workflow/rules/face.smk"
+include: "workflow/rules/modes.smk"
+include: "workflow/rules/report.smk"
+
+
+rule all:
+    default_target: True
+    input:
+        all_outputs(),

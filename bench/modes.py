@@ -1,0 +1,86 @@
+"""The modal basis of a face: the scipy path against CalculiX S6 on the same model, in the same run.
+
+    python bench/modes.py [--nodes 10000] [--modes 200] [--no-ccx]
+
+Each solver runs in its own child process, so each one's peak memory (max RSS) is its own. Prints wall time,
+peak memory and the frequency agreement (paired by the modal assurance criterion in the mass product).
+ccx S6 on a 10,000-node face (about 40,000 nodes with the midside nodes) takes tens of minutes here.
+"""
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+
+import numpy as np
+
+CHILD = r"""
+import json, sys, time
+import numpy as np
+from facemodes import config, face, fem
+from facemodes.mesh import border_vertices
+nodes, n_modes, solver, out = int(sys.argv[1]), int(sys.argv[2]), sys.argv[3], sys.argv[4]
+cfg = config.load()
+v, f = face.face_mesh(nodes)
+th = fem.thickness_from_config(v, f, cfg["thickness"])
+t = time.perf_counter()
+if solver == "scipy":
+    b = fem.modal_basis(v, f, th, n_modes=n_modes)
+else:
+    b = fem.calculix_modal_basis(v, f, th, n_modes, "clamped", fem.Material(), "lumped", border_vertices(f),
+                                 threads=2)
+wall = time.perf_counter() - t
+np.savez(out, frequency_hz=b.frequency_hz, shapes=b.shapes, wall=wall,
+         data=b.mass_translational.data, indices=b.mass_translational.indices, indptr=b.mass_translational.indptr,
+         info=json.dumps({k: str(v) for k, v in b.provenance.items()}))
+"""
+
+
+def run_child(nodes, n_modes, solver, out):
+    proc = subprocess.Popen([sys.executable, "-c", CHILD, str(nodes), str(n_modes), solver, out])
+    _, status, usage = os.wait4(proc.pid, 0)
+    if status != 0:
+        raise SystemExit(f"{solver} run failed (status {status})")
+    return np.load(out), usage.ru_maxrss / 1024  # MiB
+
+
+def main():
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--nodes", type=int, default=10000)
+    p.add_argument("--modes", type=int, default=200)
+    p.add_argument("--no-ccx", action="store_true", help="the scipy path only")
+    args = p.parse_args()
+    import scipy.sparse as sp
+
+    with tempfile.TemporaryDirectory() as tmp:
+        results = {}
+        for solver in ["scipy"] + ([] if args.no_ccx else ["calculix"]):
+            started = time.perf_counter()
+            data, rss = run_child(args.nodes, args.modes, solver, os.path.join(tmp, f"{solver}.npz"))
+            results[solver] = data
+            info = json.loads(str(data["info"]))
+            print(f"{solver:9s} {args.nodes} nodes, {args.modes} modes: solve {float(data['wall']):8.1f} s, "
+                  f"process {time.perf_counter() - started:8.1f} s, peak memory {rss:7.0f} MiB "
+                  f"({info.get('solver_version')}, {info.get('factorization', info.get('element'))})")
+        if "calculix" in results:
+            a, b = results["scipy"], results["calculix"]
+            n = a["shapes"].shape[1]
+            M = sp.csr_matrix((a["data"], a["indices"], a["indptr"]), shape=(3 * n, 3 * n))
+            A, B = a["shapes"].reshape(args.modes, -1), b["shapes"].reshape(len(b["shapes"]), -1)
+            cross = A @ (M @ B.T)
+            mac = cross**2 / np.outer(np.einsum("ij,ji->i", A, M @ A.T), np.einsum("ij,ji->i", B, M @ B.T))
+            pair = mac.argmax(axis=1)
+            err = 100 * (a["frequency_hz"] / b["frequency_hz"][pair] - 1)
+            for upto in (10, 50, args.modes):
+                upto = min(upto, args.modes)
+                print(f"first {upto:4d} modes: frequency difference scipy/ccx max {np.abs(err[:upto]).max():.2f} %, "
+                      f"median {np.median(np.abs(err[:upto])):.2f} %; MAC of paired modes min "
+                      f"{mac[np.arange(upto), pair[:upto]].min():.3f}")
+            print(f"speed-up of scipy over ccx S6: {float(b['wall']) / float(a['wall']):.0f} x")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,92 @@
+"""The Snakemake workflow: lint, formatting, a small real run, and what reruns when something changes."""
+
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from facemodes.modes_file import read_modes
+
+ROOT = Path(__file__).resolve().parents[1]
+BIN = Path(sys.executable).parent
+SNAKEMAKE = str(BIN / "snakemake")
+
+
+def snakemake(workdir, *args, check=True):
+    cmd = [SNAKEMAKE, "-s", str(workdir / "Snakefile"), "--directory", str(workdir), "--cores", "2", *args]
+    run = subprocess.run(cmd, capture_output=True, text=True)
+    if check and run.returncode != 0:
+        raise AssertionError(f"{' '.join(cmd)} failed:\n{run.stdout[-3000:]}\n{run.stderr[-3000:]}")
+    return run
+
+
+def planned_jobs(workdir, *args):
+    """The rules a dry run would run, with their counts."""
+    out = snakemake(workdir, "--dry-run", "--quiet", "rules", *args).stdout
+    jobs = {}
+    for line in out.splitlines():
+        parts = line.split()
+        if len(parts) == 2 and parts[1].isdigit() and parts[0] not in ("total", "job"):
+            jobs[parts[0]] = int(parts[1])
+    return jobs
+
+
+@pytest.fixture(scope="module")
+def workflow_copy(tmp_path_factory):
+    """The workflow with its own copy of the package sources (the code inputs), run once on a small config."""
+    work = tmp_path_factory.mktemp("workflow")
+    for item in ("Snakefile", "workflow", "scripts", "envs", "profiles", "config", "src"):
+        src = ROOT / item
+        (shutil.copytree if src.is_dir() else shutil.copy)(src, work / item)
+    (work / "config" / "config.yaml").write_text(
+        "face: {actors: [ann, bob], nodes: 400}\nmodes: {n_modes: 8}\n"
+    )
+    snakemake(work)
+    return work
+
+
+def test_lint_and_format_are_clean():
+    lint = subprocess.run([SNAKEMAKE, "--lint"], cwd=ROOT, capture_output=True, text=True)
+    assert lint.returncode == 0, lint.stdout + lint.stderr
+    assert "Congratulations" in lint.stdout + lint.stderr
+    fmt = subprocess.run([str(BIN / "snakefmt"), "--check", "Snakefile", "workflow/"], cwd=ROOT,
+                         capture_output=True, text=True)
+    assert fmt.returncode == 0, fmt.stdout + fmt.stderr
+
+
+def test_the_run_makes_every_actors_modes_and_figures(workflow_copy):
+    for actor in ("ann", "bob"):
+        basis = read_modes(workflow_copy / "results" / actor / "modes.h5")
+        assert basis.n_modes == 8 and len(basis.vertices) == 400
+        assert (workflow_copy / "results" / actor / "figures" / "mode_shapes.png").stat().st_size > 10000
+        assert "*FREQUENCY" in (workflow_copy / "results" / actor / "calculix" / f"{actor}.inp").read_text()
+        assert (workflow_copy / "benchmarks" / "modes" / f"{actor}.tsv").exists()
+    # The two actors have different faces, hence different modes.
+    a = read_modes(workflow_copy / "results" / "ann" / "modes.h5")
+    b = read_modes(workflow_copy / "results" / "bob" / "modes.h5")
+    assert abs(a.frequency_hz[0] / b.frequency_hz[0] - 1) > 1e-3
+    assert planned_jobs(workflow_copy) == {}  # nothing left to do
+
+
+def test_changing_the_thickness_reruns_only_the_modal_bases_and_what_reads_them(workflow_copy):
+    changed = workflow_copy / "thicker.yaml"
+    changed.write_text("thickness: {upper_mm: 2.0}\n")
+    jobs = planned_jobs(workflow_copy, "--configfile", str(changed))
+    assert jobs == {"modes": 2, "plot_modes": 2, "calculix_deck": 2, "all": 1}
+
+
+def test_editing_a_module_reruns_the_rules_that_use_it(workflow_copy):
+    # Snakemake 9 compares small inputs by checksum, so the content must change, not just the mtime.
+    module = workflow_copy / "src" / "facemodes" / "report.py"
+    module.write_text(module.read_text() + "\n# an edit\n")
+    assert planned_jobs(workflow_copy) == {"plot_modes": 2, "all": 1}
+
+
+def test_a_config_typo_is_refused_at_start_naming_the_key(workflow_copy):
+    typo = workflow_copy / "typo.yaml"
+    typo.write_text("modes: {n_modez: 3}\n")
+    run = snakemake(workflow_copy, "--dry-run", "--configfile", str(typo), check=False)
+    assert run.returncode != 0
+    assert "n_modez" in run.stdout + run.stderr

@@ -1,0 +1,29 @@
+rule plot_modes:
+    """The first mode shapes coloured by displacement magnitude, and frequency against mode number."""
+    input:
+        modes="results/{actor}/modes.h5",
+        code=package_code("report"),
+    output:
+        shapes=report(
+            "results/{actor}/figures/mode_shapes.png",
+            caption="../report/mode_shapes.rst",
+            category="Modal basis",
+            subcategory="{actor}",
+            labels={"actor": "{actor}", "figure": "mode shapes"},
+        ),
+        frequencies=report(
+            "results/{actor}/figures/frequencies.png",
+            caption="../report/frequencies.rst",
+            category="Modal basis",
+            subcategory="{actor}",
+            labels={"actor": "{actor}", "figure": "frequencies"},
+        ),
+    log:
+        "logs/plot_modes/{actor}.log",
+    conda:
+        "../../envs/facemodes.yaml"
+    resources:
+        mem_mb=1000,
+        runtime=5,
+    script:
+        "../../scripts/plot_modes.py"
