@@ -1,0 +1,248 @@
+"""Expression coding: projection on a modal basis, per-actor statistics, semantic modes, compression, recognition.
+
+Conventions: a basis is `shapes` (k, n, 3) with the translational mass matrix M (3n x 3n, DOF order x0 y0 z0 ...);
+a displacement field V is (n, 3) mm, flattened in the same order. The mass inner product is <a, b> = a^T M b.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import h5py
+import numpy as np
+import scipy.linalg
+import scipy.sparse as sp
+
+
+@dataclass
+class Projection:
+    coordinates: np.ndarray  # (takes, k)
+    residual: np.ndarray  # (takes,) |V - Q c|_M / |V|_M over the valid nodes
+    valid_fraction: np.ndarray  # (takes,)
+    condition: np.ndarray  # (takes,) condition number of the fit's normal matrix
+    method: str
+
+
+def _flat(shapes: np.ndarray) -> np.ndarray:
+    return shapes.reshape(len(shapes), -1).T  # (3n, k)
+
+
+def gram(shapes: np.ndarray, M: sp.spmatrix) -> np.ndarray:
+    """Q^T M Q over the translational DOFs (the identity for a translationally orthonormal basis)."""
+    Q = _flat(shapes)
+    G = Q.T @ (M @ Q)
+    return (G + G.T) / 2
+
+
+def project(shapes, M, displacement, valid=None, tikhonov=0.0, method="least-squares") -> Projection:
+    """Coordinates of displacement fields (takes, n, 3) in the basis `shapes` (k, n, 3).
+
+    least-squares (default): minimise |V - Q c|_M over the valid nodes only (the mass matrix restricted to their
+    DOFs), plus tikhonov * mean(diag G) * |c|^2 when asked; for a complete field this is c = G^-1 Q^T M V, which
+    is the paper's l_i = V^T M Q_i when the translational parts are orthonormal (G = I).
+    inner: the paper's l_i = V^T M Q_i as it stands, with masked nodes counted as zero displacement.
+    """
+    displacement = np.asarray(displacement, float)
+    if displacement.ndim == 2:
+        displacement = displacement[None]
+    takes, n, _ = displacement.shape
+    if shapes.shape[1] != n:
+        raise ValueError(f"the fields have {n} vertices, the basis {shapes.shape[1]}")
+    valid = np.ones((takes, n), bool) if valid is None else np.broadcast_to(np.asarray(valid, bool), (takes, n))
+    Q = _flat(shapes)
+    k = Q.shape[1]
+    coords = np.zeros((takes, k))
+    condition = np.ones(takes)
+    V = np.where(valid[..., None], displacement, 0.0).reshape(takes, -1).T  # (3n, takes)
+    if method == "inner":
+        coords = (Q.T @ (M @ V)).T
+    elif method == "least-squares":
+        # Takes that share a mask share the normal matrix: factor it once per mask.
+        masks, groups = np.unique(valid, axis=0, return_inverse=True)
+        for g, mask in enumerate(masks):
+            members = np.flatnonzero(groups.ravel() == g)
+            dof = np.repeat(mask, 3)
+            Mv = M[dof][:, dof]
+            Qv = Q[dof]
+            MQ = Mv @ Qv
+            G = Qv.T @ MQ
+            G = (G + G.T) / 2
+            w = scipy.linalg.eigvalsh(G)
+            condition[members] = w[-1] / w[0] if w[0] > 1e-300 else np.inf
+            if tikhonov:
+                G = G + tikhonov * np.mean(np.diag(G)) * np.eye(k)
+            rhs = MQ.T @ V[dof][:, members]
+            if tikhonov or condition[members[0]] < 1e12:
+                coords[members] = scipy.linalg.solve(G, rhs, assume_a="pos").T
+            else:
+                # Modes the valid nodes do not see at all: the minimum-norm fit, and the condition says so.
+                coords[members] = scipy.linalg.lstsq(G, rhs)[0].T
+    else:
+        raise ValueError(f"method must be 'least-squares' or 'inner', not {method!r}")
+    R = V - np.where(np.repeat(valid, 3, axis=1).T, Q @ coords.T, 0.0)
+    norm_V = np.sqrt(np.einsum("ij,ij->j", V, M @ V))
+    norm_R = np.sqrt(np.maximum(np.einsum("ij,ij->j", R, M @ R), 0))
+    residual = norm_R / np.where(norm_V > 0, norm_V, 1.0)
+    return Projection(coords, residual, valid.mean(axis=1), condition, method)
+
+
+def synthesize(shapes, coordinates) -> np.ndarray:
+    """Displacement (..., n, 3) from coordinates (..., k): the basis' reverse."""
+    return np.tensordot(np.asarray(coordinates, float), shapes[: np.shape(coordinates)[-1]], axes=(-1, 0))
+
+
+# ---------------------------------------------------------------- per-actor statistics
+
+
+@dataclass
+class ExpressionStatistics:
+    expressions: list[str]
+    n_takes: np.ndarray  # (E,)
+    mean: np.ndarray  # (E, k)
+    std: np.ndarray  # (E, k), sample standard deviation over takes (0 with one take)
+    reliability: np.ndarray  # (E,) |std| / |mean|: spread of the actor's expression relative to its mean
+
+
+def expression_statistics(coordinates: np.ndarray, expressions: list[str]) -> ExpressionStatistics:
+    names = sorted(set(expressions), key=expressions.index)
+    labels = np.array(expressions)
+    mean, std, count = [], [], []
+    for name in names:
+        c = coordinates[labels == name]
+        mean.append(c.mean(axis=0))
+        std.append(c.std(axis=0, ddof=1) if len(c) > 1 else np.zeros(c.shape[1]))
+        count.append(len(c))
+    mean, std = np.array(mean), np.array(std)
+    reliability = np.linalg.norm(std, axis=1) / np.maximum(np.linalg.norm(mean, axis=1), np.finfo(float).tiny)
+    return ExpressionStatistics(names, np.array(count), mean, std, reliability)
+
+
+# ---------------------------------------------------------------- semantic modes
+
+
+def semantic_basis(G: np.ndarray, principal: np.ndarray, tol: float = 1e-8) -> np.ndarray:
+    """Coefficients A (k, k') of the semantic basis S = Q A in the natural basis Q (Gram matrix G = Q^T M Q).
+
+    The principal expressions (rows of `principal`, natural coordinates, e.g. the mean of each expression) come
+    first, then the natural modes in order; Gram-Schmidt in the mass product (twice, for round-off) makes them
+    mass-orthonormal, dropping vectors that became dependent. A^T G A = I and the span is the natural basis'.
+    """
+    k = G.shape[0]
+    candidates = np.vstack([np.atleast_2d(principal), np.eye(k)])
+    basis: list[np.ndarray] = []
+    for a in candidates:
+        size = np.sqrt(a @ G @ a)
+        for _ in range(2):
+            for b in basis:
+                a = a - (b @ G @ a) * b
+        norm = np.sqrt(max(a @ G @ a, 0.0))
+        if norm > tol * size and len(basis) < k:
+            basis.append(a / norm)
+    return np.array(basis).T
+
+
+def change_basis(coordinates: np.ndarray, G: np.ndarray, A: np.ndarray) -> np.ndarray:
+    """Natural coordinates (takes, k) of fields in span(Q) to coordinates in the basis Q A (A^T G A = I)."""
+    return coordinates @ G @ A
+
+
+# ---------------------------------------------------------------- compression
+
+
+def truncation_error(shapes, M, displacement, valid=None, ks=None, order="mode") -> tuple[np.ndarray, np.ndarray]:
+    """Relative reconstruction error in the mass norm against the number of kept basis vectors.
+
+    order "mode": the first k vectors; "energy": per take, the k vectors with the largest coordinates (the
+    basis' M-weighted energy) of the full fit, refitted on those. Returns (ks, errors (takes, len(ks))).
+    """
+    k_all = len(shapes)
+    ks = np.arange(1, k_all + 1) if ks is None else np.asarray(ks)
+    displacement = np.asarray(displacement, float).reshape(-1, shapes.shape[1], 3)
+    errors = np.zeros((len(displacement), len(ks)))
+    if order == "mode":
+        for j, k in enumerate(ks):
+            errors[:, j] = project(shapes[:k], M, displacement, valid).residual
+    elif order == "energy":
+        full = project(shapes, M, displacement, valid).coordinates
+        for t in range(len(displacement)):
+            ranking = np.argsort(-np.abs(full[t]), kind="stable")
+            v = None if valid is None else np.asarray(valid)[t]
+            for j, k in enumerate(ks):
+                errors[t, j] = project(shapes[np.sort(ranking[:k])], M, displacement[t], v).residual[0]
+    else:
+        raise ValueError(f"order must be 'mode' or 'energy', not {order!r}")
+    return ks, errors
+
+
+# ---------------------------------------------------------------- recognition
+
+
+def classify(coordinates: np.ndarray, stats: ExpressionStatistics, shrinkage: float = 0.1) -> np.ndarray:
+    """The expression of each take (rows of `coordinates`) by the smallest Mahalanobis distance to the actor's
+    expression means, with a pooled diagonal covariance shrunk toward its average (few takes per expression)."""
+    var = np.average(stats.std**2, axis=0, weights=np.maximum(stats.n_takes - 1, 0) + 1e-12)
+    var = (1 - shrinkage) * var + shrinkage * var.mean() + np.finfo(float).tiny
+    d2 = (((coordinates[:, None, :] - stats.mean[None]) ** 2) / var).sum(axis=2)
+    return np.array(stats.expressions)[np.argmin(d2, axis=1)]
+
+
+def correlations(coordinates: np.ndarray, principal: np.ndarray, G: np.ndarray) -> np.ndarray:
+    """Mass-norm correlation (cosine) of each take's field with each principal expression, (takes, E)."""
+    cross = coordinates @ G @ principal.T
+    norm_t = np.sqrt(np.einsum("ij,jk,ik->i", coordinates, G, coordinates))
+    norm_p = np.sqrt(np.einsum("ij,jk,ik->i", principal, G, principal))
+    return cross / np.outer(norm_t, norm_p)
+
+
+def leave_one_take_out(coordinates: np.ndarray, expressions: list[str]) -> tuple[float, np.ndarray, list[str]]:
+    """Leave-one-take-out accuracy, the confusion matrix (true x predicted) and the expression order."""
+    labels = np.array(expressions)
+    names = sorted(set(expressions), key=expressions.index)
+    confusion = np.zeros((len(names), len(names)), int)
+    for t in range(len(labels)):
+        keep = np.arange(len(labels)) != t
+        stats = expression_statistics(coordinates[keep], list(labels[keep]))
+        predicted = classify(coordinates[t : t + 1], stats)[0]
+        confusion[names.index(labels[t]), names.index(predicted)] += 1
+    return float(np.trace(confusion) / confusion.sum()), confusion, names
+
+
+# ---------------------------------------------------------------- the coordinates file
+
+COORDINATES_FORMAT = "facemodes-coordinates"
+COORDINATES_VERSION = 1
+
+
+def write_coordinates(path, projection: Projection, takes: list[str], frequency_hz=None, attrs=None) -> None:
+    """Atomic write of the coordinates file; layout in docs/coding-files.md."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp")
+    with h5py.File(tmp, "w") as f:
+        f.attrs["format"] = COORDINATES_FORMAT
+        f.attrs["format_version"] = COORDINATES_VERSION
+        f.attrs["method"] = projection.method
+        for key, value in (attrs or {}).items():
+            f.attrs[key] = value
+        opts = dict(track_times=False)
+        f.create_dataset("coordinates", data=projection.coordinates, **opts)
+        f.create_dataset("residual", data=projection.residual, **opts)
+        f.create_dataset("valid_fraction", data=projection.valid_fraction, **opts)
+        f.create_dataset("condition", data=projection.condition, **opts)
+        f.create_dataset("takes", data=np.array(takes, dtype=h5py.string_dtype()), **opts)
+        if frequency_hz is not None:
+            f.create_dataset("frequency_hz", data=np.asarray(frequency_hz), **opts)
+    os.replace(tmp, path)
+
+
+def read_coordinates(path) -> tuple[Projection, list[str]]:
+    path = Path(path)
+    with h5py.File(path, "r") as f:
+        if f.attrs.get("format") != COORDINATES_FORMAT:
+            raise ValueError(f"{path}: not a facemodes coordinates file")
+        p = Projection(f["coordinates"][()], f["residual"][()], f["valid_fraction"][()], f["condition"][()],
+                       str(f.attrs["method"]))
+        takes = [t.decode() if isinstance(t, bytes) else str(t) for t in f["takes"][()]]
+    return p, takes

@@ -1,0 +1,109 @@
+"""The displacements file (HDF5): every take of one actor on the modes file's mesh. Layout: docs/coding-files.md.
+
+The same file the repair stage writes and one that users of other 3D-DIC systems can write themselves; a single
+take may also come as VTU point data (`displacement`, optionally `valid`).
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+FORMAT = "facemodes-displacements"
+FORMAT_VERSION = 1
+
+
+class DisplacementsFileError(ValueError):
+    """A displacements file that is missing, malformed or does not fit the mesh it is used with."""
+
+
+@dataclass
+class Displacements:
+    displacement: np.ndarray  # (takes, n, 3) mm, on the modes file's mesh and vertex order
+    valid: np.ndarray  # (takes, n) bool: measured there
+    takes: list[str]  # "smile/take1", ...
+    attrs: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        self.displacement = np.asarray(self.displacement, float)
+        if self.displacement.ndim == 2:
+            self.displacement = self.displacement[None]
+        self.valid = np.broadcast_to(np.asarray(self.valid, bool), self.displacement.shape[:2]).copy()
+        self.takes = [str(t) for t in self.takes]
+        if len(self.takes) != len(self.displacement):
+            raise DisplacementsFileError(f"{len(self.takes)} take names for {len(self.displacement)} takes")
+
+    @property
+    def expressions(self) -> list[str]:
+        """Per take, the expression part of its name ("smile/take1" -> "smile")."""
+        return [t.split("/")[0] for t in self.takes]
+
+
+def write_displacements(path, d: Displacements) -> None:
+    """Atomic write: a temporary name in the same folder, then rename."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp")
+    with h5py.File(tmp, "w") as f:
+        f.attrs["format"] = FORMAT
+        f.attrs["format_version"] = FORMAT_VERSION
+        for key, value in d.attrs.items():
+            f.attrs[key] = value
+        f.create_dataset("displacement", data=d.displacement.astype("<f8"), track_times=False).attrs["units"] = "mm"
+        f.create_dataset("valid", data=d.valid, track_times=False)
+        f.create_dataset("takes", data=np.array(d.takes, dtype=h5py.string_dtype()), track_times=False)
+    os.replace(tmp, path)
+
+
+def read_displacements(path, n_vertices: int | None = None) -> Displacements:
+    """Read an HDF5 displacements file, or a VTU with point data `displacement` (one take); check it against the
+    mesh size when `n_vertices` is given."""
+    path = Path(path)
+    if not path.is_file():
+        raise DisplacementsFileError(f"{path}: no such displacements file")
+    if path.suffix.lower() == ".vtu":
+        d = _read_vtu(path)
+    else:
+        try:
+            f = h5py.File(path, "r")
+        except OSError as exc:
+            raise DisplacementsFileError(f"{path}: not an HDF5 file ({exc})") from exc
+        with f:
+            try:
+                disp = f["displacement"][()]
+                valid = f["valid"][()] if "valid" in f else np.isfinite(disp).all(axis=-1)
+                takes = [t.decode() if isinstance(t, bytes) else str(t) for t in f["takes"][()]]
+            except KeyError as exc:
+                raise DisplacementsFileError(f"{path}: missing dataset {exc}") from exc
+            attrs = {k: (v.item() if hasattr(v, "item") else v) for k, v in f.attrs.items()}
+        if disp.ndim != 3 or disp.shape[2] != 3:
+            raise DisplacementsFileError(f"{path}: /displacement must be takes x n x 3, got {disp.shape}")
+        if valid.shape != disp.shape[:2]:
+            raise DisplacementsFileError(f"{path}: /valid is {valid.shape}, /displacement {disp.shape}")
+        d = Displacements(disp, valid, takes, attrs)
+    if n_vertices is not None and d.displacement.shape[1] != n_vertices:
+        raise DisplacementsFileError(
+            f"{path}: {d.displacement.shape[1]} vertices per take, the modes file's mesh has {n_vertices}"
+        )
+    # A measurement that is not finite is not a measurement.
+    d.valid &= np.isfinite(d.displacement).all(axis=-1)
+    d.displacement = np.where(d.valid[..., None], d.displacement, 0.0)
+    return d
+
+
+def _read_vtu(path: Path) -> Displacements:
+    import meshio
+
+    try:
+        mesh = meshio.read(path)
+    except (Exception, SystemExit) as exc:
+        raise DisplacementsFileError(f"{path}: cannot be read as VTU ({exc})") from exc
+    if "displacement" not in mesh.point_data:
+        raise DisplacementsFileError(f"{path}: no point data named 'displacement' (has {sorted(mesh.point_data)})")
+    disp = np.asarray(mesh.point_data["displacement"], float)
+    valid = np.asarray(mesh.point_data.get("valid", np.ones(len(disp))), bool).reshape(-1)
+    return Displacements(disp[None], valid[None], [path.stem])

@@ -1,0 +1,118 @@
+"""Expression coding on the phantom's true displacements: projection, statistics, semantic modes, recognition."""
+
+import numpy as np
+import pytest
+
+from facemodes import coding, config, expressions, face, fem
+from facemodes.displacements import Displacements, read_displacements, write_displacements
+
+CFG = config.load()
+SHAPE = face.actor_shape(1)
+
+
+@pytest.fixture(scope="module")
+def actor():
+    v, f = face.face_mesh(1200, SHAPE)
+    basis = fem.modal_basis(v, f, fem.thickness_from_config(v, f, CFG["thickness"]), n_modes=40)
+    names, fields = [], []
+    for e in expressions.EXPRESSIONS:
+        for t in range(4):
+            names.append(e)
+            fields.append(expressions.displacement(v, e, SHAPE, actor_seed=1, take=t))
+    return basis, names, np.array(fields)
+
+
+def test_least_squares_equals_the_papers_inner_product_on_complete_fields(actor):
+    basis, _, fields = actor
+    ls = coding.project(basis.shapes, basis.mass_translational, fields)
+    inner = coding.project(basis.shapes, basis.mass_translational, fields, method="inner")
+    G = coding.gram(basis.shapes, basis.mass_translational)
+    # They differ only by the translational Gram matrix, which rotary inertia keeps slightly off the identity.
+    assert np.allclose(ls.coordinates @ G, inner.coordinates, rtol=0, atol=1e-10 * np.abs(inner.coordinates).max())
+    assert np.abs(G - np.eye(len(G))).max() < 0.02
+    assert np.abs(ls.coordinates - inner.coordinates).max() < 0.02 * np.abs(ls.coordinates).max()
+
+
+def test_project_then_synthesize_reproduces_a_field_in_the_span(actor):
+    basis, _, _ = actor
+    c = np.random.default_rng(0).standard_normal((3, basis.n_modes))
+    field = coding.synthesize(basis.shapes, c)
+    p = coding.project(basis.shapes, basis.mass_translational, field)
+    assert np.abs(p.coordinates - c).max() < 1e-8 * np.abs(c).max()
+    assert np.abs(coding.synthesize(basis.shapes, p.coordinates) - field).max() < 1e-8 * np.abs(field).max()
+    assert p.residual.max() < 1e-8
+
+
+def test_masking_30_percent_of_nodes_barely_moves_a_smooth_expression(actor):
+    basis, _, fields = actor
+    # A smooth expression: the phantom's smile as the first 20 modes render it, plus 1 % of measurement noise.
+    smooth = coding.synthesize(basis.shapes[:20], coding.project(basis.shapes[:20], basis.mass_translational,
+                                                                 fields[0]).coordinates)[0]
+    rng = np.random.default_rng(1)
+    noisy = smooth + 0.01 * np.abs(smooth).max() * rng.standard_normal(smooth.shape)
+    full = coding.project(basis.shapes, basis.mass_translational, noisy)
+    valid = rng.random(len(smooth)) > 0.3
+    masked = coding.project(basis.shapes, basis.mass_translational, noisy, valid=valid)
+    assert abs(masked.valid_fraction[0] - 0.7) < 0.05
+    change = np.linalg.norm(masked.coordinates - full.coordinates) / np.linalg.norm(full.coordinates)
+    assert change < 0.02, change
+    # The paper's formula counts the masked nodes as still: it is far off.
+    inner = coding.project(basis.shapes, basis.mass_translational, noisy, valid=valid, method="inner")
+    assert np.linalg.norm(inner.coordinates - full.coordinates) / np.linalg.norm(full.coordinates) > 0.1
+
+
+def test_tikhonov_tames_a_heavily_masked_take(actor):
+    basis, _, fields = actor
+    # Only a patch around the nose tip was measured: 10 % of the nodes.
+    distance = np.linalg.norm(basis.vertices - basis.vertices[np.argmax(basis.vertices[:, 2])], axis=1)
+    valid = distance < np.quantile(distance, 0.1)
+    plain = coding.project(basis.shapes, basis.mass_translational, fields[0], valid=valid)
+    damped = coding.project(basis.shapes, basis.mass_translational, fields[0], valid=valid, tikhonov=1e-3)
+    assert plain.condition[0] > 1e3
+    assert np.linalg.norm(damped.coordinates) < np.linalg.norm(plain.coordinates)
+    # Nothing measured where the modes move: still an answer, never a crash, and the condition says why.
+    still = np.zeros(len(basis.vertices), bool)
+    still[basis.border] = True
+    blind = coding.project(basis.shapes, basis.mass_translational, fields[0], valid=still)
+    assert np.all(np.isfinite(blind.coordinates)) and blind.condition[0] > 1e12
+
+
+def test_statistics_and_semantic_basis(actor):
+    basis, names, fields = actor
+    p = coding.project(basis.shapes, basis.mass_translational, fields)
+    stats = coding.expression_statistics(p.coordinates, names)
+    assert stats.expressions == list(expressions.EXPRESSIONS) and list(stats.n_takes) == [4] * 4
+    assert np.all((stats.reliability > 0.005) & (stats.reliability < 0.5))
+    G = coding.gram(basis.shapes, basis.mass_translational)
+    A = coding.semantic_basis(G, stats.mean)
+    assert A.shape == (basis.n_modes, basis.n_modes)  # still spans what the natural basis did
+    assert np.abs(A.T @ G @ A - np.eye(A.shape[1])).max() < 1e-8
+    semantic = coding.change_basis(stats.mean, G, A)
+    assert abs(semantic[0, 0]) > 0 and np.abs(semantic[0, 1:]).max() < 1e-8 * abs(semantic[0, 0])
+    # Later expressions lie in the span of the semantic modes up to their own position (Gram-Schmidt order).
+    assert np.abs(semantic[3, 4:]).max() < 1e-8 * np.abs(semantic[3]).max()
+
+
+def test_leave_one_take_out_recognition(actor):
+    basis, names, fields = actor
+    p = coding.project(basis.shapes, basis.mass_translational, fields)
+    accuracy, confusion, order = coding.leave_one_take_out(p.coordinates, names)
+    assert accuracy >= 0.95, confusion
+    assert confusion.sum() == len(names) and order == list(expressions.EXPRESSIONS)
+    stats = coding.expression_statistics(p.coordinates, names)
+    corr = coding.correlations(p.coordinates, stats.mean, coding.gram(basis.shapes, basis.mass_translational))
+    assert np.all(np.argmax(corr, axis=1) == [order.index(n) for n in names])
+
+
+def test_displacements_file_round_trips_and_checks_the_mesh(tmp_path, actor):
+    basis, names, fields = actor
+    valid = np.ones(fields.shape[:2], bool)
+    valid[0, :5] = False
+    takes = [f"{n}/take{i % 4 + 1}" for i, n in enumerate(names)]
+    write_displacements(tmp_path / "d.h5", Displacements(fields, valid, takes))
+    back = read_displacements(tmp_path / "d.h5", n_vertices=len(basis.vertices))
+    assert back.takes == takes and np.array_equal(back.valid, valid)
+    assert np.array_equal(back.displacement[1], fields[1]) and np.all(back.displacement[0, :5] == 0)
+    assert back.expressions[:4] == ["smile"] * 4
+    with pytest.raises(ValueError, match="d.h5.*1200 vertices per take.*999"):
+        read_displacements(tmp_path / "d.h5", n_vertices=999)
