@@ -13,6 +13,7 @@ report: "workflow/report/workflow.rst"
 include: "workflow/rules/common.smk"
 include: "workflow/rules/face.smk"
 include: "workflow/rules/modes.smk"
+include: "workflow/rules/coding.smk"
 include: "workflow/rules/report.smk"
 
 

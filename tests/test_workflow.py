@@ -41,7 +41,7 @@ def workflow_copy(tmp_path_factory):
         src = ROOT / item
         (shutil.copytree if src.is_dir() else shutil.copy)(src, work / item)
     (work / "config" / "config.yaml").write_text(
-        "face: {actors: [ann, bob], nodes: 400}\nmodes: {n_modes: 8}\n"
+        "face: {actors: [ann, bob], nodes: 400, takes: 2}\nmodes: {n_modes: 8}\n"
     )
     snakemake(work)
     return work
@@ -63,6 +63,10 @@ def test_the_run_makes_every_actors_modes_and_figures(workflow_copy):
         assert (workflow_copy / "results" / actor / "figures" / "mode_shapes.png").stat().st_size > 10000
         assert "*FREQUENCY" in (workflow_copy / "results" / actor / "calculix" / f"{actor}.inp").read_text()
         assert (workflow_copy / "benchmarks" / "modes" / f"{actor}.tsv").exists()
+        table = (workflow_copy / "results" / actor / "statistics.csv").read_text().splitlines()
+        assert table[0] == "expression,n_takes,reliability,mode,frequency_hz,mean,std"
+        assert len(table) == 1 + 4 * 8  # four expressions, eight modes
+        assert "accuracy" in (workflow_copy / "results" / actor / "recognition.csv").read_text()
     # The two actors have different faces, hence different modes.
     a = read_modes(workflow_copy / "results" / "ann" / "modes.h5")
     b = read_modes(workflow_copy / "results" / "bob" / "modes.h5")
@@ -74,14 +78,15 @@ def test_changing_the_thickness_reruns_only_the_modal_bases_and_what_reads_them(
     changed = workflow_copy / "thicker.yaml"
     changed.write_text("thickness: {upper_mm: 2.0}\n")
     jobs = planned_jobs(workflow_copy, "--configfile", str(changed))
-    assert jobs == {"modes": 2, "plot_modes": 2, "calculix_deck": 2, "all": 1}
+    assert jobs == {"modes": 2, "plot_modes": 2, "calculix_deck": 2, "project": 2, "statistics": 2,
+                    "recognition": 2, "all": 1}
 
 
 def test_editing_a_module_reruns_the_rules_that_use_it(workflow_copy):
     # Snakemake 9 compares small inputs by checksum, so the content must change, not just the mtime.
     module = workflow_copy / "src" / "facemodes" / "report.py"
     module.write_text(module.read_text() + "\n# an edit\n")
-    assert planned_jobs(workflow_copy) == {"plot_modes": 2, "all": 1}
+    assert planned_jobs(workflow_copy) == {"plot_modes": 2, "statistics": 2, "recognition": 2, "all": 1}
 
 
 def test_a_config_typo_is_refused_at_start_naming_the_key(workflow_copy):

@@ -23,6 +23,25 @@ properties:
         minimum: 100
         maximum: 200000
         default: 3000
+      expressions:
+        description: the phantom's expressions, each a smooth displacement field (facemodes.expressions)
+        type: array
+        items: {enum: [smile, sad, surprise, anger]}
+        minItems: 1
+        uniqueItems: true
+        default: [smile, sad, surprise, anger]
+      takes:
+        description: takes per expression
+        type: integer
+        minimum: 1
+        maximum: 100
+        default: 3
+      variation:
+        description: take-to-take variation of every feature's amplitude (relative)
+        type: number
+        minimum: 0
+        maximum: 1
+        default: 0.08
   modes:
     type: object
     additionalProperties: false
@@ -95,3 +114,17 @@ properties:
           point: {type: array, items: {type: number}, minItems: 3, maxItems: 3}
           normal: {type: array, items: {type: number}, minItems: 3, maxItems: 3}
         default: null
+  coding:
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      tikhonov:
+        description: Tikhonov weight of the projection (relative to the mean diagonal of the normal matrix); 0 = plain least squares
+        type: number
+        minimum: 0
+        default: 0.0
+      method:
+        description: least-squares on the valid nodes (default) or the paper's inner product V^T M Q_i
+        enum: [least-squares, inner]
+        default: least-squares

@@ -80,3 +80,57 @@ def plot_frequencies(basis: ModalBasis, path, label: str | None = None) -> None:
         ax.legend()
     _save(fig, path)
     plt.close(fig)
+
+
+def plot_coordinates(stats, path, n_modes: int = 30) -> None:
+    """Coordinates against mode number for each expression, mean and take-to-take spread (the paper's figure 7)."""
+    plt = _pyplot()
+    k = min(n_modes, stats.mean.shape[1])
+    fig, axes = plt.subplots(len(stats.expressions), 1, figsize=(8, 2.2 * len(stats.expressions)), sharex=True,
+                             squeeze=False)
+    modes = np.arange(1, k + 1)
+    for ax, name, mean, std, n in zip(axes[:, 0], stats.expressions, stats.mean, stats.std, stats.n_takes):
+        ax.bar(modes, mean[:k], yerr=std[:k], capsize=2, color="tab:blue", ecolor="0.3")
+        ax.axhline(0, color="0.5", lw=0.5)
+        ax.set_ylabel("coordinate")
+        ax.set_title(f"{name} ({n} takes)", fontsize=10, loc="left")
+    axes[-1, 0].set_xlabel("mode number")
+    fig.suptitle("Expression coordinates: mean and standard deviation over takes")
+    _save(fig, path)
+    plt.close(fig)
+
+
+def plot_truncation(ks, curves: dict, path) -> None:
+    """Relative reconstruction error (mass norm) against the number of kept basis vectors, one line per basis;
+    `curves` maps a label to (takes, len(ks)) errors; the line is the median over takes, the band min to max."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for label, errors in curves.items():
+        errors = 100 * np.asarray(errors)
+        line, = ax.plot(ks, np.median(errors, axis=0), label=label)
+        ax.fill_between(ks, errors.min(axis=0), errors.max(axis=0), color=line.get_color(), alpha=0.2)
+    ax.axhline(5, color="0.4", ls="--", lw=0.8)
+    ax.set_xlabel("number of coordinates kept")
+    ax.set_ylabel("relative error, mass norm (%)")
+    ax.set_ylim(0, 105)
+    ax.grid(alpha=0.3)
+    ax.legend()
+    _save(fig, path)
+    plt.close(fig)
+
+
+def plot_confusion(confusion, names, path, title="Leave-one-take-out recognition") -> None:
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(4.5, 4))
+    ax.imshow(confusion, cmap="Blues")
+    for i in range(len(names)):
+        for j in range(len(names)):
+            ax.text(j, i, str(confusion[i, j]), ha="center", va="center")
+    ax.set_xticks(range(len(names)), names, rotation=45)
+    ax.set_yticks(range(len(names)), names)
+    ax.set_xlabel("predicted")
+    ax.set_ylabel("true")
+    accuracy = np.trace(confusion) / max(confusion.sum(), 1)
+    ax.set_title(f"{title}: {100 * accuracy:.0f} %", fontsize=10)
+    _save(fig, path)
+    plt.close(fig)

@@ -34,6 +34,10 @@ def all_outputs():
             "results/{actor}/calculix/{actor}.inp",
             "results/{actor}/figures/mode_shapes.png",
             "results/{actor}/figures/frequencies.png",
+            "results/{actor}/statistics.csv",
+            "results/{actor}/figures/coordinates.png",
+            "results/{actor}/figures/truncation.png",
+            "results/{actor}/figures/confusion.png",
         ],
         actor=ACTORS,
     )

@@ -1,0 +1,30 @@
+import numpy as np
+
+from facemodes import coding, report
+from facemodes.displacements import read_displacements
+from facemodes.modes_file import read_modes
+from facemodes.scripting import logged
+
+with logged(snakemake.log[0]):
+    basis = read_modes(snakemake.input.modes)
+    p, takes = coding.read_coordinates(snakemake.input.coordinates)
+    d = read_displacements(snakemake.input.displacements, n_vertices=len(basis.vertices))
+    names = [t.split("/")[0] for t in takes]
+    stats = coding.expression_statistics(p.coordinates, names)
+    coding.write_statistics(snakemake.output.statistics, snakemake.output.table, stats, basis.frequency_hz)
+    report.plot_coordinates(stats, snakemake.output.coordinates_figure)
+
+    # The semantic basis: the mean expressions first, the natural modes made mass-orthogonal to them.
+    M = basis.mass_translational
+    G = coding.gram(basis.shapes, M)
+    A = coding.semantic_basis(G, stats.mean)
+    semantic_shapes = np.tensordot(A.T, basis.shapes, axes=(1, 0))
+    coding.write_semantic(snakemake.output.semantic, stats.expressions, A, semantic_shapes)
+
+    ks = np.unique(np.linspace(1, basis.n_modes, min(basis.n_modes, 25)).astype(int))
+    _, natural = coding.truncation_error(basis.shapes, M, d.displacement, d.valid, ks)
+    _, semantic = coding.truncation_error(semantic_shapes, M, d.displacement, d.valid, ks)
+    report.plot_truncation(ks, {"natural modes": natural, "semantic modes": semantic},
+                           snakemake.output.truncation_figure)
+    for label, e in (("natural", natural), ("semantic", semantic)):
+        print(f"{label}: median relative error at k = {ks[-1]}: {100 * np.median(e[:, -1]):.1f} %")
