@@ -116,3 +116,24 @@ def test_displacements_file_round_trips_and_checks_the_mesh(tmp_path, actor):
     assert back.expressions[:4] == ["smile"] * 4
     with pytest.raises(ValueError, match="d.h5.*1200 vertices per take.*999"):
         read_displacements(tmp_path / "d.h5", n_vertices=999)
+
+
+def test_cli_projects_and_synthesizes(tmp_path, actor):
+    from facemodes.cli import main
+    from facemodes.mesh import read_surface
+    from facemodes.modes_file import write_modes
+
+    basis, names, _ = actor
+    write_modes(tmp_path / "modes.h5", basis)
+    c = np.random.default_rng(3).standard_normal((2, basis.n_modes))
+    fields = coding.synthesize(basis.shapes, c)
+    write_displacements(tmp_path / "d.h5", Displacements(fields, True, ["smile/take1", "sad/take1"]))
+    assert main(["project", str(tmp_path / "modes.h5"), str(tmp_path / "d.h5"), "--out", str(tmp_path / "c.h5")]) == 0
+    p, takes = coding.read_coordinates(tmp_path / "c.h5")
+    assert takes == ["smile/take1", "sad/take1"] and np.allclose(p.coordinates, c, atol=1e-8)
+    assert main(["synthesize", str(tmp_path / "modes.h5"), str(tmp_path / "c.h5"), "--take", "sad/take1",
+                 "--out", str(tmp_path / "sad.ply")]) == 0
+    v, _ = read_surface(tmp_path / "sad.ply")
+    assert np.allclose(v, basis.vertices + fields[1], atol=1e-5)
+    assert main(["synthesize", str(tmp_path / "modes.h5"), str(tmp_path / "c.h5"), "--take", "angry",
+                 "--out", str(tmp_path / "x.ply")]) == 2

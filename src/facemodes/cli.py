@@ -66,6 +66,41 @@ def cmd_plot_modes(args) -> None:
         report.plot_frequencies(basis, args.frequencies)
 
 
+def cmd_project(args) -> None:
+    from . import coding
+    from . import config as cfg
+    from .displacements import read_displacements
+    from .modes_file import read_modes
+
+    config = cfg.load(args.config)
+    basis = read_modes(args.modes)
+    d = read_displacements(args.displacements, n_vertices=len(basis.vertices))
+    tikhonov = config["coding"]["tikhonov"] if args.tikhonov is None else args.tikhonov
+    p = coding.project(basis.shapes, basis.mass_translational, d.displacement, d.valid, tikhonov=tikhonov,
+                       method=args.method or config["coding"]["method"])
+    coding.write_coordinates(args.out, p, d.takes, basis.frequency_hz,
+                             {"modes_mesh_sha256": basis.provenance["mesh_sha256"]})
+    for take, r, v, c in zip(d.takes, p.residual, p.valid_fraction, p.condition):
+        _log(f"{take}: residual {100 * r:.1f} %, valid {100 * v:.0f} %, condition {c:.3g}")
+
+
+def cmd_synthesize(args) -> None:
+    from . import coding
+    from .mesh import write_surface
+    from .modes_file import read_modes
+
+    basis = read_modes(args.modes)
+    p, takes = coding.read_coordinates(args.coordinates)
+    if args.take not in takes:
+        raise ValueError(f"{args.coordinates}: no take {args.take!r} (has {', '.join(takes)})")
+    c = p.coordinates[takes.index(args.take)]
+    k = args.n_modes or len(c)
+    displacement = coding.synthesize(basis.shapes[:k], c[:k])
+    write_surface(args.out, basis.vertices + args.scale * displacement, basis.faces,
+                  point_data={"displacement": displacement})
+    _log(f"wrote {args.out}: {args.take} from {k} coordinates")
+
+
 def cmd_info(args) -> None:
     from .modes_file import read_modes
 
@@ -110,6 +145,24 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("-n", type=int, default=6)
     s.set_defaults(run=cmd_plot_modes)
 
+    s = sub.add_parser("project", help="coordinates of every take in a modal basis")
+    s.add_argument("modes", type=Path)
+    s.add_argument("displacements", type=Path, help="displacements file (HDF5) or one take as VTU point data")
+    s.add_argument("--out", required=True, type=Path)
+    s.add_argument("--tikhonov", type=float, default=None)
+    s.add_argument("--method", choices=["least-squares", "inner"], default=None)
+    s.add_argument("--config", type=Path, default=None)
+    s.set_defaults(run=cmd_project)
+
+    s = sub.add_parser("synthesize", help="a take's expression surface rebuilt from its coordinates (PLY, mm)")
+    s.add_argument("modes", type=Path)
+    s.add_argument("coordinates", type=Path)
+    s.add_argument("--take", required=True)
+    s.add_argument("--out", required=True, type=Path)
+    s.add_argument("--n-modes", type=int, default=None, help="keep the first N coordinates only")
+    s.add_argument("--scale", type=float, default=1.0, help="exaggerate the displacement")
+    s.set_defaults(run=cmd_synthesize)
+
     s = sub.add_parser("info", help="summary and provenance of a modes file")
     s.add_argument("modes", type=Path)
     s.set_defaults(run=cmd_info)
@@ -120,12 +173,13 @@ def main(argv=None) -> int:
     from .calculix import CalculixError
     from .config import ConfigError
     from .mesh import MeshError
+    from .displacements import DisplacementsFileError
     from .modes_file import ModesFileError
 
     args = parser().parse_args(argv)
     try:
         args.run(args)
-    except (MeshError, ConfigError, ModesFileError, CalculixError, ValueError) as exc:
+    except (MeshError, ConfigError, ModesFileError, DisplacementsFileError, CalculixError, ValueError, OSError) as exc:
         print(f"facemodes {args.command}: error: {exc}", file=sys.stderr)
         return 2
     return 0
