@@ -55,36 +55,47 @@ def project(shapes, M, displacement, valid=None, tikhonov=0.0, method="least-squ
     k = Q.shape[1]
     coords = np.zeros((takes, k))
     condition = np.ones(takes)
-    V = np.where(valid[..., None], displacement, 0.0).reshape(takes, -1).T  # (3n, takes)
+    dof_valid = np.repeat(valid, 3, axis=1)  # (takes, 3n)
+    V = np.where(dof_valid, displacement.reshape(takes, -1), 0.0)  # (takes, 3n)
+    norm2_V = np.einsum("ij,ij->i", V, (M @ V.T).T)  # masked DOFs are zero in V, so this is the valid part
+    norm2_R = np.zeros(takes)
     if method == "inner":
-        coords = (Q.T @ (M @ V)).T
+        coords = (M @ V.T).T @ Q
+        R = V - np.where(dof_valid, coords @ Q.T, 0.0)
+        norm2_R = np.einsum("ij,ij->i", R, (M @ R.T).T)
     elif method == "least-squares":
         # Takes that share a mask share the normal matrix: factor it once per mask.
-        masks, groups = np.unique(valid, axis=0, return_inverse=True)
-        for g, mask in enumerate(masks):
-            members = np.flatnonzero(groups.ravel() == g)
-            dof = np.repeat(mask, 3)
-            Mv = M[dof][:, dof]
-            Qv = Q[dof]
-            MQ = Mv @ Qv
+        groups: dict[bytes, list[int]] = {}
+        for t, key in enumerate(np.packbits(valid, axis=1)):
+            groups.setdefault(key.tobytes(), []).append(t)
+        for members in groups.values():
+            dof = dof_valid[members[0]]
+            complete = dof.all()
+            Qv = Q if complete else Q[dof]
+            MQ = (M if complete else M[dof][:, dof]) @ Qv
             G = Qv.T @ MQ
             G = (G + G.T) / 2
             w = scipy.linalg.eigvalsh(G)
             condition[members] = w[-1] / w[0] if w[0] > 1e-300 else np.inf
-            if tikhonov:
-                G = G + tikhonov * np.mean(np.diag(G)) * np.eye(k)
-            rhs = MQ.T @ V[dof][:, members]
+            normal = G + tikhonov * np.mean(np.diag(G)) * np.eye(k) if tikhonov else G
+            rhs = (V[members] if complete else V[members][:, dof]) @ MQ  # (takes in group, k)
             if tikhonov or condition[members[0]] < 1e12:
-                coords[members] = scipy.linalg.solve(G, rhs, assume_a="pos").T
+                c = scipy.linalg.solve(normal, rhs.T, assume_a="pos").T
             else:
                 # Modes the valid nodes do not see at all: the minimum-norm fit, and the condition says so.
-                coords[members] = scipy.linalg.lstsq(G, rhs)[0].T
+                c = scipy.linalg.lstsq(normal, rhs.T)[0].T
+            coords[members] = c
+            # |V - Q c|^2 on the valid nodes, without forming the residual field: V'MV - 2 c'Q'MV + c'Gc.
+            norm2_R[members] = norm2_V[members] - 2 * np.einsum("ij,ij->i", c, rhs) + np.einsum("ij,jk,ik->i", c, G, c)
     else:
         raise ValueError(f"method must be 'least-squares' or 'inner', not {method!r}")
-    R = V - np.where(np.repeat(valid, 3, axis=1).T, Q @ coords.T, 0.0)
-    norm_V = np.sqrt(np.einsum("ij,ij->j", V, M @ V))
-    norm_R = np.sqrt(np.maximum(np.einsum("ij,ij->j", R, M @ R), 0))
-    residual = norm_R / np.where(norm_V > 0, norm_V, 1.0)
+    ratio = np.maximum(norm2_R, 0.0) / np.where(norm2_V > 0, norm2_V, 1.0)
+    # The expanded form cancels to round-off for fields (nearly) in the span: form those residuals explicitly.
+    close = np.flatnonzero(ratio < 1e-8)
+    if len(close):
+        R = V[close] - np.where(dof_valid[close], coords[close] @ Q.T, 0.0)
+        ratio[close] = np.einsum("ij,ij->i", R, (M @ R.T).T) / np.where(norm2_V[close] > 0, norm2_V[close], 1.0)
+    residual = np.sqrt(np.maximum(ratio, 0.0))
     return Projection(coords, residual, valid.mean(axis=1), condition, method)
 
 
