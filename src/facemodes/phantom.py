@@ -20,6 +20,7 @@ import numpy as np
 
 from . import expressions, face
 
+COARSE = 3  # expression fields are evaluated on a grid this many times coarser, then upsampled
 GRID_MM = 0.15  # spacing of the face-frame grids that hold the surface, its material coordinates and texture
 # Face frame (x actor's left, y up, z toward the viewer) -> left camera (x right, y down, z forward): the actor
 # faces the rig, so its left is the image's right.
@@ -120,8 +121,8 @@ class SurfaceGrid:
 
     def sample(self, grid, x, y, interpolation=cv2.INTER_LINEAR):
         """grid values at face-frame points (x, y), of any shape."""
-        mx = ((x - self.x0) / GRID_MM).astype(np.float32)
-        my = ((y - self.y0) / GRID_MM).astype(np.float32)
+        mx = ((x - np.float32(self.x0)) * np.float32(1 / GRID_MM)).astype(np.float32, copy=False)
+        my = ((y - np.float32(self.y0)) * np.float32(1 / GRID_MM)).astype(np.float32, copy=False)
         if mx.ndim == 2 and max(mx.shape) < 32767:
             return cv2.remap(grid, mx, my, interpolation, borderMode=cv2.BORDER_REPLICATE)
         # remap takes maps of fewer than 32767 rows and columns: fold long point lists into rows of 4096.
@@ -130,6 +131,14 @@ class SurfaceGrid:
         fold = lambda a: np.pad(a.ravel(), (0, rows * cols - n)).reshape(rows, cols)
         out = cv2.remap(grid, fold(mx), fold(my), interpolation, borderMode=cv2.BORDER_REPLICATE)
         return out.ravel()[:n].reshape(mx.shape)
+
+
+def _upsample(a: np.ndarray, size) -> np.ndarray:
+    """Bicubic upsampling of a coarse grid whose samples sit on every COARSE-th fine node (node-aligned)."""
+    h, w = a.shape
+    W, H = size
+    mx, my = np.meshgrid(np.arange(W, dtype=np.float32) / COARSE, np.arange(H, dtype=np.float32) / COARSE)
+    return cv2.remap(a.astype(np.float32), mx, my, cv2.INTER_CUBIC, borderMode=cv2.BORDER_REPLICATE)
 
 
 def _axes(shape: face.FaceShape):
@@ -147,18 +156,34 @@ def face_grids(shape: face.FaceShape, displacement=None, neutral: SurfaceGrid | 
     if displacement is None:
         U, V, Z = u.astype(np.float32), v.astype(np.float32), h0
     else:
-        d = displacement(np.column_stack([u.ravel(), v.ravel(), h0.ravel()])).reshape(*u.shape, 3).astype(np.float32)
-        grid = SurfaceGrid(xs[0], ys[0], None, None, None, None, None, None)
-        # Invert x = u + dx(u, v): fixed-point iterations, each a grid lookup of the displacement.
-        U, V = u.astype(np.float32), v.astype(np.float32)
-        for _ in range(30):
-            U_new = u - grid.sample(d[..., 0], U, V)
-            V_new = v - grid.sample(d[..., 1], U, V)
-            step = max(np.abs(U_new - U).max(), np.abs(V_new - V).max())
+        # Expression fields are smooth (features of 5 mm and more): evaluate them, and invert x = u + d(u), on a
+        # grid COARSE times coarser, then upsample bicubically (error below 1 micrometre).
+        cu, cv = u[::COARSE, ::COARSE], v[::COARSE, ::COARSE]
+        ch = h0[::COARSE, ::COARSE]
+        d = displacement(np.column_stack([cu.ravel(), cv.ravel(), ch.ravel()])).reshape(*cu.shape, 3)
+        d = d.astype(np.float32)
+        step_mm = GRID_MM * COARSE
+        U, V = cu.astype(np.float32), cv.astype(np.float32)
+        for _ in range(50):  # fixed-point inversion, each step a lookup of the displacement
+            mx, my = (U - xs[0]) / step_mm, (V - ys[0]) / step_mm
+            U_new = cu - cv2.remap(d[..., 0], mx.astype(np.float32), my.astype(np.float32), cv2.INTER_CUBIC,
+                                   borderMode=cv2.BORDER_REPLICATE)
+            V_new = cv - cv2.remap(d[..., 1], mx.astype(np.float32), my.astype(np.float32), cv2.INTER_CUBIC,
+                                   borderMode=cv2.BORDER_REPLICATE)
+            change = max(np.abs(U_new - U).max(), np.abs(V_new - V).max())
             U, V = U_new.astype(np.float32), V_new.astype(np.float32)
-            if step < 1e-4:
+            if change < 1e-6:
                 break
-        Z = grid.sample(h0, U, V, cv2.INTER_CUBIC) + grid.sample(d[..., 2], U, V, cv2.INTER_CUBIC)
+        size = (u.shape[1], u.shape[0])
+        up = lambda a: _upsample(a, size)
+        U = (u + up(U - cu)).astype(np.float32)
+        V = (v + up(V - cv)).astype(np.float32)
+        fine = SurfaceGrid(xs[0], ys[0], None, None, None, None, None, None)
+        # dz at the material point seen at (x, y): the coarse dz grid is indexed by material coordinates.
+        mx = ((U - xs[0]) / step_mm).astype(np.float32)
+        my = ((V - ys[0]) / step_mm).astype(np.float32)
+        dz = cv2.remap(d[..., 2], mx, my, cv2.INTER_CUBIC, borderMode=cv2.BORDER_REPLICATE)
+        Z = fine.sample(h0, U, V, cv2.INTER_CUBIC) + dz
     Zy, Zx = np.gradient(Z.astype(np.float64), GRID_MM)
     inside = face.inside(U, V, shape).astype(np.float32)
     return SurfaceGrid(xs[0], ys[0], Z.astype(np.float32), U, V, Zx.astype(np.float32), Zy.astype(np.float32), inside)
@@ -174,15 +199,23 @@ def cast(grid: SurfaceGrid, origin: np.ndarray, rays: np.ndarray, max_steps: int
     slope = float(np.hypot(grid.Zx, grid.Zy).max())
     rate = np.abs(r[:, 2]) + slope * np.hypot(r[:, 0], r[:, 1])
     # Sphere tracing: never step past the surface, since its height changes by at most `slope` per mm sideways.
-    active = np.arange(len(t))
+    # The rays still moving are kept compacted, re-compacted when a third of them have stopped.
+    # float32 is ample while marching (4e-5 mm at 650 mm); the Newton steps below run in float64.
+    o = origin.astype(np.float32)
+    idx, tA = np.arange(len(t)), t.astype(np.float32)
+    rx, ry, rz = (r[:, i].astype(np.float32) for i in range(3))
+    inv_rate = (1.0 / rate).astype(np.float32)
     for _ in range(max_steps):
-        X = origin + t[active, None] * r[active]
-        g = X[:, 2] - grid.sample(grid.Z, X[:, 0], X[:, 1])
-        t[active] += np.maximum(g, 0.0) / rate[active]
-        moving = (g > 1e-3) & (X[:, 2] > z_back)
-        active = active[moving]
-        if not len(active):
+        x, y, z = o[0] + tA * rx, o[1] + tA * ry, o[2] + tA * rz
+        g = z - grid.sample(grid.Z, x, y)
+        tA += np.maximum(g, 0.0) * inv_rate
+        moving = (g > 1e-3) & (z > z_back)
+        if not moving.any():
             break
+        if moving.mean() < 0.67:
+            t[idx] = tA
+            idx, tA, rx, ry, rz, inv_rate = (a[moving] for a in (idx, tA, rx, ry, rz, inv_rate))
+    t[idx] = tA
     for _ in range(3):  # Newton to the exact root of z(t) - Z(x(t), y(t)) on the smooth interpolant
         X = origin + t[:, None] * r
         g = X[:, 2] - grid.sample(grid.Z, X[:, 0], X[:, 1], cv2.INTER_CUBIC)
@@ -253,9 +286,158 @@ def render_board(rig: Rig, camera: Camera, board_image: np.ndarray, board_px_per
     t = ((t_b - c) @ n) / (rays @ n)
     X = c + t[..., None] * rays
     Xb = (X - t_b) @ R_b  # R_b^T (X - t_b)
-    mx = (Xb[..., 0] * board_px_per_mm).astype(np.float32)
-    my = (Xb[..., 1] * board_px_per_mm).astype(np.float32)
+    # Board pixel i covers [i, i + 1) / px_per_mm; remap puts pixel i's value at coordinate i.
+    mx = (Xb[..., 0] * board_px_per_mm - 0.5).astype(np.float32)
+    my = (Xb[..., 1] * board_px_per_mm - 0.5).astype(np.float32)
     white = cv2.remap(board_image.astype(np.float32) / 255.0, mx, my, cv2.INTER_LINEAR,
                       borderMode=cv2.BORDER_CONSTANT, borderValue=-1.0)
     image = np.where(white >= 0, 0.1 + 0.8 * white, 0.3) * np.where(t > 0, 1.0, 0.0)
     return finish(image, rng or np.random.default_rng(0), noise)
+
+
+# ---------------------------------------------------------------- the dataset
+
+
+@dataclass(frozen=True)
+class Board:
+    """A ChArUco board (squares_x x squares_y squares, sizes in mm, OpenCV dictionary) or a chessboard
+    (inner corners)."""
+
+    kind: str = "charuco"
+    squares_x: int = 9
+    squares_y: int = 7
+    square_mm: float = 20.0
+    marker_mm: float = 15.0
+    dictionary: str = "DICT_5X5_100"
+
+    def opencv(self):
+        d = cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, self.dictionary))
+        return cv2.aruco.CharucoBoard((self.squares_x, self.squares_y), self.square_mm, self.marker_mm, d)
+
+    def corners_mm(self) -> np.ndarray:
+        """The board's inner chessboard corners (n, 3) in board coordinates, in OpenCV's order."""
+        if self.kind == "charuco":
+            return self.opencv().getChessboardCorners().astype(float)
+        i, j = np.meshgrid(np.arange(1, self.squares_x), np.arange(1, self.squares_y))
+        return np.column_stack([i.ravel(), j.ravel(), np.zeros(i.size)]) * self.square_mm
+
+    def image(self, px_per_mm: float) -> np.ndarray:
+        size = (int(round(self.squares_x * self.square_mm * px_per_mm)),
+                int(round(self.squares_y * self.square_mm * px_per_mm)))
+        if self.kind == "charuco":
+            return self.opencv().generateImage(size, marginSize=0, borderBits=1)
+        i, j = np.meshgrid(np.arange(size[0]), np.arange(size[1]))
+        squares = ((i / px_per_mm // self.square_mm) + (j / px_per_mm // self.square_mm)) % 2
+        return (255 * (1 - squares)).astype(np.uint8)
+
+    def spec(self) -> dict:
+        d = dict(type=self.kind, squares_x=self.squares_x, squares_y=self.squares_y, square_mm=self.square_mm)
+        if self.kind == "charuco":
+            d.update(marker_mm=self.marker_mm, dictionary=self.dictionary)
+        else:
+            d.update(inner_corners_x=self.squares_x - 1, inner_corners_y=self.squares_y - 1)
+        return d
+
+
+def board_poses(rig: Rig, board: Board, n: int, seed: int) -> list[tuple[np.ndarray, np.ndarray]]:
+    """n board poses (R, t: board -> left frame) in front of both cameras, tilted up to 35 degrees."""
+    rng = np.random.default_rng([seed, 3])
+    centre = rig.face_t * np.array([1, 1, 0.95])
+    width, height = board.squares_x * board.square_mm, board.squares_y * board.square_mm
+    poses = []
+    while len(poses) < n:
+        angles = np.radians([rng.uniform(-35, 35), rng.uniform(-35, 35), rng.uniform(-15, 15)])
+        R = cv2.Rodrigues(angles)[0]
+        t = centre + rng.uniform([-40, -40, -60], [40, 40, 80]) - R @ np.array([width / 2, height / 2, 0])
+        corners = board.corners_mm() @ R.T + t
+        ok = True
+        for cam in (rig.left, rig.right):
+            if (R[:, 2] @ (cam.centre - t)) >= 0:  # the board must face the camera (z into the board)
+                ok = False
+            px = cam.project(corners)
+            w, h = rig.image_size
+            if not ((px > 20).all() and (px[:, 0] < w - 20).all() and (px[:, 1] < h - 20).all()):
+                ok = False
+        if ok:
+            poses.append((R, t))
+    return poses
+
+
+def _write_png(path: Path, image: np.ndarray) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.stem}.tmp.png")
+    if not cv2.imwrite(str(tmp), image, [cv2.IMWRITE_PNG_COMPRESSION, 6]):
+        raise OSError(f"{path}: could not write the image")
+    os.replace(tmp, path)
+
+
+def write_dataset(out, seed=0, actors=2, takes=3, image_size=(1280, 1024), noise=1.0, n_boards=18,
+                  expression_names=expressions.EXPRESSIONS, variation=0.08, chessboard=True, log=None) -> None:
+    """A capture session as a real rig writes it (layout in the README) and DIR/truth.h5 (docs/phantom.md)."""
+    import h5py
+
+    out = Path(out)
+    say = log or (lambda message: None)
+    rig = make_rig(seed, image_size)
+    rays = {"left": rig.left.rays(image_size), "right": rig.right.rays(image_size)}
+    cams = {"left": rig.left, "right": rig.right}
+    rng = np.random.default_rng([seed, 5])
+    truth_tmp = out / ".truth.h5.tmp"
+    out.mkdir(parents=True, exist_ok=True)
+    with h5py.File(truth_tmp, "w") as f:
+        f.attrs["format"], f.attrs["format_version"] = "facemodes-phantom-truth", 1
+        f.attrs["seed"], f.attrs["noise_grey_levels"] = seed, noise
+        f.attrs["units"] = "mm, left camera frame (x right, y down, z forward)"
+        for name, cam in cams.items():
+            f[f"rig/{name}/K"], f[f"rig/{name}/dist"] = cam.K, cam.dist
+        f["rig/R"], f["rig/T"] = rig.right.R, rig.right.T
+        f["rig/image_size"] = np.array(image_size)
+        f["rig/face_R"], f["rig/face_t"] = rig.face_R, rig.face_t
+        boards = [("calibration", Board())]
+        if chessboard:
+            boards.append(("calibration_chessboard", Board("chessboard", 11, 11, 14.0)))
+        for folder, board in boards:
+            ppm = 12.0
+            texture = board.image(ppm)
+            # Blur the board in its own plane (about half an image pixel): symmetric, so corners do not move.
+            texture = cv2.GaussianBlur(texture, (0, 0), 0.5 * ppm * rig.face_t[2] / rig.left.K[0, 0])
+            g = f.create_group(f"board/{folder}")
+            for key, value in board.spec().items():
+                g.attrs[key] = value
+            spec = dict(board.spec(), px_per_mm_note="board images are rendered, not printed")
+            (out / folder).mkdir(parents=True, exist_ok=True)
+            (out / folder / "board.json").write_text(json.dumps(board.spec(), indent=2) + "\n")
+            del spec
+            poses = board_poses(rig, board, n_boards, seed + (folder != "calibration"))
+            g["R"] = np.array([p[0] for p in poses])
+            g["t"] = np.array([p[1] for p in poses])
+            for i, (R_b, t_b) in enumerate(poses):
+                for side, cam in cams.items():
+                    image = render_board(rig, cam, texture, ppm, R_b, t_b, rays[side], rng, noise)
+                    _write_png(out / folder / side / f"{i + 1:02d}.png", image)
+                    g[f"corners_px/{side}/{i + 1:02d}"] = cam.project(board.corners_mm() @ R_b.T + t_b)
+            say(f"{folder}: {len(poses)} board poses")
+        for a in range(1, actors + 1):
+            actor = f"actor{a}"
+            shape = face.actor_shape(a)
+            neutral = face_grids(shape)
+            albedo = speckle_texture(shape, seed * 1000 + a)
+            vertices, faces = face.face_mesh(20000, shape)
+            g = f.create_group(f"actors/{actor}")
+            g["neutral/vertices"] = vertices @ rig.face_R.T + rig.face_t
+            g["neutral/faces"] = faces
+            g["neutral/vertices_face_frame"] = vertices
+            for side, cam in cams.items():
+                _write_png(out / "actors" / actor / "neutral" / f"{side}.png",
+                           render_face(rig, cam, neutral, albedo, rays[side], rng, noise))
+            for name in expression_names:
+                for take in range(takes):
+                    field = lambda p, name=name, take=take: expressions.displacement(
+                        p, name, shape, actor_seed=a, take=take, variation=variation)
+                    grid = face_grids(shape, field, neutral=neutral)
+                    take_dir = out / "actors" / actor / name / f"take{take + 1}"
+                    for side, cam in cams.items():
+                        _write_png(take_dir / f"{side}.png", render_face(rig, cam, grid, albedo, rays[side], rng, noise))
+                    g[f"{name}/take{take + 1}/displacement"] = field(vertices) @ rig.face_R.T
+            say(f"{actor}: neutral and {len(expression_names) * takes} takes")
+    os.replace(truth_tmp, out / "truth.h5")
