@@ -7,7 +7,7 @@ import h5py
 import numpy as np
 import pytest
 
-from facemodes import face, phantom
+from facemodes import correlation, face, phantom
 
 
 def digest(folder):
@@ -84,9 +84,8 @@ def test_speckle_moves_with_the_material_on_a_flat_patch():
     to_left = lambda p: p @ rig.face_R.T + rig.face_t
     before, after = rig.left.project(to_left(np.array([centre, centre + shift])))
     grid = np.stack(np.meshgrid(np.arange(-12, 13, 6.0), np.arange(-12, 13, 6.0)), -1).reshape(-1, 2) + before
-    found, status, _ = cv2.calcOpticalFlowPyrLK(a, b, grid.astype(np.float32), None, winSize=(21, 21), maxLevel=0,
-                                                criteria=(cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 100, 1e-4))
-    assert status.all()
-    flow = np.median(found - grid, axis=0)
+    match = correlation.icgn(a, b, grid, grid, radius=10)
+    assert match.converged.all() and match.zncc.min() > 0.95
+    flow = np.median(match.position - grid, axis=0)
     assert np.linalg.norm(after - before) > 0.5  # a real motion, in pixels
     assert np.abs(flow - (after - before)).max() < 0.05, (flow, after - before)

@@ -1,0 +1,96 @@
+"""Subset image correlation refined by inverse-compositional Gauss-Newton (IC-GN), as the 3D-DIC tools do.
+
+Affine shape function, zero-normalised sum of squared differences (ZNSSD), bicubic B-spline interpolation of the
+deformed image (scipy.ndimage.map_coordinates, order 3). Vectorised over many subsets at once: every array has a
+leading subset axis. Pixel coordinates are (x, y) = (column, row), with pixel centres at integers.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.ndimage as ndi
+
+
+@dataclass
+class Match:
+    position: np.ndarray  # (S, 2) matched position in the deformed image of each subset centre
+    warp: np.ndarray  # (S, 3, 3) affine warp of each subset
+    znssd: np.ndarray  # (S,) final ZNSSD, 0 (perfect) to 4; the correlation coefficient is 1 - znssd / 2
+    iterations: np.ndarray  # (S,)
+    converged: np.ndarray  # (S,) bool
+
+    @property
+    def zncc(self) -> np.ndarray:
+        return 1.0 - self.znssd / 2.0
+
+
+def spline(image: np.ndarray) -> np.ndarray:
+    """The image's cubic B-spline coefficients (computed once per image, reused by every lookup)."""
+    return ndi.spline_filter(np.asarray(image, float), order=3, mode="mirror")
+
+
+def _sample(coefficients, x, y):
+    return ndi.map_coordinates(coefficients, [y.ravel(), x.ravel()], order=3, mode="mirror",
+                               prefilter=False).reshape(x.shape)
+
+
+def icgn(reference, deformed, centres, initial, radius=10, max_iterations=40, tol=1e-4,
+         reference_spline=None, deformed_spline=None) -> Match:
+    """Refine subset matches: `centres` (S, 2) in `reference`, `initial` (S, 2) guesses of where they are in
+    `deformed` (e.g. from SGBM or a coarse flow). Subsets are (2 radius + 1)^2 pixels. Converged when the warp
+    update moves the subset's corners by less than `tol` px."""
+    centres = np.asarray(centres, float).reshape(-1, 2)
+    S = len(centres)
+    f_coef = spline(reference) if reference_spline is None else reference_spline
+    g_coef = spline(deformed) if deformed_spline is None else deformed_spline
+    r = np.arange(-radius, radius + 1, dtype=float)
+    ex, ey = np.meshgrid(r, r)
+    ex, ey = ex.ravel(), ey.ravel()  # (P,) local coordinates
+    P = len(ex)
+    fx_pts, fy_pts = centres[:, :1] + ex, centres[:, 1:] + ey
+    f = _sample(f_coef, fx_pts, fy_pts)
+    # Gradients of the reference, differentiating its spline (a central difference far below a pixel).
+    h = 1e-3
+    dfx = (_sample(f_coef, fx_pts + h, fy_pts) - _sample(f_coef, fx_pts - h, fy_pts)) / (2 * h)
+    dfy = (_sample(f_coef, fx_pts, fy_pts + h) - _sample(f_coef, fx_pts, fy_pts - h)) / (2 * h)
+    f_mean = f.mean(axis=1, keepdims=True)
+    f0 = f - f_mean
+    f_norm = np.sqrt((f0**2).sum(axis=1, keepdims=True))
+    # Steepest-descent images for p = (u, ux, uy, v, vx, vy).
+    J = np.stack([dfx, dfx * ex, dfx * ey, dfy, dfy * ex, dfy * ey], axis=-1)  # (S, P, 6)
+    H = np.einsum("spi,spj->sij", J, J)
+    H_inv = np.linalg.inv(H + 1e-12 * np.eye(6))
+    W = np.tile(np.eye(3), (S, 1, 1))
+    W[:, :2, 2] = np.asarray(initial, float).reshape(-1, 2) - centres
+    iterations = np.zeros(S, int)
+    active = np.ones(S, bool)
+    corner = radius * np.array([[1, 1], [1, -1], [-1, 1], [-1, -1]], float)
+    for it in range(max_iterations):
+        idx = np.flatnonzero(active)
+        if not len(idx):
+            break
+        Wa = W[idx]
+        wx = Wa[:, 0, 0, None] * ex + Wa[:, 0, 1, None] * ey + Wa[:, 0, 2, None] + centres[idx, :1]
+        wy = Wa[:, 1, 0, None] * ex + Wa[:, 1, 1, None] * ey + Wa[:, 1, 2, None] + centres[idx, 1:]
+        g = _sample(g_coef, wx, wy)
+        g0 = g - g.mean(axis=1, keepdims=True)
+        g_norm = np.sqrt((g0**2).sum(axis=1, keepdims=True))
+        error = f0[idx] - f_norm[idx] / np.maximum(g_norm, 1e-12) * g0
+        dp = -np.einsum("sij,spj,sp->si", H_inv[idx], J[idx], error)
+        dW = np.tile(np.eye(3), (len(idx), 1, 1))
+        dW[:, 0, :] = np.stack([1 + dp[:, 1], dp[:, 2], dp[:, 0]], 1)
+        dW[:, 1, :] = np.stack([dp[:, 4], 1 + dp[:, 5], dp[:, 3]], 1)
+        W[idx] = Wa @ np.linalg.inv(dW)
+        iterations[idx] += 1
+        # Converged when the update moves every subset corner by less than tol.
+        moved = np.abs(np.einsum("sij,cj->sci", dW[:, :2, :2] - np.eye(2), corner) + dp[:, None, [0, 3]]).max(axis=(1, 2))
+        active[idx[moved < tol]] = False
+    wx = W[:, 0, 0, None] * ex + W[:, 0, 1, None] * ey + W[:, 0, 2, None] + centres[:, :1]
+    wy = W[:, 1, 0, None] * ex + W[:, 1, 1, None] * ey + W[:, 1, 2, None] + centres[:, 1:]
+    g = _sample(g_coef, wx, wy)
+    g0 = g - g.mean(axis=1, keepdims=True)
+    znssd = (((f0 / np.maximum(f_norm, 1e-12)) - g0 / np.maximum(np.sqrt((g0**2).sum(1, keepdims=True)), 1e-12)) ** 2).sum(1)
+    position = centres + W[:, :2, 2]
+    return Match(position, W, znssd, iterations, ~active)
