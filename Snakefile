@@ -11,6 +11,7 @@ report: "workflow/report/workflow.rst"
 
 
 include: "workflow/rules/common.smk"
+include: "workflow/rules/phantom.smk"
 include: "workflow/rules/face.smk"
 include: "workflow/rules/modes.smk"
 include: "workflow/rules/coding.smk"

@@ -3,6 +3,12 @@
 face:
   actors: [actor1, actor2]
   nodes: 3000
+phantom:
+  seed: 0
+  takes: 3
+  image_size: [640, 512]
+  noise: 1.0
+  boards: 12
 modes:
   n_modes: 50
   solver: scipy

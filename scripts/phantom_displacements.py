@@ -4,7 +4,7 @@ from facemodes.mesh import read_surface
 from facemodes.scripting import logged
 
 with logged(snakemake.log[0]):
-    cfg, seed = snakemake.params.face, snakemake.params.seed
+    cfg, seed = snakemake.params.phantom, snakemake.params.seed
     vertices, _ = read_surface(snakemake.input.mesh)
     shape = face.actor_shape(seed)
     fields, takes = [], []

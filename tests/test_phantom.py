@@ -89,3 +89,13 @@ def test_speckle_moves_with_the_material_on_a_flat_patch():
     flow = np.median(match.position - grid, axis=0)
     assert np.linalg.norm(after - before) > 0.5  # a real motion, in pixels
     assert np.abs(flow - (after - before)).max() < 0.05, (flow, after - before)
+
+
+def test_cli_writes_a_session_and_refuses_a_bad_size(tmp_path, capsys):
+    from facemodes.cli import main
+
+    assert main(["phantom", "--out", str(tmp_path / "s"), "--actors", "1", "--takes", "1", "--size", "256x200"]) == 0
+    image = cv2.imread(str(tmp_path / "s" / "actors" / "actor1" / "anger" / "take1" / "left.png"), cv2.IMREAD_UNCHANGED)
+    assert image.shape == (200, 256) and image.dtype == np.uint8
+    assert main(["phantom", "--out", str(tmp_path / "t"), "--size", "big"]) == 2
+    assert "WIDTHxHEIGHT" in capsys.readouterr().err

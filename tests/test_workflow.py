@@ -41,7 +41,7 @@ def workflow_copy(tmp_path_factory):
         src = ROOT / item
         (shutil.copytree if src.is_dir() else shutil.copy)(src, work / item)
     (work / "config" / "config.yaml").write_text(
-        "face: {actors: [ann, bob], nodes: 400, takes: 2}\nmodes: {n_modes: 8}\n"
+        "face: {actors: [ann, bob], nodes: 400}\nphantom: {takes: 2, image_size: [320, 256], boards: 3}\nmodes: {n_modes: 8}\n"
     )
     snakemake(work)
     return work

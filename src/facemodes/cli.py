@@ -24,6 +24,26 @@ def cmd_face(args) -> None:
     _log(f"wrote {args.out}: {len(vertices)} nodes, {len(faces)} triangles")
 
 
+def cmd_phantom(args) -> None:
+    from . import config as cfg
+    from . import phantom
+
+    config = cfg.load(args.config)
+    p = config["phantom"]
+    size = p["image_size"]
+    if args.size:
+        try:
+            size = [int(v) for v in args.size.lower().split("x")]
+        except ValueError:
+            raise ValueError(f"--size must be WIDTHxHEIGHT, e.g. 1280x1024, not {args.size!r}") from None
+    actors = args.actors if args.actors is not None else config["face"]["actors"]
+    phantom.write_dataset(args.out, seed=p["seed"] if args.seed is None else args.seed, actors=actors,
+                          takes=p["takes"] if args.takes is None else args.takes, image_size=tuple(size),
+                          noise=p["noise"] if args.noise is None else args.noise, n_boards=p["boards"],
+                          expression_names=p["expressions"], variation=p["variation"], log=_log)
+    _log(f"wrote the phantom capture session to {args.out}")
+
+
 def cmd_modes(args) -> None:
     from . import config as cfg
     from .fem import build_modal_basis
@@ -121,6 +141,16 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("--nodes", type=int, default=3000)
     s.add_argument("--seed", type=int, default=None, help="actor seed (omitted: the average face)")
     s.set_defaults(run=cmd_face)
+
+    s = sub.add_parser("phantom", help="a phantom capture session with its ground truth (images, truth.h5)")
+    s.add_argument("--out", required=True, type=Path)
+    s.add_argument("--seed", type=int, default=None)
+    s.add_argument("--actors", type=int, default=None, help="how many actors (default: the config's face.actors)")
+    s.add_argument("--takes", type=int, default=None)
+    s.add_argument("--size", default=None, help="WIDTHxHEIGHT in px (default 1280x1024)")
+    s.add_argument("--noise", type=float, default=None, help="sensor noise, grey levels")
+    s.add_argument("--config", type=Path, default=None)
+    s.set_defaults(run=cmd_phantom)
 
     s = sub.add_parser("modes", help="the natural modal basis of a surface (HDF5)")
     s.add_argument("mesh", type=Path, help="triangle surface meshio reads (PLY, OBJ, STL, VTU...), mm")

@@ -23,6 +23,13 @@ properties:
         minimum: 100
         maximum: 200000
         default: 3000
+  phantom:
+    description: the embedded capture session (facemodes phantom); its actors are face.actors
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      seed: {type: integer, minimum: 0, default: 0}
       expressions:
         description: the phantom's expressions, each a smooth displacement field (facemodes.expressions)
         type: array
@@ -42,6 +49,25 @@ properties:
         minimum: 0
         maximum: 1
         default: 0.08
+      image_size:
+        description: width and height of every image, px
+        type: array
+        items: {type: integer, minimum: 64, maximum: 8192}
+        minItems: 2
+        maxItems: 2
+        default: [1280, 1024]
+      noise:
+        description: sensor noise, grey levels (standard deviation)
+        type: number
+        minimum: 0
+        maximum: 50
+        default: 1.0
+      boards:
+        description: calibration board poses per board type
+        type: integer
+        minimum: 3
+        maximum: 100
+        default: 18
   modes:
     type: object
     additionalProperties: false

@@ -373,7 +373,8 @@ def _write_png(path: Path, image: np.ndarray) -> None:
 
 def write_dataset(out, seed=0, actors=2, takes=3, image_size=(1280, 1024), noise=1.0, n_boards=18,
                   expression_names=expressions.EXPRESSIONS, variation=0.08, chessboard=True, log=None) -> None:
-    """A capture session as a real rig writes it (layout in the README) and DIR/truth.h5 (docs/phantom.md)."""
+    """A capture session as a real rig writes it (layout in docs/phantom.md) and DIR/truth.h5. `actors`: a count
+    (actor1, actor2, ...) or a list of names."""
     import h5py
 
     out = Path(out)
@@ -404,10 +405,8 @@ def write_dataset(out, seed=0, actors=2, takes=3, image_size=(1280, 1024), noise
             g = f.create_group(f"board/{folder}")
             for key, value in board.spec().items():
                 g.attrs[key] = value
-            spec = dict(board.spec(), px_per_mm_note="board images are rendered, not printed")
             (out / folder).mkdir(parents=True, exist_ok=True)
             (out / folder / "board.json").write_text(json.dumps(board.spec(), indent=2) + "\n")
-            del spec
             poses = board_poses(rig, board, n_boards, seed + (folder != "calibration"))
             g["R"] = np.array([p[0] for p in poses])
             g["t"] = np.array([p[1] for p in poses])
@@ -417,8 +416,9 @@ def write_dataset(out, seed=0, actors=2, takes=3, image_size=(1280, 1024), noise
                     _write_png(out / folder / side / f"{i + 1:02d}.png", image)
                     g[f"corners_px/{side}/{i + 1:02d}"] = cam.project(board.corners_mm() @ R_b.T + t_b)
             say(f"{folder}: {len(poses)} board poses")
-        for a in range(1, actors + 1):
-            actor = f"actor{a}"
+        names = [f"actor{a}" for a in range(1, actors + 1)] if isinstance(actors, int) else list(actors)
+        for a, actor in enumerate(names, start=1):
+            # Actor number a (by position) has face shape and expressions seeded by a, as in the workflow.
             shape = face.actor_shape(a)
             neutral = face_grids(shape)
             albedo = speckle_texture(shape, seed * 1000 + a)

@@ -13,7 +13,7 @@ rule phantom_displacements:
         mem_mb=1000,
         runtime=5,
     params:
-        face=config["face"],
+        phantom=config["phantom"],
         seed=actor_seed,
     script:
         "../../scripts/phantom_displacements.py"

@@ -27,7 +27,7 @@ def actor_seed(wildcards):
 
 
 def all_outputs():
-    return expand(
+    return ["resources/phantom"] + expand(
         [
             "results/{actor}/modes.h5",
             "results/{actor}/modes.vtu",

@@ -1,0 +1,51 @@
+"""Rendering speed of the phantom: one 1280x1024 image of a face, neutral and expression.
+
+    python bench/phantom.py [--size 1280x1024] [--repeat 3]
+
+Prints the per-camera set-up (ray directions through the lens, once per camera and dataset), the per-actor set-up
+(the neutral surface grid and speckle texture), the per-take set-up (the expression surface grid, shared by the
+take's two images) and the time of one image, each the best of --repeat runs.
+"""
+
+import argparse
+import time
+
+import numpy as np
+
+from facemodes import expressions, face, phantom
+
+
+def best(fn, repeat):
+    times = []
+    for _ in range(repeat):
+        started = time.perf_counter()
+        result = fn()
+        times.append(time.perf_counter() - started)
+    return min(times), result
+
+
+def main():
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--size", default="1280x1024")
+    p.add_argument("--repeat", type=int, default=3)
+    args = p.parse_args()
+    size = tuple(int(v) for v in args.size.split("x"))
+    rig = phantom.make_rig(0, size)
+    shape = face.actor_shape(1)
+    t_rays, rays = best(lambda: rig.left.rays(size), args.repeat)
+    t_neutral, neutral = best(lambda: phantom.face_grids(shape), args.repeat)
+    t_texture, albedo = best(lambda: phantom.speckle_texture(shape, 1), args.repeat)
+    field = lambda pts: expressions.displacement(pts, "smile", shape, actor_seed=1, take=0)
+    t_take, grid = best(lambda: phantom.face_grids(shape, field, neutral=neutral), args.repeat)
+    rng = np.random.default_rng(0)
+    t_image, _ = best(lambda: phantom.render_face(rig, rig.left, grid, albedo, rays, rng), args.repeat)
+    print(f"image size {size[0]}x{size[1]}")
+    print(f"per camera (rays):                {t_rays:6.2f} s")
+    print(f"per actor (neutral grid, texture): {t_neutral + t_texture:6.2f} s")
+    print(f"per take (expression grid):       {t_take:6.2f} s")
+    print(f"per image (ray casting, shading): {t_image:6.2f} s")
+    print(f"one image of a take, its share of the take's grid included: {t_image + t_take / 2:6.2f} s")
+
+
+if __name__ == "__main__":
+    main()

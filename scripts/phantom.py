@@ -1,0 +1,9 @@
+from facemodes import phantom
+from facemodes.scripting import logged
+
+with logged(snakemake.log[0]):
+    p = snakemake.params.phantom
+    phantom.write_dataset(snakemake.output.session, seed=p["seed"], actors=snakemake.params.actors,
+                          takes=p["takes"], image_size=tuple(p["image_size"]), noise=p["noise"],
+                          n_boards=p["boards"], expression_names=p["expressions"], variation=p["variation"],
+                          log=print)

@@ -1,0 +1,20 @@
+rule phantom:
+    """The embedded capture session: calibration boards, every actor's neutral and takes, and the ground truth."""
+    input:
+        code=package_code("phantom", "face", "expressions"),
+    output:
+        session=directory("resources/phantom"),
+    log:
+        "logs/phantom.log",
+    benchmark:
+        "benchmarks/phantom.tsv"
+    conda:
+        "../../envs/facemodes.yaml"
+    resources:
+        mem_mb=4000,
+        runtime=60,
+    params:
+        phantom=config["phantom"],
+        actors=ACTORS,
+    script:
+        "../../scripts/phantom.py"
