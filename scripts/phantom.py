@@ -6,4 +6,4 @@ with logged(snakemake.log[0]):
     phantom.write_dataset(snakemake.output.session, seed=p["seed"], actors=snakemake.params.actors,
                           takes=p["takes"], image_size=tuple(p["image_size"]), noise=p["noise"],
                           n_boards=p["boards"], expression_names=p["expressions"], variation=p["variation"],
-                          log=print)
+                          head_motion_deg=p["head_motion_deg"], head_motion_mm=p["head_motion_mm"], log=print)

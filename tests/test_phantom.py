@@ -99,3 +99,21 @@ def test_cli_writes_a_session_and_refuses_a_bad_size(tmp_path, capsys):
     assert image.shape == (200, 256) and image.dtype == np.uint8
     assert main(["phantom", "--out", str(tmp_path / "t"), "--size", "big"]) == 2
     assert "WIDTHxHEIGHT" in capsys.readouterr().err
+
+
+def test_head_motion_is_rigid_and_in_the_truth(tmp_path):
+    phantom.write_dataset(tmp_path, seed=3, actors=1, takes=1, image_size=(320, 256), n_boards=3, chessboard=False,
+                          expression_names=("sad",), head_motion_deg=2.0, head_motion_mm=3.0)
+    with h5py.File(tmp_path / "truth.h5") as f:
+        v = f["actors/actor1/neutral/vertices"][()]
+        take = f["actors/actor1/sad/take1"]
+        R, t, d = take["head_R"][()], take["head_t"][()], take["displacement"][()]
+    assert np.isclose(np.degrees(np.arccos((np.trace(R) - 1) / 2)), 2.0)
+    # Undo the rigid motion: what is left is the expression, still at the clamped border.
+    expression = (v + d - t) @ R - v
+    from facemodes.mesh import border_vertices
+    import facemodes.face as fc
+
+    _, faces = fc.face_mesh(20000, fc.actor_shape(1))
+    assert np.abs(expression[border_vertices(faces)]).max() < 1e-6
+    assert np.linalg.norm(d[border_vertices(faces)], axis=1).mean() > 1.0  # the border moved rigidly

@@ -40,7 +40,8 @@ def cmd_phantom(args) -> None:
     phantom.write_dataset(args.out, seed=p["seed"] if args.seed is None else args.seed, actors=actors,
                           takes=p["takes"] if args.takes is None else args.takes, image_size=tuple(size),
                           noise=p["noise"] if args.noise is None else args.noise, n_boards=p["boards"],
-                          expression_names=p["expressions"], variation=p["variation"], log=_log)
+                          expression_names=p["expressions"], variation=p["variation"],
+                          head_motion_deg=p["head_motion_deg"], head_motion_mm=p["head_motion_mm"], log=_log)
     _log(f"wrote the phantom capture session to {args.out}")
 
 

@@ -62,6 +62,18 @@ properties:
         minimum: 0
         maximum: 50
         default: 1.0
+      head_motion_deg:
+        description: a rigid head rotation per take of this size, degrees (0 = off)
+        type: number
+        minimum: 0
+        maximum: 10
+        default: 0.0
+      head_motion_mm:
+        description: a rigid head translation per take of this size, mm (0 = off)
+        type: number
+        minimum: 0
+        maximum: 20
+        default: 0.0
       boards:
         description: calibration board poses per board type
         type: integer

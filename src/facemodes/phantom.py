@@ -371,10 +371,22 @@ def _write_png(path: Path, image: np.ndarray) -> None:
     os.replace(tmp, path)
 
 
+def head_motion(seed: int, degrees: float, mm: float):
+    """A small rigid head motion (rotation R about the face's centre, translation t; face frame): random
+    direction, the given size. Zero sizes give the identity."""
+    rng = np.random.default_rng(seed)
+    axis = rng.standard_normal(3)
+    R = cv2.Rodrigues(np.radians(degrees) * axis / np.linalg.norm(axis))[0]
+    direction = rng.standard_normal(3)
+    return R, mm * direction / np.linalg.norm(direction)
+
+
 def write_dataset(out, seed=0, actors=2, takes=3, image_size=(1280, 1024), noise=1.0, n_boards=18,
-                  expression_names=expressions.EXPRESSIONS, variation=0.08, chessboard=True, log=None) -> None:
+                  expression_names=expressions.EXPRESSIONS, variation=0.08, chessboard=True, head_motion_deg=0.0,
+                  head_motion_mm=0.0, log=None) -> None:
     """A capture session as a real rig writes it (layout in docs/phantom.md) and DIR/truth.h5. `actors`: a count
-    (actor1, actor2, ...) or a list of names."""
+    (actor1, actor2, ...) or a list of names. head_motion_deg/mm: a rigid head motion per take of that size (off
+    by default); the truth's displacement then includes it, and the motion is stored beside it."""
     import h5py
 
     out = Path(out)
@@ -421,7 +433,8 @@ def write_dataset(out, seed=0, actors=2, takes=3, image_size=(1280, 1024), noise
             # Actor number a (by position) has face shape and expressions seeded by a, as in the workflow.
             shape = face.actor_shape(a)
             neutral = face_grids(shape)
-            albedo = speckle_texture(shape, seed * 1000 + a)
+            # Speckles about 4.5 px across whatever the image size (3-6 px is what correlation wants).
+            albedo = speckle_texture(shape, seed * 1000 + a, speckle_mm=4.5 * rig.face_t[2] / rig.left.K[0, 0])
             vertices, faces = face.face_mesh(20000, shape)
             g = f.create_group(f"actors/{actor}")
             g["neutral/vertices"] = vertices @ rig.face_R.T + rig.face_t
@@ -432,12 +445,22 @@ def write_dataset(out, seed=0, actors=2, takes=3, image_size=(1280, 1024), noise
                            render_face(rig, cam, neutral, albedo, rays[side], rng, noise))
             for name in expression_names:
                 for take in range(takes):
-                    field = lambda p, name=name, take=take: expressions.displacement(
-                        p, name, shape, actor_seed=a, take=take, variation=variation)
+                    R_h, t_h = head_motion([seed, a, expression_names.index(name), take], head_motion_deg,
+                                           head_motion_mm)
+
+                    def field(p, name=name, take=take, R_h=R_h, t_h=t_h):
+                        moved = p + expressions.displacement(p, name, shape, actor_seed=a, take=take,
+                                                             variation=variation)
+                        return moved @ R_h.T + t_h - p
+
                     grid = face_grids(shape, field, neutral=neutral)
                     take_dir = out / "actors" / actor / name / f"take{take + 1}"
                     for side, cam in cams.items():
                         _write_png(take_dir / f"{side}.png", render_face(rig, cam, grid, albedo, rays[side], rng, noise))
-                    g[f"{name}/take{take + 1}/displacement"] = field(vertices) @ rig.face_R.T
+                    tg = g.create_group(f"{name}/take{take + 1}")
+                    tg["displacement"] = field(vertices) @ rig.face_R.T
+                    # The head motion in the left frame: X -> R X + t for the rigid part.
+                    tg["head_R"] = rig.face_R @ R_h @ rig.face_R.T
+                    tg["head_t"] = rig.face_R @ t_h + rig.face_t - rig.face_R @ R_h @ rig.face_R.T @ rig.face_t
             say(f"{actor}: neutral and {len(expression_names) * takes} takes")
     os.replace(truth_tmp, out / "truth.h5")
