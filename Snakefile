@@ -15,6 +15,7 @@ include: "workflow/rules/phantom.smk"
 include: "workflow/rules/face.smk"
 include: "workflow/rules/modes.smk"
 include: "workflow/rules/coding.smk"
+include: "workflow/rules/avatar.smk"
 include: "workflow/rules/report.smk"
 
 

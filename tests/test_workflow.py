@@ -67,6 +67,9 @@ def test_the_run_makes_every_actors_modes_and_figures(workflow_copy):
         assert table[0] == "expression,n_takes,reliability,mode,frequency_hz,mean,std"
         assert len(table) == 1 + 4 * 8  # four expressions, eight modes
         assert "accuracy" in (workflow_copy / "results" / actor / "recognition.csv").read_text()
+        for name in ("smile", "anger"):
+            assert (workflow_copy / "results" / actor / "avatar" / f"{name}.obj").exists()
+            assert (workflow_copy / "results" / actor / "avatar" / f"{name}.gif").exists()
     # The two actors have different faces, hence different modes.
     a = read_modes(workflow_copy / "results" / "ann" / "modes.h5")
     b = read_modes(workflow_copy / "results" / "bob" / "modes.h5")
@@ -79,14 +82,15 @@ def test_changing_the_thickness_reruns_only_the_modal_bases_and_what_reads_them(
     changed.write_text("thickness: {upper_mm: 2.0}\n")
     jobs = planned_jobs(workflow_copy, "--configfile", str(changed))
     assert jobs == {"modes": 2, "plot_modes": 2, "calculix_deck": 2, "project": 2, "statistics": 2,
-                    "recognition": 2, "all": 1}
+                    "recognition": 2, "synthesis": 2, "all": 1}
 
 
 def test_editing_a_module_reruns_the_rules_that_use_it(workflow_copy):
     # Snakemake 9 compares small inputs by checksum, so the content must change, not just the mtime.
     module = workflow_copy / "src" / "facemodes" / "report.py"
     module.write_text(module.read_text() + "\n# an edit\n")
-    assert planned_jobs(workflow_copy) == {"plot_modes": 2, "statistics": 2, "recognition": 2, "all": 1}
+    assert planned_jobs(workflow_copy) == {"plot_modes": 2, "statistics": 2, "recognition": 2, "synthesis": 2,
+                                           "all": 1}
 
 
 def test_a_config_typo_is_refused_at_start_naming_the_key(workflow_copy):

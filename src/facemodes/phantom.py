@@ -89,7 +89,7 @@ def make_rig(seed: int = 0, image_size=(1280, 1024), baseline_mm=None, vergence_
     baseline = baseline_mm or distance_mm * np.tan(vergence)
     cams = []
     for side in (0, 1):
-        f = 0.9 * h * distance_mm / 200.0 * rng.uniform(0.98, 1.02)  # a 200 mm face fills ~90 % of the height
+        f = 0.8 * h * distance_mm / 200.0 * rng.uniform(0.98, 1.02)  # a 200 mm face fills ~80 % of the height
         K = np.array([[f, 0, w / 2 + rng.uniform(-8, 8)], [0, f * rng.uniform(0.999, 1.001), h / 2 + rng.uniform(-8, 8)],
                       [0, 0, 1]])
         dist = np.array([rng.uniform(-0.12, -0.05), rng.uniform(0.05, 0.15), rng.uniform(-5e-4, 5e-4),

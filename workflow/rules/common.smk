@@ -38,6 +38,7 @@ def all_outputs():
             "results/{actor}/figures/coordinates.png",
             "results/{actor}/figures/truncation.png",
             "results/{actor}/figures/confusion.png",
+            "results/{actor}/figures/avatar.png",
         ],
         actor=ACTORS,
     )

@@ -1,0 +1,118 @@
+"""Synthesis for an avatar: coordinates to a full, hole-free expression surface on the actor's FE mesh, textured
+from the actor's neutral image, and a short animation from neutral to the expression."""
+
+from __future__ import annotations
+
+import contextlib
+import os
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+
+def _atomic(path: Path) -> Path:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    return path.with_name(f".{path.stem}.tmp{path.suffix}")
+
+
+def texture_coordinates(vertices_left, K, dist, image_size) -> np.ndarray:
+    """UV (n, 2) in [0, 1] of vertices (left camera frame, mm) in the left image: OBJ's v runs upward."""
+    px = cv2.projectPoints(np.asarray(vertices_left, float).reshape(-1, 1, 3), np.zeros(3), np.zeros(3), K,
+                           dist)[0].reshape(-1, 2)
+    w, h = image_size
+    return np.column_stack([(px[:, 0] + 0.5) / w, 1.0 - (px[:, 1] + 0.5) / h])
+
+
+def write_textured_obj(path, vertices, faces, uv, texture_image) -> None:
+    """OBJ + MTL + PNG texture beside it (path.mtl, path.png), so the avatar looks like the actor."""
+    path = Path(path)
+    tex_path, mtl_path = path.with_suffix(".png"), path.with_suffix(".mtl")
+    tmp = _atomic(tex_path)
+    cv2.imwrite(str(tmp), texture_image)
+    os.replace(tmp, tex_path)
+    tmp = _atomic(mtl_path)
+    tmp.write_text(f"newmtl skin\nKa 1 1 1\nKd 1 1 1\nmap_Kd {tex_path.name}\n")
+    os.replace(tmp, mtl_path)
+    lines = [f"# facemodes avatar, mm\nmtllib {mtl_path.name}\nusemtl skin"]
+    lines += [f"v {x:.6f} {y:.6f} {z:.6f}" for x, y, z in vertices]
+    lines += [f"vt {u:.6f} {v:.6f}" for u, v in uv]
+    lines += [f"f {a}/{a} {b}/{b} {c}/{c}" for a, b, c in np.asarray(faces) + 1]
+    tmp = _atomic(path)
+    tmp.write_text("\n".join(lines) + "\n")
+    os.replace(tmp, path)
+
+
+def write_animation(folder, vertices, faces, displacement, frames: int = 12, name: str = "expression") -> dict:
+    """Neutral to expression in `frames` steps: an XDMF time series (ParaView) and a GIF preview (front view,
+    coloured by displacement magnitude). Returns the paths written."""
+    import meshio
+
+    from .report import _pyplot, face_frame
+
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    xdmf = folder / f"{name}.xdmf"
+    steps = np.linspace(0.0, 1.0, frames)
+    tmp = folder / f".{name}.tmp.xdmf"
+    # meshio puts the heavy data in the working folder, named after the XDMF file: write from inside `folder`.
+    with contextlib.chdir(folder), meshio.xdmf.TimeSeriesWriter(tmp.name) as writer:
+        writer.write_points_cells(vertices, [("triangle", np.asarray(faces))])
+        for s in steps:
+            writer.write_data(float(s), point_data={"displacement": s * displacement})
+    # meshio names the heavy data after the XDMF file: keep both under their final names.
+    heavy = tmp.with_suffix(".h5")
+    text = tmp.read_text().replace(heavy.name, f"{name}.h5")
+    os.replace(heavy, folder / f"{name}.h5")
+    tmp.write_text(text)
+    os.replace(tmp, xdmf)
+
+    plt = _pyplot()
+    from matplotlib.animation import FuncAnimation, PillowWriter
+
+    frame = face_frame(vertices)
+    magnitude = np.linalg.norm(displacement, axis=1)
+    fig, ax = plt.subplots(figsize=(3.6, 4.4))
+    ax.set_axis_off()
+
+    def draw(i):
+        ax.clear()
+        ax.set_axis_off()
+        xy = (vertices + steps[i] * displacement - vertices.mean(axis=0)) @ frame[:2].T
+        ax.tripcolor(xy[:, 0], xy[:, 1], faces, steps[i] * magnitude, shading="gouraud", cmap="magma",
+                     vmin=0, vmax=max(magnitude.max(), 1e-9))
+        ax.set_aspect("equal")
+        ax.set_title(f"{name}: {100 * steps[i]:.0f} %", fontsize=9)
+
+    gif = folder / f"{name}.gif"
+    tmp_gif = folder / f".{name}.tmp.gif"
+    FuncAnimation(fig, draw, frames=frames).save(tmp_gif, writer=PillowWriter(fps=6))
+    os.replace(tmp_gif, gif)
+    plt.close(fig)
+    return {"xdmf": xdmf, "h5": folder / f"{name}.h5", "gif": gif}
+
+
+def vertex_grey(uv, texture_image) -> np.ndarray:
+    """The texture's grey value at every vertex (bilinear), 0-1."""
+    h, w = texture_image.shape[:2]
+    mx = (uv[:, 0] * w - 0.5).astype(np.float32)[:, None]
+    my = ((1 - uv[:, 1]) * h - 0.5).astype(np.float32)[:, None]
+    return cv2.remap(texture_image.astype(np.float32), mx, my, cv2.INTER_LINEAR).ravel() / 255.0
+
+
+def plot_avatars(path, vertices, faces, displacements: dict, grey) -> None:
+    """Front views of the textured avatar, neutral and one per expression (a picture, not a renderer)."""
+    from .report import _pyplot, _save, face_frame
+
+    plt = _pyplot()
+    frame = face_frame(vertices)
+    items = [("neutral", np.zeros_like(vertices))] + list(displacements.items())
+    fig, axes = plt.subplots(1, len(items), figsize=(2.6 * len(items), 3.4), squeeze=False)
+    for ax, (name, d) in zip(axes[0], items):
+        xy = (vertices + d - vertices.mean(axis=0)) @ frame[:2].T
+        ax.tripcolor(xy[:, 0], xy[:, 1], faces, grey, shading="gouraud", cmap="gray", vmin=0, vmax=1)
+        ax.set_aspect("equal")
+        ax.set_axis_off()
+        ax.set_title(name, fontsize=10)
+    _save(fig, path)
+    plt.close(fig)
