@@ -92,9 +92,11 @@ def write_animation(folder, vertices, faces, displacement, frames: int = 12, nam
     return {"xdmf": xdmf, "h5": folder / f"{name}.h5", "gif": gif}
 
 
-def vertex_grey(uv, texture_image) -> np.ndarray:
-    """The texture's grey value at every vertex (bilinear), 0-1."""
+def vertex_grey(uv, texture_image, blur_px: float = 4.0) -> np.ndarray:
+    """The texture's grey value at every vertex (bilinear), 0-1, low-passed first: a mesh vertex samples the skin's
+    tone (eyes, brows, lips), not single speckles."""
     h, w = texture_image.shape[:2]
+    texture_image = cv2.GaussianBlur(texture_image.astype(np.float32), (0, 0), blur_px) if blur_px else texture_image
     mx = (uv[:, 0] * w - 0.5).astype(np.float32)[:, None]
     my = ((1 - uv[:, 1]) * h - 0.5).astype(np.float32)[:, None]
     return cv2.remap(texture_image.astype(np.float32), mx, my, cv2.INTER_LINEAR).ravel() / 255.0
@@ -108,9 +110,19 @@ def plot_avatars(path, vertices, faces, displacements: dict, grey) -> None:
     frame = face_frame(vertices)
     items = [("neutral", np.zeros_like(vertices))] + list(displacements.items())
     fig, axes = plt.subplots(1, len(items), figsize=(2.6 * len(items), 3.4), squeeze=False)
+    light = frame.T @ np.array([0.3, 0.5, 1.0]) / np.linalg.norm([0.3, 0.5, 1.0])  # from above, in front
     for ax, (name, d) in zip(axes[0], items):
-        xy = (vertices + d - vertices.mean(axis=0)) @ frame[:2].T
-        ax.tripcolor(xy[:, 0], xy[:, 1], faces, grey, shading="gouraud", cmap="gray", vmin=0, vmax=1)
+        moved = vertices + d
+        normals = np.zeros_like(moved)
+        fn = np.cross(moved[faces[:, 1]] - moved[faces[:, 0]], moved[faces[:, 2]] - moved[faces[:, 0]])
+        for corner in range(3):
+            np.add.at(normals, faces[:, corner], fn)
+        normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+        if normals @ frame[2] @ np.ones(len(normals)) < 0:
+            normals = -normals
+        shade = 0.3 + 0.7 * np.clip(normals @ light, 0, 1)
+        xy = (moved - vertices.mean(axis=0)) @ frame[:2].T
+        ax.tripcolor(xy[:, 0], xy[:, 1], faces, grey * shade, shading="gouraud", cmap="gray", vmin=0, vmax=1)
         ax.set_aspect("equal")
         ax.set_axis_off()
         ax.set_title(name, fontsize=10)
