@@ -10,10 +10,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-
-def _atomic(path: Path) -> Path:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    return path.with_name(f".{path.stem}.tmp{path.suffix}")
+from .atomic import replacing
 
 
 def texture_coordinates(vertices_left, K, dist, image_size) -> np.ndarray:
@@ -28,19 +25,16 @@ def write_textured_obj(path, vertices, faces, uv, texture_image) -> None:
     """OBJ + MTL + PNG texture beside it (path.mtl, path.png), so the avatar looks like the actor."""
     path = Path(path)
     tex_path, mtl_path = path.with_suffix(".png"), path.with_suffix(".mtl")
-    tmp = _atomic(tex_path)
-    cv2.imwrite(str(tmp), texture_image)
-    os.replace(tmp, tex_path)
-    tmp = _atomic(mtl_path)
-    tmp.write_text(f"newmtl skin\nKa 1 1 1\nKd 1 1 1\nmap_Kd {tex_path.name}\n")
-    os.replace(tmp, mtl_path)
+    with replacing(tex_path) as tmp:
+        cv2.imwrite(str(tmp), texture_image)
+    with replacing(mtl_path) as tmp:
+        tmp.write_text(f"newmtl skin\nKa 1 1 1\nKd 1 1 1\nmap_Kd {tex_path.name}\n")
     lines = [f"# facemodes avatar, mm\nmtllib {mtl_path.name}\nusemtl skin"]
     lines += [f"v {x:.6f} {y:.6f} {z:.6f}" for x, y, z in vertices]
     lines += [f"vt {u:.6f} {v:.6f}" for u, v in uv]
     lines += [f"f {a}/{a} {b}/{b} {c}/{c}" for a, b, c in np.asarray(faces) + 1]
-    tmp = _atomic(path)
-    tmp.write_text("\n".join(lines) + "\n")
-    os.replace(tmp, path)
+    with replacing(path) as tmp:
+        tmp.write_text("\n".join(lines) + "\n")
 
 
 def write_animation(folder, vertices, faces, displacement, frames: int = 12, name: str = "expression") -> dict:
@@ -85,9 +79,8 @@ def write_animation(folder, vertices, faces, displacement, frames: int = 12, nam
         ax.set_title(f"{name}: {100 * steps[i]:.0f} %", fontsize=9)
 
     gif = folder / f"{name}.gif"
-    tmp_gif = folder / f".{name}.tmp.gif"
-    FuncAnimation(fig, draw, frames=frames).save(tmp_gif, writer=PillowWriter(fps=6))
-    os.replace(tmp_gif, gif)
+    with replacing(gif) as tmp_gif:
+        FuncAnimation(fig, draw, frames=frames).save(tmp_gif, writer=PillowWriter(fps=6))
     plt.close(fig)
     return {"xdmf": xdmf, "h5": folder / f"{name}.h5", "gif": gif}
 

@@ -34,6 +34,8 @@ import time
 
 import numpy as np
 
+from .atomic import replacing
+
 __all__ = [
     "CalculixError",
     "DEFAULT_MATERIAL",
@@ -73,22 +75,9 @@ def _num(x) -> str:
 
 
 def _atomic_write_text(path, text: str) -> None:
-    # Temporary name in the same folder, then os.replace: readers never see
-    # a half-written deck.
-    path = os.fspath(path)
-    folder = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=".inp", dir=folder)
-    try:
-        with os.fdopen(fd, "w", encoding="ascii", newline="\n") as fh:
-            fh.write(text)
-        os.chmod(tmp, 0o644)  # mkstemp makes 0600; a deck is for sharing
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
+    # Readers never see a half-written deck.
+    with replacing(path) as tmp:
+        tmp.write_text(text, encoding="ascii", newline="\n")
 
 
 def _id_lines(ids) -> list[str]:

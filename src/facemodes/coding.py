@@ -6,7 +6,6 @@ a displacement field V is (n, 3) mm, flattened in the same order. The mass inner
 
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -14,6 +13,8 @@ import h5py
 import numpy as np
 import scipy.linalg
 import scipy.sparse as sp
+
+from .atomic import replacing
 
 
 @dataclass
@@ -228,10 +229,7 @@ COORDINATES_VERSION = 1
 
 def write_coordinates(path, projection: Projection, takes: list[str], frequency_hz=None, attrs=None) -> None:
     """Atomic write of the coordinates file; layout in docs/coding-files.md."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp")
-    with h5py.File(tmp, "w") as f:
+    with replacing(path) as tmp, h5py.File(tmp, "w") as f:
         f.attrs["format"] = COORDINATES_FORMAT
         f.attrs["format_version"] = COORDINATES_VERSION
         f.attrs["method"] = projection.method
@@ -245,7 +243,6 @@ def write_coordinates(path, projection: Projection, takes: list[str], frequency_
         f.create_dataset("takes", data=np.array(takes, dtype=h5py.string_dtype()), **opts)
         if frequency_hz is not None:
             f.create_dataset("frequency_hz", data=np.asarray(frequency_hz), **opts)
-    os.replace(tmp, path)
 
 
 def read_coordinates(path) -> tuple[Projection, list[str]]:
@@ -262,10 +259,7 @@ def read_coordinates(path) -> tuple[Projection, list[str]]:
 def write_statistics(h5_path, csv_path, stats: ExpressionStatistics, frequency_hz=None, attrs=None) -> None:
     """Per-actor expression statistics as HDF5 and as a long CSV table (expression, mode, frequency, mean, std)
     that a spreadsheet opens; both written atomically."""
-    h5_path, csv_path = Path(h5_path), Path(csv_path)
-    h5_path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = h5_path.with_name(f".{h5_path.name}.tmp")
-    with h5py.File(tmp, "w") as f:
+    with replacing(h5_path) as tmp, h5py.File(tmp, "w") as f:
         f.attrs["format"] = "facemodes-statistics"
         f.attrs["format_version"] = 1
         for key, value in (attrs or {}).items():
@@ -274,7 +268,6 @@ def write_statistics(h5_path, csv_path, stats: ExpressionStatistics, frequency_h
         f.create_dataset("expressions", data=np.array(stats.expressions, dtype=h5py.string_dtype()), **opts)
         for name in ("n_takes", "mean", "std", "reliability"):
             f.create_dataset(name, data=getattr(stats, name), **opts)
-    os.replace(tmp, h5_path)
     k = stats.mean.shape[1]
     freq = np.full(k, np.nan) if frequency_hz is None else np.asarray(frequency_hz)[:k]
     lines = ["expression,n_takes,reliability,mode,frequency_hz,mean,std"]
@@ -282,21 +275,16 @@ def write_statistics(h5_path, csv_path, stats: ExpressionStatistics, frequency_h
         for i in range(k):
             lines.append(f"{name},{stats.n_takes[e]},{stats.reliability[e]:.6g},{i + 1},{freq[i]:.6g},"
                          f"{stats.mean[e, i]:.9g},{stats.std[e, i]:.9g}")
-    tmp = csv_path.with_name(f".{csv_path.name}.tmp")
-    tmp.write_text("\n".join(lines) + "\n")
-    os.replace(tmp, csv_path)
+    with replacing(csv_path) as tmp:
+        tmp.write_text("\n".join(lines) + "\n")
 
 
 def write_semantic(path, expressions: list[str], coefficients: np.ndarray, shapes: np.ndarray) -> None:
     """The semantic basis: its coefficients A in the natural basis (k x k') and its shapes Q A (k' x n x 3)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp")
-    with h5py.File(tmp, "w") as f:
+    with replacing(path) as tmp, h5py.File(tmp, "w") as f:
         f.attrs["format"] = "facemodes-semantic"
         f.attrs["format_version"] = 1
         opts = dict(track_times=False)
         f.create_dataset("expressions", data=np.array(expressions, dtype=h5py.string_dtype()), **opts)
         f.create_dataset("coefficients", data=coefficients, **opts)
         f.create_dataset("shapes", data=shapes, **opts)
-    os.replace(tmp, path)

@@ -48,7 +48,6 @@ def icgn(reference, deformed, centres, initial, radius=10, max_iterations=40, to
     r = np.arange(-radius, radius + 1, dtype=float)
     ex, ey = np.meshgrid(r, r)
     ex, ey = ex.ravel(), ey.ravel()  # (P,) local coordinates
-    P = len(ex)
     fx_pts, fy_pts = centres[:, :1] + ex, centres[:, 1:] + ey
     f = _sample(f_coef, fx_pts, fy_pts)
     # Gradients of the reference, differentiating its spline (a central difference far below a pixel).

@@ -6,12 +6,13 @@ take may also come as VTU point data (`displacement`, optionally `valid`).
 
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import h5py
 import numpy as np
+
+from .atomic import replacing
 
 FORMAT = "facemodes-displacements"
 FORMAT_VERSION = 1
@@ -45,10 +46,7 @@ class Displacements:
 
 def write_displacements(path, d: Displacements) -> None:
     """Atomic write: a temporary name in the same folder, then rename."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp")
-    with h5py.File(tmp, "w") as f:
+    with replacing(path) as tmp, h5py.File(tmp, "w") as f:
         f.attrs["format"] = FORMAT
         f.attrs["format_version"] = FORMAT_VERSION
         for key, value in d.attrs.items():
@@ -56,7 +54,6 @@ def write_displacements(path, d: Displacements) -> None:
         f.create_dataset("displacement", data=d.displacement.astype("<f8"), track_times=False).attrs["units"] = "mm"
         f.create_dataset("valid", data=d.valid, track_times=False)
         f.create_dataset("takes", data=np.array(d.takes, dtype=h5py.string_dtype()), track_times=False)
-    os.replace(tmp, path)
 
 
 def read_displacements(path, n_vertices: int | None = None) -> Displacements:

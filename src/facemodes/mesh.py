@@ -41,11 +41,10 @@ def write_surface(path: str | os.PathLike, vertices: np.ndarray, faces: np.ndarr
     """Write a triangle surface atomically (temporary name in the same folder, then rename)."""
     import meshio
 
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.stem}.tmp{path.suffix}")
-    meshio.write(tmp, meshio.Mesh(vertices, [("triangle", np.asarray(faces))], point_data=point_data or {}))
-    os.replace(tmp, path)
+    from .atomic import replacing
+
+    with replacing(path) as tmp:
+        meshio.write(tmp, meshio.Mesh(vertices, [("triangle", np.asarray(faces))], point_data=point_data or {}))
 
 
 def edges_of(faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

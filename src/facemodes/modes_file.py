@@ -11,6 +11,7 @@ import h5py
 import numpy as np
 import scipy.sparse as sp
 
+from .atomic import replacing
 from .fem import ModalBasis
 
 FORMAT = "facemodes-modes"
@@ -28,18 +29,10 @@ def mesh_sha256(vertices: np.ndarray, faces: np.ndarray) -> str:
     return h.hexdigest()
 
 
-def _atomic_h5(path: Path):
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp")
-    return tmp, h5py.File(tmp, "w", track_order=True)
-
-
 def write_modes(path: str | os.PathLike, basis: ModalBasis, extra_provenance: dict | None = None) -> None:
     """Write `basis` to `path` atomically (a temporary name, then rename), with provenance attributes."""
-    path = Path(path)
-    tmp, f = _atomic_h5(path)
     opts = dict(track_times=False)
-    with f:
+    with replacing(path) as tmp, h5py.File(tmp, "w", track_order=True) as f:
         f.attrs["format"] = FORMAT
         f.attrs["format_version"] = FORMAT_VERSION
         prov = dict(basis.provenance)
@@ -67,7 +60,6 @@ def write_modes(path: str | os.PathLike, basis: ModalBasis, extra_provenance: di
         mass.create_dataset("indices", data=M.indices.astype("<i8"), **opts)
         mass.create_dataset("indptr", data=M.indptr.astype("<i8"), **opts)
         mass.create_dataset("shape", data=np.asarray(M.shape, "<i8"), **opts)
-    os.replace(tmp, path)
 
 
 def read_modes(path: str | os.PathLike) -> ModalBasis:
@@ -107,8 +99,6 @@ def write_vtu(path: str | os.PathLike, basis: ModalBasis) -> None:
     """Mode shapes as VTU point data (mode_001, ...), thickness as cell data, so ParaView shows them."""
     import meshio
 
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     width = max(3, len(str(basis.n_modes)))
     point_data = {f"mode_{i + 1:0{width}d}": basis.shapes[i] for i in range(basis.n_modes)}
     mesh = meshio.Mesh(
@@ -118,6 +108,5 @@ def write_vtu(path: str | os.PathLike, basis: ModalBasis) -> None:
         cell_data={"thickness_mm": [basis.thickness]},
         field_data={"frequency_hz": np.asarray(basis.frequency_hz)},
     )
-    tmp = path.with_name(f".{path.stem}.tmp.vtu")
-    meshio.write(tmp, mesh)
-    os.replace(tmp, path)
+    with replacing(path) as tmp:
+        meshio.write(tmp, mesh)

@@ -11,7 +11,6 @@ that the speckle texture moves with the skin.
 from __future__ import annotations
 
 import json
-import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -19,6 +18,7 @@ import cv2
 import numpy as np
 
 from . import expressions, face
+from .atomic import replacing
 
 COARSE = 3  # expression fields are evaluated on a grid this many times coarser, then upsampled
 GRID_MM = 0.15  # spacing of the face-frame grids that hold the surface, its material coordinates and texture
@@ -364,11 +364,9 @@ def board_poses(rig: Rig, board: Board, n: int, seed: int) -> list[tuple[np.ndar
 
 
 def _write_png(path: Path, image: np.ndarray) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.stem}.tmp.png")
-    if not cv2.imwrite(str(tmp), image, [cv2.IMWRITE_PNG_COMPRESSION, 6]):
-        raise OSError(f"{path}: could not write the image")
-    os.replace(tmp, path)
+    with replacing(path) as tmp:
+        if not cv2.imwrite(str(tmp), image, [cv2.IMWRITE_PNG_COMPRESSION, 6]):
+            raise OSError(f"{path}: could not write the image")
 
 
 def head_motion(seed: int, degrees: float, mm: float):
@@ -395,9 +393,8 @@ def write_dataset(out, seed=0, actors=2, takes=3, image_size=(1280, 1024), noise
     rays = {"left": rig.left.rays(image_size), "right": rig.right.rays(image_size)}
     cams = {"left": rig.left, "right": rig.right}
     rng = np.random.default_rng([seed, 5])
-    truth_tmp = out / ".truth.h5.tmp"
     out.mkdir(parents=True, exist_ok=True)
-    with h5py.File(truth_tmp, "w") as f:
+    with replacing(out / "truth.h5") as truth_tmp, h5py.File(truth_tmp, "w") as f:
         f.attrs["format"], f.attrs["format_version"] = "facemodes-phantom-truth", 1
         f.attrs["seed"], f.attrs["noise_grey_levels"] = seed, noise
         f.attrs["units"] = "mm, left camera frame (x right, y down, z forward)"
@@ -463,4 +460,3 @@ def write_dataset(out, seed=0, actors=2, takes=3, image_size=(1280, 1024), noise
                     tg["head_R"] = rig.face_R @ R_h @ rig.face_R.T
                     tg["head_t"] = rig.face_R @ t_h + rig.face_t - rig.face_R @ R_h @ rig.face_R.T @ rig.face_t
             say(f"{actor}: neutral and {len(expression_names) * takes} takes")
-    os.replace(truth_tmp, out / "truth.h5")

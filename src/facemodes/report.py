@@ -2,11 +2,9 @@
 
 from __future__ import annotations
 
-import os
-from pathlib import Path
-
 import numpy as np
 
+from .atomic import replacing
 from .fem import ModalBasis
 
 
@@ -21,11 +19,8 @@ def _pyplot():
 
 def _save(fig, path) -> None:
     """Save atomically so a crash never leaves half a picture that Snakemake would take as done."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.stem}.tmp{path.suffix}")
-    fig.savefig(tmp, dpi=110, bbox_inches="tight")
-    os.replace(tmp, path)
+    with replacing(path) as tmp:
+        fig.savefig(tmp, dpi=110, bbox_inches="tight")
 
 
 def face_frame(vertices: np.ndarray) -> np.ndarray:
