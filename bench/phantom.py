@@ -1,6 +1,7 @@
 """Rendering speed of the phantom: one 1280x1024 image of a face, neutral and expression.
 
     python bench/phantom.py [--size 1280x1024] [--repeat 3]
+    python bench/phantom.py --corners [--boards 18]    # ChArUco corners found against their true projections
 
 Prints the per-camera set-up (ray directions through the lens, once per camera and dataset), the per-actor set-up
 (the neutral surface grid and speckle texture), the per-take set-up (the expression surface grid, shared by the
@@ -24,12 +25,47 @@ def best(fn, repeat):
     return min(times), result
 
 
+def corners(size, boards):
+    """Write a calibration set, detect the ChArUco corners as the calibration stage will (OpenCV's detector, then
+    cornerSubPix 5 x 5) and print how many are found and how far they are from the truth."""
+    import tempfile
+    from pathlib import Path
+
+    import cv2
+    import h5py
+
+    board = phantom.Board()
+    detector = cv2.aruco.CharucoDetector(board.opencv())
+    with tempfile.TemporaryDirectory() as tmp:
+        phantom.write_dataset(tmp, seed=0, actors=0, image_size=size, n_boards=boards, chessboard=False)
+        errors, found = [], []
+        with h5py.File(Path(tmp) / "truth.h5") as f:
+            for side in ("left", "right"):
+                for i in range(1, boards + 1):
+                    image = cv2.imread(str(Path(tmp) / "calibration" / side / f"{i:02d}.png"), cv2.IMREAD_GRAYSCALE)
+                    c, ids, _, _ = detector.detectBoard(image)
+                    c = cv2.cornerSubPix(image, c.astype(np.float32), (5, 5), (-1, -1),
+                                         (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_COUNT, 100, 1e-4))
+                    truth = f[f"board/calibration/corners_px/{side}/{i:02d}"][()]
+                    errors.append(np.linalg.norm(c.reshape(-1, 2) - truth[ids.ravel()], axis=1))
+                    found.append(len(ids) / len(truth))
+    e = np.concatenate(errors)
+    print(f"{2 * boards} views at {size[0]}x{size[1]}: {100 * np.mean(found):.1f} % of corners found "
+          f"(fewest in a view {100 * np.min(found):.0f} %); error against truth RMS {np.sqrt(np.mean(e**2)):.3f} px, "
+          f"max {e.max():.3f} px")
+
+
 def main():
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--size", default="1280x1024")
     p.add_argument("--repeat", type=int, default=3)
+    p.add_argument("--corners", action="store_true")
+    p.add_argument("--boards", type=int, default=18)
     args = p.parse_args()
     size = tuple(int(v) for v in args.size.split("x"))
+    if args.corners:
+        corners(size, args.boards)
+        return
     rig = phantom.make_rig(0, size)
     shape = face.actor_shape(1)
     t_rays, rays = best(lambda: rig.left.rays(size), args.repeat)

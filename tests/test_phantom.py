@@ -56,7 +56,7 @@ def test_charuco_corners_are_found_where_they_truly_project(tmp_path):
             for i in range(1, 5):
                 image = cv2.imread(str(tmp_path / "calibration" / side / f"{i:02d}.png"), cv2.IMREAD_GRAYSCALE)
                 corners, ids, _, _ = detector.detectBoard(image)
-                assert ids is not None and len(ids) >= 40, (side, i)
+                assert ids is not None and len(ids) == len(board.corners_mm()), (side, i)  # every corner
                 corners = cv2.cornerSubPix(image, corners.astype(np.float32), (5, 5), (-1, -1),
                                            (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_COUNT, 100, 1e-4))
                 truth = f[f"board/calibration/corners_px/{side}/{i:02d}"][()][ids.ravel()]

@@ -279,16 +279,17 @@ def render_face(rig: Rig, camera: Camera, grid: SurfaceGrid, albedo: np.ndarray,
 
 
 def render_board(rig: Rig, camera: Camera, board_image: np.ndarray, board_px_per_mm: float, R_b, t_b, rays=None,
-                 rng=None, noise: float = 1.0) -> np.ndarray:
-    """A calibration board (its image, plane z = 0 in board coordinates) at pose X_left = R_b X_b + t_b."""
+                 rng=None, noise: float = 1.0, margin_mm: float = 0.0) -> np.ndarray:
+    """A calibration board (its image, plane z = 0 in board coordinates, with a white margin of `margin_mm`
+    around the pattern) at pose X_left = R_b X_b + t_b."""
     rays = camera.rays(rig.image_size) if rays is None else rays
     n, c = R_b[:, 2], camera.centre
     t = ((t_b - c) @ n) / (rays @ n)
     X = c + t[..., None] * rays
     Xb = (X - t_b) @ R_b  # R_b^T (X - t_b)
     # Board pixel i covers [i, i + 1) / px_per_mm; remap puts pixel i's value at coordinate i.
-    mx = (Xb[..., 0] * board_px_per_mm - 0.5).astype(np.float32)
-    my = (Xb[..., 1] * board_px_per_mm - 0.5).astype(np.float32)
+    mx = ((Xb[..., 0] + margin_mm) * board_px_per_mm - 0.5).astype(np.float32)
+    my = ((Xb[..., 1] + margin_mm) * board_px_per_mm - 0.5).astype(np.float32)
     white = cv2.remap(board_image.astype(np.float32) / 255.0, mx, my, cv2.INTER_LINEAR,
                       borderMode=cv2.BORDER_CONSTANT, borderValue=-1.0)
     image = np.where(white >= 0, 0.1 + 0.8 * white, 0.3) * np.where(t > 0, 1.0, 0.0)
@@ -321,14 +322,22 @@ class Board:
         i, j = np.meshgrid(np.arange(1, self.squares_x), np.arange(1, self.squares_y))
         return np.column_stack([i.ravel(), j.ravel(), np.zeros(i.size)]) * self.square_mm
 
+    @property
+    def margin_mm(self) -> float:
+        """The white margin printed around the pattern (detectors want a quiet zone at the edge)."""
+        return self.square_mm
+
     def image(self, px_per_mm: float) -> np.ndarray:
+        """The printed board, margin included; pixel (0, 0) starts at board coordinates (-margin, -margin)."""
         size = (int(round(self.squares_x * self.square_mm * px_per_mm)),
                 int(round(self.squares_y * self.square_mm * px_per_mm)))
         if self.kind == "charuco":
-            return self.opencv().generateImage(size, marginSize=0, borderBits=1)
-        i, j = np.meshgrid(np.arange(size[0]), np.arange(size[1]))
-        squares = ((i / px_per_mm // self.square_mm) + (j / px_per_mm // self.square_mm)) % 2
-        return (255 * (1 - squares)).astype(np.uint8)
+            pattern = self.opencv().generateImage(size, marginSize=0, borderBits=1)
+        else:
+            i, j = np.meshgrid(np.arange(size[0]), np.arange(size[1]))
+            squares = ((i / px_per_mm // self.square_mm) + (j / px_per_mm // self.square_mm)) % 2
+            pattern = (255 * (1 - squares)).astype(np.uint8)
+        return np.pad(pattern, int(round(self.margin_mm * px_per_mm)), constant_values=255)
 
     def spec(self) -> dict:
         d = dict(type=self.kind, squares_x=self.squares_x, squares_y=self.squares_y, square_mm=self.square_mm)
@@ -349,7 +358,10 @@ def board_poses(rig: Rig, board: Board, n: int, seed: int) -> list[tuple[np.ndar
         angles = np.radians([rng.uniform(-35, 35), rng.uniform(-35, 35), rng.uniform(-15, 15)])
         R = cv2.Rodrigues(angles)[0]
         t = centre + rng.uniform([-40, -40, -60], [40, 40, 80]) - R @ np.array([width / 2, height / 2, 0])
-        corners = board.corners_mm() @ R.T + t
+        m = board.margin_mm
+        # The whole printed board, margin included, must be in view: markers at the edge need their quiet zone.
+        outline = np.array([[-m, -m, 0], [width + m, -m, 0], [-m, height + m, 0], [width + m, height + m, 0]])
+        corners = np.vstack([board.corners_mm(), outline]) @ R.T + t
         ok = True
         for cam in (rig.left, rig.right):
             if (R[:, 2] @ (cam.centre - t)) >= 0:  # the board must face the camera (z into the board)
@@ -409,8 +421,9 @@ def write_dataset(out, seed=0, actors=2, takes=3, image_size=(1280, 1024), noise
         for folder, board in boards:
             ppm = 12.0
             texture = board.image(ppm)
-            # Blur the board in its own plane (about half an image pixel): symmetric, so corners do not move.
-            texture = cv2.GaussianBlur(texture, (0, 0), 0.5 * ppm * rig.face_t[2] / rig.left.K[0, 0])
+            # Blur the board in its own plane by about 0.8 image pixel, so that sampling it at pixel centres does
+            # not alias; a centrally symmetric blur does not move a chessboard corner.
+            texture = cv2.GaussianBlur(texture, (0, 0), 0.8 * ppm * rig.face_t[2] / rig.left.K[0, 0])
             g = f.create_group(f"board/{folder}")
             for key, value in board.spec().items():
                 g.attrs[key] = value
@@ -421,7 +434,7 @@ def write_dataset(out, seed=0, actors=2, takes=3, image_size=(1280, 1024), noise
             g["t"] = np.array([p[1] for p in poses])
             for i, (R_b, t_b) in enumerate(poses):
                 for side, cam in cams.items():
-                    image = render_board(rig, cam, texture, ppm, R_b, t_b, rays[side], rng, noise)
+                    image = render_board(rig, cam, texture, ppm, R_b, t_b, rays[side], rng, noise, board.margin_mm)
                     _write_png(out / folder / side / f"{i + 1:02d}.png", image)
                     g[f"corners_px/{side}/{i + 1:02d}"] = cam.project(board.corners_mm() @ R_b.T + t_b)
             say(f"{folder}: {len(poses)} board poses")
