@@ -2,6 +2,7 @@
 
     python bench/coding.py [--nodes 3000] [--modes 100] [--actors 2] [--takes 5]
     python bench/coding.py --speed          # 1,000 takes of a 10,000-node actor on 200 modes
+    python bench/coding.py --flat           # control: the face's outline flattened, uniform 1 mm, normal parts only
 
 Prints, per actor: the relative reconstruction error (mass norm) with k natural modes and with k semantic modes,
 and the leave-one-take-out recognition accuracy. --speed times the projection alone (after loading).
@@ -35,6 +36,8 @@ def main():
     p.add_argument("--actors", type=int, default=2)
     p.add_argument("--takes", type=int, default=5)
     p.add_argument("--speed", action="store_true")
+    p.add_argument("--flat", action="store_true", help="the control case: a flat plate of the face's outline, "
+                   "uniform thickness, only the fields' components normal to it")
     args = p.parse_args()
     if args.speed:
         speed()
@@ -44,12 +47,15 @@ def main():
     for seed in range(1, args.actors + 1):
         shape = face.actor_shape(seed)
         v, f = face.face_mesh(args.nodes, shape)
-        basis = fem.modal_basis(v, f, fem.thickness_from_config(v, f, cfg["thickness"]), n_modes=args.modes)
+        model = v * [1, 1, 0] if args.flat else v
+        thickness = cfg["thickness"]["default_mm"] if args.flat else fem.thickness_from_config(v, f, cfg["thickness"])
+        basis = fem.modal_basis(model, f, thickness, n_modes=args.modes)
         names, fields = [], []
         for e in expressions.EXPRESSIONS:
             for t in range(args.takes):
                 names.append(e)
-                fields.append(expressions.displacement(v, e, shape, actor_seed=seed, take=t))
+                d = expressions.displacement(v, e, shape, actor_seed=seed, take=t)
+                fields.append(d * [0, 0, 1] if args.flat else d)
         fields = np.array(fields)
         M = basis.mass_translational
         proj = coding.project(basis.shapes, M, fields)
