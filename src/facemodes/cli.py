@@ -45,6 +45,18 @@ def cmd_phantom(args) -> None:
     _log(f"wrote the phantom capture session to {args.out}")
 
 
+def cmd_calibrate(args) -> None:
+    from . import calibrate
+
+    folder = Path(args.folder)
+    board = calibrate.parse_board(args.board) if args.board else calibrate.read_board_json(folder / "board.json")
+    rig = calibrate.calibrate_opencv(folder, board, log=_log)
+    calibrate.write_rig(args.out, rig)
+    used = sum(v["used"] for v in rig["views"])
+    _log(f"wrote {args.out}: {used} of {len(rig['views'])} views, RMS {rig['rms_px']:.3f} px, "
+         f"epipolar RMS {rig['epipolar_rms_px']:.3f} px ({rig['backend']})")
+
+
 def cmd_modes(args) -> None:
     from . import config as cfg
     from .fem import build_modal_basis
@@ -153,6 +165,15 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("--config", type=Path, default=None)
     s.set_defaults(run=cmd_phantom)
 
+    s = sub.add_parser("calibrate", help="calibrate the stereo rig from board images (rig file, JSON)")
+    s.add_argument("folder", type=Path, help="DATASET/calibration, with left/ and right/ images paired by name")
+    s.add_argument("--out", required=True, type=Path)
+    s.add_argument("--board", default=None, help="e.g. charuco:9x7:20:15:DICT_5X5_100 or chessboard:9x6:25 "
+                   "(default: FOLDER/board.json)")
+    s.add_argument("--backend", choices=["opencv"], default="opencv",
+                   help="opencv (the mrcal path is still to come)")
+    s.set_defaults(run=cmd_calibrate)
+
     s = sub.add_parser("modes", help="the natural modal basis of a surface (HDF5)")
     s.add_argument("mesh", type=Path, help="triangle surface meshio reads (PLY, OBJ, STL, VTU...), mm")
     s.add_argument("--out", required=True, type=Path)
@@ -202,6 +223,7 @@ def parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     from .calculix import CalculixError
+    from .calibrate import CalibrationError
     from .config import ConfigError
     from .mesh import MeshError
     from .displacements import DisplacementsFileError
@@ -210,7 +232,8 @@ def main(argv=None) -> int:
     args = parser().parse_args(argv)
     try:
         args.run(args)
-    except (MeshError, ConfigError, ModesFileError, DisplacementsFileError, CalculixError, ValueError, OSError) as exc:
+    except (MeshError, ConfigError, ModesFileError, DisplacementsFileError, CalculixError, CalibrationError, ValueError,
+            OSError) as exc:
         print(f"facemodes {args.command}: error: {exc}", file=sys.stderr)
         return 2
     return 0
