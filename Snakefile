@@ -12,6 +12,7 @@ report: "workflow/report/workflow.rst"
 
 include: "workflow/rules/common.smk"
 include: "workflow/rules/phantom.smk"
+include: "workflow/rules/calibrate.smk"
 include: "workflow/rules/face.smk"
 include: "workflow/rules/modes.smk"
 include: "workflow/rules/coding.smk"

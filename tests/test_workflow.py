@@ -41,7 +41,7 @@ def workflow_copy(tmp_path_factory):
         src = ROOT / item
         (shutil.copytree if src.is_dir() else shutil.copy)(src, work / item)
     (work / "config" / "config.yaml").write_text(
-        "face: {actors: [ann, bob], nodes: 400}\nphantom: {takes: 2, image_size: [320, 256], boards: 3}\nmodes: {n_modes: 8}\n"
+        "face: {actors: [ann, bob], nodes: 400}\nphantom: {takes: 2, image_size: [480, 384], boards: 5}\nmodes: {n_modes: 8}\n"
     )
     snakemake(work)
     return work
@@ -75,6 +75,8 @@ def test_the_run_makes_every_actors_modes_and_figures(workflow_copy):
     b = read_modes(workflow_copy / "results" / "bob" / "modes.h5")
     assert abs(a.frequency_hz[0] / b.frequency_hz[0] - 1) > 1e-3
     assert planned_jobs(workflow_copy) == {}  # nothing left to do
+    rig = __import__("json").loads((workflow_copy / "results" / "rig.json").read_text())
+    assert rig["rms_px"] < 0.5 and all(v["used"] for v in rig["views"])
 
 
 def test_changing_the_thickness_reruns_only_the_modal_bases_and_what_reads_them(workflow_copy):
@@ -90,7 +92,7 @@ def test_editing_a_module_reruns_the_rules_that_use_it(workflow_copy):
     module = workflow_copy / "src" / "facemodes" / "report.py"
     module.write_text(module.read_text() + "\n# an edit\n")
     assert planned_jobs(workflow_copy) == {"plot_modes": 2, "statistics": 2, "recognition": 2, "synthesis": 2,
-                                           "all": 1}
+                                           "calibrate": 1, "all": 1}
 
 
 def test_a_config_typo_is_refused_at_start_naming_the_key(workflow_copy):

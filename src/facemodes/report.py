@@ -129,3 +129,25 @@ def plot_confusion(confusion, names, path, title="Leave-one-take-out recognition
     ax.set_title(f"{title}: {100 * accuracy:.0f} %", fontsize=10)
     _save(fig, path)
     plt.close(fig)
+
+
+def plot_calibration(rig: dict, path) -> None:
+    """Per-view reprojection error of the rig calibration, left and right; views left out are marked."""
+    plt = _pyplot()
+    views = rig["views"]
+    x = np.arange(len(views))
+    fig, ax = plt.subplots(figsize=(max(6, 0.35 * len(views)), 3.5))
+    left = [v["rms_left_px"] if v["used"] else np.nan for v in views]
+    right = [v["rms_right_px"] if v["used"] else np.nan for v in views]
+    ax.bar(x - 0.2, left, 0.4, label="left")
+    ax.bar(x + 0.2, right, 0.4, label="right")
+    for i, v in enumerate(views):
+        if not v["used"]:
+            ax.text(i, 0, "left out", rotation=90, ha="center", va="bottom", fontsize=7, color="tab:red")
+    ax.set_xticks(x, [v["name"] for v in views], rotation=90, fontsize=7)
+    ax.set_ylabel("RMS reprojection error (px)")
+    ax.set_title(f"{rig['backend']}: RMS {rig['rms_px']:.3f} px, epipolar {rig['epipolar_rms_px']:.3f} px",
+                 fontsize=10)
+    ax.legend()
+    _save(fig, path)
+    plt.close(fig)

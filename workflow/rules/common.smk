@@ -27,7 +27,11 @@ def actor_seed(wildcards):
 
 
 def all_outputs():
-    return ["resources/phantom"] + expand(
+    return [
+        "resources/phantom",
+        "results/rig.json",
+        "results/figures/calibration.png",
+    ] + expand(
         [
             "results/{actor}/modes.h5",
             "results/{actor}/modes.vtu",
