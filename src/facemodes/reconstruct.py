@@ -4,7 +4,7 @@ Work in progress (the measurement issue): measured on the phantom at 1280 x 1024
 (within 90 % of the outline) is within 0.030 mm RMS of the true surface with 21 px subsets and 0.022 mm with 31 px
 subsets, once the second-order shape function removes the curvature bias (affine only: 0.058 mm, biased); lips,
 eye and brow borders and the outline are worse, the COLMAP workspace and the CLI are still to come, and a neutral
-takes about 30 s.
+takes about 30 s (`python bench/reconstruct.py`, and `--affine`).
 
 Points are measured on a regular grid of the rectified left image (every `step` px); each is a subset matched in
 the rectified right image, seeded by OpenCV's semi-global block matching and refined by IC-GN (affine, ZNSSD,

@@ -1,0 +1,63 @@
+"""Accuracy and time of the neutral reconstruction against the phantom's true surface.
+
+    python bench/reconstruct.py [--size 1280x1024] [--step 8] [--radius 6 10 15] [--affine]
+
+Prints, per subset radius: wall time, valid points on the inner skin (within 90 % of the outline) and their
+distance to the true surface (RMS, median, mean: the mean shows a bias), with the second-order shape function
+unless --affine.
+"""
+
+import argparse
+import tempfile
+import time
+from pathlib import Path
+
+import cv2
+import h5py
+import numpy as np
+
+from facemodes import face, phantom, reconstruct
+
+
+def main():
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--size", default="1280x1024")
+    p.add_argument("--step", type=int, default=8)
+    p.add_argument("--radius", type=int, nargs="+", default=[6, 10, 15])
+    p.add_argument("--affine", action="store_true")
+    args = p.parse_args()
+    size = tuple(int(v) for v in args.size.split("x"))
+    shape = face.actor_shape(1)
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = Path(tmp)
+        phantom.write_dataset(tmp, seed=0, actors=1, takes=1, image_size=size, n_boards=3, chessboard=False,
+                              expression_names=("smile",))
+        left = cv2.imread(str(tmp / "actors/actor1/neutral/left.png"), cv2.IMREAD_GRAYSCALE)
+        right = cv2.imread(str(tmp / "actors/actor1/neutral/right.png"), cv2.IMREAD_GRAYSCALE)
+        with h5py.File(tmp / "truth.h5") as f:
+            rig = {"image_size": list(f["rig/image_size"][()]),
+                   "left": {"K": f["rig/left/K"][()], "dist": f["rig/left/dist"][()]},
+                   "right": {"K": f["rig/right/K"][()], "dist": f["rig/right/dist"][()]},
+                   "R": f["rig/R"][()], "T": f["rig/T"][()]}
+            face_R, face_t = f["rig/face_R"][()], f["rig/face_t"][()]
+    for radius in args.radius:
+        started = time.perf_counter()
+        rec = reconstruct.reconstruct(rig, left, right, step=args.step, radius=radius, second_order=not args.affine)
+        elapsed = time.perf_counter() - started
+        pf = (rec.points[rec.valid] - face_t) @ face_R
+        eps = 1e-3
+        h = face.height(pf[:, 0], pf[:, 1], shape)
+        gx = (face.height(pf[:, 0] + eps, pf[:, 1], shape) - face.height(pf[:, 0] - eps, pf[:, 1], shape)) / (2 * eps)
+        gy = (face.height(pf[:, 0], pf[:, 1] + eps, shape) - face.height(pf[:, 0], pf[:, 1] - eps, shape)) / (2 * eps)
+        dist = (pf[:, 2] - h) / np.sqrt(1 + gx**2 + gy**2)
+        v, ax = face._outline_scale(pf[:, 1], shape)
+        inner = (face.regions(pf[:, 0], pf[:, 1], shape) == face.REGIONS["skin"]) & (np.hypot(pf[:, 0] / ax, v) < 0.9)
+        d = dist[inner]
+        print(f"radius {radius:2d} ({'affine' if args.affine else 'second order'}): {elapsed:5.1f} s, "
+              f"{inner.sum()} inner-skin points, RMS {np.sqrt(np.mean(d**2)):.4f} mm, median |d| "
+              f"{np.median(np.abs(d)):.4f} mm, mean {d.mean():+.4f} mm; all {rec.valid.sum()} valid points RMS "
+              f"{np.sqrt(np.mean(dist**2)):.4f} mm")
+
+
+if __name__ == "__main__":
+    main()
