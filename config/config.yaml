@@ -8,7 +8,7 @@ phantom:
   takes: 3
   image_size: [640, 512]
   noise: 1.0
-  boards: 12
+  boards: 15
 modes:
   n_modes: 50
   solver: scipy

@@ -39,6 +39,9 @@ def test_truth_file_layout(small_dataset):
         assert np.allclose(R @ R.T, np.eye(3)) and 120 < np.linalg.norm(T) < 250
         assert list(f["rig/image_size"][()]) == [320, 256]
         assert f["board/calibration"].attrs["dictionary"] == "DICT_5X5_100"
+        board = f["board"].attrs
+        assert board["type"] == "charuco" and board["square_mm"] == 20.0 and board["marker_mm"] == 15.0
+        assert f["board/calibration/R"].shape == (3, 3, 3) and f["board/calibration/t"].shape == (3, 3)
         v = f["actors/actor1/neutral/vertices"][()]
         d = f["actors/actor1/smile/take1/displacement"][()]
         assert v.shape == d.shape and 450 < v[:, 2].mean() < 800  # in front of the rig, mm

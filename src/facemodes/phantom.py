@@ -427,6 +427,8 @@ def write_dataset(out, seed=0, actors=2, takes=3, image_size=(1280, 1024), noise
             g = f.create_group(f"board/{folder}")
             for key, value in board.spec().items():
                 g.attrs[key] = value
+                if folder == "calibration":  # /board itself describes the main (ChArUco) board
+                    f["board"].attrs[key] = value
             (out / folder).mkdir(parents=True, exist_ok=True)
             (out / folder / "board.json").write_text(json.dumps(board.spec(), indent=2) + "\n")
             poses = board_poses(rig, board, n_boards, seed + (folder != "calibration"))
