@@ -1,9 +1,10 @@
 """Lowest eigenpairs of the sparse symmetric pencil (K, M): shift-invert block Lanczos.
 
-Why not ARPACK (scipy's eigsh) alone: for 200 modes of a 60,000-DOF shell it spends most of its time in
-one-vector-at-a-time reorthogonalisation and single right-hand-side solves (90 s measured here, bench/modes.py).
-A block Krylov space with full reorthogonalisation in BLAS-3 and solves of a whole block at once does the same job
-in a fraction of that. The factorisation is CHOLMOD through cholespy when installed, else SuperLU with the MMD
+Why not ARPACK (scipy's eigsh): for 200 modes of a 60,000-DOF face shell it spends most of its time in
+one-vector-at-a-time reorthogonalisation (127 s against 76 s here with the same factorisation,
+`python bench/modes.py --no-ccx --arpack`). A block Krylov space with full reorthogonalisation in BLAS-3 does the
+same job faster, though the shell's crowded spectrum near its ring frequency still needs a space of many times
+the number of modes. The factorisation is CHOLMOD through cholespy when installed, else SuperLU with the MMD
 ordering on A^T + A (the faster of SuperLU's orderings measured here).
 
 Every returned vector set is M-orthonormal to round-off: the final step is a Rayleigh-Ritz projection on an
