@@ -87,28 +87,15 @@ def _id_lines(ids) -> list[str]:
 
 
 def _check_mesh(vertices, faces, thickness):
+    from .mesh import check_surface
+
     v = np.asarray(vertices, dtype=float)
     f = np.asarray(faces)
-    if v.ndim != 2 or v.shape[1] != 3:
-        raise ValueError(f"vertices must be (n, 3), got {v.shape}")
-    if f.ndim != 2 or f.shape[1] != 3:
-        raise ValueError(f"faces must be (m, 3), got {f.shape}")
-    if not np.issubdtype(f.dtype, np.integer):
-        if not np.all(f == np.round(f)):
-            raise ValueError("faces must hold integer vertex indices")
+    if f.ndim == 2 and not np.issubdtype(f.dtype, np.integer) and not np.all(f == np.round(f)):
+        raise ValueError("faces must hold integer vertex indices")
     f = f.astype(np.int64)
-    if f.size and (f.min() < 0 or f.max() >= len(v)):
-        raise ValueError("faces index a vertex out of range")
-    if not np.all(np.isfinite(v)):
-        raise ValueError("vertices must be finite")
-    if np.any((f[:, 0] == f[:, 1]) | (f[:, 1] == f[:, 2]) | (f[:, 2] == f[:, 0])):
-        raise ValueError("faces must have three distinct vertices")
-    unused = np.setdiff1d(np.arange(len(v)), f.reshape(-1))
-    if unused.size:
-        # ccx writes no results for nodes outside every element.
-        raise ValueError(
-            f"{unused.size} vertices are in no face (first: "
-            f"{unused[:5].tolist()}); drop them before calling ccx")
+    # The package's one set of surface checks (ccx also writes no results for nodes outside every element).
+    check_surface(v, f, name="CalculiX deck")
     t = np.asarray(thickness, dtype=float)
     if t.ndim == 0:
         t = np.full(len(f), float(t))
