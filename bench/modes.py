@@ -36,8 +36,8 @@ elif solver == "arpack":  # the same pencil and factorisation, ARPACK's eigsh in
     free = np.setdiff1d(np.arange(K.shape[0]), fem.fixed_dofs(len(v), border_vertices(f), "clamped"))
     K, M = K[free][:, free], M[free][:, free]
     solve, name = eigen.factorize(K)
-    lam = np.sort(spla.eigsh(K, k=n_modes, M=M, sigma=0.0, which="LM", return_eigenvectors=False,
-                             OPinv=spla.LinearOperator(K.shape, matvec=solve, dtype=float)))
+    lam = np.sort(spla.eigsh(K, k=n_modes, M=M, sigma=0.0, which="LM", return_eigenvectors=True,
+                             OPinv=spla.LinearOperator(K.shape, matvec=solve, dtype=float))[0])
     wall = time.perf_counter() - t
     np.savez(out, frequency_hz=np.sqrt(lam) / (2 * np.pi), wall=wall, info=json.dumps({"solver_version": "ARPACK (scipy eigsh)", "factorization": name}))
     sys.exit(0)

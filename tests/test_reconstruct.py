@@ -1,4 +1,5 @@
-"""The measured neutral against the phantom's true surface (work in progress: the 0.02 mm target is not met yet)."""
+"""The measured neutral and a tracked take against the phantom's truth (work in progress: the 0.02 mm targets are
+not met yet; these tests guard what is reached, at 640 x 512)."""
 
 import cv2
 import h5py
@@ -57,3 +58,24 @@ def test_icgn_refines_the_sgbm_seed_on_skin(session):
     # The mesh over the grid uses valid points only and leaves the holes open.
     tris = reconstruct.grid_mesh(rec.valid, rec.grid_shape)
     assert len(tris) > 0 and rec.valid[tris].all()
+
+
+def test_tracking_a_take_recovers_the_true_displacement(session):
+    from facemodes import expressions, track
+
+    shape = face.actor_shape(1)
+    read = lambda p: cv2.imread(str(session / p), cv2.IMREAD_GRAYSCALE)
+    with h5py.File(session / "truth.h5") as f:
+        rig = true_rig(f)
+        face_R, face_t = f["rig/face_R"][()], f["rig/face_t"][()]
+    neutral_left = read("actors/actor1/neutral/left.png")
+    rec = reconstruct.reconstruct(rig, neutral_left, read("actors/actor1/neutral/right.png"), step=8, radius=8)
+    result = track.track(rig, rec, neutral_left, read("actors/actor1/smile/take1/left.png"),
+                         read("actors/actor1/smile/take1/right.png"), radius=8)
+    assert result.valid.sum() > 0.9 * rec.valid.sum()
+    assert not result.valid[~rec.valid].any()  # nothing invented where the neutral was not measured
+    pf = (result.vertices[result.valid] - face_t) @ face_R
+    truth = expressions.displacement(pf, "smile", shape, actor_seed=1, take=0) @ face_R.T
+    error = np.linalg.norm(result.displacement[result.valid] - truth, axis=1)
+    assert np.linalg.norm(truth, axis=1).max() > 4.0  # a real expression, millimetres
+    assert np.sqrt(np.mean(error**2)) < 0.1 and np.median(error) < 0.05, (np.sqrt(np.mean(error**2)), np.median(error))
