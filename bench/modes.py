@@ -1,6 +1,6 @@
 """The modal basis of a face: the scipy path against CalculiX S6 on the same model, in the same run.
 
-    python bench/modes.py [--nodes 10000] [--modes 200] [--no-ccx] [--arpack]
+    python bench/modes.py [--nodes 10000] [--modes 200] [--no-ccx]
 
 Each solver runs in its own child process, so each one's peak memory (max RSS) is its own. Prints wall time,
 peak memory and the frequency agreement (paired by the modal assurance criterion in the mass product).
@@ -29,18 +29,6 @@ th = fem.thickness_from_config(v, f, cfg["thickness"])
 t = time.perf_counter()
 if solver == "scipy":
     b = fem.modal_basis(v, f, th, n_modes=n_modes)
-elif solver == "arpack":  # the same pencil and factorisation, ARPACK's eigsh instead of the block Lanczos
-    import scipy.sparse.linalg as spla
-    from facemodes import eigen
-    K, M = fem.assemble(v, f, th)
-    free = np.setdiff1d(np.arange(K.shape[0]), fem.fixed_dofs(len(v), border_vertices(f), "clamped"))
-    K, M = K[free][:, free], M[free][:, free]
-    solve, name = eigen.factorize(K)
-    lam = np.sort(spla.eigsh(K, k=n_modes, M=M, sigma=0.0, which="LM", return_eigenvectors=True,
-                             OPinv=spla.LinearOperator(K.shape, matvec=solve, dtype=float))[0])
-    wall = time.perf_counter() - t
-    np.savez(out, frequency_hz=np.sqrt(lam) / (2 * np.pi), wall=wall, info=json.dumps({"solver_version": "ARPACK (scipy eigsh)", "factorization": name}))
-    sys.exit(0)
 else:
     b = fem.calculix_modal_basis(v, f, th, n_modes, "clamped", fem.Material(), "lumped", border_vertices(f),
                                  threads=2)
@@ -64,13 +52,12 @@ def main():
     p.add_argument("--nodes", type=int, default=10000)
     p.add_argument("--modes", type=int, default=200)
     p.add_argument("--no-ccx", action="store_true", help="the scipy path only")
-    p.add_argument("--arpack", action="store_true", help="also ARPACK (scipy eigsh) on the same pencil")
     args = p.parse_args()
     import scipy.sparse as sp
 
     with tempfile.TemporaryDirectory() as tmp:
         results = {}
-        for solver in ["scipy"] + (["arpack"] if args.arpack else []) + ([] if args.no_ccx else ["calculix"]):
+        for solver in ["scipy"] + ([] if args.no_ccx else ["calculix"]):
             started = time.perf_counter()
             data, rss = run_child(args.nodes, args.modes, solver, os.path.join(tmp, f"{solver}.npz"))
             results[solver] = data

@@ -1,7 +1,9 @@
-"""The block Lanczos eigen solver against ARPACK on the same pencil."""
+"""The eigen solver against a dense solve of the same pencil, with either factorisation."""
+
+import builtins
 
 import numpy as np
-import scipy.sparse.linalg as spla
+import scipy.linalg
 
 from facemodes import eigen, fem
 from facemodes.mesh import border_vertices, structured_plate
@@ -15,20 +17,18 @@ def curved_plate_pencil(n=16):
     return K[free][:, free], M[free][:, free]
 
 
-def test_block_lanczos_agrees_with_arpack():
-    K, M = curved_plate_pencil()
-    lam, X, info = eigen.lowest_modes(K, M, 40)
-    assert info["method"].startswith("block Lanczos")
-    ref = spla.eigsh(K, k=40, M=M, sigma=0.0, which="LM", return_eigenvectors=False)
-    assert np.allclose(lam, np.sort(ref), rtol=1e-9)
-    assert np.abs(X.T @ (M @ X) - np.eye(40)).max() < 1e-10
+def test_lowest_modes_agree_with_a_dense_solve():
+    K, M = curved_plate_pencil(12)
+    lam, X, info = eigen.lowest_modes(K, M, 30)
+    assert info["method"].startswith("ARPACK")
+    dense = scipy.linalg.eigh(K.toarray(), M.toarray(), eigvals_only=True, subset_by_index=(0, 29))
+    assert np.allclose(lam, dense, rtol=1e-9)
+    assert np.abs(X.T @ (M @ X) - np.eye(30)).max() < 1e-10
     residual = np.linalg.norm(K @ X - (M @ X) * lam, axis=0) / np.linalg.norm(K @ X, axis=0)
     assert residual.max() < 1e-8
 
 
 def test_superlu_fallback_gives_the_same_modes(monkeypatch):
-    import builtins
-
     K, M = curved_plate_pencil(10)
     with_default = eigen.lowest_modes(K, M, 12)[0]
     real_import = builtins.__import__

@@ -5,6 +5,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from facemodes.modes_file import read_modes
@@ -101,3 +102,30 @@ def test_a_config_typo_is_refused_at_start_naming_the_key(workflow_copy):
     run = snakemake(workflow_copy, "--dry-run", "--configfile", str(typo), check=False)
     assert run.returncode != 0
     assert "n_modez" in run.stdout + run.stderr
+
+
+def h5_datasets(path):
+    import h5py
+
+    out = {}
+    with h5py.File(path) as f:
+        f.visititems(lambda name, item: out.__setitem__(name, item[()]) if isinstance(item, h5py.Dataset) else None)
+    return out
+
+
+@pytest.mark.slow
+def test_two_runs_give_the_same_numbers(workflow_copy, tmp_path):
+    """A second run from scratch on the same data and config: every HDF5 dataset equal (timestamps aside)."""
+    again = tmp_path / "again"
+    again.mkdir()
+    for item in ("Snakefile", "workflow", "scripts", "envs", "profiles", "config", "src"):
+        src = workflow_copy / item
+        (shutil.copytree if src.is_dir() else shutil.copy)(src, again / item)
+    snakemake(again)
+    files = sorted(p.relative_to(workflow_copy) for p in (workflow_copy / "results").rglob("*.h5"))
+    assert len(files) >= 10
+    for rel in files:
+        first, second = h5_datasets(workflow_copy / rel), h5_datasets(again / rel)
+        assert first.keys() == second.keys(), rel
+        for name in first:
+            assert np.array_equal(first[name], second[name]), (rel, name)
