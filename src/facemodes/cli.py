@@ -35,7 +35,9 @@ def cmd_phantom(args) -> None:
         try:
             size = [int(v) for v in args.size.lower().split("x")]
         except ValueError:
-            raise ValueError(f"--size must be WIDTHxHEIGHT, e.g. 1280x1024, not {args.size!r}") from None
+            size = []
+        if len(size) != 2 or min(size) < 64:
+            raise ValueError(f"--size must be WIDTHxHEIGHT of at least 64 px, e.g. 1280x1024, not {args.size!r}")
     actors = args.actors if args.actors is not None else config["face"]["actors"]
     phantom.write_dataset(args.out, seed=p["seed"] if args.seed is None else args.seed, actors=actors,
                           takes=p["takes"] if args.takes is None else args.takes, image_size=tuple(size),
