@@ -129,3 +129,21 @@ def test_two_runs_give_the_same_numbers(workflow_copy, tmp_path):
         assert first.keys() == second.keys(), rel
         for name in first:
             assert np.array_equal(first[name], second[name]), (rel, name)
+
+
+def test_keep_going_finishes_the_other_actors_and_the_log_names_the_bad_file(workflow_copy):
+    image = workflow_copy / "resources" / "phantom" / "actors" / "bob" / "neutral" / "left.png"
+    original = image.read_bytes()
+    ann_figure = workflow_copy / "results" / "ann" / "figures" / "avatar.png"
+    before = ann_figure.stat().st_mtime_ns
+    try:
+        image.write_bytes(b"corrupt")
+        run = snakemake(workflow_copy, "--forcerun", "synthesis", "--keep-going", check=False)
+        assert run.returncode != 0
+        log = (workflow_copy / "logs" / "synthesis" / "bob.log").read_text()
+        assert str(image.relative_to(workflow_copy)) in log and "missing or unreadable" in log
+        assert "largest displacement" in (workflow_copy / "logs" / "synthesis" / "ann.log").read_text()
+        assert ann_figure.stat().st_mtime_ns > before  # ann was redone in the same run
+        assert not (workflow_copy / "results" / "bob" / "figures" / "avatar.png").exists()  # no half result kept
+    finally:
+        image.write_bytes(original)
