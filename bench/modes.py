@@ -74,8 +74,7 @@ def main():
             mac = cross**2 / np.outer(np.einsum("ij,ji->i", A, M @ A.T), np.einsum("ij,ji->i", B, M @ B.T))
             pair = mac.argmax(axis=1)
             err = 100 * (a["frequency_hz"] / b["frequency_hz"][pair] - 1)
-            for upto in (10, 50, args.modes):
-                upto = min(upto, args.modes)
+            for upto in sorted({min(k, args.modes) for k in (10, 50, args.modes)}):
                 print(f"first {upto:4d} modes: frequency difference scipy/ccx max {np.abs(err[:upto]).max():.2f} %, "
                       f"median {np.median(np.abs(err[:upto])):.2f} %; MAC of paired modes min "
                       f"{mac[np.arange(upto), pair[:upto]].min():.3f}")

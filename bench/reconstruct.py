@@ -34,11 +34,8 @@ def main():
                               expression_names=("smile",))
         left = cv2.imread(str(tmp / "actors/actor1/neutral/left.png"), cv2.IMREAD_GRAYSCALE)
         right = cv2.imread(str(tmp / "actors/actor1/neutral/right.png"), cv2.IMREAD_GRAYSCALE)
+        rig = phantom.truth_rig(tmp / "truth.h5")
         with h5py.File(tmp / "truth.h5") as f:
-            rig = {"image_size": list(f["rig/image_size"][()]),
-                   "left": {"K": f["rig/left/K"][()], "dist": f["rig/left/dist"][()]},
-                   "right": {"K": f["rig/right/K"][()], "dist": f["rig/right/dist"][()]},
-                   "R": f["rig/R"][()], "T": f["rig/T"][()]}
             face_R, face_t = f["rig/face_R"][()], f["rig/face_t"][()]
     for radius in args.radius:
         started = time.perf_counter()

@@ -30,11 +30,8 @@ def main():
         read = lambda q: cv2.imread(str(tmp / q), cv2.IMREAD_GRAYSCALE)
         images = [read(f"actors/actor1/{q}") for q in ("neutral/left.png", "neutral/right.png",
                                                        "smile/take1/left.png", "smile/take1/right.png")]
+        rig = phantom.truth_rig(tmp / "truth.h5")
         with h5py.File(tmp / "truth.h5") as f:
-            rig = {"image_size": list(f["rig/image_size"][()]),
-                   "left": {"K": f["rig/left/K"][()], "dist": f["rig/left/dist"][()]},
-                   "right": {"K": f["rig/right/K"][()], "dist": f["rig/right/dist"][()]},
-                   "R": f["rig/R"][()], "T": f["rig/T"][()]}
             face_R, face_t = f["rig/face_R"][()], f["rig/face_t"][()]
     rec = reconstruct.reconstruct(rig, images[0], images[1], step=args.step, radius=args.radius)
     started = time.perf_counter()

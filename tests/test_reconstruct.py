@@ -17,13 +17,6 @@ def session(tmp_path_factory):
     return out
 
 
-def true_rig(f):
-    return {"image_size": list(f["rig/image_size"][()]),
-            "left": {"K": f["rig/left/K"][()], "dist": f["rig/left/dist"][()]},
-            "right": {"K": f["rig/right/K"][()], "dist": f["rig/right/dist"][()]},
-            "R": f["rig/R"][()], "T": f["rig/T"][()]}
-
-
 def distance_to_truth(points, f, shape):
     """Signed distance (mm) of measured points to the true surface, and their face-frame coordinates."""
     pf = (points - f["rig/face_t"][()]) @ f["rig/face_R"][()]
@@ -37,7 +30,7 @@ def distance_to_truth(points, f, shape):
 def test_icgn_refines_the_sgbm_seed_on_skin(session):
     shape = face.actor_shape(1)
     with h5py.File(session / "truth.h5") as f:
-        rig = true_rig(f)
+        rig = phantom.truth_rig(session / "truth.h5")
         left = cv2.imread(str(session / "actors/actor1/neutral/left.png"), cv2.IMREAD_GRAYSCALE)
         right = cv2.imread(str(session / "actors/actor1/neutral/right.png"), cv2.IMREAD_GRAYSCALE)
         rec = reconstruct.reconstruct(rig, left, right, step=4, radius=8)
@@ -66,7 +59,7 @@ def test_tracking_a_take_recovers_the_true_displacement(session):
     shape = face.actor_shape(1)
     read = lambda p: cv2.imread(str(session / p), cv2.IMREAD_GRAYSCALE)
     with h5py.File(session / "truth.h5") as f:
-        rig = true_rig(f)
+        rig = phantom.truth_rig(session / "truth.h5")
         face_R, face_t = f["rig/face_R"][()], f["rig/face_t"][()]
     neutral_left = read("actors/actor1/neutral/left.png")
     rec = reconstruct.reconstruct(rig, neutral_left, read("actors/actor1/neutral/right.png"), step=8, radius=8)

@@ -475,3 +475,14 @@ def write_dataset(out, seed=0, actors=2, takes=3, image_size=(1280, 1024), noise
                     tg["head_R"] = rig.face_R @ R_h @ rig.face_R.T
                     tg["head_t"] = rig.face_R @ t_h + rig.face_t - rig.face_R @ R_h @ rig.face_R.T @ rig.face_t
             say(f"{actor}: neutral and {len(expression_names) * takes} takes")
+
+
+def truth_rig(truth_path) -> dict:
+    """The phantom's true rig in the rig file's layout (docs/rig-file.md), to measure with it directly."""
+    import h5py
+
+    with h5py.File(truth_path) as f:
+        return {"image_size": [int(v) for v in f["rig/image_size"][()]],
+                "left": {"K": f["rig/left/K"][()], "dist": f["rig/left/dist"][()]},
+                "right": {"K": f["rig/right/K"][()], "dist": f["rig/right/dist"][()]},
+                "R": f["rig/R"][()], "T": f["rig/T"][()], "backend": "phantom truth"}
