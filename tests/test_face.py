@@ -1,4 +1,4 @@
-"""Tests for the procedural face surface and its triangulation (numpy only checks)."""
+"""Tests for the procedural face surface and its triangulation."""
 import time
 
 import numpy as np
@@ -6,35 +6,7 @@ import pytest
 
 from facemodes.face import (OUTSIDE, REGIONS, FaceShape, actor_shape, face_mesh, height,
                             inside, landmarks, regions)
-
-
-def min_angles_deg(verts, faces):
-    """Smallest interior angle of each triangle, in 3D."""
-    P = verts[faces]
-    out = []
-    for k in range(3):
-        a = P[:, (k + 1) % 3] - P[:, k]
-        b = P[:, (k + 2) % 3] - P[:, k]
-        c = np.einsum("ij,ij->i", a, b) / (np.linalg.norm(a, axis=1) * np.linalg.norm(b, axis=1))
-        out.append(np.degrees(np.arccos(np.clip(c, -1, 1))))
-    return np.min(out, axis=0)
-
-
-def n_components(n, faces):
-    """Connected components of the vertex graph (union-find over edges)."""
-    parent = np.arange(n)
-
-    def find(i):
-        while parent[i] != i:
-            parent[i] = parent[parent[i]]
-            i = parent[i]
-        return i
-
-    for a, b in np.vstack([faces[:, [0, 1]], faces[:, [1, 2]]]):
-        ra, rb = find(a), find(b)
-        if ra != rb:
-            parent[ra] = rb
-    return len({find(i) for i in range(n)})
+from facemodes.mesh import min_angles_deg, n_components
 
 
 def border_loops(faces):
