@@ -47,24 +47,40 @@ class ModalBasis:
         return len(self.frequency_hz)
 
 
-def assemble(vertices, faces, thickness, material=Material(), mass="lumped", drilling_factor=1e-2):
-    """Global stiffness and mass (6n x 6n CSR)."""
-    p = vertices[faces]
-    Ke = shell.element_stiffness(p, thickness, material.E_mpa, material.nu, drilling_factor)
-    Me = shell.element_mass(p, thickness, material.rho_t_per_mm3, mass)
+def _element_dofs(faces):
     dofs = (6 * faces[:, :, None] + np.arange(6)).reshape(len(faces), 18)
-    rows = np.broadcast_to(dofs[:, :, None], Ke.shape).ravel()
-    cols = np.broadcast_to(dofs[:, None, :], Ke.shape).ravel()
+    rows = np.broadcast_to(dofs[:, :, None], (len(faces), 18, 18)).ravel()
+    cols = np.broadcast_to(dofs[:, None, :], (len(faces), 18, 18)).ravel()
+    return dofs, rows, cols
+
+
+def assemble_mass(vertices, faces, thickness, material=Material(), mass="lumped"):
+    """Global mass (6n x 6n CSR): diagonal when lumped."""
+    Me = shell.element_mass(vertices[faces], thickness, material.rho_t_per_mm3, mass)
+    dofs, rows, cols = _element_dofs(faces)
     n = 6 * len(vertices)
-    K = sp.csr_matrix((Ke.ravel(), (rows, cols)), shape=(n, n))
     if mass == "lumped":
         diag = np.zeros(n)
         np.add.at(diag, dofs.ravel(), np.einsum("mii->mi", Me).ravel())
-        M = sp.diags(diag, format="csr")
-    else:
-        M = sp.csr_matrix((Me.ravel(), (rows, cols)), shape=(n, n))
+        return sp.diags(diag, format="csr")
+    M = sp.csr_matrix((Me.ravel(), (rows, cols)), shape=(n, n))
+    return (M + M.T) * 0.5
+
+
+def assemble(vertices, faces, thickness, material=Material(), mass="lumped", drilling_factor=1e-2):
+    """Global stiffness and mass (6n x 6n CSR)."""
+    Ke = shell.element_stiffness(vertices[faces], thickness, material.E_mpa, material.nu, drilling_factor)
+    _, rows, cols = _element_dofs(faces)
+    n = 6 * len(vertices)
+    K = sp.csr_matrix((Ke.ravel(), (rows, cols)), shape=(n, n))
     # Symmetrise away the round-off of the element transformations.
-    return (K + K.T) * 0.5, (M + M.T) * 0.5
+    return (K + K.T) * 0.5, assemble_mass(vertices, faces, thickness, material, mass)
+
+
+def translational_block(M, n_vertices: int) -> sp.csr_matrix:
+    """M restricted to the translational DOFs, 3n x 3n in the order x0 y0 z0 x1 ..."""
+    translational = (6 * np.arange(n_vertices)[:, None] + np.arange(3)).ravel()
+    return M[translational][:, translational].tocsr()
 
 
 def fixed_dofs(n_vertices: int, border: np.ndarray, boundary: str) -> np.ndarray:
@@ -123,7 +139,6 @@ def modal_basis(vertices, faces, thickness=1.0, n_modes=50, boundary="clamped", 
     full = np.zeros((6 * n, len(lam)))
     full[free] = X
     per_node = full.T.reshape(len(lam), n, 6)
-    translational = (6 * np.arange(n)[:, None] + np.arange(3)).ravel()
     return ModalBasis(
         vertices=vertices,
         faces=faces,
@@ -132,7 +147,7 @@ def modal_basis(vertices, faces, thickness=1.0, n_modes=50, boundary="clamped", 
         frequency_hz=np.sqrt(np.clip(lam, 0.0, None)) / (2 * np.pi),
         shapes=per_node[:, :, :3].copy(),
         rotations=per_node[:, :, 3:].copy(),
-        mass_translational=M[translational][:, translational].tocsr(),
+        mass_translational=translational_block(M, n),
         provenance={
             "solver": "scipy",
             "solver_version": f"scipy {scipy.__version__}, numpy {np.__version__}",
@@ -207,9 +222,7 @@ def calculix_modal_basis(vertices, faces, thickness, n_modes, boundary, material
     result = calculix.solve(vertices, faces, thickness, border if boundary != "free" else [], boundary=boundary,
                             material={"E": material.E_mpa, "nu": material.nu, "rho": material.rho_t_per_mm3},
                             n_modes=n_modes, element=element, workdir=workdir, threads=threads)
-    _, M = assemble(vertices, faces, thickness, material, mass)
-    n = len(vertices)
-    translational = (6 * np.arange(n)[:, None] + np.arange(3)).ravel()
+    M = assemble_mass(vertices, faces, thickness, material, mass)
     return ModalBasis(
         vertices=np.asarray(vertices, float),
         faces=np.asarray(faces, np.int64),
@@ -218,7 +231,7 @@ def calculix_modal_basis(vertices, faces, thickness, n_modes, boundary, material
         frequency_hz=result["frequency_hz"],
         shapes=result["shapes"],
         rotations=None,
-        mass_translational=M[translational][:, translational].tocsr(),
+        mass_translational=translational_block(M, len(vertices)),
         provenance={
             "solver": "calculix",
             "solver_version": result["solver_version"],
