@@ -8,13 +8,10 @@ unless --affine.
 """
 
 import argparse
-import tempfile
 import time
-from pathlib import Path
 
-import cv2
-import h5py
 import numpy as np
+from _session import one_take
 
 from facemodes import face, phantom, reconstruct
 
@@ -28,25 +25,13 @@ def main():
     args = p.parse_args()
     size = tuple(int(v) for v in args.size.split("x"))
     shape = face.actor_shape(1)
-    with tempfile.TemporaryDirectory() as tmp:
-        tmp = Path(tmp)
-        phantom.write_dataset(tmp, seed=0, actors=1, takes=1, image_size=size, n_boards=3, chessboard=False,
-                              expression_names=("smile",))
-        left = cv2.imread(str(tmp / "actors/actor1/neutral/left.png"), cv2.IMREAD_GRAYSCALE)
-        right = cv2.imread(str(tmp / "actors/actor1/neutral/right.png"), cv2.IMREAD_GRAYSCALE)
-        rig = phantom.truth_rig(tmp / "truth.h5")
-        with h5py.File(tmp / "truth.h5") as f:
-            face_R, face_t = f["rig/face_R"][()], f["rig/face_t"][()]
+    images, rig, face_R, face_t = one_take(size)
+    left, right = images["neutral_left"], images["neutral_right"]
     for radius in args.radius:
         started = time.perf_counter()
         rec = reconstruct.reconstruct(rig, left, right, step=args.step, radius=radius, second_order=not args.affine)
         elapsed = time.perf_counter() - started
-        pf = (rec.points[rec.valid] - face_t) @ face_R
-        eps = 1e-3
-        h = face.height(pf[:, 0], pf[:, 1], shape)
-        gx = (face.height(pf[:, 0] + eps, pf[:, 1], shape) - face.height(pf[:, 0] - eps, pf[:, 1], shape)) / (2 * eps)
-        gy = (face.height(pf[:, 0], pf[:, 1] + eps, shape) - face.height(pf[:, 0], pf[:, 1] - eps, shape)) / (2 * eps)
-        dist = (pf[:, 2] - h) / np.sqrt(1 + gx**2 + gy**2)
+        dist, pf = phantom.distance_to_surface(rec.points[rec.valid], face_R, face_t, shape)
         v, ax = face._outline_scale(pf[:, 1], shape)
         inner = (face.regions(pf[:, 0], pf[:, 1], shape) == face.REGIONS["skin"]) & (np.hypot(pf[:, 0] / ax, v) < 0.9)
         d = dist[inner]

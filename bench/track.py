@@ -4,15 +4,12 @@
 """
 
 import argparse
-import tempfile
 import time
-from pathlib import Path
 
-import cv2
-import h5py
 import numpy as np
+from _session import one_take
 
-from facemodes import expressions, face, phantom, reconstruct, track
+from facemodes import expressions, face, reconstruct, track
 
 
 def main():
@@ -23,19 +20,12 @@ def main():
     args = p.parse_args()
     size = tuple(int(v) for v in args.size.split("x"))
     shape = face.actor_shape(1)
-    with tempfile.TemporaryDirectory() as tmp:
-        tmp = Path(tmp)
-        phantom.write_dataset(tmp, seed=0, actors=1, takes=1, image_size=size, n_boards=3, chessboard=False,
-                              expression_names=("smile",))
-        read = lambda q: cv2.imread(str(tmp / q), cv2.IMREAD_GRAYSCALE)
-        images = [read(f"actors/actor1/{q}") for q in ("neutral/left.png", "neutral/right.png",
-                                                       "smile/take1/left.png", "smile/take1/right.png")]
-        rig = phantom.truth_rig(tmp / "truth.h5")
-        with h5py.File(tmp / "truth.h5") as f:
-            face_R, face_t = f["rig/face_R"][()], f["rig/face_t"][()]
-    rec = reconstruct.reconstruct(rig, images[0], images[1], step=args.step, radius=args.radius)
+    images, rig, face_R, face_t = one_take(size)
+    rec = reconstruct.reconstruct(rig, images["neutral_left"], images["neutral_right"], step=args.step,
+                                  radius=args.radius)
     started = time.perf_counter()
-    result = track.track(rig, rec, images[0], images[2], images[3], radius=args.radius)
+    result = track.track(rig, rec, images["neutral_left"], images["take_left"], images["take_right"],
+                         radius=args.radius)
     elapsed = time.perf_counter() - started
     pf = (result.vertices[result.valid] - face_t) @ face_R
     truth = expressions.displacement(pf, "smile", shape, actor_seed=1, take=0) @ face_R.T

@@ -17,16 +17,6 @@ def session(tmp_path_factory):
     return out
 
 
-def distance_to_truth(points, f, shape):
-    """Signed distance (mm) of measured points to the true surface, and their face-frame coordinates."""
-    pf = (points - f["rig/face_t"][()]) @ f["rig/face_R"][()]
-    eps = 1e-3
-    h = face.height(pf[:, 0], pf[:, 1], shape)
-    gx = (face.height(pf[:, 0] + eps, pf[:, 1], shape) - face.height(pf[:, 0] - eps, pf[:, 1], shape)) / (2 * eps)
-    gy = (face.height(pf[:, 0], pf[:, 1] + eps, shape) - face.height(pf[:, 0], pf[:, 1] - eps, shape)) / (2 * eps)
-    return (pf[:, 2] - h) / np.sqrt(1 + gx**2 + gy**2), pf
-
-
 def test_icgn_refines_the_sgbm_seed_on_skin(session):
     shape = face.actor_shape(1)
     with h5py.File(session / "truth.h5") as f:
@@ -34,14 +24,14 @@ def test_icgn_refines_the_sgbm_seed_on_skin(session):
         left = cv2.imread(str(session / "actors/actor1/neutral/left.png"), cv2.IMREAD_GRAYSCALE)
         right = cv2.imread(str(session / "actors/actor1/neutral/right.png"), cv2.IMREAD_GRAYSCALE)
         rec = reconstruct.reconstruct(rig, left, right, step=4, radius=8)
-        dist, pf = distance_to_truth(rec.points[rec.valid], f, shape)
+        dist, pf = phantom.distance_to_surface(rec.points[rec.valid], f["rig/face_R"][()], f["rig/face_t"][()], shape)
         rect = reconstruct.rectification(rig)
         seed = reconstruct.sgbm_seed(reconstruct.rectify(rect, left, "left"), reconstruct.rectify(rect, right, "right"),
                                      rect)
         px = rec.pixels[rec.valid]
         d0 = seed[px[:, 1].astype(int), px[:, 0].astype(int)]
         sgbm_points = reconstruct.triangulate(rect, px, px - np.column_stack([d0, np.zeros(len(d0))]))
-        sgbm_dist, _ = distance_to_truth(sgbm_points, f, shape)
+        sgbm_dist, _ = phantom.distance_to_surface(sgbm_points, f["rig/face_R"][()], f["rig/face_t"][()], shape)
     skin = (face.regions(pf[:, 0], pf[:, 1], shape) == face.REGIONS["skin"]) & np.isfinite(sgbm_dist)
     rms = np.sqrt(np.mean(dist[skin] ** 2))
     rms_sgbm = np.sqrt(np.mean(sgbm_dist[skin] ** 2))

@@ -486,3 +486,15 @@ def truth_rig(truth_path) -> dict:
                 "left": {"K": f["rig/left/K"][()], "dist": f["rig/left/dist"][()]},
                 "right": {"K": f["rig/right/K"][()], "dist": f["rig/right/dist"][()]},
                 "R": f["rig/R"][()], "T": f["rig/T"][()], "backend": "phantom truth"}
+
+
+def distance_to_surface(points_left: np.ndarray, face_R: np.ndarray, face_t: np.ndarray,
+                        shape: face.FaceShape) -> tuple[np.ndarray, np.ndarray]:
+    """Signed distance (mm) of points (left camera frame) to the true neutral surface, along its normal to first
+    order, and the points in the face's frame."""
+    pf = (np.asarray(points_left) - face_t) @ face_R
+    eps = 1e-3
+    x, y = pf[:, 0], pf[:, 1]
+    gx = (face.height(x + eps, y, shape) - face.height(x - eps, y, shape)) / (2 * eps)
+    gy = (face.height(x, y + eps, shape) - face.height(x, y - eps, shape)) / (2 * eps)
+    return (pf[:, 2] - face.height(x, y, shape)) / np.sqrt(1 + gx**2 + gy**2), pf
