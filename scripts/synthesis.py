@@ -4,7 +4,7 @@ import cv2
 import h5py
 import numpy as np
 
-from facemodes import avatar, coding
+from facemodes import avatar, coding, phantom
 from facemodes.mesh import write_surface
 from facemodes.modes_file import read_modes
 from facemodes.scripting import logged
@@ -12,23 +12,21 @@ from facemodes.scripting import logged
 with logged(snakemake.log[0]):
     actor = snakemake.wildcards.actor
     basis = read_modes(snakemake.input.modes)
-    with h5py.File(snakemake.input.statistics) as f:
-        names = [n.decode() if isinstance(n, bytes) else str(n) for n in f["expressions"][()]]
-        means = f["mean"][()]
+    stats = coding.read_statistics(snakemake.input.statistics)
     session = Path(snakemake.input.session)
     # Until the measurement stages land, the FE mesh is in the face's frame: the phantom's truth places it.
+    rig = phantom.truth_rig(session / "truth.h5")
     with h5py.File(session / "truth.h5") as f:
-        K, dist = f["rig/left/K"][()], f["rig/left/dist"][()]
-        size, R, t = f["rig/image_size"][()], f["rig/face_R"][()], f["rig/face_t"][()]
+        R, t = f["rig/face_R"][()], f["rig/face_t"][()]
     image = cv2.imread(str(session / "actors" / actor / "neutral" / "left.png"), cv2.IMREAD_GRAYSCALE)
     if image is None:
         raise FileNotFoundError(f"{session / 'actors' / actor / 'neutral' / 'left.png'}: missing or unreadable")
     out = Path(snakemake.output.avatar)
     out.mkdir(parents=True, exist_ok=True)
     neutral_left = basis.vertices @ R.T + t
-    uv = avatar.texture_coordinates(neutral_left, K, dist, tuple(size))
+    uv = avatar.texture_coordinates(neutral_left, rig["left"]["K"], rig["left"]["dist"], tuple(rig["image_size"]))
     displacements = {}
-    for name, c in zip(names, means):
+    for name, c in zip(stats.expressions, stats.mean):
         d = coding.synthesize(basis.shapes, c)
         displacements[name] = d
         write_surface(out / f"{name}.ply", basis.vertices + d, basis.faces, point_data={"displacement": d})

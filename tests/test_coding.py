@@ -137,3 +137,15 @@ def test_cli_projects_and_synthesizes(tmp_path, actor):
     assert np.allclose(v, basis.vertices + fields[1], atol=1e-5)
     assert main(["synthesize", str(tmp_path / "modes.h5"), str(tmp_path / "c.h5"), "--take", "angry",
                  "--out", str(tmp_path / "x.ply")]) == 2
+
+
+def test_statistics_files_round_trip(tmp_path, actor):
+    basis, names, fields = actor
+    stats = coding.expression_statistics(coding.project(basis.shapes, basis.mass_translational, fields).coordinates,
+                                         names)
+    coding.write_statistics(tmp_path / "s.h5", tmp_path / "s.csv", stats, basis.frequency_hz)
+    back = coding.read_statistics(tmp_path / "s.h5")
+    assert back.expressions == stats.expressions
+    for name in ("n_takes", "mean", "std", "reliability"):
+        assert np.array_equal(getattr(back, name), getattr(stats, name))
+    assert len((tmp_path / "s.csv").read_text().splitlines()) == 1 + len(stats.expressions) * basis.n_modes

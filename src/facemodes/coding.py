@@ -279,6 +279,15 @@ def write_statistics(h5_path, csv_path, stats: ExpressionStatistics, frequency_h
         tmp.write_text("\n".join(lines) + "\n")
 
 
+def read_statistics(path) -> ExpressionStatistics:
+    """The statistics file that write_statistics writes."""
+    with h5py.File(path, "r") as f:
+        if f.attrs.get("format") != "facemodes-statistics":
+            raise ValueError(f"{path}: not a facemodes statistics file")
+        names = [n.decode() if isinstance(n, bytes) else str(n) for n in f["expressions"][()]]
+        return ExpressionStatistics(names, f["n_takes"][()], f["mean"][()], f["std"][()], f["reliability"][()])
+
+
 def write_semantic(path, expressions: list[str], coefficients: np.ndarray, shapes: np.ndarray) -> None:
     """The semantic basis: its coefficients A in the natural basis (k x k') and its shapes Q A (k' x n x 3)."""
     with replacing(path) as tmp, h5py.File(tmp, "w") as f:
