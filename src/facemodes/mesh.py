@@ -154,3 +154,56 @@ def structured_plate(a_mm: float, b_mm: float, nx: int, ny: int) -> tuple[np.nda
     t2 = np.where(flip[..., None], np.stack([v00, v11, v01], -1), np.stack([v10, v11, v01], -1))
     faces = np.concatenate([t1.reshape(-1, 3), t2.reshape(-1, 3)])
     return vertices, faces.astype(np.int64)
+
+
+def _closest_on_triangles(p, a, b, c):
+    """Closest points on triangles (a, b, c) to points p, all (n, 3): barycentric weights (n, 3) (Ericson,
+    Real-Time Collision Detection, 5.1.5, vectorised over the Voronoi regions of the triangle)."""
+    ab, ac, ap = b - a, c - a, p - a
+    d1, d2 = np.einsum("ij,ij->i", ab, ap), np.einsum("ij,ij->i", ac, ap)
+    bp = p - b
+    d3, d4 = np.einsum("ij,ij->i", ab, bp), np.einsum("ij,ij->i", ac, bp)
+    cp = p - c
+    d5, d6 = np.einsum("ij,ij->i", ab, cp), np.einsum("ij,ij->i", ac, cp)
+    va, vb, vc = d3 * d6 - d5 * d4, d5 * d2 - d1 * d6, d1 * d4 - d3 * d2
+    with np.errstate(divide="ignore", invalid="ignore"):
+        denom = va + vb + vc
+        w = np.column_stack([va / denom, vb / denom, vc / denom])  # inside the face
+        t_ab = d1 / (d1 - d3)
+        t_ac = d2 / (d2 - d6)
+        t_bc = (d4 - d3) / ((d4 - d3) + (d5 - d6))
+    regions = [  # (condition, weights), later ones win; the face interior is the default
+        ((vc <= 0) & (d1 >= 0) & (d3 <= 0), np.column_stack([1 - t_ab, t_ab, 0 * t_ab])),
+        ((vb <= 0) & (d2 >= 0) & (d6 <= 0), np.column_stack([1 - t_ac, 0 * t_ac, t_ac])),
+        ((va <= 0) & (d4 - d3 >= 0) & (d5 - d6 >= 0), np.column_stack([0 * t_bc, 1 - t_bc, t_bc])),
+        ((d1 <= 0) & (d2 <= 0), np.tile([1.0, 0, 0], (len(p), 1))),
+        ((d3 >= 0) & (d4 <= d3), np.tile([0, 1.0, 0], (len(p), 1))),
+        ((d6 >= 0) & (d5 <= d6), np.tile([0, 0, 1.0], (len(p), 1))),
+    ]
+    for cond, weights in regions:
+        w[cond] = weights[cond]
+    return w
+
+
+def closest_points(vertices: np.ndarray, faces: np.ndarray, points: np.ndarray, candidates: int = 16):
+    """For each point, the closest point on the surface: (face index (n,), barycentric weights (n, 3), distance
+    (n,) mm). Candidate faces are the `candidates` nearest by centroid, which is exact on meshes whose faces are
+    of similar size (as measured and remeshed faces are)."""
+    from scipy.spatial import cKDTree
+
+    points = np.asarray(points, float)
+    centroids = vertices[faces].mean(axis=1)
+    k = min(candidates, len(faces))
+    _, near = cKDTree(centroids).query(points, k=k)
+    near = near.reshape(len(points), k)
+    best_d = np.full(len(points), np.inf)
+    best_f = np.zeros(len(points), np.int64)
+    best_w = np.zeros((len(points), 3))
+    for j in range(k):
+        f = faces[near[:, j]]
+        w = _closest_on_triangles(points, vertices[f[:, 0]], vertices[f[:, 1]], vertices[f[:, 2]])
+        q = np.einsum("ij,ijk->ik", w, vertices[f])
+        d = np.linalg.norm(points - q, axis=1)
+        better = d < best_d
+        best_d[better], best_f[better], best_w[better] = d[better], near[better, j], w[better]
+    return best_f, best_w, best_d
