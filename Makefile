@@ -6,7 +6,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 # The venv is rebuilt when the declared dependencies change.
 STAMP := $(VENV)/.installed-$(shell sha1sum pyproject.toml | cut -c1-12)
-DEBIAN_PACKAGES := calculix-ccx
+DEBIAN_PACKAGES := calculix-ccx mrcal python3-mrcal mrgingham
 
 .PHONY: demo test lint system setup clean
 

@@ -1,12 +1,19 @@
-"""Stereo rig calibration from board images (OpenCV path): ChArUco or chessboard corners, per-camera calibration,
-stereo calibration; the rig file. Layout of the rig file: docs/rig-file.md.
+"""Stereo rig calibration from board images: ChArUco or chessboard corners (OpenCV), solved by one of two backends,
+and the rig file. Layout of the rig file: docs/rig-file.md.
+
+- opencv: per-camera calibration, then stereo calibration (k1 k2 p1 p2, k3 held at 0); views whose reprojection
+  error is an outlier are left out whole.
+- mrcal: the same corners fed to mrcal-calibrate-cameras with LENSMODEL_OPENCV8 (k1 k2 p1 p2 k3 k4 k5 k6), mrcal's
+  per-corner outlier rejection and its projection uncertainty (facemodes.mrcal_backend: through Debian's
+  /usr/bin/python3 and mrcal's tools, never imported here); its .cameramodel files go beside the rig file.
 
 Convention (as the phantom's truth): a point X of the left camera's frame is R X + T in the right camera's frame;
-distortion is OpenCV's k1 k2 p1 p2 k3; units mm (the board's) and px.
+distortion is OpenCV's (5 or 8 coefficients, which OpenCV's functions all accept); units mm (the board's) and px.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import re
 from dataclasses import dataclass
@@ -21,6 +28,7 @@ from .phantom import Board
 RIG_FORMAT = "facemodes-rig"
 RIG_VERSION = 1
 IMAGE_SUFFIXES = {".png", ".jpg", ".jpeg", ".tif", ".tiff"}
+BACKENDS = ("opencv", "mrcal", "auto")  # auto: mrcal when it is installed, else opencv
 
 
 class CalibrationError(ValueError):
@@ -112,18 +120,32 @@ class View:
     n_corners: int = 0
     rms_left_px: float = float("nan")
     rms_right_px: float = float("nan")
+    n_outliers_left: int = 0  # corners the solver rejected (mrcal rejects corners; OpenCV rejects whole views)
+    n_outliers_right: int = 0
+
+
+@dataclass
+class Detections:
+    """The board corners of a calibration folder, found once, for either backend to solve."""
+
+    folder: Path
+    board: Board
+    size: tuple[int, int]  # width, height, px
+    views: list[View]  # every image pair by name; `used` is False (with the reason) where the board is not usable
+    sets: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]  # per usable view: corner ids (n,),
+    # board points (n, 3), left and right image points (n, 2), the corners seen by both cameras
 
 
 def _rms(errors: np.ndarray) -> float:
     return float(np.sqrt(np.mean(np.sum(errors**2, axis=-1))))
 
 
-def calibrate_opencv(folder, board: Board, outlier_factor: float = 4.0, log=None) -> dict:
-    """Calibrate the rig from `folder`/left and `folder`/right. Views whose board was not found on both sides, or
-    whose reprojection error is an outlier (over `outlier_factor` times the median), are reported and left out."""
-    say = log or (lambda message: None)
+def detect_views(folder, board: Board, log=None) -> Detections:
+    """The board's corners in every image pair of `folder`/left and `folder`/right. Views whose board was not found
+    on both sides, or with fewer than 6 corners seen by both cameras, are reported (not used)."""
+    folder = Path(folder)
     pairs = image_pairs(folder)
-    views, common = [], []
+    views, sets = [], []
     size = None
     for name, left_path, right_path in pairs:
         left, right = read_grey(left_path), read_grey(right_path)
@@ -144,12 +166,46 @@ def calibrate_opencv(folder, board: Board, outlier_factor: float = 4.0, log=None
             views.append(View(name, False, f"only {len(shared)} corners seen by both cameras"))
             continue
         views.append(View(name, True, n_corners=len(shared)))
-        common.append((found[0][2][li].astype(np.float32), found[0][1][li].astype(np.float32),
-                       found[1][1][ri].astype(np.float32)))
+        sets.append((shared, found[0][2][li], found[0][1][li], found[1][1][ri]))
     used = [v for v in views if v.used]
     if len(used) < 3:
         raise CalibrationError(f"{folder}: the board was found in only {len(used)} image pairs; at least 3 are needed"
                                + "".join(f"\n  {v.name}: {v.reason}" for v in views if not v.used))
+    return Detections(folder, board, (int(size[0]), int(size[1])), views, sets)
+
+
+def _rig(backend: str, size, K1, d1, K2, d2, R, T, rms: float, epipolar: float, board: Board, views) -> dict:
+    return {
+        "format": RIG_FORMAT,
+        "format_version": RIG_VERSION,
+        "backend": backend,
+        "image_size": [int(size[0]), int(size[1])],
+        "left": {"K": np.asarray(K1).tolist(), "dist": np.asarray(d1).ravel().tolist()},
+        "right": {"K": np.asarray(K2).tolist(), "dist": np.asarray(d2).ravel().tolist()},
+        "R": np.asarray(R).tolist(),
+        "T": np.asarray(T).ravel().tolist(),
+        "rms_px": float(rms),
+        "epipolar_rms_px": float(epipolar),
+        "board": board.spec(),
+        "views": [vars(v) for v in views],
+    }
+
+
+def calibrate_opencv(folder, board: Board, outlier_factor: float = 4.0, log=None) -> dict:
+    """Calibrate the rig from `folder`/left and `folder`/right with OpenCV. Views whose board was not found on both
+    sides, or whose reprojection error is an outlier (over `outlier_factor` times the median), are reported and
+    left out."""
+    return solve_opencv(detect_views(folder, board, log), outlier_factor, log)
+
+
+def solve_opencv(detections: Detections, outlier_factor: float = 4.0, log=None) -> dict:
+    """The OpenCV solve of `detections` (which it leaves as they are)."""
+    say = log or (lambda message: None)
+    size = detections.size
+    views = [dataclasses.replace(v) for v in detections.views]
+    used = [v for v in views if v.used]
+    common = [(obj.astype(np.float32), pl.astype(np.float32), pr.astype(np.float32))
+              for _, obj, pl, pr in detections.sets]
     flags = cv2.CALIB_FIX_K3  # k3 trades off against k1, k2 at these fields of view; mrcal has richer models
 
     def solve(sets):
@@ -179,9 +235,8 @@ def calibrate_opencv(folder, board: Board, outlier_factor: float = 4.0, log=None
     worst = np.array([max(e) for e in errors])
     outliers = worst > outlier_factor * np.median(worst)
     if outliers.any() and (~outliers).sum() >= 3:
-        names = [v.name for v in used]
         for i in np.flatnonzero(outliers):
-            v = next(v for v in views if v.name == names[i])
+            v = used[i]
             v.used, v.reason = False, f"outlier: {worst[i]:.3f} px against a median of {np.median(worst):.3f} px"
         common = [c for c, o in zip(common, outliers) if not o]
         rms, K1, d1, K2, d2, R, T = solve(common)
@@ -192,20 +247,110 @@ def calibrate_opencv(folder, board: Board, outlier_factor: float = 4.0, log=None
         if not v.used:
             say(f"view {v.name} left out: {v.reason}")
     epipolar = epipolar_error(common, K1, d1, K2, d2, R, T, size)
-    return {
-        "format": RIG_FORMAT,
-        "format_version": RIG_VERSION,
-        "backend": f"opencv {cv2.__version__}",
-        "image_size": [int(size[0]), int(size[1])],
-        "left": {"K": K1.tolist(), "dist": d1.tolist()},
-        "right": {"K": K2.tolist(), "dist": d2.tolist()},
-        "R": R.tolist(),
-        "T": T.tolist(),
-        "rms_px": float(rms),
-        "epipolar_rms_px": epipolar,
-        "board": board.spec(),
-        "views": [vars(v) for v in views],
+    return _rig(f"opencv {cv2.__version__}", size, K1, d1, K2, d2, R, T, rms, epipolar, detections.board, views)
+
+
+def calibrate_mrcal(folder, board: Board, log=None) -> dict:
+    """Calibrate the rig from `folder`/left and `folder`/right with mrcal (LENSMODEL_OPENCV8), from the same
+    corners as the OpenCV path (those seen by both cameras). Corners mrcal rejects as outliers are counted per view
+    (`n_outliers_left`, `n_outliers_right`) and left out of the figures; a view that lost all the corners of one
+    image is reported as not used, with the reason."""
+    return solve_mrcal(detect_views(folder, board, log), log)
+
+
+def solve_mrcal(detections: Detections, log=None) -> dict:
+    """The mrcal solve of `detections` (which it leaves as they are). The rig holds, in memory only, the text of
+    mrcal's two .cameramodel files under `_cameramodels`; write_rig writes them beside the rig file."""
+    from . import mrcal_backend
+
+    say = log or (lambda message: None)
+    board, size = detections.board, detections.size
+    W, H = board.squares_x - 1, board.squares_y - 1
+    views = [dataclasses.replace(v) for v in detections.views]
+    used = [v for v in views if v.used]
+    grids = np.full((len(detections.sets), 2, W * H, 2), np.nan)
+    grid_points = np.zeros((W * H, 3))  # mrcal's board: corner (ix, iy) at index iy * W + ix
+    grid_points[:, 0], grid_points[:, 1] = np.tile(np.arange(W), H), np.repeat(np.arange(H), W)
+    for k, (ids, obj, pl, pr) in enumerate(detections.sets):
+        # The detector's corner ids follow mrcal's order (x fastest); the board points say so, up to an offset.
+        offset = obj[0] - grid_points[ids[0]] * board.square_mm
+        if ids.max() >= W * H or not np.allclose(obj, grid_points[ids] * board.square_mm + offset, atol=1e-6):
+            raise CalibrationError(f"{detections.folder}: corner ids of view {used[k].name} do not follow the "
+                                   f"{W} x {H} grid of board {board.spec()}")
+        grids[k, 0, ids], grids[k, 1, ids] = pl, pr
+    focal = []
+    for side in (2, 3):
+        K = cv2.initCameraMatrix2D([s[1].astype(np.float32) for s in detections.sets],
+                                   [s[side].astype(np.float32) for s in detections.sets], size)
+        focal.append(float(K[0, 0]) if np.isfinite(K[0, 0]) and K[0, 0] > 0 else float(max(size)))
+    try:
+        out = mrcal_backend.solve(grids, (W, H), board.square_mm, size, focal, log=say)
+    except mrcal_backend.MrcalError as exc:
+        raise CalibrationError(f"{detections.folder}: mrcal backend: {exc}") from exc
+    inlier, error = out["inlier"], out["error"]
+    fed = np.isfinite(grids).all(axis=-1)
+    for k, v in enumerate(used):
+        v.n_outliers_left, v.n_outliers_right = (int(n) for n in (fed[k] & ~inlier[k]).sum(axis=-1))
+        if inlier[k, 0].any():
+            v.rms_left_px = _rms(error[k, 0][inlier[k, 0]])
+        if inlier[k, 1].any():
+            v.rms_right_px = _rms(error[k, 1][inlier[k, 1]])
+        if not inlier[k, 0].any() or not inlier[k, 1].any():  # no longer a stereo view
+            lost, kept = ("left", "right") if not inlier[k, 0].any() else ("right", "left")
+            n_kept = int(inlier[k, ("left", "right").index(kept)].sum())
+            v.used, v.reason = False, (f"outlier: mrcal rejected all {v.n_corners} corners of the {lost} image"
+                                       + (f" (the {kept} image's {n_kept} stayed in the solve)" if n_kept else ""))
+        elif v.n_outliers_left or v.n_outliers_right:
+            say(f"view {v.name}: mrcal rejected {v.n_outliers_left} left and {v.n_outliers_right} right corners "
+                f"of {v.n_corners} as outliers")
+    for v in views:
+        if not v.used:
+            say(f"view {v.name} left out: {v.reason}")
+    intrinsics = np.array(out["intrinsics"])
+    Ks = [np.array([[i[0], 0, i[2]], [0, i[1], i[3]], [0, 0, 1]]) for i in intrinsics]
+    dists = [i[4:] for i in intrinsics]
+    R, T = np.array(out["R"]), np.array(out["T"])
+    rms = _rms(error[inlier])
+    both = inlier[:, 0] & inlier[:, 1]  # corners kept in both images: the epipolar check
+    common = [(None, grids[k, 0][both[k]], grids[k, 1][both[k]]) for k in range(len(grids)) if both[k].any()]
+    epipolar = epipolar_error(common, Ks[0], dists[0], Ks[1], dists[1], R, T, size)
+    rig = _rig(f"mrcal {out['version']} {out['lensmodel']}", size, Ks[0], dists[0], Ks[1], dists[1], R, T, rms,
+               epipolar, board, views)
+    rig["mrcal"] = {
+        "lensmodel": out["lensmodel"],
+        "n_corners": int(fed.sum()),
+        "n_outliers": int((fed & ~inlier).sum()),
+        "calobject_warp": out["calobject_warp"],
+        "projection_uncertainty": dict(zip(("left", "right"), out["uncertainty"])),
+        "cameramodels": None,
     }
+    rig["_cameramodels"] = dict(zip(("left", "right"), out["cameramodels"]))
+    return rig
+
+
+def mrcal_unavailable() -> str | None:
+    """Why the mrcal backend cannot run here, or None when it can."""
+    from . import mrcal_backend
+
+    return mrcal_backend.unavailable()
+
+
+def resolve_backend(backend: str) -> str:
+    """`opencv` or `mrcal` for `opencv`, `mrcal` or `auto` (mrcal when installed); mrcal missing is an error."""
+    if backend not in BACKENDS:
+        raise CalibrationError(f"backend {backend!r}: expected one of {', '.join(BACKENDS)}")
+    if backend == "auto":
+        return "opencv" if mrcal_unavailable() else "mrcal"
+    if backend == "mrcal" and mrcal_unavailable():
+        raise CalibrationError(f"mrcal backend: {mrcal_unavailable()}")
+    return backend
+
+
+def calibrate(folder, board: Board, backend: str = "opencv", log=None) -> dict:
+    """Calibrate the rig with the backend named (`opencv`, `mrcal` or `auto`)."""
+    backend = resolve_backend(backend)
+    detections = detect_views(folder, board, log)
+    return solve_mrcal(detections, log) if backend == "mrcal" else solve_opencv(detections, log=log)
 
 
 def epipolar_error(sets, K1, d1, K2, d2, R, T, size) -> float:
@@ -219,7 +364,26 @@ def epipolar_error(sets, K1, d1, K2, d2, R, T, size) -> float:
     return float(np.sqrt(np.mean(np.concatenate(dy) ** 2)))
 
 
+def cameramodel_path(rig_path, side: str) -> Path:
+    """Where mrcal's model of one camera goes beside the rig file: RIG.left.cameramodel, RIG.right.cameramodel
+    (RIG the rig file's name without its suffix, e.g. rig.json -> rig.left.cameramodel)."""
+    rig_path = Path(rig_path)
+    return rig_path.with_name(f"{rig_path.stem}.{side}.cameramodel")
+
+
 def write_rig(path, rig: dict) -> None:
+    """Write the rig file, and first, when mrcal made the rig, mrcal's two .cameramodel files beside it (their
+    names go in `mrcal.cameramodels`); every file atomically, so that a rig file never names a missing model."""
+    path = Path(path)
+    rig = dict(rig)
+    models = rig.pop("_cameramodels", None)
+    if models:
+        rig["mrcal"] = dict(rig.get("mrcal") or {}, cameramodels={})
+        for side, text in models.items():
+            model = cameramodel_path(path, side)
+            with replacing(model) as tmp:
+                tmp.write_text(text)
+            rig["mrcal"]["cameramodels"][side] = model.name
     with replacing(path) as tmp:
         tmp.write_text(json.dumps(rig, indent=2) + "\n")
 
@@ -230,6 +394,22 @@ def read_rig(path) -> dict:
         rig = json.loads(path.read_text())
     except (OSError, ValueError) as exc:
         raise CalibrationError(f"{path}: not a readable rig file ({exc})") from exc
-    if rig.get("format") != RIG_FORMAT or rig.get("format_version") != RIG_VERSION:
+    if not isinstance(rig, dict) or rig.get("format") != RIG_FORMAT or rig.get("format_version") != RIG_VERSION:
         raise CalibrationError(f"{path}: not a facemodes rig file of version {RIG_VERSION}")
+    # What the reconstruction needs, checked here so that a broken rig file is named, not a cv2 error later.
+    dist = ((4,), (5,), (8,))  # OpenCV's distortion: k1 k2 p1 p2 [k3 [k4 k5 k6]]
+    for keys, shapes in ((("image_size",), ((2,),)), (("left", "K"), ((3, 3),)), (("left", "dist"), dist),
+                         (("right", "K"), ((3, 3),)), (("right", "dist"), dist), (("R",), ((3, 3),)),
+                         (("T",), ((3,),))):
+        name = ".".join(keys)
+        try:
+            value = rig
+            for key in keys:
+                value = value[key]
+            value = np.asarray(value, float)
+        except (KeyError, IndexError, TypeError, ValueError) as exc:
+            raise CalibrationError(f"{path}: no usable {name} ({type(exc).__name__}: {exc})") from exc
+        if value.shape not in shapes or not np.isfinite(value).all():
+            raise CalibrationError(f"{path}: {name} is {value.tolist()}; expected finite numbers of shape "
+                                   + " or ".join("x".join(map(str, s)) for s in shapes))
     return rig
