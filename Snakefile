@@ -11,9 +11,17 @@ report: "workflow/report/workflow.rst"
 
 
 include: "workflow/rules/common.smk"
-include: "workflow/rules/phantom.smk"
+
+
+# The embedded phantom is made by the workflow only when no dataset is given.
+if IS_PHANTOM:
+
+    include: "workflow/rules/phantom.smk"
+
+
 include: "workflow/rules/calibrate.smk"
-include: "workflow/rules/face.smk"
+include: "workflow/rules/measure.smk"
+include: "workflow/rules/repair.smk"
 include: "workflow/rules/modes.smk"
 include: "workflow/rules/coding.smk"
 include: "workflow/rules/avatar.smk"

@@ -1,14 +1,22 @@
 # facemodes configuration: every key is described, with its default, in src/facemodes/config.schema.yaml.
 # Units: millimetres, seconds, hertz; MPa and t/mm^3 for the material.
+#
+# dataset: null runs on the embedded phantom (face.actors, phantom.*); set it to a capture session on disk
+# (layout in docs/measurement-files.md), and optionally takes: config/takes.tsv to list its takes.
+dataset: null
 face:
   actors: [actor1, actor2]
-  nodes: 3000
 phantom:
   seed: 0
   takes: 3
   image_size: [640, 512]
   noise: 1.0
   boards: 15
+measure:
+  step_px: 4
+  subset_radius_px: 8
+repair:
+  target_nodes: 3000
 modes:
   n_modes: 50
   solver: scipy
@@ -17,3 +25,6 @@ thickness:
   default_mm: 1.0
   upper_mm: 3.0
   above_nose_tip_mm: 5.0
+  # Measured faces are in the left camera's frame: y points down, the face looks back at the camera (-z).
+  up: [0.0, -1.0, 0.0]
+  front: [0.0, 0.0, -1.0]

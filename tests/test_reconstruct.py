@@ -9,29 +9,18 @@ import pytest
 from facemodes import face, phantom, reconstruct
 
 
-@pytest.fixture(scope="module")
-def session(tmp_path_factory):
-    out = tmp_path_factory.mktemp("neutral")
-    phantom.write_dataset(out, seed=0, actors=1, takes=1, image_size=(640, 512), n_boards=3, chessboard=False,
-                          expression_names=("smile",))
-    return out
-
-
-def test_icgn_refines_the_sgbm_seed_on_skin(session):
+def test_icgn_refines_the_sgbm_seed_on_skin(measured):
     shape = face.actor_shape(1)
-    with h5py.File(session / "truth.h5") as f:
-        rig = phantom.truth_rig(session / "truth.h5")
-        left = cv2.imread(str(session / "actors/actor1/neutral/left.png"), cv2.IMREAD_GRAYSCALE)
-        right = cv2.imread(str(session / "actors/actor1/neutral/right.png"), cv2.IMREAD_GRAYSCALE)
-        rec = reconstruct.reconstruct(rig, left, right, step=4, radius=8)
-        dist, pf = phantom.distance_to_surface(rec.points[rec.valid], f["rig/face_R"][()], f["rig/face_t"][()], shape)
-        rect = reconstruct.rectification(rig)
-        seed = reconstruct.sgbm_seed(reconstruct.rectify(rect, left, "left"), reconstruct.rectify(rect, right, "right"),
-                                     rect)
-        px = rec.pixels[rec.valid]
-        d0 = seed[px[:, 1].astype(int), px[:, 0].astype(int)]
-        sgbm_points = reconstruct.triangulate(rect, px, px - np.column_stack([d0, np.zeros(len(d0))]))
-        sgbm_dist, _ = phantom.distance_to_surface(sgbm_points, f["rig/face_R"][()], f["rig/face_t"][()], shape)
+    rig, left, right, rec = measured.rig, measured.neutral_left, measured.neutral_right, measured.rec
+    R, t = measured.face_R, measured.face_t
+    dist, pf = phantom.distance_to_surface(rec.points[rec.valid], R, t, shape)
+    rect = reconstruct.rectification(rig)
+    seed = reconstruct.sgbm_seed(reconstruct.rectify(rect, left, "left"), reconstruct.rectify(rect, right, "right"),
+                                 rect)
+    px = rec.pixels[rec.valid]
+    d0 = seed[px[:, 1].astype(int), px[:, 0].astype(int)]
+    sgbm_points = reconstruct.triangulate(rect, px, px - np.column_stack([d0, np.zeros(len(d0))]))
+    sgbm_dist, _ = phantom.distance_to_surface(sgbm_points, R, t, shape)
     skin = (face.regions(pf[:, 0], pf[:, 1], shape) == face.REGIONS["skin"]) & np.isfinite(sgbm_dist)
     rms = np.sqrt(np.mean(dist[skin] ** 2))
     rms_sgbm = np.sqrt(np.mean(sgbm_dist[skin] ** 2))
@@ -43,18 +32,11 @@ def test_icgn_refines_the_sgbm_seed_on_skin(session):
     assert len(tris) > 0 and rec.valid[tris].all()
 
 
-def test_tracking_a_take_recovers_the_true_displacement(session):
-    from facemodes import expressions, track
+def test_tracking_a_take_recovers_the_true_displacement(measured):
+    from facemodes import expressions
 
     shape = face.actor_shape(1)
-    read = lambda p: cv2.imread(str(session / p), cv2.IMREAD_GRAYSCALE)
-    with h5py.File(session / "truth.h5") as f:
-        rig = phantom.truth_rig(session / "truth.h5")
-        face_R, face_t = f["rig/face_R"][()], f["rig/face_t"][()]
-    neutral_left = read("actors/actor1/neutral/left.png")
-    rec = reconstruct.reconstruct(rig, neutral_left, read("actors/actor1/neutral/right.png"), step=8, radius=8)
-    result = track.track(rig, rec, neutral_left, read("actors/actor1/smile/take1/left.png"),
-                         read("actors/actor1/smile/take1/right.png"), radius=8)
+    rec, result, face_R, face_t = measured.rec, measured.take, measured.face_R, measured.face_t
     assert result.valid.sum() > 0.9 * rec.valid.sum()
     assert not result.valid[~rec.valid].any()  # nothing invented where the neutral was not measured
     pf = (result.vertices[result.valid] - face_t) @ face_R
@@ -62,3 +44,56 @@ def test_tracking_a_take_recovers_the_true_displacement(session):
     error = np.linalg.norm(result.displacement[result.valid] - truth, axis=1)
     assert np.linalg.norm(truth, axis=1).max() > 4.0  # a real expression, millimetres
     assert np.sqrt(np.mean(error**2)) < 0.1 and np.median(error) < 0.05, (np.sqrt(np.mean(error**2)), np.median(error))
+
+
+def test_the_neutral_and_take_files_round_trip(measured, tmp_path):
+    from facemodes import mesh, track
+
+    reconstruct.write_neutral(tmp_path / "neutral", measured.rec, measured.neutral_left, {"note": "test"})
+    rec, left = reconstruct.read_neutral(tmp_path / "neutral")
+    assert np.array_equal(rec.valid, measured.rec.valid) and np.array_equal(left, measured.neutral_left)
+    assert np.allclose(rec.points[rec.valid], measured.rec.points[measured.rec.valid])
+    vertices, faces = mesh.read_triangles(tmp_path / "neutral" / "neutral.ply")
+    assert len(vertices) == rec.valid.sum() and np.allclose(vertices, rec.points[rec.valid])
+    track.write_track(tmp_path / "take.h5", measured.take, rec)
+    take = track.read_track(tmp_path / "take.h5")
+    assert len(take.displacement) == len(vertices)  # one row per neutral mesh vertex
+    assert np.array_equal(take.valid, measured.take.valid[rec.valid])
+    with h5py.File(tmp_path / "take.h5") as f:
+        assert set(f) == {"vertices", "displacement", "quality", "valid"}
+
+
+def _rig_file(measured, path, size=None):
+    from facemodes import calibrate
+
+    as_lists = lambda v: {k: as_lists(x) for k, x in v.items()} if isinstance(v, dict) else np.asarray(v).tolist()
+    rig = dict(as_lists(measured.rig), format=calibrate.RIG_FORMAT, format_version=calibrate.RIG_VERSION)
+    if size:
+        rig["image_size"] = size
+    calibrate.write_rig(path, rig)
+    return path
+
+
+def test_bad_measurement_input_names_the_file_and_writes_nothing(measured, tmp_path):
+    from facemodes.cli import main
+
+    rig = _rig_file(measured, tmp_path / "rig.json")
+    small = tmp_path / "small.png"
+    cv2.imwrite(str(small), measured.neutral_right[:256, :320])
+    left = tmp_path / "left.png"
+    cv2.imwrite(str(left), measured.neutral_left)
+    (tmp_path / "broken.png").write_bytes(b"not an image")
+    cases = [
+        ([str(rig), str(left), str(tmp_path / "missing.png")], "missing.png: missing or not a readable image"),
+        ([str(rig), str(left), str(tmp_path / "broken.png")], "broken.png: missing or not a readable image"),
+        ([str(rig), str(left), str(small)], "left.png is 640x512 px but .*small.png is 320x256 px"),
+        ([str(_rig_file(measured, tmp_path / "rig1280.json", [1280, 1024])), str(left), str(left)],
+         "calibrated at 1280x1024"),
+    ]
+    for args, message in cases:
+        with pytest.raises(reconstruct.MeasurementError, match=message):
+            reconstruct.measure_neutral(*args, tmp_path / "out")
+        assert main(["reconstruct", *args, "--out", str(tmp_path / "out")]) == 2
+    assert not (tmp_path / "out").exists()  # nothing half-written
+    with pytest.raises(reconstruct.MeasurementError, match="neutral.h5: not a readable neutral file"):
+        reconstruct.read_neutral(tmp_path)

@@ -34,6 +34,15 @@ def planned_jobs(workdir, *args):
     return jobs
 
 
+# The embedded phantom, small: two actors, two expressions of two takes, 480 x 384 px, 400-node FE surfaces.
+SMALL = """face: {actors: [ann, bob]}
+phantom: {takes: 2, image_size: [480, 384], boards: 8, expressions: [smile, sad]}
+repair: {target_nodes: 400}
+modes: {n_modes: 8}
+thickness: {up: [0, -1, 0], front: [0, 0, -1]}
+"""
+
+
 @pytest.fixture(scope="module")
 def workflow_copy(tmp_path_factory):
     """The workflow with its own copy of the package sources (the code inputs), run once on a small config."""
@@ -41,9 +50,7 @@ def workflow_copy(tmp_path_factory):
     for item in ("Snakefile", "workflow", "scripts", "envs", "profiles", "config", "src"):
         src = ROOT / item
         (shutil.copytree if src.is_dir() else shutil.copy)(src, work / item)
-    (work / "config" / "config.yaml").write_text(
-        "face: {actors: [ann, bob], nodes: 400}\nphantom: {takes: 2, image_size: [480, 384], boards: 5}\nmodes: {n_modes: 8}\n"
-    )
+    (work / "config" / "config.yaml").write_text(SMALL)
     snakemake(work)
     return work
 
@@ -60,15 +67,18 @@ def test_lint_and_format_are_clean():
 def test_the_run_makes_every_actors_modes_and_figures(workflow_copy):
     for actor in ("ann", "bob"):
         basis = read_modes(workflow_copy / "results" / actor / "modes.h5")
-        assert basis.n_modes == 8 and len(basis.vertices) == 400
+        assert basis.n_modes == 8 and abs(len(basis.vertices) / 400 - 1) < 0.05
+        assert (workflow_copy / "results" / actor / "neutral" / "colmap" / "sparse" / "cameras.bin").exists()
+        accuracy = (workflow_copy / "results" / actor / "accuracy.csv").read_text().splitlines()
+        assert accuracy[0] == "quantity,where,n,rms_mm,max_mm" and len(accuracy) == 1 + 3 + 4
         assert (workflow_copy / "results" / actor / "figures" / "mode_shapes.png").stat().st_size > 10000
         assert "*FREQUENCY" in (workflow_copy / "results" / actor / "calculix" / f"{actor}.inp").read_text()
         assert (workflow_copy / "benchmarks" / "modes" / f"{actor}.tsv").exists()
         table = (workflow_copy / "results" / actor / "statistics.csv").read_text().splitlines()
         assert table[0] == "expression,n_takes,reliability,mode,frequency_hz,mean,std"
-        assert len(table) == 1 + 4 * 8  # four expressions, eight modes
+        assert len(table) == 1 + 2 * 8  # two expressions, eight modes
         assert "accuracy" in (workflow_copy / "results" / actor / "recognition.csv").read_text()
-        for name in ("smile", "anger"):
+        for name in ("smile", "sad"):
             assert (workflow_copy / "results" / actor / "avatar" / f"{name}.obj").exists()
             assert (workflow_copy / "results" / actor / "avatar" / f"{name}.gif").exists()
     # The two actors have different faces, hence different modes.
@@ -85,7 +95,50 @@ def test_changing_the_thickness_reruns_only_the_modal_bases_and_what_reads_them(
     changed.write_text("thickness: {upper_mm: 2.0}\n")
     jobs = planned_jobs(workflow_copy, "--configfile", str(changed))
     assert jobs == {"modes": 2, "plot_modes": 2, "calculix_deck": 2, "project": 2, "statistics": 2,
-                    "recognition": 2, "synthesis": 2, "all": 1}
+                    "recognition": 2, "synthesis": 2, "all": 1}  # not the measurement, repair or transfer
+
+
+def _sheet(workdir, extra_rows=()):
+    """A sample sheet of the run's own takes (the phantom's images, now read as a dataset on disk)."""
+    rows = ["actor\texpression\ttake\tleft\tright"]
+    for actor in ("ann", "bob"):
+        rows.append(f"{actor}\tneutral\t\tactors/{actor}/neutral/left.png\tactors/{actor}/neutral/right.png")
+        for expression in ("smile", "sad"):
+            for take in ("take1", "take2"):
+                d = f"actors/{actor}/{expression}/{take}"
+                rows.append(f"{actor}\t{expression}\t{take}\t{d}/left.png\t{d}/right.png")
+    sheet = workdir / "takes.tsv"
+    sheet.write_text("\n".join(rows + list(extra_rows)) + "\n")
+    config = workdir / "sheet.yaml"
+    config.write_text(SMALL + f"dataset: resources/phantom\ntakes: {sheet}\n")
+    return config
+
+
+def test_a_sample_sheet_of_the_same_takes_has_nothing_to_redo(workflow_copy):
+    assert planned_jobs(workflow_copy, "--configfile", str(_sheet(workflow_copy))) == {}
+
+
+def test_adding_a_take_reruns_only_that_take_and_its_actors_coding(workflow_copy):
+    new = workflow_copy / "resources" / "phantom" / "actors" / "bob" / "smile" / "take3"
+    new.mkdir(exist_ok=True)
+    for side in ("left", "right"):
+        shutil.copy(new.parent / "take2" / f"{side}.png", new / f"{side}.png")
+    d = "actors/bob/smile/take3"
+    config = _sheet(workflow_copy, [f"bob\tsmile\ttake3\t{d}/left.png\t{d}/right.png"])
+    jobs = planned_jobs(workflow_copy, "--configfile", str(config))
+    assert jobs == {"track": 1, "transfer": 1, "gather_displacements": 1, "project": 1, "statistics": 1,
+                    "recognition": 1, "synthesis": 1, "all": 1}
+    out = snakemake(workflow_copy, "--dry-run", "--configfile", str(config)).stdout
+    outputs = [line.split(":", 1)[1] for line in out.splitlines() if line.strip().startswith("output:")]
+    assert any("results/bob/takes/smile/take3/track.h5" in o for o in outputs)
+    assert not any("results/ann/" in o for o in outputs)
+
+
+def test_a_bad_sample_sheet_is_refused_naming_its_line(workflow_copy):
+    config = _sheet(workflow_copy, ["bob\tsmile\t\tleft.png\tright.png"])  # a take without a name
+    run = snakemake(workflow_copy, "--dry-run", "--configfile", str(config), check=False)
+    assert run.returncode != 0
+    assert "takes.tsv, line 12" in run.stdout + run.stderr
 
 
 def test_editing_a_module_reruns_the_rules_that_use_it(workflow_copy):
@@ -93,7 +146,7 @@ def test_editing_a_module_reruns_the_rules_that_use_it(workflow_copy):
     module = workflow_copy / "src" / "facemodes" / "report.py"
     module.write_text(module.read_text() + "\n# an edit\n")
     assert planned_jobs(workflow_copy) == {"plot_modes": 2, "statistics": 2, "recognition": 2, "synthesis": 2,
-                                           "calibrate": 1, "all": 1}
+                                           "plot_calibration": 1, "all": 1}
 
 
 def test_a_config_typo_is_refused_at_start_naming_the_key(workflow_copy):
@@ -128,7 +181,9 @@ def test_two_runs_give_the_same_numbers(workflow_copy, tmp_path):
         first, second = h5_datasets(workflow_copy / rel), h5_datasets(again / rel)
         assert first.keys() == second.keys(), rel
         for name in first:
-            assert np.array_equal(first[name], second[name]), (rel, name)
+            a, b = first[name], second[name]
+            same = np.array_equal(a, b, equal_nan=True) if np.asarray(a).dtype.kind == "f" else np.array_equal(a, b)
+            assert same, (rel, name)
 
 
 def test_keep_going_finishes_the_other_actors_and_the_log_names_the_bad_file(workflow_copy):
@@ -140,10 +195,11 @@ def test_keep_going_finishes_the_other_actors_and_the_log_names_the_bad_file(wor
         image.write_bytes(b"corrupt")
         run = snakemake(workflow_copy, "--forcerun", "synthesis", "--keep-going", check=False)
         assert run.returncode != 0
-        log = (workflow_copy / "logs" / "synthesis" / "bob.log").read_text()
-        assert str(image.relative_to(workflow_copy)) in log and "missing or unreadable" in log
+        # The changed image reruns bob's reconstruction, which fails naming the file; ann's jobs still run.
+        log = (workflow_copy / "logs" / "reconstruct" / "bob.log").read_text()
+        assert str(image.relative_to(workflow_copy)) in log and "missing or not a readable image" in log
         assert "largest displacement" in (workflow_copy / "logs" / "synthesis" / "ann.log").read_text()
         assert ann_figure.stat().st_mtime_ns > before  # ann was redone in the same run
-        assert not (workflow_copy / "results" / "bob" / "figures" / "avatar.png").exists()  # no half result kept
+        assert not (workflow_copy / "results" / "bob" / "neutral" / "neutral.h5").exists()  # no half result kept
     finally:
         image.write_bytes(original)

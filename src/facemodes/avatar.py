@@ -15,8 +15,8 @@ from .atomic import replacing
 
 def texture_coordinates(vertices_left, K, dist, image_size) -> np.ndarray:
     """UV (n, 2) in [0, 1] of vertices (left camera frame, mm) in the left image: OBJ's v runs upward."""
-    px = cv2.projectPoints(np.asarray(vertices_left, float).reshape(-1, 1, 3), np.zeros(3), np.zeros(3), K,
-                           dist)[0].reshape(-1, 2)
+    px = cv2.projectPoints(np.asarray(vertices_left, float).reshape(-1, 1, 3), np.zeros(3), np.zeros(3), np.asarray(K, float),
+                           np.asarray(dist, float))[0].reshape(-1, 2)
     w, h = image_size
     return np.column_stack([(px[:, 0] + 0.5) / w, 1.0 - (px[:, 1] + 0.5) / h])
 

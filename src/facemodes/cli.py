@@ -52,11 +52,66 @@ def cmd_calibrate(args) -> None:
 
     folder = Path(args.folder)
     board = calibrate.parse_board(args.board) if args.board else calibrate.read_board_json(folder / "board.json")
-    rig = calibrate.calibrate_opencv(folder, board, log=_log)
+    rig = calibrate.calibrate(folder, board, backend=args.backend, log=_log)
     calibrate.write_rig(args.out, rig)
     used = sum(v["used"] for v in rig["views"])
     _log(f"wrote {args.out}: {used} of {len(rig['views'])} views, RMS {rig['rms_px']:.3f} px, "
          f"epipolar RMS {rig['epipolar_rms_px']:.3f} px ({rig['backend']})")
+    if "mrcal" in rig:
+        m = rig["mrcal"]
+        u = m["projection_uncertainty"]
+        _log(f"mrcal: {m['n_outliers']} of {m['n_corners']} corners rejected as outliers; projection uncertainty "
+             f"at the image centre {u['left']['at_distance_px']:.3f} px (left), {u['right']['at_distance_px']:.3f} "
+             f"px (right) at the boards' distance; models {calibrate.cameramodel_path(args.out, 'left')}, "
+             f"{calibrate.cameramodel_path(args.out, 'right')}")
+
+
+def cmd_reconstruct(args) -> None:
+    from . import config as cfg
+    from . import reconstruct
+
+    m = cfg.load(args.config)["measure"]
+    rec = reconstruct.measure_neutral(args.rig, args.left, args.right, args.out, step=m["step_px"],
+                                      radius=m["subset_radius_px"], zncc_min=m["zncc_min"], colmap=not args.no_colmap,
+                                      log=_log)
+    _log(f"wrote {args.out}/neutral.ply and neutral.h5: {rec.valid.sum()} of {len(rec.valid)} grid points measured")
+
+
+def cmd_track(args) -> None:
+    import numpy as np
+
+    from . import config as cfg
+    from . import track
+
+    m = cfg.load(args.config)["measure"]
+    take = Path(args.take)
+    result = track.measure_take(args.rig, args.neutral, take / "left.png", take / "right.png", args.out,
+                                radius=m["subset_radius_px"], zncc_min=m["zncc_min"], log=_log)
+    _log(f"wrote {args.out}: {result.valid.sum()} of {(~np.isnan(result.vertices[:, 0])).sum()} measured neutral "
+         f"points tracked")
+
+
+def cmd_repair(args) -> None:
+    from . import config as cfg
+    from . import repair
+
+    r = cfg.load(args.config)["repair"]
+    repaired = repair.repair_file(args.neutral, args.out, target_nodes=args.target_nodes or r["target_nodes"],
+                                  max_hole_fraction=r["max_hole_fraction"], crop_radius_mm=r["crop_radius_mm"],
+                                  log=_log)
+    rep = repaired.report
+    _log(f"wrote {args.out}: {rep.nodes} nodes, {len(rep.holes_filled)} holes filled, min angle "
+         f"{rep.min_angle_deg:.1f} deg; report beside it")
+
+
+def cmd_transfer(args) -> None:
+    from . import config as cfg
+    from . import repair
+
+    r = cfg.load(args.config)["repair"]
+    fraction = repair.transfer_file(args.surface, args.neutral, args.take_file, args.out, args.name,
+                                    max_distance_mm=r["max_distance_mm"])
+    _log(f"wrote {args.out}: {100 * fraction:.0f} % of the FE nodes measured")
 
 
 def cmd_modes(args) -> None:
@@ -172,9 +227,43 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("--out", required=True, type=Path)
     s.add_argument("--board", default=None, help="e.g. charuco:9x7:20:15:DICT_5X5_100 or chessboard:9x6:25 "
                    "(default: FOLDER/board.json)")
-    s.add_argument("--backend", choices=["opencv"], default="opencv",
-                   help="opencv (the mrcal path is still to come)")
+    s.add_argument("--backend", choices=["opencv", "mrcal", "auto"], default="opencv",
+                   help="opencv (default), mrcal (mrcal-calibrate-cameras, LENSMODEL_OPENCV8; its .cameramodel "
+                   "files go beside --out) or auto (mrcal when installed, else opencv)")
     s.set_defaults(run=cmd_calibrate)
+
+    s = sub.add_parser("reconstruct", help="the measured neutral face from a stereo pair (mesh, grid, mm)")
+    s.add_argument("rig", type=Path, help="rig file (facemodes calibrate)")
+    s.add_argument("left", type=Path)
+    s.add_argument("right", type=Path)
+    s.add_argument("--out", required=True, type=Path, help="folder for neutral.ply, neutral.h5, left.png, colmap/")
+    s.add_argument("--no-colmap", action="store_true", help="skip the COLMAP workspace")
+    s.add_argument("--config", type=Path, default=None, help="YAML configuration (its measure section)")
+    s.set_defaults(run=cmd_reconstruct)
+
+    s = sub.add_parser("track", help="one take's displacement at every measured neutral point (HDF5)")
+    s.add_argument("rig", type=Path)
+    s.add_argument("neutral", type=Path, help="the folder facemodes reconstruct wrote")
+    s.add_argument("take", type=Path, help="the take's folder, with left.png and right.png")
+    s.add_argument("--out", required=True, type=Path)
+    s.add_argument("--config", type=Path, default=None)
+    s.set_defaults(run=cmd_track)
+
+    s = sub.add_parser("repair", help="the FE surface from the measured neutral (pymeshlab; PLY and a report)")
+    s.add_argument("neutral", type=Path, help="the measured neutral mesh (neutral.ply)")
+    s.add_argument("--out", required=True, type=Path)
+    s.add_argument("--target-nodes", type=int, default=None)
+    s.add_argument("--config", type=Path, default=None, help="YAML configuration (its repair section)")
+    s.set_defaults(run=cmd_repair)
+
+    s = sub.add_parser("transfer", help="a tracked take's displacement on the FE surface's nodes (HDF5)")
+    s.add_argument("surface", type=Path, help="the FE surface (facemodes repair)")
+    s.add_argument("neutral", type=Path, help="the measured neutral mesh the take was tracked from")
+    s.add_argument("take_file", type=Path, help="the take file (facemodes track)")
+    s.add_argument("--out", required=True, type=Path)
+    s.add_argument("--name", required=True, help="the take's name, e.g. smile/take1")
+    s.add_argument("--config", type=Path, default=None)
+    s.set_defaults(run=cmd_transfer)
 
     s = sub.add_parser("modes", help="the natural modal basis of a surface (HDF5)")
     s.add_argument("mesh", type=Path, help="triangle surface meshio reads (PLY, OBJ, STL, VTU...), mm")

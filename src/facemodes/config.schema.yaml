@@ -152,6 +152,82 @@ properties:
           point: {type: array, items: {type: number}, minItems: 3, maxItems: 3}
           normal: {type: array, items: {type: number}, minItems: 3, maxItems: 3}
         default: null
+  dataset:
+    description: >
+      a capture session on disk (layout in docs/measurement-files.md: calibration/, actors/ACTOR/neutral/,
+      actors/ACTOR/EXPRESSION/TAKE/); null = the embedded phantom, made by the workflow
+    type: ["string", "null"]
+    default: null
+  takes:
+    description: >
+      an optional sample sheet (TSV: actor, expression, take, left, right), instead of finding the takes from the
+      dataset's layout; relative paths are relative to the workflow's directory
+    type: ["string", "null"]
+    default: null
+  calibrate:
+    description: the stereo rig's calibration (facemodes calibrate)
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      backend:
+        description: >
+          opencv (calibrateCamera + stereoCalibrate), mrcal (mrcal-calibrate-cameras, LENSMODEL_OPENCV8, with its
+          outlier rejection and projection uncertainty; Debian's mrcal), or auto (mrcal when installed)
+        enum: [opencv, mrcal, auto]
+        default: opencv
+  measure:
+    description: the stereo measurement (facemodes reconstruct and track)
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      step_px:
+        description: spacing of the measured points on the rectified left image, px
+        type: integer
+        minimum: 1
+        maximum: 64
+        default: 4
+      subset_radius_px:
+        description: half-size of the correlation subsets, px (a subset is 2 r + 1 px wide)
+        type: integer
+        minimum: 3
+        maximum: 50
+        default: 8
+      zncc_min:
+        description: points whose correlation (ZNCC) is below this are masked, not kept
+        type: number
+        minimum: 0
+        maximum: 1
+        default: 0.9
+  repair:
+    description: the FE surface made from the measured neutral (facemodes repair) and the transfer of takes onto it
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      target_nodes:
+        description: node count of the FE surface (reached within about 2 %)
+        type: integer
+        minimum: 100
+        maximum: 200000
+        default: 3000
+      max_hole_fraction:
+        description: holes whose border is shorter than this fraction of the outer border are filled
+        type: number
+        exclusiveMinimum: 0
+        maximum: 1
+        default: 0.5
+      crop_radius_mm:
+        description: keep only the surface within this distance of its centroid, mm (null = no crop)
+        type: ["number", "null"]
+        exclusiveMinimum: 0
+        default: null
+      max_distance_mm:
+        description: a FE node further than this from the measured surface gets no measured displacement, mm
+        type: number
+        exclusiveMinimum: 0
+        default: 0.5
   coding:
     type: object
     additionalProperties: false

@@ -56,6 +56,17 @@ def write_displacements(path, d: Displacements) -> None:
         f.create_dataset("takes", data=np.array(d.takes, dtype=h5py.string_dtype()), track_times=False)
 
 
+def gather_displacements(parts: list[Displacements], attrs: dict | None = None) -> Displacements:
+    """Several displacements files of one mesh (e.g. one per take) as one, takes in the given order."""
+    if not parts:
+        raise DisplacementsFileError("no takes to gather")
+    sizes = {p.displacement.shape[1] for p in parts}
+    if len(sizes) > 1:
+        raise DisplacementsFileError(f"the takes are on meshes of different sizes: {sorted(sizes)} nodes")
+    return Displacements(np.concatenate([p.displacement for p in parts]), np.concatenate([p.valid for p in parts]),
+                         [t for p in parts for t in p.takes], attrs or {})
+
+
 def read_displacements(path, n_vertices: int | None = None) -> Displacements:
     """Read an HDF5 displacements file, or a VTU with point data `displacement` (one take); check it against the
     mesh size when `n_vertices` is given."""

@@ -17,8 +17,9 @@ class MeshError(ValueError):
     """A surface that the shell model cannot use; the message names the file and the problem."""
 
 
-def read_surface(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray]:
-    """Read a triangle surface with meshio and check it: returns vertices (n, 3) float64 mm, faces (m, 3) int64."""
+def read_triangles(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray]:
+    """Read any triangle mesh meshio reads, unchecked (a measured mesh may have islands and holes): vertices
+    (n, 3) float64 mm, faces (m, 3) int64."""
     import meshio
 
     path = Path(path)
@@ -33,6 +34,13 @@ def read_surface(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray]:
     vertices = np.asarray(mesh.points, dtype=np.float64)
     if vertices.ndim == 2 and vertices.shape[1] == 2:
         vertices = np.column_stack([vertices, np.zeros(len(vertices))])
+    return vertices, faces
+
+
+def read_surface(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray]:
+    """Read a triangle surface with meshio and check it for the shell model: vertices (n, 3) float64 mm, faces
+    (m, 3) int64."""
+    vertices, faces = read_triangles(path)
     check_surface(vertices, faces, name=str(path))
     return vertices, faces
 
@@ -44,7 +52,7 @@ def write_surface(path: str | os.PathLike, vertices: np.ndarray, faces: np.ndarr
     from .atomic import replacing
 
     with replacing(path) as tmp:
-        meshio.write(tmp, meshio.Mesh(vertices, [("triangle", np.asarray(faces))], point_data=point_data or {}))
+        meshio.write(tmp, meshio.Mesh(vertices, [("triangle", np.asarray(faces, np.int32))], point_data=point_data or {}))
 
 
 def edges_of(faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -409,6 +409,8 @@ def write_dataset(out, seed=0, actors=2, takes=3, image_size=(1280, 1024), noise
     with replacing(out / "truth.h5") as truth_tmp, h5py.File(truth_tmp, "w") as f:
         f.attrs["format"], f.attrs["format_version"] = "facemodes-phantom-truth", 1
         f.attrs["seed"], f.attrs["noise_grey_levels"] = seed, noise
+        f.attrs["variation"], f.attrs["head_motion_deg"], f.attrs["head_motion_mm"] = variation, head_motion_deg, head_motion_mm
+        f.attrs["expressions"] = list(expression_names)
         f.attrs["units"] = "mm, left camera frame (x right, y down, z forward)"
         for name, cam in cams.items():
             f[f"rig/{name}/K"], f[f"rig/{name}/dist"] = cam.K, cam.dist
@@ -449,6 +451,7 @@ def write_dataset(out, seed=0, actors=2, takes=3, image_size=(1280, 1024), noise
             albedo = speckle_texture(shape, seed * 1000 + a, speckle_mm=4.5 * rig.face_t[2] / rig.left.K[0, 0])
             vertices, faces = face.face_mesh(20000, shape)
             g = f.create_group(f"actors/{actor}")
+            g.attrs["number"] = a  # seeds the actor's face shape and expressions
             g["neutral/vertices"] = vertices @ rig.face_R.T + rig.face_t
             g["neutral/faces"] = faces
             g["neutral/vertices_face_frame"] = vertices
@@ -498,3 +501,52 @@ def distance_to_surface(points_left: np.ndarray, face_R: np.ndarray, face_t: np.
     gx = (face.height(x + eps, y, shape) - face.height(x - eps, y, shape)) / (2 * eps)
     gy = (face.height(x, y + eps, shape) - face.height(x, y - eps, shape)) / (2 * eps)
     return (pf[:, 2] - face.height(x, y, shape)) / np.sqrt(1 + gx**2 + gy**2), pf
+
+
+def true_displacement(truth_path, actor: str, expression: str, take: str, points_left: np.ndarray) -> np.ndarray:
+    """The phantom's true displacement (mm, left frame) of the material points at `points_left` on the true
+    neutral (the expression field and any head motion, as write_dataset rendered them)."""
+    import h5py
+
+    with h5py.File(truth_path) as f:
+        a = int(f[f"actors/{actor}"].attrs["number"])
+        R, t = f["rig/face_R"][()], f["rig/face_t"][()]
+        variation = float(f.attrs["variation"])
+        deg, mm, seed = float(f.attrs["head_motion_deg"]), float(f.attrs["head_motion_mm"]), int(f.attrs["seed"])
+        expression_names = [str(e) for e in f.attrs["expressions"]]
+    k = int(take.removeprefix("take")) - 1
+    p = (np.asarray(points_left, float) - t) @ R
+    R_h, t_h = head_motion([seed, a, expression_names.index(expression), k], deg, mm)
+    moved = p + expressions.displacement(p, expression, face.actor_shape(a), actor_seed=a, take=k, variation=variation)
+    return (moved @ R_h.T + t_h - p) @ R.T
+
+
+def accuracy(truth_path, actor: str, neutral_points: np.ndarray, fe_vertices: np.ndarray, in_filled_hole: np.ndarray,
+             displacements) -> list[dict]:
+    """The measurement chain against the phantom's truth, for one actor: the measured neutral's and the FE
+    surface's distance to the true surface (mm), and every transferred take's displacement error at the valid
+    FE nodes (mm). Rows of (quantity, where, n, rms_mm, max_mm)."""
+    import h5py
+
+    with h5py.File(truth_path) as f:
+        R, t = f["rig/face_R"][()], f["rig/face_t"][()]
+        shape = face.actor_shape(int(f[f"actors/{actor}"].attrs["number"]))
+
+    def row(quantity, where, e):
+        e = np.abs(np.asarray(e, float))
+        return {"quantity": quantity, "where": where, "n": int(len(e)),
+                "rms_mm": float(np.sqrt(np.mean(e**2))) if len(e) else float("nan"),
+                "max_mm": float(e.max()) if len(e) else float("nan")}
+
+    rows = [row("neutral distance to the true surface", "measured points",
+                distance_to_surface(neutral_points, R, t, shape)[0])]
+    d_fe, _ = distance_to_surface(fe_vertices, R, t, shape)
+    rows.append(row("FE surface distance to the true surface", "measured nodes", d_fe[~in_filled_hole]))
+    rows.append(row("FE surface distance to the true surface", "nodes in filled holes", d_fe[in_filled_hole]))
+    for k, take in enumerate(displacements.takes):
+        expression, name = take.split("/")
+        truth = true_displacement(truth_path, actor, expression, name, fe_vertices)
+        ok = displacements.valid[k]
+        rows.append(row("displacement error", f"{take}: valid nodes ({100 * ok.mean():.0f} %)",
+                        np.linalg.norm(displacements.displacement[k][ok] - truth[ok], axis=1)))
+    return rows

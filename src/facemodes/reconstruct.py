@@ -16,6 +16,7 @@ frame, mm.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 import cv2
 import numpy as np
@@ -140,3 +141,113 @@ def grid_mesh(valid: np.ndarray, grid_shape: tuple) -> np.ndarray:
     a, b, c, d = idx[:-1, :-1].ravel(), idx[:-1, 1:].ravel(), idx[1:, :-1].ravel(), idx[1:, 1:].ravel()
     tris = np.concatenate([np.stack([a, c, b], 1), np.stack([b, c, d], 1)])
     return tris[valid[tris].all(axis=1)]
+
+
+# --- Files: the measured neutral (DIR/neutral.h5, DIR/neutral.ply, DIR/left.png); layout in docs/measurement-files.md.
+
+NEUTRAL_FORMAT = "facemodes-neutral"
+NEUTRAL_VERSION = 1
+
+
+class MeasurementError(ValueError):
+    """Measurement input that cannot be used; the message names the file and the problem."""
+
+
+def read_image_pair(left_path, right_path, rig: dict | None = None, rig_path="rig") -> tuple[np.ndarray, np.ndarray]:
+    """Both images of a view, grey 8 bit; refused when missing, unreadable, of different sizes, or of another
+    resolution than the rig's."""
+    from .calibrate import CalibrationError, read_grey
+
+    images = []
+    for path in (left_path, right_path):
+        try:
+            images.append(read_grey(path))
+        except CalibrationError as exc:
+            raise MeasurementError(str(exc)) from exc
+    (h1, w1), (h2, w2) = images[0].shape, images[1].shape
+    if (h1, w1) != (h2, w2):
+        raise MeasurementError(f"{left_path} is {w1}x{h1} px but {right_path} is {w2}x{h2} px")
+    if rig is not None and tuple(rig["image_size"]) != (w1, h1):
+        w, h = rig["image_size"]
+        raise MeasurementError(f"{left_path} is {w1}x{h1} px but the rig file {rig_path} was calibrated at {w}x{h} px")
+    return images[0], images[1]
+
+
+def neutral_mesh(rec: Reconstruction) -> tuple[np.ndarray, np.ndarray]:
+    """The measured neutral as a triangle mesh: its vertices are the valid grid points (in grid order), holes
+    left open. Valid points in no triangle (isolated measurements) are first marked not valid in `rec`."""
+    in_mesh = np.zeros(len(rec.valid), bool)
+    in_mesh[grid_mesh(rec.valid, rec.grid_shape).ravel()] = True
+    rec.valid &= in_mesh
+    rec.points[~rec.valid] = np.nan
+    index = np.full(len(rec.valid), -1)
+    index[rec.valid] = np.arange(rec.valid.sum())
+    return rec.points[rec.valid], index[grid_mesh(rec.valid, rec.grid_shape)]
+
+
+def write_neutral(directory, rec: Reconstruction, left_image: np.ndarray, attrs: dict | None = None) -> None:
+    """DIR/neutral.h5 (the measurement grid, which tracking reads), DIR/neutral.ply (the mesh, mm, left camera
+    frame) and DIR/left.png (the neutral left image tracking correlates from). Each written atomically."""
+    import h5py
+
+    from .atomic import replacing
+    from .mesh import write_surface
+
+    directory = Path(directory)
+    directory.mkdir(parents=True, exist_ok=True)
+    with replacing(directory / "neutral.h5") as tmp, h5py.File(tmp, "w") as f:
+        f.attrs["format"], f.attrs["format_version"] = NEUTRAL_FORMAT, NEUTRAL_VERSION
+        f.attrs["units"] = "mm, left camera frame (x right, y down, z forward); px"
+        for key, value in (attrs or {}).items():
+            f.attrs[key] = value
+        f.attrs["grid_shape"] = np.array(rec.grid_shape)
+        vertices, faces = neutral_mesh(rec)
+        for name in ("pixels", "matched", "points", "zncc", "valid", "pixels_left"):
+            f.create_dataset(name, data=getattr(rec, name), track_times=False)
+    write_surface(directory / "neutral.ply", vertices, faces)
+    with replacing(directory / "left.png") as tmp:
+        cv2.imwrite(str(tmp), left_image)
+
+
+def read_neutral(directory) -> tuple[Reconstruction, np.ndarray]:
+    """The measurement grid and the neutral left image of a reconstruct output folder."""
+    import h5py
+
+    directory = Path(directory)
+    path = directory / "neutral.h5"
+    try:
+        with h5py.File(path, "r") as f:
+            if f.attrs.get("format") != NEUTRAL_FORMAT or f.attrs.get("format_version") != NEUTRAL_VERSION:
+                raise MeasurementError(f"{path}: not a facemodes neutral file of version {NEUTRAL_VERSION}")
+            data = {name: f[name][()] for name in ("pixels", "matched", "points", "zncc", "valid", "pixels_left")}
+            grid_shape = tuple(int(v) for v in f.attrs["grid_shape"])
+    except (OSError, KeyError) as exc:
+        raise MeasurementError(f"{path}: not a readable neutral file ({exc})") from exc
+    left = cv2.imread(str(directory / "left.png"), cv2.IMREAD_GRAYSCALE)
+    if left is None:
+        raise MeasurementError(f"{directory / 'left.png'}: missing or not a readable image")
+    return Reconstruction(grid_shape=grid_shape, **data), left
+
+
+def measure_neutral(rig_path, left_path, right_path, out_dir, step: int = 4, radius: int = 8, zncc_min: float = 0.9,
+                    colmap: bool = True, attrs: dict | None = None, log=None) -> Reconstruction:
+    """`facemodes reconstruct`: the rig file and the neutral's two images to DIR/neutral.{h5,ply}, DIR/left.png
+    and, with `colmap`, a COLMAP workspace DIR/colmap (docs/colmap-workspace.md)."""
+    from .calibrate import CalibrationError, read_rig
+
+    try:
+        rig = read_rig(rig_path)
+    except CalibrationError as exc:
+        raise MeasurementError(str(exc)) from exc
+    left, right = read_image_pair(left_path, right_path, rig, rig_path)
+    rec = reconstruct(rig, left, right, step=step, radius=radius, zncc_min=zncc_min, log=log)
+    if rec.valid.sum() < 3:
+        raise MeasurementError(f"{left_path}, {right_path}: no surface could be matched ({rec.valid.sum()} points)")
+    write_neutral(out_dir, rec, left, {"left_image": str(left_path), "right_image": str(right_path),
+                                       "rig_file": str(rig_path), "step_px": step, "subset_radius_px": radius,
+                                       "zncc_min": zncc_min, **(attrs or {})})
+    if colmap:
+        from .colmap_workspace import write_workspace
+
+        write_workspace(Path(out_dir) / "colmap", rig, left, right, rec, log=log)
+    return rec

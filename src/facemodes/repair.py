@@ -7,8 +7,7 @@ surface of a few thousand well-shaped triangles with a smooth border. Every step
 1. remove duplicated vertices and faces, null faces, small components; repair non-manifold edges and vertices;
 2. optionally crop to a sphere around the face's centroid (`crop_radius_mm`);
 3. close every hole shorter than `max_hole_fraction` of the longest border loop (the outer border stays open),
-   then fair each fill: the fill's inner vertices relaxed by Laplacian smoothing with the rim fixed, which gives
-   a smooth membrane-like patch that meets the skin around it;
+   then fair each fill (biharmonic: :func:`fair`), so that it continues the skin's slope and curvature;
 4. smooth the border loop (Laplacian along the border);
 5. isotropic explicit remeshing to an edge length that gives the target node count (two corrections of the
    length, each a fresh remesh of the step-4 surface, so the count lands within a few per cent);
@@ -74,8 +73,8 @@ def aspect_ratios(vertices, faces) -> np.ndarray:
 
 
 def repair(vertices, faces, target_nodes: int = 3000, max_hole_fraction: float = 0.5, crop_radius_mm=None,
-           min_component_faces: int = 50, fill_smoothing_steps: int = 60, border_smoothing_steps: int = 10,
-           remesh_iterations: int = 10, feature_deg: float = 179.0, min_angle_deg: float = 20.0, name: str = "mesh", log=None) -> Repaired:
+           min_component_faces: int = 50, border_smoothing_steps: int = 10,
+           remesh_iterations: int = 10, feature_deg: float = 179.0, min_angle_deg: float = 22.0, name: str = "mesh", log=None) -> Repaired:
     import pymeshlab
 
     say = log or (lambda message: None)
@@ -123,10 +122,10 @@ def repair(vertices, faces, target_nodes: int = 3000, max_hole_fraction: float =
     v_filled, f_filled = _mesh_arrays(ms)
     fill_faces = ms.current_mesh().face_selection_array().astype(bool)
     ms.compute_selection_transfer_face_to_vertex(inclusive=False)  # inner fill vertices, not the rim
-    ms.apply_coord_laplacian_smoothing(stepsmoothnum=fill_smoothing_steps, boundary=False, cotangentweight=False,
-                                       selected=True)
+    inner = ms.current_mesh().vertex_selection_array().astype(bool)
     ms.set_selection_none()
-    v_filled, f_filled = _mesh_arrays(ms)
+    v_filled = fair(v_filled, f_filled, inner)
+    ms.add_mesh(pymeshlab.Mesh(v_filled, f_filled))
     report.holes_filled = _fill_areas(v_filled, f_filled, fill_faces)
     # Smooth the border loop (positions along the border only).
     ms.compute_selection_from_mesh_border()
@@ -188,6 +187,10 @@ def _remesh(ms, length, iterations, feature_deg, min_angle_deg):
         if (n_border >= 2).any():
             ms.add_mesh(pymeshlab.Mesh(v, f[n_border < 2]))
             ms.meshing_remove_unreferenced_vertices()
+        f = _flip_bad_triangles(v, f, min_angle_deg)
+        ms.add_mesh(pymeshlab.Mesh(v, f))
+        if meshlib.min_angles_deg(v, f).min() >= min_angle_deg:
+            break
         ms.meshing_merge_close_vertices(threshold=pymeshlab.PureValue(0.6 * length))
         ms.meshing_remove_null_faces()
         ms.meshing_remove_duplicate_faces()
@@ -195,6 +198,56 @@ def _remesh(ms, length, iterations, feature_deg, min_angle_deg):
         ms.meshing_repair_non_manifold_vertices()
         ms.meshing_remove_unreferenced_vertices()
         remesh(iterations)
+
+
+def _flip_bad_triangles(vertices, faces, min_angle_deg):
+    """Flip the longest edge of every triangle under `min_angle_deg` when that raises the smaller of the two
+    triangles' minimum angles (an obtuse sliver the remesher left, typically at a vertex of bad valence)."""
+    faces = faces.copy()
+    angles = meshlib.min_angles_deg(vertices, faces)
+    for t in np.flatnonzero(angles < min_angle_deg):
+        tri = faces[t]
+        p = vertices[tri]
+        k = int(np.argmax(np.linalg.norm(p[[1, 2, 0]] - p, axis=1)))  # edge tri[k] - tri[k+1]
+        a, b, c = tri[k], tri[(k + 1) % 3], tri[(k + 2) % 3]
+        other = np.flatnonzero((faces == a).any(1) & (faces == b).any(1))
+        other = other[other != t]
+        if len(other) != 1:
+            continue  # a border edge: nothing to flip
+        o = other[0]
+        d = faces[o][(faces[o] != a) & (faces[o] != b)][0]
+        new = np.array([[a, d, c], [d, b, c]])  # keeps the orientation of (a, b, c)
+        before = min(angles[t], angles[o])
+        after = meshlib.min_angles_deg(vertices, new).min()
+        normal = np.cross(p[1] - p[0], p[2] - p[0])
+        turned = np.cross(vertices[new[:, 1]] - vertices[new[:, 0]], vertices[new[:, 2]] - vertices[new[:, 0]]) @ normal
+        if after > before and (turned > 0).all():
+            faces[t], faces[o] = new
+            angles[[t, o]] = meshlib.min_angles_deg(vertices, new)
+    return faces
+
+
+def fair(vertices, faces, free) -> np.ndarray:
+    """Biharmonic fairing: the `free` vertices (a hole's fill) placed where the squared umbrella Laplacian
+    vanishes, every other vertex fixed. The fill then continues the slope and curvature of the skin around it (a
+    thin plate), where Laplacian smoothing would pull it flat like a membrane. pymeshlab has no such filter."""
+    import scipy.sparse as sp
+    from scipy.sparse.linalg import spsolve
+
+    free = np.asarray(free, bool)
+    if not free.any():
+        return vertices
+    n = len(vertices)
+    edges, _ = meshlib.edges_of(faces)
+    A = sp.coo_matrix((np.ones(2 * len(edges)), (np.r_[edges[:, 0], edges[:, 1]], np.r_[edges[:, 1], edges[:, 0]])),
+                      shape=(n, n)).tocsr()
+    degree = np.asarray(A.sum(axis=1)).ravel()
+    L = sp.diags(degree) - A
+    L2 = (L @ L).tocsr()
+    I, B = np.flatnonzero(free), np.flatnonzero(~free)
+    out = vertices.copy()
+    out[I] = np.column_stack([spsolve(L2[I][:, I].tocsc(), -L2[I][:, B] @ vertices[B, k]) for k in range(3)])
+    return out
 
 
 def _mean_edge(v, f) -> float:
@@ -217,3 +270,71 @@ def _fill_areas(v, f, fill_faces) -> list:
     n, labels = connected_components(incidence @ incidence.T, directed=False)
     areas = np.bincount(labels, weights=meshlib.face_areas(v, sub), minlength=n)
     return sorted((float(a) for a in areas), reverse=True)
+
+
+def transfer(measured_vertices, measured_faces, displacement, valid, fe_vertices, in_filled_hole,
+             max_distance_mm: float = 0.5):
+    """A take's displacement carried from the measured neutral mesh to the FE nodes: each node takes the
+    barycentric interpolation at its closest point on the measured mesh. A node is valid for the take only when it
+    is not in a filled hole, lies within `max_distance_mm` of the measured surface, and all three measured
+    vertices around its closest point were tracked. Returns (displacement (n, 3) mm, valid (n,) bool)."""
+    face_index, weights, distance = meshlib.closest_points(measured_vertices, measured_faces, fe_vertices)
+    corners = measured_faces[face_index]
+    d = np.where(np.asarray(valid, bool)[:, None], displacement, 0.0)
+    out = np.einsum("ij,ijk->ik", weights, d[corners])
+    ok = (~np.asarray(in_filled_hole, bool)) & (distance <= max_distance_mm) & np.asarray(valid, bool)[corners].all(axis=1)
+    out[~ok] = 0.0
+    return out, ok
+
+
+def write_fe_surface(path, repaired: Repaired) -> None:
+    """The FE surface (PLY, mm) with its per-node `in_filled_hole` flag, and its report beside it (JSON)."""
+    from .atomic import replacing
+
+    meshlib.write_surface(path, repaired.vertices, repaired.faces,
+                          point_data={"in_filled_hole": repaired.in_filled_hole.astype(np.uint8)})
+    with replacing(str(path).rsplit(".", 1)[0] + ".repair.json") as tmp:
+        tmp.write_text(repaired.report.to_json() + "\n")
+
+
+def read_filled_flags(path) -> np.ndarray:
+    """The per-node `in_filled_hole` flag of an FE surface written by :func:`write_fe_surface`."""
+    import meshio
+
+    mesh = meshio.read(path)
+    if "in_filled_hole" not in mesh.point_data:
+        raise RepairError(f"{path}: no in_filled_hole point data (not written by facemodes repair)")
+    return np.asarray(mesh.point_data["in_filled_hole"]).astype(bool).ravel()
+
+
+def repair_file(neutral_path, out, target_nodes: int = 3000, max_hole_fraction: float = 0.5, crop_radius_mm=None,
+                log=None) -> Repaired:
+    """`facemodes repair`: the measured neutral mesh to the FE surface (PLY, with its report beside it)."""
+    try:
+        vertices, faces = meshlib.read_triangles(neutral_path)
+    except meshlib.MeshError as exc:
+        raise RepairError(str(exc)) from exc
+    repaired = repair(vertices, faces, target_nodes=target_nodes, max_hole_fraction=max_hole_fraction,
+                      crop_radius_mm=crop_radius_mm, name=str(neutral_path), log=log)
+    write_fe_surface(out, repaired)
+    return repaired
+
+
+def transfer_file(fe_surface, neutral_mesh, take_file, out, take_name: str, max_distance_mm: float = 0.5) -> float:
+    """`facemodes transfer`: one take file (per measured vertex) to a displacements file of one take on the FE
+    surface's nodes. Returns the valid fraction."""
+    from .displacements import Displacements, write_displacements
+    from .track import read_track
+
+    fe_vertices, _ = meshlib.read_surface(fe_surface)
+    filled = read_filled_flags(fe_surface)
+    measured_vertices, measured_faces = meshlib.read_triangles(neutral_mesh)
+    take = read_track(take_file)
+    if len(take.displacement) != len(measured_vertices):
+        raise RepairError(f"{take_file}: {len(take.displacement)} vertices, but the neutral {neutral_mesh} has "
+                          f"{len(measured_vertices)}: the take was tracked from another neutral")
+    d, ok = transfer(measured_vertices, measured_faces, take.displacement, take.valid, fe_vertices, filled,
+                     max_distance_mm)
+    write_displacements(out, Displacements(d, ok, [take_name], {"take_file": str(take_file),
+                                                               "fe_surface": str(fe_surface)}))
+    return float(ok.mean())

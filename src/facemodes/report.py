@@ -25,13 +25,14 @@ def _save(fig, path) -> None:
 
 def face_frame(vertices: np.ndarray) -> np.ndarray:
     """Rows: across, up, toward the viewer, from the principal axes of the vertices; the viewer is on the side the
-    surface bulges to (a face's nose), 'up' along the longest axis."""
+    surface bulges to (a face's nose), 'up' along the longest axis: +y in a face's own frame (the face looks along
+    +z), -y in a camera's frame (y down, the face looks back at the camera, along -z)."""
     centred = vertices - vertices.mean(axis=0)
     _, _, axes = np.linalg.svd(centred, full_matrices=False)
     up, across, normal = axes[0], axes[1], axes[2]
     if np.max(centred @ normal) < -np.min(centred @ normal):
         normal = -normal
-    if up[1] < 0:
+    if up[1] * np.sign(normal[2] or 1.0) < 0:
         up = -up
     across = np.cross(up, normal)
     return np.stack([across, up, normal])

@@ -64,3 +64,64 @@ def track(rig: dict, neutral: Reconstruction, neutral_left: np.ndarray, take_lef
     valid[idx[ok]] = True
     say(f"{valid.sum()} of {len(idx)} neutral points tracked")
     return Track(vertices, displacement, quality, valid)
+
+
+# --- The take file (HDF5), one row per vertex of the measured neutral (DIR/neutral.ply); docs/measurement-files.md.
+
+TAKE_FORMAT = "facemodes-take"
+TAKE_VERSION = 1
+
+
+def write_track(path, result: Track, neutral: Reconstruction, attrs: dict | None = None) -> None:
+    """`/vertices` (n, 3) mm, `/displacement` (n, 3) mm, `/quality` (n) ZNCC, `/valid` (n) bool, n the neutral
+    mesh's vertex count (its valid grid points, in order). Atomic."""
+    import h5py
+
+    from .atomic import replacing
+
+    rows = neutral.valid
+    with replacing(path) as tmp, h5py.File(tmp, "w") as f:
+        f.attrs["format"], f.attrs["format_version"] = TAKE_FORMAT, TAKE_VERSION
+        f.attrs["units"] = "mm, left camera frame (x right, y down, z forward)"
+        for key, value in (attrs or {}).items():
+            f.attrs[key] = value
+        f.create_dataset("vertices", data=result.vertices[rows], track_times=False).attrs["units"] = "mm"
+        f.create_dataset("displacement", data=result.displacement[rows], track_times=False).attrs["units"] = "mm"
+        f.create_dataset("quality", data=result.quality[rows], track_times=False)
+        f.create_dataset("valid", data=result.valid[rows], track_times=False)
+
+
+def read_track(path) -> Track:
+    import h5py
+
+    from .reconstruct import MeasurementError
+
+    try:
+        with h5py.File(path, "r") as f:
+            if f.attrs.get("format") != TAKE_FORMAT or f.attrs.get("format_version") != TAKE_VERSION:
+                raise MeasurementError(f"{path}: not a facemodes take file of version {TAKE_VERSION}")
+            return Track(f["vertices"][()], f["displacement"][()], f["quality"][()], f["valid"][()].astype(bool))
+    except (OSError, KeyError) as exc:
+        raise MeasurementError(f"{path}: not a readable take file ({exc})") from exc
+
+
+def measure_take(rig_path, neutral_dir, left_path, right_path, out, radius: int = 8, zncc_min: float = 0.9,
+                 attrs: dict | None = None, log=None) -> Track:
+    """`facemodes track`: one take's images tracked from the measured neutral to the take file."""
+    from .calibrate import CalibrationError, read_rig
+    from .reconstruct import MeasurementError, read_image_pair, read_neutral
+
+    try:
+        rig = read_rig(rig_path)
+    except CalibrationError as exc:
+        raise MeasurementError(str(exc)) from exc
+    neutral, neutral_left = read_neutral(neutral_dir)
+    take_left, take_right = read_image_pair(left_path, right_path, rig, rig_path)
+    if neutral_left.shape != take_left.shape:
+        raise MeasurementError(f"{left_path}: {take_left.shape[1]}x{take_left.shape[0]} px, but the neutral in "
+                               f"{neutral_dir} is {neutral_left.shape[1]}x{neutral_left.shape[0]} px")
+    result = track(rig, neutral, neutral_left, take_left, take_right, radius=radius, zncc_min=zncc_min, log=log)
+    write_track(out, result, neutral, {"left_image": str(left_path), "right_image": str(right_path),
+                                       "neutral": str(neutral_dir), "rig_file": str(rig_path),
+                                       "subset_radius_px": radius, "zncc_min": zncc_min, **(attrs or {})})
+    return result

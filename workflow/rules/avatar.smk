@@ -3,10 +3,11 @@ rule synthesis:
     the neutral left image), a neutral-to-expression animation (XDMF series and GIF), and a picture.
     """
     input:
+        unpack(neutral_images),
         modes="results/{actor}/modes.h5",
         statistics="results/{actor}/statistics.h5",
-        session="resources/phantom",
-        code=package_code("avatar", "coding", "report"),
+        rig="results/rig.json",
+        code=package_code("avatar", "coding", "report", "reconstruct"),
     output:
         avatar=directory("results/{actor}/avatar"),
         figure=report(

@@ -1,15 +1,10 @@
 rule calibrate:
-    """The stereo rig from the session's board images (OpenCV path), once per rig."""
+    """The stereo rig from the session's board images, once per rig."""
     input:
-        session="resources/phantom",
-        code=package_code("calibrate", "phantom", "report"),
+        calibration=CALIBRATION,
+        code=package_code("calibrate", "mrcal_backend", "phantom"),
     output:
         rig="results/rig.json",
-        figure=report(
-            "results/figures/calibration.png",
-            caption="../report/calibration.rst",
-            category="Rig calibration",
-        ),
     log:
         "logs/calibrate.log",
     benchmark:
@@ -19,5 +14,29 @@ rule calibrate:
     resources:
         mem_mb=2000,
         runtime=10,
+    params:
+        backend=config["calibrate"]["backend"],
     script:
         "../../scripts/calibrate.py"
+
+
+rule plot_calibration:
+    """Per-view reprojection errors of the rig's calibration."""
+    input:
+        rig="results/rig.json",
+        code=package_code("report"),
+    output:
+        figure=report(
+            "results/figures/calibration.png",
+            caption="../report/calibration.rst",
+            category="Rig calibration",
+        ),
+    log:
+        "logs/plot_calibration.log",
+    conda:
+        "../../envs/facemodes.yaml"
+    resources:
+        mem_mb=1000,
+        runtime=5,
+    script:
+        "../../scripts/plot_calibration.py"

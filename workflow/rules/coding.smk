@@ -1,24 +1,3 @@
-rule phantom_displacements:
-    """The embedded actors' true displacement fields on the FE mesh: every expression, every take."""
-    input:
-        mesh="resources/faces/{actor}.ply",
-        code=package_code("expressions", "face", "displacements"),
-    output:
-        displacements="results/{actor}/displacements.h5",
-    log:
-        "logs/phantom_displacements/{actor}.log",
-    conda:
-        "../../envs/facemodes.yaml"
-    resources:
-        mem_mb=1000,
-        runtime=5,
-    params:
-        phantom=config["phantom"],
-        seed=actor_seed,
-    script:
-        "../../scripts/phantom_displacements.py"
-
-
 rule project:
     """Every take's coordinates in the actor's modal basis."""
     input:

@@ -1,18 +1,130 @@
 # Configuration validation, the actors and takes of the run, and the input functions.
+import csv
+import glob
 import os
 
+import jsonschema
+import yaml
 from snakemake.utils import validate
 
 from facemodes.config import SCHEMA_PATH
 
 validate(config, schema=str(SCHEMA_PATH))
 
-ACTORS = config["face"]["actors"]
 ROOT = workflow.basedir
+PHANTOM = "resources/phantom"
+
+
+def _sheet(path, dataset):
+    """The sample sheet's rows, validated against workflow/schemas/takes.schema.yaml; paths relative to the
+    dataset."""
+    schema = yaml.safe_load(
+        open(os.path.join(ROOT, "workflow", "schemas", "takes.schema.yaml"))
+    )
+    rows = []
+    with open(path, newline="") as f:
+        for n, row in enumerate(csv.DictReader(f, delimiter="\t"), start=2):
+            try:
+                jsonschema.validate(row, schema)
+            except jsonschema.ValidationError as exc:
+                raise ValueError(f"{path}, line {n}: {exc.message}") from None
+            for side in ("left", "right"):
+                row[side] = os.path.join(dataset, row[side])
+            rows.append(row)
+    return rows
+
+
+def _discovered(dataset):
+    """Every take of a dataset laid out as docs/measurement-files.md says."""
+    rows = []
+    for left in sorted(
+        glob.glob(os.path.join(dataset, "actors", "*", "*", "*", "left.*"))
+    ):
+        take_dir = os.path.dirname(left)
+        actor, expression, take = take_dir.split(os.sep)[-3:]
+        right = glob.glob(os.path.join(take_dir, "right.*"))
+        rows.append(
+            dict(
+                actor=actor,
+                expression=expression,
+                take=take,
+                left=left,
+                right=right[0] if right else os.path.join(take_dir, "right.png"),
+            )
+        )
+    for left in sorted(
+        glob.glob(os.path.join(dataset, "actors", "*", "neutral", "left.*"))
+    ):
+        d = os.path.dirname(left)
+        right = glob.glob(os.path.join(d, "right.*"))
+        rows.append(
+            dict(
+                actor=d.split(os.sep)[-2],
+                expression="neutral",
+                take="",
+                left=left,
+                right=right[0] if right else os.path.join(d, "right.png"),
+            )
+        )
+    return rows
+
+
+def _phantom():
+    """The embedded phantom's takes, known from the configuration (the phantom rule makes them)."""
+    rows = []
+    for actor in config["face"]["actors"]:
+        base = f"{PHANTOM}/actors/{actor}"
+        rows.append(
+            dict(
+                actor=actor,
+                expression="neutral",
+                take="",
+                left=f"{base}/neutral/left.png",
+                right=f"{base}/neutral/right.png",
+            )
+        )
+        for expression in config["phantom"]["expressions"]:
+            for t in range(1, config["phantom"]["takes"] + 1):
+                d = f"{base}/{expression}/take{t}"
+                rows.append(
+                    dict(
+                        actor=actor,
+                        expression=expression,
+                        take=f"take{t}",
+                        left=f"{d}/left.png",
+                        right=f"{d}/right.png",
+                    )
+                )
+    return rows
+
+
+if config["dataset"] is None:
+    if config["takes"] is not None:
+        raise ValueError(
+            "config: key takes: a sample sheet needs a dataset (key dataset) for its paths"
+        )
+    IS_PHANTOM, DATASET, ROWS = True, PHANTOM, _phantom()
+else:
+    IS_PHANTOM, DATASET = False, config["dataset"]
+    ROWS = _sheet(config["takes"], DATASET) if config["takes"] else _discovered(DATASET)
+
+NEUTRALS = {r["actor"]: r for r in ROWS if r["expression"] == "neutral"}
+TAKES = [r for r in ROWS if r["expression"] != "neutral"]
+ACTORS = sorted(NEUTRALS, key=lambda a: [r["actor"] for r in ROWS].index(a))
+if not ACTORS:
+    raise ValueError(
+        f"{DATASET}: no actor with a neutral (expected actors/ACTOR/neutral/left.png)"
+    )
+for r in TAKES:
+    if r["actor"] not in NEUTRALS:
+        raise ValueError(f"{DATASET}: actor {r['actor']} has takes but no neutral")
+CALIBRATION = os.path.join(DATASET, "calibration")
 
 
 wildcard_constraints:
     actor="|".join(ACTORS),
+    expression="|".join(sorted({r["expression"] for r in TAKES}) or ["none"]),
+    take="|".join(sorted({r["take"] for r in TAKES}) or ["none"]),
 
 
 def package_code(*modules):
@@ -21,28 +133,76 @@ def package_code(*modules):
     return [os.path.join(ROOT, "src", "facemodes", f"{m}.py") for m in modules]
 
 
-def actor_seed(wildcards):
-    """Each embedded actor gets its own face shape, seeded by its position in the configuration."""
-    return ACTORS.index(wildcards.actor) + 1
+def neutral_images(wildcards):
+    r = NEUTRALS[wildcards.actor]
+    return {"left": r["left"], "right": r["right"]}
+
+
+def take_row(wildcards):
+    for r in TAKES:
+        if (r["actor"], r["expression"], r["take"]) == (
+            wildcards.actor,
+            wildcards.expression,
+            wildcards.take,
+        ):
+            return r
+    raise ValueError(
+        f"no take {wildcards.actor}/{wildcards.expression}/{wildcards.take}"
+    )
+
+
+def take_images(wildcards):
+    r = take_row(wildcards)
+    return {"left": r["left"], "right": r["right"]}
+
+
+def actor_takes(actor):
+    return [r for r in TAKES if r["actor"] == actor]
+
+
+def actor_take_files(name):
+    """Every take's file `name` of the actor, in the sheet's order (input function)."""
+
+    def files(wildcards):
+        return [
+            f"results/{r['actor']}/takes/{r['expression']}/{r['take']}/{name}"
+            for r in actor_takes(wildcards.actor)
+        ]
+
+    return files
+
+
+def actor_take_names(wildcards):
+    return [f"{r['expression']}/{r['take']}" for r in actor_takes(wildcards.actor)]
+
+
+def phantom_images():
+    """Everything the phantom rule writes, as files (so that each image is an input of its own)."""
+    return [r[side] for r in ROWS for side in ("left", "right")]
 
 
 def all_outputs():
-    return [
-        "resources/phantom",
-        "results/rig.json",
-        "results/figures/calibration.png",
-    ] + expand(
+    return (
         [
-            "results/{actor}/modes.h5",
-            "results/{actor}/modes.vtu",
-            "results/{actor}/calculix/{actor}.inp",
-            "results/{actor}/figures/mode_shapes.png",
-            "results/{actor}/figures/frequencies.png",
-            "results/{actor}/statistics.csv",
-            "results/{actor}/figures/coordinates.png",
-            "results/{actor}/figures/truncation.png",
-            "results/{actor}/figures/confusion.png",
-            "results/{actor}/figures/avatar.png",
-        ],
-        actor=ACTORS,
+            "results/rig.json",
+            "results/figures/calibration.png",
+        ]
+        + expand(
+            [
+                "results/{actor}/neutral/neutral.ply",
+                "results/{actor}/face.ply",
+                "results/{actor}/modes.h5",
+                "results/{actor}/modes.vtu",
+                "results/{actor}/calculix/{actor}.inp",
+                "results/{actor}/figures/mode_shapes.png",
+                "results/{actor}/figures/frequencies.png",
+                "results/{actor}/statistics.csv",
+                "results/{actor}/figures/coordinates.png",
+                "results/{actor}/figures/truncation.png",
+                "results/{actor}/figures/confusion.png",
+                "results/{actor}/figures/avatar.png",
+            ],
+            actor=ACTORS,
+        )
+        + (expand("results/{actor}/accuracy.csv", actor=ACTORS) if IS_PHANTOM else [])
     )

@@ -1,7 +1,7 @@
 rule modes:
     """The natural modal basis of the actor's neutral face (scipy reference solver, or ccx by config)."""
     input:
-        mesh="resources/faces/{actor}.ply",
+        mesh="results/{actor}/face.ply",
         code=package_code(
             "fem", "shell", "eigen", "calculix", "modes_file", "mesh", "config"
         ),
@@ -30,7 +30,7 @@ rule modes:
 rule calculix_deck:
     """The same shell model as a CalculiX deck, whichever solver ran, to rerun in ccx or CGX elsewhere."""
     input:
-        mesh="resources/faces/{actor}.ply",
+        mesh="results/{actor}/face.ply",
         code=package_code("calculix", "fem", "mesh", "config"),
     output:
         deck="results/{actor}/calculix/{actor}.inp",

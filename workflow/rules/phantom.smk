@@ -3,7 +3,9 @@ rule phantom:
     input:
         code=package_code("phantom", "face", "expressions"),
     output:
-        session=directory("resources/phantom"),
+        truth=f"{PHANTOM}/truth.h5",
+        calibration=directory(f"{PHANTOM}/calibration"),
+        images=phantom_images(),
     log:
         "logs/phantom.log",
     benchmark:

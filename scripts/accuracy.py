@@ -1,0 +1,21 @@
+import csv
+
+from facemodes import phantom, repair
+from facemodes.atomic import replacing
+from facemodes.displacements import read_displacements
+from facemodes.mesh import read_surface, read_triangles
+from facemodes.scripting import logged
+
+with logged(snakemake.log[0]):
+    actor = snakemake.wildcards.actor
+    neutral, _ = read_triangles(snakemake.input.neutral)
+    fe_vertices, _ = read_surface(snakemake.input.mesh)
+    filled = repair.read_filled_flags(snakemake.input.mesh)
+    d = read_displacements(snakemake.input.displacements, n_vertices=len(fe_vertices))
+    rows = phantom.accuracy(snakemake.input.truth, actor, neutral, fe_vertices, filled, d)
+    with replacing(snakemake.output.table) as tmp, open(tmp, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    for r in rows:
+        print(f"{r['quantity']}, {r['where']}: RMS {r['rms_mm']:.4f} mm, max {r['max_mm']:.3f} mm (n = {r['n']})")

@@ -1,0 +1,5 @@
+from facemodes import calibrate, report
+from facemodes.scripting import logged
+
+with logged(snakemake.log[0]):
+    report.plot_calibration(calibrate.read_rig(snakemake.input.rig), snakemake.output.figure)
