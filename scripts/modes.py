@@ -2,6 +2,7 @@ from facemodes import config as cfg
 from facemodes.fem import build_modal_basis
 from facemodes.mesh import check_surface, read_surface
 from facemodes.modes_file import write_modes, write_vtu
+from facemodes.provenance import provenance
 from facemodes.scripting import logged
 
 with logged(snakemake.log[0]):
@@ -9,6 +10,6 @@ with logged(snakemake.log[0]):
     vertices, faces = read_surface(snakemake.input.mesh)
     check_surface(vertices, faces, snakemake.input.mesh, need_border=config["modes"]["boundary"] != "free")
     basis = build_modal_basis(vertices, faces, config, log=print)
-    write_modes(snakemake.output.modes, basis, {"config_sha256": cfg.checksum(config), "mesh_file": snakemake.input.mesh})
+    write_modes(snakemake.output.modes, basis, provenance(config, mesh_file=snakemake.input.mesh))
     write_vtu(snakemake.output.vtu, basis)
     print(f"{basis.n_modes} modes, {basis.frequency_hz[0]:.1f} to {basis.frequency_hz[-1]:.1f} Hz")

@@ -1,6 +1,7 @@
 from facemodes import coding
 from facemodes.displacements import read_displacements
 from facemodes.modes_file import read_modes
+from facemodes.provenance import provenance
 from facemodes.scripting import logged
 
 with logged(snakemake.log[0]):
@@ -10,6 +11,6 @@ with logged(snakemake.log[0]):
     p = coding.project(basis.shapes, basis.mass_translational, d.displacement, d.valid,
                        tikhonov=cfg["tikhonov"], method=cfg["method"])
     coding.write_coordinates(snakemake.output.coordinates, p, d.takes, basis.frequency_hz,
-                             {"modes_mesh_sha256": basis.provenance["mesh_sha256"]})
+                             provenance(snakemake.config, modes_mesh_sha256=basis.provenance["mesh_sha256"]))
     for take, r, v in zip(d.takes, p.residual, p.valid_fraction):
         print(f"{take}: residual {100 * r:.1f} %, valid {100 * v:.0f} %")

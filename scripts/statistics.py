@@ -3,6 +3,7 @@ import numpy as np
 from facemodes import coding, report
 from facemodes.displacements import read_displacements
 from facemodes.modes_file import read_modes
+from facemodes.provenance import provenance
 from facemodes.scripting import logged
 
 with logged(snakemake.log[0]):
@@ -11,7 +12,8 @@ with logged(snakemake.log[0]):
     d = read_displacements(snakemake.input.displacements, n_vertices=len(basis.vertices))
     names = [t.split("/")[0] for t in takes]
     stats = coding.expression_statistics(p.coordinates, names)
-    coding.write_statistics(snakemake.output.statistics, snakemake.output.table, stats, basis.frequency_hz)
+    coding.write_statistics(snakemake.output.statistics, snakemake.output.table, stats, basis.frequency_hz,
+                            provenance(snakemake.config))
     report.plot_coordinates(stats, snakemake.output.coordinates_figure)
 
     # The semantic basis: the mean expressions first, the natural modes made mass-orthogonal to them.

@@ -81,6 +81,14 @@ def test_the_run_makes_every_actors_modes_and_figures(workflow_copy):
         for name in ("smile", "sad"):
             assert (workflow_copy / "results" / actor / "avatar" / f"{name}.obj").exists()
             assert (workflow_copy / "results" / actor / "avatar" / f"{name}.gif").exists()
+    # Every output carries its provenance: the configuration's checksum and the versions that made it.
+    import h5py
+
+    for rel in ("ann/neutral/neutral.h5", "ann/takes/smile/take1/track.h5", "ann/takes/smile/take1/displacement.h5",
+                "ann/displacements.h5", "ann/coordinates.h5", "ann/statistics.h5", "ann/modes.h5"):
+        with h5py.File(workflow_copy / "results" / rel) as f:
+            assert len(f.attrs["config_sha256"]) == 64 and f.attrs["version_facemodes"], rel
+            assert "version_numpy" in f.attrs, rel
     # The two actors have different faces, hence different modes.
     a = read_modes(workflow_copy / "results" / "ann" / "modes.h5")
     b = read_modes(workflow_copy / "results" / "bob" / "modes.h5")
@@ -167,14 +175,34 @@ def h5_datasets(path):
 
 
 @pytest.mark.slow
-def test_two_runs_give_the_same_numbers(workflow_copy, tmp_path):
-    """A second run from scratch on the same data and config: every HDF5 dataset equal (timestamps aside)."""
+def test_a_run_killed_halfway_recovers_to_the_same_numbers(workflow_copy, tmp_path):
+    """A second run from scratch, killed with SIGKILL halfway, then finished by the documented recovery commands:
+    every HDF5 dataset equals the uninterrupted first run's (timestamps aside), and no output is half-written."""
+    import os
+    import signal
+    import time
+
+    import h5py
+
     again = tmp_path / "again"
     again.mkdir()
     for item in ("Snakefile", "workflow", "scripts", "envs", "profiles", "config", "src"):
         src = workflow_copy / item
         (shutil.copytree if src.is_dir() else shutil.copy)(src, again / item)
-    snakemake(again)
+    cmd = [SNAKEMAKE, "-s", str(again / "Snakefile"), "--directory", str(again), "--cores", "2"]
+    run = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    deadline = time.time() + 900
+    while len(list((again / "results").glob("*/takes/*/*/track.h5"))) < 3 and run.poll() is None:
+        assert time.time() < deadline, "the run never got halfway"
+        time.sleep(0.5)
+    os.killpg(run.pid, signal.SIGKILL)  # the scheduler and every job it started
+    run.wait()
+    assert not (again / "results" / "ann" / "coordinates.h5").exists()  # it was stopped halfway
+    for path in (again / "results").rglob("*.h5"):  # whatever has its final name is whole
+        with h5py.File(path) as f:
+            assert len(f.keys()) > 0, path
+    snakemake(again, "--unlock")
+    snakemake(again, "--rerun-incomplete")
     files = sorted(p.relative_to(workflow_copy) for p in (workflow_copy / "results").rglob("*.h5"))
     assert len(files) >= 10
     for rel in files:

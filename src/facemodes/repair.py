@@ -320,7 +320,8 @@ def repair_file(neutral_path, out, target_nodes: int = 3000, max_hole_fraction: 
     return repaired
 
 
-def transfer_file(fe_surface, neutral_mesh, take_file, out, take_name: str, max_distance_mm: float = 0.5) -> float:
+def transfer_file(fe_surface, neutral_mesh, take_file, out, take_name: str, max_distance_mm: float = 0.5,
+                  attrs: dict | None = None) -> float:
     """`facemodes transfer`: one take file (per measured vertex) to a displacements file of one take on the FE
     surface's nodes. Returns the valid fraction."""
     from .displacements import Displacements, write_displacements
@@ -336,5 +337,5 @@ def transfer_file(fe_surface, neutral_mesh, take_file, out, take_name: str, max_
     d, ok = transfer(measured_vertices, measured_faces, take.displacement, take.valid, fe_vertices, filled,
                      max_distance_mm)
     write_displacements(out, Displacements(d, ok, [take_name], {"take_file": str(take_file),
-                                                               "fe_surface": str(fe_surface)}))
+                                                               "fe_surface": str(fe_surface), **(attrs or {})}))
     return float(ok.mean())
