@@ -8,7 +8,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed-$(shell sha1sum pyproject.toml | cut -c1-12)
 DEBIAN_PACKAGES := calculix-ccx mrcal python3-mrcal mrgingham
 
-.PHONY: demo test lint system setup clean
+.PHONY: demo test test-slow lint system setup clean
 
 setup: $(STAMP) system
 
@@ -19,7 +19,7 @@ $(STAMP): pyproject.toml
 	rm -f $(VENV)/.installed-*
 	touch $@
 
-# Debian packages the pipeline uses (ccx for the CalculiX path). Installed only when missing and run as root;
+# Debian packages the pipeline uses (ccx for the CalculiX path, mrcal and mrgingham for the mrcal calibration). Installed only when missing and run as root;
 # otherwise the tests that need them skip and say so.
 system:
 	@missing=""; for p in $(DEBIAN_PACKAGES); do dpkg -s $$p >/dev/null 2>&1 || missing="$$missing $$p"; done; \
@@ -37,6 +37,10 @@ demo: setup
 
 test: setup
 	$(BIN)/python -m pytest -q
+
+# The slow tests (a killed-and-recovered workflow run compared with an uninterrupted one, ...): CI runs them too.
+test-slow: setup
+	$(BIN)/python -m pytest -q -m slow
 
 lint: setup
 	$(BIN)/snakemake --lint
