@@ -8,7 +8,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed-$(shell sha1sum pyproject.toml | cut -c1-12)
 DEBIAN_PACKAGES := calculix-ccx mrcal python3-mrcal mrgingham
 
-.PHONY: demo test test-slow lint system setup clean
+.PHONY: demo test test-slow test-slurm lint system setup clean
 
 setup: $(STAMP) system
 
@@ -41,6 +41,10 @@ test: setup
 # The slow tests (a killed-and-recovered workflow run compared with an uninterrupted one, ...): CI runs them too.
 test-slow: setup
 	$(BIN)/python -m pytest -q -m slow
+
+# A one-node SLURM cluster on this machine (as root; ci/slurm-cluster-test), the workflow run through it.
+test-slurm: setup
+	$(BIN)/python -m pytest -q -m slurm
 
 lint: setup
 	$(BIN)/snakemake --lint

@@ -108,3 +108,53 @@ def test_closest_points_is_exact_on_a_plate():
     q = np.clip(p[:, :2], 0, 10)
     assert np.allclose(d, np.hypot(np.linalg.norm(p[:, :2] - q, axis=1), p[:, 2]), atol=1e-12)
     assert (w >= -1e-12).all() and np.allclose(w.sum(axis=1), 1)
+
+
+def test_crop_keeps_the_surface_within_the_radius_and_fills_a_hole():
+    v, f = mesh.structured_plate(60.0, 60.0, 60, 60)
+    v[:, 2] = 0.01 * (v[:, 0] - 30) ** 2  # a gentle cylinder
+    hole = np.hypot(v[:, 0] - 35, v[:, 1] - 30) < 4  # a hole off the centre, away from the crop
+    keep = ~hole[f].any(axis=1)
+    used = np.unique(f[keep])
+    index = np.full(len(v), -1)
+    index[used] = np.arange(len(used))
+    r = repair.repair(v[used], index[f[keep]], target_nodes=600, crop_radius_mm=20.0)
+    centre = v[used].mean(axis=0)
+    assert np.linalg.norm(r.vertices - centre, axis=1).max() < 20.5
+    assert len(mesh.border_loops(r.faces)) == 1 and len(r.report.holes_filled) == 1
+    assert abs(r.report.holes_filled[0] - np.pi * 16) < 0.35 * np.pi * 16  # the hole's area, ~50 mm^2
+    filled = r.vertices[r.in_filled_hole]
+    assert len(filled) > 0 and (np.hypot(filled[:, 0] - 35, filled[:, 1] - 30) < 6).all()
+    # The fill follows the cylinder (a thin plate), within a few hundredths of a millimetre.
+    assert np.abs(filled[:, 2] - 0.01 * (filled[:, 0] - 30) ** 2).max() < 0.05
+
+
+@pytest.mark.slow
+def test_the_repair_issue_targets_at_1280x1024(tmp_path):
+    """The repair issue's figures at its resolution (1280 x 1024, 1 grey level, the true rig) and 6,000 nodes."""
+    import cv2
+    import h5py
+
+    from facemodes import expressions, track
+
+    phantom.write_dataset(tmp_path, seed=0, actors=1, takes=1, image_size=(1280, 1024), n_boards=3,
+                          chessboard=False, expression_names=("smile",))
+    read = lambda p: cv2.imread(str(tmp_path / "actors" / "actor1" / p), cv2.IMREAD_GRAYSCALE)
+    rig = phantom.truth_rig(tmp_path / "truth.h5")
+    with h5py.File(tmp_path / "truth.h5") as f:
+        R, t = f["rig/face_R"][()], f["rig/face_t"][()]
+    nl = read("neutral/left.png")
+    rec = reconstruct.reconstruct(rig, nl, read("neutral/right.png"), step=4, radius=8)
+    vertices, faces = reconstruct.neutral_mesh(rec)
+    take = track.track(rig, rec, nl, read("smile/take1/left.png"), read("smile/take1/right.png"), radius=8)
+    r = repair.repair(vertices, faces, target_nodes=6000)
+    shape = face.actor_shape(1)
+    d, _ = phantom.distance_to_surface(r.vertices, R, t, shape)
+    fill = r.in_filled_hole
+    assert abs(len(r.vertices) / 6000 - 1) < 0.05 and mesh.min_angles_deg(r.vertices, r.faces).min() >= 20
+    assert np.sqrt(np.mean(d[~fill] ** 2)) <= 0.05  # measured here: 0.038 mm
+    assert np.sqrt(np.mean(d[fill] ** 2)) <= 0.5  # 0.27 mm (the largest node: 1.6 mm, in a fold)
+    disp, ok = repair.transfer(vertices, faces, take.displacement[rec.valid], take.valid[rec.valid], r.vertices, fill)
+    truth = expressions.displacement((r.vertices - t) @ R, "smile", shape, actor_seed=1, take=0) @ R.T
+    error = np.linalg.norm(disp[ok] - truth[ok], axis=1)
+    assert ok.mean() > 0.8 and np.sqrt(np.mean(error**2)) <= 0.03  # 0.027 mm
