@@ -9,8 +9,9 @@ surface of a few thousand well-shaped triangles with a smooth border. Every step
 3. close every hole shorter than `max_hole_fraction` of the longest border loop (the outer border stays open),
    then fair each fill (biharmonic: :func:`fair`), so that it continues the skin's slope and curvature;
 4. smooth the border loop (Laplacian along the border);
-5. isotropic explicit remeshing to an edge length that gives the target node count (two corrections of the
-   length, each a fresh remesh of the step-4 surface, so the count lands within a few per cent);
+5. isotropic explicit remeshing to an edge length that gives the target node count (the length corrected from
+   the count reached, each attempt a fresh remesh of the step-4 surface, until the count is within 2 %), then
+   the slivers it leaves along the border removed (:func:`_remesh`);
 6. a final check: one component, manifold, one border loop, minimum angle.
 
 Which FE nodes lie in filled holes: a node whose closest point on the step-4 surface lies on a fill face. Units
@@ -73,8 +74,11 @@ def aspect_ratios(vertices, faces) -> np.ndarray:
 
 
 def repair(vertices, faces, target_nodes: int = 3000, max_hole_fraction: float = 0.5, crop_radius_mm=None,
-           min_component_faces: int = 50, border_smoothing_steps: int = 10,
-           remesh_iterations: int = 10, feature_deg: float = 179.0, min_angle_deg: float = 22.0, name: str = "mesh", log=None) -> Repaired:
+           min_component_faces: int = 50, border_smoothing_steps: int = 10, remesh_iterations: int = 10,
+           feature_deg: float = 179.0, min_angle_deg: float = 22.0, name: str = "mesh", log=None) -> Repaired:
+    """The FE surface of a measured mesh (vertices (n, 3) mm, faces (m, 3)); `name` (its file) starts every error
+    message. `feature_deg` 179 lets the remesher treat no measured crease as a feature (noise would make many);
+    `min_angle_deg` is what the sliver removal aims at (the FE check asks 20)."""
     import pymeshlab
 
     say = log or (lambda message: None)
@@ -138,12 +142,13 @@ def repair(vertices, faces, target_nodes: int = 3000, max_hole_fraction: float =
     # i.e. half as many nodes; correct L from the count reached.
     length = np.sqrt(2 * area / (np.sqrt(3) * target_nodes))
     source = ms.current_mesh_id()
-    for attempt in range(5):
+    for _ in range(5):
         ms.set_current_mesh(source)
         ms.generate_copy_of_current_mesh()
         _remesh(ms, length, remesh_iterations, feature_deg, min_angle_deg)
         n = ms.current_mesh().vertex_number()
         say(f"remesh with edge {length:.3f} mm: {n} nodes (target {target_nodes})")
+        used = length
         if abs(n / target_nodes - 1) < 0.02:
             break
         length *= np.sqrt(n / target_nodes)
@@ -153,13 +158,16 @@ def repair(vertices, faces, target_nodes: int = 3000, max_hole_fraction: float =
     in_fill = fill_faces[face_index]
     angles = meshlib.min_angles_deg(out_v, out_f)
     loops = meshlib.border_loops(out_f)
-    report.nodes, report.edge_length_mm = len(out_v), float(length)
+    report.nodes, report.edge_length_mm = len(out_v), float(used)
     report.min_angle_deg, report.max_aspect_ratio = float(angles.min()), float(aspect_ratios(out_v, out_f).max())
     report.border_loops, report.holes_left = len(loops), max(0, len(loops) - 1)
     report.filled_nodes = int(in_fill.sum())
     say(f"{len(report.holes_filled)} holes filled ({sum(report.holes_filled):.0f} mm^2), {report.nodes} nodes, "
         f"min angle {report.min_angle_deg:.1f} deg, {len(loops)} border loop(s)")
-    meshlib.check_surface(out_v, out_f, name=f"{name} (repaired)", need_border=True)
+    try:
+        meshlib.check_surface(out_v, out_f, name=f"{name} (repaired)", need_border=True)
+    except meshlib.MeshError as exc:
+        raise RepairError(str(exc)) from exc
     return Repaired(out_v, out_f, in_fill, report)
 
 
