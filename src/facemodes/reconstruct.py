@@ -1,10 +1,11 @@
 """The measured neutral face: rectify, a dense SGBM seed, IC-GN subset refinement, triangulation, a grid mesh.
 
-Work in progress (the measurement issue): measured on the phantom at 1280 x 1024 (step 8 px), the inner skin
-(within 90 % of the outline) is within 0.030 mm RMS of the true surface with 21 px subsets and 0.022 mm with 31 px
-subsets, once the second-order shape function removes the curvature bias (affine only: 0.058 mm, biased); lips,
-eye and brow borders and the outline are worse, the COLMAP workspace and the CLI are still to come, and a neutral
-takes about 30 s (`python bench/reconstruct.py`, and `--affine`).
+Measured on the phantom at 1280 x 1024 (step 8 px), the inner skin (within 90 % of the outline) is within
+0.030 mm RMS of the true surface with 21 px subsets and 0.022 mm with 31 px subsets, once the second-order shape
+function removes the curvature bias (affine only: 0.058 mm, biased); lips, eye and brow borders and the outline are
+worse (all valid points, step 4 px, 17 px subsets: 0.036 mm), short of the measurement issue's 0.02 mm
+(`python bench/reconstruct.py`, `python bench/repair.py`). The files (neutral.h5, neutral.ply, left.png) and the
+COLMAP workspace: docs/measurement-files.md, docs/colmap-workspace.md.
 
 Points are measured on a regular grid of the rectified left image (every `step` px); each is a subset matched in
 the rectified right image, seeded by OpenCV's semi-global block matching and refined by IC-GN (affine, ZNSSD,

@@ -1,10 +1,12 @@
 """Tracking a take: the neutral's material points found again in the take's images (3D image correlation).
 
-Work in progress (the measurement issue). For every measured neutral point: temporal IC-GN from the neutral left
+For every measured neutral point: temporal IC-GN from the neutral left
 image to the take's left image, seeded by a dense optical flow (OpenCV's DIS, which follows 10 mm motions), then
 stereo IC-GN from the take's left image to its right image, seeded by the neutral's disparity; both with the
 second-order shape function; triangulation; displacement = take point - neutral point. Points whose correlation
-failed are masked, not guessed. All in rectified images; results in the left camera's frame, mm.
+failed are masked, not guessed. All in rectified images; results in the left camera's frame, mm. Reached on the
+phantom: 0.027 mm RMS, short of the measurement issue's 0.02 mm, and about 30 s per take at 640 x 512
+(`python bench/track.py`, `python bench/repair.py`). The take file: docs/measurement-files.md.
 """
 
 from __future__ import annotations
