@@ -34,36 +34,40 @@ def _sheet(path, dataset):
     return rows
 
 
+def _right_of(left):
+    """The right image beside a left one (any image suffix); a missing one is reported when it is read."""
+    folder = os.path.dirname(left)
+    right = glob.glob(os.path.join(folder, "right.*"))
+    return right[0] if right else os.path.join(folder, "right.png")
+
+
 def _discovered(dataset):
     """Every take of a dataset laid out as docs/measurement-files.md says."""
     rows = []
     for left in sorted(
         glob.glob(os.path.join(dataset, "actors", "*", "*", "*", "left.*"))
     ):
-        take_dir = os.path.dirname(left)
-        actor, expression, take = take_dir.split(os.sep)[-3:]
-        right = glob.glob(os.path.join(take_dir, "right.*"))
+        actor, expression, take = os.path.dirname(left).split(os.sep)[-3:]
         rows.append(
             dict(
                 actor=actor,
                 expression=expression,
                 take=take,
                 left=left,
-                right=right[0] if right else os.path.join(take_dir, "right.png"),
+                right=_right_of(left),
             )
         )
     for left in sorted(
         glob.glob(os.path.join(dataset, "actors", "*", "neutral", "left.*"))
     ):
-        d = os.path.dirname(left)
-        right = glob.glob(os.path.join(d, "right.*"))
+        actor = os.path.dirname(left).split(os.sep)[-2]
         rows.append(
             dict(
-                actor=d.split(os.sep)[-2],
+                actor=actor,
                 expression="neutral",
                 take="",
                 left=left,
-                right=right[0] if right else os.path.join(d, "right.png"),
+                right=_right_of(left),
             )
         )
     return rows
