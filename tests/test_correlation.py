@@ -54,7 +54,7 @@ def test_second_order_removes_the_bias_of_a_curved_mapping():
     centres = np.array([[80.0, 80.0], [70.0, 90.0]])
     truth = np.array([forward(mapping, *c) for c in centres])
     affine = correlation.icgn(f, g, centres, centres + [1, -1], radius=15)
-    second = correlation.refine_second_order(f, g, centres, affine, radius=15)
+    second = correlation.icgn(f, g, centres, affine, radius=15, shape="quadratic")
     error_affine = np.abs(affine.position - truth).max()
     error_second = np.abs(second.position - truth).max()
     assert error_affine > 0.02  # the affine subset is biased by the curvature

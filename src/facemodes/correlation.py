@@ -1,7 +1,7 @@
 """Subset image correlation refined by inverse-compositional Gauss-Newton (IC-GN), as the 3D-DIC tools do.
 
-Affine shape function, zero-normalised sum of squared differences (ZNSSD), bicubic B-spline interpolation of the
-deformed image (scipy.ndimage.map_coordinates, order 3). Vectorised over many subsets at once: every array has a
+Affine or quadratic shape function, zero-normalised sum of squared differences (ZNSSD), bicubic B-spline
+interpolation of the images (scipy.ndimage.map_coordinates, order 3). Vectorised over many subsets at once: every array has a
 leading subset axis. Pixel coordinates are (x, y) = (column, row), with pixel centres at integers.
 """
 
@@ -20,6 +20,7 @@ class Match:
     znssd: np.ndarray  # (S,) final ZNSSD, 0 (perfect) to 4; the correlation coefficient is 1 - znssd / 2
     iterations: np.ndarray  # (S,)
     converged: np.ndarray  # (S,) bool
+    parameters: np.ndarray | None = None  # (S, 2 terms): pu then pv, the shape function's coefficients
 
     @property
     def zncc(self) -> np.ndarray:
@@ -37,121 +38,118 @@ def _sample(coefficients, x, y):
                                output=np.float64).reshape(x.shape)
 
 
-def icgn(reference, deformed, centres, initial, radius=10, max_iterations=40, tol=1e-4,
+def _basis(ex, ey, terms):
+    """Shape-function basis (P, terms): 1, x, y (affine), then x^2/2, xy, y^2/2 (quadratic)."""
+    columns = [np.ones_like(ex), ex, ey, 0.5 * ex * ex, ex * ey, 0.5 * ey * ey]
+    return np.stack(columns[:terms], axis=-1)
+
+
+def icgn(reference, deformed, centres, initial, radius=10, max_iterations=40, tol=1e-3, shape="affine",
          reference_spline=None, deformed_spline=None) -> Match:
     """Refine subset matches: `centres` (S, 2) in `reference`, `initial` (S, 2) guesses of where they are in
-    `deformed` (e.g. from SGBM or a coarse flow). Subsets are (2 radius + 1)^2 pixels. Converged when the warp
-    update moves the subset's corners by less than `tol` px."""
+    `deformed` (e.g. from SGBM or a coarse flow), or an earlier Match of the same centres to go on from. Subsets are (2 radius + 1)^2 pixels.
+
+    shape: "affine" (6 parameters) or "quadratic" (12: the affine ones and u_xx, u_xy, u_yy, v_xx, v_xy, v_yy). A
+    curved surface seen by two cameras maps a subset quadratically; an affine subset then biases its centre, by
+    more the larger the subset (about 0.02 mm of depth for 21 px subsets on a face, measured on the phantom).
+
+    Inverse compositional: the Jacobian and Hessian come from the reference subset, once; each iteration samples
+    the deformed image once. The update warp is inverted and composed with the current one to first order in the
+    update and the result refitted to the shape function on the subset's pixels, which is exact at convergence
+    (the update vanishes there). Converged when the update moves no pixel of the subset by more than `tol` px.
+    """
+    terms = {"affine": 3, "quadratic": 6}.get(shape)
+    if terms is None:
+        raise ValueError(f"shape must be 'affine' or 'quadratic', not {shape!r}")
     centres = np.asarray(centres, float).reshape(-1, 2)
-    S = len(centres)
+    start = np.zeros((len(centres), 2, terms))
+    if isinstance(initial, Match):  # go on from an earlier (e.g. affine) match: its coefficients, padded
+        given = initial.parameters.reshape(len(centres), 2, -1)[:, :, :terms]
+        start[:, :, : given.shape[2]] = given
+    else:
+        start[:, :, 0] = np.asarray(initial, float).reshape(-1, 2) - centres
     f_coef = spline(reference) if reference_spline is None else reference_spline
     g_coef = spline(deformed) if deformed_spline is None else deformed_spline
+    knots = _at_knots(f_coef) if np.array_equal(centres, np.rint(centres)) else None
+    # In chunks: the steepest-descent images take 2 terms (2 radius + 1)^2 doubles per subset.
+    chunks = [_icgn(f_coef, g_coef, centres[c], start[c], radius, max_iterations, tol, terms, knots)
+              for c in np.array_split(np.arange(len(centres)), max(1, -(-len(centres) // 2000)))]
+    return Match(*(np.concatenate([getattr(m, k) for m in chunks]) for k in
+                   ("position", "warp", "znssd", "iterations", "converged", "parameters")))
+
+
+def _at_knots(coefficients):
+    """The spline's value and exact x and y derivatives at every pixel centre (its knots), as three images: at a
+    knot the cubic B-spline weighs its neighbours 1/6, 2/3, 1/6 and its derivative -1/2, 0, 1/2. Subsets centred
+    on whole pixels read their reference from these instead of interpolating."""
+    c = np.asarray(coefficients, float)
+    smooth, slope = np.array([1, 4, 1]) / 6.0, np.array([-0.5, 0.0, 0.5])
+    across = lambda a, w, axis: ndi.correlate1d(a, w, axis=axis, mode="mirror")
+    value = across(across(c, smooth, 0), smooth, 1)
+    dx = across(across(c, smooth, 0), slope, 1)
+    dy = across(across(c, slope, 0), smooth, 1)
+    return value, dx, dy
+
+
+def _icgn(f_coef, g_coef, centres, start, radius, max_iterations, tol, terms, knots=None) -> Match:
+    S = len(centres)
     r = np.arange(-radius, radius + 1, dtype=float)
     ex, ey = np.meshgrid(r, r)
     ex, ey = ex.ravel(), ey.ravel()  # (P,) local coordinates
+    basis = _basis(ex, ey, terms)  # (P, terms)
+    cx, cy = (v.ravel() for v in np.meshgrid(*2 * [np.linspace(-radius, radius, 5)]))
+    grid_basis = _basis(cx, cy, terms)
+    grid_fit = np.linalg.pinv(grid_basis)  # (terms, 25): a field's shape-function coefficients from the grid
+    reach = np.abs(basis).max(axis=0)  # how far each coefficient moves the subset's farthest pixel
     fx_pts, fy_pts = centres[:, :1] + ex, centres[:, 1:] + ey
-    f = _sample(f_coef, fx_pts, fy_pts)
-    # Gradients of the reference, differentiating its spline (a central difference far below a pixel).
-    h = 1e-3
-    dfx = (_sample(f_coef, fx_pts + h, fy_pts) - _sample(f_coef, fx_pts - h, fy_pts)) / (2 * h)
-    dfy = (_sample(f_coef, fx_pts, fy_pts + h) - _sample(f_coef, fx_pts, fy_pts - h)) / (2 * h)
-    f_mean = f.mean(axis=1, keepdims=True)
-    f0 = f - f_mean
-    f_norm = np.sqrt((f0**2).sum(axis=1, keepdims=True))
-    # Steepest-descent images for p = (u, ux, uy, v, vx, vy).
-    J = np.stack([dfx, dfx * ex, dfx * ey, dfy, dfy * ex, dfy * ey], axis=-1)  # (S, P, 6)
-    H = np.swapaxes(J, 1, 2) @ J
-    H_inv = np.linalg.inv(H + 1e-12 * np.eye(6))
-    W = np.tile(np.eye(3), (S, 1, 1))
-    W[:, :2, 2] = np.asarray(initial, float).reshape(-1, 2) - centres
-    iterations = np.zeros(S, int)
-    active = np.ones(S, bool)
-    corner = radius * np.array([[1, 1], [1, -1], [-1, 1], [-1, -1]], float)
-    for it in range(max_iterations):
-        idx = np.flatnonzero(active)
-        if not len(idx):
-            break
-        Wa = W[idx]
-        wx = Wa[:, 0, 0, None] * ex + Wa[:, 0, 1, None] * ey + Wa[:, 0, 2, None] + centres[idx, :1]
-        wy = Wa[:, 1, 0, None] * ex + Wa[:, 1, 1, None] * ey + Wa[:, 1, 2, None] + centres[idx, 1:]
-        g = _sample(g_coef, wx, wy)
-        g0 = g - g.mean(axis=1, keepdims=True)
-        g_norm = np.sqrt((g0**2).sum(axis=1, keepdims=True))
-        error = f0[idx] - f_norm[idx] / np.maximum(g_norm, 1e-12) * g0
-        dp = -(H_inv[idx] @ (np.swapaxes(J[idx], 1, 2) @ error[..., None]))[..., 0]
-        dW = np.tile(np.eye(3), (len(idx), 1, 1))
-        dW[:, 0, :] = np.stack([1 + dp[:, 1], dp[:, 2], dp[:, 0]], 1)
-        dW[:, 1, :] = np.stack([dp[:, 4], 1 + dp[:, 5], dp[:, 3]], 1)
-        W[idx] = Wa @ np.linalg.inv(dW)
-        iterations[idx] += 1
-        # Converged when the update moves every subset corner by less than tol.
-        moved = np.abs(np.einsum("sij,cj->sci", dW[:, :2, :2] - np.eye(2), corner) + dp[:, None, [0, 3]]).max(axis=(1, 2))
-        active[idx[moved < tol]] = False
-    wx = W[:, 0, 0, None] * ex + W[:, 0, 1, None] * ey + W[:, 0, 2, None] + centres[:, :1]
-    wy = W[:, 1, 0, None] * ex + W[:, 1, 1, None] * ey + W[:, 1, 2, None] + centres[:, 1:]
-    g = _sample(g_coef, wx, wy)
-    g0 = g - g.mean(axis=1, keepdims=True)
-    znssd = (((f0 / np.maximum(f_norm, 1e-12)) - g0 / np.maximum(np.sqrt((g0**2).sum(1, keepdims=True)), 1e-12)) ** 2).sum(1)
-    position = centres + W[:, :2, 2]
-    return Match(position, W, znssd, iterations, ~active)
-
-
-def refine_second_order(reference, deformed, centres, match: Match, radius=10, iterations=8, tol=1e-4,
-                        reference_spline=None, deformed_spline=None) -> Match:
-    """Refine affine matches with the second-order shape function (12 parameters: the affine ones and
-    u_xx, u_xy, u_yy, v_xx, v_xy, v_yy), by forward-additive Gauss-Newton on the ZNSSD criterion. A curved
-    surface seen by two cameras maps a subset quadratically; an affine subset then biases its centre, by more the
-    larger the subset (about 0.02 mm of depth for 21 px subsets on a face, measured on the phantom)."""
-    centres = np.asarray(centres, float).reshape(-1, 2)
-    f_coef = spline(reference) if reference_spline is None else reference_spline
-    g_coef = spline(deformed) if deformed_spline is None else deformed_spline
-    r = np.arange(-radius, radius + 1, dtype=float)
-    ex, ey = np.meshgrid(r, r)
-    ex, ey = ex.ravel(), ey.ravel()
-    basis = np.stack([np.ones_like(ex), ex, ey, 0.5 * ex * ex, ex * ey, 0.5 * ey * ey], axis=-1)  # (P, 6)
-    f = _sample(f_coef, centres[:, :1] + ex, centres[:, 1:] + ey)
+    if knots is not None:
+        rows, cols = fy_pts.astype(int), fx_pts.astype(int)
+        f, dfx, dfy = (image[rows, cols] for image in knots)
+    else:
+        f = _sample(f_coef, fx_pts, fy_pts)
+        # Gradients of the reference, differentiating its spline (a central difference far below a pixel).
+        h = 1e-3
+        dfx = (_sample(f_coef, fx_pts + h, fy_pts) - _sample(f_coef, fx_pts - h, fy_pts)) / (2 * h)
+        dfy = (_sample(f_coef, fx_pts, fy_pts + h) - _sample(f_coef, fx_pts, fy_pts - h)) / (2 * h)
     f0 = f - f.mean(axis=1, keepdims=True)
     f_norm = np.sqrt((f0**2).sum(axis=1, keepdims=True))
-    # Parameters: displacement u(xi) = basis . pu, v(xi) = basis . pv, from the affine warp.
-    W = match.warp
-    pu = np.zeros((len(centres), 6))
-    pv = np.zeros((len(centres), 6))
-    pu[:, 0], pu[:, 1], pu[:, 2] = W[:, 0, 2], W[:, 0, 0] - 1, W[:, 0, 1]
-    pv[:, 0], pv[:, 1], pv[:, 2] = W[:, 1, 2], W[:, 1, 0], W[:, 1, 1] - 1
-    active = np.ones(len(centres), bool)
-    iters = match.iterations.copy()
-    h = 1e-3
-    for _ in range(iterations):
+    # Steepest-descent images for p = (pu, pv); their zero-mean part is what the zero-normalised criterion sees.
+    J = np.concatenate([dfx[..., None] * basis, dfy[..., None] * basis], axis=-1)  # (S, P, 2 terms)
+    J -= J.mean(axis=1, keepdims=True)
+    Jt = np.ascontiguousarray(np.swapaxes(J, 1, 2))
+    # pinv: a subset whose higher terms its texture cannot tell apart still gets its best update.
+    H_inv = np.linalg.pinv(Jt @ J, rcond=1e-10, hermitian=True)
+    del J, dfx, dfy
+    pu, pv = start[:, 0].copy(), start[:, 1].copy()
+    iterations = np.zeros(S, int)
+    active = np.ones(S, bool)
+    for _ in range(max_iterations):
         idx = np.flatnonzero(active)
         if not len(idx):
             break
-        wx = centres[idx, :1] + ex + pu[idx] @ basis.T
-        wy = centres[idx, 1:] + ey + pv[idx] @ basis.T
-        g = _sample(g_coef, wx, wy)
-        gx = (_sample(g_coef, wx + h, wy) - _sample(g_coef, wx - h, wy)) / (2 * h)
-        gy = (_sample(g_coef, wx, wy + h) - _sample(g_coef, wx, wy - h)) / (2 * h)
+        g = _sample(g_coef, centres[idx, :1] + ex + pu[idx] @ basis.T, centres[idx, 1:] + ey + pv[idx] @ basis.T)
         g0 = g - g.mean(axis=1, keepdims=True)
-        scale = f_norm[idx] / np.maximum(np.sqrt((g0**2).sum(axis=1, keepdims=True)), 1e-12)
-        residual = f0[idx] - scale * g0
-        J = scale[..., None] * np.concatenate([gx[..., None] * basis, gy[..., None] * basis], axis=-1)  # (S, P, 12)
-        J -= J.mean(axis=1, keepdims=True)  # the zero-mean part of g is what the criterion sees
-        Jt = np.swapaxes(J, 1, 2)
-        H = Jt @ J
-        b = (Jt @ residual[..., None])[..., 0]
-        # pinv: a subset whose second-order terms the texture cannot tell apart still gets its best update.
-        dp = np.einsum("sij,sj->si", np.linalg.pinv(H, rcond=1e-10, hermitian=True), b)
-        pu[idx] += dp[:, :6]
-        pv[idx] += dp[:, 6:]
-        iters[idx] += 1
-        # Converged when the update moves no point of the subset by more than tol.
-        moved = np.abs(dp[:, :6]) @ np.abs(basis).max(0) + np.abs(dp[:, 6:]) @ np.abs(basis).max(0)
+        error = f0[idx] - f_norm[idx] / np.maximum(np.sqrt((g0**2).sum(axis=1, keepdims=True)), 1e-12) * g0
+        dp = -np.einsum("sij,sj->si", H_inv[idx], (Jt[idx] @ error[..., None])[..., 0])
+        du, dv = dp[:, :terms], dp[:, terms:]
+        # The update's inverse, to first order: xi -> xi - d(xi - d(xi)); then the current warp on top of it,
+        # refitted to the shape function on a 5 x 5 grid of the subset (enough for a quadratic).
+        bx = cx - du @ grid_basis.T
+        by = cy - dv @ grid_basis.T
+        b1 = _basis(bx, by, terms)  # (s, 25, terms)
+        ix = cx - np.einsum("spt,st->sp", b1, du)
+        iy = cy - np.einsum("spt,st->sp", b1, dv)
+        b2 = _basis(ix, iy, terms)
+        pu[idx] = (ix + np.einsum("spt,st->sp", b2, pu[idx]) - cx) @ grid_fit.T
+        pv[idx] = (iy + np.einsum("spt,st->sp", b2, pv[idx]) - cy) @ grid_fit.T
+        iterations[idx] += 1
+        moved = np.abs(du) @ reach + np.abs(dv) @ reach
         active[idx[moved < tol]] = False
-    wx = centres[:, :1] + ex + pu @ basis.T
-    wy = centres[:, 1:] + ey + pv @ basis.T
-    g = _sample(g_coef, wx, wy)
+    g = _sample(g_coef, centres[:, :1] + ex + pu @ basis.T, centres[:, 1:] + ey + pv @ basis.T)
     g0 = g - g.mean(axis=1, keepdims=True)
     znssd = ((f0 / np.maximum(f_norm, 1e-12) - g0 / np.maximum(np.sqrt((g0**2).sum(1, keepdims=True)), 1e-12)) ** 2).sum(1)
-    warp = match.warp.copy()
+    warp = np.tile(np.eye(3), (S, 1, 1))
     warp[:, 0, :] = np.stack([1 + pu[:, 1], pu[:, 2], pu[:, 0]], 1)
     warp[:, 1, :] = np.stack([pv[:, 1], 1 + pv[:, 2], pv[:, 0]], 1)
-    return Match(centres + np.column_stack([pu[:, 0], pv[:, 0]]), warp, znssd, iters, match.converged & ~active)
+    return Match(centres + np.column_stack([pu[:, 0], pv[:, 0]]), warp, znssd, iterations, ~active,
+                 np.concatenate([pu, pv], axis=1))

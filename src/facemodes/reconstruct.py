@@ -93,6 +93,12 @@ def triangulate(rect: Rectification, left_px: np.ndarray, right_px: np.ndarray) 
     return X @ rect.R1  # R1^T X: back to the left camera's frame
 
 
+# From a converged affine match the quadratic shape function converges in 3 to 6 iterations; a subset that needs
+# more than 8 straddles a fold or the face's outline, where no smooth warp fits, and comes out wrong with a high
+# ZNCC (0.24 mm RMS at 1280 x 1024 against 0.035 mm for the rest, bench/reconstruct.py): masked as not converged.
+REFINE_ITERATIONS = 8
+
+
 def reconstruct(rig: dict, left: np.ndarray, right: np.ndarray, step: int = 4, radius: int = 10,
                 zncc_min: float = 0.9, max_seed_change_px: float = 2.0, second_order: bool = True,
                 log=None) -> Reconstruction:
@@ -120,8 +126,8 @@ def reconstruct(rig: dict, left: np.ndarray, right: np.ndarray, step: int = 4, r
         m = correlation.icgn(left_r, right_r, pixels[chunk], guess, radius=radius, reference_spline=fs,
                              deformed_spline=gs)
         if second_order:
-            m = correlation.refine_second_order(left_r, right_r, pixels[chunk], m, radius=radius,
-                                                reference_spline=fs, deformed_spline=gs)
+            m = correlation.icgn(left_r, right_r, pixels[chunk], m, radius=radius, shape="quadratic",
+                                 max_iterations=REFINE_ITERATIONS, reference_spline=fs, deformed_spline=gs)
         matched[chunk] = m.position
         zncc[chunk] = m.zncc
         moved = np.linalg.norm(m.position - guess, axis=1)

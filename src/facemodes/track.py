@@ -1,23 +1,24 @@
 """Tracking a take: the neutral's material points found again in the take's images (3D image correlation).
 
-For every measured neutral point: temporal IC-GN from the neutral left
-image to the take's left image, seeded by a dense optical flow (OpenCV's DIS, which follows 10 mm motions), then
-stereo IC-GN from the take's left image to its right image, seeded by the neutral's disparity; both with the
-second-order shape function; triangulation; displacement = take point - neutral point. Points whose correlation
-failed are masked, not guessed. All in rectified images; results in the left camera's frame, mm. Reached on the
-phantom: 0.027 mm RMS, short of the measurement issue's 0.02 mm, and about 30 s per take at 640 x 512
-(`python bench/track.py`, `python bench/repair.py`). The take file: docs/measurement-files.md.
+For every measured neutral point, its subset of the neutral left image is found in the take's left image
+(temporal IC-GN, seeded by a dense optical flow: OpenCV's DIS, which follows 10 mm motions) and in the take's
+right image (stereo IC-GN, started from the temporal warp moved by the neutral's disparity); each match is affine
+first, then quadratic; triangulation; displacement = take point - neutral point. Points whose correlation failed
+are masked, not guessed. All in rectified images; results in the left camera's frame, mm. Reached on the phantom
+at 1280 x 1024 (grid step 8 px, 21 px subsets): 0.026 mm RMS, short of the measurement issue's 0.02 mm, no point
+over 0.16 mm, 17 s per take on 2 cores (`python bench/track.py`). The take file: docs/measurement-files.md.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import cv2
 import numpy as np
 
 from . import correlation
-from .reconstruct import Reconstruction, rectification, rectify, triangulate
+from .reconstruct import REFINE_ITERATIONS, Reconstruction, rectification, rectify, triangulate
 
 
 @dataclass
@@ -26,12 +27,6 @@ class Track:
     displacement: np.ndarray  # (n, 3) mm
     quality: np.ndarray  # (n,) the worse ZNCC of the two matches
     valid: np.ndarray  # (n,) bool
-
-
-def _match(reference, deformed, centres, guess, radius, fs=None, gs=None):
-    m = correlation.icgn(reference, deformed, centres, guess, radius=radius, reference_spline=fs, deformed_spline=gs)
-    return correlation.refine_second_order(reference, deformed, centres, m, radius=radius, reference_spline=fs,
-                                           deformed_spline=gs)
 
 
 def track(rig: dict, neutral: Reconstruction, neutral_left: np.ndarray, take_left: np.ndarray,
@@ -46,11 +41,19 @@ def track(rig: dict, neutral: Reconstruction, neutral_left: np.ndarray, take_lef
     idx = np.flatnonzero(neutral.valid)
     p = neutral.pixels[idx]
     seed = p + flow[p[:, 1].astype(int), p[:, 0].astype(int)]
-    temporal = _match(n_left, t_left, p, seed, radius)
+    fs = correlation.spline(n_left)
+    icgn = lambda deformed, start, shape, iterations: correlation.icgn(
+        n_left, deformed, p, start, radius=radius, shape=shape, max_iterations=iterations, reference_spline=fs)
+    temporal = icgn(t_left, icgn(t_left, seed, "affine", 40), "quadratic", REFINE_ITERATIONS)
     q_left = temporal.position
-    # Stereo at the take: the neutral's disparity is a good seed for the right image.
+    # Stereo: the same neutral subsets found in the take's right image, from the temporal warp moved by the
+    # neutral's disparity. Both matches share one reference (whole-pixel centres), and no interpolated take image
+    # serves as a reference.
     disparity = neutral.pixels[idx] - neutral.matched[idx]
-    stereo = _match(t_left, t_right, q_left, q_left - disparity, radius)
+    shifted = temporal.parameters.copy()  # (pu, pv), 6 coefficients each: their first is the translation
+    shifted[:, [0, 6]] -= disparity
+    start = dataclasses.replace(temporal, parameters=shifted)
+    stereo = icgn(t_right, icgn(t_right, start, "affine", 40), "quadratic", REFINE_ITERATIONS)
     q_right = stereo.position
     ok = (temporal.converged & stereo.converged & (temporal.zncc >= zncc_min) & (stereo.zncc >= zncc_min)
           & (np.abs(q_right[:, 1] - q_left[:, 1]) < 1.0))
