@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+import scipy.sparse as sp
 
 from facemodes import coding, config, expressions, face, fem
 from facemodes.displacements import Displacements, read_displacements, write_displacements
@@ -149,3 +150,23 @@ def test_statistics_files_round_trip(tmp_path, actor):
     for name in ("n_takes", "mean", "std", "reliability"):
         assert np.array_equal(getattr(back, name), getattr(stats, name))
     assert len((tmp_path / "s.csv").read_text().splitlines()) == 1 + len(stats.expressions) * basis.n_modes
+
+
+def test_per_take_coordinates_gather_into_the_actors_file(tmp_path):
+    rng = np.random.default_rng(3)
+    n, k = 40, 5
+    M = sp.diags(rng.uniform(0.5, 1.5, 3 * n), format="csr")
+    shapes = rng.standard_normal((k, n, 3))
+    fields = rng.standard_normal((3, n, 3))
+    whole = coding.project(shapes, M, fields)
+    paths = []
+    for t in range(3):
+        paths.append(tmp_path / f"take{t}.h5")
+        coding.write_coordinates(paths[-1], coding.project(shapes, M, fields[t]), [f"smile/take{t}"], np.arange(k))
+    joined, takes, hz = coding.gather_coordinates(paths)
+    assert takes == ["smile/take0", "smile/take1", "smile/take2"]
+    assert np.allclose(joined.coordinates, whole.coordinates, rtol=1e-12, atol=1e-12)
+    assert np.allclose(joined.residual, whole.residual) and np.array_equal(hz, np.arange(k))
+    coding.write_coordinates(tmp_path / "other.h5", coding.project(shapes[:4], M, fields[0]), ["sad/take1"])
+    with pytest.raises(ValueError, match="other.h5: coordinates in another basis"):
+        coding.gather_coordinates(paths + [tmp_path / "other.h5"])

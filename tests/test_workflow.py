@@ -102,8 +102,8 @@ def test_changing_the_thickness_reruns_only_the_modal_bases_and_what_reads_them(
     changed = workflow_copy / "thicker.yaml"
     changed.write_text("thickness: {upper_mm: 2.0}\n")
     jobs = planned_jobs(workflow_copy, "--configfile", str(changed))
-    assert jobs == {"modes": 2, "plot_modes": 2, "calculix_deck": 2, "project": 2, "statistics": 2,
-                    "recognition": 2, "synthesis": 2, "all": 1}  # not the measurement, repair or transfer
+    assert jobs == {"modes": 2, "plot_modes": 2, "calculix_deck": 2, "project": 8, "gather_coordinates": 2,
+                    "statistics": 2, "recognition": 2, "synthesis": 2, "all": 1}  # not the measurement, repair or transfer
 
 
 def _sheet(workdir, extra_rows=()):
@@ -134,8 +134,8 @@ def test_adding_a_take_reruns_only_that_take_and_its_actors_coding(workflow_copy
     d = "actors/bob/smile/take3"
     config = _sheet(workflow_copy, [f"bob\tsmile\ttake3\t{d}/left.png\t{d}/right.png"])
     jobs = planned_jobs(workflow_copy, "--configfile", str(config))
-    assert jobs == {"track": 1, "transfer": 1, "gather_displacements": 1, "project": 1, "statistics": 1,
-                    "recognition": 1, "synthesis": 1, "all": 1}
+    assert jobs == {"track": 1, "transfer": 1, "gather_displacements": 1, "project": 1, "gather_coordinates": 1,
+                    "statistics": 1, "recognition": 1, "synthesis": 1, "all": 1}
     out = snakemake(workflow_copy, "--dry-run", "--configfile", str(config)).stdout
     outputs = [line.split(":", 1)[1] for line in out.splitlines() if line.strip().startswith("output:")]
     assert any("results/bob/takes/smile/take3/track.h5" in o for o in outputs)

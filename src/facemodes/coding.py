@@ -256,6 +256,33 @@ def read_coordinates(path) -> tuple[Projection, list[str]]:
     return p, takes
 
 
+def gather_coordinates(paths) -> tuple[Projection, list[str], np.ndarray | None]:
+    """Per-take coordinates files stacked into one, in the given order (the actor's file); they must come from the
+    same basis: the same number of coordinates, method and frequencies."""
+    parts, names, frequency = [], [], None
+    for path in paths:
+        p, takes = read_coordinates(path)
+        with h5py.File(path, "r") as f:
+            hz = f["frequency_hz"][()] if "frequency_hz" in f else None
+        if parts:
+            first = parts[0]
+            same_basis = p.coordinates.shape[1] == first.coordinates.shape[1] and p.method == first.method and (
+                (hz is None) == (frequency is None) and (hz is None or np.array_equal(hz, frequency)))
+            if not same_basis:
+                raise ValueError(f"{path}: coordinates in another basis than {paths[0]} "
+                                 f"({p.coordinates.shape[1]} {p.method} coordinates against "
+                                 f"{first.coordinates.shape[1]} {first.method})")
+        else:
+            frequency = hz
+        parts.append(p)
+        names += takes
+    if not parts:
+        raise ValueError("no coordinates files to gather")
+    joined = Projection(*(np.concatenate([getattr(p, k) for p in parts]) for k in
+                          ("coordinates", "residual", "valid_fraction", "condition")), parts[0].method)
+    return joined, names, frequency
+
+
 def write_statistics(h5_path, csv_path, stats: ExpressionStatistics, frequency_hz=None, attrs=None) -> None:
     """Per-actor expression statistics as HDF5 and as a long CSV table (expression, mode, frequency, mean, std)
     that a spreadsheet opens; both written atomically."""

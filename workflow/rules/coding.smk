@@ -1,13 +1,13 @@
 rule project:
-    """Every take's coordinates in the actor's modal basis."""
+    """One take's coordinates in its actor's modal basis."""
     input:
         modes="results/{actor}/modes.h5",
-        displacements="results/{actor}/displacements.h5",
+        displacement="results/{actor}/takes/{expression}/{take}/displacement.h5",
         code=package_code("coding", "displacements", "modes_file"),
     output:
-        coordinates="results/{actor}/coordinates.h5",
+        coordinates="results/{actor}/takes/{expression}/{take}/coordinates.h5",
     log:
-        "logs/project/{actor}.log",
+        "logs/project/{actor}/{expression}/{take}.log",
     conda:
         "../../envs/facemodes.yaml"
     resources:
@@ -17,6 +17,24 @@ rule project:
         coding=config["coding"],
     script:
         "../../scripts/project.py"
+
+
+rule gather_coordinates:
+    """The actor's takes' coordinates in one file, which statistics and recognition read."""
+    input:
+        takes=actor_take_files("coordinates.h5"),
+        code=package_code("coding"),
+    output:
+        coordinates="results/{actor}/coordinates.h5",
+    log:
+        "logs/gather_coordinates/{actor}.log",
+    conda:
+        "../../envs/facemodes.yaml"
+    resources:
+        mem_mb=1000,
+        runtime=5,
+    script:
+        "../../scripts/gather_coordinates.py"
 
 
 rule statistics:

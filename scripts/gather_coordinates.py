@@ -1,0 +1,8 @@
+from facemodes import coding
+from facemodes.provenance import provenance
+from facemodes.scripting import logged
+
+with logged(snakemake.log[0]):
+    p, takes, frequency_hz = coding.gather_coordinates(snakemake.input.takes)
+    coding.write_coordinates(snakemake.output.coordinates, p, takes, frequency_hz, provenance(snakemake.config))
+    print(f"{len(takes)} takes, {p.coordinates.shape[1]} coordinates each")
