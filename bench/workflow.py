@@ -1,7 +1,7 @@
 """The whole workflow on a phantom campaign: wall time, per-rule times and peak memory from the benchmark files,
 and what 1,000 actors would cost on a cluster.
 
-    python bench/workflow.py [--actors 10] [--expressions smile sad surprise anger] [--takes 5]
+    python bench/workflow.py [--actors 10] [--expressions smile sad surprise anger disgust] [--takes 5]
                              [--size 640x512] [--nodes 3000] [--modes 50] [--cores 2] [--keep DIR]
 
 Runs `snakemake --cores N` in a scratch copy of the workflow (the phantom rule makes the session), then reads
@@ -21,14 +21,14 @@ from collections import defaultdict
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-PER_TAKE = {"track", "transfer"}
+PER_TAKE = {"track", "transfer", "project"}
 PER_RUN = {"phantom", "calibrate"}
 
 
 def main():
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--actors", type=int, default=10)
-    p.add_argument("--expressions", nargs="+", default=["smile", "sad", "surprise", "anger"])
+    p.add_argument("--expressions", nargs="+", default=["smile", "sad", "surprise", "anger", "disgust"])
     p.add_argument("--takes", type=int, default=5)
     p.add_argument("--size", default="640x512")
     p.add_argument("--nodes", type=int, default=3000)

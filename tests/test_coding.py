@@ -82,7 +82,7 @@ def test_statistics_and_semantic_basis(actor):
     basis, names, fields = actor
     p = coding.project(basis.shapes, basis.mass_translational, fields)
     stats = coding.expression_statistics(p.coordinates, names)
-    assert stats.expressions == list(expressions.EXPRESSIONS) and list(stats.n_takes) == [4] * 4
+    assert stats.expressions == list(expressions.EXPRESSIONS) and list(stats.n_takes) == [4] * len(expressions.EXPRESSIONS)
     assert np.all((stats.reliability > 0.005) & (stats.reliability < 0.5))
     G = coding.gram(basis.shapes, basis.mass_translational)
     A = coding.semantic_basis(G, stats.mean)

@@ -33,7 +33,7 @@ properties:
       expressions:
         description: the phantom's expressions, each a smooth displacement field (facemodes.expressions)
         type: array
-        items: {enum: [smile, sad, surprise, anger]}
+        items: {enum: [smile, sad, surprise, anger, disgust]}
         minItems: 1
         uniqueItems: true
         default: [smile, sad, surprise, anger]

@@ -13,7 +13,7 @@ import numpy as np
 
 from .face import FaceShape, _layout, _outline_scale
 
-EXPRESSIONS = ("smile", "sad", "surprise", "anger")
+EXPRESSIONS = ("smile", "sad", "surprise", "anger", "disgust")
 
 
 def _bumps(expression: str, shape: FaceShape) -> list[tuple]:
@@ -35,6 +35,10 @@ def _bumps(expression: str, shape: FaceShape) -> list[tuple]:
         "anger": [(18, brow - 2, 12, 7, -2.5, -4.0, 1.0, True), (shape.nose_width_mm / 2, tip - 5, 6, 6, 1.5, 1.5, 0.5, True),
                   (0, m + 5, 14, 5, 0.0, -1.5, 0.5, False), (0, m - 5, 14, 5, 0.0, 1.5, 1.0, False),
                   (0, chin, 20, 10, 0.0, 1.0, 0.0, False)],
+        # Upper lip raised, nose wrinkled up, cheeks raised, inner brows lowered, mouth corners down and out.
+        "disgust": [(0, m + 5, 14, 5, 0.0, 3.0, 1.0, False), (shape.nose_width_mm / 2, tip - 3, 7, 7, 0.5, 2.0, 0.5, True),
+                    (32, cheek, 14, 12, 0.0, 2.0, 1.0, True), (16, brow - 2, 12, 7, -1.5, -3.0, 0.5, True),
+                    (hw, m, 9, 8, 1.0, -2.0, -0.5, True)],
     }
     if expression not in table:
         raise ValueError(f"unknown expression {expression!r}; the phantom knows {', '.join(EXPRESSIONS)}")
