@@ -4,8 +4,9 @@
     python bench/coding.py --speed          # 1,000 takes of a 10,000-node actor on 200 modes
     python bench/coding.py --flat           # control: the face's outline flattened, uniform 1 mm, normal parts only
 
-Prints, per actor: the relative reconstruction error (mass norm) with k natural modes and with k semantic modes,
-and the leave-one-take-out recognition accuracy. --speed times the projection alone (after loading).
+Prints, per actor: the relative reconstruction error (mass norm) with k natural modes and with k semantic modes
+(in-sample, and held out: each take coded with the means of the other takes), the error of the natural modes on
+the fields' parts normal to the skin and along it, and the leave-one-take-out recognition accuracy. --speed times the projection alone (after loading).
 """
 
 import argparse
@@ -43,7 +44,7 @@ def main():
         speed()
         return
     cfg = config.load()
-    ks = [k for k in (4, 10, 20, 50, 100, 200) if k <= args.modes]
+    ks = [k for k in (5, 10, 20, 50, 100, 200) if k <= args.modes]
     for seed in range(1, args.actors + 1):
         shape = face.actor_shape(seed)
         v, f = face.face_mesh(args.nodes, shape)
@@ -59,18 +60,48 @@ def main():
         fields = np.array(fields)
         M = basis.mass_translational
         proj = coding.project(basis.shapes, M, fields)
-        stats = coding.expression_statistics(proj.coordinates, names)
-        G = coding.gram(basis.shapes, M)
-        A = coding.semantic_basis(G, stats.mean)
-        semantic = np.tensordot(A.T, basis.shapes, axes=(1, 0))
+        _, means = coding.expression_means(fields, None, names, basis.shapes, M)
+        semantic = coding.semantic_basis(means, basis.shapes, M)
         _, natural_err = coding.truncation_error(basis.shapes, M, fields, ks=ks)
         _, semantic_err = coding.truncation_error(semantic, M, fields, ks=ks)
+        # The same, honestly: each take coded with the means of the actor's other takes.
+        held_out = []
+        for t in range(len(fields)):
+            others = np.arange(len(fields)) != t
+            _, m = coding.expression_means(fields[others], None, [n for n, o in zip(names, others) if o],
+                                           basis.shapes, M)
+            held_out.append(coding.truncation_error(coding.semantic_basis(m, basis.shapes, M), M, fields[t], ks=ks)[1][0])
+        held_out = np.array(held_out)
+        # How much of the motion is normal to the skin, and how well the modes hold each part.
+        normals = mesh_normals(model, f)
+        normal = (fields * normals).sum(axis=2, keepdims=True) * normals
+        share = np.median(mass_norm(M, normal) ** 2 / mass_norm(M, fields) ** 2)
+        _, normal_err = coding.truncation_error(basis.shapes, M, normal, ks=ks)
+        _, along_err = coding.truncation_error(basis.shapes, M, fields - normal, ks=ks)
         accuracy, _, _ = coding.leave_one_take_out(proj.coordinates, names)
         print(f"actor {seed}: {args.nodes} nodes, {args.modes} modes, {len(fields)} takes; "
-              f"leave-one-take-out accuracy {100 * accuracy:.0f} %")
-        for k, ne, se in zip(ks, natural_err.T, semantic_err.T):
-            print(f"  k = {k:3d}: relative error natural median {100 * np.median(ne):5.1f} % (max {100 * ne.max():5.1f}), "
-                  f"semantic median {100 * np.median(se):5.1f} % (max {100 * se.max():5.1f})")
+              f"leave-one-take-out accuracy {100 * accuracy:.0f} %; the normal part holds {100 * share:.0f} % of the "
+              f"fields' squared mass norm")
+        for j, k in enumerate(ks):
+            print(f"  k = {k:3d}: relative error (median, max) natural {100 * np.median(natural_err[:, j]):5.1f} % "
+                  f"({100 * natural_err[:, j].max():5.1f}); semantic {100 * np.median(semantic_err[:, j]):5.1f} % "
+                  f"({100 * semantic_err[:, j].max():5.1f}), held out {100 * np.median(held_out[:, j]):5.1f} % "
+                  f"({100 * held_out[:, j].max():5.1f}); natural on the normal part "
+                  f"{100 * np.median(normal_err[:, j]):5.1f} %, on the part along the skin {100 * np.median(along_err[:, j]):5.1f} %")
+
+
+def mesh_normals(v, f):
+    """Unit vertex normals, area-weighted."""
+    n = np.zeros_like(v)
+    face_normals = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
+    for i in range(3):
+        np.add.at(n, f[:, i], face_normals)
+    return n / np.linalg.norm(n, axis=1, keepdims=True)
+
+
+def mass_norm(M, fields):
+    X = fields.reshape(len(fields), -1)
+    return np.sqrt(np.einsum("ti,ti->t", X, (M @ X.T).T))
 
 
 if __name__ == "__main__":

@@ -16,12 +16,12 @@ with logged(snakemake.log[0]):
                             provenance(snakemake.config))
     report.plot_coordinates(stats, snakemake.output.coordinates_figure)
 
-    # The semantic basis: the mean expressions first, the natural modes made mass-orthogonal to them.
+    # The semantic basis: the mean expression fields first, the natural modes made mass-orthogonal to them.
     M = basis.mass_translational
-    G = coding.gram(basis.shapes, M)
-    A = coding.semantic_basis(G, stats.mean)
-    semantic_shapes = np.tensordot(A.T, basis.shapes, axes=(1, 0))
-    coding.write_semantic(snakemake.output.semantic, stats.expressions, A, semantic_shapes)
+    order, means = coding.expression_means(d.displacement, d.valid, [t.split("/")[0] for t in d.takes],
+                                           basis.shapes, M)
+    semantic_shapes = coding.semantic_basis(means, basis.shapes, M)
+    coding.write_semantic(snakemake.output.semantic, order, means, semantic_shapes, provenance(snakemake.config))
 
     ks = np.unique(np.linspace(1, basis.n_modes, min(basis.n_modes, 25)).astype(int))
     _, natural = coding.truncation_error(basis.shapes, M, d.displacement, d.valid, ks)

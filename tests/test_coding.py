@@ -84,14 +84,24 @@ def test_statistics_and_semantic_basis(actor):
     stats = coding.expression_statistics(p.coordinates, names)
     assert stats.expressions == list(expressions.EXPRESSIONS) and list(stats.n_takes) == [4] * len(expressions.EXPRESSIONS)
     assert np.all((stats.reliability > 0.005) & (stats.reliability < 0.5))
-    G = coding.gram(basis.shapes, basis.mass_translational)
-    A = coding.semantic_basis(G, stats.mean)
-    assert A.shape == (basis.n_modes, basis.n_modes)  # still spans what the natural basis did
-    assert np.abs(A.T @ G @ A - np.eye(A.shape[1])).max() < 1e-8
-    semantic = coding.change_basis(stats.mean, G, A)
+    M = basis.mass_translational
+    holes = np.zeros(fields.shape[:2], bool)
+    holes[:, :40] = True  # nodes no take measured: the mean comes from the natural fit there
+    order, means = coding.expression_means(fields, ~holes, names, basis.shapes, M)
+    assert order == stats.expressions and means.shape == (len(order),) + fields.shape[1:]
+    labels = np.array(names)
+    assert np.allclose(means[0, 40:], fields[labels == order[0]].mean(axis=0)[40:])
+    assert np.all(np.isfinite(means))
+    S = coding.semantic_basis(means, basis.shapes, M)
+    assert len(S) == basis.n_modes + len(order)  # the means lie outside the natural span, nothing is dropped
+    F = S.reshape(len(S), -1)
+    assert np.abs(F @ (M @ F.T) - np.eye(len(S))).max() < 1e-8
+    semantic = coding.project(S, M, means).coordinates
     assert abs(semantic[0, 0]) > 0 and np.abs(semantic[0, 1:]).max() < 1e-8 * abs(semantic[0, 0])
     # Later expressions lie in the span of the semantic modes up to their own position (Gram-Schmidt order).
     assert np.abs(semantic[3, 4:]).max() < 1e-8 * np.abs(semantic[3]).max()
+    # The semantic basis still spans the natural one.
+    assert coding.project(S, M, basis.shapes).residual.max() < 1e-8
 
 
 def test_leave_one_take_out_recognition(actor):

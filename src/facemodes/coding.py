@@ -134,30 +134,47 @@ def expression_statistics(coordinates: np.ndarray, expressions: list[str]) -> Ex
 # ---------------------------------------------------------------- semantic modes
 
 
-def semantic_basis(G: np.ndarray, principal: np.ndarray, tol: float = 1e-8) -> np.ndarray:
-    """Coefficients A (k, k') of the semantic basis S = Q A in the natural basis Q (Gram matrix G = Q^T M Q).
+def expression_means(displacement, valid, expressions: list[str], shapes, M, tikhonov: float = 1e-6):
+    """Each expression's mean displacement field (E, n, 3) over its takes, node by node over the takes that
+    measured the node; a node that no take measured gets the natural basis' fit of that mean (least squares on the
+    measured nodes), so the mean is hole-free. Returns (names in first-seen order, means)."""
+    displacement = np.asarray(displacement, float)
+    valid = np.ones(displacement.shape[:2], bool) if valid is None else np.asarray(valid, bool)
+    labels = np.array(expressions)
+    names = sorted(set(expressions), key=expressions.index)
+    means = []
+    for name in names:
+        sel = labels == name
+        count = valid[sel].sum(axis=0)
+        mean = (displacement[sel] * valid[sel][..., None]).sum(axis=0) / np.maximum(count, 1)[:, None]
+        holes = count == 0
+        if holes.any():
+            fit = project(shapes, M, mean, ~holes, tikhonov=tikhonov)
+            mean[holes] = synthesize(shapes, fit.coordinates[0])[holes]
+        means.append(mean)
+    return names, np.array(means)
 
-    The principal expressions (rows of `principal`, natural coordinates, e.g. the mean of each expression) come
-    first, then the natural modes in order; Gram-Schmidt in the mass product (twice, for round-off) makes them
-    mass-orthonormal, dropping vectors that became dependent. A^T G A = I and the span is the natural basis'.
-    """
-    k = G.shape[0]
-    candidates = np.vstack([np.atleast_2d(principal), np.eye(k)])
-    basis: list[np.ndarray] = []
+
+def semantic_basis(principal: np.ndarray, shapes: np.ndarray, M: sp.spmatrix, tol: float = 1e-8) -> np.ndarray:
+    """The semantic basis (k', n, 3): the principal expressions (fields (E, n, 3), e.g. the actor's mean
+    expressions) first, then the natural modes in order, Gram-Schmidt in the translational mass product (twice, for
+    round-off), dropping vectors that became dependent. S^T M S = I; the span is the natural basis' and the
+    principal fields' (they are used whole: their natural projections leave out most of a face's motion, which is
+    largely along the skin, where the shell's low modes hardly move)."""
+    candidates = np.concatenate([np.asarray(principal, float).reshape(len(principal), -1),
+                                 np.asarray(shapes, float).reshape(len(shapes), -1)])
+    basis = np.zeros_like(candidates)
+    count = 0
     for a in candidates:
-        size = np.sqrt(a @ G @ a)
+        size = np.sqrt(a @ (M @ a))
+        B = basis[:count]
         for _ in range(2):
-            for b in basis:
-                a = a - (b @ G @ a) * b
-        norm = np.sqrt(max(a @ G @ a, 0.0))
-        if norm > tol * size and len(basis) < k:
-            basis.append(a / norm)
-    return np.array(basis).T
-
-
-def change_basis(coordinates: np.ndarray, G: np.ndarray, A: np.ndarray) -> np.ndarray:
-    """Natural coordinates (takes, k) of fields in span(Q) to coordinates in the basis Q A (A^T G A = I)."""
-    return coordinates @ G @ A
+            a = a - B.T @ (B @ (M @ a))
+        norm = np.sqrt(max(a @ (M @ a), 0.0))
+        if norm > tol * size:
+            basis[count] = a / norm
+            count += 1
+    return basis[:count].reshape(count, -1, 3)
 
 
 # ---------------------------------------------------------------- compression
@@ -315,12 +332,15 @@ def read_statistics(path) -> ExpressionStatistics:
         return ExpressionStatistics(names, f["n_takes"][()], f["mean"][()], f["std"][()], f["reliability"][()])
 
 
-def write_semantic(path, expressions: list[str], coefficients: np.ndarray, shapes: np.ndarray) -> None:
-    """The semantic basis: its coefficients A in the natural basis (k x k') and its shapes Q A (k' x n x 3)."""
+def write_semantic(path, expressions: list[str], principal: np.ndarray, shapes: np.ndarray, attrs=None) -> None:
+    """The semantic basis: the principal expression fields it starts from (E x n x 3, mm) and its shapes
+    (k' x n x 3, mass-orthonormal over the translational DOFs). Atomic."""
     with replacing(path) as tmp, h5py.File(tmp, "w") as f:
         f.attrs["format"] = "facemodes-semantic"
-        f.attrs["format_version"] = 1
+        f.attrs["format_version"] = 2
+        for key, value in (attrs or {}).items():
+            f.attrs[key] = value
         opts = dict(track_times=False)
         f.create_dataset("expressions", data=np.array(expressions, dtype=h5py.string_dtype()), **opts)
-        f.create_dataset("coefficients", data=coefficients, **opts)
+        f.create_dataset("principal", data=principal, **opts).attrs["units"] = "mm"
         f.create_dataset("shapes", data=shapes, **opts)
