@@ -5,7 +5,9 @@ and what 1,000 actors would cost on a cluster.
                              [--size 640x512] [--nodes 3000] [--modes 50] [--cores 2] [--keep DIR]
 
 Runs `snakemake --cores N` in a scratch copy of the workflow (the phantom rule makes the session), then reads
-benchmarks/**.tsv: per rule, the number of jobs, mean and total wall seconds, and the largest max_rss. The cluster
+benchmarks/**.tsv: per rule, the number of jobs, mean and total wall seconds, and the largest max_rss; and per
+actor the coding figures (recognition, compression with natural and semantic coordinates) and the displacement
+error against the phantom's truth (`--summarize DIR` prints those alone for a run kept with `--keep DIR`). The cluster
 projection multiplies each per-actor rule's mean time by its jobs per actor, and each per-take rule's by the takes
 per actor.
 """
@@ -35,7 +37,12 @@ def main():
     p.add_argument("--modes", type=int, default=50)
     p.add_argument("--cores", type=int, default=2)
     p.add_argument("--keep", type=Path, default=None, help="run in this folder and keep it")
+    p.add_argument("--summarize", type=Path, default=None, metavar="DIR",
+                   help="only print the coding and accuracy summary of a run kept in DIR")
     args = p.parse_args()
+    if args.summarize:
+        summarize(args.summarize)
+        return
     work = args.keep or Path(tempfile.mkdtemp(prefix="facemodes-bench-"))
     work.mkdir(parents=True, exist_ok=True)
     for item in ("Snakefile", "workflow", "scripts", "envs", "profiles", "config", "src"):
@@ -73,8 +80,43 @@ def main():
     print(f"benchmarked rules per actor: {per_actor:.0f} core-seconds; 1,000 actors: {1000 * per_actor / 3600:.0f} "
           f"core-hours, e.g. {1000 * per_actor / 3600 / 100:.1f} h on 100 cores (rules without a benchmark file, "
           f"each a few seconds, not counted)")
+    summarize(work)
     if args.keep is None:
         shutil.rmtree(work)
+
+
+def summarize(work: Path):
+    """Per actor, from the run's results: leave-one-take-out recognition, the median relative error (mass norm)
+    with k natural and k semantic coordinates, and the displacement error against the phantom's truth."""
+    import h5py
+    import numpy as np
+
+    from facemodes import coding
+    from facemodes.displacements import read_displacements
+    from facemodes.modes_file import read_modes
+
+    print(f"{'actor':10s} {'LOTO':>6s} {'natural k=10':>13s} {'k=50':>6s} {'semantic k=E':>13s} {'k=10':>6s} "
+          f"{'valid':>6s} {'displacement RMS mm':>20s}   (E: the number of expressions; errors are medians)")
+    for actor in sorted((p.parent for p in (work / "results").glob("*/modes.h5")), key=lambda p: p.name):
+        basis = read_modes(actor / "modes.h5")
+        d = read_displacements(actor / "displacements.h5", n_vertices=len(basis.vertices))
+        M = basis.mass_translational
+        with h5py.File(actor / "semantic.h5") as f:
+            semantic, n_expressions = f["shapes"][()], len(f["expressions"])
+        ks = [min(k, basis.n_modes) for k in (10, 50)]
+        _, natural = coding.truncation_error(basis.shapes, M, d.displacement, d.valid, ks)
+        _, sem = coding.truncation_error(semantic, M, d.displacement, d.valid, [n_expressions, 10])
+        loto = (actor / "recognition.csv").read_text().splitlines()[0].split()[-1]
+        errors = []
+        accuracy = actor / "accuracy.csv"
+        if accuracy.exists():
+            with open(accuracy) as f:
+                errors = [(float(r["rms_mm"]), int(r["n"])) for r in csv.DictReader(f)
+                          if r["quantity"] == "displacement error"]
+        rms = np.sqrt(sum(e * e * n for e, n in errors) / max(sum(n for _, n in errors), 1)) if errors else np.nan
+        nat10, nat50, semE, sem10 = (f"{100 * np.median(e):.1f} %" for e in (*natural.T, *sem.T))
+        print(f"{actor.name:10s} {100 * float(loto):5.0f} % {nat10:>13s} {nat50:>6s} {semE:>13s} {sem10:>6s} "
+              f"{100 * d.valid.mean():5.0f} % {rms:20.4f}")
 
 
 if __name__ == "__main__":
