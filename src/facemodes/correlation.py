@@ -1,8 +1,8 @@
 """Subset image correlation refined by inverse-compositional Gauss-Newton (IC-GN), as the 3D-DIC tools do.
 
 Affine or quadratic shape function, zero-normalised sum of squared differences (ZNSSD), bicubic B-spline
-interpolation of the images (scipy.ndimage.map_coordinates, order 3). Vectorised over many subsets at once: every array has a
-leading subset axis. Pixel coordinates are (x, y) = (column, row), with pixel centres at integers.
+interpolation of the images (scipy.ndimage.map_coordinates, order 3). Vectorised over many subsets at once: every
+array has a leading subset axis. Pixel coordinates are (x, y) = (column, row), with pixel centres at integers.
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ import scipy.ndimage as ndi
 @dataclass
 class Match:
     position: np.ndarray  # (S, 2) matched position in the deformed image of each subset centre
-    warp: np.ndarray  # (S, 3, 3) affine warp of each subset
+    warp: np.ndarray  # (S, 3, 3) the affine part of each subset's warp
     znssd: np.ndarray  # (S,) final ZNSSD, 0 (perfect) to 4; the correlation coefficient is 1 - znssd / 2
     iterations: np.ndarray  # (S,)
     converged: np.ndarray  # (S,) bool
@@ -47,7 +47,8 @@ def _basis(ex, ey, terms):
 def icgn(reference, deformed, centres, initial, radius=10, max_iterations=40, tol=1e-3, shape="affine",
          reference_spline=None, deformed_spline=None) -> Match:
     """Refine subset matches: `centres` (S, 2) in `reference`, `initial` (S, 2) guesses of where they are in
-    `deformed` (e.g. from SGBM or a coarse flow), or an earlier Match of the same centres to go on from. Subsets are (2 radius + 1)^2 pixels.
+    `deformed` (e.g. from SGBM or a coarse flow), or an earlier Match of the same centres to go on from. Subsets
+    are (2 radius + 1)^2 pixels.
 
     shape: "affine" (6 parameters) or "quadratic" (12: the affine ones and u_xx, u_xy, u_yy, v_xx, v_xy, v_yy). A
     curved surface seen by two cameras maps a subset quadratically; an affine subset then biases its centre, by
@@ -55,8 +56,8 @@ def icgn(reference, deformed, centres, initial, radius=10, max_iterations=40, to
 
     Inverse compositional: the Jacobian and Hessian come from the reference subset, once; each iteration samples
     the deformed image once. The update warp is inverted and composed with the current one to first order in the
-    update and the result refitted to the shape function on the subset's pixels, which is exact at convergence
-    (the update vanishes there). Converged when the update moves no pixel of the subset by more than `tol` px.
+    update and the result refitted to the shape function on a 5 x 5 grid of the subset, which is exact at
+    convergence (the update vanishes there). Converged when the update moves no pixel of the subset by more than `tol` px.
     """
     terms = {"affine": 3, "quadratic": 6}.get(shape)
     if terms is None:

@@ -6,7 +6,7 @@ right image (stereo IC-GN, started from the temporal warp moved by the neutral's
 first, then quadratic; triangulation; displacement = take point - neutral point. Points whose correlation failed
 are masked, not guessed. All in rectified images; results in the left camera's frame, mm. Reached on the phantom
 at 1280 x 1024 (grid step 8 px, 21 px subsets): 0.026 mm RMS, short of the measurement issue's 0.02 mm, no point
-over 0.16 mm, 17 s per take on 2 cores (`python bench/track.py`). The take file: docs/measurement-files.md.
+over 0.16 mm, 15.5 s per take on 2 cores (`python bench/track.py`). The take file: docs/measurement-files.md.
 """
 
 from __future__ import annotations
