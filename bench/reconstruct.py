@@ -4,7 +4,8 @@
 
 Prints, per subset radius: wall time, valid points on the inner skin (within 90 % of the outline) and their
 distance to the true surface (RMS, median, mean: the mean shows a bias), with the second-order shape function
-unless --affine.
+unless --affine; and the coverage: the share of grid points on skin that both cameras see (phantom.visible_skin)
+that came out valid.
 """
 
 import argparse
@@ -35,10 +36,12 @@ def main():
         v, ax = face._outline_scale(pf[:, 1], shape)
         inner = (face.regions(pf[:, 0], pf[:, 1], shape) == face.REGIONS["skin"]) & (np.hypot(pf[:, 0] / ax, v) < 0.9)
         d = dist[inner]
+        visible = phantom.visible_skin(rig, face_R, face_t, shape, rec.pixels_left)
         print(f"radius {radius:2d} ({'affine' if args.affine else 'second order'}): {elapsed:5.1f} s, "
               f"{inner.sum()} inner-skin points, RMS {np.sqrt(np.mean(d**2)):.4f} mm, median |d| "
               f"{np.median(np.abs(d)):.4f} mm, mean {d.mean():+.4f} mm; all {rec.valid.sum()} valid points RMS "
-              f"{np.sqrt(np.mean(dist**2)):.4f} mm")
+              f"{np.sqrt(np.mean(dist**2)):.4f} mm; {100 * rec.valid[visible].mean():.1f} % of the "
+              f"{visible.sum()} grid points on skin both cameras see are valid")
 
 
 if __name__ == "__main__":

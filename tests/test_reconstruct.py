@@ -32,6 +32,16 @@ def test_icgn_refines_the_sgbm_seed_on_skin(measured):
     assert len(tris) > 0 and rec.valid[tris].all()
 
 
+def test_the_neutral_covers_the_skin_both_cameras_see(measured):
+    rec = measured.rec
+    visible = phantom.visible_skin(measured.rig, measured.face_R, measured.face_t, face.actor_shape(1),
+                                   rec.pixels_left)
+    assert visible.sum() > 4000  # the skin fills a good part of the 640 x 512 image
+    assert rec.valid[visible].mean() >= 0.9  # the measurement issue's coverage target (94 % measured here)
+    # What is valid elsewhere is the skin's rim (the outline, the edges of lips, brows and eyes): little of it.
+    assert rec.valid[~visible].sum() < 0.1 * rec.valid.sum()
+
+
 def test_tracking_a_take_recovers_the_true_displacement(measured):
     from facemodes import expressions
 

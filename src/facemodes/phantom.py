@@ -491,6 +491,33 @@ def truth_rig(truth_path) -> dict:
                 "R": f["rig/R"][()], "T": f["rig/T"][()], "backend": "phantom truth"}
 
 
+def visible_skin(rig: dict, face_R: np.ndarray, face_t: np.ndarray, shape: face.FaceShape,
+                 pixels_left: np.ndarray, tol_mm: float = 0.05) -> np.ndarray:
+    """Which left-image pixels (n, 2) see the true neutral face's skin (not eyes, brows, lips or nostrils) at a point
+    that the right camera sees too: the part of the face a stereo measurement can reach, against which its coverage
+    is counted. `rig` in the rig file's layout (truth_rig)."""
+    left = Camera(np.asarray(rig["left"]["K"], float), np.asarray(rig["left"]["dist"], float), np.eye(3), np.zeros(3))
+    right = Camera(np.asarray(rig["right"]["K"], float), np.asarray(rig["right"]["dist"], float),
+                   np.asarray(rig["R"], float), np.asarray(rig["T"], float).ravel())
+    grid = face_grids(shape)
+    pts = np.asarray(pixels_left, float).reshape(-1, 1, 2)
+    crit = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 20, 1e-10)
+    norm = cv2.undistortPoints(pts, left.K, left.dist, None, np.eye(3), np.eye(3), crit).reshape(-1, 2)
+    rays = np.column_stack([norm, np.ones(len(norm))])
+    rays /= np.linalg.norm(rays, axis=1, keepdims=True)
+    origin = face_R.T @ (left.centre - face_t)
+    rays_f = (rays @ face_R)[:, None, :]
+    t, hit = cast(grid, origin, rays_f)
+    X = origin + t[:, 0, None] * rays_f[:, 0]  # face frame
+    skin = hit[:, 0] & (face.regions(X[:, 0], X[:, 1], shape) == face.REGIONS["skin"])
+    # The right camera sees the point when its own ray toward it meets the surface there first.
+    origin_r = face_R.T @ (right.centre - face_t)
+    towards = X - origin_r
+    distance = np.linalg.norm(towards, axis=1)
+    t_r, hit_r = cast(grid, origin_r, (towards / distance[:, None])[:, None, :])
+    return skin & hit_r[:, 0] & (np.abs(t_r[:, 0] - distance) < tol_mm)
+
+
 def distance_to_surface(points_left: np.ndarray, face_R: np.ndarray, face_t: np.ndarray,
                         shape: face.FaceShape) -> tuple[np.ndarray, np.ndarray]:
     """Signed distance (mm) of points (left camera frame) to the true neutral surface, along its normal to first
