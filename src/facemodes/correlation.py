@@ -124,14 +124,22 @@ def _icgn(f_coef, g_coef, centres, start, radius, max_iterations, tol, terms, kn
     pu, pv = start[:, 0].copy(), start[:, 1].copy()
     iterations = np.zeros(S, int)
     active = np.ones(S, bool)
+    # The steepest-descent images of the subsets still iterating, held compacted: copying them out every
+    # iteration cost as much as the interpolation; they are re-compacted when a third have converged.
+    held, Jt_held = np.arange(S), Jt
     for _ in range(max_iterations):
         idx = np.flatnonzero(active)
         if not len(idx):
             break
+        if len(idx) < 0.67 * len(held):
+            keep = active[held]
+            held, Jt_held = held[keep], Jt_held[keep]
+        live = active[held]  # held[live] is idx
         g = _sample(g_coef, centres[idx, :1] + ex + pu[idx] @ basis.T, centres[idx, 1:] + ey + pv[idx] @ basis.T)
         g0 = g - g.mean(axis=1, keepdims=True)
-        error = f0[idx] - f_norm[idx] / np.maximum(np.sqrt((g0**2).sum(axis=1, keepdims=True)), 1e-12) * g0
-        dp = -np.einsum("sij,sj->si", H_inv[idx], (Jt[idx] @ error[..., None])[..., 0])
+        error = np.zeros((len(held), g.shape[1]))
+        error[live] = f0[idx] - f_norm[idx] / np.maximum(np.sqrt((g0**2).sum(axis=1, keepdims=True)), 1e-12) * g0
+        dp = -np.einsum("sij,sj->si", H_inv[idx], np.einsum("sij,sj->si", Jt_held, error)[live])
         du, dv = dp[:, :terms], dp[:, terms:]
         # The update's inverse, to first order: xi -> xi - d(xi - d(xi)); then the current warp on top of it,
         # refitted to the shape function on a 5 x 5 grid of the subset (enough for a quadratic).
