@@ -21,6 +21,7 @@ from pathlib import Path
 
 import cv2
 import numpy as np
+import scipy.ndimage as ndi
 
 from . import correlation
 
@@ -50,8 +51,14 @@ def rectification(rig: dict) -> Rectification:
 
 
 def rectify(rect: Rectification, image: np.ndarray, side: str) -> np.ndarray:
+    """The image resampled on the rectified grid by cubic B-spline interpolation (0 outside). Not cv2.remap: its
+    cubic kernel and its subpixel positions quantised to 1/32 px bias every match by up to a few hundredths of a
+    pixel, which at 1280 x 1024 doubled the neutral's error (0.030 against 0.014 mm RMS on the inner skin,
+    bench/reconstruct.py)."""
     maps = rect.maps_left if side == "left" else rect.maps_right
-    return cv2.remap(image.astype(np.float32), maps[0], maps[1], cv2.INTER_CUBIC, borderMode=cv2.BORDER_CONSTANT)
+    coefficients = ndi.spline_filter(np.asarray(image, np.float64), order=3, mode="mirror")
+    return ndi.map_coordinates(coefficients, [maps[1], maps[0]], order=3, mode="constant", cval=0.0,
+                               prefilter=False).astype(np.float32)
 
 
 def disparity_range(rect: Rectification, near_mm: float, far_mm: float) -> tuple[int, int]:
@@ -97,6 +104,8 @@ def triangulate(rect: Rectification, left_px: np.ndarray, right_px: np.ndarray) 
 # more than 8 straddles a fold or the face's outline, where no smooth warp fits, and comes out wrong with a high
 # ZNCC (0.24 mm RMS at 1280 x 1024 against 0.035 mm for the rest, bench/reconstruct.py): masked as not converged.
 REFINE_ITERATIONS = 8
+# Grey-level standard deviation below which a subset's quarter counts as untextured (8-bit images).
+TEXTURE_MIN = 8.0
 
 
 def reconstruct(rig: dict, left: np.ndarray, right: np.ndarray, step: int = 4, radius: int = 10,
@@ -112,9 +121,15 @@ def reconstruct(rig: dict, left: np.ndarray, right: np.ndarray, step: int = 4, r
     grid_shape = ys.shape
     pixels = np.column_stack([xs.ravel(), ys.ravel()]).astype(float)
     d0 = seed[ys.ravel(), xs.ravel()]
-    # Texture: a subset with no contrast cannot be matched (eyes, brows, background): skip it from the start.
-    local_std = cv2.blur(left_r**2, (2 * radius + 1,) * 2) - cv2.blur(left_r, (2 * radius + 1,) * 2) ** 2
-    textured = np.sqrt(np.maximum(local_std[ys.ravel(), xs.ravel()], 0)) > 8.0
+    # Texture: a subset with no contrast cannot be matched (eyes, brows, background), and one whose quarter has
+    # none straddles the edge of such a region (the outline, eyes, brows), where its warp does not fit either
+    # (0.05 mm RMS there against 0.018 mm on the skin): skip both from the start.
+    half = radius // 2 + 1
+    quarter_std = np.sqrt(np.maximum(cv2.blur(left_r**2, (radius + 1,) * 2) - cv2.blur(left_r, (radius + 1,) * 2) ** 2, 0))
+    textured = np.ones(len(pixels), bool)
+    for dy in (-half, half):
+        for dx in (-half, half):
+            textured &= quarter_std[ys.ravel() + dy, xs.ravel() + dx] > TEXTURE_MIN
     todo = np.flatnonzero(np.isfinite(d0) & textured)
     say(f"{len(todo)} of {len(pixels)} grid points seeded by SGBM")
     matched = np.full_like(pixels, np.nan)
