@@ -1,5 +1,7 @@
-"""The measured neutral and a tracked take against the phantom's truth (work in progress: the 0.02 mm targets are
-not met yet; these tests guard what is reached, at 640 x 512)."""
+"""The measured neutral and a tracked take against the phantom's truth: what is reached at the demo's 640 x 512
+(shared fixture), and the measurement issue's targets at 1280 x 1024."""
+
+from pathlib import Path
 
 import cv2
 import h5py
@@ -107,3 +109,29 @@ def test_bad_measurement_input_names_the_file_and_writes_nothing(measured, tmp_p
     assert not (tmp_path / "out").exists()  # nothing half-written
     with pytest.raises(reconstruct.MeasurementError, match="neutral.h5: not a readable neutral file"):
         reconstruct.read_neutral(tmp_path)
+
+
+def test_the_measurement_issue_targets_at_1280x1024():
+    """The measurement issue's accuracy targets on its own terms: 1280 x 1024, 1 grey level of noise, the true rig
+    (calibration error kept out), grid step 8 px, 21 px subsets (the figures: python bench/reconstruct.py and
+    python bench/track.py)."""
+    import sys
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "bench"))
+    from _session import one_take
+
+    from facemodes import expressions, track
+
+    shape = face.actor_shape(1)
+    images, rig, R, t = one_take((1280, 1024))
+    rec = reconstruct.reconstruct(rig, images["neutral_left"], images["neutral_right"], step=8, radius=10)
+    dist, _ = phantom.distance_to_surface(rec.points[rec.valid], R, t, shape)
+    visible = phantom.visible_skin(rig, R, t, shape, rec.pixels_left)
+    assert np.sqrt(np.mean(dist**2)) <= 0.02  # neutral: RMS over every valid point
+    assert rec.valid[visible].mean() >= 0.9  # of the skin both cameras see
+    result = track.track(rig, rec, images["neutral_left"], images["take_left"], images["take_right"], radius=10)
+    assert result.valid.sum() >= 0.95 * rec.valid.sum()
+    pf = (result.vertices[result.valid] - t) @ R
+    truth = expressions.displacement(pf, "smile", shape, actor_seed=1, take=0) @ R.T
+    error = np.linalg.norm(result.displacement[result.valid] - truth, axis=1)
+    assert np.sqrt(np.mean(error**2)) <= 0.02 and error.max() <= 0.2
