@@ -1,16 +1,16 @@
 """The measured neutral face: rectify, a dense SGBM seed, IC-GN subset refinement, triangulation, a grid mesh.
 
-Measured on the phantom at 1280 x 1024 (step 8 px), the inner skin (within 90 % of the outline) is within
-0.030 mm RMS of the true surface with 21 px subsets and 0.022 mm with 31 px subsets, once the second-order shape
-function removes the curvature bias (affine only: 0.058 mm, biased); lips, eye and brow borders and the outline are
-worse (all valid points, step 4 px, 17 px subsets: 0.036 mm), short of the measurement issue's 0.02 mm
-(`python bench/reconstruct.py`, `python bench/repair.py`). The files (neutral.h5, neutral.ply, left.png) and the
+Measured on the phantom at 1280 x 1024 (step 8 px, 21 px subsets): every valid point within 0.019 mm RMS of the
+true surface, the inner skin (within 90 % of the outline) within 0.014 mm, once the quadratic shape function
+removes the curvature bias (affine only: 0.058 mm, biased); 96 % of the skin both cameras see is valid
+(`python bench/reconstruct.py`). The files (neutral.h5, neutral.ply, left.png) and the
 COLMAP workspace: docs/measurement-files.md, docs/colmap-workspace.md.
 
 Points are measured on a regular grid of the rectified left image (every `step` px); each is a subset matched in
-the rectified right image, seeded by OpenCV's semi-global block matching and refined by IC-GN (affine, ZNSSD,
-bicubic B-spline: facemodes.correlation). A point whose correlation is poor (ZNCC below `zncc_min`), whose
-refinement did not converge or that moved far from its seed is masked, not invented. Output in the left camera's
+the rectified right image, seeded by OpenCV's semi-global block matching and refined by IC-GN (affine, then
+quadratic; ZNSSD; bicubic B-spline: facemodes.correlation). A point whose subset has an untextured quarter, whose
+correlation is poor (ZNCC below `zncc_min`), whose refinement did not converge or that moved far from its seed is
+masked, not invented. Output in the left camera's
 frame, mm.
 """
 
