@@ -152,9 +152,9 @@ def test_the_repair_issue_targets_at_1280x1024(tmp_path):
     d, _ = phantom.distance_to_surface(r.vertices, R, t, shape)
     fill = r.in_filled_hole
     assert abs(len(r.vertices) / 6000 - 1) < 0.05 and mesh.min_angles_deg(r.vertices, r.faces).min() >= 20
-    assert np.sqrt(np.mean(d[~fill] ** 2)) <= 0.05  # measured here: 0.038 mm
-    assert np.sqrt(np.mean(d[fill] ** 2)) <= 0.5  # 0.27 mm (the largest node: 1.6 mm, in a fold)
+    assert np.sqrt(np.mean(d[~fill] ** 2)) <= 0.05  # measured here: 0.029 mm
+    assert np.sqrt(np.mean(d[fill] ** 2)) <= 0.5  # 0.16 mm (the largest node: 0.57 mm, in a fold)
     disp, ok = repair.transfer(vertices, faces, take.displacement[rec.valid], take.valid[rec.valid], r.vertices, fill)
     truth = expressions.displacement((r.vertices - t) @ R, "smile", shape, actor_seed=1, take=0) @ R.T
     error = np.linalg.norm(disp[ok] - truth[ok], axis=1)
-    assert ok.mean() > 0.8 and np.sqrt(np.mean(error**2)) <= 0.03  # 0.027 mm
+    assert ok.mean() > 0.8 and np.sqrt(np.mean(error**2)) <= 0.03  # 0.022 mm

@@ -182,12 +182,10 @@ def _remesh(ms, length, iterations, feature_deg, min_angle_deg):
                                                 featuredeg=feature_deg, checksurfdist=True,
                                                 maxsurfdist=pymeshlab.PureValue(0.02 * length))
 
-    remesh(iterations)
-    for _ in range(5):
+    def cut_and_flip():
+        """Ears (triangles with two border edges: slivers no remeshing removes) cut off, bad edges flipped;
+        the smallest angle left."""
         v, f = _mesh_arrays(ms)
-        if meshlib.min_angles_deg(v, f).min() >= min_angle_deg:
-            break
-        # An ear (a triangle with two border edges) is a sliver no remeshing removes: cut it off.
         edges, counts = meshlib.edges_of(f)
         border = {tuple(e) for e in edges[counts == 1]}
         sides = np.sort(f[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 3, 2), axis=2)
@@ -195,10 +193,16 @@ def _remesh(ms, length, iterations, feature_deg, min_angle_deg):
         if (n_border >= 2).any():
             ms.add_mesh(pymeshlab.Mesh(v, f[n_border < 2]))
             ms.meshing_remove_unreferenced_vertices()
+            v, f = _mesh_arrays(ms)
         f = _flip_bad_triangles(v, f, min_angle_deg)
         ms.add_mesh(pymeshlab.Mesh(v, f))
-        if meshlib.min_angles_deg(v, f).min() >= min_angle_deg:
-            break
+        return meshlib.min_angles_deg(v, f).min()
+
+    remesh(iterations)
+    for _ in range(5):
+        v, f = _mesh_arrays(ms)
+        if meshlib.min_angles_deg(v, f).min() >= min_angle_deg or cut_and_flip() >= min_angle_deg:
+            return
         ms.meshing_merge_close_vertices(threshold=pymeshlab.PureValue(0.6 * length))
         ms.meshing_remove_null_faces()
         ms.meshing_remove_duplicate_faces()
@@ -206,6 +210,7 @@ def _remesh(ms, length, iterations, feature_deg, min_angle_deg):
         ms.meshing_repair_non_manifold_vertices()
         ms.meshing_remove_unreferenced_vertices()
         remesh(iterations)
+    cut_and_flip()  # the last remeshing may have left a sliver of its own
 
 
 def _flip_bad_triangles(vertices, faces, min_angle_deg):
