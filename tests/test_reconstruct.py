@@ -58,6 +58,36 @@ def test_tracking_a_take_recovers_the_true_displacement(measured):
     assert np.sqrt(np.mean(error**2)) < 0.1 and np.median(error) < 0.05, (np.sqrt(np.mean(error**2)), np.median(error))
 
 
+def test_skin_the_seed_cannot_follow_comes_out_masked_not_wrong(measured):
+    """A 60 x 60 px patch of the take's left image replaced by the skin 40 px beside it: there the tracked texture
+    is not where any smooth motion puts it. Those points must be masked, and no valid point be worse than the
+    clean run's worst."""
+    from facemodes import expressions, track
+
+    shape = face.actor_shape(1)
+    rec, clean, face_R, face_t = measured.rec, measured.take, measured.face_R, measured.face_t
+    corrupt = measured.take_left.copy()
+    cx, cy = np.median(rec.pixels_left[rec.valid], axis=0).astype(int)  # the middle of the measured face
+    corrupt[cy - 30 : cy + 30, cx - 30 : cx + 30] = measured.take_left[cy - 30 : cy + 30, cx + 10 : cx + 70]
+    result = track.track(measured.rig, rec, measured.neutral_left, corrupt, measured.take_right, radius=8)
+    # Where the clean run put the points in the take's left image: those whose subset lies inside the patch.
+    K, dist = np.asarray(measured.rig["left"]["K"]), np.asarray(measured.rig["left"]["dist"])
+    X = clean.vertices[clean.valid] + clean.displacement[clean.valid]
+    px = cv2.projectPoints(X.reshape(-1, 1, 3), np.zeros(3), np.zeros(3), K, dist)[0].reshape(-1, 2)
+    inside = np.zeros(len(rec.valid), bool)
+    inside[np.flatnonzero(clean.valid)] = (np.abs(px - [cx, cy]) < 30 - 8).all(axis=1)
+    assert inside.sum() > 50
+    assert result.valid[inside].mean() < 0.05  # masked
+
+    def errors(t):
+        truth = expressions.displacement((t.vertices[t.valid] - face_t) @ face_R, "smile", shape, actor_seed=1,
+                                         take=0) @ face_R.T
+        return np.linalg.norm(t.displacement[t.valid] - truth, axis=1)
+
+    assert errors(result).max() <= errors(clean).max() + 0.02  # nothing wrong came out valid
+    assert result.valid.sum() > 0.8 * clean.valid.sum()  # and the rest was still tracked
+
+
 def test_the_neutral_and_take_files_round_trip(measured, tmp_path):
     from facemodes import mesh, track
 
