@@ -5,7 +5,7 @@
 Prints, per subset radius: wall time, valid points on the inner skin (within 90 % of the outline) and their
 distance to the true surface (RMS, median, mean: the mean shows a bias), with the second-order shape function
 unless --affine; and the coverage: the share of grid points on skin that both cameras see (phantom.visible_skin)
-that came out valid.
+that came out valid. First, the baseline: OpenCV's SGBM disparity alone at the same grid points.
 """
 
 import argparse
@@ -28,6 +28,18 @@ def main():
     shape = face.actor_shape(1)
     images, rig, face_R, face_t = one_take(size)
     left, right = images["neutral_left"], images["neutral_right"]
+    # The baseline: OpenCV's SGBM alone (its disparity at the grid points, triangulated), on the same points.
+    rec = reconstruct.reconstruct(rig, left, right, step=args.step, radius=10)
+    rect = reconstruct.rectification(rig)
+    seed = reconstruct.sgbm_seed(reconstruct.rectify(rect, left, "left"), reconstruct.rectify(rect, right, "right"),
+                                 rect)
+    px = rec.pixels[rec.valid]
+    d0 = seed[px[:, 1].astype(int), px[:, 0].astype(int)]
+    ok = np.isfinite(d0)
+    sgbm = reconstruct.triangulate(rect, px[ok], px[ok] - np.column_stack([d0[ok], np.zeros(ok.sum())]))
+    dist, _ = phantom.distance_to_surface(sgbm, face_R, face_t, shape)
+    print(f"SGBM alone at the {ok.sum()} valid points of radius 10: RMS {np.sqrt(np.mean(dist**2)):.4f} mm, "
+          f"median |d| {np.median(np.abs(dist)):.4f} mm")
     for radius in args.radius:
         started = time.perf_counter()
         rec = reconstruct.reconstruct(rig, left, right, step=args.step, radius=radius, second_order=not args.affine)
