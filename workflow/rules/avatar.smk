@@ -21,6 +21,7 @@ rule synthesis:
         "logs/synthesis/{actor}.log",
     conda:
         "../../envs/facemodes.yaml"
+    threads: 1
     resources:
         mem_mb=2000,
         runtime=10,

@@ -11,6 +11,7 @@ rule calibrate:
         "benchmarks/calibrate.tsv"
     conda:
         "../../envs/facemodes.yaml"
+    threads: 1
     resources:
         mem_mb=2000,
         runtime=10,
@@ -35,6 +36,7 @@ rule plot_calibration:
         "logs/plot_calibration.log",
     conda:
         "../../envs/facemodes.yaml"
+    threads: 1
     resources:
         mem_mb=1000,
         runtime=5,

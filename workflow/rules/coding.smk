@@ -10,6 +10,7 @@ rule project:
         "logs/project/{actor}/{expression}/{take}.log",
     conda:
         "../../envs/facemodes.yaml"
+    threads: 1
     resources:
         mem_mb=2000,
         runtime=5,
@@ -30,6 +31,7 @@ rule gather_coordinates:
         "logs/gather_coordinates/{actor}.log",
     conda:
         "../../envs/facemodes.yaml"
+    threads: 1
     resources:
         mem_mb=1000,
         runtime=5,
@@ -68,6 +70,7 @@ rule statistics:
         "logs/statistics/{actor}.log",
     conda:
         "../../envs/facemodes.yaml"
+    threads: 1
     resources:
         mem_mb=2000,
         runtime=10,
@@ -95,6 +98,7 @@ rule recognition:
         "logs/recognition/{actor}.log",
     conda:
         "../../envs/facemodes.yaml"
+    threads: 1
     resources:
         mem_mb=1000,
         runtime=5,

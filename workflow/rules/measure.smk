@@ -19,6 +19,7 @@ rule reconstruct:
         "benchmarks/reconstruct/{actor}.tsv"
     conda:
         "../../envs/facemodes.yaml"
+    threads: 1
     resources:
         mem_mb=3000,
         runtime=20,
@@ -46,6 +47,7 @@ rule track:
         "benchmarks/track/{actor}/{expression}/{take}.tsv"
     conda:
         "../../envs/facemodes.yaml"
+    threads: 1
     resources:
         mem_mb=3000,
         runtime=20,

@@ -38,6 +38,7 @@ rule calculix_deck:
         "logs/calculix_deck/{actor}.log",
     conda:
         "../../envs/facemodes.yaml"
+    threads: 1
     resources:
         mem_mb=500,
         runtime=5,

@@ -12,6 +12,7 @@ rule phantom:
         "benchmarks/phantom.tsv"
     conda:
         "../../envs/facemodes.yaml"
+    threads: 1
     resources:
         mem_mb=4000,
         runtime=60,

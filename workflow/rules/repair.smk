@@ -14,6 +14,7 @@ rule repair:
         "benchmarks/repair/{actor}.tsv"
     conda:
         "../../envs/facemodes.yaml"
+    threads: 1
     resources:
         mem_mb=2000,
         runtime=10,
@@ -36,6 +37,7 @@ rule transfer:
         "logs/transfer/{actor}/{expression}/{take}.log",
     conda:
         "../../envs/facemodes.yaml"
+    threads: 1
     resources:
         mem_mb=1000,
         runtime=5,
@@ -57,6 +59,7 @@ rule gather_displacements:
         "logs/gather_displacements/{actor}.log",
     conda:
         "../../envs/facemodes.yaml"
+    threads: 1
     resources:
         mem_mb=2000,
         runtime=5,
@@ -84,6 +87,7 @@ rule accuracy:
         "logs/accuracy/{actor}.log",
     conda:
         "../../envs/facemodes.yaml"
+    threads: 1
     resources:
         mem_mb=1000,
         runtime=5,

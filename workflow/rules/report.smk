@@ -22,6 +22,7 @@ rule plot_modes:
         "logs/plot_modes/{actor}.log",
     conda:
         "../../envs/facemodes.yaml"
+    threads: 1
     resources:
         mem_mb=1000,
         runtime=5,
