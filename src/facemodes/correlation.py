@@ -45,7 +45,7 @@ def _basis(ex, ey, terms):
 
 
 def icgn(reference, deformed, centres, initial, radius=10, max_iterations=40, tol=1e-3, shape="affine",
-         reference_spline=None, deformed_spline=None) -> Match:
+         reference_spline=None, deformed_spline=None, reference_knots=None) -> Match:
     """Refine subset matches: `centres` (S, 2) in `reference`, `initial` (S, 2) guesses of where they are in
     `deformed` (e.g. from SGBM or a coarse flow), or an earlier Match of the same centres to go on from. Subsets
     are (2 radius + 1)^2 pixels.
@@ -57,7 +57,9 @@ def icgn(reference, deformed, centres, initial, radius=10, max_iterations=40, to
     Inverse compositional: the Jacobian and Hessian come from the reference subset, once; each iteration samples
     the deformed image once. The update warp is inverted and composed with the current one to first order in the
     update and the result refitted to the shape function on a 5 x 5 grid of the subset, which is exact at
-    convergence (the update vanishes there). Converged when the update moves no pixel of the subset by more than `tol` px.
+    convergence (the update vanishes there). Converged when the update moves no pixel of the subset by more than
+    `tol` px. reference_spline, deformed_spline, reference_knots: spline() and knots_of() of the images, for callers
+    that match many chunks or stages against the same images and compute them once.
     """
     terms = {"affine": 3, "quadratic": 6}.get(shape)
     if terms is None:
@@ -71,7 +73,9 @@ def icgn(reference, deformed, centres, initial, radius=10, max_iterations=40, to
         start[:, :, 0] = np.asarray(initial, float).reshape(-1, 2) - centres
     f_coef = spline(reference) if reference_spline is None else reference_spline
     g_coef = spline(deformed) if deformed_spline is None else deformed_spline
-    knots = _at_knots(f_coef) if np.array_equal(centres, np.rint(centres)) else None
+    knots = None
+    if np.array_equal(centres, np.rint(centres)):
+        knots = knots_of(f_coef) if reference_knots is None else reference_knots
     # In chunks: the steepest-descent images take 2 terms (2 radius + 1)^2 doubles per subset.
     chunks = [_icgn(f_coef, g_coef, centres[c], start[c], radius, max_iterations, tol, terms, knots)
               for c in np.array_split(np.arange(len(centres)), max(1, -(-len(centres) // 2000)))]
@@ -79,7 +83,7 @@ def icgn(reference, deformed, centres, initial, radius=10, max_iterations=40, to
                    ("position", "warp", "znssd", "iterations", "converged", "parameters")))
 
 
-def _at_knots(coefficients):
+def knots_of(coefficients):
     """The spline's value and exact x and y derivatives at every pixel centre (its knots), as three images: at a
     knot the cubic B-spline weighs its neighbours 1/6, 2/3, 1/6 and its derivative -1/2, 0, 1/2. Subsets centred
     on whole pixels read their reference from these instead of interpolating."""

@@ -136,13 +136,15 @@ def reconstruct(rig: dict, left: np.ndarray, right: np.ndarray, step: int = 4, r
     zncc = np.zeros(len(pixels))
     ok = np.zeros(len(pixels), bool)
     fs, gs = correlation.spline(left_r), correlation.spline(right_r)
+    fk = correlation.knots_of(fs)  # shared by every chunk and stage (the grid's centres are whole pixels)
     for chunk in np.array_split(todo, max(1, len(todo) // 4000)):
         guess = pixels[chunk] - np.column_stack([d0[chunk], np.zeros(len(chunk))])
         m = correlation.icgn(left_r, right_r, pixels[chunk], guess, radius=radius, reference_spline=fs,
-                             deformed_spline=gs)
+                             deformed_spline=gs, reference_knots=fk)
         if second_order:
             m = correlation.icgn(left_r, right_r, pixels[chunk], m, radius=radius, shape="quadratic",
-                                 max_iterations=REFINE_ITERATIONS, reference_spline=fs, deformed_spline=gs)
+                                 max_iterations=REFINE_ITERATIONS, reference_spline=fs, deformed_spline=gs,
+                                 reference_knots=fk)
         matched[chunk] = m.position
         zncc[chunk] = m.zncc
         moved = np.linalg.norm(m.position - guess, axis=1)

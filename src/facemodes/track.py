@@ -42,8 +42,10 @@ def track(rig: dict, neutral: Reconstruction, neutral_left: np.ndarray, take_lef
     p = neutral.pixels[idx]
     seed = p + flow[p[:, 1].astype(int), p[:, 0].astype(int)]
     fs = correlation.spline(n_left)
+    fk = correlation.knots_of(fs)  # the four matches share the reference
     icgn = lambda deformed, start, shape, iterations: correlation.icgn(
-        n_left, deformed, p, start, radius=radius, shape=shape, max_iterations=iterations, reference_spline=fs)
+        n_left, deformed, p, start, radius=radius, shape=shape, max_iterations=iterations, reference_spline=fs,
+        reference_knots=fk)
     temporal = icgn(t_left, icgn(t_left, seed, "affine", 40), "quadratic", REFINE_ITERATIONS)
     q_left = temporal.position
     # Stereo: the same neutral subsets found in the take's right image, from the temporal warp moved by the
