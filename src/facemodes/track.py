@@ -5,7 +5,7 @@ For every measured neutral point, its subset of the neutral left image is found 
 right image (stereo IC-GN, started from the temporal warp moved by the neutral's disparity); each match is affine
 first, then quadratic; triangulation; displacement = take point - neutral point. Points whose correlation failed
 are masked, not guessed. All in rectified images; results in the left camera's frame, mm. Reached on the phantom
-at 1280 x 1024 (grid step 8 px, 21 px subsets): 0.019 mm RMS, no point over 0.13 mm, 15.7 s per take on 2 cores
+at 1280 x 1024 (grid step 8 px, 21 px subsets): 0.019 mm RMS, no point over 0.13 mm, 16-20 s per take on 2 cores
 (`python bench/track.py`). The take file: docs/measurement-files.md.
 """
 
