@@ -1,9 +1,10 @@
 """The modal basis of a face: the scipy path against CalculiX S6 on the same model, in the same run.
 
-    python bench/modes.py [--nodes 10000] [--modes 200] [--no-ccx]
+    python bench/modes.py [--nodes 10000] [--modes 200] [--no-ccx] [--arpack]
 
 Each solver runs in its own child process, so each one's peak memory (max RSS) is its own. Prints wall time,
 peak memory and the frequency agreement (paired by the modal assurance criterion in the mass product).
+--arpack also runs the scipy path without PARDISO (ARPACK at one shift, the fallback) and compares the two.
 ccx S6 on a 10,000-node face (about 40,000 nodes with the midside nodes) takes tens of minutes here.
 """
 
@@ -27,7 +28,10 @@ cfg = config.load()
 v, f = face.face_mesh(nodes)
 th = fem.thickness_from_config(v, f, cfg["thickness"])
 t = time.perf_counter()
-if solver == "scipy":
+if solver == "arpack":
+    from facemodes import eigen
+    eigen.have_pardiso = lambda: False
+if solver in ("scipy", "arpack"):
     b = fem.modal_basis(v, f, th, n_modes=n_modes)
 else:
     b = fem.calculix_modal_basis(v, f, th, n_modes, "clamped", fem.Material(), "lumped", border_vertices(f),
@@ -52,19 +56,26 @@ def main():
     p.add_argument("--nodes", type=int, default=10000)
     p.add_argument("--modes", type=int, default=200)
     p.add_argument("--no-ccx", action="store_true", help="the scipy path only")
+    p.add_argument("--arpack", action="store_true", help="also the scipy path's fallback, ARPACK at one shift")
     args = p.parse_args()
     import scipy.sparse as sp
 
     with tempfile.TemporaryDirectory() as tmp:
         results = {}
-        for solver in ["scipy"] + ([] if args.no_ccx else ["calculix"]):
+        for solver in ["scipy"] + (["arpack"] if args.arpack else []) + ([] if args.no_ccx else ["calculix"]):
             started = time.perf_counter()
             data, rss = run_child(args.nodes, args.modes, solver, os.path.join(tmp, f"{solver}.npz"))
             results[solver] = data
             info = json.loads(str(data["info"]))
             print(f"{solver:9s} {args.nodes} nodes, {args.modes} modes: solve {float(data['wall']):8.1f} s, "
                   f"process {time.perf_counter() - started:8.1f} s, peak memory {rss:7.0f} MiB "
-                  f"({info.get('solver_version')}, {info.get('factorization', info.get('element'))})")
+                  f"({info.get('solver_version')}, {info.get('eigen_method', info.get('element'))}, "
+                  f"{info.get('factorization', '')})")
+        if "arpack" in results:
+            a, b = results["scipy"], results["arpack"]
+            difference = np.abs(a["frequency_hz"] / b["frequency_hz"] - 1).max()
+            print(f"scipy against its ARPACK fallback: frequencies within {difference:.1e} (relative), "
+                  f"speed-up {float(b['wall']) / float(a['wall']):.1f} x")
         if "calculix" in results:
             a, b = results["scipy"], results["calculix"]
             n = a["shapes"].shape[1]

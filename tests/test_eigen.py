@@ -1,12 +1,15 @@
-"""The eigen solver against a dense solve of the same pencil, with either factorisation."""
+"""The eigen solver against a dense solve of the same pencil, on each of its paths."""
 
 import builtins
 
 import numpy as np
+import pytest
 import scipy.linalg
 
 from facemodes import eigen, fem
 from facemodes.mesh import border_vertices, structured_plate
+
+needs_pardiso = pytest.mark.skipif(not eigen.have_pardiso(), reason="pypardiso (MKL) not installed")
 
 
 def curved_plate_pencil(n=16):
@@ -17,28 +20,62 @@ def curved_plate_pencil(n=16):
     return K[free][:, free], M[free][:, free]
 
 
-def test_lowest_modes_agree_with_a_dense_solve():
-    K, M = curved_plate_pencil(12)
-    lam, X, info = eigen.lowest_modes(K, M, 30)
-    assert info["method"].startswith("ARPACK")
-    dense = scipy.linalg.eigh(K.toarray(), M.toarray(), eigvals_only=True, subset_by_index=(0, 29))
-    assert np.allclose(lam, dense, rtol=1e-9)
-    assert np.abs(X.T @ (M @ X) - np.eye(30)).max() < 1e-10
+def hide(monkeypatch, *modules):
+    real_import = builtins.__import__
+
+    def without(name, *args, **kwargs):
+        if name in modules:
+            raise ImportError("hidden for this test")
+        return real_import(name, *args, **kwargs)
+
+    monkeypatch.setattr(builtins, "__import__", without)
+
+
+def assert_modes_of(K, M, lam, X, rtol):
+    dense = scipy.linalg.eigh(K.toarray(), M.toarray(), eigvals_only=True, subset_by_index=(0, len(lam) - 1))
+    assert np.allclose(lam, dense, rtol=rtol)
+    assert np.abs(X.T @ (M @ X) - np.eye(len(lam))).max() < 1e-10
     residual = np.linalg.norm(K @ X - (M @ X) * lam, axis=0) / np.linalg.norm(K @ X, axis=0)
     assert residual.max() < 1e-8
+
+
+@needs_pardiso
+@pytest.mark.parametrize("window", [8, 20, 64])
+def test_spectrum_slicing_finds_every_mode_of_a_dense_solve(window):
+    # Small windows force many shifts inside the spectrum, each with its own indefinite factorisation and count.
+    K, M = curved_plate_pencil(16)
+    messages = []
+    lam, X, info = eigen.lowest_modes(K, M, 60, window=window, log=messages.append)
+    assert info["method"].startswith("spectrum slicing"), messages
+    shifts = int(info["method"].split(" at ")[1].split()[0])
+    assert shifts >= 60 // window
+    assert_modes_of(K, M, lam, X, rtol=1e-9)
+
+
+@needs_pardiso
+def test_the_inertia_counts_the_eigenvalues_below_the_shift():
+    K, M = curved_plate_pencil(10)
+    dense = scipy.linalg.eigh(K.toarray(), M.toarray(), eigvals_only=True)
+    for sigma in (0.0, dense[7] * 0.5 + dense[8] * 0.5, dense[40] * 0.5 + dense[41] * 0.5):
+        factor = eigen.Pardiso(K - sigma * M)
+        assert factor.negative == int(np.sum(dense < sigma))
+        b = np.random.default_rng(1).standard_normal((K.shape[0], 3))
+        assert np.allclose((K - sigma * M) @ factor.solve(b), b, atol=1e-9 * np.abs(b).max())
+        factor.free()
+
+
+def test_arpack_without_pardiso_agrees_with_a_dense_solve(monkeypatch):
+    K, M = curved_plate_pencil(12)
+    hide(monkeypatch, "pypardiso")
+    lam, X, info = eigen.lowest_modes(K, M, 30)
+    assert info["method"].startswith("ARPACK")
+    assert_modes_of(K, M, lam, X, rtol=1e-9)
 
 
 def test_superlu_fallback_gives_the_same_modes(monkeypatch):
     K, M = curved_plate_pencil(10)
     with_default = eigen.lowest_modes(K, M, 12)[0]
-    real_import = builtins.__import__
-
-    def no_cholespy(name, *args, **kwargs):
-        if name == "cholespy":
-            raise ImportError("hidden for this test")
-        return real_import(name, *args, **kwargs)
-
-    monkeypatch.setattr(builtins, "__import__", no_cholespy)
+    hide(monkeypatch, "cholespy", "pypardiso")
     lam, _, info = eigen.lowest_modes(K, M, 12)
     assert info["factorization"].startswith("SuperLU")
     assert np.allclose(lam, with_default, rtol=1e-10)

@@ -1,18 +1,39 @@
-"""Lowest eigenpairs of the sparse symmetric pencil (K, M): ARPACK's shift-invert Lanczos (scipy's eigsh) on a
-sparse Cholesky factorisation, then a Rayleigh-Ritz step that makes the modes M-orthonormal to round-off.
+"""Lowest eigenpairs of the sparse symmetric pencil (K, M), M-orthonormal to round-off.
 
-The factorisation is CHOLMOD through cholespy when installed, else SuperLU with the MMD ordering on A^T + A (the
-faster of SuperLU's orderings measured here). A block Lanczos with BLAS-3 reorthogonalisation was tried and
-measured no faster (85.9 s against ARPACK's 84.9 s for 200 modes of the 10,000-node face, with 2.7 times the
-memory; commit 1c052b4 has it and `bench/modes.py --arpack` to compare), so ARPACK it is.
+Two paths, the first when MKL's PARDISO is installed (the `fast` extra, through pypardiso):
+
+* Spectrum slicing: a curved shell's modes crowd below its ring frequency (200 modes of the 10,000-node face: the
+  last 80 within 3 % in frequency), so one shift-invert Krylov space from zero must grow to many times the number
+  of modes before the crowd separates. Instead, shifts are placed along the spectrum and each one's block Krylov
+  space finds only the modes near it. PARDISO factors K - sigma M (indefinite inside the spectrum, LDL^T with
+  Bunch-Kaufman pivots) and its inertia counts the eigenvalues below sigma (Sylvester's law), so every mode gets its
+  global index and none can be missed: a window whose converged values do not fill the count below its shift keeps
+  growing, and the lowest `n_modes` are confirmed by one more count above the last.
+* Otherwise ARPACK's shift-invert Lanczos (scipy's eigsh) at one shift, on CHOLMOD through cholespy when installed,
+  else SuperLU with the MMD ordering on A^T + A.
+
+Both end in a Rayleigh-Ritz step on (K, M) over the modes found: exact M-orthonormality and clean separation of
+(nearly) repeated modes. Figures: `python bench/modes.py` (docs/benchmarks.md).
 """
 
 from __future__ import annotations
+
+import ctypes
+import os
 
 import numpy as np
 import scipy.linalg
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
+
+# Spectrum slicing, as measured fastest on the 10,000-node face (bench/modes.py): modes a window aims for, vectors
+# per block solve, a window's largest Krylov space in blocks (a window that needs more means the spectrum is far
+# denser than the shift placement assumed: the solve falls back to ARPACK), and the residual |S x - theta x|_M /
+# |theta| that counts as converged (the final Rayleigh-Ritz step on K and M brings the values to round-off).
+WINDOW = 96
+BLOCK = 16
+MAX_BLOCKS = 60
+TOL = 1e-8
 
 
 def factorize(A: sp.spmatrix):
@@ -38,7 +59,75 @@ def factorize(A: sp.spmatrix):
     return lu.solve, "SuperLU (MMD_AT_PLUS_A)"
 
 
-def lowest_modes(K, M, n_modes, shift=0.0, tol=0.0):
+class Pardiso:
+    """MKL PARDISO's LDL^T of a real symmetric (indefinite) matrix, its inertia, and block solves.
+
+    pypardiso finds and loads MKL; its solve() copies the index arrays and compares the matrix on every call, which
+    costs more than a solve here, and hides the inertia, so the library is called directly (phases 12, 33, -1).
+    """
+
+    def __init__(self, A: sp.spmatrix):
+        # Before MKL loads: OpenMP threads that sleep at once leave the cores to numpy's BLAS between solves, and
+        # MKL's conditional numerical reproducibility makes two runs on one machine give the same bits.
+        os.environ.setdefault("KMP_BLOCKTIME", "0")
+        os.environ.setdefault("MKL_CBWR", "AUTO")
+        import pypardiso
+
+        self._lib = pypardiso.PyPardisoSolver(mtype=-2)
+        upper = sp.triu(A, format="csr")  # PARDISO's symmetric types read the upper triangle only
+        upper.sort_indices()
+        self.n = A.shape[0]
+        self._data = np.ascontiguousarray(upper.data, dtype=float)
+        self._ia = (upper.indptr + 1).astype(np.int32)
+        self._ja = (upper.indices + 1).astype(np.int32)
+        iparm = self._lib.iparm
+        iparm[:] = 0
+        iparm[0] = 1  # these settings, not the defaults
+        iparm[1] = 2  # METIS nested dissection
+        iparm[9] = 8  # pivot perturbation 1e-8
+        iparm[20] = 1  # Bunch-Kaufman pivoting
+        iparm[24] = 1  # parallel solve, the same bits every run
+        self._call(12, np.zeros((self.n, 1), order="F"))
+        self.positive, self.negative = int(iparm[21]), int(iparm[22])
+        if self.positive + self.negative != self.n:
+            self.free()
+            raise np.linalg.LinAlgError(f"{self.n - self.positive - self.negative} zero pivots: the shift is an "
+                                        "eigenvalue")
+
+    def _call(self, phase: int, b: np.ndarray) -> np.ndarray:
+        lib = self._lib
+        x = np.zeros_like(b)
+        error = ctypes.c_int32(0)
+        i32, f64 = ctypes.POINTER(ctypes.c_int32), ctypes.POINTER(ctypes.c_double)
+        one = ctypes.byref(ctypes.c_int32(1))
+        lib._mkl_pardiso(
+            lib.pt.ctypes.data_as(ctypes.POINTER(lib._pt_type[0])), one, one,
+            ctypes.byref(ctypes.c_int32(-2)), ctypes.byref(ctypes.c_int32(phase)), ctypes.byref(ctypes.c_int32(self.n)),
+            self._data.ctypes.data_as(f64), self._ia.ctypes.data_as(i32), self._ja.ctypes.data_as(i32),
+            lib.perm.ctypes.data_as(i32), ctypes.byref(ctypes.c_int32(b.shape[1] if b.ndim == 2 else 1)),
+            lib.iparm.ctypes.data_as(i32), ctypes.byref(ctypes.c_int32(0)),
+            b.ctypes.data_as(f64), x.ctypes.data_as(f64), ctypes.byref(error),
+        )
+        if error.value != 0:
+            raise RuntimeError(f"PARDISO phase {phase} failed with error {error.value}")
+        return x
+
+    def solve(self, b: np.ndarray) -> np.ndarray:
+        return self._call(33, np.asfortranarray(b, dtype=float))
+
+    def free(self):
+        self._call(-1, np.zeros((self.n, 1), order="F"))
+
+
+def have_pardiso() -> bool:
+    try:
+        import pypardiso  # noqa: F401
+    except Exception:  # ImportError, or MKL's library not found
+        return False
+    return True
+
+
+def lowest_modes(K, M, n_modes, shift=0.0, tol=0.0, window=WINDOW, log=None):
     """The `n_modes` lowest eigenpairs of K x = lambda M x (K symmetric positive semi-definite, M SPD).
 
     shift: below the lowest eigenvalue, so that K - shift M is positive definite (a small negative one when
@@ -49,17 +138,169 @@ def lowest_modes(K, M, n_modes, shift=0.0, tol=0.0):
         # Small problems: a dense solve is exact and quicker than any Krylov method.
         lam, X = scipy.linalg.eigh(K.toarray(), M.toarray(), subset_by_index=(0, n_modes - 1))
         return lam, _fix_signs(X), {"method": "dense eigh", "factorization": "LAPACK"}
+    K, M = sp.csr_matrix(K), sp.csr_matrix(M)
+    if have_pardiso():
+        try:
+            X, info = _sliced(K, M, n_modes, shift, window, log or (lambda message: None))
+        except (RuntimeError, np.linalg.LinAlgError) as failure:  # _SlicingFailed, or PARDISO's own error
+            if log:
+                log(f"spectrum slicing gave up ({failure}); ARPACK at one shift instead")
+        else:
+            return (*_rayleigh_ritz(K, M, X), info)
     solve, factorization = factorize(K - shift * M)
     op = spla.LinearOperator(K.shape, matvec=solve, matmat=solve, dtype=float)
     # A fixed starting vector: the same model gives the same modes, run after run.
     v0 = np.random.default_rng(0).standard_normal(n)
     _, X = spla.eigsh(K, k=n_modes, M=M, sigma=shift, which="LM", OPinv=op, tol=tol, v0=v0)
-    # Rayleigh-Ritz on (K, M): exact M-orthonormality, and clean separation of (nearly) repeated modes.
+    return (*_rayleigh_ritz(K, M, X), {"method": "ARPACK shift-invert Lanczos (scipy eigsh)",
+                                       "factorization": factorization})
+
+
+def _rayleigh_ritz(K, M, X):
     Kr = X.T @ (K @ X)
     Mr = X.T @ (M @ X)
     lam, Z = scipy.linalg.eigh((Kr + Kr.T) / 2, (Mr + Mr.T) / 2)
-    return lam, _fix_signs(X @ Z), {"method": "ARPACK shift-invert Lanczos (scipy eigsh)",
-                                    "factorization": factorization}
+    return lam, _fix_signs(X @ Z)
+
+
+class _SlicingFailed(RuntimeError):
+    pass
+
+
+def _window(K, M, factor: Pardiso, sigma, enough, rng):
+    """Block shift-invert Lanczos at sigma, grown until enough(lam, converged) holds.
+
+    The operator S = (K - sigma M)^-1 M is self-adjoint in the M product; the Ritz values theta of its projection
+    T on the M-orthonormal Krylov basis V give lambda = sigma + 1/theta. With full reorthogonalisation (classical
+    Gram-Schmidt twice) the coefficients are T's columns, and S V = V T + R E^T with R the last block's remainder,
+    so |S x - theta x|_M = |R y_last|_M costs nothing extra. Returns every Ritz value (ascending), which ones
+    converged (that residual <= TOL |theta|) and the Ritz vectors purified by one more application of S,
+    x = S V y / theta = V y + R y_last / theta: the basis itself carries stiff rotational components that S all
+    but annihilates.
+    """
+    n = K.shape[0]
+    if abs(M - sp.diags(M.diagonal())).sum() == 0:  # lumped mass: a diagonal product is much cheaper
+        Md = M.diagonal()[:, None]
+
+        def mass(x):
+            return Md * x
+    else:
+        def mass(x):
+            return M @ x
+    size = MAX_BLOCKS * BLOCK
+    V = np.empty((n, size), order="F")
+    T = np.zeros((size, size))
+    W = rng.standard_normal((n, BLOCK))
+    dim, check_at = 0, 4 * BLOCK
+    while True:
+        G = W.T @ mass(W)
+        try:
+            L = np.linalg.cholesky((G + G.T) / 2)
+        except np.linalg.LinAlgError:  # the space stopped growing (an invariant subspace): fresh directions
+            W = rng.standard_normal((n, BLOCK))
+            W -= V[:, :dim] @ (V[:, :dim].T @ mass(W))
+            continue
+        if dim:
+            T[dim : dim + BLOCK, dim - BLOCK : dim] = L.T
+        V[:, dim : dim + BLOCK] = scipy.linalg.solve_triangular(L, W.T, lower=True).T
+        W = factor.solve(mass(V[:, dim : dim + BLOCK]))
+        dim += BLOCK
+        for _ in range(2):
+            H = V[:, :dim].T @ mass(W)
+            W -= V[:, :dim] @ H
+            T[:dim, dim - BLOCK : dim] += H
+        if dim < check_at and dim + BLOCK <= size:
+            continue
+        theta, Y = np.linalg.eigh((T[:dim, :dim] + T[:dim, :dim].T) / 2)
+        theta, Y = theta[theta != 0], Y[:, theta != 0]
+        last = Y[dim - BLOCK :]
+        G = W.T @ mass(W)
+        residual = np.sqrt(np.abs(np.einsum("ik,ij,jk->k", last, G, last))) / np.abs(theta)
+        lam = sigma + 1 / theta
+        order = np.argsort(lam)
+        lam, theta, Y, converged = lam[order], theta[order], Y[:, order], residual[order] <= TOL
+        if enough(lam, converged):
+            X = V[:, :dim] @ Y + W @ (Y[dim - BLOCK :] / theta)
+            return lam, converged, X
+        if dim + BLOCK > size:
+            raise _SlicingFailed(f"the window at {sigma:.6g} did not converge within {dim} vectors")
+        check_at = dim + max(BLOCK, dim // 8)
+
+
+def _run_above(lam, converged, sigma):
+    """Indices of the converged values above sigma, from the nearest up to the first one not converged."""
+    above = np.flatnonzero(lam > sigma)
+    ok = converged[above]
+    return above if ok.all() else above[: np.argmin(ok)]
+
+
+def _sliced(K, M, n_modes, shift, window, log):
+    rng = np.random.default_rng(0)  # fixed: the same model gives the same modes, run after run
+    values, vectors, n_shifts = [], [], 0
+    covered, top, floor = 0, -np.inf, -np.inf  # modes found so far (the lowest), the highest, where the next start
+    sigma, step = shift, None
+    want = min(window, n_modes)
+    while covered < n_modes:
+        for _ in range(4):
+            factor = Pardiso(K - sigma * M)
+            below = factor.negative  # eigenvalues under sigma (Sylvester's law of inertia)
+            if below - covered <= 3 * want // 4 or step is None:
+                break
+            # Denser than this window's density promised: move the shift back towards the top.
+            factor.free()
+            step *= 0.5 * want / (below - covered)
+            sigma = top + step
+        if below < covered:
+            raise _SlicingFailed(f"{below} eigenvalues counted under {sigma:.6g}, {covered} found there")
+        # A window aims at `want` modes in all: those between the last found and sigma, and the rest above.
+        need_above = max(0, min(want - (below - covered), n_modes - below))
+
+        def enough(lam, converged):
+            between = (lam > floor) & (lam < sigma)
+            return (bool(np.all(converged[between])) and int(between.sum()) == below - covered
+                    and len(_run_above(lam, converged, sigma)) >= need_above)
+
+        try:
+            lam, converged, X = _window(K, M, factor, sigma, enough, rng)
+        finally:
+            factor.free()
+        n_shifts += 1
+        # The converged modes from the last one found upwards, in order: those under sigma, then the run above.
+        chain = np.concatenate([np.flatnonzero((lam > floor) & (lam < sigma)), _run_above(lam, converged, sigma)])
+        count = min(len(chain), n_modes - covered, below - covered + need_above)
+        if covered + count < n_modes and count > 4:
+            # End the window at the widest gap among its last values, so that a (nearly) repeated pair is never
+            # split between two windows' separately computed vectors.
+            tail = max(2, count // 4)
+            ends = lam[chain[count - tail : count]]
+            count = count - tail + 1 + int(np.argmax(np.diff(ends) / np.abs(ends[:-1])))
+        take = chain[:count]
+        # Where the next window starts: halfway to the next mode up, so that the same mode computed again there
+        # (equal to round-off, on either side) is not counted twice.
+        following = lam[chain[count]] if len(chain) > count else None
+        values.append(lam[take])
+        vectors.append(X[:, take])
+        log(f"shift {np.sqrt(max(sigma, 0.0)) / (2 * np.pi):.1f} Hz ({below} modes below): modes {covered + 1}-"
+            f"{covered + len(take)}")
+        covered += len(take)
+        top = lam[take][-1]
+        floor = 0.5 * (top + following) if following is not None else top + 1e-8 * abs(top)
+        # The next shift: half a window above the top, by the density of this window's upper half.
+        upper = values[-1][len(values[-1]) // 2 :]
+        spread = upper[-1] - upper[0] if len(upper) > 1 else 0.0
+        step = (want // 2) * spread / (len(upper) - 1) if spread > 0 else max(top - sigma, abs(top)) * 0.1
+        sigma = top + step
+    X = np.hstack(vectors)
+    # The check that no mode was missed: the count under the point where a next window would start.
+    check = Pardiso(K - floor * M)
+    counted = check.negative
+    check.free()
+    if counted != n_modes:
+        raise _SlicingFailed(f"{counted} eigenvalues counted under {floor:.6g}, {n_modes} found there")
+    return X, {
+        "method": f"spectrum slicing: block shift-invert Krylov at {n_shifts} shifts, inertia-checked",
+        "factorization": "PARDISO LDL^T (MKL, pypardiso)",
+    }
 
 
 def _fix_signs(X: np.ndarray) -> np.ndarray:

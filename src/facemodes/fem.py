@@ -112,19 +112,21 @@ def thickness_by_region(vertices, faces, default_mm=1.0, upper_mm=None, above_no
     return thickness
 
 
-def solve_eigen(K, M, n_modes):
+def solve_eigen(K, M, n_modes, log=None):
     """Lowest `n_modes` eigenpairs of K x = lambda M x, M-orthonormal (see :mod:`facemodes.eigen`)."""
     ndof = K.shape[0]
     if n_modes >= ndof - 1:
         raise ValueError(f"{n_modes} modes asked of a model with only {ndof} free degrees of freedom")
     # A small negative shift keeps K - shift M positive definite when rigid-body modes exist (free boundary).
     shift = -1e-6 * abs(K.diagonal().mean() / M.diagonal().mean())
-    return eigen.lowest_modes(K, M, n_modes, shift=shift)
+    return eigen.lowest_modes(K, M, n_modes, shift=shift, log=log)
 
 
 def modal_basis(vertices, faces, thickness=1.0, n_modes=50, boundary="clamped", material=Material(),
-                mass="lumped", border=None, drilling_factor=1e-2) -> ModalBasis:
-    """The natural vibration modes of the shell: the product's basis (scipy reference solver)."""
+                mass="lumped", border=None, drilling_factor=1e-2, log=None) -> ModalBasis:
+    """The natural vibration modes of the shell: the product's basis (scipy reference solver).
+
+    log: called with progress lines (the eigen solver's shifts)."""
     from . import __version__
 
     started = time.perf_counter()
@@ -135,7 +137,7 @@ def modal_basis(vertices, faces, thickness=1.0, n_modes=50, boundary="clamped", 
     K, M = assemble(vertices, faces, thickness, material, mass, drilling_factor)
     n = len(vertices)
     free = np.setdiff1d(np.arange(6 * n), fixed_dofs(n, border, boundary))
-    lam, X, info = solve_eigen(K[free][:, free], M[free][:, free], n_modes)
+    lam, X, info = solve_eigen(K[free][:, free], M[free][:, free], n_modes, log)
     full = np.zeros((6 * n, len(lam)))
     full[free] = X
     per_node = full.T.reshape(len(lam), n, 6)
@@ -204,7 +206,7 @@ def build_modal_basis(vertices, faces, config: dict, n_modes: int | None = None,
         log(f"solver: {which} ({why})")
     if which == "scipy":
         basis = modal_basis(vertices, faces, thickness, n_modes, mcfg["boundary"], material, mcfg["mass"], border,
-                            mcfg["drilling_factor"])
+                            mcfg["drilling_factor"], log)
     else:
         basis = calculix_modal_basis(vertices, faces, thickness, n_modes, mcfg["boundary"], material, mcfg["mass"],
                                      border, mcfg["calculix_element"])
