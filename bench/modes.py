@@ -1,10 +1,11 @@
 """The modal basis of a face: the scipy path against CalculiX S6 on the same model, in the same run.
 
-    python bench/modes.py [--nodes 10000] [--modes 200] [--no-ccx] [--arpack]
+    python bench/modes.py [--nodes 10000] [--modes 200] [--no-ccx] [--arpack] [--window 96] [--block 16]
 
 Each solver runs in its own child process, so each one's peak memory (max RSS) is its own. Prints wall time,
 peak memory and the frequency agreement (paired by the modal assurance criterion in the mass product).
---arpack also runs the scipy path without PARDISO (ARPACK at one shift, the fallback) and compares the two.
+--arpack also runs the scipy path without PARDISO (ARPACK at one shift, the fallback) and compares the two;
+--window and --block set the spectrum slicing's modes per shift and vectors per block solve.
 ccx S6 on a 10,000-node face (about 40,000 nodes with the midside nodes) takes tens of minutes here.
 """
 
@@ -24,12 +25,13 @@ import numpy as np
 from facemodes import config, face, fem
 from facemodes.mesh import border_vertices
 nodes, n_modes, solver, out = int(sys.argv[1]), int(sys.argv[2]), sys.argv[3], sys.argv[4]
+from facemodes import eigen
+eigen.WINDOW, eigen.BLOCK = int(sys.argv[5]), int(sys.argv[6])
 cfg = config.load()
 v, f = face.face_mesh(nodes)
 th = fem.thickness_from_config(v, f, cfg["thickness"])
 t = time.perf_counter()
 if solver == "arpack":
-    from facemodes import eigen
     eigen.have_pardiso = lambda: False
 if solver in ("scipy", "arpack"):
     b = fem.modal_basis(v, f, th, n_modes=n_modes)
@@ -43,8 +45,9 @@ np.savez(out, frequency_hz=b.frequency_hz, shapes=b.shapes, wall=wall,
 """
 
 
-def run_child(nodes, n_modes, solver, out):
-    proc = subprocess.Popen([sys.executable, "-c", CHILD, str(nodes), str(n_modes), solver, out])
+def run_child(nodes, n_modes, solver, out, window, block):
+    proc = subprocess.Popen([sys.executable, "-c", CHILD, str(nodes), str(n_modes), solver, out, str(window),
+                             str(block)])
     _, status, usage = os.wait4(proc.pid, 0)
     if status != 0:
         raise SystemExit(f"{solver} run failed (status {status})")
@@ -57,6 +60,8 @@ def main():
     p.add_argument("--modes", type=int, default=200)
     p.add_argument("--no-ccx", action="store_true", help="the scipy path only")
     p.add_argument("--arpack", action="store_true", help="also the scipy path's fallback, ARPACK at one shift")
+    p.add_argument("--window", type=int, default=96, help="spectrum slicing: modes per shift")
+    p.add_argument("--block", type=int, default=16, help="spectrum slicing: vectors per block solve")
     args = p.parse_args()
     import scipy.sparse as sp
 
@@ -64,7 +69,8 @@ def main():
         results = {}
         for solver in ["scipy"] + (["arpack"] if args.arpack else []) + ([] if args.no_ccx else ["calculix"]):
             started = time.perf_counter()
-            data, rss = run_child(args.nodes, args.modes, solver, os.path.join(tmp, f"{solver}.npz"))
+            data, rss = run_child(args.nodes, args.modes, solver, os.path.join(tmp, f"{solver}.npz"), args.window,
+                                  args.block)
             results[solver] = data
             info = json.loads(str(data["info"]))
             print(f"{solver:9s} {args.nodes} nodes, {args.modes} modes: solve {float(data['wall']):8.1f} s, "

@@ -40,7 +40,7 @@ def assert_modes_of(K, M, lam, X, rtol):
 
 
 @needs_pardiso
-@pytest.mark.parametrize("window", [8, 20, 64])
+@pytest.mark.parametrize("window", [8, 20, 40])
 def test_spectrum_slicing_finds_every_mode_of_a_dense_solve(window):
     # Small windows force many shifts inside the spectrum, each with its own indefinite factorisation and count.
     K, M = curved_plate_pencil(16)

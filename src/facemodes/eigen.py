@@ -1,6 +1,7 @@
 """Lowest eigenpairs of the sparse symmetric pencil (K, M), M-orthonormal to round-off.
 
-Two paths, the first when MKL's PARDISO is installed (the `fast` extra, through pypardiso):
+Two paths, the first for more modes than one window (WINDOW) when MKL's PARDISO is installed (the `fast` extra,
+through pypardiso):
 
 * Spectrum slicing: a curved shell's modes crowd below its ring frequency (200 modes of the 10,000-node face: the
   last 80 within 3 % in frequency), so one shift-invert Krylov space from zero must grow to many times the number
@@ -127,11 +128,12 @@ def have_pardiso() -> bool:
     return True
 
 
-def lowest_modes(K, M, n_modes, shift=0.0, tol=0.0, window=WINDOW, log=None):
+def lowest_modes(K, M, n_modes, shift=0.0, tol=0.0, window=None, log=None):
     """The `n_modes` lowest eigenpairs of K x = lambda M x (K symmetric positive semi-definite, M SPD).
 
     shift: below the lowest eigenvalue, so that K - shift M is positive definite (a small negative one when
-    rigid-body modes exist). Returns (lambda (k,), X (ndof, k), info dict), X M-orthonormal.
+    rigid-body modes exist). tol: ARPACK's (0: machine precision). window: modes per shift when slicing (WINDOW).
+    log: called with progress lines. Returns (lambda (k,), X (ndof, k), info dict), X M-orthonormal.
     """
     n = K.shape[0]
     if n_modes >= n // 2:
@@ -139,9 +141,11 @@ def lowest_modes(K, M, n_modes, shift=0.0, tol=0.0, window=WINDOW, log=None):
         lam, X = scipy.linalg.eigh(K.toarray(), M.toarray(), subset_by_index=(0, n_modes - 1))
         return lam, _fix_signs(X), {"method": "dense eigh", "factorization": "LAPACK"}
     K, M = sp.csr_matrix(K), sp.csr_matrix(M)
-    if have_pardiso():
+    # One window's worth of modes is ARPACK's ground (measured faster there: bench/modes.py --arpack); slicing
+    # pays off once the spectrum needs several shifts.
+    if n_modes > (window or WINDOW) and have_pardiso():
         try:
-            X, info = _sliced(K, M, n_modes, shift, window, log or (lambda message: None))
+            X, info = _sliced(K, M, n_modes, shift, window or WINDOW, log or (lambda message: None))
         except (RuntimeError, np.linalg.LinAlgError) as failure:  # _SlicingFailed, or PARDISO's own error
             if log:
                 log(f"spectrum slicing gave up ({failure}); ARPACK at one shift instead")
