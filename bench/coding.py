@@ -3,10 +3,14 @@
     python bench/coding.py [--nodes 3000] [--modes 100] [--actors 2] [--takes 5]
     python bench/coding.py --speed          # 1,000 takes of a 10,000-node actor on 200 modes
     python bench/coding.py --flat           # control: the face's outline flattened, uniform 1 mm, normal parts only
+    python bench/coding.py --reference      # also the best generic smooth basis (Laplace-Beltrami eigenfunctions)
 
 Prints, per actor: the relative reconstruction error (mass norm) with k natural modes and with k semantic modes
 (in-sample, and held out: each take coded with the means of the other takes), the error of the natural modes on
-the fields' parts normal to the skin and along it, and the leave-one-take-out recognition accuracy. --speed times the projection alone (after loading).
+the fields' parts normal to the skin and along it, and the leave-one-take-out recognition accuracy. --reference
+adds what the smoothest generic basis reaches on the same fields and in the same mass norm: the Laplace-Beltrami
+eigenfunctions of the surface (cotangent Laplacian, zero on the border), k of them per component (3 k numbers);
+a field these do not code compactly is one no smooth basis codes compactly. --speed times the projection alone (after loading).
 """
 
 import argparse
@@ -37,6 +41,7 @@ def main():
     p.add_argument("--actors", type=int, default=2)
     p.add_argument("--takes", type=int, default=5)
     p.add_argument("--speed", action="store_true")
+    p.add_argument("--reference", action="store_true", help="also the Laplace-Beltrami eigenfunction basis")
     p.add_argument("--flat", action="store_true", help="the control case: a flat plate of the face's outline, "
                    "uniform thickness, only the fields' components normal to it")
     args = p.parse_args()
@@ -82,12 +87,47 @@ def main():
         print(f"actor {seed}: {args.nodes} nodes, {args.modes} modes, {len(fields)} takes; "
               f"leave-one-take-out accuracy {100 * accuracy:.0f} %; the normal part holds {100 * share:.0f} % of the "
               f"fields' squared mass norm")
+        if args.reference:
+            lb = laplace_beltrami_error(model, f, M, fields, [10, 17, 50, 100, 200])
+            print("  Laplace-Beltrami reference, median relative error: " + ", ".join(
+                f"{3 * k} numbers {100 * e:.1f} %" for k, e in lb))
         for j, k in enumerate(ks):
             print(f"  k = {k:3d}: relative error (median, max) natural {100 * np.median(natural_err[:, j]):5.1f} % "
                   f"({100 * natural_err[:, j].max():5.1f}); semantic {100 * np.median(semantic_err[:, j]):5.1f} % "
                   f"({100 * semantic_err[:, j].max():5.1f}), held out {100 * np.median(held_out[:, j]):5.1f} % "
                   f"({100 * held_out[:, j].max():5.1f}); natural on the normal part "
                   f"{100 * np.median(normal_err[:, j]):5.1f} %, on the part along the skin {100 * np.median(along_err[:, j]):5.1f} %")
+
+
+def laplace_beltrami_error(v, f, M, fields, per_component):
+    """Median relative error (mass norm) of the fields coded with k Laplace-Beltrami eigenfunctions per component."""
+    import scipy.sparse.linalg as spla
+    from facemodes.mesh import border_vertices
+
+    n = len(v)
+    rows, cols, vals = [], [], []
+    for k in range(3):  # cotangent weights: the P1 stiffness of the surface Laplacian
+        i, j, o = f[:, k], f[:, (k + 1) % 3], f[:, (k + 2) % 3]
+        a, b = v[i] - v[o], v[j] - v[o]
+        w = 0.5 * np.einsum("ij,ij->i", a, b) / np.linalg.norm(np.cross(a, b), axis=1)
+        rows += [i, j, i, j]
+        cols += [j, i, i, j]
+        vals += [-w, -w, w, w]
+    L = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(n, n))
+    m = M.diagonal()[0::3]  # the lumped translational mass per node: the same norm as the modes' errors
+    free = np.setdiff1d(np.arange(n), border_vertices(f))
+    most = max(per_component)
+    _, Q = spla.eigsh(L[free][:, free], k=most, M=sp.diags(m[free]), sigma=0)
+    phi = np.zeros((n, most))
+    phi[free] = Q
+    out = []
+    for k in per_component:
+        P = phi[:, :k]
+        coded = np.einsum("nk,tkc->tnc", P, np.einsum("nk,tnc->tkc", P, m[None, :, None] * fields))
+        r = fields - coded
+        err = np.sqrt((m[None, :, None] * r**2).sum(axis=(1, 2)) / (m[None, :, None] * fields**2).sum(axis=(1, 2)))
+        out.append((k, float(np.median(err))))
+    return out
 
 
 def mesh_normals(v, f):
