@@ -171,7 +171,7 @@ class _SlicingFailed(RuntimeError):
     pass
 
 
-def _window(K, M, factor: Pardiso, sigma, enough, rng):
+def _window(K, M, factor: Pardiso, sigma, enough, rng, known=None):
     """Block shift-invert Lanczos at sigma, grown until enough(lam, converged) holds.
 
     The operator S = (K - sigma M)^-1 M is self-adjoint in the M product; the Ritz values theta of its projection
@@ -180,7 +180,8 @@ def _window(K, M, factor: Pardiso, sigma, enough, rng):
     so |S x - theta x|_M = |R y_last|_M costs nothing extra. Returns every Ritz value (ascending), which ones
     converged (that residual <= TOL |theta|) and the Ritz vectors purified by one more application of S,
     x = S V y / theta = V y + R y_last / theta: the basis itself carries stiff rotational components that S all
-    but annihilates.
+    but annihilates. known: modes already found (M-orthonormal columns), deflated from the space so that it spends
+    no vectors on them again.
     """
     n = K.shape[0]
     if abs(M - sp.diags(M.diagonal())).sum() == 0:  # lumped mass: a diagonal product is much cheaper
@@ -191,23 +192,31 @@ def _window(K, M, factor: Pardiso, sigma, enough, rng):
     else:
         def mass(x):
             return M @ x
+    if known is not None and known.shape[1]:
+        known_mass = mass(known)
+
+        def deflate(x):
+            return x - known @ (known_mass.T @ x)
+    else:
+        def deflate(x):
+            return x
     size = MAX_BLOCKS * BLOCK
     V = np.empty((n, size), order="F")
     T = np.zeros((size, size))
-    W = rng.standard_normal((n, BLOCK))
+    W = deflate(rng.standard_normal((n, BLOCK)))
     dim, check_at = 0, 4 * BLOCK
     while True:
         G = W.T @ mass(W)
         try:
             L = np.linalg.cholesky((G + G.T) / 2)
         except np.linalg.LinAlgError:  # the space stopped growing (an invariant subspace): fresh directions
-            W = rng.standard_normal((n, BLOCK))
+            W = deflate(rng.standard_normal((n, BLOCK)))
             W -= V[:, :dim] @ (V[:, :dim].T @ mass(W))
             continue
         if dim:
             T[dim : dim + BLOCK, dim - BLOCK : dim] = L.T
         V[:, dim : dim + BLOCK] = scipy.linalg.solve_triangular(L, W.T, lower=True).T
-        W = factor.solve(mass(V[:, dim : dim + BLOCK]))
+        W = deflate(factor.solve(mass(V[:, dim : dim + BLOCK])))
         dim += BLOCK
         for _ in range(2):
             H = V[:, :dim].T @ mass(W)
@@ -265,7 +274,8 @@ def _sliced(K, M, n_modes, shift, window, log):
                     and len(_run_above(lam, converged, sigma)) >= need_above)
 
         try:
-            lam, converged, X = _window(K, M, factor, sigma, enough, rng)
+            lam, converged, X = _window(K, M, factor, sigma, enough, rng,
+                                        np.hstack(vectors) if vectors else None)
         finally:
             factor.free()
         n_shifts += 1
