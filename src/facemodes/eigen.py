@@ -152,11 +152,17 @@ def lowest_modes(K, M, n_modes, shift=0.0, tol=0.0, window=None, log=None):
         else:
             return (*_rayleigh_ritz(K, M, X), info)
     solve, factorization = factorize(K - shift * M)
-    op = spla.LinearOperator(K.shape, matvec=solve, matmat=solve, dtype=float)
+    solves = [0]
+
+    def counted(b):
+        solves[0] += 1 if b.ndim == 1 else b.shape[1]
+        return solve(b)
+
+    op = spla.LinearOperator(K.shape, matvec=counted, matmat=counted, dtype=float)
     # A fixed starting vector: the same model gives the same modes, run after run.
     v0 = np.random.default_rng(0).standard_normal(n)
     _, X = spla.eigsh(K, k=n_modes, M=M, sigma=shift, which="LM", OPinv=op, tol=tol, v0=v0)
-    return (*_rayleigh_ritz(K, M, X), {"method": "ARPACK shift-invert Lanczos (scipy eigsh)",
+    return (*_rayleigh_ritz(K, M, X), {"method": f"ARPACK shift-invert Lanczos (scipy eigsh, {solves[0]} solves)",
                                        "factorization": factorization})
 
 
@@ -178,9 +184,9 @@ def _window(K, M, factor: Pardiso, sigma, enough, rng, known=None):
     T on the M-orthonormal Krylov basis V give lambda = sigma + 1/theta. With full reorthogonalisation (classical
     Gram-Schmidt twice) the coefficients are T's columns, and S V = V T + R E^T with R the last block's remainder,
     so |S x - theta x|_M = |R y_last|_M costs nothing extra. Returns every Ritz value (ascending), which ones
-    converged (that residual <= TOL |theta|) and the Ritz vectors purified by one more application of S,
+    converged (that residual <= TOL |theta|), the Ritz vectors purified by one more application of S,
     x = S V y / theta = V y + R y_last / theta: the basis itself carries stiff rotational components that S all
-    but annihilates. known: modes already found (M-orthonormal columns), deflated from the space so that it spends
+    but annihilates, and the Krylov space's size. known: modes already found (M-orthonormal columns), deflated from the space so that it spends
     no vectors on them again.
     """
     n = K.shape[0]
@@ -234,7 +240,7 @@ def _window(K, M, factor: Pardiso, sigma, enough, rng, known=None):
         lam, theta, Y, converged = lam[order], theta[order], Y[:, order], residual[order] <= TOL
         if enough(lam, converged):
             X = V[:, :dim] @ Y + W @ (Y[dim - BLOCK :] / theta)
-            return lam, converged, X
+            return lam, converged, X, dim
         if dim + BLOCK > size:
             raise _SlicingFailed(f"the window at {sigma:.6g} did not converge within {dim} vectors")
         check_at = dim + max(BLOCK, dim // 8)
@@ -249,7 +255,7 @@ def _run_above(lam, converged, sigma):
 
 def _sliced(K, M, n_modes, shift, window, log):
     rng = np.random.default_rng(0)  # fixed: the same model gives the same modes, run after run
-    values, vectors, n_shifts = [], [], 0
+    values, vectors, n_shifts, krylov = [], [], 0, 0
     covered, top, floor = 0, -np.inf, -np.inf  # modes found so far (the lowest), the highest, where the next start
     sigma, step = shift, None
     want = min(window, n_modes)
@@ -274,11 +280,12 @@ def _sliced(K, M, n_modes, shift, window, log):
                     and len(_run_above(lam, converged, sigma)) >= need_above)
 
         try:
-            lam, converged, X = _window(K, M, factor, sigma, enough, rng,
-                                        np.hstack(vectors) if vectors else None)
+            lam, converged, X, used = _window(K, M, factor, sigma, enough, rng,
+                                              np.hstack(vectors) if vectors else None)
         finally:
             factor.free()
         n_shifts += 1
+        krylov += used
         # The converged modes from the last one found upwards, in order: those under sigma, then the run above.
         chain = np.concatenate([np.flatnonzero((lam > floor) & (lam < sigma)), _run_above(lam, converged, sigma)])
         count = min(len(chain), n_modes - covered, below - covered + need_above)
@@ -312,7 +319,8 @@ def _sliced(K, M, n_modes, shift, window, log):
     if counted != n_modes:
         raise _SlicingFailed(f"{counted} eigenvalues counted under {floor:.6g}, {n_modes} found there")
     return X, {
-        "method": f"spectrum slicing: block shift-invert Krylov at {n_shifts} shifts, inertia-checked",
+        "method": f"spectrum slicing: block shift-invert Krylov at {n_shifts} shifts ({krylov} vectors, each a "
+                  "solve), inertia-checked",
         "factorization": "PARDISO LDL^T (MKL, pypardiso)",
     }
 
