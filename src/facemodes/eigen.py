@@ -146,7 +146,8 @@ def lowest_modes(K, M, n_modes, shift=0.0, tol=0.0, window=None, log=None):
     if n_modes > (window or WINDOW) and have_pardiso():
         try:
             X, info = _sliced(K, M, n_modes, shift, window or WINDOW, log or (lambda message: None))
-        except (RuntimeError, np.linalg.LinAlgError) as failure:  # _SlicingFailed, or PARDISO's own error
+        except (RuntimeError, np.linalg.LinAlgError, ImportError, OSError) as failure:
+            # _SlicingFailed, PARDISO's own error, or MKL's library not found where pypardiso is installed
             if log:
                 log(f"spectrum slicing gave up ({failure}); ARPACK at one shift instead")
         else:
@@ -270,6 +271,7 @@ def _sliced(K, M, n_modes, shift, window, log):
             step *= 0.5 * want / (below - covered)
             sigma = top + step
         if below < covered:
+            factor.free()
             raise _SlicingFailed(f"{below} eigenvalues counted under {sigma:.6g}, {covered} found there")
         # A window aims at `want` modes in all: those between the last found and sigma, and the rest above.
         need_above = max(0, min(want - (below - covered), n_modes - below))
