@@ -79,3 +79,14 @@ def test_superlu_fallback_gives_the_same_modes(monkeypatch):
     lam, _, info = eigen.lowest_modes(K, M, 12)
     assert info["factorization"].startswith("SuperLU")
     assert np.allclose(lam, with_default, rtol=1e-10)
+
+
+@needs_pardiso
+def test_a_window_too_dense_for_its_krylov_space_is_halved_not_abandoned(monkeypatch):
+    K, M = curved_plate_pencil(16)
+    monkeypatch.setattr(eigen, "MAX_BLOCKS", 12)  # 192 vectors: too few for 56 modes a window here
+    messages = []
+    lam, X, info = eigen.lowest_modes(K, M, 60, window=56, log=messages.append)
+    assert any("windows of 28 modes from here" in m for m in messages), messages
+    assert info["method"].startswith("spectrum slicing"), messages
+    assert_modes_of(K, M, lam, X, rtol=1e-9)

@@ -28,8 +28,8 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 # Spectrum slicing, as measured fastest on the 10,000-node face (bench/modes.py): modes a window aims for, vectors
-# per block solve, a window's largest Krylov space in blocks (a window that needs more means the spectrum is far
-# denser than the shift placement assumed: the solve falls back to ARPACK), and the residual |S x - theta x|_M /
+# per block solve, a window's largest Krylov space in blocks (a window that needs more is halved, down to BLOCK
+# modes, and then the solve falls back to ARPACK), and the residual |S x - theta x|_M /
 # |theta| that counts as converged (the final Rayleigh-Ritz step on K and M brings the values to round-off).
 WINDOW = 96
 BLOCK = 16
@@ -284,6 +284,17 @@ def _sliced(K, M, n_modes, shift, window, log):
         try:
             lam, converged, X, used = _window(K, M, factor, sigma, enough, rng,
                                               np.hstack(vectors) if vectors else None)
+        except _SlicingFailed as failure:
+            # The spectrum is denser here than a window of `want` modes can take within MAX_BLOCKS: halve the
+            # window from here on, and bring the shift back towards the modes already found.
+            if want <= BLOCK:
+                raise
+            log(f"{failure}: windows of {want // 2} modes from here")
+            want //= 2
+            if step is not None:
+                step *= 0.5
+                sigma = top + step
+            continue
         finally:
             factor.free()
         n_shifts += 1
