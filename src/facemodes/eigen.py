@@ -187,8 +187,8 @@ def _window(K, M, factor: Pardiso, sigma, enough, rng, known=None):
     so |S x - theta x|_M = |R y_last|_M costs nothing extra. Returns every Ritz value (ascending), which ones
     converged (that residual <= TOL |theta|), the Ritz vectors purified by one more application of S,
     x = S V y / theta = V y + R y_last / theta: the basis itself carries stiff rotational components that S all
-    but annihilates, and the Krylov space's size. known: modes already found (M-orthonormal columns), deflated from the space so that it spends
-    no vectors on them again.
+    but annihilates, and the Krylov space's size. known: modes already found (M-orthonormal columns), deflated
+    from the space so that it spends no vectors on them again.
     """
     n = K.shape[0]
     if abs(M - sp.diags(M.diagonal())).sum() == 0:  # lumped mass: a diagonal product is much cheaper
@@ -211,17 +211,22 @@ def _window(K, M, factor: Pardiso, sigma, enough, rng, known=None):
     V = np.empty((n, size), order="F")
     T = np.zeros((size, size))
     W = deflate(rng.standard_normal((n, BLOCK)))
-    dim, check_at = 0, 4 * BLOCK
+    dim, check_at, fresh = 0, 4 * BLOCK, True
     while True:
         G = W.T @ mass(W)
         try:
             L = np.linalg.cholesky((G + G.T) / 2)
-        except np.linalg.LinAlgError:  # the space stopped growing (an invariant subspace): fresh directions
+        except np.linalg.LinAlgError:
+            # The space stopped growing (an invariant subspace): go on with fresh directions, which S did not
+            # produce, so they couple to nothing before them in T.
             W = deflate(rng.standard_normal((n, BLOCK)))
-            W -= V[:, :dim] @ (V[:, :dim].T @ mass(W))
+            for _ in range(2):
+                W -= V[:, :dim] @ (V[:, :dim].T @ mass(W))
+            fresh = True
             continue
-        if dim:
+        if not fresh:
             T[dim : dim + BLOCK, dim - BLOCK : dim] = L.T
+        fresh = False
         V[:, dim : dim + BLOCK] = scipy.linalg.solve_triangular(L, W.T, lower=True).T
         W = deflate(factor.solve(mass(V[:, dim : dim + BLOCK])))
         dim += BLOCK
