@@ -120,13 +120,12 @@ def laplace_beltrami_error(v, f, M, fields, per_component):
     _, Q = spla.eigsh(L[free][:, free], k=most, M=sp.diags(m[free]), sigma=0)
     phi = np.zeros((n, most))
     phi[free] = Q
+    weighted = m[None, :, None] * fields
     out = []
     for k in per_component:
         P = phi[:, :k]
-        coded = np.einsum("nk,tkc->tnc", P, np.einsum("nk,tnc->tkc", P, m[None, :, None] * fields))
-        r = fields - coded
-        err = np.sqrt((m[None, :, None] * r**2).sum(axis=(1, 2)) / (m[None, :, None] * fields**2).sum(axis=(1, 2)))
-        out.append((k, float(np.median(err))))
+        coded = np.einsum("nk,tkc->tnc", P, np.einsum("nk,tnc->tkc", P, weighted))
+        out.append((k, float(np.median(mass_norm(M, fields - coded) / mass_norm(M, fields)))))
     return out
 
 

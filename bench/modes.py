@@ -22,10 +22,9 @@ import numpy as np
 CHILD = r"""
 import json, sys, time
 import numpy as np
-from facemodes import config, face, fem
+from facemodes import config, eigen, face, fem
 from facemodes.mesh import border_vertices
 nodes, n_modes, solver, out = int(sys.argv[1]), int(sys.argv[2]), sys.argv[3], sys.argv[4]
-from facemodes import eigen
 eigen.WINDOW, eigen.BLOCK = int(sys.argv[5]), int(sys.argv[6])
 cfg = config.load()
 v, f = face.face_mesh(nodes)

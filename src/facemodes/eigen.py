@@ -141,11 +141,12 @@ def lowest_modes(K, M, n_modes, shift=0.0, tol=0.0, window=None, log=None):
         lam, X = scipy.linalg.eigh(K.toarray(), M.toarray(), subset_by_index=(0, n_modes - 1))
         return lam, _fix_signs(X), {"method": "dense eigh", "factorization": "LAPACK"}
     K, M = sp.csr_matrix(K), sp.csr_matrix(M)
+    window = window or WINDOW
     # One window's worth of modes is ARPACK's ground (measured faster there: bench/modes.py --arpack); slicing
     # pays off once the spectrum needs several shifts.
-    if n_modes > (window or WINDOW) and have_pardiso():
+    if n_modes > window and have_pardiso():
         try:
-            X, info = _sliced(K, M, n_modes, shift, window or WINDOW, log or (lambda message: None))
+            X, info = _sliced(K, M, n_modes, shift, window, log or (lambda message: None))
         except (RuntimeError, np.linalg.LinAlgError, ImportError, OSError) as failure:
             # _SlicingFailed, PARDISO's own error, or MKL's library not found where pypardiso is installed
             if log:
@@ -178,7 +179,15 @@ class _SlicingFailed(RuntimeError):
     pass
 
 
-def _window(K, M, factor: Pardiso, sigma, enough, rng, known=None):
+def _mass_product(M):
+    """x -> M x; with a lumped (diagonal) mass a row scaling, much cheaper than the sparse product."""
+    if abs(M - sp.diags(M.diagonal())).sum() == 0:
+        Md = M.diagonal()[:, None]
+        return lambda x: Md * x
+    return lambda x: M @ x
+
+
+def _window(mass, factor: Pardiso, sigma, enough, rng, known=None):
     """Block shift-invert Lanczos at sigma, grown until enough(lam, converged) holds.
 
     The operator S = (K - sigma M)^-1 M is self-adjoint in the M product; the Ritz values theta of its projection
@@ -187,18 +196,10 @@ def _window(K, M, factor: Pardiso, sigma, enough, rng, known=None):
     so |S x - theta x|_M = |R y_last|_M costs nothing extra. Returns every Ritz value (ascending), which ones
     converged (that residual <= TOL |theta|), the Ritz vectors purified by one more application of S,
     x = S V y / theta = V y + R y_last / theta: the basis itself carries stiff rotational components that S all
-    but annihilates, and the Krylov space's size. known: modes already found (M-orthonormal columns), deflated
-    from the space so that it spends no vectors on them again.
+    but annihilates, and the Krylov space's size. mass: x -> M x. known: modes already found (M-orthonormal
+    columns), deflated from the space so that it spends no vectors on them again.
     """
-    n = K.shape[0]
-    if abs(M - sp.diags(M.diagonal())).sum() == 0:  # lumped mass: a diagonal product is much cheaper
-        Md = M.diagonal()[:, None]
-
-        def mass(x):
-            return Md * x
-    else:
-        def mass(x):
-            return M @ x
+    n = factor.n
     if known is not None and known.shape[1]:
         known_mass = mass(known)
 
@@ -261,6 +262,7 @@ def _run_above(lam, converged, sigma):
 
 def _sliced(K, M, n_modes, shift, window, log):
     rng = np.random.default_rng(0)  # fixed: the same model gives the same modes, run after run
+    mass = _mass_product(M)
     values, vectors, n_shifts, krylov = [], [], 0, 0
     covered, top, floor = 0, -np.inf, -np.inf  # modes found so far (the lowest), the highest, where the next start
     sigma, step = shift, None
@@ -287,7 +289,7 @@ def _sliced(K, M, n_modes, shift, window, log):
                     and len(_run_above(lam, converged, sigma)) >= need_above)
 
         try:
-            lam, converged, X, used = _window(K, M, factor, sigma, enough, rng,
+            lam, converged, X, used = _window(mass, factor, sigma, enough, rng,
                                               np.hstack(vectors) if vectors else None)
         except _SlicingFailed as failure:
             # The spectrum is denser here than a window of `want` modes can take within MAX_BLOCKS: halve the
