@@ -12,6 +12,7 @@ dependencies:
   - matplotlib>=3.8
   - pyyaml>=6
   - jsonschema>=4
+  - threadpoolctl>=3.1
   - calculix
   - pip
   - pip:

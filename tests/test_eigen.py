@@ -90,3 +90,22 @@ def test_a_window_too_dense_for_its_krylov_space_is_halved_not_abandoned(monkeyp
     assert any("windows of 28 modes from here" in m for m in messages), messages
     assert info["method"].startswith("spectrum slicing"), messages
     assert_modes_of(K, M, lam, X, rtol=1e-9)
+
+
+def test_a_block_nearly_inside_the_basis_is_orthogonalised_twice():
+    # One Gram-Schmidt pass leaves rounding of the size of what it removed; on a block that loses all but 1e-6 of
+    # its size, that rounding would be 1e-10 of what remains, so only the second pass brings it to round-off.
+    rng = np.random.default_rng(3)
+    n, dim = 400, 48
+    mass_diagonal = rng.uniform(0.5, 2.0, n)
+    V = rng.standard_normal((n, dim))
+    V = np.asfortranarray(V @ np.linalg.inv(np.linalg.cholesky(V.T @ (mass_diagonal[:, None] * V))).T)
+    assert np.abs(V.T @ (mass_diagonal[:, None] * V) - np.eye(dim)).max() < 1e-13  # M-orthonormal
+    C = rng.standard_normal((dim, eigen.BLOCK))
+    W = V @ C + 1e-6 * rng.standard_normal((n, eigen.BLOCK))
+    H = np.zeros((dim, eigen.BLOCK))
+    G = eigen._orthogonalize(W, V, lambda x: mass_diagonal[:, None] * x, H)
+    size = np.sqrt(np.diag(G)).min()
+    assert np.abs(V.T @ (mass_diagonal[:, None] * W)).max() / size < 1e-13
+    assert np.allclose(H, C, atol=1e-5)
+    assert np.allclose(G, W.T @ (mass_diagonal[:, None] * W))

@@ -19,11 +19,13 @@ Both end in a Rayleigh-Ritz step on (K, M) over the modes found: exact M-orthono
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import os
 
 import numpy as np
 import scipy.linalg
+import scipy.linalg.blas
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
@@ -35,6 +37,8 @@ WINDOW = 96
 BLOCK = 16
 MAX_BLOCKS = 60
 TOL = 1e-8
+# A block that keeps less than this fraction of its size after one Gram-Schmidt pass gets a second one.
+REORTHOGONALIZE = 0.1
 
 
 def factorize(A: sp.spmatrix):
@@ -120,6 +124,37 @@ class Pardiso:
         self._call(-1, np.zeros((self.n, 1), order="F"))
 
 
+def _keep_freed_memory():
+    """Let glibc's malloc keep freed blocks for reuse instead of handing them back to the system.
+
+    The Krylov loops allocate and free blocks of n x BLOCK doubles (7 MB on the 10,000-node face), factors and
+    products many times per solve; given back and taken again, every page faults anew, at about 12 us a page on
+    these 2 cores (a virtual machine). The 10,000-node face's 200 modes: 125,000 page faults instead of 208,000,
+    the same peak memory. Process-wide; a no-op without glibc.
+    """
+    try:
+        libc = ctypes.CDLL("libc.so.6")
+    except OSError:
+        return
+    M_TRIM_THRESHOLD, M_MMAP_THRESHOLD = -1, -3
+    libc.mallopt(M_MMAP_THRESHOLD, 256 << 20)  # blocks up to 256 MiB (the known modes, the factors) from the heap
+    libc.mallopt(M_TRIM_THRESHOLD, 1 << 30)  # and up to 1 GiB of the heap's free top kept
+
+
+def _openblas_on_one_thread():
+    """numpy's OpenBLAS on one thread while PARDISO works (threadpoolctl, in the `fast` extra with pypardiso).
+
+    OpenBLAS's idle threads spin for a while after each product and take the cores from PARDISO's solves between
+    them: on the 10,000-node face's 200 modes the 86 block solves took 8.5 s beside them and 3.7-5.0 s without
+    (the products, bound by memory, lose little on one thread), about 19 s in all instead of 22-23 s.
+    """
+    try:
+        from threadpoolctl import ThreadpoolController
+    except ImportError:
+        return contextlib.nullcontext()
+    return ThreadpoolController().select(internal_api="openblas").limit(limits=1)
+
+
 def have_pardiso() -> bool:
     try:
         import pypardiso  # noqa: F401
@@ -136,6 +171,7 @@ def lowest_modes(K, M, n_modes, shift=0.0, tol=0.0, window=None, log=None):
     log: called with progress lines. Returns (lambda (k,), X (ndof, k), info dict), X M-orthonormal.
     """
     n = K.shape[0]
+    _keep_freed_memory()
     if n_modes >= n // 2:
         # Small problems: a dense solve is exact and quicker than any Krylov method.
         lam, X = scipy.linalg.eigh(K.toarray(), M.toarray(), subset_by_index=(0, n_modes - 1))
@@ -146,7 +182,8 @@ def lowest_modes(K, M, n_modes, shift=0.0, tol=0.0, window=None, log=None):
     # pays off once the spectrum needs several shifts.
     if n_modes > window and have_pardiso():
         try:
-            X, info = _sliced(K, M, n_modes, shift, window, log or (lambda message: None))
+            with _openblas_on_one_thread():
+                X, info = _sliced(K, M, n_modes, shift, window, log or (lambda message: None))
         except (RuntimeError, np.linalg.LinAlgError, ImportError, OSError) as failure:
             # _SlicingFailed, PARDISO's own error, or MKL's library not found where pypardiso is installed
             if log:
@@ -187,17 +224,19 @@ def _mass_product(M):
     return lambda x: M @ x
 
 
-def _window(mass, factor: Pardiso, sigma, enough, rng, known=None):
+def _window(mass, factor: Pardiso, sigma, enough, rng, V, known=None):
     """Block shift-invert Lanczos at sigma, grown until enough(lam, converged) holds.
 
     The operator S = (K - sigma M)^-1 M is self-adjoint in the M product; the Ritz values theta of its projection
-    T on the M-orthonormal Krylov basis V give lambda = sigma + 1/theta. With full reorthogonalisation (classical
-    Gram-Schmidt twice) the coefficients are T's columns, and S V = V T + R E^T with R the last block's remainder,
+    T on the M-orthonormal Krylov basis V give lambda = sigma + 1/theta. With full reorthogonalisation
+    (_orthogonalize) the coefficients are T's columns, and S V = V T + R E^T with R the last block's remainder,
     so |S x - theta x|_M = |R y_last|_M costs nothing extra. Returns every Ritz value (ascending), which ones
-    converged (that residual <= TOL |theta|), the Ritz vectors purified by one more application of S,
-    x = S V y / theta = V y + R y_last / theta: the basis itself carries stiff rotational components that S all
-    but annihilates, and the Krylov space's size. mass: x -> M x. known: modes already found (M-orthonormal
-    columns), deflated from the space so that it spends no vectors on them again.
+    converged (that residual <= TOL |theta|), a function giving the Ritz vectors of chosen columns, purified by
+    one more application of S, x = S V y / theta = V y + R y_last / theta (the basis itself carries stiff
+    rotational components that S all but annihilates), and the Krylov space's size. mass: x -> M x. V: the
+    basis's storage, n x (MAX_BLOCKS BLOCK) in Fortran order, which the Ritz vector function reads: call it before
+    the next window. known: modes already found (M-orthonormal columns), deflated from the space so that it spends
+    no vectors on them again.
     """
     n = factor.n
     if known is not None and known.shape[1]:
@@ -208,13 +247,12 @@ def _window(mass, factor: Pardiso, sigma, enough, rng, known=None):
     else:
         def deflate(x):
             return x
-    size = MAX_BLOCKS * BLOCK
-    V = np.empty((n, size), order="F")
+    size = V.shape[1]
     T = np.zeros((size, size))
     W = deflate(rng.standard_normal((n, BLOCK)))
     dim, check_at, fresh = 0, 4 * BLOCK, True
+    G = W.T @ mass(W)
     while True:
-        G = W.T @ mass(W)
         try:
             L = np.linalg.cholesky((G + G.T) / 2)
         except np.linalg.LinAlgError:
@@ -223,34 +261,54 @@ def _window(mass, factor: Pardiso, sigma, enough, rng, known=None):
             W = deflate(rng.standard_normal((n, BLOCK)))
             for _ in range(2):
                 W -= V[:, :dim] @ (V[:, :dim].T @ mass(W))
+            G = W.T @ mass(W)
             fresh = True
             continue
         if not fresh:
             T[dim : dim + BLOCK, dim - BLOCK : dim] = L.T
         fresh = False
-        V[:, dim : dim + BLOCK] = scipy.linalg.solve_triangular(L, W.T, lower=True).T
+        # V_new = W L^-T, one BLAS call on the block as it lies (solve_triangular on W.T measured 10 times slower)
+        V[:, dim : dim + BLOCK] = scipy.linalg.blas.dtrsm(1.0, L, np.asfortranarray(W), side=1, lower=1, trans_a=1)
         W = deflate(factor.solve(mass(V[:, dim : dim + BLOCK])))
         dim += BLOCK
-        for _ in range(2):
-            H = V[:, :dim].T @ mass(W)
-            W -= V[:, :dim] @ H
-            T[:dim, dim - BLOCK : dim] += H
+        G = _orthogonalize(W, V[:, :dim], mass, T[:dim, dim - BLOCK : dim])
         if dim < check_at and dim + BLOCK <= size:
             continue
         theta, Y = np.linalg.eigh((T[:dim, :dim] + T[:dim, :dim].T) / 2)
         theta, Y = theta[theta != 0], Y[:, theta != 0]
         last = Y[dim - BLOCK :]
-        G = W.T @ mass(W)
         residual = np.sqrt(np.abs(np.einsum("ik,ij,jk->k", last, G, last))) / np.abs(theta)
         lam = sigma + 1 / theta
         order = np.argsort(lam)
         lam, theta, Y, converged = lam[order], theta[order], Y[:, order], residual[order] <= TOL
         if enough(lam, converged):
-            X = V[:, :dim] @ Y + W @ (Y[dim - BLOCK :] / theta)
-            return lam, converged, X, dim
+            def ritz(columns, V=V[:, :dim], W=W, Y=Y, theta=theta):
+                # only the modes the caller takes: all of them would cost n dim^2, the largest product here
+                return V @ Y[:, columns] + W @ (Y[-BLOCK:, columns] / theta[columns])
+
+            return lam, converged, ritz, dim
         if dim + BLOCK > size:
             raise _SlicingFailed(f"the window at {sigma:.6g} did not converge within {dim} vectors")
         check_at = dim + max(BLOCK, dim // 8)
+
+
+def _orthogonalize(W, V, mass, H_sum):
+    """W -= V V^T M W in place (V M-orthonormal), the coefficients added to H_sum; returns W^T M W.
+
+    Classical Gram-Schmidt, repeated only when the block has lost so much of its size that one pass's rounding
+    could show after normalisation (Daniel, Gragg, Kaufman and Stewart's test, on the block's smallest singular
+    value). On the 10,000-node face's 200 modes 8 blocks in 86 needed it, the bases stayed M-orthonormal to 1e-11
+    (4e-12 with two passes always), and the orthogonalisation took 4.3 s instead of 8.8 s (line profile).
+    """
+    scale = np.einsum("ij,ij->j", W, mass(W)).max()
+    for _ in range(2):
+        H = V.T @ mass(W)
+        W -= V @ H
+        H_sum += H
+        G = W.T @ mass(W)
+        if np.linalg.eigvalsh((G + G.T) / 2)[0] > REORTHOGONALIZE**2 * scale:
+            break
+    return G
 
 
 def _run_above(lam, converged, sigma):
@@ -263,6 +321,9 @@ def _run_above(lam, converged, sigma):
 def _sliced(K, M, n_modes, shift, window, log):
     rng = np.random.default_rng(0)  # fixed: the same model gives the same modes, run after run
     mass = _mass_product(M)
+    # One basis storage for every window: a fresh one each time costs its first touch of every page again
+    # (measured: 27 ms per block of fresh pages against 3 ms, about 2 s of the 10,000-node face's solve).
+    basis = np.empty((K.shape[0], MAX_BLOCKS * BLOCK), order="F")
     values, vectors, n_shifts, krylov = [], [], 0, 0
     covered, top, floor = 0, -np.inf, -np.inf  # modes found so far (the lowest), the highest, where the next start
     sigma, step = shift, None
@@ -289,7 +350,7 @@ def _sliced(K, M, n_modes, shift, window, log):
                     and len(_run_above(lam, converged, sigma)) >= need_above)
 
         try:
-            lam, converged, X, used = _window(mass, factor, sigma, enough, rng,
+            lam, converged, ritz, used = _window(mass, factor, sigma, enough, rng, basis,
                                               np.hstack(vectors) if vectors else None)
         except _SlicingFailed as failure:
             # The spectrum is denser here than a window of `want` modes can take within MAX_BLOCKS: halve the
@@ -320,7 +381,7 @@ def _sliced(K, M, n_modes, shift, window, log):
         # (equal to round-off, on either side) is not counted twice.
         following = lam[chain[count]] if len(chain) > count else None
         values.append(lam[take])
-        vectors.append(X[:, take])
+        vectors.append(ritz(take))
         log(f"shift {np.sqrt(max(sigma, 0.0)) / (2 * np.pi):.1f} Hz ({below} modes below): modes {covered + 1}-"
             f"{covered + len(take)}")
         covered += len(take)
