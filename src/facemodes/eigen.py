@@ -21,7 +21,9 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
+import glob
 import os
+import sys
 
 import numpy as np
 import scipy.linalg
@@ -72,12 +74,7 @@ class Pardiso:
     """
 
     def __init__(self, A: sp.spmatrix):
-        # Before MKL loads: OpenMP threads that sleep at once leave the cores to numpy's BLAS between solves, and
-        # MKL's conditional numerical reproducibility makes two runs on one machine give the same bits.
-        os.environ.setdefault("KMP_BLOCKTIME", "0")
-        os.environ.setdefault("MKL_CBWR", "AUTO")
-        import pypardiso
-
+        pypardiso = _import_pypardiso()
         self._lib = pypardiso.PyPardisoSolver(mtype=-2)
         upper = sp.triu(A, format="csr")  # PARDISO's symmetric types read the upper triangle only
         upper.sort_indices()
@@ -155,9 +152,25 @@ def _openblas_on_one_thread():
     return ThreadpoolController().select(internal_api="openblas").limit(limits=1)
 
 
+def _import_pypardiso():
+    # Before MKL loads: OpenMP threads that sleep at once leave the cores to numpy's BLAS between solves, and MKL's
+    # conditional numerical reproducibility makes two runs on one machine give the same bits.
+    os.environ.setdefault("KMP_BLOCKTIME", "0")
+    os.environ.setdefault("MKL_CBWR", "AUTO")
+    # pypardiso looks for MKL by walking the whole environment (0.7 s on the 10,000-node face's solve, which makes
+    # four solvers); the mkl wheel puts it in the environment's lib/, where a look costs nothing.
+    if "PYPARDISO_MKL_RT" not in os.environ:
+        found = sorted(glob.glob(os.path.join(sys.prefix, "lib", "libmkl_rt.so*")), key=len)
+        if found:
+            os.environ["PYPARDISO_MKL_RT"] = found[0]
+    import pypardiso
+
+    return pypardiso
+
+
 def have_pardiso() -> bool:
     try:
-        import pypardiso  # noqa: F401
+        _import_pypardiso()
     except Exception:  # ImportError, or MKL's library not found
         return False
     return True
