@@ -1,11 +1,13 @@
 """The modal basis of a face: the scipy path against CalculiX S6 on the same model, in the same run.
 
     python bench/modes.py [--nodes 10000] [--modes 200] [--no-ccx] [--arpack] [--window 96] [--block 16]
+                          [--profile]
 
 Each solver runs in its own child process, so each one's peak memory (max RSS) is its own. Prints wall time,
 peak memory and the frequency agreement (paired by the modal assurance criterion in the mass product).
 --arpack also runs the scipy path without PARDISO (ARPACK at one shift, the fallback) and compares the two;
---window and --block set the spectrum slicing's modes per shift and vectors per block solve.
+--window and --block set the spectrum slicing's modes per shift and vectors per block solve; --profile prints
+where the scipy path's time goes (cProfile, the functions that took longest themselves).
 ccx S6 on a 10,000-node face (about 40,000 nodes with the midside nodes) takes tens of minutes here.
 """
 
@@ -33,7 +35,16 @@ t = time.perf_counter()
 if solver == "arpack":
     eigen.have_pardiso = lambda: False
 if solver in ("scipy", "arpack"):
+    profile = None
+    if sys.argv[7] == "1":
+        import cProfile
+        profile = cProfile.Profile()
+        profile.enable()
     b = fem.modal_basis(v, f, th, n_modes=n_modes)
+    if profile is not None:
+        import pstats
+        profile.disable()
+        pstats.Stats(profile).sort_stats("tottime").print_stats(12)
 else:
     b = fem.calculix_modal_basis(v, f, th, n_modes, "clamped", fem.Material(), "lumped", border_vertices(f),
                                  threads=2)
@@ -44,9 +55,9 @@ np.savez(out, frequency_hz=b.frequency_hz, shapes=b.shapes, wall=wall,
 """
 
 
-def run_child(nodes, n_modes, solver, out, window, block):
+def run_child(nodes, n_modes, solver, out, window, block, profile=False):
     proc = subprocess.Popen([sys.executable, "-c", CHILD, str(nodes), str(n_modes), solver, out, str(window),
-                             str(block)])
+                             str(block), "1" if profile else "0"])
     _, status, usage = os.wait4(proc.pid, 0)
     if status != 0:
         raise SystemExit(f"{solver} run failed (status {status})")
@@ -61,6 +72,7 @@ def main():
     p.add_argument("--arpack", action="store_true", help="also the scipy path's fallback, ARPACK at one shift")
     p.add_argument("--window", type=int, default=96, help="spectrum slicing: modes per shift")
     p.add_argument("--block", type=int, default=16, help="spectrum slicing: vectors per block solve")
+    p.add_argument("--profile", action="store_true", help="where the scipy path's time goes (cProfile)")
     args = p.parse_args()
     import scipy.sparse as sp
 
@@ -69,7 +81,7 @@ def main():
         for solver in ["scipy"] + (["arpack"] if args.arpack else []) + ([] if args.no_ccx else ["calculix"]):
             started = time.perf_counter()
             data, rss = run_child(args.nodes, args.modes, solver, os.path.join(tmp, f"{solver}.npz"), args.window,
-                                  args.block)
+                                  args.block, args.profile and solver == "scipy")
             results[solver] = data
             info = json.loads(str(data["info"]))
             print(f"{solver:9s} {args.nodes} nodes, {args.modes} modes: solve {float(data['wall']):8.1f} s, "
