@@ -109,3 +109,30 @@ def test_a_block_nearly_inside_the_basis_is_orthogonalised_twice():
     assert np.abs(V.T @ (mass_diagonal[:, None] * W)).max() / size < 1e-13
     assert np.allclose(H, C, atol=1e-5)
     assert np.allclose(G, W.T @ (mass_diagonal[:, None] * W))
+
+
+@needs_pardiso
+def test_openblas_keeps_to_one_thread_while_pardiso_solves(monkeypatch):
+    threadpoolctl = pytest.importorskip("threadpoolctl")
+
+    def openblas_threads():
+        return [i["num_threads"] for i in threadpoolctl.threadpool_info() if i["internal_api"] == "openblas"]
+
+    before = openblas_threads()
+    if not before:
+        pytest.skip("numpy does not use OpenBLAS here")
+    K, M = curved_plate_pencil(10)
+    seen = []
+    solve = eigen.Pardiso.solve
+
+    def watched(self, b):
+        seen.extend(openblas_threads())
+        return solve(self, b)
+
+    monkeypatch.setattr(eigen.Pardiso, "solve", watched)
+    lam, X, info = eigen.lowest_modes(K, M, 30, window=10)
+    assert info["method"].startswith("spectrum slicing")
+    assert seen and set(seen) == {1}
+    assert openblas_threads() == before  # given back afterwards
+    hide(monkeypatch, "threadpoolctl")  # without it: the same modes, at the threads' mercy
+    assert np.allclose(eigen.lowest_modes(K, M, 30, window=10)[0], lam, rtol=1e-12)
