@@ -5,6 +5,7 @@ import builtins
 import numpy as np
 import pytest
 import scipy.linalg
+import scipy.sparse as sp
 
 from facemodes import eigen, fem
 from facemodes.mesh import border_vertices, structured_plate
@@ -136,3 +137,30 @@ def test_openblas_keeps_to_one_thread_while_pardiso_solves(monkeypatch):
     assert openblas_threads() == before  # given back afterwards
     hide(monkeypatch, "threadpoolctl")  # without it: the same modes, at the threads' mercy
     assert np.allclose(eigen.lowest_modes(K, M, 30, window=10)[0], lam, rtol=1e-12)
+
+
+@needs_pardiso
+def test_a_model_smaller_than_the_krylov_space_falls_back_instead_of_hanging():
+    # 40 degrees of freedom: the third block of 16 would be the whole space, and fresh directions can't be found.
+    import signal
+
+    class Hung(BaseException):  # not an Exception: the solver's fallback must not catch it
+        pass
+
+    def hung(*_):
+        raise Hung("lowest_modes did not return within 60 s")
+
+    rng = np.random.default_rng(0)
+    A = rng.standard_normal((40, 40))
+    K = sp.csr_matrix(A @ A.T + 0.4 * np.eye(40))
+    M = sp.diags(rng.uniform(1.0, 2.0, 40)).tocsr()
+    previous = signal.signal(signal.SIGALRM, hung)
+    signal.alarm(60)
+    try:
+        messages = []
+        lam, X, info = eigen.lowest_modes(K, M, 19, window=8, log=messages.append)
+    finally:
+        signal.alarm(0)
+        signal.signal(signal.SIGALRM, previous)
+    assert any("spectrum slicing gave up" in m for m in messages), messages
+    assert_modes_of(K, M, lam, X, rtol=1e-10)

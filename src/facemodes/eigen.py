@@ -260,7 +260,8 @@ def _window(mass, factor: Pardiso, sigma, enough, rng, V, known=None):
     else:
         def deflate(x):
             return x
-    size = V.shape[1]
+    # The space can hold no more than the model's degrees of freedom less the modes deflated.
+    size = min(V.shape[1], n - (0 if known is None else known.shape[1]))
     T = np.zeros((size, size))
     W = deflate(rng.standard_normal((n, BLOCK)))
     dim, check_at, fresh = 0, 4 * BLOCK, True
@@ -269,6 +270,8 @@ def _window(mass, factor: Pardiso, sigma, enough, rng, V, known=None):
         try:
             L = np.linalg.cholesky((G + G.T) / 2)
         except np.linalg.LinAlgError:
+            if fresh:  # even fresh directions lie in the space: it holds all the model has
+                raise _SlicingFailed(f"the window at {sigma:.6g} ran out of directions at {dim} vectors")
             # The space stopped growing (an invariant subspace): go on with fresh directions, which S did not
             # produce, so they couple to nothing before them in T.
             W = deflate(rng.standard_normal((n, BLOCK)))
