@@ -314,7 +314,8 @@ def _orthogonalize(W, V, mass, H_sum):
     Classical Gram-Schmidt, repeated only when the block has lost so much of its size that one pass's rounding
     could show after normalisation (Daniel, Gragg, Kaufman and Stewart's test, on the block's smallest singular
     value). On the 10,000-node face's 200 modes 8 blocks in 86 needed it, the bases stayed M-orthonormal to 1e-11
-    (4e-12 with two passes always), and the orthogonalisation took 4.3 s instead of 8.8 s (line profile).
+    (4e-12 with two passes always), and the orthogonalisation took 4.3 s instead of 8.8 s (line profile, with
+    OpenBLAS still on two threads).
     """
     scale = np.einsum("ij,ij->j", W, mass(W)).max()
     for _ in range(2):
