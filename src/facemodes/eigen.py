@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
+import functools
 import glob
 import os
 import sys
@@ -121,6 +122,7 @@ class Pardiso:
         self._call(-1, np.zeros((self.n, 1), order="F"))
 
 
+@functools.cache  # once per process
 def _keep_freed_memory():
     """Let glibc's malloc keep freed blocks for reuse instead of handing them back to the system.
 
@@ -184,11 +186,11 @@ def lowest_modes(K, M, n_modes, shift=0.0, tol=0.0, window=None, log=None):
     log: called with progress lines. Returns (lambda (k,), X (ndof, k), info dict), X M-orthonormal.
     """
     n = K.shape[0]
-    _keep_freed_memory()
     if n_modes >= n // 2:
         # Small problems: a dense solve is exact and quicker than any Krylov method.
         lam, X = scipy.linalg.eigh(K.toarray(), M.toarray(), subset_by_index=(0, n_modes - 1))
         return lam, _fix_signs(X), {"method": "dense eigh", "factorization": "LAPACK"}
+    _keep_freed_memory()
     K, M = sp.csr_matrix(K), sp.csr_matrix(M)
     window = window or WINDOW
     # One window's worth of modes is ARPACK's ground (measured faster there: bench/modes.py --arpack); slicing
@@ -275,9 +277,7 @@ def _window(mass, factor: Pardiso, sigma, enough, rng, V, known=None):
             # The space stopped growing (an invariant subspace): go on with fresh directions, which S did not
             # produce, so they couple to nothing before them in T.
             W = deflate(rng.standard_normal((n, BLOCK)))
-            for _ in range(2):
-                W -= V[:, :dim] @ (V[:, :dim].T @ mass(W))
-            G = W.T @ mass(W)
+            G = _orthogonalize(W, V[:, :dim], mass, np.zeros((dim, BLOCK)))  # coefficients of no use in T
             fresh = True
             continue
         if not fresh:
@@ -317,12 +317,14 @@ def _orthogonalize(W, V, mass, H_sum):
     (4e-12 with two passes always), and the orthogonalisation took 4.3 s instead of 8.8 s (line profile, with
     OpenBLAS still on two threads).
     """
-    scale = np.einsum("ij,ij->j", W, mass(W)).max()
+    MW = mass(W)
+    scale = np.einsum("ij,ij->j", W, MW).max()
     for _ in range(2):
-        H = V.T @ mass(W)
+        H = V.T @ MW
         W -= V @ H
         H_sum += H
-        G = W.T @ mass(W)
+        MW = mass(W)  # for G, and for the second pass if it comes
+        G = W.T @ MW
         if np.linalg.eigvalsh((G + G.T) / 2)[0] > REORTHOGONALIZE**2 * scale:
             break
     return G
@@ -361,9 +363,12 @@ def _sliced(K, M, n_modes, shift, window, log):
         # A window aims at `want` modes in all: those between the last found and sigma, and the rest above.
         need_above = max(0, min(want - (below - covered), n_modes - below))
 
+        def between(lam):
+            return (lam > floor) & (lam < sigma)  # after the last mode found, under this window's shift
+
         def enough(lam, converged):
-            between = (lam > floor) & (lam < sigma)
-            return (bool(np.all(converged[between])) and int(between.sum()) == below - covered
+            inside = between(lam)
+            return (bool(np.all(converged[inside])) and int(inside.sum()) == below - covered
                     and len(_run_above(lam, converged, sigma)) >= need_above)
 
         try:
@@ -385,7 +390,7 @@ def _sliced(K, M, n_modes, shift, window, log):
         n_shifts += 1
         krylov += used
         # The converged modes from the last one found upwards, in order: those under sigma, then the run above.
-        chain = np.concatenate([np.flatnonzero((lam > floor) & (lam < sigma)), _run_above(lam, converged, sigma)])
+        chain = np.concatenate([np.flatnonzero(between(lam)), _run_above(lam, converged, sigma)])
         count = min(len(chain), n_modes - covered, below - covered + need_above)
         if covered + count < n_modes and count > 4:
             # End the window at the widest gap among its last values, so that a (nearly) repeated pair is never
