@@ -1,13 +1,17 @@
 """The modal basis of a face: the scipy path against CalculiX S6 on the same model, in the same run.
 
     python bench/modes.py [--nodes 10000] [--modes 200] [--no-ccx] [--arpack] [--window 96] [--block 16]
-                          [--profile]
+                          [--profile] [--no-thread-limit]
 
-Each solver runs in its own child process, so each one's peak memory (max RSS) is its own. Prints wall time,
-peak memory and the frequency agreement (paired by the modal assurance criterion in the mass product).
+Each solver runs in its own child process, so each one's peak memory (max RSS) and page faults are its own.
+Prints wall time, peak memory, page faults and the frequency agreement (paired by the modal assurance criterion
+in the mass product).
 --arpack also runs the scipy path without PARDISO (ARPACK at one shift, the fallback) and compares the two;
 --window and --block set the spectrum slicing's modes per shift and vectors per block solve; --profile prints
-where the scipy path's time goes (cProfile, the functions that took longest themselves).
+where the scipy path's time goes (cProfile: the functions that took longest themselves, then the eigen
+solver's functions with what they call, PARDISO's factorisations (Pardiso.__init__) and solves (Pardiso.solve)
+apart, and how many Gram-Schmidt passes the blocks took: eigvalsh, once per pass). --no-thread-limit runs the
+scipy path without holding numpy's OpenBLAS to one thread during the slicing, to measure what that gives.
 ccx S6 on a 10,000-node face (about 40,000 nodes with the midside nodes) takes tens of minutes here.
 """
 
@@ -28,6 +32,9 @@ from facemodes import config, eigen, face, fem
 from facemodes.mesh import border_vertices
 nodes, n_modes, solver, out = int(sys.argv[1]), int(sys.argv[2]), sys.argv[3], sys.argv[4]
 eigen.WINDOW, eigen.BLOCK = int(sys.argv[5]), int(sys.argv[6])
+if "no-thread-limit" in sys.argv[8].split(","):
+    import contextlib
+    eigen._openblas_on_one_thread = contextlib.nullcontext
 cfg = config.load()
 v, f = face.face_mesh(nodes)
 th = fem.thickness_from_config(v, f, cfg["thickness"])
@@ -44,7 +51,10 @@ if solver in ("scipy", "arpack"):
     if profile is not None:
         import pstats
         profile.disable()
-        pstats.Stats(profile).sort_stats("tottime").print_stats(12)
+        stats = pstats.Stats(profile)
+        stats.sort_stats("tottime").print_stats(12)
+        stats.sort_stats("cumulative").print_stats("eigen.py", 12)
+        stats.print_callees("_orthogonalize")
 else:
     b = fem.calculix_modal_basis(v, f, th, n_modes, "clamped", fem.Material(), "lumped", border_vertices(f),
                                  threads=2)
@@ -55,13 +65,13 @@ np.savez(out, frequency_hz=b.frequency_hz, shapes=b.shapes, wall=wall,
 """
 
 
-def run_child(nodes, n_modes, solver, out, window, block, profile=False):
+def run_child(nodes, n_modes, solver, out, window, block, profile=False, without=()):
     proc = subprocess.Popen([sys.executable, "-c", CHILD, str(nodes), str(n_modes), solver, out, str(window),
-                             str(block), "1" if profile else "0"])
+                             str(block), "1" if profile else "0", ",".join(without) or "-"])
     _, status, usage = os.wait4(proc.pid, 0)
     if status != 0:
         raise SystemExit(f"{solver} run failed (status {status})")
-    return np.load(out), usage.ru_maxrss / 1024  # MiB
+    return np.load(out), usage.ru_maxrss / 1024, usage.ru_minflt  # MiB, page faults
 
 
 def main():
@@ -73,6 +83,7 @@ def main():
     p.add_argument("--window", type=int, default=96, help="spectrum slicing: modes per shift")
     p.add_argument("--block", type=int, default=16, help="spectrum slicing: vectors per block solve")
     p.add_argument("--profile", action="store_true", help="where the scipy path's time goes (cProfile)")
+    p.add_argument("--no-thread-limit", action="store_true", help="scipy path: numpy's OpenBLAS left on all threads")
     args = p.parse_args()
     import scipy.sparse as sp
 
@@ -80,12 +91,14 @@ def main():
         results = {}
         for solver in ["scipy"] + (["arpack"] if args.arpack else []) + ([] if args.no_ccx else ["calculix"]):
             started = time.perf_counter()
-            data, rss = run_child(args.nodes, args.modes, solver, os.path.join(tmp, f"{solver}.npz"), args.window,
-                                  args.block, args.profile and solver == "scipy")
+            without = ["no-thread-limit"] if args.no_thread_limit and solver == "scipy" else []
+            data, rss, faults = run_child(args.nodes, args.modes, solver, os.path.join(tmp, f"{solver}.npz"),
+                                          args.window, args.block, args.profile and solver == "scipy", without)
             results[solver] = data
             info = json.loads(str(data["info"]))
             print(f"{solver:9s} {args.nodes} nodes, {args.modes} modes: solve {float(data['wall']):8.1f} s, "
-                  f"process {time.perf_counter() - started:8.1f} s, peak memory {rss:7.0f} MiB "
+                  f"process {time.perf_counter() - started:8.1f} s, peak memory {rss:7.0f} MiB, {faults} page "
+                  f"faults{' (' + ', '.join(without) + ')' if without else ''} "
                   f"({info.get('solver_version')}, {info.get('eigen_method', info.get('element'))}, "
                   f"{info.get('factorization', '')})")
         if "arpack" in results:

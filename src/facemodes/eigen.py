@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
-import functools
 import glob
 import os
 import sys
@@ -122,30 +121,12 @@ class Pardiso:
         self._call(-1, np.zeros((self.n, 1), order="F"))
 
 
-@functools.cache  # once per process
-def _keep_freed_memory():
-    """Let glibc's malloc keep freed blocks for reuse instead of handing them back to the system.
-
-    The Krylov loops allocate and free blocks of n x BLOCK doubles (7 MB on the 10,000-node face), factors and
-    products many times per solve; given back and taken again, every page faults anew, at about 12 us a page on
-    these 2 cores (a virtual machine). The 10,000-node face's 200 modes: 125,000 page faults instead of 208,000,
-    the same peak memory. Process-wide; a no-op without glibc.
-    """
-    try:
-        libc = ctypes.CDLL("libc.so.6")
-    except OSError:
-        return
-    M_TRIM_THRESHOLD, M_MMAP_THRESHOLD = -1, -3
-    libc.mallopt(M_MMAP_THRESHOLD, 256 << 20)  # blocks up to 256 MiB (the known modes, the factors) from the heap
-    libc.mallopt(M_TRIM_THRESHOLD, 1 << 30)  # and up to 1 GiB of the heap's free top kept
-
-
 def _openblas_on_one_thread():
     """numpy's OpenBLAS on one thread while PARDISO works (threadpoolctl, in the `fast` extra with pypardiso).
 
     OpenBLAS's idle threads spin for a while after each product and take the cores from PARDISO's solves between
-    them: on the 10,000-node face's 200 modes the 86 block solves took 8.5 s beside them and 3.7-5.0 s without
-    (the products, bound by memory, lose little on one thread), about 19 s in all instead of 22-23 s.
+    them; the products, bound by memory, lose less on one thread than the solves gain (`python bench/modes.py
+    --no-ccx --profile`, with and without --no-thread-limit; docs/benchmarks.md).
     """
     try:
         from threadpoolctl import ThreadpoolController
@@ -159,8 +140,8 @@ def _import_pypardiso():
     # conditional numerical reproducibility makes two runs on one machine give the same bits.
     os.environ.setdefault("KMP_BLOCKTIME", "0")
     os.environ.setdefault("MKL_CBWR", "AUTO")
-    # pypardiso looks for MKL by walking the whole environment (0.7 s on the 10,000-node face's solve, which makes
-    # four solvers); the mkl wheel puts it in the environment's lib/, where a look costs nothing.
+    # pypardiso looks for MKL by walking the whole environment, for every solver it makes (a solve makes several);
+    # the mkl wheel puts it in the environment's lib/, where a look costs nothing.
     if "PYPARDISO_MKL_RT" not in os.environ:
         found = sorted(glob.glob(os.path.join(sys.prefix, "lib", "libmkl_rt.so*")), key=len)
         if found:
@@ -190,7 +171,6 @@ def lowest_modes(K, M, n_modes, shift=0.0, tol=0.0, window=None, log=None):
         # Small problems: a dense solve is exact and quicker than any Krylov method.
         lam, X = scipy.linalg.eigh(K.toarray(), M.toarray(), subset_by_index=(0, n_modes - 1))
         return lam, _fix_signs(X), {"method": "dense eigh", "factorization": "LAPACK"}
-    _keep_freed_memory()
     K, M = sp.csr_matrix(K), sp.csr_matrix(M)
     window = window or WINDOW
     # One window's worth of modes is ARPACK's ground (measured faster there: bench/modes.py --arpack); slicing
@@ -283,7 +263,7 @@ def _window(mass, factor: Pardiso, sigma, enough, rng, V, known=None):
         if not fresh:
             T[dim : dim + BLOCK, dim - BLOCK : dim] = L.T
         fresh = False
-        # V_new = W L^-T, one BLAS call on the block as it lies (solve_triangular on W.T measured 10 times slower)
+        # V_new = W L^-T, one BLAS call on the block as it lies (solve_triangular would solve on a copy of W.T)
         V[:, dim : dim + BLOCK] = scipy.linalg.blas.dtrsm(1.0, L, np.asfortranarray(W), side=1, lower=1, trans_a=1)
         W = deflate(factor.solve(mass(V[:, dim : dim + BLOCK])))
         dim += BLOCK
@@ -313,9 +293,8 @@ def _orthogonalize(W, V, mass, H_sum):
 
     Classical Gram-Schmidt, repeated only when the block has lost so much of its size that one pass's rounding
     could show after normalisation (Daniel, Gragg, Kaufman and Stewart's test, on the block's smallest singular
-    value). On the 10,000-node face's 200 modes 8 blocks in 86 needed it, the bases stayed M-orthonormal to 1e-11
-    (4e-12 with two passes always), and the orthogonalisation took 4.3 s instead of 8.8 s (line profile, with
-    OpenBLAS still on two threads).
+    value): on the 10,000-node face a few blocks in a hundred need it (`python bench/modes.py --no-ccx --profile`
+    counts the passes), so it does about half the products of classical Gram-Schmidt twice.
     """
     MW = mass(W)
     scale = np.einsum("ij,ij->j", W, MW).max()
@@ -340,8 +319,7 @@ def _run_above(lam, converged, sigma):
 def _sliced(K, M, n_modes, shift, window, log):
     rng = np.random.default_rng(0)  # fixed: the same model gives the same modes, run after run
     mass = _mass_product(M)
-    # One basis storage for every window: a fresh one each time costs its first touch of every page again
-    # (measured: 27 ms per block of fresh pages against 3 ms, about 2 s of the 10,000-node face's solve).
+    # One basis storage for every window: a fresh one each time would pay for the first touch of every page again.
     basis = np.empty((K.shape[0], MAX_BLOCKS * BLOCK), order="F")
     values, vectors, n_shifts, krylov = [], [], 0, 0
     covered, top, floor = 0, -np.inf, -np.inf  # modes found so far (the lowest), the highest, where the next start
