@@ -1,7 +1,7 @@
 """The modal basis of a face: the scipy path against CalculiX S6 on the same model, in the same run.
 
     python bench/modes.py [--nodes 10000] [--modes 200] [--no-ccx] [--arpack] [--window 96] [--block 16]
-                          [--profile] [--no-thread-limit]
+                          [--profile] [--no-thread-limit] [--rotary-inertia]
 
 Each solver runs in its own child process, so each one's peak memory (max RSS) and page faults are its own.
 Prints wall time, peak memory, page faults and the frequency agreement (paired by the modal assurance criterion
@@ -12,6 +12,9 @@ where the scipy path's time goes (cProfile: the functions that took longest them
 solver's functions with what they call, PARDISO's factorisations (Pardiso.__init__) and solves (Pardiso.solve)
 apart, and how many Gram-Schmidt passes the blocks took: eigvalsh, once per pass). --no-thread-limit runs the
 scipy path without holding numpy's OpenBLAS to one thread during the slicing, to measure what that gives.
+--rotary-inertia also runs the scipy path with Mindlin's rotary inertia on the rotations (the mass before
+Kirchhoff's became the default) and counts, for each scipy run, the modes whose kinetic energy is mostly rotation
+(measured with the rotary inertia), which a thin shell should not have.
 ccx S6 on a 10,000-node face (about 40,000 nodes with the midside nodes) takes tens of minutes here.
 """
 
@@ -41,13 +44,13 @@ th = fem.thickness_from_config(v, f, cfg["thickness"])
 t = time.perf_counter()
 if solver == "arpack":
     eigen.have_pardiso = lambda: False
-if solver in ("scipy", "arpack"):
+if solver in ("scipy", "arpack", "mindlin"):
     profile = None
     if sys.argv[7] == "1":
         import cProfile
         profile = cProfile.Profile()
         profile.enable()
-    b = fem.modal_basis(v, f, th, n_modes=n_modes)
+    b = fem.modal_basis(v, f, th, n_modes=n_modes, rotary_inertia=solver == "mindlin")
     if profile is not None:
         import pstats
         profile.disable()
@@ -59,7 +62,12 @@ else:
     b = fem.calculix_modal_basis(v, f, th, n_modes, "clamped", fem.Material(), "lumped", border_vertices(f),
                                  threads=2)
 wall = time.perf_counter() - t
-np.savez(out, frequency_hz=b.frequency_hz, shapes=b.shapes, wall=wall,
+rotary = np.full(n_modes, np.nan)
+if b.rotations is not None:  # each mode's kinetic energy in rotation, measured with the rotary inertia
+    inertia = fem.assemble_mass(v, f, th, rotary_inertia=True).diagonal().reshape(-1, 6)
+    energy = np.einsum("knd,nd->kd", np.concatenate([b.shapes, b.rotations], axis=2) ** 2, inertia)
+    rotary = energy[:, 3:].sum(axis=1) / energy.sum(axis=1)
+np.savez(out, frequency_hz=b.frequency_hz, shapes=b.shapes, wall=wall, rotary=rotary,
          data=b.mass_translational.data, indices=b.mass_translational.indices, indptr=b.mass_translational.indptr,
          info=json.dumps({k: str(v) for k, v in b.provenance.items()}))
 """
@@ -84,12 +92,14 @@ def main():
     p.add_argument("--block", type=int, default=16, help="spectrum slicing: vectors per block solve")
     p.add_argument("--profile", action="store_true", help="where the scipy path's time goes (cProfile)")
     p.add_argument("--no-thread-limit", action="store_true", help="scipy path: numpy's OpenBLAS left on all threads")
+    p.add_argument("--rotary-inertia", action="store_true", help="also the scipy path with Mindlin's rotary inertia")
     args = p.parse_args()
     import scipy.sparse as sp
 
     with tempfile.TemporaryDirectory() as tmp:
         results = {}
-        for solver in ["scipy"] + (["arpack"] if args.arpack else []) + ([] if args.no_ccx else ["calculix"]):
+        solvers = ["scipy"] + (["arpack"] if args.arpack else []) + (["mindlin"] if args.rotary_inertia else [])
+        for solver in solvers + ([] if args.no_ccx else ["calculix"]):
             started = time.perf_counter()
             without = ["no-thread-limit"] if args.no_thread_limit and solver == "scipy" else []
             data, rss, faults = run_child(args.nodes, args.modes, solver, os.path.join(tmp, f"{solver}.npz"),
@@ -101,6 +111,12 @@ def main():
                   f"faults{' (' + ', '.join(without) + ')' if without else ''} "
                   f"({info.get('solver_version')}, {info.get('eigen_method', info.get('element'))}, "
                   f"{info.get('factorization', '')})")
+            rotation = np.flatnonzero(data["rotary"] > 0.5)
+            if solver != "calculix":
+                print(f"{'':9s} modes mostly rotation (over half their kinetic energy, rotary inertia counted): "
+                      f"{len(rotation)}" + (f", modes {rotation[0] + 1}-{rotation[-1] + 1}, "
+                      f"{data['frequency_hz'][rotation].min():.0f}-{data['frequency_hz'][rotation].max():.0f} Hz"
+                      if len(rotation) else "") + f"; mode {args.modes} at {data['frequency_hz'][-1]:.0f} Hz")
         if "arpack" in results:
             a, b = results["scipy"], results["arpack"]
             difference = np.abs(a["frequency_hz"] / b["frequency_hz"] - 1).max()

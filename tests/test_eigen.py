@@ -13,12 +13,23 @@ from facemodes.mesh import border_vertices, structured_plate
 needs_pardiso = pytest.mark.skipif(not eigen.have_pardiso(), reason="pypardiso (MKL) not installed")
 
 
-def curved_plate_pencil(n=16):
+def curved_plate_pencil(n=16, rotary_inertia=False):
+    # Without rotary inertia (the default) M is zero on the rotations; with it, positive definite.
     v, f = structured_plate(100.0, 80.0, n, n)
     v[:, 2] = 2e-3 * (v[:, 0] - 50) ** 2 - 1e-3 * (v[:, 1] - 40) ** 2
-    K, M = fem.assemble(v, f, 1.0)
+    K, M = fem.assemble(v, f, 1.0, rotary_inertia=rotary_inertia)
     free = np.setdiff1d(np.arange(K.shape[0]), fem.fixed_dofs(len(v), border_vertices(f), "clamped"))
     return K[free][:, free], M[free][:, free]
+
+
+def dense_eigenvalues(K, M, count=None):
+    """The pencil's (finite) eigenvalues by LAPACK, the massless DOFs condensed out densely when M has them."""
+    K, M = K.toarray(), M.toarray()
+    m = np.flatnonzero(np.abs(M).sum(axis=1) > 0)
+    r = np.setdiff1d(np.arange(len(K)), m)
+    Kc = K[np.ix_(m, m)] - K[np.ix_(m, r)] @ np.linalg.solve(K[np.ix_(r, r)], K[np.ix_(r, m)])
+    subset = None if count is None else (0, count - 1)
+    return scipy.linalg.eigh(Kc, M[np.ix_(m, m)], eigvals_only=True, subset_by_index=subset)
 
 
 def hide(monkeypatch, *modules):
@@ -33,18 +44,17 @@ def hide(monkeypatch, *modules):
 
 
 def assert_modes_of(K, M, lam, X, rtol):
-    dense = scipy.linalg.eigh(K.toarray(), M.toarray(), eigvals_only=True, subset_by_index=(0, len(lam) - 1))
-    assert np.allclose(lam, dense, rtol=rtol)
+    assert np.allclose(lam, dense_eigenvalues(K, M, len(lam)), rtol=rtol)
     assert np.abs(X.T @ (M @ X) - np.eye(len(lam))).max() < 1e-10
     residual = np.linalg.norm(K @ X - (M @ X) * lam, axis=0) / np.linalg.norm(K @ X, axis=0)
     assert residual.max() < 1e-8
 
 
 @needs_pardiso
-@pytest.mark.parametrize("window", [8, 20, 40])
-def test_spectrum_slicing_finds_every_mode_of_a_dense_solve(window):
+@pytest.mark.parametrize("window, rotary_inertia", [(8, False), (20, False), (40, False), (20, True)])
+def test_spectrum_slicing_finds_every_mode_of_a_dense_solve(window, rotary_inertia):
     # Small windows force many shifts inside the spectrum, each with its own indefinite factorisation and count.
-    K, M = curved_plate_pencil(16)
+    K, M = curved_plate_pencil(16, rotary_inertia)
     messages = []
     lam, X, info = eigen.lowest_modes(K, M, 60, window=window, log=messages.append)
     assert info["method"].startswith("spectrum slicing"), messages
@@ -55,8 +65,10 @@ def test_spectrum_slicing_finds_every_mode_of_a_dense_solve(window):
 
 @needs_pardiso
 def test_the_inertia_counts_the_eigenvalues_below_the_shift():
+    # With M zero on the rotations, K - sigma M still counts the pencil's eigenvalues below sigma: K_rr is
+    # positive definite, so the negative pivots are those of the condensed pencil (Haynsworth's inertia formula).
     K, M = curved_plate_pencil(10)
-    dense = scipy.linalg.eigh(K.toarray(), M.toarray(), eigvals_only=True)
+    dense = dense_eigenvalues(K, M)
     for sigma in (0.0, dense[7] * 0.5 + dense[8] * 0.5, dense[40] * 0.5 + dense[41] * 0.5):
         factor = eigen.Pardiso(K - sigma * M)
         assert factor.negative == int(np.sum(dense < sigma))
@@ -65,8 +77,9 @@ def test_the_inertia_counts_the_eigenvalues_below_the_shift():
         factor.free()
 
 
-def test_arpack_without_pardiso_agrees_with_a_dense_solve(monkeypatch):
-    K, M = curved_plate_pencil(12)
+@pytest.mark.parametrize("rotary_inertia", [False, True])
+def test_arpack_without_pardiso_agrees_with_a_dense_solve(monkeypatch, rotary_inertia):
+    K, M = curved_plate_pencil(12, rotary_inertia)
     hide(monkeypatch, "pypardiso")
     lam, X, info = eigen.lowest_modes(K, M, 30)
     assert info["method"].startswith("ARPACK")

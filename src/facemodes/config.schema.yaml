@@ -95,6 +95,12 @@ properties:
         description: lumped (diagonal) or consistent (linear-interpolation) mass; see docs/modal-basis.md
         enum: [lumped, consistent]
         default: lumped
+      rotary_inertia:
+        description: >-
+          rho h^3 / 12 on the rotations too (Mindlin); off, as Kirchhoff's theory has it: on, the drilling penalty
+          gives spurious modes of almost pure rotation (docs/modal-basis.md)
+        type: boolean
+        default: false
       drilling_factor:
         description: drilling penalty as a fraction of G * thickness
         type: number

@@ -3,15 +3,17 @@
 Two paths, the first for more modes than one window (WINDOW) when MKL's PARDISO is installed (the `fast` extra,
 through pypardiso):
 
-* Spectrum slicing: a curved shell's modes crowd below its ring frequency (200 modes of the 10,000-node face: the
-  last 80 within 3 % in frequency), so one shift-invert Krylov space from zero must grow to many times the number
-  of modes before the crowd separates. Instead, shifts are placed along the spectrum and each one's block Krylov
-  space finds only the modes near it. PARDISO factors K - sigma M (indefinite inside the spectrum, LDL^T with
+* Spectrum slicing: one shift-invert Krylov space from zero converges the modes far above the shift slowly (their
+  values 1 / (lambda - sigma) crowd together). Instead, shifts are placed along the spectrum and each one's block
+  Krylov space finds only the modes near it. PARDISO factors K - sigma M (indefinite inside the spectrum, LDL^T with
   Bunch-Kaufman pivots) and its inertia counts the eigenvalues below sigma (Sylvester's law), so every mode gets its
   global index and none can be missed: a window whose converged values do not fill the count below its shift keeps
   growing, and the lowest `n_modes` are confirmed by one more count above the last.
 * Otherwise ARPACK's shift-invert Lanczos (scipy's eigsh) at one shift, on CHOLMOD through cholespy when installed,
   else SuperLU with the MMD ordering on A^T + A.
+
+Degrees of freedom without mass (the shell's rotations: Kirchhoff's mass, the default) are condensed out: the
+Krylov vectors hold only the DOFs with mass, and each mode's rest follows from statics (lowest_modes).
 
 Both end in a Rayleigh-Ritz step on (K, M) over the modes found: exact M-orthonormality and clean separation of
 (nearly) repeated modes. Figures: `python bench/modes.py` (docs/benchmarks.md).
@@ -76,12 +78,7 @@ class Pardiso:
     def __init__(self, A: sp.spmatrix):
         pypardiso = _import_pypardiso()
         self._lib = pypardiso.PyPardisoSolver(mtype=-2)
-        upper = sp.triu(A, format="csr")  # PARDISO's symmetric types read the upper triangle only
-        upper.sort_indices()
         self.n = A.shape[0]
-        self._data = np.ascontiguousarray(upper.data, dtype=float)
-        self._ia = (upper.indptr + 1).astype(np.int32)
-        self._ja = (upper.indices + 1).astype(np.int32)
         iparm = self._lib.iparm
         iparm[:] = 0
         iparm[0] = 1  # these settings, not the defaults
@@ -89,10 +86,30 @@ class Pardiso:
         iparm[9] = 8  # pivot perturbation 1e-8
         iparm[20] = 1  # Bunch-Kaufman pivoting
         iparm[24] = 1  # parallel solve, the same bits every run
-        self._call(12, np.zeros((self.n, 1), order="F"))
+        self._ia = None
+        try:
+            self.refactor(A)
+        except np.linalg.LinAlgError:
+            self.free()
+            raise
+
+    def refactor(self, A: sp.spmatrix):
+        """Factor A in place of the matrix before; the ordering is kept when A's pattern is the same (K - sigma M
+        for another sigma), which saves its analysis (phase 11, a third of a factorisation here)."""
+        upper = sp.triu(A, format="csr")  # PARDISO's symmetric types read the upper triangle only
+        upper.sort_indices()
+        same = (self._ia is not None and len(upper.indices) == len(self._ja)
+                and np.array_equal(upper.indptr + 1, self._ia) and np.array_equal(upper.indices + 1, self._ja))
+        self._data = np.ascontiguousarray(upper.data, dtype=float)
+        if not same:
+            if self._ia is not None:
+                self.free()
+            self._ia = (upper.indptr + 1).astype(np.int32)
+            self._ja = (upper.indices + 1).astype(np.int32)
+        self._call(22 if same else 12, np.zeros((self.n, 1), order="F"))
+        iparm = self._lib.iparm
         self.positive, self.negative = int(iparm[21]), int(iparm[22])
         if self.positive + self.negative != self.n:
-            self.free()
             raise np.linalg.LinAlgError(f"{self.n - self.positive - self.negative} zero pivots: the shift is an "
                                         "eigenvalue")
 
@@ -160,25 +177,43 @@ def have_pardiso() -> bool:
 
 
 def lowest_modes(K, M, n_modes, shift=0.0, tol=0.0, window=None, log=None):
-    """The `n_modes` lowest eigenpairs of K x = lambda M x (K symmetric positive semi-definite, M SPD).
+    """The `n_modes` lowest eigenpairs of K x = lambda M x (K symmetric positive semi-definite, M positive
+    semi-definite).
 
     shift: below the lowest eigenvalue, so that K - shift M is positive definite (a small negative one when
     rigid-body modes exist). tol: ARPACK's (0: machine precision). window: modes per shift when slicing (WINDOW).
     log: called with progress lines. Returns (lambda (k,), X (ndof, k), info dict), X M-orthonormal.
+
+    Degrees of freedom without mass (M's row zero: the shell's rotations, without rotary inertia) carry no
+    inertia, so every mode is fixed by its other ones: K_rr x_r = -K_rm x_m, exactly. The Krylov methods work on
+    the DOFs with mass alone (the operator P^T (K - sigma M)^-1 P M_mm, P the padding with zeros), which halves
+    every vector, and the rest of each mode comes from that static condensation.
     """
-    n = K.shape[0]
+    K, M = sp.csr_matrix(K), sp.csr_matrix(M)
+    massive = np.flatnonzero(abs(M).sum(axis=1).A1 > 0)
+    n = len(massive)
+    if n_modes >= n:
+        raise ValueError(f"{n_modes} modes asked of a model with {n} degrees of freedom that carry mass")
+    complete = _condensation(K, massive)
+    Mm = M[massive][:, massive]
     if n_modes >= n // 2:
         # Small problems: a dense solve is exact and quicker than any Krylov method.
-        lam, X = scipy.linalg.eigh(K.toarray(), M.toarray(), subset_by_index=(0, n_modes - 1))
-        return lam, _fix_signs(X), {"method": "dense eigh", "factorization": "LAPACK"}
-    K, M = sp.csr_matrix(K), sp.csr_matrix(M)
+        Kd = K.toarray()
+        Kc = Kd[np.ix_(massive, massive)]
+        if n < K.shape[0]:
+            rest = np.setdiff1d(np.arange(K.shape[0]), massive)
+            Kc = Kc - Kd[np.ix_(massive, rest)] @ scipy.linalg.solve(
+                Kd[np.ix_(rest, rest)], Kd[np.ix_(rest, massive)], assume_a="pos")
+        lam, X = scipy.linalg.eigh(Kc, Mm.toarray(), subset_by_index=(0, n_modes - 1))
+        return lam, _fix_signs(complete(X)), {"method": "dense eigh", "factorization": "LAPACK"}
     window = window or WINDOW
     # One window's worth of modes is ARPACK's ground (measured faster there: bench/modes.py --arpack); slicing
     # pays off once the spectrum needs several shifts.
     if n_modes > window and have_pardiso():
         try:
             with _openblas_on_one_thread():
-                X, info = _sliced(K, M, n_modes, shift, window, log or (lambda message: None))
+                X, info = _sliced(K, M, massive, n_modes, shift, window, log or (lambda message: None))
+                X = complete(X)
         except (RuntimeError, np.linalg.LinAlgError, ImportError, OSError) as failure:
             # _SlicingFailed, PARDISO's own error, or MKL's library not found where pypardiso is installed
             if log:
@@ -186,23 +221,66 @@ def lowest_modes(K, M, n_modes, shift=0.0, tol=0.0, window=None, log=None):
         else:
             return (*_rayleigh_ritz(K, M, X), info)
     solve, factorization = factorize(K - shift * M)
+    solve = _on_massive(solve, massive, K.shape[0])
     solves = [0]
 
     def counted(b):
         solves[0] += 1 if b.ndim == 1 else b.shape[1]
         return solve(b)
 
-    op = spla.LinearOperator(K.shape, matvec=counted, matmat=counted, dtype=float)
+    op = spla.LinearOperator((n, n), matvec=counted, matmat=counted, dtype=float)
     # A fixed starting vector: the same model gives the same modes, run after run.
     v0 = np.random.default_rng(0).standard_normal(n)
-    _, X = spla.eigsh(K, k=n_modes, M=M, sigma=shift, which="LM", OPinv=op, tol=tol, v0=v0)
-    return (*_rayleigh_ritz(K, M, X), {"method": f"ARPACK shift-invert Lanczos (scipy eigsh, {solves[0]} solves)",
-                                       "factorization": factorization})
+    _, X = spla.eigsh(K[massive][:, massive], k=n_modes, M=Mm, sigma=shift, which="LM", OPinv=op, tol=tol, v0=v0)
+    return (*_rayleigh_ritz(K, M, complete(X)),
+            {"method": f"ARPACK shift-invert Lanczos (scipy eigsh, {solves[0]} solves)",
+             "factorization": factorization})
+
+
+def _on_massive(solve, massive, n):
+    """b -> the DOFs with mass of (K - sigma M)^-1 b, b given on those DOFs (zero on the rest)."""
+    if len(massive) == n:
+        return solve
+
+    def restricted(b):
+        padded = np.zeros((n,) + b.shape[1:], order="F")
+        padded[massive] = b
+        return solve(padded)[massive]
+
+    return restricted
+
+
+def _condensation(K, massive):
+    """X on the DOFs with mass -> the whole modes: the massless DOFs r from K_rr x_r = -K_rm x_m.
+
+    K_rr is factorised at the first call, by PARDISO when installed (measured faster than CHOLMOD here, 0.3 s
+    against 0.8 s for the 10,000-node face's 200 modes), and freed after it."""
+    n = K.shape[0]
+    if len(massive) == n:
+        return lambda X: X
+    rest = np.setdiff1d(np.arange(n), massive)
+    K = sp.csr_matrix(K)
+
+    def complete(X):
+        full = np.empty((n, X.shape[1]))
+        full[massive] = X
+        coupling = np.asfortranarray(K[rest][:, massive] @ X)
+        if have_pardiso():
+            factor = Pardiso(K[rest][:, rest])
+            try:
+                full[rest] = -factor.solve(coupling)
+            finally:
+                factor.free()
+        else:
+            full[rest] = -factorize(K[rest][:, rest])[0](coupling)
+        return full
+
+    return complete
 
 
 def _rayleigh_ritz(K, M, X):
     Kr = X.T @ (K @ X)
-    Mr = X.T @ (M @ X)
+    Mr = X.T @ _mass_product(M)(X)
     lam, Z = scipy.linalg.eigh((Kr + Kr.T) / 2, (Mr + Mr.T) / 2)
     return lam, _fix_signs(X @ Z)
 
@@ -219,7 +297,7 @@ def _mass_product(M):
     return lambda x: M @ x
 
 
-def _window(mass, factor: Pardiso, sigma, enough, rng, V, known=None):
+def _window(mass, solve, n, sigma, enough, rng, V, known=None):
     """Block shift-invert Lanczos at sigma, grown until enough(lam, converged) holds.
 
     The operator S = (K - sigma M)^-1 M is self-adjoint in the M product; the Ritz values theta of its projection
@@ -227,13 +305,12 @@ def _window(mass, factor: Pardiso, sigma, enough, rng, V, known=None):
     (_orthogonalize) the coefficients are T's columns, and S V = V T + R E^T with R the last block's remainder,
     so |S x - theta x|_M = |R y_last|_M costs nothing extra. Returns every Ritz value (ascending), which ones
     converged (that residual <= TOL |theta|), a function giving the Ritz vectors of chosen columns, purified by
-    one more application of S, x = S V y / theta = V y + R y_last / theta (the basis itself carries stiff
-    rotational components that S all but annihilates), and the Krylov space's size. mass: x -> M x. V: the
+    one more application of S, x = S V y / theta = V y + R y_last / theta (with rotary inertia the basis carries
+    stiff rotational components that S all but annihilates), and the Krylov space's size. mass: x -> M x. V: the
     basis's storage, n x (MAX_BLOCKS BLOCK) in Fortran order, which the Ritz vector function reads: call it before
     the next window. known: modes already found (M-orthonormal columns), deflated from the space so that it spends
-    no vectors on them again.
+    no vectors on them again. solve: b -> (K - sigma M)^-1 b on the n DOFs with mass.
     """
-    n = factor.n
     if known is not None and known.shape[1]:
         known_mass = mass(known)
 
@@ -265,7 +342,7 @@ def _window(mass, factor: Pardiso, sigma, enough, rng, V, known=None):
         fresh = False
         # V_new = W L^-T, one BLAS call on the block as it lies (solve_triangular would solve on a copy of W.T)
         V[:, dim : dim + BLOCK] = scipy.linalg.blas.dtrsm(1.0, L, np.asfortranarray(W), side=1, lower=1, trans_a=1)
-        W = deflate(factor.solve(mass(V[:, dim : dim + BLOCK])))
+        W = deflate(solve(mass(V[:, dim : dim + BLOCK])))
         dim += BLOCK
         G = _orthogonalize(W, V[:, :dim], mass, T[:dim, dim - BLOCK : dim])
         if dim < check_at and dim + BLOCK <= size:
@@ -316,27 +393,55 @@ def _run_above(lam, converged, sigma):
     return above if ok.all() else above[: np.argmin(ok)]
 
 
-def _sliced(K, M, n_modes, shift, window, log):
+class _Shifted:
+    """K - sigma M for one sigma after another, all by one PARDISO: the pattern stays, so its ordering does."""
+
+    def __init__(self, K, M):
+        self.K, self.M, self.pardiso = K, M, None
+
+    def count_below(self, sigma) -> int:
+        """Factor K - sigma M; the number of eigenvalues under sigma (Sylvester's law of inertia)."""
+        if self.pardiso is None:
+            self.pardiso = Pardiso(self.K - sigma * self.M)
+        else:
+            self.pardiso.refactor(self.K - sigma * self.M)
+        return self.pardiso.negative
+
+    def solve(self, b):
+        return self.pardiso.solve(b)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *_):
+        if self.pardiso is not None:
+            self.pardiso.free()
+
+
+def _sliced(K, M, massive, n_modes, shift, window, log):
+    """The lowest modes on the DOFs with mass (`massive`), by spectrum slicing."""
+    with _Shifted(K, M) as factor:
+        return _slice_spectrum(factor, _mass_product(M[massive][:, massive]), massive, n_modes, shift, window, log)
+
+
+def _slice_spectrum(factor: _Shifted, mass, massive, n_modes, shift, window, log):
     rng = np.random.default_rng(0)  # fixed: the same model gives the same modes, run after run
-    mass = _mass_product(M)
+    solve = _on_massive(factor.solve, massive, factor.K.shape[0])  # at the latest shift
     # One basis storage for every window: a fresh one each time would pay for the first touch of every page again.
-    basis = np.empty((K.shape[0], MAX_BLOCKS * BLOCK), order="F")
+    basis = np.empty((len(massive), MAX_BLOCKS * BLOCK), order="F")
     values, vectors, n_shifts, krylov = [], [], 0, 0
     covered, top, floor = 0, -np.inf, -np.inf  # modes found so far (the lowest), the highest, where the next start
     sigma, step = shift, None
     want = min(window, n_modes)
     while covered < n_modes:
         for _ in range(4):
-            factor = Pardiso(K - sigma * M)
-            below = factor.negative  # eigenvalues under sigma (Sylvester's law of inertia)
+            below = factor.count_below(sigma)
             if below - covered <= 3 * want // 4 or step is None:
                 break
             # Denser than this window's density promised: move the shift back towards the top.
-            factor.free()
             step *= 0.5 * want / (below - covered)
             sigma = top + step
         if below < covered:
-            factor.free()
             raise _SlicingFailed(f"{below} eigenvalues counted under {sigma:.6g}, {covered} found there")
         # A window aims at `want` modes in all: those between the last found and sigma, and the rest above.
         need_above = max(0, min(want - (below - covered), n_modes - below))
@@ -350,8 +455,8 @@ def _sliced(K, M, n_modes, shift, window, log):
                     and len(_run_above(lam, converged, sigma)) >= need_above)
 
         try:
-            lam, converged, ritz, used = _window(mass, factor, sigma, enough, rng, basis,
-                                              np.hstack(vectors) if vectors else None)
+            lam, converged, ritz, used = _window(mass, solve, len(massive), sigma, enough, rng, basis,
+                                                 np.hstack(vectors) if vectors else None)
         except _SlicingFailed as failure:
             # The spectrum is denser here than a window of `want` modes can take within MAX_BLOCKS: halve the
             # window from here on, and bring the shift back towards the modes already found.
@@ -363,8 +468,6 @@ def _sliced(K, M, n_modes, shift, window, log):
                 step *= 0.5
                 sigma = top + step
             continue
-        finally:
-            factor.free()
         n_shifts += 1
         krylov += used
         # The converged modes from the last one found upwards, in order: those under sigma, then the run above.
@@ -394,9 +497,7 @@ def _sliced(K, M, n_modes, shift, window, log):
         sigma = top + step
     X = np.hstack(vectors)
     # The check that no mode was missed: the count under the point where a next window would start.
-    check = Pardiso(K - floor * M)
-    counted = check.negative
-    check.free()
+    counted = factor.count_below(floor)
     if counted != n_modes:
         raise _SlicingFailed(f"{counted} eigenvalues counted under {floor:.6g}, {n_modes} found there")
     return X, {
@@ -407,6 +508,7 @@ def _sliced(K, M, n_modes, shift, window, log):
 
 
 def _fix_signs(X: np.ndarray) -> np.ndarray:
-    """A mode's sign is arbitrary: make each one's largest entry positive, so that coordinates are comparable."""
-    largest = np.argmax(np.abs(X), axis=0)
-    return X * np.sign(X[largest, np.arange(X.shape[1])])
+    """A mode's sign is arbitrary: make each one's largest entry positive, so that coordinates are comparable.
+    In place (X is the caller's own): a new array of all the modes would cost its first touch again."""
+    X *= np.where(X.max(axis=0) >= -X.min(axis=0), 1.0, -1.0)
+    return X

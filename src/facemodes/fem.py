@@ -54,9 +54,9 @@ def _element_dofs(faces):
     return dofs, rows, cols
 
 
-def assemble_mass(vertices, faces, thickness, material=Material(), mass="lumped"):
-    """Global mass (6n x 6n CSR): diagonal when lumped."""
-    Me = shell.element_mass(vertices[faces], thickness, material.rho_t_per_mm3, mass)
+def assemble_mass(vertices, faces, thickness, material=Material(), mass="lumped", rotary_inertia=False):
+    """Global mass (6n x 6n CSR): diagonal when lumped; zero on the rotations without rotary inertia."""
+    Me = shell.element_mass(vertices[faces], thickness, material.rho_t_per_mm3, mass, rotary_inertia)
     dofs, rows, cols = _element_dofs(faces)
     n = 6 * len(vertices)
     if mass == "lumped":
@@ -67,14 +67,15 @@ def assemble_mass(vertices, faces, thickness, material=Material(), mass="lumped"
     return (M + M.T) * 0.5
 
 
-def assemble(vertices, faces, thickness, material=Material(), mass="lumped", drilling_factor=1e-2):
+def assemble(vertices, faces, thickness, material=Material(), mass="lumped", drilling_factor=1e-2,
+             rotary_inertia=False):
     """Global stiffness and mass (6n x 6n CSR)."""
     Ke = shell.element_stiffness(vertices[faces], thickness, material.E_mpa, material.nu, drilling_factor)
     _, rows, cols = _element_dofs(faces)
     n = 6 * len(vertices)
     K = sp.csr_matrix((Ke.ravel(), (rows, cols)), shape=(n, n))
     # Symmetrise away the round-off of the element transformations.
-    return (K + K.T) * 0.5, assemble_mass(vertices, faces, thickness, material, mass)
+    return (K + K.T) * 0.5, assemble_mass(vertices, faces, thickness, material, mass, rotary_inertia)
 
 
 def translational_block(M, n_vertices: int) -> sp.csr_matrix:
@@ -114,16 +115,19 @@ def thickness_by_region(vertices, faces, default_mm=1.0, upper_mm=None, above_no
 
 def solve_eigen(K, M, n_modes, log=None):
     """Lowest `n_modes` eigenpairs of K x = lambda M x, M-orthonormal (see :mod:`facemodes.eigen`)."""
-    ndof = K.shape[0]
+    # Without rotary inertia the rotations carry no mass: the modes are as many as the DOFs that do.
+    with_mass = M.diagonal() > 0
+    ndof = int(with_mass.sum())
     if n_modes >= ndof - 1:
-        raise ValueError(f"{n_modes} modes asked of a model with only {ndof} free degrees of freedom")
+        raise ValueError(f"{n_modes} modes asked of a model with only {ndof} free degrees of freedom that carry "
+                         "mass")
     # A small negative shift keeps K - shift M positive definite when rigid-body modes exist (free boundary).
-    shift = -1e-6 * abs(K.diagonal().mean() / M.diagonal().mean())
+    shift = -1e-6 * abs(K.diagonal()[with_mass].mean() / M.diagonal()[with_mass].mean())
     return eigen.lowest_modes(K, M, n_modes, shift=shift, log=log)
 
 
 def modal_basis(vertices, faces, thickness=1.0, n_modes=50, boundary="clamped", material=Material(),
-                mass="lumped", border=None, drilling_factor=1e-2, log=None) -> ModalBasis:
+                mass="lumped", border=None, drilling_factor=1e-2, log=None, rotary_inertia=False) -> ModalBasis:
     """The natural vibration modes of the shell: the product's basis (scipy reference solver).
 
     log: called with progress lines (the eigen solver's shifts)."""
@@ -134,7 +138,7 @@ def modal_basis(vertices, faces, thickness=1.0, n_modes=50, boundary="clamped", 
     faces = np.asarray(faces, np.int64)
     thickness = np.broadcast_to(np.asarray(thickness, float), (len(faces),)).copy()
     border = border_vertices(faces) if border is None else np.asarray(border, np.int64)
-    K, M = assemble(vertices, faces, thickness, material, mass, drilling_factor)
+    K, M = assemble(vertices, faces, thickness, material, mass, drilling_factor, rotary_inertia)
     n = len(vertices)
     free = np.setdiff1d(np.arange(6 * n), fixed_dofs(n, border, boundary))
     lam, X, info = solve_eigen(K[free][:, free], M[free][:, free], n_modes, log)
@@ -157,6 +161,7 @@ def modal_basis(vertices, faces, thickness=1.0, n_modes=50, boundary="clamped", 
             "factorization": info["factorization"],
             "element": "CST+DKT flat shell, drilling penalty",
             "mass": mass,
+            "rotary_inertia": bool(rotary_inertia),
             "boundary": boundary,
             "drilling_factor": drilling_factor,
             "E_mpa": material.E_mpa,
@@ -206,7 +211,7 @@ def build_modal_basis(vertices, faces, config: dict, n_modes: int | None = None,
         log(f"solver: {which} ({why})")
     if which == "scipy":
         basis = modal_basis(vertices, faces, thickness, n_modes, mcfg["boundary"], material, mcfg["mass"], border,
-                            mcfg["drilling_factor"], log)
+                            mcfg["drilling_factor"], log, mcfg["rotary_inertia"])
     else:
         basis = calculix_modal_basis(vertices, faces, thickness, n_modes, mcfg["boundary"], material, mcfg["mass"],
                                      border, mcfg["calculix_element"])

@@ -114,11 +114,11 @@ BENDING_DOFS = np.array([2, 3, 4, 8, 9, 10, 14, 15, 16])  # uz rx ry
 
 
 def _to_global(K_local: np.ndarray, R: np.ndarray) -> np.ndarray:
+    """T^T K T with T = diag(R, ..., R), one 3 x 3 block per node and field, as two batched products with R alone
+    (a tenth of the time of the 18 x 18 products with T)."""
     m = len(R)
-    T = np.zeros((m, 18, 18))
-    for block in range(6):
-        T[:, 3 * block : 3 * block + 3, 3 * block : 3 * block + 3] = R
-    return np.swapaxes(T, 1, 2) @ K_local @ T
+    right = np.matmul(K_local.reshape(m, 108, 3), R)  # rows (node a, k, node b), columns j
+    return np.matmul(np.swapaxes(R, 1, 2)[:, None], right.reshape(m, 6, 3, 18)).reshape(m, 18, 18)
 
 
 def element_stiffness(p, h, E, nu, drilling_factor=1e-2):
@@ -131,18 +131,25 @@ def element_stiffness(p, h, E, nu, drilling_factor=1e-2):
     return _to_global(K, R)
 
 
-def element_mass(p, h, rho, kind="lumped"):
+def element_mass(p, h, rho, kind="lumped", rotary_inertia=False):
     """Global-frame mass (m, 18, 18).
 
-    lumped: a third of rho*h*A on each node's translations and a third of rho*h^3/12*A on each rotation (the
-    drilling rotation too, so M stays positive definite). consistent: the same totals spread with the
-    linear-interpolation matrix A/12 (1 + delta_ij) on every DOF. Both are invariant under rotation, so no
-    transformation to global axes is needed.
+    lumped: a third of rho*h*A on each node's translations. consistent: the same total spread with the
+    linear-interpolation matrix A/12 (1 + delta_ij). Both are invariant under rotation, so no transformation to
+    global axes is needed.
+
+    rotary_inertia: also rho*h^3/12*A on each rotation, the drilling one included (Mindlin's rotary inertia).
+    Kirchhoff's theory, which the DKT element discretises, has none, and with it this model gains spurious modes
+    that are almost pure rotation (the drilling penalty and the rotary inertia oscillate against each other): on
+    the 10,000-node face with its 3 mm upper part, 75 of modes 120-200, all within 30.6-31.6 kHz, where the model
+    without it has plate modes up to 45 kHz (`python bench/modes.py --no-ccx --rotary-inertia` counts them). Off
+    by default.
     """
     _, _, area = local_frames(p)
     h = np.broadcast_to(np.asarray(h, float), area.shape)
     per_dof = np.array([1, 1, 1, 0, 0, 0], float)[None, :] * (rho * h * area)[:, None]
-    per_dof += np.array([0, 0, 0, 1, 1, 1], float)[None, :] * (rho * h**3 / 12 * area)[:, None]
+    if rotary_inertia:
+        per_dof += np.array([0, 0, 0, 1, 1, 1], float)[None, :] * (rho * h**3 / 12 * area)[:, None]
     if kind == "lumped":
         weights = np.eye(3) / 3
     elif kind == "consistent":
