@@ -48,7 +48,9 @@ class ModalBasis:
 
 
 def _element_dofs(faces):
-    dofs = (6 * faces[:, :, None] + np.arange(6)).reshape(len(faces), 18)
+    # int32, as scipy's sparse matrices index them: int64 triplets would be copied down first, into memory of their
+    # size touched for the first time.
+    dofs = (6 * faces[:, :, None] + np.arange(6)).reshape(len(faces), 18).astype(np.int32)
     rows = np.broadcast_to(dofs[:, :, None], (len(faces), 18, 18)).ravel()
     cols = np.broadcast_to(dofs[:, None, :], (len(faces), 18, 18)).ravel()
     return dofs, rows, cols
