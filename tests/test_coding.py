@@ -28,10 +28,16 @@ def test_least_squares_equals_the_papers_inner_product_on_complete_fields(actor)
     ls = coding.project(basis.shapes, basis.mass_translational, fields)
     inner = coding.project(basis.shapes, basis.mass_translational, fields, method="inner")
     G = coding.gram(basis.shapes, basis.mass_translational)
-    # They differ only by the translational Gram matrix, which rotary inertia keeps slightly off the identity.
+    # They differ only by the translational Gram matrix: the identity with Kirchhoff's mass (the rotations carry
+    # none), so the paper's rule is exact.
     assert np.allclose(ls.coordinates @ G, inner.coordinates, rtol=0, atol=1e-10 * np.abs(inner.coordinates).max())
-    assert np.abs(G - np.eye(len(G))).max() < 0.02
-    assert np.abs(ls.coordinates - inner.coordinates).max() < 0.02 * np.abs(ls.coordinates).max()
+    assert np.abs(G - np.eye(len(G))).max() < 1e-10
+    assert np.abs(ls.coordinates - inner.coordinates).max() < 1e-9 * np.abs(ls.coordinates).max()
+    # With rotary inertia the translational parts are orthonormal no more, and the rules part.
+    v, f = basis.vertices, basis.faces
+    mindlin = fem.modal_basis(v, f, basis.thickness, n_modes=basis.n_modes, rotary_inertia=True)
+    G_mindlin = coding.gram(mindlin.shapes, mindlin.mass_translational)
+    assert 1e-4 < np.abs(G_mindlin - np.eye(len(G))).max() < 0.02
 
 
 def test_project_then_synthesize_reproduces_a_field_in_the_span(actor):
