@@ -77,6 +77,29 @@ def test_the_inertia_counts_the_eigenvalues_below_the_shift():
         factor.free()
 
 
+@needs_pardiso
+def test_one_pardiso_refactors_a_new_shift_and_a_new_pattern():
+    K, M = curved_plate_pencil(10)
+    dense = dense_eigenvalues(K, M)
+    n = K.shape[0]
+    coupling = sp.csr_matrix(([1e-3, 1e-3], ([0, n - 1], [n - 1, 0])), shape=(n, n))  # an entry K lacks
+    b = np.random.default_rng(2).standard_normal((n, 2))
+    factor = eigen.Pardiso(K - 0.5 * (dense[3] + dense[4]) * M)
+    phases, call = [], factor._call
+    factor._call = lambda phase, x: (phases.append(phase), call(phase, x))[1]
+    try:
+        assert factor.negative == 4
+        for A, below, phase in [(K - 0.5 * (dense[20] + dense[21]) * M, 21, [22]),  # the same pattern
+                                (K + coupling, 0, [-1, 12])]:  # another pattern: freed, all again
+            phases.clear()
+            factor.refactor(A)
+            assert phases == phase
+            assert factor.negative == below
+            assert np.allclose(A @ factor.solve(b), b, atol=1e-9 * np.abs(b).max())
+    finally:
+        factor.free()
+
+
 @pytest.mark.parametrize("rotary_inertia", [False, True])
 def test_arpack_without_pardiso_agrees_with_a_dense_solve(monkeypatch, rotary_inertia):
     K, M = curved_plate_pencil(12, rotary_inertia)

@@ -94,8 +94,8 @@ class Pardiso:
             raise
 
     def refactor(self, A: sp.spmatrix):
-        """Factor A in place of the matrix before; the ordering is kept when A's pattern is the same (K - sigma M
-        for another sigma), which saves its analysis (phase 11, a third of a factorisation here)."""
+        """Factor A in place of the matrix before; when A's pattern is the same (K - sigma M for another sigma)
+        the ordering and symbolic analysis are kept (phase 22 alone), else all is done again (phase 12)."""
         upper = sp.triu(A, format="csr")  # PARDISO's symmetric types read the upper triangle only
         upper.sort_indices()
         same = (self._ia is not None and len(upper.indices) == len(self._ja)
@@ -253,8 +253,8 @@ def _on_massive(solve, massive, n):
 def _condensation(K, massive):
     """X on the DOFs with mass -> the whole modes: the massless DOFs r from K_rr x_r = -K_rm x_m.
 
-    K_rr is factorised at the first call, by PARDISO when installed (measured faster than CHOLMOD here, 0.3 s
-    against 0.8 s for the 10,000-node face's 200 modes), and freed after it."""
+    Each call factors K_rr (positive definite: a rotation alone always strains the shell), by PARDISO when
+    installed, else as factorize() does."""
     n = K.shape[0]
     if len(massive) == n:
         return lambda X: X
