@@ -115,11 +115,13 @@ def test_simply_supported_square_plate_matches_navier():
     assert np.all(np.abs(error) < 0.01), error
 
 
-def test_modes_are_mass_orthonormal_over_all_dofs():
+@pytest.mark.parametrize("rotary_inertia", [False, True])
+def test_modes_are_mass_orthonormal_over_all_dofs(rotary_inertia):
+    # Without rotary inertia (the default) the rotations carry no mass and come from statics; with it they count.
     v, f = structured_plate(100.0, 80.0, 12, 10)
     v[:, 2] = 5e-4 * (v[:, 0] - 50) ** 2  # curved, so membrane and bending couple
-    basis = modal_basis(v, f, 1.0, n_modes=20, boundary="clamped")
-    _, M = assemble(v, f, 1.0, STEEL)
+    basis = modal_basis(v, f, 1.0, n_modes=20, boundary="clamped", rotary_inertia=rotary_inertia)
+    _, M = assemble(v, f, 1.0, STEEL, rotary_inertia=rotary_inertia)
     Q = np.concatenate([basis.shapes, basis.rotations], axis=2).reshape(20, -1)  # node-major: ux uy uz rx ry rz
     assert np.abs(Q @ M @ Q.T - np.eye(20)).max() < 1e-8
     assert np.all(np.diff(basis.frequency_hz) >= 0)
