@@ -5,7 +5,7 @@
 
 Each solver runs in its own child process, so each one's peak memory (max RSS) and page faults are its own.
 Prints wall time, peak memory, page faults and the frequency agreement (paired by the modal assurance criterion
-in the mass product).
+in the mass product; ccx computes a fifth more modes than asked, so that the top ones have their partners).
 --arpack also runs the scipy path without PARDISO (ARPACK at one shift, the fallback) and compares the two;
 --window and --block set the spectrum slicing's modes per shift and vectors per block solve; --profile prints
 where the scipy path's time goes (cProfile: the functions that took longest themselves, then the eigen
@@ -58,9 +58,9 @@ if solver in ("scipy", "arpack", "mindlin"):
         stats.sort_stats("tottime").print_stats(12)
         stats.sort_stats("cumulative").print_stats("eigen.py", 12)
         stats.print_callees("_orthogonalize")
-else:
-    b = fem.calculix_modal_basis(v, f, th, n_modes, "clamped", fem.Material(), "lumped", border_vertices(f),
-                                 threads=2)
+else:  # a fifth more modes, so that the scipy modes near the top have their partners among them
+    b = fem.calculix_modal_basis(v, f, th, n_modes + n_modes // 5, "clamped", fem.Material(), "lumped",
+                                 border_vertices(f), threads=2)
 wall = time.perf_counter() - t
 rotary = np.full(n_modes, np.nan)
 if b.rotations is not None:  # each mode's kinetic energy in rotation, measured with the rotary inertia
@@ -123,20 +123,24 @@ def main():
             print(f"scipy against its ARPACK fallback: frequencies within {difference:.1e} (relative), "
                   f"speed-up {float(b['wall']) / float(a['wall']):.1f} x")
         if "calculix" in results:
-            a, b = results["scipy"], results["calculix"]
-            n = a["shapes"].shape[1]
-            M = sp.csr_matrix((a["data"], a["indices"], a["indptr"]), shape=(3 * n, 3 * n))
-            A, B = a["shapes"].reshape(args.modes, -1), b["shapes"].reshape(len(b["shapes"]), -1)
-            cross = A @ (M @ B.T)
-            mac = cross**2 / np.outer(np.einsum("ij,ji->i", A, M @ A.T), np.einsum("ij,ji->i", B, M @ B.T))
-            pair = mac.argmax(axis=1)
-            err = 100 * (a["frequency_hz"] / b["frequency_hz"][pair] - 1)
-            for upto in sorted({min(k, args.modes) for k in (10, 50, args.modes)}):
-                print(f"first {upto:4d} modes: frequency difference scipy/ccx max {np.abs(err[:upto]).max():.2f} %, "
-                      f"median {np.median(np.abs(err[:upto])):.2f} %; MAC of paired modes min "
-                      f"{mac[np.arange(upto), pair[:upto]].min():.3f}")
-            print(f"speed-up of scipy over ccx S6: {float(b['wall']) / float(a['wall']):.0f} x")
-
+            b = results["calculix"]
+            for name in [solver for solver in ("scipy", "mindlin") if solver in results]:
+                a = results[name]
+                n = a["shapes"].shape[1]
+                M = sp.csr_matrix((a["data"], a["indices"], a["indptr"]), shape=(3 * n, 3 * n))
+                A, B = a["shapes"].reshape(args.modes, -1), b["shapes"].reshape(len(b["shapes"]), -1)
+                cross = A @ (M @ B.T)
+                mac = cross**2 / np.outer(np.einsum("ij,ji->i", A, M @ A.T), np.einsum("ij,ji->i", B, M @ B.T))
+                pair = mac.argmax(axis=1)
+                paired = mac[np.arange(args.modes), pair]
+                err = 100 * (a["frequency_hz"] / b["frequency_hz"][pair] - 1)
+                for upto in sorted({min(k, args.modes) for k in (10, 50, 100, 150, args.modes)}):
+                    print(f"{name} against ccx, first {upto:4d} modes: frequency difference max "
+                          f"{np.abs(err[:upto]).max():.2f} %, median {np.median(np.abs(err[:upto])):.2f} %; MAC of "
+                          f"paired modes min {paired[:upto].min():.3f}, under 0.5 for {np.sum(paired[:upto] < 0.5)}")
+            print(f"ccx's mode {args.modes} at {b['frequency_hz'][args.modes - 1]:.0f} Hz (it computed "
+                  f"{len(b['frequency_hz'])}, so that the top modes have their partners)")
+            print(f"speed-up of scipy over ccx S6: {float(b['wall']) / float(results['scipy']['wall']):.0f} x")
 
 if __name__ == "__main__":
     main()

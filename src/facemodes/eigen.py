@@ -1,7 +1,6 @@
 """Lowest eigenpairs of the sparse symmetric pencil (K, M), M-orthonormal to round-off.
 
-Two paths, the first for more modes than one window (WINDOW) when MKL's PARDISO is installed (the `fast` extra,
-through pypardiso):
+Two paths, the first whenever MKL's PARDISO is installed (the `fast` extra, through pypardiso):
 
 * Spectrum slicing: one shift-invert Krylov space from zero converges the modes far above the shift slowly (their
   values 1 / (lambda - sigma) crowd together). Instead, shifts are placed along the spectrum and each one's block
@@ -37,7 +36,7 @@ import scipy.sparse.linalg as spla
 # per block solve, a window's largest Krylov space in blocks (a window that needs more is halved, down to BLOCK
 # modes, and then the solve falls back to ARPACK), and the residual |S x - theta x|_M /
 # |theta| that counts as converged (the final Rayleigh-Ritz step on K and M brings the values to round-off).
-WINDOW = 96
+WINDOW = 128
 BLOCK = 16
 MAX_BLOCKS = 60
 TOL = 1e-8
@@ -207,9 +206,9 @@ def lowest_modes(K, M, n_modes, shift=0.0, tol=0.0, window=None, log=None):
         lam, X = scipy.linalg.eigh(Kc, Mm.toarray(), subset_by_index=(0, n_modes - 1))
         return lam, _fix_signs(complete(X)), {"method": "dense eigh", "factorization": "LAPACK"}
     window = window or WINDOW
-    # One window's worth of modes is ARPACK's ground (measured faster there: bench/modes.py --arpack); slicing
-    # pays off once the spectrum needs several shifts.
-    if n_modes > window and have_pardiso():
+    # Block Krylov on PARDISO, inertia-checked, at one shift or several: faster than ARPACK from 20 modes up on the
+    # 10,000-node face (bench/modes.py --arpack --modes 20, 50, 200).
+    if have_pardiso():
         try:
             with _openblas_on_one_thread():
                 X, info = _sliced(K, M, massive, n_modes, shift, window, log or (lambda message: None))
@@ -501,7 +500,7 @@ def _slice_spectrum(factor: _Shifted, mass, massive, n_modes, shift, window, log
     if counted != n_modes:
         raise _SlicingFailed(f"{counted} eigenvalues counted under {floor:.6g}, {n_modes} found there")
     return X, {
-        "method": f"spectrum slicing: block shift-invert Krylov at {n_shifts} shifts ({krylov} vectors, each a "
+        "method": f"spectrum slicing: block shift-invert Krylov at {n_shifts} shift{'s' if n_shifts > 1 else ''} ({krylov} vectors, each a "
                   "solve), inertia-checked",
         "factorization": "PARDISO LDL^T (MKL, pypardiso)",
     }
