@@ -1,6 +1,6 @@
 """The modal basis of a face: the scipy path against CalculiX S6 on the same model, in the same run.
 
-    python bench/modes.py [--nodes 10000] [--modes 200] [--no-ccx] [--arpack] [--window 96] [--block 16]
+    python bench/modes.py [--nodes 10000] [--modes 200] [--no-ccx] [--arpack] [--window N] [--block N]
                           [--profile] [--no-thread-limit] [--rotary-inertia]
 
 Each solver runs in its own child process, so each one's peak memory (max RSS) and page faults are its own.
@@ -34,7 +34,10 @@ import numpy as np
 from facemodes import config, eigen, face, fem
 from facemodes.mesh import border_vertices
 nodes, n_modes, solver, out = int(sys.argv[1]), int(sys.argv[2]), sys.argv[3], sys.argv[4]
-eigen.WINDOW, eigen.BLOCK = int(sys.argv[5]), int(sys.argv[6])
+if int(sys.argv[5]):
+    eigen.WINDOW = int(sys.argv[5])
+if int(sys.argv[6]):
+    eigen.BLOCK = int(sys.argv[6])
 if "no-thread-limit" in sys.argv[8].split(","):
     import contextlib
     eigen._openblas_on_one_thread = contextlib.nullcontext
@@ -88,8 +91,8 @@ def main():
     p.add_argument("--modes", type=int, default=200)
     p.add_argument("--no-ccx", action="store_true", help="the scipy path only")
     p.add_argument("--arpack", action="store_true", help="also the scipy path's fallback, ARPACK at one shift")
-    p.add_argument("--window", type=int, default=96, help="spectrum slicing: modes per shift")
-    p.add_argument("--block", type=int, default=16, help="spectrum slicing: vectors per block solve")
+    p.add_argument("--window", type=int, default=0, help="spectrum slicing: modes per shift (0: the package's)")
+    p.add_argument("--block", type=int, default=0, help="spectrum slicing: vectors per block solve (0: the package's)")
     p.add_argument("--profile", action="store_true", help="where the scipy path's time goes (cProfile)")
     p.add_argument("--no-thread-limit", action="store_true", help="scipy path: numpy's OpenBLAS left on all threads")
     p.add_argument("--rotary-inertia", action="store_true", help="also the scipy path with Mindlin's rotary inertia")
