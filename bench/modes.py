@@ -9,7 +9,7 @@ in the mass product; ccx computes a fifth more modes than asked, so that the top
 --arpack also runs the scipy path without PARDISO (ARPACK at one shift, the fallback) and compares the two;
 --window and --block set the spectrum slicing's modes per shift and vectors per block solve; --profile prints
 where the scipy path's time goes (cProfile: the functions that took longest themselves, then the eigen
-solver's functions with what they call, PARDISO's factorisations (Pardiso.__init__) and solves (Pardiso.solve)
+solver's functions with what they call, PARDISO's factorisations (Pardiso.refactor) and solves (Pardiso.solve)
 apart, and how many Gram-Schmidt passes the blocks took: eigvalsh, once per pass). --no-thread-limit runs the
 scipy path without holding numpy's OpenBLAS to one thread during the slicing, to measure what that gives.
 --rotary-inertia also runs the scipy path with Mindlin's rotary inertia on the rotations (the mass before
@@ -144,6 +144,7 @@ def main():
             print(f"ccx's mode {args.modes} at {b['frequency_hz'][args.modes - 1]:.0f} Hz (it computed "
                   f"{len(b['frequency_hz'])}, so that the top modes have their partners)")
             print(f"speed-up of scipy over ccx S6: {float(b['wall']) / float(results['scipy']['wall']):.0f} x")
+
 
 if __name__ == "__main__":
     main()
