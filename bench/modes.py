@@ -65,11 +65,8 @@ else:  # a fifth more modes, so that the scipy modes near the top have their par
     b = fem.calculix_modal_basis(v, f, th, n_modes + n_modes // 5, "clamped", fem.Material(), "lumped",
                                  border_vertices(f), threads=2)
 wall = time.perf_counter() - t
-rotary = np.full(n_modes, np.nan)
-if b.rotations is not None:  # each mode's kinetic energy in rotation, measured with the rotary inertia
-    inertia = fem.assemble_mass(v, f, th, rotary_inertia=True).diagonal().reshape(-1, 6)
-    energy = np.einsum("knd,nd->kd", np.concatenate([b.shapes, b.rotations], axis=2) ** 2, inertia)
-    rotary = energy[:, 3:].sum(axis=1) / energy.sum(axis=1)
+# each mode's kinetic energy in rotation, measured with the rotary inertia (ccx gives no rotations)
+rotary = fem.rotary_energy_share(b) if b.rotations is not None else np.full(n_modes, np.nan)
 np.savez(out, frequency_hz=b.frequency_hz, shapes=b.shapes, wall=wall, rotary=rotary,
          data=b.mass_translational.data, indices=b.mass_translational.indices, indptr=b.mass_translational.indptr,
          info=json.dumps({k: str(v) for k, v in b.provenance.items()}))

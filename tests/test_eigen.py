@@ -109,6 +109,15 @@ def test_arpack_without_pardiso_agrees_with_a_dense_solve(monkeypatch, rotary_in
     assert_modes_of(K, M, lam, X, rtol=1e-9)
 
 
+@pytest.mark.parametrize("rotary_inertia", [False, True])
+def test_a_small_model_is_solved_densely_rotations_and_all(rotary_inertia):
+    K, M = curved_plate_pencil(4, rotary_inertia)  # 9 free nodes: 54 DOFs, 27 of them with mass without rotary inertia
+    with_mass = int((M.diagonal() > 0).sum())
+    lam, X, info = eigen.lowest_modes(K, M, with_mass // 2 + 1)  # half the modes or more: a dense solve
+    assert info["method"] == "dense eigh"
+    assert_modes_of(K, M, lam, X, rtol=1e-10)  # the residual covers the rotations the statics gave back
+
+
 def test_superlu_fallback_gives_the_same_modes(monkeypatch):
     K, M = curved_plate_pencil(10)
     with_default = eigen.lowest_modes(K, M, 12)[0]

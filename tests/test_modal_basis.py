@@ -39,14 +39,6 @@ def test_scipy_and_calculix_s6_agree_on_a_face():
     assert np.abs(error).max() < 0.02, error
 
 
-def rotary_share(basis, vertices, faces, thickness):
-    """Each mode's kinetic energy in rotation over its whole, with Mindlin's rotary inertia rho h^3 / 12."""
-    with_rotary = fem.assemble_mass(vertices, faces, thickness, rotary_inertia=True).diagonal().reshape(-1, 6)
-    x = np.concatenate([basis.shapes, basis.rotations], axis=2)  # (modes, nodes, 6)
-    energy = np.einsum("knd,nd->kd", x**2, with_rotary)
-    return energy[:, 3:].sum(axis=1) / energy.sum(axis=1)
-
-
 def test_no_mode_of_the_face_is_a_spurious_rotation():
     # With rotary inertia, the drilling penalty and the rotations' inertia make modes of almost pure rotation
     # from about 30 kHz up (the 127th mode on here); Kirchhoff's mass, the default, has none: every mode moves
@@ -55,9 +47,9 @@ def test_no_mode_of_the_face_is_a_spurious_rotation():
     thickness = fem.thickness_from_config(vertices, faces, CFG["thickness"])
     kirchhoff = fem.modal_basis(vertices, faces, thickness, n_modes=150)
     assert kirchhoff.provenance["rotary_inertia"] is False
-    assert rotary_share(kirchhoff, vertices, faces, thickness).max() < 0.05
+    assert fem.rotary_energy_share(kirchhoff).max() < 0.05
     mindlin = fem.modal_basis(vertices, faces, thickness, n_modes=150, rotary_inertia=True)
-    spurious = np.flatnonzero(rotary_share(mindlin, vertices, faces, thickness) > 0.5)
+    spurious = np.flatnonzero(fem.rotary_energy_share(mindlin) > 0.5)
     assert len(spurious) > 10 and mindlin.frequency_hz[spurious[0]] > 25000
     # Below the spurious band the two masses give the same plate modes, to the rotary inertia's small share.
     below = spurious[0]

@@ -191,27 +191,26 @@ def lowest_modes(K, M, n_modes, shift=0.0, tol=0.0, window=None, log=None):
     K, M = sp.csr_matrix(K), sp.csr_matrix(M)
     massive = np.flatnonzero(abs(M).sum(axis=1).A1 > 0)
     n = len(massive)
-    if n_modes >= n:
-        raise ValueError(f"{n_modes} modes asked of a model with {n} degrees of freedom that carry mass")
-    complete = _condensation(K, massive)
     Mm = M[massive][:, massive]
     if n_modes >= n // 2:
-        # Small problems: a dense solve is exact and quicker than any Krylov method.
+        # Small problems: a dense solve is exact and quicker than any Krylov method; the massless DOFs r are
+        # condensed out densely, and the same solve K_rr^-1 K_rm gives them back.
         Kd = K.toarray()
-        Kc = Kd[np.ix_(massive, massive)]
-        if n < K.shape[0]:
-            rest = np.setdiff1d(np.arange(K.shape[0]), massive)
-            Kc = Kc - Kd[np.ix_(massive, rest)] @ scipy.linalg.solve(
-                Kd[np.ix_(rest, rest)], Kd[np.ix_(rest, massive)], assume_a="pos")
-        lam, X = scipy.linalg.eigh(Kc, Mm.toarray(), subset_by_index=(0, n_modes - 1))
-        return lam, _fix_signs(complete(X)), {"method": "dense eigh", "factorization": "LAPACK"}
+        rest = np.setdiff1d(np.arange(K.shape[0]), massive)
+        statics = scipy.linalg.solve(Kd[np.ix_(rest, rest)], Kd[np.ix_(rest, massive)], assume_a="pos")
+        Kc = Kd[np.ix_(massive, massive)] - Kd[np.ix_(massive, rest)] @ statics
+        lam, Xm = scipy.linalg.eigh(Kc, Mm.toarray(), subset_by_index=(0, n_modes - 1))
+        X = np.empty((K.shape[0], n_modes))
+        X[massive], X[rest] = Xm, -statics @ Xm
+        return lam, _fix_signs(X), {"method": "dense eigh", "factorization": "LAPACK"}
+    complete = _condensation(K, massive)
     window = window or WINDOW
     # Block Krylov on PARDISO, inertia-checked, at one shift or several: faster than ARPACK from 20 modes up on the
     # 10,000-node face (bench/modes.py --arpack --modes 20, 50, 200).
     if have_pardiso():
         try:
             with _openblas_on_one_thread():
-                X, info = _sliced(K, M, massive, n_modes, shift, window, log or (lambda message: None))
+                X, info = _sliced(K, M, Mm, massive, n_modes, shift, window, log or (lambda message: None))
                 X = complete(X)
         except (RuntimeError, np.linalg.LinAlgError, ImportError, OSError) as failure:
             # _SlicingFailed, PARDISO's own error, or MKL's library not found where pypardiso is installed
@@ -258,20 +257,20 @@ def _condensation(K, massive):
     if len(massive) == n:
         return lambda X: X
     rest = np.setdiff1d(np.arange(n), massive)
-    K = sp.csr_matrix(K)
 
     def complete(X):
         full = np.empty((n, X.shape[1]))
         full[massive] = X
-        coupling = np.asfortranarray(K[rest][:, massive] @ X)
+        rows = K[rest]
+        coupling = np.asfortranarray(rows[:, massive] @ X)
         if have_pardiso():
-            factor = Pardiso(K[rest][:, rest])
+            factor = Pardiso(rows[:, rest])
             try:
                 full[rest] = -factor.solve(coupling)
             finally:
                 factor.free()
         else:
-            full[rest] = -factorize(K[rest][:, rest])[0](coupling)
+            full[rest] = -factorize(rows[:, rest])[0](coupling)
         return full
 
     return complete
@@ -417,10 +416,10 @@ class _Shifted:
             self.pardiso.free()
 
 
-def _sliced(K, M, massive, n_modes, shift, window, log):
-    """The lowest modes on the DOFs with mass (`massive`), by spectrum slicing."""
+def _sliced(K, M, Mm, massive, n_modes, shift, window, log):
+    """The lowest modes on the DOFs with mass (`massive`; Mm is M on them), by spectrum slicing."""
     with _Shifted(K, M) as factor:
-        return _slice_spectrum(factor, _mass_product(M[massive][:, massive]), massive, n_modes, shift, window, log)
+        return _slice_spectrum(factor, _mass_product(Mm), massive, n_modes, shift, window, log)
 
 
 def _slice_spectrum(factor: _Shifted, mass, massive, n_modes, shift, window, log):
@@ -499,9 +498,10 @@ def _slice_spectrum(factor: _Shifted, mass, massive, n_modes, shift, window, log
     counted = factor.count_below(floor)
     if counted != n_modes:
         raise _SlicingFailed(f"{counted} eigenvalues counted under {floor:.6g}, {n_modes} found there")
+    shifts = f"{n_shifts} shift{'s' if n_shifts > 1 else ''}"
     return X, {
-        "method": f"spectrum slicing: block shift-invert Krylov at {n_shifts} shift{'s' if n_shifts > 1 else ''} ({krylov} vectors, each a "
-                  "solve), inertia-checked",
+        "method": f"spectrum slicing: block shift-invert Krylov at {shifts} ({krylov} vectors, each a solve), "
+                  "inertia-checked",
         "factorization": "PARDISO LDL^T (MKL, pypardiso)",
     }
 

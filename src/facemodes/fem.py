@@ -86,6 +86,16 @@ def translational_block(M, n_vertices: int) -> sp.csr_matrix:
     return M[translational][:, translational].tocsr()
 
 
+def rotary_energy_share(basis: ModalBasis) -> np.ndarray:
+    """Each mode's kinetic energy in rotation over its whole, counted with Mindlin's rotary inertia rho h^3 / 12
+    (lumped): near 1 for the spurious rotation modes that inertia brings (shell.element_mass), a few per cent at
+    most for plate modes. Needs the rotations (the scipy solver's modes)."""
+    inertia = assemble_mass(basis.vertices, basis.faces, basis.thickness, rotary_inertia=True).diagonal()
+    x = np.concatenate([basis.shapes, basis.rotations], axis=2)  # (modes, nodes, 6)
+    energy = np.einsum("knd,nd->kd", x**2, inertia.reshape(-1, 6))
+    return energy[:, 3:].sum(axis=1) / energy.sum(axis=1)
+
+
 def fixed_dofs(n_vertices: int, border: np.ndarray, boundary: str) -> np.ndarray:
     if boundary not in BOUNDARIES:
         raise ValueError(f"boundary must be one of {BOUNDARIES}, not {boundary!r}")
