@@ -156,6 +156,17 @@ def cmd_plot_modes(args) -> None:
         report.plot_frequencies(basis, args.frequencies)
 
 
+def _coordinates_kind(path: Path) -> str:
+    """What `project --out` writes, by its extension: the coordinates file (HDF5) or the per-take table (CSV)."""
+    suffix = Path(path).suffix.lower()
+    if suffix in (".h5", ".hdf5", ".hdf"):
+        return "hdf5"
+    if suffix == ".csv":
+        return "csv"
+    raise ValueError(f"--out {path}: write coordinates as .h5 (HDF5, every field) or .csv (one row per take), "
+                     f"not {suffix or 'a name without an extension'}")
+
+
 def cmd_project(args) -> None:
     from . import coding
     from . import config as cfg
@@ -163,13 +174,20 @@ def cmd_project(args) -> None:
     from .modes_file import read_modes
 
     config = cfg.load(args.config)
+    out_kind = _coordinates_kind(args.out)  # refused before any work
     basis = read_modes(args.modes)
     d = read_displacements(args.displacements, n_vertices=len(basis.vertices))
     tikhonov = config["coding"]["tikhonov"] if args.tikhonov is None else args.tikhonov
     p = coding.project(basis.shapes, basis.mass_translational, d.displacement, d.valid, tikhonov=tikhonov,
                        method=args.method or config["coding"]["method"])
-    coding.write_coordinates(args.out, p, d.takes, basis.frequency_hz,
-                             {"modes_mesh_sha256": basis.provenance["mesh_sha256"]})
+    if out_kind == "csv":
+        coding.write_coordinates_csv(args.out, p, d.takes)
+    else:
+        from .provenance import provenance
+
+        coding.write_coordinates(args.out, p, d.takes, basis.frequency_hz,
+                                 provenance(config, modes_mesh_sha256=basis.provenance["mesh_sha256"],
+                                            modes_file=str(args.modes), displacements_file=str(args.displacements)))
     for take, r, v, c in zip(d.takes, p.residual, p.valid_fraction, p.condition):
         _log(f"{take}: residual {100 * r:.1f} %, valid {100 * v:.0f} %, condition {c:.3g}")
 
@@ -192,13 +210,53 @@ def cmd_synthesize(args) -> None:
 
 
 def cmd_info(args) -> None:
+    import json
+
+    from .info import describe
+
+    infos = [describe(path) for path in args.files]
+    if args.json:
+        print(json.dumps([i.as_dict() for i in infos] if len(infos) > 1 else infos[0].as_dict(), indent=2,
+                         default=str))
+    else:
+        print("\n".join(i.text() for i in infos))
+
+
+def cmd_animate(args) -> None:
+    import h5py
+    import numpy as np
+
+    from . import avatar, coding
     from .modes_file import read_modes
 
+    if args.frames < 2:
+        raise ValueError(f"--frames {args.frames}: an animation needs at least 2 steps")
     basis = read_modes(args.modes)
-    print(f"{args.modes}: {len(basis.vertices)} nodes, {len(basis.faces)} triangles, {basis.n_modes} modes")
-    print("frequencies (Hz): " + " ".join(f"{f:.1f}" for f in basis.frequency_hz[:10]) + (" ..." if basis.n_modes > 10 else ""))
-    for key, value in sorted(basis.provenance.items()):
-        print(f"  {key}: {value}")
+    with h5py.File(args.coordinates, "r") as f:
+        fmt = f.attrs.get("format")
+    if fmt == "facemodes-statistics":
+        stats = coding.read_statistics(args.coordinates)
+        names, rows = stats.expressions, stats.mean
+        what = "expression"
+    elif fmt == "facemodes-coordinates":
+        p, names = coding.read_coordinates(args.coordinates)
+        rows = p.coordinates
+        what = "take"
+    else:
+        raise ValueError(f"{args.coordinates}: neither a coordinates nor a statistics file (format {fmt!r})")
+    chosen = args.only or names
+    for name in chosen:
+        if name not in names:
+            raise ValueError(f"{args.coordinates}: no {what} {name!r} (has {', '.join(names)})")
+    if rows.shape[1] > basis.n_modes:
+        raise ValueError(f"{args.coordinates}: {rows.shape[1]} coordinates, {args.modes} has {basis.n_modes} modes")
+    k = min(args.n_modes or rows.shape[1], rows.shape[1])
+    for name in chosen:
+        d = args.scale * coding.synthesize(basis.shapes[:k], rows[names.index(name)][:k])
+        files = avatar.write_animation(args.out, basis.vertices, basis.faces, d, frames=args.frames,
+                                       name=name.replace("/", "_"))
+        _log(f"{name}: {files['xdmf']} ({args.frames} steps, ParaView) and {files['gif']}, from {k} coordinates; "
+             f"largest displacement {np.linalg.norm(d, axis=1).max():.2f} mm")
 
 
 def parser() -> argparse.ArgumentParser:
@@ -291,7 +349,8 @@ def parser() -> argparse.ArgumentParser:
     s = sub.add_parser("project", help="coordinates of every take in a modal basis")
     s.add_argument("modes", type=Path)
     s.add_argument("displacements", type=Path, help="displacements file (HDF5) or one take as VTU point data")
-    s.add_argument("--out", required=True, type=Path)
+    s.add_argument("--out", required=True, type=Path,
+                   help="coordinates file: .h5 (HDF5, every field and the frequencies) or .csv (one row per take)")
     s.add_argument("--tikhonov", type=float, default=None)
     s.add_argument("--method", choices=["least-squares", "inner"], default=None)
     s.add_argument("--config", type=Path, default=None)
@@ -306,9 +365,25 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("--scale", type=float, default=1.0, help="exaggerate the displacement")
     s.set_defaults(run=cmd_synthesize)
 
-    s = sub.add_parser("info", help="summary and provenance of a modes file")
-    s.add_argument("modes", type=Path)
+    s = sub.add_parser("info", help="what a facemodes file is: format, version, contents and provenance")
+    s.add_argument("files", type=Path, nargs="+", metavar="FILE",
+                   help="any file facemodes writes (rig JSON, neutral/take/displacements/modes/coordinates/"
+                   "statistics/semantic/truth HDF5, the CSV tables, meshes) or a reconstruct / COLMAP folder")
+    s.add_argument("--json", action="store_true", help="print JSON instead of text (default: text)")
     s.set_defaults(run=cmd_info)
+
+    s = sub.add_parser("animate", help="neutral-to-expression animations: XDMF time series (ParaView) and GIF")
+    s.add_argument("modes", type=Path, help="the actor's modes file")
+    s.add_argument("coordinates", type=Path,
+                   help="a statistics file (animates the expressions' mean coordinates) or a coordinates file "
+                   "(animates its takes)")
+    s.add_argument("--out", required=True, type=Path, help="folder for NAME.xdmf, NAME.h5 and NAME.gif")
+    s.add_argument("--only", nargs="+", default=None, metavar="NAME",
+                   help="these expressions or takes only, e.g. smile or smile/take1 (default: all)")
+    s.add_argument("--frames", type=int, default=12, help="steps from neutral to expression (default: 12)")
+    s.add_argument("--n-modes", type=int, default=None, help="use the first N coordinates only (default: all)")
+    s.add_argument("--scale", type=float, default=1.0, help="exaggerate the displacement (default: 1)")
+    s.set_defaults(run=cmd_animate)
     return p
 
 

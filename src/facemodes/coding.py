@@ -273,6 +273,48 @@ def read_coordinates(path) -> tuple[Projection, list[str]]:
     return p, takes
 
 
+TAKES_CSV_COLUMNS = ("take", "expression", "residual", "valid_fraction", "condition")
+
+
+def write_coordinates_csv(path, projection: Projection, takes: list[str]) -> None:
+    """The coordinates file as a table a spreadsheet, R or pandas opens: one row per take, columns take,
+    expression, residual, valid_fraction, condition, then c001 ... (the coordinates, mm sqrt(t)). Numbers are
+    written in their shortest exact form, so reading the table back gives the HDF5 file's values bit for bit.
+    Atomic; layout in docs/coding-files.md."""
+    import csv
+
+    k = projection.coordinates.shape[1]
+    width = max(3, len(str(k)))
+    with replacing(path) as tmp, open(tmp, "w", newline="") as f:
+        w = csv.writer(f, lineterminator="\n")
+        w.writerow([*TAKES_CSV_COLUMNS, *(f"c{i + 1:0{width}d}" for i in range(k))])
+        for t, take in enumerate(takes):
+            numbers = (projection.residual[t], projection.valid_fraction[t], projection.condition[t],
+                       *projection.coordinates[t])
+            w.writerow([take, take.split("/")[0], *(repr(float(x)) for x in numbers)])
+
+
+def read_coordinates_csv(path, method: str = "unknown") -> tuple[Projection, list[str]]:
+    """The table write_coordinates_csv writes (the projection's method is not in it: `method`)."""
+    import csv
+
+    path = Path(path)
+    with open(path, newline="") as f:
+        rows = list(csv.reader(f))
+    if not rows or tuple(rows[0][: len(TAKES_CSV_COLUMNS)]) != TAKES_CSV_COLUMNS:
+        raise ValueError(f"{path}: not a facemodes per-take coordinates table (expected the header "
+                         f"{','.join(TAKES_CSV_COLUMNS)},c001,...)")
+    for line, row in enumerate(rows[1:], start=2):
+        if len(row) != len(rows[0]):
+            raise ValueError(f"{path}, line {line}: {len(row)} values, the header has {len(rows[0])}")
+    try:
+        values = np.array([[float(x) for x in row[2:]] for row in rows[1:]]).reshape(len(rows) - 1, -1)
+    except ValueError as exc:
+        raise ValueError(f"{path}: a value that is not a number ({exc})") from None
+    p = Projection(values[:, 3:], values[:, 0], values[:, 1], values[:, 2], method)
+    return p, [row[0] for row in rows[1:]]
+
+
 def gather_coordinates(paths) -> tuple[Projection, list[str], np.ndarray | None]:
     """Per-take coordinates files stacked into one, in the given order (the actor's file); they must come from the
     same basis: the same number of coordinates, method and frequencies."""
@@ -344,3 +386,19 @@ def write_semantic(path, expressions: list[str], principal: np.ndarray, shapes: 
         f.create_dataset("expressions", data=np.array(expressions, dtype=h5py.string_dtype()), **opts)
         f.create_dataset("principal", data=principal, **opts).attrs["units"] = "mm"
         f.create_dataset("shapes", data=shapes, **opts)
+
+
+def read_semantic(path) -> tuple[list[str], np.ndarray, np.ndarray]:
+    """The semantic basis file that write_semantic writes: (expressions, principal (E, n, 3) mm, shapes (k', n, 3))."""
+    path = Path(path)
+    with h5py.File(path, "r") as f:
+        if f.attrs.get("format") != "facemodes-semantic":
+            raise ValueError(f"{path}: not a facemodes semantic basis file (format attribute {f.attrs.get('format')!r})")
+        version = int(f.attrs.get("format_version", -1))
+        if version != 2:
+            raise ValueError(f"{path}: semantic basis file version {version}, this facemodes reads version 2")
+        try:
+            names = [n.decode() if isinstance(n, bytes) else str(n) for n in f["expressions"][()]]
+            return names, f["principal"][()], f["shapes"][()]
+        except KeyError as exc:
+            raise ValueError(f"{path}: missing dataset ({exc})") from None
