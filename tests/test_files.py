@@ -150,3 +150,20 @@ def test_the_report_table_page_holds_every_row(tmp_path):
     page = (tmp_path / "a.html").read_text()
     assert page.count("<tr>") == 3 and '<td class="num">0.01235</td>' in page
     assert '<td class="num">1200</td>' in page and "&lt;all&gt;" in page
+
+
+def test_a_scripts_log_gets_what_compiled_libraries_write_to_the_process_stderr(tmp_path, capfd):
+    import os
+    import sys
+
+    from facemodes.scripting import logged
+
+    with logged(tmp_path / "rule.log"):
+        print("from python")
+        os.write(2, b"I20261216 12:00:00.000000 1 fusion.cc:79] from C++\n")  # as glog writes
+        os.write(1, b"from C stdout\n")
+    print("after", file=sys.stderr)
+    log = (tmp_path / "rule.log").read_text()
+    assert log.splitlines() == ["from python", "I20261216 12:00:00.000000 1 fusion.cc:79] from C++", "from C stdout"]
+    captured = capfd.readouterr()
+    assert "from C++" not in captured.err and "from C stdout" not in captured.out and "after" in captured.err
