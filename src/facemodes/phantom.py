@@ -406,6 +406,11 @@ def write_dataset(out, seed=0, actors=2, takes=3, image_size=(1280, 1024), noise
     cams = {"left": rig.left, "right": rig.right}
     rng = np.random.default_rng([seed, 5])
     out.mkdir(parents=True, exist_ok=True)
+    from .progress import progress
+
+    n_actors = actors if isinstance(actors, int) else len(actors)
+    bar = progress(total=(1 + chessboard) * n_boards + n_actors * (1 + len(expression_names) * takes),
+                   desc="phantom", unit="pair")  # one step per image pair rendered
     with replacing(out / "truth.h5") as truth_tmp, h5py.File(truth_tmp, "w") as f:
         f.attrs["format"], f.attrs["format_version"] = "facemodes-phantom-truth", 1
         f.attrs["seed"], f.attrs["noise_grey_levels"] = seed, noise
@@ -441,6 +446,7 @@ def write_dataset(out, seed=0, actors=2, takes=3, image_size=(1280, 1024), noise
                     image = render_board(rig, cam, texture, ppm, R_b, t_b, rays[side], rng, noise, board.margin_mm)
                     _write_png(out / folder / side / f"{i + 1:02d}.png", image)
                     g[f"corners_px/{side}/{i + 1:02d}"] = cam.project(board.corners_mm() @ R_b.T + t_b)
+                bar.update()
             say(f"{folder}: {len(poses)} board poses")
         names = [f"actor{a}" for a in range(1, actors + 1)] if isinstance(actors, int) else list(actors)
         for a, actor in enumerate(names, start=1):
@@ -458,6 +464,7 @@ def write_dataset(out, seed=0, actors=2, takes=3, image_size=(1280, 1024), noise
             for side, cam in cams.items():
                 _write_png(out / "actors" / actor / "neutral" / f"{side}.png",
                            render_face(rig, cam, neutral, albedo, rays[side], rng, noise))
+            bar.update()
             for name in expression_names:
                 for take in range(takes):
                     R_h, t_h = head_motion([seed, a, expression_names.index(name), take], head_motion_deg,
@@ -472,12 +479,14 @@ def write_dataset(out, seed=0, actors=2, takes=3, image_size=(1280, 1024), noise
                     take_dir = out / "actors" / actor / name / f"take{take + 1}"
                     for side, cam in cams.items():
                         _write_png(take_dir / f"{side}.png", render_face(rig, cam, grid, albedo, rays[side], rng, noise))
+                    bar.update()
                     tg = g.create_group(f"{name}/take{take + 1}")
                     tg["displacement"] = field(vertices) @ rig.face_R.T
                     # The head motion in the left frame: X -> R X + t for the rigid part.
                     tg["head_R"] = rig.face_R @ R_h @ rig.face_R.T
                     tg["head_t"] = rig.face_R @ t_h + rig.face_t - rig.face_R @ R_h @ rig.face_R.T @ rig.face_t
             say(f"{actor}: neutral and {len(expression_names) * takes} takes")
+        bar.close()
 
 
 def truth_rig(truth_path) -> dict:

@@ -137,7 +137,9 @@ def reconstruct(rig: dict, left: np.ndarray, right: np.ndarray, step: int = 4, r
     ok = np.zeros(len(pixels), bool)
     fs, gs = correlation.spline(left_r), correlation.spline(right_r)
     fk = correlation.knots_of(fs)  # shared by every chunk and stage (the grid's centres are whole pixels)
-    for chunk in np.array_split(todo, max(1, len(todo) // 4000)):
+    from .progress import progress
+
+    for chunk in progress(np.array_split(todo, max(1, len(todo) // 4000)), desc="reconstruct", unit="chunk"):
         guess = pixels[chunk] - np.column_stack([d0[chunk], np.zeros(len(chunk))])
         m = correlation.icgn(left_r, right_r, pixels[chunk], guess, radius=radius, reference_spline=fs,
                              deformed_spline=gs, reference_knots=fk)

@@ -18,6 +18,7 @@ import cv2
 import numpy as np
 
 from . import correlation
+from .progress import progress
 from .reconstruct import REFINE_ITERATIONS, Reconstruction, rectification, rectify, triangulate
 
 
@@ -32,20 +33,27 @@ class Track:
 def track(rig: dict, neutral: Reconstruction, neutral_left: np.ndarray, take_left: np.ndarray,
           take_right: np.ndarray, radius: int = 10, zncc_min: float = 0.9, log=None) -> Track:
     say = log or (lambda message: None)
+    say(f"tracking {int(neutral.valid.sum())} neutral points")
+    bar = progress(total=5, desc="track", unit="stage")  # the flow, then four correlation passes
     rect = rectification(rig)
     n_left = rectify(rect, neutral_left, "left")
     t_left, t_right = rectify(rect, take_left, "left"), rectify(rect, take_right, "right")
     to8 = lambda a: np.clip(a, 0, 255).astype(np.uint8)
     dis = cv2.DISOpticalFlow_create(cv2.DISOPTICAL_FLOW_PRESET_MEDIUM)
     flow = dis.calc(to8(n_left), to8(t_left), None)
+    bar.update()
     idx = np.flatnonzero(neutral.valid)
     p = neutral.pixels[idx]
     seed = p + flow[p[:, 1].astype(int), p[:, 0].astype(int)]
     fs = correlation.spline(n_left)
     fk = correlation.knots_of(fs)  # the four matches share the reference
-    icgn = lambda deformed, start, shape, iterations: correlation.icgn(
-        n_left, deformed, p, start, radius=radius, shape=shape, max_iterations=iterations, reference_spline=fs,
-        reference_knots=fk)
+
+    def icgn(deformed, start, shape, iterations):
+        match = correlation.icgn(n_left, deformed, p, start, radius=radius, shape=shape, max_iterations=iterations,
+                                 reference_spline=fs, reference_knots=fk)
+        bar.update()
+        return match
+
     temporal = icgn(t_left, icgn(t_left, seed, "affine", 40), "quadratic", REFINE_ITERATIONS)
     q_left = temporal.position
     # Stereo: the same neutral subsets found in the take's right image, from the temporal warp moved by the
@@ -57,6 +65,7 @@ def track(rig: dict, neutral: Reconstruction, neutral_left: np.ndarray, take_lef
     start = dataclasses.replace(temporal, parameters=shifted)
     stereo = icgn(t_right, icgn(t_right, start, "affine", 40), "quadratic", REFINE_ITERATIONS)
     q_right = stereo.position
+    bar.close()
     ok = (temporal.converged & stereo.converged & (temporal.zncc >= zncc_min) & (stereo.zncc >= zncc_min)
           & (np.abs(q_right[:, 1] - q_left[:, 1]) < 1.0))
     n = len(neutral.pixels)
