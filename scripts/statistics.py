@@ -14,7 +14,7 @@ with logged(snakemake.log[0]):
     stats = coding.expression_statistics(p.coordinates, names)
     coding.write_statistics(snakemake.output.statistics, snakemake.output.table, stats, basis.frequency_hz,
                             provenance(snakemake.config))
-    report.plot_coordinates(stats, snakemake.output.coordinates_figure)
+    report.plot_coordinates(stats, snakemake.output.coordinates_figure, snakemake.params.figures["coordinate_modes"])
 
     # The semantic basis: the mean expression fields first, the natural modes made mass-orthogonal to them.
     M = basis.mass_translational

@@ -1,5 +1,6 @@
 """The Snakemake workflow: lint, formatting, a small real run, and what reruns when something changes."""
 
+import re
 import shutil
 import subprocess
 import sys
@@ -51,7 +52,8 @@ def workflow_copy(tmp_path_factory):
         src = ROOT / item
         (shutil.copytree if src.is_dir() else shutil.copy)(src, work / item)
     (work / "config" / "config.yaml").write_text(SMALL)
-    snakemake(work)
+    run = snakemake(work)
+    (work / "console.txt").write_text(run.stdout + run.stderr)  # what the user's terminal showed
     return work
 
 
@@ -96,6 +98,64 @@ def test_the_run_makes_every_actors_modes_and_figures(workflow_copy):
     assert planned_jobs(workflow_copy) == {}  # nothing left to do
     rig = __import__("json").loads((workflow_copy / "results" / "rig.json").read_text())
     assert rig["rms_px"] < 0.5 and all(v["used"] for v in rig["views"])
+
+
+def test_the_per_take_table_beside_the_coordinates_file_holds_the_same_numbers(workflow_copy):
+    from facemodes import coding
+
+    for actor in ("ann", "bob"):
+        p, takes = coding.read_coordinates(workflow_copy / "results" / actor / "coordinates.h5")
+        back, back_takes = coding.read_coordinates_csv(workflow_copy / "results" / actor / "coordinates.csv")
+        assert back_takes == takes == [f"{e}/take{t}" for e in ("smile", "sad") for t in (1, 2)]
+        for name in ("coordinates", "residual", "valid_fraction", "condition"):
+            assert np.array_equal(getattr(back, name), getattr(p, name)), (actor, name)
+        assert p.coordinates.shape == (4, 8) and 0.5 < p.valid_fraction.min() <= p.valid_fraction.max() <= 1
+
+
+def test_info_describes_every_file_the_workflow_writes(workflow_copy, capsys):
+    from facemodes.cli import main
+
+    r = workflow_copy / "results"
+    kinds = {r / "rig.json": "rig (facemodes-rig, version 1)",
+             r / "ann/neutral/neutral.h5": "measured neutral (facemodes-neutral, version 1)",
+             r / "ann/neutral": "measured neutral (facemodes-neutral, version 1)",
+             r / "ann/neutral/colmap": "COLMAP workspace marker (facemodes-colmap-workspace, version 1)",
+             r / "ann/takes/smile/take1/track.h5": "take (tracked) (facemodes-take, version 1)",
+             r / "ann/takes/smile/take1/displacement.h5": "displacements (facemodes-displacements, version 1)",
+             r / "ann/displacements.h5": "displacements (facemodes-displacements, version 1)",
+             r / "ann/modes.h5": "modal basis (facemodes-modes, version 1)",
+             r / "ann/coordinates.h5": "coordinates (facemodes-coordinates, version 1)",
+             r / "ann/statistics.h5": "expression statistics (facemodes-statistics, version 1)",
+             r / "ann/semantic.h5": "semantic basis (facemodes-semantic, version 2)",
+             workflow_copy / "resources/phantom/truth.h5": "phantom ground truth (facemodes-phantom-truth, version 1)",
+             r / "ann/coordinates.csv": "coordinates table (one row per take)",
+             r / "ann/statistics.csv": "expression statistics table",
+             r / "ann/accuracy.csv": "accuracy against the phantom's truth",
+             r / "ann/recognition.csv": "recognition (confusion matrix)",
+             r / "ann/face.ply": "FE surface (facemodes repair)",
+             r / "ann/modes.vtu": "modal basis for ParaView"}
+    for path, kind in kinds.items():
+        capsys.readouterr()
+        assert main(["info", str(path)]) == 0, path
+        out = capsys.readouterr().out
+        assert out.startswith(f"{path}: {kind}"), out
+        if path.suffix == ".h5" and "truth" not in path.name or path.name == "neutral":
+            # what made it: the configuration's checksum and the versions
+            assert "config_sha256: " in out and "version_facemodes: " in out, out
+    capsys.readouterr()
+    assert main(["info", str(r / "rig.json")]) == 0
+    assert "backend: opencv" in capsys.readouterr().out
+
+
+def test_the_console_shows_progress_and_no_lines_that_belong_in_a_rules_log(workflow_copy):
+    console = (workflow_copy / "console.txt").read_text()
+    assert "steps (100%) done" in console
+    assert "Shell command: None" not in console
+    # COLMAP (pycolmap's glog) and the other libraries write to the process' stderr: their lines go to the log.
+    log = (workflow_copy / "logs" / "reconstruct" / "ann.log").read_text()
+    assert "fused.ply" in log and re.search(r"^I\d{8} .*fusion\.cc", log, re.M)
+    library_lines = [line for line in console.splitlines() if re.match(r"[IWE]\d{8} ", line)]
+    assert not library_lines, library_lines[:5]
 
 
 def test_changing_the_thickness_reruns_only_the_modal_bases_and_what_reads_them(workflow_copy):
@@ -154,7 +214,7 @@ def test_editing_a_module_reruns_the_rules_that_use_it(workflow_copy):
     module = workflow_copy / "src" / "facemodes" / "report.py"
     module.write_text(module.read_text() + "\n# an edit\n")
     assert planned_jobs(workflow_copy) == {"plot_modes": 2, "statistics": 2, "recognition": 2, "synthesis": 2,
-                                           "plot_calibration": 1, "all": 1}
+                                           "plot_calibration": 1, "accuracy_table": 2, "all": 1}
 
 
 def test_a_config_typo_is_refused_at_start_naming_the_key(workflow_copy):

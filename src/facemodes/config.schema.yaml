@@ -248,3 +248,14 @@ properties:
         description: least-squares on the valid nodes (default) or the paper's inner product V^T M Q_i
         enum: [least-squares, inner]
         default: least-squares
+  report:
+    description: the figures of the Snakemake report
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      coordinate_modes:
+        description: how many modes the coordinates figure (figures/coordinates.png) shows; null = all of them
+        type: ["integer", "null"]
+        minimum: 1
+        default: null

@@ -78,20 +78,24 @@ def plot_frequencies(basis: ModalBasis, path, label: str | None = None) -> None:
     plt.close(fig)
 
 
-def plot_coordinates(stats, path, n_modes: int = 30) -> None:
-    """Coordinates against mode number for each expression, mean and take-to-take spread (the paper's figure 7)."""
+def plot_coordinates(stats, path, n_modes: int | None = None) -> None:
+    """Coordinates against mode number for each expression, mean and take-to-take spread (the paper's figure 7):
+    the first `n_modes` (None: all of them). Coordinates are in the units of the mass-normalised modes, mm sqrt(t)."""
     plt = _pyplot()
-    k = min(n_modes, stats.mean.shape[1])
-    fig, axes = plt.subplots(len(stats.expressions), 1, figsize=(8, 2.2 * len(stats.expressions)), sharex=True,
-                             squeeze=False)
+    k = stats.mean.shape[1] if n_modes is None else min(n_modes, stats.mean.shape[1])
+    fig, axes = plt.subplots(len(stats.expressions), 1, figsize=(max(8.0, 0.16 * k), 2.2 * len(stats.expressions)),
+                             sharex=True, squeeze=False)
     modes = np.arange(1, k + 1)
     for ax, name, mean, std, n in zip(axes[:, 0], stats.expressions, stats.mean, stats.std, stats.n_takes):
-        ax.bar(modes, mean[:k], yerr=std[:k], capsize=2, color="tab:blue", ecolor="0.3")
+        ax.bar(modes, mean[:k], yerr=std[:k], capsize=2 if k <= 60 else 0, color="tab:blue", ecolor="0.3")
         ax.axhline(0, color="0.5", lw=0.5)
-        ax.set_ylabel("coordinate")
+        ax.set_ylabel("coordinate (mm $\\sqrt{t}$)")
         ax.set_title(f"{name} ({n} takes)", fontsize=10, loc="left")
     axes[-1, 0].set_xlabel("mode number")
-    fig.suptitle("Expression coordinates: mean and standard deviation over takes")
+    axes[-1, 0].set_xlim(0.4, k + 0.6)
+    shown = "all" if k == stats.mean.shape[1] else f"the first {k} of"
+    fig.suptitle(f"Expression coordinates ({shown} {stats.mean.shape[1]} modes): mean and standard deviation "
+                 "over takes")
     _save(fig, path)
     plt.close(fig)
 
@@ -118,10 +122,15 @@ def plot_truncation(ks, curves: dict, path) -> None:
 def plot_confusion(confusion, names, path, title="Leave-one-take-out recognition") -> None:
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(4.5, 4))
-    ax.imshow(confusion, cmap="Blues")
+    confusion = np.asarray(confusion)
+    image = ax.imshow(confusion, cmap="Blues", vmin=0)
+    # The count in white on the dark half of the colour map, black on the light half, so every count reads.
+    middle = confusion.max() / 2 if confusion.size else 0
     for i in range(len(names)):
         for j in range(len(names)):
-            ax.text(j, i, str(confusion[i, j]), ha="center", va="center")
+            ax.text(j, i, str(confusion[i, j]), ha="center", va="center",
+                    color="white" if confusion[i, j] > middle else "black")
+    fig.colorbar(image, ax=ax, shrink=0.8, label="takes")
     ax.set_xticks(range(len(names)), names, rotation=45)
     ax.set_yticks(range(len(names)), names)
     ax.set_xlabel("predicted")
@@ -146,9 +155,55 @@ def plot_calibration(rig: dict, path) -> None:
         if not v["used"]:
             ax.text(i, 0, "left out", rotation=90, ha="center", va="bottom", fontsize=7, color="tab:red")
     ax.set_xticks(x, [v["name"] for v in views], rotation=90, fontsize=7)
+    ax.set_xlabel("calibration view (image name)")
     ax.set_ylabel("RMS reprojection error (px)")
     ax.set_title(f"{rig['backend']}: RMS {rig['rms_px']:.3f} px, epipolar {rig['epipolar_rms_px']:.3f} px",
                  fontsize=10)
     ax.legend()
     _save(fig, path)
     plt.close(fig)
+
+
+def csv_table_html(csv_path, html_path, title: str, caption: str = "") -> None:
+    """A CSV table (header row first) as a self-contained HTML page, which the Snakemake report shows inline
+    (it only offers a CSV for download). Numbers are right-aligned and shown to 4 significant digits; the CSV
+    keeps the full values. Atomic."""
+    import csv
+    import html
+
+    with open(csv_path, newline="") as f:
+        rows = [r for r in csv.reader(line for line in f if not line.startswith("#"))]
+    if not rows:
+        raise ValueError(f"{csv_path}: an empty table")
+
+    def cell(value: str, tag: str) -> str:
+        try:
+            number = float(value)
+        except ValueError:
+            return f"<{tag}>{html.escape(value)}</{tag}>"
+        shown = value if value.lstrip("-").isdigit() else f"{number:.4g}"
+        return f'<{tag} class="num">{html.escape(shown)}</{tag}>'
+
+    head = "".join(f"<th>{html.escape(h)}</th>" for h in rows[0])
+    body = "\n".join("<tr>" + "".join(cell(v, "td") for v in r) + "</tr>" for r in rows[1:])
+    page = f"""<!DOCTYPE html>
+<html lang="en"><head><meta charset="utf-8"><title>{html.escape(title)}</title>
+<style>
+body {{ font-family: sans-serif; margin: 1em; }}
+table {{ border-collapse: collapse; }}
+th, td {{ border: 1px solid #bbb; padding: 0.25em 0.6em; }}
+th {{ background: #eee; }}
+td.num {{ text-align: right; font-variant-numeric: tabular-nums; }}
+</style></head>
+<body><h3>{html.escape(title)}</h3>
+<table>
+<thead><tr>{head}</tr></thead>
+<tbody>
+{body}
+</tbody>
+</table>
+<p>{html.escape(caption)}</p>
+</body></html>
+"""
+    with replacing(html_path) as tmp:
+        tmp.write_text(page)

@@ -21,12 +21,15 @@ rule project:
 
 
 rule gather_coordinates:
-    """The actor's takes' coordinates in one file, which statistics and recognition read."""
+    """The actor's takes' coordinates in one file, which statistics and recognition read, and as a table (one row
+    per take: take, expression, residual, valid fraction, condition, coordinates).
+    """
     input:
         takes=actor_take_files("coordinates.h5"),
         code=package_code("coding"),
     output:
         coordinates="results/{actor}/coordinates.h5",
+        table="results/{actor}/coordinates.csv",
     log:
         "logs/gather_coordinates/{actor}.log",
     conda:
@@ -76,6 +79,7 @@ rule statistics:
         runtime=10,
     params:
         coding=config["coding"],
+        figures=config["report"],
     script:
         "../../scripts/statistics.py"
 

@@ -208,5 +208,9 @@ def all_outputs():
             ],
             actor=ACTORS,
         )
-        + (expand("results/{actor}/accuracy.csv", actor=ACTORS) if IS_PHANTOM else [])
+        + (
+            expand("results/{actor}/accuracy.{ext}", actor=ACTORS, ext=["csv", "html"])
+            if IS_PHANTOM
+            else []
+        )
     )

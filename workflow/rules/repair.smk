@@ -81,7 +81,7 @@ rule accuracy:
             caption="../report/accuracy.rst",
             category="Measurement accuracy",
             subcategory="{actor}",
-            labels={"actor": "{actor}", "table": "accuracy"},
+            labels={"actor": "{actor}", "table": "accuracy (CSV)"},
         ),
     log:
         "logs/accuracy/{actor}.log",

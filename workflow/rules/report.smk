@@ -28,3 +28,28 @@ rule plot_modes:
         runtime=5,
     script:
         "../../scripts/plot_modes.py"
+
+
+rule accuracy_table:
+    """The accuracy table against the phantom's truth as a page the report shows (it offers a CSV for download only)."""
+    input:
+        table="results/{actor}/accuracy.csv",
+        code=package_code("report"),
+    output:
+        page=report(
+            "results/{actor}/accuracy.html",
+            caption="../report/accuracy.rst",
+            category="Measurement accuracy",
+            subcategory="{actor}",
+            labels={"actor": "{actor}", "table": "accuracy"},
+        ),
+    log:
+        "logs/accuracy_table/{actor}.log",
+    conda:
+        "../../envs/facemodes.yaml"
+    threads: 1
+    resources:
+        mem_mb=500,
+        runtime=5,
+    script:
+        "../../scripts/accuracy_table.py"
