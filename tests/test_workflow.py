@@ -119,7 +119,7 @@ def test_info_describes_every_file_the_workflow_writes(workflow_copy, capsys):
     kinds = {r / "rig.json": "rig (facemodes-rig, version 1)",
              r / "ann/neutral/neutral.h5": "measured neutral (facemodes-neutral, version 1)",
              r / "ann/neutral": "measured neutral (facemodes-neutral, version 1)",
-             r / "ann/neutral/colmap": "COLMAP workspace marker (facemodes-colmap-workspace, version 1)",
+             r / "ann/neutral/colmap": "COLMAP workspace (facemodes-colmap-workspace, version 1)",
              r / "ann/takes/smile/take1/track.h5": "take (tracked) (facemodes-take, version 1)",
              r / "ann/takes/smile/take1/displacement.h5": "displacements (facemodes-displacements, version 1)",
              r / "ann/displacements.h5": "displacements (facemodes-displacements, version 1)",
@@ -133,7 +133,8 @@ def test_info_describes_every_file_the_workflow_writes(workflow_copy, capsys):
              r / "ann/accuracy.csv": "accuracy against the phantom's truth",
              r / "ann/recognition.csv": "recognition (confusion matrix)",
              r / "ann/face.ply": "FE surface (facemodes repair)",
-             r / "ann/modes.vtu": "modal basis for ParaView"}
+             r / "ann/modes.vtu": "modal basis for ParaView",
+             ROOT / "config" / "takes.tsv": "sample sheet"}
     for path, kind in kinds.items():
         capsys.readouterr()
         assert main(["info", str(path)]) == 0, path

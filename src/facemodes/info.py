@@ -215,6 +215,14 @@ def _csv(path: Path) -> FileInfo:
         return FileInfo(str(path), "coordinates table (one row per take)",
                         summary=[f"{len(takes)} takes, {p.coordinates.shape[1]} coordinates each (mm sqrt(t))"]
                         + ([beside] if beside else []))
+    if first.split("\t")[:5] == ["actor", "expression", "take", "left", "right"]:
+        with open(path, newline="") as f:
+            sheet = list(csv.DictReader(f, delimiter="\t"))
+        actors = sorted({r["actor"] for r in sheet}, key=[r["actor"] for r in sheet].index)
+        takes = [r for r in sheet if r["expression"] != "neutral"]
+        return FileInfo(str(path), "sample sheet", summary=[
+            f"{len(actors)} actors ({', '.join(actors)}), {len(takes)} takes of "
+            f"{len({r['expression'] for r in takes})} expressions; image paths relative to the dataset"])
     with open(path, newline="") as f:
         rows = [r for r in csv.reader(line for line in f if not line.startswith("#"))]
     if first == "expression,n_takes,reliability,mode,frequency_hz,mean,std":
@@ -268,7 +276,7 @@ def _folder(path: Path) -> FileInfo:
         return info
     if (path / MARKER).is_file():
         info = describe(path / MARKER)
-        info.path = str(path)
+        info.path, info.kind = str(path), "COLMAP workspace"
         return info
     raise ValueError(f"{path}: a folder that is neither a reconstruct output nor a COLMAP workspace")
 
