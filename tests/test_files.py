@@ -167,3 +167,14 @@ def test_a_scripts_log_gets_what_compiled_libraries_write_to_the_process_stderr(
     assert log.splitlines() == ["from python", "I20261216 12:00:00.000000 1 fusion.cc:79] from C++", "from C stdout"]
     captured = capfd.readouterr()
     assert "from C++" not in captured.err and "from C stdout" not in captured.out and "after" in captured.err
+
+
+def test_info_names_a_damaged_file_instead_of_a_traceback(small, tmp_path, capsys):
+    work, _, _ = small
+    with h5py.File(tmp_path / "broken.h5", "w") as f:  # says it is a truth file, holds nothing
+        f.attrs["format"], f.attrs["format_version"] = "facemodes-phantom-truth", 1
+    assert main(["info", str(tmp_path / "broken.h5")]) == 2
+    err = capsys.readouterr().err
+    assert f"{tmp_path / 'broken.h5'}: " in err and "Traceback" not in err
+    assert main(["animate", str(work / "modes.h5"), str(work / "d.h5"), "--out", str(tmp_path / "a")]) == 2
+    assert "neither a coordinates nor a statistics file" in capsys.readouterr().err

@@ -231,6 +231,8 @@ def cmd_animate(args) -> None:
 
     if args.frames < 2:
         raise ValueError(f"--frames {args.frames}: an animation needs at least 2 steps")
+    if args.n_modes is not None and args.n_modes < 1:
+        raise ValueError(f"--n-modes {args.n_modes}: use at least 1 coordinate")
     basis = read_modes(args.modes)
     with h5py.File(args.coordinates, "r") as f:
         fmt = f.attrs.get("format")

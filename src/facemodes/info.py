@@ -283,9 +283,16 @@ def _folder(path: Path) -> FileInfo:
 
 def describe(path) -> FileInfo:
     """What the facemodes file (or reconstruct / COLMAP folder) at `path` is; ValueError when it is none."""
+    try:
+        return _describe(Path(path))
+    except (KeyError, IndexError, TypeError, AttributeError) as exc:
+        raise ValueError(f"{path}: a facemodes file with a part missing or malformed ({type(exc).__name__}: "
+                         f"{exc})") from None
+
+
+def _describe(path: Path) -> FileInfo:
     import h5py
 
-    path = Path(path)
     if path.is_dir():
         return _folder(path)
     if not path.is_file():
