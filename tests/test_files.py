@@ -139,6 +139,14 @@ def test_animate_makes_every_expressions_animation(small, tmp_path):
                                                                     "sad_take2.xdmf"]
     assert main(["animate", str(work / "modes.h5"), str(tmp_path / "c.h5"), "--out", str(tmp_path / "two"),
                  "--only", "angry/take1"]) == 2
+    # The semantic file's mean fields, whole.
+    fields = np.random.default_rng(5).standard_normal((2, len(basis.vertices), 3))
+    coding.write_semantic(tmp_path / "sem.h5", ["smile", "sad"], fields, basis.shapes)
+    assert main(["animate", str(work / "modes.h5"), str(tmp_path / "sem.h5"), "--out", str(tmp_path / "sem"),
+                 "--only", "sad", "--frames", "2"]) == 0
+    with meshio.xdmf.TimeSeriesReader(str(tmp_path / "sem" / "sad.xdmf")) as reader:
+        reader.read_points_cells()
+        assert np.allclose(reader.read_data(1)[1]["displacement"], fields[1])
 
 
 def test_the_report_table_page_holds_every_row(tmp_path):
@@ -177,4 +185,4 @@ def test_info_names_a_damaged_file_instead_of_a_traceback(small, tmp_path, capsy
     err = capsys.readouterr().err
     assert f"{tmp_path / 'broken.h5'}: " in err and "Traceback" not in err
     assert main(["animate", str(work / "modes.h5"), str(work / "d.h5"), "--out", str(tmp_path / "a")]) == 2
-    assert "neither a coordinates nor a statistics file" in capsys.readouterr().err
+    assert "not a coordinates, statistics or semantic basis file" in capsys.readouterr().err

@@ -244,20 +244,33 @@ def cmd_animate(args) -> None:
         p, names = coding.read_coordinates(args.coordinates)
         rows = p.coordinates
         what = "take"
+    elif fmt == "facemodes-semantic":
+        # The actor's mean expression fields themselves (hole-free), which the semantic basis starts from: all of
+        # the measured motion, where the natural modes' coordinates keep only part of it.
+        names, fields, _ = coding.read_semantic(args.coordinates)
+        if args.n_modes is not None:
+            raise ValueError(f"{args.coordinates}: --n-modes applies to coordinates, a semantic file holds the "
+                             "expression fields themselves")
+        if fields.shape[1] != len(basis.vertices):
+            raise ValueError(f"{args.coordinates}: fields on {fields.shape[1]} nodes, {args.modes} has "
+                             f"{len(basis.vertices)}")
+        what = "expression"
     else:
-        raise ValueError(f"{args.coordinates}: neither a coordinates nor a statistics file (format {fmt!r})")
+        raise ValueError(f"{args.coordinates}: not a coordinates, statistics or semantic basis file (format {fmt!r})")
     chosen = args.only or names
     for name in chosen:
         if name not in names:
             raise ValueError(f"{args.coordinates}: no {what} {name!r} (has {', '.join(names)})")
-    if rows.shape[1] > basis.n_modes:
+    if fmt != "facemodes-semantic" and rows.shape[1] > basis.n_modes:
         raise ValueError(f"{args.coordinates}: {rows.shape[1]} coordinates, {args.modes} has {basis.n_modes} modes")
-    k = min(args.n_modes or rows.shape[1], rows.shape[1])
+    k = None if fmt == "facemodes-semantic" else min(args.n_modes or rows.shape[1], rows.shape[1])
     for name in chosen:
-        d = args.scale * coding.synthesize(basis.shapes[:k], rows[names.index(name)][:k])
+        i = names.index(name)
+        d = args.scale * (fields[i] if k is None else coding.synthesize(basis.shapes[:k], rows[i][:k]))
         files = avatar.write_animation(args.out, basis.vertices, basis.faces, d, frames=args.frames,
                                        name=name.replace("/", "_"))
-        _log(f"{name}: {files['xdmf']} ({args.frames} steps, ParaView) and {files['gif']}, from {k} coordinates; "
+        source = "the mean field" if k is None else f"{k} coordinates"
+        _log(f"{name}: {files['xdmf']} ({args.frames} steps, ParaView) and {files['gif']}, from {source}; "
              f"largest displacement {np.linalg.norm(d, axis=1).max():.2f} mm")
 
 
@@ -377,8 +390,9 @@ def parser() -> argparse.ArgumentParser:
     s = sub.add_parser("animate", help="neutral-to-expression animations: XDMF time series (ParaView) and GIF")
     s.add_argument("modes", type=Path, help="the actor's modes file")
     s.add_argument("coordinates", type=Path,
-                   help="a statistics file (animates the expressions' mean coordinates) or a coordinates file "
-                   "(animates its takes)")
+                   help="a semantic basis file (animates the actor's mean expression fields, all of their "
+                   "motion), a statistics file (the expressions' mean coordinates in the natural modes) or a "
+                   "coordinates file (its takes)")
     s.add_argument("--out", required=True, type=Path, help="folder for NAME.xdmf, NAME.h5 and NAME.gif")
     s.add_argument("--only", nargs="+", default=None, metavar="NAME",
                    help="these expressions or takes only, e.g. smile or smile/take1 (default: all)")
