@@ -89,10 +89,13 @@ def plot_coordinates(stats, path, n_modes: int | None = None) -> None:
     for ax, name, mean, std, n in zip(axes[:, 0], stats.expressions, stats.mean, stats.std, stats.n_takes):
         ax.bar(modes, mean[:k], yerr=std[:k], capsize=2 if k <= 60 else 0, color="tab:blue", ecolor="0.3")
         ax.axhline(0, color="0.5", lw=0.5)
-        ax.set_ylabel("coordinate (mm $\\sqrt{t}$)")
+        ax.set_ylabel(r"coordinate (mm $\sqrt{\mathrm{t}}$)")
         ax.set_title(f"{name} ({n} takes)", fontsize=10, loc="left")
     axes[-1, 0].set_xlabel("mode number")
     axes[-1, 0].set_xlim(0.4, k + 0.6)
+    from matplotlib.ticker import MaxNLocator
+
+    axes[-1, 0].xaxis.set_major_locator(MaxNLocator(integer=True))  # mode numbers, not 2.5
     shown = "all" if k == stats.mean.shape[1] else f"the first {k} of"
     fig.suptitle(f"Expression coordinates ({shown} {stats.mean.shape[1]} modes): mean and standard deviation "
                  "over takes")
