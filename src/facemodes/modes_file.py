@@ -96,17 +96,21 @@ def read_modes(path: str | os.PathLike) -> ModalBasis:
 
 
 def write_vtu(path: str | os.PathLike, basis: ModalBasis) -> None:
-    """Mode shapes as VTU point data (mode_001, ...), thickness as cell data, so ParaView shows them."""
+    """Mode shapes as VTU point data (mode_001, ...), thickness as cell data and the frequencies as field data
+    (`frequency_hz`, one value per mode, in mode order), so ParaView shows them (Information panel, Data Arrays)."""
     import meshio
 
     width = max(3, len(str(basis.n_modes)))
     point_data = {f"mode_{i + 1:0{width}d}": basis.shapes[i] for i in range(basis.n_modes)}
-    mesh = meshio.Mesh(
-        basis.vertices,
-        [("triangle", basis.faces)],
-        point_data=point_data,
-        cell_data={"thickness_mm": [basis.thickness]},
-        field_data={"frequency_hz": np.asarray(basis.frequency_hz)},
-    )
+    mesh = meshio.Mesh(basis.vertices, [("triangle", basis.faces)], point_data=point_data,
+                       cell_data={"thickness_mm": [basis.thickness]})
     with replacing(path) as tmp:
         meshio.write(tmp, mesh)
+        # meshio's VTU writer drops field data: add the VTK XML FieldData element it leaves out.
+        text = tmp.read_text()
+        values = " ".join(f"{f:.17g}" for f in np.asarray(basis.frequency_hz, float))
+        field = (f'<FieldData>\n<DataArray type="Float64" Name="frequency_hz" NumberOfTuples="{basis.n_modes}" '
+                 f'format="ascii">\n{values}\n</DataArray>\n</FieldData>\n')
+        if text.count("<UnstructuredGrid>") != 1:
+            raise RuntimeError(f"{path}: meshio wrote an unexpected VTU layout; cannot add the frequencies")
+        tmp.write_text(text.replace("<UnstructuredGrid>", "<UnstructuredGrid>\n" + field, 1))
