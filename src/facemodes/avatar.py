@@ -1,16 +1,112 @@
 """Synthesis for an avatar: coordinates to a full, hole-free expression surface on the actor's FE mesh, textured
-from the actor's neutral image, and a short animation from neutral to the expression."""
+from the actor's neutral image, and a short animation from neutral to the expression. Files: docs/avatar-files.md.
+
+The avatar is built from the actor's semantic basis (coding.semantic_basis): its first E vectors span the actor's
+E mean expressions, so E coordinates per expression rebuild the measured mean fields; the natural modes of the
+shell alone hold only a small part of a face's motion (docs/coding-files.md)."""
 
 from __future__ import annotations
 
 import contextlib
 import os
+from dataclasses import dataclass
 from pathlib import Path
 
 import cv2
 import numpy as np
 
+from . import coding
 from .atomic import replacing
+
+ANIMATION_FORMAT = "facemodes-animation"
+ANIMATION_VERSION = 1
+
+
+@dataclass
+class Avatar:
+    """An actor's expressions in its semantic basis: what the avatar files hold."""
+
+    expressions: list[str]
+    targets: np.ndarray  # (E, n, 3): the first E semantic modes, mm per unit coordinate (the morph targets)
+    coordinates: np.ndarray  # (E, E): each expression's semantic coordinates, the mean over its takes
+    n_takes: np.ndarray  # (E,)
+    measured: np.ndarray  # (E, n, 3) mm: the measured mean fields (node by node over the takes that saw the node)
+    error: np.ndarray  # (E,) |synthesised - measured|_M / |measured|_M
+    max_error_mm: np.ndarray  # (E,) largest node distance between synthesised and measured
+    take_residual: np.ndarray  # (takes,) each take's relative misfit with these E coordinates, mass norm
+    take_coordinates: np.ndarray  # (takes, E) each take's semantic coordinates
+    takes: list[str]  # the takes' names, expression/take
+
+    @property
+    def n_coordinates(self) -> int:
+        return len(self.targets)
+
+    @property
+    def displacement(self) -> np.ndarray:
+        """The synthesised expression fields (E, n, 3), mm."""
+        return coding.synthesize(self.targets, self.coordinates)
+
+
+def semantic_avatar(expressions, principal, semantic_shapes, M, displacement, valid, takes) -> Avatar:
+    """Each expression's coordinates on the first E semantic modes (E expressions): every take projected (least
+    squares over its valid nodes), then averaged over the expression's takes; compared with the measured mean
+    fields `principal` (E, n, 3). `takes` name the rows of `displacement` as `expression/take`."""
+    E = len(expressions)
+    targets = np.asarray(semantic_shapes[:E], float)
+    fit = coding.project(targets, M, displacement, valid)
+    labels = [t.split("/")[0] for t in takes]
+    missing = [e for e in expressions if e not in labels]
+    if missing:
+        raise ValueError(f"no take of expression(s) {', '.join(missing)} among the displacements")
+    stats = coding.expression_statistics(fit.coordinates, labels)
+    order = [stats.expressions.index(e) for e in expressions]
+    coords, n_takes = stats.mean[order], stats.n_takes[order]
+    synthesised = coding.synthesize(targets, coords)
+    principal = np.asarray(principal, float)
+    diff = (synthesised - principal).reshape(E, -1)
+    flat = principal.reshape(E, -1)
+    norm = np.sqrt(np.einsum("ij,ij->i", flat, (M @ flat.T).T))
+    error = np.sqrt(np.einsum("ij,ij->i", diff, (M @ diff.T).T)) / np.maximum(norm, np.finfo(float).tiny)
+    max_error = np.linalg.norm(synthesised - principal, axis=2).max(axis=1)
+    return Avatar(list(expressions), targets, coords, n_takes, principal, error, max_error, fit.residual,
+                  fit.coordinates, list(takes))
+
+
+def gltf_extras(avatar: Avatar) -> dict:
+    """What the .glb says about its expressions besides the weights (the viewer shows the captions)."""
+    return {"n_coordinates": avatar.n_coordinates,
+            "captions": {name: caption(avatar, e).replace("\n", ", ") for e, name in enumerate(avatar.expressions)},
+            "error": {name: float(avatar.error[e]) for e, name in enumerate(avatar.expressions)},
+            "max_error_mm": {name: float(avatar.max_error_mm[e]) for e, name in enumerate(avatar.expressions)},
+            "n_takes": {name: int(avatar.n_takes[e]) for e, name in enumerate(avatar.expressions)}}
+
+
+def caption(avatar: Avatar, e: int) -> str:
+    """What a figure says under an expression: its coordinate count and its error against the measured mean."""
+    return (f"{avatar.expressions[e]}: {avatar.n_coordinates} semantic coordinates\n"
+            f"error {100 * avatar.error[e]:.1f} %, max {avatar.max_error_mm[e]:.2f} mm")
+
+
+def write_avatar_ply(path, vertices, faces, displacement) -> None:
+    """The expression surface (vertices + displacement) as PLY, its displacement as three vertex properties
+    displacement_x, _y, _z (mm): PLY has no vector properties, and meshio's writer skips (n, 3) point data."""
+    from .mesh import write_surface
+
+    displacement = np.asarray(displacement, float)
+    write_surface(path, np.asarray(vertices, float) + displacement, faces,
+                  point_data={f"displacement_{axis}": displacement[:, i] for i, axis in enumerate("xyz")})
+
+
+def read_avatar_ply(path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(expression vertices, faces, displacement) of a PLY that write_avatar_ply wrote."""
+    import meshio
+
+    mesh = meshio.read(path)
+    try:
+        d = np.column_stack([mesh.point_data[f"displacement_{axis}"] for axis in "xyz"])
+    except KeyError as exc:
+        raise ValueError(f"{path}: no displacement_x, _y, _z vertex properties") from exc
+    return np.asarray(mesh.points, float), mesh.get_cells_type("triangle"), d
 
 
 def texture_coordinates(vertices_left, K, dist, image_size) -> np.ndarray:
@@ -21,14 +117,20 @@ def texture_coordinates(vertices_left, K, dist, image_size) -> np.ndarray:
     return np.column_stack([(px[:, 0] + 0.5) / w, 1.0 - (px[:, 1] + 0.5) / h])
 
 
-def write_textured_obj(path, vertices, faces, uv, texture_image) -> None:
-    """OBJ + MTL + PNG texture beside it (path.mtl, path.png), so the avatar looks like the actor."""
+def write_texture(path, texture_image) -> None:
+    """The avatar's texture: the neutral's left image (the FE mesh's texture coordinates point into it)."""
+    with replacing(path) as tmp:
+        if not cv2.imwrite(str(tmp), texture_image):
+            raise OSError(f"{path}: the texture could not be written")
+
+
+def write_textured_obj(path, vertices, faces, uv, texture_file) -> None:
+    """OBJ + MTL beside it (path.mtl) that maps the texture `texture_file` (a PNG in the same folder, written once
+    with write_texture for all of an actor's expressions), so the avatar looks like the actor."""
     path = Path(path)
-    tex_path, mtl_path = path.with_suffix(".png"), path.with_suffix(".mtl")
-    with replacing(tex_path) as tmp:
-        cv2.imwrite(str(tmp), texture_image)
+    mtl_path = path.with_suffix(".mtl")
     with replacing(mtl_path) as tmp:
-        tmp.write_text(f"newmtl skin\nKa 1 1 1\nKd 1 1 1\nmap_Kd {tex_path.name}\n")
+        tmp.write_text(f"newmtl skin\nKa 1 1 1\nKd 1 1 1\nmap_Kd {Path(texture_file).name}\n")
     lines = [f"# facemodes avatar, mm\nmtllib {mtl_path.name}\nusemtl skin"]
     lines += [f"v {x:.6f} {y:.6f} {z:.6f}" for x, y, z in vertices]
     lines += [f"vt {u:.6f} {v:.6f}" for u, v in uv]
@@ -57,6 +159,16 @@ def write_animation(folder, vertices, faces, displacement, frames: int = 12, nam
     # meshio names the heavy data after the XDMF file: keep both under their final names.
     heavy = tmp.with_suffix(".h5")
     text = tmp.read_text().replace(heavy.name, f"{name}.h5")
+    import h5py
+
+    # meshio's heavy data has no attributes: say what it is, so that it is a documented facemodes file too.
+    with h5py.File(heavy, "a") as f:
+        f.attrs["format"], f.attrs["format_version"] = ANIMATION_FORMAT, ANIMATION_VERSION
+        f.attrs["xdmf_file"] = xdmf.name
+        f.attrs["units"] = "mm"
+        f.attrs["frames"] = frames
+        f.attrs["layout"] = ("data0: points (n x 3), data1: triangles (m x 3), data2...: displacement (n x 3) at "
+                             "each frame's time (0 to 1)")
     os.replace(heavy, folder / f"{name}.h5")
     tmp.write_text(text)
     os.replace(tmp, xdmf)
@@ -95,29 +207,165 @@ def vertex_grey(uv, texture_image, blur_px: float = 4.0) -> np.ndarray:
     return cv2.remap(texture_image.astype(np.float32), mx, my, cv2.INTER_LINEAR).ravel() / 255.0
 
 
-def plot_avatars(path, vertices, faces, displacements: dict, grey) -> None:
-    """Front views of the textured avatar, neutral and one per expression (a picture, not a renderer)."""
+def _lambert(moved, faces, frame) -> np.ndarray:
+    """Per-vertex brightness 0.3-1 of a surface lit from above, in front (a picture, not a renderer)."""
+    normals = np.zeros_like(moved)
+    fn = np.cross(moved[faces[:, 1]] - moved[faces[:, 0]], moved[faces[:, 2]] - moved[faces[:, 0]])
+    for corner in range(3):
+        np.add.at(normals, faces[:, corner], fn)
+    normals /= np.maximum(np.linalg.norm(normals, axis=1, keepdims=True), np.finfo(float).tiny)
+    if (normals @ frame[2]).sum() < 0:
+        normals = -normals
+    light = frame.T @ np.array([0.3, 0.5, 1.0]) / np.linalg.norm([0.3, 0.5, 1.0])
+    return 0.3 + 0.7 * np.clip(normals @ light, 0, 1)
+
+
+def _draw(ax, vertices, faces, frame, values, displacement=None, cmap="gray", vmin=0.0, vmax=1.0):
+    """The front view of the (moved) surface coloured by per-vertex `values`; the neutral's centre stays put."""
+    moved = vertices if displacement is None else vertices + displacement
+    xy = (moved - vertices.mean(axis=0)) @ frame[:2].T
+    art = ax.tripcolor(xy[:, 0], xy[:, 1], faces, values, shading="gouraud", cmap=cmap, vmin=vmin, vmax=vmax)
+    ax.set_aspect("equal")
+    ax.set_axis_off()
+    return art
+
+
+def front_view(vertices, faces, grey, displacement=None, size_px=(240, 300)) -> np.ndarray:
+    """The textured, shaded front view of the neutral moved by `displacement`, as an RGB array (h, w, 3): the
+    panel plot_avatars draws, on a fixed frame (the neutral's), so two views compare pixel by pixel."""
+    from .report import _pyplot, face_frame
+
+    plt = _pyplot()
+    frame = face_frame(vertices)
+    moved = vertices if displacement is None else vertices + displacement
+    fig = plt.figure(figsize=(size_px[0] / 100, size_px[1] / 100), dpi=100)
+    ax = fig.add_axes([0, 0, 1, 1])
+    _draw(ax, vertices, faces, frame, grey * _lambert(moved, faces, frame), displacement)
+    xy = (vertices - vertices.mean(axis=0)) @ frame[:2].T
+    pad = 0.08 * np.ptp(xy, axis=0)
+    ax.set_xlim(xy[:, 0].min() - pad[0], xy[:, 0].max() + pad[0])
+    ax.set_ylim(xy[:, 1].min() - pad[1], xy[:, 1].max() + pad[1])
+    fig.canvas.draw()
+    image = np.asarray(fig.canvas.buffer_rgba())[..., :3].copy()
+    plt.close(fig)
+    return image
+
+
+def write_front_view(path, vertices, faces, grey, displacement=None) -> None:
+    """front_view as a PNG: what the expression looks like, one picture per expression."""
+    image = front_view(vertices, faces, grey, displacement, size_px=(480, 600))
+    with replacing(path) as tmp:
+        if not cv2.imwrite(str(tmp), image[..., ::-1]):
+            raise OSError(f"{path}: the picture could not be written")
+
+
+def plot_avatars(path, vertices, faces, avatar: Avatar, grey) -> None:
+    """The textured avatar from the front, neutral and each expression synthesised from its semantic coordinates
+    (top), and the same expressions coloured by displacement magnitude on one scale (bottom); each titled with
+    its coordinate count and its error against the measured mean."""
     from .report import _pyplot, _save, face_frame
 
     plt = _pyplot()
     frame = face_frame(vertices)
-    items = [("neutral", np.zeros_like(vertices))] + list(displacements.items())
-    fig, axes = plt.subplots(1, len(items), figsize=(2.6 * len(items), 3.4), squeeze=False)
-    light = frame.T @ np.array([0.3, 0.5, 1.0]) / np.linalg.norm([0.3, 0.5, 1.0])  # from above, in front
-    for ax, (name, d) in zip(axes[0], items):
-        moved = vertices + d
-        normals = np.zeros_like(moved)
-        fn = np.cross(moved[faces[:, 1]] - moved[faces[:, 0]], moved[faces[:, 2]] - moved[faces[:, 0]])
-        for corner in range(3):
-            np.add.at(normals, faces[:, corner], fn)
-        normals /= np.linalg.norm(normals, axis=1, keepdims=True)
-        if normals @ frame[2] @ np.ones(len(normals)) < 0:
-            normals = -normals
-        shade = 0.3 + 0.7 * np.clip(normals @ light, 0, 1)
-        xy = (moved - vertices.mean(axis=0)) @ frame[:2].T
-        ax.tripcolor(xy[:, 0], xy[:, 1], faces, grey * shade, shading="gouraud", cmap="gray", vmin=0, vmax=1)
-        ax.set_aspect("equal")
-        ax.set_axis_off()
-        ax.set_title(name, fontsize=10)
+    fields = avatar.displacement
+    E = len(avatar.expressions)
+    vmax = max(float(np.linalg.norm(fields, axis=2).max()), 1e-9)
+    fig, axes = plt.subplots(2, E + 1, figsize=(2.6 * (E + 1), 7.0), squeeze=False)
+    _draw(axes[0, 0], vertices, faces, frame, grey * _lambert(vertices, faces, frame))
+    axes[0, 0].set_title("neutral", fontsize=9)
+    axes[1, 0].set_axis_off()
+    for e in range(E):
+        moved = vertices + fields[e]
+        _draw(axes[0, e + 1], vertices, faces, frame, grey * _lambert(moved, faces, frame), fields[e])
+        axes[0, e + 1].set_title(caption(avatar, e), fontsize=8)
+        art = _draw(axes[1, e + 1], vertices, faces, frame, np.linalg.norm(fields[e], axis=1), fields[e],
+                    cmap="magma", vmax=vmax)
+        axes[1, e + 1].set_title(f"{avatar.expressions[e]}: |displacement|", fontsize=8)
+    fig.colorbar(art, ax=axes[1].tolist(), shrink=0.7, label="displacement magnitude (mm)")
+    fig.suptitle(f"Avatar: each mean expression from {avatar.n_coordinates} semantic coordinates "
+                 "(texture: the neutral's left image)", fontsize=10)
     _save(fig, path)
     plt.close(fig)
+
+
+def _representative_takes(avatar: Avatar) -> list[int]:
+    """Per expression, the take whose misfit is its expression's median (the typical take, not the best)."""
+    labels = [t.split("/")[0] for t in avatar.takes]
+    rows = []
+    for name in avatar.expressions:
+        members = [i for i, label in enumerate(labels) if label == name]
+        ranked = sorted(members, key=lambda i: avatar.take_residual[i])
+        rows.append(ranked[(len(ranked) - 1) // 2])
+    return rows
+
+
+def plot_fields(path, vertices, faces, avatar: Avatar, displacement=None, valid=None) -> None:
+    """Measured against synthesised, per expression (rows): the measured mean field's magnitude, the synthesised
+    one's (one colour scale for every field panel) and the magnitude of their difference (its own scale), on the
+    neutral face from the front; with `displacement` (takes, n, 3) and `valid`, the same for a typical take
+    (measured nodes only; white where it was not measured), synthesised from its own coordinates."""
+    import matplotlib.tri as mtri
+
+    from .report import _pyplot, _save, face_frame
+
+    plt = _pyplot()
+    frame = face_frame(vertices)
+    xy = (vertices - vertices.mean(axis=0)) @ frame[:2].T
+    synthesised = avatar.displacement
+    panels = []  # per row: (title, field magnitude, nodes shown) triples for field, synthesised, error
+    for e, name in enumerate(avatar.expressions):
+        row = [(f"{name}: measured mean ({avatar.n_takes[e]} takes)", np.linalg.norm(avatar.measured[e], axis=1), None),
+               (f"synthesised, {avatar.n_coordinates} semantic coordinates", np.linalg.norm(synthesised[e], axis=1),
+                None),
+               (f"|difference|: {100 * avatar.error[e]:.1f} %", np.linalg.norm(synthesised[e] - avatar.measured[e],
+                                                                                  axis=1), None)]
+        if displacement is not None:
+            t = _representative_takes(avatar)[e]
+            shown = np.ones(len(vertices), bool) if valid is None else np.asarray(valid[t], bool)
+            field = coding.synthesize(avatar.targets, avatar.take_coordinates[t])
+            row += [(f"take {avatar.takes[t]}: measured", np.linalg.norm(displacement[t], axis=1), shown),
+                    (f"synthesised, {avatar.n_coordinates} coordinates", np.linalg.norm(field, axis=1), None),
+                    (f"|difference|: {100 * avatar.take_residual[t]:.1f} %",
+                     np.linalg.norm(field - displacement[t], axis=1), shown)]
+        panels.append(row)
+    columns = len(panels[0])
+    field_columns = [c for c in range(columns) if c % 3 != 2]
+    vmax = max(max(float(np.nanmax(np.where(p[2] if p[2] is not None else True, p[1], 0))) for p in
+                   (row[c] for c in field_columns)) for row in panels) or 1e-9
+    emax = max(max(float(np.max(np.where(row[c][2] if row[c][2] is not None else True, row[c][1], 0)))
+                   for c in range(2, columns, 3)) for row in panels) or 1e-9
+    fig, axes = plt.subplots(len(panels), columns, figsize=(2.7 * columns, 3.0 * len(panels)), squeeze=False)
+    for r, row in enumerate(panels):
+        for c, (title, values, shown) in enumerate(row):
+            ax = axes[r, c]
+            tri = mtri.Triangulation(xy[:, 0], xy[:, 1], faces)
+            if shown is not None:
+                tri.set_mask(~shown[faces].all(axis=1))
+            error = c % 3 == 2
+            art = ax.tripcolor(tri, np.where(np.isfinite(values), values, 0), shading="gouraud",
+                               cmap="viridis" if error else "magma", vmin=0, vmax=emax if error else vmax)
+            ax.plot(*xy[np.r_[_outline(faces), _outline(faces)[:1]]].T, color="0.6", lw=0.5)
+            ax.set_aspect("equal")
+            ax.set_axis_off()
+            shown_values = values if shown is None else values[shown]
+            ax.set_title(f"{title}\nmax {np.max(shown_values):.2f} mm", fontsize=7.5)
+            if error:
+                error_art = art
+            else:
+                field_art = art
+    fig.subplots_adjust(bottom=0.1, top=0.9, wspace=0.05, hspace=0.25)
+    fig.colorbar(field_art, cax=fig.add_axes([0.12, 0.05, 0.34, 0.015]), orientation="horizontal",
+                 label="displacement magnitude (mm), measured and synthesised")
+    fig.colorbar(error_art, cax=fig.add_axes([0.56, 0.05, 0.34, 0.015]), orientation="horizontal",
+                 label="difference magnitude (mm)")
+    fig.suptitle(f"Measured against synthesised from {avatar.n_coordinates} semantic coordinates", fontsize=10)
+    _save(fig, path)
+    plt.close(fig)
+
+
+def _outline(faces) -> np.ndarray:
+    """The longest border loop of the mesh (the face's outline), for drawing."""
+    from .mesh import border_loops
+
+    loops = border_loops(np.asarray(faces))
+    return np.asarray(loops[0]) if loops else np.zeros(0, int)

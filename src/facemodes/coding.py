@@ -344,3 +344,13 @@ def write_semantic(path, expressions: list[str], principal: np.ndarray, shapes: 
         f.create_dataset("expressions", data=np.array(expressions, dtype=h5py.string_dtype()), **opts)
         f.create_dataset("principal", data=principal, **opts).attrs["units"] = "mm"
         f.create_dataset("shapes", data=shapes, **opts)
+
+
+def read_semantic(path) -> tuple[list[str], np.ndarray, np.ndarray]:
+    """The semantic file that write_semantic writes: (expressions, principal fields (E, n, 3) mm, shapes (k', n, 3))."""
+    path = Path(path)
+    with h5py.File(path, "r") as f:
+        if f.attrs.get("format") != "facemodes-semantic" or int(f.attrs.get("format_version", -1)) != 2:
+            raise ValueError(f"{path}: not a facemodes semantic file of version 2")
+        names = [n.decode() if isinstance(n, bytes) else str(n) for n in f["expressions"][()]]
+        return names, f["principal"][()], f["shapes"][()]
