@@ -7,6 +7,8 @@ BIN := $(VENV)/bin
 # The venv is rebuilt when the declared dependencies change.
 STAMP := $(VENV)/.installed-$(shell sha1sum pyproject.toml | cut -c1-12)
 DEBIAN_PACKAGES := calculix-ccx mrcal python3-mrcal mrgingham
+# Only the slow tests need these: chromium for the avatar viewer's browser test.
+SLOW_DEBIAN_PACKAGES := chromium
 
 .PHONY: demo test test-slow test-slurm lint system setup clean
 
@@ -40,6 +42,7 @@ test: setup
 
 # The slow tests (a killed-and-recovered workflow run compared with an uninterrupted one, ...): CI runs them too.
 test-slow: setup
+	@$(MAKE) --no-print-directory system DEBIAN_PACKAGES="$(SLOW_DEBIAN_PACKAGES)"
 	$(BIN)/python -m pytest -q -m slow
 
 # A one-node SLURM cluster on this machine (as root; ci/slurm-cluster-test), the workflow run through it.
