@@ -231,3 +231,54 @@ def test_keep_going_finishes_the_other_actors_and_the_log_names_the_bad_file(wor
         assert not (workflow_copy / "results" / "bob" / "neutral" / "neutral.h5").exists()  # no half result kept
     finally:
         image.write_bytes(original)
+
+
+def test_every_hdf5_file_the_workflow_writes_has_format_attributes_and_a_documented_layout(workflow_copy):
+    """Each HDF5 file under results/ and resources/ names its format and version, a doc names that format, and
+    every dataset's name appears in that doc as a path (digits standing for <NN>, dataN and the like)."""
+    import re
+
+    import h5py
+
+    docs = [p.read_text() for p in (ROOT / "docs").glob("*.md")]
+    files = sorted((workflow_copy / "results").rglob("*.h5")) + sorted((workflow_copy / "resources").rglob("*.h5"))
+    formats = set()
+    for path in files:
+        with h5py.File(path) as f:
+            fmt, version = f.attrs.get("format"), f.attrs.get("format_version")
+            assert isinstance(fmt, str) and fmt.startswith("facemodes-") and version is not None, path
+            leaves = set()
+            f.visititems(lambda name, item: leaves.add(name.split("/")[-1]) if isinstance(item, h5py.Dataset)
+                         else None)
+        formats.add(fmt)
+        text = "\n".join(d for d in docs if f"`{fmt}`" in d)
+        assert text, f"{path}: no doc names its format {fmt}"
+        paths = " ".join(re.findall(r"`(/[^`\n]*)`", text))  # the documented paths, as `/group/dataset`
+        for leaf in leaves:
+            pattern = "".join(r"(?:\d+|<?N+>?)" if part.isdigit() else re.escape(part)
+                              for part in re.split(r"(\d+)", leaf) if part)
+            assert re.search(rf"(?:/|\{{|,){pattern}(?:\W|$)", paths), f"{path}: dataset {leaf} ({fmt}) undocumented"
+    assert {"facemodes-modes", "facemodes-animation", "facemodes-phantom-truth", "facemodes-semantic"} <= formats
+
+
+def test_the_avatar_files_keep_what_the_docs_promise(workflow_copy):
+    import meshio
+    import pygltflib
+
+    from facemodes import avatar, coding
+
+    actor = workflow_copy / "results" / "ann"
+    names, principal, _ = coding.read_semantic(actor / "semantic.h5")
+    assert names == ["smile", "sad"]
+    vtu = meshio.read(actor / "modes.vtu")
+    assert np.array_equal(vtu.field_data["frequency_hz"], read_modes(actor / "modes.h5").frequency_hz)
+    for e, name in enumerate(names):
+        points, _, d = avatar.read_avatar_ply(actor / "avatar" / f"{name}.ply")
+        # The avatar is the measured mean expression, not a faint copy of it.
+        assert np.allclose(np.linalg.norm(d, axis=1).max(), np.linalg.norm(principal[e], axis=1).max(), rtol=0.05)
+    gltf = pygltflib.GLTF2().load(str(actor / "avatar.glb"))
+    assert len(gltf.meshes[0].primitives[0].targets) == 2 and gltf.meshes[0].extras["targetNames"] == names
+    page = (actor / "avatar.html").read_text()
+    assert "https://" not in page and len(page) > (actor / "avatar.glb").stat().st_size
+    assert "2 semantic coordinates" in (workflow_copy / "logs" / "synthesis" / "ann.log").read_text()
+    assert (actor / "figures" / "avatar_fields.png").stat().st_size > 20000

@@ -83,8 +83,11 @@ def gltf_extras(avatar: Avatar) -> dict:
 
 def caption(avatar: Avatar, e: int) -> str:
     """What a figure says under an expression: its coordinate count and its error against the measured mean."""
-    return (f"{avatar.expressions[e]}: {avatar.n_coordinates} semantic coordinates\n"
-            f"error {100 * avatar.error[e]:.1f} %, max {avatar.max_error_mm[e]:.2f} mm")
+    name = avatar.expressions[e]
+    takes = avatar.take_residual[[t.split("/")[0] == name for t in avatar.takes]]
+    return (f"{name}: {avatar.n_coordinates} semantic coordinates\n"
+            f"error {100 * avatar.error[e]:.1f} %, max {avatar.max_error_mm[e]:.2f} mm\n"
+            f"its takes: {100 * np.median(takes):.1f} % median")
 
 
 def write_avatar_ply(path, vertices, faces, displacement) -> None:
@@ -259,6 +262,30 @@ def write_front_view(path, vertices, faces, grey, displacement=None) -> None:
             raise OSError(f"{path}: the picture could not be written")
 
 
+ARROW_SCALE = 3.0
+
+
+def _arrows(ax, vertices, frame, displacement, n: int = 120) -> None:
+    """The in-plane motion of the nodes that move most (at most n of them, spread by a greedy pick), drawn
+    ARROW_SCALE times longer than it is: a smile's millimetres are a few pixels at the figure's scale."""
+    magnitude = np.linalg.norm(displacement, axis=1)
+    if magnitude.max() <= 0:
+        return
+    xy = (vertices - vertices.mean(axis=0)) @ frame[:2].T
+    uv = displacement @ frame[:2].T
+    spacing = 0.04 * np.ptp(xy, axis=0).max()
+    chosen = []
+    for i in np.argsort(-magnitude):
+        if magnitude[i] < 0.25 * magnitude.max() or len(chosen) >= n:
+            break
+        if all(np.hypot(*(xy[i] - xy[j])) > spacing for j in chosen):
+            chosen.append(i)
+    chosen = np.array(chosen, int)
+    # Arrows start at the moved point's neutral position: the texture under them is the neutral's.
+    ax.quiver(xy[chosen, 0], xy[chosen, 1], uv[chosen, 0], uv[chosen, 1], angles="xy", scale_units="xy",
+              scale=1 / ARROW_SCALE, color="#ffd21f", width=0.006, headwidth=3.5, headlength=4)
+
+
 def plot_avatars(path, vertices, faces, avatar: Avatar, grey) -> None:
     """The textured avatar from the front, neutral and each expression synthesised from its semantic coordinates
     (top), and the same expressions coloured by displacement magnitude on one scale (bottom); each titled with
@@ -277,13 +304,15 @@ def plot_avatars(path, vertices, faces, avatar: Avatar, grey) -> None:
     for e in range(E):
         moved = vertices + fields[e]
         _draw(axes[0, e + 1], vertices, faces, frame, grey * _lambert(moved, faces, frame), fields[e])
+        _arrows(axes[0, e + 1], vertices, frame, fields[e])
         axes[0, e + 1].set_title(caption(avatar, e), fontsize=8)
         art = _draw(axes[1, e + 1], vertices, faces, frame, np.linalg.norm(fields[e], axis=1), fields[e],
                     cmap="magma", vmax=vmax)
         axes[1, e + 1].set_title(f"{avatar.expressions[e]}: |displacement|", fontsize=8)
     fig.colorbar(art, ax=axes[1].tolist(), shrink=0.7, label="displacement magnitude (mm)")
-    fig.suptitle(f"Avatar: each mean expression from {avatar.n_coordinates} semantic coordinates "
-                 "(texture: the neutral's left image)", fontsize=10)
+    fig.suptitle(f"Avatar: each mean expression from {avatar.n_coordinates} semantic coordinates, true scale "
+                 f"(texture: the neutral's left image; arrows: the motion in the picture's plane x {ARROW_SCALE:g})",
+                 fontsize=9)
     _save(fig, path)
     plt.close(fig)
 
