@@ -11,7 +11,13 @@ rule synthesis:
         displacements="results/{actor}/displacements.h5",
         rig="results/rig.json",
         code=package_code(
-            "avatar", "avatar_gltf", "viewer", "coding", "report", "reconstruct"
+            "avatar",
+            "avatar_gltf",
+            "viewer",
+            "coding",
+            "mesh",
+            "report",
+            "reconstruct",
         ),
     output:
         avatar=directory("results/{actor}/avatar"),
