@@ -36,7 +36,8 @@ with logged(snakemake.log[0]):
         field = body.displacement[e]
         avatar.write_avatar_ply(out / f"{name}.ply", basis.vertices, basis.faces, field)
         avatar.write_textured_obj(out / f"{name}.obj", basis.vertices + field, basis.faces, uv, out / "texture.png")
-        avatar.write_animation(out, basis.vertices, basis.faces, field, name=name)
+        avatar.write_animation(out, basis.vertices, basis.faces, field, name=name,
+                               note=f"{body.n_coordinates} semantic coordinates")
         avatar.write_front_view(out / f"{name}.png", basis.vertices, basis.faces, grey, field)
     avatar.plot_avatars(snakemake.output.figure, basis.vertices, basis.faces, body, grey)
     avatar.plot_fields(snakemake.output.fields, basis.vertices, basis.faces, body, d.displacement, d.valid)

@@ -142,6 +142,18 @@ def test_the_glb_holds_the_neutral_its_texture_and_one_morph_target_per_expressi
     assert gltf.meshes[0].extras["targetNames"] == body.expressions
     assert [a.name for a in gltf.animations] == body.expressions
     blob = gltf.binary_blob()
+    # What the glTF 2.0 spec requires of the layout: aligned views inside the one buffer, accessors inside their
+    # views, min/max on every POSITION accessor (the morph targets' too), indices within the vertices.
+    assert gltf.buffers[0].byteLength == len(blob) and len(gltf.buffers) == 1
+    for view in gltf.bufferViews:
+        assert view.byteOffset % 4 == 0 and view.byteOffset + view.byteLength <= len(blob)
+    sizes = {"SCALAR": 1, "VEC2": 2, "VEC3": 3}
+    for acc in gltf.accessors:
+        itemsize = {5126: 4, 5123: 2, 5125: 4}[acc.componentType]
+        assert acc.count * sizes[acc.type] * itemsize <= gltf.bufferViews[acc.bufferView].byteLength
+    for index in [primitive.attributes.POSITION] + [t["POSITION"] for t in primitive.targets]:
+        assert gltf.accessors[index].min is not None and gltf.accessors[index].max is not None
+    assert gltf.meshes[0].weights == [0.0] * 3
 
     def read(index, width):
         acc = gltf.accessors[index]

@@ -142,9 +142,10 @@ def write_textured_obj(path, vertices, faces, uv, texture_file) -> None:
         tmp.write_text("\n".join(lines) + "\n")
 
 
-def write_animation(folder, vertices, faces, displacement, frames: int = 12, name: str = "expression") -> dict:
+def write_animation(folder, vertices, faces, displacement, frames: int = 12, name: str = "expression",
+                    note: str = "") -> dict:
     """Neutral to expression in `frames` steps: an XDMF time series (ParaView) and a GIF preview (front view,
-    coloured by displacement magnitude). Returns the paths written."""
+    coloured by displacement magnitude, titled with `note`, e.g. the coordinates used). Returns the paths written."""
     import meshio
 
     from .report import _pyplot, face_frame
@@ -191,7 +192,7 @@ def write_animation(folder, vertices, faces, displacement, frames: int = 12, nam
         ax.tripcolor(xy[:, 0], xy[:, 1], faces, steps[i] * magnitude, shading="gouraud", cmap="magma",
                      vmin=0, vmax=max(magnitude.max(), 1e-9))
         ax.set_aspect("equal")
-        ax.set_title(f"{name}: {100 * steps[i]:.0f} %", fontsize=9)
+        ax.set_title(f"{name}: {100 * steps[i]:.0f} %" + (f"\n{note}" if note else ""), fontsize=9)
 
     gif = folder / f"{name}.gif"
     with replacing(gif) as tmp_gif:
