@@ -52,6 +52,12 @@ def test_the_semantic_avatar_keeps_the_measured_expression(actor):
     assert (np.linalg.norm(natural, axis=2).max(axis=1) < 0.5 * measured).all()
     # Each take coded with the three coordinates: a few per cent (take-to-take variation), not zero.
     assert 0.01 < np.median(body.take_residual) < 0.15
+    # A basis whose first vectors are not the means (one mean the others make up) is refused, not mislabelled.
+    twice = np.concatenate([means[:1], 2 * means[:1], means[1:]])
+    semantic = coding.semantic_basis(twice, basis.shapes, M)
+    with pytest.raises(ValueError, match="does not start with the mean expressions"):
+        avatar.semantic_avatar(["smile", "big smile", "sad", "anger"], twice, semantic, M, actor["d"],
+                               actor["valid"], actor["takes"])
 
 
 def test_each_expression_looks_different_from_the_neutral(actor):

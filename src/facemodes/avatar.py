@@ -53,6 +53,14 @@ def semantic_avatar(expressions, principal, semantic_shapes, M, displacement, va
     fields `principal` (E, n, 3). `takes` name the rows of `displacement` as `expression/take`."""
     E = len(expressions)
     targets = np.asarray(semantic_shapes[:E], float)
+    principal = np.asarray(principal, float)
+    # The first E semantic modes span the means unless Gram-Schmidt dropped one (a mean that the others make up):
+    # then the i-th target is no longer the i-th expression's, and the names would lie.
+    for e in range(E):  # the e-th mean lies in the span of the first e + 1 modes, not of the first e
+        before = coding.project(targets[:e], M, principal[e]).residual[0] if e else 1.0
+        if before < 1e-7 or coding.project(targets[: e + 1], M, principal[e]).residual[0] > 1e-6:
+            raise ValueError(f"the semantic basis does not start with the mean expressions (expression "
+                             f"{expressions[e]} is not in its first {e + 1} modes: it depends on the others)")
     fit = coding.project(targets, M, displacement, valid)
     labels = [t.split("/")[0] for t in takes]
     missing = [e for e in expressions if e not in labels]
@@ -62,7 +70,6 @@ def semantic_avatar(expressions, principal, semantic_shapes, M, displacement, va
     order = [stats.expressions.index(e) for e in expressions]
     coords, n_takes = stats.mean[order], stats.n_takes[order]
     synthesised = coding.synthesize(targets, coords)
-    principal = np.asarray(principal, float)
     diff = (synthesised - principal).reshape(E, -1)
     flat = principal.reshape(E, -1)
     norm = np.sqrt(np.einsum("ij,ij->i", flat, (M @ flat.T).T))
