@@ -1,23 +1,221 @@
-"""Writing files so that nothing is ever half-written: a temporary name in the same folder, then a rename."""
+"""Writing files so that nothing is ever half-written, and a set of files appears as a set.
+
+One file writer (:func:`replacing`, :func:`replacing_all` for several files that belong together) and one folder
+writer (:func:`replacing_dir`): everything is made under a hidden temporary name beside its final name
+(``.NAME.tmp-HOST-PID.EXT``), then renamed into place. A failure, Ctrl-C or SIGTERM (Snakemake, SLURM or `timeout`
+cancelling a job) removes the temporary; what a SIGKILL leaves behind is swept by the next write to that folder
+(temporaries of this host whose process is gone).
+"""
 
 from __future__ import annotations
 
 import contextlib
+import hashlib
+import json
 import os
+import re
+import shutil
+import signal
+import socket
+import threading
 from collections.abc import Iterator
 from pathlib import Path
+
+_HOST = re.sub(r"[^A-Za-z0-9-]", "-", socket.gethostname().split(".")[0]) or "host"
+_TMP = re.compile(r"^\.(?P<stem>.*)\.(?:tmp|old)-(?P<host>[A-Za-z0-9-]+)-(?P<pid>\d+)(?P<suffix>\.[^.]*)?$")
+MANIFEST = "facemodes-set.json"
+
+
+class SetError(ValueError):
+    """A folder whose files are not the set that was written together (a mixed or incomplete set)."""
+
+
+def temporary_name(path, kind: str = "tmp") -> Path:
+    """The hidden temporary beside `path`, same suffix (writers that go by the extension still work)."""
+    path = Path(path)
+    return path.with_name(f".{path.stem}.{kind}-{_HOST}-{os.getpid()}{path.suffix}")
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def sweep(folder) -> list[Path]:
+    """Remove the temporaries in `folder` left by killed writers (this host, process gone); returns them."""
+    removed = []
+    try:
+        entries = list(Path(folder).iterdir())
+    except OSError:
+        return removed
+    for entry in entries:
+        m = _TMP.match(entry.name)
+        if not m or m["host"] != _HOST or int(m["pid"]) == os.getpid() or _alive(int(m["pid"])):
+            continue
+        if entry.is_dir() and not entry.is_symlink():
+            shutil.rmtree(entry, ignore_errors=True)
+        else:
+            entry.unlink(missing_ok=True)
+        removed.append(entry)
+    return removed
+
+
+# SIGTERM becomes SystemExit while a temporary exists, so the `except BaseException` below removes it; the
+# handler is put back when the last temporary is gone (and only replaced where nobody installed their own).
+_lock = threading.Lock()
+_depth = 0
+_previous = None
+
+
+def _on_sigterm(signum, frame):
+    raise SystemExit(128 + signum)
+
+
+@contextlib.contextmanager
+def _cleanup_on_sigterm() -> Iterator[None]:
+    global _depth, _previous
+    main = threading.current_thread() is threading.main_thread()
+    with _lock:
+        if main and _depth == 0:
+            current = signal.getsignal(signal.SIGTERM)
+            _previous = current
+            if current in (signal.SIG_DFL, None):
+                signal.signal(signal.SIGTERM, _on_sigterm)
+        _depth += main
+    try:
+        yield
+    finally:
+        with _lock:
+            _depth -= main
+            if main and _depth == 0 and _previous is not None:
+                if signal.getsignal(signal.SIGTERM) is _on_sigterm:
+                    signal.signal(signal.SIGTERM, _previous)
+                _previous = None
+
+
+def _remove(path: Path) -> None:
+    if path.is_dir() and not path.is_symlink():
+        shutil.rmtree(path, ignore_errors=True)
+    else:
+        path.unlink(missing_ok=True)
+
+
+@contextlib.contextmanager
+def replacing_all(*paths) -> Iterator[list[Path]]:
+    """Yield a temporary path beside each of `paths`; when the block succeeds rename them all into place, when it
+    fails (or is cancelled) remove them all: files that belong together (a modes file and its VTU, a figure
+    pair) appear together or not at all."""
+    paths = [Path(p) for p in paths]
+    tmps = [temporary_name(p) for p in paths]
+    for path in paths:
+        path.parent.mkdir(parents=True, exist_ok=True)
+    for folder in {p.parent for p in paths}:
+        sweep(folder)
+    with _cleanup_on_sigterm():
+        try:
+            yield tmps
+            for tmp, path in zip(tmps, paths):
+                if not tmp.exists():
+                    raise OSError(f"{path}: the writer produced no file")
+            for tmp, path in zip(tmps, paths):
+                os.replace(tmp, path)
+        except BaseException:
+            for tmp in tmps:
+                _remove(tmp)
+            raise
 
 
 @contextlib.contextmanager
 def replacing(path) -> Iterator[Path]:
-    """Yield a temporary path beside `path` (same suffix, so writers that go by the extension work); rename it to
-    `path` when the block succeeds, remove it when it fails. Readers, and Snakemake, never see a partial file."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.stem}.{os.getpid()}.tmp{path.suffix}")
-    try:
+    """Yield a temporary path beside `path` (same suffix); rename it to `path` when the block succeeds, remove it
+    when it fails. Readers, and Snakemake, never see a partial file."""
+    with replacing_all(path) as (tmp,):
         yield tmp
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
+
+
+def _digest(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def write_manifest(folder) -> Path:
+    """List every file under `folder` with its size and SHA-256 (MANIFEST), so readers can tell a set written
+    together from a mixed one."""
+    folder = Path(folder)
+    files = {}
+    for path in sorted(p for p in folder.rglob("*") if p.is_file() and p.name != MANIFEST):
+        files[path.relative_to(folder).as_posix()] = {"bytes": path.stat().st_size, "sha256": _digest(path)}
+    manifest = folder / MANIFEST
+    manifest.write_text(json.dumps({"format": "facemodes-set", "format_version": 1, "files": files}, indent=1))
+    return manifest
+
+
+def check_set(folder, names) -> None:
+    """Raise SetError unless each of `names` in `folder` is the file its manifest lists (same size and SHA-256)."""
+    folder = Path(folder)
+    try:
+        listed = json.loads((folder / MANIFEST).read_text())["files"]
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise SetError(f"{folder}: no readable {MANIFEST} (not a complete set written by facemodes; write it "
+                       f"again)") from exc
+    for name in names:
+        path, entry = folder / name, listed.get(name)
+        if entry is None:
+            raise SetError(f"{path}: not part of the set {folder / MANIFEST} lists")
+        if not path.is_file():
+            raise SetError(f"{path}: missing from the set {folder / MANIFEST} lists")
+        if path.stat().st_size != entry["bytes"] or _digest(path) != entry["sha256"]:
+            raise SetError(f"{path}: not the file written with the rest of {folder} (a mixed set: another run "
+                           f"replaced it, or it was copied in); write the folder again")
+
+
+@contextlib.contextmanager
+def replacing_dir(directory, members=(), manifest: bool = True) -> Iterator[Path]:
+    """Yield an empty temporary folder beside `directory`; when the block succeeds write its manifest and put it
+    in the place of `directory` (an earlier one is renamed aside, then removed), so the folder's files always
+    come from one run. A failure or cancellation removes the temporary. An existing `directory` is replaced only
+    when empty, a set written here before (it has a manifest), or holding nothing but `members`: other files in it
+    are the user's, and are refused rather than removed (`members` None: the caller has checked). Without
+    `manifest`, no manifest is written (a format with its own marker)."""
+    directory = Path(directory)
+    if directory.is_dir() and members is not None:
+        foreign = sorted(p.name for p in directory.iterdir() if p.name not in set(members) | {MANIFEST})
+        if foreign and not (directory / MANIFEST).is_file():
+            raise FileExistsError(f"{directory}: holds other files ({', '.join(foreign[:3])}"
+                                  f"{', ...' if len(foreign) > 3 else ''}); not replacing it (choose an empty or new "
+                                  f"folder)")
+    if directory.exists() and not directory.is_dir():
+        raise FileExistsError(f"{directory}: exists and is not a folder")
+    directory.parent.mkdir(parents=True, exist_ok=True)
+    sweep(directory.parent)
+    tmp, old = temporary_name(directory), temporary_name(directory, "old")
+    with _cleanup_on_sigterm():
+        _remove(tmp)
+        tmp.mkdir()
+        try:
+            yield tmp
+            if manifest:
+                write_manifest(tmp)
+            moved = False
+            if directory.exists():
+                _remove(old)
+                os.replace(directory, old)
+                moved = True
+            try:
+                os.replace(tmp, directory)
+            except BaseException:
+                if moved:
+                    os.replace(old, directory)
+                raise
+        except BaseException:
+            _remove(tmp)
+            raise
+        _remove(old)

@@ -4,13 +4,12 @@ from the actor's neutral image, and a short animation from neutral to the expres
 from __future__ import annotations
 
 import contextlib
-import os
 from pathlib import Path
 
 import cv2
 import numpy as np
 
-from .atomic import replacing
+from .atomic import replacing, replacing_all
 
 
 def texture_coordinates(vertices_left, K, dist, image_size) -> np.ndarray:
@@ -48,18 +47,14 @@ def write_animation(folder, vertices, faces, displacement, frames: int = 12, nam
     folder.mkdir(parents=True, exist_ok=True)
     xdmf = folder / f"{name}.xdmf"
     steps = np.linspace(0.0, 1.0, frames)
-    tmp = folder / f".{name}.tmp.xdmf"
-    # meshio puts the heavy data in the working folder, named after the XDMF file: write from inside `folder`.
-    with contextlib.chdir(folder), meshio.xdmf.TimeSeriesWriter(tmp.name) as writer:
-        writer.write_points_cells(vertices, [("triangle", np.asarray(faces))])
-        for s in steps:
-            writer.write_data(float(s), point_data={"displacement": s * displacement})
-    # meshio names the heavy data after the XDMF file: keep both under their final names.
-    heavy = tmp.with_suffix(".h5")
-    text = tmp.read_text().replace(heavy.name, f"{name}.h5")
-    os.replace(heavy, folder / f"{name}.h5")
-    tmp.write_text(text)
-    os.replace(tmp, xdmf)
+    # The XDMF file and its heavy data are one set; meshio puts the heavy data in the working folder, named after
+    # the XDMF file (the set's temporary names agree on that): write from inside `folder`, then name the final one.
+    with replacing_all(xdmf, folder / f"{name}.h5") as (tmp, heavy):
+        with contextlib.chdir(folder), meshio.xdmf.TimeSeriesWriter(tmp.name) as writer:
+            writer.write_points_cells(vertices, [("triangle", np.asarray(faces))])
+            for s in steps:
+                writer.write_data(float(s), point_data={"displacement": s * displacement})
+        tmp.write_text(tmp.read_text().replace(heavy.name, f"{name}.h5"))
 
     plt = _pyplot()
     from matplotlib.animation import FuncAnimation, PillowWriter

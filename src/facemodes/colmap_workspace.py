@@ -18,18 +18,16 @@ camera's frame, toward the camera. 0 marks a pixel with no measurement.
 
 from __future__ import annotations
 
-import contextlib
 import copy
 import json
-import os
 import shutil
 import tempfile
-from collections.abc import Iterator
 from pathlib import Path
 
 import cv2
 import numpy as np
 
+from .atomic import replacing_dir
 from .reconstruct import Reconstruction, grid_mesh
 
 WORKSPACE_FORMAT = "facemodes-colmap-workspace"
@@ -275,38 +273,14 @@ def _replaceable(directory: Path) -> bool:
     return directory.is_dir() and (not any(directory.iterdir()) or (directory / MARKER).is_file())
 
 
-@contextlib.contextmanager
-def _replacing_dir(directory: Path) -> Iterator[Path]:
-    """Yield an empty temporary directory beside `directory`; when the block succeeds, put it in its place (an
-    earlier workspace there is renamed aside, then removed). A failure removes it: `directory` is never seen half
-    written."""
+def _replacing_dir(directory: Path):
+    """The workspace is written as a folder set (facemodes.atomic.replacing_dir): an existing `directory` is
+    replaced only if it is empty or an earlier such workspace."""
     directory = Path(directory)
     if directory.exists() and not _replaceable(directory):
         raise FileExistsError(f"{directory}: exists and is not a facemodes COLMAP workspace (no {MARKER}); "
                               f"not replacing it")
-    directory.parent.mkdir(parents=True, exist_ok=True)
-    tmp = directory.with_name(f".{directory.name}.{os.getpid()}.tmp")
-    shutil.rmtree(tmp, ignore_errors=True)
-    tmp.mkdir()
-    try:
-        yield tmp
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
-    old = None
-    if directory.exists():
-        old = directory.with_name(f".{directory.name}.{os.getpid()}.old")
-        shutil.rmtree(old, ignore_errors=True)
-        os.replace(directory, old)
-    try:
-        os.replace(tmp, directory)
-    except BaseException:
-        if old is not None:
-            os.replace(old, directory)
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
-    if old is not None:
-        shutil.rmtree(old, ignore_errors=True)
+    return replacing_dir(directory, members=None, manifest=False)
 
 
 def _check_image(image: np.ndarray, size, side: str) -> np.ndarray:

@@ -209,33 +209,43 @@ def neutral_mesh(rec: Reconstruction) -> tuple[np.ndarray, np.ndarray]:
     return rec.points[rec.valid], index[grid_mesh(rec.valid, rec.grid_shape)]
 
 
-def write_neutral(directory, rec: Reconstruction, left_image: np.ndarray, attrs: dict | None = None) -> None:
+NEUTRAL_SET = ("neutral.h5", "neutral.ply", "left.png", "colmap")
+
+
+def write_neutral(directory, rec: Reconstruction, left_image: np.ndarray, attrs: dict | None = None,
+                  also=None) -> None:
     """DIR/neutral.h5 (the measurement grid, which tracking reads), DIR/neutral.ply (the mesh, mm, left camera
-    frame) and DIR/left.png (the neutral left image tracking correlates from). Each written atomically."""
+    frame) and DIR/left.png (the neutral left image tracking correlates from), and whatever `also(folder)` writes
+    (the COLMAP workspace), as one set: made in a temporary folder beside DIR with a manifest, then renamed into
+    place (facemodes.atomic.replacing_dir), so DIR never holds files of two runs."""
     import h5py
 
-    from .atomic import replacing
+    from .atomic import replacing_dir
     from .mesh import write_surface
 
-    directory = Path(directory)
-    directory.mkdir(parents=True, exist_ok=True)
-    with replacing(directory / "neutral.h5") as tmp, h5py.File(tmp, "w") as f:
-        f.attrs["format"], f.attrs["format_version"] = NEUTRAL_FORMAT, NEUTRAL_VERSION
-        f.attrs["units"] = "mm, left camera frame (x right, y down, z forward); px"
-        for key, value in (attrs or {}).items():
-            f.attrs[key] = value
-        f.attrs["grid_shape"] = np.array(rec.grid_shape)
-        vertices, faces = neutral_mesh(rec)
-        for name in ("pixels", "matched", "points", "zncc", "valid", "pixels_left"):
-            f.create_dataset(name, data=getattr(rec, name), track_times=False)
-    write_surface(directory / "neutral.ply", vertices, faces)
-    with replacing(directory / "left.png") as tmp:
-        cv2.imwrite(str(tmp), left_image)
+    with replacing_dir(directory, members=NEUTRAL_SET) as folder:
+        with h5py.File(folder / "neutral.h5", "w") as f:
+            f.attrs["format"], f.attrs["format_version"] = NEUTRAL_FORMAT, NEUTRAL_VERSION
+            f.attrs["units"] = "mm, left camera frame (x right, y down, z forward); px"
+            for key, value in (attrs or {}).items():
+                f.attrs[key] = value
+            f.attrs["grid_shape"] = np.array(rec.grid_shape)
+            vertices, faces = neutral_mesh(rec)
+            for name in ("pixels", "matched", "points", "zncc", "valid", "pixels_left"):
+                f.create_dataset(name, data=getattr(rec, name), track_times=False)
+        write_surface(folder / "neutral.ply", vertices, faces)
+        if not cv2.imwrite(str(folder / "left.png"), left_image):
+            raise OSError(f"{directory / 'left.png'}: could not write the image")
+        if also is not None:
+            also(folder)
 
 
 def read_neutral(directory) -> tuple[Reconstruction, np.ndarray]:
-    """The measurement grid and the neutral left image of a reconstruct output folder."""
+    """The measurement grid and the neutral left image of a reconstruct output folder, refused unless both are
+    of the set written together (its manifest)."""
     import h5py
+
+    from .atomic import SetError, check_set
 
     directory = Path(directory)
     path = directory / "neutral.h5"
@@ -250,6 +260,10 @@ def read_neutral(directory) -> tuple[Reconstruction, np.ndarray]:
     left = cv2.imread(str(directory / "left.png"), cv2.IMREAD_GRAYSCALE)
     if left is None:
         raise MeasurementError(f"{directory / 'left.png'}: missing or not a readable image")
+    try:
+        check_set(directory, ("neutral.h5", "left.png"))
+    except SetError as exc:
+        raise MeasurementError(str(exc)) from exc
     return Reconstruction(grid_shape=grid_shape, **data), left
 
 
@@ -267,11 +281,13 @@ def measure_neutral(rig_path, left_path, right_path, out_dir, step: int = 4, rad
     rec = reconstruct(rig, left, right, step=step, radius=radius, zncc_min=zncc_min, log=log)
     if rec.valid.sum() < 3:
         raise MeasurementError(f"{left_path}, {right_path}: no surface could be matched ({rec.valid.sum()} points)")
-    write_neutral(out_dir, rec, left, {"left_image": str(left_path), "right_image": str(right_path),
-                                       "rig_file": str(rig_path), "step_px": step, "subset_radius_px": radius,
-                                       "zncc_min": zncc_min, **(attrs or {})})
+    also = None
     if colmap:
         from .colmap_workspace import write_workspace
 
-        write_workspace(Path(out_dir) / "colmap", rig, left, right, rec, log=log)
+        def also(folder):
+            write_workspace(folder / "colmap", rig, left, right, rec, log=log)
+    write_neutral(out_dir, rec, left, {"left_image": str(left_path), "right_image": str(right_path),
+                                       "rig_file": str(rig_path), "step_px": step, "subset_radius_px": radius,
+                                       "zncc_min": zncc_min, **(attrs or {})}, also=also)
     return rec
