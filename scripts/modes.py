@@ -1,14 +1,13 @@
 from facemodes import config as cfg
 from facemodes.fem import build_modal_basis
-from facemodes.mesh import check_surface, read_surface
+from facemodes.mesh import read_face_surface
 from facemodes.modes_file import write_modes, write_vtu
 from facemodes.provenance import provenance
 from facemodes.scripting import logged
 
 with logged(snakemake.log[0]):
     config = cfg.validate(snakemake.config)
-    vertices, faces = read_surface(snakemake.input.mesh)
-    check_surface(vertices, faces, snakemake.input.mesh, need_border=config["modes"]["boundary"] != "free")
+    vertices, faces = read_face_surface(snakemake.input.mesh, need_border=config["modes"]["boundary"] != "free")
     basis = build_modal_basis(vertices, faces, config, log=print)
     write_modes(snakemake.output.modes, basis, provenance(config, mesh_file=snakemake.input.mesh))
     write_vtu(snakemake.output.vtu, basis)

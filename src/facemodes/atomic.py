@@ -113,7 +113,10 @@ def replacing_all(*paths) -> Iterator[list[Path]]:
     paths = [Path(p) for p in paths]
     tmps = [temporary_name(p) for p in paths]
     for path in paths:
-        path.parent.mkdir(parents=True, exist_ok=True)
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise OSError(f"{path}: cannot make its folder {path.parent} ({exc.strerror or exc})") from exc
     for folder in {p.parent for p in paths}:
         sweep(folder)
     with _cleanup_on_sigterm():

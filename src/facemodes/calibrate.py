@@ -35,17 +35,42 @@ class CalibrationError(ValueError):
     """Calibration input that cannot be used; the message names the file and the problem."""
 
 
+def check_board(board: Board, source: str) -> Board:
+    """Refuse a board that no detector can find: sizes that are no lengths, too few squares, a dictionary OpenCV
+    lacks or one with fewer markers than the board holds. `source` (the file or the option) starts the message."""
+    if board.squares_x < 3 or board.squares_y < 3:
+        raise CalibrationError(f"{source}: {board.squares_x}x{board.squares_y} squares; a board needs at least 3x3 "
+                               f"squares (2x2 inner corners)")
+    if not (np.isfinite(board.square_mm) and board.square_mm > 0):
+        raise CalibrationError(f"{source}: square size {board.square_mm} mm; expected a length > 0")
+    if board.kind == "charuco":
+        if not (np.isfinite(board.marker_mm) and 0 < board.marker_mm < board.square_mm):
+            raise CalibrationError(f"{source}: marker size {board.marker_mm} mm; expected a length > 0 and under "
+                                   f"the square size {board.square_mm} mm")
+        dictionary = getattr(cv2.aruco, str(board.dictionary), None) if str(board.dictionary).startswith("DICT_") \
+            else None
+        if not isinstance(dictionary, int):
+            raise CalibrationError(f"{source}: OpenCV has no ArUco dictionary {board.dictionary!r} (e.g. "
+                                   f"DICT_5X5_100, DICT_4X4_50)")
+        markers = len(cv2.aruco.getPredefinedDictionary(dictionary).bytesList)
+        needed = board.squares_x * board.squares_y // 2
+        if needed > markers:
+            raise CalibrationError(f"{source}: a {board.squares_x}x{board.squares_y} ChArUco board holds {needed} "
+                                   f"markers, but {board.dictionary} has only {markers}")
+    return board
+
+
 def parse_board(spec: str) -> Board:
     """`charuco:9x7:20:15:DICT_5X5_100` (squares, square and marker size in mm, dictionary) or
     `chessboard:9x6:25` (inner corners, square size in mm)."""
     m = re.fullmatch(r"charuco:(\d+)x(\d+):([\d.]+):([\d.]+):(\w+)", spec)
     if m:
-        if not hasattr(cv2.aruco, m.group(5)):
-            raise CalibrationError(f"board {spec!r}: OpenCV has no dictionary {m.group(5)}")
-        return Board("charuco", int(m.group(1)), int(m.group(2)), float(m.group(3)), float(m.group(4)), m.group(5))
+        return check_board(Board("charuco", int(m.group(1)), int(m.group(2)), float(m.group(3)),
+                                 float(m.group(4)), m.group(5)), f"board {spec!r}")
     m = re.fullmatch(r"chessboard:(\d+)x(\d+):([\d.]+)", spec)
     if m:  # inner corners given: a chessboard of n + 1 squares
-        return Board("chessboard", int(m.group(1)) + 1, int(m.group(2)) + 1, float(m.group(3)))
+        return check_board(Board("chessboard", int(m.group(1)) + 1, int(m.group(2)) + 1, float(m.group(3))),
+                           f"board {spec!r}")
     raise CalibrationError(f"board {spec!r}: expected charuco:SXxSY:SQUARE:MARKER:DICT or chessboard:NXxNY:SQUARE")
 
 
@@ -53,13 +78,15 @@ def read_board_json(path: Path) -> Board:
     try:
         d = json.loads(Path(path).read_text())
         if d["type"] == "charuco":
-            return Board("charuco", int(d["squares_x"]), int(d["squares_y"]), float(d["square_mm"]),
-                         float(d["marker_mm"]), d["dictionary"])
-        if d["type"] == "chessboard":
-            return Board("chessboard", int(d["squares_x"]), int(d["squares_y"]), float(d["square_mm"]))
-        raise KeyError(f"type {d['type']!r}")
-    except (OSError, ValueError, KeyError) as exc:
+            board = Board("charuco", int(d["squares_x"]), int(d["squares_y"]), float(d["square_mm"]),
+                          float(d["marker_mm"]), str(d["dictionary"]))
+        elif d["type"] == "chessboard":
+            board = Board("chessboard", int(d["squares_x"]), int(d["squares_y"]), float(d["square_mm"]))
+        else:
+            raise KeyError(f"type {d['type']!r}")
+    except (OSError, ValueError, KeyError, TypeError) as exc:
         raise CalibrationError(f"{path}: not a usable board description ({exc})") from exc
+    return check_board(board, str(path))
 
 
 def read_grey(path: Path) -> np.ndarray:
@@ -412,4 +439,32 @@ def read_rig(path) -> dict:
         if value.shape not in shapes or not np.isfinite(value).all():
             raise CalibrationError(f"{path}: {name} is {value.tolist()}; expected finite numbers of shape "
                                    + " or ".join("x".join(map(str, s)) for s in shapes))
+    _check_rig_geometry(rig, path)
     return rig
+
+
+def _check_rig_geometry(rig: dict, path) -> None:
+    """What no calibrated rig can be: image sizes that are no sizes, camera matrices with no focal length or a
+    principal point off the image, a rotation that is none, a baseline of zero or in metres."""
+    w, h = (float(v) for v in rig["image_size"])
+    if not (w >= 16 and h >= 16 and w == int(w) and h == int(h)):
+        raise CalibrationError(f"{path}: image_size is {rig['image_size']}; expected width and height in px")
+    for side in ("left", "right"):
+        K = np.asarray(rig[side]["K"], float)
+        if not (K[0, 0] > 0 and K[1, 1] > 0) or np.any(K[2] != [0, 0, 1]) or K[1, 0] != 0:
+            raise CalibrationError(f"{path}: {side}.K is {K.tolist()}; expected a camera matrix [[fx, s, cx], "
+                                   f"[0, fy, cy], [0, 0, 1]] with focal lengths fx, fy > 0 px")
+        if not (-w < K[0, 2] < 2 * w and -h < K[1, 2] < 2 * h):
+            raise CalibrationError(f"{path}: {side}.K's principal point ({K[0, 2]:g}, {K[1, 2]:g}) px is far off "
+                                   f"the {w:g}x{h:g} px image")
+    R = np.asarray(rig["R"], float)
+    if not (np.allclose(R @ R.T, np.eye(3), atol=1e-4) and np.linalg.det(R) > 0):
+        raise CalibrationError(f"{path}: R is {R.tolist()}; expected a rotation matrix (orthonormal, det +1)")
+    baseline = float(np.linalg.norm(rig["T"]))
+    if baseline < 5.0:
+        hint = " (in metres? the rig file is in mm)" if baseline > 0 else ""
+        raise CalibrationError(f"{path}: T is {list(rig['T'])}, a baseline of {baseline:g} mm; a stereo rig's "
+                               f"cameras are tens to hundreds of mm apart{hint}")
+    if baseline > 5000.0:
+        raise CalibrationError(f"{path}: T is {list(rig['T'])}, a baseline of {baseline:g} mm; expected mm, tens "
+                               f"to hundreds of them")

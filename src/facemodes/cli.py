@@ -25,23 +25,13 @@ def cmd_face(args) -> None:
 
 
 def cmd_phantom(args) -> None:
-    from . import config as cfg
     from . import phantom
 
-    config = cfg.load(args.config)
+    config = args.settings
     p = config["phantom"]
-    size = p["image_size"]
-    if args.size:
-        try:
-            size = [int(v) for v in args.size.lower().split("x")]
-        except ValueError:
-            size = []
-        if len(size) != 2 or min(size) < 64:
-            raise ValueError(f"--size must be WIDTHxHEIGHT of at least 64 px, e.g. 1280x1024, not {args.size!r}")
     actors = args.actors if args.actors is not None else config["face"]["actors"]
-    phantom.write_dataset(args.out, seed=p["seed"] if args.seed is None else args.seed, actors=actors,
-                          takes=p["takes"] if args.takes is None else args.takes, image_size=tuple(size),
-                          noise=p["noise"] if args.noise is None else args.noise, n_boards=p["boards"],
+    phantom.write_dataset(args.out, seed=args.seed, actors=actors, takes=args.takes, image_size=tuple(args.size),
+                          noise=args.noise, n_boards=p["boards"],
                           expression_names=p["expressions"], variation=p["variation"],
                           head_motion_deg=p["head_motion_deg"], head_motion_mm=p["head_motion_mm"], log=_log)
     _log(f"wrote the phantom capture session to {args.out}")
@@ -92,11 +82,10 @@ def cmd_track(args) -> None:
 
 
 def cmd_repair(args) -> None:
-    from . import config as cfg
     from . import repair
 
-    r = cfg.load(args.config)["repair"]
-    repaired = repair.repair_file(args.neutral, args.out, target_nodes=args.target_nodes or r["target_nodes"],
+    r = args.settings["repair"]
+    repaired = repair.repair_file(args.neutral, args.out, target_nodes=args.nodes,
                                   max_hole_fraction=r["max_hole_fraction"], crop_radius_mm=r["crop_radius_mm"],
                                   log=_log)
     rep = repaired.report
@@ -116,44 +105,47 @@ def cmd_transfer(args) -> None:
 
 def cmd_modes(args) -> None:
     from . import config as cfg
+    from .atomic import replacing_all
     from .fem import build_modal_basis
-    from .mesh import read_surface
+    from .mesh import read_face_surface
     from .modes_file import write_modes, write_vtu
 
-    config = cfg.load(args.config)
-    vertices, faces = read_surface(args.mesh)
-    if config["modes"]["boundary"] != "free":
-        from .mesh import check_surface
-
-        check_surface(vertices, faces, name=str(args.mesh), need_border=True)
+    config = args.settings
+    vertices, faces = read_face_surface(args.mesh, need_border=config["modes"]["boundary"] != "free")
     basis = build_modal_basis(vertices, faces, config, n_modes=args.n_modes, solver=args.solver, log=_log)
-    write_modes(args.out, basis, {"config_sha256": cfg.checksum(config), "mesh_file": str(args.mesh)})
-    if args.vtu:
-        write_vtu(args.vtu, basis)
+    # The modes file and its VTU are one set: both appear, or neither.
+    with replacing_all(*[p for p in (args.out, args.vtu) if p]) as tmps:
+        write_modes(tmps[0], basis, {"config_sha256": cfg.checksum(config), "mesh_file": str(args.mesh)})
+        if args.vtu:
+            write_vtu(tmps[1], basis)
     f = basis.frequency_hz
     _log(f"wrote {args.out}: {basis.n_modes} modes, {f[0]:.1f} to {f[-1]:.1f} Hz, "
          f"{basis.provenance['wall_time_s']:.1f} s ({basis.provenance['solver']})")
 
 
 def cmd_deck(args) -> None:
-    from . import config as cfg
     from .fem import write_calculix_deck
-    from .mesh import read_surface
+    from .mesh import read_face_surface
 
-    vertices, faces = read_surface(args.mesh)
-    info = write_calculix_deck(args.out, vertices, faces, cfg.load(args.config), args.n_modes)
+    config = args.settings
+    vertices, faces = read_face_surface(args.mesh, need_border=config["modes"]["boundary"] != "free")
+    info = write_calculix_deck(args.out, vertices, faces, config, args.n_modes)
     _log(f"wrote {args.out}: {info['n_nodes']} nodes, {info['n_elements']} {info['element']} elements")
 
 
 def cmd_plot_modes(args) -> None:
     from . import report
+    from .atomic import replacing_all
     from .modes_file import read_modes
 
     basis = read_modes(args.modes)
-    if args.shapes:
-        report.plot_mode_shapes(basis, args.shapes, n=args.n)
-    if args.frequencies:
-        report.plot_frequencies(basis, args.frequencies)
+    outputs = [p for p in (args.shapes, args.frequencies) if p]
+    with replacing_all(*outputs) as tmps:  # the pictures asked for appear together, or none does
+        tmps = dict(zip(outputs, tmps))
+        if args.shapes:
+            report.plot_mode_shapes(basis, tmps[args.shapes], n=args.n_modes)
+        if args.frequencies:
+            report.plot_frequencies(basis, tmps[args.frequencies])
 
 
 def cmd_project(args) -> None:
@@ -185,6 +177,8 @@ def cmd_synthesize(args) -> None:
         raise ValueError(f"{args.coordinates}: no take {args.take!r} (has {', '.join(takes)})")
     c = p.coordinates[takes.index(args.take)]
     k = args.n_modes or len(c)
+    if k > len(c):
+        raise ValueError(f"--n-modes {k}: {args.coordinates} holds only {len(c)} coordinates per take")
     displacement = coding.synthesize(basis.shapes[:k], c[:k])
     write_surface(args.out, basis.vertices + args.scale * displacement, basis.faces,
                   point_data={"displacement": displacement})
@@ -201,118 +195,219 @@ def cmd_info(args) -> None:
         print(f"  {key}: {value}")
 
 
+class _UsageError(Exception):
+    def __init__(self, prog: str, message: str):
+        super().__init__(f"{prog}: error: {message}")
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse's own errors as main()'s one line, not usage text and a SystemExit."""
+
+    def error(self, message):
+        raise _UsageError(self.prog, message)
+
+
+def _size(text: str) -> list[int]:
+    try:
+        size = [int(v) for v in text.lower().split("x")]
+    except ValueError:
+        size = []
+    if len(size) != 2:
+        raise argparse.ArgumentTypeError(f"expected WIDTHxHEIGHT in px, e.g. 1280x1024, not {text!r}")
+    return size
+
+
+def _shown(value) -> str:
+    if isinstance(value, list) and len(value) == 2 and all(isinstance(v, int) for v in value):
+        return f"{value[0]}x{value[1]}"
+    return str(value)
+
+
+def _setting(s, *flags, key=None, schema=None, help, default=None, aliases=(), **kw):
+    """An option that stands for configuration key `key` (or, with no key, a value checked by `schema`): its
+    default and its ranges are the schema's (config.schema.yaml), applied once in main() after the --config file,
+    so that an option and a config key are checked alike. `default`: the help's words for a default that is not a
+    schema value. `aliases`: old spellings that still work, hidden from the help."""
+    from . import config as cfg
+
+    sub = cfg.key_schema(key) if key else dict(schema or {})
+    if "enum" in sub and "choices" not in kw:
+        kw["choices"] = sub["enum"]
+    shown = default if default is not None else _shown(sub["default"]) if "default" in sub else None
+    text = help + (f" (default: {shown}" if shown is not None else " (") + (f"; config key {key})" if key else ")")
+    text = text.replace(" ()", "")
+    action = s.add_argument(*flags, default=None, help=text, **kw)
+    for alias in aliases:
+        s.add_argument(alias, dest=action.dest, default=None, help=argparse.SUPPRESS, **kw)
+    s.get_default("settings_table").append((action.dest, "/".join(flags), key, sub))
+    return action
+
+
+def _sub(sub, name: str, **kw):
+    s = sub.add_parser(name, **kw)
+    s.set_defaults(settings_table=[])
+    return s
+
+
+def _config_option(s, what: str = "") -> None:
+    s.add_argument("--config", type=Path, default=None,
+                   help=f"YAML configuration{what} (default: none, the schema's defaults)")
+
+
 def parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="facemodes", description=__doc__)
+    p = _Parser(prog="facemodes", description=__doc__)
     p.add_argument("--version", action="version", version=f"facemodes {__version__}")
     sub = p.add_subparsers(dest="command", required=True)
 
-    s = sub.add_parser("face", help="write the embedded procedural face surface (PLY, mm)")
-    s.add_argument("--out", required=True, type=Path)
-    s.add_argument("--nodes", type=int, default=3000)
-    s.add_argument("--seed", type=int, default=None, help="actor seed (omitted: the average face)")
+    s = _sub(sub, "face", help="write the embedded procedural face surface (PLY, mm)")
+    s.add_argument("--out", required=True, type=Path, help="the mesh file to write (.ply, .obj, .stl, .vtu)")
+    _setting(s, "--nodes", key="face.nodes", type=int, help="node count of the surface")
+    _setting(s, "--seed", schema={"type": "integer", "minimum": 0}, type=int, default="the average face",
+             help="actor seed")
     s.set_defaults(run=cmd_face)
 
-    s = sub.add_parser("phantom", help="a phantom capture session with its ground truth (images, truth.h5)")
-    s.add_argument("--out", required=True, type=Path)
-    s.add_argument("--seed", type=int, default=None)
-    s.add_argument("--actors", type=int, default=None, help="how many actors (default: the config's face.actors)")
-    s.add_argument("--takes", type=int, default=None)
-    s.add_argument("--size", default=None, help="WIDTHxHEIGHT in px (default 1280x1024)")
-    s.add_argument("--noise", type=float, default=None, help="sensor noise, grey levels")
-    s.add_argument("--config", type=Path, default=None)
+    s = _sub(sub, "phantom", help="a phantom capture session with its ground truth (images, truth.h5)")
+    s.add_argument("--out", required=True, type=Path, help="folder for the session (docs/phantom.md)")
+    _setting(s, "--seed", key="phantom.seed", type=int, help="seed of the rig, boards, speckles and noise")
+    _setting(s, "--actors", schema={"type": "integer", "minimum": 1, "maximum": 1000}, type=int,
+             default="as many as the config's face.actors", help="how many actors")
+    _setting(s, "--takes", key="phantom.takes", type=int, help="takes per expression")
+    _setting(s, "--size", key="phantom.image_size", type=_size, metavar="WxH", help="image size, px")
+    _setting(s, "--noise", key="phantom.noise", type=float, help="sensor noise, grey levels (standard deviation)")
+    _config_option(s, " (its face and phantom sections)")
     s.set_defaults(run=cmd_phantom)
 
-    s = sub.add_parser("calibrate", help="calibrate the stereo rig from board images (rig file, JSON)")
+    s = _sub(sub, "calibrate", help="calibrate the stereo rig from board images (rig file, JSON)")
     s.add_argument("folder", type=Path, help="DATASET/calibration, with left/ and right/ images paired by name")
-    s.add_argument("--out", required=True, type=Path)
+    s.add_argument("--out", required=True, type=Path, help="the rig file to write (JSON, mm)")
     s.add_argument("--board", default=None, help="e.g. charuco:9x7:20:15:DICT_5X5_100 or chessboard:9x6:25 "
                    "(default: FOLDER/board.json)")
-    s.add_argument("--backend", choices=["opencv", "mrcal", "auto"], default="opencv",
-                   help="opencv (default), mrcal (mrcal-calibrate-cameras, LENSMODEL_OPENCV8; its .cameramodel "
-                   "files go beside --out) or auto (mrcal when installed, else opencv)")
+    _setting(s, "--backend", key="calibrate.backend",
+             help="opencv, mrcal (mrcal-calibrate-cameras, LENSMODEL_OPENCV8; its .cameramodel files go beside "
+             "--out) or auto (mrcal when installed, else opencv)")
     s.set_defaults(run=cmd_calibrate)
 
-    s = sub.add_parser("reconstruct", help="the measured neutral face from a stereo pair (mesh, grid, mm)")
+    s = _sub(sub, "reconstruct", help="the measured neutral face from a stereo pair (mesh, grid, mm)")
     s.add_argument("rig", type=Path, help="rig file (facemodes calibrate)")
-    s.add_argument("left", type=Path)
-    s.add_argument("right", type=Path)
-    s.add_argument("--out", required=True, type=Path, help="folder for neutral.ply, neutral.h5, left.png, colmap/")
-    s.add_argument("--no-colmap", action="store_true", help="skip the COLMAP workspace")
-    s.add_argument("--config", type=Path, default=None, help="YAML configuration (its measure section)")
+    s.add_argument("left", type=Path, help="the neutral's left image")
+    s.add_argument("right", type=Path, help="the neutral's right image")
+    s.add_argument("--out", required=True, type=Path,
+                   help="folder for neutral.ply, neutral.h5, left.png, colmap/ (written as one set)")
+    s.add_argument("--no-colmap", action="store_true", help="skip the COLMAP workspace (default: write it)")
+    _config_option(s, " (its measure section)")
     s.set_defaults(run=cmd_reconstruct)
 
-    s = sub.add_parser("track", help="one take's displacement at every measured neutral point (HDF5)")
-    s.add_argument("rig", type=Path)
+    s = _sub(sub, "track", help="one take's displacement at every measured neutral point (HDF5)")
+    s.add_argument("rig", type=Path, help="rig file (facemodes calibrate), the one the neutral was measured with")
     s.add_argument("neutral", type=Path, help="the folder facemodes reconstruct wrote")
     s.add_argument("take", type=Path, help="the take's folder, with left.png and right.png")
-    s.add_argument("--out", required=True, type=Path)
-    s.add_argument("--config", type=Path, default=None)
+    s.add_argument("--out", required=True, type=Path, help="the take file to write (HDF5)")
+    _config_option(s, " (its measure section)")
     s.set_defaults(run=cmd_track)
 
-    s = sub.add_parser("repair", help="the FE surface from the measured neutral (pymeshlab; PLY and a report)")
+    s = _sub(sub, "repair", help="the FE surface from the measured neutral (pymeshlab; PLY and a report)")
     s.add_argument("neutral", type=Path, help="the measured neutral mesh (neutral.ply)")
-    s.add_argument("--out", required=True, type=Path)
-    s.add_argument("--target-nodes", type=int, default=None)
-    s.add_argument("--config", type=Path, default=None, help="YAML configuration (its repair section)")
+    s.add_argument("--out", required=True, type=Path, help="the FE surface to write (PLY; its report beside it)")
+    _setting(s, "--nodes", key="repair.target_nodes", type=int, aliases=("--target-nodes",),
+             help="node count of the FE surface")
+    _config_option(s, " (its repair section)")
     s.set_defaults(run=cmd_repair)
 
-    s = sub.add_parser("transfer", help="a tracked take's displacement on the FE surface's nodes (HDF5)")
+    s = _sub(sub, "transfer", help="a tracked take's displacement on the FE surface's nodes (HDF5)")
     s.add_argument("surface", type=Path, help="the FE surface (facemodes repair)")
     s.add_argument("neutral", type=Path, help="the measured neutral mesh the take was tracked from")
     s.add_argument("take_file", type=Path, help="the take file (facemodes track)")
-    s.add_argument("--out", required=True, type=Path)
+    s.add_argument("--out", required=True, type=Path, help="the displacements file to write (HDF5)")
     s.add_argument("--name", required=True, help="the take's name, e.g. smile/take1")
-    s.add_argument("--config", type=Path, default=None)
+    _config_option(s, " (its repair section)")
     s.set_defaults(run=cmd_transfer)
 
-    s = sub.add_parser("modes", help="the natural modal basis of a surface (HDF5)")
+    s = _sub(sub, "modes", help="the natural modal basis of a surface (HDF5)")
     s.add_argument("mesh", type=Path, help="triangle surface meshio reads (PLY, OBJ, STL, VTU...), mm")
-    s.add_argument("--out", required=True, type=Path)
-    s.add_argument("--n-modes", type=int, default=None)
-    s.add_argument("--solver", choices=["scipy", "calculix", "auto"], default=None)
-    s.add_argument("--config", type=Path, default=None)
-    s.add_argument("--vtu", type=Path, default=None, help="also write the modes as VTU point data")
+    s.add_argument("--out", required=True, type=Path, help="the modes file to write (HDF5)")
+    _setting(s, "--n-modes", key="modes.n_modes", type=int, help="how many modes")
+    _setting(s, "--solver", key="modes.solver", help="eigen solver")
+    _config_option(s)
+    s.add_argument("--vtu", type=Path, default=None,
+                   help="also write the modes as VTU point data, as one set with --out (default: not written)")
     s.set_defaults(run=cmd_modes)
 
-    s = sub.add_parser("deck", help="write the shell model as a CalculiX input deck")
-    s.add_argument("mesh", type=Path)
-    s.add_argument("--out", required=True, type=Path)
-    s.add_argument("--n-modes", type=int, default=None)
-    s.add_argument("--config", type=Path, default=None)
+    s = _sub(sub, "deck", help="write the shell model as a CalculiX input deck")
+    s.add_argument("mesh", type=Path, help="triangle surface meshio reads (PLY, OBJ, STL, VTU...), mm")
+    s.add_argument("--out", required=True, type=Path, help="the deck to write (.inp)")
+    _setting(s, "--n-modes", key="modes.n_modes", type=int, help="how many modes the deck asks ccx for")
+    _config_option(s)
     s.set_defaults(run=cmd_deck)
 
-    s = sub.add_parser("plot-modes", help="pictures of a modes file")
-    s.add_argument("modes", type=Path)
-    s.add_argument("--shapes", type=Path, help="PNG of the first mode shapes")
-    s.add_argument("--frequencies", type=Path, help="PNG of frequency against mode number")
-    s.add_argument("-n", type=int, default=6)
+    s = _sub(sub, "plot-modes", help="pictures of a modes file")
+    s.add_argument("modes", type=Path, help="the modes file (facemodes modes)")
+    s.add_argument("--shapes", type=Path, help="PNG of the first mode shapes (default: not drawn)")
+    s.add_argument("--frequencies", type=Path, help="PNG of frequency against mode number (default: not drawn)")
+    _setting(s, "--n-modes", schema={"type": "integer", "minimum": 1, "maximum": 100, "default": 6}, type=int,
+             aliases=("-n",), help="how many mode shapes to draw")
     s.set_defaults(run=cmd_plot_modes)
 
-    s = sub.add_parser("project", help="coordinates of every take in a modal basis")
-    s.add_argument("modes", type=Path)
+    s = _sub(sub, "project", help="coordinates of every take in a modal basis")
+    s.add_argument("modes", type=Path, help="the modes file (facemodes modes)")
     s.add_argument("displacements", type=Path, help="displacements file (HDF5) or one take as VTU point data")
-    s.add_argument("--out", required=True, type=Path)
-    s.add_argument("--tikhonov", type=float, default=None)
-    s.add_argument("--method", choices=["least-squares", "inner"], default=None)
-    s.add_argument("--config", type=Path, default=None)
+    s.add_argument("--out", required=True, type=Path, help="the coordinates file to write (HDF5)")
+    _setting(s, "--tikhonov", key="coding.tikhonov", type=float,
+             help="Tikhonov weight, relative to the mean diagonal of the normal matrix")
+    _setting(s, "--method", key="coding.method", help="projection")
+    _config_option(s, " (its coding section)")
     s.set_defaults(run=cmd_project)
 
-    s = sub.add_parser("synthesize", help="a take's expression surface rebuilt from its coordinates (PLY, mm)")
-    s.add_argument("modes", type=Path)
-    s.add_argument("coordinates", type=Path)
-    s.add_argument("--take", required=True)
-    s.add_argument("--out", required=True, type=Path)
-    s.add_argument("--n-modes", type=int, default=None, help="keep the first N coordinates only")
-    s.add_argument("--scale", type=float, default=1.0, help="exaggerate the displacement")
+    s = _sub(sub, "synthesize", help="a take's expression surface rebuilt from its coordinates (PLY, mm)")
+    s.add_argument("modes", type=Path, help="the modes file the coordinates were projected on")
+    s.add_argument("coordinates", type=Path, help="the coordinates file (facemodes project)")
+    s.add_argument("--take", required=True, help="the take's name, e.g. smile/take1")
+    s.add_argument("--out", required=True, type=Path, help="the surface to write (PLY, mm)")
+    _setting(s, "--n-modes", schema={"type": "integer", "minimum": 1}, type=int, default="all",
+             help="keep the first N coordinates only")
+    _setting(s, "--scale", schema={"type": "number", "default": 1.0}, type=float, help="exaggerate the displacement")
     s.set_defaults(run=cmd_synthesize)
 
-    s = sub.add_parser("info", help="summary and provenance of a modes file")
-    s.add_argument("modes", type=Path)
+    s = _sub(sub, "info", help="summary and provenance of a modes file")
+    s.add_argument("modes", type=Path, help="the modes file")
     s.set_defaults(run=cmd_info)
     return p
 
 
+def _get(config: dict, key: str):
+    for part in key.split("."):
+        config = config[part]
+    return config
+
+
+def _set(config: dict, key: str, value) -> None:
+    *parents, last = key.split(".")
+    for part in parents:
+        config = config.setdefault(part, {})
+    config[last] = value
+
+
+def _apply_settings(args) -> None:
+    """The command line over the --config file over the schema's defaults, each option checked by its key's
+    schema: `args.settings` is the validated configuration, and every option holds the value that runs."""
+    from . import config as cfg
+
+    config = cfg.load(getattr(args, "config", None))
+    for dest, flags, key, sub in args.settings_table:
+        value = getattr(args, dest)
+        if value is None:
+            if key is not None:
+                setattr(args, dest, _get(config, key))
+            elif "default" in sub:
+                setattr(args, dest, sub["default"])
+            continue
+        cfg.check_value(value, sub, f"{flags} {_shown(value)}")
+        if key is not None:
+            _set(config, key, value)
+    args.settings = config
+
+
 def main(argv=None) -> int:
+    from .atomic import SetError
     from .calculix import CalculixError
     from .calibrate import CalibrationError
     from .config import ConfigError
@@ -320,12 +415,18 @@ def main(argv=None) -> int:
     from .displacements import DisplacementsFileError
     from .modes_file import ModesFileError
 
-    args = parser().parse_args(argv)
     try:
+        args = parser().parse_args(argv)
+    except _UsageError as exc:
+        print(exc, file=sys.stderr)
+        return 2
+    try:
+        _apply_settings(args)
         args.run(args)
-    except (MeshError, ConfigError, ModesFileError, DisplacementsFileError, CalculixError, CalibrationError, ValueError,
-            OSError) as exc:
-        print(f"facemodes {args.command}: error: {exc}", file=sys.stderr)
+    except (MeshError, ConfigError, ModesFileError, DisplacementsFileError, CalculixError, CalibrationError, SetError,
+            ValueError, OSError) as exc:
+        message = " ".join(str(exc).split()) or type(exc).__name__
+        print(f"facemodes {args.command}: error: {message}", file=sys.stderr)
         return 2
     return 0
 

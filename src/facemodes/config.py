@@ -5,6 +5,7 @@ from __future__ import annotations
 import copy
 import hashlib
 import json
+import math
 from pathlib import Path
 
 import jsonschema
@@ -31,7 +32,46 @@ def _with_defaults(validator_class):
                     instance[key] = copy.deepcopy(sub["default"])
         yield from validate_properties(validator, properties, instance, schema)
 
-    return jsonschema.validators.extend(validator_class, {"properties": set_defaults})
+    return jsonschema.validators.extend(validator_class, {"properties": set_defaults, "nonzero": _nonzero})
+
+
+def _nonzero(validator, nonzero, instance, schema):
+    """`nonzero: true` (this project's keyword): a direction, a vector that is not all zeros."""
+    if nonzero and isinstance(instance, list) and instance and all(v == 0 for v in instance):
+        yield jsonschema.ValidationError(f"{instance} is no direction (all zeros)")
+
+
+def _not_finite(value, path=()):
+    """The key path of the first NaN or infinite number in `value` (JSON Schema's ranges let them through: NaN
+    compares false with every bound, and .inf passes a minimum), or None."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return path
+    items = value.items() if isinstance(value, dict) else enumerate(value) if isinstance(value, list) else ()
+    for key, item in items:
+        found = _not_finite(item, (*path, key))
+        if found is not None:
+            return found
+    return None
+
+
+def key_schema(key: str) -> dict:
+    """The schema of one configuration key, e.g. "modes.n_modes"."""
+    node = schema()
+    for part in key.split("."):
+        node = node["properties"][part]
+    return node
+
+
+def check_value(value, key_schema_: dict, name: str):
+    """`value` checked against one key's schema (ranges, types, enums; finite numbers only); raises ConfigError
+    naming `name` (a command-line option or a key) and what is wrong. Returns `value`."""
+    bad = _not_finite(value)
+    if bad is not None:
+        raise ConfigError(f"{name}: {value!r} is not a finite number")
+    errors = list(_with_defaults(jsonschema.Draft202012Validator)(key_schema_).iter_errors(value))
+    if errors:
+        raise ConfigError(f"{name}: {errors[0].message}")
+    return value
 
 
 def validate(config: dict | None, source: str = "config") -> dict:
@@ -43,6 +83,9 @@ def validate(config: dict | None, source: str = "config") -> dict:
         e = errors[0]
         key = ".".join(str(p) for p in e.absolute_path) or "(top level)"
         raise ConfigError(f"{source}: key {key}: {e.message}")
+    bad = _not_finite(config)
+    if bad is not None:
+        raise ConfigError(f"{source}: key {'.'.join(str(p) for p in bad)}: not a finite number")
     return config
 
 

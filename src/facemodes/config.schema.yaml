@@ -139,6 +139,7 @@ properties:
         description: the face's up direction in the mesh's frame
         type: array
         items: {type: number}
+        nonzero: true
         minItems: 3
         maxItems: 3
         default: [0.0, 1.0, 0.0]
@@ -146,6 +147,7 @@ properties:
         description: the direction the face looks at, in the mesh's frame (the nose tip is furthest along it)
         type: array
         items: {type: number}
+        nonzero: true
         minItems: 3
         maxItems: 3
         default: [0.0, 0.0, 1.0]
@@ -156,7 +158,7 @@ properties:
         required: [point, normal]
         properties:
           point: {type: array, items: {type: number}, minItems: 3, maxItems: 3}
-          normal: {type: array, items: {type: number}, minItems: 3, maxItems: 3}
+          normal: {type: array, items: {type: number}, minItems: 3, maxItems: 3, nonzero: true}
         default: null
   dataset:
     description: >

@@ -45,14 +45,33 @@ def read_surface(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray]:
     return vertices, faces
 
 
+def read_face_surface(path: str | os.PathLike, need_border: bool = True) -> tuple[np.ndarray, np.ndarray]:
+    """A surface to build the face's shell model on: :func:`read_surface`'s checks, a border when the model holds
+    one (clamped or pinned), and a face's size in mm."""
+    vertices, faces = read_surface(path)
+    check_surface(vertices, faces, name=str(path), need_border=need_border)
+    check_face_size(vertices, name=str(path))
+    return vertices, faces
+
+
 def write_surface(path: str | os.PathLike, vertices: np.ndarray, faces: np.ndarray, point_data=None) -> None:
     """Write a triangle surface atomically (temporary name in the same folder, then rename)."""
     import meshio
 
     from .atomic import replacing
 
+    path = Path(path)
+    suffix = "".join(path.suffixes[-2:]) if "".join(path.suffixes[-2:]) in meshio.extension_to_filetypes \
+        else path.suffix
+    if suffix.lower() not in meshio.extension_to_filetypes:
+        raise MeshError(f"{path}: meshio writes no {suffix or 'extension-less'} file; name it .ply, .obj, .stl or "
+                        f".vtu")
     with replacing(path) as tmp:
-        meshio.write(tmp, meshio.Mesh(vertices, [("triangle", np.asarray(faces, np.int32))], point_data=point_data or {}))
+        try:
+            meshio.write(tmp, meshio.Mesh(vertices, [("triangle", np.asarray(faces, np.int32))],
+                                          point_data=point_data or {}))
+        except (Exception, SystemExit) as exc:  # meshio raises many types; name the file asked for, not the temporary
+            raise MeshError(f"{path}: cannot be written ({' '.join(str(exc).replace(str(tmp), str(path)).split())})") from exc
 
 
 def edges_of(faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -149,6 +168,24 @@ def check_surface(vertices: np.ndarray, faces: np.ndarray, name: str = "mesh", n
         raise MeshError(f"{name}: {components} separate components; the shell model needs one connected surface")
     if need_border and not (counts == 1).any():
         raise MeshError(f"{name}: no border (a closed surface); a clamped or pinned border needs one")
+
+
+FACE_EXTENT_MM = (20.0, 2000.0)  # a face is 100-300 mm across; outside this a mesh is in other units, or no face
+
+
+def check_face_size(vertices: np.ndarray, name: str = "mesh") -> None:
+    """Raise :class:`MeshError` when the surface's largest extent is no face's in millimetres (a mesh in metres
+    is 0.1-0.3 across, and its modes come out a thousand times too high, with no other sign)."""
+    finite = np.asarray(vertices, float)
+    finite = finite[np.isfinite(finite).all(axis=1)]
+    extent = float(np.ptp(finite, axis=0).max()) if len(finite) else 0.0
+    low, high = FACE_EXTENT_MM
+    if extent < low:
+        hint = " (in metres? scale it by 1000)" if extent < 1.0 else " (in centimetres? scale it by 10)"
+        raise MeshError(f"{name}: {extent:.3g} across, but a face is 100-300 mm and facemodes works in mm{hint}")
+    if extent > high:
+        raise MeshError(f"{name}: {extent:.3g} across, but a face is 100-300 mm and facemodes works in mm (in "
+                        f"micrometres or another unit? scale it to mm)")
 
 
 def structured_plate(a_mm: float, b_mm: float, nx: int, ny: int) -> tuple[np.ndarray, np.ndarray]:

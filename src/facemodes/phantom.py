@@ -353,8 +353,16 @@ def board_poses(rig: Rig, board: Board, n: int, seed: int) -> list[tuple[np.ndar
     rng = np.random.default_rng([seed, 3])
     centre = rig.face_t * np.array([1, 1, 0.95])
     width, height = board.squares_x * board.square_mm, board.squares_y * board.square_mm
-    poses = []
+    poses, tries = [], 0
     while len(poses) < n:
+        # Bounded: at small image sizes the board barely fits (or never does) in both views; refuse instead of
+        # drawing poses for ever.
+        tries += 1
+        if tries > 1000 * n or (tries > 2000 and not poses):
+            w, h = rig.image_size
+            raise ValueError(f"image size {w}x{h} px: the {board.kind} calibration board is in full view of both "
+                             f"cameras in only {len(poses)} of {tries - 1} random poses (needs {n}); use a larger "
+                             f"image size (320x256 or more)")
         angles = np.radians([rng.uniform(-35, 35), rng.uniform(-35, 35), rng.uniform(-15, 15)])
         R = cv2.Rodrigues(angles)[0]
         t = centre + rng.uniform([-40, -40, -60], [40, 40, 80]) - R @ np.array([width / 2, height / 2, 0])
@@ -401,7 +409,15 @@ def write_dataset(out, seed=0, actors=2, takes=3, image_size=(1280, 1024), noise
 
     out = Path(out)
     say = log or (lambda message: None)
+    if not (isinstance(actors, int) and actors >= 1) and not (not isinstance(actors, int) and len(actors) >= 1):
+        raise ValueError(f"actors: at least one actor, not {actors!r}")
+    if not (np.isfinite(noise) and noise >= 0):
+        raise ValueError(f"noise: a finite number of grey levels >= 0, not {noise!r}")
     rig = make_rig(seed, image_size)
+    # Every board's poses before anything is written: a size too small for them is refused with no file made.
+    board_poses(rig, Board(), n_boards, seed)
+    if chessboard:
+        board_poses(rig, Board("chessboard", 11, 11, 14.0), n_boards, seed + 1)
     rays = {"left": rig.left.rays(image_size), "right": rig.right.rays(image_size)}
     cams = {"left": rig.left, "right": rig.right}
     rng = np.random.default_rng([seed, 5])

@@ -73,6 +73,33 @@ def aspect_ratios(vertices, faces) -> np.ndarray:
     return longest**2 / (2 * area) * (np.sqrt(3) / 2)
 
 
+def _keep_largest_piece(ms, name: str, comparable: float = 0.25) -> None:
+    """Keep the connected piece with the most triangles (the face; a size filter relative to the whole mesh's
+    box removes every piece of two far apart). Two pieces of comparable size are refused: which is the face?"""
+    import pymeshlab
+    import scipy.sparse as sp
+    from scipy.sparse.csgraph import connected_components
+
+    v, f = _mesh_arrays(ms)
+    rows = np.repeat(np.arange(len(f)), 3)
+    incidence = sp.csr_matrix((np.ones(len(rows)), (rows, f.ravel())), shape=(len(f), len(v)))
+    n, labels = connected_components(incidence @ incidence.T, directed=False)
+    if n < 2:
+        return
+    sizes = np.bincount(labels, minlength=n)
+    order = np.argsort(sizes)[::-1]
+    if sizes[order[1]] > comparable * sizes[order[0]]:
+        raise RepairError(f"{name}: {n} separate pieces, the two largest of {sizes[order[0]]} and "
+                          f"{sizes[order[1]]} triangles: which is the face? (cut it out, or set "
+                          f"repair.crop_radius_mm)")
+    keep = labels == order[0]
+    used = np.unique(f[keep])
+    index = np.full(len(v), -1)
+    index[used] = np.arange(len(used))
+    ms.clear()
+    ms.add_mesh(pymeshlab.Mesh(v[used], index[f[keep]]))
+
+
 def repair(vertices, faces, target_nodes: int = 3000, max_hole_fraction: float = 0.5, crop_radius_mm=None,
            min_component_faces: int = 50, border_smoothing_steps: int = 10, remesh_iterations: int = 10,
            feature_deg: float = 179.0, min_angle_deg: float = 22.0, name: str = "mesh", log=None) -> Repaired:
@@ -87,6 +114,14 @@ def repair(vertices, faces, target_nodes: int = 3000, max_hole_fraction: float =
         raise RepairError(f"{name}: the mesh is empty ({len(vertices)} vertices, {len(faces)} triangles)")
     if not 100 <= target_nodes <= 200000:
         raise RepairError(f"{name}: target node count {target_nodes} is out of range (100 to 200000)")
+    bad = ~np.isfinite(vertices).all(axis=1)
+    if bad.any():
+        raise RepairError(f"{name}: {bad.sum()} vertices have NaN or infinite coordinates (first: vertex "
+                          f"{np.flatnonzero(bad)[0]})")
+    try:
+        meshlib.check_face_size(vertices, name)
+    except meshlib.MeshError as exc:
+        raise RepairError(str(exc)) from exc
     if len(meshlib.border_vertices(faces)) == 0:
         raise RepairError(f"{name}: the mesh has no border; a face surface to be clamped must have one")
     report = RepairReport(len(vertices), len(faces), 0, target_nodes=target_nodes)
@@ -105,7 +140,7 @@ def repair(vertices, faces, target_nodes: int = 3000, max_hole_fraction: float =
     if ms.current_mesh().face_number() == 0:
         raise RepairError(f"{name}: nothing is left once components under {min_component_faces} faces are removed")
     if topo["connected_components_number"] > 1:  # keep the largest piece: the face
-        ms.meshing_remove_connected_component_by_diameter(mincomponentdiag=pymeshlab.PercentageValue(50))
+        _keep_largest_piece(ms, name)
         report.components_removed += topo["connected_components_number"] - 1
     if crop_radius_mm is not None:
         v, _ = _mesh_arrays(ms)
@@ -113,7 +148,10 @@ def repair(vertices, faces, target_nodes: int = 3000, max_hole_fraction: float =
         ms.compute_selection_by_condition_per_vertex(
             condselect=f"(x-{c[0]:.6f})^2+(y-{c[1]:.6f})^2+(z-{c[2]:.6f})^2 > {float(crop_radius_mm) ** 2:.6f}")
         ms.meshing_remove_selected_vertices()
-        ms.meshing_remove_connected_component_by_diameter(mincomponentdiag=pymeshlab.PercentageValue(50))
+        if ms.current_mesh().face_number() == 0:
+            raise RepairError(f"{name}: nothing is left within repair.crop_radius_mm = {crop_radius_mm} mm of its "
+                              f"centroid")
+        _keep_largest_piece(ms, name)
     v, f = _mesh_arrays(ms)
     loops = meshlib.border_loops(f)
     if not loops:
