@@ -443,6 +443,17 @@ def read_rig(path) -> dict:
     return rig
 
 
+def rig_sha256(rig: dict) -> str:
+    """A checksum of what a rig file calibrates (image size, cameras, their pose), however the JSON is laid out."""
+    import hashlib
+
+    h = hashlib.sha256()
+    for value in (rig["image_size"], rig["left"]["K"], rig["left"]["dist"], rig["right"]["K"], rig["right"]["dist"],
+                  rig["R"], rig["T"]):
+        h.update(np.ascontiguousarray(np.asarray(value, float), "<f8").tobytes())
+    return h.hexdigest()
+
+
 def _check_rig_geometry(rig: dict, path) -> None:
     """What no calibrated rig can be: image sizes that are no sizes, camera matrices with no focal length or a
     principal point off the image, a rotation that is none, a baseline of zero or in metres."""
@@ -451,7 +462,7 @@ def _check_rig_geometry(rig: dict, path) -> None:
         raise CalibrationError(f"{path}: image_size is {rig['image_size']}; expected width and height in px")
     for side in ("left", "right"):
         K = np.asarray(rig[side]["K"], float)
-        if not (K[0, 0] > 0 and K[1, 1] > 0) or np.any(K[2] != [0, 0, 1]) or K[1, 0] != 0:
+        if not (K[0, 0] > 0 and K[1, 1] > 0) or not np.allclose(K[2], [0, 0, 1]) or abs(K[1, 0]) > 1e-6 * K[1, 1]:
             raise CalibrationError(f"{path}: {side}.K is {K.tolist()}; expected a camera matrix [[fx, s, cx], "
                                    f"[0, fy, cy], [0, 0, 1]] with focal lengths fx, fy > 0 px")
         if not (-w < K[0, 2] < 2 * w and -h < K[1, 2] < 2 * h):

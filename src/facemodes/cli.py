@@ -173,6 +173,13 @@ def cmd_synthesize(args) -> None:
 
     basis = read_modes(args.modes)
     p, takes = coding.read_coordinates(args.coordinates)
+    import h5py
+
+    with h5py.File(args.coordinates, "r") as f:
+        recorded = f.attrs.get("modes_mesh_sha256")
+    if recorded is not None and recorded != basis.provenance["mesh_sha256"]:
+        raise ValueError(f"{args.coordinates}: projected on another mesh than {args.modes}'s (modes_mesh_sha256 "
+                         f"{str(recorded)[:12]}... against {basis.provenance['mesh_sha256'][:12]}...)")
     if args.take not in takes:
         raise ValueError(f"{args.coordinates}: no take {args.take!r} (has {', '.join(takes)})")
     c = p.coordinates[takes.index(args.take)]

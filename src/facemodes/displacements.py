@@ -100,6 +100,11 @@ def read_displacements(path, n_vertices: int | None = None) -> Displacements:
     # A measurement that is not finite is not a measurement.
     d.valid &= np.isfinite(d.displacement).all(axis=-1)
     d.displacement = np.where(d.valid[..., None], d.displacement, 0.0)
+    # A take with no measured node has no coordinates (its residual would read 0 %): refused, not coded.
+    empty = [t for t, v in zip(d.takes, d.valid) if not v.any()]
+    if empty:
+        raise DisplacementsFileError(f"{path}: {len(empty)} of {len(d.takes)} takes have no measured node (all "
+                                     f"invalid or not finite), first {empty[0]!r}: nothing to code")
     return d
 
 

@@ -92,6 +92,14 @@ def read_modes(path: str | os.PathLike) -> ModalBasis:
             )
         except KeyError as exc:
             raise ModesFileError(f"{path}: missing dataset ({exc})") from exc
+    # The checksum ties coordinates to the mesh they were projected on: it must be there, and be this mesh's.
+    recorded = basis.provenance.get("mesh_sha256")
+    if recorded is None:
+        raise ModesFileError(f"{path}: no mesh_sha256 attribute (written by another program? facemodes modes writes "
+                             f"it)")
+    if recorded != mesh_sha256(basis.vertices, basis.faces):
+        raise ModesFileError(f"{path}: its mesh_sha256 attribute is not the checksum of its /mesh (the mesh was "
+                             f"changed after the modes were computed)")
     return basis
 
 

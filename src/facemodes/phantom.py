@@ -409,8 +409,6 @@ def write_dataset(out, seed=0, actors=2, takes=3, image_size=(1280, 1024), noise
 
     out = Path(out)
     say = log or (lambda message: None)
-    if not (isinstance(actors, int) and actors >= 1) and not (not isinstance(actors, int) and len(actors) >= 1):
-        raise ValueError(f"actors: at least one actor, not {actors!r}")
     if not (np.isfinite(noise) and noise >= 0):
         raise ValueError(f"noise: a finite number of grey levels >= 0, not {noise!r}")
     rig = make_rig(seed, image_size)

@@ -188,6 +188,12 @@ def read_image_pair(left_path, right_path, rig: dict | None = None, rig_path="ri
             images.append(read_grey(path))
         except CalibrationError as exc:
             raise MeasurementError(str(exc)) from exc
+    for path, image in zip((left_path, right_path), images):
+        # A black or constant image has nothing to correlate: say so, not what the matcher makes of it.
+        low, high = np.percentile(image[::4, ::4], [1, 99])
+        if high - low < 10:
+            raise MeasurementError(f"{path}: almost uniform (grey levels {low:.0f} to {high:.0f} on 98 % of it): a "
+                                   f"black or constant image has no texture to match (exposure, lens cap, lights?)")
     (h1, w1), (h2, w2) = images[0].shape, images[1].shape
     if (h1, w1) != (h2, w2):
         raise MeasurementError(f"{left_path} is {w1}x{h1} px but {right_path} is {w2}x{h2} px")
@@ -287,7 +293,9 @@ def measure_neutral(rig_path, left_path, right_path, out_dir, step: int = 4, rad
 
         def also(folder):
             write_workspace(folder / "colmap", rig, left, right, rec, log=log)
+    from .calibrate import rig_sha256
+
     write_neutral(out_dir, rec, left, {"left_image": str(left_path), "right_image": str(right_path),
-                                       "rig_file": str(rig_path), "step_px": step, "subset_radius_px": radius,
+                                       "rig_file": str(rig_path), "rig_sha256": rig_sha256(rig), "step_px": step, "subset_radius_px": radius,
                                        "zncc_min": zncc_min, **(attrs or {})}, also=also)
     return rec

@@ -118,10 +118,6 @@ def repair(vertices, faces, target_nodes: int = 3000, max_hole_fraction: float =
     if bad.any():
         raise RepairError(f"{name}: {bad.sum()} vertices have NaN or infinite coordinates (first: vertex "
                           f"{np.flatnonzero(bad)[0]})")
-    try:
-        meshlib.check_face_size(vertices, name)
-    except meshlib.MeshError as exc:
-        raise RepairError(str(exc)) from exc
     if len(meshlib.border_vertices(faces)) == 0:
         raise RepairError(f"{name}: the mesh has no border; a face surface to be clamped must have one")
     report = RepairReport(len(vertices), len(faces), 0, target_nodes=target_nodes)
@@ -363,6 +359,8 @@ def repair_file(neutral_path, out, target_nodes: int = 3000, max_hole_fraction: 
     """`facemodes repair`: the measured neutral mesh to the FE surface (PLY, with its report beside it)."""
     try:
         vertices, faces = meshlib.read_triangles(neutral_path)
+        if len(vertices) and np.isfinite(vertices).all():
+            meshlib.check_face_size(vertices, str(neutral_path))
     except meshlib.MeshError as exc:
         raise RepairError(str(exc)) from exc
     repaired = repair(vertices, faces, target_nodes=target_nodes, max_hole_fraction=max_hole_fraction,

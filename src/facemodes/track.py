@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
+from pathlib import Path
 
 import cv2
 import numpy as np
@@ -112,6 +113,20 @@ def read_track(path) -> Track:
         raise MeasurementError(f"{path}: not a readable take file ({exc})") from exc
 
 
+def _check_same_rig(rig: dict, rig_path, neutral_dir) -> None:
+    """A take is tracked with the rig its neutral was measured with (the neutral records the rig's checksum)."""
+    import h5py
+
+    from .calibrate import rig_sha256
+    from .reconstruct import MeasurementError
+
+    with h5py.File(Path(neutral_dir) / "neutral.h5", "r") as f:
+        recorded = f.attrs.get("rig_sha256")
+    if recorded is not None and recorded != rig_sha256(rig):
+        raise MeasurementError(f"{rig_path}: not the rig the neutral in {neutral_dir} was measured with (its "
+                               f"calibration differs); track with the same rig file")
+
+
 def measure_take(rig_path, neutral_dir, left_path, right_path, out, radius: int = 8, zncc_min: float = 0.9,
                  attrs: dict | None = None, log=None) -> Track:
     """`facemodes track`: one take's images tracked from the measured neutral to the take file."""
@@ -123,11 +138,16 @@ def measure_take(rig_path, neutral_dir, left_path, right_path, out, radius: int 
     except CalibrationError as exc:
         raise MeasurementError(str(exc)) from exc
     neutral, neutral_left = read_neutral(neutral_dir)
+    _check_same_rig(rig, rig_path, neutral_dir)
     take_left, take_right = read_image_pair(left_path, right_path, rig, rig_path)
     if neutral_left.shape != take_left.shape:
         raise MeasurementError(f"{left_path}: {take_left.shape[1]}x{take_left.shape[0]} px, but the neutral in "
                                f"{neutral_dir} is {neutral_left.shape[1]}x{neutral_left.shape[0]} px")
     result = track(rig, neutral, neutral_left, take_left, take_right, radius=radius, zncc_min=zncc_min, log=log)
+    measured = int(np.isfinite(neutral.points[:, 0]).sum()) if neutral.points.ndim == 2 else 0
+    if not result.valid.any():
+        raise MeasurementError(f"{left_path}, {right_path}: none of the {measured} measured neutral points of "
+                               f"{neutral_dir} was found in the take (another actor's or session's take, or rig?)")
     write_track(out, result, neutral, {"left_image": str(left_path), "right_image": str(right_path),
                                        "neutral": str(neutral_dir), "rig_file": str(rig_path),
                                        "subset_radius_px": radius, "zncc_min": zncc_min, **(attrs or {})})
