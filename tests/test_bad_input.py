@@ -1,0 +1,424 @@
+"""Bad input, by class: each gets exit status 2 and one line naming the file, option or key and what is wrong, no
+traceback, and nothing at the output's name; and outputs that belong together appear as a set, or not at all."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import cv2
+import h5py
+import meshio
+import numpy as np
+import pytest
+
+from facemodes import atomic, calibrate, coding, face, fem, phantom
+from facemodes.cli import main, parser
+from facemodes.displacements import Displacements, write_displacements
+from facemodes.mesh import structured_plate
+from facemodes.modes_file import write_modes
+
+
+def run(capsys, *argv):
+    """main()'s exit status and its stderr, checked to be one error line (or none)."""
+    code = main([str(a) for a in argv])
+    err = capsys.readouterr().err
+    if code:
+        lines = [line for line in err.splitlines() if "error" in line]
+        assert len(lines) == 1 and "Traceback" not in err, err
+        return code, lines[0]
+    return code, err
+
+
+def refused(capsys, *argv, says=(), out=None):
+    code, line = run(capsys, *argv)
+    assert code == 2, line
+    assert line.startswith(f"facemodes {argv[0]}: error: "), line
+    for words in says:
+        assert words in line, line
+    if out is not None:
+        assert not Path(out).exists()
+        assert not [p for p in Path(out).parent.iterdir() if ".tmp-" in p.name]
+    return line
+
+
+@pytest.fixture(scope="module")
+def small(tmp_path_factory):
+    """A small face (400 nodes), its 4 modes, a displacements file and its coordinates."""
+    d = tmp_path_factory.mktemp("small")
+    v, f = face.face_mesh(400, face.FaceShape())
+    meshio.write(d / "face.ply", meshio.Mesh(v, [("triangle", f)]))
+    basis = fem.modal_basis(v, f, 1.0, n_modes=4)
+    write_modes(d / "modes.h5", basis)
+    c = np.random.default_rng(0).standard_normal((2, 4))
+    write_displacements(d / "d.h5", Displacements(coding.synthesize(basis.shapes, c), True, ["smile/t1", "sad/t1"]))
+    assert main(["project", str(d / "modes.h5"), str(d / "d.h5"), "--out", str(d / "c.h5")]) == 0
+    (d / "uniform.yaml").write_text("modes: {n_modes: 4}\nthickness: {upper_mm: null}\n")
+    return d, v, f, basis
+
+
+# ---------------------------------------------------------------- command-line options: the schema's ranges
+
+
+@pytest.mark.parametrize("argv, says", [
+    (["modes", "face.ply", "--n-modes", "0"], ["--n-modes 0", "minimum of 1"]),
+    (["modes", "face.ply", "--n-modes", "-3"], ["--n-modes -3", "minimum of 1"]),
+    (["deck", "face.ply", "--n-modes", "0"], ["--n-modes 0"]),
+    (["face", "--nodes", "0"], ["--nodes 0", "minimum of 100"]),
+    (["repair", "face.ply", "--nodes", "0"], ["--nodes", "minimum of 100"]),
+    (["repair", "face.ply", "--target-nodes", "0"], ["minimum of 100"]),  # the old spelling still works
+    (["project", "modes.h5", "d.h5", "--tikhonov", "-1"], ["--tikhonov -1.0", "minimum of 0"]),
+    (["project", "modes.h5", "d.h5", "--tikhonov", "nan"], ["--tikhonov nan", "not a finite number"]),
+    (["synthesize", "modes.h5", "c.h5", "--take", "smile/t1", "--n-modes", "-5"], ["--n-modes -5"]),
+    (["plot-modes", "modes.h5", "--shapes", "out.x", "-n", "0"], ["--n-modes 0"]),
+    (["phantom", "--noise", "nan"], ["--noise nan", "not a finite number"]),
+    (["phantom", "--actors", "0"], ["--actors 0", "minimum of 1"]),
+    (["phantom", "--size", "32x32"], ["--size 32x32", "minimum of 64"]),
+    (["phantom", "--size", "big"], ["--size", "WIDTHxHEIGHT"]),
+    (["modes", "face.ply", "--n-modes", "many"], ["--n-modes", "invalid int value"]),
+])
+def test_options_out_of_the_schemas_range_are_refused(tmp_path, capsys, argv, says):
+    out = tmp_path / "out.x"
+    argv = [a if not a.endswith((".ply", ".h5")) else str(tmp_path / a) for a in argv]
+    if argv[0] != "plot-modes":
+        argv += ["--out", str(out)]
+    refused(capsys, *argv, says=says, out=out)
+
+
+def test_config_values_the_schema_lets_through_are_refused_naming_the_key(tmp_path, capsys, small):
+    d = small[0]
+    for text, key, words in [("material: {E_mpa: .inf}", "material.E_mpa", "not a finite number"),
+                             ("coding: {tikhonov: .nan}", "coding.tikhonov", "not a finite number"),
+                             ("thickness: {up: [0, 0, 0]}", "thickness.up", "no direction"),
+                             ("thickness: {plane: {point: [0, 0, 0], normal: [0, 0, 0.0]}}", "thickness.plane.normal",
+                              "no direction")]:
+        (tmp_path / "c.yaml").write_text(text + "\n")
+        refused(capsys, "modes", d / "face.ply", "--out", tmp_path / "m.h5", "--config", tmp_path / "c.yaml",
+                says=["c.yaml", key, words], out=tmp_path / "m.h5")
+
+
+def test_every_argument_has_help_and_every_optional_one_its_default():
+    top = parser()
+    subparsers = next(a for a in top._actions if a.dest == "command").choices
+    assert len(subparsers) >= 13
+    for name, sub in subparsers.items():
+        for action in sub._actions:
+            if action.dest in ("help",) or action.help == "==SUPPRESS==":
+                continue
+            assert action.help, f"{name} {action.option_strings or action.dest}: no help"
+            if action.option_strings and not action.required:
+                assert "default" in action.help, f"{name} {action.option_strings}: no default in {action.help!r}"
+
+
+def test_defaults_in_the_help_are_the_schemas(capsys):
+    from facemodes import config
+
+    with pytest.raises(SystemExit):
+        main(["modes", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    assert f"(default: {config.key_schema('modes.n_modes')['default']}; config key modes.n_modes)" in text
+    with pytest.raises(SystemExit):
+        main(["repair", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    assert f"(default: {config.key_schema('repair.target_nodes')['default']}; config key repair.target_nodes)" in text
+    assert "--target-nodes" not in text  # the old spelling works, hidden
+
+
+def test_an_option_and_the_config_key_it_stands_for_agree(tmp_path, small):
+    d = small[0]
+    cfg = tmp_path / "c.yaml"
+    cfg.write_text("modes: {n_modes: 3}\nthickness: {upper_mm: null}\n")
+    assert main(["modes", str(d / "face.ply"), "--out", str(tmp_path / "a.h5"), "--config", str(cfg)]) == 0
+    assert main(["modes", str(d / "face.ply"), "--out", str(tmp_path / "b.h5"), "--config", str(cfg),
+                 "--n-modes", "2"]) == 0
+    with h5py.File(tmp_path / "a.h5") as a, h5py.File(tmp_path / "b.h5") as b:
+        assert len(a["modes/frequency_hz"]) == 3 and len(b["modes/frequency_hz"]) == 2
+
+
+# ---------------------------------------------------------------- boards and rigs
+
+
+@pytest.mark.parametrize("spec, says", [
+    ("charuco:9x7:0:15:DICT_5X5_100", "square size 0.0 mm"),
+    ("charuco:9x7:20:25:DICT_5X5_100", "marker size 25.0 mm"),
+    ("charuco:9x7:20:15:DICT_NOPE", "no ArUco dictionary 'DICT_NOPE'"),
+    ("charuco:20x20:20:15:DICT_4X4_50", "holds 200 markers, but DICT_4X4_50 has only 50"),
+    ("chessboard:1x1:25", "at least 3x3 squares"),
+])
+def test_boards_no_detector_can_find_are_refused(tmp_path, capsys, spec, says):
+    (tmp_path / "left").mkdir()
+    refused(capsys, "calibrate", tmp_path, "--board", spec, "--out", tmp_path / "rig.json", says=[spec, says],
+            out=tmp_path / "rig.json")
+
+
+def test_a_board_file_with_an_unknown_dictionary_is_named(tmp_path, capsys):
+    spec = dict(phantom.Board().spec(), dictionary="DICT_7X7_12345")
+    (tmp_path / "board.json").write_text(json.dumps(spec))
+    refused(capsys, "calibrate", tmp_path, "--out", tmp_path / "rig.json",
+            says=["board.json", "no ArUco dictionary 'DICT_7X7_12345'"], out=tmp_path / "rig.json")
+    (tmp_path / "board.json").write_text(json.dumps(dict(spec, dictionary=["DICT_5X5_100"])))
+    refused(capsys, "calibrate", tmp_path, "--out", tmp_path / "rig.json", says=["board.json"])
+
+
+def rig_dict(size=(320, 256), seed=0):
+    r = phantom.make_rig(seed, size)
+    return {"format": calibrate.RIG_FORMAT, "format_version": calibrate.RIG_VERSION, "image_size": list(size),
+            "left": {"K": r.left.K.tolist(), "dist": np.asarray(r.left.dist).tolist()},
+            "right": {"K": r.right.K.tolist(), "dist": np.asarray(r.right.dist).tolist()},
+            "R": np.asarray(r.right.R).tolist(), "T": np.asarray(r.right.T).tolist()}
+
+
+@pytest.mark.parametrize("change, says", [
+    (lambda r: r.update(T=[0.0, 0.0, 0.0]), "baseline of 0 mm"),
+    (lambda r: r.update(T=[t / 1000 for t in r["T"]]), "in metres?"),
+    (lambda r: r.update(R=np.zeros((3, 3)).tolist()), "R is"),
+    (lambda r: r["left"].update(K=np.zeros((3, 3)).tolist()), "left.K is"),
+    (lambda r: r["right"].update(K=[[800, 0, 1e6], [0, 800, 128], [0, 0, 1]]), "principal point"),
+    (lambda r: r.update(T=[float("nan"), 0, 0]), "finite numbers"),
+])
+def test_rigs_no_camera_pair_can_be_are_refused(tmp_path, capsys, change, says):
+    rig = rig_dict()
+    change(rig)
+    (tmp_path / "rig.json").write_text(json.dumps(rig))
+    cv2.imwrite(str(tmp_path / "l.png"), np.random.default_rng(0).integers(0, 255, (256, 320), dtype=np.uint8))
+    refused(capsys, "reconstruct", tmp_path / "rig.json", tmp_path / "l.png", tmp_path / "l.png",
+            "--out", tmp_path / "neutral", says=["rig.json", says], out=tmp_path / "neutral")
+
+
+@pytest.mark.parametrize("level", [0, 128, 255])
+def test_black_or_constant_images_are_named(tmp_path, capsys, level):
+    calibrate.write_rig(tmp_path / "rig.json", rig_dict())
+    cv2.imwrite(str(tmp_path / "flat.png"), np.full((256, 320), level, np.uint8))
+    refused(capsys, "reconstruct", tmp_path / "rig.json", tmp_path / "flat.png", tmp_path / "flat.png",
+            "--out", tmp_path / "neutral", "--no-colmap", says=["flat.png", "black or constant image"],
+            out=tmp_path / "neutral")
+
+
+# ---------------------------------------------------------------- meshes
+
+
+def write_mesh(path, v, f):
+    meshio.write(path, meshio.Mesh(v, [("triangle", f)]))
+    return path
+
+
+def test_a_mesh_format_meshio_cannot_write_is_named_not_its_temporary(tmp_path, capsys):
+    line = refused(capsys, "face", "--out", tmp_path / "f.txt", says=["f.txt", "no .txt file"], out=tmp_path / "f.txt")
+    assert ".tmp" not in line
+
+
+def test_a_mesh_in_metres_is_refused(tmp_path, capsys, small):
+    _, v, f, _ = small
+    path = write_mesh(tmp_path / "metres.ply", v / 1000, f)
+    for command in ("modes", "deck"):
+        refused(capsys, command, path, "--out", tmp_path / "out.h5", says=["metres.ply", "in metres?"],
+                out=tmp_path / "out.h5")
+    refused(capsys, "repair", path, "--out", tmp_path / "fe.ply", says=["metres.ply", "in metres?"],
+            out=tmp_path / "fe.ply")
+
+
+def test_deck_refuses_the_closed_surface_modes_refuses(tmp_path, capsys):
+    box = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0], [0, 0, 1], [1, 0, 1], [1, 1, 1], [0, 1, 1]], float)
+    tris = np.array([[0, 2, 1], [0, 3, 2], [4, 5, 6], [4, 6, 7], [0, 1, 5], [0, 5, 4], [1, 2, 6], [1, 6, 5],
+                     [2, 3, 7], [2, 7, 6], [3, 0, 4], [3, 4, 7]])
+    path = write_mesh(tmp_path / "closed.ply", 100 * box, tris)
+    for command, out in (("modes", "m.h5"), ("deck", "m.inp")):
+        refused(capsys, command, path, "--out", tmp_path / out, says=["closed.ply", "no border"], out=tmp_path / out)
+
+
+def test_repair_names_the_file_of_a_nan_mesh(tmp_path, capsys):
+    v, f = structured_plate(100.0, 100.0, 10, 10)
+    v[7] = np.nan
+    path = write_mesh(tmp_path / "nan.ply", v, f)
+    refused(capsys, "repair", path, "--out", tmp_path / "fe.ply", says=["nan.ply", "NaN"], out=tmp_path / "fe.ply")
+
+
+def test_repair_says_which_piece_when_two_are_alike_and_keeps_the_face_beside_an_island(tmp_path, capsys):
+    v, f = structured_plate(100.0, 100.0, 25, 25)
+    v[:, 2] = 0.002 * (v[:, 0] - 50) ** 2
+    two = write_mesh(tmp_path / "two.ply", np.vstack([v, v + [400.0, 0, 0]]), np.vstack([f, f + len(v)]))
+    refused(capsys, "repair", two, "--out", tmp_path / "fe.ply", says=["two.ply", "2 separate pieces", "which is the face"],
+            out=tmp_path / "fe.ply")
+    iv, i_f = structured_plate(10.0, 10.0, 5, 5)  # an island of 50 triangles, far off
+    island = write_mesh(tmp_path / "island.ply", np.vstack([v, iv + [400.0, 0, 0]]), np.vstack([f, i_f + len(v)]))
+    assert main(["repair", str(island), "--out", str(tmp_path / "fe.ply"), "--nodes", "300"]) == 0
+    fe = meshio.read(tmp_path / "fe.ply")
+    assert fe.points[:, 0].max() < 101.0 and 250 < len(fe.points) < 350
+
+
+# ---------------------------------------------------------------- modes, displacements and coordinates files
+
+
+def test_a_modes_file_without_or_with_a_wrong_mesh_checksum_is_refused(tmp_path, capsys, small):
+    d = small[0]
+    for name, change in (("no_sha.h5", lambda f: f.attrs.__delitem__("mesh_sha256")),
+                         ("edited.h5", lambda f: f["mesh/vertices"].__setitem__((0, 0), 1e3))):
+        path = tmp_path / name
+        path.write_bytes((d / "modes.h5").read_bytes())
+        with h5py.File(path, "r+") as f:
+            change(f)
+        refused(capsys, "project", path, d / "d.h5", "--out", tmp_path / "c.h5", says=[name, "mesh_sha256"],
+                out=tmp_path / "c.h5")
+
+
+def test_synthesize_refuses_coordinates_of_another_mesh(tmp_path, capsys, small):
+    d, v, f, basis = small
+    other = fem.modal_basis(v * 1.01, f, 1.0, n_modes=4)
+    write_modes(tmp_path / "other.h5", other)
+    refused(capsys, "synthesize", tmp_path / "other.h5", d / "c.h5", "--take", "sad/t1", "--out", tmp_path / "s.ply",
+            says=["c.h5", "another mesh", "other.h5"], out=tmp_path / "s.ply")
+    refused(capsys, "synthesize", d / "modes.h5", d / "c.h5", "--take", "sad/t1", "--n-modes", "9",
+            "--out", tmp_path / "s.ply", says=["--n-modes 9", "only 4 coordinates"], out=tmp_path / "s.ply")
+    assert main(["synthesize", str(d / "modes.h5"), str(d / "c.h5"), "--take", "sad/t1", "--n-modes", "2",
+                 "--out", str(tmp_path / "s.ply")]) == 0
+
+
+@pytest.mark.parametrize("bad", ["invalid", "nan"])
+def test_project_refuses_a_take_with_nothing_measured(tmp_path, capsys, small, bad):
+    d, v, _, basis = small
+    disp = np.zeros((2, len(v), 3))
+    valid = np.ones((2, len(v)), bool)
+    if bad == "invalid":
+        valid[1] = False
+    else:
+        disp[1] = np.nan
+    write_displacements(tmp_path / "d.h5", Displacements(disp, valid, ["smile/t1", "sad/t1"]))
+    refused(capsys, "project", d / "modes.h5", tmp_path / "d.h5", "--out", tmp_path / "c.h5",
+            says=["d.h5", "no measured node", "'sad/t1'"], out=tmp_path / "c.h5")
+
+
+# ---------------------------------------------------------------- the phantom
+
+
+def test_phantom_refuses_a_size_it_cannot_place_boards_in_and_writes_nothing(tmp_path, capsys):
+    refused(capsys, "phantom", "--out", tmp_path / "s", "--size", "160x128", "--actors", "1", "--takes", "1",
+            says=["160x128", "calibration board", "larger image size"], out=tmp_path / "s")
+
+
+# ---------------------------------------------------------------- measurement folders: one set, one rig
+
+
+def test_track_refuses_another_rig_and_a_mixed_neutral_folder(tmp_path, capsys, measured):
+    from facemodes import reconstruct
+
+    as_lists = lambda x: {k: as_lists(y) for k, y in x.items()} if isinstance(x, dict) else np.asarray(x).tolist()
+    rig = dict(as_lists(measured.rig), format=calibrate.RIG_FORMAT, format_version=calibrate.RIG_VERSION)
+    calibrate.write_rig(tmp_path / "rig.json", rig)
+    calibrate.write_rig(tmp_path / "other.json", rig_dict((640, 512), seed=5))
+    attrs = {"rig_sha256": calibrate.rig_sha256(rig)}
+    reconstruct.write_neutral(tmp_path / "neutral", measured.rec, measured.neutral_left, attrs)
+    take = tmp_path / "take"
+    take.mkdir()
+    cv2.imwrite(str(take / "left.png"), measured.take_left)
+    cv2.imwrite(str(take / "right.png"), measured.take_right)
+    refused(capsys, "track", tmp_path / "other.json", tmp_path / "neutral", take, "--out", tmp_path / "t.h5",
+            says=["other.json", "not the rig the neutral", "was measured with"], out=tmp_path / "t.h5")
+    # Another take's neutral.h5 copied in beside this set's left.png: a mixed set.
+    reconstruct.write_neutral(tmp_path / "second", measured.rec, np.flipud(measured.neutral_left).copy(), attrs)
+    (tmp_path / "neutral" / "left.png").write_bytes((tmp_path / "second" / "left.png").read_bytes())
+    refused(capsys, "track", tmp_path / "rig.json", tmp_path / "neutral", take, "--out", tmp_path / "t.h5",
+            says=["left.png", "mixed set"], out=tmp_path / "t.h5")
+
+
+def test_track_refuses_a_take_where_no_point_is_found(tmp_path, capsys, measured):
+    from facemodes import reconstruct
+
+    rig = phantom.truth_rig(measured.root / "truth.h5")
+    as_lists = lambda x: {k: as_lists(y) for k, y in x.items()} if isinstance(x, dict) else np.asarray(x).tolist()
+    rig = dict(as_lists(rig), format=calibrate.RIG_FORMAT, format_version=calibrate.RIG_VERSION)
+    calibrate.write_rig(tmp_path / "rig.json", rig)
+    reconstruct.write_neutral(tmp_path / "neutral", measured.rec, measured.neutral_left)
+    take = tmp_path / "take"
+    take.mkdir()
+    noise = np.random.default_rng(1).integers(0, 255, measured.take_left.shape, dtype=np.uint8)
+    cv2.imwrite(str(take / "left.png"), noise)
+    cv2.imwrite(str(take / "right.png"), noise[:, ::-1].copy())
+    refused(capsys, "track", tmp_path / "rig.json", tmp_path / "neutral", take, "--out", tmp_path / "t.h5",
+            says=["left.png", "none of the", "was found in the take"], out=tmp_path / "t.h5")
+
+
+def test_a_folder_set_replaces_its_predecessor_whole_and_never_the_users_files(tmp_path):
+    folder = tmp_path / "neutral"
+    with atomic.replacing_dir(folder, members=("a.txt", "b.txt")) as tmp:
+        (tmp / "a.txt").write_text("one")
+        (tmp / "b.txt").write_text("one")
+    with pytest.raises(RuntimeError):
+        with atomic.replacing_dir(folder, members=("a.txt", "b.txt")) as tmp:
+            (tmp / "a.txt").write_text("two")
+            raise RuntimeError("killed half-way")
+    assert (folder / "a.txt").read_text() == "one" and (folder / "b.txt").read_text() == "one"
+    atomic.check_set(folder, ["a.txt", "b.txt"])
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["neutral"]
+    (folder / "b.txt").write_text("changed by hand")
+    with pytest.raises(atomic.SetError, match="b.txt: not the file written with the rest"):
+        atomic.check_set(folder, ["a.txt", "b.txt"])
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "thesis.tex").write_text("keep me")
+    with pytest.raises(FileExistsError, match="mine: holds other files \\(thesis.tex\\)"):
+        with atomic.replacing_dir(mine, members=("a.txt",)):
+            pass
+    assert (mine / "thesis.tex").read_text() == "keep me"
+
+
+# ---------------------------------------------------------------- files that belong together
+
+
+def test_modes_with_an_unwritable_vtu_leaves_no_modes_file(tmp_path, capsys, small):
+    d = small[0]
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    refused(capsys, "modes", d / "face.ply", "--out", tmp_path / "m.h5", "--config", d / "uniform.yaml",
+            "--vtu", blocker / "m.vtu", says=["m.vtu"], out=tmp_path / "m.h5")
+    assert main(["modes", str(d / "face.ply"), "--out", str(tmp_path / "m.h5"), "--config", str(d / "uniform.yaml"),
+                 "--vtu", str(tmp_path / "m.vtu")]) == 0
+    assert (tmp_path / "m.h5").is_file() and (tmp_path / "m.vtu").is_file()
+
+
+def test_plot_modes_with_one_unwritable_picture_writes_neither(tmp_path, capsys, small):
+    d = small[0]
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    refused(capsys, "plot-modes", d / "modes.h5", "--shapes", tmp_path / "s.png", "--frequencies", blocker / "f.png",
+            "-n", "2", says=["f.png"], out=tmp_path / "s.png")
+
+
+# ---------------------------------------------------------------- killed and cancelled writers
+
+
+WRITER = textwrap.dedent("""
+    import os, signal, sys, time
+    from facemodes.atomic import replacing
+    with replacing(sys.argv[1]) as tmp:
+        tmp.write_bytes(b"x" * 1000)
+        print(tmp, flush=True)
+        os.kill(os.getpid(), getattr(signal, sys.argv[2]))
+        time.sleep(30)
+""")
+
+
+def test_sigterm_removes_the_temporary_and_the_next_write_sweeps_what_sigkill_left(tmp_path):
+    out = tmp_path / "big.h5"
+    term = subprocess.run([sys.executable, "-c", WRITER, str(out), "SIGTERM"], capture_output=True, text=True,
+                          timeout=60)
+    assert term.returncode == 128 + signal.SIGTERM and "Traceback" not in term.stderr
+    assert sorted(os.listdir(tmp_path)) == []
+    kill = subprocess.run([sys.executable, "-c", WRITER, str(out), "SIGKILL"], capture_output=True, text=True,
+                          timeout=60)
+    assert kill.returncode == -signal.SIGKILL
+    left = Path(kill.stdout.strip())
+    assert left.exists() and left.name.startswith(".big.tmp-")  # what a SIGKILL leaves, nothing can remove then
+    with atomic.replacing(tmp_path / "other.txt") as tmp:
+        tmp.write_text("next run")
+    assert sorted(os.listdir(tmp_path)) == ["other.txt"]
+
+
+def test_a_failure_is_one_line_without_traceback_from_the_command(tmp_path):
+    cli = [sys.executable, "-m", "facemodes.cli"]
+    r = subprocess.run(cli + ["modes", str(tmp_path / "none.ply"), "--out", str(tmp_path / "m.h5"), "--n-modes", "0"],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2 and r.stderr.strip().count("\n") == 0 and "Traceback" not in r.stderr
+    assert r.stderr.startswith("facemodes modes: error: --n-modes 0")
