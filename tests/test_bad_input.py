@@ -323,8 +323,14 @@ def test_track_refuses_another_rig_and_a_mixed_neutral_folder(tmp_path, capsys, 
             says=["left.png", "mixed set"], out=tmp_path / "t.h5")
 
 
-def test_track_refuses_a_take_where_no_point_is_found(tmp_path, capsys, measured):
-    from facemodes import reconstruct
+def test_track_refuses_a_take_where_no_point_is_found(tmp_path, capsys, measured, monkeypatch):
+    import dataclasses
+
+    from facemodes import reconstruct, track
+
+    # What tracking another session's take gives (every point lost; running it on such images takes minutes).
+    lost = dataclasses.replace(measured.take, valid=np.zeros_like(measured.take.valid))
+    monkeypatch.setattr(track, "track", lambda *args, **kw: lost)
 
     rig = phantom.truth_rig(measured.root / "truth.h5")
     as_lists = lambda x: {k: as_lists(y) for k, y in x.items()} if isinstance(x, dict) else np.asarray(x).tolist()
