@@ -428,3 +428,17 @@ def test_a_failure_is_one_line_without_traceback_from_the_command(tmp_path):
                        capture_output=True, text=True, timeout=120)
     assert r.returncode == 2 and r.stderr.strip().count("\n") == 0 and "Traceback" not in r.stderr
     assert r.stderr.startswith("facemodes modes: error: --n-modes 0")
+
+
+def test_a_fault_that_is_no_bad_input_is_one_line_too_and_its_traceback_on_request(tmp_path, capsys, monkeypatch):
+    from facemodes import face as face_module
+
+    def broken(*args, **kw):
+        raise RuntimeError("a bug\nover two lines")
+
+    monkeypatch.setattr(face_module, "face_mesh", broken)
+    code, line = run(capsys, "face", "--out", tmp_path / "f.ply")
+    assert code == 1 and "unexpected RuntimeError: a bug over two lines" in line
+    monkeypatch.setenv("FACEMODES_TRACEBACK", "1")
+    with pytest.raises(RuntimeError, match="a bug"):
+        main(["face", "--out", str(tmp_path / "f.ply")])

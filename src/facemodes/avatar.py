@@ -24,16 +24,15 @@ def write_textured_obj(path, vertices, faces, uv, texture_image) -> None:
     """OBJ + MTL + PNG texture beside it (path.mtl, path.png), so the avatar looks like the actor."""
     path = Path(path)
     tex_path, mtl_path = path.with_suffix(".png"), path.with_suffix(".mtl")
-    with replacing(tex_path) as tmp:
-        cv2.imwrite(str(tmp), texture_image)
-    with replacing(mtl_path) as tmp:
-        tmp.write_text(f"newmtl skin\nKa 1 1 1\nKd 1 1 1\nmap_Kd {tex_path.name}\n")
     lines = [f"# facemodes avatar, mm\nmtllib {mtl_path.name}\nusemtl skin"]
     lines += [f"v {x:.6f} {y:.6f} {z:.6f}" for x, y, z in vertices]
     lines += [f"vt {u:.6f} {v:.6f}" for u, v in uv]
     lines += [f"f {a}/{a} {b}/{b} {c}/{c}" for a, b, c in np.asarray(faces) + 1]
-    with replacing(path) as tmp:
-        tmp.write_text("\n".join(lines) + "\n")
+    with replacing_all(tex_path, mtl_path, path) as (tex_tmp, mtl_tmp, obj_tmp):  # the three files are one set
+        if not cv2.imwrite(str(tex_tmp), texture_image):
+            raise OSError(f"{tex_path}: could not write the texture")
+        mtl_tmp.write_text(f"newmtl skin\nKa 1 1 1\nKd 1 1 1\nmap_Kd {tex_path.name}\n")
+        obj_tmp.write_text("\n".join(lines) + "\n")
 
 
 def write_animation(folder, vertices, faces, displacement, frames: int = 12, name: str = "expression") -> dict:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 from pathlib import Path
@@ -435,6 +436,13 @@ def main(argv=None) -> int:
         message = " ".join(str(exc).split()) or type(exc).__name__
         print(f"facemodes {args.command}: error: {message}", file=sys.stderr)
         return 2
+    except Exception as exc:  # not a bad input: a fault; one line still, the traceback on request
+        if os.environ.get("FACEMODES_TRACEBACK"):
+            raise
+        message = " ".join(str(exc).split())
+        print(f"facemodes {args.command}: error: unexpected {type(exc).__name__}: {message} (set FACEMODES_TRACEBACK=1 "
+              f"to see where)", file=sys.stderr)
+        return 1
     return 0
 
 
