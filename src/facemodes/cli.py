@@ -400,7 +400,7 @@ def _apply_settings(args) -> None:
     from . import config as cfg
 
     config = cfg.load(getattr(args, "config", None))
-    for dest, flags, key, sub in args.settings_table:
+    for dest, flags, key, sub in getattr(args, "settings_table", []):  # subcommands made without _sub have none
         value = getattr(args, dest)
         if value is None:
             if key is not None:
