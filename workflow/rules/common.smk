@@ -8,8 +8,11 @@ import yaml
 from snakemake.utils import validate
 
 from facemodes.config import SCHEMA_PATH
+from facemodes.config import validate as validate_config
 
 validate(config, schema=str(SCHEMA_PATH))
+# and what JSON Schema lets through: NaN, infinities, all-zero directions
+validate_config(config, "config")
 
 ROOT = workflow.basedir
 PHANTOM = "resources/phantom"
