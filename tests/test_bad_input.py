@@ -442,3 +442,22 @@ def test_a_fault_that_is_no_bad_input_is_one_line_too_and_its_traceback_on_reque
     monkeypatch.setenv("FACEMODES_TRACEBACK", "1")
     with pytest.raises(RuntimeError, match="a bug"):
         main(["face", "--out", str(tmp_path / "f.ply")])
+
+
+def test_a_reconstruct_folder_killed_half_way_keeps_the_earlier_set_whole(tmp_path, measured):
+    from facemodes import reconstruct
+
+    folder = tmp_path / "neutral"
+    reconstruct.write_neutral(folder, measured.rec, measured.neutral_left)
+    before = {p.name: p.read_bytes() for p in folder.iterdir() if p.is_file()}
+
+    def killed(tmp):  # the new neutral.h5, .ply and left.png are written; then the COLMAP step dies
+        assert (tmp / "neutral.h5").is_file()
+        raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        reconstruct.write_neutral(folder, measured.rec, np.flipud(measured.neutral_left).copy(), also=killed)
+    assert {p.name: p.read_bytes() for p in folder.iterdir() if p.is_file()} == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["neutral"]
+    rec, left = reconstruct.read_neutral(folder)
+    assert np.array_equal(left, measured.neutral_left)
