@@ -8,7 +8,6 @@ shell alone hold only a small part of a face's motion (docs/coding-files.md)."""
 from __future__ import annotations
 
 import contextlib
-import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -16,7 +15,7 @@ import cv2
 import numpy as np
 
 from . import coding
-from .atomic import replacing
+from .atomic import replacing, replacing_all
 
 ANIMATION_FORMAT = "facemodes-animation"
 ANIMATION_VERSION = 1
@@ -139,14 +138,13 @@ def write_textured_obj(path, vertices, faces, uv, texture_file) -> None:
     with write_texture for all of an actor's expressions), so the avatar looks like the actor."""
     path = Path(path)
     mtl_path = path.with_suffix(".mtl")
-    with replacing(mtl_path) as tmp:
-        tmp.write_text(f"newmtl skin\nKa 1 1 1\nKd 1 1 1\nmap_Kd {Path(texture_file).name}\n")
     lines = [f"# facemodes avatar, mm\nmtllib {mtl_path.name}\nusemtl skin"]
     lines += [f"v {x:.6f} {y:.6f} {z:.6f}" for x, y, z in vertices]
     lines += [f"vt {u:.6f} {v:.6f}" for u, v in uv]
     lines += [f"f {a}/{a} {b}/{b} {c}/{c}" for a, b, c in np.asarray(faces) + 1]
-    with replacing(path) as tmp:
-        tmp.write_text("\n".join(lines) + "\n")
+    with replacing_all(mtl_path, path) as (mtl_tmp, obj_tmp):  # the two files are one set
+        mtl_tmp.write_text(f"newmtl skin\nKa 1 1 1\nKd 1 1 1\nmap_Kd {Path(texture_file).name}\n")
+        obj_tmp.write_text("\n".join(lines) + "\n")
 
 
 def write_animation(folder, vertices, faces, displacement, frames: int = 12, name: str = "expression",
@@ -161,28 +159,24 @@ def write_animation(folder, vertices, faces, displacement, frames: int = 12, nam
     folder.mkdir(parents=True, exist_ok=True)
     xdmf = folder / f"{name}.xdmf"
     steps = np.linspace(0.0, 1.0, frames)
-    tmp = folder / f".{name}.tmp.xdmf"
-    # meshio puts the heavy data in the working folder, named after the XDMF file: write from inside `folder`.
-    with contextlib.chdir(folder), meshio.xdmf.TimeSeriesWriter(tmp.name) as writer:
-        writer.write_points_cells(vertices, [("triangle", np.asarray(faces))])
-        for s in steps:
-            writer.write_data(float(s), point_data={"displacement": s * displacement})
-    # meshio names the heavy data after the XDMF file: keep both under their final names.
-    heavy = tmp.with_suffix(".h5")
-    text = tmp.read_text().replace(heavy.name, f"{name}.h5")
     import h5py
 
-    # meshio's heavy data has no attributes: say what it is, so that it is a documented facemodes file too.
-    with h5py.File(heavy, "a") as f:
-        f.attrs["format"], f.attrs["format_version"] = ANIMATION_FORMAT, ANIMATION_VERSION
-        f.attrs["xdmf_file"] = xdmf.name
-        f.attrs["units"] = "mm"
-        f.attrs["frames"] = frames
-        f.attrs["layout"] = ("data0: points (n x 3), data1: triangles (m x 3), data2...: displacement (n x 3) at "
-                             "each frame's time (0 to 1)")
-    os.replace(heavy, folder / f"{name}.h5")
-    tmp.write_text(text)
-    os.replace(tmp, xdmf)
+    # The XDMF file and its heavy data are one set; meshio puts the heavy data in the working folder, named after
+    # the XDMF file (the set's temporary names agree on that): write from inside `folder`, then name the final one.
+    with replacing_all(xdmf, folder / f"{name}.h5") as (tmp, heavy):
+        with contextlib.chdir(folder), meshio.xdmf.TimeSeriesWriter(tmp.name) as writer:
+            writer.write_points_cells(vertices, [("triangle", np.asarray(faces))])
+            for s in steps:
+                writer.write_data(float(s), point_data={"displacement": s * displacement})
+        # meshio's heavy data has no attributes: say what it is, so that it is a documented facemodes file too.
+        with h5py.File(heavy, "a") as f:
+            f.attrs["format"], f.attrs["format_version"] = ANIMATION_FORMAT, ANIMATION_VERSION
+            f.attrs["xdmf_file"] = xdmf.name
+            f.attrs["units"] = "mm"
+            f.attrs["frames"] = frames
+            f.attrs["layout"] = ("data0: points (n x 3), data1: triangles (m x 3), data2...: displacement (n x 3) at "
+                                 "each frame's time (0 to 1)")
+        tmp.write_text(tmp.read_text().replace(heavy.name, f"{name}.h5"))
 
     plt = _pyplot()
     from matplotlib.animation import FuncAnimation, PillowWriter
