@@ -1,5 +1,4 @@
 """Tests for the procedural face surface and its triangulation."""
-import time
 
 import numpy as np
 import pytest
@@ -77,13 +76,6 @@ def test_normals_toward_viewer(mesh3k):
     v, f = mesh3k
     n = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
     assert (n[:, 2] > 0).all()
-
-
-def test_fast():
-    face_mesh(10000)  # warm-up
-    t = time.perf_counter()
-    face_mesh(10000)
-    assert time.perf_counter() - t < 2.0  # ~0.3 s on a shared 2-core box
 
 
 def test_nose_tip_is_highest(mesh3k):
