@@ -144,7 +144,8 @@ def _fixed_midside(edges, face_edges, fixed_mask):
 
 
 def write_deck(path, vertices, faces, thickness, fixed_nodes,
-               boundary="clamped", material=None, n_modes=20, element="S6"):
+               boundary="clamped", material=None, n_modes=20, element="S6",
+               bending_factor=1.0):
     """Write a ccx ``*FREQUENCY`` deck for a triangle shell.
 
     vertices (n, 3) mm; faces (m, 3) 0-based; thickness (m,) mm per face (a
@@ -153,6 +154,14 @@ def write_deck(path, vertices, faces, thickness, fixed_nodes,
     "free".  For S6 the midside nodes of border edges (both corners fixed,
     edge used by one face) get the same constraint.  material: dict(E=MPa,
     nu, rho=t/mm^3), default steel.  element: "S6" (default) or "S3".
+    boundary may also be one name per entry of fixed_nodes (a mixed border):
+    one node set per kind (NCLAMPED, NPINNED; free nodes get none), a midside
+    node the weaker condition of its two corners.
+    bending_factor (a scalar) scales the bending stiffness alone.  ccx has no
+    such factor, so the deck writes the equivalent homogeneous section:
+    thickness h sqrt(f), E / sqrt(f), density / sqrt(f) keep the membrane
+    stiffness E h, the mass per area rho h and give f times the bending
+    stiffness E h^3 / 12.
 
     Node numbers: corners 1..n in input order, then S6 midside nodes
     n+1..n+e in order of ``midside_edges``.  Element numbers 1..m in face
@@ -166,9 +175,17 @@ def write_deck(path, vertices, faces, thickness, fixed_nodes,
     element = str(element).upper()
     if element not in _ELEMENTS:
         raise ValueError(f"element must be one of {_ELEMENTS}, got {element!r}")
-    if boundary not in _BOUNDARY_DOFS:
+    fixed_in = np.asarray(fixed_nodes, dtype=np.int64).reshape(-1)
+    kinds_in = np.broadcast_to(np.asarray(boundary, dtype=object),
+                               fixed_in.shape)
+    bad = set(kinds_in.tolist()) - set(_BOUNDARY_DOFS)
+    if bad or (np.ndim(boundary) == 0 and boundary not in _BOUNDARY_DOFS):
         raise ValueError(
-            f"boundary must be one of {tuple(_BOUNDARY_DOFS)}, got {boundary!r}")
+            f"boundary must be one of {tuple(_BOUNDARY_DOFS)}, got "
+            f"{boundary if np.ndim(boundary) == 0 else sorted(bad)[0]!r}")
+    if np.ndim(bending_factor) != 0 or not float(bending_factor) > 0:
+        raise ValueError("bending_factor must be one number > 0 for a deck")
+    root = float(np.sqrt(float(bending_factor)))
     n_modes = int(n_modes)
     if n_modes < 1:
         raise ValueError("n_modes must be >= 1")
@@ -178,13 +195,19 @@ def write_deck(path, vertices, faces, thickness, fixed_nodes,
         if unknown:
             raise ValueError(f"unknown material keys {sorted(unknown)}")
         mat.update({k: float(x) for k, x in material.items()})
+    mat["E"] /= root
+    mat["rho"] /= root
+    t = t * root
 
     n, m = len(v), len(f)
-    fixed = np.unique(np.asarray(fixed_nodes, dtype=np.int64).reshape(-1))
-    if fixed.size and (fixed.min() < 0 or fixed.max() >= n):
+    if fixed_in.size and (fixed_in.min() < 0 or fixed_in.max() >= n):
         raise ValueError("fixed_nodes index a vertex out of range")
-    fixed_mask = np.zeros(n, dtype=bool)
-    fixed_mask[fixed] = True
+    # Per corner node: 2 clamped, 1 pinned, 0 free (or not on the list).
+    strength = np.zeros(n, dtype=np.int64)
+    rank = {"free": 0, "pinned": 1, "clamped": 2}
+    strength[fixed_in] = [rank[k] for k in kinds_in]
+    fixed = np.flatnonzero(strength > 0)
+    fixed_mask = strength > 0
 
     if element == "S6":
         edges, face_edges = edge_midside_table(f)
@@ -192,17 +215,28 @@ def write_deck(path, vertices, faces, thickness, fixed_nodes,
         # S6 connectivity: corners 1-3, then midside of 12, 23, 31.
         conn = np.hstack([f + 1, face_edges + n + 1])
         fixed_mid = _fixed_midside(edges, face_edges, fixed_mask)
+        mid_strength = np.minimum(strength[edges[fixed_mid, 0]],
+                                  strength[edges[fixed_mid, 1]])
     else:
         edges = np.zeros((0, 2), dtype=np.int64)
         mid_xyz = np.zeros((0, 3))
         conn = f + 1
         fixed_mid = np.zeros(0, dtype=np.int64)
+        mid_strength = np.zeros(0, dtype=np.int64)
 
     xyz = np.vstack([v, mid_xyz])
-    dofs = _BOUNDARY_DOFS[boundary]
     fixed_ids = np.concatenate([fixed + 1, fixed_mid + n + 1])
-    if dofs is None:
-        fixed_ids = fixed_ids[:0]
+    fixed_strength = np.concatenate([strength[fixed], mid_strength])
+    single = np.ndim(boundary) == 0
+    # One node set per kind; a single kind keeps the set name NFIXED.
+    node_sets = {}
+    for kind, r in (("clamped", 2), ("pinned", 1)):
+        ids = fixed_ids[fixed_strength == r]
+        if len(ids):
+            node_sets["NFIXED" if single else f"N{kind.upper()}"] = (
+                ids, _BOUNDARY_DOFS[kind])
+    label = boundary if single else "mixed (" + ", ".join(
+        f"{int((kinds_in == k).sum())} {k}" for k in _BOUNDARY_DOFS) + ")"
     thick_values = np.unique(t)
     sets = {f"T{k + 1}": float(tv) for k, tv in enumerate(thick_values)}
 
@@ -212,7 +246,10 @@ def write_deck(path, vertices, faces, thickness, fixed_nodes,
         " eigenfrequencies in Hz",
         f"** {len(xyz)} nodes ({n} corners 1..{n}, {len(edges)} midside"
         f" after), {m} {element} elements, {len(sets)} thickness region(s)",
-        f"** boundary: {boundary} on {len(fixed_ids)} nodes",
+        f"** boundary: {label} on {len(fixed_ids)} nodes",
+        *([f"** bending factor {_num(bending_factor)}: section thickness"
+           " times its square root, E and density divided by it"]
+          if root != 1.0 else []),
         "*NODE, NSET=NALL",
     ]
     out += [f"{i + 1}, {_num(x)}, {_num(y)}, {_num(z)}"
@@ -223,9 +260,9 @@ def write_deck(path, vertices, faces, thickness, fixed_nodes,
     for name, tv in sets.items():
         out.append(f"*ELSET, ELSET={name}")
         out += _id_lines(np.flatnonzero(t == tv) + 1)
-    if len(fixed_ids):
-        out.append("*NSET, NSET=NFIXED")
-        out += _id_lines(fixed_ids)
+    for name, (ids, _) in node_sets.items():
+        out.append(f"*NSET, NSET={name}")
+        out += _id_lines(ids)
     out += [
         "*MATERIAL, NAME=MAT1",
         "*ELASTIC",
@@ -236,8 +273,9 @@ def write_deck(path, vertices, faces, thickness, fixed_nodes,
     for name, tv in sets.items():
         # Default offset 0: the triangles are the mid-surface.
         out += [f"*SHELL SECTION, ELSET={name}, MATERIAL=MAT1", _num(tv)]
-    if len(fixed_ids):
-        out += ["*BOUNDARY", f"NFIXED, {dofs[0]}, {dofs[1]}"]
+    if node_sets:
+        out.append("*BOUNDARY")
+        out += [f"{name}, {d[0]}, {d[1]}" for name, (_, d) in node_sets.items()]
     out += [
         "*STEP",
         # The eigenvalue table goes to the .dat file on its own.
@@ -446,7 +484,7 @@ def parse_frd_displacements(frd_path, n_nodes) -> np.ndarray:
 
 def solve(vertices, faces, thickness, fixed_nodes, boundary="clamped",
           material=None, n_modes=20, element="S6", workdir=None, keep=False,
-          threads=None, ccx="ccx", timeout_s=None):
+          threads=None, ccx="ccx", timeout_s=None, bending_factor=1.0):
     """Natural modes of the shell by ccx.
 
     Writes ``facemodes.inp`` into ``workdir`` (a fresh temporary folder if
@@ -464,7 +502,8 @@ def solve(vertices, faces, thickness, fixed_nodes, boundary="clamped",
     try:
         info = write_deck(deck, vertices, faces, thickness, fixed_nodes,
                           boundary=boundary, material=material,
-                          n_modes=n_modes, element=element)
+                          n_modes=n_modes, element=element,
+                          bending_factor=bending_factor)
         run = run_ccx(deck, ccx=ccx, timeout_s=timeout_s, threads=threads)
         freq = _dat_frequencies_in_file_order(run["dat"])
         shapes = parse_frd_displacements(run["frd"], info["n_corner_nodes"])

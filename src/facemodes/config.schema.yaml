@@ -90,7 +90,32 @@ properties:
         description: scipy (the reference, everywhere), calculix (ccx), auto (calculix when ccx is on PATH)
         enum: [scipy, calculix, auto]
         default: scipy
-      boundary: {enum: [clamped, pinned, free], default: clamped}
+      boundary:
+        description: >-
+          the border's condition: clamped, pinned or free everywhere (free: the six rigid-body modes come first, at
+          0 Hz), or mixed (modes.mixed says which part gets what)
+        enum: [clamped, pinned, free, mixed]
+        default: clamped
+      mixed:
+        description: a border in two parts, split at a height below the nose tip (along thickness.up)
+        type: object
+        additionalProperties: false
+        default: {}
+        properties:
+          upper: {description: "the border above the split (forehead, temples)", enum: [clamped, pinned, free], default: clamped}
+          lower: {description: "the border below it (chin, jaw)", enum: [clamped, pinned, free], default: free}
+          below_nose_tip_mm: {description: "the split's height below the nose tip, mm", type: number, default: 20.0}
+      bending_factor:
+        description: >-
+          multiplies the bending stiffness alone (the membrane/bending balance; 1 = a homogeneous shell; f is the
+          same model as thickness times sqrt(f) with E and density divided by sqrt(f))
+        type: number
+        exclusiveMinimum: 0
+        default: 1.0
+      fit:
+        description: choose the model (thickness, soft region, border) per actor from its takes first (facemodes fit-model)
+        type: boolean
+        default: false
       mass:
         description: lumped (diagonal) or consistent (linear-interpolation) mass; see docs/modal-basis.md
         enum: [lumped, consistent]
@@ -124,12 +149,12 @@ properties:
     additionalProperties: false
     default: {}
     properties:
-      default_mm: {type: number, exclusiveMinimum: 0, maximum: 50, default: 1.0}
+      default_mm: {type: number, exclusiveMinimum: 0, maximum: 500, default: 1.0}
       upper_mm:
         description: thickness of the upper face (null for a uniform shell)
         type: [number, "null"]
         exclusiveMinimum: 0
-        maximum: 50
+        maximum: 500
         default: 3.0
       above_nose_tip_mm:
         description: the upper face starts this far above the nose tip, along `up`
@@ -158,6 +183,29 @@ properties:
           point: {type: array, items: {type: number}, minItems: 3, maxItems: 3}
           normal: {type: array, items: {type: number}, minItems: 3, maxItems: 3}
         default: null
+      transition_mm:
+        description: width of a smooth (cosine) change between default_mm and upper_mm, mm (0 = a step)
+        type: number
+        minimum: 0
+        default: 0.0
+      regions:
+        description: >-
+          spheres of their own thickness, applied in order over the rest, each blended over its transition_mm;
+          centre given in the mesh's frame (center) or relative to the nose tip (below_nose_tip_mm along up,
+          behind_nose_tip_mm along -front)
+        type: array
+        default: []
+        items:
+          type: object
+          additionalProperties: false
+          required: [thickness_mm, radius_mm]
+          properties:
+            thickness_mm: {type: number, exclusiveMinimum: 0, maximum: 500}
+            radius_mm: {type: number, exclusiveMinimum: 0}
+            transition_mm: {type: number, minimum: 0, default: 0.0}
+            center: {type: ["array", "null"], items: {type: number}, minItems: 3, maxItems: 3, default: null}
+            below_nose_tip_mm: {type: number, default: 0.0}
+            behind_nose_tip_mm: {type: number, default: 0.0}
   dataset:
     description: >
       a capture session on disk (layout in docs/measurement-files.md: calibration/, actors/ACTOR/neutral/,

@@ -17,6 +17,8 @@ from . import eigen, shell
 from .mesh import border_vertices
 
 BOUNDARIES = ("clamped", "pinned", "free")
+# The DOFs a border node's condition fixes (translations 0-2, rotations 3-5).
+_FIXED_PER_NODE = {"clamped": np.arange(6), "pinned": np.arange(3), "free": np.arange(0)}
 
 
 @dataclass(frozen=True)
@@ -70,9 +72,10 @@ def assemble_mass(vertices, faces, thickness, material=Material(), mass="lumped"
 
 
 def assemble(vertices, faces, thickness, material=Material(), mass="lumped", drilling_factor=1e-2,
-             rotary_inertia=False):
+             rotary_inertia=False, bending_factor=1.0):
     """Global stiffness and mass (6n x 6n CSR)."""
-    Ke = shell.element_stiffness(vertices[faces], thickness, material.E_mpa, material.nu, drilling_factor)
+    Ke = shell.element_stiffness(vertices[faces], thickness, material.E_mpa, material.nu, drilling_factor,
+                                 bending_factor)
     _, rows, cols = _element_dofs(faces)
     n = 6 * len(vertices)
     K = sp.csr_matrix((Ke.ravel(), (rows, cols)), shape=(n, n))
@@ -96,32 +99,102 @@ def rotary_energy_share(basis: ModalBasis) -> np.ndarray:
     return energy[:, 3:].sum(axis=1) / energy.sum(axis=1)
 
 
-def fixed_dofs(n_vertices: int, border: np.ndarray, boundary: str) -> np.ndarray:
-    if boundary not in BOUNDARIES:
-        raise ValueError(f"boundary must be one of {BOUNDARIES}, not {boundary!r}")
-    per_node = {"clamped": np.arange(6), "pinned": np.arange(3), "free": np.arange(0)}[boundary]
-    return (6 * np.asarray(border)[:, None] + per_node).ravel()
+def fixed_dofs(n_vertices: int, border: np.ndarray, boundary) -> np.ndarray:
+    """The fixed DOFs: `boundary` one of BOUNDARIES for the whole border, or one per border node (mixed)."""
+    border = np.asarray(border, np.int64)
+    kinds = np.broadcast_to(np.asarray(boundary, dtype=object), border.shape)
+    unknown = set(kinds.tolist()) - set(BOUNDARIES)
+    if unknown:
+        raise ValueError(f"boundary must be one of {BOUNDARIES}, not {sorted(unknown)[0]!r}")
+    return np.sort(np.concatenate([(6 * border[kinds == kind][:, None] + dofs).ravel()
+                                   for kind, dofs in _FIXED_PER_NODE.items()]).astype(np.int64))
+
+
+def nose_tip(vertices, front=(0.0, 0.0, 1.0)) -> np.ndarray:
+    """The vertex furthest along `front`."""
+    return vertices[np.argmax(vertices @ np.asarray(front, float))]
+
+
+def border_conditions(vertices, border, boundary: str, mixed: dict | None = None, up=(0.0, 1.0, 0.0),
+                      front=(0.0, 0.0, 1.0)) -> np.ndarray:
+    """Each border node's condition (array of BOUNDARIES names, one per node of `border`).
+
+    boundary "mixed": the border nodes more than `mixed["below_nose_tip_mm"]` below the nose tip (along `up`)
+    get `mixed["lower"]` (e.g. free: the chin and jaw, whose edge moves), the others `mixed["upper"]` (e.g. clamped:
+    forehead and temples, which stay still). Any other `boundary` applies to every border node."""
+    border = np.asarray(border, np.int64)
+    if boundary != "mixed":
+        if boundary not in BOUNDARIES:
+            raise ValueError(f"boundary must be one of {BOUNDARIES + ('mixed',)}, not {boundary!r}")
+        return np.full(len(border), boundary, dtype=object)
+    mixed = {"upper": "clamped", "lower": "free", "below_nose_tip_mm": 20.0, **(mixed or {})}
+    up = np.asarray(up, float) / np.linalg.norm(up)
+    height = (vertices[border] - nose_tip(vertices, front)) @ up
+    return np.where(height < -float(mixed["below_nose_tip_mm"]), mixed["lower"], mixed["upper"]).astype(object)
+
+
+def rigid_body_modes(vertices, mass_translational) -> np.ndarray:
+    """The six rigid-body motions (three translations, three rotations about the centroid), mass-orthonormal over
+    the translational DOFs: (6, n, 6) per node ux uy uz rx ry rz."""
+    v = np.asarray(vertices, float)
+    x = v - v.mean(axis=0)
+    n = len(v)
+    R = np.zeros((6, n, 6))
+    for a in range(3):
+        R[a, :, a] = 1.0
+        axis = np.eye(3)[a]
+        R[3 + a, :, :3] = np.cross(axis, x)
+        R[3 + a, :, 3 + a] = 1.0
+    T = R[:, :, :3].reshape(6, -1)
+    G = T @ (mass_translational @ T.T)
+    # Whiten with the Cholesky factor of the Gram matrix: R^T M R = I afterwards.
+    L = np.linalg.cholesky((G + G.T) / 2)
+    return np.linalg.solve(L, R.reshape(6, -1)).reshape(6, n, 6)
+
+
+def _blend(signed_distance, transition_mm):
+    """0 -> 1 across a boundary: a step, or a smooth (cosine) ramp `transition_mm` wide centred on it."""
+    if not transition_mm:
+        return (signed_distance > 0).astype(float)
+    s = np.clip(signed_distance / float(transition_mm) + 0.5, 0.0, 1.0)
+    return 0.5 - 0.5 * np.cos(np.pi * s)
 
 
 def thickness_by_region(vertices, faces, default_mm=1.0, upper_mm=None, above_nose_tip_mm=5.0,
-                        up=(0.0, 1.0, 0.0), front=(0.0, 0.0, 1.0), plane=None):
-    """Thickness per face: `default_mm`, and `upper_mm` on the upper face.
+                        up=(0.0, 1.0, 0.0), front=(0.0, 0.0, 1.0), plane=None, transition_mm=0.0, regions=()):
+    """Thickness per face: `default_mm`, `upper_mm` on the upper face, then each of `regions` over it.
 
     The upper face is where the face centroid lies above a plane: either `plane` = (point, normal) given in the
     mesh's frame, or the plane normal to `up` at `above_nose_tip_mm` above the nose tip (the vertex furthest along
-    `front`). `upper_mm` None gives a uniform thickness.
+    `front`). `upper_mm` None gives no upper face. `transition_mm` > 0 makes the change a smooth ramp that wide.
+
+    regions: dicts with `thickness_mm`, `radius_mm`, `transition_mm` and the centre, either `center` (mesh frame)
+    or `below_nose_tip_mm` (along `up`, e.g. 35 for the mouth) and `behind_nose_tip_mm` (along `front`): within
+    the sphere the thickness is the region's, blended smoothly into what is outside.
     """
     thickness = np.full(len(faces), float(default_mm))
-    if upper_mm is None:
-        return thickness
     centroids = vertices[faces].mean(axis=1)
-    if plane is not None:
-        point, normal = (np.asarray(v, float) for v in plane)
-    else:
-        normal = np.asarray(up, float)
-        nose_tip = vertices[np.argmax(vertices @ np.asarray(front, float))]
-        point = nose_tip + above_nose_tip_mm * normal / np.linalg.norm(normal)
-    thickness[(centroids - point) @ normal > 0] = float(upper_mm)
+    up_unit = np.asarray(up, float) / np.linalg.norm(up)
+    front_unit = np.asarray(front, float) / np.linalg.norm(front)
+    tip = nose_tip(vertices, front)
+    if upper_mm is not None:
+        if plane is not None:
+            point, normal = (np.asarray(v, float) for v in plane)
+            normal = normal / np.linalg.norm(normal)
+        else:
+            normal = up_unit
+            point = tip + above_nose_tip_mm * normal
+        w = _blend((centroids - point) @ normal, transition_mm)
+        thickness = (1 - w) * thickness + w * float(upper_mm)
+    for region in regions or ():
+        if region.get("center") is not None:
+            centre = np.asarray(region["center"], float)
+        else:
+            centre = (tip - float(region.get("below_nose_tip_mm", 0.0)) * up_unit
+                      - float(region.get("behind_nose_tip_mm", 0.0)) * front_unit)
+        inside = float(region["radius_mm"]) - np.linalg.norm(centroids - centre, axis=1)
+        w = _blend(inside, region.get("transition_mm", 0.0))
+        thickness = (1 - w) * thickness + w * float(region["thickness_mm"])
     return thickness
 
 
@@ -138,10 +211,40 @@ def solve_eigen(K, M, n_modes, log=None):
     return eigen.lowest_modes(K, M, n_modes, shift=shift, log=log)
 
 
+def _boundary_attrs(boundary) -> dict:
+    """The border conditions as modes-file attributes: the kind (or "mixed") and the node count of each kind."""
+    kinds = np.atleast_1d(np.asarray(boundary, dtype=object))
+    names = sorted(set(kinds.tolist()))
+    attrs = {"boundary": names[0] if len(names) == 1 else "mixed"}
+    if kinds.size > 1:
+        attrs.update({f"border_{kind}_nodes": int((kinds == kind).sum()) for kind in BOUNDARIES})
+    return attrs
+
+
+def _explicit_rigid_body_modes(vertices, M, lam, per_node):
+    """A model free everywhere: its six lowest modes replaced by the exact rigid-body motions at 0 Hz, and the
+    elastic modes made exactly mass-orthogonal to them (the solver gives their span only to its tolerance)."""
+    n = len(vertices)
+    Mt = translational_block(M, n)
+    R = rigid_body_modes(vertices, Mt)
+    elastic = per_node[6:].reshape(len(per_node) - 6, -1)
+    Rf = R.reshape(6, -1)
+    Mfull_R = (M @ Rf.T).T  # (6, 6n): mass over all DOFs (zero on rotations without rotary inertia)
+    elastic = elastic - (elastic @ Mfull_R.T) @ Rf
+    out = np.concatenate([Rf, elastic]).reshape(len(per_node), n, 6)
+    lam = np.concatenate([np.zeros(6), lam[6:]])
+    return lam, out
+
+
 def modal_basis(vertices, faces, thickness=1.0, n_modes=50, boundary="clamped", material=Material(),
-                mass="lumped", border=None, drilling_factor=1e-2, log=None, rotary_inertia=False) -> ModalBasis:
+                mass="lumped", border=None, drilling_factor=1e-2, log=None, rotary_inertia=False,
+                bending_factor=1.0) -> ModalBasis:
     """The natural vibration modes of the shell: the product's basis (scipy reference solver).
 
+    boundary: one of BOUNDARIES for the whole border, or an array of them, one per node of `border` (a mixed
+    border: :func:`border_conditions`). A model free everywhere has six rigid-body modes; they are the basis' first
+    six, exact and at 0 Hz (mass-orthonormal translations and rotations about the centroid).
+    bending_factor: multiplies the bending stiffness (scalar or per face; see shell.element_stiffness).
     log: called with progress lines (the eigen solver's shifts)."""
     from . import __version__
 
@@ -150,13 +253,17 @@ def modal_basis(vertices, faces, thickness=1.0, n_modes=50, boundary="clamped", 
     faces = np.asarray(faces, np.int64)
     thickness = np.broadcast_to(np.asarray(thickness, float), (len(faces),)).copy()
     border = border_vertices(faces) if border is None else np.asarray(border, np.int64)
-    K, M = assemble(vertices, faces, thickness, material, mass, drilling_factor, rotary_inertia)
+    K, M = assemble(vertices, faces, thickness, material, mass, drilling_factor, rotary_inertia, bending_factor)
     n = len(vertices)
-    free = np.setdiff1d(np.arange(6 * n), fixed_dofs(n, border, boundary))
+    fixed = fixed_dofs(n, border, boundary)
+    free = np.setdiff1d(np.arange(6 * n), fixed)
     lam, X, info = solve_eigen(K[free][:, free], M[free][:, free], n_modes, log)
     full = np.zeros((6 * n, len(lam)))
     full[free] = X
     per_node = full.T.reshape(len(lam), n, 6)
+    rigid = len(fixed) == 0 and len(lam) > 6
+    if rigid:
+        lam, per_node = _explicit_rigid_body_modes(vertices, M, lam, per_node)
     return ModalBasis(
         vertices=vertices,
         faces=faces,
@@ -174,7 +281,9 @@ def modal_basis(vertices, faces, thickness=1.0, n_modes=50, boundary="clamped", 
             "element": "CST+DKT flat shell, drilling penalty",
             "mass": mass,
             "rotary_inertia": bool(rotary_inertia),
-            "boundary": boundary,
+            **_boundary_attrs(boundary),
+            "rigid_body_modes": 6 if rigid else 0,
+            "bending_factor": float(np.mean(bending_factor)),
             "drilling_factor": drilling_factor,
             "E_mpa": material.E_mpa,
             "nu": material.nu,
@@ -196,7 +305,17 @@ def thickness_from_config(vertices, faces, thickness_cfg: dict) -> np.ndarray:
         up=thickness_cfg["up"],
         front=thickness_cfg["front"],
         plane=(plane["point"], plane["normal"]) if plane else None,
+        transition_mm=thickness_cfg.get("transition_mm", 0.0),
+        regions=thickness_cfg.get("regions", ()),
     )
+
+
+def boundary_from_config(vertices, border, config: dict):
+    """The configured border condition: a name for the whole border, or one per border node (mixed)."""
+    mcfg, tcfg = config["modes"], config["thickness"]
+    if mcfg["boundary"] != "mixed":
+        return mcfg["boundary"]
+    return border_conditions(vertices, border, "mixed", mcfg.get("mixed"), tcfg["up"], tcfg["front"])
 
 
 def choose_solver(solver: str) -> tuple[str, str]:
@@ -218,29 +337,34 @@ def build_modal_basis(vertices, faces, config: dict, n_modes: int | None = None,
     n_modes = n_modes or mcfg["n_modes"]
     thickness = thickness_from_config(vertices, faces, tcfg)
     border = border_vertices(faces)
+    boundary = boundary_from_config(vertices, border, config)
+    bending = mcfg.get("bending_factor", 1.0)
     which, why = choose_solver(solver or mcfg["solver"])
     if log:
         log(f"solver: {which} ({why})")
     if which == "scipy":
-        basis = modal_basis(vertices, faces, thickness, n_modes, mcfg["boundary"], material, mcfg["mass"], border,
-                            mcfg["drilling_factor"], log, mcfg["rotary_inertia"])
+        basis = modal_basis(vertices, faces, thickness, n_modes, boundary, material, mcfg["mass"], border,
+                            mcfg["drilling_factor"], log, mcfg["rotary_inertia"], bending)
     else:
-        basis = calculix_modal_basis(vertices, faces, thickness, n_modes, mcfg["boundary"], material, mcfg["mass"],
-                                     border, mcfg["calculix_element"])
+        basis = calculix_modal_basis(vertices, faces, thickness, n_modes, boundary, material, mcfg["mass"],
+                                     border, mcfg["calculix_element"], bending_factor=bending)
+    basis.provenance["thickness_min_mm"] = float(thickness.min())
+    basis.provenance["thickness_max_mm"] = float(thickness.max())
     basis.provenance["solver_choice"] = why
     return basis
 
 
 def calculix_modal_basis(vertices, faces, thickness, n_modes, boundary, material, mass, border, element="S6",
-                         workdir=None, threads=None) -> ModalBasis:
+                         workdir=None, threads=None, bending_factor=1.0) -> ModalBasis:
     """The same model solved by CalculiX ccx. Shapes are ccx's (translations only, mass-normalised over ccx's
     expanded solid); the stored translational mass is this package's, so projections use one mass everywhere."""
     from . import __version__, calculix
 
     started = time.perf_counter()
-    result = calculix.solve(vertices, faces, thickness, border if boundary != "free" else [], boundary=boundary,
+    result = calculix.solve(vertices, faces, thickness, border, boundary=boundary,
                             material={"E": material.E_mpa, "nu": material.nu, "rho": material.rho_t_per_mm3},
-                            n_modes=n_modes, element=element, workdir=workdir, threads=threads)
+                            n_modes=n_modes, element=element, workdir=workdir, threads=threads,
+                            bending_factor=bending_factor)
     M = assemble_mass(vertices, faces, thickness, material, mass)
     return ModalBasis(
         vertices=np.asarray(vertices, float),
@@ -256,7 +380,8 @@ def calculix_modal_basis(vertices, faces, thickness, n_modes, boundary, material
             "solver_version": result["solver_version"],
             "element": f"CalculiX {element} (expanded to solids by ccx)",
             "mass": f"ccx consistent (stored translational mass: {mass})",
-            "boundary": boundary,
+            **_boundary_attrs(boundary),
+            "bending_factor": float(np.mean(bending_factor)),
             "E_mpa": material.E_mpa,
             "nu": material.nu,
             "rho_t_per_mm3": material.rho_t_per_mm3,
@@ -271,8 +396,10 @@ def write_calculix_deck(path, vertices, faces, config: dict, n_modes: int | None
     from . import calculix
 
     m = config["material"]
+    border = border_vertices(faces)
     return calculix.write_deck(path, vertices, faces, thickness_from_config(vertices, faces, config["thickness"]),
-                               border_vertices(faces), boundary=config["modes"]["boundary"],
+                               border, boundary=boundary_from_config(vertices, border, config),
                                material={"E": m["E_mpa"], "nu": m["nu"], "rho": m["rho_t_per_mm3"]},
                                n_modes=n_modes or config["modes"]["n_modes"],
-                               element=config["modes"]["calculix_element"])
+                               element=config["modes"]["calculix_element"],
+                               bending_factor=config["modes"].get("bending_factor", 1.0))

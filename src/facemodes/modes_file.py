@@ -38,7 +38,10 @@ def write_modes(path: str | os.PathLike, basis: ModalBasis, extra_provenance: di
         prov = dict(basis.provenance)
         prov.update(extra_provenance or {})
         prov["mesh_sha256"] = mesh_sha256(basis.vertices, basis.faces)
-        prov["thickness_mm_values"] = json.dumps(sorted(set(np.round(basis.thickness, 9).tolist())))
+        values = sorted(set(np.round(basis.thickness, 9).tolist()))
+        # A smooth thickness field has a value per triangle: its range then, the field itself is mesh/thickness.
+        prov["thickness_mm_values"] = json.dumps(values if len(values) <= 16 else [values[0], values[-1]])
+        prov["thickness_min_mm"], prov["thickness_max_mm"] = float(values[0]), float(values[-1])
         for key, value in prov.items():
             f.attrs[key] = value if not isinstance(value, (dict, list)) else json.dumps(value, sort_keys=True)
         mesh = f.create_group("mesh")

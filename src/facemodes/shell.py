@@ -121,13 +121,18 @@ def _to_global(K_local: np.ndarray, R: np.ndarray) -> np.ndarray:
     return np.matmul(np.swapaxes(R, 1, 2)[:, None], right.reshape(m, 6, 3, 18)).reshape(m, 18, 18)
 
 
-def element_stiffness(p, h, E, nu, drilling_factor=1e-2):
-    """Global-frame stiffness (m, 18, 18) of flat shell triangles with corner coordinates p (m, 3, 3) mm."""
+def element_stiffness(p, h, E, nu, drilling_factor=1e-2, bending_factor=1.0):
+    """Global-frame stiffness (m, 18, 18) of flat shell triangles with corner coordinates p (m, 3, 3) mm.
+
+    bending_factor (scalar or per element) multiplies the bending stiffness E h^3 / 12 (1 - nu^2) alone: the
+    membrane/bending balance of the model (1 is a homogeneous shell of thickness h)."""
     R, xy, area = local_frames(p)
     h = np.broadcast_to(np.asarray(h, float), area.shape)
+    bending_factor = np.broadcast_to(np.asarray(bending_factor, float), area.shape)
     K = np.zeros((len(area), 18, 18))
     K[:, MEMBRANE_DOFS[:, None], MEMBRANE_DOFS] = membrane_drilling_stiffness(xy, area, h, E, nu, drilling_factor)
-    K[:, BENDING_DOFS[:, None], BENDING_DOFS] = dkt_bending_stiffness(xy, area, h, E, nu)
+    K[:, BENDING_DOFS[:, None], BENDING_DOFS] = (dkt_bending_stiffness(xy, area, h, E, nu)
+                                                 * bending_factor[:, None, None])
     return _to_global(K, R)
 
 

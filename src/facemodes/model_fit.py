@@ -1,0 +1,249 @@
+"""Fitting the shell model to an actor's measured takes, and the model-independent measure of coding error.
+
+The natural modes code an expression well only when the model behaves like the face: membrane and bending
+together (a thick shell), a border that moves where the measured border moves, soft where the face moves most.
+This module measures how well a basis codes measured fields in one norm that does not depend on the model (vertex
+areas: a model's mass matrix depends on its thickness, and a fit measured in its own mass norm could win by making
+the regions it codes badly light), while the projection itself keeps the model's mass (l = V^T M Q, least squares
+on the valid nodes), and it chooses the model's parameters by a small derivative-free search.
+
+Units: mm; errors are relative (0..1) or per-vertex RMS in mm.
+"""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.sparse as sp
+
+from . import coding, fem
+from .mesh import border_vertices, face_areas
+
+
+# ---------------------------------------------------------------- the model-independent error
+
+
+def vertex_areas(vertices, faces) -> np.ndarray:
+    """A third of the area of every triangle at each vertex, mm^2 (the lumped area a unit-density membrane has)."""
+    a = np.zeros(len(vertices))
+    np.add.at(a, np.asarray(faces), np.repeat(face_areas(vertices, faces)[:, None] / 3, 3, axis=1))
+    return a
+
+
+def area_errors(fields, coded, valid, areas):
+    """Per take: the relative error |V - V'| / |V| in the area norm over the valid nodes, and the per-vertex RMS
+    error (area-weighted, mm)."""
+    fields, coded = np.asarray(fields, float), np.asarray(coded, float)
+    w = np.asarray(valid, float) * areas[None]
+    r2 = np.einsum("tn,tnc->t", w, (fields - coded) ** 2)
+    v2 = np.einsum("tn,tnc->t", w, fields**2)
+    return np.sqrt(r2 / np.where(v2 > 0, v2, 1.0)), np.sqrt(r2 / w.sum(axis=1))
+
+
+def coded_fields(shapes, M, fields, valid):
+    """The fields rebuilt from their coordinates in `shapes` (least squares in the basis' mass M on the valid
+    nodes)."""
+    p = coding.project(shapes, M, fields, valid)
+    return coding.synthesize(shapes, p.coordinates), p.coordinates
+
+
+def errors_by_order(shapes, M, fields, valid, areas, ks):
+    """Relative area-norm error (takes, len(ks)) and RMS mm of the first k basis vectors."""
+    rel = np.zeros((len(fields), len(ks)))
+    rms = np.zeros_like(rel)
+    for j, k in enumerate(ks):
+        coded, _ = coded_fields(shapes[:k], M, fields, valid)
+        rel[:, j], rms[:, j] = area_errors(fields, coded, valid, areas)
+    return rel, rms
+
+
+def errors_by_largest(shapes, M, fields, valid, areas, ks):
+    """Per take, the k / 2 vectors with the largest coordinates of the full fit, refitted on those: k numbers per
+    take, as the k / 2 coordinates need their k / 2 indices. Relative area-norm error (takes, len(ks))."""
+    _, full = coded_fields(shapes, M, fields, valid)
+    rel = np.zeros((len(fields), len(ks)))
+    for t in range(len(fields)):
+        ranking = np.argsort(-np.abs(full[t]), kind="stable")
+        for j, k in enumerate(ks):
+            keep = np.sort(ranking[: max(1, k // 2)])
+            coded, _ = coded_fields(shapes[keep], M, fields[t : t + 1], valid[t : t + 1])
+            rel[t, j] = area_errors(fields[t : t + 1], coded, valid[t : t + 1], areas)[0][0]
+    return rel
+
+
+def errors_by_actor_set(shapes, M, fields, valid, areas, ks, expressions):
+    """Indices fixed per actor: the k vectors with the largest mean squared coordinates over the actor's takes of
+    the other expressions (leave one expression out), then k numbers per take. Relative error (takes, len(ks))."""
+    _, full = coded_fields(shapes, M, fields, valid)
+    labels = np.array(expressions)
+    rel = np.zeros((len(fields), len(ks)))
+    for e in sorted(set(expressions)):
+        held = labels == e
+        energy = (full[~held] ** 2).mean(axis=0)
+        ranking = np.argsort(-energy, kind="stable")
+        for j, k in enumerate(ks):
+            keep = np.sort(ranking[:k])
+            coded, _ = coded_fields(shapes[keep], M, fields[held], valid[held])
+            rel[held, j] = area_errors(fields[held], coded, valid[held], areas)[0]
+    return rel
+
+
+def normal_share(vertices, faces, fields, valid, areas):
+    """Per take, the share of the field's squared area norm that is normal to the skin."""
+    n = np.zeros_like(vertices)
+    fn = np.cross(vertices[faces[:, 1]] - vertices[faces[:, 0]], vertices[faces[:, 2]] - vertices[faces[:, 0]])
+    for i in range(3):
+        np.add.at(n, faces[:, i], fn)
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    w = np.asarray(valid, float) * areas[None]
+    normal2 = np.einsum("tn,tn->t", w, np.einsum("tnc,nc->tn", fields, n) ** 2)
+    return normal2 / np.einsum("tn,tnc->t", w, fields**2)
+
+
+def laplace_beltrami_basis(vertices, faces, n_vectors, border="dirichlet"):
+    """The reference smooth basis: Laplace-Beltrami eigenfunctions of the surface (cotangent Laplacian, lumped
+    vertex areas), zero on the border (dirichlet) or free there (neumann), each used for the three components, in
+    order of eigenvalue: `n_vectors` shapes (k, n, 3), area-orthonormal, and their mass (diag of the areas)."""
+    import scipy.sparse.linalg as spla
+
+    v, f = np.asarray(vertices, float), np.asarray(faces)
+    n = len(v)
+    rows, cols, vals = [], [], []
+    for k in range(3):
+        i, j, o = f[:, k], f[:, (k + 1) % 3], f[:, (k + 2) % 3]
+        a, b = v[i] - v[o], v[j] - v[o]
+        w = 0.5 * np.einsum("ij,ij->i", a, b) / np.linalg.norm(np.cross(a, b), axis=1)
+        rows += [i, j, i, j]
+        cols += [j, i, i, j]
+        vals += [-w, -w, w, w]
+    L = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(n, n))
+    m = vertex_areas(v, f)
+    keep = np.setdiff1d(np.arange(n), border_vertices(f)) if border == "dirichlet" else np.arange(n)
+    per_component = -(-n_vectors // 3)
+    # A small negative shift: the Neumann problem's constant has eigenvalue 0.
+    _, Q = spla.eigsh(L[keep][:, keep], k=per_component, M=sp.diags(m[keep]), sigma=-1e-6 * m.mean() ** -1)
+    phi = np.zeros((n, per_component))
+    phi[keep] = Q
+    shapes = np.zeros((3 * per_component, n, 3))
+    for c in range(3):
+        shapes[c::3, :, c] = phi.T
+    return shapes[:n_vectors], sp.diags(np.repeat(m, 3), format="csr")
+
+
+# ---------------------------------------------------------------- the model's parameters
+
+
+# The fitted parameters: names, bounds and how each enters the configuration.
+PARAMETERS = {
+    "thickness_mm": (1.0, 200.0),  # the shell's thickness away from the soft region
+    "soft_ratio": (0.05, 1.0),  # the soft region's thickness over it (mouth and cheeks)
+}
+
+
+def model_config(base: dict, thickness_mm: float, soft_ratio: float = 1.0, boundary: str = "clamped",
+                 soft_radius_mm: float = 45.0, soft_below_nose_tip_mm: float = 30.0,
+                 soft_transition_mm: float = 30.0) -> dict:
+    """A configuration with the given model: uniform `thickness_mm`, and `soft_ratio` times it within a sphere
+    about the mouth (centre `soft_below_nose_tip_mm` below the nose tip), blended over `soft_transition_mm`."""
+    cfg = copy.deepcopy(base)
+    t = cfg["thickness"]
+    t.update(default_mm=float(thickness_mm), upper_mm=None, transition_mm=0.0, regions=[])
+    if soft_ratio != 1.0:
+        t["regions"] = [{"thickness_mm": float(thickness_mm * soft_ratio), "radius_mm": float(soft_radius_mm),
+                         "below_nose_tip_mm": float(soft_below_nose_tip_mm), "behind_nose_tip_mm": 0.0,
+                         "transition_mm": float(soft_transition_mm)}]
+    cfg["modes"]["boundary"] = boundary
+    return cfg
+
+
+@dataclass
+class Evaluation:
+    params: dict
+    errors: np.ndarray  # (takes, len(ks)) relative area-norm error by mode order
+    objective: float
+
+
+@dataclass
+class Fit:
+    config: dict  # the fitted configuration (whole)
+    fragment: dict  # the keys the fit chose, as a config fragment
+    params: dict
+    ks: list
+    evaluations: list = field(default_factory=list)
+    cross_validated: dict = field(default_factory=dict)  # {k: median held-out-expression error}
+
+
+def basis_for(vertices, faces, config, n_modes):
+    return fem.build_modal_basis(vertices, faces, config, n_modes=n_modes, solver="scipy")
+
+
+def evaluate(vertices, faces, fields, valid, areas, config, ks, n_modes):
+    basis = basis_for(vertices, faces, config, n_modes)
+    rel, _ = errors_by_order(basis.shapes, basis.mass_translational, fields, valid, areas, ks)
+    return rel
+
+
+def _per_expression(errors, expressions):
+    labels = np.array(expressions)
+    names = sorted(set(expressions), key=list(expressions).index)
+    return names, np.array([errors[labels == e].mean(axis=0) for e in names])  # (E, len(ks))
+
+
+def fit_model(vertices, faces, fields, valid, expressions, base_config, ks=(20, 50, 100, 200), n_modes=None,
+              boundaries=("clamped", "mixed", "free"), max_evaluations=24, log=None) -> Fit:
+    """The model for an actor, from its takes (fields (takes, n, 3) mm on the FE nodes, valid (takes, n)).
+
+    For each border condition in `boundaries`, a Nelder-Mead search (in log parameters, within PARAMETERS'
+    bounds, `max_evaluations` solves) over the thickness and the soft region's ratio minimises the mean over `ks`
+    of the mean over expressions of the relative area-norm error by mode order. Cross-validation, leave one
+    expression out: for each expression, the evaluated model best on the others codes it; the median of those
+    held-out errors is reported per k (what to expect of an expression the fit did not see)."""
+    from scipy.optimize import minimize
+
+    say = log or (lambda message: None)
+    ks = sorted(int(k) for k in ks)
+    n_modes = n_modes or max(ks)
+    areas = vertex_areas(vertices, faces)
+    evaluations: list[Evaluation] = []
+    lo = np.log([b[0] for b in PARAMETERS.values()])
+    hi = np.log([b[1] for b in PARAMETERS.values()])
+
+    def run(x, boundary):
+        x = np.clip(x, lo, hi)
+        params = dict(zip(PARAMETERS, np.exp(x).round(4).tolist()), boundary=boundary)
+        for e in evaluations:
+            if e.params == params:
+                return e.objective
+        cfg = model_config(base_config, **params)
+        rel = evaluate(vertices, faces, fields, valid, areas, cfg, ks, n_modes)
+        _, per_e = _per_expression(rel, expressions)
+        objective = float(per_e.mean())
+        evaluations.append(Evaluation(params, rel, objective))
+        say(f"  {boundary}: thickness {params['thickness_mm']:.3g} mm, soft ratio {params['soft_ratio']:.3g}: "
+            "mean error " + ", ".join(f"k={k} {100 * m:.1f} %" for k, m in zip(ks, per_e.mean(axis=0))))
+        return objective
+
+    start = np.log([50.0, 0.5])
+    for boundary in boundaries:
+        minimize(run, start, args=(boundary,), method="Nelder-Mead",
+                 options=dict(maxfev=max_evaluations, xatol=0.05, fatol=1e-4,
+                              initial_simplex=[start, start + [np.log(3.0), 0], start + [0, np.log(0.3)]]))
+    best = min(evaluations, key=lambda e: e.objective)
+    cfg = model_config(base_config, **best.params)
+    fragment = {"thickness": {k: cfg["thickness"][k] for k in ("default_mm", "upper_mm", "transition_mm",
+                                                                  "regions")},
+                "modes": {"boundary": cfg["modes"]["boundary"]}}
+    if cfg["modes"]["boundary"] == "mixed":
+        fragment["modes"]["mixed"] = cfg["modes"].get("mixed", {})
+    # Leave one expression out over the evaluated models.
+    names, _ = _per_expression(evaluations[0].errors, expressions)
+    per_model = np.array([_per_expression(e.errors, expressions)[1] for e in evaluations])  # (models, E, ks)
+    held = []
+    for i in range(len(names)):
+        others = np.delete(per_model, i, axis=1).mean(axis=(1, 2))
+        held.append(per_model[int(np.argmin(others)), i])
+    held = np.array(held)
+    cross = {k: float(np.median(held[:, j])) for j, k in enumerate(ks)}
+    return Fit(cfg, fragment, best.params, ks, evaluations, cross)

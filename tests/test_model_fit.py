@@ -1,0 +1,163 @@
+"""The model options that matter for coding (thickness field, bending factor, border per part, rigid-body modes),
+the model-independent coding error, and the model fit."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from facemodes import coding, config, expressions, face, fem, model_fit
+from facemodes.mesh import border_vertices, structured_plate
+from facemodes.modes_file import read_modes, write_modes
+
+KIT = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "ict-facekit" / "face.npz"
+
+
+def test_free_plate_has_six_exact_rigid_body_modes_at_zero_hz():
+    v, f = structured_plate(100.0, 60.0, 10, 6)
+    v[:, 2] = 3e-3 * (v[:, 0] - 50) ** 2  # curved: rotations and translations all couple
+    basis = fem.modal_basis(v, f, 2.0, n_modes=12, boundary="free")
+    assert np.all(basis.frequency_hz[:6] == 0.0) and basis.frequency_hz[6] > 1.0
+    assert basis.provenance["rigid_body_modes"] == 6
+    K, M = fem.assemble(v, f, np.full(len(f), 2.0))
+    Q = np.concatenate([basis.shapes, basis.rotations], axis=2).reshape(12, -1)
+    # The six carry no strain energy; the whole basis is mass-orthonormal over all DOFs.
+    strain = np.einsum("ki,ki->k", Q, (K @ Q.T).T)
+    assert np.all(np.abs(strain[:6]) < 1e-9 * strain[6])
+    assert np.abs(Q @ M @ Q.T - np.eye(12)).max() < 1e-8
+    # Their translations span every rigid motion: a rotation about any axis is coded exactly.
+    x = v - v.mean(axis=0)
+    field = np.cross([0.3, -0.5, 0.8], x) + [1.0, 2.0, -0.5]
+    p = coding.project(basis.shapes[:6], basis.mass_translational, field)
+    assert p.residual[0] < 1e-10
+
+
+def test_mixed_border_is_clamped_exactly_where_asked():
+    v, f = face.face_mesh(600)
+    border = border_vertices(f)
+    kinds = fem.border_conditions(v, border, "mixed", {"upper": "clamped", "lower": "free",
+                                                       "below_nose_tip_mm": 20.0})
+    height = v[border, 1] - v[np.argmax(v[:, 2]), 1]
+    assert np.array_equal(kinds == "free", height < -20.0)
+    assert 5 < (kinds == "free").sum() < len(border) - 5
+    basis = fem.modal_basis(v, f, 5.0, n_modes=15, boundary=kinds, border=border)
+    clamped, free = border[kinds == "clamped"], border[kinds == "free"]
+    # Clamped: no translation, no rotation, in any mode; the free part of the border moves.
+    assert np.all(basis.shapes[:, clamped] == 0.0) and np.all(basis.rotations[:, clamped] == 0.0)
+    assert np.abs(basis.shapes[:, free]).max() > 0.1 * np.abs(basis.shapes).max()
+    assert basis.provenance["boundary"] == "mixed" and basis.provenance["rigid_body_modes"] == 0
+    assert basis.provenance["border_clamped_nodes"] == len(clamped)
+    assert basis.provenance["border_free_nodes"] == len(free)
+
+
+def test_mixed_border_from_config_and_in_the_calculix_deck(tmp_path):
+    v, f = face.face_mesh(400)
+    cfg = config.validate({"modes": {"boundary": "mixed", "mixed": {"lower": "pinned"}}})
+    border = border_vertices(f)
+    kinds = fem.boundary_from_config(v, border, cfg)
+    assert set(kinds) == {"clamped", "pinned"}
+    fem.write_calculix_deck(tmp_path / "m.inp", v, f, cfg, n_modes=5)
+    text = (tmp_path / "m.inp").read_text()
+    assert "NCLAMPED, 1, 6" in text and "NPINNED, 1, 3" in text
+
+
+def test_bending_factor_is_the_equivalent_section():
+    # f times the bending stiffness = thickness h sqrt(f), E and rho / sqrt(f): the same frequencies.
+    v, f = structured_plate(100.0, 80.0, 10, 8)
+    v[:, 2] = 4e-3 * (v[:, 0] - 50) ** 2
+    a = fem.modal_basis(v, f, 2.0, n_modes=8, bending_factor=9.0)
+    b = fem.modal_basis(v, f, 6.0, n_modes=8,
+                        material=fem.Material(E_mpa=210000.0 / 3, rho_t_per_mm3=7.85e-9 / 3))
+    assert np.allclose(a.frequency_hz, b.frequency_hz, rtol=1e-8)
+    assert a.provenance["bending_factor"] == 9.0
+
+
+def test_thickness_regions_blend_smoothly():
+    v, f = face.face_mesh(800)
+    t = fem.thickness_by_region(v, f, default_mm=40.0, regions=[
+        {"thickness_mm": 4.0, "radius_mm": 30.0, "transition_mm": 20.0, "below_nose_tip_mm": 30.0}])
+    centre = v[np.argmax(v[:, 2])] - [0, 30.0, 0]
+    r = np.linalg.norm(v[f].mean(axis=1) - centre, axis=1)
+    assert np.all(t[r < 20] == 4.0) and np.all(t[r > 40] == 40.0)
+    ramp = (r > 22) & (r < 38)
+    assert ramp.any() and np.all((t[ramp] > 4.0) & (t[ramp] < 40.0))
+    order = np.argsort(r[ramp])
+    assert np.all(np.diff(t[ramp][order]) >= -1e-9)  # monotone from the centre out
+
+
+def test_area_error_does_not_depend_on_the_model_mass():
+    v, f = face.face_mesh(500)
+    areas = model_fit.vertex_areas(v, f)
+    assert np.isclose(areas.sum(), model_fit.face_areas(v, f).sum())
+    rng = np.random.default_rng(1)
+    fields = rng.standard_normal((2, len(v), 3))
+    valid = np.ones((2, len(v)), bool)
+    rel, rms = model_fit.area_errors(fields, 0.5 * fields, valid, areas)
+    assert np.allclose(rel, 0.5)
+    assert np.allclose(rms, 0.5 * np.sqrt(np.einsum("n,tnc->t", areas, fields**2) / areas.sum()))
+
+
+def _phantom_takes(v, shape, takes=2):
+    names, fields = [], []
+    for e in expressions.EXPRESSIONS[:4]:
+        for t in range(takes):
+            names.append(e)
+            fields.append(expressions.displacement(v, e, shape, actor_seed=1, take=t))
+    return names, np.array(fields)
+
+
+def test_fitted_thickness_is_within_its_bounds_and_recorded_in_the_modes_file(tmp_path):
+    shape = face.actor_shape(1)
+    v, f = face.face_mesh(500, shape)
+    names, fields = _phantom_takes(v, shape)
+    valid = np.ones(fields.shape[:2], bool)
+    fit = model_fit.fit_model(v, f, fields, valid, names, config.load(), ks=(10, 30), n_modes=30,
+                              boundaries=("clamped",), max_evaluations=6)
+    lo, hi = model_fit.PARAMETERS["thickness_mm"]
+    assert lo <= fit.params["thickness_mm"] <= hi
+    rlo, rhi = model_fit.PARAMETERS["soft_ratio"]
+    assert rlo <= fit.params["soft_ratio"] <= rhi
+    assert len(fit.evaluations) <= 6 and set(fit.cross_validated) == {10, 30}
+    # The best evaluated model is the one chosen.
+    assert fit.evaluations and min(e.objective for e in fit.evaluations) == min(
+        e.objective for e in fit.evaluations if e.params == fit.params)
+    # The fragment is a valid configuration on its own, and its thickness is what the modes file records.
+    cfg = config.validate(fit.fragment)
+    basis = fem.build_modal_basis(v, f, cfg, n_modes=10, solver="scipy")
+    write_modes(tmp_path / "m.h5", basis)
+    back = read_modes(tmp_path / "m.h5")
+    thick = back.thickness
+    assert np.isclose(thick.max(), fit.params["thickness_mm"])
+    assert thick.min() >= fit.params["thickness_mm"] * fit.params["soft_ratio"] - 1e-9
+    assert np.isclose(back.provenance["thickness_max_mm"], thick.max())
+    assert np.isclose(back.provenance["thickness_min_mm"], thick.min())
+    assert back.provenance["boundary"] == fit.fragment["modes"]["boundary"]
+
+
+def test_laplace_beltrami_reference_is_area_orthonormal():
+    v, f = face.face_mesh(400)
+    for border in ("dirichlet", "neumann"):
+        S, M = model_fit.laplace_beltrami_basis(v, f, 12, border)
+        G = coding.gram(S, M)
+        assert np.abs(G - np.eye(12)).max() < 1e-8
+    S, _ = model_fit.laplace_beltrami_basis(v, f, 6, "dirichlet")
+    assert np.all(S[:, border_vertices(f)] == 0.0)
+
+
+@pytest.mark.skipif(not KIT.is_file(), reason="the ICT-FaceKit data (../shared/data) is absent")
+def test_kit_fields_on_the_repaired_surface():
+    from facemodes import facekit
+    from facemodes.mesh import border_loops
+
+    kit = facekit.fe_fields(KIT, target_nodes=1500, takes=2, singles=False,
+                            combinations={k: facekit.COMBINATIONS[k] for k in ("smile", "surprise")})
+    assert abs(len(kit.vertices) / 1500 - 1) < 0.03 and len(border_loops(kit.faces)) == 1
+    assert kit.in_filled_hole.sum() > 5  # eyes and mouth closed
+    assert kit.takes == ["smile/take1", "smile/take2", "surprise/take1", "surprise/take2"]
+    assert not kit.valid[:, kit.in_filled_hole].any() and np.all(kit.displacement[~kit.valid] == 0.0)
+    assert kit.valid.mean() > 0.9
+    # The kit's shapes are mostly along the skin (its README); a jaw drop moves the chin by centimetres.
+    areas = model_fit.vertex_areas(kit.vertices, kit.faces)
+    share = model_fit.normal_share(kit.vertices, kit.faces, kit.displacement, kit.valid, areas)
+    assert np.all((share > 0.05) & (share < 0.6))
+    assert np.linalg.norm(kit.displacement[2], axis=1).max() > 10.0
