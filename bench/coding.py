@@ -4,6 +4,8 @@
     python bench/coding.py --speed          # 1,000 takes of a 10,000-node actor on 200 modes
     python bench/coding.py --flat           # control: the face's outline flattened, uniform 1 mm, normal parts only
     python bench/coding.py --reference      # also the best generic smooth basis (Laplace-Beltrami eigenfunctions)
+    python bench/coding.py --real [--model fitted.yaml ...] [--fit] [--per-field]
+                                            # real expression shapes (ICT-FaceKit, ../shared/data), area norm
 
 Prints, per actor: the relative reconstruction error (mass norm) with k natural modes and with k semantic modes
 (in-sample, and held out: each take coded with the means of the other takes), the error of the natural modes on
@@ -15,6 +17,7 @@ a field these do not code compactly is one no smooth basis codes compactly. --sp
 
 import argparse
 import time
+from pathlib import Path
 
 import numpy as np
 import scipy.sparse as sp
@@ -34,6 +37,67 @@ def speed(n_nodes=10000, n_modes=200, takes=1000):
               f"{time.perf_counter() - started:.2f} s")
 
 
+KIT = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "ict-facekit" / "face.npz"
+OLD_DEFAULT = {"thickness": {"default_mm": 1.0, "upper_mm": 3.0}, "modes": {"boundary": "clamped"}}
+
+
+def real(args):
+    """The coding error on the ICT-FaceKit's real expression shapes, in the area norm (the same for every model)."""
+    from facemodes import facekit, model_fit
+
+    if not KIT.is_file():
+        raise SystemExit(f"{KIT}: the ICT-FaceKit data is absent (../shared/data beside the repository)")
+    started = time.perf_counter()
+    kit = facekit.fe_fields(KIT, target_nodes=args.nodes, takes=args.takes)
+    v, f, d, valid, expr = kit.vertices, kit.faces, kit.displacement, kit.valid, kit.expressions
+    areas = model_fit.vertex_areas(v, f)
+    ks = [k for k in (10, 20, 50, 100, 200) if k <= args.modes]
+    share = model_fit.normal_share(v, f, d, valid, areas)
+    print(f"ICT-FaceKit narrow face area, repaired to {len(v)} nodes ({kit.in_filled_hole.sum()} in the closed "
+          f"openings, invalid), {len(kit.takes)} fields ({len(facekit.COMBINATIONS)} combinations x {args.takes} "
+          f"takes, {len(kit.takes) - len(facekit.COMBINATIONS) * args.takes} single shapes), {args.modes} modes; "
+          f"{time.perf_counter() - started:.0f} s to make them")
+    print(f"normal share of the energy (area norm): median {100 * np.median(share):.0f} %, "
+          f"range {100 * share.min():.0f}-{100 * share.max():.0f} %")
+    base = config.load()
+    models = {"old default (1 mm, upper 3 mm, clamped)": model_fit.apply_fragment(base, OLD_DEFAULT),
+              "package default": base}
+    for path in args.model or []:
+        models[f"model {path}"] = model_fit.apply_fragment(base, model_fit.read_fragment(path))
+    if args.fit:
+        fit = model_fit.fit_model(v, f, d, valid, expr, base, ks=[k for k in (20, 50, 100, 200) if k <= args.modes],
+                                  n_modes=args.modes, max_evaluations=args.max_evaluations, log=print)
+        print(f"fitted: {fit.params}; leave-one-expression-out median error " + ", ".join(
+            f"k={k} {100 * e:.1f} %" for k, e in fit.cross_validated.items()))
+        print("fragment: " + repr(fit.fragment))
+        models["fitted"] = fit.config
+    header = "k = " + " ".join(f"{k:>6d}" for k in ks)
+    lb, lb_m = model_fit.laplace_beltrami_basis(v, f, max(ks), "dirichlet")
+    table = {"Laplace-Beltrami reference (Dirichlet)": (lb, lb_m)}
+    for label, cfg in models.items():
+        t = time.perf_counter()
+        b = fem.build_modal_basis(v, f, cfg, n_modes=args.modes, solver="scipy")
+        table[label] = (b.shapes, b.mass_translational)
+        print(f"{label}: solved in {time.perf_counter() - t:.0f} s")
+    print(f"median relative error, area norm (%), over the {len(d)} fields; numbers per take = k")
+    for label, (S, M) in table.items():
+        rel, rms = model_fit.errors_by_order(S, M, d, valid, areas, ks)
+        largest = model_fit.errors_by_largest(S, M, d, valid, areas, ks)
+        actor = model_fit.errors_by_actor_set(S, M, d, valid, areas, ks, expr)
+        print(f"{label}")
+        print(f"  {header}")
+        for name, e in (("by mode order", rel), ("largest k/2 + their indices", largest),
+                        ("actor's k (other expressions)", actor)):
+            print(f"  {name:30s}" + " ".join(f"{100 * np.median(e[:, j]):6.1f}" for j in range(len(ks))))
+        print(f"  {'RMS error by mode order, mm':30s}" + " ".join(f"{np.median(rms[:, j]):6.2f}"
+                                                               for j in range(len(ks))))
+        if args.per_field:
+            for t, name in enumerate(kit.takes):
+                print(f"    {name:24s} normal {100 * share[t]:3.0f} %  " + " ".join(
+                    f"{100 * rel[t, j]:6.1f}" for j in range(len(ks))) + "  RMS mm " + " ".join(
+                    f"{rms[t, j]:5.2f}" for j in range(len(ks))))
+
+
 def main():
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--nodes", type=int, default=3000)
@@ -41,12 +105,24 @@ def main():
     p.add_argument("--actors", type=int, default=2)
     p.add_argument("--takes", type=int, default=5)
     p.add_argument("--speed", action="store_true")
+    p.add_argument("--real", action="store_true", help="the ICT-FaceKit's real expression shapes (area norm)")
+    p.add_argument("--model", nargs="*", help="--real: also these fitted model fragments (facemodes fit-model)")
+    p.add_argument("--fit", action="store_true", help="--real: run the fit on the kit's fields too")
+    p.add_argument("--max-evaluations", type=int, default=12, help="--fit: models solved per border condition")
+    p.add_argument("--per-field", action="store_true", help="--real: every field's line too")
     p.add_argument("--reference", action="store_true", help="also the Laplace-Beltrami eigenfunction basis")
     p.add_argument("--flat", action="store_true", help="the control case: a flat plate of the face's outline, "
                    "uniform thickness, only the fields' components normal to it")
     args = p.parse_args()
     if args.speed:
         speed()
+        return
+    if args.real:
+        if args.modes == 100 and "--modes" not in __import__("sys").argv:
+            args.modes = 200
+        if args.takes == 5 and "--takes" not in __import__("sys").argv:
+            args.takes = 3
+        real(args)
         return
     cfg = config.load()
     ks = [k for k in (5, 10, 20, 50, 100, 200) if k <= args.modes]

@@ -1,4 +1,5 @@
 from facemodes import config as cfg
+from facemodes import model_fit
 from facemodes.fem import build_modal_basis
 from facemodes.mesh import check_surface, read_surface
 from facemodes.modes_file import write_modes, write_vtu
@@ -7,6 +8,8 @@ from facemodes.scripting import logged
 
 with logged(snakemake.log[0]):
     config = cfg.validate(snakemake.config)
+    if "model" in snakemake.input.keys():  # modes.fit: the actor's fitted model over the configuration
+        config = model_fit.apply_fragment(config, model_fit.read_fragment(snakemake.input.model))
     vertices, faces = read_surface(snakemake.input.mesh)
     check_surface(vertices, faces, snakemake.input.mesh, need_border=config["modes"]["boundary"] != "free")
     basis = build_modal_basis(vertices, faces, config, log=print)

@@ -161,3 +161,36 @@ def test_kit_fields_on_the_repaired_surface():
     share = model_fit.normal_share(kit.vertices, kit.faces, kit.displacement, kit.valid, areas)
     assert np.all((share > 0.05) & (share < 0.6))
     assert np.linalg.norm(kit.displacement[2], axis=1).max() > 10.0
+
+
+def test_fit_model_command_writes_a_fragment_and_a_figure(tmp_path, capsys):
+    import yaml
+
+    from facemodes import cli
+    from facemodes.displacements import Displacements, write_displacements
+    from facemodes.mesh import write_surface
+
+    shape = face.actor_shape(2)
+    v, f = face.face_mesh(400, shape)
+    names, fields = _phantom_takes(v, shape)
+    write_surface(tmp_path / "face.ply", v, f)
+    takes = [f"{e}/take{i % 2 + 1}" for i, e in enumerate(names)]
+    write_displacements(tmp_path / "d.h5", Displacements(fields, np.ones(fields.shape[:2], bool), takes))
+    out, figure = tmp_path / "model.yaml", tmp_path / "fit.png"
+    code = cli.main(["fit-model", str(tmp_path / "face.ply"), str(tmp_path / "d.h5"), "--out", str(out),
+                     "--figure", str(figure), "--k", "5", "10", "--n-modes", "10", "--boundaries", "clamped,free",
+                     "--max-evaluations", "4"])
+    assert code == 0 and figure.stat().st_size > 1000
+    fragment = yaml.safe_load(out.read_text())
+    cfg = config.validate(fragment)
+    assert cfg["modes"]["boundary"] in ("clamped", "free")
+    lo, hi = model_fit.PARAMETERS["thickness_mm"]
+    assert lo <= cfg["thickness"]["default_mm"] <= hi
+    assert "leave-one-expression-out" in out.read_text()
+    # One expression only: nothing to leave out, a one-line error.
+    write_displacements(tmp_path / "one.h5", Displacements(fields[:2], np.ones((2, len(v)), bool),
+                                                          ["smile/take1", "smile/take2"]))
+    code = cli.main(["fit-model", str(tmp_path / "face.ply"), str(tmp_path / "one.h5"), "--out",
+                     str(tmp_path / "x.yaml")])
+    assert code == 2 and "at least two expressions" in capsys.readouterr().err
+    assert not (tmp_path / "x.yaml").exists()

@@ -106,6 +106,14 @@ def test_changing_the_thickness_reruns_only_the_modal_bases_and_what_reads_them(
                     "statistics": 2, "recognition": 2, "synthesis": 2, "all": 1}  # not the measurement, repair or transfer
 
 
+def test_fitting_the_model_adds_a_fit_per_actor_before_its_modes(workflow_copy):
+    fit = workflow_copy / "fit.yaml"
+    fit.write_text("modes: {fit: true}\n")
+    jobs = planned_jobs(workflow_copy, "--configfile", str(fit))
+    assert jobs["fit_model"] == 2 and jobs["modes"] == 2 and jobs["calculix_deck"] == 2
+    assert not {"repair", "transfer", "track", "reconstruct"} & set(jobs)  # the takes are already measured
+
+
 def _sheet(workdir, extra_rows=()):
     """A sample sheet of the run's own takes (the phantom's images, now read as a dataset on disk)."""
     rows = ["actor\texpression\ttake\tleft\tright"]

@@ -135,6 +135,35 @@ def cmd_modes(args) -> None:
          f"{basis.provenance['wall_time_s']:.1f} s ({basis.provenance['solver']})")
 
 
+def cmd_fit_model(args) -> None:
+    from . import config as cfg
+    from . import model_fit
+    from .displacements import read_displacements
+    from .mesh import check_surface, read_surface
+
+    config = cfg.load(args.config)
+    vertices, faces = read_surface(args.mesh)
+    check_surface(vertices, faces, name=str(args.mesh), need_border=True)
+    d = read_displacements(args.displacements, n_vertices=len(vertices))
+    if len(set(d.expressions)) < 2:
+        raise ValueError(f"{args.displacements}: the fit leaves one expression out, so it needs takes of at least "
+                         f"two expressions (has {', '.join(sorted(set(d.expressions)))})")
+    fit = model_fit.fit_model(vertices, faces, d.displacement, d.valid, d.expressions, config, ks=args.k,
+                              n_modes=args.n_modes, boundaries=args.boundaries.split(","),
+                              max_evaluations=args.max_evaluations, log=_log)
+    model_fit.write_fragment(args.out, fit, source=f"{args.mesh}, {args.displacements}")
+    _log(f"wrote {args.out}: thickness {fit.params['thickness_mm']:.4g} mm, soft ratio "
+         f"{fit.params['soft_ratio']:.4g}, border {fit.params['boundary']}; held-out-expression median error "
+         + ", ".join(f"k={k} {100 * e:.1f} %" for k, e in fit.cross_validated.items()))
+    if args.figure:
+        ks = sorted(set(args.k) | {k for k in (5, 10, 20, 50, 100, 200) if k <= max(args.k)})
+        curves = model_fit.compare(vertices, faces, d.displacement, d.valid,
+                                   {"fitted model": fit.config, "default model": config}, ks,
+                                   n_modes=args.n_modes)
+        model_fit.plot_comparison(ks, curves, args.figure)
+        _log(f"wrote {args.figure}")
+
+
 def cmd_deck(args) -> None:
     from . import config as cfg
     from .fem import write_calculix_deck
@@ -273,6 +302,22 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("--config", type=Path, default=None)
     s.add_argument("--vtu", type=Path, default=None, help="also write the modes as VTU point data")
     s.set_defaults(run=cmd_modes)
+
+    s = sub.add_parser("fit-model", help="the shell model (thickness, soft region, border) fitted to an actor's "
+                       "takes, as a YAML configuration fragment")
+    s.add_argument("mesh", type=Path, help="the actor's FE surface (facemodes repair), mm")
+    s.add_argument("displacements", type=Path, help="the actor's takes on that surface (displacements file)")
+    s.add_argument("--out", required=True, type=Path, help="the fitted model, a YAML fragment for --config")
+    s.add_argument("--figure", type=Path, default=None, help="PNG: error against k for the fitted model, the "
+                   "configured one and the Laplace-Beltrami reference")
+    s.add_argument("--k", type=int, nargs="+", default=[20, 50, 100, 200],
+                   help="coordinate counts whose mean error the fit minimises (default 20 50 100 200)")
+    s.add_argument("--n-modes", type=int, default=None, help="modes per model solved (default: the largest k)")
+    s.add_argument("--boundaries", default="clamped,mixed,free",
+                   help="border conditions to try, comma-separated (default clamped,mixed,free)")
+    s.add_argument("--max-evaluations", type=int, default=16, help="models solved per border condition")
+    s.add_argument("--config", type=Path, default=None)
+    s.set_defaults(run=cmd_fit_model)
 
     s = sub.add_parser("deck", help="write the shell model as a CalculiX input deck")
     s.add_argument("mesh", type=Path)

@@ -37,6 +37,30 @@ def gram(shapes: np.ndarray, M: sp.spmatrix) -> np.ndarray:
     return (G + G.T) / 2
 
 
+def _diagonal(M) -> np.ndarray | None:
+    """The diagonal of M when M is diagonal (a lumped mass, the default), else None."""
+    M = sp.csr_matrix(M)
+    if M.nnz == M.shape[0] and np.array_equal(M.indices, np.arange(M.shape[0])):
+        return M.diagonal()
+    return None
+
+
+def _mass_norm2(M, V, chunk=128):
+    """Row-wise V M V^T for fields V (takes, 3n), in chunks of takes: with a diagonal M as squares times the
+    diagonal (no (takes, 3n) product M V^T in memory)."""
+    out = np.empty(len(V))
+    d = _diagonal(M)
+    buffer = np.empty((min(chunk, len(V)), V.shape[1])) if d is not None else None
+    for start in range(0, len(V), chunk):
+        block = V[start : start + chunk]
+        if d is not None:
+            squares = np.square(block, out=buffer[: len(block)])
+            out[start : start + chunk] = squares @ d
+        else:
+            out[start : start + chunk] = np.einsum("ij,ij->i", block, (M @ block.T).T)
+    return out
+
+
 def project(shapes, M, displacement, valid=None, tikhonov=0.0, method="least-squares") -> Projection:
     """Coordinates of displacement fields (takes, n, 3) in the basis `shapes` (k, n, 3).
 
@@ -56,30 +80,44 @@ def project(shapes, M, displacement, valid=None, tikhonov=0.0, method="least-squ
     k = Q.shape[1]
     coords = np.zeros((takes, k))
     condition = np.ones(takes)
-    dof_valid = np.repeat(valid, 3, axis=1)  # (takes, 3n)
-    V = np.where(dof_valid, displacement.reshape(takes, -1), 0.0)  # (takes, 3n)
-    norm2_V = np.einsum("ij,ij->i", V, (M @ V.T).T)  # masked DOFs are zero in V, so this is the valid part
+    if valid.all():
+        # Complete fields (the usual case): no masked copy of the fields.
+        dof_valid = np.ones((1, 3 * n), bool)
+        dof_valid = np.broadcast_to(dof_valid, (takes, 3 * n))
+        V = displacement.reshape(takes, -1)
+    else:
+        dof_valid = np.repeat(valid, 3, axis=1)  # (takes, 3n)
+        V = np.where(dof_valid, displacement.reshape(takes, -1), 0.0)  # (takes, 3n)
+    norm2_V = _mass_norm2(M, V)  # masked DOFs are zero in V, so this is the valid part
     norm2_R = np.zeros(takes)
     if method == "inner":
         coords = (M @ V.T).T @ Q
         R = V - np.where(dof_valid, coords @ Q.T, 0.0)
-        norm2_R = np.einsum("ij,ij->i", R, (M @ R.T).T)
+        norm2_R = _mass_norm2(M, R)
     elif method == "least-squares":
         # Takes that share a mask share the normal matrix: factor it once per mask.
         groups: dict[bytes, list[int]] = {}
-        for t, key in enumerate(np.packbits(valid, axis=1)):
-            groups.setdefault(key.tobytes(), []).append(t)
+        if valid.all():
+            groups[b""] = list(range(takes))
+        else:
+            for t, key in enumerate(np.packbits(valid, axis=1)):
+                groups.setdefault(key.tobytes(), []).append(t)
         for members in groups.values():
             dof = dof_valid[members[0]]
             complete = dof.all()
             Qv = Q if complete else Q[dof]
-            MQ = (M if complete else M[dof][:, dof]) @ Qv
+            d = _diagonal(M)
+            if d is not None:  # a lumped mass: a row scaling, not a sparse product
+                MQ = Qv * (d if complete else d[dof])[:, None]
+            else:
+                MQ = (M if complete else M[dof][:, dof]) @ Qv
             G = Qv.T @ MQ
             G = (G + G.T) / 2
             w = scipy.linalg.eigvalsh(G)
             condition[members] = w[-1] / w[0] if w[0] > 1e-300 else np.inf
             normal = G + tikhonov * np.mean(np.diag(G)) * np.eye(k) if tikhonov else G
-            rhs = (V[members] if complete else V[members][:, dof]) @ MQ  # (takes in group, k)
+            rows = V if len(members) == takes else V[members]
+            rhs = (rows if complete else rows[:, dof]) @ MQ  # (takes in group, k)
             if tikhonov or condition[members[0]] < 1e12:
                 c = scipy.linalg.solve(normal, rhs.T, assume_a="pos").T
             else:

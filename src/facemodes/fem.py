@@ -72,10 +72,13 @@ def assemble_mass(vertices, faces, thickness, material=Material(), mass="lumped"
 
 
 def assemble(vertices, faces, thickness, material=Material(), mass="lumped", drilling_factor=1e-2,
-             rotary_inertia=False, bending_factor=1.0):
-    """Global stiffness and mass (6n x 6n CSR)."""
+             rotary_inertia=False, bending_factor=1.0, stiffness_factor=1.0):
+    """Global stiffness and mass (6n x 6n CSR). stiffness_factor (scalar or per face) scales E alone."""
     Ke = shell.element_stiffness(vertices[faces], thickness, material.E_mpa, material.nu, drilling_factor,
                                  bending_factor)
+    if np.ndim(stiffness_factor) or stiffness_factor != 1.0:
+        # A softer (or stiffer) material per face, the same mass: E times the factor there.
+        Ke = Ke * np.broadcast_to(np.asarray(stiffness_factor, float), (len(faces),))[:, None, None]
     _, rows, cols = _element_dofs(faces)
     n = 6 * len(vertices)
     K = sp.csr_matrix((Ke.ravel(), (rows, cols)), shape=(n, n))
@@ -238,7 +241,7 @@ def _explicit_rigid_body_modes(vertices, M, lam, per_node):
 
 def modal_basis(vertices, faces, thickness=1.0, n_modes=50, boundary="clamped", material=Material(),
                 mass="lumped", border=None, drilling_factor=1e-2, log=None, rotary_inertia=False,
-                bending_factor=1.0) -> ModalBasis:
+                bending_factor=1.0, stiffness_factor=1.0) -> ModalBasis:
     """The natural vibration modes of the shell: the product's basis (scipy reference solver).
 
     boundary: one of BOUNDARIES for the whole border, or an array of them, one per node of `border` (a mixed
@@ -253,7 +256,8 @@ def modal_basis(vertices, faces, thickness=1.0, n_modes=50, boundary="clamped", 
     faces = np.asarray(faces, np.int64)
     thickness = np.broadcast_to(np.asarray(thickness, float), (len(faces),)).copy()
     border = border_vertices(faces) if border is None else np.asarray(border, np.int64)
-    K, M = assemble(vertices, faces, thickness, material, mass, drilling_factor, rotary_inertia, bending_factor)
+    K, M = assemble(vertices, faces, thickness, material, mass, drilling_factor, rotary_inertia, bending_factor,
+                    stiffness_factor)
     n = len(vertices)
     fixed = fixed_dofs(n, border, boundary)
     free = np.setdiff1d(np.arange(6 * n), fixed)

@@ -247,3 +247,82 @@ def fit_model(vertices, faces, fields, valid, expressions, base_config, ks=(20, 
     held = np.array(held)
     cross = {k: float(np.median(held[:, j])) for j, k in enumerate(ks)}
     return Fit(cfg, fragment, best.params, ks, evaluations, cross)
+
+
+# ---------------------------------------------------------------- comparison, fragment, figure
+
+
+def compare(vertices, faces, fields, valid, configs: dict, ks, n_modes=None, reference=True) -> dict:
+    """Relative area-norm error (takes, len(ks)) by mode order for each labelled configuration, and the
+    Laplace-Beltrami reference (Dirichlet border) at the same counts."""
+    ks = list(ks)
+    n_modes = n_modes or max(ks)
+    areas = vertex_areas(vertices, faces)
+    out = {}
+    for label, cfg in configs.items():
+        out[label] = evaluate(vertices, faces, fields, valid, areas, cfg, ks, n_modes)
+    if reference:
+        S, M = laplace_beltrami_basis(vertices, faces, max(ks), "dirichlet")
+        out["Laplace-Beltrami reference"] = errors_by_order(S, M, fields, valid, areas, ks)[0]
+    return out
+
+
+def apply_fragment(config: dict, fragment: dict) -> dict:
+    """The configuration with a fitted fragment's keys over it (section by section), validated."""
+    from . import config as cfg
+
+    merged = copy.deepcopy(config)
+    for section, values in (fragment or {}).items():
+        if isinstance(values, dict):
+            merged.setdefault(section, {}).update(copy.deepcopy(values))
+        else:
+            merged[section] = copy.deepcopy(values)
+    return cfg.validate(merged, "fitted model")
+
+
+def write_fragment(path, fit: Fit, source: str = "") -> None:
+    """The fitted model as a YAML configuration fragment (atomic), its search summarised in comments."""
+    import yaml
+
+    from .atomic import replacing
+
+    lines = [f"# facemodes fit-model{': ' + source if source else ''}",
+             f"# fitted: thickness {fit.params['thickness_mm']:.4g} mm, soft region ratio "
+             f"{fit.params['soft_ratio']:.4g}, border {fit.params['boundary']} ({len(fit.evaluations)} models solved)",
+             "# leave-one-expression-out median error (area norm) by mode order: "
+             + ", ".join(f"k={k} {100 * e:.1f} %" for k, e in fit.cross_validated.items())]
+    with replacing(path) as tmp:
+        tmp.write_text("\n".join(lines) + "\n" + yaml.safe_dump(fit.fragment, sort_keys=False))
+
+
+def read_fragment(path) -> dict:
+    import yaml
+
+    from .config import ConfigError
+
+    try:
+        data = yaml.safe_load(open(path)) or {}
+    except (OSError, yaml.YAMLError) as exc:
+        raise ConfigError(f"{path}: cannot be read as YAML ({exc})") from exc
+    if not isinstance(data, dict):
+        raise ConfigError(f"{path}: a fitted model fragment must be a mapping of configuration sections")
+    return data
+
+
+def plot_comparison(ks, curves: dict, path, title="Coding error against the number of coordinates") -> None:
+    """Median relative error (area norm, the same for every model) against k, one line per basis."""
+    from .report import _pyplot, _save
+
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for label, errors in curves.items():
+        ax.plot(ks, 100 * np.median(np.asarray(errors), axis=0), marker="o", ms=3, label=label)
+    ax.set_xscale("log")
+    ax.set_xlabel("number of coordinates k")
+    ax.set_ylabel("median relative error, area norm (%)")
+    ax.set_ylim(0, 105)
+    ax.set_title(title)
+    ax.grid(alpha=0.3, which="both")
+    ax.legend()
+    _save(fig, path)
+    plt.close(fig)

@@ -180,6 +180,13 @@ def actor_take_names(wildcards):
     return [f"{r['expression']}/{r['take']}" for r in actor_takes(wildcards.actor)]
 
 
+def fitted_model(wildcards):
+    """The fitted model fragment, an input of the rules that build the model when modes.fit is true."""
+    if config["modes"]["fit"]:
+        return {"model": f"results/{wildcards.actor}/model.yaml"}
+    return {}
+
+
 def phantom_images():
     """Everything the phantom rule writes, as files (so that each image is an input of its own)."""
     return [r[side] for r in ROWS for side in ("left", "right")]
@@ -209,4 +216,9 @@ def all_outputs():
             actor=ACTORS,
         )
         + (expand("results/{actor}/accuracy.csv", actor=ACTORS) if IS_PHANTOM else [])
+        + (
+            expand("results/{actor}/figures/model_fit.png", actor=ACTORS)
+            if config["modes"]["fit"]
+            else []
+        )
     )

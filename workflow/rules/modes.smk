@@ -1,9 +1,17 @@
 rule modes:
     """The natural modal basis of the actor's neutral face (scipy reference solver, or ccx by config)."""
     input:
+        unpack(fitted_model),
         mesh="results/{actor}/face.ply",
         code=package_code(
-            "fem", "shell", "eigen", "calculix", "modes_file", "mesh", "config"
+            "fem",
+            "shell",
+            "eigen",
+            "calculix",
+            "modes_file",
+            "mesh",
+            "config",
+            "model_fit",
         ),
     output:
         modes="results/{actor}/modes.h5",
@@ -30,6 +38,7 @@ rule modes:
 rule calculix_deck:
     """The same shell model as a CalculiX deck, whichever solver ran, to rerun in ccx or CGX elsewhere."""
     input:
+        unpack(fitted_model),
         mesh="results/{actor}/face.ply",
         code=package_code("calculix", "fem", "mesh", "config"),
     output:
@@ -48,3 +57,39 @@ rule calculix_deck:
         thickness=config["thickness"],
     script:
         "../../scripts/calculix_deck.py"
+
+
+rule fit_model:
+    """The actor's shell model (thickness, soft region, border) fitted to its takes, leave one expression out;
+    only when modes.fit is true, and then modes uses it."""
+    input:
+        mesh="results/{actor}/face.ply",
+        displacements="results/{actor}/displacements.h5",
+        code=package_code(
+            "model_fit", "fem", "shell", "eigen", "coding", "mesh", "config"
+        ),
+    output:
+        model="results/{actor}/model.yaml",
+        figure=report(
+            "results/{actor}/figures/model_fit.png",
+            caption="../report/model_fit.rst",
+            category="Modal basis",
+            subcategory="{actor}",
+            labels={"actor": "{actor}", "figure": "model fit"},
+        ),
+    log:
+        "logs/fit_model/{actor}.log",
+    benchmark:
+        "benchmarks/fit_model/{actor}.tsv"
+    conda:
+        "../../envs/facemodes.yaml"
+    threads: 2
+    resources:
+        mem_mb=4000,
+        runtime=60,
+    params:
+        modes=config["modes"],
+        material=config["material"],
+        thickness=config["thickness"],
+    script:
+        "../../scripts/fit_model.py"

@@ -1,0 +1,19 @@
+from facemodes import config as cfg
+from facemodes import model_fit
+from facemodes.displacements import read_displacements
+from facemodes.mesh import check_surface, read_surface
+from facemodes.scripting import logged
+
+with logged(snakemake.log[0]):
+    config = cfg.validate(snakemake.config)
+    vertices, faces = read_surface(snakemake.input.mesh)
+    check_surface(vertices, faces, snakemake.input.mesh, need_border=True)
+    d = read_displacements(snakemake.input.displacements, n_vertices=len(vertices))
+    ks = [k for k in (20, 50, 100, 200) if k <= config["modes"]["n_modes"]] or [config["modes"]["n_modes"]]
+    fit = model_fit.fit_model(vertices, faces, d.displacement, d.valid, d.expressions, config, ks=ks, log=print)
+    model_fit.write_fragment(snakemake.output.model, fit, source=snakemake.wildcards.actor)
+    curves = model_fit.compare(vertices, faces, d.displacement, d.valid,
+                               {"fitted model": fit.config, "default model": config}, sorted({5, 10, *ks}))
+    model_fit.plot_comparison(sorted({5, 10, *ks}), curves, snakemake.output.figure,
+                              title=f"{snakemake.wildcards.actor}: coding error against k")
+    print(f"fitted {fit.params}; held out: {fit.cross_validated}")
