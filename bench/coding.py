@@ -79,6 +79,12 @@ def real(args):
         b = fem.build_modal_basis(v, f, cfg, n_modes=args.modes, solver="scipy")
         table[label] = (b.shapes, b.mass_translational)
         print(f"{label}: solved in {time.perf_counter() - t:.0f} s")
+    # How many numbers the reference needs for the issue's targets (25 % and 12 % median).
+    counts = [50, 100, 150, 200, 300, 400, 600, 900]
+    big, big_m = model_fit.laplace_beltrami_basis(v, f, max(counts), "dirichlet")
+    reach = np.median(model_fit.errors_by_order(big, big_m, d, valid, areas, counts)[0], axis=0)
+    print("Laplace-Beltrami reference by mode order, median: " + ", ".join(
+        f"{k} numbers {100 * e:.1f} %" for k, e in zip(counts, reach)))
     print(f"median relative error, area norm (%), over the {len(d)} fields; numbers per take = k")
     for label, (S, M) in table.items():
         rel, rms = model_fit.errors_by_order(S, M, d, valid, areas, ks)
@@ -91,6 +97,14 @@ def real(args):
             print(f"  {name:30s}" + " ".join(f"{100 * np.median(e[:, j]):6.1f}" for j in range(len(ks))))
         print(f"  {'RMS error by mode order, mm':30s}" + " ".join(f"{np.median(rms[:, j]):6.2f}"
                                                                for j in range(len(ks))))
+        if label != "Laplace-Beltrami reference (Dirichlet)":
+            combo = np.array([e in facekit.COMBINATIONS for e in expr])
+            n_expr = len(facekit.COMBINATIONS)
+            route = model_fit.semantic_held_out(S, M, d[combo], valid[combo], areas, list(np.array(expr)[combo]),
+                                                [10], 10 - n_expr)[:, 0]
+            print(f"  semantic route on the {combo.sum()} combination takes, leave one take out, 10 numbers "
+                  f"({n_expr} means + {10 - n_expr} variation modes): median {100 * np.median(route):.1f} % "
+                  f"(max {100 * route.max():.1f})")
         if args.per_field:
             for t, name in enumerate(kit.takes):
                 print(f"    {name:24s} normal {100 * share[t]:3.0f} %  " + " ".join(
@@ -131,7 +145,8 @@ def main():
         v, f = face.face_mesh(args.nodes, shape)
         model = v * [1, 1, 0] if args.flat else v
         thickness = cfg["thickness"]["default_mm"] if args.flat else fem.thickness_from_config(v, f, cfg["thickness"])
-        basis = fem.modal_basis(model, f, thickness, n_modes=args.modes)
+        basis = (fem.modal_basis(model, f, thickness, n_modes=args.modes) if args.flat else
+                 fem.build_modal_basis(model, f, cfg, n_modes=args.modes, solver="scipy"))
         names, fields = [], []
         for e in expressions.EXPRESSIONS:
             for t in range(args.takes):
@@ -160,9 +175,32 @@ def main():
         _, normal_err = coding.truncation_error(basis.shapes, M, normal, ks=ks)
         _, along_err = coding.truncation_error(basis.shapes, M, fields - normal, ks=ks)
         accuracy, _, _ = coding.leave_one_take_out(proj.coordinates, names)
+        # The semantic route in the model-independent norm: each take coded with its actor's other takes' means,
+        # within-expression variation modes and then natural modes (leave one take out).
+        from facemodes import model_fit
+
+        areas = model_fit.vertex_areas(model, f)
+        ones = np.ones(fields.shape[:2], bool)
+        route = {n_var: model_fit.semantic_held_out(basis.shapes, M, fields, ones, areas, names, [10], n_var)[:, 0]
+                 for n_var in (2, 5)}
         print(f"actor {seed}: {args.nodes} nodes, {args.modes} modes, {len(fields)} takes; "
               f"leave-one-take-out accuracy {100 * accuracy:.0f} %; the normal part holds {100 * share:.0f} % of the "
               f"fields' squared mass norm")
+        print("  semantic route, leave one take out, 10 numbers per take, area norm: " + "; ".join(
+            f"{len(expressions.EXPRESSIONS)} means + {n_var} variation modes + {10 - len(expressions.EXPRESSIONS) - n_var}"
+            f" natural: median {100 * np.median(e):.1f} % (max {100 * e.max():.1f})" for n_var, e in route.items()))
+        if args.fit:
+            fit_ks = [k for k in (20, 50, 100, 200) if k <= args.modes]
+            fit = model_fit.fit_model(model, f, fields, ones, names, cfg, ks=fit_ks, n_modes=args.modes,
+                                      max_evaluations=args.max_evaluations, log=print)
+            print(f"  fitted: {fit.params}; leave-one-expression-out median " + ", ".join(
+                f"k={k} {100 * e:.1f} %" for k, e in fit.cross_validated.items()))
+            others = {"old default (1 mm, upper 3 mm, clamped)": model_fit.apply_fragment(cfg, OLD_DEFAULT),
+                      "package default": cfg, "fitted": fit.config}
+            curves = model_fit.compare(model, f, fields, ones, others, ks, n_modes=args.modes)
+            for label, e in curves.items():
+                print(f"  {label:40s} median area-norm error at k = {ks}: " + " ".join(
+                    f"{100 * np.median(e[:, j]):5.1f}" for j in range(len(ks))))
         if args.reference:
             lb = laplace_beltrami_error(model, f, M, fields, [10, 17, 50, 100, 200])
             print("  Laplace-Beltrami reference, median relative error: " + ", ".join(

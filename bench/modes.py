@@ -41,7 +41,9 @@ if int(sys.argv[6]):
 if "no-thread-limit" in sys.argv[8].split(","):
     import contextlib
     eigen._openblas_on_one_thread = contextlib.nullcontext
-cfg = config.load()
+# The solver benchmark's model: the thin shell with its 3 mm upper face (the figures in docs/benchmarks.md), not
+# the thick default coding uses.
+cfg = config.validate({"thickness": {"default_mm": 1.0, "upper_mm": 3.0, "regions": []}})
 v, f = face.face_mesh(nodes)
 th = fem.thickness_from_config(v, f, cfg["thickness"])
 t = time.perf_counter()

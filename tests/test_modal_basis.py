@@ -14,6 +14,10 @@ from facemodes.mesh import MeshError, border_vertices, read_surface, structured_
 from facemodes.modes_file import ModesFileError, read_modes, write_modes, write_vtu
 
 CFG = config.load()
+# The thin shell with its thicker upper face (package 0.2's default model): the solver comparisons and the
+# upper-face rule are checked on it; the default model is now the thick one coding needs (docs/modal-basis.md).
+THIN = config.validate({"thickness": {"default_mm": 1.0, "upper_mm": 3.0, "regions": []},
+                        "modes": {"boundary": "clamped"}})
 
 
 def mass_mac(a, b, M):
@@ -26,7 +30,7 @@ def mass_mac(a, b, M):
 @pytest.mark.skipif(shutil.which("ccx") is None, reason="CalculiX ccx is not installed")
 def test_scipy_and_calculix_s6_agree_on_a_face():
     vertices, faces = face.face_mesh(1500)
-    thickness = fem.thickness_from_config(vertices, faces, CFG["thickness"])
+    thickness = fem.thickness_from_config(vertices, faces, THIN["thickness"])
     assert len(set(thickness)) == 2  # the thicker upper face is part of the comparison
     ours = fem.modal_basis(vertices, faces, thickness, n_modes=12)
     ccx = fem.calculix_modal_basis(vertices, faces, thickness, 14, "clamped", fem.Material(), "lumped",
@@ -44,7 +48,7 @@ def test_no_mode_of_the_face_is_a_spurious_rotation():
     # from about 30 kHz up (the 127th mode on here); Kirchhoff's mass, the default, has none: every mode moves
     # the skin, with the rotary energy the plate modes' (h k)^2 / 12 at most.
     vertices, faces = face.face_mesh(1500)
-    thickness = fem.thickness_from_config(vertices, faces, CFG["thickness"])
+    thickness = fem.thickness_from_config(vertices, faces, THIN["thickness"])
     kirchhoff = fem.modal_basis(vertices, faces, thickness, n_modes=150)
     assert kirchhoff.provenance["rotary_inertia"] is False
     assert fem.rotary_energy_share(kirchhoff).max() < 0.05
@@ -154,7 +158,7 @@ def test_cli_refuses_a_closed_surface_for_a_clamped_border(tmp_path, capsys):
 def test_cli_builds_modes_of_a_mesh_file(tmp_path):
     assert main(["face", "--out", str(tmp_path / "face.ply"), "--nodes", "400", "--seed", "3"]) == 0
     cfg = tmp_path / "config.yaml"
-    cfg.write_text("modes: {n_modes: 6}\nthickness: {upper_mm: null}\n")
+    cfg.write_text("modes: {n_modes: 6}\nthickness: {default_mm: 1.0, upper_mm: null, regions: []}\n")
     out = tmp_path / "modes.h5"
     assert main(["modes", str(tmp_path / "face.ply"), "--out", str(out), "--config", str(cfg),
                  "--vtu", str(tmp_path / "modes.vtu")]) == 0
@@ -174,8 +178,8 @@ def test_cli_refuses_a_config_typo_naming_the_key(tmp_path, capsys):
 
 def test_upper_face_is_thicker_above_the_nose_tip():
     vertices, faces = face.face_mesh(2000)
-    thickness = fem.thickness_from_config(vertices, faces, CFG["thickness"])
+    thickness = fem.thickness_from_config(vertices, faces, THIN["thickness"])
     y = vertices[faces].mean(axis=1)[:, 1]
     nose_y = vertices[np.argmax(vertices[:, 2]), 1]
-    assert np.all(thickness[y > nose_y + 5.0] == CFG["thickness"]["upper_mm"])
-    assert np.all(thickness[y < nose_y + 5.0] == CFG["thickness"]["default_mm"])
+    assert np.all(thickness[y > nose_y + 5.0] == THIN["thickness"]["upper_mm"])
+    assert np.all(thickness[y < nose_y + 5.0] == THIN["thickness"]["default_mm"])

@@ -194,3 +194,29 @@ def test_fit_model_command_writes_a_fragment_and_a_figure(tmp_path, capsys):
                      str(tmp_path / "x.yaml")])
     assert code == 2 and "at least two expressions" in capsys.readouterr().err
     assert not (tmp_path / "x.yaml").exists()
+
+
+def test_variation_modes_and_the_semantic_route_code_held_out_takes():
+    # Takes that vary along two directions around their expression's mean: 2 means + 2 variation modes code a
+    # held-out take of the same kind exactly; the means alone do not.
+    rng = np.random.default_rng(3)
+    v, f = face.face_mesh(300)
+    n = len(v)
+    base = rng.standard_normal((2, n, 3))
+    var = rng.standard_normal((2, n, 3))
+    names, fields = [], []
+    for e in range(2):
+        for _ in range(4):
+            names.append(f"e{e}")
+            fields.append(base[e] + np.tensordot(rng.standard_normal(2) * 0.2, var, axes=1))
+    fields = np.array(fields)
+    valid = np.ones(fields.shape[:2], bool)
+    basis = fem.modal_basis(v, f, 20.0, n_modes=6)
+    M = basis.mass_translational
+    _, means = coding.expression_means(fields, valid, names, basis.shapes, M)
+    modes = coding.variation_modes(fields, valid, names, means, M, 5)
+    assert len(modes) == 2  # the deviations span two directions only
+    assert np.abs(coding.gram(modes, M) - np.eye(2)).max() < 1e-8
+    areas = model_fit.vertex_areas(v, f)
+    with_variation = model_fit.semantic_held_out(basis.shapes, M, fields, valid, areas, names, [2, 4])
+    assert np.all(with_variation[:, 1] < 1e-6) and np.all(with_variation[:, 0] > 1e-3)

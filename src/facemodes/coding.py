@@ -215,6 +215,23 @@ def semantic_basis(principal: np.ndarray, shapes: np.ndarray, M: sp.spmatrix, to
     return basis[:count].reshape(count, -1, 3)
 
 
+def variation_modes(displacement, valid, expressions: list[str], means, M, n_modes: int) -> np.ndarray:
+    """Within-expression variation modes (n_modes, n, 3): the principal components, in the mass product, of every
+    take's deviation from its expression's mean (`means`, in the first-seen order of `expressions`), over the
+    nodes the take measured. Sorted by the variance they explain; fewer when the takes span fewer."""
+    displacement = np.asarray(displacement, float)
+    valid = np.ones(displacement.shape[:2], bool) if valid is None else np.asarray(valid, bool)
+    names = sorted(set(expressions), key=expressions.index)
+    index = np.array([names.index(e) for e in expressions])
+    D = np.where(valid[..., None], displacement - np.asarray(means)[index], 0.0).reshape(len(displacement), -1)
+    C = D @ (M @ D.T)  # takes x takes: the deviations' mass-product Gram matrix
+    w, U = np.linalg.eigh((C + C.T) / 2)
+    order = np.argsort(w)[::-1]
+    keep = [i for i in order[:n_modes] if w[i] > 1e-12 * max(w[order[0]], np.finfo(float).tiny)]
+    modes = (U[:, keep].T @ D) / np.sqrt(w[keep])[:, None]
+    return modes.reshape(len(keep), -1, 3)
+
+
 # ---------------------------------------------------------------- compression
 
 

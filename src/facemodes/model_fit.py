@@ -90,6 +90,23 @@ def errors_by_actor_set(shapes, M, fields, valid, areas, ks, expressions):
     return rel
 
 
+def semantic_held_out(shapes, M, fields, valid, areas, expressions, ks, n_variation=2):
+    """The semantic route, leave one take out: each take coded with a basis made from the actor's other takes
+    only: their expression means, then `n_variation` within-expression variation modes, then the natural modes
+    (mass Gram-Schmidt, coding.semantic_basis). Relative area-norm error (takes, len(ks)) with the first k."""
+    rel = np.zeros((len(fields), len(ks)))
+    for t in range(len(fields)):
+        others = np.arange(len(fields)) != t
+        names = [e for e, o in zip(expressions, others) if o]
+        _, means = coding.expression_means(fields[others], valid[others], names, shapes, M)
+        variation = coding.variation_modes(fields[others], valid[others], names, means, M, n_variation)
+        basis = coding.semantic_basis(np.concatenate([means, variation]), shapes, M)
+        for j, k in enumerate(ks):
+            coded, _ = coded_fields(basis[:k], M, fields[t : t + 1], valid[t : t + 1])
+            rel[t, j] = area_errors(fields[t : t + 1], coded, valid[t : t + 1], areas)[0][0]
+    return rel
+
+
 def normal_share(vertices, faces, fields, valid, areas):
     """Per take, the share of the field's squared area norm that is normal to the skin."""
     n = np.zeros_like(vertices)
