@@ -22,8 +22,9 @@ modes:
   solver: scipy
   boundary: clamped
 thickness:
-  default_mm: 1.0
-  upper_mm: 3.0
+  # The fitted default (docs/modal-basis.md): 50 mm, 25 mm about the mouth (the schema's thickness.regions).
+  default_mm: 50.0
+  upper_mm: null
   above_nose_tip_mm: 5.0
   # Measured faces are in the left camera's frame: y points down, the face looks back at the camera (-z).
   up: [0.0, -1.0, 0.0]

@@ -35,7 +35,10 @@ def test_least_squares_equals_the_papers_inner_product_on_complete_fields(actor)
     assert np.abs(ls.coordinates - inner.coordinates).max() < 1e-9 * np.abs(ls.coordinates).max()
     # With rotary inertia the translational parts are orthonormal no more, and the rules part.
     v, f = basis.vertices, basis.faces
-    mindlin = fem.modal_basis(v, f, basis.thickness, n_modes=basis.n_modes, rotary_inertia=True)
+    # (On the thin shell of package 0.2, 1 mm with a 3 mm upper face, where rotary inertia is a small share: on a
+    # thick shell its spurious rotation modes come first.)
+    thin = fem.thickness_by_region(v, f, default_mm=1.0, upper_mm=3.0)
+    mindlin = fem.modal_basis(v, f, thin, n_modes=basis.n_modes, rotary_inertia=True)
     G_mindlin = coding.gram(mindlin.shapes, mindlin.mass_translational)
     assert 1e-4 < np.abs(G_mindlin - np.eye(len(G))).max() < 0.02
 

@@ -149,13 +149,20 @@ properties:
     additionalProperties: false
     default: {}
     properties:
-      default_mm: {type: number, exclusiveMinimum: 0, maximum: 500, default: 1.0}
+      default_mm:
+        description: >-
+          the shell's thickness, mm; the default (with the soft mouth region below) is the model fitted to real
+          expression shapes (docs/modal-basis.md): thick, so that membrane and bending modes come together
+        type: number
+        exclusiveMinimum: 0
+        maximum: 500
+        default: 50.0
       upper_mm:
-        description: thickness of the upper face (null for a uniform shell)
+        description: thickness of the upper face (null for none); package 0.2's default model had 1 mm and 3 mm here
         type: [number, "null"]
         exclusiveMinimum: 0
         maximum: 500
-        default: 3.0
+        default: null
       above_nose_tip_mm:
         description: the upper face starts this far above the nose tip, along `up`
         type: number
@@ -194,7 +201,8 @@ properties:
           centre given in the mesh's frame (center) or relative to the nose tip (below_nose_tip_mm along up,
           behind_nose_tip_mm along -front)
         type: array
-        default: []
+        default:
+          - {thickness_mm: 25.0, radius_mm: 45.0, transition_mm: 30.0, below_nose_tip_mm: 30.0, behind_nose_tip_mm: 0.0}
         items:
           type: object
           additionalProperties: false
