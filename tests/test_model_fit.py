@@ -220,3 +220,16 @@ def test_variation_modes_and_the_semantic_route_code_held_out_takes():
     areas = model_fit.vertex_areas(v, f)
     with_variation = model_fit.semantic_held_out(basis.shapes, M, fields, valid, areas, names, [2, 4])
     assert np.all(with_variation[:, 1] < 1e-6) and np.all(with_variation[:, 0] > 1e-3)
+
+
+def test_the_deck_writes_a_bending_factor_as_the_equivalent_section(tmp_path):
+    from facemodes import calculix
+
+    v, f = structured_plate(50.0, 40.0, 4, 3)
+    calculix.write_deck(tmp_path / "b.inp", v, f, 2.0, border_vertices(f), bending_factor=4.0)
+    lines = (tmp_path / "b.inp").read_text().splitlines()
+    after = {key: lines[lines.index(key) + 1] for key in ("*ELASTIC", "*DENSITY")}
+    assert float(after["*ELASTIC"].split(",")[0]) == 210000.0 / 2
+    assert float(after["*DENSITY"]) == 7.85e-9 / 2
+    section = [i for i, line in enumerate(lines) if line.startswith("*SHELL SECTION")]
+    assert [float(lines[i + 1]) for i in section] == [4.0]  # h sqrt(4)
