@@ -59,6 +59,22 @@ def errors_by_order(shapes, M, fields, valid, areas, ks):
     return rel, rms
 
 
+def _subset_errors(shapes, M, field, valid, areas, subsets):
+    """Relative area-norm error of one take coded with each subset (index arrays) of the basis: least squares in
+    the basis' mass on the take's valid nodes, the masked normal matrix formed once for all subsets."""
+    dof = np.repeat(np.asarray(valid, bool), 3)
+    Q = shapes.reshape(len(shapes), -1)[:, dof]  # (k, valid DOFs)
+    MQ = (M[dof][:, dof] @ Q.T).T
+    G = Q @ MQ.T
+    rhs = MQ @ field.reshape(-1)[dof]
+    out = []
+    for keep in subsets:
+        c = np.linalg.solve(G[np.ix_(keep, keep)], rhs[keep])
+        coded = np.tensordot(c, shapes[keep], axes=1)
+        out.append(area_errors(field[None], coded[None], np.asarray(valid)[None], areas)[0][0])
+    return np.array(out)
+
+
 def errors_by_largest(shapes, M, fields, valid, areas, ks):
     """Per take, the k / 2 vectors with the largest coordinates of the full fit, refitted on those: k numbers per
     take, as the k / 2 coordinates need their k / 2 indices. Relative area-norm error (takes, len(ks))."""
@@ -66,10 +82,8 @@ def errors_by_largest(shapes, M, fields, valid, areas, ks):
     rel = np.zeros((len(fields), len(ks)))
     for t in range(len(fields)):
         ranking = np.argsort(-np.abs(full[t]), kind="stable")
-        for j, k in enumerate(ks):
-            keep = np.sort(ranking[: max(1, k // 2)])
-            coded, _ = coded_fields(shapes[keep], M, fields[t : t + 1], valid[t : t + 1])
-            rel[t, j] = area_errors(fields[t : t + 1], coded, valid[t : t + 1], areas)[0][0]
+        subsets = [np.sort(ranking[: max(1, k // 2)]) for k in ks]
+        rel[t] = _subset_errors(shapes, M, fields[t], valid[t], areas, subsets)
     return rel
 
 
@@ -83,10 +97,9 @@ def errors_by_actor_set(shapes, M, fields, valid, areas, ks, expressions):
         held = labels == e
         energy = (full[~held] ** 2).mean(axis=0)
         ranking = np.argsort(-energy, kind="stable")
-        for j, k in enumerate(ks):
-            keep = np.sort(ranking[:k])
-            coded, _ = coded_fields(shapes[keep], M, fields[held], valid[held])
-            rel[held, j] = area_errors(fields[held], coded, valid[held], areas)[0]
+        subsets = [np.sort(ranking[:k]) for k in ks]
+        for t in np.flatnonzero(held):
+            rel[t] = _subset_errors(shapes, M, fields[t], valid[t], areas, subsets)
     return rel
 
 
