@@ -233,3 +233,10 @@ def test_the_deck_writes_a_bending_factor_as_the_equivalent_section(tmp_path):
     assert float(after["*DENSITY"]) == 7.85e-9 / 2
     section = [i for i, line in enumerate(lines) if line.startswith("*SHELL SECTION")]
     assert [float(lines[i + 1]) for i in section] == [4.0]  # h sqrt(4)
+
+
+def test_a_stiffness_factor_scales_the_frequencies_by_its_square_root():
+    v, f = structured_plate(60.0, 40.0, 6, 4)
+    a = fem.modal_basis(v, f, 2.0, n_modes=5)
+    b = fem.modal_basis(v, f, 2.0, n_modes=5, stiffness_factor=np.full(len(f), 4.0))
+    assert np.allclose(b.frequency_hz, 2 * a.frequency_hz, rtol=1e-8)
