@@ -4,6 +4,8 @@
     python bench/coding.py --speed          # 1,000 takes of a 10,000-node actor on 200 modes
     python bench/coding.py --flat           # control: the face's outline flattened, uniform 1 mm, normal parts only
     python bench/coding.py --reference      # also the best generic smooth basis (Laplace-Beltrami eigenfunctions)
+    python bench/coding.py --real [--model fitted.yaml ...] [--fit] [--per-field]
+                                            # real expression shapes (ICT-FaceKit, ../shared/data), area norm
 
 Prints, per actor: the relative reconstruction error (mass norm) with k natural modes and with k semantic modes
 (in-sample, and held out: each take coded with the means of the other takes), the error of the natural modes on
@@ -15,6 +17,7 @@ a field these do not code compactly is one no smooth basis codes compactly. --sp
 
 import argparse
 import time
+from pathlib import Path
 
 import numpy as np
 import scipy.sparse as sp
@@ -34,6 +37,81 @@ def speed(n_nodes=10000, n_modes=200, takes=1000):
               f"{time.perf_counter() - started:.2f} s")
 
 
+KIT = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "ict-facekit" / "face.npz"
+OLD_DEFAULT = {"thickness": {"default_mm": 1.0, "upper_mm": 3.0, "regions": []}, "modes": {"boundary": "clamped"}}
+
+
+def real(args):
+    """The coding error on the ICT-FaceKit's real expression shapes, in the area norm (the same for every model)."""
+    from facemodes import facekit, model_fit
+
+    if not KIT.is_file():
+        raise SystemExit(f"{KIT}: the ICT-FaceKit data is absent (../shared/data beside the repository)")
+    started = time.perf_counter()
+    kit = facekit.fe_fields(KIT, target_nodes=args.nodes, takes=args.takes)
+    v, f, d, valid, expr = kit.vertices, kit.faces, kit.displacement, kit.valid, kit.expressions
+    areas = model_fit.vertex_areas(v, f)
+    ks = [k for k in (10, 20, 50, 100, 200) if k <= args.modes]
+    share = model_fit.normal_share(v, f, d, valid, areas)
+    print(f"ICT-FaceKit narrow face area, repaired to {len(v)} nodes ({kit.in_filled_hole.sum()} in the closed "
+          f"openings, invalid), {len(kit.takes)} fields ({len(facekit.COMBINATIONS)} combinations x {args.takes} "
+          f"takes, {len(kit.takes) - len(facekit.COMBINATIONS) * args.takes} single shapes), {args.modes} modes; "
+          f"{time.perf_counter() - started:.0f} s to make them")
+    print(f"normal share of the energy (area norm): median {100 * np.median(share):.0f} %, "
+          f"range {100 * share.min():.0f}-{100 * share.max():.0f} %")
+    base = config.load()
+    models = {"old default (1 mm, upper 3 mm, clamped)": model_fit.apply_fragment(base, OLD_DEFAULT),
+              "package default": base}
+    for path in args.model or []:
+        models[f"model {path}"] = model_fit.apply_fragment(base, model_fit.read_fragment(path))
+    if args.fit:
+        fit = model_fit.fit_model(v, f, d, valid, expr, base, ks=[k for k in (20, 50, 100, 200) if k <= args.modes],
+                                  n_modes=args.modes, max_evaluations=args.max_evaluations, log=print)
+        print(f"fitted: {fit.params}; leave-one-expression-out median error " + ", ".join(
+            f"k={k} {100 * e:.1f} %" for k, e in fit.cross_validated.items()))
+        print("fragment: " + repr(fit.fragment))
+        models["fitted"] = fit.config
+    header = "k = " + " ".join(f"{k:>6d}" for k in ks)
+    lb, lb_m = model_fit.laplace_beltrami_basis(v, f, max(ks), "dirichlet")
+    table = {"Laplace-Beltrami reference (Dirichlet)": (lb, lb_m)}
+    for label, cfg in models.items():
+        t = time.perf_counter()
+        b = fem.build_modal_basis(v, f, cfg, n_modes=args.modes, solver="scipy")
+        table[label] = (b.shapes, b.mass_translational)
+        print(f"{label}: solved in {time.perf_counter() - t:.0f} s")
+    # How many numbers the reference needs for the issue's targets (25 % and 12 % median).
+    counts = [50, 100, 150, 200, 300, 400, 600, 900]
+    big, big_m = model_fit.laplace_beltrami_basis(v, f, max(counts), "dirichlet")
+    reach = np.median(model_fit.errors_by_order(big, big_m, d, valid, areas, counts)[0], axis=0)
+    print("Laplace-Beltrami reference by mode order, median: " + ", ".join(
+        f"{k} numbers {100 * e:.1f} %" for k, e in zip(counts, reach)))
+    print(f"median relative error, area norm (%), over the {len(d)} fields; numbers per take = k")
+    for label, (S, M) in table.items():
+        rel, rms = model_fit.errors_by_order(S, M, d, valid, areas, ks)
+        largest = model_fit.errors_by_largest(S, M, d, valid, areas, ks)
+        actor = model_fit.errors_by_actor_set(S, M, d, valid, areas, ks, expr)
+        print(f"{label}")
+        print(f"  {header}")
+        for name, e in (("by mode order", rel), ("largest k/2 + their indices", largest),
+                        ("actor's k (other expressions)", actor)):
+            print(f"  {name:30s}" + " ".join(f"{100 * np.median(e[:, j]):6.1f}" for j in range(len(ks))))
+        print(f"  {'RMS error by mode order, mm':30s}" + " ".join(f"{np.median(rms[:, j]):6.2f}"
+                                                               for j in range(len(ks))))
+        if label != "Laplace-Beltrami reference (Dirichlet)":
+            combo = np.array([e in facekit.COMBINATIONS for e in expr])
+            n_expr = len(facekit.COMBINATIONS)
+            route = model_fit.semantic_held_out(S, M, d[combo], valid[combo], areas, list(np.array(expr)[combo]),
+                                                [10], 10 - n_expr)[:, 0]
+            print(f"  semantic route on the {combo.sum()} combination takes, leave one take out, 10 numbers "
+                  f"({n_expr} means + {10 - n_expr} variation modes): median {100 * np.median(route):.1f} % "
+                  f"(max {100 * route.max():.1f})")
+        if args.per_field:
+            for t, name in enumerate(kit.takes):
+                print(f"    {name:24s} normal {100 * share[t]:3.0f} %  " + " ".join(
+                    f"{100 * rel[t, j]:6.1f}" for j in range(len(ks))) + "  RMS mm " + " ".join(
+                    f"{rms[t, j]:5.2f}" for j in range(len(ks))))
+
+
 def main():
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--nodes", type=int, default=3000)
@@ -41,12 +119,24 @@ def main():
     p.add_argument("--actors", type=int, default=2)
     p.add_argument("--takes", type=int, default=5)
     p.add_argument("--speed", action="store_true")
+    p.add_argument("--real", action="store_true", help="the ICT-FaceKit's real expression shapes (area norm)")
+    p.add_argument("--model", nargs="*", help="--real: also these fitted model fragments (facemodes fit-model)")
+    p.add_argument("--fit", action="store_true", help="--real: run the fit on the kit's fields too")
+    p.add_argument("--max-evaluations", type=int, default=12, help="--fit: models solved per border condition")
+    p.add_argument("--per-field", action="store_true", help="--real: every field's line too")
     p.add_argument("--reference", action="store_true", help="also the Laplace-Beltrami eigenfunction basis")
     p.add_argument("--flat", action="store_true", help="the control case: a flat plate of the face's outline, "
                    "uniform thickness, only the fields' components normal to it")
     args = p.parse_args()
     if args.speed:
         speed()
+        return
+    if args.real:
+        if args.modes == 100 and "--modes" not in __import__("sys").argv:
+            args.modes = 200
+        if args.takes == 5 and "--takes" not in __import__("sys").argv:
+            args.takes = 3
+        real(args)
         return
     cfg = config.load()
     ks = [k for k in (5, 10, 20, 50, 100, 200) if k <= args.modes]
@@ -55,7 +145,8 @@ def main():
         v, f = face.face_mesh(args.nodes, shape)
         model = v * [1, 1, 0] if args.flat else v
         thickness = cfg["thickness"]["default_mm"] if args.flat else fem.thickness_from_config(v, f, cfg["thickness"])
-        basis = fem.modal_basis(model, f, thickness, n_modes=args.modes)
+        basis = (fem.modal_basis(model, f, thickness, n_modes=args.modes) if args.flat else
+                 fem.build_modal_basis(model, f, cfg, n_modes=args.modes, solver="scipy"))
         names, fields = [], []
         for e in expressions.EXPRESSIONS:
             for t in range(args.takes):
@@ -84,9 +175,32 @@ def main():
         _, normal_err = coding.truncation_error(basis.shapes, M, normal, ks=ks)
         _, along_err = coding.truncation_error(basis.shapes, M, fields - normal, ks=ks)
         accuracy, _, _ = coding.leave_one_take_out(proj.coordinates, names)
+        # The semantic route in the model-independent norm: each take coded with its actor's other takes' means,
+        # within-expression variation modes and then natural modes (leave one take out).
+        from facemodes import model_fit
+
+        areas = model_fit.vertex_areas(model, f)
+        ones = np.ones(fields.shape[:2], bool)
+        route = {n_var: model_fit.semantic_held_out(basis.shapes, M, fields, ones, areas, names, [10], n_var)[:, 0]
+                 for n_var in (2, 5)}
         print(f"actor {seed}: {args.nodes} nodes, {args.modes} modes, {len(fields)} takes; "
               f"leave-one-take-out accuracy {100 * accuracy:.0f} %; the normal part holds {100 * share:.0f} % of the "
               f"fields' squared mass norm")
+        print("  semantic route, leave one take out, 10 numbers per take, area norm: " + "; ".join(
+            f"{len(expressions.EXPRESSIONS)} means + {n_var} variation modes + {10 - len(expressions.EXPRESSIONS) - n_var}"
+            f" natural: median {100 * np.median(e):.1f} % (max {100 * e.max():.1f})" for n_var, e in route.items()))
+        if args.fit:
+            fit_ks = [k for k in (20, 50, 100, 200) if k <= args.modes]
+            fit = model_fit.fit_model(model, f, fields, ones, names, cfg, ks=fit_ks, n_modes=args.modes,
+                                      max_evaluations=args.max_evaluations, log=print)
+            print(f"  fitted: {fit.params}; leave-one-expression-out median " + ", ".join(
+                f"k={k} {100 * e:.1f} %" for k, e in fit.cross_validated.items()))
+            others = {"old default (1 mm, upper 3 mm, clamped)": model_fit.apply_fragment(cfg, OLD_DEFAULT),
+                      "package default": cfg, "fitted": fit.config}
+            curves = model_fit.compare(model, f, fields, ones, others, ks, n_modes=args.modes)
+            for label, e in curves.items():
+                print(f"  {label:40s} median area-norm error at k = {ks}: " + " ".join(
+                    f"{100 * np.median(e[:, j]):5.1f}" for j in range(len(ks))))
         if args.reference:
             lb = laplace_beltrami_error(model, f, M, fields, [10, 17, 50, 100, 200])
             print("  Laplace-Beltrami reference, median relative error: " + ", ".join(

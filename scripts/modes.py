@@ -1,4 +1,5 @@
 from facemodes import config as cfg
+from facemodes import model_fit
 from facemodes.atomic import replacing_all
 from facemodes.fem import build_modal_basis
 from facemodes.mesh import read_face_surface
@@ -8,6 +9,8 @@ from facemodes.scripting import logged
 
 with logged(snakemake.log[0]):
     config = cfg.validate(snakemake.config)
+    if "model" in snakemake.input.keys():  # modes.fit: the actor's fitted model over the configuration
+        config = model_fit.apply_fragment(config, model_fit.read_fragment(snakemake.input.model))
     vertices, faces = read_face_surface(snakemake.input.mesh, need_border=config["modes"]["boundary"] != "free")
     basis = build_modal_basis(vertices, faces, config, log=print)
     with replacing_all(snakemake.output.modes, snakemake.output.vtu) as (modes_tmp, vtu_tmp):  # one set

@@ -124,6 +124,38 @@ def cmd_modes(args) -> None:
          f"{basis.provenance['wall_time_s']:.1f} s ({basis.provenance['solver']})")
 
 
+def cmd_fit_model(args) -> None:
+    from . import model_fit
+    from .displacements import read_displacements
+    from .mesh import read_face_surface
+
+    config = args.settings
+    vertices, faces = read_face_surface(args.mesh, need_border=True)
+    d = read_displacements(args.displacements, n_vertices=len(vertices))
+    if len(set(d.expressions)) < 2:
+        raise ValueError(f"{args.displacements}: the fit leaves one expression out, so it needs takes of at least "
+                         f"two expressions (has {', '.join(sorted(set(d.expressions)))})")
+    boundaries = args.boundaries.split(",")
+    unknown = sorted(set(boundaries) - {"clamped", "pinned", "mixed", "free"})
+    if unknown:
+        raise ValueError(f"--boundaries {args.boundaries}: no border condition {', '.join(unknown)} (use clamped, "
+                         "pinned, mixed or free, comma-separated)")
+    fit = model_fit.fit_model(vertices, faces, d.displacement, d.valid, d.expressions, config, ks=args.k,
+                              n_modes=args.n_modes, boundaries=boundaries,
+                              max_evaluations=args.max_evaluations, log=_log)
+    model_fit.write_fragment(args.out, fit, source=f"{args.mesh}, {args.displacements}")
+    _log(f"wrote {args.out}: thickness {fit.params['thickness_mm']:.4g} mm, soft ratio "
+         f"{fit.params['soft_ratio']:.4g}, border {fit.params['boundary']}; held-out-expression median error "
+         + ", ".join(f"k={k} {100 * e:.1f} %" for k, e in fit.cross_validated.items()))
+    if args.figure:
+        ks = sorted(set(args.k) | {k for k in (5, 10, 20, 50, 100, 200) if k <= max(args.k)})
+        curves = model_fit.compare(vertices, faces, d.displacement, d.valid,
+                                   {"fitted model": fit.config, "default model": config}, ks,
+                                   n_modes=args.n_modes)
+        model_fit.plot_comparison(ks, curves, args.figure)
+        _log(f"wrote {args.figure}")
+
+
 def cmd_deck(args) -> None:
     from .fem import write_calculix_deck
     from .mesh import read_face_surface
@@ -413,6 +445,25 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("--vtu", type=Path, default=None,
                    help="also write the modes as VTU point data, as one set with --out (default: not written)")
     s.set_defaults(run=cmd_modes)
+
+    s = _sub(sub, "fit-model", help="the shell model (thickness, soft region, border) fitted to an actor's takes, as "
+             "a YAML configuration fragment")
+    s.add_argument("mesh", type=Path, help="the actor's FE surface (facemodes repair), mm")
+    s.add_argument("displacements", type=Path, help="the actor's takes on that surface (displacements file)")
+    s.add_argument("--out", required=True, type=Path, help="the fitted model, a YAML fragment for --config")
+    s.add_argument("--figure", type=Path, default=None, help="PNG: error against k for the fitted model, the "
+                   "configured one and the Laplace-Beltrami reference (default: not drawn)")
+    _setting(s, "--k", schema={"type": "array", "items": {"type": "integer", "minimum": 1, "maximum": 5000},
+                               "minItems": 1, "default": [20, 50, 100, 200]},
+             type=int, nargs="+", default="20 50 100 200", help="coordinate counts whose mean error the fit minimises")
+    _setting(s, "--n-modes", schema={"type": "integer", "minimum": 1, "maximum": 5000}, type=int,
+             default="the largest k", help="modes per model solved")
+    s.add_argument("--boundaries", default="clamped,mixed,free",
+                   help="border conditions to try, comma-separated (default: clamped,mixed,free)")
+    _setting(s, "--max-evaluations", schema={"type": "integer", "minimum": 1, "maximum": 1000, "default": 16},
+             type=int, help="models solved per border condition")
+    _config_option(s)
+    s.set_defaults(run=cmd_fit_model)
 
     s = _sub(sub, "deck", help="write the shell model as a CalculiX input deck")
     s.add_argument("mesh", type=Path, help="triangle surface meshio reads (PLY, OBJ, STL, VTU...), mm")
