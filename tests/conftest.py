@@ -1,5 +1,6 @@
 """Shared fixtures: one measured phantom session (640 x 512, true rig), reused by the measurement and repair tests
-so that the expensive steps (rendering, reconstruction, tracking) run once per test session."""
+so that the expensive steps (rendering, reconstruction, tracking) run once per test session. It uses the procedural
+face: those tests compare against its exactly known surface and expression fields (facemodes.face, .expressions)."""
 
 from dataclasses import dataclass
 from pathlib import Path
@@ -30,7 +31,7 @@ class Measured:
 def measured(tmp_path_factory):
     out = tmp_path_factory.mktemp("measured")
     phantom.write_dataset(out, seed=0, actors=1, takes=1, image_size=(640, 512), n_boards=3, chessboard=False,
-                          expression_names=("smile",))
+                          expression_names=("smile",), face_model="procedural")
     read = lambda p: cv2.imread(str(out / "actors" / "actor1" / p), cv2.IMREAD_GRAYSCALE)
     rig = phantom.truth_rig(out / "truth.h5")
     with h5py.File(out / "truth.h5") as f:

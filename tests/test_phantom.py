@@ -1,4 +1,5 @@
-"""The phantom capture session: determinism, calibration boards OpenCV can read, speckle attached to the skin."""
+"""The phantom capture session: determinism, calibration boards OpenCV can read, speckle attached to the skin, the
+real face's actors, expressions, openings and truth."""
 
 import hashlib
 
@@ -7,7 +8,7 @@ import h5py
 import numpy as np
 import pytest
 
-from facemodes import correlation, face, phantom
+from facemodes import correlation, face, ict_face, phantom
 
 
 def digest(folder):
@@ -45,9 +46,22 @@ def test_truth_file_layout(small_dataset):
         v = f["actors/actor1/neutral/vertices"][()]
         d = f["actors/actor1/smile/take1/displacement"][()]
         assert v.shape == d.shape and 450 < v[:, 2].mean() < 800  # in front of the rig, mm
-        assert 2 < np.linalg.norm(d, axis=1).max() < 12
+        assert 2 < np.linalg.norm(d, axis=1).max() < 25
         d2 = f["actors/actor1/smile/take2/displacement"][()]
         assert 0 < np.linalg.norm(d2 - d) < 0.5 * np.linalg.norm(d)  # takes vary, not wildly
+        # The real face: the identity and expression weights behind every actor and take, and the kit's model.
+        assert f.attrs["face"] == "ict"
+        assert len(f["identity_modes"]) == 30 and len(f["expression_shapes"]) == 53
+        w_id = f["actors/actor1/identity_weights"][()]
+        assert np.allclose(f["actors/actor1/neutral/vertices_face_frame"][()], ict_face.neutral(w_id))
+        assert np.allclose(v, f["actors/actor1/neutral/vertices_face_frame"][()] @ f["rig/face_R"][()].T
+                           + f["rig/face_t"][()])
+        w = f["actors/actor1/smile/take1/expression_weights"][()]
+        names = [n.decode() if isinstance(n, bytes) else n for n in f["expression_shapes"][()]]
+        assert w[names.index("mouthSmile_L")] > 0.4 and w[names.index("jawOpen")] == 0
+        assert np.allclose(d, ict_face.displacement(w) @ f["rig/face_R"][()].T)
+        nominal = f["actors/actor1/smile/actor_weights"][()]
+        assert np.array_equal(nominal > 0, w > 0) and not np.allclose(nominal, w)
 
 
 def test_charuco_corners_are_found_where_they_truly_project(tmp_path):
@@ -102,11 +116,15 @@ def test_cli_writes_a_session_and_refuses_a_bad_size(tmp_path, capsys):
     assert image.shape == (200, 256) and image.dtype == np.uint8
     assert main(["phantom", "--out", str(tmp_path / "t"), "--size", "big"]) == 2
     assert "WIDTHxHEIGHT" in capsys.readouterr().err
+    assert main(["phantom", "--out", str(tmp_path / "p"), "--actors", "1", "--takes", "1", "--size", "256x200",
+                 "--face", "procedural"]) == 0
+    with h5py.File(tmp_path / "p" / "truth.h5") as f:
+        assert f.attrs["face"] == "procedural" and len(f["actors/actor1/neutral/vertices"]) == 20000
 
 
 def test_head_motion_is_rigid_and_in_the_truth(tmp_path):
     phantom.write_dataset(tmp_path, seed=3, actors=1, takes=1, image_size=(320, 256), n_boards=3, chessboard=False,
-                          expression_names=("sad",), head_motion_deg=2.0, head_motion_mm=3.0)
+                          expression_names=("sad",), head_motion_deg=2.0, head_motion_mm=3.0, face_model="procedural")
     with h5py.File(tmp_path / "truth.h5") as f:
         v = f["actors/actor1/neutral/vertices"][()]
         take = f["actors/actor1/sad/take1"]
@@ -120,3 +138,129 @@ def test_head_motion_is_rigid_and_in_the_truth(tmp_path):
     _, faces = fc.face_mesh(20000, fc.actor_shape(1))
     assert np.abs(expression[border_vertices(faces)]).max() < 1e-6
     assert np.linalg.norm(d[border_vertices(faces)], axis=1).mean() > 1.0  # the border moved rigidly
+
+
+def test_different_seeds_give_different_actors_of_plausible_size():
+    k = ict_face.kit()
+    a, b = ict_face.identity_weights(0, 1), ict_face.identity_weights(1, 1)
+    assert np.array_equal(a, ict_face.identity_weights(0, 1)) and not np.allclose(a, b)
+    assert not np.allclose(a, ict_face.identity_weights(0, 2))
+    va, vb = ict_face.neutral(a), ict_face.neutral(b)
+    assert np.linalg.norm(va - vb, axis=1).max() > 3.0  # mm: a different face, not a jitter
+    width = va[:, 0].max() - va[:, 0].min()
+    assert 120 < width < 180 and len(k.faces) == 2 * 6560  # a face area in mm, not cm
+
+
+def test_unknown_expressions_are_refused_before_anything_is_written(tmp_path):
+    with pytest.raises(ValueError, match="frown"):
+        phantom.write_dataset(tmp_path / "x", actors=1, takes=1, expression_names=("frown",))
+    with pytest.raises(ValueError, match="no shape 'eyeBlink_X'"):
+        phantom.write_dataset(tmp_path / "y", actors=1, expression_names=("wink",),
+                              expression_shapes={"wink": {"eyeBlink_X": 1.0}})
+    assert not (tmp_path / "x").exists() and not (tmp_path / "y").exists()
+    w = ict_face.expression_weights("wink", 0, 1, 0, custom={"wink": {"eyeBlink_L": 1.0}})
+    assert w[ict_face.kit().expression_names.index("eyeBlink_L")] > 0.5 and np.count_nonzero(w) == 1
+
+
+@pytest.fixture(scope="module")
+def real_face():
+    rig = phantom.make_rig(0, image_size=(640, 512))
+    k = ict_face.kit()
+    neutral = ict_face.neutral(ict_face.identity_weights(0, 1))
+    speckle = phantom.SolidSpeckle.of(neutral, 1, speckle_mm=4.5 * rig.face_t[2] / rig.left.K[0, 0])
+    return rig, k, neutral, speckle, rig.left.rays(rig.image_size)
+
+
+def test_rays_hit_the_mesh_where_the_pixels_look(real_face):
+    rig, k, neutral, _, rays = real_face
+    V = neutral @ rig.face_R.T + rig.face_t
+    w, h = rig.image_size
+    xs, ys = np.meshgrid(np.arange(w, dtype=float), np.arange(h, dtype=float))
+    pixels = np.column_stack([xs.ravel(), ys.ravel()])
+    tri, bary, t, front = phantom.first_hits(rig.left, V, k.faces, rays.reshape(-1, 3), pixels)
+    hit = np.flatnonzero(front)
+    assert 0.15 < len(hit) / len(pixels) < 0.6
+    X = (bary[hit, :, None] * V[k.faces[tri[hit]]]).sum(1)
+    assert np.allclose(X, t[hit, None] * rays.reshape(-1, 3)[hit], atol=1e-6)  # on the ray, at t
+    assert np.abs(rig.left.project(X) - pixels[hit]).max() < 1e-4  # and it projects to its pixel
+    # Nothing nearer along those rays: the closest point of every hit is on the mesh (distance 0).
+    d, _, _ = phantom.closest_points((X[::50] - rig.face_t) @ rig.face_R, neutral, k.faces)
+    assert np.abs(d).max() < 1e-6
+
+
+def test_closest_points_on_a_known_surface():
+    xs, ys = np.meshgrid(np.arange(5.0), np.arange(4.0))
+    V = np.column_stack([xs.ravel(), ys.ravel(), np.zeros(xs.size)])
+    idx = np.arange(20).reshape(4, 5)
+    a, b, c, d = idx[:-1, :-1].ravel(), idx[:-1, 1:].ravel(), idx[1:, 1:].ravel(), idx[1:, :-1].ravel()
+    F = np.vstack([np.column_stack([a, b, c]), np.column_stack([a, c, d])])
+    P = np.array([[1.3, 2.2, 0.7], [2.5, 0.5, -0.4], [-1.0, 1.0, 0.0], [6.0, 5.0, 2.0]])
+    dist, tri, bary = phantom.closest_points(P, V, F)
+    assert np.allclose(dist, [0.7, -0.4, 1.0, np.sqrt(4 + 4 + 4)])
+    foot = (bary[:, :, None] * V[F[tri]]).sum(1)
+    assert np.allclose(foot, [[1.3, 2.2, 0], [2.5, 0.5, 0], [0, 1, 0], [4, 3, 0]])
+
+
+def test_real_face_speckle_moves_with_the_skin(real_face):
+    rig, k, neutral, speckle, rays = real_face
+    shift = np.array([0.25, -0.15, 0.0])  # mm, face frame: the skin slides, the material goes with it
+    still = phantom.MeshSurface.of(neutral, k.faces)
+    moved = phantom.MeshSurface(neutral + shift, k.faces, still.material, still.material_normals)
+    a = phantom.render_mesh(rig, rig.left, still, speckle, rays, np.random.default_rng(0))
+    b = phantom.render_mesh(rig, rig.left, moved, speckle, rays, np.random.default_rng(1))
+    cheek = neutral[np.argmin(np.linalg.norm(neutral[:, :2] - [-40.0, -25.0], axis=1))]  # the actor's right cheek
+    to_left = lambda p: p @ rig.face_R.T + rig.face_t
+    before, after = rig.left.project(to_left(np.array([cheek, cheek + shift])))
+    grid = np.stack(np.meshgrid(np.arange(-12, 13, 6.0), np.arange(-12, 13, 6.0)), -1).reshape(-1, 2) + before
+    match = correlation.icgn(a, b, grid, grid, radius=10)
+    assert match.converged.all() and match.zncc.min() > 0.9
+    flow = np.median(match.position - grid, axis=0)
+    assert np.linalg.norm(after - before) > 0.5
+    assert np.abs(flow - (after - before)).max() < 0.05, (flow, after - before)
+
+
+def test_a_blink_closes_the_eyes_and_a_jaw_drop_opens_the_mouth(real_face):
+    rig, k, neutral, speckle, rays = real_face
+    still = phantom.MeshSurface.of(neutral, k.faces)
+
+    def image(expression):
+        d = ict_face.displacement(ict_face.expression_weights(expression, 0, 1, 0))
+        surface = phantom.MeshSurface(neutral + d, k.faces, still.material, still.material_normals)
+        return phantom.render_mesh(rig, rig.left, surface, speckle, rays, np.random.default_rng(0))
+
+    def skin_at(expression, p):
+        d = 0 if expression is None else ict_face.displacement(ict_face.expression_weights(expression, 0, 1, 0))
+        X = p @ rig.face_R.T + rig.face_t
+        ray = X / np.linalg.norm(X)
+        return phantom.first_hits(rig.left, (neutral + d) @ rig.face_R.T + rig.face_t, k.faces, ray[None],
+                                  rig.left.project(X))[3][0]
+
+    def patch(img, p, r=4):
+        x, y = np.rint(rig.left.project(p @ rig.face_R.T + rig.face_t)[0]).astype(int)
+        return img[y - r:y + r + 1, x - r:x + r + 1].astype(float)
+
+    # The openings' centres: the mean of each hole's border loop (the outer border is the longest loop).
+    loops = sorted(_border_loops(k.faces), key=len)
+    eye = max((neutral[l].mean(0) for l in loops[:2]), key=lambda c: c[0])  # the actor's left eye (+x)
+    mouth = neutral[loops[2]].mean(0)
+    n, blink, jaw = phantom.render_mesh(rig, rig.left, still, speckle, rays), image("blink"), image("jaw_drop")
+    assert patch(n, eye).mean() < 40 and patch(n, eye).std() < 5  # an opening: dark, untextured
+    assert not skin_at(None, eye) and skin_at("blink", eye)  # the lid closed over it
+    assert patch(blink, eye).mean() > patch(n, eye).mean() + 10 and patch(blink, eye).std() > 2 * patch(n, eye).std()
+    # The kit's neutral lips part by a slit; the jaw drop opens the mouth: dark where the lips were.
+    opened = (neutral + ict_face.displacement(ict_face.expression_weights("jaw_drop", 0, 1, 0)))[loops[2]].mean(0)
+    assert not skin_at("jaw_drop", opened) and patch(jaw, opened).mean() < 40
+    assert patch(n, opened).mean() > patch(jaw, opened).mean() + 15 and patch(n, opened).std() > 15
+
+
+def _border_loops(faces):
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    e = np.sort(np.vstack([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]]), axis=1)
+    u, c = np.unique(e, axis=0, return_counts=True)
+    b = u[c == 1]
+    n = faces.max() + 1
+    _, label = connected_components(coo_matrix((np.ones(len(b)), (b[:, 0], b[:, 1])), shape=(n, n)), directed=False)
+    on = np.unique(b)
+    return [on[label[on] == l] for l in np.unique(label[on])]

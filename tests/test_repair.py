@@ -138,7 +138,7 @@ def test_the_repair_issue_targets_at_1280x1024(tmp_path):
     from facemodes import expressions, track
 
     phantom.write_dataset(tmp_path, seed=0, actors=1, takes=1, image_size=(1280, 1024), n_boards=3,
-                          chessboard=False, expression_names=("smile",))
+                          chessboard=False, expression_names=("smile",), face_model="procedural")
     read = lambda p: cv2.imread(str(tmp_path / "actors" / "actor1" / p), cv2.IMREAD_GRAYSCALE)
     rig = phantom.truth_rig(tmp_path / "truth.h5")
     with h5py.File(tmp_path / "truth.h5") as f:

@@ -43,7 +43,8 @@ def cmd_phantom(args) -> None:
                           takes=p["takes"] if args.takes is None else args.takes, image_size=tuple(size),
                           noise=p["noise"] if args.noise is None else args.noise, n_boards=p["boards"],
                           expression_names=p["expressions"], variation=p["variation"],
-                          head_motion_deg=p["head_motion_deg"], head_motion_mm=p["head_motion_mm"], log=_log)
+                          head_motion_deg=p["head_motion_deg"], head_motion_mm=p["head_motion_mm"], log=_log,
+                          face_model=args.face or p["face"], expression_shapes=p["expression_shapes"])
     _log(f"wrote the phantom capture session to {args.out}")
 
 
@@ -220,6 +221,8 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("--size", default=None, help="WIDTHxHEIGHT in px (default 1280x1024)")
     s.add_argument("--noise", type=float, default=None, help="sensor noise, grey levels")
     s.add_argument("--config", type=Path, default=None)
+    s.add_argument("--face", choices=["ict", "procedural"], default=None,
+                   help="ict: the real face (default, the config's phantom.face); procedural: the analytic face")
     s.set_defaults(run=cmd_phantom)
 
     s = sub.add_parser("calibrate", help="calibrate the stereo rig from board images (rig file, JSON)")

@@ -30,13 +30,32 @@ properties:
     default: {}
     properties:
       seed: {type: integer, minimum: 0, default: 0}
+      face:
+        description: >-
+          ict (the real face: ICT-FaceKit's identity modes and expression shapes, facemodes.ict_face) or procedural
+          (a simple, exactly known analytic face with smooth displacement fields, facemodes.face and .expressions)
+        enum: [ict, procedural]
+        default: ict
       expressions:
-        description: the phantom's expressions, each a smooth displacement field (facemodes.expressions)
+        description: >-
+          the phantom's expressions: on the real face smile, sad, surprise, anger, disgust, fear, blink, jaw_drop,
+          pucker (facemodes.ict_face.EXPRESSIONS) or any named in expression_shapes; on the procedural face smile,
+          sad, surprise, anger, disgust
         type: array
-        items: {enum: [smile, sad, surprise, anger, disgust]}
+        items: {type: string, pattern: "^[A-Za-z][A-Za-z0-9_]*$"}
         minItems: 1
         uniqueItems: true
         default: [smile, sad, surprise, anger]
+      expression_shapes:
+        description: >-
+          more expressions for the real face (or new recipes for the built-in ones): name -> {kit shape: weight in
+          [0, 1]}, e.g. {wink: {eyeBlink_L: 1.0}}; a shape ending _LR stands for its _L and _R halves
+        type: object
+        default: {}
+        additionalProperties:
+          type: object
+          minProperties: 1
+          additionalProperties: {type: number, minimum: 0, maximum: 1}
       takes:
         description: takes per expression
         type: integer
@@ -44,7 +63,8 @@ properties:
         maximum: 100
         default: 3
       variation:
-        description: take-to-take variation of every feature's amplitude (relative)
+        description: >-
+          take-to-take variation of every feature's amplitude (real face: every expression shape's weight), relative
         type: number
         minimum: 0
         maximum: 1

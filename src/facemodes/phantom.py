@@ -11,13 +11,14 @@ that the speckle texture moves with the skin.
 from __future__ import annotations
 
 import json
+import zlib
 from dataclasses import dataclass
 from pathlib import Path
 
 import cv2
 import numpy as np
 
-from . import expressions, face
+from . import expressions, face, ict_face
 from .atomic import replacing
 
 COARSE = 3  # expression fields are evaluated on a grid this many times coarser, then upsampled
@@ -296,6 +297,193 @@ def render_board(rig: Rig, camera: Camera, board_image: np.ndarray, board_px_per
     return finish(image, rng or np.random.default_rng(0), noise)
 
 
+# ---------------------------------------------------------------- the real face: a triangle mesh
+
+
+@dataclass
+class MeshSurface:
+    """A (deformed) triangle mesh in the face frame, with the material coordinates of every vertex: its position
+    and unit normal on the actor's neutral (the speckle is attached to those)."""
+    vertices: np.ndarray  # (n, 3) mm, face frame
+    faces: np.ndarray  # (m, 3), normals toward +z (the viewer)
+    material: np.ndarray  # (n, 3) the vertices' neutral positions
+    material_normals: np.ndarray  # (n, 3)
+
+    @classmethod
+    def of(cls, neutral: np.ndarray, faces: np.ndarray, displacement=None) -> "MeshSurface":
+        v = neutral if displacement is None else neutral + displacement
+        return cls(v, faces, neutral, ict_face.vertex_normals(neutral, faces))
+
+
+def _remap_points(grid: np.ndarray, mx: np.ndarray, my: np.ndarray, interpolation=cv2.INTER_LINEAR) -> np.ndarray:
+    """grid sampled at (mx, my) (grid cells, any length): cv2.remap over rows of 4096 (it takes maps < 32767)."""
+    n, cols = mx.size, 4096
+    rows = max(-(-n // cols), 1)
+    fold = lambda a: np.pad(a.ravel().astype(np.float32), (0, rows * cols - n)).reshape(rows, cols)
+    return cv2.remap(grid, fold(mx), fold(my), interpolation, borderMode=cv2.BORDER_REPLICATE).ravel()[:n]
+
+
+@dataclass
+class SolidSpeckle:
+    """A speckle attached to the material in 3D (triplanar: three speckle images over the face-frame planes yz, xz,
+    xy, blended by the material normal and renormalised), so that it is isotropic on the nose's sides as on the
+    cheeks, with no parametrisation and its stretch."""
+    lo: np.ndarray  # (3,) face-frame corner of the grids, mm
+    planes: tuple  # speckle over (y, z), (x, z), (x, y): unit-variance Gaussian fields on GRID_MM grids
+
+    @classmethod
+    def of(cls, material: np.ndarray, seed: int, speckle_mm: float) -> "SolidSpeckle":
+        lo, hi = material.min(0) - 5.0, material.max(0) + 5.0
+        n = np.ceil((hi - lo) / GRID_MM).astype(int) + 1
+        rng = np.random.default_rng([seed, 11])
+        planes = []
+        for a, b in ((1, 2), (0, 2), (0, 1)):
+            field = cv2.GaussianBlur(rng.standard_normal((n[b], n[a])).astype(np.float32), (0, 0),
+                                     speckle_mm / 2.5 / GRID_MM)
+            planes.append(field / field.std())
+        return cls(lo, tuple(planes))
+
+    def albedo(self, p: np.ndarray, normal: np.ndarray) -> np.ndarray:
+        """Albedo (n,) at material points p (n, 3) with material normals (n, 3)."""
+        g = (p - self.lo) / GRID_MM
+        w = np.abs(normal) ** 4
+        f = sum(w[:, k] * _remap_points(plane, g[:, a], g[:, b], cv2.INTER_CUBIC)
+                for k, (plane, (a, b)) in enumerate(zip(self.planes, ((1, 2), (0, 2), (0, 1)))))
+        f /= np.sqrt((w**2).sum(1))  # independent unit-variance fields: the blend keeps unit variance
+        return 0.5 + 0.38 * np.tanh(1.5 * f)
+
+
+def first_hits(camera: Camera, vertices: np.ndarray, faces: np.ndarray, rays: np.ndarray, pixels: np.ndarray):
+    """The first triangle each ray from the camera centre meets. vertices (left frame), rays (n, 3) unit directions
+    (left frame) that project at `pixels` (n, 2). Returns triangle (n,; -1: none), barycentrics (n, 3), distance
+    t (n,) mm and whether the triangle faces the camera (n,).
+
+    Triangles are binned by the pixels their projection covers (+1 px for the lens's curvature), every ray is
+    intersected exactly (Moller-Trumbore) with the triangles of its pixel, and the nearest hit wins."""
+    n = len(rays)
+    tri_out, bary, t_out, front = np.full(n, -1), np.zeros((n, 3)), np.full(n, np.inf), np.zeros(n, bool)
+    cell = np.rint(pixels).astype(np.int64)
+    lo_c, hi_c = cell.min(0), cell.max(0)
+    width = hi_c[0] - lo_c[0] + 1
+    cid = (cell[:, 1] - lo_c[1]) * width + cell[:, 0] - lo_c[0]
+    # A whole image in row order (render_mesh) needs no search: the cell is the ray.
+    grid = len(cid) == width * (hi_c[1] - lo_c[1] + 1) and np.array_equal(cid, np.arange(len(cid)))
+    if not grid:
+        order = np.argsort(cid, kind="stable")
+        sorted_cid = cid[order]
+    P = camera.project(vertices)[faces]  # (m, 3, 2)
+    # The cells a ray may fall in: its pixel rounded; a ray meets a triangle only where it projects inside it
+    # (0.05 px of slack for the lens curving the triangle's edges and for rounding).
+    slack = 0.05 if grid else 0.55
+    lo = np.maximum(np.ceil(P.min(1) - slack).astype(np.int64), lo_c)
+    hi = np.minimum(np.floor(P.max(1) + slack).astype(np.int64), hi_c)
+    nx, ny = np.maximum(hi[:, 0] - lo[:, 0] + 1, 0), np.maximum(hi[:, 1] - lo[:, 1] + 1, 0)
+    count = nx * ny
+    tri = np.repeat(np.arange(len(faces)), count)
+    k = np.arange(len(tri)) - np.repeat(np.cumsum(count) - count, count)
+    cx, cy = lo[tri, 0] + k % nx[tri], lo[tri, 1] + k // nx[tri]
+    c = (cy - lo_c[1]) * width + cx - lo_c[0]
+    if grid:
+        q = c
+    else:
+        first, last = np.searchsorted(sorted_cid, c, "left"), np.searchsorted(sorted_cid, c, "right")
+        m = last - first
+        tri = np.repeat(tri, m)
+        q = order[np.repeat(first, m) + np.arange(len(tri)) - np.repeat(np.cumsum(m) - m, m)]
+    # Moller-Trumbore, every pair at once.
+    o = camera.centre
+    v0 = vertices[faces[:, 0]]
+    e1, e2 = vertices[faces[:, 1]] - v0, vertices[faces[:, 2]] - v0
+    d = rays[q]
+    pvec = np.cross(d, e2[tri])
+    det = np.einsum("ij,ij->i", e1[tri], pvec)
+    inv = 1.0 / np.where(np.abs(det) > 1e-12, det, 1e-12)
+    tvec = o - v0[tri]
+    u = np.einsum("ij,ij->i", tvec, pvec) * inv
+    qvec = np.cross(tvec, e1[tri])
+    v = np.einsum("ij,ij->i", d, qvec) * inv
+    t = np.einsum("ij,ij->i", e2[tri], qvec) * inv
+    eps = 1e-9
+    ok = (u >= -eps) & (v >= -eps) & (u + v <= 1 + eps) & (t > 0) & (np.abs(det) > 1e-12)
+    q, tri, u, v, t, det = q[ok], tri[ok], u[ok], v[ok], t[ok], det[ok]
+    best = np.lexsort((t, q))
+    q, tri, u, v, t, det = (a[best] for a in (q, tri, u, v, t, det))
+    keep = np.flatnonzero(np.r_[True, q[1:] != q[:-1]]) if len(q) else np.zeros(0, int)
+    q = q[keep]
+    tri_out[q], t_out[q] = tri[keep], t[keep]
+    bary[q] = np.column_stack([1 - u[keep] - v[keep], u[keep], v[keep]])
+    front[q] = det[keep] > 0  # det = -d . (e1 x e2) > 0: the normal points back at the camera
+    return tri_out, bary, t_out, front
+
+
+def render_mesh(rig: Rig, camera: Camera, surface: MeshSurface, speckle: SolidSpeckle, rays=None, rng=None,
+                noise: float = 1.0) -> np.ndarray:
+    """One camera's 8-bit image of the real face: the first triangle along every pixel's ray (self-occlusion by
+    nose, brows and lips included), the speckle of its material point, diffuse shading with the interpolated
+    normal; the eye and mouth openings, the mesh's back and the background dark and untextured."""
+    rays = camera.rays(rig.image_size) if rays is None else rays
+    w, h = rig.image_size
+    xs, ys = np.meshgrid(np.arange(w, dtype=float), np.arange(h, dtype=float))
+    V = surface.vertices @ rig.face_R.T + rig.face_t
+    tri, b, _, front = first_hits(camera, V, surface.faces, rays.reshape(-1, 3), np.column_stack([xs.ravel(), ys.ravel()]))
+    seen = np.flatnonzero(front)
+    f, bb = surface.faces[tri[seen]], b[seen][:, :, None]
+    p = (bb * surface.material[f]).sum(1)
+    nm = (bb * surface.material_normals[f]).sum(1)
+    albedo = speckle.albedo(p, nm)
+    normals = ict_face.vertex_normals(surface.vertices, surface.faces)
+    nd = (bb * normals[f]).sum(1)
+    nd /= np.linalg.norm(nd, axis=1, keepdims=True)
+    light = np.array([0.3, 0.5, 1.0]) / np.linalg.norm([0.3, 0.5, 1.0])  # face frame: from above, in front
+    shade = 0.35 + 0.65 * np.clip(nd @ light, 0.0, 1.0)
+    image = np.broadcast_to(0.08 + 0.02 * np.sin(0.05 * np.arange(w))[None, :], (h, w)).copy().ravel()
+    image[(tri >= 0) & ~front] = 0.05  # the inside of the head, through the openings
+    image[seen] = albedo * shade
+    return finish(image.reshape(h, w), rng or np.random.default_rng(0), noise)
+
+
+def closest_points(points: np.ndarray, vertices: np.ndarray, faces: np.ndarray, k: int = 24):
+    """The closest point of a triangle mesh to every point (n, 3): signed distance (positive on the side the
+    normals point to), triangle (n,) and barycentrics (n, 3). Exact among the k triangles with the nearest
+    centroids (Ericson's closest point on a triangle)."""
+    from scipy.spatial import cKDTree
+
+    points = np.asarray(points, float)
+    k = min(k, len(faces))
+    _, cand = cKDTree(vertices[faces].mean(1)).query(points, k)
+    cand = cand.reshape(len(points), k)
+    a, b, c = (vertices[faces[cand, i]] for i in range(3))
+    p = points[:, None, :]
+    dot = lambda x, y: (x * y).sum(-1)
+    ab, ac, ap, bp, cp = b - a, c - a, p - a, p - b, p - c
+    d1, d2, d3, d4, d5, d6 = dot(ab, ap), dot(ac, ap), dot(ab, bp), dot(ac, bp), dot(ab, cp), dot(ac, cp)
+    va, vb, vc = d3 * d6 - d5 * d4, d5 * d2 - d1 * d6, d1 * d4 - d3 * d2
+    safe = lambda x: np.where(np.abs(x) > 1e-300, x, 1e-300)
+    v_ab, w_ac = d1 / safe(d1 - d3), d2 / safe(d2 - d6)
+    w_bc = (d4 - d3) / safe((d4 - d3) + (d5 - d6))
+    denom = 1.0 / safe(va + vb + vc)
+    v_in, w_in = vb * denom, vc * denom
+    conds = [(d1 <= 0) & (d2 <= 0), (d3 >= 0) & (d4 <= d3), (vc <= 0) & (d1 >= 0) & (d3 <= 0),
+             (d6 >= 0) & (d5 <= d6), (vb <= 0) & (d2 >= 0) & (d6 <= 0), (va <= 0) & (d4 - d3 >= 0) & (d5 - d6 >= 0)]
+    bv = np.select(conds, [0.0, 1.0, v_ab, 0.0, 0.0, 1 - w_bc], v_in)
+    bw = np.select(conds, [0.0, 0.0, 0.0, 1.0, w_ac, w_bc], w_in)
+    q = a + bv[..., None] * ab + bw[..., None] * ac
+    dist = np.linalg.norm(p - q, axis=-1)
+    j = np.argmin(dist, axis=1)
+    r = np.arange(len(points))
+    normal = np.cross(ab[r, j], ac[r, j])
+    sign = np.sign(dot(p[:, 0] - q[r, j], normal))
+    bary = np.column_stack([1 - bv[r, j] - bw[r, j], bv[r, j], bw[r, j]])
+    return np.where(sign == 0, 1.0, sign) * dist[r, j], cand[r, j], bary
+
+
+@dataclass
+class TrueMesh:
+    """An actor's true neutral surface on the real-face phantom (face frame), as truth.h5 holds it."""
+    vertices: np.ndarray
+    faces: np.ndarray
+
+
 # ---------------------------------------------------------------- the dataset
 
 
@@ -393,10 +581,20 @@ def head_motion(seed: int, degrees: float, mm: float):
 
 def write_dataset(out, seed=0, actors=2, takes=3, image_size=(1280, 1024), noise=1.0, n_boards=18,
                   expression_names=expressions.EXPRESSIONS, variation=0.08, chessboard=True, head_motion_deg=0.0,
-                  head_motion_mm=0.0, log=None) -> None:
+                  head_motion_mm=0.0, log=None, face_model="ict", expression_shapes=None) -> None:
     """A capture session as a real rig writes it (layout in docs/phantom.md) and DIR/truth.h5. `actors`: a count
     (actor1, actor2, ...) or a list of names. head_motion_deg/mm: a rigid head motion per take of that size (off
-    by default); the truth's displacement then includes it, and the motion is stored beside it."""
+    by default); the truth's displacement then includes it, and the motion is stored beside it. face_model: "ict"
+    (the real face, facemodes.ict_face; `expression_shapes` adds expressions {name: {kit shape: weight}}) or
+    "procedural" (facemodes.face and facemodes.expressions: a simple, exactly known surface)."""
+    if face_model not in ("ict", "procedural"):
+        raise ValueError(f"phantom face must be ict or procedural, not {face_model!r}")
+    for name in expression_names:  # refuse an unknown expression before writing anything
+        if face_model == "ict":
+            ict_face.recipe(name, expression_shapes)
+        elif name not in expressions.EXPRESSIONS:
+            raise ValueError(f"unknown expression {name!r}; the procedural phantom knows "
+                             f"{', '.join(expressions.EXPRESSIONS)}")
     import h5py
 
     out = Path(out)
@@ -411,6 +609,10 @@ def write_dataset(out, seed=0, actors=2, takes=3, image_size=(1280, 1024), noise
         f.attrs["seed"], f.attrs["noise_grey_levels"] = seed, noise
         f.attrs["variation"], f.attrs["head_motion_deg"], f.attrs["head_motion_mm"] = variation, head_motion_deg, head_motion_mm
         f.attrs["expressions"] = list(expression_names)
+        f.attrs["face"] = face_model
+        if face_model == "ict":
+            f["identity_modes"] = np.array(ict_face.kit().identity_names, dtype=h5py.string_dtype())
+            f["expression_shapes"] = np.array(ict_face.kit().expression_names, dtype=h5py.string_dtype())
         f.attrs["units"] = "mm, left camera frame (x right, y down, z forward)"
         for name, cam in cams.items():
             f[f"rig/{name}/K"], f[f"rig/{name}/dist"] = cam.K, cam.dist
@@ -444,6 +646,11 @@ def write_dataset(out, seed=0, actors=2, takes=3, image_size=(1280, 1024), noise
             say(f"{folder}: {len(poses)} board poses")
         names = [f"actor{a}" for a in range(1, actors + 1)] if isinstance(actors, int) else list(actors)
         for a, actor in enumerate(names, start=1):
+            if face_model == "ict":
+                _write_ict_actor(f, out, rig, cams, rays, rng, seed, a, actor, expression_names, takes, variation,
+                                 noise, head_motion_deg, head_motion_mm, expression_shapes)
+                say(f"{actor}: neutral and {len(expression_names) * takes} takes (real face)")
+                continue
             # Actor number a (by position) has face shape and expressions seeded by a, as in the workflow.
             shape = face.actor_shape(a)
             neutral = face_grids(shape)
@@ -480,6 +687,43 @@ def write_dataset(out, seed=0, actors=2, takes=3, image_size=(1280, 1024), noise
             say(f"{actor}: neutral and {len(expression_names) * takes} takes")
 
 
+def _write_ict_actor(f, out, rig, cams, rays, rng, seed, a, actor, expression_names, takes, variation, noise,
+                     head_motion_deg, head_motion_mm, custom) -> None:
+    """One real-face actor: its neutral (kit neutral + identity modes), its images and every take's."""
+    k = ict_face.kit()
+    w_id = ict_face.identity_weights(seed, a)
+    vertices = ict_face.neutral(w_id)
+    neutral = MeshSurface.of(vertices, k.faces)
+    # Speckles about 4.5 px across whatever the image size (3-6 px is what correlation wants).
+    speckle = SolidSpeckle.of(vertices, seed * 1000 + a, speckle_mm=4.5 * rig.face_t[2] / rig.left.K[0, 0])
+    g = f.create_group(f"actors/{actor}")
+    g.attrs["number"] = a  # with the seed, draws the actor's identity and its ways of making expressions
+    g["identity_weights"] = w_id
+    g["neutral/vertices"] = vertices @ rig.face_R.T + rig.face_t
+    g["neutral/faces"] = k.faces
+    g["neutral/vertices_face_frame"] = vertices
+    g["neutral/uv"] = k.uv
+    for side, cam in cams.items():
+        _write_png(out / "actors" / actor / "neutral" / f"{side}.png",
+                   render_mesh(rig, cam, neutral, speckle, rays[side], rng, noise))
+    for name in expression_names:
+        index = zlib.crc32(name.encode())
+        g[f"{name}/actor_weights"] = ict_face.expression_weights(name, seed, a, None, variation, index, custom)
+        for take in range(takes):
+            R_h, t_h = head_motion([seed, a, expression_names.index(name), take], head_motion_deg, head_motion_mm)
+            w = ict_face.expression_weights(name, seed, a, take, variation, index, custom)
+            moved = (vertices + ict_face.displacement(w)) @ R_h.T + t_h
+            surface = MeshSurface(moved, k.faces, neutral.material, neutral.material_normals)
+            take_dir = out / "actors" / actor / name / f"take{take + 1}"
+            for side, cam in cams.items():
+                _write_png(take_dir / f"{side}.png", render_mesh(rig, cam, surface, speckle, rays[side], rng, noise))
+            tg = g.create_group(f"{name}/take{take + 1}")
+            tg["displacement"] = (moved - vertices) @ rig.face_R.T
+            tg["expression_weights"] = w
+            tg["head_R"] = rig.face_R @ R_h @ rig.face_R.T
+            tg["head_t"] = rig.face_R @ t_h + rig.face_t - rig.face_R @ R_h @ rig.face_R.T @ rig.face_t
+
+
 def truth_rig(truth_path) -> dict:
     """The phantom's true rig in the rig file's layout (docs/rig-file.md), to measure with it directly."""
     import h5py
@@ -491,14 +735,46 @@ def truth_rig(truth_path) -> dict:
                 "R": f["rig/R"][()], "T": f["rig/T"][()], "backend": "phantom truth"}
 
 
+def actor_truth(truth_path, actor: str):
+    """An actor's true neutral surface, to pass to distance_to_surface and visible_skin: its FaceShape on the
+    procedural face, its TrueMesh (face frame) on the real face."""
+    import h5py
+
+    with h5py.File(truth_path) as f:
+        g = f[f"actors/{actor}"]
+        if f.attrs.get("face", "procedural") == "ict":
+            return TrueMesh(g["neutral/vertices_face_frame"][()], g["neutral/faces"][()])
+        return face.actor_shape(int(g.attrs["number"]))
+
+
+def _visible_mesh(left: Camera, right: Camera, vertices, faces, pixels_left, tol_mm) -> np.ndarray:
+    pts = np.asarray(pixels_left, float).reshape(-1, 2)
+    crit = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 20, 1e-10)
+    norm = cv2.undistortPoints(pts.reshape(-1, 1, 2), left.K, left.dist, None, np.eye(3), np.eye(3), crit).reshape(-1, 2)
+    rays = np.column_stack([norm, np.ones(len(norm))])
+    rays /= np.linalg.norm(rays, axis=1, keepdims=True)
+    tri, _, t, front = first_hits(left, vertices, faces, rays, pts)
+    seen = np.flatnonzero(front)
+    X = t[seen, None] * rays[seen]
+    towards = X - right.centre
+    distance = np.linalg.norm(towards, axis=1)
+    _, _, t_r, front_r = first_hits(right, vertices, faces, towards / distance[:, None], right.project(X))
+    out = np.zeros(len(pts), bool)
+    out[seen] = front_r & (np.abs(t_r - distance) < tol_mm)
+    return out
+
+
 def visible_skin(rig: dict, face_R: np.ndarray, face_t: np.ndarray, shape: face.FaceShape,
                  pixels_left: np.ndarray, tol_mm: float = 0.05) -> np.ndarray:
     """Which left-image pixels (n, 2) see the true neutral face's skin (not eyes, brows, lips or nostrils) at a point
     that the right camera sees too: the part of the face a stereo measurement can reach, against which its coverage
-    is counted. `rig` in the rig file's layout (truth_rig)."""
+    is counted. `rig` in the rig file's layout (truth_rig). `shape`: the actor's FaceShape or TrueMesh (actor_truth);
+    on the real face every front-facing surface point is skin (its openings are holes)."""
     left = Camera(np.asarray(rig["left"]["K"], float), np.asarray(rig["left"]["dist"], float), np.eye(3), np.zeros(3))
     right = Camera(np.asarray(rig["right"]["K"], float), np.asarray(rig["right"]["dist"], float),
                    np.asarray(rig["R"], float), np.asarray(rig["T"], float).ravel())
+    if isinstance(shape, TrueMesh):
+        return _visible_mesh(left, right, shape.vertices @ face_R.T + face_t, shape.faces, pixels_left, tol_mm)
     grid = face_grids(shape)
     pts = np.asarray(pixels_left, float).reshape(-1, 1, 2)
     crit = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 20, 1e-10)
@@ -521,8 +797,11 @@ def visible_skin(rig: dict, face_R: np.ndarray, face_t: np.ndarray, shape: face.
 def distance_to_surface(points_left: np.ndarray, face_R: np.ndarray, face_t: np.ndarray,
                         shape: face.FaceShape) -> tuple[np.ndarray, np.ndarray]:
     """Signed distance (mm) of points (left camera frame) to the true neutral surface, along its normal to first
-    order, and the points in the face's frame."""
+    order, and the points in the face's frame. `shape`: the actor's FaceShape or TrueMesh (actor_truth); on a mesh
+    the distance is the exact distance to its closest point, signed by its side."""
     pf = (np.asarray(points_left) - face_t) @ face_R
+    if isinstance(shape, TrueMesh):
+        return closest_points(pf, shape.vertices, shape.faces)[0], pf
     eps = 1e-3
     x, y = pf[:, 0], pf[:, 1]
     gx = (face.height(x + eps, y, shape) - face.height(x - eps, y, shape)) / (2 * eps)
@@ -533,19 +812,40 @@ def distance_to_surface(points_left: np.ndarray, face_R: np.ndarray, face_t: np.
 def true_displacement(truth_path, actor: str, expression: str, take: str, points_left: np.ndarray) -> np.ndarray:
     """The phantom's true displacement (mm, left frame) of the material points at `points_left` on the true
     neutral (the expression field and any head motion, as write_dataset rendered them)."""
+    return true_displacement_field(truth_path, actor, expression, take)(points_left)
+
+
+def true_displacement_field(truth_path, actor: str, expression: str, take: str):
+    """true_displacement as a function of the points (left frame), the truth read once. On the real face the truth
+    holds every true neutral vertex's displacement; between vertices it is linear on the triangle, as rendered."""
     import h5py
 
     with h5py.File(truth_path) as f:
+        if f.attrs.get("face", "procedural") == "ict":
+            g = f[f"actors/{actor}"]
+            V, F = g["neutral/vertices"][()], g["neutral/faces"][()]
+            d = g[f"{expression}/{take}/displacement"][()]
+
+            def field(points_left):
+                _, tri, bary = closest_points(points_left, V, F)
+                return (bary[:, :, None] * d[F[tri]]).sum(1)
+
+            return field
         a = int(f[f"actors/{actor}"].attrs["number"])
         R, t = f["rig/face_R"][()], f["rig/face_t"][()]
         variation = float(f.attrs["variation"])
         deg, mm, seed = float(f.attrs["head_motion_deg"]), float(f.attrs["head_motion_mm"]), int(f.attrs["seed"])
         expression_names = [str(e) for e in f.attrs["expressions"]]
     k = int(take.removeprefix("take")) - 1
-    p = (np.asarray(points_left, float) - t) @ R
     R_h, t_h = head_motion([seed, a, expression_names.index(expression), k], deg, mm)
-    moved = p + expressions.displacement(p, expression, face.actor_shape(a), actor_seed=a, take=k, variation=variation)
-    return (moved @ R_h.T + t_h - p) @ R.T
+
+    def field(points_left):
+        p = (np.asarray(points_left, float) - t) @ R
+        moved = p + expressions.displacement(p, expression, face.actor_shape(a), actor_seed=a, take=k,
+                                             variation=variation)
+        return (moved @ R_h.T + t_h - p) @ R.T
+
+    return field
 
 
 def accuracy(truth_path, actor: str, neutral_points: np.ndarray, fe_vertices: np.ndarray, in_filled_hole: np.ndarray,
@@ -557,7 +857,7 @@ def accuracy(truth_path, actor: str, neutral_points: np.ndarray, fe_vertices: np
 
     with h5py.File(truth_path) as f:
         R, t = f["rig/face_R"][()], f["rig/face_t"][()]
-        shape = face.actor_shape(int(f[f"actors/{actor}"].attrs["number"]))
+    shape = actor_truth(truth_path, actor)
 
     def row(quantity, where, e):
         e = np.abs(np.asarray(e, float))
