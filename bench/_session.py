@@ -18,7 +18,9 @@ def one_take(size, face_model="procedural"):
 
 def session(size, expressions, face_model="ict", seed=0):
     """One actor's neutral and one take of each expression: images {neutral_left, ..., <expression>_left, ...}, the
-    true rig, face_R, face_t, and a function (expression, points_left) -> the true displacement there (mm)."""
+    true rig, face_R, face_t, and the truth: {shape (phantom.actor_truth), fields: {expression: points_left -> true
+    displacement (mm)}}, on the real face also mesh (true neutral vertices in the left frame, faces) and
+    displacement {expression: per vertex}."""
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         phantom.write_dataset(tmp, seed=seed, actors=1, takes=1, image_size=size, n_boards=3, chessboard=False,
@@ -30,7 +32,13 @@ def session(size, expressions, face_model="ict", seed=0):
         rig = phantom.truth_rig(tmp / "truth.h5")
         with h5py.File(tmp / "truth.h5") as f:
             face_R, face_t = f["rig/face_R"][()], f["rig/face_t"][()]
-        shape = phantom.actor_truth(tmp / "truth.h5", "actor1")
         # Keep what the truth needs in memory: the temporary folder goes.
-        fields = {e: phantom.true_displacement_field(tmp / "truth.h5", "actor1", e, "take1") for e in expressions}
-    return images, rig, face_R, face_t, (shape, fields)
+        truth = {"shape": phantom.actor_truth(tmp / "truth.h5", "actor1"),
+                 "fields": {e: phantom.true_displacement_field(tmp / "truth.h5", "actor1", e, "take1")
+                            for e in expressions}}
+        if face_model == "ict":
+            with h5py.File(tmp / "truth.h5") as f:
+                g = f["actors/actor1"]
+                truth["mesh"] = g["neutral/vertices"][()], g["neutral/faces"][()]
+                truth["displacement"] = {e: g[f"{e}/take1/displacement"][()] for e in expressions}
+    return images, rig, face_R, face_t, truth

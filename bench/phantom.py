@@ -1,11 +1,12 @@
 """Rendering speed of the phantom: one 1280x1024 image of a face, neutral and expression.
 
-    python bench/phantom.py [--size 1280x1024] [--repeat 3]
+    python bench/phantom.py [--size 1280x1024] [--repeat 3] [--face ict]
     python bench/phantom.py --corners [--boards 18]    # ChArUco corners found against their true projections
 
 Prints the per-camera set-up (ray directions through the lens, once per camera and dataset), the per-actor set-up
-(the neutral surface grid and speckle texture), the per-take set-up (the expression surface grid, shared by the
-take's two images) and the time of one image, each the best of --repeat runs.
+(real face: the actor's neutral from the kit and its solid speckle; procedural: the neutral surface grid and speckle
+texture), the per-take set-up (real face: the expression's vertices; procedural: the expression surface grid,
+shared by the take's two images) and the time of one image, each the best of --repeat runs.
 """
 
 import argparse
@@ -13,7 +14,7 @@ import time
 
 import numpy as np
 
-from facemodes import expressions, face, phantom
+from facemodes import expressions, face, ict_face, phantom
 
 
 def best(fn, repeat):
@@ -55,20 +56,49 @@ def corners(size, boards):
           f"max {e.max():.3f} px")
 
 
+def real_face(rig, rays, size, t_rays, repeat):
+    k = ict_face.kit()
+    speckle_mm = 4.5 * rig.face_t[2] / rig.left.K[0, 0]
+
+    def actor():
+        v = ict_face.neutral(ict_face.identity_weights(0, 1))
+        return v, phantom.MeshSurface.of(v, k.faces), phantom.SolidSpeckle.of(v, 1, speckle_mm)
+
+    t_actor, (v, neutral, speckle) = best(actor, repeat)
+
+    def take():
+        d = ict_face.displacement(ict_face.expression_weights("smile", 0, 1, 0))
+        return phantom.MeshSurface(v + d, k.faces, neutral.material, neutral.material_normals)
+
+    t_take, surface = best(take, repeat)
+    rng = np.random.default_rng(0)
+    t_image, _ = best(lambda: phantom.render_mesh(rig, rig.left, surface, speckle, rays, rng), repeat)
+    print(f"real face (ICT-FaceKit, {len(v)} vertices, {len(k.faces)} triangles), image size {size[0]}x{size[1]}")
+    print(f"per camera (rays):                       {t_rays:6.2f} s")
+    print(f"per actor (neutral, solid speckle):      {t_actor:6.2f} s")
+    print(f"per take (expression vertices):          {t_take:6.2f} s")
+    print(f"per image (ray-triangle casting, shading): {t_image:6.2f} s")
+    print(f"one image of a take, its share of the take included: {t_image + t_take / 2:6.2f} s")
+
+
 def main():
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--size", default="1280x1024")
     p.add_argument("--repeat", type=int, default=3)
     p.add_argument("--corners", action="store_true")
     p.add_argument("--boards", type=int, default=18)
+    p.add_argument("--face", choices=["ict", "procedural"], default="ict")
     args = p.parse_args()
     size = tuple(int(v) for v in args.size.split("x"))
     if args.corners:
         corners(size, args.boards)
         return
     rig = phantom.make_rig(0, size)
-    shape = face.actor_shape(1)
     t_rays, rays = best(lambda: rig.left.rays(size), args.repeat)
+    if args.face == "ict":
+        real_face(rig, rays, size, t_rays, args.repeat)
+        return
+    shape = face.actor_shape(1)
     t_neutral, neutral = best(lambda: phantom.face_grids(shape), args.repeat)
     t_texture, albedo = best(lambda: phantom.speckle_texture(shape, 1), args.repeat)
     field = lambda pts: expressions.displacement(pts, "smile", shape, actor_seed=1, take=0)

@@ -1,18 +1,20 @@
 """Accuracy and time of the neutral reconstruction against the phantom's true surface.
 
-    python bench/reconstruct.py [--size 1280x1024] [--step 8] [--radius 6 10 15] [--affine]
+    python bench/reconstruct.py [--size 1280x1024] [--step 8] [--radius 6 10 15] [--affine] [--face ict]
 
-Prints, per subset radius: wall time, valid points on the inner skin (within 90 % of the outline) and their
-distance to the true surface (RMS, median, mean: the mean shows a bias), with the second-order shape function
-unless --affine; and the coverage: the share of grid points on skin that both cameras see (phantom.visible_skin)
-that came out valid. First, the baseline: OpenCV's SGBM disparity alone at the same grid points.
+Prints, per subset radius: wall time, valid points on the inner skin and their distance to the true surface (RMS,
+median, mean: the mean shows a bias), with the second-order shape function unless --affine; and the coverage: the
+share of grid points on skin that both cameras see (phantom.visible_skin) that came out valid. First, the baseline:
+OpenCV's SGBM disparity alone at the same grid points. --face ict (default): the real face (inner skin: every
+valid point; the distance is to the true triangle mesh); procedural: the analytic face (inner skin: within 90 % of
+its outline, off eyes, brows, lips and nostrils).
 """
 
 import argparse
 import time
 
 import numpy as np
-from _session import one_take
+from _session import session
 
 from facemodes import face, phantom, reconstruct
 
@@ -23,10 +25,11 @@ def main():
     p.add_argument("--step", type=int, default=8)
     p.add_argument("--radius", type=int, nargs="+", default=[6, 10, 15])
     p.add_argument("--affine", action="store_true")
+    p.add_argument("--face", choices=["ict", "procedural"], default="ict")
     args = p.parse_args()
     size = tuple(int(v) for v in args.size.split("x"))
-    shape = face.actor_shape(1)
-    images, rig, face_R, face_t = one_take(size)
+    images, rig, face_R, face_t, truth = session(size, (), face_model=args.face)
+    shape = truth["shape"]
     left, right = images["neutral_left"], images["neutral_right"]
     # The baseline: OpenCV's SGBM alone (its disparity at the grid points, triangulated), on the same points.
     rec = reconstruct.reconstruct(rig, left, right, step=args.step, radius=10)
@@ -45,11 +48,14 @@ def main():
         rec = reconstruct.reconstruct(rig, left, right, step=args.step, radius=radius, second_order=not args.affine)
         elapsed = time.perf_counter() - started
         dist, pf = phantom.distance_to_surface(rec.points[rec.valid], face_R, face_t, shape)
-        v, ax = face._outline_scale(pf[:, 1], shape)
-        inner = (face.regions(pf[:, 0], pf[:, 1], shape) == face.REGIONS["skin"]) & (np.hypot(pf[:, 0] / ax, v) < 0.9)
+        if args.face == "ict":
+            inner = np.ones(len(pf), bool)
+        else:
+            v, ax = face._outline_scale(pf[:, 1], shape)
+            inner = (face.regions(pf[:, 0], pf[:, 1], shape) == face.REGIONS["skin"]) & (np.hypot(pf[:, 0] / ax, v) < 0.9)
         d = dist[inner]
         visible = phantom.visible_skin(rig, face_R, face_t, shape, rec.pixels_left)
-        print(f"radius {radius:2d} ({'affine' if args.affine else 'second order'}): {elapsed:5.1f} s, "
+        print(f"{args.face} face, {size[0]}x{size[1]}, step {args.step}, radius {radius:2d} ({'affine' if args.affine else 'second order'}): {elapsed:5.1f} s, "
               f"{inner.sum()} inner-skin points, RMS {np.sqrt(np.mean(d**2)):.4f} mm, median |d| "
               f"{np.median(np.abs(d)):.4f} mm, mean {d.mean():+.4f} mm; all {rec.valid.sum()} valid points RMS "
               f"{np.sqrt(np.mean(dist**2)):.4f} mm; {100 * rec.valid[visible].mean():.1f} % of the "

@@ -1,15 +1,21 @@
-"""Accuracy and time of tracking one take against the phantom's true displacement.
+"""Accuracy and time of tracking takes against the phantom's true displacement, per expression.
 
-    python bench/track.py [--size 1280x1024] [--step 8] [--radius 10]
+    python bench/track.py [--size 1280x1024] [--step 8] [--radius 10] [--face ict] [--expressions smile ...]
+
+Per expression (one take of actor 1, the true rig): tracking time; the displacement error at the tracked points
+(RMS, median, max, how many above 0.3 mm); and the coverage: of the neutral's grid points on skin that both cameras
+see, the share tracked validly in the take, and (real face) the share of those whose skin both cameras still see in
+the take (a blink covers the eye, a jaw drop hides and stretches the lips: what the take itself lets one measure).
+--face procedural: the analytic face and its smooth fields (smile only by default).
 """
 
 import argparse
 import time
 
 import numpy as np
-from _session import one_take
+from _session import session
 
-from facemodes import expressions, face, reconstruct, track
+from facemodes import ict_face, phantom, reconstruct, track
 
 
 def main():
@@ -17,23 +23,42 @@ def main():
     p.add_argument("--size", default="1280x1024")
     p.add_argument("--step", type=int, default=8)
     p.add_argument("--radius", type=int, default=10)
+    p.add_argument("--face", choices=["ict", "procedural"], default="ict")
+    p.add_argument("--expressions", nargs="+", default=None)
     args = p.parse_args()
     size = tuple(int(v) for v in args.size.split("x"))
-    shape = face.actor_shape(1)
-    images, rig, face_R, face_t = one_take(size)
+    names = args.expressions or (list(ict_face.EXPRESSIONS) if args.face == "ict" else ["smile"])
+    images, rig, face_R, face_t, truth = session(size, names, face_model=args.face)
     rec = reconstruct.reconstruct(rig, images["neutral_left"], images["neutral_right"], step=args.step,
                                   radius=args.radius)
-    started = time.perf_counter()
-    result = track.track(rig, rec, images["neutral_left"], images["take_left"], images["take_right"],
-                         radius=args.radius)
-    elapsed = time.perf_counter() - started
-    pf = (result.vertices[result.valid] - face_t) @ face_R
-    truth = expressions.displacement(pf, "smile", shape, actor_seed=1, take=0) @ face_R.T
-    error = np.linalg.norm(result.displacement[result.valid] - truth, axis=1)
-    print(f"{size[0]}x{size[1]}, step {args.step}, radius {args.radius}: tracking {elapsed:.1f} s; "
-          f"{result.valid.sum()} of {rec.valid.sum()} neutral points tracked; displacement error RMS "
-          f"{np.sqrt(np.mean(error**2)):.4f} mm, median {np.median(error):.4f} mm, max {error.max():.3f} mm, "
-          f"{(error > 0.2).sum()} points over 0.2 mm (true displacement up to {np.linalg.norm(truth, axis=1).max():.1f} mm)")
+    visible = phantom.visible_skin(rig, face_R, face_t, truth["shape"], rec.pixels_left)
+    print(f"{args.face} face, {size[0]}x{size[1]}, step {args.step}, radius {args.radius}: neutral {rec.valid.sum()} "
+          f"valid points, {100 * rec.valid[visible].mean():.1f} % of the {visible.sum()} on skin both cameras see")
+    for name in names:
+        started = time.perf_counter()
+        result = track.track(rig, rec, images["neutral_left"], images[f"{name}_left"], images[f"{name}_right"],
+                             radius=args.radius)
+        elapsed = time.perf_counter() - started
+        ok = result.valid  # per grid point, as the neutral's
+        true = truth["fields"][name](result.vertices[ok])
+        error = np.linalg.norm(result.displacement[ok] - true, axis=1)
+        tracked = ok
+        line = (f"{name:9s}: tracking {elapsed:5.1f} s; {ok.sum()} of {rec.valid.sum()} tracked; error RMS "
+                f"{np.sqrt(np.mean(error**2)):.4f} mm, median {np.median(error):.4f} mm, max {error.max():.3f} mm, "
+                f"{(error > 0.3).sum()} over 0.3 mm (true up to {np.linalg.norm(true, axis=1).max():.1f} mm); "
+                f"{100 * tracked[visible].mean():.1f} % of the neutral's skin both cameras see tracked")
+        if "mesh" in truth:
+            V, F = truth["mesh"]
+            moved = V + truth["displacement"][name]
+            # Where the neutral's visible skin is in the take: its material point on the true neutral, moved.
+            pts = rec.points[visible & rec.valid]
+            _, tri, bary = phantom.closest_points(pts, V, F)
+            still = phantom.seen_by_both(rig, moved, F, (bary[:, :, None] * moved[F[tri]]).sum(1))
+            in_take = np.zeros(len(rec.valid), bool)
+            in_take[np.flatnonzero(visible & rec.valid)[still]] = True
+            line += (f"; {100 * still.mean():.1f} % of it still seen by both in the take, "
+                     f"{100 * tracked[in_take].mean():.1f} % of that tracked")
+        print(line, flush=True)
 
 
 if __name__ == "__main__":

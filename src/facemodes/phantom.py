@@ -390,29 +390,35 @@ def first_hits(camera: Camera, vertices: np.ndarray, faces: np.ndarray, rays: np
         m = last - first
         tri = np.repeat(tri, m)
         q = order[np.repeat(first, m) + np.arange(len(tri)) - np.repeat(np.cumsum(m) - m, m)]
-    # Moller-Trumbore, every pair at once.
+    # Moller-Trumbore with the camera centre o fixed: with s = o - v0 and n = e1 x e2, det = -d.n,
+    # u = d.(e2 x s) / det, v = d.(s x e1) / det, t = e2.(s x e1) / det: per triangle three vectors and a
+    # scalar, per pair three dot products.
     o = camera.centre
     v0 = vertices[faces[:, 0]]
     e1, e2 = vertices[faces[:, 1]] - v0, vertices[faces[:, 2]] - v0
-    d = rays[q]
-    pvec = np.cross(d, e2[tri])
-    det = np.einsum("ij,ij->i", e1[tri], pvec)
+    s_ = o - v0
+    n_, a_, b_ = np.cross(e1, e2), np.cross(e2, s_), np.cross(s_, e1)
+    c_ = np.einsum("ij,ij->i", e2, b_)
+    dx, dy, dz = (np.ascontiguousarray(rays[:, i])[q] for i in range(3))
+
+    def dot(vectors):  # d . vectors[tri], pair by pair (column by column: a sum over an axis of 3 is slow)
+        x, y, z = (np.ascontiguousarray(vectors[:, i])[tri] for i in range(3))
+        return dx * x + dy * y + dz * z
+
+    det = -dot(n_)
     inv = 1.0 / np.where(np.abs(det) > 1e-12, det, 1e-12)
-    tvec = o - v0[tri]
-    u = np.einsum("ij,ij->i", tvec, pvec) * inv
-    qvec = np.cross(tvec, e1[tri])
-    v = np.einsum("ij,ij->i", d, qvec) * inv
-    t = np.einsum("ij,ij->i", e2[tri], qvec) * inv
+    u, v = dot(a_) * inv, dot(b_) * inv
+    t = c_[tri] * inv
     eps = 1e-9
     ok = (u >= -eps) & (v >= -eps) & (u + v <= 1 + eps) & (t > 0) & (np.abs(det) > 1e-12)
     q, tri, u, v, t, det = q[ok], tri[ok], u[ok], v[ok], t[ok], det[ok]
-    best = np.lexsort((t, q))
-    q, tri, u, v, t, det = (a[best] for a in (q, tri, u, v, t, det))
-    keep = np.flatnonzero(np.r_[True, q[1:] != q[:-1]]) if len(q) else np.zeros(0, int)
-    q = q[keep]
-    tri_out[q], t_out[q] = tri[keep], t[keep]
-    bary[q] = np.column_stack([1 - u[keep] - v[keep], u[keep], v[keep]])
-    front[q] = det[keep] > 0  # det = -d . (e1 x e2) > 0: the normal points back at the camera
+    # The nearest hit per ray (a z-buffer); of equal ones (a shared edge) the last in order wins.
+    np.minimum.at(t_out, q, t)
+    keep = t == t_out[q]
+    q, tri, u, v, det = q[keep], tri[keep], u[keep], v[keep], det[keep]
+    tri_out[q] = tri
+    bary[q] = np.column_stack([1 - u - v, u, v])
+    front[q] = det > 0  # det = -d . (e1 x e2) > 0: the normal points back at the camera
     return tri_out, bary, t_out, front
 
 
@@ -427,12 +433,10 @@ def render_mesh(rig: Rig, camera: Camera, surface: MeshSurface, speckle: SolidSp
     V = surface.vertices @ rig.face_R.T + rig.face_t
     tri, b, _, front = first_hits(camera, V, surface.faces, rays.reshape(-1, 3), np.column_stack([xs.ravel(), ys.ravel()]))
     seen = np.flatnonzero(front)
-    f, bb = surface.faces[tri[seen]], b[seen][:, :, None]
-    p = (bb * surface.material[f]).sum(1)
-    nm = (bb * surface.material_normals[f]).sum(1)
-    albedo = speckle.albedo(p, nm)
-    normals = ict_face.vertex_normals(surface.vertices, surface.faces)
-    nd = (bb * normals[f]).sum(1)
+    f, bb = surface.faces[tri[seen]], b[seen]
+    at = lambda values: np.einsum("ij,ijk->ik", bb, values[f])  # barycentric interpolation
+    albedo = speckle.albedo(at(surface.material), at(surface.material_normals))
+    nd = at(ict_face.vertex_normals(surface.vertices, surface.faces))
     nd /= np.linalg.norm(nd, axis=1, keepdims=True)
     light = np.array([0.3, 0.5, 1.0]) / np.linalg.norm([0.3, 0.5, 1.0])  # face frame: from above, in front
     shade = 0.35 + 0.65 * np.clip(nd @ light, 0.0, 1.0)
@@ -745,6 +749,27 @@ def actor_truth(truth_path, actor: str):
         if f.attrs.get("face", "procedural") == "ict":
             return TrueMesh(g["neutral/vertices_face_frame"][()], g["neutral/faces"][()])
         return face.actor_shape(int(g.attrs["number"]))
+
+
+def seen_by_both(rig: dict, vertices_left: np.ndarray, faces: np.ndarray, points_left: np.ndarray,
+                 tol_mm: float = 0.05) -> np.ndarray:
+    """Which points (n, 3) on a mesh (left frame) both cameras see: the first front-facing surface along each
+    camera's ray toward the point is the point itself. `rig` in the rig file's layout."""
+    X = np.asarray(points_left, float)
+    out = np.ones(len(X), bool)
+    for cam in _cameras(rig):
+        towards = X - cam.centre
+        distance = np.linalg.norm(towards, axis=1)
+        _, _, t, front = first_hits(cam, vertices_left, faces, towards / distance[:, None], cam.project(X))
+        out &= front & (np.abs(t - distance) < tol_mm)
+    return out
+
+
+def _cameras(rig: dict) -> tuple[Camera, Camera]:
+    left = Camera(np.asarray(rig["left"]["K"], float), np.asarray(rig["left"]["dist"], float), np.eye(3), np.zeros(3))
+    right = Camera(np.asarray(rig["right"]["K"], float), np.asarray(rig["right"]["dist"], float),
+                   np.asarray(rig["R"], float), np.asarray(rig["T"], float).ravel())
+    return left, right
 
 
 def _visible_mesh(left: Camera, right: Camera, vertices, faces, pixels_left, tol_mm) -> np.ndarray:
