@@ -264,3 +264,20 @@ def _border_loops(faces):
     _, label = connected_components(coo_matrix((np.ones(len(b)), (b[:, 0], b[:, 1])), shape=(n, n)), directed=False)
     on = np.unique(b)
     return [on[label[on] == l] for l in np.unique(label[on])]
+
+
+def test_take_displacements_are_the_rendered_truth(small_dataset):
+    """The coding benchmarks' hook: an actor's fields at any points of its neutral are the truth's."""
+    with h5py.File(small_dataset / "truth.h5") as f:
+        R = f["rig/face_R"][()]
+        v = f["actors/actor1/neutral/vertices_face_frame"][()]
+        truth = [f[f"actors/actor1/smile/take{k}/displacement"][()] @ R for k in (1, 2)]
+    vertices, faces = ict_face.actor_mesh(4, 1)
+    assert np.allclose(vertices, v)
+    fields = ict_face.take_displacements(vertices[::7], 4, 1, ["smile"], 2)
+    assert fields["smile"].shape == (2, len(vertices[::7]), 3)
+    assert np.allclose(fields["smile"], np.array(truth)[:, ::7], atol=1e-9)
+    # Between vertices: linear on the triangle, the same as the truth's interpolation.
+    centroid = vertices[faces[100]].mean(0)
+    assert np.allclose(ict_face.take_displacements(centroid[None], 4, 1, ["smile"], 1)["smile"][0, 0],
+                       truth[0][faces[100]].mean(0))

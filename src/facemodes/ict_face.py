@@ -10,6 +10,7 @@ on the midline, mid-height of the face area, 25 mm behind the nose tip (about wh
 
 from __future__ import annotations
 
+import zlib
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
@@ -133,3 +134,31 @@ def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     for k in range(3):
         np.add.at(out, faces[:, k], n)
     return out / np.maximum(np.linalg.norm(out, axis=1, keepdims=True), 1e-12)
+
+
+def actor_mesh(seed: int, actor: int) -> tuple[np.ndarray, np.ndarray]:
+    """Actor number `actor`'s true neutral (vertices (n, 3) mm face frame, triangles), as the phantom of that seed
+    renders it."""
+    return neutral(identity_weights(seed, actor)), kit().faces
+
+
+def take_displacements(points: np.ndarray, seed: int, actor: int, expressions, takes: int, variation: float = 0.08,
+                       custom: dict | None = None) -> dict[str, np.ndarray]:
+    """The true displacement fields of an actor's takes at points on (or next to) its neutral surface, e.g. the
+    nodes of an FE surface remeshed from actor_mesh: {expression: (takes, n, 3)} mm, face frame, the same
+    fields write_dataset renders (no head motion). Between the kit's vertices the field is linear on the closest
+    triangle, as rendered."""
+    from .phantom import closest_points
+
+    vertices, faces = actor_mesh(seed, actor)
+    _, tri, bary = closest_points(np.asarray(points, float), vertices, faces)
+    corners = faces[tri]
+    out = {}
+    for name in expressions:
+        index = zlib.crc32(name.encode())
+        fields = []
+        for take in range(takes):
+            d = displacement(expression_weights(name, seed, actor, take, variation, index, custom))
+            fields.append(np.einsum("ij,ijk->ik", bary, d[corners]))
+        out[name] = np.array(fields)
+    return out
