@@ -5,8 +5,9 @@
 Prints, per subset radius: wall time, valid points on the inner skin and their distance to the true surface (RMS,
 median, mean: the mean shows a bias), with the second-order shape function unless --affine; and the coverage: the
 share of grid points on skin that both cameras see (phantom.visible_skin) that came out valid. First, the baseline:
-OpenCV's SGBM disparity alone at the same grid points. --face ict (default): the real face (inner skin: every
-valid point; the distance is to the true triangle mesh); procedural: the analytic face (inner skin: within 90 % of
+OpenCV's SGBM disparity alone at the same grid points. --face ict (default): the real face (inner skin: more than
+--border-mm from its outline and the rims of its eye and mouth openings; the distance is to the true triangle
+mesh); procedural: the analytic face (inner skin: within 90 % of
 its outline, off eyes, brows, lips and nostrils).
 """
 
@@ -26,6 +27,7 @@ def main():
     p.add_argument("--radius", type=int, nargs="+", default=[6, 10, 15])
     p.add_argument("--affine", action="store_true")
     p.add_argument("--face", choices=["ict", "procedural"], default="ict")
+    p.add_argument("--border-mm", type=float, default=5.0, help="real face: inner skin is this far from any border")
     args = p.parse_args()
     size = tuple(int(v) for v in args.size.split("x"))
     images, rig, face_R, face_t, truth = session(size, (), face_model=args.face)
@@ -49,7 +51,7 @@ def main():
         elapsed = time.perf_counter() - started
         dist, pf = phantom.distance_to_surface(rec.points[rec.valid], face_R, face_t, shape)
         if args.face == "ict":
-            inner = np.ones(len(pf), bool)
+            inner = shape.border_distance(pf) > args.border_mm
         else:
             v, ax = face._outline_scale(pf[:, 1], shape)
             inner = (face.regions(pf[:, 0], pf[:, 1], shape) == face.REGIONS["skin"]) & (np.hypot(pf[:, 0] / ax, v) < 0.9)
@@ -60,6 +62,17 @@ def main():
               f"{np.median(np.abs(d)):.4f} mm, mean {d.mean():+.4f} mm; all {rec.valid.sum()} valid points RMS "
               f"{np.sqrt(np.mean(dist**2)):.4f} mm; {100 * rec.valid[visible].mean():.1f} % of the "
               f"{visible.sum()} grid points on skin both cameras see are valid")
+        if args.face == "ict":
+            angle = phantom.view_angles(rig, face_R, face_t, shape, rec.pixels_left)
+            bins = [(0, 45), (45, 60), (60, 70), (70, 80), (80, 90)]
+            print("    coverage by the worse camera's angle to the normal: " + ", ".join(
+                f"{lo}-{hi} deg {100 * rec.valid[visible & (angle >= lo) & (angle < hi)].mean():.1f} % of "
+                f"{(visible & (angle >= lo) & (angle < hi)).sum()}" for lo, hi in bins)
+                + f"; within 70 deg {100 * rec.valid[visible & (angle < 70)].mean():.1f} %")
+            a = angle[rec.valid]
+            for name, sel in (("valid points within 70 deg", a < 70), ("inner skin within 70 deg", inner & (a < 70))):
+                print(f"    {name}: {sel.sum()}, RMS {np.sqrt(np.mean(dist[sel] ** 2)):.4f} mm, max "
+                      f"{np.abs(dist[sel]).max():.3f} mm")
 
 
 if __name__ == "__main__":

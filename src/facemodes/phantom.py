@@ -487,6 +487,15 @@ class TrueMesh:
     vertices: np.ndarray
     faces: np.ndarray
 
+    def border_distance(self, points: np.ndarray) -> np.ndarray:
+        """Distance (mm) of points (face frame) to the nearest vertex on the mesh's borders: its outline and the
+        rims of its eye and mouth openings."""
+        from scipy.spatial import cKDTree
+
+        e = np.sort(np.vstack([self.faces[:, [0, 1]], self.faces[:, [1, 2]], self.faces[:, [2, 0]]]), axis=1)
+        edges, count = np.unique(e, axis=0, return_counts=True)
+        return cKDTree(self.vertices[np.unique(edges[count == 1])]).query(np.asarray(points, float))[0]
+
 
 # ---------------------------------------------------------------- the dataset
 
@@ -762,6 +771,31 @@ def seen_by_both(rig: dict, vertices_left: np.ndarray, faces: np.ndarray, points
         distance = np.linalg.norm(towards, axis=1)
         _, _, t, front = first_hits(cam, vertices_left, faces, towards / distance[:, None], cam.project(X))
         out &= front & (np.abs(t - distance) < tol_mm)
+    return out
+
+
+def view_angles(rig: dict, face_R: np.ndarray, face_t: np.ndarray, mesh: "TrueMesh",
+                pixels_left: np.ndarray) -> np.ndarray:
+    """The larger of the two cameras' angles (degrees) between the ray and the true surface's normal at the point
+    each left-image pixel (n, 2) sees on the real face (NaN where it sees none): how obliquely the rig sees it."""
+    left, right = _cameras(rig)
+    V = mesh.vertices @ face_R.T + face_t
+    pts = np.asarray(pixels_left, float).reshape(-1, 2)
+    crit = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 20, 1e-10)
+    norm = cv2.undistortPoints(pts.reshape(-1, 1, 2), left.K, left.dist, None, np.eye(3), np.eye(3), crit).reshape(-1, 2)
+    rays = np.column_stack([norm, np.ones(len(norm))])
+    rays /= np.linalg.norm(rays, axis=1, keepdims=True)
+    tri, _, t, front = first_hits(left, V, mesh.faces, rays, pts)
+    out = np.full(len(pts), np.nan)
+    seen = np.flatnonzero(tri >= 0)
+    p = V[mesh.faces[tri[seen]]]
+    n = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    X = t[seen, None] * rays[seen]
+    to_right = X - right.centre
+    to_right /= np.linalg.norm(to_right, axis=1, keepdims=True)
+    cos = np.minimum(-(n * rays[seen]).sum(1), -(n * to_right).sum(1))
+    out[seen] = np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
     return out
 
 
