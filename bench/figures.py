@@ -5,22 +5,23 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from facemodes import config, expressions, face, fem, phantom, report
+from facemodes import config, face, fem, ict_face, phantom, report
 
 OUT = Path(__file__).resolve().parents[1] / "docs" / "figures"
 
 
 def phantom_pair():
+    """The real-face phantom (actor 1 of seed 0): its neutral from both cameras and its surprise."""
     rig = phantom.make_rig(0, (640, 512))
-    shape = face.actor_shape(1)
-    neutral = phantom.face_grids(shape)
-    albedo = phantom.speckle_texture(shape, 1)
-    surprise = phantom.face_grids(shape, lambda p: expressions.displacement(p, "surprise", shape, actor_seed=1),
-                                  neutral=neutral)
+    vertices, faces = ict_face.actor_mesh(0, 1)
+    neutral = phantom.MeshSurface.of(vertices, faces)
+    speckle = phantom.SolidSpeckle.of(vertices, 1, speckle_mm=4.5 * rig.face_t[2] / rig.left.K[0, 0])
+    d = ict_face.displacement(ict_face.expression_weights("surprise", 0, 1, 0))
+    surprise = phantom.MeshSurface(vertices + d, faces, neutral.material, neutral.material_normals)
     rng = np.random.default_rng(0)
-    images = [phantom.render_face(rig, rig.left, neutral, albedo, rng=rng),
-              phantom.render_face(rig, rig.right, neutral, albedo, rng=rng),
-              phantom.render_face(rig, rig.left, surprise, albedo, rng=rng)]
+    images = [phantom.render_mesh(rig, rig.left, neutral, speckle, rng=rng),
+              phantom.render_mesh(rig, rig.right, neutral, speckle, rng=rng),
+              phantom.render_mesh(rig, rig.left, surprise, speckle, rng=rng)]
     labels = ["neutral, left", "neutral, right", "surprise, left"]
     for image, label in zip(images, labels):
         cv2.putText(image, label, (12, 30), cv2.FONT_HERSHEY_SIMPLEX, 0.8, 255, 2, cv2.LINE_AA)
