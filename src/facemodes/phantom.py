@@ -1,11 +1,14 @@
 """Phantom actors: what a real capture session writes (calibration boards, neutral and expression image pairs of a
-speckled face), plus the ground truth, from the procedural face and its expression fields.
+speckled face), plus the ground truth: real faces (facemodes.ict_face: ICT-FaceKit's identity modes and expression
+shapes, the default) or the procedural face and its expression fields (facemodes.face, facemodes.expressions).
 
 Geometry is in the left camera's frame (OpenCV: x right, y down, z forward), mm. A point X of the left frame is
 R X + T in the right camera's frame. Images are rendered by ray casting: every pixel's ray (through the lens
-distortion, inverted once per camera) is marched to the first intersection with the surface, which is held as a
-height field over a fine grid in the face's own frame, with the material coordinates (u, v) of every point so
-that the speckle texture moves with the skin.
+distortion, inverted once per camera) meets the surface first where it is seen. The real face is the deformed
+triangle mesh itself (exact ray-triangle intersection, a z-buffer over the triangles a pixel's projection covers),
+its speckle a solid texture at each hit's material point; the procedural face is a height field over a fine grid in
+the face's own frame, marched to its first intersection, with the material coordinates (u, v) of every point. Either
+way the speckle texture moves with the skin.
 """
 
 from __future__ import annotations
