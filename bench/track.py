@@ -5,7 +5,8 @@
 Per expression (one take of actor 1, the true rig): tracking time; the displacement error at the tracked points
 (RMS, median, max, how many above 0.3 mm); and the coverage: of the neutral's grid points on skin that both cameras
 see, the share tracked validly in the take, and (real face) the share of those whose skin both cameras still see in
-the take (a blink covers the eye, a jaw drop hides and stretches the lips: what the take itself lets one measure).
+the take (a blink covers the eye, a jaw drop hides and stretches the lips: what the take itself lets one measure);
+then where the errors are (by view angle, phantom.view_angles; away from the borders).
 --face procedural: the analytic face and its smooth fields (smile only by default).
 """
 
@@ -32,6 +33,8 @@ def main():
     rec = reconstruct.reconstruct(rig, images["neutral_left"], images["neutral_right"], step=args.step,
                                   radius=args.radius)
     visible = phantom.visible_skin(rig, face_R, face_t, truth["shape"], rec.pixels_left)
+    if args.face == "ict":
+        angle = phantom.view_angles(rig, face_R, face_t, truth["shape"], rec.pixels_left)
     print(f"{args.face} face, {size[0]}x{size[1]}, step {args.step}, radius {args.radius}: neutral {rec.valid.sum()} "
           f"valid points, {100 * rec.valid[visible].mean():.1f} % of the {visible.sum()} on skin both cameras see")
     for name in names:
@@ -59,6 +62,21 @@ def main():
             line += (f"; {100 * still.mean():.1f} % of it still seen by both in the take, "
                      f"{100 * tracked[in_take].mean():.1f} % of that tracked")
         print(line, flush=True)
+        if args.face == "ict":
+            # Where the errors are: by how obliquely the rig sees the point, and away from the borders. A NaN angle:
+            # the grid point's left ray meets no true surface (it looks through the lips' slit, which its subset
+            # bridged in the neutral).
+            a = angle[ok]
+            inner = truth["shape"].border_distance((result.vertices[ok] - face_t) @ face_R) > 5.0
+            big = error > 0.3
+            good = (a < 70) & inner
+            print(f"    over 0.3 mm: {(big & np.isnan(a)).sum()} seeing no true surface, {(big & (a >= 70)).sum()} "
+                  f"at 70-90 deg, {(big & (a < 70)).sum()} within 70 deg; RMS 0-60 deg "
+                  f"{np.sqrt(np.mean(error[a < 60] ** 2)):.4f}, 60-70 deg "
+                  f"{np.sqrt(np.mean(error[(a >= 60) & (a < 70)] ** 2)):.4f}, 70-90 deg "
+                  f"{np.sqrt(np.mean(error[a >= 70] ** 2)):.4f} mm; within 70 deg and 5 mm from the borders "
+                  f"{good.sum()} points, RMS {np.sqrt(np.mean(error[good] ** 2)):.4f} mm, max {error[good].max():.3f} mm",
+                  flush=True)
 
 
 if __name__ == "__main__":
