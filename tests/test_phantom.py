@@ -2,6 +2,7 @@
 real face's actors, expressions, openings and truth."""
 
 import hashlib
+from pathlib import Path
 
 import cv2
 import h5py
@@ -303,3 +304,27 @@ def test_visible_skin_on_the_real_face_is_what_both_cameras_see(real_face):
     angle = phantom.view_angles(truth, rig.face_R, rig.face_t, mesh, pixels)
     assert np.isnan(angle[tri < 0]).all() and (angle[front] >= 0).all()
     assert (angle[visible] < 90).all() and np.median(angle[visible]) < 50  # seen by both: from the front of both
+
+
+KIT = Path(__file__).resolve().parents[2] / "shared" / "data" / "ict-facekit"
+
+
+@pytest.mark.skipif(not (KIT / "face.npz").exists(), reason="the ICT-FaceKit data (../shared) is not in this clone")
+def test_the_vendored_face_is_what_the_script_extracts_from_the_kit(tmp_path):
+    import subprocess
+    import sys
+
+    script = Path(__file__).resolve().parents[1] / "scripts" / "vendor_ict_face.py"
+    subprocess.run([sys.executable, str(script), "--kit", str(KIT), "--out", str(tmp_path / "face.npz")], check=True,
+                   capture_output=True)
+    with np.load(tmp_path / "face.npz") as new, np.load(ict_face.DATA) as vendored:
+        assert sorted(new.files) == sorted(vendored.files)
+        for key in new.files:
+            assert np.array_equal(new[key], vendored[key]), key
+    assert (tmp_path / "LICENSE").read_bytes() == (ict_face.DATA.parent / "LICENSE").read_bytes()
+    # And the quantised shapes are the kit's to within their step (cm in the kit, mm here).
+    kit = np.load(KIT / "face.npz")
+    k = ict_face.kit()
+    n = len(k.neutral)
+    assert np.abs(k.expression - 10 * kit["expression_deltas"][:, :n]).max() < 1e-3
+    assert np.abs(k.identity - 10 * kit["identity_deltas"][: len(k.identity), :n]).max() < 1e-3
