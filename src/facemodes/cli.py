@@ -34,7 +34,8 @@ def cmd_phantom(args) -> None:
     phantom.write_dataset(args.out, seed=args.seed, actors=actors, takes=args.takes, image_size=tuple(args.size),
                           noise=args.noise, n_boards=p["boards"],
                           expression_names=p["expressions"], variation=p["variation"],
-                          head_motion_deg=p["head_motion_deg"], head_motion_mm=p["head_motion_mm"], log=_log)
+                          head_motion_deg=p["head_motion_deg"], head_motion_mm=p["head_motion_mm"], log=_log,
+                          face_model=args.face, expression_shapes=p["expression_shapes"])
     _log(f"wrote the phantom capture session to {args.out}")
 
 
@@ -389,6 +390,8 @@ def parser() -> argparse.ArgumentParser:
     _setting(s, "--size", key="phantom.image_size", type=_size, metavar="WxH", help="image size, px")
     _setting(s, "--noise", key="phantom.noise", type=float, help="sensor noise, grey levels (standard deviation)")
     _config_option(s, " (its face and phantom sections)")
+    _setting(s, "--face", key="phantom.face",
+             help="ict: the real face (ICT-FaceKit); procedural: the analytic face")
     s.set_defaults(run=cmd_phantom)
 
     s = _sub(sub, "calibrate", help="calibrate the stereo rig from board images (rig file, JSON)")
