@@ -1,6 +1,6 @@
 from pathlib import Path
 
-from facemodes import phantom
+from facemodes import camera_effects, phantom
 from facemodes.scripting import logged
 
 with logged(snakemake.log[0]):
@@ -8,4 +8,5 @@ with logged(snakemake.log[0]):
     phantom.write_dataset(Path(snakemake.output.truth).parent, seed=p["seed"], actors=snakemake.params.actors,
                           takes=p["takes"], image_size=tuple(p["image_size"]), noise=p["noise"],
                           n_boards=p["boards"], expression_names=p["expressions"], variation=p["variation"],
-                          head_motion_deg=p["head_motion_deg"], head_motion_mm=p["head_motion_mm"], log=print)
+                          head_motion_deg=p["head_motion_deg"], head_motion_mm=p["head_motion_mm"],
+                          camera=camera_effects.from_config(p), log=print)

@@ -26,7 +26,7 @@ def cmd_face(args) -> None:
 
 def cmd_phantom(args) -> None:
     from . import config as cfg
-    from . import phantom
+    from . import camera_effects, phantom
 
     config = cfg.load(args.config)
     p = config["phantom"]
@@ -43,7 +43,11 @@ def cmd_phantom(args) -> None:
                           takes=p["takes"] if args.takes is None else args.takes, image_size=tuple(size),
                           noise=p["noise"] if args.noise is None else args.noise, n_boards=p["boards"],
                           expression_names=p["expressions"], variation=p["variation"],
-                          head_motion_deg=p["head_motion_deg"], head_motion_mm=p["head_motion_mm"], log=_log)
+                          head_motion_deg=p["head_motion_deg"], head_motion_mm=p["head_motion_mm"],
+                          camera=camera_effects.from_config(p, args.camera, vignetting=args.vignetting,
+                                                            gamma=args.gamma, contrast=args.contrast,
+                                                            lens_blur_px=args.lens_blur, jpeg_quality=args.jpeg),
+                          log=_log)
     _log(f"wrote the phantom capture session to {args.out}")
 
 
@@ -73,6 +77,7 @@ def cmd_reconstruct(args) -> None:
     m = cfg.load(args.config)["measure"]
     rec = reconstruct.measure_neutral(args.rig, args.left, args.right, args.out, step=m["step_px"],
                                       radius=m["subset_radius_px"], zncc_min=m["zncc_min"], colmap=not args.no_colmap,
+                                      near_mm=m["near_mm"], far_mm=m["far_mm"], min_coverage=m["min_coverage"],
                                       log=_log)
     _log(f"wrote {args.out}/neutral.ply and neutral.h5: {rec.valid.sum()} of {len(rec.valid)} grid points measured")
 
@@ -219,6 +224,14 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("--takes", type=int, default=None)
     s.add_argument("--size", default=None, help="WIDTHxHEIGHT in px (default 1280x1024)")
     s.add_argument("--noise", type=float, default=None, help="sensor noise, grey levels")
+    s.add_argument("--camera", choices=["realistic"], default=None,
+                   help="camera options preset: realistic = vignetting 0.3, gamma 2.2, contrast 0.7, lens blur "
+                        "0.7 px, 3 more grey levels of noise, JPEG 85; the flags below override it")
+    s.add_argument("--vignetting", type=float, default=None, help="brightness lost at the corners (0-0.9)")
+    s.add_argument("--gamma", type=float, default=None, help="tone curve exponent (1 = linear)")
+    s.add_argument("--contrast", type=float, default=None, help="contrast factor (0-1; 1 = unchanged)")
+    s.add_argument("--lens-blur", type=float, default=None, help="lens blur, Gaussian sigma px")
+    s.add_argument("--jpeg", type=int, default=None, help="JPEG quality 1-100 (default: lossless)")
     s.add_argument("--config", type=Path, default=None)
     s.set_defaults(run=cmd_phantom)
 

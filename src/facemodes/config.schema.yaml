@@ -80,6 +80,36 @@ properties:
         minimum: 3
         maximum: 100
         default: 18
+      vignetting:
+        description: camera option, brightness lost at the image corners (relative; 0 = off; docs/phantom.md)
+        type: number
+        minimum: 0
+        maximum: 0.9
+        default: 0.0
+      gamma:
+        description: camera option, the tone curve grey = 255 (grey / 255) ** (1 / gamma) (1 = linear, off)
+        type: number
+        minimum: 0.2
+        maximum: 5
+        default: 1.0
+      contrast:
+        description: camera option, grey levels scaled about the image mean (1 = off; 0.7 = low-contrast skin)
+        type: number
+        exclusiveMinimum: 0
+        maximum: 1
+        default: 1.0
+      lens_blur_px:
+        description: camera option, Gaussian lens blur (standard deviation, px) on top of the phantom's 0.5 px (0 = off)
+        type: number
+        minimum: 0
+        maximum: 3
+        default: 0.0
+      jpeg_quality:
+        description: camera option, JPEG compression at this quality (null = off, lossless)
+        type: [integer, "null"]
+        minimum: 1
+        maximum: 100
+        default: null
   modes:
     type: object
     additionalProperties: false
@@ -206,6 +236,24 @@ properties:
         minimum: 0
         maximum: 1
         default: 0.9
+      near_mm:
+        description: the working volume's near end, mm from the rig; the disparity search covers near_mm..far_mm
+        type: number
+        exclusiveMinimum: 0
+        default: 300.0
+      far_mm:
+        description: the working volume's far end, mm (a face 400-1,000 mm away, plus its own depth)
+        type: number
+        exclusiveMinimum: 0
+        default: 1200.0
+      min_coverage:
+        description: >-
+          the least fraction of the face region (docs/measurement-files.md) the neutral must measure; under it,
+          reconstruct fails and names the cause it sees (0 = never)
+        type: number
+        minimum: 0
+        maximum: 1
+        default: 0.5
   repair:
     description: the FE surface made from the measured neutral (facemodes repair) and the transfer of takes onto it
     type: object

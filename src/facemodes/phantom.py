@@ -79,30 +79,63 @@ class Rig:
     face_t: np.ndarray  # mm
 
 
+# The range of rigs the phantom draws from (seed 0 excepted: the demo's rig): what a lab would build to capture a
+# face, with vergence 0-25 degrees, baseline 60-300 mm, the face 400-1,000 mm away.
+RIG_RANGE = {"vergence_deg": (0.0, 25.0), "baseline_mm": (60.0, 300.0), "distance_mm": (400.0, 1000.0)}
+
+
+def _camera(rng, w, h, f):
+    K = np.array([[f, 0, w / 2 + rng.uniform(-8, 8)], [0, f * rng.uniform(0.999, 1.001), h / 2 + rng.uniform(-8, 8)],
+                  [0, 0, 1]])
+    dist = np.array([rng.uniform(-0.12, -0.05), rng.uniform(0.05, 0.15), rng.uniform(-5e-4, 5e-4),
+                     rng.uniform(-5e-4, 5e-4), 0.0])
+    return K, dist
+
+
+def _turned(vergence: float) -> np.ndarray:
+    c, s = np.cos(vergence), np.sin(vergence)
+    return np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]])
+
+
 def make_rig(seed: int = 0, image_size=(1280, 1024), baseline_mm=None, vergence_deg=None,
-             distance_mm=600.0) -> Rig:
-    """A face-capture stereo rig: two converging cameras with Brown-Conrady distortion (k1 k2 p1 p2 k3)."""
+             distance_mm=None) -> Rig:
+    """A face-capture stereo rig: two cameras with Brown-Conrady distortion (k1 k2 p1 p2 k3), the right one at
+    +baseline along x and turned toward the left one's axis by the vergence. Seed 0 is the demo's rig (vergence
+    12-18 degrees, the axes crossing at 600 mm where the face is); every other seed draws vergence, baseline and
+    distance over RIG_RANGE, and a lens for which the face fills 65-85 % of the image height, until the face fits
+    in both views (a rig whose cameras miss the face is not one a lab would use). Overrides: baseline_mm,
+    vergence_deg, distance_mm."""
     rng = np.random.default_rng([seed, 7])
     w, h = image_size
-    vergence = np.radians(vergence_deg or rng.uniform(12, 18))
-    # The axes cross at the working distance: baseline = distance * tan(vergence) (150-220 mm here).
-    baseline = baseline_mm or distance_mm * np.tan(vergence)
-    cams = []
-    for side in (0, 1):
-        f = 0.8 * h * distance_mm / 200.0 * rng.uniform(0.98, 1.02)  # a 200 mm face fills ~80 % of the height
-        K = np.array([[f, 0, w / 2 + rng.uniform(-8, 8)], [0, f * rng.uniform(0.999, 1.001), h / 2 + rng.uniform(-8, 8)],
-                      [0, 0, 1]])
-        dist = np.array([rng.uniform(-0.12, -0.05), rng.uniform(0.05, 0.15), rng.uniform(-5e-4, 5e-4),
-                         rng.uniform(-5e-4, 5e-4), 0.0])
-        cams.append((K, dist))
-    # The right camera sits at +baseline along x and turns toward the left camera's axis by the vergence.
-    c, s = np.cos(vergence), np.sin(vergence)
-    R = np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]])
-    centre = np.array([baseline, 0.0, 0.0])
-    left = Camera(cams[0][0], cams[0][1], np.eye(3), np.zeros(3))
-    right = Camera(cams[1][0], cams[1][1], R, -R @ centre)
-    # The face looks at the rig from where the optical axes cross (on the left camera's axis).
-    return Rig(left, right, (w, h), FACE_TO_CAMERA, np.array([0.0, 0.0, baseline / np.tan(vergence)]))
+    if seed == 0 and baseline_mm is None and vergence_deg is None and distance_mm is None:
+        vergence = np.radians(rng.uniform(12, 18))
+        baseline, distance = 600.0 * np.tan(vergence), 600.0
+        cams = [_camera(rng, w, h, 0.8 * h * distance / 200.0 * rng.uniform(0.98, 1.02)) for _ in (0, 1)]
+        R = _turned(vergence)
+        right_centre = np.array([baseline, 0.0, 0.0])
+        # The face looks at the rig from where the optical axes cross (on the left camera's axis).
+        return Rig(Camera(*cams[0], np.eye(3), np.zeros(3)), Camera(*cams[1], R, -R @ right_centre), (w, h),
+                   FACE_TO_CAMERA, np.array([0.0, 0.0, baseline / np.tan(vergence)]))
+    box = np.array([[x, y, z] for x in (-80, 80) for y in (-105, 105) for z in (-35, 25)], float)  # face frame
+    for _ in range(10000):
+        vergence = np.radians(vergence_deg if vergence_deg is not None else rng.uniform(*RIG_RANGE["vergence_deg"]))
+        baseline = baseline_mm if baseline_mm is not None else rng.uniform(*RIG_RANGE["baseline_mm"])
+        distance = distance_mm if distance_mm is not None else rng.uniform(*RIG_RANGE["distance_mm"])
+        fill = rng.uniform(0.65, 0.85)
+        cams = [_camera(rng, w, h, fill * h * distance / 200.0 * rng.uniform(0.98, 1.02)) for _ in (0, 1)]
+        R = _turned(vergence)
+        right_centre = np.array([baseline, 0.0, 0.0])
+        left, right = Camera(*cams[0], np.eye(3), np.zeros(3)), Camera(*cams[1], R, -R @ right_centre)
+        # The face midway between the two optical axes at its distance, turned toward the rig's middle.
+        x = 0.5 * (baseline - distance * np.tan(vergence))
+        face_t = np.array([x, 0.0, distance])
+        face_R = _turned(np.arctan2(0.5 * baseline - x, distance)) @ FACE_TO_CAMERA
+        corners = box @ face_R.T + face_t
+        if all(((px > 0.04 * np.array([w, h])) & (px < 0.96 * np.array([w, h]))).all()
+               for px in (left.project(corners), right.project(corners))):
+            return Rig(left, right, (w, h), face_R, face_t)
+    raise ValueError(f"no rig with the face in both views (baseline {baseline_mm}, vergence {vergence_deg}, "
+                     f"distance {distance_mm})")
 
 
 # ---------------------------------------------------------------- the surface as grids in the face frame
@@ -393,11 +426,18 @@ def head_motion(seed: int, degrees: float, mm: float):
 
 def write_dataset(out, seed=0, actors=2, takes=3, image_size=(1280, 1024), noise=1.0, n_boards=18,
                   expression_names=expressions.EXPRESSIONS, variation=0.08, chessboard=True, head_motion_deg=0.0,
-                  head_motion_mm=0.0, log=None) -> None:
+                  head_motion_mm=0.0, camera=None, log=None) -> None:
     """A capture session as a real rig writes it (layout in docs/phantom.md) and DIR/truth.h5. `actors`: a count
     (actor1, actor2, ...) or a list of names. head_motion_deg/mm: a rigid head motion per take of that size (off
-    by default); the truth's displacement then includes it, and the motion is stored beside it."""
+    by default); the truth's displacement then includes it, and the motion is stored beside it. camera: a
+    camera_effects.CameraEffects (vignetting, gamma, contrast, lens blur, noise, JPEG; off by default) applied to
+    every image."""
     import h5py
+
+    from .camera_effects import CameraEffects, apply
+
+    camera = camera or CameraEffects()
+    shoot = lambda image, path: apply(image, camera, seed, path.relative_to(out).as_posix())
 
     out = Path(out)
     say = log or (lambda message: None)
@@ -411,6 +451,8 @@ def write_dataset(out, seed=0, actors=2, takes=3, image_size=(1280, 1024), noise
         f.attrs["seed"], f.attrs["noise_grey_levels"] = seed, noise
         f.attrs["variation"], f.attrs["head_motion_deg"], f.attrs["head_motion_mm"] = variation, head_motion_deg, head_motion_mm
         f.attrs["expressions"] = list(expression_names)
+        for key, value in camera.as_dict().items():  # the camera effects the images carry (docs/phantom.md)
+            f.attrs[f"camera_{key}"] = -1 if value is None else value
         f.attrs["units"] = "mm, left camera frame (x right, y down, z forward)"
         for name, cam in cams.items():
             f[f"rig/{name}/K"], f[f"rig/{name}/dist"] = cam.K, cam.dist
@@ -439,7 +481,7 @@ def write_dataset(out, seed=0, actors=2, takes=3, image_size=(1280, 1024), noise
             for i, (R_b, t_b) in enumerate(poses):
                 for side, cam in cams.items():
                     image = render_board(rig, cam, texture, ppm, R_b, t_b, rays[side], rng, noise, board.margin_mm)
-                    _write_png(out / folder / side / f"{i + 1:02d}.png", image)
+                    _write_png(out / folder / side / f"{i + 1:02d}.png", shoot(image, out / folder / side / f"{i + 1:02d}.png"))
                     g[f"corners_px/{side}/{i + 1:02d}"] = cam.project(board.corners_mm() @ R_b.T + t_b)
             say(f"{folder}: {len(poses)} board poses")
         names = [f"actor{a}" for a in range(1, actors + 1)] if isinstance(actors, int) else list(actors)
@@ -456,8 +498,8 @@ def write_dataset(out, seed=0, actors=2, takes=3, image_size=(1280, 1024), noise
             g["neutral/faces"] = faces
             g["neutral/vertices_face_frame"] = vertices
             for side, cam in cams.items():
-                _write_png(out / "actors" / actor / "neutral" / f"{side}.png",
-                           render_face(rig, cam, neutral, albedo, rays[side], rng, noise))
+                path = out / "actors" / actor / "neutral" / f"{side}.png"
+                _write_png(path, shoot(render_face(rig, cam, neutral, albedo, rays[side], rng, noise), path))
             for name in expression_names:
                 for take in range(takes):
                     R_h, t_h = head_motion([seed, a, expression_names.index(name), take], head_motion_deg,
@@ -471,7 +513,8 @@ def write_dataset(out, seed=0, actors=2, takes=3, image_size=(1280, 1024), noise
                     grid = face_grids(shape, field, neutral=neutral)
                     take_dir = out / "actors" / actor / name / f"take{take + 1}"
                     for side, cam in cams.items():
-                        _write_png(take_dir / f"{side}.png", render_face(rig, cam, grid, albedo, rays[side], rng, noise))
+                        image = render_face(rig, cam, grid, albedo, rays[side], rng, noise)
+                        _write_png(take_dir / f"{side}.png", shoot(image, take_dir / f"{side}.png"))
                     tg = g.create_group(f"{name}/take{take + 1}")
                     tg["displacement"] = field(vertices) @ rig.face_R.T
                     # The head motion in the left frame: X -> R X + t for the rigid part.

@@ -38,13 +38,34 @@ class Rectification:
 
 
 def rectification(rig: dict) -> Rectification:
-    size = tuple(rig["image_size"])
-    K1, d1 = np.array(rig["left"]["K"]), np.array(rig["left"]["dist"])
-    K2, d2 = np.array(rig["right"]["K"]), np.array(rig["right"]["dist"])
-    R, T = np.array(rig["R"]), np.array(rig["T"]).reshape(3, 1)
-    # No zero-disparity constraint: a converging rig keeps the face in view of both rectified images, with
-    # different principal points (the disparity then carries their offset, which P2 accounts for).
-    R1, R2, P1, P2, *_ = cv2.stereoRectify(K1, d1, K2, d2, size, R, T, flags=0, alpha=0)
+    """Rectifying rotations from OpenCV (stereoRectify), and rectified cameras of our own: the original cameras'
+    focal length (no zoom) and image size, each camera's principal point placed so that its whole view is centred
+    in its rectified image. OpenCV's own choice (alpha=0: only pixels both views fill) zooms a converging pair in
+    by up to 4x at 15 degrees of vergence with lens distortion, which pushed the face out of view and the
+    disparity range past the image's width."""
+    size = tuple(int(v) for v in rig["image_size"])
+    K1, d1 = np.array(rig["left"]["K"], float), np.array(rig["left"]["dist"], float)
+    K2, d2 = np.array(rig["right"]["K"], float), np.array(rig["right"]["dist"], float)
+    R, T = np.array(rig["R"], float), np.array(rig["T"], float).reshape(3, 1)
+    R1, R2, *_ = cv2.stereoRectify(K1, d1, K2, d2, size, R, T, flags=0, alpha=-1)
+    f = float(np.mean([K1[0, 0], K1[1, 1], K2[0, 0], K2[1, 1]]))
+    w, h = size
+    t = np.linspace(0.0, 1.0, 64)
+    border = np.vstack([np.column_stack([t * (w - 1), np.zeros_like(t)]),
+                        np.column_stack([t * (w - 1), np.full_like(t, h - 1)]),
+                        np.column_stack([np.zeros_like(t), t * (h - 1)]),
+                        np.column_stack([np.full_like(t, w - 1), t * (h - 1)])])
+    unit = np.array([[f, 0, 0], [0, f, 0], [0, 0, 1.0]])
+    centres = []
+    for K, d, Rk in ((K1, d1, R1), (K2, d2, R2)):
+        # Where the image's border lands on the rectified plane (principal point at 0): its box's middle.
+        b = cv2.undistortPoints(border.reshape(-1, 1, 2), K, d, None, Rk, unit,
+                                    (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 20, 1e-8)).reshape(-1, 2)
+        centres.append(0.5 * (b.min(axis=0) + b.max(axis=0)))
+    cy = (h - 1) / 2 - 0.5 * (centres[0][1] + centres[1][1])  # one row for both: epipolar lines are rows
+    P1 = np.array([[f, 0, (w - 1) / 2 - centres[0][0], 0], [0, f, cy, 0], [0, 0, 1, 0]])
+    K2r = np.array([[f, 0, (w - 1) / 2 - centres[1][0]], [0, f, cy], [0, 0, 1]])
+    P2 = K2r @ np.hstack([np.eye(3), R2 @ T])
     maps_left = cv2.initUndistortRectifyMap(K1, d1, R1, P1, size, cv2.CV_32FC1)
     maps_right = cv2.initUndistortRectifyMap(K2, d2, R2, P2, size, cv2.CV_32FC1)
     return Rectification(R1, R2, P1, P2, maps_left, maps_right, size)
@@ -61,13 +82,79 @@ def rectify(rect: Rectification, image: np.ndarray, side: str) -> np.ndarray:
                                prefilter=False).astype(np.float32)
 
 
-def disparity_range(rect: Rectification, near_mm: float, far_mm: float) -> tuple[int, int]:
-    """(minDisparity, numDisparities) covering depths near..far, as SGBM wants them (a multiple of 16)."""
+def disparity_range(rect: Rectification, near_mm: float, far_mm: float) -> tuple[float, float]:
+    """The disparities (px, rectified) of points near_mm..far_mm in front of the rig: disparity = f b / Z + the
+    principal points' offset."""
     fb = -rect.P2[0, 3]  # f * baseline, px mm
-    offset = rect.P1[0, 2] - rect.P2[0, 2]  # the principal points' offset: disparity = fb / Z + offset
-    lo, hi = fb / far_mm + offset, fb / near_mm + offset
+    offset = rect.P1[0, 2] - rect.P2[0, 2]
+    return fb / far_mm + offset, fb / near_mm + offset
+
+
+# Disparities one SGBM pass searches at most: SGBM's time grows with the range (its memory too), so a wider range
+# is searched on images downscaled by a power of 2 until it fits.
+SGBM_MAX_DISPARITIES = 256
+SGBM_BLOCK = 7
+# Grey-level standard deviation below which a subset's quarter counts as untextured (8-bit images).
+TEXTURE_MIN = 8.0
+
+
+def _sgbm(left8: np.ndarray, right8: np.ndarray, lo: float, hi: float) -> np.ndarray:
+    """SGBM disparities lo..hi (px; NaN where none) at every column: both images are padded so that the range
+    fits (SGBM itself leaves the first minDisparity + numDisparities columns unsearched, and refuses a range wider
+    than the image)."""
     start = int(np.floor(lo / 16) * 16)
-    return start, int(np.ceil((hi - start) / 16) * 16)
+    count = max(16, int(np.ceil((hi - start) / 16) * 16))
+    block = SGBM_BLOCK
+    pad_left, pad_right = max(start + count, 0) + block, max(-start, 0) + block
+    pad = lambda a: cv2.copyMakeBorder(a, 0, 0, pad_left, pad_right, cv2.BORDER_CONSTANT, value=0)
+    sgbm = cv2.StereoSGBM_create(minDisparity=start, numDisparities=count, blockSize=block, P1=8 * block**2,
+                                 P2=32 * block**2, uniquenessRatio=5, speckleWindowSize=100, speckleRange=2,
+                                 mode=cv2.STEREO_SGBM_MODE_SGBM)
+    d = sgbm.compute(pad(left8), pad(right8))[:, pad_left : pad_left + left8.shape[1]].astype(np.float32) / 16.0
+    d[(d < start) | (d < lo - 1) | (d > hi + 1)] = np.nan
+    return d
+
+
+def _sgbm_scaled(left_r: np.ndarray, right_r: np.ndarray, lo: float, hi: float) -> tuple[np.ndarray, int]:
+    """SGBM over lo..hi (px, full resolution) on images downscaled by the smallest power of 2 that brings the
+    range within SGBM_MAX_DISPARITIES; the disparity back at full resolution, and the factor."""
+    k = 1
+    while (hi - lo) / k > SGBM_MAX_DISPARITIES - 16:
+        k *= 2
+    to8 = lambda a: np.clip(a, 0, 255).astype(np.uint8)
+    h, w = left_r.shape
+    if k == 1:
+        return _sgbm(to8(left_r), to8(right_r), lo, hi), 1
+    small = lambda a: to8(cv2.resize(a, (w // k, h // k), interpolation=cv2.INTER_AREA))
+    d = _sgbm(small(left_r), small(right_r), lo / k, hi / k) * k
+    # Each coarse pixel covers k x k full pixels; nearest coarse pixel for every full one.
+    xs = np.clip(np.rint((np.arange(w) - (k - 1) / 2) / k).astype(int), 0, d.shape[1] - 1)
+    ys = np.clip(np.rint((np.arange(h) - (k - 1) / 2) / k).astype(int), 0, d.shape[0] - 1)
+    return d[np.ix_(ys, xs)], k
+
+
+def sgbm_seed(left_r: np.ndarray, right_r: np.ndarray, rect: Rectification, near_mm: float = 300.0,
+              far_mm: float = 1200.0, report: dict | None = None) -> np.ndarray:
+    """The disparity seed (px, NaN where none) for the face anywhere near_mm..far_mm from the rig: SGBM over
+    the whole working volume (downscaled when it is wider than SGBM_MAX_DISPARITIES), then, when that pass was
+    downscaled, again over the range the face was found in (its 0.5-99.5 % disparities, widened by a quarter and
+    16 px), at the finest scale that range allows. `report` (a dict) receives the ranges and scales used."""
+    lo, hi = disparity_range(rect, near_mm, far_mm)
+    d, k = _sgbm_scaled(left_r, right_r, lo, hi)
+    info = {"working_range_px": (lo, hi), "working_scale": k}
+    if k > 1:
+        # The face's disparities: where the left image has texture (an untextured background matches anywhere).
+        left_std = np.sqrt(np.maximum(cv2.blur(left_r**2, (9, 9)) - cv2.blur(left_r, (9, 9)) ** 2, 0))
+        found = d[np.isfinite(d) & (left_std > TEXTURE_MIN)]
+        if found.size >= 100:
+            a, b = np.percentile(found, [0.5, 99.5])
+            margin = 0.25 * (b - a) + 16.0
+            lo2, hi2 = max(lo, a - margin), min(hi, b + margin)
+            d, k = _sgbm_scaled(left_r, right_r, lo2, hi2)
+            info.update(face_range_px=(lo2, hi2), face_scale=k)
+    if report is not None:
+        report.update(info)
+    return d
 
 
 @dataclass
@@ -79,18 +166,27 @@ class Reconstruction:
     valid: np.ndarray  # (n,) bool
     grid_shape: tuple  # rows, columns of the grid
     pixels_left: np.ndarray  # (n, 2) the grid points in the original (distorted) left image
+    status: np.ndarray | None = None  # (n,) why each point is not valid: an index into STATUS (0: valid)
+    seed_report: dict | None = None  # the disparity ranges searched (sgbm_seed)
+    coverage: dict | None = None  # the face region and how much of it was measured (face_coverage)
 
 
-def sgbm_seed(left_r: np.ndarray, right_r: np.ndarray, rect: Rectification, near_mm=450.0, far_mm=900.0):
-    start, count = disparity_range(rect, near_mm, far_mm)
-    block = 7
-    sgbm = cv2.StereoSGBM_create(minDisparity=start, numDisparities=count, blockSize=block, P1=8 * block**2,
-                                 P2=32 * block**2, uniquenessRatio=5, speckleWindowSize=100, speckleRange=2,
-                                 mode=cv2.STEREO_SGBM_MODE_SGBM)
-    d = sgbm.compute(np.clip(left_r, 0, 255).astype(np.uint8), np.clip(right_r, 0, 255).astype(np.uint8))
-    d = d.astype(np.float32) / 16.0
-    d[d < start] = np.nan
-    return d
+# Why a grid point is not valid, the first check it failed (Reconstruction.status).
+STATUS = ("valid", "untextured", "no disparity seed", "not converged", "low correlation", "far from its seed",
+          "off the epipolar row")
+
+
+def _seed_slope(seed: np.ndarray, xs: np.ndarray, ys: np.ndarray, radius: int) -> np.ndarray:
+    """The seed disparity's gradient (dd/dx, dd/dy) at grid points, by central differences over the subset's
+    half-width; 0 where the seed has no value there."""
+    h, w = seed.shape
+    at = lambda x, y: seed[np.clip(y, 0, h - 1), np.clip(x, 0, w - 1)]
+    r = max(2, radius // 2)
+    gx = (at(xs + r, ys) - at(xs - r, ys)) / (2 * r)
+    gy = (at(xs, ys + r) - at(xs, ys - r)) / (2 * r)
+    g = np.column_stack([gx, gy])
+    g[~np.isfinite(g)] = 0.0
+    return np.clip(g, -0.6, 0.6)
 
 
 def triangulate(rect: Rectification, left_px: np.ndarray, right_px: np.ndarray) -> np.ndarray:
@@ -104,17 +200,16 @@ def triangulate(rect: Rectification, left_px: np.ndarray, right_px: np.ndarray) 
 # more than 8 straddles a fold or the face's outline, where no smooth warp fits, and comes out wrong with a high
 # ZNCC (0.24 mm RMS at 1280 x 1024 against 0.035 mm for the rest, bench/reconstruct.py): masked as not converged.
 REFINE_ITERATIONS = 8
-# Grey-level standard deviation below which a subset's quarter counts as untextured (8-bit images).
-TEXTURE_MIN = 8.0
 
 
 def reconstruct(rig: dict, left: np.ndarray, right: np.ndarray, step: int = 4, radius: int = 10,
                 zncc_min: float = 0.9, max_seed_change_px: float = 2.0, second_order: bool = True,
-                log=None) -> Reconstruction:
+                near_mm: float = 300.0, far_mm: float = 1200.0, log=None) -> Reconstruction:
     say = log or (lambda message: None)
     rect = rectification(rig)
     left_r, right_r = rectify(rect, left, "left"), rectify(rect, right, "right")
-    seed = sgbm_seed(left_r, right_r, rect)
+    seed_report = {}
+    seed = sgbm_seed(left_r, right_r, rect, near_mm, far_mm, report=seed_report)
     h, w = left_r.shape
     margin = radius + 2
     ys, xs = np.mgrid[margin : h - margin : step, margin : w - margin : step]
@@ -131,15 +226,22 @@ def reconstruct(rig: dict, left: np.ndarray, right: np.ndarray, step: int = 4, r
         for dx in (-half, half):
             textured &= quarter_std[ys.ravel() + dy, xs.ravel() + dx] > TEXTURE_MIN
     todo = np.flatnonzero(np.isfinite(d0) & textured)
+    status = np.where(textured, np.where(np.isfinite(d0), 0, 2), 1)
     say(f"{len(todo)} of {len(pixels)} grid points seeded by SGBM")
     matched = np.full_like(pixels, np.nan)
     zncc = np.zeros(len(pixels))
     ok = np.zeros(len(pixels), bool)
     fs, gs = correlation.spline(left_r), correlation.spline(right_r)
     fk = correlation.knots_of(fs)  # shared by every chunk and stage (the grid's centres are whole pixels)
+    # The seed's slope starts the affine warp: a converging rig sees the face's sides foreshortened by up to 40 %
+    # in one image against the other, beyond what IC-GN reaches from a pure translation in its iterations.
+    slope = _seed_slope(seed, xs.ravel(), ys.ravel(), radius)
     for chunk in np.array_split(todo, max(1, len(todo) // 4000)):
         guess = pixels[chunk] - np.column_stack([d0[chunk], np.zeros(len(chunk))])
-        m = correlation.icgn(left_r, right_r, pixels[chunk], guess, radius=radius, reference_spline=fs,
+        start = np.zeros((len(chunk), 6))
+        start[:, 0], start[:, 1:3] = -d0[chunk], -slope[chunk]
+        initial = correlation.Match(guess, None, None, None, None, start)
+        m = correlation.icgn(left_r, right_r, pixels[chunk], initial, radius=radius, reference_spline=fs,
                              deformed_spline=gs, reference_knots=fk)
         if second_order:
             m = correlation.icgn(left_r, right_r, pixels[chunk], m, radius=radius, shape="quadratic",
@@ -148,14 +250,84 @@ def reconstruct(rig: dict, left: np.ndarray, right: np.ndarray, step: int = 4, r
         matched[chunk] = m.position
         zncc[chunk] = m.zncc
         moved = np.linalg.norm(m.position - guess, axis=1)
-        ok[chunk] = m.converged & (m.zncc >= zncc_min) & (moved <= max_seed_change_px) & (np.abs(m.position[:, 1] - pixels[chunk, 1]) < 1.0)
+        checks = [m.converged, m.zncc >= zncc_min, moved <= max_seed_change_px,
+                  np.abs(m.position[:, 1] - pixels[chunk, 1]) < 1.0]
+        ok[chunk] = np.logical_and.reduce(checks)
+        failed = np.zeros(len(chunk), int)
+        for code, passed in zip(range(len(checks) + 2, 2, -1), checks[::-1]):
+            failed[~passed] = code
+        status[chunk] = failed
     points = np.full((len(pixels), 3), np.nan)
     points[ok] = triangulate(rect, pixels[ok], matched[ok])
     # Where each grid point lies in the original left image (the tracking stage works there).
     mapx, mapy = rect.maps_left
     pixels_left = np.column_stack([mapx[ys.ravel(), xs.ravel()], mapy[ys.ravel(), xs.ravel()]]).astype(float)
     say(f"{ok.sum()} points valid (ZNCC >= {zncc_min})")
-    return Reconstruction(pixels, matched, points, zncc, ok, grid_shape, pixels_left)
+    rec = Reconstruction(pixels, matched, points, zncc, ok, grid_shape, pixels_left, status, seed_report)
+    rec.coverage = face_coverage(rec, left_r, right_r)
+    return rec
+
+
+def face_region(status: np.ndarray, grid_shape: tuple) -> np.ndarray:
+    """The face region on the grid: the largest connected part of the grid points with texture or a valid
+    measurement, closed over small gaps and with its holes (eyes, brows, nostrils) filled in. A camera that sees
+    the face sharply and a texture that correlates would measure all of it but the holes."""
+    mask = (status != STATUS.index("untextured")).reshape(grid_shape)
+    mask = ndi.binary_opening(mask, np.ones((3, 3)))  # drops isolated textured noise in the background
+    labels, n = ndi.label(ndi.binary_closing(mask, np.ones((3, 3)), iterations=2))
+    if n == 0:
+        return np.zeros(len(status), bool)
+    largest = 1 + int(np.argmax(ndi.sum(np.ones_like(labels), labels, index=np.arange(1, n + 1))))
+    return ndi.binary_fill_holes(labels == largest).ravel()
+
+
+def face_coverage(rec: Reconstruction, left_r: np.ndarray, right_r: np.ndarray) -> dict:
+    """How much of the face region (face_region) is valid, why the rest is not (a count per STATUS), and the
+    rows' misalignment the images show (px: the vertical shift of their best overall match, 0 for a rig file
+    that rectifies them)."""
+    region = face_region(rec.status, rec.grid_shape)
+    lost = region & ~rec.valid
+    report = {"coverage": float(rec.valid[region].mean()) if region.any() else 0.0,
+              "face_region_points": int(region.sum()), "valid_points": int(rec.valid.sum()),
+              "lost": {STATUS[c]: int((rec.status[lost] == c).sum()) for c in range(1, len(STATUS))}}
+    dy = float("nan")
+    if region.any():
+        x0, y0 = rec.pixels[region].min(axis=0).astype(int)
+        x1, y1 = rec.pixels[region].max(axis=0).astype(int) + 1
+        a, b = left_r[y0:y1, x0:x1].astype(np.float64), right_r[y0:y1, x0:x1].astype(np.float64)
+        if min(a.shape) >= 16:
+            window = cv2.createHanningWindow(a.shape[::-1], cv2.CV_64F)
+            (_, dy), _ = cv2.phaseCorrelate(a, b, window)
+    report["row_misalignment_px"] = dy
+    return report
+
+
+def coverage_cause(report: dict, seed_report: dict | None = None, near_mm=None, far_mm=None) -> str:
+    """What the coverage report shows as the main reason the face region was not measured, in words."""
+    lost = report["lost"]
+    total = max(1, report["face_region_points"])
+    dy = report.get("row_misalignment_px", float("nan"))
+    share = lambda *names: sum(lost.get(n, 0) for n in names) / total
+    causes = {
+        "texture": share("untextured"),
+        "disparity": share("no disparity seed"),
+        "matching": share("not converged", "low correlation", "far from its seed"),
+        "rows": share("off the epipolar row"),
+    }
+    main = max(causes, key=causes.get)
+    if np.isfinite(dy) and abs(dy) > 1.0 or main == "rows":
+        return (f"rectification: the images' rows are {abs(dy):.1f} px apart where the face is; the rig file does "
+                f"not fit these images (another rig, moved cameras, or left and right swapped)")
+    if main == "texture":
+        return (f"texture or focus: {100 * causes['texture']:.0f} % of the face region has too little contrast "
+                f"to correlate (grey-level deviation under {TEXTURE_MIN:g} in a subset's quarter): low contrast, "
+                f"an out-of-focus lens, or skin without a speckle pattern")
+    if main == "disparity":
+        volume = f" ({near_mm:g}-{far_mm:g} mm, measure.near_mm/far_mm)" if near_mm is not None else ""
+        return (f"disparity range: {100 * causes['disparity']:.0f} % of the face region found no match within the "
+                f"disparities searched for the working volume{volume}; the face may be outside it")
+    return (f"matching: {100 * causes['matching']:.0f} % of the face region matched poorly (ZNCC or convergence): "
+            f"blur, noise, compression, or the subset size (measure.subset_radius_px)")
 
 
 def grid_mesh(valid: np.ndarray, grid_shape: tuple) -> np.ndarray:
@@ -254,7 +426,8 @@ def read_neutral(directory) -> tuple[Reconstruction, np.ndarray]:
 
 
 def measure_neutral(rig_path, left_path, right_path, out_dir, step: int = 4, radius: int = 8, zncc_min: float = 0.9,
-                    colmap: bool = True, attrs: dict | None = None, log=None) -> Reconstruction:
+                    colmap: bool = True, attrs: dict | None = None, near_mm: float = 300.0, far_mm: float = 1200.0,
+                    min_coverage: float = 0.0, log=None) -> Reconstruction:
     """`facemodes reconstruct`: the rig file and the neutral's two images to DIR/neutral.{h5,ply}, DIR/left.png
     and, with `colmap`, a COLMAP workspace DIR/colmap (docs/colmap-workspace.md)."""
     from .calibrate import CalibrationError, read_rig
@@ -264,12 +437,25 @@ def measure_neutral(rig_path, left_path, right_path, out_dir, step: int = 4, rad
     except CalibrationError as exc:
         raise MeasurementError(str(exc)) from exc
     left, right = read_image_pair(left_path, right_path, rig, rig_path)
-    rec = reconstruct(rig, left, right, step=step, radius=radius, zncc_min=zncc_min, log=log)
-    if rec.valid.sum() < 3:
-        raise MeasurementError(f"{left_path}, {right_path}: no surface could be matched ({rec.valid.sum()} points)")
+    say = log or (lambda message: None)
+    rec = reconstruct(rig, left, right, step=step, radius=radius, zncc_min=zncc_min, near_mm=near_mm,
+                      far_mm=far_mm, log=log)
+    cov = rec.coverage
+    lost = ", ".join(f"{name} {100 * n / max(1, cov['face_region_points']):.1f} %" for name, n in cov["lost"].items() if n)
+    say(f"measured {100 * cov['coverage']:.1f} % of the face region ({cov['face_region_points']} grid points)"
+        + (f"; not measured: {lost}" if lost else ""))
+    if rec.valid.sum() < 3 or cov["coverage"] < min_coverage:
+        raise MeasurementError(
+            f"{left_path}, {right_path}: measured {100 * cov['coverage']:.0f} % of the face region, under "
+            f"measure.min_coverage {100 * min_coverage:.0f} %; cause: "
+            + coverage_cause(cov, rec.seed_report, near_mm, far_mm))
+    coverage_attrs = {"face_coverage": cov["coverage"], "face_region_points": cov["face_region_points"],
+                      "row_misalignment_px": cov["row_misalignment_px"], "near_mm": near_mm, "far_mm": far_mm,
+                      "min_coverage": min_coverage,
+                      **{f"lost_{name.replace(' ', '_')}": n for name, n in cov["lost"].items()}}
     write_neutral(out_dir, rec, left, {"left_image": str(left_path), "right_image": str(right_path),
                                        "rig_file": str(rig_path), "step_px": step, "subset_radius_px": radius,
-                                       "zncc_min": zncc_min, **(attrs or {})})
+                                       "zncc_min": zncc_min, **coverage_attrs, **(attrs or {})})
     if colmap:
         from .colmap_workspace import write_workspace
 

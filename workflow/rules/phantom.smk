@@ -1,7 +1,7 @@
 rule phantom:
     """The embedded capture session: calibration boards, every actor's neutral and takes, and the ground truth."""
     input:
-        code=package_code("phantom", "face", "expressions"),
+        code=package_code("phantom", "face", "expressions", "camera_effects"),
     output:
         truth=f"{PHANTOM}/truth.h5",
         calibration=directory(f"{PHANTOM}/calibration"),

@@ -1,0 +1,112 @@
+"""Reconstruction and tracking on phantom rigs drawn across what a lab would build (vergence 0-25 degrees,
+baseline 60-300 mm, the face 400-1,000 mm away: phantom.make_rig), against the phantom's truth.
+
+    python bench/rigs.py [--seeds 1-20] [--size 640x512] [--step 4] [--radius 8] [--camera-effects]
+
+Per seed: the rig (vergence, baseline, the face's distance), the coverage (the share of grid points on skin that
+both cameras see, phantom.visible_skin, that came out valid; and the package's own face-region figure), the
+neutral's distance to the true surface (RMS over every valid point), and one take's (smile) displacement error
+(RMS and max over the tracked points, and the tracked share of the neutral's points). The true rig is used, so
+that calibration error stays out. --camera-effects measures every seed twice, with clean images and with the
+realistic camera options (camera_effects.REALISTIC: vignetting, gamma, contrast 0.7, lens blur 0.7 px, 3 more
+grey levels of noise, JPEG 85), and prints the ratios.
+"""
+
+import argparse
+import tempfile
+import time
+from pathlib import Path
+
+import cv2
+import h5py
+import numpy as np
+
+from facemodes import camera_effects, expressions, face, phantom, reconstruct, track
+
+
+def session(seed, size, camera):
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = Path(tmp)
+        phantom.write_dataset(tmp, seed=seed, actors=1, takes=1, image_size=size, n_boards=0, chessboard=False,
+                              expression_names=("smile",), camera=camera)
+        read = lambda q: cv2.imread(str(tmp / "actors" / "actor1" / q), cv2.IMREAD_GRAYSCALE)
+        images = [read(q) for q in ("neutral/left.png", "neutral/right.png", "smile/take1/left.png",
+                                    "smile/take1/right.png")]
+        rig = phantom.truth_rig(tmp / "truth.h5")
+        with h5py.File(tmp / "truth.h5") as f:
+            face_R, face_t = f["rig/face_R"][()], f["rig/face_t"][()]
+    return images, rig, face_R, face_t
+
+
+def measure(seed, size, step, radius, camera):
+    shape = face.actor_shape(1)
+    (nl, nr, tl, tr), rig, R, t = session(seed, size, camera)
+    started = time.perf_counter()
+    rec = reconstruct.reconstruct(rig, nl, nr, step=step, radius=radius)
+    reconstruct.neutral_mesh(rec)
+    seconds = time.perf_counter() - started
+    visible = phantom.visible_skin(rig, R, t, shape, rec.pixels_left)
+    dist, _ = phantom.distance_to_surface(rec.points[rec.valid], R, t, shape)
+    result = track.track(rig, rec, nl, tl, tr, radius=radius)
+    pf = (result.vertices[result.valid] - t) @ R
+    truth = expressions.displacement(pf, "smile", shape, actor_seed=1, take=0) @ R.T
+    error = np.linalg.norm(result.displacement[result.valid] - truth, axis=1)
+    vergence = np.degrees(np.arccos(np.clip(np.asarray(rig["R"])[0, 0], -1, 1)))
+    baseline = np.linalg.norm(np.asarray(rig["R"]).T @ np.asarray(rig["T"]))
+    return {"vergence": vergence, "baseline": baseline, "distance": t[2],
+            "coverage": 100 * rec.valid[visible].mean(), "visible": int(visible.sum()),
+            "face_region": 100 * rec.coverage["coverage"], "valid": int(rec.valid.sum()),
+            "surface_rms": float(np.sqrt(np.mean(dist**2))), "tracked": 100 * result.valid.sum() / rec.valid.sum(),
+            "disp_rms": float(np.sqrt(np.mean(error**2))), "disp_max": float(error.max()),
+            "scale": rec.seed_report.get("face_scale", rec.seed_report["working_scale"]), "seconds": seconds}
+
+
+def line(r):
+    return (f"vergence {r['vergence']:4.1f} deg, baseline {r['baseline']:5.1f} mm, face at {r['distance']:5.0f} mm | "
+            f"coverage {r['coverage']:5.1f} % of {r['visible']} visible skin points (face region {r['face_region']:5.1f} %) | "
+            f"surface {r['surface_rms']:.4f} mm RMS over {r['valid']} | displacement {r['disp_rms']:.4f} mm RMS, "
+            f"max {r['disp_max']:.3f} mm, {r['tracked']:5.1f} % tracked | reconstruct {r['seconds']:4.1f} s")
+
+
+def seeds(text):
+    out = []
+    for part in text.split(","):
+        a, _, b = part.partition("-")
+        out += list(range(int(a), int(b) + 1)) if b else [int(a)]
+    return out
+
+
+def main():
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--seeds", type=seeds, default=seeds("1-20"), help="e.g. 1-20 or 0,3,11")
+    p.add_argument("--size", default="640x512")
+    p.add_argument("--step", type=int, default=None, help="grid step, px (default 4 at 640 px wide, else 8)")
+    p.add_argument("--radius", type=int, default=None, help="subset radius, px (default 8 at 640 px, else 10)")
+    p.add_argument("--camera-effects", action="store_true", help="each seed clean and with realistic camera options")
+    args = p.parse_args()
+    size = tuple(int(v) for v in args.size.split("x"))
+    step = args.step or (4 if size[0] <= 640 else 8)
+    radius = args.radius or (8 if size[0] <= 640 else 10)
+    print(f"{size[0]}x{size[1]}, step {step} px, radius {radius} px, true rig", flush=True)
+    rows = []
+    for seed in args.seeds:
+        clean = measure(seed, size, step, radius, None)
+        print(f"seed {seed:4d}: {line(clean)}", flush=True)
+        rows.append(clean)
+        if args.camera_effects:
+            real = measure(seed, size, step, radius, camera_effects.REALISTIC)
+            print(f"  realistic camera: {line(real)}", flush=True)
+            print(f"  ratios: surface RMS {real['surface_rms'] / clean['surface_rms']:.2f}x, displacement RMS "
+                  f"{real['disp_rms'] / clean['disp_rms']:.2f}x; valid fraction {real['coverage'] - clean['coverage']:+.1f} "
+                  f"points (coverage), {real['tracked'] - clean['tracked']:+.1f} points (tracked)", flush=True)
+    cov = [r["coverage"] for r in rows]
+    print(f"over {len(rows)} seeds: vergence {min(r['vergence'] for r in rows):.1f}-{max(r['vergence'] for r in rows):.1f} deg, "
+          f"baseline {min(r['baseline'] for r in rows):.0f}-{max(r['baseline'] for r in rows):.0f} mm, distance "
+          f"{min(r['distance'] for r in rows):.0f}-{max(r['distance'] for r in rows):.0f} mm; coverage "
+          f"{min(cov):.1f}-{max(cov):.1f} % (median {np.median(cov):.1f} %, {sum(c >= 90 for c in cov)} of {len(cov)} "
+          f"at 90 % or more); surface RMS {min(r['surface_rms'] for r in rows):.4f}-{max(r['surface_rms'] for r in rows):.4f} mm; "
+          f"displacement RMS {min(r['disp_rms'] for r in rows):.4f}-{max(r['disp_rms'] for r in rows):.4f} mm", flush=True)
+
+
+if __name__ == "__main__":
+    main()
