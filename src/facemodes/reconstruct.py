@@ -40,9 +40,9 @@ class Rectification:
 def rectification(rig: dict) -> Rectification:
     """Rectifying rotations from OpenCV (stereoRectify), and rectified cameras of our own: the original cameras'
     focal length (no zoom) and image size, each camera's principal point placed so that its whole view is centred
-    in its rectified image. OpenCV's own choice (alpha=0: only pixels both views fill) zooms a converging pair in
-    by up to 4x at 15 degrees of vergence with lens distortion, which pushed the face out of view and the
-    disparity range past the image's width."""
+    in its rectified image. OpenCV's own choice (alpha=0: only pixels both views fill) zooms a converging pair
+    with lens distortion in several times over, which pushed the face out of view and the disparity range past
+    the image's width (docs/benchmarks.md, the rigs)."""
     size = tuple(int(v) for v in rig["image_size"])
     K1, d1 = np.array(rig["left"]["K"], float), np.array(rig["left"]["dist"], float)
     K2, d2 = np.array(rig["right"]["K"], float), np.array(rig["right"]["dist"], float)
@@ -173,7 +173,12 @@ class Reconstruction:
 
 # Why a grid point is not valid, the first check it failed (Reconstruction.status).
 STATUS = ("valid", "untextured", "no disparity seed", "not converged", "low correlation", "far from its seed",
-          "off the epipolar row")
+          "off the epipolar row", "untextured in the right image")
+
+
+def _local_std(image: np.ndarray, size: int) -> np.ndarray:
+    """Grey-level standard deviation over a size x size window around every pixel."""
+    return np.sqrt(np.maximum(cv2.blur(image**2, (size, size)) - cv2.blur(image, (size, size)) ** 2, 0))
 
 
 def _seed_slope(seed: np.ndarray, xs: np.ndarray, ys: np.ndarray, radius: int) -> np.ndarray:
@@ -220,7 +225,10 @@ def reconstruct(rig: dict, left: np.ndarray, right: np.ndarray, step: int = 4, r
     # none straddles the edge of such a region (the outline, eyes, brows), where its warp does not fit either
     # (0.05 mm RMS there against 0.018 mm on the skin): skip both from the start.
     half = radius // 2 + 1
-    quarter_std = np.sqrt(np.maximum(cv2.blur(left_r**2, (radius + 1,) * 2) - cv2.blur(left_r, (radius + 1,) * 2) ** 2, 0))
+    quarter_std = _local_std(left_r, radius + 1)
+    # The same in the right image where a subset landed: there the face's outline (and what the right camera sees
+    # past its side, at a steep angle) cuts subsets that the left image shows whole.
+    right_std = _local_std(right_r, radius + 1)
     textured = np.ones(len(pixels), bool)
     for dy in (-half, half):
         for dx in (-half, half):
@@ -233,8 +241,8 @@ def reconstruct(rig: dict, left: np.ndarray, right: np.ndarray, step: int = 4, r
     ok = np.zeros(len(pixels), bool)
     fs, gs = correlation.spline(left_r), correlation.spline(right_r)
     fk = correlation.knots_of(fs)  # shared by every chunk and stage (the grid's centres are whole pixels)
-    # The seed's slope starts the affine warp: a converging rig sees the face's sides foreshortened by up to 40 %
-    # in one image against the other, beyond what IC-GN reaches from a pure translation in its iterations.
+    # The seed's slope starts the affine warp: a converging rig sees the face's sides much foreshortened in one
+    # image against the other, far from a pure translation.
     slope = _seed_slope(seed, xs.ravel(), ys.ravel(), radius)
     for chunk in np.array_split(todo, max(1, len(todo) // 4000)):
         guess = pixels[chunk] - np.column_stack([d0[chunk], np.zeros(len(chunk))])
@@ -250,8 +258,15 @@ def reconstruct(rig: dict, left: np.ndarray, right: np.ndarray, step: int = 4, r
         matched[chunk] = m.position
         zncc[chunk] = m.zncc
         moved = np.linalg.norm(m.position - guess, axis=1)
+        right_textured = np.ones(len(chunk), bool)
+        at = np.rint(np.nan_to_num(m.position, nan=-1e6, posinf=-1e6, neginf=-1e6)).astype(int)
+        for dy in (-half, half):
+            for dx in (-half, half):
+                x, y = at[:, 0] + dx, at[:, 1] + dy
+                inside = (x >= 0) & (x < w) & (y >= 0) & (y < h)
+                right_textured &= inside & (right_std[np.clip(y, 0, h - 1), np.clip(x, 0, w - 1)] > TEXTURE_MIN)
         checks = [m.converged, m.zncc >= zncc_min, moved <= max_seed_change_px,
-                  np.abs(m.position[:, 1] - pixels[chunk, 1]) < 1.0]
+                  np.abs(m.position[:, 1] - pixels[chunk, 1]) < 1.0, right_textured]
         ok[chunk] = np.logical_and.reduce(checks)
         failed = np.zeros(len(chunk), int)
         for code, passed in zip(range(len(checks) + 2, 2, -1), checks[::-1]):
@@ -326,8 +341,9 @@ def coverage_cause(report: dict, seed_report: dict | None = None, near_mm=None, 
         volume = f" ({near_mm:g}-{far_mm:g} mm, measure.near_mm/far_mm)" if near_mm is not None else ""
         return (f"disparity range: {100 * causes['disparity']:.0f} % of the face region found no match within the "
                 f"disparities searched for the working volume{volume}; the face may be outside it")
-    return (f"matching: {100 * causes['matching']:.0f} % of the face region matched poorly (ZNCC or convergence): "
-            f"blur, noise, compression, or the subset size (measure.subset_radius_px)")
+    return (f"matching (focus, noise or compression): {100 * causes['matching']:.0f} % of the face region matched "
+            f"poorly (low ZNCC or no convergence): an out-of-focus lens, sensor noise, JPEG compression, or subsets "
+            f"too small for them (measure.subset_radius_px)")
 
 
 def grid_mesh(valid: np.ndarray, grid_shape: tuple) -> np.ndarray:
