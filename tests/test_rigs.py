@@ -113,3 +113,12 @@ def _config(tmp_path):
     path = tmp_path / "config.yaml"
     path.write_text("measure: {near_mm: 1500.0, far_mm: 3000.0, min_coverage: 0.5}\n")
     return path
+
+
+def test_a_black_pair_and_a_backward_working_volume_are_refused(measured, tmp_path):
+    black = np.zeros_like(measured.neutral_left)
+    with pytest.raises(reconstruct.MeasurementError, match="cause: texture or focus: no textured face region"):
+        _measure(measured, tmp_path, left=black, right=black, min_coverage=0.5)
+    with pytest.raises(reconstruct.MeasurementError, match="measure.near_mm 900.0 and far_mm 400.0"):
+        _measure(measured, tmp_path, near_mm=900.0, far_mm=400.0)
+    assert not (tmp_path / "out").exists()

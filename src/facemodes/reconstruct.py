@@ -244,7 +244,7 @@ def reconstruct(rig: dict, left: np.ndarray, right: np.ndarray, step: int = 4, r
     # The seed's slope starts the affine warp: a converging rig sees the face's sides much foreshortened in one
     # image against the other, far from a pure translation.
     slope = _seed_slope(seed, xs.ravel(), ys.ravel(), radius)
-    for chunk in np.array_split(todo, max(1, len(todo) // 4000)):
+    for chunk in np.array_split(todo, max(1, len(todo) // 4000)) if len(todo) else []:
         guess = pixels[chunk] - np.column_stack([d0[chunk], np.zeros(len(chunk))])
         start = np.zeros((len(chunk), 6))
         start[:, 0], start[:, 1:3] = -d0[chunk], -slope[chunk]
@@ -320,7 +320,10 @@ def face_coverage(rec: Reconstruction, left_r: np.ndarray, right_r: np.ndarray) 
 def coverage_cause(report: dict, seed_report: dict | None = None, near_mm=None, far_mm=None) -> str:
     """What the coverage report shows as the main reason the face region was not measured, in words."""
     lost = report["lost"]
-    total = max(1, report["face_region_points"])
+    if report["face_region_points"] == 0:
+        return ("texture or focus: no textured face region in the left image (black, constant or far out-of-focus "
+                "image)")
+    total = report["face_region_points"]
     dy = report.get("row_misalignment_px", float("nan"))
     share = lambda *names: sum(lost.get(n, 0) for n in names) / total
     causes = {
@@ -452,6 +455,9 @@ def measure_neutral(rig_path, left_path, right_path, out_dir, step: int = 4, rad
         rig = read_rig(rig_path)
     except CalibrationError as exc:
         raise MeasurementError(str(exc)) from exc
+    if not 0 < near_mm < far_mm:
+        raise MeasurementError(f"measure.near_mm {near_mm} and far_mm {far_mm}: the working volume needs "
+                               f"0 < near_mm < far_mm")
     left, right = read_image_pair(left_path, right_path, rig, rig_path)
     say = log or (lambda message: None)
     rec = reconstruct(rig, left, right, step=step, radius=radius, zncc_min=zncc_min, near_mm=near_mm,
