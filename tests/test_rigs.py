@@ -115,10 +115,11 @@ def _config(tmp_path):
     return path
 
 
-def test_a_black_pair_and_a_backward_working_volume_are_refused(measured, tmp_path):
-    black = np.zeros_like(measured.neutral_left)
+def test_a_textureless_pair_and_a_backward_working_volume_are_refused(measured, tmp_path):
+    rng = np.random.default_rng(0)  # grey with sensor noise only: not constant, but nothing to correlate
+    grey = np.clip(128 + 3 * rng.standard_normal(measured.neutral_left.shape), 0, 255).astype(np.uint8)
     with pytest.raises(reconstruct.MeasurementError, match="cause: texture or focus: no textured face region"):
-        _measure(measured, tmp_path, left=black, right=black, min_coverage=0.5)
+        _measure(measured, tmp_path, left=grey, right=grey, min_coverage=0.5)
     with pytest.raises(reconstruct.MeasurementError, match="measure.near_mm 900.0 and far_mm 400.0"):
         _measure(measured, tmp_path, near_mm=900.0, far_mm=400.0)
     assert not (tmp_path / "out").exists()

@@ -169,6 +169,7 @@ properties:
         description: the face's up direction in the mesh's frame
         type: array
         items: {type: number}
+        nonzero: true
         minItems: 3
         maxItems: 3
         default: [0.0, 1.0, 0.0]
@@ -176,6 +177,7 @@ properties:
         description: the direction the face looks at, in the mesh's frame (the nose tip is furthest along it)
         type: array
         items: {type: number}
+        nonzero: true
         minItems: 3
         maxItems: 3
         default: [0.0, 0.0, 1.0]
@@ -186,7 +188,7 @@ properties:
         required: [point, normal]
         properties:
           point: {type: array, items: {type: number}, minItems: 3, maxItems: 3}
-          normal: {type: array, items: {type: number}, minItems: 3, maxItems: 3}
+          normal: {type: array, items: {type: number}, minItems: 3, maxItems: 3, nonzero: true}
         default: null
   dataset:
     description: >
@@ -296,3 +298,14 @@ properties:
         description: least-squares on the valid nodes (default) or the paper's inner product V^T M Q_i
         enum: [least-squares, inner]
         default: least-squares
+  report:
+    description: the figures of the Snakemake report
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      coordinate_modes:
+        description: how many modes the coordinates figure (figures/coordinates.png) shows; null = all of them
+        type: ["integer", "null"]
+        minimum: 1
+        default: null

@@ -386,8 +386,16 @@ def board_poses(rig: Rig, board: Board, n: int, seed: int) -> list[tuple[np.ndar
     rng = np.random.default_rng([seed, 3])
     centre = rig.face_t * np.array([1, 1, 0.95])
     width, height = board.squares_x * board.square_mm, board.squares_y * board.square_mm
-    poses = []
+    poses, tries = [], 0
     while len(poses) < n:
+        # Bounded: at small image sizes the board barely fits (or never does) in both views; refuse instead of
+        # drawing poses for ever.
+        tries += 1
+        if tries > 1000 * n or (tries > 2000 and not poses):
+            w, h = rig.image_size
+            raise ValueError(f"image size {w}x{h} px: the {board.kind} calibration board is in full view of both "
+                             f"cameras in only {len(poses)} of {tries - 1} random poses (needs {n}); use a larger "
+                             f"image size (320x256 or more)")
         angles = np.radians([rng.uniform(-35, 35), rng.uniform(-35, 35), rng.uniform(-15, 15)])
         R = cv2.Rodrigues(angles)[0]
         t = centre + rng.uniform([-40, -40, -60], [40, 40, 80]) - R @ np.array([width / 2, height / 2, 0])
@@ -441,11 +449,22 @@ def write_dataset(out, seed=0, actors=2, takes=3, image_size=(1280, 1024), noise
 
     out = Path(out)
     say = log or (lambda message: None)
+    if not (np.isfinite(noise) and noise >= 0):
+        raise ValueError(f"noise: a finite number of grey levels >= 0, not {noise!r}")
     rig = make_rig(seed, image_size)
+    # Every board's poses before anything is written: a size too small for them is refused with no file made.
+    board_poses(rig, Board(), n_boards, seed)
+    if chessboard:
+        board_poses(rig, Board("chessboard", 11, 11, 14.0), n_boards, seed + 1)
     rays = {"left": rig.left.rays(image_size), "right": rig.right.rays(image_size)}
     cams = {"left": rig.left, "right": rig.right}
     rng = np.random.default_rng([seed, 5])
     out.mkdir(parents=True, exist_ok=True)
+    from .progress import progress
+
+    n_actors = actors if isinstance(actors, int) else len(actors)
+    bar = progress(total=(1 + chessboard) * n_boards + n_actors * (1 + len(expression_names) * takes),
+                   desc="phantom", unit="pair")  # one step per image pair rendered
     with replacing(out / "truth.h5") as truth_tmp, h5py.File(truth_tmp, "w") as f:
         f.attrs["format"], f.attrs["format_version"] = "facemodes-phantom-truth", 1
         f.attrs["seed"], f.attrs["noise_grey_levels"] = seed, noise
@@ -483,6 +502,7 @@ def write_dataset(out, seed=0, actors=2, takes=3, image_size=(1280, 1024), noise
                     image = render_board(rig, cam, texture, ppm, R_b, t_b, rays[side], rng, noise, board.margin_mm)
                     _write_png(out / folder / side / f"{i + 1:02d}.png", shoot(image, out / folder / side / f"{i + 1:02d}.png"))
                     g[f"corners_px/{side}/{i + 1:02d}"] = cam.project(board.corners_mm() @ R_b.T + t_b)
+                bar.update()
             say(f"{folder}: {len(poses)} board poses")
         names = [f"actor{a}" for a in range(1, actors + 1)] if isinstance(actors, int) else list(actors)
         for a, actor in enumerate(names, start=1):
@@ -500,6 +520,7 @@ def write_dataset(out, seed=0, actors=2, takes=3, image_size=(1280, 1024), noise
             for side, cam in cams.items():
                 path = out / "actors" / actor / "neutral" / f"{side}.png"
                 _write_png(path, shoot(render_face(rig, cam, neutral, albedo, rays[side], rng, noise), path))
+            bar.update()
             for name in expression_names:
                 for take in range(takes):
                     R_h, t_h = head_motion([seed, a, expression_names.index(name), take], head_motion_deg,
@@ -515,12 +536,14 @@ def write_dataset(out, seed=0, actors=2, takes=3, image_size=(1280, 1024), noise
                     for side, cam in cams.items():
                         image = render_face(rig, cam, grid, albedo, rays[side], rng, noise)
                         _write_png(take_dir / f"{side}.png", shoot(image, take_dir / f"{side}.png"))
+                    bar.update()
                     tg = g.create_group(f"{name}/take{take + 1}")
                     tg["displacement"] = field(vertices) @ rig.face_R.T
                     # The head motion in the left frame: X -> R X + t for the rigid part.
                     tg["head_R"] = rig.face_R @ R_h @ rig.face_R.T
                     tg["head_t"] = rig.face_R @ t_h + rig.face_t - rig.face_R @ R_h @ rig.face_R.T @ rig.face_t
             say(f"{actor}: neutral and {len(expression_names) * takes} takes")
+        bar.close()
 
 
 def truth_rig(truth_path) -> dict:

@@ -13,11 +13,13 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
+from pathlib import Path
 
 import cv2
 import numpy as np
 
 from . import correlation
+from .progress import progress
 from .reconstruct import REFINE_ITERATIONS, Reconstruction, rectification, rectify, triangulate
 
 
@@ -32,20 +34,27 @@ class Track:
 def track(rig: dict, neutral: Reconstruction, neutral_left: np.ndarray, take_left: np.ndarray,
           take_right: np.ndarray, radius: int = 10, zncc_min: float = 0.9, log=None) -> Track:
     say = log or (lambda message: None)
+    say(f"tracking {int(neutral.valid.sum())} neutral points")
+    bar = progress(total=5, desc="track", unit="stage")  # the flow, then four correlation passes
     rect = rectification(rig)
     n_left = rectify(rect, neutral_left, "left")
     t_left, t_right = rectify(rect, take_left, "left"), rectify(rect, take_right, "right")
     to8 = lambda a: np.clip(a, 0, 255).astype(np.uint8)
     dis = cv2.DISOpticalFlow_create(cv2.DISOPTICAL_FLOW_PRESET_MEDIUM)
     flow = dis.calc(to8(n_left), to8(t_left), None)
+    bar.update()
     idx = np.flatnonzero(neutral.valid)
     p = neutral.pixels[idx]
     seed = p + flow[p[:, 1].astype(int), p[:, 0].astype(int)]
     fs = correlation.spline(n_left)
     fk = correlation.knots_of(fs)  # the four matches share the reference
-    icgn = lambda deformed, start, shape, iterations: correlation.icgn(
-        n_left, deformed, p, start, radius=radius, shape=shape, max_iterations=iterations, reference_spline=fs,
-        reference_knots=fk)
+
+    def icgn(deformed, start, shape, iterations):
+        match = correlation.icgn(n_left, deformed, p, start, radius=radius, shape=shape, max_iterations=iterations,
+                                 reference_spline=fs, reference_knots=fk)
+        bar.update()
+        return match
+
     temporal = icgn(t_left, icgn(t_left, seed, "affine", 40), "quadratic", REFINE_ITERATIONS)
     q_left = temporal.position
     # Stereo: the same neutral subsets found in the take's right image, from the temporal warp moved by the
@@ -57,6 +66,7 @@ def track(rig: dict, neutral: Reconstruction, neutral_left: np.ndarray, take_lef
     start = dataclasses.replace(temporal, parameters=shifted)
     stereo = icgn(t_right, icgn(t_right, start, "affine", 40), "quadratic", REFINE_ITERATIONS)
     q_right = stereo.position
+    bar.close()
     ok = (temporal.converged & stereo.converged & (temporal.zncc >= zncc_min) & (stereo.zncc >= zncc_min)
           & (np.abs(q_right[:, 1] - q_left[:, 1]) < 1.0))
     n = len(neutral.pixels)
@@ -112,6 +122,20 @@ def read_track(path) -> Track:
         raise MeasurementError(f"{path}: not a readable take file ({exc})") from exc
 
 
+def _check_same_rig(rig: dict, rig_path, neutral_dir) -> None:
+    """A take is tracked with the rig its neutral was measured with (the neutral records the rig's checksum)."""
+    import h5py
+
+    from .calibrate import rig_sha256
+    from .reconstruct import MeasurementError
+
+    with h5py.File(Path(neutral_dir) / "neutral.h5", "r") as f:
+        recorded = f.attrs.get("rig_sha256")
+    if recorded is not None and recorded != rig_sha256(rig):
+        raise MeasurementError(f"{rig_path}: not the rig the neutral in {neutral_dir} was measured with (its "
+                               f"calibration differs); track with the same rig file")
+
+
 def measure_take(rig_path, neutral_dir, left_path, right_path, out, radius: int = 8, zncc_min: float = 0.9,
                  attrs: dict | None = None, log=None) -> Track:
     """`facemodes track`: one take's images tracked from the measured neutral to the take file."""
@@ -123,11 +147,16 @@ def measure_take(rig_path, neutral_dir, left_path, right_path, out, radius: int 
     except CalibrationError as exc:
         raise MeasurementError(str(exc)) from exc
     neutral, neutral_left = read_neutral(neutral_dir)
+    _check_same_rig(rig, rig_path, neutral_dir)
     take_left, take_right = read_image_pair(left_path, right_path, rig, rig_path)
     if neutral_left.shape != take_left.shape:
         raise MeasurementError(f"{left_path}: {take_left.shape[1]}x{take_left.shape[0]} px, but the neutral in "
                                f"{neutral_dir} is {neutral_left.shape[1]}x{neutral_left.shape[0]} px")
     result = track(rig, neutral, neutral_left, take_left, take_right, radius=radius, zncc_min=zncc_min, log=log)
+    measured = int(np.isfinite(neutral.points[:, 0]).sum()) if neutral.points.ndim == 2 else 0
+    if not result.valid.any():
+        raise MeasurementError(f"{left_path}, {right_path}: none of the {measured} measured neutral points of "
+                               f"{neutral_dir} was found in the take (another actor's or session's take, or rig?)")
     write_track(out, result, neutral, {"left_image": str(left_path), "right_image": str(right_path),
                                        "neutral": str(neutral_dir), "rig_file": str(rig_path),
                                        "subset_radius_px": radius, "zncc_min": zncc_min, **(attrs or {})})

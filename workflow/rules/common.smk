@@ -8,8 +8,11 @@ import yaml
 from snakemake.utils import validate
 
 from facemodes.config import SCHEMA_PATH
+from facemodes.config import validate as validate_config
 
 validate(config, schema=str(SCHEMA_PATH))
+# and what JSON Schema lets through: NaN, infinities, all-zero directions
+validate_config(config, "config")
 
 ROOT = workflow.basedir
 PHANTOM = "resources/phantom"
@@ -208,5 +211,9 @@ def all_outputs():
             ],
             actor=ACTORS,
         )
-        + (expand("results/{actor}/accuracy.csv", actor=ACTORS) if IS_PHANTOM else [])
+        + (
+            expand("results/{actor}/accuracy.{ext}", actor=ACTORS, ext=["csv", "html"])
+            if IS_PHANTOM
+            else []
+        )
     )
