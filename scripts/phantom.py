@@ -1,6 +1,6 @@
 from pathlib import Path
 
-from facemodes import phantom
+from facemodes import camera_effects, phantom
 from facemodes.scripting import logged
 
 with logged(snakemake.log[0]):
@@ -9,4 +9,5 @@ with logged(snakemake.log[0]):
                           takes=p["takes"], image_size=tuple(p["image_size"]), noise=p["noise"],
                           n_boards=p["boards"], expression_names=p["expressions"], variation=p["variation"],
                           head_motion_deg=p["head_motion_deg"], head_motion_mm=p["head_motion_mm"], log=print,
-                          face_model=p["face"], expression_shapes=p["expression_shapes"])
+                          face_model=p["face"], expression_shapes=p["expression_shapes"],
+                          camera=camera_effects.from_config(p))

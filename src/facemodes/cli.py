@@ -26,7 +26,7 @@ def cmd_face(args) -> None:
 
 
 def cmd_phantom(args) -> None:
-    from . import phantom
+    from . import camera_effects, phantom
 
     config = args.settings
     p = config["phantom"]
@@ -35,7 +35,10 @@ def cmd_phantom(args) -> None:
                           noise=args.noise, n_boards=p["boards"],
                           expression_names=p["expressions"], variation=p["variation"],
                           head_motion_deg=p["head_motion_deg"], head_motion_mm=p["head_motion_mm"], log=_log,
-                          face_model=args.face, expression_shapes=p["expression_shapes"])
+                          face_model=args.face, expression_shapes=p["expression_shapes"],
+                          camera=camera_effects.from_config(
+                              {"vignetting": args.vignetting, "gamma": args.gamma, "contrast": args.contrast,
+                               "lens_blur_px": args.lens_blur, "jpeg_quality": args.jpeg}, args.camera))
     _log(f"wrote the phantom capture session to {args.out}")
 
 
@@ -65,6 +68,7 @@ def cmd_reconstruct(args) -> None:
     m = cfg.load(args.config)["measure"]
     rec = reconstruct.measure_neutral(args.rig, args.left, args.right, args.out, step=m["step_px"],
                                       radius=m["subset_radius_px"], zncc_min=m["zncc_min"], colmap=not args.no_colmap,
+                                      near_mm=m["near_mm"], far_mm=m["far_mm"], min_coverage=m["min_coverage"],
                                       log=_log)
     _log(f"wrote {args.out}/neutral.ply and neutral.h5: {rec.valid.sum()} of {len(rec.valid)} grid points measured")
 
@@ -389,6 +393,15 @@ def parser() -> argparse.ArgumentParser:
     _setting(s, "--takes", key="phantom.takes", type=int, help="takes per expression")
     _setting(s, "--size", key="phantom.image_size", type=_size, metavar="WxH", help="image size, px")
     _setting(s, "--noise", key="phantom.noise", type=float, help="sensor noise, grey levels (standard deviation)")
+    s.add_argument("--camera", choices=["realistic"], default=None,
+                   help="camera options preset: realistic = vignetting 0.3, gamma 2.2, contrast 0.7, lens blur "
+                        "0.7 px, 3 more grey levels of noise, JPEG 85; the options below that differ from their "
+                        "defaults override it (docs/phantom.md)")
+    _setting(s, "--vignetting", key="phantom.vignetting", type=float, help="camera option: brightness lost at the corners")
+    _setting(s, "--gamma", key="phantom.gamma", type=float, help="camera option: tone curve exponent (1 = linear)")
+    _setting(s, "--contrast", key="phantom.contrast", type=float, help="camera option: contrast factor (1 = unchanged)")
+    _setting(s, "--lens-blur", key="phantom.lens_blur_px", type=float, help="camera option: lens blur, Gaussian sigma px")
+    _setting(s, "--jpeg", key="phantom.jpeg_quality", type=int, help="camera option: JPEG quality 1-100 (none: lossless)")
     _config_option(s, " (its face and phantom sections)")
     _setting(s, "--face", key="phantom.face",
              help="ict: the real face (ICT-FaceKit); procedural: the analytic face")
