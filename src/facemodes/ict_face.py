@@ -148,10 +148,10 @@ def take_displacements(points: np.ndarray, seed: int, actor: int, expressions, t
     nodes of an FE surface remeshed from actor_mesh: {expression: (takes, n, 3)} mm, face frame, the same
     fields write_dataset renders (no head motion). Between the kit's vertices the field is linear on the closest
     triangle, as rendered."""
-    from .phantom import closest_points
+    from .mesh import closest_points
 
     vertices, faces = actor_mesh(seed, actor)
-    _, tri, bary = closest_points(np.asarray(points, float), vertices, faces)
+    tri, bary, _ = closest_points(vertices, faces, np.asarray(points, float), candidates=24)
     corners = faces[tri]
     out = {}
     for name in expressions:

@@ -484,37 +484,17 @@ def render_mesh(rig: Rig, camera: Camera, surface: MeshSurface, speckle: SolidSp
 
 def closest_points(points: np.ndarray, vertices: np.ndarray, faces: np.ndarray, k: int = 24):
     """The closest point of a triangle mesh to every point (n, 3): signed distance (positive on the side the
-    normals point to), triangle (n,) and barycentrics (n, 3). Exact among the k triangles with the nearest
-    centroids (Ericson's closest point on a triangle)."""
-    from scipy.spatial import cKDTree
+    normals point to), triangle (n,) and barycentrics (n, 3); mesh.closest_points among the k triangles with the
+    nearest centroids, signed by the side of the triangle found."""
+    from .mesh import closest_points as unsigned
 
     points = np.asarray(points, float)
-    k = min(k, len(faces))
-    _, cand = cKDTree(vertices[faces].mean(1)).query(points, k)
-    cand = cand.reshape(len(points), k)
-    a, b, c = (vertices[faces[cand, i]] for i in range(3))
-    p = points[:, None, :]
-    dot = lambda x, y: (x * y).sum(-1)
-    ab, ac, ap, bp, cp = b - a, c - a, p - a, p - b, p - c
-    d1, d2, d3, d4, d5, d6 = dot(ab, ap), dot(ac, ap), dot(ab, bp), dot(ac, bp), dot(ab, cp), dot(ac, cp)
-    va, vb, vc = d3 * d6 - d5 * d4, d5 * d2 - d1 * d6, d1 * d4 - d3 * d2
-    safe = lambda x: np.where(np.abs(x) > 1e-300, x, 1e-300)
-    v_ab, w_ac = d1 / safe(d1 - d3), d2 / safe(d2 - d6)
-    w_bc = (d4 - d3) / safe((d4 - d3) + (d5 - d6))
-    denom = 1.0 / safe(va + vb + vc)
-    v_in, w_in = vb * denom, vc * denom
-    conds = [(d1 <= 0) & (d2 <= 0), (d3 >= 0) & (d4 <= d3), (vc <= 0) & (d1 >= 0) & (d3 <= 0),
-             (d6 >= 0) & (d5 <= d6), (vb <= 0) & (d2 >= 0) & (d6 <= 0), (va <= 0) & (d4 - d3 >= 0) & (d5 - d6 >= 0)]
-    bv = np.select(conds, [0.0, 1.0, v_ab, 0.0, 0.0, 1 - w_bc], v_in)
-    bw = np.select(conds, [0.0, 0.0, 0.0, 1.0, w_ac, w_bc], w_in)
-    q = a + bv[..., None] * ab + bw[..., None] * ac
-    dist = np.linalg.norm(p - q, axis=-1)
-    j = np.argmin(dist, axis=1)
-    r = np.arange(len(points))
-    normal = np.cross(ab[r, j], ac[r, j])
-    sign = np.sign(dot(p[:, 0] - q[r, j], normal))
-    bary = np.column_stack([1 - bv[r, j] - bw[r, j], bv[r, j], bw[r, j]])
-    return np.where(sign == 0, 1.0, sign) * dist[r, j], cand[r, j], bary
+    tri, bary, distance = unsigned(vertices, faces, points, candidates=k)
+    corners = vertices[faces[tri]]  # (n, 3, 3)
+    nearest = np.einsum("ij,ijk->ik", bary, corners)
+    normal = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
+    sign = np.sign(np.einsum("ij,ij->i", points - nearest, normal))
+    return np.where(sign == 0, 1.0, sign) * distance, tri, bary
 
 
 @dataclass
