@@ -1,7 +1,9 @@
 rule phantom:
     """The embedded capture session: calibration boards, every actor's neutral and takes, and the ground truth."""
     input:
-        code=package_code("phantom", "face", "expressions", "ict_face", "camera_effects"),
+        code=package_code(
+            "phantom", "face", "expressions", "ict_face", "camera_effects"
+        ),
         face_data=os.path.join(ROOT, "src", "facemodes", "data", "ict_face.npz"),
     output:
         truth=f"{PHANTOM}/truth.h5",
