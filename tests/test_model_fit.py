@@ -240,3 +240,21 @@ def test_a_stiffness_factor_scales_the_frequencies_by_its_square_root():
     a = fem.modal_basis(v, f, 2.0, n_modes=5)
     b = fem.modal_basis(v, f, 2.0, n_modes=5, stiffness_factor=np.full(len(f), 4.0))
     assert np.allclose(b.frequency_hz, 2 * a.frequency_hz, rtol=1e-8)
+
+
+def test_fe_surface_of_a_real_face_actor_closes_its_openings():
+    """The coding bench's real-face path: a phantom actor's neutral repaired as the raw kit is (eyes, mouth closed)."""
+    from facemodes import facekit, ict_face
+    from facemodes.mesh import border_loops
+
+    vertices, faces = ict_face.actor_mesh(0, 1)
+    assert len(border_loops(faces)) > 1  # the kit's face area is open at the eyes and mouth
+    fixed = facekit.fe_surface(vertices, faces, target_nodes=3000, name="actor1")
+    assert abs(len(fixed.vertices) / 3000 - 1) < 0.03 and len(border_loops(fixed.faces)) == 1
+    assert 5 < fixed.in_filled_hole.sum() < 0.2 * len(fixed.vertices)
+    # Away from the fills the surface still is the actor's neutral: nearly every node within the transfer's
+    # 0.5 mm of it (the border's smoothing and the fills' rims move a few further).
+    from facemodes.phantom import closest_points
+
+    distance, _, _ = closest_points(fixed.vertices[~fixed.in_filled_hole], vertices, faces)
+    assert np.median(np.abs(distance)) < 0.05 and np.mean(np.abs(distance) <= 0.5) > 0.95

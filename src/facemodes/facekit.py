@@ -65,9 +65,7 @@ def fe_fields(path, target_nodes: int = 3000, takes: int = 3, variation: float =
     from . import repair
 
     v, f, deltas, names = load_face_area(path)
-    # The mouth opening is more than half the outer border long: fill holes up to 0.6 of it.
-    fixed = repair.repair(v, f, target_nodes=target_nodes, max_hole_fraction=0.6, name=str(path), log=log)
-    fixed.faces = _close_small_holes(fixed.vertices, fixed.faces)
+    fixed = fe_surface(v, f, target_nodes, name=str(path), log=log)
     rng = np.random.default_rng(seed)
     index = {name: i for i, name in enumerate(names)}
     combinations = COMBINATIONS if combinations is None else combinations
@@ -88,6 +86,17 @@ def fe_fields(path, target_nodes: int = 3000, takes: int = 3, variation: float =
         out_d.append(d)
         out_v.append(ok)
     return KitFields(fixed.vertices, fixed.faces, fixed.in_filled_hole, labels, np.array(out_d), np.array(out_v))
+
+
+def fe_surface(vertices, faces, target_nodes: int = 3000, name: str = "mesh", log=None):
+    """The FE surface (facemodes.repair.Repaired) of a kit-topology face area (the raw kit's or a real-face
+    phantom actor's neutral, mm): the repair stage to `target_nodes`, eyes and mouth closed, one border left."""
+    from . import repair
+
+    # The mouth opening is more than half the outer border long: fill holes up to 0.6 of it.
+    fixed = repair.repair(vertices, faces, target_nodes=target_nodes, max_hole_fraction=0.6, name=name, log=log)
+    fixed.faces = _close_small_holes(fixed.vertices, fixed.faces)
+    return fixed
 
 
 def _close_small_holes(vertices, faces, max_edges: int = 30):
