@@ -1,6 +1,6 @@
 """Expression coding on the phantom's true displacements, and the projection's speed.
 
-    python bench/coding.py [--nodes 3000] [--modes 100] [--actors 2] [--takes 5]
+    python bench/coding.py [--nodes 3000] [--modes 100] [--actors 2] [--takes 5] [--face procedural|ict]
     python bench/coding.py --speed          # 1,000 takes of a 10,000-node actor on 200 modes
     python bench/coding.py --flat           # control: the face's outline flattened, uniform 1 mm, normal parts only
     python bench/coding.py --reference      # also the best generic smooth basis (Laplace-Beltrami eigenfunctions)
@@ -13,6 +13,13 @@ the fields' parts normal to the skin and along it, and the leave-one-take-out re
 adds what the smoothest generic basis reaches on the same fields and in the same mass norm: the Laplace-Beltrami
 eigenfunctions of the surface (cotangent Laplacian, zero on the border), k of them per component (3 k numbers);
 a field these do not code compactly is one no smooth basis codes compactly. --speed times the projection alone (after loading).
+
+--face ict: the real-face phantom's actors (facemodes.ict_face, phantom seed 0, as `facemodes phantom` makes them):
+each actor's true neutral repaired to --nodes as the raw kit is (facekit.fe_surface: the repair stage, eyes and mouth
+closed), its true takes of every expression at the FE nodes (invalid in the closed openings and further than
+repair.max_distance_mm from the neutral, as the transfer stage has them), the package
+default model; also the natural modes' error in the area norm. --face procedural (default): facemodes.face's
+analytic face and facemodes.expressions' fields.
 """
 
 import argparse
@@ -112,6 +119,47 @@ def real(args):
                     f"{rms[t, j]:5.2f}" for j in range(len(ks))))
 
 
+PHANTOM_SEED = 0  # the phantom's default seed (config phantom.seed): actors 1, 2, ... as `facemodes phantom` makes them
+
+
+def procedural_actor(args, seed):
+    """The procedural face of actor `seed` and its takes: (vertices, faces, names, fields, valid, None)."""
+    shape = face.actor_shape(seed)
+    v, f = face.face_mesh(args.nodes, shape)
+    names, fields = [], []
+    for e in expressions.EXPRESSIONS:
+        for t in range(args.takes):
+            names.append(e)
+            fields.append(expressions.displacement(v, e, shape, actor_seed=seed, take=t))
+    fields = np.array(fields)
+    return v, f, names, fields, np.ones(fields.shape[:2], bool), None
+
+
+def ict_actor(args, seed):
+    """The real-face phantom's actor `seed`: its FE surface made from its true neutral, its true takes at the FE
+    nodes, the nodes in the closed openings invalid: (vertices, faces, names, fields, valid, description)."""
+    from facemodes import facekit, ict_face
+    from facemodes.phantom import closest_points
+
+    started = time.perf_counter()
+    vertices, faces = ict_face.actor_mesh(PHANTOM_SEED, seed)
+    fixed = facekit.fe_surface(vertices, faces, args.nodes, name=f"actor{seed}")
+    takes = ict_face.take_displacements(fixed.vertices, PHANTOM_SEED, seed, ict_face.EXPRESSIONS, args.takes)
+    names = [e for e in takes for _ in range(args.takes)]
+    fields = np.concatenate([takes[e] for e in takes])
+    # Valid as the transfer stage (repair.transfer) has it: not in a fill, within max_distance_mm of the neutral.
+    distance, _, _ = closest_points(fixed.vertices, vertices, faces)
+    near = np.abs(distance) <= config.load()["repair"]["max_distance_mm"]
+    node_ok = ~fixed.in_filled_hole & near
+    valid = np.repeat(node_ok[None], len(fields), axis=0)
+    fields[~valid] = 0.0
+    about = (f"real face (ICT-FaceKit), actor {seed}: neutral repaired to {len(fixed.vertices)} nodes "
+             f"({fixed.in_filled_hole.sum()} in the closed openings and {(~near & ~fixed.in_filled_hole).sum()} "
+             f"further than the transfer's distance from the neutral, invalid), {len(takes)} expressions x "
+             f"{args.takes} takes; {time.perf_counter() - started:.0f} s to make them")
+    return fixed.vertices, fixed.faces, names, fields, valid, about
+
+
 def main():
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--nodes", type=int, default=3000)
@@ -119,6 +167,8 @@ def main():
     p.add_argument("--actors", type=int, default=2)
     p.add_argument("--takes", type=int, default=5)
     p.add_argument("--speed", action="store_true")
+    p.add_argument("--face", choices=["procedural", "ict"], default="procedural",
+                   help="the phantom's face: procedural (analytic) or ict (the real face, facemodes.ict_face)")
     p.add_argument("--real", action="store_true", help="the ICT-FaceKit's real expression shapes (area norm)")
     p.add_argument("--model", nargs="*", help="--real: also these fitted model fragments (facemodes fit-model)")
     p.add_argument("--fit", action="store_true", help="--real: run the fit on the kit's fields too")
@@ -141,66 +191,72 @@ def main():
     cfg = config.load()
     ks = [k for k in (5, 10, 20, 50, 100, 200) if k <= args.modes]
     for seed in range(1, args.actors + 1):
-        shape = face.actor_shape(seed)
-        v, f = face.face_mesh(args.nodes, shape)
+        v, f, names, fields, valid, about = (ict_actor if args.face == "ict" else procedural_actor)(args, seed)
+        if about:
+            print(about)
+        n_expr = len(set(names))
         model = v * [1, 1, 0] if args.flat else v
+        if args.flat:
+            fields = fields * [0, 0, 1]
+        started = time.perf_counter()
         thickness = cfg["thickness"]["default_mm"] if args.flat else fem.thickness_from_config(v, f, cfg["thickness"])
         basis = (fem.modal_basis(model, f, thickness, n_modes=args.modes) if args.flat else
                  fem.build_modal_basis(model, f, cfg, n_modes=args.modes, solver="scipy"))
-        names, fields = [], []
-        for e in expressions.EXPRESSIONS:
-            for t in range(args.takes):
-                names.append(e)
-                d = expressions.displacement(v, e, shape, actor_seed=seed, take=t)
-                fields.append(d * [0, 0, 1] if args.flat else d)
-        fields = np.array(fields)
+        if about:
+            print(f"  package default model: {args.modes} modes solved in {time.perf_counter() - started:.0f} s")
         M = basis.mass_translational
-        proj = coding.project(basis.shapes, M, fields)
-        _, means = coding.expression_means(fields, None, names, basis.shapes, M)
+        proj = coding.project(basis.shapes, M, fields, valid)
+        _, means = coding.expression_means(fields, valid, names, basis.shapes, M)
         semantic = coding.semantic_basis(means, basis.shapes, M)
-        _, natural_err = coding.truncation_error(basis.shapes, M, fields, ks=ks)
-        _, semantic_err = coding.truncation_error(semantic, M, fields, ks=ks)
+        _, natural_err = coding.truncation_error(basis.shapes, M, fields, valid, ks=ks)
+        _, semantic_err = coding.truncation_error(semantic, M, fields, valid, ks=ks)
         # The same, honestly: each take coded with the means of the actor's other takes.
         held_out = []
         for t in range(len(fields)):
             others = np.arange(len(fields)) != t
-            _, m = coding.expression_means(fields[others], None, [n for n, o in zip(names, others) if o],
+            _, m = coding.expression_means(fields[others], valid[others], [n for n, o in zip(names, others) if o],
                                            basis.shapes, M)
-            held_out.append(coding.truncation_error(coding.semantic_basis(m, basis.shapes, M), M, fields[t], ks=ks)[1][0])
+            held_out.append(coding.truncation_error(coding.semantic_basis(m, basis.shapes, M), M, fields[t], valid[t],
+                                                    ks=ks)[1][0])
         held_out = np.array(held_out)
         # How much of the motion is normal to the skin, and how well the modes hold each part.
         normals = mesh_normals(model, f)
         normal = (fields * normals).sum(axis=2, keepdims=True) * normals
         share = np.median(mass_norm(M, normal) ** 2 / mass_norm(M, fields) ** 2)
-        _, normal_err = coding.truncation_error(basis.shapes, M, normal, ks=ks)
-        _, along_err = coding.truncation_error(basis.shapes, M, fields - normal, ks=ks)
+        _, normal_err = coding.truncation_error(basis.shapes, M, normal, valid, ks=ks)
+        _, along_err = coding.truncation_error(basis.shapes, M, fields - normal, valid, ks=ks)
         accuracy, _, _ = coding.leave_one_take_out(proj.coordinates, names)
         # The semantic route in the model-independent norm: each take coded with its actor's other takes' means,
         # within-expression variation modes and then natural modes (leave one take out).
         from facemodes import model_fit
 
         areas = model_fit.vertex_areas(model, f)
-        ones = np.ones(fields.shape[:2], bool)
-        route = {n_var: model_fit.semantic_held_out(basis.shapes, M, fields, ones, areas, names, [10], n_var)[:, 0]
-                 for n_var in (2, 5)}
-        print(f"actor {seed}: {args.nodes} nodes, {args.modes} modes, {len(fields)} takes; "
+        # 10 numbers: the means, then variation modes (2 and 5 where the expressions leave room, else all the rest).
+        n_vars = [n for n in (2, 5) if n_expr + n <= 10] or [max(0, 10 - n_expr)]
+        route = {n_var: model_fit.semantic_held_out(basis.shapes, M, fields, valid, areas, names, [10], n_var)[:, 0]
+                 for n_var in n_vars}
+        print(f"actor {seed}: {len(v) if about else args.nodes} nodes, {args.modes} modes, {len(fields)} takes; "
               f"leave-one-take-out accuracy {100 * accuracy:.0f} %; the normal part holds {100 * share:.0f} % of the "
               f"fields' squared mass norm")
         print("  semantic route, leave one take out, 10 numbers per take, area norm: " + "; ".join(
-            f"{len(expressions.EXPRESSIONS)} means + {n_var} variation modes + {10 - len(expressions.EXPRESSIONS) - n_var}"
+            f"{n_expr} means + {n_var} variation modes + {10 - n_expr - n_var}"
             f" natural: median {100 * np.median(e):.1f} % (max {100 * e.max():.1f})" for n_var, e in route.items()))
         if args.fit:
             fit_ks = [k for k in (20, 50, 100, 200) if k <= args.modes]
-            fit = model_fit.fit_model(model, f, fields, ones, names, cfg, ks=fit_ks, n_modes=args.modes,
+            fit = model_fit.fit_model(model, f, fields, valid, names, cfg, ks=fit_ks, n_modes=args.modes,
                                       max_evaluations=args.max_evaluations, log=print)
             print(f"  fitted: {fit.params}; leave-one-expression-out median " + ", ".join(
                 f"k={k} {100 * e:.1f} %" for k, e in fit.cross_validated.items()))
             others = {"old default (1 mm, upper 3 mm, clamped)": model_fit.apply_fragment(cfg, OLD_DEFAULT),
                       "package default": cfg, "fitted": fit.config}
-            curves = model_fit.compare(model, f, fields, ones, others, ks, n_modes=args.modes)
+            curves = model_fit.compare(model, f, fields, valid, others, ks, n_modes=args.modes)
             for label, e in curves.items():
                 print(f"  {label:40s} median area-norm error at k = {ks}: " + " ".join(
                     f"{100 * np.median(e[:, j]):5.1f}" for j in range(len(ks))))
+        if about:  # the model-independent norm the --real path reports
+            area_err, _ = model_fit.errors_by_order(basis.shapes, M, fields, valid, areas, ks)
+            print("  natural modes by mode order, area norm, median: " + ", ".join(
+                f"k={k} {100 * np.median(area_err[:, j]):.1f} %" for j, k in enumerate(ks)))
         if args.reference:
             lb = laplace_beltrami_error(model, f, M, fields, [10, 17, 50, 100, 200])
             print("  Laplace-Beltrami reference, median relative error: " + ", ".join(
