@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 import scipy.sparse as sp
 
-from facemodes import coding, config, expressions, face, fem
+from facemodes import coding, config, expressions, face, fem, model_fit
 
 
 def speed(n_nodes=10000, n_modes=200, takes=1000):
@@ -50,7 +50,7 @@ OLD_DEFAULT = {"thickness": {"default_mm": 1.0, "upper_mm": 3.0, "regions": []},
 
 def real(args):
     """The coding error on the ICT-FaceKit's real expression shapes, in the area norm (the same for every model)."""
-    from facemodes import facekit, model_fit
+    from facemodes import facekit
 
     if not KIT.is_file():
         raise SystemExit(f"{KIT}: the ICT-FaceKit data is absent (../shared/data beside the repository)")
@@ -275,15 +275,7 @@ def laplace_beltrami_error(v, f, M, fields, per_component):
     from facemodes.mesh import border_vertices
 
     n = len(v)
-    rows, cols, vals = [], [], []
-    for k in range(3):  # cotangent weights: the P1 stiffness of the surface Laplacian
-        i, j, o = f[:, k], f[:, (k + 1) % 3], f[:, (k + 2) % 3]
-        a, b = v[i] - v[o], v[j] - v[o]
-        w = 0.5 * np.einsum("ij,ij->i", a, b) / np.linalg.norm(np.cross(a, b), axis=1)
-        rows += [i, j, i, j]
-        cols += [j, i, i, j]
-        vals += [-w, -w, w, w]
-    L = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(n, n))
+    L = model_fit.cotangent_laplacian(v, f)
     m = M.diagonal()[0::3]  # the lumped translational mass per node: the same norm as the modes' errors
     free = np.setdiff1d(np.arange(n), border_vertices(f))
     most = max(per_component)

@@ -132,14 +132,9 @@ def normal_share(vertices, faces, fields, valid, areas):
     return normal2 / np.einsum("tn,tnc->t", w, fields**2)
 
 
-def laplace_beltrami_basis(vertices, faces, n_vectors, border="dirichlet"):
-    """The reference smooth basis: Laplace-Beltrami eigenfunctions of the surface (cotangent Laplacian, lumped
-    vertex areas), zero on the border (dirichlet) or free there (neumann), each used for the three components, in
-    order of eigenvalue: `n_vectors` shapes (k, n, 3), area-orthonormal, and their mass (diag of the areas)."""
-    import scipy.sparse.linalg as spla
-
+def cotangent_laplacian(vertices, faces) -> sp.csr_matrix:
+    """The surface Laplacian's P1 stiffness (n x n): cotangent weights, positive semi-definite."""
     v, f = np.asarray(vertices, float), np.asarray(faces)
-    n = len(v)
     rows, cols, vals = [], [], []
     for k in range(3):
         i, j, o = f[:, k], f[:, (k + 1) % 3], f[:, (k + 2) % 3]
@@ -148,7 +143,19 @@ def laplace_beltrami_basis(vertices, faces, n_vectors, border="dirichlet"):
         rows += [i, j, i, j]
         cols += [j, i, i, j]
         vals += [-w, -w, w, w]
-    L = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(n, n))
+    n = len(v)
+    return sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(n, n))
+
+
+def laplace_beltrami_basis(vertices, faces, n_vectors, border="dirichlet"):
+    """The reference smooth basis: Laplace-Beltrami eigenfunctions of the surface (cotangent Laplacian, lumped
+    vertex areas), zero on the border (dirichlet) or free there (neumann), each used for the three components, in
+    order of eigenvalue: `n_vectors` shapes (k, n, 3), area-orthonormal, and their mass (diag of the areas)."""
+    import scipy.sparse.linalg as spla
+
+    v, f = np.asarray(vertices, float), np.asarray(faces)
+    n = len(v)
+    L = cotangent_laplacian(v, f)
     m = vertex_areas(v, f)
     keep = np.setdiff1d(np.arange(n), border_vertices(f)) if border == "dirichlet" else np.arange(n)
     per_component = -(-n_vectors // 3)
