@@ -26,3 +26,22 @@ def test_the_modes_vtu_carries_each_modes_frequency_as_field_data(tmp_path):
     assert array.get("Name") == "frequency_hz" and int(array.get("NumberOfTuples")) == basis.n_modes
     assert np.allclose(np.array(array.text.split(), float), basis.frequency_hz, rtol=1e-15)
     assert not list(tmp_path.glob(".*"))
+
+
+def test_a_surface_written_twice_is_the_same_bytes(tmp_path):
+    """meshio stamps a PLY header with the time of writing; the package's writer leaves it out, so that reruns and
+    set manifests compare equal."""
+    import time
+
+    import meshio
+
+    from facemodes.mesh import write_surface
+
+    rng = np.random.default_rng(0)
+    vertices, faces = rng.random((10, 3)), np.array([[0, 1, 2], [2, 3, 4]])
+    write_surface(tmp_path / "a.ply", vertices, faces)
+    time.sleep(0.01)
+    write_surface(tmp_path / "b.ply", vertices, faces)
+    assert (tmp_path / "a.ply").read_bytes() == (tmp_path / "b.ply").read_bytes()
+    mesh = meshio.read(tmp_path / "a.ply")
+    assert np.array_equal(mesh.points, vertices) and np.array_equal(mesh.get_cells_type("triangle"), faces)

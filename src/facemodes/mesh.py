@@ -72,6 +72,21 @@ def write_surface(path: str | os.PathLike, vertices: np.ndarray, faces: np.ndarr
                                           point_data=point_data or {}))
         except (Exception, SystemExit) as exc:  # meshio raises many types; name the file asked for, not the temporary
             raise MeshError(f"{path}: cannot be written ({' '.join(str(exc).replace(str(tmp), str(path)).split())})") from exc
+        if suffix.lower() == ".ply":
+            _drop_write_time(tmp)
+
+
+def _drop_write_time(ply_path: Path) -> None:
+    """meshio's PLY header carries the time of writing ("comment Created by meshio v5.3.5, 2026-...T..."): drop
+    the time, so that the same surface gives the same bytes (run-to-run comparisons, set manifests)."""
+    import re
+
+    data = ply_path.read_bytes()
+    end = data.find(b"end_header")
+    if end < 0:
+        return
+    header = re.sub(rb"(comment Created by meshio[^,\n]*), [0-9T:.\-]+", rb"\1", data[:end])
+    ply_path.write_bytes(header + data[end:])
 
 
 def edges_of(faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
