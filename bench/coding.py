@@ -30,6 +30,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from facemodes import coding, config, expressions, face, fem, model_fit
+from facemodes.mesh import vertex_normals
 
 
 def speed(n_nodes=10000, n_modes=200, takes=1000):
@@ -220,7 +221,7 @@ def main():
                                                     ks=ks)[1][0])
         held_out = np.array(held_out)
         # How much of the motion is normal to the skin, and how well the modes hold each part.
-        normals = mesh_normals(model, f)
+        normals = vertex_normals(model, f)
         normal = (fields * normals).sum(axis=2, keepdims=True) * normals
         share = np.median(mass_norm(M, normal) ** 2 / mass_norm(M, fields) ** 2)
         _, normal_err = coding.truncation_error(basis.shapes, M, normal, valid, ks=ks)
@@ -289,15 +290,6 @@ def laplace_beltrami_error(v, f, M, fields, per_component):
         coded = np.einsum("nk,tkc->tnc", P, np.einsum("nk,tnc->tkc", P, weighted))
         out.append((k, float(np.median(mass_norm(M, fields - coded) / mass_norm(M, fields)))))
     return out
-
-
-def mesh_normals(v, f):
-    """Unit vertex normals, area-weighted."""
-    n = np.zeros_like(v)
-    face_normals = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
-    for i in range(3):
-        np.add.at(n, f[:, i], face_normals)
-    return n / np.linalg.norm(n, axis=1, keepdims=True)
 
 
 def mass_norm(M, fields):

@@ -25,6 +25,19 @@ def small_dataset(tmp_path_factory):
     return out / "a"
 
 
+def assert_speckle_follows(rig, before_image, after_image, point, shift, zncc_min):
+    """The speckle around `point` (face frame, mm) moves in the left image as the point moves by `shift`: subsets
+    correlated between the two images all converge and their median flow is the projected motion within 0.05 px."""
+    to_left = lambda p: p @ rig.face_R.T + rig.face_t
+    before, after = rig.left.project(to_left(np.array([point, point + shift])))
+    grid = np.stack(np.meshgrid(np.arange(-12, 13, 6.0), np.arange(-12, 13, 6.0)), -1).reshape(-1, 2) + before
+    match = correlation.icgn(before_image, after_image, grid, grid, radius=10)
+    assert match.converged.all() and match.zncc.min() > zncc_min
+    flow = np.median(match.position - grid, axis=0)
+    assert np.linalg.norm(after - before) > 0.5  # a real motion, in pixels
+    assert np.abs(flow - (after - before)).max() < 0.05, (flow, after - before)
+
+
 def test_same_seed_gives_byte_identical_files(small_dataset, tmp_path):
     phantom.write_dataset(tmp_path / "b", seed=4, actors=1, takes=2, image_size=(320, 256), n_boards=3,
                           expression_names=("smile", "surprise"))
@@ -99,14 +112,7 @@ def test_speckle_moves_with_the_material_on_a_flat_patch():
     # A patch of speckled skin on the cheek (no eyes, brows or lips under it).
     centre = np.array([-40.0, -20.0, 0.0])
     assert face.regions(centre[0], centre[1], shape) == face.REGIONS["skin"]
-    to_left = lambda p: p @ rig.face_R.T + rig.face_t
-    before, after = rig.left.project(to_left(np.array([centre, centre + shift])))
-    grid = np.stack(np.meshgrid(np.arange(-12, 13, 6.0), np.arange(-12, 13, 6.0)), -1).reshape(-1, 2) + before
-    match = correlation.icgn(a, b, grid, grid, radius=10)
-    assert match.converged.all() and match.zncc.min() > 0.95
-    flow = np.median(match.position - grid, axis=0)
-    assert np.linalg.norm(after - before) > 0.5  # a real motion, in pixels
-    assert np.abs(flow - (after - before)).max() < 0.05, (flow, after - before)
+    assert_speckle_follows(rig, a, b, centre, shift, zncc_min=0.95)
 
 
 def test_cli_writes_a_session_and_refuses_a_bad_size(tmp_path, capsys):
@@ -210,14 +216,7 @@ def test_real_face_speckle_moves_with_the_skin(real_face):
     a = phantom.render_mesh(rig, rig.left, still, speckle, rays, np.random.default_rng(0))
     b = phantom.render_mesh(rig, rig.left, moved, speckle, rays, np.random.default_rng(1))
     cheek = neutral[np.argmin(np.linalg.norm(neutral[:, :2] - [-40.0, -25.0], axis=1))]  # the actor's right cheek
-    to_left = lambda p: p @ rig.face_R.T + rig.face_t
-    before, after = rig.left.project(to_left(np.array([cheek, cheek + shift])))
-    grid = np.stack(np.meshgrid(np.arange(-12, 13, 6.0), np.arange(-12, 13, 6.0)), -1).reshape(-1, 2) + before
-    match = correlation.icgn(a, b, grid, grid, radius=10)
-    assert match.converged.all() and match.zncc.min() > 0.9
-    flow = np.median(match.position - grid, axis=0)
-    assert np.linalg.norm(after - before) > 0.5
-    assert np.abs(flow - (after - before)).max() < 0.05, (flow, after - before)
+    assert_speckle_follows(rig, a, b, cheek, shift, zncc_min=0.9)
 
 
 def test_a_blink_closes_the_eyes_and_a_jaw_drop_opens_the_mouth(real_face):

@@ -11,19 +11,11 @@ import cv2
 import numpy as np
 
 from .atomic import replacing
+from .mesh import vertex_normals
 
 GLB_MAGIC, GLB_VERSION = 0x46546C67, 2
 ARRAY_BUFFER, ELEMENT_ARRAY_BUFFER = 34962, 34963
 FLOAT, UNSIGNED_SHORT, UNSIGNED_INT = 5126, 5123, 5125
-
-
-def vertex_normals(vertices, faces) -> np.ndarray:
-    """Area-weighted unit vertex normals (n, 3)."""
-    normals = np.zeros_like(vertices, dtype=float)
-    fn = np.cross(vertices[faces[:, 1]] - vertices[faces[:, 0]], vertices[faces[:, 2]] - vertices[faces[:, 0]])
-    for corner in range(3):
-        np.add.at(normals, faces[:, corner], fn)
-    return normals / np.maximum(np.linalg.norm(normals, axis=1, keepdims=True), np.finfo(float).tiny)
 
 
 def _crop_texture(image, uv, margin_px: int = 8):

@@ -126,16 +126,6 @@ def displacement(weights: np.ndarray) -> np.ndarray:
     return np.tensordot(np.asarray(weights, float), kit().expression, axes=1)
 
 
-def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """Area-weighted unit vertex normals (n, 3)."""
-    p = vertices[faces]
-    n = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
-    out = np.zeros_like(vertices)
-    for k in range(3):
-        np.add.at(out, faces[:, k], n)
-    return out / np.maximum(np.linalg.norm(out, axis=1, keepdims=True), 1e-12)
-
-
 def actor_mesh(seed: int, actor: int) -> tuple[np.ndarray, np.ndarray]:
     """Actor number `actor`'s true neutral (vertices (n, 3) mm face frame, triangles), as the phantom of that seed
     renders it."""

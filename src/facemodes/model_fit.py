@@ -19,7 +19,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from . import coding, fem
-from .mesh import border_vertices, face_areas
+from .mesh import border_vertices, face_areas, vertex_normals
 
 
 # ---------------------------------------------------------------- the model-independent error
@@ -122,11 +122,7 @@ def semantic_held_out(shapes, M, fields, valid, areas, expressions, ks, n_variat
 
 def normal_share(vertices, faces, fields, valid, areas):
     """Per take, the share of the field's squared area norm that is normal to the skin."""
-    n = np.zeros_like(vertices)
-    fn = np.cross(vertices[faces[:, 1]] - vertices[faces[:, 0]], vertices[faces[:, 2]] - vertices[faces[:, 0]])
-    for i in range(3):
-        np.add.at(n, faces[:, i], fn)
-    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    n = vertex_normals(np.asarray(vertices, float), faces)
     w = np.asarray(valid, float) * areas[None]
     normal2 = np.einsum("tn,tn->t", w, np.einsum("tnc,nc->tn", fields, n) ** 2)
     return normal2 / np.einsum("tn,tnc->t", w, fields**2)

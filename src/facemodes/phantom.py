@@ -23,6 +23,7 @@ import numpy as np
 
 from . import expressions, face, ict_face
 from .atomic import replacing
+from .mesh import vertex_normals
 
 COARSE = 3  # expression fields are evaluated on a grid this many times coarser, then upsampled
 GRID_MM = 0.15  # spacing of the face-frame grids that hold the surface, its material coordinates and texture
@@ -348,7 +349,7 @@ class MeshSurface:
     @classmethod
     def of(cls, neutral: np.ndarray, faces: np.ndarray, displacement=None) -> "MeshSurface":
         v = neutral if displacement is None else neutral + displacement
-        return cls(v, faces, neutral, ict_face.vertex_normals(neutral, faces))
+        return cls(v, faces, neutral, vertex_normals(neutral, faces))
 
 
 def _remap_points(grid: np.ndarray, mx: np.ndarray, my: np.ndarray, interpolation=cv2.INTER_LINEAR) -> np.ndarray:
@@ -472,7 +473,7 @@ def render_mesh(rig: Rig, camera: Camera, surface: MeshSurface, speckle: SolidSp
     f, bb = surface.faces[tri[seen]], b[seen]
     at = lambda values: np.einsum("ij,ijk->ik", bb, values[f])  # barycentric interpolation
     albedo = speckle.albedo(at(surface.material), at(surface.material_normals))
-    nd = at(ict_face.vertex_normals(surface.vertices, surface.faces))
+    nd = at(vertex_normals(surface.vertices, surface.faces))
     nd /= np.linalg.norm(nd, axis=1, keepdims=True)
     light = np.array([0.3, 0.5, 1.0]) / np.linalg.norm([0.3, 0.5, 1.0])  # face frame: from above, in front
     shade = 0.35 + 0.65 * np.clip(nd @ light, 0.0, 1.0)
