@@ -6,7 +6,7 @@ from pathlib import Path
 import cv2
 import h5py
 
-from facemodes import phantom
+from facemodes.capture import phantom
 
 
 def one_take(size, face_model="procedural"):

@@ -11,7 +11,8 @@ from pathlib import Path
 
 import numpy as np
 
-from facemodes import calibrate, phantom
+from facemodes.capture import phantom
+from facemodes.measure import calibrate
 
 REAL = Path(__file__).resolve().parents[2] / "shared" / "data" / "real-stereo-chessboard"
 

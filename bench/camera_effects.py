@@ -13,8 +13,9 @@ import argparse
 import numpy as np
 from rigs import session
 
-from facemodes import camera_effects as ce
-from facemodes import correlation, face, phantom, reconstruct
+from facemodes.capture import camera_effects as ce
+from facemodes.capture import face, phantom
+from facemodes.measure import correlation, reconstruct
 
 CASES = {"clean": ce.CameraEffects(), "vignetting": ce.CameraEffects(vignetting=0.3),
          "gamma": ce.CameraEffects(gamma=2.2), "contrast": ce.CameraEffects(contrast=0.7),

@@ -29,8 +29,11 @@ from pathlib import Path
 import numpy as np
 import scipy.sparse as sp
 
-from facemodes import coding, config, expressions, face, fem, model_fit
-from facemodes.mesh import vertex_normals
+from facemodes import config
+from facemodes.capture import expressions, face
+from facemodes.coding import projection as coding, model_fit
+from facemodes.fem import modal_basis as fem
+from facemodes.io.mesh import vertex_normals
 
 
 def speed(n_nodes=10000, n_modes=200, takes=1000):
@@ -51,7 +54,7 @@ OLD_DEFAULT = {"thickness": {"default_mm": 1.0, "upper_mm": 3.0, "regions": []},
 
 def real(args):
     """The coding error on the ICT-FaceKit's real expression shapes, in the area norm (the same for every model)."""
-    from facemodes import facekit
+    from facemodes.surface import facekit
 
     if not KIT.is_file():
         raise SystemExit(f"{KIT}: the ICT-FaceKit data is absent (../shared/data beside the repository)")
@@ -139,8 +142,9 @@ def procedural_actor(args, seed):
 def ict_actor(args, seed):
     """The real-face phantom's actor `seed`: its FE surface made from its true neutral, its true takes at the FE
     nodes, the nodes in the closed openings invalid: (vertices, faces, names, fields, valid, description)."""
-    from facemodes import facekit, ict_face
-    from facemodes.phantom import closest_points
+    from facemodes.capture import ict_face
+    from facemodes.surface import facekit
+    from facemodes.capture.phantom import closest_points
 
     started = time.perf_counter()
     vertices, faces = ict_face.actor_mesh(PHANTOM_SEED, seed)
@@ -229,7 +233,7 @@ def main():
         accuracy, _, _ = coding.leave_one_take_out(proj.coordinates, names)
         # The semantic route in the model-independent norm: each take coded with its actor's other takes' means,
         # within-expression variation modes and then natural modes (leave one take out).
-        from facemodes import model_fit
+        from facemodes.coding import model_fit
 
         areas = model_fit.vertex_areas(model, f)
         # 10 numbers: the means, then variation modes (2 and 5 where the expressions leave room, else all the rest).
@@ -273,7 +277,7 @@ def main():
 def laplace_beltrami_error(v, f, M, fields, per_component):
     """Median relative error (mass norm) of the fields coded with k Laplace-Beltrami eigenfunctions per component."""
     import scipy.sparse.linalg as spla
-    from facemodes.mesh import border_vertices
+    from facemodes.io.mesh import border_vertices
 
     n = len(v)
     L = model_fit.cotangent_laplacian(v, f)

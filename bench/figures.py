@@ -5,7 +5,10 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from facemodes import config, face, fem, ict_face, phantom, report
+from facemodes import config
+from facemodes.capture import face, ict_face, phantom
+from facemodes.fem import modal_basis as fem
+from facemodes.report import figures as report
 
 OUT = Path(__file__).resolve().parents[1] / "docs" / "figures"
 

@@ -31,8 +31,10 @@ import numpy as np
 CHILD = r"""
 import json, sys, time
 import numpy as np
-from facemodes import config, eigen, face, fem
-from facemodes.mesh import border_vertices
+from facemodes import config
+from facemodes.capture import face
+from facemodes.fem import eigen, modal_basis as fem
+from facemodes.io.mesh import border_vertices
 nodes, n_modes, solver, out = int(sys.argv[1]), int(sys.argv[2]), sys.argv[3], sys.argv[4]
 if int(sys.argv[5]):
     eigen.WINDOW = int(sys.argv[5])

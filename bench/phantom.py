@@ -14,7 +14,7 @@ import time
 
 import numpy as np
 
-from facemodes import expressions, face, ict_face, phantom
+from facemodes.capture import expressions, face, ict_face, phantom
 
 
 def best(fn, repeat):

@@ -11,8 +11,8 @@ import argparse
 
 import numpy as np
 
-from facemodes.fem import Material, modal_basis
-from facemodes.mesh import structured_plate
+from facemodes.fem.modal_basis import Material, modal_basis
+from facemodes.io.mesh import structured_plate
 
 LEISSA_CLAMPED = np.array([35.99, 73.41, 73.41, 108.27, 131.64, 132.24])
 NAVIER_SS = np.pi**2 * np.array([2, 5, 5, 8])

@@ -17,7 +17,8 @@ import time
 import numpy as np
 from _session import session
 
-from facemodes import face, phantom, reconstruct
+from facemodes.capture import face, phantom
+from facemodes.measure import reconstruct
 
 
 def main():

@@ -14,7 +14,10 @@ import time
 import numpy as np
 from _session import one_take
 
-from facemodes import expressions, face, mesh, phantom, reconstruct, repair, track
+from facemodes.capture import expressions, face, phantom
+from facemodes.io import mesh
+from facemodes.measure import reconstruct, track
+from facemodes.surface import repair
 
 
 def rms(a):

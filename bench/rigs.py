@@ -21,7 +21,8 @@ import cv2
 import h5py
 import numpy as np
 
-from facemodes import camera_effects, expressions, face, phantom, reconstruct, track
+from facemodes.capture import camera_effects, expressions, face, phantom
+from facemodes.measure import reconstruct, track
 
 
 def session(seed, size, camera):

@@ -16,7 +16,8 @@ import time
 import numpy as np
 from _session import session
 
-from facemodes import ict_face, phantom, reconstruct, track
+from facemodes.capture import ict_face, phantom
+from facemodes.measure import reconstruct, track
 
 
 def main():

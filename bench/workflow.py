@@ -91,9 +91,9 @@ def summarize(work: Path):
     import h5py
     import numpy as np
 
-    from facemodes import coding
-    from facemodes.displacements import read_displacements
-    from facemodes.modes_file import read_modes
+    from facemodes.coding import projection as coding
+    from facemodes.io.displacements import read_displacements
+    from facemodes.io.modes import read_modes
 
     print(f"{'actor':10s} {'LOTO':>6s} {'natural k=10':>13s} {'k=50':>6s} {'semantic k=E':>13s} {'k=10':>6s} "
           f"{'valid':>6s} {'displacement RMS mm':>20s}   (E: the number of expressions; errors are medians)")

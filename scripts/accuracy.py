@@ -1,9 +1,10 @@
 import csv
 
-from facemodes import phantom, repair
-from facemodes.atomic import replacing
-from facemodes.displacements import read_displacements
-from facemodes.mesh import read_surface, read_triangles
+from facemodes.capture import phantom
+from facemodes.surface import repair
+from facemodes.io.atomic import replacing
+from facemodes.io.displacements import read_displacements
+from facemodes.io.mesh import read_surface, read_triangles
 from facemodes.scripting import logged
 
 with logged(snakemake.log[0]):

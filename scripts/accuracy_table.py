@@ -1,4 +1,4 @@
-from facemodes import report
+from facemodes.report import figures as report
 from facemodes.scripting import logged
 
 with logged(snakemake.log[0]):

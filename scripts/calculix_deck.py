@@ -1,7 +1,7 @@
 from facemodes import config as cfg
-from facemodes import model_fit
-from facemodes.fem import write_calculix_deck
-from facemodes.mesh import read_face_surface
+from facemodes.coding import model_fit
+from facemodes.fem.modal_basis import write_calculix_deck
+from facemodes.io.mesh import read_face_surface
 from facemodes.scripting import logged
 
 with logged(snakemake.log[0]):

@@ -1,6 +1,6 @@
 from pathlib import Path
 
-from facemodes import calibrate
+from facemodes.measure import calibrate
 from facemodes.scripting import logged
 
 with logged(snakemake.log[0]):

@@ -1,7 +1,7 @@
 from facemodes import config as cfg
-from facemodes import model_fit
-from facemodes.displacements import read_displacements
-from facemodes.mesh import check_surface, read_surface
+from facemodes.coding import model_fit
+from facemodes.io.displacements import read_displacements
+from facemodes.io.mesh import check_surface, read_surface
 from facemodes.scripting import logged
 
 with logged(snakemake.log[0]):

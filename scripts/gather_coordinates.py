@@ -1,5 +1,5 @@
-from facemodes import coding
-from facemodes.provenance import provenance
+from facemodes.coding import projection as coding
+from facemodes.io.provenance import provenance
 from facemodes.scripting import logged
 
 with logged(snakemake.log[0]):

@@ -1,5 +1,5 @@
-from facemodes.displacements import gather_displacements, read_displacements, write_displacements
-from facemodes.provenance import provenance
+from facemodes.io.displacements import gather_displacements, read_displacements, write_displacements
+from facemodes.io.provenance import provenance
 from facemodes.scripting import logged
 
 with logged(snakemake.log[0]):

@@ -1,10 +1,10 @@
 from facemodes import config as cfg
-from facemodes import model_fit
-from facemodes.atomic import replacing_all
-from facemodes.fem import build_modal_basis
-from facemodes.mesh import read_face_surface
-from facemodes.modes_file import write_modes, write_vtu
-from facemodes.provenance import provenance
+from facemodes.coding import model_fit
+from facemodes.io.atomic import replacing_all
+from facemodes.fem.modal_basis import build_modal_basis
+from facemodes.io.mesh import read_face_surface
+from facemodes.io.modes import write_modes, write_vtu
+from facemodes.io.provenance import provenance
 from facemodes.scripting import logged
 
 with logged(snakemake.log[0]):

@@ -1,6 +1,6 @@
 from pathlib import Path
 
-from facemodes import camera_effects, phantom
+from facemodes.capture import camera_effects, phantom
 from facemodes.scripting import logged
 
 with logged(snakemake.log[0]):

@@ -1,4 +1,5 @@
-from facemodes import calibrate, report
+from facemodes.measure import calibrate
+from facemodes.report import figures as report
 from facemodes.scripting import logged
 
 with logged(snakemake.log[0]):

@@ -1,6 +1,6 @@
-from facemodes import report
-from facemodes.atomic import replacing_all
-from facemodes.modes_file import read_modes
+from facemodes.report import figures as report
+from facemodes.io.atomic import replacing_all
+from facemodes.io.modes import read_modes
 from facemodes.scripting import logged
 
 with logged(snakemake.log[0]):

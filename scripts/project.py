@@ -1,7 +1,7 @@
-from facemodes import coding
-from facemodes.displacements import read_displacements
-from facemodes.modes_file import read_modes
-from facemodes.provenance import provenance
+from facemodes.coding import projection as coding
+from facemodes.io.displacements import read_displacements
+from facemodes.io.modes import read_modes
+from facemodes.io.provenance import provenance
 from facemodes.scripting import logged
 
 with logged(snakemake.log[0]):

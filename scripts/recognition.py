@@ -1,5 +1,6 @@
-from facemodes import coding, report
-from facemodes.atomic import replacing
+from facemodes.coding import projection as coding
+from facemodes.report import figures as report
+from facemodes.io.atomic import replacing
 from facemodes.scripting import logged
 
 with logged(snakemake.log[0]):

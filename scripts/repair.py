@@ -1,4 +1,4 @@
-from facemodes import repair
+from facemodes.surface import repair
 from facemodes.scripting import logged
 
 with logged(snakemake.log[0]):

@@ -1,9 +1,10 @@
 import numpy as np
 
-from facemodes import coding, report
-from facemodes.displacements import read_displacements
-from facemodes.modes_file import read_modes
-from facemodes.provenance import provenance
+from facemodes.coding import projection as coding
+from facemodes.report import figures as report
+from facemodes.io.displacements import read_displacements
+from facemodes.io.modes import read_modes
+from facemodes.io.provenance import provenance
 from facemodes.scripting import logged
 
 with logged(snakemake.log[0]):

@@ -2,10 +2,12 @@ from pathlib import Path
 
 import numpy as np
 
-from facemodes import avatar, avatar_gltf, calibrate, coding, viewer
-from facemodes.displacements import read_displacements
-from facemodes.modes_file import read_modes
-from facemodes.reconstruct import read_image_pair
+from facemodes.coding import projection as coding
+from facemodes.measure import calibrate
+from facemodes.report import avatar, gltf as avatar_gltf, viewer
+from facemodes.io.displacements import read_displacements
+from facemodes.io.modes import read_modes
+from facemodes.measure.reconstruct import read_image_pair
 from facemodes.scripting import logged
 
 with logged(snakemake.log[0]):

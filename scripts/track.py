@@ -1,7 +1,7 @@
 from pathlib import Path
 
-from facemodes import track
-from facemodes.provenance import provenance
+from facemodes.measure import track
+from facemodes.io.provenance import provenance
 from facemodes.scripting import logged
 
 with logged(snakemake.log[0]):

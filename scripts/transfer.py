@@ -1,5 +1,5 @@
-from facemodes import repair
-from facemodes.provenance import provenance
+from facemodes.surface import repair
+from facemodes.io.provenance import provenance
 from facemodes.scripting import logged
 
 with logged(snakemake.log[0]):

@@ -10,7 +10,8 @@ import h5py
 import numpy as np
 import pytest
 
-from facemodes import phantom, reconstruct, track
+from facemodes.capture import phantom
+from facemodes.measure import reconstruct, track
 
 
 @dataclass

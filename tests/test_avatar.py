@@ -9,7 +9,10 @@ import meshio
 import numpy as np
 import pytest
 
-from facemodes import avatar, avatar_gltf, coding, expressions, face, fem, phantom
+from facemodes.capture import expressions, face, phantom
+from facemodes.coding import projection as coding
+from facemodes.fem import modal_basis as fem
+from facemodes.report import avatar, gltf as avatar_gltf
 
 
 @pytest.fixture(scope="module")

@@ -15,11 +15,15 @@ import meshio
 import numpy as np
 import pytest
 
-from facemodes import atomic, calibrate, coding, face, fem, phantom
+from facemodes.capture import face, phantom
+from facemodes.coding import projection as coding
+from facemodes.fem import modal_basis as fem
+from facemodes.io import atomic
+from facemodes.measure import calibrate
 from facemodes.cli import main, parser
-from facemodes.displacements import Displacements, write_displacements
-from facemodes.mesh import structured_plate
-from facemodes.modes_file import write_modes
+from facemodes.io.displacements import Displacements, write_displacements
+from facemodes.io.mesh import structured_plate
+from facemodes.io.modes import write_modes
 
 
 def run(capsys, *argv):
@@ -302,7 +306,7 @@ def test_phantom_refuses_a_size_it_cannot_place_boards_in_and_writes_nothing(tmp
 
 
 def test_track_refuses_another_rig_and_a_mixed_neutral_folder(tmp_path, capsys, measured):
-    from facemodes import reconstruct
+    from facemodes.measure import reconstruct
 
     as_lists = lambda x: {k: as_lists(y) for k, y in x.items()} if isinstance(x, dict) else np.asarray(x).tolist()
     rig = dict(as_lists(measured.rig), format=calibrate.RIG_FORMAT, format_version=calibrate.RIG_VERSION)
@@ -326,7 +330,7 @@ def test_track_refuses_another_rig_and_a_mixed_neutral_folder(tmp_path, capsys, 
 def test_track_refuses_a_take_where_no_point_is_found(tmp_path, capsys, measured, monkeypatch):
     import dataclasses
 
-    from facemodes import reconstruct, track
+    from facemodes.measure import reconstruct, track
 
     # What tracking another session's take gives (every point lost; running it on such images takes minutes).
     lost = dataclasses.replace(measured.take, valid=np.zeros_like(measured.take.valid))
@@ -397,7 +401,7 @@ def test_plot_modes_with_one_unwritable_picture_writes_neither(tmp_path, capsys,
 
 WRITER = textwrap.dedent("""
     import os, signal, sys, time
-    from facemodes.atomic import replacing
+    from facemodes.io.atomic import replacing
     with replacing(sys.argv[1]) as tmp:
         tmp.write_bytes(b"x" * 1000)
         print(tmp, flush=True)
@@ -431,7 +435,7 @@ def test_a_failure_is_one_line_without_traceback_from_the_command(tmp_path):
 
 
 def test_a_fault_that_is_no_bad_input_is_one_line_too_and_its_traceback_on_request(tmp_path, capsys, monkeypatch):
-    from facemodes import face as face_module
+    from facemodes.capture import face as face_module
 
     def broken(*args, **kw):
         raise RuntimeError("a bug\nover two lines")
@@ -445,7 +449,7 @@ def test_a_fault_that_is_no_bad_input_is_one_line_too_and_its_traceback_on_reque
 
 
 def test_a_reconstruct_folder_killed_half_way_keeps_the_earlier_set_whole(tmp_path, measured):
-    from facemodes import reconstruct
+    from facemodes.measure import reconstruct
 
     folder = tmp_path / "neutral"
     reconstruct.write_neutral(folder, measured.rec, measured.neutral_left)

@@ -7,7 +7,7 @@ import shutil
 import numpy as np
 import pytest
 
-from facemodes import calculix as cx
+from facemodes.fem import calculix as cx
 
 HAVE_CCX = shutil.which("ccx") is not None
 needs_ccx = pytest.mark.skipif(

@@ -10,7 +10,8 @@ import h5py
 import numpy as np
 import pytest
 
-from facemodes import calibrate, mrcal_backend, phantom, reconstruct
+from facemodes.capture import phantom
+from facemodes.measure import calibrate, mrcal_backend, reconstruct
 from facemodes.cli import main
 
 REAL = Path(__file__).resolve().parents[2] / "shared" / "data" / "real-stereo-chessboard"

@@ -3,8 +3,8 @@
 import h5py
 import numpy as np
 
-from facemodes import camera_effects as ce
-from facemodes import phantom
+from facemodes.capture import camera_effects as ce
+from facemodes.capture import phantom
 
 
 def _image():

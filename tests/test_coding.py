@@ -4,8 +4,11 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 
-from facemodes import coding, config, expressions, face, fem
-from facemodes.displacements import Displacements, read_displacements, write_displacements
+from facemodes import config
+from facemodes.capture import expressions, face
+from facemodes.coding import projection as coding
+from facemodes.fem import modal_basis as fem
+from facemodes.io.displacements import Displacements, read_displacements, write_displacements
 
 CFG = config.load()
 SHAPE = face.actor_shape(1)
@@ -140,8 +143,8 @@ def test_displacements_file_round_trips_and_checks_the_mesh(tmp_path, actor):
 
 def test_cli_projects_and_synthesizes(tmp_path, actor):
     from facemodes.cli import main
-    from facemodes.mesh import read_surface
-    from facemodes.modes_file import write_modes
+    from facemodes.io.mesh import read_surface
+    from facemodes.io.modes import write_modes
 
     basis, names, _ = actor
     write_modes(tmp_path / "modes.h5", basis)

@@ -10,8 +10,9 @@ import pytest
 pycolmap = pytest.importorskip("pycolmap")
 from scipy.spatial import cKDTree
 
-from facemodes import colmap_workspace as cw
-from facemodes import phantom, reconstruct
+from facemodes.measure import colmap_workspace as cw
+from facemodes.capture import phantom
+from facemodes.measure import reconstruct
 
 SIDES = ("left", "right")
 

@@ -4,7 +4,7 @@ import cv2
 import numpy as np
 import scipy.ndimage as ndi
 
-from facemodes import correlation
+from facemodes.measure import correlation
 
 
 def speckle(shape=(160, 160), seed=0):

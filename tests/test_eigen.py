@@ -7,8 +7,8 @@ import pytest
 import scipy.linalg
 import scipy.sparse as sp
 
-from facemodes import eigen, fem
-from facemodes.mesh import border_vertices, structured_plate
+from facemodes.fem import eigen, modal_basis as fem
+from facemodes.io.mesh import border_vertices, structured_plate
 
 needs_pardiso = pytest.mark.skipif(not eigen.have_pardiso(), reason="pypardiso (MKL) not installed")
 

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from facemodes import expressions, face
-from facemodes.mesh import border_vertices
+from facemodes.capture import expressions, face
+from facemodes.io.mesh import border_vertices
 
 
 @pytest.fixture(scope="module")

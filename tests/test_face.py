@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from facemodes.face import (OUTSIDE, REGIONS, FaceShape, actor_shape, face_mesh, height,
+from facemodes.capture.face import (OUTSIDE, REGIONS, FaceShape, actor_shape, face_mesh, height,
                             inside, landmarks, regions)
-from facemodes.mesh import min_angles_deg, n_components
+from facemodes.io.mesh import min_angles_deg, n_components
 
 
 def border_loops(faces):

@@ -5,8 +5,9 @@ import xml.etree.ElementTree as ET
 import meshio
 import numpy as np
 
-from facemodes import fem, face
-from facemodes.modes_file import write_vtu
+from facemodes.capture import face
+from facemodes.fem import modal_basis as fem
+from facemodes.io.modes import write_vtu
 
 
 def small_basis(n_modes=6):
@@ -35,7 +36,7 @@ def test_a_surface_written_twice_is_the_same_bytes(tmp_path):
 
     import meshio
 
-    from facemodes.mesh import write_surface
+    from facemodes.io.mesh import write_surface
 
     rng = np.random.default_rng(0)
     vertices, faces = rng.random((10, 3)), np.array([[0, 1, 2], [2, 3, 4]])

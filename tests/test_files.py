@@ -7,11 +7,13 @@ import h5py
 import numpy as np
 import pytest
 
-from facemodes import coding, face, fem
+from facemodes.capture import face
+from facemodes.coding import projection as coding
+from facemodes.fem import modal_basis as fem
 from facemodes.cli import main
-from facemodes.displacements import Displacements, write_displacements
+from facemodes.io.displacements import Displacements, write_displacements
 from facemodes.info import describe
-from facemodes.modes_file import write_modes
+from facemodes.io.modes import write_modes
 
 
 @pytest.fixture(scope="module")
@@ -150,7 +152,7 @@ def test_animate_makes_every_expressions_animation(small, tmp_path):
 
 
 def test_the_report_table_page_holds_every_row(tmp_path):
-    from facemodes.report import csv_table_html
+    from facemodes.report.figures import csv_table_html
 
     (tmp_path / "a.csv").write_text("quantity,where,n,rms_mm,max_mm\nneutral,measured,1200,0.0123456,0.1\n"
                                     "take smile/take1,<all>,900,0.05,0.2\n")

@@ -8,10 +8,12 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 
-from facemodes import config, face, fem
+from facemodes import config
+from facemodes.capture import face
+from facemodes.fem import modal_basis as fem
 from facemodes.cli import main
-from facemodes.mesh import MeshError, border_vertices, read_surface, structured_plate
-from facemodes.modes_file import ModesFileError, read_modes, write_modes, write_vtu
+from facemodes.io.mesh import MeshError, border_vertices, read_surface, structured_plate
+from facemodes.io.modes import ModesFileError, read_modes, write_modes, write_vtu
 
 CFG = config.load()
 # The thin shell with its thicker upper face (package 0.2's default model): the solver comparisons and the
@@ -86,7 +88,7 @@ def test_modes_file_round_trips(tmp_path):
         d = M.diagonal().reshape(n, 3)
         assert np.allclose(d, d[:, :1])
         assert np.isclose(d[:, 0].sum(), (fem.Material().rho_t_per_mm3 * basis.thickness
-                                          * __import__("facemodes.mesh").mesh.face_areas(basis.vertices, basis.faces)).sum())
+                                          * __import__("facemodes.io.mesh").io.mesh.face_areas(basis.vertices, basis.faces)).sum())
     assert not list(tmp_path.glob(".*tmp*"))  # no temporary left behind
     # A second write of the same basis gives the same bytes (no timestamps in the file).
     write_modes(tmp_path / "again.h5", basis, {"config_sha256": "abc"})

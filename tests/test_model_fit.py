@@ -6,9 +6,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from facemodes import coding, config, expressions, face, fem, model_fit
-from facemodes.mesh import border_vertices, structured_plate
-from facemodes.modes_file import read_modes, write_modes
+from facemodes import config
+from facemodes.capture import expressions, face
+from facemodes.coding import projection as coding, model_fit
+from facemodes.fem import modal_basis as fem
+from facemodes.io.mesh import border_vertices, structured_plate
+from facemodes.io.modes import read_modes, write_modes
 
 KIT = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "ict-facekit" / "face.npz"
 
@@ -146,8 +149,8 @@ def test_laplace_beltrami_reference_is_area_orthonormal():
 
 @pytest.mark.skipif(not KIT.is_file(), reason="the ICT-FaceKit data (../shared/data) is absent")
 def test_kit_fields_on_the_repaired_surface():
-    from facemodes import facekit
-    from facemodes.mesh import border_loops
+    from facemodes.surface import facekit
+    from facemodes.io.mesh import border_loops
 
     kit = facekit.fe_fields(KIT, target_nodes=1500, takes=2, singles=False,
                             combinations={k: facekit.COMBINATIONS[k] for k in ("smile", "surprise")})
@@ -167,8 +170,8 @@ def test_fit_model_command_writes_a_fragment_and_a_figure(tmp_path, capsys):
     import yaml
 
     from facemodes import cli
-    from facemodes.displacements import Displacements, write_displacements
-    from facemodes.mesh import write_surface
+    from facemodes.io.displacements import Displacements, write_displacements
+    from facemodes.io.mesh import write_surface
 
     shape = face.actor_shape(2)
     v, f = face.face_mesh(400, shape)
@@ -223,7 +226,7 @@ def test_variation_modes_and_the_semantic_route_code_held_out_takes():
 
 
 def test_the_deck_writes_a_bending_factor_as_the_equivalent_section(tmp_path):
-    from facemodes import calculix
+    from facemodes.fem import calculix
 
     v, f = structured_plate(50.0, 40.0, 4, 3)
     calculix.write_deck(tmp_path / "b.inp", v, f, 2.0, border_vertices(f), bending_factor=4.0)
@@ -244,8 +247,9 @@ def test_a_stiffness_factor_scales_the_frequencies_by_its_square_root():
 
 def test_fe_surface_of_a_real_face_actor_closes_its_openings():
     """The coding bench's real-face path: a phantom actor's neutral repaired as the raw kit is (eyes, mouth closed)."""
-    from facemodes import facekit, ict_face
-    from facemodes.mesh import border_loops
+    from facemodes.capture import ict_face
+    from facemodes.surface import facekit
+    from facemodes.io.mesh import border_loops
 
     vertices, faces = ict_face.actor_mesh(0, 1)
     assert len(border_loops(faces)) > 1  # the kit's face area is open at the eyes and mouth
@@ -254,7 +258,7 @@ def test_fe_surface_of_a_real_face_actor_closes_its_openings():
     assert 5 < fixed.in_filled_hole.sum() < 0.2 * len(fixed.vertices)
     # Away from the fills the surface still is the actor's neutral: nearly every node within the transfer's
     # 0.5 mm of it (the border's smoothing and the fills' rims move a few further).
-    from facemodes.phantom import closest_points
+    from facemodes.capture.phantom import closest_points
 
     distance, _, _ = closest_points(fixed.vertices[~fixed.in_filled_hole], vertices, faces)
     assert np.median(np.abs(distance)) < 0.05 and np.mean(np.abs(distance) <= 0.5) > 0.95

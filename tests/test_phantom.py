@@ -9,7 +9,8 @@ import h5py
 import numpy as np
 import pytest
 
-from facemodes import correlation, face, ict_face, phantom
+from facemodes.capture import face, ict_face, phantom
+from facemodes.measure import correlation
 
 
 def digest(folder):
@@ -139,8 +140,8 @@ def test_head_motion_is_rigid_and_in_the_truth(tmp_path):
     assert np.isclose(np.degrees(np.arccos((np.trace(R) - 1) / 2)), 2.0)
     # Undo the rigid motion: what is left is the expression, still at the clamped border.
     expression = (v + d - t) @ R - v
-    from facemodes.mesh import border_vertices
-    import facemodes.face as fc
+    from facemodes.io.mesh import border_vertices
+    import facemodes.capture.face as fc
 
     _, faces = fc.face_mesh(20000, fc.actor_shape(1))
     assert np.abs(expression[border_vertices(faces)]).max() < 1e-6

@@ -8,7 +8,8 @@ import h5py
 import numpy as np
 import pytest
 
-from facemodes import face, phantom, reconstruct
+from facemodes.capture import face, phantom
+from facemodes.measure import reconstruct
 
 
 def test_icgn_refines_the_sgbm_seed_on_skin(measured):
@@ -45,7 +46,7 @@ def test_the_neutral_covers_the_skin_both_cameras_see(measured):
 
 
 def test_tracking_a_take_recovers_the_true_displacement(measured):
-    from facemodes import expressions
+    from facemodes.capture import expressions
 
     shape = face.actor_shape(1)
     rec, result, face_R, face_t = measured.rec, measured.take, measured.face_R, measured.face_t
@@ -62,7 +63,8 @@ def test_skin_the_seed_cannot_follow_comes_out_masked_not_wrong(measured):
     """A 60 x 60 px patch of the take's left image replaced by the skin 40 px beside it: there the tracked texture
     is not where any smooth motion puts it. Those points must be masked, and no valid point be worse than the
     clean run's worst."""
-    from facemodes import expressions, track
+    from facemodes.capture import expressions
+    from facemodes.measure import track
 
     shape = face.actor_shape(1)
     rec, clean, face_R, face_t = measured.rec, measured.take, measured.face_R, measured.face_t
@@ -89,7 +91,8 @@ def test_skin_the_seed_cannot_follow_comes_out_masked_not_wrong(measured):
 
 
 def test_the_neutral_and_take_files_round_trip(measured, tmp_path):
-    from facemodes import mesh, track
+    from facemodes.io import mesh
+    from facemodes.measure import track
 
     reconstruct.write_neutral(tmp_path / "neutral", measured.rec, measured.neutral_left, {"note": "test"})
     rec, left = reconstruct.read_neutral(tmp_path / "neutral")
@@ -106,7 +109,7 @@ def test_the_neutral_and_take_files_round_trip(measured, tmp_path):
 
 
 def _rig_file(measured, path, size=None):
-    from facemodes import calibrate
+    from facemodes.measure import calibrate
 
     as_lists = lambda v: {k: as_lists(x) for k, x in v.items()} if isinstance(v, dict) else np.asarray(v).tolist()
     rig = dict(as_lists(measured.rig), format=calibrate.RIG_FORMAT, format_version=calibrate.RIG_VERSION)
@@ -150,7 +153,8 @@ def test_the_measurement_issue_targets_at_1280x1024():
     sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "bench"))
     from _session import one_take
 
-    from facemodes import expressions, track
+    from facemodes.capture import expressions
+    from facemodes.measure import track
 
     shape = face.actor_shape(1)
     images, rig, R, t = one_take((1280, 1024))

@@ -4,7 +4,10 @@
 import numpy as np
 import pytest
 
-from facemodes import face, mesh, phantom, reconstruct, repair
+from facemodes.capture import face, phantom
+from facemodes.io import mesh
+from facemodes.measure import reconstruct
+from facemodes.surface import repair
 
 
 @pytest.fixture(scope="module")
@@ -55,7 +58,7 @@ def test_biharmonic_fairing_follows_the_curvature_around_a_hole():
 
 
 def test_transfer_recovers_the_true_displacement_at_valid_nodes(measured, repaired):
-    from facemodes import expressions
+    from facemodes.capture import expressions
 
     vertices, faces, r = repaired
     rows = measured.rec.valid
@@ -135,7 +138,8 @@ def test_the_repair_issue_targets_at_1280x1024(tmp_path):
     import cv2
     import h5py
 
-    from facemodes import expressions, track
+    from facemodes.capture import expressions
+    from facemodes.measure import track
 
     phantom.write_dataset(tmp_path, seed=0, actors=1, takes=1, image_size=(1280, 1024), n_boards=3,
                           chessboard=False, expression_names=("smile",), face_model="procedural")

@@ -6,7 +6,8 @@ import cv2
 import numpy as np
 import pytest
 
-from facemodes import face, phantom, reconstruct
+from facemodes.capture import face, phantom
+from facemodes.measure import reconstruct
 
 
 def _rig_dict(rig):
@@ -67,7 +68,7 @@ def test_sgbm_searches_a_working_volume_wider_than_the_image():
 def _measure(measured, tmp_path, rig=None, left=None, right=None, **kw):
     from test_reconstruct import _rig_file
 
-    from facemodes import calibrate
+    from facemodes.measure import calibrate
 
     path = _rig_file(measured, tmp_path / "rig.json")
     if rig is not None:

@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from facemodes import shell
-from facemodes.fem import Material, assemble, modal_basis
-from facemodes.mesh import structured_plate
+from facemodes.fem import shell
+from facemodes.fem.modal_basis import Material, assemble, modal_basis
+from facemodes.io.mesh import structured_plate
 
 STEEL = Material()
 

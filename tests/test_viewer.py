@@ -8,7 +8,8 @@ import cv2
 import numpy as np
 import pytest
 
-from facemodes import avatar_gltf, expressions, face, phantom, viewer
+from facemodes.capture import expressions, face, phantom
+from facemodes.report import gltf as avatar_gltf, viewer
 
 sys.path.insert(0, str(Path(__file__).parent))
 from browser import Browser, chromium  # noqa: E402
@@ -31,7 +32,7 @@ def page(tmp_path_factory):
     rig = phantom.make_rig(0, (320, 256))
     image = phantom.render_face(rig, rig.left, phantom.face_grids(shape), phantom.speckle_texture(shape, 1))
     left = v @ rig.face_R.T + rig.face_t
-    from facemodes import avatar
+    from facemodes.report import avatar
 
     uv = avatar.texture_coordinates(left, rig.left.K, rig.left.dist, rig.image_size)
     targets = np.array([expressions.displacement(v, name, shape, actor_seed=1) @ rig.face_R.T

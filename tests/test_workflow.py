@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from facemodes.modes_file import read_modes
+from facemodes.io.modes import read_modes
 
 ROOT = Path(__file__).resolve().parents[1]
 BIN = Path(sys.executable).parent
@@ -101,7 +101,7 @@ def test_the_run_makes_every_actors_modes_and_figures(workflow_copy):
 
 
 def test_the_per_take_table_beside_the_coordinates_file_holds_the_same_numbers(workflow_copy):
-    from facemodes import coding
+    from facemodes.coding import projection as coding
 
     for actor in ("ann", "bob"):
         p, takes = coding.read_coordinates(workflow_copy / "results" / actor / "coordinates.h5")
@@ -220,7 +220,7 @@ def test_a_bad_sample_sheet_is_refused_naming_its_line(workflow_copy):
 
 def test_editing_a_module_reruns_the_rules_that_use_it(workflow_copy):
     # Snakemake 9 compares small inputs by checksum, so the content must change, not just the mtime.
-    module = workflow_copy / "src" / "facemodes" / "report.py"
+    module = workflow_copy / "src" / "facemodes" / "report" / "figures.py"
     module.write_text(module.read_text() + "\n# an edit\n")
     assert planned_jobs(workflow_copy) == {"plot_modes": 2, "statistics": 2, "recognition": 2, "synthesis": 2,
                                            "plot_calibration": 1, "accuracy_table": 2, "all": 1}
@@ -334,7 +334,8 @@ def test_the_avatar_files_keep_what_the_docs_promise(workflow_copy):
     import meshio
     import pygltflib
 
-    from facemodes import avatar, coding
+    from facemodes.coding import projection as coding
+    from facemodes.report import avatar
 
     actor = workflow_copy / "results" / "ann"
     names, principal, _ = coding.read_semantic(actor / "semantic.h5")

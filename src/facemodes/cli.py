@@ -16,8 +16,8 @@ def _log(message: str) -> None:
 
 
 def cmd_face(args) -> None:
-    from . import face
-    from .mesh import write_surface
+    from .capture import face
+    from .io.mesh import write_surface
 
     shape = face.actor_shape(args.seed) if args.seed is not None else face.FaceShape()
     vertices, faces = face.face_mesh(args.nodes, shape)
@@ -26,7 +26,7 @@ def cmd_face(args) -> None:
 
 
 def cmd_phantom(args) -> None:
-    from . import camera_effects, phantom
+    from .capture import camera_effects, phantom
 
     config = args.settings
     p = config["phantom"]
@@ -43,7 +43,7 @@ def cmd_phantom(args) -> None:
 
 
 def cmd_calibrate(args) -> None:
-    from . import calibrate
+    from .measure import calibrate
 
     folder = Path(args.folder)
     board = calibrate.parse_board(args.board) if args.board else calibrate.read_board_json(folder / "board.json")
@@ -63,7 +63,7 @@ def cmd_calibrate(args) -> None:
 
 def cmd_reconstruct(args) -> None:
     from . import config as cfg
-    from . import reconstruct
+    from .measure import reconstruct
 
     m = cfg.load(args.config)["measure"]
     rec = reconstruct.measure_neutral(args.rig, args.left, args.right, args.out, step=m["step_px"],
@@ -77,7 +77,7 @@ def cmd_track(args) -> None:
     import numpy as np
 
     from . import config as cfg
-    from . import track
+    from .measure import track
 
     m = cfg.load(args.config)["measure"]
     take = Path(args.take)
@@ -88,7 +88,7 @@ def cmd_track(args) -> None:
 
 
 def cmd_repair(args) -> None:
-    from . import repair
+    from .surface import repair
 
     r = args.settings["repair"]
     repaired = repair.repair_file(args.neutral, args.out, target_nodes=args.nodes,
@@ -101,7 +101,7 @@ def cmd_repair(args) -> None:
 
 def cmd_transfer(args) -> None:
     from . import config as cfg
-    from . import repair
+    from .surface import repair
 
     r = cfg.load(args.config)["repair"]
     fraction = repair.transfer_file(args.surface, args.neutral, args.take_file, args.out, args.name,
@@ -111,10 +111,10 @@ def cmd_transfer(args) -> None:
 
 def cmd_modes(args) -> None:
     from . import config as cfg
-    from .atomic import replacing_all
-    from .fem import build_modal_basis
-    from .mesh import read_face_surface
-    from .modes_file import write_modes, write_vtu
+    from .io.atomic import replacing_all
+    from .fem.modal_basis import build_modal_basis
+    from .io.mesh import read_face_surface
+    from .io.modes import write_modes, write_vtu
 
     config = args.settings
     vertices, faces = read_face_surface(args.mesh, need_border=config["modes"]["boundary"] != "free")
@@ -130,9 +130,9 @@ def cmd_modes(args) -> None:
 
 
 def cmd_fit_model(args) -> None:
-    from . import model_fit
-    from .displacements import read_displacements
-    from .mesh import read_face_surface
+    from .coding import model_fit
+    from .io.displacements import read_displacements
+    from .io.mesh import read_face_surface
 
     config = args.settings
     vertices, faces = read_face_surface(args.mesh, need_border=True)
@@ -162,8 +162,8 @@ def cmd_fit_model(args) -> None:
 
 
 def cmd_deck(args) -> None:
-    from .fem import write_calculix_deck
-    from .mesh import read_face_surface
+    from .fem.modal_basis import write_calculix_deck
+    from .io.mesh import read_face_surface
 
     config = args.settings
     vertices, faces = read_face_surface(args.mesh, need_border=config["modes"]["boundary"] != "free")
@@ -172,9 +172,9 @@ def cmd_deck(args) -> None:
 
 
 def cmd_plot_modes(args) -> None:
-    from . import report
-    from .atomic import replacing_all
-    from .modes_file import read_modes
+    from .report import figures as report
+    from .io.atomic import replacing_all
+    from .io.modes import read_modes
 
     basis = read_modes(args.modes)
     outputs = [p for p in (args.shapes, args.frequencies) if p]
@@ -198,10 +198,10 @@ def _coordinates_kind(path: Path) -> str:
 
 
 def cmd_project(args) -> None:
-    from . import coding
+    from .coding import projection as coding
     from . import config as cfg
-    from .displacements import read_displacements
-    from .modes_file import read_modes
+    from .io.displacements import read_displacements
+    from .io.modes import read_modes
 
     config = cfg.load(args.config)
     out_kind = _coordinates_kind(args.out)  # refused before any work
@@ -213,7 +213,7 @@ def cmd_project(args) -> None:
     if out_kind == "csv":
         coding.write_coordinates_csv(args.out, p, d.takes)
     else:
-        from .provenance import provenance
+        from .io.provenance import provenance
 
         coding.write_coordinates(args.out, p, d.takes, basis.frequency_hz,
                                  provenance(config, modes_mesh_sha256=basis.provenance["mesh_sha256"],
@@ -223,9 +223,9 @@ def cmd_project(args) -> None:
 
 
 def cmd_synthesize(args) -> None:
-    from . import coding
-    from .mesh import write_surface
-    from .modes_file import read_modes
+    from .coding import projection as coding
+    from .io.mesh import write_surface
+    from .io.modes import read_modes
 
     basis = read_modes(args.modes)
     p, takes = coding.read_coordinates(args.coordinates)
@@ -244,7 +244,7 @@ def cmd_synthesize(args) -> None:
         raise ValueError(f"--n-modes {k}: {args.coordinates} holds only {len(c)} coordinates per take")
     displacement = coding.synthesize(basis.shapes[:k], c[:k])
     if args.out.suffix.lower() == ".ply":  # PLY has no vector properties: meshio would drop the displacement
-        from .avatar import write_avatar_ply
+        from .report.avatar import write_avatar_ply
 
         write_avatar_ply(args.out, basis.vertices, basis.faces, args.scale * displacement)
     else:
@@ -270,8 +270,9 @@ def cmd_animate(args) -> None:
     import h5py
     import numpy as np
 
-    from . import avatar, coding
-    from .modes_file import read_modes
+    from .coding import projection as coding
+    from .report import avatar
+    from .io.modes import read_modes
 
     basis = read_modes(args.modes)
     with h5py.File(args.coordinates, "r") as f:
@@ -576,13 +577,13 @@ def _apply_settings(args) -> None:
 
 
 def main(argv=None) -> int:
-    from .atomic import SetError
-    from .calculix import CalculixError
-    from .calibrate import CalibrationError
+    from .io.atomic import SetError
+    from .fem.calculix import CalculixError
+    from .measure.calibrate import CalibrationError
     from .config import ConfigError
-    from .mesh import MeshError
-    from .displacements import DisplacementsFileError
-    from .modes_file import ModesFileError
+    from .io.mesh import MeshError
+    from .io.displacements import DisplacementsFileError
+    from .io.modes import ModesFileError
 
     try:
         args = parser().parse_args(argv)

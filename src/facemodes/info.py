@@ -68,7 +68,7 @@ def _range(values, unit: str) -> str:
 
 
 def _modes(path, attrs):
-    from .modes_file import read_modes
+    from .io.modes import read_modes
 
     b = read_modes(path)
     f = b.frequency_hz
@@ -78,7 +78,7 @@ def _modes(path, attrs):
 
 
 def _coordinates(path, attrs):
-    from .coding import read_coordinates
+    from .coding.projection import read_coordinates
 
     p, takes = read_coordinates(path)
     expressions = sorted(set(t.split("/")[0] for t in takes), key=[t.split("/")[0] for t in takes].index)
@@ -88,7 +88,7 @@ def _coordinates(path, attrs):
 
 
 def _displacements(path, attrs):
-    from .displacements import read_displacements
+    from .io.displacements import read_displacements
 
     d = read_displacements(path)
     magnitude = np.linalg.norm(d.displacement, axis=2)[d.valid]
@@ -98,7 +98,7 @@ def _displacements(path, attrs):
 
 
 def _take(path, attrs):
-    from .track import read_track
+    from .measure.track import read_track
 
     t = read_track(path)
     measured = np.isfinite(t.vertices[:, 0])
@@ -107,7 +107,7 @@ def _take(path, attrs):
 
 
 def _neutral(path, attrs):
-    from .reconstruct import read_neutral
+    from .measure.reconstruct import read_neutral
 
     rec, left = read_neutral(Path(path).parent)
     return "measured neutral", [f"{int(rec.valid.sum())} of {len(rec.valid)} grid points measured "
@@ -116,7 +116,7 @@ def _neutral(path, attrs):
 
 
 def _statistics(path, attrs):
-    from .coding import read_statistics
+    from .coding.projection import read_statistics
 
     s = read_statistics(path)
     return "expression statistics", [f"{len(s.expressions)} expressions, {s.mean.shape[1]} coordinates each",
@@ -125,7 +125,7 @@ def _statistics(path, attrs):
 
 
 def _semantic(path, attrs):
-    from .coding import read_semantic
+    from .coding.projection import read_semantic
 
     names, principal, shapes = read_semantic(path)
     return "semantic basis", [f"{len(shapes)} semantic modes on {shapes.shape[1]} nodes, starting from the "
@@ -135,7 +135,7 @@ def _semantic(path, attrs):
 def _truth(path, attrs):
     import h5py
 
-    from .phantom import truth_rig
+    from .capture.phantom import truth_rig
 
     rig = truth_rig(path)
     with h5py.File(path, "r") as f:
@@ -177,7 +177,7 @@ def _json(path: Path) -> FileInfo:
         raise ValueError(f"{path}: not readable JSON ({exc})") from None
     fmt = data.get("format") if isinstance(data, dict) else None
     if fmt == "facemodes-rig":
-        from .calibrate import read_rig
+        from .measure.calibrate import read_rig
 
         rig = read_rig(path)
         views = rig.get("views", [])
@@ -209,7 +209,7 @@ def _csv(path: Path) -> FileInfo:
         first = f.readline().strip()
     beside = f"provenance: in {path.with_suffix('.h5').name} beside it" if path.with_suffix(".h5").exists() else ""
     if first.startswith("take,expression,"):
-        from .coding import read_coordinates_csv
+        from .coding.projection import read_coordinates_csv
 
         p, takes = read_coordinates_csv(path)
         return FileInfo(str(path), "coordinates table (one row per take)",
@@ -268,7 +268,7 @@ def _mesh(path: Path) -> FileInfo:
 
 
 def _folder(path: Path) -> FileInfo:
-    from .colmap_workspace import MARKER
+    from .measure.colmap_workspace import MARKER
 
     if (path / "neutral.h5").is_file():
         info = describe(path / "neutral.h5")

@@ -2,7 +2,9 @@ rule calibrate:
     """The stereo rig from the session's board images, once per rig."""
     input:
         calibration=CALIBRATION,
-        code=package_code("calibrate", "mrcal_backend", "phantom"),
+        code=package_code(
+            "measure/calibrate", "measure/mrcal_backend", "capture/phantom"
+        ),
     output:
         rig="results/rig.json",
     log:
@@ -25,7 +27,7 @@ rule plot_calibration:
     """Per-view reprojection errors of the rig's calibration."""
     input:
         rig="results/rig.json",
-        code=package_code("report"),
+        code=package_code("report/figures"),
     output:
         figure=report(
             "results/figures/calibration.png",

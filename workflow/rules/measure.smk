@@ -6,7 +6,11 @@ rule reconstruct:
         unpack(neutral_images),
         rig="results/rig.json",
         code=package_code(
-            "reconstruct", "correlation", "calibrate", "mesh", "colmap_workspace"
+            "measure/reconstruct",
+            "measure/correlation",
+            "measure/calibrate",
+            "io/mesh",
+            "measure/colmap_workspace",
         ),
     output:
         mesh="results/{actor}/neutral/neutral.ply",
@@ -38,7 +42,12 @@ rule track:
         rig="results/rig.json",
         grid="results/{actor}/neutral/neutral.h5",
         image="results/{actor}/neutral/left.png",
-        code=package_code("track", "reconstruct", "correlation", "calibrate"),
+        code=package_code(
+            "measure/track",
+            "measure/reconstruct",
+            "measure/correlation",
+            "measure/calibrate",
+        ),
     output:
         take="results/{actor}/takes/{expression}/{take}/track.h5",
     log:

@@ -4,14 +4,14 @@ rule modes:
         unpack(fitted_model),
         mesh="results/{actor}/face.ply",
         code=package_code(
-            "fem",
-            "shell",
-            "eigen",
-            "calculix",
-            "modes_file",
-            "mesh",
+            "fem/modal_basis",
+            "fem/shell",
+            "fem/eigen",
+            "fem/calculix",
+            "io/modes",
+            "io/mesh",
             "config",
-            "model_fit",
+            "coding/model_fit",
         ),
     output:
         modes="results/{actor}/modes.h5",
@@ -40,7 +40,7 @@ rule calculix_deck:
     input:
         unpack(fitted_model),
         mesh="results/{actor}/face.ply",
-        code=package_code("calculix", "fem", "mesh", "config"),
+        code=package_code("fem/calculix", "fem/modal_basis", "io/mesh", "config"),
     output:
         deck="results/{actor}/calculix/{actor}.inp",
     log:
@@ -66,7 +66,13 @@ rule fit_model:
         mesh="results/{actor}/face.ply",
         displacements="results/{actor}/displacements.h5",
         code=package_code(
-            "model_fit", "fem", "shell", "eigen", "coding", "mesh", "config"
+            "coding/model_fit",
+            "fem/modal_basis",
+            "fem/shell",
+            "fem/eigen",
+            "coding/projection",
+            "io/mesh",
+            "config",
         ),
     output:
         model="results/{actor}/model.yaml",

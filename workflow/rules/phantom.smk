@@ -2,7 +2,11 @@ rule phantom:
     """The embedded capture session: calibration boards, every actor's neutral and takes, and the ground truth."""
     input:
         code=package_code(
-            "phantom", "face", "expressions", "ict_face", "camera_effects"
+            "capture/phantom",
+            "capture/face",
+            "capture/expressions",
+            "capture/ict_face",
+            "capture/camera_effects",
         ),
         face_data=os.path.join(ROOT, "src", "facemodes", "data", "ict_face.npz"),
     output:

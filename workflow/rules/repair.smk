@@ -4,7 +4,7 @@ rule repair:
     """
     input:
         neutral="results/{actor}/neutral/neutral.ply",
-        code=package_code("repair", "mesh"),
+        code=package_code("surface/repair", "io/mesh"),
     output:
         mesh="results/{actor}/face.ply",
         report="results/{actor}/face.repair.json",
@@ -30,7 +30,9 @@ rule transfer:
         mesh="results/{actor}/face.ply",
         neutral="results/{actor}/neutral/neutral.ply",
         take="results/{actor}/takes/{expression}/{take}/track.h5",
-        code=package_code("repair", "mesh", "displacements", "track"),
+        code=package_code(
+            "surface/repair", "io/mesh", "io/displacements", "measure/track"
+        ),
     output:
         displacements="results/{actor}/takes/{expression}/{take}/displacement.h5",
     log:
@@ -52,7 +54,7 @@ rule gather_displacements:
     """The actor's takes in one displacements file (takes x nodes x 3, mask), which the coding stage reads."""
     input:
         takes=actor_take_files("displacement.h5"),
-        code=package_code("displacements"),
+        code=package_code("io/displacements"),
     output:
         displacements="results/{actor}/displacements.h5",
     log:
@@ -74,7 +76,7 @@ rule accuracy:
         neutral="results/{actor}/neutral/neutral.ply",
         mesh="results/{actor}/face.ply",
         displacements="results/{actor}/displacements.h5",
-        code=package_code("phantom", "repair", "displacements"),
+        code=package_code("capture/phantom", "surface/repair", "io/displacements"),
     output:
         table=report(
             "results/{actor}/accuracy.csv",

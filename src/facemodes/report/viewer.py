@@ -7,7 +7,7 @@ from __future__ import annotations
 import base64
 import html
 
-from .atomic import replacing
+from ..io.atomic import replacing
 
 PAGE = """<!DOCTYPE html>
 <html lang="en"><head><meta charset="utf-8"><title>__TITLE__</title>

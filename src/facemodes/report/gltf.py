@@ -10,8 +10,8 @@ import struct
 import cv2
 import numpy as np
 
-from .atomic import replacing
-from .mesh import vertex_normals
+from ..io.atomic import replacing
+from ..io.mesh import vertex_normals
 
 GLB_MAGIC, GLB_VERSION = 0x46546C67, 2
 ARRAY_BUFFER, ELEMENT_ARRAY_BUFFER = 34962, 34963

@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import mesh as meshlib
+from ..io import mesh as meshlib
 
 
 class RepairError(ValueError):
@@ -336,7 +336,7 @@ def transfer(measured_vertices, measured_faces, displacement, valid, fe_vertices
 
 def write_fe_surface(path, repaired: Repaired) -> None:
     """The FE surface (PLY, mm) with its per-node `in_filled_hole` flag, and its report beside it (JSON)."""
-    from .atomic import replacing
+    from ..io.atomic import replacing
 
     meshlib.write_surface(path, repaired.vertices, repaired.faces,
                           point_data={"in_filled_hole": repaired.in_filled_hole.astype(np.uint8)})
@@ -373,8 +373,8 @@ def transfer_file(fe_surface, neutral_mesh, take_file, out, take_name: str, max_
                   attrs: dict | None = None) -> float:
     """`facemodes transfer`: one take file (per measured vertex) to a displacements file of one take on the FE
     surface's nodes. Returns the valid fraction."""
-    from .displacements import Displacements, write_displacements
-    from .track import read_track
+    from ..io.displacements import Displacements, write_displacements
+    from ..measure.track import read_track
 
     fe_vertices, _ = meshlib.read_surface(fe_surface)
     filled = read_filled_flags(fe_surface)

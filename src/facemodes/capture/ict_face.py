@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-DATA = Path(__file__).with_name("data") / "ict_face.npz"
+DATA = Path(__file__).resolve().parents[1] / "data" / "ict_face.npz"
 NOSE_TIP_Z_MM = 25.0
 
 # Expressions as FACS units made of the kit's shapes (kit README: AU1 = browInnerUp, AU2 = browOuterUp, AU4 =
@@ -138,7 +138,7 @@ def take_displacements(points: np.ndarray, seed: int, actor: int, expressions, t
     nodes of an FE surface remeshed from actor_mesh: {expression: (takes, n, 3)} mm, face frame, the same
     fields write_dataset renders (no head motion). Between the kit's vertices the field is linear on the closest
     triangle, as rendered."""
-    from .mesh import closest_points
+    from ..io.mesh import closest_points
 
     vertices, faces = actor_mesh(seed, actor)
     tri, bary, _ = closest_points(vertices, faces, np.asarray(points, float), candidates=24)

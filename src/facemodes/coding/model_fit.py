@@ -18,8 +18,9 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.sparse as sp
 
-from . import coding, fem
-from .mesh import border_vertices, face_areas, vertex_normals
+from . import projection as coding
+from ..fem import modal_basis as fem
+from ..io.mesh import border_vertices, face_areas, vertex_normals
 
 
 # ---------------------------------------------------------------- the model-independent error
@@ -302,7 +303,7 @@ def compare(vertices, faces, fields, valid, configs: dict, ks, n_modes=None, ref
 
 def apply_fragment(config: dict, fragment: dict) -> dict:
     """The configuration with a fitted fragment's keys over it (section by section), validated."""
-    from . import config as cfg
+    from .. import config as cfg
 
     merged = copy.deepcopy(config)
     for section, values in (fragment or {}).items():
@@ -317,7 +318,7 @@ def write_fragment(path, fit: Fit, source: str = "") -> None:
     """The fitted model as a YAML configuration fragment (atomic), its search summarised in comments."""
     import yaml
 
-    from .atomic import replacing
+    from ..io.atomic import replacing
 
     lines = [f"# facemodes fit-model{': ' + source if source else ''}",
              f"# fitted: thickness {fit.params['thickness_mm']:.4g} mm, soft region ratio "
@@ -331,7 +332,7 @@ def write_fragment(path, fit: Fit, source: str = "") -> None:
 def read_fragment(path) -> dict:
     import yaml
 
-    from .config import ConfigError
+    from ..config import ConfigError
 
     try:
         data = yaml.safe_load(open(path)) or {}
@@ -344,7 +345,7 @@ def read_fragment(path) -> dict:
 
 def plot_comparison(ks, curves: dict, path, title="Coding error against the number of coordinates") -> None:
     """Median relative error (area norm, the same for every model) against k, one line per basis."""
-    from .report import _pyplot, _save
+    from ..report.figures import _pyplot, _save
 
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(6, 4))

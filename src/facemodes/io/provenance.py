@@ -20,7 +20,7 @@ def versions() -> dict:
 
 def provenance(config: dict | None = None, **extra) -> dict:
     """Attributes for an output file: versions, `config_sha256` of the whole validated configuration, `extra`."""
-    from . import config as cfg
+    from .. import config as cfg
 
     out = versions()
     if config is not None:

@@ -14,7 +14,7 @@ import numpy as np
 import scipy.linalg
 import scipy.sparse as sp
 
-from .atomic import replacing
+from ..io.atomic import replacing
 
 
 @dataclass

@@ -19,7 +19,7 @@ import cv2
 import numpy as np
 
 from . import correlation
-from .progress import progress
+from ..progress import progress
 from .reconstruct import REFINE_ITERATIONS, Reconstruction, rectification, rectify, triangulate
 
 
@@ -94,7 +94,7 @@ def write_track(path, result: Track, neutral: Reconstruction, attrs: dict | None
     mesh's vertex count (its valid grid points, in order). Atomic."""
     import h5py
 
-    from .atomic import replacing
+    from ..io.atomic import replacing
 
     rows = neutral.valid
     with replacing(path) as tmp, h5py.File(tmp, "w") as f:

@@ -14,7 +14,7 @@ import scipy
 import scipy.sparse as sp
 
 from . import eigen, shell
-from .mesh import border_vertices
+from ..io.mesh import border_vertices
 
 BOUNDARIES = ("clamped", "pinned", "free")
 # The DOFs a border node's condition fixes (translations 0-2, rotations 3-5).
@@ -249,7 +249,7 @@ def modal_basis(vertices, faces, thickness=1.0, n_modes=50, boundary="clamped", 
     six, exact and at 0 Hz (mass-orthonormal translations and rotations about the centroid).
     bending_factor: multiplies the bending stiffness (scalar or per face; see shell.element_stiffness).
     log: called with progress lines (the eigen solver's shifts)."""
-    from . import __version__
+    from .. import __version__
 
     started = time.perf_counter()
     vertices = np.asarray(vertices, float)
@@ -362,7 +362,8 @@ def calculix_modal_basis(vertices, faces, thickness, n_modes, boundary, material
                          workdir=None, threads=None, bending_factor=1.0) -> ModalBasis:
     """The same model solved by CalculiX ccx. Shapes are ccx's (translations only, mass-normalised over ccx's
     expanded solid); the stored translational mass is this package's, so projections use one mass everywhere."""
-    from . import __version__, calculix
+    from .. import __version__
+    from . import calculix
 
     started = time.perf_counter()
     result = calculix.solve(vertices, faces, thickness, border, boundary=boundary,

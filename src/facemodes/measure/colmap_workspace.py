@@ -27,7 +27,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from .atomic import replacing_dir
+from ..io.atomic import replacing_dir
 from .reconstruct import Reconstruction, grid_mesh
 
 WORKSPACE_FORMAT = "facemodes-colmap-workspace"

@@ -104,7 +104,7 @@ def _close_small_holes(vertices, faces, max_edges: int = 30):
     model would hold those as border. Closed here without new nodes (pymeshlab), so the face has one border."""
     import pymeshlab
 
-    from . import mesh as meshlib
+    from ..io import mesh as meshlib
 
     if len(meshlib.border_loops(faces)) <= 1:
         return faces

@@ -14,8 +14,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from . import coding
-from .atomic import replacing, replacing_all
+from ..coding import projection as coding
+from ..io.atomic import replacing, replacing_all
 
 ANIMATION_FORMAT = "facemodes-animation"
 ANIMATION_VERSION = 1
@@ -99,7 +99,7 @@ def caption(avatar: Avatar, e: int) -> str:
 def write_avatar_ply(path, vertices, faces, displacement) -> None:
     """The expression surface (vertices + displacement) as PLY, its displacement as three vertex properties
     displacement_x, _y, _z (mm): PLY has no vector properties, and meshio's writer skips (n, 3) point data."""
-    from .mesh import write_surface
+    from ..io.mesh import write_surface
 
     displacement = np.asarray(displacement, float)
     write_surface(path, np.asarray(vertices, float) + displacement, faces,
@@ -153,7 +153,7 @@ def write_animation(folder, vertices, faces, displacement, frames: int = 12, nam
     coloured by displacement magnitude, titled with `note`, e.g. the coordinates used). Returns the paths written."""
     import meshio
 
-    from .report import _pyplot, face_frame
+    from .figures import _pyplot, face_frame
 
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
@@ -238,7 +238,7 @@ def _draw(ax, vertices, faces, frame, values, displacement=None, cmap="gray", vm
 def front_view(vertices, faces, grey, displacement=None, size_px=(240, 300)) -> np.ndarray:
     """The textured, shaded front view of the neutral moved by `displacement`, as an RGB array (h, w, 3): the
     panel plot_avatars draws, on a fixed frame (the neutral's), so two views compare pixel by pixel."""
-    from .report import _pyplot, face_frame
+    from .figures import _pyplot, face_frame
 
     plt = _pyplot()
     frame = face_frame(vertices)
@@ -292,7 +292,7 @@ def plot_avatars(path, vertices, faces, avatar: Avatar, grey) -> None:
     """The textured avatar from the front, neutral and each expression synthesised from its semantic coordinates
     (top), and the same expressions coloured by displacement magnitude on one scale (bottom); each titled with
     its coordinate count and its error against the measured mean."""
-    from .report import _pyplot, _save, face_frame
+    from .figures import _pyplot, _save, face_frame
 
     plt = _pyplot()
     frame = face_frame(vertices)
@@ -337,7 +337,7 @@ def plot_fields(path, vertices, faces, avatar: Avatar, displacement=None, valid=
     (measured nodes only; white where it was not measured), synthesised from its own coordinates."""
     import matplotlib.tri as mtri
 
-    from .report import _pyplot, _save, face_frame
+    from .figures import _pyplot, _save, face_frame
 
     plt = _pyplot()
     frame = face_frame(vertices)
@@ -396,7 +396,7 @@ def plot_fields(path, vertices, faces, avatar: Avatar, displacement=None, valid=
 
 def _outline(faces) -> np.ndarray:
     """The longest border loop of the mesh (the face's outline), for drawing."""
-    from .mesh import border_loops
+    from ..io.mesh import border_loops
 
     loops = border_loops(np.asarray(faces))
     return np.asarray(loops[0]) if loops else np.zeros(0, int)

@@ -22,8 +22,8 @@ import cv2
 import numpy as np
 
 from . import expressions, face, ict_face
-from .atomic import replacing
-from .mesh import vertex_normals
+from ..io.atomic import replacing
+from ..io.mesh import vertex_normals
 
 COARSE = 3  # expression fields are evaluated on a grid this many times coarser, then upsampled
 GRID_MM = 0.15  # spacing of the face-frame grids that hold the surface, its material coordinates and texture
@@ -487,7 +487,7 @@ def closest_points(points: np.ndarray, vertices: np.ndarray, faces: np.ndarray, 
     """The closest point of a triangle mesh to every point (n, 3): signed distance (positive on the side the
     normals point to), triangle (n,) and barycentrics (n, 3); mesh.closest_points among the k triangles with the
     nearest centroids, signed by the side of the triangle found."""
-    from .mesh import closest_points as unsigned
+    from ..io.mesh import closest_points as unsigned
 
     points = np.asarray(points, float)
     tri, bary, distance = unsigned(vertices, faces, points, candidates=k)
@@ -655,7 +655,7 @@ def write_dataset(out, seed=0, actors=2, takes=3, image_size=(1280, 1024), noise
     cams = {"left": rig.left, "right": rig.right}
     rng = np.random.default_rng([seed, 5])
     out.mkdir(parents=True, exist_ok=True)
-    from .progress import progress
+    from ..progress import progress
 
     n_actors = actors if isinstance(actors, int) else len(actors)
     bar = progress(total=(1 + chessboard) * n_boards + n_actors * (1 + len(expression_names) * takes),

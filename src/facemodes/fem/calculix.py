@@ -34,7 +34,7 @@ import time
 
 import numpy as np
 
-from .atomic import replacing
+from ..io.atomic import replacing
 
 __all__ = [
     "CalculixError",
@@ -87,7 +87,7 @@ def _id_lines(ids) -> list[str]:
 
 
 def _check_mesh(vertices, faces, thickness):
-    from .mesh import check_surface
+    from ..io.mesh import check_surface
 
     v = np.asarray(vertices, dtype=float)
     f = np.asarray(faces)

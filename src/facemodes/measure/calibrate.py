@@ -22,8 +22,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from .atomic import replacing
-from .phantom import Board
+from ..io.atomic import replacing
+from ..capture.phantom import Board
 
 RIG_FORMAT = "facemodes-rig"
 RIG_VERSION = 1

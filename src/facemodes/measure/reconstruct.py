@@ -244,7 +244,7 @@ def reconstruct(rig: dict, left: np.ndarray, right: np.ndarray, step: int = 4, r
     # The seed's slope starts the affine warp: a converging rig sees the face's sides much foreshortened in one
     # image against the other, far from a pure translation.
     slope = _seed_slope(seed, xs.ravel(), ys.ravel(), radius)
-    from .progress import progress
+    from ..progress import progress
 
     chunks = np.array_split(todo, max(1, len(todo) // 4000)) if len(todo) else []
     for chunk in progress(chunks, desc="reconstruct", unit="chunk"):
@@ -420,8 +420,8 @@ def write_neutral(directory, rec: Reconstruction, left_image: np.ndarray, attrs:
     place (facemodes.atomic.replacing_dir), so DIR never holds files of two runs."""
     import h5py
 
-    from .atomic import replacing_dir
-    from .mesh import write_surface
+    from ..io.atomic import replacing_dir
+    from ..io.mesh import write_surface
 
     with replacing_dir(directory, members=NEUTRAL_SET) as folder:
         with h5py.File(folder / "neutral.h5", "w") as f:
@@ -445,7 +445,7 @@ def read_neutral(directory) -> tuple[Reconstruction, np.ndarray]:
     of the set written together (its manifest)."""
     import h5py
 
-    from .atomic import SetError, check_set
+    from ..io.atomic import SetError, check_set
 
     directory = Path(directory)
     path = directory / "neutral.h5"

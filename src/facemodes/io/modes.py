@@ -12,7 +12,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from .atomic import replacing
-from .fem import ModalBasis
+from ..fem.modal_basis import ModalBasis
 
 FORMAT = "facemodes-modes"
 FORMAT_VERSION = 1

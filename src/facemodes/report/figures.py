@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .atomic import replacing
-from .fem import ModalBasis
+from ..io.atomic import replacing
+from ..fem.modal_basis import ModalBasis
 
 
 def _pyplot():

@@ -1,0 +1,1 @@
+"""Stage 4, fem: the shell model of the neutral and its modal basis (the project's solver or CalculiX)."""

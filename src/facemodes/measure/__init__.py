@@ -1,0 +1,1 @@
+"""Stage 2, measure: calibration of the rig, and the neutral and every take measured from stereo images."""
