@@ -54,7 +54,7 @@ def main():
         if args.face == "ict":
             inner = shape.border_distance(pf) > args.border_mm
         else:
-            v, ax = face._outline_scale(pf[:, 1], shape)
+            v, ax = face.outline_scale(pf[:, 1], shape)
             inner = (face.regions(pf[:, 0], pf[:, 1], shape) == face.REGIONS["skin"]) & (np.hypot(pf[:, 0] / ax, v) < 0.9)
         d = dist[inner]
         visible = phantom.visible_skin(rig, face_R, face_t, shape, rec.pixels_left)

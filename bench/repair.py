@@ -18,6 +18,7 @@ from facemodes.capture import expressions, face, phantom
 from facemodes.io import mesh
 from facemodes.measure import reconstruct, track
 from facemodes.surface import repair
+from facemodes.io.neutral import neutral_mesh
 
 
 def rms(a):
@@ -37,7 +38,7 @@ def main():
     started = time.perf_counter()
     rec = reconstruct.reconstruct(rig, images["neutral_left"], images["neutral_right"], step=args.step,
                                   radius=args.radius)
-    vertices, faces = reconstruct.neutral_mesh(rec)
+    vertices, faces = neutral_mesh(rec)
     t_rec = time.perf_counter() - started
     started = time.perf_counter()
     take = track.track(rig, rec, images["neutral_left"], images["take_left"], images["take_right"], radius=args.radius)

@@ -23,6 +23,7 @@ import numpy as np
 
 from facemodes.capture import camera_effects, expressions, face, phantom
 from facemodes.measure import reconstruct, track
+from facemodes.io.neutral import neutral_mesh
 
 
 def session(seed, size, camera):
@@ -44,7 +45,7 @@ def measure(seed, size, step, radius, camera):
     (nl, nr, tl, tr), rig, R, t = session(seed, size, camera)
     started = time.perf_counter()
     rec = reconstruct.reconstruct(rig, nl, nr, step=step, radius=radius)
-    reconstruct.neutral_mesh(rec)
+    neutral_mesh(rec)
     seconds = time.perf_counter() - started
     visible = phantom.visible_skin(rig, R, t, shape, rec.pixels_left)
     dist, _ = phantom.distance_to_surface(rec.points[rec.valid], R, t, shape)

@@ -12,6 +12,7 @@ import pytest
 
 from facemodes.capture import phantom
 from facemodes.measure import reconstruct, track
+from facemodes.io.neutral import neutral_mesh
 
 
 @dataclass
@@ -40,5 +41,5 @@ def measured(tmp_path_factory):
     nl, nr = read("neutral/left.png"), read("neutral/right.png")
     tl, tr = read("smile/take1/left.png"), read("smile/take1/right.png")
     rec = reconstruct.reconstruct(rig, nl, nr, step=4, radius=8)
-    reconstruct.neutral_mesh(rec)  # drops isolated points, as the neutral files do
+    neutral_mesh(rec)  # drops isolated points, as the neutral files do
     return Measured(out, rig, face_R, face_t, nl, nr, tl, tr, rec, track.track(rig, rec, nl, tl, tr, radius=8))

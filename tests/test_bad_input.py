@@ -24,6 +24,7 @@ from facemodes.cli import main, parser
 from facemodes.io.displacements import Displacements, write_displacements
 from facemodes.io.mesh import structured_plate
 from facemodes.io.modes import write_modes
+from facemodes.io.neutral import read_neutral
 
 
 def run(capsys, *argv):
@@ -463,5 +464,5 @@ def test_a_reconstruct_folder_killed_half_way_keeps_the_earlier_set_whole(tmp_pa
         reconstruct.write_neutral(folder, measured.rec, np.flipud(measured.neutral_left).copy(), also=killed)
     assert {p.name: p.read_bytes() for p in folder.iterdir() if p.is_file()} == before
     assert sorted(p.name for p in tmp_path.iterdir()) == ["neutral"]
-    rec, left = reconstruct.read_neutral(folder)
+    rec, left = read_neutral(folder)
     assert np.array_equal(left, measured.neutral_left)

@@ -13,6 +13,7 @@ from scipy.spatial import cKDTree
 from facemodes.measure import colmap_workspace as cw
 from facemodes.capture import phantom
 from facemodes.measure import reconstruct
+from facemodes.io.neutral import grid_mesh
 
 SIDES = ("left", "right")
 
@@ -113,7 +114,7 @@ def test_images_are_undistorted_for_their_pinhole_cameras(measured, workspace):
 def test_depth_and_normal_maps_read_back_as_rendered(measured, workspace):
     _, _, rec = measured
     model = pycolmap.Reconstruction(workspace / "sparse")
-    triangles = reconstruct.grid_mesh(rec.valid, rec.grid_shape)
+    triangles = grid_mesh(rec.valid, rec.grid_shape)
     for image in model.images.values():
         camera = model.camera(image.camera_id)
         depth, normal = cw.render_maps(rec.points, triangles, camera.calibration_matrix(),
@@ -140,7 +141,7 @@ def test_maps_hold_the_mesh_at_known_pixels(measured, workspace):
     triangle's plane and the normal is the triangle's, toward the camera; computed here from the points alone."""
     _, _, rec = measured
     model = pycolmap.Reconstruction(workspace / "sparse")
-    triangles = reconstruct.grid_mesh(rec.valid, rec.grid_shape)
+    triangles = grid_mesh(rec.valid, rec.grid_shape)
     picked = triangles[np.random.default_rng(0).choice(len(triangles), 300, replace=False)]
     for image in model.images.values():
         camera = model.camera(image.camera_id)
@@ -204,7 +205,7 @@ def test_stereo_fusion_puts_the_fused_points_on_the_measured_surface(measured, w
     assert len(X) > 0.5 * left_pixels  # about one point per left pixel
     meta = json.loads((workspace / cw.MARKER).read_text())
     assert meta["fused_points"] == len(X) and meta["points"] == rec.valid.sum()
-    triangles = reconstruct.grid_mesh(rec.valid, rec.grid_shape)
+    triangles = grid_mesh(rec.valid, rec.grid_shape)
     distance, which, n = _distance_to_mesh(X, rec.points, triangles)
     near = distance < 0.1
     assert near.sum() > 0.99 * len(X), (near.mean(), np.median(distance))

@@ -10,6 +10,8 @@ import pytest
 
 from facemodes.capture import face, phantom
 from facemodes.measure import reconstruct
+from facemodes.io.neutral import grid_mesh, read_neutral
+from facemodes.io.take import read_track
 
 
 def test_icgn_refines_the_sgbm_seed_on_skin(measured):
@@ -31,7 +33,7 @@ def test_icgn_refines_the_sgbm_seed_on_skin(measured):
     assert rms < 0.5 * rms_sgbm, (rms, rms_sgbm)
     assert np.median(np.abs(dist[skin])) < 0.06
     # The mesh over the grid uses valid points only and leaves the holes open.
-    tris = reconstruct.grid_mesh(rec.valid, rec.grid_shape)
+    tris = grid_mesh(rec.valid, rec.grid_shape)
     assert len(tris) > 0 and rec.valid[tris].all()
 
 
@@ -95,13 +97,13 @@ def test_the_neutral_and_take_files_round_trip(measured, tmp_path):
     from facemodes.measure import track
 
     reconstruct.write_neutral(tmp_path / "neutral", measured.rec, measured.neutral_left, {"note": "test"})
-    rec, left = reconstruct.read_neutral(tmp_path / "neutral")
+    rec, left = read_neutral(tmp_path / "neutral")
     assert np.array_equal(rec.valid, measured.rec.valid) and np.array_equal(left, measured.neutral_left)
     assert np.allclose(rec.points[rec.valid], measured.rec.points[measured.rec.valid])
     vertices, faces = mesh.read_triangles(tmp_path / "neutral" / "neutral.ply")
     assert len(vertices) == rec.valid.sum() and np.allclose(vertices, rec.points[rec.valid])
     track.write_track(tmp_path / "take.h5", measured.take, rec)
-    take = track.read_track(tmp_path / "take.h5")
+    take = read_track(tmp_path / "take.h5")
     assert len(take.displacement) == len(vertices)  # one row per neutral mesh vertex
     assert np.array_equal(take.valid, measured.take.valid[rec.valid])
     with h5py.File(tmp_path / "take.h5") as f:
@@ -141,7 +143,7 @@ def test_bad_measurement_input_names_the_file_and_writes_nothing(measured, tmp_p
         assert main(["reconstruct", *args, "--out", str(tmp_path / "out")]) == 2
     assert not (tmp_path / "out").exists()  # nothing half-written
     with pytest.raises(reconstruct.MeasurementError, match="neutral.h5: not a readable neutral file"):
-        reconstruct.read_neutral(tmp_path)
+        read_neutral(tmp_path)
 
 
 def test_the_measurement_issue_targets_at_1280x1024():
@@ -166,7 +168,7 @@ def test_the_measurement_issue_targets_at_1280x1024():
     # figures before and after: docs/benchmarks.md).
     assert np.sqrt(np.mean(dist**2)) <= 0.022
     _, pf = phantom.distance_to_surface(rec.points[rec.valid], R, t, shape)
-    v, ax = face._outline_scale(pf[:, 1], shape)
+    v, ax = face.outline_scale(pf[:, 1], shape)
     inner = (face.regions(pf[:, 0], pf[:, 1], shape) == face.REGIONS["skin"]) & (np.hypot(pf[:, 0] / ax, v) < 0.9)
     assert np.sqrt(np.mean(dist[inner] ** 2)) <= 0.015
     assert rec.valid[visible].mean() >= 0.9  # of the skin both cameras see

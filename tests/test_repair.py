@@ -8,11 +8,12 @@ from facemodes.capture import face, phantom
 from facemodes.io import mesh
 from facemodes.measure import reconstruct
 from facemodes.surface import repair
+from facemodes.io.neutral import neutral_mesh
 
 
 @pytest.fixture(scope="module")
 def repaired(measured):
-    vertices, faces = reconstruct.neutral_mesh(measured.rec)
+    vertices, faces = neutral_mesh(measured.rec)
     return vertices, faces, repair.repair(vertices, faces, target_nodes=3000)
 
 
@@ -149,7 +150,7 @@ def test_the_repair_issue_targets_at_1280x1024(tmp_path):
         R, t = f["rig/face_R"][()], f["rig/face_t"][()]
     nl = read("neutral/left.png")
     rec = reconstruct.reconstruct(rig, nl, read("neutral/right.png"), step=4, radius=8)
-    vertices, faces = reconstruct.neutral_mesh(rec)
+    vertices, faces = neutral_mesh(rec)
     take = track.track(rig, rec, nl, read("smile/take1/left.png"), read("smile/take1/right.png"), radius=8)
     r = repair.repair(vertices, faces, target_nodes=6000)
     shape = face.actor_shape(1)

@@ -98,7 +98,7 @@ def _displacements(path, attrs):
 
 
 def _take(path, attrs):
-    from .measure.track import read_track
+    from .io.take import read_track
 
     t = read_track(path)
     measured = np.isfinite(t.vertices[:, 0])
@@ -107,7 +107,7 @@ def _take(path, attrs):
 
 
 def _neutral(path, attrs):
-    from .measure.reconstruct import read_neutral
+    from .io.neutral import read_neutral
 
     rec, left = read_neutral(Path(path).parent)
     return "measured neutral", [f"{int(rec.valid.sum())} of {len(rec.valid)} grid points measured "

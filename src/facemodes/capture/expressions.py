@@ -11,14 +11,14 @@ from __future__ import annotations
 
 import numpy as np
 
-from .face import FaceShape, _layout, _outline_scale
+from .face import FaceShape, feature_layout, outline_scale
 
 EXPRESSIONS = ("smile", "sad", "surprise", "anger", "disgust")
 
 
 def _bumps(expression: str, shape: FaceShape) -> list[tuple]:
     """(x0, y0, sx, sy, dx, dy, dz, mirrored) per bump; mirrored bumps also act at -x0 with dx negated."""
-    L = _layout(shape)
+    L = feature_layout(shape)
     m, hw, brow, eye_x, eye_y = L["mouth"], L["mouth_hw"], L["brow_y"], L["eye_x"], L["eye_y"]
     chin, cheek, tip = L["chin"], L["cheek_y"], L["tip"]
     table = {
@@ -47,7 +47,7 @@ def _bumps(expression: str, shape: FaceShape) -> list[tuple]:
 
 def border_taper(x, y, shape: FaceShape = FaceShape()) -> np.ndarray:
     """1 inside the face, falling smoothly to 0 at 95 % of the outline's radius: the clamped border stays still."""
-    v, ax = _outline_scale(np.asarray(y, float), shape)
+    v, ax = outline_scale(np.asarray(y, float), shape)
     r = np.sqrt((np.asarray(x, float) / ax) ** 2 + v**2)
     t = np.clip((r - 0.7) / 0.25, 0.0, 1.0)
     return 1.0 - t * t * (3 - 2 * t)

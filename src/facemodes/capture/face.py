@@ -63,7 +63,7 @@ def _pair(x, y, x0, y0, sx, sy):
     return _g(x, y, x0, y0, sx, sy) + _g(x, y, -x0, y0, sx, sy)
 
 
-def _layout(s: FaceShape) -> dict:
+def feature_layout(s: FaceShape) -> dict:
     """Feature positions; vertical ones scale with the face height."""
     b = s.height_mm / 2
     eye_y = 0.19 * b
@@ -75,7 +75,7 @@ def _layout(s: FaceShape) -> dict:
                 chin=-0.86 * b, cheek_y=eye_y - 30.0, mouth_hw=s.mouth_width_mm / 2)
 
 
-def _outline_scale(y, s: FaceShape):
+def outline_scale(y, s: FaceShape):
     """Normalised coordinates: (x/ax(y))**2 + v**2 = 1 on the egg-shaped outline."""
     e = s.jaw_taper
     v_max = (np.sqrt(1 + 4 * e * e) - 1) / (2 * e) if e > 0 else 0.0
@@ -86,7 +86,7 @@ def _outline_scale(y, s: FaceShape):
 
 def inside(x, y, shape: FaceShape = FaceShape()):
     """Boolean array: strictly inside the face outline (width_mm x height_mm egg)."""
-    v, ax = _outline_scale(np.asarray(y, float), shape)
+    v, ax = outline_scale(np.asarray(y, float), shape)
     return (np.asarray(x, float) / ax) ** 2 + v ** 2 < 1.0
 
 
@@ -97,9 +97,9 @@ def _smoothstep(t):
 
 def height(x, y, shape: FaceShape = FaceShape()):
     """z(x, y) in mm, vectorised; finite everywhere (defined beyond the outline too)."""
-    s, L = shape, _layout(shape)
+    s, L = shape, feature_layout(shape)
     x, y = np.broadcast_arrays(np.asarray(x, float), np.asarray(y, float))
-    v, ax = _outline_scale(y, s)
+    v, ax = outline_scale(y, s)
     u = x / ax
     # Shell: curves back toward the rim, more sideways (toward the ears) than up/down.
     cv = np.where(v > 0, 0.45, 0.35)   # C1 at v = 0; the forehead recedes a bit more
@@ -141,7 +141,7 @@ def height(x, y, shape: FaceShape = FaceShape()):
 
 def landmarks(shape: FaceShape = FaceShape()) -> dict[str, np.ndarray]:
     """Named 3D points on the surface; left_* are at +x (the actor's left)."""
-    L = _layout(shape)
+    L = feature_layout(shape)
     # The nose tip is the true maximum of z (the shell shifts it a little from L["tip"]).
     r = minimize_scalar(lambda y: -height(0.0, y, shape), method="bounded",
                         bounds=(L["tip"] - 10, L["tip"] + 10), options={"xatol": 1e-4})
@@ -160,7 +160,7 @@ def landmarks(shape: FaceShape = FaceShape()) -> dict[str, np.ndarray]:
 
 def regions(x, y, shape: FaceShape = FaceShape()):
     """Integer labels per point, see REGIONS; OUTSIDE (-1) beyond the outline."""
-    L = _layout(shape)
+    L = feature_layout(shape)
     x, y = np.broadcast_arrays(np.asarray(x, float), np.asarray(y, float))
     ax_ = abs(x)
     lab = np.full(x.shape, REGIONS["skin"], dtype=np.int64)
@@ -181,7 +181,7 @@ def _outline(shape: FaceShape, n: int) -> tuple[np.ndarray, float]:
     """n points evenly spaced by arc length, counter-clockwise from the chin; perimeter."""
     phi = np.linspace(-np.pi / 2, 1.5 * np.pi, 20 * n + 2001)
     v = np.sin(phi)
-    _, ax = _outline_scale(v * shape.height_mm / 2, shape)
+    _, ax = outline_scale(v * shape.height_mm / 2, shape)
     p = np.column_stack([ax * np.cos(phi), v * shape.height_mm / 2])
     s = np.concatenate([[0], np.cumsum(np.linalg.norm(np.diff(p, axis=0), axis=1))])
     t = np.arange(n) * s[-1] / n

@@ -345,9 +345,9 @@ def read_fragment(path) -> dict:
 
 def plot_comparison(ks, curves: dict, path, title="Coding error against the number of coordinates") -> None:
     """Median relative error (area norm, the same for every model) against k, one line per basis."""
-    from ..report.figures import _pyplot, _save
+    from ..io.figure import pyplot, save_figure
 
-    plt = _pyplot()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(6, 4))
     for label, errors in curves.items():
         ax.plot(ks, 100 * np.median(np.asarray(errors), axis=0), marker="o", ms=3, label=label)
@@ -358,5 +358,5 @@ def plot_comparison(ks, curves: dict, path, title="Coding error against the numb
     ax.set_title(title)
     ax.grid(alpha=0.3, which="both")
     ax.legend()
-    _save(fig, path)
+    save_figure(fig, path)
     plt.close(fig)

@@ -7,7 +7,7 @@ node-major ``ux0 uy0 uz0 rx0 ry0 rz0 ux1 ...``. Units: mm, MPa, t/mm^3, so frequ
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 import scipy
@@ -15,6 +15,7 @@ import scipy.sparse as sp
 
 from . import eigen, shell
 from ..io.mesh import border_vertices
+from ..io.modes import ModalBasis
 
 BOUNDARIES = ("clamped", "pinned", "free")
 # The DOFs a border node's condition fixes (translations 0-2, rotations 3-5).
@@ -28,25 +29,6 @@ class Material:
     E_mpa: float = 210000.0
     nu: float = 0.3
     rho_t_per_mm3: float = 7.85e-9
-
-
-@dataclass
-class ModalBasis:
-    """Mass-orthonormal mode shapes of a shell surface, in the input's vertex order."""
-
-    vertices: np.ndarray  # (n, 3) mm
-    faces: np.ndarray  # (m, 3)
-    border: np.ndarray  # vertex indices
-    thickness: np.ndarray  # (m,) mm
-    frequency_hz: np.ndarray  # (k,) ascending
-    shapes: np.ndarray  # (k, n, 3) translations, mass-normalised over all DOFs
-    rotations: np.ndarray | None  # (k, n, 3) rad, or None when the solver has none
-    mass_translational: sp.csr_matrix  # (3n, 3n), DOF order x0 y0 z0 x1 ...
-    provenance: dict = field(default_factory=dict)
-
-    @property
-    def n_modes(self) -> int:
-        return len(self.frequency_hz)
 
 
 def _element_dofs(faces):

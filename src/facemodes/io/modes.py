@@ -5,6 +5,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import h5py
@@ -12,7 +13,25 @@ import numpy as np
 import scipy.sparse as sp
 
 from .atomic import replacing
-from ..fem.modal_basis import ModalBasis
+
+@dataclass
+class ModalBasis:
+    """Mass-orthonormal mode shapes of a shell surface, in the input's vertex order."""
+
+    vertices: np.ndarray  # (n, 3) mm
+    faces: np.ndarray  # (m, 3)
+    border: np.ndarray  # vertex indices
+    thickness: np.ndarray  # (m,) mm
+    frequency_hz: np.ndarray  # (k,) ascending
+    shapes: np.ndarray  # (k, n, 3) translations, mass-normalised over all DOFs
+    rotations: np.ndarray | None  # (k, n, 3) rad, or None when the solver has none
+    mass_translational: sp.csr_matrix  # (3n, 3n), DOF order x0 y0 z0 x1 ...
+    provenance: dict = field(default_factory=dict)
+
+    @property
+    def n_modes(self) -> int:
+        return len(self.frequency_hz)
+
 
 FORMAT = "facemodes-modes"
 FORMAT_VERSION = 1

@@ -23,7 +23,7 @@ import cv2
 import numpy as np
 
 from ..io.atomic import replacing
-from ..capture.phantom import Board
+from ..io.board import Board
 
 RIG_FORMAT = "facemodes-rig"
 RIG_VERSION = 1

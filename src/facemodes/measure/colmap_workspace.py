@@ -28,7 +28,7 @@ import cv2
 import numpy as np
 
 from ..io.atomic import replacing_dir
-from .reconstruct import Reconstruction, grid_mesh
+from ..io.neutral import Reconstruction, grid_mesh
 
 WORKSPACE_FORMAT = "facemodes-colmap-workspace"
 WORKSPACE_VERSION = 1

@@ -17,13 +17,13 @@ frame, mm.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from pathlib import Path
 
 import cv2
 import numpy as np
 import scipy.ndimage as ndi
 
 from . import correlation
+from ..io.neutral import MeasurementError, Reconstruction, write_neutral
 
 
 @dataclass
@@ -155,20 +155,6 @@ def sgbm_seed(left_r: np.ndarray, right_r: np.ndarray, rect: Rectification, near
     if report is not None:
         report.update(info)
     return d
-
-
-@dataclass
-class Reconstruction:
-    pixels: np.ndarray  # (n, 2) rectified left grid positions
-    matched: np.ndarray  # (n, 2) matched positions in the rectified right image
-    points: np.ndarray  # (n, 3) mm, left camera frame (NaN where not valid)
-    zncc: np.ndarray  # (n,)
-    valid: np.ndarray  # (n,) bool
-    grid_shape: tuple  # rows, columns of the grid
-    pixels_left: np.ndarray  # (n, 2) the grid points in the original (distorted) left image
-    status: np.ndarray | None = None  # (n,) why each point is not valid: an index into STATUS (0: valid)
-    seed_report: dict | None = None  # the disparity ranges searched (sgbm_seed)
-    coverage: dict | None = None  # the face region and how much of it was measured (face_coverage)
 
 
 # Why a grid point is not valid, the first check it failed (Reconstruction.status).
@@ -352,25 +338,6 @@ def coverage_cause(report: dict, seed_report: dict | None = None, near_mm=None, 
             f"too small for them (measure.subset_radius_px)")
 
 
-def grid_mesh(valid: np.ndarray, grid_shape: tuple) -> np.ndarray:
-    """Triangles (m, 3) over the grid, indices into the grid's points, using only valid corners; holes stay open."""
-    rows, cols = grid_shape
-    idx = np.arange(rows * cols).reshape(rows, cols)
-    a, b, c, d = idx[:-1, :-1].ravel(), idx[:-1, 1:].ravel(), idx[1:, :-1].ravel(), idx[1:, 1:].ravel()
-    tris = np.concatenate([np.stack([a, c, b], 1), np.stack([b, c, d], 1)])
-    return tris[valid[tris].all(axis=1)]
-
-
-# --- Files: the measured neutral (DIR/neutral.h5, DIR/neutral.ply, DIR/left.png); layout in docs/measurement-files.md.
-
-NEUTRAL_FORMAT = "facemodes-neutral"
-NEUTRAL_VERSION = 1
-
-
-class MeasurementError(ValueError):
-    """Measurement input that cannot be used; the message names the file and the problem."""
-
-
 def read_image_pair(left_path, right_path, rig: dict | None = None, rig_path="rig") -> tuple[np.ndarray, np.ndarray]:
     """Both images of a view, grey 8 bit; refused when missing, unreadable, of different sizes, or of another
     resolution than the rig's."""
@@ -395,76 +362,6 @@ def read_image_pair(left_path, right_path, rig: dict | None = None, rig_path="ri
         w, h = rig["image_size"]
         raise MeasurementError(f"{left_path} is {w1}x{h1} px but the rig file {rig_path} was calibrated at {w}x{h} px")
     return images[0], images[1]
-
-
-def neutral_mesh(rec: Reconstruction) -> tuple[np.ndarray, np.ndarray]:
-    """The measured neutral as a triangle mesh: its vertices are the valid grid points (in grid order), holes
-    left open. Valid points in no triangle (isolated measurements) are first marked not valid in `rec`."""
-    in_mesh = np.zeros(len(rec.valid), bool)
-    in_mesh[grid_mesh(rec.valid, rec.grid_shape).ravel()] = True
-    rec.valid &= in_mesh
-    rec.points[~rec.valid] = np.nan
-    index = np.full(len(rec.valid), -1)
-    index[rec.valid] = np.arange(rec.valid.sum())
-    return rec.points[rec.valid], index[grid_mesh(rec.valid, rec.grid_shape)]
-
-
-NEUTRAL_SET = ("neutral.h5", "neutral.ply", "left.png", "colmap")
-
-
-def write_neutral(directory, rec: Reconstruction, left_image: np.ndarray, attrs: dict | None = None,
-                  also=None) -> None:
-    """DIR/neutral.h5 (the measurement grid, which tracking reads), DIR/neutral.ply (the mesh, mm, left camera
-    frame) and DIR/left.png (the neutral left image tracking correlates from), and whatever `also(folder)` writes
-    (the COLMAP workspace), as one set: made in a temporary folder beside DIR with a manifest, then renamed into
-    place (facemodes.atomic.replacing_dir), so DIR never holds files of two runs."""
-    import h5py
-
-    from ..io.atomic import replacing_dir
-    from ..io.mesh import write_surface
-
-    with replacing_dir(directory, members=NEUTRAL_SET) as folder:
-        with h5py.File(folder / "neutral.h5", "w") as f:
-            f.attrs["format"], f.attrs["format_version"] = NEUTRAL_FORMAT, NEUTRAL_VERSION
-            f.attrs["units"] = "mm, left camera frame (x right, y down, z forward); px"
-            for key, value in (attrs or {}).items():
-                f.attrs[key] = value
-            f.attrs["grid_shape"] = np.array(rec.grid_shape)
-            vertices, faces = neutral_mesh(rec)
-            for name in ("pixels", "matched", "points", "zncc", "valid", "pixels_left"):
-                f.create_dataset(name, data=getattr(rec, name), track_times=False)
-        write_surface(folder / "neutral.ply", vertices, faces)
-        if not cv2.imwrite(str(folder / "left.png"), left_image):
-            raise OSError(f"{directory / 'left.png'}: could not write the image")
-        if also is not None:
-            also(folder)
-
-
-def read_neutral(directory) -> tuple[Reconstruction, np.ndarray]:
-    """The measurement grid and the neutral left image of a reconstruct output folder, refused unless both are
-    of the set written together (its manifest)."""
-    import h5py
-
-    from ..io.atomic import SetError, check_set
-
-    directory = Path(directory)
-    path = directory / "neutral.h5"
-    try:
-        with h5py.File(path, "r") as f:
-            if f.attrs.get("format") != NEUTRAL_FORMAT or f.attrs.get("format_version") != NEUTRAL_VERSION:
-                raise MeasurementError(f"{path}: not a facemodes neutral file of version {NEUTRAL_VERSION}")
-            data = {name: f[name][()] for name in ("pixels", "matched", "points", "zncc", "valid", "pixels_left")}
-            grid_shape = tuple(int(v) for v in f.attrs["grid_shape"])
-    except (OSError, KeyError) as exc:
-        raise MeasurementError(f"{path}: not a readable neutral file ({exc})") from exc
-    left = cv2.imread(str(directory / "left.png"), cv2.IMREAD_GRAYSCALE)
-    if left is None:
-        raise MeasurementError(f"{directory / 'left.png'}: missing or not a readable image")
-    try:
-        check_set(directory, ("neutral.h5", "left.png"))
-    except SetError as exc:
-        raise MeasurementError(str(exc)) from exc
-    return Reconstruction(grid_shape=grid_shape, **data), left
 
 
 def measure_neutral(rig_path, left_path, right_path, out_dir, step: int = 4, radius: int = 8, zncc_min: float = 0.9,

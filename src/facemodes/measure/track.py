@@ -12,7 +12,6 @@ at 1280 x 1024 (grid step 8 px, 21 px subsets): 0.019 mm RMS, no point over 0.13
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass
 from pathlib import Path
 
 import cv2
@@ -20,15 +19,9 @@ import numpy as np
 
 from . import correlation
 from ..progress import progress
-from .reconstruct import REFINE_ITERATIONS, Reconstruction, rectification, rectify, triangulate
-
-
-@dataclass
-class Track:
-    vertices: np.ndarray  # (n, 3) the neutral's measured points (NaN where the neutral is not valid)
-    displacement: np.ndarray  # (n, 3) mm
-    quality: np.ndarray  # (n,) the worse ZNCC of the two matches
-    valid: np.ndarray  # (n,) bool
+from ..io.neutral import MeasurementError, Reconstruction, read_neutral
+from ..io.take import Track, write_track
+from .reconstruct import REFINE_ITERATIONS, rectification, rectify, triangulate
 
 
 def track(rig: dict, neutral: Reconstruction, neutral_left: np.ndarray, take_left: np.ndarray,
@@ -83,51 +76,11 @@ def track(rig: dict, neutral: Reconstruction, neutral_left: np.ndarray, take_lef
     return Track(vertices, displacement, quality, valid)
 
 
-# --- The take file (HDF5), one row per vertex of the measured neutral (DIR/neutral.ply); docs/measurement-files.md.
-
-TAKE_FORMAT = "facemodes-take"
-TAKE_VERSION = 1
-
-
-def write_track(path, result: Track, neutral: Reconstruction, attrs: dict | None = None) -> None:
-    """`/vertices` (n, 3) mm, `/displacement` (n, 3) mm, `/quality` (n) ZNCC, `/valid` (n) bool, n the neutral
-    mesh's vertex count (its valid grid points, in order). Atomic."""
-    import h5py
-
-    from ..io.atomic import replacing
-
-    rows = neutral.valid
-    with replacing(path) as tmp, h5py.File(tmp, "w") as f:
-        f.attrs["format"], f.attrs["format_version"] = TAKE_FORMAT, TAKE_VERSION
-        f.attrs["units"] = "mm, left camera frame (x right, y down, z forward)"
-        for key, value in (attrs or {}).items():
-            f.attrs[key] = value
-        f.create_dataset("vertices", data=result.vertices[rows], track_times=False).attrs["units"] = "mm"
-        f.create_dataset("displacement", data=result.displacement[rows], track_times=False).attrs["units"] = "mm"
-        f.create_dataset("quality", data=result.quality[rows], track_times=False)
-        f.create_dataset("valid", data=result.valid[rows], track_times=False)
-
-
-def read_track(path) -> Track:
-    import h5py
-
-    from .reconstruct import MeasurementError
-
-    try:
-        with h5py.File(path, "r") as f:
-            if f.attrs.get("format") != TAKE_FORMAT or f.attrs.get("format_version") != TAKE_VERSION:
-                raise MeasurementError(f"{path}: not a facemodes take file of version {TAKE_VERSION}")
-            return Track(f["vertices"][()], f["displacement"][()], f["quality"][()], f["valid"][()].astype(bool))
-    except (OSError, KeyError) as exc:
-        raise MeasurementError(f"{path}: not a readable take file ({exc})") from exc
-
-
 def _check_same_rig(rig: dict, rig_path, neutral_dir) -> None:
     """A take is tracked with the rig its neutral was measured with (the neutral records the rig's checksum)."""
     import h5py
 
     from .calibrate import rig_sha256
-    from .reconstruct import MeasurementError
 
     with h5py.File(Path(neutral_dir) / "neutral.h5", "r") as f:
         recorded = f.attrs.get("rig_sha256")
@@ -140,7 +93,7 @@ def measure_take(rig_path, neutral_dir, left_path, right_path, out, radius: int 
                  attrs: dict | None = None, log=None) -> Track:
     """`facemodes track`: one take's images tracked from the measured neutral to the take file."""
     from .calibrate import CalibrationError, read_rig
-    from .reconstruct import MeasurementError, read_image_pair, read_neutral
+    from .reconstruct import read_image_pair
 
     try:
         rig = read_rig(rig_path)

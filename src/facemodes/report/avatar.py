@@ -153,7 +153,8 @@ def write_animation(folder, vertices, faces, displacement, frames: int = 12, nam
     coloured by displacement magnitude, titled with `note`, e.g. the coordinates used). Returns the paths written."""
     import meshio
 
-    from .figures import _pyplot, face_frame
+    from ..io.figure import pyplot
+    from .figures import face_frame
 
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
@@ -178,7 +179,7 @@ def write_animation(folder, vertices, faces, displacement, frames: int = 12, nam
                                  "each frame's time (0 to 1)")
         tmp.write_text(tmp.read_text().replace(heavy.name, f"{name}.h5"))
 
-    plt = _pyplot()
+    plt = pyplot()
     from matplotlib.animation import FuncAnimation, PillowWriter
 
     frame = face_frame(vertices)
@@ -238,9 +239,10 @@ def _draw(ax, vertices, faces, frame, values, displacement=None, cmap="gray", vm
 def front_view(vertices, faces, grey, displacement=None, size_px=(240, 300)) -> np.ndarray:
     """The textured, shaded front view of the neutral moved by `displacement`, as an RGB array (h, w, 3): the
     panel plot_avatars draws, on a fixed frame (the neutral's), so two views compare pixel by pixel."""
-    from .figures import _pyplot, face_frame
+    from ..io.figure import pyplot
+    from .figures import face_frame
 
-    plt = _pyplot()
+    plt = pyplot()
     frame = face_frame(vertices)
     moved = vertices if displacement is None else vertices + displacement
     fig = plt.figure(figsize=(size_px[0] / 100, size_px[1] / 100), dpi=100)
@@ -292,9 +294,10 @@ def plot_avatars(path, vertices, faces, avatar: Avatar, grey) -> None:
     """The textured avatar from the front, neutral and each expression synthesised from its semantic coordinates
     (top), and the same expressions coloured by displacement magnitude on one scale (bottom); each titled with
     its coordinate count and its error against the measured mean."""
-    from .figures import _pyplot, _save, face_frame
+    from ..io.figure import pyplot, save_figure
+    from .figures import face_frame
 
-    plt = _pyplot()
+    plt = pyplot()
     frame = face_frame(vertices)
     fields = avatar.displacement
     E = len(avatar.expressions)
@@ -315,7 +318,7 @@ def plot_avatars(path, vertices, faces, avatar: Avatar, grey) -> None:
     fig.suptitle(f"Avatar: each mean expression from {avatar.n_coordinates} semantic coordinates, true scale "
                  f"(texture: the neutral's left image; arrows: the motion in the picture's plane x {ARROW_SCALE:g})",
                  fontsize=9)
-    _save(fig, path)
+    save_figure(fig, path)
     plt.close(fig)
 
 
@@ -337,9 +340,10 @@ def plot_fields(path, vertices, faces, avatar: Avatar, displacement=None, valid=
     (measured nodes only; white where it was not measured), synthesised from its own coordinates."""
     import matplotlib.tri as mtri
 
-    from .figures import _pyplot, _save, face_frame
+    from ..io.figure import pyplot, save_figure
+    from .figures import face_frame
 
-    plt = _pyplot()
+    plt = pyplot()
     frame = face_frame(vertices)
     xy = (vertices - vertices.mean(axis=0)) @ frame[:2].T
     synthesised = avatar.displacement
@@ -390,7 +394,7 @@ def plot_fields(path, vertices, faces, avatar: Avatar, displacement=None, valid=
     fig.colorbar(error_art, cax=fig.add_axes([0.56, 0.05, 0.34, 0.015]), orientation="horizontal",
                  label="difference magnitude (mm)")
     fig.suptitle(f"Measured against synthesised from {avatar.n_coordinates} semantic coordinates", fontsize=10)
-    _save(fig, path)
+    save_figure(fig, path)
     plt.close(fig)
 
 

@@ -5,22 +5,8 @@ from __future__ import annotations
 import numpy as np
 
 from ..io.atomic import replacing
-from ..fem.modal_basis import ModalBasis
-
-
-def _pyplot():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
-def _save(fig, path) -> None:
-    """Save atomically so a crash never leaves half a picture that Snakemake would take as done."""
-    with replacing(path) as tmp:
-        fig.savefig(tmp, dpi=110, bbox_inches="tight")
+from ..io.figure import pyplot, save_figure
+from ..io.modes import ModalBasis
 
 
 def face_frame(vertices: np.ndarray) -> np.ndarray:
@@ -41,7 +27,7 @@ def face_frame(vertices: np.ndarray) -> np.ndarray:
 def plot_mode_shapes(basis: ModalBasis, path, n: int = 6, columns: int = 3) -> None:
     """The first `n` mode shapes, the front view of the face, coloured by displacement magnitude (as the paper's
     figure 5), each titled with its frequency in Hz."""
-    plt = _pyplot()
+    plt = pyplot()
     n = min(n, basis.n_modes)
     rows = int(np.ceil(n / columns))
     frame = face_frame(basis.vertices)
@@ -58,13 +44,13 @@ def plot_mode_shapes(basis: ModalBasis, path, n: int = 6, columns: int = 3) -> N
         ax.set_title(f"mode {i + 1}: {basis.frequency_hz[i]:.0f} Hz", fontsize=10)
     fig.colorbar(tpc, ax=axes.ravel().tolist(), shrink=0.6, label="|displacement| / max")
     fig.suptitle("Natural modes of the neutral face (front view)")
-    _save(fig, path)
+    save_figure(fig, path)
     plt.close(fig)
 
 
 def plot_frequencies(basis: ModalBasis, path, label: str | None = None) -> None:
     """Natural frequency against mode number."""
-    plt = _pyplot()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(6, 4))
     k = np.arange(1, basis.n_modes + 1)
     ax.plot(k, basis.frequency_hz, "o-", ms=3, label=label)
@@ -74,14 +60,14 @@ def plot_frequencies(basis: ModalBasis, path, label: str | None = None) -> None:
     ax.grid(alpha=0.3)
     if label:
         ax.legend()
-    _save(fig, path)
+    save_figure(fig, path)
     plt.close(fig)
 
 
 def plot_coordinates(stats, path, n_modes: int | None = None) -> None:
     """Coordinates against mode number for each expression, mean and take-to-take spread (the paper's figure 7):
     the first `n_modes` (None: all of them). Coordinates are in the units of the mass-normalised modes, mm sqrt(t)."""
-    plt = _pyplot()
+    plt = pyplot()
     k = stats.mean.shape[1] if n_modes is None else min(n_modes, stats.mean.shape[1])
     fig, axes = plt.subplots(len(stats.expressions), 1, figsize=(max(8.0, 0.16 * k), 2.2 * len(stats.expressions)),
                              sharex=True, squeeze=False)
@@ -99,14 +85,14 @@ def plot_coordinates(stats, path, n_modes: int | None = None) -> None:
     shown = "all" if k == stats.mean.shape[1] else f"the first {k} of"
     fig.suptitle(f"Expression coordinates ({shown} {stats.mean.shape[1]} modes): mean and standard deviation "
                  "over takes")
-    _save(fig, path)
+    save_figure(fig, path)
     plt.close(fig)
 
 
 def plot_truncation(ks, curves: dict, path) -> None:
     """Relative reconstruction error (mass norm) against the number of kept basis vectors, one line per basis;
     `curves` maps a label to (takes, len(ks)) errors; the line is the median over takes, the band min to max."""
-    plt = _pyplot()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(6, 4))
     for label, errors in curves.items():
         errors = 100 * np.asarray(errors)
@@ -118,12 +104,12 @@ def plot_truncation(ks, curves: dict, path) -> None:
     ax.set_ylim(0, 105)
     ax.grid(alpha=0.3)
     ax.legend()
-    _save(fig, path)
+    save_figure(fig, path)
     plt.close(fig)
 
 
 def plot_confusion(confusion, names, path, title="Leave-one-take-out recognition") -> None:
-    plt = _pyplot()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(4.5, 4))
     confusion = np.asarray(confusion)
     image = ax.imshow(confusion, cmap="Blues", vmin=0)
@@ -140,13 +126,13 @@ def plot_confusion(confusion, names, path, title="Leave-one-take-out recognition
     ax.set_ylabel("true")
     accuracy = np.trace(confusion) / max(confusion.sum(), 1)
     ax.set_title(f"{title}: {100 * accuracy:.0f} %", fontsize=10)
-    _save(fig, path)
+    save_figure(fig, path)
     plt.close(fig)
 
 
 def plot_calibration(rig: dict, path) -> None:
     """Per-view reprojection error of the rig calibration, left and right; views left out are marked."""
-    plt = _pyplot()
+    plt = pyplot()
     views = rig["views"]
     x = np.arange(len(views))
     fig, ax = plt.subplots(figsize=(max(6, 0.35 * len(views)), 3.5))
@@ -163,7 +149,7 @@ def plot_calibration(rig: dict, path) -> None:
     ax.set_title(f"{rig['backend']}: RMS {rig['rms_px']:.3f} px, epipolar {rig['epipolar_rms_px']:.3f} px",
                  fontsize=10)
     ax.legend()
-    _save(fig, path)
+    save_figure(fig, path)
     plt.close(fig)
 
 

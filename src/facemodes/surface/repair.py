@@ -374,7 +374,7 @@ def transfer_file(fe_surface, neutral_mesh, take_file, out, take_name: str, max_
     """`facemodes transfer`: one take file (per measured vertex) to a displacements file of one take on the FE
     surface's nodes. Returns the valid fraction."""
     from ..io.displacements import Displacements, write_displacements
-    from ..measure.track import read_track
+    from ..io.take import read_track
 
     fe_vertices, _ = meshlib.read_surface(fe_surface)
     filled = read_filled_flags(fe_surface)

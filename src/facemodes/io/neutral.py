@@ -1,0 +1,113 @@
+"""The measured neutral's files: DIR/neutral.h5 (the measurement grid), DIR/neutral.ply (the mesh) and DIR/left.png,
+written as one set; layout in docs/measurement-files.md."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+
+@dataclass
+class Reconstruction:
+    pixels: np.ndarray  # (n, 2) rectified left grid positions
+    matched: np.ndarray  # (n, 2) matched positions in the rectified right image
+    points: np.ndarray  # (n, 3) mm, left camera frame (NaN where not valid)
+    zncc: np.ndarray  # (n,)
+    valid: np.ndarray  # (n,) bool
+    grid_shape: tuple  # rows, columns of the grid
+    pixels_left: np.ndarray  # (n, 2) the grid points in the original (distorted) left image
+    status: np.ndarray | None = None  # (n,) why each point is not valid: an index into STATUS (0: valid)
+    seed_report: dict | None = None  # the disparity ranges searched (sgbm_seed)
+    coverage: dict | None = None  # the face region and how much of it was measured (face_coverage)
+
+
+def grid_mesh(valid: np.ndarray, grid_shape: tuple) -> np.ndarray:
+    """Triangles (m, 3) over the grid, indices into the grid's points, using only valid corners; holes stay open."""
+    rows, cols = grid_shape
+    idx = np.arange(rows * cols).reshape(rows, cols)
+    a, b, c, d = idx[:-1, :-1].ravel(), idx[:-1, 1:].ravel(), idx[1:, :-1].ravel(), idx[1:, 1:].ravel()
+    tris = np.concatenate([np.stack([a, c, b], 1), np.stack([b, c, d], 1)])
+    return tris[valid[tris].all(axis=1)]
+
+
+NEUTRAL_FORMAT = "facemodes-neutral"
+
+
+NEUTRAL_VERSION = 1
+
+
+class MeasurementError(ValueError):
+    """Measurement input that cannot be used; the message names the file and the problem."""
+
+
+def neutral_mesh(rec: Reconstruction) -> tuple[np.ndarray, np.ndarray]:
+    """The measured neutral as a triangle mesh: its vertices are the valid grid points (in grid order), holes
+    left open. Valid points in no triangle (isolated measurements) are first marked not valid in `rec`."""
+    in_mesh = np.zeros(len(rec.valid), bool)
+    in_mesh[grid_mesh(rec.valid, rec.grid_shape).ravel()] = True
+    rec.valid &= in_mesh
+    rec.points[~rec.valid] = np.nan
+    index = np.full(len(rec.valid), -1)
+    index[rec.valid] = np.arange(rec.valid.sum())
+    return rec.points[rec.valid], index[grid_mesh(rec.valid, rec.grid_shape)]
+
+
+NEUTRAL_SET = ("neutral.h5", "neutral.ply", "left.png", "colmap")
+
+
+def write_neutral(directory, rec: Reconstruction, left_image: np.ndarray, attrs: dict | None = None,
+                  also=None) -> None:
+    """DIR/neutral.h5 (the measurement grid, which tracking reads), DIR/neutral.ply (the mesh, mm, left camera
+    frame) and DIR/left.png (the neutral left image tracking correlates from), and whatever `also(folder)` writes
+    (the COLMAP workspace), as one set: made in a temporary folder beside DIR with a manifest, then renamed into
+    place (facemodes.atomic.replacing_dir), so DIR never holds files of two runs."""
+    import h5py
+
+    from .atomic import replacing_dir
+    from .mesh import write_surface
+
+    with replacing_dir(directory, members=NEUTRAL_SET) as folder:
+        with h5py.File(folder / "neutral.h5", "w") as f:
+            f.attrs["format"], f.attrs["format_version"] = NEUTRAL_FORMAT, NEUTRAL_VERSION
+            f.attrs["units"] = "mm, left camera frame (x right, y down, z forward); px"
+            for key, value in (attrs or {}).items():
+                f.attrs[key] = value
+            f.attrs["grid_shape"] = np.array(rec.grid_shape)
+            vertices, faces = neutral_mesh(rec)
+            for name in ("pixels", "matched", "points", "zncc", "valid", "pixels_left"):
+                f.create_dataset(name, data=getattr(rec, name), track_times=False)
+        write_surface(folder / "neutral.ply", vertices, faces)
+        if not cv2.imwrite(str(folder / "left.png"), left_image):
+            raise OSError(f"{directory / 'left.png'}: could not write the image")
+        if also is not None:
+            also(folder)
+
+
+def read_neutral(directory) -> tuple[Reconstruction, np.ndarray]:
+    """The measurement grid and the neutral left image of a reconstruct output folder, refused unless both are
+    of the set written together (its manifest)."""
+    import h5py
+
+    from .atomic import SetError, check_set
+
+    directory = Path(directory)
+    path = directory / "neutral.h5"
+    try:
+        with h5py.File(path, "r") as f:
+            if f.attrs.get("format") != NEUTRAL_FORMAT or f.attrs.get("format_version") != NEUTRAL_VERSION:
+                raise MeasurementError(f"{path}: not a facemodes neutral file of version {NEUTRAL_VERSION}")
+            data = {name: f[name][()] for name in ("pixels", "matched", "points", "zncc", "valid", "pixels_left")}
+            grid_shape = tuple(int(v) for v in f.attrs["grid_shape"])
+    except (OSError, KeyError) as exc:
+        raise MeasurementError(f"{path}: not a readable neutral file ({exc})") from exc
+    left = cv2.imread(str(directory / "left.png"), cv2.IMREAD_GRAYSCALE)
+    if left is None:
+        raise MeasurementError(f"{directory / 'left.png'}: missing or not a readable image")
+    try:
+        check_set(directory, ("neutral.h5", "left.png"))
+    except SetError as exc:
+        raise MeasurementError(str(exc)) from exc
+    return Reconstruction(grid_shape=grid_shape, **data), left

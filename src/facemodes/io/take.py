@@ -1,0 +1,55 @@
+"""The take file (HDF5), one row per vertex of the measured neutral (DIR/neutral.ply); docs/measurement-files.md."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .neutral import MeasurementError, Reconstruction
+
+
+@dataclass
+class Track:
+    vertices: np.ndarray  # (n, 3) the neutral's measured points (NaN where the neutral is not valid)
+    displacement: np.ndarray  # (n, 3) mm
+    quality: np.ndarray  # (n,) the worse ZNCC of the two matches
+    valid: np.ndarray  # (n,) bool
+
+
+TAKE_FORMAT = "facemodes-take"
+
+
+TAKE_VERSION = 1
+
+
+def write_track(path, result: Track, neutral: Reconstruction, attrs: dict | None = None) -> None:
+    """`/vertices` (n, 3) mm, `/displacement` (n, 3) mm, `/quality` (n) ZNCC, `/valid` (n) bool, n the neutral
+    mesh's vertex count (its valid grid points, in order). Atomic."""
+    import h5py
+
+    from .atomic import replacing
+
+    rows = neutral.valid
+    with replacing(path) as tmp, h5py.File(tmp, "w") as f:
+        f.attrs["format"], f.attrs["format_version"] = TAKE_FORMAT, TAKE_VERSION
+        f.attrs["units"] = "mm, left camera frame (x right, y down, z forward)"
+        for key, value in (attrs or {}).items():
+            f.attrs[key] = value
+        f.create_dataset("vertices", data=result.vertices[rows], track_times=False).attrs["units"] = "mm"
+        f.create_dataset("displacement", data=result.displacement[rows], track_times=False).attrs["units"] = "mm"
+        f.create_dataset("quality", data=result.quality[rows], track_times=False)
+        f.create_dataset("valid", data=result.valid[rows], track_times=False)
+
+
+def read_track(path) -> Track:
+    import h5py
+
+
+    try:
+        with h5py.File(path, "r") as f:
+            if f.attrs.get("format") != TAKE_FORMAT or f.attrs.get("format_version") != TAKE_VERSION:
+                raise MeasurementError(f"{path}: not a facemodes take file of version {TAKE_VERSION}")
+            return Track(f["vertices"][()], f["displacement"][()], f["quality"][()], f["valid"][()].astype(bool))
+    except (OSError, KeyError) as exc:
+        raise MeasurementError(f"{path}: not a readable take file ({exc})") from exc
