@@ -226,6 +226,28 @@ def test_editing_a_module_reruns_the_rules_that_use_it(workflow_copy):
                                            "plot_calibration": 1, "accuracy_table": 2, "all": 1}
 
 
+def test_editing_the_phantom_does_not_rerun_the_calibration_of_a_dataset_on_disk(workflow_copy):
+    # The phantom's images, now read as a dataset on disk (found by its layout, no sample sheet).
+    config = workflow_copy / "on_disk.yaml"
+    config.write_text(SMALL + "dataset: resources/phantom\n")
+    package = workflow_copy / "src" / "facemodes"
+    unedited = planned_jobs(workflow_copy, "--configfile", str(config))  # what earlier tests left to do
+    assert "calibrate" not in unedited
+    for edited, reruns_calibration in (("capture/phantom.py", False), ("capture/face.py", False),
+                                       ("measure/calibrate.py", True), ("io/board.py", True)):
+        module = package / edited
+        before = module.read_text()
+        module.write_text(before + "\n# an edit\n")
+        try:
+            jobs = planned_jobs(workflow_copy, "--configfile", str(config))
+        finally:
+            module.write_text(before)
+        assert ("calibrate" in jobs) == reruns_calibration, (edited, jobs)
+        if not reruns_calibration:  # nothing made from a dataset on disk depends on the phantom's code
+            assert jobs == unedited, edited
+    assert planned_jobs(workflow_copy, "--configfile", str(config)) == unedited  # the edits undone: nothing new
+
+
 def test_a_config_typo_is_refused_at_start_naming_the_key(workflow_copy):
     typo = workflow_copy / "typo.yaml"
     typo.write_text("modes: {n_modez: 3}\n")

@@ -10,15 +10,7 @@ rule synthesis:
         semantic="results/{actor}/semantic.h5",
         displacements="results/{actor}/displacements.h5",
         rig="results/rig.json",
-        code=package_code(
-            "report/avatar",
-            "report/gltf",
-            "report/viewer",
-            "coding/projection",
-            "io/mesh",
-            "report/figures",
-            "measure/reconstruct",
-        ),
+        code=package_code("synthesis"),
     output:
         avatar=directory("results/{actor}/avatar"),
         glb="results/{actor}/avatar.glb",

@@ -2,9 +2,7 @@ rule calibrate:
     """The stereo rig from the session's board images, once per rig."""
     input:
         calibration=CALIBRATION,
-        code=package_code(
-            "measure/calibrate", "measure/mrcal_backend", "capture/phantom"
-        ),
+        code=package_code("calibrate"),
     output:
         rig="results/rig.json",
     log:
@@ -27,7 +25,7 @@ rule plot_calibration:
     """Per-view reprojection errors of the rig's calibration."""
     input:
         rig="results/rig.json",
-        code=package_code("report/figures"),
+        code=package_code("plot_calibration"),
     output:
         figure=report(
             "results/figures/calibration.png",

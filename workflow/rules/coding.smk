@@ -3,7 +3,7 @@ rule project:
     input:
         modes="results/{actor}/modes.h5",
         displacement="results/{actor}/takes/{expression}/{take}/displacement.h5",
-        code=package_code("coding/projection", "io/displacements", "io/modes"),
+        code=package_code("project"),
     output:
         coordinates="results/{actor}/takes/{expression}/{take}/coordinates.h5",
     log:
@@ -26,7 +26,7 @@ rule gather_coordinates:
     """
     input:
         takes=actor_take_files("coordinates.h5"),
-        code=package_code("coding/projection"),
+        code=package_code("gather_coordinates"),
     output:
         coordinates="results/{actor}/coordinates.h5",
         table="results/{actor}/coordinates.csv",
@@ -50,7 +50,7 @@ rule statistics:
         modes="results/{actor}/modes.h5",
         displacements="results/{actor}/displacements.h5",
         coordinates="results/{actor}/coordinates.h5",
-        code=package_code("coding/projection", "report/figures"),
+        code=package_code("statistics"),
     output:
         statistics="results/{actor}/statistics.h5",
         table="results/{actor}/statistics.csv",
@@ -88,7 +88,7 @@ rule recognition:
     """Leave-one-take-out recognition of the actor's expressions from their coordinates."""
     input:
         coordinates="results/{actor}/coordinates.h5",
-        code=package_code("coding/projection", "report/figures"),
+        code=package_code("recognition"),
     output:
         table="results/{actor}/recognition.csv",
         figure=report(

@@ -2,6 +2,7 @@
 import csv
 import glob
 import os
+from pathlib import Path
 
 import jsonschema
 import yaml
@@ -9,6 +10,7 @@ from snakemake.utils import validate
 
 from facemodes.config import SCHEMA_PATH
 from facemodes.config import validate as validate_config
+from facemodes.layout import code_files, script_modules
 
 validate(config, schema=str(SCHEMA_PATH))
 # and what JSON Schema lets through: NaN, infinities, all-zero directions
@@ -134,10 +136,16 @@ wildcard_constraints:
     take="|".join(sorted({r["take"] for r in TAKES}) or ["none"]),
 
 
-def package_code(*modules):
-    """The package modules a rule's science comes from: declared as inputs, because Snakemake does not see
-    modules imported by scripts and editing one must rerun the rules that use it."""
-    return [os.path.join(ROOT, "src", "facemodes", f"{m}.py") for m in modules]
+def package_code(script):
+    """The package sources a rule's results depend on: the modules its script (scripts/SCRIPT.py) imports and every
+    package module those import in turn, read from the source (facemodes.layout). Declared as inputs because
+    Snakemake does not see modules imported by scripts; editing one reruns exactly the rules whose code reaches it
+    (the phantom's modules do not reach the calibration of a dataset on disk)."""
+    package = os.path.join(ROOT, "src", "facemodes")
+    modules = script_modules(
+        os.path.join(ROOT, "scripts", f"{script}.py"), root=Path(package)
+    )
+    return code_files(*modules, root=Path(package))
 
 
 def neutral_images(wildcards):

@@ -5,13 +5,7 @@ rule reconstruct:
     input:
         unpack(neutral_images),
         rig="results/rig.json",
-        code=package_code(
-            "measure/reconstruct",
-            "measure/correlation",
-            "measure/calibrate",
-            "io/mesh",
-            "measure/colmap_workspace",
-        ),
+        code=package_code("reconstruct"),
     output:
         mesh="results/{actor}/neutral/neutral.ply",
         grid="results/{actor}/neutral/neutral.h5",
@@ -42,12 +36,7 @@ rule track:
         rig="results/rig.json",
         grid="results/{actor}/neutral/neutral.h5",
         image="results/{actor}/neutral/left.png",
-        code=package_code(
-            "measure/track",
-            "measure/reconstruct",
-            "measure/correlation",
-            "measure/calibrate",
-        ),
+        code=package_code("track"),
     output:
         take="results/{actor}/takes/{expression}/{take}/track.h5",
     log:

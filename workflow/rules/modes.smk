@@ -3,16 +3,7 @@ rule modes:
     input:
         unpack(fitted_model),
         mesh="results/{actor}/face.ply",
-        code=package_code(
-            "fem/modal_basis",
-            "fem/shell",
-            "fem/eigen",
-            "fem/calculix",
-            "io/modes",
-            "io/mesh",
-            "config",
-            "coding/model_fit",
-        ),
+        code=package_code("modes"),
     output:
         modes="results/{actor}/modes.h5",
         vtu="results/{actor}/modes.vtu",
@@ -40,7 +31,7 @@ rule calculix_deck:
     input:
         unpack(fitted_model),
         mesh="results/{actor}/face.ply",
-        code=package_code("fem/calculix", "fem/modal_basis", "io/mesh", "config"),
+        code=package_code("calculix_deck"),
     output:
         deck="results/{actor}/calculix/{actor}.inp",
     log:
@@ -65,15 +56,7 @@ rule fit_model:
     input:
         mesh="results/{actor}/face.ply",
         displacements="results/{actor}/displacements.h5",
-        code=package_code(
-            "coding/model_fit",
-            "fem/modal_basis",
-            "fem/shell",
-            "fem/eigen",
-            "coding/projection",
-            "io/mesh",
-            "config",
-        ),
+        code=package_code("fit_model"),
     output:
         model="results/{actor}/model.yaml",
         figure=report(

@@ -1,13 +1,7 @@
 rule phantom:
     """The embedded capture session: calibration boards, every actor's neutral and takes, and the ground truth."""
     input:
-        code=package_code(
-            "capture/phantom",
-            "capture/face",
-            "capture/expressions",
-            "capture/ict_face",
-            "capture/camera_effects",
-        ),
+        code=package_code("phantom"),
         face_data=os.path.join(ROOT, "src", "facemodes", "data", "ict_face.npz"),
     output:
         truth=f"{PHANTOM}/truth.h5",

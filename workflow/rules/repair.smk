@@ -4,7 +4,7 @@ rule repair:
     """
     input:
         neutral="results/{actor}/neutral/neutral.ply",
-        code=package_code("surface/repair", "io/mesh"),
+        code=package_code("repair"),
     output:
         mesh="results/{actor}/face.ply",
         report="results/{actor}/face.repair.json",
@@ -30,9 +30,7 @@ rule transfer:
         mesh="results/{actor}/face.ply",
         neutral="results/{actor}/neutral/neutral.ply",
         take="results/{actor}/takes/{expression}/{take}/track.h5",
-        code=package_code(
-            "surface/repair", "io/mesh", "io/displacements", "measure/track"
-        ),
+        code=package_code("transfer"),
     output:
         displacements="results/{actor}/takes/{expression}/{take}/displacement.h5",
     log:
@@ -54,7 +52,7 @@ rule gather_displacements:
     """The actor's takes in one displacements file (takes x nodes x 3, mask), which the coding stage reads."""
     input:
         takes=actor_take_files("displacement.h5"),
-        code=package_code("io/displacements"),
+        code=package_code("gather_displacements"),
     output:
         displacements="results/{actor}/displacements.h5",
     log:
@@ -76,7 +74,7 @@ rule accuracy:
         neutral="results/{actor}/neutral/neutral.ply",
         mesh="results/{actor}/face.ply",
         displacements="results/{actor}/displacements.h5",
-        code=package_code("capture/phantom", "surface/repair", "io/displacements"),
+        code=package_code("accuracy"),
     output:
         table=report(
             "results/{actor}/accuracy.csv",

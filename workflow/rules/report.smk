@@ -2,7 +2,7 @@ rule plot_modes:
     """The first mode shapes coloured by displacement magnitude, and frequency against mode number."""
     input:
         modes="results/{actor}/modes.h5",
-        code=package_code("report/figures"),
+        code=package_code("plot_modes"),
     output:
         shapes=report(
             "results/{actor}/figures/mode_shapes.png",
@@ -34,7 +34,7 @@ rule accuracy_table:
     """The accuracy table against the phantom's truth as a page the report shows (it offers a CSV for download only)."""
     input:
         table="results/{actor}/accuracy.csv",
-        code=package_code("report/figures"),
+        code=package_code("accuracy_table"),
     output:
         page=report(
             "results/{actor}/accuracy.html",
