@@ -6,14 +6,17 @@ from facemodes.io.displacements import read_displacements
 from facemodes.io.modes import read_modes
 from facemodes.io.provenance import provenance
 from facemodes.scripting import logged
+from facemodes.io.coordinates import read_coordinates
+from facemodes.io.semantic import write_semantic
+from facemodes.io.statistics import write_statistics
 
 with logged(snakemake.log[0]):
     basis = read_modes(snakemake.input.modes)
-    p, takes = coding.read_coordinates(snakemake.input.coordinates)
+    p, takes = read_coordinates(snakemake.input.coordinates)
     d = read_displacements(snakemake.input.displacements, n_vertices=len(basis.vertices))
     names = [t.split("/")[0] for t in takes]
     stats = coding.expression_statistics(p.coordinates, names)
-    coding.write_statistics(snakemake.output.statistics, snakemake.output.table, stats, basis.frequency_hz,
+    write_statistics(snakemake.output.statistics, snakemake.output.table, stats, basis.frequency_hz,
                             provenance(snakemake.config))
     report.plot_coordinates(stats, snakemake.output.coordinates_figure, snakemake.params.figures["coordinate_modes"])
 
@@ -22,7 +25,7 @@ with logged(snakemake.log[0]):
     order, means = coding.expression_means(d.displacement, d.valid, [t.split("/")[0] for t in d.takes],
                                            basis.shapes, M)
     semantic_shapes = coding.semantic_basis(means, basis.shapes, M)
-    coding.write_semantic(snakemake.output.semantic, order, means, semantic_shapes, provenance(snakemake.config))
+    write_semantic(snakemake.output.semantic, order, means, semantic_shapes, provenance(snakemake.config))
 
     ks = np.unique(np.linspace(1, basis.n_modes, min(basis.n_modes, 25)).astype(int))
     _, natural = coding.truncation_error(basis.shapes, M, d.displacement, d.valid, ks)

@@ -9,10 +9,11 @@ from facemodes.io.displacements import read_displacements
 from facemodes.io.modes import read_modes
 from facemodes.measure.reconstruct import read_image_pair
 from facemodes.scripting import logged
+from facemodes.io.semantic import read_semantic
 
 with logged(snakemake.log[0]):
     basis = read_modes(snakemake.input.modes)
-    names, principal, semantic_shapes = coding.read_semantic(snakemake.input.semantic)
+    names, principal, semantic_shapes = read_semantic(snakemake.input.semantic)
     d = read_displacements(snakemake.input.displacements, n_vertices=len(basis.vertices))
     rig = calibrate.read_rig(snakemake.input.rig)
     M = basis.mass_translational

@@ -9,6 +9,8 @@ from facemodes.capture import expressions, face
 from facemodes.coding import projection as coding
 from facemodes.fem import modal_basis as fem
 from facemodes.io.displacements import Displacements, read_displacements, write_displacements
+from facemodes.io.coordinates import gather_coordinates, read_coordinates, write_coordinates
+from facemodes.io.statistics import read_statistics, write_statistics
 
 CFG = config.load()
 SHAPE = face.actor_shape(1)
@@ -152,7 +154,7 @@ def test_cli_projects_and_synthesizes(tmp_path, actor):
     fields = coding.synthesize(basis.shapes, c)
     write_displacements(tmp_path / "d.h5", Displacements(fields, True, ["smile/take1", "sad/take1"]))
     assert main(["project", str(tmp_path / "modes.h5"), str(tmp_path / "d.h5"), "--out", str(tmp_path / "c.h5")]) == 0
-    p, takes = coding.read_coordinates(tmp_path / "c.h5")
+    p, takes = read_coordinates(tmp_path / "c.h5")
     assert takes == ["smile/take1", "sad/take1"] and np.allclose(p.coordinates, c, atol=1e-8)
     assert main(["synthesize", str(tmp_path / "modes.h5"), str(tmp_path / "c.h5"), "--take", "sad/take1",
                  "--out", str(tmp_path / "sad.ply")]) == 0
@@ -166,8 +168,8 @@ def test_statistics_files_round_trip(tmp_path, actor):
     basis, names, fields = actor
     stats = coding.expression_statistics(coding.project(basis.shapes, basis.mass_translational, fields).coordinates,
                                          names)
-    coding.write_statistics(tmp_path / "s.h5", tmp_path / "s.csv", stats, basis.frequency_hz)
-    back = coding.read_statistics(tmp_path / "s.h5")
+    write_statistics(tmp_path / "s.h5", tmp_path / "s.csv", stats, basis.frequency_hz)
+    back = read_statistics(tmp_path / "s.h5")
     assert back.expressions == stats.expressions
     for name in ("n_takes", "mean", "std", "reliability"):
         assert np.array_equal(getattr(back, name), getattr(stats, name))
@@ -184,11 +186,11 @@ def test_per_take_coordinates_gather_into_the_actors_file(tmp_path):
     paths = []
     for t in range(3):
         paths.append(tmp_path / f"take{t}.h5")
-        coding.write_coordinates(paths[-1], coding.project(shapes, M, fields[t]), [f"smile/take{t}"], np.arange(k))
-    joined, takes, hz = coding.gather_coordinates(paths)
+        write_coordinates(paths[-1], coding.project(shapes, M, fields[t]), [f"smile/take{t}"], np.arange(k))
+    joined, takes, hz = gather_coordinates(paths)
     assert takes == ["smile/take0", "smile/take1", "smile/take2"]
     assert np.allclose(joined.coordinates, whole.coordinates, rtol=1e-12, atol=1e-12)
     assert np.allclose(joined.residual, whole.residual) and np.array_equal(hz, np.arange(k))
-    coding.write_coordinates(tmp_path / "other.h5", coding.project(shapes[:4], M, fields[0]), ["sad/take1"])
+    write_coordinates(tmp_path / "other.h5", coding.project(shapes[:4], M, fields[0]), ["sad/take1"])
     with pytest.raises(ValueError, match="other.h5: coordinates in another basis"):
-        coding.gather_coordinates(paths + [tmp_path / "other.h5"])
+        gather_coordinates(paths + [tmp_path / "other.h5"])

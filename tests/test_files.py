@@ -14,6 +14,9 @@ from facemodes.cli import main
 from facemodes.io.displacements import Displacements, write_displacements
 from facemodes.info import describe
 from facemodes.io.modes import write_modes
+from facemodes.io.coordinates import read_coordinates, read_coordinates_csv, write_coordinates_csv
+from facemodes.io.semantic import read_semantic, write_semantic
+from facemodes.io.statistics import write_statistics
 
 
 @pytest.fixture(scope="module")
@@ -37,13 +40,13 @@ def small(tmp_path_factory):
 def test_the_per_take_table_round_trips_to_the_coordinates_file_bit_for_bit(small, tmp_path):
     work, basis, takes = small
     assert main(["project", str(work / "modes.h5"), str(work / "d.h5"), "--out", str(tmp_path / "c.h5")]) == 0
-    p, names = coding.read_coordinates(tmp_path / "c.h5")
-    coding.write_coordinates_csv(tmp_path / "c.csv", p, names)
+    p, names = read_coordinates(tmp_path / "c.h5")
+    write_coordinates_csv(tmp_path / "c.csv", p, names)
     lines = (tmp_path / "c.csv").read_text().splitlines()
     assert lines[0] == "take,expression,residual,valid_fraction,condition," + ",".join(
         f"c{i:03d}" for i in range(1, 11))
     assert [line.split(",")[:2] for line in lines[1:]] == [[t, t.split("/")[0]] for t in takes]
-    back, back_names = coding.read_coordinates_csv(tmp_path / "c.csv")
+    back, back_names = read_coordinates_csv(tmp_path / "c.csv")
     assert back_names == names
     for name in ("coordinates", "residual", "valid_fraction", "condition"):
         assert np.array_equal(getattr(back, name), getattr(p, name)), name
@@ -51,10 +54,10 @@ def test_the_per_take_table_round_trips_to_the_coordinates_file_bit_for_bit(smal
     # A table that is not one is refused, naming the file.
     (tmp_path / "x.csv").write_text("a,b\n1,2\n")
     with pytest.raises(ValueError, match="x.csv: not a facemodes per-take coordinates table"):
-        coding.read_coordinates_csv(tmp_path / "x.csv")
+        read_coordinates_csv(tmp_path / "x.csv")
     (tmp_path / "y.csv").write_text(lines[0] + "\n" + lines[1] + ",7\n")
     with pytest.raises(ValueError, match="y.csv, line 2: 16 values, the header has 15"):
-        coding.read_coordinates_csv(tmp_path / "y.csv")
+        read_coordinates_csv(tmp_path / "y.csv")
 
 
 def test_project_writes_what_the_out_extension_says_or_refuses(small, tmp_path, capsys):
@@ -62,8 +65,8 @@ def test_project_writes_what_the_out_extension_says_or_refuses(small, tmp_path, 
     args = ["project", str(work / "modes.h5"), str(work / "d.h5"), "--out"]
     assert main(args + [str(tmp_path / "c.csv")]) == 0
     assert main(args + [str(tmp_path / "c.h5")]) == 0
-    from_csv, names = coding.read_coordinates_csv(tmp_path / "c.csv")
-    from_h5, _ = coding.read_coordinates(tmp_path / "c.h5")
+    from_csv, names = read_coordinates_csv(tmp_path / "c.csv")
+    from_h5, _ = read_coordinates(tmp_path / "c.h5")
     assert names == takes and np.array_equal(from_csv.coordinates, from_h5.coordinates)
     assert not h5py.is_hdf5(tmp_path / "c.csv")
     capsys.readouterr()
@@ -76,12 +79,12 @@ def test_project_writes_what_the_out_extension_says_or_refuses(small, tmp_path, 
 def test_info_names_the_kind_format_version_and_provenance(small, tmp_path, capsys):
     work, basis, takes = small
     assert main(["project", str(work / "modes.h5"), str(work / "d.h5"), "--out", str(tmp_path / "c.h5")]) == 0
-    p, _ = coding.read_coordinates(tmp_path / "c.h5")
+    p, _ = read_coordinates(tmp_path / "c.h5")
     stats = coding.expression_statistics(p.coordinates, [t.split("/")[0] for t in takes])
-    coding.write_statistics(tmp_path / "s.h5", tmp_path / "s.csv", stats, basis.frequency_hz, {"config_sha256": "2" * 64})
-    coding.write_semantic(tmp_path / "sem.h5", stats.expressions, np.zeros((2, len(basis.vertices), 3)), basis.shapes,
+    write_statistics(tmp_path / "s.h5", tmp_path / "s.csv", stats, basis.frequency_hz, {"config_sha256": "2" * 64})
+    write_semantic(tmp_path / "sem.h5", stats.expressions, np.zeros((2, len(basis.vertices), 3)), basis.shapes,
                           {"config_sha256": "3" * 64})
-    coding.write_coordinates_csv(tmp_path / "c.csv", p, takes)
+    write_coordinates_csv(tmp_path / "c.csv", p, takes)
     expected = {work / "modes.h5": ("modal basis", "facemodes-modes", "300 nodes"),
                 work / "d.h5": ("displacements", "facemodes-displacements", "4 takes on 300 nodes"),
                 tmp_path / "c.h5": ("coordinates", "facemodes-coordinates", "4 takes (smile, sad), 10 coordinates"),
@@ -100,7 +103,7 @@ def test_info_names_the_kind_format_version_and_provenance(small, tmp_path, caps
     assert main(["info", "--json", str(tmp_path / "sem.h5"), str(work / "modes.h5")]) == 0
     both = json.loads(capsys.readouterr().out)
     assert [d["format_version"] for d in both] == [2, 1] and both[0]["provenance"]["config_sha256"] == "3" * 64
-    assert coding.read_semantic(tmp_path / "sem.h5")[0] == ["smile", "sad"]
+    assert read_semantic(tmp_path / "sem.h5")[0] == ["smile", "sad"]
 
 
 def test_info_refuses_what_is_not_a_facemodes_file(tmp_path, capsys):
@@ -119,9 +122,9 @@ def test_info_refuses_what_is_not_a_facemodes_file(tmp_path, capsys):
 def test_animate_makes_every_expressions_animation(small, tmp_path):
     work, basis, takes = small
     assert main(["project", str(work / "modes.h5"), str(work / "d.h5"), "--out", str(tmp_path / "c.h5")]) == 0
-    p, _ = coding.read_coordinates(tmp_path / "c.h5")
+    p, _ = read_coordinates(tmp_path / "c.h5")
     stats = coding.expression_statistics(p.coordinates, [t.split("/")[0] for t in takes])
-    coding.write_statistics(tmp_path / "s.h5", tmp_path / "s.csv", stats, basis.frequency_hz)
+    write_statistics(tmp_path / "s.h5", tmp_path / "s.csv", stats, basis.frequency_hz)
     assert main(["animate", str(work / "modes.h5"), str(tmp_path / "s.h5"), "--out", str(tmp_path / "anim"),
                  "--frames", "4"]) == 0
     import meshio
@@ -143,7 +146,7 @@ def test_animate_makes_every_expressions_animation(small, tmp_path):
                  "--only", "angry/take1"]) == 2
     # The semantic file's mean fields, whole.
     fields = np.random.default_rng(5).standard_normal((2, len(basis.vertices), 3))
-    coding.write_semantic(tmp_path / "sem.h5", ["smile", "sad"], fields, basis.shapes)
+    write_semantic(tmp_path / "sem.h5", ["smile", "sad"], fields, basis.shapes)
     assert main(["animate", str(work / "modes.h5"), str(tmp_path / "sem.h5"), "--out", str(tmp_path / "sem"),
                  "--only", "sad", "--frames", "2"]) == 0
     with meshio.xdmf.TimeSeriesReader(str(tmp_path / "sem" / "sad.xdmf")) as reader:

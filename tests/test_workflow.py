@@ -10,6 +10,8 @@ import numpy as np
 import pytest
 
 from facemodes.io.modes import read_modes
+from facemodes.io.coordinates import read_coordinates, read_coordinates_csv
+from facemodes.io.semantic import read_semantic
 
 ROOT = Path(__file__).resolve().parents[1]
 BIN = Path(sys.executable).parent
@@ -101,11 +103,10 @@ def test_the_run_makes_every_actors_modes_and_figures(workflow_copy):
 
 
 def test_the_per_take_table_beside_the_coordinates_file_holds_the_same_numbers(workflow_copy):
-    from facemodes.coding import projection as coding
 
     for actor in ("ann", "bob"):
-        p, takes = coding.read_coordinates(workflow_copy / "results" / actor / "coordinates.h5")
-        back, back_takes = coding.read_coordinates_csv(workflow_copy / "results" / actor / "coordinates.csv")
+        p, takes = read_coordinates(workflow_copy / "results" / actor / "coordinates.h5")
+        back, back_takes = read_coordinates_csv(workflow_copy / "results" / actor / "coordinates.csv")
         assert back_takes == takes == [f"{e}/take{t}" for e in ("smile", "sad") for t in (1, 2)]
         for name in ("coordinates", "residual", "valid_fraction", "condition"):
             assert np.array_equal(getattr(back, name), getattr(p, name)), (actor, name)
@@ -356,11 +357,10 @@ def test_the_avatar_files_keep_what_the_docs_promise(workflow_copy):
     import meshio
     import pygltflib
 
-    from facemodes.coding import projection as coding
     from facemodes.report import avatar
 
     actor = workflow_copy / "results" / "ann"
-    names, principal, _ = coding.read_semantic(actor / "semantic.h5")
+    names, principal, _ = read_semantic(actor / "semantic.h5")
     assert names == ["smile", "sad"]
     vtu = meshio.read(actor / "modes.vtu")
     assert np.array_equal(vtu.field_data["frequency_hz"], read_modes(actor / "modes.h5").frequency_hz)

@@ -198,6 +198,7 @@ def _coordinates_kind(path: Path) -> str:
 
 
 def cmd_project(args) -> None:
+    from .io.coordinates import write_coordinates, write_coordinates_csv
     from .coding import projection as coding
     from . import config as cfg
     from .io.displacements import read_displacements
@@ -211,11 +212,11 @@ def cmd_project(args) -> None:
     p = coding.project(basis.shapes, basis.mass_translational, d.displacement, d.valid, tikhonov=tikhonov,
                        method=args.method or config["coding"]["method"])
     if out_kind == "csv":
-        coding.write_coordinates_csv(args.out, p, d.takes)
+        write_coordinates_csv(args.out, p, d.takes)
     else:
         from .io.provenance import provenance
 
-        coding.write_coordinates(args.out, p, d.takes, basis.frequency_hz,
+        write_coordinates(args.out, p, d.takes, basis.frequency_hz,
                                  provenance(config, modes_mesh_sha256=basis.provenance["mesh_sha256"],
                                             modes_file=str(args.modes), displacements_file=str(args.displacements)))
     for take, r, v, c in zip(d.takes, p.residual, p.valid_fraction, p.condition):
@@ -223,12 +224,13 @@ def cmd_project(args) -> None:
 
 
 def cmd_synthesize(args) -> None:
+    from .io.coordinates import read_coordinates
     from .coding import projection as coding
     from .io.mesh import write_surface
     from .io.modes import read_modes
 
     basis = read_modes(args.modes)
-    p, takes = coding.read_coordinates(args.coordinates)
+    p, takes = read_coordinates(args.coordinates)
     import h5py
 
     with h5py.File(args.coordinates, "r") as f:
@@ -267,6 +269,9 @@ def cmd_info(args) -> None:
 
 
 def cmd_animate(args) -> None:
+    from .io.coordinates import read_coordinates
+    from .io.semantic import read_semantic
+    from .io.statistics import read_statistics
     import h5py
     import numpy as np
 
@@ -278,17 +283,17 @@ def cmd_animate(args) -> None:
     with h5py.File(args.coordinates, "r") as f:
         fmt = f.attrs.get("format")
     if fmt == "facemodes-statistics":
-        stats = coding.read_statistics(args.coordinates)
+        stats = read_statistics(args.coordinates)
         names, rows = stats.expressions, stats.mean
         what = "expression"
     elif fmt == "facemodes-coordinates":
-        p, names = coding.read_coordinates(args.coordinates)
+        p, names = read_coordinates(args.coordinates)
         rows = p.coordinates
         what = "take"
     elif fmt == "facemodes-semantic":
         # The actor's mean expression fields themselves (hole-free), which the semantic basis starts from: all of
         # the measured motion, where the natural modes' coordinates keep only part of it.
-        names, fields, _ = coding.read_semantic(args.coordinates)
+        names, fields, _ = read_semantic(args.coordinates)
         if args.n_modes is not None:
             raise ValueError(f"{args.coordinates}: --n-modes applies to coordinates, a semantic file holds the "
                              "expression fields themselves")

@@ -78,7 +78,7 @@ def _modes(path, attrs):
 
 
 def _coordinates(path, attrs):
-    from .coding.projection import read_coordinates
+    from .io.coordinates import read_coordinates
 
     p, takes = read_coordinates(path)
     expressions = sorted(set(t.split("/")[0] for t in takes), key=[t.split("/")[0] for t in takes].index)
@@ -116,7 +116,7 @@ def _neutral(path, attrs):
 
 
 def _statistics(path, attrs):
-    from .coding.projection import read_statistics
+    from .io.statistics import read_statistics
 
     s = read_statistics(path)
     return "expression statistics", [f"{len(s.expressions)} expressions, {s.mean.shape[1]} coordinates each",
@@ -125,7 +125,7 @@ def _statistics(path, attrs):
 
 
 def _semantic(path, attrs):
-    from .coding.projection import read_semantic
+    from .io.semantic import read_semantic
 
     names, principal, shapes = read_semantic(path)
     return "semantic basis", [f"{len(shapes)} semantic modes on {shapes.shape[1]} nodes, starting from the "
@@ -209,7 +209,7 @@ def _csv(path: Path) -> FileInfo:
         first = f.readline().strip()
     beside = f"provenance: in {path.with_suffix('.h5').name} beside it" if path.with_suffix(".h5").exists() else ""
     if first.startswith("take,expression,"):
-        from .coding.projection import read_coordinates_csv
+        from .io.coordinates import read_coordinates_csv
 
         p, takes = read_coordinates_csv(path)
         return FileInfo(str(path), "coordinates table (one row per take)",

@@ -24,6 +24,7 @@ import numpy as np
 from . import expressions, face, ict_face
 from ..io.atomic import replacing
 from ..io.board import Board
+from ..io.header import write_header
 from ..io.mesh import vertex_normals
 
 COARSE = 3  # expression fields are evaluated on a grid this many times coarser, then upsampled
@@ -613,7 +614,7 @@ def write_dataset(out, seed=0, actors=2, takes=3, image_size=(1280, 1024), noise
     bar = progress(total=(1 + chessboard) * n_boards + n_actors * (1 + len(expression_names) * takes),
                    desc="phantom", unit="pair")  # one step per image pair rendered
     with replacing(out / "truth.h5") as truth_tmp, h5py.File(truth_tmp, "w") as f:
-        f.attrs["format"], f.attrs["format_version"] = "facemodes-phantom-truth", 1
+        write_header(f.attrs, "facemodes-phantom-truth", 1)
         f.attrs["seed"], f.attrs["noise_grey_levels"] = seed, noise
         f.attrs["variation"], f.attrs["head_motion_deg"], f.attrs["head_motion_mm"] = variation, head_motion_deg, head_motion_mm
         f.attrs["expressions"] = list(expression_names)

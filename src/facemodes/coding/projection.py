@@ -6,24 +6,12 @@ a displacement field V is (n, 3) mm, flattened in the same order. The mass inner
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from pathlib import Path
-
-import h5py
 import numpy as np
 import scipy.linalg
 import scipy.sparse as sp
 
-from ..io.atomic import replacing
-
-
-@dataclass
-class Projection:
-    coordinates: np.ndarray  # (takes, k)
-    residual: np.ndarray  # (takes,) |V - Q c|_M / |V|_M over the valid nodes
-    valid_fraction: np.ndarray  # (takes,)
-    condition: np.ndarray  # (takes,) condition number of the fit's normal matrix
-    method: str
+from ..io.coordinates import Projection
+from ..io.statistics import ExpressionStatistics
 
 
 def _flat(shapes: np.ndarray) -> np.ndarray:
@@ -144,15 +132,6 @@ def synthesize(shapes, coordinates) -> np.ndarray:
 
 
 # ---------------------------------------------------------------- per-actor statistics
-
-
-@dataclass
-class ExpressionStatistics:
-    expressions: list[str]
-    n_takes: np.ndarray  # (E,)
-    mean: np.ndarray  # (E, k)
-    std: np.ndarray  # (E, k), sample standard deviation over takes (0 with one take)
-    reliability: np.ndarray  # (E,) |std| / |mean|: spread of the actor's expression relative to its mean
 
 
 def expression_statistics(coordinates: np.ndarray, expressions: list[str]) -> ExpressionStatistics:
@@ -293,167 +272,3 @@ def leave_one_take_out(coordinates: np.ndarray, expressions: list[str]) -> tuple
     return float(np.trace(confusion) / confusion.sum()), confusion, names
 
 
-# ---------------------------------------------------------------- the coordinates file
-
-COORDINATES_FORMAT = "facemodes-coordinates"
-COORDINATES_VERSION = 1
-
-
-def write_coordinates(path, projection: Projection, takes: list[str], frequency_hz=None, attrs=None) -> None:
-    """Atomic write of the coordinates file; layout in docs/coding-files.md."""
-    with replacing(path) as tmp, h5py.File(tmp, "w") as f:
-        f.attrs["format"] = COORDINATES_FORMAT
-        f.attrs["format_version"] = COORDINATES_VERSION
-        f.attrs["method"] = projection.method
-        for key, value in (attrs or {}).items():
-            f.attrs[key] = value
-        opts = dict(track_times=False)
-        f.create_dataset("coordinates", data=projection.coordinates, **opts)
-        f.create_dataset("residual", data=projection.residual, **opts)
-        f.create_dataset("valid_fraction", data=projection.valid_fraction, **opts)
-        f.create_dataset("condition", data=projection.condition, **opts)
-        f.create_dataset("takes", data=np.array(takes, dtype=h5py.string_dtype()), **opts)
-        if frequency_hz is not None:
-            f.create_dataset("frequency_hz", data=np.asarray(frequency_hz), **opts)
-
-
-def read_coordinates(path) -> tuple[Projection, list[str]]:
-    path = Path(path)
-    with h5py.File(path, "r") as f:
-        if f.attrs.get("format") != COORDINATES_FORMAT:
-            raise ValueError(f"{path}: not a facemodes coordinates file")
-        p = Projection(f["coordinates"][()], f["residual"][()], f["valid_fraction"][()], f["condition"][()],
-                       str(f.attrs["method"]))
-        takes = [t.decode() if isinstance(t, bytes) else str(t) for t in f["takes"][()]]
-    return p, takes
-
-
-TAKES_CSV_COLUMNS = ("take", "expression", "residual", "valid_fraction", "condition")
-
-
-def write_coordinates_csv(path, projection: Projection, takes: list[str]) -> None:
-    """The coordinates file as a table a spreadsheet, R or pandas opens: one row per take, columns take,
-    expression, residual, valid_fraction, condition, then c001 ... (the coordinates, mm sqrt(t)). Numbers are
-    written in their shortest exact form, so reading the table back gives the HDF5 file's values bit for bit.
-    Atomic; layout in docs/coding-files.md."""
-    import csv
-
-    k = projection.coordinates.shape[1]
-    width = max(3, len(str(k)))
-    with replacing(path) as tmp, open(tmp, "w", newline="") as f:
-        w = csv.writer(f, lineterminator="\n")
-        w.writerow([*TAKES_CSV_COLUMNS, *(f"c{i + 1:0{width}d}" for i in range(k))])
-        for t, take in enumerate(takes):
-            numbers = (projection.residual[t], projection.valid_fraction[t], projection.condition[t],
-                       *projection.coordinates[t])
-            w.writerow([take, take.split("/")[0], *(repr(float(x)) for x in numbers)])
-
-
-def read_coordinates_csv(path, method: str = "unknown") -> tuple[Projection, list[str]]:
-    """The table write_coordinates_csv writes (the projection's method is not in it: `method`)."""
-    import csv
-
-    path = Path(path)
-    with open(path, newline="") as f:
-        rows = list(csv.reader(f))
-    if not rows or tuple(rows[0][: len(TAKES_CSV_COLUMNS)]) != TAKES_CSV_COLUMNS:
-        raise ValueError(f"{path}: not a facemodes per-take coordinates table (expected the header "
-                         f"{','.join(TAKES_CSV_COLUMNS)},c001,...)")
-    for line, row in enumerate(rows[1:], start=2):
-        if len(row) != len(rows[0]):
-            raise ValueError(f"{path}, line {line}: {len(row)} values, the header has {len(rows[0])}")
-    try:
-        values = np.array([[float(x) for x in row[2:]] for row in rows[1:]]).reshape(len(rows) - 1, -1)
-    except ValueError as exc:
-        raise ValueError(f"{path}: a value that is not a number ({exc})") from None
-    p = Projection(values[:, 3:], values[:, 0], values[:, 1], values[:, 2], method)
-    return p, [row[0] for row in rows[1:]]
-
-
-def gather_coordinates(paths) -> tuple[Projection, list[str], np.ndarray | None]:
-    """Per-take coordinates files stacked into one, in the given order (the actor's file); they must come from the
-    same basis: the same number of coordinates, method and frequencies."""
-    parts, names, frequency = [], [], None
-    for path in paths:
-        p, takes = read_coordinates(path)
-        with h5py.File(path, "r") as f:
-            hz = f["frequency_hz"][()] if "frequency_hz" in f else None
-        if parts:
-            first = parts[0]
-            same_basis = p.coordinates.shape[1] == first.coordinates.shape[1] and p.method == first.method and (
-                (hz is None) == (frequency is None) and (hz is None or np.array_equal(hz, frequency)))
-            if not same_basis:
-                raise ValueError(f"{path}: coordinates in another basis than {paths[0]} "
-                                 f"({p.coordinates.shape[1]} {p.method} coordinates against "
-                                 f"{first.coordinates.shape[1]} {first.method})")
-        else:
-            frequency = hz
-        parts.append(p)
-        names += takes
-    if not parts:
-        raise ValueError("no coordinates files to gather")
-    joined = Projection(*(np.concatenate([getattr(p, k) for p in parts]) for k in
-                          ("coordinates", "residual", "valid_fraction", "condition")), parts[0].method)
-    return joined, names, frequency
-
-
-def write_statistics(h5_path, csv_path, stats: ExpressionStatistics, frequency_hz=None, attrs=None) -> None:
-    """Per-actor expression statistics as HDF5 and as a long CSV table (expression, mode, frequency, mean, std)
-    that a spreadsheet opens; both written atomically."""
-    with replacing(h5_path) as tmp, h5py.File(tmp, "w") as f:
-        f.attrs["format"] = "facemodes-statistics"
-        f.attrs["format_version"] = 1
-        for key, value in (attrs or {}).items():
-            f.attrs[key] = value
-        opts = dict(track_times=False)
-        f.create_dataset("expressions", data=np.array(stats.expressions, dtype=h5py.string_dtype()), **opts)
-        for name in ("n_takes", "mean", "std", "reliability"):
-            f.create_dataset(name, data=getattr(stats, name), **opts)
-    k = stats.mean.shape[1]
-    freq = np.full(k, np.nan) if frequency_hz is None else np.asarray(frequency_hz)[:k]
-    lines = ["expression,n_takes,reliability,mode,frequency_hz,mean,std"]
-    for e, name in enumerate(stats.expressions):
-        for i in range(k):
-            lines.append(f"{name},{stats.n_takes[e]},{stats.reliability[e]:.6g},{i + 1},{freq[i]:.6g},"
-                         f"{stats.mean[e, i]:.9g},{stats.std[e, i]:.9g}")
-    with replacing(csv_path) as tmp:
-        tmp.write_text("\n".join(lines) + "\n")
-
-
-def read_statistics(path) -> ExpressionStatistics:
-    """The statistics file that write_statistics writes."""
-    with h5py.File(path, "r") as f:
-        if f.attrs.get("format") != "facemodes-statistics":
-            raise ValueError(f"{path}: not a facemodes statistics file")
-        names = [n.decode() if isinstance(n, bytes) else str(n) for n in f["expressions"][()]]
-        return ExpressionStatistics(names, f["n_takes"][()], f["mean"][()], f["std"][()], f["reliability"][()])
-
-
-def write_semantic(path, expressions: list[str], principal: np.ndarray, shapes: np.ndarray, attrs=None) -> None:
-    """The semantic basis: the principal expression fields it starts from (E x n x 3, mm) and its shapes
-    (k' x n x 3, mass-orthonormal over the translational DOFs). Atomic."""
-    with replacing(path) as tmp, h5py.File(tmp, "w") as f:
-        f.attrs["format"] = "facemodes-semantic"
-        f.attrs["format_version"] = 2
-        for key, value in (attrs or {}).items():
-            f.attrs[key] = value
-        opts = dict(track_times=False)
-        f.create_dataset("expressions", data=np.array(expressions, dtype=h5py.string_dtype()), **opts)
-        f.create_dataset("principal", data=principal, **opts).attrs["units"] = "mm"
-        f.create_dataset("shapes", data=shapes, **opts)
-
-
-def read_semantic(path) -> tuple[list[str], np.ndarray, np.ndarray]:
-    """The semantic basis file that write_semantic writes: (expressions, principal (E, n, 3) mm, shapes (k', n, 3))."""
-    path = Path(path)
-    with h5py.File(path, "r") as f:
-        if f.attrs.get("format") != "facemodes-semantic":
-            raise ValueError(f"{path}: not a facemodes semantic basis file (format attribute {f.attrs.get('format')!r})")
-        version = int(f.attrs.get("format_version", -1))
-        if version != 2:
-            raise ValueError(f"{path}: semantic basis file version {version}, this facemodes reads version 2")
-        try:
-            names = [n.decode() if isinstance(n, bytes) else str(n) for n in f["expressions"][()]]
-            return names, f["principal"][()], f["shapes"][()]
-        except KeyError as exc:
-            raise ValueError(f"{path}: missing dataset ({exc})") from None

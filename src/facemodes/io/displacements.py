@@ -13,6 +13,7 @@ import h5py
 import numpy as np
 
 from .atomic import replacing
+from .header import write_header
 
 FORMAT = "facemodes-displacements"
 FORMAT_VERSION = 1
@@ -47,10 +48,7 @@ class Displacements:
 def write_displacements(path, d: Displacements) -> None:
     """Atomic write: a temporary name in the same folder, then rename."""
     with replacing(path) as tmp, h5py.File(tmp, "w") as f:
-        f.attrs["format"] = FORMAT
-        f.attrs["format_version"] = FORMAT_VERSION
-        for key, value in d.attrs.items():
-            f.attrs[key] = value
+        write_header(f.attrs, FORMAT, FORMAT_VERSION, d.attrs)
         f.create_dataset("displacement", data=d.displacement.astype("<f8"), track_times=False).attrs["units"] = "mm"
         f.create_dataset("valid", data=d.valid, track_times=False)
         f.create_dataset("takes", data=np.array(d.takes, dtype=h5py.string_dtype()), track_times=False)

@@ -13,6 +13,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from .atomic import replacing
+from .header import write_header
 
 @dataclass
 class ModalBasis:
@@ -52,8 +53,7 @@ def write_modes(path: str | os.PathLike, basis: ModalBasis, extra_provenance: di
     """Write `basis` to `path` atomically (a temporary name, then rename), with provenance attributes."""
     opts = dict(track_times=False)
     with replacing(path) as tmp, h5py.File(tmp, "w", track_order=True) as f:
-        f.attrs["format"] = FORMAT
-        f.attrs["format_version"] = FORMAT_VERSION
+        write_header(f.attrs, FORMAT, FORMAT_VERSION)
         prov = dict(basis.provenance)
         prov.update(extra_provenance or {})
         prov["mesh_sha256"] = mesh_sha256(basis.vertices, basis.faces)

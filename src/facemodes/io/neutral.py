@@ -9,6 +9,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from .header import is_format, write_header
+
 
 @dataclass
 class Reconstruction:
@@ -71,10 +73,8 @@ def write_neutral(directory, rec: Reconstruction, left_image: np.ndarray, attrs:
 
     with replacing_dir(directory, members=NEUTRAL_SET) as folder:
         with h5py.File(folder / "neutral.h5", "w") as f:
-            f.attrs["format"], f.attrs["format_version"] = NEUTRAL_FORMAT, NEUTRAL_VERSION
-            f.attrs["units"] = "mm, left camera frame (x right, y down, z forward); px"
-            for key, value in (attrs or {}).items():
-                f.attrs[key] = value
+            write_header(f.attrs, NEUTRAL_FORMAT, NEUTRAL_VERSION,
+                         {"units": "mm, left camera frame (x right, y down, z forward); px", **(attrs or {})})
             f.attrs["grid_shape"] = np.array(rec.grid_shape)
             vertices, faces = neutral_mesh(rec)
             for name in ("pixels", "matched", "points", "zncc", "valid", "pixels_left"):
@@ -97,7 +97,7 @@ def read_neutral(directory) -> tuple[Reconstruction, np.ndarray]:
     path = directory / "neutral.h5"
     try:
         with h5py.File(path, "r") as f:
-            if f.attrs.get("format") != NEUTRAL_FORMAT or f.attrs.get("format_version") != NEUTRAL_VERSION:
+            if not is_format(f.attrs, NEUTRAL_FORMAT, NEUTRAL_VERSION):
                 raise MeasurementError(f"{path}: not a facemodes neutral file of version {NEUTRAL_VERSION}")
             data = {name: f[name][()] for name in ("pixels", "matched", "points", "zncc", "valid", "pixels_left")}
             grid_shape = tuple(int(v) for v in f.attrs["grid_shape"])

@@ -6,6 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .header import is_format, write_header
 from .neutral import MeasurementError, Reconstruction
 
 
@@ -32,10 +33,8 @@ def write_track(path, result: Track, neutral: Reconstruction, attrs: dict | None
 
     rows = neutral.valid
     with replacing(path) as tmp, h5py.File(tmp, "w") as f:
-        f.attrs["format"], f.attrs["format_version"] = TAKE_FORMAT, TAKE_VERSION
-        f.attrs["units"] = "mm, left camera frame (x right, y down, z forward)"
-        for key, value in (attrs or {}).items():
-            f.attrs[key] = value
+        write_header(f.attrs, TAKE_FORMAT, TAKE_VERSION,
+                     {"units": "mm, left camera frame (x right, y down, z forward)", **(attrs or {})})
         f.create_dataset("vertices", data=result.vertices[rows], track_times=False).attrs["units"] = "mm"
         f.create_dataset("displacement", data=result.displacement[rows], track_times=False).attrs["units"] = "mm"
         f.create_dataset("quality", data=result.quality[rows], track_times=False)
@@ -48,7 +47,7 @@ def read_track(path) -> Track:
 
     try:
         with h5py.File(path, "r") as f:
-            if f.attrs.get("format") != TAKE_FORMAT or f.attrs.get("format_version") != TAKE_VERSION:
+            if not is_format(f.attrs, TAKE_FORMAT, TAKE_VERSION):
                 raise MeasurementError(f"{path}: not a facemodes take file of version {TAKE_VERSION}")
             return Track(f["vertices"][()], f["displacement"][()], f["quality"][()], f["valid"][()].astype(bool))
     except (OSError, KeyError) as exc:

@@ -16,6 +16,7 @@ import numpy as np
 
 from ..coding import projection as coding
 from ..io.atomic import replacing, replacing_all
+from ..io.header import write_header
 
 ANIMATION_FORMAT = "facemodes-animation"
 ANIMATION_VERSION = 1
@@ -171,10 +172,7 @@ def write_animation(folder, vertices, faces, displacement, frames: int = 12, nam
                 writer.write_data(float(s), point_data={"displacement": s * displacement})
         # meshio's heavy data has no attributes: say what it is, so that it is a documented facemodes file too.
         with h5py.File(heavy, "a") as f:
-            f.attrs["format"], f.attrs["format_version"] = ANIMATION_FORMAT, ANIMATION_VERSION
-            f.attrs["xdmf_file"] = xdmf.name
-            f.attrs["units"] = "mm"
-            f.attrs["frames"] = frames
+            write_header(f.attrs, ANIMATION_FORMAT, ANIMATION_VERSION, {"xdmf_file": xdmf.name, "units": "mm", "frames": frames})
             f.attrs["layout"] = ("data0: points (n x 3), data1: triangles (m x 3), data2...: displacement (n x 3) at "
                                  "each frame's time (0 to 1)")
         tmp.write_text(tmp.read_text().replace(heavy.name, f"{name}.h5"))

@@ -1,0 +1,122 @@
+"""The coordinates file (HDF5) and its per-take table (CSV): an expression's coordinates in a modal basis;
+layout in docs/coding-files.md."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+from .atomic import replacing
+from .csv import read_table, write_table
+from .header import is_format, write_header
+
+
+@dataclass
+class Projection:
+    coordinates: np.ndarray  # (takes, k)
+    residual: np.ndarray  # (takes,) |V - Q c|_M / |V|_M over the valid nodes
+    valid_fraction: np.ndarray  # (takes,)
+    condition: np.ndarray  # (takes,) condition number of the fit's normal matrix
+    method: str
+
+
+COORDINATES_FORMAT = "facemodes-coordinates"
+
+
+COORDINATES_VERSION = 1
+
+
+
+def write_coordinates(path, projection: Projection, takes: list[str], frequency_hz=None, attrs=None) -> None:
+    """Atomic write of the coordinates file; layout in docs/coding-files.md."""
+    with replacing(path) as tmp, h5py.File(tmp, "w") as f:
+        write_header(f.attrs, COORDINATES_FORMAT, COORDINATES_VERSION, {"method": projection.method, **(attrs or {})})
+        opts = dict(track_times=False)
+        f.create_dataset("coordinates", data=projection.coordinates, **opts)
+        f.create_dataset("residual", data=projection.residual, **opts)
+        f.create_dataset("valid_fraction", data=projection.valid_fraction, **opts)
+        f.create_dataset("condition", data=projection.condition, **opts)
+        f.create_dataset("takes", data=np.array(takes, dtype=h5py.string_dtype()), **opts)
+        if frequency_hz is not None:
+            f.create_dataset("frequency_hz", data=np.asarray(frequency_hz), **opts)
+
+
+
+def read_coordinates(path) -> tuple[Projection, list[str]]:
+    path = Path(path)
+    with h5py.File(path, "r") as f:
+        if not is_format(f.attrs, COORDINATES_FORMAT):
+            raise ValueError(f"{path}: not a facemodes coordinates file")
+        p = Projection(f["coordinates"][()], f["residual"][()], f["valid_fraction"][()], f["condition"][()],
+                       str(f.attrs["method"]))
+        takes = [t.decode() if isinstance(t, bytes) else str(t) for t in f["takes"][()]]
+    return p, takes
+
+
+TAKES_CSV_COLUMNS = ("take", "expression", "residual", "valid_fraction", "condition")
+
+
+
+def write_coordinates_csv(path, projection: Projection, takes: list[str]) -> None:
+    """The coordinates file as a table a spreadsheet, R or pandas opens: one row per take, columns take,
+    expression, residual, valid_fraction, condition, then c001 ... (the coordinates, mm sqrt(t)). Numbers are
+    written in their shortest exact form, so reading the table back gives the HDF5 file's values bit for bit.
+    Atomic; layout in docs/coding-files.md."""
+    k = projection.coordinates.shape[1]
+    width = max(3, len(str(k)))
+    rows = []
+    for t, take in enumerate(takes):
+        numbers = (projection.residual[t], projection.valid_fraction[t], projection.condition[t],
+                   *projection.coordinates[t])
+        rows.append([take, take.split("/")[0], *(repr(float(x)) for x in numbers)])
+    write_table(path, [*TAKES_CSV_COLUMNS, *(f"c{i + 1:0{width}d}" for i in range(k))], rows)
+
+
+
+def read_coordinates_csv(path, method: str = "unknown") -> tuple[Projection, list[str]]:
+    """The table write_coordinates_csv writes (the projection's method is not in it: `method`)."""
+    path = Path(path)
+    rows = read_table(path)
+    if not rows or tuple(rows[0][: len(TAKES_CSV_COLUMNS)]) != TAKES_CSV_COLUMNS:
+        raise ValueError(f"{path}: not a facemodes per-take coordinates table (expected the header "
+                         f"{','.join(TAKES_CSV_COLUMNS)},c001,...)")
+    for line, row in enumerate(rows[1:], start=2):
+        if len(row) != len(rows[0]):
+            raise ValueError(f"{path}, line {line}: {len(row)} values, the header has {len(rows[0])}")
+    try:
+        values = np.array([[float(x) for x in row[2:]] for row in rows[1:]]).reshape(len(rows) - 1, -1)
+    except ValueError as exc:
+        raise ValueError(f"{path}: a value that is not a number ({exc})") from None
+    p = Projection(values[:, 3:], values[:, 0], values[:, 1], values[:, 2], method)
+    return p, [row[0] for row in rows[1:]]
+
+
+
+def gather_coordinates(paths) -> tuple[Projection, list[str], np.ndarray | None]:
+    """Per-take coordinates files stacked into one, in the given order (the actor's file); they must come from the
+    same basis: the same number of coordinates, method and frequencies."""
+    parts, names, frequency = [], [], None
+    for path in paths:
+        p, takes = read_coordinates(path)
+        with h5py.File(path, "r") as f:
+            hz = f["frequency_hz"][()] if "frequency_hz" in f else None
+        if parts:
+            first = parts[0]
+            same_basis = p.coordinates.shape[1] == first.coordinates.shape[1] and p.method == first.method and (
+                (hz is None) == (frequency is None) and (hz is None or np.array_equal(hz, frequency)))
+            if not same_basis:
+                raise ValueError(f"{path}: coordinates in another basis than {paths[0]} "
+                                 f"({p.coordinates.shape[1]} {p.method} coordinates against "
+                                 f"{first.coordinates.shape[1]} {first.method})")
+        else:
+            frequency = hz
+        parts.append(p)
+        names += takes
+    if not parts:
+        raise ValueError("no coordinates files to gather")
+    joined = Projection(*(np.concatenate([getattr(p, k) for p in parts]) for k in
+                          ("coordinates", "residual", "valid_fraction", "condition")), parts[0].method)
+    return joined, names, frequency

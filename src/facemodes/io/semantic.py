@@ -1,0 +1,45 @@
+"""The semantic basis file (HDF5): the principal expression fields and the semantic modes made from them;
+layout in docs/coding-files.md."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+from .atomic import replacing
+from .header import is_format, write_header
+
+
+SEMANTIC_FORMAT = "facemodes-semantic"
+SEMANTIC_VERSION = 2
+
+
+def write_semantic(path, expressions: list[str], principal: np.ndarray, shapes: np.ndarray, attrs=None) -> None:
+    """The semantic basis: the principal expression fields it starts from (E x n x 3, mm) and its shapes
+    (k' x n x 3, mass-orthonormal over the translational DOFs). Atomic."""
+    with replacing(path) as tmp, h5py.File(tmp, "w") as f:
+        write_header(f.attrs, SEMANTIC_FORMAT, SEMANTIC_VERSION, attrs)
+        opts = dict(track_times=False)
+        f.create_dataset("expressions", data=np.array(expressions, dtype=h5py.string_dtype()), **opts)
+        f.create_dataset("principal", data=principal, **opts).attrs["units"] = "mm"
+        f.create_dataset("shapes", data=shapes, **opts)
+
+
+
+def read_semantic(path) -> tuple[list[str], np.ndarray, np.ndarray]:
+    """The semantic basis file that write_semantic writes: (expressions, principal (E, n, 3) mm, shapes (k', n, 3))."""
+    path = Path(path)
+    with h5py.File(path, "r") as f:
+        if not is_format(f.attrs, SEMANTIC_FORMAT):
+            raise ValueError(f"{path}: not a facemodes semantic basis file (format attribute {f.attrs.get('format')!r})")
+        version = int(f.attrs.get("format_version", -1))
+        if version != SEMANTIC_VERSION:
+            raise ValueError(f"{path}: semantic basis file version {version}, this facemodes reads version "
+                             f"{SEMANTIC_VERSION}")
+        try:
+            names = [n.decode() if isinstance(n, bytes) else str(n) for n in f["expressions"][()]]
+            return names, f["principal"][()], f["shapes"][()]
+        except KeyError as exc:
+            raise ValueError(f"{path}: missing dataset ({exc})") from None

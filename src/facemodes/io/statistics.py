@@ -1,0 +1,51 @@
+"""The per-actor expression statistics (HDF5, and a long CSV table); layout in docs/coding-files.md."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import h5py
+import numpy as np
+
+from .atomic import replacing
+from .csv import write_table
+from .header import is_format, write_header
+
+
+STATISTICS_FORMAT = "facemodes-statistics"
+STATISTICS_VERSION = 1
+
+
+@dataclass
+class ExpressionStatistics:
+    expressions: list[str]
+    n_takes: np.ndarray  # (E,)
+    mean: np.ndarray  # (E, k)
+    std: np.ndarray  # (E, k), sample standard deviation over takes (0 with one take)
+    reliability: np.ndarray  # (E,) |std| / |mean|: spread of the actor's expression relative to its mean
+
+
+
+def write_statistics(h5_path, csv_path, stats: ExpressionStatistics, frequency_hz=None, attrs=None) -> None:
+    """Per-actor expression statistics as HDF5 and as a long CSV table (expression, mode, frequency, mean, std)
+    that a spreadsheet opens; both written atomically."""
+    with replacing(h5_path) as tmp, h5py.File(tmp, "w") as f:
+        write_header(f.attrs, STATISTICS_FORMAT, STATISTICS_VERSION, attrs)
+        opts = dict(track_times=False)
+        f.create_dataset("expressions", data=np.array(stats.expressions, dtype=h5py.string_dtype()), **opts)
+        for name in ("n_takes", "mean", "std", "reliability"):
+            f.create_dataset(name, data=getattr(stats, name), **opts)
+    k = stats.mean.shape[1]
+    freq = np.full(k, np.nan) if frequency_hz is None else np.asarray(frequency_hz)[:k]
+    rows = [(name, stats.n_takes[e], f"{stats.reliability[e]:.6g}", i + 1, f"{freq[i]:.6g}", f"{stats.mean[e, i]:.9g}",
+             f"{stats.std[e, i]:.9g}") for e, name in enumerate(stats.expressions) for i in range(k)]
+    write_table(csv_path, ("expression", "n_takes", "reliability", "mode", "frequency_hz", "mean", "std"), rows)
+
+
+
+def read_statistics(path) -> ExpressionStatistics:
+    """The statistics file that write_statistics writes."""
+    with h5py.File(path, "r") as f:
+        if not is_format(f.attrs, STATISTICS_FORMAT):
+            raise ValueError(f"{path}: not a facemodes statistics file")
+        names = [n.decode() if isinstance(n, bytes) else str(n) for n in f["expressions"][()]]
+        return ExpressionStatistics(names, f["n_takes"][()], f["mean"][()], f["std"][()], f["reliability"][()])
