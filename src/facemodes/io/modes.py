@@ -5,6 +5,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import h5py
@@ -12,7 +13,26 @@ import numpy as np
 import scipy.sparse as sp
 
 from .atomic import replacing
-from .fem import ModalBasis
+from .header import write_header
+
+@dataclass
+class ModalBasis:
+    """Mass-orthonormal mode shapes of a shell surface, in the input's vertex order."""
+
+    vertices: np.ndarray  # (n, 3) mm
+    faces: np.ndarray  # (m, 3)
+    border: np.ndarray  # vertex indices
+    thickness: np.ndarray  # (m,) mm
+    frequency_hz: np.ndarray  # (k,) ascending
+    shapes: np.ndarray  # (k, n, 3) translations, mass-normalised over all DOFs
+    rotations: np.ndarray | None  # (k, n, 3) rad, or None when the solver has none
+    mass_translational: sp.csr_matrix  # (3n, 3n), DOF order x0 y0 z0 x1 ...
+    provenance: dict = field(default_factory=dict)
+
+    @property
+    def n_modes(self) -> int:
+        return len(self.frequency_hz)
+
 
 FORMAT = "facemodes-modes"
 FORMAT_VERSION = 1
@@ -33,8 +53,7 @@ def write_modes(path: str | os.PathLike, basis: ModalBasis, extra_provenance: di
     """Write `basis` to `path` atomically (a temporary name, then rename), with provenance attributes."""
     opts = dict(track_times=False)
     with replacing(path) as tmp, h5py.File(tmp, "w", track_order=True) as f:
-        f.attrs["format"] = FORMAT
-        f.attrs["format_version"] = FORMAT_VERSION
+        write_header(f.attrs, FORMAT, FORMAT_VERSION)
         prov = dict(basis.provenance)
         prov.update(extra_provenance or {})
         prov["mesh_sha256"] = mesh_sha256(basis.vertices, basis.faces)
