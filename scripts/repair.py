@@ -1,9 +1,8 @@
+from facemodes.config import arguments
 from facemodes.surface import repair
 from facemodes.scripting import logged
 
 with logged(snakemake.log[0]):
-    r = snakemake.params.repair
-    repaired = repair.repair_file(snakemake.input.neutral, snakemake.output.mesh, target_nodes=r["target_nodes"],
-                                  max_hole_fraction=r["max_hole_fraction"], crop_radius_mm=r["crop_radius_mm"],
-                                  log=print)
+    repaired = repair.repair_file(snakemake.input.neutral, snakemake.output.mesh, log=print,
+                                  **arguments({"repair": snakemake.params.repair}, "repair_file"))
     print(repaired.report.to_json())

@@ -20,11 +20,8 @@ with logged(snakemake.log[0]):
                             provenance(snakemake.config))
     report.plot_coordinates(stats, snakemake.output.coordinates_figure, snakemake.params.figures["coordinate_modes"])
 
-    # The semantic basis: the mean expression fields first, the natural modes made mass-orthogonal to them.
     M = basis.mass_translational
-    order, means = coding.expression_means(d.displacement, d.valid, [t.split("/")[0] for t in d.takes],
-                                           basis.shapes, M)
-    semantic_shapes = coding.semantic_basis(means, basis.shapes, M)
+    order, means, semantic_shapes = coding.semantic_modes(d.displacement, d.valid, d.takes, basis.shapes, M)
     write_semantic(snakemake.output.semantic, order, means, semantic_shapes, provenance(snakemake.config))
 
     ks = np.unique(np.linspace(1, basis.n_modes, min(basis.n_modes, 25)).astype(int))

@@ -72,3 +72,50 @@ def test_the_code_a_module_depends_on_follows_its_imports():
     assert not any(f.startswith(("capture/", "fem/", "coding/", "report/")) for f in files)
     fem = {str(Path(f).relative_to(layout.PACKAGE)) for f in layout.code_files("fem.modal_basis")}
     assert {"fem/shell.py", "fem/eigen.py"} <= fem
+
+
+# Each entry of the one configuration -> arguments mapping, and the function that takes those arguments.
+_ENTRY_POINTS = {
+    "measure_neutral": ("facemodes.measure.reconstruct", "measure_neutral"),
+    "measure_take": ("facemodes.measure.track", "measure_take"),
+    "repair_file": ("facemodes.surface.repair", "repair_file"),
+    "transfer_file": ("facemodes.surface.repair", "transfer_file"),
+    "project": ("facemodes.coding.projection", "project"),
+    "write_dataset": ("facemodes.capture.phantom", "write_dataset"),
+}
+
+
+def test_the_config_mapping_names_real_arguments_and_real_keys():
+    import importlib
+    import inspect
+
+    from facemodes import config
+
+    assert set(config.ARGUMENTS) == set(_ENTRY_POINTS)
+    for entry, (module, name) in _ENTRY_POINTS.items():
+        parameters = inspect.signature(getattr(importlib.import_module(module), name)).parameters
+        for argument, key in config.ARGUMENTS[entry].items():
+            assert argument in parameters, f"{module}.{name} has no argument {argument}"
+            config.key_schema(key)  # raises on a key the schema does not have
+    # The mapping reads a validated configuration: every key is there with its schema default.
+    defaults = config.validate({})
+    assert config.arguments(defaults, "measure_neutral")["radius"] == config.default("measure.subset_radius_px")
+
+
+def test_defaults_live_in_the_schema_only():
+    """A stage's default for a configured argument is the schema's, not a second number in the code."""
+    import importlib
+    import inspect
+
+    from facemodes import config
+
+    for entry, (module, name) in _ENTRY_POINTS.items():
+        parameters = inspect.signature(getattr(importlib.import_module(module), name)).parameters
+        for argument, key in config.ARGUMENTS[entry].items():
+            default = parameters[argument].default
+            if default is not inspect.Parameter.empty and default is not None:  # None: not given
+                schema_default = config.default(key)
+                if isinstance(schema_default, list):
+                    schema_default = tuple(schema_default)
+                assert default == schema_default, f"{module}.{name}({argument}={default!r}) but {key} " \
+                                                       f"defaults to {config.default(key)!r} in the schema"

@@ -26,16 +26,12 @@ def cmd_face(args) -> None:
 
 
 def cmd_phantom(args) -> None:
+    from . import config as cfg
     from .capture import camera_effects, phantom
 
     config = args.settings
-    p = config["phantom"]
     actors = args.actors if args.actors is not None else config["face"]["actors"]
-    phantom.write_dataset(args.out, seed=args.seed, actors=actors, takes=args.takes, image_size=tuple(args.size),
-                          noise=args.noise, n_boards=p["boards"],
-                          expression_names=p["expressions"], variation=p["variation"],
-                          head_motion_deg=p["head_motion_deg"], head_motion_mm=p["head_motion_mm"], log=_log,
-                          face_model=args.face, expression_shapes=p["expression_shapes"],
+    phantom.write_dataset(args.out, actors=actors, log=_log, **cfg.arguments(config, "write_dataset"),
                           camera=camera_effects.from_config(
                               {"vignetting": args.vignetting, "gamma": args.gamma, "contrast": args.contrast,
                                "lens_blur_px": args.lens_blur, "jpeg_quality": args.jpeg}, args.camera))
@@ -65,11 +61,8 @@ def cmd_reconstruct(args) -> None:
     from . import config as cfg
     from .measure import reconstruct
 
-    m = cfg.load(args.config)["measure"]
-    rec = reconstruct.measure_neutral(args.rig, args.left, args.right, args.out, step=m["step_px"],
-                                      radius=m["subset_radius_px"], zncc_min=m["zncc_min"], colmap=not args.no_colmap,
-                                      near_mm=m["near_mm"], far_mm=m["far_mm"], min_coverage=m["min_coverage"],
-                                      log=_log)
+    rec = reconstruct.measure_neutral(args.rig, args.left, args.right, args.out, colmap=not args.no_colmap, log=_log,
+                                      **cfg.arguments(args.settings, "measure_neutral"))
     _log(f"wrote {args.out}/neutral.ply and neutral.h5: {rec.valid.sum()} of {len(rec.valid)} grid points measured")
 
 
@@ -79,21 +72,18 @@ def cmd_track(args) -> None:
     from . import config as cfg
     from .measure import track
 
-    m = cfg.load(args.config)["measure"]
     take = Path(args.take)
-    result = track.measure_take(args.rig, args.neutral, take / "left.png", take / "right.png", args.out,
-                                radius=m["subset_radius_px"], zncc_min=m["zncc_min"], log=_log)
+    result = track.measure_take(args.rig, args.neutral, take / "left.png", take / "right.png", args.out, log=_log,
+                                **cfg.arguments(args.settings, "measure_take"))
     _log(f"wrote {args.out}: {result.valid.sum()} of {(~np.isnan(result.vertices[:, 0])).sum()} measured neutral "
          f"points tracked")
 
 
 def cmd_repair(args) -> None:
+    from . import config as cfg
     from .surface import repair
 
-    r = args.settings["repair"]
-    repaired = repair.repair_file(args.neutral, args.out, target_nodes=args.nodes,
-                                  max_hole_fraction=r["max_hole_fraction"], crop_radius_mm=r["crop_radius_mm"],
-                                  log=_log)
+    repaired = repair.repair_file(args.neutral, args.out, log=_log, **cfg.arguments(args.settings, "repair_file"))
     rep = repaired.report
     _log(f"wrote {args.out}: {rep.nodes} nodes, {len(rep.holes_filled)} holes filled, min angle "
          f"{rep.min_angle_deg:.1f} deg; report beside it")
@@ -103,9 +93,8 @@ def cmd_transfer(args) -> None:
     from . import config as cfg
     from .surface import repair
 
-    r = cfg.load(args.config)["repair"]
     fraction = repair.transfer_file(args.surface, args.neutral, args.take_file, args.out, args.name,
-                                    max_distance_mm=r["max_distance_mm"])
+                                    **cfg.arguments(args.settings, "transfer_file"))
     _log(f"wrote {args.out}: {100 * fraction:.0f} % of the FE nodes measured")
 
 
@@ -208,9 +197,8 @@ def cmd_project(args) -> None:
     out_kind = _coordinates_kind(args.out)  # refused before any work
     basis = read_modes(args.modes)
     d = read_displacements(args.displacements, n_vertices=len(basis.vertices))
-    tikhonov = config["coding"]["tikhonov"] if args.tikhonov is None else args.tikhonov
-    p = coding.project(basis.shapes, basis.mass_translational, d.displacement, d.valid, tikhonov=tikhonov,
-                       method=args.method or config["coding"]["method"])
+    p = coding.project(basis.shapes, basis.mass_translational, d.displacement, d.valid,
+                       **cfg.arguments(args.settings, "project"))
     if out_kind == "csv":
         write_coordinates_csv(args.out, p, d.takes)
     else:

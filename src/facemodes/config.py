@@ -104,3 +104,39 @@ def load(path: str | Path | None = None) -> dict:
 def checksum(config: dict) -> str:
     """A stable checksum of a configuration section, for provenance."""
     return hashlib.sha256(json.dumps(config, sort_keys=True).encode()).hexdigest()
+
+
+def default(key: str):
+    """A configuration key's default: the schema's (config.schema.yaml), the one place defaults live."""
+    return key_schema(key)["default"]
+
+
+# The one mapping from the configuration to each stage's arguments, for the command line and the workflow's scripts
+# alike: {entry point: {its keyword argument: the configuration key}}.
+ARGUMENTS = {
+    "measure_neutral": {"step": "measure.step_px", "radius": "measure.subset_radius_px",
+                        "zncc_min": "measure.zncc_min", "near_mm": "measure.near_mm", "far_mm": "measure.far_mm",
+                        "min_coverage": "measure.min_coverage"},
+    "measure_take": {"radius": "measure.subset_radius_px", "zncc_min": "measure.zncc_min"},
+    "repair_file": {"target_nodes": "repair.target_nodes", "max_hole_fraction": "repair.max_hole_fraction",
+                    "crop_radius_mm": "repair.crop_radius_mm"},
+    "transfer_file": {"max_distance_mm": "repair.max_distance_mm"},
+    "project": {"tikhonov": "coding.tikhonov", "method": "coding.method"},
+    "write_dataset": {"seed": "phantom.seed", "takes": "phantom.takes", "image_size": "phantom.image_size",
+                      "noise": "phantom.noise", "n_boards": "phantom.boards", "expression_names": "phantom.expressions",
+                      "variation": "phantom.variation", "head_motion_deg": "phantom.head_motion_deg",
+                      "head_motion_mm": "phantom.head_motion_mm", "face_model": "phantom.face",
+                      "expression_shapes": "phantom.expression_shapes"},
+}
+
+
+def arguments(config: dict, entry: str) -> dict:
+    """The keyword arguments of `entry` (a key of ARGUMENTS) from a validated configuration, or from the sections of
+    one that a workflow rule declares as its params ({"measure": ...})."""
+    out = {}
+    for argument, key in ARGUMENTS[entry].items():
+        value = config
+        for part in key.split("."):
+            value = value[part]
+        out[argument] = tuple(value) if argument == "image_size" else value
+    return out

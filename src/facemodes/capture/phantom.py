@@ -22,6 +22,7 @@ import cv2
 import numpy as np
 
 from . import expressions, face, ict_face
+from ..config import default
 from ..io.atomic import replacing
 from ..io.board import Board
 from ..io.header import write_header
@@ -570,9 +571,12 @@ def head_motion(seed: int, degrees: float, mm: float):
     return R, mm * direction / np.linalg.norm(direction)
 
 
-def write_dataset(out, seed=0, actors=2, takes=3, image_size=(1280, 1024), noise=1.0, n_boards=18,
-                  expression_names=expressions.EXPRESSIONS, variation=0.08, chessboard=True, head_motion_deg=0.0,
-                  head_motion_mm=0.0, log=None, face_model="ict", expression_shapes=None, camera=None) -> None:
+def write_dataset(out, seed=default("phantom.seed"), actors=2, takes=default("phantom.takes"),
+                  image_size=tuple(default("phantom.image_size")), noise=default("phantom.noise"),
+                  n_boards=default("phantom.boards"), expression_names=tuple(default("phantom.expressions")),
+                  variation=default("phantom.variation"), chessboard=True,
+                  head_motion_deg=default("phantom.head_motion_deg"), head_motion_mm=default("phantom.head_motion_mm"),
+                  log=None, face_model=default("phantom.face"), expression_shapes=None, camera=None) -> None:
     """A capture session as a real rig writes it (layout in docs/phantom.md) and DIR/truth.h5. `actors`: a count
     (actor1, actor2, ...) or a list of names. head_motion_deg/mm: a rigid head motion per take of that size (off
     by default); the truth's displacement then includes it, and the motion is stored beside it. face_model: "ict"

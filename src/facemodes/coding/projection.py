@@ -194,6 +194,13 @@ def semantic_basis(principal: np.ndarray, shapes: np.ndarray, M: sp.spmatrix, to
     return basis[:count].reshape(count, -1, 3)
 
 
+def semantic_modes(displacement: np.ndarray, valid: np.ndarray, takes, shapes: np.ndarray, M: sp.spmatrix):
+    """The actor's semantic basis from its takes ("EXPRESSION/TAKE" names): the mean expression fields first, the
+    natural modes made mass-orthogonal to them. Returns (expression names, means (E, n, 3), shapes (k', n, 3))."""
+    order, means = expression_means(displacement, valid, [t.split("/")[0] for t in takes], shapes, M)
+    return order, means, semantic_basis(means, shapes, M)
+
+
 def variation_modes(displacement, valid, expressions: list[str], means, M, n_modes: int) -> np.ndarray:
     """Within-expression variation modes (n_modes, n, 3): the principal components, in the mass product, of every
     take's deviation from its expression's mean (`means`, in the first-seen order of `expressions`), over the

@@ -34,6 +34,7 @@ import time
 
 import numpy as np
 
+from ..config import default
 from ..io.atomic import replacing
 
 __all__ = [
@@ -49,7 +50,7 @@ __all__ = [
 ]
 
 # Structural steel in mm / t / s / MPa.
-DEFAULT_MATERIAL = {"E": 210000.0, "nu": 0.3, "rho": 7.85e-9}
+DEFAULT_MATERIAL = {"E": default("material.E_mpa"), "nu": default("material.nu"), "rho": default("material.rho_t_per_mm3")}
 
 # DOFs ccx fixes per boundary kind.  On an expanded shell, fixing 1-3 of a
 # shell node holds only its mid-surface point (a hinge line); fixing the

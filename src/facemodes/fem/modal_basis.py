@@ -14,6 +14,7 @@ import scipy
 import scipy.sparse as sp
 
 from . import eigen, shell
+from ..config import default
 from ..io.mesh import border_vertices
 from ..io.modes import ModalBasis
 
@@ -26,9 +27,9 @@ _FIXED_PER_NODE = {"clamped": np.arange(6), "pinned": np.arange(3), "free": np.a
 class Material:
     """Isotropic elastic material; the default is the steel-like one the method uses."""
 
-    E_mpa: float = 210000.0
-    nu: float = 0.3
-    rho_t_per_mm3: float = 7.85e-9
+    E_mpa: float = default("material.E_mpa")
+    nu: float = default("material.nu")
+    rho_t_per_mm3: float = default("material.rho_t_per_mm3")
 
 
 def _element_dofs(faces):

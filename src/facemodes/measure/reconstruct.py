@@ -23,6 +23,7 @@ import numpy as np
 import scipy.ndimage as ndi
 
 from . import correlation
+from ..config import default
 from ..io.neutral import MeasurementError, Reconstruction, write_neutral
 
 
@@ -193,9 +194,11 @@ def triangulate(rect: Rectification, left_px: np.ndarray, right_px: np.ndarray) 
 REFINE_ITERATIONS = 8
 
 
-def reconstruct(rig: dict, left: np.ndarray, right: np.ndarray, step: int = 4, radius: int = 10,
-                zncc_min: float = 0.9, max_seed_change_px: float = 2.0, second_order: bool = True,
-                near_mm: float = 300.0, far_mm: float = 1200.0, log=None) -> Reconstruction:
+def reconstruct(rig: dict, left: np.ndarray, right: np.ndarray, step: int = default("measure.step_px"),
+                radius: int = default("measure.subset_radius_px"), zncc_min: float = default("measure.zncc_min"),
+                max_seed_change_px: float = 2.0, second_order: bool = True,
+                near_mm: float = default("measure.near_mm"), far_mm: float = default("measure.far_mm"),
+                log=None) -> Reconstruction:
     say = log or (lambda message: None)
     rect = rectification(rig)
     left_r, right_r = rectify(rect, left, "left"), rectify(rect, right, "right")
@@ -364,9 +367,11 @@ def read_image_pair(left_path, right_path, rig: dict | None = None, rig_path="ri
     return images[0], images[1]
 
 
-def measure_neutral(rig_path, left_path, right_path, out_dir, step: int = 4, radius: int = 8, zncc_min: float = 0.9,
-                    colmap: bool = True, attrs: dict | None = None, near_mm: float = 300.0, far_mm: float = 1200.0,
-                    min_coverage: float = 0.0, log=None) -> Reconstruction:
+def measure_neutral(rig_path, left_path, right_path, out_dir, step: int = default("measure.step_px"),
+                    radius: int = default("measure.subset_radius_px"), zncc_min: float = default("measure.zncc_min"),
+                    colmap: bool = True, attrs: dict | None = None, near_mm: float = default("measure.near_mm"),
+                    far_mm: float = default("measure.far_mm"), min_coverage: float = default("measure.min_coverage"),
+                    log=None) -> Reconstruction:
     """`facemodes reconstruct`: the rig file and the neutral's two images to DIR/neutral.{h5,ply}, DIR/left.png
     and, with `colmap`, a COLMAP workspace DIR/colmap (docs/colmap-workspace.md)."""
     from .calibrate import CalibrationError, read_rig

@@ -18,6 +18,7 @@ import cv2
 import numpy as np
 
 from . import correlation
+from ..config import default
 from ..progress import progress
 from ..io.neutral import MeasurementError, Reconstruction, read_neutral
 from ..io.take import Track, write_track
@@ -25,7 +26,8 @@ from .reconstruct import REFINE_ITERATIONS, rectification, rectify, triangulate
 
 
 def track(rig: dict, neutral: Reconstruction, neutral_left: np.ndarray, take_left: np.ndarray,
-          take_right: np.ndarray, radius: int = 10, zncc_min: float = 0.9, log=None) -> Track:
+          take_right: np.ndarray, radius: int = default("measure.subset_radius_px"),
+          zncc_min: float = default("measure.zncc_min"), log=None) -> Track:
     say = log or (lambda message: None)
     say(f"tracking {int(neutral.valid.sum())} neutral points")
     bar = progress(total=5, desc="track", unit="stage")  # the flow, then four correlation passes
@@ -89,8 +91,8 @@ def _check_same_rig(rig: dict, rig_path, neutral_dir) -> None:
                                f"calibration differs); track with the same rig file")
 
 
-def measure_take(rig_path, neutral_dir, left_path, right_path, out, radius: int = 8, zncc_min: float = 0.9,
-                 attrs: dict | None = None, log=None) -> Track:
+def measure_take(rig_path, neutral_dir, left_path, right_path, out, radius: int = default("measure.subset_radius_px"),
+                 zncc_min: float = default("measure.zncc_min"), attrs: dict | None = None, log=None) -> Track:
     """`facemodes track`: one take's images tracked from the measured neutral to the take file."""
     from .calibrate import CalibrationError, read_rig
     from .reconstruct import read_image_pair

@@ -25,6 +25,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..config import default
 from ..io import mesh as meshlib
 
 
@@ -100,7 +101,8 @@ def _keep_largest_piece(ms, name: str, comparable: float = 0.25) -> None:
     ms.add_mesh(pymeshlab.Mesh(v[used], index[f[keep]]))
 
 
-def repair(vertices, faces, target_nodes: int = 3000, max_hole_fraction: float = 0.5, crop_radius_mm=None,
+def repair(vertices, faces, target_nodes: int = default("repair.target_nodes"),
+           max_hole_fraction: float = default("repair.max_hole_fraction"), crop_radius_mm=default("repair.crop_radius_mm"),
            min_component_faces: int = 50, border_smoothing_steps: int = 10, remesh_iterations: int = 10,
            feature_deg: float = 179.0, min_angle_deg: float = 22.0, name: str = "mesh", log=None) -> Repaired:
     """The FE surface of a measured mesh (vertices (n, 3) mm, faces (m, 3)); `name` (its file) starts every error
@@ -320,7 +322,7 @@ def _fill_areas(v, f, fill_faces) -> list:
 
 
 def transfer(measured_vertices, measured_faces, displacement, valid, fe_vertices, in_filled_hole,
-             max_distance_mm: float = 0.5):
+             max_distance_mm: float = default("repair.max_distance_mm")):
     """A take's displacement carried from the measured neutral mesh to the FE nodes: each node takes the
     barycentric interpolation at its closest point on the measured mesh. A node is valid for the take only when it
     is not in a filled hole, lies within `max_distance_mm` of the measured surface, and all three measured
@@ -354,8 +356,9 @@ def read_filled_flags(path) -> np.ndarray:
     return np.asarray(mesh.point_data["in_filled_hole"]).astype(bool).ravel()
 
 
-def repair_file(neutral_path, out, target_nodes: int = 3000, max_hole_fraction: float = 0.5, crop_radius_mm=None,
-                log=None) -> Repaired:
+def repair_file(neutral_path, out, target_nodes: int = default("repair.target_nodes"),
+                max_hole_fraction: float = default("repair.max_hole_fraction"),
+                crop_radius_mm=default("repair.crop_radius_mm"), log=None) -> Repaired:
     """`facemodes repair`: the measured neutral mesh to the FE surface (PLY, with its report beside it)."""
     try:
         vertices, faces = meshlib.read_triangles(neutral_path)
@@ -369,7 +372,8 @@ def repair_file(neutral_path, out, target_nodes: int = 3000, max_hole_fraction: 
     return repaired
 
 
-def transfer_file(fe_surface, neutral_mesh, take_file, out, take_name: str, max_distance_mm: float = 0.5,
+def transfer_file(fe_surface, neutral_mesh, take_file, out, take_name: str,
+                  max_distance_mm: float = default("repair.max_distance_mm"),
                   attrs: dict | None = None) -> float:
     """`facemodes transfer`: one take file (per measured vertex) to a displacements file of one take on the FE
     surface's nodes. Returns the valid fraction."""
