@@ -124,9 +124,6 @@ def test_leave_one_take_out_recognition(actor):
     accuracy, confusion, order = coding.leave_one_take_out(p.coordinates, names)
     assert accuracy >= 0.95, confusion
     assert confusion.sum() == len(names) and order == list(expressions.EXPRESSIONS)
-    stats = coding.expression_statistics(p.coordinates, names)
-    corr = coding.correlations(p.coordinates, stats.mean, coding.gram(basis.shapes, basis.mass_translational))
-    assert np.all(np.argmax(corr, axis=1) == [order.index(n) for n in names])
 
 
 def test_displacements_file_round_trips_and_checks_the_mesh(tmp_path, actor):

@@ -258,14 +258,6 @@ def classify(coordinates: np.ndarray, stats: ExpressionStatistics, shrinkage: fl
     return np.array(stats.expressions)[np.argmin(d2, axis=1)]
 
 
-def correlations(coordinates: np.ndarray, principal: np.ndarray, G: np.ndarray) -> np.ndarray:
-    """Mass-norm correlation (cosine) of each take's field with each principal expression, (takes, E)."""
-    cross = coordinates @ G @ principal.T
-    norm_t = np.sqrt(np.einsum("ij,jk,ik->i", coordinates, G, coordinates))
-    norm_p = np.sqrt(np.einsum("ij,jk,ik->i", principal, G, principal))
-    return cross / np.outer(norm_t, norm_p)
-
-
 def leave_one_take_out(coordinates: np.ndarray, expressions: list[str]) -> tuple[float, np.ndarray, list[str]]:
     """Leave-one-take-out accuracy, the confusion matrix (true x predicted) and the expression order."""
     labels = np.array(expressions)

@@ -7,8 +7,9 @@ mm/sqrt(t).
 Facts this module relies on (measured with ccx 2.20):
 
 * ccx expands shell elements into solids (S3 -> C3D6 wedges, S6 -> C3D15).
-  Linear S3 wedges lock in bending (50-115 % too stiff on a clamped plate),
-  quadratic S6 is within about 1 %, hence S6 is the default.  S6 needs one
+  Linear S3 wedges lock in bending (far too stiff on a clamped plate), quadratic
+  S6 agrees with Leissa's clamped-plate frequencies (tests/test_calculix.py),
+  hence S6 is the default.  S6 needs one
   midside node per edge; these are added here and shared between the two
   faces of an edge.
 * With ``*NODE FILE, OUTPUT=2D`` ccx maps the results back onto the shell's

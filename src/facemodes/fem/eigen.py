@@ -32,7 +32,7 @@ import scipy.linalg.blas
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-# Spectrum slicing, as measured fastest on the 10,000-node face (bench/modes.py): modes a window aims for, vectors
+# Spectrum slicing, chosen as the fastest by bench/modes.py (docs/benchmarks.md): modes a window aims for, vectors
 # per block solve, a window's largest Krylov space in blocks (a window that needs more is halved, down to BLOCK
 # modes, and then the solve falls back to ARPACK), and the residual |S x - theta x|_M /
 # |theta| that counts as converged (the final Rayleigh-Ritz step on K and M brings the values to round-off).
@@ -205,8 +205,8 @@ def lowest_modes(K, M, n_modes, shift=0.0, tol=0.0, window=None, log=None):
         return lam, _fix_signs(X), {"method": "dense eigh", "factorization": "LAPACK"}
     complete = _condensation(K, massive)
     window = window or WINDOW
-    # Block Krylov on PARDISO, inertia-checked, at one shift or several: faster than ARPACK from 20 modes up on the
-    # 10,000-node face (bench/modes.py --arpack --modes 20, 50, 200).
+    # Block Krylov on PARDISO, inertia-checked, at one shift or several: faster than ARPACK on the face's bases
+    # (bench/modes.py --arpack; docs/benchmarks.md).
     if have_pardiso():
         try:
             with _openblas_on_one_thread():
@@ -368,8 +368,8 @@ def _orthogonalize(W, V, mass, H_sum):
 
     Classical Gram-Schmidt, repeated only when the block has lost so much of its size that one pass's rounding
     could show after normalisation (Daniel, Gragg, Kaufman and Stewart's test, on the block's smallest singular
-    value): on the 10,000-node face a few blocks in a hundred need it (`python bench/modes.py --no-ccx --profile`
-    counts the passes), so it does about half the products of classical Gram-Schmidt twice.
+    value): few blocks need it (`python bench/modes.py --no-ccx --profile` counts the passes), so it does far fewer
+    products than classical Gram-Schmidt twice.
     """
     MW = mass(W)
     scale = np.einsum("ij,ij->j", W, MW).max()

@@ -115,7 +115,7 @@ BENDING_DOFS = np.array([2, 3, 4, 8, 9, 10, 14, 15, 16])  # uz rx ry
 
 def _to_global(K_local: np.ndarray, R: np.ndarray) -> np.ndarray:
     """T^T K T with T = diag(R, ..., R), one 3 x 3 block per node and field, as two batched products with R alone
-    (a tenth of the time of the 18 x 18 products with T)."""
+    (much cheaper than the 18 x 18 products with T)."""
     m = len(R)
     right = np.matmul(K_local.reshape(m, 108, 3), R)  # rows (node a, k, node b), columns j
     return np.matmul(np.swapaxes(R, 1, 2)[:, None], right.reshape(m, 6, 3, 18)).reshape(m, 18, 18)
@@ -145,10 +145,8 @@ def element_mass(p, h, rho, kind="lumped", rotary_inertia=False):
 
     rotary_inertia: also rho*h^3/12*A on each rotation, the drilling one included (Mindlin's rotary inertia).
     Kirchhoff's theory, which the DKT element discretises, has none, and with it this model gains spurious modes
-    that are almost pure rotation (the drilling penalty and the rotary inertia oscillate against each other): on
-    the 10,000-node face with its 3 mm upper part, 75 of modes 120-200, all within 30.6-31.6 kHz, where the model
-    without it has plate modes up to 45 kHz (`python bench/modes.py --no-ccx --rotary-inertia` counts them). Off
-    by default.
+    that are almost pure rotation (the drilling penalty and the rotary inertia oscillate against each other;
+    `python bench/modes.py --no-ccx --rotary-inertia` counts them, docs/benchmarks.md). Off by default.
     """
     _, _, area = local_frames(p)
     h = np.broadcast_to(np.asarray(h, float), area.shape)

@@ -277,17 +277,11 @@ def solve_opencv(detections: Detections, outlier_factor: float = 4.0, log=None) 
     return _rig(f"opencv {cv2.__version__}", size, K1, d1, K2, d2, R, T, rms, epipolar, detections.board, views)
 
 
-def calibrate_mrcal(folder, board: Board, log=None) -> dict:
-    """Calibrate the rig from `folder`/left and `folder`/right with mrcal (LENSMODEL_OPENCV8), from the same
-    corners as the OpenCV path (those seen by both cameras). Corners mrcal rejects as outliers are counted per view
-    (`n_outliers_left`, `n_outliers_right`) and left out of the figures; a view that lost all the corners of one
-    image is reported as not used, with the reason."""
-    return solve_mrcal(detect_views(folder, board, log), log)
-
-
 def solve_mrcal(detections: Detections, log=None) -> dict:
-    """The mrcal solve of `detections` (which it leaves as they are). The rig holds, in memory only, the text of
-    mrcal's two .cameramodel files under `_cameramodels`; write_rig writes them beside the rig file."""
+    """The mrcal solve of `detections` (which it leaves as they are; LENSMODEL_OPENCV8). Corners mrcal rejects as
+    outliers are counted per view (`n_outliers_left`, `n_outliers_right`) and left out of the figures; a view that
+    lost all the corners of one image is reported as not used, with the reason. The rig holds, in memory only, the
+    text of mrcal's two .cameramodel files under `_cameramodels`; write_rig writes them beside the rig file."""
     from . import mrcal_backend
 
     say = log or (lambda message: None)

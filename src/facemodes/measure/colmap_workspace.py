@@ -258,8 +258,8 @@ def fusion_options(**overrides):
     pycolmap = _pycolmap()
     options = pycolmap.StereoFusionOptions()
     options.min_num_pixels = 2
-    # One thread: COLMAP's parallel fusion gives a slightly different cloud from run to run (40,366 and 40,368
-    # points from the same maps, measured); one thread makes it reproducible, at a few seconds per neutral.
+    # One thread: COLMAP's parallel fusion gives a slightly different cloud from run to run from the same maps;
+    # one thread makes it reproducible, at a few seconds per neutral.
     options.num_threads = 1
     for key, value in overrides.items():
         setattr(options, key, value)

@@ -29,7 +29,7 @@ class Match:
 
 def spline(image: np.ndarray) -> np.ndarray:
     """The image's cubic B-spline coefficients (computed once per image, reused by every lookup). Stored in
-    float32, which samples 20-40 % faster than float64 and is exact to 1e-5 grey level; sampling is in float64."""
+    float32, which samples faster than float64 and is exact to 1e-5 grey level; sampling is in float64."""
     return ndi.spline_filter(np.asarray(image, float), order=3, mode="mirror").astype(np.float32)
 
 
@@ -52,7 +52,7 @@ def icgn(reference, deformed, centres, initial, radius=10, max_iterations=40, to
 
     shape: "affine" (6 parameters) or "quadratic" (12: the affine ones and u_xx, u_xy, u_yy, v_xx, v_xy, v_yy). A
     curved surface seen by two cameras maps a subset quadratically; an affine subset then biases its centre, by
-    more the larger the subset (about 0.02 mm of depth for 21 px subsets on a face, measured on the phantom).
+    more the larger the subset (docs/benchmarks.md compares the two on the phantom).
 
     Inverse compositional: the Jacobian and Hessian come from the reference subset, once; each iteration samples
     the deformed image once. The update warp is inverted and composed with the current one to first order in the

@@ -1,10 +1,8 @@
 """The measured neutral face: rectify, a dense SGBM seed, IC-GN subset refinement, triangulation, a grid mesh.
 
-Measured on the phantom at 1280 x 1024 (step 8 px, 21 px subsets): every valid point within 0.019 mm RMS of the
-true surface, the inner skin (within 90 % of the outline) within 0.014 mm, once the quadratic shape function
-removes the curvature bias (affine only: 0.058 mm, biased); 96 % of the skin both cameras see is valid
-(`python bench/reconstruct.py`). The files (neutral.h5, neutral.ply, left.png) and the
-COLMAP workspace: docs/measurement-files.md, docs/colmap-workspace.md.
+The quadratic shape function removes the curvature bias an affine one leaves. Accuracy against the phantom's
+truth: docs/benchmarks.md, with the command that prints it. The files (neutral.h5, neutral.ply, left.png) and
+the COLMAP workspace: docs/measurement-files.md, docs/colmap-workspace.md.
 
 Points are measured on a regular grid of the rectified left image (every `step` px); each is a subset matched in
 the rectified right image, seeded by OpenCV's semi-global block matching and refined by IC-GN (affine, then
@@ -75,8 +73,7 @@ def rectification(rig: dict) -> Rectification:
 def rectify(rect: Rectification, image: np.ndarray, side: str) -> np.ndarray:
     """The image resampled on the rectified grid by cubic B-spline interpolation (0 outside). Not cv2.remap: its
     cubic kernel and its subpixel positions quantised to 1/32 px bias every match by up to a few hundredths of a
-    pixel, which at 1280 x 1024 doubled the neutral's error (0.030 against 0.014 mm RMS on the inner skin,
-    bench/reconstruct.py)."""
+    pixel, enough to double the neutral's error (docs/benchmarks.md)."""
     maps = rect.maps_left if side == "left" else rect.maps_right
     coefficients = ndi.spline_filter(np.asarray(image, np.float64), order=3, mode="mirror")
     return ndi.map_coordinates(coefficients, [maps[1], maps[0]], order=3, mode="constant", cval=0.0,
@@ -190,7 +187,7 @@ def triangulate(rect: Rectification, left_px: np.ndarray, right_px: np.ndarray) 
 
 # From a converged affine match the quadratic shape function converges in 3 to 6 iterations; a subset that needs
 # more than 8 straddles a fold or the face's outline, where no smooth warp fits, and comes out wrong with a high
-# ZNCC (0.24 mm RMS at 1280 x 1024 against 0.035 mm for the rest, bench/reconstruct.py): masked as not converged.
+# ZNCC, an order of magnitude worse than the rest (docs/benchmarks.md): masked as not converged.
 REFINE_ITERATIONS = 8
 
 
@@ -212,7 +209,7 @@ def reconstruct(rig: dict, left: np.ndarray, right: np.ndarray, step: int = defa
     d0 = seed[ys.ravel(), xs.ravel()]
     # Texture: a subset with no contrast cannot be matched (eyes, brows, background), and one whose quarter has
     # none straddles the edge of such a region (the outline, eyes, brows), where its warp does not fit either
-    # (0.05 mm RMS there against 0.018 mm on the skin): skip both from the start.
+    # (errors several times the skin's): skip both from the start.
     half = radius // 2 + 1
     quarter_std = _local_std(left_r, radius + 1)
     # The same in the right image where a subset landed: there the face's outline (and what the right camera sees
