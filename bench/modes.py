@@ -42,7 +42,7 @@ if int(sys.argv[6]):
     eigen.BLOCK = int(sys.argv[6])
 if "no-thread-limit" in sys.argv[8].split(","):
     import contextlib
-    eigen._openblas_on_one_thread = contextlib.nullcontext
+    eigen.openblas_on_one_thread = contextlib.nullcontext
 # The solver benchmark's model: the thin shell with its 3 mm upper face (the figures in docs/benchmarks.md), not
 # the thick default coding uses.
 cfg = config.validate({"thickness": {"default_mm": 1.0, "upper_mm": 3.0, "regions": []}})

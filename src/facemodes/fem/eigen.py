@@ -20,17 +20,13 @@ Both end in a Rayleigh-Ritz step on (K, M) over the modes found: exact M-orthono
 
 from __future__ import annotations
 
-import contextlib
-import ctypes
-import glob
-import os
-import sys
-
 import numpy as np
 import scipy.linalg
 import scipy.linalg.blas
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
+
+from .pardiso import Pardiso, have_pardiso, openblas_on_one_thread
 
 # Spectrum slicing, chosen as the fastest by bench/modes.py (docs/benchmarks.md): modes a window aims for, vectors
 # per block solve, a window's largest Krylov space in blocks (a window that needs more is halved, down to BLOCK
@@ -67,114 +63,6 @@ def factorize(A: sp.spmatrix):
     return lu.solve, "SuperLU (MMD_AT_PLUS_A)"
 
 
-class Pardiso:
-    """MKL PARDISO's LDL^T of a real symmetric (indefinite) matrix, its inertia, and block solves.
-
-    pypardiso finds and loads MKL; its solve() copies the index arrays and compares the matrix on every call, which
-    costs more than a solve here, and hides the inertia, so the library is called directly (phases 12, 33, -1).
-    """
-
-    def __init__(self, A: sp.spmatrix):
-        pypardiso = _import_pypardiso()
-        self._lib = pypardiso.PyPardisoSolver(mtype=-2)
-        self.n = A.shape[0]
-        iparm = self._lib.iparm
-        iparm[:] = 0
-        iparm[0] = 1  # these settings, not the defaults
-        iparm[1] = 2  # METIS nested dissection
-        iparm[9] = 8  # pivot perturbation 1e-8
-        iparm[20] = 1  # Bunch-Kaufman pivoting
-        iparm[24] = 1  # parallel solve, the same bits every run
-        self._ia = None
-        try:
-            self.refactor(A)
-        except np.linalg.LinAlgError:
-            self.free()
-            raise
-
-    def refactor(self, A: sp.spmatrix):
-        """Factor A in place of the matrix before; when A's pattern is the same (K - sigma M for another sigma)
-        the ordering and symbolic analysis are kept (phase 22 alone), else all is done again (phase 12)."""
-        upper = sp.triu(A, format="csr")  # PARDISO's symmetric types read the upper triangle only
-        upper.sort_indices()
-        same = (self._ia is not None and len(upper.indices) == len(self._ja)
-                and np.array_equal(upper.indptr + 1, self._ia) and np.array_equal(upper.indices + 1, self._ja))
-        self._data = np.ascontiguousarray(upper.data, dtype=float)
-        if not same:
-            if self._ia is not None:
-                self.free()
-            self._ia = (upper.indptr + 1).astype(np.int32)
-            self._ja = (upper.indices + 1).astype(np.int32)
-        self._call(22 if same else 12, np.zeros((self.n, 1), order="F"))
-        iparm = self._lib.iparm
-        self.positive, self.negative = int(iparm[21]), int(iparm[22])
-        if self.positive + self.negative != self.n:
-            raise np.linalg.LinAlgError(f"{self.n - self.positive - self.negative} zero pivots: the shift is an "
-                                        "eigenvalue")
-
-    def _call(self, phase: int, b: np.ndarray) -> np.ndarray:
-        lib = self._lib
-        x = np.zeros_like(b)
-        error = ctypes.c_int32(0)
-        i32, f64 = ctypes.POINTER(ctypes.c_int32), ctypes.POINTER(ctypes.c_double)
-        one = ctypes.byref(ctypes.c_int32(1))
-        lib._mkl_pardiso(
-            lib.pt.ctypes.data_as(ctypes.POINTER(lib._pt_type[0])), one, one,
-            ctypes.byref(ctypes.c_int32(-2)), ctypes.byref(ctypes.c_int32(phase)), ctypes.byref(ctypes.c_int32(self.n)),
-            self._data.ctypes.data_as(f64), self._ia.ctypes.data_as(i32), self._ja.ctypes.data_as(i32),
-            lib.perm.ctypes.data_as(i32), ctypes.byref(ctypes.c_int32(b.shape[1] if b.ndim == 2 else 1)),
-            lib.iparm.ctypes.data_as(i32), ctypes.byref(ctypes.c_int32(0)),
-            b.ctypes.data_as(f64), x.ctypes.data_as(f64), ctypes.byref(error),
-        )
-        if error.value != 0:
-            raise RuntimeError(f"PARDISO phase {phase} failed with error {error.value}")
-        return x
-
-    def solve(self, b: np.ndarray) -> np.ndarray:
-        return self._call(33, np.asfortranarray(b, dtype=float))
-
-    def free(self):
-        self._call(-1, np.zeros((self.n, 1), order="F"))
-
-
-def _openblas_on_one_thread():
-    """numpy's OpenBLAS on one thread while PARDISO works (threadpoolctl, in the `fast` extra with pypardiso).
-
-    OpenBLAS's idle threads spin for a while after each product and take the cores from PARDISO's solves between
-    them; the products, bound by memory, lose less on one thread than the solves gain (`python bench/modes.py
-    --no-ccx --profile`, with and without --no-thread-limit; docs/benchmarks.md).
-    """
-    try:
-        from threadpoolctl import ThreadpoolController
-    except ImportError:
-        return contextlib.nullcontext()
-    return ThreadpoolController().select(internal_api="openblas").limit(limits=1)
-
-
-def _import_pypardiso():
-    # Before MKL loads: OpenMP threads that sleep at once leave the cores to numpy's BLAS between solves, and MKL's
-    # conditional numerical reproducibility makes two runs on one machine give the same bits.
-    os.environ.setdefault("KMP_BLOCKTIME", "0")
-    os.environ.setdefault("MKL_CBWR", "AUTO")
-    # pypardiso looks for MKL by walking the whole environment, for every solver it makes (a solve makes several);
-    # the mkl wheel puts it in the environment's lib/, where a look costs nothing.
-    if "PYPARDISO_MKL_RT" not in os.environ:
-        found = sorted(glob.glob(os.path.join(sys.prefix, "lib", "libmkl_rt.so*")), key=len)
-        if found:
-            os.environ["PYPARDISO_MKL_RT"] = found[0]
-    import pypardiso
-
-    return pypardiso
-
-
-def have_pardiso() -> bool:
-    try:
-        _import_pypardiso()
-    except Exception:  # ImportError, or MKL's library not found
-        return False
-    return True
-
-
 def lowest_modes(K, M, n_modes, shift=0.0, tol=0.0, window=None, log=None):
     """The `n_modes` lowest eigenpairs of K x = lambda M x (K symmetric positive semi-definite, M positive
     semi-definite).
@@ -209,7 +97,7 @@ def lowest_modes(K, M, n_modes, shift=0.0, tol=0.0, window=None, log=None):
     # (bench/modes.py --arpack; docs/benchmarks.md).
     if have_pardiso():
         try:
-            with _openblas_on_one_thread():
+            with openblas_on_one_thread():
                 X, info = _sliced(K, M, Mm, massive, n_modes, shift, window, log or (lambda message: None))
                 X = complete(X)
         except (RuntimeError, np.linalg.LinAlgError, ImportError, OSError) as failure:
