@@ -28,7 +28,8 @@ def session(seed, size, camera):
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         phantom.write_dataset(tmp, seed=seed, actors=1, takes=1, image_size=size, n_boards=0, chessboard=False,
-                              expression_names=("smile",), camera=camera)
+                              expression_names=("smile",), camera=camera,
+                              face_model="procedural")  # the analytic face: its truth is face.actor_shape
         read = lambda q: cv2.imread(str(tmp / "actors" / "actor1" / q), cv2.IMREAD_GRAYSCALE)
         images = [read(q) for q in ("neutral/left.png", "neutral/right.png", "smile/take1/left.png",
                                     "smile/take1/right.png")]

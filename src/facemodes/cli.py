@@ -38,7 +38,11 @@ def cmd_phantom(args) -> None:
                           face_model=args.face, expression_shapes=p["expression_shapes"],
                           camera=camera_effects.from_config(
                               {"vignetting": args.vignetting, "gamma": args.gamma, "contrast": args.contrast,
-                               "lens_blur_px": args.lens_blur, "jpeg_quality": args.jpeg}, args.camera))
+                               "lens_blur_px": args.lens_blur, "jpeg_quality": args.jpeg}, args.camera,
+                              # a flag given over the preset wins even at its default (--vignetting 0: off)
+                              **{key: getattr(args, dest) for dest, key in (
+                                  ("vignetting", "vignetting"), ("gamma", "gamma"), ("contrast", "contrast"),
+                                  ("lens_blur", "lens_blur_px"), ("jpeg", "jpeg_quality")) if dest in args.given}))
     _log(f"wrote the phantom capture session to {args.out}")
 
 
@@ -395,8 +399,9 @@ def parser() -> argparse.ArgumentParser:
     _setting(s, "--noise", key="phantom.noise", type=float, help="sensor noise, grey levels (standard deviation)")
     s.add_argument("--camera", choices=["realistic"], default=None,
                    help="camera options preset: realistic = vignetting 0.3, gamma 2.2, contrast 0.7, lens blur "
-                        "0.7 px, 3 more grey levels of noise, JPEG 85; the options below that differ from their "
-                        "defaults override it (docs/phantom.md)")
+                        "0.7 px, 3 more grey levels of noise, JPEG 85; the options below given on the command line "
+                        "override it, at any value (--vignetting 0: none), and so do config values that differ from "
+                        "their defaults (docs/phantom.md)")
     _setting(s, "--vignetting", key="phantom.vignetting", type=float, help="camera option: brightness lost at the corners")
     _setting(s, "--gamma", key="phantom.gamma", type=float, help="camera option: tone curve exponent (1 = linear)")
     _setting(s, "--contrast", key="phantom.contrast", type=float, help="camera option: contrast factor (1 = unchanged)")
@@ -561,8 +566,11 @@ def _apply_settings(args) -> None:
     from . import config as cfg
 
     config = cfg.load(getattr(args, "config", None))
+    args.given = set()  # the options given on the command line, whatever their value (over a preset, say)
     for dest, flags, key, sub in getattr(args, "settings_table", []):  # subcommands made without _sub have none
         value = getattr(args, dest)
+        if value is not None:
+            args.given.add(dest)
         if value is None:
             if key is not None:
                 setattr(args, dest, _get(config, key))
