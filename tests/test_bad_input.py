@@ -197,6 +197,32 @@ def test_black_or_constant_images_are_named(tmp_path, capsys, level):
             out=tmp_path / "neutral")
 
 
+def _garbage(kind, size=(256, 320)):
+    h, w = size
+    rng = np.random.default_rng(1)
+    if kind == "gradient":  # not constant, but no texture anywhere
+        return np.tile(np.linspace(0, 255, w), (h, 1)).astype(np.uint8)
+    if kind == "stripes":  # texture along one direction only: no match along the rows
+        return np.repeat(((np.arange(w) // 8 % 2) * 200 + 20).astype(np.uint8)[None], h, axis=0)
+    return rng.integers(0, 255, (h, w), dtype=np.uint8)  # noise: textured, unrelated to the other image
+
+
+@pytest.mark.parametrize("left, right, cause", [("gradient", "gradient", "texture or focus"),
+                                                ("stripes", "stripes", "matching"),
+                                                ("noise", "gradient", "cause: ")])
+def test_garbage_images_that_are_not_flat_are_named_with_a_cause(tmp_path, capsys, left, right, cause):
+    """Images with grey levels enough to pass the flat-image check but nothing SGBM and the subsets can match:
+    refused naming both images and the cause the coverage shows (before: numpy's "cannot reshape array of
+    size 0" from a matcher given no subsets), nothing written, even with no coverage floor."""
+    calibrate.write_rig(tmp_path / "rig.json", rig_dict())
+    cv2.imwrite(str(tmp_path / "l.png"), _garbage(left))
+    cv2.imwrite(str(tmp_path / "r.png"), _garbage(right) if right != left else _garbage(left))
+    (tmp_path / "floor0.yaml").write_text("measure: {min_coverage: 0.0}\n")
+    refused(capsys, "reconstruct", tmp_path / "rig.json", tmp_path / "l.png", tmp_path / "r.png", "--out",
+            tmp_path / "neutral", "--no-colmap", "--config", tmp_path / "floor0.yaml",
+            says=["l.png", "r.png", "of the face region", cause], out=tmp_path / "neutral")
+
+
 # ---------------------------------------------------------------- meshes
 
 

@@ -59,3 +59,11 @@ def test_second_order_removes_the_bias_of_a_curved_mapping():
     error_second = np.abs(second.position - truth).max()
     assert error_affine > 0.02  # the affine subset is biased by the curvature
     assert error_second < 0.25 * error_affine and error_second < 0.01, (error_affine, error_second)
+
+
+def test_no_subsets_give_an_empty_match():
+    """Nothing seeded (garbage images): an empty result, as the caller's masks expect, not numpy's reshape error."""
+    image = np.random.default_rng(0).uniform(0, 255, (40, 40))
+    for shape in ("affine", "quadratic"):
+        m = correlation.icgn(image, image, np.zeros((0, 2)), np.zeros((0, 2)), radius=5, shape=shape)
+        assert m.position.shape == (0, 2) and m.zncc.shape == (0,) and not m.converged.any()

@@ -65,6 +65,9 @@ def icgn(reference, deformed, centres, initial, radius=10, max_iterations=40, to
     if terms is None:
         raise ValueError(f"shape must be 'affine' or 'quadratic', not {shape!r}")
     centres = np.asarray(centres, float).reshape(-1, 2)
+    if not len(centres):  # nothing to match (e.g. no point seeded): an empty result, not a reshape error
+        return Match(np.zeros((0, 2)), np.zeros((0, 3, 3)), np.zeros(0), np.zeros(0, int), np.zeros(0, bool),
+                     np.zeros((0, 2 * terms)))
     start = np.zeros((len(centres), 2, terms))
     if isinstance(initial, Match):  # go on from an earlier (e.g. affine) match: its coefficients, padded
         given = initial.parameters.reshape(len(centres), 2, -1)[:, :, :terms]
