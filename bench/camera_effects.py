@@ -43,7 +43,7 @@ def main():
         dist, _ = phantom.distance_to_surface(rec.points[rec.valid], R, t, shape)
         lost = rec.status[visible]
         print(f"{name:10s} coverage {100 * rec.valid[visible].mean():5.1f} %, surface {np.sqrt(np.mean(dist**2)):.4f} mm "
-              f"RMS; lost: " + ", ".join(f"{reconstruct.STATUS[c]} {(lost == c).sum()}"
+              f"RMS, matches' median uncertainty {np.median(rec.uncertainty[rec.valid]):.4f} px; lost: " + ", ".join(f"{reconstruct.STATUS[c]} {(lost == c).sum()}"
                                          for c in range(1, len(reconstruct.STATUS)) if (lost == c).any()), flush=True)
 
 

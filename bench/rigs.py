@@ -6,7 +6,9 @@ baseline 60-300 mm, the face 400-1,000 mm away: phantom.make_rig), against the p
 Per seed: the rig (vergence, baseline, the face's distance), the coverage (the share of grid points on skin that
 both cameras see, phantom.visible_skin, that came out valid; and the package's own face-region figure), the
 neutral's distance to the true surface (RMS over every valid point), and one take's (smile) displacement error
-(RMS and max over the tracked points, and the tracked share of the neutral's points). The true rig is used, so
+(RMS and max over the tracked points, and the tracked share of the neutral's points), and the median of the
+neutral's matches' own standard uncertainty (px along the rows: correlation.Match.uncertainty, which noise and low
+contrast raise; the floor on what any validity test can reach). The true rig is used, so
 that calibration error stays out. --camera-effects measures every seed twice, with clean images and with the
 realistic camera options (camera_effects.REALISTIC: vignetting, gamma, contrast 0.7, lens blur 0.7 px, 3 more
 grey levels of noise, JPEG 85), and prints the ratios.
@@ -59,13 +61,14 @@ def measure(seed, size, step, radius, camera):
             "face_region": 100 * rec.coverage["coverage"], "valid": int(rec.valid.sum()),
             "surface_rms": float(np.sqrt(np.mean(dist**2))), "tracked": 100 * result.valid.sum() / rec.valid.sum(),
             "disp_rms": float(np.sqrt(np.mean(error**2))), "disp_max": float(error.max()),
-            "scale": rec.seed_report.get("face_scale", rec.seed_report["working_scale"]), "seconds": seconds}
+            "scale": rec.seed_report.get("face_scale", rec.seed_report["working_scale"]), "seconds": seconds,
+            "uncertainty": float(np.median(rec.uncertainty[rec.valid]))}
 
 
 def line(r):
     return (f"vergence {r['vergence']:4.1f} deg, baseline {r['baseline']:5.1f} mm, face at {r['distance']:5.0f} mm | "
             f"coverage {r['coverage']:5.1f} % of {r['visible']} visible skin points (face region {r['face_region']:5.1f} %) | "
-            f"surface {r['surface_rms']:.4f} mm RMS over {r['valid']} | displacement {r['disp_rms']:.4f} mm RMS, "
+            f"surface {r['surface_rms']:.4f} mm RMS over {r['valid']} (matches' median uncertainty {r['uncertainty']:.4f} px) | displacement {r['disp_rms']:.4f} mm RMS, "
             f"max {r['disp_max']:.3f} mm, {r['tracked']:5.1f} % tracked | reconstruct {r['seconds']:4.1f} s")
 
 

@@ -67,3 +67,25 @@ def test_no_subsets_give_an_empty_match():
     for shape in ("affine", "quadratic"):
         m = correlation.icgn(image, image, np.zeros((0, 2)), np.zeros((0, 2)), radius=5, shape=shape)
         assert m.position.shape == (0, 2) and m.zncc.shape == (0,) and not m.converged.any()
+
+
+def test_the_uncertainty_predicts_the_scatter_noise_gives():
+    """Match.uncertainty against the truth: many subsets of a speckle shifted by a known amount, independent noise
+    in both images; the predicted standard uncertainty and the actual scatter of the positions agree (to 30 %),
+    and both grow as the noise does."""
+    f = speckle((240, 240), seed=2)
+    t = np.array([1.3, -0.4])
+    g = warped(f, lambda x, y: (x - t[0], y - t[1]))
+    ys, xs = np.mgrid[30:211:12, 30:211:12]
+    centres = np.column_stack([xs.ravel(), ys.ravel()]).astype(float)
+    rng = np.random.default_rng(3)
+    spreads = []
+    for sigma in (2.0, 8.0):
+        a, b = (im + sigma * rng.standard_normal(im.shape) for im in (f, g))
+        m = correlation.icgn(a, b, centres, centres + np.rint(t), radius=8, shape="quadratic")
+        assert m.converged.all()
+        scatter = np.sqrt(np.mean((m.position - centres - t) ** 2, axis=0))  # x, y
+        predicted = np.sqrt(np.mean(m.uncertainty**2, axis=0))
+        assert np.all(np.abs(predicted / scatter - 1) < 0.3), (predicted, scatter)
+        spreads.append(predicted.mean())
+    assert spreads[1] > 3 * spreads[0]

@@ -21,6 +21,7 @@ class Match:
     iterations: np.ndarray  # (S,)
     converged: np.ndarray  # (S,) bool
     parameters: np.ndarray | None = None  # (S, 2 terms): pu then pv, the shape function's coefficients
+    uncertainty: np.ndarray | None = None  # (S, 2) px: the standard uncertainty of `position` (x, y), see _icgn
 
     @property
     def zncc(self) -> np.ndarray:
@@ -67,7 +68,7 @@ def icgn(reference, deformed, centres, initial, radius=10, max_iterations=40, to
     centres = np.asarray(centres, float).reshape(-1, 2)
     if not len(centres):  # nothing to match (e.g. no point seeded): an empty result, not a reshape error
         return Match(np.zeros((0, 2)), np.zeros((0, 3, 3)), np.zeros(0), np.zeros(0, int), np.zeros(0, bool),
-                     np.zeros((0, 2 * terms)))
+                     np.zeros((0, 2 * terms)), np.zeros((0, 2)))
     start = np.zeros((len(centres), 2, terms))
     if isinstance(initial, Match):  # go on from an earlier (e.g. affine) match: its coefficients, padded
         given = initial.parameters.reshape(len(centres), 2, -1)[:, :, :terms]
@@ -83,7 +84,7 @@ def icgn(reference, deformed, centres, initial, radius=10, max_iterations=40, to
     chunks = [_icgn(f_coef, g_coef, centres[c], start[c], radius, max_iterations, tol, terms, knots)
               for c in np.array_split(np.arange(len(centres)), max(1, -(-len(centres) // 2000)))]
     return Match(*(np.concatenate([getattr(m, k) for m in chunks]) for k in
-                   ("position", "warp", "znssd", "iterations", "converged", "parameters")))
+                   ("position", "warp", "znssd", "iterations", "converged", "parameters", "uncertainty")))
 
 
 def knots_of(coefficients):
@@ -163,9 +164,17 @@ def _icgn(f_coef, g_coef, centres, start, radius, max_iterations, tol, terms, kn
         active[idx[moved < tol]] = False
     g = _sample(g_coef, centres[:, :1] + ex + pu @ basis.T, centres[:, 1:] + ey + pv @ basis.T)
     g0 = g - g.mean(axis=1, keepdims=True)
-    znssd = ((f0 / np.maximum(f_norm, 1e-12) - g0 / np.maximum(np.sqrt((g0**2).sum(1, keepdims=True)), 1e-12)) ** 2).sum(1)
+    g_norm = np.maximum(np.sqrt((g0**2).sum(1, keepdims=True)), 1e-12)
+    znssd = ((f0 / np.maximum(f_norm, 1e-12) - g0 / g_norm) ** 2).sum(1)
+    # The centre's standard uncertainty (px) as least squares gives it: the residual's variance (grey levels^2,
+    # both images' noise and what the warp does not fit) times the inverse Hessian's translation terms. It grows
+    # with noise, low contrast or blur and on a subset whose shape terms its texture hardly fixes, whatever the
+    # iteration count.
+    residual = f0 - f_norm / g_norm * g0
+    variance = (residual**2).sum(1) / max(1, len(ex) - 2 * terms - 2)
+    uncertainty = np.sqrt(np.maximum(np.column_stack([H_inv[:, 0, 0], H_inv[:, terms, terms]]), 0) * variance[:, None])
     warp = np.tile(np.eye(3), (S, 1, 1))
     warp[:, 0, :] = np.stack([1 + pu[:, 1], pu[:, 2], pu[:, 0]], 1)
     warp[:, 1, :] = np.stack([pv[:, 1], 1 + pv[:, 2], pv[:, 0]], 1)
     return Match(centres + np.column_stack([pu[:, 0], pv[:, 0]]), warp, znssd, iterations, ~active,
-                 np.concatenate([pu, pv], axis=1))
+                 np.concatenate([pu, pv], axis=1), uncertainty)

@@ -169,11 +169,12 @@ class Reconstruction:
     status: np.ndarray | None = None  # (n,) why each point is not valid: an index into STATUS (0: valid)
     seed_report: dict | None = None  # the disparity ranges searched (sgbm_seed)
     coverage: dict | None = None  # the face region and how much of it was measured (face_coverage)
+    uncertainty: np.ndarray | None = None  # (n,) px: each match's standard uncertainty along the rows (inf: none)
 
 
 # Why a grid point is not valid, the first check it failed (Reconstruction.status).
 STATUS = ("valid", "untextured", "no disparity seed", "not converged", "low correlation", "far from its seed",
-          "off the epipolar row", "untextured in the right image")
+          "off the epipolar row", "untextured in the right image", "uncertain")
 
 
 def _local_std(image: np.ndarray, size: int) -> np.ndarray:
@@ -201,10 +202,16 @@ def triangulate(rect: Rectification, left_px: np.ndarray, right_px: np.ndarray) 
     return X @ rect.R1  # R1^T X: back to the left camera's frame
 
 
-# From a converged affine match the quadratic shape function converges in 3 to 6 iterations; a subset that needs
-# more than 8 straddles a fold or the face's outline, where no smooth warp fits, and comes out wrong with a high
-# ZNCC (0.24 mm RMS at 1280 x 1024 against 0.035 mm for the rest, bench/reconstruct.py): masked as not converged.
-REFINE_ITERATIONS = 8
+# The quadratic stage's iteration cap. From a converged affine match it converges in 3 to 6 iterations; steep,
+# foreshortened skin on a converging rig and noisy, low-contrast images take longer, folds and the outline
+# longest. What tells them apart is how well the match fixes the subset's centre (its uncertainty, below), not
+# the count; the cap stays at 12 because a far out-of-focus pair converges slowly everywhere and comes out
+# wrong with a small uncertainty, and the cap is what masks it (docs/benchmarks.md, the rigs).
+REFINE_ITERATIONS = 12
+# A point whose match's standard uncertainty along the rows (correlation.Match.uncertainty, px) exceeds this many
+# times the median over the pair's points is masked: folds, the outline and steep skin that the texture hardly
+# fixes, judged against the images' own noise.
+UNCERTAINTY_FACTOR = 3.5
 
 
 def reconstruct(rig: dict, left: np.ndarray, right: np.ndarray, step: int = 4, radius: int = 10,
@@ -237,6 +244,7 @@ def reconstruct(rig: dict, left: np.ndarray, right: np.ndarray, step: int = 4, r
     status = np.where(textured, np.where(np.isfinite(d0), 0, 2), 1)
     say(f"{len(todo)} of {len(pixels)} grid points seeded by SGBM")
     matched = np.full_like(pixels, np.nan)
+    uncertainty = np.full(len(pixels), np.inf)
     zncc = np.zeros(len(pixels))
     ok = np.zeros(len(pixels), bool)
     fs, gs = correlation.spline(left_r), correlation.spline(right_r)
@@ -259,6 +267,7 @@ def reconstruct(rig: dict, left: np.ndarray, right: np.ndarray, step: int = 4, r
                                  max_iterations=REFINE_ITERATIONS, reference_spline=fs, deformed_spline=gs,
                                  reference_knots=fk)
         matched[chunk] = m.position
+        uncertainty[chunk] = m.uncertainty[:, 0]
         zncc[chunk] = m.zncc
         moved = np.linalg.norm(m.position - guess, axis=1)
         right_textured = np.ones(len(chunk), bool)
@@ -275,13 +284,18 @@ def reconstruct(rig: dict, left: np.ndarray, right: np.ndarray, step: int = 4, r
         for code, passed in zip(range(len(checks) + 2, 2, -1), checks[::-1]):
             failed[~passed] = code
         status[chunk] = failed
+    if ok.any():  # against the pair's own noise: the median over the points that passed the other checks
+        uncertain = ok & (uncertainty > UNCERTAINTY_FACTOR * np.median(uncertainty[ok]))
+        ok &= ~uncertain
+        status[uncertain] = STATUS.index("uncertain")
     points = np.full((len(pixels), 3), np.nan)
     points[ok] = triangulate(rect, pixels[ok], matched[ok])
     # Where each grid point lies in the original left image (the tracking stage works there).
     mapx, mapy = rect.maps_left
     pixels_left = np.column_stack([mapx[ys.ravel(), xs.ravel()], mapy[ys.ravel(), xs.ravel()]]).astype(float)
     say(f"{ok.sum()} points valid (ZNCC >= {zncc_min})")
-    rec = Reconstruction(pixels, matched, points, zncc, ok, grid_shape, pixels_left, status, seed_report)
+    rec = Reconstruction(pixels, matched, points, zncc, ok, grid_shape, pixels_left, status, seed_report,
+                         uncertainty=uncertainty)
     rec.coverage = face_coverage(rec, left_r, right_r)
     return rec
 
@@ -332,7 +346,7 @@ def coverage_cause(report: dict, seed_report: dict | None = None, near_mm=None, 
     causes = {
         "texture": share("untextured"),
         "disparity": share("no disparity seed"),
-        "matching": share("not converged", "low correlation", "far from its seed"),
+        "matching": share("not converged", "low correlation", "far from its seed", "uncertain"),
         "rows": share("off the epipolar row"),
     }
     main = max(causes, key=causes.get)

@@ -20,7 +20,7 @@ import numpy as np
 
 from . import correlation
 from .progress import progress
-from .reconstruct import REFINE_ITERATIONS, Reconstruction, rectification, rectify, triangulate
+from .reconstruct import REFINE_ITERATIONS, UNCERTAINTY_FACTOR, Reconstruction, rectification, rectify, triangulate
 
 
 @dataclass
@@ -69,6 +69,10 @@ def track(rig: dict, neutral: Reconstruction, neutral_left: np.ndarray, take_lef
     bar.close()
     ok = (temporal.converged & stereo.converged & (temporal.zncc >= zncc_min) & (stereo.zncc >= zncc_min)
           & (np.abs(q_right[:, 1] - q_left[:, 1]) < 1.0))
+    for match in (temporal, stereo):  # as in reconstruct: uncertain against the take's own noise (both axes)
+        spread = np.linalg.norm(match.uncertainty, axis=1)
+        if ok.any():
+            ok &= spread <= UNCERTAINTY_FACTOR * np.median(spread[ok])
     n = len(neutral.pixels)
     vertices = np.full((n, 3), np.nan)
     vertices[idx] = neutral.points[idx]
