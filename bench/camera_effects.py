@@ -4,8 +4,9 @@ surface's RMS distance to the truth, and why the lost points were lost (reconstr
     python bench/camera_effects.py [--seed 1] [--size 640x512] [--effects clean,vignetting,...,all]
                                    [--radius 8] [--refine-iterations 8] [--tol 0.001]
 
---refine-iterations and --tol change the quadratic stage's iteration cap and both stages' convergence tolerance
-(px), to measure what they trade.
+--refine-iterations, --tol and --uncertainty-factor change the quadratic stage's iteration cap, both stages'
+convergence tolerance (px) and the uncertainty test's factor (reconstruct.UNCERTAINTY_FACTOR), to measure what they
+trade.
 """
 
 import argparse
@@ -30,8 +31,10 @@ def main():
     p.add_argument("--radius", type=int, default=8)
     p.add_argument("--refine-iterations", type=int, default=reconstruct.REFINE_ITERATIONS)
     p.add_argument("--tol", type=float, default=1e-3)
+    p.add_argument("--uncertainty-factor", type=float, default=reconstruct.UNCERTAINTY_FACTOR)
     args = p.parse_args()
     reconstruct.REFINE_ITERATIONS = args.refine_iterations
+    reconstruct.UNCERTAINTY_FACTOR = args.uncertainty_factor
     icgn = correlation.icgn
     correlation.icgn = lambda *a, **k: icgn(*a, **{"tol": args.tol, **k})
     size = tuple(int(v) for v in args.size.split("x"))
