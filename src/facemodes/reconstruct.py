@@ -9,8 +9,8 @@ COLMAP workspace: docs/measurement-files.md, docs/colmap-workspace.md.
 Points are measured on a regular grid of the rectified left image (every `step` px); each is a subset matched in
 the rectified right image, seeded by OpenCV's semi-global block matching and refined by IC-GN (affine, then
 quadratic; ZNSSD; bicubic B-spline: facemodes.correlation). A point whose subset has an untextured quarter, whose
-correlation is poor (ZNCC below `zncc_min`), whose refinement did not converge or that moved far from its seed is
-masked, not invented. Output in the left camera's
+correlation is poor (ZNCC below `zncc_min`), whose refinement did not converge, that moved far from its seed or
+whose match is far less certain than the pair's others (UNCERTAINTY_FACTOR) is masked, not invented. Output in the left camera's
 frame, mm.
 """
 

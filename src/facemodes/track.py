@@ -4,7 +4,7 @@ For every measured neutral point, its subset of the neutral left image is found 
 (temporal IC-GN, seeded by a dense optical flow: OpenCV's DIS, which follows 10 mm motions) and in the take's
 right image (stereo IC-GN, started from the temporal warp moved by the neutral's disparity); each match is affine
 first, then quadratic; triangulation; displacement = take point - neutral point. Points whose correlation failed
-are masked, not guessed. All in rectified images; results in the left camera's frame, mm. Reached on the phantom
+or is far less certain than the take's others are masked, not guessed. All in rectified images; results in the left camera's frame, mm. Reached on the phantom
 at 1280 x 1024 (grid step 8 px, 21 px subsets): 0.019 mm RMS, no point over 0.13 mm, 16-20 s per take on 2 cores
 (`python bench/track.py`). The take file: docs/measurement-files.md.
 """
