@@ -9,7 +9,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from facemodes.modes_file import read_modes
+from facemodes.io.modes import read_modes
+from facemodes.io.coordinates import read_coordinates, read_coordinates_csv
+from facemodes.io.semantic import read_semantic
 
 ROOT = Path(__file__).resolve().parents[1]
 BIN = Path(sys.executable).parent
@@ -101,11 +103,10 @@ def test_the_run_makes_every_actors_modes_and_figures(workflow_copy):
 
 
 def test_the_per_take_table_beside_the_coordinates_file_holds_the_same_numbers(workflow_copy):
-    from facemodes import coding
 
     for actor in ("ann", "bob"):
-        p, takes = coding.read_coordinates(workflow_copy / "results" / actor / "coordinates.h5")
-        back, back_takes = coding.read_coordinates_csv(workflow_copy / "results" / actor / "coordinates.csv")
+        p, takes = read_coordinates(workflow_copy / "results" / actor / "coordinates.h5")
+        back, back_takes = read_coordinates_csv(workflow_copy / "results" / actor / "coordinates.csv")
         assert back_takes == takes == [f"{e}/take{t}" for e in ("smile", "sad") for t in (1, 2)]
         for name in ("coordinates", "residual", "valid_fraction", "condition"):
             assert np.array_equal(getattr(back, name), getattr(p, name)), (actor, name)
@@ -220,10 +221,32 @@ def test_a_bad_sample_sheet_is_refused_naming_its_line(workflow_copy):
 
 def test_editing_a_module_reruns_the_rules_that_use_it(workflow_copy):
     # Snakemake 9 compares small inputs by checksum, so the content must change, not just the mtime.
-    module = workflow_copy / "src" / "facemodes" / "report.py"
+    module = workflow_copy / "src" / "facemodes" / "report" / "figures.py"
     module.write_text(module.read_text() + "\n# an edit\n")
     assert planned_jobs(workflow_copy) == {"plot_modes": 2, "statistics": 2, "recognition": 2, "synthesis": 2,
                                            "plot_calibration": 1, "accuracy_table": 2, "all": 1}
+
+
+def test_editing_the_phantom_does_not_rerun_the_calibration_of_a_dataset_on_disk(workflow_copy):
+    # The phantom's images, now read as a dataset on disk (found by its layout, no sample sheet).
+    config = workflow_copy / "on_disk.yaml"
+    config.write_text(SMALL + "dataset: resources/phantom\n")
+    package = workflow_copy / "src" / "facemodes"
+    unedited = planned_jobs(workflow_copy, "--configfile", str(config))  # what earlier tests left to do
+    assert "calibrate" not in unedited
+    for edited, reruns_calibration in (("capture/phantom.py", False), ("capture/face.py", False),
+                                       ("measure/calibrate.py", True), ("io/board.py", True)):
+        module = package / edited
+        before = module.read_text()
+        module.write_text(before + "\n# an edit\n")
+        try:
+            jobs = planned_jobs(workflow_copy, "--configfile", str(config))
+        finally:
+            module.write_text(before)
+        assert ("calibrate" in jobs) == reruns_calibration, (edited, jobs)
+        if not reruns_calibration:  # nothing made from a dataset on disk depends on the phantom's code
+            assert jobs == unedited, edited
+    assert planned_jobs(workflow_copy, "--configfile", str(config)) == unedited  # the edits undone: nothing new
 
 
 def test_a_config_typo_is_refused_at_start_naming_the_key(workflow_copy):
@@ -334,10 +357,10 @@ def test_the_avatar_files_keep_what_the_docs_promise(workflow_copy):
     import meshio
     import pygltflib
 
-    from facemodes import avatar, coding
+    from facemodes.report import avatar
 
     actor = workflow_copy / "results" / "ann"
-    names, principal, _ = coding.read_semantic(actor / "semantic.h5")
+    names, principal, _ = read_semantic(actor / "semantic.h5")
     assert names == ["smile", "sad"]
     vtu = meshio.read(actor / "modes.vtu")
     assert np.array_equal(vtu.field_data["frequency_hz"], read_modes(actor / "modes.h5").frequency_hz)

@@ -22,8 +22,10 @@ import cv2
 import numpy as np
 
 from . import expressions, face, ict_face
-from .atomic import replacing
-from .mesh import vertex_normals
+from ..io.atomic import replacing
+from ..io.board import Board
+from ..io.header import write_header
+from ..io.mesh import vertex_normals
 
 COARSE = 3  # expression fields are evaluated on a grid this many times coarser, then upsampled
 GRID_MM = 0.15  # spacing of the face-frame grids that hold the surface, its material coordinates and texture
@@ -487,7 +489,7 @@ def closest_points(points: np.ndarray, vertices: np.ndarray, faces: np.ndarray, 
     """The closest point of a triangle mesh to every point (n, 3): signed distance (positive on the side the
     normals point to), triangle (n,) and barycentrics (n, 3); mesh.closest_points among the k triangles with the
     nearest centroids, signed by the side of the triangle found."""
-    from .mesh import closest_points as unsigned
+    from ..io.mesh import closest_points as unsigned
 
     points = np.asarray(points, float)
     tri, bary, distance = unsigned(vertices, faces, points, candidates=k)
@@ -515,55 +517,6 @@ class TrueMesh:
 
 
 # ---------------------------------------------------------------- the dataset
-
-
-@dataclass(frozen=True)
-class Board:
-    """A ChArUco board (squares_x x squares_y squares, sizes in mm, OpenCV dictionary) or a chessboard
-    (inner corners)."""
-
-    kind: str = "charuco"
-    squares_x: int = 9
-    squares_y: int = 7
-    square_mm: float = 20.0
-    marker_mm: float = 15.0
-    dictionary: str = "DICT_5X5_100"
-
-    def opencv(self):
-        d = cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, self.dictionary))
-        return cv2.aruco.CharucoBoard((self.squares_x, self.squares_y), self.square_mm, self.marker_mm, d)
-
-    def corners_mm(self) -> np.ndarray:
-        """The board's inner chessboard corners (n, 3) in board coordinates, in OpenCV's order."""
-        if self.kind == "charuco":
-            return self.opencv().getChessboardCorners().astype(float)
-        i, j = np.meshgrid(np.arange(1, self.squares_x), np.arange(1, self.squares_y))
-        return np.column_stack([i.ravel(), j.ravel(), np.zeros(i.size)]) * self.square_mm
-
-    @property
-    def margin_mm(self) -> float:
-        """The white margin printed around the pattern (detectors want a quiet zone at the edge)."""
-        return self.square_mm
-
-    def image(self, px_per_mm: float) -> np.ndarray:
-        """The printed board, margin included; pixel (0, 0) starts at board coordinates (-margin, -margin)."""
-        size = (int(round(self.squares_x * self.square_mm * px_per_mm)),
-                int(round(self.squares_y * self.square_mm * px_per_mm)))
-        if self.kind == "charuco":
-            pattern = self.opencv().generateImage(size, marginSize=0, borderBits=1)
-        else:
-            i, j = np.meshgrid(np.arange(size[0]), np.arange(size[1]))
-            squares = ((i / px_per_mm // self.square_mm) + (j / px_per_mm // self.square_mm)) % 2
-            pattern = (255 * (1 - squares)).astype(np.uint8)
-        return np.pad(pattern, int(round(self.margin_mm * px_per_mm)), constant_values=255)
-
-    def spec(self) -> dict:
-        d = dict(type=self.kind, squares_x=self.squares_x, squares_y=self.squares_y, square_mm=self.square_mm)
-        if self.kind == "charuco":
-            d.update(marker_mm=self.marker_mm, dictionary=self.dictionary)
-        else:
-            d.update(inner_corners_x=self.squares_x - 1, inner_corners_y=self.squares_y - 1)
-        return d
 
 
 def board_poses(rig: Rig, board: Board, n: int, seed: int) -> list[tuple[np.ndarray, np.ndarray]]:
@@ -655,13 +608,13 @@ def write_dataset(out, seed=0, actors=2, takes=3, image_size=(1280, 1024), noise
     cams = {"left": rig.left, "right": rig.right}
     rng = np.random.default_rng([seed, 5])
     out.mkdir(parents=True, exist_ok=True)
-    from .progress import progress
+    from ..progress import progress
 
     n_actors = actors if isinstance(actors, int) else len(actors)
     bar = progress(total=(1 + chessboard) * n_boards + n_actors * (1 + len(expression_names) * takes),
                    desc="phantom", unit="pair")  # one step per image pair rendered
     with replacing(out / "truth.h5") as truth_tmp, h5py.File(truth_tmp, "w") as f:
-        f.attrs["format"], f.attrs["format_version"] = "facemodes-phantom-truth", 1
+        write_header(f.attrs, "facemodes-phantom-truth", 1)
         f.attrs["seed"], f.attrs["noise_grey_levels"] = seed, noise
         f.attrs["variation"], f.attrs["head_motion_deg"], f.attrs["head_motion_mm"] = variation, head_motion_deg, head_motion_mm
         f.attrs["expressions"] = list(expression_names)
