@@ -4,8 +4,9 @@ surface's RMS distance to the truth, and why the lost points were lost (reconstr
     python bench/camera_effects.py [--seed 1] [--size 640x512] [--effects clean,vignetting,...,all]
                                    [--radius 8] [--refine-iterations 8] [--tol 0.001]
 
---refine-iterations and --tol change the quadratic stage's iteration cap and both stages' convergence tolerance
-(px), to measure what they trade.
+--refine-iterations, --tol and --uncertainty-factor change the quadratic stage's iteration cap, both stages'
+convergence tolerance (px) and the uncertainty test's factor (reconstruct.UNCERTAINTY_FACTOR), to measure what they
+trade.
 """
 
 import argparse
@@ -31,8 +32,10 @@ def main():
     p.add_argument("--radius", type=int, default=8)
     p.add_argument("--refine-iterations", type=int, default=reconstruct.REFINE_ITERATIONS)
     p.add_argument("--tol", type=float, default=1e-3)
+    p.add_argument("--uncertainty-factor", type=float, default=reconstruct.UNCERTAINTY_FACTOR)
     args = p.parse_args()
     reconstruct.REFINE_ITERATIONS = args.refine_iterations
+    reconstruct.UNCERTAINTY_FACTOR = args.uncertainty_factor
     icgn = correlation.icgn
     correlation.icgn = lambda *a, **k: icgn(*a, **{"tol": args.tol, **k})
     size = tuple(int(v) for v in args.size.split("x"))
@@ -44,7 +47,7 @@ def main():
         dist, _ = phantom.distance_to_surface(rec.points[rec.valid], R, t, shape)
         lost = rec.status[visible]
         print(f"{name:10s} coverage {100 * rec.valid[visible].mean():5.1f} %, surface {np.sqrt(np.mean(dist**2)):.4f} mm "
-              f"RMS; lost: " + ", ".join(f"{reconstruct.STATUS[c]} {(lost == c).sum()}"
+              f"RMS, matches' median uncertainty {np.median(rec.uncertainty[rec.valid]):.4f} px; lost: " + ", ".join(f"{reconstruct.STATUS[c]} {(lost == c).sum()}"
                                          for c in range(1, len(reconstruct.STATUS)) if (lost == c).any()), flush=True)
 
 

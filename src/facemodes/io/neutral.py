@@ -24,6 +24,7 @@ class Reconstruction:
     status: np.ndarray | None = None  # (n,) why each point is not valid: an index into STATUS (0: valid)
     seed_report: dict | None = None  # the disparity ranges searched (sgbm_seed)
     coverage: dict | None = None  # the face region and how much of it was measured (face_coverage)
+    uncertainty: np.ndarray | None = None  # (n,) px: each match's standard uncertainty along the rows (inf: none)
 
 
 def grid_mesh(valid: np.ndarray, grid_shape: tuple) -> np.ndarray:

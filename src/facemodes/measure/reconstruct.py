@@ -7,9 +7,9 @@ the COLMAP workspace: docs/measurement-files.md, docs/colmap-workspace.md.
 Points are measured on a regular grid of the rectified left image (every `step` px); each is a subset matched in
 the rectified right image, seeded by OpenCV's semi-global block matching and refined by IC-GN (affine, then
 quadratic; ZNSSD; bicubic B-spline: facemodes.correlation). A point whose subset has an untextured quarter, whose
-correlation is poor (ZNCC below `zncc_min`), whose refinement did not converge or that moved far from its seed is
-masked, not invented. Output in the left camera's
-frame, mm.
+correlation is poor (ZNCC below `zncc_min`), whose refinement did not converge, that moved far from its seed or
+whose match is far less certain than the pair's others (UNCERTAINTY_FACTOR) is masked, not invented. Output in
+the left camera's frame, mm.
 """
 
 from __future__ import annotations
@@ -157,7 +157,7 @@ def sgbm_seed(left_r: np.ndarray, right_r: np.ndarray, rect: Rectification, near
 
 # Why a grid point is not valid, the first check it failed (Reconstruction.status).
 STATUS = ("valid", "untextured", "no disparity seed", "not converged", "low correlation", "far from its seed",
-          "off the epipolar row", "untextured in the right image")
+          "off the epipolar row", "untextured in the right image", "uncertain")
 
 
 def _local_std(image: np.ndarray, size: int) -> np.ndarray:
@@ -185,10 +185,16 @@ def triangulate(rect: Rectification, left_px: np.ndarray, right_px: np.ndarray) 
     return X @ rect.R1  # R1^T X: back to the left camera's frame
 
 
-# From a converged affine match the quadratic shape function converges in 3 to 6 iterations; a subset that needs
-# more than 8 straddles a fold or the face's outline, where no smooth warp fits, and comes out wrong with a high
-# ZNCC, an order of magnitude worse than the rest (docs/benchmarks.md): masked as not converged.
-REFINE_ITERATIONS = 8
+# The quadratic stage's iteration cap. From a converged affine match it converges in 3 to 6 iterations; steep,
+# foreshortened skin on a converging rig and noisy, low-contrast images take longer, folds and the outline
+# longest. What tells them apart is how well the match fixes the subset's centre (its uncertainty, below), not
+# the count; the cap stays at 12 because a far out-of-focus pair converges slowly everywhere and comes out
+# wrong with a small uncertainty, and the cap is what masks it (docs/benchmarks.md, the rigs).
+REFINE_ITERATIONS = 12
+# A point whose match's standard uncertainty along the rows (correlation.Match.uncertainty, px) exceeds this many
+# times the median over the pair's points is masked: folds, the outline and steep skin that the texture hardly
+# fixes, judged against the images' own noise.
+UNCERTAINTY_FACTOR = 3.5
 
 
 def reconstruct(rig: dict, left: np.ndarray, right: np.ndarray, step: int = default("measure.step_px"),
@@ -223,6 +229,7 @@ def reconstruct(rig: dict, left: np.ndarray, right: np.ndarray, step: int = defa
     status = np.where(textured, np.where(np.isfinite(d0), 0, 2), 1)
     say(f"{len(todo)} of {len(pixels)} grid points seeded by SGBM")
     matched = np.full_like(pixels, np.nan)
+    uncertainty = np.full(len(pixels), np.inf)
     zncc = np.zeros(len(pixels))
     ok = np.zeros(len(pixels), bool)
     fs, gs = correlation.spline(left_r), correlation.spline(right_r)
@@ -245,6 +252,7 @@ def reconstruct(rig: dict, left: np.ndarray, right: np.ndarray, step: int = defa
                                  max_iterations=REFINE_ITERATIONS, reference_spline=fs, deformed_spline=gs,
                                  reference_knots=fk)
         matched[chunk] = m.position
+        uncertainty[chunk] = m.uncertainty[:, 0]
         zncc[chunk] = m.zncc
         moved = np.linalg.norm(m.position - guess, axis=1)
         right_textured = np.ones(len(chunk), bool)
@@ -261,13 +269,18 @@ def reconstruct(rig: dict, left: np.ndarray, right: np.ndarray, step: int = defa
         for code, passed in zip(range(len(checks) + 2, 2, -1), checks[::-1]):
             failed[~passed] = code
         status[chunk] = failed
+    if ok.any():  # against the pair's own noise: the median over the points that passed the other checks
+        uncertain = ok & (uncertainty > UNCERTAINTY_FACTOR * np.median(uncertainty[ok]))
+        ok &= ~uncertain
+        status[uncertain] = STATUS.index("uncertain")
     points = np.full((len(pixels), 3), np.nan)
     points[ok] = triangulate(rect, pixels[ok], matched[ok])
     # Where each grid point lies in the original left image (the tracking stage works there).
     mapx, mapy = rect.maps_left
     pixels_left = np.column_stack([mapx[ys.ravel(), xs.ravel()], mapy[ys.ravel(), xs.ravel()]]).astype(float)
     say(f"{ok.sum()} points valid (ZNCC >= {zncc_min})")
-    rec = Reconstruction(pixels, matched, points, zncc, ok, grid_shape, pixels_left, status, seed_report)
+    rec = Reconstruction(pixels, matched, points, zncc, ok, grid_shape, pixels_left, status, seed_report,
+                         uncertainty=uncertainty)
     rec.coverage = face_coverage(rec, left_r, right_r)
     return rec
 
@@ -318,7 +331,7 @@ def coverage_cause(report: dict, seed_report: dict | None = None, near_mm=None, 
     causes = {
         "texture": share("untextured"),
         "disparity": share("no disparity seed"),
-        "matching": share("not converged", "low correlation", "far from its seed"),
+        "matching": share("not converged", "low correlation", "far from its seed", "uncertain"),
         "rows": share("off the epipolar row"),
     }
     main = max(causes, key=causes.get)

@@ -4,8 +4,9 @@ For every measured neutral point, its subset of the neutral left image is found 
 (temporal IC-GN, seeded by a dense optical flow: OpenCV's DIS, which follows 10 mm motions) and in the take's
 right image (stereo IC-GN, started from the temporal warp moved by the neutral's disparity); each match is affine
 first, then quadratic; triangulation; displacement = take point - neutral point. Points whose correlation failed
-are masked, not guessed. All in rectified images; results in the left camera's frame, mm. Accuracy and time
-on the phantom: docs/benchmarks.md (`python bench/track.py`). The take file: docs/measurement-files.md.
+or is far less certain than the take's others are masked, not guessed. All in rectified images; results in the
+left camera's frame, mm. Accuracy and time on the phantom: docs/benchmarks.md (`python bench/track.py`). The take
+file: docs/measurement-files.md.
 """
 
 from __future__ import annotations
@@ -21,7 +22,7 @@ from ..config import default
 from ..progress import progress
 from ..io.neutral import MeasurementError, Reconstruction, read_neutral
 from ..io.take import Track, write_track
-from .reconstruct import REFINE_ITERATIONS, rectification, rectify, triangulate
+from .reconstruct import REFINE_ITERATIONS, UNCERTAINTY_FACTOR, rectification, rectify, triangulate
 
 
 def track(rig: dict, neutral: Reconstruction, neutral_left: np.ndarray, take_left: np.ndarray,
@@ -63,6 +64,10 @@ def track(rig: dict, neutral: Reconstruction, neutral_left: np.ndarray, take_lef
     bar.close()
     ok = (temporal.converged & stereo.converged & (temporal.zncc >= zncc_min) & (stereo.zncc >= zncc_min)
           & (np.abs(q_right[:, 1] - q_left[:, 1]) < 1.0))
+    for match in (temporal, stereo):  # as in reconstruct: uncertain against the take's own noise (both axes)
+        spread = np.linalg.norm(match.uncertainty, axis=1)
+        if ok.any():
+            ok &= spread <= UNCERTAINTY_FACTOR * np.median(spread[ok])
     n = len(neutral.pixels)
     vertices = np.full((n, 3), np.nan)
     vertices[idx] = neutral.points[idx]
