@@ -173,7 +173,47 @@ class Reconstruction:
 
 # Why a grid point is not valid, the first check it failed (Reconstruction.status).
 STATUS = ("valid", "untextured", "no disparity seed", "not converged", "low correlation", "far from its seed",
-          "off the epipolar row", "untextured in the right image")
+          "off the epipolar row", "untextured in the right image", "across an opening")
+
+# An opening (the slit between parted lips, a closed eye's lid line) is a thin band without texture that a subset's
+# quarters miss: its centre then looks through the gap at no surface, and its match bridges the gap with a high
+# ZNCC, far off the true lips (docs/benchmarks.md). A pixel is untextured when the grey levels along a
+# row or a column of OPENING_LINE_PX pixels through it vary less than OPENING_STD (the camera's noise, no
+# texture); a subset is across an opening when those pixels cut it into parts of which the second largest holds
+# OPENING_SHARE of the subset (a speckle's flat dark or bright core cuts nothing).
+OPENING_LINE_PX = 7
+OPENING_STD = 2.0
+OPENING_SHARE = 0.1
+
+
+def untextured_lines(image: np.ndarray) -> np.ndarray:
+    """The pixels (bool image) where a row or a column of OPENING_LINE_PX pixels centred there has a grey-level
+    standard deviation under OPENING_STD."""
+    a = np.asarray(image, np.float64)
+    k = OPENING_LINE_PX
+    std = lambda size: np.sqrt(np.maximum(cv2.blur(a**2, size) - cv2.blur(a, size) ** 2, 0))
+    return (std((k, 1)) < OPENING_STD) | (std((1, k)) < OPENING_STD)
+
+
+def across_opening(untextured: np.ndarray, centres: np.ndarray, radius: int) -> np.ndarray:
+    """Which subsets (centres (n, 2) x, y, rounded; (2 radius + 1)^2 px) untextured pixels (untextured_lines) cut
+    in two: their textured pixels fall apart into parts of which the second largest holds OPENING_SHARE of the
+    subset. A subset partly outside the image counts as cut."""
+    h, w = untextured.shape
+    n = 2 * radius + 1
+    c = np.rint(np.nan_to_num(np.asarray(centres, float), nan=-1e6, posinf=-1e6, neginf=-1e6)).astype(np.int64)
+    inside = (c[:, 0] >= radius) & (c[:, 0] < w - radius) & (c[:, 1] >= radius) & (c[:, 1] < h - radius)
+    out = ~inside
+    # Only a subset with at least a band's worth of untextured pixels (its width) can be cut: counted by a box sum.
+    count = cv2.boxFilter(untextured.astype(np.float32), -1, (n, n), normalize=False, borderType=cv2.BORDER_CONSTANT)
+    idx = np.flatnonzero(inside)
+    idx = idx[count[c[idx, 1], c[idx, 0]] >= n]
+    for i in idx:
+        x, y = c[i]
+        labels, parts = ndi.label(~untextured[y - radius : y + radius + 1, x - radius : x + radius + 1])
+        if parts >= 2:
+            out[i] = np.sort(np.bincount(labels.ravel())[1:])[-2] >= OPENING_SHARE * n * n
+    return out
 
 
 def _local_std(image: np.ndarray, size: int) -> np.ndarray:
@@ -241,6 +281,7 @@ def reconstruct(rig: dict, left: np.ndarray, right: np.ndarray, step: int = 4, r
     ok = np.zeros(len(pixels), bool)
     fs, gs = correlation.spline(left_r), correlation.spline(right_r)
     fk = correlation.knots_of(fs)  # shared by every chunk and stage (the grid's centres are whole pixels)
+    open_left, open_right = untextured_lines(left_r), untextured_lines(right_r)
     # The seed's slope starts the affine warp: a converging rig sees the face's sides much foreshortened in one
     # image against the other, far from a pure translation.
     slope = _seed_slope(seed, xs.ravel(), ys.ravel(), radius)
@@ -268,8 +309,9 @@ def reconstruct(rig: dict, left: np.ndarray, right: np.ndarray, step: int = 4, r
                 x, y = at[:, 0] + dx, at[:, 1] + dy
                 inside = (x >= 0) & (x < w) & (y >= 0) & (y < h)
                 right_textured &= inside & (right_std[np.clip(y, 0, h - 1), np.clip(x, 0, w - 1)] > TEXTURE_MIN)
+        whole = ~(across_opening(open_left, pixels[chunk], radius) | across_opening(open_right, m.position, radius))
         checks = [m.converged, m.zncc >= zncc_min, moved <= max_seed_change_px,
-                  np.abs(m.position[:, 1] - pixels[chunk, 1]) < 1.0, right_textured]
+                  np.abs(m.position[:, 1] - pixels[chunk, 1]) < 1.0, right_textured, whole]
         ok[chunk] = np.logical_and.reduce(checks)
         failed = np.zeros(len(chunk), int)
         for code, passed in zip(range(len(checks) + 2, 2, -1), checks[::-1]):

@@ -20,7 +20,8 @@ import numpy as np
 
 from . import correlation
 from .progress import progress
-from .reconstruct import REFINE_ITERATIONS, Reconstruction, rectification, rectify, triangulate
+from .reconstruct import (REFINE_ITERATIONS, Reconstruction, across_opening, rectification, rectify, triangulate,
+                          untextured_lines)
 
 
 @dataclass
@@ -67,8 +68,12 @@ def track(rig: dict, neutral: Reconstruction, neutral_left: np.ndarray, take_lef
     stereo = icgn(t_right, icgn(t_right, start, "affine", 40), "quadratic", REFINE_ITERATIONS)
     q_right = stereo.position
     bar.close()
+    # A neutral subset that the take's opening mouth or closing eye cuts in two (in either image) follows two
+    # surfaces at once: masked, as in the neutral (reconstruct.across_opening).
+    across = (across_opening(untextured_lines(t_left), q_left, radius)
+              | across_opening(untextured_lines(t_right), q_right, radius))
     ok = (temporal.converged & stereo.converged & (temporal.zncc >= zncc_min) & (stereo.zncc >= zncc_min)
-          & (np.abs(q_right[:, 1] - q_left[:, 1]) < 1.0))
+          & (np.abs(q_right[:, 1] - q_left[:, 1]) < 1.0) & ~across)
     n = len(neutral.pixels)
     vertices = np.full((n, 3), np.nan)
     vertices[idx] = neutral.points[idx]
