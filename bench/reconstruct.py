@@ -4,7 +4,8 @@
 
 Prints, per subset radius: wall time, valid points on the inner skin and their distance to the true surface (RMS,
 median, mean: the mean shows a bias), with the second-order shape function unless --affine; and the coverage: the
-share of grid points on skin that both cameras see (phantom.visible_skin) that came out valid. First, the baseline:
+share of grid points on skin that both cameras see (phantom.visible_skin) that came out valid, and how much of it the
+opening test (reconstruct.across_opening) masked. First, the baseline:
 OpenCV's SGBM disparity alone at the same grid points. --face ict (default): the real face (inner skin: more than
 --border-mm from its outline and the rims of its eye and mouth openings; the distance is to the true triangle
 mesh); procedural: the analytic face (inner skin: within 90 % of
@@ -62,6 +63,10 @@ def main():
               f"{np.median(np.abs(d)):.4f} mm, mean {d.mean():+.4f} mm; all {rec.valid.sum()} valid points RMS "
               f"{np.sqrt(np.mean(dist**2)):.4f} mm; {100 * rec.valid[visible].mean():.1f} % of the "
               f"{visible.sum()} grid points on skin both cameras see are valid")
+        across = rec.status == reconstruct.STATUS.index("across an opening")  # every other check passed
+        print(f"    masked across an opening (a thin untextured band cuts the subset, or untextured pixels cover a "
+              f"fifth of it): {across[visible].sum()} grid points on skin both cameras see "
+              f"({100 * across[visible].mean():.1f} % of it), {across.sum()} in all")
         if args.face == "ict":
             angle = phantom.view_angles(rig, face_R, face_t, shape, rec.pixels_left)
             bins = [(0, 45), (45, 60), (60, 70), (70, 80), (80, 90)]

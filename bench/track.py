@@ -1,12 +1,12 @@
 """Accuracy and time of tracking takes against the phantom's true displacement, per expression.
 
-    python bench/track.py [--size 1280x1024] [--step 8] [--radius 10] [--face ict] [--expressions smile ...]
+    python bench/track.py [--size 1280x1024] [--step 8] [--radius 8] [--face ict] [--expressions smile ...]
 
 Per expression (one take of actor 1, the true rig): tracking time; the displacement error at the tracked points
 (RMS, median, max, how many above 0.3 mm); and the coverage: of the neutral's grid points on skin that both cameras
 see, the share tracked validly in the take, and (real face) the share of those whose skin both cameras still see in
 the take (a blink covers the eye, a jaw drop hides and stretches the lips: what the take itself lets one measure);
-then where the errors are (by view angle, phantom.view_angles; away from the borders).
+the share the opening test (reconstruct.across_opening) masked; then where the errors are (by view angle, phantom.view_angles; away from the borders).
 --face procedural: the analytic face and its smooth fields (smile only by default).
 """
 
@@ -23,7 +23,7 @@ def main():
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--size", default="1280x1024")
     p.add_argument("--step", type=int, default=8)
-    p.add_argument("--radius", type=int, default=10)
+    p.add_argument("--radius", type=int, default=8, help="subset radius, px (default: the schema's)")
     p.add_argument("--face", choices=["ict", "procedural"], default="ict")
     p.add_argument("--expressions", nargs="+", default=None)
     args = p.parse_args()
@@ -61,6 +61,8 @@ def main():
             in_take[np.flatnonzero(visible & rec.valid)[still]] = True
             line += (f"; {100 * still.mean():.1f} % of it still seen by both in the take, "
                      f"{100 * tracked[in_take].mean():.1f} % of that tracked")
+        line += (f"; masked across an opening: {result.across[visible].sum()} ({100 * result.across[visible].mean():.1f} %"
+                 f" of the neutral's skin both cameras see)")
         print(line, flush=True)
         if args.face == "ict":
             # Where the errors are: by how obliquely the rig sees the point, and away from the borders. A NaN angle:

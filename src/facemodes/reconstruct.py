@@ -180,10 +180,12 @@ STATUS = ("valid", "untextured", "no disparity seed", "not converged", "low corr
 # ZNCC, far off the true lips (docs/benchmarks.md). A pixel is untextured when the grey levels along a
 # row or a column of OPENING_LINE_PX pixels through it vary less than OPENING_STD (the camera's noise, no
 # texture); a subset is across an opening when those pixels cut it into parts of which the second largest holds
-# OPENING_SHARE of the subset (a speckle's flat dark or bright core cuts nothing).
+# OPENING_SHARE of the subset (a speckle's flat dark or bright core cuts nothing), or when they cover OPENING_AREA
+# of it (the face's outline or an opening's rim inside it: that part of the subset follows no skin).
 OPENING_LINE_PX = 7
 OPENING_STD = 2.0
 OPENING_SHARE = 0.1
+OPENING_AREA = 0.2
 
 
 def untextured_lines(image: np.ndarray) -> np.ndarray:
@@ -197,8 +199,8 @@ def untextured_lines(image: np.ndarray) -> np.ndarray:
 
 def across_opening(untextured: np.ndarray, centres: np.ndarray, radius: int) -> np.ndarray:
     """Which subsets (centres (n, 2) x, y, rounded; (2 radius + 1)^2 px) untextured pixels (untextured_lines) cut
-    in two: their textured pixels fall apart into parts of which the second largest holds OPENING_SHARE of the
-    subset. A subset partly outside the image counts as cut."""
+    in two (their textured pixels fall apart into parts of which the second largest holds OPENING_SHARE of the
+    subset) or cover OPENING_AREA of. A subset partly outside the image counts as cut."""
     h, w = untextured.shape
     n = 2 * radius + 1
     c = np.rint(np.nan_to_num(np.asarray(centres, float), nan=-1e6, posinf=-1e6, neginf=-1e6)).astype(np.int64)
@@ -207,7 +209,8 @@ def across_opening(untextured: np.ndarray, centres: np.ndarray, radius: int) -> 
     # Only a subset with at least a band's worth of untextured pixels (its width) can be cut: counted by a box sum.
     count = cv2.boxFilter(untextured.astype(np.float32), -1, (n, n), normalize=False, borderType=cv2.BORDER_CONSTANT)
     idx = np.flatnonzero(inside)
-    idx = idx[count[c[idx, 1], c[idx, 0]] >= n]
+    out[idx] = count[c[idx, 1], c[idx, 0]] >= OPENING_AREA * n * n
+    idx = idx[(count[c[idx, 1], c[idx, 0]] >= n) & ~out[idx]]
     for i in idx:
         x, y = c[i]
         labels, parts = ndi.label(~untextured[y - radius : y + radius + 1, x - radius : x + radius + 1])

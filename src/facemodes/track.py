@@ -30,6 +30,7 @@ class Track:
     displacement: np.ndarray  # (n, 3) mm
     quality: np.ndarray  # (n,) the worse ZNCC of the two matches
     valid: np.ndarray  # (n,) bool
+    across: np.ndarray | None = None  # (n,) bool: matched, but masked across an opening (reconstruct.across_opening)
 
 
 def track(rig: dict, neutral: Reconstruction, neutral_left: np.ndarray, take_left: np.ndarray,
@@ -72,8 +73,9 @@ def track(rig: dict, neutral: Reconstruction, neutral_left: np.ndarray, take_lef
     # surfaces at once: masked, as in the neutral (reconstruct.across_opening).
     across = (across_opening(untextured_lines(t_left), q_left, radius)
               | across_opening(untextured_lines(t_right), q_right, radius))
-    ok = (temporal.converged & stereo.converged & (temporal.zncc >= zncc_min) & (stereo.zncc >= zncc_min)
-          & (np.abs(q_right[:, 1] - q_left[:, 1]) < 1.0) & ~across)
+    matched = (temporal.converged & stereo.converged & (temporal.zncc >= zncc_min) & (stereo.zncc >= zncc_min)
+               & (np.abs(q_right[:, 1] - q_left[:, 1]) < 1.0))
+    ok = matched & ~across
     n = len(neutral.pixels)
     vertices = np.full((n, 3), np.nan)
     vertices[idx] = neutral.points[idx]
@@ -84,8 +86,10 @@ def track(rig: dict, neutral: Reconstruction, neutral_left: np.ndarray, take_lef
     quality[idx] = np.minimum(temporal.zncc, stereo.zncc)
     valid = np.zeros(n, bool)
     valid[idx[ok]] = True
-    say(f"{valid.sum()} of {len(idx)} neutral points tracked")
-    return Track(vertices, displacement, quality, valid)
+    masked = np.zeros(n, bool)
+    masked[idx[matched & across]] = True
+    say(f"{valid.sum()} of {len(idx)} neutral points tracked ({masked.sum()} more matched across an opening)")
+    return Track(vertices, displacement, quality, valid, masked)
 
 
 # --- The take file (HDF5), one row per vertex of the measured neutral (DIR/neutral.ply); docs/measurement-files.md.
