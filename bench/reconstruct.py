@@ -67,6 +67,9 @@ def main():
         print(f"    masked across an opening (a thin untextured band cuts the subset, or untextured pixels cover a "
               f"fifth of it): {across[visible].sum()} grid points on skin both cameras see "
               f"({100 * across[visible].mean():.1f} % of it), {across.sum()} in all")
+        poor = rec.status == reconstruct.STATUS.index("poor correlation for its neighbours")
+        print(f"    masked as far poorer than their neighbours (reconstruct.correlation_outliers): {poor[visible].sum()} "
+              f"({100 * poor[visible].mean():.1f} %), {poor.sum()} in all")
         if args.face == "ict":
             angle = phantom.view_angles(rig, face_R, face_t, shape, rec.pixels_left)
             bins = [(0, 45), (45, 60), (60, 70), (70, 80), (80, 90)]

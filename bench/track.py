@@ -62,7 +62,8 @@ def main():
             line += (f"; {100 * still.mean():.1f} % of it still seen by both in the take, "
                      f"{100 * tracked[in_take].mean():.1f} % of that tracked")
         line += (f"; masked across an opening: {result.across[visible].sum()} ({100 * result.across[visible].mean():.1f} %"
-                 f" of the neutral's skin both cameras see)")
+                 f" of the neutral's skin both cameras see), far poorer than their neighbours: {result.poor[visible].sum()} "
+                 f"({100 * result.poor[visible].mean():.1f} %)")
         print(line, flush=True)
         if args.face == "ict":
             # Where the errors are: by how obliquely the rig sees the point, and away from the borders. A NaN angle:

@@ -173,7 +173,8 @@ class Reconstruction:
 
 # Why a grid point is not valid, the first check it failed (Reconstruction.status).
 STATUS = ("valid", "untextured", "no disparity seed", "not converged", "low correlation", "far from its seed",
-          "off the epipolar row", "untextured in the right image", "across an opening")
+          "off the epipolar row", "untextured in the right image", "across an opening",
+          "poor correlation for its neighbours")
 
 # An opening (the slit between parted lips, a closed eye's lid line) is a thin band without texture that a subset's
 # quarters miss: its centre then looks through the gap at no surface, and its match bridges the gap with a high
@@ -217,6 +218,27 @@ def across_opening(untextured: np.ndarray, centres: np.ndarray, radius: int) -> 
         if parts >= 2:
             out[i] = np.sort(np.bincount(labels.ravel())[1:])[-2] >= OPENING_SHARE * n * n
     return out
+
+
+# A match whose ZNSSD (1 - ZNCC) is OUTLIER_FACTOR times its 5 x 5 grid neighbours' median and above OUTLIER_FLOOR
+# fits a subset its neighbours' texture fits well: skin seen so obliquely (the chin's underside) that the two views
+# of the subset differ by more than the shape function follows, and whose match is off by several times the rest.
+# Relative to the neighbours, so that a noisier camera, which lowers every ZNCC, keeps its measurement.
+OUTLIER_FACTOR = 3.0
+OUTLIER_FLOOR = 0.01
+
+
+def correlation_outliers(zncc: np.ndarray, valid: np.ndarray, grid_shape: tuple) -> np.ndarray:
+    """Valid grid points (n,) whose 1 - ZNCC exceeds OUTLIER_FACTOR times the median over the valid points of
+    their 5 x 5 grid neighbourhood, and OUTLIER_FLOOR."""
+    from numpy.lib.stride_tricks import sliding_window_view
+
+    bad = np.where(valid, 1.0 - np.asarray(zncc, float), np.nan).reshape(grid_shape)
+    windows = sliding_window_view(np.pad(bad, 2, constant_values=np.nan), (5, 5)).reshape(*grid_shape, 25)
+    count = np.isfinite(windows).sum(-1)
+    median = np.nanmedian(np.where(count[..., None] > 0, windows, 0.0), axis=-1).ravel()
+    b = bad.ravel()
+    return valid & (b > OUTLIER_FACTOR * median) & (b > OUTLIER_FLOOR)
 
 
 def _local_std(image: np.ndarray, size: int) -> np.ndarray:
@@ -320,6 +342,9 @@ def reconstruct(rig: dict, left: np.ndarray, right: np.ndarray, step: int = 4, r
         for code, passed in zip(range(len(checks) + 2, 2, -1), checks[::-1]):
             failed[~passed] = code
         status[chunk] = failed
+    outliers = correlation_outliers(zncc, ok, grid_shape)
+    ok &= ~outliers
+    status[outliers] = STATUS.index("poor correlation for its neighbours")
     points = np.full((len(pixels), 3), np.nan)
     points[ok] = triangulate(rect, pixels[ok], matched[ok])
     # Where each grid point lies in the original left image (the tracking stage works there).

@@ -20,8 +20,8 @@ import numpy as np
 
 from . import correlation
 from .progress import progress
-from .reconstruct import (REFINE_ITERATIONS, Reconstruction, across_opening, rectification, rectify, triangulate,
-                          untextured_lines)
+from .reconstruct import (REFINE_ITERATIONS, Reconstruction, across_opening, correlation_outliers, rectification,
+                          rectify, triangulate, untextured_lines)
 
 
 @dataclass
@@ -31,6 +31,7 @@ class Track:
     quality: np.ndarray  # (n,) the worse ZNCC of the two matches
     valid: np.ndarray  # (n,) bool
     across: np.ndarray | None = None  # (n,) bool: matched, but masked across an opening (reconstruct.across_opening)
+    poor: np.ndarray | None = None  # (n,) bool: matched, but masked as far poorer than its neighbours
 
 
 def track(rig: dict, neutral: Reconstruction, neutral_left: np.ndarray, take_left: np.ndarray,
@@ -75,21 +76,28 @@ def track(rig: dict, neutral: Reconstruction, neutral_left: np.ndarray, take_lef
               | across_opening(untextured_lines(t_right), q_right, radius))
     matched = (temporal.converged & stereo.converged & (temporal.zncc >= zncc_min) & (stereo.zncc >= zncc_min)
                & (np.abs(q_right[:, 1] - q_left[:, 1]) < 1.0))
-    ok = matched & ~across
+    # A match far poorer than its neighbours' (the take's steep skin): masked, as in the neutral.
+    quality = np.zeros(len(neutral.pixels))
+    quality[idx] = np.minimum(temporal.zncc, stereo.zncc)
+    flagged = np.zeros(len(neutral.pixels), bool)
+    flagged[idx] = matched & ~across
+    poor = correlation_outliers(quality, flagged, neutral.grid_shape)[idx]
+    ok = matched & ~across & ~poor
     n = len(neutral.pixels)
     vertices = np.full((n, 3), np.nan)
     vertices[idx] = neutral.points[idx]
     displacement = np.zeros((n, 3))
     moved = triangulate(rect, q_left[ok], q_right[ok])
     displacement[idx[ok]] = moved - neutral.points[idx[ok]]
-    quality = np.zeros(n)
-    quality[idx] = np.minimum(temporal.zncc, stereo.zncc)
     valid = np.zeros(n, bool)
     valid[idx[ok]] = True
     masked = np.zeros(n, bool)
     masked[idx[matched & across]] = True
-    say(f"{valid.sum()} of {len(idx)} neutral points tracked ({masked.sum()} more matched across an opening)")
-    return Track(vertices, displacement, quality, valid, masked)
+    outliers = np.zeros(n, bool)
+    outliers[idx[matched & ~across & poor]] = True
+    say(f"{valid.sum()} of {len(idx)} neutral points tracked (and masked: {masked.sum()} matched across an opening, "
+        f"{outliers.sum()} far poorer than their neighbours)")
+    return Track(vertices, displacement, quality, valid, masked, outliers)
 
 
 # --- The take file (HDF5), one row per vertex of the measured neutral (DIR/neutral.ply); docs/measurement-files.md.
