@@ -64,8 +64,8 @@ def main():
               f"{np.sqrt(np.mean(dist**2)):.4f} mm; {100 * rec.valid[visible].mean():.1f} % of the "
               f"{visible.sum()} grid points on skin both cameras see are valid")
         across = rec.status == reconstruct.STATUS.index("across an opening")  # every other check passed
-        print(f"    masked across an opening (a thin untextured band cuts the subset, or untextured pixels cover a "
-              f"fifth of it): {across[visible].sum()} grid points on skin both cameras see "
+        print(f"    masked across an opening (a thin untextured band cuts the subset, or untextured regions wider than 5 px cover "
+              f"{100 * reconstruct.OPENING_AREA:.0f} % of it): {across[visible].sum()} grid points on skin both cameras see "
               f"({100 * across[visible].mean():.1f} % of it), {across.sum()} in all")
         poor = rec.status == reconstruct.STATUS.index("poor correlation for its neighbours")
         print(f"    masked as far poorer than their neighbours (reconstruct.correlation_outliers): {poor[visible].sum()} "

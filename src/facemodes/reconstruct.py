@@ -181,12 +181,16 @@ STATUS = ("valid", "untextured", "no disparity seed", "not converged", "low corr
 # ZNCC, far off the true lips (docs/benchmarks.md). A pixel is untextured when the grey levels along a
 # row or a column of OPENING_LINE_PX pixels through it vary less than OPENING_STD (the camera's noise, no
 # texture); a subset is across an opening when those pixels cut it into parts of which the second largest holds
-# OPENING_SHARE of the subset (a speckle's flat dark or bright core cuts nothing), or when they cover OPENING_AREA
-# of it (the face's outline or an opening's rim inside it: that part of the subset follows no skin).
+# OPENING_SHARE of the subset (a speckle's flat dark or bright core cuts nothing), or when those of them in regions
+# wider than 5 px cover OPENING_AREA of it (the face's outline or an opening's rim inside it: that part of the
+# subset follows no skin).
 OPENING_LINE_PX = 7
 OPENING_STD = 2.0
 OPENING_SHARE = 0.1
-OPENING_AREA = 0.2
+OPENING_AREA = 0.3
+# In a take the untextured part of a subset stays while the skin moves, and pulls its match toward standing still:
+# tracking masks at a smaller share.
+TAKE_OPENING_AREA = 0.2
 
 
 def untextured_lines(image: np.ndarray) -> np.ndarray:
@@ -198,19 +202,25 @@ def untextured_lines(image: np.ndarray) -> np.ndarray:
     return (std((k, 1)) < OPENING_STD) | (std((1, k)) < OPENING_STD)
 
 
-def across_opening(untextured: np.ndarray, centres: np.ndarray, radius: int) -> np.ndarray:
+def across_opening(untextured: np.ndarray, centres: np.ndarray, radius: int, area: float = OPENING_AREA) -> np.ndarray:
     """Which subsets (centres (n, 2) x, y, rounded; (2 radius + 1)^2 px) untextured pixels (untextured_lines) cut
     in two (their textured pixels fall apart into parts of which the second largest holds OPENING_SHARE of the
-    subset) or cover OPENING_AREA of. A subset partly outside the image counts as cut."""
+    subset), or whose untextured regions wider than 5 px cover `area` of them. A subset partly outside the
+    image counts as cut."""
     h, w = untextured.shape
     n = 2 * radius + 1
     c = np.rint(np.nan_to_num(np.asarray(centres, float), nan=-1e6, posinf=-1e6, neginf=-1e6)).astype(np.int64)
     inside = (c[:, 0] >= radius) & (c[:, 0] < w - radius) & (c[:, 1] >= radius) & (c[:, 1] < h - radius)
     out = ~inside
-    # Only a subset with at least a band's worth of untextured pixels (its width) can be cut: counted by a box sum.
-    count = cv2.boxFilter(untextured.astype(np.float32), -1, (n, n), normalize=False, borderType=cv2.BORDER_CONSTANT)
+    box = lambda mask: cv2.boxFilter(mask.astype(np.float32), -1, (n, n), normalize=False,
+                                     borderType=cv2.BORDER_CONSTANT)
     idx = np.flatnonzero(inside)
-    out[idx] = count[c[idx, 1], c[idx, 0]] >= OPENING_AREA * n * n
+    # The area: of untextured regions wider than 5 px (the outline's background, an open eye or mouth), not of the
+    # speckle's flat cores.
+    wide = box(ndi.binary_opening(untextured, np.ones((5, 5), bool)))
+    out[idx] = wide[c[idx, 1], c[idx, 0]] >= area * n * n
+    # Only a subset with at least a band's worth of untextured pixels (its width) can be cut: counted by a box sum.
+    count = box(untextured)
     idx = idx[(count[c[idx, 1], c[idx, 0]] >= n) & ~out[idx]]
     for i in idx:
         x, y = c[i]

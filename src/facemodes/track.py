@@ -20,7 +20,7 @@ import numpy as np
 
 from . import correlation
 from .progress import progress
-from .reconstruct import (REFINE_ITERATIONS, Reconstruction, across_opening, correlation_outliers, rectification,
+from .reconstruct import (REFINE_ITERATIONS, TAKE_OPENING_AREA, Reconstruction, across_opening, correlation_outliers, rectification,
                           rectify, triangulate, untextured_lines)
 
 
@@ -72,8 +72,8 @@ def track(rig: dict, neutral: Reconstruction, neutral_left: np.ndarray, take_lef
     bar.close()
     # A neutral subset that the take's opening mouth or closing eye cuts in two (in either image) follows two
     # surfaces at once: masked, as in the neutral (reconstruct.across_opening).
-    across = (across_opening(untextured_lines(t_left), q_left, radius)
-              | across_opening(untextured_lines(t_right), q_right, radius))
+    across = (across_opening(untextured_lines(t_left), q_left, radius, TAKE_OPENING_AREA)
+              | across_opening(untextured_lines(t_right), q_right, radius, TAKE_OPENING_AREA))
     matched = (temporal.converged & stereo.converged & (temporal.zncc >= zncc_min) & (stereo.zncc >= zncc_min)
                & (np.abs(q_right[:, 1] - q_left[:, 1]) < 1.0))
     # A match far poorer than its neighbours' (the take's steep skin): masked, as in the neutral.
