@@ -78,6 +78,14 @@ def main():
                 f"{(visible & (angle >= lo) & (angle < hi)).sum()}" for lo, hi in bins)
                 + f"; within 70 deg {100 * rec.valid[visible & (angle < 70)].mean():.1f} %")
             a = angle[rec.valid]
+            b = shape.border_distance(pf)
+            rms = lambda sel: f"{np.sqrt(np.mean(dist[sel] ** 2)):.4f} mm ({sel.sum()})" if sel.any() else "none"
+            print("    where the error is, RMS (points) of all valid points: by angle " + ", ".join(
+                f"{lo}-{hi} deg {rms((a >= lo) & (a < hi))}" for lo, hi in bins) + f"; seeing no true surface (the "
+                f"left ray passes through an opening) {rms(np.isnan(a))}; by distance to the borders " + ", ".join(
+                f"{lo}-{hi} mm {rms((b >= lo) & (b < hi))}" for lo, hi in ((0, 2), (2, 5), (5, 8), (8, 12), (12, 999)))
+                + f"; the worst 1 % of the inner skin's points hold "
+                f"{100 * np.sort(d**2)[::-1][: max(1, len(d) // 100)].sum() / (d**2).sum():.0f} % of its squared error")
             for name, sel in (("valid points within 70 deg", a < 70), ("inner skin within 70 deg", inner & (a < 70))):
                 print(f"    {name}: {sel.sum()}, RMS {np.sqrt(np.mean(dist[sel] ** 2)):.4f} mm, max "
                       f"{np.abs(dist[sel]).max():.3f} mm")
