@@ -172,3 +172,47 @@ def test_the_measurement_issue_targets_at_1280x1024():
     truth = expressions.displacement(pf, "smile", shape, actor_seed=1, take=0) @ R.T
     error = np.linalg.norm(result.displacement[result.valid] - truth, axis=1)
     assert np.sqrt(np.mean(error**2)) <= 0.02 and error.max() <= 0.2
+
+
+def _speckle(shape, seed=0):
+    """A speckle image like the phantom's (blobs about 4.5 px, 1 grey level of noise)."""
+    rng = np.random.default_rng(seed)
+    field = cv2.GaussianBlur(rng.standard_normal(shape).astype(np.float32), (0, 0), 1.8)
+    return 255 * (0.5 + 0.38 * np.tanh(1.5 * field / field.std())) + rng.standard_normal(shape)
+
+
+def test_a_subset_across_a_thin_untextured_slit_is_masked_and_plain_speckle_is_not():
+    image = _speckle((200, 300))
+    image[99:103, 40:260] = 20 + np.random.default_rng(1).standard_normal((4, 220))  # a 4 px dark slit, no texture
+    untextured = reconstruct.untextured_lines(image)
+    radius = 8
+    on = np.column_stack([np.arange(60, 241, 8), np.full(23, 101)])
+    off = np.column_stack([np.arange(60, 241, 8), np.full(23, 101 + radius + 6)])
+    assert reconstruct.across_opening(untextured, on, radius).all()
+    assert not reconstruct.across_opening(untextured, off, radius).any()
+    # On speckle alone (its flat dark and bright cores) almost nothing is masked.
+    plain = reconstruct.untextured_lines(_speckle((400, 400), seed=2))
+    ys, xs = np.mgrid[20:380:8, 20:380:8]
+    masked = reconstruct.across_opening(plain, np.column_stack([xs.ravel(), ys.ravel()]), radius)
+    assert masked.mean() < 0.01, masked.mean()
+    # A subset a third over a wide untextured region (the outline's background) is masked; at the default area
+    # share, not one only a tenth over it.
+    edge = _speckle((200, 300), seed=3)
+    edge[:, 150:] = 20 + np.random.default_rng(4).standard_normal((200, 150))
+    u = reconstruct.untextured_lines(edge)
+    assert reconstruct.across_opening(u, np.array([[150 - radius + 5, 100]]), radius).all()  # 6 of 17 columns dark
+    assert not reconstruct.across_opening(u, np.array([[150 - radius, 100]]), radius).any()  # 1 of 17 columns
+
+
+def test_a_match_far_poorer_than_its_neighbours_is_an_outlier_and_a_noisier_camera_is_not():
+    grid_shape = (10, 12)
+    zncc = np.full(120, 0.998)
+    zncc[55] = 0.96
+    valid = np.ones(120, bool)
+    valid[3] = False
+    out = reconstruct.correlation_outliers(zncc, valid, grid_shape)
+    assert out[55] and out.sum() == 1
+    # Every ZNCC lower (a noisier camera): nothing is an outlier.
+    noisy = np.random.default_rng(0).uniform(0.93, 0.96, 120)
+    assert not reconstruct.correlation_outliers(noisy, valid, grid_shape).any()
+    assert not reconstruct.correlation_outliers(zncc, valid, grid_shape)[~valid].any()
