@@ -216,3 +216,32 @@ def test_a_match_far_poorer_than_its_neighbours_is_an_outlier_and_a_noisier_came
     noisy = np.random.default_rng(0).uniform(0.93, 0.96, 120)
     assert not reconstruct.correlation_outliers(noisy, valid, grid_shape).any()
     assert not reconstruct.correlation_outliers(zncc, valid, grid_shape)[~valid].any()
+
+
+@pytest.mark.slow
+def test_the_real_face_targets_at_1280x1024():
+    """The phantom issue's targets on the real face: 1280 x 1024, the true rig, grid step 8 px, the schema's subset
+    radius (8 px): the neutral within 0.03 mm RMS of the true mesh with no valid point looking through an opening
+    (the lips' slit), and a smile take tracked within 0.03 mm RMS with none above 0.3 mm (the figures:
+    python bench/reconstruct.py, python bench/track.py)."""
+    import sys
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "bench"))
+    from _session import session
+
+    from facemodes import track
+
+    images, rig, R, t, truth = session((1280, 1024), ("smile",), face_model="ict")
+    shape = truth["shape"]
+    rec = reconstruct.reconstruct(rig, images["neutral_left"], images["neutral_right"], step=8, radius=8)
+    dist, pf = phantom.distance_to_surface(rec.points[rec.valid], R, t, shape)
+    assert rec.valid.sum() > 4000
+    assert np.sqrt(np.mean(dist**2)) <= 0.03
+    assert np.sqrt(np.mean(dist[shape.border_distance(pf) > 5.0] ** 2)) <= 0.03
+    angle = phantom.view_angles(rig, R, t, shape, rec.pixels_left)
+    assert not np.isnan(angle[rec.valid]).any()  # every valid point's ray meets the true surface
+    result = track.track(rig, rec, images["neutral_left"], images["smile_left"], images["smile_right"], radius=8)
+    ok = result.valid
+    assert ok.sum() > 0.85 * rec.valid.sum()
+    error = np.linalg.norm(result.displacement[ok] - truth["fields"]["smile"](result.vertices[ok]), axis=1)
+    assert np.sqrt(np.mean(error**2)) <= 0.03 and error.max() <= 0.3, (np.sqrt(np.mean(error**2)), error.max())
