@@ -20,8 +20,8 @@ import numpy as np
 
 from . import correlation
 from .progress import progress
-from .reconstruct import (REFINE_ITERATIONS, TAKE_OPENING_AREA, Reconstruction, across_opening, correlation_outliers, rectification,
-                          rectify, triangulate, untextured_lines)
+from .reconstruct import (REFINE_ITERATIONS, TAKE_OPENING_AREA, UNCERTAINTY_FACTOR, Reconstruction, across_opening,
+                          correlation_outliers, rectification, rectify, triangulate, untextured_lines)
 
 
 @dataclass
@@ -76,6 +76,10 @@ def track(rig: dict, neutral: Reconstruction, neutral_left: np.ndarray, take_lef
               | across_opening(untextured_lines(t_right), q_right, radius, TAKE_OPENING_AREA))
     matched = (temporal.converged & stereo.converged & (temporal.zncc >= zncc_min) & (stereo.zncc >= zncc_min)
                & (np.abs(q_right[:, 1] - q_left[:, 1]) < 1.0))
+    for match in (temporal, stereo):  # as in reconstruct: uncertain against the take's own noise (both axes)
+        spread = np.linalg.norm(match.uncertainty, axis=1)
+        if matched.any():
+            matched &= spread <= UNCERTAINTY_FACTOR * np.median(spread[matched])
     # A match far poorer than its neighbours' (the take's steep skin): masked, as in the neutral.
     quality = np.zeros(len(neutral.pixels))
     quality[idx] = np.minimum(temporal.zncc, stereo.zncc)
