@@ -5,9 +5,7 @@ rule reconstruct:
     input:
         unpack(neutral_images),
         rig="results/rig.json",
-        code=package_code(
-            "reconstruct", "correlation", "calibrate", "mesh", "colmap_workspace"
-        ),
+        code=package_code("reconstruct"),
     output:
         mesh="results/{actor}/neutral/neutral.ply",
         grid="results/{actor}/neutral/neutral.h5",
@@ -38,7 +36,7 @@ rule track:
         rig="results/rig.json",
         grid="results/{actor}/neutral/neutral.h5",
         image="results/{actor}/neutral/left.png",
-        code=package_code("track", "reconstruct", "correlation", "calibrate"),
+        code=package_code("track"),
     output:
         take="results/{actor}/takes/{expression}/{take}/track.h5",
     log:
