@@ -4,7 +4,8 @@
 
 Prints, per subset radius: wall time, valid points on the inner skin and their distance to the true surface (RMS,
 median, mean: the mean shows a bias), with the second-order shape function unless --affine; and the coverage: the
-share of grid points on skin that both cameras see (phantom.visible_skin) that came out valid. First, the baseline:
+share of grid points on skin that both cameras see (phantom.visible_skin) that came out valid, and how much of it the
+opening test (reconstruct.across_opening) masked. First, the baseline:
 OpenCV's SGBM disparity alone at the same grid points. --face ict (default): the real face (inner skin: more than
 --border-mm from its outline and the rims of its eye and mouth openings; the distance is to the true triangle
 mesh); procedural: the analytic face (inner skin: within 90 % of
@@ -63,6 +64,13 @@ def main():
               f"{np.median(np.abs(d)):.4f} mm, mean {d.mean():+.4f} mm; all {rec.valid.sum()} valid points RMS "
               f"{np.sqrt(np.mean(dist**2)):.4f} mm; {100 * rec.valid[visible].mean():.1f} % of the "
               f"{visible.sum()} grid points on skin both cameras see are valid")
+        across = rec.status == reconstruct.STATUS.index("across an opening")  # every other check passed
+        print(f"    masked across an opening (a thin untextured band cuts the subset, or untextured regions wider than 5 px cover "
+              f"{100 * reconstruct.OPENING_AREA:.0f} % of it): {across[visible].sum()} grid points on skin both cameras see "
+              f"({100 * across[visible].mean():.1f} % of it), {across.sum()} in all")
+        poor = rec.status == reconstruct.STATUS.index("poor correlation for its neighbours")
+        print(f"    masked as far poorer than their neighbours (reconstruct.correlation_outliers): {poor[visible].sum()} "
+              f"({100 * poor[visible].mean():.1f} %), {poor.sum()} in all")
         if args.face == "ict":
             angle = phantom.view_angles(rig, face_R, face_t, shape, rec.pixels_left)
             bins = [(0, 45), (45, 60), (60, 70), (70, 80), (80, 90)]
@@ -71,6 +79,14 @@ def main():
                 f"{(visible & (angle >= lo) & (angle < hi)).sum()}" for lo, hi in bins)
                 + f"; within 70 deg {100 * rec.valid[visible & (angle < 70)].mean():.1f} %")
             a = angle[rec.valid]
+            b = shape.border_distance(pf)
+            rms = lambda sel: f"{np.sqrt(np.mean(dist[sel] ** 2)):.4f} mm ({sel.sum()})" if sel.any() else "none"
+            print("    where the error is, RMS (points) of all valid points: by angle " + ", ".join(
+                f"{lo}-{hi} deg {rms((a >= lo) & (a < hi))}" for lo, hi in bins) + f"; seeing no true surface (the "
+                f"left ray passes through an opening) {rms(np.isnan(a))}; by distance to the borders " + ", ".join(
+                f"{lo}-{hi} mm {rms((b >= lo) & (b < hi))}" for lo, hi in ((0, 2), (2, 5), (5, 8), (8, 12), (12, 999)))
+                + f"; the worst 1 % of the inner skin's points hold "
+                f"{100 * np.sort(d**2)[::-1][: max(1, len(d) // 100)].sum() / (d**2).sum():.0f} % of its squared error")
             for name, sel in (("valid points within 70 deg", a < 70), ("inner skin within 70 deg", inner & (a < 70))):
                 print(f"    {name}: {sel.sum()}, RMS {np.sqrt(np.mean(dist[sel] ** 2)):.4f} mm, max "
                       f"{np.abs(dist[sel]).max():.3f} mm")

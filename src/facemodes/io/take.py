@@ -16,6 +16,8 @@ class Track:
     displacement: np.ndarray  # (n, 3) mm
     quality: np.ndarray  # (n,) the worse ZNCC of the two matches
     valid: np.ndarray  # (n,) bool
+    across: np.ndarray | None = None  # (n,) bool: matched, but masked across an opening (reconstruct.across_opening)
+    poor: np.ndarray | None = None  # (n,) bool: matched, but masked as far poorer than its neighbours
 
 
 TAKE_FORMAT = "facemodes-take"

@@ -157,7 +157,82 @@ def sgbm_seed(left_r: np.ndarray, right_r: np.ndarray, rect: Rectification, near
 
 # Why a grid point is not valid, the first check it failed (Reconstruction.status).
 STATUS = ("valid", "untextured", "no disparity seed", "not converged", "low correlation", "far from its seed",
-          "off the epipolar row", "untextured in the right image", "uncertain")
+          "off the epipolar row", "untextured in the right image", "across an opening",
+          "uncertain", "poor correlation for its neighbours")
+
+# An opening (the slit between parted lips, a closed eye's lid line) is a thin band without texture that a subset's
+# quarters miss: its centre then looks through the gap at no surface, and its match bridges the gap with a high
+# ZNCC, far off the true lips (docs/benchmarks.md). A pixel is untextured when the grey levels along a
+# row or a column of OPENING_LINE_PX pixels through it vary less than OPENING_STD (the camera's noise, no
+# texture); a subset is across an opening when those pixels cut it into parts of which the second largest holds
+# OPENING_SHARE of the subset (a speckle's flat dark or bright core cuts nothing), or when those of them in regions
+# wider than 5 px cover OPENING_AREA of it (the face's outline or an opening's rim inside it: that part of the
+# subset follows no skin).
+OPENING_LINE_PX = 7
+OPENING_STD = 2.0
+OPENING_SHARE = 0.1
+OPENING_AREA = 0.3
+# In a take the untextured part of a subset stays while the skin moves, and pulls its match toward standing still:
+# tracking masks at a smaller share.
+TAKE_OPENING_AREA = 0.2
+
+
+def untextured_lines(image: np.ndarray) -> np.ndarray:
+    """The pixels (bool image) where a row or a column of OPENING_LINE_PX pixels centred there has a grey-level
+    standard deviation under OPENING_STD."""
+    a = np.asarray(image, np.float64)
+    k = OPENING_LINE_PX
+    std = lambda size: np.sqrt(np.maximum(cv2.blur(a**2, size) - cv2.blur(a, size) ** 2, 0))
+    return (std((k, 1)) < OPENING_STD) | (std((1, k)) < OPENING_STD)
+
+
+def across_opening(untextured: np.ndarray, centres: np.ndarray, radius: int, area: float = OPENING_AREA) -> np.ndarray:
+    """Which subsets (centres (n, 2) x, y, rounded; (2 radius + 1)^2 px) untextured pixels (untextured_lines) cut
+    in two (their textured pixels fall apart into parts of which the second largest holds OPENING_SHARE of the
+    subset), or whose untextured regions wider than 5 px cover `area` of them. A subset partly outside the
+    image counts as cut."""
+    h, w = untextured.shape
+    n = 2 * radius + 1
+    c = np.rint(np.nan_to_num(np.asarray(centres, float), nan=-1e6, posinf=-1e6, neginf=-1e6)).astype(np.int64)
+    inside = (c[:, 0] >= radius) & (c[:, 0] < w - radius) & (c[:, 1] >= radius) & (c[:, 1] < h - radius)
+    out = ~inside
+    box = lambda mask: cv2.boxFilter(mask.astype(np.float32), -1, (n, n), normalize=False,
+                                     borderType=cv2.BORDER_CONSTANT)
+    idx = np.flatnonzero(inside)
+    # The area: of untextured regions wider than 5 px (the outline's background, an open eye or mouth), not of the
+    # speckle's flat cores.
+    wide = box(ndi.binary_opening(untextured, np.ones((5, 5), bool)))
+    out[idx] = wide[c[idx, 1], c[idx, 0]] >= area * n * n
+    # Only a subset with at least a band's worth of untextured pixels (its width) can be cut: counted by a box sum.
+    count = box(untextured)
+    idx = idx[(count[c[idx, 1], c[idx, 0]] >= n) & ~out[idx]]
+    for i in idx:
+        x, y = c[i]
+        labels, parts = ndi.label(~untextured[y - radius : y + radius + 1, x - radius : x + radius + 1])
+        if parts >= 2:
+            out[i] = np.sort(np.bincount(labels.ravel())[1:])[-2] >= OPENING_SHARE * n * n
+    return out
+
+
+# A match whose ZNSSD (1 - ZNCC) is OUTLIER_FACTOR times its 5 x 5 grid neighbours' median and above OUTLIER_FLOOR
+# fits a subset its neighbours' texture fits well: skin seen so obliquely (the chin's underside) that the two views
+# of the subset differ by more than the shape function follows, and whose match is off by several times the rest.
+# Relative to the neighbours, so that a noisier camera, which lowers every ZNCC, keeps its measurement.
+OUTLIER_FACTOR = 3.0
+OUTLIER_FLOOR = 0.01
+
+
+def correlation_outliers(zncc: np.ndarray, valid: np.ndarray, grid_shape: tuple) -> np.ndarray:
+    """Valid grid points (n,) whose 1 - ZNCC exceeds OUTLIER_FACTOR times the median over the valid points of
+    their 5 x 5 grid neighbourhood, and OUTLIER_FLOOR."""
+    from numpy.lib.stride_tricks import sliding_window_view
+
+    bad = np.where(valid, 1.0 - np.asarray(zncc, float), np.nan).reshape(grid_shape)
+    windows = sliding_window_view(np.pad(bad, 2, constant_values=np.nan), (5, 5)).reshape(*grid_shape, 25)
+    count = np.isfinite(windows).sum(-1)
+    median = np.nanmedian(np.where(count[..., None] > 0, windows, 0.0), axis=-1).ravel()
+    b = bad.ravel()
+    return valid & (b > OUTLIER_FACTOR * median) & (b > OUTLIER_FLOOR)
 
 
 def _local_std(image: np.ndarray, size: int) -> np.ndarray:
@@ -234,6 +309,7 @@ def reconstruct(rig: dict, left: np.ndarray, right: np.ndarray, step: int = defa
     ok = np.zeros(len(pixels), bool)
     fs, gs = correlation.spline(left_r), correlation.spline(right_r)
     fk = correlation.knots_of(fs)  # shared by every chunk and stage (the grid's centres are whole pixels)
+    open_left, open_right = untextured_lines(left_r), untextured_lines(right_r)
     # The seed's slope starts the affine warp: a converging rig sees the face's sides much foreshortened in one
     # image against the other, far from a pure translation.
     slope = _seed_slope(seed, xs.ravel(), ys.ravel(), radius)
@@ -262,8 +338,9 @@ def reconstruct(rig: dict, left: np.ndarray, right: np.ndarray, step: int = defa
                 x, y = at[:, 0] + dx, at[:, 1] + dy
                 inside = (x >= 0) & (x < w) & (y >= 0) & (y < h)
                 right_textured &= inside & (right_std[np.clip(y, 0, h - 1), np.clip(x, 0, w - 1)] > TEXTURE_MIN)
+        whole = ~(across_opening(open_left, pixels[chunk], radius) | across_opening(open_right, m.position, radius))
         checks = [m.converged, m.zncc >= zncc_min, moved <= max_seed_change_px,
-                  np.abs(m.position[:, 1] - pixels[chunk, 1]) < 1.0, right_textured]
+                  np.abs(m.position[:, 1] - pixels[chunk, 1]) < 1.0, right_textured, whole]
         ok[chunk] = np.logical_and.reduce(checks)
         failed = np.zeros(len(chunk), int)
         for code, passed in zip(range(len(checks) + 2, 2, -1), checks[::-1]):
@@ -273,6 +350,9 @@ def reconstruct(rig: dict, left: np.ndarray, right: np.ndarray, step: int = defa
         uncertain = ok & (uncertainty > UNCERTAINTY_FACTOR * np.median(uncertainty[ok]))
         ok &= ~uncertain
         status[uncertain] = STATUS.index("uncertain")
+    outliers = correlation_outliers(zncc, ok, grid_shape)
+    ok &= ~outliers
+    status[outliers] = STATUS.index("poor correlation for its neighbours")
     points = np.full((len(pixels), 3), np.nan)
     points[ok] = triangulate(rect, pixels[ok], matched[ok])
     # Where each grid point lies in the original left image (the tracking stage works there).

@@ -22,7 +22,8 @@ from ..config import default
 from ..progress import progress
 from ..io.neutral import MeasurementError, Reconstruction, read_neutral
 from ..io.take import Track, write_track
-from .reconstruct import REFINE_ITERATIONS, UNCERTAINTY_FACTOR, rectification, rectify, triangulate
+from .reconstruct import (REFINE_ITERATIONS, TAKE_OPENING_AREA, UNCERTAINTY_FACTOR, across_opening,
+                          correlation_outliers, rectification, rectify, triangulate, untextured_lines)
 
 
 def track(rig: dict, neutral: Reconstruction, neutral_left: np.ndarray, take_left: np.ndarray,
@@ -62,24 +63,38 @@ def track(rig: dict, neutral: Reconstruction, neutral_left: np.ndarray, take_lef
     stereo = icgn(t_right, icgn(t_right, start, "affine", 40), "quadratic", REFINE_ITERATIONS)
     q_right = stereo.position
     bar.close()
-    ok = (temporal.converged & stereo.converged & (temporal.zncc >= zncc_min) & (stereo.zncc >= zncc_min)
-          & (np.abs(q_right[:, 1] - q_left[:, 1]) < 1.0))
+    # A neutral subset that the take's opening mouth or closing eye cuts in two (in either image) follows two
+    # surfaces at once: masked, as in the neutral (reconstruct.across_opening).
+    across = (across_opening(untextured_lines(t_left), q_left, radius, TAKE_OPENING_AREA)
+              | across_opening(untextured_lines(t_right), q_right, radius, TAKE_OPENING_AREA))
+    matched = (temporal.converged & stereo.converged & (temporal.zncc >= zncc_min) & (stereo.zncc >= zncc_min)
+               & (np.abs(q_right[:, 1] - q_left[:, 1]) < 1.0))
     for match in (temporal, stereo):  # as in reconstruct: uncertain against the take's own noise (both axes)
         spread = np.linalg.norm(match.uncertainty, axis=1)
-        if ok.any():
-            ok &= spread <= UNCERTAINTY_FACTOR * np.median(spread[ok])
+        if matched.any():
+            matched &= spread <= UNCERTAINTY_FACTOR * np.median(spread[matched])
+    # A match far poorer than its neighbours' (the take's steep skin): masked, as in the neutral.
+    quality = np.zeros(len(neutral.pixels))
+    quality[idx] = np.minimum(temporal.zncc, stereo.zncc)
+    flagged = np.zeros(len(neutral.pixels), bool)
+    flagged[idx] = matched & ~across
+    poor = correlation_outliers(quality, flagged, neutral.grid_shape)[idx]
+    ok = matched & ~across & ~poor
     n = len(neutral.pixels)
     vertices = np.full((n, 3), np.nan)
     vertices[idx] = neutral.points[idx]
     displacement = np.zeros((n, 3))
     moved = triangulate(rect, q_left[ok], q_right[ok])
     displacement[idx[ok]] = moved - neutral.points[idx[ok]]
-    quality = np.zeros(n)
-    quality[idx] = np.minimum(temporal.zncc, stereo.zncc)
     valid = np.zeros(n, bool)
     valid[idx[ok]] = True
-    say(f"{valid.sum()} of {len(idx)} neutral points tracked")
-    return Track(vertices, displacement, quality, valid)
+    masked = np.zeros(n, bool)
+    masked[idx[matched & across]] = True
+    outliers = np.zeros(n, bool)
+    outliers[idx[matched & ~across & poor]] = True
+    say(f"{valid.sum()} of {len(idx)} neutral points tracked (and masked: {masked.sum()} matched across an opening, "
+        f"{outliers.sum()} far poorer than their neighbours)")
+    return Track(vertices, displacement, quality, valid, masked, outliers)
 
 
 def _check_same_rig(rig: dict, rig_path, neutral_dir) -> None:
