@@ -390,3 +390,33 @@ def test_deck_fields_fit_ccx_20_character_limit(tmp_path):
     for line in path.read_text().splitlines():
         if line and not line.startswith("*"):
             assert all(len(field.strip()) <= 20 for field in line.split(",")), line
+
+
+@needs_ccx
+def test_ccx_and_scipy_agree_on_a_plate_with_a_stiffness_region():
+    # A soft disc (E x 0.2) in one corner of a clamped plate, blended over 30 mm: the modes gather there. S6 is
+    # the element that agrees with the scipy shell (S3 is 50-115 % too stiff in bending).
+    from facemodes import fem
+
+    v, f, border = plate_mesh(20)
+    soft = fem.stiffness_by_region(v, f, [{"stiffness_factor": 0.2, "radius_mm": 35.0, "transition_mm": 30.0,
+                                           "center": [25.0, 25.0, 0.0]}])
+    assert 0.2 == soft.min() and soft.max() == 1.0 and len(np.unique(soft)) > 10
+    ours = fem.modal_basis(v, f, 1.0, n_modes=6, border=border, stiffness_factor=soft)
+    uniform = fem.modal_basis(v, f, 1.0, n_modes=6, border=border)
+    ccx = fem.calculix_modal_basis(v, f, np.full(len(f), 1.0), 6, "clamped", fem.Material(), "lumped", border,
+                                   element="S6", threads=1, stiffness_factor=soft)
+    ccx_uniform = fem.calculix_modal_basis(v, f, np.full(len(f), 1.0), 6, "clamped", fem.Material(), "lumped",
+                                           border, element="S6", threads=1)
+    assert ccx.provenance["stiffness_factor_min"] == 0.2
+    # The two elements differ by 1-3 % on this mesh, with or without the region; what the region does to the
+    # frequencies (soft over uniform) they agree on within 1 %.
+    error = ccx.frequency_hz / ours.frequency_hz - 1
+    assert np.abs(error).max() < 0.04, error
+    effect = (ccx.frequency_hz / ccx_uniform.frequency_hz) / (ours.frequency_hz / uniform.frequency_hz) - 1
+    assert np.abs(effect).max() < 0.01, effect
+    # The region matters far beyond those tolerances: the soft plate's first mode is well below the uniform one's.
+    assert ours.frequency_hz[0] < 0.8 * uniform.frequency_hz[0]
+    A, B = ours.shapes[0].ravel(), ccx.shapes[0].ravel()
+    M = ours.mass_translational
+    assert (A @ M @ B) ** 2 / ((A @ M @ A) * (B @ M @ B)) > 0.95

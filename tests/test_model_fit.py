@@ -258,3 +258,69 @@ def test_fe_surface_of_a_real_face_actor_closes_its_openings():
 
     distance, _, _ = closest_points(fixed.vertices[~fixed.in_filled_hole], vertices, faces)
     assert np.median(np.abs(distance)) < 0.05 and np.mean(np.abs(distance) <= 0.5) > 0.95
+
+
+def test_a_stiffness_region_is_applied_exactly_where_asked_and_recorded(tmp_path):
+    from facemodes import calculix
+
+    v, f = face.face_mesh(800)
+    region = {"stiffness_factor": 0.2, "radius_mm": 30.0, "transition_mm": 20.0, "below_nose_tip_mm": 30.0}
+    cfg = config.validate({"material": {"regions": [region]}})
+    s = fem.stiffness_from_config(v, f, cfg)
+    centre = v[np.argmax(v[:, 2])] - [0, 30.0, 0]
+    r = np.linalg.norm(v[f].mean(axis=1) - centre, axis=1)
+    assert np.all(s[r < 20] == 0.2) and np.all(s[r > 40] == 1.0)
+    ramp = (r > 22) & (r < 38)
+    assert ramp.any() and np.all((s[ramp] > 0.2) & (s[ramp] < 1.0))
+    # The global stiffness changes on the DOFs of the region's triangles alone, by the factor on each.
+    K1, M1 = fem.assemble(v, f, np.full(len(f), 5.0))
+    Ks, Ms = fem.assemble(v, f, np.full(len(f), 5.0), stiffness_factor=s)
+    touched = np.zeros(6 * len(v), bool)
+    touched[(6 * f[s != 1.0][:, :, None] + np.arange(6)).ravel()] = True
+    diff = abs(Ks - K1).tocoo()
+    assert diff.nnz and np.all(touched[diff.row] & touched[diff.col])
+    assert (Ms != M1).nnz == 0  # the mass stays
+    one = np.flatnonzero(s == 0.2)[0]
+    Ke = fem.shell.element_stiffness(v[f[[one]]], 5.0, 210000.0, 0.3)[0]
+    K_only, _ = fem.assemble(v, f[[one]], np.array([5.0]), stiffness_factor=np.array([0.2]))
+    dofs = (6 * f[one][:, None] + np.arange(6)).ravel()
+    assert np.allclose(K_only[dofs][:, dofs].toarray(), 0.2 * (Ke + Ke.T) / 2)
+    # Recorded: the basis, the modes file (the field and its range, the regions), the CalculiX deck.
+    basis = fem.build_modal_basis(v, f, cfg, n_modes=6, solver="scipy")
+    assert np.array_equal(basis.stiffness_factor, s)
+    write_modes(tmp_path / "m.h5", basis)
+    back = read_modes(tmp_path / "m.h5")
+    assert np.array_equal(back.stiffness_factor, s)
+    assert back.provenance["stiffness_factor_min"] == 0.2 and back.provenance["stiffness_factor_max"] == 1.0
+    assert '"stiffness_factor": 0.2' in back.provenance["stiffness_regions"]
+    info = fem.write_calculix_deck(tmp_path / "m.inp", v, f, cfg, n_modes=5)
+    lines = (tmp_path / "m.inp").read_text().splitlines()
+    E = {}
+    for i, line in enumerate(lines):
+        if line.startswith("*MATERIAL, NAME="):
+            E[line.split("=")[1]] = float(lines[i + 2].split(",")[0])
+    assert E == info["material_E"] and np.isclose(min(E.values()), 0.2 * 210000.0)
+    # Every element's section carries the material of its own factor.
+    elset, members = None, {}
+    for line in lines:
+        if line.startswith("*"):
+            elset = line.split("=")[1] if line.startswith("*ELSET") else None
+        elif elset:
+            members.setdefault(elset, []).extend(int(x) for x in line.split(",") if x.strip())
+    per_element = np.zeros(len(f))
+    for name, ids in members.items():
+        per_element[np.array(ids) - 1] = E[info["materials"][name]]
+    assert np.allclose(per_element, 210000.0 * s, rtol=1e-11)
+
+
+def test_fitted_stiffness_is_within_its_bounds_and_in_the_fragment():
+    shape = face.actor_shape(1)
+    v, f = face.face_mesh(400, shape)
+    names, fields = _phantom_takes(v, shape)
+    fit = model_fit.fit_model(v, f, fields, np.ones(fields.shape[:2], bool), names, config.load(), ks=(10,),
+                              n_modes=10, boundaries=("clamped",), max_evaluations=5)
+    lo, hi = model_fit.PARAMETERS["soft_stiffness"]
+    assert lo <= fit.params["soft_stiffness"] <= hi
+    cfg = config.validate(fit.fragment)
+    s = fem.stiffness_from_config(v, f, cfg)
+    assert np.isclose(s.min(), fit.params["soft_stiffness"]) and s.max() == 1.0

@@ -145,7 +145,7 @@ def _fixed_midside(edges, face_edges, fixed_mask):
 
 def write_deck(path, vertices, faces, thickness, fixed_nodes,
                boundary="clamped", material=None, n_modes=20, element="S6",
-               bending_factor=1.0):
+               bending_factor=1.0, stiffness_factor=1.0):
     """Write a ccx ``*FREQUENCY`` deck for a triangle shell.
 
     vertices (n, 3) mm; faces (m, 3) 0-based; thickness (m,) mm per face (a
@@ -162,6 +162,10 @@ def write_deck(path, vertices, faces, thickness, fixed_nodes,
     thickness h sqrt(f), E / sqrt(f), density / sqrt(f) keep the membrane
     stiffness E h, the mass per area rho h and give f times the bending
     stiffness E h^3 / 12.
+    stiffness_factor (scalar or one per face) multiplies E alone: one
+    material per distinct factor (MAT1, MAT2, ... of E times it, the same
+    density), and one element set and shell section per distinct pair of
+    thickness and material.
 
     Node numbers: corners 1..n in input order, then S6 midside nodes
     n+1..n+e in order of ``midside_edges``.  Element numbers 1..m in face
@@ -169,9 +173,16 @@ def write_deck(path, vertices, faces, thickness, fixed_nodes,
 
     Returns dict(n_nodes, n_corner_nodes, n_midside_nodes, n_elements,
     element, midside_edges (e, 2) 0-based corner pairs of node n+1+i,
-    thickness_sets {elset name: thickness mm}, n_fixed_nodes, path).
+    thickness_sets {elset name: thickness mm}, materials {elset name:
+    material name}, material_E {material name: E MPa}, n_fixed_nodes, path).
     """
     v, f, t = _check_mesh(vertices, faces, thickness)
+    factor = np.asarray(stiffness_factor, dtype=float)
+    if factor.ndim == 0:
+        factor = np.full(len(f), float(factor))
+    if factor.shape != (len(f),) or not np.all(np.isfinite(factor) & (factor > 0)):
+        raise ValueError("stiffness_factor must be one number or one per face,"
+                         " finite and > 0")
     element = str(element).upper()
     if element not in _ELEMENTS:
         raise ValueError(f"element must be one of {_ELEMENTS}, got {element!r}")
@@ -237,15 +248,25 @@ def write_deck(path, vertices, faces, thickness, fixed_nodes,
                 ids, _BOUNDARY_DOFS[kind])
     label = boundary if single else "mixed (" + ", ".join(
         f"{int((kinds_in == k).sum())} {k}" for k in _BOUNDARY_DOFS) + ")"
-    thick_values = np.unique(t)
-    sets = {f"T{k + 1}": float(tv) for k, tv in enumerate(thick_values)}
+    # One material per distinct factor on E, one section per distinct
+    # (thickness, material) pair.
+    factor_values, material_of_face = np.unique(factor, return_inverse=True)
+    mat_names = [f"MAT{k + 1}" for k in range(len(factor_values))]
+    pairs, set_of_face = np.unique(
+        np.column_stack([t, material_of_face.astype(float)]), axis=0,
+        return_inverse=True)
+    set_of_face = set_of_face.reshape(-1)
+    sets = {f"T{k + 1}": float(p[0]) for k, p in enumerate(pairs)}
+    set_material = {f"T{k + 1}": mat_names[int(p[1])]
+                    for k, p in enumerate(pairs)}
 
     out = [
         "** CalculiX deck written by facemodes.calculix.write_deck",
         "** units: mm, tonne, s, N, MPa (N/mm^2); density t/mm^3;"
         " eigenfrequencies in Hz",
         f"** {len(xyz)} nodes ({n} corners 1..{n}, {len(edges)} midside"
-        f" after), {m} {element} elements, {len(sets)} thickness region(s)",
+        f" after), {m} {element} elements, {len(sets)} section(s),"
+        f" {len(mat_names)} material(s)",
         f"** boundary: {label} on {len(fixed_ids)} nodes",
         *([f"** bending factor {_num(bending_factor)}: section thickness"
            " times its square root, E and density divided by it"]
@@ -257,22 +278,26 @@ def write_deck(path, vertices, faces, thickness, fixed_nodes,
     out.append(f"*ELEMENT, TYPE={element}, ELSET=EALL")
     out += [f"{e + 1}, " + ", ".join(str(int(c)) for c in row)
             for e, row in enumerate(conn)]
-    for name, tv in sets.items():
+    for k, name in enumerate(sets):
         out.append(f"*ELSET, ELSET={name}")
-        out += _id_lines(np.flatnonzero(t == tv) + 1)
+        out += _id_lines(np.flatnonzero(set_of_face == k) + 1)
     for name, (ids, _) in node_sets.items():
         out.append(f"*NSET, NSET={name}")
         out += _id_lines(ids)
-    out += [
-        "*MATERIAL, NAME=MAT1",
-        "*ELASTIC",
-        f"{_num(mat['E'])}, {_num(mat['nu'])}",
-        "*DENSITY",
-        _num(mat["rho"]),
-    ]
+    material_E = {}
+    for name, fv in zip(mat_names, factor_values):
+        material_E[name] = float(_num(mat["E"] * fv))  # as the deck has it
+        out += [
+            f"*MATERIAL, NAME={name}",
+            "*ELASTIC",
+            f"{_num(material_E[name])}, {_num(mat['nu'])}",
+            "*DENSITY",
+            _num(mat["rho"]),
+        ]
     for name, tv in sets.items():
         # Default offset 0: the triangles are the mid-surface.
-        out += [f"*SHELL SECTION, ELSET={name}, MATERIAL=MAT1", _num(tv)]
+        out += [f"*SHELL SECTION, ELSET={name}, MATERIAL={set_material[name]}",
+                _num(tv)]
     if node_sets:
         out.append("*BOUNDARY")
         out += [f"{name}, {d[0]}, {d[1]}" for name, (_, d) in node_sets.items()]
@@ -297,6 +322,8 @@ def write_deck(path, vertices, faces, thickness, fixed_nodes,
         "element": element,
         "midside_edges": edges,
         "thickness_sets": sets,
+        "materials": set_material,
+        "material_E": material_E,
         "n_fixed_nodes": len(fixed_ids),
     }
 
@@ -484,7 +511,8 @@ def parse_frd_displacements(frd_path, n_nodes) -> np.ndarray:
 
 def solve(vertices, faces, thickness, fixed_nodes, boundary="clamped",
           material=None, n_modes=20, element="S6", workdir=None, keep=False,
-          threads=None, ccx="ccx", timeout_s=None, bending_factor=1.0):
+          threads=None, ccx="ccx", timeout_s=None, bending_factor=1.0,
+          stiffness_factor=1.0):
     """Natural modes of the shell by ccx.
 
     Writes ``facemodes.inp`` into ``workdir`` (a fresh temporary folder if
@@ -503,7 +531,8 @@ def solve(vertices, faces, thickness, fixed_nodes, boundary="clamped",
         info = write_deck(deck, vertices, faces, thickness, fixed_nodes,
                           boundary=boundary, material=material,
                           n_modes=n_modes, element=element,
-                          bending_factor=bending_factor)
+                          bending_factor=bending_factor,
+                          stiffness_factor=stiffness_factor)
         run = run_ccx(deck, ccx=ccx, timeout_s=timeout_s, threads=threads)
         freq = _dat_frequencies_in_file_order(run["dat"])
         shapes = parse_frd_displacements(run["frd"], info["n_corner_nodes"])

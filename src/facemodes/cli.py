@@ -150,7 +150,8 @@ def cmd_fit_model(args) -> None:
                               max_evaluations=args.max_evaluations, log=_log)
     model_fit.write_fragment(args.out, fit, source=f"{args.mesh}, {args.displacements}")
     _log(f"wrote {args.out}: thickness {fit.params['thickness_mm']:.4g} mm, soft ratio "
-         f"{fit.params['soft_ratio']:.4g}, border {fit.params['boundary']}; held-out-expression median error "
+         f"{fit.params['soft_ratio']:.4g}, soft stiffness {fit.params['soft_stiffness']:.4g}, border "
+         f"{fit.params['boundary']}; held-out-expression median error "
          + ", ".join(f"k={k} {100 * e:.1f} %" for k, e in fit.cross_validated.items()))
     if args.figure:
         ks = sorted(set(args.k) | {k for k in (5, 10, 20, 50, 100, 200) if k <= max(args.k)})
@@ -462,8 +463,8 @@ def parser() -> argparse.ArgumentParser:
                    help="also write the modes as VTU point data, as one set with --out (default: not written)")
     s.set_defaults(run=cmd_modes)
 
-    s = _sub(sub, "fit-model", help="the shell model (thickness, soft region, border) fitted to an actor's takes, as "
-             "a YAML configuration fragment")
+    s = _sub(sub, "fit-model", help="the shell model (thickness, soft region's thickness and stiffness, border) "
+             "fitted to an actor's takes, as a YAML configuration fragment")
     s.add_argument("mesh", type=Path, help="the actor's FE surface (facemodes repair), mm")
     s.add_argument("displacements", type=Path, help="the actor's takes on that surface (displacements file)")
     s.add_argument("--out", required=True, type=Path, help="the fitted model, a YAML fragment for --config")

@@ -194,6 +194,25 @@ properties:
       E_mpa: {type: number, exclusiveMinimum: 0, default: 210000.0}
       nu: {type: number, exclusiveMinimum: -1, exclusiveMaximum: 0.5, default: 0.3}
       rho_t_per_mm3: {type: number, exclusiveMinimum: 0, default: 7.85e-9}
+      regions:
+        description: >-
+          stiffness regions: spheres where Young's modulus is multiplied by stiffness_factor (the mass stays),
+          applied in order over the rest, each blended over its transition_mm; placed as thickness.regions are
+          (center in the mesh's frame, or below_nose_tip_mm along thickness.up and behind_nose_tip_mm along
+          -thickness.front)
+        type: array
+        default: []
+        items:
+          type: object
+          additionalProperties: false
+          required: [stiffness_factor, radius_mm]
+          properties:
+            stiffness_factor: {type: number, exclusiveMinimum: 0, maximum: 1000}
+            radius_mm: {type: number, exclusiveMinimum: 0}
+            transition_mm: {type: number, minimum: 0, default: 0.0}
+            center: {type: ["array", "null"], items: {type: number}, minItems: 3, maxItems: 3, default: null}
+            below_nose_tip_mm: {type: number, default: 0.0}
+            behind_nose_tip_mm: {type: number, default: 0.0}
   thickness:
     type: object
     additionalProperties: false

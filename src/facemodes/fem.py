@@ -6,6 +6,7 @@ node-major ``ux0 uy0 uz0 rx0 ry0 rz0 ux1 ...``. Units: mm, MPa, t/mm^3, so frequ
 
 from __future__ import annotations
 
+import json
 import time
 from dataclasses import dataclass, field
 
@@ -43,6 +44,7 @@ class ModalBasis:
     rotations: np.ndarray | None  # (k, n, 3) rad, or None when the solver has none
     mass_translational: sp.csr_matrix  # (3n, 3n), DOF order x0 y0 z0 x1 ...
     provenance: dict = field(default_factory=dict)
+    stiffness_factor: np.ndarray | None = None  # (m,) the factor on E per face; None = 1 everywhere
 
     @property
     def n_modes(self) -> int:
@@ -163,6 +165,30 @@ def _blend(signed_distance, transition_mm):
     return 0.5 - 0.5 * np.cos(np.pi * s)
 
 
+def _region_weight(centroids, region, tip, up_unit, front_unit):
+    """0..1 per face: 1 within a region's sphere, 0 outside, blended over its transition_mm."""
+    if region.get("center") is not None:
+        centre = np.asarray(region["center"], float)
+    else:
+        centre = (tip - float(region.get("below_nose_tip_mm", 0.0)) * up_unit
+                  - float(region.get("behind_nose_tip_mm", 0.0)) * front_unit)
+    inside = float(region["radius_mm"]) - np.linalg.norm(centroids - centre, axis=1)
+    return _blend(inside, region.get("transition_mm", 0.0))
+
+
+def _over_regions(vertices, faces, values, regions, key, up, front):
+    """`values` per face with each of `regions` laid over it in order: the region's `key` within its sphere,
+    blended smoothly into what is outside."""
+    centroids = vertices[faces].mean(axis=1)
+    up_unit = np.asarray(up, float) / np.linalg.norm(up)
+    front_unit = np.asarray(front, float) / np.linalg.norm(front)
+    tip = nose_tip(vertices, front)
+    for region in regions or ():
+        w = _region_weight(centroids, region, tip, up_unit, front_unit)
+        values = (1 - w) * values + w * float(region[key])
+    return values
+
+
 def thickness_by_region(vertices, faces, default_mm=1.0, upper_mm=None, above_nose_tip_mm=5.0,
                         up=(0.0, 1.0, 0.0), front=(0.0, 0.0, 1.0), plane=None, transition_mm=0.0, regions=()):
     """Thickness per face: `default_mm`, `upper_mm` on the upper face, then each of `regions` over it.
@@ -178,27 +204,24 @@ def thickness_by_region(vertices, faces, default_mm=1.0, upper_mm=None, above_no
     thickness = np.full(len(faces), float(default_mm))
     centroids = vertices[faces].mean(axis=1)
     up_unit = np.asarray(up, float) / np.linalg.norm(up)
-    front_unit = np.asarray(front, float) / np.linalg.norm(front)
-    tip = nose_tip(vertices, front)
     if upper_mm is not None:
         if plane is not None:
             point, normal = (np.asarray(v, float) for v in plane)
             normal = normal / np.linalg.norm(normal)
         else:
             normal = up_unit
-            point = tip + above_nose_tip_mm * normal
+            point = nose_tip(vertices, front) + above_nose_tip_mm * normal
         w = _blend((centroids - point) @ normal, transition_mm)
         thickness = (1 - w) * thickness + w * float(upper_mm)
-    for region in regions or ():
-        if region.get("center") is not None:
-            centre = np.asarray(region["center"], float)
-        else:
-            centre = (tip - float(region.get("below_nose_tip_mm", 0.0)) * up_unit
-                      - float(region.get("behind_nose_tip_mm", 0.0)) * front_unit)
-        inside = float(region["radius_mm"]) - np.linalg.norm(centroids - centre, axis=1)
-        w = _blend(inside, region.get("transition_mm", 0.0))
-        thickness = (1 - w) * thickness + w * float(region["thickness_mm"])
-    return thickness
+    return _over_regions(vertices, faces, thickness, regions, "thickness_mm", up, front)
+
+
+def stiffness_by_region(vertices, faces, regions=(), up=(0.0, 1.0, 0.0), front=(0.0, 0.0, 1.0)) -> np.ndarray:
+    """The factor on Young's modulus per face: 1, then each of `regions` over it (the same spheres as
+    thickness_by_region's, with `stiffness_factor` instead of `thickness_mm`): a softer material there, the same
+    mass."""
+    return _over_regions(np.asarray(vertices, float), faces, np.ones(len(faces)), regions, "stiffness_factor", up,
+                         front)
 
 
 def solve_eigen(K, M, n_modes, log=None):
@@ -248,6 +271,7 @@ def modal_basis(vertices, faces, thickness=1.0, n_modes=50, boundary="clamped", 
     border: :func:`border_conditions`). A model free everywhere has six rigid-body modes; they are the basis' first
     six, exact and at 0 Hz (mass-orthonormal translations and rotations about the centroid).
     bending_factor: multiplies the bending stiffness (scalar or per face; see shell.element_stiffness).
+    stiffness_factor: multiplies Young's modulus alone (scalar or per face: stiffness_by_region), the mass stays.
     log: called with progress lines (the eigen solver's shifts)."""
     from . import __version__
 
@@ -255,9 +279,10 @@ def modal_basis(vertices, faces, thickness=1.0, n_modes=50, boundary="clamped", 
     vertices = np.asarray(vertices, float)
     faces = np.asarray(faces, np.int64)
     thickness = np.broadcast_to(np.asarray(thickness, float), (len(faces),)).copy()
+    stiffness = _per_face_factor(stiffness_factor, len(faces), "stiffness_factor")
     border = border_vertices(faces) if border is None else np.asarray(border, np.int64)
     K, M = assemble(vertices, faces, thickness, material, mass, drilling_factor, rotary_inertia, bending_factor,
-                    stiffness_factor)
+                    stiffness)
     n = len(vertices)
     fixed = fixed_dofs(n, border, boundary)
     free = np.setdiff1d(np.arange(6 * n), fixed)
@@ -288,6 +313,7 @@ def modal_basis(vertices, faces, thickness=1.0, n_modes=50, boundary="clamped", 
             **_boundary_attrs(boundary),
             "rigid_body_modes": 6 if rigid else 0,
             "bending_factor": float(np.mean(bending_factor)),
+            **_stiffness_attrs(stiffness),
             "drilling_factor": drilling_factor,
             "E_mpa": material.E_mpa,
             "nu": material.nu,
@@ -295,7 +321,31 @@ def modal_basis(vertices, faces, thickness=1.0, n_modes=50, boundary="clamped", 
             "package_version": __version__,
             "wall_time_s": time.perf_counter() - started,
         },
+        stiffness_factor=stiffness,
     )
+
+
+def _per_face_factor(factor, n_faces, name):
+    out = np.broadcast_to(np.asarray(factor, float), (n_faces,)).copy()
+    if not np.all(np.isfinite(out) & (out > 0)):
+        raise ValueError(f"{name} must be finite and > 0 on every face")
+    return out
+
+
+def _stiffness_attrs(stiffness) -> dict:
+    """The factor on E as modes-file attributes (its range; the field itself is mesh/stiffness_factor)."""
+    return {"stiffness_factor_min": float(np.min(stiffness)), "stiffness_factor_max": float(np.max(stiffness))}
+
+
+def stiffness_from_config(vertices, faces, config: dict) -> np.ndarray:
+    """The configured factor on E per face (material.regions, placed as the thickness regions are)."""
+    tcfg = config["thickness"]
+    return stiffness_by_region(vertices, faces, config["material"].get("regions", ()), tcfg["up"], tcfg["front"])
+
+
+def material_from_config(config: dict) -> Material:
+    m = config["material"]
+    return Material(E_mpa=m["E_mpa"], nu=m["nu"], rho_t_per_mm3=m["rho_t_per_mm3"])
 
 
 def thickness_from_config(vertices, faces, thickness_cfg: dict) -> np.ndarray:
@@ -337,9 +387,10 @@ def build_modal_basis(vertices, faces, config: dict, n_modes: int | None = None,
                       log=None) -> ModalBasis:
     """The modal basis of a checked surface with a validated configuration (see facemodes.config)."""
     mcfg, tcfg = config["modes"], config["thickness"]
-    material = Material(**config["material"])
+    material = material_from_config(config)
     n_modes = n_modes or mcfg["n_modes"]
     thickness = thickness_from_config(vertices, faces, tcfg)
+    stiffness = stiffness_from_config(vertices, faces, config)
     border = border_vertices(faces)
     boundary = boundary_from_config(vertices, border, config)
     bending = mcfg.get("bending_factor", 1.0)
@@ -348,27 +399,30 @@ def build_modal_basis(vertices, faces, config: dict, n_modes: int | None = None,
         log(f"solver: {which} ({why})")
     if which == "scipy":
         basis = modal_basis(vertices, faces, thickness, n_modes, boundary, material, mcfg["mass"], border,
-                            mcfg["drilling_factor"], log, mcfg["rotary_inertia"], bending)
+                            mcfg["drilling_factor"], log, mcfg["rotary_inertia"], bending, stiffness)
     else:
         basis = calculix_modal_basis(vertices, faces, thickness, n_modes, boundary, material, mcfg["mass"],
-                                     border, mcfg["calculix_element"], bending_factor=bending)
+                                     border, mcfg["calculix_element"], bending_factor=bending,
+                                     stiffness_factor=stiffness)
     basis.provenance["thickness_min_mm"] = float(thickness.min())
     basis.provenance["thickness_max_mm"] = float(thickness.max())
+    basis.provenance["stiffness_regions"] = json.dumps(config["material"].get("regions", []), sort_keys=True)
     basis.provenance["solver_choice"] = why
     return basis
 
 
 def calculix_modal_basis(vertices, faces, thickness, n_modes, boundary, material, mass, border, element="S6",
-                         workdir=None, threads=None, bending_factor=1.0) -> ModalBasis:
+                         workdir=None, threads=None, bending_factor=1.0, stiffness_factor=1.0) -> ModalBasis:
     """The same model solved by CalculiX ccx. Shapes are ccx's (translations only, mass-normalised over ccx's
     expanded solid); the stored translational mass is this package's, so projections use one mass everywhere."""
     from . import __version__, calculix
 
     started = time.perf_counter()
+    stiffness = _per_face_factor(stiffness_factor, len(faces), "stiffness_factor")
     result = calculix.solve(vertices, faces, thickness, border, boundary=boundary,
                             material={"E": material.E_mpa, "nu": material.nu, "rho": material.rho_t_per_mm3},
                             n_modes=n_modes, element=element, workdir=workdir, threads=threads,
-                            bending_factor=bending_factor)
+                            bending_factor=bending_factor, stiffness_factor=stiffness)
     M = assemble_mass(vertices, faces, thickness, material, mass)
     return ModalBasis(
         vertices=np.asarray(vertices, float),
@@ -386,12 +440,14 @@ def calculix_modal_basis(vertices, faces, thickness, n_modes, boundary, material
             "mass": f"ccx consistent (stored translational mass: {mass})",
             **_boundary_attrs(boundary),
             "bending_factor": float(np.mean(bending_factor)),
+            **_stiffness_attrs(stiffness),
             "E_mpa": material.E_mpa,
             "nu": material.nu,
             "rho_t_per_mm3": material.rho_t_per_mm3,
             "package_version": __version__,
             "wall_time_s": time.perf_counter() - started,
         },
+        stiffness_factor=stiffness,
     )
 
 
@@ -406,4 +462,5 @@ def write_calculix_deck(path, vertices, faces, config: dict, n_modes: int | None
                                material={"E": m["E_mpa"], "nu": m["nu"], "rho": m["rho_t_per_mm3"]},
                                n_modes=n_modes or config["modes"]["n_modes"],
                                element=config["modes"]["calculix_element"],
-                               bending_factor=config["modes"].get("bending_factor", 1.0))
+                               bending_factor=config["modes"].get("bending_factor", 1.0),
+                               stiffness_factor=stiffness_from_config(vertices, faces, config))

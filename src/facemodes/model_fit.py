@@ -172,21 +172,25 @@ def laplace_beltrami_basis(vertices, faces, n_vectors, border="dirichlet"):
 PARAMETERS = {
     "thickness_mm": (1.0, 200.0),  # the shell's thickness away from the soft region
     "soft_ratio": (0.05, 1.0),  # the soft region's thickness over it (mouth and cheeks)
+    "soft_stiffness": (0.02, 1.0),  # the factor on E in the same region (a softer material, the same mass)
 }
 
 
 def model_config(base: dict, thickness_mm: float, soft_ratio: float = 1.0, boundary: str = "clamped",
-                 soft_radius_mm: float = 45.0, soft_below_nose_tip_mm: float = 30.0,
+                 soft_stiffness: float = 1.0, soft_radius_mm: float = 45.0, soft_below_nose_tip_mm: float = 30.0,
                  soft_transition_mm: float = 30.0) -> dict:
-    """A configuration with the given model: uniform `thickness_mm`, and `soft_ratio` times it within a sphere
-    about the mouth (centre `soft_below_nose_tip_mm` below the nose tip), blended over `soft_transition_mm`."""
+    """A configuration with the given model: uniform `thickness_mm`, and within a sphere about the mouth (centre
+    `soft_below_nose_tip_mm` below the nose tip), blended over `soft_transition_mm`, `soft_ratio` times that
+    thickness and `soft_stiffness` times Young's modulus."""
     cfg = copy.deepcopy(base)
     t = cfg["thickness"]
     t.update(default_mm=float(thickness_mm), upper_mm=None, transition_mm=0.0, regions=[])
+    sphere = {"radius_mm": float(soft_radius_mm), "below_nose_tip_mm": float(soft_below_nose_tip_mm),
+              "behind_nose_tip_mm": 0.0, "transition_mm": float(soft_transition_mm)}
     if soft_ratio != 1.0:
-        t["regions"] = [{"thickness_mm": float(thickness_mm * soft_ratio), "radius_mm": float(soft_radius_mm),
-                         "below_nose_tip_mm": float(soft_below_nose_tip_mm), "behind_nose_tip_mm": 0.0,
-                         "transition_mm": float(soft_transition_mm)}]
+        t["regions"] = [{"thickness_mm": float(thickness_mm * soft_ratio), **sphere}]
+    cfg["material"]["regions"] = [{"stiffness_factor": float(soft_stiffness), **sphere}] if soft_stiffness != 1.0 \
+        else []
     cfg["modes"]["boundary"] = boundary
     return cfg
 
@@ -229,7 +233,8 @@ def fit_model(vertices, faces, fields, valid, expressions, base_config, ks=(20, 
     """The model for an actor, from its takes (fields (takes, n, 3) mm on the FE nodes, valid (takes, n)).
 
     For each border condition in `boundaries`, a Nelder-Mead search (in log parameters, within PARAMETERS'
-    bounds, `max_evaluations` solves) over the thickness and the soft region's ratio minimises the mean over `ks`
+    bounds, `max_evaluations` solves) over the thickness, the soft region's thickness ratio and its factor on
+    Young's modulus minimises the mean over `ks`
     of the mean over expressions of the relative area-norm error by mode order. Cross-validation, leave one
     expression out: for each expression, the evaluated model best on the others codes it; the median of those
     held-out errors is reported per k (what to expect of an expression the fit did not see)."""
@@ -254,19 +259,21 @@ def fit_model(vertices, faces, fields, valid, expressions, base_config, ks=(20, 
         _, per_e = _per_expression(rel, expressions)
         objective = float(per_e.mean())
         evaluations.append(Evaluation(params, rel, objective))
-        say(f"  {boundary}: thickness {params['thickness_mm']:.3g} mm, soft ratio {params['soft_ratio']:.3g}: "
-            "mean error " + ", ".join(f"k={k} {100 * m:.1f} %" for k, m in zip(ks, per_e.mean(axis=0))))
+        say(f"  {boundary}: thickness {params['thickness_mm']:.3g} mm, soft ratio {params['soft_ratio']:.3g}, "
+            f"soft stiffness {params['soft_stiffness']:.3g}: mean error " + ", ".join(f"k={k} {100 * m:.1f} %" for k, m in zip(ks, per_e.mean(axis=0))))
         return objective
 
-    start = np.log([50.0, 0.5])
+    start = np.log([50.0, 0.5, 0.3])
+    steps = np.diag(np.log([3.0, 0.3, 0.3]))
     for boundary in boundaries:
         minimize(run, start, args=(boundary,), method="Nelder-Mead",
                  options=dict(maxfev=max_evaluations, xatol=0.05, fatol=1e-4,
-                              initial_simplex=[start, start + [np.log(3.0), 0], start + [0, np.log(0.3)]]))
+                              initial_simplex=[start, *(start + steps)]))
     best = min(evaluations, key=lambda e: e.objective)
     cfg = model_config(base_config, **best.params)
     fragment = {"thickness": {k: cfg["thickness"][k] for k in ("default_mm", "upper_mm", "transition_mm",
                                                                   "regions")},
+                "material": {"regions": cfg["material"]["regions"]},
                 "modes": {"boundary": cfg["modes"]["boundary"]}}
     if cfg["modes"]["boundary"] == "mixed":
         fragment["modes"]["mixed"] = cfg["modes"].get("mixed", {})
@@ -321,7 +328,8 @@ def write_fragment(path, fit: Fit, source: str = "") -> None:
 
     lines = [f"# facemodes fit-model{': ' + source if source else ''}",
              f"# fitted: thickness {fit.params['thickness_mm']:.4g} mm, soft region ratio "
-             f"{fit.params['soft_ratio']:.4g}, border {fit.params['boundary']} ({len(fit.evaluations)} models solved)",
+             f"{fit.params['soft_ratio']:.4g}, soft stiffness {fit.params['soft_stiffness']:.4g}, border "
+             f"{fit.params['boundary']} ({len(fit.evaluations)} models solved)",
              "# leave-one-expression-out median error (area norm) by mode order: "
              + ", ".join(f"k={k} {100 * e:.1f} %" for k, e in fit.cross_validated.items())]
     with replacing(path) as tmp:

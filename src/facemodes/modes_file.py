@@ -49,6 +49,10 @@ def write_modes(path: str | os.PathLike, basis: ModalBasis, extra_provenance: di
         mesh.create_dataset("faces", data=np.asarray(basis.faces, "<i8"), **opts)
         mesh.create_dataset("border", data=np.asarray(basis.border, "<i8"), **opts)
         mesh.create_dataset("thickness", data=np.asarray(basis.thickness, "<f8"), **opts).attrs["units"] = "mm"
+        if basis.stiffness_factor is not None:
+            # The factor on Young's modulus per face (material.regions); absent = 1 everywhere.
+            mesh.create_dataset("stiffness_factor", data=np.asarray(basis.stiffness_factor, "<f8"),
+                                **opts).attrs["units"] = "1"
         modes = f.create_group("modes")
         modes.create_dataset("frequency_hz", data=np.asarray(basis.frequency_hz, "<f8"), **opts).attrs["units"] = "Hz"
         modes.create_dataset("shapes", data=np.asarray(basis.shapes, "<f8"), **opts).attrs["units"] = "mm per sqrt(t mm^2)"
@@ -92,6 +96,7 @@ def read_modes(path: str | os.PathLike) -> ModalBasis:
                 rotations=f["modes/rotations"][()] if "modes/rotations" in f else None,
                 mass_translational=M,
                 provenance={k: (v.item() if hasattr(v, "item") else v) for k, v in f.attrs.items()},
+                stiffness_factor=f["mesh/stiffness_factor"][()] if "mesh/stiffness_factor" in f else None,
             )
         except KeyError as exc:
             raise ModesFileError(f"{path}: missing dataset ({exc})") from exc
