@@ -251,6 +251,12 @@ def test_fe_surface_of_a_real_face_actor_closes_its_openings():
     assert len(border_loops(faces)) > 1  # the kit's face area is open at the eyes and mouth
     fixed = facekit.fe_surface(vertices, faces, target_nodes=3000, name="actor1")
     assert abs(len(fixed.vertices) / 3000 - 1) < 0.03 and len(border_loops(fixed.faces)) == 1
+    # The small holes left by the remeshing beside the mouth are closed with well-shaped triangles: no 0 degree
+    # triangle (a 0 Hz mechanism), no edge of three triangles (pymeshlab's hole closing made both here).
+    from facemodes.mesh import check_surface, min_angles_deg
+
+    check_surface(fixed.vertices, fixed.faces, name="actor1", need_border=True)
+    assert min_angles_deg(fixed.vertices, fixed.faces).min() > 5.0
     assert 5 < fixed.in_filled_hole.sum() < 0.2 * len(fixed.vertices)
     # Away from the fills the surface still is the actor's neutral: nearly every node within the transfer's
     # 0.5 mm of it (the border's smoothing and the fills' rims move a few further).

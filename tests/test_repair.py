@@ -158,3 +158,21 @@ def test_the_repair_issue_targets_at_1280x1024(tmp_path):
     truth = expressions.displacement((r.vertices - t) @ R, "smile", shape, actor_seed=1, take=0) @ R.T
     error = np.linalg.norm(disp[ok] - truth[ok], axis=1)
     assert ok.mean() > 0.8 and np.sqrt(np.mean(error**2)) <= 0.03  # 0.022 mm
+
+
+def test_check_surface_refuses_a_degenerate_triangle_and_the_flip_removes_it():
+    # A triangle whose third corner lies almost on its longest edge: an angle near 0 degree, an area that is not
+    # zero, a 0 Hz mechanism of the shell. The check names it; the repair stage's flip replaces it.
+    v = np.array([[0.0, 0.0, 0.0], [2.0, 0.0, 0.0], [1.0, -1e-5, 0.0], [1.0, 1.0, 0.0], [1.0, -1.0, 0.0]])
+    f = np.array([[0, 1, 3], [1, 0, 2], [0, 4, 2], [2, 4, 1]])
+    assert mesh.min_angles_deg(v, f).min() < 1e-3
+    with pytest.raises(mesh.MeshError, match=r"angle under 1 degree \(first: face 1,"):
+        mesh.check_surface(v, f, name="sliver")
+    fixed = repair._flip_bad_triangles(v, f, 20.0)
+    mesh.check_surface(v, fixed, name="flipped", need_border=True)
+    assert mesh.min_angles_deg(v, fixed).min() > 20.0
+    assert np.isclose(mesh.face_areas(v, fixed).sum(), mesh.face_areas(v, f).sum())
+    # A 0-area sliver (three corners in a row) has no normal of its own: the flip still replaces it.
+    v[2, 1] = 0.0
+    fixed = repair._flip_bad_triangles(v, f, 20.0)
+    assert mesh.min_angles_deg(v, fixed).min() > 20.0

@@ -101,17 +101,69 @@ def fe_surface(vertices, faces, target_nodes: int = 3000, name: str = "mesh", lo
 
 def _close_small_holes(vertices, faces, max_edges: int = 30):
     """The repair stage's remeshing leaves a few tiny holes (1-10 border edges) where the mouth's slit was; an FE
-    model would hold those as border. Closed here without new nodes (pymeshlab), so the face has one border."""
-    import pymeshlab
-
+    model would hold those as border. Closed here without new nodes, so the face has one border: each hole's loop
+    of border half-edges cut by ears, the best-shaped ear first, never along an edge the mesh has already (which
+    would be non-manifold) nor across three points in a row (a 0 degree triangle, a 0 Hz mechanism of the shell;
+    pymeshlab's hole closing made both beside the mouth)."""
     from . import mesh as meshlib
 
-    if len(meshlib.border_loops(faces)) <= 1:
+    faces = np.asarray(faces, np.int64)
+    loops = _border_half_edge_loops(faces)
+    if len(loops) <= 1:
         return faces
-    ms = pymeshlab.MeshSet()
-    ms.add_mesh(pymeshlab.Mesh(vertices, faces))
-    ms.meshing_close_holes(maxholesize=max_edges, refinehole=False, selfintersection=False)
-    v, f = ms.current_mesh().vertex_matrix(), ms.current_mesh().face_matrix().astype(np.int64)
-    if len(v) != len(vertices):
-        raise ValueError("closing the small holes changed the nodes")
-    return f
+    loops.sort(key=len, reverse=True)
+    edges = {tuple(sorted(e)) for e in faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2).tolist()}
+    new = []
+    for loop in loops[1:]:
+        if len(loop) > max_edges:
+            continue
+        loop = list(loop)
+        while len(loop) > 3:
+            best, best_angle = None, -1.0
+            for i in range(len(loop)):
+                a, b, c = loop[i - 1], loop[i], loop[(i + 1) % len(loop)]
+                if tuple(sorted((a, c))) in edges:
+                    continue
+                angle = meshlib.min_angles_deg(vertices, np.array([[c, b, a]]))[0]
+                if angle > best_angle:
+                    best, best_angle = i, angle
+            if best is None:
+                raise ValueError(f"a hole of {len(loop)} border edges cannot be closed without a non-manifold edge")
+            a, b, c = loop[best - 1], loop[best], loop[(best + 1) % len(loop)]
+            new.append([c, b, a])
+            edges.add(tuple(sorted((a, c))))
+            del loop[best]
+        new.append(loop[::-1])
+    return np.concatenate([faces, np.array(new, np.int64).reshape(-1, 3)])
+
+
+def _border_half_edge_loops(faces):
+    """The border (edges of one triangle) as loops of vertices, each walked along the way most of its edges'
+    triangles run (a fill triangle then turns the other way); a vertex where loops touch is walked through once
+    per loop, every border edge used once."""
+    from .mesh import edges_of
+
+    edges, counts = edges_of(faces)
+    border = edges[counts == 1].tolist()
+    forward = set(map(tuple, faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2).tolist()))
+    at: dict[int, list[int]] = {}
+    for i, (a, b) in enumerate(border):
+        at.setdefault(a, []).append(i)
+        at.setdefault(b, []).append(i)
+    used = np.zeros(len(border), bool)
+    loops = []
+    for first in range(len(border)):
+        if used[first]:
+            continue
+        used[first] = True
+        start, cur = border[first]
+        loop = [start]
+        while cur != start:
+            loop.append(cur)
+            nxt = next(i for i in at[cur] if not used[i])
+            used[nxt] = True
+            a, b = border[nxt]
+            cur = b if a == cur else a
+        along = sum((loop[i], loop[(i + 1) % len(loop)]) in forward for i in range(len(loop)))
+        loops.append(loop if 2 * along >= len(loop) else loop[::-1])
+    return loops

@@ -160,9 +160,16 @@ def min_angles_deg(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     for i in range(3):
         a = p[:, (i + 1) % 3] - p[:, i]
         b = p[:, (i + 2) % 3] - p[:, i]
-        cos = np.einsum("ij,ij->i", a, b) / (np.linalg.norm(a, axis=1) * np.linalg.norm(b, axis=1))
+        lengths = np.linalg.norm(a, axis=1) * np.linalg.norm(b, axis=1)
+        # A zero-length edge (two corners at one point) is a 0 degree angle, not NaN.
+        cos = np.where(lengths > 0, np.einsum("ij,ij->i", a, b) / np.where(lengths > 0, lengths, 1.0), 1.0)
         angles.append(np.degrees(np.arccos(np.clip(cos, -1.0, 1.0))))
     return np.min(angles, axis=0)
+
+
+# A triangle with a smaller angle is degenerate for the shell: its stiffness in one direction all but vanishes, a
+# mechanism at 0 Hz that leads the modal basis (a 0 degree triangle beside a filled mouth did that to a face).
+MIN_ANGLE_DEG = 1.0
 
 
 def check_surface(vertices: np.ndarray, faces: np.ndarray, name: str = "mesh", need_border: bool = False) -> None:
@@ -184,6 +191,13 @@ def check_surface(vertices: np.ndarray, faces: np.ndarray, name: str = "mesh", n
     degenerate = repeated | (area <= 1e-12 * max(np.ptp(vertices, axis=0).max(), 1.0) ** 2)
     if degenerate.any():
         raise MeshError(f"{name}: {degenerate.sum()} degenerate triangles of zero area (first: face {np.flatnonzero(degenerate)[0]})")
+    angles = min_angles_deg(vertices, faces)
+    sliver = angles < MIN_ANGLE_DEG
+    if sliver.any():
+        first = np.flatnonzero(sliver)[0]
+        raise MeshError(f"{name}: {sliver.sum()} degenerate triangles with an angle under {MIN_ANGLE_DEG:g} degree "
+                        f"(first: face {first}, {angles[first]:.2g} deg, vertices {faces[first].tolist()}); the shell "
+                        "would have a 0 Hz mechanism there (facemodes repair remeshes a surface)")
     edges, counts = edges_of(faces)
     if (counts > 2).any():
         a, b = edges[counts > 2][0]

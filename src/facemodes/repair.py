@@ -105,7 +105,7 @@ def repair(vertices, faces, target_nodes: int = 3000, max_hole_fraction: float =
            feature_deg: float = 179.0, min_angle_deg: float = 22.0, name: str = "mesh", log=None) -> Repaired:
     """The FE surface of a measured mesh (vertices (n, 3) mm, faces (m, 3)); `name` (its file) starts every error
     message. `feature_deg` 179 lets the remesher treat no measured crease as a feature (noise would make many);
-    `min_angle_deg` is what the sliver removal aims at (the FE check asks 20)."""
+    `min_angle_deg` is what the sliver removal aims at; mesh.check_surface refuses a triangle under 1 degree."""
     import pymeshlab
 
     say = log or (lambda message: None)
@@ -263,10 +263,14 @@ def _flip_bad_triangles(vertices, faces, min_angle_deg):
             continue  # a border edge: nothing to flip
         o = other[0]
         d = faces[o][(faces[o] != a) & (faces[o] != b)][0]
+        if ((faces == c).any(1) & (faces == d).any(1)).any():
+            continue  # c and d are joined already: the flip would make that edge non-manifold
         new = np.array([[a, d, c], [d, b, c]])  # keeps the orientation of (a, b, c)
         before = min(angles[t], angles[o])
         after = meshlib.min_angles_deg(vertices, new).min()
-        normal = np.cross(p[1] - p[0], p[2] - p[0])
+        # The pair's normal (a 0-area sliver has none of its own: its neighbour's then).
+        q = vertices[faces[o]]
+        normal = np.cross(p[1] - p[0], p[2] - p[0]) + np.cross(q[1] - q[0], q[2] - q[0])
         turned = np.cross(vertices[new[:, 1]] - vertices[new[:, 0]], vertices[new[:, 2]] - vertices[new[:, 0]]) @ normal
         if after > before and (turned > 0).all():
             faces[t], faces[o] = new
