@@ -4,7 +4,7 @@
     python bench/coding.py --speed          # 1,000 takes of a 10,000-node actor on 200 modes
     python bench/coding.py --flat           # control: the face's outline flattened, uniform 1 mm, normal parts only
     python bench/coding.py --reference      # also the best generic smooth basis (Laplace-Beltrami eigenfunctions)
-    python bench/coding.py --real [--model fitted.yaml ...] [--fit] [--per-field]
+    python bench/coding.py --real [--model fitted.yaml ...] [--fit] [--per-field] [--figure curves.png]
                                             # real expression shapes (ICT-FaceKit, ../shared/data), area norm
 
 Prints, per actor: the relative reconstruction error (mass norm) with k natural modes and with k semantic modes
@@ -49,6 +49,17 @@ KIT = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "ict-face
 OLD_DEFAULT = {"thickness": {"default_mm": 1.0, "upper_mm": 3.0, "regions": []}, "modes": {"boundary": "clamped"}}
 
 
+def describe(cfg):
+    """A model in a few words: thickness, its regions, the stiffness regions, the border."""
+    t = cfg["thickness"]
+    words = [f"{t['default_mm']:.3g} mm"]
+    words += [f"{r['thickness_mm']:.3g} mm" for r in t["regions"]]
+    words += [f"E x {r['stiffness_factor']:.2g}" for r in cfg["material"].get("regions", [])]
+    if t["regions"] or cfg["material"].get("regions"):
+        words[-1] += " about the mouth"
+    return ", ".join(words + [cfg["modes"]["boundary"]])
+
+
 def real(args):
     """The coding error on the ICT-FaceKit's real expression shapes, in the area norm (the same for every model)."""
     from facemodes import facekit
@@ -69,16 +80,18 @@ def real(args):
           f"range {100 * share.min():.0f}-{100 * share.max():.0f} %")
     base = config.load()
     models = {"old default (1 mm, upper 3 mm, clamped)": model_fit.apply_fragment(base, OLD_DEFAULT),
-              "package default": base}
+              f"package default ({describe(base)})": base}
     for path in args.model or []:
-        models[f"model {path}"] = model_fit.apply_fragment(base, model_fit.read_fragment(path))
+        cfg = model_fit.apply_fragment(base, model_fit.read_fragment(path))
+        models[f"model {path} ({describe(cfg)})"] = cfg
     if args.fit:
         fit = model_fit.fit_model(v, f, d, valid, expr, base, ks=[k for k in (20, 50, 100, 200) if k <= args.modes],
-                                  n_modes=args.modes, max_evaluations=args.max_evaluations, log=print)
+                                  n_modes=args.modes, boundaries=args.boundaries.split(","),
+                                  max_evaluations=args.max_evaluations, log=print)
         print(f"fitted: {fit.params}; leave-one-expression-out median error " + ", ".join(
             f"k={k} {100 * e:.1f} %" for k, e in fit.cross_validated.items()))
         print("fragment: " + repr(fit.fragment))
-        models["fitted"] = fit.config
+        models[f"fitted ({describe(fit.config)})"] = fit.config
     header = "k = " + " ".join(f"{k:>6d}" for k in ks)
     lb, lb_m = model_fit.laplace_beltrami_basis(v, f, max(ks), "dirichlet")
     table = {"Laplace-Beltrami reference (Dirichlet)": (lb, lb_m)}
@@ -87,26 +100,37 @@ def real(args):
         b = fem.build_modal_basis(v, f, cfg, n_modes=args.modes, solver="scipy")
         table[label] = (b.shapes, b.mass_translational)
         print(f"{label}: solved in {time.perf_counter() - t:.0f} s")
-    # How many numbers the reference needs for the issue's targets (25 % and 12 % median).
+    # How many numbers the reference and the package default need for the issue's targets (25 % and 12 % median).
     counts = [50, 100, 150, 200, 300, 400, 600, 900]
     big, big_m = model_fit.laplace_beltrami_basis(v, f, max(counts), "dirichlet")
     reach = np.median(model_fit.errors_by_order(big, big_m, d, valid, areas, counts)[0], axis=0)
     print("Laplace-Beltrami reference by mode order, median: " + ", ".join(
         f"{k} numbers {100 * e:.1f} %" for k, e in zip(counts, reach)))
-    print(f"median relative error, area norm (%), over the {len(d)} fields; numbers per take = k")
+    if args.reach:
+        b = fem.build_modal_basis(v, f, base, n_modes=max(counts), solver="scipy")
+        reach = np.median(model_fit.errors_by_order(b.shapes, b.mass_translational, d, valid, areas, counts)[0],
+                          axis=0)
+        print("package default by mode order, median: " + ", ".join(
+            f"{k} numbers {100 * e:.1f} %" for k, e in zip(counts, reach)))
+    combo = np.array([e in facekit.COMBINATIONS for e in expr])
+    print(f"median relative error, area norm (%), over the {len(d)} fields (and, in brackets, over the "
+          f"{combo.sum()} combination takes alone); numbers per take = k")
+    curves = {}
     for label, (S, M) in table.items():
         rel, rms = model_fit.errors_by_order(S, M, d, valid, areas, ks)
         largest = model_fit.errors_by_largest(S, M, d, valid, areas, ks)
         actor = model_fit.errors_by_actor_set(S, M, d, valid, areas, ks, expr)
+        curves[label] = rel
         print(f"{label}")
         print(f"  {header}")
         for name, e in (("by mode order", rel), ("largest k/2 + their indices", largest),
                         ("actor's k (other expressions)", actor)):
             print(f"  {name:30s}" + " ".join(f"{100 * np.median(e[:, j]):6.1f}" for j in range(len(ks))))
+            print(f"  {'  combinations alone':30s}" + " ".join(f"{100 * np.median(e[combo, j]):6.1f}"
+                                                           for j in range(len(ks))))
         print(f"  {'RMS error by mode order, mm':30s}" + " ".join(f"{np.median(rms[:, j]):6.2f}"
                                                                for j in range(len(ks))))
         if label != "Laplace-Beltrami reference (Dirichlet)":
-            combo = np.array([e in facekit.COMBINATIONS for e in expr])
             n_expr = len(facekit.COMBINATIONS)
             route = model_fit.semantic_held_out(S, M, d[combo], valid[combo], areas, list(np.array(expr)[combo]),
                                                 [10], 10 - n_expr)[:, 0]
@@ -118,6 +142,13 @@ def real(args):
                 print(f"    {name:24s} normal {100 * share[t]:3.0f} %  " + " ".join(
                     f"{100 * rel[t, j]:6.1f}" for j in range(len(ks))) + "  RMS mm " + " ".join(
                     f"{rms[t, j]:5.2f}" for j in range(len(ks))))
+    if args.figure:
+        # The reference last, as the report's figure draws it.
+        order = [label for label in curves if label != "Laplace-Beltrami reference (Dirichlet)"]
+        model_fit.plot_comparison(ks, {**{label: curves[label] for label in order},
+                                       "Laplace-Beltrami reference": curves["Laplace-Beltrami reference (Dirichlet)"]},
+                                  args.figure, title=f"ICT-FaceKit, {len(d)} fields: coding error against k")
+        print(f"wrote {args.figure}")
 
 
 PHANTOM_SEED = 0  # the phantom's default seed (config phantom.seed): actors 1, 2, ... as `facemodes phantom` makes them
@@ -174,6 +205,9 @@ def main():
     p.add_argument("--model", nargs="*", help="--real: also these fitted model fragments (facemodes fit-model)")
     p.add_argument("--fit", action="store_true", help="--real: run the fit on the kit's fields too")
     p.add_argument("--max-evaluations", type=int, default=12, help="--fit: models solved per border condition")
+    p.add_argument("--boundaries", default="clamped,mixed,free", help="--fit: border conditions to try")
+    p.add_argument("--reach", action="store_true", help="--real: also the package default at 300-900 modes")
+    p.add_argument("--figure", type=Path, help="--real: the median error curves as a PNG")
     p.add_argument("--per-field", action="store_true", help="--real: every field's line too")
     p.add_argument("--reference", action="store_true", help="also the Laplace-Beltrami eigenfunction basis")
     p.add_argument("--flat", action="store_true", help="the control case: a flat plate of the face's outline, "
