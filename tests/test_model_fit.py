@@ -242,15 +242,18 @@ def test_a_stiffness_factor_scales_the_frequencies_by_its_square_root():
     assert np.allclose(b.frequency_hz, 2 * a.frequency_hz, rtol=1e-8)
 
 
-def test_fe_surface_of_a_real_face_actor_closes_its_openings():
-    """The coding bench's real-face path: a phantom actor's neutral repaired as the raw kit is (eyes, mouth closed)."""
+@pytest.mark.parametrize("nodes", [3000, 1500])
+def test_fe_surface_of_a_real_face_actor_closes_its_openings(nodes):
+    """The coding bench's real-face path: a phantom actor's neutral repaired as the raw kit is (eyes, mouth closed).
+    At 3,000 nodes pymeshlab's hole closing made a 0 degree triangle beside the mouth, at 1,500 a hole of three
+    points in a row (a T-junction) did."""
     from facemodes import facekit, ict_face
     from facemodes.mesh import border_loops
 
     vertices, faces = ict_face.actor_mesh(0, 1)
     assert len(border_loops(faces)) > 1  # the kit's face area is open at the eyes and mouth
-    fixed = facekit.fe_surface(vertices, faces, target_nodes=3000, name="actor1")
-    assert abs(len(fixed.vertices) / 3000 - 1) < 0.03 and len(border_loops(fixed.faces)) == 1
+    fixed = facekit.fe_surface(vertices, faces, target_nodes=nodes, name="actor1")
+    assert abs(len(fixed.vertices) / nodes - 1) < 0.03 and len(border_loops(fixed.faces)) == 1
     # The small holes left by the remeshing beside the mouth are closed with well-shaped triangles: no 0 degree
     # triangle (a 0 Hz mechanism), no edge of three triangles (pymeshlab's hole closing made both here).
     from facemodes.mesh import check_surface, min_angles_deg

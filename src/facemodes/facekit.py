@@ -106,6 +106,7 @@ def _close_small_holes(vertices, faces, max_edges: int = 30):
     would be non-manifold) nor across three points in a row (a 0 degree triangle, a 0 Hz mechanism of the shell;
     pymeshlab's hole closing made both beside the mouth)."""
     from . import mesh as meshlib
+    from . import repair
 
     faces = np.asarray(faces, np.int64)
     loops = _border_half_edge_loops(faces)
@@ -134,7 +135,10 @@ def _close_small_holes(vertices, faces, max_edges: int = 30):
             edges.add(tuple(sorted((a, c))))
             del loop[best]
         new.append(loop[::-1])
-    return np.concatenate([faces, np.array(new, np.int64).reshape(-1, 3)])
+    closed = np.concatenate([faces, np.array(new, np.int64).reshape(-1, 3)])
+    # A hole of three points in a row (a T-junction the remeshing left) can only be closed by a 0-area triangle:
+    # flipped away with its neighbour across the long edge, as the repair stage flips its slivers.
+    return repair._flip_bad_triangles(vertices, closed, 1.0)
 
 
 def _border_half_edge_loops(faces):
