@@ -46,7 +46,7 @@ def speed(n_nodes=10000, n_modes=200, takes=1000):
 
 
 KIT = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "ict-facekit" / "face.npz"
-OLD_DEFAULT = {"thickness": {"default_mm": 1.0, "upper_mm": 3.0, "regions": []}, "modes": {"boundary": "clamped"}}
+OLD_DEFAULT = model_fit.PACKAGE_0_2_MODEL
 
 
 def describe(cfg):

@@ -156,7 +156,9 @@ def cmd_fit_model(args) -> None:
     if args.figure:
         ks = sorted(set(args.k) | {k for k in (5, 10, 20, 50, 100, 200) if k <= max(args.k)})
         curves = model_fit.compare(vertices, faces, d.displacement, d.valid,
-                                   {"fitted model": fit.config, "default model": config}, ks,
+                                   {"fitted model": fit.config, "default model": config,
+                                    "package 0.2's model (1 mm, upper 3 mm)":
+                                        model_fit.apply_fragment(config, model_fit.PACKAGE_0_2_MODEL)}, ks,
                                    n_modes=args.n_modes)
         model_fit.plot_comparison(ks, curves, args.figure)
         _log(f"wrote {args.figure}")

@@ -168,6 +168,10 @@ def laplace_beltrami_basis(vertices, faces, n_vectors, border="dirichlet"):
 # ---------------------------------------------------------------- the model's parameters
 
 
+# Package 0.2's default model, which the fit's figures show beside the fitted and the configured one.
+PACKAGE_0_2_MODEL = {"thickness": {"default_mm": 1.0, "upper_mm": 3.0, "regions": []}, "material": {"regions": []},
+                     "modes": {"boundary": "clamped"}}
+
 # The fitted parameters: names, bounds and how each enters the configuration.
 PARAMETERS = {
     "thickness_mm": (1.0, 200.0),  # the shell's thickness away from the soft region
