@@ -104,8 +104,7 @@ def _close_small_holes(vertices, faces, max_edges: int = 30):
     model would hold those as border. Closed here without new nodes, so the face has one border: each hole's loop
     of border half-edges cut by ears, the best-shaped ear first, never along an edge the mesh has already (which
     would be non-manifold) nor across three points in a row (a 0 degree triangle, a 0 Hz mechanism of the shell;
-    pymeshlab's hole closing made both beside the mouth)."""
-    from . import mesh as meshlib
+    pymeshlab's hole closing made both beside the mouth). A pinched hole that cannot be closed so stays a border."""
     from . import repair
 
     faces = np.asarray(faces, np.int64)
@@ -118,27 +117,40 @@ def _close_small_holes(vertices, faces, max_edges: int = 30):
     for loop in loops[1:]:
         if len(loop) > max_edges:
             continue
-        loop = list(loop)
-        while len(loop) > 3:
-            best, best_angle = None, -1.0
-            for i in range(len(loop)):
-                a, b, c = loop[i - 1], loop[i], loop[(i + 1) % len(loop)]
-                if tuple(sorted((a, c))) in edges:
-                    continue
-                angle = meshlib.min_angles_deg(vertices, np.array([[c, b, a]]))[0]
-                if angle > best_angle:
-                    best, best_angle = i, angle
-            if best is None:
-                raise ValueError(f"a hole of {len(loop)} border edges cannot be closed without a non-manifold edge")
-            a, b, c = loop[best - 1], loop[best], loop[(best + 1) % len(loop)]
-            new.append([c, b, a])
-            edges.add(tuple(sorted((a, c))))
-            del loop[best]
-        new.append(loop[::-1])
+        cut = _ears(vertices, list(loop), edges)
+        if cut is None:
+            continue  # pinched: every way to close it joins two nodes joined already; it stays a border
+        new += cut
     closed = np.concatenate([faces, np.array(new, np.int64).reshape(-1, 3)])
     # A hole of three points in a row (a T-junction the remeshing left) can only be closed by a 0-area triangle:
     # flipped away with its neighbour across the long edge, as the repair stage flips its slivers.
     return repair._flip_bad_triangles(vertices, closed, 1.0)
+
+
+def _ears(vertices, loop, edges):
+    """The triangles closing one hole's loop, best-shaped ear first, none along an edge in `edges` (which gains
+    the new ones); None when the loop cannot be closed so."""
+    from . import mesh as meshlib
+
+    added, new = set(), []
+    while len(loop) > 3:
+        best, best_angle = None, -1.0
+        for i in range(len(loop)):
+            a, b, c = loop[i - 1], loop[i], loop[(i + 1) % len(loop)]
+            if tuple(sorted((a, c))) in edges:
+                continue
+            angle = meshlib.min_angles_deg(vertices, np.array([[c, b, a]]))[0]
+            if angle > best_angle:
+                best, best_angle = i, angle
+        if best is None:
+            edges -= added
+            return None
+        a, b, c = loop[best - 1], loop[best], loop[(best + 1) % len(loop)]
+        new.append([c, b, a])
+        added.add(tuple(sorted((a, c))))
+        edges.add(tuple(sorted((a, c))))
+        del loop[best]
+    return new + [loop[::-1]]
 
 
 def _border_half_edge_loops(faces):
