@@ -163,7 +163,7 @@ properties:
         exclusiveMinimum: 0
         default: 1.0
       fit:
-        description: choose the model (thickness, soft region, border) per actor from its takes first (facemodes fit-model)
+        description: choose the model (thickness, the mouth region's thickness and stiffness, border) per actor from its takes first (facemodes fit-model)
         type: boolean
         default: false
       mass:

@@ -359,7 +359,7 @@ def plot_comparison(ks, curves: dict, path, title="Coding error against the numb
     from .report import _pyplot, _save
 
     plt = _pyplot()
-    fig, ax = plt.subplots(figsize=(6, 4))
+    fig, ax = plt.subplots(figsize=(7, 4.5))
     for label, errors in curves.items():
         ax.plot(ks, 100 * np.median(np.asarray(errors), axis=0), marker="o", ms=3, label=label)
     ax.set_xscale("log")
@@ -368,6 +368,7 @@ def plot_comparison(ks, curves: dict, path, title="Coding error against the numb
     ax.set_ylim(0, 105)
     ax.set_title(title)
     ax.grid(alpha=0.3, which="both")
-    ax.legend()
+    # Upper right: the curves fall from the upper left to the lower right.
+    ax.legend(fontsize=8, loc="upper right")
     _save(fig, path)
     plt.close(fig)
