@@ -7,7 +7,7 @@ import shutil
 import numpy as np
 import pytest
 
-from facemodes import calculix as cx
+from facemodes.fem import calculix as cx
 
 HAVE_CCX = shutil.which("ccx") is not None
 needs_ccx = pytest.mark.skipif(
@@ -396,7 +396,7 @@ def test_deck_fields_fit_ccx_20_character_limit(tmp_path):
 def test_ccx_and_scipy_agree_on_a_plate_with_a_stiffness_region():
     # A soft disc (E x 0.2) in one corner of a clamped plate, blended over 30 mm: the modes gather there. S6 is
     # the element that agrees with the scipy shell (S3 is 50-115 % too stiff in bending).
-    from facemodes import fem
+    from facemodes.fem import modal_basis as fem
 
     v, f, border = plate_mesh(20)
     soft = fem.stiffness_by_region(v, f, [{"stiffness_factor": 0.2, "radius_mm": 35.0, "transition_mm": 30.0,

@@ -2,7 +2,7 @@ rule calibrate:
     """The stereo rig from the session's board images, once per rig."""
     input:
         calibration=CALIBRATION,
-        code=package_code("calibrate", "mrcal_backend", "phantom"),
+        code=package_code("calibrate"),
     output:
         rig="results/rig.json",
     log:
@@ -25,7 +25,7 @@ rule plot_calibration:
     """Per-view reprojection errors of the rig's calibration."""
     input:
         rig="results/rig.json",
-        code=package_code("report"),
+        code=package_code("plot_calibration"),
     output:
         figure=report(
             "results/figures/calibration.png",

@@ -130,7 +130,7 @@ def _close_small_holes(vertices, faces, max_edges: int = 30):
 def _ears(vertices, loop, edges):
     """The triangles closing one hole's loop, best-shaped ear first, none along an edge in `edges` (which gains
     the new ones); None when the loop cannot be closed so."""
-    from . import mesh as meshlib
+    from ..io import mesh as meshlib
 
     added, new = set(), []
     while len(loop) > 3:
@@ -157,7 +157,7 @@ def _border_half_edge_loops(faces):
     """The border (edges of one triangle) as loops of vertices, each walked along the way most of its edges'
     triangles run (a fill triangle then turns the other way); a vertex where loops touch is walked through once
     per loop, every border edge used once."""
-    from .mesh import edges_of
+    from ..io.mesh import edges_of
 
     edges, counts = edges_of(faces)
     border = edges[counts == 1].tolist()
