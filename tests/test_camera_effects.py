@@ -4,7 +4,6 @@ import h5py
 import numpy as np
 
 from facemodes.capture import camera_effects as ce
-from facemodes.capture import phantom
 
 
 def _image():

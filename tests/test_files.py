@@ -12,7 +12,6 @@ from facemodes.coding import projection as coding
 from facemodes.fem import modal_basis as fem
 from facemodes.cli import main
 from facemodes.io.displacements import Displacements, write_displacements
-from facemodes.info import describe
 from facemodes.io.modes import write_modes
 from facemodes.io.coordinates import read_coordinates, read_coordinates_csv, write_coordinates_csv
 from facemodes.io.semantic import read_semantic, write_semantic

@@ -274,8 +274,6 @@ def test_fe_surface_of_a_real_face_actor_closes_its_openings(nodes):
 
 
 def test_a_stiffness_region_is_applied_exactly_where_asked_and_recorded(tmp_path):
-    from facemodes.fem import calculix
-
     v, f = face.face_mesh(800)
     region = {"stiffness_factor": 0.2, "radius_mm": 30.0, "transition_mm": 20.0, "below_nose_tip_mm": 30.0}
     cfg = config.validate({"material": {"regions": [region]}})
