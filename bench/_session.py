@@ -7,6 +7,7 @@ import cv2
 import h5py
 
 from facemodes.capture import phantom
+from facemodes.report import accuracy
 
 
 def one_take(size, face_model="procedural"):
@@ -18,7 +19,7 @@ def one_take(size, face_model="procedural"):
 
 def session(size, expressions, face_model="ict", seed=0):
     """One actor's neutral and one take of each expression: images {neutral_left, ..., <expression>_left, ...}, the
-    true rig, face_R, face_t, and the truth: {shape (phantom.actor_truth), fields: {expression: points_left -> true
+    true rig, face_R, face_t, and the truth: {shape (accuracy.actor_truth), fields: {expression: points_left -> true
     displacement (mm)}}, on the real face also mesh (true neutral vertices in the left frame, faces) and
     displacement {expression: per vertex}."""
     with tempfile.TemporaryDirectory() as tmp:
@@ -29,12 +30,12 @@ def session(size, expressions, face_model="ict", seed=0):
         images = {"neutral_left": read("neutral/left.png"), "neutral_right": read("neutral/right.png")}
         for e in expressions:
             images[f"{e}_left"], images[f"{e}_right"] = read(f"{e}/take1/left.png"), read(f"{e}/take1/right.png")
-        rig = phantom.truth_rig(tmp / "truth.h5")
+        rig = accuracy.truth_rig(tmp / "truth.h5")
         with h5py.File(tmp / "truth.h5") as f:
             face_R, face_t = f["rig/face_R"][()], f["rig/face_t"][()]
         # Keep what the truth needs in memory: the temporary folder goes.
-        truth = {"shape": phantom.actor_truth(tmp / "truth.h5", "actor1"),
-                 "fields": {e: phantom.true_displacement_field(tmp / "truth.h5", "actor1", e, "take1")
+        truth = {"shape": accuracy.actor_truth(tmp / "truth.h5", "actor1"),
+                 "fields": {e: accuracy.true_displacement_field(tmp / "truth.h5", "actor1", e, "take1")
                             for e in expressions}}
         if face_model == "ict":
             with h5py.File(tmp / "truth.h5") as f:

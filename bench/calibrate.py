@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from facemodes.capture import phantom
+from facemodes.report import accuracy
 from facemodes.measure import calibrate
 
 REAL = Path(__file__).resolve().parents[2] / "shared" / "data" / "real-stereo-chessboard"
@@ -48,7 +49,7 @@ def main():
         phantom.write_dataset(tmp, seed=0, actors=0, n_boards=args.boards, chessboard=False)
         folder = Path(tmp) / "calibration"
         detections = calibrate.detect_views(folder, calibrate.read_board_json(folder / "board.json"))
-        truth = phantom.truth_rig(Path(tmp) / "truth.h5")
+        truth = accuracy.truth_rig(Path(tmp) / "truth.h5")
         for backend in backends:
             rig, seconds = solve(detections, backend)
             focal = [100 * abs(np.array(rig[s]["K"])[i, i] / truth[s]["K"][i, i] - 1)

@@ -15,7 +15,8 @@ import numpy as np
 from rigs import session
 
 from facemodes.capture import camera_effects as ce
-from facemodes.capture import face, phantom
+from facemodes.capture import face
+from facemodes.report import accuracy
 from facemodes.measure import correlation, reconstruct
 
 CASES = {"clean": ce.CameraEffects(), "vignetting": ce.CameraEffects(vignetting=0.3),
@@ -43,8 +44,8 @@ def main():
     for name in args.effects.split(","):
         (left, right, _, _), rig, R, t = session(args.seed, size, CASES[name])
         rec = reconstruct.reconstruct(rig, left, right, step=4, radius=args.radius)
-        visible = phantom.visible_skin(rig, R, t, shape, rec.pixels_left)
-        dist, _ = phantom.distance_to_surface(rec.points[rec.valid], R, t, shape)
+        visible = accuracy.visible_skin(rig, R, t, shape, rec.pixels_left)
+        dist, _ = accuracy.distance_to_surface(rec.points[rec.valid], R, t, shape)
         lost = rec.status[visible]
         print(f"{name:10s} coverage {100 * rec.valid[visible].mean():5.1f} %, surface {np.sqrt(np.mean(dist**2)):.4f} mm "
               f"RMS, matches' median uncertainty {np.median(rec.uncertainty[rec.valid]):.4f} px; lost: " + ", ".join(f"{reconstruct.STATUS[c]} {(lost == c).sum()}"

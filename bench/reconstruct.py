@@ -4,7 +4,7 @@
 
 Prints, per subset radius: wall time, valid points on the inner skin and their distance to the true surface (RMS,
 median, mean: the mean shows a bias), with the second-order shape function unless --affine; and the coverage: the
-share of grid points on skin that both cameras see (phantom.visible_skin) that came out valid, and how much of it the
+share of grid points on skin that both cameras see (accuracy.visible_skin) that came out valid, and how much of it the
 opening test (reconstruct.across_opening) masked. First, the baseline:
 OpenCV's SGBM disparity alone at the same grid points. --face ict (default): the real face (inner skin: more than
 --border-mm from its outline and the rims of its eye and mouth openings; the distance is to the true triangle
@@ -18,7 +18,8 @@ import time
 import numpy as np
 from _session import session
 
-from facemodes.capture import face, phantom
+from facemodes.capture import face
+from facemodes.report import accuracy
 from facemodes.measure import reconstruct
 
 
@@ -44,21 +45,21 @@ def main():
     d0 = seed[px[:, 1].astype(int), px[:, 0].astype(int)]
     ok = np.isfinite(d0)
     sgbm = reconstruct.triangulate(rect, px[ok], px[ok] - np.column_stack([d0[ok], np.zeros(ok.sum())]))
-    dist, _ = phantom.distance_to_surface(sgbm, face_R, face_t, shape)
+    dist, _ = accuracy.distance_to_surface(sgbm, face_R, face_t, shape)
     print(f"SGBM alone at the {ok.sum()} valid points of radius 10: RMS {np.sqrt(np.mean(dist**2)):.4f} mm, "
           f"median |d| {np.median(np.abs(dist)):.4f} mm")
     for radius in args.radius:
         started = time.perf_counter()
         rec = reconstruct.reconstruct(rig, left, right, step=args.step, radius=radius, second_order=not args.affine)
         elapsed = time.perf_counter() - started
-        dist, pf = phantom.distance_to_surface(rec.points[rec.valid], face_R, face_t, shape)
+        dist, pf = accuracy.distance_to_surface(rec.points[rec.valid], face_R, face_t, shape)
         if args.face == "ict":
             inner = shape.border_distance(pf) > args.border_mm
         else:
             v, ax = face.outline_scale(pf[:, 1], shape)
             inner = (face.regions(pf[:, 0], pf[:, 1], shape) == face.REGIONS["skin"]) & (np.hypot(pf[:, 0] / ax, v) < 0.9)
         d = dist[inner]
-        visible = phantom.visible_skin(rig, face_R, face_t, shape, rec.pixels_left)
+        visible = accuracy.visible_skin(rig, face_R, face_t, shape, rec.pixels_left)
         print(f"{args.face} face, {size[0]}x{size[1]}, step {args.step}, radius {radius:2d} ({'affine' if args.affine else 'second order'}): {elapsed:5.1f} s, "
               f"{inner.sum()} inner-skin points, RMS {np.sqrt(np.mean(d**2)):.4f} mm, median |d| "
               f"{np.median(np.abs(d)):.4f} mm, mean {d.mean():+.4f} mm; all {rec.valid.sum()} valid points RMS "
@@ -72,7 +73,7 @@ def main():
         print(f"    masked as far poorer than their neighbours (reconstruct.correlation_outliers): {poor[visible].sum()} "
               f"({100 * poor[visible].mean():.1f} %), {poor.sum()} in all")
         if args.face == "ict":
-            angle = phantom.view_angles(rig, face_R, face_t, shape, rec.pixels_left)
+            angle = accuracy.view_angles(rig, face_R, face_t, shape, rec.pixels_left)
             bins = [(0, 45), (45, 60), (60, 70), (70, 80), (80, 90)]
             print("    coverage by the worse camera's angle to the normal: " + ", ".join(
                 f"{lo}-{hi} deg {100 * rec.valid[visible & (angle >= lo) & (angle < hi)].mean():.1f} % of "

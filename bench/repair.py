@@ -14,7 +14,8 @@ import time
 import numpy as np
 from _session import one_take
 
-from facemodes.capture import expressions, face, phantom
+from facemodes.capture import expressions, face
+from facemodes.report import accuracy
 from facemodes.io import mesh
 from facemodes.measure import reconstruct, track
 from facemodes.surface import repair
@@ -43,14 +44,14 @@ def main():
     started = time.perf_counter()
     take = track.track(rig, rec, images["neutral_left"], images["take_left"], images["take_right"], radius=args.radius)
     t_track = time.perf_counter() - started
-    d_neutral, _ = phantom.distance_to_surface(vertices, R, t, shape)
+    d_neutral, _ = accuracy.distance_to_surface(vertices, R, t, shape)
     print(f"{size[0]}x{size[1]}, step {args.step} px, subsets {2 * args.radius + 1} px: neutral {len(vertices)} "
           f"points in {t_rec:.0f} s, RMS {rms(d_neutral):.4f} mm to the true surface; take tracked in {t_track:.0f} s")
     for n in args.nodes:
         started = time.perf_counter()
         r = repair.repair(vertices, faces, target_nodes=n)
         t_rep = time.perf_counter() - started
-        d, pf = phantom.distance_to_surface(r.vertices, R, t, shape)
+        d, pf = accuracy.distance_to_surface(r.vertices, R, t, shape)
         skin = face.regions(pf[:, 0], pf[:, 1], shape) == face.REGIONS["skin"]
         fill = r.in_filled_hole
         disp, ok = repair.transfer(vertices, faces, take.displacement[rec.valid], take.valid[rec.valid], r.vertices,

@@ -4,7 +4,7 @@ baseline 60-300 mm, the face 400-1,000 mm away: phantom.make_rig), against the p
     python bench/rigs.py [--seeds 1-20] [--size 640x512] [--step 4] [--radius 8] [--camera-effects]
 
 Per seed: the rig (vergence, baseline, the face's distance), the coverage (the share of grid points on skin that
-both cameras see, phantom.visible_skin, that came out valid; and the package's own face-region figure), the
+both cameras see, accuracy.visible_skin, that came out valid; and the package's own face-region figure), the
 neutral's distance to the true surface (RMS over every valid point), and one take's (smile) displacement error
 (RMS and max over the tracked points, and the tracked share of the neutral's points), and the median of the
 neutral's matches' own standard uncertainty (px along the rows: correlation.Match.uncertainty, which noise and low
@@ -24,6 +24,7 @@ import h5py
 import numpy as np
 
 from facemodes.capture import camera_effects, expressions, face, phantom
+from facemodes.report import accuracy
 from facemodes.measure import reconstruct, track
 from facemodes.io.neutral import neutral_mesh
 
@@ -37,7 +38,7 @@ def session(seed, size, camera):
         read = lambda q: cv2.imread(str(tmp / "actors" / "actor1" / q), cv2.IMREAD_GRAYSCALE)
         images = [read(q) for q in ("neutral/left.png", "neutral/right.png", "smile/take1/left.png",
                                     "smile/take1/right.png")]
-        rig = phantom.truth_rig(tmp / "truth.h5")
+        rig = accuracy.truth_rig(tmp / "truth.h5")
         with h5py.File(tmp / "truth.h5") as f:
             face_R, face_t = f["rig/face_R"][()], f["rig/face_t"][()]
     return images, rig, face_R, face_t
@@ -50,8 +51,8 @@ def measure(seed, size, step, radius, camera):
     rec = reconstruct.reconstruct(rig, nl, nr, step=step, radius=radius)
     neutral_mesh(rec)
     seconds = time.perf_counter() - started
-    visible = phantom.visible_skin(rig, R, t, shape, rec.pixels_left)
-    dist, _ = phantom.distance_to_surface(rec.points[rec.valid], R, t, shape)
+    visible = accuracy.visible_skin(rig, R, t, shape, rec.pixels_left)
+    dist, _ = accuracy.distance_to_surface(rec.points[rec.valid], R, t, shape)
     result = track.track(rig, rec, nl, tl, tr, radius=radius)
     pf = (result.vertices[result.valid] - t) @ R
     truth = expressions.displacement(pf, "smile", shape, actor_seed=1, take=0) @ R.T

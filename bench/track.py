@@ -6,7 +6,7 @@ Per expression (one take of actor 1, the true rig): tracking time; the displacem
 (RMS, median, max, how many above 0.3 mm); and the coverage: of the neutral's grid points on skin that both cameras
 see, the share tracked validly in the take, and (real face) the share of those whose skin both cameras still see in
 the take (a blink covers the eye, a jaw drop hides and stretches the lips: what the take itself lets one measure);
-the share the opening test (reconstruct.across_opening) masked; then where the errors are (by view angle, phantom.view_angles; away from the borders).
+the share the opening test (reconstruct.across_opening) masked; then where the errors are (by view angle, accuracy.view_angles; away from the borders).
 --face procedural: the analytic face and its smooth fields (smile only by default).
 """
 
@@ -17,6 +17,7 @@ import numpy as np
 from _session import session
 
 from facemodes.capture import ict_face, phantom
+from facemodes.report import accuracy
 from facemodes.measure import reconstruct, track
 
 
@@ -33,9 +34,9 @@ def main():
     images, rig, face_R, face_t, truth = session(size, names, face_model=args.face)
     rec = reconstruct.reconstruct(rig, images["neutral_left"], images["neutral_right"], step=args.step,
                                   radius=args.radius)
-    visible = phantom.visible_skin(rig, face_R, face_t, truth["shape"], rec.pixels_left)
+    visible = accuracy.visible_skin(rig, face_R, face_t, truth["shape"], rec.pixels_left)
     if args.face == "ict":
-        angle = phantom.view_angles(rig, face_R, face_t, truth["shape"], rec.pixels_left)
+        angle = accuracy.view_angles(rig, face_R, face_t, truth["shape"], rec.pixels_left)
     print(f"{args.face} face, {size[0]}x{size[1]}, step {args.step}, radius {args.radius}: neutral {rec.valid.sum()} "
           f"valid points, {100 * rec.valid[visible].mean():.1f} % of the {visible.sum()} on skin both cameras see")
     for name in names:
@@ -57,7 +58,7 @@ def main():
             # Where the neutral's visible skin is in the take: its material point on the true neutral, moved.
             pts = rec.points[visible & rec.valid]
             _, tri, bary = phantom.closest_points(pts, V, F)
-            still = phantom.seen_by_both(rig, moved, F, (bary[:, :, None] * moved[F[tri]]).sum(1))
+            still = accuracy.seen_by_both(rig, moved, F, (bary[:, :, None] * moved[F[tri]]).sum(1))
             in_take = np.zeros(len(rec.valid), bool)
             in_take[np.flatnonzero(visible & rec.valid)[still]] = True
             line += (f"; {100 * still.mean():.1f} % of it still seen by both in the take, "

@@ -1,6 +1,6 @@
 import csv
 
-from facemodes.capture import phantom
+from facemodes.report import accuracy
 from facemodes.surface import repair
 from facemodes.io.atomic import replacing
 from facemodes.io.displacements import read_displacements
@@ -13,7 +13,7 @@ with logged(snakemake.log[0]):
     fe_vertices, _ = read_surface(snakemake.input.mesh)
     filled = repair.read_filled_flags(snakemake.input.mesh)
     d = read_displacements(snakemake.input.displacements, n_vertices=len(fe_vertices))
-    rows = phantom.accuracy(snakemake.input.truth, actor, neutral, fe_vertices, filled, d)
+    rows = accuracy.accuracy(snakemake.input.truth, actor, neutral, fe_vertices, filled, d)
     with replacing(snakemake.output.table) as tmp, open(tmp, "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=list(rows[0]))
         w.writeheader()

@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 
 from facemodes.capture import face, phantom
+from facemodes.report import accuracy
 from facemodes.coding import projection as coding
 from facemodes.fem import modal_basis as fem
 from facemodes.io import atomic
@@ -363,7 +364,7 @@ def test_track_refuses_a_take_where_no_point_is_found(tmp_path, capsys, measured
     lost = dataclasses.replace(measured.take, valid=np.zeros_like(measured.take.valid))
     monkeypatch.setattr(track, "track", lambda *args, **kw: lost)
 
-    rig = phantom.truth_rig(measured.root / "truth.h5")
+    rig = accuracy.truth_rig(measured.root / "truth.h5")
     as_lists = lambda x: {k: as_lists(y) for k, y in x.items()} if isinstance(x, dict) else np.asarray(x).tolist()
     rig = dict(as_lists(rig), format=calibrate.RIG_FORMAT, format_version=calibrate.RIG_VERSION)
     calibrate.write_rig(tmp_path / "rig.json", rig)

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from facemodes.capture import phantom
+from facemodes.report import accuracy
 from facemodes.measure import calibrate, mrcal_backend, reconstruct
 from facemodes.cli import main
 
@@ -34,7 +35,7 @@ def phantom_detections(session):
 
 
 def check_against_truth(rig, truth_path):
-    truth = phantom.truth_rig(truth_path)
+    truth = accuracy.truth_rig(truth_path)
     for side in ("left", "right"):
         K, K_true = np.array(rig[side]["K"]), truth[side]["K"]
         assert abs(K[0, 0] / K_true[0, 0] - 1) < 5e-4 and abs(K[1, 1] / K_true[1, 1] - 1) < 5e-4

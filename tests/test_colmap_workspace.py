@@ -12,6 +12,7 @@ from scipy.spatial import cKDTree
 
 from facemodes.measure import colmap_workspace as cw
 from facemodes.capture import phantom
+from facemodes.report import accuracy
 from facemodes.measure import reconstruct
 from facemodes.io.neutral import grid_mesh
 
@@ -23,7 +24,7 @@ def measured(tmp_path_factory):
     out = tmp_path_factory.mktemp("phantom")
     phantom.write_dataset(out, seed=0, actors=1, takes=0, image_size=(640, 512), n_boards=1, chessboard=False,
                           expression_names=())
-    rig = phantom.truth_rig(out / "truth.h5")
+    rig = accuracy.truth_rig(out / "truth.h5")
     images = {side: cv2.imread(str(out / f"actors/actor1/neutral/{side}.png"), cv2.IMREAD_GRAYSCALE) for side in SIDES}
     rec = reconstruct.reconstruct(rig, images["left"], images["right"], step=8, radius=8)
     return rig, images, rec

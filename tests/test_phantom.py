@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from facemodes.capture import face, ict_face, phantom
+from facemodes.report import accuracy
 from facemodes.measure import correlation
 
 
@@ -291,17 +292,17 @@ def test_visible_skin_on_the_real_face_is_what_both_cameras_see(real_face):
     mesh = phantom.TrueMesh(neutral, k.faces)
     xs, ys = np.meshgrid(np.arange(0, 640, 4.0), np.arange(0, 512, 4.0))
     pixels = np.column_stack([xs.ravel(), ys.ravel()])
-    visible = phantom.visible_skin(truth, rig.face_R, rig.face_t, mesh, pixels)
+    visible = accuracy.visible_skin(truth, rig.face_R, rig.face_t, mesh, pixels)
     V = neutral @ rig.face_R.T + rig.face_t
     tri, bary, t, front = phantom.first_hits(rig.left, V, k.faces, rays[ys.astype(int), xs.astype(int)].reshape(-1, 3),
                                              pixels)
     assert not (visible & ~front).any()  # only skin the left camera sees
     X = (bary[front, :, None] * V[k.faces[tri[front]]]).sum(1)
-    both = phantom.seen_by_both(truth, V, k.faces, X)
+    both = accuracy.seen_by_both(truth, V, k.faces, X)
     assert np.array_equal(both, visible[front])
     # The nose hides some of what the left camera sees from the right one, not most of it.
     assert 0.8 < both.mean() < 0.995
-    angle = phantom.view_angles(truth, rig.face_R, rig.face_t, mesh, pixels)
+    angle = accuracy.view_angles(truth, rig.face_R, rig.face_t, mesh, pixels)
     assert np.isnan(angle[tri < 0]).all() and (angle[front] >= 0).all()
     assert (angle[visible] < 90).all() and np.median(angle[visible]) < 50  # seen by both: from the front of both
 

@@ -8,7 +8,8 @@ import h5py
 import numpy as np
 import pytest
 
-from facemodes.capture import face, phantom
+from facemodes.capture import face
+from facemodes.report import accuracy
 from facemodes.measure import reconstruct
 from facemodes.io.neutral import grid_mesh, read_neutral
 from facemodes.io.take import read_track
@@ -18,14 +19,14 @@ def test_icgn_refines_the_sgbm_seed_on_skin(measured):
     shape = face.actor_shape(1)
     rig, left, right, rec = measured.rig, measured.neutral_left, measured.neutral_right, measured.rec
     R, t = measured.face_R, measured.face_t
-    dist, pf = phantom.distance_to_surface(rec.points[rec.valid], R, t, shape)
+    dist, pf = accuracy.distance_to_surface(rec.points[rec.valid], R, t, shape)
     rect = reconstruct.rectification(rig)
     seed = reconstruct.sgbm_seed(reconstruct.rectify(rect, left, "left"), reconstruct.rectify(rect, right, "right"),
                                  rect)
     px = rec.pixels[rec.valid]
     d0 = seed[px[:, 1].astype(int), px[:, 0].astype(int)]
     sgbm_points = reconstruct.triangulate(rect, px, px - np.column_stack([d0, np.zeros(len(d0))]))
-    sgbm_dist, _ = phantom.distance_to_surface(sgbm_points, R, t, shape)
+    sgbm_dist, _ = accuracy.distance_to_surface(sgbm_points, R, t, shape)
     skin = (face.regions(pf[:, 0], pf[:, 1], shape) == face.REGIONS["skin"]) & np.isfinite(sgbm_dist)
     rms = np.sqrt(np.mean(dist[skin] ** 2))
     rms_sgbm = np.sqrt(np.mean(sgbm_dist[skin] ** 2))
@@ -39,7 +40,7 @@ def test_icgn_refines_the_sgbm_seed_on_skin(measured):
 
 def test_the_neutral_covers_the_skin_both_cameras_see(measured):
     rec = measured.rec
-    visible = phantom.visible_skin(measured.rig, measured.face_R, measured.face_t, face.actor_shape(1),
+    visible = accuracy.visible_skin(measured.rig, measured.face_R, measured.face_t, face.actor_shape(1),
                                    rec.pixels_left)
     assert visible.sum() > 4000  # the skin fills a good part of the 640 x 512 image
     assert rec.valid[visible].mean() >= 0.9  # the measurement issue's coverage target (94 % measured here)
@@ -161,13 +162,13 @@ def test_the_measurement_issue_targets_at_1280x1024():
     shape = face.actor_shape(1)
     images, rig, R, t = one_take((1280, 1024))
     rec = reconstruct.reconstruct(rig, images["neutral_left"], images["neutral_right"], step=8, radius=10)
-    dist, _ = phantom.distance_to_surface(rec.points[rec.valid], R, t, shape)
-    visible = phantom.visible_skin(rig, R, t, shape, rec.pixels_left)
+    dist, _ = accuracy.distance_to_surface(rec.points[rec.valid], R, t, shape)
+    visible = accuracy.visible_skin(rig, R, t, shape, rec.pixels_left)
     # Neutral: RMS over every valid point, and over the inner skin. The first is above the 0.02 mm target since the
     # rectified images keep the cameras' focal length (OpenCV's alpha=0 had zoomed this pair in a little; the
     # figures before and after: docs/benchmarks.md).
     assert np.sqrt(np.mean(dist**2)) <= 0.022
-    _, pf = phantom.distance_to_surface(rec.points[rec.valid], R, t, shape)
+    _, pf = accuracy.distance_to_surface(rec.points[rec.valid], R, t, shape)
     v, ax = face.outline_scale(pf[:, 1], shape)
     inner = (face.regions(pf[:, 0], pf[:, 1], shape) == face.REGIONS["skin"]) & (np.hypot(pf[:, 0] / ax, v) < 0.9)
     assert np.sqrt(np.mean(dist[inner] ** 2)) <= 0.015
@@ -240,11 +241,11 @@ def test_the_real_face_targets_at_1280x1024():
     images, rig, R, t, truth = session((1280, 1024), ("smile",), face_model="ict")
     shape = truth["shape"]
     rec = reconstruct.reconstruct(rig, images["neutral_left"], images["neutral_right"], step=8, radius=8)
-    dist, pf = phantom.distance_to_surface(rec.points[rec.valid], R, t, shape)
+    dist, pf = accuracy.distance_to_surface(rec.points[rec.valid], R, t, shape)
     assert rec.valid.sum() > 4000
     assert np.sqrt(np.mean(dist**2)) <= 0.03
     assert np.sqrt(np.mean(dist[shape.border_distance(pf) > 5.0] ** 2)) <= 0.03
-    angle = phantom.view_angles(rig, R, t, shape, rec.pixels_left)
+    angle = accuracy.view_angles(rig, R, t, shape, rec.pixels_left)
     assert not np.isnan(angle[rec.valid]).any()  # every valid point's ray meets the true surface
     result = track.track(rig, rec, images["neutral_left"], images["smile_left"], images["smile_right"], radius=8)
     ok = result.valid

@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 from facemodes.capture import face, phantom
+from facemodes.report import accuracy
 from facemodes.io import mesh
 from facemodes.measure import reconstruct
 from facemodes.surface import repair
@@ -32,7 +33,7 @@ def test_the_fe_surface_is_one_clean_manifold_of_the_target_size(repaired):
 
 def test_the_fe_surface_follows_the_true_face(measured, repaired):
     _, _, r = repaired
-    d, pf = phantom.distance_to_surface(r.vertices, measured.face_R, measured.face_t, face.actor_shape(1))
+    d, pf = accuracy.distance_to_surface(r.vertices, measured.face_R, measured.face_t, face.actor_shape(1))
     skin = face.regions(pf[:, 0], pf[:, 1], face.actor_shape(1)) == face.REGIONS["skin"]
     measured_rms = np.sqrt(np.mean(d[~r.in_filled_hole] ** 2))
     skin_rms = np.sqrt(np.mean(d[~r.in_filled_hole & skin] ** 2))
@@ -145,7 +146,7 @@ def test_the_repair_issue_targets_at_1280x1024(tmp_path):
     phantom.write_dataset(tmp_path, seed=0, actors=1, takes=1, image_size=(1280, 1024), n_boards=3,
                           chessboard=False, expression_names=("smile",), face_model="procedural")
     read = lambda p: cv2.imread(str(tmp_path / "actors" / "actor1" / p), cv2.IMREAD_GRAYSCALE)
-    rig = phantom.truth_rig(tmp_path / "truth.h5")
+    rig = accuracy.truth_rig(tmp_path / "truth.h5")
     with h5py.File(tmp_path / "truth.h5") as f:
         R, t = f["rig/face_R"][()], f["rig/face_t"][()]
     nl = read("neutral/left.png")
@@ -154,7 +155,7 @@ def test_the_repair_issue_targets_at_1280x1024(tmp_path):
     take = track.track(rig, rec, nl, read("smile/take1/left.png"), read("smile/take1/right.png"), radius=8)
     r = repair.repair(vertices, faces, target_nodes=6000)
     shape = face.actor_shape(1)
-    d, _ = phantom.distance_to_surface(r.vertices, R, t, shape)
+    d, _ = accuracy.distance_to_surface(r.vertices, R, t, shape)
     fill = r.in_filled_hole
     assert abs(len(r.vertices) / 6000 - 1) < 0.05 and mesh.min_angles_deg(r.vertices, r.faces).min() >= 20
     assert np.sqrt(np.mean(d[~fill] ** 2)) <= 0.05  # measured here: 0.029 mm

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from facemodes.capture import face, phantom
+from facemodes.report import accuracy
 from facemodes.measure import reconstruct
 
 
@@ -38,12 +39,12 @@ def test_rigs_across_the_range_reconstruct(vergence, baseline, distance, floor):
     rect = reconstruct.rectification(rig_file)
     assert np.isclose(rect.P1[0, 0], np.mean([rig.left.K[0, 0], rig.right.K[1, 1]]), rtol=0.02)  # no zoom
     shape = face.actor_shape(1)
-    visible = phantom.visible_skin(rig_file, rig.face_R, rig.face_t, shape, rec.pixels_left)
+    visible = accuracy.visible_skin(rig_file, rig.face_R, rig.face_t, shape, rec.pixels_left)
     assert visible.sum() > 1500
     assert rec.valid[visible].mean() >= floor, rec.valid[visible].mean()
     assert abs(rec.coverage["coverage"] - rec.valid[visible].mean()) < 0.06  # the package's own figure agrees
     # Accuracy in the rig's own terms: the depth one pixel of disparity spans at the face, Z^2 / (f b).
-    dist, _ = phantom.distance_to_surface(rec.points[rec.valid], rig.face_R, rig.face_t, shape)
+    dist, _ = accuracy.distance_to_surface(rec.points[rec.valid], rig.face_R, rig.face_t, shape)
     depth_per_px = rig.face_t[2] ** 2 / (rect.P1[0, 0] * baseline)
     assert np.median(np.abs(dist)) < 0.05 * depth_per_px, (np.median(np.abs(dist)), depth_per_px)
 

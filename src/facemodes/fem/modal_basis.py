@@ -255,7 +255,6 @@ def modal_basis(vertices, faces, thickness=1.0, n_modes=50, boundary="clamped", 
     bending_factor: multiplies the bending stiffness (scalar or per face; see shell.element_stiffness).
     stiffness_factor: multiplies Young's modulus alone (scalar or per face: stiffness_by_region), the mass stays.
     log: called with progress lines (the eigen solver's shifts)."""
-    from .. import __version__
 
     started = time.perf_counter()
     vertices = np.asarray(vertices, float)
@@ -275,28 +274,40 @@ def modal_basis(vertices, faces, thickness=1.0, n_modes=50, boundary="clamped", 
     rigid = len(fixed) == 0 and len(lam) > 6
     if rigid:
         lam, per_node = _explicit_rigid_body_modes(vertices, M, lam, per_node)
+    return _basis(vertices, faces, border, thickness, stiffness, M, np.sqrt(np.clip(lam, 0.0, None)) / (2 * np.pi),
+                  per_node[:, :, :3].copy(), per_node[:, :, 3:].copy(), boundary, bending_factor, material, started, {
+                      "solver": "scipy",
+                      "solver_version": f"scipy {scipy.__version__}, numpy {np.__version__}",
+                      "eigen_method": info["method"],
+                      "factorization": info["factorization"],
+                      "element": "CST+DKT flat shell, drilling penalty",
+                      "mass": mass,
+                      "rotary_inertia": bool(rotary_inertia),
+                      "rigid_body_modes": 6 if rigid else 0,
+                      "drilling_factor": drilling_factor,
+                  })
+
+
+def _basis(vertices, faces, border, thickness, stiffness, M, frequency_hz, shapes, rotations, boundary,
+           bending_factor, material, started, solver: dict) -> ModalBasis:
+    """A ModalBasis with the provenance every solver records (boundary, bending, stiffness, material, versions),
+    beside the solver's own (`solver`); M: the package's mass matrix, whose translational block is stored."""
+    from .. import __version__
+
     return ModalBasis(
-        vertices=vertices,
-        faces=faces,
-        border=border,
-        thickness=thickness,
-        frequency_hz=np.sqrt(np.clip(lam, 0.0, None)) / (2 * np.pi),
-        shapes=per_node[:, :, :3].copy(),
-        rotations=per_node[:, :, 3:].copy(),
-        mass_translational=translational_block(M, n),
+        vertices=np.asarray(vertices, float),
+        faces=np.asarray(faces, np.int64),
+        border=np.asarray(border, np.int64),
+        thickness=np.asarray(thickness, float),
+        frequency_hz=frequency_hz,
+        shapes=shapes,
+        rotations=rotations,
+        mass_translational=translational_block(M, len(vertices)),
         provenance={
-            "solver": "scipy",
-            "solver_version": f"scipy {scipy.__version__}, numpy {np.__version__}",
-            "eigen_method": info["method"],
-            "factorization": info["factorization"],
-            "element": "CST+DKT flat shell, drilling penalty",
-            "mass": mass,
-            "rotary_inertia": bool(rotary_inertia),
+            **solver,
             **_boundary_attrs(boundary),
-            "rigid_body_modes": 6 if rigid else 0,
             "bending_factor": float(np.mean(bending_factor)),
             **_stiffness_attrs(stiffness),
-            "drilling_factor": drilling_factor,
             "E_mpa": material.E_mpa,
             "nu": material.nu,
             "rho_t_per_mm3": material.rho_t_per_mm3,
@@ -397,7 +408,6 @@ def calculix_modal_basis(vertices, faces, thickness, n_modes, boundary, material
                          workdir=None, threads=None, bending_factor=1.0, stiffness_factor=1.0) -> ModalBasis:
     """The same model solved by CalculiX ccx. Shapes are ccx's (translations only, mass-normalised over ccx's
     expanded solid); the stored translational mass is this package's, so projections use one mass everywhere."""
-    from .. import __version__
     from . import calculix
 
     started = time.perf_counter()
@@ -407,31 +417,13 @@ def calculix_modal_basis(vertices, faces, thickness, n_modes, boundary, material
                             n_modes=n_modes, element=element, workdir=workdir, threads=threads,
                             bending_factor=bending_factor, stiffness_factor=stiffness)
     M = assemble_mass(vertices, faces, thickness, material, mass)
-    return ModalBasis(
-        vertices=np.asarray(vertices, float),
-        faces=np.asarray(faces, np.int64),
-        border=np.asarray(border, np.int64),
-        thickness=np.asarray(thickness, float),
-        frequency_hz=result["frequency_hz"],
-        shapes=result["shapes"],
-        rotations=None,
-        mass_translational=translational_block(M, len(vertices)),
-        provenance={
-            "solver": "calculix",
-            "solver_version": result["solver_version"],
-            "element": f"CalculiX {element} (expanded to solids by ccx)",
-            "mass": f"ccx consistent (stored translational mass: {mass})",
-            **_boundary_attrs(boundary),
-            "bending_factor": float(np.mean(bending_factor)),
-            **_stiffness_attrs(stiffness),
-            "E_mpa": material.E_mpa,
-            "nu": material.nu,
-            "rho_t_per_mm3": material.rho_t_per_mm3,
-            "package_version": __version__,
-            "wall_time_s": time.perf_counter() - started,
-        },
-        stiffness_factor=stiffness,
-    )
+    return _basis(vertices, faces, border, thickness, stiffness, M, result["frequency_hz"], result["shapes"], None,
+                  boundary, bending_factor, material, started, {
+                      "solver": "calculix",
+                      "solver_version": result["solver_version"],
+                      "element": f"CalculiX {element} (expanded to solids by ccx)",
+                      "mass": f"ccx consistent (stored translational mass: {mass})",
+                  })
 
 
 def write_calculix_deck(path, vertices, faces, config: dict, n_modes: int | None = None) -> dict:
