@@ -8,7 +8,9 @@ from facemodes.io.provenance import provenance
 from facemodes.scripting import logged
 
 with logged(snakemake.log[0]):
-    config = cfg.validate(snakemake.config)
+    # The sections this rule declares as params (so that changing one reruns it), over the rest of the config.
+    p = snakemake.params
+    config = cfg.validate({**snakemake.config, "modes": p.modes, "material": p.material, "thickness": p.thickness})
     if "model" in snakemake.input.keys():  # modes.fit: the actor's fitted model over the configuration
         config = model_fit.apply_fragment(config, model_fit.read_fragment(snakemake.input.model))
     vertices, faces = read_face_surface(snakemake.input.mesh, need_border=config["modes"]["boundary"] != "free")

@@ -23,7 +23,8 @@ from ..progress import progress
 from ..io.neutral import MeasurementError, Reconstruction, read_neutral
 from ..io.take import Track, write_track
 from .reconstruct import (REFINE_ITERATIONS, TAKE_OPENING_AREA, UNCERTAINTY_FACTOR, across_opening,
-                          correlation_outliers, rectification, rectify, triangulate, untextured_lines)
+                          correlation_outliers, untextured_lines)
+from .stereo import rectification, rectify, triangulate
 
 
 def track(rig: dict, neutral: Reconstruction, neutral_left: np.ndarray, take_left: np.ndarray,
