@@ -142,7 +142,7 @@ def test_displacements_file_round_trips_and_checks_the_mesh(tmp_path, actor):
 
 def test_cli_projects_and_synthesizes(tmp_path, actor):
     from facemodes.cli import main
-    from facemodes.io.mesh import read_surface
+    from facemodes.io.mesh import read_triangles
     from facemodes.io.modes import write_modes
 
     basis, names, _ = actor
@@ -155,7 +155,7 @@ def test_cli_projects_and_synthesizes(tmp_path, actor):
     assert takes == ["smile/take1", "sad/take1"] and np.allclose(p.coordinates, c, atol=1e-8)
     assert main(["synthesize", str(tmp_path / "modes.h5"), str(tmp_path / "c.h5"), "--take", "sad/take1",
                  "--out", str(tmp_path / "sad.ply")]) == 0
-    v, _ = read_surface(tmp_path / "sad.ply")
+    v, _ = read_triangles(tmp_path / "sad.ply")
     assert np.allclose(v, basis.vertices + fields[1], atol=1e-5)
     assert main(["synthesize", str(tmp_path / "modes.h5"), str(tmp_path / "c.h5"), "--take", "angry",
                  "--out", str(tmp_path / "x.ply")]) == 2

@@ -135,7 +135,7 @@ def _semantic(path, attrs):
 def _truth(path, attrs):
     import h5py
 
-    from .capture.phantom import truth_rig
+    from .report.accuracy import truth_rig
 
     rig = truth_rig(path)
     with h5py.File(path, "r") as f:
