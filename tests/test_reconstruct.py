@@ -252,3 +252,33 @@ def test_the_real_face_targets_at_1280x1024():
     assert ok.sum() > 0.85 * rec.valid.sum()
     error = np.linalg.norm(result.displacement[ok] - truth["fields"]["smile"](result.vertices[ok]), axis=1)
     assert np.sqrt(np.mean(error**2)) <= 0.03 and error.max() <= 0.3, (np.sqrt(np.mean(error**2)), error.max())
+
+
+def test_region_growing_measures_what_sgbm_left_unseeded(measured, monkeypatch):
+    """SGBM's seed removed over a 60 px wide band across the middle of the face (as steep, foreshortened skin
+    leaves it): reliability-guided growth from the valid neighbours measures the band's grid points, as accurately
+    against the true surface as the rest; without it they stay unmeasured."""
+    shape = face.actor_shape(1)
+    rig, R, t = measured.rig, measured.face_R, measured.face_t
+    cx = int(np.median(measured.rec.pixels[measured.rec.valid, 0]))
+    band = lambda x: np.abs(x - cx) < 30
+    seed = reconstruct.sgbm_seed
+
+    def blanked(left_r, right_r, rect, *args, **kwargs):
+        d = seed(left_r, right_r, rect, *args, **kwargs)
+        d[:, band(np.arange(d.shape[1]))] = np.nan
+        return d
+
+    monkeypatch.setattr(reconstruct, "sgbm_seed", blanked)
+    grown = reconstruct.reconstruct(rig, measured.neutral_left, measured.neutral_right, step=4, radius=8)
+    plain = reconstruct.reconstruct(rig, measured.neutral_left, measured.neutral_right, step=4, radius=8, grow=False)
+    visible = accuracy.visible_skin(rig, R, t, shape, grown.pixels_left)
+    inside = visible & band(grown.pixels[:, 0])
+    assert inside.sum() > 300
+    assert not plain.valid[inside].any()
+    assert grown.valid[inside].mean() > 0.9, grown.valid[inside].mean()
+    dist = lambda rec, sel: accuracy.distance_to_surface(rec.points[sel], R, t, shape)[0]
+    rms = lambda d: np.sqrt(np.mean(d**2))
+    in_band, rest = dist(grown, grown.valid & inside), dist(grown, grown.valid & visible & ~inside)
+    assert rms(in_band) < 1.2 * rms(rest), (rms(in_band), rms(rest))
+    assert np.abs(in_band).max() < 0.4

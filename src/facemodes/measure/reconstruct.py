@@ -14,6 +14,8 @@ the left camera's frame, mm.
 
 from __future__ import annotations
 
+import dataclasses
+
 import cv2
 import numpy as np
 import scipy.ndimage as ndi
@@ -201,11 +203,62 @@ REFINE_ITERATIONS = 12
 UNCERTAINTY_FACTOR = 3.5
 
 
+# Reliability-guided growth (Pan 2009): grid points with no SGBM seed, or whose match failed, next to valid ones are
+# matched again from their best valid neighbour's warp moved by the grid step, outward while it finds new valid
+# points, with the same validity tests (the seed change then against the neighbour's guess). SGBM leaves steep,
+# foreshortened skin unseeded or seeds it badly; the neighbour's warp carries the foreshortening there. At most
+# GROWTH_ROUNDS rounds (a ring of grid points each).
+GROWTH_ROUNDS = 40
+# Why a point may be matched again from a neighbour: a missing or bad seed, or a match that did not converge or
+# drifted from it (its start was wrong). Untextured, across an opening or off the row: the images' fault, not the
+# start's.
+_REGROW = ("no disparity seed", "not converged", "low correlation", "far from its seed", "uncertain")
+
+
+def _shifted_warp(parameters: np.ndarray, dx: np.ndarray, dy: np.ndarray) -> np.ndarray:
+    """Quadratic shape-function coefficients (k, 12: u then v, each 1, x, y, x^2/2, xy, y^2/2) re-expanded about a
+    centre moved by (dx, dy) px: the same displacement field, written from the new centre."""
+    out = parameters.copy()
+    for o in (0, 6):
+        a = parameters[:, o : o + 6]
+        out[:, o] = a[:, 0] + a[:, 1] * dx + a[:, 2] * dy + 0.5 * a[:, 3] * dx**2 + a[:, 4] * dx * dy + 0.5 * a[:, 5] * dy**2
+        out[:, o + 1] = a[:, 1] + a[:, 3] * dx + a[:, 4] * dy
+        out[:, o + 2] = a[:, 2] + a[:, 4] * dx + a[:, 5] * dy
+    return out
+
+
+def _grow_from(valid: np.ndarray, candidates: np.ndarray, zncc: np.ndarray, grid_shape: tuple):
+    """For every candidate grid point (bool (n,)) with a valid 4-neighbour: that neighbour with the highest ZNCC
+    (index (n,), -1 where none) and the grid offset to it (rows, columns)."""
+    rows, cols = grid_shape
+    best = np.full(rows * cols, -1)
+    score = np.full(rows * cols, -np.inf)
+    idx = np.arange(rows * cols).reshape(rows, cols)
+    v = valid.reshape(rows, cols)
+    z = np.where(valid, zncc, -np.inf).reshape(rows, cols)
+    for dr, dc in ((-1, 0), (1, 0), (0, -1), (0, 1)):
+        # the neighbour of (r, c) at (r + dr, c + dc)
+        src = (slice(max(0, dr), rows + min(0, dr)), slice(max(0, dc), cols + min(0, dc)))
+        dst = (slice(max(0, -dr), rows + min(0, -dr)), slice(max(0, -dc), cols + min(0, -dc)))
+        better = np.zeros((rows, cols), bool)
+        better[dst] = v[src] & (z[src] > score.reshape(rows, cols)[dst])
+        better &= candidates.reshape(rows, cols)
+        sv = score.reshape(rows, cols)
+        bv = best.reshape(rows, cols)
+        zs = np.full((rows, cols), -np.inf)
+        zs[dst] = z[src]
+        ns = np.full((rows, cols), -1)
+        ns[dst] = idx[src]
+        sv[better] = zs[better]
+        bv[better] = ns[better]
+    return best
+
+
 def reconstruct(rig: dict, left: np.ndarray, right: np.ndarray, step: int = default("measure.step_px"),
                 radius: int = default("measure.subset_radius_px"), zncc_min: float = default("measure.zncc_min"),
                 max_seed_change_px: float = 2.0, second_order: bool = True,
                 near_mm: float = default("measure.near_mm"), far_mm: float = default("measure.far_mm"),
-                log=None) -> Reconstruction:
+                grow: bool = True, log=None) -> Reconstruction:
     say = log or (lambda message: None)
     rect = rectification(rig)
     left_r, right_r = rectify(rect, left, "left"), rectify(rect, right, "right")
@@ -235,6 +288,7 @@ def reconstruct(rig: dict, left: np.ndarray, right: np.ndarray, step: int = defa
     matched = np.full_like(pixels, np.nan)
     uncertainty = np.full(len(pixels), np.inf)
     zncc = np.zeros(len(pixels))
+    parameters = np.zeros((len(pixels), 12))
     ok = np.zeros(len(pixels), bool)
     fs, gs = correlation.spline(left_r), correlation.spline(right_r)
     fk = correlation.knots_of(fs)  # shared by every chunk and stage (the grid's centres are whole pixels)
@@ -244,21 +298,29 @@ def reconstruct(rig: dict, left: np.ndarray, right: np.ndarray, step: int = defa
     slope = _seed_slope(seed, xs.ravel(), ys.ravel(), radius)
     from ..progress import progress
 
-    chunks = np.array_split(todo, max(1, len(todo) // 4000)) if len(todo) else []
-    for chunk in progress(chunks, desc="reconstruct", unit="chunk"):
-        guess = pixels[chunk] - np.column_stack([d0[chunk], np.zeros(len(chunk))])
-        start = np.zeros((len(chunk), 6))
-        start[:, 0], start[:, 1:3] = -d0[chunk], -slope[chunk]
+    def match(chunk, start, quadratic_terms=None):
+        """Match the grid points `chunk` from affine coefficients `start` (k, 6), the quadratic stage from the
+        affine match plus `quadratic_terms` (k, 2, 3) when given; their results and status set."""
+        guess = pixels[chunk] + start[:, [0, 3]]
         initial = correlation.Match(guess, None, None, None, None, start)
         m = correlation.icgn(left_r, right_r, pixels[chunk], initial, radius=radius, reference_spline=fs,
                              deformed_spline=gs, reference_knots=fk)
         if second_order:
+            if quadratic_terms is not None:
+                p = np.zeros((len(chunk), 2, 6))
+                p[:, :, :3] = m.parameters.reshape(-1, 2, 3)
+                p[:, :, 3:] = quadratic_terms
+                m = dataclasses.replace(m, parameters=p.reshape(-1, 12))
             m = correlation.icgn(left_r, right_r, pixels[chunk], m, radius=radius, shape="quadratic",
                                  max_iterations=REFINE_ITERATIONS, reference_spline=fs, deformed_spline=gs,
                                  reference_knots=fk)
         matched[chunk] = m.position
         uncertainty[chunk] = m.uncertainty[:, 0]
         zncc[chunk] = m.zncc
+        p = m.parameters.reshape(len(chunk), 2, -1)
+        parameters[chunk] = 0.0
+        parameters[chunk, : p.shape[2]] = p[:, 0]
+        parameters[chunk, 6 : 6 + p.shape[2]] = p[:, 1]
         moved = np.linalg.norm(m.position - guess, axis=1)
         right_textured = np.ones(len(chunk), bool)
         at = np.rint(np.nan_to_num(m.position, nan=-1e6, posinf=-1e6, neginf=-1e6)).astype(int)
@@ -275,10 +337,39 @@ def reconstruct(rig: dict, left: np.ndarray, right: np.ndarray, step: int = defa
         for code, passed in zip(range(len(checks) + 2, 2, -1), checks[::-1]):
             failed[~passed] = code
         status[chunk] = failed
+
+    chunks = np.array_split(todo, max(1, len(todo) // 4000)) if len(todo) else []
+    for chunk in progress(chunks, desc="reconstruct", unit="chunk"):
+        start = np.zeros((len(chunk), 6))
+        start[:, 0], start[:, 1:3] = -d0[chunk], -slope[chunk]
+        match(chunk, start)
+    limit = np.inf
     if ok.any():  # against the pair's own noise: the median over the points that passed the other checks
-        uncertain = ok & (uncertainty > UNCERTAINTY_FACTOR * np.median(uncertainty[ok]))
+        limit = UNCERTAINTY_FACTOR * np.median(uncertainty[ok])
+        uncertain = ok & (uncertainty > limit)
         ok &= ~uncertain
         status[uncertain] = STATUS.index("uncertain")
+    if grow and ok.any():
+        regrow = np.isin(status, [STATUS.index(name) for name in _REGROW])
+        tried = np.zeros(len(pixels), bool)  # each point is started from a neighbour once
+        grown = 0
+        for _ in range(GROWTH_ROUNDS):
+            source = _grow_from(ok, regrow & ~tried, zncc, grid_shape)
+            chunk = np.flatnonzero(source >= 0)
+            if not len(chunk):
+                break
+            tried[chunk] = True
+            nb = source[chunk]
+            shifted = _shifted_warp(parameters[nb], pixels[chunk, 0] - pixels[nb, 0], pixels[chunk, 1] - pixels[nb, 1])
+            match(chunk, shifted[:, [0, 1, 2, 6, 7, 8]], shifted.reshape(-1, 2, 6)[:, :, 3:])
+            uncertain = ok[chunk] & (uncertainty[chunk] > limit)
+            ok[chunk[uncertain]] = False
+            status[chunk[uncertain]] = STATUS.index("uncertain")
+            new = int(ok[chunk].sum())
+            grown += new
+            if not new:
+                break
+        say(f"{grown} grid points grown from their valid neighbours")
     outliers = correlation_outliers(zncc, ok, grid_shape)
     ok &= ~outliers
     status[outliers] = STATUS.index("poor correlation for its neighbours")
