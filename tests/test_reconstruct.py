@@ -101,6 +101,7 @@ def test_the_neutral_and_take_files_round_trip(measured, tmp_path):
     rec, left = read_neutral(tmp_path / "neutral")
     assert np.array_equal(rec.valid, measured.rec.valid) and np.array_equal(left, measured.neutral_left)
     assert np.allclose(rec.points[rec.valid], measured.rec.points[measured.rec.valid])
+    assert np.array_equal(rec.uncertainty, measured.rec.uncertainty, equal_nan=True)
     vertices, faces = mesh.read_triangles(tmp_path / "neutral" / "neutral.ply")
     assert len(vertices) == rec.valid.sum() and np.allclose(vertices, rec.points[rec.valid])
     track.write_track(tmp_path / "take.h5", measured.take, rec)
@@ -109,6 +110,14 @@ def test_the_neutral_and_take_files_round_trip(measured, tmp_path):
     assert np.array_equal(take.valid, measured.take.valid[rec.valid])
     with h5py.File(tmp_path / "take.h5") as f:
         assert set(f) == {"vertices", "displacement", "quality", "valid"}
+    # A neutral without the uncertainty (as files written before it was stored) reads without it.
+    import dataclasses
+
+    reconstruct.write_neutral(tmp_path / "old", dataclasses.replace(measured.rec, uncertainty=None),
+                              measured.neutral_left)
+    with h5py.File(tmp_path / "old" / "neutral.h5") as f:
+        assert "uncertainty" not in f
+    assert read_neutral(tmp_path / "old")[0].uncertainty is None
 
 
 def _rig_file(measured, path, size=None):
@@ -282,3 +291,29 @@ def test_region_growing_measures_what_sgbm_left_unseeded(measured, monkeypatch):
     in_band, rest = dist(grown, grown.valid & inside), dist(grown, grown.valid & visible & ~inside)
     assert rms(in_band) < 1.2 * rms(rest), (rms(in_band), rms(rest))
     assert np.abs(in_band).max() < 0.4
+
+
+@pytest.mark.parametrize("tilt_deg", [0.0, 60.0, 75.0])
+def test_the_surface_uncertainty_is_the_row_uncertainty_along_the_true_normal(measured, tilt_deg):
+    """Planes 600 mm away, facing the rig and turned 60 and 75 degrees about the vertical: the uncertainty the test
+    judges (reconstruct.surface_uncertainty, from the measured grid neighbours) is the row uncertainty times how
+    far a pixel of disparity moves the point along the plane's true normal, which the steep planes make small."""
+    rect = reconstruct.rectification(measured.rig)
+    P1, P2 = rect.P1, rect.P2
+    ys, xs = np.mgrid[200:300:4, 280:360:4]
+    pixels = np.column_stack([xs.ravel(), ys.ravel()]).astype(float)
+    a = np.radians(tilt_deg)
+    n_rect = np.array([np.sin(a), 0.0, -np.cos(a)])  # the plane's normal, rectified left frame
+    rays = np.column_stack([(pixels - P1[:2, 2]) / P1[0, 0], np.ones(len(pixels))])
+    X = rays * ((n_rect @ [0, 0, 600.0]) / (rays @ n_rect))[:, None]
+    Y = np.column_stack([X, np.ones(len(X))]) @ P2.T
+    matched = Y[:, :2] / Y[:, 2:]
+    sigma = reconstruct.surface_uncertainty(rect, pixels, matched, np.full(len(pixels), 0.01),
+                                            np.ones(len(pixels), bool), xs.shape)
+    n_left = n_rect @ rect.R1  # the same normal in the left camera's frame
+    move = reconstruct.triangulate(rect, pixels, matched - [1.0, 0.0]) - reconstruct.triangulate(rect, pixels, matched)
+    expected = 0.01 * np.abs(move @ n_left)
+    assert np.allclose(sigma, expected, rtol=1e-3), (sigma[:3], expected[:3])
+    along_ray = 0.01 * np.linalg.norm(move, axis=1)
+    assert np.allclose(sigma / along_ray, np.abs(rays / np.linalg.norm(rays, axis=1, keepdims=True) @ n_rect),
+                       atol=0.01)

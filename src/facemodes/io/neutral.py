@@ -80,6 +80,8 @@ def write_neutral(directory, rec: Reconstruction, left_image: np.ndarray, attrs:
             vertices, faces = neutral_mesh(rec)
             for name in ("pixels", "matched", "points", "zncc", "valid", "pixels_left"):
                 f.create_dataset(name, data=getattr(rec, name), track_times=False)
+            if rec.uncertainty is not None:  # tracking weighs a displacement by both its ends' certainty
+                f.create_dataset("uncertainty", data=np.asarray(rec.uncertainty, float), track_times=False)
         write_surface(folder / "neutral.ply", vertices, faces)
         if not cv2.imwrite(str(folder / "left.png"), left_image):
             raise OSError(f"{directory / 'left.png'}: could not write the image")
@@ -102,6 +104,8 @@ def read_neutral(directory) -> tuple[Reconstruction, np.ndarray]:
                 raise MeasurementError(f"{path}: not a facemodes neutral file of version {NEUTRAL_VERSION}")
             data = {name: f[name][()] for name in ("pixels", "matched", "points", "zncc", "valid", "pixels_left")}
             grid_shape = tuple(int(v) for v in f.attrs["grid_shape"])
+            if "uncertainty" in f:  # files written before it have none
+                data["uncertainty"] = f["uncertainty"][()]
     except (OSError, KeyError) as exc:
         raise MeasurementError(f"{path}: not a readable neutral file ({exc})") from exc
     left = cv2.imread(str(directory / "left.png"), cv2.IMREAD_GRAYSCALE)

@@ -8,8 +8,9 @@ Points are measured on a regular grid of the rectified left image (every `step` 
 the rectified right image, seeded by OpenCV's semi-global block matching and refined by IC-GN (affine, then
 quadratic; ZNSSD; bicubic B-spline: facemodes.correlation). A point whose subset has an untextured quarter, whose
 correlation is poor (ZNCC below `zncc_min`), whose refinement did not converge, that moved far from its seed or
-whose match is far less certain than the pair's others (UNCERTAINTY_FACTOR) is masked, not invented. Output in
-the left camera's frame, mm.
+whose surface point is far less certain than the pair's others (UNCERTAINTY_FACTOR, surface_uncertainty) is
+masked, not invented. Points SGBM left unseeded or whose match failed are matched again from a valid neighbour's
+warp, growing outward (reliability-guided, Pan 2009). Output in the left camera's frame, mm.
 """
 
 from __future__ import annotations
@@ -131,7 +132,7 @@ def across_opening(untextured: np.ndarray, centres: np.ndarray, radius: int, are
     image counts as cut."""
     h, w = untextured.shape
     n = 2 * radius + 1
-    c = np.rint(np.nan_to_num(np.asarray(centres, float), nan=-1e6, posinf=-1e6, neginf=-1e6)).astype(np.int64)
+    c = np.rint(np.clip(np.nan_to_num(np.asarray(centres, float), nan=-1e6), -1e6, 1e6)).astype(np.int64)
     inside = (c[:, 0] >= radius) & (c[:, 0] < w - radius) & (c[:, 1] >= radius) & (c[:, 1] < h - radius)
     out = ~inside
     box = lambda mask: cv2.boxFilter(mask.astype(np.float32), -1, (n, n), normalize=False,
@@ -201,6 +202,50 @@ REFINE_ITERATIONS = 12
 # times the median over the pair's points is masked: folds, the outline and steep skin that the texture hardly
 # fixes, judged against the images' own noise.
 UNCERTAINTY_FACTOR = 3.5
+# The uncertainty judged is that of the surface point along the measured surface's normal (the row uncertainty
+# times how far a pixel of disparity moves the triangulated point along that normal: surface_uncertainty): steep
+# skin seen square by the left camera slides its point along the surface, not off it, so its larger row
+# uncertainty costs the surface little, while the same row uncertainty on skin facing the rig does.
+# A sharp pair's slow matches are the steep skin's (its two views differ most), and they converge when given
+# more iterations; a pair in which more than SLOW_PAIR_SHARE of the seeded matches did not converge within
+# REFINE_ITERATIONS converges slowly everywhere (focus, docs/benchmarks.md) and gets no more. Otherwise the
+# points that did not converge go on to REFINE_ITERATIONS_SHARP, and grown points get as many.
+SLOW_PAIR_SHARE = 0.2
+REFINE_ITERATIONS_SHARP = 40
+
+
+def surface_uncertainty(rect: Rectification, pixels: np.ndarray, matched: np.ndarray, uncertainty: np.ndarray,
+                        measured: np.ndarray, grid_shape: tuple) -> np.ndarray:
+    """Each measured grid point's standard uncertainty (mm) along the normal of the surface its measured grid
+    neighbours span: the row uncertainty (px) times the projection on that normal of the point's move per px of
+    disparity; along the move itself (the left ray) where it has no neighbours to span a surface; inf where not
+    measured."""
+    out = np.full(len(pixels), np.inf)
+    idx = np.flatnonzero(measured)
+    if not len(idx):
+        return out
+    X = np.full((len(pixels), 3), np.nan)
+    X[idx] = triangulate(rect, pixels[idx], matched[idx])
+    moved = triangulate(rect, pixels[idx], matched[idx] - [1.0, 0.0]) - X[idx]  # per px more disparity
+    G = X.reshape(*grid_shape, 3)
+    tangents = []
+    for axis in (1, 0):  # along the columns, then the rows: central differences, else one-sided
+        central = np.full_like(G, np.nan)
+        s = lambda a, b: tuple(slice(a, b) if k == axis else slice(None) for k in range(3))
+        central[s(1, -1)] = G[s(2, None)] - G[s(None, -2)]
+        forward, backward = np.full_like(G, np.nan), np.full_like(G, np.nan)
+        forward[s(None, -1)] = G[s(1, None)] - G[s(None, -1)]
+        backward[s(1, None)] = G[s(1, None)] - G[s(None, -1)]
+        d = np.where(np.isnan(central), forward, central)
+        d = np.where(np.isnan(d), backward, d)
+        tangents.append(d.reshape(-1, 3)[idx])
+    n = np.cross(*tangents)
+    length = np.linalg.norm(n, axis=1)
+    along = np.linalg.norm(moved, axis=1)
+    has = np.isfinite(length) & (length > 0)
+    along[has] = np.abs((moved[has] * n[has]).sum(1)) / length[has]
+    out[idx] = np.asarray(uncertainty, float)[idx] * along
+    return out
 
 
 # Reliability-guided growth (Pan 2009): grid points with no SGBM seed, or whose match failed, next to valid ones are
@@ -298,10 +343,15 @@ def reconstruct(rig: dict, left: np.ndarray, right: np.ndarray, step: int = defa
     slope = _seed_slope(seed, xs.ravel(), ys.ravel(), radius)
     from ..progress import progress
 
-    def match(chunk, start, quadratic_terms=None):
+    guesses = np.full_like(pixels, np.nan)  # where each point's start put it: the seed change is against it
+
+    def match(chunk, start, quadratic_terms=None, iterations=REFINE_ITERATIONS, keep_guess=False):
         """Match the grid points `chunk` from affine coefficients `start` (k, 6), the quadratic stage from the
-        affine match plus `quadratic_terms` (k, 2, 3) when given; their results and status set."""
-        guess = pixels[chunk] + start[:, [0, 3]]
+        affine match plus `quadratic_terms` (k, 2, 3) when given; their results and status set. keep_guess: the
+        seed change is checked against the point's earlier guess, not this start."""
+        if not keep_guess:
+            guesses[chunk] = pixels[chunk] + start[:, [0, 3]]
+        guess = guesses[chunk]
         initial = correlation.Match(guess, None, None, None, None, start)
         m = correlation.icgn(left_r, right_r, pixels[chunk], initial, radius=radius, reference_spline=fs,
                              deformed_spline=gs, reference_knots=fk)
@@ -312,7 +362,7 @@ def reconstruct(rig: dict, left: np.ndarray, right: np.ndarray, step: int = defa
                 p[:, :, 3:] = quadratic_terms
                 m = dataclasses.replace(m, parameters=p.reshape(-1, 12))
             m = correlation.icgn(left_r, right_r, pixels[chunk], m, radius=radius, shape="quadratic",
-                                 max_iterations=REFINE_ITERATIONS, reference_spline=fs, deformed_spline=gs,
+                                 max_iterations=iterations, reference_spline=fs, deformed_spline=gs,
                                  reference_knots=fk)
         matched[chunk] = m.position
         uncertainty[chunk] = m.uncertainty[:, 0]
@@ -323,7 +373,7 @@ def reconstruct(rig: dict, left: np.ndarray, right: np.ndarray, step: int = defa
         parameters[chunk, 6 : 6 + p.shape[2]] = p[:, 1]
         moved = np.linalg.norm(m.position - guess, axis=1)
         right_textured = np.ones(len(chunk), bool)
-        at = np.rint(np.nan_to_num(m.position, nan=-1e6, posinf=-1e6, neginf=-1e6)).astype(int)
+        at = np.rint(np.clip(np.nan_to_num(m.position, nan=-1e6), -1e6, 1e6)).astype(int)
         for dy in (-half, half):
             for dx in (-half, half):
                 x, y = at[:, 0] + dx, at[:, 1] + dy
@@ -343,12 +393,31 @@ def reconstruct(rig: dict, left: np.ndarray, right: np.ndarray, step: int = defa
         start = np.zeros((len(chunk), 6))
         start[:, 0], start[:, 1:3] = -d0[chunk], -slope[chunk]
         match(chunk, start)
+    iterations = REFINE_ITERATIONS
+    slow = status[todo] == STATUS.index("not converged")
+    if second_order and len(todo) and slow.mean() <= SLOW_PAIR_SHARE:
+        iterations = REFINE_ITERATIONS_SHARP
+        again = todo[slow]
+        if len(again):  # on from where they stopped
+            p = parameters[again]
+            match(again, p[:, [0, 1, 2, 6, 7, 8]], p.reshape(-1, 2, 6)[:, :, 3:],
+                  iterations - REFINE_ITERATIONS, keep_guess=True)
+    say(f"{100 * slow.mean() if len(todo) else 0:.0f} % of the seeded matches needed more than {REFINE_ITERATIONS} "
+        f"iterations: up to {iterations} given")
     limit = np.inf
-    if ok.any():  # against the pair's own noise: the median over the points that passed the other checks
-        limit = UNCERTAINTY_FACTOR * np.median(uncertainty[ok])
-        uncertain = ok & (uncertainty > limit)
-        ok &= ~uncertain
+
+    def judge(points):
+        """The uncertainty test on `points` (indices) that passed the other checks, against `limit`."""
+        sigma = surface_uncertainty(rect, pixels, matched, uncertainty, ok, grid_shape)
+        uncertain = np.zeros(len(pixels), bool)
+        uncertain[points] = ok[points] & (sigma[points] > limit)
+        ok[uncertain] = False
         status[uncertain] = STATUS.index("uncertain")
+
+    if ok.any():  # against the pair's own noise: the median over the points that passed the other checks
+        sigma = surface_uncertainty(rect, pixels, matched, uncertainty, ok, grid_shape)
+        limit = UNCERTAINTY_FACTOR * np.median(sigma[ok])
+        judge(np.flatnonzero(ok))
     if grow and ok.any():
         regrow = np.isin(status, [STATUS.index(name) for name in _REGROW])
         tried = np.zeros(len(pixels), bool)  # each point is started from a neighbour once
@@ -361,10 +430,8 @@ def reconstruct(rig: dict, left: np.ndarray, right: np.ndarray, step: int = defa
             tried[chunk] = True
             nb = source[chunk]
             shifted = _shifted_warp(parameters[nb], pixels[chunk, 0] - pixels[nb, 0], pixels[chunk, 1] - pixels[nb, 1])
-            match(chunk, shifted[:, [0, 1, 2, 6, 7, 8]], shifted.reshape(-1, 2, 6)[:, :, 3:])
-            uncertain = ok[chunk] & (uncertainty[chunk] > limit)
-            ok[chunk[uncertain]] = False
-            status[chunk[uncertain]] = STATUS.index("uncertain")
+            match(chunk, shifted[:, [0, 1, 2, 6, 7, 8]], shifted.reshape(-1, 2, 6)[:, :, 3:], iterations)
+            judge(chunk)
             new = int(ok[chunk].sum())
             grown += new
             if not new:

@@ -70,8 +70,13 @@ def track(rig: dict, neutral: Reconstruction, neutral_left: np.ndarray, take_lef
               | across_opening(untextured_lines(t_right), q_right, radius, TAKE_OPENING_AREA))
     matched = (temporal.converged & stereo.converged & (temporal.zncc >= zncc_min) & (stereo.zncc >= zncc_min)
                & (np.abs(q_right[:, 1] - q_left[:, 1]) < 1.0))
-    for match in (temporal, stereo):  # as in reconstruct: uncertain against the take's own noise (both axes)
-        spread = np.linalg.norm(match.uncertainty, axis=1)
+    # As in reconstruct: uncertain against the take's own noise (both axes of either match), and the displacement's
+    # disparity (the take's, from both matches, less the neutral's), whose error is the displacement's along the
+    # ray: the neutral keeps steep points its surface test vouches for whose row uncertainty is large, and a
+    # displacement is no more certain than both its ends.
+    along = np.sqrt(temporal.uncertainty[:, 0] ** 2 + stereo.uncertainty[:, 0] ** 2
+                    + (0.0 if neutral.uncertainty is None else np.asarray(neutral.uncertainty, float)[idx] ** 2))
+    for spread in (np.linalg.norm(temporal.uncertainty, axis=1), np.linalg.norm(stereo.uncertainty, axis=1), along):
         if matched.any():
             matched &= spread <= UNCERTAINTY_FACTOR * np.median(spread[matched])
     # A match far poorer than its neighbours' (the take's steep skin): masked, as in the neutral.
