@@ -66,6 +66,22 @@ def small(tmp_path_factory):
     return d, v, f, basis
 
 
+def test_project_records_the_options_that_ran(small, tmp_path):
+    """The coordinates file's config checksum is that of the configuration that ran, options included."""
+    import h5py
+
+    from facemodes import config as cfg
+
+    d = small[0]
+    assert main(["project", str(d / "modes.h5"), str(d / "d.h5"), "--tikhonov", "0.01",
+                 "--out", str(tmp_path / "c.h5")]) == 0
+    with h5py.File(tmp_path / "c.h5") as f, h5py.File(d / "c.h5") as g:
+        damped, plain = f.attrs["config_sha256"], g.attrs["config_sha256"]
+    ran = cfg.load()
+    ran["coding"]["tikhonov"] = 0.01
+    assert damped == cfg.checksum(cfg.validate(ran)) != plain
+
+
 # ---------------------------------------------------------------- command-line options: the schema's ranges
 
 

@@ -200,7 +200,7 @@ def cmd_project(args) -> None:
     from .io.displacements import read_displacements
     from .io.modes import read_modes
 
-    config = cfg.load(args.config)
+    config = args.settings  # the options given on the command line over the config file: what runs is recorded
     out_kind = _coordinates_kind(args.out)  # refused before any work
     basis = read_modes(args.modes)
     d = read_displacements(args.displacements, n_vertices=len(basis.vertices))
@@ -212,8 +212,8 @@ def cmd_project(args) -> None:
         from .io.provenance import provenance
 
         write_coordinates(args.out, p, d.takes, basis.frequency_hz,
-                                 provenance(config, modes_mesh_sha256=basis.provenance["mesh_sha256"],
-                                            modes_file=str(args.modes), displacements_file=str(args.displacements)))
+                          provenance(config, modes_mesh_sha256=basis.provenance["mesh_sha256"],
+                                     modes_file=str(args.modes), displacements_file=str(args.displacements)))
     for take, r, v, c in zip(d.takes, p.residual, p.valid_fraction, p.condition):
         _log(f"{take}: residual {100 * r:.1f} %, valid {100 * v:.0f} %, condition {c:.3g}")
 
