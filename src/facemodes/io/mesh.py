@@ -97,29 +97,35 @@ def edges_of(faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def border_loops(faces: np.ndarray) -> list[np.ndarray]:
-    """The border as closed loops of vertex indices, longest first (edges used by one face only)."""
+    """The border (edges of one triangle) as closed loops of vertex indices, longest first. Each loop runs the way
+    most of its edges' triangles run (so a hole's loop is oriented against its fill's triangles), and a vertex where
+    loops touch (a pinch) is walked through once per loop: every border edge is in exactly one loop."""
+    faces = np.asarray(faces, np.int64)
     edges, counts = edges_of(faces)
-    border = edges[counts == 1]
-    if len(border) == 0:
-        return []
-    nxt: dict[int, list[int]] = {}
-    for a, b in border:
-        nxt.setdefault(int(a), []).append(int(b))
-        nxt.setdefault(int(b), []).append(int(a))
-    loops, seen = [], set()
-    for start in sorted(nxt):
-        if start in seen:
+    border = edges[counts == 1].tolist()
+    forward = set(map(tuple, faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2).tolist()))
+    at: dict[int, list[int]] = {}
+    for i, (a, b) in enumerate(border):
+        at.setdefault(a, []).append(i)
+        at.setdefault(b, []).append(i)
+    used = np.zeros(len(border), bool)
+    loops = []
+    for first in range(len(border)):
+        if used[first]:
             continue
-        loop, prev, cur = [start], -1, start
-        seen.add(start)
-        while True:
-            cand = [v for v in nxt[cur] if v != prev and (v not in seen or v == start)]
-            if not cand or cand[0] == start:
-                break
-            prev, cur = cur, cand[0]
+        used[first] = True
+        start, cur = border[first]
+        loop = [start]
+        while cur != start:
             loop.append(cur)
-            seen.add(cur)
-        loops.append(np.array(loop, dtype=np.int64))
+            nxt = next((i for i in at[cur] if not used[i]), None)
+            if nxt is None:  # an open chain (a non-manifold border): ends here
+                break
+            used[nxt] = True
+            a, b = border[nxt]
+            cur = b if a == cur else a
+        along = sum((loop[i], loop[(i + 1) % len(loop)]) in forward for i in range(len(loop)))
+        loops.append(np.array(loop if 2 * along >= len(loop) else loop[::-1], dtype=np.int64))
     return sorted(loops, key=len, reverse=True)
 
 

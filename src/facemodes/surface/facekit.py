@@ -106,12 +106,12 @@ def _close_small_holes(vertices, faces, max_edges: int = 30):
     would be non-manifold) nor across three points in a row (a 0 degree triangle, a 0 Hz mechanism of the shell;
     pymeshlab's hole closing made both beside the mouth). A pinched hole that cannot be closed so stays a border."""
     from . import repair
+    from ..io import mesh as meshlib
 
     faces = np.asarray(faces, np.int64)
-    loops = _border_half_edge_loops(faces)
+    loops = [list(loop) for loop in meshlib.border_loops(faces)]  # longest first: the outline
     if len(loops) <= 1:
         return faces
-    loops.sort(key=len, reverse=True)
     edges = {tuple(sorted(e)) for e in faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2).tolist()}
     new = []
     for loop in loops[1:]:
@@ -151,35 +151,3 @@ def _ears(vertices, loop, edges):
         edges.add(tuple(sorted((a, c))))
         del loop[best]
     return new + [loop[::-1]]
-
-
-def _border_half_edge_loops(faces):
-    """The border (edges of one triangle) as loops of vertices, each walked along the way most of its edges'
-    triangles run (a fill triangle then turns the other way); a vertex where loops touch is walked through once
-    per loop, every border edge used once."""
-    from ..io.mesh import edges_of
-
-    edges, counts = edges_of(faces)
-    border = edges[counts == 1].tolist()
-    forward = set(map(tuple, faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2).tolist()))
-    at: dict[int, list[int]] = {}
-    for i, (a, b) in enumerate(border):
-        at.setdefault(a, []).append(i)
-        at.setdefault(b, []).append(i)
-    used = np.zeros(len(border), bool)
-    loops = []
-    for first in range(len(border)):
-        if used[first]:
-            continue
-        used[first] = True
-        start, cur = border[first]
-        loop = [start]
-        while cur != start:
-            loop.append(cur)
-            nxt = next(i for i in at[cur] if not used[i])
-            used[nxt] = True
-            a, b = border[nxt]
-            cur = b if a == cur else a
-        along = sum((loop[i], loop[(i + 1) % len(loop)]) in forward for i in range(len(loop)))
-        loops.append(loop if 2 * along >= len(loop) else loop[::-1])
-    return loops
