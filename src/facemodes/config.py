@@ -138,5 +138,5 @@ def arguments(config: dict, entry: str) -> dict:
         value = config
         for part in key.split("."):
             value = value[part]
-        out[argument] = tuple(value) if argument == "image_size" else value
+        out[argument] = value
     return out

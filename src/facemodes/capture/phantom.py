@@ -603,6 +603,7 @@ def write_dataset(out, seed=default("phantom.seed"), actors=2, takes=default("ph
     say = log or (lambda message: None)
     if not (np.isfinite(noise) and noise >= 0):
         raise ValueError(f"noise: a finite number of grey levels >= 0, not {noise!r}")
+    image_size = (int(image_size[0]), int(image_size[1]))  # width, height: any pair (the config holds a list)
     rig = make_rig(seed, image_size)
     # Every board's poses before anything is written: a size too small for them is refused with no file made.
     board_poses(rig, Board(), n_boards, seed)
