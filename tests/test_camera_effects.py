@@ -61,8 +61,9 @@ def test_a_flag_at_its_default_switches_the_presets_effect_off(tmp_path):
     config = tmp_path / "config.yaml"
     config.write_text("phantom: {expressions: [smile], boards: 3}\n")
     assert main(["phantom", "--out", str(out), "--actors", "1", "--takes", "1", "--size", "256x200", "--camera",
-                 "realistic", "--vignetting", "0", "--gamma", "1", "--config", str(config)]) == 0
+                 "realistic", "--vignetting", "0", "--gamma", "1", "--jpeg", "off", "--config", str(config)]) == 0
     with h5py.File(out / "truth.h5") as f:
         assert f.attrs["camera_vignetting"] == 0.0 and f.attrs["camera_gamma"] == 1.0
+        assert f.attrs["camera_jpeg_quality"] == -1  # lossless
         assert f.attrs["camera_contrast"] == ce.REALISTIC.contrast  # the preset's others stay
-        assert f.attrs["camera_jpeg_quality"] == ce.REALISTIC.jpeg_quality
+        assert f.attrs["camera_lens_blur_px"] == ce.REALISTIC.lens_blur_px

@@ -337,6 +337,18 @@ def _size(text: str) -> list[int]:
     return size
 
 
+OFF = "off"  # an option's word for a null config value (--jpeg off: lossless, over a preset too)
+
+
+def _int_or_off(text: str):
+    if text.lower() in (OFF, "none"):
+        return OFF
+    try:
+        return int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer or {OFF!r}, not {text!r}") from None
+
+
 def _shown(value) -> str:
     if isinstance(value, list) and len(value) == 2 and all(isinstance(v, int) for v in value):
         return f"{value[0]}x{value[1]}"
@@ -403,7 +415,8 @@ def parser() -> argparse.ArgumentParser:
     _setting(s, "--gamma", key="phantom.gamma", type=float, help="camera option: tone curve exponent (1 = linear)")
     _setting(s, "--contrast", key="phantom.contrast", type=float, help="camera option: contrast factor (1 = unchanged)")
     _setting(s, "--lens-blur", key="phantom.lens_blur_px", type=float, help="camera option: lens blur, Gaussian sigma px")
-    _setting(s, "--jpeg", key="phantom.jpeg_quality", type=int, help="camera option: JPEG quality 1-100 (none: lossless)")
+    _setting(s, "--jpeg", key="phantom.jpeg_quality", type=_int_or_off,
+             help="camera option: JPEG quality 1-100, or off (lossless)")
     _config_option(s, " (its face and phantom sections)")
     _setting(s, "--face", key="phantom.face",
              help="ict: the real face (ICT-FaceKit); procedural: the analytic face")
@@ -574,6 +587,9 @@ def _apply_settings(args) -> None:
             elif "default" in sub:
                 setattr(args, dest, sub["default"])
             continue
+        if value is OFF:
+            value = None
+            setattr(args, dest, None)
         cfg.check_value(value, sub, f"{flags} {_shown(value)}")
         if key is not None:
             _set(config, key, value)

@@ -64,7 +64,7 @@ def apply(image: np.ndarray, effects: CameraEffects, seed: int, name: str) -> np
 def from_config(phantom: dict, preset: str | None = None, **overrides) -> CameraEffects:
     """The effects of the configuration's phantom section (its keys vignetting, gamma, contrast, lens_blur_px,
     noise is the phantom's own sensor noise and stays there, jpeg_quality), on top of a preset ("realistic" or
-    None), with overrides (None = not given)."""
+    None), with overrides: the values given over both (jpeg_quality=None: lossless)."""
     base = REALISTIC if preset == "realistic" else CameraEffects()
     if preset not in (None, "realistic"):
         raise ValueError(f"camera preset {preset!r}: expected 'realistic'")
@@ -73,5 +73,5 @@ def from_config(phantom: dict, preset: str | None = None, **overrides) -> Camera
     for key in ("vignetting", "gamma", "contrast", "lens_blur_px", "jpeg_quality"):
         if key in phantom and phantom[key] != defaults[key]:
             values[key] = phantom[key]
-    values.update({k: v for k, v in overrides.items() if v is not None})
+    values.update(overrides)
     return CameraEffects(**values)
