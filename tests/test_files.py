@@ -118,6 +118,7 @@ def test_info_refuses_what_is_not_a_facemodes_file(tmp_path, capsys):
         assert f"{tmp_path / name}: " in err and message in err and "Traceback" not in err, err
 
 
+@pytest.mark.slow  # a minute: every expression's GIF drawn frame by frame
 def test_animate_makes_every_expressions_animation(small, tmp_path):
     work, basis, takes = small
     assert main(["project", str(work / "modes.h5"), str(work / "d.h5"), "--out", str(tmp_path / "c.h5")]) == 0

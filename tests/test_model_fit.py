@@ -245,7 +245,7 @@ def test_a_stiffness_factor_scales_the_frequencies_by_its_square_root():
     assert np.allclose(b.frequency_hz, 2 * a.frequency_hz, rtol=1e-8)
 
 
-@pytest.mark.parametrize("nodes", [3000, 1500])
+@pytest.mark.parametrize("nodes", [3000, pytest.param(1500, marks=pytest.mark.slow)])
 def test_fe_surface_of_a_real_face_actor_closes_its_openings(nodes):
     """The coding bench's real-face path: a phantom actor's neutral repaired as the raw kit is (eyes, mouth closed).
     At 3,000 nodes pymeshlab's hole closing made a 0 degree triangle beside the mouth, at 1,500 a hole of three
