@@ -6,7 +6,7 @@ import cv2
 import numpy as np
 
 from facemodes import config
-from facemodes.capture import face, ict_face, phantom
+from facemodes.capture import ict_face, phantom
 from facemodes.fem import modal_basis as fem
 from facemodes.report import figures as report
 
@@ -32,9 +32,13 @@ def phantom_pair():
 
 
 def modes_figure():
-    cfg = config.load()
-    v, f = face.face_mesh(3000, face.actor_shape(1))
-    basis = fem.modal_basis(v, f, fem.thickness_from_config(v, f, cfg["thickness"]), n_modes=12)
+    """The package default model's first modes on the real-face phantom's actor 1, repaired to 3,000 nodes as the
+    workflow's repair stage has it (eyes and mouth closed)."""
+    from facemodes.surface import facekit
+
+    vertices, faces = ict_face.actor_mesh(0, 1)
+    fixed = facekit.fe_surface(vertices, faces, 3000, name="actor1")
+    basis = fem.build_modal_basis(fixed.vertices, fixed.faces, config.load(), n_modes=12, solver="scipy")
     report.plot_mode_shapes(basis, OUT / "mode_shapes.png")
     report.plot_frequencies(basis, OUT / "frequencies.png")
 

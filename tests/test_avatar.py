@@ -196,3 +196,26 @@ def test_the_glb_holds_the_neutral_its_texture_and_one_morph_target_per_expressi
                ) < 2
     facts = gltf.extras["facemodes"]
     assert facts["n_coordinates"] == 3 and json.dumps(facts["expressions"])
+
+
+@pytest.mark.parametrize("which", ["procedural", "real"])
+def test_the_front_view_looks_at_the_face_right_way_up(which):
+    """Figures draw the face from the front, chin down: in the face's own frame (+z toward the viewer, +y up) and
+    in a camera's (the face looks back along -z, y down). The real face area wraps round to the cheeks' back edge,
+    further behind its centre than the nose tip is in front of it."""
+    from facemodes.capture import ict_face
+    from facemodes.report.figures import face_frame, front_to_back
+
+    if which == "real":
+        v, f = ict_face.actor_mesh(0, 1)
+    else:
+        v, f = face.face_mesh(2000, face.actor_shape(1))
+    frame = face_frame(v)
+    assert frame[2] @ [0, 0, 1] > 0.95 and frame[1] @ [0, 1, 0] > 0.95
+    camera = np.diag([1.0, -1.0, -1.0])  # the face seen by a camera in front of it
+    frame_c = face_frame(v @ camera.T)
+    assert frame_c[2] @ [0, 0, -1] > 0.95 and frame_c[1] @ [0, -1, 0] > 0.95
+    # Drawn farthest first: the nose tip's triangle comes after (over) every triangle behind it.
+    order = front_to_back(v, f, frame)
+    depth = v[order].mean(axis=1) @ frame[2]
+    assert np.all(np.diff(depth) >= 0) and sorted(map(tuple, order)) == sorted(map(tuple, f))

@@ -7,7 +7,7 @@ executor: slurm
 jobs: 100
 latency-wait: 60
 retries: 1
-printshellcmds: true
+printshellcmds: false  # every rule runs a script: there is no shell command to print
 rerun-triggers: [mtime, params, input, software-env, code]
 default-resources:
   mem_mb: 2000

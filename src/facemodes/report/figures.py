@@ -10,18 +10,28 @@ from ..io.modes import ModalBasis
 
 
 def face_frame(vertices: np.ndarray) -> np.ndarray:
-    """Rows: across, up, toward the viewer, from the principal axes of the vertices; the viewer is on the side the
-    surface bulges to (a face's nose), 'up' along the longest axis: +y in a face's own frame (the face looks along
-    +z), -y in a camera's frame (y down, the face looks back at the camera, along -z)."""
+    """Rows: across, up, toward the viewer, from the principal axes of the vertices; the viewer is on the side of
+    the surface's most central extreme along the normal axis (the nose tip; the other extreme is on the border,
+    the cheeks' back edge of a face area that wraps around), 'up' along the longest axis: +y in a face's own frame
+    (the face looks along +z), -y in a camera's frame (y down, the face looks back at the camera, along -z)."""
     centred = vertices - vertices.mean(axis=0)
     _, _, axes = np.linalg.svd(centred, full_matrices=False)
     up, across, normal = axes[0], axes[1], axes[2]
-    if np.max(centred @ normal) < -np.min(centred @ normal):
+    depth = centred @ normal
+    in_plane = lambda i: np.linalg.norm(centred[i] - depth[i] * normal)
+    if in_plane(np.argmax(depth)) > in_plane(np.argmin(depth)):
         normal = -normal
     if up[1] * np.sign(normal[2] or 1.0) < 0:
         up = -up
     across = np.cross(up, normal)
     return np.stack([across, up, normal])
+
+
+def front_to_back(vertices: np.ndarray, faces: np.ndarray, frame: np.ndarray) -> np.ndarray:
+    """The faces ordered farthest first along the frame's viewing axis, so that a 2D drawing in that order shows
+    the nearest surface where the face overlaps itself in projection (the nose's sides, the nostrils)."""
+    depth = (vertices[faces].mean(axis=1) - vertices.mean(axis=0)) @ frame[2]
+    return faces[np.argsort(depth, kind="stable")]
 
 
 def plot_mode_shapes(basis: ModalBasis, path, n: int = 6, columns: int = 3) -> None:
@@ -32,13 +42,14 @@ def plot_mode_shapes(basis: ModalBasis, path, n: int = 6, columns: int = 3) -> N
     rows = int(np.ceil(n / columns))
     frame = face_frame(basis.vertices)
     xy = (basis.vertices - basis.vertices.mean(axis=0)) @ frame[:2].T
+    drawn = front_to_back(basis.vertices, basis.faces, frame)
     fig, axes = plt.subplots(rows, columns, figsize=(3.2 * columns, 3.8 * rows), squeeze=False)
     for i, ax in enumerate(axes.ravel()):
         ax.set_axis_off()
         if i >= n:
             continue
         magnitude = np.linalg.norm(basis.shapes[i], axis=1)
-        tpc = ax.tripcolor(xy[:, 0], xy[:, 1], basis.faces, magnitude / magnitude.max(), shading="gouraud",
+        tpc = ax.tripcolor(xy[:, 0], xy[:, 1], drawn, magnitude / magnitude.max(), shading="gouraud",
                            cmap="viridis", vmin=0, vmax=1)
         ax.set_aspect("equal")
         ax.set_title(f"mode {i + 1}: {basis.frequency_hz[i]:.0f} Hz", fontsize=10)
