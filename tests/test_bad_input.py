@@ -82,6 +82,34 @@ def test_project_records_the_options_that_ran(small, tmp_path):
     assert damped == cfg.checksum(cfg.validate(ran)) != plain
 
 
+@pytest.mark.parametrize("command, module, function, argv", [
+    ("reconstruct", "facemodes.measure.reconstruct", "measure_neutral", ["rig.json", "l.png", "r.png", "--out", "n"]),
+    ("track", "facemodes.measure.track", "measure_take", ["rig.json", "n", "take", "--out", "t.h5"]),
+    ("transfer", "facemodes.surface.repair", "transfer_file", ["fe.ply", "n.ply", "t.h5", "--out", "d.h5", "--name",
+                                                               "smile/take1"]),
+])
+def test_measurement_files_made_on_the_command_line_record_their_provenance(monkeypatch, tmp_path, command, module,
+                                                                            function, argv):
+    """As in the workflow: the package's versions and the checksum of the configuration that ran."""
+    import importlib
+
+    from facemodes import __version__, config as cfg
+
+    seen = {}
+
+    def capture(*args, **kw):
+        seen.update(kw["attrs"])
+        raise RuntimeError("stopped here")
+
+    monkeypatch.setattr(importlib.import_module(module), function, capture)
+    (tmp_path / "c.yaml").write_text("measure: {zncc_min: 0.85}\nrepair: {max_distance_mm: 0.4}\n")
+    main([command, *[str(tmp_path / a) if "." in a and "/" not in a or a in ("n", "take") else a for a in argv],
+          "--config", str(tmp_path / "c.yaml")])  # stopped where the file would be written
+    ran = cfg.load(tmp_path / "c.yaml")
+    assert seen["config_sha256"] == cfg.checksum(cfg.validate(ran)) != cfg.checksum(cfg.load())
+    assert seen["version_facemodes"] == __version__
+
+
 # ---------------------------------------------------------------- command-line options: the schema's ranges
 
 

@@ -63,9 +63,11 @@ def cmd_calibrate(args) -> None:
 
 def cmd_reconstruct(args) -> None:
     from . import config as cfg
+    from .io.provenance import provenance
     from .measure import reconstruct
 
     rec = reconstruct.measure_neutral(args.rig, args.left, args.right, args.out, colmap=not args.no_colmap, log=_log,
+                                      attrs=provenance(args.settings),
                                       **cfg.arguments(args.settings, "measure_neutral"))
     _log(f"wrote {args.out}/neutral.ply and neutral.h5: {rec.valid.sum()} of {len(rec.valid)} grid points measured")
 
@@ -74,11 +76,12 @@ def cmd_track(args) -> None:
     import numpy as np
 
     from . import config as cfg
+    from .io.provenance import provenance
     from .measure import track
 
     take = Path(args.take)
     result = track.measure_take(args.rig, args.neutral, take / "left.png", take / "right.png", args.out, log=_log,
-                                **cfg.arguments(args.settings, "measure_take"))
+                                attrs=provenance(args.settings), **cfg.arguments(args.settings, "measure_take"))
     _log(f"wrote {args.out}: {result.valid.sum()} of {(~np.isnan(result.vertices[:, 0])).sum()} measured neutral "
          f"points tracked")
 
@@ -95,10 +98,11 @@ def cmd_repair(args) -> None:
 
 def cmd_transfer(args) -> None:
     from . import config as cfg
+    from .io.provenance import provenance
     from .surface import repair
 
     fraction = repair.transfer_file(args.surface, args.neutral, args.take_file, args.out, args.name,
-                                    **cfg.arguments(args.settings, "transfer_file"))
+                                    attrs=provenance(args.settings), **cfg.arguments(args.settings, "transfer_file"))
     _log(f"wrote {args.out}: {100 * fraction:.0f} % of the FE nodes measured")
 
 
