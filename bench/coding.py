@@ -158,71 +158,26 @@ def real(args):
         print(f"wrote {args.figure}")
 
 
-def surface_gradient_energy(vertices, faces, fields, valid, areas):
-    """Per triangle: the mean over the fields (each scaled to unit area norm) of |grad V|^2 on the surface, the
-    triangle's share of the fields' deformation (zero where a corner is invalid)."""
-    p = vertices[faces]
-    n = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
-    twice_area = np.linalg.norm(n, axis=1)
-    unit = n / twice_area[:, None]
-    hats = np.stack([np.cross(unit, p[:, (i + 2) % 3] - p[:, (i + 1) % 3]) / twice_area[:, None] for i in range(3)],
-                    axis=1)  # (m, 3 corners, 3): the gradients of the linear hat functions
-    total = np.zeros(len(faces))
-    for field, ok in zip(fields, valid):
-        u = np.where(ok[:, None], field, 0.0)
-        u = u / np.sqrt(np.einsum("n,nc->", areas * ok, u**2))
-        grad = np.einsum("mic,mij->mcj", hats, u[faces])  # (m, 3 space, 3 components)
-        total += np.where(ok[faces].all(axis=1), np.einsum("mcj->m", grad**2), 0.0)
-    return total / len(fields)
-
-
-def smoothed_over_neighbours(faces, values, rounds=2):
-    """Per-face values averaged through the vertices they share, `rounds` times."""
-    m, n = len(faces), faces.max() + 1
-    incidence = sp.csr_matrix((np.ones(3 * m), (np.repeat(np.arange(m), 3), faces.ravel())), shape=(m, n))
-    count = np.asarray(incidence.sum(axis=0)).ravel()
-    for _ in range(rounds):
-        values = incidence @ ((incidence.T @ values) / count) / 3
-    return values
-
-
-def stiffness_map(vertices, faces, basis, fields, valid, areas, k=50, exponent=0.5):
-    """A factor on E per face from an actor's training fields: softer where the fields' residual on the first k
-    modes of `basis` deforms the surface most, by (residual energy / its median)^-exponent, smoothed, within
-    1e-3-1e3, geometric mean 1 (the mass stays)."""
-    coded, _ = model_fit.coded_fields(basis.shapes[:k], basis.mass_translational, fields, valid)
-    energy = surface_gradient_energy(vertices, faces, np.where(valid[..., None], fields - coded, 0.0), valid, areas)
-    median = np.median(energy[energy > 0])
-    log_factor = -exponent * np.log(np.maximum(energy, 1e-2 * median) / median)
-    factor = np.exp(np.clip(smoothed_over_neighbours(faces, log_factor), np.log(1e-3), np.log(1e3)))
-    return factor / np.exp(np.mean(np.log(factor)))
-
-
 def stiffness_map_held_out(args, v, f, d, valid, expr, areas, ks, base):
-    """The stiffness map, cross-validated: the expressions in --folds groups; each group's fields coded by the model
-    whose map the other groups' fields made, beside the package default and the reference on the same fields."""
+    """The stiffness map (model_fit.stiffness_map, on the package default), cross-validated: the expressions in
+    --folds groups; each group's fields coded by the model whose map the other groups' fields made, beside the
+    package default and the reference on the same fields."""
     names = sorted(set(expr))
     group = dict(zip(np.random.default_rng(0).permutation(names), np.arange(len(names)) % args.folds))
     folds = np.array([group[e] for e in expr])
     default = fem.build_modal_basis(v, f, base, n_modes=args.modes, solver="scipy")
     lb, lb_m = model_fit.laplace_beltrami_basis(v, f, max(ks), "dirichlet")
-    held = {"package default": np.zeros((len(d), len(ks))), "Laplace-Beltrami reference": None}
-    held["Laplace-Beltrami reference"] = model_fit.errors_by_order(lb, lb_m, d, valid, areas, ks)[0]
-    held["package default"] = model_fit.errors_by_order(default.shapes, default.mass_translational, d, valid, areas,
-                                                        ks)[0]
+    held = {"package default": model_fit.errors_by_order(default.shapes, default.mass_translational, d, valid, areas,
+                                                         ks)[0],
+            "Laplace-Beltrami reference": model_fit.errors_by_order(lb, lb_m, d, valid, areas, ks)[0]}
     for exponent in args.map_exponents:
         label = f"default + stiffness map, exponent {exponent:g}"
         held[label] = np.zeros((len(d), len(ks)))
         for g in range(args.folds):
             train, test = folds != g, folds == g
-            factor = stiffness_map(v, f, default, d[train], valid[train], areas, args.map_k, exponent)
-            cfg = base
-            thickness = fem.thickness_from_config(v, f, cfg["thickness"])
-            m = cfg["modes"]
-            b = fem.modal_basis(v, f, thickness, args.modes, fem.boundary_from_config(v, fem.border_vertices(f), cfg),
-                                fem.material_from_config(cfg), m["mass"], None, m["drilling_factor"],
-                                rotary_inertia=m["rotary_inertia"], bending_factor=m.get("bending_factor", 1.0),
-                                stiffness_factor=factor * fem.stiffness_from_config(v, f, cfg))
+            factor = model_fit.stiffness_map(v, f, default, d[train], valid[train], args.map_k, exponent)
+            b = fem.build_modal_basis(v, f, model_fit.with_stiffness_map(base, v, f, factor), n_modes=args.modes,
+                                      solver="scipy")
             held[label][test] = model_fit.errors_by_order(b.shapes, b.mass_translational, d[test], valid[test], areas,
                                                           ks)[0]
             print(f"  {label}, group {g + 1} of {args.folds}: factor {factor.min():.3g}-{factor.max():.3g}",

@@ -335,3 +335,78 @@ def test_fitted_stiffness_is_within_its_bounds_and_in_the_fragment():
     cfg = config.validate(fit.fragment)
     s = fem.stiffness_from_config(v, f, cfg)
     assert np.isclose(s.min(), fit.params["soft_stiffness"]) and s.max() == 1.0
+
+
+def _bumps(v, centre, n, seed):
+    """n displacement fields localised about `centre`: Gaussian bumps of 8-14 mm, random directions, mm."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for _ in range(n):
+        c, w = centre + rng.normal(0, 5, 3), rng.uniform(8, 14)
+        out.append(np.exp(-((v - c) ** 2).sum(axis=1) / (2 * w * w))[:, None] * rng.normal(0, 1, 3))
+    return np.array(out)
+
+
+def test_a_stiffness_map_softens_where_the_takes_move_and_codes_new_ones_there_better():
+    """Fields confined to the left cheek: the map made from six of them is soft there and leaves the rest stiffer,
+    and the mapped model codes six others (not seen) with a smaller error at every k."""
+    v, f = face.face_mesh(800, face.actor_shape(1))
+    centre = v[np.argmin(np.linalg.norm(v - (v.mean(axis=0) + [25, -30, 0]), axis=1))]
+    seen, unseen = _bumps(v, centre, 6, 0), _bumps(v, centre, 6, 1)
+    valid = np.ones(seen.shape[:2], bool)
+    cfg = config.load()
+    basis = fem.build_modal_basis(v, f, cfg, n_modes=30, solver="scipy")
+    factor = model_fit.stiffness_map(v, f, basis, seen, valid, k=10, exponent=0.5)
+    assert np.isclose(np.exp(np.log(factor).mean()), 1.0) and factor.min() >= 1e-3 and factor.max() <= 1e3
+    distance = np.linalg.norm(v[f].mean(axis=1) - centre, axis=1)
+    assert np.median(factor[distance < 15]) < 0.2 * np.median(factor[distance > 50])
+    mapped = fem.build_modal_basis(v, f, model_fit.with_stiffness_map(cfg, v, f, factor), n_modes=30, solver="scipy")
+    areas = model_fit.vertex_areas(v, f)
+    before = model_fit.errors_by_order(basis.shapes, basis.mass_translational, unseen, valid, areas, [5, 10, 20])[0]
+    after = model_fit.errors_by_order(mapped.shapes, mapped.mass_translational, unseen, valid, areas, [5, 10, 20])[0]
+    assert np.all(np.median(after, axis=0) < np.median(before, axis=0) - 0.1)
+    # What the model file records is the map, to its steps (10^(1/16) apart).
+    assert np.allclose(np.log10(mapped.stiffness_factor), np.log10(factor), atol=0.5 / fem.MAP_STEPS_PER_DECADE)
+    assert mapped.provenance["stiffness_map"] is True and basis.provenance["stiffness_map"] is False
+
+
+def test_a_stiffness_map_belongs_to_its_surface():
+    from facemodes.config import ConfigError
+
+    v, f = face.face_mesh(300)
+    factor = np.exp(np.random.default_rng(0).normal(0, 1, len(f)))
+    cfg = config.validate(model_fit.with_stiffness_map(config.load(), v, f, factor, exponent=0.5))
+    assert np.allclose(fem.stiffness_from_config(v, f, cfg), fem.decode_stiffness_map(
+        cfg["material"]["stiffness_map"], v, f))
+    other_v, other_f = face.face_mesh(300, face.actor_shape(2))
+    with pytest.raises(ConfigError, match="material.stiffness_map: made for another surface"):
+        fem.build_modal_basis(other_v, other_f, cfg, n_modes=4, solver="scipy")
+    cfg["material"]["stiffness_map"]["steps"] = cfg["material"]["stiffness_map"]["steps"][:-8]
+    with pytest.raises(ConfigError, match=r"material.stiffness_map.steps: \d+ factors for 5\d\d triangles"):
+        fem.stiffness_from_config(v, f, cfg)
+
+
+def test_the_fit_keeps_a_stiffness_map_only_when_held_out_expressions_gain(tmp_path):
+    """Expressions that all move the same cheek: the map made without an expression codes it better, so the fit
+    keeps the map, records its trial, and the fragment alone rebuilds the model it chose."""
+    v, f = face.face_mesh(500, face.actor_shape(1))
+    centre = v[np.argmin(np.linalg.norm(v - (v.mean(axis=0) + [25, -30, 0]), axis=1))]
+    fields = _bumps(v, centre, 8, 2)
+    names = [f"e{i // 2}" for i in range(8)]
+    valid = np.ones(fields.shape[:2], bool)
+    fit = model_fit.fit_model(v, f, fields, valid, names, config.load(), ks=(5, 10), n_modes=10,
+                              boundaries=("clamped",), max_evaluations=3, map_exponents=(0.5,), map_groups=4)
+    trial = fit.stiffness_map
+    assert trial["exponent"] == 0.5 and trial["groups"] == 4
+    assert all(trial["held_out"][k] < trial["without"][k] for k in (5, 10))
+    entry = fit.fragment["material"]["stiffness_map"]
+    rebuilt = fem.build_modal_basis(v, f, model_fit.apply_fragment(config.load(), fit.fragment), n_modes=5,
+                                    solver="scipy")
+    assert np.allclose(rebuilt.stiffness_factor, fem.stiffness_from_config(v, f, fit.config))
+    assert rebuilt.provenance["stiffness_map"] and entry["exponent"] == 0.5
+    model_fit.write_fragment(tmp_path / "m.yaml", fit)
+    assert "# stiffness map: exponent 0.5" in (tmp_path / "m.yaml").read_text()
+    # No exponent to try: no map.
+    plain = model_fit.fit_model(v, f, fields, valid, names, config.load(), ks=(5, 10), n_modes=10,
+                                boundaries=("clamped",), max_evaluations=2, map_exponents=())
+    assert plain.fragment["material"]["stiffness_map"] is None and plain.stiffness_map == {}

@@ -144,12 +144,14 @@ def cmd_fit_model(args) -> None:
                          "pinned, mixed or free, comma-separated)")
     fit = model_fit.fit_model(vertices, faces, d.displacement, d.valid, d.expressions, config, ks=args.k,
                               n_modes=args.n_modes, boundaries=boundaries,
-                              max_evaluations=args.max_evaluations, log=_log)
+                              max_evaluations=args.max_evaluations, map_exponents=args.map_exponents, log=_log)
     model_fit.write_fragment(args.out, fit, source=f"{args.mesh}, {args.displacements}")
     _log(f"wrote {args.out}: thickness {fit.params['thickness_mm']:.4g} mm, soft ratio "
          f"{fit.params['soft_ratio']:.4g}, soft stiffness {fit.params['soft_stiffness']:.4g}, border "
          f"{fit.params['boundary']}; held-out-expression median error "
-         + ", ".join(f"k={k} {100 * e:.1f} %" for k, e in fit.cross_validated.items()))
+         + ", ".join(f"k={k} {100 * e:.1f} %" for k, e in fit.cross_validated.items())
+         + (f"; stiffness map, exponent {fit.stiffness_map['exponent']:g}" if fit.stiffness_map.get("exponent")
+            is not None else ""))
     if args.figure:
         ks = sorted(set(args.k) | {k for k in (5, 10, 20, 50, 100, 200) if k <= max(args.k)})
         curves = model_fit.compare(vertices, faces, d.displacement, d.valid,
@@ -497,6 +499,11 @@ def parser() -> argparse.ArgumentParser:
                    help="border conditions to try, comma-separated (default: clamped,mixed,free)")
     _setting(s, "--max-evaluations", schema={"type": "integer", "minimum": 1, "maximum": 1000, "default": 16},
              type=int, help="models solved per border condition")
+    _setting(s, "--map-exponents", schema={"type": "array", "items": {"type": "number", "minimum": 0, "maximum": 3},
+                                           "default": [0.3, 0.5]},
+             type=float, nargs="*", default="0.3 0.5",
+             help="stiffness map exponents to try on top of the model found, each cross-validated by expression; "
+                  "the map is kept when it codes held-out expressions better (none given: no map)")
     _config_option(s)
     s.set_defaults(run=cmd_fit_model)
 

@@ -213,6 +213,21 @@ properties:
             center: {type: ["array", "null"], items: {type: number}, minItems: 3, maxItems: 3, default: null}
             below_nose_tip_mm: {type: number, default: 0.0}
             behind_nose_tip_mm: {type: number, default: 0.0}
+      stiffness_map:
+        description: >-
+          a factor on Young's modulus per triangle of one actor's FE surface, over the regions' (the mass stays):
+          facemodes fit-model writes it when it codes the actor's held-out expressions better; steps are the
+          factor's log10 times steps_per_decade, one signed byte per triangle, base64; mesh_sha256 names the
+          surface it belongs to (null: none)
+        type: ["object", "null"]
+        default: null
+        additionalProperties: false
+        required: [mesh_sha256, steps_per_decade, steps]
+        properties:
+          mesh_sha256: {type: string, pattern: "^[0-9a-f]{64}$"}
+          steps_per_decade: {type: integer, minimum: 1, maximum: 100}
+          steps: {type: string}
+          exponent: {type: number, minimum: 0, description: the fit's exponent (a record; the steps are the map)}
   thickness:
     type: object
     additionalProperties: false

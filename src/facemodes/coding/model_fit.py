@@ -166,6 +166,61 @@ def laplace_beltrami_basis(vertices, faces, n_vectors, border="dirichlet"):
     return shapes[:n_vectors], sp.diags(np.repeat(m, 3), format="csr")
 
 
+# ---------------------------------------------------------------- a stiffness map from the actor's fields
+
+
+def surface_gradient_energy(vertices, faces, fields, valid, areas):
+    """Per triangle: the mean over the fields (each scaled to unit area norm) of |grad V|^2 on the surface, the
+    triangle's share of the fields' deformation (zero where a corner is invalid)."""
+    p = np.asarray(vertices, float)[faces]
+    n = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
+    twice_area = np.linalg.norm(n, axis=1)
+    unit = n / twice_area[:, None]
+    hats = np.stack([np.cross(unit, p[:, (i + 2) % 3] - p[:, (i + 1) % 3]) / twice_area[:, None] for i in range(3)],
+                    axis=1)  # (m, 3 corners, 3): the gradients of the linear hat functions
+    total = np.zeros(len(faces))
+    for field, ok in zip(fields, valid):
+        u = np.where(ok[:, None], field, 0.0)
+        norm = np.sqrt(np.einsum("n,nc->", areas * ok, u**2))
+        if norm == 0:
+            continue
+        grad = np.einsum("mic,mij->mcj", hats, u[faces] / norm)  # (m, 3 space, 3 components)
+        total += np.where(ok[faces].all(axis=1), np.einsum("mcj->m", grad**2), 0.0)
+    return total / max(len(fields), 1)
+
+
+def smoothed_over_neighbours(faces, values, rounds: int = 2):
+    """Per-face values averaged through the vertices they share, `rounds` times."""
+    m, n = len(faces), int(faces.max()) + 1
+    incidence = sp.csr_matrix((np.ones(3 * m), (np.repeat(np.arange(m), 3), faces.ravel())), shape=(m, n))
+    count = np.asarray(incidence.sum(axis=0)).ravel()
+    for _ in range(rounds):
+        values = incidence @ ((incidence.T @ values) / np.maximum(count, 1)) / 3
+    return values
+
+
+def stiffness_map(vertices, faces, basis, fields, valid, k: int = 50, exponent: float = 0.4):
+    """A factor on E per face from an actor's fields: softer where the fields' residual on the first k modes of
+    `basis` deforms the surface most, (residual energy / its median)^-exponent, smoothed over neighbouring faces,
+    within 1e-3..1e3 and with geometric mean 1 (the mass stays). The modes of the model with this factor follow
+    the fields where the basis coded them worst."""
+    areas = vertex_areas(vertices, faces)
+    coded, _ = coded_fields(basis.shapes[:k], basis.mass_translational, fields, valid)
+    residual = np.where(np.asarray(valid)[..., None], np.asarray(fields) - coded, 0.0)
+    energy = surface_gradient_energy(vertices, faces, residual, valid, areas)
+    median = np.median(energy[energy > 0]) if np.any(energy > 0) else 1.0
+    log_factor = -exponent * np.log(np.maximum(energy, 1e-2 * median) / median)
+    log_factor = np.clip(smoothed_over_neighbours(faces, log_factor), np.log(1e-3), np.log(1e3))
+    return np.exp(log_factor - log_factor.mean())
+
+
+def with_stiffness_map(config: dict, vertices, faces, factor, exponent: float | None = None) -> dict:
+    """The configuration with `factor` as its material.stiffness_map (the regions stay)."""
+    cfg = copy.deepcopy(config)
+    cfg["material"]["stiffness_map"] = fem.encode_stiffness_map(factor, vertices, faces, exponent)
+    return cfg
+
+
 # ---------------------------------------------------------------- the model's parameters
 
 
@@ -196,6 +251,7 @@ def model_config(base: dict, thickness_mm: float, soft_ratio: float = 1.0, bound
         t["regions"] = [{"thickness_mm": float(thickness_mm * soft_ratio), **sphere}]
     cfg["material"]["regions"] = [{"stiffness_factor": float(soft_stiffness), **sphere}] if soft_stiffness != 1.0 \
         else []
+    cfg["material"]["stiffness_map"] = None  # a map belongs to a fit (fit_model), not to these parameters
     cfg["modes"]["boundary"] = boundary
     return cfg
 
@@ -215,6 +271,9 @@ class Fit:
     ks: list
     evaluations: list = field(default_factory=list)
     cross_validated: dict = field(default_factory=dict)  # {k: median held-out-expression error}
+    # The stiffness map's trial: {"exponent": chosen or None, "without": {k: median error of the searched model},
+    # "held_out": {k: median error, every field coded by a map its expression had no part in}}
+    stiffness_map: dict = field(default_factory=dict)
 
 
 def basis_for(vertices, faces, config, n_modes):
@@ -234,7 +293,8 @@ def _per_expression(errors, expressions):
 
 
 def fit_model(vertices, faces, fields, valid, expressions, base_config, ks=(20, 50, 100, 200), n_modes=None,
-              boundaries=("clamped", "mixed", "free"), max_evaluations=24, log=None) -> Fit:
+              boundaries=("clamped", "mixed", "free"), max_evaluations=24, map_exponents=(0.3, 0.5),
+              map_groups: int = 5, map_k: int | None = None, log=None) -> Fit:
     """The model for an actor, from its takes (fields (takes, n, 3) mm on the FE nodes, valid (takes, n)).
 
     For each border condition in `boundaries`, a Nelder-Mead search (in log parameters, within PARAMETERS'
@@ -276,9 +336,12 @@ def fit_model(vertices, faces, fields, valid, expressions, base_config, ks=(20, 
                               initial_simplex=[start, *(start + steps)]))
     best = min(evaluations, key=lambda e: e.objective)
     cfg = model_config(base_config, **best.params)
+    cfg, map_trial = _fit_stiffness_map(vertices, faces, fields, valid, expressions, cfg, ks, n_modes, areas,
+                                        map_exponents, map_groups, map_k, say)
     fragment = {"thickness": {k: cfg["thickness"][k] for k in ("default_mm", "upper_mm", "transition_mm",
                                                                   "regions")},
-                "material": {"regions": cfg["material"]["regions"]},
+                "material": {"regions": cfg["material"]["regions"],
+                             "stiffness_map": cfg["material"]["stiffness_map"]},
                 "modes": {"boundary": cfg["modes"]["boundary"]}}
     if cfg["modes"]["boundary"] == "mixed":
         fragment["modes"]["mixed"] = cfg["modes"].get("mixed", {})
@@ -291,7 +354,44 @@ def fit_model(vertices, faces, fields, valid, expressions, base_config, ks=(20, 
         held.append(per_model[int(np.argmin(others)), i])
     held = np.array(held)
     cross = {k: float(np.median(held[:, j])) for j, k in enumerate(ks)}
-    return Fit(cfg, fragment, best.params, ks, evaluations, cross)
+    return Fit(cfg, fragment, best.params, ks, evaluations, cross, map_trial)
+
+
+def _fit_stiffness_map(vertices, faces, fields, valid, expressions, cfg, ks, n_modes, areas, exponents, groups,
+                       map_k, say):
+    """fit_model's stiffness map trial: (the configuration, with the map when it won, and the trial's report)."""
+    names = sorted(set(expressions), key=list(expressions).index)
+    if not len(exponents) or len(names) < 2:
+        return cfg, {}
+    groups = min(int(groups), len(names))
+    group_of = {name: i % groups for i, name in enumerate(names)}  # by order of appearance: reproducible
+    labels = np.array([group_of[e] for e in expressions])
+    k = int(map_k or ks[(len(ks) - 1) // 2])
+    fields, valid = np.asarray(fields, float), np.asarray(valid, bool)
+    basis = basis_for(vertices, faces, cfg, n_modes)
+    plain = errors_by_order(basis.shapes, basis.mass_translational, fields, valid, areas, ks)[0]
+    objective = lambda errors: float(_per_expression(errors, expressions)[1].mean())
+    medians = lambda errors: {kk: float(np.median(errors[:, j])) for j, kk in enumerate(ks)}
+    chosen, chosen_objective, chosen_errors = None, objective(plain), plain
+    for exponent in exponents:
+        held = np.zeros_like(plain)
+        for g in range(groups):
+            train, test = labels != g, labels == g
+            factor = stiffness_map(vertices, faces, basis, fields[train], valid[train], k, exponent)
+            mapped = basis_for(vertices, faces, with_stiffness_map(cfg, vertices, faces, factor), n_modes)
+            held[test] = errors_by_order(mapped.shapes, mapped.mass_translational, fields[test], valid[test], areas,
+                                         ks)[0]
+        say(f"  stiffness map, exponent {exponent:g}, residual at k={k}, {groups} groups of expressions held out: "
+            + ", ".join(f"k={kk} {100 * e:.1f} %" for kk, e in medians(held).items())
+            + " (without: " + ", ".join(f"k={kk} {100 * e:.1f} %" for kk, e in medians(plain).items()) + ")")
+        if objective(held) < chosen_objective:
+            chosen, chosen_objective, chosen_errors = float(exponent), objective(held), held
+    report = {"exponent": chosen, "residual_k": k, "groups": groups, "without": medians(plain),
+              "held_out": medians(chosen_errors)}
+    if chosen is None:
+        return cfg, report
+    factor = stiffness_map(vertices, faces, basis, fields, valid, k, chosen)
+    return with_stiffness_map(cfg, vertices, faces, factor, chosen), report
 
 
 # ---------------------------------------------------------------- comparison, fragment, figure
@@ -337,6 +437,12 @@ def write_fragment(path, fit: Fit, source: str = "") -> None:
              f"{fit.params['boundary']} ({len(fit.evaluations)} models solved)",
              "# leave-one-expression-out median error (area norm) by mode order: "
              + ", ".join(f"k={k} {100 * e:.1f} %" for k, e in fit.cross_validated.items())]
+    trial = fit.stiffness_map
+    if trial:
+        lines.append(f"# stiffness map: {'exponent %g' % trial['exponent'] if trial['exponent'] is not None else 'none'}"
+                     f" (expressions held out in {trial['groups']} groups: "
+                     + ", ".join(f"k={k} {100 * e:.1f} %" for k, e in trial["held_out"].items()) + "; without: "
+                     + ", ".join(f"k={k} {100 * e:.1f} %" for k, e in trial["without"].items()) + ")")
     with replacing(path) as tmp:
         tmp.write_text("\n".join(lines) + "\n" + yaml.safe_dump(fit.fragment, sort_keys=False))
 

@@ -331,9 +331,52 @@ def _stiffness_attrs(stiffness) -> dict:
 
 
 def stiffness_from_config(vertices, faces, config: dict) -> np.ndarray:
-    """The configured factor on E per face (material.regions, placed as the thickness regions are)."""
+    """The configured factor on E per face: material.regions (placed as the thickness regions are), times
+    material.stiffness_map when there is one."""
     tcfg = config["thickness"]
-    return stiffness_by_region(vertices, faces, config["material"].get("regions", ()), tcfg["up"], tcfg["front"])
+    factor = stiffness_by_region(vertices, faces, config["material"].get("regions", ()), tcfg["up"], tcfg["front"])
+    entry = config["material"].get("stiffness_map")
+    return factor if entry is None else factor * decode_stiffness_map(entry, vertices, faces)
+
+
+MAP_STEPS_PER_DECADE = 16  # a stiffness map's resolution: factors 10^(1/16) = 1.155 apart, few ccx materials
+
+
+def encode_stiffness_map(factor, vertices, faces, exponent: float | None = None) -> dict:
+    """A factor on E per face as the config's material.stiffness_map (log10 steps, one signed byte per face,
+    base64), tied to its surface by the mesh checksum. Factors are rounded to the nearest step, within
+    10^(+-127/16)."""
+    import base64
+
+    from ..io.modes import mesh_sha256
+
+    factor = _per_face_factor(factor, len(faces), "stiffness map")
+    steps = np.clip(np.rint(MAP_STEPS_PER_DECADE * np.log10(factor)), -127, 127).astype(np.int8)
+    entry = {"mesh_sha256": mesh_sha256(np.asarray(vertices, float), np.asarray(faces, np.int64)),
+             "steps_per_decade": MAP_STEPS_PER_DECADE, "steps": base64.b64encode(steps.tobytes()).decode("ascii")}
+    if exponent is not None:
+        entry["exponent"] = float(exponent)
+    return entry
+
+
+def decode_stiffness_map(entry: dict, vertices, faces) -> np.ndarray:
+    """The factor per face of a material.stiffness_map entry, checked against the surface it is used on."""
+    import base64
+    import binascii
+
+    from ..config import ConfigError
+    from ..io.modes import mesh_sha256
+
+    if entry["mesh_sha256"] != mesh_sha256(np.asarray(vertices, float), np.asarray(faces, np.int64)):
+        raise ConfigError("material.stiffness_map: made for another surface (its mesh_sha256 "
+                          f"{entry['mesh_sha256'][:12]}... is not this mesh's): fit the model on this surface")
+    try:
+        steps = np.frombuffer(base64.b64decode(entry["steps"], validate=True), np.int8)
+    except (binascii.Error, ValueError) as exc:
+        raise ConfigError(f"material.stiffness_map.steps: not base64 ({exc})") from None
+    if len(steps) != len(faces):
+        raise ConfigError(f"material.stiffness_map.steps: {len(steps)} factors for {len(faces)} triangles")
+    return 10.0 ** (steps / float(entry["steps_per_decade"]))
 
 
 def material_from_config(config: dict) -> Material:
@@ -400,6 +443,7 @@ def build_modal_basis(vertices, faces, config: dict, n_modes: int | None = None,
     basis.provenance["thickness_min_mm"] = float(thickness.min())
     basis.provenance["thickness_max_mm"] = float(thickness.max())
     basis.provenance["stiffness_regions"] = json.dumps(config["material"].get("regions", []), sort_keys=True)
+    basis.provenance["stiffness_map"] = config["material"].get("stiffness_map") is not None
     basis.provenance["solver_choice"] = why
     return basis
 
