@@ -63,9 +63,11 @@ def cmd_calibrate(args) -> None:
 
 def cmd_reconstruct(args) -> None:
     from . import config as cfg
+    from .io.provenance import provenance
     from .measure import reconstruct
 
     rec = reconstruct.measure_neutral(args.rig, args.left, args.right, args.out, colmap=not args.no_colmap, log=_log,
+                                      attrs=provenance(args.settings),
                                       **cfg.arguments(args.settings, "measure_neutral"))
     _log(f"wrote {args.out}/neutral.ply and neutral.h5: {rec.valid.sum()} of {len(rec.valid)} grid points measured")
 
@@ -74,11 +76,12 @@ def cmd_track(args) -> None:
     import numpy as np
 
     from . import config as cfg
+    from .io.provenance import provenance
     from .measure import track
 
     take = Path(args.take)
     result = track.measure_take(args.rig, args.neutral, take / "left.png", take / "right.png", args.out, log=_log,
-                                **cfg.arguments(args.settings, "measure_take"))
+                                attrs=provenance(args.settings), **cfg.arguments(args.settings, "measure_take"))
     _log(f"wrote {args.out}: {result.valid.sum()} of {(~np.isnan(result.vertices[:, 0])).sum()} measured neutral "
          f"points tracked")
 
@@ -95,10 +98,11 @@ def cmd_repair(args) -> None:
 
 def cmd_transfer(args) -> None:
     from . import config as cfg
+    from .io.provenance import provenance
     from .surface import repair
 
     fraction = repair.transfer_file(args.surface, args.neutral, args.take_file, args.out, args.name,
-                                    **cfg.arguments(args.settings, "transfer_file"))
+                                    attrs=provenance(args.settings), **cfg.arguments(args.settings, "transfer_file"))
     _log(f"wrote {args.out}: {100 * fraction:.0f} % of the FE nodes measured")
 
 
@@ -140,12 +144,14 @@ def cmd_fit_model(args) -> None:
                          "pinned, mixed or free, comma-separated)")
     fit = model_fit.fit_model(vertices, faces, d.displacement, d.valid, d.expressions, config, ks=args.k,
                               n_modes=args.n_modes, boundaries=boundaries,
-                              max_evaluations=args.max_evaluations, log=_log)
+                              max_evaluations=args.max_evaluations, map_exponents=args.map_exponents, log=_log)
     model_fit.write_fragment(args.out, fit, source=f"{args.mesh}, {args.displacements}")
     _log(f"wrote {args.out}: thickness {fit.params['thickness_mm']:.4g} mm, soft ratio "
          f"{fit.params['soft_ratio']:.4g}, soft stiffness {fit.params['soft_stiffness']:.4g}, border "
          f"{fit.params['boundary']}; held-out-expression median error "
-         + ", ".join(f"k={k} {100 * e:.1f} %" for k, e in fit.cross_validated.items()))
+         + ", ".join(f"k={k} {100 * e:.1f} %" for k, e in fit.cross_validated.items())
+         + (f"; stiffness map, exponent {fit.stiffness_map['exponent']:g}" if fit.stiffness_map.get("exponent")
+            is not None else ""))
     if args.figure:
         ks = sorted(set(args.k) | {k for k in (5, 10, 20, 50, 100, 200) if k <= max(args.k)})
         curves = model_fit.compare(vertices, faces, d.displacement, d.valid,
@@ -200,7 +206,7 @@ def cmd_project(args) -> None:
     from .io.displacements import read_displacements
     from .io.modes import read_modes
 
-    config = cfg.load(args.config)
+    config = args.settings  # the options given on the command line over the config file: what runs is recorded
     out_kind = _coordinates_kind(args.out)  # refused before any work
     basis = read_modes(args.modes)
     d = read_displacements(args.displacements, n_vertices=len(basis.vertices))
@@ -212,8 +218,8 @@ def cmd_project(args) -> None:
         from .io.provenance import provenance
 
         write_coordinates(args.out, p, d.takes, basis.frequency_hz,
-                                 provenance(config, modes_mesh_sha256=basis.provenance["mesh_sha256"],
-                                            modes_file=str(args.modes), displacements_file=str(args.displacements)))
+                          provenance(config, modes_mesh_sha256=basis.provenance["mesh_sha256"],
+                                     modes_file=str(args.modes), displacements_file=str(args.displacements)))
     for take, r, v, c in zip(d.takes, p.residual, p.valid_fraction, p.condition):
         _log(f"{take}: residual {100 * r:.1f} %, valid {100 * v:.0f} %, condition {c:.3g}")
 
@@ -337,6 +343,18 @@ def _size(text: str) -> list[int]:
     return size
 
 
+OFF = "off"  # an option's word for a null config value (--jpeg off: lossless, over a preset too)
+
+
+def _int_or_off(text: str):
+    if text.lower() in (OFF, "none"):
+        return OFF
+    try:
+        return int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer or {OFF!r}, not {text!r}") from None
+
+
 def _shown(value) -> str:
     if isinstance(value, list) and len(value) == 2 and all(isinstance(v, int) for v in value):
         return f"{value[0]}x{value[1]}"
@@ -403,7 +421,8 @@ def parser() -> argparse.ArgumentParser:
     _setting(s, "--gamma", key="phantom.gamma", type=float, help="camera option: tone curve exponent (1 = linear)")
     _setting(s, "--contrast", key="phantom.contrast", type=float, help="camera option: contrast factor (1 = unchanged)")
     _setting(s, "--lens-blur", key="phantom.lens_blur_px", type=float, help="camera option: lens blur, Gaussian sigma px")
-    _setting(s, "--jpeg", key="phantom.jpeg_quality", type=int, help="camera option: JPEG quality 1-100 (none: lossless)")
+    _setting(s, "--jpeg", key="phantom.jpeg_quality", type=_int_or_off,
+             help="camera option: JPEG quality 1-100, or off (lossless)")
     _config_option(s, " (its face and phantom sections)")
     _setting(s, "--face", key="phantom.face",
              help="ict: the real face (ICT-FaceKit); procedural: the analytic face")
@@ -480,6 +499,11 @@ def parser() -> argparse.ArgumentParser:
                    help="border conditions to try, comma-separated (default: clamped,mixed,free)")
     _setting(s, "--max-evaluations", schema={"type": "integer", "minimum": 1, "maximum": 1000, "default": 16},
              type=int, help="models solved per border condition")
+    _setting(s, "--map-exponents", schema={"type": "array", "items": {"type": "number", "minimum": 0, "maximum": 3},
+                                           "default": [0.3, 0.5]},
+             type=float, nargs="*", default="0.3 0.5",
+             help="stiffness map exponents to try on top of the model found, each cross-validated by expression; "
+                  "the map is kept when it codes held-out expressions better (none given: no map)")
     _config_option(s)
     s.set_defaults(run=cmd_fit_model)
 
@@ -574,6 +598,9 @@ def _apply_settings(args) -> None:
             elif "default" in sub:
                 setattr(args, dest, sub["default"])
             continue
+        if value is OFF:
+            value = None
+            setattr(args, dest, None)
         cfg.check_value(value, sub, f"{flags} {_shown(value)}")
         if key is not None:
             _set(config, key, value)
