@@ -439,8 +439,8 @@ def write_fragment(path, fit: Fit, source: str = "") -> None:
              + ", ".join(f"k={k} {100 * e:.1f} %" for k, e in fit.cross_validated.items())]
     trial = fit.stiffness_map
     if trial:
-        lines.append(f"# stiffness map: {'exponent %g' % trial['exponent'] if trial['exponent'] is not None else 'none'}"
-                     f" (expressions held out in {trial['groups']} groups: "
+        chosen = "none" if trial["exponent"] is None else f"exponent {trial['exponent']:g}"
+        lines.append(f"# stiffness map: {chosen} (expressions held out in {trial['groups']} groups: "
                      + ", ".join(f"k={k} {100 * e:.1f} %" for k, e in trial["held_out"].items()) + "; without: "
                      + ", ".join(f"k={k} {100 * e:.1f} %" for k, e in trial["without"].items()) + ")")
     with replacing(path) as tmp:
