@@ -147,6 +147,7 @@ def test_laplace_beltrami_reference_is_area_orthonormal():
     assert np.all(S[:, border_vertices(f)] == 0.0)
 
 
+@pytest.mark.slow  # half a minute: the repair stage and the transfer of every field
 @pytest.mark.skipif(not KIT.is_file(), reason="the ICT-FaceKit data (../shared/data) is absent")
 def test_kit_fields_on_the_repaired_surface():
     from facemodes.surface import facekit
@@ -245,7 +246,8 @@ def test_a_stiffness_factor_scales_the_frequencies_by_its_square_root():
     assert np.allclose(b.frequency_hz, 2 * a.frequency_hz, rtol=1e-8)
 
 
-@pytest.mark.parametrize("nodes", [3000, pytest.param(1500, marks=pytest.mark.slow)])
+@pytest.mark.slow  # a minute or two: the repair stage on a real-face actor, twice
+@pytest.mark.parametrize("nodes", [3000, 1500])
 def test_fe_surface_of_a_real_face_actor_closes_its_openings(nodes):
     """The coding bench's real-face path: a phantom actor's neutral repaired as the raw kit is (eyes, mouth closed).
     At 3,000 nodes pymeshlab's hole closing made a 0 degree triangle beside the mouth, at 1,500 a hole of three
