@@ -155,7 +155,7 @@ def write_animation(folder, vertices, faces, displacement, frames: int = 12, nam
     import meshio
 
     from ..io.figure import pyplot
-    from .figures import face_frame
+    from .figures import face_frame, front_to_back
 
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
@@ -181,6 +181,7 @@ def write_animation(folder, vertices, faces, displacement, frames: int = 12, nam
     from matplotlib.animation import FuncAnimation, PillowWriter
 
     frame = face_frame(vertices)
+    drawn = front_to_back(vertices, np.asarray(faces), frame)  # the nearest surface on top (the nose's sides)
     magnitude = np.linalg.norm(displacement, axis=1)
     fig, ax = plt.subplots(figsize=(3.6, 4.4))
     ax.set_axis_off()
@@ -189,7 +190,7 @@ def write_animation(folder, vertices, faces, displacement, frames: int = 12, nam
         ax.clear()
         ax.set_axis_off()
         xy = (vertices + steps[i] * displacement - vertices.mean(axis=0)) @ frame[:2].T
-        ax.tripcolor(xy[:, 0], xy[:, 1], faces, steps[i] * magnitude, shading="gouraud", cmap="magma",
+        ax.tripcolor(xy[:, 0], xy[:, 1], drawn, steps[i] * magnitude, shading="gouraud", cmap="magma",
                      vmin=0, vmax=max(magnitude.max(), 1e-9))
         ax.set_aspect("equal")
         ax.set_title(f"{name}: {100 * steps[i]:.0f} %" + (f"\n{note}" if note else ""), fontsize=9)
@@ -226,9 +227,12 @@ def _lambert(moved, faces, frame) -> np.ndarray:
 
 def _draw(ax, vertices, faces, frame, values, displacement=None, cmap="gray", vmin=0.0, vmax=1.0):
     """The front view of the (moved) surface coloured by per-vertex `values`; the neutral's centre stays put."""
+    from .figures import front_to_back
+
     moved = vertices if displacement is None else vertices + displacement
     xy = (moved - vertices.mean(axis=0)) @ frame[:2].T
-    art = ax.tripcolor(xy[:, 0], xy[:, 1], faces, values, shading="gouraud", cmap=cmap, vmin=vmin, vmax=vmax)
+    drawn = front_to_back(vertices, np.asarray(faces), frame)  # the nearest surface on top (the nose's sides)
+    art = ax.tripcolor(xy[:, 0], xy[:, 1], drawn, values, shading="gouraud", cmap=cmap, vmin=vmin, vmax=vmax)
     ax.set_aspect("equal")
     ax.set_axis_off()
     return art
@@ -339,11 +343,12 @@ def plot_fields(path, vertices, faces, avatar: Avatar, displacement=None, valid=
     import matplotlib.tri as mtri
 
     from ..io.figure import pyplot, save_figure
-    from .figures import face_frame
+    from .figures import face_frame, front_to_back
 
     plt = pyplot()
     frame = face_frame(vertices)
     xy = (vertices - vertices.mean(axis=0)) @ frame[:2].T
+    faces = front_to_back(vertices, np.asarray(faces), frame)  # the nearest surface on top (the nose's sides)
     synthesised = avatar.displacement
     panels = []  # per row: (title, field magnitude, nodes shown) triples for field, synthesised, error
     for e, name in enumerate(avatar.expressions):
