@@ -171,17 +171,8 @@ def stiffness_map_held_out(args, v, f, d, valid, expr, areas, ks, base):
                                                          ks)[0],
             "Laplace-Beltrami reference": model_fit.errors_by_order(lb, lb_m, d, valid, areas, ks)[0]}
     for exponent in args.map_exponents:
-        label = f"default + stiffness map, exponent {exponent:g}"
-        held[label] = np.zeros((len(d), len(ks)))
-        for g in range(args.folds):
-            train, test = folds != g, folds == g
-            factor = model_fit.stiffness_map(v, f, default, d[train], valid[train], args.map_k, exponent)
-            b = fem.build_modal_basis(v, f, model_fit.with_stiffness_map(base, v, f, factor), n_modes=args.modes,
-                                      solver="scipy")
-            held[label][test] = model_fit.errors_by_order(b.shapes, b.mass_translational, d[test], valid[test], areas,
-                                                          ks)[0]
-            print(f"  {label}, group {g + 1} of {args.folds}: factor {factor.min():.3g}-{factor.max():.3g}",
-                  flush=True)
+        held[f"default + stiffness map, exponent {exponent:g}"] = model_fit.stiffness_map_held_out(
+            v, f, d, valid, folds, base, default, ks, args.modes, args.map_k, exponent)
     print(f"stiffness map from the other expressions' fields ({args.folds} groups of expressions, each coded by "
           f"the map the others made; residual at k = {args.map_k}), median relative error, area norm (%), all "
           f"{len(d)} fields held out once:")

@@ -214,6 +214,21 @@ def stiffness_map(vertices, faces, basis, fields, valid, k: int = 50, exponent: 
     return np.exp(log_factor - log_factor.mean())
 
 
+def stiffness_map_held_out(vertices, faces, fields, valid, groups, config, basis, ks, n_modes, k, exponent):
+    """Relative area-norm error (takes, len(ks)) by mode order of each take coded by the model `config` with the
+    stiffness map the takes of the other groups made (`groups`: a group label per take; the map from their residual
+    on the first k modes of `basis`, config's own)."""
+    areas = vertex_areas(vertices, faces)
+    held = np.zeros((len(fields), len(ks)))
+    for g in np.unique(groups):
+        train, test = groups != g, groups == g
+        factor = stiffness_map(vertices, faces, basis, fields[train], valid[train], k, exponent)
+        mapped = basis_for(vertices, faces, with_stiffness_map(config, vertices, faces, factor), n_modes)
+        held[test] = errors_by_order(mapped.shapes, mapped.mass_translational, fields[test], valid[test], areas,
+                                     ks)[0]
+    return held
+
+
 def with_stiffness_map(config: dict, vertices, faces, factor, exponent: float | None = None) -> dict:
     """The configuration with `factor` as its material.stiffness_map (the regions stay)."""
     cfg = copy.deepcopy(config)
@@ -374,13 +389,7 @@ def _fit_stiffness_map(vertices, faces, fields, valid, expressions, cfg, ks, n_m
     medians = lambda errors: {kk: float(np.median(errors[:, j])) for j, kk in enumerate(ks)}
     chosen, chosen_objective, chosen_errors = None, objective(plain), plain
     for exponent in exponents:
-        held = np.zeros_like(plain)
-        for g in range(groups):
-            train, test = labels != g, labels == g
-            factor = stiffness_map(vertices, faces, basis, fields[train], valid[train], k, exponent)
-            mapped = basis_for(vertices, faces, with_stiffness_map(cfg, vertices, faces, factor), n_modes)
-            held[test] = errors_by_order(mapped.shapes, mapped.mass_translational, fields[test], valid[test], areas,
-                                         ks)[0]
+        held = stiffness_map_held_out(vertices, faces, fields, valid, labels, cfg, basis, ks, n_modes, k, exponent)
         say(f"  stiffness map, exponent {exponent:g}, residual at k={k}, {groups} groups of expressions held out: "
             + ", ".join(f"k={kk} {100 * e:.1f} %" for kk, e in medians(held).items())
             + " (without: " + ", ".join(f"k={kk} {100 * e:.1f} %" for kk, e in medians(plain).items()) + ")")
