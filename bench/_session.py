@@ -17,15 +17,17 @@ def one_take(size, face_model="procedural"):
     return images, rig, face_R, face_t
 
 
-def session(size, expressions, face_model="ict", seed=0):
+def session(size, expressions, face_model="ict", seed=0, pixel_samples=phantom.PIXEL_SAMPLES):
     """One actor's neutral and one take of each expression: images {neutral_left, ..., <expression>_left, ...}, the
     true rig, face_R, face_t, and the truth: {shape (accuracy.actor_truth), fields: {expression: points_left -> true
     displacement (mm)}}, on the real face also mesh (true neutral vertices in the left frame, faces) and
-    displacement {expression: per vertex}."""
+    displacement {expression: per vertex}. pixel_samples: the real face's texture samples per pixel and axis
+    (phantom.write_dataset)."""
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         phantom.write_dataset(tmp, seed=seed, actors=1, takes=1, image_size=size, n_boards=3, chessboard=False,
-                              expression_names=tuple(expressions), face_model=face_model)
+                              expression_names=tuple(expressions), face_model=face_model,
+                              pixel_samples=pixel_samples)
         read = lambda q: cv2.imread(str(tmp / "actors" / "actor1" / q), cv2.IMREAD_GRAYSCALE)
         images = {"neutral_left": read("neutral/left.png"), "neutral_right": read("neutral/right.png")}
         for e in expressions:

@@ -77,7 +77,8 @@ def real_face(rig, rays, size, t_rays, repeat):
     print(f"per camera (rays):                       {t_rays:6.2f} s")
     print(f"per actor (neutral, solid speckle):      {t_actor:6.2f} s")
     print(f"per take (expression vertices):          {t_take:6.2f} s")
-    print(f"per image (ray-triangle casting, shading): {t_image:6.2f} s")
+    print(f"per image (ray-triangle casting, shading, {phantom.PIXEL_SAMPLES}x{phantom.PIXEL_SAMPLES} speckle samples per pixel): "
+          f"{t_image:6.2f} s")
     print(f"one image of a take, its share of the take included: {t_image + t_take / 2:6.2f} s")
 
 
@@ -94,10 +95,11 @@ def main():
         corners(size, args.boards)
         return
     rig = phantom.make_rig(0, size)
-    t_rays, rays = best(lambda: rig.left.rays(size), args.repeat)
-    if args.face == "ict":
+    if args.face == "ict":  # its texture averaged over every pixel's area, as the phantom renders it
+        t_rays, rays = best(lambda: rig.left.pixel_rays(size, phantom.PIXEL_SAMPLES), args.repeat)
         real_face(rig, rays, size, t_rays, args.repeat)
         return
+    t_rays, rays = best(lambda: rig.left.rays(size), args.repeat)
     shape = face.actor_shape(1)
     t_neutral, neutral = best(lambda: phantom.face_grids(shape), args.repeat)
     t_texture, albedo = best(lambda: phantom.speckle_texture(shape, 1), args.repeat)

@@ -7,6 +7,7 @@ from pathlib import Path
 import cv2
 import h5py
 import numpy as np
+import scipy.ndimage as ndi
 import pytest
 
 from facemodes.capture import face, ict_face, phantom
@@ -219,6 +220,35 @@ def test_real_face_speckle_moves_with_the_skin(real_face):
     b = phantom.render_mesh(rig, rig.left, moved, speckle, rays, np.random.default_rng(1))
     cheek = neutral[np.argmin(np.linalg.norm(neutral[:, :2] - [-40.0, -25.0], axis=1))]  # the actor's right cheek
     assert_speckle_follows(rig, a, b, cheek, shift, zncc_min=0.9)
+
+
+def test_the_real_face_is_averaged_over_each_pixels_area(real_face):
+    """render_mesh with 2 x 2 parts per pixel against the same face rendered four times, at each part's centre
+    (cameras whose pixel grid is shifted there), and averaged: on the skin they agree within the 8-bit rounding,
+    where the centre's sample alone differs by several grey levels (aliasing). Where the nose's outline crosses a
+    pixel the parts take the nearer triangle's texture (0.3 % of the skin's pixels here)."""
+    from dataclasses import replace
+
+    rig, k, neutral, speckle, rays = real_face
+    surface = phantom.MeshSurface.of(neutral, k.faces)
+    cam = rig.right  # it sees the face's side steeply: the speckle is compressed there
+    area = phantom.render_mesh(rig, cam, surface, speckle, cam.pixel_rays(rig.image_size, 2), noise=0).astype(float)
+    parts = []
+    for ox in (-0.25, 0.25):
+        for oy in (-0.25, 0.25):
+            K = cam.K.copy()
+            K[0, 2], K[1, 2] = K[0, 2] - ox, K[1, 2] - oy  # its pixel (x, y) is the original's (x + ox, y + oy)
+            shifted = replace(cam, K=K)
+            parts.append(phantom.render_mesh(rig, shifted, surface, speckle, shifted.rays(rig.image_size), noise=0))
+    brute = np.mean(parts, axis=0)
+    centre = phantom.render_mesh(rig, cam, surface, speckle, cam.rays(rig.image_size), noise=0).astype(float)
+    # Skin: a local mean over 35 grey levels (the background and openings are 13-26), outlines left out.
+    skin = ndi.binary_erosion(ndi.uniform_filter(brute, 7) > 35, iterations=4)
+    assert skin.mean() > 0.1
+    off, aliased = np.abs(area - brute)[skin], np.abs(centre - brute)[skin]
+    assert np.percentile(off, 95) <= 1.0  # the 8-bit rounding of five images, and no more
+    assert (off > 5).mean() < 0.01  # the outlines
+    assert np.percentile(aliased, 95) > 3 * np.percentile(off, 95)
 
 
 def test_a_blink_closes_the_eyes_and_a_jaw_drop_opens_the_mouth(real_face):

@@ -28,6 +28,11 @@ from ..io.board import Board
 from ..io.header import write_header
 from ..io.mesh import vertex_normals
 
+# A sensor integrates the light over each pixel's area. Sampled at the pixel's centre alone, the speckle aliases
+# where the skin is foreshortened (the face's sides in the other camera), which biased the matches there and set
+# the real face's error floor (docs/benchmarks.md). The real face's texture is averaged over PIXEL_SAMPLES x
+# PIXEL_SAMPLES points of every pixel.
+PIXEL_SAMPLES = 2
 COARSE = 3  # expression fields are evaluated on a grid this many times coarser, then upsampled
 GRID_MM = 0.15  # spacing of the face-frame grids that hold the surface, its material coordinates and texture
 # Face frame (x actor's left, y up, z toward the viewer) -> left camera (x right, y down, z forward): the actor
@@ -52,10 +57,10 @@ class Camera:
         return cv2.projectPoints(np.asarray(X, float).reshape(-1, 1, 3), rvec, self.T.astype(float), self.K,
                                  self.dist)[0].reshape(-1, 2)
 
-    def rays(self, size, offsets=(0.0,)) -> np.ndarray:
-        """Unit ray directions (h, w, 3) in the left frame through every pixel centre (+ offset, px)."""
+    def rays(self, size, offset=(0.0, 0.0)) -> np.ndarray:
+        """Unit ray directions (h, w, 3) in the left frame through every pixel centre (+ offset (x, y), px)."""
         w, h = size
-        xs, ys = np.meshgrid(np.arange(w, dtype=float), np.arange(h, dtype=float))
+        xs, ys = np.meshgrid(np.arange(w, dtype=float) + offset[0], np.arange(h, dtype=float) + offset[1])
         pts = np.stack([xs.ravel(), ys.ravel()], axis=1).reshape(-1, 1, 2)
         crit = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 20, 1e-10)
         norm = cv2.undistortPoints(pts, self.K, self.dist, None, np.eye(3), np.eye(3), crit).reshape(-1, 2)
@@ -66,6 +71,17 @@ class Camera:
         d = np.column_stack([norm, np.ones(len(norm))]) @ self.R  # camera -> left frame: R^T d
         d /= np.linalg.norm(d, axis=1)[:, None]
         return d.reshape(h, w, 3)
+
+    def pixel_rays(self, size, samples: int) -> "PixelRays":
+        """The rays through every pixel's centre and through the centres of its samples x samples parts."""
+        parts = [((i + 0.5) / samples - 0.5, (j + 0.5) / samples - 0.5) for j in range(samples) for i in range(samples)]
+        return PixelRays(self.rays(size), np.stack([self.rays(size, o) for o in parts]))
+
+
+@dataclass
+class PixelRays:
+    centre: np.ndarray  # (h, w, 3) unit directions, left frame
+    parts: np.ndarray  # (k, h, w, 3): through the centres of k equal parts of every pixel
 
 
 def distort(xy: np.ndarray, dist: np.ndarray) -> np.ndarray:
@@ -466,16 +482,41 @@ def render_mesh(rig: Rig, camera: Camera, surface: MeshSurface, speckle: SolidSp
                 noise: float = 1.0) -> np.ndarray:
     """One camera's 8-bit image of the real face: the first triangle along every pixel's ray (self-occlusion by
     nose, brows and lips included), the speckle of its material point, diffuse shading with the interpolated
-    normal; the eye and mouth openings, the mesh's back and the background dark and untextured."""
-    rays = camera.rays(rig.image_size) if rays is None else rays
+    normal; the eye and mouth openings, the mesh's back and the background dark and untextured.
+
+    rays: camera.pixel_rays(image_size, s) (PIXEL_SAMPLES by default), or camera.rays(image_size) for the speckle
+    at the pixels' centres alone. With parts, the speckle is averaged over them: each part's ray meets the plane of
+    the triangle the centre's ray met, and the material point there is that triangle's (extrapolated a fraction of
+    a pixel past its edge, where the smooth mesh's next triangle nearly agrees; an outline stays sampled at the
+    centre)."""
+    if rays is None:
+        rays = camera.pixel_rays(rig.image_size, PIXEL_SAMPLES)
+    centre, parts = (rays.centre, rays.parts) if isinstance(rays, PixelRays) else (rays, None)
     w, h = rig.image_size
     xs, ys = np.meshgrid(np.arange(w, dtype=float), np.arange(h, dtype=float))
     V = surface.vertices @ rig.face_R.T + rig.face_t
-    tri, b, _, front = first_hits(camera, V, surface.faces, rays.reshape(-1, 3), np.column_stack([xs.ravel(), ys.ravel()]))
+    tri, b, _, front = first_hits(camera, V, surface.faces, centre.reshape(-1, 3), np.column_stack([xs.ravel(), ys.ravel()]))
     seen = np.flatnonzero(front)
     f, bb = surface.faces[tri[seen]], b[seen]
-    at = lambda values: np.einsum("ij,ijk->ik", bb, values[f])  # barycentric interpolation
-    albedo = speckle.albedo(at(surface.material), at(surface.material_normals))
+    at = lambda values, weights=bb: np.einsum("ij,ijk->ik", weights, values[f])  # barycentric interpolation
+    normals = at(surface.material_normals)
+    if parts is None:
+        albedo = speckle.albedo(at(surface.material), normals)
+    else:
+        v0 = V[f[:, 0]]
+        e1, e2 = V[f[:, 1]] - v0, V[f[:, 2]] - v0
+        n = np.cross(e1, e2)
+        gram = np.stack([np.einsum("ij,ij->i", e1, e1), np.einsum("ij,ij->i", e1, e2), np.einsum("ij,ij->i", e2, e2)])
+        det = gram[0] * gram[2] - gram[1] ** 2
+        s_ = v0 - camera.centre
+        albedo = np.zeros(len(seen))
+        for part in parts:
+            r = part.reshape(-1, 3)[seen]
+            q = (np.einsum("ij,ij->i", n, s_) / np.einsum("ij,ij->i", n, r))[:, None] * r - s_  # on the plane, from v0
+            a, c = np.einsum("ij,ij->i", q, e1), np.einsum("ij,ij->i", q, e2)
+            u, v = (gram[2] * a - gram[1] * c) / det, (gram[0] * c - gram[1] * a) / det
+            albedo += speckle.albedo(at(surface.material, np.column_stack([1 - u - v, u, v])), normals)
+        albedo /= len(parts)
     nd = at(vertex_normals(surface.vertices, surface.faces))
     nd /= np.linalg.norm(nd, axis=1, keepdims=True)
     light = np.array([0.3, 0.5, 1.0]) / np.linalg.norm([0.3, 0.5, 1.0])  # face frame: from above, in front
@@ -576,14 +617,16 @@ def write_dataset(out, seed=default("phantom.seed"), actors=2, takes=default("ph
                   n_boards=default("phantom.boards"), expression_names=tuple(default("phantom.expressions")),
                   variation=default("phantom.variation"), chessboard=True,
                   head_motion_deg=default("phantom.head_motion_deg"), head_motion_mm=default("phantom.head_motion_mm"),
-                  log=None, face_model=default("phantom.face"), expression_shapes=None, camera=None) -> None:
+                  log=None, face_model=default("phantom.face"), expression_shapes=None, camera=None,
+                  pixel_samples: int = PIXEL_SAMPLES) -> None:
     """A capture session as a real rig writes it (layout in docs/phantom.md) and DIR/truth.h5. `actors`: a count
     (actor1, actor2, ...) or a list of names. head_motion_deg/mm: a rigid head motion per take of that size (off
     by default); the truth's displacement then includes it, and the motion is stored beside it. face_model: "ict"
     (the real face, facemodes.ict_face; `expression_shapes` adds expressions {name: {kit shape: weight}}) or
     "procedural" (facemodes.face and facemodes.expressions: a simple, exactly known surface). camera: a
     camera_effects.CameraEffects (vignetting, gamma, contrast, lens blur, noise, JPEG; off by default) applied to
-    every image."""
+    every image. pixel_samples: the real face's texture averaged over pixel_samples^2 points of every pixel (1: at
+    its centre alone, as the phantom rendered it until this option: docs/benchmarks.md compares them)."""
     if face_model not in ("ict", "procedural"):
         raise ValueError(f"phantom face must be ict or procedural, not {face_model!r}")
     for name in expression_names:  # refuse an unknown expression before writing anything
@@ -624,6 +667,7 @@ def write_dataset(out, seed=default("phantom.seed"), actors=2, takes=default("ph
         f.attrs["variation"], f.attrs["head_motion_deg"], f.attrs["head_motion_mm"] = variation, head_motion_deg, head_motion_mm
         f.attrs["expressions"] = list(expression_names)
         f.attrs["face"] = face_model
+        f.attrs["pixel_samples"] = pixel_samples if face_model == "ict" else 1
         if face_model == "ict":
             f["identity_modes"] = np.array(ict_face.kit().identity_names, dtype=h5py.string_dtype())
             f["expression_shapes"] = np.array(ict_face.kit().expression_names, dtype=h5py.string_dtype())
@@ -662,9 +706,12 @@ def write_dataset(out, seed=default("phantom.seed"), actors=2, takes=default("ph
                 bar.update()
             say(f"{folder}: {len(poses)} board poses")
         names = [f"actor{a}" for a in range(1, actors + 1)] if isinstance(actors, int) else list(actors)
+        if face_model == "ict":  # the real face's texture is averaged over every pixel's area
+            face_rays = {side: cam.pixel_rays(image_size, pixel_samples) if pixel_samples > 1 else rays[side]
+                         for side, cam in cams.items()}
         for a, actor in enumerate(names, start=1):
             if face_model == "ict":
-                _write_ict_actor(f, out, rig, cams, rays, rng, seed, a, actor, expression_names, takes, variation,
+                _write_ict_actor(f, out, rig, cams, face_rays, rng, seed, a, actor, expression_names, takes, variation,
                                  noise, head_motion_deg, head_motion_mm, expression_shapes, shoot)
                 bar.update(1 + len(expression_names) * takes)
                 say(f"{actor}: neutral and {len(expression_names) * takes} takes (real face)")
