@@ -25,6 +25,13 @@ class Reconstruction:
     seed_report: dict | None = None  # the disparity ranges searched (sgbm_seed)
     coverage: dict | None = None  # the face region and how much of it was measured (face_coverage)
     uncertainty: np.ndarray | None = None  # (n,) px: each match's standard uncertainty along the rows (inf: none)
+    # (n, 2) rectified left px: the centre of each point's subset where it is not the point itself (a point at the
+    # skin's edge is matched with a subset moved onto the skin); None: every subset centred on its point.
+    centres: np.ndarray | None = None
+
+    def subset_centres(self) -> np.ndarray:
+        """Each grid point's subset centre (n, 2), rectified left px: `centres`, or the points themselves."""
+        return self.pixels if self.centres is None else self.centres
 
 
 def grid_mesh(valid: np.ndarray, grid_shape: tuple) -> np.ndarray:
@@ -82,6 +89,8 @@ def write_neutral(directory, rec: Reconstruction, left_image: np.ndarray, attrs:
                 f.create_dataset(name, data=getattr(rec, name), track_times=False)
             if rec.uncertainty is not None:  # tracking weighs a displacement by both its ends' certainty
                 f.create_dataset("uncertainty", data=np.asarray(rec.uncertainty, float), track_times=False)
+            if rec.centres is not None:  # tracking matches each point with the subset its neutral was measured with
+                f.create_dataset("subset_centres", data=np.asarray(rec.centres, float), track_times=False)
         write_surface(folder / "neutral.ply", vertices, faces)
         if not cv2.imwrite(str(folder / "left.png"), left_image):
             raise OSError(f"{directory / 'left.png'}: could not write the image")
@@ -106,6 +115,8 @@ def read_neutral(directory) -> tuple[Reconstruction, np.ndarray]:
             grid_shape = tuple(int(v) for v in f.attrs["grid_shape"])
             if "uncertainty" in f:  # files written before it have none
                 data["uncertainty"] = f["uncertainty"][()]
+            if "subset_centres" in f:  # likewise; without it every subset is centred on its point
+                data["centres"] = f["subset_centres"][()]
     except (OSError, KeyError) as exc:
         raise MeasurementError(f"{path}: not a readable neutral file ({exc})") from exc
     left = cv2.imread(str(directory / "left.png"), cv2.IMREAD_GRAYSCALE)

@@ -15,7 +15,7 @@ import scipy.ndimage as ndi
 
 @dataclass
 class Match:
-    position: np.ndarray  # (S, 2) matched position in the deformed image of each subset centre
+    position: np.ndarray  # (S, 2) matched position in the deformed image of each subset centre (or icgn's `at`)
     warp: np.ndarray  # (S, 3, 3) the affine part of each subset's warp
     znssd: np.ndarray  # (S,) final ZNSSD, 0 (perfect) to 4; the correlation coefficient is 1 - znssd / 2
     iterations: np.ndarray  # (S,)
@@ -46,7 +46,7 @@ def _basis(ex, ey, terms):
 
 
 def icgn(reference, deformed, centres, initial, radius=10, max_iterations=40, tol=1e-3, shape="affine",
-         reference_spline=None, deformed_spline=None, reference_knots=None) -> Match:
+         reference_spline=None, deformed_spline=None, reference_knots=None, at=None) -> Match:
     """Refine subset matches: `centres` (S, 2) in `reference`, `initial` (S, 2) guesses of where they are in
     `deformed` (e.g. from SGBM or a coarse flow), or an earlier Match of the same centres to go on from. Subsets
     are (2 radius + 1)^2 pixels.
@@ -60,7 +60,9 @@ def icgn(reference, deformed, centres, initial, radius=10, max_iterations=40, to
     update and the result refitted to the shape function on a 5 x 5 grid of the subset, which is exact at
     convergence (the update vanishes there). Converged when the update moves no pixel of the subset by more than
     `tol` px. reference_spline, deformed_spline, reference_knots: spline() and knots_of() of the images, for callers
-    that match many chunks or stages against the same images and compute them once.
+    that match many chunks or stages against the same images and compute them once. at: offsets (S, 2) px from
+    the centres of the points whose match `position` and `uncertainty` report (the warp evaluated there: a subset
+    off-centre from its point, as at the edge of the skin); `parameters` stay those about the subsets' centres.
     """
     terms = {"affine": 3, "quadratic": 6}.get(shape)
     if terms is None:
@@ -81,7 +83,8 @@ def icgn(reference, deformed, centres, initial, radius=10, max_iterations=40, to
     if np.array_equal(centres, np.rint(centres)):
         knots = knots_of(f_coef) if reference_knots is None else reference_knots
     # In chunks: the steepest-descent images take 2 terms (2 radius + 1)^2 doubles per subset.
-    chunks = [_icgn(f_coef, g_coef, centres[c], start[c], radius, max_iterations, tol, terms, knots)
+    at = np.zeros_like(centres) if at is None else np.asarray(at, float).reshape(-1, 2)
+    chunks = [_icgn(f_coef, g_coef, centres[c], start[c], radius, max_iterations, tol, terms, knots, at[c])
               for c in np.array_split(np.arange(len(centres)), max(1, -(-len(centres) // 2000)))]
     return Match(*(np.concatenate([getattr(m, k) for m in chunks]) for k in
                    ("position", "warp", "znssd", "iterations", "converged", "parameters", "uncertainty")))
@@ -100,7 +103,7 @@ def knots_of(coefficients):
     return value, dx, dy
 
 
-def _icgn(f_coef, g_coef, centres, start, radius, max_iterations, tol, terms, knots=None) -> Match:
+def _icgn(f_coef, g_coef, centres, start, radius, max_iterations, tol, terms, knots=None, at=None) -> Match:
     S = len(centres)
     r = np.arange(-radius, radius + 1, dtype=float)
     ex, ey = np.meshgrid(r, r)
@@ -172,9 +175,15 @@ def _icgn(f_coef, g_coef, centres, start, radius, max_iterations, tol, terms, kn
     # iteration count.
     residual = f0 - f_norm / g_norm * g0
     variance = (residual**2).sum(1) / max(1, len(ex) - 2 * terms - 2)
-    uncertainty = np.sqrt(np.maximum(np.column_stack([H_inv[:, 0, 0], H_inv[:, terms, terms]]), 0) * variance[:, None])
+    # At an offset from the centre: the shape function's value there, b^T p, whose variance is b^T H^-1 b.
+    at = np.zeros((S, 2)) if at is None else at
+    b = _basis(at[:, 0], at[:, 1], terms)  # (S, terms)
+    var_u = np.einsum("si,sij,sj->s", b, H_inv[:, :terms, :terms], b)
+    var_v = np.einsum("si,sij,sj->s", b, H_inv[:, terms:, terms:], b)
+    uncertainty = np.sqrt(np.maximum(np.column_stack([var_u, var_v]), 0) * variance[:, None])
     warp = np.tile(np.eye(3), (S, 1, 1))
     warp[:, 0, :] = np.stack([1 + pu[:, 1], pu[:, 2], pu[:, 0]], 1)
     warp[:, 1, :] = np.stack([pv[:, 1], 1 + pv[:, 2], pv[:, 0]], 1)
-    return Match(centres + np.column_stack([pu[:, 0], pv[:, 0]]), warp, znssd, iterations, ~active,
+    position = centres + at + np.column_stack([(b * pu).sum(1), (b * pv).sum(1)])
+    return Match(position, warp, znssd, iterations, ~active,
                  np.concatenate([pu, pv], axis=1), uncertainty)

@@ -10,7 +10,10 @@ quadratic; ZNSSD; bicubic B-spline: facemodes.correlation). A point whose subset
 correlation is poor (ZNCC below `zncc_min`), whose refinement did not converge, that moved far from its seed or
 whose surface point is far less certain than the pair's others (UNCERTAINTY_FACTOR, surface_uncertainty) is
 masked, not invented. Points SGBM left unseeded or whose match failed are matched again from a valid neighbour's
-warp, growing outward (reliability-guided, Pan 2009). Output in the left camera's frame, mm.
+warp, growing outward (reliability-guided, Pan 2009). With shift=True (off by default: on the real face it
+measured points in the lips' slit, docs/benchmarks.md), a point on textured skin whose subset reaches past the
+skin's edge (the outline, eyes, brows, lips) is matched with a subset moved onto the skin, its position that
+subset's warp evaluated at the point (edge_centres). Output in the left camera's frame, mm.
 """
 
 from __future__ import annotations
@@ -97,7 +100,7 @@ def sgbm_seed(left_r: np.ndarray, right_r: np.ndarray, rect: Rectification, near
 # Why a grid point is not valid, the first check it failed (Reconstruction.status).
 STATUS = ("valid", "untextured", "no disparity seed", "not converged", "low correlation", "far from its seed",
           "off the epipolar row", "untextured in the right image", "across an opening",
-          "uncertain", "poor correlation for its neighbours")
+          "uncertain", "poor correlation for its neighbours", "off the row at the edge")
 
 # An opening (the slit between parted lips, a closed eye's lid line) is a thin band without texture that a subset's
 # quarters miss: its centre then looks through the gap at no surface, and its match bridges the gap with a high
@@ -258,6 +261,21 @@ GROWTH_ROUNDS = 40
 # drifted from it (its start was wrong). Untextured, across an opening or off the row: the images' fault, not the
 # start's.
 _REGROW = ("no disparity seed", "not converged", "low correlation", "far from its seed", "uncertain")
+# Why a point's subset may be moved onto the skin (edge_centres): it reaches past the skin's edge.
+_EDGE = ("untextured", "untextured in the right image", "across an opening")
+
+
+# A point on textured skin whose subset reaches past the skin's edge (the outline, eyes, brows, lips) is matched
+# with a subset moved onto the skin, up to radius - 1 px away (edge_centres), and its position is that subset's
+# warp evaluated at the point: an extrapolation. A moved subset is held to stay on the skin: its untextured
+# regions wider than 5 px (across_opening) may cover EDGE_OPENING_AREA of it, not OPENING_AREA, in either image
+# (a subset partly over the outline's background follows the outline, and its warp at the point is off by up to
+# a pixel). Rectified images have no vertical displacement anywhere, so the change of the warp's vertical part
+# between the subset's centre and its point is the extrapolation's own error, seen where the truth is known; the
+# point is kept when it is under EDGE_ROW_DRIFT_PX (the horizontal one, the disparity, is of the same order:
+# docs/benchmarks.md, the rigs).
+EDGE_OPENING_AREA = 0.05
+EDGE_ROW_DRIFT_PX = 0.015
 
 
 def _shifted_warp(parameters: np.ndarray, dx: np.ndarray, dy: np.ndarray) -> np.ndarray:
@@ -299,11 +317,55 @@ def _grow_from(valid: np.ndarray, candidates: np.ndarray, zncc: np.ndarray, grid
     return best
 
 
+def edge_centres(pixels: np.ndarray, radius: int, left_std: np.ndarray, right_std: np.ndarray,
+                 open_left: np.ndarray, open_right: np.ndarray, seed: np.ndarray) -> np.ndarray:
+    """For grid points (n, 2) whose subsets reach past the skin's edge: the nearest subset centres (n, 2; whole px,
+    up to radius - 1 px away along x and y, so that the subset still holds its point) whose subsets stay on the
+    skin: every quarter textured (left_std, the local grey-level deviation over radius + 1 px, above TEXTURE_MIN)
+    in the left image and, where the SGBM `seed` puts it, in the right one (right_std), and untextured regions
+    (open_left, open_right: untextured_lines) covering under EDGE_OPENING_AREA of it in both. A point with no such
+    centre keeps its own."""
+    h, w = left_std.shape
+    half = radius // 2 + 1
+    reach = radius - 1  # the farthest move: its point stays inside the subset
+    margin = radius + 3  # the moved subset stays in the image, with its spline's margin
+    x, y = pixels[:, 0].astype(int), pixels[:, 1].astype(int)
+    sample = lambda image, xx, yy: image[np.clip(yy, 0, h - 1), np.clip(xx, 0, w - 1)]
+
+    def fits(ox, oy, among):
+        cx, cy = x[among] + ox, y[among] + oy
+        out = (cx >= margin) & (cx < w - margin) & (cy >= margin) & (cy < h - margin)
+        d = sample(seed, cx, cy)
+        rx = np.rint(cx - np.nan_to_num(d)).astype(int)
+        seeded = np.isfinite(d)
+        for dy in (-half, half):
+            for dx in (-half, half):
+                out &= sample(left_std, cx + dx, cy + dy) > TEXTURE_MIN
+                out &= ~seeded | ((rx + dx >= 0) & (rx + dx < w) & (sample(right_std, rx + dx, cy + dy) > TEXTURE_MIN))
+        check = np.flatnonzero(out)
+        out[check] = ~across_opening(open_left, np.column_stack([cx[check], cy[check]]), radius, EDGE_OPENING_AREA)
+        check = check[out[check] & seeded[check]]
+        out[check] = ~across_opening(open_right, np.column_stack([rx[check], cy[check]]), radius, EDGE_OPENING_AREA)
+        return out
+
+    centres = pixels.copy()
+    todo = np.arange(len(pixels))
+    offsets = sorted(((ox, oy) for ox in range(-reach, reach + 1) for oy in range(-reach, reach + 1) if ox or oy),
+                     key=lambda o: (o[0] ** 2 + o[1] ** 2, o))
+    for ox, oy in offsets:  # the nearest first
+        if not len(todo):
+            break
+        hit = fits(ox, oy, todo)
+        centres[todo[hit]] += (ox, oy)
+        todo = todo[~hit]
+    return centres
+
+
 def reconstruct(rig: dict, left: np.ndarray, right: np.ndarray, step: int = default("measure.step_px"),
                 radius: int = default("measure.subset_radius_px"), zncc_min: float = default("measure.zncc_min"),
                 max_seed_change_px: float = 2.0, second_order: bool = True,
                 near_mm: float = default("measure.near_mm"), far_mm: float = default("measure.far_mm"),
-                grow: bool = True, log=None) -> Reconstruction:
+                grow: bool = True, shift: bool = False, log=None) -> Reconstruction:
     say = log or (lambda message: None)
     rect = rectification(rig)
     left_r, right_r = rectify(rect, left, "left"), rectify(rect, right, "right")
@@ -314,7 +376,6 @@ def reconstruct(rig: dict, left: np.ndarray, right: np.ndarray, step: int = defa
     ys, xs = np.mgrid[margin : h - margin : step, margin : w - margin : step]
     grid_shape = ys.shape
     pixels = np.column_stack([xs.ravel(), ys.ravel()]).astype(float)
-    d0 = seed[ys.ravel(), xs.ravel()]
     # Texture: a subset with no contrast cannot be matched (eyes, brows, background), and one whose quarter has
     # none straddles the edge of such a region (the outline, eyes, brows), where its warp does not fit either
     # (errors several times the skin's): skip both from the start.
@@ -323,10 +384,13 @@ def reconstruct(rig: dict, left: np.ndarray, right: np.ndarray, step: int = defa
     # The same in the right image where a subset landed: there the face's outline (and what the right camera sees
     # past its side, at a steep angle) cuts subsets that the left image shows whole.
     right_std = _local_std(right_r, radius + 1)
+    open_left, open_right = untextured_lines(left_r), untextured_lines(right_r)
+    centres = pixels.copy()  # each point's subset centre: the point, or one moved onto the skin (below)
     textured = np.ones(len(pixels), bool)
     for dy in (-half, half):
         for dx in (-half, half):
             textured &= quarter_std[ys.ravel() + dy, xs.ravel() + dx] > TEXTURE_MIN
+    d0 = seed[ys.ravel(), xs.ravel()]
     todo = np.flatnonzero(np.isfinite(d0) & textured)
     status = np.where(textured, np.where(np.isfinite(d0), 0, 2), 1)
     say(f"{len(todo)} of {len(pixels)} grid points seeded by SGBM")
@@ -337,7 +401,6 @@ def reconstruct(rig: dict, left: np.ndarray, right: np.ndarray, step: int = defa
     ok = np.zeros(len(pixels), bool)
     fs, gs = correlation.spline(left_r), correlation.spline(right_r)
     fk = correlation.knots_of(fs)  # shared by every chunk and stage (the grid's centres are whole pixels)
-    open_left, open_right = untextured_lines(left_r), untextured_lines(right_r)
     # The seed's slope starts the affine warp: a converging rig sees the face's sides much foreshortened in one
     # image against the other, far from a pure translation.
     slope = _seed_slope(seed, xs.ravel(), ys.ravel(), radius)
@@ -350,20 +413,21 @@ def reconstruct(rig: dict, left: np.ndarray, right: np.ndarray, step: int = defa
         affine match plus `quadratic_terms` (k, 2, 3) when given; their results and status set. keep_guess: the
         seed change is checked against the point's earlier guess, not this start."""
         if not keep_guess:
-            guesses[chunk] = pixels[chunk] + start[:, [0, 3]]
+            guesses[chunk] = centres[chunk] + start[:, [0, 3]]
         guess = guesses[chunk]
+        c, at = centres[chunk], pixels[chunk] - centres[chunk]
         initial = correlation.Match(guess, None, None, None, None, start)
-        m = correlation.icgn(left_r, right_r, pixels[chunk], initial, radius=radius, reference_spline=fs,
-                             deformed_spline=gs, reference_knots=fk)
+        m = correlation.icgn(left_r, right_r, c, initial, radius=radius, reference_spline=fs,
+                             deformed_spline=gs, reference_knots=fk, at=at)
         if second_order:
             if quadratic_terms is not None:
                 p = np.zeros((len(chunk), 2, 6))
                 p[:, :, :3] = m.parameters.reshape(-1, 2, 3)
                 p[:, :, 3:] = quadratic_terms
                 m = dataclasses.replace(m, parameters=p.reshape(-1, 12))
-            m = correlation.icgn(left_r, right_r, pixels[chunk], m, radius=radius, shape="quadratic",
+            m = correlation.icgn(left_r, right_r, c, m, radius=radius, shape="quadratic",
                                  max_iterations=iterations, reference_spline=fs, deformed_spline=gs,
-                                 reference_knots=fk)
+                                 reference_knots=fk, at=at)
         matched[chunk] = m.position
         uncertainty[chunk] = m.uncertainty[:, 0]
         zncc[chunk] = m.zncc
@@ -371,21 +435,29 @@ def reconstruct(rig: dict, left: np.ndarray, right: np.ndarray, step: int = defa
         parameters[chunk] = 0.0
         parameters[chunk, : p.shape[2]] = p[:, 0]
         parameters[chunk, 6 : 6 + p.shape[2]] = p[:, 1]
-        moved = np.linalg.norm(m.position - guess, axis=1)
+        found = c + parameters[chunk][:, [0, 6]]  # where the subset's centre landed (m.position: the point's)
+        moved = np.linalg.norm(found - guess, axis=1)
         right_textured = np.ones(len(chunk), bool)
-        at = np.rint(np.clip(np.nan_to_num(m.position, nan=-1e6), -1e6, 1e6)).astype(int)
+        landed = np.rint(np.clip(np.nan_to_num(found, nan=-1e6), -1e6, 1e6)).astype(int)
         for dy in (-half, half):
             for dx in (-half, half):
-                x, y = at[:, 0] + dx, at[:, 1] + dy
+                x, y = landed[:, 0] + dx, landed[:, 1] + dy
                 inside = (x >= 0) & (x < w) & (y >= 0) & (y < h)
                 right_textured &= inside & (right_std[np.clip(y, 0, h - 1), np.clip(x, 0, w - 1)] > TEXTURE_MIN)
-        whole = ~(across_opening(open_left, pixels[chunk], radius) | across_opening(open_right, m.position, radius))
+        whole = ~(across_opening(open_left, c, radius) | across_opening(open_right, found, radius))
+        moved_off = np.flatnonzero(np.any(at != 0, axis=1))  # moved subsets stay on the skin in both images
+        whole[moved_off] &= ~(across_opening(open_left, c[moved_off], radius, EDGE_OPENING_AREA)
+                              | across_opening(open_right, found[moved_off], radius, EDGE_OPENING_AREA))
         checks = [m.converged, m.zncc >= zncc_min, moved <= max_seed_change_px,
-                  np.abs(m.position[:, 1] - pixels[chunk, 1]) < 1.0, right_textured, whole]
+                  np.abs(found[:, 1] - c[:, 1]) < 1.0, right_textured, whole]
         ok[chunk] = np.logical_and.reduce(checks)
         failed = np.zeros(len(chunk), int)
         for code, passed in zip(range(len(checks) + 2, 2, -1), checks[::-1]):
             failed[~passed] = code
+        # A subset moved off its point: its warp extrapolated to the point drifts off the row (EDGE_ROW_DRIFT_PX).
+        drift = np.abs((m.position[:, 1] - pixels[chunk, 1]) - (found[:, 1] - c[:, 1])) > EDGE_ROW_DRIFT_PX
+        failed[ok[chunk] & drift] = STATUS.index("off the row at the edge")
+        ok[chunk] &= ~drift
         status[chunk] = failed
 
     chunks = np.array_split(todo, max(1, len(todo) // 4000)) if len(todo) else []
@@ -404,6 +476,24 @@ def reconstruct(rig: dict, left: np.ndarray, right: np.ndarray, step: int = defa
                   iterations - REFINE_ITERATIONS, keep_guess=True)
     say(f"{100 * slow.mean() if len(todo) else 0:.0f} % of the seeded matches needed more than {REFINE_ITERATIONS} "
         f"iterations: up to {iterations} given")
+    was_untextured = status == STATUS.index("untextured")
+    if shift:
+        # A point on textured skin whose subset reaches past the skin's edge (untextured in either image, or across
+        # an opening) is matched again with a subset moved onto the skin (edge_centres); its position is that
+        # subset's warp evaluated at the point. One without a seed there is left to the growth below.
+        edge = np.flatnonzero(np.isin(status, [STATUS.index(name) for name in _EDGE])
+                              & (quarter_std[ys.ravel(), xs.ravel()] > TEXTURE_MIN))
+        centres[edge] = edge_centres(pixels[edge], radius, quarter_std, right_std, open_left, open_right, seed)
+        edge = edge[np.any(centres[edge] != pixels[edge], axis=1)]
+        ex, ey = centres[edge, 0].astype(int), centres[edge, 1].astype(int)
+        d0[edge], slope[edge] = seed[ey, ex], _seed_slope(seed, ex, ey, radius)
+        status[edge] = STATUS.index("no disparity seed")
+        seeded = edge[np.isfinite(d0[edge])]
+        if len(seeded):
+            start = np.zeros((len(seeded), 6))
+            start[:, 0], start[:, 1:3] = -d0[seeded], -slope[seeded]
+            match(seeded, start, iterations=iterations)
+        say(f"{len(edge)} grid points at the skin's edge matched with a subset moved onto it")
     limit = np.inf
 
     def judge(points):
@@ -429,7 +519,7 @@ def reconstruct(rig: dict, left: np.ndarray, right: np.ndarray, step: int = defa
                 break
             tried[chunk] = True
             nb = source[chunk]
-            shifted = _shifted_warp(parameters[nb], pixels[chunk, 0] - pixels[nb, 0], pixels[chunk, 1] - pixels[nb, 1])
+            shifted = _shifted_warp(parameters[nb], centres[chunk, 0] - centres[nb, 0], centres[chunk, 1] - centres[nb, 1])
             match(chunk, shifted[:, [0, 1, 2, 6, 7, 8]], shifted.reshape(-1, 2, 6)[:, :, 3:], iterations)
             judge(chunk)
             new = int(ok[chunk].sum())
@@ -437,6 +527,9 @@ def reconstruct(rig: dict, left: np.ndarray, right: np.ndarray, step: int = defa
             if not new:
                 break
         say(f"{grown} grid points grown from their valid neighbours")
+    # A point whose moved subset failed too stays untextured: the face region (face_region) is the same with or
+    # without moved subsets.
+    status[was_untextured & ~ok] = STATUS.index("untextured")
     outliers = correlation_outliers(zncc, ok, grid_shape)
     ok &= ~outliers
     status[outliers] = STATUS.index("poor correlation for its neighbours")
@@ -446,8 +539,10 @@ def reconstruct(rig: dict, left: np.ndarray, right: np.ndarray, step: int = defa
     mapx, mapy = rect.maps_left
     pixels_left = np.column_stack([mapx[ys.ravel(), xs.ravel()], mapy[ys.ravel(), xs.ravel()]]).astype(float)
     say(f"{ok.sum()} points valid (ZNCC >= {zncc_min})")
+    say(f"{int((ok & np.any(centres != pixels, axis=1)).sum())} of them matched with a subset moved onto the skin "
+        f"at its edge")
     rec = Reconstruction(pixels, matched, points, zncc, ok, grid_shape, pixels_left, status, seed_report,
-                         uncertainty=uncertainty)
+                         uncertainty=uncertainty, centres=centres if np.any(centres != pixels) else None)
     rec.coverage = face_coverage(rec, left_r, right_r)
     return rec
 
