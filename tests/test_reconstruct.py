@@ -113,11 +113,17 @@ def test_the_neutral_and_take_files_round_trip(measured, tmp_path):
     # A neutral without the uncertainty (as files written before it was stored) reads without it.
     import dataclasses
 
-    reconstruct.write_neutral(tmp_path / "old", dataclasses.replace(measured.rec, uncertainty=None),
+    # Likewise the subset centres (points at the skin's edge matched with a moved subset): they round-trip, and a
+    # file without them reads as every subset centred on its point.
+    moved = dataclasses.replace(measured.rec, centres=measured.rec.pixels + [1.0, -2.0])  # as reconstruct(shift=True)
+    reconstruct.write_neutral(tmp_path / "moved", moved, measured.neutral_left)
+    assert np.array_equal(read_neutral(tmp_path / "moved")[0].subset_centres(), moved.centres)
+    reconstruct.write_neutral(tmp_path / "old", dataclasses.replace(measured.rec, uncertainty=None, centres=None),
                               measured.neutral_left)
     with h5py.File(tmp_path / "old" / "neutral.h5") as f:
-        assert "uncertainty" not in f
-    assert read_neutral(tmp_path / "old")[0].uncertainty is None
+        assert "uncertainty" not in f and "subset_centres" not in f
+    old = read_neutral(tmp_path / "old")[0]
+    assert old.uncertainty is None and old.centres is None and np.array_equal(old.subset_centres(), old.pixels)
 
 
 def _rig_file(measured, path, size=None):
@@ -156,6 +162,7 @@ def test_bad_measurement_input_names_the_file_and_writes_nothing(measured, tmp_p
         read_neutral(tmp_path)
 
 
+@pytest.mark.slow
 def test_the_measurement_issue_targets_at_1280x1024():
     """The measurement issue's accuracy targets on its own terms: 1280 x 1024, 1 grey level of noise, the true rig
     (calibration error kept out), grid step 8 px, 21 px subsets (the figures: python bench/reconstruct.py and
@@ -234,12 +241,44 @@ def test_a_match_far_poorer_than_its_neighbours_is_an_outlier_and_a_noisier_came
     assert not reconstruct.correlation_outliers(zncc, valid, grid_shape)[~valid].any()
 
 
+def test_a_displacement_unlike_its_neighbours_fails_the_median_test_and_a_steep_smooth_field_does_not():
+    """The normalised median test on smooth motions with matching noise (0.02 px): 15 points moved 0.4 px off a
+    bent field of up to 0.5 px per grid step (the real face's worst displacement, 0.33 mm, was 0.28 px of disparity
+    off its neighbours) are all found, and almost nothing else; a steep field (3 px per grid step, a jaw's stretch)
+    with the same noise loses nothing, and a spike on it is found as on the gentle one."""
+    from facemodes.measure import track
+
+    rng = np.random.default_rng(1)
+    grid_shape = (40, 50)
+    y, x = np.mgrid[:40, :50].astype(float)
+    field = lambda a: np.stack([a * x + 0.004 * (y - 20) ** 2, 0.3 * y - 0.005 * x * y, 0.4 * np.sin(x / 8)],
+                               -1).reshape(-1, 3)
+    noise = lambda: rng.normal(0, 0.02, (len(x.ravel()), 3))
+    valid = rng.random(x.size) > 0.05  # some points already masked
+    spikes = rng.choice(np.flatnonzero(valid), 15, replace=False)
+    offsets = np.zeros((x.size, 3))
+    offsets[spikes, rng.integers(0, 3, 15)] = rng.choice([-0.4, 0.4], 15)
+    motion = field(0.5) + noise() + offsets
+    out = track.displacement_outliers(motion, valid, grid_shape)
+    assert out[spikes].all()
+    assert out.sum() - 15 < 0.01 * valid.sum(), out.sum()
+    assert not out[~valid].any()
+    steep = field(3.0) + noise()
+    assert not track.displacement_outliers(steep, valid, grid_shape).any()
+    assert track.displacement_outliers(steep + offsets, valid, grid_shape)[spikes].all()
+    # A point with fewer than three valid neighbours is not judged.
+    alone = np.zeros(x.size, bool)
+    alone[[0, 1]] = True
+    assert not track.displacement_outliers(motion + 5 * offsets, alone, grid_shape).any()
+
+
 @pytest.mark.slow
 def test_the_real_face_targets_at_1280x1024():
     """The phantom issue's targets on the real face: 1280 x 1024, the true rig, grid step 8 px, the schema's subset
-    radius (8 px): the neutral within 0.03 mm RMS of the true mesh with no valid point looking through an opening
-    (the lips' slit), and a smile take tracked within 0.03 mm RMS with none above 0.3 mm (the figures:
-    python bench/reconstruct.py, python bench/track.py)."""
+    radius (8 px): the neutral within 0.03 mm RMS of the true mesh over at least 85 % of the skin both cameras see,
+    with no valid point looking through an opening (the lips' slit), and takes tracked within 0.03 mm RMS with none
+    above 0.3 mm: smile, and the two that missed it before the texture was averaged over each pixel's area
+    (surprise, disgust; the figures: python bench/reconstruct.py, python bench/track.py)."""
     import sys
 
     sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "bench"))
@@ -247,20 +286,24 @@ def test_the_real_face_targets_at_1280x1024():
 
     from facemodes.measure import track
 
-    images, rig, R, t, truth = session((1280, 1024), ("smile",), face_model="ict")
+    names = ("smile", "surprise", "disgust")
+    images, rig, R, t, truth = session((1280, 1024), names, face_model="ict")
     shape = truth["shape"]
     rec = reconstruct.reconstruct(rig, images["neutral_left"], images["neutral_right"], step=8, radius=8)
     dist, pf = accuracy.distance_to_surface(rec.points[rec.valid], R, t, shape)
-    assert rec.valid.sum() > 4000
+    visible = accuracy.visible_skin(rig, R, t, shape, rec.pixels_left)
+    assert rec.valid[visible].mean() >= 0.85
     assert np.sqrt(np.mean(dist**2)) <= 0.03
     assert np.sqrt(np.mean(dist[shape.border_distance(pf) > 5.0] ** 2)) <= 0.03
     angle = accuracy.view_angles(rig, R, t, shape, rec.pixels_left)
     assert not np.isnan(angle[rec.valid]).any()  # every valid point's ray meets the true surface
-    result = track.track(rig, rec, images["neutral_left"], images["smile_left"], images["smile_right"], radius=8)
-    ok = result.valid
-    assert ok.sum() > 0.85 * rec.valid.sum()
-    error = np.linalg.norm(result.displacement[ok] - truth["fields"]["smile"](result.vertices[ok]), axis=1)
-    assert np.sqrt(np.mean(error**2)) <= 0.03 and error.max() <= 0.3, (np.sqrt(np.mean(error**2)), error.max())
+    for name in names:
+        result = track.track(rig, rec, images["neutral_left"], images[f"{name}_left"], images[f"{name}_right"],
+                             radius=8)
+        ok = result.valid
+        assert ok.sum() > 0.7 * rec.valid.sum(), name  # surprise tracks 77 %: its opened mouth
+        error = np.linalg.norm(result.displacement[ok] - truth["fields"][name](result.vertices[ok]), axis=1)
+        assert np.sqrt(np.mean(error**2)) <= 0.03 and error.max() <= 0.3, (name, np.sqrt(np.mean(error**2)), error.max())
 
 
 def test_region_growing_measures_what_sgbm_left_unseeded(measured, monkeypatch):
@@ -317,3 +360,63 @@ def test_the_surface_uncertainty_is_the_row_uncertainty_along_the_true_normal(me
     along_ray = 0.01 * np.linalg.norm(move, axis=1)
     assert np.allclose(sigma / along_ray, np.abs(rays / np.linalg.norm(rays, axis=1, keepdims=True) @ n_rect),
                        atol=0.01)
+
+
+def _plane_pair(shift_px: float, edge=(40.0, 170.0), size=(240, 160), seed=5):
+    """A speckled fronto-parallel plane over a flat, untextured background (1 grey level of noise): the image whose
+    pixel x shows the plane's texture at x + shift_px, where that falls inside the plane's columns `edge`."""
+    w, h = size
+    rng = np.random.default_rng(seed)
+    texture = cv2.GaussianBlur(rng.standard_normal((h, w + 80)).astype(np.float32), (0, 0), 1.8)
+    texture = 255 * (0.5 + 0.38 * np.tanh(1.5 * texture / texture.std()))
+    xs, ys = np.meshgrid(np.arange(w, dtype=np.float32), np.arange(h, dtype=np.float32))
+    u = xs + np.float32(shift_px)
+    image = cv2.remap(texture, u + 40, ys, cv2.INTER_CUBIC)
+    cover = np.clip(np.minimum(u + 0.5, edge[1]) - np.maximum(u - 0.5, edge[0]), 0, 1)  # the pixel's share of plane
+    image = cover * image + (1 - cover) * 40.0
+    noise = np.random.default_rng([seed, int(round(100 * (shift_px + 100)))]).standard_normal((h, w))
+    return np.clip(image + noise, 0, 255).astype(np.uint8)
+
+
+def test_points_at_the_skins_edge_are_measured_with_subsets_moved_onto_it():
+    """A parallel rig (f 400 px, baseline 30 mm) and a speckled plane 588 mm away (20.4 px of disparity) whose columns
+    end at a flat background: grid points 2 px inside its edge, whose centred subsets reach past it, are measured
+    with subsets moved onto the plane, about as accurately (in px of disparity) as the centred subsets a few px
+    further in, and within 3 times the interior's error; without moving them none is; no point on the background
+    is. A take moving the plane 2.3 px along x tracks them with their moved subsets, as accurately."""
+    from facemodes.measure import track
+
+    f, baseline, d = 400.0, 30.0, 20.4
+    w, h = 240, 160
+    K = [[f, 0, (w - 1) / 2], [0, f, (h - 1) / 2], [0, 0, 1]]
+    rig = {"image_size": [w, h], "left": {"K": K, "dist": [0.0] * 5}, "right": {"K": K, "dist": [0.0] * 5},
+           "R": np.eye(3).tolist(), "T": [-baseline, 0.0, 0.0]}
+    left, right = _plane_pair(0.0), _plane_pair(d)
+    kwargs = dict(step=4, radius=8, near_mm=400.0, far_mm=900.0)
+    rec = reconstruct.reconstruct(rig, left, right, shift=True, **kwargs)
+    plain = reconstruct.reconstruct(rig, left, right, **kwargs)  # off by default
+    x = rec.pixels[:, 0]
+    from_edge = np.minimum(x - 40.0, 169.0 - x)  # px inside the plane's columns (negative: the background)
+    # (Inside, a few points whose subsets a flat speckle core made fail are moved too.)
+    moved_any = rec.valid & np.any(rec.subset_centres() != rec.pixels, axis=1)
+    moved = moved_any & (from_edge < 8)
+    assert moved.sum() >= 20
+    assert not plain.valid[moved_any].any()  # their centred subsets reach past the edge
+    assert not rec.valid[from_edge < 0].any()  # nothing invented on the background
+    near = rec.valid & ~moved_any & (from_edge < 8)  # centred subsets next to the edge
+    interior = rec.valid & (from_edge >= 12)
+    depth = f * baseline / d
+    px = depth**2 / (f * baseline)  # mm per px of disparity
+    rms = lambda e: np.sqrt(np.mean(e**2))
+    error = lambda sel: (rec.points[sel, 2] - depth) / px
+    assert rms(error(moved)) < 1.2 * rms(error(near)), (rms(error(moved)), rms(error(near)))
+    assert rms(error(moved)) < 3 * rms(error(interior)) and np.abs(error(moved)).max() < 0.15
+    # Tracking uses each point's own subset: the plane moved 2.3 px to the right (2.3 Z / f mm along x).
+    s = 2.3
+    result = track.track(rig, rec, left, _plane_pair(-s), _plane_pair(d - s), radius=8)
+    assert result.valid[moved].mean() >= 0.4  # the take's drift test (two extrapolated warps) masks some: 57 % tracked
+    assert not result.inconsistent[moved].any()  # the median test takes the points' motion, not their subsets'
+    truth = np.array([s * depth / f, 0.0, 0.0])
+    tracked = lambda sel: np.linalg.norm(result.displacement[sel & result.valid] - truth, axis=1) / px
+    assert rms(tracked(moved)) < 1.2 * rms(tracked(near)), (rms(tracked(moved)), rms(tracked(near)))
+    assert rms(tracked(moved)) < 3 * rms(tracked(interior)), (rms(tracked(moved)), rms(tracked(interior)))

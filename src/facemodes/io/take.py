@@ -18,6 +18,7 @@ class Track:
     valid: np.ndarray  # (n,) bool
     across: np.ndarray | None = None  # (n,) bool: matched, but masked across an opening (reconstruct.across_opening)
     poor: np.ndarray | None = None  # (n,) bool: matched, but masked as far poorer than its neighbours
+    inconsistent: np.ndarray | None = None  # (n,) bool: matched, but moving unlike its neighbours (median test)
 
 
 TAKE_FORMAT = "facemodes-take"

@@ -4,7 +4,8 @@ For every measured neutral point, its subset of the neutral left image is found 
 (temporal IC-GN, seeded by a dense optical flow: OpenCV's DIS, which follows 10 mm motions) and in the take's
 right image (stereo IC-GN, started from the temporal warp moved by the neutral's disparity); each match is affine
 first, then quadratic; triangulation; displacement = take point - neutral point. Points whose correlation failed
-or is far less certain than the take's others are masked, not guessed. All in rectified images; results in the
+or is far less certain than the take's others, or whose motion departs from its neighbours' (the normalised
+median test), are masked, not guessed. All in rectified images; results in the
 left camera's frame, mm. Accuracy and time on the phantom: docs/benchmarks.md (`python bench/track.py`). The take
 file: docs/measurement-files.md.
 """
@@ -22,9 +23,45 @@ from ..config import default
 from ..progress import progress
 from ..io.neutral import MeasurementError, Reconstruction, read_neutral
 from ..io.take import Track, write_track
-from .reconstruct import (REFINE_ITERATIONS, TAKE_OPENING_AREA, UNCERTAINTY_FACTOR, across_opening,
-                          correlation_outliers, untextured_lines)
+from .reconstruct import (EDGE_ROW_DRIFT_PX, REFINE_ITERATIONS, TAKE_OPENING_AREA, UNCERTAINTY_FACTOR,
+                          across_opening, correlation_outliers, untextured_lines)
 from .stereo import rectification, rectify, triangulate
+
+# The normalised median test of PIV (Westerweel and Scarano 2005, "Universal outlier detection for PIV data") with
+# their values: a displacement is an outlier when its image motion departs from what its grid neighbours predict by
+# more than MEDIAN_TEST_THRESHOLD times their own spread about that prediction plus MEDIAN_TEST_EPS_PX (the matches'
+# noise, px). In px, so the test is the same on any rig. The prediction is the neighbours' plane, not their median:
+# skin stretches by px per grid step, and about a median a smooth stretch is spread enough to hide any spike.
+MEDIAN_TEST_THRESHOLD = 2.0
+MEDIAN_TEST_EPS_PX = 0.1
+
+
+def displacement_outliers(motion: np.ndarray, valid: np.ndarray, grid_shape: tuple,
+                          threshold: float = MEDIAN_TEST_THRESHOLD, eps_px: float = MEDIAN_TEST_EPS_PX) -> np.ndarray:
+    """Valid grid points (n,) whose motion (n, k) px fails the normalised median test in any component, against the
+    least-squares plane through the valid points of their 3 x 3 grid neighbourhood (at least 3, not on one line:
+    fewer say nothing of a point)."""
+    from numpy.lib.stride_tricks import sliding_window_view
+
+    motion = np.asarray(motion, float)
+    k = motion.shape[1]
+    grid = np.where(valid[:, None], motion, np.nan).reshape(*grid_shape, k)
+    windows = sliding_window_view(np.pad(grid, ((1, 1), (1, 1), (0, 0)), constant_values=np.nan), (3, 3), (0, 1))
+    neighbours = np.delete(windows.reshape(-1, k, 9), 4, axis=2)  # (n, k, 8): the 8 around each point
+    dy, dx = np.delete(np.mgrid[-1:2, -1:2].reshape(2, 9), 4, axis=1)
+    basis = np.column_stack([np.ones(8), dx, dy])  # a plane over the neighbourhood: its value at the centre first
+    present = np.isfinite(neighbours[:, 0])  # (n, 8)
+    normal = np.einsum("nj,ja,jb->nab", present, basis, basis)
+    judged = valid & (present.sum(1) >= 3) & (np.abs(np.linalg.det(normal)) > 1e-6)
+    outlier = np.zeros(len(valid), bool)
+    if judged.any():
+        u = np.nan_to_num(neighbours[judged])  # (m, k, 8)
+        plane = np.linalg.solve(normal[judged][:, None], np.einsum("mkj,ja->mka", u, basis)[..., None])[..., 0]
+        fitted = np.einsum("mka,ja->mkj", plane, basis)
+        spread = np.nanmedian(np.where(present[judged][:, None], np.abs(u - fitted), np.nan), axis=2)
+        residual = np.abs(motion[judged] - plane[:, :, 0]) / (spread + eps_px)
+        outlier[judged] = (residual > threshold).any(axis=1)
+    return outlier
 
 
 def track(rig: dict, neutral: Reconstruction, neutral_left: np.ndarray, take_left: np.ndarray,
@@ -41,14 +78,16 @@ def track(rig: dict, neutral: Reconstruction, neutral_left: np.ndarray, take_lef
     flow = dis.calc(to8(n_left), to8(t_left), None)
     bar.update()
     idx = np.flatnonzero(neutral.valid)
-    p = neutral.pixels[idx]
+    # Each point's subset as in the neutral (moved onto the skin at its edge); positions are the points' own.
+    p = neutral.subset_centres()[idx]
+    at = neutral.pixels[idx] - p
     seed = p + flow[p[:, 1].astype(int), p[:, 0].astype(int)]
     fs = correlation.spline(n_left)
     fk = correlation.knots_of(fs)  # the four matches share the reference
 
     def icgn(deformed, start, shape, iterations):
         match = correlation.icgn(n_left, deformed, p, start, radius=radius, shape=shape, max_iterations=iterations,
-                                 reference_spline=fs, reference_knots=fk)
+                                 reference_spline=fs, reference_knots=fk, at=at)
         bar.update()
         return match
 
@@ -66,10 +105,16 @@ def track(rig: dict, neutral: Reconstruction, neutral_left: np.ndarray, take_lef
     bar.close()
     # A neutral subset that the take's opening mouth or closing eye cuts in two (in either image) follows two
     # surfaces at once: masked, as in the neutral (reconstruct.across_opening).
-    across = (across_opening(untextured_lines(t_left), q_left, radius, TAKE_OPENING_AREA)
-              | across_opening(untextured_lines(t_right), q_right, radius, TAKE_OPENING_AREA))
+    centre = lambda m: p + m.parameters[:, [0, m.parameters.shape[1] // 2]]  # where the subset's centre landed
+    across = (across_opening(untextured_lines(t_left), centre(temporal), radius, TAKE_OPENING_AREA)
+              | across_opening(untextured_lines(t_right), centre(stereo), radius, TAKE_OPENING_AREA))
     matched = (temporal.converged & stereo.converged & (temporal.zncc >= zncc_min) & (stereo.zncc >= zncc_min)
                & (np.abs(q_right[:, 1] - q_left[:, 1]) < 1.0))
+    # A moved subset's two warps extrapolated to its point: their rows part there no more than at the subset's
+    # centre (reconstruct.EDGE_ROW_DRIFT_PX).
+    row_gap = lambda a, b: a[:, 1] - b[:, 1]
+    drift = np.abs(row_gap(q_right, q_left) - row_gap(centre(stereo), centre(temporal)))
+    matched &= (drift <= EDGE_ROW_DRIFT_PX) | ~np.any(at != 0, axis=1)
     # As in reconstruct: uncertain against the take's own noise (both axes of either match), and the displacement's
     # disparity (the take's, from both matches, less the neutral's), whose error is the displacement's along the
     # ray: the neutral keeps steep points its surface test vouches for whose row uncertainty is large, and a
@@ -87,6 +132,15 @@ def track(rig: dict, neutral: Reconstruction, neutral_left: np.ndarray, take_lef
     poor = correlation_outliers(quality, flagged, neutral.grid_shape)[idx]
     ok = matched & ~across & ~poor
     n = len(neutral.pixels)
+    # The motion in both images (the left point's, and the change of disparity: the displacement along the ray),
+    # tested against its neighbours'.
+    motion = np.zeros((n, 3))
+    motion[idx, :2] = q_left - neutral.pixels[idx]  # the point's, not its subset centre's
+    motion[idx, 2] = (q_left[:, 0] - q_right[:, 0]) - disparity[:, 0]
+    valid_so_far = np.zeros(n, bool)
+    valid_so_far[idx[ok]] = True
+    inconsistent = displacement_outliers(motion, valid_so_far, neutral.grid_shape)
+    ok &= ~inconsistent[idx]
     vertices = np.full((n, 3), np.nan)
     vertices[idx] = neutral.points[idx]
     displacement = np.zeros((n, 3))
@@ -99,8 +153,8 @@ def track(rig: dict, neutral: Reconstruction, neutral_left: np.ndarray, take_lef
     outliers = np.zeros(n, bool)
     outliers[idx[matched & ~across & poor]] = True
     say(f"{valid.sum()} of {len(idx)} neutral points tracked (and masked: {masked.sum()} matched across an opening, "
-        f"{outliers.sum()} far poorer than their neighbours)")
-    return Track(vertices, displacement, quality, valid, masked, outliers)
+        f"{outliers.sum()} far poorer than their neighbours, {inconsistent.sum()} moving unlike their neighbours)")
+    return Track(vertices, displacement, quality, valid, masked, outliers, inconsistent)
 
 
 def _check_same_rig(rig: dict, rig_path, neutral_dir) -> None:
