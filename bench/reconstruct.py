@@ -1,6 +1,6 @@
 """Accuracy and time of the neutral reconstruction against the phantom's true surface.
 
-    python bench/reconstruct.py [--size 1280x1024] [--step 8] [--radius 6 10 15] [--affine] [--face ict]
+    python bench/reconstruct.py [--size 1280x1024] [--step 8] [--radius 6 10 15] [--affine] [--face ict] [--pixel-samples 2]
 
 Prints, per subset radius: wall time, valid points on the inner skin and their distance to the true surface (RMS,
 median, mean: the mean shows a bias), with the second-order shape function unless --affine; and the coverage: the
@@ -18,7 +18,7 @@ import time
 import numpy as np
 from _session import session
 
-from facemodes.capture import face
+from facemodes.capture import face, phantom
 from facemodes.report import accuracy
 from facemodes.measure import reconstruct
 
@@ -30,10 +30,14 @@ def main():
     p.add_argument("--radius", type=int, nargs="+", default=[6, 10, 15])
     p.add_argument("--affine", action="store_true")
     p.add_argument("--face", choices=["ict", "procedural"], default="ict")
+    p.add_argument("--pixel-samples", type=int, default=phantom.PIXEL_SAMPLES,
+                   help="real face: texture samples per pixel and axis (1: at the pixel's centre, as before)")
+    p.add_argument("--moved-subsets", action="store_true",
+                   help="points at the skin's edge matched with subsets moved onto it (reconstruct shift=True)")
     p.add_argument("--border-mm", type=float, default=5.0, help="real face: inner skin is this far from any border")
     args = p.parse_args()
     size = tuple(int(v) for v in args.size.split("x"))
-    images, rig, face_R, face_t, truth = session(size, (), face_model=args.face)
+    images, rig, face_R, face_t, truth = session(size, (), face_model=args.face, pixel_samples=args.pixel_samples)
     shape = truth["shape"]
     left, right = images["neutral_left"], images["neutral_right"]
     # The baseline: OpenCV's SGBM alone (its disparity at the grid points, triangulated), on the same points.
@@ -50,7 +54,8 @@ def main():
           f"median |d| {np.median(np.abs(dist)):.4f} mm")
     for radius in args.radius:
         started = time.perf_counter()
-        rec = reconstruct.reconstruct(rig, left, right, step=args.step, radius=radius, second_order=not args.affine)
+        rec = reconstruct.reconstruct(rig, left, right, step=args.step, radius=radius, second_order=not args.affine,
+                                      shift=args.moved_subsets)
         elapsed = time.perf_counter() - started
         dist, pf = accuracy.distance_to_surface(rec.points[rec.valid], face_R, face_t, shape)
         if args.face == "ict":

@@ -8,8 +8,9 @@ both cameras see, accuracy.visible_skin, that came out valid; and the package's 
 neutral's distance to the true surface (RMS over every valid point), and one take's (smile) displacement error
 (RMS and max over the tracked points, and the tracked share of the neutral's points), and the median of the
 neutral's matches' own standard uncertainty (px along the rows: correlation.Match.uncertainty, which noise and low
-contrast raise; the floor on what any validity test can reach). The true rig is used, so
-that calibration error stays out. --camera-effects measures every seed twice, with clean images and with the
+contrast raise; the floor on what any validity test can reach), and the surface and displacement RMS over the
+valid points matched with a subset moved onto the skin at its edge (reconstruct.edge_centres) and over the rest.
+The true rig is used, so that calibration error stays out. --camera-effects measures every seed twice, with clean images and with the
 realistic camera options (camera_effects.REALISTIC: vignetting, gamma, contrast 0.7, lens blur 0.7 px, 3 more
 grey levels of noise, JPEG 85), and prints the ratios.
 """
@@ -44,19 +45,23 @@ def session(seed, size, camera):
     return images, rig, face_R, face_t
 
 
-def measure(seed, size, step, radius, camera):
+def measure(seed, size, step, radius, camera, shift=False):
     shape = face.actor_shape(1)
     (nl, nr, tl, tr), rig, R, t = session(seed, size, camera)
     started = time.perf_counter()
-    rec = reconstruct.reconstruct(rig, nl, nr, step=step, radius=radius)
+    rec = reconstruct.reconstruct(rig, nl, nr, step=step, radius=radius, shift=shift)
     neutral_mesh(rec)
     seconds = time.perf_counter() - started
     visible = accuracy.visible_skin(rig, R, t, shape, rec.pixels_left)
     dist, _ = accuracy.distance_to_surface(rec.points[rec.valid], R, t, shape)
+    moved = np.any(rec.subset_centres() != rec.pixels, axis=1)  # matched with a subset moved onto the skin
+    edge = moved[rec.valid]
     result = track.track(rig, rec, nl, tl, tr, radius=radius)
     pf = (result.vertices[result.valid] - t) @ R
     truth = expressions.displacement(pf, "smile", shape, actor_seed=1, take=0) @ R.T
     error = np.linalg.norm(result.displacement[result.valid] - truth, axis=1)
+    edge_tracked = moved[result.valid]
+    rms = lambda e: float(np.sqrt(np.mean(e**2))) if len(e) else float("nan")
     vergence = np.degrees(np.arccos(np.clip(np.asarray(rig["R"])[0, 0], -1, 1)))
     baseline = np.linalg.norm(np.asarray(rig["R"]).T @ np.asarray(rig["T"]))
     return {"vergence": vergence, "baseline": baseline, "distance": t[2],
@@ -65,14 +70,18 @@ def measure(seed, size, step, radius, camera):
             "surface_rms": float(np.sqrt(np.mean(dist**2))), "tracked": 100 * result.valid.sum() / rec.valid.sum(),
             "disp_rms": float(np.sqrt(np.mean(error**2))), "disp_max": float(error.max()),
             "scale": rec.seed_report.get("face_scale", rec.seed_report["working_scale"]), "seconds": seconds,
-            "uncertainty": float(np.median(rec.uncertainty[rec.valid]))}
+            "uncertainty": float(np.median(rec.uncertainty[rec.valid])), "edge": int(edge.sum()),
+            "edge_surface_rms": rms(dist[edge]), "rest_surface_rms": rms(dist[~edge]),
+            "edge_disp_rms": rms(error[edge_tracked]), "rest_disp_rms": rms(error[~edge_tracked])}
 
 
 def line(r):
     return (f"vergence {r['vergence']:4.1f} deg, baseline {r['baseline']:5.1f} mm, face at {r['distance']:5.0f} mm | "
             f"coverage {r['coverage']:5.1f} % of {r['visible']} visible skin points (face region {r['face_region']:5.1f} %) | "
             f"surface {r['surface_rms']:.4f} mm RMS over {r['valid']} (matches' median uncertainty {r['uncertainty']:.4f} px) | displacement {r['disp_rms']:.4f} mm RMS, "
-            f"max {r['disp_max']:.3f} mm, {r['tracked']:5.1f} % tracked | reconstruct {r['seconds']:4.1f} s")
+            f"max {r['disp_max']:.3f} mm, {r['tracked']:5.1f} % tracked | reconstruct {r['seconds']:4.1f} s | "
+            f"{r['edge']} valid with a subset moved onto the skin at its edge: surface {r['edge_surface_rms']:.4f} "
+            f"(rest {r['rest_surface_rms']:.4f}), displacement {r['edge_disp_rms']:.4f} (rest {r['rest_disp_rms']:.4f}) mm RMS")
 
 
 def seeds(text):
@@ -90,6 +99,8 @@ def main():
     p.add_argument("--step", type=int, default=None, help="grid step, px (default 4 at 640 px wide, else 8)")
     p.add_argument("--radius", type=int, default=None, help="subset radius, px (default 8 at 640 px, else 10)")
     p.add_argument("--camera-effects", action="store_true", help="each seed clean and with realistic camera options")
+    p.add_argument("--moved-subsets", action="store_true",
+                   help="points at the skin's edge matched with subsets moved onto it (reconstruct shift=True)")
     args = p.parse_args()
     size = tuple(int(v) for v in args.size.split("x"))
     step = args.step or (4 if size[0] <= 640 else 8)
@@ -97,11 +108,11 @@ def main():
     print(f"{size[0]}x{size[1]}, step {step} px, radius {radius} px, true rig", flush=True)
     rows = []
     for seed in args.seeds:
-        clean = measure(seed, size, step, radius, None)
+        clean = measure(seed, size, step, radius, None, args.moved_subsets)
         print(f"seed {seed:4d}: {line(clean)}", flush=True)
         rows.append(clean)
         if args.camera_effects:
-            real = measure(seed, size, step, radius, camera_effects.REALISTIC)
+            real = measure(seed, size, step, radius, camera_effects.REALISTIC, args.moved_subsets)
             print(f"  realistic camera: {line(real)}", flush=True)
             print(f"  ratios: surface RMS {real['surface_rms'] / clean['surface_rms']:.2f}x, displacement RMS "
                   f"{real['disp_rms'] / clean['disp_rms']:.2f}x; valid fraction {real['coverage'] - clean['coverage']:+.1f} "

@@ -1,12 +1,12 @@
 """Accuracy and time of tracking takes against the phantom's true displacement, per expression.
 
-    python bench/track.py [--size 1280x1024] [--step 8] [--radius 8] [--face ict] [--expressions smile ...]
+    python bench/track.py [--size 1280x1024] [--step 8] [--radius 8] [--face ict] [--pixel-samples 2] [--expressions smile ...]
 
 Per expression (one take of actor 1, the true rig): tracking time; the displacement error at the tracked points
 (RMS, median, max, how many above 0.3 mm); and the coverage: of the neutral's grid points on skin that both cameras
 see, the share tracked validly in the take, and (real face) the share of those whose skin both cameras still see in
 the take (a blink covers the eye, a jaw drop hides and stretches the lips: what the take itself lets one measure);
-the share the opening test (reconstruct.across_opening) masked; then where the errors are (by view angle, accuracy.view_angles; away from the borders).
+the shares the opening test (reconstruct.across_opening) and the median test (track.displacement_outliers) masked; then where the errors are (by view angle, accuracy.view_angles; away from the borders).
 --face procedural: the analytic face and its smooth fields (smile only by default).
 """
 
@@ -27,13 +27,17 @@ def main():
     p.add_argument("--step", type=int, default=8)
     p.add_argument("--radius", type=int, default=8, help="subset radius, px (default: the schema's)")
     p.add_argument("--face", choices=["ict", "procedural"], default="ict")
+    p.add_argument("--pixel-samples", type=int, default=phantom.PIXEL_SAMPLES,
+                   help="real face: texture samples per pixel and axis (1: at the pixel's centre, as before)")
+    p.add_argument("--moved-subsets", action="store_true",
+                   help="points at the skin's edge matched with subsets moved onto it (reconstruct shift=True)")
     p.add_argument("--expressions", nargs="+", default=None)
     args = p.parse_args()
     size = tuple(int(v) for v in args.size.split("x"))
     names = args.expressions or (list(ict_face.EXPRESSIONS) if args.face == "ict" else ["smile"])
-    images, rig, face_R, face_t, truth = session(size, names, face_model=args.face)
+    images, rig, face_R, face_t, truth = session(size, names, face_model=args.face, pixel_samples=args.pixel_samples)
     rec = reconstruct.reconstruct(rig, images["neutral_left"], images["neutral_right"], step=args.step,
-                                  radius=args.radius)
+                                  radius=args.radius, shift=args.moved_subsets)
     visible = accuracy.visible_skin(rig, face_R, face_t, truth["shape"], rec.pixels_left)
     if args.face == "ict":
         angle = accuracy.view_angles(rig, face_R, face_t, truth["shape"], rec.pixels_left)
@@ -65,7 +69,8 @@ def main():
                      f"{100 * tracked[in_take].mean():.1f} % of that tracked")
         line += (f"; masked across an opening: {result.across[visible].sum()} ({100 * result.across[visible].mean():.1f} %"
                  f" of the neutral's skin both cameras see), far poorer than their neighbours: {result.poor[visible].sum()} "
-                 f"({100 * result.poor[visible].mean():.1f} %)")
+                 f"({100 * result.poor[visible].mean():.1f} %), moving unlike their neighbours (the median test): "
+                 f"{result.inconsistent[visible].sum()} ({100 * result.inconsistent[visible].mean():.1f} %)")
         print(line, flush=True)
         if args.face == "ict":
             # Where the errors are: by how obliquely the rig sees the point, and away from the borders. A NaN angle:
