@@ -113,6 +113,7 @@ def test_the_per_take_table_beside_the_coordinates_file_holds_the_same_numbers(w
         assert p.coordinates.shape == (4, 8) and 0.5 < p.valid_fraction.min() <= p.valid_fraction.max() <= 1
 
 
+@pytest.mark.slow
 def test_info_describes_every_file_the_workflow_writes(workflow_copy, capsys):
     from facemodes.cli import main
 
@@ -227,6 +228,7 @@ def test_editing_a_module_reruns_the_rules_that_use_it(workflow_copy):
                                            "plot_calibration": 1, "accuracy_table": 2, "all": 1}
 
 
+@pytest.mark.slow
 def test_editing_the_phantom_does_not_rerun_the_calibration_of_a_dataset_on_disk(workflow_copy):
     # The phantom's images, now read as a dataset on disk (found by its layout, no sample sheet).
     config = workflow_copy / "on_disk.yaml"
@@ -306,6 +308,7 @@ def test_a_run_killed_halfway_recovers_to_the_same_numbers(workflow_copy, tmp_pa
             assert same, (rel, name)
 
 
+@pytest.mark.slow
 def test_keep_going_finishes_the_other_actors_and_the_log_names_the_bad_file(workflow_copy):
     image = workflow_copy / "resources" / "phantom" / "actors" / "bob" / "neutral" / "left.png"
     original = image.read_bytes()
