@@ -125,3 +125,36 @@ def test_a_textureless_pair_and_a_backward_working_volume_are_refused(measured, 
     with pytest.raises(reconstruct.MeasurementError, match="measure.near_mm 900.0 and far_mm 400.0"):
         _measure(measured, tmp_path, near_mm=900.0, far_mm=400.0)
     assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.slow
+def test_a_realistic_camera_tracks_within_five_points_of_clean_images(tmp_path):
+    """The issue's camera options (vignetting, gamma, contrast 0.7, lens blur, 3 more grey levels of noise, JPEG
+    85) on seed 1's rig at 640 x 512: noise and low contrast slow IC-GN down, and a take whose slow matches got no
+    more than the neutral's first 12 quadratic iterations lost 8.7 points of its tracked share (docs/benchmarks.md,
+    "Camera options"). Tracked share within 5 points of the clean images', displacement error within what the
+    matches' uncertainty allows (bench/rigs.py --camera-effects prints both)."""
+    import h5py
+
+    from facemodes.capture import camera_effects, expressions
+    from facemodes.measure import track
+
+    shape, result = face.actor_shape(1), {}
+    for name, camera in (("clean", None), ("realistic", camera_effects.REALISTIC)):
+        out = tmp_path / name
+        phantom.write_dataset(out, seed=1, actors=1, takes=1, image_size=(640, 512), n_boards=0, chessboard=False,
+                              expression_names=("smile",), camera=camera, face_model="procedural")
+        read = lambda q: cv2.imread(str(out / "actors" / "actor1" / q), cv2.IMREAD_GRAYSCALE)
+        nl, nr, tl, tr = (read(q) for q in ("neutral/left.png", "neutral/right.png", "smile/take1/left.png",
+                                            "smile/take1/right.png"))
+        rig = accuracy.truth_rig(out / "truth.h5")
+        with h5py.File(out / "truth.h5") as f:
+            R, t = f["rig/face_R"][()], f["rig/face_t"][()]
+        rec = reconstruct.reconstruct(rig, nl, nr, step=4, radius=8)
+        taken = track.track(rig, rec, nl, tl, tr, radius=8)
+        truth = expressions.displacement((taken.vertices[taken.valid] - t) @ R, "smile", shape, actor_seed=1, take=0)
+        error = np.linalg.norm(taken.displacement[taken.valid] - truth @ R.T, axis=1)
+        result[name] = taken.valid.sum() / rec.valid.sum(), np.sqrt(np.mean(error**2))
+    (clean, clean_rms), (realistic, realistic_rms) = result["clean"], result["realistic"]
+    assert clean > 0.93 and realistic >= clean - 0.05, result
+    assert clean_rms < 0.05 and realistic_rms < 0.25, result

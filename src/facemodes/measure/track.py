@@ -23,8 +23,9 @@ from ..config import default
 from ..progress import progress
 from ..io.neutral import MeasurementError, Reconstruction, read_neutral
 from ..io.take import Track, write_track
-from .reconstruct import (EDGE_ROW_DRIFT_PX, REFINE_ITERATIONS, TAKE_OPENING_AREA, UNCERTAINTY_FACTOR,
-                          across_opening, correlation_outliers, untextured_lines)
+from .reconstruct import (EDGE_ROW_DRIFT_PX, REFINE_ITERATIONS, REFINE_ITERATIONS_SHARP, SLOW_PAIR_SHARE,
+                          TAKE_OPENING_AREA, UNCERTAINTY_FACTOR, across_opening, correlation_outliers,
+                          untextured_lines)
 from .stereo import rectification, rectify, triangulate
 
 # The normalised median test of PIV (Westerweel and Scarano 2005, "Universal outlier detection for PIV data") with
@@ -91,7 +92,24 @@ def track(rig: dict, neutral: Reconstruction, neutral_left: np.ndarray, take_lef
         bar.update()
         return match
 
-    temporal = icgn(t_left, icgn(t_left, seed, "affine", 40), "quadratic", REFINE_ITERATIONS)
+    def quadratic(deformed, affine):
+        """The quadratic stage, with the neutral's rule for slow matches (reconstruct.SLOW_PAIR_SHARE): on a pair
+        where few are slow, those that did not converge within REFINE_ITERATIONS go on to REFINE_ITERATIONS_SHARP
+        (noise and low contrast slow IC-GN down; the uncertainty tests below judge what they reach)."""
+        match = icgn(deformed, affine, "quadratic", REFINE_ITERATIONS)
+        slow = np.flatnonzero(~match.converged)
+        if 0 < len(slow) <= SLOW_PAIR_SHARE * len(match.converged):
+            fields = [f.name for f in dataclasses.fields(match)]
+            part = correlation.Match(*(getattr(match, k)[slow] for k in fields))
+            more = correlation.icgn(n_left, deformed, p[slow], part, radius=radius, shape="quadratic",
+                                    max_iterations=REFINE_ITERATIONS_SHARP - REFINE_ITERATIONS,
+                                    reference_spline=fs, reference_knots=fk, at=at[slow])
+            more.iterations += REFINE_ITERATIONS
+            for k in fields:
+                getattr(match, k)[slow] = getattr(more, k)
+        return match
+
+    temporal = quadratic(t_left, icgn(t_left, seed, "affine", 40))
     q_left = temporal.position
     # Stereo: the same neutral subsets found in the take's right image, from the temporal warp moved by the
     # neutral's disparity. Both matches share one reference (whole-pixel centres), and no interpolated take image
@@ -100,7 +118,7 @@ def track(rig: dict, neutral: Reconstruction, neutral_left: np.ndarray, take_lef
     shifted = temporal.parameters.copy()  # (pu, pv), 6 coefficients each: their first is the translation
     shifted[:, [0, 6]] -= disparity
     start = dataclasses.replace(temporal, parameters=shifted)
-    stereo = icgn(t_right, icgn(t_right, start, "affine", 40), "quadratic", REFINE_ITERATIONS)
+    stereo = quadratic(t_right, icgn(t_right, start, "affine", 40))
     q_right = stereo.position
     bar.close()
     # A neutral subset that the take's opening mouth or closing eye cuts in two (in either image) follows two
