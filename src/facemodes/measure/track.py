@@ -40,29 +40,39 @@ MEDIAN_TEST_EPS_PX = 0.1
 def displacement_outliers(motion: np.ndarray, valid: np.ndarray, grid_shape: tuple,
                           threshold: float = MEDIAN_TEST_THRESHOLD, eps_px: float = MEDIAN_TEST_EPS_PX) -> np.ndarray:
     """Valid grid points (n,) whose motion (n, k) px fails the normalised median test in any component, against the
-    least-squares plane through the valid points of their 3 x 3 grid neighbourhood (at least 3, not on one line:
-    fewer say nothing of a point)."""
+    least-squares plane through the valid points of their 3 x 3 grid neighbourhood (at least 3, not on one line),
+    or of their 5 x 5 one where the 3 x 3 holds fewer (a point left almost alone at the edge of what was tracked,
+    where gross errors gather); a point with fewer in its 5 x 5 is not judged."""
+    outlier, judged = _plane_test(motion, valid, grid_shape, 1, threshold, eps_px)
+    wide, wide_judged = _plane_test(motion, valid, grid_shape, 2, threshold, eps_px)
+    return outlier | (wide & wide_judged & ~judged)
+
+
+def _plane_test(motion, valid, grid_shape, half, threshold, eps_px):
+    """displacement_outliers over the (2 half + 1)^2 neighbourhood: (outliers, judged), both (n,) bool."""
     from numpy.lib.stride_tricks import sliding_window_view
 
     motion = np.asarray(motion, float)
-    k = motion.shape[1]
+    k, size = motion.shape[1], 2 * half + 1
     grid = np.where(valid[:, None], motion, np.nan).reshape(*grid_shape, k)
-    windows = sliding_window_view(np.pad(grid, ((1, 1), (1, 1), (0, 0)), constant_values=np.nan), (3, 3), (0, 1))
-    neighbours = np.delete(windows.reshape(-1, k, 9), 4, axis=2)  # (n, k, 8): the 8 around each point
-    dy, dx = np.delete(np.mgrid[-1:2, -1:2].reshape(2, 9), 4, axis=1)
-    basis = np.column_stack([np.ones(8), dx, dy])  # a plane over the neighbourhood: its value at the centre first
-    present = np.isfinite(neighbours[:, 0])  # (n, 8)
+    pad = ((half, half), (half, half), (0, 0))
+    windows = sliding_window_view(np.pad(grid, pad, constant_values=np.nan), (size, size), (0, 1))
+    centre = size * size // 2
+    neighbours = np.delete(windows.reshape(-1, k, size * size), centre, axis=2)  # (n, k, m): those around each
+    dy, dx = np.delete(np.mgrid[-half : half + 1, -half : half + 1].reshape(2, -1), centre, axis=1)
+    basis = np.column_stack([np.ones(len(dx)), dx, dy])  # a plane over the neighbourhood: its value at the centre first
+    present = np.isfinite(neighbours[:, 0])  # (n, m)
     normal = np.einsum("nj,ja,jb->nab", present, basis, basis)
     judged = valid & (present.sum(1) >= 3) & (np.abs(np.linalg.det(normal)) > 1e-6)
     outlier = np.zeros(len(valid), bool)
     if judged.any():
-        u = np.nan_to_num(neighbours[judged])  # (m, k, 8)
-        plane = np.linalg.solve(normal[judged][:, None], np.einsum("mkj,ja->mka", u, basis)[..., None])[..., 0]
-        fitted = np.einsum("mka,ja->mkj", plane, basis)
+        u = np.nan_to_num(neighbours[judged])  # (j, k, m)
+        plane = np.linalg.solve(normal[judged][:, None], np.einsum("jkm,ma->jka", u, basis)[..., None])[..., 0]
+        fitted = np.einsum("jka,ma->jkm", plane, basis)
         spread = np.nanmedian(np.where(present[judged][:, None], np.abs(u - fitted), np.nan), axis=2)
         residual = np.abs(motion[judged] - plane[:, :, 0]) / (spread + eps_px)
         outlier[judged] = (residual > threshold).any(axis=1)
-    return outlier
+    return outlier, judged
 
 
 def track(rig: dict, neutral: Reconstruction, neutral_left: np.ndarray, take_left: np.ndarray,
