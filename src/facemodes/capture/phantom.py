@@ -72,10 +72,11 @@ class Camera:
         d /= np.linalg.norm(d, axis=1)[:, None]
         return d.reshape(h, w, 3)
 
-    def pixel_rays(self, size, samples: int) -> "PixelRays":
-        """The rays through every pixel's centre and through the centres of its samples x samples parts."""
+    def pixel_rays(self, size, samples: int, centre: np.ndarray | None = None) -> "PixelRays":
+        """The rays through every pixel's centre (`centre`, when the caller has them: rays(size)) and through the
+        centres of its samples x samples parts."""
         parts = [((i + 0.5) / samples - 0.5, (j + 0.5) / samples - 0.5) for j in range(samples) for i in range(samples)]
-        return PixelRays(self.rays(size), np.stack([self.rays(size, o) for o in parts]))
+        return PixelRays(self.rays(size) if centre is None else centre, np.stack([self.rays(size, o) for o in parts]))
 
 
 @dataclass
@@ -707,8 +708,8 @@ def write_dataset(out, seed=default("phantom.seed"), actors=2, takes=default("ph
             say(f"{folder}: {len(poses)} board poses")
         names = [f"actor{a}" for a in range(1, actors + 1)] if isinstance(actors, int) else list(actors)
         if face_model == "ict":  # the real face's texture is averaged over every pixel's area
-            face_rays = {side: cam.pixel_rays(image_size, pixel_samples) if pixel_samples > 1 else rays[side]
-                         for side, cam in cams.items()}
+            face_rays = {side: cam.pixel_rays(image_size, pixel_samples, rays[side]) if pixel_samples > 1
+                         else rays[side] for side, cam in cams.items()}
         for a, actor in enumerate(names, start=1):
             if face_model == "ict":
                 _write_ict_actor(f, out, rig, cams, face_rays, rng, seed, a, actor, expression_names, takes, variation,
