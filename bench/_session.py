@@ -7,6 +7,7 @@ import cv2
 import h5py
 
 from facemodes.capture import phantom
+from facemodes.measure import calibrate
 from facemodes.report import accuracy
 
 
@@ -17,22 +18,28 @@ def one_take(size, face_model="procedural"):
     return images, rig, face_R, face_t
 
 
-def session(size, expressions, face_model="ict", seed=0, pixel_samples=phantom.PIXEL_SAMPLES):
+def session(size, expressions, face_model="ict", seed=0, pixel_samples=phantom.PIXEL_SAMPLES, boards=0):
     """One actor's neutral and one take of each expression: images {neutral_left, ..., <expression>_left, ...}, the
     true rig, face_R, face_t, and the truth: {shape (accuracy.actor_truth), fields: {expression: points_left -> true
     displacement (mm)}}, on the real face also mesh (true neutral vertices in the left frame, faces) and
-    displacement {expression: per vertex}. pixel_samples: the real face's texture samples per pixel and axis
-    (phantom.write_dataset)."""
+    displacement {expression: per vertex}. pixel_samples: the texture samples per pixel and axis
+    (phantom.write_dataset). boards: when > 0, the rig is calibrated (OpenCV) from that many ChArUco views of the
+    session, as the workflow's calibrate rule does, instead of the true one."""
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
-        phantom.write_dataset(tmp, seed=seed, actors=1, takes=1, image_size=size, n_boards=3, chessboard=False,
-                              expression_names=tuple(expressions), face_model=face_model,
+        phantom.write_dataset(tmp, seed=seed, actors=1, takes=1, image_size=size, n_boards=boards or 3,
+                              chessboard=False, expression_names=tuple(expressions), face_model=face_model,
                               pixel_samples=pixel_samples)
         read = lambda q: cv2.imread(str(tmp / "actors" / "actor1" / q), cv2.IMREAD_GRAYSCALE)
         images = {"neutral_left": read("neutral/left.png"), "neutral_right": read("neutral/right.png")}
         for e in expressions:
             images[f"{e}_left"], images[f"{e}_right"] = read(f"{e}/take1/left.png"), read(f"{e}/take1/right.png")
         rig = accuracy.truth_rig(tmp / "truth.h5")
+        if boards:
+            folder = tmp / "calibration"
+            rig = calibrate.calibrate(folder, calibrate.read_board_json(folder / "board.json"), "opencv")
+            print(f"rig calibrated from {boards} ChArUco views: RMS {rig['rms_px']:.3f} px, epipolar RMS "
+                  f"{rig['epipolar_rms_px']:.3f} px")
         with h5py.File(tmp / "truth.h5") as f:
             face_R, face_t = f["rig/face_R"][()], f["rig/face_t"][()]
         # Keep what the truth needs in memory: the temporary folder goes.

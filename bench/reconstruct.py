@@ -1,6 +1,7 @@
 """Accuracy and time of the neutral reconstruction against the phantom's true surface.
 
     python bench/reconstruct.py [--size 1280x1024] [--step 8] [--radius 6 10 15] [--affine] [--face ict] [--pixel-samples 2]
+                                [--calibrated 15]
 
 Prints, per subset radius: wall time, valid points on the inner skin and their distance to the true surface (RMS,
 median, mean: the mean shows a bias), with the second-order shape function unless --affine; and the coverage: the
@@ -9,7 +10,8 @@ opening test (reconstruct.across_opening) masked. First, the baseline:
 OpenCV's SGBM disparity alone at the same grid points. --face ict (default): the real face (inner skin: more than
 --border-mm from its outline and the rims of its eye and mouth openings; the distance is to the true triangle
 mesh); procedural: the analytic face (inner skin: within 90 % of
-its outline, off eyes, brows, lips and nostrils).
+its outline, off eyes, brows, lips and nostrils). The true rig, or with --calibrated N one calibrated (OpenCV) from
+N ChArUco views of the session, as the workflow's calibrate rule does.
 """
 
 import argparse
@@ -32,12 +34,15 @@ def main():
     p.add_argument("--face", choices=["ict", "procedural"], default="ict")
     p.add_argument("--pixel-samples", type=int, default=phantom.PIXEL_SAMPLES,
                    help="real face: texture samples per pixel and axis (1: at the pixel's centre, as before)")
+    p.add_argument("--calibrated", type=int, default=0, metavar="BOARDS",
+                   help="calibrate the rig from this many ChArUco views (OpenCV) instead of using the true one")
     p.add_argument("--moved-subsets", action="store_true",
                    help="points at the skin's edge matched with subsets moved onto it (reconstruct shift=True)")
     p.add_argument("--border-mm", type=float, default=5.0, help="real face: inner skin is this far from any border")
     args = p.parse_args()
     size = tuple(int(v) for v in args.size.split("x"))
-    images, rig, face_R, face_t, truth = session(size, (), face_model=args.face, pixel_samples=args.pixel_samples)
+    images, rig, face_R, face_t, truth = session(size, (), face_model=args.face, pixel_samples=args.pixel_samples,
+                                                 boards=args.calibrated)
     shape = truth["shape"]
     left, right = images["neutral_left"], images["neutral_right"]
     # The baseline: OpenCV's SGBM alone (its disparity at the grid points, triangulated), on the same points.

@@ -1,6 +1,7 @@
 """Accuracy and time of tracking takes against the phantom's true displacement, per expression.
 
-    python bench/track.py [--size 1280x1024] [--step 8] [--radius 8] [--face ict] [--pixel-samples 2] [--expressions smile ...]
+    python bench/track.py [--size 1280x1024] [--step 8] [--radius 8] [--face ict] [--pixel-samples 2] [--calibrated 15]
+                          [--expressions smile ...]
 
 Per expression (one take of actor 1, the true rig): tracking time; the displacement error at the tracked points
 (RMS, median, max, how many above 0.3 mm); and the coverage: of the neutral's grid points on skin that both cameras
@@ -29,13 +30,16 @@ def main():
     p.add_argument("--face", choices=["ict", "procedural"], default="ict")
     p.add_argument("--pixel-samples", type=int, default=phantom.PIXEL_SAMPLES,
                    help="real face: texture samples per pixel and axis (1: at the pixel's centre, as before)")
+    p.add_argument("--calibrated", type=int, default=0, metavar="BOARDS",
+                   help="calibrate the rig from this many ChArUco views (OpenCV) instead of using the true one")
     p.add_argument("--moved-subsets", action="store_true",
                    help="points at the skin's edge matched with subsets moved onto it (reconstruct shift=True)")
     p.add_argument("--expressions", nargs="+", default=None)
     args = p.parse_args()
     size = tuple(int(v) for v in args.size.split("x"))
     names = args.expressions or (list(ict_face.EXPRESSIONS) if args.face == "ict" else ["smile"])
-    images, rig, face_R, face_t, truth = session(size, names, face_model=args.face, pixel_samples=args.pixel_samples)
+    images, rig, face_R, face_t, truth = session(size, names, face_model=args.face, pixel_samples=args.pixel_samples,
+                                                 boards=args.calibrated)
     rec = reconstruct.reconstruct(rig, images["neutral_left"], images["neutral_right"], step=args.step,
                                   radius=args.radius, shift=args.moved_subsets)
     visible = accuracy.visible_skin(rig, face_R, face_t, truth["shape"], rec.pixels_left)
