@@ -11,7 +11,9 @@ OpenCV's SGBM disparity alone at the same grid points. --face ict (default): the
 --border-mm from its outline and the rims of its eye and mouth openings; the distance is to the true triangle
 mesh); procedural: the analytic face (inner skin: within 90 % of
 its outline, off eyes, brows, lips and nostrils). The true rig, or with --calibrated N one calibrated (OpenCV) from
-N ChArUco views of the session, as the workflow's calibrate rule does.
+N ChArUco views of the session, as the workflow's calibrate rule does; on the real face it also prints the error
+after the rigid motion that best fits the points to the true mesh (accuracy.aligned_distance): the shape's error
+apart from the calibrated frame's pose error.
 """
 
 import argparse
@@ -101,6 +103,10 @@ def main():
             for name, sel in (("valid points within 70 deg", a < 70), ("inner skin within 70 deg", inner & (a < 70))):
                 print(f"    {name}: {sel.sum()}, RMS {np.sqrt(np.mean(dist[sel] ** 2)):.4f} mm, max "
                       f"{np.abs(dist[sel]).max():.3f} mm")
+            aligned, angle_deg, shift_mm = accuracy.aligned_distance(rec.points[rec.valid], face_R, face_t, shape)
+            print(f"    after the rigid motion that best fits them to the true mesh ({angle_deg:.4f} deg, {shift_mm:.4f} mm: "
+                  f"the rig frame's pose error, with --calibrated): all valid points RMS "
+                  f"{np.sqrt(np.mean(aligned**2)):.4f} mm, inner skin {np.sqrt(np.mean(aligned[inner] ** 2)):.4f} mm")
 
 
 if __name__ == "__main__":

@@ -430,3 +430,30 @@ def test_points_at_the_skins_edge_are_measured_with_subsets_moved_onto_it():
     tracked = lambda sel: np.linalg.norm(result.displacement[sel & result.valid] - truth, axis=1) / px
     assert rms(tracked(moved)) < 1.2 * rms(tracked(near)), (rms(tracked(moved)), rms(tracked(near)))
     assert rms(tracked(moved)) < 3 * rms(tracked(interior)), (rms(tracked(moved)), rms(tracked(interior)))
+
+
+@pytest.mark.slow
+def test_the_real_face_targets_at_1280x1024_with_a_calibrated_rig():
+    """The phantom issue's targets with the rig calibrated (OpenCV) from the session's 15 ChArUco views, as the
+    workflow's calibrate rule has it: coverage and the smile's displacement as with the true rig; the surface within
+    0.03 mm RMS once the rigid motion that best fits it to the true mesh is removed. In the calibrated frame itself
+    it is about 0.07 mm: that frame is turned by about 0.04 degrees from the true one (docs/benchmarks.md), which
+    moves the sides of a face by tens of micrometres and which no subset match can see."""
+    import sys
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "bench"))
+    from _session import session
+
+    from facemodes.measure import track
+
+    images, rig, R, t, truth = session((1280, 1024), ("smile",), face_model="ict", boards=15)
+    shape = truth["shape"]
+    rec = reconstruct.reconstruct(rig, images["neutral_left"], images["neutral_right"], step=8, radius=8)
+    visible = accuracy.visible_skin(rig, R, t, shape, rec.pixels_left)
+    assert rec.valid[visible].mean() >= 0.85
+    aligned, angle, _ = accuracy.aligned_distance(rec.points[rec.valid], R, t, shape)
+    assert np.sqrt(np.mean(aligned**2)) <= 0.03 and angle < 0.1, (np.sqrt(np.mean(aligned**2)), angle)
+    result = track.track(rig, rec, images["neutral_left"], images["smile_left"], images["smile_right"], radius=8)
+    ok = result.valid
+    error = np.linalg.norm(result.displacement[ok] - truth["fields"]["smile"](result.vertices[ok]), axis=1)
+    assert np.sqrt(np.mean(error**2)) <= 0.03 and error.max() <= 0.3, (np.sqrt(np.mean(error**2)), error.max())

@@ -142,6 +142,28 @@ def distance_to_surface(points_left: np.ndarray, face_R: np.ndarray, face_t: np.
     return (pf[:, 2] - face.height(x, y, shape)) / np.sqrt(1 + gx**2 + gy**2), pf
 
 
+def aligned_distance(points_left: np.ndarray, face_R: np.ndarray, face_t: np.ndarray, mesh: TrueMesh,
+                     iterations: int = 15) -> tuple[np.ndarray, float, float]:
+    """The points' signed distance (mm) to the true mesh after the rigid motion that best fits them to it (ICP,
+    point to closest point, Kabsch steps): the measured shape's error apart from its frame's. A calibrated rig's
+    frame is turned and shifted from the true one by the calibration's error (a few hundredths of a degree move the
+    sides of a face by tens of micrometres); the measurement's frame is the rig's, so this is the error of the
+    shape, not of the frame.
+    Returns the distances, the motion's angle (degrees) and its translation (mm)."""
+    points = (np.asarray(points_left, float) - face_t) @ face_R  # the face frame, the mesh's
+    moved, rotation, shift = points, np.eye(3), np.zeros(3)
+    for _ in range(iterations):
+        _, tri, bary = closest_points(moved, mesh.vertices, mesh.faces)
+        nearest = np.einsum("ij,ijk->ik", bary, mesh.vertices[mesh.faces[tri]])
+        a, b = points - points.mean(0), nearest - nearest.mean(0)
+        u, _, vt = np.linalg.svd(a.T @ b)
+        rotation = (u @ np.diag([1.0, 1.0, np.sign(np.linalg.det(u @ vt))]) @ vt).T
+        shift = nearest.mean(0) - points.mean(0) @ rotation.T
+        moved = points @ rotation.T + shift
+    angle = float(np.degrees(np.arccos(np.clip((np.trace(rotation) - 1) / 2, -1.0, 1.0))))
+    return closest_points(moved, mesh.vertices, mesh.faces)[0], angle, float(np.linalg.norm(shift))
+
+
 def true_displacement(truth_path, actor: str, expression: str, take: str, points_left: np.ndarray) -> np.ndarray:
     """The phantom's true displacement (mm, left frame) of the material points at `points_left` on the true
     neutral (the expression field and any head motion, as write_dataset rendered them)."""
