@@ -11,6 +11,16 @@ from facemodes.measure import calibrate
 from facemodes.report import accuracy
 
 
+def add_session_options(p) -> None:
+    """The measurement benches' options for the session and its rig: --pixel-samples, --calibrated, --moved-subsets."""
+    p.add_argument("--pixel-samples", type=int, default=phantom.PIXEL_SAMPLES,
+                   help="real face: texture samples per pixel and axis (1: at the pixel's centre, as before)")
+    p.add_argument("--calibrated", type=int, default=0, metavar="BOARDS",
+                   help="calibrate the rig from this many ChArUco views (OpenCV) instead of using the true one")
+    p.add_argument("--moved-subsets", action="store_true",
+                   help="points at the skin's edge matched with subsets moved onto it (reconstruct shift=True)")
+
+
 def one_take(size, face_model="procedural"):
     """Images {neutral_left, neutral_right, take_left, take_right} (one smile take), the true rig, face_R, face_t."""
     images, rig, face_R, face_t, _ = session(size, ("smile",), face_model=face_model)

@@ -20,9 +20,9 @@ import argparse
 import time
 
 import numpy as np
-from _session import session
+from _session import add_session_options, session
 
-from facemodes.capture import face, phantom
+from facemodes.capture import face
 from facemodes.report import accuracy
 from facemodes.measure import reconstruct
 
@@ -34,12 +34,7 @@ def main():
     p.add_argument("--radius", type=int, nargs="+", default=[6, 10, 15])
     p.add_argument("--affine", action="store_true")
     p.add_argument("--face", choices=["ict", "procedural"], default="ict")
-    p.add_argument("--pixel-samples", type=int, default=phantom.PIXEL_SAMPLES,
-                   help="real face: texture samples per pixel and axis (1: at the pixel's centre, as before)")
-    p.add_argument("--calibrated", type=int, default=0, metavar="BOARDS",
-                   help="calibrate the rig from this many ChArUco views (OpenCV) instead of using the true one")
-    p.add_argument("--moved-subsets", action="store_true",
-                   help="points at the skin's edge matched with subsets moved onto it (reconstruct shift=True)")
+    add_session_options(p)
     p.add_argument("--border-mm", type=float, default=5.0, help="real face: inner skin is this far from any border")
     args = p.parse_args()
     size = tuple(int(v) for v in args.size.split("x"))

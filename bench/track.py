@@ -15,7 +15,7 @@ import argparse
 import time
 
 import numpy as np
-from _session import session
+from _session import add_session_options, session
 
 from facemodes.capture import ict_face, phantom
 from facemodes.report import accuracy
@@ -28,12 +28,7 @@ def main():
     p.add_argument("--step", type=int, default=8)
     p.add_argument("--radius", type=int, default=8, help="subset radius, px (default: the schema's)")
     p.add_argument("--face", choices=["ict", "procedural"], default="ict")
-    p.add_argument("--pixel-samples", type=int, default=phantom.PIXEL_SAMPLES,
-                   help="real face: texture samples per pixel and axis (1: at the pixel's centre, as before)")
-    p.add_argument("--calibrated", type=int, default=0, metavar="BOARDS",
-                   help="calibrate the rig from this many ChArUco views (OpenCV) instead of using the true one")
-    p.add_argument("--moved-subsets", action="store_true",
-                   help="points at the skin's edge matched with subsets moved onto it (reconstruct shift=True)")
+    add_session_options(p)
     p.add_argument("--expressions", nargs="+", default=None)
     args = p.parse_args()
     size = tuple(int(v) for v in args.size.split("x"))
