@@ -267,7 +267,7 @@ def test_a_displacement_unlike_its_neighbours_fails_the_median_test_and_a_steep_
     assert not track.displacement_outliers(steep, valid, grid_shape).any()
     assert track.displacement_outliers(steep + offsets, valid, grid_shape)[spikes].all()
     # A point with fewer than three valid neighbours in its 3 x 3 is judged by its 5 x 5 (the realistic camera's
-    # worst take point, 3 mm off, had one valid neighbour); one with fewer there too is not judged.
+    # worst take point, 3 mm off, had fewer); one with fewer there too is not judged.
     sparse = valid & (x.ravel() % 2 == 0) & (y.ravel() % 2 == 0)  # no valid point among any one's 8 nearest
     lone = rng.choice(np.flatnonzero(sparse), 15, replace=False)
     offsets = np.zeros((x.size, 3))
@@ -311,7 +311,8 @@ def test_the_real_face_targets_at_1280x1024():
         result = track.track(rig, rec, images["neutral_left"], images[f"{name}_left"], images[f"{name}_right"],
                              radius=8)
         ok = result.valid
-        assert ok.sum() > 0.7 * rec.valid.sum(), name  # surprise tracks 77 %: its opened mouth
+        # Surprise and disgust track 77 and 87 % of the neutral's points: the opened mouth, the stretched lips.
+        assert ok.sum() > (0.85 if name == "smile" else 0.7) * rec.valid.sum(), name
         error = np.linalg.norm(result.displacement[ok] - truth["fields"][name](result.vertices[ok]), axis=1)
         assert np.sqrt(np.mean(error**2)) <= 0.03 and error.max() <= 0.3, (name, np.sqrt(np.mean(error**2)), error.max())
 
