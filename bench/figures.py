@@ -22,9 +22,10 @@ def phantom_pair():
     d = ict_face.displacement(ict_face.expression_weights("surprise", 0, 1, 0))
     surprise = phantom.MeshSurface(vertices + d, faces, neutral.material, neutral.material_normals)
     rng = np.random.default_rng(0)
-    images = [phantom.render_mesh(rig, rig.left, neutral, speckle, rng=rng),
+    left_rays = rig.left.pixel_rays(rig.image_size, phantom.PIXEL_SAMPLES)  # the left camera's two images share them
+    images = [phantom.render_mesh(rig, rig.left, neutral, speckle, left_rays, rng=rng),
               phantom.render_mesh(rig, rig.right, neutral, speckle, rng=rng),
-              phantom.render_mesh(rig, rig.left, surprise, speckle, rng=rng)]
+              phantom.render_mesh(rig, rig.left, surprise, speckle, left_rays, rng=rng)]
     labels = ["neutral, left", "neutral, right", "surprise, left"]
     for image, label in zip(images, labels):
         cv2.putText(image, label, (12, 30), cv2.FONT_HERSHEY_SIMPLEX, 0.8, 255, 2, cv2.LINE_AA)
