@@ -1,6 +1,6 @@
 """Rendering speed of the phantom: one 1280x1024 image of a face, neutral and expression.
 
-    python bench/phantom.py [--size 1280x1024] [--repeat 3] [--face ict]
+    python bench/phantom.py [--size 1280x1024] [--repeat 3] [--face ict] [--pixel-samples 2]
     python bench/phantom.py --corners [--boards 18]    # ChArUco corners found against their true projections
 
 Prints the per-camera set-up (ray directions through the lens, once per camera and dataset), the per-actor set-up
@@ -77,7 +77,8 @@ def real_face(rig, rays, size, t_rays, repeat):
     print(f"per camera (rays):                       {t_rays:6.2f} s")
     print(f"per actor (neutral, solid speckle):      {t_actor:6.2f} s")
     print(f"per take (expression vertices):          {t_take:6.2f} s")
-    print(f"per image (ray-triangle casting, shading, {phantom.PIXEL_SAMPLES}x{phantom.PIXEL_SAMPLES} speckle samples per pixel): "
+    samples = len(rays.parts) ** 0.5 if isinstance(rays, phantom.PixelRays) else 1
+    print(f"per image (ray-triangle casting, shading, {samples:.0f}x{samples:.0f} speckle samples per pixel): "
           f"{t_image:6.2f} s")
     print(f"one image of a take, its share of the take included: {t_image + t_take / 2:6.2f} s")
 
@@ -89,6 +90,8 @@ def main():
     p.add_argument("--corners", action="store_true")
     p.add_argument("--boards", type=int, default=18)
     p.add_argument("--face", choices=["ict", "procedural"], default="ict")
+    p.add_argument("--pixel-samples", type=int, default=phantom.PIXEL_SAMPLES,
+                   help="real face: texture samples per pixel and axis (1: at the pixel's centre)")
     args = p.parse_args()
     size = tuple(int(v) for v in args.size.split("x"))
     if args.corners:
@@ -96,7 +99,9 @@ def main():
         return
     rig = phantom.make_rig(0, size)
     if args.face == "ict":  # its texture averaged over every pixel's area, as the phantom renders it
-        t_rays, rays = best(lambda: rig.left.pixel_rays(size, phantom.PIXEL_SAMPLES), args.repeat)
+        rays_of = (lambda: rig.left.pixel_rays(size, args.pixel_samples)) if args.pixel_samples > 1 else (
+            lambda: rig.left.rays(size))
+        t_rays, rays = best(rays_of, args.repeat)
         real_face(rig, rays, size, t_rays, args.repeat)
         return
     t_rays, rays = best(lambda: rig.left.rays(size), args.repeat)

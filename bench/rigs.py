@@ -9,13 +9,15 @@ neutral's distance to the true surface (RMS over every valid point), and one tak
 (RMS and max over the tracked points, and the tracked share of the neutral's points), and the median of the
 neutral's matches' own standard uncertainty (px along the rows: correlation.Match.uncertainty, which noise and low
 contrast raise; the floor on what any validity test can reach), and the surface and displacement RMS over the
-valid points matched with a subset moved onto the skin at its edge (reconstruct.edge_centres) and over the rest.
+valid points matched with a subset moved onto the skin at its edge (reconstruct.edge_centres) and over the rest,
+and why the visible skin's lost points were lost (the first check each failed, reconstruct.STATUS).
 The true rig is used, so that calibration error stays out. --camera-effects measures every seed twice, with clean images and with the
 realistic camera options (camera_effects.REALISTIC: vignetting, gamma, contrast 0.7, lens blur 0.7 px, 3 more
 grey levels of noise, JPEG 85), and prints the ratios.
 """
 
 import argparse
+import collections
 import tempfile
 import time
 from pathlib import Path
@@ -50,9 +52,14 @@ def measure(seed, size, step, radius, camera, shift=False):
     (nl, nr, tl, tr), rig, R, t = session(seed, size, camera)
     started = time.perf_counter()
     rec = reconstruct.reconstruct(rig, nl, nr, step=step, radius=radius, shift=shift)
+    measured = rec.valid.copy()
     neutral_mesh(rec)
     seconds = time.perf_counter() - started
     visible = accuracy.visible_skin(rig, R, t, shape, rec.pixels_left)
+    # Why the visible skin's lost points were lost: the first check each failed (reconstruct.STATUS), or isolated
+    # from the neutral's mesh.
+    lost = collections.Counter("isolated from the mesh" if measured[i] else reconstruct.STATUS[rec.status[i]]
+                               for i in np.flatnonzero(visible & ~rec.valid))
     dist, _ = accuracy.distance_to_surface(rec.points[rec.valid], R, t, shape)
     moved = np.any(rec.subset_centres() != rec.pixels, axis=1)  # matched with a subset moved onto the skin
     edge = moved[rec.valid]
@@ -72,7 +79,8 @@ def measure(seed, size, step, radius, camera, shift=False):
             "scale": rec.seed_report.get("face_scale", rec.seed_report["working_scale"]), "seconds": seconds,
             "uncertainty": float(np.median(rec.uncertainty[rec.valid])), "edge": int(edge.sum()),
             "edge_surface_rms": rms(dist[edge]), "rest_surface_rms": rms(dist[~edge]),
-            "edge_disp_rms": rms(error[edge_tracked]), "rest_disp_rms": rms(error[~edge_tracked])}
+            "edge_disp_rms": rms(error[edge_tracked]), "rest_disp_rms": rms(error[~edge_tracked]),
+            "lost": ", ".join(f"{why} {n}" for why, n in lost.most_common())}
 
 
 def line(r):
@@ -81,7 +89,8 @@ def line(r):
             f"surface {r['surface_rms']:.4f} mm RMS over {r['valid']} (matches' median uncertainty {r['uncertainty']:.4f} px) | displacement {r['disp_rms']:.4f} mm RMS, "
             f"max {r['disp_max']:.3f} mm, {r['tracked']:5.1f} % tracked | reconstruct {r['seconds']:4.1f} s | "
             f"{r['edge']} valid with a subset moved onto the skin at its edge: surface {r['edge_surface_rms']:.4f} "
-            f"(rest {r['rest_surface_rms']:.4f}), displacement {r['edge_disp_rms']:.4f} (rest {r['rest_disp_rms']:.4f}) mm RMS")
+            f"(rest {r['rest_surface_rms']:.4f}), displacement {r['edge_disp_rms']:.4f} (rest {r['rest_disp_rms']:.4f}) mm RMS | "
+            f"visible skin lost: {r['lost']}")
 
 
 def seeds(text):
