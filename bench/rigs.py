@@ -9,7 +9,7 @@ neutral's distance to the true surface (RMS over every valid point), and one tak
 (RMS and max over the tracked points, and the tracked share of the neutral's points), and the median of the
 neutral's matches' own standard uncertainty (px along the rows: correlation.Match.uncertainty, which noise and low
 contrast raise; the floor on what any validity test can reach), and the surface and displacement RMS over the
-valid points matched with a subset moved onto the skin at its edge (reconstruct.edge_centres) and over the rest,
+valid points matched with a subset moved onto the skin (reconstruct.edge_centres) or truncated to it (reconstruct.skin_subsets) at its edge and over the rest,
 and why the visible skin's lost points were lost (the first check each failed, reconstruct.STATUS).
 The true rig is used, so that calibration error stays out. --camera-effects measures every seed twice, with clean images and with the
 realistic camera options (camera_effects.REALISTIC: vignetting, gamma, contrast 0.7, lens blur 0.7 px, 3 more
@@ -47,11 +47,11 @@ def session(seed, size, camera):
     return images, rig, face_R, face_t
 
 
-def measure(seed, size, step, radius, camera, shift=False):
+def measure(seed, size, step, radius, camera, shift=False, truncate=True):
     shape = face.actor_shape(1)
     (nl, nr, tl, tr), rig, R, t = session(seed, size, camera)
     started = time.perf_counter()
-    rec = reconstruct.reconstruct(rig, nl, nr, step=step, radius=radius, shift=shift)
+    rec = reconstruct.reconstruct(rig, nl, nr, step=step, radius=radius, shift=shift, truncate=truncate)
     measured = rec.valid.copy()
     neutral_mesh(rec)
     seconds = time.perf_counter() - started
@@ -61,7 +61,10 @@ def measure(seed, size, step, radius, camera, shift=False):
     lost = collections.Counter("isolated from the mesh" if measured[i] else reconstruct.STATUS[rec.status[i]]
                                for i in np.flatnonzero(visible & ~rec.valid))
     dist, _ = accuracy.distance_to_surface(rec.points[rec.valid], R, t, shape)
-    moved = np.any(rec.subset_centres() != rec.pixels, axis=1)  # matched with a subset moved onto the skin
+    # Matched with a subset moved onto the skin, or truncated to it, at its edge.
+    moved = np.any(rec.subset_centres() != rec.pixels, axis=1)
+    if rec.truncated is not None:
+        moved |= rec.truncated
     edge = moved[rec.valid]
     result = track.track(rig, rec, nl, tl, tr, radius=radius)
     pf = (result.vertices[result.valid] - t) @ R
@@ -88,7 +91,7 @@ def line(r):
             f"coverage {r['coverage']:5.1f} % of {r['visible']} visible skin points (face region {r['face_region']:5.1f} %) | "
             f"surface {r['surface_rms']:.4f} mm RMS over {r['valid']} (matches' median uncertainty {r['uncertainty']:.4f} px) | displacement {r['disp_rms']:.4f} mm RMS, "
             f"max {r['disp_max']:.3f} mm, {r['tracked']:5.1f} % tracked | reconstruct {r['seconds']:4.1f} s | "
-            f"{r['edge']} valid with a subset moved onto the skin at its edge: surface {r['edge_surface_rms']:.4f} "
+            f"{r['edge']} valid with a subset moved onto the skin or truncated to it at its edge: surface {r['edge_surface_rms']:.4f} "
             f"(rest {r['rest_surface_rms']:.4f}), displacement {r['edge_disp_rms']:.4f} (rest {r['rest_disp_rms']:.4f}) mm RMS | "
             f"visible skin lost: {r['lost']}")
 
@@ -110,6 +113,9 @@ def main():
     p.add_argument("--camera-effects", action="store_true", help="each seed clean and with realistic camera options")
     p.add_argument("--moved-subsets", action="store_true",
                    help="points at the skin's edge matched with subsets moved onto it (reconstruct shift=True)")
+    p.add_argument("--whole-subsets", action="store_true",
+                   help="points at the skin's edge not matched with subsets truncated to it (reconstruct "
+                        "truncate=False)")
     args = p.parse_args()
     size = tuple(int(v) for v in args.size.split("x"))
     step = args.step or (4 if size[0] <= 640 else 8)
@@ -117,11 +123,12 @@ def main():
     print(f"{size[0]}x{size[1]}, step {step} px, radius {radius} px, true rig", flush=True)
     rows = []
     for seed in args.seeds:
-        clean = measure(seed, size, step, radius, None, args.moved_subsets)
+        clean = measure(seed, size, step, radius, None, args.moved_subsets, not args.whole_subsets)
         print(f"seed {seed:4d}: {line(clean)}", flush=True)
         rows.append(clean)
         if args.camera_effects:
-            real = measure(seed, size, step, radius, camera_effects.REALISTIC, args.moved_subsets)
+            real = measure(seed, size, step, radius, camera_effects.REALISTIC, args.moved_subsets,
+                           not args.whole_subsets)
             print(f"  realistic camera: {line(real)}", flush=True)
             print(f"  ratios: surface RMS {real['surface_rms'] / clean['surface_rms']:.2f}x, displacement RMS "
                   f"{real['disp_rms'] / clean['disp_rms']:.2f}x; valid fraction {real['coverage'] - clean['coverage']:+.1f} "

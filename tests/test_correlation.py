@@ -89,3 +89,28 @@ def test_the_uncertainty_predicts_the_scatter_noise_gives():
         assert np.all(np.abs(predicted / scatter - 1) < 0.3), (predicted, scatter)
         spreads.append(predicted.mean())
     assert spreads[1] > 3 * spreads[0]
+
+
+def test_weights_keep_a_subset_to_the_surface_it_shows():
+    """A subset partly over a still background with its own texture, partly over a speckle moved by (1.3, -0.4) px:
+    with every pixel counted the match is pulled toward standing still; with the background's pixels weighted
+    out it finds the motion to two hundredths of a pixel, and a weight of one everywhere is the unweighted match."""
+    moving, still = speckle(seed=4), speckle(seed=5)
+    t = np.array([1.3, -0.4])
+    shifted = warped(moving, lambda x, y: (x - t[0], y - t[1]))
+    columns = np.arange(160)[None, :]
+    f = np.where(columns < 84, moving, still)
+    g = np.where(columns < 84, shifted, still)
+    centres = np.array([[78.0, 50.0], [78.0, 90.0], [77.0, 120.0]])
+    radius = 8
+    x = centres[:, :1] + np.tile(np.arange(-radius, radius + 1), 2 * radius + 1)  # each subset pixel's column
+    # The moving part, kept 3 px from its edge (where the two textures' edge and what the motion uncovers lie, as
+    # reconstruct.SKIN_MARGIN_PX keeps a subset off the face's outline): 11 of the subset's 17 columns.
+    weights = (x < 81).astype(float)
+    start = centres + np.rint(t)
+    match = lambda w: correlation.icgn(f, g, centres, correlation.icgn(f, g, centres, start, radius=radius, weights=w),
+                                       radius=radius, shape="quadratic", weights=w)
+    plain, kept, ones = match(None), match(weights), match(np.ones_like(weights))
+    assert np.abs(plain.position - centres - t).max() > 0.1
+    assert kept.converged.all() and np.abs(kept.position - centres - t).max() < 0.02, kept.position - centres
+    assert np.allclose(ones.position, plain.position, atol=1e-9) and np.allclose(ones.znssd, plain.znssd)

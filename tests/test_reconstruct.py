@@ -118,12 +118,18 @@ def test_the_neutral_and_take_files_round_trip(measured, tmp_path):
     moved = dataclasses.replace(measured.rec, centres=measured.rec.pixels + [1.0, -2.0])  # as reconstruct(shift=True)
     reconstruct.write_neutral(tmp_path / "moved", moved, measured.neutral_left)
     assert np.array_equal(read_neutral(tmp_path / "moved")[0].subset_centres(), moved.centres)
-    reconstruct.write_neutral(tmp_path / "old", dataclasses.replace(measured.rec, uncertainty=None, centres=None),
+    # And which subsets were truncated to the skin.
+    flags = np.arange(len(measured.rec.valid)) % 7 == 0
+    reconstruct.write_neutral(tmp_path / "truncated", dataclasses.replace(measured.rec, truncated=flags),
                               measured.neutral_left)
+    assert np.array_equal(read_neutral(tmp_path / "truncated")[0].truncated, flags)
+    reconstruct.write_neutral(tmp_path / "old", dataclasses.replace(measured.rec, uncertainty=None, centres=None,
+                                                                    truncated=None), measured.neutral_left)
     with h5py.File(tmp_path / "old" / "neutral.h5") as f:
-        assert "uncertainty" not in f and "subset_centres" not in f
+        assert not {"uncertainty", "subset_centres", "subset_truncated"} & set(f)
     old = read_neutral(tmp_path / "old")[0]
     assert old.uncertainty is None and old.centres is None and np.array_equal(old.subset_centres(), old.pixels)
+    assert old.truncated is None
 
 
 def _rig_file(measured, path, size=None):
@@ -404,8 +410,9 @@ def test_points_at_the_skins_edge_are_measured_with_subsets_moved_onto_it():
            "R": np.eye(3).tolist(), "T": [-baseline, 0.0, 0.0]}
     left, right = _plane_pair(0.0), _plane_pair(d)
     kwargs = dict(step=4, radius=8, near_mm=400.0, far_mm=900.0)
-    rec = reconstruct.reconstruct(rig, left, right, shift=True, **kwargs)
-    plain = reconstruct.reconstruct(rig, left, right, **kwargs)  # off by default
+    # Truncated subsets (on by default) off, so that the moved ones are seen alone.
+    rec = reconstruct.reconstruct(rig, left, right, shift=True, truncate=False, **kwargs)
+    plain = reconstruct.reconstruct(rig, left, right, truncate=False, **kwargs)  # moved subsets: off by default
     x = rec.pixels[:, 0]
     from_edge = np.minimum(x - 40.0, 169.0 - x)  # px inside the plane's columns (negative: the background)
     # (Inside, a few points whose subsets a flat speckle core made fail are moved too.)
@@ -431,6 +438,71 @@ def test_points_at_the_skins_edge_are_measured_with_subsets_moved_onto_it():
     tracked = lambda sel: np.linalg.norm(result.displacement[sel & result.valid] - truth, axis=1) / px
     assert rms(tracked(moved)) < 1.2 * rms(tracked(near)), (rms(tracked(moved)), rms(tracked(near)))
     assert rms(tracked(moved)) < 3 * rms(tracked(interior)), (rms(tracked(moved)), rms(tracked(interior)))
+
+
+def _parallel_rig(f=400.0, baseline=30.0, size=(240, 160)):
+    w, h = size
+    K = [[f, 0, (w - 1) / 2], [0, f, (h - 1) / 2], [0, 0, 1]]
+    return {"image_size": [w, h], "left": {"K": K, "dist": [0.0] * 5}, "right": {"K": K, "dist": [0.0] * 5},
+            "R": np.eye(3).tolist(), "T": [-baseline, 0.0, 0.0]}
+
+
+def test_points_at_the_skins_edge_are_measured_with_subsets_truncated_to_it():
+    """The same plane over a flat background, 21 px subsets: grid points 3 px inside its edge, whose centred
+    subsets reach past it,
+    are measured (by default) with their subsets truncated to the plane, within 3 times the interior's error in
+    px of disparity; without truncation none is; no point on the background or within SKIN_MARGIN_PX of it is. A
+    take moving the plane 2.3 px along x tracks them with the same truncated subsets, within 3 times the
+    interior's error."""
+    from facemodes.measure import track
+
+    f, baseline, d = 400.0, 30.0, 20.4
+    rig = _parallel_rig(f, baseline)
+    edge_px = (41.0, 170.0)  # so that grid points (x = 12 + 4 k) lie 3 px inside its left edge
+    left, right = _plane_pair(0.0, edge_px), _plane_pair(d, edge_px)
+    kwargs = dict(step=4, radius=10, near_mm=400.0, far_mm=900.0)
+    rec = reconstruct.reconstruct(rig, left, right, **kwargs)
+    whole = reconstruct.reconstruct(rig, left, right, truncate=False, **kwargs)
+    x = rec.pixels[:, 0]
+    from_edge = np.minimum(x - 41.0, 169.0 - x)  # px inside the plane's columns (negative: the background)
+    truncated = rec.valid & rec.truncated
+    edge = truncated & (from_edge < 8)
+    assert edge.sum() >= 20 and not whole.valid[edge].any()
+    assert not rec.valid[from_edge < reconstruct.SKIN_MARGIN_PX - 1].any()  # the margin keeps the outline out
+    depth = f * baseline / d
+    px = depth**2 / (f * baseline)  # mm per px of disparity
+    rms = lambda e: np.sqrt(np.mean(e**2))
+    interior = rec.valid & (from_edge >= 12)
+    error = lambda sel: (rec.points[sel, 2] - depth) / px
+    assert rms(error(edge)) < 3 * rms(error(interior)) and np.abs(error(edge)).max() < 0.15, \
+        (rms(error(edge)), rms(error(interior)))
+    # The interior is as without truncation.
+    assert np.array_equal(rec.valid & (from_edge >= 12), whole.valid & (from_edge >= 12))
+    s = 2.3
+    result = track.track(rig, rec, left, _plane_pair(-s, edge_px), _plane_pair(d - s, edge_px), radius=10)
+    assert result.valid[edge].mean() >= 0.8, result.valid[edge].mean()
+    truth = np.array([s * depth / f, 0.0, 0.0])
+    tracked = lambda sel: np.linalg.norm(result.displacement[sel & result.valid] - truth, axis=1) / px
+    assert rms(tracked(edge)) < 3 * rms(tracked(interior)), (rms(tracked(edge)), rms(tracked(interior)))
+
+
+def test_a_truncated_subset_keeps_the_skin_connected_to_its_point():
+    """skin_subsets: the pixels of a subset on its point's side of a thin untextured slit and outside a wide
+    untextured region grown by SKIN_MARGIN_PX, with a speckle's small flat core kept; nothing where the point
+    itself is not skin."""
+    untextured = np.zeros((60, 60), bool)
+    untextured[30, :] = True  # a slit, one px wide, along row 30
+    untextured[:, 45:] = True  # a wide region from column 45 on
+    untextured[24, 20] = True  # a flat core inside the skin
+    skin, off = reconstruct.skin_pixels(untextured)
+    masks = reconstruct.skin_subsets(skin, off, np.array([[20, 26], [38, 26], [20, 30]]), radius=6)
+    window = lambda i: masks[i].reshape(13, 13)
+    rows = np.arange(20, 33)[:, None]
+    cols = np.arange(14, 27)[None, :]
+    assert np.array_equal(window(0), np.broadcast_to(rows < 30, (13, 13)))  # above the slit, the core included
+    cols = np.arange(32, 45)[None, :]
+    assert np.array_equal(window(1), (rows < 30) & (cols < 45 - reconstruct.SKIN_MARGIN_PX))
+    assert not window(2).any()  # a point in the slit
 
 
 @pytest.mark.slow

@@ -28,6 +28,9 @@ class Reconstruction:
     # (n, 2) rectified left px: the centre of each point's subset where it is not the point itself (a point at the
     # skin's edge is matched with a subset moved onto the skin); None: every subset centred on its point.
     centres: np.ndarray | None = None
+    # (n,) bool: the points matched with their subset truncated to the skin (reconstruct.skin_subsets, which
+    # tracking computes again from the neutral left image); None: none.
+    truncated: np.ndarray | None = None
 
     def subset_centres(self) -> np.ndarray:
         """Each grid point's subset centre (n, 2), rectified left px: `centres`, or the points themselves."""
@@ -91,6 +94,8 @@ def write_neutral(directory, rec: Reconstruction, left_image: np.ndarray, attrs:
                 f.create_dataset("uncertainty", data=np.asarray(rec.uncertainty, float), track_times=False)
             if rec.centres is not None:  # tracking matches each point with the subset its neutral was measured with
                 f.create_dataset("subset_centres", data=np.asarray(rec.centres, float), track_times=False)
+            if rec.truncated is not None:  # likewise, each point's subset truncated to the skin
+                f.create_dataset("subset_truncated", data=np.asarray(rec.truncated, bool), track_times=False)
         write_surface(folder / "neutral.ply", vertices, faces)
         if not cv2.imwrite(str(folder / "left.png"), left_image):
             raise OSError(f"{directory / 'left.png'}: could not write the image")
@@ -117,6 +122,8 @@ def read_neutral(directory) -> tuple[Reconstruction, np.ndarray]:
                 data["uncertainty"] = f["uncertainty"][()]
             if "subset_centres" in f:  # likewise; without it every subset is centred on its point
                 data["centres"] = f["subset_centres"][()]
+            if "subset_truncated" in f:  # likewise; without it no subset is truncated
+                data["truncated"] = f["subset_truncated"][()]
     except (OSError, KeyError) as exc:
         raise MeasurementError(f"{path}: not a readable neutral file ({exc})") from exc
     left = cv2.imread(str(directory / "left.png"), cv2.IMREAD_GRAYSCALE)

@@ -46,7 +46,7 @@ def _basis(ex, ey, terms):
 
 
 def icgn(reference, deformed, centres, initial, radius=10, max_iterations=40, tol=1e-3, shape="affine",
-         reference_spline=None, deformed_spline=None, reference_knots=None, at=None) -> Match:
+         reference_spline=None, deformed_spline=None, reference_knots=None, at=None, weights=None) -> Match:
     """Refine subset matches: `centres` (S, 2) in `reference`, `initial` (S, 2) guesses of where they are in
     `deformed` (e.g. from SGBM or a coarse flow), or an earlier Match of the same centres to go on from. Subsets
     are (2 radius + 1)^2 pixels.
@@ -63,6 +63,9 @@ def icgn(reference, deformed, centres, initial, radius=10, max_iterations=40, to
     that match many chunks or stages against the same images and compute them once. at: offsets (S, 2) px from
     the centres of the points whose match `position` and `uncertainty` report (the warp evaluated there: a subset
     off-centre from its point, as at the edge of the skin); `parameters` stay those about the subsets' centres.
+    weights: (S, (2 radius + 1)^2) 0 or 1 per subset pixel, row by row, or None (every pixel): the pixels that
+    count in the criterion, its means and its Hessian (a subset truncated to the skin at the skin's edge, as Ncorr
+    truncates subsets at its region's boundary); the shape function still spans the whole subset.
     """
     terms = {"affine": 3, "quadratic": 6}.get(shape)
     if terms is None:
@@ -84,7 +87,10 @@ def icgn(reference, deformed, centres, initial, radius=10, max_iterations=40, to
         knots = knots_of(f_coef) if reference_knots is None else reference_knots
     # In chunks: the steepest-descent images take 2 terms (2 radius + 1)^2 doubles per subset.
     at = np.zeros_like(centres) if at is None else np.asarray(at, float).reshape(-1, 2)
-    chunks = [_icgn(f_coef, g_coef, centres[c], start[c], radius, max_iterations, tol, terms, knots, at[c])
+    if weights is not None:
+        weights = np.asarray(weights, float).reshape(len(centres), (2 * radius + 1) ** 2)
+    chunks = [_icgn(f_coef, g_coef, centres[c], start[c], radius, max_iterations, tol, terms, knots, at[c],
+                    None if weights is None else weights[c])
               for c in np.array_split(np.arange(len(centres)), max(1, -(-len(centres) // 2000)))]
     return Match(*(np.concatenate([getattr(m, k) for m in chunks]) for k in
                    ("position", "warp", "znssd", "iterations", "converged", "parameters", "uncertainty")))
@@ -103,7 +109,17 @@ def knots_of(coefficients):
     return value, dx, dy
 
 
-def _icgn(f_coef, g_coef, centres, start, radius, max_iterations, tol, terms, knots=None, at=None) -> Match:
+def _zero_mean(a, w=None):
+    """a (S, P, ...) less its mean over each subset's pixels (axis 1); with weights w (S, P) of 0 or 1, the mean
+    over the pixels kept and the others set to 0."""
+    if w is None:
+        return a - a.mean(axis=1, keepdims=True)
+    w = w.reshape(w.shape + (1,) * (a.ndim - 2))
+    return (a - (a * w).sum(1, keepdims=True) / np.maximum(w.sum(1, keepdims=True), 1)) * w
+
+
+def _icgn(f_coef, g_coef, centres, start, radius, max_iterations, tol, terms, knots=None, at=None,
+          weights=None) -> Match:
     S = len(centres)
     r = np.arange(-radius, radius + 1, dtype=float)
     ex, ey = np.meshgrid(r, r)
@@ -123,11 +139,14 @@ def _icgn(f_coef, g_coef, centres, start, radius, max_iterations, tol, terms, kn
         h = 1e-3
         dfx = (_sample(f_coef, fx_pts + h, fy_pts) - _sample(f_coef, fx_pts - h, fy_pts)) / (2 * h)
         dfy = (_sample(f_coef, fx_pts, fy_pts + h) - _sample(f_coef, fx_pts, fy_pts - h)) / (2 * h)
-    f0 = f - f.mean(axis=1, keepdims=True)
+    # Means and sums over the subset's pixels, or over those the weights keep (0 or 1, so w^2 = w).
+    w = weights
+    zero_mean = lambda a, rows=slice(None): _zero_mean(a, None if w is None else w[rows])
+    f0 = zero_mean(f)
     f_norm = np.sqrt((f0**2).sum(axis=1, keepdims=True))
     # Steepest-descent images for p = (pu, pv); their zero-mean part is what the zero-normalised criterion sees.
     J = np.concatenate([dfx[..., None] * basis, dfy[..., None] * basis], axis=-1)  # (S, P, 2 terms)
-    J -= J.mean(axis=1, keepdims=True)
+    J = zero_mean(J)
     Jt = np.ascontiguousarray(np.swapaxes(J, 1, 2))
     # pinv: a subset whose higher terms its texture cannot tell apart still gets its best update.
     H_inv = np.linalg.pinv(Jt @ J, rcond=1e-10, hermitian=True)
@@ -147,7 +166,7 @@ def _icgn(f_coef, g_coef, centres, start, radius, max_iterations, tol, terms, kn
             held, Jt_held = held[keep], Jt_held[keep]
         live = active[held]  # held[live] is idx
         g = _sample(g_coef, centres[idx, :1] + ex + pu[idx] @ basis.T, centres[idx, 1:] + ey + pv[idx] @ basis.T)
-        g0 = g - g.mean(axis=1, keepdims=True)
+        g0 = zero_mean(g, idx)
         error = np.zeros((len(held), g.shape[1]))
         error[live] = f0[idx] - f_norm[idx] / np.maximum(np.sqrt((g0**2).sum(axis=1, keepdims=True)), 1e-12) * g0
         dp = -np.einsum("sij,sj->si", H_inv[idx], np.einsum("sij,sj->si", Jt_held, error)[live])
@@ -166,7 +185,7 @@ def _icgn(f_coef, g_coef, centres, start, radius, max_iterations, tol, terms, kn
         moved = np.abs(du) @ reach + np.abs(dv) @ reach
         active[idx[moved < tol]] = False
     g = _sample(g_coef, centres[:, :1] + ex + pu @ basis.T, centres[:, 1:] + ey + pv @ basis.T)
-    g0 = g - g.mean(axis=1, keepdims=True)
+    g0 = zero_mean(g)
     g_norm = np.maximum(np.sqrt((g0**2).sum(1, keepdims=True)), 1e-12)
     znssd = ((f0 / np.maximum(f_norm, 1e-12) - g0 / g_norm) ** 2).sum(1)
     # The centre's standard uncertainty (px) as least squares gives it: the residual's variance (grey levels^2,
@@ -174,7 +193,8 @@ def _icgn(f_coef, g_coef, centres, start, radius, max_iterations, tol, terms, kn
     # with noise, low contrast or blur and on a subset whose shape terms its texture hardly fixes, whatever the
     # iteration count.
     residual = f0 - f_norm / g_norm * g0
-    variance = (residual**2).sum(1) / max(1, len(ex) - 2 * terms - 2)
+    count = len(ex) if w is None else w.sum(1)
+    variance = (residual**2).sum(1) / np.maximum(1, count - 2 * terms - 2)
     # At an offset from the centre: the shape function's value there, b^T p, whose variance is b^T H^-1 b.
     at = np.zeros((S, 2)) if at is None else at
     b = _basis(at[:, 0], at[:, 1], terms)  # (S, terms)

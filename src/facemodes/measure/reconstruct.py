@@ -10,7 +10,9 @@ quadratic; ZNSSD; bicubic B-spline: facemodes.correlation). A point whose subset
 correlation is poor (ZNCC below `zncc_min`), whose refinement did not converge, that moved far from its seed or
 whose surface point is far less certain than the pair's others (UNCERTAINTY_FACTOR, surface_uncertainty) is
 masked, not invented. Points SGBM left unseeded or whose match failed are matched again from a valid neighbour's
-warp, growing outward (reliability-guided, Pan 2009). With shift=True (off by default: on the real face it
+warp, growing outward (reliability-guided, Pan 2009). A point on the skin whose centred subset reaches past the
+skin's edge (the outline, eyes, brows, lips) is matched with that subset truncated to the skin (truncate=True, the
+default; skin_subsets). With shift=True (off by default: on the real face it
 measured points in the lips' slit, docs/benchmarks.md), a point on textured skin whose subset reaches past the
 skin's edge (the outline, eyes, brows, lips) is matched with a subset moved onto the skin, its position that
 subset's warp evaluated at the point (edge_centres). Output in the left camera's frame, mm.
@@ -278,6 +280,59 @@ EDGE_OPENING_AREA = 0.05
 EDGE_ROW_DRIFT_PX = 0.015
 
 
+# A point on the skin whose centred subset reaches past the skin's edge (the outline, eyes, brows, an opening's
+# rim) is matched with that subset truncated to the skin (correlation.icgn's weights; Ncorr truncates subsets at its
+# region's boundary likewise): the pixels of the subset connected to its point through skin, no extrapolation. Skin:
+# not untextured (untextured_lines), and at least SKIN_MARGIN_PX from an untextured region wider than 5 px. The
+# margin keeps the outline's own contrast out: an occluding contour lies on other material in the other image. A
+# truncated subset keeps at least MASKED_MIN_SHARE of its pixels and, once matched, under EDGE_OPENING_AREA of
+# them may land off the skin in the right image.
+SKIN_MARGIN_PX = 3
+MASKED_MIN_SHARE = 0.5
+
+
+def skin_pixels(untextured: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """From untextured_lines' image: (skin, off) bool images, `off` the untextured regions wider than 5 px grown by
+    SKIN_MARGIN_PX, `skin` the rest less every untextured pixel."""
+    off = ndi.binary_opening(untextured, np.ones((5, 5), bool))
+    off = cv2.dilate(off.astype(np.uint8), cv2.getStructuringElement(
+        cv2.MORPH_ELLIPSE, (2 * SKIN_MARGIN_PX + 1,) * 2)).astype(bool)
+    return ~off & ~untextured, off
+
+
+def skin_subsets(skin: np.ndarray, off: np.ndarray, centres: np.ndarray, radius: int) -> np.ndarray:
+    """Each subset's skin (k, (2 radius + 1)^2 bool, row by row; subsets at whole-pixel centres (k, 2) inside the
+    image; skin, off: skin_pixels): the skin pixels connected to its centre, with the small holes they enclose (a
+    speckle's flat core) but not `off`; all False where the centre itself is not skin."""
+    n = 2 * radius + 1
+    out = np.zeros((len(centres), n * n), bool)
+    for i, (x, y) in enumerate(np.asarray(centres, int)):
+        rows, cols = slice(y - radius, y + radius + 1), slice(x - radius, x + radius + 1)
+        window = skin[rows, cols]
+        if not window[radius, radius]:
+            continue
+        labels, _ = ndi.label(window)
+        out[i] = (ndi.binary_fill_holes(labels == labels[radius, radius]) & ~off[rows, cols]).ravel()
+    return out
+
+
+def landed_off_skin(off: np.ndarray, centres: np.ndarray, parameters: np.ndarray, masks: np.ndarray,
+                    radius: int) -> np.ndarray:
+    """The share (k,) of each truncated subset's pixels (masks: skin_subsets) that its quadratic warp (parameters
+    (k, 12), about `centres` (k, 2)) puts on `off` (skin_pixels) or outside the image."""
+    h, w = off.shape
+    r = np.arange(-radius, radius + 1, dtype=float)
+    ex, ey = (v.ravel() for v in np.meshgrid(r, r))
+    basis = np.column_stack([np.ones_like(ex), ex, ey, 0.5 * ex * ex, ex * ey, 0.5 * ey * ey])
+    x = np.rint(centres[:, :1] + ex + parameters[:, :6] @ basis.T)
+    y = np.rint(centres[:, 1:] + ey + parameters[:, 6:] @ basis.T)
+    bad = ~np.isfinite(x) | ~np.isfinite(y) | (x < 0) | (x >= w) | (y < 0) | (y >= h)
+    xi = np.clip(np.nan_to_num(x), 0, w - 1).astype(int)
+    yi = np.clip(np.nan_to_num(y), 0, h - 1).astype(int)
+    bad |= off[yi, xi]
+    return (bad & masks).sum(1) / np.maximum(masks.sum(1), 1)
+
+
 def _shifted_warp(parameters: np.ndarray, dx: np.ndarray, dy: np.ndarray) -> np.ndarray:
     """Quadratic shape-function coefficients (k, 12: u then v, each 1, x, y, x^2/2, xy, y^2/2) re-expanded about a
     centre moved by (dx, dy) px: the same displacement field, written from the new centre."""
@@ -365,7 +420,7 @@ def reconstruct(rig: dict, left: np.ndarray, right: np.ndarray, step: int = defa
                 radius: int = default("measure.subset_radius_px"), zncc_min: float = default("measure.zncc_min"),
                 max_seed_change_px: float = 2.0, second_order: bool = True,
                 near_mm: float = default("measure.near_mm"), far_mm: float = default("measure.far_mm"),
-                grow: bool = True, shift: bool = False, log=None) -> Reconstruction:
+                grow: bool = True, shift: bool = False, truncate: bool = True, log=None) -> Reconstruction:
     say = log or (lambda message: None)
     rect = rectification(rig)
     left_r, right_r = rectify(rect, left, "left"), rectify(rect, right, "right")
@@ -385,6 +440,10 @@ def reconstruct(rig: dict, left: np.ndarray, right: np.ndarray, step: int = defa
     # past its side, at a steep angle) cuts subsets that the left image shows whole.
     right_std = _local_std(right_r, radius + 1)
     open_left, open_right = untextured_lines(left_r), untextured_lines(right_r)
+    (skin_left, off_left), (_, off_right) = skin_pixels(open_left), skin_pixels(open_right)
+    # Each point's truncated subset (skin_subsets), if it has one: its row in mask_table, else -1.
+    mask_row = np.full(len(pixels), -1)
+    mask_table = np.zeros((0, (2 * radius + 1) ** 2), bool)
     centres = pixels.copy()  # each point's subset centre: the point, or one moved onto the skin (below)
     textured = np.ones(len(pixels), bool)
     for dy in (-half, half):
@@ -416,9 +475,15 @@ def reconstruct(rig: dict, left: np.ndarray, right: np.ndarray, step: int = defa
             guesses[chunk] = centres[chunk] + start[:, [0, 3]]
         guess = guesses[chunk]
         c, at = centres[chunk], pixels[chunk] - centres[chunk]
+        rows = mask_row[chunk]
+        truncated = np.flatnonzero(rows >= 0)
+        weights = None
+        if len(truncated):
+            weights = np.ones((len(chunk), mask_table.shape[1]))
+            weights[truncated] = mask_table[rows[truncated]]
         initial = correlation.Match(guess, None, None, None, None, start)
         m = correlation.icgn(left_r, right_r, c, initial, radius=radius, reference_spline=fs,
-                             deformed_spline=gs, reference_knots=fk, at=at)
+                             deformed_spline=gs, reference_knots=fk, at=at, weights=weights)
         if second_order:
             if quadratic_terms is not None:
                 p = np.zeros((len(chunk), 2, 6))
@@ -427,7 +492,7 @@ def reconstruct(rig: dict, left: np.ndarray, right: np.ndarray, step: int = defa
                 m = dataclasses.replace(m, parameters=p.reshape(-1, 12))
             m = correlation.icgn(left_r, right_r, c, m, radius=radius, shape="quadratic",
                                  max_iterations=iterations, reference_spline=fs, deformed_spline=gs,
-                                 reference_knots=fk, at=at)
+                                 reference_knots=fk, at=at, weights=weights)
         matched[chunk] = m.position
         uncertainty[chunk] = m.uncertainty[:, 0]
         zncc[chunk] = m.zncc
@@ -448,6 +513,10 @@ def reconstruct(rig: dict, left: np.ndarray, right: np.ndarray, step: int = defa
         moved_off = np.flatnonzero(np.any(at != 0, axis=1))  # moved subsets stay on the skin in both images
         whole[moved_off] &= ~(across_opening(open_left, c[moved_off], radius, EDGE_OPENING_AREA)
                               | across_opening(open_right, found[moved_off], radius, EDGE_OPENING_AREA))
+        if len(truncated):  # a truncated subset is judged by its skin pixels alone, where they landed
+            right_textured[truncated] = True
+            whole[truncated] = landed_off_skin(off_right, c[truncated], parameters[chunk[truncated]],
+                                               mask_table[rows[truncated]], radius) < EDGE_OPENING_AREA
         checks = [m.converged, m.zncc >= zncc_min, moved <= max_seed_change_px,
                   np.abs(found[:, 1] - c[:, 1]) < 1.0, right_textured, whole]
         ok[chunk] = np.logical_and.reduce(checks)
@@ -494,6 +563,38 @@ def reconstruct(rig: dict, left: np.ndarray, right: np.ndarray, step: int = defa
             start[:, 0], start[:, 1:3] = -d0[seeded], -slope[seeded]
             match(seeded, start, iterations=iterations)
         say(f"{len(edge)} grid points at the skin's edge matched with a subset moved onto it")
+    if truncate:
+        # A point on the skin whose centred subset reaches past the skin's edge: matched again with its subset
+        # truncated to the skin (skin_subsets) where enough of it is skin with texture. One without a seed there is
+        # left to the growth below, which keeps the truncation.
+        edge = np.flatnonzero(np.isin(status, [STATUS.index(name) for name in _EDGE]) & (mask_row < 0)
+                              & np.all(centres == pixels, axis=1))
+        masks = skin_subsets(skin_left, off_left, centres[edge], radius)
+        r = np.arange(-radius, radius + 1)
+        ex, ey = np.tile(r, len(r)), np.repeat(r, len(r))  # the subset's pixels, row by row
+        window = lambda image: image[centres[edge, 1].astype(int)[:, None] + ey, centres[edge, 0].astype(int)[:, None] + ex]
+        # Truncated by a wide untextured region (at least EDGE_OPENING_AREA of it `off`: the outline's background, an
+        # eye, a brow; not the flat lines a blurred pair has inside its skin, nor a subset that failed on texture
+        # alone), and textured as the centred quarter test asks, over its skin: each quadrant mostly skin.
+        fit = (masks.mean(1) >= MASKED_MIN_SHARE) & (window(off_left).mean(1) >= EDGE_OPENING_AREA)
+        grey = window(left_r)
+        for quadrant in ((ex <= 0) & (ey <= 0), (ex >= 0) & (ey <= 0), (ex <= 0) & (ey >= 0), (ex >= 0) & (ey >= 0)):
+            inside = masks & quadrant
+            kept = np.maximum(inside.sum(1), 1)
+            mean = (grey * inside).sum(1) / kept
+            spread = np.sqrt(np.maximum((grey**2 * inside).sum(1) / kept - mean**2, 0))
+            fit &= (inside.sum(1) < 0.5 * quadrant.sum()) | (spread > TEXTURE_MIN)
+        edge, masks = edge[fit], masks[fit]
+        mask_row[edge] = len(mask_table) + np.arange(len(edge))
+        mask_table = np.concatenate([mask_table, masks])
+        d0[edge] = seed[pixels[edge, 1].astype(int), pixels[edge, 0].astype(int)]
+        status[edge] = STATUS.index("no disparity seed")
+        seeded = edge[np.isfinite(d0[edge])]
+        if len(seeded):
+            start = np.zeros((len(seeded), 6))
+            start[:, 0], start[:, 1:3] = -d0[seeded], -slope[seeded]
+            match(seeded, start, iterations=iterations)
+        say(f"{len(edge)} grid points at the skin's edge matched with their subset truncated to the skin")
     limit = np.inf
 
     def judge(points):
@@ -533,6 +634,14 @@ def reconstruct(rig: dict, left: np.ndarray, right: np.ndarray, step: int = defa
     outliers = correlation_outliers(zncc, ok, grid_shape)
     ok &= ~outliers
     status[outliers] = STATUS.index("poor correlation for its neighbours")
+    if (ok & (mask_row >= 0)).any():
+        # A truncated subset's disparity against its neighbours' (the take's normalised median test, with its 5 x 5
+        # fallback): at the skin's edge what is left of a subset can fit other texture with a high ZNCC.
+        from .track import displacement_outliers
+
+        odd = displacement_outliers((matched - pixels)[:, :1], ok, grid_shape) & (mask_row >= 0)
+        ok &= ~odd
+        status[odd] = STATUS.index("poor correlation for its neighbours")
     points = np.full((len(pixels), 3), np.nan)
     points[ok] = triangulate(rect, pixels[ok], matched[ok])
     # Where each grid point lies in the original left image (the tracking stage works there).
@@ -540,9 +649,10 @@ def reconstruct(rig: dict, left: np.ndarray, right: np.ndarray, step: int = defa
     pixels_left = np.column_stack([mapx[ys.ravel(), xs.ravel()], mapy[ys.ravel(), xs.ravel()]]).astype(float)
     say(f"{ok.sum()} points valid (ZNCC >= {zncc_min})")
     say(f"{int((ok & np.any(centres != pixels, axis=1)).sum())} of them matched with a subset moved onto the skin "
-        f"at its edge")
+        f"at its edge, {int((ok & (mask_row >= 0)).sum())} with one truncated to the skin")
     rec = Reconstruction(pixels, matched, points, zncc, ok, grid_shape, pixels_left, status, seed_report,
-                         uncertainty=uncertainty, centres=centres if np.any(centres != pixels) else None)
+                         uncertainty=uncertainty, centres=centres if np.any(centres != pixels) else None,
+                         truncated=mask_row >= 0 if (mask_row >= 0).any() else None)
     rec.coverage = face_coverage(rec, left_r, right_r)
     return rec
 

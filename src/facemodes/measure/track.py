@@ -23,9 +23,9 @@ from ..config import default
 from ..progress import progress
 from ..io.neutral import MeasurementError, Reconstruction, read_neutral
 from ..io.take import Track, write_track
-from .reconstruct import (EDGE_ROW_DRIFT_PX, REFINE_ITERATIONS, REFINE_ITERATIONS_SHARP, SLOW_PAIR_SHARE,
-                          TAKE_OPENING_AREA, UNCERTAINTY_FACTOR, across_opening, correlation_outliers,
-                          untextured_lines)
+from .reconstruct import (EDGE_OPENING_AREA, EDGE_ROW_DRIFT_PX, REFINE_ITERATIONS, REFINE_ITERATIONS_SHARP,
+                          SLOW_PAIR_SHARE, TAKE_OPENING_AREA, UNCERTAINTY_FACTOR, across_opening,
+                          correlation_outliers, landed_off_skin, skin_pixels, skin_subsets, untextured_lines)
 from .stereo import rectification, rectify, triangulate
 
 # The normalised median test of PIV (Westerweel and Scarano 2005, "Universal outlier detection for PIV data") with
@@ -89,16 +89,24 @@ def track(rig: dict, neutral: Reconstruction, neutral_left: np.ndarray, take_lef
     flow = dis.calc(to8(n_left), to8(t_left), None)
     bar.update()
     idx = np.flatnonzero(neutral.valid)
-    # Each point's subset as in the neutral (moved onto the skin at its edge); positions are the points' own.
+    # Each point's subset as in the neutral (moved onto the skin, or truncated to it, at its edge); positions are the
+    # points' own.
     p = neutral.subset_centres()[idx]
     at = neutral.pixels[idx] - p
     seed = p + flow[p[:, 1].astype(int), p[:, 0].astype(int)]
     fs = correlation.spline(n_left)
     fk = correlation.knots_of(fs)  # the four matches share the reference
+    # The subsets the neutral truncated to the skin, truncated the same way (the same neutral image).
+    truncated = np.zeros(len(idx), bool) if neutral.truncated is None else np.asarray(neutral.truncated, bool)[idx]
+    weights = masks = None
+    if truncated.any():
+        masks = skin_subsets(*skin_pixels(untextured_lines(n_left)), p[truncated], radius)
+        weights = np.ones((len(idx), masks.shape[1]))
+        weights[truncated] = masks
 
     def icgn(deformed, start, shape, iterations):
         match = correlation.icgn(n_left, deformed, p, start, radius=radius, shape=shape, max_iterations=iterations,
-                                 reference_spline=fs, reference_knots=fk, at=at)
+                                 reference_spline=fs, reference_knots=fk, at=at, weights=weights)
         bar.update()
         return match
 
@@ -113,7 +121,8 @@ def track(rig: dict, neutral: Reconstruction, neutral_left: np.ndarray, take_lef
             part = correlation.Match(*(getattr(match, k)[slow] for k in fields))
             more = correlation.icgn(n_left, deformed, p[slow], part, radius=radius, shape="quadratic",
                                     max_iterations=REFINE_ITERATIONS_SHARP - REFINE_ITERATIONS,
-                                    reference_spline=fs, reference_knots=fk, at=at[slow])
+                                    reference_spline=fs, reference_knots=fk, at=at[slow],
+                                    weights=None if weights is None else weights[slow])
             more.iterations += REFINE_ITERATIONS
             for k in fields:
                 getattr(match, k)[slow] = getattr(more, k)
@@ -134,8 +143,14 @@ def track(rig: dict, neutral: Reconstruction, neutral_left: np.ndarray, take_lef
     # A neutral subset that the take's opening mouth or closing eye cuts in two (in either image) follows two
     # surfaces at once: masked, as in the neutral (reconstruct.across_opening).
     centre = lambda m: p + m.parameters[:, [0, m.parameters.shape[1] // 2]]  # where the subset's centre landed
-    across = (across_opening(untextured_lines(t_left), centre(temporal), radius, TAKE_OPENING_AREA)
-              | across_opening(untextured_lines(t_right), centre(stereo), radius, TAKE_OPENING_AREA))
+    open_left, open_right = untextured_lines(t_left), untextured_lines(t_right)
+    across = (across_opening(open_left, centre(temporal), radius, TAKE_OPENING_AREA)
+              | across_opening(open_right, centre(stereo), radius, TAKE_OPENING_AREA))
+    if truncated.any():  # a truncated subset: by its skin pixels alone, where they landed in either image
+        landed = lambda opened, m: landed_off_skin(skin_pixels(opened)[1], p[truncated], m.parameters[truncated],
+                                                   masks, radius)
+        across[truncated] = ((landed(open_left, temporal) >= EDGE_OPENING_AREA)
+                             | (landed(open_right, stereo) >= EDGE_OPENING_AREA))
     matched = (temporal.converged & stereo.converged & (temporal.zncc >= zncc_min) & (stereo.zncc >= zncc_min)
                & (np.abs(q_right[:, 1] - q_left[:, 1]) < 1.0))
     # A moved subset's two warps extrapolated to its point: their rows part there no more than at the subset's
