@@ -7,7 +7,7 @@ Per expression (one take of actor 1, the true rig): tracking time; the displacem
 (RMS, median, max, how many above 0.3 mm); and the coverage: of the neutral's grid points on skin that both cameras
 see, the share tracked validly in the take, and (real face) the share of those whose skin both cameras still see in
 the take (a blink covers the eye, a jaw drop hides and stretches the lips: what the take itself lets one measure);
-the shares the opening test (reconstruct.across_opening) and the median test (track.displacement_outliers) masked; then where the errors are (by view angle, accuracy.view_angles; away from the borders).
+the shares the opening test (reconstruct.across_opening) and the median test (reconstruct.displacement_outliers) masked; then where the errors are (by view angle, accuracy.view_angles; away from the borders).
 --face procedural: the analytic face and its smooth fields (smile only by default).
 """
 
@@ -36,7 +36,7 @@ def main():
     images, rig, face_R, face_t, truth = session(size, names, face_model=args.face, pixel_samples=args.pixel_samples,
                                                  boards=args.calibrated)
     rec = reconstruct.reconstruct(rig, images["neutral_left"], images["neutral_right"], step=args.step,
-                                  radius=args.radius, shift=args.moved_subsets)
+                                  radius=args.radius, shift=args.moved_subsets, truncate=not args.whole_subsets)
     visible = accuracy.visible_skin(rig, face_R, face_t, truth["shape"], rec.pixels_left)
     if args.face == "ict":
         angle = accuracy.view_angles(rig, face_R, face_t, truth["shape"], rec.pixels_left)

@@ -265,27 +265,27 @@ def test_a_displacement_unlike_its_neighbours_fails_the_median_test_and_a_steep_
     offsets = np.zeros((x.size, 3))
     offsets[spikes, rng.integers(0, 3, 15)] = rng.choice([-0.4, 0.4], 15)
     motion = field(0.5) + noise() + offsets
-    out = track.displacement_outliers(motion, valid, grid_shape)
+    out = reconstruct.displacement_outliers(motion, valid, grid_shape)
     assert out[spikes].all()
     assert out.sum() - 15 < 0.01 * valid.sum(), out.sum()
     assert not out[~valid].any()
     steep = field(3.0) + noise()
-    assert not track.displacement_outliers(steep, valid, grid_shape).any()
-    assert track.displacement_outliers(steep + offsets, valid, grid_shape)[spikes].all()
+    assert not reconstruct.displacement_outliers(steep, valid, grid_shape).any()
+    assert reconstruct.displacement_outliers(steep + offsets, valid, grid_shape)[spikes].all()
     # A point with fewer than three valid neighbours in its 3 x 3 is judged by its 5 x 5 (the realistic camera's
     # worst take point, 3 mm off, had fewer); one with fewer there too is not judged.
     sparse = valid & (x.ravel() % 2 == 0) & (y.ravel() % 2 == 0)  # no valid point among any one's 8 nearest
     lone = rng.choice(np.flatnonzero(sparse), 15, replace=False)
     offsets = np.zeros((x.size, 3))
     offsets[lone, rng.integers(0, 3, 15)] = rng.choice([-0.4, 0.4], 15)
-    out = track.displacement_outliers(field(0.5) + noise() + offsets, sparse, grid_shape)
+    out = reconstruct.displacement_outliers(field(0.5) + noise() + offsets, sparse, grid_shape)
     assert out[lone].all()
     assert out.sum() - 15 < 0.02 * sparse.sum(), out.sum()
     alone = np.zeros(x.size, bool)
     alone[[0, 1]] = True
     spiked = motion.copy()
     spiked[0] += 5.0
-    assert not track.displacement_outliers(spiked, alone, grid_shape).any()
+    assert not reconstruct.displacement_outliers(spiked, alone, grid_shape).any()
 
 
 @pytest.mark.slow

@@ -179,6 +179,53 @@ def correlation_outliers(zncc: np.ndarray, valid: np.ndarray, grid_shape: tuple)
     return valid & (b > OUTLIER_FACTOR * median) & (b > OUTLIER_FLOOR)
 
 
+# The normalised median test of PIV (Westerweel and Scarano 2005, "Universal outlier detection for PIV data") with
+# their values: a displacement is an outlier when its image motion departs from what its grid neighbours predict by
+# more than MEDIAN_TEST_THRESHOLD times their own spread about that prediction plus MEDIAN_TEST_EPS_PX (the matches'
+# noise, px). In px, so the test is the same on any rig. The prediction is the neighbours' plane, not their median:
+# skin stretches by px per grid step, and about a median a smooth stretch is spread enough to hide any spike.
+MEDIAN_TEST_THRESHOLD = 2.0
+MEDIAN_TEST_EPS_PX = 0.1
+
+
+def displacement_outliers(motion: np.ndarray, valid: np.ndarray, grid_shape: tuple,
+                          threshold: float = MEDIAN_TEST_THRESHOLD, eps_px: float = MEDIAN_TEST_EPS_PX) -> np.ndarray:
+    """Valid grid points (n,) whose motion (n, k) px fails the normalised median test in any component, against the
+    least-squares plane through the valid points of their 3 x 3 grid neighbourhood (at least 3, not on one line),
+    or of their 5 x 5 one where the 3 x 3 holds fewer (a point left almost alone at the edge of what was tracked,
+    where gross errors gather); a point with fewer in its 5 x 5 is not judged."""
+    outlier, judged = _plane_test(motion, valid, grid_shape, 1, threshold, eps_px)
+    wide, wide_judged = _plane_test(motion, valid, grid_shape, 2, threshold, eps_px)
+    return outlier | (wide & wide_judged & ~judged)
+
+
+def _plane_test(motion, valid, grid_shape, half, threshold, eps_px):
+    """displacement_outliers over the (2 half + 1)^2 neighbourhood: (outliers, judged), both (n,) bool."""
+    from numpy.lib.stride_tricks import sliding_window_view
+
+    motion = np.asarray(motion, float)
+    k, size = motion.shape[1], 2 * half + 1
+    grid = np.where(valid[:, None], motion, np.nan).reshape(*grid_shape, k)
+    pad = ((half, half), (half, half), (0, 0))
+    windows = sliding_window_view(np.pad(grid, pad, constant_values=np.nan), (size, size), (0, 1))
+    centre = size * size // 2
+    neighbours = np.delete(windows.reshape(-1, k, size * size), centre, axis=2)  # (n, k, m): those around each
+    dy, dx = np.delete(np.mgrid[-half : half + 1, -half : half + 1].reshape(2, -1), centre, axis=1)
+    basis = np.column_stack([np.ones(len(dx)), dx, dy])  # a plane over the neighbourhood: its value at the centre first
+    present = np.isfinite(neighbours[:, 0])  # (n, m)
+    normal = np.einsum("nj,ja,jb->nab", present, basis, basis)
+    judged = valid & (present.sum(1) >= 3) & (np.abs(np.linalg.det(normal)) > 1e-6)
+    outlier = np.zeros(len(valid), bool)
+    if judged.any():
+        u = np.nan_to_num(neighbours[judged])  # (j, k, m)
+        plane = np.linalg.solve(normal[judged][:, None], np.einsum("jkm,ma->jka", u, basis)[..., None])[..., 0]
+        fitted = np.einsum("jka,ma->jkm", plane, basis)
+        spread = np.nanmedian(np.where(present[judged][:, None], np.abs(u - fitted), np.nan), axis=2)
+        residual = np.abs(motion[judged] - plane[:, :, 0]) / (spread + eps_px)
+        outlier[judged] = (residual > threshold).any(axis=1)
+    return outlier, judged
+
+
 def _local_std(image: np.ndarray, size: int) -> np.ndarray:
     """Grey-level standard deviation over a size x size window around every pixel."""
     return np.sqrt(np.maximum(cv2.blur(image**2, (size, size)) - cv2.blur(image, (size, size)) ** 2, 0))
@@ -285,8 +332,9 @@ EDGE_ROW_DRIFT_PX = 0.015
 # region's boundary likewise): the pixels of the subset connected to its point through skin, no extrapolation. Skin:
 # not untextured (untextured_lines), and at least SKIN_MARGIN_PX from an untextured region wider than 5 px. The
 # margin keeps the outline's own contrast out: an occluding contour lies on other material in the other image. A
-# truncated subset keeps at least MASKED_MIN_SHARE of its pixels and, once matched, under EDGE_OPENING_AREA of
-# them may land off the skin in the right image.
+# subset is truncated where such a region covers at least EDGE_OPENING_AREA of it, keeps at least
+# MASKED_MIN_SHARE of its pixels, and once matched under EDGE_OPENING_AREA of them may land off the skin in the
+# right image (docs/benchmarks.md, the rigs, measured these values).
 SKIN_MARGIN_PX = 3
 MASKED_MIN_SHARE = 0.5
 
@@ -572,7 +620,8 @@ def reconstruct(rig: dict, left: np.ndarray, right: np.ndarray, step: int = defa
         masks = skin_subsets(skin_left, off_left, centres[edge], radius)
         r = np.arange(-radius, radius + 1)
         ex, ey = np.tile(r, len(r)), np.repeat(r, len(r))  # the subset's pixels, row by row
-        window = lambda image: image[centres[edge, 1].astype(int)[:, None] + ey, centres[edge, 0].astype(int)[:, None] + ex]
+        cx, cy = centres[edge, 0].astype(int)[:, None], centres[edge, 1].astype(int)[:, None]
+        window = lambda image: image[cy + ey, cx + ex]
         # Truncated by a wide untextured region (at least EDGE_OPENING_AREA of it `off`: the outline's background, an
         # eye, a brow; not the flat lines a blurred pair has inside its skin, nor a subset that failed on texture
         # alone), and textured as the centred quarter test asks, over its skin: each quadrant mostly skin.
@@ -635,10 +684,8 @@ def reconstruct(rig: dict, left: np.ndarray, right: np.ndarray, step: int = defa
     ok &= ~outliers
     status[outliers] = STATUS.index("poor correlation for its neighbours")
     if (ok & (mask_row >= 0)).any():
-        # A truncated subset's disparity against its neighbours' (the take's normalised median test, with its 5 x 5
-        # fallback): at the skin's edge what is left of a subset can fit other texture with a high ZNCC.
-        from .track import displacement_outliers
-
+        # A truncated subset's disparity against its neighbours' (the normalised median test that takes get, with its
+        # 5 x 5 fallback): at the skin's edge what is left of a subset can fit other texture with a high ZNCC.
         odd = displacement_outliers((matched - pixels)[:, :1], ok, grid_shape) & (mask_row >= 0)
         ok &= ~odd
         status[odd] = STATUS.index("poor correlation for its neighbours")

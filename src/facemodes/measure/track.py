@@ -25,55 +25,9 @@ from ..io.neutral import MeasurementError, Reconstruction, read_neutral
 from ..io.take import Track, write_track
 from .reconstruct import (EDGE_OPENING_AREA, EDGE_ROW_DRIFT_PX, REFINE_ITERATIONS, REFINE_ITERATIONS_SHARP,
                           SLOW_PAIR_SHARE, TAKE_OPENING_AREA, UNCERTAINTY_FACTOR, across_opening,
-                          correlation_outliers, landed_off_skin, skin_pixels, skin_subsets, untextured_lines)
+                          correlation_outliers, displacement_outliers, landed_off_skin, skin_pixels, skin_subsets,
+                          untextured_lines)
 from .stereo import rectification, rectify, triangulate
-
-# The normalised median test of PIV (Westerweel and Scarano 2005, "Universal outlier detection for PIV data") with
-# their values: a displacement is an outlier when its image motion departs from what its grid neighbours predict by
-# more than MEDIAN_TEST_THRESHOLD times their own spread about that prediction plus MEDIAN_TEST_EPS_PX (the matches'
-# noise, px). In px, so the test is the same on any rig. The prediction is the neighbours' plane, not their median:
-# skin stretches by px per grid step, and about a median a smooth stretch is spread enough to hide any spike.
-MEDIAN_TEST_THRESHOLD = 2.0
-MEDIAN_TEST_EPS_PX = 0.1
-
-
-def displacement_outliers(motion: np.ndarray, valid: np.ndarray, grid_shape: tuple,
-                          threshold: float = MEDIAN_TEST_THRESHOLD, eps_px: float = MEDIAN_TEST_EPS_PX) -> np.ndarray:
-    """Valid grid points (n,) whose motion (n, k) px fails the normalised median test in any component, against the
-    least-squares plane through the valid points of their 3 x 3 grid neighbourhood (at least 3, not on one line),
-    or of their 5 x 5 one where the 3 x 3 holds fewer (a point left almost alone at the edge of what was tracked,
-    where gross errors gather); a point with fewer in its 5 x 5 is not judged."""
-    outlier, judged = _plane_test(motion, valid, grid_shape, 1, threshold, eps_px)
-    wide, wide_judged = _plane_test(motion, valid, grid_shape, 2, threshold, eps_px)
-    return outlier | (wide & wide_judged & ~judged)
-
-
-def _plane_test(motion, valid, grid_shape, half, threshold, eps_px):
-    """displacement_outliers over the (2 half + 1)^2 neighbourhood: (outliers, judged), both (n,) bool."""
-    from numpy.lib.stride_tricks import sliding_window_view
-
-    motion = np.asarray(motion, float)
-    k, size = motion.shape[1], 2 * half + 1
-    grid = np.where(valid[:, None], motion, np.nan).reshape(*grid_shape, k)
-    pad = ((half, half), (half, half), (0, 0))
-    windows = sliding_window_view(np.pad(grid, pad, constant_values=np.nan), (size, size), (0, 1))
-    centre = size * size // 2
-    neighbours = np.delete(windows.reshape(-1, k, size * size), centre, axis=2)  # (n, k, m): those around each
-    dy, dx = np.delete(np.mgrid[-half : half + 1, -half : half + 1].reshape(2, -1), centre, axis=1)
-    basis = np.column_stack([np.ones(len(dx)), dx, dy])  # a plane over the neighbourhood: its value at the centre first
-    present = np.isfinite(neighbours[:, 0])  # (n, m)
-    normal = np.einsum("nj,ja,jb->nab", present, basis, basis)
-    judged = valid & (present.sum(1) >= 3) & (np.abs(np.linalg.det(normal)) > 1e-6)
-    outlier = np.zeros(len(valid), bool)
-    if judged.any():
-        u = np.nan_to_num(neighbours[judged])  # (j, k, m)
-        plane = np.linalg.solve(normal[judged][:, None], np.einsum("jkm,ma->jka", u, basis)[..., None])[..., 0]
-        fitted = np.einsum("jka,ma->jkm", plane, basis)
-        spread = np.nanmedian(np.where(present[judged][:, None], np.abs(u - fitted), np.nan), axis=2)
-        residual = np.abs(motion[judged] - plane[:, :, 0]) / (spread + eps_px)
-        outlier[judged] = (residual > threshold).any(axis=1)
-    return outlier, judged
-
 
 def track(rig: dict, neutral: Reconstruction, neutral_left: np.ndarray, take_left: np.ndarray,
           take_right: np.ndarray, radius: int = default("measure.subset_radius_px"),
