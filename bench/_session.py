@@ -12,13 +12,17 @@ from facemodes.report import accuracy
 
 
 def add_session_options(p) -> None:
-    """The measurement benches' options for the session and its rig: --pixel-samples, --calibrated, --moved-subsets."""
+    """The measurement benches' options for the session and its rig: --pixel-samples, --calibrated, --moved-subsets,
+    --whole-subsets."""
     p.add_argument("--pixel-samples", type=int, default=phantom.PIXEL_SAMPLES,
                    help="real face: texture samples per pixel and axis (1: at the pixel's centre, as before)")
     p.add_argument("--calibrated", type=int, default=0, metavar="BOARDS",
                    help="calibrate the rig from this many ChArUco views (OpenCV) instead of using the true one")
     p.add_argument("--moved-subsets", action="store_true",
                    help="points at the skin's edge matched with subsets moved onto it (reconstruct shift=True)")
+    p.add_argument("--whole-subsets", action="store_true",
+                   help="points at the skin's edge not matched with subsets truncated to it (reconstruct "
+                        "truncate=False)")
 
 
 def one_take(size, face_model="procedural"):

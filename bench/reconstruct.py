@@ -57,7 +57,7 @@ def main():
     for radius in args.radius:
         started = time.perf_counter()
         rec = reconstruct.reconstruct(rig, left, right, step=args.step, radius=radius, second_order=not args.affine,
-                                      shift=args.moved_subsets)
+                                      shift=args.moved_subsets, truncate=not args.whole_subsets)
         elapsed = time.perf_counter() - started
         dist, pf = accuracy.distance_to_surface(rec.points[rec.valid], face_R, face_t, shape)
         if args.face == "ict":
