@@ -594,6 +594,19 @@ def reconstruct(rig: dict, left: np.ndarray, right: np.ndarray, step: int = defa
     say(f"{100 * slow.mean() if len(todo) else 0:.0f} % of the seeded matches needed more than {REFINE_ITERATIONS} "
         f"iterations: up to {iterations} given")
     was_untextured = status == STATUS.index("untextured")
+
+    def match_from_seed(points):
+        """Match grid points (indices) again, from the SGBM seed and its slope at their subset centres; those with no
+        seed there are left to the growth below."""
+        ex, ey = centres[points, 0].astype(int), centres[points, 1].astype(int)
+        d0[points], slope[points] = seed[ey, ex], _seed_slope(seed, ex, ey, radius)
+        status[points] = STATUS.index("no disparity seed")
+        seeded = points[np.isfinite(d0[points])]
+        if len(seeded):
+            start = np.zeros((len(seeded), 6))
+            start[:, 0], start[:, 1:3] = -d0[seeded], -slope[seeded]
+            match(seeded, start, iterations=iterations)
+
     if shift:
         # A point on textured skin whose subset reaches past the skin's edge (untextured in either image, or across
         # an opening) is matched again with a subset moved onto the skin (edge_centres); its position is that
@@ -602,14 +615,7 @@ def reconstruct(rig: dict, left: np.ndarray, right: np.ndarray, step: int = defa
                               & (quarter_std[ys.ravel(), xs.ravel()] > TEXTURE_MIN))
         centres[edge] = edge_centres(pixels[edge], radius, quarter_std, right_std, open_left, open_right, seed)
         edge = edge[np.any(centres[edge] != pixels[edge], axis=1)]
-        ex, ey = centres[edge, 0].astype(int), centres[edge, 1].astype(int)
-        d0[edge], slope[edge] = seed[ey, ex], _seed_slope(seed, ex, ey, radius)
-        status[edge] = STATUS.index("no disparity seed")
-        seeded = edge[np.isfinite(d0[edge])]
-        if len(seeded):
-            start = np.zeros((len(seeded), 6))
-            start[:, 0], start[:, 1:3] = -d0[seeded], -slope[seeded]
-            match(seeded, start, iterations=iterations)
+        match_from_seed(edge)
         say(f"{len(edge)} grid points at the skin's edge matched with a subset moved onto it")
     if truncate:
         # A point on the skin whose centred subset reaches past the skin's edge: matched again with its subset
@@ -636,13 +642,7 @@ def reconstruct(rig: dict, left: np.ndarray, right: np.ndarray, step: int = defa
         edge, masks = edge[fit], masks[fit]
         mask_row[edge] = len(mask_table) + np.arange(len(edge))
         mask_table = np.concatenate([mask_table, masks])
-        d0[edge] = seed[pixels[edge, 1].astype(int), pixels[edge, 0].astype(int)]
-        status[edge] = STATUS.index("no disparity seed")
-        seeded = edge[np.isfinite(d0[edge])]
-        if len(seeded):
-            start = np.zeros((len(seeded), 6))
-            start[:, 0], start[:, 1:3] = -d0[seeded], -slope[seeded]
-            match(seeded, start, iterations=iterations)
+        match_from_seed(edge)
         say(f"{len(edge)} grid points at the skin's edge matched with their subset truncated to the skin")
     limit = np.inf
 
