@@ -9,8 +9,9 @@ neutral's distance to the true surface (RMS over every valid point), and one tak
 (RMS and max over the tracked points, and the tracked share of the neutral's points), and the median of the
 neutral's matches' own standard uncertainty (px along the rows: correlation.Match.uncertainty, which noise and low
 contrast raise; the floor on what any validity test can reach), and the surface and displacement RMS over the
-valid points matched with a subset moved onto the skin (reconstruct.edge_centres) or truncated to it (reconstruct.skin_subsets) at its edge and over the rest,
-and why the visible skin's lost points were lost (the first check each failed, reconstruct.STATUS).
+valid points matched with a subset moved onto the skin (reconstruct.edge_centres) or truncated to it
+(reconstruct.skin_subsets, the default; --whole-subsets: not) at its edge and over the rest, and why the visible
+skin's lost points were lost (the first check each failed, reconstruct.STATUS).
 The true rig is used, so that calibration error stays out. --camera-effects measures every seed twice, with clean images and with the
 realistic camera options (camera_effects.REALISTIC: vignetting, gamma, contrast 0.7, lens blur 0.7 px, 3 more
 grey levels of noise, JPEG 85), and prints the ratios.
