@@ -39,8 +39,17 @@ def _sample(coefficients, x, y):
                                output=np.float64).reshape(x.shape)
 
 
-def _basis(ex, ey, terms):
-    """Shape-function basis (P, terms): 1, x, y (affine), then x^2/2, xy, y^2/2 (quadratic)."""
+def subset_pixels(radius: int) -> tuple[np.ndarray, np.ndarray]:
+    """A (2 radius + 1)^2 px subset's pixels as offsets (x, y) from its centre, px, row by row: the order of
+    icgn's weights and of every per-pixel array of a subset."""
+    r = np.arange(-radius, radius + 1, dtype=float)
+    ex, ey = np.meshgrid(r, r)
+    return ex.ravel(), ey.ravel()
+
+
+def shape_basis(ex, ey, terms):
+    """Shape-function basis (P, terms): 1, x, y (affine), then x^2/2, xy, y^2/2 (quadratic); a warp's coefficients
+    (Match.parameters: pu then pv) times it give the motion of the points (ex, ey) of a subset."""
     columns = [np.ones_like(ex), ex, ey, 0.5 * ex * ex, ex * ey, 0.5 * ey * ey]
     return np.stack(columns[:terms], axis=-1)
 
@@ -63,9 +72,9 @@ def icgn(reference, deformed, centres, initial, radius=10, max_iterations=40, to
     that match many chunks or stages against the same images and compute them once. at: offsets (S, 2) px from
     the centres of the points whose match `position` and `uncertainty` report (the warp evaluated there: a subset
     off-centre from its point, as at the edge of the skin); `parameters` stay those about the subsets' centres.
-    weights: (S, (2 radius + 1)^2) 0 or 1 per subset pixel, row by row, or None (every pixel): the pixels that
-    count in the criterion, its means and its Hessian (a subset truncated to the skin at the skin's edge, as Ncorr
-    truncates subsets at its region's boundary); the shape function still spans the whole subset.
+    weights: (S, (2 radius + 1)^2) 0 or 1 per subset pixel (subset_pixels' order), or None (every pixel): the
+    pixels that count in the criterion, its means and its Hessian (a subset truncated to the skin at the skin's
+    edge, as Ncorr truncates subsets at its region's boundary); the shape function still spans the whole subset.
     """
     terms = {"affine": 3, "quadratic": 6}.get(shape)
     if terms is None:
@@ -121,12 +130,10 @@ def _zero_mean(a, w=None):
 def _icgn(f_coef, g_coef, centres, start, radius, max_iterations, tol, terms, knots=None, at=None,
           weights=None) -> Match:
     S = len(centres)
-    r = np.arange(-radius, radius + 1, dtype=float)
-    ex, ey = np.meshgrid(r, r)
-    ex, ey = ex.ravel(), ey.ravel()  # (P,) local coordinates
-    basis = _basis(ex, ey, terms)  # (P, terms)
+    ex, ey = subset_pixels(radius)  # (P,) local coordinates
+    basis = shape_basis(ex, ey, terms)  # (P, terms)
     cx, cy = (v.ravel() for v in np.meshgrid(*2 * [np.linspace(-radius, radius, 5)]))
-    grid_basis = _basis(cx, cy, terms)
+    grid_basis = shape_basis(cx, cy, terms)
     grid_fit = np.linalg.pinv(grid_basis)  # (terms, 25): a field's shape-function coefficients from the grid
     reach = np.abs(basis).max(axis=0)  # how far each coefficient moves the subset's farthest pixel
     fx_pts, fy_pts = centres[:, :1] + ex, centres[:, 1:] + ey
@@ -175,10 +182,10 @@ def _icgn(f_coef, g_coef, centres, start, radius, max_iterations, tol, terms, kn
         # refitted to the shape function on a 5 x 5 grid of the subset (enough for a quadratic).
         bx = cx - du @ grid_basis.T
         by = cy - dv @ grid_basis.T
-        b1 = _basis(bx, by, terms)  # (s, 25, terms)
+        b1 = shape_basis(bx, by, terms)  # (s, 25, terms)
         ix = cx - np.einsum("spt,st->sp", b1, du)
         iy = cy - np.einsum("spt,st->sp", b1, dv)
-        b2 = _basis(ix, iy, terms)
+        b2 = shape_basis(ix, iy, terms)
         pu[idx] = (ix + np.einsum("spt,st->sp", b2, pu[idx]) - cx) @ grid_fit.T
         pv[idx] = (iy + np.einsum("spt,st->sp", b2, pv[idx]) - cy) @ grid_fit.T
         iterations[idx] += 1
@@ -197,7 +204,7 @@ def _icgn(f_coef, g_coef, centres, start, radius, max_iterations, tol, terms, kn
     variance = (residual**2).sum(1) / np.maximum(1, count - 2 * terms - 2)
     # At an offset from the centre: the shape function's value there, b^T p, whose variance is b^T H^-1 b.
     at = np.zeros((S, 2)) if at is None else at
-    b = _basis(at[:, 0], at[:, 1], terms)  # (S, terms)
+    b = shape_basis(at[:, 0], at[:, 1], terms)  # (S, terms)
     var_u = np.einsum("si,sij,sj->s", b, H_inv[:, :terms, :terms], b)
     var_v = np.einsum("si,sij,sj->s", b, H_inv[:, terms:, terms:], b)
     uncertainty = np.sqrt(np.maximum(np.column_stack([var_u, var_v]), 0) * variance[:, None])

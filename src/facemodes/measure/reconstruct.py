@@ -369,9 +369,8 @@ def landed_off_skin(off: np.ndarray, centres: np.ndarray, parameters: np.ndarray
     """The share (k,) of each truncated subset's pixels (masks: skin_subsets) that its quadratic warp (parameters
     (k, 12), about `centres` (k, 2)) puts on `off` (skin_pixels) or outside the image."""
     h, w = off.shape
-    r = np.arange(-radius, radius + 1, dtype=float)
-    ex, ey = (v.ravel() for v in np.meshgrid(r, r))
-    basis = np.column_stack([np.ones_like(ex), ex, ey, 0.5 * ex * ex, ex * ey, 0.5 * ey * ey])
+    ex, ey = correlation.subset_pixels(radius)
+    basis = correlation.shape_basis(ex, ey, 6)
     x = np.rint(centres[:, :1] + ex + parameters[:, :6] @ basis.T)
     y = np.rint(centres[:, 1:] + ey + parameters[:, 6:] @ basis.T)
     bad = ~np.isfinite(x) | ~np.isfinite(y) | (x < 0) | (x >= w) | (y < 0) | (y >= h)
@@ -624,8 +623,7 @@ def reconstruct(rig: dict, left: np.ndarray, right: np.ndarray, step: int = defa
         edge = np.flatnonzero(np.isin(status, [STATUS.index(name) for name in _EDGE]) & (mask_row < 0)
                               & np.all(centres == pixels, axis=1))
         masks = skin_subsets(skin_left, off_left, centres[edge], radius)
-        r = np.arange(-radius, radius + 1)
-        ex, ey = np.tile(r, len(r)), np.repeat(r, len(r))  # the subset's pixels, row by row
+        ex, ey = (v.astype(int) for v in correlation.subset_pixels(radius))
         cx, cy = centres[edge, 0].astype(int)[:, None], centres[edge, 1].astype(int)[:, None]
         window = lambda image: image[cy + ey, cx + ex]
         # Truncated by a wide untextured region (at least EDGE_OPENING_AREA of it `off`: the outline's background, an
