@@ -150,17 +150,17 @@ def aligned_distance(points_left: np.ndarray, face_R: np.ndarray, face_t: np.nda
     sides of a face by tens of micrometres); the measurement's frame is the rig's, so this is the error of the
     shape, not of the frame.
     Returns the distances, the motion's angle (degrees) and its translation (mm)."""
+    from scipy.spatial.transform import Rotation
+
     points = (np.asarray(points_left, float) - face_t) @ face_R  # the face frame, the mesh's
-    moved, rotation, shift = points, np.eye(3), np.zeros(3)
+    moved, rotation, shift = points, Rotation.identity(), np.zeros(3)
     for _ in range(iterations):
         _, tri, bary = closest_points(moved, mesh.vertices, mesh.faces)
         nearest = np.einsum("ij,ijk->ik", bary, mesh.vertices[mesh.faces[tri]])
-        a, b = points - points.mean(0), nearest - nearest.mean(0)
-        u, _, vt = np.linalg.svd(a.T @ b)
-        rotation = (u @ np.diag([1.0, 1.0, np.sign(np.linalg.det(u @ vt))]) @ vt).T
-        shift = nearest.mean(0) - points.mean(0) @ rotation.T
-        moved = points @ rotation.T + shift
-    angle = float(np.degrees(np.arccos(np.clip((np.trace(rotation) - 1) / 2, -1.0, 1.0))))
+        rotation = Rotation.align_vectors(nearest - nearest.mean(0), points - points.mean(0))[0]  # Kabsch
+        shift = nearest.mean(0) - rotation.apply(points.mean(0))
+        moved = rotation.apply(points) + shift
+    angle = float(np.degrees(rotation.magnitude()))
     return closest_points(moved, mesh.vertices, mesh.faces)[0], angle, float(np.linalg.norm(shift))
 
 
