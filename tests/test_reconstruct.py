@@ -379,6 +379,14 @@ def test_the_surface_uncertainty_is_the_row_uncertainty_along_the_true_normal(me
                        atol=0.01)
 
 
+def _parallel_rig(f=400.0, baseline=30.0, size=(240, 160)):
+    """A parallel rig (no distortion, no rotation) in the rig file's layout: focal length f px, baseline mm."""
+    w, h = size
+    K = [[f, 0, (w - 1) / 2], [0, f, (h - 1) / 2], [0, 0, 1]]
+    return {"image_size": [w, h], "left": {"K": K, "dist": [0.0] * 5}, "right": {"K": K, "dist": [0.0] * 5},
+            "R": np.eye(3).tolist(), "T": [-baseline, 0.0, 0.0]}
+
+
 def _plane_pair(shift_px: float, edge=(40.0, 170.0), size=(240, 160), seed=5):
     """A speckled fronto-parallel plane over a flat, untextured background (1 grey level of noise): the image whose
     pixel x shows the plane's texture at x + shift_px, where that falls inside the plane's columns `edge`."""
@@ -404,10 +412,7 @@ def test_points_at_the_skins_edge_are_measured_with_subsets_moved_onto_it():
     from facemodes.measure import track
 
     f, baseline, d = 400.0, 30.0, 20.4
-    w, h = 240, 160
-    K = [[f, 0, (w - 1) / 2], [0, f, (h - 1) / 2], [0, 0, 1]]
-    rig = {"image_size": [w, h], "left": {"K": K, "dist": [0.0] * 5}, "right": {"K": K, "dist": [0.0] * 5},
-           "R": np.eye(3).tolist(), "T": [-baseline, 0.0, 0.0]}
+    rig = _parallel_rig(f, baseline)
     left, right = _plane_pair(0.0), _plane_pair(d)
     kwargs = dict(step=4, radius=8, near_mm=400.0, far_mm=900.0)
     # Truncated subsets (on by default) off, so that the moved ones are seen alone.
@@ -438,13 +443,6 @@ def test_points_at_the_skins_edge_are_measured_with_subsets_moved_onto_it():
     tracked = lambda sel: np.linalg.norm(result.displacement[sel & result.valid] - truth, axis=1) / px
     assert rms(tracked(moved)) < 1.2 * rms(tracked(near)), (rms(tracked(moved)), rms(tracked(near)))
     assert rms(tracked(moved)) < 3 * rms(tracked(interior)), (rms(tracked(moved)), rms(tracked(interior)))
-
-
-def _parallel_rig(f=400.0, baseline=30.0, size=(240, 160)):
-    w, h = size
-    K = [[f, 0, (w - 1) / 2], [0, f, (h - 1) / 2], [0, 0, 1]]
-    return {"image_size": [w, h], "left": {"K": K, "dist": [0.0] * 5}, "right": {"K": K, "dist": [0.0] * 5},
-            "R": np.eye(3).tolist(), "T": [-baseline, 0.0, 0.0]}
 
 
 def test_points_at_the_skins_edge_are_measured_with_subsets_truncated_to_it():
