@@ -130,11 +130,18 @@ def untextured_lines(image: np.ndarray) -> np.ndarray:
     return (std((k, 1)) < OPENING_STD) | (std((1, k)) < OPENING_STD)
 
 
-def across_opening(untextured: np.ndarray, centres: np.ndarray, radius: int, area: float = OPENING_AREA) -> np.ndarray:
+def wide_untextured(untextured: np.ndarray) -> np.ndarray:
+    """The untextured regions (untextured_lines) wider than 5 px: the outline's background, an open eye or mouth,
+    not the speckle's flat cores."""
+    return ndi.binary_opening(untextured, np.ones((5, 5), bool))
+
+
+def across_opening(untextured: np.ndarray, centres: np.ndarray, radius: int, area: float = OPENING_AREA,
+                   wide: np.ndarray | None = None) -> np.ndarray:
     """Which subsets (centres (n, 2) x, y, rounded; (2 radius + 1)^2 px) untextured pixels (untextured_lines) cut
     in two (their textured pixels fall apart into parts of which the second largest holds OPENING_SHARE of the
-    subset), or whose untextured regions wider than 5 px cover `area` of them. A subset partly outside the
-    image counts as cut."""
+    subset), or whose untextured regions wider than 5 px (`wide`: wide_untextured, computed here when not given)
+    cover `area` of them. A subset partly outside the image counts as cut."""
     h, w = untextured.shape
     n = 2 * radius + 1
     c = np.rint(np.clip(np.nan_to_num(np.asarray(centres, float), nan=-1e6), -1e6, 1e6)).astype(np.int64)
@@ -143,10 +150,8 @@ def across_opening(untextured: np.ndarray, centres: np.ndarray, radius: int, are
     box = lambda mask: cv2.boxFilter(mask.astype(np.float32), -1, (n, n), normalize=False,
                                      borderType=cv2.BORDER_CONSTANT)
     idx = np.flatnonzero(inside)
-    # The area: of untextured regions wider than 5 px (the outline's background, an open eye or mouth), not of the
-    # speckle's flat cores.
-    wide = box(ndi.binary_opening(untextured, np.ones((5, 5), bool)))
-    out[idx] = wide[c[idx, 1], c[idx, 0]] >= area * n * n
+    covered = box(wide_untextured(untextured) if wide is None else wide)
+    out[idx] = covered[c[idx, 1], c[idx, 0]] >= area * n * n
     # Only a subset with at least a band's worth of untextured pixels (its width) can be cut: counted by a box sum.
     count = box(untextured)
     idx = idx[(count[c[idx, 1], c[idx, 0]] >= n) & ~out[idx]]
@@ -266,6 +271,12 @@ SLOW_PAIR_SHARE = 0.2
 REFINE_ITERATIONS_SHARP = 40
 
 
+def sharp_pair(converged: np.ndarray) -> bool:
+    """Whether a pair whose matches converged (bool (n,)) within REFINE_ITERATIONS or not is a sharp one, whose
+    slow matches get REFINE_ITERATIONS_SHARP: at most SLOW_PAIR_SHARE of them are slow (none matched: not)."""
+    return len(converged) > 0 and float(np.mean(~np.asarray(converged, bool))) <= SLOW_PAIR_SHARE
+
+
 def surface_uncertainty(rect: Rectification, pixels: np.ndarray, matched: np.ndarray, uncertainty: np.ndarray,
                         measured: np.ndarray, grid_shape: tuple) -> np.ndarray:
     """Each measured grid point's standard uncertainty (mm) along the normal of the surface its measured grid
@@ -339,10 +350,11 @@ SKIN_MARGIN_PX = 3
 MASKED_MIN_SHARE = 0.5
 
 
-def skin_pixels(untextured: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """From untextured_lines' image: (skin, off) bool images, `off` the untextured regions wider than 5 px grown by
-    SKIN_MARGIN_PX, `skin` the rest less every untextured pixel."""
-    off = ndi.binary_opening(untextured, np.ones((5, 5), bool))
+def skin_pixels(untextured: np.ndarray, wide: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """From untextured_lines' image: (skin, off) bool images, `off` the untextured regions wider than 5 px (`wide`:
+    wide_untextured, computed here when not given) grown by SKIN_MARGIN_PX, `skin` the rest less every untextured
+    pixel."""
+    off = wide_untextured(untextured) if wide is None else wide
     off = cv2.dilate(off.astype(np.uint8), cv2.getStructuringElement(
         cv2.MORPH_ELLIPSE, (2 * SKIN_MARGIN_PX + 1,) * 2)).astype(bool)
     return ~off & ~untextured, off
@@ -433,6 +445,7 @@ def edge_centres(pixels: np.ndarray, radius: int, left_std: np.ndarray, right_st
     margin = radius + 3  # the moved subset stays in the image, with its spline's margin
     x, y = pixels[:, 0].astype(int), pixels[:, 1].astype(int)
     sample = lambda image, xx, yy: image[np.clip(yy, 0, h - 1), np.clip(xx, 0, w - 1)]
+    wide_left, wide_right = wide_untextured(open_left), wide_untextured(open_right)  # once for every offset
 
     def fits(ox, oy, among):
         cx, cy = x[among] + ox, y[among] + oy
@@ -445,9 +458,11 @@ def edge_centres(pixels: np.ndarray, radius: int, left_std: np.ndarray, right_st
                 out &= sample(left_std, cx + dx, cy + dy) > TEXTURE_MIN
                 out &= ~seeded | ((rx + dx >= 0) & (rx + dx < w) & (sample(right_std, rx + dx, cy + dy) > TEXTURE_MIN))
         check = np.flatnonzero(out)
-        out[check] = ~across_opening(open_left, np.column_stack([cx[check], cy[check]]), radius, EDGE_OPENING_AREA)
+        out[check] = ~across_opening(open_left, np.column_stack([cx[check], cy[check]]), radius, EDGE_OPENING_AREA,
+                                     wide_left)
         check = check[out[check] & seeded[check]]
-        out[check] = ~across_opening(open_right, np.column_stack([rx[check], cy[check]]), radius, EDGE_OPENING_AREA)
+        out[check] = ~across_opening(open_right, np.column_stack([rx[check], cy[check]]), radius, EDGE_OPENING_AREA,
+                                     wide_right)
         return out
 
     centres = pixels.copy()
@@ -487,7 +502,9 @@ def reconstruct(rig: dict, left: np.ndarray, right: np.ndarray, step: int = defa
     # past its side, at a steep angle) cuts subsets that the left image shows whole.
     right_std = _local_std(right_r, radius + 1)
     open_left, open_right = untextured_lines(left_r), untextured_lines(right_r)
-    (skin_left, off_left), (_, off_right) = skin_pixels(open_left), skin_pixels(open_right)
+    # Opened once: every match below (a chunk, a growth round, a moved subset's offset) tests against them.
+    wide_left, wide_right = wide_untextured(open_left), wide_untextured(open_right)
+    (skin_left, off_left), (_, off_right) = skin_pixels(open_left, wide_left), skin_pixels(open_right, wide_right)
     # Each point's truncated subset (skin_subsets), if it has one: its row in mask_table, else -1.
     mask_row = np.full(len(pixels), -1)
     mask_table = np.zeros((0, (2 * radius + 1) ** 2), bool)
@@ -556,10 +573,11 @@ def reconstruct(rig: dict, left: np.ndarray, right: np.ndarray, step: int = defa
                 x, y = landed[:, 0] + dx, landed[:, 1] + dy
                 inside = (x >= 0) & (x < w) & (y >= 0) & (y < h)
                 right_textured &= inside & (right_std[np.clip(y, 0, h - 1), np.clip(x, 0, w - 1)] > TEXTURE_MIN)
-        whole = ~(across_opening(open_left, c, radius) | across_opening(open_right, found, radius))
+        whole = ~(across_opening(open_left, c, radius, wide=wide_left)
+                  | across_opening(open_right, found, radius, wide=wide_right))
         moved_off = np.flatnonzero(np.any(at != 0, axis=1))  # moved subsets stay on the skin in both images
-        whole[moved_off] &= ~(across_opening(open_left, c[moved_off], radius, EDGE_OPENING_AREA)
-                              | across_opening(open_right, found[moved_off], radius, EDGE_OPENING_AREA))
+        whole[moved_off] &= ~(across_opening(open_left, c[moved_off], radius, EDGE_OPENING_AREA, wide_left)
+                              | across_opening(open_right, found[moved_off], radius, EDGE_OPENING_AREA, wide_right))
         if len(truncated):  # a truncated subset is judged by its skin pixels alone, where they landed
             right_textured[truncated] = True
             whole[truncated] = landed_off_skin(off_right, c[truncated], parameters[chunk[truncated]],
@@ -583,7 +601,7 @@ def reconstruct(rig: dict, left: np.ndarray, right: np.ndarray, step: int = defa
         match(chunk, start)
     iterations = REFINE_ITERATIONS
     slow = status[todo] == STATUS.index("not converged")
-    if second_order and len(todo) and slow.mean() <= SLOW_PAIR_SHARE:
+    if second_order and sharp_pair(~slow):
         iterations = REFINE_ITERATIONS_SHARP
         again = todo[slow]
         if len(again):  # on from where they stopped

@@ -24,9 +24,9 @@ from ..progress import progress
 from ..io.neutral import MeasurementError, Reconstruction, read_neutral
 from ..io.take import Track, write_track
 from .reconstruct import (EDGE_OPENING_AREA, EDGE_ROW_DRIFT_PX, REFINE_ITERATIONS, REFINE_ITERATIONS_SHARP,
-                          SLOW_PAIR_SHARE, TAKE_OPENING_AREA, UNCERTAINTY_FACTOR, across_opening,
-                          correlation_outliers, displacement_outliers, landed_off_skin, skin_pixels, skin_subsets,
-                          untextured_lines)
+                          TAKE_OPENING_AREA, UNCERTAINTY_FACTOR, across_opening, correlation_outliers,
+                          displacement_outliers, landed_off_skin, sharp_pair, skin_pixels, skin_subsets,
+                          untextured_lines, wide_untextured)
 from .stereo import rectification, rectify, triangulate
 
 def track(rig: dict, neutral: Reconstruction, neutral_left: np.ndarray, take_left: np.ndarray,
@@ -65,12 +65,12 @@ def track(rig: dict, neutral: Reconstruction, neutral_left: np.ndarray, take_lef
         return match
 
     def quadratic(deformed, affine):
-        """The quadratic stage, with the neutral's rule for slow matches (reconstruct.SLOW_PAIR_SHARE): on a pair
-        where few are slow, those that did not converge within REFINE_ITERATIONS go on to REFINE_ITERATIONS_SHARP
-        (noise and low contrast slow IC-GN down; the uncertainty tests below judge what they reach)."""
+        """The quadratic stage, with the neutral's rule for slow matches (reconstruct.sharp_pair): on a pair where
+        few are slow, those that did not converge within REFINE_ITERATIONS go on to REFINE_ITERATIONS_SHARP (noise
+        and low contrast slow IC-GN down; the uncertainty tests below judge what they reach)."""
         match = icgn(deformed, affine, "quadratic", REFINE_ITERATIONS)
         slow = np.flatnonzero(~match.converged)
-        if 0 < len(slow) <= SLOW_PAIR_SHARE * len(match.converged):
+        if len(slow) and sharp_pair(match.converged):
             fields = [f.name for f in dataclasses.fields(match)]
             part = correlation.Match(*(getattr(match, k)[slow] for k in fields))
             more = correlation.icgn(n_left, deformed, p[slow], part, radius=radius, shape="quadratic",
@@ -98,13 +98,14 @@ def track(rig: dict, neutral: Reconstruction, neutral_left: np.ndarray, take_lef
     # surfaces at once: masked, as in the neutral (reconstruct.across_opening).
     centre = lambda m: p + m.parameters[:, [0, m.parameters.shape[1] // 2]]  # where the subset's centre landed
     open_left, open_right = untextured_lines(t_left), untextured_lines(t_right)
-    across = (across_opening(open_left, centre(temporal), radius, TAKE_OPENING_AREA)
-              | across_opening(open_right, centre(stereo), radius, TAKE_OPENING_AREA))
+    wide_left, wide_right = wide_untextured(open_left), wide_untextured(open_right)
+    across = (across_opening(open_left, centre(temporal), radius, TAKE_OPENING_AREA, wide_left)
+              | across_opening(open_right, centre(stereo), radius, TAKE_OPENING_AREA, wide_right))
     if truncated.any():  # a truncated subset: by its skin pixels alone, where they landed in either image
-        landed = lambda opened, m: landed_off_skin(skin_pixels(opened)[1], p[truncated], m.parameters[truncated],
-                                                   masks, radius)
-        across[truncated] = ((landed(open_left, temporal) >= EDGE_OPENING_AREA)
-                             | (landed(open_right, stereo) >= EDGE_OPENING_AREA))
+        landed = lambda opened, wide, m: landed_off_skin(skin_pixels(opened, wide)[1], p[truncated],
+                                                         m.parameters[truncated], masks, radius)
+        across[truncated] = ((landed(open_left, wide_left, temporal) >= EDGE_OPENING_AREA)
+                             | (landed(open_right, wide_right, stereo) >= EDGE_OPENING_AREA))
     matched = (temporal.converged & stereo.converged & (temporal.zncc >= zncc_min) & (stereo.zncc >= zncc_min)
                & (np.abs(q_right[:, 1] - q_left[:, 1]) < 1.0))
     # A moved subset's two warps extrapolated to its point: their rows part there no more than at the subset's
