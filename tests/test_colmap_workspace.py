@@ -2,6 +2,7 @@
 COLMAP's own stereo fusion onto the measured surface. A small phantom (640 x 512, a grid step of 8 px)."""
 
 import json
+import re
 
 import cv2
 import numpy as np
@@ -216,6 +217,21 @@ def test_stereo_fusion_puts_the_fused_points_on_the_measured_surface(measured, w
     mesh_normal = n[which[hit]] * -np.sign(np.einsum("ij,ij->i", n[which[hit]], X[hit]))[:, None]
     angle = np.degrees(np.arccos(np.clip(np.einsum("ij,ij->i", mesh_normal, N[hit]), -1, 1)))
     assert np.median(angle) < 0.5 and np.percentile(angle, 90) < 2.0, (np.median(angle), np.percentile(angle, 90))
+
+
+def test_colmaps_own_lines_go_to_the_workspaces_log_not_the_terminal(measured, tmp_path, capfd):
+    rig, images, rec = measured
+    capfd.readouterr()
+    ws = cw.write_workspace(tmp_path / "ws", rig, images["left"], images["right"], rec, log=print)
+    out, err = capfd.readouterr()
+    log = (ws / "colmap.log").read_text()
+    assert "fused.ply" in out and "COLMAP workspace" in out  # the caller's own log lines stay with the caller
+    # What COLMAP printed (its undistorter and its fusion) is in the workspace's log, none of it on fd 1 or 2.
+    assert "Undistort" in log and "Fus" in log, log[:500]
+    for line in (l for l in log.splitlines() if l.strip()):
+        assert line not in out and line not in err
+    glog = re.compile(r"^[IWEF]\d{8} ", re.M)  # glog's line prefix: level, date
+    assert not glog.search(out) and not glog.search(err), err[:500]
 
 
 def test_a_workspace_is_replaced_whole_or_not_at_all(measured, tmp_path, monkeypatch):

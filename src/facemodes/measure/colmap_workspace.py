@@ -18,9 +18,12 @@ camera's frame, toward the camera. 0 marks a pixel with no measurement.
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import json
+import os
 import shutil
+import sys
 import tempfile
 from pathlib import Path
 
@@ -300,6 +303,24 @@ def _check_name(name: str) -> str:
     return name
 
 
+@contextlib.contextmanager
+def _output_to(log_path):
+    """COLMAP's own lines (glog on file descriptor 2, progress on 1) go to `log_path`, appended, not to the terminal
+    or the caller's log; Python's streams are flushed first so that nothing of theirs lands there."""
+    for stream in (sys.stdout, sys.stderr):
+        stream.flush()
+    with open(log_path, "a") as log:
+        saved = {fd: os.dup(fd) for fd in (1, 2)}
+        try:
+            for fd in saved:
+                os.dup2(log.fileno(), fd)
+            yield
+        finally:
+            for fd, copy_ in saved.items():
+                os.dup2(copy_, fd)
+                os.close(copy_)
+
+
 def write_workspace(directory, rig: dict, left_image: np.ndarray, right_image: np.ndarray,
                     reconstruction: Reconstruction, left_name: str = "left.png", right_name: str = "right.png",
                     fuse: bool = True, fusion: dict | None = None, log=None) -> Path:
@@ -335,7 +356,8 @@ def write_workspace(directory, rig: dict, left_image: np.ndarray, right_image: n
         model.extract_colors_for_all_images(distorted / "images")
         model.write_binary(distorted / "sparse")
         # COLMAP's image undistorter: images/, sparse/ (PINHOLE), stereo/ with patch-match.cfg and fusion.cfg.
-        pycolmap.undistort_images(tmp, distorted / "sparse", distorted / "images")
+        with _output_to(tmp / "colmap.log"):
+            pycolmap.undistort_images(tmp, distorted / "sparse", distorted / "images")
         for script in ("run-colmap-geometric.sh", "run-colmap-photometric.sh"):
             (tmp / script).unlink(missing_ok=True)  # they would run PatchMatch over the measured maps
         undistorted = pycolmap.Reconstruction(tmp / "sparse")
@@ -357,7 +379,9 @@ def write_workspace(directory, rig: dict, left_image: np.ndarray, right_image: n
         fused = None
         if fuse:
             options = fusion_options(**(fusion or {}))
-            pycolmap.stereo_fusion(tmp / "fused.ply", tmp, input_type="geometric", options=options, output_type="ply")
+            with _output_to(tmp / "colmap.log"):
+                pycolmap.stereo_fusion(tmp / "fused.ply", tmp, input_type="geometric", options=options,
+                                       output_type="ply")
             fused = len(read_ply(tmp / "fused.ply")["x"])
             say(f"fused.ply: {fused} points")
 
