@@ -38,9 +38,9 @@ def test_each_effect():
 
 
 def test_from_config_and_the_session(tmp_path):
-    assert ce.from_config({}).off
-    assert ce.from_config({}, "realistic") == ce.REALISTIC
-    assert ce.from_config({"gamma": 1.8}, "realistic", jpeg_quality=70) == ce.CameraEffects(
+    assert ce.from_config({}).off and ce.from_config({"camera": None}).off
+    assert ce.from_config({"camera": "realistic"}) == ce.REALISTIC
+    assert ce.from_config({"camera": "realistic", "gamma": 1.8}, jpeg_quality=70) == ce.CameraEffects(
         vignetting=0.3, gamma=1.8, contrast=0.7, lens_blur_px=0.7, noise=3.0, jpeg_quality=70)
     from facemodes.cli import main
 
@@ -67,3 +67,27 @@ def test_a_flag_at_its_default_switches_the_presets_effect_off(tmp_path):
         assert f.attrs["camera_jpeg_quality"] == -1  # lossless
         assert f.attrs["camera_contrast"] == ce.REALISTIC.contrast  # the preset's others stay
         assert f.attrs["camera_lens_blur_px"] == ce.REALISTIC.lens_blur_px
+
+
+def test_the_preset_as_a_config_key(tmp_path):
+    """phantom.camera in the config (as a workflow run sets it): the preset, with the config's options over it; an
+    unknown preset is refused naming the key."""
+    from facemodes.cli import main
+    from facemodes.config import ConfigError, load
+
+    out = tmp_path / "s"
+    config = tmp_path / "config.yaml"
+    config.write_text("phantom: {expressions: [smile], boards: 3, camera: realistic, contrast: 0.9}\n")
+    assert main(["phantom", "--out", str(out), "--actors", "1", "--takes", "1", "--size", "256x200",
+                 "--config", str(config)]) == 0
+    with h5py.File(out / "truth.h5") as f:
+        assert f.attrs["camera_contrast"] == 0.9 and f.attrs["camera_gamma"] == ce.REALISTIC.gamma
+        assert f.attrs["camera_jpeg_quality"] == ce.REALISTIC.jpeg_quality
+    assert ce.from_config(load(config)["phantom"]) == ce.CameraEffects(**{**ce.REALISTIC.as_dict(), "contrast": 0.9})
+    config.write_text("phantom: {camera: phone}\n")
+    try:
+        load(config)
+    except ConfigError as exc:
+        assert "phantom.camera" in str(exc) and "\n" not in str(exc)
+    else:
+        raise AssertionError("phantom.camera: phone was accepted")

@@ -31,14 +31,11 @@ def cmd_phantom(args) -> None:
 
     config = args.settings
     actors = args.actors if args.actors is not None else config["face"]["actors"]
-    phantom.write_dataset(args.out, actors=actors, log=_log, **cfg.arguments(config, "write_dataset"),
-                          camera=camera_effects.from_config(
-                              {"vignetting": args.vignetting, "gamma": args.gamma, "contrast": args.contrast,
-                               "lens_blur_px": args.lens_blur, "jpeg_quality": args.jpeg}, args.camera,
-                              # a flag given over the preset wins even at its default (--vignetting 0: off)
-                              **{key: getattr(args, dest) for dest, key in (
-                                  ("vignetting", "vignetting"), ("gamma", "gamma"), ("contrast", "contrast"),
-                                  ("lens_blur", "lens_blur_px"), ("jpeg", "jpeg_quality")) if dest in args.given}))
+    # A camera option's flag given over the preset wins even at its default (--vignetting 0: off).
+    given = {key for dest, _, key, _ in args.settings_table if dest in args.given}
+    camera = camera_effects.from_config(config["phantom"], **{
+        key: config["phantom"][key] for key in camera_effects.OPTIONS if f"phantom.{key}" in given})
+    phantom.write_dataset(args.out, actors=actors, log=_log, **cfg.arguments(config, "write_dataset"), camera=camera)
     _log(f"wrote the phantom capture session to {args.out}")
 
 
@@ -412,11 +409,11 @@ def parser() -> argparse.ArgumentParser:
     _setting(s, "--takes", key="phantom.takes", type=int, help="takes per expression")
     _setting(s, "--size", key="phantom.image_size", type=_size, metavar="WxH", help="image size, px")
     _setting(s, "--noise", key="phantom.noise", type=float, help="sensor noise, grey levels (standard deviation)")
-    s.add_argument("--camera", choices=["realistic"], default=None,
-                   help="camera options preset: realistic = vignetting 0.3, gamma 2.2, contrast 0.7, lens blur "
-                        "0.7 px, 3 more grey levels of noise, JPEG 85; the options below given on the command line "
-                        "override it, at any value (--vignetting 0: none), and so do config values that differ from "
-                        "their defaults (docs/phantom.md)")
+    _setting(s, "--camera", key="phantom.camera", choices=["realistic"], default="none",
+             help="camera options preset: realistic = vignetting 0.3, gamma 2.2, contrast 0.7, lens blur 0.7 px, 3 "
+                  "more grey levels of noise, JPEG 85; the options below given on the command line override it, at "
+                  "any value (--vignetting 0: none), and so do config values that differ from their defaults "
+                  "(docs/phantom.md)")
     _setting(s, "--vignetting", key="phantom.vignetting", type=float, help="camera option: brightness lost at the corners")
     _setting(s, "--gamma", key="phantom.gamma", type=float, help="camera option: tone curve exponent (1 = linear)")
     _setting(s, "--contrast", key="phantom.contrast", type=float, help="camera option: contrast factor (1 = unchanged)")

@@ -100,6 +100,14 @@ properties:
         minimum: 3
         maximum: 100
         default: 18
+      camera:
+        description: >-
+          camera options preset, null = none; realistic = vignetting 0.3, gamma 2.2, contrast 0.7, lens blur 0.7 px,
+          3 more grey levels of noise, JPEG 85; the camera options below override it where they differ from their
+          defaults (docs/phantom.md)
+        type: [string, "null"]
+        enum: [realistic, null]
+        default: null
       vignetting:
         description: camera option, brightness lost at the image corners (relative; 0 = off; docs/phantom.md)
         type: number

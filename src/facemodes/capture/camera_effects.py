@@ -61,16 +61,21 @@ def apply(image: np.ndarray, effects: CameraEffects, seed: int, name: str) -> np
     return out
 
 
-def from_config(phantom: dict, preset: str | None = None, **overrides) -> CameraEffects:
-    """The effects of the configuration's phantom section (its keys vignetting, gamma, contrast, lens_blur_px,
-    noise is the phantom's own sensor noise and stays there, jpeg_quality), on top of a preset ("realistic" or
-    None), with overrides: the values given over both (jpeg_quality=None: lossless)."""
-    base = REALISTIC if preset == "realistic" else CameraEffects()
+# The configuration's phantom keys that are camera options (its `noise` is the phantom's own sensor noise, not the
+# camera's extra noise, and stays there).
+OPTIONS = ("vignetting", "gamma", "contrast", "lens_blur_px", "jpeg_quality")
+
+
+def from_config(phantom: dict, **overrides) -> CameraEffects:
+    """The effects of the configuration's phantom section: its `camera` preset ("realistic" or None), the camera
+    options (OPTIONS) that differ from their defaults over it, and `overrides` (values given over both, at any
+    value; jpeg_quality=None: lossless)."""
+    preset = phantom.get("camera")
     if preset not in (None, "realistic"):
-        raise ValueError(f"camera preset {preset!r}: expected 'realistic'")
-    values = base.as_dict()
+        raise ValueError(f"phantom.camera {preset!r}: expected 'realistic' or null")
+    values = (REALISTIC if preset == "realistic" else CameraEffects()).as_dict()
     defaults = CameraEffects().as_dict()
-    for key in ("vignetting", "gamma", "contrast", "lens_blur_px", "jpeg_quality"):
+    for key in OPTIONS:
         if key in phantom and phantom[key] != defaults[key]:
             values[key] = phantom[key]
     values.update(overrides)
