@@ -295,10 +295,12 @@ def basis_for(vertices, faces, config, n_modes):
     return fem.build_modal_basis(vertices, faces, config, n_modes=n_modes, solver="scipy")
 
 
-def evaluate(vertices, faces, fields, valid, areas, config, ks, n_modes):
+def evaluate(vertices, faces, fields, valid, areas, config, ks, n_modes, with_basis: bool = False):
+    """The fields' relative area-norm errors (takes, len(ks)) by mode order in the configuration's basis (and the
+    basis, with_basis)."""
     basis = basis_for(vertices, faces, config, n_modes)
     rel, _ = errors_by_order(basis.shapes, basis.mass_translational, fields, valid, areas, ks)
-    return rel
+    return (rel, basis) if with_basis else rel
 
 
 def _per_expression(errors, expressions):
@@ -325,6 +327,7 @@ def fit_model(vertices, faces, fields, valid, expressions, base_config, ks=(20, 
     n_modes = n_modes or max(ks)
     areas = vertex_areas(vertices, faces)
     evaluations: list[Evaluation] = []
+    best_basis = {}  # the best model's basis so far, for the stiffness map (one basis kept, not solved again)
     lo = np.log([b[0] for b in PARAMETERS.values()])
     hi = np.log([b[1] for b in PARAMETERS.values()])
 
@@ -335,9 +338,11 @@ def fit_model(vertices, faces, fields, valid, expressions, base_config, ks=(20, 
             if e.params == params:
                 return e.objective
         cfg = model_config(base_config, **params)
-        rel = evaluate(vertices, faces, fields, valid, areas, cfg, ks, n_modes)
+        rel, basis = evaluate(vertices, faces, fields, valid, areas, cfg, ks, n_modes, with_basis=True)
         _, per_e = _per_expression(rel, expressions)
         objective = float(per_e.mean())
+        if all(objective < e.objective for e in evaluations):  # the first of equals, as min() below picks
+            best_basis["basis"] = basis
         evaluations.append(Evaluation(params, rel, objective))
         say(f"  {boundary}: thickness {params['thickness_mm']:.3g} mm, soft ratio {params['soft_ratio']:.3g}, "
             f"soft stiffness {params['soft_stiffness']:.3g}: mean error " + ", ".join(f"k={k} {100 * m:.1f} %" for k, m in zip(ks, per_e.mean(axis=0))))
@@ -351,8 +356,8 @@ def fit_model(vertices, faces, fields, valid, expressions, base_config, ks=(20, 
                               initial_simplex=[start, *(start + steps)]))
     best = min(evaluations, key=lambda e: e.objective)
     cfg = model_config(base_config, **best.params)
-    cfg, map_trial = _fit_stiffness_map(vertices, faces, fields, valid, expressions, cfg, ks, n_modes, areas,
-                                        map_exponents, map_groups, map_k, say)
+    cfg, map_trial = _fit_stiffness_map(vertices, faces, fields, valid, expressions, cfg, best_basis["basis"], ks,
+                                        n_modes, areas, map_exponents, map_groups, map_k, say)
     fragment = {"thickness": {k: cfg["thickness"][k] for k in ("default_mm", "upper_mm", "transition_mm",
                                                                   "regions")},
                 "material": {"regions": cfg["material"]["regions"],
@@ -372,9 +377,10 @@ def fit_model(vertices, faces, fields, valid, expressions, base_config, ks=(20, 
     return Fit(cfg, fragment, best.params, ks, evaluations, cross, map_trial)
 
 
-def _fit_stiffness_map(vertices, faces, fields, valid, expressions, cfg, ks, n_modes, areas, exponents, groups,
-                       map_k, say):
-    """fit_model's stiffness map trial: (the configuration, with the map when it won, and the trial's report)."""
+def _fit_stiffness_map(vertices, faces, fields, valid, expressions, cfg, basis, ks, n_modes, areas, exponents,
+                       groups, map_k, say):
+    """fit_model's stiffness map trial on the searched model (cfg, its `basis`): (the configuration, with the map
+    when it won, and the trial's report)."""
     names = sorted(set(expressions), key=list(expressions).index)
     if not len(exponents) or len(names) < 2:
         return cfg, {}
@@ -383,7 +389,6 @@ def _fit_stiffness_map(vertices, faces, fields, valid, expressions, cfg, ks, n_m
     labels = np.array([group_of[e] for e in expressions])
     k = int(map_k or ks[(len(ks) - 1) // 2])
     fields, valid = np.asarray(fields, float), np.asarray(valid, bool)
-    basis = basis_for(vertices, faces, cfg, n_modes)
     plain = errors_by_order(basis.shapes, basis.mass_translational, fields, valid, areas, ks)[0]
     objective = lambda errors: float(_per_expression(errors, expressions)[1].mean())
     medians = lambda errors: {kk: float(np.median(errors[:, j])) for j, kk in enumerate(ks)}
