@@ -850,7 +850,9 @@ def measure_neutral(rig_path, left_path, right_path, out_dir, step: int = defaul
         from .colmap_workspace import write_workspace
 
         def also(folder):
-            write_workspace(folder / "colmap", rig, left, right, rec, log=log)
+            # Made inside the neutral's temporary folder: its messages name the folder it is renamed to.
+            write_workspace(folder / "colmap", rig, left, right, rec,
+                            log=lambda message: say(message.replace(str(folder), str(out_dir))))
     from .calibrate import rig_sha256
 
     write_neutral(out_dir, rec, left, {"left_image": str(left_path), "right_image": str(right_path),
