@@ -5,14 +5,16 @@ from facemodes.surface import repair
 from facemodes.io.atomic import replacing
 from facemodes.io.displacements import read_displacements
 from facemodes.io.mesh import read_surface, read_triangles
+from facemodes.io.modes import mesh_sha256
 from facemodes.scripting import logged
 
 with logged(snakemake.log[0]):
     actor = snakemake.wildcards.actor
     neutral, _ = read_triangles(snakemake.input.neutral)
-    fe_vertices, _ = read_surface(snakemake.input.mesh)
+    fe_vertices, fe_faces = read_surface(snakemake.input.mesh)
     filled = repair.read_filled_flags(snakemake.input.mesh)
-    d = read_displacements(snakemake.input.displacements, n_vertices=len(fe_vertices))
+    d = read_displacements(snakemake.input.displacements, n_vertices=len(fe_vertices),
+                           mesh_sha256=mesh_sha256(fe_vertices, fe_faces))
     rows = accuracy.accuracy(snakemake.input.truth, actor, neutral, fe_vertices, filled, d)
     with replacing(snakemake.output.table) as tmp, open(tmp, "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=list(rows[0]))

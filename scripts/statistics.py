@@ -13,7 +13,8 @@ from facemodes.io.statistics import write_statistics
 with logged(snakemake.log[0]):
     basis = read_modes(snakemake.input.modes)
     p, takes = read_coordinates(snakemake.input.coordinates)
-    d = read_displacements(snakemake.input.displacements, n_vertices=len(basis.vertices))
+    d = read_displacements(snakemake.input.displacements, n_vertices=len(basis.vertices),
+                           mesh_sha256=basis.provenance["mesh_sha256"])
     names = [t.split("/")[0] for t in takes]
     stats = coding.expression_statistics(p.coordinates, names)
     write_statistics(snakemake.output.statistics, snakemake.output.table, stats, basis.frequency_hz,

@@ -352,6 +352,58 @@ def test_synthesize_refuses_coordinates_of_another_mesh(tmp_path, capsys, small)
                  "--out", str(tmp_path / "s.ply")]) == 0
 
 
+def test_project_codes_several_files_together_and_refuses_another_surfaces_or_a_take_twice(tmp_path, capsys, small):
+    """Takes transferred one file each (as `facemodes transfer` writes them) are projected together; a file carried
+    onto another FE surface of the same node count, or a take in two files, is refused naming the file."""
+    from facemodes.io.coordinates import read_coordinates
+    from facemodes.io.displacements import MESH_KEY
+    from facemodes.io.modes import mesh_sha256
+
+    d, v, f, basis = small
+    c = np.random.default_rng(1).standard_normal((2, 4))
+    fields = coding.synthesize(basis.shapes, c)
+    own = {MESH_KEY: mesh_sha256(v, f)}
+    for i, take in enumerate(("smile/t2", "sad/t2")):
+        write_displacements(tmp_path / f"{i}.h5", Displacements(fields[i], True, [take], own))
+    assert main(["project", str(d / "modes.h5"), str(tmp_path / "0.h5"), str(tmp_path / "1.h5"),
+                 "--out", str(tmp_path / "c.h5")]) == 0
+    p, takes = read_coordinates(tmp_path / "c.h5")
+    assert takes == ["smile/t2", "sad/t2"] and np.allclose(p.coordinates, c, atol=1e-8)
+    write_displacements(tmp_path / "other.h5", Displacements(fields[0], True, ["anger/t1"],
+                                                             {MESH_KEY: mesh_sha256(v * 1.01, f)}))
+    refused(capsys, "project", d / "modes.h5", tmp_path / "0.h5", tmp_path / "other.h5", "--out", tmp_path / "x.h5",
+            says=["other.h5", "another FE surface"], out=tmp_path / "x.h5")
+    refused(capsys, "project", d / "modes.h5", tmp_path / "0.h5", tmp_path / "0.h5", "--out", tmp_path / "x.h5",
+            says=["0.h5", "'smile/t2'", "too"], out=tmp_path / "x.h5")
+
+
+def test_transfer_records_the_fe_surface_so_another_surfaces_modes_refuse_it(tmp_path, capsys, measured):
+    """`facemodes transfer` writes its FE surface's checksum (the one a modes file of that surface holds): project
+    takes the file with that surface's modes and refuses it with another surface's of the same node count."""
+    import h5py
+
+    from facemodes.io.displacements import MESH_KEY
+    from facemodes.io.mesh import write_surface
+    from facemodes.io.modes import mesh_sha256
+    from facemodes.io.neutral import neutral_mesh
+    from facemodes.io.take import write_track
+
+    vertices, faces = neutral_mesh(measured.rec)
+    write_surface(tmp_path / "n.ply", vertices, faces)
+    write_track(tmp_path / "t.h5", measured.take, measured.rec)
+    # The FE surface: the measured neutral itself, no hole filled (transfer carries the take onto its own nodes).
+    write_surface(tmp_path / "fe.ply", vertices, faces, point_data={"in_filled_hole": np.zeros(len(vertices))})
+    assert main(["transfer", str(tmp_path / "fe.ply"), str(tmp_path / "n.ply"), str(tmp_path / "t.h5"),
+                 "--out", str(tmp_path / "d.h5"), "--name", "smile/take1"]) == 0
+    with h5py.File(tmp_path / "d.h5") as f:
+        assert f.attrs[MESH_KEY] == mesh_sha256(vertices, faces)
+    for name, v in (("own", vertices), ("other", vertices * 1.001)):
+        write_modes(tmp_path / f"{name}.h5", fem.modal_basis(v, faces, 1.0, n_modes=3))
+    assert main(["project", str(tmp_path / "own.h5"), str(tmp_path / "d.h5"), "--out", str(tmp_path / "c.csv")]) == 0
+    refused(capsys, "project", tmp_path / "other.h5", tmp_path / "d.h5", "--out", tmp_path / "x.csv",
+            says=["d.h5", "another FE surface than the modes file's mesh"], out=tmp_path / "x.csv")
+
+
 @pytest.mark.parametrize("bad", ["invalid", "nan"])
 def test_project_refuses_a_take_with_nothing_measured(tmp_path, capsys, small, bad):
     d, v, _, basis = small

@@ -125,14 +125,16 @@ def cmd_modes(args) -> None:
 
 def cmd_fit_model(args) -> None:
     from .coding import model_fit
-    from .io.displacements import read_displacements
+    from .io.displacements import read_displacements_files
     from .io.mesh import read_face_surface
+    from .io.modes import mesh_sha256
 
     config = args.settings
     vertices, faces = read_face_surface(args.mesh, need_border=True)
-    d = read_displacements(args.displacements, n_vertices=len(vertices))
+    d = read_displacements_files(args.displacements, len(vertices), mesh_sha256(vertices, faces))
+    files = ", ".join(str(p) for p in args.displacements)
     if len(set(d.expressions)) < 2:
-        raise ValueError(f"{args.displacements}: the fit leaves one expression out, so it needs takes of at least "
+        raise ValueError(f"{files}: the fit leaves one expression out, so it needs takes of at least "
                          f"two expressions (has {', '.join(sorted(set(d.expressions)))})")
     boundaries = args.boundaries.split(",")
     unknown = sorted(set(boundaries) - {"clamped", "pinned", "mixed", "free"})
@@ -142,7 +144,7 @@ def cmd_fit_model(args) -> None:
     fit = model_fit.fit_model(vertices, faces, d.displacement, d.valid, d.expressions, config, ks=args.k,
                               n_modes=args.n_modes, boundaries=boundaries,
                               max_evaluations=args.max_evaluations, map_exponents=args.map_exponents, log=_log)
-    model_fit.write_fragment(args.out, fit, source=f"{args.mesh}, {args.displacements}")
+    model_fit.write_fragment(args.out, fit, source=f"{args.mesh}, {files}")
     _log(f"wrote {args.out}: thickness {fit.params['thickness_mm']:.4g} mm, soft ratio "
          f"{fit.params['soft_ratio']:.4g}, soft stiffness {fit.params['soft_stiffness']:.4g}, border "
          f"{fit.params['boundary']}; held-out-expression median error "
@@ -200,24 +202,20 @@ def cmd_project(args) -> None:
     from .io.coordinates import write_coordinates, write_coordinates_csv
     from .coding import projection as coding
     from . import config as cfg
-    from .io.displacements import read_displacements
-    from .io.modes import read_modes
 
     config = args.settings  # the options given on the command line over the config file: what runs is recorded
     out_kind = _coordinates_kind(args.out)  # refused before any work
-    basis = read_modes(args.modes)
-    d = read_displacements(args.displacements, n_vertices=len(basis.vertices))
-    p = coding.project(basis.shapes, basis.mass_translational, d.displacement, d.valid,
-                       **cfg.arguments(args.settings, "project"))
+    p, takes, basis = coding.project_files(args.modes, args.displacements, **cfg.arguments(config, "project"))
     if out_kind == "csv":
-        write_coordinates_csv(args.out, p, d.takes)
+        write_coordinates_csv(args.out, p, takes)
     else:
         from .io.provenance import provenance
 
-        write_coordinates(args.out, p, d.takes, basis.frequency_hz,
+        write_coordinates(args.out, p, takes, basis.frequency_hz,
                           provenance(config, modes_mesh_sha256=basis.provenance["mesh_sha256"],
-                                     modes_file=str(args.modes), displacements_file=str(args.displacements)))
-    for take, r, v, c in zip(d.takes, p.residual, p.valid_fraction, p.condition):
+                                     modes_file=str(args.modes),
+                                     displacements_file=", ".join(str(d) for d in args.displacements)))
+    for take, r, v, c in zip(takes, p.residual, p.valid_fraction, p.condition):
         _log(f"{take}: residual {100 * r:.1f} %, valid {100 * v:.0f} %, condition {c:.3g}")
 
 
@@ -483,7 +481,8 @@ def parser() -> argparse.ArgumentParser:
     s = _sub(sub, "fit-model", help="the shell model (thickness, soft region's thickness and stiffness, border) "
              "fitted to an actor's takes, as a YAML configuration fragment")
     s.add_argument("mesh", type=Path, help="the actor's FE surface (facemodes repair), mm")
-    s.add_argument("displacements", type=Path, help="the actor's takes on that surface (displacements file)")
+    s.add_argument("displacements", type=Path, nargs="+",
+                   help="the actor's takes on that surface (displacements files, facemodes transfer)")
     s.add_argument("--out", required=True, type=Path, help="the fitted model, a YAML fragment for --config")
     s.add_argument("--figure", type=Path, default=None, help="PNG: error against k for the fitted model, the "
                    "configured one and the Laplace-Beltrami reference (default: not drawn)")
@@ -521,7 +520,9 @@ def parser() -> argparse.ArgumentParser:
 
     s = _sub(sub, "project", help="coordinates of every take in a modal basis")
     s.add_argument("modes", type=Path, help="the modes file (facemodes modes)")
-    s.add_argument("displacements", type=Path, help="displacements file (HDF5) or one take as VTU point data")
+    s.add_argument("displacements", type=Path, nargs="+",
+                   help="displacements files (HDF5, facemodes transfer) or takes as VTU point data: their takes "
+                        "together, each file checked against the modes file's mesh")
     s.add_argument("--out", required=True, type=Path,
                    help="coordinates file: .h5 (HDF5, every field and the frequencies) or .csv (one row per take)")
     _setting(s, "--tikhonov", key="coding.tikhonov", type=float,

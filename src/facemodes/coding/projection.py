@@ -49,6 +49,19 @@ def _mass_norm2(M, V, chunk=128):
     return out
 
 
+def project_files(modes_path, displacements_paths, tikhonov=0.0, method="least-squares"):
+    """`facemodes project` and the workflow's project rule: a modes file and a list of displacements files of its
+    mesh (each checked against it: node count, and the FE surface's checksum where the file records it), their
+    takes projected (project). Returns (the Projection, the takes' names, the modal basis)."""
+    from ..io.displacements import read_displacements_files
+    from ..io.modes import read_modes
+
+    basis = read_modes(modes_path)
+    d = read_displacements_files(displacements_paths, n_vertices=len(basis.vertices), mesh_sha256=basis.provenance["mesh_sha256"])
+    p = project(basis.shapes, basis.mass_translational, d.displacement, d.valid, tikhonov=tikhonov, method=method)
+    return p, d.takes, basis
+
+
 def project(shapes, M, displacement, valid=None, tikhonov=0.0, method="least-squares") -> Projection:
     """Coordinates of displacement fields (takes, n, 3) in the basis `shapes` (k, n, 3).
 

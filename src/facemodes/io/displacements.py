@@ -6,6 +6,7 @@ take may also come as VTU point data (`displacement`, optionally `valid`).
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -54,20 +55,52 @@ def write_displacements(path, d: Displacements) -> None:
         f.create_dataset("takes", data=np.array(d.takes, dtype=h5py.string_dtype()), track_times=False)
 
 
-def gather_displacements(parts: list[Displacements], attrs: dict | None = None) -> Displacements:
-    """Several displacements files of one mesh (e.g. one per take) as one, takes in the given order."""
+# The FE surface a displacements file is on (io.modes.mesh_sha256 of its vertices and triangles, as the modes file
+# records for its mesh): written by the transfer stage, compared by the readers that are given the modes' one.
+MESH_KEY = "fe_mesh_sha256"
+
+
+def gather_displacements(parts: list[Displacements], attrs: dict | None = None, names=None) -> Displacements:
+    """Several displacements files of one mesh (e.g. one per take) as one, takes in the given order; the surface's
+    checksum (MESH_KEY) kept when they record one. `names`: the parts' file names, for the errors."""
+    names = list(names) if names is not None else [f"part {i + 1}" for i in range(len(parts))]
     if not parts:
         raise DisplacementsFileError("no takes to gather")
     sizes = {p.displacement.shape[1] for p in parts}
     if len(sizes) > 1:
         raise DisplacementsFileError(f"the takes are on meshes of different sizes: {sorted(sizes)} nodes")
+    meshes = {p.attrs[MESH_KEY]: n for p, n in zip(parts, names) if MESH_KEY in p.attrs}
+    if len(meshes) > 1:
+        (a, first), (b, other) = list(meshes.items())[:2]
+        raise DisplacementsFileError(f"{other}: on another FE surface than {first} ({MESH_KEY} {str(b)[:12]}... "
+                                     f"against {str(a)[:12]}...)")
+    seen = {}
+    for p, n in zip(parts, names):
+        for t in p.takes:
+            if t in seen:
+                raise DisplacementsFileError(f"{n}: take {t!r} is in {seen[t]} too")
+            seen[t] = n
+    attrs = dict(attrs or {})
+    if meshes:
+        attrs[MESH_KEY] = next(iter(meshes))
     return Displacements(np.concatenate([p.displacement for p in parts]), np.concatenate([p.valid for p in parts]),
-                         [t for p in parts for t in p.takes], attrs or {})
+                         [t for p in parts for t in p.takes], attrs)
 
 
-def read_displacements(path, n_vertices: int | None = None) -> Displacements:
+def read_displacements_files(paths, n_vertices: int | None = None, mesh_sha256: str | None = None) -> Displacements:
+    """One or more displacements files (HDF5, or VTU for one take) of one mesh as one (read_displacements'
+    checks on each, gather_displacements' across them)."""
+    paths = [Path(p) for p in paths]
+    parts = [read_displacements(p, n_vertices, mesh_sha256) for p in paths]
+    if len(parts) == 1:
+        return parts[0]
+    return gather_displacements(parts, {"displacements_files": json.dumps([str(p) for p in paths])}, names=paths)
+
+
+def read_displacements(path, n_vertices: int | None = None, mesh_sha256: str | None = None) -> Displacements:
     """Read an HDF5 displacements file, or a VTU with point data `displacement` (one take); check it against the
-    mesh size when `n_vertices` is given."""
+    mesh size when `n_vertices` is given, and against the mesh itself when `mesh_sha256` (the modes file's) is given
+    and the file records its surface's (MESH_KEY)."""
     path = Path(path)
     if not path.is_file():
         raise DisplacementsFileError(f"{path}: no such displacements file")
@@ -95,6 +128,10 @@ def read_displacements(path, n_vertices: int | None = None) -> Displacements:
         raise DisplacementsFileError(
             f"{path}: {d.displacement.shape[1]} vertices per take, the modes file's mesh has {n_vertices}"
         )
+    recorded = d.attrs.get(MESH_KEY)
+    if mesh_sha256 is not None and recorded is not None and recorded != mesh_sha256:
+        raise DisplacementsFileError(f"{path}: carried onto another FE surface than the modes file's mesh ({MESH_KEY} "
+                                     f"{str(recorded)[:12]}... against {mesh_sha256[:12]}...)")
     # A measurement that is not finite is not a measurement.
     d.valid &= np.isfinite(d.displacement).all(axis=-1)
     d.displacement = np.where(d.valid[..., None], d.displacement, 0.0)

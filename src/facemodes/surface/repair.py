@@ -381,10 +381,11 @@ def transfer_file(fe_surface, neutral_mesh, take_file, out, take_name: str,
                   attrs: dict | None = None) -> float:
     """`facemodes transfer`: one take file (per measured vertex) to a displacements file of one take on the FE
     surface's nodes. Returns the valid fraction."""
-    from ..io.displacements import Displacements, write_displacements
+    from ..io.displacements import MESH_KEY, Displacements, write_displacements
+    from ..io.modes import mesh_sha256
     from ..io.take import read_track
 
-    fe_vertices, _ = meshlib.read_surface(fe_surface)
+    fe_vertices, fe_faces = meshlib.read_surface(fe_surface)
     filled = read_filled_flags(fe_surface)
     measured_vertices, measured_faces = meshlib.read_triangles(neutral_mesh)
     take = read_track(take_file)
@@ -393,6 +394,7 @@ def transfer_file(fe_surface, neutral_mesh, take_file, out, take_name: str,
                           f"{len(measured_vertices)}: the take was tracked from another neutral")
     d, ok = transfer(measured_vertices, measured_faces, take.displacement, take.valid, fe_vertices, filled,
                      max_distance_mm)
-    write_displacements(out, Displacements(d, ok, [take_name], {"take_file": str(take_file),
-                                                               "fe_surface": str(fe_surface), **(attrs or {})}))
+    write_displacements(out, Displacements(d, ok, [take_name], {
+        "take_file": str(take_file), "fe_surface": str(fe_surface), MESH_KEY: mesh_sha256(fe_vertices, fe_faces),
+        **(attrs or {})}))
     return float(ok.mean())
