@@ -15,19 +15,14 @@ with logged(snakemake.log[0]):
     p, takes = read_coordinates(snakemake.input.coordinates)
     d = read_displacements(snakemake.input.displacements, n_vertices=len(basis.vertices),
                            mesh_sha256=basis.provenance["mesh_sha256"])
-    names = [t.split("/")[0] for t in takes]
-    stats = coding.expression_statistics(p.coordinates, names)
+    if sorted(takes) != sorted(d.takes):
+        raise ValueError(f"{snakemake.input.coordinates} and {snakemake.input.displacements} hold different takes")
+    stats, (order, means, semantic_shapes), (ks, natural, semantic) = coding.actor_summary(
+        basis.shapes, basis.mass_translational, p.coordinates, takes, d.displacement, d.valid)
     write_statistics(snakemake.output.statistics, snakemake.output.table, stats, basis.frequency_hz,
-                            provenance(snakemake.config))
+                     provenance(snakemake.config))
     report.plot_coordinates(stats, snakemake.output.coordinates_figure, snakemake.params.figures["coordinate_modes"])
-
-    M = basis.mass_translational
-    order, means, semantic_shapes = coding.semantic_modes(d.displacement, d.valid, d.takes, basis.shapes, M)
     write_semantic(snakemake.output.semantic, order, means, semantic_shapes, provenance(snakemake.config))
-
-    ks = np.unique(np.linspace(1, basis.n_modes, min(basis.n_modes, 25)).astype(int))
-    _, natural = coding.truncation_error(basis.shapes, M, d.displacement, d.valid, ks)
-    _, semantic = coding.truncation_error(semantic_shapes, M, d.displacement, d.valid, ks)
     report.plot_truncation(ks, {"natural modes": natural, "semantic modes": semantic},
                            snakemake.output.truncation_figure)
     for label, e in (("natural", natural), ("semantic", semantic)):

@@ -404,6 +404,50 @@ def test_transfer_records_the_fe_surface_so_another_surfaces_modes_refuse_it(tmp
             says=["d.h5", "another FE surface than the modes file's mesh"], out=tmp_path / "x.csv")
 
 
+def test_statistics_and_recognition_on_the_command_line(tmp_path, capsys, small):
+    """`facemodes statistics` writes the actor's coordinates, statistics and semantic basis as one set, as the
+    workflow's rule does; `facemodes recognize` tells its expressions apart leave-one-take-out."""
+    import h5py
+
+    from facemodes.io.coordinates import read_coordinates
+    from facemodes.io.csv import read_table
+
+    d, v, f, basis = small
+    rng = np.random.default_rng(2)
+    centres = {"smile": [3.0, 0, 0, 0], "sad": [0, 3.0, 0, 0], "anger": [0, 0, 3.0, 0]}
+    c = np.array([centres[e] for e in centres for _ in range(3)]) + 0.3 * rng.standard_normal((9, 4))
+    takes = [f"{e}/t{i}" for e in centres for i in range(3)]
+    for i, take in enumerate(takes):
+        write_displacements(tmp_path / f"{i}.h5", Displacements(coding.synthesize(basis.shapes, c[i : i + 1]), True,
+                                                                [take]))
+    files = [str(tmp_path / f"{i}.h5") for i in range(9)]
+    out = tmp_path / "actor"
+    assert main(["statistics", str(d / "modes.h5"), *files, "--out", str(out)]) == 0
+    assert sorted(p.name for p in out.iterdir()) == sorted(["coordinates.h5", "statistics.h5", "statistics.csv",
+                                                           "semantic.h5", atomic.MANIFEST])
+    p, read_takes = read_coordinates(out / "coordinates.h5")
+    assert read_takes == takes and np.allclose(p.coordinates, c, atol=1e-8)
+    with h5py.File(out / "statistics.h5") as h:
+        assert np.allclose(h["mean"][()], [c[3 * j : 3 * j + 3].mean(0) for j in range(3)], atol=1e-8)
+    with h5py.File(out / "semantic.h5") as h:
+        assert [x.decode() if isinstance(x, bytes) else x for x in h["expressions"][()]] == list(centres)
+    capsys.readouterr()
+    assert main(["recognize", str(out / "coordinates.h5"), "--out", str(tmp_path / "r.csv")]) == 0
+    assert "accuracy 100.0 % over 9 takes" in capsys.readouterr().err
+    header, *rows = read_table(tmp_path / "r.csv")
+    assert header == ["true", *centres] and [int(r[1 + i]) for i, r in enumerate(rows)] == [3, 3, 3]
+    # Refused: recognition of one expression, and a folder of the user's own files.
+    one_expression = ["statistics", str(d / "modes.h5"), files[0], files[1], "--out", str(tmp_path / "one")]
+    assert main(one_expression) == 0
+    capsys.readouterr()
+    refused(capsys, "recognize", tmp_path / "one" / "coordinates.h5", "--out", tmp_path / "x.csv",
+            says=["coordinates.h5", "all of 'smile'"], out=tmp_path / "x.csv")
+    (tmp_path / "mine").mkdir()
+    (tmp_path / "mine" / "notes.txt").write_text("mine")
+    refused(capsys, "statistics", d / "modes.h5", files[0], "--out", tmp_path / "mine", says=["mine", "other files"])
+    assert [x.name for x in (tmp_path / "mine").iterdir()] == ["notes.txt"]
+
+
 @pytest.mark.parametrize("bad", ["invalid", "nan"])
 def test_project_refuses_a_take_with_nothing_measured(tmp_path, capsys, small, bad):
     d, v, _, basis = small

@@ -219,6 +219,62 @@ def cmd_project(args) -> None:
         _log(f"{take}: residual {100 * r:.1f} %, valid {100 * v:.0f} %, condition {c:.3g}")
 
 
+def cmd_statistics(args) -> None:
+    import numpy as np
+
+    from . import config as cfg
+    from .coding import projection as coding
+    from .io.atomic import replacing_dir
+    from .io.coordinates import write_coordinates
+    from .io.displacements import read_displacements_files
+    from .io.provenance import provenance
+    from .io.semantic import write_semantic
+    from .io.statistics import write_statistics
+
+    config = args.settings
+    p, takes, basis = coding.project_files(args.modes, args.displacements, **cfg.arguments(config, "project"))
+    d = read_displacements_files(args.displacements, len(basis.vertices), basis.provenance["mesh_sha256"])
+    stats, (order, means, semantic), (ks, natural, coded) = coding.actor_summary(
+        basis.shapes, basis.mass_translational, p.coordinates, takes, d.displacement, d.valid)
+    attrs = provenance(config, modes_mesh_sha256=basis.provenance["mesh_sha256"], modes_file=str(args.modes),
+                       displacements_file=", ".join(str(x) for x in args.displacements))
+    # The folder's files come from one run: written in a temporary folder that then takes its place.
+    with replacing_dir(args.out, members=STATISTICS_FILES) as tmp:
+        write_coordinates(tmp / "coordinates.h5", p, takes, basis.frequency_hz, attrs)
+        write_statistics(tmp / "statistics.h5", tmp / "statistics.csv", stats, basis.frequency_hz, attrs)
+        write_semantic(tmp / "semantic.h5", order, means, semantic, attrs)
+    for name, n, r in zip(stats.expressions, stats.n_takes, stats.reliability):
+        _log(f"{name}: {n} take{'s' if n != 1 else ''}, spread / mean {r:.3f}")
+    for label, e in (("natural basis", natural), ("semantic basis (made from these takes)", coded)):
+        _log(f"{label}: median relative error at k = {ks[-1]}: {100 * np.median(e[:, -1]):.1f} %")
+    _log(f"wrote {', '.join(str(Path(args.out) / f) for f in STATISTICS_FILES)}")
+
+
+# What `facemodes statistics --out DIR` writes, as the workflow's statistics rule does per actor.
+STATISTICS_FILES = ("coordinates.h5", "statistics.h5", "statistics.csv", "semantic.h5")
+
+
+def cmd_recognize(args) -> None:
+    from .coding import projection as coding
+    from .io.coordinates import read_coordinates
+    from .io.csv import write_table
+
+    p, takes = read_coordinates(args.coordinates)
+    names = [t.split("/")[0] for t in takes]
+    if len(set(names)) < 2:
+        raise ValueError(f"{args.coordinates}: recognition tells expressions apart, and its takes are all of "
+                         f"{names[0]!r}")
+    accuracy, confusion, order = coding.leave_one_take_out(p.coordinates, names)
+    if args.out:
+        write_table(args.out, ["true", *order], [[t, *row] for t, row in zip(order, confusion.tolist())],
+                    comment=f"leave-one-take-out accuracy {accuracy:.4f}")
+    width = max(len(n) for n in order)
+    _log(f"leave-one-take-out accuracy {100 * accuracy:.1f} % over {len(takes)} takes; true \\ predicted: "
+         + " ".join(order))
+    for name, row in zip(order, confusion.tolist()):
+        _log(f"  {name:<{width}} " + " ".join(f"{v:>{len(o)}}" for v, o in zip(row, order)))
+
+
 def cmd_synthesize(args) -> None:
     from .io.coordinates import read_coordinates
     from .coding import projection as coding
@@ -530,6 +586,24 @@ def parser() -> argparse.ArgumentParser:
     _setting(s, "--method", key="coding.method", help="projection")
     _config_option(s, " (its coding section)")
     s.set_defaults(run=cmd_project)
+
+    s = _sub(sub, "statistics", help="an actor's expression statistics and semantic basis from its takes (HDF5, "
+                                     "CSV)")
+    s.add_argument("modes", type=Path, help="the actor's modes file (facemodes modes)")
+    s.add_argument("displacements", type=Path, nargs="+",
+                   help="the actor's takes on its FE surface (displacements files, facemodes transfer)")
+    s.add_argument("--out", required=True, type=Path,
+                   help=f"folder for {', '.join(STATISTICS_FILES)} (written as one set)")
+    _setting(s, "--tikhonov", key="coding.tikhonov", type=float,
+             help="Tikhonov weight of the projection, relative to the mean diagonal of the normal matrix")
+    _setting(s, "--method", key="coding.method", help="projection")
+    _config_option(s, " (its coding section)")
+    s.set_defaults(run=cmd_statistics)
+
+    s = _sub(sub, "recognize", help="leave-one-take-out recognition of an actor's expressions from their coordinates")
+    s.add_argument("coordinates", type=Path, help="the actor's coordinates file (facemodes project or statistics)")
+    s.add_argument("--out", type=Path, default=None, help="the confusion table to write (CSV; default: none)")
+    s.set_defaults(run=cmd_recognize)
 
     s = _sub(sub, "synthesize", help="a take's expression surface rebuilt from its coordinates (PLY, mm)")
     s.add_argument("modes", type=Path, help="the modes file the coordinates were projected on")

@@ -62,6 +62,20 @@ def project_files(modes_path, displacements_paths, tikhonov=0.0, method="least-s
     return p, d.takes, basis
 
 
+def actor_summary(shapes, M, coordinates, takes, displacement, valid):
+    """`facemodes statistics` and the workflow's statistics rule: an actor's expression statistics from its takes'
+    coordinates (takes "EXPRESSION/TAKE"), its semantic basis from their displacement fields (semantic_modes), and
+    both bases' truncation error at up to 25 counts k from 1 to the natural basis' size. Returns (statistics,
+    (expression names, mean fields, semantic shapes), (ks, natural errors, semantic errors)), each error array
+    (takes, len(ks))."""
+    stats = expression_statistics(coordinates, [t.split("/")[0] for t in takes])
+    order, means, semantic = semantic_modes(displacement, valid, takes, shapes, M)
+    ks = np.unique(np.linspace(1, len(shapes), min(len(shapes), 25)).astype(int))
+    _, natural = truncation_error(shapes, M, displacement, valid, ks)
+    _, coded = truncation_error(semantic, M, displacement, valid, ks)
+    return stats, (order, means, semantic), (ks, natural, coded)
+
+
 def project(shapes, M, displacement, valid=None, tikhonov=0.0, method="least-squares") -> Projection:
     """Coordinates of displacement fields (takes, n, 3) in the basis `shapes` (k, n, 3).
 
