@@ -14,7 +14,7 @@ with logged(snakemake.log[0]):
     fe_vertices, fe_faces = read_surface(snakemake.input.mesh)
     filled = repair.read_filled_flags(snakemake.input.mesh)
     d = read_displacements(snakemake.input.displacements, n_vertices=len(fe_vertices),
-                           mesh_sha256=mesh_sha256(fe_vertices, fe_faces))
+                           mesh_sha256=mesh_sha256(fe_vertices, fe_faces), against=snakemake.input.mesh)
     rows = accuracy.accuracy(snakemake.input.truth, actor, neutral, fe_vertices, filled, d)
     with replacing(snakemake.output.table) as tmp, open(tmp, "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=list(rows[0]))

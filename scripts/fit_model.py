@@ -9,7 +9,8 @@ with logged(snakemake.log[0]):
     config = cfg.validate(snakemake.config)
     vertices, faces = read_surface(snakemake.input.mesh)
     check_surface(vertices, faces, snakemake.input.mesh, need_border=True)
-    d = read_displacements(snakemake.input.displacements, n_vertices=len(vertices), mesh_sha256=mesh_sha256(vertices, faces))
+    d = read_displacements(snakemake.input.displacements, n_vertices=len(vertices),
+                           mesh_sha256=mesh_sha256(vertices, faces), against=snakemake.input.mesh)
     ks = [k for k in (20, 50, 100, 200) if k <= config["modes"]["n_modes"]] or [config["modes"]["n_modes"]]
     fit = model_fit.fit_model(vertices, faces, d.displacement, d.valid, d.expressions, config, ks=ks, log=print)
     model_fit.write_fragment(snakemake.output.model, fit, source=snakemake.wildcards.actor)

@@ -14,7 +14,7 @@ with logged(snakemake.log[0]):
     basis = read_modes(snakemake.input.modes)
     p, takes = read_coordinates(snakemake.input.coordinates)
     d = read_displacements(snakemake.input.displacements, n_vertices=len(basis.vertices),
-                           mesh_sha256=basis.provenance["mesh_sha256"])
+                           mesh_sha256=basis.provenance["mesh_sha256"], against=f"{snakemake.input.modes}'s mesh")
     if sorted(takes) != sorted(d.takes):
         raise ValueError(f"{snakemake.input.coordinates} and {snakemake.input.displacements} hold different takes")
     stats, (order, means, semantic_shapes), (ks, natural, semantic) = coding.actor_summary(

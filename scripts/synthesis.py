@@ -15,7 +15,7 @@ with logged(snakemake.log[0]):
     basis = read_modes(snakemake.input.modes)
     names, principal, semantic_shapes = read_semantic(snakemake.input.semantic)
     d = read_displacements(snakemake.input.displacements, n_vertices=len(basis.vertices),
-                           mesh_sha256=basis.provenance["mesh_sha256"])
+                           mesh_sha256=basis.provenance["mesh_sha256"], against=f"{snakemake.input.modes}'s mesh")
     rig = calibrate.read_rig(snakemake.input.rig)
     M = basis.mass_translational
     # The best coding the actor has: its semantic basis, whose first E vectors span its E mean expressions.

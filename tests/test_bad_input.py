@@ -401,7 +401,7 @@ def test_transfer_records_the_fe_surface_so_another_surfaces_modes_refuse_it(tmp
         write_modes(tmp_path / f"{name}.h5", fem.modal_basis(v, faces, 1.0, n_modes=3))
     assert main(["project", str(tmp_path / "own.h5"), str(tmp_path / "d.h5"), "--out", str(tmp_path / "c.csv")]) == 0
     refused(capsys, "project", tmp_path / "other.h5", tmp_path / "d.h5", "--out", tmp_path / "x.csv",
-            says=["d.h5", "another FE surface than the modes file's mesh"], out=tmp_path / "x.csv")
+            says=["d.h5", "another FE surface than", "other.h5's mesh"], out=tmp_path / "x.csv")
 
 
 def test_statistics_and_recognition_on_the_command_line(tmp_path, capsys, small):

@@ -131,7 +131,7 @@ def cmd_fit_model(args) -> None:
 
     config = args.settings
     vertices, faces = read_face_surface(args.mesh, need_border=True)
-    d = read_displacements_files(args.displacements, len(vertices), mesh_sha256(vertices, faces))
+    d = read_displacements_files(args.displacements, len(vertices), mesh_sha256(vertices, faces), str(args.mesh))
     files = ", ".join(str(p) for p in args.displacements)
     if len(set(d.expressions)) < 2:
         raise ValueError(f"{files}: the fit leaves one expression out, so it needs takes of at least "
@@ -233,7 +233,8 @@ def cmd_statistics(args) -> None:
 
     config = args.settings
     p, takes, basis = coding.project_files(args.modes, args.displacements, **cfg.arguments(config, "project"))
-    d = read_displacements_files(args.displacements, len(basis.vertices), basis.provenance["mesh_sha256"])
+    d = read_displacements_files(args.displacements, len(basis.vertices), basis.provenance["mesh_sha256"],
+                                 f"{args.modes}'s mesh")
     stats, (order, means, semantic), (ks, natural, coded) = coding.actor_summary(
         basis.shapes, basis.mass_translational, p.coordinates, takes, d.displacement, d.valid)
     attrs = provenance(config, modes_mesh_sha256=basis.provenance["mesh_sha256"], modes_file=str(args.modes),

@@ -57,7 +57,8 @@ def project_files(modes_path, displacements_paths, tikhonov=0.0, method="least-s
     from ..io.modes import read_modes
 
     basis = read_modes(modes_path)
-    d = read_displacements_files(displacements_paths, n_vertices=len(basis.vertices), mesh_sha256=basis.provenance["mesh_sha256"])
+    d = read_displacements_files(displacements_paths, n_vertices=len(basis.vertices),
+                                 mesh_sha256=basis.provenance["mesh_sha256"], against=f"{modes_path}'s mesh")
     p = project(basis.shapes, basis.mass_translational, d.displacement, d.valid, tikhonov=tikhonov, method=method)
     return p, d.takes, basis
 

@@ -87,20 +87,22 @@ def gather_displacements(parts: list[Displacements], attrs: dict | None = None, 
                          [t for p in parts for t in p.takes], attrs)
 
 
-def read_displacements_files(paths, n_vertices: int | None = None, mesh_sha256: str | None = None) -> Displacements:
+def read_displacements_files(paths, n_vertices: int | None = None, mesh_sha256: str | None = None,
+                             against: str = "the modes file's mesh") -> Displacements:
     """One or more displacements files (HDF5, or VTU for one take) of one mesh as one (read_displacements'
     checks on each, gather_displacements' across them)."""
     paths = [Path(p) for p in paths]
-    parts = [read_displacements(p, n_vertices, mesh_sha256) for p in paths]
+    parts = [read_displacements(p, n_vertices, mesh_sha256, against) for p in paths]
     if len(parts) == 1:
         return parts[0]
     return gather_displacements(parts, {"displacements_files": json.dumps([str(p) for p in paths])}, names=paths)
 
 
-def read_displacements(path, n_vertices: int | None = None, mesh_sha256: str | None = None) -> Displacements:
+def read_displacements(path, n_vertices: int | None = None, mesh_sha256: str | None = None,
+                       against: str = "the modes file's mesh") -> Displacements:
     """Read an HDF5 displacements file, or a VTU with point data `displacement` (one take); check it against the
-    mesh size when `n_vertices` is given, and against the mesh itself when `mesh_sha256` (the modes file's) is given
-    and the file records its surface's (MESH_KEY)."""
+    mesh size when `n_vertices` is given, and against the mesh itself when `mesh_sha256` (io.modes.mesh_sha256 of
+    the surface it is used with, named `against` in the error) is given and the file records its own (MESH_KEY)."""
     path = Path(path)
     if not path.is_file():
         raise DisplacementsFileError(f"{path}: no such displacements file")
@@ -130,7 +132,7 @@ def read_displacements(path, n_vertices: int | None = None, mesh_sha256: str | N
         )
     recorded = d.attrs.get(MESH_KEY)
     if mesh_sha256 is not None and recorded is not None and recorded != mesh_sha256:
-        raise DisplacementsFileError(f"{path}: carried onto another FE surface than the modes file's mesh ({MESH_KEY} "
+        raise DisplacementsFileError(f"{path}: carried onto another FE surface than {against} ({MESH_KEY} "
                                      f"{str(recorded)[:12]}... against {mesh_sha256[:12]}...)")
     # A measurement that is not finite is not a measurement.
     d.valid &= np.isfinite(d.displacement).all(axis=-1)
