@@ -44,13 +44,46 @@ def check_against_truth(rig, truth_path):
     assert np.degrees(np.arccos((np.trace(np.array(rig["R"]).T @ truth["R"]) - 1) / 2)) < 0.02
 
 
+def test_the_epipolar_error_is_the_row_error_in_the_measurements_own_rectified_pixels():
+    """On a converging rig with lens distortion, corners with 0.1 px of noise per coordinate in each image give
+    rows 0.1 sqrt(2) px apart in the rectification the measurement uses (the cameras' own focal length), whatever
+    OpenCV's alpha=0 cameras would zoom; exact corners give 0."""
+    import cv2
+
+    from facemodes.measure import stereo
+
+    K = np.array([[1200.0, 0, 330], [0, 1200.0, 250], [0, 0, 1]])
+    d1, d2 = np.array([-0.06, 0.07, 0.0, 0.0, 0.0]), np.array([-0.05, 0.05, 0.0, 0.0, 0.0])
+    R = cv2.Rodrigues(np.array([0.0, np.radians(14.0), 0.0]))[0]
+    T = np.array([-130.0, 0.0, 20.0])
+    size = (640, 512)
+    rng = np.random.default_rng(0)
+    X = np.column_stack([rng.uniform(-120, 120, 4000), rng.uniform(-100, 100, 4000), rng.uniform(500, 700, 4000)])
+    pl = cv2.projectPoints(X, np.zeros(3), np.zeros(3), K, d1)[0].reshape(-1, 2)
+    pr = cv2.projectPoints(X, cv2.Rodrigues(R)[0], T, K, d2)[0].reshape(-1, 2)
+    inside = lambda p: np.all((p > 0) & (p < size), axis=1)
+    pl, pr = pl[inside(pl) & inside(pr)], pr[inside(pl) & inside(pr)]
+    assert len(pl) > 1000
+    assert calibrate.epipolar_error([(None, pl, pr)], K, d1, K, d2, R, T, size) < 1e-4
+    noisy = [(None, pl + 0.1 * rng.standard_normal(pl.shape), pr + 0.1 * rng.standard_normal(pr.shape))]
+    e = calibrate.epipolar_error(noisy, K, d1, K, d2, R, T, size)
+    assert abs(e / (0.1 * np.sqrt(2)) - 1) < 0.1, e
+    # The same rows as the measurement's rectified images: its cameras share this focal length and one row.
+    rig = {"image_size": list(size), "left": {"K": K.tolist(), "dist": d1.tolist()},
+           "right": {"K": K.tolist(), "dist": d2.tolist()}, "R": R.tolist(), "T": T.tolist()}
+    rect = stereo.rectification(rig)
+    rows = lambda p, Kk, d, Rk, P: cv2.undistortPoints(p.reshape(-1, 1, 2), Kk, d, R=Rk, P=P).reshape(-1, 2)[:, 1]
+    dy = rows(noisy[0][1], K, d1, rect.R1, rect.P1) - rows(noisy[0][2], K, d2, rect.R2, rect.P2[:, :3])
+    assert abs(np.sqrt(np.mean(dy**2)) / e - 1) < 0.02
+
+
 def test_phantom_rig_is_recovered(session, tmp_path):
     assert main(["calibrate", str(session / "calibration"), "--out", str(tmp_path / "rig.json")]) == 0
     rig = calibrate.read_rig(tmp_path / "rig.json")
     assert rig["backend"].startswith("opencv")
     assert rig["rms_px"] <= 0.05
     assert all(v["used"] for v in rig["views"]) and len(rig["views"]) == 18
-    assert rig["epipolar_rms_px"] < 0.2
+    assert rig["epipolar_rms_px"] < 0.05  # in the pixels the measurement rectifies to
     check_against_truth(rig, session / "truth.h5")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["rig.json"]
 
@@ -66,7 +99,7 @@ def test_phantom_rig_is_recovered_by_mrcal(session, tmp_path, capsys):
     assert rig["backend"].startswith("mrcal ") and rig["backend"].endswith("LENSMODEL_OPENCV8")
     assert rig["rms_px"] <= 0.05
     assert all(v["used"] and v["n_outliers_left"] == v["n_outliers_right"] == 0 for v in rig["views"])
-    assert len(rig["views"]) == 18 and rig["epipolar_rms_px"] < 0.2
+    assert len(rig["views"]) == 18 and rig["epipolar_rms_px"] < 0.05
     check_against_truth(rig, session / "truth.h5")
     assert len(rig["left"]["dist"]) == len(rig["right"]["dist"]) == 8
     m = rig["mrcal"]
@@ -124,7 +157,7 @@ def test_real_stereo_chessboard_calibrates_with_every_pair(real_detections, back
     rig = solve(real_detections)
     assert rig["backend"].startswith(backend)
     assert len(rig["views"]) == 25 and all(v["used"] for v in rig["views"])
-    assert rig["rms_px"] < 0.5 and rig["epipolar_rms_px"] < 0.5
+    assert rig["rms_px"] < 0.5 and rig["epipolar_rms_px"] < 0.25
     assert max(max(v["rms_left_px"], v["rms_right_px"]) for v in rig["views"]) < 1.0
     assert rig["image_size"] == [640, 512]
     assert all(v.used for v in real_detections.views)  # the solve leaves the detections as they are

@@ -375,13 +375,16 @@ def calibrate(folder, board: Board, backend: str = "opencv", log=None) -> dict:
 
 
 def epipolar_error(sets, K1, d1, K2, d2, R, T, size) -> float:
-    """RMS vertical disparity (px) of the corners after rectification: 0 for a perfect rig."""
-    R1, R2, P1, P2, *_ = cv2.stereoRectify(K1, d1, K2, d2, size, R, np.reshape(T, (3, 1)), alpha=0)
-    dy = []
-    for _, pl, pr in sets:
-        ul = cv2.undistortPoints(pl.reshape(-1, 1, 2), K1, d1, R=R1, P=P1).reshape(-1, 2)
-        ur = cv2.undistortPoints(pr.reshape(-1, 1, 2), K2, d2, R=R2, P=P2).reshape(-1, 2)
-        dy.append(ul[:, 1] - ur[:, 1])
+    """RMS vertical disparity (px) of the corners after rectification: 0 for a perfect rig. In the pixels the
+    measurement rectifies to (stereo.rectification: OpenCV's rotations, the cameras' own mean focal length, no
+    zoom), so that it reads as the row error a match sees. OpenCV's alpha=0 cameras zoom a converging pair several
+    times over, and the figure this function gave with them was inflated as much (4.2x on the demo's rig)."""
+    R1, R2, *_ = cv2.stereoRectify(K1, d1, K2, d2, size, R, np.reshape(T, (3, 1)), flags=0, alpha=-1)
+    f = float(np.mean([K1[0, 0], K1[1, 1], K2[0, 0], K2[1, 1]]))
+    criteria = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 20, 1e-10)
+    rows = lambda p, K, d, Rk: cv2.undistortPoints(np.asarray(p, np.float64).reshape(-1, 1, 2), K, d, R=Rk,
+                                                   criteria=criteria).reshape(-1, 2)[:, 1]
+    dy = [f * (rows(pl, K1, d1, R1) - rows(pr, K2, d2, R2)) for _, pl, pr in sets]
     return float(np.sqrt(np.mean(np.concatenate(dy) ** 2)))
 
 
