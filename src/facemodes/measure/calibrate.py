@@ -378,7 +378,7 @@ def epipolar_error(sets, K1, d1, K2, d2, R, T, size) -> float:
     """RMS vertical disparity (px) of the corners after rectification: 0 for a perfect rig. In the pixels the
     measurement rectifies to (stereo.rectification: OpenCV's rotations, the cameras' own mean focal length, no
     zoom), so that it reads as the row error a match sees. OpenCV's alpha=0 cameras zoom a converging pair several
-    times over, and the figure this function gave with them was inflated as much (4.2x on the demo's rig)."""
+    times over, and the figure this function gave with them was inflated as much (docs/rig-file.md)."""
     R1, R2, *_ = cv2.stereoRectify(K1, d1, K2, d2, size, R, np.reshape(T, (3, 1)), flags=0, alpha=-1)
     f = float(np.mean([K1[0, 0], K1[1, 1], K2[0, 0], K2[1, 1]]))
     criteria = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 20, 1e-10)
