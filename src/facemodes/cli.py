@@ -205,7 +205,8 @@ def cmd_project(args) -> None:
 
     config = args.settings  # the options given on the command line over the config file: what runs is recorded
     out_kind = _coordinates_kind(args.out)  # refused before any work
-    p, takes, basis = coding.project_files(args.modes, args.displacements, **cfg.arguments(config, "project"))
+    p, d, basis = coding.project_files(args.modes, args.displacements, **cfg.arguments(config, "project"))
+    takes = d.takes
     if out_kind == "csv":
         write_coordinates_csv(args.out, p, takes)
     else:
@@ -226,15 +227,13 @@ def cmd_statistics(args) -> None:
     from .coding import projection as coding
     from .io.atomic import replacing_dir
     from .io.coordinates import write_coordinates
-    from .io.displacements import read_displacements_files
     from .io.provenance import provenance
     from .io.semantic import write_semantic
     from .io.statistics import write_statistics
 
     config = args.settings
-    p, takes, basis = coding.project_files(args.modes, args.displacements, **cfg.arguments(config, "project"))
-    d = read_displacements_files(args.displacements, len(basis.vertices), basis.provenance["mesh_sha256"],
-                                 f"{args.modes}'s mesh")
+    p, d, basis = coding.project_files(args.modes, args.displacements, **cfg.arguments(config, "project"))
+    takes = d.takes
     stats, (order, means, semantic), (ks, natural, coded) = coding.actor_summary(
         basis.shapes, basis.mass_translational, p.coordinates, takes, d.displacement, d.valid)
     attrs = provenance(config, modes_mesh_sha256=basis.provenance["mesh_sha256"], modes_file=str(args.modes),

@@ -52,7 +52,7 @@ def _mass_norm2(M, V, chunk=128):
 def project_files(modes_path, displacements_paths, tikhonov=0.0, method="least-squares"):
     """`facemodes project` and the workflow's project rule: a modes file and a list of displacements files of its
     mesh (each checked against it: node count, and the FE surface's checksum where the file records it), their
-    takes projected (project). Returns (the Projection, the takes' names, the modal basis)."""
+    takes projected (project). Returns (the Projection, the Displacements read, the modal basis)."""
     from ..io.displacements import read_displacements_files
     from ..io.modes import read_modes
 
@@ -60,7 +60,7 @@ def project_files(modes_path, displacements_paths, tikhonov=0.0, method="least-s
     d = read_displacements_files(displacements_paths, n_vertices=len(basis.vertices),
                                  mesh_sha256=basis.provenance["mesh_sha256"], against=f"{modes_path}'s mesh")
     p = project(basis.shapes, basis.mass_translational, d.displacement, d.valid, tikhonov=tikhonov, method=method)
-    return p, d.takes, basis
+    return p, d, basis
 
 
 def actor_summary(shapes, M, coordinates, takes, displacement, valid):
