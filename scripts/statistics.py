@@ -17,8 +17,9 @@ with logged(snakemake.log[0]):
                            mesh_sha256=basis.provenance["mesh_sha256"], against=f"{snakemake.input.modes}'s mesh")
     if sorted(takes) != sorted(d.takes):
         raise ValueError(f"{snakemake.input.coordinates} and {snakemake.input.displacements} hold different takes")
+    rows = [d.takes.index(t) for t in takes]  # the fields in the coordinates' order of takes
     stats, (order, means, semantic_shapes), (ks, natural, semantic) = coding.actor_summary(
-        basis.shapes, basis.mass_translational, p.coordinates, takes, d.displacement, d.valid)
+        basis.shapes, basis.mass_translational, p.coordinates, takes, d.displacement[rows], d.valid[rows])
     write_statistics(snakemake.output.statistics, snakemake.output.table, stats, basis.frequency_hz,
                      provenance(snakemake.config))
     report.plot_coordinates(stats, snakemake.output.coordinates_figure, snakemake.params.figures["coordinate_modes"])
