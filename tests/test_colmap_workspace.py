@@ -219,19 +219,23 @@ def test_stereo_fusion_puts_the_fused_points_on_the_measured_surface(measured, w
     assert np.median(angle) < 0.5 and np.percentile(angle, 90) < 2.0, (np.median(angle), np.percentile(angle, 90))
 
 
-def test_colmaps_own_lines_go_to_the_workspaces_log_not_the_terminal(measured, tmp_path, capfd):
+def test_colmaps_own_lines_stay_off_the_terminal_and_out_of_the_workspace(measured, tmp_path, capfd):
+    """COLMAP prints its options and timings (glog information lines, timestamped) while it undistorts and fuses:
+    none reaches fd 1 or 2, and no file of the workspace keeps them, so two runs write the same bytes."""
     rig, images, rec = measured
     capfd.readouterr()
-    ws = cw.write_workspace(tmp_path / "ws", rig, images["left"], images["right"], rec, log=print)
+    said = []
+    ws = cw.write_workspace(tmp_path / "ws", rig, images["left"], images["right"], rec, log=said.append)
     out, err = capfd.readouterr()
-    log = (ws / "colmap.log").read_text()
-    assert "fused.ply" in out and "COLMAP workspace" in out  # the caller's own log lines stay with the caller
-    # What COLMAP printed (its undistorter and its fusion) is in the workspace's log, none of it on fd 1 or 2.
-    assert "Undistort" in log and "Fus" in log, log[:500]
-    for line in (l for l in log.splitlines() if l.strip()):
-        assert line not in out and line not in err
+    assert any("fused.ply" in m for m in said) and any("COLMAP workspace" in m for m in said)
     glog = re.compile(r"^[IWEF]\d{8} ", re.M)  # glog's line prefix: level, date
     assert not glog.search(out) and not glog.search(err), err[:500]
+    assert not any(m.startswith("COLMAP: I") for m in said)  # information lines dropped, not forwarded
+    files = sorted(p.relative_to(ws) for p in ws.rglob("*") if p.is_file())
+    again = cw.write_workspace(tmp_path / "again", rig, images["left"], images["right"], rec)
+    assert files == sorted(p.relative_to(again) for p in again.rglob("*") if p.is_file())
+    for f in files:
+        assert (ws / f).read_bytes() == (again / f).read_bytes(), f
 
 
 def test_a_workspace_is_replaced_whole_or_not_at_all(measured, tmp_path, monkeypatch):

@@ -154,11 +154,10 @@ def test_the_console_shows_progress_and_no_lines_that_belong_in_a_rules_log(work
     console = (workflow_copy / "console.txt").read_text()
     assert "steps (100%) done" in console
     assert "Shell command: None" not in console
-    # The libraries write to the process' stderr: their lines go to the rule's log, COLMAP's (pycolmap's glog) to
-    # the workspace's own colmap.log.
+    # The libraries write to the process' stderr: their lines go to the rule's log, except COLMAP's information
+    # lines (pycolmap's glog), which the workspace writer drops.
     log = (workflow_copy / "logs" / "reconstruct" / "ann.log").read_text()
-    colmap_log = (workflow_copy / "results" / "ann" / "neutral" / "colmap" / "colmap.log").read_text()
-    assert "fused.ply" in log and re.search(r"^I\d{8} .*fusion\.cc", colmap_log, re.M)
+    assert "fused.ply" in log and not re.search(r"^I\d{8} ", log, re.M)
     library_lines = [line for line in console.splitlines() if re.match(r"[IWE]\d{8} ", line)]
     assert not library_lines, library_lines[:5]
 

@@ -22,6 +22,7 @@ import contextlib
 import copy
 import json
 import os
+import re
 import shutil
 import sys
 import tempfile
@@ -304,21 +305,31 @@ def _check_name(name: str) -> str:
 
 
 @contextlib.contextmanager
-def _output_to(log_path):
-    """COLMAP's own lines (glog on file descriptor 2, progress on 1) go to `log_path`, appended, not to the terminal
-    or the caller's log; Python's streams are flushed first so that nothing of theirs lands there."""
+def _colmap_output(say):
+    """COLMAP's own lines (glog on file descriptor 2, progress on 1) kept off the terminal: its warnings and errors
+    go to `say`, its information lines (options, timings; with timestamps, so no file of the workspace keeps them:
+    a workspace made twice is the same bytes) are dropped. Python's streams are flushed first so that nothing of
+    theirs is caught."""
     for stream in (sys.stdout, sys.stderr):
         stream.flush()
-    with open(log_path, "a") as log:
+    with tempfile.TemporaryFile("w+") as caught:
         saved = {fd: os.dup(fd) for fd in (1, 2)}
         try:
             for fd in saved:
-                os.dup2(log.fileno(), fd)
+                os.dup2(caught.fileno(), fd)
             yield
         finally:
             for fd, copy_ in saved.items():
                 os.dup2(copy_, fd)
                 os.close(copy_)
+            caught.seek(0)
+            for line in caught.read().splitlines():
+                if line.strip() and not GLOG_INFO.match(line):
+                    say(f"COLMAP: {line.strip()}")
+
+
+# A glog information line: "I20261217 08:30:33.076480 139867336342400 undistorters.cc:166] ...".
+GLOG_INFO = re.compile(r"^I\d{8} ")
 
 
 def write_workspace(directory, rig: dict, left_image: np.ndarray, right_image: np.ndarray,
@@ -356,7 +367,7 @@ def write_workspace(directory, rig: dict, left_image: np.ndarray, right_image: n
         model.extract_colors_for_all_images(distorted / "images")
         model.write_binary(distorted / "sparse")
         # COLMAP's image undistorter: images/, sparse/ (PINHOLE), stereo/ with patch-match.cfg and fusion.cfg.
-        with _output_to(tmp / "colmap.log"):
+        with _colmap_output(say):
             pycolmap.undistort_images(tmp, distorted / "sparse", distorted / "images")
         for script in ("run-colmap-geometric.sh", "run-colmap-photometric.sh"):
             (tmp / script).unlink(missing_ok=True)  # they would run PatchMatch over the measured maps
@@ -379,7 +390,7 @@ def write_workspace(directory, rig: dict, left_image: np.ndarray, right_image: n
         fused = None
         if fuse:
             options = fusion_options(**(fusion or {}))
-            with _output_to(tmp / "colmap.log"):
+            with _colmap_output(say):
                 pycolmap.stereo_fusion(tmp / "fused.ply", tmp, input_type="geometric", options=options,
                                        output_type="ply")
             fused = len(read_ply(tmp / "fused.ply")["x"])
