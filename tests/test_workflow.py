@@ -1,4 +1,5 @@
-"""The Snakemake workflow: lint, formatting, a small real run, and what reruns when something changes."""
+"""The Snakemake workflow: a small real run, and what reruns when something changes (lint and formatting:
+test_lint.py)."""
 
 import re
 import shutil
@@ -16,6 +17,10 @@ from facemodes.io.semantic import read_semantic
 ROOT = Path(__file__).resolve().parents[1]
 BIN = Path(sys.executable).parent
 SNAKEMAKE = str(BIN / "snakemake")
+
+# Every test here reads the workflow_copy fixture's whole run of the workflow: all are slow, so that the default
+# suite stays short; CI runs them (make test-slow).
+pytestmark = pytest.mark.slow
 
 
 def snakemake(workdir, *args, check=True):
@@ -57,15 +62,6 @@ def workflow_copy(tmp_path_factory):
     run = snakemake(work)
     (work / "console.txt").write_text(run.stdout + run.stderr)  # what the user's terminal showed
     return work
-
-
-def test_lint_and_format_are_clean():
-    lint = subprocess.run([SNAKEMAKE, "--lint"], cwd=ROOT, capture_output=True, text=True)
-    assert lint.returncode == 0, lint.stdout + lint.stderr
-    assert "Congratulations" in lint.stdout + lint.stderr
-    fmt = subprocess.run([str(BIN / "snakefmt"), "--check", "Snakefile", "workflow/"], cwd=ROOT,
-                         capture_output=True, text=True)
-    assert fmt.returncode == 0, fmt.stdout + fmt.stderr
 
 
 def test_the_run_makes_every_actors_modes_and_figures(workflow_copy):
@@ -113,7 +109,6 @@ def test_the_per_take_table_beside_the_coordinates_file_holds_the_same_numbers(w
         assert p.coordinates.shape == (4, 8) and 0.5 < p.valid_fraction.min() <= p.valid_fraction.max() <= 1
 
 
-@pytest.mark.slow
 def test_info_describes_every_file_the_workflow_writes(workflow_copy, capsys):
     from facemodes.cli import main
 
@@ -229,7 +224,6 @@ def test_editing_a_module_reruns_the_rules_that_use_it(workflow_copy):
                                            "plot_calibration": 1, "accuracy_table": 2, "all": 1}
 
 
-@pytest.mark.slow
 def test_editing_the_phantom_does_not_rerun_the_calibration_of_a_dataset_on_disk(workflow_copy):
     # The phantom's images, now read as a dataset on disk (found by its layout, no sample sheet).
     config = workflow_copy / "on_disk.yaml"
@@ -269,7 +263,6 @@ def h5_datasets(path):
     return out
 
 
-@pytest.mark.slow
 def test_a_run_killed_halfway_recovers_to_the_same_numbers(workflow_copy, tmp_path):
     """A second run from scratch, killed with SIGKILL halfway, then finished by the documented recovery commands:
     every HDF5 dataset equals the uninterrupted first run's (timestamps aside), and no output is half-written."""
@@ -309,7 +302,6 @@ def test_a_run_killed_halfway_recovers_to_the_same_numbers(workflow_copy, tmp_pa
             assert same, (rel, name)
 
 
-@pytest.mark.slow
 def test_keep_going_finishes_the_other_actors_and_the_log_names_the_bad_file(workflow_copy):
     image = workflow_copy / "resources" / "phantom" / "actors" / "bob" / "neutral" / "left.png"
     original = image.read_bytes()
