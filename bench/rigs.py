@@ -11,7 +11,10 @@ neutral's matches' own standard uncertainty (px along the rows: correlation.Matc
 contrast raise; the floor on what any validity test can reach), and the surface and displacement RMS over the
 valid points matched with a subset moved onto the skin (reconstruct.edge_centres) or truncated to it
 (reconstruct.skin_subsets, the default; --whole-subsets: not) at its edge and over the rest, and why the visible
-skin's lost points were lost (the first check each failed, reconstruct.STATUS).
+skin's lost points were lost (the first check each failed, reconstruct.STATUS). At the end, over all seeds: the
+surface RMS of the points matched with such a subset and of the rest, by their distance to the nearest wide
+untextured region in the rectified left image (reconstruct.wide_untextured: the outline, eyes, brows), so that the
+two are compared where they lie.
 The true rig is used, so that calibration error stays out. --camera-effects measures every seed twice, with clean images and with the
 realistic camera options (camera_effects.REALISTIC: vignetting, gamma, contrast 0.7, lens blur 0.7 px, 3 more
 grey levels of noise, JPEG 85), and prints the ratios.
@@ -26,10 +29,11 @@ from pathlib import Path
 import cv2
 import h5py
 import numpy as np
+import scipy.ndimage as ndi
 
 from facemodes.capture import camera_effects, expressions, face, phantom
 from facemodes.report import accuracy
-from facemodes.measure import reconstruct, track
+from facemodes.measure import reconstruct, stereo, track
 from facemodes.io.neutral import neutral_mesh
 
 
@@ -67,6 +71,11 @@ def measure(seed, size, step, radius, camera, shift=False, truncate=True):
     if rec.truncated is not None:
         moved |= rec.truncated
     edge = moved[rec.valid]
+    # Each valid point's distance (px) to the nearest wide untextured region, where its subset would be truncated.
+    left_r = stereo.rectify(stereo.rectification(rig), nl, "left")
+    to_edge = ndi.distance_transform_edt(~reconstruct.wide_untextured(reconstruct.untextured_lines(left_r)))
+    px = np.rint(rec.pixels[rec.valid]).astype(int)
+    edge_distance = to_edge[px[:, 1], px[:, 0]]
     result = track.track(rig, rec, nl, tl, tr, radius=radius)
     pf = (result.vertices[result.valid] - t) @ R
     truth = expressions.displacement(pf, "smile", shape, actor_seed=1, take=0) @ R.T
@@ -81,9 +90,10 @@ def measure(seed, size, step, radius, camera, shift=False, truncate=True):
             "surface_rms": float(np.sqrt(np.mean(dist**2))), "tracked": 100 * result.valid.sum() / rec.valid.sum(),
             "disp_rms": float(np.sqrt(np.mean(error**2))), "disp_max": float(error.max()),
             "scale": rec.seed_report.get("face_scale", rec.seed_report["working_scale"]), "seconds": seconds,
-            "uncertainty": float(np.median(rec.uncertainty[rec.valid])), "edge": int(edge.sum()),
+            "uncertainty": float(np.median(rec.uncertainty[rec.valid])), "n_edge": int(edge.sum()),
             "edge_surface_rms": rms(dist[edge]), "rest_surface_rms": rms(dist[~edge]),
             "edge_disp_rms": rms(error[edge_tracked]), "rest_disp_rms": rms(error[~edge_tracked]),
+            "edge_distance": edge_distance, "edge": edge, "dist": dist,
             "lost": ", ".join(f"{why} {n}" for why, n in lost.most_common())}
 
 
@@ -92,7 +102,7 @@ def line(r):
             f"coverage {r['coverage']:5.1f} % of {r['visible']} visible skin points (face region {r['face_region']:5.1f} %) | "
             f"surface {r['surface_rms']:.4f} mm RMS over {r['valid']} (matches' median uncertainty {r['uncertainty']:.4f} px) | displacement {r['disp_rms']:.4f} mm RMS, "
             f"max {r['disp_max']:.3f} mm, {r['tracked']:5.1f} % tracked | reconstruct {r['seconds']:4.1f} s | "
-            f"{r['edge']} valid with a subset moved onto the skin or truncated to it at its edge: surface {r['edge_surface_rms']:.4f} "
+            f"{r['n_edge']} valid with a subset moved onto the skin or truncated to it at its edge: surface {r['edge_surface_rms']:.4f} "
             f"(rest {r['rest_surface_rms']:.4f}), displacement {r['edge_disp_rms']:.4f} (rest {r['rest_disp_rms']:.4f}) mm RMS | "
             f"visible skin lost: {r['lost']}")
 
@@ -141,6 +151,24 @@ def main():
           f"{min(cov):.1f}-{max(cov):.1f} % (median {np.median(cov):.1f} %, {sum(c >= 90 for c in cov)} of {len(cov)} "
           f"at 90 % or more); surface RMS {min(r['surface_rms'] for r in rows):.4f}-{max(r['surface_rms'] for r in rows):.4f} mm; "
           f"displacement RMS {min(r['disp_rms'] for r in rows):.4f}-{max(r['disp_rms'] for r in rows):.4f} mm", flush=True)
+    by_distance(rows)
+
+
+BINS_PX = (0, 4, 8, 12, 16, np.inf)
+
+
+def by_distance(rows):
+    """Over the seeds: surface RMS of the points matched with a subset moved or truncated at the skin's edge, and of
+    the rest, by distance to the nearest wide untextured region (px, rectified left image)."""
+    d = np.concatenate([r["edge_distance"] for r in rows])
+    edge = np.concatenate([r["edge"] for r in rows])
+    err = np.concatenate([r["dist"] for r in rows])
+    parts = []
+    for lo, hi in zip(BINS_PX[:-1], BINS_PX[1:]):
+        inside = (d >= lo) & (d < hi)
+        cell = lambda sel: (f"{np.sqrt(np.mean(err[sel] ** 2)):.4f} mm ({sel.sum()})" if sel.any() else "none")
+        parts.append(f"{lo:g}-{hi:g} px: at the edge {cell(inside & edge)}, rest {cell(inside & ~edge)}")
+    print("surface RMS by distance to a wide untextured region, over the seeds: " + "; ".join(parts), flush=True)
 
 
 if __name__ == "__main__":
