@@ -113,13 +113,17 @@ def real(args):
     reach = np.median(model_fit.errors_by_order(big, big_m, d, valid, areas, counts)[0], axis=0)
     print("Laplace-Beltrami reference by mode order, median: " + ", ".join(
         f"{k} numbers {100 * e:.1f} %" for k, e in zip(counts, reach)))
+    # The coding issue's own counts: whole eigenfunctions, 17 and 67 per component, on its combinations.
+    combo = np.array([e in facekit.COMBINATIONS for e in expr])
+    issue = np.median(model_fit.errors_by_order(big, big_m, d[combo], valid[combo], areas, [51, 201])[0], axis=0)
+    print(f"Laplace-Beltrami reference on the {combo.sum()} combination takes alone, 17 and 67 eigenfunctions per "
+          f"component: 51 numbers {100 * issue[0]:.1f} %, 201 numbers {100 * issue[1]:.1f} %")
     if args.reach:
         b = fem.build_modal_basis(v, f, base, n_modes=max(counts), solver="scipy")
         reach = np.median(model_fit.errors_by_order(b.shapes, b.mass_translational, d, valid, areas, counts)[0],
                           axis=0)
         print("package default by mode order, median: " + ", ".join(
             f"{k} numbers {100 * e:.1f} %" for k, e in zip(counts, reach)))
-    combo = np.array([e in facekit.COMBINATIONS for e in expr])
     print(f"median relative error, area norm (%), over the {len(d)} fields (and, in brackets, over the "
           f"{combo.sum()} combination takes alone); numbers per take = k")
     curves = {}
