@@ -594,6 +594,31 @@ def test_sigterm_removes_the_temporary_and_the_next_write_sweeps_what_sigkill_le
     assert sorted(os.listdir(tmp_path)) == ["other.txt"]
 
 
+SET_WRITER = textwrap.dedent("""
+    import os, signal, sys
+    from facemodes.io import atomic
+    rename = os.replace
+    def rename_then_cancel(src, dst):  # SIGTERM between the set's two renames
+        rename(src, dst)
+        os.kill(os.getpid(), signal.SIGTERM)
+    atomic.os.replace = rename_then_cancel
+    with atomic.replacing_all(sys.argv[1], sys.argv[2]) as (a, b):
+        a.write_text("new")
+        b.write_text("new")
+""")
+
+
+def test_a_cancel_between_a_sets_renames_leaves_the_new_set_whole(tmp_path):
+    a, b = tmp_path / "modes.h5", tmp_path / "modes.vtu"
+    a.write_text("old")
+    b.write_text("old")
+    run = subprocess.run([sys.executable, "-c", SET_WRITER, str(a), str(b)], capture_output=True, text=True,
+                         timeout=60)
+    assert run.returncode == 128 + signal.SIGTERM and "Traceback" not in run.stderr, run.stderr
+    assert (a.read_text(), b.read_text()) == ("new", "new")  # cancelled after the last rename, not between
+    assert sorted(os.listdir(tmp_path)) == ["modes.h5", "modes.vtu"]
+
+
 def test_a_failure_is_one_line_without_traceback_from_the_command(tmp_path):
     cli = [sys.executable, "-m", "facemodes.cli"]
     r = subprocess.run(cli + ["modes", str(tmp_path / "none.ply"), "--out", str(tmp_path / "m.h5"), "--n-modes", "0"],

@@ -98,6 +98,20 @@ def _cleanup_on_sigterm() -> Iterator[None]:
                 _previous = None
 
 
+@contextlib.contextmanager
+def _cancel_held() -> Iterator[None]:
+    """SIGTERM and SIGINT held back while a set's files are renamed into place: a cancel that comes between two
+    renames lands after the last one, so the set is the new one whole, never part new and part old."""
+    if threading.current_thread() is not threading.main_thread():
+        yield  # signals reach the main thread only
+        return
+    held = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGTERM, signal.SIGINT})
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, held)
+
+
 def _remove(path: Path) -> None:
     if path.is_dir() and not path.is_symlink():
         shutil.rmtree(path, ignore_errors=True)
@@ -109,7 +123,8 @@ def _remove(path: Path) -> None:
 def replacing_all(*paths) -> Iterator[list[Path]]:
     """Yield a temporary path beside each of `paths`; when the block succeeds rename them all into place, when it
     fails (or is cancelled) remove them all: files that belong together (a modes file and its VTU, a figure
-    pair) appear together or not at all."""
+    pair) appear together or not at all. A cancel (SIGTERM, Ctrl-C) during the renames takes effect after the
+    last one."""
     paths = [Path(p) for p in paths]
     tmps = [temporary_name(p) for p in paths]
     for path in paths:
@@ -125,8 +140,9 @@ def replacing_all(*paths) -> Iterator[list[Path]]:
             for tmp, path in zip(tmps, paths):
                 if not tmp.exists():
                     raise OSError(f"{path}: the writer produced no file")
-            for tmp, path in zip(tmps, paths):
-                os.replace(tmp, path)
+            with _cancel_held():
+                for tmp, path in zip(tmps, paths):
+                    os.replace(tmp, path)
         except BaseException:
             for tmp in tmps:
                 _remove(tmp)
