@@ -304,6 +304,10 @@ def _check_name(name: str) -> str:
     return name
 
 
+# A glog information line: "I20261217 08:30:33.076480 139867336342400 undistorters.cc:166] ...".
+GLOG_INFO = re.compile(r"^I\d{8} ")
+
+
 @contextlib.contextmanager
 def _colmap_output(say):
     """COLMAP's own lines (glog on file descriptor 2, progress on 1) kept off the terminal: its warnings and errors
@@ -326,10 +330,6 @@ def _colmap_output(say):
             for line in caught.read().splitlines():
                 if line.strip() and not GLOG_INFO.match(line):
                     say(f"COLMAP: {line.strip()}")
-
-
-# A glog information line: "I20261217 08:30:33.076480 139867336342400 undistorters.cc:166] ...".
-GLOG_INFO = re.compile(r"^I\d{8} ")
 
 
 def write_workspace(directory, rig: dict, left_image: np.ndarray, right_image: np.ndarray,
