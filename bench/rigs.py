@@ -1,7 +1,7 @@
 """Reconstruction and tracking on phantom rigs drawn across what a lab would build (vergence 0-25 degrees,
 baseline 60-300 mm, the face 400-1,000 mm away: phantom.make_rig), against the phantom's truth.
 
-    python bench/rigs.py [--seeds 1-20] [--size 640x512] [--step 4] [--radius 8] [--camera-effects]
+    python bench/rigs.py [--seeds 1-20] [--size 640x512] [--step 4] [--radius 8] [--camera-effects [--frames N]]
 
 Per seed: the rig (vergence, baseline, the face's distance), the coverage (the share of grid points on skin that
 both cameras see, accuracy.visible_skin, that came out valid; and the package's own face-region figure), the
@@ -17,7 +17,9 @@ untextured region in the rectified left image (reconstruct.wide_untextured: the 
 two are compared where they lie.
 The true rig is used, so that calibration error stays out. --camera-effects measures every seed twice, with clean images and with the
 realistic camera options (camera_effects.REALISTIC: vignetting, gamma, contrast 0.7, lens blur 0.7 px, 3 more
-grey levels of noise, JPEG 85), and prints the ratios.
+grey levels of noise, JPEG 85), and prints the ratios; with --frames N the realistic camera's views are bursts of N
+frames (a held pose, each frame with its own noise; phantom frames), averaged when read, while the clean images stay
+single frames.
 """
 
 import argparse
@@ -26,7 +28,6 @@ import tempfile
 import time
 from pathlib import Path
 
-import cv2
 import h5py
 import numpy as np
 import scipy.ndimage as ndi
@@ -34,27 +35,28 @@ import scipy.ndimage as ndi
 from facemodes.capture import camera_effects, expressions, face, phantom
 from facemodes.report import accuracy
 from facemodes.measure import reconstruct, stereo, track
+from facemodes.measure.calibrate import read_grey
 from facemodes.io.neutral import neutral_mesh
 
 
-def session(seed, size, camera):
+def session(seed, size, camera, frames=1):
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         phantom.write_dataset(tmp, seed=seed, actors=1, takes=1, image_size=size, n_boards=0, chessboard=False,
                               expression_names=("smile",), camera=camera,
-                              face_model="procedural")  # the analytic face: its truth is face.actor_shape
-        read = lambda q: cv2.imread(str(tmp / "actors" / "actor1" / q), cv2.IMREAD_GRAYSCALE)
-        images = [read(q) for q in ("neutral/left.png", "neutral/right.png", "smile/take1/left.png",
-                                    "smile/take1/right.png")]
+                              face_model="procedural",  # the analytic face: its truth is face.actor_shape
+                              frames=frames)
+        actor = tmp / "actors" / "actor1"
+        images = [read_grey(p) for view in ("neutral", "smile/take1") for p in reconstruct.view_images(actor / view)]
         rig = accuracy.truth_rig(tmp / "truth.h5")
         with h5py.File(tmp / "truth.h5") as f:
             face_R, face_t = f["rig/face_R"][()], f["rig/face_t"][()]
     return images, rig, face_R, face_t
 
 
-def measure(seed, size, step, radius, camera, shift=False, truncate=True):
+def measure(seed, size, step, radius, camera, shift=False, truncate=True, frames=1):
     shape = face.actor_shape(1)
-    (nl, nr, tl, tr), rig, R, t = session(seed, size, camera)
+    (nl, nr, tl, tr), rig, R, t = session(seed, size, camera, frames)
     started = time.perf_counter()
     rec = reconstruct.reconstruct(rig, nl, nr, step=step, radius=radius, shift=shift, truncate=truncate)
     measured = rec.valid.copy()
@@ -122,12 +124,16 @@ def main():
     p.add_argument("--step", type=int, default=None, help="grid step, px (default 4 at 640 px wide, else 8)")
     p.add_argument("--radius", type=int, default=None, help="subset radius, px (default 8 at 640 px, else 10)")
     p.add_argument("--camera-effects", action="store_true", help="each seed clean and with realistic camera options")
+    p.add_argument("--frames", type=int, default=1,
+                   help="with --camera-effects: the realistic camera's views as bursts of this many frames, averaged")
     p.add_argument("--moved-subsets", action="store_true",
                    help="points at the skin's edge matched with subsets moved onto it (reconstruct shift=True)")
     p.add_argument("--whole-subsets", action="store_true",
                    help="points at the skin's edge not matched with subsets truncated to it (reconstruct "
                         "truncate=False)")
     args = p.parse_args()
+    if args.frames != 1 and not args.camera_effects:
+        p.error("--frames: only with --camera-effects (the realistic camera's bursts)")
     size = tuple(int(v) for v in args.size.split("x"))
     step = args.step or (4 if size[0] <= 640 else 8)
     radius = args.radius or (8 if size[0] <= 640 else 10)
@@ -139,8 +145,9 @@ def main():
         rows.append(clean)
         if args.camera_effects:
             real = measure(seed, size, step, radius, camera_effects.REALISTIC, args.moved_subsets,
-                           not args.whole_subsets)
-            print(f"  realistic camera: {line(real)}", flush=True)
+                           not args.whole_subsets, args.frames)
+            burst = f", {args.frames} frames averaged per view" if args.frames > 1 else ""
+            print(f"  realistic camera{burst}: {line(real)}", flush=True)
             print(f"  ratios: surface RMS {real['surface_rms'] / clean['surface_rms']:.2f}x, displacement RMS "
                   f"{real['disp_rms'] / clean['disp_rms']:.2f}x; valid fraction {real['coverage'] - clean['coverage']:+.1f} "
                   f"points (coverage), {real['tracked'] - clean['tracked']:+.1f} points (tracked)", flush=True)

@@ -23,6 +23,7 @@ from facemodes.io import atomic
 from facemodes.measure import calibrate
 from facemodes.cli import main, parser
 from facemodes.io.displacements import Displacements, write_displacements
+from facemodes.io.neutral import MeasurementError
 from facemodes.io.mesh import structured_plate
 from facemodes.io.modes import write_modes
 from facemodes.io.neutral import read_neutral
@@ -103,6 +104,9 @@ def test_measurement_files_made_on_the_command_line_record_their_provenance(monk
 
     monkeypatch.setattr(importlib.import_module(module), function, capture)
     (tmp_path / "c.yaml").write_text("measure: {zncc_min: 0.85}\nrepair: {max_distance_mm: 0.4}\n")
+    (tmp_path / "take").mkdir()
+    for side in ("left", "right"):  # found by name; the stopped function never reads them
+        (tmp_path / "take" / f"{side}.png").touch()
     main([command, *[str(tmp_path / a) if "." in a and "/" not in a or a in ("n", "take") else a for a in argv],
           "--config", str(tmp_path / "c.yaml")])  # stopped where the file would be written
     ran = cfg.load(tmp_path / "c.yaml")
@@ -658,3 +662,26 @@ def test_a_reconstruct_folder_killed_half_way_keeps_the_earlier_set_whole(tmp_pa
     assert sorted(p.name for p in tmp_path.iterdir()) == ["neutral"]
     rec, left = read_neutral(folder)
     assert np.array_equal(left, measured.neutral_left)
+
+
+def test_a_takes_images_are_found_whatever_their_suffix_and_exactly_once(tmp_path, capsys):
+    from facemodes.measure import reconstruct
+
+    take = tmp_path / "take1"
+    take.mkdir()
+    image = np.random.default_rng(0).integers(0, 255, (64, 80), dtype=np.uint8)
+    cv2.imwrite(str(take / "left.tif"), image)
+    with pytest.raises(MeasurementError, match="take1: no right image"):
+        reconstruct.view_images(take)
+    cv2.imwrite(str(take / "right.jpg"), image)
+    assert [p.name for p in reconstruct.view_images(take)] == ["left.tif", "right.jpg"]
+    cv2.imwrite(str(take / "left.png"), image)  # a stale image beside the new one: which is the take?
+    calibrate.write_rig(tmp_path / "rig.json", rig_dict())
+    refused(capsys, "track", tmp_path / "rig.json", tmp_path, take, "--out", tmp_path / "t.h5",
+            says=["take1", "more than one left image (left.png, left.tif)"], out=tmp_path / "t.h5")
+
+
+def test_a_burst_whose_frames_do_not_match_is_named(tmp_path):
+    cv2.imwritemulti(str(tmp_path / "left.tif"), [np.zeros((64, 80), np.uint8), np.zeros((64, 96), np.uint8)])
+    with pytest.raises(calibrate.CalibrationError, match=r"left.tif: frame 2 is 96x64 px uint8, frame 1 80x64"):
+        calibrate.read_grey(tmp_path / "left.tif")

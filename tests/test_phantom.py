@@ -2,6 +2,7 @@
 real face's actors, expressions, openings and truth."""
 
 import hashlib
+import json
 from pathlib import Path
 
 import cv2
@@ -359,3 +360,50 @@ def test_the_vendored_face_is_what_the_script_extracts_from_the_kit(tmp_path):
     n = len(k.neutral)
     assert np.abs(k.expression - 10 * kit["expression_deltas"][:, :n]).max() < 1e-3
     assert np.abs(k.identity - 10 * kit["identity_deltas"][: len(k.identity), :n]).max() < 1e-3
+
+
+def test_a_burst_of_frames_differs_by_its_noise_alone_and_its_mean_has_less():
+    """phantom.finish with frames: each frame has its own sensor noise, so the mean of N frames is off the
+    noise-free image by 1 / sqrt(N) of one frame's (plus the 8-bit rounding)."""
+    clean = np.random.default_rng(0).uniform(0.2, 0.8, (120, 160))
+    exact = phantom.finish(clean, np.random.default_rng(1), noise=0.0).astype(float)
+    burst = phantom.finish(clean, np.random.default_rng(1), noise=3.0, frames=16).astype(float)
+    assert burst.shape == (16, 120, 160)
+    one = np.sqrt(np.mean((burst[0] - exact) ** 2))
+    mean = np.sqrt(np.mean((burst.mean(axis=0) - exact) ** 2))
+    assert 2.8 < one < 3.3
+    assert 0.6 < mean < 0.95, mean  # 3 / 4 and the rounding of `exact`
+    # One frame is the image phantom.finish has always made, draw for draw.
+    assert np.array_equal(phantom.finish(clean, np.random.default_rng(1), 3.0, frames=1),
+                          phantom.finish(clean, np.random.default_rng(1), 3.0))
+
+
+def test_frames_write_each_view_as_a_multi_page_tiff_that_measurement_averages(tmp_path, capsys):
+    from facemodes.cli import main
+    from facemodes.measure import calibrate, reconstruct
+
+    assert main(["phantom", "--out", str(tmp_path / "s"), "--actors", "1", "--takes", "1", "--size", "320x256",
+                 "--face", "procedural", "--frames", "3"]) == 0
+    actor = tmp_path / "s" / "actors" / "actor1"
+    left, right = reconstruct.view_images(actor / "smile" / "take1")
+    assert (left.name, right.name) == ("left.tif", "right.tif") and not list(actor.rglob("*.png"))
+    ok, pages = cv2.imreadmulti(str(left), flags=cv2.IMREAD_UNCHANGED)
+    assert ok and len(pages) == 3 and pages[0].shape == (256, 320)
+    # The frames are one view: they differ by two frames' noise (1 grey level each, 8-bit rounded), no more.
+    difference = np.std(pages[0].astype(float) - pages[1])
+    assert 1.2 < difference < 1.8, difference
+    assert np.abs(calibrate.read_grey(left).astype(float) - np.mean(pages, axis=0)).max() <= 0.5
+    with h5py.File(tmp_path / "s" / "truth.h5") as f:
+        assert f.attrs["frames"] == 3
+    # The CLI finds a take's burst in its folder and measures it.
+    rig = dict(accuracy.truth_rig(tmp_path / "s" / "truth.h5"), format=calibrate.RIG_FORMAT,
+               format_version=calibrate.RIG_VERSION)
+    (tmp_path / "rig.json").write_text(json.dumps(rig, default=np.ndarray.tolist))
+    neutral_left, neutral_right = reconstruct.view_images(actor / "neutral")
+    assert main(["reconstruct", str(tmp_path / "rig.json"), str(neutral_left), str(neutral_right), "--out",
+                 str(tmp_path / "neutral"), "--no-colmap"]) == 0
+    assert main(["track", str(tmp_path / "rig.json"), str(tmp_path / "neutral"), str(actor / "smile" / "take1"),
+                 "--out", str(tmp_path / "smile.h5")]) == 0
+    assert "points tracked" in capsys.readouterr().err
+    assert main(["phantom", "--out", str(tmp_path / "z"), "--frames", "0"]) == 2
+    assert "frames" in capsys.readouterr().err

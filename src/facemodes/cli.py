@@ -74,10 +74,10 @@ def cmd_track(args) -> None:
 
     from . import config as cfg
     from .io.provenance import provenance
-    from .measure import track
+    from .measure import reconstruct, track
 
-    take = Path(args.take)
-    result = track.measure_take(args.rig, args.neutral, take / "left.png", take / "right.png", args.out, log=_log,
+    left, right = reconstruct.view_images(args.take)
+    result = track.measure_take(args.rig, args.neutral, left, right, args.out, log=_log,
                                 attrs=provenance(args.settings), **cfg.arguments(args.settings, "measure_take"))
     _log(f"wrote {args.out}: {result.valid.sum()} of {(~np.isnan(result.vertices[:, 0])).sum()} measured neutral "
          f"points tracked")
@@ -463,6 +463,8 @@ def parser() -> argparse.ArgumentParser:
     _setting(s, "--takes", key="phantom.takes", type=int, help="takes per expression")
     _setting(s, "--size", key="phantom.image_size", type=_size, metavar="WxH", help="image size, px")
     _setting(s, "--noise", key="phantom.noise", type=float, help="sensor noise, grey levels (standard deviation)")
+    _setting(s, "--frames", key="phantom.frames", type=int,
+             help="frames per view of the face, each with its own noise (more than 1: multi-page TIFF, averaged)")
     _setting(s, "--camera", key="phantom.camera", choices=["realistic"], default="none",
              help="camera options preset: realistic = vignetting 0.3, gamma 2.2, contrast 0.7, lens blur 0.7 px, 3 "
                   "more grey levels of noise, JPEG 85; the options below given on the command line override it, at "
@@ -502,7 +504,7 @@ def parser() -> argparse.ArgumentParser:
     s = _sub(sub, "track", help="one take's displacement at every measured neutral point (HDF5)")
     s.add_argument("rig", type=Path, help="rig file (facemodes calibrate), the one the neutral was measured with")
     s.add_argument("neutral", type=Path, help="the folder facemodes reconstruct wrote")
-    s.add_argument("take", type=Path, help="the take's folder, with left.png and right.png")
+    s.add_argument("take", type=Path, help="the take's folder, with its left and right images (left.png or left.tif, a burst of frames, ...)")
     s.add_argument("--out", required=True, type=Path, help="the take file to write (HDF5)")
     _config_option(s, " (its measure section)")
     s.set_defaults(run=cmd_track)

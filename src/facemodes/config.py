@@ -126,7 +126,7 @@ ARGUMENTS = {
                       "noise": "phantom.noise", "n_boards": "phantom.boards", "expression_names": "phantom.expressions",
                       "variation": "phantom.variation", "head_motion_deg": "phantom.head_motion_deg",
                       "head_motion_mm": "phantom.head_motion_mm", "face_model": "phantom.face",
-                      "expression_shapes": "phantom.expression_shapes"},
+                      "expression_shapes": "phantom.expression_shapes", "frames": "phantom.frames"},
 }
 
 

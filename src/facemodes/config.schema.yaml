@@ -94,6 +94,12 @@ properties:
         minimum: 0
         maximum: 20
         default: 0.0
+      frames:
+        description: frames per view of the face (a burst of a held pose, each frame with its own sensor noise); more than 1 writes each view as a multi-page TIFF, which measurement averages
+        type: integer
+        minimum: 1
+        maximum: 1000
+        default: 1
       boards:
         description: calibration board poses per board type
         type: integer

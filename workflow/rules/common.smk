@@ -80,6 +80,8 @@ def _discovered(dataset):
 
 def _phantom():
     """The embedded phantom's takes, known from the configuration (the phantom rule makes them)."""
+    # A burst of frames per view is one multi-page TIFF (docs/phantom.md).
+    ext = "tif" if config["phantom"]["frames"] > 1 else "png"
     rows = []
     for actor in config["face"]["actors"]:
         base = f"{PHANTOM}/actors/{actor}"
@@ -88,8 +90,8 @@ def _phantom():
                 actor=actor,
                 expression="neutral",
                 take="",
-                left=f"{base}/neutral/left.png",
-                right=f"{base}/neutral/right.png",
+                left=f"{base}/neutral/left.{ext}",
+                right=f"{base}/neutral/right.{ext}",
             )
         )
         for expression in config["phantom"]["expressions"]:
@@ -100,8 +102,8 @@ def _phantom():
                         actor=actor,
                         expression=expression,
                         take=f"take{t}",
-                        left=f"{d}/left.png",
-                        right=f"{d}/right.png",
+                        left=f"{d}/left.{ext}",
+                        right=f"{d}/right.{ext}",
                     )
                 )
     return rows

@@ -308,15 +308,17 @@ def speckle_texture(shape: face.FaceShape, seed: int, speckle_mm: float = 0.9) -
     return cv2.GaussianBlur(albedo.astype(np.float32), (0, 0), 1.0)
 
 
-def finish(image: np.ndarray, rng, noise: float, blur_px: float = 0.5) -> np.ndarray:
-    """Sensor: slight blur, Gaussian noise (grey levels), 8-bit quantisation."""
+def finish(image: np.ndarray, rng, noise: float, blur_px: float = 0.5, frames: int = 1) -> np.ndarray:
+    """Sensor: slight blur, Gaussian noise (grey levels), 8-bit quantisation. frames > 1: that many frames of the
+    same view (frames, h, w), each with its own noise, as a camera records a burst of a held pose."""
     image = cv2.GaussianBlur(image.astype(np.float32), (0, 0), blur_px) if blur_px else image
-    image = 255.0 * image + noise * rng.standard_normal(image.shape)
+    shape = image.shape if frames == 1 else (frames, *image.shape)
+    image = 255.0 * image + noise * rng.standard_normal(shape)
     return np.clip(np.rint(image), 0, 255).astype(np.uint8)
 
 
 def render_face(rig: Rig, camera: Camera, grid: SurfaceGrid, albedo: np.ndarray, rays=None, rng=None,
-                noise: float = 1.0) -> np.ndarray:
+                noise: float = 1.0, frames: int = 1) -> np.ndarray:
     """One camera's 8-bit image of the face (diffuse shading, speckled skin, dark background)."""
     rays = camera.rays(rig.image_size) if rays is None else rays
     # Into the face frame: X_face = R^T (X_left - t).
@@ -333,7 +335,7 @@ def render_face(rig: Rig, camera: Camera, grid: SurfaceGrid, albedo: np.ndarray,
     shade = 0.35 + 0.65 * np.clip(normal @ light, 0.0, 1.0)
     background = 0.08 + 0.02 * np.sin(0.05 * np.arange(rig.image_size[0]))[None, :]
     image = np.where(hit, tex * shade, background)
-    return finish(image, rng or np.random.default_rng(0), noise)
+    return finish(image, rng or np.random.default_rng(0), noise, frames=frames)
 
 
 def render_board(rig: Rig, camera: Camera, board_image: np.ndarray, board_px_per_mm: float, R_b, t_b, rays=None,
@@ -480,7 +482,7 @@ def first_hits(camera: Camera, vertices: np.ndarray, faces: np.ndarray, rays: np
 
 
 def render_mesh(rig: Rig, camera: Camera, surface: MeshSurface, speckle: SolidSpeckle, rays=None, rng=None,
-                noise: float = 1.0) -> np.ndarray:
+                noise: float = 1.0, frames: int = 1) -> np.ndarray:
     """One camera's 8-bit image of the real face: the first triangle along every pixel's ray (self-occlusion by
     nose, brows and lips included), the speckle of its material point, diffuse shading with the interpolated
     normal; the eye and mouth openings, the mesh's back and the background dark and untextured.
@@ -525,7 +527,7 @@ def render_mesh(rig: Rig, camera: Camera, surface: MeshSurface, speckle: SolidSp
     image = np.broadcast_to(0.08 + 0.02 * np.sin(0.05 * np.arange(w))[None, :], (h, w)).copy().ravel()
     image[(tri >= 0) & ~front] = 0.05  # the inside of the head, through the openings
     image[seen] = albedo * shade
-    return finish(image.reshape(h, w), rng or np.random.default_rng(0), noise)
+    return finish(image.reshape(h, w), rng or np.random.default_rng(0), noise, frames=frames)
 
 
 def closest_points(points: np.ndarray, vertices: np.ndarray, faces: np.ndarray, k: int = 24):
@@ -619,7 +621,7 @@ def write_dataset(out, seed=default("phantom.seed"), actors=2, takes=default("ph
                   variation=default("phantom.variation"), chessboard=True,
                   head_motion_deg=default("phantom.head_motion_deg"), head_motion_mm=default("phantom.head_motion_mm"),
                   log=None, face_model=default("phantom.face"), expression_shapes=None, camera=None,
-                  pixel_samples: int = PIXEL_SAMPLES) -> None:
+                  pixel_samples: int = PIXEL_SAMPLES, frames: int = default("phantom.frames")) -> None:
     """A capture session as a real rig writes it (layout in docs/phantom.md) and DIR/truth.h5. `actors`: a count
     (actor1, actor2, ...) or a list of names. head_motion_deg/mm: a rigid head motion per take of that size (off
     by default); the truth's displacement then includes it, and the motion is stored beside it. face_model: "ict"
@@ -627,7 +629,9 @@ def write_dataset(out, seed=default("phantom.seed"), actors=2, takes=default("ph
     "procedural" (facemodes.face and facemodes.expressions: a simple, exactly known surface). camera: a
     camera_effects.CameraEffects (vignetting, gamma, contrast, lens blur, noise, JPEG; off by default) applied to
     every image. pixel_samples: the real face's texture averaged over pixel_samples^2 points of every pixel (1: at
-    its centre alone, as the phantom rendered it until this option: docs/benchmarks.md compares them)."""
+    its centre alone, as the phantom rendered it until this option: docs/benchmarks.md compares them). frames: the
+    frames of every view of the face (the neutral's and each take's), each with its own sensor noise and camera
+    effects; more than 1 writes each view as a multi-page TIFF (left.tif, right.tif) that measurement averages."""
     if face_model not in ("ict", "procedural"):
         raise ValueError(f"phantom face must be ict or procedural, not {face_model!r}")
     for name in expression_names:  # refuse an unknown expression before writing anything
@@ -643,10 +647,25 @@ def write_dataset(out, seed=default("phantom.seed"), actors=2, takes=default("ph
     camera = camera or CameraEffects()
     shoot = lambda image, path: apply(image, camera, seed, path.relative_to(out).as_posix())
 
+    def write_view(image, path):
+        """One view of the face: PATH (PNG), or its frames (frames, h, w) as PATH with .tif, one page each."""
+        if image.ndim == 2:
+            _write_png(path, shoot(image, path))
+            path.with_suffix(".tif").unlink(missing_ok=True)  # a burst left from an earlier session's run
+            return
+        tif = path.with_suffix(".tif")
+        pages = [shoot(frame, tif.with_name(f"{tif.name}#{i}")) for i, frame in enumerate(image)]
+        with replacing(tif) as tmp:
+            if not cv2.imwritemulti(str(tmp), pages):
+                raise OSError(f"{tif}: could not write the image")
+        path.unlink(missing_ok=True)
+
     out = Path(out)
     say = log or (lambda message: None)
     if not (np.isfinite(noise) and noise >= 0):
         raise ValueError(f"noise: a finite number of grey levels >= 0, not {noise!r}")
+    if not (isinstance(frames, (int, np.integer)) and 1 <= frames <= 1000):
+        raise ValueError(f"frames: a whole number of frames per view, 1 to 1000, not {frames!r}")
     image_size = (int(image_size[0]), int(image_size[1]))  # width, height: any pair (the config holds a list)
     rig = make_rig(seed, image_size)
     # Every board's poses before anything is written: a size too small for them is refused with no file made.
@@ -669,6 +688,7 @@ def write_dataset(out, seed=default("phantom.seed"), actors=2, takes=default("ph
         f.attrs["expressions"] = list(expression_names)
         f.attrs["face"] = face_model
         f.attrs["pixel_samples"] = pixel_samples if face_model == "ict" else 1
+        f.attrs["frames"] = frames
         if face_model == "ict":
             f["identity_modes"] = np.array(ict_face.kit().identity_names, dtype=h5py.string_dtype())
             f["expression_shapes"] = np.array(ict_face.kit().expression_names, dtype=h5py.string_dtype())
@@ -713,7 +733,7 @@ def write_dataset(out, seed=default("phantom.seed"), actors=2, takes=default("ph
         for a, actor in enumerate(names, start=1):
             if face_model == "ict":
                 _write_ict_actor(f, out, rig, cams, face_rays, rng, seed, a, actor, expression_names, takes, variation,
-                                 noise, head_motion_deg, head_motion_mm, expression_shapes, shoot)
+                                 noise, head_motion_deg, head_motion_mm, expression_shapes, write_view, frames)
                 bar.update(1 + len(expression_names) * takes)
                 say(f"{actor}: neutral and {len(expression_names) * takes} takes (real face)")
                 continue
@@ -730,7 +750,7 @@ def write_dataset(out, seed=default("phantom.seed"), actors=2, takes=default("ph
             g["neutral/vertices_face_frame"] = vertices
             for side, cam in cams.items():
                 path = out / "actors" / actor / "neutral" / f"{side}.png"
-                _write_png(path, shoot(render_face(rig, cam, neutral, albedo, rays[side], rng, noise), path))
+                write_view(render_face(rig, cam, neutral, albedo, rays[side], rng, noise, frames), path)
             bar.update()
             for name in expression_names:
                 for take in range(takes):
@@ -745,8 +765,8 @@ def write_dataset(out, seed=default("phantom.seed"), actors=2, takes=default("ph
                     grid = face_grids(shape, field, neutral=neutral)
                     take_dir = out / "actors" / actor / name / f"take{take + 1}"
                     for side, cam in cams.items():
-                        image = render_face(rig, cam, grid, albedo, rays[side], rng, noise)
-                        _write_png(take_dir / f"{side}.png", shoot(image, take_dir / f"{side}.png"))
+                        image = render_face(rig, cam, grid, albedo, rays[side], rng, noise, frames)
+                        write_view(image, take_dir / f"{side}.png")
                     bar.update()
                     tg = g.create_group(f"{name}/take{take + 1}")
                     tg["displacement"] = field(vertices) @ rig.face_R.T
@@ -758,9 +778,9 @@ def write_dataset(out, seed=default("phantom.seed"), actors=2, takes=default("ph
 
 
 def _write_ict_actor(f, out, rig, cams, rays, rng, seed, a, actor, expression_names, takes, variation, noise,
-                     head_motion_deg, head_motion_mm, custom, shoot) -> None:
-    """One real-face actor: its neutral (kit neutral + identity modes), its images and every take's. shoot(image,
-    path): the image as the camera records it (camera effects)."""
+                     head_motion_deg, head_motion_mm, custom, write_view, frames) -> None:
+    """One real-face actor: its neutral (kit neutral + identity modes), its images and every take's.
+    write_view(image, path): writes the image (or its frames) as the camera records it (camera effects)."""
     k = ict_face.kit()
     w_id = ict_face.identity_weights(seed, a)
     vertices = ict_face.neutral(w_id)
@@ -776,7 +796,7 @@ def _write_ict_actor(f, out, rig, cams, rays, rng, seed, a, actor, expression_na
     g["neutral/uv"] = k.uv
     for side, cam in cams.items():
         path = out / "actors" / actor / "neutral" / f"{side}.png"
-        _write_png(path, shoot(render_mesh(rig, cam, neutral, speckle, rays[side], rng, noise), path))
+        write_view(render_mesh(rig, cam, neutral, speckle, rays[side], rng, noise, frames), path)
     for name in expression_names:
         index = zlib.crc32(name.encode())
         g[f"{name}/actor_weights"] = ict_face.expression_weights(name, seed, a, None, variation, index, custom)
@@ -787,8 +807,8 @@ def _write_ict_actor(f, out, rig, cams, rays, rng, seed, a, actor, expression_na
             surface = MeshSurface(moved, k.faces, neutral.material, neutral.material_normals)
             take_dir = out / "actors" / actor / name / f"take{take + 1}"
             for side, cam in cams.items():
-                image = render_mesh(rig, cam, surface, speckle, rays[side], rng, noise)
-                _write_png(take_dir / f"{side}.png", shoot(image, take_dir / f"{side}.png"))
+                image = render_mesh(rig, cam, surface, speckle, rays[side], rng, noise, frames)
+                write_view(image, take_dir / f"{side}.png")
             tg = g.create_group(f"{name}/take{take + 1}")
             tg["displacement"] = (moved - vertices) @ rig.face_R.T
             tg["expression_weights"] = w

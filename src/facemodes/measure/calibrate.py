@@ -90,17 +90,40 @@ def read_board_json(path: Path) -> Board:
 
 
 def read_grey(path: Path) -> np.ndarray:
-    """An 8-bit grey image from PNG, JPEG or TIFF, 8 or 16 bit (16-bit scaled to its own range)."""
-    image = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
-    if image is None:
-        raise CalibrationError(f"{path}: missing or not a readable image")
-    if image.ndim == 3:
-        image = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY if image.shape[2] == 3 else cv2.COLOR_BGRA2GRAY)
-    if image.dtype == np.uint16:
-        image = cv2.normalize(image, None, 0, 255, cv2.NORM_MINMAX).astype(np.uint8)
-    elif image.dtype != np.uint8:
-        raise CalibrationError(f"{path}: {image.dtype} pixels; expected 8 or 16 bit")
-    return image
+    """An 8-bit grey image from PNG, JPEG or TIFF, 8 or 16 bit (16-bit scaled to its own range). A multi-page TIFF
+    is a burst of frames of one view (a held pose, a still rig): their mean, whose sensor noise is 1 / sqrt(frames)
+    of one frame's (docs/measurement-files.md)."""
+    try:
+        pages = cv2.imcount(str(path)) if Path(path).suffix.lower() in (".tif", ".tiff") else 1
+    except cv2.error:
+        pages = 0
+    if pages > 1:
+        ok, frames = cv2.imreadmulti(str(path), flags=cv2.IMREAD_UNCHANGED)
+        if not ok or not frames:
+            raise CalibrationError(f"{path}: missing or not a readable image")
+    else:
+        image = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+        if image is None:
+            raise CalibrationError(f"{path}: missing or not a readable image")
+        frames = [image]
+    grey = []
+    for image in frames:
+        if image.ndim == 3:
+            image = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY if image.shape[2] == 3 else cv2.COLOR_BGRA2GRAY)
+        if image.dtype not in (np.uint8, np.uint16):
+            raise CalibrationError(f"{path}: {image.dtype} pixels; expected 8 or 16 bit")
+        if grey and (image.shape, image.dtype) != (grey[0].shape, grey[0].dtype):
+            raise CalibrationError(f"{path}: frame {len(grey) + 1} is {image.shape[1]}x{image.shape[0]} px "
+                                   f"{image.dtype}, frame 1 {grey[0].shape[1]}x{grey[0].shape[0]} px "
+                                   f"{grey[0].dtype}: a burst's frames must match")
+        grey.append(image)
+    if len(grey) == 1:
+        image = grey[0]
+        return cv2.normalize(image, None, 0, 255, cv2.NORM_MINMAX).astype(np.uint8) if image.dtype == np.uint16 else image
+    mean = np.mean(grey, axis=0)
+    if grey[0].dtype == np.uint16:
+        mean = cv2.normalize(mean, None, 0, 255, cv2.NORM_MINMAX)
+    return np.rint(mean).astype(np.uint8)
 
 
 def image_pairs(folder: Path) -> list[tuple[str, Path, Path]]:

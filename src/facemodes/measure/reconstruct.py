@@ -21,6 +21,7 @@ subset's warp evaluated at the point (edge_centres). Output in the left camera's
 from __future__ import annotations
 
 import dataclasses
+import pathlib
 
 import cv2
 import numpy as np
@@ -784,6 +785,22 @@ def coverage_cause(report: dict, seed_report: dict | None = None, near_mm=None, 
     return (f"matching (focus, noise or compression): {100 * causes['matching']:.0f} % of the face region matched "
             f"poorly (low ZNCC or no convergence): an out-of-focus lens, sensor noise, JPEG compression, or subsets "
             f"too small for them (measure.subset_radius_px)")
+
+
+def view_images(folder) -> tuple[pathlib.Path, pathlib.Path]:
+    """A view's folder (a take's, the neutral's): its left and right images, each left.* / right.* of any image
+    suffix (a multi-page TIFF is a burst of frames, averaged when read); none or several of a side is an error."""
+    from .calibrate import IMAGE_SUFFIXES
+
+    folder = pathlib.Path(folder)
+    found = []
+    for side in ("left", "right"):
+        paths = sorted(p for p in folder.glob(f"{side}.*") if p.suffix.lower() in IMAGE_SUFFIXES)
+        if len(paths) != 1:
+            raise MeasurementError(f"{folder}: {'no' if not paths else 'more than one'} {side} image "
+                                   f"({', '.join(p.name for p in paths) or side + '.png, .jpg or .tif'})")
+        found.append(paths[0])
+    return found[0], found[1]
 
 
 def read_image_pair(left_path, right_path, rig: dict | None = None, rig_path="rig") -> tuple[np.ndarray, np.ndarray]:
