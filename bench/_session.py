@@ -3,23 +3,24 @@
 import tempfile
 from pathlib import Path
 
-import cv2
 import h5py
 
 from facemodes.capture import camera_effects, phantom
-from facemodes.measure import calibrate
+from facemodes.measure import calibrate, reconstruct
 from facemodes.report import accuracy
 
 
 def add_session_options(p) -> None:
     """The measurement benches' options for the session and its rig: --pixel-samples, --calibrated, --camera,
-    --moved-subsets, --whole-subsets."""
+    --frames, --moved-subsets, --whole-subsets."""
     p.add_argument("--pixel-samples", type=int, default=phantom.PIXEL_SAMPLES,
                    help="real face: texture samples per pixel and axis (1: at the pixel's centre, as before)")
     p.add_argument("--calibrated", type=int, default=0, metavar="BOARDS",
                    help="calibrate the rig from this many ChArUco views (OpenCV) instead of using the true one")
     p.add_argument("--camera", choices=["realistic"], default=None,
                    help="every image, the boards' too, as the realistic camera records it (camera_effects.REALISTIC)")
+    p.add_argument("--frames", type=int, default=1,
+                   help="every view of the face as a burst of this many frames (phantom frames), averaged when read")
     p.add_argument("--moved-subsets", action="store_true",
                    help="points at the skin's edge matched with subsets moved onto it (reconstruct shift=True)")
     p.add_argument("--whole-subsets", action="store_true",
@@ -34,24 +35,27 @@ def one_take(size, face_model="procedural"):
     return images, rig, face_R, face_t
 
 
-def session(size, expressions, face_model="ict", seed=0, pixel_samples=phantom.PIXEL_SAMPLES, boards=0, camera=None):
+def session(size, expressions, face_model="ict", seed=0, pixel_samples=phantom.PIXEL_SAMPLES, boards=0, camera=None,
+            frames=1):
     """One actor's neutral and one take of each expression: images {neutral_left, ..., <expression>_left, ...}, the
     true rig, face_R, face_t, and the truth: {shape (accuracy.actor_truth), fields: {expression: points_left -> true
     displacement (mm)}}, on the real face also mesh (true neutral vertices in the left frame, faces) and
     displacement {expression: per vertex}. pixel_samples: the texture samples per pixel and axis
     (phantom.write_dataset). boards: when > 0, the rig is calibrated (OpenCV) from that many ChArUco views of the
     session, as the workflow's calibrate rule does, instead of the true one. camera: a preset of the configuration's
-    phantom.camera ("realistic") applied to every image, the boards' included, or None (clean images)."""
+    phantom.camera ("realistic") applied to every image, the boards' included, or None (clean images). frames: every
+    view of the face a burst of that many frames (phantom.write_dataset), read as their mean."""
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         phantom.write_dataset(tmp, seed=seed, actors=1, takes=1, image_size=size, n_boards=boards or 3,
                               chessboard=False, expression_names=tuple(expressions), face_model=face_model,
                               pixel_samples=pixel_samples,
-                              camera=camera_effects.from_config({"camera": camera}))
-        read = lambda q: cv2.imread(str(tmp / "actors" / "actor1" / q), cv2.IMREAD_GRAYSCALE)
-        images = {"neutral_left": read("neutral/left.png"), "neutral_right": read("neutral/right.png")}
-        for e in expressions:
-            images[f"{e}_left"], images[f"{e}_right"] = read(f"{e}/take1/left.png"), read(f"{e}/take1/right.png")
+                              camera=camera_effects.from_config({"camera": camera}), frames=frames)
+        actor = tmp / "actors" / "actor1"
+        images = {}
+        for view, name in [("neutral", "neutral")] + [(f"{e}/take1", e) for e in expressions]:
+            images[f"{name}_left"], images[f"{name}_right"] = map(calibrate.read_grey,
+                                                                  reconstruct.view_images(actor / view))
         rig = accuracy.truth_rig(tmp / "truth.h5")
         if boards:
             folder = tmp / "calibration"

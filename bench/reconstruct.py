@@ -1,7 +1,7 @@
 """Accuracy and time of the neutral reconstruction against the phantom's true surface.
 
     python bench/reconstruct.py [--size 1280x1024] [--step 8] [--radius 6 10 15] [--affine] [--face ict] [--pixel-samples 2]
-                                [--calibrated 15] [--camera realistic]
+                                [--calibrated 15] [--camera realistic] [--frames N]
 
 Prints, per subset radius: wall time, valid points on the inner skin and their distance to the true surface (RMS,
 median, mean: the mean shows a bias), with the second-order shape function unless --affine; and the coverage: the
@@ -15,6 +15,8 @@ N ChArUco views of the session, as the workflow's calibrate rule does; on the re
 after the rigid motion that best fits the points to the true mesh (accuracy.aligned_distance): the shape's error
 apart from the calibrated frame's pose error. --camera realistic: every image, the boards' too, as the realistic
 camera records it (camera_effects.REALISTIC), so that with --calibrated the calibration carries that camera's error.
+--frames N: every view of the face (not the boards) a burst of N frames, each with its own noise, read as their
+mean (phantom frames).
 """
 
 import argparse
@@ -40,7 +42,7 @@ def main():
     args = p.parse_args()
     size = tuple(int(v) for v in args.size.split("x"))
     images, rig, face_R, face_t, truth = session(size, (), face_model=args.face, pixel_samples=args.pixel_samples,
-                                                 boards=args.calibrated, camera=args.camera)
+                                                 boards=args.calibrated, camera=args.camera, frames=args.frames)
     shape = truth["shape"]
     left, right = images["neutral_left"], images["neutral_right"]
     # The baseline: OpenCV's SGBM alone (its disparity at the grid points, triangulated), on the same points.

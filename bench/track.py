@@ -1,14 +1,14 @@
 """Accuracy and time of tracking takes against the phantom's true displacement, per expression.
 
     python bench/track.py [--size 1280x1024] [--step 8] [--radius 8] [--face ict] [--pixel-samples 2] [--calibrated 15]
-                          [--camera realistic] [--expressions smile ...]
+                          [--camera realistic] [--frames N] [--expressions smile ...]
 
 Per expression (one take of actor 1, the true rig): tracking time; the displacement error at the tracked points
 (RMS, median, max, how many above 0.3 mm); and the coverage: of the neutral's grid points on skin that both cameras
 see, the share tracked validly in the take, and (real face) the share of those whose skin both cameras still see in
 the take (a blink covers the eye, a jaw drop hides and stretches the lips: what the take itself lets one measure);
 the shares the opening test (reconstruct.across_opening) and the median test (reconstruct.displacement_outliers) masked; then where the errors are (by view angle, accuracy.view_angles; away from the borders).
---face procedural: the analytic face and its smooth fields (smile only by default). --calibrated and --camera as in
+--face procedural: the analytic face and its smooth fields (smile only by default). --calibrated, --camera and --frames as in
 bench/reconstruct.py.
 """
 
@@ -35,7 +35,7 @@ def main():
     size = tuple(int(v) for v in args.size.split("x"))
     names = args.expressions or (list(ict_face.EXPRESSIONS) if args.face == "ict" else ["smile"])
     images, rig, face_R, face_t, truth = session(size, names, face_model=args.face, pixel_samples=args.pixel_samples,
-                                                 boards=args.calibrated, camera=args.camera)
+                                                 boards=args.calibrated, camera=args.camera, frames=args.frames)
     rec = reconstruct.reconstruct(rig, images["neutral_left"], images["neutral_right"], step=args.step,
                                   radius=args.radius, shift=args.moved_subsets, truncate=not args.whole_subsets)
     visible = accuracy.visible_skin(rig, face_R, face_t, truth["shape"], rec.pixels_left)

@@ -128,33 +128,39 @@ def test_a_textureless_pair_and_a_backward_working_volume_are_refused(measured, 
 
 
 @pytest.mark.slow
-def test_a_realistic_camera_tracks_within_five_points_of_clean_images(tmp_path):
+def test_a_realistic_camera_tracks_within_five_points_of_clean_images_and_a_burst_within_one_and_a_half_times(tmp_path):
     """The issue's camera options (vignetting, gamma, contrast 0.7, lens blur, 3 more grey levels of noise, JPEG
     85) on seed 1's rig at 640 x 512: noise and low contrast slow IC-GN down, and a take whose slow matches got no
     more than the neutral's first 12 quadratic iterations lost 8.7 points of its tracked share (docs/benchmarks.md,
     "Camera options"). Tracked share within 5 points of the clean images', displacement error within what the
-    matches' uncertainty allows (bench/rigs.py --camera-effects prints both)."""
+    matches' uncertainty allows; with every view a burst of 32 frames (averaged), surface and displacement errors
+    within 1.5x of the clean images' (bench/rigs.py --camera-effects [--frames 32] prints them)."""
     import h5py
 
     from facemodes.capture import camera_effects, expressions
-    from facemodes.measure import track
+    from facemodes.measure import calibrate, track
 
     shape, result = face.actor_shape(1), {}
-    for name, camera in (("clean", None), ("realistic", camera_effects.REALISTIC)):
+    for name, camera, frames in (("clean", None, 1), ("realistic", camera_effects.REALISTIC, 1),
+                                 ("burst", camera_effects.REALISTIC, 32)):
         out = tmp_path / name
         phantom.write_dataset(out, seed=1, actors=1, takes=1, image_size=(640, 512), n_boards=0, chessboard=False,
-                              expression_names=("smile",), camera=camera, face_model="procedural")
-        read = lambda q: cv2.imread(str(out / "actors" / "actor1" / q), cv2.IMREAD_GRAYSCALE)
-        nl, nr, tl, tr = (read(q) for q in ("neutral/left.png", "neutral/right.png", "smile/take1/left.png",
-                                            "smile/take1/right.png"))
+                              expression_names=("smile",), camera=camera, face_model="procedural", frames=frames)
+        actor = out / "actors" / "actor1"
+        nl, nr, tl, tr = (calibrate.read_grey(p) for view in ("neutral", "smile/take1")
+                          for p in reconstruct.view_images(actor / view))
         rig = accuracy.truth_rig(out / "truth.h5")
         with h5py.File(out / "truth.h5") as f:
             R, t = f["rig/face_R"][()], f["rig/face_t"][()]
         rec = reconstruct.reconstruct(rig, nl, nr, step=4, radius=8)
+        surface, _ = accuracy.distance_to_surface(rec.points[rec.valid], R, t, shape)
         taken = track.track(rig, rec, nl, tl, tr, radius=8)
         truth = expressions.displacement((taken.vertices[taken.valid] - t) @ R, "smile", shape, actor_seed=1, take=0)
         error = np.linalg.norm(taken.displacement[taken.valid] - truth @ R.T, axis=1)
-        result[name] = taken.valid.sum() / rec.valid.sum(), np.sqrt(np.mean(error**2))
-    (clean, clean_rms), (realistic, realistic_rms) = result["clean"], result["realistic"]
+        result[name] = (taken.valid.sum() / rec.valid.sum(), np.sqrt(np.mean(error**2)),
+                        np.sqrt(np.mean(surface**2)))
+    (clean, clean_rms, clean_surface), (realistic, realistic_rms, _) = result["clean"], result["realistic"]
     assert clean > 0.93 and realistic >= clean - 0.05, result
     assert clean_rms < 0.05 and realistic_rms < 0.25, result
+    burst, burst_rms, burst_surface = result["burst"]
+    assert burst >= clean - 0.05 and burst_rms <= 1.5 * clean_rms and burst_surface <= 1.5 * clean_surface, result
