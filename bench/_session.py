@@ -20,7 +20,7 @@ def add_session_options(p) -> None:
     p.add_argument("--camera", choices=["realistic"], default=None,
                    help="every image, the boards' too, as the realistic camera records it (camera_effects.REALISTIC)")
     p.add_argument("--frames", type=int, default=1,
-                   help="every view of the face as a burst of this many frames (phantom frames), averaged when read")
+                   help="every image, the boards' too, a burst of this many frames (phantom frames), averaged when read")
     p.add_argument("--moved-subsets", action="store_true",
                    help="points at the skin's edge matched with subsets moved onto it (reconstruct shift=True)")
     p.add_argument("--whole-subsets", action="store_true",
@@ -44,7 +44,7 @@ def session(size, expressions, face_model="ict", seed=0, pixel_samples=phantom.P
     (phantom.write_dataset). boards: when > 0, the rig is calibrated (OpenCV) from that many ChArUco views of the
     session, as the workflow's calibrate rule does, instead of the true one. camera: a preset of the configuration's
     phantom.camera ("realistic") applied to every image, the boards' included, or None (clean images). frames: every
-    view of the face a burst of that many frames (phantom.write_dataset), read as their mean."""
+    image, the boards' included, a burst of that many frames (phantom.write_dataset), read as their mean."""
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         phantom.write_dataset(tmp, seed=seed, actors=1, takes=1, image_size=size, n_boards=boards or 3,

@@ -115,9 +115,15 @@ def real(args):
         f"{k} numbers {100 * e:.1f} %" for k, e in zip(counts, reach)))
     # The coding issue's own counts: whole eigenfunctions, 17 and 67 per component, on its combinations.
     combo = np.array([e in facekit.COMBINATIONS for e in expr])
-    issue = np.median(model_fit.errors_by_order(big, big_m, d[combo], valid[combo], areas, [51, 201])[0], axis=0)
+    per_take = model_fit.errors_by_order(big, big_m, d[combo], valid[combo], areas, [51, 201])[0]
+    issue = np.median(per_take, axis=0)
     print(f"Laplace-Beltrami reference on the {combo.sum()} combination takes alone, 17 and 67 eigenfunctions per "
           f"component: 51 numbers {100 * issue[0]:.1f} %, 201 numbers {100 * issue[1]:.1f} %")
+    # A median over 8 combinations depends on which shapes make each one: say how far apart they are.
+    names = np.array(expr)[combo]
+    print("  per combination (median over its takes), 51 / 201 numbers: " + ", ".join(
+        f"{c} {100 * np.median(per_take[names == c, 0]):.1f} / {100 * np.median(per_take[names == c, 1]):.1f} %"
+        for c in facekit.COMBINATIONS))
     if args.reach:
         b = fem.build_modal_basis(v, f, base, n_modes=max(counts), solver="scipy")
         reach = np.median(model_fit.errors_by_order(b.shapes, b.mass_translational, d, valid, areas, counts)[0],

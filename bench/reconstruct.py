@@ -15,8 +15,8 @@ N ChArUco views of the session, as the workflow's calibrate rule does; on the re
 after the rigid motion that best fits the points to the true mesh (accuracy.aligned_distance): the shape's error
 apart from the calibrated frame's pose error. --camera realistic: every image, the boards' too, as the realistic
 camera records it (camera_effects.REALISTIC), so that with --calibrated the calibration carries that camera's error.
---frames N: every view of the face (not the boards) a burst of N frames, each with its own noise, read as their
-mean (phantom frames).
+--frames N: every image, the boards' too, a burst of N frames, each with its own noise, read as their mean
+(phantom frames).
 """
 
 import argparse

@@ -17,9 +17,9 @@ untextured region in the rectified left image (reconstruct.wide_untextured: the 
 two are compared where they lie.
 The true rig is used, so that calibration error stays out. --camera-effects measures every seed twice, with clean images and with the
 realistic camera options (camera_effects.REALISTIC: vignetting, gamma, contrast 0.7, lens blur 0.7 px, 3 more
-grey levels of noise, JPEG 85), and prints the ratios; with --frames N the realistic camera's views are bursts of N
-frames (a held pose, each frame with its own noise; phantom frames), averaged when read, while the clean images stay
-single frames.
+grey levels of noise, JPEG 85), and prints the ratios; with --frames N the realistic camera's images are bursts of
+N frames (a held pose, each frame with its own noise; phantom frames), averaged when read, while the clean images
+stay single frames.
 """
 
 import argparse
@@ -125,7 +125,7 @@ def main():
     p.add_argument("--radius", type=int, default=None, help="subset radius, px (default 8 at 640 px, else 10)")
     p.add_argument("--camera-effects", action="store_true", help="each seed clean and with realistic camera options")
     p.add_argument("--frames", type=int, default=1,
-                   help="with --camera-effects: the realistic camera's views as bursts of this many frames, averaged")
+                   help="with --camera-effects: the realistic camera's images as bursts of this many frames, averaged")
     p.add_argument("--moved-subsets", action="store_true",
                    help="points at the skin's edge matched with subsets moved onto it (reconstruct shift=True)")
     p.add_argument("--whole-subsets", action="store_true",
@@ -146,7 +146,7 @@ def main():
         if args.camera_effects:
             real = measure(seed, size, step, radius, camera_effects.REALISTIC, args.moved_subsets,
                            not args.whole_subsets, args.frames)
-            burst = f", {args.frames} frames averaged per view" if args.frames > 1 else ""
+            burst = f", {args.frames} frames averaged per image" if args.frames > 1 else ""
             print(f"  realistic camera{burst}: {line(real)}", flush=True)
             print(f"  ratios: surface RMS {real['surface_rms'] / clean['surface_rms']:.2f}x, displacement RMS "
                   f"{real['disp_rms'] / clean['disp_rms']:.2f}x; valid fraction {real['coverage'] - clean['coverage']:+.1f} "

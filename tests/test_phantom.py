@@ -378,7 +378,7 @@ def test_a_burst_of_frames_differs_by_its_noise_alone_and_its_mean_has_less():
                           phantom.finish(clean, np.random.default_rng(1), 3.0))
 
 
-def test_frames_write_each_view_as_a_multi_page_tiff_that_measurement_averages(tmp_path, capsys):
+def test_frames_write_each_image_as_a_multi_page_tiff_that_measurement_averages(tmp_path, capsys):
     from facemodes.cli import main
     from facemodes.measure import calibrate, reconstruct
 
@@ -386,7 +386,8 @@ def test_frames_write_each_view_as_a_multi_page_tiff_that_measurement_averages(t
                  "--face", "procedural", "--frames", "3"]) == 0
     actor = tmp_path / "s" / "actors" / "actor1"
     left, right = reconstruct.view_images(actor / "smile" / "take1")
-    assert (left.name, right.name) == ("left.tif", "right.tif") and not list(actor.rglob("*.png"))
+    assert (left.name, right.name) == ("left.tif", "right.tif") and not list((tmp_path / "s").rglob("*.png"))
+    assert [p.name for p in calibrate.image_pairs(tmp_path / "s" / "calibration")[0][1:]] == ["01.tif", "01.tif"]
     ok, pages = cv2.imreadmulti(str(left), flags=cv2.IMREAD_UNCHANGED)
     assert ok and len(pages) == 3 and pages[0].shape == (256, 320)
     # The frames are one view: they differ by two frames' noise (1 grey level each, 8-bit rounded), no more.

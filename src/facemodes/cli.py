@@ -464,7 +464,7 @@ def parser() -> argparse.ArgumentParser:
     _setting(s, "--size", key="phantom.image_size", type=_size, metavar="WxH", help="image size, px")
     _setting(s, "--noise", key="phantom.noise", type=float, help="sensor noise, grey levels (standard deviation)")
     _setting(s, "--frames", key="phantom.frames", type=int,
-             help="frames per view of the face, each with its own noise (more than 1: multi-page TIFF, averaged)")
+             help="frames per image, each with its own noise (more than 1: multi-page TIFF, averaged when read)")
     _setting(s, "--camera", key="phantom.camera", choices=["realistic"], default="none",
              help="camera options preset: realistic = vignetting 0.3, gamma 2.2, contrast 0.7, lens blur 0.7 px, 3 "
                   "more grey levels of noise, JPEG 85; the options below given on the command line override it, at "

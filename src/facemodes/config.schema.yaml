@@ -95,7 +95,7 @@ properties:
         maximum: 20
         default: 0.0
       frames:
-        description: frames per view of the face (a burst of a held pose, each frame with its own sensor noise); more than 1 writes each view as a multi-page TIFF, which measurement averages
+        description: frames per image, boards' and face's (a burst of a still scene, each frame with its own sensor noise); more than 1 writes each image as a multi-page TIFF, which measurement averages
         type: integer
         minimum: 1
         maximum: 1000

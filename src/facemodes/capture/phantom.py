@@ -339,7 +339,7 @@ def render_face(rig: Rig, camera: Camera, grid: SurfaceGrid, albedo: np.ndarray,
 
 
 def render_board(rig: Rig, camera: Camera, board_image: np.ndarray, board_px_per_mm: float, R_b, t_b, rays=None,
-                 rng=None, noise: float = 1.0, margin_mm: float = 0.0) -> np.ndarray:
+                 rng=None, noise: float = 1.0, margin_mm: float = 0.0, frames: int = 1) -> np.ndarray:
     """A calibration board (its image, plane z = 0 in board coordinates, with a white margin of `margin_mm`
     around the pattern) at pose X_left = R_b X_b + t_b."""
     rays = camera.rays(rig.image_size) if rays is None else rays
@@ -353,7 +353,7 @@ def render_board(rig: Rig, camera: Camera, board_image: np.ndarray, board_px_per
     white = cv2.remap(board_image.astype(np.float32) / 255.0, mx, my, cv2.INTER_LINEAR,
                       borderMode=cv2.BORDER_CONSTANT, borderValue=-1.0)
     image = np.where(white >= 0, 0.1 + 0.8 * white, 0.3) * np.where(t > 0, 1.0, 0.0)
-    return finish(image, rng or np.random.default_rng(0), noise)
+    return finish(image, rng or np.random.default_rng(0), noise, frames=frames)
 
 
 # ---------------------------------------------------------------- the real face: a triangle mesh
@@ -630,8 +630,8 @@ def write_dataset(out, seed=default("phantom.seed"), actors=2, takes=default("ph
     camera_effects.CameraEffects (vignetting, gamma, contrast, lens blur, noise, JPEG; off by default) applied to
     every image. pixel_samples: the real face's texture averaged over pixel_samples^2 points of every pixel (1: at
     its centre alone, as the phantom rendered it until this option: docs/benchmarks.md compares them). frames: the
-    frames of every view of the face (the neutral's and each take's), each with its own sensor noise and camera
-    effects; more than 1 writes each view as a multi-page TIFF (left.tif, right.tif) that measurement averages."""
+    frames of every image (a board view, the neutral's, each take's), each with its own sensor noise and camera
+    effects; more than 1 writes each as a multi-page TIFF (left.tif, 01.tif, ...) that measurement averages."""
     if face_model not in ("ict", "procedural"):
         raise ValueError(f"phantom face must be ict or procedural, not {face_model!r}")
     for name in expression_names:  # refuse an unknown expression before writing anything
@@ -648,7 +648,7 @@ def write_dataset(out, seed=default("phantom.seed"), actors=2, takes=default("ph
     shoot = lambda image, path: apply(image, camera, seed, path.relative_to(out).as_posix())
 
     def write_view(image, path):
-        """One view of the face: PATH (PNG), or its frames (frames, h, w) as PATH with .tif, one page each."""
+        """One image: PATH (PNG), or its frames (frames, h, w) as PATH with .tif, one page each."""
         if image.ndim == 2:
             _write_png(path, shoot(image, path))
             path.with_suffix(".tif").unlink(missing_ok=True)  # a burst left from an earlier session's run
@@ -665,7 +665,7 @@ def write_dataset(out, seed=default("phantom.seed"), actors=2, takes=default("ph
     if not (np.isfinite(noise) and noise >= 0):
         raise ValueError(f"noise: a finite number of grey levels >= 0, not {noise!r}")
     if not (isinstance(frames, (int, np.integer)) and 1 <= frames <= 1000):
-        raise ValueError(f"frames: a whole number of frames per view, 1 to 1000, not {frames!r}")
+        raise ValueError(f"frames: a whole number of frames per image, 1 to 1000, not {frames!r}")
     image_size = (int(image_size[0]), int(image_size[1]))  # width, height: any pair (the config holds a list)
     rig = make_rig(seed, image_size)
     # Every board's poses before anything is written: a size too small for them is refused with no file made.
@@ -721,8 +721,9 @@ def write_dataset(out, seed=default("phantom.seed"), actors=2, takes=default("ph
             g["t"] = np.array([p[1] for p in poses])
             for i, (R_b, t_b) in enumerate(poses):
                 for side, cam in cams.items():
-                    image = render_board(rig, cam, texture, ppm, R_b, t_b, rays[side], rng, noise, board.margin_mm)
-                    _write_png(out / folder / side / f"{i + 1:02d}.png", shoot(image, out / folder / side / f"{i + 1:02d}.png"))
+                    image = render_board(rig, cam, texture, ppm, R_b, t_b, rays[side], rng, noise, board.margin_mm,
+                                         frames)
+                    write_view(image, out / folder / side / f"{i + 1:02d}.png")
                     g[f"corners_px/{side}/{i + 1:02d}"] = cam.project(board.corners_mm() @ R_b.T + t_b)
                 bar.update()
             say(f"{folder}: {len(poses)} board poses")
