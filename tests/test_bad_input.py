@@ -23,10 +23,9 @@ from facemodes.io import atomic
 from facemodes.measure import calibrate
 from facemodes.cli import main, parser
 from facemodes.io.displacements import Displacements, write_displacements
-from facemodes.io.neutral import MeasurementError
 from facemodes.io.mesh import structured_plate
 from facemodes.io.modes import write_modes
-from facemodes.io.neutral import read_neutral
+from facemodes.io.neutral import MeasurementError, read_neutral
 
 
 def run(capsys, *argv):

@@ -133,7 +133,7 @@ def test_a_realistic_camera_tracks_within_five_points_of_clean_images_and_a_burs
     85) on seed 1's rig at 640 x 512: noise and low contrast slow IC-GN down, and a take whose slow matches got no
     more than the neutral's first 12 quadratic iterations lost 8.7 points of its tracked share (docs/benchmarks.md,
     "Camera options"). Tracked share within 5 points of the clean images', displacement error within what the
-    matches' uncertainty allows; with every view a burst of 32 frames (averaged), surface and displacement errors
+    matches' uncertainty allows; with every image a burst of 32 frames (averaged), surface and displacement errors
     within 1.5x of the clean images' (bench/rigs.py --camera-effects [--frames 32] prints them)."""
     import h5py
 
