@@ -684,3 +684,26 @@ def test_a_burst_whose_frames_do_not_match_is_named(tmp_path):
     cv2.imwritemulti(str(tmp_path / "left.tif"), [np.zeros((64, 80), np.uint8), np.zeros((64, 96), np.uint8)])
     with pytest.raises(calibrate.CalibrationError, match=r"left.tif: frame 2 is 96x64 px uint8, frame 1 80x64"):
         calibrate.read_grey(tmp_path / "left.tif")
+
+
+def test_a_dataset_take_with_two_left_images_is_refused_by_the_workflow(tmp_path):
+    """A stale left.png beside a new left.tif (a burst): either could be the take, so the workflow names the
+    folder instead of measuring one of them (a dry run, nothing made)."""
+    root = Path(__file__).resolve().parents[1]
+    for view in ("neutral", "smile/take1"):
+        folder = tmp_path / "d" / "actors" / "ann" / view
+        folder.mkdir(parents=True)
+        for name in ("left.png", "right.png"):
+            (folder / name).touch()
+    (tmp_path / "d" / "actors" / "ann" / "smile" / "take1" / "left.tif").touch()
+    (tmp_path / "d" / "calibration").mkdir()
+    (tmp_path / "c.yaml").write_text(f"dataset: {tmp_path / 'd'}\n")
+    run = subprocess.run([str(Path(sys.executable).parent / "snakemake"), "-n", "--cores", "1", "-s",
+                          str(root / "Snakefile"), "-d", str(tmp_path / "run"), "--configfile",
+                          str(tmp_path / "c.yaml")], capture_output=True, text=True)
+    assert run.returncode != 0
+    assert f"{tmp_path / 'd' / 'actors' / 'ann' / 'smile' / 'take1'}: more than one left image (left.png, left.tif)" \
+        in run.stdout + run.stderr, run.stdout + run.stderr
+    (tmp_path / "d" / "actors" / "ann" / "smile" / "take1" / "left.png").unlink()
+    run = subprocess.run(run.args, capture_output=True, text=True)
+    assert run.returncode == 0 and "take1/left.tif" in run.stdout + run.stderr, run.stdout + run.stderr

@@ -39,11 +39,21 @@ def _sheet(path, dataset):
     return rows
 
 
+def _one_image(folder, side):
+    """The folder's only image of a side (any suffix), or None; two (a stale left.png beside a new left.tif) are
+    an error, since either could be the take."""
+    found = sorted(glob.glob(os.path.join(folder, f"{side}.*")))
+    if len(found) > 1:
+        names = ", ".join(os.path.basename(p) for p in found)
+        raise ValueError(f"{folder}: more than one {side} image ({names}): keep one")
+    return found[0] if found else None
+
+
 def _right_of(left):
     """The right image beside a left one (any image suffix); a missing one is reported when it is read."""
     folder = os.path.dirname(left)
-    right = glob.glob(os.path.join(folder, "right.*"))
-    return right[0] if right else os.path.join(folder, "right.png")
+    _one_image(folder, "left")
+    return _one_image(folder, "right") or os.path.join(folder, "right.png")
 
 
 def _discovered(dataset):
