@@ -49,11 +49,15 @@ def _one_image(folder, side):
     return found[0] if found else None
 
 
-def _right_of(left):
-    """The right image beside a left one (any image suffix); a missing one is reported when it is read."""
+def _view(left):
+    """A found left image's view: its left and right images (any suffix), each the only one of its side; a
+    missing right one is reported when it is read."""
     folder = os.path.dirname(left)
     _one_image(folder, "left")
-    return _one_image(folder, "right") or os.path.join(folder, "right.png")
+    return dict(
+        left=left,
+        right=_one_image(folder, "right") or os.path.join(folder, "right.png"),
+    )
 
 
 def _discovered(dataset):
@@ -68,8 +72,7 @@ def _discovered(dataset):
                 actor=actor,
                 expression=expression,
                 take=take,
-                left=left,
-                right=_right_of(left),
+                **_view(left),
             )
         )
     for left in sorted(
@@ -81,8 +84,7 @@ def _discovered(dataset):
                 actor=actor,
                 expression="neutral",
                 take="",
-                left=left,
-                right=_right_of(left),
+                **_view(left),
             )
         )
     return rows
