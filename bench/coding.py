@@ -8,6 +8,9 @@
                                             # real expression shapes (ICT-FaceKit, ../shared/data), area norm
     python bench/coding.py --real --stiffness-map [--map-exponents 0.5 ...]
                                             # E mapped from the actor's other expressions, cross-validated
+    python bench/coding.py --real --softening 0.95 0.98 ... [--subspace-modes 600]
+                                            # the shell softened along the actor's other expressions (fem.soften),
+                                            # each expression held out with every kit shape it is made of
 
 Prints, per actor: the relative reconstruction error (mass norm) with k natural modes and with k semantic modes
 (in-sample, and held out: each take coded with the means of the other takes), the error of the natural modes on
@@ -86,6 +89,8 @@ def real(args):
     base = config.load()
     if args.stiffness_map:
         return stiffness_map_held_out(args, v, f, d, valid, expr, areas, ks, base)
+    if args.softening:
+        return softened_held_out(args, kit, areas, ks, base)
     models = {"old default (1 mm, upper 3 mm, clamped)": model_fit.apply_fragment(base, OLD_DEFAULT),
               f"package default ({describe(base)})": base}
     for path in args.model or []:
@@ -191,6 +196,34 @@ def stiffness_map_held_out(args, v, f, d, valid, expr, areas, ks, base):
         print(f"  {label:44s}" + " ".join(f"{100 * np.median(e[:, j]):6.1f}" for j in range(len(ks))))
 
 
+def softened_held_out(args, kit, areas, ks, base):
+    """The package default softened along the actor's other expressions (fem.soften), each expression coded by the
+    model that the fields sharing none of its kit shapes made (facekit.unseen_by), beside the package default and
+    the reference on the same fields."""
+    from facemodes.surface import facekit
+
+    v, f, d, valid, expr = kit.vertices, kit.faces, kit.displacement, kit.valid, kit.expressions
+    started = time.perf_counter()
+    natural = fem.build_modal_basis(v, f, base, n_modes=args.subspace_modes, solver="scipy")
+    K, M = fem.assemble_from_config(v, f, base)
+    held = model_fit.softened_held_out(natural, K, M, d, valid, expr, lambda e: facekit.unseen_by(expr, e),
+                                       args.softening, ks, held=fem.held_dofs(v, f, base))
+    print(f"{len(set(expr))} expressions held out in turn, {time.perf_counter() - started:.0f} s")
+    lb, lb_m = model_fit.laplace_beltrami_basis(v, f, max(ks), "dirichlet")
+    rows = {"package default": model_fit.errors_by_order(natural.shapes[: max(ks)], natural.mass_translational, d,
+                                                         valid, areas, ks)[0],
+            "Laplace-Beltrami reference": model_fit.errors_by_order(lb, lb_m, d, valid, areas, ks)[0]}
+    rows.update({f"default softened, s = {s:g}": e for s, e in held.items()})
+    combo = np.array([e in facekit.COMBINATIONS for e in expr])
+    print(f"the package default softened along the other expressions' fields ({args.subspace_modes} natural "
+          f"modes and the fields sharing no kit shape with the one held out), median relative error, area norm (%), "
+          f"all {len(d)} fields held out (and, in brackets, the {combo.sum()} combination takes alone):")
+    print("  " + " " * 36 + " ".join(f"{k:>13d}" for k in ks))
+    for label, e in rows.items():
+        print(f"  {label:36s}" + " ".join(f"{100 * np.median(e[:, j]):6.1f} ({100 * np.median(e[combo, j]):4.1f})"
+                                          for j in range(len(ks))))
+
+
 PHANTOM_SEED = 0  # the phantom's default seed (config phantom.seed): actors 1, 2, ... as `facemodes phantom` makes them
 
 
@@ -255,6 +288,9 @@ def main():
     p.add_argument("--folds", type=int, default=5, help="--stiffness-map: groups of expressions")
     p.add_argument("--map-k", type=int, default=50, help="--stiffness-map: the residual's mode count")
     p.add_argument("--map-exponents", type=float, nargs="*", default=[0.5], help="--stiffness-map: exponents")
+    p.add_argument("--softening", type=float, nargs="*",
+                   help="--real: only the shell softened along the other expressions (fem.soften), these s")
+    p.add_argument("--subspace-modes", type=int, default=600, help="--softening: natural modes in its space")
     p.add_argument("--reference", action="store_true", help="also the Laplace-Beltrami eigenfunction basis")
     p.add_argument("--flat", action="store_true", help="the control case: a flat plate of the face's outline, "
                    "uniform thickness, only the fields' components normal to it")

@@ -412,3 +412,89 @@ def test_the_fit_keeps_a_stiffness_map_only_when_held_out_expressions_gain(tmp_p
     plain = model_fit.fit_model(v, f, fields, valid, names, config.load(), ks=(5, 10), n_modes=10,
                                 boundaries=("clamped",), max_evaluations=2, map_exponents=())
     assert plain.fragment["material"]["stiffness_map"] is None and plain.stiffness_map == {}
+
+
+def _softening_case():
+    """A curved clamped plate, its natural modes, the DOFs its border holds and five independent fields, zero on
+    the border, mostly in-plane (which a plate's first modes code badly)."""
+    v, f = structured_plate(100.0, 60.0, 14, 9)
+    v[:, 2] = 3e-3 * (v[:, 0] - 50) ** 2
+    cfg = config.validate({"thickness": {"default_mm": 2.0, "upper_mm": None}, "modes": {"boundary": "clamped"}})
+    natural = fem.build_modal_basis(v, f, cfg, n_modes=60, solver="scipy")
+    K, M = fem.assemble_from_config(v, f, cfg)
+    x, y = (v[:, 0] - 50) / 50, (v[:, 1] - 30) / 30
+    bubble = (1 - x**2) * (1 - y**2)
+    fields = np.stack([bubble[:, None] * np.stack([np.sin(a * x), np.cos(b * y) * x, 0.2 * x * y**a], axis=1)
+                       for a, b in [(1, 2), (2, 1), (3, 3), (4, 2), (2, 4)]])
+    return v, f, natural, K, M, fields, fem.held_dofs(v, f, cfg)
+
+
+def test_no_softening_gives_the_natural_modes_back():
+    v, f, natural, K, M, fields, held = _softening_case()
+    (same,) = fem.soften(natural, K, M, fields, [0.0], 20, held)
+    assert np.allclose(same.frequency_hz, natural.frequency_hz[:20], rtol=1e-6)
+    # The same modes, up to sign: each one's mass product with its natural twin is +-1.
+    Mt = natural.mass_translational
+    overlap = np.einsum("ki,ki->k", same.shapes.reshape(20, -1), (Mt @ natural.shapes[:20].reshape(20, -1).T).T)
+    assert np.allclose(np.abs(overlap), 1.0, atol=1e-5)
+    assert same.provenance["softening"] == 0.0 and same.provenance["softened_deformations"] == 5
+
+
+def test_softened_modes_are_mass_orthonormal_and_code_the_deformations_they_were_softened_along():
+    v, f, natural, K, M, fields, held = _softening_case()
+    areas = model_fit.vertex_areas(v, f)
+    valid = np.ones(fields.shape[:2], bool)
+    plain, soft, limp = fem.soften(natural, K, M, fields, [0.0, 0.99, 1.0], 20, held)
+    for b in (soft, limp):
+        Q = np.concatenate([b.shapes, b.rotations], axis=2).reshape(20, -1)
+        assert np.abs(Q @ M @ Q.T - np.eye(20)).max() < 1e-8
+        assert np.all(np.diff(b.frequency_hz) >= -1e-9)
+    # s = 1: the deformations' span costs nothing, five mechanisms at 0 Hz that code each of them exactly.
+    assert np.all(limp.frequency_hz[:5] < 1e-6 * limp.frequency_hz[5])
+    exact = model_fit.errors_by_order(limp.shapes, limp.mass_translational, fields, valid, areas, [5])[0]
+    assert exact.max() < 1e-8
+    # Softer along them, the first modes code them better than the natural modes do; the frequencies only fall.
+    before = model_fit.errors_by_order(plain.shapes, plain.mass_translational, fields, valid, areas, [10])[0]
+    after = model_fit.errors_by_order(soft.shapes, soft.mass_translational, fields, valid, areas, [10])[0]
+    assert np.all(after < 0.5 * before)
+    assert np.all(soft.frequency_hz <= plain.frequency_hz * (1 + 1e-9))
+
+
+def test_softening_outside_zero_to_one_and_modes_without_rotations_are_refused():
+    v, f, natural, K, M, fields, held = _softening_case()
+    with pytest.raises(ValueError, match=r"softening must be within \[0, 1\], not 1.5"):
+        fem.soften(natural, K, M, fields, [1.5], 10)
+    natural.rotations = None
+    with pytest.raises(ValueError, match="rotations"):
+        fem.soften(natural, K, M, fields, [0.5], 10)
+
+
+def test_an_expression_held_out_leaves_out_every_kit_shape_it_is_made_of():
+    from facemodes.surface import facekit
+
+    names = ["smile", "smile", "mouthSmile_L", "cheekSquint_R", "jawOpen", "surprise", "eyeBlink_L"]
+    assert facekit.unseen_by(names, "smile").tolist() == [False, False, False, False, True, True, True]
+    assert facekit.unseen_by(names, "jawOpen").tolist() == [True, True, True, True, False, False, True]
+    assert facekit.unseen_by(names, "eyeBlink_L").tolist() == [True] * 6 + [False]
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not KIT.is_file(), reason="ICT-FaceKit data absent (../shared/data)")
+def test_the_softened_default_codes_unseen_real_expressions_better_than_the_reference():
+    """The kit's combinations, each coded by the package default softened (s = 0.98) along the fields that share
+    none of its shapes: below the Laplace-Beltrami reference from 20 to 200 numbers (median, area norm)."""
+    from facemodes.surface import facekit
+
+    kit = facekit.fe_fields(KIT, target_nodes=3000, takes=3)
+    v, f, d, valid, expr = kit.vertices, kit.faces, kit.displacement, kit.valid, kit.expressions
+    cfg = config.load()
+    natural = fem.build_modal_basis(v, f, cfg, n_modes=600, solver="scipy")
+    K, M = fem.assemble_from_config(v, f, cfg)
+    ks = [20, 50, 100, 200]
+    combo = np.array([e in facekit.COMBINATIONS for e in expr])
+    held = model_fit.softened_held_out(natural, K, M, d, valid, expr, lambda e: facekit.unseen_by(expr, e), [0.98],
+                                       ks, only=facekit.COMBINATIONS, held=fem.held_dofs(v, f, cfg))[0.98]
+    areas = model_fit.vertex_areas(v, f)
+    lb, lb_m = model_fit.laplace_beltrami_basis(v, f, max(ks), "dirichlet")
+    reference = model_fit.errors_by_order(lb, lb_m, d[combo], valid[combo], areas, ks)[0]
+    assert np.all(np.median(held[combo], axis=0) < np.median(reference, axis=0))

@@ -229,6 +229,24 @@ def stiffness_map_held_out(vertices, faces, fields, valid, groups, config, basis
     return held
 
 
+def softened_held_out(natural, K, M, fields, valid, expressions, training, softenings, ks, only=None, held=None):
+    """Relative area-norm error {softening: (takes, len(ks))} by mode order of each take coded by the shell softened
+    along the actor's fields that `training(expression)` (a mask over the takes) allows, for every expression in
+    turn, or those in `only` (the other rows stay 0); fem.soften on the natural basis `natural` of the model with
+    stiffness K and mass M, its border holding the DOFs `held`."""
+    areas = vertex_areas(natural.vertices, natural.faces)
+    fields, valid = np.asarray(fields, float), np.asarray(valid, bool)
+    names = np.array(expressions)
+    held = {s: np.zeros((len(fields), len(ks))) for s in softenings}
+    for e in sorted(set(expressions) if only is None else set(only)):
+        train, test = np.asarray(training(e), bool) & (names != e), names == e
+        learned = np.where(valid[train][..., None], fields[train], 0.0)
+        for s, basis in zip(softenings, fem.soften(natural, K, M, learned, softenings, max(ks), held)):
+            held[s][test] = errors_by_order(basis.shapes, basis.mass_translational, fields[test], valid[test], areas,
+                                            ks)[0]
+    return held
+
+
 def with_stiffness_map(config: dict, vertices, faces, factor, exponent: float | None = None) -> dict:
     """The configuration with `factor` as its material.stiffness_map (the regions stay)."""
     cfg = copy.deepcopy(config)

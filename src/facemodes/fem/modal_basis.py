@@ -483,3 +483,108 @@ def write_calculix_deck(path, vertices, faces, config: dict, n_modes: int | None
                                element=config["modes"]["calculix_element"],
                                bending_factor=config["modes"].get("bending_factor", 1.0),
                                stiffness_factor=stiffness_from_config(vertices, faces, config))
+
+
+# ---------------------------------------------------------------- a model softened along the actor's own motions
+
+
+def assemble_from_config(vertices, faces, config: dict):
+    """The configured shell's global stiffness and mass (6n x 6n, no border condition applied), as
+    build_modal_basis's scipy solver assembles them."""
+    mcfg = config["modes"]
+    return assemble(np.asarray(vertices, float), np.asarray(faces, np.int64),
+                    thickness_from_config(vertices, faces, config["thickness"]), material_from_config(config),
+                    mcfg["mass"], mcfg["drilling_factor"], mcfg["rotary_inertia"], mcfg.get("bending_factor", 1.0),
+                    stiffness_from_config(vertices, faces, config))
+
+
+def energy_minimising_rotations(K, translations, held=None) -> np.ndarray:
+    """Rotations (r, n, 3) rad that make each translation field (r, n, 3) mm cheapest in the shell's energy:
+    K_rr rot = -K_rt u, the rotations a measured field (translations only) leaves to the model; the rotation DOFs
+    in `held` (global DOF indices, e.g. a clamped border's) stay 0."""
+    import scipy.sparse.linalg as spla
+
+    t = np.asarray(translations, float)
+    n = t.shape[1]
+    tr = (6 * np.arange(n)[:, None] + np.arange(3)).ravel()
+    ro = np.setdiff1d(tr + 3, [] if held is None else held)
+    K = sp.csr_matrix(K)
+    rhs = -(K[ro][:, tr] @ t.reshape(len(t), -1).T)
+    out = np.zeros((len(t), 6 * n))
+    out[:, ro] = spla.splu(sp.csc_matrix(K[ro][:, ro])).solve(np.asarray(rhs)).T
+    return out.reshape(len(t), n, 6)[:, :, 3:]
+
+
+def soften(natural: ModalBasis, K, M, deformations, softenings, n_modes: int, held=None) -> list[ModalBasis]:
+    """The natural modes of the shell whose stiffness is lowered along the actor's own deformations, one basis
+    per softening s in [0, 1].
+
+    The face is not a passive shell: its muscles make the actor's expressions cheap. The softened model's stiffness
+    is K_s = K - s K P (P^T K P)^-1 P^T K, where P spans the deformations (translations (r, n, 3) mm, e.g. the
+    actor's other takes; with energy-minimising rotations): a motion in that span costs (1 - s) of its shell
+    energy, one K-orthogonal to it the same. Solved by Rayleigh-Ritz on the span of the natural basis (its
+    `n_modes`-or-more modes, with rotations: the scipy solver's) and P: eigenpairs of K_s, M-orthonormal, lowest
+    first. `held`: the DOFs the model's border holds (fixed_dofs); P's rotations there stay 0, but its
+    translations are the deformations', so a border node the actor moves moves (the actor's own motion is
+    admissible). With deformations the border conditions allow, s = 0 gives the natural modes back; s = 1 makes
+    the deformations' span r mechanisms at 0 Hz."""
+    softenings = [float(s) for s in np.atleast_1d(softenings)]
+    bad = [s for s in softenings if not 0.0 <= s <= 1.0]
+    if bad:
+        raise ValueError(f"softening must be within [0, 1], not {bad[0]:g}")
+    if natural.rotations is None:
+        raise ValueError("soften needs the natural modes' rotations (the scipy solver's modes)")
+    if n_modes > natural.n_modes + len(deformations):
+        raise ValueError(f"{n_modes} softened modes asked of {natural.n_modes} natural modes and "
+                         f"{len(deformations)} deformations")
+    n = len(natural.vertices)
+    tr = (6 * np.arange(n)[:, None] + np.arange(3)).ravel()
+    # The deformations' principal directions in the translational mass: independent, none of round-off size.
+    D = np.asarray(deformations, float).reshape(len(deformations), -1)
+    Mt = natural.mass_translational
+    mu, E = np.linalg.eigh(D @ (Mt @ D.T))
+    keep = mu > 1e-10 * max(mu.max(), 0.0)
+    D = (E[:, keep] / np.sqrt(mu[keep])).T @ D
+    t = D.reshape(-1, n, 3)
+    P = np.concatenate([t, energy_minimising_rotations(K, t, held)], axis=2).reshape(len(t), -1)
+    Z = np.concatenate([np.concatenate([natural.shapes, natural.rotations], axis=2).reshape(natural.n_modes, -1), P])
+    KZ = np.asarray((K @ Z.T).T)
+    # M-orthonormal coordinates of the subspace (the natural modes and P overlap).
+    mu, E = np.linalg.eigh(Z @ np.asarray(M @ Z.T))
+    keep = mu > 1e-10 * mu.max()
+    T = E[:, keep] / np.sqrt(mu[keep])
+    A = T.T @ (Z @ KZ.T) @ T
+    KP = T.T @ (Z @ KZ[natural.n_modes:].T)  # K P in the coordinates
+    G = P @ KZ[natural.n_modes:].T  # P^T K P
+    correction = KP @ np.linalg.solve(G, KP.T)
+    out = []
+    for s in softenings:
+        lam, c = np.linalg.eigh(0.5 * (A - s * correction + (A - s * correction).T))
+        x = ((T @ c[:, :n_modes]).T @ Z).reshape(n_modes, n, 6)
+        basis = ModalBasis(
+            vertices=natural.vertices, faces=natural.faces, border=natural.border, thickness=natural.thickness,
+            frequency_hz=np.sqrt(np.clip(lam[:n_modes], 0.0, None)) / (2 * np.pi), shapes=x[:, :, :3].copy(),
+            rotations=x[:, :, 3:].copy(), mass_translational=natural.mass_translational,
+            provenance={**natural.provenance, "softening": s, "softened_deformations": len(P),
+                        "softened_subspace_modes": natural.n_modes,
+                        "eigen_method": f"Rayleigh-Ritz on {natural.n_modes} natural modes and {len(P)} deformations"},
+            stiffness_factor=natural.stiffness_factor)
+        out.append(basis)
+    return out
+
+
+def softened_modal_basis(vertices, faces, config: dict, deformations, softening: float, n_modes: int | None = None,
+                         subspace_modes: int | None = None, log=None) -> ModalBasis:
+    """The configured shell softened along `deformations` (see :func:`soften`): `n_modes` modes from the
+    Rayleigh-Ritz space of `subspace_modes` natural modes (default 3 n_modes) and the deformations."""
+    n_modes = n_modes or config["modes"]["n_modes"]
+    natural = build_modal_basis(vertices, faces, config, n_modes=subspace_modes or 3 * n_modes, solver="scipy",
+                                log=log)
+    K, M = assemble_from_config(vertices, faces, config)
+    return soften(natural, K, M, deformations, [softening], n_modes, held_dofs(vertices, faces, config))[0]
+
+
+def held_dofs(vertices, faces, config: dict) -> np.ndarray:
+    """The DOFs the configured border holds (fixed_dofs of its border conditions)."""
+    border = border_vertices(faces)
+    return fixed_dofs(len(vertices), border, boundary_from_config(vertices, border, config))

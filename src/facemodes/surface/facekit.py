@@ -29,6 +29,19 @@ COMBINATIONS = {
 }
 
 
+def shapes_of(expression: str) -> set[str]:
+    """The kit's shapes an expression is made of: a combination's parts, or the single shape itself."""
+    return set(COMBINATIONS.get(expression, [expression]))
+
+
+def unseen_by(expressions, held_out: str) -> np.ndarray:
+    """The fields (by expression name) that share no kit shape with `held_out`: what a model may learn from when
+    `held_out` is an expression it did not see. Leaving out its name alone would keep the shapes it is made of
+    (a combination is a sum of single shapes the kit also has), and then it would be seen."""
+    held = shapes_of(held_out)
+    return np.array([not (shapes_of(e) & held) for e in expressions])
+
+
 @dataclass
 class KitFields:
     vertices: np.ndarray  # (n, 3) mm, the FE surface
