@@ -3,7 +3,8 @@ from facemodes.coding import model_fit
 from facemodes.io.atomic import replacing_all
 from facemodes.fem.modal_basis import build_modal_basis
 from facemodes.io.mesh import read_face_surface
-from facemodes.io.modes import write_modes, write_vtu
+from facemodes.io.displacements import read_displacements_files
+from facemodes.io.modes import mesh_sha256, write_modes, write_vtu
 from facemodes.io.provenance import provenance
 from facemodes.scripting import logged
 
@@ -14,7 +15,12 @@ with logged(snakemake.log[0]):
     if "model" in snakemake.input.keys():  # modes.fit: the actor's fitted model over the configuration
         config = model_fit.apply_fragment(config, model_fit.read_fragment(snakemake.input.model))
     vertices, faces = read_face_surface(snakemake.input.mesh, need_border=config["modes"]["boundary"] != "free")
-    basis = build_modal_basis(vertices, faces, config, log=print)
+    takes = None
+    if config["modes"]["softening"] > 0:  # softened along the actor's takes
+        d = read_displacements_files([snakemake.input.displacements], len(vertices), mesh_sha256(vertices, faces),
+                                     snakemake.input.mesh)
+        takes = d.displacement * d.valid[..., None]
+    basis = build_modal_basis(vertices, faces, config, log=print, deformations=takes)
     with replacing_all(snakemake.output.modes, snakemake.output.vtu) as (modes_tmp, vtu_tmp):  # one set
         write_modes(modes_tmp, basis, provenance(config, mesh_file=snakemake.input.mesh))
         write_vtu(vtu_tmp, basis)

@@ -126,7 +126,7 @@ def test_fitted_thickness_is_within_its_bounds_and_recorded_in_the_modes_file(tm
         e.objective for e in fit.evaluations if e.params == fit.params)
     # The fragment is a valid configuration on its own, and its thickness is what the modes file records.
     cfg = config.validate(fit.fragment)
-    basis = fem.build_modal_basis(v, f, cfg, n_modes=10, solver="scipy")
+    basis = fem.build_modal_basis(v, f, cfg, n_modes=10, solver="scipy", deformations=fields)
     write_modes(tmp_path / "m.h5", basis)
     back = read_modes(tmp_path / "m.h5")
     thick = back.thickness
@@ -135,6 +135,8 @@ def test_fitted_thickness_is_within_its_bounds_and_recorded_in_the_modes_file(tm
     assert np.isclose(back.provenance["thickness_max_mm"], thick.max())
     assert np.isclose(back.provenance["thickness_min_mm"], thick.min())
     assert back.provenance["boundary"] == fit.fragment["modes"]["boundary"]
+    # The softening the fit chose (or 0: none won with expressions held out) is what the file records.
+    assert back.provenance["softening"] == fit.fragment["modes"]["softening"] == (fit.softening["softening"] or 0.0)
 
 
 def test_laplace_beltrami_reference_is_area_orthonormal():
@@ -190,7 +192,7 @@ def test_fit_model_command_writes_a_fragment_and_a_figure(tmp_path, capsys):
     assert cfg["modes"]["boundary"] in ("clamped", "free")
     lo, hi = model_fit.PARAMETERS["thickness_mm"]
     assert lo <= cfg["thickness"]["default_mm"] <= hi
-    assert "leave-one-expression-out" in out.read_text()
+    assert "leave-one-expression-out" in out.read_text() and "# softening along the takes: " in out.read_text()
     # One expression only: nothing to leave out, a one-line error.
     write_displacements(tmp_path / "one.h5", Displacements(fields[:2], np.ones((2, len(v)), bool),
                                                           ["smile/take1", "smile/take2"]))
@@ -397,7 +399,8 @@ def test_the_fit_keeps_a_stiffness_map_only_when_held_out_expressions_gain(tmp_p
     names = [f"e{i // 2}" for i in range(8)]
     valid = np.ones(fields.shape[:2], bool)
     fit = model_fit.fit_model(v, f, fields, valid, names, config.load(), ks=(5, 10), n_modes=10,
-                              boundaries=("clamped",), max_evaluations=3, map_exponents=(0.5,), map_groups=4)
+                              boundaries=("clamped",), max_evaluations=3, map_exponents=(0.5,), map_groups=4,
+                              softenings=())
     trial = fit.stiffness_map
     assert trial["exponent"] == 0.5 and trial["groups"] == 4
     assert all(trial["held_out"][k] < trial["without"][k] for k in (5, 10))
@@ -410,7 +413,7 @@ def test_the_fit_keeps_a_stiffness_map_only_when_held_out_expressions_gain(tmp_p
     assert "# stiffness map: exponent 0.5" in (tmp_path / "m.yaml").read_text()
     # No exponent to try: no map.
     plain = model_fit.fit_model(v, f, fields, valid, names, config.load(), ks=(5, 10), n_modes=10,
-                                boundaries=("clamped",), max_evaluations=2, map_exponents=())
+                                boundaries=("clamped",), max_evaluations=2, map_exponents=(), softenings=())
     assert plain.fragment["material"]["stiffness_map"] is None and plain.stiffness_map == {}
 
 
@@ -498,3 +501,63 @@ def test_the_softened_default_codes_unseen_real_expressions_better_than_the_refe
     lb, lb_m = model_fit.laplace_beltrami_basis(v, f, max(ks), "dirichlet")
     reference = model_fit.errors_by_order(lb, lb_m, d[combo], valid[combo], areas, ks)[0]
     assert np.all(np.median(held[combo], axis=0) < np.median(reference, axis=0))
+
+
+def test_the_modes_command_softens_along_takes_and_records_it(tmp_path, capsys):
+    from facemodes import cli
+    from facemodes.io.displacements import Displacements, write_displacements
+    from facemodes.io.mesh import write_surface
+
+    shape = face.actor_shape(2)
+    v, f = face.face_mesh(400, shape)
+    names, fields = _phantom_takes(v, shape)
+    write_surface(tmp_path / "face.ply", v, f)
+    takes = [f"{e}/take{i % 2 + 1}" for i, e in enumerate(names)]
+    valid = np.ones(fields.shape[:2], bool)
+    write_displacements(tmp_path / "d.h5", Displacements(fields, valid, takes))
+    plain, soft = tmp_path / "plain.h5", tmp_path / "soft.h5"
+    assert cli.main(["modes", str(tmp_path / "face.ply"), "--out", str(plain), "--n-modes", "10"]) == 0
+    assert cli.main(["modes", str(tmp_path / "face.ply"), "--out", str(soft), "--n-modes", "10", "--softening",
+                     "0.99", "--displacements", str(tmp_path / "d.h5")]) == 0
+    a, b = read_modes(plain), read_modes(soft)
+    assert b.provenance["softening"] == 0.99 and a.provenance["softening"] == 0.0
+    assert b.provenance["softened_deformations"] == np.linalg.matrix_rank(fields.reshape(len(fields), -1))
+    # The takes it was softened along are coded better by its ten modes than by the plain shell's.
+    areas = model_fit.vertex_areas(v, f)
+    before = model_fit.errors_by_order(a.shapes, a.mass_translational, fields, valid, areas, [10])[0]
+    after = model_fit.errors_by_order(b.shapes, b.mass_translational, fields, valid, areas, [10])[0]
+    assert np.median(after) < 0.5 * np.median(before)
+    # Softening without takes, takes without softening, or with ccx: a one-line error, no file.
+    for extra, words in ((["--softening", "0.5"], "none were given"),
+                         (["--displacements", str(tmp_path / "d.h5")], "modes.softening is 0"),
+                         (["--softening", "0.5", "--solver", "calculix", "--displacements", str(tmp_path / "d.h5")],
+                          "needs the scipy solver")):
+        capsys.readouterr()
+        assert cli.main(["modes", str(tmp_path / "face.ply"), "--out", str(tmp_path / "x.h5"), *extra]) == 2
+        err = capsys.readouterr().err
+        assert words in err and len(err.strip().splitlines()) == 1
+        assert not (tmp_path / "x.h5").exists()
+    with pytest.raises(config.ConfigError, match="key modes.softening"):
+        config.validate({"modes": {"softening": 1.5}})
+
+
+def test_the_fit_softens_the_model_only_when_held_out_expressions_gain(tmp_path):
+    """The phantom's expressions share the face's motion: softened along the other expressions' takes, the model
+    codes each held-out expression better, so the fit keeps a softening, says so in the fragment, and a modes
+    file built from the fragment records it."""
+    shape = face.actor_shape(1)
+    v, f = face.face_mesh(500, shape)
+    names, fields = _phantom_takes(v, shape)
+    valid = np.ones(fields.shape[:2], bool)
+    fit = model_fit.fit_model(v, f, fields, valid, names, config.load(), ks=(10, 30), n_modes=30,
+                              boundaries=("clamped",), max_evaluations=3, map_exponents=())
+    trial = fit.softening
+    assert trial["softening"] in model_fit.SOFTENINGS
+    assert all(trial["held_out"][k] < trial["without"][k] for k in (10, 30))
+    assert fit.fragment["modes"]["softening"] == trial["softening"] == fit.config["modes"]["softening"]
+    model_fit.write_fragment(tmp_path / "m.yaml", fit)
+    assert f"# softening along the takes: {trial['softening']:g}" in (tmp_path / "m.yaml").read_text()
+    # Nothing to try: the plain shell, and the fragment says 0.
+    plain = model_fit.fit_model(v, f, fields, valid, names, config.load(), ks=(10, 30), n_modes=30,
+                                boundaries=("clamped",), max_evaluations=2, map_exponents=(), softenings=())
+    assert plain.softening == {} and plain.fragment["modes"]["softening"] == 0.0

@@ -173,6 +173,19 @@ def test_fitting_the_model_adds_a_fit_per_actor_before_its_modes(workflow_copy):
     assert not {"repair", "transfer", "track", "reconstruct"} & set(jobs)  # the takes are already measured
 
 
+def test_softening_the_model_makes_each_actors_modes_read_its_takes(workflow_copy):
+    soft = workflow_copy / "soft.yaml"
+    soft.write_text("modes: {softening: 0.98}\n")
+    jobs = planned_jobs(workflow_copy, "--configfile", str(soft))
+    assert jobs == {"modes": 2, "plot_modes": 2, "calculix_deck": 2, "project": 8, "gather_coordinates": 2,
+                    "statistics": 2, "recognition": 2, "synthesis": 2, "all": 1}  # the takes are measured already
+    out = snakemake(workflow_copy, "--dry-run", "--configfile", str(soft)).stdout
+    modes_inputs = re.findall(r"rule modes:\s*\n\s*input: ([^\n]*)", out)
+    assert len(modes_inputs) == 2
+    assert all(f"results/{a}/displacements.h5" in line for a, line in
+               zip(sorted(("ann", "bob")), sorted(modes_inputs, key=lambda line: "bob" in line)))
+
+
 def _sheet(workdir, extra_rows=()):
     """A sample sheet of the run's own takes (the phantom's images, now read as a dataset on disk)."""
     rows = ["actor\texpression\ttake\tleft\tright"]

@@ -112,7 +112,19 @@ def cmd_modes(args) -> None:
 
     config = args.settings
     vertices, faces = read_face_surface(args.mesh, need_border=config["modes"]["boundary"] != "free")
-    basis = build_modal_basis(vertices, faces, config, n_modes=args.n_modes, solver=args.solver, log=_log)
+    takes = None
+    if args.displacements:
+        from .io.displacements import read_displacements_files
+        from .io.modes import mesh_sha256
+
+        if config["modes"]["softening"] == 0:
+            raise ValueError(f"{args.displacements[0]}: takes given, but modes.softening is 0 (the model is "
+                             "softened along takes only with --softening or modes.softening above 0)")
+        d = read_displacements_files(args.displacements, len(vertices), mesh_sha256(vertices, faces),
+                                     str(args.mesh))
+        takes = d.displacement * d.valid[..., None]
+    basis = build_modal_basis(vertices, faces, config, n_modes=args.n_modes, solver=args.solver, log=_log,
+                              deformations=takes)
     # The modes file and its VTU are one set: both appear, or neither.
     with replacing_all(*[p for p in (args.out, args.vtu) if p]) as tmps:
         write_modes(tmps[0], basis, {"config_sha256": cfg.checksum(config), "mesh_file": str(args.mesh)})
@@ -143,13 +155,16 @@ def cmd_fit_model(args) -> None:
                          "pinned, mixed or free, comma-separated)")
     fit = model_fit.fit_model(vertices, faces, d.displacement, d.valid, d.expressions, config, ks=args.k,
                               n_modes=args.n_modes, boundaries=boundaries,
-                              max_evaluations=args.max_evaluations, map_exponents=args.map_exponents, log=_log)
+                              max_evaluations=args.max_evaluations, map_exponents=args.map_exponents,
+                              softenings=args.softenings, log=_log)
     model_fit.write_fragment(args.out, fit, source=f"{args.mesh}, {files}")
     _log(f"wrote {args.out}: thickness {fit.params['thickness_mm']:.4g} mm, soft ratio "
          f"{fit.params['soft_ratio']:.4g}, soft stiffness {fit.params['soft_stiffness']:.4g}, border "
          f"{fit.params['boundary']}; held-out-expression median error "
          + ", ".join(f"k={k} {100 * e:.1f} %" for k, e in fit.cross_validated.items())
          + (f"; stiffness map, exponent {fit.stiffness_map['exponent']:g}" if fit.stiffness_map.get("exponent")
+            is not None else "")
+         + (f"; softened along the takes, {fit.softening['softening']:g}" if fit.softening.get("softening")
             is not None else ""))
     if args.figure:
         ks = sorted(set(args.k) | {k for k in (5, 10, 20, 50, 100, 200) if k <= max(args.k)})
@@ -531,6 +546,10 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("--out", required=True, type=Path, help="the modes file to write (HDF5)")
     _setting(s, "--n-modes", key="modes.n_modes", type=int, help="how many modes")
     _setting(s, "--solver", key="modes.solver", help="eigen solver")
+    _setting(s, "--softening", key="modes.softening", type=float,
+             help="lower the stiffness along the takes' motion by this fraction (0-1; needs --displacements)")
+    s.add_argument("--displacements", type=Path, nargs="+", default=None,
+                   help="the actor's takes on the surface (displacements files), to soften the model along")
     _config_option(s)
     s.add_argument("--vtu", type=Path, default=None,
                    help="also write the modes as VTU point data, as one set with --out (default: not written)")
@@ -558,6 +577,11 @@ def parser() -> argparse.ArgumentParser:
              type=float, nargs="*", default="0.3 0.5",
              help="stiffness map exponents to try on top of the model found, each cross-validated by expression; "
                   "the map is kept when it codes held-out expressions better (none given: no map)")
+    _setting(s, "--softenings", schema={"type": "array", "items": {"type": "number", "minimum": 0, "maximum": 1},
+                                        "default": [0.9, 0.95, 0.98, 0.99]},
+             type=float, nargs="*", default="0.9 0.95 0.98 0.99",
+             help="softenings along the takes to try (modes.softening), each with one expression left out at a "
+                  "time; kept when held-out expressions are coded better (none given: no softening)")
     _config_option(s)
     s.set_defaults(run=cmd_fit_model)
 

@@ -86,6 +86,11 @@ def validate(config: dict | None, source: str = "config") -> dict:
     bad = _not_finite(config)
     if bad is not None:
         raise ConfigError(f"{source}: key {'.'.join(str(p) for p in bad)}: not a finite number")
+    modes = config["modes"]
+    if modes["softening"] > 0 and modes["solver"] == "calculix":
+        # ccx gives translations only, and no deck can hold a stiffness lowered along measured fields.
+        raise ConfigError(f"{source}: key modes.softening: {modes['softening']:g} needs the scipy solver's "
+                          "rotations, not modes.solver calculix")
     return config
 
 

@@ -176,6 +176,22 @@ properties:
         type: number
         exclusiveMinimum: 0
         default: 1.0
+      softening:
+        description: >-
+          lowers the shell's stiffness along the actor's own takes (their displacements, which modes then reads):
+          a motion in their span costs (1 - softening) of its shell energy, others the same (0 = the plain shell;
+          docs/modal-basis.md). Needs the scipy solver (its modes' rotations)
+        type: number
+        minimum: 0
+        maximum: 1
+        default: 0.0
+      softening_subspace_modes:
+        description: >-
+          natural modes the softened model is solved among (with the takes' span; null = 3 x n_modes)
+        type: [integer, "null"]
+        minimum: 1
+        maximum: 15000
+        default: null
       fit:
         description: choose the model (thickness, the mouth region's thickness and stiffness, border) per actor from its takes first (facemodes fit-model)
         type: boolean

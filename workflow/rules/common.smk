@@ -212,6 +212,14 @@ def fitted_model(wildcards):
     return {}
 
 
+def softening_takes(wildcards):
+    """The actor's takes, an input of modes when its model is softened along them (modes.softening, or a fit,
+    which may choose a softening)."""
+    if config["modes"]["softening"] > 0 or config["modes"]["fit"]:
+        return {"displacements": f"results/{wildcards.actor}/displacements.h5"}
+    return {}
+
+
 def phantom_images():
     """Everything the phantom rule writes, as files (so that each image is an input of its own)."""
     return [r[side] for r in ROWS for side in ("left", "right")]

@@ -1,7 +1,9 @@
 rule modes:
-    """The natural modal basis of the actor's neutral face (scipy reference solver, or ccx by config)."""
+    """The natural modal basis of the actor's neutral face (scipy reference solver, or ccx by config); softened
+    along the actor's takes when modes.softening (or the fitted model) says so."""
     input:
         unpack(fitted_model),
+        unpack(softening_takes),
         mesh="results/{actor}/face.ply",
         code=package_code("modes"),
     output:
@@ -27,7 +29,8 @@ rule modes:
 
 
 rule calculix_deck:
-    """The same shell model as a CalculiX deck, whichever solver ran, to rerun in ccx or CGX elsewhere."""
+    """The same shell model as a CalculiX deck, whichever solver ran, to rerun in ccx or CGX elsewhere (the plain
+    shell: a softening along the takes is no material a deck can hold)."""
     input:
         unpack(fitted_model),
         mesh="results/{actor}/face.ply",

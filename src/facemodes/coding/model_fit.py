@@ -285,6 +285,7 @@ def model_config(base: dict, thickness_mm: float, soft_ratio: float = 1.0, bound
     cfg["material"]["regions"] = [{"stiffness_factor": float(soft_stiffness), **sphere}] if soft_stiffness != 1.0 \
         else []
     cfg["material"]["stiffness_map"] = None  # a map belongs to a fit (fit_model), not to these parameters
+    cfg["modes"]["softening"] = 0.0  # nor a softening: softened along its takes, a model would code them in-sample
     cfg["modes"]["boundary"] = boundary
     return cfg
 
@@ -307,16 +308,23 @@ class Fit:
     # The stiffness map's trial: {"exponent": chosen or None, "without": {k: median error of the searched model},
     # "held_out": {k: median error, every field coded by a map its expression had no part in}}
     stiffness_map: dict = field(default_factory=dict)
+    # The softening's trial: {"softening": chosen or None, "without": {k: median error}, "held_out": {k: median
+    # error, every expression coded by the model softened along the other expressions' takes}}
+    softening: dict = field(default_factory=dict)
 
 
-def basis_for(vertices, faces, config, n_modes):
-    return fem.build_modal_basis(vertices, faces, config, n_modes=n_modes, solver="scipy")
+def basis_for(vertices, faces, config, n_modes, deformations=None):
+    """The configuration's basis (softened along `deformations` when its modes.softening is above 0)."""
+    if config["modes"]["softening"] == 0:
+        deformations = None
+    return fem.build_modal_basis(vertices, faces, config, n_modes=n_modes, solver="scipy",
+                                 deformations=deformations)
 
 
 def evaluate(vertices, faces, fields, valid, areas, config, ks, n_modes, with_basis: bool = False):
     """The fields' relative area-norm errors (takes, len(ks)) by mode order in the configuration's basis (and the
     basis, with_basis)."""
-    basis = basis_for(vertices, faces, config, n_modes)
+    basis = basis_for(vertices, faces, config, n_modes, np.where(np.asarray(valid)[..., None], fields, 0.0))
     rel, _ = errors_by_order(basis.shapes, basis.mass_translational, fields, valid, areas, ks)
     return (rel, basis) if with_basis else rel
 
@@ -329,7 +337,7 @@ def _per_expression(errors, expressions):
 
 def fit_model(vertices, faces, fields, valid, expressions, base_config, ks=(20, 50, 100, 200), n_modes=None,
               boundaries=("clamped", "mixed", "free"), max_evaluations=24, map_exponents=(0.3, 0.5),
-              map_groups: int = 5, map_k: int | None = None, log=None) -> Fit:
+              map_groups: int = 5, map_k: int | None = None, softenings=None, log=None) -> Fit:
     """The model for an actor, from its takes (fields (takes, n, 3) mm on the FE nodes, valid (takes, n)).
 
     For each border condition in `boundaries`, a Nelder-Mead search (in log parameters, within PARAMETERS'
@@ -337,7 +345,9 @@ def fit_model(vertices, faces, fields, valid, expressions, base_config, ks=(20, 
     Young's modulus minimises the mean over `ks`
     of the mean over expressions of the relative area-norm error by mode order. Cross-validation, leave one
     expression out: for each expression, the evaluated model best on the others codes it; the median of those
-    held-out errors is reported per k (what to expect of an expression the fit did not see)."""
+    held-out errors is reported per k (what to expect of an expression the fit did not see). Then, on the model
+    found, a stiffness map (`map_exponents`) and a softening along the takes (`softenings`, fem.soften) are each
+    tried with expressions held out, and kept when held-out expressions are coded better."""
     from scipy.optimize import minimize
 
     say = log or (lambda message: None)
@@ -376,11 +386,13 @@ def fit_model(vertices, faces, fields, valid, expressions, base_config, ks=(20, 
     cfg = model_config(base_config, **best.params)
     cfg, map_trial = _fit_stiffness_map(vertices, faces, fields, valid, expressions, cfg, best_basis["basis"], ks,
                                         n_modes, areas, map_exponents, map_groups, map_k, say)
+    cfg, softening_trial = _fit_softening(vertices, faces, fields, valid, expressions, cfg, ks, n_modes, areas,
+                                          SOFTENINGS if softenings is None else softenings, say)
     fragment = {"thickness": {k: cfg["thickness"][k] for k in ("default_mm", "upper_mm", "transition_mm",
                                                                   "regions")},
                 "material": {"regions": cfg["material"]["regions"],
                              "stiffness_map": cfg["material"]["stiffness_map"]},
-                "modes": {"boundary": cfg["modes"]["boundary"]}}
+                "modes": {"boundary": cfg["modes"]["boundary"], "softening": cfg["modes"]["softening"]}}
     if cfg["modes"]["boundary"] == "mixed":
         fragment["modes"]["mixed"] = cfg["modes"].get("mixed", {})
     # Leave one expression out over the evaluated models.
@@ -392,7 +404,41 @@ def fit_model(vertices, faces, fields, valid, expressions, base_config, ks=(20, 
         held.append(per_model[int(np.argmin(others)), i])
     held = np.array(held)
     cross = {k: float(np.median(held[:, j])) for j, k in enumerate(ks)}
-    return Fit(cfg, fragment, best.params, ks, evaluations, cross, map_trial)
+    return Fit(cfg, fragment, best.params, ks, evaluations, cross, map_trial, softening_trial)
+
+
+SOFTENINGS = (0.9, 0.95, 0.98, 0.99)  # fit_model's trial: from a tenth of the shell's energy to a hundredth
+
+
+def _fit_softening(vertices, faces, fields, valid, expressions, cfg, ks, n_modes, areas, softenings, say):
+    """fit_model's softening trial on the model found (cfg): leave one expression out, each expression coded by
+    the model softened along the other expressions' takes. (The configuration, softened when that won, and the
+    trial's report.)"""
+    names = sorted(set(expressions), key=list(expressions).index)
+    if not len(softenings) or len(names) < 2:
+        return cfg, {}
+    plain_cfg = copy.deepcopy(cfg)
+    plain_cfg["modes"]["softening"] = 0.0
+    natural = fem.build_modal_basis(vertices, faces, plain_cfg, solver="scipy", n_modes=cfg["modes"][
+        "softening_subspace_modes"] or 3 * n_modes)
+    K, M = fem.assemble_from_config(vertices, faces, plain_cfg)
+    fields, valid = np.asarray(fields, float), np.asarray(valid, bool)
+    plain = errors_by_order(natural.shapes[:n_modes], natural.mass_translational, fields, valid, areas, ks)[0]
+    held = softened_held_out(natural, K, M, fields, valid, expressions, lambda e: np.ones(len(fields), bool),
+                             [float(s) for s in softenings], ks, held=fem.held_dofs(vertices, faces, plain_cfg))
+    objective = lambda errors: float(_per_expression(errors, expressions)[1].mean())
+    medians = lambda errors: {kk: float(np.median(errors[:, j])) for j, kk in enumerate(ks)}
+    chosen, chosen_errors = None, plain
+    for s, errors in held.items():
+        say(f"  softened along the other expressions' takes, s = {s:g}, each expression held out: "
+            + ", ".join(f"k={kk} {100 * e:.1f} %" for kk, e in medians(errors).items())
+            + " (without: " + ", ".join(f"k={kk} {100 * e:.1f} %" for kk, e in medians(plain).items()) + ")")
+        if objective(errors) < objective(chosen_errors):
+            chosen, chosen_errors = s, errors
+    report = {"softening": chosen, "without": medians(plain), "held_out": medians(chosen_errors)}
+    out = copy.deepcopy(cfg)
+    out["modes"]["softening"] = chosen or 0.0
+    return out, report
 
 
 def _fit_stiffness_map(vertices, faces, fields, valid, expressions, cfg, basis, ks, n_modes, areas, exponents,
@@ -437,7 +483,7 @@ def compare(vertices, faces, fields, valid, configs: dict, ks, n_modes=None, ref
     areas = vertex_areas(vertices, faces)
     out = {}
     for label, cfg in configs.items():
-        out[label] = evaluate(vertices, faces, fields, valid, areas, cfg, ks, n_modes)
+        out[label] = evaluate(vertices, faces, fields, valid, areas, cfg, ks, n_modes)  # softened: in-sample
     if reference:
         S, M = laplace_beltrami_basis(vertices, faces, max(ks), "dirichlet")
         out["Laplace-Beltrami reference"] = errors_by_order(S, M, fields, valid, areas, ks)[0]
@@ -473,6 +519,12 @@ def write_fragment(path, fit: Fit, source: str = "") -> None:
     if trial:
         chosen = "none" if trial["exponent"] is None else f"exponent {trial['exponent']:g}"
         lines.append(f"# stiffness map: {chosen} (expressions held out in {trial['groups']} groups: "
+                     + ", ".join(f"k={k} {100 * e:.1f} %" for k, e in trial["held_out"].items()) + "; without: "
+                     + ", ".join(f"k={k} {100 * e:.1f} %" for k, e in trial["without"].items()) + ")")
+    trial = fit.softening
+    if trial:
+        chosen = "none" if trial["softening"] is None else f"{trial['softening']:g}"
+        lines.append(f"# softening along the takes: {chosen} (each expression held out: "
                      + ", ".join(f"k={k} {100 * e:.1f} %" for k, e in trial["held_out"].items()) + "; without: "
                      + ", ".join(f"k={k} {100 * e:.1f} %" for k, e in trial["without"].items()) + ")")
     with replacing(path) as tmp:

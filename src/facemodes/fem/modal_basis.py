@@ -420,17 +420,37 @@ def choose_solver(solver: str) -> tuple[str, str]:
 
 
 def build_modal_basis(vertices, faces, config: dict, n_modes: int | None = None, solver: str | None = None,
-                      log=None) -> ModalBasis:
-    """The modal basis of a checked surface with a validated configuration (see facemodes.config)."""
+                      log=None, deformations=None) -> ModalBasis:
+    """The modal basis of a checked surface with a validated configuration (see facemodes.config).
+
+    deformations: the actor's takes' displacements (takes, n, 3) mm, zero where invalid; the model is softened
+    along them (:func:`soften`) when modes.softening is above 0, and then they are required."""
+    mcfg = config["modes"]
+    n_modes = n_modes or mcfg["n_modes"]
+    if mcfg["softening"] > 0:
+        if deformations is None or not len(deformations):
+            raise ValueError(f"modes.softening is {mcfg['softening']:g}: the model is softened along the actor's "
+                             "takes, and none were given (their displacements file)")
+        if (solver or mcfg["solver"]) == "calculix":
+            raise ValueError(f"modes.softening is {mcfg['softening']:g}: it needs the scipy solver's rotations, "
+                             "not calculix")
+        natural = _natural_modal_basis(vertices, faces, config, mcfg["softening_subspace_modes"] or 3 * n_modes,
+                                       "scipy", log, "modes.softening needs the modes' rotations")
+        K, M = assemble_from_config(vertices, faces, config)
+        return soften(natural, K, M, deformations, [mcfg["softening"]], n_modes, held_dofs(vertices, faces,
+                                                                                          config))[0]
+    return _natural_modal_basis(vertices, faces, config, n_modes, solver, log)
+
+
+def _natural_modal_basis(vertices, faces, config, n_modes, solver, log, why=None) -> ModalBasis:
     mcfg, tcfg = config["modes"], config["thickness"]
     material = material_from_config(config)
-    n_modes = n_modes or mcfg["n_modes"]
     thickness = thickness_from_config(vertices, faces, tcfg)
     stiffness = stiffness_from_config(vertices, faces, config)
     border = border_vertices(faces)
     boundary = boundary_from_config(vertices, border, config)
     bending = mcfg.get("bending_factor", 1.0)
-    which, why = choose_solver(solver or mcfg["solver"])
+    which, why = ("scipy", why) if why else choose_solver(solver or mcfg["solver"])
     if log:
         log(f"solver: {which} ({why})")
     if which == "scipy":
@@ -445,6 +465,7 @@ def build_modal_basis(vertices, faces, config: dict, n_modes: int | None = None,
     basis.provenance["stiffness_regions"] = json.dumps(config["material"].get("regions", []), sort_keys=True)
     basis.provenance["stiffness_map"] = config["material"].get("stiffness_map") is not None
     basis.provenance["solver_choice"] = why
+    basis.provenance["softening"] = 0.0
     return basis
 
 
@@ -571,17 +592,6 @@ def soften(natural: ModalBasis, K, M, deformations, softenings, n_modes: int, he
             stiffness_factor=natural.stiffness_factor)
         out.append(basis)
     return out
-
-
-def softened_modal_basis(vertices, faces, config: dict, deformations, softening: float, n_modes: int | None = None,
-                         subspace_modes: int | None = None, log=None) -> ModalBasis:
-    """The configured shell softened along `deformations` (see :func:`soften`): `n_modes` modes from the
-    Rayleigh-Ritz space of `subspace_modes` natural modes (default 3 n_modes) and the deformations."""
-    n_modes = n_modes or config["modes"]["n_modes"]
-    natural = build_modal_basis(vertices, faces, config, n_modes=subspace_modes or 3 * n_modes, solver="scipy",
-                                log=log)
-    K, M = assemble_from_config(vertices, faces, config)
-    return soften(natural, K, M, deformations, [softening], n_modes, held_dofs(vertices, faces, config))[0]
 
 
 def held_dofs(vertices, faces, config: dict) -> np.ndarray:
