@@ -8,7 +8,7 @@
                                             # real expression shapes (ICT-FaceKit, ../shared/data), area norm
     python bench/coding.py --real --stiffness-map [--map-exponents 0.5 ...]
                                             # E mapped from the actor's other expressions, cross-validated
-    python bench/coding.py --real --softening 0.95 0.98 ... [--subspace-modes 600]
+    python bench/coding.py --real --softening 0.95 0.98 ... [--subspace-modes 600] [--figure curves.png]
                                             # the shell softened along the actor's other expressions (fem.soften),
                                             # each expression held out with every kit shape it is made of
 
@@ -95,11 +95,16 @@ def real(args):
               f"package default ({describe(base)})": base}
     for path in args.model or []:
         cfg = model_fit.apply_fragment(base, model_fit.read_fragment(path))
+        if cfg["modes"]["softening"] > 0:
+            raise SystemExit(f"{path}: softened along takes (modes.softening {cfg['modes']['softening']:g}); "
+                             "measure softenings with --softening, which holds expressions out")
         models[f"model {path} ({describe(cfg)})"] = cfg
     if args.fit:
+        # No softening trial here: the fit leaves expressions out by name, and a kit combination's single shapes
+        # would stay seen; --softening measures it with them held out too.
         fit = model_fit.fit_model(v, f, d, valid, expr, base, ks=[k for k in (20, 50, 100, 200) if k <= args.modes],
                                   n_modes=args.modes, boundaries=args.boundaries.split(","),
-                                  max_evaluations=args.max_evaluations, log=print)
+                                  max_evaluations=args.max_evaluations, softenings=(), log=print)
         print(f"fitted: {fit.params}; leave-one-expression-out median error " + ", ".join(
             f"k={k} {100 * e:.1f} %" for k, e in fit.cross_validated.items()))
         print("fragment: " + repr(fit.fragment))
@@ -222,6 +227,12 @@ def softened_held_out(args, kit, areas, ks, base):
     for label, e in rows.items():
         print(f"  {label:36s}" + " ".join(f"{100 * np.median(e[:, j]):6.1f} ({100 * np.median(e[combo, j]):4.1f})"
                                           for j in range(len(ks))))
+    if args.figure:
+        reference = rows.pop("Laplace-Beltrami reference")  # drawn last, as the report's figure draws it
+        model_fit.plot_comparison(ks, {**{label.replace("default softened", "default softened, held out"): e
+                                          for label, e in rows.items()}, "Laplace-Beltrami reference": reference},
+                                  args.figure, title=f"ICT-FaceKit, {len(d)} fields, each expression held out")
+        print(f"wrote {args.figure}")
 
 
 PHANTOM_SEED = 0  # the phantom's default seed (config phantom.seed): actors 1, 2, ... as `facemodes phantom` makes them
@@ -365,8 +376,8 @@ def main():
             print(f"  fitted: {fit.params}; leave-one-expression-out median " + ", ".join(
                 f"k={k} {100 * e:.1f} %" for k, e in fit.cross_validated.items()))
             others = {"old default (1 mm, upper 3 mm, clamped)": model_fit.apply_fragment(cfg, OLD_DEFAULT),
-                      "package default": cfg, "fitted": fit.config}
-            curves = model_fit.compare(model, f, fields, valid, others, ks, n_modes=args.modes)
+                      "package default": cfg, model_fit.fitted_label(fit): fit.config}
+            curves = model_fit.compare(model, f, fields, valid, others, ks, n_modes=args.modes, expressions=names)
             for label, e in curves.items():
                 print(f"  {label:40s} median area-norm error at k = {ks}: " + " ".join(
                     f"{100 * np.median(e[:, j]):5.1f}" for j in range(len(ks))))

@@ -15,10 +15,10 @@ with logged(snakemake.log[0]):
     fit = model_fit.fit_model(vertices, faces, d.displacement, d.valid, d.expressions, config, ks=ks, log=print)
     model_fit.write_fragment(snakemake.output.model, fit, source=snakemake.wildcards.actor)
     curves = model_fit.compare(vertices, faces, d.displacement, d.valid,
-                               {"fitted model": fit.config, "default model": config,
+                               {model_fit.fitted_label(fit): fit.config, "default model": config,
                                 "package 0.2's model (1 mm, upper 3 mm)":
                                     model_fit.apply_fragment(config, model_fit.PACKAGE_0_2_MODEL)},
-                               sorted({5, 10, *ks}))
+                               sorted({5, 10, *ks}), expressions=d.expressions)
     model_fit.plot_comparison(sorted({5, 10, *ks}), curves, snakemake.output.figure,
                               title=f"{snakemake.wildcards.actor}: coding error against k")
     print(f"fitted {fit.params}; held out: {fit.cross_validated}")

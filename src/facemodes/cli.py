@@ -169,10 +169,10 @@ def cmd_fit_model(args) -> None:
     if args.figure:
         ks = sorted(set(args.k) | {k for k in (5, 10, 20, 50, 100, 200) if k <= max(args.k)})
         curves = model_fit.compare(vertices, faces, d.displacement, d.valid,
-                                   {"fitted model": fit.config, "default model": config,
+                                   {model_fit.fitted_label(fit): fit.config, "default model": config,
                                     "package 0.2's model (1 mm, upper 3 mm)":
                                         model_fit.apply_fragment(config, model_fit.PACKAGE_0_2_MODEL)}, ks,
-                                   n_modes=args.n_modes)
+                                   n_modes=args.n_modes, expressions=d.expressions)
         model_fit.plot_comparison(ks, curves, args.figure)
         _log(f"wrote {args.figure}")
 
@@ -549,7 +549,8 @@ def parser() -> argparse.ArgumentParser:
     _setting(s, "--softening", key="modes.softening", type=float,
              help="lower the stiffness along the takes' motion by this fraction (0-1; needs --displacements)")
     s.add_argument("--displacements", type=Path, nargs="+", default=None,
-                   help="the actor's takes on the surface (displacements files), to soften the model along")
+                   help="the actor's takes on the surface (displacements files), to soften the model along (default: none; "
+                   "required with a softening)")
     _config_option(s)
     s.add_argument("--vtu", type=Path, default=None,
                    help="also write the modes as VTU point data, as one set with --out (default: not written)")

@@ -259,7 +259,7 @@ def with_stiffness_map(config: dict, vertices, faces, factor, exponent: float | 
 
 # Package 0.2's default model, which the fit's figures show beside the fitted and the configured one.
 PACKAGE_0_2_MODEL = {"thickness": {"default_mm": 1.0, "upper_mm": 3.0, "regions": []}, "material": {"regions": []},
-                     "modes": {"boundary": "clamped"}}
+                     "modes": {"boundary": "clamped", "softening": 0.0}}
 
 # The fitted parameters: names, bounds and how each enters the configuration.
 PARAMETERS = {
@@ -475,15 +475,31 @@ def _fit_stiffness_map(vertices, faces, fields, valid, expressions, cfg, basis, 
 # ---------------------------------------------------------------- comparison, fragment, figure
 
 
-def compare(vertices, faces, fields, valid, configs: dict, ks, n_modes=None, reference=True) -> dict:
+def compare(vertices, faces, fields, valid, configs: dict, ks, n_modes=None, reference=True,
+            expressions=None) -> dict:
     """Relative area-norm error (takes, len(ks)) by mode order for each labelled configuration, and the
-    Laplace-Beltrami reference (Dirichlet border) at the same counts."""
+    Laplace-Beltrami reference (Dirichlet border) at the same counts. A configuration softened along the takes
+    (modes.softening) codes each expression softened along the other expressions' takes (`expressions`, one name
+    per take; required then): softened along all of them, it would code them in-sample."""
     ks = list(ks)
     n_modes = n_modes or max(ks)
     areas = vertex_areas(vertices, faces)
     out = {}
     for label, cfg in configs.items():
-        out[label] = evaluate(vertices, faces, fields, valid, areas, cfg, ks, n_modes)  # softened: in-sample
+        s = cfg["modes"]["softening"]
+        if s == 0:
+            out[label] = evaluate(vertices, faces, fields, valid, areas, cfg, ks, n_modes)
+            continue
+        if expressions is None:
+            raise ValueError(f"{label}: a softened model is compared with each expression held out, and the takes' "
+                             "expressions were not given")
+        plain = copy.deepcopy(cfg)
+        plain["modes"]["softening"] = 0.0
+        natural = basis_for(vertices, faces, plain, cfg["modes"]["softening_subspace_modes"] or 3 * n_modes)
+        K, M = fem.assemble_from_config(vertices, faces, plain)
+        out[label] = softened_held_out(natural, K, M, fields, valid, expressions,
+                                       lambda e: np.ones(len(fields), bool), [s], ks,
+                                       held=fem.held_dofs(vertices, faces, plain))[s]
     if reference:
         S, M = laplace_beltrami_basis(vertices, faces, max(ks), "dirichlet")
         out["Laplace-Beltrami reference"] = errors_by_order(S, M, fields, valid, areas, ks)[0]
@@ -543,6 +559,12 @@ def read_fragment(path) -> dict:
     if not isinstance(data, dict):
         raise ConfigError(f"{path}: a fitted model fragment must be a mapping of configuration sections")
     return data
+
+
+def fitted_label(fit: Fit) -> str:
+    """The fitted model's name in a figure: softened along the takes, its curve has each expression held out."""
+    return "fitted model" + (f" (softened {fit.config['modes']['softening']:g}, each expression held out)"
+                             if fit.config["modes"]["softening"] > 0 else "")
 
 
 def plot_comparison(ks, curves: dict, path, title="Coding error against the number of coordinates") -> None:

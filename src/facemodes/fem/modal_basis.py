@@ -434,11 +434,14 @@ def build_modal_basis(vertices, faces, config: dict, n_modes: int | None = None,
         if (solver or mcfg["solver"]) == "calculix":
             raise ValueError(f"modes.softening is {mcfg['softening']:g}: it needs the scipy solver's rotations, "
                              "not calculix")
+        started = time.perf_counter()
         natural = _natural_modal_basis(vertices, faces, config, mcfg["softening_subspace_modes"] or 3 * n_modes,
                                        "scipy", log, "modes.softening needs the modes' rotations")
         K, M = assemble_from_config(vertices, faces, config)
-        return soften(natural, K, M, deformations, [mcfg["softening"]], n_modes, held_dofs(vertices, faces,
-                                                                                          config))[0]
+        basis = soften(natural, K, M, deformations, [mcfg["softening"]], n_modes, held_dofs(vertices, faces,
+                                                                                           config))[0]
+        basis.provenance["wall_time_s"] = time.perf_counter() - started
+        return basis
     return _natural_modal_basis(vertices, faces, config, n_modes, solver, log)
 
 
