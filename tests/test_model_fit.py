@@ -169,10 +169,8 @@ def test_kit_fields_on_the_repaired_surface():
     assert np.linalg.norm(kit.displacement[2], axis=1).max() > 10.0
 
 
-def test_fit_model_command_writes_a_fragment_and_a_figure(tmp_path, capsys):
-    import yaml
-
-    from facemodes import cli
+def _actor_on_disk(tmp_path):
+    """A phantom actor's FE surface (face.ply) and its takes (d.h5) in `tmp_path`: (vertices, faces, fields)."""
     from facemodes.io.displacements import Displacements, write_displacements
     from facemodes.io.mesh import write_surface
 
@@ -182,6 +180,16 @@ def test_fit_model_command_writes_a_fragment_and_a_figure(tmp_path, capsys):
     write_surface(tmp_path / "face.ply", v, f)
     takes = [f"{e}/take{i % 2 + 1}" for i, e in enumerate(names)]
     write_displacements(tmp_path / "d.h5", Displacements(fields, np.ones(fields.shape[:2], bool), takes))
+    return v, f, fields
+
+
+def test_fit_model_command_writes_a_fragment_and_a_figure(tmp_path, capsys):
+    import yaml
+
+    from facemodes import cli
+    from facemodes.io.displacements import Displacements, write_displacements
+
+    v, f, fields = _actor_on_disk(tmp_path)
     out, figure = tmp_path / "model.yaml", tmp_path / "fit.png"
     code = cli.main(["fit-model", str(tmp_path / "face.ply"), str(tmp_path / "d.h5"), "--out", str(out),
                      "--figure", str(figure), "--k", "5", "10", "--n-modes", "10", "--boundaries", "clamped,free",
@@ -505,16 +513,9 @@ def test_the_softened_default_codes_unseen_real_expressions_better_than_the_refe
 
 def test_the_modes_command_softens_along_takes_and_records_it(tmp_path, capsys):
     from facemodes import cli
-    from facemodes.io.displacements import Displacements, write_displacements
-    from facemodes.io.mesh import write_surface
 
-    shape = face.actor_shape(2)
-    v, f = face.face_mesh(400, shape)
-    names, fields = _phantom_takes(v, shape)
-    write_surface(tmp_path / "face.ply", v, f)
-    takes = [f"{e}/take{i % 2 + 1}" for i, e in enumerate(names)]
+    v, f, fields = _actor_on_disk(tmp_path)
     valid = np.ones(fields.shape[:2], bool)
-    write_displacements(tmp_path / "d.h5", Displacements(fields, valid, takes))
     plain, soft = tmp_path / "plain.h5", tmp_path / "soft.h5"
     assert cli.main(["modes", str(tmp_path / "face.ply"), "--out", str(plain), "--n-modes", "10"]) == 0
     assert cli.main(["modes", str(tmp_path / "face.ply"), "--out", str(soft), "--n-modes", "10", "--softening",

@@ -531,18 +531,17 @@ def write_fragment(path, fit: Fit, source: str = "") -> None:
              f"{fit.params['boundary']} ({len(fit.evaluations)} models solved)",
              "# leave-one-expression-out median error (area norm) by mode order: "
              + ", ".join(f"k={k} {100 * e:.1f} %" for k, e in fit.cross_validated.items())]
+    errors = lambda e: ", ".join(f"k={k} {100 * v:.1f} %" for k, v in e.items())
     trial = fit.stiffness_map
     if trial:
         chosen = "none" if trial["exponent"] is None else f"exponent {trial['exponent']:g}"
         lines.append(f"# stiffness map: {chosen} (expressions held out in {trial['groups']} groups: "
-                     + ", ".join(f"k={k} {100 * e:.1f} %" for k, e in trial["held_out"].items()) + "; without: "
-                     + ", ".join(f"k={k} {100 * e:.1f} %" for k, e in trial["without"].items()) + ")")
+                     f"{errors(trial['held_out'])}; without: {errors(trial['without'])})")
     trial = fit.softening
     if trial:
         chosen = "none" if trial["softening"] is None else f"{trial['softening']:g}"
         lines.append(f"# softening along the takes: {chosen} (each expression held out: "
-                     + ", ".join(f"k={k} {100 * e:.1f} %" for k, e in trial["held_out"].items()) + "; without: "
-                     + ", ".join(f"k={k} {100 * e:.1f} %" for k, e in trial["without"].items()) + ")")
+                     f"{errors(trial['held_out'])}; without: {errors(trial['without'])})")
     with replacing(path) as tmp:
         tmp.write_text("\n".join(lines) + "\n" + yaml.safe_dump(fit.fragment, sort_keys=False))
 
