@@ -471,10 +471,12 @@ def test_softened_modes_are_mass_orthonormal_and_code_the_deformations_they_were
     assert np.all(soft.frequency_hz <= plain.frequency_hz * (1 + 1e-9))
 
 
-def test_softening_outside_zero_to_one_and_modes_without_rotations_are_refused():
+def test_softening_outside_zero_to_one_too_many_modes_and_modes_without_rotations_are_refused():
     v, f, natural, K, M, fields, held = _softening_case()
     with pytest.raises(ValueError, match=r"softening must be within \[0, 1\], not 1.5"):
         fem.soften(natural, K, M, fields, [1.5], 10)
+    with pytest.raises(ValueError, match=r"70 softened modes asked of a space of 65 \(60 natural modes and 5 "):
+        fem.soften(natural, K, M, fields, [0.5], 70, held)
     natural.rotations = None
     with pytest.raises(ValueError, match="rotations"):
         fem.soften(natural, K, M, fields, [0.5], 10)

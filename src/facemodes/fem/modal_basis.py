@@ -558,11 +558,7 @@ def soften(natural: ModalBasis, K, M, deformations, softenings, n_modes: int, he
         raise ValueError(f"softening must be within [0, 1], not {bad[0]:g}")
     if natural.rotations is None:
         raise ValueError("soften needs the natural modes' rotations (the scipy solver's modes)")
-    if n_modes > natural.n_modes + len(deformations):
-        raise ValueError(f"{n_modes} softened modes asked of {natural.n_modes} natural modes and "
-                         f"{len(deformations)} deformations")
     n = len(natural.vertices)
-    tr = (6 * np.arange(n)[:, None] + np.arange(3)).ravel()
     # The deformations' principal directions in the translational mass: independent, none of round-off size.
     D = np.asarray(deformations, float).reshape(len(deformations), -1)
     Mt = natural.mass_translational
@@ -576,6 +572,9 @@ def soften(natural: ModalBasis, K, M, deformations, softenings, n_modes: int, he
     # M-orthonormal coordinates of the subspace (the natural modes and P overlap).
     mu, E = np.linalg.eigh(Z @ np.asarray(M @ Z.T))
     keep = mu > 1e-10 * mu.max()
+    if keep.sum() < n_modes:
+        raise ValueError(f"{n_modes} softened modes asked of a space of {keep.sum()} ({natural.n_modes} natural "
+                         f"modes and {len(P)} independent deformations)")
     T = E[:, keep] / np.sqrt(mu[keep])
     A = T.T @ (Z @ KZ.T) @ T
     KP = T.T @ (Z @ KZ[natural.n_modes:].T)  # K P in the coordinates
