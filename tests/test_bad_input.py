@@ -684,6 +684,12 @@ def test_a_burst_whose_frames_do_not_match_is_named(tmp_path):
     cv2.imwritemulti(str(tmp_path / "left.tif"), [np.zeros((64, 80), np.uint8), np.zeros((64, 96), np.uint8)])
     with pytest.raises(calibrate.CalibrationError, match=r"left.tif: frame 2 is 96x64 px uint8, frame 1 80x64"):
         calibrate.read_grey(tmp_path / "left.tif")
+    # Read a few frames at a time: a frame that differs after the first few is named by its own number.
+    frames = [np.zeros((64, 80), np.uint8)] * (calibrate.BURST_CHUNK + 1) + [np.zeros((64, 80), np.uint16)]
+    cv2.imwritemulti(str(tmp_path / "right.tif"), frames)
+    with pytest.raises(calibrate.CalibrationError,
+                       match=rf"right.tif: frame {calibrate.BURST_CHUNK + 2} is 80x64 px uint16, frame 1 80x64 px uint8"):
+        calibrate.read_grey(tmp_path / "right.tif")
 
 
 def test_a_dataset_take_with_two_left_images_is_refused_by_the_workflow(tmp_path):

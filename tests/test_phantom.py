@@ -12,6 +12,7 @@ import scipy.ndimage as ndi
 import pytest
 
 from facemodes.capture import face, ict_face, phantom
+from facemodes.measure import calibrate
 from facemodes.report import accuracy
 from facemodes.measure import correlation
 
@@ -376,6 +377,24 @@ def test_a_burst_of_frames_differs_by_its_noise_alone_and_its_mean_has_less():
     # One frame is the image phantom.finish has always made, draw for draw.
     assert np.array_equal(phantom.finish(clean, np.random.default_rng(1), 3.0, frames=1),
                           phantom.finish(clean, np.random.default_rng(1), 3.0))
+
+
+def test_a_burst_is_read_as_the_mean_of_all_its_frames_8_and_16_bit(tmp_path):
+    """read_grey decodes a burst a few frames at a time: every frame counts, the last partial group too."""
+    rng = np.random.default_rng(0)
+    n = 2 * calibrate.BURST_CHUNK + 3
+    for dtype, top in ((np.uint8, 256), (np.uint16, 65536)):
+        pages = [rng.integers(0, top, (48, 64)).astype(dtype) for _ in range(n)]
+        cv2.imwritemulti(str(tmp_path / "burst.tif"), pages)
+        mean = np.mean(pages, axis=0)
+        if dtype == np.uint16:
+            mean = 255 * (mean - mean.min()) / (mean.max() - mean.min())
+        grey = calibrate.read_grey(tmp_path / "burst.tif")
+        assert grey.dtype == np.uint8 and grey.shape == (48, 64)
+        assert np.abs(grey - mean).max() <= 0.5 + 1e-9, dtype
+        # Without the last frame the mean differs: it was read.
+        cv2.imwritemulti(str(tmp_path / "burst.tif"), pages[:-1])
+        assert not np.array_equal(calibrate.read_grey(tmp_path / "burst.tif"), grey)
 
 
 def test_frames_write_each_image_as_a_multi_page_tiff_that_measurement_averages(tmp_path, capsys):
