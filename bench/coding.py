@@ -8,7 +8,8 @@
                                             # real expression shapes (ICT-FaceKit, ../shared/data), area norm
     python bench/coding.py --real --stiffness-map [--map-exponents 0.5 ...]
                                             # E mapped from the actor's other expressions, cross-validated
-    python bench/coding.py --real --softening 0.95 0.98 ... [--subspace-modes 600] [--figure curves.png]
+    python bench/coding.py --real --softening 0.95 0.98 ... [--weighting variance uniform] [--subspace-modes 600]
+                                            [--figure curves.png]
                                             # the shell softened along the actor's other expressions (fem.soften),
                                             # each expression held out with every kit shape it is made of
 
@@ -211,21 +212,25 @@ def softened_held_out(args, kit, areas, ks, base):
     started = time.perf_counter()
     natural = fem.build_modal_basis(v, f, base, n_modes=args.subspace_modes, solver="scipy")
     K, M = fem.assemble_from_config(v, f, base)
-    held = model_fit.softened_held_out(natural, K, M, d, valid, expr, lambda e: facekit.unseen_by(expr, e),
-                                       args.softening, ks, held=fem.held_dofs(v, f, base))
+    held = {}
+    for weighting in args.weighting:
+        by_s = model_fit.softened_held_out(natural, K, M, d, valid, expr, lambda e: facekit.unseen_by(expr, e),
+                                           args.softening, ks, held=fem.held_dofs(v, f, base), weighting=weighting)
+        held.update({(s, weighting): e for s, e in by_s.items()})
     print(f"{len(set(expr))} expressions held out in turn, {time.perf_counter() - started:.0f} s")
     lb, lb_m = model_fit.laplace_beltrami_basis(v, f, max(ks), "dirichlet")
     rows = {"package default": model_fit.errors_by_order(natural.shapes[: max(ks)], natural.mass_translational, d,
                                                          valid, areas, ks)[0],
             "Laplace-Beltrami reference": model_fit.errors_by_order(lb, lb_m, d, valid, areas, ks)[0]}
-    rows.update({f"default softened, s = {s:g}": e for s, e in held.items()})
+    rows.update({f"default softened, s = {s:g}" + (f", {w}" if len(args.weighting) > 1 else ""): e
+                 for (s, w), e in held.items()})
     combo = np.array([e in facekit.COMBINATIONS for e in expr])
     print(f"the package default softened along the other expressions' fields ({args.subspace_modes} natural "
           f"modes and the fields sharing no kit shape with the one held out), median relative error, area norm (%), "
           f"all {len(d)} fields held out (and, in brackets, the {combo.sum()} combination takes alone):")
-    print("  " + " " * 36 + " ".join(f"{k:>13d}" for k in ks))
+    print("  " + " " * 46 + " ".join(f"{k:>13d}" for k in ks))
     for label, e in rows.items():
-        print(f"  {label:36s}" + " ".join(f"{100 * np.median(e[:, j]):6.1f} ({100 * np.median(e[combo, j]):4.1f})"
+        print(f"  {label:46s}" + " ".join(f"{100 * np.median(e[:, j]):6.1f} ({100 * np.median(e[combo, j]):4.1f})"
                                           for j in range(len(ks))))
     if args.figure:
         reference = rows.pop("Laplace-Beltrami reference")  # drawn last, as the report's figure draws it
@@ -302,6 +307,8 @@ def main():
     p.add_argument("--softening", type=float, nargs="*",
                    help="--real: only the shell softened along the other expressions (fem.soften), these s")
     p.add_argument("--subspace-modes", type=int, default=600, help="--softening: natural modes in its space")
+    p.add_argument("--weighting", nargs="+", choices=fem.SOFTENING_WEIGHTINGS, default=["variance"],
+                   help="--softening: how it is shared among the takes' directions (modes.softening_weighting)")
     p.add_argument("--reference", action="store_true", help="also the Laplace-Beltrami eigenfunction basis")
     p.add_argument("--flat", action="store_true", help="the control case: a flat plate of the face's outline, "
                    "uniform thickness, only the fields' components normal to it")

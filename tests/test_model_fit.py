@@ -471,6 +471,31 @@ def test_softened_modes_are_mass_orthonormal_and_code_the_deformations_they_were
     assert np.all(soft.frequency_hz <= plain.frequency_hz * (1 + 1e-9))
 
 
+def test_a_variance_weighted_softening_softens_most_what_the_takes_move_most():
+    """Uniform: the softened model depends on the takes' span alone, so one take three times as large changes
+    nothing. Variance (the default): that take's direction carries more of their energy and is softened more, so
+    the first modes code it better than when it was as large as the others; s = 0 and 1 are the uniform ones'."""
+    v, f, natural, K, M, fields, held = _softening_case()
+    areas = model_fit.vertex_areas(v, f)
+    valid = np.ones(fields.shape[:2], bool)
+    louder = fields.copy()
+    louder[0] *= 3.0
+    first = lambda b: model_fit.errors_by_order(b.shapes, b.mass_translational, fields[:1], valid[:1], areas, [2])[0]
+    (even,) = fem.soften(natural, K, M, fields, [0.9], 20, held, "uniform")
+    (even_louder,) = fem.soften(natural, K, M, louder, [0.9], 20, held, "uniform")
+    assert np.allclose(even.frequency_hz, even_louder.frequency_hz, rtol=1e-8)
+    (weighted,) = fem.soften(natural, K, M, fields, [0.9], 20, held)
+    (weighted_louder,) = fem.soften(natural, K, M, louder, [0.9], 20, held)
+    assert weighted.provenance["softening_weighting"] == "variance"
+    assert first(weighted_louder) < 0.5 * first(weighted), (first(weighted_louder), first(weighted))
+    for s in (0.0, 1.0):
+        a, b = fem.soften(natural, K, M, louder, [s], 20, held, "uniform")[0], fem.soften(natural, K, M, louder,
+                                                                                            [s], 20, held)[0]
+        assert np.allclose(a.frequency_hz, b.frequency_hz, rtol=1e-8, atol=1e-9 * natural.frequency_hz[0])
+    with pytest.raises(ValueError, match="softening weighting must be one of variance, uniform, not 'even'"):
+        fem.soften(natural, K, M, fields, [0.5], 10, held, "even")
+
+
 def test_softening_outside_zero_to_one_too_many_modes_and_modes_without_rotations_are_refused():
     v, f, natural, K, M, fields, held = _softening_case()
     with pytest.raises(ValueError, match=r"softening must be within \[0, 1\], not 1.5"):
@@ -524,6 +549,7 @@ def test_the_modes_command_softens_along_takes_and_records_it(tmp_path, capsys):
                      "0.99", "--displacements", str(tmp_path / "d.h5")]) == 0
     a, b = read_modes(plain), read_modes(soft)
     assert b.provenance["softening"] == 0.99 and a.provenance["softening"] == 0.0
+    assert b.provenance["softening_weighting"] == "variance"
     assert b.provenance["softened_deformations"] == np.linalg.matrix_rank(fields.reshape(len(fields), -1))
     # The takes it was softened along are coded better by its ten modes than by the plain shell's.
     areas = model_fit.vertex_areas(v, f)
@@ -542,6 +568,12 @@ def test_the_modes_command_softens_along_takes_and_records_it(tmp_path, capsys):
         assert not (tmp_path / "x.h5").exists()
     with pytest.raises(config.ConfigError, match="key modes.softening"):
         config.validate({"modes": {"softening": 1.5}})
+    # The uniform weighting, asked on the command line, is the one the file records.
+    even = tmp_path / "even.h5"
+    assert cli.main(["modes", str(tmp_path / "face.ply"), "--out", str(even), "--n-modes", "10", "--softening",
+                     "0.99", "--softening-weighting", "uniform", "--displacements", str(tmp_path / "d.h5")]) == 0
+    assert read_modes(even).provenance["softening_weighting"] == "uniform"
+    assert not np.allclose(read_modes(even).frequency_hz, b.frequency_hz)
 
 
 def test_the_fit_softens_the_model_only_when_held_out_expressions_gain(tmp_path):

@@ -548,6 +548,8 @@ def parser() -> argparse.ArgumentParser:
     _setting(s, "--solver", key="modes.solver", help="eigen solver")
     _setting(s, "--softening", key="modes.softening", type=float,
              help="lower the stiffness along the takes' motion by this fraction (0-1; needs --displacements)")
+    _setting(s, "--softening-weighting", key="modes.softening_weighting",
+             help="share the softening among the takes' directions by their energy (variance) or evenly (uniform)")
     s.add_argument("--displacements", type=Path, nargs="+", default=None,
                    help="the actor's takes on the surface (displacements files), to soften the model along (default: none; "
                    "required with a softening)")

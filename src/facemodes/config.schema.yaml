@@ -179,12 +179,19 @@ properties:
       softening:
         description: >-
           lowers the shell's stiffness along the actor's own takes (their displacements, which modes then reads):
-          a motion in their span costs (1 - softening) of its shell energy, others the same (0 = the plain shell;
-          docs/modal-basis.md). Needs the scipy solver (its modes' rotations)
+          a motion in their span costs about (1 - softening) of its shell energy (see softening_weighting), others
+          the same (0 = the plain shell; docs/modal-basis.md). Needs the scipy solver (its modes' rotations)
         type: number
         minimum: 0
         maximum: 1
         default: 0.0
+      softening_weighting:
+        description: >-
+          how the softening is shared among the takes' principal directions: variance = each by how much of the
+          takes' energy it carries, the median one by softening (the model's compliance plus the takes'
+          covariance); uniform = every direction of their span by softening
+        enum: [variance, uniform]
+        default: variance
       softening_subspace_modes:
         description: >-
           natural modes the softened model is solved among (with the takes' span; null = 3 x n_modes)

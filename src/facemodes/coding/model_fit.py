@@ -229,11 +229,12 @@ def stiffness_map_held_out(vertices, faces, fields, valid, groups, config, basis
     return held
 
 
-def softened_held_out(natural, K, M, fields, valid, expressions, training, softenings, ks, only=None, held=None):
+def softened_held_out(natural, K, M, fields, valid, expressions, training, softenings, ks, only=None, held=None,
+                      weighting: str = "variance"):
     """Relative area-norm error {softening: (takes, len(ks))} by mode order of each take coded by the shell softened
     along the actor's fields that `training(expression)` (a mask over the takes) allows, for every expression in
     turn, or those in `only` (the other rows stay 0); fem.soften on the natural basis `natural` of the model with
-    stiffness K and mass M, its border holding the DOFs `held`."""
+    stiffness K and mass M, its border holding the DOFs `held`, the softening shared by `weighting`."""
     areas = vertex_areas(natural.vertices, natural.faces)
     fields, valid = np.asarray(fields, float), np.asarray(valid, bool)
     names = np.array(expressions)
@@ -241,7 +242,7 @@ def softened_held_out(natural, K, M, fields, valid, expressions, training, softe
     for e in sorted(set(expressions) if only is None else set(only)):
         train, test = np.asarray(training(e), bool) & (names != e), names == e
         learned = np.where(valid[train][..., None], fields[train], 0.0)
-        for s, basis in zip(softenings, fem.soften(natural, K, M, learned, softenings, max(ks), held)):
+        for s, basis in zip(softenings, fem.soften(natural, K, M, learned, softenings, max(ks), held, weighting)):
             held[s][test] = errors_by_order(basis.shapes, basis.mass_translational, fields[test], valid[test], areas,
                                             ks)[0]
     return held
@@ -392,7 +393,8 @@ def fit_model(vertices, faces, fields, valid, expressions, base_config, ks=(20, 
                                                                   "regions")},
                 "material": {"regions": cfg["material"]["regions"],
                              "stiffness_map": cfg["material"]["stiffness_map"]},
-                "modes": {"boundary": cfg["modes"]["boundary"], "softening": cfg["modes"]["softening"]}}
+                "modes": {"boundary": cfg["modes"]["boundary"], "softening": cfg["modes"]["softening"],
+                          "softening_weighting": cfg["modes"]["softening_weighting"]}}
     if cfg["modes"]["boundary"] == "mixed":
         fragment["modes"]["mixed"] = cfg["modes"].get("mixed", {})
     # Leave one expression out over the evaluated models.
@@ -425,7 +427,8 @@ def _fit_softening(vertices, faces, fields, valid, expressions, cfg, ks, n_modes
     fields, valid = np.asarray(fields, float), np.asarray(valid, bool)
     plain = errors_by_order(natural.shapes[:n_modes], natural.mass_translational, fields, valid, areas, ks)[0]
     held = softened_held_out(natural, K, M, fields, valid, expressions, lambda e: np.ones(len(fields), bool),
-                             [float(s) for s in softenings], ks, held=fem.held_dofs(vertices, faces, plain_cfg))
+                             [float(s) for s in softenings], ks, held=fem.held_dofs(vertices, faces, plain_cfg),
+                             weighting=cfg["modes"]["softening_weighting"])
     objective = lambda errors: float(_per_expression(errors, expressions)[1].mean())
     medians = lambda errors: {kk: float(np.median(errors[:, j])) for j, kk in enumerate(ks)}
     chosen, chosen_errors = None, plain
@@ -435,7 +438,8 @@ def _fit_softening(vertices, faces, fields, valid, expressions, cfg, ks, n_modes
             + " (without: " + ", ".join(f"k={kk} {100 * e:.1f} %" for kk, e in medians(plain).items()) + ")")
         if objective(errors) < objective(chosen_errors):
             chosen, chosen_errors = s, errors
-    report = {"softening": chosen, "without": medians(plain), "held_out": medians(chosen_errors)}
+    report = {"softening": chosen, "weighting": cfg["modes"]["softening_weighting"], "without": medians(plain),
+              "held_out": medians(chosen_errors)}
     out = copy.deepcopy(cfg)
     out["modes"]["softening"] = chosen or 0.0
     return out, report
@@ -499,7 +503,8 @@ def compare(vertices, faces, fields, valid, configs: dict, ks, n_modes=None, ref
         K, M = fem.assemble_from_config(vertices, faces, plain)
         out[label] = softened_held_out(natural, K, M, fields, valid, expressions,
                                        lambda e: np.ones(len(fields), bool), [s], ks,
-                                       held=fem.held_dofs(vertices, faces, plain))[s]
+                                       held=fem.held_dofs(vertices, faces, plain),
+                                       weighting=cfg["modes"]["softening_weighting"])[s]
     if reference:
         S, M = laplace_beltrami_basis(vertices, faces, max(ks), "dirichlet")
         out["Laplace-Beltrami reference"] = errors_by_order(S, M, fields, valid, areas, ks)[0]
@@ -539,7 +544,7 @@ def write_fragment(path, fit: Fit, source: str = "") -> None:
                      f"{errors(trial['held_out'])}; without: {errors(trial['without'])})")
     trial = fit.softening
     if trial:
-        chosen = "none" if trial["softening"] is None else f"{trial['softening']:g}"
+        chosen = "none" if trial["softening"] is None else f"{trial['softening']:g} ({trial['weighting']} weighting)"
         lines.append(f"# softening along the takes: {chosen} (each expression held out: "
                      f"{errors(trial['held_out'])}; without: {errors(trial['without'])})")
     with replacing(path) as tmp:

@@ -438,8 +438,8 @@ def build_modal_basis(vertices, faces, config: dict, n_modes: int | None = None,
         natural = _natural_modal_basis(vertices, faces, config, mcfg["softening_subspace_modes"] or 3 * n_modes,
                                        "scipy", log, "modes.softening needs the modes' rotations")
         K, M = assemble_from_config(vertices, faces, config)
-        basis = soften(natural, K, M, deformations, [mcfg["softening"]], n_modes, held_dofs(vertices, faces,
-                                                                                           config))[0]
+        basis = soften(natural, K, M, deformations, [mcfg["softening"]], n_modes, held_dofs(vertices, faces, config),
+                       mcfg["softening_weighting"])[0]
         basis.provenance["wall_time_s"] = time.perf_counter() - started
         return basis
     return _natural_modal_basis(vertices, faces, config, n_modes, solver, log)
@@ -539,7 +539,11 @@ def energy_minimising_rotations(K, translations, held=None) -> np.ndarray:
     return out.reshape(len(t), n, 6)[:, :, 3:]
 
 
-def soften(natural: ModalBasis, K, M, deformations, softenings, n_modes: int, held=None) -> list[ModalBasis]:
+SOFTENING_WEIGHTINGS = ("variance", "uniform")
+
+
+def soften(natural: ModalBasis, K, M, deformations, softenings, n_modes: int, held=None,
+           weighting: str = "variance") -> list[ModalBasis]:
     """The natural modes of the shell whose stiffness is lowered along the actor's own deformations, one basis
     per softening s in [0, 1].
 
@@ -551,11 +555,20 @@ def soften(natural: ModalBasis, K, M, deformations, softenings, n_modes: int, he
     first. `held`: the DOFs the model's border holds (fixed_dofs); P's rotations there stay 0, but its
     translations are the deformations', so a border node the actor moves moves (the actor's own motion is
     admissible). With deformations the border conditions allow, s = 0 gives the natural modes back; s = 1 makes
-    the deformations' span r mechanisms at 0 Hz."""
+    the deformations' span r mechanisms at 0 Hz.
+
+    `weighting` "uniform" softens every direction of the span by s, as above. "variance" (the default) softens
+    each of the deformations' principal directions by how much of their energy it carries: the model's compliance
+    plus the deformations' covariance, K_s^-1 = K^-1 + c P V P^T (V: each principal direction's variance), c set
+    so that the direction of median energy (variance times its energy per unit of mass norm) is softened by s; a
+    direction the actor uses more, or that costs the shell more, is softened more, one barely used barely. So the
+    directions an actor's takes share come before those one take alone moved along (docs/modal-basis.md)."""
     softenings = [float(s) for s in np.atleast_1d(softenings)]
     bad = [s for s in softenings if not 0.0 <= s <= 1.0]
     if bad:
         raise ValueError(f"softening must be within [0, 1], not {bad[0]:g}")
+    if weighting not in SOFTENING_WEIGHTINGS:
+        raise ValueError(f"softening weighting must be one of {', '.join(SOFTENING_WEIGHTINGS)}, not {weighting!r}")
     if natural.rotations is None:
         raise ValueError("soften needs the natural modes' rotations (the scipy solver's modes)")
     n = len(natural.vertices)
@@ -564,7 +577,8 @@ def soften(natural: ModalBasis, K, M, deformations, softenings, n_modes: int, he
     Mt = natural.mass_translational
     mu, E = np.linalg.eigh(D @ (Mt @ D.T))
     keep = mu > 1e-10 * max(mu.max(), 0.0)
-    D = (E[:, keep] / np.sqrt(mu[keep])).T @ D
+    variance = mu[keep]
+    D = (E[:, keep] / np.sqrt(variance)).T @ D
     t = D.reshape(-1, n, 3)
     P = np.concatenate([t, energy_minimising_rotations(K, t, held)], axis=2).reshape(len(t), -1)
     Z = np.concatenate([np.concatenate([natural.shapes, natural.rotations], axis=2).reshape(natural.n_modes, -1), P])
@@ -580,15 +594,21 @@ def soften(natural: ModalBasis, K, M, deformations, softenings, n_modes: int, he
     KP = T.T @ (Z @ KZ[natural.n_modes:].T)  # K P in the coordinates
     G = P @ KZ[natural.n_modes:].T  # P^T K P
     correction = KP @ np.linalg.solve(G, KP.T)
+    energy = variance * np.diag(G)  # each principal direction's share of the deformations' energy
     out = []
     for s in softenings:
-        lam, c = np.linalg.eigh(0.5 * (A - s * correction + (A - s * correction).T))
+        if weighting == "uniform" or s in (0.0, 1.0):
+            softened = A - s * correction
+        else:  # Woodbury: (K^-1 + c P V P^T)^-1 = K - K P (P^T K P + (c V)^-1)^-1 P^T K, c = s / (1 - s) / median E
+            softened = A - KP @ np.linalg.solve(G + np.diag((1 - s) / s * np.median(energy) / variance), KP.T)
+        lam, c = np.linalg.eigh(0.5 * (softened + softened.T))
         x = ((T @ c[:, :n_modes]).T @ Z).reshape(n_modes, n, 6)
         basis = ModalBasis(
             vertices=natural.vertices, faces=natural.faces, border=natural.border, thickness=natural.thickness,
             frequency_hz=np.sqrt(np.clip(lam[:n_modes], 0.0, None)) / (2 * np.pi), shapes=x[:, :, :3].copy(),
             rotations=x[:, :, 3:].copy(), mass_translational=natural.mass_translational,
-            provenance={**natural.provenance, "softening": s, "softened_deformations": len(P),
+            provenance={**natural.provenance, "softening": s, "softening_weighting": weighting,
+                        "softened_deformations": len(P),
                         "softened_subspace_modes": natural.n_modes,
                         "eigen_method": f"Rayleigh-Ritz on {natural.n_modes} natural modes and {len(P)} deformations"},
             stiffness_factor=natural.stiffness_factor)
