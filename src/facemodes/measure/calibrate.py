@@ -92,8 +92,8 @@ def read_board_json(path: Path) -> Board:
 def read_grey(path: Path) -> np.ndarray:
     """An 8-bit grey image from PNG, JPEG or TIFF, 8 or 16 bit (16-bit scaled to its own range). A multi-page TIFF
     is a burst of frames of one view (a held pose, a still rig): their mean, whose sensor noise is 1 / sqrt(frames)
-    of one frame's (docs/measurement-files.md). A burst is read a few frames at a time into one running sum, so its
-    memory is that of two frames, whatever its length."""
+    of one frame's (docs/measurement-files.md). A burst is decoded a few frames at a time into one running sum, so the
+    memory it needs does not grow with its length."""
     try:
         pages = cv2.imcount(str(path)) if Path(path).suffix.lower() in (".tif", ".tiff") else 1
     except cv2.error:
