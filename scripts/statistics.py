@@ -1,5 +1,3 @@
-import numpy as np
-
 from facemodes.coding import projection as coding
 from facemodes.report import figures as report
 from facemodes.io.displacements import read_displacements
@@ -18,13 +16,14 @@ with logged(snakemake.log[0]):
     if sorted(takes) != sorted(d.takes):
         raise ValueError(f"{snakemake.input.coordinates} and {snakemake.input.displacements} hold different takes")
     rows = [d.takes.index(t) for t in takes]  # the fields in the coordinates' order of takes
-    stats, (order, means, semantic_shapes), (ks, natural, semantic) = coding.actor_summary(
+    stats, (order, means, semantic_shapes), (ks, natural, semantic, held_out) = coding.actor_summary(
         basis.shapes, basis.mass_translational, p.coordinates, takes, d.displacement[rows], d.valid[rows])
     write_statistics(snakemake.output.statistics, snakemake.output.table, stats, basis.frequency_hz,
                      provenance(snakemake.config))
     report.plot_coordinates(stats, snakemake.output.coordinates_figure, snakemake.params.figures["coordinate_modes"])
     write_semantic(snakemake.output.semantic, order, means, semantic_shapes, provenance(snakemake.config))
-    report.plot_truncation(ks, {"natural modes": natural, "semantic modes": semantic},
+    report.plot_truncation(ks, {"natural modes": natural, "semantic modes, each take held out": held_out,
+                                "semantic modes, in-sample (made from these takes)": semantic},
                            snakemake.output.truncation_figure)
-    for label, e in (("natural", natural), ("semantic", semantic)):
-        print(f"{label}: median relative error at k = {ks[-1]}: {100 * np.median(e[:, -1]):.1f} %")
+    for line in coding.summary_lines(ks, len(order), natural, semantic, held_out):
+        print(line)

@@ -118,6 +118,52 @@ def test_statistics_and_semantic_basis(actor):
     assert coding.project(S, M, basis.shapes).residual.max() < 1e-8
 
 
+def test_the_semantic_error_with_each_take_held_out_is_what_a_new_take_gets(actor):
+    """In-sample, a take is coded with a mean it is part of; held out, with the mean of its expression's other
+    takes. Two identical takes of an expression: held out, each is coded exactly by the other's mean. A take whose
+    expression has no other take: in-sample its own mean codes it exactly, held out the basis has never seen it."""
+    basis, names, fields = actor
+    M = basis.mass_translational
+    first = [names.index(e) for e in expressions.EXPRESSIONS]
+    twice = np.array([fields[i] for i in first[:-1] for _ in range(2)] + [fields[first[-1]]])
+    takes = [f"{names[i]}/take{j}" for i in first[:-1] for j in (1, 2)] + [f"{names[first[-1]]}/take1"]
+    valid = np.ones(twice.shape[:2], bool)
+    valid[:, :30] = False  # every take misses some nodes, as a tracked take does
+    E = len(expressions.EXPRESSIONS)
+    stats_in = coding.project(basis.shapes, M, twice, valid).coordinates
+    _, _, (ks, natural, coded, held_out) = coding.actor_summary(basis.shapes, M, stats_in, takes, twice, valid)
+    assert E in ks and ks[-1] == basis.n_modes
+    at = list(ks).index(E)
+    assert held_out.shape == coded.shape == natural.shape == (len(takes), len(ks))
+    assert held_out[:-1, at].max() < 1e-6 and coded[:, at].max() < 1e-6
+    assert held_out[-1, at] > 0.3  # in-sample 0: the in-sample figure would hide that it was never seen
+    assert np.all(held_out >= coded - 1e-9)
+    lines = coding.summary_lines(ks, E, natural, coded, held_out)
+    assert len(lines) == 3 and f"at k = {E}" in lines[1] and "held out" in lines[1]
+
+
+def test_nested_errors_are_the_truncation_errors_of_project(actor):
+    basis, _, fields = actor
+    M = basis.mass_translational
+    rng = np.random.default_rng(3)
+    ks = np.array([1, 2, 5, 13, 40])
+    for t in (0, 7):
+        valid = rng.random(len(basis.vertices)) > 0.1
+        # A basis that is not mass-orthonormal on the valid nodes (the modes in reverse, scaled).
+        shapes = basis.shapes[::-1] * rng.uniform(0.5, 2.0, basis.n_modes)[:, None, None]
+        fast = coding.nested_errors(shapes, M, fields[t], valid, ks)
+        _, slow = coding.truncation_error(shapes, M, fields[t][None], valid[None], ks)
+        assert np.allclose(fast, slow[0], rtol=1e-9, atol=1e-12), (fast, slow)
+    # Vectors the valid nodes do not see (zero there): project's minimum-norm fit, the same errors.
+    blind = basis.shapes.copy()
+    blind[3] = 0.0
+    blind[3, :40] = 1.0
+    valid = np.ones(len(basis.vertices), bool)
+    valid[:40] = False
+    fast = coding.nested_errors(blind, M, fields[0], valid, ks)
+    assert np.allclose(fast, coding.truncation_error(blind, M, fields[0][None], valid[None], ks)[1][0], atol=1e-9)
+
+
 def test_leave_one_take_out_recognition(actor):
     basis, names, fields = actor
     p = coding.project(basis.shapes, basis.mass_translational, fields)

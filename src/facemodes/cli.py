@@ -249,7 +249,7 @@ def cmd_statistics(args) -> None:
     config = args.settings
     p, d, basis = coding.project_files(args.modes, args.displacements, **cfg.arguments(config, "project"))
     takes = d.takes
-    stats, (order, means, semantic), (ks, natural, coded) = coding.actor_summary(
+    stats, (order, means, semantic), (ks, natural, coded, held_out) = coding.actor_summary(
         basis.shapes, basis.mass_translational, p.coordinates, takes, d.displacement, d.valid)
     attrs = provenance(config, modes_mesh_sha256=basis.provenance["mesh_sha256"], modes_file=str(args.modes),
                        displacements_file=", ".join(str(x) for x in args.displacements))
@@ -260,8 +260,8 @@ def cmd_statistics(args) -> None:
         write_semantic(tmp / "semantic.h5", order, means, semantic, attrs)
     for name, n, r in zip(stats.expressions, stats.n_takes, stats.reliability):
         _log(f"{name}: {n} take{'s' if n != 1 else ''}, spread / mean {r:.3f}")
-    for label, e in (("natural basis", natural), ("semantic basis (made from these takes)", coded)):
-        _log(f"{label}: median relative error at k = {ks[-1]}: {100 * np.median(e[:, -1]):.1f} %")
+    for line in coding.summary_lines(ks, len(order), natural, coded, held_out):
+        _log(line)
     _log(f"wrote {', '.join(str(Path(args.out) / f) for f in STATISTICS_FILES)}")
 
 

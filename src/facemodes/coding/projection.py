@@ -66,15 +66,77 @@ def project_files(modes_path, displacements_paths, tikhonov=0.0, method="least-s
 def actor_summary(shapes, M, coordinates, takes, displacement, valid):
     """`facemodes statistics` and the workflow's statistics rule: an actor's expression statistics from its takes'
     coordinates (takes "EXPRESSION/TAKE"), its semantic basis from their displacement fields (semantic_modes), and
-    both bases' truncation error at up to 25 counts k from 1 to the natural basis' size. Returns (statistics,
-    (expression names, mean fields, semantic shapes), (ks, natural errors, semantic errors)), each error array
-    (takes, len(ks))."""
+    the truncation error at up to 25 counts k from 1 to the natural basis' size, and at the actor's number of
+    expressions, of the natural basis, of the semantic basis on the takes it was made from (in-sample), and of the
+    semantic basis each take would have had without it (semantic_held_out_error: what a new take gets). Returns
+    (statistics, (expression names, mean fields, semantic shapes), (ks, natural errors, semantic errors, held-out
+    semantic errors)), each error array (takes, len(ks))."""
     stats = expression_statistics(coordinates, [t.split("/")[0] for t in takes])
     order, means, semantic = semantic_modes(displacement, valid, takes, shapes, M)
-    ks = np.unique(np.linspace(1, len(shapes), min(len(shapes), 25)).astype(int))
+    ks = np.unique(np.r_[np.linspace(1, len(shapes), min(len(shapes), 25)).astype(int), min(len(order), len(shapes))])
     _, natural = truncation_error(shapes, M, displacement, valid, ks)
     _, coded = truncation_error(semantic, M, displacement, valid, ks)
-    return stats, (order, means, semantic), (ks, natural, coded)
+    held_out = semantic_held_out_error(displacement, valid, takes, shapes, M, ks)
+    return stats, (order, means, semantic), (ks, natural, coded, held_out)
+
+
+def summary_lines(ks, n_expressions, natural, semantic, held_out) -> list[str]:
+    """What `statistics` logs of actor_summary's errors: each basis' median at the actor's number of expressions
+    (the semantic basis' means) and at the largest count."""
+    counts = sorted({min(n_expressions, int(ks[-1])), int(ks[-1])})
+    lines = []
+    for label, e in (("natural basis", natural), ("semantic basis, each take held out", held_out),
+                     ("semantic basis, in-sample (made from these takes)", semantic)):
+        lines.append(f"{label}: median relative error (mass norm) " + ", ".join(
+            f"{100 * np.median(e[:, list(ks).index(k)]):.1f} % at k = {k}" for k in counts))
+    return lines
+
+
+def semantic_held_out_error(displacement, valid, takes, shapes, M, ks) -> np.ndarray:
+    """Leave one take out: each take coded by the semantic basis made from the actor's other takes (their
+    expression means, then the natural modes; semantic_modes), relative error in the mass norm with its first k
+    vectors, (takes, len(ks)). The in-sample figure codes a take with a mean it is part of, which flatters it most
+    when an expression has few takes; a take whose expression has no other take is coded as a new expression."""
+    displacement = np.asarray(displacement, float)
+    valid = np.ones(displacement.shape[:2], bool) if valid is None else np.asarray(valid, bool)
+    errors = np.zeros((len(displacement), len(ks)))
+    for t in range(len(displacement)):
+        others = np.arange(len(displacement)) != t
+        if not others.any():  # the actor's only take: nothing seen but the natural modes
+            basis = semantic_basis(np.zeros((0, *shapes.shape[1:])), shapes, M)
+        else:
+            _, _, basis = semantic_modes(displacement[others], valid[others],
+                                         [name for name, o in zip(takes, others) if o], shapes, M)
+        errors[t] = nested_errors(basis, M, displacement[t], valid[t], np.minimum(ks, len(basis)))
+    return errors
+
+
+def nested_errors(shapes, M, field, valid, ks) -> np.ndarray:
+    """One field's relative error (mass norm, valid nodes) coded by the first k vectors of `shapes`, for each of
+    `ks`: what truncation_error gives (the least squares of project), from one normal matrix. Its Cholesky factor's
+    leading k x k block is the first k vectors' factor, so each count's residual is |V|^2 minus a partial sum.
+    Falls back to truncation_error when the valid nodes do not see every vector (a singular normal matrix)."""
+    ks = np.asarray(ks)
+    k = int(ks.max())
+    dof = np.repeat(np.asarray(valid, bool), 3)
+    Q = _flat(shapes[:k])[dof]
+    V = np.asarray(field, float).reshape(-1)[dof]
+    d = _diagonal(M)
+    MQ = Q * d[dof][:, None] if d is not None else sp.csr_matrix(M)[dof][:, dof] @ Q
+    G = Q.T @ MQ
+    try:
+        L = scipy.linalg.cholesky((G + G.T) / 2, lower=True)
+    except np.linalg.LinAlgError:
+        L = None
+    pivots = np.diag(L) ** 2 if L is not None else None
+    if L is None or pivots.min() < 1e-12 * pivots.max():  # project()'s minimum-norm case
+        return truncation_error(shapes, M, np.asarray(field)[None], np.asarray(valid)[None], ks)[1][0]
+    y = scipy.linalg.solve_triangular(L, MQ.T @ V, lower=True)
+    norm2 = V @ (V * d[dof]) if d is not None else V @ (sp.csr_matrix(M)[dof][:, dof] @ V)
+    if norm2 <= 0:
+        return np.zeros(len(ks))
+    residual2 = norm2 - np.cumsum(y**2)[ks - 1]
+    return np.sqrt(np.clip(residual2 / norm2, 0.0, None))
 
 
 def project(shapes, M, displacement, valid=None, tikhonov=0.0, method="least-squares") -> Projection:
@@ -206,7 +268,7 @@ def semantic_basis(principal: np.ndarray, shapes: np.ndarray, M: sp.spmatrix, to
     round-off), dropping vectors that became dependent. S^T M S = I; the span is the natural basis' and the
     principal fields' (they are used whole: their natural projections leave out most of a face's motion, which is
     largely along the skin, where the shell's low modes hardly move)."""
-    candidates = np.concatenate([np.asarray(principal, float).reshape(len(principal), -1),
+    candidates = np.concatenate([np.asarray(principal, float).reshape(len(principal), np.asarray(shapes)[0].size),
                                  np.asarray(shapes, float).reshape(len(shapes), -1)])
     basis = np.zeros_like(candidates)
     count = 0
