@@ -90,10 +90,11 @@ def real(args):
     base = config.load()
     if args.stiffness_map:
         return stiffness_map_held_out(args, v, f, d, valid, expr, areas, ks, base)
+    uniform = {f"uniform {t:g} mm shell ({describe(c)})": c for t, c in uniform_shells(base, args.thickness)}
     if args.softening:
-        return softened_held_out(args, kit, areas, ks, base)
+        return softened_held_out(args, kit, areas, ks, base, uniform)
     models = {"old default (1 mm, upper 3 mm, clamped)": model_fit.apply_fragment(base, OLD_DEFAULT),
-              f"package default ({describe(base)})": base}
+              f"package default ({describe(base)})": base, **uniform}
     for path in args.model or []:
         cfg = model_fit.apply_fragment(base, model_fit.read_fragment(path))
         if cfg["modes"]["softening"] > 0:
@@ -202,39 +203,49 @@ def stiffness_map_held_out(args, v, f, d, valid, expr, areas, ks, base):
         print(f"  {label:44s}" + " ".join(f"{100 * np.median(e[:, j]):6.1f}" for j in range(len(ks))))
 
 
-def softened_held_out(args, kit, areas, ks, base):
-    """The package default softened along the actor's other expressions (fem.soften), each expression coded by the
-    model that the fields sharing none of its kit shapes made (facekit.unseen_by), beside the package default and
-    the reference on the same fields."""
+def uniform_shells(base, thicknesses):
+    """(thickness, configuration) of a uniform shell per thickness in mm: the package default's border and
+    material, no thickness or stiffness regions."""
+    return [(t, model_fit.apply_fragment(base, {"thickness": {"default_mm": float(t), "upper_mm": None,
+                                                              "regions": []}, "material": {"regions": []}}))
+            for t in thicknesses or []]
+
+
+def softened_held_out(args, kit, areas, ks, base, others=None):
+    """The package default, and the models in `others` ({label: configuration}), softened along the actor's other
+    expressions (fem.soften), each expression coded by the model that the fields sharing none of its kit shapes made
+    (facekit.unseen_by), beside the package default and the reference on the same fields."""
     from facemodes.surface import facekit
 
     v, f, d, valid, expr = kit.vertices, kit.faces, kit.displacement, kit.valid, kit.expressions
-    started = time.perf_counter()
-    natural = fem.build_modal_basis(v, f, base, n_modes=args.subspace_modes, solver="scipy")
-    K, M = fem.assemble_from_config(v, f, base)
-    held = {}
-    for weighting in args.weighting:
-        by_s = model_fit.softened_held_out(natural, K, M, d, valid, expr, lambda e: facekit.unseen_by(expr, e),
-                                           args.softening, ks, held=fem.held_dofs(v, f, base), weighting=weighting)
-        held.update({(s, weighting): e for s, e in by_s.items()})
-    print(f"{len(set(expr))} expressions held out in turn, {time.perf_counter() - started:.0f} s")
     lb, lb_m = model_fit.laplace_beltrami_basis(v, f, max(ks), "dirichlet")
-    rows = {"package default": model_fit.errors_by_order(natural.shapes[: max(ks)], natural.mass_translational, d,
-                                                         valid, areas, ks)[0],
-            "Laplace-Beltrami reference": model_fit.errors_by_order(lb, lb_m, d, valid, areas, ks)[0]}
-    rows.update({f"default softened, s = {s:g}" + (f", {w}" if len(args.weighting) > 1 else ""): e
-                 for (s, w), e in held.items()})
+    rows = {"Laplace-Beltrami reference": model_fit.errors_by_order(lb, lb_m, d, valid, areas, ks)[0]}
+    for name, cfg in {"package default": base, **(others or {})}.items():
+        started = time.perf_counter()
+        natural = fem.build_modal_basis(v, f, cfg, n_modes=args.subspace_modes, solver="scipy")
+        K, M = fem.assemble_from_config(v, f, cfg)
+        rows[name] = model_fit.errors_by_order(natural.shapes[: max(ks)], natural.mass_translational, d, valid,
+                                               areas, ks)[0]
+        short = "default" if name == "package default" else name.split(" (")[0]
+        for weighting in args.weighting:
+            by_s = model_fit.softened_held_out(natural, K, M, d, valid, expr, lambda e: facekit.unseen_by(expr, e),
+                                               args.softening, ks, held=fem.held_dofs(v, f, cfg), weighting=weighting)
+            rows.update({f"{short} softened, s = {s:g}" + (f", {weighting}" if len(args.weighting) > 1 else ""): e
+                         for s, e in by_s.items()})
+        print(f"{name}: {len(set(expr))} expressions held out in turn, {time.perf_counter() - started:.0f} s")
+    rows["Laplace-Beltrami reference"] = rows.pop("Laplace-Beltrami reference")  # printed and drawn last
     combo = np.array([e in facekit.COMBINATIONS for e in expr])
-    print(f"the package default softened along the other expressions' fields ({args.subspace_modes} natural "
-          f"modes and the fields sharing no kit shape with the one held out), median relative error, area norm (%), "
-          f"all {len(d)} fields held out (and, in brackets, the {combo.sum()} combination takes alone):")
-    print("  " + " " * 46 + " ".join(f"{k:>13d}" for k in ks))
+    width = max(46, *map(len, rows))
+    print(f"softened along the other expressions' fields ({args.subspace_modes} natural modes and the fields "
+          f"sharing no kit shape with the one held out), median relative error, area norm (%), all {len(d)} fields "
+          f"held out (and, in brackets, the {combo.sum()} combination takes alone):")
+    print("  " + " " * width + " ".join(f"{k:>13d}" for k in ks))
     for label, e in rows.items():
-        print(f"  {label:46s}" + " ".join(f"{100 * np.median(e[:, j]):6.1f} ({100 * np.median(e[combo, j]):4.1f})"
-                                          for j in range(len(ks))))
+        print(f"  {label:{width}s}" + " ".join(f"{100 * np.median(e[:, j]):6.1f} ({100 * np.median(e[combo, j]):4.1f})"
+                                             for j in range(len(ks))))
     if args.figure:
         reference = rows.pop("Laplace-Beltrami reference")  # drawn last, as the report's figure draws it
-        model_fit.plot_comparison(ks, {**{label.replace("default softened", "default softened, held out"): e
+        model_fit.plot_comparison(ks, {**{label.replace(" softened", " softened, held out"): e
                                           for label, e in rows.items()}, "Laplace-Beltrami reference": reference},
                                   args.figure, title=f"ICT-FaceKit, {len(d)} fields, each expression held out")
         print(f"wrote {args.figure}")
@@ -309,6 +320,9 @@ def main():
     p.add_argument("--subspace-modes", type=int, default=600, help="--softening: natural modes in its space")
     p.add_argument("--weighting", nargs="+", choices=fem.SOFTENING_WEIGHTINGS, default=["variance"],
                    help="--softening: how it is shared among the takes' directions (modes.softening_weighting)")
+    p.add_argument("--thickness", type=float, nargs="*",
+                   help="--real: also uniform shells of these thicknesses in mm (the default's border), softened "
+                   "too with --softening")
     p.add_argument("--reference", action="store_true", help="also the Laplace-Beltrami eigenfunction basis")
     p.add_argument("--flat", action="store_true", help="the control case: a flat plate of the face's outline, "
                    "uniform thickness, only the fields' components normal to it")
