@@ -122,7 +122,8 @@ def nested_errors(shapes, M, field, valid, ks) -> np.ndarray:
     Q = _flat(shapes[:k])[dof]
     V = np.asarray(field, float).reshape(-1)[dof]
     d = _diagonal(M)
-    MQ = Q * d[dof][:, None] if d is not None else sp.csr_matrix(M)[dof][:, dof] @ Q
+    mass = sp.diags(d[dof]) if d is not None else sp.csr_matrix(M)[dof][:, dof]  # the valid nodes' mass
+    MQ = mass @ Q
     G = Q.T @ MQ
     try:
         L = scipy.linalg.cholesky((G + G.T) / 2, lower=True)
@@ -132,7 +133,7 @@ def nested_errors(shapes, M, field, valid, ks) -> np.ndarray:
     if L is None or pivots.min() < 1e-12 * pivots.max():  # project()'s minimum-norm case
         return truncation_error(shapes, M, np.asarray(field)[None], np.asarray(valid)[None], ks)[1][0]
     y = scipy.linalg.solve_triangular(L, MQ.T @ V, lower=True)
-    norm2 = V @ (V * d[dof]) if d is not None else V @ (sp.csr_matrix(M)[dof][:, dof] @ V)
+    norm2 = V @ (mass @ V)
     if norm2 <= 0:
         return np.zeros(len(ks))
     residual2 = norm2 - np.cumsum(y**2)[ks - 1]
