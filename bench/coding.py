@@ -218,8 +218,7 @@ def softened_held_out(args, kit, areas, ks, base, others=None):
     from facemodes.surface import facekit
 
     v, f, d, valid, expr = kit.vertices, kit.faces, kit.displacement, kit.valid, kit.expressions
-    lb, lb_m = model_fit.laplace_beltrami_basis(v, f, max(ks), "dirichlet")
-    rows = {"Laplace-Beltrami reference": model_fit.errors_by_order(lb, lb_m, d, valid, areas, ks)[0]}
+    rows = {}
     for name, cfg in {"package default": base, **(others or {})}.items():
         started = time.perf_counter()
         natural = fem.build_modal_basis(v, f, cfg, n_modes=args.subspace_modes, solver="scipy")
@@ -233,7 +232,8 @@ def softened_held_out(args, kit, areas, ks, base, others=None):
             rows.update({f"{short} softened, s = {s:g}" + (f", {weighting}" if len(args.weighting) > 1 else ""): e
                          for s, e in by_s.items()})
         print(f"{name}: {len(set(expr))} expressions held out in turn, {time.perf_counter() - started:.0f} s")
-    rows["Laplace-Beltrami reference"] = rows.pop("Laplace-Beltrami reference")  # printed and drawn last
+    lb, lb_m = model_fit.laplace_beltrami_basis(v, f, max(ks), "dirichlet")
+    rows["Laplace-Beltrami reference"] = model_fit.errors_by_order(lb, lb_m, d, valid, areas, ks)[0]  # last
     combo = np.array([e in facekit.COMBINATIONS for e in expr])
     width = max(46, *map(len, rows))
     print(f"softened along the other expressions' fields ({args.subspace_modes} natural modes and the fields "
@@ -244,9 +244,8 @@ def softened_held_out(args, kit, areas, ks, base, others=None):
         print(f"  {label:{width}s}" + " ".join(f"{100 * np.median(e[:, j]):6.1f} ({100 * np.median(e[combo, j]):4.1f})"
                                              for j in range(len(ks))))
     if args.figure:
-        reference = rows.pop("Laplace-Beltrami reference")  # drawn last, as the report's figure draws it
-        model_fit.plot_comparison(ks, {**{label.replace(" softened", " softened, held out"): e
-                                          for label, e in rows.items()}, "Laplace-Beltrami reference": reference},
+        model_fit.plot_comparison(ks, {label.replace(" softened", " softened, held out"): e
+                                       for label, e in rows.items()},
                                   args.figure, title=f"ICT-FaceKit, {len(d)} fields, each expression held out")
         print(f"wrote {args.figure}")
 
