@@ -12,6 +12,9 @@
                                             [--figure curves.png]
                                             # the shell softened along the actor's other expressions (fem.soften),
                                             # each expression held out with every kit shape it is made of
+    python bench/coding.py --real --learned-reference 0 10 20 30 1000
+                                            # the bound on fitting: the other expressions' principal components
+                                            # and the reference, held out the same way; no shell involved
 
 Prints, per actor: the relative reconstruction error (mass norm) with k natural modes and with k semantic modes
 (in-sample, and held out: each take coded with the means of the other takes), the error of the natural modes on
@@ -93,6 +96,8 @@ def real(args):
     uniform = {f"uniform {t:g} mm shell ({describe(c)})": c for t, c in uniform_shells(base, args.thickness)}
     if args.softening:
         return softened_held_out(args, kit, areas, ks, base, uniform)
+    if args.learned_reference:
+        return learned_held_out(args, kit, areas, ks)
     models = {"old default (1 mm, upper 3 mm, clamped)": model_fit.apply_fragment(base, OLD_DEFAULT),
               f"package default ({describe(base)})": base, **uniform}
     for path in args.model or []:
@@ -250,6 +255,28 @@ def softened_held_out(args, kit, areas, ks, base, others=None):
         print(f"wrote {args.figure}")
 
 
+def learned_held_out(args, kit, areas, ks):
+    """The bound on fitting: the other expressions' principal components and the reference's eigenfunctions
+    (model_fit.learned_reference), each expression coded by what the fields sharing none of its kit shapes make."""
+    from facemodes.surface import facekit
+
+    v, f, d, valid, expr = kit.vertices, kit.faces, kit.displacement, kit.valid, kit.expressions
+    started = time.perf_counter()
+    lb, _ = model_fit.laplace_beltrami_basis(v, f, max(ks), "dirichlet")
+    held = model_fit.learned_reference_held_out(lb, areas, d, valid, expr, lambda e: facekit.unseen_by(expr, e),
+                                                args.learned_reference, ks)
+    combo = np.array([e in facekit.COMBINATIONS for e in expr])
+    print(f"the other expressions' first p principal components (area norm; the fields sharing no kit shape with "
+          f"the one held out), then the Laplace-Beltrami reference, k numbers in all: median relative error, area "
+          f"norm (%), all {len(d)} fields held out (and, in brackets, the {combo.sum()} combination takes alone); "
+          f"{time.perf_counter() - started:.0f} s")
+    print("  " + " " * 36 + " ".join(f"{k:>13d}" for k in ks))
+    for p, e in held.items():
+        label = "Laplace-Beltrami reference" if p == 0 else f"p = {p} components + the reference"
+        print(f"  {label:36s}" + " ".join(f"{100 * np.median(e[:, j]):6.1f} ({100 * np.median(e[combo, j]):4.1f})"
+                                          for j in range(len(ks))))
+
+
 PHANTOM_SEED = 0  # the phantom's default seed (config phantom.seed): actors 1, 2, ... as `facemodes phantom` makes them
 
 
@@ -319,6 +346,9 @@ def main():
     p.add_argument("--subspace-modes", type=int, default=600, help="--softening: natural modes in its space")
     p.add_argument("--weighting", nargs="+", choices=fem.SOFTENING_WEIGHTINGS, default=["variance"],
                    help="--softening: how it is shared among the takes' directions (modes.softening_weighting)")
+    p.add_argument("--learned-reference", type=int, nargs="*", metavar="P",
+                   help="--real: only the bound on fitting: p principal components of the other expressions' fields "
+                   "and the Laplace-Beltrami reference, for these p (0: the reference alone)")
     p.add_argument("--thickness", type=float, nargs="*",
                    help="--real: also uniform shells of these thicknesses in mm (the default's border), softened "
                    "too with --softening")

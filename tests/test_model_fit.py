@@ -149,6 +149,25 @@ def test_laplace_beltrami_reference_is_area_orthonormal():
     assert np.all(S[:, border_vertices(f)] == 0.0)
 
 
+def test_the_learned_reference_codes_what_the_other_expressions_span_and_nothing_more():
+    v, f = face.face_mesh(400)
+    S, M = model_fit.laplace_beltrami_basis(v, f, 40, "dirichlet")
+    areas = model_fit.vertex_areas(v, f)
+    reference, t0, t1 = S[:20], S[30], S[31]  # two motions outside the reference's span
+    fields = np.array([t0, 1.2 * t0, t1, 0.8 * t1, t0 + t1])
+    valid = np.ones(fields.shape[:2], bool)
+    basis = model_fit.learned_reference(reference, areas, fields[:4], valid[:4], 2, 10)
+    assert basis.shape == (10, len(v), 3)
+    assert np.abs(coding.gram(basis, M) - np.eye(10)).max() < 1e-8
+    names = ["a", "a", "b", "b", "c"]
+    held = model_fit.learned_reference_held_out(reference, areas, fields, valid, names,
+                                                lambda e: np.ones(len(names), bool), [0, 1, 2], [10])
+    # Each expression is a combination of the others': two components code it, none leave it all uncoded.
+    assert held[2].max() < 1e-8
+    assert held[0].min() > 1 - 1e-8
+    assert 0.1 < np.median(held[1]) < 0.99
+
+
 @pytest.mark.slow  # half a minute: the repair stage and the transfer of every field
 @pytest.mark.skipif(not KIT.is_file(), reason="the ICT-FaceKit data (../shared/data) is absent")
 def test_kit_fields_on_the_repaired_surface():

@@ -166,6 +166,40 @@ def laplace_beltrami_basis(vertices, faces, n_vectors, border="dirichlet"):
     return shapes[:n_vectors], sp.diags(np.repeat(m, 3), format="csr")
 
 
+def learned_reference(reference, areas, fields, valid, n_components: int, k: int):
+    """What a basis learned from an actor's fields can do beside a smooth one: the fields' first `n_components`
+    principal components in the area norm (fewer if the fields have fewer), then the area-orthonormal `reference`
+    (k', n, 3; laplace_beltrami_basis) with those taken out, in its order: k shapes (k, n, 3), area-orthonormal.
+    Invalid nodes count as still, as in fem.soften. No shell's modes are involved: it bounds what fitting a model
+    to the same fields could bring."""
+    root = np.sqrt(np.repeat(np.asarray(areas, float), 3))
+    X = np.where(np.asarray(valid, bool)[..., None], fields, 0.0).reshape(len(fields), -1) * root
+    _, s, Vt = np.linalg.svd(X, full_matrices=False)
+    rank = int(np.sum(s > 1e-9 * s.max())) if s.size else 0
+    P = Vt[: min(n_components, k, rank)]
+    R = reference.reshape(len(reference), -1)[: k - len(P)] * root
+    R = R - (R @ P.T) @ P
+    Q, _ = np.linalg.qr(np.vstack([P, R]).T)  # Gram-Schmidt in order: the components first, unchanged in span
+    return (Q.T / root).reshape(-1, *reference.shape[1:])
+
+
+def learned_reference_held_out(reference, areas, fields, valid, expressions, training, components, ks):
+    """Relative area-norm error {n_components: (takes, len(ks))} of each take coded by learned_reference made
+    from the fields that `training(expression)` (a mask over the takes) allows, every expression in turn."""
+    fields, valid = np.asarray(fields, float), np.asarray(valid, bool)
+    names = np.array(expressions)
+    M = sp.diags(np.repeat(np.asarray(areas, float), 3), format="csr")
+    held = {p: np.zeros((len(fields), len(ks))) for p in components}
+    for e in sorted(set(expressions)):
+        train, test = np.asarray(training(e), bool) & (names != e), names == e
+        for p in components:
+            for j, k in enumerate(ks):
+                shapes = learned_reference(reference, areas, fields[train], valid[train], p, k)
+                coded, _ = coded_fields(shapes, M, fields[test], valid[test])
+                held[p][test, j] = area_errors(fields[test], coded, valid[test], areas)[0]
+    return held
+
+
 # ---------------------------------------------------------------- a stiffness map from the actor's fields
 
 
