@@ -12,7 +12,7 @@
                                             [--figure curves.png]
                                             # the shell softened along the actor's other expressions (fem.soften),
                                             # each expression held out with every kit shape it is made of
-    python bench/coding.py --real --learned-reference 0 10 20 30 1000
+    python bench/coding.py --real --learned-reference 0 10 20 30 40 1000
                                             # the bound on fitting: the other expressions' principal components
                                             # and the reference, held out the same way; no shell involved
 

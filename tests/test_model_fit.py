@@ -159,6 +159,9 @@ def test_the_learned_reference_codes_what_the_other_expressions_span_and_nothing
     basis = model_fit.learned_reference(reference, areas, fields[:4], valid[:4], 2, 10)
     assert basis.shape == (10, len(v), 3)
     assert np.abs(coding.gram(basis, M) - np.eye(10)).max() < 1e-8
+    # The first 6 of 10 are the basis of 6 (up to sign): the held-out errors take one basis for every k.
+    fewer = model_fit.learned_reference(reference, areas, fields[:4], valid[:4], 2, 6)
+    assert np.abs(np.abs(np.einsum("inc,jnc,n->ij", fewer, basis[:6], areas)) - np.eye(6)).max() < 1e-8
     names = ["a", "a", "b", "b", "c"]
     held = model_fit.learned_reference_held_out(reference, areas, fields, valid, names,
                                                 lambda e: np.ones(len(names), bool), [0, 1, 2], [10])

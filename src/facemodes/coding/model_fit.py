@@ -167,13 +167,13 @@ def laplace_beltrami_basis(vertices, faces, n_vectors, border="dirichlet"):
 
 
 def learned_reference(reference, areas, fields, valid, n_components: int, k: int):
-    """What a basis learned from an actor's fields can do beside a smooth one: the fields' first `n_components`
-    principal components in the area norm (fewer if the fields have fewer), then the area-orthonormal `reference`
-    (k', n, 3; laplace_beltrami_basis) with those taken out, in its order: k shapes (k, n, 3), area-orthonormal.
-    Invalid nodes count as still, as in fem.soften. No shell's modes are involved: it bounds what fitting a model
-    to the same fields could bring."""
+    """What a basis learned from an actor's fields reaches beside a smooth one, with no shell involved: the fields'
+    first `n_components` principal components in the area norm (fewer if the fields have fewer), then the
+    area-orthonormal `reference` (k', n, 3; laplace_beltrami_basis) with those taken out, in its order: k shapes
+    (k, n, 3), area-orthonormal; the first j of them are what k = j gives. Invalid nodes count as still, as in
+    fem.soften."""
     root = np.sqrt(np.repeat(np.asarray(areas, float), 3))
-    X = np.where(np.asarray(valid, bool)[..., None], fields, 0.0).reshape(len(fields), -1) * root
+    X = np.where(np.asarray(valid, bool)[..., None], fields, 0.0).reshape(len(fields), root.size) * root
     _, s, Vt = np.linalg.svd(X, full_matrices=False)
     rank = int(np.sum(s > 1e-9 * s.max())) if s.size else 0
     P = Vt[: min(n_components, k, rank)]
@@ -193,9 +193,9 @@ def learned_reference_held_out(reference, areas, fields, valid, expressions, tra
     for e in sorted(set(expressions)):
         train, test = np.asarray(training(e), bool) & (names != e), names == e
         for p in components:
+            shapes = learned_reference(reference, areas, fields[train], valid[train], p, max(ks))
             for j, k in enumerate(ks):
-                shapes = learned_reference(reference, areas, fields[train], valid[train], p, k)
-                coded, _ = coded_fields(shapes, M, fields[test], valid[test])
+                coded, _ = coded_fields(shapes[:k], M, fields[test], valid[test])
                 held[p][test, j] = area_errors(fields[test], coded, valid[test], areas)[0]
     return held
 
