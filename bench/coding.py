@@ -13,7 +13,7 @@
                                             # the shell softened along the actor's other expressions (fem.soften),
                                             # each expression held out with every kit shape it is made of
     python bench/coding.py --real --learned-reference 0 10 20 30 40 1000
-                                            # the bound on fitting: the other expressions' principal components
+                                            # what the others teach: the other expressions' principal components
                                             # and the reference, held out the same way; no shell involved
 
 Prints, per actor: the relative reconstruction error (mass norm) with k natural modes and with k semantic modes
@@ -256,8 +256,9 @@ def softened_held_out(args, kit, areas, ks, base, others=None):
 
 
 def learned_held_out(args, kit, areas, ks):
-    """The bound on fitting: the other expressions' principal components and the reference's eigenfunctions
-    (model_fit.learned_reference), each expression coded by what the fields sharing none of its kit shapes make."""
+    """What the other expressions teach, no shell involved: their fields' principal components and the reference's
+    eigenfunctions (model_fit.learned_reference), each expression coded by what the fields sharing none of its kit
+    shapes make."""
     from facemodes.surface import facekit
 
     v, f, d, valid, expr = kit.vertices, kit.faces, kit.displacement, kit.valid, kit.expressions
@@ -347,7 +348,7 @@ def main():
     p.add_argument("--weighting", nargs="+", choices=fem.SOFTENING_WEIGHTINGS, default=["variance"],
                    help="--softening: how it is shared among the takes' directions (modes.softening_weighting)")
     p.add_argument("--learned-reference", type=int, nargs="*", metavar="P",
-                   help="--real: only the bound on fitting: p principal components of the other expressions' fields "
+                   help="--real: only what the other expressions teach: p principal components of their fields "
                    "and the Laplace-Beltrami reference, for these p (0: the reference alone)")
     p.add_argument("--thickness", type=float, nargs="*",
                    help="--real: also uniform shells of these thicknesses in mm (the default's border), softened "
