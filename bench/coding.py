@@ -244,10 +244,7 @@ def softened_held_out(args, kit, areas, ks, base, others=None):
     print(f"softened along the other expressions' fields ({args.subspace_modes} natural modes and the fields "
           f"sharing no kit shape with the one held out), median relative error, area norm (%), all {len(d)} fields "
           f"held out (and, in brackets, the {combo.sum()} combination takes alone):")
-    print("  " + " " * width + " ".join(f"{k:>13d}" for k in ks))
-    for label, e in rows.items():
-        print(f"  {label:{width}s}" + " ".join(f"{100 * np.median(e[:, j]):6.1f} ({100 * np.median(e[combo, j]):4.1f})"
-                                             for j in range(len(ks))))
+    print_held_out(rows, combo, ks, width)
     if args.figure:
         model_fit.plot_comparison(ks, {label.replace(" softened", " softened, held out"): e
                                        for label, e in rows.items()},
@@ -271,11 +268,16 @@ def learned_held_out(args, kit, areas, ks):
           f"the one held out), then the Laplace-Beltrami reference, k numbers in all: median relative error, area "
           f"norm (%), all {len(d)} fields held out (and, in brackets, the {combo.sum()} combination takes alone); "
           f"{time.perf_counter() - started:.0f} s")
-    print("  " + " " * 36 + " ".join(f"{k:>13d}" for k in ks))
-    for p, e in held.items():
-        label = "Laplace-Beltrami reference" if p == 0 else f"p = {p} components + the reference"
-        print(f"  {label:36s}" + " ".join(f"{100 * np.median(e[:, j]):6.1f} ({100 * np.median(e[combo, j]):4.1f})"
-                                          for j in range(len(ks))))
+    print_held_out({"Laplace-Beltrami reference" if p == 0 else f"p = {p} components + the reference": e
+                    for p, e in held.items()}, combo, ks, 36)
+
+
+def print_held_out(rows, combo, ks, width):
+    """A held-out table: per row, the median error (%) at each k over all fields and, in brackets, over `combo`."""
+    print("  " + " " * width + " ".join(f"{k:>13d}" for k in ks))
+    for label, e in rows.items():
+        print(f"  {label:{width}s}" + " ".join(f"{100 * np.median(e[:, j]):6.1f} ({100 * np.median(e[combo, j]):4.1f})"
+                                             for j in range(len(ks))))
 
 
 PHANTOM_SEED = 0  # the phantom's default seed (config phantom.seed): actors 1, 2, ... as `facemodes phantom` makes them

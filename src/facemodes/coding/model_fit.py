@@ -194,9 +194,7 @@ def learned_reference_held_out(reference, areas, fields, valid, expressions, tra
         train, test = np.asarray(training(e), bool) & (names != e), names == e
         for p in components:
             shapes = learned_reference(reference, areas, fields[train], valid[train], p, max(ks))
-            for j, k in enumerate(ks):
-                coded, _ = coded_fields(shapes[:k], M, fields[test], valid[test])
-                held[p][test, j] = area_errors(fields[test], coded, valid[test], areas)[0]
+            held[p][test] = errors_by_order(shapes, M, fields[test], valid[test], areas, ks)[0]
     return held
 
 
