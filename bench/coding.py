@@ -9,9 +9,11 @@
     python bench/coding.py --real --stiffness-map [--map-exponents 0.5 ...]
                                             # E mapped from the actor's other expressions, cross-validated
     python bench/coding.py --real --softening 0.95 0.98 ... [--weighting variance uniform] [--subspace-modes 600]
-                                            [--figure curves.png]
+                                            [--mirrored] [--both-sides] [--figure curves.png]
                                             # the shell softened along the actor's other expressions (fem.soften),
-                                            # each expression held out with every kit shape it is made of
+                                            # each expression held out with every kit shape it is made of;
+                                            # --mirrored: along their mirror images too; --both-sides: a
+                                            # one-sided shape held out with its other side
     python bench/coding.py --real --learned-reference 0 10 20 30 40 1000
                                             # what the others teach: the other expressions' principal components
                                             # and the reference, held out the same way; no shell involved
@@ -41,7 +43,7 @@ import scipy.sparse as sp
 from facemodes import config
 from facemodes.capture import expressions, face
 from facemodes.coding import projection as coding, model_fit
-from facemodes.fem import modal_basis as fem
+from facemodes.fem import modal_basis as fem, symmetry
 from facemodes.io.mesh import vertex_normals
 
 
@@ -223,6 +225,7 @@ def softened_held_out(args, kit, areas, ks, base, others=None):
     from facemodes.surface import facekit
 
     v, f, d, valid, expr = kit.vertices, kit.faces, kit.displacement, kit.valid, kit.expressions
+    training = lambda e: facekit.unseen_by(expr, e, both_sides=args.both_sides)
     rows = {}
     for name, cfg in {"package default": base, **(others or {})}.items():
         started = time.perf_counter()
@@ -231,20 +234,27 @@ def softened_held_out(args, kit, areas, ks, base, others=None):
         rows[name] = model_fit.errors_by_order(natural.shapes[: max(ks)], natural.mass_translational, d, valid,
                                                areas, ks)[0]
         short = "default" if name == "package default" else name.split(" (")[0]
+        plane = symmetry.mirror_plane(v, f, cfg["thickness"]["up"], cfg["thickness"]["front"]) if args.mirrored else None
         for weighting in args.weighting:
-            by_s = model_fit.softened_held_out(natural, K, M, d, valid, expr, lambda e: facekit.unseen_by(expr, e),
-                                               args.softening, ks, held=fem.held_dofs(v, f, cfg), weighting=weighting)
-            rows.update({f"{short} softened, s = {s:g}" + (f", {weighting}" if len(args.weighting) > 1 else ""): e
-                         for s, e in by_s.items()})
+            for mirror in [None, plane] if args.mirrored else [None]:
+                by_s = model_fit.softened_held_out(natural, K, M, d, valid, expr, training, args.softening, ks,
+                                                   held=fem.held_dofs(v, f, cfg), weighting=weighting, mirror=mirror)
+                rows.update({f"{short} softened, s = {s:g}" + (f", {weighting}" if len(args.weighting) > 1 else "")
+                             + (", mirrored" if mirror else ""): e for s, e in by_s.items()})
         print(f"{name}: {len(set(expr))} expressions held out in turn, {time.perf_counter() - started:.0f} s")
     lb, lb_m = model_fit.laplace_beltrami_basis(v, f, max(ks), "dirichlet")
     rows["Laplace-Beltrami reference"] = model_fit.errors_by_order(lb, lb_m, d, valid, areas, ks)[0]  # last
     combo = np.array([e in facekit.COMBINATIONS for e in expr])
     width = max(46, *map(len, rows))
     print(f"softened along the other expressions' fields ({args.subspace_modes} natural modes and the fields "
-          f"sharing no kit shape with the one held out), median relative error, area norm (%), all {len(d)} fields "
-          f"held out (and, in brackets, the {combo.sum()} combination takes alone):")
+          f"sharing no kit shape{', nor its other side,' if args.both_sides else ''} with the one held out), median "
+          f"relative error, area norm (%), all {len(d)} fields held out (and, in brackets, the {combo.sum()} "
+          f"combination takes alone):")
     print_held_out(rows, combo, ks, width)
+    if args.mirrored:  # where the mirror images help: a one-sided shape whose other side the model learned from
+        one_sided = np.array([e[-2:] in ("_L", "_R") for e in expr])
+        print(f"the {one_sided.sum()} one-sided shapes (and, in brackets, the {(~one_sided).sum()} other fields):")
+        print_held_out(rows, ~one_sided, ks, width, one_sided)
     if args.figure:
         model_fit.plot_comparison(ks, {label.replace(" softened", " softened, held out"): e
                                        for label, e in rows.items()},
@@ -272,11 +282,13 @@ def learned_held_out(args, kit, areas, ks):
                     for p, e in held.items()}, combo, ks, 36)
 
 
-def print_held_out(rows, combo, ks, width):
-    """A held-out table: per row, the median error (%) at each k over all fields and, in brackets, over `combo`."""
+def print_held_out(rows, combo, ks, width, among=None):
+    """A held-out table: per row, the median error (%) at each k over the fields `among` (default all) and, in
+    brackets, over `combo`."""
+    among = slice(None) if among is None else among
     print("  " + " " * width + " ".join(f"{k:>13d}" for k in ks))
     for label, e in rows.items():
-        print(f"  {label:{width}s}" + " ".join(f"{100 * np.median(e[:, j]):6.1f} ({100 * np.median(e[combo, j]):4.1f})"
+        print(f"  {label:{width}s}" + " ".join(f"{100 * np.median(e[among, j]):6.1f} ({100 * np.median(e[combo, j]):4.1f})"
                                              for j in range(len(ks))))
 
 
@@ -349,6 +361,10 @@ def main():
     p.add_argument("--subspace-modes", type=int, default=600, help="--softening: natural modes in its space")
     p.add_argument("--weighting", nargs="+", choices=fem.SOFTENING_WEIGHTINGS, default=["variance"],
                    help="--softening: how it is shared among the takes' directions (modes.softening_weighting)")
+    p.add_argument("--mirrored", action="store_true",
+                   help="--softening: also softened along the fields' mirror images (modes.softening_mirrored)")
+    p.add_argument("--both-sides", action="store_true",
+                   help="--softening: hold out each one-sided shape's other side too (mouthSmile_R with mouthSmile_L)")
     p.add_argument("--learned-reference", type=int, nargs="*", metavar="P",
                    help="--real: only what the other expressions teach: p principal components of their fields "
                    "and the Laplace-Beltrami reference, for these p (0: the reference alone)")

@@ -536,6 +536,11 @@ def test_an_expression_held_out_leaves_out_every_kit_shape_it_is_made_of():
     assert facekit.unseen_by(names, "smile").tolist() == [False, False, False, False, True, True, True]
     assert facekit.unseen_by(names, "jawOpen").tolist() == [True, True, True, True, False, False, True]
     assert facekit.unseen_by(names, "eyeBlink_L").tolist() == [True] * 6 + [False]
+    # Both sides: mouthSmile_L, mouthSmile_R's other side, is left out too (and smile, which holds both).
+    assert facekit.unseen_by(names, "mouthSmile_R", both_sides=True).tolist() == [False, False, False, True, True,
+                                                                                   True, True]
+    assert facekit.unseen_by(names, "mouthSmile_R").tolist() == [False, False, True, True, True, True, True]
+    assert facekit.unseen_by(names, "eyeBlink_R", both_sides=True).tolist() == [True] * 6 + [False]
 
 
 @pytest.mark.slow
@@ -612,8 +617,15 @@ def test_the_fit_softens_the_model_only_when_held_out_expressions_gain(tmp_path)
     assert trial["softening"] in model_fit.SOFTENINGS
     assert all(trial["held_out"][k] < trial["without"][k] for k in (10, 30))
     assert fit.fragment["modes"]["softening"] == trial["softening"] == fit.config["modes"]["softening"]
+    # Tried along the takes' mirror images too (the face has a mirror plane); the choice is the fragment's.
+    assert fit.fragment["modes"]["softening_mirrored"] == trial["mirrored"] == fit.config["modes"]["softening_mirrored"]
     model_fit.write_fragment(tmp_path / "m.yaml", fit)
-    assert f"# softening along the takes: {trial['softening']:g}" in (tmp_path / "m.yaml").read_text()
+    text = (tmp_path / "m.yaml").read_text()
+    assert f"# softening along the takes: {trial['softening']:g}" in text
+    assert (", mirrored)" in text) == trial["mirrored"]
+    basis = fem.build_modal_basis(v, f, config.validate(model_fit.read_fragment(tmp_path / "m.yaml")), n_modes=10,
+                                  solver="scipy", deformations=fields)
+    assert basis.provenance["softening_mirrored"] == trial["mirrored"]
     # Nothing to try: the plain shell, and the fragment says 0.
     plain = model_fit.fit_model(v, f, fields, valid, names, config.load(), ks=(10, 30), n_modes=30,
                                 boundaries=("clamped",), max_evaluations=2, map_exponents=(), softenings=())

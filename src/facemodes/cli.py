@@ -550,6 +550,8 @@ def parser() -> argparse.ArgumentParser:
              help="lower the stiffness along the takes' motion by this fraction (0-1; needs --displacements)")
     _setting(s, "--softening-weighting", key="modes.softening_weighting",
              help="share the softening among the takes' directions by their energy (variance) or evenly (uniform)")
+    _setting(s, "--softening-mirrored", key="modes.softening_mirrored", action=argparse.BooleanOptionalAction,
+             help="soften along the takes' mirror images through the face's mid-plane too")
     s.add_argument("--displacements", type=Path, nargs="+", default=None,
                    help="the actor's takes on the surface (displacements files), to soften the model along (default: none; "
                    "required with a softening)")

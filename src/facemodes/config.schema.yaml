@@ -192,6 +192,12 @@ properties:
           covariance); uniform = every direction of their span by softening
         enum: [variance, uniform]
         default: variance
+      softening_mirrored:
+        description: >-
+          soften along the takes' mirror images through the face's mid-plane too (normal to thickness.up x
+          thickness.front, refined to the neutral's own symmetry): a one-sided take teaches the model its other side
+        type: boolean
+        default: false
       softening_subspace_modes:
         description: >-
           natural modes the softened model is solved among (with the takes' span; null = 3 x n_modes)

@@ -19,7 +19,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from . import projection as coding
-from ..fem import modal_basis as fem
+from ..fem import modal_basis as fem, symmetry
 from ..io.mesh import border_vertices, face_areas, vertex_normals
 
 
@@ -262,11 +262,12 @@ def stiffness_map_held_out(vertices, faces, fields, valid, groups, config, basis
 
 
 def softened_held_out(natural, K, M, fields, valid, expressions, training, softenings, ks, only=None, held=None,
-                      weighting: str = "variance"):
+                      weighting: str = "variance", mirror=None):
     """Relative area-norm error {softening: (takes, len(ks))} by mode order of each take coded by the shell softened
     along the actor's fields that `training(expression)` (a mask over the takes) allows, for every expression in
     turn, or those in `only` (the other rows stay 0); fem.soften on the natural basis `natural` of the model with
-    stiffness K and mass M, its border holding the DOFs `held`, the softening shared by `weighting`."""
+    stiffness K and mass M, its border holding the DOFs `held`, the softening shared by `weighting`; along the
+    fields' mirror images through `mirror` too (a symmetry.MirrorPlane), when given."""
     areas = vertex_areas(natural.vertices, natural.faces)
     fields, valid = np.asarray(fields, float), np.asarray(valid, bool)
     names = np.array(expressions)
@@ -274,10 +275,19 @@ def softened_held_out(natural, K, M, fields, valid, expressions, training, softe
     for e in sorted(set(expressions) if only is None else set(only)):
         train, test = np.asarray(training(e), bool) & (names != e), names == e
         learned = np.where(valid[train][..., None], fields[train], 0.0)
+        if mirror is not None:
+            learned = np.concatenate([learned, symmetry.mirrored(natural.vertices, natural.faces, learned, mirror)[0]])
         for s, basis in zip(softenings, fem.soften(natural, K, M, learned, softenings, max(ks), held, weighting)):
             held[s][test] = errors_by_order(basis.shapes, basis.mass_translational, fields[test], valid[test], areas,
                                             ks)[0]
     return held
+
+
+def mirror_of(vertices, faces, config: dict):
+    """The face's mirror plane when the configured softening goes along the takes' mirror images too, else None."""
+    if not config["modes"]["softening_mirrored"]:
+        return None
+    return symmetry.mirror_plane(vertices, faces, config["thickness"]["up"], config["thickness"]["front"])
 
 
 def with_stiffness_map(config: dict, vertices, faces, factor, exponent: float | None = None) -> dict:
@@ -426,7 +436,8 @@ def fit_model(vertices, faces, fields, valid, expressions, base_config, ks=(20, 
                 "material": {"regions": cfg["material"]["regions"],
                              "stiffness_map": cfg["material"]["stiffness_map"]},
                 "modes": {"boundary": cfg["modes"]["boundary"], "softening": cfg["modes"]["softening"],
-                          "softening_weighting": cfg["modes"]["softening_weighting"]}}
+                          "softening_weighting": cfg["modes"]["softening_weighting"],
+                          "softening_mirrored": cfg["modes"]["softening_mirrored"]}}
     if cfg["modes"]["boundary"] == "mixed":
         fragment["modes"]["mixed"] = cfg["modes"].get("mixed", {})
     # Leave one expression out over the evaluated models.
@@ -446,8 +457,8 @@ SOFTENINGS = (0.9, 0.95, 0.98, 0.99)  # fit_model's trial: from a tenth of the s
 
 def _fit_softening(vertices, faces, fields, valid, expressions, cfg, ks, n_modes, areas, softenings, say):
     """fit_model's softening trial on the model found (cfg): leave one expression out, each expression coded by
-    the model softened along the other expressions' takes. (The configuration, softened when that won, and the
-    trial's report.)"""
+    the model softened along the other expressions' takes, and along their mirror images too where the face has a
+    mirror plane (modes.softening_mirrored). (The configuration, softened when that won, and the trial's report.)"""
     names = sorted(set(expressions), key=list(expressions).index)
     if not len(softenings) or len(names) < 2:
         return cfg, {}
@@ -458,22 +469,30 @@ def _fit_softening(vertices, faces, fields, valid, expressions, cfg, ks, n_modes
     K, M = fem.assemble_from_config(vertices, faces, plain_cfg)
     fields, valid = np.asarray(fields, float), np.asarray(valid, bool)
     plain = errors_by_order(natural.shapes[:n_modes], natural.mass_translational, fields, valid, areas, ks)[0]
-    held = softened_held_out(natural, K, M, fields, valid, expressions, lambda e: np.ones(len(fields), bool),
-                             [float(s) for s in softenings], ks, held=fem.held_dofs(vertices, faces, plain_cfg),
-                             weighting=cfg["modes"]["softening_weighting"])
+    mirrors = {False: None}
+    try:
+        mirrors[True] = symmetry.mirror_plane(vertices, faces, cfg["thickness"]["up"], cfg["thickness"]["front"])
+    except ValueError as exc:
+        say(f"  no mirrored softening tried: {exc}")
     objective = lambda errors: float(_per_expression(errors, expressions)[1].mean())
     medians = lambda errors: {kk: float(np.median(errors[:, j])) for j, kk in enumerate(ks)}
-    chosen, chosen_errors = None, plain
-    for s, errors in held.items():
-        say(f"  softened along the other expressions' takes, s = {s:g}, each expression held out: "
-            + ", ".join(f"k={kk} {100 * e:.1f} %" for kk, e in medians(errors).items())
-            + " (without: " + ", ".join(f"k={kk} {100 * e:.1f} %" for kk, e in medians(plain).items()) + ")")
-        if objective(errors) < objective(chosen_errors):
-            chosen, chosen_errors = s, errors
-    report = {"softening": chosen, "weighting": cfg["modes"]["softening_weighting"], "without": medians(plain),
-              "held_out": medians(chosen_errors)}
+    chosen, chosen_mirrored, chosen_errors = None, False, plain
+    for mirrored, plane in mirrors.items():
+        held = softened_held_out(natural, K, M, fields, valid, expressions, lambda e: np.ones(len(fields), bool),
+                                 [float(s) for s in softenings], ks, held=fem.held_dofs(vertices, faces, plain_cfg),
+                                 weighting=cfg["modes"]["softening_weighting"], mirror=plane)
+        for s, errors in held.items():
+            say(f"  softened along the other expressions' takes{' and their mirror images' if mirrored else ''}, "
+                f"s = {s:g}, each expression held out: "
+                + ", ".join(f"k={kk} {100 * e:.1f} %" for kk, e in medians(errors).items())
+                + " (without: " + ", ".join(f"k={kk} {100 * e:.1f} %" for kk, e in medians(plain).items()) + ")")
+            if objective(errors) < objective(chosen_errors):
+                chosen, chosen_mirrored, chosen_errors = s, mirrored, errors
+    report = {"softening": chosen, "weighting": cfg["modes"]["softening_weighting"], "mirrored": chosen_mirrored,
+              "without": medians(plain), "held_out": medians(chosen_errors)}
     out = copy.deepcopy(cfg)
     out["modes"]["softening"] = chosen or 0.0
+    out["modes"]["softening_mirrored"] = chosen_mirrored
     return out, report
 
 
@@ -536,7 +555,8 @@ def compare(vertices, faces, fields, valid, configs: dict, ks, n_modes=None, ref
         out[label] = softened_held_out(natural, K, M, fields, valid, expressions,
                                        lambda e: np.ones(len(fields), bool), [s], ks,
                                        held=fem.held_dofs(vertices, faces, plain),
-                                       weighting=cfg["modes"]["softening_weighting"])[s]
+                                       weighting=cfg["modes"]["softening_weighting"],
+                                       mirror=mirror_of(vertices, faces, cfg))[s]
     if reference:
         S, M = laplace_beltrami_basis(vertices, faces, max(ks), "dirichlet")
         out["Laplace-Beltrami reference"] = errors_by_order(S, M, fields, valid, areas, ks)[0]
@@ -576,7 +596,8 @@ def write_fragment(path, fit: Fit, source: str = "") -> None:
                      f"{errors(trial['held_out'])}; without: {errors(trial['without'])})")
     trial = fit.softening
     if trial:
-        chosen = "none" if trial["softening"] is None else f"{trial['softening']:g} ({trial['weighting']} weighting)"
+        chosen = "none" if trial["softening"] is None else (f"{trial['softening']:g} ({trial['weighting']} weighting"
+                                                            + (", mirrored" if trial.get("mirrored") else "") + ")")
         lines.append(f"# softening along the takes: {chosen} (each expression held out: "
                      f"{errors(trial['held_out'])}; without: {errors(trial['without'])})")
     with replacing(path) as tmp:

@@ -438,8 +438,18 @@ def build_modal_basis(vertices, faces, config: dict, n_modes: int | None = None,
         natural = _natural_modal_basis(vertices, faces, config, mcfg["softening_subspace_modes"] or 3 * n_modes,
                                        "scipy", log, "modes.softening needs the modes' rotations")
         K, M = assemble_from_config(vertices, faces, config)
+        mirrored = {}
+        if mcfg["softening_mirrored"]:
+            from . import symmetry
+
+            plane = symmetry.mirror_plane(vertices, faces, config["thickness"]["up"], config["thickness"]["front"])
+            deformations = np.concatenate([deformations, symmetry.mirrored(vertices, faces, deformations, plane)[0]])
+            mirrored = {"softening_mirror_normal": json.dumps(plane.normal.round(6).tolist()),
+                        "softening_mirror_point_mm": json.dumps(plane.point.round(4).tolist()),
+                        "softening_mirror_residual_mm": plane.residual_mm}
         basis = soften(natural, K, M, deformations, [mcfg["softening"]], n_modes, held_dofs(vertices, faces, config),
                        mcfg["softening_weighting"])[0]
+        basis.provenance.update(softening_mirrored=bool(mcfg["softening_mirrored"]), **mirrored)
         basis.provenance["wall_time_s"] = time.perf_counter() - started
         return basis
     return _natural_modal_basis(vertices, faces, config, n_modes, solver, log)

@@ -34,12 +34,20 @@ def shapes_of(expression: str) -> set[str]:
     return set(COMBINATIONS.get(expression, [expression]))
 
 
-def unseen_by(expressions, held_out: str) -> np.ndarray:
+def _with_other_sides(shapes: set[str]) -> set[str]:
+    """The shapes and their other sides (mouthSmile_L and mouthSmile_R)."""
+    return shapes | {s[:-2] + {"_L": "_R", "_R": "_L"}[s[-2:]] for s in shapes if s[-2:] in ("_L", "_R")}
+
+
+def unseen_by(expressions, held_out: str, both_sides: bool = False) -> np.ndarray:
     """The fields (by expression name) that share no kit shape with `held_out`: what a model may learn from when
     `held_out` is an expression it did not see. Leaving out its name alone would keep the shapes it is made of
-    (a combination is a sum of single shapes the kit also has), and then it would be seen."""
-    held = shapes_of(held_out)
-    return np.array([not (shapes_of(e) & held) for e in expressions])
+    (a combination is a sum of single shapes the kit also has), and then it would be seen. `both_sides`: the other
+    side of each one-sided shape counts as the same shape (mouthSmile_R is left out with mouthSmile_L), for a model
+    that learns from the fields' mirror images."""
+    sides = _with_other_sides if both_sides else (lambda shapes: shapes)
+    held = sides(shapes_of(held_out))
+    return np.array([not (sides(shapes_of(e)) & held) for e in expressions])
 
 
 @dataclass
