@@ -235,6 +235,9 @@ def softened_held_out(args, kit, areas, ks, base, others=None):
                                                areas, ks)[0]
         short = "default" if name == "package default" else name.split(" (")[0]
         plane = symmetry.mirror_plane(v, f, cfg["thickness"]["up"], cfg["thickness"]["front"]) if args.mirrored else None
+        if plane:
+            print(f"{name}: mirror plane normal {np.round(plane.normal, 4).tolist()}, its reflected nodes "
+                  f"{plane.residual_mm:.2f} mm from the surface (median)")
         for weighting in args.weighting:
             for mirror in [None, plane] if args.mirrored else [None]:
                 by_s = model_fit.softened_held_out(natural, K, M, d, valid, expr, training, args.softening, ks,
