@@ -50,7 +50,7 @@ def mirror_plane(vertices, faces, up, front, iterations: int = 50, keep: float =
     c = float(vertices.mean(axis=0) @ n)
     p = vertices[faces]
     face_normals = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
-    face_normals /= np.linalg.norm(face_normals, axis=1, keepdims=True)
+    face_normals /= np.maximum(np.linalg.norm(face_normals, axis=1, keepdims=True), 1e-300)  # a sliver: no normal
     edge = _mean_edge(vertices, faces)
     for _ in range(iterations):
         side = vertices @ n - c
