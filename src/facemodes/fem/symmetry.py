@@ -14,8 +14,7 @@ import numpy as np
 from ..io.mesh import closest_points
 
 
-# A face and its mirror image lie about a millimetre apart (its own asymmetry); a face flipped upside down or
-# front to back, several.
+# Room for a face's own asymmetry, not for a wrong frame (a face mirrored across its vertical or its depth).
 MAX_RESIDUAL_MM = 2.0
 
 
