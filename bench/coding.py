@@ -234,7 +234,7 @@ def softened_held_out(args, kit, areas, ks, base, others=None):
         rows[name] = model_fit.errors_by_order(natural.shapes[: max(ks)], natural.mass_translational, d, valid,
                                                areas, ks)[0]
         short = "default" if name == "package default" else name.split(" (")[0]
-        plane = symmetry.mirror_plane(v, f, cfg["thickness"]["up"], cfg["thickness"]["front"]) if args.mirrored else None
+        plane = symmetry.configured_plane(v, f, cfg) if args.mirrored else None
         if plane:
             print(f"{name}: mirror plane normal {np.round(plane.normal, 4).tolist()}, its reflected nodes "
                   f"{plane.residual_mm:.2f} mm from the surface (median)")

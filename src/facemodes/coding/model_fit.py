@@ -271,23 +271,16 @@ def softened_held_out(natural, K, M, fields, valid, expressions, training, softe
     areas = vertex_areas(natural.vertices, natural.faces)
     fields, valid = np.asarray(fields, float), np.asarray(valid, bool)
     names = np.array(expressions)
+    still = np.where(valid[..., None], fields, 0.0)  # invalid nodes count as still
+    images = None if mirror is None else symmetry.mirrored(natural.vertices, natural.faces, still, mirror)[0]
     held = {s: np.zeros((len(fields), len(ks))) for s in softenings}
     for e in sorted(set(expressions) if only is None else set(only)):
         train, test = np.asarray(training(e), bool) & (names != e), names == e
-        learned = np.where(valid[train][..., None], fields[train], 0.0)
-        if mirror is not None:
-            learned = np.concatenate([learned, symmetry.mirrored(natural.vertices, natural.faces, learned, mirror)[0]])
+        learned = still[train] if images is None else np.concatenate([still[train], images[train]])
         for s, basis in zip(softenings, fem.soften(natural, K, M, learned, softenings, max(ks), held, weighting)):
             held[s][test] = errors_by_order(basis.shapes, basis.mass_translational, fields[test], valid[test], areas,
                                             ks)[0]
     return held
-
-
-def mirror_of(vertices, faces, config: dict):
-    """The face's mirror plane when the configured softening goes along the takes' mirror images too, else None."""
-    if not config["modes"]["softening_mirrored"]:
-        return None
-    return symmetry.mirror_plane(vertices, faces, config["thickness"]["up"], config["thickness"]["front"])
 
 
 def with_stiffness_map(config: dict, vertices, faces, factor, exponent: float | None = None) -> dict:
@@ -471,7 +464,7 @@ def _fit_softening(vertices, faces, fields, valid, expressions, cfg, ks, n_modes
     plain = errors_by_order(natural.shapes[:n_modes], natural.mass_translational, fields, valid, areas, ks)[0]
     mirrors = {False: None}
     try:
-        mirrors[True] = symmetry.mirror_plane(vertices, faces, cfg["thickness"]["up"], cfg["thickness"]["front"])
+        mirrors[True] = symmetry.configured_plane(vertices, faces, cfg)
     except ValueError as exc:
         say(f"  no mirrored softening tried: {exc}")
     objective = lambda errors: float(_per_expression(errors, expressions)[1].mean())
@@ -556,7 +549,8 @@ def compare(vertices, faces, fields, valid, configs: dict, ks, n_modes=None, ref
                                        lambda e: np.ones(len(fields), bool), [s], ks,
                                        held=fem.held_dofs(vertices, faces, plain),
                                        weighting=cfg["modes"]["softening_weighting"],
-                                       mirror=mirror_of(vertices, faces, cfg))[s]
+                                       mirror=symmetry.configured_plane(vertices, faces, cfg)
+                                       if cfg["modes"]["softening_mirrored"] else None)[s]
     if reference:
         S, M = laplace_beltrami_basis(vertices, faces, max(ks), "dirichlet")
         out["Laplace-Beltrami reference"] = errors_by_order(S, M, fields, valid, areas, ks)[0]

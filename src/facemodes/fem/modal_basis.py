@@ -14,7 +14,7 @@ import numpy as np
 import scipy
 import scipy.sparse as sp
 
-from . import eigen, shell
+from . import eigen, shell, symmetry
 from ..config import default
 from ..io.mesh import border_vertices
 from ..io.modes import ModalBasis
@@ -440,9 +440,7 @@ def build_modal_basis(vertices, faces, config: dict, n_modes: int | None = None,
         K, M = assemble_from_config(vertices, faces, config)
         mirrored = {}
         if mcfg["softening_mirrored"]:
-            from . import symmetry
-
-            plane = symmetry.mirror_plane(vertices, faces, config["thickness"]["up"], config["thickness"]["front"])
+            plane = symmetry.configured_plane(vertices, faces, config)
             deformations = np.concatenate([deformations, symmetry.mirrored(vertices, faces, deformations, plane)[0]])
             mirrored = {"softening_mirror_normal": json.dumps(plane.normal.round(6).tolist()),
                         "softening_mirror_point_mm": json.dumps(plane.point.round(4).tolist()),

@@ -83,6 +83,11 @@ def mirror_plane(vertices, faces, up, front, iterations: int = 50, keep: float =
     return plane
 
 
+def configured_plane(vertices, faces, config: dict) -> MirrorPlane:
+    """mirror_plane from the configured face frame (thickness.up, thickness.front)."""
+    return mirror_plane(vertices, faces, config["thickness"]["up"], config["thickness"]["front"])
+
+
 def mirrored(vertices, faces, fields, plane: MirrorPlane, valid=None):
     """Displacement fields (takes, n, 3) mm mirrored through `plane`: at each node, the reflection of the field
     interpolated at the node's mirror point on the surface. Returns (fields, valid (takes, n)); a node is valid
