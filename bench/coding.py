@@ -9,11 +9,12 @@
     python bench/coding.py --real --stiffness-map [--map-exponents 0.5 ...]
                                             # E mapped from the actor's other expressions, cross-validated
     python bench/coding.py --real --softening 0.95 0.98 ... [--weighting variance uniform] [--subspace-modes 600]
-                                            [--mirrored] [--both-sides] [--figure curves.png]
+                                            [--mirrored] [--both-sides] [--fit] [--figure curves.png]
                                             # the shell softened along the actor's other expressions (fem.soften),
                                             # each expression held out with every kit shape it is made of;
                                             # --mirrored: along their mirror images too; --both-sides: a
-                                            # one-sided shape held out with its other side
+                                            # one-sided shape held out with its other side; --fit:
+                                            # fit-model's softening trial over those s, held out the same way
     python bench/coding.py --real --learned-reference 0 10 20 30 40 1000
                                             # what the others teach: the other expressions' principal components
                                             # and the reference, held out the same way; no shell involved
@@ -258,6 +259,13 @@ def softened_held_out(args, kit, areas, ks, base, others=None):
         one_sided = np.array([e[-2:] in ("_L", "_R") for e in expr])
         print(f"the {one_sided.sum()} one-sided shapes (and, in brackets, the {(~one_sided).sum()} other fields):")
         print_held_out(rows, ~one_sided, ks, width, one_sided)
+    if args.fit:  # fit-model's own softening trial, on the package default, with the kit's shapes held out too
+        fit_ks = [k for k in (20, 50, 100, 200) if k <= args.modes]
+        _, trial = model_fit.fit_softening(v, f, d, valid, expr, base, fit_ks, args.modes, args.softening,
+                                           unseen=training)
+        print(f"fit-model's softening trial ({trial['weighting']} weighting; mean error over k = {fit_ks} and the "
+              f"expressions): chose s = {trial['softening']}{', mirrored' if trial['mirrored'] else ''}; held out, "
+              "median " + ", ".join(f"k={k} {100 * e:.1f} %" for k, e in trial["held_out"].items()))
     if args.figure:
         model_fit.plot_comparison(ks, {label.replace(" softened", " softened, held out"): e
                                        for label, e in rows.items()},
@@ -348,7 +356,8 @@ def main():
                    help="the phantom's face: procedural (analytic) or ict (the real face, facemodes.ict_face)")
     p.add_argument("--real", action="store_true", help="the ICT-FaceKit's real expression shapes (area norm)")
     p.add_argument("--model", nargs="*", help="--real: also these fitted model fragments (facemodes fit-model)")
-    p.add_argument("--fit", action="store_true", help="--real: run the fit on the kit's fields too")
+    p.add_argument("--fit", action="store_true", help="--real: run the fit on the kit's fields too (with "
+                   "--softening: fit-model's softening trial over those s, the kit's shapes held out)")
     p.add_argument("--max-evaluations", type=int, default=12, help="--fit: models solved per border condition")
     p.add_argument("--boundaries", default="clamped,mixed,free", help="--fit: border conditions to try")
     p.add_argument("--reach", action="store_true", help="--real: also the package default at 300-900 modes")
@@ -362,7 +371,7 @@ def main():
     p.add_argument("--softening", type=float, nargs="*",
                    help="--real: only the shell softened along the other expressions (fem.soften), these s")
     p.add_argument("--subspace-modes", type=int, default=600, help="--softening: natural modes in its space")
-    p.add_argument("--weighting", nargs="+", choices=fem.SOFTENING_WEIGHTINGS, default=["variance"],
+    p.add_argument("--weighting", nargs="+", choices=fem.SOFTENING_WEIGHTINGS, default=["normalized"],
                    help="--softening: how it is shared among the takes' directions (modes.softening_weighting)")
     p.add_argument("--mirrored", action="store_true",
                    help="--softening: also softened along the fields' mirror images (modes.softening_mirrored)")

@@ -9,7 +9,7 @@ import pytest
 from facemodes import config
 from facemodes.capture import expressions, face
 from facemodes.coding import projection as coding, model_fit
-from facemodes.fem import modal_basis as fem
+from facemodes.fem import modal_basis as fem, symmetry
 from facemodes.io.mesh import border_vertices, structured_plate
 from facemodes.io.modes import read_modes, write_modes
 
@@ -493,6 +493,27 @@ def test_softened_modes_are_mass_orthonormal_and_code_the_deformations_they_were
     assert np.all(soft.frequency_hz <= plain.frequency_hz * (1 + 1e-9))
 
 
+def test_a_normalized_softening_counts_every_take_alike_however_far_it_moves():
+    """Normalized (the default): each take is scaled to unit mass norm before the variance weighting, so one take
+    three times as large, or one a tenth as large, gives the same model; the variance weighting's changes; and a
+    take that does not move is left out, not divided by zero."""
+    v, f, natural, K, M, fields, held = _softening_case()
+    louder = fields.copy()
+    louder[0] *= 3.0
+    louder[1] *= 0.1
+    (normalized,) = fem.soften(natural, K, M, fields, [0.9], 20, held)
+    assert normalized.provenance["softening_weighting"] == "normalized"
+    (normalized_louder,) = fem.soften(natural, K, M, louder, [0.9], 20, held)
+    assert np.allclose(normalized.frequency_hz, normalized_louder.frequency_hz, rtol=1e-8)
+    (weighted,) = fem.soften(natural, K, M, fields, [0.9], 20, held, "variance")
+    (weighted_louder,) = fem.soften(natural, K, M, louder, [0.9], 20, held, "variance")
+    assert not np.allclose(weighted.frequency_hz, weighted_louder.frequency_hz, rtol=1e-3)
+    (with_still,) = fem.soften(natural, K, M, np.concatenate([fields, np.zeros_like(fields[:1])]), [0.9], 20, held)
+    assert np.isfinite(with_still.frequency_hz).all()
+    assert np.allclose(with_still.frequency_hz, normalized.frequency_hz, rtol=1e-8)
+    assert with_still.provenance["softened_deformations"] == normalized.provenance["softened_deformations"]
+
+
 def test_a_variance_weighted_softening_softens_most_what_the_takes_move_most():
     """Uniform: the softened model depends on the takes' span alone, so one take three times as large changes
     nothing. Variance (the default): that take's direction carries more of their energy and is softened more, so
@@ -506,15 +527,16 @@ def test_a_variance_weighted_softening_softens_most_what_the_takes_move_most():
     (even,) = fem.soften(natural, K, M, fields, [0.9], 20, held, "uniform")
     (even_louder,) = fem.soften(natural, K, M, louder, [0.9], 20, held, "uniform")
     assert np.allclose(even.frequency_hz, even_louder.frequency_hz, rtol=1e-8)
-    (weighted,) = fem.soften(natural, K, M, fields, [0.9], 20, held)
-    (weighted_louder,) = fem.soften(natural, K, M, louder, [0.9], 20, held)
+    (weighted,) = fem.soften(natural, K, M, fields, [0.9], 20, held, "variance")
+    (weighted_louder,) = fem.soften(natural, K, M, louder, [0.9], 20, held, "variance")
     assert weighted.provenance["softening_weighting"] == "variance"
     assert first(weighted_louder) < 0.5 * first(weighted), (first(weighted_louder), first(weighted))
     for s in (0.0, 1.0):
         a, b = fem.soften(natural, K, M, louder, [s], 20, held, "uniform")[0], fem.soften(natural, K, M, louder,
-                                                                                            [s], 20, held)[0]
+                                                                                            [s], 20, held,
+                                                                                            "variance")[0]
         assert np.allclose(a.frequency_hz, b.frequency_hz, rtol=1e-8, atol=1e-9 * natural.frequency_hz[0])
-    with pytest.raises(ValueError, match="softening weighting must be one of variance, uniform, not 'even'"):
+    with pytest.raises(ValueError, match="softening weighting must be one of normalized, variance, uniform, not"):
         fem.soften(natural, K, M, fields, [0.5], 10, held, "even")
 
 
@@ -545,9 +567,11 @@ def test_an_expression_held_out_leaves_out_every_kit_shape_it_is_made_of():
 
 @pytest.mark.slow
 @pytest.mark.skipif(not KIT.is_file(), reason="ICT-FaceKit data absent (../shared/data)")
-def test_the_softened_default_codes_unseen_real_expressions_better_than_the_reference():
-    """The kit's combinations, each coded by the package default softened (s = 0.98) along the fields that share
-    none of its shapes: below the Laplace-Beltrami reference from 20 to 200 numbers (median, area norm)."""
+def test_the_softened_default_codes_unseen_real_expressions_in_few_numbers():
+    """The coding issue's targets on real expression shapes: each of the kit's 61 expressions coded by the package
+    default softened (s = 0.995, normalized) along the fields that share none of its shapes and their mirror images:
+    over the 77 fields, median error (area norm) at most 25 % at 50 numbers and 12 % at 200, and below the
+    Laplace-Beltrami reference from 20 to 200 numbers, over the 77 fields and over the combinations alone."""
     from facemodes.surface import facekit
 
     kit = facekit.fe_fields(KIT, target_nodes=3000, takes=3)
@@ -556,13 +580,36 @@ def test_the_softened_default_codes_unseen_real_expressions_better_than_the_refe
     natural = fem.build_modal_basis(v, f, cfg, n_modes=600, solver="scipy")
     K, M = fem.assemble_from_config(v, f, cfg)
     ks = [20, 50, 100, 200]
-    combo = np.array([e in facekit.COMBINATIONS for e in expr])
-    held = model_fit.softened_held_out(natural, K, M, d, valid, expr, lambda e: facekit.unseen_by(expr, e), [0.98],
-                                       ks, only=facekit.COMBINATIONS, held=fem.held_dofs(v, f, cfg))[0.98]
+    held = model_fit.softened_held_out(natural, K, M, d, valid, expr, lambda e: facekit.unseen_by(expr, e), [0.995],
+                                       ks, held=fem.held_dofs(v, f, cfg),
+                                       mirror=symmetry.configured_plane(v, f, cfg))[0.995]
     areas = model_fit.vertex_areas(v, f)
     lb, lb_m = model_fit.laplace_beltrami_basis(v, f, max(ks), "dirichlet")
-    reference = model_fit.errors_by_order(lb, lb_m, d[combo], valid[combo], areas, ks)[0]
-    assert np.all(np.median(held[combo], axis=0) < np.median(reference, axis=0))
+    reference = model_fit.errors_by_order(lb, lb_m, d, valid, areas, ks)[0]
+    median = np.median(held, axis=0)
+    assert median[1] <= 0.25 and median[3] <= 0.12, median
+    assert np.all(median < np.median(reference, axis=0)), (median, np.median(reference, axis=0))
+    combo = np.array([e in facekit.COMBINATIONS for e in expr])
+    assert np.all(np.median(held[combo], axis=0) < np.median(reference[combo], axis=0))
+
+
+def test_the_softening_trial_learns_only_from_what_unseen_allows():
+    """fit_softening's `unseen`: by default each expression is coded by the model softened along every other
+    expression's takes; allowed only one other expression, the same trial codes the held-out expressions worse."""
+    shape = face.actor_shape(1)
+    v, f = face.face_mesh(500, shape)
+    names, fields = _phantom_takes(v, shape)
+    valid = np.ones(fields.shape[:2], bool)
+    cfg = config.load()
+    _, every = model_fit.fit_softening(v, f, fields, valid, names, cfg, (10, 30), 30, [0.995])
+    _, same = model_fit.fit_softening(v, f, fields, valid, names, cfg, (10, 30), 30, [0.995],
+                                      unseen=lambda e: np.array(names) != e)
+    assert same == every and every["softening"] == 0.995
+    order = sorted(set(names))
+    one_other = lambda e: np.array(names) == order[(order.index(e) + 1) % len(order)]
+    _, fewer = model_fit.fit_softening(v, f, fields, valid, names, cfg, (10, 30), 30, [0.995], unseen=one_other)
+    # Softened along less, or not at all (then its figures are the plain shell's): worse either way.
+    assert fewer["held_out"][10] > every["held_out"][10], (fewer, every)
 
 
 def test_the_modes_command_softens_along_takes_and_records_it(tmp_path, capsys):
@@ -576,7 +623,7 @@ def test_the_modes_command_softens_along_takes_and_records_it(tmp_path, capsys):
                      "0.99", "--displacements", str(tmp_path / "d.h5")]) == 0
     a, b = read_modes(plain), read_modes(soft)
     assert b.provenance["softening"] == 0.99 and a.provenance["softening"] == 0.0
-    assert b.provenance["softening_weighting"] == "variance"
+    assert b.provenance["softening_weighting"] == "normalized"
     assert b.provenance["softened_deformations"] == np.linalg.matrix_rank(fields.reshape(len(fields), -1))
     # The takes it was softened along are coded better by its ten modes than by the plain shell's.
     areas = model_fit.vertex_areas(v, f)

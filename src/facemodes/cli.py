@@ -549,7 +549,8 @@ def parser() -> argparse.ArgumentParser:
     _setting(s, "--softening", key="modes.softening", type=float,
              help="lower the stiffness along the takes' motion by this fraction (0-1; needs --displacements)")
     _setting(s, "--softening-weighting", key="modes.softening_weighting",
-             help="share the softening among the takes' directions by their energy (variance) or evenly (uniform)")
+             help="share the softening among the takes' directions by their energy, every take scaled alike "
+             "(normalized), as measured (variance), or evenly (uniform)")
     _setting(s, "--softening-mirrored", key="modes.softening_mirrored", action=argparse.BooleanOptionalAction,
              help="soften along the takes' mirror images through the face's mid-plane too")
     s.add_argument("--displacements", type=Path, nargs="+", default=None,
@@ -583,8 +584,8 @@ def parser() -> argparse.ArgumentParser:
              help="stiffness map exponents to try on top of the model found, each cross-validated by expression; "
                   "the map is kept when it codes held-out expressions better (none given: no map)")
     _setting(s, "--softenings", schema={"type": "array", "items": {"type": "number", "minimum": 0, "maximum": 1},
-                                        "default": [0.9, 0.95, 0.98, 0.99]},
-             type=float, nargs="*", default="0.9 0.95 0.98 0.99",
+                                        "default": [0.9, 0.95, 0.98, 0.99, 0.995, 0.998, 0.999]},
+             type=float, nargs="*", default="0.9 0.95 0.98 0.99 0.995 0.998 0.999",
              help="softenings along the takes to try (modes.softening), each with one expression left out at a "
                   "time; kept when held-out expressions are coded better (none given: no softening)")
     _config_option(s)

@@ -189,9 +189,10 @@ properties:
         description: >-
           how the softening is shared among the takes' principal directions: variance = each by how much of the
           takes' energy it carries, the median one by softening (the model's compliance plus the takes'
-          covariance); uniform = every direction of their span by softening
-        enum: [variance, uniform]
-        default: variance
+          covariance); normalized = the same with every take scaled to the same energy first, so a take of small
+          motion counts as much as a large one; uniform = every direction of their span by softening
+        enum: [normalized, variance, uniform]
+        default: normalized
       softening_mirrored:
         description: >-
           soften along the takes' mirror images through the face's mid-plane too (normal to thickness.up x

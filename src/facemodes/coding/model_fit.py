@@ -262,7 +262,7 @@ def stiffness_map_held_out(vertices, faces, fields, valid, groups, config, basis
 
 
 def softened_held_out(natural, K, M, fields, valid, expressions, training, softenings, ks, only=None, held=None,
-                      weighting: str = "variance", mirror=None):
+                      weighting: str = "normalized", mirror=None):
     """Relative area-norm error {softening: (takes, len(ks))} by mode order of each take coded by the shell softened
     along the actor's fields that `training(expression)` (a mask over the takes) allows, for every expression in
     turn, or those in `only` (the other rows stay 0); fem.soften on the natural basis `natural` of the model with
@@ -422,8 +422,8 @@ def fit_model(vertices, faces, fields, valid, expressions, base_config, ks=(20, 
     cfg = model_config(base_config, **best.params)
     cfg, map_trial = _fit_stiffness_map(vertices, faces, fields, valid, expressions, cfg, best_basis["basis"], ks,
                                         n_modes, areas, map_exponents, map_groups, map_k, say)
-    cfg, softening_trial = _fit_softening(vertices, faces, fields, valid, expressions, cfg, ks, n_modes, areas,
-                                          SOFTENINGS if softenings is None else softenings, say)
+    cfg, softening_trial = fit_softening(vertices, faces, fields, valid, expressions, cfg, ks, n_modes,
+                                         SOFTENINGS if softenings is None else softenings, log=say)
     fragment = {"thickness": {k: cfg["thickness"][k] for k in ("default_mm", "upper_mm", "transition_mm",
                                                                   "regions")},
                 "material": {"regions": cfg["material"]["regions"],
@@ -445,13 +445,20 @@ def fit_model(vertices, faces, fields, valid, expressions, base_config, ks=(20, 
     return Fit(cfg, fragment, best.params, ks, evaluations, cross, map_trial, softening_trial)
 
 
-SOFTENINGS = (0.9, 0.95, 0.98, 0.99)  # fit_model's trial: from a tenth of the shell's energy to a hundredth
+SOFTENINGS = (0.9, 0.95, 0.98, 0.99, 0.995, 0.998, 0.999)  # fit_model's trial: 1/10 to 1/1000 of the energy left
 
 
-def _fit_softening(vertices, faces, fields, valid, expressions, cfg, ks, n_modes, areas, softenings, say):
+def fit_softening(vertices, faces, fields, valid, expressions, cfg, ks, n_modes, softenings=SOFTENINGS,
+                  unseen=None, log=None):
     """fit_model's softening trial on the model found (cfg): leave one expression out, each expression coded by
     the model softened along the other expressions' takes, and along their mirror images too where the face has a
-    mirror plane (modes.softening_mirrored). (The configuration, softened when that won, and the trial's report.)"""
+    mirror plane (modes.softening_mirrored), with cfg's softening weighting; the pair (s, mirrored) of least mean
+    error over ks and expressions is kept when it beats the unsoftened model on the takes it was fitted to.
+    `unseen(expression)`: a mask over the takes, those the model may learn from when that expression is held out
+    (default: every other expression's; the kit's benchmark also leaves out what shares a kit shape with it).
+    (The configuration, softened when that won, and the trial's report.)"""
+    say = log or (lambda message: None)
+    areas = vertex_areas(vertices, faces)
     names = sorted(set(expressions), key=list(expressions).index)
     if not len(softenings) or len(names) < 2:
         return cfg, {}
@@ -471,7 +478,8 @@ def _fit_softening(vertices, faces, fields, valid, expressions, cfg, ks, n_modes
     medians = lambda errors: {kk: float(np.median(errors[:, j])) for j, kk in enumerate(ks)}
     chosen, chosen_mirrored, chosen_errors = None, False, plain
     for mirrored, plane in mirrors.items():
-        held = softened_held_out(natural, K, M, fields, valid, expressions, lambda e: np.ones(len(fields), bool),
+        held = softened_held_out(natural, K, M, fields, valid, expressions,
+                                 unseen or (lambda e: np.ones(len(fields), bool)),
                                  [float(s) for s in softenings], ks, held=fem.held_dofs(vertices, faces, plain_cfg),
                                  weighting=cfg["modes"]["softening_weighting"], mirror=plane)
         for s, errors in held.items():

@@ -547,11 +547,11 @@ def energy_minimising_rotations(K, translations, held=None) -> np.ndarray:
     return out.reshape(len(t), n, 6)[:, :, 3:]
 
 
-SOFTENING_WEIGHTINGS = ("variance", "uniform")
+SOFTENING_WEIGHTINGS = ("normalized", "variance", "uniform")
 
 
 def soften(natural: ModalBasis, K, M, deformations, softenings, n_modes: int, held=None,
-           weighting: str = "variance") -> list[ModalBasis]:
+           weighting: str = "normalized") -> list[ModalBasis]:
     """The natural modes of the shell whose stiffness is lowered along the actor's own deformations, one basis
     per softening s in [0, 1].
 
@@ -565,12 +565,14 @@ def soften(natural: ModalBasis, K, M, deformations, softenings, n_modes: int, he
     admissible). With deformations the border conditions allow, s = 0 gives the natural modes back; s = 1 makes
     the deformations' span r mechanisms at 0 Hz.
 
-    `weighting` "uniform" softens every direction of the span by s, as above. "variance" (the default) softens
-    each of the deformations' principal directions by how much of their energy it carries: the model's compliance
-    plus the deformations' covariance, K_s^-1 = K^-1 + c P V P^T (V: each principal direction's variance), c set
-    so that the direction of median energy (variance times its energy per unit of mass norm) is softened by s; a
-    direction the actor uses more, or that costs the shell more, is softened more, one barely used barely. So the
-    directions an actor's takes share come before those one take alone moved along (docs/modal-basis.md)."""
+    `weighting` "uniform" softens every direction of the span by s, as above. "variance" softens each of the
+    deformations' principal directions by how much of their energy it carries: the model's compliance plus the
+    deformations' covariance, K_s^-1 = K^-1 + c P V P^T (V: each principal direction's variance), c set so that
+    the direction of median energy (variance times its energy per unit of mass norm) is softened by s; a direction
+    the actor uses more, or that costs the shell more, is softened more, one barely used barely. So the directions
+    an actor's takes share come before those one take alone moved along. "normalized" (the default) is "variance"
+    over the deformations each scaled to unit mass norm: every take counts alike however far it moves, so an
+    expression of small motion (a gaze, a blink) is learned as much as a jaw drop (docs/modal-basis.md)."""
     softenings = [float(s) for s in np.atleast_1d(softenings)]
     bad = [s for s in softenings if not 0.0 <= s <= 1.0]
     if bad:
@@ -583,6 +585,9 @@ def soften(natural: ModalBasis, K, M, deformations, softenings, n_modes: int, he
     # The deformations' principal directions in the translational mass: independent, none of round-off size.
     D = np.asarray(deformations, float).reshape(len(deformations), -1)
     Mt = natural.mass_translational
+    if weighting == "normalized":
+        norms = np.sqrt(np.einsum("ij,ij->i", D, np.asarray((Mt @ D.T).T)))
+        D = D[norms > 0] / norms[norms > 0, None]  # a take that does not move teaches nothing
     mu, E = np.linalg.eigh(D @ (Mt @ D.T))
     keep = mu > 1e-10 * max(mu.max(), 0.0)
     variance = mu[keep]
