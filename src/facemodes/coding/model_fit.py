@@ -622,8 +622,9 @@ def read_fragment(path) -> dict:
 
 def fitted_label(fit: Fit) -> str:
     """The fitted model's name in a figure: softened along the takes, its curve has each expression held out."""
-    return "fitted model" + (f" (softened {fit.config['modes']['softening']:g}, each expression held out)"
-                             if fit.config["modes"]["softening"] > 0 else "")
+    modes = fit.config["modes"]
+    return "fitted model" + (f" (softened {modes['softening']:g}{', mirrored' if modes['softening_mirrored'] else ''}"
+                             ", each expression held out)" if modes["softening"] > 0 else "")
 
 
 def plot_comparison(ks, curves: dict, path, title="Coding error against the number of coordinates") -> None:
