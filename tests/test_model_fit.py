@@ -516,7 +516,7 @@ def test_a_normalized_softening_counts_every_take_alike_however_far_it_moves():
 
 def test_a_variance_weighted_softening_softens_most_what_the_takes_move_most():
     """Uniform: the softened model depends on the takes' span alone, so one take three times as large changes
-    nothing. Variance (the default): that take's direction carries more of their energy and is softened more, so
+    nothing. Variance: that take's direction carries more of their energy and is softened more, so
     the first modes code it better than when it was as large as the others; s = 0 and 1 are the uniform ones'."""
     v, f, natural, K, M, fields, held = _softening_case()
     areas = model_fit.vertex_areas(v, f)

@@ -585,10 +585,13 @@ def soften(natural: ModalBasis, K, M, deformations, softenings, n_modes: int, he
     # The deformations' principal directions in the translational mass: independent, none of round-off size.
     D = np.asarray(deformations, float).reshape(len(deformations), -1)
     Mt = natural.mass_translational
-    if weighting == "normalized":
-        norms = np.sqrt(np.einsum("ij,ij->i", D, np.asarray((Mt @ D.T).T)))
-        D = D[norms > 0] / norms[norms > 0, None]  # a take that does not move teaches nothing
-    mu, E = np.linalg.eigh(D @ (Mt @ D.T))
+    gram = D @ np.asarray(Mt @ D.T)
+    if weighting == "normalized":  # each take scaled to unit mass norm: its Gram matrix scaled the same way
+        norms = np.sqrt(np.diag(gram))
+        moves = norms > 0  # a take that does not move teaches nothing
+        D = D[moves] / norms[moves, None]
+        gram = gram[np.ix_(moves, moves)] / np.outer(norms[moves], norms[moves])
+    mu, E = np.linalg.eigh(gram)
     keep = mu > 1e-10 * max(mu.max(), 0.0)
     variance = mu[keep]
     D = (E[:, keep] / np.sqrt(variance)).T @ D
