@@ -10,4 +10,4 @@ with logged(snakemake.log[0]):
         config = model_fit.apply_fragment(config, model_fit.read_fragment(snakemake.input.model))
     vertices, faces = read_face_surface(snakemake.input.mesh, need_border=config["modes"]["boundary"] != "free")
     info = write_calculix_deck(snakemake.output.deck, vertices, faces, config)
-    print(f"{info['n_nodes']} nodes, {info['n_elements']} {info['element']} elements")
+    print(f"{info['n_nodes']} nodes, {info['n_elements']} {info['element']} elements ({info['element_reason']})")

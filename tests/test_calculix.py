@@ -420,3 +420,96 @@ def test_ccx_and_scipy_agree_on_a_plate_with_a_stiffness_region():
     A, B = ours.shapes[0].ravel(), ccx.shapes[0].ravel()
     M = ours.mass_translational
     assert (A @ M @ B) ** 2 / ((A @ M @ A) * (B @ M @ B)) > 0.95
+
+
+@pytest.fixture(scope="module")
+def face_surface():
+    """A real-face phantom actor's FE surface (the kit's topology, repaired to about 1,000 nodes), mm."""
+    from facemodes.capture import ict_face
+    from facemodes.surface import facekit
+
+    v, f = ict_face.actor_mesh(0, 1)
+    fixed = facekit.fe_surface(v, f, target_nodes=1000, name="actor1")
+    return fixed.vertices, fixed.faces
+
+
+@needs_ccx
+def test_a_thick_shell_that_ccx_would_fold_is_refused_up_front_and_auto_takes_scipy(tmp_path, face_surface):
+    from facemodes import config as cfg
+    from facemodes.fem import modal_basis as fem
+
+    v, f = face_surface
+    default = cfg.validate({"modes": {"n_modes": 10}})  # the package's model: 50 mm, 25 mm about the mouth
+    thickness = fem.thickness_from_config(v, f, default["thickness"])
+    assert thickness.max() == 50.0
+    folded = cx.folded_elements(v, f, thickness)
+    assert 0 < len(folded) < len(f)
+    # ccx's own check is what a solve meets: the S6 deck of that model stops ccx on those elements.
+    cx.write_deck(tmp_path / "s6.inp", v, f, thickness, [], boundary="free", n_modes=5, element="S6")
+    with pytest.raises(cx.CalculixError, match="nonpositive jacobian"):
+        cx.run_ccx(tmp_path / "s6.inp")
+    # Asked for by name, S6 is refused before anything is written; the message is one line.
+    s6 = cfg.validate({"modes": {"n_modes": 10, "calculix_element": "S6"}})
+    with pytest.raises(cx.CalculixError, match=rf"folds on {len(folded)} of {len(f)} elements") as refused:
+        fem.write_calculix_deck(tmp_path / "refused.inp", v, f, s6)
+    assert "\n" not in str(refused.value) and not (tmp_path / "refused.inp").exists()
+    # A calculix solve of it is refused too (US3 would be another model), before ccx solves anything.
+    with pytest.raises(cx.CalculixError, match="modes.solver calculix: .*US3 is another model"):
+        fem.build_modal_basis(v, f, cfg.validate({"modes": {"n_modes": 10, "solver": "calculix"}}))
+    # auto never picks the route that fails: scipy, and it says why.
+    auto = fem.build_modal_basis(v, f, cfg.validate({"modes": {"n_modes": 10, "solver": "auto"}}))
+    assert auto.provenance["solver"] == "scipy" and "folds on" in auto.provenance["solver_choice"]
+    scipy = fem.build_modal_basis(v, f, default)
+    assert np.allclose(auto.frequency_hz, scipy.frequency_hz)
+    # The deck (auto element) is ccx's unexpanded US3, which ccx solves, its header saying why.
+    info = fem.write_calculix_deck(tmp_path / "us3.inp", v, f, default)
+    assert info["element"] == "US3" and "folds on" in info["element_reason"]
+    assert "** element US3: a 50 mm shell" in (tmp_path / "us3.inp").read_text()
+    cx.run_ccx(tmp_path / "us3.inp")
+    frequency = cx.parse_dat_frequencies(tmp_path / "us3.dat")
+    assert len(frequency) == 10 and np.all(frequency > 0)
+    # ... but a Mindlin plate 50 mm thick is another model: its frequencies come out well below the Kirchhoff
+    # shell's (bench/calculix.py prints how far), which is why a solve does not take it silently.
+    assert frequency[0] < 0.9 * scipy.frequency_hz[0]
+
+
+@needs_ccx
+def test_a_thin_shell_on_a_face_is_solved_by_ccx_s6_as_by_scipy(face_surface):
+    from facemodes import config as cfg
+    from facemodes.fem import modal_basis as fem
+
+    v, f = face_surface
+    thin = {"modes": {"n_modes": 10}, "thickness": {"default_mm": 3.0, "regions": []}}
+    assert len(cx.folded_elements(v, f, 3.0)) == 0
+    ccx = fem.build_modal_basis(v, f, cfg.validate(thin | {"modes": {"n_modes": 10, "solver": "auto"}}))
+    assert ccx.provenance["solver"] == "calculix" and "S6" in ccx.provenance["element"]
+    scipy = fem.build_modal_basis(v, f, cfg.validate(thin))
+    # The same model: on this coarse curved mesh the elements differ by a few per cent (S6's expansion follows the
+    # curvature, the flat facets do not; bench/calculix.py prints the figures on finer meshes).
+    error = ccx.frequency_hz / scipy.frequency_hz - 1
+    assert np.abs(error).max() < 0.08, error
+
+
+@needs_ccx
+@pytest.mark.slow
+def test_the_workflows_default_model_of_a_measured_face_goes_to_ccx_only_where_ccx_solves_it(tmp_path, measured):
+    """The measured neutral (stereo chain), its FE surface by the repair stage, the workflow's configuration: the
+    deck the workflow writes is one ccx solves, and no solve takes a ccx route that fails."""
+    from pathlib import Path
+
+    from facemodes import config as cfg
+    from facemodes.fem import modal_basis as fem
+    from facemodes.io.neutral import neutral_mesh
+    from facemodes.surface import repair
+
+    surface = repair.repair(*neutral_mesh(measured.rec), target_nodes=1500)
+    v, f = surface.vertices, surface.faces
+    workflow = cfg.load(Path(__file__).parents[1] / "config" / "config.yaml")
+    info = fem.write_calculix_deck(tmp_path / "actor1.inp", v, f, workflow, n_modes=10)
+    assert info["element"] == "US3" and "folds on" in info["element_reason"]
+    cx.run_ccx(tmp_path / "actor1.inp")
+    assert np.all(cx.parse_dat_frequencies(tmp_path / "actor1.dat") > 0)
+    with pytest.raises(cx.CalculixError, match="modes.solver calculix"):
+        fem.build_modal_basis(v, f, workflow | {"modes": workflow["modes"] | {"solver": "calculix"}}, n_modes=10)
+    auto = fem.build_modal_basis(v, f, workflow | {"modes": workflow["modes"] | {"solver": "auto"}}, n_modes=10)
+    assert auto.provenance["solver"] == "scipy" and "folds on" in auto.provenance["solver_choice"]

@@ -184,7 +184,8 @@ def cmd_deck(args) -> None:
     config = args.settings
     vertices, faces = read_face_surface(args.mesh, need_border=config["modes"]["boundary"] != "free")
     info = write_calculix_deck(args.out, vertices, faces, config, args.n_modes)
-    _log(f"wrote {args.out}: {info['n_nodes']} nodes, {info['n_elements']} {info['element']} elements")
+    _log(f"wrote {args.out}: {info['n_nodes']} nodes, {info['n_elements']} {info['element']} elements "
+         f"({info['element_reason']})")
 
 
 def cmd_plot_modes(args) -> None:

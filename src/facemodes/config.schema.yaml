@@ -151,7 +151,9 @@ properties:
     properties:
       n_modes: {type: integer, minimum: 1, maximum: 5000, default: 50}
       solver:
-        description: scipy (the reference, everywhere), calculix (ccx), auto (calculix when ccx is on PATH)
+        description: >-
+          scipy (the reference, everywhere), calculix (ccx; refused up front where its element cannot hold the
+          model), auto (calculix when ccx is on PATH and its expanded element holds the model, else scipy)
         enum: [scipy, calculix, auto]
         default: scipy
       boundary:
@@ -227,9 +229,13 @@ properties:
         maximum: 1
         default: 0.01
       calculix_element:
-        description: CalculiX shell element of the exported deck; S6 (midside nodes added) is accurate, S3 is 50-115 % too stiff
-        enum: [S6, S3]
-        default: S6
+        description: >-
+          CalculiX shell element: S6 (midside nodes added; ccx expands it into a solid, accurate where that holds),
+          S3 (expanded too, far too stiff in bending), US3 (ccx's unexpanded shell: never folds, but a Mindlin
+          plate, so a thick shell's frequencies come out lower), or auto (S6 where its expansion holds; a deck takes
+          US3 where S6 would fold, a calculix solve is then refused and the auto solver takes scipy)
+        enum: [auto, S6, S3, US3]
+        default: auto
   material:
     type: object
     additionalProperties: false

@@ -21,6 +21,11 @@ Facts this module relies on (measured with ccx 2.20):
   through the thickness, i.e. a clamp.
 * A free shell's rigid-body modes come out near 0 Hz; a slightly negative
   eigenvalue is listed with 0 in the cycles/time column.
+* An expanded shell folds where the face curves more tightly than half its thickness: a 50 mm expansion of a
+  measured face stops ccx with "nonpositive jacobian" errors; ccx's own *NO ANALYSIS step finds them without
+  solving (:func:`folded_elements`).  ccx 2.20 also has an unexpanded triangle, US3 (a user element: CS-DSG Reissner-Mindlin
+  plate with an ANDES membrane), which never folds but has transverse shear, which facemodes' Kirchhoff shell has
+  not: on a thick shell its frequencies are lower and its shapes differ (`python bench/calculix.py`).
 * ccx uses 1 thread unless OMP_NUM_THREADS / CCX_NPROC_* say otherwise.
 """
 
@@ -48,6 +53,8 @@ __all__ = [
     "ccx_version",
     "solve",
     "edge_midside_table",
+    "folded_elements",
+    "deck_element",
 ]
 
 # Structural steel in mm / t / s / MPa.
@@ -58,7 +65,8 @@ DEFAULT_MATERIAL = {"E": default("material.E_mpa"), "nu": default("material.nu")
 # rotations 4-6 as well makes ccx tie the expanded nodes to the shell node
 # as a rigid "knot", which is what clamps the edge.
 _BOUNDARY_DOFS = {"clamped": (1, 6), "pinned": (1, 3), "free": None}
-_ELEMENTS = ("S6", "S3")
+_ELEMENTS = ("S6", "S3", "US3")
+_EXPANDED = ("S6", "S3")  # ccx expands these into solids; US3 stays a shell
 _PER_LINE = 16  # ccx reads at most 16 entries per *NSET/*ELSET data line
 
 
@@ -141,13 +149,69 @@ def _fixed_midside(edges, face_edges, fixed_mask):
     return np.flatnonzero(both & (uses == 1))
 
 
+def folded_elements(vertices, faces, thickness, element="S6", bending_factor=1.0, ccx="ccx",
+                    timeout_s=600) -> np.ndarray | None:
+    """The elements (0-based) that ccx's expansion of the shell into a solid turns inside out, by ccx's own check;
+    None when ccx is not on PATH.
+
+    ccx offsets every node along its normal by half the thickness to each side (one normal per group of elements
+    within 20 degrees and of one thickness); where the face curves too tightly for that, ccx stops on "nonpositive
+    jacobian determinant in element N".  Its *NO ANALYSIS step builds the same solid and reports the same elements
+    without solving anything (a few seconds on a 3,000-node face)."""
+    if _resolve_ccx(ccx) is None:
+        return None
+    with tempfile.TemporaryDirectory(prefix="facemodes-ccx-check-") as folder:
+        deck = os.path.join(folder, "check.inp")
+        write_deck(deck, vertices, faces, thickness, [], boundary="free", element=element,
+                   bending_factor=bending_factor, step="check")
+        exe = _resolve_ccx(ccx)
+        try:
+            proc = subprocess.run([exe, "-i", "check"], cwd=folder, capture_output=True, text=True,
+                                  timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            raise CalculixError(f"ccx's check of the shell's expansion timed out after {timeout_s} s") from None
+    out = (proc.stdout or "") + (proc.stderr or "")
+    folded = [int(n) - 1 for n in re.findall(r"nonpositive jacobian\s+determinant in element\s+(\d+)", out)]
+    # *NO ANALYSIS ends with a nonzero exit code even when all is well: what counts is that it reached the
+    # elements and said nothing else was wrong.
+    other = out.count("*ERROR") - len(folded)
+    if other > 0 or "stiffness/mass contributions" not in out:
+        raise CalculixError(f"ccx's check of the shell's expansion failed (exit code {proc.returncode}); output "
+                            f"tail:\n{_tail(out)}")
+    return np.array(sorted(set(folded)), dtype=np.int64)
+
+
+def deck_element(vertices, faces, thickness, element="auto", bending_factor=1.0, ccx="ccx") -> tuple[str, str]:
+    """The ccx element for this shell, and why: the configured one, or for "auto" S6 where ccx expands it into a
+    solid without folding and US3 (unexpanded) where it would fold.  Raises CalculixError when S6 or S3 is asked
+    for by name and folds.  Without ccx on PATH nothing can be checked: auto is then S6, and the reason says so."""
+    element = str(element).upper()
+    if element == "US3":
+        return element, "configured"
+    if element not in _EXPANDED + ("AUTO",):
+        raise ValueError(f"element must be auto or one of {_ELEMENTS}, got {element!r}")
+    expanded = "S6" if element == "AUTO" else element
+    folded = folded_elements(vertices, faces, thickness, expanded, bending_factor, ccx)
+    if folded is None:
+        return expanded, "ccx not on PATH, so its expansion into a solid was not checked"
+    if not len(folded):
+        return expanded, "ccx expands it into a solid without a nonpositive jacobian"
+    t = np.broadcast_to(np.asarray(thickness, float), (len(faces),)) * np.sqrt(float(bending_factor))
+    why = (f"a {float(np.max(t)):.3g} mm shell expanded into a solid by ccx ({expanded}) folds on {len(folded)} of "
+           f"{len(t)} elements (the face curves too tightly for the thickness)")
+    if element == "AUTO":
+        return "US3", why
+    raise CalculixError(f"{why}: ccx would stop on nonpositive jacobians; use element US3 (unexpanded, "
+                        "modes.calculix_element) or the scipy solver")
+
+
 # --------------------------------------------------------------------------
 # deck
 
 
 def write_deck(path, vertices, faces, thickness, fixed_nodes,
                boundary="clamped", material=None, n_modes=20, element="S6",
-               bending_factor=1.0, stiffness_factor=1.0):
+               bending_factor=1.0, stiffness_factor=1.0, step="frequency", note=None):
     """Write a ccx ``*FREQUENCY`` deck for a triangle shell.
 
     vertices (n, 3) mm; faces (m, 3) 0-based; thickness (m,) mm per face (a
@@ -155,7 +219,10 @@ def write_deck(path, vertices, faces, thickness, fixed_nodes,
     boundary: "clamped" (DOFs 1-6), "pinned" (translations 1-3 only) or
     "free".  For S6 the midside nodes of border edges (both corners fixed,
     edge used by one face) get the same constraint.  material: dict(E=MPa,
-    nu, rho=t/mm^3), default steel.  element: "S6" (default) or "S3".
+    nu, rho=t/mm^3), default steel.  element: "S6" (default), "S3" or "US3"
+    (ccx's unexpanded shell; :func:`deck_element` chooses).  step: "frequency",
+    or "check" (*NO ANALYSIS: ccx builds the model and stops).  note: a line
+    for the deck's header (why this element).
     boundary may also be one name per entry of fixed_nodes (a mixed border):
     one node set per kind (NCLAMPED, NPINNED; free nodes get none), a midside
     node the weaker condition of its two corners.
@@ -185,9 +252,6 @@ def write_deck(path, vertices, faces, thickness, fixed_nodes,
     if factor.shape != (len(f),) or not np.all(np.isfinite(factor) & (factor > 0)):
         raise ValueError("stiffness_factor must be one number or one per face,"
                          " finite and > 0")
-    element = str(element).upper()
-    if element not in _ELEMENTS:
-        raise ValueError(f"element must be one of {_ELEMENTS}, got {element!r}")
     fixed_in = np.asarray(fixed_nodes, dtype=np.int64).reshape(-1)
     kinds_in = np.broadcast_to(np.asarray(boundary, dtype=object),
                                fixed_in.shape)
@@ -198,6 +262,11 @@ def write_deck(path, vertices, faces, thickness, fixed_nodes,
             f"{boundary if np.ndim(boundary) == 0 else sorted(bad)[0]!r}")
     if np.ndim(bending_factor) != 0 or not float(bending_factor) > 0:
         raise ValueError("bending_factor must be one number > 0 for a deck")
+    element = str(element).upper()
+    if element not in _ELEMENTS:
+        raise ValueError(f"element must be one of {_ELEMENTS}, got {element!r}")
+    if step not in ("frequency", "check"):
+        raise ValueError(f"step must be frequency or check, got {step!r}")
     root = float(np.sqrt(float(bending_factor)))
     n_modes = int(n_modes)
     if n_modes < 1:
@@ -263,12 +332,16 @@ def write_deck(path, vertices, faces, thickness, fixed_nodes,
                     for k, p in enumerate(pairs)}
 
     out = [
-        "** CalculiX deck written by facemodes.calculix.write_deck",
+        "** CalculiX deck written by facemodes.fem.calculix.write_deck",
         "** units: mm, tonne, s, N, MPa (N/mm^2); density t/mm^3;"
         " eigenfrequencies in Hz",
         f"** {len(xyz)} nodes ({n} corners 1..{n}, {len(edges)} midside"
         f" after), {m} {element} elements, {len(sets)} section(s),"
         f" {len(mat_names)} material(s)",
+        *([f"** element {element}: {note}"] if note else []),
+        *(["** US3 is ccx's unexpanded shell (Reissner-Mindlin plate, ANDES membrane): it has transverse shear,",
+           "** facemodes' Kirchhoff shell has not, so on a thick shell its frequencies are lower"]
+          if element == "US3" else []),
         f"** boundary: {label} on {len(fixed_ids)} nodes",
         *([f"** bending factor {_num(bending_factor)}: section thickness"
            " times its square root, E and density divided by it"]
@@ -277,6 +350,8 @@ def write_deck(path, vertices, faces, thickness, fixed_nodes,
     ]
     out += [f"{i + 1}, {_num(x)}, {_num(y)}, {_num(z)}"
             for i, (x, y, z) in enumerate(xyz)]
+    if element == "US3":  # a user element of ccx's: declared before use, its thickness a *USER SECTION constant
+        out.append("*USER ELEMENT, TYPE=US3, INTEGRATION POINTS=3, MAXDOF=6, NODES=3")
     out.append(f"*ELEMENT, TYPE={element}, ELSET=EALL")
     out += [f"{e + 1}, " + ", ".join(str(int(c)) for c in row)
             for e, row in enumerate(conn)]
@@ -298,7 +373,8 @@ def write_deck(path, vertices, faces, thickness, fixed_nodes,
         ]
     for name, tv in sets.items():
         # Default offset 0: the triangles are the mid-surface.
-        out += [f"*SHELL SECTION, ELSET={name}, MATERIAL={set_material[name]}",
+        out += [f"*USER SECTION, ELSET={name}, MATERIAL={set_material[name]}, CONSTANTS=1"
+                if element == "US3" else f"*SHELL SECTION, ELSET={name}, MATERIAL={set_material[name]}",
                 _num(tv)]
     if node_sets:
         out.append("*BOUNDARY")
@@ -306,10 +382,9 @@ def write_deck(path, vertices, faces, thickness, fixed_nodes,
     out += [
         "*STEP",
         # The eigenvalue table goes to the .dat file on its own.
-        "*FREQUENCY",
-        str(n_modes),
-        # OUTPUT=2D: results on the shell nodes, not the expanded solid.
-        "*NODE FILE, OUTPUT=2D",
+        *(["*FREQUENCY", str(n_modes)] if step == "frequency" else ["*NO ANALYSIS"]),
+        # OUTPUT=2D: results on the shell nodes, not the expanded solid (US3 has no expansion).
+        "*NODE FILE" if element == "US3" else "*NODE FILE, OUTPUT=2D",
         "U",
         "*END STEP",
         "",

@@ -14,7 +14,7 @@ import numpy as np
 import scipy
 import scipy.sparse as sp
 
-from . import eigen, shell, symmetry
+from . import calculix, eigen, shell, symmetry
 from ..config import default
 from ..io.mesh import border_vertices
 from ..io.modes import ModalBasis
@@ -408,15 +408,33 @@ def boundary_from_config(vertices, border, config: dict):
     return border_conditions(vertices, border, "mixed", mcfg.get("mixed"), tcfg["up"], tcfg["front"])
 
 
-def choose_solver(solver: str) -> tuple[str, str]:
-    """The solver that runs for a configured `solver`, and why."""
+def choose_solver(solver: str, vertices, faces, thickness, element: str = "auto",
+                  bending_factor: float = 1.0) -> tuple[str, str, str]:
+    """The solver that runs for a configured `solver`, the ccx element it would use, and why.
+
+    calculix solves this package's Kirchhoff shell only through an expanded element (S6, S3) whose expansion into
+    a solid holds: where it would fold (a thick shell on a curved face), `calculix` is refused with one line and
+    `auto` takes scipy.  US3 (ccx's unexpanded Mindlin shell) is solved only when configured by name."""
     import shutil
 
-    if solver == "auto":
-        if shutil.which("ccx"):
-            return "calculix", "auto: ccx found on PATH"
-        return "scipy", "auto: ccx not on PATH"
-    return solver, "configured"
+    if solver == "scipy":
+        return "scipy", "", "configured"
+    if solver == "auto" and not shutil.which("ccx"):
+        return "scipy", "", "auto: ccx not on PATH"
+    try:
+        chosen, why = calculix.deck_element(vertices, faces, thickness, element, bending_factor)
+    except calculix.CalculixError as exc:
+        if solver == "auto":
+            return "scipy", "", f"auto: {exc}"
+        raise
+    if chosen == "US3" and str(element).upper() != "US3":
+        if solver == "auto":
+            return "scipy", "", f"auto: {why}"
+        raise calculix.CalculixError(
+            f"modes.solver calculix: {why}, and ccx's unexpanded US3 is another model (transverse shear, which "
+            "this package's Kirchhoff shell has not); use modes.solver scipy or auto, or modes.calculix_element US3 "
+            "to solve ccx's Mindlin shell knowingly")
+    return "calculix", chosen, ("auto: ccx found on PATH, " if solver == "auto" else "configured, ") + why
 
 
 def build_modal_basis(vertices, faces, config: dict, n_modes: int | None = None, solver: str | None = None,
@@ -461,16 +479,24 @@ def _natural_modal_basis(vertices, faces, config, n_modes, solver, log, why=None
     border = border_vertices(faces)
     boundary = boundary_from_config(vertices, border, config)
     bending = mcfg.get("bending_factor", 1.0)
-    which, why = ("scipy", why) if why else choose_solver(solver or mcfg["solver"])
+    which, element, why = ("scipy", "", why) if why else choose_solver(
+        solver or mcfg["solver"], vertices, faces, thickness, mcfg["calculix_element"], bending)
     if log:
-        log(f"solver: {which} ({why})")
-    if which == "scipy":
+        log(f"solver: {which}{' ' + element if element else ''} ({why})")
+    basis = None
+    if which == "calculix":
+        try:
+            basis = calculix_modal_basis(vertices, faces, thickness, n_modes, boundary, material, mcfg["mass"],
+                                         border, element, bending_factor=bending, stiffness_factor=stiffness)
+        except calculix.CalculixError as exc:  # auto never ends on a route that failed: scipy is always there
+            if (solver or mcfg["solver"]) != "auto":
+                raise
+            why = f"auto: ccx failed ({' '.join(str(exc).split())[:200]}), so scipy"
+            if log:
+                log(f"solver: scipy ({why})")
+    if basis is None:
         basis = modal_basis(vertices, faces, thickness, n_modes, boundary, material, mcfg["mass"], border,
                             mcfg["drilling_factor"], log, mcfg["rotary_inertia"], bending, stiffness)
-    else:
-        basis = calculix_modal_basis(vertices, faces, thickness, n_modes, boundary, material, mcfg["mass"],
-                                     border, mcfg["calculix_element"], bending_factor=bending,
-                                     stiffness_factor=stiffness)
     basis.provenance["thickness_min_mm"] = float(thickness.min())
     basis.provenance["thickness_max_mm"] = float(thickness.max())
     basis.provenance["stiffness_regions"] = json.dumps(config["material"].get("regions", []), sort_keys=True)
@@ -484,7 +510,6 @@ def calculix_modal_basis(vertices, faces, thickness, n_modes, boundary, material
                          workdir=None, threads=None, bending_factor=1.0, stiffness_factor=1.0) -> ModalBasis:
     """The same model solved by CalculiX ccx. Shapes are ccx's (translations only, mass-normalised over ccx's
     expanded solid); the stored translational mass is this package's, so projections use one mass everywhere."""
-    from . import calculix
 
     started = time.perf_counter()
     stiffness = _per_face_factor(stiffness_factor, len(faces), "stiffness_factor")
@@ -497,24 +522,28 @@ def calculix_modal_basis(vertices, faces, thickness, n_modes, boundary, material
                   boundary, bending_factor, material, started, {
                       "solver": "calculix",
                       "solver_version": result["solver_version"],
-                      "element": f"CalculiX {element} (expanded to solids by ccx)",
+                      "element": f"CalculiX {element} " + ("(unexpanded Mindlin shell)" if element == "US3"
+                                                           else "(expanded to solids by ccx)"),
                       "mass": f"ccx consistent (stored translational mass: {mass})",
                   })
 
 
 def write_calculix_deck(path, vertices, faces, config: dict, n_modes: int | None = None) -> dict:
-    """The configured shell model as a CalculiX deck, so a user can rerun it in ccx or CGX."""
-    from . import calculix
-
+    """The configured shell model as a CalculiX deck, so a user can rerun it in ccx or CGX: with S6 where ccx
+    expands it without folding, else (modes.calculix_element auto) ccx's unexpanded US3, the deck's header saying
+    why. Returns calculix.write_deck's dict with `element_reason`."""
     m = config["material"]
     border = border_vertices(faces)
-    return calculix.write_deck(path, vertices, faces, thickness_from_config(vertices, faces, config["thickness"]),
-                               border, boundary=boundary_from_config(vertices, border, config),
+    thickness = thickness_from_config(vertices, faces, config["thickness"])
+    bending = config["modes"].get("bending_factor", 1.0)
+    element, why = calculix.deck_element(vertices, faces, thickness, config["modes"]["calculix_element"], bending)
+    info = calculix.write_deck(path, vertices, faces, thickness, border,
+                               boundary=boundary_from_config(vertices, border, config),
                                material={"E": m["E_mpa"], "nu": m["nu"], "rho": m["rho_t_per_mm3"]},
-                               n_modes=n_modes or config["modes"]["n_modes"],
-                               element=config["modes"]["calculix_element"],
-                               bending_factor=config["modes"].get("bending_factor", 1.0),
-                               stiffness_factor=stiffness_from_config(vertices, faces, config))
+                               n_modes=n_modes or config["modes"]["n_modes"], element=element,
+                               bending_factor=bending, stiffness_factor=stiffness_from_config(vertices, faces, config),
+                               note=why)
+    return {**info, "element_reason": why}
 
 
 # ---------------------------------------------------------------- a model softened along the actor's own motions
