@@ -26,6 +26,4 @@ thickness:
   default_mm: 50.0
   upper_mm: null
   above_nose_tip_mm: 5.0
-  # Measured faces are in the left camera's frame: y points down, the face looks back at the camera (-z).
-  up: [0.0, -1.0, 0.0]
-  front: [0.0, 0.0, -1.0]
+  # up and front: found from each face (docs/modal-basis.md); a measured face is in the left camera's frame.

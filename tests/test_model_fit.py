@@ -57,7 +57,7 @@ def test_mixed_border_from_config_and_in_the_calculix_deck(tmp_path):
     v, f = face.face_mesh(400)
     cfg = config.validate({"modes": {"boundary": "mixed", "mixed": {"lower": "pinned"}}})
     border = border_vertices(f)
-    kinds = fem.boundary_from_config(v, border, cfg)
+    kinds = fem.boundary_from_config(v, f, border, cfg)
     assert set(kinds) == {"clamped", "pinned"}
     fem.write_calculix_deck(tmp_path / "m.inp", v, f, cfg, n_modes=5)
     text = (tmp_path / "m.inp").read_text()
@@ -452,7 +452,9 @@ def _softening_case():
     the border, mostly in-plane (which a plate's first modes code badly)."""
     v, f = structured_plate(100.0, 60.0, 14, 9)
     v[:, 2] = 3e-3 * (v[:, 0] - 50) ** 2
-    cfg = config.validate({"thickness": {"default_mm": 2.0, "upper_mm": None}, "modes": {"boundary": "clamped"}})
+    # A plate has no face frame of its own: the mouth region's placement is given, as it was in the plate's frame.
+    cfg = config.validate({"thickness": {"default_mm": 2.0, "upper_mm": None, "up": [0.0, 1.0, 0.0],
+                                         "front": [0.0, 0.0, 1.0]}, "modes": {"boundary": "clamped"}})
     natural = fem.build_modal_basis(v, f, cfg, n_modes=60, solver="scipy")
     K, M = fem.assemble_from_config(v, f, cfg)
     x, y = (v[:, 0] - 50) / 50, (v[:, 1] - 30) / 30

@@ -302,21 +302,25 @@ properties:
         type: number
         default: 5.0
       up:
-        description: the face's up direction in the mesh's frame
-        type: array
+        description: >-
+          the face's up direction in the mesh's frame; null: found from the face (facemodes.fem.face_frame: its
+          longest extent across front, the side where it is wider, rounded to the nearest axis)
+        type: [array, "null"]
         items: {type: number}
         nonzero: true
         minItems: 3
         maxItems: 3
-        default: [0.0, 1.0, 0.0]
+        default: null
       front:
-        description: the direction the face looks at, in the mesh's frame (the nose tip is furthest along it)
-        type: array
+        description: >-
+          the direction the face looks at, in the mesh's frame (the nose tip is furthest along it); null: found from
+          the face (its mean normal, the way it bulges, rounded to the nearest axis)
+        type: [array, "null"]
         items: {type: number}
         nonzero: true
         minItems: 3
         maxItems: 3
-        default: [0.0, 0.0, 1.0]
+        default: null
       plane:
         description: instead of the nose-tip rule, faces whose centroid is on the normal's side of this plane are upper
         type: ["object", "null"]

@@ -15,6 +15,7 @@ import scipy
 import scipy.sparse as sp
 
 from . import calculix, eigen, shell, symmetry
+from .face_frame import configured_frame
 from ..config import default
 from ..io.mesh import border_vertices
 from ..io.modes import ModalBasis
@@ -333,8 +334,8 @@ def _stiffness_attrs(stiffness) -> dict:
 def stiffness_from_config(vertices, faces, config: dict) -> np.ndarray:
     """The configured factor on E per face: material.regions (placed as the thickness regions are), times
     material.stiffness_map when there is one."""
-    tcfg = config["thickness"]
-    factor = stiffness_by_region(vertices, faces, config["material"].get("regions", ()), tcfg["up"], tcfg["front"])
+    factor = stiffness_by_region(vertices, faces, config["material"].get("regions", ()),
+                                 *configured_frame(vertices, faces, config["thickness"]))
     entry = config["material"].get("stiffness_map")
     return factor if entry is None else factor * decode_stiffness_map(entry, vertices, faces)
 
@@ -386,26 +387,28 @@ def material_from_config(config: dict) -> Material:
 
 def thickness_from_config(vertices, faces, thickness_cfg: dict) -> np.ndarray:
     plane = thickness_cfg.get("plane")
+    up, front = configured_frame(vertices, faces, thickness_cfg)
     return thickness_by_region(
         vertices,
         faces,
         default_mm=thickness_cfg["default_mm"],
         upper_mm=thickness_cfg["upper_mm"],
         above_nose_tip_mm=thickness_cfg["above_nose_tip_mm"],
-        up=thickness_cfg["up"],
-        front=thickness_cfg["front"],
+        up=up,
+        front=front,
         plane=(plane["point"], plane["normal"]) if plane else None,
         transition_mm=thickness_cfg.get("transition_mm", 0.0),
         regions=thickness_cfg.get("regions", ()),
     )
 
 
-def boundary_from_config(vertices, border, config: dict):
+def boundary_from_config(vertices, faces, border, config: dict):
     """The configured border condition: a name for the whole border, or one per border node (mixed)."""
-    mcfg, tcfg = config["modes"], config["thickness"]
+    mcfg = config["modes"]
     if mcfg["boundary"] != "mixed":
         return mcfg["boundary"]
-    return border_conditions(vertices, border, "mixed", mcfg.get("mixed"), tcfg["up"], tcfg["front"])
+    return border_conditions(vertices, border, "mixed", mcfg.get("mixed"),
+                             *configured_frame(vertices, faces, config["thickness"]))
 
 
 def choose_solver(solver: str, vertices, faces, thickness, element: str = "auto",
@@ -477,7 +480,7 @@ def _natural_modal_basis(vertices, faces, config, n_modes, solver, log, why=None
     thickness = thickness_from_config(vertices, faces, tcfg)
     stiffness = stiffness_from_config(vertices, faces, config)
     border = border_vertices(faces)
-    boundary = boundary_from_config(vertices, border, config)
+    boundary = boundary_from_config(vertices, faces, border, config)
     bending = mcfg.get("bending_factor", 1.0)
     which, element, why = ("scipy", "", why) if why else choose_solver(
         solver or mcfg["solver"], vertices, faces, thickness, mcfg["calculix_element"], bending)
@@ -538,7 +541,7 @@ def write_calculix_deck(path, vertices, faces, config: dict, n_modes: int | None
     bending = config["modes"].get("bending_factor", 1.0)
     element, why = calculix.deck_element(vertices, faces, thickness, config["modes"]["calculix_element"], bending)
     info = calculix.write_deck(path, vertices, faces, thickness, border,
-                               boundary=boundary_from_config(vertices, border, config),
+                               boundary=boundary_from_config(vertices, faces, border, config),
                                material={"E": m["E_mpa"], "nu": m["nu"], "rho": m["rho_t_per_mm3"]},
                                n_modes=n_modes or config["modes"]["n_modes"], element=element,
                                bending_factor=bending, stiffness_factor=stiffness_from_config(vertices, faces, config),
@@ -664,4 +667,4 @@ def soften(natural: ModalBasis, K, M, deformations, softenings, n_modes: int, he
 def held_dofs(vertices, faces, config: dict) -> np.ndarray:
     """The DOFs the configured border holds (fixed_dofs of its border conditions)."""
     border = border_vertices(faces)
-    return fixed_dofs(len(vertices), border, boundary_from_config(vertices, border, config))
+    return fixed_dofs(len(vertices), border, boundary_from_config(vertices, faces, border, config))

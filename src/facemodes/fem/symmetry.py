@@ -84,8 +84,11 @@ def mirror_plane(vertices, faces, up, front, iterations: int = 50, keep: float =
 
 
 def configured_plane(vertices, faces, config: dict) -> MirrorPlane:
-    """mirror_plane from the configured face frame (thickness.up, thickness.front)."""
-    return mirror_plane(vertices, faces, config["thickness"]["up"], config["thickness"]["front"])
+    """mirror_plane from the configured face frame (thickness.up, thickness.front, found from the face where
+    null)."""
+    from .face_frame import configured_frame
+
+    return mirror_plane(vertices, faces, *configured_frame(vertices, faces, config["thickness"]))
 
 
 def mirrored(vertices, faces, fields, plane: MirrorPlane, valid=None):
