@@ -182,3 +182,39 @@ def test_check_surface_refuses_a_degenerate_triangle_and_the_flip_removes_it():
     v[2, 1] = 0.0
     fixed = repair._flip_bad_triangles(v, f, 20.0)
     assert mesh.min_angles_deg(v, fixed).min() > 20.0
+
+
+def test_every_hole_but_the_outer_border_is_closed_however_large():
+    # A 100 mm square with a hole whose border is 0.55 of the outer one's: closed (the design: one border loop).
+    v, f = mesh.structured_plate(100.0, 100.0, 50, 50)
+    v[:, 2] = 2e-3 * ((v[:, 0] - 50) ** 2 + (v[:, 1] - 50) ** 2)  # a gentle dome, so the fill has a shape to follow
+    centroids = v[f].mean(axis=1)
+    holed = f[np.hypot(centroids[:, 0] - 50, centroids[:, 1] - 50) > 35.0]
+    loops = mesh.border_loops(holed)
+    assert len(loops) == 2 and len(loops[1]) > 0.5 * len(loops[0])
+    r = repair.repair(v, holed, target_nodes=1500)
+    assert r.report.border_loops == 1 and len(mesh.border_loops(r.faces)) == 1
+    assert r.in_filled_hole.any() and len(r.report.holes_filled) == 1
+    # The fill follows the dome (biharmonic fairing), not a flat lid.
+    filled = r.vertices[r.in_filled_hole]
+    dome = 2e-3 * ((filled[:, 0] - 50) ** 2 + (filled[:, 1] - 50) ** 2)
+    assert np.abs(filled[:, 2] - dome).max() < 1.0
+
+
+@pytest.mark.slow
+def test_a_measured_neutral_with_a_large_hole_gets_one_border_loop(tmp_path):
+    # Seed 1's first actor, measured at 640 x 512: a hole about an eye half as long as the outer border, which the
+    # earlier rule (holes under half the outer border) left open.
+    phantom.write_dataset(tmp_path, seed=1, actors=1, takes=1, image_size=(640, 512), n_boards=3, chessboard=False,
+                          expression_names=("smile",))
+    import cv2
+
+    read = lambda p: cv2.imread(str(tmp_path / "actors" / "actor1" / "neutral" / p), cv2.IMREAD_GRAYSCALE)
+    rec = reconstruct.reconstruct(accuracy.truth_rig(tmp_path / "truth.h5"), read("left.png"), read("right.png"),
+                                  step=4, radius=8)
+    vertices, faces = neutral_mesh(rec)
+    loops = mesh.border_loops(faces)
+    assert len(loops[1]) >= 0.45 * len(loops[0])  # the large hole is there
+    r = repair.repair(vertices, faces, target_nodes=3000)
+    assert r.report.border_loops == 1 and len(mesh.border_loops(r.faces)) == 1
+    assert abs(len(r.vertices) / 3000 - 1) < 0.05

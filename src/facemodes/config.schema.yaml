@@ -433,11 +433,11 @@ properties:
         maximum: 200000
         default: 3000
       max_hole_fraction:
-        description: holes whose border is shorter than this fraction of the outer border are filled
+        description: holes whose border is shorter than this fraction of the outer border are filled (1, the default, fills every hole but the outer border)
         type: number
         exclusiveMinimum: 0
         maximum: 1
-        default: 0.5
+        default: 1.0
       crop_radius_mm:
         description: keep only the surface within this distance of its centroid, mm (null = no crop)
         type: ["number", "null"]

@@ -6,12 +6,13 @@ surface of a few thousand well-shaped triangles with a smooth border. Every step
 
 1. remove duplicated vertices and faces, null faces, small components; repair non-manifold edges and vertices;
 2. optionally crop to a sphere around the face's centroid (`crop_radius_mm`);
-3. close every hole shorter than `max_hole_fraction` of the longest border loop (the outer border stays open),
-   then fair each fill (biharmonic: :func:`fair`), so that it continues the skin's slope and curvature;
+3. close every hole shorter than `max_hole_fraction` of the longest border loop (by default every one: the
+   outer border stays open), then fair each fill (biharmonic: :func:`fair`), so that it continues the skin's slope and curvature;
 4. smooth the border loop (Laplacian along the border);
 5. isotropic explicit remeshing to an edge length that gives the target node count (the length corrected from
    the count reached, each attempt a fresh remesh of the step-4 surface, until the count is within 2 %), then
-   the slivers it leaves along the border removed (:func:`_remesh`);
+   the slivers it leaves along the border removed (:func:`_remesh`), and the tiny holes it leaves where a slit
+   was closed (:func:`close_small_holes`);
 6. a final check: one component, manifold, one border loop, minimum angle.
 
 Which FE nodes lie in filled holes: a node whose closest point on the step-4 surface lies on a fill face. Units
@@ -156,7 +157,7 @@ def repair(vertices, faces, target_nodes: int = default("repair.target_nodes"),
         raise RepairError(f"{name}: no border left after cleaning")
     longest = max(len(loop) for loop in loops)
     # Fill the holes (the outer border is the longest loop, and it stays open); fair each fill.
-    ms.meshing_close_holes(maxholesize=max(3, int(max_hole_fraction * longest)), refinehole=True,
+    ms.meshing_close_holes(maxholesize=max(3, min(longest - 1, int(max_hole_fraction * longest))), refinehole=True,
                            refineholeedgelen=pymeshlab.PureValue(_mean_edge(v, f)), newfaceselected=True,
                            selfintersection=False)
     v_filled, f_filled = _mesh_arrays(ms)
@@ -178,17 +179,23 @@ def repair(vertices, faces, target_nodes: int = default("repair.target_nodes"),
     # i.e. half as many nodes; correct L from the count reached.
     length = np.sqrt(2 * area / (np.sqrt(3) * target_nodes))
     source = ms.current_mesh_id()
+    best = None  # (miss, mesh id, edge length): the count can oscillate about the target, so the closest is kept
     for _ in range(5):
         ms.set_current_mesh(source)
         ms.generate_copy_of_current_mesh()
         _remesh(ms, length, remesh_iterations, feature_deg, min_angle_deg)
         n = ms.current_mesh().vertex_number()
         say(f"remesh with edge {length:.3f} mm: {n} nodes (target {target_nodes})")
-        used = length
-        if abs(n / target_nodes - 1) < 0.02:
+        miss = abs(n / target_nodes - 1)
+        if best is None or miss < best[0]:
+            best = (miss, ms.current_mesh_id(), length)
+        if miss < 0.02:
             break
         length *= np.sqrt(n / target_nodes)
+    _, kept, used = best
+    ms.set_current_mesh(kept)
     out_v, out_f = _mesh_arrays(ms)
+    out_f = close_small_holes(out_v, out_f)
     # Which nodes lie in filled holes: their closest point on the filled surface is on a fill face.
     face_index, _, _ = meshlib.closest_points(smooth_v, smooth_f, out_v)
     in_fill = fill_faces[face_index]
@@ -205,6 +212,55 @@ def repair(vertices, faces, target_nodes: int = default("repair.target_nodes"),
     except meshlib.MeshError as exc:
         raise RepairError(str(exc)) from exc
     return Repaired(out_v, out_f, in_fill, report)
+
+
+def close_small_holes(vertices, faces, max_edges: int = 30):
+    """The remeshing leaves a few tiny holes (1-10 border edges) where a slit was (a mouth's); an FE model would
+    hold those as border. Closed here without new nodes, so the face has one border: each hole's loop
+    of border half-edges cut by ears, the best-shaped ear first, never along an edge the mesh has already (which
+    would be non-manifold) nor across three points in a row (a 0 degree triangle, a 0 Hz mechanism of the shell;
+    pymeshlab's hole closing made both beside the mouth). A pinched hole that cannot be closed so stays a border."""
+    faces = np.asarray(faces, np.int64)
+    loops = [list(loop) for loop in meshlib.border_loops(faces)]  # longest first: the outline
+    if len(loops) <= 1:
+        return faces
+    edges = {tuple(sorted(e)) for e in faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2).tolist()}
+    new = []
+    for loop in loops[1:]:
+        if len(loop) > max_edges:
+            continue
+        cut = _ears(vertices, list(loop), edges)
+        if cut is None:
+            continue  # pinched: every way to close it joins two nodes joined already; it stays a border
+        new += cut
+    closed = np.concatenate([faces, np.array(new, np.int64).reshape(-1, 3)])
+    # A hole of three points in a row (a T-junction the remeshing left) can only be closed by a 0-area triangle:
+    # flipped away with its neighbour across the long edge, as the repair stage flips its slivers.
+    return _flip_bad_triangles(vertices, closed, 1.0)
+
+
+def _ears(vertices, loop, edges):
+    """The triangles closing one hole's loop, best-shaped ear first, none along an edge in `edges` (which gains
+    the new ones); None when the loop cannot be closed so."""
+    added, new = set(), []
+    while len(loop) > 3:
+        best, best_angle = None, -1.0
+        for i in range(len(loop)):
+            a, b, c = loop[i - 1], loop[i], loop[(i + 1) % len(loop)]
+            if tuple(sorted((a, c))) in edges:
+                continue
+            angle = meshlib.min_angles_deg(vertices, np.array([[c, b, a]]))[0]
+            if angle > best_angle:
+                best, best_angle = i, angle
+        if best is None:
+            edges -= added
+            return None
+        a, b, c = loop[best - 1], loop[best], loop[(best + 1) % len(loop)]
+        new.append([c, b, a])
+        added.add(tuple(sorted((a, c))))
+        edges.add(tuple(sorted((a, c))))
+        del loop[best]
+    return new + [loop[::-1]]
 
 
 def _remesh(ms, length, iterations, feature_deg, min_angle_deg):
