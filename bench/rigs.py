@@ -1,7 +1,8 @@
 """Reconstruction and tracking on phantom rigs drawn across what a lab would build (vergence 0-25 degrees,
 baseline 60-300 mm, the face 400-1,000 mm away: phantom.make_rig), against the phantom's truth.
 
-    python bench/rigs.py [--seeds 1-20] [--size 640x512] [--step 4] [--radius 8] [--camera-effects [--frames N]]
+    python bench/rigs.py [--seeds 1-20] [--size 640x512] [--step 4] [--radius 8] [--face ict|procedural]
+                         [--calibrated BOARDS] [--camera-effects [--frames N]]
 
 Per seed: the rig (vergence, baseline, the face's distance), the coverage (the share of grid points on skin that
 both cameras see, accuracy.visible_skin, that came out valid; and the package's own face-region figure), the
@@ -15,7 +16,11 @@ skin's lost points were lost (the first check each failed, reconstruct.STATUS). 
 surface RMS of the points matched with such a subset and of the rest, by their distance to the nearest wide
 untextured region in the rectified left image (reconstruct.wide_untextured: the outline, eyes, brows), so that the
 two are compared where they lie.
-The true rig is used, so that calibration error stays out. --camera-effects measures every seed twice, with clean images and with the
+By default the face is the real one (ICT-FaceKit) and the rig is calibrated from the session's 15 ChArUco views,
+as a user's run calibrates it: the surface error is given in the calibrated frame and after the rigid motion that
+best fits the measured points to the true mesh, with that motion (the frame's own error, degrees and mm) beside.
+--face procedural and --calibrated 0 give the analytic face and the true rig (exact-surface checks).
+--camera-effects measures every seed twice, with clean images and with the
 realistic camera options (camera_effects.REALISTIC: vignetting, gamma, contrast 0.7, lens blur 0.7 px, 3 more
 grey levels of noise, JPEG 85), and prints the ratios; with --frames N the realistic camera's images are bursts of
 N frames (a held pose, each frame with its own noise; phantom frames), averaged when read, while the clean images
@@ -32,31 +37,17 @@ import h5py
 import numpy as np
 import scipy.ndimage as ndi
 
-from facemodes.capture import camera_effects, expressions, face, phantom
+from _session import session
 from facemodes.report import accuracy
 from facemodes.measure import reconstruct, stereo, track
-from facemodes.measure.calibrate import read_grey
 from facemodes.io.neutral import neutral_mesh
 
 
-def session(seed, size, camera, frames=1):
-    with tempfile.TemporaryDirectory() as tmp:
-        tmp = Path(tmp)
-        phantom.write_dataset(tmp, seed=seed, actors=1, takes=1, image_size=size, n_boards=0, chessboard=False,
-                              expression_names=("smile",), camera=camera,
-                              face_model="procedural",  # the analytic face: its truth is face.actor_shape
-                              frames=frames)
-        actor = tmp / "actors" / "actor1"
-        images = [read_grey(p) for view in ("neutral", "smile/take1") for p in reconstruct.view_images(actor / view)]
-        rig = accuracy.truth_rig(tmp / "truth.h5")
-        with h5py.File(tmp / "truth.h5") as f:
-            face_R, face_t = f["rig/face_R"][()], f["rig/face_t"][()]
-    return images, rig, face_R, face_t
-
-
-def measure(seed, size, step, radius, camera, shift=False, truncate=True, frames=1):
-    shape = face.actor_shape(1)
-    (nl, nr, tl, tr), rig, R, t = session(seed, size, camera, frames)
+def measure(seed, size, step, radius, camera, shift=False, truncate=True, frames=1, face_model="ict", boards=15):
+    images, rig, R, t, truth = session(size, ("smile",), face_model=face_model, seed=seed, boards=boards,
+                                       camera=camera, frames=frames)
+    nl, nr, tl, tr = (images[k] for k in ("neutral_left", "neutral_right", "smile_left", "smile_right"))
+    shape = truth["shape"]  # FaceShape (procedural) or TrueMesh (real face), in the face's frame
     started = time.perf_counter()
     rec = reconstruct.reconstruct(rig, nl, nr, step=step, radius=radius, shift=shift, truncate=truncate)
     measured = rec.valid.copy()
@@ -68,6 +59,10 @@ def measure(seed, size, step, radius, camera, shift=False, truncate=True, frames
     lost = collections.Counter("isolated from the mesh" if measured[i] else reconstruct.STATUS[rec.status[i]]
                                for i in np.flatnonzero(visible & ~rec.valid))
     dist, _ = accuracy.distance_to_surface(rec.points[rec.valid], R, t, shape)
+    # A calibrated rig's frame is off the true one by the calibration's error: the shape's own error is measured
+    # after the rigid motion that best fits it to the truth (the real face's mesh), the frame's beside it.
+    fitted = (accuracy.aligned_distance(rec.points[rec.valid], R, t, shape)
+              if isinstance(shape, accuracy.TrueMesh) else (dist, 0.0, 0.0))
     # Matched with a subset moved onto the skin, or truncated to it, at its edge.
     moved = np.any(rec.subset_centres() != rec.pixels, axis=1)
     if rec.truncated is not None:
@@ -79,9 +74,8 @@ def measure(seed, size, step, radius, camera, shift=False, truncate=True, frames
     px = np.rint(rec.pixels[rec.valid]).astype(int)
     edge_distance = to_edge[px[:, 1], px[:, 0]]
     result = track.track(rig, rec, nl, tl, tr, radius=radius)
-    pf = (result.vertices[result.valid] - t) @ R
-    truth = expressions.displacement(pf, "smile", shape, actor_seed=1, take=0) @ R.T
-    error = np.linalg.norm(result.displacement[result.valid] - truth, axis=1)
+    error = np.linalg.norm(result.displacement[result.valid]
+                           - truth["fields"]["smile"](result.vertices[result.valid]), axis=1)
     edge_tracked = moved[result.valid]
     rms = lambda e: float(np.sqrt(np.mean(e**2))) if len(e) else float("nan")
     vergence = np.degrees(np.arccos(np.clip(np.asarray(rig["R"])[0, 0], -1, 1)))
@@ -89,7 +83,8 @@ def measure(seed, size, step, radius, camera, shift=False, truncate=True, frames
     return {"vergence": vergence, "baseline": baseline, "distance": t[2],
             "coverage": 100 * rec.valid[visible].mean(), "visible": int(visible.sum()),
             "face_region": 100 * rec.coverage["coverage"], "valid": int(rec.valid.sum()),
-            "surface_rms": float(np.sqrt(np.mean(dist**2))), "tracked": 100 * result.valid.sum() / rec.valid.sum(),
+            "surface_rms": float(np.sqrt(np.mean(dist**2))), "fitted_rms": rms(fitted[0]),
+            "frame_deg": fitted[1], "frame_mm": fitted[2], "tracked": 100 * result.valid.sum() / rec.valid.sum(),
             "disp_rms": float(np.sqrt(np.mean(error**2))), "disp_max": float(error.max()),
             "scale": rec.seed_report.get("face_scale", rec.seed_report["working_scale"]), "seconds": seconds,
             "uncertainty": float(np.median(rec.uncertainty[rec.valid])), "n_edge": int(edge.sum()),
@@ -102,7 +97,8 @@ def measure(seed, size, step, radius, camera, shift=False, truncate=True, frames
 def line(r):
     return (f"vergence {r['vergence']:4.1f} deg, baseline {r['baseline']:5.1f} mm, face at {r['distance']:5.0f} mm | "
             f"coverage {r['coverage']:5.1f} % of {r['visible']} visible skin points (face region {r['face_region']:5.1f} %) | "
-            f"surface {r['surface_rms']:.4f} mm RMS over {r['valid']} (matches' median uncertainty {r['uncertainty']:.4f} px) | displacement {r['disp_rms']:.4f} mm RMS, "
+            f"surface {r['surface_rms']:.4f} mm RMS over {r['valid']}, {r['fitted_rms']:.4f} mm after the rigid fit (frame off by "
+            f"{r['frame_deg']:.4f} deg, {r['frame_mm']:.4f} mm; matches' median uncertainty {r['uncertainty']:.4f} px) | displacement {r['disp_rms']:.4f} mm RMS, "
             f"max {r['disp_max']:.3f} mm, {r['tracked']:5.1f} % tracked | reconstruct {r['seconds']:4.1f} s | "
             f"{r['n_edge']} valid with a subset moved onto the skin or truncated to it at its edge: surface {r['edge_surface_rms']:.4f} "
             f"(rest {r['rest_surface_rms']:.4f}), displacement {r['edge_disp_rms']:.4f} (rest {r['rest_disp_rms']:.4f}) mm RMS | "
@@ -131,21 +127,28 @@ def main():
     p.add_argument("--whole-subsets", action="store_true",
                    help="points at the skin's edge not matched with subsets truncated to it (reconstruct "
                         "truncate=False)")
+    p.add_argument("--face", choices=["ict", "procedural"], default="ict",
+                   help="the real face (ICT-FaceKit, the default) or the procedural one (its exact surface)")
+    p.add_argument("--calibrated", type=int, default=15, metavar="BOARDS",
+                   help="calibrate the rig from this many ChArUco views of the session, as the workflow does (the "
+                        "default, 15: the workflow's phantom.boards); 0: the true rig")
     args = p.parse_args()
     if args.frames != 1 and not args.camera_effects:
         p.error("--frames: only with --camera-effects (the realistic camera's bursts)")
     size = tuple(int(v) for v in args.size.split("x"))
     step = args.step or (4 if size[0] <= 640 else 8)
     radius = args.radius or (8 if size[0] <= 640 else 10)
-    print(f"{size[0]}x{size[1]}, step {step} px, radius {radius} px, true rig", flush=True)
+    print(f"{size[0]}x{size[1]}, step {step} px, radius {radius} px, {args.face} face, "
+          + (f"rig calibrated from {args.calibrated} boards" if args.calibrated else "true rig"), flush=True)
     rows = []
     for seed in args.seeds:
-        clean = measure(seed, size, step, radius, None, args.moved_subsets, not args.whole_subsets)
+        clean = measure(seed, size, step, radius, None, args.moved_subsets, not args.whole_subsets, 1, args.face,
+                        args.calibrated)
         print(f"seed {seed:4d}: {line(clean)}", flush=True)
         rows.append(clean)
         if args.camera_effects:
-            real = measure(seed, size, step, radius, camera_effects.REALISTIC, args.moved_subsets,
-                           not args.whole_subsets, args.frames)
+            real = measure(seed, size, step, radius, "realistic", args.moved_subsets, not args.whole_subsets,
+                           args.frames, args.face, args.calibrated)
             burst = f", {args.frames} frames averaged per image" if args.frames > 1 else ""
             print(f"  realistic camera{burst}: {line(real)}", flush=True)
             print(f"  ratios: surface RMS {real['surface_rms'] / clean['surface_rms']:.2f}x, displacement RMS "
@@ -156,8 +159,11 @@ def main():
           f"baseline {min(r['baseline'] for r in rows):.0f}-{max(r['baseline'] for r in rows):.0f} mm, distance "
           f"{min(r['distance'] for r in rows):.0f}-{max(r['distance'] for r in rows):.0f} mm; coverage "
           f"{min(cov):.1f}-{max(cov):.1f} % (median {np.median(cov):.1f} %, {sum(c >= 90 for c in cov)} of {len(cov)} "
-          f"at 90 % or more); surface RMS {min(r['surface_rms'] for r in rows):.4f}-{max(r['surface_rms'] for r in rows):.4f} mm; "
-          f"displacement RMS {min(r['disp_rms'] for r in rows):.4f}-{max(r['disp_rms'] for r in rows):.4f} mm", flush=True)
+          f"at 90 % or more); surface RMS {min(r['surface_rms'] for r in rows):.4f}-{max(r['surface_rms'] for r in rows):.4f} mm, "
+          f"after the rigid fit {min(r['fitted_rms'] for r in rows):.4f}-{max(r['fitted_rms'] for r in rows):.4f} mm (frame off by "
+          f"up to {max(r['frame_deg'] for r in rows):.4f} deg, {max(r['frame_mm'] for r in rows):.4f} mm); "
+          f"displacement RMS {min(r['disp_rms'] for r in rows):.4f}-{max(r['disp_rms'] for r in rows):.4f} mm, worst point "
+          f"{max(r['disp_max'] for r in rows):.3f} mm", flush=True)
     by_distance(rows)
 
 
