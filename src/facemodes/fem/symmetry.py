@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..io.mesh import closest_points
+from .face_frame import configured_frame
 
 
 # Room for a face's own asymmetry, not for a wrong frame (a face mirrored across its vertical or its depth).
@@ -86,8 +87,6 @@ def mirror_plane(vertices, faces, up, front, iterations: int = 50, keep: float =
 def configured_plane(vertices, faces, config: dict) -> MirrorPlane:
     """mirror_plane from the configured face frame (thickness.up, thickness.front, found from the face where
     null)."""
-    from .face_frame import configured_frame
-
     return mirror_plane(vertices, faces, *configured_frame(vertices, faces, config["thickness"]))
 
 
