@@ -48,6 +48,8 @@ def main():
     p.add_argument("--actor", type=int, default=1)
     p.add_argument("--thin-mm", type=float, default=3.0)
     args = p.parse_args()
+    if calculix.ccx_version() is None:
+        p.exit(2, "bench/calculix.py: ccx is not on PATH (Debian: apt-get install calculix-ccx)\n")
     v, f = ict_face.actor_mesh(0, args.actor)
     fixed = facekit.fe_surface(v, f, target_nodes=args.nodes, name=f"actor{args.actor}")
     v, f = fixed.vertices, fixed.faces

@@ -158,13 +158,13 @@ def folded_elements(vertices, faces, thickness, element="S6", bending_factor=1.0
     within 20 degrees and of one thickness); where the face curves too tightly for that, ccx stops on "nonpositive
     jacobian determinant in element N".  Its *NO ANALYSIS step builds the same solid and reports the same elements
     without solving anything (a few seconds on a 3,000-node face)."""
-    if _resolve_ccx(ccx) is None:
+    exe = _resolve_ccx(ccx)
+    if exe is None:
         return None
     with tempfile.TemporaryDirectory(prefix="facemodes-ccx-check-") as folder:
         deck = os.path.join(folder, "check.inp")
         write_deck(deck, vertices, faces, thickness, [], boundary="free", element=element,
                    bending_factor=bending_factor, step="check")
-        exe = _resolve_ccx(ccx)
         try:
             proc = subprocess.run([exe, "-i", "check"], cwd=folder, capture_output=True, text=True,
                                   timeout=timeout_s)

@@ -513,7 +513,6 @@ def calculix_modal_basis(vertices, faces, thickness, n_modes, boundary, material
                          workdir=None, threads=None, bending_factor=1.0, stiffness_factor=1.0) -> ModalBasis:
     """The same model solved by CalculiX ccx. Shapes are ccx's (translations only, mass-normalised over ccx's
     expanded solid); the stored translational mass is this package's, so projections use one mass everywhere."""
-
     started = time.perf_counter()
     stiffness = _per_face_factor(stiffness_factor, len(faces), "stiffness_factor")
     result = calculix.solve(vertices, faces, thickness, border, boundary=boundary,
