@@ -63,6 +63,8 @@ def test_a_measured_face_gives_the_same_model_through_the_cli_and_the_workflow(m
     a = fem.build_modal_basis(v, f, cli)
     b = fem.build_modal_basis(v, f, workflow | {"modes": workflow["modes"] | {"n_modes": 8}})
     assert np.array_equal(a.frequency_hz, b.frequency_hz)
+    assert a.provenance["face_up"] == b.provenance["face_up"] == "[0.0, -1.0, 0.0]"
+    assert a.provenance["face_front"] == "[0.0, 0.0, -1.0]" and a.provenance["face_frame"] == "found from the face"
     # Given by hand, the frame is taken as it is: the old defaults (+y, +z) put the region elsewhere.
     wrong = cfg.validate({"thickness": {"up": [0.0, 1.0, 0.0], "front": [0.0, 0.0, 1.0]}})
     assert not np.array_equal(thickness, fem.thickness_from_config(v, f, wrong["thickness"]))

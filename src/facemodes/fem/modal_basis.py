@@ -502,6 +502,12 @@ def _natural_modal_basis(vertices, faces, config, n_modes, solver, log, why=None
                             mcfg["drilling_factor"], log, mcfg["rotary_inertia"], bending, stiffness)
     basis.provenance["thickness_min_mm"] = float(thickness.min())
     basis.provenance["thickness_max_mm"] = float(thickness.max())
+    # The face frame the regions were placed in, and whether it was configured or found from the face.
+    up, front = configured_frame(vertices, faces, tcfg)
+    basis.provenance["face_up"] = json.dumps((up.round(6) + 0.0).tolist())  # + 0.0: no -0.0 in the file
+    basis.provenance["face_front"] = json.dumps((front.round(6) + 0.0).tolist())
+    basis.provenance["face_frame"] = ("configured" if tcfg.get("up") is not None and tcfg.get("front") is not None
+                                      else "found from the face")
     basis.provenance["stiffness_regions"] = json.dumps(config["material"].get("regions", []), sort_keys=True)
     basis.provenance["stiffness_map"] = config["material"].get("stiffness_map") is not None
     basis.provenance["solver_choice"] = why
