@@ -29,11 +29,8 @@ stay single frames.
 
 import argparse
 import collections
-import tempfile
 import time
-from pathlib import Path
 
-import h5py
 import numpy as np
 import scipy.ndimage as ndi
 
