@@ -46,7 +46,7 @@ def main():
         print(f"mrcal backend skipped: {calibrate.mrcal_unavailable()}")
         backends.remove("mrcal")
     with tempfile.TemporaryDirectory() as tmp:
-        phantom.write_dataset(tmp, seed=0, actors=0, n_boards=args.boards, chessboard=False)
+        phantom.write_dataset(tmp, seed=0, actors=0, n_boards=args.boards, image_size=(1280, 1024), chessboard=False)
         folder = Path(tmp) / "calibration"
         detections = calibrate.detect_views(folder, calibrate.read_board_json(folder / "board.json"))
         truth = accuracy.truth_rig(Path(tmp) / "truth.h5")

@@ -24,7 +24,7 @@ BACKENDS = ["opencv", pytest.param("mrcal", marks=needs_mrcal)]
 @pytest.fixture(scope="module")
 def session(tmp_path_factory):
     out = tmp_path_factory.mktemp("calibration")
-    phantom.write_dataset(out, seed=0, actors=0, n_boards=18, chessboard=False)  # 1280 x 1024, 1 grey level
+    phantom.write_dataset(out, seed=0, actors=0, n_boards=18, image_size=(1280, 1024), chessboard=False)  # 1 grey level
     return out
 
 

@@ -70,12 +70,14 @@ properties:
         maximum: 1
         default: 0.08
       image_size:
-        description: width and height of every image, px
+        description: >-
+          width and height of every image, px (the workflow's default; 1280 x 1024 measures about twice as finely:
+          docs/benchmarks.md)
         type: array
         items: {type: integer, minimum: 64, maximum: 8192}
         minItems: 2
         maxItems: 2
-        default: [1280, 1024]
+        default: [640, 512]
       noise:
         description: sensor noise, grey levels (standard deviation)
         type: number
@@ -105,7 +107,7 @@ properties:
         type: integer
         minimum: 3
         maximum: 100
-        default: 18
+        default: 15
       camera:
         description: >-
           camera options preset, null = none; realistic = vignetting 0.3, gamma 2.2, contrast 0.7, lens blur 0.7 px,
@@ -150,6 +152,22 @@ properties:
     default: {}
     properties:
       n_modes: {type: integer, minimum: 1, maximum: 5000, default: 50}
+      basis:
+        description: >-
+          shell (the natural modes of the face's shell model: thickness, material, border, softening below) or
+          laplace-beltrami (the generic smooth basis: the surface's Laplace-Beltrami eigenfunctions, zero on the
+          border, no material; what fit-model falls back on when the actor's takes are too few for a fitted shell
+          to code a new expression better; docs/modal-basis.md)
+        enum: [shell, laplace-beltrami]
+        default: shell
+      learned_directions:
+        description: >-
+          with basis laplace-beltrami: the first this many modes are the actor's takes' principal directions (area
+          norm), the eigenfunctions with those taken out after them (0 = none; needs the takes, as a softening does)
+        type: integer
+        minimum: 0
+        maximum: 1000
+        default: 0
       solver:
         description: >-
           scipy (the reference, everywhere), calculix (ccx; refused up front where its element cannot hold the
