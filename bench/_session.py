@@ -6,6 +6,7 @@ from pathlib import Path
 import h5py
 
 from facemodes.capture import camera_effects, phantom
+from facemodes.config import default
 from facemodes.measure import calibrate, reconstruct
 from facemodes.report import accuracy
 
@@ -15,8 +16,9 @@ def add_session_options(p) -> None:
     --frames, --moved-subsets, --whole-subsets."""
     p.add_argument("--pixel-samples", type=int, default=phantom.PIXEL_SAMPLES,
                    help="real face: texture samples per pixel and axis (1: at the pixel's centre, as before)")
-    p.add_argument("--calibrated", type=int, default=0, metavar="BOARDS",
-                   help="calibrate the rig from this many ChArUco views (OpenCV) instead of using the true one")
+    p.add_argument("--calibrated", type=int, default=default("phantom.boards"), metavar="BOARDS",
+                   help="calibrate the rig (OpenCV) from this many ChArUco views of the session, as the workflow's "
+                        "calibrate rule does (default: the workflow's phantom.boards); 0: the true rig")
     p.add_argument("--camera", choices=["realistic"], default=None,
                    help="every image, the boards' too, as the realistic camera records it (camera_effects.REALISTIC)")
     p.add_argument("--frames", type=int, default=1,

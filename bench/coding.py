@@ -1,6 +1,6 @@
 """Expression coding on the phantom's true displacements, and the projection's speed.
 
-    python bench/coding.py [--nodes 3000] [--modes 100] [--actors 2] [--takes 5] [--face procedural|ict]
+    python bench/coding.py [--nodes 3000] [--modes 100] [--actors 2] [--takes 5] [--face ict|procedural]
     python bench/coding.py --speed          # 1,000 takes of a 10,000-node actor on 200 modes
     python bench/coding.py --flat           # control: the face's outline flattened, uniform 1 mm, normal parts only
     python bench/coding.py --reference      # also the best generic smooth basis (Laplace-Beltrami eigenfunctions)
@@ -26,12 +26,12 @@ adds what the smoothest generic basis reaches on the same fields and in the same
 eigenfunctions of the surface (cotangent Laplacian, zero on the border), k of them per component (3 k numbers);
 a field these do not code compactly is one no smooth basis codes compactly. --speed times the projection alone (after loading).
 
---face ict: the real-face phantom's actors (facemodes.ict_face, phantom seed 0, as `facemodes phantom` makes them):
+--face ict (default): the real-face phantom's actors (facemodes.ict_face, phantom seed 0, as `facemodes phantom` makes them):
 each actor's true neutral repaired to --nodes as the raw kit is (facekit.fe_surface: the repair stage, eyes and mouth
 closed), its true takes of every expression at the FE nodes (invalid in the closed openings and further than
 repair.max_distance_mm from the neutral, as the transfer stage has them), the package
-default model; also the natural modes' error in the area norm. --face procedural (default): facemodes.face's
-analytic face and facemodes.expressions' fields.
+default model; also the natural modes' error in the area norm. --face procedural (the default of --flat):
+facemodes.face's analytic face and facemodes.expressions' fields.
 """
 
 import argparse
@@ -352,8 +352,9 @@ def main():
     p.add_argument("--actors", type=int, default=2)
     p.add_argument("--takes", type=int, default=5)
     p.add_argument("--speed", action="store_true")
-    p.add_argument("--face", choices=["procedural", "ict"], default="procedural",
-                   help="the phantom's face: procedural (analytic) or ict (the real face, facemodes.ict_face)")
+    p.add_argument("--face", choices=["procedural", "ict"], default=None,
+                   help="the phantom's face: ict (the real face, facemodes.ict_face; the default) or procedural "
+                        "(analytic; the default of --flat, the control case)")
     p.add_argument("--real", action="store_true", help="the ICT-FaceKit's real expression shapes (area norm)")
     p.add_argument("--model", nargs="*", help="--real: also these fitted model fragments (facemodes fit-model)")
     p.add_argument("--fit", action="store_true", help="--real: run the fit on the kit's fields too (with "
@@ -400,7 +401,8 @@ def main():
     cfg = config.load()
     ks = [k for k in (5, 10, 20, 50, 100, 200) if k <= args.modes]
     for seed in range(1, args.actors + 1):
-        v, f, names, fields, valid, about = (ict_actor if args.face == "ict" else procedural_actor)(args, seed)
+        v, f, names, fields, valid, about = (procedural_actor if (args.face or ("procedural" if args.flat else "ict")) == "procedural"
+                                              else ict_actor)(args, seed)
         if about:
             print(about)
         n_expr = len(set(names))

@@ -10,10 +10,11 @@ opening test (reconstruct.across_opening) masked. First, the baseline:
 OpenCV's SGBM disparity alone at the same grid points. --face ict (default): the real face (inner skin: more than
 --border-mm from its outline and the rims of its eye and mouth openings; the distance is to the true triangle
 mesh); procedural: the analytic face (inner skin: within 90 % of
-its outline, off eyes, brows, lips and nostrils). The true rig, or with --calibrated N one calibrated (OpenCV) from
-N ChArUco views of the session, as the workflow's calibrate rule does; on the real face it also prints the error
-after the rigid motion that best fits the points to the true mesh (accuracy.aligned_distance): the shape's error
-apart from the calibrated frame's pose error. --camera realistic: every image, the boards' too, as the realistic
+its outline, off eyes, brows, lips and nostrils). The rig calibrated (OpenCV) from --calibrated N (default 15, the
+workflow's phantom.boards) ChArUco views of the session, as the workflow's calibrate rule does, or with
+--calibrated 0 the true rig; on the real face it also prints the error after the rigid motion that best fits the
+points to the true mesh (accuracy.aligned_distance): the shape's error apart from the calibrated frame's pose
+error. --camera realistic: every image, the boards' too, as the realistic
 camera records it (camera_effects.REALISTIC), so that with --calibrated the calibration carries that camera's error.
 --frames N: every image, the boards' too, a burst of N frames, each with its own noise, read as their mean
 (phantom frames).

@@ -3,8 +3,8 @@
     python bench/track.py [--size 1280x1024] [--step 8] [--radius 8] [--face ict] [--pixel-samples 2] [--calibrated 15]
                           [--camera realistic] [--frames N] [--expressions smile ...]
 
-Per expression (one take of actor 1, the true rig): tracking time; the displacement error at the tracked points
-(RMS, median, max, how many above 0.3 mm); and the coverage: of the neutral's grid points on skin that both cameras
+Per expression (one take of actor 1; the rig calibrated from the session's boards, --calibrated 0: the true one):
+tracking time; the displacement error at the tracked points (RMS, median, max, how many above 0.3 mm); and the coverage: of the neutral's grid points on skin that both cameras
 see, the share tracked validly in the take, and (real face) the share of those whose skin both cameras still see in
 the take (a blink covers the eye, a jaw drop hides and stretches the lips: what the take itself lets one measure);
 the shares the opening test (reconstruct.across_opening) and the median test (reconstruct.displacement_outliers) masked; then where the errors are (by view angle, accuracy.view_angles; away from the borders).
