@@ -12,7 +12,10 @@ neutral's matches' own standard uncertainty (px along the rows: correlation.Matc
 contrast raise; the floor on what any validity test can reach), and the surface and displacement RMS over the
 valid points matched with a subset moved onto the skin (reconstruct.edge_centres) or truncated to it
 (reconstruct.skin_subsets, the default; --whole-subsets: not) at its edge and over the rest, and why the visible
-skin's lost points were lost (the first check each failed, reconstruct.STATUS). At the end, over all seeds: the
+skin's lost points were lost (the first check each failed, reconstruct.STATUS), and the coverage and errors over
+the skin both cameras see within 60 degrees of its normal (accuracy.view_angles; real face), with the share of the
+lost visible skin seen beyond that, and the rig's depth resolution at the face (Z^2 / (f B), mm per px of
+disparity) with the surface error after the rigid fit in px of disparity. At the end, over all seeds: the
 surface RMS of the points matched with such a subset and of the rest, by their distance to the nearest wide
 untextured region in the rectified left image (reconstruct.wide_untextured: the outline, eyes, brows), so that the
 two are compared where they lie.
@@ -75,8 +78,15 @@ def measure(seed, size, step, radius, camera, shift=False, truncate=True, frames
                            - truth["fields"]["smile"](result.vertices[result.valid]), axis=1)
     edge_tracked = moved[result.valid]
     rms = lambda e: float(np.sqrt(np.mean(e**2))) if len(e) else float("nan")
+    # How obliquely the rig sees each point (the larger of the two cameras' angles to the true normal; real face):
+    # the skin a pair sees beyond OBLIQUE_DEG (the cheeks' sides) is what it loses most.
+    angle = (accuracy.view_angles(rig, R, t, shape, rec.pixels_left) if isinstance(shape, accuracy.TrueMesh)
+             else np.zeros(len(rec.valid)))
+    square = angle <= OBLIQUE_DEG
     vergence = np.degrees(np.arccos(np.clip(np.asarray(rig["R"])[0, 0], -1, 1)))
     baseline = np.linalg.norm(np.asarray(rig["R"]).T @ np.asarray(rig["T"]))
+    # The rig's depth resolution at the face: how far one pixel of disparity moves a point there, Z^2 / (f B), mm.
+    depth_per_px = t[2] ** 2 / (np.asarray(rig["left"]["K"])[0, 0] * baseline)
     return {"vergence": vergence, "baseline": baseline, "distance": t[2],
             "coverage": 100 * rec.valid[visible].mean(), "visible": int(visible.sum()),
             "face_region": 100 * rec.coverage["coverage"], "valid": int(rec.valid.sum()),
@@ -88,7 +98,15 @@ def measure(seed, size, step, radius, camera, shift=False, truncate=True, frames
             "edge_surface_rms": rms(dist[edge]), "rest_surface_rms": rms(dist[~edge]),
             "edge_disp_rms": rms(error[edge_tracked]), "rest_disp_rms": rms(error[~edge_tracked]),
             "edge_distance": edge_distance, "edge": edge, "dist": dist,
-            "lost": ", ".join(f"{why} {n}" for why, n in lost.most_common())}
+            "lost": ", ".join(f"{why} {n}" for why, n in lost.most_common()),
+            "square_coverage": 100 * rec.valid[visible & square].mean(), "square_visible": int((visible & square).sum()),
+            "lost_oblique": 100 * float(np.mean(~square[visible & ~rec.valid])) if (visible & ~rec.valid).any() else 0.0,
+            "square_fitted_rms": rms(fitted[0][square[rec.valid]]),
+            "square_disp_rms": rms(error[square[result.valid]]),
+            "depth_per_px": depth_per_px, "disparity_error": rms(fitted[0]) / depth_per_px}
+
+
+OBLIQUE_DEG = 60.0  # beyond it a pair sees the skin too obliquely for its subsets (the lost points' median: ~70 deg)
 
 
 def line(r):
@@ -99,7 +117,11 @@ def line(r):
             f"max {r['disp_max']:.3f} mm, {r['tracked']:5.1f} % tracked | reconstruct {r['seconds']:4.1f} s | "
             f"{r['n_edge']} valid with a subset moved onto the skin or truncated to it at its edge: surface {r['edge_surface_rms']:.4f} "
             f"(rest {r['rest_surface_rms']:.4f}), displacement {r['edge_disp_rms']:.4f} (rest {r['rest_disp_rms']:.4f}) mm RMS | "
-            f"visible skin lost: {r['lost']}")
+            f"visible skin lost: {r['lost']} | seen within {OBLIQUE_DEG:g} deg of the normal by both cameras: "
+            f"coverage {r['square_coverage']:5.1f} % of {r['square_visible']}, surface {r['square_fitted_rms']:.4f} mm "
+            f"after the rigid fit, displacement {r['square_disp_rms']:.4f} mm RMS; {r['lost_oblique']:.0f} % of the "
+            f"lost visible skin is seen beyond it | depth resolution {r['depth_per_px']:.2f} mm per px of disparity: "
+            f"the surface error after the rigid fit is {r['disparity_error']:.3f} px of it")
 
 
 def seeds(text):
@@ -161,6 +183,15 @@ def main():
           f"up to {max(r['frame_deg'] for r in rows):.4f} deg, {max(r['frame_mm'] for r in rows):.4f} mm); "
           f"displacement RMS {min(r['disp_rms'] for r in rows):.4f}-{max(r['disp_rms'] for r in rows):.4f} mm, worst point "
           f"{max(r['disp_max'] for r in rows):.3f} mm", flush=True)
+    span = lambda key, f="{:.4f}": f"{f.format(min(r[key] for r in rows))}-{f.format(max(r[key] for r in rows))}"
+    print(f"  the skin both cameras see within {OBLIQUE_DEG:g} deg of its normal: coverage "
+          f"{span('square_coverage', '{:.1f}')} % (median {np.median([r['square_coverage'] for r in rows]):.1f} %), "
+          f"surface {span('square_fitted_rms')} mm after the rigid fit, displacement {span('square_disp_rms')} mm RMS; "
+          f"lost visible skin seen beyond it {span('lost_oblique', '{:.0f}')} %", flush=True)
+    px = np.median([r["disparity_error"] for r in rows])
+    print(f"  depth resolution {span('depth_per_px', '{:.2f}')} mm per px of disparity; the surface error after the "
+          f"rigid fit is {span('disparity_error', '{:.3f}')} px of it (median {px:.3f} px): a rig reaches a surface RMS "
+          f"of e mm where Z^2 / (f B) <= e / {px:.3f}", flush=True)
     by_distance(rows)
 
 

@@ -288,6 +288,42 @@ def test_a_displacement_unlike_its_neighbours_fails_the_median_test_and_a_steep_
     assert not reconstruct.displacement_outliers(spiked, alone, grid_shape).any()
 
 
+def test_the_real_face_at_the_workflows_size_with_its_calibrated_rig():
+    """What make demo measures, against the real face's truth: the demo's rig (seed 0) at 640 x 512, calibrated
+    from the session's 15 ChArUco views as the calibrate rule does it, grid step 4 px and 17 px subsets (the
+    workflow's). The skin both cameras see within 60 degrees of its normal is covered (the rest, seen more
+    obliquely, is what a pair loses: most of the lost points); the shape after the rigid fit that takes out the
+    calibrated frame's error, and a smile's displacement, are within the figures docs/benchmarks.md states for the
+    20 rigs (python bench/rigs.py), and the surface error is a small fraction of a pixel of disparity."""
+    import sys
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "bench"))
+    from _session import session
+
+    from facemodes.measure import track
+
+    images, rig, R, t, truth = session((640, 512), ("smile",), face_model="ict", boards=15)
+    shape = truth["shape"]
+    rec = reconstruct.reconstruct(rig, images["neutral_left"], images["neutral_right"], step=4, radius=8)
+    visible = accuracy.visible_skin(rig, R, t, shape, rec.pixels_left)
+    square = accuracy.view_angles(rig, R, t, shape, rec.pixels_left) <= 60.0
+    assert rec.valid[visible].mean() >= 0.78  # 83.0 % measured
+    assert rec.valid[visible & square].mean() >= 0.9  # 94.1 %
+    lost = visible & ~rec.valid
+    assert (~square[lost]).mean() > 0.5  # 76 % of the lost skin is seen beyond 60 degrees
+    aligned, angle, _ = accuracy.aligned_distance(rec.points[rec.valid], R, t, shape)
+    rms = np.sqrt(np.mean(aligned**2))
+    assert rms <= 0.1 and angle < 0.2, (rms, angle)  # 0.080 mm, the frame off by 0.046 degrees
+    baseline = np.linalg.norm(np.asarray(rig["R"]).T @ np.asarray(rig["T"]))
+    depth_per_px = t[2] ** 2 / (np.asarray(rig["left"]["K"])[0, 0] * baseline)  # mm per px of disparity
+    assert rms / depth_per_px <= 0.05, rms / depth_per_px  # 0.036 px
+    result = track.track(rig, rec, images["neutral_left"], images["smile_left"], images["smile_right"], radius=8)
+    ok = result.valid
+    assert ok.sum() > 0.85 * rec.valid.sum()  # 88.4 %
+    error = np.linalg.norm(result.displacement[ok] - truth["fields"]["smile"](result.vertices[ok]), axis=1)
+    assert np.sqrt(np.mean(error**2)) <= 0.09 and error.max() <= 0.8, (np.sqrt(np.mean(error**2)), error.max())
+
+
 @pytest.mark.slow
 def test_the_real_face_targets_at_1280x1024():
     """The phantom issue's targets on the real face: 1280 x 1024, the true rig, grid step 8 px, the schema's subset
