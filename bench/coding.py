@@ -263,9 +263,10 @@ def softened_held_out(args, kit, areas, ks, base, others=None):
         fit_ks = [k for k in (20, 50, 100, 200) if k <= args.modes]
         _, trial = model_fit.fit_softening(v, f, d, valid, expr, base, fit_ks, args.modes, args.softening,
                                            unseen=training)
-        print(f"fit-model's softening trial ({trial['weighting']} weighting; mean error over k = {fit_ks} and the "
-              f"expressions): chose s = {trial['softening']}{', mirrored' if trial['mirrored'] else ''}; held out, "
-              "median " + ", ".join(f"k={k} {100 * e:.1f} %" for k, e in trial["held_out"].items()))
+        print(f"fit-model's basis trial ({trial['weighting']} weighting; the least mean error over k = {fit_ks} "
+              f"among the candidates never above the generic basis): chose {trial['chosen']}; held out, median "
+              + ", ".join(f"k={k} {100 * e:.1f} %" for k, e in trial["held_out"].items())
+              + "; the generic basis " + ", ".join(f"k={k} {100 * e:.1f} %" for k, e in trial["reference"].items()))
     if args.figure:
         model_fit.plot_comparison(ks, {label.replace(" softened", " softened, held out"): e
                                        for label, e in rows.items()},

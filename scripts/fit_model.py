@@ -20,5 +20,8 @@ with logged(snakemake.log[0]):
                                     model_fit.apply_fragment(config, model_fit.PACKAGE_0_2_MODEL)},
                                sorted({5, 10, *ks}), expressions=d.expressions)
     model_fit.plot_comparison(sorted({5, 10, *ks}), curves, snakemake.output.figure,
-                              title=f"{snakemake.wildcards.actor}: coding error against k")
-    print(f"fitted {fit.params}; held out: {fit.cross_validated}")
+                              title=f"{snakemake.wildcards.actor}: coding error against k",
+                              note=fit.softening.get("regime"))
+    print(f"fitted {fit.params}; held out: {fit.cross_validated}; basis: {fit.softening.get('chosen')}")
+    if fit.softening.get("regime"):
+        print(fit.softening["regime"])

@@ -1,7 +1,7 @@
 from facemodes import config as cfg
 from facemodes.coding import model_fit
 from facemodes.io.atomic import replacing_all
-from facemodes.fem.modal_basis import build_modal_basis
+from facemodes.fem.modal_basis import build_modal_basis, needs_takes
 from facemodes.io.mesh import read_face_surface
 from facemodes.io.displacements import read_displacements_files
 from facemodes.io.modes import mesh_sha256, write_modes, write_vtu
@@ -16,7 +16,7 @@ with logged(snakemake.log[0]):
         config = model_fit.apply_fragment(config, model_fit.read_fragment(snakemake.input.model))
     vertices, faces = read_face_surface(snakemake.input.mesh, need_border=config["modes"]["boundary"] != "free")
     takes = None
-    if config["modes"]["softening"] > 0:  # softened along the actor's takes
+    if needs_takes(config):  # softened along the actor's takes, or learning directions from them
         d = read_displacements_files([snakemake.input.displacements], len(vertices), mesh_sha256(vertices, faces),
                                      snakemake.input.mesh)
         takes = d.displacement * d.valid[..., None]
@@ -24,4 +24,4 @@ with logged(snakemake.log[0]):
     with replacing_all(snakemake.output.modes, snakemake.output.vtu) as (modes_tmp, vtu_tmp):  # one set
         write_modes(modes_tmp, basis, provenance(config, mesh_file=snakemake.input.mesh))
         write_vtu(vtu_tmp, basis)
-    print(f"{basis.n_modes} modes, {basis.frequency_hz[0]:.1f} to {basis.frequency_hz[-1]:.1f} Hz")
+    print(f"{basis.n_modes} modes, {basis.frequency_hz.min():.3g} to {basis.frequency_hz.max():.3g} Hz")

@@ -222,7 +222,7 @@ def test_fit_model_command_writes_a_fragment_and_a_figure(tmp_path, capsys):
     assert cfg["modes"]["boundary"] in ("clamped", "free")
     lo, hi = model_fit.PARAMETERS["thickness_mm"]
     assert lo <= cfg["thickness"]["default_mm"] <= hi
-    assert "leave-one-expression-out" in out.read_text() and "# softening along the takes: " in out.read_text()
+    assert "leave-one-expression-out" in out.read_text() and "# basis: " in out.read_text()
     # One expression only: nothing to leave out, a one-line error.
     write_displacements(tmp_path / "one.h5", Displacements(fields[:2], np.ones((2, len(v)), bool),
                                                           ["smile/take1", "smile/take2"]))
@@ -603,13 +603,14 @@ def test_the_softening_trial_learns_only_from_what_unseen_allows():
     names, fields = _phantom_takes(v, shape)
     valid = np.ones(fields.shape[:2], bool)
     cfg = config.load()
-    _, every = model_fit.fit_softening(v, f, fields, valid, names, cfg, (10, 30), 30, [0.995])
+    _, every = model_fit.fit_softening(v, f, fields, valid, names, cfg, (10, 30), 30, [0.995], generic=False)
     _, same = model_fit.fit_softening(v, f, fields, valid, names, cfg, (10, 30), 30, [0.995],
-                                      unseen=lambda e: np.array(names) != e)
+                                      unseen=lambda e: np.array(names) != e, generic=False)
     assert same == every and every["softening"] == 0.995
     order = sorted(set(names))
     one_other = lambda e: np.array(names) == order[(order.index(e) + 1) % len(order)]
-    _, fewer = model_fit.fit_softening(v, f, fields, valid, names, cfg, (10, 30), 30, [0.995], unseen=one_other)
+    _, fewer = model_fit.fit_softening(v, f, fields, valid, names, cfg, (10, 30), 30, [0.995], unseen=one_other,
+                                       generic=False)
     # Softened along less, or not at all (then its figures are the plain shell's): worse either way.
     assert fewer["held_out"][10] > every["held_out"][10], (fewer, every)
 
@@ -634,7 +635,7 @@ def test_the_modes_command_softens_along_takes_and_records_it(tmp_path, capsys):
     assert np.median(after) < 0.5 * np.median(before)
     # Softening without takes, takes without softening, or with ccx: a one-line error, no file.
     for extra, words in ((["--softening", "0.5"], "none were given"),
-                         (["--displacements", str(tmp_path / "d.h5")], "modes.softening is 0"),
+                         (["--displacements", str(tmp_path / "d.h5")], "learns nothing from them"),
                          (["--softening", "0.5", "--solver", "calculix", "--displacements", str(tmp_path / "d.h5")],
                           "needs the scipy solver")):
         capsys.readouterr()
@@ -654,14 +655,16 @@ def test_the_modes_command_softens_along_takes_and_records_it(tmp_path, capsys):
 
 def test_the_fit_softens_the_model_only_when_held_out_expressions_gain(tmp_path):
     """The phantom's expressions share the face's motion: softened along the other expressions' takes, the model
-    codes each held-out expression better, so the fit keeps a softening, says so in the fragment, and a modes
-    file built from the fragment records it."""
+    codes each held-out expression better than the unsoftened one, so a fit that weighs softenings alone keeps
+    one, says so in the fragment, and a modes file built from the fragment records it. With the generic basis
+    among the candidates (the default), the choice is the candidate the trial measured best among those at or
+    below the generic basis at every k, and the fragment rebuilds that basis."""
     shape = face.actor_shape(1)
     v, f = face.face_mesh(500, shape)
     names, fields = _phantom_takes(v, shape)
     valid = np.ones(fields.shape[:2], bool)
     fit = model_fit.fit_model(v, f, fields, valid, names, config.load(), ks=(10, 30), n_modes=30,
-                              boundaries=("clamped",), max_evaluations=3, map_exponents=())
+                              boundaries=("clamped",), max_evaluations=3, map_exponents=(), generic=False)
     trial = fit.softening
     assert trial["softening"] in model_fit.SOFTENINGS
     assert all(trial["held_out"][k] < trial["without"][k] for k in (10, 30))
@@ -670,12 +673,26 @@ def test_the_fit_softens_the_model_only_when_held_out_expressions_gain(tmp_path)
     assert fit.fragment["modes"]["softening_mirrored"] == trial["mirrored"] == fit.config["modes"]["softening_mirrored"]
     model_fit.write_fragment(tmp_path / "m.yaml", fit)
     text = (tmp_path / "m.yaml").read_text()
-    assert f"# softening along the takes: {trial['softening']:g}" in text
-    assert (", mirrored)" in text) == trial["mirrored"]
+    assert f"# basis: {trial['chosen']} (" in text and trial["chosen"].startswith(f"shell softened {trial['softening']:g}")
+    assert (", mirrored (" in text) == trial["mirrored"]
     basis = fem.build_modal_basis(v, f, config.validate(model_fit.read_fragment(tmp_path / "m.yaml")), n_modes=10,
                                   solver="scipy", deformations=fields)
     assert basis.provenance["softening_mirrored"] == trial["mirrored"]
+    # The generic basis among the candidates: the least mean error among those never above it.
+    cfg, trial = model_fit.fit_softening(v, f, fields, valid, names, fit.config, (10, 30), 30)
+    ref = trial["reference"]
+    eligible = {label: m for label, m in trial["candidates"].items() if all(m[k] <= ref[k] for k in (10, 30))}
+    assert trial["chosen"] == min(eligible, key=lambda label: sum(eligible[label].values()))
+    assert trial["held_out"][30] < ref[30]  # these expressions share motion: a basis from the takes wins
+    assert "expected at" in trial["regime"]
+    fragment = dict(fit.fragment, modes={**fit.fragment["modes"], "basis": cfg["modes"]["basis"],
+                                         "learned_directions": cfg["modes"]["learned_directions"],
+                                         "softening": cfg["modes"]["softening"]})
+    rebuilt = fem.build_modal_basis(v, f, config.validate(fragment), n_modes=30, solver="scipy",
+                                    deformations=fields)
+    assert rebuilt.provenance["basis"] == trial["basis"]
     # Nothing to try: the plain shell, and the fragment says 0.
     plain = model_fit.fit_model(v, f, fields, valid, names, config.load(), ks=(10, 30), n_modes=30,
-                                boundaries=("clamped",), max_evaluations=2, map_exponents=(), softenings=())
+                                boundaries=("clamped",), max_evaluations=2, map_exponents=(), softenings=(),
+                                generic=False)
     assert plain.softening == {} and plain.fragment["modes"]["softening"] == 0.0

@@ -84,7 +84,7 @@ def test_truth_file_layout(small_dataset):
 
 
 def test_charuco_corners_are_found_where_they_truly_project(tmp_path):
-    phantom.write_dataset(tmp_path, seed=1, actors=0, n_boards=4, chessboard=False)
+    phantom.write_dataset(tmp_path, seed=1, actors=0, n_boards=4, image_size=(1280, 1024), chessboard=False)
     board = phantom.Board()
     detector = cv2.aruco.CharucoDetector(board.opencv())
     with h5py.File(tmp_path / "truth.h5") as f:

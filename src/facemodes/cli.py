@@ -106,7 +106,7 @@ def cmd_transfer(args) -> None:
 def cmd_modes(args) -> None:
     from . import config as cfg
     from .io.atomic import replacing_all
-    from .fem.modal_basis import build_modal_basis
+    from .fem.modal_basis import build_modal_basis, needs_takes
     from .io.mesh import read_face_surface
     from .io.modes import write_modes, write_vtu
 
@@ -117,9 +117,10 @@ def cmd_modes(args) -> None:
         from .io.displacements import read_displacements_files
         from .io.modes import mesh_sha256
 
-        if config["modes"]["softening"] == 0:
-            raise ValueError(f"{args.displacements[0]}: takes given, but modes.softening is 0 (the model is "
-                             "softened along takes only with --softening or modes.softening above 0)")
+        if not needs_takes(config):
+            raise ValueError(f"{args.displacements[0]}: takes given, but the configured basis learns nothing from "
+                             "them (a shell is softened along takes only with --softening or modes.softening above "
+                             "0; the generic basis learns from them with modes.learned_directions above 0)")
         d = read_displacements_files(args.displacements, len(vertices), mesh_sha256(vertices, faces),
                                      str(args.mesh))
         takes = d.displacement * d.valid[..., None]
@@ -131,7 +132,7 @@ def cmd_modes(args) -> None:
         if args.vtu:
             write_vtu(tmps[1], basis)
     f = basis.frequency_hz
-    _log(f"wrote {args.out}: {basis.n_modes} modes, {f[0]:.1f} to {f[-1]:.1f} Hz, "
+    _log(f"wrote {args.out}: {basis.n_modes} modes, {f.min():.3g} to {f.max():.3g} Hz, "
          f"{basis.provenance['wall_time_s']:.1f} s ({basis.provenance['solver']})")
 
 
@@ -164,8 +165,9 @@ def cmd_fit_model(args) -> None:
          + ", ".join(f"k={k} {100 * e:.1f} %" for k, e in fit.cross_validated.items())
          + (f"; stiffness map, exponent {fit.stiffness_map['exponent']:g}" if fit.stiffness_map.get("exponent")
             is not None else "")
-         + (f"; softened along the takes, {fit.softening['softening']:g}" if fit.softening.get("softening")
-            is not None else ""))
+         + (f"; basis: {fit.softening['chosen']}" if fit.softening.get("chosen") else ""))
+    if fit.softening.get("regime"):
+        _log(fit.softening["regime"])
     if args.figure:
         ks = sorted(set(args.k) | {k for k in (5, 10, 20, 50, 100, 200) if k <= max(args.k)})
         curves = model_fit.compare(vertices, faces, d.displacement, d.valid,
@@ -173,7 +175,7 @@ def cmd_fit_model(args) -> None:
                                     "package 0.2's model (1 mm, upper 3 mm)":
                                         model_fit.apply_fragment(config, model_fit.PACKAGE_0_2_MODEL)}, ks,
                                    n_modes=args.n_modes, expressions=d.expressions)
-        model_fit.plot_comparison(ks, curves, args.figure)
+        model_fit.plot_comparison(ks, curves, args.figure, note=fit.softening.get("regime"))
         _log(f"wrote {args.figure}")
 
 
@@ -547,6 +549,11 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("--out", required=True, type=Path, help="the modes file to write (HDF5)")
     _setting(s, "--n-modes", key="modes.n_modes", type=int, help="how many modes")
     _setting(s, "--solver", key="modes.solver", help="eigen solver")
+    _setting(s, "--basis", key="modes.basis",
+             help="shell (the face's shell model's natural modes) or laplace-beltrami (the generic smooth basis)")
+    _setting(s, "--learned-directions", key="modes.learned_directions", type=int,
+             help="with --basis laplace-beltrami: this many principal directions of the takes first (needs "
+                  "--displacements)")
     _setting(s, "--softening", key="modes.softening", type=float,
              help="lower the stiffness along the takes' motion by this fraction (0-1; needs --displacements)")
     _setting(s, "--softening-weighting", key="modes.softening_weighting",

@@ -72,8 +72,16 @@ def _modes(path, attrs):
 
     b = read_modes(path)
     f = b.frequency_hz
-    return "modal basis", [f"{len(b.vertices)} nodes, {len(b.faces)} triangles, {b.n_modes} modes",
-                           "frequencies (Hz): " + " ".join(f"{v:.1f}" for v in f[:10]) + (" ..." if len(f) > 10 else ""),
+    head = f"{len(b.vertices)} nodes, {len(b.faces)} triangles, {b.n_modes} modes"
+    if b.provenance.get("basis") == "laplace-beltrami":
+        learned = int(b.provenance.get("learned_directions", 0))
+        return "modal basis", [head + ": Laplace-Beltrami eigenfunctions (the generic basis, no shell)"
+                               + (f" after {learned} directions learned from the takes" if learned else ""),
+                               "membrane frequencies (tension over areal density 1 mm^2/s^2, Hz): "
+                               + " ".join(f"{v:.3g}" for v in f[:10]) + (" ..." if len(f) > 10 else ""),
+                               f"{len(b.border)} border nodes (held at zero)"]
+    return "modal basis", [head, "frequencies (Hz): " + " ".join(f"{v:.1f}" for v in f[:10])
+                           + (" ..." if len(f) > 10 else ""),
                            f"thickness {_range(b.thickness, 'mm')}, {len(b.border)} border nodes"]
 
 

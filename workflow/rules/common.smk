@@ -10,6 +10,7 @@ from snakemake.utils import validate
 
 from facemodes.config import SCHEMA_PATH
 from facemodes.config import validate as validate_config
+from facemodes.fem.modal_basis import needs_takes
 from facemodes.layout import code_files, script_modules
 
 validate(config, schema=str(SCHEMA_PATH))
@@ -213,9 +214,9 @@ def fitted_model(wildcards):
 
 
 def softening_takes(wildcards):
-    """The actor's takes, an input of modes when its model is softened along them (modes.softening, or a fit,
-    which may choose a softening)."""
-    if config["modes"]["softening"] > 0 or config["modes"]["fit"]:
+    """The actor's takes, an input of modes when its basis is made from them (a softening, learned directions,
+    or a fit, which may choose either)."""
+    if needs_takes(config) or config["modes"]["fit"]:
         return {"displacements": f"results/{wildcards.actor}/displacements.h5"}
     return {}
 

@@ -19,18 +19,12 @@ import numpy as np
 import scipy.sparse as sp
 
 from . import projection as coding
-from ..fem import modal_basis as fem, symmetry
-from ..io.mesh import border_vertices, face_areas, vertex_normals
+from ..fem import laplace_beltrami, modal_basis as fem, symmetry
+from ..fem.laplace_beltrami import vertex_areas  # the error's norm
+from ..io.mesh import vertex_normals
 
 
 # ---------------------------------------------------------------- the model-independent error
-
-
-def vertex_areas(vertices, faces) -> np.ndarray:
-    """A third of the area of every triangle at each vertex, mm^2 (the lumped area a unit-density membrane has)."""
-    a = np.zeros(len(vertices))
-    np.add.at(a, np.asarray(faces), np.repeat(face_areas(vertices, faces)[:, None] / 3, 3, axis=1))
-    return a
 
 
 def area_errors(fields, coded, valid, areas):
@@ -129,41 +123,11 @@ def normal_share(vertices, faces, fields, valid, areas):
     return normal2 / np.einsum("tn,tnc->t", w, fields**2)
 
 
-def cotangent_laplacian(vertices, faces) -> sp.csr_matrix:
-    """The surface Laplacian's P1 stiffness (n x n): cotangent weights, positive semi-definite."""
-    v, f = np.asarray(vertices, float), np.asarray(faces)
-    rows, cols, vals = [], [], []
-    for k in range(3):
-        i, j, o = f[:, k], f[:, (k + 1) % 3], f[:, (k + 2) % 3]
-        a, b = v[i] - v[o], v[j] - v[o]
-        w = 0.5 * np.einsum("ij,ij->i", a, b) / np.linalg.norm(np.cross(a, b), axis=1)
-        rows += [i, j, i, j]
-        cols += [j, i, i, j]
-        vals += [-w, -w, w, w]
-    n = len(v)
-    return sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(n, n))
-
-
 def laplace_beltrami_basis(vertices, faces, n_vectors, border="dirichlet"):
-    """The reference smooth basis: Laplace-Beltrami eigenfunctions of the surface (cotangent Laplacian, lumped
-    vertex areas), zero on the border (dirichlet) or free there (neumann), each used for the three components, in
-    order of eigenvalue: `n_vectors` shapes (k, n, 3), area-orthonormal, and their mass (diag of the areas)."""
-    import scipy.sparse.linalg as spla
-
-    v, f = np.asarray(vertices, float), np.asarray(faces)
-    n = len(v)
-    L = cotangent_laplacian(v, f)
-    m = vertex_areas(v, f)
-    keep = np.setdiff1d(np.arange(n), border_vertices(f)) if border == "dirichlet" else np.arange(n)
-    per_component = -(-n_vectors // 3)
-    # A small negative shift: the Neumann problem's constant has eigenvalue 0.
-    _, Q = spla.eigsh(L[keep][:, keep], k=per_component, M=sp.diags(m[keep]), sigma=-1e-6 * m.mean() ** -1)
-    phi = np.zeros((n, per_component))
-    phi[keep] = Q
-    shapes = np.zeros((3 * per_component, n, 3))
-    for c in range(3):
-        shapes[c::3, :, c] = phi.T
-    return shapes[:n_vectors], sp.diags(np.repeat(m, 3), format="csr")
+    """The reference smooth basis (facemodes.fem.laplace_beltrami): `n_vectors` shapes (k, n, 3),
+    area-orthonormal, and their mass (diag of the areas)."""
+    shapes, _, M = laplace_beltrami.eigenfunctions(vertices, faces, n_vectors, border)
+    return shapes, M
 
 
 def learned_reference(reference, areas, fields, valid, n_components: int, k: int):
@@ -172,15 +136,10 @@ def learned_reference(reference, areas, fields, valid, n_components: int, k: int
     area-orthonormal `reference` (k', n, 3; laplace_beltrami_basis) with those taken out, in its order: k shapes
     (k, n, 3), area-orthonormal; the first j of them are what k = j gives. Invalid nodes count as still, as in
     fem.soften."""
-    root = np.sqrt(np.repeat(np.asarray(areas, float), 3))
-    X = np.where(np.asarray(valid, bool)[..., None], fields, 0.0).reshape(len(fields), root.size) * root
-    _, s, Vt = np.linalg.svd(X, full_matrices=False)
-    rank = int(np.sum(s > 1e-9 * s.max())) if s.size else 0
-    P = Vt[: min(n_components, k, rank)]
-    R = reference.reshape(len(reference), -1)[: k - len(P)] * root
-    R = R - (R @ P.T) @ P
-    Q, _ = np.linalg.qr(np.vstack([P, R]).T)  # Gram-Schmidt in order: the components first, unchanged in span
-    return (Q.T / root).reshape(-1, *reference.shape[1:])
+    M = sp.diags(np.repeat(np.asarray(areas, float), 3), format="csr")
+    still = np.where(np.asarray(valid, bool)[..., None], fields, 0.0)
+    learned = laplace_beltrami.principal_directions(still, M, min(n_components, k))
+    return laplace_beltrami.learned_then_generic(np.asarray(reference)[:k], M, learned)
 
 
 def learned_reference_held_out(reference, areas, fields, valid, expressions, training, components, ks):
@@ -371,9 +330,14 @@ def _per_expression(errors, expressions):
     return names, np.array([errors[labels == e].mean(axis=0) for e in names])  # (E, len(ks))
 
 
+LEARNED = (2, 5, 10, 20, 40)  # the basis trial's learned directions before the generic basis (at most the takes' rank)
+SOFTENINGS = (0.9, 0.95, 0.98, 0.99, 0.995, 0.998, 0.999)  # fit_model's trial: 1/10 to 1/1000 of the energy left
+
+
 def fit_model(vertices, faces, fields, valid, expressions, base_config, ks=(20, 50, 100, 200), n_modes=None,
               boundaries=("clamped", "mixed", "free"), max_evaluations=24, map_exponents=(0.3, 0.5),
-              map_groups: int = 5, map_k: int | None = None, softenings=None, log=None) -> Fit:
+              map_groups: int = 5, map_k: int | None = None, softenings=None, log=None, generic: bool = True,
+              learned=LEARNED) -> Fit:
     """The model for an actor, from its takes (fields (takes, n, 3) mm on the FE nodes, valid (takes, n)).
 
     For each border condition in `boundaries`, a Nelder-Mead search (in log parameters, within PARAMETERS'
@@ -382,8 +346,9 @@ def fit_model(vertices, faces, fields, valid, expressions, base_config, ks=(20, 
     of the mean over expressions of the relative area-norm error by mode order. Cross-validation, leave one
     expression out: for each expression, the evaluated model best on the others codes it; the median of those
     held-out errors is reported per k (what to expect of an expression the fit did not see). Then, on the model
-    found, a stiffness map (`map_exponents`) and a softening along the takes (`softenings`, fem.soften) are each
-    tried with expressions held out, and kept when held-out expressions are coded better."""
+    found, a stiffness map (`map_exponents`) is tried with expressions held out, and kept when held-out
+    expressions are coded better; then the basis trial (fit_softening: softenings along the takes, `softenings`,
+    and with `generic` the generic basis, alone and after `learned` directions) chooses the basis."""
     from scipy.optimize import minimize
 
     say = log or (lambda message: None)
@@ -423,12 +388,15 @@ def fit_model(vertices, faces, fields, valid, expressions, base_config, ks=(20, 
     cfg, map_trial = _fit_stiffness_map(vertices, faces, fields, valid, expressions, cfg, best_basis["basis"], ks,
                                         n_modes, areas, map_exponents, map_groups, map_k, say)
     cfg, softening_trial = fit_softening(vertices, faces, fields, valid, expressions, cfg, ks, n_modes,
-                                         SOFTENINGS if softenings is None else softenings, log=say)
+                                         SOFTENINGS if softenings is None else softenings, log=say,
+                                         learned=learned, generic=generic)
     fragment = {"thickness": {k: cfg["thickness"][k] for k in ("default_mm", "upper_mm", "transition_mm",
                                                                   "regions")},
                 "material": {"regions": cfg["material"]["regions"],
                              "stiffness_map": cfg["material"]["stiffness_map"]},
-                "modes": {"boundary": cfg["modes"]["boundary"], "softening": cfg["modes"]["softening"],
+                "modes": {"boundary": cfg["modes"]["boundary"], "basis": cfg["modes"]["basis"],
+                          "learned_directions": cfg["modes"]["learned_directions"],
+                          "softening": cfg["modes"]["softening"],
                           "softening_weighting": cfg["modes"]["softening_weighting"],
                           "softening_mirrored": cfg["modes"]["softening_mirrored"]}}
     if cfg["modes"]["boundary"] == "mixed":
@@ -445,56 +413,115 @@ def fit_model(vertices, faces, fields, valid, expressions, base_config, ks=(20, 
     return Fit(cfg, fragment, best.params, ks, evaluations, cross, map_trial, softening_trial)
 
 
-SOFTENINGS = (0.9, 0.95, 0.98, 0.99, 0.995, 0.998, 0.999)  # fit_model's trial: 1/10 to 1/1000 of the energy left
 
 
 def fit_softening(vertices, faces, fields, valid, expressions, cfg, ks, n_modes, softenings=SOFTENINGS,
-                  unseen=None, log=None):
-    """fit_model's softening trial on the model found (cfg): leave one expression out, each expression coded by
-    the model softened along the other expressions' takes, and along their mirror images too where the face has a
-    mirror plane (modes.softening_mirrored), with cfg's softening weighting; the pair (s, mirrored) of least mean
-    error over ks and expressions is kept when it beats the unsoftened model on the takes it was fitted to.
-    `unseen(expression)`: a mask over the takes, those the model may learn from when that expression is held out
+                  unseen=None, log=None, learned=LEARNED, generic=True):
+    """fit_model's basis trial on the model found (cfg): which basis codes an expression the takes did not show
+    best. Leave one expression out (with every take it has, and whatever `unseen` also leaves out): each
+    expression is coded by each candidate made from the other expressions' takes only. The candidates: the
+    unsoftened shell; the shell softened along the takes at each s in `softenings`, and along their mirror images
+    too where the face has a mirror plane (modes.softening_mirrored), with cfg's weighting; and, with `generic`,
+    the generic basis (Laplace-Beltrami eigenfunctions, modes.basis laplace-beltrami) alone and after each count
+    in `learned` of the takes' principal directions (modes.learned_directions). Each candidate's error at each k is
+    the median over the held-out expressions (each the mean of its takes). Only a candidate at or below the generic
+    basis at every k may be chosen (the generic basis always may), and of those the one of least mean over ks: so
+    with few or unrelated expressions the product codes no worse than the generic basis, and a fitted basis is
+    kept where the takes show it is better. Without `generic`, the softened shells against the unsoftened one, as
+    before (the pair of least error kept when it beats the unsoftened shell).
+    `unseen(expression)`: a mask over the takes, those a candidate may learn from when that expression is held out
     (default: every other expression's; the kit's benchmark also leaves out what shares a kit shape with it).
-    (The configuration, softened when that won, and the trial's report.)"""
+    (The configuration of the chosen basis, and the trial's report.)"""
     say = log or (lambda message: None)
     areas = vertex_areas(vertices, faces)
     names = sorted(set(expressions), key=list(expressions).index)
-    if not len(softenings) or len(names) < 2:
+    if not len(softenings) and not generic:
         return cfg, {}
     plain_cfg = copy.deepcopy(cfg)
-    plain_cfg["modes"]["softening"] = 0.0
-    natural = fem.build_modal_basis(vertices, faces, plain_cfg, solver="scipy", n_modes=cfg["modes"][
-        "softening_subspace_modes"] or 3 * n_modes)
-    K, M = fem.assemble_from_config(vertices, faces, plain_cfg)
+    plain_cfg["modes"].update(softening=0.0, basis="shell", learned_directions=0)
+    if len(names) < 2:
+        if not generic:
+            return cfg, {}
+        # Nothing to hold out: no estimate says a fitted basis would code a new expression better.
+        out = copy.deepcopy(plain_cfg)
+        out["modes"].update(basis="laplace-beltrami", softening_mirrored=False)
+        return out, {"chosen": "generic", "basis": "laplace-beltrami", "softening": None, "mirrored": False,
+                     "learned_directions": 0, "weighting": cfg["modes"]["softening_weighting"], "without": {},
+                     "held_out": {}, "reference": {}, "expressions": len(names), "candidates": {},
+                     "regime": f"{len(names)} expression: none to hold out, so no estimate of a fitted basis on a "
+                               "new one; the generic basis is used"}
     fields, valid = np.asarray(fields, float), np.asarray(valid, bool)
+    training = unseen or (lambda e: np.ones(len(fields), bool))
+    per_k = lambda errors: np.median(_per_expression(errors, expressions)[1], axis=0)  # (len(ks),)
+    fmt = lambda m: ", ".join(f"k={kk} {100 * e:.1f} %" for kk, e in zip(ks, m))
+    candidates = {}  # label: (modes keys, errors (takes, len(ks)))
+    if generic:
+        S, M = laplace_beltrami_basis(vertices, faces, max(ks), "dirichlet")
+        candidates["generic"] = ({"basis": "laplace-beltrami", "learned_directions": 0},
+                                 errors_by_order(S, M, fields, valid, areas, ks)[0])
+        for p, errors in learned_reference_held_out(S, areas, fields, valid, expressions, training, learned,
+                                                    ks).items():
+            candidates[f"generic after {p} learned directions"] = (
+                {"basis": "laplace-beltrami", "learned_directions": int(p)}, errors)
+    # The softenings' Rayleigh-Ritz needs a subspace larger than the modes kept; the plain shell alone does not.
+    natural = fem.build_modal_basis(vertices, faces, plain_cfg, solver="scipy", n_modes=(
+        cfg["modes"]["softening_subspace_modes"] or 3 * n_modes) if len(softenings) else n_modes)
     plain = errors_by_order(natural.shapes[:n_modes], natural.mass_translational, fields, valid, areas, ks)[0]
-    mirrors = {False: None}
-    try:
-        mirrors[True] = symmetry.configured_plane(vertices, faces, cfg)
-    except ValueError as exc:
-        say(f"  no mirrored softening tried: {exc}")
-    objective = lambda errors: float(_per_expression(errors, expressions)[1].mean())
-    medians = lambda errors: {kk: float(np.median(errors[:, j])) for j, kk in enumerate(ks)}
-    chosen, chosen_mirrored, chosen_errors = None, False, plain
-    for mirrored, plane in mirrors.items():
-        held = softened_held_out(natural, K, M, fields, valid, expressions,
-                                 unseen or (lambda e: np.ones(len(fields), bool)),
-                                 [float(s) for s in softenings], ks, held=fem.held_dofs(vertices, faces, plain_cfg),
-                                 weighting=cfg["modes"]["softening_weighting"], mirror=plane)
-        for s, errors in held.items():
-            say(f"  softened along the other expressions' takes{' and their mirror images' if mirrored else ''}, "
-                f"s = {s:g}, each expression held out: "
-                + ", ".join(f"k={kk} {100 * e:.1f} %" for kk, e in medians(errors).items())
-                + " (without: " + ", ".join(f"k={kk} {100 * e:.1f} %" for kk, e in medians(plain).items()) + ")")
-            if objective(errors) < objective(chosen_errors):
-                chosen, chosen_mirrored, chosen_errors = s, mirrored, errors
-    report = {"softening": chosen, "weighting": cfg["modes"]["softening_weighting"], "mirrored": chosen_mirrored,
-              "without": medians(plain), "held_out": medians(chosen_errors)}
-    out = copy.deepcopy(cfg)
-    out["modes"]["softening"] = chosen or 0.0
-    out["modes"]["softening_mirrored"] = chosen_mirrored
+    candidates["shell"] = ({"basis": "shell", "softening": 0.0}, plain)
+    if len(softenings):
+        K, M = fem.assemble_from_config(vertices, faces, plain_cfg)
+        mirrors = {False: None}
+        try:
+            mirrors[True] = symmetry.configured_plane(vertices, faces, cfg)
+        except ValueError as exc:
+            say(f"  no mirrored softening tried: {exc}")
+        for mirrored, plane in mirrors.items():
+            held = softened_held_out(natural, K, M, fields, valid, expressions, training,
+                                     [float(x) for x in softenings], ks,
+                                     held=fem.held_dofs(vertices, faces, plain_cfg),
+                                     weighting=cfg["modes"]["softening_weighting"], mirror=plane)
+            for x, errors in held.items():
+                candidates[f"shell softened {x:g}" + (", mirrored" if mirrored else "")] = (
+                    {"basis": "shell", "softening": x, "softening_mirrored": mirrored}, errors)
+    medians = {label: per_k(errors) for label, (_, errors) in candidates.items()}
+    reference = medians.get("generic")
+    for label, m in medians.items():
+        say(f"  {label}, each expression held out: {fmt(m)}")
+    if generic:
+        eligible = [label for label, m in medians.items() if label == "generic" or np.all(m <= reference)]
+    else:  # the softened shells against the unsoftened one
+        eligible = list(medians)
+    first = "generic" if generic else "shell"
+    chosen = min(eligible, key=lambda label: (float(medians[label].mean()), label != first))
+    keys = candidates[chosen][0]
+    out = copy.deepcopy(plain_cfg)
+    out["modes"].update(keys)
+    out["modes"]["softening_mirrored"] = bool(keys.get("softening_mirrored", False))
+    as_dict = lambda m: {kk: float(e) for kk, e in zip(ks, m)}
+    report = {"chosen": chosen, "basis": out["modes"]["basis"],
+              "softening": out["modes"]["softening"] or None, "weighting": cfg["modes"]["softening_weighting"],
+              "mirrored": out["modes"]["softening_mirrored"], "learned_directions": out["modes"]["learned_directions"],
+              "without": as_dict(medians["shell"]), "held_out": as_dict(medians[chosen]),
+              "reference": as_dict(reference) if reference is not None else {},
+              "expressions": len(names), "candidates": {label: as_dict(m) for label, m in medians.items()}}
+    report["regime"] = regime(report)
+    say(f"  chosen: {chosen} ({report['regime']})")
     return out, report
+
+
+def regime(trial: dict) -> str:
+    """What the basis trial says of the actor's takes, in one line."""
+    if not trial.get("reference"):
+        return f"{trial['expressions']} expressions; no generic reference tried"
+    ks = list(trial["held_out"])
+    k = min(ks, key=lambda kk: abs(kk - 50))
+    ours, ref = trial["held_out"][k], trial["reference"][k]
+    if trial["basis"] == "laplace-beltrami" and not trial["learned_directions"]:
+        return (f"{trial['expressions']} expressions are too few or too unlike one another for a fitted basis to "
+                f"code a new one better than the generic basis ({100 * ref:.1f} % at k={k}, held out): the generic "
+                "basis is used")
+    return (f"{trial['expressions']} expressions: a new expression is expected at {100 * ours:.1f} % at k={k} "
+            f"against the generic basis' {100 * ref:.1f} % (held out)")
 
 
 def _fit_stiffness_map(vertices, faces, fields, valid, expressions, cfg, basis, ks, n_modes, areas, exponents,
@@ -543,6 +570,18 @@ def compare(vertices, faces, fields, valid, configs: dict, ks, n_modes=None, ref
     out = {}
     for label, cfg in configs.items():
         s = cfg["modes"]["softening"]
+        if cfg["modes"]["basis"] == "laplace-beltrami":
+            S, M = laplace_beltrami_basis(vertices, faces, max(ks), "dirichlet")
+            p = cfg["modes"]["learned_directions"]
+            if not p:
+                out[label] = errors_by_order(S, M, fields, valid, areas, ks)[0]
+                continue
+            if expressions is None:
+                raise ValueError(f"{label}: a basis learned from the takes is compared with each expression held "
+                                 "out, and the takes' expressions were not given")
+            out[label] = learned_reference_held_out(S, areas, fields, valid, expressions,
+                                                    lambda e: np.ones(len(fields), bool), [p], ks)[p]
+            continue
         if s == 0:
             out[label] = evaluate(vertices, faces, fields, valid, areas, cfg, ks, n_modes)
             continue
@@ -598,10 +637,12 @@ def write_fragment(path, fit: Fit, source: str = "") -> None:
                      f"{errors(trial['held_out'])}; without: {errors(trial['without'])})")
     trial = fit.softening
     if trial:
-        chosen = "none" if trial["softening"] is None else (f"{trial['softening']:g} ({trial['weighting']} weighting"
-                                                            + (", mirrored" if trial.get("mirrored") else "") + ")")
-        lines.append(f"# softening along the takes: {chosen} (each expression held out: "
-                     f"{errors(trial['held_out'])}; without: {errors(trial['without'])})")
+        chosen = trial.get("chosen") or ("none" if trial["softening"] is None else f"{trial['softening']:g}")
+        lines.append(f"# basis: {chosen} (each expression held out: {errors(trial['held_out'])}; the unsoftened "
+                     f"shell: {errors(trial['without'])}"
+                     + (f"; the generic basis: {errors(trial['reference'])}" if trial.get("reference") else "") + ")")
+        if trial.get("regime"):
+            lines.append(f"# {trial['regime']}")
     with replacing(path) as tmp:
         tmp.write_text("\n".join(lines) + "\n" + yaml.safe_dump(fit.fragment, sort_keys=False))
 
@@ -623,11 +664,16 @@ def read_fragment(path) -> dict:
 def fitted_label(fit: Fit) -> str:
     """The fitted model's name in a figure: softened along the takes, its curve has each expression held out."""
     modes = fit.config["modes"]
+    if modes["basis"] == "laplace-beltrami":
+        p = modes["learned_directions"]
+        return ("chosen: the generic basis" + (f" after {p} learned directions, each expression held out" if p
+                                                else " (Laplace-Beltrami)"))
     return "fitted model" + (f" (softened {modes['softening']:g}{', mirrored' if modes['softening_mirrored'] else ''}"
                              ", each expression held out)" if modes["softening"] > 0 else "")
 
 
-def plot_comparison(ks, curves: dict, path, title="Coding error against the number of coordinates") -> None:
+def plot_comparison(ks, curves: dict, path, title="Coding error against the number of coordinates",
+                    note: str | None = None) -> None:
     """Median relative error (area norm, the same for every model) against k, one line per basis."""
     from ..io.figure import pyplot, save_figure
 
@@ -639,7 +685,10 @@ def plot_comparison(ks, curves: dict, path, title="Coding error against the numb
     ax.set_xlabel("number of coordinates k")
     ax.set_ylabel("median relative error, area norm (%)")
     ax.set_ylim(0, 105)
-    ax.set_title(title)
+    import textwrap
+
+    ax.set_title(title if not note else title + "\n" + "\n".join(textwrap.wrap(note, 95)),
+                 fontsize=None if not note else 8)
     ax.grid(alpha=0.3, which="both")
     # Upper right: the curves fall from the upper left to the lower right.
     ax.legend(fontsize=8, loc="upper right")

@@ -14,7 +14,7 @@ import numpy as np
 import scipy
 import scipy.sparse as sp
 
-from . import calculix, eigen, shell, symmetry
+from . import calculix, eigen, laplace_beltrami, shell, symmetry
 from .face_frame import configured_frame
 from ..config import default
 from ..io.mesh import border_vertices
@@ -448,6 +448,12 @@ def build_modal_basis(vertices, faces, config: dict, n_modes: int | None = None,
     along them (:func:`soften`) when modes.softening is above 0, and then they are required."""
     mcfg = config["modes"]
     n_modes = n_modes or mcfg["n_modes"]
+    if mcfg["basis"] == "laplace-beltrami":
+        return _generic_basis(vertices, faces, config, n_modes, solver, log, deformations)
+    if mcfg["learned_directions"]:
+        raise ValueError(f"modes.learned_directions is {mcfg['learned_directions']}: learned directions go before "
+                         "the generic basis (modes.basis: laplace-beltrami), not the shell's modes (soften it: "
+                         "modes.softening)")
     if mcfg["softening"] > 0:
         if deformations is None or not len(deformations):
             raise ValueError(f"modes.softening is {mcfg['softening']:g}: the model is softened along the actor's "
@@ -472,6 +478,30 @@ def build_modal_basis(vertices, faces, config: dict, n_modes: int | None = None,
         basis.provenance["wall_time_s"] = time.perf_counter() - started
         return basis
     return _natural_modal_basis(vertices, faces, config, n_modes, solver, log)
+
+
+def needs_takes(config: dict) -> bool:
+    """Whether the configured basis is made from the actor's takes too (a softening, or learned directions)."""
+    mcfg = config["modes"]
+    return mcfg["softening"] > 0 or mcfg["learned_directions"] > 0  # build_modal_basis refuses what cannot be
+
+
+def _generic_basis(vertices, faces, config, n_modes, solver, log, deformations) -> ModalBasis:
+    """modes.basis laplace-beltrami: the generic basis, no shell (so no material, thickness, softening or ccx)."""
+    mcfg = config["modes"]
+    if mcfg["softening"] > 0:
+        raise ValueError(f"modes.softening is {mcfg['softening']:g}: a softening is the shell's (modes.basis: "
+                         "shell); the generic basis learns from the takes through modes.learned_directions")
+    if (solver or mcfg["solver"]) == "calculix":
+        raise ValueError("modes.basis laplace-beltrami: no shell for calculix to solve (solver scipy or auto)")
+    basis = laplace_beltrami.modal_basis(vertices, faces, n_modes, "dirichlet", deformations,
+                                         mcfg["learned_directions"])
+    if log:
+        log(f"basis: Laplace-Beltrami eigenfunctions"
+            + (f" after {basis.provenance['learned_directions']} learned directions" if mcfg["learned_directions"]
+               else "") + " (modes.basis)")
+    basis.provenance["softening"] = 0.0
+    return basis
 
 
 def _natural_modal_basis(vertices, faces, config, n_modes, solver, log, why=None) -> ModalBasis:
@@ -512,6 +542,7 @@ def _natural_modal_basis(vertices, faces, config, n_modes, solver, log, why=None
     basis.provenance["stiffness_map"] = config["material"].get("stiffness_map") is not None
     basis.provenance["solver_choice"] = why
     basis.provenance["softening"] = 0.0
+    basis.provenance["basis"] = "shell"
     return basis
 
 

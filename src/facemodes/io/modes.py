@@ -58,10 +58,13 @@ def write_modes(path: str | os.PathLike, basis: ModalBasis, extra_provenance: di
         prov = dict(basis.provenance)
         prov.update(extra_provenance or {})
         prov["mesh_sha256"] = mesh_sha256(basis.vertices, basis.faces)
-        values = sorted(set(np.round(basis.thickness, 9).tolist()))
-        # A smooth thickness field has a value per triangle: its range then, the field itself is mesh/thickness.
-        prov["thickness_mm_values"] = json.dumps(values if len(values) <= 16 else [values[0], values[-1]])
-        prov["thickness_min_mm"], prov["thickness_max_mm"] = float(values[0]), float(values[-1])
+        generic = basis.provenance.get("basis") == "laplace-beltrami"  # no shell: no material, no thickness
+        if not generic:
+            values = sorted(set(np.round(basis.thickness, 9).tolist()))
+            # A smooth thickness field has a value per triangle: its range then, the field itself is
+            # mesh/thickness.
+            prov["thickness_mm_values"] = json.dumps(values if len(values) <= 16 else [values[0], values[-1]])
+            prov["thickness_min_mm"], prov["thickness_max_mm"] = float(values[0]), float(values[-1])
         for key, value in prov.items():
             f.attrs[key] = value if not isinstance(value, (dict, list)) else json.dumps(value, sort_keys=True)
         mesh = f.create_group("mesh")
@@ -75,13 +78,14 @@ def write_modes(path: str | os.PathLike, basis: ModalBasis, extra_provenance: di
                                 **opts).attrs["units"] = "1"
         modes = f.create_group("modes")
         modes.create_dataset("frequency_hz", data=np.asarray(basis.frequency_hz, "<f8"), **opts).attrs["units"] = "Hz"
-        modes.create_dataset("shapes", data=np.asarray(basis.shapes, "<f8"), **opts).attrs["units"] = "mm per sqrt(t mm^2)"
+        modes.create_dataset("shapes", data=np.asarray(basis.shapes, "<f8"), **opts).attrs["units"] = (
+            "1/mm (area-orthonormal)" if generic else "mm per sqrt(t mm^2)")
         if basis.rotations is not None:
             modes.create_dataset("rotations", data=np.asarray(basis.rotations, "<f8"), **opts).attrs["units"] = "rad"
         mass = f.create_group("mass/translational")
         M = sp.csr_matrix(basis.mass_translational)
         M.sort_indices()
-        mass.attrs["units"] = "t"
+        mass.attrs["units"] = "mm^2" if generic else "t"
         mass.attrs["dof_order"] = "x0 y0 z0 x1 y1 z1 ..."
         mass.create_dataset("data", data=M.data.astype("<f8"), **opts)
         mass.create_dataset("indices", data=M.indices.astype("<i8"), **opts)
