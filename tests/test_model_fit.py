@@ -595,6 +595,31 @@ def test_the_softened_default_codes_unseen_real_expressions_in_few_numbers():
     assert np.all(np.median(held[combo], axis=0) < np.median(reference[combo], axis=0))
 
 
+def test_the_softening_trial_measures_the_model_the_modes_command_builds():
+    """What the trial codes an expression with is the basis `modes` would build softened along the other
+    expressions' takes: the border holds the same DOFs in both (a clamped border's rotations stay 0)."""
+    shape = face.actor_shape(1)
+    v, f = face.face_mesh(400, shape)
+    names, fields = _phantom_takes(v, shape)
+    valid = np.ones(fields.shape[:2], bool)
+    cfg = config.load()
+    cfg["modes"].update(softening=0.99, softening_subspace_modes=60)
+    plain = {**cfg, "modes": {**cfg["modes"], "softening": 0.0}}
+    natural = fem.build_modal_basis(v, f, plain, n_modes=60, solver="scipy")
+    K, M = fem.assemble_from_config(v, f, plain)
+    ks = [5, 20]
+    held = model_fit.softened_held_out(natural, K, M, fields, valid, names, lambda e: np.ones(len(names), bool),
+                                       [0.99], ks, held=fem.held_dofs(v, f, plain))[0.99]
+    areas = model_fit.vertex_areas(v, f)
+    labels = np.array(names)
+    for e in sorted(set(names)):
+        built = fem.build_modal_basis(v, f, cfg, n_modes=20, solver="scipy", deformations=fields[labels != e])
+        assert np.all(built.rotations[:, built.border] == 0.0)  # clamped
+        errors = model_fit.errors_by_order(built.shapes, built.mass_translational, fields[labels == e],
+                                           valid[labels == e], areas, ks)[0]
+        assert np.allclose(errors, held[labels == e], atol=1e-8), (e, errors, held[labels == e])
+
+
 def test_the_softening_trial_learns_only_from_what_unseen_allows():
     """fit_softening's `unseen`: by default each expression is coded by the model softened along every other
     expression's takes; allowed only one other expression, the same trial codes the held-out expressions worse."""

@@ -232,14 +232,20 @@ def softened_held_out(natural, K, M, fields, valid, expressions, training, softe
     names = np.array(expressions)
     still = np.where(valid[..., None], fields, 0.0)  # invalid nodes count as still
     images = None if mirror is None else symmetry.mirrored(natural.vertices, natural.faces, still, mirror)[0]
-    held = {s: np.zeros((len(fields), len(ks))) for s in softenings}
+    # (`held` is the border's DOFs: the errors go to their own name, so that soften gets the DOFs.)
+    errors = {s: np.zeros((len(fields), len(ks))) for s in softenings}
     for e in sorted(set(expressions) if only is None else set(only)):
         train, test = np.asarray(training(e), bool) & (names != e), names == e
         learned = still[train] if images is None else np.concatenate([still[train], images[train]])
+        if not np.abs(learned).any():  # nothing it may learn from: the natural modes
+            for s in softenings:
+                errors[s][test] = errors_by_order(natural.shapes[:max(ks)], natural.mass_translational,
+                                                  fields[test], valid[test], areas, ks)[0]
+            continue
         for s, basis in zip(softenings, fem.soften(natural, K, M, learned, softenings, max(ks), held, weighting)):
-            held[s][test] = errors_by_order(basis.shapes, basis.mass_translational, fields[test], valid[test], areas,
-                                            ks)[0]
-    return held
+            errors[s][test] = errors_by_order(basis.shapes, basis.mass_translational, fields[test], valid[test],
+                                              areas, ks)[0]
+    return errors
 
 
 def with_stiffness_map(config: dict, vertices, faces, factor, exponent: float | None = None) -> dict:
@@ -411,8 +417,6 @@ def fit_model(vertices, faces, fields, valid, expressions, base_config, ks=(20, 
     held = np.array(held)
     cross = {k: float(np.median(held[:, j])) for j, k in enumerate(ks)}
     return Fit(cfg, fragment, best.params, ks, evaluations, cross, map_trial, softening_trial)
-
-
 
 
 def fit_softening(vertices, faces, fields, valid, expressions, cfg, ks, n_modes, softenings=SOFTENINGS,
