@@ -95,7 +95,7 @@ def learned_then_generic(generic, mass, learned) -> np.ndarray:
     """`learned` directions (p, n, 3) first, unchanged in span, then the `generic` shapes (k, n, 3) with those
     taken out, in their order: k shapes, mass-orthonormal (Gram-Schmidt in the norm of `mass`, diagonal)."""
     root = np.sqrt(mass.diagonal())
-    P = np.asarray(learned, float).reshape(len(learned), -1) * root
+    P = np.asarray(learned, float).reshape(len(learned), root.size) * root
     R = np.asarray(generic, float).reshape(len(generic), -1)[: len(generic) - len(P)] * root
     R = R - (R @ P.T) @ P
     Q, _ = np.linalg.qr(np.vstack([P, R]).T)

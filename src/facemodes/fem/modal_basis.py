@@ -581,7 +581,9 @@ def write_calculix_deck(path, vertices, faces, config: dict, n_modes: int | None
                                material={"E": m["E_mpa"], "nu": m["nu"], "rho": m["rho_t_per_mm3"]},
                                n_modes=n_modes or config["modes"]["n_modes"], element=element,
                                bending_factor=bending, stiffness_factor=stiffness_from_config(vertices, faces, config),
-                               note=why)
+                               note=why if config["modes"]["basis"] == "shell" else
+                               f"{why}; the configured basis is the generic one (modes.basis "
+                               f"{config['modes']['basis']}), not this shell's modes")
     return {**info, "element_reason": why}
 
 
