@@ -10,7 +10,7 @@ from facemodes import config
 from facemodes.capture import expressions, face
 from facemodes.coding import projection as coding, model_fit
 from facemodes.fem import modal_basis as fem, symmetry
-from facemodes.io.mesh import border_vertices, structured_plate
+from facemodes.io.mesh import border_vertices, face_areas, structured_plate
 from facemodes.io.modes import read_modes, write_modes
 
 KIT = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "ict-facekit" / "face.npz"
@@ -91,7 +91,7 @@ def test_thickness_regions_blend_smoothly():
 def test_area_error_does_not_depend_on_the_model_mass():
     v, f = face.face_mesh(500)
     areas = model_fit.vertex_areas(v, f)
-    assert np.isclose(areas.sum(), model_fit.face_areas(v, f).sum())
+    assert np.isclose(areas.sum(), face_areas(v, f).sum())
     rng = np.random.default_rng(1)
     fields = rng.standard_normal((2, len(v), 3))
     valid = np.ones((2, len(v)), bool)
@@ -430,7 +430,7 @@ def test_the_fit_keeps_a_stiffness_map_only_when_held_out_expressions_gain(tmp_p
     valid = np.ones(fields.shape[:2], bool)
     fit = model_fit.fit_model(v, f, fields, valid, names, config.load(), ks=(5, 10), n_modes=10,
                               boundaries=("clamped",), max_evaluations=3, map_exponents=(0.5,), map_groups=4,
-                              softenings=())
+                              softenings=(), generic=False)
     trial = fit.stiffness_map
     assert trial["exponent"] == 0.5 and trial["groups"] == 4
     assert all(trial["held_out"][k] < trial["without"][k] for k in (5, 10))

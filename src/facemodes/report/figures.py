@@ -52,9 +52,10 @@ def plot_mode_shapes(basis: ModalBasis, path, n: int = 6, columns: int = 3) -> N
         tpc = ax.tripcolor(xy[:, 0], xy[:, 1], drawn, magnitude / magnitude.max(), shading="gouraud",
                            cmap="viridis", vmin=0, vmax=1)
         ax.set_aspect("equal")
-        ax.set_title(f"mode {i + 1}: {basis.frequency_hz[i]:.0f} Hz", fontsize=10)
+        ax.set_title(f"mode {i + 1}: {basis.frequency_hz[i]:.3g} Hz", fontsize=10)
     fig.colorbar(tpc, ax=axes.ravel().tolist(), shrink=0.6, label="|displacement| / max")
-    fig.suptitle("Natural modes of the neutral face (front view)")
+    fig.suptitle("Natural modes of the neutral face (front view)" if basis.provenance.get("basis") != "laplace-beltrami"
+                 else "Laplace-Beltrami basis of the neutral face (front view; membrane frequencies)")
     save_figure(fig, path)
     plt.close(fig)
 
@@ -67,7 +68,9 @@ def plot_frequencies(basis: ModalBasis, path, label: str | None = None) -> None:
     ax.plot(k, basis.frequency_hz, "o-", ms=3, label=label)
     ax.set_xlabel("mode number")
     ax.set_ylabel("natural frequency (Hz)")
-    ax.set_title(f"{basis.provenance.get('solver', '')} solver, {basis.provenance.get('boundary', '')} border")
+    ax.set_title(f"{basis.provenance.get('solver', '')} solver, {basis.provenance.get('boundary', '')} border"
+                 if basis.provenance.get("basis") != "laplace-beltrami" else
+                 "Laplace-Beltrami basis: membrane of tension over areal density 1 mm^2/s^2")
     ax.grid(alpha=0.3)
     if label:
         ax.legend()
