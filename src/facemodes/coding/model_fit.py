@@ -429,7 +429,8 @@ def fit_softening(vertices, faces, fields, valid, expressions, cfg, ks, n_modes,
     the generic basis (Laplace-Beltrami eigenfunctions, modes.basis laplace-beltrami) alone and after each count
     in `learned` of the takes' principal directions (modes.learned_directions). Each candidate's error at each k is
     the median over the held-out expressions (each the mean of its takes). Only a candidate at or below the generic
-    basis at every k may be chosen (the generic basis always may), and of those the one of least mean over ks: so
+    basis at every k, in that median and on more than half of the held-out expressions, may be chosen (the generic
+    basis always may), and of those the one of least mean over ks: so
     with few or unrelated expressions the product codes no worse than the generic basis, and a fitted basis is
     kept where the takes show it is better. Without `generic`, the softened shells against the unsoftened one, as
     before (the pair of least error kept when it beats the unsoftened shell).
@@ -492,7 +493,12 @@ def fit_softening(vertices, faces, fields, valid, expressions, cfg, ks, n_modes,
     for label, m in medians.items():
         say(f"  {label}, each expression held out: {fmt(m)}")
     if generic:
-        eligible = [label for label, m in medians.items() if label == "generic" or np.all(m <= reference)]
+        # At or below the generic basis at every k: in the median over the held-out expressions, and on more than
+        # half of them (with few expressions a median is one or two folds, and a lucky one is no evidence).
+        by_expression = {label: _per_expression(errors, expressions)[1] for label, (_, errors) in candidates.items()}
+        wins = lambda label: np.mean(by_expression[label] <= by_expression["generic"], axis=0)  # (len(ks),)
+        eligible = [label for label, m in medians.items()
+                    if label == "generic" or (np.all(m <= reference) and np.all(wins(label) > 0.5))]
     else:  # the softened shells against the unsoftened one
         eligible = list(medians)
     first = "generic" if generic else "shell"
