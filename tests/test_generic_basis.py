@@ -139,13 +139,14 @@ def test_the_basis_trial_keeps_a_learned_basis_only_where_it_beats_the_generic_o
     assert cfg["modes"]["softening"] == (trial["softening"] or 0.0)
 
 
-def test_one_expression_gets_the_generic_basis():
+def test_one_or_two_expressions_get_the_generic_basis():
     v, f, names, fields = _trial_case(3.0)
-    one = np.array(names) == "e0"
-    cfg, trial = model_fit.fit_softening(v, f, fields[one], np.ones((2, len(v)), bool), ["e0", "e0"],
-                                         config.load(), (5, 10), 10)
-    assert cfg["modes"]["basis"] == "laplace-beltrami" and trial["chosen"] == "generic"
-    assert "none to hold out" in trial["regime"]
+    for kept in (["e0"], ["e0", "e1"]):
+        some = np.isin(names, kept)
+        cfg, trial = model_fit.fit_softening(v, f, fields[some], np.ones((some.sum(), len(v)), bool),
+                                             list(np.array(names)[some]), config.load(), (5, 10), 10)
+        assert cfg["modes"]["basis"] == "laplace-beltrami" and trial["chosen"] == "generic"
+        assert "too few to hold out" in trial["regime"]
 
 
 @pytest.mark.slow  # about 2 minutes: the basis trial on seven expressions, eight times

@@ -336,6 +336,9 @@ def _per_expression(errors, expressions):
     return names, np.array([errors[labels == e].mean(axis=0) for e in names])  # (E, len(ks))
 
 
+# The fewest expressions whose held-out trial may choose a basis made from the takes: with two, each fold learns
+# from one expression and is judged on one (the learning curve, bench/few_expressions.py, lost there).
+MIN_EXPRESSIONS = 3
 LEARNED = (2, 5, 10, 20, 40)  # the basis trial's learned directions before the generic basis (at most the takes' rank)
 SOFTENINGS = (0.9, 0.95, 0.98, 0.99, 0.995, 0.998, 0.999)  # fit_model's trial: 1/10 to 1/1000 of the energy left
 
@@ -444,17 +447,18 @@ def fit_softening(vertices, faces, fields, valid, expressions, cfg, ks, n_modes,
         return cfg, {}
     plain_cfg = copy.deepcopy(cfg)
     plain_cfg["modes"].update(softening=0.0, basis="shell", learned_directions=0)
-    if len(names) < 2:
+    if len(names) < 2 or (generic and len(names) < MIN_EXPRESSIONS):
         if not generic:
             return cfg, {}
-        # Nothing to hold out: no estimate says a fitted basis would code a new expression better.
+        # Too few to hold out: no estimate says a fitted basis would code a new expression better.
         out = copy.deepcopy(plain_cfg)
         out["modes"].update(basis="laplace-beltrami", softening_mirrored=False)
         return out, {"chosen": "generic", "basis": "laplace-beltrami", "softening": None, "mirrored": False,
                      "learned_directions": 0, "weighting": cfg["modes"]["softening_weighting"], "without": {},
                      "held_out": {}, "reference": {}, "expressions": len(names), "candidates": {},
-                     "regime": f"{len(names)} expression: none to hold out, so no estimate of a fitted basis on a "
-                               "new one; the generic basis is used"}
+                     "regime": f"{len(names)} expression{'s' if len(names) > 1 else ''}: too few to hold out (a "
+                               f"fitted basis needs {MIN_EXPRESSIONS}), so no estimate of a fitted basis on a new "
+                               "one; the generic basis is used"}
     fields, valid = np.asarray(fields, float), np.asarray(valid, bool)
     training = unseen or (lambda e: np.ones(len(fields), bool))
     per_k = lambda errors: np.median(_per_expression(errors, expressions)[1], axis=0)  # (len(ks),)
