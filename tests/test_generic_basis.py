@@ -149,17 +149,17 @@ def test_one_or_two_expressions_get_the_generic_basis():
         assert "too few to hold out" in trial["regime"]
 
 
-@pytest.mark.slow  # about 2 minutes: the basis trial on seven expressions, eight times
+@pytest.mark.slow  # about a minute: the kit's fields on 1,500 nodes, the generic candidates' trial eight times
 @pytest.mark.skipif(not KIT.is_file(), reason="the ICT-FaceKit data (../shared/data) is absent")
 def test_few_whole_expressions_are_never_coded_worse_than_by_the_generic_basis():
-    """The issue's eight-combination case (bench/few_expressions.py): each held out with its takes, the basis
-    trial on the other seven chooses; the median over the eight at 20, 50 and 200 numbers is at or below the
-    generic basis'. The trial here weighs the generic basis, alone and after learned directions, and the plain
-    shell; the softened shells fit-model adds cost 20 times as much and were chosen for none of the eight
-    (python bench/few_expressions.py prints the full trial's choices)."""
+    """The issue's eight-combination case on 1,500 nodes (bench/few_expressions.py --nodes 1500): each held out with
+    its takes, the basis trial on the other seven chooses; the median over the eight at 20, 50 and 200 numbers is at
+    or below the generic basis'. The trial here weighs the generic basis alone and after learned directions; the
+    shells fit-model adds (unsoftened, softened) cost far more and were chosen for none of the eight (python
+    bench/few_expressions.py prints the full trial's choices)."""
     from facemodes.surface import facekit
 
-    kit = facekit.fe_fields(KIT, target_nodes=3000, takes=3, singles=False)
+    kit = facekit.fe_fields(KIT, target_nodes=1500, takes=3, singles=False)
     labels = np.array(kit.expressions)
     ks = (20, 50, 200)
     areas = model_fit.vertex_areas(kit.vertices, kit.faces)
@@ -169,7 +169,7 @@ def test_few_whole_expressions_are_never_coded_worse_than_by_the_generic_basis()
     for e in facekit.COMBINATIONS:
         train, test = labels != e, labels == e
         cfg, _ = model_fit.fit_softening(kit.vertices, kit.faces, kit.displacement[train], kit.valid[train],
-                                         list(labels[train]), base, ks, max(ks), softenings=())
+                                         list(labels[train]), base, ks, max(ks), softenings=(), shell=False)
         still = np.where(kit.valid[train][..., None], kit.displacement[train], 0.0)
         basis = fem.build_modal_basis(kit.vertices, kit.faces, cfg, n_modes=max(ks), solver="scipy",
                                       deformations=still if fem.needs_takes(cfg) else None)

@@ -423,7 +423,7 @@ def fit_model(vertices, faces, fields, valid, expressions, base_config, ks=(20, 
 
 
 def fit_softening(vertices, faces, fields, valid, expressions, cfg, ks, n_modes, softenings=SOFTENINGS,
-                  unseen=None, log=None, learned=LEARNED, generic=True):
+                  unseen=None, log=None, learned=LEARNED, generic=True, shell=True):
     """fit_model's basis trial on the model found (cfg): which basis codes an expression the takes did not show
     best. Leave one expression out (with every take it has, and whatever `unseen` also leaves out): each
     expression is coded by each candidate made from the other expressions' takes only. The candidates: the
@@ -436,7 +436,8 @@ def fit_softening(vertices, faces, fields, valid, expressions, cfg, ks, n_modes,
     basis always may), and of those the one of least mean over ks: so
     with few or unrelated expressions the product codes no worse than the generic basis, and a fitted basis is
     kept where the takes show it is better. Without `generic`, the softened shells against the unsoftened one, as
-    before (the pair of least error kept when it beats the unsoftened shell).
+    before (the pair of least error kept when it beats the unsoftened shell); without `shell` (and with
+    `generic`), the generic candidates alone.
     `unseen(expression)`: a mask over the takes, those a candidate may learn from when that expression is held out
     (default: every other expression's; the kit's benchmark also leaves out what shares a kit shape with it).
     (The configuration of the chosen basis, and the trial's report.)"""
@@ -472,12 +473,13 @@ def fit_softening(vertices, faces, fields, valid, expressions, cfg, ks, n_modes,
                                                     ks).items():
             candidates[f"generic after {p} learned directions"] = (
                 {"basis": "laplace-beltrami", "learned_directions": int(p)}, errors)
-    # The softenings' Rayleigh-Ritz needs a subspace larger than the modes kept; the plain shell alone does not.
-    natural = fem.build_modal_basis(vertices, faces, plain_cfg, solver="scipy", n_modes=(
-        cfg["modes"]["softening_subspace_modes"] or 3 * n_modes) if len(softenings) else n_modes)
-    plain = errors_by_order(natural.shapes[:n_modes], natural.mass_translational, fields, valid, areas, ks)[0]
-    candidates["shell"] = ({"basis": "shell", "softening": 0.0}, plain)
-    if len(softenings):
+    if shell or not generic:
+        # The softenings' Rayleigh-Ritz needs a subspace larger than the modes kept; the plain shell alone does not.
+        natural = fem.build_modal_basis(vertices, faces, plain_cfg, solver="scipy", n_modes=(
+            cfg["modes"]["softening_subspace_modes"] or 3 * n_modes) if len(softenings) else n_modes)
+        plain = errors_by_order(natural.shapes[:n_modes], natural.mass_translational, fields, valid, areas, ks)[0]
+        candidates["shell"] = ({"basis": "shell", "softening": 0.0}, plain)
+    if len(softenings) and "shell" in candidates:
         K, M = fem.assemble_from_config(vertices, faces, plain_cfg)
         mirrors = {False: None}
         try:
@@ -515,7 +517,8 @@ def fit_softening(vertices, faces, fields, valid, expressions, cfg, ks, n_modes,
     report = {"chosen": chosen, "basis": out["modes"]["basis"],
               "softening": out["modes"]["softening"] or None, "weighting": cfg["modes"]["softening_weighting"],
               "mirrored": out["modes"]["softening_mirrored"], "learned_directions": out["modes"]["learned_directions"],
-              "without": as_dict(medians["shell"]), "held_out": as_dict(medians[chosen]),
+              "without": as_dict(medians["shell"]) if "shell" in medians else {},
+              "held_out": as_dict(medians[chosen]),
               "reference": as_dict(reference) if reference is not None else {},
               "expressions": len(names), "candidates": {label: as_dict(m) for label, m in medians.items()}}
     report["regime"] = regime(report)
