@@ -46,7 +46,7 @@ def code_with_choice(v, f, fields, valid, expressions, train, test, base, ks, ar
     if args.search:
         fit = model_fit.fit_model(v, f, fields[train], valid[train], names, base, ks=ks, n_modes=max(ks),
                                   boundaries=args.boundaries.split(","), max_evaluations=args.max_evaluations,
-                                  map_exponents=())
+                                  map_exponents=(), softenings=args.softenings)
         chosen, trial = fit.config, fit.softening
     else:
         chosen, trial = model_fit.fit_softening(v, f, fields[train], valid[train], names, cfg, ks, max(ks),
