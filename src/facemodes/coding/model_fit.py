@@ -462,7 +462,6 @@ def fit_softening(vertices, faces, fields, valid, expressions, cfg, ks, n_modes,
                                "one; the generic basis is used"}
     fields, valid = np.asarray(fields, float), np.asarray(valid, bool)
     training = unseen or (lambda e: np.ones(len(fields), bool))
-    per_k = lambda errors: np.median(_per_expression(errors, expressions)[1], axis=0)  # (len(ks),)
     fmt = lambda m: ", ".join(f"k={kk} {100 * e:.1f} %" for kk, e in zip(ks, m))
     candidates = {}  # label: (modes keys, errors (takes, len(ks)))
     if generic:
@@ -494,14 +493,15 @@ def fit_softening(vertices, faces, fields, valid, expressions, cfg, ks, n_modes,
             for x, errors in held.items():
                 candidates[f"shell softened {x:g}" + (", mirrored" if mirrored else "")] = (
                     {"basis": "shell", "softening": x, "softening_mirrored": mirrored}, errors)
-    medians = {label: per_k(errors) for label, (_, errors) in candidates.items()}
+    # Each candidate's error per held-out expression (E, len(ks)), and its median over them.
+    by_expression = {label: _per_expression(errors, expressions)[1] for label, (_, errors) in candidates.items()}
+    medians = {label: np.median(e, axis=0) for label, e in by_expression.items()}
     reference = medians.get("generic")
     for label, m in medians.items():
         say(f"  {label}, each expression held out: {fmt(m)}")
     if generic:
         # At or below the generic basis at every k: in the median over the held-out expressions, and on more than
         # half of them (with few expressions a median is one or two folds, and a lucky one is no evidence).
-        by_expression = {label: _per_expression(errors, expressions)[1] for label, (_, errors) in candidates.items()}
         wins = lambda label: np.mean(by_expression[label] <= by_expression["generic"], axis=0)  # (len(ks),)
         eligible = [label for label, m in medians.items()
                     if label == "generic" or (np.all(m <= reference) and np.all(wins(label) > 0.5))]
