@@ -180,6 +180,26 @@ def test_defaults_in_the_help_are_the_schemas(capsys):
     assert "--target-nodes" not in text  # the old spelling works, hidden
 
 
+def test_the_schema_is_read_once_however_many_defaults_the_parser_shows(monkeypatch):
+    """Every option's help reads its default from the schema: reading the file for each made `facemodes --help`
+    take seconds (bench/startup.py prints the time). A key's schema handed out is a copy, not the shared one."""
+    from facemodes import cli, config
+
+    reads = []
+    read_text = type(config.SCHEMA_PATH).read_text
+    monkeypatch.setattr(type(config.SCHEMA_PATH), "read_text",
+                        lambda self, *a, **k: (reads.append(self) if self == config.SCHEMA_PATH else None)
+                        or read_text(self, *a, **k))
+    config._schema.cache_clear()
+    config._validator.cache_clear()
+    cli.parser()
+    config.load()
+    config.load()
+    assert reads == [config.SCHEMA_PATH]
+    config.key_schema("modes")["properties"]["n_modes"]["default"] = -1
+    assert config.default("modes.n_modes") > 0
+
+
 def test_an_option_and_the_config_key_it_stands_for_agree(tmp_path, small):
     d = small[0]
     cfg = tmp_path / "c.yaml"

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+import functools
 import hashlib
 import json
 import math
@@ -19,7 +20,19 @@ class ConfigError(ValueError):
 
 
 def schema() -> dict:
+    """The configuration's JSON schema (a copy: the parsed one is shared)."""
+    return copy.deepcopy(_schema())
+
+
+@functools.cache
+def _schema() -> dict:
+    # Parsed once per process: every option's help text reads a default from it, and parsing took about 40 ms.
     return yaml.safe_load(SCHEMA_PATH.read_text())
+
+
+@functools.cache
+def _validator():
+    return _with_defaults(jsonschema.Draft202012Validator)(_schema())
 
 
 def _with_defaults(validator_class):
@@ -56,10 +69,10 @@ def _not_finite(value, path=()):
 
 def key_schema(key: str) -> dict:
     """The schema of one configuration key, e.g. "modes.n_modes"."""
-    node = schema()
+    node = _schema()
     for part in key.split("."):
         node = node["properties"][part]
-    return node
+    return copy.deepcopy(node)
 
 
 def check_value(value, key_schema_: dict, name: str):
@@ -77,8 +90,7 @@ def check_value(value, key_schema_: dict, name: str):
 def validate(config: dict | None, source: str = "config") -> dict:
     """A copy of `config` with the schema's defaults filled in; raises ConfigError naming the offending key."""
     config = copy.deepcopy(config or {})
-    validator = _with_defaults(jsonschema.Draft202012Validator)(schema())
-    errors = sorted(validator.iter_errors(config), key=lambda e: list(e.absolute_path))
+    errors = sorted(_validator().iter_errors(config), key=lambda e: list(e.absolute_path))
     if errors:
         e = errors[0]
         key = ".".join(str(p) for p in e.absolute_path) or "(top level)"
