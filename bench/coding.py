@@ -26,12 +26,12 @@ adds what the smoothest generic basis reaches on the same fields and in the same
 eigenfunctions of the surface (cotangent Laplacian, zero on the border), k of them per component (3 k numbers);
 a field these do not code compactly is one no smooth basis codes compactly. --speed times the projection alone (after loading).
 
---face ict (default): the real-face phantom's actors (facemodes.ict_face, phantom seed 0, as `facemodes phantom` makes them):
+--face ict (default): the real-face phantom's actors (facemodes.capture.ict_face, phantom seed 0, as `facemodes phantom` makes them):
 each actor's true neutral repaired to --nodes as the raw kit is (facekit.fe_surface: the repair stage, eyes and mouth
 closed), its true takes of every expression at the FE nodes (invalid in the closed openings and further than
 repair.max_distance_mm from the neutral, as the transfer stage has them), the package
 default model; also the natural modes' error in the area norm. --face procedural (the default of --flat):
-facemodes.face's analytic face and facemodes.expressions' fields.
+facemodes.capture.face's analytic face and facemodes.capture.expressions' fields.
 """
 
 import argparse
@@ -354,7 +354,7 @@ def main():
     p.add_argument("--takes", type=int, default=5)
     p.add_argument("--speed", action="store_true")
     p.add_argument("--face", choices=["procedural", "ict"], default=None,
-                   help="the phantom's face: ict (the real face, facemodes.ict_face; the default) or procedural "
+                   help="the phantom's face: ict (the real face, facemodes.capture.ict_face; the default) or procedural "
                         "(analytic; the default of --flat, the control case)")
     p.add_argument("--real", action="store_true", help="the ICT-FaceKit's real expression shapes (area norm)")
     p.add_argument("--model", nargs="*", help="--real: also these fitted model fragments (facemodes fit-model)")

@@ -1,6 +1,6 @@
 """Shared fixtures: one measured phantom session (640 x 512, true rig), reused by the measurement and repair tests
 so that the expensive steps (rendering, reconstruction, tracking) run once per test session. It uses the procedural
-face: those tests compare against its exactly known surface and expression fields (facemodes.face, .expressions)."""
+face: those tests compare against its exactly known surface and expression fields (facemodes.capture.face, .expressions)."""
 
 from dataclasses import dataclass
 from pathlib import Path

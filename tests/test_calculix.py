@@ -1,4 +1,4 @@
-"""Tests for facemodes.calculix (deck writer, parsers, and ccx runs)."""
+"""Tests for facemodes.fem.calculix (deck writer, parsers, and ccx runs)."""
 
 import math
 import re

@@ -1,4 +1,4 @@
-"""The COLMAP workspace of a measured neutral (facemodes.colmap_workspace): read back with pycolmap, and fused by
+"""The COLMAP workspace of a measured neutral (facemodes.measure.colmap_workspace): read back with pycolmap, and fused by
 COLMAP's own stereo fusion onto the measured surface. A small phantom (640 x 512, a grid step of 8 px)."""
 
 import json

@@ -119,3 +119,38 @@ def test_defaults_live_in_the_schema_only():
                     schema_default = tuple(schema_default)
                 assert default == schema_default, f"{module}.{name}({argument}={default!r}) but {key} " \
                                                        f"defaults to {config.default(key)!r} in the schema"
+
+
+def test_every_dotted_facemodes_path_in_docs_and_code_names_something_that_exists():
+    """A module that moved leaves its old path in prose: every dotted path from facemodes written in the docs, the
+    README, docstrings and comments (package, scripts, workflow, benchmarks, tests) must import and resolve; file
+    names such as facemodes.yaml are not paths."""
+    import importlib
+    import re
+
+    root = layout.PACKAGE.parents[1]
+    pattern = re.compile(r"(?<![\w./-])facemodes(?:\.[A-Za-z_]\w*)+")
+    file_names = {"yaml", "inp", "h5", "json", "ply", "log"}
+
+    def resolves(name):
+        parts = name.split(".")
+        for i in range(len(parts), 0, -1):
+            try:
+                found = importlib.import_module(".".join(parts[:i]))
+            except ImportError:
+                continue
+            try:
+                for attribute in parts[i:]:
+                    found = getattr(found, attribute)
+            except AttributeError:
+                return False
+            return True
+        return False
+
+    files = [root / "README.md"] + [p for folder in ("docs", "src", "scripts", "workflow", "bench", "tests")
+                                    for p in sorted((root / folder).rglob("*"))
+                                    if p.suffix in (".md", ".py", ".rst", ".smk", ".yaml")]
+    stale = [f"{p.relative_to(root)}:{n}: {m.group(0)}" for p in files
+             for n, line in enumerate(p.read_text().splitlines(), 1) for m in pattern.finditer(line)
+             if m.group(0).rsplit(".", 1)[-1] not in file_names and not resolves(m.group(0))]
+    assert len(files) > 50 and stale == []

@@ -32,14 +32,14 @@ properties:
       seed: {type: integer, minimum: 0, default: 0}
       face:
         description: >-
-          ict (the real face: ICT-FaceKit's identity modes and expression shapes, facemodes.ict_face) or procedural
-          (a simple, exactly known analytic face with smooth displacement fields, facemodes.face and .expressions)
+          ict (the real face: ICT-FaceKit's identity modes and expression shapes, facemodes.capture.ict_face) or procedural
+          (a simple, exactly known analytic face with smooth displacement fields, facemodes.capture.face and .expressions)
         enum: [ict, procedural]
         default: ict
       expressions:
         description: >-
           the phantom's expressions: on the real face smile, sad, surprise, anger, disgust, fear, blink, jaw_drop,
-          pucker (facemodes.ict_face.EXPRESSIONS) or any named in expression_shapes; on the procedural face smile,
+          pucker (facemodes.capture.ict_face.EXPRESSIONS) or any named in expression_shapes; on the procedural face smile,
           sad, surprise, anger, disgust
         type: array
         items: {type: string, pattern: "^[A-Za-z][A-Za-z0-9_]*$"}

@@ -1,7 +1,7 @@
 """Smooth, anatomically placed expression displacement fields on the procedural face (the phantom's truth).
 
 Each expression is a sum of smooth vector bumps placed at the face's features (mouth corners, cheeks, lips, brows,
-jaw), in the face's own frame (x = the actor's left, y up, z toward the viewer; see facemodes.face), in mm, up to
+jaw), in the face's own frame (x = the actor's left, y up, z toward the viewer; see facemodes.capture.face), in mm, up to
 about 10 mm, tapered to zero before the outline so that a clamped border can represent them. An actor's version of
 an expression scales each bump by its own factor; each take varies that again by `variation` (relative) and moves
 every bump by about `shift_mm`, so per-actor statistics over takes have a real spread.

@@ -4,7 +4,7 @@ facemodes/data/ict_face.npz (MIT licence beside it; scripts/vendor_ict_face.py r
 An actor's neutral is the kit's neutral plus its identity modes with weights drawn from N(0, 1); an expression is a
 named combination of the kit's ARKit-style expression shapes (weights in [0, 1], after the FACS relations in the
 kit's README), which every actor makes in its own way (each shape's weight scaled by its own factor) and every take
-varies again. Face frame as in facemodes.face (x the actor's left, y up, z toward the viewer), mm; the origin sits
+varies again. Face frame as in facemodes.capture.face (x the actor's left, y up, z toward the viewer), mm; the origin sits
 on the midline, mid-height of the face area, 25 mm behind the nose tip (about where the procedural face has it).
 """
 

@@ -1,6 +1,6 @@
 """Phantom actors: what a real capture session writes (calibration boards, neutral and expression image pairs of a
-speckled face), plus the ground truth: real faces (facemodes.ict_face: ICT-FaceKit's identity modes and expression
-shapes, the default) or the procedural face and its expression fields (facemodes.face, facemodes.expressions).
+speckled face), plus the ground truth: real faces (facemodes.capture.ict_face: ICT-FaceKit's identity modes and expression
+shapes, the default) or the procedural face and its expression fields (facemodes.capture.face, facemodes.capture.expressions).
 
 Geometry is in the left camera's frame (OpenCV: x right, y down, z forward), mm. A point X of the left frame is
 R X + T in the right camera's frame. Images are rendered by ray casting: every pixel's ray (through the lens
@@ -625,8 +625,8 @@ def write_dataset(out, seed=default("phantom.seed"), actors=2, takes=default("ph
     """A capture session as a real rig writes it (layout in docs/phantom.md) and DIR/truth.h5. `actors`: a count
     (actor1, actor2, ...) or a list of names. head_motion_deg/mm: a rigid head motion per take of that size (off
     by default); the truth's displacement then includes it, and the motion is stored beside it. face_model: "ict"
-    (the real face, facemodes.ict_face; `expression_shapes` adds expressions {name: {kit shape: weight}}) or
-    "procedural" (facemodes.face and facemodes.expressions: a simple, exactly known surface). camera: a
+    (the real face, facemodes.capture.ict_face; `expression_shapes` adds expressions {name: {kit shape: weight}}) or
+    "procedural" (facemodes.capture.face and facemodes.capture.expressions: a simple, exactly known surface). camera: a
     camera_effects.CameraEffects (vignetting, gamma, contrast, lens blur, noise, JPEG; off by default) applied to
     every image. pixel_samples: the real face's texture averaged over pixel_samples^2 points of every pixel (1: at
     its centre alone, as the phantom rendered it until this option: docs/benchmarks.md compares them). frames: the

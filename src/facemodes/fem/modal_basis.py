@@ -1,6 +1,6 @@
 """The natural modal basis of a face surface: assembly, boundary conditions and the eigen solution.
 
-The model: every triangle a flat shell element (see :mod:`facemodes.shell`), 6 DOF per node, global DOF order
+The model: every triangle a flat shell element (see :mod:`facemodes.fem.shell`), 6 DOF per node, global DOF order
 node-major ``ux0 uy0 uz0 rx0 ry0 rz0 ux1 ...``. Units: mm, MPa, t/mm^3, so frequencies come out in Hz.
 """
 
@@ -208,7 +208,7 @@ def stiffness_by_region(vertices, faces, regions=(), up=(0.0, 1.0, 0.0), front=(
 
 
 def solve_eigen(K, M, n_modes, log=None):
-    """Lowest `n_modes` eigenpairs of K x = lambda M x, M-orthonormal (see :mod:`facemodes.eigen`)."""
+    """Lowest `n_modes` eigenpairs of K x = lambda M x, M-orthonormal (see :mod:`facemodes.fem.eigen`)."""
     # Without rotary inertia the rotations carry no mass: the modes are as many as the DOFs that do.
     with_mass = M.diagonal() > 0
     ndof = int(with_mass.sum())

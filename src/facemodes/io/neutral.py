@@ -76,7 +76,7 @@ def write_neutral(directory, rec: Reconstruction, left_image: np.ndarray, attrs:
     """DIR/neutral.h5 (the measurement grid, which tracking reads), DIR/neutral.ply (the mesh, mm, left camera
     frame) and DIR/left.png (the neutral left image tracking correlates from), and whatever `also(folder)` writes
     (the COLMAP workspace), as one set: made in a temporary folder beside DIR with a manifest, then renamed into
-    place (facemodes.atomic.replacing_dir), so DIR never holds files of two runs."""
+    place (facemodes.io.atomic.replacing_dir), so DIR never holds files of two runs."""
     import h5py
 
     from .atomic import replacing_dir

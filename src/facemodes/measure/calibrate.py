@@ -4,7 +4,7 @@ and the rig file. Layout of the rig file: docs/rig-file.md.
 - opencv: per-camera calibration, then stereo calibration (k1 k2 p1 p2, k3 held at 0); views whose reprojection
   error is an outlier are left out whole.
 - mrcal: the same corners fed to mrcal-calibrate-cameras with LENSMODEL_OPENCV8 (k1 k2 p1 p2 k3 k4 k5 k6), mrcal's
-  per-corner outlier rejection and its projection uncertainty (facemodes.mrcal_backend: through Debian's
+  per-corner outlier rejection and its projection uncertainty (facemodes.measure.mrcal_backend: through Debian's
   /usr/bin/python3 and mrcal's tools, never imported here); its .cameramodel files go beside the rig file.
 
 Convention (as the phantom's truth): a point X of the left camera's frame is R X + T in the right camera's frame;

@@ -278,7 +278,7 @@ def _replaceable(directory: Path) -> bool:
 
 
 def _replacing_dir(directory: Path):
-    """The workspace is written as a folder set (facemodes.atomic.replacing_dir): an existing `directory` is
+    """The workspace is written as a folder set (facemodes.io.atomic.replacing_dir): an existing `directory` is
     replaced only if it is empty or an earlier such workspace."""
     directory = Path(directory)
     if directory.exists() and not _replaceable(directory):
@@ -337,7 +337,7 @@ def write_workspace(directory, rig: dict, left_image: np.ndarray, right_image: n
                     fuse: bool = True, fusion: dict | None = None, log=None) -> Path:
     """Write the measured neutral as a COLMAP workspace at `directory` (layout: docs/colmap-workspace.md) and
     return its path. `left_image`, `right_image`: the original (distorted) images the rig saw, grey or BGR;
-    `reconstruction`: facemodes.reconstruct.reconstruct's result from them. The images and the sparse model are
+    `reconstruction`: facemodes.measure.reconstruct.reconstruct's result from them. The images and the sparse model are
     undistorted by pycolmap (PINHOLE cameras), the depth and normal maps are rendered from the measured grid mesh,
     and with `fuse` pycolmap.stereo_fusion makes fused.ply from them (`fusion`: StereoFusionOptions to change,
     over fusion_options()). Everything is written in a temporary directory beside `directory`, which then takes

@@ -3,7 +3,7 @@
 Debian's mrcal Python module is built for Debian's numpy 1.x, so it is never imported in the project's venv (numpy
 2). Instead:
 
-1. the corners OpenCV found (facemodes.calibrate.detect_views: ChArUco or chessboard; mrgingham, mrcal's own
+1. the corners OpenCV found (facemodes.measure.calibrate.detect_views: ChArUco or chessboard; mrgingham, mrcal's own
    finder, only reads square N x N chessboards) are written as mrcal's corners cache, a vnlog of `filename x y
    level` rows, one per board corner in mrcal's order (x fastest), `- - -` where a corner was not seen;
 2. `mrcal-calibrate-cameras` solves both cameras and their relative pose with LENSMODEL_OPENCV8, its outlier

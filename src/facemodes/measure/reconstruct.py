@@ -6,7 +6,7 @@ the COLMAP workspace: docs/measurement-files.md, docs/colmap-workspace.md.
 
 Points are measured on a regular grid of the rectified left image (every `step` px); each is a subset matched in
 the rectified right image, seeded by OpenCV's semi-global block matching and refined by IC-GN (affine, then
-quadratic; ZNSSD; bicubic B-spline: facemodes.correlation). A point whose subset has an untextured quarter, whose
+quadratic; ZNSSD; bicubic B-spline: facemodes.measure.correlation). A point whose subset has an untextured quarter, whose
 correlation is poor (ZNCC below `zncc_min`), whose refinement did not converge, that moved far from its seed or
 whose surface point is far less certain than the pair's others (UNCERTAINTY_FACTOR, surface_uncertainty) is
 masked, not invented. Points SGBM left unseeded or whose match failed are matched again from a valid neighbour's

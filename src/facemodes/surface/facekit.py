@@ -2,8 +2,8 @@
 
 The kit (its `face.npz`, see its README) gives a neutral face and 53 ARKit-style expression shapes in cm. This
 module makes what the pipeline would make of them: the narrow face area in mm, its openings (eyes, mouth) closed
-and remeshed by the project's own repair stage (:func:`facemodes.repair.repair`), and each expression's
-displacement carried onto the FE nodes by the transfer stage (:func:`facemodes.repair.transfer`), so that the nodes
+and remeshed by the project's own repair stage (:func:`facemodes.surface.repair.repair`), and each expression's
+displacement carried onto the FE nodes by the transfer stage (:func:`facemodes.surface.repair.transfer`), so that the nodes
 in the filled openings are invalid, as they are for a measured take.
 
 Expressions: the kit's shapes singly, and FACS-style combinations of them (:data:`COMBINATIONS`), each with takes
@@ -110,7 +110,7 @@ def fe_fields(path, target_nodes: int = 3000, takes: int = 3, variation: float =
 
 
 def fe_surface(vertices, faces, target_nodes: int = 3000, name: str = "mesh", log=None):
-    """The FE surface (facemodes.repair.Repaired) of a kit-topology face area (the raw kit's or a real-face
+    """The FE surface (facemodes.surface.repair.Repaired) of a kit-topology face area (the raw kit's or a real-face
     phantom actor's neutral, mm): the repair stage to `target_nodes`, eyes and mouth closed, one border left."""
     from . import repair
 

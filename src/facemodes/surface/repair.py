@@ -1,6 +1,6 @@
 """Repair and remesh a measured neutral face into the FE surface (pymeshlab), and carry takes' displacements onto it.
 
-The measured neutral (facemodes.reconstruct) is a grid mesh with holes (eyes, brows, nostrils, shadowed or
+The measured neutral (facemodes.measure.reconstruct) is a grid mesh with holes (eyes, brows, nostrils, shadowed or
 untextured skin), a ragged border and tens of thousands of points. The modal basis needs one clean manifold
 surface of a few thousand well-shaped triangles with a smooth border. Every step is a pymeshlab filter:
 
