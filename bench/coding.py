@@ -15,6 +15,8 @@
                                             # --mirrored: along their mirror images too; --both-sides: a
                                             # one-sided shape held out with its other side; --fit:
                                             # fit-model's softening trial over those s, held out the same way
+    python bench/coding.py --real --softening 0.9 ... --trial-only
+                                            # fit-model's basis trial alone (no table): its choice, held out
     python bench/coding.py --real --learned-reference 0 10 20 30 40 1000
                                             # what the others teach: the other expressions' principal components
                                             # and the reference, held out the same way; no shell involved
@@ -227,6 +229,8 @@ def softened_held_out(args, kit, areas, ks, base, others=None):
 
     v, f, d, valid, expr = kit.vertices, kit.faces, kit.displacement, kit.valid, kit.expressions
     training = lambda e: facekit.unseen_by(expr, e, both_sides=args.both_sides)
+    if args.trial_only:
+        return basis_trial(args, kit, base, training)
     rows = {}
     for name, cfg in {"package default": base, **(others or {})}.items():
         started = time.perf_counter()
@@ -259,19 +263,31 @@ def softened_held_out(args, kit, areas, ks, base, others=None):
         one_sided = np.array([e[-2:] in ("_L", "_R") for e in expr])
         print(f"the {one_sided.sum()} one-sided shapes (and, in brackets, the {(~one_sided).sum()} other fields):")
         print_held_out(rows, ~one_sided, ks, width, one_sided)
-    if args.fit:  # fit-model's own softening trial, on the package default, with the kit's shapes held out too
-        fit_ks = [k for k in (20, 50, 100, 200) if k <= args.modes]
-        _, trial = model_fit.fit_softening(v, f, d, valid, expr, base, fit_ks, args.modes, args.softening,
-                                           unseen=training)
-        print(f"fit-model's basis trial ({trial['weighting']} weighting; the least mean error over k = {fit_ks} "
-              f"among the candidates never above the generic basis): chose {trial['chosen']}; held out, median "
-              + ", ".join(f"k={k} {100 * e:.1f} %" for k, e in trial["held_out"].items())
-              + "; the generic basis " + ", ".join(f"k={k} {100 * e:.1f} %" for k, e in trial["reference"].items()))
+    if args.fit:
+        basis_trial(args, kit, base, training)
     if args.figure:
         model_fit.plot_comparison(ks, {label.replace(" softened", " softened, held out"): e
                                        for label, e in rows.items()},
                                   args.figure, title=f"ICT-FaceKit, {len(d)} fields, each expression held out")
         print(f"wrote {args.figure}")
+
+
+def basis_trial(args, kit, base, training):
+    """fit-model's own basis trial on the package default, the kit's shapes held out too (`training`): what it
+    chooses, and the chosen and the generic basis' held-out medians over the expressions."""
+    fit_ks = [k for k in (20, 50, 100, 200) if k <= args.modes]
+    started = time.perf_counter()
+    _, trial = model_fit.fit_softening(kit.vertices, kit.faces, kit.displacement, kit.valid, kit.expressions, base,
+                                       fit_ks, args.modes, args.softening, unseen=training)
+    fmt = lambda m: ", ".join(f"k={k} {100 * e:.1f} %" for k, e in m.items())
+    for label, m in trial["candidates"].items():
+        wins = trial["wins"].get(label)
+        print(f"  {label}: {fmt(m)}" + (f"; at or below the generic basis on {'/'.join(map(str, wins.values()))}"
+                                          f" of {trial['expressions']}" if wins else ""))
+    print(f"fit-model's basis trial ({trial['weighting']} weighting; the least mean error over k = {fit_ks} among "
+          f"the candidates at or below the generic basis in the median and on at least {trial['wins_needed']} of "
+          f"the {trial['expressions']} expressions; {time.perf_counter() - started:.0f} s): chose "
+          f"{trial['chosen']}; held out, median {fmt(trial['held_out'])}; the generic basis {fmt(trial['reference'])}")
 
 
 def learned_held_out(args, kit, areas, ks):
@@ -360,6 +376,8 @@ def main():
     p.add_argument("--model", nargs="*", help="--real: also these fitted model fragments (facemodes fit-model)")
     p.add_argument("--fit", action="store_true", help="--real: run the fit on the kit's fields too (with "
                    "--softening: fit-model's softening trial over those s, the kit's shapes held out)")
+    p.add_argument("--trial-only", action="store_true", help="--softening: fit-model's basis trial alone, without "
+                   "the table of each softening (the trial measures them again)")
     p.add_argument("--max-evaluations", type=int, default=12, help="--fit: models solved per border condition")
     p.add_argument("--boundaries", default="clamped,mixed,free", help="--fit: border conditions to try")
     p.add_argument("--reach", action="store_true", help="--real: also the package default at 300-900 modes")

@@ -706,7 +706,8 @@ def test_the_fit_softens_the_model_only_when_held_out_expressions_gain(tmp_path)
     # The generic basis among the candidates: the least mean error among those never above it.
     cfg, trial = model_fit.fit_softening(v, f, fields, valid, names, fit.config, (10, 30), 30)
     ref = trial["reference"]
-    eligible = {label: m for label, m in trial["candidates"].items() if all(m[k] <= ref[k] for k in (10, 30))}
+    eligible = {label: m for label, m in trial["candidates"].items() if all(m[k] <= ref[k] for k in (10, 30))
+                and (label == "generic" or min(trial["wins"][label].values()) >= trial["wins_needed"])}
     assert trial["chosen"] == min(eligible, key=lambda label: sum(eligible[label].values()))
     assert trial["held_out"][30] < ref[30]  # these expressions share motion: a basis from the takes wins
     assert "expected at" in trial["regime"]

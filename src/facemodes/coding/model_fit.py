@@ -339,6 +339,9 @@ def _per_expression(errors, expressions):
 # The fewest expressions whose held-out trial may choose a basis made from the takes: with two, each fold learns
 # from one expression and is judged on one (the learning curve, bench/few_expressions.py, lost there).
 MIN_EXPRESSIONS = 3
+# The basis trial's sign test: a candidate must beat the generic basis on so many held-out expressions that a basis
+# no better than it would do so by chance at most this often (a coin per expression).
+CHANCE = 0.25
 LEARNED = (2, 5, 10, 20, 40)  # the basis trial's learned directions before the generic basis (at most the takes' rank)
 SOFTENINGS = (0.9, 0.95, 0.98, 0.99, 0.995, 0.998, 0.999)  # fit_model's trial: 1/10 to 1/1000 of the energy left
 
@@ -422,6 +425,15 @@ def fit_model(vertices, faces, fields, valid, expressions, base_config, ks=(20, 
     return Fit(cfg, fragment, best.params, ks, evaluations, cross, map_trial, softening_trial)
 
 
+def wins_needed(n_expressions: int, chance: float = CHANCE) -> int:
+    """The fewest of `n_expressions` held-out expressions a candidate must code at or below the generic basis: the
+    least m with P(at least m of n) <= chance for a fair coin per expression (n + 1 if none is)."""
+    from scipy.stats import binom
+
+    return next((m for m in range(n_expressions + 1) if binom.sf(m - 1, n_expressions, 0.5) <= chance),
+                n_expressions + 1)
+
+
 def fit_softening(vertices, faces, fields, valid, expressions, cfg, ks, n_modes, softenings=SOFTENINGS,
                   unseen=None, log=None, learned=LEARNED, generic=True, shell=True):
     """fit_model's basis trial on the model found (cfg): which basis codes an expression the takes did not show
@@ -432,8 +444,9 @@ def fit_softening(vertices, faces, fields, valid, expressions, cfg, ks, n_modes,
     the generic basis (Laplace-Beltrami eigenfunctions, modes.basis laplace-beltrami) alone and after each count
     in `learned` of the takes' principal directions (modes.learned_directions). Each candidate's error at each k is
     the median over the held-out expressions (each the mean of its takes). Only a candidate at or below the generic
-    basis at every k, in that median and on more than half of the held-out expressions, may be chosen (the generic
-    basis always may), and of those the one of least mean over ks: so
+    basis at every k, in that median and on at least `wins_needed` of the held-out expressions (a sign test: a basis
+    no better than the generic one would win so often by chance at most CHANCE of the time), may be chosen (the
+    generic basis always may), and of those the one of least mean over ks: so
     with few or unrelated expressions the product codes no worse than the generic basis, and a fitted basis is
     kept where the takes show it is better. Without `generic`, the softened shells against the unsoftened one, as
     before (the pair of least error kept when it beats the unsoftened shell); without `shell` (and with
@@ -456,7 +469,8 @@ def fit_softening(vertices, faces, fields, valid, expressions, cfg, ks, n_modes,
         out["modes"].update(basis="laplace-beltrami", softening_mirrored=False)
         return out, {"chosen": "generic", "basis": "laplace-beltrami", "softening": None, "mirrored": False,
                      "learned_directions": 0, "weighting": cfg["modes"]["softening_weighting"], "without": {},
-                     "held_out": {}, "reference": {}, "expressions": len(names), "candidates": {},
+                     "held_out": {}, "reference": {}, "expressions": len(names), "candidates": {}, "wins": {},
+                     "wins_needed": None,
                      "regime": f"{len(names)} expression{'s' if len(names) > 1 else ''}: too few to hold out (a "
                                f"fitted basis needs {MIN_EXPRESSIONS}), so no estimate of a fitted basis on a new "
                                "one; the generic basis is used"}
@@ -497,14 +511,20 @@ def fit_softening(vertices, faces, fields, valid, expressions, cfg, ks, n_modes,
     by_expression = {label: _per_expression(errors, expressions)[1] for label, (_, errors) in candidates.items()}
     medians = {label: np.median(e, axis=0) for label, e in by_expression.items()}
     reference = medians.get("generic")
+    # On how many held-out expressions each candidate codes at or below the generic basis, at each k.
+    wins = ({label: np.sum(e <= by_expression["generic"], axis=0) for label, e in by_expression.items()}
+            if generic else {})
+    needed = wins_needed(len(names))
     for label, m in medians.items():
-        say(f"  {label}, each expression held out: {fmt(m)}")
+        say(f"  {label}, each expression held out: {fmt(m)}" + (
+            f"; at or below the generic basis on {'/'.join(map(str, wins[label]))} of {len(names)}"
+            if generic and label != "generic" else ""))
     if generic:
-        # At or below the generic basis at every k: in the median over the held-out expressions, and on more than
-        # half of them (with few expressions a median is one or two folds, and a lucky one is no evidence).
-        wins = lambda label: np.mean(by_expression[label] <= by_expression["generic"], axis=0)  # (len(ks),)
+        # At or below the generic basis at every k: in the median over the held-out expressions, and on enough of
+        # them that luck is an unlikely cause (a candidate is the best of about twenty, and with few expressions a
+        # median is one or two folds: on eight unrelated ones "more than half" chose a basis that then lost).
         eligible = [label for label, m in medians.items()
-                    if label == "generic" or (np.all(m <= reference) and np.all(wins(label) > 0.5))]
+                    if label == "generic" or (np.all(m <= reference) and np.all(wins[label] >= needed))]
     else:  # the softened shells against the unsoftened one
         eligible = list(medians)
     first = "generic" if generic else "shell"
@@ -520,7 +540,9 @@ def fit_softening(vertices, faces, fields, valid, expressions, cfg, ks, n_modes,
               "without": as_dict(medians["shell"]) if "shell" in medians else {},
               "held_out": as_dict(medians[chosen]),
               "reference": as_dict(reference) if reference is not None else {},
-              "expressions": len(names), "candidates": {label: as_dict(m) for label, m in medians.items()}}
+              "expressions": len(names), "candidates": {label: as_dict(m) for label, m in medians.items()},
+              "wins": {label: {kk: int(w) for kk, w in zip(ks, c)} for label, c in wins.items() if label != "generic"},
+              "wins_needed": needed if generic else None}
     report["regime"] = regime(report)
     say(f"  chosen: {chosen} ({report['regime']})")
     return out, report
