@@ -81,6 +81,7 @@ _ENTRY_POINTS = {
     "repair_file": ("facemodes.surface.repair", "repair_file"),
     "transfer_file": ("facemodes.surface.repair", "transfer_file"),
     "project": ("facemodes.coding.projection", "project"),
+    "fit_model_file": ("facemodes.coding.model_fit", "fit_model_file"),
     "write_dataset": ("facemodes.capture.phantom", "write_dataset"),
 }
 

@@ -232,6 +232,41 @@ def test_fit_model_command_writes_a_fragment_and_a_figure(tmp_path, capsys):
     assert not (tmp_path / "x.yaml").exists()
 
 
+def test_fit_model_through_the_command_line_and_the_workflows_script_writes_the_same_model(tmp_path, capsys):
+    """Both doors onto fit_model_file: `facemodes fit-model` with its options, the same command with those settings
+    as config keys (fit.*, modes.n_modes), and the workflow's scripts/fit_model.py on that configuration write
+    the same fitted model."""
+    import runpy
+    import types
+    from pathlib import Path
+
+    import yaml
+
+    from facemodes import cli
+
+    _actor_on_disk(tmp_path)
+    mesh, takes = str(tmp_path / "face.ply"), str(tmp_path / "d.h5")
+    settings = {"fit": {"k": [5, 10, 40], "boundaries": ["clamped", "free"], "max_evaluations": 3,
+                        "map_exponents": [], "softenings": [0.99]}, "modes": {"n_modes": 10}}
+    (tmp_path / "c.yaml").write_text(yaml.safe_dump(settings))
+    assert cli.main(["fit-model", mesh, takes, "--out", str(tmp_path / "flags.yaml"), "--k", "5", "10", "40",
+                     "--n-modes", "10", "--boundaries", "clamped,free", "--max-evaluations", "3", "--map-exponents",
+                     "--softenings", "0.99"]) == 0
+    assert cli.main(["fit-model", mesh, takes, "--out", str(tmp_path / "keys.yaml"), "--config",
+                     str(tmp_path / "c.yaml")]) == 0
+    snakemake = types.SimpleNamespace(
+        config=settings, log=[str(tmp_path / "fit.log")], wildcards=types.SimpleNamespace(actor="ann"),
+        input=types.SimpleNamespace(mesh=mesh, displacements=takes),
+        output=types.SimpleNamespace(model=str(tmp_path / "script.yaml"), figure=str(tmp_path / "fit.png")))
+    runpy.run_path(str(Path(__file__).resolve().parents[1] / "scripts" / "fit_model.py"),
+                   init_globals={"snakemake": snakemake})
+    fragments = [yaml.safe_load((tmp_path / name).read_text()) for name in ("flags.yaml", "keys.yaml", "script.yaml")]
+    assert fragments[0] == fragments[1] == fragments[2]
+    # k = 40 is above the 10 modes the model is for: left out, in both doors.
+    assert "k=40" not in (tmp_path / "script.yaml").read_text() and "k=10" in (tmp_path / "script.yaml").read_text()
+    assert (tmp_path / "fit.png").stat().st_size > 1000
+
+
 def test_variation_modes_and_the_semantic_route_code_held_out_takes():
     # Takes that vary along two directions around their expression's mean: 2 means + 2 variation modes code a
     # held-out take of the same kind exactly; the means alone do not.

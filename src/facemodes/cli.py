@@ -137,46 +137,11 @@ def cmd_modes(args) -> None:
 
 
 def cmd_fit_model(args) -> None:
+    from . import config as cfg
     from .coding import model_fit
-    from .io.displacements import read_displacements_files
-    from .io.mesh import read_face_surface
-    from .io.modes import mesh_sha256
 
-    config = args.settings
-    vertices, faces = read_face_surface(args.mesh, need_border=True)
-    d = read_displacements_files(args.displacements, len(vertices), mesh_sha256(vertices, faces), str(args.mesh))
-    files = ", ".join(str(p) for p in args.displacements)
-    if len(set(d.expressions)) < 2:
-        raise ValueError(f"{files}: the fit leaves one expression out, so it needs takes of at least "
-                         f"two expressions (has {', '.join(sorted(set(d.expressions)))})")
-    boundaries = args.boundaries.split(",")
-    unknown = sorted(set(boundaries) - {"clamped", "pinned", "mixed", "free"})
-    if unknown:
-        raise ValueError(f"--boundaries {args.boundaries}: no border condition {', '.join(unknown)} (use clamped, "
-                         "pinned, mixed or free, comma-separated)")
-    fit = model_fit.fit_model(vertices, faces, d.displacement, d.valid, d.expressions, config, ks=args.k,
-                              n_modes=args.n_modes, boundaries=boundaries,
-                              max_evaluations=args.max_evaluations, map_exponents=args.map_exponents,
-                              softenings=args.softenings, log=_log)
-    model_fit.write_fragment(args.out, fit, source=f"{args.mesh}, {files}")
-    _log(f"wrote {args.out}: thickness {fit.params['thickness_mm']:.4g} mm, soft ratio "
-         f"{fit.params['soft_ratio']:.4g}, soft stiffness {fit.params['soft_stiffness']:.4g}, border "
-         f"{fit.params['boundary']}; held-out-expression median error "
-         + ", ".join(f"k={k} {100 * e:.1f} %" for k, e in fit.cross_validated.items())
-         + (f"; stiffness map, exponent {fit.stiffness_map['exponent']:g}" if fit.stiffness_map.get("exponent")
-            is not None else "")
-         + (f"; basis: {fit.softening['chosen']}" if fit.softening.get("chosen") else ""))
-    if fit.softening.get("regime"):
-        _log(fit.softening["regime"])
-    if args.figure:
-        ks = sorted(set(args.k) | {k for k in (5, 10, 20, 50, 100, 200) if k <= max(args.k)})
-        curves = model_fit.compare(vertices, faces, d.displacement, d.valid,
-                                   {model_fit.fitted_label(fit): fit.config, "default model": config,
-                                    "package 0.2's model (1 mm, upper 3 mm)":
-                                        model_fit.apply_fragment(config, model_fit.PACKAGE_0_2_MODEL)}, ks,
-                                   n_modes=args.n_modes, expressions=d.expressions)
-        model_fit.plot_comparison(ks, curves, args.figure, note=fit.softening.get("regime"))
-        _log(f"wrote {args.figure}")
+    model_fit.fit_model_file(args.mesh, args.displacements, args.out, args.settings,
+                             **cfg.arguments(args.settings, "fit_model_file"), figure=args.figure, log=_log)
 
 
 def cmd_deck(args) -> None:
@@ -415,6 +380,10 @@ def _size(text: str) -> list[int]:
 OFF = "off"  # an option's word for a null config value (--jpeg off: lossless, over a preset too)
 
 
+def _comma_list(text: str) -> list[str]:
+    return [part.strip() for part in text.split(",") if part.strip()]
+
+
 def _int_or_off(text: str):
     if text.lower() in (OFF, "none"):
         return OFF
@@ -425,8 +394,13 @@ def _int_or_off(text: str):
 
 
 def _shown(value) -> str:
+    """A value as the command line spells it: a size 640x512, names comma-separated, numbers space-separated."""
     if isinstance(value, list) and len(value) == 2 and all(isinstance(v, int) for v in value):
         return f"{value[0]}x{value[1]}"
+    if isinstance(value, list) and value and all(isinstance(v, str) for v in value):
+        return ",".join(value)
+    if isinstance(value, list):
+        return " ".join(map(str, value))
     return str(value)
 
 
@@ -577,23 +551,16 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("--out", required=True, type=Path, help="the fitted model, a YAML fragment for --config")
     s.add_argument("--figure", type=Path, default=None, help="PNG: error against k for the fitted model, the "
                    "configured one and the Laplace-Beltrami reference (default: not drawn)")
-    _setting(s, "--k", schema={"type": "array", "items": {"type": "integer", "minimum": 1, "maximum": 5000},
-                               "minItems": 1, "default": [20, 50, 100, 200]},
-             type=int, nargs="+", default="20 50 100 200", help="coordinate counts whose mean error the fit minimises")
-    _setting(s, "--n-modes", schema={"type": "integer", "minimum": 1, "maximum": 5000}, type=int,
-             default="the largest k", help="modes per model solved")
-    s.add_argument("--boundaries", default="clamped,mixed,free",
-                   help="border conditions to try, comma-separated (default: clamped,mixed,free)")
-    _setting(s, "--max-evaluations", schema={"type": "integer", "minimum": 1, "maximum": 1000, "default": 16},
-             type=int, help="models solved per border condition")
-    _setting(s, "--map-exponents", schema={"type": "array", "items": {"type": "number", "minimum": 0, "maximum": 3},
-                                           "default": [0.3, 0.5]},
-             type=float, nargs="*", default="0.3 0.5",
+    _setting(s, "--k", key="fit.k", type=int, nargs="+",
+             help="coordinate counts whose mean error the fit minimises (those above --n-modes left out)")
+    _setting(s, "--n-modes", key="modes.n_modes", type=int, help="the modes the fitted model is for")
+    _setting(s, "--boundaries", key="fit.boundaries", type=_comma_list,
+             help="border conditions to try, comma-separated (clamped, pinned, mixed, free)")
+    _setting(s, "--max-evaluations", key="fit.max_evaluations", type=int, help="models solved per border condition")
+    _setting(s, "--map-exponents", key="fit.map_exponents", type=float, nargs="*",
              help="stiffness map exponents to try on top of the model found, each cross-validated by expression; "
                   "the map is kept when it codes held-out expressions better (none given: no map)")
-    _setting(s, "--softenings", schema={"type": "array", "items": {"type": "number", "minimum": 0, "maximum": 1},
-                                        "default": [0.9, 0.95, 0.98, 0.99, 0.995, 0.998, 0.999]},
-             type=float, nargs="*", default="0.9 0.95 0.98 0.99 0.995 0.998 0.999",
+    _setting(s, "--softenings", key="fit.softenings", type=float, nargs="*",
              help="softenings along the takes to try (modes.softening), each with one expression left out at a "
                   "time; kept when held-out expressions are coded better (none given: no softening)")
     _config_option(s)

@@ -466,6 +466,49 @@ properties:
         type: number
         exclusiveMinimum: 0
         default: 0.5
+  fit:
+    description: >-
+      fit-model's search for an actor's shell model (facemodes fit-model, and the workflow's fit_model rule when
+      modes.fit is true; docs/modal-basis.md)
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      k:
+        description: >-
+          the coordinate counts whose mean coding error the fit minimises; those above modes.n_modes are left out
+          (modes.n_modes itself when none is left)
+        type: array
+        items: {type: integer, minimum: 1, maximum: 5000}
+        minItems: 1
+        default: [20, 50, 100, 200]
+      boundaries:
+        description: the border conditions tried, each with its own search
+        type: array
+        items: {enum: [clamped, pinned, mixed, free]}
+        minItems: 1
+        uniqueItems: true
+        default: [clamped, mixed, free]
+      max_evaluations:
+        description: models solved per border condition (Nelder-Mead)
+        type: integer
+        minimum: 1
+        maximum: 1000
+        default: 16
+      map_exponents:
+        description: >-
+          stiffness map exponents tried on the model found, each cross-validated by expression; the map is kept
+          when it codes held-out expressions better ([]: no map)
+        type: array
+        items: {type: number, minimum: 0, maximum: 3}
+        default: [0.3, 0.5]
+      softenings:
+        description: >-
+          softenings along the takes (modes.softening) the basis trial tries, each with and without the mirror
+          images, beside the unsoftened shell and the generic basis ([]: none)
+        type: array
+        items: {type: number, minimum: 0, maximum: 1}
+        default: [0.9, 0.95, 0.98, 0.99, 0.995, 0.998, 0.999]
   coding:
     type: object
     additionalProperties: false

@@ -80,6 +80,7 @@ rule fit_model:
         mem_mb=4000,
         runtime=60,
     params:
+        fit=config["fit"],
         modes=config["modes"],
         material=config["material"],
         thickness=config["thickness"],

@@ -19,6 +19,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from . import projection as coding
+from ..config import default as config_default, validate as validate_config
 from ..fem import laplace_beltrami, modal_basis as fem, symmetry
 from ..fem.laplace_beltrami import vertex_areas  # the error's norm
 from ..io.mesh import vertex_normals
@@ -343,7 +344,7 @@ MIN_EXPRESSIONS = 3
 # no better than it would do so by chance at most this often (a coin per expression).
 CHANCE = 0.25
 LEARNED = (2, 5, 10, 20, 40)  # the basis trial's learned directions before the generic basis (at most the takes' rank)
-SOFTENINGS = (0.9, 0.95, 0.98, 0.99, 0.995, 0.998, 0.999)  # fit_model's trial: 1/10 to 1/1000 of the energy left
+SOFTENINGS = tuple(config_default("fit.softenings"))  # the basis trial's: 1/10 to 1/1000 of the energy left
 
 
 def fit_model(vertices, faces, fields, valid, expressions, base_config, ks=(20, 50, 100, 200), n_modes=None,
@@ -643,17 +644,59 @@ def compare(vertices, faces, fields, valid, configs: dict, ks, n_modes=None, ref
     return out
 
 
+def fit_model_file(mesh_path, displacements_paths, out, config: dict, ks, n_modes, boundaries, max_evaluations,
+                   map_exponents, softenings, figure=None, title: str | None = None, source: str | None = None,
+                   log=None) -> Fit:
+    """`facemodes fit-model` and the workflow's fit_model rule: the actor's FE surface and its takes (displacements
+    files of that surface), the model fitted (fit_model; the `ks` at or below `n_modes`, or `n_modes` alone, as
+    the modes built from it will have), written as a YAML fragment at `out`, and with `figure` the coding error
+    against k of the fitted model, the configured one and the package 0.2 model beside the generic reference.
+    The takes must hold at least two expressions (the fit leaves one out)."""
+    from ..io.displacements import read_displacements_files
+    from ..io.mesh import read_face_surface
+    from ..io.modes import mesh_sha256
+
+    say = log or (lambda message: None)
+    vertices, faces = read_face_surface(mesh_path, need_border=True)
+    d = read_displacements_files(displacements_paths, len(vertices), mesh_sha256(vertices, faces), str(mesh_path))
+    files = ", ".join(str(p) for p in displacements_paths)
+    if len(set(d.expressions)) < 2:
+        raise ValueError(f"{files}: the fit leaves one expression out, so it needs takes of at least two "
+                         f"expressions (has {', '.join(sorted(set(d.expressions)))})")
+    ks = sorted({int(k) for k in ks if k <= n_modes}) or [int(n_modes)]
+    fit = fit_model(vertices, faces, d.displacement, d.valid, d.expressions, config, ks=ks, n_modes=max(ks),
+                    boundaries=tuple(boundaries), max_evaluations=max_evaluations, map_exponents=map_exponents,
+                    softenings=softenings, log=say)
+    write_fragment(out, fit, source=source or f"{mesh_path}, {files}")
+    say(f"wrote {out}: thickness {fit.params['thickness_mm']:.4g} mm, soft ratio {fit.params['soft_ratio']:.4g}, "
+        f"soft stiffness {fit.params['soft_stiffness']:.4g}, border {fit.params['boundary']}; "
+        "held-out-expression median error " + ", ".join(f"k={k} {100 * e:.1f} %" for k, e in fit.cross_validated.items())
+        + (f"; stiffness map, exponent {fit.stiffness_map['exponent']:g}"
+           if fit.stiffness_map.get("exponent") is not None else "")
+        + (f"; basis: {fit.softening['chosen']}" if fit.softening.get("chosen") else ""))
+    if fit.softening.get("regime"):
+        say(fit.softening["regime"])
+    if figure:
+        counts = sorted(set(ks) | {k for k in (5, 10, 20, 50, 100, 200) if k <= max(ks)})
+        curves = compare(vertices, faces, d.displacement, d.valid,
+                         {fitted_label(fit): fit.config, "default model": config,
+                          "package 0.2's model (1 mm, upper 3 mm)": apply_fragment(config, PACKAGE_0_2_MODEL)},
+                         counts, n_modes=max(ks), expressions=d.expressions)
+        plot_comparison(counts, curves, figure, note=fit.softening.get("regime"),
+                        **({"title": title} if title else {}))
+        say(f"wrote {figure}")
+    return fit
+
+
 def apply_fragment(config: dict, fragment: dict) -> dict:
     """The configuration with a fitted fragment's keys over it (section by section), validated."""
-    from .. import config as cfg
-
     merged = copy.deepcopy(config)
     for section, values in (fragment or {}).items():
         if isinstance(values, dict):
             merged.setdefault(section, {}).update(copy.deepcopy(values))
         else:
             merged[section] = copy.deepcopy(values)
-    return cfg.validate(merged, "fitted model")
+    return validate_config(merged, "fitted model")
 
 
 def write_fragment(path, fit: Fit, source: str = "") -> None:
