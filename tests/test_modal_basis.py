@@ -171,6 +171,45 @@ def test_cli_builds_modes_of_a_mesh_file(tmp_path):
     assert np.all(np.diff(basis.frequency_hz) >= 0) and basis.frequency_hz[0] > 0
 
 
+def test_the_command_line_and_the_workflows_script_write_the_same_modes_file(tmp_path):
+    """Both doors onto modes_file: `facemodes modes` and scripts/modes.py on one configuration and surface write
+    the same modes file (shapes, frequencies, every attribute) and its VTU, softened along the same takes."""
+    import h5py
+    import yaml
+    from doors import run_script
+
+    from facemodes import config
+    from facemodes.io.displacements import Displacements, write_displacements
+
+    assert main(["face", "--out", str(tmp_path / "face.ply"), "--nodes", "400", "--seed", "3"]) == 0
+    vertices, _ = read_surface(tmp_path / "face.ply")
+    rng = np.random.default_rng(0)
+    bump = np.exp(-((vertices - vertices[0]) ** 2).sum(axis=1) / 800.0)[:, None] * [0.0, 0.5, 1.0]
+    write_displacements(tmp_path / "d.h5", Displacements(np.stack([bump, bump * rng.uniform(0.5, 1.5, 3)]),
+                                                         np.ones((2, len(vertices)), bool), ["a/take1", "b/take1"]))
+    settings = {"modes": {"n_modes": 6, "softening": 0.9, "softening_subspace_modes": 30}}
+    (tmp_path / "c.yaml").write_text(yaml.safe_dump(settings))
+    assert main(["modes", str(tmp_path / "face.ply"), "--out", str(tmp_path / "cli.h5"), "--config",
+                 str(tmp_path / "c.yaml"), "--vtu", str(tmp_path / "cli.vtu"), "--displacements",
+                 str(tmp_path / "d.h5")]) == 0
+    full = config.validate(settings)
+    run_script("modes", config=settings, log=tmp_path / "modes.log",
+               params={"modes": full["modes"], "material": full["material"], "thickness": full["thickness"]},
+               input={"mesh": tmp_path / "face.ply", "displacements": tmp_path / "d.h5"},
+               output={"modes": tmp_path / "script.h5", "vtu": tmp_path / "script.vtu"})
+    with h5py.File(tmp_path / "cli.h5") as a, h5py.File(tmp_path / "script.h5") as b:
+        ignore = {"wall_time_s"}
+        assert {k: str(v) for k, v in a.attrs.items() if k not in ignore} == \
+               {k: str(v) for k, v in b.attrs.items() if k not in ignore}
+        names = []
+        a.visit(names.append)
+        for name in names:
+            if isinstance(a[name], h5py.Dataset):
+                assert np.array_equal(a[name][()], b[name][()]), name
+    assert read_modes(tmp_path / "cli.h5").provenance["softening"] == 0.9
+    assert (tmp_path / "script.vtu").stat().st_size > 1000 and (tmp_path / "cli.vtu").stat().st_size > 1000
+
+
 def test_cli_refuses_a_config_typo_naming_the_key(tmp_path, capsys):
     cfg = tmp_path / "config.yaml"
     cfg.write_text("modes: {n_modes: -3}\n")

@@ -236,11 +236,8 @@ def test_fit_model_through_the_command_line_and_the_workflows_script_writes_the_
     """Both doors onto fit_model_file: `facemodes fit-model` with its options, the same command with those settings
     as config keys (fit.*, modes.n_modes), and the workflow's scripts/fit_model.py on that configuration write
     the same fitted model."""
-    import runpy
-    import types
-    from pathlib import Path
-
     import yaml
+    from doors import run_script
 
     from facemodes import cli
 
@@ -254,12 +251,9 @@ def test_fit_model_through_the_command_line_and_the_workflows_script_writes_the_
                      "--softenings", "0.99"]) == 0
     assert cli.main(["fit-model", mesh, takes, "--out", str(tmp_path / "keys.yaml"), "--config",
                      str(tmp_path / "c.yaml")]) == 0
-    snakemake = types.SimpleNamespace(
-        config=settings, log=[str(tmp_path / "fit.log")], wildcards=types.SimpleNamespace(actor="ann"),
-        input=types.SimpleNamespace(mesh=mesh, displacements=takes),
-        output=types.SimpleNamespace(model=str(tmp_path / "script.yaml"), figure=str(tmp_path / "fit.png")))
-    runpy.run_path(str(Path(__file__).resolve().parents[1] / "scripts" / "fit_model.py"),
-                   init_globals={"snakemake": snakemake})
+    run_script("fit_model", config=settings, log=tmp_path / "fit.log", wildcards={"actor": "ann"},
+               input={"mesh": mesh, "displacements": takes},
+               output={"model": tmp_path / "script.yaml", "figure": tmp_path / "fit.png"})
     fragments = [yaml.safe_load((tmp_path / name).read_text()) for name in ("flags.yaml", "keys.yaml", "script.yaml")]
     assert fragments[0] == fragments[1] == fragments[2]
     # k = 40 is above the 10 modes the model is for: left out, in both doors.

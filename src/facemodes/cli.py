@@ -104,33 +104,9 @@ def cmd_transfer(args) -> None:
 
 
 def cmd_modes(args) -> None:
-    from . import config as cfg
-    from .io.atomic import replacing_all
-    from .fem.modal_basis import build_modal_basis, needs_takes
-    from .io.mesh import read_face_surface
-    from .io.modes import write_modes, write_vtu
+    from .fem.modal_basis import modes_file
 
-    config = args.settings
-    vertices, faces = read_face_surface(args.mesh, need_border=config["modes"]["boundary"] != "free")
-    takes = None
-    if args.displacements:
-        from .io.displacements import read_displacements_files
-        from .io.modes import mesh_sha256
-
-        if not needs_takes(config):
-            raise ValueError(f"{args.displacements[0]}: takes given, but the configured basis learns nothing from "
-                             "them (a shell is softened along takes only with --softening or modes.softening above "
-                             "0; the generic basis learns from them with modes.learned_directions above 0)")
-        d = read_displacements_files(args.displacements, len(vertices), mesh_sha256(vertices, faces),
-                                     str(args.mesh))
-        takes = d.displacement * d.valid[..., None]
-    basis = build_modal_basis(vertices, faces, config, n_modes=args.n_modes, solver=args.solver, log=_log,
-                              deformations=takes)
-    # The modes file and its VTU are one set: both appear, or neither.
-    with replacing_all(*[p for p in (args.out, args.vtu) if p]) as tmps:
-        write_modes(tmps[0], basis, {"config_sha256": cfg.checksum(config), "mesh_file": str(args.mesh)})
-        if args.vtu:
-            write_vtu(tmps[1], basis)
+    basis = modes_file(args.mesh, args.out, args.settings, args.displacements, vtu=args.vtu, log=_log)
     f = basis.frequency_hz
     _log(f"wrote {args.out}: {basis.n_modes} modes, {f.min():.3g} to {f.max():.3g} Hz, "
          f"{basis.provenance['wall_time_s']:.1f} s ({basis.provenance['solver']})")

@@ -486,6 +486,35 @@ def needs_takes(config: dict) -> bool:
     return mcfg["softening"] > 0 or mcfg["learned_directions"] > 0  # build_modal_basis refuses what cannot be
 
 
+def modes_file(mesh_path, out, config: dict, displacements_paths=None, vtu=None, log=None) -> ModalBasis:
+    """`facemodes modes` and the workflow's modes rule: the configured basis of the FE surface at `mesh_path`
+    (build_modal_basis), made from the actor's takes too (displacements files of that surface, invalid nodes
+    still) where the configuration learns from takes (needs_takes), written as a modes file at `out` with the
+    run's provenance, and with `vtu` its VTU beside it: the two appear together or not at all."""
+    from ..io.atomic import replacing_all
+    from ..io.displacements import read_displacements_files
+    from ..io.mesh import read_face_surface
+    from ..io.modes import mesh_sha256, write_modes, write_vtu
+    from ..io.provenance import provenance
+
+    vertices, faces = read_face_surface(mesh_path, need_border=config["modes"]["boundary"] != "free")
+    takes = None
+    if displacements_paths:
+        if not needs_takes(config):
+            raise ValueError(f"{displacements_paths[0]}: takes given, but the configured basis learns nothing from "
+                             "them (a shell is softened along takes only with --softening or modes.softening above "
+                             "0; the generic basis learns from them with modes.learned_directions above 0)")
+        d = read_displacements_files(displacements_paths, len(vertices), mesh_sha256(vertices, faces),
+                                     str(mesh_path))
+        takes = d.displacement * d.valid[..., None]
+    basis = build_modal_basis(vertices, faces, config, log=log, deformations=takes)
+    with replacing_all(*[p for p in (out, vtu) if p]) as paths:
+        write_modes(paths[0], basis, provenance(config, mesh_file=str(mesh_path)))
+        if vtu:
+            write_vtu(paths[1], basis)
+    return basis
+
+
 def _generic_basis(vertices, faces, config, n_modes, solver, log, deformations) -> ModalBasis:
     """modes.basis laplace-beltrami: the generic basis, no shell (so no material, thickness, softening or ccx)."""
     mcfg = config["modes"]
