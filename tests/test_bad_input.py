@@ -471,6 +471,39 @@ def test_statistics_and_recognition_on_the_command_line(tmp_path, capsys, small)
     assert [x.name for x in (tmp_path / "mine").iterdir()] == ["notes.txt"]
 
 
+def test_statistics_through_the_command_line_and_the_workflows_script_write_the_same_files(tmp_path, small):
+    """Both doors onto statistics_files: `facemodes statistics` and scripts/statistics.py (given the coordinates the
+    command wrote, as the workflow gives it its gathered projections) write the same statistics, table and
+    semantic basis, provenance included."""
+    import h5py
+    from doors import run_script
+
+    from facemodes import config as cfg
+
+    d, v, f, basis = small
+    rng = np.random.default_rng(5)
+    c = np.repeat(np.eye(4)[:2] * 3.0, 3, axis=0) + 0.3 * rng.standard_normal((6, 4))
+    takes = [f"{e}/t{i}" for e in ("smile", "sad") for i in range(3)]
+    write_displacements(tmp_path / "d.h5", Displacements(coding.synthesize(basis.shapes, c), True, takes))
+    assert main(["statistics", str(d / "modes.h5"), str(tmp_path / "d.h5"), "--out", str(tmp_path / "cli")]) == 0
+    full = cfg.validate({})
+    run_script("statistics", config={}, log=tmp_path / "s.log",
+               params={"coding": full["coding"], "figures": full["report"]},
+               input={"modes": d / "modes.h5", "displacements": tmp_path / "d.h5",
+                      "coordinates": tmp_path / "cli" / "coordinates.h5"},
+               output={"statistics": tmp_path / "statistics.h5", "table": tmp_path / "statistics.csv",
+                       "semantic": tmp_path / "semantic.h5", "coordinates_figure": tmp_path / "c.png",
+                       "truncation_figure": tmp_path / "t.png"})
+    assert (tmp_path / "cli" / "statistics.csv").read_text() == (tmp_path / "statistics.csv").read_text()
+    for name in ("statistics.h5", "semantic.h5"):
+        with h5py.File(tmp_path / "cli" / name) as a, h5py.File(tmp_path / name) as b:
+            assert dict(a.attrs).keys() == dict(b.attrs).keys()
+            assert all(str(a.attrs[k]) == str(b.attrs[k]) for k in a.attrs), name
+            names = []
+            a.visit(names.append)
+            assert names and all(np.array_equal(a[n][()], b[n][()]) for n in names if isinstance(a[n], h5py.Dataset))
+
+
 @pytest.mark.parametrize("bad", ["invalid", "nan"])
 def test_project_refuses_a_take_with_nothing_measured(tmp_path, capsys, small, bad):
     d, v, _, basis = small

@@ -180,28 +180,14 @@ def cmd_project(args) -> None:
 
 
 def cmd_statistics(args) -> None:
-    import numpy as np
-
-    from . import config as cfg
     from .coding import projection as coding
     from .io.atomic import replacing_dir
-    from .io.coordinates import write_coordinates
-    from .io.provenance import provenance
-    from .io.semantic import write_semantic
-    from .io.statistics import write_statistics
 
-    config = args.settings
-    p, d, basis = coding.project_files(args.modes, args.displacements, **cfg.arguments(config, "project"))
-    takes = d.takes
-    stats, (order, means, semantic), (ks, natural, coded, held_out) = coding.actor_summary(
-        basis.shapes, basis.mass_translational, p.coordinates, takes, d.displacement, d.valid)
-    attrs = provenance(config, modes_mesh_sha256=basis.provenance["mesh_sha256"], modes_file=str(args.modes),
-                       displacements_file=", ".join(str(x) for x in args.displacements))
     # The folder's files come from one run: written in a temporary folder that then takes its place.
     with replacing_dir(args.out, members=STATISTICS_FILES) as tmp:
-        write_coordinates(tmp / "coordinates.h5", p, takes, basis.frequency_hz, attrs)
-        write_statistics(tmp / "statistics.h5", tmp / "statistics.csv", stats, basis.frequency_hz, attrs)
-        write_semantic(tmp / "semantic.h5", order, means, semantic, attrs)
+        stats, (order, _, _), (ks, natural, coded, held_out) = coding.statistics_files(
+            args.modes, args.displacements, args.settings, tmp / "statistics.h5", tmp / "statistics.csv",
+            tmp / "semantic.h5", coordinates=tmp / "coordinates.h5")
     for name, n, r in zip(stats.expressions, stats.n_takes, stats.reliability):
         _log(f"{name}: {n} take{'s' if n != 1 else ''}, spread / mean {r:.3f}")
     for line in coding.summary_lines(ks, len(order), natural, coded, held_out):

@@ -80,6 +80,38 @@ def actor_summary(shapes, M, coordinates, takes, displacement, valid):
     return stats, (order, means, semantic), (ks, natural, coded, held_out)
 
 
+def statistics_files(modes_path, displacements_paths, config: dict, statistics, table, semantic,
+                     coordinates=None, projected=None):
+    """`facemodes statistics` and the workflow's statistics rule: an actor's modes file and its takes'
+    displacements files, the takes projected (project_files, with the configuration's coding settings) or read
+    from `projected` (a coordinates file of the same takes: the workflow's gathered projections), summarised
+    (actor_summary) and written: `statistics` (HDF5) and `table` (CSV), `semantic` (the semantic basis), and with
+    `coordinates` the projections too, each with the run's provenance. Returns actor_summary's result."""
+    from .. import config as cfg
+    from ..io.coordinates import read_coordinates, write_coordinates
+    from ..io.provenance import provenance
+    from ..io.semantic import write_semantic
+    from ..io.statistics import write_statistics
+
+    p, d, basis = project_files(modes_path, displacements_paths, **cfg.arguments(config, "project"))
+    takes = d.takes
+    if projected is not None:
+        p, takes = read_coordinates(projected)
+        if sorted(takes) != sorted(d.takes):
+            raise ValueError(f"{projected} and {', '.join(map(str, displacements_paths))} hold different takes")
+    rows = [d.takes.index(t) for t in takes]  # the fields in the coordinates' order of takes
+    summary = actor_summary(basis.shapes, basis.mass_translational, p.coordinates, takes, d.displacement[rows],
+                            d.valid[rows])
+    stats, (order, means, semantic_shapes), _ = summary
+    attrs = provenance(config, modes_mesh_sha256=basis.provenance["mesh_sha256"], modes_file=str(modes_path),
+                       displacements_file=", ".join(str(x) for x in displacements_paths))
+    if coordinates is not None:
+        write_coordinates(coordinates, p, takes, basis.frequency_hz, attrs)
+    write_statistics(statistics, table, stats, basis.frequency_hz, attrs)
+    write_semantic(semantic, order, means, semantic_shapes, attrs)
+    return summary
+
+
 def summary_lines(ks, n_expressions, natural, semantic, held_out) -> list[str]:
     """What `statistics` logs of actor_summary's errors: each basis' median at the actor's number of expressions
     (the semantic basis' means) and at the largest count."""
