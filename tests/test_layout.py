@@ -148,9 +148,9 @@ def test_every_dotted_facemodes_path_in_docs_and_code_names_something_that_exist
             return True
         return False
 
-    files = [root / "README.md"] + [p for folder in ("docs", "src", "scripts", "workflow", "bench", "tests")
-                                    for p in sorted((root / folder).rglob("*"))
-                                    if p.suffix in (".md", ".py", ".rst", ".smk", ".yaml")]
+    files = [root / "README.md", *sorted((root / "ci").iterdir())] + [
+        p for folder in ("docs", "src", "scripts", "workflow", "bench", "tests") for p in sorted((root / folder).rglob("*"))
+        if p.suffix in (".md", ".py", ".rst", ".smk", ".yaml")]
     stale = [f"{p.relative_to(root)}:{n}: {m.group(0)}" for p in files
              for n, line in enumerate(p.read_text().splitlines(), 1) for m in pattern.finditer(line)
              if m.group(0).rsplit(".", 1)[-1] not in file_names and not resolves(m.group(0))]
