@@ -383,3 +383,27 @@ def test_the_avatar_files_keep_what_the_docs_promise(workflow_copy):
     assert "https://" not in page and len(page) > (actor / "avatar.glb").stat().st_size
     assert "2 semantic coordinates" in (workflow_copy / "logs" / "synthesis" / "ann.log").read_text()
     assert (actor / "figures" / "avatar_fields.png").stat().st_size > 20000
+
+
+def test_the_avatar_command_makes_the_workflows_avatar(workflow_copy, tmp_path):
+    """Both doors onto avatar_files: `facemodes avatar` on the run's files writes the glTF, the viewer page and
+    every expression's files the workflow's synthesis rule wrote, byte for byte."""
+    from facemodes import cli
+    from facemodes.report import avatar
+
+    actor = workflow_copy / "results" / "ann"
+    neutral = workflow_copy / "resources" / "phantom" / "actors" / "ann" / "neutral"
+    out = tmp_path / "avatar"
+    assert cli.main(["avatar", str(actor / "modes.h5"), str(actor / "semantic.h5"), str(actor / "displacements.h5"),
+                     str(workflow_copy / "results" / "rig.json"), str(neutral / "left.png"),
+                     str(neutral / "right.png"), "--out", str(out)]) == 0
+    assert (out / "avatar.glb").read_bytes() == (actor / "avatar.glb").read_bytes()
+    assert "facemodes avatar" in (out / "avatar.html").read_text()
+    made = sorted(p.name for p in (actor / "avatar").iterdir())
+    assert [name for name in made if not (out / name).is_file()] == []
+    for name in made:
+        if name.endswith(".ply"):  # its header holds a time stamp
+            assert all(np.array_equal(a, b) for a, b in zip(avatar.read_avatar_ply(out / name),
+                                                            avatar.read_avatar_ply(actor / "avatar" / name)))
+        elif name.endswith(".obj"):
+            assert (out / name).read_bytes() == (actor / "avatar" / name).read_bytes(), name

@@ -220,6 +220,20 @@ def cmd_recognize(args) -> None:
         _log(f"  {name:<{width}} " + " ".join(f"{v:>{len(o)}}" for v, o in zip(row, order)))
 
 
+def cmd_avatar(args) -> None:
+    from .io.atomic import replacing_dir
+    from .report import avatar
+
+    out = Path(args.out)
+    # The folder is one set: every expression's files and the avatar's, from one run, or the folder as it was.
+    with replacing_dir(out, members=()) as tmp:
+        body = avatar.avatar_files(args.modes, args.semantic, args.displacements, args.rig, args.left, args.right,
+                                   tmp, tmp / "avatar.glb", tmp / "avatar.html", tmp / "avatar.png",
+                                   tmp / "avatar_fields.png", log=_log)
+    _log(f"wrote {out}: {len(body.expressions)} expressions on {body.n_coordinates} semantic coordinates "
+         "(avatar.glb, avatar.html; per expression PLY, OBJ, animation, front view)")
+
+
 def cmd_synthesize(args) -> None:
     from .io.coordinates import read_coordinates
     from .coding import projection as coding
@@ -583,6 +597,18 @@ def parser() -> argparse.ArgumentParser:
              help="keep the first N coordinates only")
     _setting(s, "--scale", schema={"type": "number", "default": 1.0}, type=float, help="exaggerate the displacement")
     s.set_defaults(run=cmd_synthesize)
+
+    s = _sub(sub, "avatar", help="the actor's avatar from its semantic basis, textured by the neutral image "
+             "(glTF with morph targets, an HTML viewer, per expression PLY, OBJ and animation), as the workflow's "
+             "synthesis rule makes it")
+    s.add_argument("modes", type=Path, help="the actor's modes file (facemodes modes)")
+    s.add_argument("semantic", type=Path, help="the actor's semantic basis (semantic.h5, facemodes statistics)")
+    s.add_argument("displacements", type=Path, help="the actor's takes (one displacements file)")
+    s.add_argument("rig", type=Path, help="the calibrated rig (facemodes calibrate)")
+    s.add_argument("left", type=Path, help="the neutral's left image")
+    s.add_argument("right", type=Path, help="the neutral's right image")
+    s.add_argument("--out", required=True, type=Path, help="the folder to write (new, empty, or an earlier avatar)")
+    s.set_defaults(run=cmd_avatar)
 
     s = _sub(sub, "info", help="what a facemodes file is: format, version, contents and provenance")
     s.add_argument("files", type=Path, nargs="+", metavar="FILE",

@@ -407,3 +407,55 @@ def _outline(faces) -> np.ndarray:
 
     loops = border_loops(np.asarray(faces))
     return np.asarray(loops[0]) if loops else np.zeros(0, int)
+
+
+def avatar_files(modes_path, semantic_path, displacements_path, rig_path, left_path, right_path, folder, glb,
+                 viewer_page, figure, fields, title: str = "facemodes avatar", log=None) -> Avatar:
+    """`facemodes avatar` and the workflow's synthesis rule: an actor's avatar from its modes, its semantic basis
+    and its takes (semantic_avatar), textured by the neutral's left image through the calibrated left camera (the
+    FE mesh is in that camera's frame): in `folder` each expression's PLY, textured OBJ, animation and front view
+    with the texture; `glb` (glTF morph targets), `viewer_page` (HTML playing it), `figure` (the avatars) and
+    `fields` (coded against measured fields)."""
+    from ..io.displacements import read_displacements
+    from ..io.modes import read_modes
+    from ..io.semantic import read_semantic
+    from ..measure import calibrate
+    from ..measure.reconstruct import read_image_pair
+    from . import gltf, viewer
+
+    say = log or (lambda message: None)
+    basis = read_modes(modes_path)
+    names, principal, semantic_shapes = read_semantic(semantic_path)
+    d = read_displacements(displacements_path, n_vertices=len(basis.vertices),
+                           mesh_sha256=basis.provenance["mesh_sha256"], against=f"{modes_path}'s mesh")
+    rig = calibrate.read_rig(rig_path)
+    M = basis.mass_translational
+    # The best coding the actor has: its semantic basis, whose first E vectors span its E mean expressions.
+    body = semantic_avatar(names, principal, semantic_shapes, M, d.displacement, d.valid, d.takes)
+    natural = coding.synthesize(basis.shapes, coding.project(basis.shapes, M, principal).coordinates)
+    for e, name in enumerate(body.expressions):
+        say(f"{name}: {body.n_coordinates} semantic coordinates, largest displacement "
+            f"{np.linalg.norm(body.displacement[e], axis=1).max():.2f} mm (measured mean "
+            f"{np.linalg.norm(principal[e], axis=1).max():.2f} mm; {basis.n_modes} natural modes "
+            f"{np.linalg.norm(natural[e], axis=1).max():.2f} mm), error {100 * body.error[e]:.2f} %")
+    say(f"takes coded with {body.n_coordinates} semantic coordinates: median error "
+        f"{100 * np.median(body.take_residual):.1f} %")
+    image, _ = read_image_pair(left_path, right_path, rig, rig_path)
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    uv = texture_coordinates(basis.vertices, rig["left"]["K"], rig["left"]["dist"], tuple(rig["image_size"]))
+    write_texture(folder / "texture.png", image)
+    grey = vertex_grey(uv, image)
+    for e, name in enumerate(body.expressions):
+        field = body.displacement[e]
+        write_avatar_ply(folder / f"{name}.ply", basis.vertices, basis.faces, field)
+        write_textured_obj(folder / f"{name}.obj", basis.vertices + field, basis.faces, uv, folder / "texture.png")
+        write_animation(folder, basis.vertices, basis.faces, field, name=name,
+                        note=f"{body.n_coordinates} semantic coordinates")
+        write_front_view(folder / f"{name}.png", basis.vertices, basis.faces, grey, field)
+    plot_avatars(figure, basis.vertices, basis.faces, body, grey)
+    plot_fields(fields, basis.vertices, basis.faces, body, d.displacement, d.valid)
+    model = gltf.write_glb(glb, basis.vertices, basis.faces, uv, image, body.targets, names,
+                           {name: body.coordinates[e] for e, name in enumerate(names)}, gltf_extras(body))
+    viewer.write_viewer(viewer_page, model, title)
+    return body
