@@ -224,3 +224,18 @@ def test_upper_face_is_thicker_above_the_nose_tip():
     nose_y = vertices[np.argmax(vertices[:, 2]), 1]
     assert np.all(thickness[y > nose_y + 5.0] == THIN["thickness"]["upper_mm"])
     assert np.all(thickness[y < nose_y + 5.0] == THIN["thickness"]["default_mm"])
+
+
+def test_the_command_line_and_the_workflows_script_write_the_same_deck(tmp_path):
+    """Both doors onto deck_file: `facemodes deck` and scripts/calculix_deck.py write the same CalculiX deck."""
+    from doors import run_script
+
+    assert main(["face", "--out", str(tmp_path / "face.ply"), "--nodes", "300", "--seed", "2"]) == 0
+    settings = {"modes": {"n_modes": 7}}
+    (tmp_path / "c.yaml").write_text("modes: {n_modes: 7}\n")
+    assert main(["deck", str(tmp_path / "face.ply"), "--out", str(tmp_path / "cli.inp"), "--config",
+                 str(tmp_path / "c.yaml")]) == 0
+    run_script("calculix_deck", config=settings, log=tmp_path / "deck.log", input={"mesh": tmp_path / "face.ply"},
+               output={"deck": tmp_path / "script.inp"})
+    deck = (tmp_path / "cli.inp").read_text()
+    assert deck == (tmp_path / "script.inp").read_text() and "*FREQUENCY\n7\n" in deck  # modes.n_modes asked

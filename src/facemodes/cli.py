@@ -42,10 +42,7 @@ def cmd_phantom(args) -> None:
 def cmd_calibrate(args) -> None:
     from .measure import calibrate
 
-    folder = Path(args.folder)
-    board = calibrate.parse_board(args.board) if args.board else calibrate.read_board_json(folder / "board.json")
-    rig = calibrate.calibrate(folder, board, backend=args.backend, log=_log)
-    calibrate.write_rig(args.out, rig)
+    rig = calibrate.calibrate_folder(args.folder, args.out, backend=args.backend, board=args.board, log=_log)
     used = sum(v["used"] for v in rig["views"])
     _log(f"wrote {args.out}: {used} of {len(rig['views'])} views, RMS {rig['rms_px']:.3f} px, "
          f"epipolar RMS {rig['epipolar_rms_px']:.3f} px ({rig['backend']})")
@@ -121,12 +118,9 @@ def cmd_fit_model(args) -> None:
 
 
 def cmd_deck(args) -> None:
-    from .fem.modal_basis import write_calculix_deck
-    from .io.mesh import read_face_surface
+    from .fem.modal_basis import deck_file
 
-    config = args.settings
-    vertices, faces = read_face_surface(args.mesh, need_border=config["modes"]["boundary"] != "free")
-    info = write_calculix_deck(args.out, vertices, faces, config, args.n_modes)
+    info = deck_file(args.mesh, args.out, args.settings)
     _log(f"wrote {args.out}: {info['n_nodes']} nodes, {info['n_elements']} {info['element']} elements "
          f"({info['element_reason']})")
 

@@ -596,6 +596,15 @@ def calculix_modal_basis(vertices, faces, thickness, n_modes, boundary, material
                   })
 
 
+def deck_file(mesh_path, out, config: dict) -> dict:
+    """`facemodes deck` and the workflow's calculix_deck rule: the configured shell model of the FE surface at
+    `mesh_path` as a CalculiX deck at `out` (write_calculix_deck, modes.n_modes modes asked)."""
+    from ..io.mesh import read_face_surface
+
+    vertices, faces = read_face_surface(mesh_path, need_border=config["modes"]["boundary"] != "free")
+    return write_calculix_deck(out, vertices, faces, config)
+
+
 def write_calculix_deck(path, vertices, faces, config: dict, n_modes: int | None = None) -> dict:
     """The configured shell model as a CalculiX deck, so a user can rerun it in ccx or CGX: with S6 where ccx
     expands it without folding, else (modes.calculix_element auto) ccx's unexpanded US3, the deck's header saying

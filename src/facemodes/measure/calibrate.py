@@ -427,6 +427,17 @@ def cameramodel_path(rig_path, side: str) -> Path:
     return rig_path.with_name(f"{rig_path.stem}.{side}.cameramodel")
 
 
+def calibrate_folder(folder, out, backend: str = "opencv", board: str | None = None, log=None) -> dict:
+    """`facemodes calibrate` and the workflow's calibrate rule: the rig calibrated from the board views in `folder`
+    (left/ and right/ images paired by name; the board from `board`, a spec such as chessboard:9x6:25, or from
+    the folder's board.json), written to `out` (write_rig). Returns the rig."""
+    folder = Path(folder)
+    rig = calibrate(folder, parse_board(board) if board else read_board_json(folder / "board.json"),
+                    backend=backend, log=log)
+    write_rig(out, rig)
+    return rig
+
+
 def write_rig(path, rig: dict) -> None:
     """Write the rig file, and first, when mrcal made the rig, mrcal's two .cameramodel files beside it (their
     names go in `mrcal.cameramodels`); every file atomically, so that a rig file never names a missing model."""
