@@ -173,6 +173,13 @@ def test_fitting_the_model_adds_a_fit_per_actor_before_its_modes(workflow_copy):
     assert not {"repair", "transfer", "track", "reconstruct"} & set(jobs)  # the takes are already measured
 
 
+def test_an_actor_who_gave_one_expression_gets_statistics_but_no_recognition(workflow_copy):
+    one = workflow_copy / "one.yaml"
+    one.write_text("phantom: {expressions: [smile]}\n")
+    jobs = planned_jobs(workflow_copy, "--configfile", str(one))
+    assert jobs["statistics"] == 2 and jobs["synthesis"] == 2 and "recognition" not in jobs
+
+
 def test_softening_the_model_makes_each_actors_modes_read_its_takes(workflow_copy):
     soft = workflow_copy / "soft.yaml"
     soft.write_text("modes: {softening: 0.98}\n")

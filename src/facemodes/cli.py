@@ -195,20 +195,10 @@ STATISTICS_FILES = ("coordinates.h5", "statistics.h5", "statistics.csv", "semant
 
 def cmd_recognize(args) -> None:
     from .coding import projection as coding
-    from .io.coordinates import read_coordinates
-    from .io.csv import write_table
 
-    p, takes = read_coordinates(args.coordinates)
-    names = [t.split("/")[0] for t in takes]
-    if len(set(names)) < 2:
-        raise ValueError(f"{args.coordinates}: recognition tells expressions apart, and its takes are all of "
-                         f"{names[0]!r}")
-    accuracy, confusion, order = coding.leave_one_take_out(p.coordinates, names)
-    if args.out:
-        write_table(args.out, ["true", *order], [[t, *row] for t, row in zip(order, confusion.tolist())],
-                    comment=f"leave-one-take-out accuracy {accuracy:.4f}")
+    accuracy, confusion, order, n_takes = coding.recognition_file(args.coordinates, args.out)
     width = max(len(n) for n in order)
-    _log(f"leave-one-take-out accuracy {100 * accuracy:.1f} % over {len(takes)} takes; true \\ predicted: "
+    _log(f"leave-one-take-out accuracy {100 * accuracy:.1f} % over {n_takes} takes; true \\ predicted: "
          + " ".join(order))
     for name, row in zip(order, confusion.tolist()):
         _log(f"  {name:<{width}} " + " ".join(f"{v:>{len(o)}}" for v, o in zip(row, order)))

@@ -143,6 +143,9 @@ for r in TAKES:
     if r["actor"] not in NEUTRALS:
         raise ValueError(f"{DATASET}: actor {r['actor']} has takes but no neutral")
 CALIBRATION = os.path.join(DATASET, "calibration")
+RECOGNISED = [
+    a for a in ACTORS if len({r["expression"] for r in TAKES if r["actor"] == a}) >= 2
+]
 
 
 wildcard_constraints:
@@ -244,11 +247,12 @@ def all_outputs():
                 "results/{actor}/statistics.csv",
                 "results/{actor}/figures/coordinates.png",
                 "results/{actor}/figures/truncation.png",
-                "results/{actor}/figures/confusion.png",
                 "results/{actor}/figures/avatar.png",
             ],
             actor=ACTORS,
         )
+        # Recognition tells an actor's expressions apart: none for an actor who gave one.
+        + expand("results/{actor}/figures/confusion.png", actor=RECOGNISED)
         + (
             expand("results/{actor}/accuracy.{ext}", actor=ACTORS, ext=["csv", "html"])
             if IS_PHANTOM

@@ -112,6 +112,26 @@ def statistics_files(modes_path, displacements_paths, config: dict, statistics, 
     return summary
 
 
+def recognition_file(coordinates_path, table=None):
+    """`facemodes recognize` and the workflow's recognition rule: leave-one-take-out recognition of the
+    expressions in a coordinates file (leave_one_take_out), and with `table` its confusion matrix as CSV (true
+    expression per row, predicted per column). Refused when the takes hold one expression only: there is nothing
+    to tell apart. Returns (accuracy, confusion, expression order, take count)."""
+    from ..io.coordinates import read_coordinates
+    from ..io.csv import write_table
+
+    p, takes = read_coordinates(coordinates_path)
+    names = [t.split("/")[0] for t in takes]
+    if len(set(names)) < 2:
+        raise ValueError(f"{coordinates_path}: recognition tells expressions apart, and its takes are all of "
+                         f"{names[0]!r}")
+    accuracy, confusion, order = leave_one_take_out(p.coordinates, names)
+    if table:
+        write_table(table, ["true", *order], [[t, *row] for t, row in zip(order, confusion.tolist())],
+                    comment=f"leave-one-take-out accuracy {accuracy:.4f}")
+    return accuracy, confusion, order, len(takes)
+
+
 def summary_lines(ks, n_expressions, natural, semantic, held_out) -> list[str]:
     """What `statistics` logs of actor_summary's errors: each basis' median at the actor's number of expressions
     (the semantic basis' means) and at the largest count."""
