@@ -471,6 +471,25 @@ def test_statistics_and_recognition_on_the_command_line(tmp_path, capsys, small)
     assert [x.name for x in (tmp_path / "mine").iterdir()] == ["notes.txt"]
 
 
+def test_project_through_the_command_line_and_the_workflows_script_writes_the_same_file(tmp_path, small):
+    """Both doors onto project_file: `facemodes project` and scripts/project.py write the same coordinates file,
+    provenance included."""
+    import h5py
+    from doors import run_script
+
+    from facemodes import config as cfg
+
+    d = small[0]
+    assert main(["project", str(d / "modes.h5"), str(d / "d.h5"), "--tikhonov", "0.01", "--out",
+                 str(tmp_path / "cli.h5")]) == 0
+    settings = {"coding": {"tikhonov": 0.01}}
+    run_script("project", config=settings, log=tmp_path / "p.log", params={"coding": cfg.validate(settings)["coding"]},
+               input={"modes": d / "modes.h5", "displacement": d / "d.h5"}, output={"coordinates": tmp_path / "s.h5"})
+    with h5py.File(tmp_path / "cli.h5") as a, h5py.File(tmp_path / "s.h5") as b:
+        assert {k: str(v) for k, v in a.attrs.items()} == {k: str(v) for k, v in b.attrs.items()}
+        assert list(a) == list(b) and all(np.array_equal(a[n][()], b[n][()]) for n in a)
+
+
 def test_statistics_through_the_command_line_and_the_workflows_script_write_the_same_files(tmp_path, small):
     """Both doors onto statistics_files: `facemodes statistics` and scripts/statistics.py (given the coordinates the
     command wrote, as the workflow gives it its gathered projections) write the same statistics, table and

@@ -140,36 +140,11 @@ def cmd_plot_modes(args) -> None:
             report.plot_frequencies(basis, tmps[args.frequencies])
 
 
-def _coordinates_kind(path: Path) -> str:
-    """What `project --out` writes, by its extension: the coordinates file (HDF5) or the per-take table (CSV)."""
-    suffix = Path(path).suffix.lower()
-    if suffix in (".h5", ".hdf5", ".hdf"):
-        return "hdf5"
-    if suffix == ".csv":
-        return "csv"
-    raise ValueError(f"--out {path}: write coordinates as .h5 (HDF5, every field) or .csv (one row per take), "
-                     f"not {suffix or 'a name without an extension'}")
-
-
 def cmd_project(args) -> None:
-    from .io.coordinates import write_coordinates, write_coordinates_csv
     from .coding import projection as coding
-    from . import config as cfg
 
-    config = args.settings  # the options given on the command line over the config file: what runs is recorded
-    out_kind = _coordinates_kind(args.out)  # refused before any work
-    p, d, basis = coding.project_files(args.modes, args.displacements, **cfg.arguments(config, "project"))
-    takes = d.takes
-    if out_kind == "csv":
-        write_coordinates_csv(args.out, p, takes)
-    else:
-        from .io.provenance import provenance
-
-        write_coordinates(args.out, p, takes, basis.frequency_hz,
-                          provenance(config, modes_mesh_sha256=basis.provenance["mesh_sha256"],
-                                     modes_file=str(args.modes),
-                                     displacements_file=", ".join(str(d) for d in args.displacements)))
-    for take, r, v, c in zip(takes, p.residual, p.valid_fraction, p.condition):
+    p, d, _ = coding.project_file(args.modes, args.displacements, args.out, args.settings)
+    for take, r, v, c in zip(d.takes, p.residual, p.valid_fraction, p.condition):
         _log(f"{take}: residual {100 * r:.1f} %, valid {100 * v:.0f} %, condition {c:.3g}")
 
 

@@ -63,6 +63,39 @@ def project_files(modes_path, displacements_paths, tikhonov=0.0, method="least-s
     return p, d, basis
 
 
+def coordinates_kind(path) -> str:
+    """What a coordinates output is, by its extension: the coordinates file (HDF5) or the per-take table (CSV)."""
+    from pathlib import Path
+
+    suffix = Path(path).suffix.lower()
+    if suffix in (".h5", ".hdf5", ".hdf"):
+        return "hdf5"
+    if suffix == ".csv":
+        return "csv"
+    raise ValueError(f"{path}: write coordinates as .h5 (HDF5, every field) or .csv (one row per take), "
+                     f"not {suffix or 'a name without an extension'}")
+
+
+def project_file(modes_path, displacements_paths, out, config: dict):
+    """`facemodes project` and the workflow's project rule: project_files with the configuration's coding
+    settings, written to `out`: the coordinates file with the run's provenance (.h5) or the per-take table
+    (.csv), the kind checked before any work. Returns project_files' result."""
+    from .. import config as cfg
+    from ..io.coordinates import write_coordinates, write_coordinates_csv
+    from ..io.provenance import provenance
+
+    kind = coordinates_kind(out)
+    p, d, basis = project_files(modes_path, displacements_paths, **cfg.arguments(config, "project"))
+    if kind == "csv":
+        write_coordinates_csv(out, p, d.takes)
+    else:
+        write_coordinates(out, p, d.takes, basis.frequency_hz,
+                          provenance(config, modes_mesh_sha256=basis.provenance["mesh_sha256"],
+                                     modes_file=str(modes_path),
+                                     displacements_file=", ".join(str(x) for x in displacements_paths)))
+    return p, d, basis
+
+
 def actor_summary(shapes, M, coordinates, takes, displacement, valid):
     """`facemodes statistics` and the workflow's statistics rule: an actor's expression statistics from its takes'
     coordinates (takes "EXPRESSION/TAKE"), its semantic basis from their displacement fields (semantic_modes), and
