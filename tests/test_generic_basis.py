@@ -128,6 +128,8 @@ def test_the_basis_trial_keeps_a_learned_basis_only_where_it_beats_the_generic_o
     assert trial["reference"] == trial["candidates"]["generic"]
     if shared:
         assert trial["chosen"] != "generic" and held[10] < 0.8 * ref[10], trial
+        # Chosen on enough of the six held-out expressions at every k to pass the sign test (5 of 6).
+        assert trial["wins_needed"] == 5 and min(trial["wins"][trial["chosen"]].values()) >= 5, trial["wins"]
         assert "expected at" in trial["regime"]
     else:
         # Unrelated bumps: what the takes teach does not code a new bump, and the fallback is the generic basis.
@@ -137,6 +139,16 @@ def test_the_basis_trial_keeps_a_learned_basis_only_where_it_beats_the_generic_o
     assert cfg["modes"]["basis"] == trial["basis"]
     assert cfg["modes"]["learned_directions"] == trial["learned_directions"]
     assert cfg["modes"]["softening"] == (trial["softening"] or 0.0)
+
+
+def test_the_trials_sign_test_asks_the_fewest_wins_a_coin_reaches_at_most_a_quarter_of_the_time():
+    from math import comb
+
+    at_least = lambda m, n: sum(comb(n, i) for i in range(m, n + 1)) / 2**n
+    for n in range(3, 62):
+        m = model_fit.wins_needed(n)
+        assert at_least(m, n) <= model_fit.CHANCE < at_least(m - 1, n), n
+    assert [model_fit.wins_needed(n) for n in (3, 4, 7, 8)] == [3, 4, 5, 6]  # more than half: 2, 3, 4, 5
 
 
 def test_one_or_two_expressions_get_the_generic_basis():
