@@ -15,6 +15,7 @@ import meshio
 import numpy as np
 import pytest
 
+from facemodes.io.rig import RIG_FORMAT, RIG_VERSION, rig_sha256, write_rig
 from facemodes.capture import face, phantom
 from facemodes.report import accuracy
 from facemodes.coding import projection as coding
@@ -238,7 +239,7 @@ def test_a_board_file_with_an_unknown_dictionary_is_named(tmp_path, capsys):
 
 def rig_dict(size=(320, 256), seed=0):
     r = phantom.make_rig(seed, size)
-    return {"format": calibrate.RIG_FORMAT, "format_version": calibrate.RIG_VERSION, "image_size": list(size),
+    return {"format": RIG_FORMAT, "format_version": RIG_VERSION, "image_size": list(size),
             "left": {"K": r.left.K.tolist(), "dist": np.asarray(r.left.dist).tolist()},
             "right": {"K": r.right.K.tolist(), "dist": np.asarray(r.right.dist).tolist()},
             "R": np.asarray(r.right.R).tolist(), "T": np.asarray(r.right.T).tolist()}
@@ -263,7 +264,7 @@ def test_rigs_no_camera_pair_can_be_are_refused(tmp_path, capsys, change, says):
 
 @pytest.mark.parametrize("level", [0, 128, 255])
 def test_black_or_constant_images_are_named(tmp_path, capsys, level):
-    calibrate.write_rig(tmp_path / "rig.json", rig_dict())
+    write_rig(tmp_path / "rig.json", rig_dict())
     cv2.imwrite(str(tmp_path / "flat.png"), np.full((256, 320), level, np.uint8))
     refused(capsys, "reconstruct", tmp_path / "rig.json", tmp_path / "flat.png", tmp_path / "flat.png",
             "--out", tmp_path / "neutral", "--no-colmap", says=["flat.png", "black or constant image"],
@@ -287,7 +288,7 @@ def test_garbage_images_that_are_not_flat_are_named_with_a_cause(tmp_path, capsy
     """Images with grey levels enough to pass the flat-image check but nothing SGBM and the subsets can match:
     refused naming both images and the cause the coverage shows (before: numpy's "cannot reshape array of
     size 0" from a matcher given no subsets), nothing written, even with no coverage floor."""
-    calibrate.write_rig(tmp_path / "rig.json", rig_dict())
+    write_rig(tmp_path / "rig.json", rig_dict())
     cv2.imwrite(str(tmp_path / "l.png"), _garbage(left))
     cv2.imwrite(str(tmp_path / "r.png"), _garbage(right) if right != left else _garbage(left))
     (tmp_path / "floor0.yaml").write_text("measure: {min_coverage: 0.0}\n")
@@ -552,10 +553,10 @@ def test_track_refuses_another_rig_and_a_mixed_neutral_folder(tmp_path, capsys, 
     from facemodes.measure import reconstruct
 
     as_lists = lambda x: {k: as_lists(y) for k, y in x.items()} if isinstance(x, dict) else np.asarray(x).tolist()
-    rig = dict(as_lists(measured.rig), format=calibrate.RIG_FORMAT, format_version=calibrate.RIG_VERSION)
-    calibrate.write_rig(tmp_path / "rig.json", rig)
-    calibrate.write_rig(tmp_path / "other.json", rig_dict((640, 512), seed=5))
-    attrs = {"rig_sha256": calibrate.rig_sha256(rig)}
+    rig = dict(as_lists(measured.rig), format=RIG_FORMAT, format_version=RIG_VERSION)
+    write_rig(tmp_path / "rig.json", rig)
+    write_rig(tmp_path / "other.json", rig_dict((640, 512), seed=5))
+    attrs = {"rig_sha256": rig_sha256(rig)}
     reconstruct.write_neutral(tmp_path / "neutral", measured.rec, measured.neutral_left, attrs)
     take = tmp_path / "take"
     take.mkdir()
@@ -581,8 +582,8 @@ def test_track_refuses_a_take_where_no_point_is_found(tmp_path, capsys, measured
 
     rig = accuracy.truth_rig(measured.root / "truth.h5")
     as_lists = lambda x: {k: as_lists(y) for k, y in x.items()} if isinstance(x, dict) else np.asarray(x).tolist()
-    rig = dict(as_lists(rig), format=calibrate.RIG_FORMAT, format_version=calibrate.RIG_VERSION)
-    calibrate.write_rig(tmp_path / "rig.json", rig)
+    rig = dict(as_lists(rig), format=RIG_FORMAT, format_version=RIG_VERSION)
+    write_rig(tmp_path / "rig.json", rig)
     reconstruct.write_neutral(tmp_path / "neutral", measured.rec, measured.neutral_left)
     take = tmp_path / "take"
     take.mkdir()
@@ -747,7 +748,7 @@ def test_a_takes_images_are_found_whatever_their_suffix_and_exactly_once(tmp_pat
     cv2.imwrite(str(take / "right.jpg"), image)
     assert [p.name for p in reconstruct.view_images(take)] == ["left.tif", "right.jpg"]
     cv2.imwrite(str(take / "left.png"), image)  # a stale image beside the new one: which is the take?
-    calibrate.write_rig(tmp_path / "rig.json", rig_dict())
+    write_rig(tmp_path / "rig.json", rig_dict())
     refused(capsys, "track", tmp_path / "rig.json", tmp_path, take, "--out", tmp_path / "t.h5",
             says=["take1", "more than one left image (left.png, left.tif)"], out=tmp_path / "t.h5")
 

@@ -10,6 +10,7 @@ import h5py
 import numpy as np
 import pytest
 
+from facemodes.io.rig import RigFileError, read_rig
 from facemodes.capture import phantom
 from facemodes.report import accuracy
 from facemodes.measure import calibrate, mrcal_backend, reconstruct
@@ -79,7 +80,7 @@ def test_the_epipolar_error_is_the_row_error_in_the_measurements_own_rectified_p
 
 def test_phantom_rig_is_recovered(session, tmp_path):
     assert main(["calibrate", str(session / "calibration"), "--out", str(tmp_path / "rig.json")]) == 0
-    rig = calibrate.read_rig(tmp_path / "rig.json")
+    rig = read_rig(tmp_path / "rig.json")
     assert rig["backend"].startswith("opencv")
     assert rig["rms_px"] <= 0.05
     assert all(v["used"] for v in rig["views"]) and len(rig["views"]) == 18
@@ -95,7 +96,7 @@ def test_phantom_rig_is_recovered_by_mrcal(session, tmp_path, capsys):
     assert "mrcal: 0 of 1728 corners rejected" in capsys.readouterr().err
     # The models beside the rig file, nothing else (no temporary files left behind).
     assert sorted(p.name for p in tmp_path.iterdir()) == ["rig.json", "rig.left.cameramodel", "rig.right.cameramodel"]
-    rig = calibrate.read_rig(out)
+    rig = read_rig(out)
     assert rig["backend"].startswith("mrcal ") and rig["backend"].endswith("LENSMODEL_OPENCV8")
     assert rig["rms_px"] <= 0.05
     assert all(v["used"] and v["n_outliers_left"] == v["n_outliers_right"] == 0 for v in rig["views"])
@@ -205,11 +206,11 @@ def test_bad_input_is_named(session, tmp_path, capsys):
     rig_file = tmp_path / "broken.json"
     rig_file.write_text(json.dumps({"format": "facemodes-rig", "format_version": 1, "image_size": [640, 512],
                                     "left": {"K": np.eye(3).tolist(), "dist": [0.1, 0.2, 0.0]}}))
-    with pytest.raises(calibrate.CalibrationError, match=r"broken.json: left.dist is \[0.1, 0.2, 0.0\]; expected"):
-        calibrate.read_rig(rig_file)
+    with pytest.raises(RigFileError, match=r"broken.json: left.dist is \[0.1, 0.2, 0.0\]; expected"):
+        read_rig(rig_file)
     rig_file.write_text("{")
-    with pytest.raises(calibrate.CalibrationError, match="broken.json: not a readable rig file"):
-        calibrate.read_rig(rig_file)
+    with pytest.raises(RigFileError, match="broken.json: not a readable rig file"):
+        read_rig(rig_file)
 
 
 def test_without_mrcal_the_mrcal_backend_is_refused_and_auto_falls_back(session, tmp_path, monkeypatch, capsys):
@@ -220,7 +221,7 @@ def test_without_mrcal_the_mrcal_backend_is_refused_and_auto_falls_back(session,
     assert "mrcal backend: mrcal-calibrate-cameras not found (a test)" in capsys.readouterr().err
     assert not out.exists()
     assert main(["calibrate", str(folder), "--out", str(out), "--backend", "auto"]) == 0
-    assert calibrate.read_rig(out)["backend"].startswith("opencv") and not any(tmp_path.glob("*.cameramodel"))
+    assert read_rig(out)["backend"].startswith("opencv") and not any(tmp_path.glob("*.cameramodel"))
 
 
 def test_a_failing_mrcal_is_named(phantom_detections, monkeypatch):

@@ -11,6 +11,7 @@ import numpy as np
 import scipy.ndimage as ndi
 import pytest
 
+from facemodes.io.rig import RIG_FORMAT, RIG_VERSION
 from facemodes.capture import face, ict_face, phantom
 from facemodes.measure import calibrate
 from facemodes.report import accuracy
@@ -416,8 +417,8 @@ def test_frames_write_each_image_as_a_multi_page_tiff_that_measurement_averages(
     with h5py.File(tmp_path / "s" / "truth.h5") as f:
         assert f.attrs["frames"] == 3
     # The CLI finds a take's burst in its folder and measures it.
-    rig = dict(accuracy.truth_rig(tmp_path / "s" / "truth.h5"), format=calibrate.RIG_FORMAT,
-               format_version=calibrate.RIG_VERSION)
+    rig = dict(accuracy.truth_rig(tmp_path / "s" / "truth.h5"), format=RIG_FORMAT,
+               format_version=RIG_VERSION)
     (tmp_path / "rig.json").write_text(json.dumps(rig, default=np.ndarray.tolist))
     neutral_left, neutral_right = reconstruct.view_images(actor / "neutral")
     assert main(["reconstruct", str(tmp_path / "rig.json"), str(neutral_left), str(neutral_right), "--out",

@@ -8,6 +8,7 @@ import h5py
 import numpy as np
 import pytest
 
+from facemodes.io.rig import RIG_FORMAT, RIG_VERSION, write_rig
 from facemodes.capture import face
 from facemodes.report import accuracy
 from facemodes.measure import reconstruct
@@ -136,10 +137,10 @@ def _rig_file(measured, path, size=None):
     from facemodes.measure import calibrate
 
     as_lists = lambda v: {k: as_lists(x) for k, x in v.items()} if isinstance(v, dict) else np.asarray(v).tolist()
-    rig = dict(as_lists(measured.rig), format=calibrate.RIG_FORMAT, format_version=calibrate.RIG_VERSION)
+    rig = dict(as_lists(measured.rig), format=RIG_FORMAT, format_version=RIG_VERSION)
     if size:
         rig["image_size"] = size
-    calibrate.write_rig(path, rig)
+    write_rig(path, rig)
     return path
 
 

@@ -6,6 +6,7 @@ import cv2
 import numpy as np
 import pytest
 
+from facemodes.io.rig import read_rig, write_rig
 from facemodes.capture import face, phantom
 from facemodes.report import accuracy
 from facemodes.measure import reconstruct
@@ -73,7 +74,7 @@ def _measure(measured, tmp_path, rig=None, left=None, right=None, **kw):
 
     path = _rig_file(measured, tmp_path / "rig.json")
     if rig is not None:
-        calibrate.write_rig(path, dict(calibrate.read_rig(path), **rig))
+        write_rig(path, dict(read_rig(path), **rig))
     cv2.imwrite(str(tmp_path / "l.png"), measured.neutral_left if left is None else left)
     cv2.imwrite(str(tmp_path / "r.png"), measured.neutral_right if right is None else right)
     return reconstruct.measure_neutral(path, tmp_path / "l.png", tmp_path / "r.png", tmp_path / "out", colmap=False,

@@ -40,6 +40,7 @@ def cmd_phantom(args) -> None:
 
 
 def cmd_calibrate(args) -> None:
+    from .io.rig import cameramodel_path
     from .measure import calibrate
 
     rig = calibrate.calibrate_folder(args.folder, args.out, backend=args.backend, board=args.board, log=_log)
@@ -51,8 +52,8 @@ def cmd_calibrate(args) -> None:
         u = m["projection_uncertainty"]
         _log(f"mrcal: {m['n_outliers']} of {m['n_corners']} corners rejected as outliers; projection uncertainty "
              f"at the image centre {u['left']['at_distance_px']:.3f} px (left), {u['right']['at_distance_px']:.3f} "
-             f"px (right) at the boards' distance; models {calibrate.cameramodel_path(args.out, 'left')}, "
-             f"{calibrate.cameramodel_path(args.out, 'right')}")
+             f"px (right) at the boards' distance; models {cameramodel_path(args.out, 'left')}, "
+             f"{cameramodel_path(args.out, 'right')}")
 
 
 def cmd_reconstruct(args) -> None:

@@ -185,7 +185,7 @@ def _json(path: Path) -> FileInfo:
         raise ValueError(f"{path}: not readable JSON ({exc})") from None
     fmt = data.get("format") if isinstance(data, dict) else None
     if fmt == "facemodes-rig":
-        from .measure.calibrate import read_rig
+        from .io.rig import read_rig
 
         rig = read_rig(path)
         views = rig.get("views", [])

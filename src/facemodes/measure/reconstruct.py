@@ -836,11 +836,11 @@ def measure_neutral(rig_path, left_path, right_path, out_dir, step: int = defaul
                     log=None) -> Reconstruction:
     """`facemodes reconstruct`: the rig file and the neutral's two images to DIR/neutral.{h5,ply}, DIR/left.png
     and, with `colmap`, a COLMAP workspace DIR/colmap (docs/colmap-workspace.md)."""
-    from .calibrate import CalibrationError, read_rig
+    from ..io.rig import RigFileError, read_rig
 
     try:
         rig = read_rig(rig_path)
-    except CalibrationError as exc:
+    except RigFileError as exc:
         raise MeasurementError(str(exc)) from exc
     if not 0 < near_mm < far_mm:
         raise MeasurementError(f"measure.near_mm {near_mm} and far_mm {far_mm}: the working volume needs "
@@ -870,7 +870,7 @@ def measure_neutral(rig_path, left_path, right_path, out_dir, step: int = defaul
             # Made inside the neutral's temporary folder: its messages name the folder it is renamed to.
             write_workspace(folder / "colmap", rig, left, right, rec,
                             log=lambda message: say(message.replace(str(folder), str(out_dir))))
-    from .calibrate import rig_sha256
+    from ..io.rig import rig_sha256
 
     write_neutral(out_dir, rec, left, {"left_image": str(left_path), "right_image": str(right_path),
                                        "rig_file": str(rig_path), "rig_sha256": rig_sha256(rig), "step_px": step, "subset_radius_px": radius,

@@ -159,7 +159,7 @@ def _check_same_rig(rig: dict, rig_path, neutral_dir) -> None:
     """A take is tracked with the rig its neutral was measured with (the neutral records the rig's checksum)."""
     import h5py
 
-    from .calibrate import rig_sha256
+    from ..io.rig import rig_sha256
 
     with h5py.File(Path(neutral_dir) / "neutral.h5", "r") as f:
         recorded = f.attrs.get("rig_sha256")
@@ -171,12 +171,12 @@ def _check_same_rig(rig: dict, rig_path, neutral_dir) -> None:
 def measure_take(rig_path, neutral_dir, left_path, right_path, out, radius: int = default("measure.subset_radius_px"),
                  zncc_min: float = default("measure.zncc_min"), attrs: dict | None = None, log=None) -> Track:
     """`facemodes track`: one take's images tracked from the measured neutral to the take file."""
-    from .calibrate import CalibrationError, read_rig
+    from ..io.rig import RigFileError, read_rig
     from .reconstruct import read_image_pair
 
     try:
         rig = read_rig(rig_path)
-    except CalibrationError as exc:
+    except RigFileError as exc:
         raise MeasurementError(str(exc)) from exc
     neutral, neutral_left = read_neutral(neutral_dir)
     _check_same_rig(rig, rig_path, neutral_dir)

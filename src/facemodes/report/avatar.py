@@ -419,7 +419,7 @@ def avatar_files(modes_path, semantic_path, displacements_path, rig_path, left_p
     from ..io.displacements import read_displacements
     from ..io.modes import read_modes
     from ..io.semantic import read_semantic
-    from ..measure import calibrate
+    from ..io.rig import read_rig
     from ..measure.reconstruct import read_image_pair
     from . import gltf, viewer
 
@@ -428,7 +428,7 @@ def avatar_files(modes_path, semantic_path, displacements_path, rig_path, left_p
     names, principal, semantic_shapes = read_semantic(semantic_path)
     d = read_displacements(displacements_path, n_vertices=len(basis.vertices),
                            mesh_sha256=basis.provenance["mesh_sha256"], against=f"{modes_path}'s mesh")
-    rig = calibrate.read_rig(rig_path)
+    rig = read_rig(rig_path)
     M = basis.mass_translational
     # The best coding the actor has: its semantic basis, whose first E vectors span its E mean expressions.
     body = semantic_avatar(names, principal, semantic_shapes, M, d.displacement, d.valid, d.takes)

@@ -1,0 +1,109 @@
+"""The rig file: a calibrated stereo rig as JSON (mm, px), with mrcal's camera models beside it when mrcal made it.
+Layout: docs/rig-file.md. Convention: a point X of the left camera's frame is R X + T in the right camera's frame;
+distortion is OpenCV's (4, 5 or 8 coefficients)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from .atomic import replacing
+
+RIG_FORMAT = "facemodes-rig"
+RIG_VERSION = 1
+
+
+class RigFileError(ValueError):
+    """A rig file that cannot be used; the message names the file and the key."""
+
+
+def cameramodel_path(rig_path, side: str) -> Path:
+    """Where mrcal's model of one camera goes beside the rig file: RIG.left.cameramodel, RIG.right.cameramodel
+    (RIG the rig file's name without its suffix, e.g. rig.json -> rig.left.cameramodel)."""
+    rig_path = Path(rig_path)
+    return rig_path.with_name(f"{rig_path.stem}.{side}.cameramodel")
+
+
+def write_rig(path, rig: dict) -> None:
+    """Write the rig file, and first, when mrcal made the rig, mrcal's two .cameramodel files beside it (their
+    names go in `mrcal.cameramodels`); every file atomically, so that a rig file never names a missing model."""
+    path = Path(path)
+    rig = dict(rig)
+    models = rig.pop("_cameramodels", None)
+    if models:
+        rig["mrcal"] = dict(rig.get("mrcal") or {}, cameramodels={})
+        for side, text in models.items():
+            model = cameramodel_path(path, side)
+            with replacing(model) as tmp:
+                tmp.write_text(text)
+            rig["mrcal"]["cameramodels"][side] = model.name
+    with replacing(path) as tmp:
+        tmp.write_text(json.dumps(rig, indent=2) + "\n")
+
+
+def read_rig(path) -> dict:
+    path = Path(path)
+    try:
+        rig = json.loads(path.read_text())
+    except (OSError, ValueError) as exc:
+        raise RigFileError(f"{path}: not a readable rig file ({exc})") from exc
+    if not isinstance(rig, dict) or rig.get("format") != RIG_FORMAT or rig.get("format_version") != RIG_VERSION:
+        raise RigFileError(f"{path}: not a facemodes rig file of version {RIG_VERSION}")
+    # What the reconstruction needs, checked here so that a broken rig file is named, not a cv2 error later.
+    dist = ((4,), (5,), (8,))  # OpenCV's distortion: k1 k2 p1 p2 [k3 [k4 k5 k6]]
+    for keys, shapes in ((("image_size",), ((2,),)), (("left", "K"), ((3, 3),)), (("left", "dist"), dist),
+                         (("right", "K"), ((3, 3),)), (("right", "dist"), dist), (("R",), ((3, 3),)),
+                         (("T",), ((3,),))):
+        name = ".".join(keys)
+        try:
+            value = rig
+            for key in keys:
+                value = value[key]
+            value = np.asarray(value, float)
+        except (KeyError, IndexError, TypeError, ValueError) as exc:
+            raise RigFileError(f"{path}: no usable {name} ({type(exc).__name__}: {exc})") from exc
+        if value.shape not in shapes or not np.isfinite(value).all():
+            raise RigFileError(f"{path}: {name} is {value.tolist()}; expected finite numbers of shape "
+                                   + " or ".join("x".join(map(str, s)) for s in shapes))
+    _check_rig_geometry(rig, path)
+    return rig
+
+
+def rig_sha256(rig: dict) -> str:
+    """A checksum of what a rig file calibrates (image size, cameras, their pose), however the JSON is laid out."""
+    import hashlib
+
+    h = hashlib.sha256()
+    for value in (rig["image_size"], rig["left"]["K"], rig["left"]["dist"], rig["right"]["K"], rig["right"]["dist"],
+                  rig["R"], rig["T"]):
+        h.update(np.ascontiguousarray(np.asarray(value, float), "<f8").tobytes())
+    return h.hexdigest()
+
+
+def _check_rig_geometry(rig: dict, path) -> None:
+    """What no calibrated rig can be: image sizes that are no sizes, camera matrices with no focal length or a
+    principal point off the image, a rotation that is none, a baseline of zero or in metres."""
+    w, h = (float(v) for v in rig["image_size"])
+    if not (w >= 16 and h >= 16 and w == int(w) and h == int(h)):
+        raise RigFileError(f"{path}: image_size is {rig['image_size']}; expected width and height in px")
+    for side in ("left", "right"):
+        K = np.asarray(rig[side]["K"], float)
+        if not (K[0, 0] > 0 and K[1, 1] > 0) or not np.allclose(K[2], [0, 0, 1]) or abs(K[1, 0]) > 1e-6 * K[1, 1]:
+            raise RigFileError(f"{path}: {side}.K is {K.tolist()}; expected a camera matrix [[fx, s, cx], "
+                                   f"[0, fy, cy], [0, 0, 1]] with focal lengths fx, fy > 0 px")
+        if not (-w < K[0, 2] < 2 * w and -h < K[1, 2] < 2 * h):
+            raise RigFileError(f"{path}: {side}.K's principal point ({K[0, 2]:g}, {K[1, 2]:g}) px is far off "
+                                   f"the {w:g}x{h:g} px image")
+    R = np.asarray(rig["R"], float)
+    if not (np.allclose(R @ R.T, np.eye(3), atol=1e-4) and np.linalg.det(R) > 0):
+        raise RigFileError(f"{path}: R is {R.tolist()}; expected a rotation matrix (orthonormal, det +1)")
+    baseline = float(np.linalg.norm(rig["T"]))
+    if baseline < 5.0:
+        hint = " (in metres? the rig file is in mm)" if baseline > 0 else ""
+        raise RigFileError(f"{path}: T is {list(rig['T'])}, a baseline of {baseline:g} mm; a stereo rig's "
+                               f"cameras are tens to hundreds of mm apart{hint}")
+    if baseline > 5000.0:
+        raise RigFileError(f"{path}: T is {list(rig['T'])}, a baseline of {baseline:g} mm; expected mm, tens "
+                               f"to hundreds of them")
