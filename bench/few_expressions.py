@@ -2,6 +2,7 @@
 
     python bench/few_expressions.py [--nodes 3000] [--takes 3] [--ks 10 20 50 100 200] [--search]
     python bench/few_expressions.py --learning-curve [--sizes 1 2 4 8 16 32 64] [--repeats 3] [--softenings 0.995]
+                                    [--both-sides]
 
 The eight-combination case (default): the ICT-FaceKit's (../shared/data) eight FACS-style combinations of its
 shapes (surface.facekit.COMBINATIONS: smile, sad, surprise, anger, disgust, pucker, cheek puff, stretch), --takes
@@ -107,7 +108,8 @@ def learning_curve(args, kit, base):
                 train = np.isin(labels, list(picked))
                 trial, errors, reference = code_with_choice(
                     kit.vertices, kit.faces, kit.displacement, kit.valid, expressions, train, labels == e, base,
-                    args.ks, args, unseen=lambda names, held: facekit.unseen_by(names, held))
+                    args.ks, args, unseen=lambda names, held: facekit.unseen_by(names, held,
+                                                                               both_sides=args.both_sides))
                 chosen.append(errors.mean(axis=0))
                 generic.append(reference.mean(axis=0))
                 kinds[trial.get("chosen", "generic (one expression: no trial)")] += 1
@@ -130,6 +132,8 @@ def main():
     p.add_argument("--softenings", type=float, nargs="*", default=list(model_fit.SOFTENINGS),
                    help="the trial's softenings of the shell (default fit-model's, model_fit.SOFTENINGS)")
     p.add_argument("--learning-curve", action="store_true")
+    p.add_argument("--both-sides", action="store_true", help="--learning-curve: the trial holds out the other side "
+                   "of each one-sided shape with it (as the new combination has no counterpart among the takes)")
     p.add_argument("--sizes", type=int, nargs="+", default=[1, 2, 4, 8, 16, 32, 64])
     p.add_argument("--repeats", type=int, default=3)
     args = p.parse_args()
