@@ -81,8 +81,10 @@ def eight(args, kit, base):
         rows.append((e, trial["chosen"], errors.mean(axis=0), reference.mean(axis=0)))
         print(f"{e:>10} held out: chosen {trial['chosen']!r} ({time.perf_counter() - started:.0f} s); error at k = "
               f"{' / '.join(map(str, args.ks))}: {fmt(errors.mean(axis=0))} % (generic basis "
-              f"{fmt(reference.mean(axis=0))} %); the trial's own estimate {fmt(trial['held_out'].values())} %",
-              flush=True)
+              f"{fmt(reference.mean(axis=0))} %); the trial's own estimate {fmt(trial['held_out'].values())} %"
+              + (f", at or below the generic basis on {'/'.join(map(str, trial['wins'][trial['chosen']].values()))}"
+                 f" of {trial['expressions']} (sign test: {trial['wins_needed']})"
+                 if trial.get("wins", {}).get(trial["chosen"]) else ""), flush=True)
     chosen = np.median([r[2] for r in rows], axis=0)
     generic = np.median([r[3] for r in rows], axis=0)
     print(f"median of the {len(rows)} held-out expressions at k = {' / '.join(map(str, args.ks))}: chosen "
