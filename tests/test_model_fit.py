@@ -256,6 +256,10 @@ def test_fit_model_through_the_command_line_and_the_workflows_script_writes_the_
                output={"model": tmp_path / "script.yaml", "figure": tmp_path / "fit.png"})
     fragments = [yaml.safe_load((tmp_path / name).read_text()) for name in ("flags.yaml", "keys.yaml", "script.yaml")]
     assert fragments[0] == fragments[1] == fragments[2]
+    # The fragment and its figure are one set: a figure that cannot be written leaves no fragment.
+    assert cli.main(["fit-model", mesh, takes, "--out", str(tmp_path / "lone.yaml"), "--config",
+                     str(tmp_path / "c.yaml"), "--figure", str(tmp_path / "d.h5" / "fit.png")]) == 2
+    assert "fit.png" in capsys.readouterr().err and not (tmp_path / "lone.yaml").exists()
     # k = 40 is above the 10 modes the model is for: left out, in both doors.
     assert "k=40" not in (tmp_path / "script.yaml").read_text() and "k=10" in (tmp_path / "script.yaml").read_text()
     assert (tmp_path / "fit.png").stat().st_size > 1000

@@ -652,6 +652,7 @@ def fit_model_file(mesh_path, displacements_paths, out, config: dict, ks, n_mode
     the modes built from it will have), written as a YAML fragment at `out`, and with `figure` the coding error
     against k of the fitted model, the configured one and the package 0.2 model beside the generic reference.
     The takes must hold at least two expressions (the fit leaves one out)."""
+    from ..io.atomic import replacing_all
     from ..io.displacements import read_displacements_files
     from ..io.mesh import read_face_surface
     from ..io.modes import mesh_sha256
@@ -667,7 +668,18 @@ def fit_model_file(mesh_path, displacements_paths, out, config: dict, ks, n_mode
     fit = fit_model(vertices, faces, d.displacement, d.valid, d.expressions, config, ks=ks, n_modes=max(ks),
                     boundaries=tuple(boundaries), max_evaluations=max_evaluations, map_exponents=map_exponents,
                     softenings=softenings, log=say)
-    write_fragment(out, fit, source=source or f"{mesh_path}, {files}")
+    # The fragment and its figure are one set: both appear, or neither (a figure that cannot be written leaves no
+    # fragment behind that says it was).
+    with replacing_all(*[p for p in (out, figure) if p]) as paths:
+        write_fragment(paths[0], fit, source=source or f"{mesh_path}, {files}")
+        if figure:
+            counts = sorted(set(ks) | {k for k in (5, 10, 20, 50, 100, 200) if k <= max(ks)})
+            curves = compare(vertices, faces, d.displacement, d.valid,
+                             {fitted_label(fit): fit.config, "default model": config,
+                              "package 0.2's model (1 mm, upper 3 mm)": apply_fragment(config, PACKAGE_0_2_MODEL)},
+                             counts, n_modes=max(ks), expressions=d.expressions)
+            plot_comparison(counts, curves, paths[1], note=fit.softening.get("regime"),
+                            **({"title": title} if title else {}))
     say(f"wrote {out}: thickness {fit.params['thickness_mm']:.4g} mm, soft ratio {fit.params['soft_ratio']:.4g}, "
         f"soft stiffness {fit.params['soft_stiffness']:.4g}, border {fit.params['boundary']}; "
         "held-out-expression median error " + ", ".join(f"k={k} {100 * e:.1f} %" for k, e in fit.cross_validated.items())
@@ -677,13 +689,6 @@ def fit_model_file(mesh_path, displacements_paths, out, config: dict, ks, n_mode
     if fit.softening.get("regime"):
         say(fit.softening["regime"])
     if figure:
-        counts = sorted(set(ks) | {k for k in (5, 10, 20, 50, 100, 200) if k <= max(ks)})
-        curves = compare(vertices, faces, d.displacement, d.valid,
-                         {fitted_label(fit): fit.config, "default model": config,
-                          "package 0.2's model (1 mm, upper 3 mm)": apply_fragment(config, PACKAGE_0_2_MODEL)},
-                         counts, n_modes=max(ks), expressions=d.expressions)
-        plot_comparison(counts, curves, figure, note=fit.softening.get("regime"),
-                        **({"title": title} if title else {}))
         say(f"wrote {figure}")
     return fit
 
