@@ -126,9 +126,16 @@ def statistics_files(modes_path, displacements_paths, config: dict, statistics, 
     from ..io.semantic import write_semantic
     from ..io.statistics import write_statistics
 
-    p, d, basis = project_files(modes_path, displacements_paths, **cfg.arguments(config, "project"))
-    takes = d.takes
-    if projected is not None:
+    if projected is None:
+        p, d, basis = project_files(modes_path, displacements_paths, **cfg.arguments(config, "project"))
+        takes = d.takes
+    else:
+        from ..io.displacements import read_displacements_files
+        from ..io.modes import read_modes
+
+        basis = read_modes(modes_path)
+        d = read_displacements_files(displacements_paths, n_vertices=len(basis.vertices),
+                                     mesh_sha256=basis.provenance["mesh_sha256"], against=f"{modes_path}'s mesh")
         p, takes = read_coordinates(projected)
         if sorted(takes) != sorted(d.takes):
             raise ValueError(f"{projected} and {', '.join(map(str, displacements_paths))} hold different takes")
