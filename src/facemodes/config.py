@@ -26,7 +26,7 @@ def schema() -> dict:
 
 @functools.cache
 def _schema() -> dict:
-    # Parsed once per process: every option's help text reads a default from it, and parsing took about 40 ms.
+    # Parsed once per process: every option's help text reads a default from it (bench/startup.py times --help).
     return yaml.safe_load(SCHEMA_PATH.read_text())
 
 
