@@ -371,11 +371,8 @@ def _config_option(s, what: str = "") -> None:
                    help=f"YAML configuration{what} (default: none, the schema's defaults)")
 
 
-def parser() -> argparse.ArgumentParser:
-    p = _Parser(prog="facemodes", description=__doc__)
-    p.add_argument("--version", action="version", version=f"facemodes {__version__}")
-    sub = p.add_subparsers(dest="command", required=True)
-
+def _capture_commands(sub) -> None:
+    """The subcommands of the embedded data: the procedural face, the phantom session."""
     s = _sub(sub, "face", help="write the embedded procedural face surface (PLY, mm)")
     s.add_argument("--out", required=True, type=Path, help="the mesh file to write (.ply, .obj, .stl, .vtu)")
     _setting(s, "--nodes", key="face.nodes", type=int, help="node count of the surface")
@@ -409,6 +406,9 @@ def parser() -> argparse.ArgumentParser:
              help="ict: the real face (ICT-FaceKit); procedural: the analytic face")
     s.set_defaults(run=cmd_phantom)
 
+
+def _measure_commands(sub) -> None:
+    """The subcommands of calibrate, reconstruct, track."""
     s = _sub(sub, "calibrate", help="calibrate the stereo rig from board images (rig file, JSON)")
     s.add_argument("folder", type=Path, help="DATASET/calibration, with left/ and right/ images paired by name")
     s.add_argument("--out", required=True, type=Path, help="the rig file to write (JSON, mm)")
@@ -437,6 +437,9 @@ def parser() -> argparse.ArgumentParser:
     _config_option(s, " (its measure section)")
     s.set_defaults(run=cmd_track)
 
+
+def _surface_commands(sub) -> None:
+    """The subcommands of repair and remesh, transfer."""
     s = _sub(sub, "repair", help="the FE surface from the measured neutral (pymeshlab; PLY and a report)")
     s.add_argument("neutral", type=Path, help="the measured neutral mesh (neutral.ply)")
     s.add_argument("--out", required=True, type=Path, help="the FE surface to write (PLY; its report beside it)")
@@ -454,6 +457,9 @@ def parser() -> argparse.ArgumentParser:
     _config_option(s, " (its repair section)")
     s.set_defaults(run=cmd_transfer)
 
+
+def _fem_commands(sub) -> None:
+    """The subcommands of the shell model: modes, fit-model, deck, plot-modes."""
     s = _sub(sub, "modes", help="the natural modal basis of a surface (HDF5)")
     s.add_argument("mesh", type=Path, help="triangle surface meshio reads (PLY, OBJ, STL, VTU...), mm")
     s.add_argument("--out", required=True, type=Path, help="the modes file to write (HDF5)")
@@ -517,6 +523,9 @@ def parser() -> argparse.ArgumentParser:
              aliases=("-n",), help="how many mode shapes to draw")
     s.set_defaults(run=cmd_plot_modes)
 
+
+def _coding_commands(sub) -> None:
+    """The subcommands of project, statistics, recognize."""
     s = _sub(sub, "project", help="coordinates of every take in a modal basis")
     s.add_argument("modes", type=Path, help="the modes file (facemodes modes)")
     s.add_argument("displacements", type=Path, nargs="+",
@@ -548,6 +557,9 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("--out", type=Path, default=None, help="the confusion table to write (CSV; default: none)")
     s.set_defaults(run=cmd_recognize)
 
+
+def _report_commands(sub) -> None:
+    """The subcommands of synthesis, the avatar, any file, animations."""
     s = _sub(sub, "synthesize", help="a take's expression surface rebuilt from its coordinates (PLY, mm)")
     s.add_argument("modes", type=Path, help="the modes file the coordinates were projected on")
     s.add_argument("coordinates", type=Path, help="the coordinates file (facemodes project)")
@@ -592,6 +604,19 @@ def parser() -> argparse.ArgumentParser:
              help="use the first N coordinates only")
     _setting(s, "--scale", schema={"type": "number", "default": 1.0}, type=float, help="exaggerate the displacement")
     s.set_defaults(run=cmd_animate)
+
+
+def parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="facemodes", description=__doc__)
+    p.add_argument("--version", action="version", version=f"facemodes {__version__}")
+    sub = p.add_subparsers(dest="command", required=True)
+
+    _capture_commands(sub)
+    _measure_commands(sub)
+    _surface_commands(sub)
+    _fem_commands(sub)
+    _coding_commands(sub)
+    _report_commands(sub)
     return p
 
 
