@@ -155,3 +155,41 @@ def test_every_dotted_facemodes_path_in_docs_and_code_names_something_that_exist
              for n, line in enumerate(p.read_text().splitlines(), 1) for m in pattern.finditer(line)
              if m.group(0).rsplit(".", 1)[-1] not in file_names and not resolves(m.group(0))]
     assert len(files) > 50 and stale == []
+
+
+# Each workflow script and the command of its stage go through one file-level function of the package (the rule's
+# script on the left, the function on the right); scripts without a command (gathering, accuracy, figures) are not
+# stages a user runs alone.
+DOORS = {"calibrate": "calibrate_folder", "reconstruct": "measure_neutral", "track": "measure_take",
+         "repair": "repair_file", "transfer": "transfer_file", "modes": "modes_file", "fit_model": "fit_model_file",
+         "calculix_deck": "deck_file", "project": "project_file", "statistics": "statistics_files",
+         "recognition": "recognition_file", "synthesis": "avatar_files", "phantom": "write_dataset"}
+
+
+def test_each_stage_has_one_door_that_the_command_line_and_its_workflow_script_both_call():
+    """The door of each stage is called by both cli.py and the rule's script, and neither reads an input or writes an
+    output file of the stage itself (io's read_ and write_ functions belong behind the door)."""
+    import ast
+
+    root = layout.PACKAGE.parents[1]
+
+    def calls(path):
+        names = set()
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.Call):
+                f = node.func
+                names.add(f.attr if isinstance(f, ast.Attribute) else getattr(f, "id", ""))
+        return names
+
+    cli = calls(layout.PACKAGE / "cli.py")
+    wrong = []
+    for script, door in DOORS.items():
+        called = calls(root / "scripts" / f"{script}.py")
+        if door not in called:
+            wrong.append(f"scripts/{script}.py does not call {door}")
+        if door not in cli:
+            wrong.append(f"cli.py does not call {door}")
+        # (The fitted model is configuration, which the command line takes as --config: read_fragment may stay.)
+        wrong += [f"scripts/{script}.py calls {name} itself" for name in sorted(called)
+                  if name.startswith(("read_", "write_")) and name not in (door, "read_fragment")]
+    assert wrong == []
