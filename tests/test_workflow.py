@@ -406,7 +406,7 @@ def test_the_avatar_command_makes_the_workflows_avatar(workflow_copy, tmp_path):
                      str(neutral / "right.png"), "--out", str(out)]) == 0
     assert (out / "avatar.glb").read_bytes() == (actor / "avatar.glb").read_bytes()
     assert "facemodes avatar" in (out / "avatar.html").read_text()
-    made = sorted(p.name for p in (actor / "avatar").iterdir())
+    made = sorted(p.name for p in (actor / "avatar").iterdir() if not p.name.startswith(".snakemake"))
     assert [name for name in made if not (out / name).is_file()] == []
     for name in made:
         if name.endswith(".ply"):  # its header holds a time stamp
