@@ -19,11 +19,6 @@ class ConfigError(ValueError):
     """A configuration the schema refuses; the message names the file and the key."""
 
 
-def schema() -> dict:
-    """The configuration's JSON schema (a copy: the parsed one is shared)."""
-    return copy.deepcopy(_schema())
-
-
 @functools.cache
 def _schema() -> dict:
     # Parsed once per process: every option's help text reads a default from it (bench/startup.py times --help).

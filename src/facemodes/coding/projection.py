@@ -53,14 +53,21 @@ def project_files(modes_path, displacements_paths, tikhonov=0.0, method="least-s
     """`facemodes project` and the workflow's project rule: a modes file and a list of displacements files of its
     mesh (each checked against it: node count, and the FE surface's checksum where the file records it), their
     takes projected (project). Returns (the Projection, the Displacements read, the modal basis)."""
+    basis, d = read_basis_and_takes(modes_path, displacements_paths)
+    p = project(basis.shapes, basis.mass_translational, d.displacement, d.valid, tikhonov=tikhonov, method=method)
+    return p, d, basis
+
+
+def read_basis_and_takes(modes_path, displacements_paths):
+    """A modes file and displacements files of its mesh, each checked against it (node count, and the FE surface's
+    checksum where the file records it): (the modal basis, the Displacements)."""
     from ..io.displacements import read_displacements_files
     from ..io.modes import read_modes
 
     basis = read_modes(modes_path)
-    d = read_displacements_files(displacements_paths, n_vertices=len(basis.vertices),
-                                 mesh_sha256=basis.provenance["mesh_sha256"], against=f"{modes_path}'s mesh")
-    p = project(basis.shapes, basis.mass_translational, d.displacement, d.valid, tikhonov=tikhonov, method=method)
-    return p, d, basis
+    return basis, read_displacements_files(displacements_paths, n_vertices=len(basis.vertices),
+                                           mesh_sha256=basis.provenance["mesh_sha256"],
+                                           against=f"{modes_path}'s mesh")
 
 
 def coordinates_kind(path) -> str:
@@ -130,12 +137,7 @@ def statistics_files(modes_path, displacements_paths, config: dict, statistics, 
         p, d, basis = project_files(modes_path, displacements_paths, **cfg.arguments(config, "project"))
         takes = d.takes
     else:
-        from ..io.displacements import read_displacements_files
-        from ..io.modes import read_modes
-
-        basis = read_modes(modes_path)
-        d = read_displacements_files(displacements_paths, n_vertices=len(basis.vertices),
-                                     mesh_sha256=basis.provenance["mesh_sha256"], against=f"{modes_path}'s mesh")
+        basis, d = read_basis_and_takes(modes_path, displacements_paths)
         p, takes = read_coordinates(projected)
         if sorted(takes) != sorted(d.takes):
             raise ValueError(f"{projected} and {', '.join(map(str, displacements_paths))} hold different takes")

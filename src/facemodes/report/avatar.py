@@ -416,18 +416,14 @@ def avatar_files(modes_path, semantic_path, displacements_path, rig_path, left_p
     FE mesh is in that camera's frame): in `folder` each expression's PLY, textured OBJ, animation and front view
     with the texture; `glb` (glTF morph targets), `viewer_page` (HTML playing it), `figure` (the avatars) and
     `fields` (coded against measured fields)."""
-    from ..io.displacements import read_displacements
-    from ..io.modes import read_modes
-    from ..io.semantic import read_semantic
     from ..io.rig import read_rig
+    from ..io.semantic import read_semantic
     from ..measure.reconstruct import read_image_pair
     from . import gltf, viewer
 
     say = log or (lambda message: None)
-    basis = read_modes(modes_path)
+    basis, d = coding.read_basis_and_takes(modes_path, [displacements_path])
     names, principal, semantic_shapes = read_semantic(semantic_path)
-    d = read_displacements(displacements_path, n_vertices=len(basis.vertices),
-                           mesh_sha256=basis.provenance["mesh_sha256"], against=f"{modes_path}'s mesh")
     rig = read_rig(rig_path)
     M = basis.mass_translational
     # The best coding the actor has: its semantic basis, whose first E vectors span its E mean expressions.
