@@ -7,8 +7,9 @@ import h5py
 
 from facemodes.capture import camera_effects, phantom
 from facemodes.config import default
-from facemodes.measure import calibrate, reconstruct
+from facemodes.measure import calibrate
 from facemodes.report import accuracy
+from facemodes.io.images import read_grey, view_images
 
 
 def add_session_options(p) -> None:
@@ -56,8 +57,8 @@ def session(size, expressions, face_model="ict", seed=0, pixel_samples=phantom.P
         actor = tmp / "actors" / "actor1"
         images = {}
         for view, name in [("neutral", "neutral")] + [(f"{e}/take1", e) for e in expressions]:
-            images[f"{name}_left"], images[f"{name}_right"] = map(calibrate.read_grey,
-                                                                  reconstruct.view_images(actor / view))
+            images[f"{name}_left"], images[f"{name}_right"] = map(read_grey,
+                                                                  view_images(actor / view))
         rig = accuracy.truth_rig(tmp / "truth.h5")
         if boards:
             folder = tmp / "calibration"

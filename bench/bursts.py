@@ -3,7 +3,7 @@
     python bench/bursts.py [--size 2448x2048] [--frames 1 16 64] [--depth 8]
 
 Writes one burst of random frames per length into a temporary folder, then reads it with the measurement stage's
-reader (`facemodes.measure.calibrate.read_grey`) in a child process of its own, so that the peak memory (max RSS)
+reader (`facemodes.io.images.read_grey`) in a child process of its own, so that the peak memory (max RSS)
 printed is that read's: the interpreter, numpy and OpenCV included (the 1-frame line is that floor). The peak
 memory (max RSS) counts the file's pages that libtiff maps while it decodes; the anonymous peak (sampled every
 millisecond) is what the reader itself holds.
@@ -24,7 +24,7 @@ import numpy as np
 # drop) every millisecond while it reads, and prints the peak in kB.
 CHILD = """
 import sys, threading
-from facemodes.measure.calibrate import read_grey
+from facemodes.io.images import read_grey
 peak, done = [0], threading.Event()
 def sample():
     while not done.is_set():

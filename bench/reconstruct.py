@@ -6,7 +6,7 @@
 Prints, per subset radius: wall time, valid points on the inner skin and their distance to the true surface (RMS,
 median, mean: the mean shows a bias), with the second-order shape function unless --affine; and the coverage: the
 share of grid points on skin that both cameras see (accuracy.visible_skin) that came out valid, and how much of it the
-opening test (reconstruct.across_opening) masked. First, the baseline:
+opening test (validity.across_opening) masked. First, the baseline:
 OpenCV's SGBM disparity alone at the same grid points. --face ict (default): the real face (inner skin: more than
 --border-mm from its outline and the rims of its eye and mouth openings; the distance is to the true triangle
 mesh); procedural: the analytic face (inner skin: within 90 % of
@@ -29,6 +29,7 @@ from _session import add_session_options, session
 from facemodes.capture import face
 from facemodes.report import accuracy
 from facemodes.measure import reconstruct
+from facemodes.measure import validity
 
 
 def main():
@@ -76,12 +77,12 @@ def main():
               f"{np.median(np.abs(d)):.4f} mm, mean {d.mean():+.4f} mm; all {rec.valid.sum()} valid points RMS "
               f"{np.sqrt(np.mean(dist**2)):.4f} mm; {100 * rec.valid[visible].mean():.1f} % of the "
               f"{visible.sum()} grid points on skin both cameras see are valid")
-        across = rec.status == reconstruct.STATUS.index("across an opening")  # every other check passed
+        across = rec.status == validity.STATUS.index("across an opening")  # every other check passed
         print(f"    masked across an opening (a thin untextured band cuts the subset, or untextured regions wider than 5 px cover "
-              f"{100 * reconstruct.OPENING_AREA:.0f} % of it): {across[visible].sum()} grid points on skin both cameras see "
+              f"{100 * validity.OPENING_AREA:.0f} % of it): {across[visible].sum()} grid points on skin both cameras see "
               f"({100 * across[visible].mean():.1f} % of it), {across.sum()} in all")
-        poor = rec.status == reconstruct.STATUS.index("poor correlation for its neighbours")
-        print(f"    masked as far poorer than their neighbours (reconstruct.correlation_outliers): {poor[visible].sum()} "
+        poor = rec.status == validity.STATUS.index("poor correlation for its neighbours")
+        print(f"    masked as far poorer than their neighbours (validity.correlation_outliers): {poor[visible].sum()} "
               f"({100 * poor[visible].mean():.1f} %), {poor.sum()} in all")
         if args.face == "ict":
             angle = accuracy.view_angles(rig, face_R, face_t, shape, rec.pixels_left)

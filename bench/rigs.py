@@ -11,13 +11,13 @@ neutral's distance to the true surface (RMS over every valid point), and one tak
 neutral's matches' own standard uncertainty (px along the rows: correlation.Match.uncertainty, which noise and low
 contrast raise; the floor on what any validity test can reach), and the surface and displacement RMS over the
 valid points matched with a subset moved onto the skin (reconstruct.edge_centres) or truncated to it
-(reconstruct.skin_subsets, the default; --whole-subsets: not) at its edge and over the rest, and why the visible
-skin's lost points were lost (the first check each failed, reconstruct.STATUS), and the coverage and errors over
+(validity.skin_subsets, the default; --whole-subsets: not) at its edge and over the rest, and why the visible
+skin's lost points were lost (the first check each failed, validity.STATUS), and the coverage and errors over
 the skin both cameras see within 60 degrees of its normal (accuracy.view_angles; real face), with the share of the
 lost visible skin seen beyond that, and the rig's depth resolution at the face (Z^2 / (f B), mm per px of
 disparity) with the surface error after the rigid fit in px of disparity. At the end, over all seeds: the
 surface RMS of the points matched with such a subset and of the rest, by their distance to the nearest wide
-untextured region in the rectified left image (reconstruct.wide_untextured: the outline, eyes, brows), so that the
+untextured region in the rectified left image (validity.wide_untextured: the outline, eyes, brows), so that the
 two are compared where they lie.
 By default the face is the real one (ICT-FaceKit) and the rig is calibrated from the session's 15 ChArUco views,
 as a user's run calibrates it: the surface error is given in the calibrated frame and after the rigid motion that
@@ -41,6 +41,7 @@ from _session import session
 from facemodes.report import accuracy
 from facemodes.measure import reconstruct, stereo, track
 from facemodes.io.neutral import neutral_mesh
+from facemodes.measure import validity
 
 
 def measure(seed, size, step, radius, camera, shift=False, truncate=True, frames=1, face_model="ict", boards=15):
@@ -54,9 +55,9 @@ def measure(seed, size, step, radius, camera, shift=False, truncate=True, frames
     neutral_mesh(rec)
     seconds = time.perf_counter() - started
     visible = accuracy.visible_skin(rig, R, t, shape, rec.pixels_left)
-    # Why the visible skin's lost points were lost: the first check each failed (reconstruct.STATUS), or isolated
+    # Why the visible skin's lost points were lost: the first check each failed (validity.STATUS), or isolated
     # from the neutral's mesh.
-    lost = collections.Counter("isolated from the mesh" if measured[i] else reconstruct.STATUS[rec.status[i]]
+    lost = collections.Counter("isolated from the mesh" if measured[i] else validity.STATUS[rec.status[i]]
                                for i in np.flatnonzero(visible & ~rec.valid))
     dist, _ = accuracy.distance_to_surface(rec.points[rec.valid], R, t, shape)
     # A calibrated rig's frame is off the true one by the calibration's error: the shape's own error is measured
@@ -70,7 +71,7 @@ def measure(seed, size, step, radius, camera, shift=False, truncate=True, frames
     edge = moved[rec.valid]
     # Each valid point's distance (px) to the nearest wide untextured region, where its subset would be truncated.
     left_r = stereo.rectify(stereo.rectification(rig), nl, "left")
-    to_edge = ndi.distance_transform_edt(~reconstruct.wide_untextured(reconstruct.untextured_lines(left_r)))
+    to_edge = ndi.distance_transform_edt(~validity.wide_untextured(validity.untextured_lines(left_r)))
     px = np.rint(rec.pixels[rec.valid]).astype(int)
     edge_distance = to_edge[px[:, 1], px[:, 0]]
     result = track.track(rig, rec, nl, tl, tr, radius=radius)

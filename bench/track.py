@@ -7,7 +7,7 @@ Per expression (one take of actor 1; the rig calibrated from the session's board
 tracking time; the displacement error at the tracked points (RMS, median, max, how many above 0.3 mm); and the coverage: of the neutral's grid points on skin that both cameras
 see, the share tracked validly in the take, and (real face) the share of those whose skin both cameras still see in
 the take (a blink covers the eye, a jaw drop hides and stretches the lips: what the take itself lets one measure);
-the shares the opening test (reconstruct.across_opening) and the median test (reconstruct.displacement_outliers) masked; then where the errors are (by view angle, accuracy.view_angles; away from the borders).
+the shares the opening test (validity.across_opening) and the median test (validity.displacement_outliers) masked; then where the errors are (by view angle, accuracy.view_angles; away from the borders).
 --face procedural: the analytic face and its smooth fields (smile only by default). --calibrated, --camera and --frames as in
 bench/reconstruct.py.
 """
@@ -21,6 +21,7 @@ from _session import add_session_options, session
 from facemodes.capture import ict_face, phantom
 from facemodes.report import accuracy
 from facemodes.measure import reconstruct, track
+from facemodes.measure import validity
 
 
 def main():

@@ -21,12 +21,12 @@ from facemodes.report import accuracy
 from facemodes.coding import projection as coding
 from facemodes.fem import modal_basis as fem
 from facemodes.io import atomic
-from facemodes.measure import calibrate
 from facemodes.cli import main, parser
 from facemodes.io.displacements import Displacements, write_displacements
 from facemodes.io.mesh import structured_plate
 from facemodes.io.modes import write_modes
 from facemodes.io.neutral import MeasurementError, read_neutral
+from facemodes.io import images
 
 
 def run(capsys, *argv):
@@ -743,10 +743,10 @@ def test_a_takes_images_are_found_whatever_their_suffix_and_exactly_once(tmp_pat
     take.mkdir()
     image = np.random.default_rng(0).integers(0, 255, (64, 80), dtype=np.uint8)
     cv2.imwrite(str(take / "left.tif"), image)
-    with pytest.raises(MeasurementError, match="take1: no right image"):
-        reconstruct.view_images(take)
+    with pytest.raises(images.ImageFileError, match="take1: no right image"):
+        images.view_images(take)
     cv2.imwrite(str(take / "right.jpg"), image)
-    assert [p.name for p in reconstruct.view_images(take)] == ["left.tif", "right.jpg"]
+    assert [p.name for p in images.view_images(take)] == ["left.tif", "right.jpg"]
     cv2.imwrite(str(take / "left.png"), image)  # a stale image beside the new one: which is the take?
     write_rig(tmp_path / "rig.json", rig_dict())
     refused(capsys, "track", tmp_path / "rig.json", tmp_path, take, "--out", tmp_path / "t.h5",
@@ -755,14 +755,14 @@ def test_a_takes_images_are_found_whatever_their_suffix_and_exactly_once(tmp_pat
 
 def test_a_burst_whose_frames_do_not_match_is_named(tmp_path):
     cv2.imwritemulti(str(tmp_path / "left.tif"), [np.zeros((64, 80), np.uint8), np.zeros((64, 96), np.uint8)])
-    with pytest.raises(calibrate.CalibrationError, match=r"left.tif: frame 2 is 96x64 px uint8, frame 1 80x64"):
-        calibrate.read_grey(tmp_path / "left.tif")
+    with pytest.raises(images.ImageFileError, match=r"left.tif: frame 2 is 96x64 px uint8, frame 1 80x64"):
+        images.read_grey(tmp_path / "left.tif")
     # Read a few frames at a time: a frame that differs after the first few is named by its own number.
-    frames = [np.zeros((64, 80), np.uint8)] * (calibrate.BURST_CHUNK + 1) + [np.zeros((64, 80), np.uint16)]
+    frames = [np.zeros((64, 80), np.uint8)] * (images.BURST_CHUNK + 1) + [np.zeros((64, 80), np.uint16)]
     cv2.imwritemulti(str(tmp_path / "right.tif"), frames)
-    with pytest.raises(calibrate.CalibrationError,
-                       match=rf"right.tif: frame {calibrate.BURST_CHUNK + 2} is 80x64 px uint16, frame 1 80x64 px uint8"):
-        calibrate.read_grey(tmp_path / "right.tif")
+    with pytest.raises(images.ImageFileError,
+                       match=rf"right.tif: frame {images.BURST_CHUNK + 2} is 80x64 px uint16, frame 1 80x64 px uint8"):
+        images.read_grey(tmp_path / "right.tif")
 
 
 def test_a_dataset_take_with_two_left_images_is_refused_by_the_workflow(tmp_path):

@@ -105,7 +105,7 @@ def test_weights_keep_a_subset_to_the_surface_it_shows():
     radius = 8
     x = centres[:, :1] + np.tile(np.arange(-radius, radius + 1), 2 * radius + 1)  # each subset pixel's column
     # The moving part, kept 3 px from its edge (where the two textures' edge and what the motion uncovers lie, as
-    # reconstruct.SKIN_MARGIN_PX keeps a subset off the face's outline): 11 of the subset's 17 columns.
+    # validity.SKIN_MARGIN_PX keeps a subset off the face's outline): 11 of the subset's 17 columns.
     weights = (x < 81).astype(float)
     start = centres + np.rint(t)
     match = lambda w: correlation.icgn(f, g, centres, correlation.icgn(f, g, centres, start, radius=radius, weights=w),

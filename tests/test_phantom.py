@@ -16,6 +16,7 @@ from facemodes.capture import face, ict_face, phantom
 from facemodes.measure import calibrate
 from facemodes.report import accuracy
 from facemodes.measure import correlation
+from facemodes.io import images
 
 
 def digest(folder):
@@ -383,29 +384,29 @@ def test_a_burst_of_frames_differs_by_its_noise_alone_and_its_mean_has_less():
 def test_a_burst_is_read_as_the_mean_of_all_its_frames_8_and_16_bit(tmp_path):
     """read_grey decodes a burst a few frames at a time: every frame counts, the last partial group too."""
     rng = np.random.default_rng(0)
-    n = 2 * calibrate.BURST_CHUNK + 3
+    n = 2 * images.BURST_CHUNK + 3
     for dtype, top in ((np.uint8, 256), (np.uint16, 65536)):
         pages = [rng.integers(0, top, (48, 64)).astype(dtype) for _ in range(n)]
         cv2.imwritemulti(str(tmp_path / "burst.tif"), pages)
         mean = np.mean(pages, axis=0)
         if dtype == np.uint16:
             mean = 255 * (mean - mean.min()) / (mean.max() - mean.min())
-        grey = calibrate.read_grey(tmp_path / "burst.tif")
+        grey = images.read_grey(tmp_path / "burst.tif")
         assert grey.dtype == np.uint8 and grey.shape == (48, 64)
         assert np.abs(grey - mean).max() <= 0.5 + 1e-9, dtype
         # Without the last frame the mean differs: it was read.
         cv2.imwritemulti(str(tmp_path / "burst.tif"), pages[:-1])
-        assert not np.array_equal(calibrate.read_grey(tmp_path / "burst.tif"), grey)
+        assert not np.array_equal(images.read_grey(tmp_path / "burst.tif"), grey)
 
 
 def test_frames_write_each_image_as_a_multi_page_tiff_that_measurement_averages(tmp_path, capsys):
     from facemodes.cli import main
-    from facemodes.measure import calibrate, reconstruct
+    from facemodes.measure import calibrate
 
     assert main(["phantom", "--out", str(tmp_path / "s"), "--actors", "1", "--takes", "1", "--size", "320x256",
                  "--face", "procedural", "--frames", "3"]) == 0
     actor = tmp_path / "s" / "actors" / "actor1"
-    left, right = reconstruct.view_images(actor / "smile" / "take1")
+    left, right = images.view_images(actor / "smile" / "take1")
     assert (left.name, right.name) == ("left.tif", "right.tif") and not list((tmp_path / "s").rglob("*.png"))
     assert [p.name for p in calibrate.image_pairs(tmp_path / "s" / "calibration")[0][1:]] == ["01.tif", "01.tif"]
     ok, pages = cv2.imreadmulti(str(left), flags=cv2.IMREAD_UNCHANGED)
@@ -413,14 +414,14 @@ def test_frames_write_each_image_as_a_multi_page_tiff_that_measurement_averages(
     # The frames are one view: they differ by two frames' noise (1 grey level each, 8-bit rounded), no more.
     difference = np.std(pages[0].astype(float) - pages[1])
     assert 1.2 < difference < 1.8, difference
-    assert np.abs(calibrate.read_grey(left).astype(float) - np.mean(pages, axis=0)).max() <= 0.5
+    assert np.abs(images.read_grey(left).astype(float) - np.mean(pages, axis=0)).max() <= 0.5
     with h5py.File(tmp_path / "s" / "truth.h5") as f:
         assert f.attrs["frames"] == 3
     # The CLI finds a take's burst in its folder and measures it.
     rig = dict(accuracy.truth_rig(tmp_path / "s" / "truth.h5"), format=RIG_FORMAT,
                format_version=RIG_VERSION)
     (tmp_path / "rig.json").write_text(json.dumps(rig, default=np.ndarray.tolist))
-    neutral_left, neutral_right = reconstruct.view_images(actor / "neutral")
+    neutral_left, neutral_right = images.view_images(actor / "neutral")
     assert main(["reconstruct", str(tmp_path / "rig.json"), str(neutral_left), str(neutral_right), "--out",
                  str(tmp_path / "neutral"), "--no-colmap"]) == 0
     assert main(["track", str(tmp_path / "rig.json"), str(tmp_path / "neutral"), str(actor / "smile" / "take1"),

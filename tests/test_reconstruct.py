@@ -14,6 +14,8 @@ from facemodes.report import accuracy
 from facemodes.measure import reconstruct
 from facemodes.io.neutral import grid_mesh, read_neutral
 from facemodes.io.take import read_track
+from facemodes.io import images
+from facemodes.measure import validity
 
 
 def test_icgn_refines_the_sgbm_seed_on_skin(measured):
@@ -134,8 +136,6 @@ def test_the_neutral_and_take_files_round_trip(measured, tmp_path):
 
 
 def _rig_file(measured, path, size=None):
-    from facemodes.measure import calibrate
-
     as_lists = lambda v: {k: as_lists(x) for k, x in v.items()} if isinstance(v, dict) else np.asarray(v).tolist()
     rig = dict(as_lists(measured.rig), format=RIG_FORMAT, format_version=RIG_VERSION)
     if size:
@@ -161,7 +161,7 @@ def test_bad_measurement_input_names_the_file_and_writes_nothing(measured, tmp_p
          "calibrated at 1280x1024"),
     ]
     for args, message in cases:
-        with pytest.raises(reconstruct.MeasurementError, match=message):
+        with pytest.raises(images.ImageFileError, match=message):
             reconstruct.measure_neutral(*args, tmp_path / "out")
         assert main(["reconstruct", *args, "--out", str(tmp_path / "out")]) == 2
     assert not (tmp_path / "out").exists()  # nothing half-written
@@ -214,24 +214,24 @@ def _speckle(shape, seed=0):
 def test_a_subset_across_a_thin_untextured_slit_is_masked_and_plain_speckle_is_not():
     image = _speckle((200, 300))
     image[99:103, 40:260] = 20 + np.random.default_rng(1).standard_normal((4, 220))  # a 4 px dark slit, no texture
-    untextured = reconstruct.untextured_lines(image)
+    untextured = validity.untextured_lines(image)
     radius = 8
     on = np.column_stack([np.arange(60, 241, 8), np.full(23, 101)])
     off = np.column_stack([np.arange(60, 241, 8), np.full(23, 101 + radius + 6)])
-    assert reconstruct.across_opening(untextured, on, radius).all()
-    assert not reconstruct.across_opening(untextured, off, radius).any()
+    assert validity.across_opening(untextured, on, radius).all()
+    assert not validity.across_opening(untextured, off, radius).any()
     # On speckle alone (its flat dark and bright cores) almost nothing is masked.
-    plain = reconstruct.untextured_lines(_speckle((400, 400), seed=2))
+    plain = validity.untextured_lines(_speckle((400, 400), seed=2))
     ys, xs = np.mgrid[20:380:8, 20:380:8]
-    masked = reconstruct.across_opening(plain, np.column_stack([xs.ravel(), ys.ravel()]), radius)
+    masked = validity.across_opening(plain, np.column_stack([xs.ravel(), ys.ravel()]), radius)
     assert masked.mean() < 0.01, masked.mean()
     # A subset a third over a wide untextured region (the outline's background) is masked; at the default area
     # share, not one only a tenth over it.
     edge = _speckle((200, 300), seed=3)
     edge[:, 150:] = 20 + np.random.default_rng(4).standard_normal((200, 150))
-    u = reconstruct.untextured_lines(edge)
-    assert reconstruct.across_opening(u, np.array([[150 - radius + 5, 100]]), radius).all()  # 6 of 17 columns dark
-    assert not reconstruct.across_opening(u, np.array([[150 - radius, 100]]), radius).any()  # 1 of 17 columns
+    u = validity.untextured_lines(edge)
+    assert validity.across_opening(u, np.array([[150 - radius + 5, 100]]), radius).all()  # 6 of 17 columns dark
+    assert not validity.across_opening(u, np.array([[150 - radius, 100]]), radius).any()  # 1 of 17 columns
 
 
 def test_a_match_far_poorer_than_its_neighbours_is_an_outlier_and_a_noisier_camera_is_not():
@@ -240,12 +240,12 @@ def test_a_match_far_poorer_than_its_neighbours_is_an_outlier_and_a_noisier_came
     zncc[55] = 0.96
     valid = np.ones(120, bool)
     valid[3] = False
-    out = reconstruct.correlation_outliers(zncc, valid, grid_shape)
+    out = validity.correlation_outliers(zncc, valid, grid_shape)
     assert out[55] and out.sum() == 1
     # Every ZNCC lower (a noisier camera): nothing is an outlier.
     noisy = np.random.default_rng(0).uniform(0.93, 0.96, 120)
-    assert not reconstruct.correlation_outliers(noisy, valid, grid_shape).any()
-    assert not reconstruct.correlation_outliers(zncc, valid, grid_shape)[~valid].any()
+    assert not validity.correlation_outliers(noisy, valid, grid_shape).any()
+    assert not validity.correlation_outliers(zncc, valid, grid_shape)[~valid].any()
 
 
 def test_a_displacement_unlike_its_neighbours_fails_the_median_test_and_a_steep_smooth_field_does_not():
@@ -266,27 +266,27 @@ def test_a_displacement_unlike_its_neighbours_fails_the_median_test_and_a_steep_
     offsets = np.zeros((x.size, 3))
     offsets[spikes, rng.integers(0, 3, 15)] = rng.choice([-0.4, 0.4], 15)
     motion = field(0.5) + noise() + offsets
-    out = reconstruct.displacement_outliers(motion, valid, grid_shape)
+    out = validity.displacement_outliers(motion, valid, grid_shape)
     assert out[spikes].all()
     assert out.sum() - 15 < 0.01 * valid.sum(), out.sum()
     assert not out[~valid].any()
     steep = field(3.0) + noise()
-    assert not reconstruct.displacement_outliers(steep, valid, grid_shape).any()
-    assert reconstruct.displacement_outliers(steep + offsets, valid, grid_shape)[spikes].all()
+    assert not validity.displacement_outliers(steep, valid, grid_shape).any()
+    assert validity.displacement_outliers(steep + offsets, valid, grid_shape)[spikes].all()
     # A point with fewer than three valid neighbours in its 3 x 3 is judged by its 5 x 5 (the realistic camera's
     # worst take point, 3 mm off, had fewer); one with fewer there too is not judged.
     sparse = valid & (x.ravel() % 2 == 0) & (y.ravel() % 2 == 0)  # no valid point among any one's 8 nearest
     lone = rng.choice(np.flatnonzero(sparse), 15, replace=False)
     offsets = np.zeros((x.size, 3))
     offsets[lone, rng.integers(0, 3, 15)] = rng.choice([-0.4, 0.4], 15)
-    out = reconstruct.displacement_outliers(field(0.5) + noise() + offsets, sparse, grid_shape)
+    out = validity.displacement_outliers(field(0.5) + noise() + offsets, sparse, grid_shape)
     assert out[lone].all()
     assert out.sum() - 15 < 0.02 * sparse.sum(), out.sum()
     alone = np.zeros(x.size, bool)
     alone[[0, 1]] = True
     spiked = motion.copy()
     spiked[0] += 5.0
-    assert not reconstruct.displacement_outliers(spiked, alone, grid_shape).any()
+    assert not validity.displacement_outliers(spiked, alone, grid_shape).any()
 
 
 def test_the_real_face_at_the_workflows_size_with_its_calibrated_rig():
@@ -393,7 +393,7 @@ def test_region_growing_measures_what_sgbm_left_unseeded(measured, monkeypatch):
 @pytest.mark.parametrize("tilt_deg", [0.0, 60.0, 75.0])
 def test_the_surface_uncertainty_is_the_row_uncertainty_along_the_true_normal(measured, tilt_deg):
     """Planes 600 mm away, facing the rig and turned 60 and 75 degrees about the vertical: the uncertainty the test
-    judges (reconstruct.surface_uncertainty, from the measured grid neighbours) is the row uncertainty times how
+    judges (validity.surface_uncertainty, from the measured grid neighbours) is the row uncertainty times how
     far a pixel of disparity moves the point along the plane's true normal, which the steep planes make small."""
     rect = reconstruct.rectification(measured.rig)
     P1, P2 = rect.P1, rect.P2
@@ -405,7 +405,7 @@ def test_the_surface_uncertainty_is_the_row_uncertainty_along_the_true_normal(me
     X = rays * ((n_rect @ [0, 0, 600.0]) / (rays @ n_rect))[:, None]
     Y = np.column_stack([X, np.ones(len(X))]) @ P2.T
     matched = Y[:, :2] / Y[:, 2:]
-    sigma = reconstruct.surface_uncertainty(rect, pixels, matched, np.full(len(pixels), 0.01),
+    sigma = validity.surface_uncertainty(rect, pixels, matched, np.full(len(pixels), 0.01),
                                             np.ones(len(pixels), bool), xs.shape)
     n_left = n_rect @ rect.R1  # the same normal in the left camera's frame
     move = reconstruct.triangulate(rect, pixels, matched - [1.0, 0.0]) - reconstruct.triangulate(rect, pixels, matched)
@@ -503,7 +503,7 @@ def test_points_at_the_skins_edge_are_measured_with_subsets_truncated_to_it():
     truncated = rec.valid & rec.truncated
     edge = truncated & (from_edge < 8)
     assert edge.sum() >= 20 and not whole.valid[edge].any()
-    assert not rec.valid[from_edge < reconstruct.SKIN_MARGIN_PX - 1].any()  # the margin keeps the outline out
+    assert not rec.valid[from_edge < validity.SKIN_MARGIN_PX - 1].any()  # the margin keeps the outline out
     depth = f * baseline / d
     px = depth**2 / (f * baseline)  # mm per px of disparity
     rms = lambda e: np.sqrt(np.mean(e**2))
@@ -529,14 +529,14 @@ def test_a_truncated_subset_keeps_the_skin_connected_to_its_point():
     untextured[30, :] = True  # a slit, one px wide, along row 30
     untextured[:, 45:] = True  # a wide region from column 45 on
     untextured[24, 20] = True  # a flat core inside the skin
-    skin, off = reconstruct.skin_pixels(untextured)
-    masks = reconstruct.skin_subsets(skin, off, np.array([[20, 26], [38, 26], [20, 30]]), radius=6)
+    skin, off = validity.skin_pixels(untextured)
+    masks = validity.skin_subsets(skin, off, np.array([[20, 26], [38, 26], [20, 30]]), radius=6)
     window = lambda i: masks[i].reshape(13, 13)
     rows = np.arange(20, 33)[:, None]
     cols = np.arange(14, 27)[None, :]
     assert np.array_equal(window(0), np.broadcast_to(rows < 30, (13, 13)))  # above the slit, the core included
     cols = np.arange(32, 45)[None, :]
-    assert np.array_equal(window(1), (rows < 30) & (cols < 45 - reconstruct.SKIN_MARGIN_PX))
+    assert np.array_equal(window(1), (rows < 30) & (cols < 45 - validity.SKIN_MARGIN_PX))
     assert not window(2).any()  # a point in the slit
 
 

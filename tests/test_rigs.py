@@ -10,6 +10,7 @@ from facemodes.io.rig import read_rig, write_rig
 from facemodes.capture import face, phantom
 from facemodes.report import accuracy
 from facemodes.measure import reconstruct
+from facemodes.io import images
 
 
 def _rig_dict(rig):
@@ -69,8 +70,6 @@ def test_sgbm_searches_a_working_volume_wider_than_the_image():
 
 def _measure(measured, tmp_path, rig=None, left=None, right=None, **kw):
     from test_reconstruct import _rig_file
-
-    from facemodes.measure import calibrate
 
     path = _rig_file(measured, tmp_path / "rig.json")
     if rig is not None:
@@ -139,7 +138,7 @@ def test_a_realistic_camera_tracks_within_five_points_of_clean_images_and_a_burs
     import h5py
 
     from facemodes.capture import camera_effects, expressions
-    from facemodes.measure import calibrate, track
+    from facemodes.measure import track
 
     shape, result = face.actor_shape(1), {}
     for name, camera, frames in (("clean", None, 1), ("realistic", camera_effects.REALISTIC, 1),
@@ -148,8 +147,8 @@ def test_a_realistic_camera_tracks_within_five_points_of_clean_images_and_a_burs
         phantom.write_dataset(out, seed=1, actors=1, takes=1, image_size=(640, 512), n_boards=0, chessboard=False,
                               expression_names=("smile",), camera=camera, face_model="procedural", frames=frames)
         actor = out / "actors" / "actor1"
-        nl, nr, tl, tr = (calibrate.read_grey(p) for view in ("neutral", "smile/take1")
-                          for p in reconstruct.view_images(actor / view))
+        nl, nr, tl, tr = (images.read_grey(p) for view in ("neutral", "smile/take1")
+                          for p in images.view_images(actor / view))
         rig = accuracy.truth_rig(out / "truth.h5")
         with h5py.File(out / "truth.h5") as f:
             R, t = f["rig/face_R"][()], f["rig/face_t"][()]

@@ -72,9 +72,10 @@ def cmd_track(args) -> None:
 
     from . import config as cfg
     from .io.provenance import provenance
-    from .measure import reconstruct, track
+    from .io import images
+    from .measure import track
 
-    left, right = reconstruct.view_images(args.take)
+    left, right = images.view_images(args.take)
     result = track.measure_take(args.rig, args.neutral, left, right, args.out, log=_log,
                                 attrs=provenance(args.settings), **cfg.arguments(args.settings, "measure_take"))
     _log(f"wrote {args.out}: {result.valid.sum()} of {(~np.isnan(result.vertices[:, 0])).sum()} measured neutral "

@@ -23,9 +23,9 @@ import cv2
 import numpy as np
 
 from ..io.board import Board
+from ..io.images import IMAGE_SUFFIXES, ImageFileError, read_grey
 from ..io.rig import RIG_FORMAT, RIG_VERSION, write_rig
 
-IMAGE_SUFFIXES = {".png", ".jpg", ".jpeg", ".tif", ".tiff"}
 BACKENDS = ("opencv", "mrcal", "auto")  # auto: mrcal when it is installed, else opencv
 
 
@@ -85,52 +85,6 @@ def read_board_json(path: Path) -> Board:
     except (OSError, ValueError, KeyError, TypeError) as exc:
         raise CalibrationError(f"{path}: not a usable board description ({exc})") from exc
     return check_board(board, str(path))
-
-
-def read_grey(path: Path) -> np.ndarray:
-    """An 8-bit grey image from PNG, JPEG or TIFF, 8 or 16 bit (16-bit scaled to its own range). A multi-page TIFF
-    is a burst of frames of one view (a held pose, a still rig): their mean, whose sensor noise is 1 / sqrt(frames)
-    of one frame's (docs/measurement-files.md). A burst is decoded a few frames at a time into one running sum, so the
-    memory it needs does not grow with its length."""
-    try:
-        pages = cv2.imcount(str(path)) if Path(path).suffix.lower() in (".tif", ".tiff") else 1
-    except cv2.error:
-        pages = 0
-    if pages <= 1:
-        image = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
-        if image is None:
-            raise CalibrationError(f"{path}: missing or not a readable image")
-        image = _grey_frame(path, image)
-        return cv2.normalize(image, None, 0, 255, cv2.NORM_MINMAX).astype(np.uint8) if image.dtype == np.uint16 else image
-    total, first = None, None
-    for start in range(0, pages, BURST_CHUNK):
-        ok, frames = cv2.imreadmulti(str(path), start, min(BURST_CHUNK, pages - start), flags=cv2.IMREAD_UNCHANGED)
-        if not ok or not frames:
-            raise CalibrationError(f"{path}: frame {start + 1} of {pages} is missing or not readable")
-        for i, image in enumerate(frames, start + 1):
-            image = _grey_frame(path, image)
-            if first is None:
-                first, total = image, np.zeros(image.shape, np.float64)
-            elif (image.shape, image.dtype) != (first.shape, first.dtype):
-                raise CalibrationError(f"{path}: frame {i} is {image.shape[1]}x{image.shape[0]} px {image.dtype}, "
-                                       f"frame 1 {first.shape[1]}x{first.shape[0]} px {first.dtype}: a burst's "
-                                       f"frames must match")
-            total += image
-    total /= pages  # in place: the mean
-    if first.dtype == np.uint16:
-        total = cv2.normalize(total, None, 0, 255, cv2.NORM_MINMAX)
-    return np.rint(total, out=total).astype(np.uint8)
-
-
-BURST_CHUNK = 4  # frames of a burst decoded at a time
-
-
-def _grey_frame(path, image: np.ndarray) -> np.ndarray:
-    if image.ndim == 3:
-        image = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY if image.shape[2] == 3 else cv2.COLOR_BGRA2GRAY)
-    if image.dtype not in (np.uint8, np.uint16):
-        raise CalibrationError(f"{path}: {image.dtype} pixels; expected 8 or 16 bit")
-    return image
 
 
 def image_pairs(folder: Path) -> list[tuple[str, Path, Path]]:
@@ -205,7 +159,10 @@ def detect_views(folder, board: Board, log=None) -> Detections:
     views, sets = [], []
     size = None
     for name, left_path, right_path in pairs:
-        left, right = read_grey(left_path), read_grey(right_path)
+        try:
+            left, right = read_grey(left_path), read_grey(right_path)
+        except ImageFileError as exc:
+            raise CalibrationError(str(exc)) from exc
         if left.shape != right.shape:
             raise CalibrationError(f"{right_path}: {right.shape[1]}x{right.shape[0]} px, but {left_path} is "
                                    f"{left.shape[1]}x{left.shape[0]}")

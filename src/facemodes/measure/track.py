@@ -23,10 +23,10 @@ from ..config import default
 from ..progress import progress
 from ..io.neutral import MeasurementError, Reconstruction, read_neutral
 from ..io.take import Track, write_track
-from .reconstruct import (EDGE_OPENING_AREA, EDGE_ROW_DRIFT_PX, REFINE_ITERATIONS, REFINE_ITERATIONS_SHARP,
-                          TAKE_OPENING_AREA, UNCERTAINTY_FACTOR, across_opening, correlation_outliers,
-                          displacement_outliers, landed_off_skin, sharp_pair, skin_pixels, skin_subsets,
-                          untextured_lines, wide_untextured)
+from .validity import (EDGE_OPENING_AREA, EDGE_ROW_DRIFT_PX, REFINE_ITERATIONS, REFINE_ITERATIONS_SHARP,
+                       TAKE_OPENING_AREA, UNCERTAINTY_FACTOR, across_opening, correlation_outliers,
+                       displacement_outliers, landed_off_skin, sharp_pair, skin_pixels, skin_subsets,
+                       untextured_lines, wide_untextured)
 from .stereo import rectification, rectify, triangulate
 
 def track(rig: dict, neutral: Reconstruction, neutral_left: np.ndarray, take_left: np.ndarray,
@@ -65,7 +65,7 @@ def track(rig: dict, neutral: Reconstruction, neutral_left: np.ndarray, take_lef
         return match
 
     def quadratic(deformed, affine):
-        """The quadratic stage, with the neutral's rule for slow matches (reconstruct.sharp_pair): on a pair where
+        """The quadratic stage, with the neutral's rule for slow matches (validity.sharp_pair): on a pair where
         few are slow, those that did not converge within REFINE_ITERATIONS go on to REFINE_ITERATIONS_SHARP (noise
         and low contrast slow IC-GN down; the uncertainty tests below judge what they reach)."""
         match = icgn(deformed, affine, "quadratic", REFINE_ITERATIONS)
@@ -95,7 +95,7 @@ def track(rig: dict, neutral: Reconstruction, neutral_left: np.ndarray, take_lef
     q_right = stereo.position
     bar.close()
     # A neutral subset that the take's opening mouth or closing eye cuts in two (in either image) follows two
-    # surfaces at once: masked, as in the neutral (reconstruct.across_opening).
+    # surfaces at once: masked, as in the neutral (validity.across_opening).
     centre = lambda m: p + m.parameters[:, [0, m.parameters.shape[1] // 2]]  # where the subset's centre landed
     open_left, open_right = untextured_lines(t_left), untextured_lines(t_right)
     wide_left, wide_right = wide_untextured(open_left), wide_untextured(open_right)
@@ -109,7 +109,7 @@ def track(rig: dict, neutral: Reconstruction, neutral_left: np.ndarray, take_lef
     matched = (temporal.converged & stereo.converged & (temporal.zncc >= zncc_min) & (stereo.zncc >= zncc_min)
                & (np.abs(q_right[:, 1] - q_left[:, 1]) < 1.0))
     # A moved subset's two warps extrapolated to its point: their rows part there no more than at the subset's
-    # centre (reconstruct.EDGE_ROW_DRIFT_PX).
+    # centre (validity.EDGE_ROW_DRIFT_PX).
     row_gap = lambda a, b: a[:, 1] - b[:, 1]
     drift = np.abs(row_gap(q_right, q_left) - row_gap(centre(stereo), centre(temporal)))
     matched &= (drift <= EDGE_ROW_DRIFT_PX) | ~np.any(at != 0, axis=1)
@@ -172,7 +172,7 @@ def measure_take(rig_path, neutral_dir, left_path, right_path, out, radius: int 
                  zncc_min: float = default("measure.zncc_min"), attrs: dict | None = None, log=None) -> Track:
     """`facemodes track`: one take's images tracked from the measured neutral to the take file."""
     from ..io.rig import RigFileError, read_rig
-    from .reconstruct import read_image_pair
+    from ..io.images import read_image_pair
 
     try:
         rig = read_rig(rig_path)
