@@ -209,6 +209,102 @@ def deck_element(vertices, faces, thickness, element="auto", bending_factor=1.0,
 # deck
 
 
+def _deck_inputs(vertices, faces, thickness, fixed_nodes, boundary, material, n_modes, element, bending_factor,
+                 stiffness_factor, step):
+    """write_deck's arguments checked: (v, f, t, factor per face, fixed nodes, their kinds, element, material,
+    the square root of the bending factor); t and the material already carry the bending factor."""
+    v, f, t = _check_mesh(vertices, faces, thickness)
+    factor = np.asarray(stiffness_factor, dtype=float)
+    if factor.ndim == 0:
+        factor = np.full(len(f), float(factor))
+    if factor.shape != (len(f),) or not np.all(np.isfinite(factor) & (factor > 0)):
+        raise ValueError("stiffness_factor must be one number or one per face,"
+                         " finite and > 0")
+    fixed_in = np.asarray(fixed_nodes, dtype=np.int64).reshape(-1)
+    kinds_in = np.broadcast_to(np.asarray(boundary, dtype=object),
+                               fixed_in.shape)
+    bad = set(kinds_in.tolist()) - set(_BOUNDARY_DOFS)
+    if bad or (np.ndim(boundary) == 0 and boundary not in _BOUNDARY_DOFS):
+        raise ValueError(
+            f"boundary must be one of {tuple(_BOUNDARY_DOFS)}, got "
+            f"{boundary if np.ndim(boundary) == 0 else sorted(bad)[0]!r}")
+    if np.ndim(bending_factor) != 0 or not float(bending_factor) > 0:
+        raise ValueError("bending_factor must be one number > 0 for a deck")
+    element = str(element).upper()
+    if element not in _ELEMENTS:
+        raise ValueError(f"element must be one of {_ELEMENTS}, got {element!r}")
+    if step not in ("frequency", "check"):
+        raise ValueError(f"step must be frequency or check, got {step!r}")
+    root = float(np.sqrt(float(bending_factor)))
+    if int(n_modes) < 1:
+        raise ValueError("n_modes must be >= 1")
+    mat = dict(DEFAULT_MATERIAL)
+    if material:
+        unknown = set(material) - set(mat)
+        if unknown:
+            raise ValueError(f"unknown material keys {sorted(unknown)}")
+        mat.update({k: float(x) for k, x in material.items()})
+    mat["E"] /= root
+    mat["rho"] /= root
+    if fixed_in.size and (fixed_in.min() < 0 or fixed_in.max() >= len(v)):
+        raise ValueError("fixed_nodes index a vertex out of range")
+    return v, f, t * root, factor, fixed_in, kinds_in, element, mat, root
+
+
+def _deck_nodes(v, f, element, strength):
+    """The deck's nodes (corners, then S6 midside nodes), its connectivity (1-based), the midside edges, and the
+    fixed nodes (1-based) with their strength (2 clamped, 1 pinned; a midside node the weaker of its corners')."""
+    n = len(v)
+    if element == "S6":
+        edges, face_edges = edge_midside_table(f)
+        mid_xyz = 0.5 * (v[edges[:, 0]] + v[edges[:, 1]])  # straight edges
+        # S6 connectivity: corners 1-3, then midside of 12, 23, 31.
+        conn = np.hstack([f + 1, face_edges + n + 1])
+        fixed_mid = _fixed_midside(edges, face_edges, strength > 0)
+        mid_strength = np.minimum(strength[edges[fixed_mid, 0]],
+                                  strength[edges[fixed_mid, 1]])
+    else:
+        edges = np.zeros((0, 2), dtype=np.int64)
+        mid_xyz = np.zeros((0, 3))
+        conn = f + 1
+        fixed_mid = np.zeros(0, dtype=np.int64)
+        mid_strength = np.zeros(0, dtype=np.int64)
+    fixed = np.flatnonzero(strength > 0)
+    fixed_ids = np.concatenate([fixed + 1, fixed_mid + n + 1])
+    fixed_strength = np.concatenate([strength[fixed], mid_strength])
+    return np.vstack([v, mid_xyz]), conn, edges, fixed_ids, fixed_strength
+
+
+def _deck_sections(t, factor):
+    """One material per distinct factor on E (MAT1, MAT2, ...), one element set and section per distinct
+    (thickness, material) pair: (material names, their factors, {set: thickness}, set index per face,
+    {set: material})."""
+    factor_values, material_of_face = np.unique(factor, return_inverse=True)
+    mat_names = [f"MAT{k + 1}" for k in range(len(factor_values))]
+    pairs, set_of_face = np.unique(
+        np.column_stack([t, material_of_face.astype(float)]), axis=0,
+        return_inverse=True)
+    sets = {f"T{k + 1}": float(p[0]) for k, p in enumerate(pairs)}
+    set_material = {f"T{k + 1}": mat_names[int(p[1])]
+                    for k, p in enumerate(pairs)}
+    return mat_names, factor_values, sets, set_of_face.reshape(-1), set_material
+
+
+def _node_sets(boundary, kinds_in, fixed_ids, fixed_strength):
+    """One node set per kind of fixed node ({name: (1-based ids, DOF range)}; a single kind keeps the set name
+    NFIXED) and the border's label for the deck's header."""
+    single = np.ndim(boundary) == 0
+    node_sets = {}
+    for kind, r in (("clamped", 2), ("pinned", 1)):
+        ids = fixed_ids[fixed_strength == r]
+        if len(ids):
+            node_sets["NFIXED" if single else f"N{kind.upper()}"] = (
+                ids, _BOUNDARY_DOFS[kind])
+    label = boundary if single else "mixed (" + ", ".join(
+        f"{int((kinds_in == k).sum())} {k}" for k in _BOUNDARY_DOFS) + ")"
+    return node_sets, label
+
+
 def write_deck(path, vertices, faces, thickness, fixed_nodes,
                boundary="clamped", material=None, n_modes=20, element="S6",
                bending_factor=1.0, stiffness_factor=1.0, step="frequency", note=None):
@@ -245,91 +341,18 @@ def write_deck(path, vertices, faces, thickness, fixed_nodes,
     thickness_sets {elset name: thickness mm}, materials {elset name:
     material name}, material_E {material name: E MPa}, n_fixed_nodes, path).
     """
-    v, f, t = _check_mesh(vertices, faces, thickness)
-    factor = np.asarray(stiffness_factor, dtype=float)
-    if factor.ndim == 0:
-        factor = np.full(len(f), float(factor))
-    if factor.shape != (len(f),) or not np.all(np.isfinite(factor) & (factor > 0)):
-        raise ValueError("stiffness_factor must be one number or one per face,"
-                         " finite and > 0")
-    fixed_in = np.asarray(fixed_nodes, dtype=np.int64).reshape(-1)
-    kinds_in = np.broadcast_to(np.asarray(boundary, dtype=object),
-                               fixed_in.shape)
-    bad = set(kinds_in.tolist()) - set(_BOUNDARY_DOFS)
-    if bad or (np.ndim(boundary) == 0 and boundary not in _BOUNDARY_DOFS):
-        raise ValueError(
-            f"boundary must be one of {tuple(_BOUNDARY_DOFS)}, got "
-            f"{boundary if np.ndim(boundary) == 0 else sorted(bad)[0]!r}")
-    if np.ndim(bending_factor) != 0 or not float(bending_factor) > 0:
-        raise ValueError("bending_factor must be one number > 0 for a deck")
-    element = str(element).upper()
-    if element not in _ELEMENTS:
-        raise ValueError(f"element must be one of {_ELEMENTS}, got {element!r}")
-    if step not in ("frequency", "check"):
-        raise ValueError(f"step must be frequency or check, got {step!r}")
-    root = float(np.sqrt(float(bending_factor)))
+    v, f, t, factor, fixed_in, kinds_in, element, mat, root = _deck_inputs(
+        vertices, faces, thickness, fixed_nodes, boundary, material, n_modes, element, bending_factor,
+        stiffness_factor, step)
     n_modes = int(n_modes)
-    if n_modes < 1:
-        raise ValueError("n_modes must be >= 1")
-    mat = dict(DEFAULT_MATERIAL)
-    if material:
-        unknown = set(material) - set(mat)
-        if unknown:
-            raise ValueError(f"unknown material keys {sorted(unknown)}")
-        mat.update({k: float(x) for k, x in material.items()})
-    mat["E"] /= root
-    mat["rho"] /= root
-    t = t * root
-
     n, m = len(v), len(f)
-    if fixed_in.size and (fixed_in.min() < 0 or fixed_in.max() >= n):
-        raise ValueError("fixed_nodes index a vertex out of range")
     # Per corner node: 2 clamped, 1 pinned, 0 free (or not on the list).
     strength = np.zeros(n, dtype=np.int64)
     rank = {"free": 0, "pinned": 1, "clamped": 2}
     strength[fixed_in] = [rank[k] for k in kinds_in]
-    fixed = np.flatnonzero(strength > 0)
-    fixed_mask = strength > 0
-
-    if element == "S6":
-        edges, face_edges = edge_midside_table(f)
-        mid_xyz = 0.5 * (v[edges[:, 0]] + v[edges[:, 1]])  # straight edges
-        # S6 connectivity: corners 1-3, then midside of 12, 23, 31.
-        conn = np.hstack([f + 1, face_edges + n + 1])
-        fixed_mid = _fixed_midside(edges, face_edges, fixed_mask)
-        mid_strength = np.minimum(strength[edges[fixed_mid, 0]],
-                                  strength[edges[fixed_mid, 1]])
-    else:
-        edges = np.zeros((0, 2), dtype=np.int64)
-        mid_xyz = np.zeros((0, 3))
-        conn = f + 1
-        fixed_mid = np.zeros(0, dtype=np.int64)
-        mid_strength = np.zeros(0, dtype=np.int64)
-
-    xyz = np.vstack([v, mid_xyz])
-    fixed_ids = np.concatenate([fixed + 1, fixed_mid + n + 1])
-    fixed_strength = np.concatenate([strength[fixed], mid_strength])
-    single = np.ndim(boundary) == 0
-    # One node set per kind; a single kind keeps the set name NFIXED.
-    node_sets = {}
-    for kind, r in (("clamped", 2), ("pinned", 1)):
-        ids = fixed_ids[fixed_strength == r]
-        if len(ids):
-            node_sets["NFIXED" if single else f"N{kind.upper()}"] = (
-                ids, _BOUNDARY_DOFS[kind])
-    label = boundary if single else "mixed (" + ", ".join(
-        f"{int((kinds_in == k).sum())} {k}" for k in _BOUNDARY_DOFS) + ")"
-    # One material per distinct factor on E, one section per distinct
-    # (thickness, material) pair.
-    factor_values, material_of_face = np.unique(factor, return_inverse=True)
-    mat_names = [f"MAT{k + 1}" for k in range(len(factor_values))]
-    pairs, set_of_face = np.unique(
-        np.column_stack([t, material_of_face.astype(float)]), axis=0,
-        return_inverse=True)
-    set_of_face = set_of_face.reshape(-1)
-    sets = {f"T{k + 1}": float(p[0]) for k, p in enumerate(pairs)}
-    set_material = {f"T{k + 1}": mat_names[int(p[1])]
-                    for k, p in enumerate(pairs)}
+    xyz, conn, edges, fixed_ids, fixed_strength = _deck_nodes(v, f, element, strength)
+    node_sets, label = _node_sets(boundary, kinds_in, fixed_ids, fixed_strength)
+    mat_names, factor_values, sets, set_of_face, set_material = _deck_sections(t, factor)
 
     out = [
         "** CalculiX deck written by facemodes.fem.calculix.write_deck",
@@ -361,16 +384,9 @@ def write_deck(path, vertices, faces, thickness, fixed_nodes,
     for name, (ids, _) in node_sets.items():
         out.append(f"*NSET, NSET={name}")
         out += _id_lines(ids)
-    material_E = {}
-    for name, fv in zip(mat_names, factor_values):
-        material_E[name] = float(_num(mat["E"] * fv))  # as the deck has it
-        out += [
-            f"*MATERIAL, NAME={name}",
-            "*ELASTIC",
-            f"{_num(material_E[name])}, {_num(mat['nu'])}",
-            "*DENSITY",
-            _num(mat["rho"]),
-        ]
+    material_E = {name: float(_num(mat["E"] * fv)) for name, fv in zip(mat_names, factor_values)}  # as written
+    for name, E in material_E.items():
+        out += [f"*MATERIAL, NAME={name}", "*ELASTIC", f"{_num(E)}, {_num(mat['nu'])}", "*DENSITY", _num(mat["rho"])]
     for name, tv in sets.items():
         # Default offset 0: the triangles are the mid-surface.
         out += [f"*USER SECTION, ELSET={name}, MATERIAL={set_material[name]}, CONSTANTS=1"

@@ -29,9 +29,109 @@ from .validity import (EDGE_OPENING_AREA, EDGE_ROW_DRIFT_PX, REFINE_ITERATIONS, 
                        untextured_lines, wide_untextured)
 from .stereo import rectification, rectify, triangulate
 
+@dataclasses.dataclass
+class _Subsets:
+    """The neutral's valid points as tracking matches them: their subsets as in the neutral (moved onto the skin, or
+    truncated to it, at its edge) about centres `p` (k, 2 rectified left px), each point `at` (k, 2) from its
+    centre, and the reference image's spline shared by the four matches."""
+
+    idx: np.ndarray  # (k,) the neutral grid points tracked: its valid ones
+    radius: int
+    p: np.ndarray
+    at: np.ndarray
+    truncated: np.ndarray  # (k,) bool
+    masks: np.ndarray | None  # (truncated, pixels) bool: the truncated subsets' skin (skin_subsets)
+    weights: np.ndarray | None  # (k, pixels): 1, or a truncated subset's mask
+    reference: np.ndarray  # the neutral's rectified left image
+    spline: np.ndarray
+    knots: tuple
+
+    @classmethod
+    def of(cls, neutral: Reconstruction, n_left: np.ndarray, radius: int) -> "_Subsets":
+        idx = np.flatnonzero(neutral.valid)
+        p = neutral.subset_centres()[idx]
+        truncated = np.zeros(len(idx), bool) if neutral.truncated is None else np.asarray(neutral.truncated, bool)[idx]
+        weights = masks = None
+        if truncated.any():  # truncated the same way as in the neutral (the same neutral image)
+            masks = skin_subsets(*skin_pixels(untextured_lines(n_left)), p[truncated], radius)
+            weights = np.ones((len(idx), masks.shape[1]))
+            weights[truncated] = masks
+        spline = correlation.spline(n_left)
+        return cls(idx, radius, p, neutral.pixels[idx] - p, truncated, masks, weights, n_left, spline,
+                   correlation.knots_of(spline))
+
+    def icgn(self, deformed, start, shape, iterations, among=slice(None)):
+        """IC-GN of these subsets (or those `among` them) in the `deformed` image from `start`."""
+        return correlation.icgn(self.reference, deformed, self.p[among], start, radius=self.radius, shape=shape,
+                                max_iterations=iterations, reference_spline=self.spline, reference_knots=self.knots,
+                                at=self.at[among], weights=None if self.weights is None else self.weights[among])
+
+    def quadratic(self, deformed, affine):
+        """The quadratic stage, with the neutral's rule for slow matches (validity.sharp_pair): on a pair where few
+        are slow, those that did not converge within REFINE_ITERATIONS go on to REFINE_ITERATIONS_SHARP (noise and
+        low contrast slow IC-GN down; the uncertainty tests judge what they reach)."""
+        match = self.icgn(deformed, affine, "quadratic", REFINE_ITERATIONS)
+        slow = np.flatnonzero(~match.converged)
+        if len(slow) and sharp_pair(match.converged):
+            fields = [f.name for f in dataclasses.fields(match)]
+            part = correlation.Match(*(getattr(match, k)[slow] for k in fields))
+            more = self.icgn(deformed, part, "quadratic", REFINE_ITERATIONS_SHARP - REFINE_ITERATIONS, slow)
+            more.iterations += REFINE_ITERATIONS
+            for k in fields:
+                getattr(match, k)[slow] = getattr(more, k)
+        return match
+
+    def landed_centres(self, m: correlation.Match) -> np.ndarray:
+        """Where each subset's centre landed in a match's image."""
+        return self.p + m.parameters[:, [0, m.parameters.shape[1] // 2]]
+
+
+def _across_opening(subsets: _Subsets, temporal, stereo, t_left, t_right, radius: int) -> np.ndarray:
+    """A neutral subset that the take's opening mouth or closing eye cuts in two (in either image) follows two
+    surfaces at once: masked, as in the neutral (validity.across_opening); a truncated subset by its skin pixels
+    alone, where they landed in either image."""
+    s = subsets
+    open_left, open_right = untextured_lines(t_left), untextured_lines(t_right)
+    wide_left, wide_right = wide_untextured(open_left), wide_untextured(open_right)
+    across = (across_opening(open_left, s.landed_centres(temporal), radius, TAKE_OPENING_AREA, wide_left)
+              | across_opening(open_right, s.landed_centres(stereo), radius, TAKE_OPENING_AREA, wide_right))
+    if s.truncated.any():
+        landed = lambda opened, wide, m: landed_off_skin(skin_pixels(opened, wide)[1], s.p[s.truncated],
+                                                         m.parameters[s.truncated], s.masks, radius)
+        across[s.truncated] = ((landed(open_left, wide_left, temporal) >= EDGE_OPENING_AREA)
+                               | (landed(open_right, wide_right, stereo) >= EDGE_OPENING_AREA))
+    return across
+
+
+def _matched(subsets: _Subsets, neutral: Reconstruction, temporal, stereo, zncc_min: float) -> np.ndarray:
+    """Which points both matches found: converged, correlated, on the row, and about as certain as the take's
+    other points."""
+    q_left, q_right = temporal.position, stereo.position
+    matched = (temporal.converged & stereo.converged & (temporal.zncc >= zncc_min) & (stereo.zncc >= zncc_min)
+               & (np.abs(q_right[:, 1] - q_left[:, 1]) < 1.0))
+    # A moved subset's two warps extrapolated to its point: their rows part there no more than at the subset's
+    # centre (validity.EDGE_ROW_DRIFT_PX).
+    row_gap = lambda a, b: a[:, 1] - b[:, 1]
+    drift = np.abs(row_gap(q_right, q_left) - row_gap(subsets.landed_centres(stereo), subsets.landed_centres(temporal)))
+    matched &= (drift <= EDGE_ROW_DRIFT_PX) | ~np.any(subsets.at != 0, axis=1)
+    # As in reconstruct: uncertain against the take's own noise (both axes of either match), and the displacement's
+    # disparity (the take's, from both matches, less the neutral's), whose error is the displacement's along the
+    # ray: the neutral keeps steep points its surface test vouches for whose row uncertainty is large, and a
+    # displacement is no more certain than both its ends.
+    neutral_sigma = 0.0 if neutral.uncertainty is None else np.asarray(neutral.uncertainty, float)[subsets.idx]
+    along = np.sqrt(temporal.uncertainty[:, 0] ** 2 + stereo.uncertainty[:, 0] ** 2 + neutral_sigma ** 2)
+    for spread in (np.linalg.norm(temporal.uncertainty, axis=1), np.linalg.norm(stereo.uncertainty, axis=1), along):
+        if matched.any():
+            matched &= spread <= UNCERTAINTY_FACTOR * np.median(spread[matched])
+    return matched
+
+
 def track(rig: dict, neutral: Reconstruction, neutral_left: np.ndarray, take_left: np.ndarray,
           take_right: np.ndarray, radius: int = default("measure.subset_radius_px"),
           zncc_min: float = default("measure.zncc_min"), log=None) -> Track:
+    """One take's images tracked from the measured neutral (its left image `neutral_left`): each valid neutral
+    point's subset found in the take's left image (temporal) and right image (stereo), triangulated, the
+    displacement that from the neutral point (mm); masked where the validity tests fail."""
     say = log or (lambda message: None)
     say(f"tracking {int(neutral.valid.sum())} neutral points")
     bar = progress(total=5, desc="track", unit="stage")  # the flow, then four correlation passes
@@ -42,94 +142,31 @@ def track(rig: dict, neutral: Reconstruction, neutral_left: np.ndarray, take_lef
     dis = cv2.DISOpticalFlow_create(cv2.DISOPTICAL_FLOW_PRESET_MEDIUM)
     flow = dis.calc(to8(n_left), to8(t_left), None)
     bar.update()
-    idx = np.flatnonzero(neutral.valid)
-    # Each point's subset as in the neutral (moved onto the skin, or truncated to it, at its edge); positions are the
-    # points' own.
-    p = neutral.subset_centres()[idx]
-    at = neutral.pixels[idx] - p
+    s = _Subsets.of(neutral, n_left, radius)
+    idx, p = s.idx, s.p
     seed = p + flow[p[:, 1].astype(int), p[:, 0].astype(int)]
-    fs = correlation.spline(n_left)
-    fk = correlation.knots_of(fs)  # the four matches share the reference
-    # The subsets the neutral truncated to the skin, truncated the same way (the same neutral image).
-    truncated = np.zeros(len(idx), bool) if neutral.truncated is None else np.asarray(neutral.truncated, bool)[idx]
-    weights = masks = None
-    if truncated.any():
-        masks = skin_subsets(*skin_pixels(untextured_lines(n_left)), p[truncated], radius)
-        weights = np.ones((len(idx), masks.shape[1]))
-        weights[truncated] = masks
-
-    def icgn(deformed, start, shape, iterations):
-        match = correlation.icgn(n_left, deformed, p, start, radius=radius, shape=shape, max_iterations=iterations,
-                                 reference_spline=fs, reference_knots=fk, at=at, weights=weights)
-        bar.update()
-        return match
-
-    def quadratic(deformed, affine):
-        """The quadratic stage, with the neutral's rule for slow matches (validity.sharp_pair): on a pair where
-        few are slow, those that did not converge within REFINE_ITERATIONS go on to REFINE_ITERATIONS_SHARP (noise
-        and low contrast slow IC-GN down; the uncertainty tests below judge what they reach)."""
-        match = icgn(deformed, affine, "quadratic", REFINE_ITERATIONS)
-        slow = np.flatnonzero(~match.converged)
-        if len(slow) and sharp_pair(match.converged):
-            fields = [f.name for f in dataclasses.fields(match)]
-            part = correlation.Match(*(getattr(match, k)[slow] for k in fields))
-            more = correlation.icgn(n_left, deformed, p[slow], part, radius=radius, shape="quadratic",
-                                    max_iterations=REFINE_ITERATIONS_SHARP - REFINE_ITERATIONS,
-                                    reference_spline=fs, reference_knots=fk, at=at[slow],
-                                    weights=None if weights is None else weights[slow])
-            more.iterations += REFINE_ITERATIONS
-            for k in fields:
-                getattr(match, k)[slow] = getattr(more, k)
-        return match
-
-    temporal = quadratic(t_left, icgn(t_left, seed, "affine", 40))
-    q_left = temporal.position
+    temporal = s.quadratic(t_left, s.icgn(t_left, seed, "affine", 40))
+    bar.update(2)
     # Stereo: the same neutral subsets found in the take's right image, from the temporal warp moved by the
     # neutral's disparity. Both matches share one reference (whole-pixel centres), and no interpolated take image
     # serves as a reference.
     disparity = neutral.pixels[idx] - neutral.matched[idx]
     shifted = temporal.parameters.copy()  # (pu, pv), 6 coefficients each: their first is the translation
     shifted[:, [0, 6]] -= disparity
-    start = dataclasses.replace(temporal, parameters=shifted)
-    stereo = quadratic(t_right, icgn(t_right, start, "affine", 40))
-    q_right = stereo.position
+    stereo = s.quadratic(t_right, s.icgn(t_right, dataclasses.replace(temporal, parameters=shifted), "affine", 40))
+    bar.update(2)
     bar.close()
-    # A neutral subset that the take's opening mouth or closing eye cuts in two (in either image) follows two
-    # surfaces at once: masked, as in the neutral (validity.across_opening).
-    centre = lambda m: p + m.parameters[:, [0, m.parameters.shape[1] // 2]]  # where the subset's centre landed
-    open_left, open_right = untextured_lines(t_left), untextured_lines(t_right)
-    wide_left, wide_right = wide_untextured(open_left), wide_untextured(open_right)
-    across = (across_opening(open_left, centre(temporal), radius, TAKE_OPENING_AREA, wide_left)
-              | across_opening(open_right, centre(stereo), radius, TAKE_OPENING_AREA, wide_right))
-    if truncated.any():  # a truncated subset: by its skin pixels alone, where they landed in either image
-        landed = lambda opened, wide, m: landed_off_skin(skin_pixels(opened, wide)[1], p[truncated],
-                                                         m.parameters[truncated], masks, radius)
-        across[truncated] = ((landed(open_left, wide_left, temporal) >= EDGE_OPENING_AREA)
-                             | (landed(open_right, wide_right, stereo) >= EDGE_OPENING_AREA))
-    matched = (temporal.converged & stereo.converged & (temporal.zncc >= zncc_min) & (stereo.zncc >= zncc_min)
-               & (np.abs(q_right[:, 1] - q_left[:, 1]) < 1.0))
-    # A moved subset's two warps extrapolated to its point: their rows part there no more than at the subset's
-    # centre (validity.EDGE_ROW_DRIFT_PX).
-    row_gap = lambda a, b: a[:, 1] - b[:, 1]
-    drift = np.abs(row_gap(q_right, q_left) - row_gap(centre(stereo), centre(temporal)))
-    matched &= (drift <= EDGE_ROW_DRIFT_PX) | ~np.any(at != 0, axis=1)
-    # As in reconstruct: uncertain against the take's own noise (both axes of either match), and the displacement's
-    # disparity (the take's, from both matches, less the neutral's), whose error is the displacement's along the
-    # ray: the neutral keeps steep points its surface test vouches for whose row uncertainty is large, and a
-    # displacement is no more certain than both its ends.
-    along = np.sqrt(temporal.uncertainty[:, 0] ** 2 + stereo.uncertainty[:, 0] ** 2
-                    + (0.0 if neutral.uncertainty is None else np.asarray(neutral.uncertainty, float)[idx] ** 2))
-    for spread in (np.linalg.norm(temporal.uncertainty, axis=1), np.linalg.norm(stereo.uncertainty, axis=1), along):
-        if matched.any():
-            matched &= spread <= UNCERTAINTY_FACTOR * np.median(spread[matched])
+    q_left, q_right = temporal.position, stereo.position
+    across = _across_opening(s, temporal, stereo, t_left, t_right, radius)
+    matched = _matched(s, neutral, temporal, stereo, zncc_min)
     # A match far poorer than its neighbours' (the take's steep skin): masked, as in the neutral.
-    quality = np.zeros(len(neutral.pixels))
+    n = len(neutral.pixels)
+    quality = np.zeros(n)
     quality[idx] = np.minimum(temporal.zncc, stereo.zncc)
-    flagged = np.zeros(len(neutral.pixels), bool)
+    flagged = np.zeros(n, bool)
     flagged[idx] = matched & ~across
     poor = correlation_outliers(quality, flagged, neutral.grid_shape)[idx]
     ok = matched & ~across & ~poor
-    n = len(neutral.pixels)
     # The motion in both images (the left point's, and the change of disparity: the displacement along the ray),
     # tested against its neighbours'.
     motion = np.zeros((n, 3))
@@ -142,14 +179,13 @@ def track(rig: dict, neutral: Reconstruction, neutral_left: np.ndarray, take_lef
     vertices = np.full((n, 3), np.nan)
     vertices[idx] = neutral.points[idx]
     displacement = np.zeros((n, 3))
-    moved = triangulate(rect, q_left[ok], q_right[ok])
-    displacement[idx[ok]] = moved - neutral.points[idx[ok]]
-    valid = np.zeros(n, bool)
-    valid[idx[ok]] = True
-    masked = np.zeros(n, bool)
-    masked[idx[matched & across]] = True
-    outliers = np.zeros(n, bool)
-    outliers[idx[matched & ~across & poor]] = True
+    displacement[idx[ok]] = triangulate(rect, q_left[ok], q_right[ok]) - neutral.points[idx[ok]]
+    def on_grid(among):
+        out = np.zeros(n, bool)
+        out[idx[among]] = True
+        return out
+
+    valid, masked, outliers = on_grid(ok), on_grid(matched & across), on_grid(matched & ~across & poor)
     say(f"{valid.sum()} of {len(idx)} neutral points tracked (and masked: {masked.sum()} matched across an opening, "
         f"{outliers.sum()} far poorer than their neighbours, {inconsistent.sum()} moving unlike their neighbours)")
     return Track(vertices, displacement, quality, valid, masked, outliers, inconsistent)
