@@ -20,6 +20,7 @@ import numpy as np
 from facemodes import config
 from facemodes.capture import ict_face
 from facemodes.fem import calculix, modal_basis as fem
+from facemodes.fem import shell_model
 from facemodes.surface import facekit
 
 
@@ -59,7 +60,7 @@ def main():
     n = args.modes
     for name, extra in models.items():
         cfg = config.validate(extra | {"modes": {"n_modes": n, "solver": "scipy"}})
-        thickness = fem.thickness_from_config(v, f, cfg["thickness"])
+        thickness = shell_model.ShellModel.from_config(v, f, cfg).thickness
         started = time.perf_counter()
         folded = calculix.folded_elements(v, f, thickness)
         print(f"\n{name}: ccx's expansion of S6 folds {len(folded)} of {len(f)} elements "

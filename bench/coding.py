@@ -47,6 +47,7 @@ from facemodes import config
 from facemodes.capture import expressions, face
 from facemodes.coding import projection as coding, model_fit
 from facemodes.fem import modal_basis as fem, symmetry
+from facemodes.fem import shell_model
 from facemodes.io.mesh import vertex_normals
 
 
@@ -235,7 +236,7 @@ def softened_held_out(args, kit, areas, ks, base, others=None):
     for name, cfg in {"package default": base, **(others or {})}.items():
         started = time.perf_counter()
         natural = fem.build_modal_basis(v, f, cfg, n_modes=args.subspace_modes, solver="scipy")
-        K, M = fem.assemble_from_config(v, f, cfg)
+        K, M = shell_model.ShellModel.from_config(v, f, cfg).assemble()
         rows[name] = model_fit.errors_by_order(natural.shapes[: max(ks)], natural.mass_translational, d, valid,
                                                areas, ks)[0]
         short = "default" if name == "package default" else name.split(" (")[0]
@@ -246,7 +247,7 @@ def softened_held_out(args, kit, areas, ks, base, others=None):
         for weighting in args.weighting:
             for mirror in [None, plane] if args.mirrored else [None]:
                 by_s = model_fit.softened_held_out(natural, K, M, d, valid, expr, training, args.softening, ks,
-                                                   held=fem.held_dofs(v, f, cfg), weighting=weighting, mirror=mirror)
+                                                   held=shell_model.ShellModel.from_config(v, f, cfg).held_dofs(), weighting=weighting, mirror=mirror)
                 rows.update({f"{short} softened, s = {s:g}" + (f", {weighting}" if len(args.weighting) > 1 else "")
                              + (", mirrored" if mirror else ""): e for s, e in by_s.items()})
         print(f"{name}: {len(set(expr))} expressions held out in turn, {time.perf_counter() - started:.0f} s")
@@ -429,7 +430,7 @@ def main():
         if args.flat:
             fields = fields * [0, 0, 1]
         started = time.perf_counter()
-        thickness = cfg["thickness"]["default_mm"] if args.flat else fem.thickness_from_config(v, f, cfg["thickness"])
+        thickness = cfg["thickness"]["default_mm"] if args.flat else shell_model.ShellModel.from_config(v, f, cfg).thickness
         basis = (fem.modal_basis(model, f, thickness, n_modes=args.modes) if args.flat else
                  fem.build_modal_basis(model, f, cfg, n_modes=args.modes, solver="scipy"))
         if about:

@@ -34,6 +34,7 @@ import numpy as np
 from facemodes import config
 from facemodes.capture import face
 from facemodes.fem import eigen, modal_basis as fem
+from facemodes.fem import shell_model
 from facemodes.io.mesh import border_vertices
 nodes, n_modes, solver, out = int(sys.argv[1]), int(sys.argv[2]), sys.argv[3], sys.argv[4]
 if int(sys.argv[5]):
@@ -47,7 +48,7 @@ if "no-thread-limit" in sys.argv[8].split(","):
 # the thick default coding uses.
 cfg = config.validate({"thickness": {"default_mm": 1.0, "upper_mm": 3.0, "regions": []}})
 v, f = face.face_mesh(nodes)
-th = fem.thickness_from_config(v, f, cfg["thickness"])
+th = shell_model.ShellModel.from_config(v, f, cfg).thickness
 t = time.perf_counter()
 if solver == "arpack":
     eigen.have_pardiso = lambda: False
@@ -66,7 +67,7 @@ if solver in ("scipy", "arpack", "mindlin"):
         stats.sort_stats("cumulative").print_stats("eigen.py", 12)
         stats.print_callees("_orthogonalize")
 else:  # a fifth more modes, so that the scipy modes near the top have their partners among them
-    b = fem.calculix_modal_basis(v, f, th, n_modes + n_modes // 5, "clamped", fem.Material(), "lumped",
+    b = fem.calculix_modal_basis(v, f, th, n_modes + n_modes // 5, "clamped", shell_model.Material(), "lumped",
                                  border_vertices(f), threads=2)
 wall = time.perf_counter() - t
 # each mode's kinetic energy in rotation, measured with the rotary inertia (ccx gives no rotations)

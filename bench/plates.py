@@ -11,7 +11,8 @@ import argparse
 
 import numpy as np
 
-from facemodes.fem.modal_basis import Material, modal_basis
+from facemodes.fem.modal_basis import modal_basis
+from facemodes.fem.shell_model import Material
 from facemodes.io.mesh import structured_plate
 
 LEISSA_CLAMPED = np.array([35.99, 73.41, 73.41, 108.27, 131.64, 132.24])

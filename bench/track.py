@@ -21,7 +21,6 @@ from _session import add_session_options, session
 from facemodes.capture import ict_face, phantom
 from facemodes.report import accuracy
 from facemodes.measure import reconstruct, track
-from facemodes.measure import validity
 
 
 def main():

@@ -25,7 +25,7 @@ from facemodes.cli import main, parser
 from facemodes.io.displacements import Displacements, write_displacements
 from facemodes.io.mesh import structured_plate
 from facemodes.io.modes import write_modes
-from facemodes.io.neutral import MeasurementError, read_neutral
+from facemodes.io.neutral import read_neutral
 from facemodes.io import images
 
 
@@ -737,8 +737,6 @@ def test_a_reconstruct_folder_killed_half_way_keeps_the_earlier_set_whole(tmp_pa
 
 
 def test_a_takes_images_are_found_whatever_their_suffix_and_exactly_once(tmp_path, capsys):
-    from facemodes.measure import reconstruct
-
     take = tmp_path / "take1"
     take.mkdir()
     image = np.random.default_rng(0).integers(0, 255, (64, 80), dtype=np.uint8)

@@ -7,7 +7,7 @@ import shutil
 import numpy as np
 import pytest
 
-from facemodes.fem import calculix as cx
+from facemodes.fem import calculix as cx, shell_model
 
 HAVE_CCX = shutil.which("ccx") is not None
 needs_ccx = pytest.mark.skipif(
@@ -399,14 +399,14 @@ def test_ccx_and_scipy_agree_on_a_plate_with_a_stiffness_region():
     from facemodes.fem import modal_basis as fem
 
     v, f, border = plate_mesh(20)
-    soft = fem.stiffness_by_region(v, f, [{"stiffness_factor": 0.2, "radius_mm": 35.0, "transition_mm": 30.0,
+    soft = shell_model.stiffness_by_region(v, f, [{"stiffness_factor": 0.2, "radius_mm": 35.0, "transition_mm": 30.0,
                                            "center": [25.0, 25.0, 0.0]}])
     assert 0.2 == soft.min() and soft.max() == 1.0 and len(np.unique(soft)) > 10
     ours = fem.modal_basis(v, f, 1.0, n_modes=6, border=border, stiffness_factor=soft)
     uniform = fem.modal_basis(v, f, 1.0, n_modes=6, border=border)
-    ccx = fem.calculix_modal_basis(v, f, np.full(len(f), 1.0), 6, "clamped", fem.Material(), "lumped", border,
+    ccx = fem.calculix_modal_basis(v, f, np.full(len(f), 1.0), 6, "clamped", shell_model.Material(), "lumped", border,
                                    element="S6", threads=1, stiffness_factor=soft)
-    ccx_uniform = fem.calculix_modal_basis(v, f, np.full(len(f), 1.0), 6, "clamped", fem.Material(), "lumped",
+    ccx_uniform = fem.calculix_modal_basis(v, f, np.full(len(f), 1.0), 6, "clamped", shell_model.Material(), "lumped",
                                            border, element="S6", threads=1)
     assert ccx.provenance["stiffness_factor_min"] == 0.2
     # The two elements differ by 1-3 % on this mesh, with or without the region; what the region does to the
@@ -440,7 +440,7 @@ def test_a_thick_shell_that_ccx_would_fold_is_refused_up_front_and_auto_takes_sc
 
     v, f = face_surface
     default = cfg.validate({"modes": {"n_modes": 10}})  # the package's model: 50 mm, 25 mm about the mouth
-    thickness = fem.thickness_from_config(v, f, default["thickness"])
+    thickness = shell_model.ShellModel.from_config(v, f, default).thickness
     assert thickness.max() == 50.0
     folded = cx.folded_elements(v, f, thickness)
     assert 0 < len(folded) < len(f)

@@ -8,6 +8,7 @@ from facemodes import config
 from facemodes.capture import expressions, face
 from facemodes.coding import projection as coding
 from facemodes.fem import modal_basis as fem
+from facemodes.fem import shell_model
 from facemodes.io.displacements import Displacements, read_displacements, write_displacements
 from facemodes.io.coordinates import gather_coordinates, read_coordinates, write_coordinates
 from facemodes.io.statistics import read_statistics, write_statistics
@@ -19,7 +20,7 @@ SHAPE = face.actor_shape(1)
 @pytest.fixture(scope="module")
 def actor():
     v, f = face.face_mesh(1200, SHAPE)
-    basis = fem.modal_basis(v, f, fem.thickness_from_config(v, f, CFG["thickness"]), n_modes=40)
+    basis = fem.modal_basis(v, f, shell_model.ShellModel.from_config(v, f, CFG).thickness, n_modes=40)
     names, fields = [], []
     for e in expressions.EXPRESSIONS:
         for t in range(4):
@@ -42,7 +43,7 @@ def test_least_squares_equals_the_papers_inner_product_on_complete_fields(actor)
     v, f = basis.vertices, basis.faces
     # (On the thin shell of package 0.2, 1 mm with a 3 mm upper face, where rotary inertia is a small share: on a
     # thick shell its spurious rotation modes come first.)
-    thin = fem.thickness_by_region(v, f, default_mm=1.0, upper_mm=3.0)
+    thin = shell_model.thickness_by_region(v, f, default_mm=1.0, upper_mm=3.0)
     mindlin = fem.modal_basis(v, f, thin, n_modes=basis.n_modes, rotary_inertia=True)
     G_mindlin = coding.gram(mindlin.shapes, mindlin.mass_translational)
     assert 1e-4 < np.abs(G_mindlin - np.eye(len(G))).max() < 0.02

@@ -7,7 +7,8 @@ import pytest
 import scipy.linalg
 import scipy.sparse as sp
 
-from facemodes.fem import eigen, modal_basis as fem
+from facemodes.fem import eigen
+from facemodes.fem import shell_model
 from facemodes.io.mesh import border_vertices, structured_plate
 
 needs_pardiso = pytest.mark.skipif(not eigen.have_pardiso(), reason="pypardiso (MKL) not installed")
@@ -17,8 +18,8 @@ def curved_plate_pencil(n=16, rotary_inertia=False):
     # Without rotary inertia (the default) M is zero on the rotations; with it, positive definite.
     v, f = structured_plate(100.0, 80.0, n, n)
     v[:, 2] = 2e-3 * (v[:, 0] - 50) ** 2 - 1e-3 * (v[:, 1] - 40) ** 2
-    K, M = fem.assemble(v, f, 1.0, rotary_inertia=rotary_inertia)
-    free = np.setdiff1d(np.arange(K.shape[0]), fem.fixed_dofs(len(v), border_vertices(f), "clamped"))
+    K, M = shell_model.assemble(v, f, 1.0, rotary_inertia=rotary_inertia)
+    free = np.setdiff1d(np.arange(K.shape[0]), shell_model.fixed_dofs(len(v), border_vertices(f), "clamped"))
     return K[free][:, free], M[free][:, free]
 
 

@@ -9,6 +9,7 @@ import pytest
 from facemodes import config as cfg
 from facemodes.capture import face, ict_face
 from facemodes.fem import modal_basis as fem
+from facemodes.fem import shell_model
 from facemodes.fem.face_frame import face_frame
 from facemodes.io.neutral import neutral_mesh
 from facemodes.surface import repair
@@ -53,8 +54,8 @@ def test_a_measured_face_gives_the_same_model_through_the_cli_and_the_workflow(m
     assert up.tolist() == [0, -1, 0] and front.tolist() == [0, 0, -1]  # the left camera's frame
     cli = cfg.validate({"modes": {"n_modes": 8}})  # what `facemodes modes face.ply` uses
     workflow = cfg.load(Path(__file__).parents[1] / "config" / "config.yaml")
-    thickness = fem.thickness_from_config(v, f, cli["thickness"])
-    assert np.array_equal(thickness, fem.thickness_from_config(v, f, workflow["thickness"]))
+    thickness = shell_model.ShellModel.from_config(v, f, cli).thickness
+    assert np.array_equal(thickness, shell_model.ShellModel.from_config(v, f, workflow).thickness)
     # The 25 mm region sits about the mouth, below the nose tip as the camera sees it (+y), not above it.
     mouth = thickness < 40.0
     tip = v[np.argmax(v @ front)]
@@ -67,4 +68,4 @@ def test_a_measured_face_gives_the_same_model_through_the_cli_and_the_workflow(m
     assert a.provenance["face_front"] == "[0.0, 0.0, -1.0]" and a.provenance["face_frame"] == "found from the face"
     # Given by hand, the frame is taken as it is: the old defaults (+y, +z) put the region elsewhere.
     wrong = cfg.validate({"thickness": {"up": [0.0, 1.0, 0.0], "front": [0.0, 0.0, 1.0]}})
-    assert not np.array_equal(thickness, fem.thickness_from_config(v, f, wrong["thickness"]))
+    assert not np.array_equal(thickness, shell_model.ShellModel.from_config(v, f, wrong).thickness)

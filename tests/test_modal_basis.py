@@ -11,6 +11,7 @@ import scipy.sparse as sp
 from facemodes import config
 from facemodes.capture import face
 from facemodes.fem import modal_basis as fem
+from facemodes.fem import shell_model
 from facemodes.cli import main
 from facemodes.io.mesh import MeshError, border_vertices, read_surface, structured_plate
 from facemodes.io.modes import ModesFileError, read_modes, write_modes, write_vtu
@@ -32,10 +33,10 @@ def mass_mac(a, b, M):
 @pytest.mark.skipif(shutil.which("ccx") is None, reason="CalculiX ccx is not installed")
 def test_scipy_and_calculix_s6_agree_on_a_face():
     vertices, faces = face.face_mesh(1500)
-    thickness = fem.thickness_from_config(vertices, faces, THIN["thickness"])
+    thickness = shell_model.ShellModel.from_config(vertices, faces, THIN).thickness
     assert len(set(thickness)) == 2  # the thicker upper face is part of the comparison
     ours = fem.modal_basis(vertices, faces, thickness, n_modes=12)
-    ccx = fem.calculix_modal_basis(vertices, faces, thickness, 14, "clamped", fem.Material(), "lumped",
+    ccx = fem.calculix_modal_basis(vertices, faces, thickness, 14, "clamped", shell_model.Material(), "lumped",
                                    border_vertices(faces), element="S6", threads=1)
     mac = mass_mac(ours.shapes[:10], ccx.shapes, ours.mass_translational)
     pair = mac.argmax(axis=1)
@@ -50,7 +51,7 @@ def test_no_mode_of_the_face_is_a_spurious_rotation():
     # from about 30 kHz up (the 127th mode on here); Kirchhoff's mass, the default, has none: every mode moves
     # the skin, with the rotary energy the plate modes' (h k)^2 / 12 at most.
     vertices, faces = face.face_mesh(1500)
-    thickness = fem.thickness_from_config(vertices, faces, THIN["thickness"])
+    thickness = shell_model.ShellModel.from_config(vertices, faces, THIN).thickness
     kirchhoff = fem.modal_basis(vertices, faces, thickness, n_modes=150)
     assert kirchhoff.provenance["rotary_inertia"] is False
     assert fem.rotary_energy_share(kirchhoff).max() < 0.05
@@ -64,7 +65,7 @@ def test_no_mode_of_the_face_is_a_spurious_rotation():
 
 def small_basis(n_modes=8):
     vertices, faces = face.face_mesh(400)
-    thickness = fem.thickness_from_config(vertices, faces, CFG["thickness"])
+    thickness = shell_model.ShellModel.from_config(vertices, faces, CFG).thickness
     return fem.modal_basis(vertices, faces, thickness, n_modes=n_modes)
 
 
@@ -87,7 +88,7 @@ def test_modes_file_round_trips(tmp_path):
         # DOF order x0 y0 z0 x1 ...: every node's three translations carry the same lumped mass
         d = M.diagonal().reshape(n, 3)
         assert np.allclose(d, d[:, :1])
-        assert np.isclose(d[:, 0].sum(), (fem.Material().rho_t_per_mm3 * basis.thickness
+        assert np.isclose(d[:, 0].sum(), (shell_model.Material().rho_t_per_mm3 * basis.thickness
                                           * __import__("facemodes.io.mesh").io.mesh.face_areas(basis.vertices, basis.faces)).sum())
     assert not list(tmp_path.glob(".*tmp*"))  # no temporary left behind
     # A second write of the same basis gives the same bytes (no timestamps in the file).
@@ -219,7 +220,7 @@ def test_cli_refuses_a_config_typo_naming_the_key(tmp_path, capsys):
 
 def test_upper_face_is_thicker_above_the_nose_tip():
     vertices, faces = face.face_mesh(2000)
-    thickness = fem.thickness_from_config(vertices, faces, THIN["thickness"])
+    thickness = shell_model.ShellModel.from_config(vertices, faces, THIN).thickness
     y = vertices[faces].mean(axis=1)[:, 1]
     nose_y = vertices[np.argmax(vertices[:, 2]), 1]
     assert np.all(thickness[y > nose_y + 5.0] == THIN["thickness"]["upper_mm"])

@@ -10,6 +10,7 @@ from facemodes import config
 from facemodes.capture import expressions, face
 from facemodes.coding import projection as coding, model_fit
 from facemodes.fem import modal_basis as fem, symmetry
+from facemodes.fem import shell as shell_element, shell_model
 from facemodes.io.mesh import border_vertices, face_areas, structured_plate
 from facemodes.io.modes import read_modes, write_modes
 
@@ -22,7 +23,7 @@ def test_free_plate_has_six_exact_rigid_body_modes_at_zero_hz():
     basis = fem.modal_basis(v, f, 2.0, n_modes=12, boundary="free")
     assert np.all(basis.frequency_hz[:6] == 0.0) and basis.frequency_hz[6] > 1.0
     assert basis.provenance["rigid_body_modes"] == 6
-    K, M = fem.assemble(v, f, np.full(len(f), 2.0))
+    K, M = shell_model.assemble(v, f, np.full(len(f), 2.0))
     Q = np.concatenate([basis.shapes, basis.rotations], axis=2).reshape(12, -1)
     # The six carry no strain energy; the whole basis is mass-orthonormal over all DOFs.
     strain = np.einsum("ki,ki->k", Q, (K @ Q.T).T)
@@ -38,7 +39,7 @@ def test_free_plate_has_six_exact_rigid_body_modes_at_zero_hz():
 def test_mixed_border_is_clamped_exactly_where_asked():
     v, f = face.face_mesh(600)
     border = border_vertices(f)
-    kinds = fem.border_conditions(v, border, "mixed", {"upper": "clamped", "lower": "free",
+    kinds = shell_model.border_conditions(v, border, "mixed", {"upper": "clamped", "lower": "free",
                                                        "below_nose_tip_mm": 20.0})
     height = v[border, 1] - v[np.argmax(v[:, 2]), 1]
     assert np.array_equal(kinds == "free", height < -20.0)
@@ -56,8 +57,7 @@ def test_mixed_border_is_clamped_exactly_where_asked():
 def test_mixed_border_from_config_and_in_the_calculix_deck(tmp_path):
     v, f = face.face_mesh(400)
     cfg = config.validate({"modes": {"boundary": "mixed", "mixed": {"lower": "pinned"}}})
-    border = border_vertices(f)
-    kinds = fem.boundary_from_config(v, f, border, cfg)
+    kinds = shell_model.ShellModel.from_config(v, f, cfg).boundary
     assert set(kinds) == {"clamped", "pinned"}
     fem.write_calculix_deck(tmp_path / "m.inp", v, f, cfg, n_modes=5)
     text = (tmp_path / "m.inp").read_text()
@@ -70,14 +70,14 @@ def test_bending_factor_is_the_equivalent_section():
     v[:, 2] = 4e-3 * (v[:, 0] - 50) ** 2
     a = fem.modal_basis(v, f, 2.0, n_modes=8, bending_factor=9.0)
     b = fem.modal_basis(v, f, 6.0, n_modes=8,
-                        material=fem.Material(E_mpa=210000.0 / 3, rho_t_per_mm3=7.85e-9 / 3))
+                        material=shell_model.Material(E_mpa=210000.0 / 3, rho_t_per_mm3=7.85e-9 / 3))
     assert np.allclose(a.frequency_hz, b.frequency_hz, rtol=1e-8)
     assert a.provenance["bending_factor"] == 9.0
 
 
 def test_thickness_regions_blend_smoothly():
     v, f = face.face_mesh(800)
-    t = fem.thickness_by_region(v, f, default_mm=40.0, regions=[
+    t = shell_model.thickness_by_region(v, f, default_mm=40.0, regions=[
         {"thickness_mm": 4.0, "radius_mm": 30.0, "transition_mm": 20.0, "below_nose_tip_mm": 30.0}])
     centre = v[np.argmax(v[:, 2])] - [0, 30.0, 0]
     r = np.linalg.norm(v[f].mean(axis=1) - centre, axis=1)
@@ -344,23 +344,23 @@ def test_a_stiffness_region_is_applied_exactly_where_asked_and_recorded(tmp_path
     v, f = face.face_mesh(800)
     region = {"stiffness_factor": 0.2, "radius_mm": 30.0, "transition_mm": 20.0, "below_nose_tip_mm": 30.0}
     cfg = config.validate({"material": {"regions": [region]}})
-    s = fem.stiffness_from_config(v, f, cfg)
+    s = shell_model.ShellModel.from_config(v, f, cfg).stiffness
     centre = v[np.argmax(v[:, 2])] - [0, 30.0, 0]
     r = np.linalg.norm(v[f].mean(axis=1) - centre, axis=1)
     assert np.all(s[r < 20] == 0.2) and np.all(s[r > 40] == 1.0)
     ramp = (r > 22) & (r < 38)
     assert ramp.any() and np.all((s[ramp] > 0.2) & (s[ramp] < 1.0))
     # The global stiffness changes on the DOFs of the region's triangles alone, by the factor on each.
-    K1, M1 = fem.assemble(v, f, np.full(len(f), 5.0))
-    Ks, Ms = fem.assemble(v, f, np.full(len(f), 5.0), stiffness_factor=s)
+    K1, M1 = shell_model.assemble(v, f, np.full(len(f), 5.0))
+    Ks, Ms = shell_model.assemble(v, f, np.full(len(f), 5.0), stiffness_factor=s)
     touched = np.zeros(6 * len(v), bool)
     touched[(6 * f[s != 1.0][:, :, None] + np.arange(6)).ravel()] = True
     diff = abs(Ks - K1).tocoo()
     assert diff.nnz and np.all(touched[diff.row] & touched[diff.col])
     assert (Ms != M1).nnz == 0  # the mass stays
     one = np.flatnonzero(s == 0.2)[0]
-    Ke = fem.shell.element_stiffness(v[f[[one]]], 5.0, 210000.0, 0.3)[0]
-    K_only, _ = fem.assemble(v, f[[one]], np.array([5.0]), stiffness_factor=np.array([0.2]))
+    Ke = shell_element.element_stiffness(v[f[[one]]], 5.0, 210000.0, 0.3)[0]
+    K_only, _ = shell_model.assemble(v, f[[one]], np.array([5.0]), stiffness_factor=np.array([0.2]))
     dofs = (6 * f[one][:, None] + np.arange(6)).ravel()
     assert np.allclose(K_only[dofs][:, dofs].toarray(), 0.2 * (Ke + Ke.T) / 2)
     # Recorded: the basis, the modes file (the field and its range, the regions), the CalculiX deck.
@@ -400,7 +400,7 @@ def test_fitted_stiffness_is_within_its_bounds_and_in_the_fragment():
     lo, hi = model_fit.PARAMETERS["soft_stiffness"]
     assert lo <= fit.params["soft_stiffness"] <= hi
     cfg = config.validate(fit.fragment)
-    s = fem.stiffness_from_config(v, f, cfg)
+    s = shell_model.ShellModel.from_config(v, f, cfg).stiffness
     assert np.isclose(s.min(), fit.params["soft_stiffness"]) and s.max() == 1.0
 
 
@@ -433,7 +433,7 @@ def test_a_stiffness_map_softens_where_the_takes_move_and_codes_new_ones_there_b
     after = model_fit.errors_by_order(mapped.shapes, mapped.mass_translational, unseen, valid, areas, [5, 10, 20])[0]
     assert np.all(np.median(after, axis=0) < np.median(before, axis=0) - 0.1)
     # What the model file records is the map, to its steps (10^(1/16) apart).
-    assert np.allclose(np.log10(mapped.stiffness_factor), np.log10(factor), atol=0.5 / fem.MAP_STEPS_PER_DECADE)
+    assert np.allclose(np.log10(mapped.stiffness_factor), np.log10(factor), atol=0.5 / shell_model.MAP_STEPS_PER_DECADE)
     assert mapped.provenance["stiffness_map"] is True and basis.provenance["stiffness_map"] is False
 
 
@@ -443,14 +443,14 @@ def test_a_stiffness_map_belongs_to_its_surface():
     v, f = face.face_mesh(300)
     factor = np.exp(np.random.default_rng(0).normal(0, 1, len(f)))
     cfg = config.validate(model_fit.with_stiffness_map(config.load(), v, f, factor, exponent=0.5))
-    assert np.allclose(fem.stiffness_from_config(v, f, cfg), fem.decode_stiffness_map(
+    assert np.allclose(shell_model.ShellModel.from_config(v, f, cfg).stiffness, shell_model.decode_stiffness_map(
         cfg["material"]["stiffness_map"], v, f))
     other_v, other_f = face.face_mesh(300, face.actor_shape(2))
     with pytest.raises(ConfigError, match="material.stiffness_map: made for another surface"):
         fem.build_modal_basis(other_v, other_f, cfg, n_modes=4, solver="scipy")
     cfg["material"]["stiffness_map"]["steps"] = cfg["material"]["stiffness_map"]["steps"][:-8]
     with pytest.raises(ConfigError, match=r"material.stiffness_map.steps: \d+ factors for 5\d\d triangles"):
-        fem.stiffness_from_config(v, f, cfg)
+        shell_model.ShellModel.from_config(v, f, cfg).stiffness
 
 
 def test_the_fit_keeps_a_stiffness_map_only_when_held_out_expressions_gain(tmp_path):
@@ -470,7 +470,7 @@ def test_the_fit_keeps_a_stiffness_map_only_when_held_out_expressions_gain(tmp_p
     entry = fit.fragment["material"]["stiffness_map"]
     rebuilt = fem.build_modal_basis(v, f, model_fit.apply_fragment(config.load(), fit.fragment), n_modes=5,
                                     solver="scipy")
-    assert np.allclose(rebuilt.stiffness_factor, fem.stiffness_from_config(v, f, fit.config))
+    assert np.allclose(rebuilt.stiffness_factor, shell_model.ShellModel.from_config(v, f, fit.config).stiffness)
     assert rebuilt.provenance["stiffness_map"] and entry["exponent"] == 0.5
     model_fit.write_fragment(tmp_path / "m.yaml", fit)
     assert "# stiffness map: exponent 0.5" in (tmp_path / "m.yaml").read_text()
@@ -489,12 +489,12 @@ def _softening_case():
     cfg = config.validate({"thickness": {"default_mm": 2.0, "upper_mm": None, "up": [0.0, 1.0, 0.0],
                                          "front": [0.0, 0.0, 1.0]}, "modes": {"boundary": "clamped"}})
     natural = fem.build_modal_basis(v, f, cfg, n_modes=60, solver="scipy")
-    K, M = fem.assemble_from_config(v, f, cfg)
+    K, M = shell_model.ShellModel.from_config(v, f, cfg).assemble()
     x, y = (v[:, 0] - 50) / 50, (v[:, 1] - 30) / 30
     bubble = (1 - x**2) * (1 - y**2)
     fields = np.stack([bubble[:, None] * np.stack([np.sin(a * x), np.cos(b * y) * x, 0.2 * x * y**a], axis=1)
                        for a, b in [(1, 2), (2, 1), (3, 3), (4, 2), (2, 4)]])
-    return v, f, natural, K, M, fields, fem.held_dofs(v, f, cfg)
+    return v, f, natural, K, M, fields, shell_model.ShellModel.from_config(v, f, cfg).held_dofs()
 
 
 def test_no_softening_gives_the_natural_modes_back():
@@ -613,10 +613,10 @@ def test_the_softened_default_codes_unseen_real_expressions_in_few_numbers():
     v, f, d, valid, expr = kit.vertices, kit.faces, kit.displacement, kit.valid, kit.expressions
     cfg = config.load()
     natural = fem.build_modal_basis(v, f, cfg, n_modes=600, solver="scipy")
-    K, M = fem.assemble_from_config(v, f, cfg)
+    K, M = shell_model.ShellModel.from_config(v, f, cfg).assemble()
     ks = [20, 50, 100, 200]
     held = model_fit.softened_held_out(natural, K, M, d, valid, expr, lambda e: facekit.unseen_by(expr, e), [0.995],
-                                       ks, held=fem.held_dofs(v, f, cfg),
+                                       ks, held=shell_model.ShellModel.from_config(v, f, cfg).held_dofs(),
                                        mirror=symmetry.configured_plane(v, f, cfg))[0.995]
     areas = model_fit.vertex_areas(v, f)
     lb, lb_m = model_fit.laplace_beltrami_basis(v, f, max(ks), "dirichlet")
@@ -639,10 +639,10 @@ def test_the_softening_trial_measures_the_model_the_modes_command_builds():
     cfg["modes"].update(softening=0.99, softening_subspace_modes=60)
     plain = {**cfg, "modes": {**cfg["modes"], "softening": 0.0}}
     natural = fem.build_modal_basis(v, f, plain, n_modes=60, solver="scipy")
-    K, M = fem.assemble_from_config(v, f, plain)
+    K, M = shell_model.ShellModel.from_config(v, f, plain).assemble()
     ks = [5, 20]
     held = model_fit.softened_held_out(natural, K, M, fields, valid, names, lambda e: np.ones(len(names), bool),
-                                       [0.99], ks, held=fem.held_dofs(v, f, plain))[0.99]
+                                       [0.99], ks, held=shell_model.ShellModel.from_config(v, f, plain).held_dofs())[0.99]
     areas = model_fit.vertex_areas(v, f)
     labels = np.array(names)
     for e in sorted(set(names)):

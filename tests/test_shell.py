@@ -5,7 +5,8 @@ import pytest
 import scipy.linalg
 
 from facemodes.fem import shell
-from facemodes.fem.modal_basis import Material, assemble, modal_basis
+from facemodes.fem.modal_basis import modal_basis
+from facemodes.fem.shell_model import Material, assemble
 from facemodes.io.mesh import structured_plate
 
 STEEL = Material()

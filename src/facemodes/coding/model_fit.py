@@ -21,6 +21,7 @@ import scipy.sparse as sp
 from . import projection as coding
 from ..config import default as config_default, validate as validate_config
 from ..fem import laplace_beltrami, modal_basis as fem, symmetry
+from ..fem import shell_model
 from ..fem.laplace_beltrami import vertex_areas  # the error's norm
 from ..io.mesh import vertex_normals
 
@@ -252,7 +253,7 @@ def softened_held_out(natural, K, M, fields, valid, expressions, training, softe
 def with_stiffness_map(config: dict, vertices, faces, factor, exponent: float | None = None) -> dict:
     """The configuration with `factor` as its material.stiffness_map (the regions stay)."""
     cfg = copy.deepcopy(config)
-    cfg["material"]["stiffness_map"] = fem.encode_stiffness_map(factor, vertices, faces, exponent)
+    cfg["material"]["stiffness_map"] = shell_model.encode_stiffness_map(factor, vertices, faces, exponent)
     return cfg
 
 
@@ -494,7 +495,8 @@ def fit_softening(vertices, faces, fields, valid, expressions, cfg, ks, n_modes,
         plain = errors_by_order(natural.shapes[:n_modes], natural.mass_translational, fields, valid, areas, ks)[0]
         candidates["shell"] = ({"basis": "shell", "softening": 0.0}, plain)
     if len(softenings) and "shell" in candidates:
-        K, M = fem.assemble_from_config(vertices, faces, plain_cfg)
+        model = shell_model.ShellModel.from_config(vertices, faces, plain_cfg)
+        K, M = model.assemble()
         mirrors = {False: None}
         try:
             mirrors[True] = symmetry.configured_plane(vertices, faces, cfg)
@@ -503,7 +505,7 @@ def fit_softening(vertices, faces, fields, valid, expressions, cfg, ks, n_modes,
         for mirrored, plane in mirrors.items():
             held = softened_held_out(natural, K, M, fields, valid, expressions, training,
                                      [float(x) for x in softenings], ks,
-                                     held=fem.held_dofs(vertices, faces, plain_cfg),
+                                     held=model.held_dofs(),
                                      weighting=cfg["modes"]["softening_weighting"], mirror=plane)
             for x, errors in held.items():
                 candidates[f"shell softened {x:g}" + (", mirrored" if mirrored else "")] = (
@@ -631,10 +633,11 @@ def compare(vertices, faces, fields, valid, configs: dict, ks, n_modes=None, ref
         plain = copy.deepcopy(cfg)
         plain["modes"]["softening"] = 0.0
         natural = basis_for(vertices, faces, plain, cfg["modes"]["softening_subspace_modes"] or 3 * n_modes)
-        K, M = fem.assemble_from_config(vertices, faces, plain)
+        model = shell_model.ShellModel.from_config(vertices, faces, plain)
+        K, M = model.assemble()
         out[label] = softened_held_out(natural, K, M, fields, valid, expressions,
                                        lambda e: np.ones(len(fields), bool), [s], ks,
-                                       held=fem.held_dofs(vertices, faces, plain),
+                                       held=model.held_dofs(),
                                        weighting=cfg["modes"]["softening_weighting"],
                                        mirror=symmetry.configured_plane(vertices, faces, cfg)
                                        if cfg["modes"]["softening_mirrored"] else None)[s]

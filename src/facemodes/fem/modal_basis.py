@@ -1,81 +1,22 @@
-"""The natural modal basis of a face surface: assembly, boundary conditions and the eigen solution.
-
-The model: every triangle a flat shell element (see :mod:`facemodes.fem.shell`), 6 DOF per node, global DOF order
-node-major ``ux0 uy0 uz0 rx0 ry0 rz0 ux1 ...``. Units: mm, MPa, t/mm^3, so frequencies come out in Hz.
+"""The modal basis of a face surface: the eigen solution of its shell model (facemodes.fem.shell_model; the scipy
+solver or CalculiX), the model softened along the actor's takes, the generic basis, and the modes and deck files.
+Units: mm, MPa, t/mm^3, so frequencies come out in Hz.
 """
 
 from __future__ import annotations
 
 import json
 import time
-from dataclasses import dataclass
 
 import numpy as np
 import scipy
 import scipy.sparse as sp
 
-from . import calculix, eigen, laplace_beltrami, shell, symmetry
-from .face_frame import configured_frame
-from ..config import default
+from . import calculix, eigen, laplace_beltrami, symmetry
+from .shell_model import (BOUNDARIES, Material, ShellModel, _per_face_factor, assemble, assemble_mass,
+                          fixed_dofs, translational_block)
 from ..io.mesh import border_vertices
 from ..io.modes import ModalBasis
-
-BOUNDARIES = ("clamped", "pinned", "free")
-# The DOFs a border node's condition fixes (translations 0-2, rotations 3-5).
-_FIXED_PER_NODE = {"clamped": np.arange(6), "pinned": np.arange(3), "free": np.arange(0)}
-
-
-@dataclass(frozen=True)
-class Material:
-    """Isotropic elastic material; the default is the steel-like one the method uses."""
-
-    E_mpa: float = default("material.E_mpa")
-    nu: float = default("material.nu")
-    rho_t_per_mm3: float = default("material.rho_t_per_mm3")
-
-
-def _element_dofs(faces):
-    # int32, as scipy's sparse matrices index them: int64 triplets would be copied down first, into memory of their
-    # size touched for the first time.
-    dofs = (6 * faces[:, :, None] + np.arange(6)).reshape(len(faces), 18).astype(np.int32)
-    rows = np.broadcast_to(dofs[:, :, None], (len(faces), 18, 18)).ravel()
-    cols = np.broadcast_to(dofs[:, None, :], (len(faces), 18, 18)).ravel()
-    return dofs, rows, cols
-
-
-def assemble_mass(vertices, faces, thickness, material=Material(), mass="lumped", rotary_inertia=False):
-    """Global mass (6n x 6n CSR): diagonal when lumped; zero on the rotations without rotary inertia."""
-    Me = shell.element_mass(vertices[faces], thickness, material.rho_t_per_mm3, mass, rotary_inertia)
-    dofs, rows, cols = _element_dofs(faces)
-    n = 6 * len(vertices)
-    if mass == "lumped":
-        diag = np.zeros(n)
-        np.add.at(diag, dofs.ravel(), np.einsum("mii->mi", Me).ravel())
-        return sp.diags(diag, format="csr")
-    M = sp.csr_matrix((Me.ravel(), (rows, cols)), shape=(n, n))
-    return (M + M.T) * 0.5
-
-
-def assemble(vertices, faces, thickness, material=Material(), mass="lumped", drilling_factor=1e-2,
-             rotary_inertia=False, bending_factor=1.0, stiffness_factor=1.0):
-    """Global stiffness and mass (6n x 6n CSR). stiffness_factor (scalar or per face) scales E alone."""
-    Ke = shell.element_stiffness(vertices[faces], thickness, material.E_mpa, material.nu, drilling_factor,
-                                 bending_factor)
-    if np.ndim(stiffness_factor) or stiffness_factor != 1.0:
-        # A softer (or stiffer) material per face, the same mass: E times the factor there.
-        Ke = Ke * np.broadcast_to(np.asarray(stiffness_factor, float), (len(faces),))[:, None, None]
-    _, rows, cols = _element_dofs(faces)
-    n = 6 * len(vertices)
-    K = sp.csr_matrix((Ke.ravel(), (rows, cols)), shape=(n, n))
-    # Symmetrise away the round-off of the element transformations.
-    return (K + K.T) * 0.5, assemble_mass(vertices, faces, thickness, material, mass, rotary_inertia)
-
-
-def translational_block(M, n_vertices: int) -> sp.csr_matrix:
-    """M restricted to the translational DOFs, 3n x 3n in the order x0 y0 z0 x1 ..."""
-    translational = (6 * np.arange(n_vertices)[:, None] + np.arange(3)).ravel()
-    return M[translational][:, translational].tocsr()
-
 
 def rotary_energy_share(basis: ModalBasis) -> np.ndarray:
     """Each mode's kinetic energy in rotation over its whole, counted with Mindlin's rotary inertia rho h^3 / 12
@@ -85,40 +26,6 @@ def rotary_energy_share(basis: ModalBasis) -> np.ndarray:
     x = np.concatenate([basis.shapes, basis.rotations], axis=2)  # (modes, nodes, 6)
     energy = np.einsum("knd,nd->kd", x**2, inertia.reshape(-1, 6))
     return energy[:, 3:].sum(axis=1) / energy.sum(axis=1)
-
-
-def fixed_dofs(n_vertices: int, border: np.ndarray, boundary) -> np.ndarray:
-    """The fixed DOFs: `boundary` one of BOUNDARIES for the whole border, or one per border node (mixed)."""
-    border = np.asarray(border, np.int64)
-    kinds = np.broadcast_to(np.asarray(boundary, dtype=object), border.shape)
-    unknown = set(kinds.tolist()) - set(BOUNDARIES)
-    if unknown:
-        raise ValueError(f"boundary must be one of {BOUNDARIES}, not {sorted(unknown)[0]!r}")
-    return np.sort(np.concatenate([(6 * border[kinds == kind][:, None] + dofs).ravel()
-                                   for kind, dofs in _FIXED_PER_NODE.items()]).astype(np.int64))
-
-
-def nose_tip(vertices, front=(0.0, 0.0, 1.0)) -> np.ndarray:
-    """The vertex furthest along `front`."""
-    return vertices[np.argmax(vertices @ np.asarray(front, float))]
-
-
-def border_conditions(vertices, border, boundary: str, mixed: dict | None = None, up=(0.0, 1.0, 0.0),
-                      front=(0.0, 0.0, 1.0)) -> np.ndarray:
-    """Each border node's condition (array of BOUNDARIES names, one per node of `border`).
-
-    boundary "mixed": the border nodes more than `mixed["below_nose_tip_mm"]` below the nose tip (along `up`)
-    get `mixed["lower"]` (e.g. free: the chin and jaw, whose edge moves), the others `mixed["upper"]` (e.g. clamped:
-    forehead and temples, which stay still). Any other `boundary` applies to every border node."""
-    border = np.asarray(border, np.int64)
-    if boundary != "mixed":
-        if boundary not in BOUNDARIES:
-            raise ValueError(f"boundary must be one of {BOUNDARIES + ('mixed',)}, not {boundary!r}")
-        return np.full(len(border), boundary, dtype=object)
-    mixed = {"upper": "clamped", "lower": "free", "below_nose_tip_mm": 20.0, **(mixed or {})}
-    up = np.asarray(up, float) / np.linalg.norm(up)
-    height = (vertices[border] - nose_tip(vertices, front)) @ up
-    return np.where(height < -float(mixed["below_nose_tip_mm"]), mixed["lower"], mixed["upper"]).astype(object)
 
 
 def rigid_body_modes(vertices, mass_translational) -> np.ndarray:
@@ -138,73 +45,6 @@ def rigid_body_modes(vertices, mass_translational) -> np.ndarray:
     # Whiten with the Cholesky factor of the Gram matrix: R^T M R = I afterwards.
     L = np.linalg.cholesky((G + G.T) / 2)
     return np.linalg.solve(L, R.reshape(6, -1)).reshape(6, n, 6)
-
-
-def _blend(signed_distance, transition_mm):
-    """0 -> 1 across a boundary: a step, or a smooth (cosine) ramp `transition_mm` wide centred on it."""
-    if not transition_mm:
-        return (signed_distance > 0).astype(float)
-    s = np.clip(signed_distance / float(transition_mm) + 0.5, 0.0, 1.0)
-    return 0.5 - 0.5 * np.cos(np.pi * s)
-
-
-def _region_weight(centroids, region, tip, up_unit, front_unit):
-    """0..1 per face: 1 within a region's sphere, 0 outside, blended over its transition_mm."""
-    if region.get("center") is not None:
-        centre = np.asarray(region["center"], float)
-    else:
-        centre = (tip - float(region.get("below_nose_tip_mm", 0.0)) * up_unit
-                  - float(region.get("behind_nose_tip_mm", 0.0)) * front_unit)
-    inside = float(region["radius_mm"]) - np.linalg.norm(centroids - centre, axis=1)
-    return _blend(inside, region.get("transition_mm", 0.0))
-
-
-def _over_regions(vertices, faces, values, regions, key, up, front):
-    """`values` per face with each of `regions` laid over it in order: the region's `key` within its sphere,
-    blended smoothly into what is outside."""
-    centroids = vertices[faces].mean(axis=1)
-    up_unit = np.asarray(up, float) / np.linalg.norm(up)
-    front_unit = np.asarray(front, float) / np.linalg.norm(front)
-    tip = nose_tip(vertices, front)
-    for region in regions or ():
-        w = _region_weight(centroids, region, tip, up_unit, front_unit)
-        values = (1 - w) * values + w * float(region[key])
-    return values
-
-
-def thickness_by_region(vertices, faces, default_mm=1.0, upper_mm=None, above_nose_tip_mm=5.0,
-                        up=(0.0, 1.0, 0.0), front=(0.0, 0.0, 1.0), plane=None, transition_mm=0.0, regions=()):
-    """Thickness per face: `default_mm`, `upper_mm` on the upper face, then each of `regions` over it.
-
-    The upper face is where the face centroid lies above a plane: either `plane` = (point, normal) given in the
-    mesh's frame, or the plane normal to `up` at `above_nose_tip_mm` above the nose tip (the vertex furthest along
-    `front`). `upper_mm` None gives no upper face. `transition_mm` > 0 makes the change a smooth ramp that wide.
-
-    regions: dicts with `thickness_mm`, `radius_mm`, `transition_mm` and the centre, either `center` (mesh frame)
-    or `below_nose_tip_mm` (along `up`, e.g. 35 for the mouth) and `behind_nose_tip_mm` (along `front`): within
-    the sphere the thickness is the region's, blended smoothly into what is outside.
-    """
-    thickness = np.full(len(faces), float(default_mm))
-    centroids = vertices[faces].mean(axis=1)
-    up_unit = np.asarray(up, float) / np.linalg.norm(up)
-    if upper_mm is not None:
-        if plane is not None:
-            point, normal = (np.asarray(v, float) for v in plane)
-            normal = normal / np.linalg.norm(normal)
-        else:
-            normal = up_unit
-            point = nose_tip(vertices, front) + above_nose_tip_mm * normal
-        w = _blend((centroids - point) @ normal, transition_mm)
-        thickness = (1 - w) * thickness + w * float(upper_mm)
-    return _over_regions(vertices, faces, thickness, regions, "thickness_mm", up, front)
-
-
-def stiffness_by_region(vertices, faces, regions=(), up=(0.0, 1.0, 0.0), front=(0.0, 0.0, 1.0)) -> np.ndarray:
-    """The factor on Young's modulus per face: 1, then each of `regions` over it (the same spheres as
-    thickness_by_region's, with `stiffness_factor` instead of `thickness_mm`): a softer material there, the same
-    mass."""
-    return _over_regions(np.asarray(vertices, float), faces, np.ones(len(faces)), regions, "stiffness_factor", up,
-                         front)
 
 
 def solve_eigen(K, M, n_modes, log=None):
@@ -319,96 +159,9 @@ def _basis(vertices, faces, border, thickness, stiffness, M, frequency_hz, shape
     )
 
 
-def _per_face_factor(factor, n_faces, name):
-    out = np.broadcast_to(np.asarray(factor, float), (n_faces,)).copy()
-    if not np.all(np.isfinite(out) & (out > 0)):
-        raise ValueError(f"{name} must be finite and > 0 on every face")
-    return out
-
-
 def _stiffness_attrs(stiffness) -> dict:
     """The factor on E as modes-file attributes (its range; the field itself is mesh/stiffness_factor)."""
     return {"stiffness_factor_min": float(np.min(stiffness)), "stiffness_factor_max": float(np.max(stiffness))}
-
-
-def stiffness_from_config(vertices, faces, config: dict) -> np.ndarray:
-    """The configured factor on E per face: material.regions (placed as the thickness regions are), times
-    material.stiffness_map when there is one."""
-    factor = stiffness_by_region(vertices, faces, config["material"].get("regions", ()),
-                                 *configured_frame(vertices, faces, config["thickness"]))
-    entry = config["material"].get("stiffness_map")
-    return factor if entry is None else factor * decode_stiffness_map(entry, vertices, faces)
-
-
-MAP_STEPS_PER_DECADE = 16  # a stiffness map's resolution: factors 10^(1/16) = 1.155 apart, few ccx materials
-
-
-def encode_stiffness_map(factor, vertices, faces, exponent: float | None = None) -> dict:
-    """A factor on E per face as the config's material.stiffness_map (log10 steps, one signed byte per face,
-    base64), tied to its surface by the mesh checksum. Factors are rounded to the nearest step, within
-    10^(+-127/16)."""
-    import base64
-
-    from ..io.modes import mesh_sha256
-
-    factor = _per_face_factor(factor, len(faces), "stiffness map")
-    steps = np.clip(np.rint(MAP_STEPS_PER_DECADE * np.log10(factor)), -127, 127).astype(np.int8)
-    entry = {"mesh_sha256": mesh_sha256(np.asarray(vertices, float), np.asarray(faces, np.int64)),
-             "steps_per_decade": MAP_STEPS_PER_DECADE, "steps": base64.b64encode(steps.tobytes()).decode("ascii")}
-    if exponent is not None:
-        entry["exponent"] = float(exponent)
-    return entry
-
-
-def decode_stiffness_map(entry: dict, vertices, faces) -> np.ndarray:
-    """The factor per face of a material.stiffness_map entry, checked against the surface it is used on."""
-    import base64
-    import binascii
-
-    from ..config import ConfigError
-    from ..io.modes import mesh_sha256
-
-    if entry["mesh_sha256"] != mesh_sha256(np.asarray(vertices, float), np.asarray(faces, np.int64)):
-        raise ConfigError("material.stiffness_map: made for another surface (its mesh_sha256 "
-                          f"{entry['mesh_sha256'][:12]}... is not this mesh's): fit the model on this surface")
-    try:
-        steps = np.frombuffer(base64.b64decode(entry["steps"], validate=True), np.int8)
-    except (binascii.Error, ValueError) as exc:
-        raise ConfigError(f"material.stiffness_map.steps: not base64 ({exc})") from None
-    if len(steps) != len(faces):
-        raise ConfigError(f"material.stiffness_map.steps: {len(steps)} factors for {len(faces)} triangles")
-    return 10.0 ** (steps / float(entry["steps_per_decade"]))
-
-
-def material_from_config(config: dict) -> Material:
-    m = config["material"]
-    return Material(E_mpa=m["E_mpa"], nu=m["nu"], rho_t_per_mm3=m["rho_t_per_mm3"])
-
-
-def thickness_from_config(vertices, faces, thickness_cfg: dict) -> np.ndarray:
-    plane = thickness_cfg.get("plane")
-    up, front = configured_frame(vertices, faces, thickness_cfg)
-    return thickness_by_region(
-        vertices,
-        faces,
-        default_mm=thickness_cfg["default_mm"],
-        upper_mm=thickness_cfg["upper_mm"],
-        above_nose_tip_mm=thickness_cfg["above_nose_tip_mm"],
-        up=up,
-        front=front,
-        plane=(plane["point"], plane["normal"]) if plane else None,
-        transition_mm=thickness_cfg.get("transition_mm", 0.0),
-        regions=thickness_cfg.get("regions", ()),
-    )
-
-
-def boundary_from_config(vertices, faces, border, config: dict):
-    """The configured border condition: a name for the whole border, or one per border node (mixed)."""
-    mcfg = config["modes"]
-    if mcfg["boundary"] != "mixed":
-        return mcfg["boundary"]
-    return border_conditions(vertices, border, "mixed", mcfg.get("mixed"),
-                             *configured_frame(vertices, faces, config["thickness"]))
 
 
 def choose_solver(solver: str, vertices, faces, thickness, element: str = "auto",
@@ -442,42 +195,53 @@ def choose_solver(solver: str, vertices, faces, thickness, element: str = "auto"
 
 def build_modal_basis(vertices, faces, config: dict, n_modes: int | None = None, solver: str | None = None,
                       log=None, deformations=None) -> ModalBasis:
-    """The modal basis of a checked surface with a validated configuration (see facemodes.config).
+    """The modal basis of a checked surface with a validated configuration (see facemodes.config): the generic
+    basis (modes.basis laplace-beltrami), or the natural modes of its ShellModel.
 
     deformations: the actor's takes' displacements (takes, n, 3) mm, zero where invalid; the model is softened
     along them (:func:`soften`) when modes.softening is above 0, and then they are required."""
     mcfg = config["modes"]
     n_modes = n_modes or mcfg["n_modes"]
+    solver = solver or mcfg["solver"]
     if mcfg["basis"] == "laplace-beltrami":
         return _generic_basis(vertices, faces, config, n_modes, solver, log, deformations)
     if mcfg["learned_directions"]:
         raise ValueError(f"modes.learned_directions is {mcfg['learned_directions']}: learned directions go before "
                          "the generic basis (modes.basis: laplace-beltrami), not the shell's modes (soften it: "
                          "modes.softening)")
-    if mcfg["softening"] > 0:
-        if deformations is None or not len(deformations):
-            raise ValueError(f"modes.softening is {mcfg['softening']:g}: the model is softened along the actor's "
-                             "takes, and none were given (their displacements file)")
-        if (solver or mcfg["solver"]) == "calculix":
-            raise ValueError(f"modes.softening is {mcfg['softening']:g}: it needs the scipy solver's rotations, "
-                             "not calculix")
-        started = time.perf_counter()
-        natural = _natural_modal_basis(vertices, faces, config, mcfg["softening_subspace_modes"] or 3 * n_modes,
-                                       "scipy", log, "modes.softening needs the modes' rotations")
-        K, M = assemble_from_config(vertices, faces, config)
-        mirrored = {}
-        if mcfg["softening_mirrored"]:
-            plane = symmetry.configured_plane(vertices, faces, config)
-            deformations = np.concatenate([deformations, symmetry.mirrored(vertices, faces, deformations, plane)[0]])
-            mirrored = {"softening_mirror_normal": json.dumps(plane.normal.round(6).tolist()),
-                        "softening_mirror_point_mm": json.dumps(plane.point.round(4).tolist()),
-                        "softening_mirror_residual_mm": plane.residual_mm}
-        basis = soften(natural, K, M, deformations, [mcfg["softening"]], n_modes, held_dofs(vertices, faces, config),
-                       mcfg["softening_weighting"])[0]
-        basis.provenance.update(softening_mirrored=bool(mcfg["softening_mirrored"]), **mirrored)
-        basis.provenance["wall_time_s"] = time.perf_counter() - started
-        return basis
-    return _natural_modal_basis(vertices, faces, config, n_modes, solver, log)
+    model = ShellModel.from_config(vertices, faces, config)
+    if model.softening > 0:
+        return softened_modal_basis(model, n_modes, deformations, solver, log)
+    return natural_modal_basis(model, n_modes, solver, mcfg["calculix_element"], log)
+
+
+def softened_modal_basis(model: ShellModel, n_modes: int, deformations, solver: str = "scipy",
+                         log=None) -> ModalBasis:
+    """The model's natural modes softened along `deformations` (takes, n, 3) mm (and their mirror images with
+    model.softening_mirrored) by model.softening (:func:`soften`)."""
+    if deformations is None or not len(deformations):
+        raise ValueError(f"modes.softening is {model.softening:g}: the model is softened along the actor's "
+                         "takes, and none were given (their displacements file)")
+    if solver == "calculix":
+        raise ValueError(f"modes.softening is {model.softening:g}: it needs the scipy solver's rotations, "
+                         "not calculix")
+    started = time.perf_counter()
+    natural = natural_modal_basis(model, model.softening_subspace_modes or 3 * n_modes, "scipy", log=log,
+                                  why="modes.softening needs the modes' rotations")
+    K, M = model.assemble()
+    mirrored = {}
+    if model.softening_mirrored:
+        plane = symmetry.mirror_plane(model.vertices, model.faces, model.up, model.front)
+        deformations = np.concatenate([deformations, symmetry.mirrored(model.vertices, model.faces, deformations,
+                                                                       plane)[0]])
+        mirrored = {"softening_mirror_normal": json.dumps(plane.normal.round(6).tolist()),
+                    "softening_mirror_point_mm": json.dumps(plane.point.round(4).tolist()),
+                    "softening_mirror_residual_mm": plane.residual_mm}
+    basis = soften(natural, K, M, deformations, [model.softening], n_modes, model.held_dofs(),
+                   model.softening_weighting)[0]
+    basis.provenance.update(softening_mirrored=model.softening_mirrored, **mirrored)
+    basis.provenance["wall_time_s"] = time.perf_counter() - started
+    return basis
 
 
 def needs_takes(config: dict) -> bool:
@@ -533,45 +297,31 @@ def _generic_basis(vertices, faces, config, n_modes, solver, log, deformations) 
     return basis
 
 
-def _natural_modal_basis(vertices, faces, config, n_modes, solver, log, why=None) -> ModalBasis:
-    mcfg, tcfg = config["modes"], config["thickness"]
-    material = material_from_config(config)
-    thickness = thickness_from_config(vertices, faces, tcfg)
-    stiffness = stiffness_from_config(vertices, faces, config)
-    border = border_vertices(faces)
-    boundary = boundary_from_config(vertices, faces, border, config)
-    bending = mcfg.get("bending_factor", 1.0)
+def natural_modal_basis(model: ShellModel, n_modes: int, solver: str = "auto", calculix_element: str = "auto",
+                        log=None, why=None) -> ModalBasis:
+    """The model's natural modes by the solver `solver` chooses (choose_solver; `why` given: scipy, for that
+    reason)."""
     which, element, why = ("scipy", "", why) if why else choose_solver(
-        solver or mcfg["solver"], vertices, faces, thickness, mcfg["calculix_element"], bending)
+        solver, model.vertices, model.faces, model.thickness, calculix_element, model.bending_factor)
     if log:
         log(f"solver: {which}{' ' + element if element else ''} ({why})")
     basis = None
     if which == "calculix":
         try:
-            basis = calculix_modal_basis(vertices, faces, thickness, n_modes, boundary, material, mcfg["mass"],
-                                         border, element, bending_factor=bending, stiffness_factor=stiffness)
+            basis = calculix_modal_basis(model.vertices, model.faces, model.thickness, n_modes, model.boundary,
+                                         model.material, model.mass, model.border, element,
+                                         bending_factor=model.bending_factor, stiffness_factor=model.stiffness)
         except calculix.CalculixError as exc:  # auto never ends on a route that failed: scipy is always there
-            if (solver or mcfg["solver"]) != "auto":
+            if solver != "auto":
                 raise
             why = f"auto: ccx failed ({' '.join(str(exc).split())[:200]}), so scipy"
             if log:
                 log(f"solver: scipy ({why})")
     if basis is None:
-        basis = modal_basis(vertices, faces, thickness, n_modes, boundary, material, mcfg["mass"], border,
-                            mcfg["drilling_factor"], log, mcfg["rotary_inertia"], bending, stiffness)
-    basis.provenance["thickness_min_mm"] = float(thickness.min())
-    basis.provenance["thickness_max_mm"] = float(thickness.max())
-    # The face frame the regions were placed in, and whether it was configured or found from the face.
-    up, front = configured_frame(vertices, faces, tcfg)
-    basis.provenance["face_up"] = json.dumps((up.round(6) + 0.0).tolist())  # + 0.0: no -0.0 in the file
-    basis.provenance["face_front"] = json.dumps((front.round(6) + 0.0).tolist())
-    basis.provenance["face_frame"] = ("configured" if tcfg.get("up") is not None and tcfg.get("front") is not None
-                                      else "found from the face")
-    basis.provenance["stiffness_regions"] = json.dumps(config["material"].get("regions", []), sort_keys=True)
-    basis.provenance["stiffness_map"] = config["material"].get("stiffness_map") is not None
-    basis.provenance["solver_choice"] = why
-    basis.provenance["softening"] = 0.0
-    basis.provenance["basis"] = "shell"
+        basis = modal_basis(model.vertices, model.faces, model.thickness, n_modes, model.boundary, model.material,
+                            model.mass, model.border, model.drilling_factor, log, model.rotary_inertia,
+                            model.bending_factor, model.stiffness)
+    basis.provenance.update(model.provenance(), solver_choice=why, softening=0.0, basis="shell")
     return basis
 
 
@@ -609,33 +359,22 @@ def write_calculix_deck(path, vertices, faces, config: dict, n_modes: int | None
     """The configured shell model as a CalculiX deck, so a user can rerun it in ccx or CGX: with S6 where ccx
     expands it without folding, else (modes.calculix_element auto) ccx's unexpanded US3, the deck's header saying
     why. Returns calculix.write_deck's dict with `element_reason`."""
-    m = config["material"]
-    border = border_vertices(faces)
-    thickness = thickness_from_config(vertices, faces, config["thickness"])
-    bending = config["modes"].get("bending_factor", 1.0)
-    element, why = calculix.deck_element(vertices, faces, thickness, config["modes"]["calculix_element"], bending)
-    info = calculix.write_deck(path, vertices, faces, thickness, border,
-                               boundary=boundary_from_config(vertices, faces, border, config),
-                               material={"E": m["E_mpa"], "nu": m["nu"], "rho": m["rho_t_per_mm3"]},
-                               n_modes=n_modes or config["modes"]["n_modes"], element=element,
-                               bending_factor=bending, stiffness_factor=stiffness_from_config(vertices, faces, config),
-                               note=why if config["modes"]["basis"] == "shell" else
+    mcfg = config["modes"]
+    model = ShellModel.from_config(vertices, faces, config)
+    element, why = calculix.deck_element(model.vertices, model.faces, model.thickness, mcfg["calculix_element"],
+                                         model.bending_factor)
+    m = model.material
+    info = calculix.write_deck(path, model.vertices, model.faces, model.thickness, model.border,
+                               boundary=model.boundary, material={"E": m.E_mpa, "nu": m.nu, "rho": m.rho_t_per_mm3},
+                               n_modes=n_modes or mcfg["n_modes"], element=element,
+                               bending_factor=model.bending_factor, stiffness_factor=model.stiffness,
+                               note=why if mcfg["basis"] == "shell" else
                                f"{why}; the configured basis is the generic one (modes.basis "
-                               f"{config['modes']['basis']}), not this shell's modes")
+                               f"{mcfg['basis']}), not this shell's modes")
     return {**info, "element_reason": why}
 
 
 # ---------------------------------------------------------------- a model softened along the actor's own motions
-
-
-def assemble_from_config(vertices, faces, config: dict):
-    """The configured shell's global stiffness and mass (6n x 6n, no border condition applied), as
-    build_modal_basis's scipy solver assembles them."""
-    mcfg = config["modes"]
-    return assemble(np.asarray(vertices, float), np.asarray(faces, np.int64),
-                    thickness_from_config(vertices, faces, config["thickness"]), material_from_config(config),
-                    mcfg["mass"], mcfg["drilling_factor"], mcfg["rotary_inertia"], mcfg.get("bending_factor", 1.0),
-                    stiffness_from_config(vertices, faces, config))
 
 
 def energy_minimising_rotations(K, translations, held=None) -> np.ndarray:
@@ -738,9 +477,3 @@ def soften(natural: ModalBasis, K, M, deformations, softenings, n_modes: int, he
             stiffness_factor=natural.stiffness_factor)
         out.append(basis)
     return out
-
-
-def held_dofs(vertices, faces, config: dict) -> np.ndarray:
-    """The DOFs the configured border holds (fixed_dofs of its border conditions)."""
-    border = border_vertices(faces)
-    return fixed_dofs(len(vertices), border, boundary_from_config(vertices, faces, border, config))
