@@ -46,14 +46,15 @@ def session(size, expressions, face_model="ict", seed=0, pixel_samples=phantom.P
     displacement {expression: per vertex}. pixel_samples: the texture samples per pixel and axis
     (phantom.write_dataset). boards: when > 0, the rig is calibrated (OpenCV) from that many ChArUco views of the
     session, as the workflow's calibrate rule does, instead of the true one. camera: a preset of the configuration's
-    phantom.camera ("realistic") applied to every image, the boards' included, or None (clean images). frames: every
+    phantom.camera ("realistic"), or camera_effects.CameraEffects, applied to every image, the boards' included, or None (clean images). frames: every
     image, the boards' included, a burst of that many frames (phantom.write_dataset), read as their mean."""
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         phantom.write_dataset(tmp, seed=seed, actors=1, takes=1, image_size=size, n_boards=boards or 3,
                               chessboard=False, expression_names=tuple(expressions), face_model=face_model,
                               pixel_samples=pixel_samples,
-                              camera=camera_effects.from_config({"camera": camera}), frames=frames)
+                              camera=camera if isinstance(camera, camera_effects.CameraEffects)
+                              else camera_effects.from_config({"camera": camera}), frames=frames)
         actor = tmp / "actors" / "actor1"
         images = {}
         for view, name in [("neutral", "neutral")] + [(f"{e}/take1", e) for e in expressions]:

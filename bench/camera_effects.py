@@ -12,10 +12,9 @@ trade.
 import argparse
 
 import numpy as np
-from rigs import session
+from _session import session
 
 from facemodes.capture import camera_effects as ce
-from facemodes.capture import face
 from facemodes.report import accuracy
 from facemodes.measure import correlation, reconstruct
 from facemodes.measure import validity
@@ -41,10 +40,10 @@ def main():
     icgn = correlation.icgn
     correlation.icgn = lambda *a, **k: icgn(*a, **{"tol": args.tol, **k})
     size = tuple(int(v) for v in args.size.split("x"))
-    shape = face.actor_shape(1)
     for name in args.effects.split(","):
-        (left, right, _, _), rig, R, t = session(args.seed, size, CASES[name])
-        rec = reconstruct.reconstruct(rig, left, right, step=4, radius=args.radius)
+        images, rig, R, t, truth = session(size, (), seed=args.seed, camera=CASES[name])
+        shape = truth["shape"]  # the real face's true neutral (TrueMesh), in the face's frame
+        rec = reconstruct.reconstruct(rig, images["neutral_left"], images["neutral_right"], step=4, radius=args.radius)
         visible = accuracy.visible_skin(rig, R, t, shape, rec.pixels_left)
         dist, _ = accuracy.distance_to_surface(rec.points[rec.valid], R, t, shape)
         lost = rec.status[visible]
