@@ -10,6 +10,7 @@ from facemodes.config import default
 from facemodes.measure import calibrate
 from facemodes.report import accuracy
 from facemodes.io.images import read_grey, view_images
+from facemodes.io.truth import truth_rig
 
 
 def add_session_options(p) -> None:
@@ -60,7 +61,7 @@ def session(size, expressions, face_model="ict", seed=0, pixel_samples=phantom.P
         for view, name in [("neutral", "neutral")] + [(f"{e}/take1", e) for e in expressions]:
             images[f"{name}_left"], images[f"{name}_right"] = map(read_grey,
                                                                   view_images(actor / view))
-        rig = accuracy.truth_rig(tmp / "truth.h5")
+        rig = truth_rig(tmp / "truth.h5")
         if boards:
             folder = tmp / "calibration"
             rig = calibrate.calibrate(folder, calibrate.read_board_json(folder / "board.json"), "opencv")

@@ -12,8 +12,8 @@ from pathlib import Path
 import numpy as np
 
 from facemodes.capture import phantom
-from facemodes.report import accuracy
 from facemodes.measure import calibrate
+from facemodes.io.truth import truth_rig
 
 REAL = Path(__file__).resolve().parents[2] / "shared" / "data" / "real-stereo-chessboard"
 
@@ -49,7 +49,7 @@ def main():
         phantom.write_dataset(tmp, seed=0, actors=0, n_boards=args.boards, image_size=(1280, 1024), chessboard=False)
         folder = Path(tmp) / "calibration"
         detections = calibrate.detect_views(folder, calibrate.read_board_json(folder / "board.json"))
-        truth = accuracy.truth_rig(Path(tmp) / "truth.h5")
+        truth = truth_rig(Path(tmp) / "truth.h5")
         for backend in backends:
             rig, seconds = solve(detections, backend)
             focal = [100 * abs(np.array(rig[s]["K"])[i, i] / truth[s]["K"][i, i] - 1)

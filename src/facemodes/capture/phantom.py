@@ -13,7 +13,6 @@ way the speckle texture moves with the skin.
 
 from __future__ import annotations
 
-import json
 import zlib
 from dataclasses import dataclass
 from pathlib import Path
@@ -24,9 +23,9 @@ import numpy as np
 from . import expressions, face, ict_face
 from ..config import default
 from ..io.atomic import replacing
-from ..io.board import Board
-from ..io.header import write_header
+from ..io.board import Board, write_board_json
 from ..io.mesh import vertex_normals
+from ..io.truth import writing_truth
 
 # A sensor integrates the light over each pixel's area. Sampled at the pixel's centre alone, the speckle aliases
 # where the skin is foreshortened (the face's sides in the other camera), which biased the matches there and set
@@ -632,23 +631,84 @@ def write_dataset(out, seed=default("phantom.seed"), actors=2, takes=default("ph
     its centre alone, as the phantom rendered it until this option: docs/benchmarks.md compares them). frames: the
     frames of every image (a board view, the neutral's, each take's), each with its own sensor noise and camera
     effects; more than 1 writes each as a multi-page TIFF (left.tif, 01.tif, ...) that measurement averages."""
+    from ..progress import progress
+    from .camera_effects import CameraEffects
+
+    _check_options(face_model, expression_names, expression_shapes, noise, frames)
+    out = Path(out)
+    say = log or (lambda message: None)
+    camera = camera or CameraEffects()
+    image_size = (int(image_size[0]), int(image_size[1]))  # width, height: any pair (the config holds a list)
+    rig = make_rig(seed, image_size)
+    boards = _boards(chessboard)
+    # Every board's poses before anything is written: a size too small for them is refused with no file made.
+    for i, (_, board) in enumerate(boards):
+        board_poses(rig, board, n_boards, seed + i)
+    session = _Session(out, rig, {"left": rig.left, "right": rig.right},
+                       {"left": rig.left.rays(image_size), "right": rig.right.rays(image_size)},
+                       np.random.default_rng([seed, 5]), noise, frames, _view_writer(out, camera, seed), seed,
+                       tuple(expression_names), takes, variation, head_motion_deg, head_motion_mm)
+    out.mkdir(parents=True, exist_ok=True)
+    names = [f"actor{a}" for a in range(1, actors + 1)] if isinstance(actors, int) else list(actors)
+    bar = progress(total=len(boards) * n_boards + len(names) * (1 + len(expression_names) * takes),
+                   desc="phantom", unit="pair")  # one step per image pair rendered
+    attrs = {"seed": seed, "noise_grey_levels": noise, "variation": variation, "head_motion_deg": head_motion_deg,
+             "head_motion_mm": head_motion_mm, "expressions": list(expression_names), "face": face_model,
+             "pixel_samples": pixel_samples if face_model == "ict" else 1, "frames": frames,
+             # the camera effects the images carry (docs/phantom.md)
+             **{f"camera_{key}": -1 if value is None else value for key, value in camera.as_dict().items()}}
+    with writing_truth(out / "truth.h5", attrs) as truth:
+        if face_model == "ict":
+            truth.kit_names(ict_face.kit().identity_names, ict_face.kit().expression_names)
+        truth.rig({side: (cam.K, cam.dist) for side, cam in session.cams.items()}, rig.right.R, rig.right.T,
+                  image_size, rig.face_R, rig.face_t)
+        for i, (folder, board) in enumerate(boards):
+            poses = _write_board_views(truth, session, folder, board, n_boards, seed + i, bar)
+            say(f"{folder}: {poses} board poses")
+        if face_model == "ict":  # the real face's texture is averaged over every pixel's area
+            face_rays = {side: cam.pixel_rays(image_size, pixel_samples, session.rays[side]) if pixel_samples > 1
+                         else session.rays[side] for side, cam in session.cams.items()}
+        for a, actor in enumerate(names, start=1):
+            if face_model == "ict":
+                _write_ict_actor(truth, session, face_rays, a, actor, expression_shapes, bar)
+            else:
+                _write_procedural_actor(truth, session, a, actor, bar)
+            say(f"{actor}: neutral and {len(expression_names) * takes} takes"
+                + (" (real face)" if face_model == "ict" else ""))
+        bar.close()
+
+
+def _check_options(face_model, expression_names, expression_shapes, noise, frames) -> None:
+    """Refuse a session that cannot be made before anything is written."""
     if face_model not in ("ict", "procedural"):
         raise ValueError(f"phantom face must be ict or procedural, not {face_model!r}")
-    for name in expression_names:  # refuse an unknown expression before writing anything
+    for name in expression_names:
         if face_model == "ict":
             ict_face.recipe(name, expression_shapes)
         elif name not in expressions.EXPRESSIONS:
             raise ValueError(f"unknown expression {name!r}; the procedural phantom knows "
                              f"{', '.join(expressions.EXPRESSIONS)}")
-    import h5py
+    if not (np.isfinite(noise) and noise >= 0):
+        raise ValueError(f"noise: a finite number of grey levels >= 0, not {noise!r}")
+    if not (isinstance(frames, (int, np.integer)) and 1 <= frames <= 1000):
+        raise ValueError(f"frames: a whole number of frames per image, 1 to 1000, not {frames!r}")
 
-    from .camera_effects import CameraEffects, apply
 
-    camera = camera or CameraEffects()
+def _boards(chessboard: bool) -> list[tuple[str, Board]]:
+    """The calibration folders and their boards: the ChArUco board, and with `chessboard` a chessboard (11 x 11
+    squares of 14 mm: 10 x 10 inner corners, what mrgingham wants)."""
+    return [("calibration", Board())] + ([("calibration_chessboard", Board("chessboard", 11, 11, 14.0))]
+                                         if chessboard else [])
+
+
+def _view_writer(out: Path, camera, seed: int):
+    """write_view(image, path): one image as the camera records it (camera effects), PATH (PNG), or its frames
+    (frames, h, w) as PATH with .tif, one page each."""
+    from .camera_effects import apply
+
     shoot = lambda image, path: apply(image, camera, seed, path.relative_to(out).as_posix())
 
     def write_view(image, path):
-        """One image: PATH (PNG), or its frames (frames, h, w) as PATH with .tif, one page each."""
         if image.ndim == 2:
             _write_png(path, shoot(image, path))
             path.with_suffix(".tif").unlink(missing_ok=True)  # a burst left from an earlier session's run
@@ -660,158 +720,130 @@ def write_dataset(out, seed=default("phantom.seed"), actors=2, takes=default("ph
                 raise OSError(f"{tif}: could not write the image")
         path.unlink(missing_ok=True)
 
-    out = Path(out)
-    say = log or (lambda message: None)
-    if not (np.isfinite(noise) and noise >= 0):
-        raise ValueError(f"noise: a finite number of grey levels >= 0, not {noise!r}")
-    if not (isinstance(frames, (int, np.integer)) and 1 <= frames <= 1000):
-        raise ValueError(f"frames: a whole number of frames per image, 1 to 1000, not {frames!r}")
-    image_size = (int(image_size[0]), int(image_size[1]))  # width, height: any pair (the config holds a list)
-    rig = make_rig(seed, image_size)
-    # Every board's poses before anything is written: a size too small for them is refused with no file made.
-    board_poses(rig, Board(), n_boards, seed)
-    if chessboard:
-        board_poses(rig, Board("chessboard", 11, 11, 14.0), n_boards, seed + 1)
-    rays = {"left": rig.left.rays(image_size), "right": rig.right.rays(image_size)}
-    cams = {"left": rig.left, "right": rig.right}
-    rng = np.random.default_rng([seed, 5])
-    out.mkdir(parents=True, exist_ok=True)
-    from ..progress import progress
+    return write_view
 
-    n_actors = actors if isinstance(actors, int) else len(actors)
-    bar = progress(total=(1 + chessboard) * n_boards + n_actors * (1 + len(expression_names) * takes),
-                   desc="phantom", unit="pair")  # one step per image pair rendered
-    with replacing(out / "truth.h5") as truth_tmp, h5py.File(truth_tmp, "w") as f:
-        write_header(f.attrs, "facemodes-phantom-truth", 1)
-        f.attrs["seed"], f.attrs["noise_grey_levels"] = seed, noise
-        f.attrs["variation"], f.attrs["head_motion_deg"], f.attrs["head_motion_mm"] = variation, head_motion_deg, head_motion_mm
-        f.attrs["expressions"] = list(expression_names)
-        f.attrs["face"] = face_model
-        f.attrs["pixel_samples"] = pixel_samples if face_model == "ict" else 1
-        f.attrs["frames"] = frames
-        if face_model == "ict":
-            f["identity_modes"] = np.array(ict_face.kit().identity_names, dtype=h5py.string_dtype())
-            f["expression_shapes"] = np.array(ict_face.kit().expression_names, dtype=h5py.string_dtype())
-        for key, value in camera.as_dict().items():  # the camera effects the images carry (docs/phantom.md)
-            f.attrs[f"camera_{key}"] = -1 if value is None else value
-        f.attrs["units"] = "mm, left camera frame (x right, y down, z forward)"
-        for name, cam in cams.items():
-            f[f"rig/{name}/K"], f[f"rig/{name}/dist"] = cam.K, cam.dist
-        f["rig/R"], f["rig/T"] = rig.right.R, rig.right.T
-        f["rig/image_size"] = np.array(image_size)
-        f["rig/face_R"], f["rig/face_t"] = rig.face_R, rig.face_t
-        boards = [("calibration", Board())]
-        if chessboard:
-            boards.append(("calibration_chessboard", Board("chessboard", 11, 11, 14.0)))
-        for folder, board in boards:
-            ppm = 12.0
-            texture = board.image(ppm)
-            # Blur the board in its own plane by about 0.8 image pixel, so that sampling it at pixel centres does
-            # not alias; a centrally symmetric blur does not move a chessboard corner.
-            texture = cv2.GaussianBlur(texture, (0, 0), 0.8 * ppm * rig.face_t[2] / rig.left.K[0, 0])
-            g = f.create_group(f"board/{folder}")
-            for key, value in board.spec().items():
-                g.attrs[key] = value
-                if folder == "calibration":  # /board itself describes the main (ChArUco) board
-                    f["board"].attrs[key] = value
-            (out / folder).mkdir(parents=True, exist_ok=True)
-            (out / folder / "board.json").write_text(json.dumps(board.spec(), indent=2) + "\n")
-            poses = board_poses(rig, board, n_boards, seed + (folder != "calibration"))
-            g["R"] = np.array([p[0] for p in poses])
-            g["t"] = np.array([p[1] for p in poses])
-            for i, (R_b, t_b) in enumerate(poses):
-                for side, cam in cams.items():
-                    image = render_board(rig, cam, texture, ppm, R_b, t_b, rays[side], rng, noise, board.margin_mm,
-                                         frames)
-                    write_view(image, out / folder / side / f"{i + 1:02d}.png")
-                    g[f"corners_px/{side}/{i + 1:02d}"] = cam.project(board.corners_mm() @ R_b.T + t_b)
-                bar.update()
-            say(f"{folder}: {len(poses)} board poses")
-        names = [f"actor{a}" for a in range(1, actors + 1)] if isinstance(actors, int) else list(actors)
-        if face_model == "ict":  # the real face's texture is averaged over every pixel's area
-            face_rays = {side: cam.pixel_rays(image_size, pixel_samples, rays[side]) if pixel_samples > 1
-                         else rays[side] for side, cam in cams.items()}
-        for a, actor in enumerate(names, start=1):
-            if face_model == "ict":
-                _write_ict_actor(f, out, rig, cams, face_rays, rng, seed, a, actor, expression_names, takes, variation,
-                                 noise, head_motion_deg, head_motion_mm, expression_shapes, write_view, frames)
-                bar.update(1 + len(expression_names) * takes)
-                say(f"{actor}: neutral and {len(expression_names) * takes} takes (real face)")
-                continue
-            # Actor number a (by position) has face shape and expressions seeded by a, as in the workflow.
-            shape = face.actor_shape(a)
-            neutral = face_grids(shape)
-            # Speckles about 4.5 px across whatever the image size (3-6 px is what correlation wants).
-            albedo = speckle_texture(shape, seed * 1000 + a, speckle_mm=4.5 * rig.face_t[2] / rig.left.K[0, 0])
-            vertices, faces = face.face_mesh(20000, shape)
-            g = f.create_group(f"actors/{actor}")
-            g.attrs["number"] = a  # seeds the actor's face shape and expressions
-            g["neutral/vertices"] = vertices @ rig.face_R.T + rig.face_t
-            g["neutral/faces"] = faces
-            g["neutral/vertices_face_frame"] = vertices
-            for side, cam in cams.items():
-                path = out / "actors" / actor / "neutral" / f"{side}.png"
-                write_view(render_face(rig, cam, neutral, albedo, rays[side], rng, noise, frames), path)
+
+@dataclass
+class _Session:
+    """What every image pair of a session is rendered and written with."""
+
+    out: Path
+    rig: Rig
+    cams: dict  # {"left": Camera, "right": Camera}
+    rays: dict  # {"left": (h, w, 3), "right": ...}: the rays through every pixel's centre
+    rng: np.random.Generator  # the sensor noise, drawn image by image in the order they are rendered
+    noise: float
+    frames: int
+    write_view: object  # write_view(image, path), _view_writer's
+    seed: int
+    expression_names: tuple
+    takes: int
+    variation: float
+    head_motion_deg: float
+    head_motion_mm: float
+
+    def head_motion(self, a: int, name: str, take: int):
+        return head_motion([self.seed, a, self.expression_names.index(name), take], self.head_motion_deg,
+                           self.head_motion_mm)
+
+
+def _write_board_views(truth, session: _Session, folder: str, board: Board, n_boards: int, seed: int, bar) -> int:
+    """A calibration folder: its board.json, every pose's image pair and the truth of its poses and corners;
+    returns the number of poses."""
+    rig, out = session.rig, session.out
+    ppm = 12.0
+    texture = board.image(ppm)
+    # Blur the board in its own plane by about 0.8 image pixel, so that sampling it at pixel centres does not
+    # alias; a centrally symmetric blur does not move a chessboard corner.
+    texture = cv2.GaussianBlur(texture, (0, 0), 0.8 * ppm * rig.face_t[2] / rig.left.K[0, 0])
+    (out / folder).mkdir(parents=True, exist_ok=True)
+    write_board_json(out / folder / "board.json", board)
+    poses = board_poses(rig, board, n_boards, seed)
+    # /board itself describes the main (ChArUco) board
+    truth.board(folder, board.spec(), np.array([p[0] for p in poses]), np.array([p[1] for p in poses]),
+                main=folder == "calibration")
+    for i, (R_b, t_b) in enumerate(poses):
+        for side, cam in session.cams.items():
+            image = render_board(rig, cam, texture, ppm, R_b, t_b, session.rays[side], session.rng, session.noise,
+                                 board.margin_mm, session.frames)
+            session.write_view(image, out / folder / side / f"{i + 1:02d}.png")
+            truth.corners(folder, side, i + 1, cam.project(board.corners_mm() @ R_b.T + t_b))
+        bar.update()
+    return len(poses)
+
+
+def _head_in_left_frame(rig: Rig, R_h, t_h):
+    """A rigid head motion of the face frame (X -> R_h X + t_h) in the left frame: X -> R X + t."""
+    R = rig.face_R @ R_h @ rig.face_R.T
+    return R, rig.face_R @ t_h + rig.face_t - R @ rig.face_t
+
+
+def _write_procedural_actor(truth, session: _Session, a: int, actor: str, bar) -> None:
+    """One procedural actor: its neutral, its images and every take's (`bar` counts the pairs). Actor number a (by
+    position) has face shape and expressions seeded by a, as in the workflow."""
+    rig, out = session.rig, session.out
+    shape = face.actor_shape(a)
+    neutral = face_grids(shape)
+    # Speckles about 4.5 px across whatever the image size (3-6 px is what correlation wants).
+    albedo = speckle_texture(shape, session.seed * 1000 + a, speckle_mm=4.5 * rig.face_t[2] / rig.left.K[0, 0])
+    vertices, faces = face.face_mesh(20000, shape)
+    truth.actor(actor, a, vertices @ rig.face_R.T + rig.face_t, faces, vertices)
+    for side, cam in session.cams.items():
+        path = out / "actors" / actor / "neutral" / f"{side}.png"
+        session.write_view(render_face(rig, cam, neutral, albedo, session.rays[side], session.rng, session.noise,
+                                       session.frames), path)
+    bar.update()
+    for name in session.expression_names:
+        for take in range(session.takes):
+            R_h, t_h = session.head_motion(a, name, take)
+
+            def field(p, name=name, take=take, R_h=R_h, t_h=t_h):
+                moved = p + expressions.displacement(p, name, shape, actor_seed=a, take=take,
+                                                     variation=session.variation)
+                return moved @ R_h.T + t_h - p
+
+            grid = face_grids(shape, field, neutral=neutral)
+            take_dir = out / "actors" / actor / name / f"take{take + 1}"
+            for side, cam in session.cams.items():
+                image = render_face(rig, cam, grid, albedo, session.rays[side], session.rng, session.noise,
+                                    session.frames)
+                session.write_view(image, take_dir / f"{side}.png")
             bar.update()
-            for name in expression_names:
-                for take in range(takes):
-                    R_h, t_h = head_motion([seed, a, expression_names.index(name), take], head_motion_deg,
-                                           head_motion_mm)
-
-                    def field(p, name=name, take=take, R_h=R_h, t_h=t_h):
-                        moved = p + expressions.displacement(p, name, shape, actor_seed=a, take=take,
-                                                             variation=variation)
-                        return moved @ R_h.T + t_h - p
-
-                    grid = face_grids(shape, field, neutral=neutral)
-                    take_dir = out / "actors" / actor / name / f"take{take + 1}"
-                    for side, cam in cams.items():
-                        image = render_face(rig, cam, grid, albedo, rays[side], rng, noise, frames)
-                        write_view(image, take_dir / f"{side}.png")
-                    bar.update()
-                    tg = g.create_group(f"{name}/take{take + 1}")
-                    tg["displacement"] = field(vertices) @ rig.face_R.T
-                    # The head motion in the left frame: X -> R X + t for the rigid part.
-                    tg["head_R"] = rig.face_R @ R_h @ rig.face_R.T
-                    tg["head_t"] = rig.face_R @ t_h + rig.face_t - rig.face_R @ R_h @ rig.face_R.T @ rig.face_t
-            say(f"{actor}: neutral and {len(expression_names) * takes} takes")
-        bar.close()
+            truth.take(actor, name, f"take{take + 1}", field(vertices) @ rig.face_R.T,
+                       *_head_in_left_frame(rig, R_h, t_h))
 
 
-def _write_ict_actor(f, out, rig, cams, rays, rng, seed, a, actor, expression_names, takes, variation, noise,
-                     head_motion_deg, head_motion_mm, custom, write_view, frames) -> None:
-    """One real-face actor: its neutral (kit neutral + identity modes), its images and every take's.
-    write_view(image, path): writes the image (or its frames) as the camera records it (camera effects)."""
+def _write_ict_actor(truth, session: _Session, rays, a: int, actor: str, custom, bar) -> None:
+    """One real-face actor: its neutral (kit neutral + identity modes), its images and every take's (`bar` counts
+    the pairs). `rays`: per camera, the rays the real face is rendered with (PixelRays when the texture is averaged
+    over each pixel); `custom`: the expressions added to the kit's ({name: {kit shape: weight}})."""
+    rig, out, seed = session.rig, session.out, session.seed
     k = ict_face.kit()
     w_id = ict_face.identity_weights(seed, a)
     vertices = ict_face.neutral(w_id)
     neutral = MeshSurface.of(vertices, k.faces)
     # Speckles about 4.5 px across whatever the image size (3-6 px is what correlation wants).
     speckle = SolidSpeckle.of(vertices, seed * 1000 + a, speckle_mm=4.5 * rig.face_t[2] / rig.left.K[0, 0])
-    g = f.create_group(f"actors/{actor}")
-    g.attrs["number"] = a  # with the seed, draws the actor's identity and its ways of making expressions
-    g["identity_weights"] = w_id
-    g["neutral/vertices"] = vertices @ rig.face_R.T + rig.face_t
-    g["neutral/faces"] = k.faces
-    g["neutral/vertices_face_frame"] = vertices
-    g["neutral/uv"] = k.uv
-    for side, cam in cams.items():
+    truth.actor(actor, a, vertices @ rig.face_R.T + rig.face_t, k.faces, vertices, uv=k.uv, identity_weights=w_id)
+    for side, cam in session.cams.items():
         path = out / "actors" / actor / "neutral" / f"{side}.png"
-        write_view(render_mesh(rig, cam, neutral, speckle, rays[side], rng, noise, frames), path)
-    for name in expression_names:
+        session.write_view(render_mesh(rig, cam, neutral, speckle, rays[side], session.rng, session.noise,
+                                       session.frames), path)
+    bar.update()
+    for name in session.expression_names:
         index = zlib.crc32(name.encode())
-        g[f"{name}/actor_weights"] = ict_face.expression_weights(name, seed, a, None, variation, index, custom)
-        for take in range(takes):
-            R_h, t_h = head_motion([seed, a, expression_names.index(name), take], head_motion_deg, head_motion_mm)
-            w = ict_face.expression_weights(name, seed, a, take, variation, index, custom)
+        truth.actor_weights(actor, name, ict_face.expression_weights(name, seed, a, None, session.variation, index,
+                                                                     custom))
+        for take in range(session.takes):
+            R_h, t_h = session.head_motion(a, name, take)
+            w = ict_face.expression_weights(name, seed, a, take, session.variation, index, custom)
             moved = (vertices + ict_face.displacement(w)) @ R_h.T + t_h
             surface = MeshSurface(moved, k.faces, neutral.material, neutral.material_normals)
             take_dir = out / "actors" / actor / name / f"take{take + 1}"
-            for side, cam in cams.items():
-                image = render_mesh(rig, cam, surface, speckle, rays[side], rng, noise, frames)
-                write_view(image, take_dir / f"{side}.png")
-            tg = g.create_group(f"{name}/take{take + 1}")
-            tg["displacement"] = (moved - vertices) @ rig.face_R.T
-            tg["expression_weights"] = w
-            tg["head_R"] = rig.face_R @ R_h @ rig.face_R.T
-            tg["head_t"] = rig.face_R @ t_h + rig.face_t - rig.face_R @ R_h @ rig.face_R.T @ rig.face_t
+            for side, cam in session.cams.items():
+                image = render_mesh(rig, cam, surface, speckle, rays[side], session.rng, session.noise,
+                                    session.frames)
+                session.write_view(image, take_dir / f"{side}.png")
+            bar.update()
+            truth.take(actor, name, f"take{take + 1}", (moved - vertices) @ rig.face_R.T,
+                       *_head_in_left_frame(rig, R_h, t_h), expression_weights=w)

@@ -14,7 +14,6 @@ distortion is OpenCV's (5 or 8 coefficients, which OpenCV's functions all accept
 from __future__ import annotations
 
 import dataclasses
-import json
 import re
 from dataclasses import dataclass
 from pathlib import Path
@@ -22,7 +21,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from ..io.board import Board
+from ..io.board import Board, read_board_json
 from ..io.images import IMAGE_SUFFIXES, ImageFileError, read_grey
 from ..io.rig import RIG_FORMAT, RIG_VERSION, write_rig
 
@@ -70,21 +69,6 @@ def parse_board(spec: str) -> Board:
         return check_board(Board("chessboard", int(m.group(1)) + 1, int(m.group(2)) + 1, float(m.group(3))),
                            f"board {spec!r}")
     raise CalibrationError(f"board {spec!r}: expected charuco:SXxSY:SQUARE:MARKER:DICT or chessboard:NXxNY:SQUARE")
-
-
-def read_board_json(path: Path) -> Board:
-    try:
-        d = json.loads(Path(path).read_text())
-        if d["type"] == "charuco":
-            board = Board("charuco", int(d["squares_x"]), int(d["squares_y"]), float(d["square_mm"]),
-                          float(d["marker_mm"]), str(d["dictionary"]))
-        elif d["type"] == "chessboard":
-            board = Board("chessboard", int(d["squares_x"]), int(d["squares_y"]), float(d["square_mm"]))
-        else:
-            raise KeyError(f"type {d['type']!r}")
-    except (OSError, ValueError, KeyError, TypeError) as exc:
-        raise CalibrationError(f"{path}: not a usable board description ({exc})") from exc
-    return check_board(board, str(path))
 
 
 def image_pairs(folder: Path) -> list[tuple[str, Path, Path]]:
@@ -380,8 +364,9 @@ def calibrate_folder(folder, out, backend: str = "opencv", board: str | None = N
     (left/ and right/ images paired by name; the board from `board`, a spec such as chessboard:9x6:25, or from
     the folder's board.json), written to `out` (write_rig). Returns the rig."""
     folder = Path(folder)
-    rig = calibrate(folder, parse_board(board) if board else read_board_json(folder / "board.json"),
-                    backend=backend, log=log)
+    board = parse_board(board) if board else check_board(read_board_json(folder / "board.json"),
+                                                         str(folder / "board.json"))
+    rig = calibrate(folder, board, backend=backend, log=log)
     write_rig(out, rig)
     return rig
 

@@ -9,29 +9,17 @@ import numpy as np
 
 from ..capture import expressions, face
 from ..capture.phantom import Camera, TrueMesh, cast, closest_points, face_grids, first_hits, head_motion
-
-
-def truth_rig(truth_path) -> dict:
-    """The phantom's true rig in the rig file's layout (docs/rig-file.md), to measure with it directly."""
-    import h5py
-
-    with h5py.File(truth_path) as f:
-        return {"image_size": [int(v) for v in f["rig/image_size"][()]],
-                "left": {"K": f["rig/left/K"][()], "dist": f["rig/left/dist"][()]},
-                "right": {"K": f["rig/right/K"][()], "dist": f["rig/right/dist"][()]},
-                "R": f["rig/R"][()], "T": f["rig/T"][()], "backend": "phantom truth"}
+from ..io.truth import read_actor, read_face_pose, read_session, read_take
+from ..io.truth import truth_rig  # noqa: F401 (the true rig beside the rest of the truth, as the callers read it)
 
 
 def actor_truth(truth_path, actor: str):
     """An actor's true neutral surface, to pass to distance_to_surface and visible_skin: its FaceShape on the
     procedural face, its TrueMesh (face frame) on the real face."""
-    import h5py
-
-    with h5py.File(truth_path) as f:
-        g = f[f"actors/{actor}"]
-        if f.attrs.get("face", "procedural") == "ict":
-            return TrueMesh(g["neutral/vertices_face_frame"][()], g["neutral/faces"][()])
-        return face.actor_shape(int(g.attrs["number"]))
+    truth = read_actor(truth_path, actor)
+    if read_session(truth_path)["face"] == "ict":
+        return TrueMesh(truth["vertices_face_frame"], truth["faces"])
+    return face.actor_shape(truth["number"])
 
 
 def seen_by_both(rig: dict, vertices_left: np.ndarray, faces: np.ndarray, points_left: np.ndarray,
@@ -173,24 +161,21 @@ def true_displacement(truth_path, actor: str, expression: str, take: str, points
 def true_displacement_field(truth_path, actor: str, expression: str, take: str):
     """true_displacement as a function of the points (left frame), the truth read once. On the real face the truth
     holds every true neutral vertex's displacement; between vertices it is linear on the triangle, as rendered."""
-    import h5py
+    session, truth = read_session(truth_path), read_actor(truth_path, actor)
+    if session["face"] == "ict":
+        V, F = truth["vertices"], truth["faces"]
+        d = read_take(truth_path, actor, expression, take)["displacement"]
 
-    with h5py.File(truth_path) as f:
-        if f.attrs.get("face", "procedural") == "ict":
-            g = f[f"actors/{actor}"]
-            V, F = g["neutral/vertices"][()], g["neutral/faces"][()]
-            d = g[f"{expression}/{take}/displacement"][()]
+        def field(points_left):
+            _, tri, bary = closest_points(points_left, V, F)
+            return (bary[:, :, None] * d[F[tri]]).sum(1)
 
-            def field(points_left):
-                _, tri, bary = closest_points(points_left, V, F)
-                return (bary[:, :, None] * d[F[tri]]).sum(1)
-
-            return field
-        a = int(f[f"actors/{actor}"].attrs["number"])
-        R, t = f["rig/face_R"][()], f["rig/face_t"][()]
-        variation = float(f.attrs["variation"])
-        deg, mm, seed = float(f.attrs["head_motion_deg"]), float(f.attrs["head_motion_mm"]), int(f.attrs["seed"])
-        expression_names = [str(e) for e in f.attrs["expressions"]]
+        return field
+    a = truth["number"]
+    R, t = read_face_pose(truth_path)
+    variation = float(session["variation"])
+    deg, mm, seed = float(session["head_motion_deg"]), float(session["head_motion_mm"]), int(session["seed"])
+    expression_names = [str(e) for e in session["expressions"]]
     k = int(take.removeprefix("take")) - 1
     R_h, t_h = head_motion([seed, a, expression_names.index(expression), k], deg, mm)
 
@@ -208,10 +193,7 @@ def accuracy(truth_path, actor: str, neutral_points: np.ndarray, fe_vertices: np
     """The measurement chain against the phantom's truth, for one actor: the measured neutral's and the FE
     surface's distance to the true surface (mm), and every transferred take's displacement error at the valid
     FE nodes (mm). Rows of (quantity, where, n, rms_mm, max_mm)."""
-    import h5py
-
-    with h5py.File(truth_path) as f:
-        R, t = f["rig/face_R"][()], f["rig/face_t"][()]
+    R, t = read_face_pose(truth_path)
     shape = actor_truth(truth_path, actor)
 
     def row(quantity, where, e):
