@@ -12,6 +12,9 @@ import pytest
 from facemodes.capture import expressions, face, phantom
 from facemodes.coding import projection as coding
 from facemodes.fem import modal_basis as fem
+from facemodes.io.avatar import read_avatar_ply, write_avatar_ply
+from facemodes.io.glb import write_glb
+from facemodes.io.obj import write_textured_obj
 from facemodes.report import avatar, gltf as avatar_gltf
 
 
@@ -90,8 +93,8 @@ def test_figures_are_written(actor, tmp_path):
 
 def test_avatar_ply_keeps_its_displacement(actor, tmp_path):
     v, f, d = actor["v"], actor["f"], actor["body"].displacement[1]
-    avatar.write_avatar_ply(tmp_path / "sad.ply", v, f, d)
-    points, faces, back = avatar.read_avatar_ply(tmp_path / "sad.ply")
+    write_avatar_ply(tmp_path / "sad.ply", v, f, d)
+    points, faces, back = read_avatar_ply(tmp_path / "sad.ply")
     assert np.allclose(back, d, rtol=0, atol=1e-12) and np.allclose(points, v + d, rtol=0, atol=1e-9)
     assert np.array_equal(faces, f)
     assert "property double displacement_x" in (tmp_path / "sad.ply").read_bytes()[:1000].decode("ascii", "replace")
@@ -107,7 +110,7 @@ def test_textured_obj_and_animation(tmp_path):
     uv = avatar.texture_coordinates(left, rig.left.K, rig.left.dist, rig.image_size)
     assert uv.min() > 0 and uv.max() < 1  # the whole face is in the image
     avatar.write_texture(tmp_path / "texture.png", image)
-    avatar.write_textured_obj(tmp_path / "smile.obj", left + d @ rig.face_R.T, f, uv, tmp_path / "texture.png")
+    write_textured_obj(tmp_path / "smile.obj", left + d @ rig.face_R.T, f, uv, tmp_path / "texture.png")
     text = (tmp_path / "smile.obj").read_text()
     assert text.count("\nv ") == len(v) and text.count("\nvt ") == len(v) and text.count("\nf ") == len(f)
     assert "map_Kd texture.png" in (tmp_path / "smile.mtl").read_text()
@@ -142,8 +145,8 @@ def test_the_glb_holds_the_neutral_its_texture_and_one_morph_target_per_expressi
     body, left, f, rig = actor["body"], actor["left"], actor["f"], actor["rig"]
     targets = body.targets @ rig.face_R.T  # into the left camera's frame, as the workflow's meshes are
     weights = {name: body.coordinates[e] for e, name in enumerate(body.expressions)}
-    avatar_gltf.write_glb(tmp_path / "a.glb", left, f, actor["uv"], actor["image"], targets, body.expressions,
-                          weights, avatar.gltf_extras(body))
+    write_glb(tmp_path / "a.glb", avatar_gltf.glb_bytes(left, f, actor["uv"], actor["image"], targets,
+                                                        body.expressions, weights, avatar.gltf_extras(body)))
     gltf = pygltflib.GLTF2().load(str(tmp_path / "a.glb"))
     assert gltf.asset.version == "2.0"
     primitive = gltf.meshes[0].primitives[0]

@@ -6,29 +6,37 @@ same messages. Units are millimetres throughout.
 
 from __future__ import annotations
 
+import functools
 import os
 from pathlib import Path
 
 import numpy as np
 import scipy.sparse as sp
 
+from .format import Description, Format
+
 
 class MeshError(ValueError):
     """A surface that the shell model cannot use; the message names the file and the problem."""
 
 
-def read_triangles(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray]:
-    """Read any triangle mesh meshio reads, unchecked (a measured mesh may have islands and holes): vertices
-    (n, 3) float64 mm, faces (m, 3) int64."""
+def read_mesh(path: str | os.PathLike):
+    """The meshio.Mesh of any file meshio reads, its point data and all; MeshError naming the file otherwise."""
     import meshio
 
     path = Path(path)
     if not path.is_file():
         raise MeshError(f"{path}: no such file")
     try:
-        mesh = meshio.read(path)
+        return meshio.read(path)
     except (Exception, SystemExit) as exc:  # meshio raises many types, and some readers call sys.exit
         raise MeshError(f"{path}: cannot be read as a mesh ({exc})") from exc
+
+
+def read_triangles(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray]:
+    """Read any triangle mesh meshio reads, unchecked (a measured mesh may have islands and holes): vertices
+    (n, 3) float64 mm, faces (m, 3) int64."""
+    mesh = read_mesh(path)
     faces = [block.data for block in mesh.cells if block.type == "triangle"]
     faces = np.concatenate(faces).astype(np.int64) if faces else np.zeros((0, 3), np.int64)
     vertices = np.asarray(mesh.points, dtype=np.float64)
@@ -297,3 +305,33 @@ def closest_points(vertices: np.ndarray, faces: np.ndarray, points: np.ndarray, 
         better = d < best_d
         best_d[better], best_f[better], best_w[better] = d[better], near[better, j], w[better]
     return best_f, best_w, best_d
+
+
+# ---------------------------------------------------------------- what `facemodes info` says of them
+
+
+def point_data_names(path) -> set[str]:
+    """The names of a mesh file's point data: what tells its formats apart (facemodes.io.registry)."""
+    path = Path(path)
+    stat = path.stat()
+    return _point_data_names(str(path.resolve()), stat.st_mtime_ns, stat.st_size)
+
+
+@functools.lru_cache(maxsize=8)
+def _point_data_names(path: str, mtime_ns: int, size: int) -> frozenset:
+    # Cached by the file's time and size: each format of a suffix asks in turn, the file is read once.
+    return frozenset(read_mesh(path).point_data)
+
+
+def _describe_surface(path) -> Description:
+    mesh = read_mesh(path)
+    triangles = sum(len(c.data) for c in mesh.cells if c.type == "triangle")
+    summary = [f"{len(mesh.points)} nodes, {triangles} triangles (mm)"]
+    if mesh.point_data:
+        summary.append(f"point data: {', '.join(sorted(mesh.point_data))}")
+    return summary, {}
+
+
+# Any surface: a measured neutral (DIR/neutral.ply), a textured avatar OBJ, a user's mesh.
+FORMATS = (Format("surface-mesh", "surface mesh", _describe_surface, suffixes=(".ply", ".vtu", ".vtk", ".obj",
+                                                                               ".stl", ".off"), fallback=True),)

@@ -7,7 +7,6 @@ shell alone hold only a small part of a face's motion (docs/coding-files.md)."""
 
 from __future__ import annotations
 
-import contextlib
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -15,11 +14,11 @@ import cv2
 import numpy as np
 
 from ..coding import projection as coding
-from ..io.atomic import replacing, replacing_all
-from ..io.header import write_header
-
-ANIMATION_FORMAT = "facemodes-animation"
-ANIMATION_VERSION = 1
+from ..io.animation import write_animation_xdmf
+from ..io.atomic import replacing
+from ..io.avatar import read_avatar_ply, write_avatar_ply  # noqa: F401 (read_avatar_ply: the avatar's files, read back)
+from ..io.glb import write_glb
+from ..io.obj import write_textured_obj
 
 
 @dataclass
@@ -97,28 +96,6 @@ def caption(avatar: Avatar, e: int) -> str:
             f"its takes: {100 * np.median(takes):.1f} % median")
 
 
-def write_avatar_ply(path, vertices, faces, displacement) -> None:
-    """The expression surface (vertices + displacement) as PLY, its displacement as three vertex properties
-    displacement_x, _y, _z (mm): PLY has no vector properties, and meshio's writer skips (n, 3) point data."""
-    from ..io.mesh import write_surface
-
-    displacement = np.asarray(displacement, float)
-    write_surface(path, np.asarray(vertices, float) + displacement, faces,
-                  point_data={f"displacement_{axis}": displacement[:, i] for i, axis in enumerate("xyz")})
-
-
-def read_avatar_ply(path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(expression vertices, faces, displacement) of a PLY that write_avatar_ply wrote."""
-    import meshio
-
-    mesh = meshio.read(path)
-    try:
-        d = np.column_stack([mesh.point_data[f"displacement_{axis}"] for axis in "xyz"])
-    except KeyError as exc:
-        raise ValueError(f"{path}: no displacement_x, _y, _z vertex properties") from exc
-    return np.asarray(mesh.points, float), mesh.get_cells_type("triangle"), d
-
-
 def texture_coordinates(vertices_left, K, dist, image_size) -> np.ndarray:
     """UV (n, 2) in [0, 1] of vertices (left camera frame, mm) in the left image: OBJ's v runs upward."""
     px = cv2.projectPoints(np.asarray(vertices_left, float).reshape(-1, 1, 3), np.zeros(3), np.zeros(3), np.asarray(K, float),
@@ -134,26 +111,11 @@ def write_texture(path, texture_image) -> None:
             raise OSError(f"{path}: the texture could not be written")
 
 
-def write_textured_obj(path, vertices, faces, uv, texture_file) -> None:
-    """OBJ + MTL beside it (path.mtl) that maps the texture `texture_file` (a PNG in the same folder, written once
-    with write_texture for all of an actor's expressions), so the avatar looks like the actor."""
-    path = Path(path)
-    mtl_path = path.with_suffix(".mtl")
-    lines = [f"# facemodes avatar, mm\nmtllib {mtl_path.name}\nusemtl skin"]
-    lines += [f"v {x:.6f} {y:.6f} {z:.6f}" for x, y, z in vertices]
-    lines += [f"vt {u:.6f} {v:.6f}" for u, v in uv]
-    lines += [f"f {a}/{a} {b}/{b} {c}/{c}" for a, b, c in np.asarray(faces) + 1]
-    with replacing_all(mtl_path, path) as (mtl_tmp, obj_tmp):  # the two files are one set
-        mtl_tmp.write_text(f"newmtl skin\nKa 1 1 1\nKd 1 1 1\nmap_Kd {Path(texture_file).name}\n")
-        obj_tmp.write_text("\n".join(lines) + "\n")
-
-
 def write_animation(folder, vertices, faces, displacement, frames: int = 12, name: str = "expression",
                     note: str = "") -> dict:
-    """Neutral to expression in `frames` steps: an XDMF time series (ParaView) and a GIF preview (front view,
-    coloured by displacement magnitude, titled with `note`, e.g. the coordinates used). Returns the paths written."""
-    import meshio
-
+    """Neutral to expression in `frames` steps: an XDMF time series (ParaView; facemodes.io.animation) and a GIF
+    preview (front view, coloured by displacement magnitude, titled with `note`, e.g. the coordinates used).
+    Returns the paths written."""
     from ..io.figure import pyplot
     from .figures import face_frame, front_to_back
 
@@ -161,21 +123,7 @@ def write_animation(folder, vertices, faces, displacement, frames: int = 12, nam
     folder.mkdir(parents=True, exist_ok=True)
     xdmf = folder / f"{name}.xdmf"
     steps = np.linspace(0.0, 1.0, frames)
-    import h5py
-
-    # The XDMF file and its heavy data are one set; meshio puts the heavy data in the working folder, named after
-    # the XDMF file (the set's temporary names agree on that): write from inside `folder`, then name the final one.
-    with replacing_all(xdmf, folder / f"{name}.h5") as (tmp, heavy):
-        with contextlib.chdir(folder), meshio.xdmf.TimeSeriesWriter(tmp.name) as writer:
-            writer.write_points_cells(vertices, [("triangle", np.asarray(faces))])
-            for s in steps:
-                writer.write_data(float(s), point_data={"displacement": s * displacement})
-        # meshio's heavy data has no attributes: say what it is, so that it is a documented facemodes file too.
-        with h5py.File(heavy, "a") as f:
-            write_header(f.attrs, ANIMATION_FORMAT, ANIMATION_VERSION, {"xdmf_file": xdmf.name, "units": "mm", "frames": frames})
-            f.attrs["layout"] = ("data0: points (n x 3), data1: triangles (m x 3), data2...: displacement (n x 3) at "
-                                 "each frame's time (0 to 1)")
-        tmp.write_text(tmp.read_text().replace(heavy.name, f"{name}.h5"))
+    heavy = write_animation_xdmf(xdmf, vertices, faces, displacement, frames)
 
     plt = pyplot()
     from matplotlib.animation import FuncAnimation, PillowWriter
@@ -199,7 +147,7 @@ def write_animation(folder, vertices, faces, displacement, frames: int = 12, nam
     with replacing(gif) as tmp_gif:
         FuncAnimation(fig, draw, frames=frames).save(tmp_gif, writer=PillowWriter(fps=6))
     plt.close(fig)
-    return {"xdmf": xdmf, "h5": folder / f"{name}.h5", "gif": gif}
+    return {"xdmf": xdmf, "h5": heavy, "gif": gif}
 
 
 def vertex_grey(uv, texture_image, blur_px: float = 4.0) -> np.ndarray:
@@ -451,7 +399,8 @@ def avatar_files(modes_path, semantic_path, displacements_path, rig_path, left_p
         write_front_view(folder / f"{name}.png", basis.vertices, basis.faces, grey, field)
     plot_avatars(figure, basis.vertices, basis.faces, body, grey)
     plot_fields(fields, basis.vertices, basis.faces, body, d.displacement, d.valid)
-    model = gltf.write_glb(glb, basis.vertices, basis.faces, uv, image, body.targets, names,
+    model = gltf.glb_bytes(basis.vertices, basis.faces, uv, image, body.targets, names,
                            {name: body.coordinates[e] for e, name in enumerate(names)}, gltf_extras(body))
+    write_glb(glb, model)
     viewer.write_viewer(viewer_page, model, title)
     return body

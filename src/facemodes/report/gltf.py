@@ -1,19 +1,16 @@
 """The avatar as glTF 2.0 binary (.glb): the neutral FE surface with its texture, one morph target per principal
 expression (the first semantic modes), the expression weights being the semantic coordinates. Layout:
-docs/avatar-files.md. Written with numpy and the standard library: a .glb is a JSON header and one binary buffer."""
+docs/avatar-files.md. Built with numpy and the standard library; the file (a JSON chunk and one binary buffer) is
+facemodes.io.glb's."""
 
 from __future__ import annotations
-
-import json
-import struct
 
 import cv2
 import numpy as np
 
-from ..io.atomic import replacing
+from ..io.glb import pack_glb
 from ..io.mesh import vertex_normals
 
-GLB_MAGIC, GLB_VERSION = 0x46546C67, 2
 ARRAY_BUFFER, ELEMENT_ARRAY_BUFFER = 34962, 34963
 FLOAT, UNSIGNED_SHORT, UNSIGNED_INT = 5126, 5123, 5125
 
@@ -119,35 +116,4 @@ def glb_bytes(vertices, faces, uv, texture_image, targets, target_names, express
     }
     if not animations:
         del gltf["animations"]
-    header = json.dumps(gltf, separators=(",", ":")).encode()
-    header += b" " * (-len(header) % 4)
-    blob.extend(b"\0" * (-len(blob) % 4))
-    total = 12 + 8 + len(header) + 8 + len(blob)
-    return (struct.pack("<III", GLB_MAGIC, GLB_VERSION, total) + struct.pack("<I4s", len(header), b"JSON") + header
-            + struct.pack("<I4s", len(blob), b"BIN\0") + bytes(blob))
-
-
-def write_glb(path, *args, **kwargs) -> bytes:
-    """glb_bytes written atomically to `path`; returns the bytes (the viewer page embeds them)."""
-    data = glb_bytes(*args, **kwargs)
-    with replacing(path) as tmp:
-        tmp.write_bytes(data)
-    return data
-
-
-def read_glb(path) -> tuple[dict, bytes]:
-    """The JSON and the binary chunk of a .glb, checked for the glTF 2.0 binary header."""
-    data = open(path, "rb").read()
-    magic, version, total = struct.unpack_from("<III", data, 0)
-    if magic != GLB_MAGIC or version != GLB_VERSION or total != len(data):
-        raise ValueError(f"{path}: not a glTF 2.0 binary file of {len(data)} bytes")
-    length, kind = struct.unpack_from("<I4s", data, 12)
-    if kind != b"JSON":
-        raise ValueError(f"{path}: the first chunk is not JSON")
-    gltf = json.loads(data[20:20 + length])
-    offset = 20 + length
-    blob = b""
-    if offset < len(data):
-        blob_length, kind = struct.unpack_from("<I4s", data, offset)
-        blob = data[offset + 8: offset + 8 + blob_length]
-    return gltf, blob
+    return pack_glb(gltf, blob)

@@ -1,13 +1,13 @@
 """A self-contained HTML page that shows an avatar's .glb with one slider per expression: the .glb embedded as
 base64 and a small WebGL renderer written here, so the page works from the file system with no network and no
-library. Layout and use: docs/avatar-files.md."""
+library. Layout and use: docs/avatar-files.md; the file is facemodes.io.viewer's."""
 
 from __future__ import annotations
 
 import base64
 import html
 
-from ..io.atomic import replacing
+from ..io.viewer import write_viewer_page
 
 PAGE = """<!DOCTYPE html>
 <html lang="en"><head><meta charset="utf-8"><title>__TITLE__</title>
@@ -224,6 +224,6 @@ def viewer_html(glb: bytes, title: str = "facemodes avatar") -> str:
 
 
 def write_viewer(path, glb: bytes, title: str = "facemodes avatar") -> None:
-    with replacing(path) as tmp:
-        tmp.write_text(viewer_html(glb, title), encoding="utf-8")
+    """The page for `glb` written as the viewer page file (facemodes.io.viewer)."""
+    write_viewer_page(path, viewer_html(glb, title))
 
