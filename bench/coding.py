@@ -48,6 +48,7 @@ from facemodes.capture import expressions, face
 from facemodes.coding import projection as coding, model_fit
 from facemodes.fem import modal_basis as fem, symmetry
 from facemodes.fem import shell_model
+from facemodes.io.fragment import read_fragment
 from facemodes.io.mesh import vertex_normals
 
 
@@ -107,7 +108,7 @@ def real(args):
     models = {"old default (1 mm, upper 3 mm, clamped)": model_fit.apply_fragment(base, OLD_DEFAULT),
               f"package default ({describe(base)})": base, **uniform}
     for path in args.model or []:
-        cfg = model_fit.apply_fragment(base, model_fit.read_fragment(path))
+        cfg = model_fit.apply_fragment(base, read_fragment(path))
         if cfg["modes"]["softening"] > 0:
             raise SystemExit(f"{path}: softened along takes (modes.softening {cfg['modes']['softening']:g}); "
                              "measure softenings with --softening, which holds expressions out")

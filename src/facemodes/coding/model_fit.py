@@ -23,6 +23,8 @@ from ..config import default as config_default, validate as validate_config
 from ..fem import laplace_beltrami, modal_basis as fem, symmetry
 from ..fem import shell_model
 from ..fem.laplace_beltrami import vertex_areas  # the error's norm
+from ..io import fragment as fragment_file
+from ..io.fragment import read_fragment  # noqa: F401 (beside write_fragment: the fitted model read back)
 from ..io.mesh import vertex_normals
 
 
@@ -708,47 +710,28 @@ def apply_fragment(config: dict, fragment: dict) -> dict:
 
 
 def write_fragment(path, fit: Fit, source: str = "") -> None:
-    """The fitted model as a YAML configuration fragment (atomic), its search summarised in comments."""
-    import yaml
-
-    from ..io.atomic import replacing
-
-    lines = [f"# facemodes fit-model{': ' + source if source else ''}",
-             f"# fitted: thickness {fit.params['thickness_mm']:.4g} mm, soft region ratio "
+    """The fitted model as a YAML configuration fragment (facemodes.io.fragment; atomic), its search summarised in
+    comments."""
+    errors = lambda e: ", ".join(f"k={k} {100 * v:.1f} %" for k, v in e.items())
+    lines = [f"facemodes fit-model{': ' + source if source else ''}",
+             f"fitted: thickness {fit.params['thickness_mm']:.4g} mm, soft region ratio "
              f"{fit.params['soft_ratio']:.4g}, soft stiffness {fit.params['soft_stiffness']:.4g}, border "
              f"{fit.params['boundary']} ({len(fit.evaluations)} models solved)",
-             "# leave-one-expression-out median error (area norm) by mode order: "
-             + ", ".join(f"k={k} {100 * e:.1f} %" for k, e in fit.cross_validated.items())]
-    errors = lambda e: ", ".join(f"k={k} {100 * v:.1f} %" for k, v in e.items())
+             "leave-one-expression-out median error (area norm) by mode order: " + errors(fit.cross_validated)]
     trial = fit.stiffness_map
     if trial:
         chosen = "none" if trial["exponent"] is None else f"exponent {trial['exponent']:g}"
-        lines.append(f"# stiffness map: {chosen} (expressions held out in {trial['groups']} groups: "
+        lines.append(f"stiffness map: {chosen} (expressions held out in {trial['groups']} groups: "
                      f"{errors(trial['held_out'])}; without: {errors(trial['without'])})")
     trial = fit.softening
     if trial:
         chosen = trial.get("chosen") or ("none" if trial["softening"] is None else f"{trial['softening']:g}")
-        lines.append(f"# basis: {chosen} (each expression held out: {errors(trial['held_out'])}; the unsoftened "
+        lines.append(f"basis: {chosen} (each expression held out: {errors(trial['held_out'])}; the unsoftened "
                      f"shell: {errors(trial['without'])}"
                      + (f"; the generic basis: {errors(trial['reference'])}" if trial.get("reference") else "") + ")")
         if trial.get("regime"):
-            lines.append(f"# {trial['regime']}")
-    with replacing(path) as tmp:
-        tmp.write_text("\n".join(lines) + "\n" + yaml.safe_dump(fit.fragment, sort_keys=False))
-
-
-def read_fragment(path) -> dict:
-    import yaml
-
-    from ..config import ConfigError
-
-    try:
-        data = yaml.safe_load(open(path)) or {}
-    except (OSError, yaml.YAMLError) as exc:
-        raise ConfigError(f"{path}: cannot be read as YAML ({exc})") from exc
-    if not isinstance(data, dict):
-        raise ConfigError(f"{path}: a fitted model fragment must be a mapping of configuration sections")
-    return data
+            lines.append(trial["regime"])
+    fragment_file.write_fragment(path, fit.fragment, lines)
 
 
 def fitted_label(fit: Fit) -> str:

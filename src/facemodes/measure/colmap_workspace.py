@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import contextlib
 import copy
-import json
 import os
 import re
 import shutil
@@ -32,11 +31,8 @@ import cv2
 import numpy as np
 
 from ..io.atomic import replacing_dir
+from ..io.colmap import MARKER, read_colmap_array, read_ply, write_colmap_array, write_marker
 from ..io.neutral import Reconstruction, grid_mesh
-
-WORKSPACE_FORMAT = "facemodes-colmap-workspace"
-WORKSPACE_VERSION = 1
-MARKER = "facemodes-workspace.json"  # written last; a directory holding it may be replaced by a new workspace
 LEFT_ID, RIGHT_ID = 1, 2  # camera, image and sensor ids of the two cameras; rig and frame id 1
 
 
@@ -131,33 +127,6 @@ def sparse_model(rig: dict, reconstruction: Reconstruction, left_name: str = "le
 # ---------------------------------------------------------------- depth and normal maps
 
 
-def write_colmap_array(path, array: np.ndarray) -> None:
-    """COLMAP's dense array file (depth and normal maps): ASCII `width&height&channels&`, then float32
-    little-endian in planar order (channel by channel, each row by row)."""
-    a = np.asarray(array, np.float32)
-    if a.ndim == 2:
-        a = a[..., None]
-    if a.ndim != 3 or 0 in a.shape:
-        raise ValueError(f"array of shape {np.shape(array)}: expected (H, W) or (H, W, C)")
-    h, w, c = a.shape
-    with open(path, "wb") as f:
-        f.write(f"{w}&{h}&{c}&".encode("ascii"))
-        f.write(np.ascontiguousarray(a.transpose(2, 0, 1)).astype("<f4").tobytes())
-
-
-def read_colmap_array(path) -> np.ndarray:
-    """A COLMAP dense array file as (H, W) for one channel, (H, W, C) otherwise."""
-    data = Path(path).read_bytes()
-    header, end = [], 0
-    for _ in range(3):
-        stop = data.index(b"&", end)
-        header.append(int(data[end:stop]))
-        end = stop + 1
-    w, h, c = header
-    a = np.frombuffer(data, "<f4", count=w * h * c, offset=end).reshape(c, h, w).transpose(1, 2, 0)
-    return np.array(a[..., 0] if c == 1 else a, np.float32)
-
-
 def render_maps(points: np.ndarray, triangles: np.ndarray, K: np.ndarray, cam_from_world: np.ndarray,
                 size) -> tuple[np.ndarray, np.ndarray]:
     """Depth (H, W) and normal (H, W, 3) maps of a triangle mesh seen by a pinhole camera: K (COLMAP's, pixel
@@ -225,35 +194,7 @@ def render_maps(points: np.ndarray, triangles: np.ndarray, K: np.ndarray, cam_fr
     return depth, normal
 
 
-# ---------------------------------------------------------------- fused points
-
-
-def read_ply(path) -> dict[str, np.ndarray]:
-    """The vertices of a binary little-endian PLY (as COLMAP's fused.ply): {property name: array}."""
-    types = {"char": "i1", "uchar": "u1", "int8": "i1", "uint8": "u1", "short": "<i2", "ushort": "<u2",
-             "int16": "<i2", "uint16": "<u2", "int": "<i4", "uint": "<u4", "int32": "<i4", "uint32": "<u4",
-             "float": "<f4", "float32": "<f4", "double": "<f8", "float64": "<f8"}
-    data = Path(path).read_bytes()
-    end = data.index(b"end_header") + len(b"end_header")
-    end = data.index(b"\n", end) + 1
-    lines = data[:end].decode("ascii").splitlines()
-    if lines[0] != "ply" or "format binary_little_endian 1.0" not in lines:
-        raise ValueError(f"{path}: not a binary little-endian PLY")
-    count, fields, current = 0, [], None
-    for line in lines:
-        words = line.split()
-        if words[:1] == ["element"]:
-            current = words[1]
-            if current == "vertex":
-                count = int(words[2])
-            elif not fields:
-                raise ValueError(f"{path}: element {current} before the vertices")
-        elif words[:1] == ["property"] and current == "vertex":
-            if words[1] == "list":
-                raise ValueError(f"{path}: list properties in the vertices")
-            fields.append((words[2], types[words[1]]))
-    vertices = np.frombuffer(data, np.dtype(fields), count=count, offset=end)
-    return {name: np.array(vertices[name]) for name, _ in fields}
+# ---------------------------------------------------------------- fusion
 
 
 def fusion_options(**overrides):
@@ -397,18 +338,17 @@ def write_workspace(directory, rig: dict, left_image: np.ndarray, right_image: n
             say(f"fused.ply: {fused} points")
 
         R, T = _rig_pose(rig)
-        meta = {"format": WORKSPACE_FORMAT, "format_version": WORKSPACE_VERSION,
-                "units": "mm; world frame = the left camera's (x right, y down, z forward)",
-                "images": {"left": names[0], "right": names[1]}, "image_size": list(size),
-                "rig": {"R": R.tolist(), "T": T.tolist(), "backend": rig.get("backend", "")},
-                "points": int(undistorted.num_points3D()), "valid_points": int(valid.sum()),
-                "triangles": len(triangles), "depth_range_mm": depth_range,
-                "depth_maps": "stereo/depth_maps/NAME.geometric.bin: z in the camera's frame, mm; 0 = none",
-                "normal_maps": "stereo/normal_maps/NAME.geometric.bin: unit normals, camera frame, toward it",
-                "pixel_convention": "map pixel (row, col) = the ray through image point (col, row) of the "
-                                    "undistorted camera, as COLMAP's PatchMatch and fusion read it",
-                "fused_points": fused, "pycolmap": pycolmap.__version__}
-        (tmp / MARKER).write_text(json.dumps(meta, indent=2) + "\n")
+        write_marker(tmp, {
+            "units": "mm; world frame = the left camera's (x right, y down, z forward)",
+            "images": {"left": names[0], "right": names[1]}, "image_size": list(size),
+            "rig": {"R": R.tolist(), "T": T.tolist(), "backend": rig.get("backend", "")},
+            "points": int(undistorted.num_points3D()), "valid_points": int(valid.sum()),
+            "triangles": len(triangles), "depth_range_mm": depth_range,
+            "depth_maps": "stereo/depth_maps/NAME.geometric.bin: z in the camera's frame, mm; 0 = none",
+            "normal_maps": "stereo/normal_maps/NAME.geometric.bin: unit normals, camera frame, toward it",
+            "pixel_convention": "map pixel (row, col) = the ray through image point (col, row) of the undistorted "
+                                "camera, as COLMAP's PatchMatch and fusion read it",
+            "fused_points": fused, "pycolmap": pycolmap.__version__})
     say(f"COLMAP workspace: {directory}")
     return directory
 

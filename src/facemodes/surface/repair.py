@@ -22,12 +22,13 @@ are the measured mesh's (mm, left camera frame).
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
 from ..config import default
 from ..io import mesh as meshlib
+from ..io.fe_surface import read_filled_flags, write_fe_surface
 
 
 class RepairError(ValueError):
@@ -396,26 +397,6 @@ def transfer(measured_vertices, measured_faces, displacement, valid, fe_vertices
     return out, ok
 
 
-def write_fe_surface(path, repaired: Repaired) -> None:
-    """The FE surface (PLY, mm) with its per-node `in_filled_hole` flag, and its report beside it (JSON)."""
-    from ..io.atomic import replacing
-
-    meshlib.write_surface(path, repaired.vertices, repaired.faces,
-                          point_data={"in_filled_hole": repaired.in_filled_hole.astype(np.uint8)})
-    with replacing(str(path).rsplit(".", 1)[0] + ".repair.json") as tmp:
-        tmp.write_text(repaired.report.to_json() + "\n")
-
-
-def read_filled_flags(path) -> np.ndarray:
-    """The per-node `in_filled_hole` flag of an FE surface written by :func:`write_fe_surface`."""
-    import meshio
-
-    mesh = meshio.read(path)
-    if "in_filled_hole" not in mesh.point_data:
-        raise RepairError(f"{path}: no in_filled_hole point data (not written by facemodes repair)")
-    return np.asarray(mesh.point_data["in_filled_hole"]).astype(bool).ravel()
-
-
 def repair_file(neutral_path, out, target_nodes: int = default("repair.target_nodes"),
                 max_hole_fraction: float = default("repair.max_hole_fraction"),
                 crop_radius_mm=default("repair.crop_radius_mm"), log=None) -> Repaired:
@@ -428,7 +409,7 @@ def repair_file(neutral_path, out, target_nodes: int = default("repair.target_no
         raise RepairError(str(exc)) from exc
     repaired = repair(vertices, faces, target_nodes=target_nodes, max_hole_fraction=max_hole_fraction,
                       crop_radius_mm=crop_radius_mm, name=str(neutral_path), log=log)
-    write_fe_surface(out, repaired)
+    write_fe_surface(out, repaired.vertices, repaired.faces, repaired.in_filled_hole, asdict(repaired.report))
     return repaired
 
 
