@@ -21,6 +21,8 @@ import threading
 from collections.abc import Iterator
 from pathlib import Path
 
+from .format import Format
+
 _HOST = re.sub(r"[^A-Za-z0-9-]", "-", socket.gethostname().split(".")[0]) or "host"
 _TMP = re.compile(r"^\.(?P<stem>.*)\.(?:tmp|old)-(?P<host>[A-Za-z0-9-]+)-(?P<pid>\d+)(?P<suffix>\.[^.]*)?$")
 MANIFEST = "facemodes-set.json"
@@ -238,3 +240,27 @@ def replacing_dir(directory, members=(), manifest: bool = True) -> Iterator[Path
             _remove(tmp)
             raise
         _remove(old)
+
+
+# ---------------------------------------------------------------- what `facemodes info` says of a set
+
+
+def _describe_manifest(path):
+    listed = json.loads(Path(path).read_text())["files"]
+    size = sum(entry["bytes"] for entry in listed.values())
+    return [f"{len(listed)} files written together ({size / 1e6:.3g} MB): " + ", ".join(list(listed)[:8])
+            + (", ..." if len(listed) > 8 else "")], {}
+
+
+def _describe_set(folder):
+    lines, provenance = _describe_manifest(Path(folder) / MANIFEST)
+    try:
+        check_set(folder, json.loads((Path(folder) / MANIFEST).read_text())["files"])
+        lines.append("every file is the one written with the set")
+    except SetError as exc:
+        lines.append(f"not the set written: {exc}")
+    return lines, provenance
+
+
+FORMATS = (Format("facemodes-set", "files written as one set (their manifest)", _describe_manifest, recorded="json"),
+           Format("set-folder", "a folder written as one set", _describe_set, marker=MANIFEST, fallback=True))

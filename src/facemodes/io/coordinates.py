@@ -11,6 +11,7 @@ import numpy as np
 
 from .atomic import replacing
 from .csv import read_table, write_table
+from .format import Description, Format, hdf5_attributes, value_range
 from .header import is_format, write_header
 
 
@@ -120,3 +121,27 @@ def gather_coordinates(paths) -> tuple[Projection, list[str], np.ndarray | None]
     joined = Projection(*(np.concatenate([getattr(p, k) for p in parts]) for k in
                           ("coordinates", "residual", "valid_fraction", "condition")), parts[0].method)
     return joined, names, frequency
+
+
+# ---------------------------------------------------------------- what `facemodes info` says of them
+
+
+def _describe_coordinates(path) -> Description:
+    p, takes = read_coordinates(path)
+    expressions = list(dict.fromkeys(t.split("/")[0] for t in takes))
+    return [f"{len(takes)} takes ({', '.join(expressions)}), {p.coordinates.shape[1]} coordinates each "
+            f"(mm sqrt(t)), method {p.method}",
+            f"residual {value_range(100 * p.residual, '%')}, valid {value_range(100 * p.valid_fraction, '%')}"
+            ], hdf5_attributes(path)
+
+
+def _describe_table(path) -> Description:
+    p, takes = read_coordinates_csv(path)
+    beside = Path(path).with_suffix(".h5")
+    return [f"{len(takes)} takes, {p.coordinates.shape[1]} coordinates each (mm sqrt(t))"] + (
+        [f"provenance: in {beside.name} beside it"] if beside.exists() else []), {}
+
+
+FORMATS = (Format(COORDINATES_FORMAT, "coordinates", _describe_coordinates, recorded="hdf5"),
+           Format("coordinates-table", "coordinates table (one row per take)", _describe_table,
+                  first_line=",".join(TAKES_CSV_COLUMNS[:2]) + ","))

@@ -14,6 +14,7 @@ import h5py
 import numpy as np
 
 from .atomic import replacing
+from .format import Description, Format, hdf5_attributes, value_range
 from .header import write_header
 
 FORMAT = "facemodes-displacements"
@@ -157,3 +158,32 @@ def _read_vtu(path: Path) -> Displacements:
     disp = np.asarray(mesh.point_data["displacement"], float)
     valid = np.asarray(mesh.point_data.get("valid", np.ones(len(disp))), bool).reshape(-1)
     return Displacements(disp[None], valid[None], [path.stem])
+
+
+# ---------------------------------------------------------------- what `facemodes info` says of them
+
+
+def _describe_displacements(path) -> Description:
+    d = read_displacements(path)
+    magnitude = np.linalg.norm(d.displacement, axis=2)[d.valid]
+    return [f"{len(d.takes)} takes on {d.displacement.shape[1]} nodes; valid "
+            f"{value_range(100 * d.valid.mean(axis=1), '%')} of the nodes per take",
+            f"largest displacement {magnitude.max() if magnitude.size else 0:.3g} mm"], hdf5_attributes(path)
+
+
+def _is_vtu_take(path) -> bool:
+    from .mesh import point_data_names
+
+    return "displacement" in point_data_names(path)
+
+
+def _describe_vtu_take(path) -> Description:
+    d = _read_vtu(Path(path))
+    magnitude = np.linalg.norm(d.displacement[0], axis=1)[d.valid[0]]
+    return [f"one take on {d.displacement.shape[1]} nodes, {int(d.valid.sum())} valid; largest displacement "
+            f"{magnitude.max() if magnitude.size else 0:.3g} mm"], {}
+
+
+FORMATS = (Format(FORMAT, "displacements", _describe_displacements, recorded="hdf5"),
+           Format("displacements-vtu", "surface with a displacement field", _describe_vtu_take, suffixes=(".vtu",),
+                  test=_is_vtu_take))

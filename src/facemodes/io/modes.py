@@ -13,6 +13,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from .atomic import replacing
+from .format import Description, Format, hdf5_attributes, value_range
 from .header import write_header
 
 @dataclass
@@ -154,3 +155,44 @@ def write_vtu(path: str | os.PathLike, basis: ModalBasis) -> None:
         if text.count("<UnstructuredGrid>") != 1:
             raise RuntimeError(f"{path}: meshio wrote an unexpected VTU layout; cannot add the frequencies")
         tmp.write_text(text.replace("<UnstructuredGrid>", "<UnstructuredGrid>\n" + field, 1))
+
+
+# ---------------------------------------------------------------- what `facemodes info` says of them
+
+
+def _describe_modes(path) -> Description:
+    b = read_modes(path)
+    f = b.frequency_hz
+    first = " ".join(f"{v:.3g}" for v in f[:10]) + (" ..." if len(f) > 10 else "")
+    head = f"{len(b.vertices)} nodes, {len(b.faces)} triangles, {b.n_modes} modes"
+    if b.provenance.get("basis") == "laplace-beltrami":
+        learned = int(b.provenance.get("learned_directions", 0))
+        summary = [head + ": Laplace-Beltrami eigenfunctions (the generic basis, no shell)"
+                   + (f" after {learned} directions learned from the takes" if learned else ""),
+                   f"membrane frequencies (tension over areal density 1 mm^2/s^2, Hz): {first}",
+                   f"{len(b.border)} border nodes (held at zero)"]
+    else:
+        summary = [head, "frequencies (Hz): " + " ".join(f"{v:.1f}" for v in f[:10]) + (" ..." if len(f) > 10 else ""),
+                   f"thickness {value_range(b.thickness, 'mm')}, {len(b.border)} border nodes"]
+    return summary, hdf5_attributes(path)
+
+
+def _is_modes_vtu(path) -> bool:
+    from .mesh import point_data_names
+
+    return any(name.startswith("mode_") for name in point_data_names(path))
+
+
+def _describe_vtu(path) -> Description:
+    from .mesh import read_mesh
+
+    mesh = read_mesh(path)
+    modes = sorted(k for k in mesh.point_data if k.startswith("mode_"))
+    triangles = sum(len(c.data) for c in mesh.cells if c.type == "triangle")
+    return [f"{len(mesh.points)} nodes, {triangles} triangles (mm)",
+            f"{len(modes)} mode shapes as point data; frequencies "
+            + ("in its field data" if "frequency_hz" in mesh.field_data else "not in the file")], {}
+
+
+FORMATS = (Format(FORMAT, "modal basis", _describe_modes, recorded="hdf5"),
+           Format("modes-vtu", "modal basis for ParaView", _describe_vtu, suffixes=(".vtu",), test=_is_modes_vtu))

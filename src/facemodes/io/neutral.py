@@ -9,6 +9,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from .format import Description, Format, hdf5_attributes
 from .header import is_format, write_header
 
 
@@ -134,3 +135,20 @@ def read_neutral(directory) -> tuple[Reconstruction, np.ndarray]:
     except SetError as exc:
         raise MeasurementError(str(exc)) from exc
     return Reconstruction(grid_shape=grid_shape, **data), left
+
+
+# ---------------------------------------------------------------- what `facemodes info` says of them
+
+
+def _describe_neutral(path) -> Description:
+    rec, left = read_neutral(Path(path).parent)
+    return [f"{int(rec.valid.sum())} of {len(rec.valid)} grid points measured (grid {rec.grid_shape[1]} x "
+            f"{rec.grid_shape[0]}), left image {left.shape[1]} x {left.shape[0]} px"], hdf5_attributes(path)
+
+
+def _describe_folder(path) -> Description:
+    return _describe_neutral(Path(path) / "neutral.h5")
+
+
+FORMATS = (Format(NEUTRAL_FORMAT, "measured neutral", _describe_neutral, recorded="hdf5"),
+           Format("neutral-folder", "measured neutral", _describe_folder, marker="neutral.h5"))

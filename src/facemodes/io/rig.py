@@ -107,3 +107,58 @@ def _check_rig_geometry(rig: dict, path) -> None:
     if baseline > 5000.0:
         raise RigFileError(f"{path}: T is {list(rig['T'])}, a baseline of {baseline:g} mm; expected mm, tens "
                                f"to hundreds of them")
+
+
+# ---------------------------------------------------------------- what `facemodes info` says of them
+
+
+def _describe_rig(path):
+    rig = read_rig(path)
+    views = rig.get("views", [])
+    used = sum(1 for v in views if v.get("used"))
+    summary = [f"{rig['image_size'][0]} x {rig['image_size'][1]} px, baseline {np.linalg.norm(rig['T']):.1f} mm",
+               f"RMS {rig['rms_px']:.3f} px, epipolar RMS {rig['epipolar_rms_px']:.3f} px, {used} of {len(views)} "
+               f"views used"]
+    provenance = {"backend": rig.get("backend"), "board": json.dumps(rig.get("board"), sort_keys=True)}
+    left_out = [f"{v['name']} ({v.get('reason') or 'outlier'})" for v in views if not v.get("used")]
+    if left_out:
+        provenance["views_left_out"] = ", ".join(left_out)
+    if "mrcal" in rig:
+        provenance["mrcal_cameramodels"] = json.dumps(rig["mrcal"].get("cameramodels", {}), sort_keys=True)
+    return summary, provenance
+
+
+def read_cameramodel(path) -> dict:
+    """An mrcal .cameramodel file (a Python literal: lensmodel, intrinsics, extrinsics, imagersize, ...), read
+    without mrcal."""
+    import ast
+
+    path = Path(path)
+    try:
+        model = ast.literal_eval(path.read_text())
+    except (OSError, ValueError, SyntaxError) as exc:
+        raise RigFileError(f"{path}: not a readable mrcal camera model ({exc})") from exc
+    if not isinstance(model, dict) or not {"lensmodel", "intrinsics", "imagersize"} <= set(model):
+        raise RigFileError(f"{path}: not an mrcal camera model (no lensmodel, intrinsics and imagersize)")
+    return model
+
+
+def _describe_cameramodel(path):
+    model = read_cameramodel(path)
+    fx, fy, cx, cy = model["intrinsics"][:4]
+    # RIG.SIDE.cameramodel beside RIG.json (cameramodel_path)
+    rig, _, side = Path(path).name.removesuffix(".cameramodel").rpartition(".")
+    provenance = {"camera": side} if rig else {}
+    if rig and Path(path).with_name(f"{rig}.json").is_file():
+        provenance["rig_file"] = f"{rig}.json"
+    return [f"{model['lensmodel']}, {model['imagersize'][0]} x {model['imagersize'][1]} px, focal length "
+            f"{fx:.1f} x {fy:.1f} px, principal point ({cx:.1f}, {cy:.1f}) px",
+            "with mrcal's optimization inputs (its uncertainty can be evaluated)" if "optimization_inputs" in model
+            else "without mrcal's optimization inputs"], provenance
+
+
+from .format import Format  # noqa: E402 (the formats' declaration closes the module)
+
+FORMATS = (Format(RIG_FORMAT, "rig", _describe_rig, recorded="json"),
+           Format("mrcal-cameramodel", "mrcal camera model (beside the rig file)", _describe_cameramodel,
+                  suffixes=(".cameramodel",)))

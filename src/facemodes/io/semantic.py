@@ -9,6 +9,7 @@ import h5py
 import numpy as np
 
 from .atomic import replacing
+from .format import Description, Format, hdf5_attributes
 from .header import is_format, write_header
 
 
@@ -43,3 +44,15 @@ def read_semantic(path) -> tuple[list[str], np.ndarray, np.ndarray]:
             return names, f["principal"][()], f["shapes"][()]
         except KeyError as exc:
             raise ValueError(f"{path}: missing dataset ({exc})") from None
+
+
+# ---------------------------------------------------------------- what `facemodes info` says of them
+
+
+def _describe_semantic(path) -> Description:
+    names, principal, shapes = read_semantic(path)
+    return [f"{len(shapes)} semantic modes on {shapes.shape[1]} nodes, starting from the {len(names)} principal "
+            f"expressions {', '.join(names)}"], hdf5_attributes(path)
+
+
+FORMATS = (Format(SEMANTIC_FORMAT, "semantic basis", _describe_semantic, recorded="hdf5"),)

@@ -3,16 +3,20 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
+
 import h5py
 import numpy as np
 
 from .atomic import replacing
-from .csv import write_table
+from .csv import read_table, write_table
+from .format import Description, Format, hdf5_attributes
 from .header import is_format, write_header
 
 
 STATISTICS_FORMAT = "facemodes-statistics"
 STATISTICS_VERSION = 1
+TABLE_COLUMNS = ("expression", "n_takes", "reliability", "mode", "frequency_hz", "mean", "std")
 
 
 @dataclass
@@ -38,7 +42,7 @@ def write_statistics(h5_path, csv_path, stats: ExpressionStatistics, frequency_h
     freq = np.full(k, np.nan) if frequency_hz is None else np.asarray(frequency_hz)[:k]
     rows = [(name, stats.n_takes[e], f"{stats.reliability[e]:.6g}", i + 1, f"{freq[i]:.6g}", f"{stats.mean[e, i]:.9g}",
              f"{stats.std[e, i]:.9g}") for e, name in enumerate(stats.expressions) for i in range(k)]
-    write_table(csv_path, ("expression", "n_takes", "reliability", "mode", "frequency_hz", "mean", "std"), rows)
+    write_table(csv_path, TABLE_COLUMNS, rows)
 
 
 
@@ -49,3 +53,25 @@ def read_statistics(path) -> ExpressionStatistics:
             raise ValueError(f"{path}: not a facemodes statistics file")
         names = [n.decode() if isinstance(n, bytes) else str(n) for n in f["expressions"][()]]
         return ExpressionStatistics(names, f["n_takes"][()], f["mean"][()], f["std"][()], f["reliability"][()])
+
+
+# ---------------------------------------------------------------- what `facemodes info` says of them
+
+
+def _describe_statistics(path) -> Description:
+    s = read_statistics(path)
+    return [f"{len(s.expressions)} expressions, {s.mean.shape[1]} coordinates each",
+            *(f"{e}: {n} takes, reliability {r:.3g}" for e, n, r in zip(s.expressions, s.n_takes, s.reliability))
+            ], hdf5_attributes(path)
+
+
+def _describe_table(path) -> Description:
+    rows = read_table(path)
+    beside = Path(path).with_suffix(".h5")
+    return [f"{len({r[0] for r in rows[1:]})} expressions, {len(rows) - 1} rows (expression x mode)"] + (
+        [f"provenance: in {beside.name} beside it"] if beside.exists() else []), {}
+
+
+FORMATS = (Format(STATISTICS_FORMAT, "expression statistics", _describe_statistics, recorded="hdf5"),
+           Format("statistics-table", "expression statistics table", _describe_table,
+                  first_line=",".join(TABLE_COLUMNS)))

@@ -6,6 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .format import Description, Format, hdf5_attributes, value_range
 from .header import is_format, write_header
 from .neutral import MeasurementError, Reconstruction
 
@@ -55,3 +56,17 @@ def read_track(path) -> Track:
             return Track(f["vertices"][()], f["displacement"][()], f["quality"][()], f["valid"][()].astype(bool))
     except (OSError, KeyError) as exc:
         raise MeasurementError(f"{path}: not a readable take file ({exc})") from exc
+
+
+# ---------------------------------------------------------------- what `facemodes info` says of them
+
+
+def _describe_take(path) -> Description:
+    t = read_track(path)
+    measured = np.isfinite(t.vertices[:, 0])
+    return [f"{int(t.valid.sum())} of {int(measured.sum())} measured neutral points tracked",
+            f"displacement {value_range(np.linalg.norm(t.displacement[t.valid], axis=1), 'mm')}"
+            ], hdf5_attributes(path)
+
+
+FORMATS = (Format(TAKE_FORMAT, "take (tracked)", _describe_take, recorded="hdf5"),)
