@@ -13,7 +13,6 @@ import pytest
 
 from facemodes.io.rig import RIG_FORMAT, RIG_VERSION
 from facemodes.capture import face, ict_face, phantom
-from facemodes.measure import calibrate
 from facemodes.report import accuracy
 from facemodes.measure import correlation
 from facemodes.io import images

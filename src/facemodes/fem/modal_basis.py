@@ -13,7 +13,7 @@ import scipy
 import scipy.sparse as sp
 
 from . import calculix, eigen, laplace_beltrami, symmetry
-from .shell_model import (BOUNDARIES, Material, ShellModel, _per_face_factor, assemble, assemble_mass,
+from .shell_model import (BOUNDARIES, Material, ShellModel, per_face_factor, assemble, assemble_mass,
                           fixed_dofs, translational_block)
 from ..io.mesh import border_vertices
 from ..io.modes import ModalBasis
@@ -101,7 +101,7 @@ def modal_basis(vertices, faces, thickness=1.0, n_modes=50, boundary="clamped", 
     vertices = np.asarray(vertices, float)
     faces = np.asarray(faces, np.int64)
     thickness = np.broadcast_to(np.asarray(thickness, float), (len(faces),)).copy()
-    stiffness = _per_face_factor(stiffness_factor, len(faces), "stiffness_factor")
+    stiffness = per_face_factor(stiffness_factor, len(faces), "stiffness_factor")
     border = border_vertices(faces) if border is None else np.asarray(border, np.int64)
     K, M = assemble(vertices, faces, thickness, material, mass, drilling_factor, rotary_inertia, bending_factor,
                     stiffness)
@@ -330,7 +330,7 @@ def calculix_modal_basis(vertices, faces, thickness, n_modes, boundary, material
     """The same model solved by CalculiX ccx. Shapes are ccx's (translations only, mass-normalised over ccx's
     expanded solid); the stored translational mass is this package's, so projections use one mass everywhere."""
     started = time.perf_counter()
-    stiffness = _per_face_factor(stiffness_factor, len(faces), "stiffness_factor")
+    stiffness = per_face_factor(stiffness_factor, len(faces), "stiffness_factor")
     result = calculix.solve(vertices, faces, thickness, border, boundary=boundary,
                             material={"E": material.E_mpa, "nu": material.nu, "rho": material.rho_t_per_mm3},
                             n_modes=n_modes, element=element, workdir=workdir, threads=threads,

@@ -180,7 +180,7 @@ def stiffness_by_region(vertices, faces, regions=(), up=(0.0, 1.0, 0.0), front=(
 
 
 
-def _per_face_factor(factor, n_faces, name):
+def per_face_factor(factor, n_faces, name):
     out = np.broadcast_to(np.asarray(factor, float), (n_faces,)).copy()
     if not np.all(np.isfinite(out) & (out > 0)):
         raise ValueError(f"{name} must be finite and > 0 on every face")
@@ -199,7 +199,7 @@ def encode_stiffness_map(factor, vertices, faces, exponent: float | None = None)
 
     from ..io.modes import mesh_sha256
 
-    factor = _per_face_factor(factor, len(faces), "stiffness map")
+    factor = per_face_factor(factor, len(faces), "stiffness map")
     steps = np.clip(np.rint(MAP_STEPS_PER_DECADE * np.log10(factor)), -127, 127).astype(np.int8)
     entry = {"mesh_sha256": mesh_sha256(np.asarray(vertices, float), np.asarray(faces, np.int64)),
              "steps_per_decade": MAP_STEPS_PER_DECADE, "steps": base64.b64encode(steps.tobytes()).decode("ascii")}

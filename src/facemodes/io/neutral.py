@@ -29,7 +29,7 @@ class Reconstruction:
     # (n, 2) rectified left px: the centre of each point's subset where it is not the point itself (a point at the
     # skin's edge is matched with a subset moved onto the skin); None: every subset centred on its point.
     centres: np.ndarray | None = None
-    # (n,) bool: the points matched with their subset truncated to the skin (reconstruct.skin_subsets, which
+    # (n,) bool: the points matched with their subset truncated to the skin (validity.skin_subsets, which
     # tracking computes again from the neutral left image); None: none.
     truncated: np.ndarray | None = None
 

@@ -17,7 +17,7 @@ class Track:
     displacement: np.ndarray  # (n, 3) mm
     quality: np.ndarray  # (n,) the worse ZNCC of the two matches
     valid: np.ndarray  # (n,) bool
-    across: np.ndarray | None = None  # (n,) bool: matched, but masked across an opening (reconstruct.across_opening)
+    across: np.ndarray | None = None  # (n,) bool: matched, but masked across an opening (validity.across_opening)
     poor: np.ndarray | None = None  # (n,) bool: matched, but masked as far poorer than its neighbours
     inconsistent: np.ndarray | None = None  # (n,) bool: matched, but moving unlike its neighbours (median test)
 
