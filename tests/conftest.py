@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 
 from facemodes.capture import phantom
-from facemodes.report import accuracy
 from facemodes.measure import reconstruct, track
 from facemodes.io.neutral import neutral_mesh
+from facemodes.io.truth import truth_rig
 
 
 @dataclass
@@ -36,7 +36,7 @@ def measured(tmp_path_factory):
     phantom.write_dataset(out, seed=0, actors=1, takes=1, image_size=(640, 512), n_boards=3, chessboard=False,
                           expression_names=("smile",), face_model="procedural")
     read = lambda p: cv2.imread(str(out / "actors" / "actor1" / p), cv2.IMREAD_GRAYSCALE)
-    rig = accuracy.truth_rig(out / "truth.h5")
+    rig = truth_rig(out / "truth.h5")
     with h5py.File(out / "truth.h5") as f:
         face_R, face_t = f["rig/face_R"][()], f["rig/face_t"][()]
     nl, nr = read("neutral/left.png"), read("neutral/right.png")

@@ -17,7 +17,6 @@ import pytest
 
 from facemodes.io.rig import RIG_FORMAT, RIG_VERSION, rig_sha256, write_rig
 from facemodes.capture import face, phantom
-from facemodes.report import accuracy
 from facemodes.coding import projection as coding
 from facemodes.fem import modal_basis as fem
 from facemodes.io import atomic
@@ -27,6 +26,7 @@ from facemodes.io.mesh import structured_plate
 from facemodes.io.modes import write_modes
 from facemodes.io.neutral import read_neutral
 from facemodes.io import images
+from facemodes.io.truth import truth_rig
 
 
 def run(capsys, *argv):
@@ -580,7 +580,7 @@ def test_track_refuses_a_take_where_no_point_is_found(tmp_path, capsys, measured
     lost = dataclasses.replace(measured.take, valid=np.zeros_like(measured.take.valid))
     monkeypatch.setattr(track, "track", lambda *args, **kw: lost)
 
-    rig = accuracy.truth_rig(measured.root / "truth.h5")
+    rig = truth_rig(measured.root / "truth.h5")
     as_lists = lambda x: {k: as_lists(y) for k, y in x.items()} if isinstance(x, dict) else np.asarray(x).tolist()
     rig = dict(as_lists(rig), format=RIG_FORMAT, format_version=RIG_VERSION)
     write_rig(tmp_path / "rig.json", rig)

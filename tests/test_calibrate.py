@@ -12,9 +12,9 @@ import pytest
 
 from facemodes.io.rig import RigFileError, read_rig
 from facemodes.capture import phantom
-from facemodes.report import accuracy
 from facemodes.measure import calibrate, mrcal_backend, reconstruct
 from facemodes.cli import main
+from facemodes.io.truth import truth_rig
 
 REAL = Path(__file__).resolve().parents[2] / "shared" / "data" / "real-stereo-chessboard"
 MRCAL_MISSING = calibrate.mrcal_unavailable()
@@ -36,7 +36,7 @@ def phantom_detections(session):
 
 
 def check_against_truth(rig, truth_path):
-    truth = accuracy.truth_rig(truth_path)
+    truth = truth_rig(truth_path)
     for side in ("left", "right"):
         K, K_true = np.array(rig[side]["K"]), truth[side]["K"]
         assert abs(K[0, 0] / K_true[0, 0] - 1) < 5e-4 and abs(K[1, 1] / K_true[1, 1] - 1) < 5e-4

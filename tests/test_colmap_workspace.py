@@ -13,9 +13,10 @@ from scipy.spatial import cKDTree
 
 from facemodes.measure import colmap_workspace as cw
 from facemodes.capture import phantom
-from facemodes.report import accuracy
 from facemodes.measure import reconstruct
+from facemodes.io.colmap import MARKER, read_colmap_array, read_ply, write_colmap_array
 from facemodes.io.neutral import grid_mesh
+from facemodes.io.truth import truth_rig
 
 SIDES = ("left", "right")
 
@@ -25,7 +26,7 @@ def measured(tmp_path_factory):
     out = tmp_path_factory.mktemp("phantom")
     phantom.write_dataset(out, seed=0, actors=1, takes=0, image_size=(640, 512), n_boards=1, chessboard=False,
                           expression_names=())
-    rig = accuracy.truth_rig(out / "truth.h5")
+    rig = truth_rig(out / "truth.h5")
     images = {side: cv2.imread(str(out / f"actors/actor1/neutral/{side}.png"), cv2.IMREAD_GRAYSCALE) for side in SIDES}
     rec = reconstruct.reconstruct(rig, images["left"], images["right"], step=8, radius=8)
     return rig, images, rec
@@ -128,8 +129,8 @@ def test_depth_and_normal_maps_read_back_as_rendered(measured, workspace):
         colmap_depth.read(depth_path)
         assert (colmap_depth.width, colmap_depth.height) == (camera.width, camera.height)
         np.testing.assert_array_equal(colmap_depth.to_array(), depth)
-        np.testing.assert_array_equal(cw.read_colmap_array(depth_path), depth)
-        np.testing.assert_array_equal(cw.read_colmap_array(normal_path), normal)
+        np.testing.assert_array_equal(read_colmap_array(depth_path), depth)
+        np.testing.assert_array_equal(read_colmap_array(normal_path), normal)
         # COLMAP's planar layout: the header, then x for every pixel, then y, then z.
         raw = normal_path.read_bytes()
         header = f"{camera.width}&{camera.height}&3&".encode()
@@ -147,8 +148,8 @@ def test_maps_hold_the_mesh_at_known_pixels(measured, workspace):
     picked = triangles[np.random.default_rng(0).choice(len(triangles), 300, replace=False)]
     for image in model.images.values():
         camera = model.camera(image.camera_id)
-        depth = cw.read_colmap_array(workspace / "stereo/depth_maps" / f"{image.name}.geometric.bin")
-        normal = cw.read_colmap_array(workspace / "stereo/normal_maps" / f"{image.name}.geometric.bin")
+        depth = read_colmap_array(workspace / "stereo/depth_maps" / f"{image.name}.geometric.bin")
+        normal = read_colmap_array(workspace / "stereo/normal_maps" / f"{image.name}.geometric.bin")
         M = image.cam_from_world().matrix()
         K = camera.calibration_matrix()
         checked = agree = 0
@@ -200,12 +201,12 @@ def _distance_to_mesh(X, points, triangles):
 
 def test_stereo_fusion_puts_the_fused_points_on_the_measured_surface(measured, workspace):
     _, _, rec = measured
-    ply = cw.read_ply(workspace / "fused.ply")
+    ply = read_ply(workspace / "fused.ply")
     X = np.column_stack([ply["x"], ply["y"], ply["z"]]).astype(float)
     N = np.column_stack([ply["nx"], ply["ny"], ply["nz"]]).astype(float)
-    left_pixels = (cw.read_colmap_array(workspace / "stereo/depth_maps/left.png.geometric.bin") > 0).sum()
+    left_pixels = (read_colmap_array(workspace / "stereo/depth_maps/left.png.geometric.bin") > 0).sum()
     assert len(X) > 0.5 * left_pixels  # about one point per left pixel
-    meta = json.loads((workspace / cw.MARKER).read_text())
+    meta = json.loads((workspace / MARKER).read_text())
     assert meta["fused_points"] == len(X) and meta["points"] == rec.valid.sum()
     triangles = grid_mesh(rec.valid, rec.grid_shape)
     distance, which, n = _distance_to_mesh(X, rec.points, triangles)
@@ -277,7 +278,7 @@ def test_patch_match_needs_cuda(workspace, monkeypatch):
 
 @pytest.mark.skipif(not getattr(pycolmap, "has_cuda", False), reason="pycolmap built without CUDA")
 def test_patch_match_seed_agrees_with_the_measured_depth(workspace):  # pragma: no cover - needs a GPU
-    measured_depth = cw.read_colmap_array(workspace / "stereo/depth_maps/left.png.geometric.bin")
+    measured_depth = read_colmap_array(workspace / "stereo/depth_maps/left.png.geometric.bin")
     seeds = cw.patch_match_seed(workspace)
     assert set(seeds) == {"left.png", "right.png"}
     seed = seeds["left.png"]
@@ -286,24 +287,24 @@ def test_patch_match_seed_agrees_with_the_measured_depth(workspace):  # pragma: 
     assert both.sum() > 0.3 * (measured_depth > 0).sum()
     assert np.median(np.abs(seed[both] - measured_depth[both])) < 1.0
     # The workspace's own maps are left as they were.
-    np.testing.assert_array_equal(cw.read_colmap_array(workspace / "stereo/depth_maps/left.png.geometric.bin"),
+    np.testing.assert_array_equal(read_colmap_array(workspace / "stereo/depth_maps/left.png.geometric.bin"),
                                   measured_depth)
 
 
 def test_colmap_array_files_are_planar(tmp_path):
     a = np.arange(2 * 3 * 4, dtype=np.float32).reshape(2, 3, 4)  # H 2, W 3, 4 channels
-    cw.write_colmap_array(tmp_path / "a.bin", a)
+    write_colmap_array(tmp_path / "a.bin", a)
     raw = (tmp_path / "a.bin").read_bytes()
     assert raw.startswith(b"3&2&4&")
     data = np.frombuffer(raw[len(b"3&2&4&"):], "<f4")
     assert data[2 * 3 * 1 + 3 * 1 + 2] == a[1, 2, 1]  # channel 1, row 1, column 2
-    np.testing.assert_array_equal(cw.read_colmap_array(tmp_path / "a.bin"), a)
+    np.testing.assert_array_equal(read_colmap_array(tmp_path / "a.bin"), a)
     depth = np.random.default_rng(1).uniform(500, 700, (5, 7)).astype(np.float32)
-    cw.write_colmap_array(tmp_path / "d.bin", depth)
+    write_colmap_array(tmp_path / "d.bin", depth)
     colmap_depth = pycolmap.DepthMap()
     colmap_depth.read(tmp_path / "d.bin")
     np.testing.assert_array_equal(colmap_depth.to_array(), depth)
-    np.testing.assert_array_equal(cw.read_colmap_array(tmp_path / "d.bin"), depth)
+    np.testing.assert_array_equal(read_colmap_array(tmp_path / "d.bin"), depth)
 
 
 @pytest.mark.parametrize("dist, model", [([-0.08, 0.1, 3e-4, -2e-4], "OPENCV"),

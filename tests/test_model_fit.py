@@ -13,6 +13,7 @@ from facemodes.fem import modal_basis as fem, symmetry
 from facemodes.fem import shell as shell_element, shell_model
 from facemodes.io.mesh import border_vertices, face_areas, structured_plate
 from facemodes.io.modes import read_modes, write_modes
+from facemodes.io.fragment import read_fragment
 
 KIT = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "ict-facekit" / "face.npz"
 
@@ -733,7 +734,7 @@ def test_the_fit_softens_the_model_only_when_held_out_expressions_gain(tmp_path)
     text = (tmp_path / "m.yaml").read_text()
     assert f"# basis: {trial['chosen']} (" in text and trial["chosen"].startswith(f"shell softened {trial['softening']:g}")
     assert (", mirrored (" in text) == trial["mirrored"]
-    basis = fem.build_modal_basis(v, f, config.validate(model_fit.read_fragment(tmp_path / "m.yaml")), n_modes=10,
+    basis = fem.build_modal_basis(v, f, config.validate(read_fragment(tmp_path / "m.yaml")), n_modes=10,
                                   solver="scipy", deformations=fields)
     assert basis.provenance["softening_mirrored"] == trial["mirrored"]
     # The generic basis among the candidates: the least mean error among those never above it.

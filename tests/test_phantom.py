@@ -16,6 +16,7 @@ from facemodes.capture import face, ict_face, phantom
 from facemodes.report import accuracy
 from facemodes.measure import correlation
 from facemodes.io import images
+from facemodes.io.truth import truth_rig
 
 
 def digest(folder):
@@ -417,7 +418,7 @@ def test_frames_write_each_image_as_a_multi_page_tiff_that_measurement_averages(
     with h5py.File(tmp_path / "s" / "truth.h5") as f:
         assert f.attrs["frames"] == 3
     # The CLI finds a take's burst in its folder and measures it.
-    rig = dict(accuracy.truth_rig(tmp_path / "s" / "truth.h5"), format=RIG_FORMAT,
+    rig = dict(truth_rig(tmp_path / "s" / "truth.h5"), format=RIG_FORMAT,
                format_version=RIG_VERSION)
     (tmp_path / "rig.json").write_text(json.dumps(rig, default=np.ndarray.tolist))
     neutral_left, neutral_right = images.view_images(actor / "neutral")

@@ -10,6 +10,7 @@ from facemodes.io import mesh
 from facemodes.measure import reconstruct
 from facemodes.surface import repair
 from facemodes.io.neutral import neutral_mesh
+from facemodes.io.truth import truth_rig
 
 
 @pytest.fixture(scope="module")
@@ -146,7 +147,7 @@ def test_the_repair_issue_targets_at_1280x1024(tmp_path):
     phantom.write_dataset(tmp_path, seed=0, actors=1, takes=1, image_size=(1280, 1024), n_boards=3,
                           chessboard=False, expression_names=("smile",), face_model="procedural")
     read = lambda p: cv2.imread(str(tmp_path / "actors" / "actor1" / p), cv2.IMREAD_GRAYSCALE)
-    rig = accuracy.truth_rig(tmp_path / "truth.h5")
+    rig = truth_rig(tmp_path / "truth.h5")
     with h5py.File(tmp_path / "truth.h5") as f:
         R, t = f["rig/face_R"][()], f["rig/face_t"][()]
     nl = read("neutral/left.png")
@@ -210,7 +211,7 @@ def test_a_measured_neutral_with_a_large_hole_gets_one_border_loop(tmp_path):
     import cv2
 
     read = lambda p: cv2.imread(str(tmp_path / "actors" / "actor1" / "neutral" / p), cv2.IMREAD_GRAYSCALE)
-    rec = reconstruct.reconstruct(accuracy.truth_rig(tmp_path / "truth.h5"), read("left.png"), read("right.png"),
+    rec = reconstruct.reconstruct(truth_rig(tmp_path / "truth.h5"), read("left.png"), read("right.png"),
                                   step=4, radius=8)
     vertices, faces = neutral_mesh(rec)
     loops = mesh.border_loops(faces)

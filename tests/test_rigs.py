@@ -11,6 +11,7 @@ from facemodes.capture import face, phantom
 from facemodes.report import accuracy
 from facemodes.measure import reconstruct
 from facemodes.io import images
+from facemodes.io.truth import truth_rig
 
 
 def _rig_dict(rig):
@@ -149,7 +150,7 @@ def test_a_realistic_camera_tracks_within_five_points_of_clean_images_and_a_burs
         actor = out / "actors" / "actor1"
         nl, nr, tl, tr = (images.read_grey(p) for view in ("neutral", "smile/take1")
                           for p in images.view_images(actor / view))
-        rig = accuracy.truth_rig(out / "truth.h5")
+        rig = truth_rig(out / "truth.h5")
         with h5py.File(out / "truth.h5") as f:
             R, t = f["rig/face_R"][()], f["rig/face_t"][()]
         rec = reconstruct.reconstruct(rig, nl, nr, step=4, radius=8)

@@ -13,6 +13,7 @@ import pytest
 from facemodes.io.modes import read_modes
 from facemodes.io.coordinates import read_coordinates, read_coordinates_csv
 from facemodes.io.semantic import read_semantic
+from facemodes.io.avatar import read_avatar_ply
 
 ROOT = Path(__file__).resolve().parents[1]
 BIN = Path(sys.executable).parent
@@ -373,15 +374,13 @@ def test_the_avatar_files_keep_what_the_docs_promise(workflow_copy):
     import meshio
     import pygltflib
 
-    from facemodes.report import avatar
-
     actor = workflow_copy / "results" / "ann"
     names, principal, _ = read_semantic(actor / "semantic.h5")
     assert names == ["smile", "sad"]
     vtu = meshio.read(actor / "modes.vtu")
     assert np.array_equal(vtu.field_data["frequency_hz"], read_modes(actor / "modes.h5").frequency_hz)
     for e, name in enumerate(names):
-        points, _, d = avatar.read_avatar_ply(actor / "avatar" / f"{name}.ply")
+        points, _, d = read_avatar_ply(actor / "avatar" / f"{name}.ply")
         # The avatar is the measured mean expression, not a faint copy of it.
         assert np.allclose(np.linalg.norm(d, axis=1).max(), np.linalg.norm(principal[e], axis=1).max(), rtol=0.05)
     gltf = pygltflib.GLTF2().load(str(actor / "avatar.glb"))
@@ -396,7 +395,6 @@ def test_the_avatar_command_makes_the_workflows_avatar(workflow_copy, tmp_path):
     """Both doors onto avatar_files: `facemodes avatar` on the run's files writes the glTF, the viewer page and
     every expression's files the workflow's synthesis rule wrote, byte for byte."""
     from facemodes import cli
-    from facemodes.report import avatar
 
     actor = workflow_copy / "results" / "ann"
     neutral = workflow_copy / "resources" / "phantom" / "actors" / "ann" / "neutral"
@@ -410,7 +408,7 @@ def test_the_avatar_command_makes_the_workflows_avatar(workflow_copy, tmp_path):
     assert [name for name in made if not (out / name).is_file()] == []
     for name in made:
         if name.endswith(".ply"):  # its header holds a time stamp
-            assert all(np.array_equal(a, b) for a, b in zip(avatar.read_avatar_ply(out / name),
-                                                            avatar.read_avatar_ply(actor / "avatar" / name)))
+            assert all(np.array_equal(a, b) for a, b in zip(read_avatar_ply(out / name),
+                                                            read_avatar_ply(actor / "avatar" / name)))
         elif name.endswith(".obj"):
             assert (out / name).read_bytes() == (actor / "avatar" / name).read_bytes(), name

@@ -24,7 +24,6 @@ from ..fem import laplace_beltrami, modal_basis as fem, symmetry
 from ..fem import shell_model
 from ..fem.laplace_beltrami import vertex_areas  # the error's norm
 from ..io import fragment as fragment_file
-from ..io.fragment import read_fragment  # noqa: F401 (beside write_fragment: the fitted model read back)
 from ..io.mesh import vertex_normals
 
 

@@ -4,8 +4,6 @@ facemodes.coding.model_fit.fit_model_file."""
 
 from __future__ import annotations
 
-from pathlib import Path
-
 from .atomic import replacing
 from .format import Description, Format
 

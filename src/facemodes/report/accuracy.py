@@ -10,7 +10,6 @@ import numpy as np
 from ..capture import expressions, face
 from ..capture.phantom import Camera, TrueMesh, cast, closest_points, face_grids, first_hits, head_motion
 from ..io.truth import read_actor, read_face_pose, read_session, read_take
-from ..io.truth import truth_rig  # noqa: F401 (the true rig beside the rest of the truth, as the callers read it)
 
 
 def actor_truth(truth_path, actor: str):

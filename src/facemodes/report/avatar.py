@@ -16,7 +16,7 @@ import numpy as np
 from ..coding import projection as coding
 from ..io.animation import write_animation_xdmf
 from ..io.atomic import replacing
-from ..io.avatar import read_avatar_ply, write_avatar_ply  # noqa: F401 (read_avatar_ply: the avatar's files, read back)
+from ..io.avatar import write_avatar_ply
 from ..io.glb import write_glb
 from ..io.obj import write_textured_obj
 
