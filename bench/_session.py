@@ -65,8 +65,8 @@ def session(size, expressions, face_model="ict", seed=0, pixel_samples=phantom.P
         if boards:
             folder = tmp / "calibration"
             rig = calibrate.calibrate(folder, calibrate.read_board_json(folder / "board.json"), "opencv")
-            print(f"rig calibrated from {boards} ChArUco views: RMS {rig['rms_px']:.3f} px, epipolar RMS "
-                  f"{rig['epipolar_rms_px']:.3f} px")
+            print(f"rig calibrated from {boards} ChArUco views: RMS {rig.rms_px:.3f} px, epipolar RMS "
+                  f"{rig.epipolar_rms_px:.3f} px")
         with h5py.File(tmp / "truth.h5") as f:
             face_R, face_t = f["rig/face_R"][()], f["rig/face_t"][()]
         # Keep what the truth needs in memory: the temporary folder goes.

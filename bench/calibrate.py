@@ -26,9 +26,9 @@ def solve(detections, backend):
 
 def extras(rig) -> str:
     """Outliers and projection uncertainty, for mrcal's rigs."""
-    if "mrcal" not in rig:
+    if rig.mrcal is None:
         return ""
-    m = rig["mrcal"]
+    m = rig.mrcal
     u = m["projection_uncertainty"]
     return (f"; {m['n_outliers']} of {m['n_corners']} corners rejected as outliers; projection uncertainty at the "
             f"image centre {u['left']['at_distance_px']:.4f} / {u['right']['at_distance_px']:.4f} px (left / right) "
@@ -52,20 +52,20 @@ def main():
         truth = truth_rig(Path(tmp) / "truth.h5")
         for backend in backends:
             rig, seconds = solve(detections, backend)
-            focal = [100 * abs(np.array(rig[s]["K"])[i, i] / truth[s]["K"][i, i] - 1)
+            focal = [100 * abs(np.array(rig.camera(s).K)[i, i] / truth.camera(s).K[i, i] - 1)
                      for s in ("left", "right") for i in (0, 1)]
-            baseline = 100 * abs(np.linalg.norm(rig["T"]) / np.linalg.norm(truth["T"]) - 1)
-            print(f"phantom, {args.boards} ChArUco views at 1280x1024 ({rig['backend']}, {seconds:.1f} s): "
-                  f"RMS {rig['rms_px']:.3f} px, epipolar RMS {rig['epipolar_rms_px']:.3f} px, focal error at most "
+            baseline = 100 * abs(np.linalg.norm(rig.T) / np.linalg.norm(truth.T) - 1)
+            print(f"phantom, {args.boards} ChArUco views at 1280x1024 ({rig.backend}, {seconds:.1f} s): "
+                  f"RMS {rig.rms_px:.3f} px, epipolar RMS {rig.epipolar_rms_px:.3f} px, focal error at most "
                   f"{max(focal):.4f} %, baseline error {baseline:.4f} %{extras(rig)}")
     if REAL.is_dir():
         detections = calibrate.detect_views(REAL, calibrate.parse_board("chessboard:9x6:1"))
         for backend in backends:
             rig, seconds = solve(detections, backend)
-            used = sum(v["used"] for v in rig["views"])
-            print(f"real set, 9x6 chessboard, 640x512 ({rig['backend']}, {seconds:.1f} s): {used} of "
-                  f"{len(rig['views'])} pairs used, RMS {rig['rms_px']:.3f} px, epipolar RMS "
-                  f"{rig['epipolar_rms_px']:.3f} px{extras(rig)}")
+            used = sum(v["used"] for v in rig.views)
+            print(f"real set, 9x6 chessboard, 640x512 ({rig.backend}, {seconds:.1f} s): {used} of "
+                  f"{len(rig.views)} pairs used, RMS {rig.rms_px:.3f} px, epipolar RMS "
+                  f"{rig.epipolar_rms_px:.3f} px{extras(rig)}")
     else:
         print(f"real set: {REAL} absent")
 

@@ -84,10 +84,10 @@ def measure(seed, size, step, radius, camera, shift=False, truncate=True, frames
     angle = (accuracy.view_angles(rig, R, t, shape, rec.pixels_left) if isinstance(shape, accuracy.TrueMesh)
              else np.zeros(len(rec.valid)))
     square = angle <= OBLIQUE_DEG
-    vergence = np.degrees(np.arccos(np.clip(np.asarray(rig["R"])[0, 0], -1, 1)))
-    baseline = np.linalg.norm(np.asarray(rig["R"]).T @ np.asarray(rig["T"]))
+    vergence = np.degrees(np.arccos(np.clip(np.asarray(rig.R)[0, 0], -1, 1)))
+    baseline = np.linalg.norm(np.asarray(rig.R).T @ np.asarray(rig.T))
     # The rig's depth resolution at the face: how far one pixel of disparity moves a point there, Z^2 / (f B), mm.
-    depth_per_px = t[2] ** 2 / (np.asarray(rig["left"]["K"])[0, 0] * baseline)
+    depth_per_px = t[2] ** 2 / (np.asarray(rig.left.K)[0, 0] * baseline)
     return {"vergence": vergence, "baseline": baseline, "distance": t[2],
             "coverage": 100 * rec.valid[visible].mean(), "visible": int(visible.sum()),
             "face_region": 100 * rec.coverage["coverage"], "valid": int(rec.valid.sum()),

@@ -13,13 +13,14 @@ import pytest
 from facemodes.capture import phantom
 from facemodes.measure import reconstruct, track
 from facemodes.io.neutral import neutral_mesh
+from facemodes.io.rig import Rig
 from facemodes.io.truth import truth_rig
 
 
 @dataclass
 class Measured:
     root: Path
-    rig: dict
+    rig: Rig
     face_R: np.ndarray
     face_t: np.ndarray
     neutral_left: np.ndarray

@@ -15,7 +15,7 @@ import meshio
 import numpy as np
 import pytest
 
-from facemodes.io.rig import RIG_FORMAT, RIG_VERSION, rig_sha256, write_rig
+from facemodes.io.rig import RIG_FORMAT, RIG_VERSION, Rig, rig_sha256, write_rig
 from facemodes.capture import face, phantom
 from facemodes.coding import projection as coding
 from facemodes.fem import modal_basis as fem
@@ -245,6 +245,11 @@ def rig_dict(size=(320, 256), seed=0):
             "R": np.asarray(r.right.R).tolist(), "T": np.asarray(r.right.T).tolist()}
 
 
+def small_rig(size=(320, 256), seed=0) -> Rig:
+    """rig_dict's rig."""
+    return Rig.from_json(rig_dict(size, seed))
+
+
 @pytest.mark.parametrize("change, says", [
     (lambda r: r.update(T=[0.0, 0.0, 0.0]), "baseline of 0 mm"),
     (lambda r: r.update(T=[t / 1000 for t in r["T"]]), "in metres?"),
@@ -264,7 +269,7 @@ def test_rigs_no_camera_pair_can_be_are_refused(tmp_path, capsys, change, says):
 
 @pytest.mark.parametrize("level", [0, 128, 255])
 def test_black_or_constant_images_are_named(tmp_path, capsys, level):
-    write_rig(tmp_path / "rig.json", rig_dict())
+    write_rig(tmp_path / "rig.json", small_rig())
     cv2.imwrite(str(tmp_path / "flat.png"), np.full((256, 320), level, np.uint8))
     refused(capsys, "reconstruct", tmp_path / "rig.json", tmp_path / "flat.png", tmp_path / "flat.png",
             "--out", tmp_path / "neutral", "--no-colmap", says=["flat.png", "black or constant image"],
@@ -288,7 +293,7 @@ def test_garbage_images_that_are_not_flat_are_named_with_a_cause(tmp_path, capsy
     """Images with grey levels enough to pass the flat-image check but nothing SGBM and the subsets can match:
     refused naming both images and the cause the coverage shows (before: numpy's "cannot reshape array of
     size 0" from a matcher given no subsets), nothing written, even with no coverage floor."""
-    write_rig(tmp_path / "rig.json", rig_dict())
+    write_rig(tmp_path / "rig.json", small_rig())
     cv2.imwrite(str(tmp_path / "l.png"), _garbage(left))
     cv2.imwrite(str(tmp_path / "r.png"), _garbage(right) if right != left else _garbage(left))
     (tmp_path / "floor0.yaml").write_text("measure: {min_coverage: 0.0}\n")
@@ -552,10 +557,9 @@ def test_phantom_refuses_a_size_it_cannot_place_boards_in_and_writes_nothing(tmp
 def test_track_refuses_another_rig_and_a_mixed_neutral_folder(tmp_path, capsys, measured):
     from facemodes.measure import reconstruct
 
-    as_lists = lambda x: {k: as_lists(y) for k, y in x.items()} if isinstance(x, dict) else np.asarray(x).tolist()
-    rig = dict(as_lists(measured.rig), format=RIG_FORMAT, format_version=RIG_VERSION)
+    rig = measured.rig
     write_rig(tmp_path / "rig.json", rig)
-    write_rig(tmp_path / "other.json", rig_dict((640, 512), seed=5))
+    write_rig(tmp_path / "other.json", small_rig((640, 512), seed=5))
     attrs = {"rig_sha256": rig_sha256(rig)}
     reconstruct.write_neutral(tmp_path / "neutral", measured.rec, measured.neutral_left, attrs)
     take = tmp_path / "take"
@@ -580,10 +584,7 @@ def test_track_refuses_a_take_where_no_point_is_found(tmp_path, capsys, measured
     lost = dataclasses.replace(measured.take, valid=np.zeros_like(measured.take.valid))
     monkeypatch.setattr(track, "track", lambda *args, **kw: lost)
 
-    rig = truth_rig(measured.root / "truth.h5")
-    as_lists = lambda x: {k: as_lists(y) for k, y in x.items()} if isinstance(x, dict) else np.asarray(x).tolist()
-    rig = dict(as_lists(rig), format=RIG_FORMAT, format_version=RIG_VERSION)
-    write_rig(tmp_path / "rig.json", rig)
+    write_rig(tmp_path / "rig.json", truth_rig(measured.root / "truth.h5"))
     reconstruct.write_neutral(tmp_path / "neutral", measured.rec, measured.neutral_left)
     take = tmp_path / "take"
     take.mkdir()
@@ -746,7 +747,7 @@ def test_a_takes_images_are_found_whatever_their_suffix_and_exactly_once(tmp_pat
     cv2.imwrite(str(take / "right.jpg"), image)
     assert [p.name for p in images.view_images(take)] == ["left.tif", "right.jpg"]
     cv2.imwrite(str(take / "left.png"), image)  # a stale image beside the new one: which is the take?
-    write_rig(tmp_path / "rig.json", rig_dict())
+    write_rig(tmp_path / "rig.json", small_rig())
     refused(capsys, "track", tmp_path / "rig.json", tmp_path, take, "--out", tmp_path / "t.h5",
             says=["take1", "more than one left image (left.png, left.tif)"], out=tmp_path / "t.h5")
 

@@ -10,7 +10,7 @@ import h5py
 import numpy as np
 import pytest
 
-from facemodes.io.rig import RigFileError, read_rig
+from facemodes.io.rig import Camera, Rig, RigFileError, read_rig
 from facemodes.capture import phantom
 from facemodes.measure import calibrate, mrcal_backend, reconstruct
 from facemodes.cli import main
@@ -38,11 +38,11 @@ def phantom_detections(session):
 def check_against_truth(rig, truth_path):
     truth = truth_rig(truth_path)
     for side in ("left", "right"):
-        K, K_true = np.array(rig[side]["K"]), truth[side]["K"]
+        K, K_true = np.array(rig.camera(side).K), truth.camera(side).K
         assert abs(K[0, 0] / K_true[0, 0] - 1) < 5e-4 and abs(K[1, 1] / K_true[1, 1] - 1) < 5e-4
-    baseline, true_baseline = np.linalg.norm(rig["T"]), np.linalg.norm(truth["T"])
+    baseline, true_baseline = np.linalg.norm(rig.T), np.linalg.norm(truth.T)
     assert abs(baseline / true_baseline - 1) < 5e-4
-    assert np.degrees(np.arccos((np.trace(np.array(rig["R"]).T @ truth["R"]) - 1) / 2)) < 0.02
+    assert np.degrees(np.arccos((np.trace(np.array(rig.R).T @ truth.R) - 1) / 2)) < 0.02
 
 
 def test_the_epipolar_error_is_the_row_error_in_the_measurements_own_rectified_pixels():
@@ -70,9 +70,7 @@ def test_the_epipolar_error_is_the_row_error_in_the_measurements_own_rectified_p
     e = calibrate.epipolar_error(noisy, K, d1, K, d2, R, T, size)
     assert abs(e / (0.1 * np.sqrt(2)) - 1) < 0.1, e
     # The same rows as the measurement's rectified images: its cameras share this focal length and one row.
-    rig = {"image_size": list(size), "left": {"K": K.tolist(), "dist": d1.tolist()},
-           "right": {"K": K.tolist(), "dist": d2.tolist()}, "R": R.tolist(), "T": T.tolist()}
-    rect = stereo.rectification(rig)
+    rect = stereo.rectification(Rig(size, Camera(K, d1), Camera(K, d2), R, T))
     rows = lambda p, Kk, d, Rk, P: cv2.undistortPoints(p.reshape(-1, 1, 2), Kk, d, R=Rk, P=P).reshape(-1, 2)[:, 1]
     dy = rows(noisy[0][1], K, d1, rect.R1, rect.P1) - rows(noisy[0][2], K, d2, rect.R2, rect.P2[:, :3])
     assert abs(np.sqrt(np.mean(dy**2)) / e - 1) < 0.02
@@ -81,10 +79,10 @@ def test_the_epipolar_error_is_the_row_error_in_the_measurements_own_rectified_p
 def test_phantom_rig_is_recovered(session, tmp_path):
     assert main(["calibrate", str(session / "calibration"), "--out", str(tmp_path / "rig.json")]) == 0
     rig = read_rig(tmp_path / "rig.json")
-    assert rig["backend"].startswith("opencv")
-    assert rig["rms_px"] <= 0.05
-    assert all(v["used"] for v in rig["views"]) and len(rig["views"]) == 18
-    assert rig["epipolar_rms_px"] < 0.05  # in the pixels the measurement rectifies to
+    assert rig.backend.startswith("opencv")
+    assert rig.rms_px <= 0.05
+    assert all(v["used"] for v in rig.views) and len(rig.views) == 18
+    assert rig.epipolar_rms_px < 0.05  # in the pixels the measurement rectifies to
     check_against_truth(rig, session / "truth.h5")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["rig.json"]
 
@@ -97,16 +95,16 @@ def test_phantom_rig_is_recovered_by_mrcal(session, tmp_path, capsys):
     # The models beside the rig file, nothing else (no temporary files left behind).
     assert sorted(p.name for p in tmp_path.iterdir()) == ["rig.json", "rig.left.cameramodel", "rig.right.cameramodel"]
     rig = read_rig(out)
-    assert rig["backend"].startswith("mrcal ") and rig["backend"].endswith("LENSMODEL_OPENCV8")
-    assert rig["rms_px"] <= 0.05
-    assert all(v["used"] and v["n_outliers_left"] == v["n_outliers_right"] == 0 for v in rig["views"])
-    assert len(rig["views"]) == 18 and rig["epipolar_rms_px"] < 0.05
+    assert rig.backend.startswith("mrcal ") and rig.backend.endswith("LENSMODEL_OPENCV8")
+    assert rig.rms_px <= 0.05
+    assert all(v["used"] and v["n_outliers_left"] == v["n_outliers_right"] == 0 for v in rig.views)
+    assert len(rig.views) == 18 and rig.epipolar_rms_px < 0.05
     check_against_truth(rig, session / "truth.h5")
-    assert len(rig["left"]["dist"]) == len(rig["right"]["dist"]) == 8
-    m = rig["mrcal"]
+    assert len(rig.left.dist) == len(rig.right.dist) == 8
+    m = rig.mrcal
     assert m["lensmodel"] == "LENSMODEL_OPENCV8" and m["n_corners"] == 2 * 18 * 48 and m["n_outliers"] == 0
     assert m["cameramodels"] == {"left": "rig.left.cameramodel", "right": "rig.right.cameramodel"}
-    assert "_cameramodels" not in rig
+    assert set(json.loads(out.read_text())) == set(rig.as_json())  # the models' texts stay out of the rig file
     for side in ("left", "right"):
         text = (tmp_path / m["cameramodels"][side]).read_text()
         assert "'lensmodel':  'LENSMODEL_OPENCV8'" in text and "optimization_inputs" in text
@@ -120,7 +118,7 @@ def test_phantom_rig_is_recovered_by_mrcal(session, tmp_path, capsys):
         dy = []
         for name in ("01", "09", "18"):
             rows = [cv2.undistortPoints(f[f"board/calibration/corners_px/{side}/{name}"][()].reshape(-1, 1, 2),
-                                        np.array(rig[side]["K"]), np.array(rig[side]["dist"]), R=R, P=P)[:, 0, 1]
+                                        np.array(rig.camera(side).K), np.array(rig.camera(side).dist), R=R, P=P)[:, 0, 1]
                     for side, R, P in (("left", rect.R1, rect.P1), ("right", rect.R2, rect.P2))]
             dy.append(rows[0] - rows[1])
     assert np.sqrt(np.mean(np.concatenate(dy) ** 2)) < 0.05
@@ -135,13 +133,13 @@ def test_mrcal_outliers_are_reported_not_dropped(phantom_detections):
     detections.sets[7][3][:] += np.random.default_rng(1).normal(0, 3, detections.sets[7][3].shape)  # 08 (right)
     messages = []
     rig = calibrate.solve_mrcal(detections, log=messages.append)
-    views = {v["name"]: v for v in rig["views"]}
+    views = {v["name"]: v for v in rig.views}
     assert views["04"]["used"] and views["04"]["n_outliers_left"] == 3 and views["04"]["n_outliers_right"] == 0
     assert not views["08"]["used"] and views["08"]["n_outliers_right"] == 48
     assert "rejected all 48 corners of the right image" in views["08"]["reason"]
-    assert rig["mrcal"]["n_outliers"] == 51 and len(rig["views"]) == 18
+    assert rig.mrcal["n_outliers"] == 51 and len(rig.views) == 18
     assert any("04" in m and "3 left" in m for m in messages) and any("08 left out" in m for m in messages)
-    assert rig["rms_px"] <= 0.05  # the outliers are out of the solve
+    assert rig.rms_px <= 0.05  # the outliers are out of the solve
     assert all(v.used for v in phantom_detections.views)  # the module's detections are untouched
 
 
@@ -156,11 +154,11 @@ def real_detections():
 def test_real_stereo_chessboard_calibrates_with_every_pair(real_detections, backend):
     solve = calibrate.solve_mrcal if backend == "mrcal" else calibrate.solve_opencv
     rig = solve(real_detections)
-    assert rig["backend"].startswith(backend)
-    assert len(rig["views"]) == 25 and all(v["used"] for v in rig["views"])
-    assert rig["rms_px"] < 0.5 and rig["epipolar_rms_px"] < 0.25
-    assert max(max(v["rms_left_px"], v["rms_right_px"]) for v in rig["views"]) < 1.0
-    assert rig["image_size"] == [640, 512]
+    assert rig.backend.startswith(backend)
+    assert len(rig.views) == 25 and all(v["used"] for v in rig.views)
+    assert rig.rms_px < 0.5 and rig.epipolar_rms_px < 0.25
+    assert max(max(v["rms_left_px"], v["rms_right_px"]) for v in rig.views) < 1.0
+    assert rig.image_size == (640, 512)
     assert all(v.used for v in real_detections.views)  # the solve leaves the detections as they are
 
 
@@ -221,7 +219,7 @@ def test_without_mrcal_the_mrcal_backend_is_refused_and_auto_falls_back(session,
     assert "mrcal backend: mrcal-calibrate-cameras not found (a test)" in capsys.readouterr().err
     assert not out.exists()
     assert main(["calibrate", str(folder), "--out", str(out), "--backend", "auto"]) == 0
-    assert read_rig(out)["backend"].startswith("opencv") and not any(tmp_path.glob("*.cameramodel"))
+    assert read_rig(out).backend.startswith("opencv") and not any(tmp_path.glob("*.cameramodel"))
 
 
 def test_a_failing_mrcal_is_named(phantom_detections, monkeypatch):
@@ -239,8 +237,8 @@ def test_a_view_without_the_board_is_reported_not_dropped_silently(session, tmp_
     folder = copy_calibration(session, tmp_path / "e", n=6)
     cv2.imwrite(str(folder / "left" / "05.png"), np.full((1024, 1280), 90, np.uint8))
     rig = calibrate.calibrate(folder, calibrate.read_board_json(folder / "board.json"), backend=backend)
-    assert rig["backend"].startswith(backend)
-    view = next(v for v in rig["views"] if v["name"] == "05")
+    assert rig.backend.startswith(backend)
+    view = next(v for v in rig.views if v["name"] == "05")
     assert not view["used"] and "not found in the left image" in view["reason"]
-    assert sum(v["used"] for v in rig["views"]) == 5 and len(rig["views"]) == 6
-    json.dumps(rig)  # the rig file is plain JSON
+    assert sum(v["used"] for v in rig.views) == 5 and len(rig.views) == 6
+    json.dumps(rig.as_json())  # the rig file is plain JSON

@@ -39,7 +39,7 @@ def workspace(measured, tmp_path_factory):
 
 
 def _pose(rig):
-    return np.asarray(rig["R"], float), np.asarray(rig["T"], float)
+    return np.asarray(rig.R, float), np.asarray(rig.T, float)
 
 
 def _matrix4(rigid):
@@ -64,7 +64,7 @@ def test_sparse_model_holds_the_rig_and_the_measured_points(measured, workspace)
         assert set(images) == {"left.png", "right.png"}
         for side in SIDES:
             camera = model.camera(images[f"{side}.png"].camera_id)
-            K = np.asarray(rig[side]["K"])
+            K = np.asarray(rig.camera(side).K)
             assert camera.model_name == model_name
             assert camera.focal_length_x == pytest.approx(K[0, 0], rel=1e-12)
             assert camera.focal_length_y == pytest.approx(K[1, 1], rel=1e-12)
@@ -91,10 +91,10 @@ def test_sparse_model_holds_the_rig_and_the_measured_points(measured, workspace)
     distorted = pycolmap.Reconstruction(workspace / "distorted/sparse")
     points = np.array([p.xyz for _, p in sorted(distorted.points3D.items())])
     np.testing.assert_allclose(points, rec.points[rec.valid], atol=1e-9)
-    K = np.asarray(rig["left"]["K"])
+    K = np.asarray(rig.left.K)
     camera = distorted.camera(_by_name(distorted)["left.png"].camera_id)
     np.testing.assert_allclose(camera.params, [K[0, 0], K[1, 1], K[0, 2] + 0.5, K[1, 2] + 0.5,
-                                               *np.asarray(rig["left"]["dist"])[:4]], rtol=1e-12)
+                                               *np.asarray(rig.left.dist)[:4]], rtol=1e-12)
     left_xy = np.array([p.xy for p in _by_name(distorted)["left.png"].points2D])
     assert np.abs(left_xy - (rec.pixels_left[rec.valid] + 0.5)).max() < 0.25
 
@@ -106,7 +106,7 @@ def test_images_are_undistorted_for_their_pinhole_cameras(measured, workspace):
         camera = model.camera(_by_name(model)[f"{side}.png"].camera_id)
         fx, fy, cx, cy = camera.params
         P = np.array([[fx, 0, cx - 0.5], [0, fy, cy - 0.5], [0, 0, 1]])  # OpenCV's pixel centres
-        maps = cv2.initUndistortRectifyMap(np.asarray(rig[side]["K"]), np.asarray(rig[side]["dist"]), None, P,
+        maps = cv2.initUndistortRectifyMap(np.asarray(rig.camera(side).K), np.asarray(rig.camera(side).dist), None, P,
                                            (camera.width, camera.height), cv2.CV_32FC1)
         expected = cv2.remap(images[side].astype(np.float32), *maps, cv2.INTER_LINEAR)
         written = cv2.imread(str(workspace / "images" / f"{side}.png"), cv2.IMREAD_GRAYSCALE).astype(np.float32)

@@ -1,6 +1,7 @@
 """Each file-format promise the docs make, checked on the written file; and the registry of formats: every format
 in it described by `facemodes info` from a file its writer wrote, and every file the workflow writes found in it."""
 
+import dataclasses
 import json
 import xml.etree.ElementTree as ET
 from pathlib import Path
@@ -128,14 +129,14 @@ def _write_measurement(root, basis):
     from facemodes.io.board import Board, write_board_json
     from facemodes.io.colmap import write_marker
     from facemodes.io.neutral import write_neutral
-    from facemodes.io.rig import write_rig
+    from facemodes.io.rig import Rig, write_rig
     from facemodes.io.take import Track, write_track
     from facemodes.io.truth import writing_truth
 
     rig, spec = _rig()
     models = {side: CAMERAMODEL % ", ".join(f"{v:.3f}" for v in (c.K[0, 0], c.K[1, 1], c.K[0, 2], c.K[1, 2]))
               for side, c in (("left", rig.left), ("right", rig.right))}
-    write_rig(root / "results/rig.json", {**spec, "_cameramodels": models})
+    write_rig(root / "results/rig.json", dataclasses.replace(Rig.from_json(spec), cameramodels=models))
     v, f = basis.vertices, basis.faces
     with writing_truth(root / "resources/phantom/truth.h5", {"seed": 0, "face": "procedural"}) as truth:
         truth.rig({"left": (rig.left.K, rig.left.dist), "right": (rig.right.K, rig.right.dist)}, rig.right.R,

@@ -2,7 +2,6 @@
 real face's actors, expressions, openings and truth."""
 
 import hashlib
-import json
 from pathlib import Path
 
 import cv2
@@ -11,7 +10,7 @@ import numpy as np
 import scipy.ndimage as ndi
 import pytest
 
-from facemodes.io.rig import RIG_FORMAT, RIG_VERSION
+from facemodes.io.rig import write_rig
 from facemodes.capture import face, ict_face, phantom
 from facemodes.report import accuracy
 from facemodes.measure import correlation
@@ -321,8 +320,7 @@ def test_take_displacements_are_the_rendered_truth(small_dataset):
 
 def test_visible_skin_on_the_real_face_is_what_both_cameras_see(real_face):
     rig, k, neutral, _, rays = real_face
-    truth = {"image_size": list(rig.image_size), "left": {"K": rig.left.K, "dist": rig.left.dist},
-             "right": {"K": rig.right.K, "dist": rig.right.dist}, "R": rig.right.R, "T": rig.right.T}
+    truth = rig.true_rig()
     mesh = phantom.TrueMesh(neutral, k.faces)
     xs, ys = np.meshgrid(np.arange(0, 640, 4.0), np.arange(0, 512, 4.0))
     pixels = np.column_stack([xs.ravel(), ys.ravel()])
@@ -418,9 +416,7 @@ def test_frames_write_each_image_as_a_multi_page_tiff_that_measurement_averages(
     with h5py.File(tmp_path / "s" / "truth.h5") as f:
         assert f.attrs["frames"] == 3
     # The CLI finds a take's burst in its folder and measures it.
-    rig = dict(truth_rig(tmp_path / "s" / "truth.h5"), format=RIG_FORMAT,
-               format_version=RIG_VERSION)
-    (tmp_path / "rig.json").write_text(json.dumps(rig, default=np.ndarray.tolist))
+    write_rig(tmp_path / "rig.json", truth_rig(tmp_path / "s" / "truth.h5"))
     neutral_left, neutral_right = images.view_images(actor / "neutral")
     assert main(["reconstruct", str(tmp_path / "rig.json"), str(neutral_left), str(neutral_right), "--out",
                  str(tmp_path / "neutral"), "--no-colmap"]) == 0

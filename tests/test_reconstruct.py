@@ -1,6 +1,7 @@
 """The measured neutral and a tracked take against the phantom's truth: what is reached at the demo's 640 x 512
 (shared fixture), and the measurement issue's targets at 1280 x 1024."""
 
+import dataclasses
 from pathlib import Path
 
 import cv2
@@ -8,7 +9,7 @@ import h5py
 import numpy as np
 import pytest
 
-from facemodes.io.rig import RIG_FORMAT, RIG_VERSION, write_rig
+from facemodes.io.rig import Camera, Rig, write_rig
 from facemodes.capture import face
 from facemodes.report import accuracy
 from facemodes.measure import reconstruct
@@ -79,7 +80,7 @@ def test_skin_the_seed_cannot_follow_comes_out_masked_not_wrong(measured):
     corrupt[cy - 30 : cy + 30, cx - 30 : cx + 30] = measured.take_left[cy - 30 : cy + 30, cx + 10 : cx + 70]
     result = track.track(measured.rig, rec, measured.neutral_left, corrupt, measured.take_right, radius=8)
     # Where the clean run put the points in the take's left image: those whose subset lies inside the patch.
-    K, dist = np.asarray(measured.rig["left"]["K"]), np.asarray(measured.rig["left"]["dist"])
+    K, dist = np.asarray(measured.rig.left.K), np.asarray(measured.rig.left.dist)
     X = clean.vertices[clean.valid] + clean.displacement[clean.valid]
     px = cv2.projectPoints(X.reshape(-1, 1, 3), np.zeros(3), np.zeros(3), K, dist)[0].reshape(-1, 2)
     inside = np.zeros(len(rec.valid), bool)
@@ -136,11 +137,7 @@ def test_the_neutral_and_take_files_round_trip(measured, tmp_path):
 
 
 def _rig_file(measured, path, size=None):
-    as_lists = lambda v: {k: as_lists(x) for k, x in v.items()} if isinstance(v, dict) else np.asarray(v).tolist()
-    rig = dict(as_lists(measured.rig), format=RIG_FORMAT, format_version=RIG_VERSION)
-    if size:
-        rig["image_size"] = size
-    write_rig(path, rig)
+    write_rig(path, measured.rig if size is None else dataclasses.replace(measured.rig, image_size=tuple(size)))
     return path
 
 
@@ -315,8 +312,8 @@ def test_the_real_face_at_the_workflows_size_with_its_calibrated_rig():
     aligned, angle, _ = accuracy.aligned_distance(rec.points[rec.valid], R, t, shape)
     rms = np.sqrt(np.mean(aligned**2))
     assert rms <= 0.1 and angle < 0.2, (rms, angle)  # 0.080 mm, the frame off by 0.046 degrees
-    baseline = np.linalg.norm(np.asarray(rig["R"]).T @ np.asarray(rig["T"]))
-    depth_per_px = t[2] ** 2 / (np.asarray(rig["left"]["K"])[0, 0] * baseline)  # mm per px of disparity
+    baseline = np.linalg.norm(np.asarray(rig.R).T @ np.asarray(rig.T))
+    depth_per_px = t[2] ** 2 / (np.asarray(rig.left.K)[0, 0] * baseline)  # mm per px of disparity
     assert rms / depth_per_px <= 0.05, rms / depth_per_px  # 0.036 px
     result = track.track(rig, rec, images["neutral_left"], images["smile_left"], images["smile_right"], radius=8)
     ok = result.valid
@@ -417,11 +414,10 @@ def test_the_surface_uncertainty_is_the_row_uncertainty_along_the_true_normal(me
 
 
 def _parallel_rig(f=400.0, baseline=30.0, size=(240, 160)):
-    """A parallel rig (no distortion, no rotation) in the rig file's layout: focal length f px, baseline mm."""
+    """A parallel rig (no distortion, no rotation): focal length f px, baseline mm."""
     w, h = size
-    K = [[f, 0, (w - 1) / 2], [0, f, (h - 1) / 2], [0, 0, 1]]
-    return {"image_size": [w, h], "left": {"K": K, "dist": [0.0] * 5}, "right": {"K": K, "dist": [0.0] * 5},
-            "R": np.eye(3).tolist(), "T": [-baseline, 0.0, 0.0]}
+    K = np.array([[f, 0, (w - 1) / 2], [0, f, (h - 1) / 2], [0, 0, 1]])
+    return Rig(size, Camera(K, np.zeros(5)), Camera(K, np.zeros(5)), np.eye(3), [-baseline, 0.0, 0.0])
 
 
 def _plane_pair(shift_px: float, edge=(40.0, 170.0), size=(240, 160), seed=5):

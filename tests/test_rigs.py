@@ -2,6 +2,8 @@
 (small images, so that the tests stay fast; bench/rigs.py measures 20 seeds at full sizes), and the coverage floor's
 error naming the cause it sees."""
 
+import dataclasses
+
 import cv2
 import numpy as np
 import pytest
@@ -12,11 +14,6 @@ from facemodes.report import accuracy
 from facemodes.measure import reconstruct
 from facemodes.io import images
 from facemodes.io.truth import truth_rig
-
-
-def _rig_dict(rig):
-    return {"image_size": list(rig.image_size), "left": {"K": rig.left.K, "dist": rig.left.dist},
-            "right": {"K": rig.right.K, "dist": rig.right.dist}, "R": rig.right.R, "T": rig.right.T}
 
 
 def _neutral_pair(rig, seed=0):
@@ -36,7 +33,7 @@ def test_rigs_across_the_range_reconstruct(vergence, baseline, distance, floor):
     outgrew the image: SGBM crashed or measured a sliver. What each reaches here is the floor asserted; the
     full-size figures over 20 seeds: bench/rigs.py, docs/benchmarks.md."""
     rig = phantom.make_rig(1, (320, 256), baseline_mm=baseline, vergence_deg=vergence, distance_mm=distance)
-    rig_file = _rig_dict(rig)
+    rig_file = rig.true_rig()
     left, right = _neutral_pair(rig)
     rec = reconstruct.reconstruct(rig_file, left, right, step=3, radius=6)
     rect = reconstruct.rectification(rig_file)
@@ -56,7 +53,7 @@ def test_sgbm_searches_a_working_volume_wider_than_the_image():
     """A disparity range of several image widths (a wide rig close to the face): searched downscaled, then
     over the face's own range at full resolution; every column is searched (the padding)."""
     rig = phantom.make_rig(1, (320, 256), baseline_mm=300.0, vergence_deg=25.0, distance_mm=640.0)
-    rect = reconstruct.rectification(_rig_dict(rig))
+    rect = reconstruct.rectification(rig.true_rig())
     lo, hi = reconstruct.disparity_range(rect, 100.0, 5000.0)
     assert hi - lo > 2 * 320
     left, right = _neutral_pair(rig)
@@ -74,7 +71,7 @@ def _measure(measured, tmp_path, rig=None, left=None, right=None, **kw):
 
     path = _rig_file(measured, tmp_path / "rig.json")
     if rig is not None:
-        write_rig(path, dict(read_rig(path), **rig))
+        write_rig(path, dataclasses.replace(read_rig(path), **rig))
     cv2.imwrite(str(tmp_path / "l.png"), measured.neutral_left if left is None else left)
     cv2.imwrite(str(tmp_path / "r.png"), measured.neutral_right if right is None else right)
     return reconstruct.measure_neutral(path, tmp_path / "l.png", tmp_path / "r.png", tmp_path / "out", colmap=False,
@@ -100,8 +97,8 @@ def test_coverage_under_the_floor_is_an_error_that_names_the_cause(measured, tmp
     if case == "range":  # the working volume given misses the face (600 mm away)
         kw = dict(near_mm=1500.0, far_mm=3000.0)
     elif case == "rows":  # a rig file whose right camera is turned by 0.4 degree about the baseline
-        R = cv2.Rodrigues(np.array([np.radians(0.4), 0, 0]))[0] @ np.asarray(measured.rig["R"])
-        rig = {"R": R.tolist()}
+        R = cv2.Rodrigues(np.array([np.radians(0.4), 0, 0]))[0] @ np.asarray(measured.rig.R)
+        rig = {"R": R}
     else:  # an out-of-focus lens
         left, right = (cv2.GaussianBlur(a, (0, 0), 3.0) for a in (measured.neutral_left, measured.neutral_right))
     with pytest.raises(reconstruct.MeasurementError, match=f"face region, under measure.min_coverage 50 %; cause: {cause}"):

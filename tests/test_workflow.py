@@ -14,6 +14,7 @@ from facemodes.io.modes import read_modes
 from facemodes.io.coordinates import read_coordinates, read_coordinates_csv
 from facemodes.io.semantic import read_semantic
 from facemodes.io.avatar import read_avatar_ply
+from facemodes.io.rig import read_rig
 
 ROOT = Path(__file__).resolve().parents[1]
 BIN = Path(sys.executable).parent
@@ -95,8 +96,8 @@ def test_the_run_makes_every_actors_modes_and_figures(workflow_copy):
     b = read_modes(workflow_copy / "results" / "bob" / "modes.h5")
     assert abs(a.frequency_hz[0] / b.frequency_hz[0] - 1) > 1e-3
     assert planned_jobs(workflow_copy) == {}  # nothing left to do
-    rig = __import__("json").loads((workflow_copy / "results" / "rig.json").read_text())
-    assert rig["rms_px"] < 0.5 and all(v["used"] for v in rig["views"])
+    rig = read_rig(workflow_copy / "results" / "rig.json")
+    assert rig.rms_px < 0.5 and all(v["used"] for v in rig.views)
 
 
 def test_the_per_take_table_beside_the_coordinates_file_holds_the_same_numbers(workflow_copy):

@@ -44,11 +44,11 @@ def cmd_calibrate(args) -> None:
     from .measure import calibrate
 
     rig = calibrate.calibrate_folder(args.folder, args.out, backend=args.backend, board=args.board, log=_log)
-    used = sum(v["used"] for v in rig["views"])
-    _log(f"wrote {args.out}: {used} of {len(rig['views'])} views, RMS {rig['rms_px']:.3f} px, "
-         f"epipolar RMS {rig['epipolar_rms_px']:.3f} px ({rig['backend']})")
-    if "mrcal" in rig:
-        m = rig["mrcal"]
+    used = sum(v["used"] for v in rig.views)
+    _log(f"wrote {args.out}: {used} of {len(rig.views)} views, RMS {rig.rms_px:.3f} px, "
+         f"epipolar RMS {rig.epipolar_rms_px:.3f} px ({rig.backend})")
+    if rig.mrcal is not None:
+        m = rig.mrcal
         u = m["projection_uncertainty"]
         _log(f"mrcal: {m['n_outliers']} of {m['n_corners']} corners rejected as outliers; projection uncertainty "
              f"at the image centre {u['left']['at_distance_px']:.3f} px (left), {u['right']['at_distance_px']:.3f} "

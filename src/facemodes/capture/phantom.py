@@ -24,6 +24,7 @@ from . import expressions, face, ict_face
 from ..config import default
 from ..io.atomic import replacing
 from ..io.board import Board, write_board_json
+from ..io import rig as rig_file
 from ..io.mesh import vertex_normals
 from ..io.truth import writing_truth
 
@@ -101,6 +102,11 @@ class Rig:
     image_size: tuple[int, int]  # width, height
     face_R: np.ndarray  # face frame -> left frame
     face_t: np.ndarray  # mm
+
+    def true_rig(self) -> rig_file.Rig:
+        """The rig as a perfect calibration would give it (what truth.h5 records)."""
+        return rig_file.Rig(self.image_size, rig_file.Camera(self.left.K, self.left.dist),
+                            rig_file.Camera(self.right.K, self.right.dist), self.right.R, self.right.T, "phantom truth")
 
 
 # The range of rigs the phantom draws from (seed 0 excepted: the demo's rig): what a lab would build to capture a

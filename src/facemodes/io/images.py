@@ -8,6 +8,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from .rig import Rig
+
 IMAGE_SUFFIXES = {".png", ".jpg", ".jpeg", ".tif", ".tiff"}
 BURST_CHUNK = 4  # frames of a burst decoded at a time
 
@@ -73,7 +75,7 @@ def view_images(folder) -> tuple[Path, Path]:
     return found[0], found[1]
 
 
-def read_image_pair(left_path, right_path, rig: dict | None = None, rig_path="rig") -> tuple[np.ndarray, np.ndarray]:
+def read_image_pair(left_path, right_path, rig: Rig | None = None, rig_path="rig") -> tuple[np.ndarray, np.ndarray]:
     """Both images of a view, grey 8 bit; refused when missing, unreadable, of different sizes, or of another
     resolution than the rig's."""
     images = [read_grey(path) for path in (left_path, right_path)]
@@ -86,8 +88,8 @@ def read_image_pair(left_path, right_path, rig: dict | None = None, rig_path="ri
     (h1, w1), (h2, w2) = images[0].shape, images[1].shape
     if (h1, w1) != (h2, w2):
         raise ImageFileError(f"{left_path} is {w1}x{h1} px but {right_path} is {w2}x{h2} px")
-    if rig is not None and tuple(rig["image_size"]) != (w1, h1):
-        w, h = rig["image_size"]
+    if rig is not None and tuple(rig.image_size) != (w1, h1):
+        w, h = rig.image_size
         raise ImageFileError(f"{left_path} is {w1}x{h1} px but the rig file {rig_path} was calibrated at {w}x{h} px")
     return images[0], images[1]
 

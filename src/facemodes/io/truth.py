@@ -12,6 +12,7 @@ import numpy as np
 
 from .atomic import replacing
 from .format import Description, Format, hdf5_attributes, plain
+from .rig import Camera, Rig
 from .header import is_format, write_header
 
 TRUTH_FORMAT = "facemodes-phantom-truth"
@@ -99,13 +100,12 @@ def _open(path) -> h5py.File:
     return f
 
 
-def truth_rig(path) -> dict:
-    """The phantom's true rig in the rig file's layout (docs/rig-file.md), to measure with it directly."""
+def truth_rig(path) -> Rig:
+    """The phantom's true rig, to measure with it directly."""
     with _open(path) as f:
-        return {"image_size": [int(v) for v in f["rig/image_size"][()]],
-                "left": {"K": f["rig/left/K"][()], "dist": f["rig/left/dist"][()]},
-                "right": {"K": f["rig/right/K"][()], "dist": f["rig/right/dist"][()]},
-                "R": f["rig/R"][()], "T": f["rig/T"][()], "backend": "phantom truth"}
+        return Rig(tuple(int(v) for v in f["rig/image_size"][()]), Camera(f["rig/left/K"][()], f["rig/left/dist"][()]),
+                   Camera(f["rig/right/K"][()], f["rig/right/dist"][()]), f["rig/R"][()], f["rig/T"][()],
+                   "phantom truth")
 
 
 def read_face_pose(path) -> tuple[np.ndarray, np.ndarray]:
@@ -155,8 +155,8 @@ def _describe_truth(path) -> Description:
         # An actor's groups are its neutral and its expressions; an expression's groups are its takes.
         takes = sum(isinstance(t, h5py.Group) for a in actors for e, g in f[f"actors/{a}"].items()
                     if e != "neutral" and isinstance(g, h5py.Group) for t in g.values())
-    return [f"{len(actors)} actors ({', '.join(actors)}), {takes} takes; rig {rig['image_size'][0]} x "
-            f"{rig['image_size'][1]} px, baseline {np.linalg.norm(rig['T']):.1f} mm"], hdf5_attributes(path)
+    return [f"{len(actors)} actors ({', '.join(actors)}), {takes} takes; rig {rig.image_size[0]} x "
+            f"{rig.image_size[1]} px, baseline {rig.baseline_mm:.1f} mm"], hdf5_attributes(path)
 
 
 FORMATS = (Format(TRUTH_FORMAT, "phantom ground truth", _describe_truth, recorded="hdf5"),)

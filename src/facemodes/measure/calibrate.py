@@ -23,7 +23,7 @@ import numpy as np
 
 from ..io.board import Board, read_board_json
 from ..io.images import IMAGE_SUFFIXES, ImageFileError, read_grey
-from ..io.rig import RIG_FORMAT, RIG_VERSION, write_rig
+from ..io.rig import Camera, Rig, write_rig
 
 BACKENDS = ("opencv", "mrcal", "auto")  # auto: mrcal when it is installed, else opencv
 
@@ -172,31 +172,20 @@ def detect_views(folder, board: Board, log=None) -> Detections:
     return Detections(folder, board, (int(size[0]), int(size[1])), views, sets)
 
 
-def _rig(backend: str, size, K1, d1, K2, d2, R, T, rms: float, epipolar: float, board: Board, views) -> dict:
-    return {
-        "format": RIG_FORMAT,
-        "format_version": RIG_VERSION,
-        "backend": backend,
-        "image_size": [int(size[0]), int(size[1])],
-        "left": {"K": np.asarray(K1).tolist(), "dist": np.asarray(d1).ravel().tolist()},
-        "right": {"K": np.asarray(K2).tolist(), "dist": np.asarray(d2).ravel().tolist()},
-        "R": np.asarray(R).tolist(),
-        "T": np.asarray(T).ravel().tolist(),
-        "rms_px": float(rms),
-        "epipolar_rms_px": float(epipolar),
-        "board": board.spec(),
-        "views": [vars(v) for v in views],
-    }
+def _rig(backend: str, size, K1, d1, K2, d2, R, T, rms: float, epipolar: float, board: Board, views) -> Rig:
+    return Rig((int(size[0]), int(size[1])), Camera(np.asarray(K1, float), np.asarray(d1, float).ravel()),
+               Camera(np.asarray(K2, float), np.asarray(d2, float).ravel()), R, T, backend, float(rms),
+               float(epipolar), board.spec(), [vars(v) for v in views])
 
 
-def calibrate_opencv(folder, board: Board, outlier_factor: float = 4.0, log=None) -> dict:
+def calibrate_opencv(folder, board: Board, outlier_factor: float = 4.0, log=None) -> Rig:
     """Calibrate the rig from `folder`/left and `folder`/right with OpenCV. Views whose board was not found on both
     sides, or whose reprojection error is an outlier (over `outlier_factor` times the median), are reported and
     left out."""
     return solve_opencv(detect_views(folder, board, log), outlier_factor, log)
 
 
-def solve_opencv(detections: Detections, outlier_factor: float = 4.0, log=None) -> dict:
+def solve_opencv(detections: Detections, outlier_factor: float = 4.0, log=None) -> Rig:
     """The OpenCV solve of `detections` (which it leaves as they are)."""
     say = log or (lambda message: None)
     size = detections.size
@@ -248,11 +237,11 @@ def solve_opencv(detections: Detections, outlier_factor: float = 4.0, log=None) 
     return _rig(f"opencv {cv2.__version__}", size, K1, d1, K2, d2, R, T, rms, epipolar, detections.board, views)
 
 
-def solve_mrcal(detections: Detections, log=None) -> dict:
+def solve_mrcal(detections: Detections, log=None) -> Rig:
     """The mrcal solve of `detections` (which it leaves as they are; LENSMODEL_OPENCV8). Corners mrcal rejects as
     outliers are counted per view (`n_outliers_left`, `n_outliers_right`) and left out of the figures; a view that
     lost all the corners of one image is reported as not used, with the reason. The rig holds, in memory only, the
-    text of mrcal's two .cameramodel files under `_cameramodels`; write_rig writes them beside the rig file."""
+    text of mrcal's two .cameramodel files (Rig.cameramodels); write_rig writes them beside the rig file."""
     from . import mrcal_backend
 
     say = log or (lambda message: None)
@@ -308,7 +297,7 @@ def solve_mrcal(detections: Detections, log=None) -> dict:
     epipolar = epipolar_error(common, Ks[0], dists[0], Ks[1], dists[1], R, T, size)
     rig = _rig(f"mrcal {out['version']} {out['lensmodel']}", size, Ks[0], dists[0], Ks[1], dists[1], R, T, rms,
                epipolar, board, views)
-    rig["mrcal"] = {
+    rig.mrcal = {
         "lensmodel": out["lensmodel"],
         "n_corners": int(fed.sum()),
         "n_outliers": int((fed & ~inlier).sum()),
@@ -316,7 +305,7 @@ def solve_mrcal(detections: Detections, log=None) -> dict:
         "projection_uncertainty": dict(zip(("left", "right"), out["uncertainty"])),
         "cameramodels": None,
     }
-    rig["_cameramodels"] = dict(zip(("left", "right"), out["cameramodels"]))
+    rig.cameramodels = dict(zip(("left", "right"), out["cameramodels"]))
     return rig
 
 
@@ -338,7 +327,7 @@ def resolve_backend(backend: str) -> str:
     return backend
 
 
-def calibrate(folder, board: Board, backend: str = "opencv", log=None) -> dict:
+def calibrate(folder, board: Board, backend: str = "opencv", log=None) -> Rig:
     """Calibrate the rig with the backend named (`opencv`, `mrcal` or `auto`)."""
     backend = resolve_backend(backend)
     detections = detect_views(folder, board, log)
@@ -359,7 +348,7 @@ def epipolar_error(sets, K1, d1, K2, d2, R, T, size) -> float:
     return float(np.sqrt(np.mean(np.concatenate(dy) ** 2)))
 
 
-def calibrate_folder(folder, out, backend: str = "opencv", board: str | None = None, log=None) -> dict:
+def calibrate_folder(folder, out, backend: str = "opencv", board: str | None = None, log=None) -> Rig:
     """`facemodes calibrate` and the workflow's calibrate rule: the rig calibrated from the board views in `folder`
     (left/ and right/ images paired by name; the board from `board`, a spec such as chessboard:9x6:25, or from
     the folder's board.json), written to `out` (write_rig). Returns the rig."""

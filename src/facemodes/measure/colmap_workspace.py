@@ -33,6 +33,7 @@ import numpy as np
 from ..io.atomic import replacing_dir
 from ..io.colmap import MARKER, read_colmap_array, read_ply, write_colmap_array, write_marker
 from ..io.neutral import Reconstruction, grid_mesh
+from ..io.rig import Rig
 LEFT_ID, RIGHT_ID = 1, 2  # camera, image and sensor ids of the two cameras; rig and frame id 1
 
 
@@ -72,22 +73,22 @@ def colmap_camera(K, dist, image_size, camera_id: int):
     return pycolmap.Camera(camera_id=camera_id, model=model, width=w, height=h, params=params)
 
 
-def _rig_pose(rig: dict):
-    R, T = np.asarray(rig["R"], float), np.asarray(rig["T"], float).ravel()
+def _rig_pose(rig: Rig):
+    R, T = np.asarray(rig.R, float), np.asarray(rig.T, float).ravel()
     if R.shape != (3, 3) or T.shape != (3,):
         raise ValueError("rig: R must be 3 x 3 and T of 3 values")
     return R, T
 
 
-def sparse_model(rig: dict, reconstruction: Reconstruction, left_name: str = "left.png",
+def sparse_model(rig: Rig, reconstruction: Reconstruction, left_name: str = "left.png",
                  right_name: str = "right.png"):
     """The calibrated rig and the measured points as a pycolmap.Reconstruction with the original (distorted)
     cameras: a rig of two sensors (left the reference, the right at R, T), one frame at the world origin, the
     two images, and every valid point with its observations in both, which are its projections by each camera."""
     pycolmap = _pycolmap()
-    size = rig["image_size"]
-    left = colmap_camera(rig["left"]["K"], rig["left"]["dist"], size, LEFT_ID)
-    right = colmap_camera(rig["right"]["K"], rig["right"]["dist"], size, RIGHT_ID)
+    size = rig.image_size
+    left = colmap_camera(rig.left.K, rig.left.dist, size, LEFT_ID)
+    right = colmap_camera(rig.right.K, rig.right.dist, size, RIGHT_ID)
     R, T = _rig_pose(rig)
     model = pycolmap.Reconstruction()
     model.add_camera(left)
@@ -273,7 +274,7 @@ def _colmap_output(say):
                     say(f"COLMAP: {line.strip()}")
 
 
-def write_workspace(directory, rig: dict, left_image: np.ndarray, right_image: np.ndarray,
+def write_workspace(directory, rig: Rig, left_image: np.ndarray, right_image: np.ndarray,
                     reconstruction: Reconstruction, left_name: str = "left.png", right_name: str = "right.png",
                     fuse: bool = True, fusion: dict | None = None, log=None) -> Path:
     """Write the measured neutral as a COLMAP workspace at `directory` (layout: docs/colmap-workspace.md) and
@@ -286,7 +287,7 @@ def write_workspace(directory, rig: dict, left_image: np.ndarray, right_image: n
     pycolmap = _pycolmap()
     say = log or (lambda message: None)
     directory = Path(directory)
-    size = tuple(int(v) for v in rig["image_size"])
+    size = tuple(int(v) for v in rig.image_size)
     left_image = _check_image(left_image, size, "left")
     right_image = _check_image(right_image, size, "right")
     names = (_check_name(left_name), _check_name(right_name))
@@ -341,7 +342,7 @@ def write_workspace(directory, rig: dict, left_image: np.ndarray, right_image: n
         write_marker(tmp, {
             "units": "mm; world frame = the left camera's (x right, y down, z forward)",
             "images": {"left": names[0], "right": names[1]}, "image_size": list(size),
-            "rig": {"R": R.tolist(), "T": T.tolist(), "backend": rig.get("backend", "")},
+            "rig": {"R": R.tolist(), "T": T.tolist(), "backend": rig.backend},
             "points": int(undistorted.num_points3D()), "valid_points": int(valid.sum()),
             "triangles": len(triangles), "depth_range_mm": depth_range,
             "depth_maps": "stereo/depth_maps/NAME.geometric.bin: z in the camera's frame, mm; 0 = none",

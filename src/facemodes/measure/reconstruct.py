@@ -32,6 +32,7 @@ from .validity import EDGE_OPENING_AREA, STATUS, TEXTURE_MIN, across_opening, wi
 from ..config import default
 from ..io.images import read_image_pair
 from ..io.neutral import MeasurementError, Reconstruction, write_neutral
+from ..io.rig import Rig
 from ..progress import progress
 
 
@@ -503,7 +504,7 @@ class PairMatching:
                               truncated=truncated if truncated.any() else None)
 
 
-def reconstruct(rig: dict, left: np.ndarray, right: np.ndarray, step: int = default("measure.step_px"),
+def reconstruct(rig: Rig, left: np.ndarray, right: np.ndarray, step: int = default("measure.step_px"),
                 radius: int = default("measure.subset_radius_px"), zncc_min: float = default("measure.zncc_min"),
                 max_seed_change_px: float = 2.0, second_order: bool = True,
                 near_mm: float = default("measure.near_mm"), far_mm: float = default("measure.far_mm"),

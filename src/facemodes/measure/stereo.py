@@ -10,6 +10,8 @@ import cv2
 import numpy as np
 import scipy.ndimage as ndi
 
+from ..io.rig import Rig
+
 
 @dataclass
 class Rectification:
@@ -22,16 +24,16 @@ class Rectification:
     size: tuple
 
 
-def rectification(rig: dict) -> Rectification:
+def rectification(rig: Rig) -> Rectification:
     """Rectifying rotations from OpenCV (stereoRectify), and rectified cameras of our own: the original cameras'
     focal length (no zoom) and image size, each camera's principal point placed so that its whole view is centred
     in its rectified image. OpenCV's own choice (alpha=0: only pixels both views fill) zooms a converging pair
     with lens distortion in several times over, which pushed the face out of view and the disparity range past
     the image's width (docs/benchmarks.md, the rigs)."""
-    size = tuple(int(v) for v in rig["image_size"])
-    K1, d1 = np.array(rig["left"]["K"], float), np.array(rig["left"]["dist"], float)
-    K2, d2 = np.array(rig["right"]["K"], float), np.array(rig["right"]["dist"], float)
-    R, T = np.array(rig["R"], float), np.array(rig["T"], float).reshape(3, 1)
+    size = tuple(int(v) for v in rig.image_size)
+    K1, d1 = np.array(rig.left.K, float), np.array(rig.left.dist, float)
+    K2, d2 = np.array(rig.right.K, float), np.array(rig.right.dist, float)
+    R, T = np.array(rig.R, float), np.array(rig.T, float).reshape(3, 1)
     R1, R2, *_ = cv2.stereoRectify(K1, d1, K2, d2, size, R, T, flags=0, alpha=-1)
     f = float(np.mean([K1[0, 0], K1[1, 1], K2[0, 0], K2[1, 1]]))
     w, h = size

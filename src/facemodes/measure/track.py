@@ -23,6 +23,7 @@ from ..config import default
 from ..progress import progress
 from ..io.neutral import MeasurementError, Reconstruction, read_neutral
 from ..io.take import Track, write_track
+from ..io.rig import Rig
 from .validity import (EDGE_OPENING_AREA, EDGE_ROW_DRIFT_PX, REFINE_ITERATIONS, REFINE_ITERATIONS_SHARP,
                        TAKE_OPENING_AREA, UNCERTAINTY_FACTOR, across_opening, correlation_outliers,
                        displacement_outliers, landed_off_skin, sharp_pair, skin_pixels, skin_subsets,
@@ -126,7 +127,7 @@ def _matched(subsets: _Subsets, neutral: Reconstruction, temporal, stereo, zncc_
     return matched
 
 
-def track(rig: dict, neutral: Reconstruction, neutral_left: np.ndarray, take_left: np.ndarray,
+def track(rig: Rig, neutral: Reconstruction, neutral_left: np.ndarray, take_left: np.ndarray,
           take_right: np.ndarray, radius: int = default("measure.subset_radius_px"),
           zncc_min: float = default("measure.zncc_min"), log=None) -> Track:
     """One take's images tracked from the measured neutral (its left image `neutral_left`): each valid neutral
@@ -191,7 +192,7 @@ def track(rig: dict, neutral: Reconstruction, neutral_left: np.ndarray, take_lef
     return Track(vertices, displacement, quality, valid, masked, outliers, inconsistent)
 
 
-def _check_same_rig(rig: dict, rig_path, neutral_dir) -> None:
+def _check_same_rig(rig: Rig, rig_path, neutral_dir) -> None:
     """A take is tracked with the rig its neutral was measured with (the neutral records the rig's checksum)."""
     import h5py
 

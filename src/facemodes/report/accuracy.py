@@ -10,6 +10,7 @@ import numpy as np
 from ..capture import expressions, face
 from ..capture.phantom import Camera, TrueMesh, cast, closest_points, face_grids, first_hits, head_motion
 from ..io.truth import read_actor, read_face_pose, read_session, read_take
+from ..io.rig import Rig
 
 
 def actor_truth(truth_path, actor: str):
@@ -21,7 +22,7 @@ def actor_truth(truth_path, actor: str):
     return face.actor_shape(truth["number"])
 
 
-def seen_by_both(rig: dict, vertices_left: np.ndarray, faces: np.ndarray, points_left: np.ndarray,
+def seen_by_both(rig: Rig, vertices_left: np.ndarray, faces: np.ndarray, points_left: np.ndarray,
                  tol_mm: float = 0.05) -> np.ndarray:
     """Which points (n, 3) on a mesh (left frame) both cameras see: the first front-facing surface along each
     camera's ray toward the point is the point itself. `rig` in the rig file's layout."""
@@ -35,7 +36,7 @@ def seen_by_both(rig: dict, vertices_left: np.ndarray, faces: np.ndarray, points
     return out
 
 
-def view_angles(rig: dict, face_R: np.ndarray, face_t: np.ndarray, mesh: "TrueMesh",
+def view_angles(rig: Rig, face_R: np.ndarray, face_t: np.ndarray, mesh: "TrueMesh",
                 pixels_left: np.ndarray) -> np.ndarray:
     """The larger of the two cameras' angles (degrees) between the ray and the true surface's normal at the point
     each left-image pixel (n, 2) sees on the real face (NaN where it sees none): how obliquely the rig sees it."""
@@ -60,10 +61,10 @@ def view_angles(rig: dict, face_R: np.ndarray, face_t: np.ndarray, mesh: "TrueMe
     return out
 
 
-def _cameras(rig: dict) -> tuple[Camera, Camera]:
-    left = Camera(np.asarray(rig["left"]["K"], float), np.asarray(rig["left"]["dist"], float), np.eye(3), np.zeros(3))
-    right = Camera(np.asarray(rig["right"]["K"], float), np.asarray(rig["right"]["dist"], float),
-                   np.asarray(rig["R"], float), np.asarray(rig["T"], float).ravel())
+def _cameras(rig: Rig) -> tuple[Camera, Camera]:
+    left = Camera(np.asarray(rig.left.K, float), np.asarray(rig.left.dist, float), np.eye(3), np.zeros(3))
+    right = Camera(np.asarray(rig.right.K, float), np.asarray(rig.right.dist, float),
+                   np.asarray(rig.R, float), np.asarray(rig.T, float).ravel())
     return left, right
 
 
@@ -84,15 +85,15 @@ def _visible_mesh(left: Camera, right: Camera, vertices, faces, pixels_left, tol
     return out
 
 
-def visible_skin(rig: dict, face_R: np.ndarray, face_t: np.ndarray, shape: face.FaceShape,
+def visible_skin(rig: Rig, face_R: np.ndarray, face_t: np.ndarray, shape: face.FaceShape,
                  pixels_left: np.ndarray, tol_mm: float = 0.05) -> np.ndarray:
     """Which left-image pixels (n, 2) see the true neutral face's skin (not eyes, brows, lips or nostrils) at a point
     that the right camera sees too: the part of the face a stereo measurement can reach, against which its coverage
     is counted. `rig` in the rig file's layout (truth_rig). `shape`: the actor's FaceShape or TrueMesh (actor_truth);
     on the real face every front-facing surface point is skin (its openings are holes)."""
-    left = Camera(np.asarray(rig["left"]["K"], float), np.asarray(rig["left"]["dist"], float), np.eye(3), np.zeros(3))
-    right = Camera(np.asarray(rig["right"]["K"], float), np.asarray(rig["right"]["dist"], float),
-                   np.asarray(rig["R"], float), np.asarray(rig["T"], float).ravel())
+    left = Camera(np.asarray(rig.left.K, float), np.asarray(rig.left.dist, float), np.eye(3), np.zeros(3))
+    right = Camera(np.asarray(rig.right.K, float), np.asarray(rig.right.dist, float),
+                   np.asarray(rig.R, float), np.asarray(rig.T, float).ravel())
     if isinstance(shape, TrueMesh):
         return _visible_mesh(left, right, shape.vertices @ face_R.T + face_t, shape.faces, pixels_left, tol_mm)
     grid = face_grids(shape)

@@ -387,7 +387,7 @@ def avatar_files(modes_path, semantic_path, displacements_path, rig_path, left_p
     image, _ = read_image_pair(left_path, right_path, rig, rig_path)
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
-    uv = texture_coordinates(basis.vertices, rig["left"]["K"], rig["left"]["dist"], tuple(rig["image_size"]))
+    uv = texture_coordinates(basis.vertices, rig.left.K, rig.left.dist, tuple(rig.image_size))
     write_texture(folder / "texture.png", image)
     grey = vertex_grey(uv, image)
     for e, name in enumerate(body.expressions):

@@ -7,6 +7,7 @@ import numpy as np
 from ..io.atomic import replacing
 from ..io.figure import pyplot, save_figure
 from ..io.modes import ModalBasis
+from ..io.rig import Rig
 
 
 def face_frame(vertices: np.ndarray) -> np.ndarray:
@@ -144,10 +145,10 @@ def plot_confusion(confusion, names, path, title="Leave-one-take-out recognition
     plt.close(fig)
 
 
-def plot_calibration(rig: dict, path) -> None:
+def plot_calibration(rig: Rig, path) -> None:
     """Per-view reprojection error of the rig calibration, left and right; views left out are marked."""
     plt = pyplot()
-    views = rig["views"]
+    views = rig.views
     x = np.arange(len(views))
     fig, ax = plt.subplots(figsize=(max(6, 0.35 * len(views)), 3.5))
     left = [v["rms_left_px"] if v["used"] else np.nan for v in views]
@@ -160,7 +161,7 @@ def plot_calibration(rig: dict, path) -> None:
     ax.set_xticks(x, [v["name"] for v in views], rotation=90, fontsize=7)
     ax.set_xlabel("calibration view (image name)")
     ax.set_ylabel("RMS reprojection error (px)")
-    ax.set_title(f"{rig['backend']}: RMS {rig['rms_px']:.3f} px, epipolar {rig['epipolar_rms_px']:.3f} px",
+    ax.set_title(f"{rig.backend}: RMS {rig.rms_px:.3f} px, epipolar {rig.epipolar_rms_px:.3f} px",
                  fontsize=10)
     ax.legend()
     save_figure(fig, path)
