@@ -46,7 +46,7 @@ import scipy.sparse as sp
 from facemodes import config
 from facemodes.capture import expressions, face
 from facemodes.coding import projection as coding, model_fit
-from facemodes.fem import modal_basis as fem, symmetry
+from facemodes.fem import modal_basis as fem
 from facemodes.fem import shell_model
 from facemodes.io.fragment import read_fragment
 from facemodes.io.mesh import vertex_normals
@@ -237,18 +237,19 @@ def softened_held_out(args, kit, areas, ks, base, others=None):
     for name, cfg in {"package default": base, **(others or {})}.items():
         started = time.perf_counter()
         natural = fem.build_modal_basis(v, f, cfg, n_modes=args.subspace_modes, solver="scipy")
-        K, M = shell_model.ShellModel.from_config(v, f, cfg).assemble()
+        model = shell_model.ShellModel.from_config(v, f, cfg)
+        K, M = model.assemble()
         rows[name] = model_fit.errors_by_order(natural.shapes[: max(ks)], natural.mass_translational, d, valid,
                                                areas, ks)[0]
         short = "default" if name == "package default" else name.split(" (")[0]
-        plane = symmetry.configured_plane(v, f, cfg) if args.mirrored else None
+        plane = model.mirror_plane() if args.mirrored else None
         if plane:
             print(f"{name}: mirror plane normal {np.round(plane.normal, 4).tolist()}, its reflected nodes "
                   f"{plane.residual_mm:.2f} mm from the surface (median)")
         for weighting in args.weighting:
             for mirror in [None, plane] if args.mirrored else [None]:
                 by_s = model_fit.softened_held_out(natural, K, M, d, valid, expr, training, args.softening, ks,
-                                                   held=shell_model.ShellModel.from_config(v, f, cfg).held_dofs(), weighting=weighting, mirror=mirror)
+                                                   held=model.held_dofs(), weighting=weighting, mirror=mirror)
                 rows.update({f"{short} softened, s = {s:g}" + (f", {weighting}" if len(args.weighting) > 1 else "")
                              + (", mirrored" if mirror else ""): e for s, e in by_s.items()})
         print(f"{name}: {len(set(expr))} expressions held out in turn, {time.perf_counter() - started:.0f} s")

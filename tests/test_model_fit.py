@@ -9,7 +9,7 @@ import pytest
 from facemodes import config
 from facemodes.capture import expressions, face
 from facemodes.coding import projection as coding, model_fit
-from facemodes.fem import modal_basis as fem, symmetry
+from facemodes.fem import modal_basis as fem
 from facemodes.fem import shell as shell_element, shell_model
 from facemodes.io.mesh import border_vertices, face_areas, structured_plate
 from facemodes.io.modes import read_modes, write_modes
@@ -614,11 +614,11 @@ def test_the_softened_default_codes_unseen_real_expressions_in_few_numbers():
     v, f, d, valid, expr = kit.vertices, kit.faces, kit.displacement, kit.valid, kit.expressions
     cfg = config.load()
     natural = fem.build_modal_basis(v, f, cfg, n_modes=600, solver="scipy")
-    K, M = shell_model.ShellModel.from_config(v, f, cfg).assemble()
+    model = shell_model.ShellModel.from_config(v, f, cfg)
+    K, M = model.assemble()
     ks = [20, 50, 100, 200]
     held = model_fit.softened_held_out(natural, K, M, d, valid, expr, lambda e: facekit.unseen_by(expr, e), [0.995],
-                                       ks, held=shell_model.ShellModel.from_config(v, f, cfg).held_dofs(),
-                                       mirror=symmetry.configured_plane(v, f, cfg))[0.995]
+                                       ks, held=model.held_dofs(), mirror=model.mirror_plane())[0.995]
     areas = model_fit.vertex_areas(v, f)
     lb, lb_m = model_fit.laplace_beltrami_basis(v, f, max(ks), "dirichlet")
     reference = model_fit.errors_by_order(lb, lb_m, d, valid, areas, ks)[0]

@@ -500,7 +500,7 @@ def fit_softening(vertices, faces, fields, valid, expressions, cfg, ks, n_modes,
         K, M = model.assemble()
         mirrors = {False: None}
         try:
-            mirrors[True] = symmetry.configured_plane(vertices, faces, cfg)
+            mirrors[True] = model.mirror_plane()
         except ValueError as exc:
             say(f"  no mirrored softening tried: {exc}")
         for mirrored, plane in mirrors.items():
@@ -640,8 +640,8 @@ def compare(vertices, faces, fields, valid, configs: dict, ks, n_modes=None, ref
                                        lambda e: np.ones(len(fields), bool), [s], ks,
                                        held=model.held_dofs(),
                                        weighting=cfg["modes"]["softening_weighting"],
-                                       mirror=symmetry.configured_plane(vertices, faces, cfg)
-                                       if cfg["modes"]["softening_mirrored"] else None)[s]
+                                       mirror=model.mirror_plane() if cfg["modes"]["softening_mirrored"]
+                                       else None)[s]
     if reference:
         S, M = laplace_beltrami_basis(vertices, faces, max(ks), "dirichlet")
         out["Laplace-Beltrami reference"] = errors_by_order(S, M, fields, valid, areas, ks)[0]

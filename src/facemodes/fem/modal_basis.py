@@ -231,7 +231,7 @@ def softened_modal_basis(model: ShellModel, n_modes: int, deformations, solver: 
     K, M = model.assemble()
     mirrored = {}
     if model.softening_mirrored:
-        plane = symmetry.mirror_plane(model.vertices, model.faces, model.up, model.front)
+        plane = model.mirror_plane()
         deformations = np.concatenate([deformations, symmetry.mirrored(model.vertices, model.faces, deformations,
                                                                        plane)[0]])
         mirrored = {"softening_mirror_normal": json.dumps(plane.normal.round(6).tolist()),

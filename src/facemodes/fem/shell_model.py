@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-from . import shell
+from . import shell, symmetry
 from .face_frame import configured_frame
 from ..config import default
 from ..io.mesh import border_vertices
@@ -286,6 +286,10 @@ class ShellModel:
         """The global stiffness and mass (6n x 6n CSR, no border condition applied)."""
         return assemble(self.vertices, self.faces, self.thickness, self.material, self.mass, self.drilling_factor,
                         self.rotary_inertia, self.bending_factor, self.stiffness)
+
+    def mirror_plane(self) -> symmetry.MirrorPlane:
+        """The face's mirror plane in its frame (symmetry.mirror_plane), for a softening along mirrored takes."""
+        return symmetry.mirror_plane(self.vertices, self.faces, self.up, self.front)
 
     def held_dofs(self) -> np.ndarray:
         """The DOFs the border holds (fixed_dofs of its conditions)."""

@@ -12,7 +12,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..io.mesh import closest_points
-from .face_frame import configured_frame
 
 
 # Room for a face's own asymmetry, not for a wrong frame (a face mirrored across its vertical or its depth).
@@ -82,12 +81,6 @@ def mirror_plane(vertices, faces, up, front, iterations: int = 50, keep: float =
                          f"thickness.front: reflected nodes lie {plane.residual_mm:.2g} mm from it (median; at most "
                          f"{MAX_RESIDUAL_MM:g} mm for a face): check thickness.up and thickness.front")
     return plane
-
-
-def configured_plane(vertices, faces, config: dict) -> MirrorPlane:
-    """mirror_plane from the configured face frame (thickness.up, thickness.front, found from the face where
-    null)."""
-    return mirror_plane(vertices, faces, *configured_frame(vertices, faces, config["thickness"]))
 
 
 def mirrored(vertices, faces, fields, plane: MirrorPlane, valid=None):
