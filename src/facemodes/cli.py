@@ -661,14 +661,6 @@ def _apply_settings(args) -> None:
 
 
 def main(argv=None) -> int:
-    from .io.atomic import SetError
-    from .fem.calculix import CalculixError
-    from .measure.calibrate import CalibrationError
-    from .config import ConfigError
-    from .io.mesh import MeshError
-    from .io.displacements import DisplacementsFileError
-    from .io.modes import ModesFileError
-
     try:
         args = parser().parse_args(argv)
     except _UsageError as exc:
@@ -677,13 +669,16 @@ def main(argv=None) -> int:
     try:
         _apply_settings(args)
         args.run(args)
-    except (MeshError, ConfigError, ModesFileError, DisplacementsFileError, CalculixError, CalibrationError, SetError,
-            ValueError, OSError) as exc:
-        message = " ".join(str(exc).split()) or type(exc).__name__
-        print(f"facemodes {args.command}: error: {message}", file=sys.stderr)
-        return 2
-    except Exception as exc:  # not a bad input: a fault; one line still, the traceback on request
-        if os.environ.get("FACEMODES_TRACEBACK"):
+    except Exception as exc:
+        # Bad input is a ValueError or an OSError, or ccx's CalculixError (imported here, not before the command
+        # runs: every command would pay for numpy and the rest it imports).
+        from .fem.calculix import CalculixError
+
+        if isinstance(exc, (ValueError, OSError, CalculixError)):
+            message = " ".join(str(exc).split()) or type(exc).__name__
+            print(f"facemodes {args.command}: error: {message}", file=sys.stderr)
+            return 2
+        if os.environ.get("FACEMODES_TRACEBACK"):  # not a bad input: a fault; one line still, the traceback on request
             raise
         message = " ".join(str(exc).split())
         print(f"facemodes {args.command}: error: unexpected {type(exc).__name__}: {message} (set FACEMODES_TRACEBACK=1 "
