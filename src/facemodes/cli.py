@@ -241,55 +241,12 @@ def cmd_info(args) -> None:
 
 
 def cmd_animate(args) -> None:
-    from .io.coordinates import read_coordinates
-    from .io.semantic import read_semantic
-    from .io.statistics import read_statistics
-    import h5py
-    import numpy as np
-
-    from .coding import projection as coding
     from .report import avatar
-    from .io.modes import read_modes
 
-    basis = read_modes(args.modes)
-    with h5py.File(args.coordinates, "r") as f:
-        fmt = f.attrs.get("format")
-    if fmt == "facemodes-statistics":
-        stats = read_statistics(args.coordinates)
-        names, rows = stats.expressions, stats.mean
-        what = "expression"
-    elif fmt == "facemodes-coordinates":
-        p, names = read_coordinates(args.coordinates)
-        rows = p.coordinates
-        what = "take"
-    elif fmt == "facemodes-semantic":
-        # The actor's mean expression fields themselves (hole-free), which the semantic basis starts from: all of
-        # the measured motion, where the natural modes' coordinates keep only part of it.
-        names, fields, _ = read_semantic(args.coordinates)
-        if args.n_modes is not None:
-            raise ValueError(f"{args.coordinates}: --n-modes applies to coordinates, a semantic file holds the "
-                             "expression fields themselves")
-        if fields.shape[1] != len(basis.vertices):
-            raise ValueError(f"{args.coordinates}: fields on {fields.shape[1]} nodes, {args.modes} has "
-                             f"{len(basis.vertices)}")
-        what = "expression"
-    else:
-        raise ValueError(f"{args.coordinates}: not a coordinates, statistics or semantic basis file (format {fmt!r})")
-    chosen = args.only or names
-    for name in chosen:
-        if name not in names:
-            raise ValueError(f"{args.coordinates}: no {what} {name!r} (has {', '.join(names)})")
-    if fmt != "facemodes-semantic" and rows.shape[1] > basis.n_modes:
-        raise ValueError(f"{args.coordinates}: {rows.shape[1]} coordinates, {args.modes} has {basis.n_modes} modes")
-    k = None if fmt == "facemodes-semantic" else min(args.n_modes or rows.shape[1], rows.shape[1])
-    for name in chosen:
-        i = names.index(name)
-        d = args.scale * (fields[i] if k is None else coding.synthesize(basis.shapes[:k], rows[i][:k]))
-        files = avatar.write_animation(args.out, basis.vertices, basis.faces, d, frames=args.frames,
-                                       name=name.replace("/", "_"))
-        source = "the mean field" if k is None else f"{k} coordinates"
+    for name, files, source, largest in avatar.animation_files(args.modes, args.coordinates, args.out, args.only,
+                                                               args.frames, args.scale, args.n_modes):
         _log(f"{name}: {files['xdmf']} ({args.frames} steps, ParaView) and {files['gif']}, from {source}; "
-             f"largest displacement {np.linalg.norm(d, axis=1).max():.2f} mm")
+             f"largest displacement {largest:.2f} mm")
 
 
 class _UsageError(Exception):

@@ -150,6 +150,55 @@ def write_animation(folder, vertices, faces, displacement, frames: int = 12, nam
     return {"xdmf": xdmf, "h5": heavy, "gif": gif}
 
 
+def animation_files(modes_path, source_path, out, only=None, frames: int = 12, scale: float = 1.0,
+                    n_modes: int | None = None):
+    """`facemodes animate`: neutral-to-expression animations (write_animation) in the folder `out` of every take of a
+    coordinates file, every expression mean of a statistics file, or every mean expression field of a semantic
+    basis file (`only`: those named), the coordinates synthesised on the modes file's first `n_modes` modes (all
+    of the file's by default), displacements times `scale`. Yields (name, files, what it was made from, largest
+    displacement mm) as each is written."""
+    from ..coding import projection as coding
+    from ..io import registry
+    from ..io.coordinates import read_coordinates
+    from ..io.modes import read_modes
+    from ..io.semantic import read_semantic
+    from ..io.statistics import read_statistics
+
+    basis = read_modes(modes_path)
+    fmt = registry.find(source_path).name
+    if fmt == "facemodes-statistics":
+        stats = read_statistics(source_path)
+        names, rows, what = stats.expressions, stats.mean, "expression"
+    elif fmt == "facemodes-coordinates":
+        p, names = read_coordinates(source_path)
+        rows, what = p.coordinates, "take"
+    elif fmt == "facemodes-semantic":
+        # The actor's mean expression fields themselves (hole-free), which the semantic basis starts from: all of
+        # the measured motion, where the natural modes' coordinates keep only part of it.
+        names, fields, _ = read_semantic(source_path)
+        if n_modes is not None:
+            raise ValueError(f"{source_path}: --n-modes applies to coordinates, a semantic file holds the "
+                             "expression fields themselves")
+        if fields.shape[1] != len(basis.vertices):
+            raise ValueError(f"{source_path}: fields on {fields.shape[1]} nodes, {modes_path} has "
+                             f"{len(basis.vertices)}")
+        what = "expression"
+    else:
+        raise ValueError(f"{source_path}: not a coordinates, statistics or semantic basis file (format {fmt!r})")
+    chosen = only or names
+    for name in chosen:
+        if name not in names:
+            raise ValueError(f"{source_path}: no {what} {name!r} (has {', '.join(names)})")
+    if fmt != "facemodes-semantic" and rows.shape[1] > basis.n_modes:
+        raise ValueError(f"{source_path}: {rows.shape[1]} coordinates, {modes_path} has {basis.n_modes} modes")
+    k = None if fmt == "facemodes-semantic" else min(n_modes or rows.shape[1], rows.shape[1])
+    for name in chosen:
+        i = names.index(name)
+        d = scale * (fields[i] if k is None else coding.synthesize(basis.shapes[:k], rows[i][:k]))
+        files = write_animation(out, basis.vertices, basis.faces, d, frames=frames, name=name.replace("/", "_"))
+        yield name, files, "the mean field" if k is None else f"{k} coordinates", float(np.linalg.norm(d, axis=1).max())
+
+
 def vertex_grey(uv, texture_image, blur_px: float = 4.0) -> np.ndarray:
     """The texture's grey value at every vertex (bilinear), 0-1, low-passed first: a mesh vertex samples the skin's
     tone (eyes, brows, lips), not single speckles."""
