@@ -193,3 +193,16 @@ def test_each_stage_has_one_door_that_the_command_line_and_its_workflow_script_b
         wrong += [f"scripts/{script}.py calls {name} itself" for name in sorted(called)
                   if name.startswith(("read_", "write_")) and name not in (door, "read_fragment")]
     assert wrong == []
+
+
+LONGEST_FUNCTION = 120  # lines: a longer one holds steps that can be named and read apart
+
+
+def test_no_function_in_the_package_is_longer_than_a_page():
+    import ast
+
+    long = [f"{path.relative_to(layout.PACKAGE.parent)}:{node.lineno} {node.name} ({node.end_lineno - node.lineno + 1} "
+            "lines)" for path in layout.modules().values() for node in ast.walk(ast.parse(path.read_text()))
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef))
+            and node.end_lineno - node.lineno + 1 > LONGEST_FUNCTION]
+    assert long == []
