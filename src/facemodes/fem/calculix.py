@@ -41,7 +41,8 @@ import time
 import numpy as np
 
 from ..config import default
-from ..io.atomic import replacing
+from ..io import deck as deck_file
+from ..io.deck import number
 
 __all__ = [
     "CalculixError",
@@ -67,7 +68,6 @@ DEFAULT_MATERIAL = {"E": default("material.E_mpa"), "nu": default("material.nu")
 _BOUNDARY_DOFS = {"clamped": (1, 6), "pinned": (1, 3), "free": None}
 _ELEMENTS = ("S6", "S3", "US3")
 _EXPANDED = ("S6", "S3")  # ccx expands these into solids; US3 stays a shell
-_PER_LINE = 16  # ccx reads at most 16 entries per *NSET/*ELSET data line
 
 
 class CalculixError(RuntimeError):
@@ -76,24 +76,6 @@ class CalculixError(RuntimeError):
 
 # --------------------------------------------------------------------------
 # small helpers
-
-
-def _num(x) -> str:
-    # ccx reads at most 20 characters per field ("*ERROR reading *NODE" on longer ones, such as
-    # repr(-5.720231550808323e-14)); 13 significant digits fit in 20 and are deterministic.
-    return format(float(x), ".13g")
-
-
-def _atomic_write_text(path, text: str) -> None:
-    # Readers never see a half-written deck.
-    with replacing(path) as tmp:
-        tmp.write_text(text, encoding="ascii", newline="\n")
-
-
-def _id_lines(ids) -> list[str]:
-    ids = [str(int(i)) for i in ids]
-    return [", ".join(ids[k:k + _PER_LINE]) + ","
-            for k in range(0, len(ids), _PER_LINE)]
 
 
 def _check_mesh(vertices, faces, thickness):
@@ -354,58 +336,24 @@ def write_deck(path, vertices, faces, thickness, fixed_nodes,
     node_sets, label = _node_sets(boundary, kinds_in, fixed_ids, fixed_strength)
     mat_names, factor_values, sets, set_of_face, set_material = _deck_sections(t, factor)
 
-    out = [
-        "** CalculiX deck written by facemodes.fem.calculix.write_deck",
-        "** units: mm, tonne, s, N, MPa (N/mm^2); density t/mm^3;"
-        " eigenfrequencies in Hz",
-        f"** {len(xyz)} nodes ({n} corners 1..{n}, {len(edges)} midside"
-        f" after), {m} {element} elements, {len(sets)} section(s),"
-        f" {len(mat_names)} material(s)",
-        *([f"** element {element}: {note}"] if note else []),
-        *(["** US3 is ccx's unexpanded shell (Reissner-Mindlin plate, ANDES membrane): it has transverse shear,",
-           "** facemodes' Kirchhoff shell has not, so on a thick shell its frequencies are lower"]
+    comments = [
+        "CalculiX deck written by facemodes.fem.calculix.write_deck",
+        "units: mm, tonne, s, N, MPa (N/mm^2); density t/mm^3; eigenfrequencies in Hz",
+        f"{len(xyz)} nodes ({n} corners 1..{n}, {len(edges)} midside after), {m} {element} elements, "
+        f"{len(sets)} section(s), {len(mat_names)} material(s)",
+        *([f"element {element}: {note}"] if note else []),
+        *(["US3 is ccx's unexpanded shell (Reissner-Mindlin plate, ANDES membrane): it has transverse shear,",
+           "facemodes' Kirchhoff shell has not, so on a thick shell its frequencies are lower"]
           if element == "US3" else []),
-        f"** boundary: {label} on {len(fixed_ids)} nodes",
-        *([f"** bending factor {_num(bending_factor)}: section thickness"
-           " times its square root, E and density divided by it"]
-          if root != 1.0 else []),
-        "*NODE, NSET=NALL",
+        f"boundary: {label} on {len(fixed_ids)} nodes",
+        *([f"bending factor {number(bending_factor)}: section thickness times its square root, E and density "
+           "divided by it"] if root != 1.0 else []),
     ]
-    out += [f"{i + 1}, {_num(x)}, {_num(y)}, {_num(z)}"
-            for i, (x, y, z) in enumerate(xyz)]
-    if element == "US3":  # a user element of ccx's: declared before use, its thickness a *USER SECTION constant
-        out.append("*USER ELEMENT, TYPE=US3, INTEGRATION POINTS=3, MAXDOF=6, NODES=3")
-    out.append(f"*ELEMENT, TYPE={element}, ELSET=EALL")
-    out += [f"{e + 1}, " + ", ".join(str(int(c)) for c in row)
-            for e, row in enumerate(conn)]
-    for k, name in enumerate(sets):
-        out.append(f"*ELSET, ELSET={name}")
-        out += _id_lines(np.flatnonzero(set_of_face == k) + 1)
-    for name, (ids, _) in node_sets.items():
-        out.append(f"*NSET, NSET={name}")
-        out += _id_lines(ids)
-    material_E = {name: float(_num(mat["E"] * fv)) for name, fv in zip(mat_names, factor_values)}  # as written
-    for name, E in material_E.items():
-        out += [f"*MATERIAL, NAME={name}", "*ELASTIC", f"{_num(E)}, {_num(mat['nu'])}", "*DENSITY", _num(mat["rho"])]
-    for name, tv in sets.items():
-        # Default offset 0: the triangles are the mid-surface.
-        out += [f"*USER SECTION, ELSET={name}, MATERIAL={set_material[name]}, CONSTANTS=1"
-                if element == "US3" else f"*SHELL SECTION, ELSET={name}, MATERIAL={set_material[name]}",
-                _num(tv)]
-    if node_sets:
-        out.append("*BOUNDARY")
-        out += [f"{name}, {d[0]}, {d[1]}" for name, (_, d) in node_sets.items()]
-    out += [
-        "*STEP",
-        # The eigenvalue table goes to the .dat file on its own.
-        *(["*FREQUENCY", str(n_modes)] if step == "frequency" else ["*NO ANALYSIS"]),
-        # OUTPUT=2D: results on the shell nodes, not the expanded solid (US3 has no expansion).
-        "*NODE FILE" if element == "US3" else "*NODE FILE, OUTPUT=2D",
-        "U",
-        "*END STEP",
-        "",
-    ]
-    _atomic_write_text(path, "\n".join(out))
+    material_E = {name: float(number(mat["E"] * fv)) for name, fv in zip(mat_names, factor_values)}  # as written
+    deck_file.write_deck(path, deck_file.Deck(
+        comments, xyz, element, conn, {name: np.flatnonzero(set_of_face == k) + 1 for k, name in enumerate(sets)},
+        node_sets, {name: (E, mat["nu"], mat["rho"]) for name, E in material_E.items()},
+        {name: (set_material[name], tv) for name, tv in sets.items()}, n_modes if step == "frequency" else None))
     return {
         "path": os.fspath(path),
         "n_nodes": len(xyz),

@@ -1,14 +1,83 @@
-"""The CalculiX deck, ACTOR.inp: the shell model as ccx's input (written by facemodes.fem.calculix.write_deck; its
-use in docs/modal-basis.md). Here: recognising one and what `facemodes info` says of it, from its header comments
-and its *NODE and *ELEMENT blocks."""
+"""The CalculiX deck, ACTOR.inp: a shell model as ccx's input, a *FREQUENCY step (or *NO ANALYSIS), results on the
+shell nodes. Its writer (write_deck, of a Deck that facemodes.fem.calculix.write_deck builds from the model), its
+summary and what `facemodes info` says of it; its use: docs/modal-basis.md. Units mm, tonne, s, N, MPa."""
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
+
+from .atomic import replacing
 from .format import Description, Format
 
 FIRST_LINE = "** CalculiX deck written by facemodes"
+PER_LINE = 16  # ccx reads at most 16 entries per *NSET/*ELSET data line
+
+
+@dataclass
+class Deck:
+    """What a deck holds. Node and element numbers are 1-based, in array order."""
+
+    comments: list[str]  # the header's lines (each written after "** "); the first says what wrote it
+    nodes: np.ndarray  # (N, 3) mm
+    element: str  # ccx's element type: S6, S3, or US3 (a user element, declared first)
+    connectivity: np.ndarray  # (m, nodes per element) node numbers
+    element_sets: dict  # {name: element numbers}
+    node_sets: dict  # {name: (node numbers, (first DOF, last DOF) fixed)}
+    materials: dict  # {name: (E MPa, nu, density t/mm^3)}
+    sections: dict  # {element set: (material name, thickness mm)}: shell sections, US3's user sections
+    n_modes: int | None = None  # the *FREQUENCY step's eigenmodes; None: *NO ANALYSIS (ccx checks the model)
+    extra: dict = field(default_factory=dict)
+
+
+def number(x) -> str:
+    """A number as the deck writes it: ccx reads at most 20 characters per field ("*ERROR reading *NODE" on longer
+    ones, such as repr(-5.720231550808323e-14)); 13 significant digits fit in 20 and are deterministic."""
+    return format(float(x), ".13g")
+
+
+def _id_lines(ids) -> list[str]:
+    ids = [str(int(i)) for i in ids]
+    return [", ".join(ids[k:k + PER_LINE]) + "," for k in range(0, len(ids), PER_LINE)]
+
+
+def deck_text(deck: Deck) -> str:
+    """The deck's text: the same deck gives the same bytes."""
+    out = [f"** {line}" for line in deck.comments] + ["*NODE, NSET=NALL"]
+    out += [f"{i + 1}, {number(x)}, {number(y)}, {number(z)}" for i, (x, y, z) in enumerate(deck.nodes)]
+    if deck.element == "US3":  # a user element of ccx's: declared before use, its thickness a *USER SECTION constant
+        out.append("*USER ELEMENT, TYPE=US3, INTEGRATION POINTS=3, MAXDOF=6, NODES=3")
+    out.append(f"*ELEMENT, TYPE={deck.element}, ELSET=EALL")
+    out += [f"{e + 1}, " + ", ".join(str(int(c)) for c in row) for e, row in enumerate(deck.connectivity)]
+    for name, ids in deck.element_sets.items():
+        out.append(f"*ELSET, ELSET={name}")
+        out += _id_lines(ids)
+    for name, (ids, _) in deck.node_sets.items():
+        out.append(f"*NSET, NSET={name}")
+        out += _id_lines(ids)
+    for name, (E, nu, rho) in deck.materials.items():
+        out += [f"*MATERIAL, NAME={name}", "*ELASTIC", f"{number(E)}, {number(nu)}", "*DENSITY", number(rho)]
+    for name, (material, thickness) in deck.sections.items():
+        # Default offset 0: the triangles are the mid-surface.
+        out += [f"*USER SECTION, ELSET={name}, MATERIAL={material}, CONSTANTS=1" if deck.element == "US3"
+                else f"*SHELL SECTION, ELSET={name}, MATERIAL={material}", number(thickness)]
+    if deck.node_sets:
+        out.append("*BOUNDARY")
+        out += [f"{name}, {dofs[0]}, {dofs[1]}" for name, (_, dofs) in deck.node_sets.items()]
+    out += ["*STEP",
+            # The eigenvalue table goes to the .dat file on its own.
+            *(["*FREQUENCY", str(deck.n_modes)] if deck.n_modes is not None else ["*NO ANALYSIS"]),
+            # OUTPUT=2D: results on the shell nodes, not the expanded solid (US3 has no expansion).
+            "*NODE FILE" if deck.element == "US3" else "*NODE FILE, OUTPUT=2D", "U", "*END STEP", ""]
+    return "\n".join(out)
+
+
+def write_deck(path, deck: Deck) -> None:
+    """Write the deck atomically: ccx and readers never see a half-written one."""
+    with replacing(path) as tmp:
+        tmp.write_text(deck_text(deck), encoding="ascii", newline="\n")
 
 
 def read_deck_summary(path) -> dict:
