@@ -1,7 +1,5 @@
-import csv
-
 from facemodes.report import accuracy
-from facemodes.io.atomic import replacing
+from facemodes.io.csv import ACCURACY_COLUMNS, write_table
 from facemodes.io.displacements import read_displacements
 from facemodes.io.fe_surface import read_filled_flags
 from facemodes.io.mesh import read_surface, read_triangles
@@ -16,9 +14,6 @@ with logged(snakemake.log[0]):
     d = read_displacements(snakemake.input.displacements, n_vertices=len(fe_vertices),
                            mesh_sha256=mesh_sha256(fe_vertices, fe_faces), against=snakemake.input.mesh)
     rows = accuracy.accuracy(snakemake.input.truth, actor, neutral, fe_vertices, filled, d)
-    with replacing(snakemake.output.table) as tmp, open(tmp, "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(rows[0]))
-        w.writeheader()
-        w.writerows(rows)
+    write_table(snakemake.output.table, ACCURACY_COLUMNS, [[r[k] for k in ACCURACY_COLUMNS] for r in rows])
     for r in rows:
         print(f"{r['quantity']}, {r['where']}: RMS {r['rms_mm']:.4f} mm, max {r['max_mm']:.3f} mm (n = {r['n']})")

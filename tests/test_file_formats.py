@@ -206,7 +206,8 @@ def _write_avatar(root, basis):
     from facemodes.io.glb import write_glb
     from facemodes.io.mesh import write_surface
     from facemodes.io.obj import write_textured_obj
-    from facemodes.report import avatar, figures, gltf, viewer
+    from facemodes.io.csv import write_table_page
+    from facemodes.report import avatar, gltf, viewer
 
     r = root / "results/ann"
     v, f = basis.vertices, basis.faces
@@ -220,7 +221,7 @@ def _write_avatar(root, basis):
                          {"smile": [1.0, 0.0]})
     write_glb(r / "avatar.glb", glb)
     viewer.write_viewer(r / "avatar.html", glb, "ann")
-    figures.csv_table_html(r / "accuracy.csv", r / "accuracy.html", "accuracy")
+    write_table_page(r / "accuracy.csv", r / "accuracy.html", "accuracy")
     with replacing_dir(root / "animate") as folder:
         write_animation_xdmf(folder / "sad.xdmf", v, f, -d, 2)
     write_surface(root / "other/take.vtu", v, f, point_data={"displacement": d})

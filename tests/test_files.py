@@ -155,11 +155,11 @@ def test_animate_makes_every_expressions_animation(small, tmp_path):
 
 
 def test_the_report_table_page_holds_every_row(tmp_path):
-    from facemodes.report.figures import csv_table_html
+    from facemodes.io.csv import write_table_page
 
     (tmp_path / "a.csv").write_text("quantity,where,n,rms_mm,max_mm\nneutral,measured,1200,0.0123456,0.1\n"
                                     "take smile/take1,<all>,900,0.05,0.2\n")
-    csv_table_html(tmp_path / "a.csv", tmp_path / "a.html", "accuracy")
+    write_table_page(tmp_path / "a.csv", tmp_path / "a.html", "accuracy")
     page = (tmp_path / "a.html").read_text()
     assert page.count("<tr>") == 3 and '<td class="num">0.01235</td>' in page
     assert '<td class="num">1200</td>' in page and "&lt;all&gt;" in page

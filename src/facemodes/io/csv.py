@@ -27,6 +27,49 @@ def read_table(path) -> list[list[str]]:
         return [r for r in csv.reader(line for line in f if not line.startswith("#"))]
 
 
+def write_table_page(csv_path, html_path, title: str, caption: str = "") -> None:
+    """A CSV table (header row first) as a self-contained HTML page, which the Snakemake report shows inline
+    (it only offers a CSV for download). Numbers are right-aligned and shown to 4 significant digits; the CSV
+    keeps the full values. Atomic."""
+    import html
+
+    rows = read_table(csv_path)
+    if not rows:
+        raise ValueError(f"{csv_path}: an empty table")
+
+    def cell(value: str, tag: str) -> str:
+        try:
+            number = float(value)
+        except ValueError:
+            return f"<{tag}>{html.escape(value)}</{tag}>"
+        shown = value if value.lstrip("-").isdigit() else f"{number:.4g}"
+        return f'<{tag} class="num">{html.escape(shown)}</{tag}>'
+
+    head = "".join(f"<th>{html.escape(h)}</th>" for h in rows[0])
+    body = "\n".join("<tr>" + "".join(cell(v, "td") for v in r) + "</tr>" for r in rows[1:])
+    page = f"""<!DOCTYPE html>
+<html lang="en"><head><meta charset="utf-8"><title>{html.escape(title)}</title>
+<style>
+body {{ font-family: sans-serif; margin: 1em; }}
+table {{ border-collapse: collapse; }}
+th, td {{ border: 1px solid #bbb; padding: 0.25em 0.6em; }}
+th {{ background: #eee; }}
+td.num {{ text-align: right; font-variant-numeric: tabular-nums; }}
+</style></head>
+<body><h3>{html.escape(title)}</h3>
+<table>
+<thead><tr>{head}</tr></thead>
+<tbody>
+{body}
+</tbody>
+</table>
+<p>{html.escape(caption)}</p>
+</body></html>
+"""
+    with replacing(html_path) as tmp:
+        tmp.write_text(page)
+
+
 # ---------------------------------------------------------------- the tables without a module of their own
 
 SAMPLE_SHEET_COLUMNS = ("actor", "expression", "take", "left", "right")  # tab-separated, one row per image pair
@@ -57,7 +100,7 @@ def _describe_recognition(path) -> Description:
 def _is_table_page(path) -> bool:
     from .viewer import GLB_ELEMENT  # the avatar's viewer page
 
-    # facemodes.report.figures.csv_table_html's page: one table, and no embedded avatar
+    # write_table_page's page: one table, and no embedded avatar
     with open(path, encoding="utf-8", errors="replace") as f:
         text = f.read()
     return "<thead>" in text and GLB_ELEMENT not in text

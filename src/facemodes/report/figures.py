@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..io.atomic import replacing
 from ..io.figure import pyplot, save_figure
 from ..io.modes import ModalBasis
 from ..io.rig import Rig
@@ -166,48 +165,3 @@ def plot_calibration(rig: Rig, path) -> None:
     ax.legend()
     save_figure(fig, path)
     plt.close(fig)
-
-
-def csv_table_html(csv_path, html_path, title: str, caption: str = "") -> None:
-    """A CSV table (header row first) as a self-contained HTML page, which the Snakemake report shows inline
-    (it only offers a CSV for download). Numbers are right-aligned and shown to 4 significant digits; the CSV
-    keeps the full values. Atomic."""
-    import csv
-    import html
-
-    with open(csv_path, newline="") as f:
-        rows = [r for r in csv.reader(line for line in f if not line.startswith("#"))]
-    if not rows:
-        raise ValueError(f"{csv_path}: an empty table")
-
-    def cell(value: str, tag: str) -> str:
-        try:
-            number = float(value)
-        except ValueError:
-            return f"<{tag}>{html.escape(value)}</{tag}>"
-        shown = value if value.lstrip("-").isdigit() else f"{number:.4g}"
-        return f'<{tag} class="num">{html.escape(shown)}</{tag}>'
-
-    head = "".join(f"<th>{html.escape(h)}</th>" for h in rows[0])
-    body = "\n".join("<tr>" + "".join(cell(v, "td") for v in r) + "</tr>" for r in rows[1:])
-    page = f"""<!DOCTYPE html>
-<html lang="en"><head><meta charset="utf-8"><title>{html.escape(title)}</title>
-<style>
-body {{ font-family: sans-serif; margin: 1em; }}
-table {{ border-collapse: collapse; }}
-th, td {{ border: 1px solid #bbb; padding: 0.25em 0.6em; }}
-th {{ background: #eee; }}
-td.num {{ text-align: right; font-variant-numeric: tabular-nums; }}
-</style></head>
-<body><h3>{html.escape(title)}</h3>
-<table>
-<thead><tr>{head}</tr></thead>
-<tbody>
-{body}
-</tbody>
-</table>
-<p>{html.escape(caption)}</p>
-</body></html>
-"""
-    with replacing(html_path) as tmp:
-        tmp.write_text(page)
