@@ -24,6 +24,7 @@ from . import expressions, face, ict_face
 from ..config import default
 from ..io.atomic import replacing
 from ..io.board import Board, write_board_json
+from ..io.images import write_image
 from ..io import rig as rig_file
 from ..io.mesh import vertex_normals
 from ..io.truth import writing_truth
@@ -605,9 +606,7 @@ def board_poses(rig: Rig, board: Board, n: int, seed: int) -> list[tuple[np.ndar
 
 
 def _write_png(path: Path, image: np.ndarray) -> None:
-    with replacing(path) as tmp:
-        if not cv2.imwrite(str(tmp), image, [cv2.IMWRITE_PNG_COMPRESSION, 6]):
-            raise OSError(f"{path}: could not write the image")
+    write_image(path, image, [cv2.IMWRITE_PNG_COMPRESSION, 6])
 
 
 def head_motion(seed: int, degrees: float, mm: float):

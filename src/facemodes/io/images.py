@@ -18,6 +18,16 @@ class ImageFileError(ValueError):
     """An image that cannot be used; the message names the file and what is wrong."""
 
 
+def write_image(path, image: np.ndarray, params=()) -> None:
+    """An image (grey, or BGR as OpenCV holds it) as PNG, JPEG or TIFF by the path's suffix (OpenCV's imwrite
+    `params`, e.g. PNG compression), atomically."""
+    from .atomic import replacing
+
+    with replacing(path) as tmp:
+        if not cv2.imwrite(str(tmp), image, list(params)):
+            raise OSError(f"{path}: the image could not be written")
+
+
 def read_grey(path: Path) -> np.ndarray:
     """An 8-bit grey image from PNG, JPEG or TIFF, 8 or 16 bit (16-bit scaled to its own range). A multi-page TIFF
     is a burst of frames of one view (a held pose, a still rig): their mean, whose sensor noise is 1 / sqrt(frames)

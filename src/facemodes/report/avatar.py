@@ -18,6 +18,7 @@ from ..io.animation import write_animation_xdmf
 from ..io.atomic import replacing
 from ..io.avatar import write_avatar_ply
 from ..io.glb import write_glb
+from ..io.images import write_image
 from ..io.obj import write_textured_obj
 
 
@@ -106,9 +107,7 @@ def texture_coordinates(vertices_left, K, dist, image_size) -> np.ndarray:
 
 def write_texture(path, texture_image) -> None:
     """The avatar's texture: the neutral's left image (the FE mesh's texture coordinates point into it)."""
-    with replacing(path) as tmp:
-        if not cv2.imwrite(str(tmp), texture_image):
-            raise OSError(f"{path}: the texture could not be written")
+    write_image(path, texture_image)
 
 
 def write_animation(folder, vertices, faces, displacement, frames: int = 12, name: str = "expression",
@@ -259,10 +258,7 @@ def front_view(vertices, faces, grey, displacement=None, size_px=(240, 300)) -> 
 
 def write_front_view(path, vertices, faces, grey, displacement=None) -> None:
     """front_view as a PNG: what the expression looks like, one picture per expression."""
-    image = front_view(vertices, faces, grey, displacement, size_px=(480, 600))
-    with replacing(path) as tmp:
-        if not cv2.imwrite(str(tmp), image[..., ::-1]):
-            raise OSError(f"{path}: the picture could not be written")
+    write_image(path, front_view(vertices, faces, grey, displacement, size_px=(480, 600))[..., ::-1])
 
 
 ARROW_SCALE = 3.0
