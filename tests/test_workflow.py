@@ -242,8 +242,9 @@ def test_editing_a_module_reruns_the_rules_that_use_it(workflow_copy):
     # Snakemake 9 compares small inputs by checksum, so the content must change, not just the mtime.
     module = workflow_copy / "src" / "facemodes" / "report" / "figures.py"
     module.write_text(module.read_text() + "\n# an edit\n")
+    # The accuracy's table page is written by io/csv, which report/figures.py does not reach.
     assert planned_jobs(workflow_copy) == {"plot_modes": 2, "statistics": 2, "recognition": 2, "synthesis": 2,
-                                           "plot_calibration": 1, "accuracy_table": 2, "all": 1}
+                                           "plot_calibration": 1, "all": 1}
 
 
 def test_editing_the_phantom_does_not_rerun_the_calibration_of_a_dataset_on_disk(workflow_copy):
