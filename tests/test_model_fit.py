@@ -490,12 +490,13 @@ def _softening_case():
     cfg = config.validate({"thickness": {"default_mm": 2.0, "upper_mm": None, "up": [0.0, 1.0, 0.0],
                                          "front": [0.0, 0.0, 1.0]}, "modes": {"boundary": "clamped"}})
     natural = fem.build_modal_basis(v, f, cfg, n_modes=60, solver="scipy")
-    K, M = shell_model.ShellModel.from_config(v, f, cfg).assemble()
+    model = shell_model.ShellModel.from_config(v, f, cfg)
+    K, M = model.assemble()
     x, y = (v[:, 0] - 50) / 50, (v[:, 1] - 30) / 30
     bubble = (1 - x**2) * (1 - y**2)
     fields = np.stack([bubble[:, None] * np.stack([np.sin(a * x), np.cos(b * y) * x, 0.2 * x * y**a], axis=1)
                        for a, b in [(1, 2), (2, 1), (3, 3), (4, 2), (2, 4)]])
-    return v, f, natural, K, M, fields, shell_model.ShellModel.from_config(v, f, cfg).held_dofs()
+    return v, f, natural, K, M, fields, model.held_dofs()
 
 
 def test_no_softening_gives_the_natural_modes_back():
@@ -640,10 +641,11 @@ def test_the_softening_trial_measures_the_model_the_modes_command_builds():
     cfg["modes"].update(softening=0.99, softening_subspace_modes=60)
     plain = {**cfg, "modes": {**cfg["modes"], "softening": 0.0}}
     natural = fem.build_modal_basis(v, f, plain, n_modes=60, solver="scipy")
-    K, M = shell_model.ShellModel.from_config(v, f, plain).assemble()
+    model = shell_model.ShellModel.from_config(v, f, plain)
+    K, M = model.assemble()
     ks = [5, 20]
     held = model_fit.softened_held_out(natural, K, M, fields, valid, names, lambda e: np.ones(len(names), bool),
-                                       [0.99], ks, held=shell_model.ShellModel.from_config(v, f, plain).held_dofs())[0.99]
+                                       [0.99], ks, held=model.held_dofs())[0.99]
     areas = model_fit.vertex_areas(v, f)
     labels = np.array(names)
     for e in sorted(set(names)):
