@@ -672,12 +672,18 @@ def test_sigterm_removes_the_temporary_and_the_next_write_sweeps_what_sigkill_le
 
 
 SET_WRITER = textwrap.dedent("""
-    import os, signal, sys
+    import os, signal, sys, threading
     from facemodes.io import atomic
     rename = os.replace
+    idle = threading.Event()
+    other = threading.Thread(target=idle.wait, daemon=True)  # as numpy's BLAS threads: signals not blocked
+    other.start()
     def rename_then_cancel(src, dst):  # SIGTERM between the set's two renames
         rename(src, dst)
-        os.kill(os.getpid(), signal.SIGTERM)
+        if sys.argv[3] == "process":
+            os.kill(os.getpid(), signal.SIGTERM)
+        else:  # the kernel may give a process signal to any thread: here, for certain, to the other one
+            signal.pthread_kill(other.ident, signal.SIGTERM)
     atomic.os.replace = rename_then_cancel
     with atomic.replacing_all(sys.argv[1], sys.argv[2]) as (a, b):
         a.write_text("new")
@@ -685,11 +691,12 @@ SET_WRITER = textwrap.dedent("""
 """)
 
 
-def test_a_cancel_between_a_sets_renames_leaves_the_new_set_whole(tmp_path):
+@pytest.mark.parametrize("to", ["process", "other-thread"])
+def test_a_cancel_between_a_sets_renames_leaves_the_new_set_whole(tmp_path, to):
     a, b = tmp_path / "modes.h5", tmp_path / "modes.vtu"
     a.write_text("old")
     b.write_text("old")
-    run = subprocess.run([sys.executable, "-c", SET_WRITER, str(a), str(b)], capture_output=True, text=True,
+    run = subprocess.run([sys.executable, "-c", SET_WRITER, str(a), str(b), to], capture_output=True, text=True,
                          timeout=60)
     assert run.returncode == 128 + signal.SIGTERM and "Traceback" not in run.stderr, run.stderr
     assert (a.read_text(), b.read_text()) == ("new", "new")  # cancelled after the last rename, not between

@@ -103,15 +103,22 @@ def _cleanup_on_sigterm() -> Iterator[None]:
 @contextlib.contextmanager
 def _cancel_held() -> Iterator[None]:
     """SIGTERM and SIGINT held back while a set's files are renamed into place: a cancel that comes between two
-    renames lands after the last one, so the set is the new one whole, never part new and part old."""
+    renames lands after the last one, so the set is the new one whole, never part new and part old. Held by
+    Python's handlers, not the thread's signal mask: the kernel may hand a process signal to any thread (numpy's
+    BLAS pool has several), and Python then runs its handler in the main thread whatever that thread's mask."""
     if threading.current_thread() is not threading.main_thread():
-        yield  # signals reach the main thread only
+        yield  # handlers can be set from the main thread only
         return
-    held = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGTERM, signal.SIGINT})
+    caught = []
+    signals = (signal.SIGTERM, signal.SIGINT)
+    previous = {s: signal.signal(s, lambda signum, frame: caught.append(signum)) for s in signals}
     try:
         yield
     finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, held)
+        for s, handler in previous.items():
+            signal.signal(s, handler if handler is not None else signal.SIG_DFL)
+        for signum in dict.fromkeys(caught):
+            signal.raise_signal(signum)
 
 
 def _remove(path: Path) -> None:
