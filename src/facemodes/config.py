@@ -30,6 +30,11 @@ def _validator():
     return _with_defaults(jsonschema.Draft202012Validator)(_schema())
 
 
+def _is_integer(checker, instance) -> bool:
+    # JSON Schema's integer takes 6.0 too; the stages slice and count with it, where a float fails (n_modes: 6.0).
+    return isinstance(instance, int) and not isinstance(instance, bool)
+
+
 def _with_defaults(validator_class):
     validate_properties = validator_class.VALIDATORS["properties"]
 
@@ -40,7 +45,8 @@ def _with_defaults(validator_class):
                     instance[key] = copy.deepcopy(sub["default"])
         yield from validate_properties(validator, properties, instance, schema)
 
-    return jsonschema.validators.extend(validator_class, {"properties": set_defaults, "nonzero": _nonzero})
+    return jsonschema.validators.extend(validator_class, {"properties": set_defaults, "nonzero": _nonzero},
+                                        type_checker=validator_class.TYPE_CHECKER.redefine("integer", _is_integer))
 
 
 def _nonzero(validator, nonzero, instance, schema):
@@ -101,16 +107,73 @@ def validate(config: dict | None, source: str = "config") -> dict:
     return config
 
 
+# What a configuration (or a fitted fragment) may be once YAML's aliases are expanded: the validation walks every
+# value, and Python's recursion the nesting. A configuration has a few hundred values, a few levels deep.
+MAX_YAML_VALUES = 100_000
+MAX_YAML_DEPTH = 32
+
+
+class _TooLarge(Exception):
+    """A YAML document past MAX_YAML_VALUES or MAX_YAML_DEPTH; the message names the line."""
+
+
+class _BoundedLoader(yaml.SafeLoader):
+    """PyYAML's safe loader, refusing a document that is nested too deep, or whose aliases expand it past
+    MAX_YAML_VALUES values ("billion laughs": each of a few lines of anchors repeats the one before), or contain
+    themselves, before anything walks the expanded tree."""
+
+    def __init__(self, stream):
+        super().__init__(stream)
+        self._depth = 0
+        self._extent = {}  # id(node) -> (values, levels) of a composed node, its aliases expanded
+
+    def compose_node(self, parent, index):
+        event = self.peek_event()
+        line = f"line {event.start_mark.line + 1}"
+        if self._depth >= MAX_YAML_DEPTH:  # before the composer's recursion goes deeper
+            raise _TooLarge(f"{line}: nested deeper than {MAX_YAML_DEPTH} levels")
+        self._depth += 1
+        try:
+            node = super().compose_node(parent, index)
+        finally:
+            self._depth -= 1
+        extent = self._extent.get(id(node))
+        if extent is None:
+            if isinstance(event, yaml.AliasEvent):  # its anchor's node is still being composed
+                raise _TooLarge(f"{line}: the alias *{event.anchor} is inside its own anchor's value (a value that "
+                                "contains itself)")
+            children = node.value if isinstance(node, yaml.SequenceNode) else \
+                [n for pair in node.value for n in pair] if isinstance(node, yaml.MappingNode) else []
+            extents = [self._extent[id(child)] for child in children]
+            extent = self._extent[id(node)] = (1 + sum(e[0] for e in extents), 1 + max((e[1] for e in extents),
+                                                                                        default=0))
+        values, levels = extent
+        if values > MAX_YAML_VALUES:
+            raise _TooLarge(f"{line}: {values} values with its aliases (*name) expanded, over the "
+                            f"{MAX_YAML_VALUES} a configuration may hold")
+        if self._depth + levels > MAX_YAML_DEPTH:
+            raise _TooLarge(f"{line}: nested deeper than {MAX_YAML_DEPTH} levels once its aliases are expanded")
+        return node
+
+
+def read_yaml(path) -> object:
+    """A configuration file's (or a fitted fragment's) YAML, bounded (_BoundedLoader); ConfigError naming the file
+    when it cannot be read, is no YAML, or is too large or too deep to be a configuration."""
+    try:
+        with open(path, encoding="utf-8") as f:
+            return yaml.load(f, Loader=_BoundedLoader)
+    except _TooLarge as exc:
+        raise ConfigError(f"{path}: {exc}") from None
+    except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:
+        raise ConfigError(f"{path}: cannot be read as YAML ({exc})") from exc
+
+
 def load(path: str | Path | None = None) -> dict:
     """Read a YAML configuration (or none: all defaults) and validate it."""
     if path is None:
         return validate({})
     path = Path(path)
-    try:
-        data = yaml.safe_load(path.read_text()) or {}
-    except (OSError, yaml.YAMLError) as exc:
-        raise ConfigError(f"{path}: cannot be read as YAML ({exc})") from exc
-    return validate(data, str(path))
+    return validate(read_yaml(path) or {}, str(path))
 
 
 def checksum(config: dict) -> str:

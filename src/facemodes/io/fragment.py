@@ -14,23 +14,25 @@ def write_fragment(path, fragment: dict, comments: list[str]) -> None:
     """The fragment as YAML, after `comments` (lines without their '# ', the first of them FIRST_LINE's); atomic."""
     import yaml
 
+    class Dumper(yaml.SafeDumper):
+        # A value met twice (one regions list in two sections) written twice, not as an anchor and its alias: the
+        # fragment reads as the configuration it is.
+        def ignore_aliases(self, data):
+            return True
+
     lines = [f"# {c}" for c in comments]
     if not lines or not lines[0].startswith(FIRST_LINE):
         raise ValueError(f"{path}: a fitted model fragment's first comment is {FIRST_LINE[2:]!r}")
     with replacing(path) as tmp:
-        tmp.write_text("\n".join(lines) + "\n" + yaml.safe_dump(fragment, sort_keys=False))
+        tmp.write_text("\n".join(lines) + "\n" + yaml.dump(fragment, Dumper=Dumper, sort_keys=False))
 
 
 def read_fragment(path) -> dict:
-    """The fragment's keys: {section: {key: value}}, as the configuration takes them."""
-    import yaml
+    """The fragment's keys: {section: {key: value}}, as the configuration takes them; read as a configuration
+    is (facemodes.config.read_yaml: too large or too deep is refused)."""
+    from ..config import ConfigError, read_yaml
 
-    from ..config import ConfigError
-
-    try:
-        data = yaml.safe_load(open(path)) or {}
-    except (OSError, yaml.YAMLError) as exc:
-        raise ConfigError(f"{path}: cannot be read as YAML ({exc})") from exc
+    data = read_yaml(path) or {}
     if not isinstance(data, dict):
         raise ConfigError(f"{path}: a fitted model fragment must be a mapping of configuration sections")
     return data

@@ -1,0 +1,124 @@
+"""Inputs too large or too deep to use: each is refused up front, quickly, with one line naming the file (or key)
+and what is wrong (exit status 2), before the stage spends minutes or all the memory on it or crashes."""
+
+import json
+import struct
+import subprocess
+import sys
+import time
+import zlib
+
+import cv2
+import numpy as np
+import pytest
+
+from facemodes import config as cfg
+from facemodes.capture import face
+from facemodes.cli import main
+from facemodes.io import board, images, mesh
+from facemodes.io.fragment import read_fragment, write_fragment
+from facemodes.io.rig import RIG_FORMAT, RIG_VERSION, read_rig, write_rig, Rig
+
+
+def run(capsys, *argv):
+    """main()'s exit status and its one error line (a bad input gives 2 and one line, no traceback)."""
+    code = main([str(a) for a in argv])
+    err = capsys.readouterr().err
+    lines = [line for line in err.splitlines() if "error" in line]
+    assert len(lines) == (1 if code else 0) and "Traceback" not in err, err
+    return code, lines[0] if lines else ""
+
+
+def refused(capsys, *argv, says=()):
+    start = time.perf_counter()
+    code, line = run(capsys, *argv)
+    assert code == 2, line
+    assert line.startswith(f"facemodes {argv[0]}: error: ") and "unexpected" not in line, line
+    for words in says:
+        assert words in line, line
+    assert time.perf_counter() - start < 10, "refused, but not up front"
+    return line
+
+
+@pytest.fixture(scope="module")
+def surface(tmp_path_factory):
+    """A small face's surface file."""
+    d = tmp_path_factory.mktemp("surface")
+    v, f = face.face_mesh(400, face.FaceShape())
+    mesh.write_surface(d / "face.ply", v, f)
+    return d / "face.ply"
+
+
+# ---------------------------------------------------------------- configuration files (YAML)
+
+def _alias_bomb(levels=7, width=9):
+    """A "billion laughs" under a key the schema walks into: `width` ** `levels` integers from a few lines."""
+    rows = ["&l0 [" + ", ".join(["1"] * width) + "]"]
+    rows += [f"&l{i} [" + ", ".join([f"*l{i - 1}"] * width) + "]" for i in range(1, levels)]
+    return "fit:\n  k: [" + ", ".join(rows) + "]\n"
+
+
+def test_a_yaml_alias_bomb_is_refused_at_once(tmp_path, capsys, surface):
+    """(before: the schema's validation walked the expanded tree, minutes; its error message printed it)"""
+    path = tmp_path / "bomb.yaml"
+    path.write_text(_alias_bomb())
+    with pytest.raises(cfg.ConfigError, match=r"bomb.yaml: line 2: \d+ values with its aliases"):
+        cfg.load(path)
+    refused(capsys, "modes", surface, "--out", tmp_path / "m.h5", "--config", path, says=["bomb.yaml", "aliases"])
+    assert not (tmp_path / "m.h5").exists()
+
+
+def test_a_yaml_value_that_contains_itself_is_refused(tmp_path):
+    path = tmp_path / "loop.yaml"
+    path.write_text("fit:\n  k: &k [1, *k]\n")
+    with pytest.raises(cfg.ConfigError, match=r"loop.yaml: line 2: .*itself"):
+        cfg.load(path)
+
+
+def test_yaml_anchors_that_expand_to_little_still_work(tmp_path):
+    """A merge key or an alias as configurations use them is no bomb."""
+    path = tmp_path / "merge.yaml"
+    path.write_text("material:\n  regions:\n    - &mouth {stiffness_factor: 0.5, radius_mm: 20}\n"
+                    "    - {<<: *mouth, radius_mm: 30}\n    - *mouth\n")
+    regions = cfg.load(path)["material"]["regions"]
+    assert [(r["stiffness_factor"], r["radius_mm"]) for r in regions] == [(0.5, 20), (0.5, 30), (0.5, 20)]
+
+
+def test_a_yaml_configuration_nested_too_deep_is_refused(tmp_path, capsys, surface):
+    """(before: the YAML composer's recursion, "unexpected RecursionError")"""
+    path = tmp_path / "deep.yaml"
+    path.write_text("modes: " + "[" * 100_000 + "]" * 100_000 + "\n")
+    with pytest.raises(cfg.ConfigError, match=r"deep.yaml: line 1: nested deeper than \d+ levels"):
+        cfg.load(path)
+    refused(capsys, "modes", surface, "--out", tmp_path / "m.h5", "--config", path, says=["deep.yaml", "nested"])
+
+
+def test_a_fitted_model_fragment_is_read_with_the_same_bounds(tmp_path):
+    path = tmp_path / "model.yaml"
+    path.write_text("# facemodes fit-model: test\n" + _alias_bomb())
+    with pytest.raises(cfg.ConfigError, match=r"model.yaml: line 3: .*aliases"):
+        read_fragment(path)
+
+
+def test_a_fragment_whose_sections_share_a_value_is_written_without_aliases(tmp_path):
+    """yaml.safe_dump writes an object met twice as an anchor and an alias; the reader need not expand any."""
+    regions = [{"name": "mouth", "factor": 0.5}]
+    write_fragment(tmp_path / "model.yaml", {"thickness": {"regions": regions}, "material": {"regions": regions}},
+                   ["facemodes fit-model: test"])
+    text = (tmp_path / "model.yaml").read_text()
+    assert "&" not in text and "*" not in text, text
+    assert read_fragment(tmp_path / "model.yaml")["material"]["regions"] == regions
+
+
+def test_an_integer_key_given_a_float_is_refused_naming_the_key(tmp_path, capsys, surface):
+    """n_modes: 6.0 is an integer to JSON Schema's 2020-12 draft, but a float to every use of it (before:
+    "unexpected TypeError: slice indices must be integers" once the shell model was solved)."""
+    path = tmp_path / "c.yaml"
+    path.write_text("modes: {n_modes: 6.0}\n")
+    with pytest.raises(cfg.ConfigError, match=r"c.yaml: key modes.n_modes: 6.0 is not of type 'integer'"):
+        cfg.load(path)
+    refused(capsys, "modes", surface, "--out", tmp_path / "m.h5", "--config", path,
+            says=["c.yaml", "modes.n_modes", "integer"])
+    with pytest.raises(cfg.ConfigError, match=r"key fit.k.1: 5.0 is not of type 'integer'"):
+        cfg.validate({"fit": {"k": [3, 5.0]}})
+    assert cfg.validate({"fit": {"k": [3, 5]}, "modes": {"n_modes": 6}})["modes"]["n_modes"] == 6
