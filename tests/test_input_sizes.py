@@ -122,3 +122,49 @@ def test_an_integer_key_given_a_float_is_refused_naming_the_key(tmp_path, capsys
     with pytest.raises(cfg.ConfigError, match=r"key fit.k.1: 5.0 is not of type 'integer'"):
         cfg.validate({"fit": {"k": [3, 5.0]}})
     assert cfg.validate({"fit": {"k": [3, 5]}, "modes": {"n_modes": 6}})["modes"]["n_modes"] == 6
+
+
+# ---------------------------------------------------------------- meshes a shell model is built on
+
+def _ply_header_only(path, nodes, triangles):
+    """A PLY file whose header declares `nodes` and `triangles`, with none of their data."""
+    path.write_bytes(f"ply\nformat binary_little_endian 1.0\nelement vertex {nodes}\nproperty double x\n"
+                     f"property double y\nproperty double z\nelement face {triangles}\n"
+                     "property list uint8 int32 vertex_indices\nend_header\n".encode())
+    return path
+
+
+def test_a_mesh_declaring_more_nodes_than_a_shell_model_takes_is_refused_from_its_header(tmp_path, capsys):
+    """A surface of millions of triangles ran `facemodes modes` out of memory (MemoryError after minutes): its
+    header's counts are refused before its data is read, for every stage that builds a shell model on it."""
+    path = _ply_header_only(tmp_path / "huge.ply", 1_000_000, 2_000_000)
+    with pytest.raises(mesh.MeshError, match=r"huge.ply: 1000000 nodes \(its header says\), over the 200000 nodes"):
+        mesh.read_face_surface(path)
+    for command in ("modes", "deck"):
+        refused(capsys, command, path, "--out", tmp_path / f"out.{'h5' if command == 'modes' else 'inp'}",
+                says=["huge.ply", "1000000 nodes", f"{mesh.MAX_SHELL_NODES}", "facemodes repair --nodes"])
+    assert not list(tmp_path.glob("out.*"))
+
+
+def test_the_node_limit_is_what_repair_may_make(tmp_path):
+    """Every FE surface facemodes repair (or face) can make is one a shell model is built on, and no larger."""
+    assert cfg.key_schema("repair.target_nodes")["maximum"] == mesh.MAX_SHELL_NODES
+    assert cfg.key_schema("face.nodes")["maximum"] == mesh.MAX_SHELL_NODES
+
+
+@pytest.mark.parametrize("suffix, says", [(".ply", "400 nodes (its header says)"),
+                                          (".vtu", "400 nodes (its header says)"),
+                                          (".obj", "400 nodes,"),  # no header: once read
+                                          (".stl", "725 triangles (its header says)")])  # binary: a count
+def test_a_mesh_over_the_node_limit_is_refused_whatever_its_format(tmp_path, suffix, says):
+    import meshio
+
+    v, f = face.face_mesh(400, face.FaceShape())
+    path = tmp_path / f"face{suffix}"
+    meshio.write(path, meshio.Mesh(v, [("triangle", f)]), **({"binary": True} if suffix == ".stl" else {}))
+    assert len(mesh.read_face_surface(path, max_nodes=400)[0]) == 400
+    with pytest.raises(mesh.MeshError) as refusal:
+        mesh.read_face_surface(path, max_nodes=300)
+    assert str(refusal.value) == (f"{path}: {says.rstrip(',')}, over the 300 nodes a shell model is built on (its "
+                                  "memory grows with the nodes): remesh it smaller with facemodes repair --nodes N "
+                                  "(N at most 300)")

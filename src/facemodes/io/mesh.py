@@ -53,13 +53,73 @@ def read_surface(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray]:
     return vertices, faces
 
 
-def read_face_surface(path: str | os.PathLike, need_border: bool = True) -> tuple[np.ndarray, np.ndarray]:
-    """A surface to build the face's shell model on: :func:`read_surface`'s checks, a border when the model holds
-    one (clamped or pinned), and a face's size in mm."""
-    vertices, faces = read_surface(path)
+def read_face_surface(path: str | os.PathLike, need_border: bool = True,
+                      max_nodes: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """A surface to build the face's shell model on: no more than `max_nodes` nodes (MAX_SHELL_NODES; from the
+    file's header first, where it has one, before its data is read), :func:`read_surface`'s checks, a border when
+    the model holds one (clamped or pinned), and a face's size in mm."""
+    max_nodes = MAX_SHELL_NODES if max_nodes is None else max_nodes
+    if Path(path).is_file():
+        check_shell_size(path, *declared_size(path), max_nodes=max_nodes, declared=True)
+    vertices, faces = read_triangles(path)
+    check_shell_size(path, len(vertices), len(faces), max_nodes=max_nodes)
     check_surface(vertices, faces, name=str(path), need_border=need_border)
     check_face_size(vertices, name=str(path))
     return vertices, faces
+
+
+# The shell model's memory grows with its nodes (docs/benchmarks.md): a surface with more nodes than facemodes repair
+# makes (the schema's repair.target_nodes maximum) is refused before a model is built on it.
+MAX_SHELL_NODES = 200_000
+
+
+def check_shell_size(name, nodes: int | None, triangles: int | None = None, max_nodes: int = MAX_SHELL_NODES,
+                     declared: bool = False) -> None:
+    """Raise :class:`MeshError` when a surface is too large to build a shell model on: more than `max_nodes`
+    nodes, or (where only its triangles are known, as in an STL file's header) more than twice as many triangles,
+    as a surface has about two per node. `declared`: the counts are the file header's."""
+    if nodes is not None and nodes > max_nodes:
+        size = f"{nodes} nodes"
+    elif triangles is not None and triangles > 2 * max_nodes:
+        size = f"{triangles} triangles"
+    else:
+        return
+    raise MeshError(f"{name}: {size}{' (its header says)' if declared else ''}, over the {max_nodes} nodes a shell "
+                    f"model is built on (its memory grows with the nodes): remesh it smaller with facemodes repair "
+                    f"--nodes N (N at most {max_nodes})")
+
+
+def declared_size(path) -> tuple[int | None, int | None]:
+    """The node and triangle (cell) counts a mesh file's header declares, read without its data (PLY, VTU,
+    legacy VTK, OFF; binary STL its triangles only); None for what the format or the file does not say."""
+    import re
+    import struct
+
+    path = Path(path)
+    try:
+        with open(path, "rb") as f:
+            head = f.read(1 << 16)
+        size = path.stat().st_size
+    except OSError:
+        return None, None
+    count = lambda pattern: sum(int(n) for n in re.findall(pattern, head, re.M)) \
+        if re.search(pattern, head, re.M) else None
+    suffix = path.suffix.lower()
+    if head.startswith(b"ply"):
+        return count(rb"^element vertex (\d+)"), count(rb"^element face (\d+)")
+    if suffix == ".vtu":
+        return count(rb'NumberOfPoints="(\d+)"'), count(rb'NumberOfCells="(\d+)"')
+    if suffix == ".vtk":
+        return count(rb"^POINTS (\d+)"), count(rb"^CELLS (\d+)")
+    if suffix == ".off":
+        words = re.sub(rb"#[^\n]*", b"", head).split()
+        if len(words) >= 3 and words[0].endswith(b"OFF") and words[1].isdigit() and words[2].isdigit():
+            return int(words[1]), int(words[2])
+    if suffix == ".stl" and len(head) >= 84:
+        triangles = struct.unpack("<I", head[80:84])[0]
+        if 84 + 50 * triangles == size:  # binary (an ASCII STL, "solid ...", has no count)
+            return None, triangles
+    return None, None
 
 
 def write_surface(path: str | os.PathLike, vertices: np.ndarray, faces: np.ndarray, point_data=None) -> None:
