@@ -168,3 +168,31 @@ def test_a_mesh_over_the_node_limit_is_refused_whatever_its_format(tmp_path, suf
     assert str(refusal.value) == (f"{path}: {says.rstrip(',')}, over the 300 nodes a shell model is built on (its "
                                   "memory grows with the nodes): remesh it smaller with facemodes repair --nodes N "
                                   "(N at most 300)")
+
+
+# ---------------------------------------------------------------- a file size limit while writing
+
+def _limited(limit_bytes, *argv):
+    """`python ARGV` in a process whose files may not grow past `limit_bytes` (ulimit -f)."""
+    import resource
+
+    def limit():
+        resource.setrlimit(resource.RLIMIT_FSIZE, (limit_bytes, limit_bytes))
+
+    return subprocess.run([sys.executable, *map(str, argv)], capture_output=True, text=True, preexec_fn=limit)
+
+
+def test_a_mesh_written_past_the_file_size_limit_is_an_os_error_naming_the_file(tmp_path):
+    """Python ignores SIGXFSZ, so the write fails with EFBIG: an OSError (before: a MeshError) naming the file
+    asked for, not its temporary, and the limit, and nothing left at its name."""
+    out = tmp_path / "face.ply"
+    why = (f"{out}: cannot be written (file too large: over the file size limit (ulimit -f) or the file system's "
+           "largest file)")
+    run = _limited(4096, "-c", "import sys; from facemodes.capture import face; from facemodes.io import mesh; "
+                   "mesh.write_surface(sys.argv[1], *face.face_mesh(400, face.FaceShape()))", out)
+    assert run.returncode == 1 and run.stderr.splitlines()[-1] == f"OSError: {why}", run.stderr
+    # Through the command, with room for its output folder's probe but not for the mesh.
+    run = _limited(3 << 19, "-c", "import sys; from facemodes.cli import main; sys.exit(main(sys.argv[1:]))",
+                   "face", "--nodes", 40_000, "--out", out)
+    assert run.returncode == 2 and run.stderr.strip() == f"facemodes face: error: {why}", run.stderr
+    assert not list(tmp_path.iterdir())

@@ -138,10 +138,24 @@ def write_surface(path: str | os.PathLike, vertices: np.ndarray, faces: np.ndarr
         try:
             meshio.write(tmp, meshio.Mesh(vertices, [("triangle", np.asarray(faces, np.int32))],
                                           point_data=point_data or {}))
+            if suffix.lower() == ".ply":
+                _drop_write_time(tmp)
+        except OSError as exc:  # the disk's or the process's limits: an OSError still, naming the file asked for
+            error = OSError(f"{path}: cannot be written ({_write_failure(exc)})")
+            error.errno = exc.errno
+            raise error from None
         except (Exception, SystemExit) as exc:  # meshio raises many types; name the file asked for, not the temporary
             raise MeshError(f"{path}: cannot be written ({' '.join(str(exc).replace(str(tmp), str(path)).split())})") from exc
-        if suffix.lower() == ".ply":
-            _drop_write_time(tmp)
+
+
+def _write_failure(exc: OSError) -> str:
+    import errno
+
+    if exc.errno == errno.EFBIG:  # Python ignores SIGXFSZ, so a write past `ulimit -f` fails with EFBIG
+        return "file too large: over the file size limit (ulimit -f) or the file system's largest file"
+    if exc.errno in (errno.ENOSPC, errno.EDQUOT):
+        return "no space left on the disk or in the quota"
+    return exc.strerror or str(exc)
 
 
 def _drop_write_time(ply_path: Path) -> None:
