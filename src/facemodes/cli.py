@@ -320,8 +320,16 @@ def _setting(s, *flags, key=None, schema=None, help, default=None, aliases=(), *
 
 def _sub(sub, name: str, **kw):
     s = sub.add_parser(name, **kw)
-    s.set_defaults(settings_table=[])
+    s.set_defaults(settings_table=[], outputs_table=[])
     return s
+
+
+def _output(s, flag: str, folder: bool = False, **kw):
+    """An option that names something the command writes (a file, or with `folder` a folder it replaces as a
+    whole): checked against the command's inputs and probed for writing before the work (io.outputs)."""
+    action = s.add_argument(flag, type=Path, **kw)
+    s.get_default("outputs_table").append((action.dest, flag, folder))
+    return action
 
 
 def _config_option(s, what: str = "") -> None:
@@ -332,14 +340,14 @@ def _config_option(s, what: str = "") -> None:
 def _capture_commands(sub) -> None:
     """The subcommands of the embedded data: the procedural face, the phantom session."""
     s = _sub(sub, "face", help="write the embedded procedural face surface (PLY, mm)")
-    s.add_argument("--out", required=True, type=Path, help="the mesh file to write (.ply, .obj, .stl, .vtu)")
+    _output(s, "--out", required=True, help="the mesh file to write (.ply, .obj, .stl, .vtu)")
     _setting(s, "--nodes", key="face.nodes", type=int, help="node count of the surface")
     _setting(s, "--seed", schema={"type": "integer", "minimum": 0}, type=int, default="the average face",
              help="actor seed")
     s.set_defaults(run=cmd_face)
 
     s = _sub(sub, "phantom", help="a phantom capture session with its ground truth (images, truth.h5)")
-    s.add_argument("--out", required=True, type=Path, help="folder for the session (docs/phantom.md)")
+    _output(s, "--out", folder=True, required=True, help="folder for the session (docs/phantom.md)")
     _setting(s, "--seed", key="phantom.seed", type=int, help="seed of the rig, boards, speckles and noise")
     _setting(s, "--actors", schema={"type": "integer", "minimum": 1, "maximum": 1000}, type=int,
              default="as many as the config's face.actors", help="how many actors")
@@ -369,7 +377,7 @@ def _measure_commands(sub) -> None:
     """The subcommands of calibrate, reconstruct, track."""
     s = _sub(sub, "calibrate", help="calibrate the stereo rig from board images (rig file, JSON)")
     s.add_argument("folder", type=Path, help="DATASET/calibration, with left/ and right/ images paired by name")
-    s.add_argument("--out", required=True, type=Path, help="the rig file to write (JSON, mm)")
+    _output(s, "--out", required=True, help="the rig file to write (JSON, mm)")
     s.add_argument("--board", default=None, help="e.g. charuco:9x7:20:15:DICT_5X5_100 or chessboard:9x6:25 "
                    "(default: FOLDER/board.json)")
     _setting(s, "--backend", key="calibrate.backend",
@@ -381,7 +389,7 @@ def _measure_commands(sub) -> None:
     s.add_argument("rig", type=Path, help="rig file (facemodes calibrate)")
     s.add_argument("left", type=Path, help="the neutral's left image")
     s.add_argument("right", type=Path, help="the neutral's right image")
-    s.add_argument("--out", required=True, type=Path,
+    _output(s, "--out", folder=True, required=True,
                    help="folder for neutral.ply, neutral.h5, left.png, colmap/ (written as one set)")
     s.add_argument("--no-colmap", action="store_true", help="skip the COLMAP workspace (default: write it)")
     _config_option(s, " (its measure section)")
@@ -391,7 +399,7 @@ def _measure_commands(sub) -> None:
     s.add_argument("rig", type=Path, help="rig file (facemodes calibrate), the one the neutral was measured with")
     s.add_argument("neutral", type=Path, help="the folder facemodes reconstruct wrote")
     s.add_argument("take", type=Path, help="the take's folder, with its left and right images (left.png or left.tif, a burst of frames, ...)")
-    s.add_argument("--out", required=True, type=Path, help="the take file to write (HDF5)")
+    _output(s, "--out", required=True, help="the take file to write (HDF5)")
     _config_option(s, " (its measure section)")
     s.set_defaults(run=cmd_track)
 
@@ -400,7 +408,7 @@ def _surface_commands(sub) -> None:
     """The subcommands of repair and remesh, transfer."""
     s = _sub(sub, "repair", help="the FE surface from the measured neutral (pymeshlab; PLY and a report)")
     s.add_argument("neutral", type=Path, help="the measured neutral mesh (neutral.ply)")
-    s.add_argument("--out", required=True, type=Path, help="the FE surface to write (PLY; its report beside it)")
+    _output(s, "--out", required=True, help="the FE surface to write (PLY; its report beside it)")
     _setting(s, "--nodes", key="repair.target_nodes", type=int, aliases=("--target-nodes",),
              help="node count of the FE surface")
     _config_option(s, " (its repair section)")
@@ -410,7 +418,7 @@ def _surface_commands(sub) -> None:
     s.add_argument("surface", type=Path, help="the FE surface (facemodes repair)")
     s.add_argument("neutral", type=Path, help="the measured neutral mesh the take was tracked from")
     s.add_argument("take_file", type=Path, help="the take file (facemodes track)")
-    s.add_argument("--out", required=True, type=Path, help="the displacements file to write (HDF5)")
+    _output(s, "--out", required=True, help="the displacements file to write (HDF5)")
     s.add_argument("--name", required=True, help="the take's name, e.g. smile/take1")
     _config_option(s, " (its repair section)")
     s.set_defaults(run=cmd_transfer)
@@ -420,7 +428,7 @@ def _fem_commands(sub) -> None:
     """The subcommands of the shell model: modes, fit-model, deck, plot-modes."""
     s = _sub(sub, "modes", help="the natural modal basis of a surface (HDF5)")
     s.add_argument("mesh", type=Path, help="triangle surface meshio reads (PLY, OBJ, STL, VTU...), mm")
-    s.add_argument("--out", required=True, type=Path, help="the modes file to write (HDF5)")
+    _output(s, "--out", required=True, help="the modes file to write (HDF5)")
     _setting(s, "--n-modes", key="modes.n_modes", type=int, help="how many modes")
     _setting(s, "--solver", key="modes.solver", help="eigen solver")
     _setting(s, "--basis", key="modes.basis",
@@ -439,7 +447,7 @@ def _fem_commands(sub) -> None:
                    help="the actor's takes on the surface (displacements files), to soften the model along (default: none; "
                    "required with a softening)")
     _config_option(s)
-    s.add_argument("--vtu", type=Path, default=None,
+    _output(s, "--vtu", default=None,
                    help="also write the modes as VTU point data, as one set with --out (default: not written)")
     s.set_defaults(run=cmd_modes)
 
@@ -448,8 +456,8 @@ def _fem_commands(sub) -> None:
     s.add_argument("mesh", type=Path, help="the actor's FE surface (facemodes repair), mm")
     s.add_argument("displacements", type=Path, nargs="+",
                    help="the actor's takes on that surface (displacements files, facemodes transfer)")
-    s.add_argument("--out", required=True, type=Path, help="the fitted model, a YAML fragment for --config")
-    s.add_argument("--figure", type=Path, default=None, help="PNG: error against k for the fitted model, the "
+    _output(s, "--out", required=True, help="the fitted model, a YAML fragment for --config")
+    _output(s, "--figure", default=None, help="PNG: error against k for the fitted model, the "
                    "configured one and the Laplace-Beltrami reference (default: not drawn)")
     _setting(s, "--k", key="fit.k", type=int, nargs="+",
              help="coordinate counts whose mean error the fit minimises (those above --n-modes left out)")
@@ -468,15 +476,15 @@ def _fem_commands(sub) -> None:
 
     s = _sub(sub, "deck", help="write the shell model as a CalculiX input deck")
     s.add_argument("mesh", type=Path, help="triangle surface meshio reads (PLY, OBJ, STL, VTU...), mm")
-    s.add_argument("--out", required=True, type=Path, help="the deck to write (.inp)")
+    _output(s, "--out", required=True, help="the deck to write (.inp)")
     _setting(s, "--n-modes", key="modes.n_modes", type=int, help="how many modes the deck asks ccx for")
     _config_option(s)
     s.set_defaults(run=cmd_deck)
 
     s = _sub(sub, "plot-modes", help="pictures of a modes file")
     s.add_argument("modes", type=Path, help="the modes file (facemodes modes)")
-    s.add_argument("--shapes", type=Path, help="PNG of the first mode shapes (default: not drawn)")
-    s.add_argument("--frequencies", type=Path, help="PNG of frequency against mode number (default: not drawn)")
+    _output(s, "--shapes", help="PNG of the first mode shapes (default: not drawn)")
+    _output(s, "--frequencies", help="PNG of frequency against mode number (default: not drawn)")
     _setting(s, "--n-modes", schema={"type": "integer", "minimum": 1, "maximum": 100, "default": 6}, type=int,
              aliases=("-n",), help="how many mode shapes to draw")
     s.set_defaults(run=cmd_plot_modes)
@@ -489,7 +497,7 @@ def _coding_commands(sub) -> None:
     s.add_argument("displacements", type=Path, nargs="+",
                    help="displacements files (HDF5, facemodes transfer) or takes as VTU point data: their takes "
                         "together, each file checked against the modes file's mesh")
-    s.add_argument("--out", required=True, type=Path,
+    _output(s, "--out", required=True,
                    help="coordinates file: .h5 (HDF5, every field and the frequencies) or .csv (one row per take)")
     _setting(s, "--tikhonov", key="coding.tikhonov", type=float,
              help="Tikhonov weight, relative to the mean diagonal of the normal matrix")
@@ -502,7 +510,7 @@ def _coding_commands(sub) -> None:
     s.add_argument("modes", type=Path, help="the actor's modes file (facemodes modes)")
     s.add_argument("displacements", type=Path, nargs="+",
                    help="the actor's takes on its FE surface (displacements files, facemodes transfer)")
-    s.add_argument("--out", required=True, type=Path,
+    _output(s, "--out", folder=True, required=True,
                    help=f"folder for {', '.join(STATISTICS_FILES)} (written as one set)")
     _setting(s, "--tikhonov", key="coding.tikhonov", type=float,
              help="Tikhonov weight of the projection, relative to the mean diagonal of the normal matrix")
@@ -512,7 +520,7 @@ def _coding_commands(sub) -> None:
 
     s = _sub(sub, "recognize", help="leave-one-take-out recognition of an actor's expressions from their coordinates")
     s.add_argument("coordinates", type=Path, help="the actor's coordinates file (facemodes project or statistics)")
-    s.add_argument("--out", type=Path, default=None, help="the confusion table to write (CSV; default: none)")
+    _output(s, "--out", default=None, help="the confusion table to write (CSV; default: none)")
     s.set_defaults(run=cmd_recognize)
 
 
@@ -522,7 +530,7 @@ def _report_commands(sub) -> None:
     s.add_argument("modes", type=Path, help="the modes file the coordinates were projected on")
     s.add_argument("coordinates", type=Path, help="the coordinates file (facemodes project)")
     s.add_argument("--take", required=True, help="the take's name, e.g. smile/take1")
-    s.add_argument("--out", required=True, type=Path, help="the surface to write (PLY, mm)")
+    _output(s, "--out", required=True, help="the surface to write (PLY, mm)")
     _setting(s, "--n-modes", schema={"type": "integer", "minimum": 1}, type=int, default="all",
              help="keep the first N coordinates only")
     _setting(s, "--scale", schema={"type": "number", "default": 1.0}, type=float, help="exaggerate the displacement")
@@ -537,7 +545,7 @@ def _report_commands(sub) -> None:
     s.add_argument("rig", type=Path, help="the calibrated rig (facemodes calibrate)")
     s.add_argument("left", type=Path, help="the neutral's left image")
     s.add_argument("right", type=Path, help="the neutral's right image")
-    s.add_argument("--out", required=True, type=Path, help="the folder to write (new, empty, or an earlier avatar)")
+    _output(s, "--out", folder=True, required=True, help="the folder to write (new, empty, or an earlier avatar)")
     s.set_defaults(run=cmd_avatar)
 
     s = _sub(sub, "info", help="what a facemodes file is: format, version, contents and provenance")
@@ -553,7 +561,7 @@ def _report_commands(sub) -> None:
                    help="a semantic basis file (animates the actor's mean expression fields, all of their "
                    "motion), a statistics file (the expressions' mean coordinates in the natural modes) or a "
                    "coordinates file (its takes)")
-    s.add_argument("--out", required=True, type=Path, help="folder for NAME.xdmf, NAME.h5 and NAME.gif")
+    _output(s, "--out", required=True, help="folder for NAME.xdmf, NAME.h5 and NAME.gif")
     s.add_argument("--only", nargs="+", default=None, metavar="NAME",
                    help="these expressions or takes only, e.g. smile or smile/take1 (default: all)")
     _setting(s, "--frames", schema={"type": "integer", "minimum": 2, "maximum": 1000, "default": 12}, type=int,
@@ -617,6 +625,23 @@ def _apply_settings(args) -> None:
     args.settings = config
 
 
+def _check_outputs(args) -> None:
+    """Before any work: no output over an input, and every output's folder writable (io.outputs)."""
+    from .io import outputs as io_outputs
+
+    table = getattr(args, "outputs_table", [])
+    marked = {dest for dest, _, _ in table}
+    inputs = {}
+    for dest, value in vars(args).items():
+        values = value if isinstance(value, list) else [value]
+        if dest not in marked and values and all(isinstance(v, Path) for v in values):
+            inputs[dest] = values
+    chosen = {flag: (getattr(args, dest), folder) for dest, flag, folder in table if getattr(args, dest) is not None}
+    io_outputs.check_outputs(inputs, chosen)
+    for flag, (path, _) in chosen.items():
+        io_outputs.probe_folder(flag, path)
+
+
 def main(argv=None) -> int:
     try:
         args = parser().parse_args(argv)
@@ -625,6 +650,7 @@ def main(argv=None) -> int:
         return 2
     try:
         _apply_settings(args)
+        _check_outputs(args)
         args.run(args)
     except Exception as exc:
         # Bad input is a ValueError or an OSError, or ccx's CalculixError (imported here, not before the command
