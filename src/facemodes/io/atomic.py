@@ -152,10 +152,20 @@ def replacing_all(*paths) -> Iterator[list[Path]]:
             with _cancel_held():
                 for tmp, path in zip(tmps, paths):
                     os.replace(tmp, path)
-        except BaseException:
+        except BaseException as exc:
             for tmp in tmps:
                 _remove(tmp)
+            if isinstance(exc, OSError) and any(t.name in str(exc) for t in tmps):
+                raise _named(exc, tmps, paths) from exc
             raise
+
+
+def _named(exc: OSError, tmps, paths) -> OSError:
+    """A writer's error that names the hidden temporary, told of the file the user asked for."""
+    message = " ".join(str(exc).split())
+    for tmp, path in zip(tmps, paths):
+        message = message.replace(str(tmp), str(path)).replace(tmp.name, path.name)
+    return OSError(message if str(paths[0]) in message or paths[0].name in message else f"{paths[0]}: {message}")
 
 
 @contextlib.contextmanager
@@ -247,6 +257,23 @@ def replacing_dir(directory, members=(), manifest: bool = True) -> Iterator[Path
             _remove(tmp)
             raise
         _remove(old)
+
+
+@contextlib.contextmanager
+def staging_folder(beside) -> Iterator[Path]:
+    """A hidden temporary folder beside `beside` (same file system, so its files can be renamed into place),
+    removed when the block ends, however it ends; one a SIGKILL leaves is swept like any temporary."""
+    beside = Path(beside)
+    beside.parent.mkdir(parents=True, exist_ok=True)
+    sweep(beside.parent)
+    tmp = temporary_name(beside, "tmp")
+    with _cleanup_on_sigterm():
+        _remove(tmp)
+        tmp.mkdir()
+        try:
+            yield tmp
+        finally:
+            _remove(tmp)
 
 
 # ---------------------------------------------------------------- what `facemodes info` says of a set
