@@ -672,7 +672,7 @@ def test_sigterm_removes_the_temporary_and_the_next_write_sweeps_what_sigkill_le
 
 
 SET_WRITER = textwrap.dedent("""
-    import os, signal, sys, threading
+    import os, signal, sys, threading, time
     from facemodes.io import atomic
     rename = os.replace
     idle = threading.Event()
@@ -684,6 +684,7 @@ SET_WRITER = textwrap.dedent("""
             os.kill(os.getpid(), signal.SIGTERM)
         else:  # the kernel may give a process signal to any thread: here, for certain, to the other one
             signal.pthread_kill(other.ident, signal.SIGTERM)
+            time.sleep(0.2)  # which takes it when next scheduled: before the second rename, not after the set
     atomic.os.replace = rename_then_cancel
     with atomic.replacing_all(sys.argv[1], sys.argv[2]) as (a, b):
         a.write_text("new")

@@ -22,12 +22,12 @@ import numpy as np
 
 from . import expressions, face, ict_face
 from ..config import default
-from ..io.atomic import replacing
+from ..io.atomic import replacing, replacing_dir
 from ..io.board import Board, write_board_json
 from ..io.images import write_image
 from ..io import rig as rig_file
 from ..io.mesh import vertex_normals
-from ..io.truth import writing_truth
+from ..io.truth import TRUTH_FORMAT, writing_truth
 
 # A sensor integrates the light over each pixel's area. Sampled at the pixel's centre alone, the speckle aliases
 # where the skin is foreshortened (the face's sides in the other camera), which biased the matches there and set
@@ -649,11 +649,7 @@ def write_dataset(out, seed=default("phantom.seed"), actors=2, takes=default("ph
     # Every board's poses before anything is written: a size too small for them is refused with no file made.
     for i, (_, board) in enumerate(boards):
         board_poses(rig, board, n_boards, seed + i)
-    session = _Session(out, rig, {"left": rig.left, "right": rig.right},
-                       {"left": rig.left.rays(image_size), "right": rig.right.rays(image_size)},
-                       np.random.default_rng([seed, 5]), noise, frames, _view_writer(out, camera, seed), seed,
-                       tuple(expression_names), takes, variation, head_motion_deg, head_motion_mm)
-    out.mkdir(parents=True, exist_ok=True)
+    _check_replaceable(out)
     names = [f"actor{a}" for a in range(1, actors + 1)] if isinstance(actors, int) else list(actors)
     bar = progress(total=len(boards) * n_boards + len(names) * (1 + len(expression_names) * takes),
                    desc="phantom", unit="pair")  # one step per image pair rendered
@@ -662,7 +658,13 @@ def write_dataset(out, seed=default("phantom.seed"), actors=2, takes=default("ph
              "pixel_samples": pixel_samples if face_model == "ict" else 1, "frames": frames,
              # the camera effects the images carry (docs/phantom.md)
              **{f"camera_{key}": -1 if value is None else value for key, value in camera.as_dict().items()}}
-    with writing_truth(out / "truth.h5", attrs) as truth:
+    # The session is one set: written in a temporary folder that then takes out's place, so a killed run leaves
+    # the folder as it was and two runs never mix.
+    with replacing_dir(out, members=None) as tmp, writing_truth(tmp / "truth.h5", attrs) as truth:
+        session = _Session(tmp, rig, {"left": rig.left, "right": rig.right},
+                           {"left": rig.left.rays(image_size), "right": rig.right.rays(image_size)},
+                           np.random.default_rng([seed, 5]), noise, frames, _view_writer(tmp, camera, seed), seed,
+                           tuple(expression_names), takes, variation, head_motion_deg, head_motion_mm)
         if face_model == "ict":
             truth.kit_names(ict_face.kit().identity_names, ict_face.kit().expression_names)
         truth.rig({side: (cam.K, cam.dist) for side, cam in session.cams.items()}, rig.right.R, rig.right.T,
@@ -681,6 +683,31 @@ def write_dataset(out, seed=default("phantom.seed"), actors=2, takes=default("ph
             say(f"{actor}: neutral and {len(expression_names) * takes} takes"
                 + (" (real face)" if face_model == "ict" else ""))
         bar.close()
+
+
+def _holds_truth(path: Path) -> bool:
+    import h5py
+
+    try:
+        with h5py.File(path, "r") as f:
+            return f.attrs.get("format") == TRUTH_FORMAT
+    except OSError:
+        return False
+
+
+def _check_replaceable(out: Path) -> None:
+    """A session folder is replaced whole: refused when it holds files that are not an earlier session's (a real
+    dataset's calibration, say), since those would be lost."""
+    if not out.exists():
+        return
+    if not out.is_dir():
+        raise FileExistsError(f"{out}: exists and is not a folder")
+    if _holds_truth(out / "truth.h5"):
+        return
+    files = sorted(p.relative_to(out).as_posix() for p in out.rglob("*") if not p.is_dir())
+    if files:
+        raise FileExistsError(f"{out}: holds files that are no phantom session's ({', '.join(files[:3])}"
+                              f"{', ...' if len(files) > 3 else ''}); not replacing it (choose an empty or new folder)")
 
 
 def _check_options(face_model, expression_names, expression_shapes, noise, frames) -> None:

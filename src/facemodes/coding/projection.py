@@ -157,8 +157,9 @@ def statistics_files(modes_path, displacements_paths, config: dict, statistics, 
 def recognition_file(coordinates_path, table=None):
     """`facemodes recognize` and the workflow's recognition rule: leave-one-take-out recognition of the
     expressions in a coordinates file (leave_one_take_out), and with `table` its confusion matrix as CSV (true
-    expression per row, predicted per column). Refused when the takes hold one expression only: there is nothing
-    to tell apart. Returns (accuracy, confusion, expression order, take count)."""
+    expression per row, predicted per column). Refused when the takes hold one expression only (there is nothing
+    to tell apart) or an expression has one take (it cannot be left out). Returns (accuracy, confusion,
+    expression order, take count)."""
     from ..io.coordinates import read_coordinates
     from ..io.csv import write_table
 
@@ -167,6 +168,12 @@ def recognition_file(coordinates_path, table=None):
     if len(set(names)) < 2:
         raise ValueError(f"{coordinates_path}: recognition tells expressions apart, and its takes are all of "
                          f"{names[0]!r}")
+    # A take left out of an expression that has no other is wrong whatever its coordinates: a score that says
+    # nothing of them.
+    alone = [n for n in dict.fromkeys(names) if names.count(n) < 2]
+    if alone:
+        raise ValueError(f"{coordinates_path}: leave-one-take-out recognition needs two takes or more of every "
+                         f"expression; one only of {', '.join(alone)}")
     accuracy, confusion, order = leave_one_take_out(p.coordinates, names)
     if table:
         write_table(table, ["true", *order], [[t, *row] for t, row in zip(order, confusion.tolist())],

@@ -7,6 +7,7 @@ shell alone hold only a small part of a face's motion (docs/coding-files.md)."""
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -154,10 +155,13 @@ def animation_files(modes_path, source_path, out, only=None, frames: int = 12, s
     """`facemodes animate`: neutral-to-expression animations (write_animation) in the folder `out` of every take of a
     coordinates file, every expression mean of a statistics file, or every mean expression field of a semantic
     basis file (`only`: those named), the coordinates synthesised on the modes file's first `n_modes` modes (all
-    of the file's by default), displacements times `scale`. Yields (name, files, what it was made from, largest
-    displacement mm) as each is written."""
+    of the file's by default), displacements times `scale`. The files of one call appear together, when all are
+    written (a cancel leaves none); none may be an input. Returns (name, files, what it was made from, largest
+    displacement mm) per animation."""
     from ..coding import projection as coding
     from ..io import registry
+    from ..io.atomic import replacing_all, staging_folder
+    from ..io.outputs import check_outputs
     from ..io.coordinates import read_coordinates
     from ..io.modes import read_modes
     from ..io.semantic import read_semantic
@@ -191,11 +195,27 @@ def animation_files(modes_path, source_path, out, only=None, frames: int = 12, s
     if fmt != "facemodes-semantic" and rows.shape[1] > basis.n_modes:
         raise ValueError(f"{source_path}: {rows.shape[1]} coordinates, {modes_path} has {basis.n_modes} modes")
     k = None if fmt == "facemodes-semantic" else min(n_modes or rows.shape[1], rows.shape[1])
-    for name in chosen:
-        i = names.index(name)
-        d = scale * (fields[i] if k is None else coding.synthesize(basis.shapes[:k], rows[i][:k]))
-        files = write_animation(out, basis.vertices, basis.faces, d, frames=frames, name=name.replace("/", "_"))
-        yield name, files, "the mean field" if k is None else f"{k} coordinates", float(np.linalg.norm(d, axis=1).max())
+    out = Path(out)
+    finals = {name: {kind: out / f"{name.replace('/', '_')}.{kind}" for kind in ("xdmf", "h5", "gif")}
+              for name in chosen}
+    check_outputs({"modes": [Path(modes_path)], "coordinates": [Path(source_path)]},
+                  {f"{name} {kind}": (path, False) for name, files in finals.items() for kind, path in files.items()})
+    done = []
+    # Made in a staging folder beside them, then renamed into place as one set (the XDMF names its heavy data by
+    # its file name, which the move keeps).
+    with staging_folder(out / "animations") as staging:
+        for name in chosen:
+            i = names.index(name)
+            d = scale * (fields[i] if k is None else coding.synthesize(basis.shapes[:k], rows[i][:k]))
+            files = write_animation(staging, basis.vertices, basis.faces, d, frames=frames,
+                                    name=name.replace("/", "_"))
+            done.append((name, {kind: finals[name][kind] for kind in files},
+                         "the mean field" if k is None else f"{k} coordinates", float(np.linalg.norm(d, axis=1).max())))
+        paths = [path for files in finals.values() for path in files.values()]
+        with replacing_all(*paths) as tmps:
+            for path, tmp in zip(paths, tmps):
+                os.replace(staging / path.name, tmp)
+    return done
 
 
 def vertex_grey(uv, texture_image, blur_px: float = 4.0) -> np.ndarray:
