@@ -5,7 +5,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import h5py
@@ -13,7 +13,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from .atomic import replacing
-from .format import Description, Format, hdf5_attributes, value_range
+from .format import Datasets, Description, Format, hdf5_attributes, value_range
 from .header import write_header
 
 @dataclass
@@ -37,17 +37,43 @@ class ModalBasis:
 
 
 FORMAT = "facemodes-modes"
-FORMAT_VERSION = 1
+# 2: the basis_sha256 attribute. Version 1 files (without it) are still read, with the checks that need no checksum.
+FORMAT_VERSION = 2
+READ_VERSIONS = (1, 2)
 
 
 class ModesFileError(ValueError):
-    """A modes file that is missing, of another format or version, or lacks a dataset."""
+    """A modes file that is missing, of another format or version, lacks a dataset, or was changed after it was
+    written."""
 
 
 def mesh_sha256(vertices: np.ndarray, faces: np.ndarray) -> str:
     h = hashlib.sha256()
     h.update(np.ascontiguousarray(vertices, "<f8").tobytes())
     h.update(np.ascontiguousarray(faces, "<i8").tobytes())
+    return h.hexdigest()
+
+
+def basis_sha256(basis: ModalBasis) -> str:
+    """Checksum of what the basis means on its mesh (mesh_sha256 covers the mesh): its kind (the `basis`
+    attribute), frequencies, shapes, rotations, border, thickness, stiffness factor and mass matrix, each with its
+    name and shape, as written (float64, int64; the mass in sorted CSR)."""
+    M = sp.csr_matrix(basis.mass_translational)
+    M = M if M.has_sorted_indices else M.sorted_indices()
+    h = hashlib.sha256(f"basis {basis.provenance.get('basis', '')}\0".encode())
+    for name, values, dtype in (
+            ("frequency_hz", basis.frequency_hz, "<f8"), ("shapes", basis.shapes, "<f8"),
+            ("rotations", basis.rotations, "<f8"), ("border", basis.border, "<i8"),
+            ("thickness", basis.thickness, "<f8"), ("stiffness_factor", basis.stiffness_factor, "<f8"),
+            ("mass/data", M.data, "<f8"), ("mass/indices", M.indices, "<i8"), ("mass/indptr", M.indptr, "<i8"),
+            ("mass/shape", M.shape, "<i8")):
+        h.update(f"{name}\0".encode())
+        if values is None:  # absent, not empty: a file without rotations is not one with none
+            h.update(b"absent\0")
+            continue
+        values = np.ascontiguousarray(values, dtype)
+        h.update(np.asarray(values.shape, "<i8").tobytes())
+        h.update(values)  # its bytes, without a copy
     return h.hexdigest()
 
 
@@ -59,6 +85,7 @@ def write_modes(path: str | os.PathLike, basis: ModalBasis, extra_provenance: di
         prov = dict(basis.provenance)
         prov.update(extra_provenance or {})
         prov["mesh_sha256"] = mesh_sha256(basis.vertices, basis.faces)
+        prov["basis_sha256"] = basis_sha256(replace(basis, provenance=prov))
         generic = basis.provenance.get("basis") == "laplace-beltrami"  # no shell: no material, no thickness
         if not generic:
             values = sorted(set(np.round(basis.thickness, 9).tolist()))
@@ -95,6 +122,10 @@ def write_modes(path: str | os.PathLike, basis: ModalBasis, extra_provenance: di
 
 
 def read_modes(path: str | os.PathLike) -> ModalBasis:
+    """The modes file at `path`, refused (ModesFileError, one line) unless whole: its storage and every dataset's
+    shape checked before it is read, its numbers finite, its indices in range, and its checksums those of its
+    mesh (mesh_sha256) and of its modes (basis_sha256; a version 1 file has none: its shapes' mass norms
+    instead)."""
     path = Path(path)
     if not path.is_file():
         raise ModesFileError(f"{path}: no such modes file")
@@ -106,25 +137,10 @@ def read_modes(path: str | os.PathLike) -> ModalBasis:
         if f.attrs.get("format") != FORMAT:
             raise ModesFileError(f"{path}: not a facemodes modes file (format attribute {f.attrs.get('format')!r})")
         version = int(f.attrs.get("format_version", -1))
-        if version != FORMAT_VERSION:
-            raise ModesFileError(f"{path}: modes file version {version}, this facemodes reads version {FORMAT_VERSION}")
-        try:
-            g = f["mass/translational"]
-            M = sp.csr_matrix((g["data"][()], g["indices"][()], g["indptr"][()]), shape=tuple(g["shape"][()]))
-            basis = ModalBasis(
-                vertices=f["mesh/vertices"][()],
-                faces=f["mesh/faces"][()],
-                border=f["mesh/border"][()],
-                thickness=f["mesh/thickness"][()],
-                frequency_hz=f["modes/frequency_hz"][()],
-                shapes=f["modes/shapes"][()],
-                rotations=f["modes/rotations"][()] if "modes/rotations" in f else None,
-                mass_translational=M,
-                provenance={k: (v.item() if hasattr(v, "item") else v) for k, v in f.attrs.items()},
-                stiffness_factor=f["mesh/stiffness_factor"][()] if "mesh/stiffness_factor" in f else None,
-            )
-        except KeyError as exc:
-            raise ModesFileError(f"{path}: missing dataset ({exc})") from exc
+        if version not in READ_VERSIONS:
+            raise ModesFileError(f"{path}: modes file version {version}, this facemodes reads versions "
+                                 f"{', '.join(map(str, READ_VERSIONS))}")
+        basis = _read_basis(Datasets(f, path, ModesFileError))
     # The checksum ties coordinates to the mesh they were projected on: it must be there, and be this mesh's.
     recorded = basis.provenance.get("mesh_sha256")
     if recorded is None:
@@ -133,7 +149,82 @@ def read_modes(path: str | os.PathLike) -> ModalBasis:
     if recorded != mesh_sha256(basis.vertices, basis.faces):
         raise ModesFileError(f"{path}: its mesh_sha256 attribute is not the checksum of its /mesh (the mesh was "
                              f"changed after the modes were computed)")
+    if version == 1:
+        _check_mass_norms(path, basis)
+        return basis
+    recorded = basis.provenance.get("basis_sha256")
+    if recorded is None:
+        raise ModesFileError(f"{path}: no basis_sha256 attribute (written by another program? facemodes modes "
+                             f"writes it)")
+    if recorded != basis_sha256(basis):
+        raise ModesFileError(f"{path}: its basis_sha256 attribute is not the checksum of its modes, thickness and "
+                             f"mass (/modes, /mesh/border, /mesh/thickness, /mesh/stiffness_factor, /mass or the basis "
+                             f"attribute were changed after the modes were computed); run facemodes modes again")
     return basis
+
+
+def _read_basis(d: Datasets) -> ModalBasis:
+    """The datasets' shapes checked against each other before any is read (n nodes, m triangles, k modes), then
+    read: the numbers finite, the indices in range, the mass matrix a 3n x 3n CSR."""
+    d.expect("mesh/vertices", ("n", 3))
+    d.expect("mesh/faces", ("m", 3), "integer")
+    d.expect("mesh/border", ("b",), "integer")
+    d.expect("mesh/thickness", ("m",))
+    stiffness = d.expect("mesh/stiffness_factor", ("m",), optional=True)
+    d.expect("modes/frequency_hz", ("k",))
+    d.expect("modes/shapes", ("k", "n", 3))
+    rotations = d.expect("modes/rotations", ("k", "n", 3), optional=True)
+    dofs = 3 * d.size("n")
+    d.known("3n", dofs, "3 x the rows of /mesh/vertices")
+    d.expect("mass/translational/shape", (2,), "integer")
+    d.expect("mass/translational/indptr", (dofs + 1,), "integer")
+    d.expect("mass/translational/data", ("nnz",))
+    d.expect("mass/translational/indices", ("nnz",), "integer")
+    faces, border = d.read("mesh/faces"), d.read("mesh/border")
+    d.indices("mesh/faces", faces, "n")
+    d.indices("mesh/border", border, "n")
+    shape = tuple(int(x) for x in d.read("mass/translational/shape"))
+    if shape != (dofs, dofs):
+        raise ModesFileError(f"{d.path}: dataset /mass/translational/shape is {shape}, expected ({dofs}, {dofs}) "
+                             f"(3 x the rows of /mesh/vertices)")
+    indptr, indices = d.read("mass/translational/indptr"), d.read("mass/translational/indices")
+    if indptr[0] != 0 or indptr[-1] != len(indices) or (np.diff(indptr) < 0).any():
+        raise ModesFileError(f"{d.path}: dataset /mass/translational/indptr is not a CSR row pointer over its "
+                             f"{len(indices)} entries")
+    d.indices("mass/translational/indices", indices, "3n")
+    return ModalBasis(
+        vertices=d.read("mesh/vertices", finite=True),
+        faces=faces,
+        border=border,
+        thickness=d.read("mesh/thickness", finite=True),
+        frequency_hz=d.read("modes/frequency_hz", finite=True),
+        shapes=d.read("modes/shapes", finite=True),
+        rotations=d.read("modes/rotations", finite=True) if rotations else None,
+        mass_translational=sp.csr_matrix((d.read("mass/translational/data", finite=True), indices, indptr),
+                                         shape=shape),
+        provenance={k: (v.item() if hasattr(v, "item") else v) for k, v in d.f.attrs.items()},
+        stiffness_factor=d.read("mesh/stiffness_factor", finite=True) if stiffness else None,
+    )
+
+
+# A version 1 file has no checksum of its modes; their mass norms in /mass/translational are what can be checked:
+# 1 to round-off with the default model, within a few per cent with ccx's own mass, below 1 when the rotations carry
+# mass too (rotary inertia; files without the attribute had it); shapes scaled by hand are far off.
+_MASS_NORM_RANGE = (0.5, 2.0)
+
+
+def _check_mass_norms(path, basis: ModalBasis) -> None:
+    Q = basis.shapes.reshape(basis.n_modes, -1)
+    norms = np.einsum("ij,ij->i", Q, (basis.mass_translational @ Q.T).T)
+    low, high = _MASS_NORM_RANGE
+    if basis.provenance.get("basis") != "laplace-beltrami" and bool(basis.provenance.get("rotary_inertia", True)):
+        low = 0.0
+    off = np.flatnonzero((norms < low) | (norms > high))
+    if len(off):
+        i = off[0]
+        raise ModesFileError(f"{path}: mode {i + 1}'s mass norm is {norms[i]:.3g}, a mass-normalised mode's is 1 "
+                             f"(its /modes/shapes were changed after they were computed?); this version 1 file has "
+                             f"no checksum of its modes: run facemodes modes again")
 
 
 def write_vtu(path: str | os.PathLike, basis: ModalBasis) -> None:
