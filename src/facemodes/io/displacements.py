@@ -14,7 +14,7 @@ import h5py
 import numpy as np
 
 from .atomic import replacing
-from .format import Description, Format, hdf5_attributes, value_range
+from .format import Datasets, Description, Format, hdf5_attributes, value_range
 from .header import write_header
 
 FORMAT = "facemodes-displacements"
@@ -115,18 +115,7 @@ def read_displacements(path, n_vertices: int | None = None, mesh_sha256: str | N
         except OSError as exc:
             raise DisplacementsFileError(f"{path}: not an HDF5 file ({exc})") from exc
         with f:
-            try:
-                disp = f["displacement"][()]
-                valid = f["valid"][()] if "valid" in f else np.isfinite(disp).all(axis=-1)
-                takes = [t.decode() if isinstance(t, bytes) else str(t) for t in f["takes"][()]]
-            except KeyError as exc:
-                raise DisplacementsFileError(f"{path}: missing dataset {exc}") from exc
-            attrs = {k: (v.item() if hasattr(v, "item") else v) for k, v in f.attrs.items()}
-        if disp.ndim != 3 or disp.shape[2] != 3:
-            raise DisplacementsFileError(f"{path}: /displacement must be takes x n x 3, got {disp.shape}")
-        if valid.shape != disp.shape[:2]:
-            raise DisplacementsFileError(f"{path}: /valid is {valid.shape}, /displacement {disp.shape}")
-        d = Displacements(disp, valid, takes, attrs)
+            d = _read_hdf5(Datasets(f, path, DisplacementsFileError))
     if n_vertices is not None and d.displacement.shape[1] != n_vertices:
         raise DisplacementsFileError(
             f"{path}: {d.displacement.shape[1]} vertices per take, the modes file's mesh has {n_vertices}"
@@ -144,6 +133,21 @@ def read_displacements(path, n_vertices: int | None = None, mesh_sha256: str | N
         raise DisplacementsFileError(f"{path}: {len(empty)} of {len(d.takes)} takes have no measured node (all "
                                      f"invalid or not finite), first {empty[0]!r}: nothing to code")
     return d
+
+
+def _read_hdf5(d: Datasets) -> Displacements:
+    """The shapes checked against each other before any dataset is read; /valid required: without it a node
+    not measured (stored as 0 once read) would count as measured."""
+    if "valid" not in d.f:
+        raise DisplacementsFileError(f"{d.path}: no dataset /valid (which nodes were measured), which a "
+                                     f"displacements file must have")
+    d.expect("displacement", ("takes", "n", 3))
+    d.expect("valid", ("takes", "n"), "bool")
+    d.expect("takes", ("takes",), "text")
+    # Not finite where not valid is allowed (not a measurement); where valid it counts as not valid (the
+    # format's rule for other systems' files), below.
+    return Displacements(d.read("displacement"), d.read("valid"), d.text("takes"),
+                         {k: (v.item() if hasattr(v, "item") else v) for k, v in d.f.attrs.items()})
 
 
 def _read_vtu(path: Path) -> Displacements:

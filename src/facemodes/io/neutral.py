@@ -9,7 +9,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from .format import Description, Format, hdf5_attributes
+from .format import Datasets, Description, Format, hdf5_attributes
 from .header import is_format, write_header
 
 
@@ -117,15 +117,8 @@ def read_neutral(directory) -> tuple[Reconstruction, np.ndarray]:
         with h5py.File(path, "r") as f:
             if not is_format(f.attrs, NEUTRAL_FORMAT, NEUTRAL_VERSION):
                 raise MeasurementError(f"{path}: not a facemodes neutral file of version {NEUTRAL_VERSION}")
-            data = {name: f[name][()] for name in ("pixels", "matched", "points", "zncc", "valid", "pixels_left")}
-            grid_shape = tuple(int(v) for v in f.attrs["grid_shape"])
-            if "uncertainty" in f:  # files written before it have none
-                data["uncertainty"] = f["uncertainty"][()]
-            if "subset_centres" in f:  # likewise; without it every subset is centred on its point
-                data["centres"] = f["subset_centres"][()]
-            if "subset_truncated" in f:  # likewise; without it no subset is truncated
-                data["truncated"] = f["subset_truncated"][()]
-    except (OSError, KeyError) as exc:
+            data, grid_shape = _read_grid(Datasets(f, path, MeasurementError))
+    except OSError as exc:
         raise MeasurementError(f"{path}: not a readable neutral file ({exc})") from exc
     left = cv2.imread(str(directory / "left.png"), cv2.IMREAD_GRAYSCALE)
     if left is None:
@@ -135,6 +128,45 @@ def read_neutral(directory) -> tuple[Reconstruction, np.ndarray]:
     except SetError as exc:
         raise MeasurementError(str(exc)) from exc
     return Reconstruction(grid_shape=grid_shape, **data), left
+
+
+# The grid's datasets: their columns and kinds; the optional ones, absent in files written before them (or when
+# every subset is centred, none truncated), with the Reconstruction field each fills.
+_GRID = {"pixels": (2, "number"), "matched": (2, "number"), "points": (3, "number"), "zncc": (None, "number"),
+         "valid": (None, "bool"), "pixels_left": (2, "number")}
+_OPTIONAL = {"uncertainty": ("uncertainty", None, "number"), "subset_centres": ("centres", 2, "number"),
+             "subset_truncated": ("truncated", None, "bool")}
+
+
+def _read_grid(d: Datasets) -> tuple[dict, tuple]:
+    """The grid's datasets, one row per grid point (the grid_shape attribute's rows x columns), their shapes
+    checked before any is read; the grid positions finite everywhere, the measurements where valid (NaN
+    elsewhere: not measured)."""
+    shape = d.f.attrs.get("grid_shape")
+    if shape is None or np.shape(shape) != (2,) or min(int(v) for v in shape) < 1:
+        raise MeasurementError(f"{d.path}: no grid_shape attribute of two positive counts (rows, columns)")
+    grid_shape = tuple(int(v) for v in shape)
+    d.known("g", grid_shape[0] * grid_shape[1], "its grid_shape attribute (rows x columns)")
+    present = [name for name in _OPTIONAL if name in d.f]
+    for name, (columns, kind) in _GRID.items():
+        d.expect(name, ("g",) if columns is None else ("g", columns), kind)
+    for name in present:
+        _, columns, kind = _OPTIONAL[name]
+        d.expect(name, ("g",) if columns is None else ("g", columns), kind)
+    data = {name: d.read(name) for name in _GRID}
+    data["valid"] = data["valid"].astype(bool)
+    d.finite("pixels", data["pixels"])
+    for name in ("matched", "points", "zncc", "pixels_left"):
+        d.finite(name, data[name], where=data["valid"])
+    for name in present:
+        data[_OPTIONAL[name][0]] = d.read(name)
+    if "uncertainty" in data:  # inf: no match
+        d.finite("uncertainty", data["uncertainty"], allow_inf=True)
+    if "centres" in data:
+        d.finite("subset_centres", data["centres"])
+    if "truncated" in data:
+        data["truncated"] = data["truncated"].astype(bool)
+    return data, grid_shape
 
 
 # ---------------------------------------------------------------- what `facemodes info` says of them

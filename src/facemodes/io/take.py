@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .format import Description, Format, hdf5_attributes, value_range
+from .format import Datasets, Description, Format, hdf5_attributes, value_range
 from .header import is_format, write_header
 from .neutral import MeasurementError, Reconstruction
 
@@ -46,15 +46,26 @@ def write_track(path, result: Track, neutral: Reconstruction, attrs: dict | None
 
 
 def read_track(path) -> Track:
+    """The take file write_track writes, refused (MeasurementError, one line) unless whole: its storage and its
+    datasets' shapes checked before they are read, /valid present, and the valid rows finite (the others are not
+    measurements: NaN or 0)."""
     import h5py
-
 
     try:
         with h5py.File(path, "r") as f:
             if not is_format(f.attrs, TAKE_FORMAT, TAKE_VERSION):
                 raise MeasurementError(f"{path}: not a facemodes take file of version {TAKE_VERSION}")
-            return Track(f["vertices"][()], f["displacement"][()], f["quality"][()], f["valid"][()].astype(bool))
-    except (OSError, KeyError) as exc:
+            d = Datasets(f, path, MeasurementError)
+            d.expect("vertices", ("n", 3))
+            d.expect("displacement", ("n", 3))
+            d.expect("quality", ("n",))
+            d.expect("valid", ("n",), "bool")  # without it an untracked row (displacement 0) would read as tracked
+            valid = d.read("valid").astype(bool)
+            track = Track(d.read("vertices"), d.read("displacement"), d.read("quality"), valid)
+            for name in ("vertices", "displacement", "quality"):
+                d.finite(name, getattr(track, name), where=valid)
+            return track
+    except OSError as exc:
         raise MeasurementError(f"{path}: not a readable take file ({exc})") from exc
 
 
