@@ -12,7 +12,7 @@ import h5py
 import numpy as np
 
 from .atomic import replacing_all
-from .format import Description, Format, hdf5_attributes
+from .format import Description, Format, check_contained, hdf5_attributes
 from .header import write_header
 
 ANIMATION_FORMAT = "facemodes-animation"
@@ -53,7 +53,9 @@ def write_animation_xdmf(xdmf, vertices, faces, displacement, frames: int) -> Pa
 
 
 def read_animation(path) -> Animation:
-    """The animation of an XDMF file (or of its heavy data, which names it) that write_animation_xdmf wrote."""
+    """The animation of an XDMF file (or of its heavy data, which names it) that write_animation_xdmf wrote, refused
+    (one line) unless its data is in HDF5 files beside it, each whole (check_contained), and of one mesh: every
+    step's displacement a row per point, finite."""
     import meshio
 
     path = Path(path)
@@ -63,6 +65,11 @@ def read_animation(path) -> Animation:
         if name is None:
             raise ValueError(f"{path}: no xdmf_file attribute (not an animation's heavy data)")
         path = path.with_name(str(name))
+    for heavy in _heavy_data(path):
+        if not heavy.is_file():
+            raise ValueError(f"{path}: its heavy data {heavy.name} is missing")
+        with h5py.File(heavy, "r") as f:
+            check_contained(f, heavy)
     try:
         with meshio.xdmf.TimeSeriesReader(str(path)) as reader:
             points, cells = reader.read_points_cells()
@@ -72,8 +79,44 @@ def read_animation(path) -> Animation:
     faces = np.concatenate([c.data for c in cells if c.type == "triangle"]) if cells else np.zeros((0, 3), int)
     if any("displacement" not in data for _, data, _ in steps):
         raise ValueError(f"{path}: a step without point data 'displacement'")
-    return Animation(np.asarray(points, float), faces, np.array([t for t, _, _ in steps], float),
-                     np.array([data["displacement"] for _, data, _ in steps], float).reshape(len(steps), -1, 3))
+    points = np.asarray(points, float)
+    n = len(points)
+    for k, (_, data, _) in enumerate(steps):
+        if np.shape(data["displacement"]) != (n, 3):
+            raise ValueError(f"{path}: step {k}'s displacement is {np.shape(data['displacement'])}, the mesh has "
+                             f"{n} points")
+    a = Animation(points, faces, np.array([t for t, _, _ in steps], float),
+                  np.array([data["displacement"] for _, data, _ in steps], float).reshape(len(steps), n, 3))
+    for what, values in (("points", a.vertices), ("times", a.times), ("displacement", a.displacement)):
+        if not np.isfinite(values).all():
+            raise ValueError(f"{path}: its {what} hold NaN or infinite values")
+    if a.faces.size and (a.faces.min() < 0 or a.faces.max() >= n):
+        raise ValueError(f"{path}: a triangle names a point outside its {n} points")
+    return a
+
+
+def _heavy_data(xdmf: Path) -> list[Path]:
+    """The HDF5 files an XDMF file's data items name, each in its folder: meshio would read a raw binary data item
+    (a path the file gives) or heavy data anywhere, so those are refused."""
+    import xml.etree.ElementTree as ET
+
+    try:
+        root = ET.parse(xdmf).getroot()
+    except (OSError, ET.ParseError) as exc:
+        raise ValueError(f"{xdmf}: not a readable XDMF file ({exc})") from None
+    names = set()
+    for item in root.iter("DataItem"):
+        kind = item.get("Format", "XML")
+        if kind == "XML":
+            continue
+        if kind != "HDF":
+            raise ValueError(f"{xdmf}: a data item in format {kind!r} (data in a file it names) — refused: "
+                             f"facemodes reads XDMF data as XML or in HDF5 files beside it")
+        name = (item.text or "").strip().split(":")[0]
+        if name in ("", ".", "..") or Path(name).name != name:
+            raise ValueError(f"{xdmf}: heavy data {name!r} not in its folder — refused")
+        names.add(name)
+    return [xdmf.resolve().parent / name for name in sorted(names)]
 
 
 # ---------------------------------------------------------------- what `facemodes info` says of them

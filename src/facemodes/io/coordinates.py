@@ -11,7 +11,7 @@ import numpy as np
 
 from .atomic import replacing
 from .csv import read_table, write_table
-from .format import Description, Format, hdf5_attributes, value_range
+from .format import Datasets, Description, Format, hdf5_attributes, value_range
 from .header import is_format, write_header
 
 
@@ -47,13 +47,27 @@ def write_coordinates(path, projection: Projection, takes: list[str], frequency_
 
 
 def read_coordinates(path) -> tuple[Projection, list[str]]:
+    """The coordinates file write_coordinates writes, refused (one line) unless whole: its storage and its
+    datasets' shapes checked before they are read, its numbers finite (a condition may be infinite: modes the
+    valid nodes do not see)."""
     path = Path(path)
     with h5py.File(path, "r") as f:
         if not is_format(f.attrs, COORDINATES_FORMAT):
             raise ValueError(f"{path}: not a facemodes coordinates file")
-        p = Projection(f["coordinates"][()], f["residual"][()], f["valid_fraction"][()], f["condition"][()],
-                       str(f.attrs["method"]))
-        takes = [t.decode() if isinstance(t, bytes) else str(t) for t in f["takes"][()]]
+        if "method" not in f.attrs:
+            raise ValueError(f"{path}: no method attribute (the projection that made the coordinates)")
+        d = Datasets(f, path)
+        d.expect("coordinates", ("takes", "k"))
+        for name in ("residual", "valid_fraction", "condition"):
+            d.expect(name, ("takes",))
+        d.expect("takes", ("takes",), "text")
+        d.expect("frequency_hz", ("k",), optional=True)
+        p = Projection(d.read("coordinates", finite=True), d.read("residual", finite=True),
+                       d.read("valid_fraction", finite=True), d.read("condition"), str(f.attrs["method"]))
+        d.finite("condition", p.condition, allow_inf=True)
+        if "frequency_hz" in f:
+            d.read("frequency_hz", finite=True)
+        takes = d.text("takes")
     return p, takes
 
 

@@ -9,7 +9,7 @@ import h5py
 import numpy as np
 
 from .atomic import replacing
-from .format import Description, Format, hdf5_attributes
+from .format import Datasets, Description, Format, hdf5_attributes
 from .header import is_format, write_header
 
 
@@ -30,7 +30,9 @@ def write_semantic(path, expressions: list[str], principal: np.ndarray, shapes: 
 
 
 def read_semantic(path) -> tuple[list[str], np.ndarray, np.ndarray]:
-    """The semantic basis file that write_semantic writes: (expressions, principal (E, n, 3) mm, shapes (k', n, 3))."""
+    """The semantic basis file that write_semantic writes: (expressions, principal (E, n, 3) mm, shapes (k', n, 3)),
+    refused (one line) unless whole: its storage and its datasets' shapes checked before they are read, its numbers
+    finite."""
     path = Path(path)
     with h5py.File(path, "r") as f:
         if not is_format(f.attrs, SEMANTIC_FORMAT):
@@ -39,11 +41,11 @@ def read_semantic(path) -> tuple[list[str], np.ndarray, np.ndarray]:
         if version != SEMANTIC_VERSION:
             raise ValueError(f"{path}: semantic basis file version {version}, this facemodes reads version "
                              f"{SEMANTIC_VERSION}")
-        try:
-            names = [n.decode() if isinstance(n, bytes) else str(n) for n in f["expressions"][()]]
-            return names, f["principal"][()], f["shapes"][()]
-        except KeyError as exc:
-            raise ValueError(f"{path}: missing dataset ({exc})") from None
+        d = Datasets(f, path)
+        d.expect("expressions", ("E",), "text")
+        d.expect("principal", ("E", "n", 3))
+        d.expect("shapes", ("k", "n", 3))
+        return d.text("expressions"), d.read("principal", finite=True), d.read("shapes", finite=True)
 
 
 # ---------------------------------------------------------------- what `facemodes info` says of them

@@ -10,7 +10,7 @@ import numpy as np
 
 from .atomic import replacing
 from .csv import read_table, write_table
-from .format import Description, Format, hdf5_attributes
+from .format import Datasets, Description, Format, hdf5_attributes
 from .header import is_format, write_header
 
 
@@ -47,12 +47,22 @@ def write_statistics(h5_path, csv_path, stats: ExpressionStatistics, frequency_h
 
 
 def read_statistics(path) -> ExpressionStatistics:
-    """The statistics file that write_statistics writes."""
+    """The statistics file that write_statistics writes, refused (one line) unless whole: its storage and its
+    datasets' shapes checked before they are read, its numbers finite (a reliability may be infinite: a mean of
+    zero)."""
     with h5py.File(path, "r") as f:
         if not is_format(f.attrs, STATISTICS_FORMAT):
             raise ValueError(f"{path}: not a facemodes statistics file")
-        names = [n.decode() if isinstance(n, bytes) else str(n) for n in f["expressions"][()]]
-        return ExpressionStatistics(names, f["n_takes"][()], f["mean"][()], f["std"][()], f["reliability"][()])
+        d = Datasets(f, path)
+        d.expect("expressions", ("E",), "text")
+        d.expect("n_takes", ("E",), "integer")
+        d.expect("mean", ("E", "k"))
+        d.expect("std", ("E", "k"))
+        d.expect("reliability", ("E",))
+        stats = ExpressionStatistics(d.text("expressions"), d.read("n_takes"), d.read("mean", finite=True),
+                                     d.read("std", finite=True), d.read("reliability"))
+        d.finite("reliability", stats.reliability, allow_inf=True)
+        return stats
 
 
 # ---------------------------------------------------------------- what `facemodes info` says of them

@@ -11,7 +11,7 @@ import h5py
 import numpy as np
 
 from .atomic import replacing
-from .format import Description, Format, hdf5_attributes, plain
+from .format import Datasets, Description, Format, hdf5_attributes, plain
 from .rig import Camera, Rig
 from .header import is_format, write_header
 
@@ -92,33 +92,44 @@ def writing_truth(path, attrs: dict) -> Iterator[TruthFile]:
         yield TruthFile(f)
 
 
-def _open(path) -> h5py.File:
-    f = h5py.File(path, "r")
-    if not is_format(f.attrs, TRUTH_FORMAT, TRUTH_VERSION):
-        f.close()
-        raise ValueError(f"{path}: not a facemodes phantom truth file of version {TRUTH_VERSION}")
-    return f
+@contextlib.contextmanager
+def _open(path) -> Iterator[Datasets]:
+    """The truth file's datasets, its storage checked on opening (Datasets)."""
+    with h5py.File(path, "r") as f:
+        if not is_format(f.attrs, TRUTH_FORMAT, TRUTH_VERSION):
+            raise ValueError(f"{path}: not a facemodes phantom truth file of version {TRUTH_VERSION}")
+        yield Datasets(f, path)
+
+
+def _read(d: Datasets, shapes: dict, optional=()) -> dict:
+    """The datasets `shapes` names ({name: dims}), their shapes checked before any is read, the numbers finite;
+    those in `optional` when present."""
+    present = [name for name, dims in shapes.items() if d.expect(name, dims, optional=name in optional)]
+    return {name: d.read(name, finite=True) for name in present}
 
 
 def truth_rig(path) -> Rig:
     """The phantom's true rig, to measure with it directly."""
-    with _open(path) as f:
-        return Rig(tuple(int(v) for v in f["rig/image_size"][()]), Camera(f["rig/left/K"][()], f["rig/left/dist"][()]),
-                   Camera(f["rig/right/K"][()], f["rig/right/dist"][()]), f["rig/R"][()], f["rig/T"][()],
-                   "phantom truth")
+    with _open(path) as d:
+        r = _read(d, {"rig/image_size": (2,), "rig/left/K": (3, 3), "rig/left/dist": ("left distortion",),
+                      "rig/right/K": (3, 3), "rig/right/dist": ("right distortion",), "rig/R": (3, 3),
+                      "rig/T": (3,)})
+    return Rig(tuple(int(v) for v in r["rig/image_size"]), Camera(r["rig/left/K"], r["rig/left/dist"]),
+               Camera(r["rig/right/K"], r["rig/right/dist"]), r["rig/R"], r["rig/T"], "phantom truth")
 
 
 def read_face_pose(path) -> tuple[np.ndarray, np.ndarray]:
     """(face_R, face_t): the face's own frame to the left camera's, X_left = face_R X_face + face_t."""
-    with _open(path) as f:
-        return f["rig/face_R"][()], f["rig/face_t"][()]
+    with _open(path) as d:
+        r = _read(d, {"rig/face_R": (3, 3), "rig/face_t": (3,)})
+    return r["rig/face_R"], r["rig/face_t"]
 
 
 def read_session(path) -> dict:
     """The root attributes: seed, face ("ict" or "procedural"; files before it: procedural), expressions,
     variation, head_motion_deg, head_motion_mm, noise, frames, camera_*."""
-    with _open(path) as f:
-        session = {k: plain(v) for k, v in f.attrs.items()}
+    with _open(path) as d:
+        session = {k: plain(v) for k, v in d.f.attrs.items()}
     session.setdefault("face", "procedural")
     return session
 
@@ -126,23 +137,29 @@ def read_session(path) -> dict:
 def read_actor(path, actor: str) -> dict:
     """An actor's truth: number, vertices (left frame), faces, vertices_face_frame, and on the real face uv and
     identity_weights."""
-    with _open(path) as f:
-        g = f[f"actors/{actor}"]
-        out = {"number": int(g.attrs["number"]), **{k: g[f"neutral/{k}"][()] for k in
-                                                     ("vertices", "faces", "vertices_face_frame")}}
-        if "neutral/uv" in g:
-            out["uv"] = g["neutral/uv"][()]
-        if "identity_weights" in g:
-            out["identity_weights"] = g["identity_weights"][()]
-        return out
+    g = f"actors/{actor}"
+    with _open(path) as d:
+        group = d.f.get(g)
+        if not isinstance(group, h5py.Group) or "number" not in group.attrs:
+            raise ValueError(f"{path}: no actor {actor!r} (a group /{g} with its number attribute)")
+        d.expect(f"{g}/neutral/faces", ("m", 3), "integer")
+        r = _read(d, {f"{g}/neutral/vertices": ("n", 3), f"{g}/neutral/faces": ("m", 3),
+                      f"{g}/neutral/vertices_face_frame": ("n", 3), f"{g}/neutral/uv": ("n", 2),
+                      f"{g}/identity_weights": ("w",)}, optional=(f"{g}/neutral/uv", f"{g}/identity_weights"))
+        d.indices(f"{g}/neutral/faces", r[f"{g}/neutral/faces"], "n")
+        number = int(group.attrs["number"])
+    return {"number": number, **{name.rsplit("/", 1)[1]: values for name, values in r.items()}}
 
 
 def read_take(path, actor: str, expression: str, take: str) -> dict:
     """A take's truth: displacement (per true neutral vertex, left frame), head_R, head_t, and on the real face
     expression_weights."""
-    with _open(path) as f:
-        g = f[f"actors/{actor}/{expression}/{take}"]
-        return {k: g[k][()] for k in ("displacement", "head_R", "head_t", "expression_weights") if k in g}
+    g = f"actors/{actor}/{expression}/{take}"
+    with _open(path) as d:
+        d.expect(f"actors/{actor}/neutral/vertices", ("n", 3))  # the displacement's rows: one per neutral vertex
+        r = _read(d, {f"{g}/displacement": ("n", 3), f"{g}/head_R": (3, 3), f"{g}/head_t": (3,),
+                      f"{g}/expression_weights": ("w",)}, optional=(f"{g}/expression_weights",))
+    return {name.rsplit("/", 1)[1]: values for name, values in r.items()}
 
 
 # ---------------------------------------------------------------- what `facemodes info` says of it
@@ -150,7 +167,8 @@ def read_take(path, actor: str, expression: str, take: str) -> dict:
 
 def _describe_truth(path) -> Description:
     rig = truth_rig(path)
-    with _open(path) as f:
+    with _open(path) as d:
+        f = d.f
         actors = list(f["actors"]) if "actors" in f else []
         # An actor's groups are its neutral and its expressions; an expression's groups are its takes.
         takes = sum(isinstance(t, h5py.Group) for a in actors for e, g in f[f"actors/{a}"].items()
