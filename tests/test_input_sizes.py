@@ -2,6 +2,7 @@
 and what is wrong (exit status 2), before the stage spends minutes or all the memory on it or crashes."""
 
 import json
+import re
 import struct
 import subprocess
 import sys
@@ -196,3 +197,103 @@ def test_a_mesh_written_past_the_file_size_limit_is_an_os_error_naming_the_file(
                    "face", "--nodes", 40_000, "--out", out)
     assert run.returncode == 2 and run.stderr.strip() == f"facemodes face: error: {why}", run.stderr
     assert not list(tmp_path.iterdir())
+
+
+# ---------------------------------------------------------------- images
+
+def _png(path, width, height, colour=2):
+    """A PNG whose header (IHDR) declares width x height px, with a few bytes of image data."""
+    chunk = lambda kind, data: (struct.pack(">I", len(data)) + kind + data
+                                + struct.pack(">I", zlib.crc32(kind + data) & 0xFFFFFFFF))
+    path.write_bytes(b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", struct.pack(">IIBBBBB", width, height, 8, colour, 0, 0, 0))
+                     + chunk(b"IDAT", zlib.compress(bytes(16))) + chunk(b"IEND", b""))
+    return path
+
+
+def _bmp(path, width, height):
+    """A 24-bit BMP whose header declares width x height px, with 16 bytes of pixels."""
+    path.write_bytes(b"BM" + struct.pack("<IHHI", 70, 0, 0, 54)
+                     + struct.pack("<IiiHHIIiiII", 40, width, height, 1, 24, 0, 16, 2835, 2835, 0, 0) + bytes(16))
+    return path
+
+
+def _tiff(path, sizes):
+    """A little-endian TIFF of len(sizes) pages, each declaring its (width, height), with no pixels."""
+    data = bytearray(b"II*\x00" + struct.pack("<I", 8))
+    for i, (w, h) in enumerate(sizes):
+        at = len(data)
+        nxt = at + 2 + 2 * 12 + 4 if i + 1 < len(sizes) else 0
+        data += struct.pack("<H", 2) + struct.pack("<HHII", 256, 4, 1, w) + struct.pack("<HHII", 257, 4, 1, h)
+        data += struct.pack("<I", nxt)
+    path.write_bytes(bytes(data))
+    return path
+
+
+@pytest.fixture
+def rig_file(tmp_path):
+    """A rig file of 320 x 256 px images."""
+    from facemodes.capture import phantom
+
+    r = phantom.make_rig(0, (320, 256))
+    as_list = lambda a: np.asarray(a, float).tolist()
+    write_rig(tmp_path / "rig.json", Rig.from_json({
+        "format": RIG_FORMAT, "format_version": RIG_VERSION, "image_size": [320, 256],
+        "left": {"K": as_list(r.left.K), "dist": as_list(r.left.dist)},
+        "right": {"K": as_list(r.right.K), "dist": as_list(r.right.dist)}, "R": as_list(r.right.R),
+        "T": as_list(r.right.T)}))
+    return tmp_path / "rig.json"
+
+
+@pytest.mark.parametrize("make, says", [
+    (lambda p: _png(p / "huge.png", 60_000, 60_000), "huge.png: 60000x60000 px (3600 megapixels, by its header), "
+                                                     "over the 100 megapixels"),
+    # under OpenCV's own limit: it would allocate it all before finding the data missing
+    (lambda p: _png(p / "huge.png", 30_000, 30_000), "huge.png: 30000x30000 px (900 megapixels"),
+    (lambda p: _tiff(p / "burst.tif", [(320, 256), (20_000, 20_000)]), "burst.tif: frame 2 of 2 is 20000x20000 px"),
+    # a format with no header read here: OpenCV's limit, said as one line
+    (lambda p: _bmp(p / "huge.bmp", 60_000, 60_000), "huge.bmp: not a readable image (more pixels than OpenCV "
+                                                     "decodes, CV_IO_MAX_IMAGE_PIXELS)"),
+])
+def test_an_image_whose_header_declares_too_many_pixels_is_refused_before_decoding(tmp_path, capsys, rig_file, make,
+                                                                                  says):
+    """(before: "unexpected error: OpenCV ... pixels <= CV_IO_MAX_IMAGE_PIXELS", or, under OpenCV's limit, the
+    whole image allocated and decoded)"""
+    path = make(tmp_path)
+    with pytest.raises(images.ImageFileError, match=f"^{re.escape(str(tmp_path))}/{re.escape(says)}"):
+        images.read_grey(path)
+    refused(capsys, "reconstruct", rig_file, path, path, "--out", tmp_path / "neutral", "--no-colmap", says=[says])
+    assert not (tmp_path / "neutral").exists()
+
+
+def test_the_pixel_limit_is_a_parameter(tmp_path):
+    path = tmp_path / "small.png"
+    cv2.imwrite(str(path), np.zeros((40, 50), np.uint8))
+    assert images.check_image_file(path) == [(50, 40)]
+    with pytest.raises(images.ImageFileError, match=r"small.png: 50x40 px .*over the 0.001 megapixels"):
+        images.check_image_file(path, max_pixels=1000)
+
+
+@pytest.mark.parametrize("make, says", [
+    (lambda p, good: p.write_bytes(b""), "missing or not a readable image (empty: 0 bytes)"),
+    (lambda p, good: p.write_text("left image to come\n"), "missing or not a readable image (not a PNG, JPEG or "
+                                                           "TIFF image: it starts b'left ima')"),
+    (lambda p, good: p.write_bytes(good(".png")[:-200]), "missing or not a readable image (a PNG cut short: no IEND "
+                                                         "chunk at its end)"),
+    # OpenCV decodes a cut JPEG (grey below the cut) with no error: it was matched as a face
+    (lambda p, good: p.write_bytes(good(".jpg")[:-200]), "not a readable image (a JPEG cut short: no end-of-image "
+                                                         "marker after its image data)"),
+    (lambda p, good: p.write_bytes(good(".tif")[:len(good(".tif")) // 2]), "not a readable image (a TIFF cut short: "
+                                                                           "page 1's directory is at byte"),
+    (lambda p, good: None, "missing or not a readable image (No such file or directory)"),
+])
+def test_an_empty_cut_or_false_image_is_named_with_what_is_wrong(tmp_path, capsys, rig_file, make, says):
+    texture = np.random.default_rng(0).integers(0, 255, (256, 320), dtype=np.uint8)
+    good = lambda suffix: cv2.imencode(suffix, texture)[1].tobytes()
+    path = tmp_path / "left.png"
+    make(path, good)
+    with pytest.raises(images.ImageFileError) as refusal:
+        images.read_grey(path)
+    assert str(refusal.value).startswith(f"{path}: {says}"), refusal.value
+    (tmp_path / "right.png").write_bytes(good(".png"))
+    refused(capsys, "reconstruct", rig_file, path, tmp_path / "right.png", "--out", tmp_path / "neutral",
+            "--no-colmap", says=[f"{path}: {says}"])

@@ -3,6 +3,8 @@ multi-page TIFF is a burst of frames of one view, averaged). Layout: docs/measur
 
 from __future__ import annotations
 
+import os
+import struct
 from pathlib import Path
 
 import cv2
@@ -32,7 +34,19 @@ def read_grey(path: Path) -> np.ndarray:
     """An 8-bit grey image from PNG, JPEG or TIFF, 8 or 16 bit (16-bit scaled to its own range). A multi-page TIFF
     is a burst of frames of one view (a held pose, a still rig): their mean, whose sensor noise is 1 / sqrt(frames)
     of one frame's (docs/measurement-files.md). A burst is decoded a few frames at a time into one running sum, so the
-    memory it needs does not grow with its length."""
+    memory it needs does not grow with its length. Its header is checked first (check_image_file): a frame of more
+    than MAX_IMAGE_PIXELS, or a file cut short, is refused before anything is decoded."""
+    check_image_file(path)
+    try:
+        return _read_grey(path)
+    except cv2.error as exc:  # OpenCV's own limits (CV_IO_MAX_IMAGE_PIXELS) and its decoders' failures
+        why = getattr(exc, "err", "") or " ".join(str(exc).split())
+        if "CV_IO_MAX_IMAGE_PIXELS" in why:
+            why = "more pixels than OpenCV decodes, CV_IO_MAX_IMAGE_PIXELS"
+        raise ImageFileError(f"{path}: not a readable image ({why})") from None
+
+
+def _read_grey(path: Path) -> np.ndarray:
     try:
         pages = cv2.imcount(str(path)) if Path(path).suffix.lower() in (".tif", ".tiff") else 1
     except cv2.error:
@@ -40,7 +54,7 @@ def read_grey(path: Path) -> np.ndarray:
     if pages <= 1:
         image = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
         if image is None:
-            raise ImageFileError(f"{path}: missing or not a readable image")
+            raise ImageFileError(f"{path}: missing or not a readable image{_unreadable(path)}")
         image = _grey_frame(path, image)
         return cv2.normalize(image, None, 0, 255, cv2.NORM_MINMAX).astype(np.uint8) if image.dtype == np.uint16 else image
     total, first = None, None
@@ -61,6 +75,129 @@ def read_grey(path: Path) -> np.ndarray:
     if first.dtype == np.uint16:
         total = cv2.normalize(total, None, 0, 255, cv2.NORM_MINMAX)
     return np.rint(total, out=total).astype(np.uint8)
+
+
+# A frame's pixels at most: decoding allocates them all (and three channels of them for a colour image) before any
+# check on what was decoded; a stereo camera's frame is well below this.
+MAX_IMAGE_PIXELS = 100_000_000
+
+
+def check_image_file(path, max_pixels: int = MAX_IMAGE_PIXELS) -> list[tuple[int, int]]:
+    """Each frame's (width, height) from the file's header (image_frames), nothing decoded; ImageFileError naming
+    the file when it is missing or empty, cut short, or has a frame of more than `max_pixels`."""
+    frames = image_frames(path)
+    for i, (w, h) in enumerate(frames, 1):
+        if w * h > max_pixels:
+            frame = f"frame {i} of {len(frames)} is " if len(frames) > 1 else ""
+            raise ImageFileError(f"{path}: {frame}{w}x{h} px ({w * h / 1e6:.0f} megapixels, by its header), over "
+                                 f"the {max_pixels / 1e6:g} megapixels an image may have here: crop or scale it")
+    return frames
+
+
+def image_frames(path) -> list[tuple[int, int]]:
+    """The (width, height) of each frame the file's header declares, read without decoding anything: a PNG's, a
+    JPEG's, each page of a TIFF; [] for another format (OpenCV decodes it, or says it cannot). ImageFileError
+    naming the file when it is missing or empty, or a JPEG or TIFF is cut short (OpenCV decodes a cut JPEG as grey
+    below the cut, saying nothing)."""
+    import mmap
+
+    try:
+        with open(path, "rb") as f:
+            size = os.fstat(f.fileno()).st_size
+            if size == 0:
+                raise ImageFileError(f"{path}: missing or not a readable image (empty: 0 bytes)")
+            with mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ) as data:
+                if data[:8] == b"\x89PNG\r\n\x1a\n":
+                    return [_png_size(path, data)]
+                if data[:3] == b"\xff\xd8\xff":
+                    return [_jpeg_size(path, data)]
+                if data[:4] in (b"II*\x00", b"MM\x00*", b"II+\x00", b"MM\x00+"):
+                    return _tiff_sizes(path, data)
+                return []
+    except OSError as exc:
+        raise ImageFileError(f"{path}: missing or not a readable image ({exc.strerror or exc})") from None
+
+
+def _png_size(path, data) -> tuple[int, int]:
+    if data[12:16] != b"IHDR" or len(data) < 24:
+        raise ImageFileError(f"{path}: not a readable image (a PNG without its IHDR header)")
+    return struct.unpack(">II", data[16:24])
+
+
+_JPEG_FRAMES = {0xC0, 0xC1, 0xC2, 0xC3, 0xC5, 0xC6, 0xC7, 0xC9, 0xCA, 0xCB, 0xCD, 0xCE, 0xCF}  # SOFn markers
+
+
+def _jpeg_size(path, data) -> tuple[int, int]:
+    """A JPEG's frame size (its SOF segment), and whether it is whole: an end-of-image marker after the first scan
+    (the scan's data never holds one: an 0xFF there is followed by 0x00 or a restart marker)."""
+    at, size = 2, None
+    while at + 4 <= len(data):
+        if data[at] != 0xFF:
+            raise ImageFileError(f"{path}: not a readable image (a JPEG whose segments are broken at byte {at})")
+        marker = data[at + 1]
+        if marker == 0xFF:  # fill byte
+            at += 1
+            continue
+        length = struct.unpack(">H", data[at + 2:at + 4])[0]
+        if marker in _JPEG_FRAMES and at + 9 <= len(data):
+            h, w = struct.unpack(">HH", data[at + 5:at + 9])
+            size = (w, h)
+        if marker == 0xDA:  # start of scan
+            if size is None:
+                break
+            if data.find(b"\xff\xd9", at + 2 + length) < 0:
+                raise ImageFileError(f"{path}: not a readable image (a JPEG cut short: no end-of-image marker after "
+                                     "its image data)")
+            return size
+        at += 2 + length
+    raise ImageFileError(f"{path}: not a readable image (a JPEG cut short or broken before its image data)")
+
+
+def _tiff_sizes(path, data) -> list[tuple[int, int]]:
+    """Every page's size, following the chain of image file directories (classic TIFF and BigTIFF)."""
+    order = "<" if data[:2] == b"II" else ">"
+    big = data[2:4] in (b"+\x00", b"\x00+")
+    offset_format, count_format, entry_size = ("Q", "Q", 20) if big else ("I", "H", 12)
+    unpack = lambda fmt, at: struct.unpack_from(order + fmt, data, at)[0]
+    sizes, seen = [], set()
+    offset = unpack(offset_format, 8 if big else 4)
+    while offset:
+        head = struct.calcsize(count_format)
+        if offset in seen or offset + head > len(data):
+            raise ImageFileError(f"{path}: not a readable image (a TIFF cut short: page {len(sizes) + 1}'s directory "
+                                 f"is at byte {offset}, past its end at {len(data)})" if offset not in seen else
+                                 f"{path}: not a readable image (a TIFF whose pages loop)")
+        seen.add(offset)
+        n = unpack(count_format, offset)
+        end = offset + head + n * entry_size
+        if end + struct.calcsize(offset_format) > len(data):
+            raise ImageFileError(f"{path}: not a readable image (a TIFF cut short in page {len(sizes) + 1}'s "
+                                 "directory)")
+        found = {}
+        for entry in range(offset + head, end, entry_size):
+            tag, kind = unpack("H", entry), unpack("H", entry + 2)
+            if tag in (256, 257):  # ImageWidth, ImageLength: SHORT, LONG or LONG8, in the entry itself
+                value_at = entry + (12 if big else 8)
+                found[tag] = unpack({3: "H", 4: "I", 16: "Q"}.get(kind, "I"), value_at)
+        sizes.append((found.get(256, 0), found.get(257, 0)))
+        offset = unpack(offset_format, end)
+    return sizes
+
+
+def _unreadable(path) -> str:
+    """Why OpenCV could not read an image, where its first bytes say: ' (...)', or ''."""
+    try:
+        with open(path, "rb") as f:
+            start = f.read(16)
+            f.seek(max(0, os.fstat(f.fileno()).st_size - 12))
+            end = f.read()
+    except OSError:
+        return ""
+    if start.startswith(b"\x89PNG\r\n\x1a\n"):
+        return " (a PNG cut short: no IEND chunk at its end)" if end[4:8] != b"IEND" else ""
+    if not start.startswith((b"\xff\xd8\xff", b"II*\x00", b"MM\x00*", b"II+\x00", b"MM\x00+")):
+        return f" (not a PNG, JPEG or TIFF image: it starts {start[:8]!r})"
+    return ""
 
 
 def _grey_frame(path, image: np.ndarray) -> np.ndarray:
