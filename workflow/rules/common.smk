@@ -21,23 +21,136 @@ ROOT = workflow.basedir
 PHANTOM = "resources/phantom"
 
 
+TAKES_SCHEMA = yaml.safe_load(
+    open(os.path.join(ROOT, "workflow", "schemas", "takes.schema.yaml"))
+)
+COLUMNS = TAKES_SCHEMA["required"]
+# Past this many, the rest of a badly wrong sheet or dataset would only scroll its first problems away.
+MAX_PROBLEMS = 10
+
+
+def _schema_problem(row):
+    """What the takes schema refuses in a row, as `FIELD: what` (None if nothing)."""
+    try:
+        jsonschema.validate(row, TAKES_SCHEMA)
+    except jsonschema.ValidationError as exc:
+        return f"{exc.path[0]}: {exc.message}" if exc.path else exc.message
+    return None
+
+
+def _refuse(problems, where):
+    """Stop the run at start-up with every problem found, one line each."""
+    if problems:
+        shown = problems[:MAX_PROBLEMS]
+        if len(problems) > MAX_PROBLEMS:
+            shown.append(f"{where}: and {len(problems) - MAX_PROBLEMS} more problems")
+        raise ValueError("\n".join(shown))
+
+
+def _lines(numbers):
+    if len(numbers) == 1:
+        return f"line {numbers[0]}"
+    return "lines " + ", ".join(map(str, numbers[:-1])) + f" and {numbers[-1]}"
+
+
+def _inside(path, dataset):
+    """A sheet's image path normalised, or why it is not a file inside the dataset. Judged as written, not
+    through symlinks: a folder inside the dataset linked to another disk is a normal set-up.
+    """
+    norm = os.path.normpath(path)
+    if os.path.isabs(path) or norm == os.pardir or norm.startswith(os.pardir + os.sep):
+        return (
+            None,
+            f"is outside the dataset {dataset} (image paths are relative to it)",
+        )
+    if norm == os.curdir:
+        return None, "is the dataset folder itself, not an image"
+    return norm, None
+
+
+def _sheet_problems(path, dataset, rows):
+    """What no single row shows: the sheet's rows (line, row) checked together."""
+    problems = []  # (first line, message), reported in line order
+
+    def at(ns, what):
+        problems.append((ns[0], f"{path}, {_lines(ns)}: {what}"))
+
+    neutrals, takes, images = {}, {}, {}
+    for n, r in rows:
+        if r["expression"] == "neutral":
+            neutrals.setdefault(r["actor"], []).append(n)
+        else:
+            takes.setdefault((r["actor"], r["expression"], r["take"]), []).append(n)
+        sides = {}
+        for side in ("left", "right"):
+            sides[side], why = _inside(r[side], dataset)
+            if why:
+                at([n], f"{side} image {r[side]} {why}")
+        if sides["left"] is not None and sides["left"] == sides["right"]:
+            at([n], f"left and right are the same image {r['left']}")
+        for image in {p for p in sides.values() if p is not None}:
+            images.setdefault(image, []).append(n)
+    for actor, ns in neutrals.items():
+        if len(ns) > 1:
+            # Otherwise the last would silently be the one every take is measured against.
+            at(ns, f"actor {actor} has {len(ns)} neutral rows: keep one")
+    for (actor, expression, take), ns in takes.items():
+        if len(ns) > 1:
+            at(
+                ns,
+                f"take {actor}/{expression}/{take} is listed {len(ns)} times: keep one",
+            )
+    for actor in dict.fromkeys(a for a, _, _ in takes):
+        if actor not in neutrals:
+            first = min(n for (a, _, _), ns in takes.items() if a == actor for n in ns)
+            at(
+                [first],
+                f"actor {actor} has takes but no neutral row (expression neutral, take empty)",
+            )
+    for image, ns in images.items():
+        if len(ns) > 1:
+            at(
+                ns,
+                f"image {image} is used by {len(ns)} rows: each take has images of its own",
+            )
+    return [message for _, message in sorted(problems, key=lambda p: p[0])]
+
+
 def _sheet(path, dataset):
-    """The sample sheet's rows, validated against workflow/schemas/takes.schema.yaml; paths relative to the
-    dataset."""
-    schema = yaml.safe_load(
-        open(os.path.join(ROOT, "workflow", "schemas", "takes.schema.yaml"))
-    )
-    rows = []
+    """The sample sheet's rows, each validated against workflow/schemas/takes.schema.yaml and all of them together
+    (_sheet_problems); image paths joined to the dataset."""
+    problems, rows = [], []
     with open(path, newline="") as f:
-        for n, row in enumerate(csv.DictReader(f, delimiter="\t"), start=2):
-            try:
-                jsonschema.validate(row, schema)
-            except jsonschema.ValidationError as exc:
-                raise ValueError(f"{path}, line {n}: {exc.message}") from None
-            for side in ("left", "right"):
-                row[side] = os.path.join(dataset, row[side])
-            rows.append(row)
-    return rows
+        reader = csv.DictReader(f, delimiter="\t")
+        missing = [c for c in COLUMNS if c not in (reader.fieldnames or [])]
+        if missing:
+            # Every row would fail for it: one line instead.
+            _refuse(
+                [
+                    f"{path}, line 1: no column{'s' * (len(missing) > 1)} {', '.join(missing)} in the header "
+                    f"(expected {' '.join(COLUMNS)}, tab-separated)"
+                ],
+                path,
+            )
+        for n, row in enumerate(reader, start=2):
+            problem = _schema_problem(row)
+            if problem:
+                problems.append(f"{path}, line {n}: {problem}")
+            else:
+                rows.append((n, row))
+    if not problems and not rows:
+        problems.append(f"{path}: no rows (expected a neutral row and takes per actor)")
+    _refuse(problems + _sheet_problems(path, dataset, rows), path)
+    return [
+        dict(
+            row,
+            **{
+                s: os.path.join(dataset, os.path.normpath(row[s]))
+                for s in ("left", "right")
+            },
+        )
+        for _, row in rows
+    ]
 
 
 def _one_image(folder, side):
@@ -61,13 +174,51 @@ def _view(left):
     )
 
 
+def _misplaced(dataset):
+    """Folders holding images the layout does not find: each would silently be no take (or the wrong neutral)."""
+    problems = {}
+    actors = os.path.join(dataset, "actors")
+    for image in sorted(glob.glob(os.path.join(actors, "*", "*", "*.*"))):
+        folder = os.path.dirname(image)
+        if (
+            Path(image).stem in ("left", "right")
+            and os.path.isfile(image)
+            and os.path.basename(folder) != "neutral"
+        ):
+            problems[folder] = (
+                f"{folder}: images outside a take's folder (expected {folder}/TAKE/left.png)"
+            )
+    for image in sorted(glob.glob(os.path.join(actors, "*", "neutral", "*", "*.*"))):
+        folder = os.path.dirname(image)
+        if Path(image).stem in ("left", "right") and os.path.isfile(image):
+            neutral = os.path.dirname(folder)
+            problems[folder] = (
+                f"{folder}: images in a folder inside the neutral's (its images are {neutral}/left.png "
+                "and right.png, a take's actors/ACTOR/EXPRESSION/TAKE/left.png)"
+            )
+    for right in sorted(
+        glob.glob(os.path.join(actors, "*", "*", "*", "right.*"))
+        + glob.glob(os.path.join(actors, "*", "neutral", "right.*"))
+    ):
+        folder = os.path.dirname(right)
+        if not glob.glob(os.path.join(folder, "left.*")) and folder not in problems:
+            problems[folder] = (
+                f"{folder}: a right image but no left image (a view is found by its left image)"
+            )
+    return list(problems.values())
+
+
 def _discovered(dataset):
-    """Every take of a dataset laid out as docs/measurement-files.md says."""
+    """Every take of a dataset laid out as docs/measurement-files.md says, each checked against the takes schema
+    (its folders' names become wildcards); folders of images the layout would miss are refused.
+    """
     rows = []
     for left in sorted(
         glob.glob(os.path.join(dataset, "actors", "*", "*", "*", "left.*"))
     ):
         actor, expression, take = os.path.dirname(left).split(os.sep)[-3:]
+        if expression == "neutral":
+            continue  # refused by _misplaced
         rows.append(
             dict(
                 actor=actor,
@@ -88,6 +239,12 @@ def _discovered(dataset):
                 **_view(left),
             )
         )
+    problems = _misplaced(dataset)
+    for r in rows:
+        problem = _schema_problem(r)
+        if problem:
+            problems.append(f"{os.path.dirname(r['left'])}: {problem}")
+    _refuse(sorted(problems), dataset)
     return rows
 
 
