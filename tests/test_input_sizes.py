@@ -297,3 +297,44 @@ def test_an_empty_cut_or_false_image_is_named_with_what_is_wrong(tmp_path, capsy
     (tmp_path / "right.png").write_bytes(good(".png"))
     refused(capsys, "reconstruct", rig_file, path, tmp_path / "right.png", "--out", tmp_path / "neutral",
             "--no-colmap", says=[f"{path}: {says}"])
+
+
+# ---------------------------------------------------------------- JSON files nested too deep
+
+def test_a_rig_file_nested_too_deep_is_named(tmp_path, capsys):
+    """(before: json's RecursionError, "unexpected RecursionError")"""
+    path = tmp_path / "rig.json"
+    path.write_text("[" * 100_000 + "]" * 100_000)
+    with pytest.raises(ValueError, match=r"rig.json: not a readable rig file \(JSON nested too deep to read\)"):
+        read_rig(path)
+    image = tmp_path / "l.png"
+    cv2.imwrite(str(image), np.random.default_rng(0).integers(0, 255, (256, 320), dtype=np.uint8))
+    refused(capsys, "reconstruct", path, image, image, "--out", tmp_path / "neutral", "--no-colmap",
+            says=["rig.json: not a readable rig file (JSON nested too deep to read)"])
+
+
+def test_a_board_file_nested_too_deep_is_named(tmp_path, capsys):
+    folder = tmp_path / "calibration"
+    for side in ("left", "right"):
+        (folder / side).mkdir(parents=True)
+    (folder / "board.json").write_text('{"type": ' + "[" * 100_000 + "]" * 100_000 + "}")
+    with pytest.raises(board.BoardFileError, match=r"board.json: not a usable board description \(JSON nested too "
+                                                   r"deep to read\)"):
+        board.read_board_json(folder / "board.json")
+    refused(capsys, "calibrate", folder, "--out", tmp_path / "rig.json", says=["board.json", "nested too deep"])
+
+
+@pytest.mark.parametrize("key, value, says", [("views", 5, "views is not a list of objects"),
+                                              ("views", [[[]]], "views is not a list of objects"),
+                                              ("board", [1], "board is a list; expected an object or null")])
+def test_a_rig_files_report_of_the_wrong_kind_is_named(tmp_path, capsys, rig_file, key, value, says):
+    """(before: views 5 was "unexpected TypeError" in reconstruct, and info's AttributeError)"""
+    data = json.loads(rig_file.read_text())
+    data[key] = value
+    rig_file.write_text(json.dumps(data))
+    with pytest.raises(ValueError, match=f"rig.json: {re.escape(says)}"):
+        read_rig(rig_file)
+    image = tmp_path / "l.png"
+    cv2.imwrite(str(image), np.random.default_rng(0).integers(0, 255, (256, 320), dtype=np.uint8))
+    refused(capsys, "reconstruct", rig_file, image, image, "--out", tmp_path / "neutral", "--no-colmap",
+            says=[f"rig.json: {says}"])

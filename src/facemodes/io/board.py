@@ -90,6 +90,8 @@ def read_board_json(path) -> Board:
         raise KeyError(f"type {d['type']!r}")
     except (OSError, ValueError, KeyError, TypeError) as exc:
         raise BoardFileError(f"{path}: not a usable board description ({exc})") from exc
+    except RecursionError:  # json's parser recurses once per level of nesting
+        raise BoardFileError(f"{path}: not a usable board description (JSON nested too deep to read)") from None
 
 
 # ---------------------------------------------------------------- what `facemodes info` says of it

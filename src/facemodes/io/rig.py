@@ -106,10 +106,17 @@ class Rig:
                 reported[key] = float("nan") if data.get(key) is None else float(data[key])
             except (TypeError, ValueError) as exc:
                 raise RigFileError(f"{path}: {key} is {data[key]!r}; expected a number of px") from exc
+        # What the calibration reports rides along, and `info` reads it: objects where the layout has them.
+        for key in ("board", "mrcal"):
+            if data.get(key) is not None and not isinstance(data[key], dict):
+                raise RigFileError(f"{path}: {key} is a {type(data[key]).__name__}; expected an object or null")
+        views = data.get("views") or []
+        if not isinstance(views, list) or not all(isinstance(v, dict) for v in views):
+            raise RigFileError(f"{path}: views is not a list of objects (one per board view)")
         return cls(tuple(int(v) for v in values["image_size"]), Camera(values["left.K"], values["left.dist"]),
                    Camera(values["right.K"], values["right.dist"]), values["R"], values["T"],
                    str(data.get("backend") or ""), reported["rms_px"], reported["epipolar_rms_px"],
-                   data.get("board"), list(data.get("views") or []), data.get("mrcal"))
+                   data.get("board"), list(views), data.get("mrcal"))
 
 
 def _plain(x: float):
@@ -139,6 +146,8 @@ def read_rig(path) -> Rig:
         data = json.loads(path.read_text())
     except (OSError, ValueError) as exc:
         raise RigFileError(f"{path}: not a readable rig file ({exc})") from exc
+    except RecursionError:  # json's parser recurses once per level of nesting
+        raise RigFileError(f"{path}: not a readable rig file (JSON nested too deep to read)") from None
     return Rig.from_json(data, path)
 
 
