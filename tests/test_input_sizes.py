@@ -338,3 +338,21 @@ def test_a_rig_files_report_of_the_wrong_kind_is_named(tmp_path, capsys, rig_fil
     cv2.imwrite(str(image), np.random.default_rng(0).integers(0, 255, (256, 320), dtype=np.uint8))
     refused(capsys, "reconstruct", rig_file, image, image, "--out", tmp_path / "neutral", "--no-colmap",
             says=[f"rig.json: {says}"])
+
+
+# ---------------------------------------------------------------- tables
+
+@pytest.mark.parametrize("name, text", [
+    ("takes.tsv", "actor\texpression\ttake\tleft\tright\nann\tsmile\ttake1\t" + "x" * 200_000 + "\tright.png\n"),
+    ("accuracy.csv", "quantity,where,n,rms_mm,max_mm\n\"" + "x" * 200_000 + "\n"),
+])
+def test_a_table_with_a_field_past_the_csv_modules_limit_is_named(tmp_path, capsys, name, text):
+    """(before: the csv module's own error, "unexpected Error: field larger than field limit")"""
+    from facemodes.io.csv import read_table
+
+    path = tmp_path / name
+    path.write_text(text)
+    if name.endswith(".csv"):
+        with pytest.raises(ValueError, match=rf"{name}: not a readable table \(field larger than field limit"):
+            read_table(path)
+    refused(capsys, "info", path, says=[f"{name}: not a readable table (field larger than field limit"])

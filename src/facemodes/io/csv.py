@@ -22,9 +22,17 @@ def write_table(path, header, rows, comment: str | None = None) -> None:
 
 
 def read_table(path) -> list[list[str]]:
-    """Every row of a table, the header first, `#` comment lines skipped."""
+    """Every row of a table, the header first, `#` comment lines skipped; ValueError naming the file when it is no
+    text table (the csv module's own error is no ValueError, and names no file)."""
     with open(path, newline="") as f:
-        return [r for r in csv.reader(line for line in f if not line.startswith("#"))]
+        return _rows(path, csv.reader(line for line in f if not line.startswith("#")))
+
+
+def _rows(path, reader) -> list:
+    try:
+        return list(reader)
+    except (csv.Error, UnicodeDecodeError) as exc:  # a field past csv's size limit, a broken quote, not text
+        raise ValueError(f"{path}: not a readable table ({exc})") from None
 
 
 def write_table_page(csv_path, html_path, title: str, caption: str = "") -> None:
@@ -79,7 +87,7 @@ RECOGNITION_COMMENT = "leave-one-take-out accuracy"  # the confusion matrix's co
 
 def _describe_sample_sheet(path) -> Description:
     with open(path, newline="") as f:
-        sheet = list(csv.DictReader(f, delimiter="\t"))
+        sheet = _rows(path, csv.DictReader(f, delimiter="\t"))
     actors = list(dict.fromkeys(r["actor"] for r in sheet))
     takes = [r for r in sheet if r["expression"] != "neutral"]
     return [f"{len(actors)} actors ({', '.join(actors)}), {len(takes)} takes of "
