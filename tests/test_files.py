@@ -101,7 +101,7 @@ def test_info_names_the_kind_format_version_and_provenance(small, tmp_path, caps
     capsys.readouterr()
     assert main(["info", "--json", str(tmp_path / "sem.h5"), str(work / "modes.h5")]) == 0
     both = json.loads(capsys.readouterr().out)
-    assert [d["format_version"] for d in both] == [2, 1] and both[0]["provenance"]["config_sha256"] == "3" * 64
+    assert [d["format_version"] for d in both] == [2, 2] and both[0]["provenance"]["config_sha256"] == "3" * 64
     assert read_semantic(tmp_path / "sem.h5")[0] == ["smile", "sad"]
 
 
