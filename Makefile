@@ -22,15 +22,23 @@ $(STAMP): pyproject.toml
 	touch $@
 
 # Debian packages the pipeline uses (ccx for the CalculiX path, mrcal and mrgingham for the mrcal calibration). Installed only when missing and run as root;
-# otherwise the tests that need them skip and say so.
+# otherwise the tests that need them skip and say so. They are optional, so a failed install is a note, not an error.
+# On a fresh machine another apt (unattended upgrades) may hold the package lock: wait for it up to this many seconds
+# (apt-get install waits itself; apt-get update does not wait for the lists lock, so it is retried).
+APT_LOCK_TIMEOUT ?= 120
 system:
 	@missing=""; for p in $(DEBIAN_PACKAGES); do dpkg -s $$p >/dev/null 2>&1 || missing="$$missing $$p"; done; \
-	if [ -n "$$missing" ]; then \
-	  if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null; then \
-	    echo "installing Debian packages:$$missing"; \
-	    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq $$missing >/dev/null; \
-	  else echo "note: Debian packages missing:$$missing (not root: their tests will skip)"; fi; \
-	fi
+	if [ -z "$$missing" ]; then exit 0; fi; \
+	if [ "$$(id -u)" != 0 ] || ! command -v apt-get >/dev/null; then \
+	  echo "note: Debian packages missing:$$missing (not root or no apt-get: their tests will skip)"; exit 0; fi; \
+	echo "installing Debian packages:$$missing (waiting up to $(APT_LOCK_TIMEOUT) s if another apt holds the lock)"; \
+	end=$$((SECONDS + $(APT_LOCK_TIMEOUT))); log=$$(mktemp); \
+	apt_get() { DEBIAN_FRONTEND=noninteractive apt-get -qq -o DPkg::Lock::Timeout=$$((end > SECONDS ? end - SECONDS : 0)) "$$@"; }; \
+	until { apt_get update && apt_get install -y $$missing; } >$$log 2>&1; do \
+	  if [ $$SECONDS -lt $$end ] && grep -q "Could not get lock" $$log; then sleep 5; continue; fi; \
+	  echo "note: Debian packages not installed:$$missing ($$(grep -m1 '^E:' $$log || tail -n1 $$log)): going on without them, their tests will skip"; \
+	  break; \
+	done; rm -f $$log
 
 demo: setup
 	$(BIN)/snakemake --profile profiles/default
