@@ -117,17 +117,30 @@ def write_animation(folder, vertices, faces, displacement, frames: int = 12, nam
     preview (front view, coloured by displacement magnitude, titled with `note`, e.g. the coordinates used).
     Returns the paths written."""
     from ..io.figure import pyplot
-    from .figures import face_frame, front_to_back
 
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     xdmf = folder / f"{name}.xdmf"
-    steps = np.linspace(0.0, 1.0, frames)
     heavy = write_animation_xdmf(xdmf, vertices, faces, displacement, frames)
 
     plt = pyplot()
     from matplotlib.animation import FuncAnimation, PillowWriter
 
+    fig, draw = animation_figure(vertices, faces, displacement, frames, name, note)
+    gif = folder / f"{name}.gif"
+    with replacing(gif) as tmp_gif:
+        FuncAnimation(fig, draw, frames=frames).save(tmp_gif, writer=PillowWriter(fps=6))
+    plt.close(fig)
+    return {"xdmf": xdmf, "h5": heavy, "gif": gif}
+
+
+def animation_figure(vertices, faces, displacement, frames: int = 12, name: str = "expression", note: str = ""):
+    """The GIF's figure and draw(i), which draws its frame i of `frames` (write_animation saves them)."""
+    from ..io.figure import pyplot
+    from .figures import face_frame, front_to_back
+
+    plt = pyplot()
+    steps = np.linspace(0.0, 1.0, frames)
     frame = face_frame(vertices)
     drawn = front_to_back(vertices, np.asarray(faces), frame)  # the nearest surface on top (the nose's sides)
     magnitude = np.linalg.norm(displacement, axis=1)
@@ -143,11 +156,7 @@ def write_animation(folder, vertices, faces, displacement, frames: int = 12, nam
         ax.set_aspect("equal")
         ax.set_title(f"{name}: {100 * steps[i]:.0f} %" + (f"\n{note}" if note else ""), fontsize=9)
 
-    gif = folder / f"{name}.gif"
-    with replacing(gif) as tmp_gif:
-        FuncAnimation(fig, draw, frames=frames).save(tmp_gif, writer=PillowWriter(fps=6))
-    plt.close(fig)
-    return {"xdmf": xdmf, "h5": heavy, "gif": gif}
+    return fig, draw
 
 
 def animation_files(modes_path, source_path, out, only=None, frames: int = 12, scale: float = 1.0,
@@ -258,6 +267,16 @@ def front_view(vertices, faces, grey, displacement=None, size_px=(240, 300)) -> 
     """The textured, shaded front view of the neutral moved by `displacement`, as an RGB array (h, w, 3): the
     panel plot_avatars draws, on a fixed frame (the neutral's), so two views compare pixel by pixel."""
     from ..io.figure import pyplot
+
+    fig = _front_figure(vertices, faces, grey, displacement, size_px)
+    image = _pixels(fig)
+    pyplot().close(fig)
+    return image
+
+
+def _front_figure(vertices, faces, grey, displacement=None, size_px=(240, 300)):
+    """front_view's figure, open."""
+    from ..io.figure import pyplot
     from .figures import face_frame
 
     plt = pyplot()
@@ -270,15 +289,23 @@ def front_view(vertices, faces, grey, displacement=None, size_px=(240, 300)) -> 
     pad = 0.08 * np.ptp(xy, axis=0)
     ax.set_xlim(xy[:, 0].min() - pad[0], xy[:, 0].max() + pad[0])
     ax.set_ylim(xy[:, 1].min() - pad[1], xy[:, 1].max() + pad[1])
+    return fig
+
+
+def _pixels(fig) -> np.ndarray:
     fig.canvas.draw()
-    image = np.asarray(fig.canvas.buffer_rgba())[..., :3].copy()
-    plt.close(fig)
-    return image
+    return np.asarray(fig.canvas.buffer_rgba())[..., :3].copy()
 
 
-def write_front_view(path, vertices, faces, grey, displacement=None) -> None:
-    """front_view as a PNG: what the expression looks like, one picture per expression."""
-    write_image(path, front_view(vertices, faces, grey, displacement, size_px=(480, 600))[..., ::-1])
+def write_front_view(path, vertices, faces, grey, displacement=None):
+    """front_view as a PNG: what the expression looks like, one picture per expression. Returns the (closed)
+    Figure."""
+    from ..io.figure import pyplot
+
+    fig = _front_figure(vertices, faces, grey, displacement, size_px=(480, 600))
+    write_image(path, _pixels(fig)[..., ::-1])
+    pyplot().close(fig)
+    return fig
 
 
 ARROW_SCALE = 3.0
@@ -305,7 +332,7 @@ def _arrows(ax, vertices, frame, displacement, n: int = 120) -> None:
               scale=1 / ARROW_SCALE, color="#ffd21f", width=0.006, headwidth=3.5, headlength=4)
 
 
-def plot_avatars(path, vertices, faces, avatar: Avatar, grey) -> None:
+def plot_avatars(path, vertices, faces, avatar: Avatar, grey):
     """The textured avatar from the front, neutral and each expression synthesised from its semantic coordinates
     (top), and the same expressions coloured by displacement magnitude on one scale (bottom); each titled with
     its coordinate count and its error against the measured mean."""
@@ -335,6 +362,7 @@ def plot_avatars(path, vertices, faces, avatar: Avatar, grey) -> None:
                  fontsize=9)
     save_figure(fig, path)
     plt.close(fig)
+    return fig
 
 
 def _representative_takes(avatar: Avatar) -> list[int]:
@@ -348,7 +376,7 @@ def _representative_takes(avatar: Avatar) -> list[int]:
     return rows
 
 
-def plot_fields(path, vertices, faces, avatar: Avatar, displacement=None, valid=None) -> None:
+def plot_fields(path, vertices, faces, avatar: Avatar, displacement=None, valid=None):
     """Measured against synthesised, per expression (rows): the measured mean field's magnitude, the synthesised
     one's (one colour scale for every field panel) and the magnitude of their difference (its own scale), on the
     neutral face from the front; with `displacement` (takes, n, 3) and `valid`, the same for a typical take
@@ -412,6 +440,7 @@ def plot_fields(path, vertices, faces, avatar: Avatar, displacement=None, valid=
     fig.suptitle(f"Measured against synthesised from {avatar.n_coordinates} semantic coordinates", fontsize=10)
     save_figure(fig, path)
     plt.close(fig)
+    return fig
 
 
 def _outline(faces) -> np.ndarray:

@@ -1,4 +1,5 @@
-"""Figures a person looks at: mode shapes coloured by displacement magnitude, frequency against mode number."""
+"""Figures a person looks at: mode shapes coloured by displacement magnitude, frequency against mode number.
+Each plotting function saves its PNG and returns the (closed) matplotlib Figure, so a test can read what it shows."""
 
 from __future__ import annotations
 
@@ -34,7 +35,7 @@ def front_to_back(vertices: np.ndarray, faces: np.ndarray, frame: np.ndarray) ->
     return faces[np.argsort(depth, kind="stable")]
 
 
-def plot_mode_shapes(basis: ModalBasis, path, n: int = 6, columns: int = 3) -> None:
+def plot_mode_shapes(basis: ModalBasis, path, n: int = 6, columns: int = 3):
     """The first `n` mode shapes, the front view of the face, coloured by displacement magnitude (as the paper's
     figure 5), each titled with its frequency in Hz."""
     plt = pyplot()
@@ -58,9 +59,10 @@ def plot_mode_shapes(basis: ModalBasis, path, n: int = 6, columns: int = 3) -> N
                  else "Laplace-Beltrami basis of the neutral face (front view; membrane frequencies)")
     save_figure(fig, path)
     plt.close(fig)
+    return fig
 
 
-def plot_frequencies(basis: ModalBasis, path, label: str | None = None) -> None:
+def plot_frequencies(basis: ModalBasis, path, label: str | None = None):
     """Natural frequency against mode number."""
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(6, 4))
@@ -76,9 +78,10 @@ def plot_frequencies(basis: ModalBasis, path, label: str | None = None) -> None:
         ax.legend()
     save_figure(fig, path)
     plt.close(fig)
+    return fig
 
 
-def plot_coordinates(stats, path, n_modes: int | None = None) -> None:
+def plot_coordinates(stats, path, n_modes: int | None = None):
     """Coordinates against mode number for each expression, mean and take-to-take spread (the paper's figure 7):
     the first `n_modes` (None: all of them). Coordinates are in the units of the mass-normalised modes, mm sqrt(t)."""
     plt = pyplot()
@@ -101,9 +104,10 @@ def plot_coordinates(stats, path, n_modes: int | None = None) -> None:
                  "over takes")
     save_figure(fig, path)
     plt.close(fig)
+    return fig
 
 
-def plot_truncation(ks, curves: dict, path) -> None:
+def plot_truncation(ks, curves: dict, path):
     """Relative reconstruction error (mass norm) against the number of kept basis vectors, one line per basis;
     `curves` maps a label to (takes, len(ks)) errors; the line is the median over takes, the band min to max."""
     plt = pyplot()
@@ -120,9 +124,10 @@ def plot_truncation(ks, curves: dict, path) -> None:
     ax.legend()
     save_figure(fig, path)
     plt.close(fig)
+    return fig
 
 
-def plot_confusion(confusion, names, path, title="Leave-one-take-out recognition") -> None:
+def plot_confusion(confusion, names, path, title="Leave-one-take-out recognition"):
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(4.5, 4))
     confusion = np.asarray(confusion)
@@ -142,9 +147,10 @@ def plot_confusion(confusion, names, path, title="Leave-one-take-out recognition
     ax.set_title(f"{title}: {100 * accuracy:.0f} %", fontsize=10)
     save_figure(fig, path)
     plt.close(fig)
+    return fig
 
 
-def plot_calibration(rig: Rig, path) -> None:
+def plot_calibration(rig: Rig, path):
     """Per-view reprojection error of the rig calibration, left and right; views left out are marked."""
     plt = pyplot()
     views = rig.views
@@ -165,3 +171,4 @@ def plot_calibration(rig: Rig, path) -> None:
     ax.legend()
     save_figure(fig, path)
     plt.close(fig)
+    return fig
