@@ -127,6 +127,9 @@ def _zero_mean(a, w=None):
     return (a - (a * w).sum(1, keepdims=True) / np.maximum(w.sum(1, keepdims=True), 1)) * w
 
 
+# A subset whose texture fixes no position (stripes, a flat patch) can iterate off to inf and NaN: it ends not
+# converged and is refused by name downstream, so numpy's warnings about it say nothing the result does not.
+@np.errstate(invalid="ignore", over="ignore")
 def _icgn(f_coef, g_coef, centres, start, radius, max_iterations, tol, terms, knots=None, at=None,
           weights=None) -> Match:
     S = len(centres)

@@ -316,7 +316,8 @@ class PairMatching:
         c, at = self.centres[chunk], self.pixels[chunk] - self.centres[chunk]
         h, w = self.left_r.shape
         found = c + self.parameters[chunk][:, [0, 6]]  # where the subset's centre landed (m.position: the point's)
-        moved = np.linalg.norm(found - self.guesses[chunk], axis=1)
+        with np.errstate(over="ignore"):  # a diverged match is inf away: refused as moved too far
+            moved = np.linalg.norm(found - self.guesses[chunk], axis=1)
         right_textured = np.ones(len(chunk), bool)
         landed = np.rint(np.clip(np.nan_to_num(found, nan=-1e6), -1e6, 1e6)).astype(int)
         for dy in (-self.half, self.half):
