@@ -23,9 +23,9 @@ def main():
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--divisions", type=int, nargs="+", default=[10, 20, 40])
     args = p.parse_args()
-    steel, a, h = Material(), 100.0, 1.0
-    D = steel.E_mpa * h**3 / (12 * (1 - steel.nu**2))
-    to_lambda2 = 2 * np.pi * a**2 * np.sqrt(steel.rho_t_per_mm3 * h / D)
+    plate, a, h = Material(), 100.0, 1.0  # the default material: lambda^2 is dimensionless
+    D = plate.E_mpa * h**3 / (12 * (1 - plate.nu**2))
+    to_lambda2 = 2 * np.pi * a**2 * np.sqrt(plate.rho_t_per_mm3 * h / D)
     for n in args.divisions:
         v, f = structured_plate(a, a, n, n)
         for mass in ("lumped", "consistent"):

@@ -13,7 +13,7 @@ HAVE_CCX = shutil.which("ccx") is not None
 needs_ccx = pytest.mark.skipif(
     not HAVE_CCX, reason="CalculiX 'ccx' not on PATH (apt-get install calculix-ccx)")
 
-E, NU, RHO = 210000.0, 0.3, 7.85e-9  # MPa, -, t/mm^3
+E, NU, RHO = (getattr(shell_model.Material(), k) for k in ("E_mpa", "nu", "rho_t_per_mm3"))  # the default
 
 
 def plate_mesh(n, a=100.0):

@@ -47,9 +47,9 @@ def test_scipy_and_calculix_s6_agree_on_a_face():
 
 
 def test_no_mode_of_the_face_is_a_spurious_rotation():
-    # With rotary inertia, the drilling penalty and the rotations' inertia make modes of almost pure rotation
-    # from about 30 kHz up (the 127th mode on here); Kirchhoff's mass, the default, has none: every mode moves
-    # the skin, with the rotary energy the plate modes' (h k)^2 / 12 at most.
+    # With rotary inertia, the drilling penalty and the rotations' inertia make modes of almost pure rotation high
+    # in the spectrum; Kirchhoff's mass, the default, has none: every mode moves the skin, with the rotary energy
+    # the plate modes' (h k)^2 / 12 at most.
     vertices, faces = face.face_mesh(1500)
     thickness = shell_model.ShellModel.from_config(vertices, faces, THIN).thickness
     kirchhoff = fem.modal_basis(vertices, faces, thickness, n_modes=150)
@@ -57,7 +57,7 @@ def test_no_mode_of_the_face_is_a_spurious_rotation():
     assert fem.rotary_energy_share(kirchhoff).max() < 0.05
     mindlin = fem.modal_basis(vertices, faces, thickness, n_modes=150, rotary_inertia=True)
     spurious = np.flatnonzero(fem.rotary_energy_share(mindlin) > 0.5)
-    assert len(spurious) > 10 and mindlin.frequency_hz[spurious[0]] > 25000
+    assert len(spurious) > 10 and spurious[0] >= 100
     # Below the spurious band the two masses give the same plate modes, to the rotary inertia's small share.
     below = spurious[0]
     assert np.allclose(mindlin.frequency_hz[:below], kirchhoff.frequency_hz[:below], rtol=0.015)

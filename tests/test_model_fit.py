@@ -15,6 +15,8 @@ from facemodes.io.mesh import border_vertices, face_areas, structured_plate
 from facemodes.io.modes import read_modes, write_modes
 from facemodes.io.fragment import read_fragment
 
+DEFAULT = shell_model.Material()  # the default material, which the decks and models below use
+
 KIT = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "ict-facekit" / "face.npz"
 
 
@@ -71,7 +73,7 @@ def test_bending_factor_is_the_equivalent_section():
     v[:, 2] = 4e-3 * (v[:, 0] - 50) ** 2
     a = fem.modal_basis(v, f, 2.0, n_modes=8, bending_factor=9.0)
     b = fem.modal_basis(v, f, 6.0, n_modes=8,
-                        material=shell_model.Material(E_mpa=210000.0 / 3, rho_t_per_mm3=7.85e-9 / 3))
+                        material=shell_model.Material(E_mpa=DEFAULT.E_mpa / 3, rho_t_per_mm3=DEFAULT.rho_t_per_mm3 / 3))
     assert np.allclose(a.frequency_hz, b.frequency_hz, rtol=1e-8)
     assert a.provenance["bending_factor"] == 9.0
 
@@ -299,8 +301,8 @@ def test_the_deck_writes_a_bending_factor_as_the_equivalent_section(tmp_path):
     calculix.write_deck(tmp_path / "b.inp", v, f, 2.0, border_vertices(f), bending_factor=4.0)
     lines = (tmp_path / "b.inp").read_text().splitlines()
     after = {key: lines[lines.index(key) + 1] for key in ("*ELASTIC", "*DENSITY")}
-    assert float(after["*ELASTIC"].split(",")[0]) == 210000.0 / 2
-    assert float(after["*DENSITY"]) == 7.85e-9 / 2
+    assert float(after["*ELASTIC"].split(",")[0]) == DEFAULT.E_mpa / 2
+    assert float(after["*DENSITY"]) == DEFAULT.rho_t_per_mm3 / 2
     section = [i for i, line in enumerate(lines) if line.startswith("*SHELL SECTION")]
     assert [float(lines[i + 1]) for i in section] == [4.0]  # h sqrt(4)
 
@@ -360,7 +362,7 @@ def test_a_stiffness_region_is_applied_exactly_where_asked_and_recorded(tmp_path
     assert diff.nnz and np.all(touched[diff.row] & touched[diff.col])
     assert (Ms != M1).nnz == 0  # the mass stays
     one = np.flatnonzero(s == 0.2)[0]
-    Ke = shell_element.element_stiffness(v[f[[one]]], 5.0, 210000.0, 0.3)[0]
+    Ke = shell_element.element_stiffness(v[f[[one]]], 5.0, DEFAULT.E_mpa, DEFAULT.nu)[0]
     K_only, _ = shell_model.assemble(v, f[[one]], np.array([5.0]), stiffness_factor=np.array([0.2]))
     dofs = (6 * f[one][:, None] + np.arange(6)).ravel()
     assert np.allclose(K_only[dofs][:, dofs].toarray(), 0.2 * (Ke + Ke.T) / 2)
@@ -378,7 +380,7 @@ def test_a_stiffness_region_is_applied_exactly_where_asked_and_recorded(tmp_path
     for i, line in enumerate(lines):
         if line.startswith("*MATERIAL, NAME="):
             E[line.split("=")[1]] = float(lines[i + 2].split(",")[0])
-    assert E == info["material_E"] and np.isclose(min(E.values()), 0.2 * 210000.0)
+    assert E == info["material_E"] and np.isclose(min(E.values()), 0.2 * DEFAULT.E_mpa)
     # Every element's section carries the material of its own factor.
     elset, members = None, {}
     for line in lines:
@@ -389,7 +391,7 @@ def test_a_stiffness_region_is_applied_exactly_where_asked_and_recorded(tmp_path
     per_element = np.zeros(len(f))
     for name, ids in members.items():
         per_element[np.array(ids) - 1] = E[info["materials"][name]]
-    assert np.allclose(per_element, 210000.0 * s, rtol=1e-11)
+    assert np.allclose(per_element, DEFAULT.E_mpa * s, rtol=1e-11)
 
 
 def test_fitted_stiffness_is_within_its_bounds_and_in_the_fragment():

@@ -9,11 +9,11 @@ from facemodes.fem.modal_basis import modal_basis
 from facemodes.fem.shell_model import Material, assemble
 from facemodes.io.mesh import structured_plate
 
-STEEL = Material()
+PLATE = Material()  # the default material: every plate check below is dimensionless
 
 
 def one_element(p):
-    return shell.element_stiffness(p[None], 1.0, STEEL.E_mpa, STEEL.nu)[0]
+    return shell.element_stiffness(p[None], 1.0, PLATE.E_mpa, PLATE.nu)[0]
 
 
 @pytest.mark.parametrize(
@@ -60,7 +60,7 @@ def patch_mesh():
 def test_membrane_patch_test_constant_strain_is_exact():
     """Border nodes follow a linear in-plane field; the free interior node must follow it too."""
     v, f = patch_mesh()
-    K, _ = assemble(v, f, 1.0, STEEL)
+    K, _ = assemble(v, f, 1.0, PLATE)
     exx, eyy, gxy = 1e-3, -2e-4, 5e-4
     u = np.zeros((len(v), 6))
     u[:, 0] = exx * v[:, 0] + 0.5 * gxy * v[:, 1]
@@ -71,7 +71,7 @@ def test_membrane_patch_test_constant_strain_is_exact():
 def test_bending_patch_test_constant_curvature_is_exact():
     """w = (kx x^2 + ky y^2 + kxy x y) / 2 on the border; DKT reproduces it at the interior node."""
     v, f = patch_mesh()
-    K, _ = assemble(v, f, 1.0, STEEL)
+    K, _ = assemble(v, f, 1.0, PLATE)
     kx, ky, kxy = 1e-3, -4e-4, 6e-4
     x, y = v[:, 0], v[:, 1]
     u = np.zeros((len(v), 6))
@@ -92,11 +92,11 @@ def _check_patch(K, exact, interior):
     assert np.allclose(solved, exact[free], rtol=1e-8, atol=1e-12 * np.abs(exact).max()), (solved, exact[free])
 
 
-D_PLATE = STEEL.E_mpa * 1.0**3 / (12 * (1 - STEEL.nu**2))
+D_PLATE = PLATE.E_mpa * 1.0**3 / (12 * (1 - PLATE.nu**2))
 
 
 def leissa_lambda2(frequency_hz, a=100.0, h=1.0):
-    return 2 * np.pi * frequency_hz * a**2 * np.sqrt(STEEL.rho_t_per_mm3 * h / D_PLATE)
+    return 2 * np.pi * frequency_hz * a**2 * np.sqrt(PLATE.rho_t_per_mm3 * h / D_PLATE)
 
 
 @pytest.mark.parametrize("mass", ["lumped", "consistent"])
@@ -122,7 +122,7 @@ def test_modes_are_mass_orthonormal_over_all_dofs(rotary_inertia):
     v, f = structured_plate(100.0, 80.0, 12, 10)
     v[:, 2] = 5e-4 * (v[:, 0] - 50) ** 2  # curved, so membrane and bending couple
     basis = modal_basis(v, f, 1.0, n_modes=20, boundary="clamped", rotary_inertia=rotary_inertia)
-    _, M = assemble(v, f, 1.0, STEEL, rotary_inertia=rotary_inertia)
+    _, M = assemble(v, f, 1.0, PLATE, rotary_inertia=rotary_inertia)
     Q = np.concatenate([basis.shapes, basis.rotations], axis=2).reshape(20, -1)  # node-major: ux uy uz rx ry rz
     assert np.abs(Q @ M @ Q.T - np.eye(20)).max() < 1e-8
     assert np.all(np.diff(basis.frequency_hz) >= 0)
@@ -133,4 +133,3 @@ def test_free_plate_has_six_rigid_body_modes():
     basis = modal_basis(v, f, 1.0, n_modes=10, boundary="free")
     f_hz = basis.frequency_hz
     assert np.all(f_hz[:6] < 1e-3 * f_hz[6])
-    assert f_hz[6] > 1.0

@@ -255,13 +255,16 @@ properties:
         enum: [auto, S6, S3, US3]
         default: auto
   material:
+    description: >-
+      soft-tissue-like by default (Young's modulus 0.1 MPa, 1100 kg/m^3); in mm, MPa and t/mm^3 the frequencies
+      come out in Hz. E and rho scale every frequency alike and leave the mode shapes as they are; nu changes them
     type: object
     additionalProperties: false
     default: {}
     properties:
-      E_mpa: {type: number, exclusiveMinimum: 0, default: 210000.0}
+      E_mpa: {type: number, exclusiveMinimum: 0, default: 0.1}
       nu: {type: number, exclusiveMinimum: -1, exclusiveMaximum: 0.5, default: 0.3}
-      rho_t_per_mm3: {type: number, exclusiveMinimum: 0, default: 7.85e-9}
+      rho_t_per_mm3: {type: number, exclusiveMinimum: 0, default: 1.1e-9}
       regions:
         description: >-
           stiffness regions: spheres where Young's modulus is multiplied by stiffness_factor (the mass stays),
