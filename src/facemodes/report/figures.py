@@ -1,4 +1,4 @@
-"""Figures a person looks at: mode shapes coloured by displacement magnitude, frequency against mode number.
+"""Figures a person looks at: mode shapes coloured by their normal displacement, frequency against mode number.
 Each plotting function saves its PNG and returns the (closed) matplotlib Figure, so a test can read what it shows."""
 
 from __future__ import annotations
@@ -36,27 +36,42 @@ def front_to_back(vertices: np.ndarray, faces: np.ndarray, frame: np.ndarray) ->
 
 
 def plot_mode_shapes(basis: ModalBasis, path, n: int = 6, columns: int = 3):
-    """The first `n` mode shapes, the front view of the face, coloured by displacement magnitude (as the paper's
-    figure 5), each titled with its frequency in Hz."""
+    """The first `n` mode shapes, the front view of the face, coloured by the signed displacement along the
+    surface's normal (positive toward the viewer) over the mode's largest displacement magnitude, on a diverging
+    scale centred on zero so that the nodal lines are the white bands; each titled with its number and frequency
+    in Hz."""
+    from ..io.mesh import border_loops, vertex_normals
+
     plt = pyplot()
     n = min(n, basis.n_modes)
     rows = int(np.ceil(n / columns))
     frame = face_frame(basis.vertices)
     xy = (basis.vertices - basis.vertices.mean(axis=0)) @ frame[:2].T
     drawn = front_to_back(basis.vertices, basis.faces, frame)
+    normals = vertex_normals(basis.vertices, basis.faces)
+    if (normals @ frame[2]).sum() < 0:  # the mesh's winding decides the normals' side: make + the viewer's
+        normals = -normals
+    # The outline in grey: a clamped border does not move, and would be white on white.
+    loops = border_loops(np.asarray(basis.faces))
+    outline = xy[np.r_[loops[0], loops[0][:1]]] if loops else np.zeros((0, 2))
     fig, axes = plt.subplots(rows, columns, figsize=(3.2 * columns, 3.8 * rows), squeeze=False)
     for i, ax in enumerate(axes.ravel()):
         ax.set_axis_off()
         if i >= n:
             continue
-        magnitude = np.linalg.norm(basis.shapes[i], axis=1)
-        tpc = ax.tripcolor(xy[:, 0], xy[:, 1], drawn, magnitude / magnitude.max(), shading="gouraud",
-                           cmap="viridis", vmin=0, vmax=1)
+        # Over the largest |u|, not the largest normal part: a mode that moves mostly in the surface's plane
+        # stays pale instead of looking like a bending mode.
+        largest = max(float(np.linalg.norm(basis.shapes[i], axis=1).max()), np.finfo(float).tiny)
+        normal = np.einsum("ij,ij->i", basis.shapes[i], normals) / largest
+        tpc = ax.tripcolor(xy[:, 0], xy[:, 1], drawn, normal, shading="gouraud", cmap="RdBu_r", vmin=-1, vmax=1)
+        ax.plot(*outline.T, color="0.55", lw=0.6)
         ax.set_aspect("equal")
         ax.set_title(f"mode {i + 1}: {basis.frequency_hz[i]:.3g} Hz", fontsize=10)
-    fig.colorbar(tpc, ax=axes.ravel().tolist(), shrink=0.6, label="|displacement| / max")
-    fig.suptitle("Natural modes of the neutral face (front view)" if basis.provenance.get("basis") != "laplace-beltrami"
-                 else "Laplace-Beltrami basis of the neutral face (front view; membrane frequencies)")
+    fig.colorbar(tpc, ax=axes.ravel().tolist(), shrink=0.6,
+                 label="normal displacement, relative to the mode's\nlargest |displacement| (+ toward the viewer)")
+    what = ("Natural modes of the neutral face" if basis.provenance.get("basis") != "laplace-beltrami"
+            else "Laplace-Beltrami basis of the neutral face (membrane frequencies)")
+    fig.suptitle(f"{what}, front view:\ndisplacement along the surface normal, white where it is zero (nodal lines)")
     save_figure(fig, path)
     plt.close(fig)
     return fig
