@@ -34,6 +34,21 @@ def test_the_modes_vtu_carries_each_modes_frequency_as_field_data(tmp_path):
     assert not list(tmp_path.glob(".*"))
 
 
+def test_the_fe_surface_has_a_vtu_copy_whose_flag_vtk_reads(tmp_path):
+    """ParaView's PLY reader drops custom vertex properties: the flag is in FACE.vtu too, as VTK XML point data."""
+    from facemodes.io.fe_surface import read_filled_flags, write_fe_surface
+
+    v, f = face.face_mesh(300)
+    flag = np.arange(len(v)) % 7 == 0
+    write_fe_surface(tmp_path / "face.ply", v, f, flag, {"input_vertices": 300})
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["face.ply", "face.repair.json", "face.vtu"]
+    grid = ET.parse(tmp_path / "face.vtu").getroot().find("UnstructuredGrid/Piece")
+    names = [a.get("Name") for a in grid.find("PointData")]
+    assert names == ["in_filled_hole"] and int(grid.get("NumberOfPoints")) == len(v)
+    assert np.array_equal(read_filled_flags(tmp_path / "face.vtu"), flag)
+    assert np.allclose(meshio.read(tmp_path / "face.vtu").points, meshio.read(tmp_path / "face.ply").points)
+
+
 def test_a_surface_written_twice_is_the_same_bytes(tmp_path):
     """meshio stamps a PLY header with the time of writing; the package's writer leaves it out, so that reruns and
     set manifests compare equal."""
@@ -296,6 +311,7 @@ WORKFLOW_FILES = {
     "results/{actor}/neutral/colmap": "colmap-workspace",
     "results/{actor}/takes/{expression}/{take}/track.h5": "facemodes-take",
     "results/{actor}/face.ply": "fe-surface", "results/{actor}/face.repair.json": "repair-report",
+    "results/{actor}/face.vtu": "fe-surface",
     "results/{actor}/takes/{expression}/{take}/displacement.h5": "facemodes-displacements",
     "results/{actor}/displacements.h5": "facemodes-displacements",
     "results/{actor}/modes.h5": "facemodes-modes", "results/{actor}/modes.vtu": "modes-vtu",

@@ -408,7 +408,7 @@ def _surface_commands(sub) -> None:
     """The subcommands of repair and remesh, transfer."""
     s = _sub(sub, "repair", help="the FE surface from the measured neutral (pymeshlab; PLY and a report)")
     s.add_argument("neutral", type=Path, help="the measured neutral mesh (neutral.ply)")
-    _output(s, "--out", required=True, help="the FE surface to write (PLY; its report beside it)")
+    _output(s, "--out", required=True, help="the FE surface to write (PLY; its report and a VTU copy beside it)")
     _setting(s, "--nodes", key="repair.target_nodes", type=int, aliases=("--target-nodes",),
              help="node count of the FE surface")
     _config_option(s, " (its repair section)")

@@ -8,6 +8,7 @@ rule repair:
     output:
         mesh="results/{actor}/face.ply",
         report="results/{actor}/face.repair.json",
+        view="results/{actor}/face.vtu",
     log:
         "logs/repair/{actor}.log",
     benchmark:

@@ -1,5 +1,6 @@
-"""The FE surface, FACE.ply (PLY, mm), with its per-node flag `in_filled_hole`, and its repair report FACE.repair.json
-beside it (JSON); layout in docs/measurement-files.md. Made by facemodes.surface.repair.repair_file."""
+"""The FE surface, FACE.ply (PLY, mm), with its per-node flag `in_filled_hole`, its repair report FACE.repair.json
+(JSON) and the same surface and flag as FACE.vtu beside it (ParaView and VTK drop a PLY's custom properties);
+layout in docs/measurement-files.md. Made by facemodes.surface.repair.repair_file."""
 
 from __future__ import annotations
 
@@ -8,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .atomic import replacing
+from .atomic import replacing_all
 from .format import Description, Format
 from .mesh import MeshError, point_data_names, read_mesh, write_surface
 
@@ -20,11 +21,22 @@ def report_path(path) -> Path:
     return Path(str(path).rsplit(".", 1)[0] + ".repair.json")
 
 
+def view_path(path) -> Path:
+    """The VTU copy beside an FE surface: FACE.ply -> FACE.vtu (None when the surface is a VTU already)."""
+    path = Path(path)
+    return None if path.suffix.lower() == ".vtu" else path.with_suffix(".vtu")
+
+
 def write_fe_surface(path, vertices, faces, in_filled_hole, report: dict) -> None:
-    """The FE surface with its flag as point data, then its report (what the repair did) beside it; each atomic."""
-    write_surface(path, vertices, faces, point_data={FLAG: np.asarray(in_filled_hole).astype(np.uint8)})
-    with replacing(report_path(path)) as tmp:
-        tmp.write_text(json.dumps(report, indent=2) + "\n")
+    """The FE surface with its flag as point data, its report (what the repair did) and its VTU copy beside it,
+    as one set."""
+    flag = {FLAG: np.asarray(in_filled_hole).astype(np.uint8)}
+    paths = [p for p in (path, report_path(path), view_path(path)) if p is not None]
+    with replacing_all(*paths) as tmps:
+        write_surface(tmps[0], vertices, faces, point_data=flag)
+        tmps[1].write_text(json.dumps(report, indent=2) + "\n")
+        if len(tmps) == 3:
+            write_surface(tmps[2], vertices, faces, point_data=flag)
 
 
 def read_filled_flags(path) -> np.ndarray:
@@ -69,6 +81,6 @@ def _describe_report(path) -> Description:
     return [f"{k}: {v}" for k, v in read_repair_report(path).items() if not isinstance(v, (list, dict))], {}
 
 
-FORMATS = (Format("fe-surface", "FE surface (facemodes repair)", _describe_fe_surface, suffixes=(".ply",),
+FORMATS = (Format("fe-surface", "FE surface (facemodes repair)", _describe_fe_surface, suffixes=(".ply", ".vtu"),
                   test=_is_fe_surface),
            Format("repair-report", "repair report", _describe_report, suffixes=(".repair.json",)))

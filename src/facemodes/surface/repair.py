@@ -400,7 +400,8 @@ def transfer(measured_vertices, measured_faces, displacement, valid, fe_vertices
 def repair_file(neutral_path, out, target_nodes: int = default("repair.target_nodes"),
                 max_hole_fraction: float = default("repair.max_hole_fraction"),
                 crop_radius_mm=default("repair.crop_radius_mm"), log=None) -> Repaired:
-    """`facemodes repair`: the measured neutral mesh to the FE surface (PLY, with its report beside it)."""
+    """`facemodes repair`: the measured neutral mesh to the FE surface (PLY, with its report and its VTU copy beside
+    it, one set: facemodes.io.fe_surface)."""
     try:
         vertices, faces = meshlib.read_triangles(neutral_path)
         if len(vertices) and np.isfinite(vertices).all():
