@@ -1,6 +1,8 @@
 """The avatar's HTML viewer in a real headless browser (Debian's chromium, software WebGL): the page loads from the
-file system, draws the face, and dragging a slider changes the picture."""
+file system, three.js draws the face, dragging a slider changes the picture and an expression's button plays its glTF
+animation."""
 
+import re
 import sys
 from pathlib import Path
 
@@ -9,7 +11,8 @@ import numpy as np
 import pytest
 
 from facemodes.capture import expressions, face, phantom
-from facemodes.report import gltf as avatar_gltf, viewer
+from facemodes.io import viewer
+from facemodes.report import gltf as avatar_gltf
 
 sys.path.insert(0, str(Path(__file__).parent))
 from browser import Browser, chromium  # noqa: E402
@@ -20,8 +23,10 @@ BACKGROUND = np.array([38, 33, 29])  # the page's clear colour, BGR
 def test_the_page_embeds_everything_and_fetches_nothing(tmp_path):
     page = viewer.viewer_html(b"glTF", "actor <1>")
     assert "actor &lt;1&gt;" in page and "Z2xURg==" in page  # the .glb, base64
-    for remote in ("http://", "https://", "<link", "src=\""):
+    for remote in ("<link", "src=\"", "import(", "importScripts"):
         assert remote not in page
+    # The one URL in three.js is the XHTML namespace it names elements in (document.createElementNS), not a load.
+    assert set(re.findall(r"https?://[^\s\"'`]*", page)) == {"http://www.w3.org/1999/xhtml"}
 
 
 @pytest.fixture(scope="module")
@@ -82,5 +87,37 @@ def test_the_viewer_draws_the_face_and_a_slider_moves_it(page):
         changed = np.abs(after - before).max(axis=2) > 30
         assert changed.sum() > 500, changed.sum()  # the mouth and cheeks moved
         assert changed.mean() < 0.5  # and not the whole picture (the face did not jump)
+    finally:
+        browser.close()
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(chromium() is None, reason="chromium is not installed (make test-slow installs it as root)")
+def test_an_expressions_button_plays_its_animation_and_the_page_loads_nothing_else(page):
+    browser = Browser(width=1000, height=700)
+    try:
+        browser.call("Network.enable", session=True)
+        browser.navigate(page.as_uri())
+        browser.wait_for("window.facemodes && (window.facemodes.ready || !!window.facemodes.error)")
+        assert browser.evaluate("window.facemodes.error || ''") == ""
+        assert "2 animations" in browser.evaluate("document.getElementById('status').textContent")
+        value = "Number(document.getElementById('w-{}').value)".format
+        assert browser.evaluate(value("smile")) == 0
+        # The animation runs from the neutral to the expression's weights (smile: 1, sad: 0) in 1 s, and stays: the
+        # slider's value sampled at each frame until it gets there.
+        seen = browser.evaluate(
+            "new Promise((done) => { const seen = [], slider = document.getElementById('w-smile');"
+            " const sample = () => { seen.push(Number(slider.value));"
+            " if (seen[seen.length - 1] === 1 || seen.length > 2000) done(seen); else requestAnimationFrame(sample); };"
+            " document.getElementById('preset-smile').click(); requestAnimationFrame(sample); })", timeout=30)
+        assert seen[-1] == 1 and any(0 < x < 1 for x in seen), seen
+        assert all(b >= a for a, b in zip(seen, seen[1:])), seen
+        assert browser.evaluate(value("sad")) == 0
+        browser.evaluate("document.getElementById('preset-neutral').click()")
+        browser.wait_for(f"{value('smile')} === 0", timeout=5)
+        # The page itself and the texture GLTFLoader hands the browser from the .glb's bytes (a blob: URL).
+        loaded = [e["params"]["request"]["url"] for e in browser.events
+                  if e.get("method") == "Network.requestWillBeSent"]
+        assert loaded[0] == page.as_uri() and all(url.startswith("blob:") for url in loaded[1:]), loaded
     finally:
         browser.close()
