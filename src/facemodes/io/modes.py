@@ -238,7 +238,8 @@ def write_vtu(path: str | os.PathLike, basis: ModalBasis) -> None:
                        cell_data={"thickness_mm": [basis.thickness]})
     with replacing(path) as tmp:
         meshio.write(tmp, mesh)
-        # meshio's VTU writer drops field data: add the VTK XML FieldData element it leaves out.
+        # meshio's VTU writer (to 5.3.5 at least) writes no FieldData element, whatever Mesh.field_data holds, and
+        # VTK's reader then finds none: add the element where VTK reads it, one tuple per mode.
         text = tmp.read_text()
         values = " ".join(f"{f:.17g}" for f in np.asarray(basis.frequency_hz, float))
         field = (f'<FieldData>\n<DataArray type="Float64" Name="frequency_hz" NumberOfTuples="{basis.n_modes}" '
