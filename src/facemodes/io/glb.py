@@ -13,7 +13,11 @@ GLB_MAGIC, GLB_VERSION = 0x46546C67, 2
 
 
 def pack_glb(gltf: dict, blob: bytes) -> bytes:
-    """The .glb of a glTF document and its one binary buffer, each chunk padded to 4 bytes (JSON with spaces)."""
+    """The .glb of a glTF document and its one binary buffer, each chunk padded to 4 bytes (JSON with spaces).
+
+    Packed here rather than by pygltflib, whose file the Khronos validator passes just as well but which drops
+    empty values from `extras`, adds every default-valued key and takes longer (tests/test_library_writers.py
+    validates this one)."""
     header = json.dumps(gltf, separators=(",", ":")).encode()
     header += b" " * (-len(header) % 4)
     blob = bytes(blob) + b"\0" * (-len(blob) % 4)
