@@ -85,9 +85,11 @@ def plot_frequencies(basis: ModalBasis, path, label: str | None = None):
     ax.plot(k, basis.frequency_hz, "o-", ms=3, label=label)
     ax.set_xlabel("mode number")
     ax.set_ylabel("natural frequency (Hz)")
-    ax.set_title(f"{basis.provenance.get('solver', '')} solver, {basis.provenance.get('boundary', '')} border"
+    ax.set_title(f"Natural frequency against mode number ({basis.provenance.get('solver', '')} solver, "
+                 f"{basis.provenance.get('boundary', '')} border)"
                  if basis.provenance.get("basis") != "laplace-beltrami" else
-                 "Laplace-Beltrami basis: membrane of tension over areal density 1 mm^2/s^2")
+                 "Laplace-Beltrami basis: frequency against mode number\n"
+                 "(a membrane of tension over areal density 1 mm^2/s^2)", fontsize=10)
     ax.grid(alpha=0.3)
     if label:
         ax.legend()
@@ -131,12 +133,15 @@ def plot_truncation(ks, curves: dict, path):
         errors = 100 * np.asarray(errors)
         line, = ax.plot(ks, np.median(errors, axis=0), label=label)
         ax.fill_between(ks, errors.min(axis=0), errors.max(axis=0), color=line.get_color(), alpha=0.2)
-    ax.axhline(5, color="0.4", ls="--", lw=0.8)
+    ax.axhline(5, color="0.4", ls="--", lw=0.8, label="5 %")
     ax.set_xlabel("number of coordinates kept")
     ax.set_ylabel("relative error, mass norm (%)")
     ax.set_ylim(0, 105)
     ax.grid(alpha=0.3)
-    ax.legend()
+    ax.set_title("Coding error of the takes against the number of coordinates kept\n"
+                 "(line: median over takes; band: min to max)", fontsize=10)
+    # Below the axes: the curves fall across the whole plot, and no corner inside it stays free.
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.15), fontsize=8, frameon=False)
     save_figure(fig, path)
     plt.close(fig)
     return fig
@@ -153,13 +158,16 @@ def plot_confusion(confusion, names, path, title="Leave-one-take-out recognition
         for j in range(len(names)):
             ax.text(j, i, str(confusion[i, j]), ha="center", va="center",
                     color="white" if confusion[i, j] > middle else "black")
-    fig.colorbar(image, ax=ax, shrink=0.8, label="takes")
+    from matplotlib.ticker import MaxNLocator
+
+    bar = fig.colorbar(image, ax=ax, shrink=0.8, label="takes")
+    bar.ax.yaxis.set_major_locator(MaxNLocator(integer=True))  # counts of takes, not 2.5
     ax.set_xticks(range(len(names)), names, rotation=45)
     ax.set_yticks(range(len(names)), names)
-    ax.set_xlabel("predicted")
-    ax.set_ylabel("true")
+    ax.set_xlabel("predicted expression")
+    ax.set_ylabel("true expression")
     accuracy = np.trace(confusion) / max(confusion.sum(), 1)
-    ax.set_title(f"{title}: {100 * accuracy:.0f} %", fontsize=10)
+    ax.set_title(f"{title}: {100 * accuracy:.0f} % correct", fontsize=10)
     save_figure(fig, path)
     plt.close(fig)
     return fig
@@ -181,9 +189,10 @@ def plot_calibration(rig: Rig, path):
     ax.set_xticks(x, [v["name"] for v in views], rotation=90, fontsize=7)
     ax.set_xlabel("calibration view (image name)")
     ax.set_ylabel("RMS reprojection error (px)")
-    ax.set_title(f"{rig.backend}: RMS {rig.rms_px:.3f} px, epipolar {rig.epipolar_rms_px:.3f} px",
-                 fontsize=10)
-    ax.legend()
+    ax.set_title(f"Calibration: RMS reprojection error per view ({rig.backend}; overall {rig.rms_px:.3f} px, "
+                 f"epipolar {rig.epipolar_rms_px:.3f} px)", fontsize=10)
+    # Beside the axes: the bars of a good calibration are all about as tall, so no corner inside stays free.
+    ax.legend(title="camera", loc="upper left", bbox_to_anchor=(1.01, 1), fontsize=8, title_fontsize=8)
     save_figure(fig, path)
     plt.close(fig)
     return fig
