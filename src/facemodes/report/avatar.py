@@ -114,7 +114,8 @@ def write_texture(path, texture_image) -> None:
 def write_animation(folder, vertices, faces, displacement, frames: int = 12, name: str = "expression",
                     note: str = "") -> dict:
     """Neutral to expression in `frames` steps: an XDMF time series (ParaView; facemodes.io.animation) and a GIF
-    preview (front view, coloured by displacement magnitude, titled with `note`, e.g. the coordinates used).
+    preview (front view, coloured by displacement magnitude with a colour bar in mm, titled with the expression's
+    name, how far along it is and `note`, e.g. the coordinates used).
     Returns the paths written."""
     from ..io.figure import pyplot
 
@@ -135,27 +136,46 @@ def write_animation(folder, vertices, faces, displacement, frames: int = 12, nam
 
 
 def animation_figure(vertices, faces, displacement, frames: int = 12, name: str = "expression", note: str = ""):
-    """The GIF's figure and draw(i), which draws its frame i of `frames` (write_animation saves them)."""
+    """The GIF's figure, its last frame drawn, and draw(i), which draws its frame i of `frames` (write_animation
+    saves them)."""
     from ..io.figure import pyplot
     from .figures import face_frame, front_to_back
 
     plt = pyplot()
+    from matplotlib.cm import ScalarMappable
+    from matplotlib.colors import Normalize
+
     steps = np.linspace(0.0, 1.0, frames)
     frame = face_frame(vertices)
     drawn = front_to_back(vertices, np.asarray(faces), frame)  # the nearest surface on top (the nose's sides)
     magnitude = np.linalg.norm(displacement, axis=1)
-    fig, ax = plt.subplots(figsize=(3.6, 4.4))
-    ax.set_axis_off()
+    vmax = max(magnitude.max(), 1e-9)
+    # One frame for every picture, the neutral's and the expression's extent: autoscaling each would make the
+    # face jump in size.
+    ends = [(vertices + t * displacement - vertices.mean(axis=0)) @ frame[:2].T for t in (0.0, 1.0)]
+    low, high = np.min([e.min(axis=0) for e in ends], axis=0), np.max([e.max(axis=0) for e in ends], axis=0)
+    pad = 0.04 * (high - low)
+    fig = plt.figure(figsize=(3.6, 4.6))
+    ax = fig.add_axes([0.02, 0.14, 0.96, 0.72])
+    # Its own axes, drawn once: draw() clears the face's axes every frame, and the scale is the same in all.
+    bar = fig.colorbar(ScalarMappable(Normalize(0, vmax), "magma"), cax=fig.add_axes([0.15, 0.08, 0.7, 0.025]),
+                       orientation="horizontal")
+    bar.set_label("displacement magnitude (mm)", fontsize=8)
+    bar.ax.tick_params(labelsize=7)
 
     def draw(i):
         ax.clear()
         ax.set_axis_off()
         xy = (vertices + steps[i] * displacement - vertices.mean(axis=0)) @ frame[:2].T
         ax.tripcolor(xy[:, 0], xy[:, 1], drawn, steps[i] * magnitude, shading="gouraud", cmap="magma",
-                     vmin=0, vmax=max(magnitude.max(), 1e-9))
+                     vmin=0, vmax=vmax)
+        ax.set_xlim(low[0] - pad[0], high[0] + pad[0])
+        ax.set_ylim(low[1] - pad[1], high[1] + pad[1])
         ax.set_aspect("equal")
-        ax.set_title(f"{name}: {100 * steps[i]:.0f} %" + (f"\n{note}" if note else ""), fontsize=9)
+        ax.set_title(f"{name}: {100 * steps[i]:.0f} % of the way from the neutral" + (f"\n{note}" if note else ""),
+                     fontsize=9)
 
+    draw(frames - 1)
     return fig, draw
 
 
@@ -274,8 +294,8 @@ def front_view(vertices, faces, grey, displacement=None, size_px=(240, 300)) -> 
     return image
 
 
-def _front_figure(vertices, faces, grey, displacement=None, size_px=(240, 300)):
-    """front_view's figure, open."""
+def _front_figure(vertices, faces, grey, displacement=None, size_px=(240, 300), title=None):
+    """front_view's figure, open; a `title` takes a band at the top (the face's axes shrink to below it)."""
     from ..io.figure import pyplot
     from .figures import face_frame
 
@@ -283,7 +303,10 @@ def _front_figure(vertices, faces, grey, displacement=None, size_px=(240, 300)):
     frame = face_frame(vertices)
     moved = vertices if displacement is None else vertices + displacement
     fig = plt.figure(figsize=(size_px[0] / 100, size_px[1] / 100), dpi=100)
-    ax = fig.add_axes([0, 0, 1, 1])
+    band = 0.0 if not title else 0.1
+    ax = fig.add_axes([0, 0, 1, 1 - band])
+    if title:
+        fig.text(0.5, 1 - band / 2, title, ha="center", va="center", fontsize=10)
     _draw(ax, vertices, faces, frame, grey * _lambert(moved, faces, frame), displacement)
     xy = (vertices - vertices.mean(axis=0)) @ frame[:2].T
     pad = 0.08 * np.ptp(xy, axis=0)
@@ -297,12 +320,12 @@ def _pixels(fig) -> np.ndarray:
     return np.asarray(fig.canvas.buffer_rgba())[..., :3].copy()
 
 
-def write_front_view(path, vertices, faces, grey, displacement=None):
-    """front_view as a PNG: what the expression looks like, one picture per expression. Returns the (closed)
-    Figure."""
+def write_front_view(path, vertices, faces, grey, displacement=None, title=None):
+    """front_view as a PNG (480 x 600 px): what the expression looks like, one picture per expression, with
+    `title` above the face. Returns the (closed) Figure."""
     from ..io.figure import pyplot
 
-    fig = _front_figure(vertices, faces, grey, displacement, size_px=(480, 600))
+    fig = _front_figure(vertices, faces, grey, displacement, size_px=(480, 600), title=title)
     write_image(path, _pixels(fig)[..., ::-1])
     pyplot().close(fig)
     return fig
@@ -490,7 +513,8 @@ def avatar_files(modes_path, semantic_path, displacements_path, rig_path, left_p
         write_textured_obj(folder / f"{name}.obj", basis.vertices + field, basis.faces, uv, folder / "texture.png")
         write_animation(folder, basis.vertices, basis.faces, field, name=name,
                         note=f"{body.n_coordinates} semantic coordinates")
-        write_front_view(folder / f"{name}.png", basis.vertices, basis.faces, grey, field)
+        write_front_view(folder / f"{name}.png", basis.vertices, basis.faces, grey, field,
+                         title=f"{name}\n{body.n_coordinates} semantic coordinates; texture: the neutral's left image")
     plot_avatars(figure, basis.vertices, basis.faces, body, grey)
     plot_fields(fields, basis.vertices, basis.faces, body, d.displacement, d.valid)
     model = gltf.glb_bytes(basis.vertices, basis.faces, uv, image, body.targets, names,
