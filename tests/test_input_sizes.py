@@ -218,12 +218,18 @@ def _bmp(path, width, height):
 
 
 def _tiff(path, sizes):
-    """A little-endian TIFF of len(sizes) pages, each declaring its (width, height), with no pixels."""
-    data = bytearray(b"II*\x00" + struct.pack("<I", 8))
+    """A little-endian 8-bit grey TIFF of len(sizes) pages, each declaring its (width, height), all of whose
+    strips point at the same 16 bytes of pixels."""
+    data = bytearray(b"II*\x00" + struct.pack("<I", 8 + 16)) + bytes(16)
     for i, (w, h) in enumerate(sizes):
+        tags = [(256, 4, w), (257, 4, h), (258, 3, 8), (259, 3, 1), (262, 3, 1), (273, 4, 8), (277, 3, 1),
+                (278, 4, h), (279, 4, 16)]
         at = len(data)
-        nxt = at + 2 + 2 * 12 + 4 if i + 1 < len(sizes) else 0
-        data += struct.pack("<H", 2) + struct.pack("<HHII", 256, 4, 1, w) + struct.pack("<HHII", 257, 4, 1, h)
+        nxt = at + 2 + len(tags) * 12 + 4 if i + 1 < len(sizes) else 0
+        data += struct.pack("<H", len(tags))
+        for tag, kind, value in tags:
+            data += struct.pack("<HHI", tag, kind, 1) + (struct.pack("<HH", value, 0) if kind == 3
+                                                         else struct.pack("<I", value))
         data += struct.pack("<I", nxt)
     path.write_bytes(bytes(data))
     return path
@@ -250,9 +256,8 @@ def rig_file(tmp_path):
     # under OpenCV's own limit: it would allocate it all before finding the data missing
     (lambda p: _png(p / "huge.png", 30_000, 30_000), "huge.png: 30000x30000 px (900 megapixels"),
     (lambda p: _tiff(p / "burst.tif", [(320, 256), (20_000, 20_000)]), "burst.tif: frame 2 of 2 is 20000x20000 px"),
-    # a format with no header read here: OpenCV's limit, said as one line
-    (lambda p: _bmp(p / "huge.bmp", 60_000, 60_000), "huge.bmp: not a readable image (more pixels than OpenCV "
-                                                     "decodes, CV_IO_MAX_IMAGE_PIXELS)"),
+    # any format Pillow reads the header of, not only the three of the cameras
+    (lambda p: _bmp(p / "huge.bmp", 60_000, 60_000), "huge.bmp: 60000x60000 px (3600 megapixels, by its header)"),
 ])
 def test_an_image_whose_header_declares_too_many_pixels_is_refused_before_decoding(tmp_path, capsys, rig_file, make,
                                                                                   says):
@@ -277,13 +282,13 @@ def test_the_pixel_limit_is_a_parameter(tmp_path):
     (lambda p, good: p.write_bytes(b""), "missing or not a readable image (empty: 0 bytes)"),
     (lambda p, good: p.write_text("left image to come\n"), "missing or not a readable image (not a PNG, JPEG or "
                                                            "TIFF image: it starts b'left ima')"),
-    (lambda p, good: p.write_bytes(good(".png")[:-200]), "missing or not a readable image (a PNG cut short: no IEND "
-                                                         "chunk at its end)"),
+    (lambda p, good: p.write_bytes(good(".png")[:-200]), "not a readable image (cut short or broken: Truncated "
+                                                         "File Read)"),
     # OpenCV decodes a cut JPEG (grey below the cut) with no error: it was matched as a face
-    (lambda p, good: p.write_bytes(good(".jpg")[:-200]), "not a readable image (a JPEG cut short: no end-of-image "
-                                                         "marker after its image data)"),
-    (lambda p, good: p.write_bytes(good(".tif")[:len(good(".tif")) // 2]), "not a readable image (a TIFF cut short: "
-                                                                           "page 1's directory is at byte"),
+    (lambda p, good: p.write_bytes(good(".jpg")[:-200]), "not a readable image (cut short or broken: image file is "
+                                                         "truncated"),
+    (lambda p, good: p.write_bytes(good(".tif")[:len(good(".tif")) // 2]), "not a readable image (a TIFF whose "
+                                                                           "headers cannot be read: cut short"),
     (lambda p, good: None, "missing or not a readable image (No such file or directory)"),
 ])
 def test_an_empty_cut_or_false_image_is_named_with_what_is_wrong(tmp_path, capsys, rig_file, make, says):

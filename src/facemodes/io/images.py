@@ -95,109 +95,68 @@ def check_image_file(path, max_pixels: int = MAX_IMAGE_PIXELS) -> list[tuple[int
 
 
 def image_frames(path) -> list[tuple[int, int]]:
-    """The (width, height) of each frame the file's header declares, read without decoding anything: a PNG's, a
-    JPEG's, each page of a TIFF; [] for another format (OpenCV decodes it, or says it cannot). ImageFileError
-    naming the file when it is missing or empty, or a JPEG or TIFF is cut short (OpenCV decodes a cut JPEG as grey
-    below the cut, saying nothing)."""
-    import mmap
+    """The (width, height) of each frame the file declares, by Pillow from its headers, no pixels decoded (a
+    JPEG's are, to see it whole: OpenCV decodes a cut JPEG as grey below the cut, saying nothing); [] for a
+    format Pillow does not know (OpenCV decodes it, or says it cannot). ImageFileError naming the file when it is
+    missing, empty, cut short or broken."""
+    from PIL import Image, UnidentifiedImageError
 
     try:
+        if os.stat(path).st_size == 0:
+            raise ImageFileError(f"{path}: missing or not a readable image (empty: 0 bytes)")
+        # Pillow's own pixel limit off while the headers are read (they allocate nothing): the limit here is
+        # check_image_file's, said with the size.
+        limit, Image.MAX_IMAGE_PIXELS = Image.MAX_IMAGE_PIXELS, None
+        try:
+            with Image.open(path) as image:
+                sizes = []
+                for frame in range(getattr(image, "n_frames", 1)):
+                    image.seek(frame)
+                    sizes.append(image.size)
+                if image.format == "PNG":
+                    image.verify()  # every chunk's checksum, to the end: a cut PNG fails here
+                elif image.format == "JPEG" and sizes[0][0] * sizes[0][1] <= MAX_IMAGE_PIXELS:
+                    image.load()
+                return sizes
+        finally:
+            Image.MAX_IMAGE_PIXELS = limit
+    except UnidentifiedImageError:
+        kind = _kind(path)
+        if kind:
+            raise ImageFileError(f"{path}: not a readable image (a {kind} whose headers cannot be read: cut short or "
+                                 "broken)") from None
+        return []
+    except ImageFileError:
+        raise
+    except FileNotFoundError as exc:
+        raise ImageFileError(f"{path}: missing or not a readable image ({exc.strerror})") from None
+    except (OSError, EOFError, SyntaxError, ValueError, struct.error) as exc:  # Pillow's words for a broken file
+        raise ImageFileError(f"{path}: not a readable image (cut short or broken: {' '.join(str(exc).split())})") \
+            from None
+
+
+_MAGIC = {b"\x89PNG\r\n\x1a\n": "PNG", b"\xff\xd8\xff": "JPEG", b"II*\x00": "TIFF", b"MM\x00*": "TIFF",
+          b"II+\x00": "TIFF", b"MM\x00+": "TIFF"}
+
+
+def _start(path) -> bytes:
+    try:
         with open(path, "rb") as f:
-            size = os.fstat(f.fileno()).st_size
-            if size == 0:
-                raise ImageFileError(f"{path}: missing or not a readable image (empty: 0 bytes)")
-            with mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ) as data:
-                if data[:8] == b"\x89PNG\r\n\x1a\n":
-                    return [_png_size(path, data)]
-                if data[:3] == b"\xff\xd8\xff":
-                    return [_jpeg_size(path, data)]
-                if data[:4] in (b"II*\x00", b"MM\x00*", b"II+\x00", b"MM\x00+"):
-                    return _tiff_sizes(path, data)
-                return []
-    except OSError as exc:
-        raise ImageFileError(f"{path}: missing or not a readable image ({exc.strerror or exc})") from None
+            return f.read(16)
+    except OSError:
+        return b""
 
 
-def _png_size(path, data) -> tuple[int, int]:
-    if data[12:16] != b"IHDR" or len(data) < 24:
-        raise ImageFileError(f"{path}: not a readable image (a PNG without its IHDR header)")
-    return struct.unpack(">II", data[16:24])
-
-
-_JPEG_FRAMES = {0xC0, 0xC1, 0xC2, 0xC3, 0xC5, 0xC6, 0xC7, 0xC9, 0xCA, 0xCB, 0xCD, 0xCE, 0xCF}  # SOFn markers
-
-
-def _jpeg_size(path, data) -> tuple[int, int]:
-    """A JPEG's frame size (its SOF segment), and whether it is whole: an end-of-image marker after the first scan
-    (the scan's data never holds one: an 0xFF there is followed by 0x00 or a restart marker)."""
-    at, size = 2, None
-    while at + 4 <= len(data):
-        if data[at] != 0xFF:
-            raise ImageFileError(f"{path}: not a readable image (a JPEG whose segments are broken at byte {at})")
-        marker = data[at + 1]
-        if marker == 0xFF:  # fill byte
-            at += 1
-            continue
-        length = struct.unpack(">H", data[at + 2:at + 4])[0]
-        if marker in _JPEG_FRAMES and at + 9 <= len(data):
-            h, w = struct.unpack(">HH", data[at + 5:at + 9])
-            size = (w, h)
-        if marker == 0xDA:  # start of scan
-            if size is None:
-                break
-            if data.find(b"\xff\xd9", at + 2 + length) < 0:
-                raise ImageFileError(f"{path}: not a readable image (a JPEG cut short: no end-of-image marker after "
-                                     "its image data)")
-            return size
-        at += 2 + length
-    raise ImageFileError(f"{path}: not a readable image (a JPEG cut short or broken before its image data)")
-
-
-def _tiff_sizes(path, data) -> list[tuple[int, int]]:
-    """Every page's size, following the chain of image file directories (classic TIFF and BigTIFF)."""
-    order = "<" if data[:2] == b"II" else ">"
-    big = data[2:4] in (b"+\x00", b"\x00+")
-    offset_format, count_format, entry_size = ("Q", "Q", 20) if big else ("I", "H", 12)
-    unpack = lambda fmt, at: struct.unpack_from(order + fmt, data, at)[0]
-    sizes, seen = [], set()
-    offset = unpack(offset_format, 8 if big else 4)
-    while offset:
-        head = struct.calcsize(count_format)
-        if offset in seen or offset + head > len(data):
-            raise ImageFileError(f"{path}: not a readable image (a TIFF cut short: page {len(sizes) + 1}'s directory "
-                                 f"is at byte {offset}, past its end at {len(data)})" if offset not in seen else
-                                 f"{path}: not a readable image (a TIFF whose pages loop)")
-        seen.add(offset)
-        n = unpack(count_format, offset)
-        end = offset + head + n * entry_size
-        if end + struct.calcsize(offset_format) > len(data):
-            raise ImageFileError(f"{path}: not a readable image (a TIFF cut short in page {len(sizes) + 1}'s "
-                                 "directory)")
-        found = {}
-        for entry in range(offset + head, end, entry_size):
-            tag, kind = unpack("H", entry), unpack("H", entry + 2)
-            if tag in (256, 257):  # ImageWidth, ImageLength: SHORT, LONG or LONG8, in the entry itself
-                value_at = entry + (12 if big else 8)
-                found[tag] = unpack({3: "H", 4: "I", 16: "Q"}.get(kind, "I"), value_at)
-        sizes.append((found.get(256, 0), found.get(257, 0)))
-        offset = unpack(offset_format, end)
-    return sizes
+def _kind(path) -> str | None:
+    """PNG, JPEG or TIFF by the file's first bytes, or None."""
+    start = _start(path)
+    return next((kind for magic, kind in _MAGIC.items() if start.startswith(magic)), None)
 
 
 def _unreadable(path) -> str:
     """Why OpenCV could not read an image, where its first bytes say: ' (...)', or ''."""
-    try:
-        with open(path, "rb") as f:
-            start = f.read(16)
-            f.seek(max(0, os.fstat(f.fileno()).st_size - 12))
-            end = f.read()
-    except OSError:
-        return ""
-    if start.startswith(b"\x89PNG\r\n\x1a\n"):
-        return " (a PNG cut short: no IEND chunk at its end)" if end[4:8] != b"IEND" else ""
-    if not start.startswith((b"\xff\xd8\xff", b"II*\x00", b"MM\x00*", b"II+\x00", b"MM\x00+")):
-        return f" (not a PNG, JPEG or TIFF image: it starts {start[:8]!r})"
-    return ""
+    start = _start(path)
+    return f" (not a PNG, JPEG or TIFF image: it starts {start[:8]!r})" if start and not _kind(path) else ""
 
 
 def _grey_frame(path, image: np.ndarray) -> np.ndarray:
