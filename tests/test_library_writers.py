@@ -17,7 +17,8 @@ import pytest
 
 from facemodes.capture import expressions, face
 from facemodes.fem import modal_basis as fem
-from facemodes.io import viewer
+from facemodes.io.viewer import read_viewer_page
+from facemodes.report import viewer
 from facemodes.io.glb import unpack_glb
 from facemodes.io.modes import write_vtu
 from facemodes.report import gltf as avatar_gltf
@@ -136,7 +137,7 @@ def test_the_page_inlines_the_vendored_threejs_and_holds_the_glb(glb, tmp_path):
     viewer.write_viewer(tmp_path / "avatar.html", glb, "actor 1")
     page = (tmp_path / "avatar.html").read_text(encoding="utf-8")
     assert f"<script>{viewer.three_js()}</script>" in page
-    assert viewer.read_viewer_page(tmp_path / "avatar.html") == ("actor 1", glb)
+    assert read_viewer_page(tmp_path / "avatar.html") == ("actor 1", glb)
     assert viewer.viewer_html(glb, "actor 1") == page  # the same bytes each time
     # three.js's own page: no module loader, no other script or stylesheet.
     assert page.count("<script") == 3 and "<link" not in page and "import(" not in page and 'src="' not in page

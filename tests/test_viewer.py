@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from facemodes.capture import expressions, face, phantom
-from facemodes.io import viewer
+from facemodes.report import viewer
 from facemodes.report import gltf as avatar_gltf
 
 sys.path.insert(0, str(Path(__file__).parent))

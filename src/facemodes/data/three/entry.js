@@ -1,4 +1,4 @@
-// What the avatar viewer page (facemodes.io.viewer) takes from three.js: esbuild bundles these, and only what they
+// What the avatar viewer page (facemodes.report.viewer) takes from three.js: esbuild bundles these, and only what they
 // use, into three.bundle.min.js (README.md says how).
 export {
   AnimationMixer, Box3, Color, DirectionalLight, HemisphereLight, LoopOnce, PerspectiveCamera, REVISION, Scene,
