@@ -246,3 +246,21 @@ def test_the_output_check_runs_in_every_command_that_writes():
         for action in command._actions:
             if any(f in ("--out", "--figure", "--vtu", "--shapes", "--frequencies") for f in action.option_strings):
                 assert set(action.option_strings) & marked, f"{name} {action.option_strings}"
+
+
+def test_a_file_size_limit_under_the_probe_is_named(tmp_path):
+    import resource
+
+    def limited():
+        resource.setrlimit(resource.RLIMIT_FSIZE, (10_000, 10_000))
+
+    run = subprocess.run([sys.executable, "-m", "facemodes.cli", "face", "--out", str(tmp_path / "f.ply")],
+                         capture_output=True, text=True, preexec_fn=limited, timeout=120)
+    assert run.returncode == 2 and "ulimit -f" in run.stderr and run.stderr.count("\n") == 1, run.stderr
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_info_on_json_nested_too_deep_is_one_line(tmp_path, capsys):
+    (tmp_path / "deep.json").write_text("[" * 100_000 + "]" * 100_000)
+    code, line = run(capsys, "info", tmp_path / "deep.json")
+    assert code == 2 and "deep.json: not readable JSON (nested too deep" in line

@@ -1,5 +1,5 @@
 rule plot_modes:
-    """The first mode shapes coloured by displacement magnitude, and frequency against mode number."""
+    """The first mode shapes coloured by their signed normal displacement, and frequency against mode number."""
     input:
         modes="results/{actor}/modes.h5",
         code=package_code("plot_modes"),

@@ -74,7 +74,9 @@ def probe_folder(flag: str, out) -> None:
             f.flush()
             os.fsync(f.fileno())  # a file system that defers allocation reports a full disk here, not at write
     except OSError as exc:
-        reason = "no space left" if exc.errno in (errno.ENOSPC, errno.EDQUOT) else exc.strerror or str(exc)
+        reason = ("no space left" if exc.errno in (errno.ENOSPC, errno.EDQUOT) else
+                  f"the process' file size limit, ulimit -f, is under {PROBE_BYTES >> 20} MiB"
+                  if exc.errno == errno.EFBIG else exc.strerror or str(exc))
         raise OSError(f"{flag} {out}: cannot write in {folder} ({reason})") from None
     finally:
         try:

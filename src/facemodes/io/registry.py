@@ -128,6 +128,8 @@ def _hdf5(path: Path) -> Format:
 def _json(path: Path) -> Format:
     try:
         data = json.loads(path.read_text())
+    except RecursionError:
+        raise ValueError(f"{path}: not readable JSON (nested too deep to read)") from None
     except (OSError, ValueError) as exc:
         raise ValueError(f"{path}: not readable JSON ({exc})") from None
     name = data.get("format") if isinstance(data, dict) else None
