@@ -240,3 +240,14 @@ def test_animation_is_titled_and_has_a_colour_bar_in_mm(actor, tmp_path):
     paths = avatar.write_animation(tmp_path / "anim", actor["v"], actor["f"], field, frames=3, name="smile")
     with Image.open(paths["gif"]) as gif:
         assert gif.n_frames == 3
+
+
+def test_model_fit_legend_covers_no_curve(tmp_path):
+    """A basis that codes little stays near 100 % across the plot: no corner of the axes is free of curves."""
+    from facemodes.coding.model_fit import plot_comparison
+
+    ks = [5, 10, 20, 50]
+    curves = {"natural modes": np.full((3, 4), 0.99), "fitted": np.array([[0.9, 0.7, 0.5, 0.3]] * 3),
+              "generic": np.array([[0.95, 0.8, 0.6, 0.4]] * 3)}
+    fig = rendered(plot_comparison(ks, curves, tmp_path / "model_fit.png"))
+    assert covered(fig.axes[0]) == [] and texts(fig)

@@ -745,8 +745,9 @@ def fitted_label(fit: Fit) -> str:
 
 
 def plot_comparison(ks, curves: dict, path, title="Coding error against the number of coordinates",
-                    note: str | None = None) -> None:
-    """Median relative error (area norm, the same for every model) against k, one line per basis."""
+                    note: str | None = None):
+    """Median relative error (area norm, the same for every model) against k, one line per basis; returns the
+    (closed) Figure."""
     from ..io.figure import pyplot, save_figure
 
     plt = pyplot()
@@ -762,7 +763,8 @@ def plot_comparison(ks, curves: dict, path, title="Coding error against the numb
     ax.set_title(title if not note else title + "\n" + "\n".join(textwrap.wrap(note, 95)),
                  fontsize=None if not note else 8)
     ax.grid(alpha=0.3, which="both")
-    # Upper right: the curves fall from the upper left to the lower right.
-    ax.legend(fontsize=8, loc="upper right")
+    # Below the axes: a basis that codes little stays near 100 % across the plot, where any corner would cover it.
+    ax.legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.15), ncol=2, frameon=False)
     save_figure(fig, path)
     plt.close(fig)
+    return fig

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import os
 import struct
+import warnings
 from pathlib import Path
 
 import cv2
@@ -37,6 +38,9 @@ def read_grey(path: Path) -> np.ndarray:
     memory it needs does not grow with its length. Its header is checked first (check_image_file): a frame of more
     than MAX_IMAGE_PIXELS, or a file cut short, is refused before anything is decoded."""
     check_image_file(path)
+    # OpenCV's own log lines on a file it cannot decode would come before, and only repeat, the error raised here.
+    level = cv2.utils.logging.getLogLevel()
+    cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_SILENT)
     try:
         return _read_grey(path)
     except cv2.error as exc:  # OpenCV's own limits (CV_IO_MAX_IMAGE_PIXELS) and its decoders' failures
@@ -44,6 +48,8 @@ def read_grey(path: Path) -> np.ndarray:
         if "CV_IO_MAX_IMAGE_PIXELS" in why:
             why = "more pixels than OpenCV decodes, CV_IO_MAX_IMAGE_PIXELS"
         raise ImageFileError(f"{path}: not a readable image ({why})") from None
+    finally:
+        cv2.utils.logging.setLogLevel(level)
 
 
 def _read_grey(path: Path) -> np.ndarray:
@@ -108,16 +114,9 @@ def image_frames(path) -> list[tuple[int, int]]:
         # check_image_file's, said with the size.
         limit, Image.MAX_IMAGE_PIXELS = Image.MAX_IMAGE_PIXELS, None
         try:
-            with Image.open(path) as image:
-                sizes = []
-                for frame in range(getattr(image, "n_frames", 1)):
-                    image.seek(frame)
-                    sizes.append(image.size)
-                if image.format == "PNG":
-                    image.verify()  # every chunk's checksum, to the end: a cut PNG fails here
-                elif image.format == "JPEG" and sizes[0][0] * sizes[0][1] <= MAX_IMAGE_PIXELS:
-                    image.load()
-                return sizes
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")  # Pillow's words on a broken file: the error below says it once
+                return _frame_sizes(Image.open(path))
         finally:
             Image.MAX_IMAGE_PIXELS = limit
     except UnidentifiedImageError:
@@ -145,6 +144,19 @@ def _start(path) -> bytes:
             return f.read(16)
     except OSError:
         return b""
+
+
+def _frame_sizes(image) -> list[tuple[int, int]]:
+    with image:
+        sizes = []
+        for frame in range(getattr(image, "n_frames", 1)):
+            image.seek(frame)
+            sizes.append(image.size)
+        if image.format == "PNG":
+            image.verify()  # every chunk's checksum, to the end: a cut PNG fails here
+        elif image.format == "JPEG" and sizes[0][0] * sizes[0][1] <= MAX_IMAGE_PIXELS:
+            image.load()
+        return sizes
 
 
 def _kind(path) -> str | None:
