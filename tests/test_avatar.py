@@ -12,7 +12,7 @@ import pytest
 from facemodes.capture import expressions, face, phantom
 from facemodes.coding import projection as coding
 from facemodes.fem import modal_basis as fem
-from facemodes.io.avatar import read_avatar_ply, write_avatar_ply
+from facemodes.io.avatar import read_avatar_ply, write_avatar_ply, write_avatar_vtu
 from facemodes.io.glb import write_glb
 from facemodes.io.obj import write_textured_obj
 from facemodes.report import avatar, gltf as avatar_gltf
@@ -98,6 +98,22 @@ def test_avatar_ply_keeps_its_displacement(actor, tmp_path):
     assert np.allclose(back, d, rtol=0, atol=1e-12) and np.allclose(points, v + d, rtol=0, atol=1e-9)
     assert np.array_equal(faces, f)
     assert "property double displacement_x" in (tmp_path / "sad.ply").read_bytes()[:1000].decode("ascii", "replace")
+
+
+def test_the_expression_vtu_is_a_take_that_paraview_sees_and_project_reads(actor, tmp_path):
+    """What VTK's reader sees (one 3-component DataArray named displacement on the neutral's points) and what
+    facemodes reads of it as a take."""
+    import xml.etree.ElementTree as ET
+
+    from facemodes.io.displacements import read_displacements_files
+
+    v, f, d = actor["v"], actor["f"], actor["body"].displacement[1]
+    write_avatar_vtu(tmp_path / "sad.vtu", v, f, d)
+    piece = ET.parse(tmp_path / "sad.vtu").getroot().find("UnstructuredGrid/Piece")
+    arrays = piece.find("PointData").findall("DataArray")
+    assert [(a.get("Name"), a.get("NumberOfComponents")) for a in arrays] == [("displacement", "3")]
+    takes = read_displacements_files([tmp_path / "sad.vtu"], len(v))
+    assert np.allclose(takes.displacement[0], d, rtol=0, atol=1e-12) and takes.valid.all()
 
 
 def test_textured_obj_and_animation(tmp_path):

@@ -323,6 +323,7 @@ WORKFLOW_FILES = {
     "results/{actor}/accuracy.csv": "accuracy-table", "results/{actor}/accuracy.html": "table-page",
     "results/{actor}/avatar": "avatar-folder", "results/{actor}/avatar/{expression}.ply": "avatar-ply",
     "results/{actor}/avatar/{expression}.obj": "textured-obj",
+    "results/{actor}/avatar/{expression}.vtu": "displacements-vtu",
     "results/{actor}/avatar/{expression}.mtl": "obj-material",
     "results/{actor}/avatar/{expression}.xdmf": "animation-xdmf",
     "results/{actor}/avatar/{expression}.h5": "facemodes-animation",

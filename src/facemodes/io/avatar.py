@@ -1,5 +1,6 @@
 """The avatar's expression surfaces, avatar/EXPRESSION.ply (PLY): the FE surface moved by the expression, with its
-displacement as three vertex properties; layout in docs/avatar-files.md."""
+displacement as three vertex properties; and EXPRESSION.vtu (VTK XML), the neutral FE surface with the displacement as
+one vector, which ParaView and VTK see (their PLY readers drop custom properties); layout in docs/avatar-files.md."""
 
 from __future__ import annotations
 
@@ -19,6 +20,12 @@ def write_avatar_ply(path, vertices, faces, displacement) -> None:
     displacement = np.asarray(displacement, float)
     write_surface(path, np.asarray(vertices, float) + displacement, faces,
                   point_data={name: displacement[:, i] for i, name in enumerate(DISPLACEMENT)})
+
+
+def write_avatar_vtu(path, vertices, faces, displacement) -> None:
+    """The FE surface (the neutral) as VTU with the expression's displacement as one (n, 3) point data vector, mm:
+    ParaView's Warp By Vector shows the expression, and `facemodes project` reads it as a take."""
+    write_surface(path, np.asarray(vertices, float), faces, point_data={"displacement": np.asarray(displacement, float)})
 
 
 def read_avatar_ply(path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -17,7 +17,7 @@ import numpy as np
 from ..coding import projection as coding
 from ..io.animation import write_animation_xdmf
 from ..io.atomic import replacing
-from ..io.avatar import write_avatar_ply
+from ..io.avatar import write_avatar_ply, write_avatar_vtu
 from ..io.glb import write_glb
 from ..io.images import write_image
 from ..io.obj import write_textured_obj
@@ -510,6 +510,7 @@ def avatar_files(modes_path, semantic_path, displacements_path, rig_path, left_p
     for e, name in enumerate(body.expressions):
         field = body.displacement[e]
         write_avatar_ply(folder / f"{name}.ply", basis.vertices, basis.faces, field)
+        write_avatar_vtu(folder / f"{name}.vtu", basis.vertices, basis.faces, field)
         write_textured_obj(folder / f"{name}.obj", basis.vertices + field, basis.faces, uv, folder / "texture.png")
         write_animation(folder, basis.vertices, basis.faces, field, name=name,
                         note=f"{body.n_coordinates} semantic coordinates")
