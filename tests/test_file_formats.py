@@ -217,7 +217,7 @@ def _write_avatar(root, basis):
 
     from facemodes.io.animation import write_animation_xdmf
     from facemodes.io.atomic import replacing_dir
-    from facemodes.io.avatar import write_avatar_ply
+    from facemodes.io.avatar import write_avatar_ply, write_avatar_vtu
     from facemodes.io.glb import write_glb
     from facemodes.io.mesh import write_surface
     from facemodes.io.obj import write_textured_obj
@@ -228,6 +228,7 @@ def _write_avatar(root, basis):
     v, f = basis.vertices, basis.faces
     d = basis.shapes[0] * 0.01
     write_avatar_ply(r / "avatar/smile.ply", v, f, d)
+    write_avatar_vtu(r / "avatar/smile.vtu", v, f, d)
     avatar.write_texture(r / "avatar/texture.png", np.full((64, 64), 128, np.uint8))
     uv = (v[:, :2] - v[:, :2].min(0)) / np.ptp(v[:, :2], axis=0)
     write_textured_obj(r / "avatar/smile.obj", v + d, f, uv, r / "avatar/texture.png")
