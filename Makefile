@@ -40,9 +40,20 @@ system:
 	  break; \
 	done; rm -f $$log
 
+# What `make demo` prints: Snakemake's progress and what went wrong (the rule, its log, the traceback), not every
+# job's block (which lists each package module a rule's code reaches) nor the report's file list. Snakemake's
+# --quiet rules would also hide the failed rule and its log, and empty its complete log of the jobs: this filters
+# the console only, so .snakemake/log/ and the rules' logs/ keep everything. The filter ignores Ctrl-C and SIGTERM
+# (it ends when Snakemake does): Snakemake's clean-up then still has somewhere to write and reaches the terminal.
+CONSOLE := (trap '' INT TERM; exec awk '/^(local)?(rule|checkpoint) [A-Za-z0-9_]+:$$/ { job = 1; next } \
+  job && /^    / { next } { job = 0 } \
+  /^$$|^\[[A-Z][a-z][a-z] .*\]$$|^Finished jobid: |^Select jobs to execute|^Execute [0-9]+ jobs|^Adding .*B\)\.$$|^Loading script code for rule / { next } \
+  { print; fflush() }')
+
 demo: setup
-	$(BIN)/snakemake --profile profiles/default
-	$(BIN)/snakemake --profile profiles/default --report report.html
+	@echo "$(BIN)/snakemake --profile profiles/default (every job's details: .snakemake/log/ and logs/)"
+	@set -o pipefail; $(BIN)/snakemake --profile profiles/default 2>&1 | $(CONSOLE)
+	@set -o pipefail; $(BIN)/snakemake --profile profiles/default --report report.html 2>&1 | $(CONSOLE)
 	@echo "results in results/, figures in results/*/figures/, report in report.html"
 
 test: setup
