@@ -13,6 +13,7 @@ dependencies:
   - matplotlib>=3.8
   - pyyaml>=6
   - jsonschema>=4
+  - pillow>=10
   - tqdm>=4.66
   - threadpoolctl>=3.1
   - calculix

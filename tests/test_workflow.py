@@ -122,7 +122,7 @@ def test_info_describes_every_file_the_workflow_writes(workflow_copy, capsys):
              r / "ann/takes/smile/take1/track.h5": "take (tracked) (facemodes-take, version 1)",
              r / "ann/takes/smile/take1/displacement.h5": "displacements (facemodes-displacements, version 1)",
              r / "ann/displacements.h5": "displacements (facemodes-displacements, version 1)",
-             r / "ann/modes.h5": "modal basis (facemodes-modes, version 1)",
+             r / "ann/modes.h5": "modal basis (facemodes-modes, version 2)",
              r / "ann/coordinates.h5": "coordinates (facemodes-coordinates, version 1)",
              r / "ann/statistics.h5": "expression statistics (facemodes-statistics, version 1)",
              r / "ann/semantic.h5": "semantic basis (facemodes-semantic, version 2)",

@@ -300,9 +300,15 @@ for r in TAKES:
     if r["actor"] not in NEUTRALS:
         raise ValueError(f"{DATASET}: actor {r['actor']} has takes but no neutral")
 CALIBRATION = os.path.join(DATASET, "calibration")
-RECOGNISED = [
-    a for a in ACTORS if len({r["expression"] for r in TAKES if r["actor"] == a}) >= 2
-]
+
+
+def _recognisable(actor):
+    """Leave-one-take-out recognition needs two expressions or more, each with two takes or more."""
+    names = [r["expression"] for r in TAKES if r["actor"] == actor]
+    return len(set(names)) >= 2 and all(names.count(n) >= 2 for n in names)
+
+
+RECOGNISED = [a for a in ACTORS if _recognisable(a)]
 
 
 wildcard_constraints:
