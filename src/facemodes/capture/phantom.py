@@ -22,7 +22,7 @@ import numpy as np
 
 from . import expressions, face, ict_face
 from ..config import default
-from ..io.atomic import replacing, replacing_dir
+from ..io.atomic import MANIFEST, replacing, replacing_dir
 from ..io.board import Board, write_board_json
 from ..io.images import write_image
 from ..io import rig as rig_file
@@ -649,7 +649,6 @@ def write_dataset(out, seed=default("phantom.seed"), actors=2, takes=default("ph
     # Every board's poses before anything is written: a size too small for them is refused with no file made.
     for i, (_, board) in enumerate(boards):
         board_poses(rig, board, n_boards, seed + i)
-    _check_replaceable(out)
     names = [f"actor{a}" for a in range(1, actors + 1)] if isinstance(actors, int) else list(actors)
     bar = progress(total=len(boards) * n_boards + len(names) * (1 + len(expression_names) * takes),
                    desc="phantom", unit="pair")  # one step per image pair rendered
@@ -660,7 +659,7 @@ def write_dataset(out, seed=default("phantom.seed"), actors=2, takes=default("ph
              **{f"camera_{key}": -1 if value is None else value for key, value in camera.as_dict().items()}}
     # The session is one set: written in a temporary folder that then takes out's place, so a killed run leaves
     # the folder as it was and two runs never mix.
-    with replacing_dir(out, members=None) as tmp, writing_truth(tmp / "truth.h5", attrs) as truth:
+    with replacing_dir(out, members=_check_replaceable(out)) as tmp, writing_truth(tmp / "truth.h5", attrs) as truth:
         session = _Session(tmp, rig, {"left": rig.left, "right": rig.right},
                            {"left": rig.left.rays(image_size), "right": rig.right.rays(image_size)},
                            np.random.default_rng([seed, 5]), noise, frames, _view_writer(tmp, camera, seed), seed,
@@ -695,19 +694,17 @@ def _holds_truth(path: Path) -> bool:
         return False
 
 
-def _check_replaceable(out: Path) -> None:
+def _check_replaceable(out: Path):
     """A session folder is replaced whole: refused when it holds files that are not an earlier session's (a real
-    dataset's calibration, say), since those would be lost."""
+    dataset's calibration, say), since those would be lost. Returns replacing_dir's `members`: () for a session
+    with a manifest (its files only), None for one written before manifests (its truth file says what it is)."""
     if not out.exists():
-        return
+        return ()
     if not out.is_dir():
         raise FileExistsError(f"{out}: exists and is not a folder")
-    if _holds_truth(out / "truth.h5"):
-        return
-    files = sorted(p.relative_to(out).as_posix() for p in out.rglob("*") if not p.is_dir())
-    if files:
-        raise FileExistsError(f"{out}: holds files that are no phantom session's ({', '.join(files[:3])}"
-                              f"{', ...' if len(files) > 3 else ''}); not replacing it (choose an empty or new folder)")
+    if (out / MANIFEST).is_file() or not _holds_truth(out / "truth.h5"):
+        return ()
+    return None
 
 
 def _check_options(face_model, expression_names, expression_shapes, noise, frames) -> None:
