@@ -324,12 +324,25 @@ def _sub(sub, name: str, **kw):
     return s
 
 
-def _output(s, flag: str, folder: bool = False, **kw):
+def _output(s, flag: str, folder: bool = False, beside=None, **kw):
     """An option that names something the command writes (a file, or with `folder` a folder it replaces as a
-    whole): checked against the command's inputs and probed for writing before the work (io.outputs)."""
+    whole): checked against the command's inputs and probed for writing before the work (io.outputs). `beside`:
+    the files written beside it, from its path (a report, a VTU copy), checked alike."""
     action = s.add_argument(flag, type=Path, **kw)
-    s.get_default("outputs_table").append((action.dest, flag, folder))
+    s.get_default("outputs_table").append((action.dest, flag, folder, beside))
     return action
+
+
+def _beside_fe_surface(path):
+    from .io.fe_surface import report_path, view_path
+
+    return [p for p in (report_path(path), view_path(path)) if p is not None]
+
+
+def _beside_rig(path):
+    from .io.rig import cameramodel_path
+
+    return [cameramodel_path(path, side) for side in ("left", "right")]
 
 
 def _config_option(s, what: str = "") -> None:
@@ -377,7 +390,8 @@ def _measure_commands(sub) -> None:
     """The subcommands of calibrate, reconstruct, track."""
     s = _sub(sub, "calibrate", help="calibrate the stereo rig from board images (rig file, JSON)")
     s.add_argument("folder", type=Path, help="DATASET/calibration, with left/ and right/ images paired by name")
-    _output(s, "--out", required=True, help="the rig file to write (JSON, mm)")
+    _output(s, "--out", required=True, beside=_beside_rig,
+            help="the rig file to write (JSON, mm; with mrcal, its .cameramodel files beside it)")
     s.add_argument("--board", default=None, help="e.g. charuco:9x7:20:15:DICT_5X5_100 or chessboard:9x6:25 "
                    "(default: FOLDER/board.json)")
     _setting(s, "--backend", key="calibrate.backend",
@@ -408,7 +422,8 @@ def _surface_commands(sub) -> None:
     """The subcommands of repair and remesh, transfer."""
     s = _sub(sub, "repair", help="the FE surface from the measured neutral (pymeshlab; PLY and a report)")
     s.add_argument("neutral", type=Path, help="the measured neutral mesh (neutral.ply)")
-    _output(s, "--out", required=True, help="the FE surface to write (PLY; its report and a VTU copy beside it)")
+    _output(s, "--out", required=True, beside=_beside_fe_surface,
+            help="the FE surface to write (PLY; its report and a VTU copy beside it)")
     _setting(s, "--nodes", key="repair.target_nodes", type=int, aliases=("--target-nodes",),
              help="node count of the FE surface")
     _config_option(s, " (its repair section)")
@@ -630,13 +645,18 @@ def _check_outputs(args) -> None:
     from .io import outputs as io_outputs
 
     table = getattr(args, "outputs_table", [])
-    marked = {dest for dest, _, _ in table}
+    marked = {dest for dest, *_ in table}
     inputs = {}
     for dest, value in vars(args).items():
         values = value if isinstance(value, list) else [value]
         if dest not in marked and values and all(isinstance(v, Path) for v in values):
             inputs[dest] = values
-    chosen = {flag: (getattr(args, dest), folder) for dest, flag, folder in table if getattr(args, dest) is not None}
+    chosen = {}
+    for dest, flag, folder, beside in table:
+        path = getattr(args, dest)
+        if path is not None:
+            chosen[flag] = (path, folder)
+            chosen.update({f"{flag}'s {p.name}": (p, False) for p in (beside(path) if beside else [])})
     io_outputs.check_outputs(inputs, chosen)
     for flag, (path, _) in chosen.items():
         io_outputs.probe_folder(flag, path)
@@ -652,6 +672,10 @@ def main(argv=None) -> int:
         _apply_settings(args)
         _check_outputs(args)
         args.run(args)
+    except KeyboardInterrupt:  # Ctrl-C: the writers have removed their temporaries; one line, as for SIGTERM's exit
+        print(f"facemodes {args.command}: cancelled (Ctrl-C); files written before stay, none half-written",
+              file=sys.stderr)
+        return 128 + 2
     except Exception as exc:
         # Bad input is a ValueError or an OSError, or ccx's CalculixError (imported here, not before the command
         # runs: every command would pay for numpy and the rest it imports).

@@ -229,6 +229,13 @@ def animation_files(modes_path, source_path, out, only=None, frames: int = 12, s
               for name in chosen}
     check_outputs({"modes": [Path(modes_path)], "coordinates": [Path(source_path)]},
                   {f"{name} {kind}": (path, False) for name, files in finals.items() for kind, path in files.items()})
+    if out.exists() and not out.is_dir():
+        raise FileExistsError(f"{out}: exists and is not a folder")
+    for name, files in finals.items():  # an earlier animation of the name is replaced, nothing else is
+        there = [p for p in files.values() if p.exists()]
+        if there and not _is_animation(files["xdmf"]):
+            raise FileExistsError(f"{there[0]}: exists and is not part of an earlier animation of {name!r}; not "
+                                  "replacing it (choose another folder)")
     done = []
     # Made in a staging folder beside them, then renamed into place as one set (the XDMF names its heavy data by
     # its file name, which the move keeps).
@@ -245,6 +252,15 @@ def animation_files(modes_path, source_path, out, only=None, frames: int = 12, s
             for path, tmp in zip(paths, tmps):
                 os.replace(staging / path.name, tmp)
     return done
+
+
+def _is_animation(xdmf: Path) -> bool:
+    from ..io import registry
+
+    try:
+        return xdmf.is_file() and registry.find(xdmf).name == "animation-xdmf"
+    except ValueError:
+        return False
 
 
 def vertex_grey(uv, texture_image, blur_px: float = 4.0) -> np.ndarray:
