@@ -11,7 +11,7 @@ import numpy as np
 
 from .atomic import replacing
 from .csv import read_table, write_table
-from .format import Datasets, Description, Format, hdf5_attributes, value_range
+from .format import Datasets, Description, Format, hdf5_attributes, open_hdf5, value_range
 from .header import is_format, write_header
 
 
@@ -51,7 +51,7 @@ def read_coordinates(path) -> tuple[Projection, list[str]]:
     datasets' shapes checked before they are read, its numbers finite (a condition may be infinite: modes the
     valid nodes do not see)."""
     path = Path(path)
-    with h5py.File(path, "r") as f:
+    with open_hdf5(path) as f:
         if not is_format(f.attrs, COORDINATES_FORMAT):
             raise ValueError(f"{path}: not a facemodes coordinates file")
         if "method" not in f.attrs:

@@ -7,6 +7,8 @@ modules declaring formats (and the workflow rules whose code they are) do not de
 
 from __future__ import annotations
 
+import contextlib
+
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -38,11 +40,23 @@ def plain(value):
     return value.item() if hasattr(value, "item") else value
 
 
-def hdf5_attributes(path) -> dict:
-    """An HDF5 file's root attributes but its format and version: what made it (its provenance)."""
+@contextlib.contextmanager
+def open_hdf5(path, error=ValueError):
+    """An HDF5 file opened for reading; one that is not (cut short, another format, missing) refused as `error`
+    naming it: h5py's own message does not name the file."""
     import h5py
 
-    with h5py.File(path, "r") as f:
+    try:
+        f = h5py.File(path, "r")
+    except OSError as exc:
+        raise error(f"{path}: not a readable HDF5 file ({' '.join(str(exc).split())})") from None
+    with f:
+        yield f
+
+
+def hdf5_attributes(path) -> dict:
+    """An HDF5 file's root attributes but its format and version: what made it (its provenance)."""
+    with open_hdf5(path) as f:
         return {k: plain(v) for k, v in f.attrs.items() if k not in ("format", "format_version")}
 
 

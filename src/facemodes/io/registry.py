@@ -69,11 +69,9 @@ def header(path, fmt: Format) -> dict:
         except ValueError:  # a marker of no format of its own (an image): the folder records none
             return {}
     if fmt.recorded == "hdf5":
-        import h5py
+        from .format import open_hdf5, plain
 
-        from .format import plain
-
-        with h5py.File(path, "r") as f:
+        with open_hdf5(path) as f:
             return {k: plain(f.attrs[k]) for k in ("format", "format_version") if k in f.attrs}
     if fmt.recorded == "json":
         data = json.loads(path.read_text())
@@ -108,11 +106,9 @@ def _is_hdf5(path: Path) -> bool:
 
 
 def _hdf5(path: Path) -> Format:
-    import h5py
+    from .format import open_hdf5, plain
 
-    from .format import plain
-
-    with h5py.File(path, "r") as f:
+    with open_hdf5(path) as f:
         name = plain(f.attrs["format"]) if "format" in f.attrs else None
     if name is None:
         found = _by_name(path)

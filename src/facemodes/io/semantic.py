@@ -9,7 +9,7 @@ import h5py
 import numpy as np
 
 from .atomic import replacing
-from .format import Datasets, Description, Format, hdf5_attributes
+from .format import Datasets, Description, Format, hdf5_attributes, open_hdf5
 from .header import is_format, write_header
 
 
@@ -34,7 +34,7 @@ def read_semantic(path) -> tuple[list[str], np.ndarray, np.ndarray]:
     refused (one line) unless whole: its storage and its datasets' shapes checked before they are read, its numbers
     finite."""
     path = Path(path)
-    with h5py.File(path, "r") as f:
+    with open_hdf5(path) as f:
         if not is_format(f.attrs, SEMANTIC_FORMAT):
             raise ValueError(f"{path}: not a facemodes semantic basis file (format attribute {f.attrs.get('format')!r})")
         version = int(f.attrs.get("format_version", -1))

@@ -10,7 +10,7 @@ import numpy as np
 
 from .atomic import replacing
 from .csv import read_table, write_table
-from .format import Datasets, Description, Format, hdf5_attributes
+from .format import Datasets, Description, Format, hdf5_attributes, open_hdf5
 from .header import is_format, write_header
 
 
@@ -50,7 +50,7 @@ def read_statistics(path) -> ExpressionStatistics:
     """The statistics file that write_statistics writes, refused (one line) unless whole: its storage and its
     datasets' shapes checked before they are read, its numbers finite (a reliability may be infinite: a mean of
     zero)."""
-    with h5py.File(path, "r") as f:
+    with open_hdf5(path) as f:
         if not is_format(f.attrs, STATISTICS_FORMAT):
             raise ValueError(f"{path}: not a facemodes statistics file")
         d = Datasets(f, path)

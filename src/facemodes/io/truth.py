@@ -11,7 +11,7 @@ import h5py
 import numpy as np
 
 from .atomic import replacing
-from .format import Datasets, Description, Format, hdf5_attributes, plain
+from .format import Datasets, Description, Format, hdf5_attributes, open_hdf5, plain
 from .rig import Camera, Rig
 from .header import is_format, write_header
 
@@ -95,7 +95,7 @@ def writing_truth(path, attrs: dict) -> Iterator[TruthFile]:
 @contextlib.contextmanager
 def _open(path) -> Iterator[Datasets]:
     """The truth file's datasets, its storage checked on opening (Datasets)."""
-    with h5py.File(path, "r") as f:
+    with open_hdf5(path) as f:
         if not is_format(f.attrs, TRUTH_FORMAT, TRUTH_VERSION):
             raise ValueError(f"{path}: not a facemodes phantom truth file of version {TRUTH_VERSION}")
         yield Datasets(f, path)
