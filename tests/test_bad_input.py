@@ -221,6 +221,7 @@ def test_an_option_and_the_config_key_it_stands_for_agree(tmp_path, small):
     ("charuco:9x7:20:15:DICT_NOPE", "no ArUco dictionary 'DICT_NOPE'"),
     ("charuco:20x20:20:15:DICT_4X4_50", "holds 200 markers, but DICT_4X4_50 has only 50"),
     ("chessboard:1x1:25", "at least 3x3 squares"),
+    ("chessboard:999999999x6:25", "at most 200 squares a side"),  # was a MemoryError in the corners' allocation
 ])
 def test_boards_no_detector_can_find_are_refused(tmp_path, capsys, spec, says):
     (tmp_path / "left").mkdir()

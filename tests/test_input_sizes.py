@@ -361,3 +361,18 @@ def test_a_table_with_a_field_past_the_csv_modules_limit_is_named(tmp_path, caps
         with pytest.raises(ValueError, match=rf"{name}: not a readable table \(field larger than field limit"):
             read_table(path)
     refused(capsys, "info", path, says=[f"{name}: not a readable table (field larger than field limit"])
+
+
+def test_a_configuration_too_large_to_be_one_is_refused_before_it_is_parsed(tmp_path, capsys, monkeypatch):
+    from facemodes import config as cfg
+
+    monkeypatch.setattr(cfg, "MAX_YAML_BYTES", 10_000)
+    (tmp_path / "big.yaml").write_text("modes: {solver: " + "x" * 20_000 + "}\n")
+    code, line = run(capsys, "modes", tmp_path / "f.ply", "--out", tmp_path / "m.h5", "--config", tmp_path / "big.yaml")
+    assert code == 2 and "big.yaml: 20018 bytes, more than a configuration holds" in line
+
+
+def test_a_long_wrong_value_is_quoted_in_a_line_not_whole(tmp_path, capsys):
+    (tmp_path / "long.yaml").write_text("modes: {solver: " + "x" * 5_000 + "}\n")
+    code, line = run(capsys, "modes", tmp_path / "f.ply", "--out", tmp_path / "m.h5", "--config", tmp_path / "long.yaml")
+    assert code == 2 and "key modes.solver" in line and len(line) < 500 and "(cut from " in line, line

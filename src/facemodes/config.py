@@ -7,6 +7,7 @@ import functools
 import hashlib
 import json
 import math
+import os
 from pathlib import Path
 
 import jsonschema
@@ -76,6 +77,11 @@ def key_schema(key: str) -> dict:
     return copy.deepcopy(node)
 
 
+def _short(message: str, most: int = 300) -> str:
+    """A validator's message, which quotes the whole value, cut to a line's worth."""
+    return message if len(message) <= most else f"{message[:most]}... (cut from {len(message)} characters)"
+
+
 def check_value(value, key_schema_: dict, name: str):
     """`value` checked against one key's schema (ranges, types, enums; finite numbers only); raises ConfigError
     naming `name` (a command-line option or a key) and what is wrong. Returns `value`."""
@@ -84,7 +90,7 @@ def check_value(value, key_schema_: dict, name: str):
         raise ConfigError(f"{name}: {value!r} is not a finite number")
     errors = list(_with_defaults(jsonschema.Draft202012Validator)(key_schema_).iter_errors(value))
     if errors:
-        raise ConfigError(f"{name}: {errors[0].message}")
+        raise ConfigError(f"{name}: {_short(errors[0].message)}")
     return value
 
 
@@ -95,7 +101,7 @@ def validate(config: dict | None, source: str = "config") -> dict:
     if errors:
         e = errors[0]
         key = ".".join(str(p) for p in e.absolute_path) or "(top level)"
-        raise ConfigError(f"{source}: key {key}: {e.message}")
+        raise ConfigError(f"{source}: key {key}: {_short(e.message)}")
     bad = _not_finite(config)
     if bad is not None:
         raise ConfigError(f"{source}: key {'.'.join(str(p) for p in bad)}: not a finite number")
@@ -156,10 +162,18 @@ class _BoundedLoader(yaml.SafeLoader):
         return node
 
 
+# A configuration or a fitted fragment is a few kB; PyYAML reads about a megabyte a second, so a file much larger
+# is no configuration, and would take minutes before it was found to be none.
+MAX_YAML_BYTES = 1 << 20
+
+
 def read_yaml(path) -> object:
     """A configuration file's (or a fitted fragment's) YAML, bounded (_BoundedLoader); ConfigError naming the file
     when it cannot be read, is no YAML, or is too large or too deep to be a configuration."""
     try:
+        size = os.stat(path).st_size
+        if size > MAX_YAML_BYTES:
+            raise ConfigError(f"{path}: {size} bytes, more than a configuration holds (at most {MAX_YAML_BYTES})")
         with open(path, encoding="utf-8") as f:
             return yaml.load(f, Loader=_BoundedLoader)
     except _TooLarge as exc:

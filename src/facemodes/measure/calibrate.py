@@ -32,12 +32,19 @@ class CalibrationError(ValueError):
     """Calibration input that cannot be used; the message names the file and the problem."""
 
 
+MAX_BOARD_SQUARES = 200
+
+
 def check_board(board: Board, source: str) -> Board:
     """Refuse a board that no detector can find: sizes that are no lengths, too few squares, a dictionary OpenCV
     lacks or one with fewer markers than the board holds. `source` (the file or the option) starts the message."""
     if board.squares_x < 3 or board.squares_y < 3:
         raise CalibrationError(f"{source}: {board.squares_x}x{board.squares_y} squares; a board needs at least 3x3 "
                                f"squares (2x2 inner corners)")
+    if max(board.squares_x, board.squares_y) > MAX_BOARD_SQUARES:
+        # Each square must span pixels in the image to be found; a larger count is a typo, and would allocate it.
+        raise CalibrationError(f"{source}: {board.squares_x}x{board.squares_y} squares; a board has at most "
+                               f"{MAX_BOARD_SQUARES} squares a side")
     if not (np.isfinite(board.square_mm) and board.square_mm > 0):
         raise CalibrationError(f"{source}: square size {board.square_mm} mm; expected a length > 0")
     if board.kind == "charuco":
