@@ -135,3 +135,27 @@ def test_a_discovered_take_with_a_right_image_but_no_left_is_refused_naming_it(w
     (workdir / "found_right" / "actors" / "ann" / "smile" / "take2" / "left.png").unlink()
     run = dry_run(workdir, "found_right", "dataset: found_right\n")
     refused(run, str(Path("found_right", "actors", "ann", "smile", "take2")), "no left image")
+
+
+def _written(workdir, name, text, encoding="utf-8"):
+    sheet = workdir / f"{name}.tsv"
+    sheet.write_bytes(text.encode(encoding))
+    return dry_run(workdir, name, f"dataset: data\ntakes: {sheet}\n")
+
+
+def test_a_spreadsheets_sheet_with_a_bom_crlf_trailing_tabs_and_empty_lines_is_read(workdir):
+    text = "\ufeff" + "\r\n".join([HEADER + "\t", *(r + "\t\t" for r in GOOD[:3]), "", *GOOD[3:]]) + "\r\n"
+    run = _written(workdir, "spreadsheet", text)
+    assert run.returncode == 0, (run.stdout + run.stderr)[-3000:]
+
+
+@pytest.mark.parametrize("text, encoding, says", [
+    ("\n".join([HEADER, *GOOD]).replace("ann", "ännchen"), "latin-1", ("latin.tsv: not UTF-8 text",)),
+    ("\n".join([HEADER.replace("right", "left"), *GOOD]), "utf-8", ("latin.tsv, line 1:", "left twice")),
+    ("\n".join([HEADER, GOOD[0], "ann\tsmile\ttake1", *GOOD[3:]]), "utf-8",
+     ("latin.tsv, line 3:", "3 fields, the header has 5")),
+    ("\n".join([HEADER, GOOD[0], row("ann", "smile", "take1", left="actors/ann/smile"), *GOOD[3:]]), "utf-8",
+     ("latin.tsv, line 3:", "actors/ann/smile", "is a folder")),
+], ids=["not utf-8", "a column twice", "a short row", "a folder as image"])
+def test_a_sheet_that_cannot_be_read_as_written_is_named_with_why(workdir, text, encoding, says):
+    refused(_written(workdir, "latin", text, encoding), *says)

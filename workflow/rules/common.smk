@@ -65,6 +65,8 @@ def _inside(path, dataset):
         )
     if norm == os.curdir:
         return None, "is the dataset folder itself, not an image"
+    if os.path.isdir(os.path.join(dataset, norm)):
+        return None, "is a folder, not an image"
     return norm, None
 
 
@@ -116,28 +118,62 @@ def _sheet_problems(path, dataset, rows):
     return [message for _, message in sorted(problems, key=lambda p: p[0])]
 
 
+def _trimmed(fields):
+    while fields and not fields[-1].strip():
+        fields = fields[:-1]
+    return fields
+
+
 def _sheet(path, dataset):
     """The sample sheet's rows, each validated against workflow/schemas/takes.schema.yaml and all of them together
     (_sheet_problems); image paths joined to the dataset."""
     problems, rows = [], []
-    with open(path, newline="") as f:
-        reader = csv.DictReader(f, delimiter="\t")
-        missing = [c for c in COLUMNS if c not in (reader.fieldnames or [])]
-        if missing:
-            # Every row would fail for it: one line instead.
-            _refuse(
-                [
-                    f"{path}, line 1: no column{'s' * (len(missing) > 1)} {', '.join(missing)} in the header "
-                    f"(expected {' '.join(COLUMNS)}, tab-separated)"
-                ],
-                path,
+    try:
+        # utf-8-sig: a spreadsheet's byte-order mark is no part of the first column's name
+        with open(path, newline="", encoding="utf-8-sig") as f:
+            lines = list(csv.reader(f, delimiter="\t"))
+    except UnicodeDecodeError as exc:
+        _refuse(
+            [f"{path}: not UTF-8 text (byte {exc.start}): save the sheet as UTF-8"],
+            path,
+        )
+    except OSError as exc:
+        _refuse(
+            [f"{path}: the sample sheet cannot be read ({exc.strerror or exc})"], path
+        )
+    # Trailing empty cells (a spreadsheet's trailing tabs) are no columns.
+    lines = [_trimmed(fields) for fields in lines]
+    header = lines[0] if lines else []
+    missing = [c for c in COLUMNS if c not in header]
+    twice = sorted({c for c in header if header.count(c) > 1})
+    if missing or twice:
+        # Every row would fail for it: one line instead.
+        _refuse(
+            [
+                f"{path}, line 1: "
+                + (
+                    f"column{'s' * (len(twice) > 1)} {', '.join(twice)} twice in the header"
+                    if twice
+                    else f"no column{'s' * (len(missing) > 1)} {', '.join(missing)} in the header"
+                )
+                + f" (expected {' '.join(COLUMNS)}, tab-separated)"
+            ],
+            path,
+        )
+    for n, fields in enumerate(lines[1:], start=2):
+        if not any(field.strip() for field in fields):
+            continue  # an empty line
+        if len(fields) != len(header):
+            problems.append(
+                f"{path}, line {n}: {len(fields)} fields, the header has {len(header)} (tab-separated)"
             )
-        for n, row in enumerate(reader, start=2):
-            problem = _schema_problem(row)
-            if problem:
-                problems.append(f"{path}, line {n}: {problem}")
-            else:
-                rows.append((n, row))
+            continue
+        row = dict(zip(header, fields))
+        problem = _schema_problem(row)
+        if problem:
+            problems.append(f"{path}, line {n}: {problem}")
+        else:
+            rows.append((n, row))
     if not problems and not rows:
         problems.append(f"{path}: no rows (expected a neutral row and takes per actor)")
     _refuse(problems + _sheet_problems(path, dataset, rows), path)
