@@ -242,7 +242,7 @@ def test_the_output_check_runs_in_every_command_that_writes():
 
     sub = next(a for a in parser()._actions if a.dest == "command")
     for name, command in sub.choices.items():
-        marked = {flag for _, flag, _ in command.get_default("outputs_table")}
+        marked = {flag for _, flag, *_ in command.get_default("outputs_table")}
         for action in command._actions:
             if any(f in ("--out", "--figure", "--vtu", "--shapes", "--frequencies") for f in action.option_strings):
                 assert set(action.option_strings) & marked, f"{name} {action.option_strings}"
@@ -264,3 +264,78 @@ def test_info_on_json_nested_too_deep_is_one_line(tmp_path, capsys):
     (tmp_path / "deep.json").write_text("[" * 100_000 + "]" * 100_000)
     code, line = run(capsys, "info", tmp_path / "deep.json")
     assert code == 2 and "deep.json: not readable JSON (nested too deep" in line
+
+
+# ---------------------------------------------------------------- found by replaying the classes on new variants
+
+
+def test_a_users_file_in_an_earlier_set_keeps_the_set_from_being_replaced(tmp_path):
+    folder = tmp_path / "stats"
+    with atomic.replacing_dir(folder, members=("statistics.h5",)) as tmp:
+        (tmp / "statistics.h5").write_text("first")
+    (folder / ".notes").write_text("mine")  # hidden, and not in the set's manifest
+    (folder / "old").mkdir()
+    (folder / "old" / "statistics.h5").write_text("mine too")
+    with pytest.raises(FileExistsError, match=r"stats: holds other files \(.notes, old/statistics.h5\)"):
+        with atomic.replacing_dir(folder, members=("statistics.h5",)) as tmp:
+            (tmp / "statistics.h5").write_text("second")
+    assert (folder / ".notes").read_text() == "mine" and (folder / "statistics.h5").read_text() == "first"
+
+
+def test_a_phantom_session_with_a_users_file_added_is_not_replaced(tmp_path):
+    from facemodes.capture import phantom
+
+    out = tmp_path / "session"
+    phantom.write_dataset(out, takes=1, expression_names=("smile",), **SMALL)
+    (out / "actors" / "actor1" / "smile" / "take1" / "notes.txt").write_text("mine")
+    with pytest.raises(FileExistsError, match="notes.txt"):
+        phantom.write_dataset(out, takes=1, expression_names=("smile",), **SMALL)
+    assert (out / "actors" / "actor1" / "smile" / "take1" / "notes.txt").read_text() == "mine"
+
+
+@pytest.mark.parametrize("given", ["report", "view"])
+def test_the_files_repair_writes_beside_its_output_are_checked_against_its_inputs_too(tmp_path, capsys, given):
+    mesh, config = tmp_path / "n.vtu", tmp_path / "x.repair.json"
+    _old(mesh)
+    config.write_text("{}\n")  # a configuration, named like the report repair writes beside x.ply
+    argv = (["repair", tmp_path / "in.ply", "--out", tmp_path / "x.ply", "--config", config] if given == "report"
+            else ["repair", mesh, "--out", tmp_path / "n.ply"])
+    code, line = run(capsys, *argv)
+    assert code == 2 and "is the input" in line, line
+    assert mesh.read_text() == "old" and config.read_text() == "{}\n"
+
+
+def test_animate_replaces_earlier_animations_but_no_other_file(tmp_path, coded):
+    from facemodes.report import avatar
+
+    modes, coordinates, _, _ = coded
+    out = tmp_path / "mine"
+    _old(out / "smile_take1.gif")
+    with pytest.raises(FileExistsError, match="smile_take1.gif: exists and is not part of an earlier animation"):
+        avatar.animation_files(modes, coordinates, out, only=["smile/take1"], frames=2)
+    assert (out / "smile_take1.gif").read_text() == "old"
+    fresh = tmp_path / "fresh"
+    for _ in range(2):  # written, then replaced: its own earlier animation
+        avatar.animation_files(modes, coordinates, fresh, only=["smile/take1"], frames=2)
+    assert sorted(p.name for p in fresh.iterdir()) == ["smile_take1.gif", "smile_take1.h5", "smile_take1.xdmf"]
+
+
+def test_ctrl_c_is_one_line_not_a_traceback(tmp_path, capsys, monkeypatch):
+    from facemodes.capture import face
+
+    def interrupted(*args, **kw):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(face, "face_mesh", interrupted)
+    assert main(["face", "--out", str(tmp_path / "f.ply")]) == 130
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "cancelled (Ctrl-C)" in err and "Traceback" not in err
+
+
+def test_a_truncated_hdf5_file_is_named(tmp_path, capsys, coded):
+    _, coordinates, _, _ = coded
+    cut = tmp_path / "cut.h5"
+    cut.write_bytes(coordinates.read_bytes()[:3000])
+    for argv in (["info", cut], ["recognize", cut]):
+        code, line = run(capsys, *argv)
+        assert code == 2 and f"{cut}: not a readable HDF5 file" in line, line
