@@ -598,11 +598,11 @@ def test_track_refuses_a_take_where_no_point_is_found(tmp_path, capsys, measured
 
 def test_a_folder_set_replaces_its_predecessor_whole_and_never_the_users_files(tmp_path):
     folder = tmp_path / "neutral"
-    with atomic.replacing_dir(folder, members=("a.txt", "b.txt")) as tmp:
+    with atomic.replacing_dir(folder) as tmp:
         (tmp / "a.txt").write_text("one")
         (tmp / "b.txt").write_text("one")
     with pytest.raises(RuntimeError):
-        with atomic.replacing_dir(folder, members=("a.txt", "b.txt")) as tmp:
+        with atomic.replacing_dir(folder) as tmp:
             (tmp / "a.txt").write_text("two")
             raise RuntimeError("killed half-way")
     assert (folder / "a.txt").read_text() == "one" and (folder / "b.txt").read_text() == "one"
@@ -615,7 +615,7 @@ def test_a_folder_set_replaces_its_predecessor_whole_and_never_the_users_files(t
     mine.mkdir()
     (mine / "thesis.tex").write_text("keep me")
     with pytest.raises(FileExistsError, match="mine: holds other files \\(thesis.tex\\)"):
-        with atomic.replacing_dir(mine, members=("a.txt",)):
+        with atomic.replacing_dir(mine):
             pass
     assert (mine / "thesis.tex").read_text() == "keep me"
 

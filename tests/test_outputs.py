@@ -271,15 +271,23 @@ def test_info_on_json_nested_too_deep_is_one_line(tmp_path, capsys):
 
 def test_a_users_file_in_an_earlier_set_keeps_the_set_from_being_replaced(tmp_path):
     folder = tmp_path / "stats"
-    with atomic.replacing_dir(folder, members=("statistics.h5",)) as tmp:
+    with atomic.replacing_dir(folder) as tmp:
         (tmp / "statistics.h5").write_text("first")
     (folder / ".notes").write_text("mine")  # hidden, and not in the set's manifest
     (folder / "old").mkdir()
     (folder / "old" / "statistics.h5").write_text("mine too")
     with pytest.raises(FileExistsError, match=r"stats: holds other files \(.notes, old/statistics.h5\)"):
-        with atomic.replacing_dir(folder, members=("statistics.h5",)) as tmp:
+        with atomic.replacing_dir(folder) as tmp:
             (tmp / "statistics.h5").write_text("second")
     assert (folder / ".notes").read_text() == "mine" and (folder / "statistics.h5").read_text() == "first"
+
+
+def test_a_folder_without_a_manifest_is_the_users_even_with_a_sets_names(tmp_path, capsys):
+    mine = tmp_path / "mine"
+    _old(mine / "statistics.csv")  # the user's own table, named as facemodes names its own
+    code, line = run(capsys, "statistics", tmp_path / "modes.h5", tmp_path / "d.h5", "--out", mine)
+    assert code == 2 and "holds other files (statistics.csv)" in line, line
+    assert (mine / "statistics.csv").read_text() == "old"
 
 
 def test_a_phantom_session_with_a_users_file_added_is_not_replaced(tmp_path):

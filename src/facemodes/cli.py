@@ -155,7 +155,7 @@ def cmd_statistics(args) -> None:
     from .io.atomic import replacing_dir
 
     # The folder's files come from one run: written in a temporary folder that then takes its place.
-    with replacing_dir(args.out, members=STATISTICS_FILES) as tmp:
+    with replacing_dir(args.out) as tmp:
         stats, (order, _, _), (ks, natural, coded, held_out) = coding.statistics_files(
             args.modes, args.displacements, args.settings, tmp / "statistics.h5", tmp / "statistics.csv",
             tmp / "semantic.h5", coordinates=tmp / "coordinates.h5")
@@ -187,7 +187,7 @@ def cmd_avatar(args) -> None:
 
     out = Path(args.out)
     # The folder is one set: every expression's files and the avatar's, from one run, or the folder as it was.
-    with replacing_dir(out, members=()) as tmp:
+    with replacing_dir(out) as tmp:
         body = avatar.avatar_files(args.modes, args.semantic, args.displacements, args.rig, args.left, args.right,
                                    tmp, tmp / "avatar.glb", tmp / "avatar.html", tmp / "avatar.png",
                                    tmp / "avatar_fields.png", log=_log)

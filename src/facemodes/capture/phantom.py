@@ -659,7 +659,7 @@ def write_dataset(out, seed=default("phantom.seed"), actors=2, takes=default("ph
              **{f"camera_{key}": -1 if value is None else value for key, value in camera.as_dict().items()}}
     # The session is one set: written in a temporary folder that then takes out's place, so a killed run leaves
     # the folder as it was and two runs never mix.
-    with replacing_dir(out, members=_check_replaceable(out)) as tmp, writing_truth(tmp / "truth.h5", attrs) as truth:
+    with replacing_dir(out, check=_check_replaceable(out)) as tmp, writing_truth(tmp / "truth.h5", attrs) as truth:
         session = _Session(tmp, rig, {"left": rig.left, "right": rig.right},
                            {"left": rig.left.rays(image_size), "right": rig.right.rays(image_size)},
                            np.random.default_rng([seed, 5]), noise, frames, _view_writer(tmp, camera, seed), seed,
@@ -694,17 +694,13 @@ def _holds_truth(path: Path) -> bool:
         return False
 
 
-def _check_replaceable(out: Path):
-    """A session folder is replaced whole: refused when it holds files that are not an earlier session's (a real
-    dataset's calibration, say), since those would be lost. Returns replacing_dir's `members`: () for a session
-    with a manifest (its files only), None for one written before manifests (its truth file says what it is)."""
-    if not out.exists():
-        return ()
-    if not out.is_dir():
+def _check_replaceable(out: Path) -> bool:
+    """Whether replacing_dir must check `out` (the session is replaced whole): a session with a manifest, or any
+    other folder, holds nothing but its own files or is refused; a session written before manifests (its truth
+    file says what it is) is replaced as it is."""
+    if out.exists() and not out.is_dir():
         raise FileExistsError(f"{out}: exists and is not a folder")
-    if (out / MANIFEST).is_file() or not _holds_truth(out / "truth.h5"):
-        return ()
-    return None
+    return (out / MANIFEST).is_file() or not _holds_truth(out / "truth.h5")
 
 
 def _check_options(face_model, expression_names, expression_shapes, noise, frames) -> None:

@@ -219,36 +219,35 @@ def check_set(folder, names) -> None:
 SNAKEMAKE_MARKER = ".snakemake_timestamp"
 
 
-def foreign_files(directory, members=()) -> list[str]:
-    """The files under `directory` (relative paths, hidden ones too) that replacing it would lose of the user's:
-    those its manifest does not list, or without a manifest (a set written before manifests), those not under
-    `members` (names at its top)."""
+def foreign_files(directory) -> list[str]:
+    """The files under `directory` (relative paths, hidden ones too) that its manifest does not list (all of them
+    without a manifest): what replacing the folder would lose of the user's."""
     directory = Path(directory)
     try:
         listed = set(json.loads((directory / MANIFEST).read_text())["files"]) | {MANIFEST}
     except (OSError, ValueError, KeyError, TypeError):
-        listed = None
+        listed = set()
     found = []
     for path in sorted(directory.rglob("*")):
         if (path.is_dir() and not path.is_symlink()) or path.name == SNAKEMAKE_MARKER:
             continue
-        rel = path.relative_to(directory)
-        if rel.as_posix() not in listed if listed is not None else rel.parts[0] not in set(members):
-            found.append(rel.as_posix())
+        rel = path.relative_to(directory).as_posix()
+        if rel not in listed:
+            found.append(rel)
     return found
 
 
 @contextlib.contextmanager
-def replacing_dir(directory, members=(), manifest: bool = True) -> Iterator[Path]:
+def replacing_dir(directory, check: bool = True, manifest: bool = True) -> Iterator[Path]:
     """Yield an empty temporary folder beside `directory`; when the block succeeds write its manifest and put it
     in the place of `directory` (an earlier one is renamed aside, then removed), so the folder's files always
     come from one run. A failure or cancellation removes the temporary. An existing `directory` is replaced only
-    when it holds nothing but the set its manifest lists and `members` (foreign_files): other files in it are the
-    user's, and are refused rather than removed (`members` None: the caller has checked). Without
-    `manifest`, no manifest is written (a format with its own marker)."""
+    when it holds nothing but the set its manifest lists (foreign_files): other files in it are the user's, and are
+    refused rather than removed (`check` False: the caller has checked). Without `manifest`, no manifest is
+    written (a format with its own marker)."""
     directory = Path(directory)
-    if directory.is_dir() and members is not None:
-        foreign = foreign_files(directory, members)
+    if directory.is_dir() and check:
+        foreign = foreign_files(directory)
         if foreign:
             raise FileExistsError(f"{directory}: holds other files ({', '.join(foreign[:3])}"
                                   f"{', ...' if len(foreign) > 3 else ''}); not replacing it (choose an empty or new "

@@ -69,9 +69,6 @@ def neutral_mesh(rec: Reconstruction) -> tuple[np.ndarray, np.ndarray]:
     return rec.points[rec.valid], index[grid_mesh(rec.valid, rec.grid_shape)]
 
 
-NEUTRAL_SET = ("neutral.h5", "neutral.ply", "left.png", "colmap")
-
-
 def write_neutral(directory, rec: Reconstruction, left_image: np.ndarray, attrs: dict | None = None,
                   also=None) -> None:
     """DIR/neutral.h5 (the measurement grid, which tracking reads), DIR/neutral.ply (the mesh, mm, left camera
@@ -83,7 +80,7 @@ def write_neutral(directory, rec: Reconstruction, left_image: np.ndarray, attrs:
     from .atomic import replacing_dir
     from .mesh import write_surface
 
-    with replacing_dir(directory, members=NEUTRAL_SET) as folder:
+    with replacing_dir(directory) as folder:
         with h5py.File(folder / "neutral.h5", "w") as f:
             write_header(f.attrs, NEUTRAL_FORMAT, NEUTRAL_VERSION,
                          {"units": "mm, left camera frame (x right, y down, z forward); px", **(attrs or {})})

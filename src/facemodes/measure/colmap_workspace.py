@@ -226,7 +226,7 @@ def _replacing_dir(directory: Path):
     if directory.exists() and not _replaceable(directory):
         raise FileExistsError(f"{directory}: exists and is not a facemodes COLMAP workspace (no {MARKER}); "
                               f"not replacing it")
-    return replacing_dir(directory, members=None, manifest=False)
+    return replacing_dir(directory, check=False, manifest=False)
 
 
 def _check_image(image: np.ndarray, size, side: str) -> np.ndarray:
