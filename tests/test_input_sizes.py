@@ -376,3 +376,15 @@ def test_a_long_wrong_value_is_quoted_in_a_line_not_whole(tmp_path, capsys):
     (tmp_path / "long.yaml").write_text("modes: {solver: " + "x" * 5_000 + "}\n")
     code, line = run(capsys, "modes", tmp_path / "f.ply", "--out", tmp_path / "m.h5", "--config", tmp_path / "long.yaml")
     assert code == 2 and "key modes.solver" in line and len(line) < 500 and "(cut from " in line, line
+
+
+@pytest.mark.parametrize("text, says", [
+    ("[1, 2]\n", "not a configuration (a YAML mapping of sections"),
+    ("a,b,c\n1,2,3\n", "not a configuration (a YAML mapping of sections such as modes: or phantom:; this holds a "
+                       "str)"),
+    ('{"type": "charuco", "squares_x": 9}\n', "not a facemodes configuration: squares_x, type are no sections"),
+])
+def test_another_file_given_as_the_configuration_is_named_for_what_it_is(tmp_path, capsys, text, says):
+    (tmp_path / "other.yaml").write_text(text)
+    code, line = run(capsys, "modes", tmp_path / "f.ply", "--out", tmp_path / "m.h5", "--config", tmp_path / "other.yaml")
+    assert code == 2 and f"other.yaml: {says}" in line, line

@@ -96,10 +96,18 @@ def check_value(value, key_schema_: dict, name: str):
 
 def validate(config: dict | None, source: str = "config") -> dict:
     """A copy of `config` with the schema's defaults filled in; raises ConfigError naming the offending key."""
+    if config is not None and not isinstance(config, dict):
+        raise ConfigError(f"{source}: not a configuration (a YAML mapping of sections such as modes: or phantom:; "
+                          f"this holds a {type(config).__name__})")
     config = copy.deepcopy(config or {})
     errors = sorted(_validator().iter_errors(config), key=lambda e: list(e.absolute_path))
     if errors:
         e = errors[0]
+        if not e.absolute_path and e.validator == "additionalProperties":  # another file given as --config
+            unknown = sorted(set(config) - set(_schema()["properties"]))
+            raise ConfigError(f"{source}: not a facemodes configuration: {_short(', '.join(map(str, unknown)), 120)} "
+                              f"{'is no section' if len(unknown) == 1 else 'are no sections'} of it (its sections: "
+                              f"{', '.join(_schema()['properties'])})")
         key = ".".join(str(p) for p in e.absolute_path) or "(top level)"
         raise ConfigError(f"{source}: key {key}: {_short(e.message)}")
     bad = _not_finite(config)
