@@ -388,3 +388,12 @@ def test_another_file_given_as_the_configuration_is_named_for_what_it_is(tmp_pat
     (tmp_path / "other.yaml").write_text(text)
     code, line = run(capsys, "modes", tmp_path / "f.ply", "--out", tmp_path / "m.h5", "--config", tmp_path / "other.yaml")
     assert code == 2 and f"other.yaml: {says}" in line, line
+
+
+def test_a_mesh_whose_header_declares_more_nodes_than_it_holds_is_named_cut(tmp_path, capsys):
+    """(before: repair read the 3 nodes there were and blamed the units: "in centimetres? scale it by 10")"""
+    header = ("ply\nformat binary_little_endian 1.0\nelement vertex 1000000000\nproperty float x\nproperty float y\n"
+              "property float z\nelement face 0\nproperty list uchar int vertex_indices\nend_header\n")
+    (tmp_path / "cut.ply").write_bytes(header.encode() + struct.pack("<9f", *range(9)))
+    code, line = run(capsys, "repair", tmp_path / "cut.ply", "--out", tmp_path / "fe.ply")
+    assert code == 2 and "cut.ply: its header declares 1000000000 nodes but it holds 3 (cut short" in line, line

@@ -42,6 +42,10 @@ def read_triangles(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray]:
     vertices = np.asarray(mesh.points, dtype=np.float64)
     if vertices.ndim == 2 and vertices.shape[1] == 2:
         vertices = np.column_stack([vertices, np.zeros(len(vertices))])
+    declared, _ = declared_size(path)
+    if declared is not None and declared > len(vertices):  # a reader that stops where the data does says nothing
+        raise MeshError(f"{path}: its header declares {declared} nodes but it holds {len(vertices)} (cut short or "
+                        "damaged)")
     return vertices, faces
 
 
