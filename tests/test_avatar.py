@@ -238,3 +238,26 @@ def test_the_front_view_looks_at_the_face_right_way_up(which):
     order = front_to_back(v, f, frame)
     depth = v[order].mean(axis=1) @ frame[2]
     assert np.all(np.diff(depth) >= 0) and sorted(map(tuple, order)) == sorted(map(tuple, f))
+
+
+def test_an_expression_named_as_the_avatars_own_files_is_refused(tmp_path):
+    """Its front view would be texture.png (or avatar.png) over the texture (or the figure) of the same set."""
+    from facemodes.fem import modal_basis as fem
+    from facemodes.io.displacements import Displacements, write_displacements
+    from facemodes.io.modes import mesh_sha256, write_modes
+    from facemodes.io.semantic import write_semantic
+
+    v, f = face.face_mesh(300, face.actor_shape(1))
+    basis = fem.modal_basis(v, f, n_modes=6)
+    write_modes(tmp_path / "modes.h5", basis)
+    fields = np.stack([basis.shapes[0], basis.shapes[1]])
+    write_displacements(tmp_path / "d.h5", Displacements(fields, np.ones((2, len(v)), bool),
+                                                         ["texture/take1", "smile/take1"],
+                                                         {"mesh_sha256": mesh_sha256(v, f)}))
+    write_semantic(tmp_path / "semantic.h5", ["texture", "smile"], fields, basis.shapes[:2])
+    out = tmp_path / "avatar"
+    with pytest.raises(ValueError, match="expression 'texture' has the name of the avatar folder's own"):
+        avatar.avatar_files(tmp_path / "modes.h5", tmp_path / "semantic.h5", tmp_path / "d.h5", tmp_path / "rig.json",
+                            tmp_path / "l.png", tmp_path / "r.png", out, out / "avatar.glb", out / "avatar.html",
+                            out / "avatar.png", out / "avatar_fields.png")
+    assert not out.exists()

@@ -505,6 +505,12 @@ def avatar_files(modes_path, semantic_path, displacements_path, rig_path, left_p
     say = log or (lambda message: None)
     basis, d = coding.read_basis_and_takes(modes_path, [displacements_path])
     names, principal, semantic_shapes = read_semantic(semantic_path)
+    # An expression's files are named after it: one named as the folder's own files would overwrite them.
+    own = {Path(p).stem for p in (glb, viewer_page, figure, fields) if Path(p).parent == Path(folder)} | {"texture"}
+    clash = sorted(own & set(names))
+    if clash:
+        raise ValueError(f"{semantic_path}: expression {clash[0]!r} has the name of the avatar folder's own "
+                         f"{clash[0]}.* files; rename it in the takes")
     rig = read_rig(rig_path)
     M = basis.mass_translational
     # The best coding the actor has: its semantic basis, whose first E vectors span its E mean expressions.
