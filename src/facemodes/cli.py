@@ -404,7 +404,7 @@ def _measure_commands(sub) -> None:
     s.add_argument("left", type=Path, help="the neutral's left image")
     s.add_argument("right", type=Path, help="the neutral's right image")
     _output(s, "--out", folder=True, required=True,
-                   help="folder for neutral.ply, neutral.h5, left.png, colmap/ (written as one set)")
+            help="folder for neutral.ply, neutral.h5, left.png, colmap/ (written as one set)")
     s.add_argument("--no-colmap", action="store_true", help="skip the COLMAP workspace (default: write it)")
     _config_option(s, " (its measure section)")
     s.set_defaults(run=cmd_reconstruct)
@@ -463,7 +463,7 @@ def _fem_commands(sub) -> None:
                    "required with a softening)")
     _config_option(s)
     _output(s, "--vtu", default=None,
-                   help="also write the modes as VTU point data, as one set with --out (default: not written)")
+            help="also write the modes as VTU point data, as one set with --out (default: not written)")
     s.set_defaults(run=cmd_modes)
 
     s = _sub(sub, "fit-model", help="the shell model (thickness, soft region's thickness and stiffness, border) "
@@ -473,7 +473,7 @@ def _fem_commands(sub) -> None:
                    help="the actor's takes on that surface (displacements files, facemodes transfer)")
     _output(s, "--out", required=True, help="the fitted model, a YAML fragment for --config")
     _output(s, "--figure", default=None, help="PNG: error against k for the fitted model, the "
-                   "configured one and the Laplace-Beltrami reference (default: not drawn)")
+                                              "configured one and the Laplace-Beltrami reference (default: not drawn)")
     _setting(s, "--k", key="fit.k", type=int, nargs="+",
              help="coordinate counts whose mean error the fit minimises (those above --n-modes left out)")
     _setting(s, "--n-modes", key="modes.n_modes", type=int, help="the modes the fitted model is for")
@@ -513,7 +513,7 @@ def _coding_commands(sub) -> None:
                    help="displacements files (HDF5, facemodes transfer) or takes as VTU point data: their takes "
                         "together, each file checked against the modes file's mesh")
     _output(s, "--out", required=True,
-                   help="coordinates file: .h5 (HDF5, every field and the frequencies) or .csv (one row per take)")
+            help="coordinates file: .h5 (HDF5, every field and the frequencies) or .csv (one row per take)")
     _setting(s, "--tikhonov", key="coding.tikhonov", type=float,
              help="Tikhonov weight, relative to the mean diagonal of the normal matrix")
     _setting(s, "--method", key="coding.method", help="projection")
@@ -526,7 +526,7 @@ def _coding_commands(sub) -> None:
     s.add_argument("displacements", type=Path, nargs="+",
                    help="the actor's takes on its FE surface (displacements files, facemodes transfer)")
     _output(s, "--out", folder=True, required=True,
-                   help=f"folder for {', '.join(STATISTICS_FILES)} (written as one set)")
+            help=f"folder for {', '.join(STATISTICS_FILES)} (written as one set)")
     _setting(s, "--tikhonov", key="coding.tikhonov", type=float,
              help="Tikhonov weight of the projection, relative to the mean diagonal of the normal matrix")
     _setting(s, "--method", key="coding.method", help="projection")
