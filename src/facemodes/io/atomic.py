@@ -238,6 +238,23 @@ def foreign_files(directory) -> list[str]:
 
 
 @contextlib.contextmanager
+def staging_folder(beside) -> Iterator[Path]:
+    """A hidden temporary folder beside `beside` (same file system, so its files can be renamed into place),
+    removed when the block ends, however it ends; one a SIGKILL leaves is swept like any temporary."""
+    beside = Path(beside)
+    beside.parent.mkdir(parents=True, exist_ok=True)
+    sweep(beside.parent)
+    tmp = temporary_name(beside, "tmp")
+    with _cleanup_on_sigterm():
+        _remove(tmp)
+        tmp.mkdir()
+        try:
+            yield tmp
+        finally:
+            _remove(tmp)
+
+
+@contextlib.contextmanager
 def replacing_dir(directory, check: bool = True, manifest: bool = True) -> Iterator[Path]:
     """Yield an empty temporary folder beside `directory`; when the block succeeds write its manifest and put it
     in the place of `directory` (an earlier one is renamed aside, then removed), so the folder's files always
@@ -254,48 +271,23 @@ def replacing_dir(directory, check: bool = True, manifest: bool = True) -> Itera
                                   f"folder)")
     if directory.exists() and not directory.is_dir():
         raise FileExistsError(f"{directory}: exists and is not a folder")
-    directory.parent.mkdir(parents=True, exist_ok=True)
-    sweep(directory.parent)
-    tmp, old = temporary_name(directory), temporary_name(directory, "old")
-    with _cleanup_on_sigterm():
-        _remove(tmp)
-        tmp.mkdir()
+    old = temporary_name(directory, "old")
+    with staging_folder(directory) as tmp:
+        yield tmp
+        if manifest:
+            write_manifest(tmp)
+        moved = False
+        if directory.exists():
+            _remove(old)
+            os.replace(directory, old)
+            moved = True
         try:
-            yield tmp
-            if manifest:
-                write_manifest(tmp)
-            moved = False
-            if directory.exists():
-                _remove(old)
-                os.replace(directory, old)
-                moved = True
-            try:
-                os.replace(tmp, directory)
-            except BaseException:
-                if moved:
-                    os.replace(old, directory)
-                raise
+            os.replace(tmp, directory)
         except BaseException:
-            _remove(tmp)
+            if moved:
+                os.replace(old, directory)
             raise
         _remove(old)
-
-
-@contextlib.contextmanager
-def staging_folder(beside) -> Iterator[Path]:
-    """A hidden temporary folder beside `beside` (same file system, so its files can be renamed into place),
-    removed when the block ends, however it ends; one a SIGKILL leaves is swept like any temporary."""
-    beside = Path(beside)
-    beside.parent.mkdir(parents=True, exist_ok=True)
-    sweep(beside.parent)
-    tmp = temporary_name(beside, "tmp")
-    with _cleanup_on_sigterm():
-        _remove(tmp)
-        tmp.mkdir()
-        try:
-            yield tmp
-        finally:
-            _remove(tmp)
 
 
 # ---------------------------------------------------------------- what `facemodes info` says of a set
