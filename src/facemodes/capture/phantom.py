@@ -27,7 +27,7 @@ from ..io.board import Board, write_board_json
 from ..io.images import write_image
 from ..io import rig as rig_file
 from ..io.mesh import vertex_normals
-from ..io.truth import TRUTH_FORMAT, writing_truth
+from ..io.truth import is_truth_file, writing_truth
 
 # A sensor integrates the light over each pixel's area. Sampled at the pixel's centre alone, the speckle aliases
 # where the skin is foreshortened (the face's sides in the other camera), which biased the matches there and set
@@ -684,23 +684,13 @@ def write_dataset(out, seed=default("phantom.seed"), actors=2, takes=default("ph
         bar.close()
 
 
-def _holds_truth(path: Path) -> bool:
-    import h5py
-
-    try:
-        with h5py.File(path, "r") as f:
-            return f.attrs.get("format") == TRUTH_FORMAT
-    except OSError:
-        return False
-
-
 def _check_replaceable(out: Path) -> bool:
     """Whether replacing_dir must check `out` (the session is replaced whole): a session with a manifest, or any
     other folder, holds nothing but its own files or is refused; a session written before manifests (its truth
     file says what it is) is replaced as it is."""
     if out.exists() and not out.is_dir():
         raise FileExistsError(f"{out}: exists and is not a folder")
-    return (out / MANIFEST).is_file() or not _holds_truth(out / "truth.h5")
+    return (out / MANIFEST).is_file() or not is_truth_file(out / "truth.h5")
 
 
 def _check_options(face_model, expression_names, expression_shapes, noise, frames) -> None:

@@ -92,6 +92,15 @@ def writing_truth(path, attrs: dict) -> Iterator[TruthFile]:
         yield TruthFile(f)
 
 
+def is_truth_file(path) -> bool:
+    """Whether `path` is a phantom truth file (of any version): what tells an earlier session from a user's folder."""
+    try:
+        with open_hdf5(path) as f:
+            return f.attrs.get("format") == TRUTH_FORMAT
+    except ValueError:
+        return False
+
+
 @contextlib.contextmanager
 def _open(path) -> Iterator[Datasets]:
     """The truth file's datasets, its storage checked on opening (Datasets)."""
