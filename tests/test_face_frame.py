@@ -1,4 +1,4 @@
-"""The face's own frame (facemodes.fem.face_frame): found from the surface in whatever frame the mesh comes,
+"""The face's own frame (facemodes.surface.face_frame): found from the surface in whatever frame the mesh comes,
 so that the CLI (schema defaults) and the workflow (config/config.yaml) build the same model of one surface."""
 
 from pathlib import Path
@@ -10,7 +10,7 @@ from facemodes import config as cfg
 from facemodes.capture import face, ict_face
 from facemodes.fem import modal_basis as fem
 from facemodes.fem import shell_model
-from facemodes.fem.face_frame import face_frame
+from facemodes.surface.face_frame import face_frame
 from facemodes.io.neutral import neutral_mesh
 from facemodes.surface import repair
 

@@ -15,7 +15,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from . import shell, symmetry
-from .face_frame import configured_frame
+from ..surface.face_frame import configured_frame
 from ..config import default
 from ..io.mesh import border_vertices
 
