@@ -24,6 +24,7 @@ include: "workflow/rules/measure.smk"
 include: "workflow/rules/repair.smk"
 include: "workflow/rules/modes.smk"
 include: "workflow/rules/coding.smk"
+include: "workflow/rules/population.smk"
 include: "workflow/rules/avatar.smk"
 include: "workflow/rules/report.smk"
 

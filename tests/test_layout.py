@@ -83,6 +83,7 @@ _ENTRY_POINTS = {
     "project": ("facemodes.coding.projection", "project"),
     "fit_model_file": ("facemodes.coding.model_fit", "fit_model_file"),
     "write_dataset": ("facemodes.capture.phantom", "write_dataset"),
+    "register_file": ("facemodes.surface.registration", "register_file"),
 }
 
 
@@ -163,7 +164,10 @@ def test_every_dotted_facemodes_path_in_docs_and_code_names_something_that_exist
 DOORS = {"calibrate": "calibrate_folder", "reconstruct": "measure_neutral", "track": "measure_take",
          "repair": "repair_file", "transfer": "transfer_file", "modes": "modes_file", "fit_model": "fit_model_file",
          "calculix_deck": "deck_file", "project": "project_file", "statistics": "statistics_files",
-         "recognition": "recognition_file", "synthesis": "avatar_files", "phantom": "write_dataset"}
+         "recognition": "recognition_file", "synthesis": "avatar_files", "phantom": "write_dataset",
+         "template": "template_file", "register": "register_file", "carry": "carry_file",
+         "population": "population_file", "population_coordinates": "project_file",
+         "population_recognition": "population_recognition_file"}
 
 
 def test_each_stage_has_one_door_that_the_command_line_and_its_workflow_script_both_call():

@@ -102,6 +102,54 @@ def cmd_transfer(args) -> None:
     _log(f"wrote {args.out}: {100 * fraction:.0f} % of the FE nodes measured")
 
 
+def cmd_template(args) -> None:
+    from .surface import registration
+
+    t = registration.template_file(args.out, args.nodes)
+    _log(f"wrote {args.out}: the default template, {len(t.vertices)} nodes; report and VTU beside it")
+
+
+def cmd_register(args) -> None:
+    from . import config as cfg
+    from .io.correspondence import surface_path
+    from .io.provenance import provenance
+    from .surface import registration
+
+    reg = registration.register_file(args.template, args.surface, args.out, attrs=provenance(args.settings),
+                                     log=_log, **cfg.arguments(args.settings, "register_file"))
+    ok = reg.valid
+    _log(f"wrote {args.out} and {surface_path(args.out)}: {100 * ok.mean():.0f} % of the template's nodes on the "
+         f"measured face, median distance {reg.report['median_distance_mm']:.3f} mm")
+
+
+def cmd_carry(args) -> None:
+    from .io.provenance import provenance
+    from .surface import population
+
+    share = population.carry_file(args.correspondence, args.surface, args.displacements, args.out, args.actor,
+                                  attrs=provenance(args.settings))
+    _log(f"wrote {args.out}: {100 * share:.0f} % of the template's nodes measured over the takes")
+
+
+def cmd_population(args) -> None:
+    from .io.provenance import provenance
+    from .surface import population
+
+    face, takes = population.population_file(args.template, args.correspondences, args.takes, args.out,
+                                             args.takes_out, attrs=provenance(args.settings))
+    _log(f"wrote {args.out} ({len(face)} nodes) and {args.takes_out}: {len(takes.takes)} takes of "
+         f"{len({t.split('/')[0] for t in takes.takes})} actors")
+
+
+def cmd_recognize_population(args) -> None:
+    from .coding import population
+
+    accuracy, _, _, per_actor, spread = population.population_recognition_file(args.coordinates, args.out,
+                                                                             args.spread)
+    _log(f"wrote {args.out} and {args.spread}: leave-one-actor-out accuracy {100 * accuracy:.1f} % (" + ", ".join(
+        f"{a} {100 * v:.0f} %" for a, v in per_actor.items()) + ")")
+
+
 def cmd_modes(args) -> None:
     from .fem.modal_basis import modes_file
 
@@ -439,6 +487,61 @@ def _surface_commands(sub) -> None:
     s.set_defaults(run=cmd_transfer)
 
 
+def _population_commands(sub) -> None:
+    """The subcommands of the population route: template, register, carry, population."""
+    s = _sub(sub, "template", help="the default template face: the face model's generic neutral remeshed (PLY, mm)")
+    _output(s, "--out", required=True, beside=_beside_fe_surface,
+            help="the template to write (PLY; its report and a VTU copy beside it)")
+    _setting(s, "--nodes", key="repair.target_nodes", type=int, help="node count of the template")
+    _config_option(s, " (its repair section)")
+    s.set_defaults(run=cmd_template)
+
+    s = _sub(sub, "register", help="a template face registered onto an actor's FE surface: the correspondence "
+             "(HDF5) and the registered template (PLY)")
+    s.add_argument("template", type=Path, help="the template (facemodes template, or any open face surface in mm)")
+    s.add_argument("surface", type=Path, help="the actor's FE surface (facemodes repair)")
+    _output(s, "--out", required=True, beside=_beside_correspondence,
+            help="the correspondence file to write (HDF5; the registered template's PLY beside it)")
+    _setting(s, "--shape-modes", key="registration.shape_modes", type=int,
+             help="the default template's face-model identity modes fitted first (0: none)")
+    _config_option(s, " (its registration section)")
+    s.set_defaults(run=cmd_register)
+
+    s = _sub(sub, "carry", help="an actor's takes carried onto the template's nodes (displacements HDF5)")
+    s.add_argument("correspondence", type=Path, help="the actor's correspondence file (facemodes register)")
+    s.add_argument("surface", type=Path, help="the actor's FE surface it registers onto")
+    s.add_argument("displacements", type=Path, help="the actor's takes on that surface (displacements file)")
+    s.add_argument("--actor", required=True, help="the actor's name: the takes become ACTOR/expression/take")
+    _output(s, "--out", required=True, help="the displacements file on the template to write (HDF5)")
+    _config_option(s)
+    s.set_defaults(run=cmd_carry)
+
+    s = _sub(sub, "population", help="the population's face (the registered actors' mean) and all their carried "
+             "takes on it")
+    s.add_argument("template", type=Path, help="the template the actors were registered with")
+    s.add_argument("--correspondences", type=Path, nargs="+", required=True, help="each actor's correspondence file")
+    s.add_argument("--takes", type=Path, nargs="+", required=True,
+                   help="each actor's carried takes (facemodes carry)")
+    _output(s, "--out", required=True, beside=_beside_fe_surface,
+            help="the population's face to write (PLY; its report and a VTU copy beside it)")
+    _output(s, "--takes-out", required=True, help="the population's takes to write (displacements HDF5)")
+    _config_option(s)
+    s.set_defaults(run=cmd_population)
+
+    s = _sub(sub, "recognize-population", help="leave-one-actor-out recognition of a population's coordinates, and "
+             "how much of each expression's spread is the person (CSV tables)")
+    s.add_argument("coordinates", type=Path, help="the population's coordinates (facemodes project on its modes)")
+    _output(s, "--out", required=True, help="the confusion matrix to write (CSV)")
+    _output(s, "--spread", required=True, help="the between- and within-actor spread per expression to write (CSV)")
+    s.set_defaults(run=cmd_recognize_population)
+
+
+def _beside_correspondence(path):
+    from .io.correspondence import surface_path
+
+    return [surface_path(path)]
+
+
 def _fem_commands(sub) -> None:
     """The subcommands of the shell model: modes, fit-model, deck, plot-modes."""
     s = _sub(sub, "modes", help="the natural modal basis of a surface (HDF5)")
@@ -595,6 +698,7 @@ def parser() -> argparse.ArgumentParser:
     _capture_commands(sub)
     _measure_commands(sub)
     _surface_commands(sub)
+    _population_commands(sub)
     _fem_commands(sub)
     _coding_commands(sub)
     _report_commands(sub)

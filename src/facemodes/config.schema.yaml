@@ -324,7 +324,7 @@ properties:
         default: 5.0
       up:
         description: >-
-          the face's up direction in the mesh's frame; null: found from the face (facemodes.fem.face_frame: its
+          the face's up direction in the mesh's frame; null: found from the face (facemodes.surface.face_frame: its
           longest extent across front, the side where it is wider, rounded to the nearest axis)
         type: [array, "null"]
         items: {type: number}
@@ -469,6 +469,33 @@ properties:
         type: number
         exclusiveMinimum: 0
         default: 0.5
+  registration:
+    description: >-
+      the population route (docs/population.md): a template face registered onto every actor's FE surface
+      (facemodes register), their takes carried onto it, and one modal basis for them all
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      population:
+        description: >-
+          code every actor on one face (the population route) besides each on its own; null (the default): when
+          there are two actors or more
+        type: ["boolean", "null"]
+        default: null
+      shape_modes:
+        description: >-
+          the default template's face-model identity modes fitted before the non-rigid registration (0: none;
+          a template of one's own has none)
+        type: integer
+        minimum: 0
+        maximum: 30
+        default: 10
+      max_distance_mm:
+        description: a registered template node further than this from the actor's surface lies past its border, mm
+        type: number
+        exclusiveMinimum: 0
+        default: 2.0
   fit:
     description: >-
       fit-model's search for an actor's shell model (facemodes fit-model, and the workflow's fit_model rule when

@@ -346,9 +346,22 @@ def _recognisable(actor):
 
 RECOGNISED = [a for a in ACTORS if _recognisable(a)]
 
+# The population route (docs/population.md): with two actors or more unless registration.population says.
+POPULATION_NAME = "population"
+if POPULATION_NAME in ACTORS:
+    raise ValueError(
+        f"{DATASET}: an actor named {POPULATION_NAME!r}: the name of the population's results folder; rename it"
+    )
+POPULATION = (
+    len(ACTORS) >= 2
+    if config["registration"]["population"] is None
+    else bool(config["registration"]["population"])
+)
+POPULATION_RECOGNISED = POPULATION and len(set(r["expression"] for r in TAKES)) >= 2
+
 
 wildcard_constraints:
-    actor="|".join(ACTORS),
+    actor="|".join(ACTORS + ([POPULATION_NAME] if POPULATION else [])),
     expression="|".join(sorted({r["expression"] for r in TAKES}) or ["none"]),
     take="|".join(sorted({r["take"] for r in TAKES}) or ["none"]),
 
@@ -460,6 +473,28 @@ def all_outputs():
         + (
             expand("results/{actor}/figures/model_fit.png", actor=ACTORS)
             if config["modes"]["fit"]
+            else []
+        )
+        + (
+            [
+                f"results/{POPULATION_NAME}/{name}"
+                for name in [
+                    "modes.h5",
+                    "figures/mode_shapes.png",
+                    "figures/frequencies.png",
+                    "coordinates.csv",
+                    "statistics.csv",
+                    "figures/coordinates.png",
+                    "figures/truncation.png",
+                ]
+                + (
+                    ["recognition.csv", "spread.csv", "figures/confusion.png"]
+                    if POPULATION_RECOGNISED
+                    else []
+                )
+            ]
+            + expand("results/{actor}/registration.ply", actor=ACTORS)
+            if POPULATION
             else []
         )
     )

@@ -11,6 +11,7 @@ import scipy.linalg
 import scipy.sparse as sp
 
 from ..io.coordinates import Projection
+from ..io.displacements import take_expression
 from ..io.statistics import ExpressionStatistics
 
 
@@ -83,10 +84,11 @@ def coordinates_kind(path) -> str:
                      f"not {suffix or 'a name without an extension'}")
 
 
-def project_file(modes_path, displacements_paths, out, config: dict):
+def project_file(modes_path, displacements_paths, out, config: dict, table=None):
     """`facemodes project` and the workflow's project rule: project_files with the configuration's coding
     settings, written to `out`: the coordinates file with the run's provenance (.h5) or the per-take table
-    (.csv), the kind checked before any work. Returns project_files' result."""
+    (.csv), the kind checked before any work; with `table`, the per-take table too (the population's
+    coordinates). Returns project_files' result."""
     from .. import config as cfg
     from ..io.coordinates import write_coordinates, write_coordinates_csv
     from ..io.provenance import provenance
@@ -100,6 +102,8 @@ def project_file(modes_path, displacements_paths, out, config: dict):
                           provenance(config, modes_mesh_sha256=basis.provenance["mesh_sha256"],
                                      modes_file=str(modes_path),
                                      displacements_file=", ".join(str(x) for x in displacements_paths)))
+    if table is not None:
+        write_coordinates_csv(table, p, d.takes)
     return p, d, basis
 
 
@@ -111,7 +115,7 @@ def actor_summary(shapes, M, coordinates, takes, displacement, valid):
     semantic basis each take would have had without it (semantic_held_out_error: what a new take gets). Returns
     (statistics, (expression names, mean fields, semantic shapes), (ks, natural errors, semantic errors, held-out
     semantic errors)), each error array (takes, len(ks))."""
-    stats = expression_statistics(coordinates, [t.split("/")[0] for t in takes])
+    stats = expression_statistics(coordinates, [take_expression(t) for t in takes])
     order, means, semantic = semantic_modes(displacement, valid, takes, shapes, M)
     ks = np.unique(np.r_[np.linspace(1, len(shapes), min(len(shapes), 25)).astype(int), min(len(order), len(shapes))])
     _, natural = truncation_error(shapes, M, displacement, valid, ks)
@@ -164,7 +168,7 @@ def recognition_file(coordinates_path, table=None):
     from ..io.csv import write_table
 
     p, takes = read_coordinates(coordinates_path)
-    names = [t.split("/")[0] for t in takes]
+    names = [take_expression(t) for t in takes]
     if len(set(names)) < 2:
         raise ValueError(f"{coordinates_path}: recognition tells expressions apart, and its takes are all of "
                          f"{names[0]!r}")
@@ -389,7 +393,7 @@ def semantic_basis(principal: np.ndarray, shapes: np.ndarray, M: sp.spmatrix, to
 def semantic_modes(displacement: np.ndarray, valid: np.ndarray, takes, shapes: np.ndarray, M: sp.spmatrix):
     """The actor's semantic basis from its takes ("EXPRESSION/TAKE" names): the mean expression fields first, the
     natural modes made mass-orthogonal to them. Returns (expression names, means (E, n, 3), shapes (k', n, 3))."""
-    order, means = expression_means(displacement, valid, [t.split("/")[0] for t in takes], shapes, M)
+    order, means = expression_means(displacement, valid, [take_expression(t) for t in takes], shapes, M)
     return order, means, semantic_basis(means, shapes, M)
 
 

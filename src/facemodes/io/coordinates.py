@@ -10,6 +10,7 @@ import h5py
 import numpy as np
 
 from .atomic import replacing
+from .displacements import take_expression
 from .csv import read_table, write_table
 from .format import Datasets, Description, Format, hdf5_attributes, open_hdf5, value_range
 from .header import is_format, write_header
@@ -86,7 +87,7 @@ def write_coordinates_csv(path, projection: Projection, takes: list[str]) -> Non
     for t, take in enumerate(takes):
         numbers = (projection.residual[t], projection.valid_fraction[t], projection.condition[t],
                    *projection.coordinates[t])
-        rows.append([take, take.split("/")[0], *(repr(float(x)) for x in numbers)])
+        rows.append([take, take_expression(take), *(repr(float(x)) for x in numbers)])
     write_table(path, [*TAKES_CSV_COLUMNS, *(f"c{i + 1:0{width}d}" for i in range(k))], rows)
 
 
@@ -142,7 +143,7 @@ def gather_coordinates(paths) -> tuple[Projection, list[str], np.ndarray | None]
 
 def _describe_coordinates(path) -> Description:
     p, takes = read_coordinates(path)
-    expressions = list(dict.fromkeys(t.split("/")[0] for t in takes))
+    expressions = list(dict.fromkeys(take_expression(t) for t in takes))
     return [f"{len(takes)} takes ({', '.join(expressions)}), {p.coordinates.shape[1]} coordinates each "
             f"(mm sqrt(t)), method {p.method}",
             f"residual {value_range(100 * p.residual, '%')}, valid {value_range(100 * p.valid_fraction, '%')}"

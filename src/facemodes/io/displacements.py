@@ -43,8 +43,21 @@ class Displacements:
 
     @property
     def expressions(self) -> list[str]:
-        """Per take, the expression part of its name ("smile/take1" -> "smile")."""
-        return [t.split("/")[0] for t in self.takes]
+        """Per take, the expression part of its name ("smile/take1" -> "smile"; a population's
+        "actor2/smile/take1" -> "smile")."""
+        return [take_expression(t) for t in self.takes]
+
+
+def take_expression(take: str) -> str:
+    """The expression of a take's name: smile/take1 and actor2/smile/take1 (a population's take) -> smile."""
+    parts = take.split("/")
+    return parts[-2] if len(parts) >= 2 else parts[0]
+
+
+def take_actor(take: str) -> str | None:
+    """The actor of a population's take name (actor2/smile/take1 -> actor2), None for an actor's own take."""
+    parts = take.split("/")
+    return parts[0] if len(parts) >= 3 else None
 
 
 def write_displacements(path, d: Displacements) -> None:

@@ -27,16 +27,26 @@ def view_path(path) -> Path:
     return None if path.suffix.lower() == ".vtu" else path.with_suffix(".vtu")
 
 
+def fe_surface_paths(path) -> list[Path]:
+    """The files of an FE surface set: the surface, its report, its VTU copy (not when the surface is a VTU)."""
+    return [p for p in (Path(path), report_path(path), view_path(path)) if p is not None]
+
+
 def write_fe_surface(path, vertices, faces, in_filled_hole, report: dict) -> None:
     """The FE surface with its flag as point data, its report (what the repair did) and its VTU copy beside it,
     as one set."""
+    with replacing_all(*fe_surface_paths(path)) as tmps:
+        write_fe_surface_files(tmps, vertices, faces, in_filled_hole, report)
+
+
+def write_fe_surface_files(paths, vertices, faces, in_filled_hole, report: dict) -> None:
+    """The files of an FE surface set written to `paths` (fe_surface_paths' order, e.g. the temporary names of a
+    larger set), as they are: for a writer that publishes them with other files as one set."""
     flag = {FLAG: np.asarray(in_filled_hole).astype(np.uint8)}
-    paths = [p for p in (path, report_path(path), view_path(path)) if p is not None]
-    with replacing_all(*paths) as tmps:
-        write_surface(tmps[0], vertices, faces, point_data=flag)
-        tmps[1].write_text(json.dumps(report, indent=2) + "\n")
-        if len(tmps) == 3:
-            write_surface(tmps[2], vertices, faces, point_data=flag)
+    write_surface(paths[0], vertices, faces, point_data=flag)
+    Path(paths[1]).write_text(json.dumps(report, indent=2) + "\n")
+    if len(paths) == 3:
+        write_surface(paths[2], vertices, faces, point_data=flag)
 
 
 def read_filled_flags(path) -> np.ndarray:

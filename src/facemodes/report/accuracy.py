@@ -214,3 +214,25 @@ def accuracy(truth_path, actor: str, neutral_points: np.ndarray, fe_vertices: np
         rows.append(row("displacement error", f"{take}: valid nodes ({100 * ok.mean():.0f} %)",
                         np.linalg.norm(displacements.displacement[k][ok] - truth[ok], axis=1)))
     return rows
+
+
+def registration_errors(truth_path, actor: str, correspondence, template_vertices, fe_vertices, fe_faces,
+                        inside_mm: float = 10.0):
+    """The default template registered onto an actor's measured FE surface, against the truth: each node's
+    registered position to its true corresponding point (the node's place on the face model's neutral, the same
+    barycentric place on the actor's true neutral, which the truth holds in the model's vertex order). Returns
+    (errors (n,) mm, judged (n,) bool: nodes on the model's surface (not in its filled openings) whose
+    correspondence is a measured point more than `inside_mm` inside the measured border)."""
+    from scipy.spatial import cKDTree
+
+    from ..capture import ict_face
+    from ..io.mesh import border_vertices
+    from ..io.mesh import closest_points as closest_on_mesh
+
+    kit = ict_face.kit()
+    face_index, weights, distance = closest_on_mesh(kit.neutral, kit.faces, template_vertices)
+    vertices = read_actor(truth_path, actor)["vertices"]
+    true = np.einsum("nj,njc->nc", weights, vertices[kit.faces[face_index]])
+    errors = np.linalg.norm(correspondence.vertices - true, axis=1)
+    depth = cKDTree(fe_vertices[border_vertices(fe_faces)]).query(true)[0]
+    return errors, (distance < 0.5) & correspondence.valid & (depth > inside_mm)

@@ -17,6 +17,7 @@ import numpy as np
 from ..coding import projection as coding
 from ..io.animation import write_animation_xdmf
 from ..io.atomic import replacing
+from ..io.displacements import take_expression
 from ..io.avatar import write_avatar_ply, write_avatar_vtu
 from ..io.glb import write_glb
 from ..io.images import write_image
@@ -63,7 +64,7 @@ def semantic_avatar(expressions, principal, semantic_shapes, M, displacement, va
             raise ValueError(f"the semantic basis does not start with the mean expressions (expression "
                              f"{expressions[e]} is not in its first {e + 1} modes: it depends on the others)")
     fit = coding.project(targets, M, displacement, valid)
-    labels = [t.split("/")[0] for t in takes]
+    labels = [take_expression(t) for t in takes]
     missing = [e for e in expressions if e not in labels]
     if missing:
         raise ValueError(f"no take of expression(s) {', '.join(missing)} among the displacements")
@@ -92,7 +93,7 @@ def gltf_extras(avatar: Avatar) -> dict:
 def caption(avatar: Avatar, e: int) -> str:
     """What a figure says under an expression: its coordinate count and its error against the measured mean."""
     name = avatar.expressions[e]
-    takes = avatar.take_residual[[t.split("/")[0] == name for t in avatar.takes]]
+    takes = avatar.take_residual[[take_expression(t) == name for t in avatar.takes]]
     return (f"{name}: {avatar.n_coordinates} semantic coordinates\n"
             f"error {100 * avatar.error[e]:.1f} %, max {avatar.max_error_mm[e]:.2f} mm\n"
             f"its takes: {100 * np.median(takes):.1f} % median")
@@ -406,7 +407,7 @@ def plot_avatars(path, vertices, faces, avatar: Avatar, grey):
 
 def _representative_takes(avatar: Avatar) -> list[int]:
     """Per expression, the take whose misfit is its expression's median (the typical take, not the best)."""
-    labels = [t.split("/")[0] for t in avatar.takes]
+    labels = [take_expression(t) for t in avatar.takes]
     rows = []
     for name in avatar.expressions:
         members = [i for i, label in enumerate(labels) if label == name]

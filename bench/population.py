@@ -1,0 +1,243 @@
+"""The population route on a measured phantom session: registration against the truth, leave one actor out
+(recognition, coding in the population basis against the actor's own), expression transfer, and a new actor's
+cost.
+
+    python bench/population.py --results RESULTS --truth SESSION/truth.h5 [--softening 0.9] [--n-modes 200]
+
+RESULTS is the results/ folder of a workflow run on the session (each actor's face.ply and displacements.h5: the
+real chain, rig calibrated from the session's boards). The figures in docs/population.md come from:
+
+    facemodes phantom --out SESSION --config bench/population.yaml
+    snakemake --directory RUN --configfile bench/population.yaml --config dataset=SESSION -j2 \\
+        $(for a in 1 2 3 4 5 6; do echo results/actor$a/displacements.h5; done)
+    python bench/population.py --results RUN/results --truth SESSION/truth.h5
+
+1. Registration: the default template (--nodes, the face model's generic neutral) onto each actor's FE surface,
+   with the face model's shape modes (--shape-modes) and without (a template of one's own); each node's registered
+   position against its true corresponding point (report.accuracy.registration_errors: more than 10 mm inside the
+   measured border), the registered template's distance to the surface, seconds.
+2. Leave one actor out, for each actor: the population's face from the other actors' registrations, its shell
+   (the package's default model) unsoftened and softened by --softening along their takes; the held-out actor's
+   takes recognised from the others' statistics, and coded at k numbers (relative error, area norm); against the
+   actor's own shell softened along only its other expressions' takes, each expression held out in turn.
+3. Transfer: each actor's takes (their coordinates in the population basis learned from all, synthesised on the
+   template) carried onto the next actor's face, against that actor's true field for the same kit weights.
+4. A new actor: registration, carry and projection onto a fitted population basis, seconds.
+"""
+
+import argparse
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from facemodes import config as cfg
+from facemodes.capture import ict_face
+from facemodes.coding import model_fit, population as coding_population, projection
+from facemodes.fem import modal_basis as fem
+from facemodes.fem.shell_model import ShellModel
+from facemodes.io import mesh as meshlib
+from facemodes.io.displacements import read_displacements
+from facemodes.io.fe_surface import read_filled_flags
+from facemodes.io.truth import read_actor, read_take
+from facemodes.report.accuracy import registration_errors
+from facemodes.surface import population, registration
+
+KS = (20, 50, 100, 200)
+
+
+def vertex_areas(vertices, faces):
+    cross = np.cross(vertices[faces[:, 1]] - vertices[faces[:, 0]], vertices[faces[:, 2]] - vertices[faces[:, 0]])
+    a = np.zeros(len(vertices))
+    for k in range(3):
+        np.add.at(a, faces[:, k], np.linalg.norm(cross, axis=1) / 6)
+    return a
+
+
+def natural(vertices, faces, base, n_modes):
+    model = ShellModel.from_config(vertices, faces, base)
+    basis = fem.natural_modal_basis(model, 3 * n_modes, "scipy", why="softening needs the rotations")
+    K, M = model.assemble()
+    return model, basis, K, M
+
+
+def bases(vertices, faces, base, n_modes, deformations_by_case, softening):
+    """{case: basis}: the shell's n_modes natural modes ("plain") and, per case, softened along its deformations."""
+    model, nat, K, M = natural(vertices, faces, base, n_modes)
+    out = {"plain": fem.soften(nat, K, M, deformations_by_case[next(iter(deformations_by_case))], [0.0], n_modes,
+                               model.held_dofs(), model.softening_weighting)[0]}
+    for case, d in deformations_by_case.items():
+        out[case] = fem.soften(nat, K, M, d, [softening], n_modes, model.held_dofs(), model.softening_weighting)[0]
+    return out
+
+
+def errors(basis, fields, valid, areas, ks):
+    return model_fit.errors_by_order(basis.shapes, basis.mass_translational, fields, valid, areas, ks)[0]
+
+
+def register_all(args, template, actors, out):
+    corr, surfaces = {}, {}
+    modes = registration.template_shape_modes(template.vertices, args.shape_modes)
+    print(f"1. registration of the default template ({len(template.vertices)} nodes) onto each measured face; "
+          "error to the true corresponding point over the face > 10 mm inside the measured border, mm")
+    print(f"{'actor':8s} {'with shape modes: median p95 dist(median) s':>46s}   {'without: median p95 s':>24s}")
+    for a in actors:
+        path = Path(args.results) / a / "face.ply"
+        v, f = meshlib.read_surface(path)
+        filled = read_filled_flags(path)
+        surfaces[a] = (v, f, filled)
+        row = []
+        for shape_modes in (modes, None):
+            t0 = time.perf_counter()
+            reg = registration.register(template.vertices, template.faces, v, f, template.in_filled_hole, filled,
+                                        shape_modes=shape_modes)
+            seconds = time.perf_counter() - t0
+            e, judged = registration_errors(args.truth, a, reg, template.vertices, v, f)
+            row.append((np.median(e[judged]), np.percentile(e[judged], 95), np.median(reg.distance_mm[reg.valid]),
+                        seconds))
+            if shape_modes is not None:
+                corr[a] = reg
+        (m, p, d, s), (m0, p0, _, s0) = row
+        print(f"{a:8s} {m:22.2f} {p:5.2f} {d:11.3f} {s:6.1f}   {m0:13.2f} {p0:5.2f} {s0:5.1f}")
+    meds = [registration_errors(args.truth, a, corr[a], template.vertices, *surfaces[a][:2]) for a in actors]
+    allerr = np.concatenate([e[j] for e, j in meds])
+    print(f"all actors, with shape modes: median {np.median(allerr):.2f} mm, p95 {np.percentile(allerr, 95):.2f} mm")
+    return corr, surfaces
+
+
+def carried(args, corr, surfaces, actors):
+    takes = {}
+    for a in actors:
+        d = read_displacements(Path(args.results) / a / "displacements.h5")
+        on, ok = population.carry(corr[a], surfaces[a][1], d.displacement, d.valid)
+        takes[a] = (on, ok, [f"{a}/{t}" for t in d.takes], d)
+    return takes
+
+
+def leave_one_actor_out(args, base, template, corr, surfaces, takes, actors):
+    ks = [k for k in KS if k <= args.n_modes]
+    print(f"\n2. leave one actor out: shell of the others' mean face, unsoftened and softened by {args.softening} along "
+          f"their takes; coded at k = {ks} (median relative error, area norm)")
+    rows, recognised, total = [], 0, 0
+    for h in actors:
+        train = [a for a in actors if a != h]
+        face = population.population_face([corr[a] for a in train])
+        areas = vertex_areas(face, template.faces)
+        d_train = np.concatenate([takes[a][0] for a in train])
+        b = bases(face, template.faces, base, args.n_modes, {"softened": d_train}, args.softening)
+        on, ok, names, own = takes[h]
+        result = {}
+        for case in ("plain", "softened"):
+            result[case] = np.median(errors(b[case], on, ok, areas, ks), axis=0)
+        # Recognition in the softened population basis, from the other actors' statistics.
+        basis = b["softened"]
+        coords = {a: projection.project(basis.shapes, basis.mass_translational, takes[a][0], takes[a][1]).coordinates
+                  for a in actors}
+        train_names = [n for a in train for n in takes[a][2]]
+        stats = projection.expression_statistics(np.concatenate([coords[a] for a in train]),
+                                                 [n.split("/")[1] for n in train_names])
+        predicted = projection.classify(coords[h], stats)
+        truth = np.array([n.split("/")[1] for n in names])
+        recognised += int((predicted == truth).sum())
+        total += len(truth)
+        # The actor's own shell softened along its other expressions only, each expression held out.
+        v, f, _ = surfaces[h]
+        own_areas = vertex_areas(v, f)
+        expr = np.array(own.expressions)
+        cases = {e: np.where(own.valid[expr != e][..., None], own.displacement[expr != e], 0.0) for e in set(expr)}
+        ob = bases(v, f, base, args.n_modes, cases, args.softening)
+        own_errors = np.concatenate([errors(ob[e], own.displacement[expr == e], own.valid[expr == e], own_areas, ks)
+                                     for e in sorted(set(expr))])
+        own_plain = errors(ob["plain"], own.displacement, own.valid, own_areas, ks)
+        result["own softened (other expressions)"] = np.median(own_errors, axis=0)
+        result["own plain"] = np.median(own_plain, axis=0)
+        rows.append(result)
+        print(f"{h}: recognised {100 * np.mean(predicted == truth):.0f} % of {len(truth)} takes; " + "; ".join(
+            f"{case} " + " ".join(f"{100 * x:.0f}" for x in r) + " %" for case, r in result.items()))
+    print(f"recognition of the held-out actors' takes: {100 * recognised / total:.1f} % of {total}")
+    for case in rows[0]:
+        med = np.median([r[case] for r in rows], axis=0)
+        print(f"median over actors, {case:32s}: " + ", ".join(f"{100 * x:.1f} % at k = {k}" for x, k in zip(med, ks)))
+
+
+def transfer(args, base, template, corr, surfaces, takes, actors):
+    print("\n3. transfer: each actor's takes, their coordinates in the population basis (all actors, softened) "
+          "synthesised on the template, onto the next actor's face, against its true field for the same weights")
+    face = population.population_face([corr[a] for a in actors])
+    d_all = np.concatenate([takes[a][0] for a in actors])
+    basis = bases(face, template.faces, base, args.n_modes, {"softened": d_all}, args.softening)["softened"]
+    rig_face_R = read_actor_pose(args.truth)
+    kit = ict_face.kit()
+    errs = []
+    for i, a in enumerate(actors):
+        b = actors[(i + 1) % len(actors)]
+        on, ok, names, _ = takes[a]
+        p = projection.project(basis.shapes, basis.mass_translational, on, ok)
+        field = projection.synthesize(basis.shapes, p.coordinates)
+        v, f, filled = surfaces[b]
+        moved, valid = population.onto_actor(corr[b], field, v)
+        true_b = read_actor(args.truth, b)["vertices"]
+        fi, w, _ = meshlib.closest_points(true_b, kit.faces, v)
+        areas = vertex_areas(v, f) * (valid & ~filled)
+        for t, name in enumerate(names):
+            expression, take = name.split("/")[1:]
+            weights = read_take(args.truth, a, expression, take)["expression_weights"]
+            field_b = ict_face.displacement(weights) @ rig_face_R.T
+            true = np.einsum("nj,njc->nc", w, field_b[kit.faces[fi]])
+            errs.append(np.sqrt((areas * ((moved[t] - true) ** 2).sum(1)).sum() / (areas * (true**2).sum(1)).sum()))
+    print(f"relative error (area norm) over {len(errs)} takes: median {100 * np.median(errs):.1f} %, p90 "
+          f"{100 * np.percentile(errs, 90):.1f} %")
+
+
+def read_actor_pose(truth):
+    from facemodes.io.truth import read_face_pose
+
+    return read_face_pose(truth)[0]
+
+
+def new_actor(args, base, template, corr, surfaces, takes, actors):
+    print("\n4. a new actor added to a fitted population: registration, carry, projection")
+    face = population.population_face([corr[a] for a in actors[:-1]])
+    d = np.concatenate([takes[a][0] for a in actors[:-1]])
+    basis = bases(face, template.faces, base, args.n_modes, {"softened": d}, args.softening)["softened"]
+    a = actors[-1]
+    v, f, filled = surfaces[a]
+    t0 = time.perf_counter()
+    modes = registration.template_shape_modes(template.vertices, args.shape_modes)
+    reg = registration.register(template.vertices, template.faces, v, f, template.in_filled_hole, filled,
+                                shape_modes=modes)
+    own = read_displacements(Path(args.results) / a / "displacements.h5")
+    on, ok = population.carry(reg, f, own.displacement, own.valid)
+    projection.project(basis.shapes, basis.mass_translational, on, ok)
+    print(f"{a}: {time.perf_counter() - t0:.1f} s for {len(own.takes)} takes")
+
+
+def main():
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--results", required=True, help="a workflow run's results/ folder")
+    p.add_argument("--truth", required=True, help="the session's truth.h5")
+    p.add_argument("--nodes", type=int, default=3000, help="template node count")
+    p.add_argument("--shape-modes", type=int, default=cfg.default("registration.shape_modes"))
+    p.add_argument("--n-modes", type=int, default=200)
+    p.add_argument("--softening", type=float, default=0.9)
+    p.add_argument("--only", choices=["registration", "population", "transfer", "new-actor"], nargs="+",
+                   default=["registration", "population", "transfer", "new-actor"])
+    args = p.parse_args()
+    base = cfg.validate({})
+    actors = sorted(d.name for d in Path(args.results).iterdir() if (d / "face.ply").is_file()
+                    and (d / "displacements.h5").is_file() and d.name != population.POPULATION)
+    with tempfile.TemporaryDirectory() as tmp:
+        template = registration.template_file(Path(tmp) / "template.ply", args.nodes)
+    corr, surfaces = register_all(args, template, actors, None)
+    takes = carried(args, corr, surfaces, actors)
+    if "population" in args.only:
+        leave_one_actor_out(args, base, template, corr, surfaces, takes, actors)
+    if "transfer" in args.only:
+        transfer(args, base, template, corr, surfaces, takes, actors)
+    if "new-actor" in args.only:
+        new_actor(args, base, template, corr, surfaces, takes, actors)
+
+
+if __name__ == "__main__":
+    main()

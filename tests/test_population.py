@@ -1,0 +1,200 @@
+"""The population route: registration of the template onto an actor's face (against the face model's true
+correspondence), takes carried onto the template, the population's face, its statistics and leave-one-actor-out
+recognition, and the command line's doors with their refusals."""
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from facemodes.capture import ict_face
+from facemodes.cli import main
+from facemodes.coding import population as coding_population
+from facemodes.io import mesh as meshlib
+from facemodes.io.correspondence import Correspondence, read_correspondence, surface_path
+from facemodes.io.displacements import Displacements, read_displacements, write_displacements
+from facemodes.io.fe_surface import read_filled_flags, write_fe_surface
+from facemodes.io.modes import mesh_sha256
+from facemodes.surface import population, registration, repair
+
+NODES = 1500  # template and actor surfaces: enough to judge a registration, quick to remesh
+
+
+def _camera_frame(vertices):
+    """A face as the left camera sees it (up -y, front -z, 600 mm away), turned by a few degrees."""
+    turn = Rotation.from_euler("xyz", np.radians([4.0, -6.0, 3.0])).as_matrix() @ np.diag([1.0, -1.0, -1.0])
+    return vertices @ turn.T + np.array([10.0, -5.0, 600.0]), turn
+
+
+@pytest.fixture(scope="module")
+def surfaces(tmp_path_factory):
+    """The default template, and actor 2 of seed 0 (the real face's identity modes) remeshed and cropped as a
+    measured FE surface is, in a camera's frame, with its true neutral vertices in the model's order."""
+    out = tmp_path_factory.mktemp("population")
+    template = registration.template_file(out / "template.ply", NODES)
+    true_vertices, faces = ict_face.actor_mesh(0, 2)
+    true_camera, turn = _camera_frame(true_vertices)
+    actor = repair.repair(true_camera, faces, target_nodes=NODES, crop_radius_mm=80.0)
+    write_fe_surface(out / "actor.ply", actor.vertices, actor.faces, actor.in_filled_hole, {})
+    return out, template, actor, true_camera, turn
+
+
+def _true_points(template_vertices, true_vertices):
+    """Each template node's true corresponding point: its barycentric place on the model's neutral, on the
+    actor's true neutral; and whether the node lies on the model's surface (not in a filled opening)."""
+    kit = ict_face.kit()
+    face_index, weights, distance = meshlib.closest_points(kit.neutral, kit.faces, template_vertices)
+    return np.einsum("nj,njc->nc", weights, true_vertices[kit.faces[face_index]]), distance < 0.5
+
+
+def test_the_template_registered_onto_a_real_face_finds_its_true_correspondence(surfaces):
+    out, template, actor, true_camera, turn = surfaces
+    reg = registration.register_file(out / "template.ply", out / "actor.ply", out / "reg.h5")
+    true, on_model = _true_points(template.vertices, true_camera)
+    depth = meshlib.closest_points(actor.vertices, actor.faces, true)[2]  # all on the actor's surface
+    border = actor.vertices[meshlib.border_vertices(actor.faces)]
+    inside = np.linalg.norm(true[:, None] - border[None], axis=2).min(axis=1) > 10.0
+    judged = on_model & reg.valid & inside & (depth < 1.0)
+    errors = np.linalg.norm(reg.vertices - true, axis=1)[judged]
+    assert judged.sum() > 0.3 * len(template.vertices)
+    assert np.median(errors) < 1.0 and np.percentile(errors, 95) < 2.5, (np.median(errors), np.percentile(errors, 95))
+    assert np.median(reg.distance_mm[reg.valid]) < 0.1
+    # The rigid alignment found the camera's turn (template frame = the model's face frame).
+    angle = np.degrees(np.arccos(np.clip((np.trace(reg.similarity.rotation.T @ turn) - 1) / 2, -1, 1)))
+    assert angle < 3.0, angle
+    # Nodes the measured face does not reach (the template's forehead and ears) are past its border.
+    assert 0.1 < reg.past_border.mean() < 0.7
+    c = read_correspondence(out / "reg.h5")
+    assert np.array_equal(c.face_index, reg.face_index) and c.attrs["actor_nodes"] == len(actor.vertices)
+    back, _ = meshlib.read_surface(surface_path(out / "reg.h5"))
+    assert np.allclose(back, reg.vertices)
+
+
+def test_without_the_face_models_shapes_registration_still_lands_on_the_surface(surfaces):
+    """A template of one's own has no face model: non-rigid ICP alone (its correspondence is looser; the bench
+    prints both)."""
+    out, template, actor, true_camera, _ = surfaces
+    reg = registration.register(template.vertices, template.faces, actor.vertices, actor.faces,
+                                template.in_filled_hole, actor.in_filled_hole)
+    true, on_model = _true_points(template.vertices, true_camera)
+    judged = on_model & reg.valid
+    errors = np.linalg.norm(reg.vertices - true, axis=1)[judged]
+    assert np.median(reg.distance_mm[reg.valid]) < 0.1 and np.median(errors) < 2.0
+
+
+def test_a_take_carried_onto_the_template_is_the_actors_field_in_the_templates_frame():
+    """On an identity correspondence (the template is the actor's surface, turned), a carried take is the
+    actor's field turned back; a node is valid only where all three corners were measured."""
+    vertices, faces = meshlib.structured_plate(100.0, 120.0, 10, 12)
+    turn = Rotation.from_euler("xyz", [20.0, -30.0, 10.0], degrees=True).as_matrix()
+    n = len(vertices)
+    face_index = np.array([np.flatnonzero((faces == i).any(axis=1))[0] for i in range(n)])
+    weights = (faces[face_index] == np.arange(n)[:, None]).astype(float)
+    c = Correspondence(vertices @ turn.T, faces, face_index, weights, np.zeros(n), np.zeros(n, bool),
+                       np.zeros(n, bool), turn, np.zeros(3))
+    rng = np.random.default_rng(0)
+    field = rng.normal(size=(2, n, 3))
+    valid = np.ones((2, n), bool)
+    valid[1, 5] = False
+    on, ok = population.carry(c, faces, field @ turn.T, valid)
+    assert np.allclose(on[0], field[0])
+    assert not ok[1, 5] and ok[1].sum() < n - 1  # the node, and others whose triangle holds it
+    assert np.allclose(on[1][ok[1]], field[1][ok[1]])
+
+
+def _population_coordinates(rng, actors=5, expressions=4, takes=3, person=1.0, take_noise=0.3, k=12):
+    """Coordinates made as a population's are: an expression's mean, each actor's own offset from it (`person`),
+    each take's noise (`take_noise`)."""
+    means = rng.normal(scale=3.0, size=(expressions, k))
+    rows, names = [], []
+    for a in range(actors):
+        offsets = rng.normal(scale=person, size=(expressions, k))
+        for e in range(expressions):
+            for t in range(takes):
+                rows.append(means[e] + offsets[e] + rng.normal(scale=take_noise, size=k))
+                names.append(f"actor{a + 1}/e{e}/take{t + 1}")
+    return np.array(rows), names
+
+
+def test_the_person_share_of_an_expressions_spread_is_what_made_it():
+    rng = np.random.default_rng(1)
+    coords, takes = _population_coordinates(rng, actors=40, person=1.0, take_noise=1.0)
+    s = coding_population.spread(coords, takes)
+    assert s.expressions == ["e0", "e1", "e2", "e3"] and (s.actors == 40).all() and (s.takes == 120).all()
+    # between = k * (person^2 + noise^2 / takes), within = k * noise^2: share (1 + 1/3) / (2 + 1/3) = 0.571
+    assert np.allclose(s.person_share, 0.571, atol=0.08), s.person_share
+    coords, takes = _population_coordinates(rng, actors=40, person=0.0, take_noise=1.0)
+    assert (coding_population.spread(coords, takes).person_share < 0.25 + 0.08).all()  # (1/3) / (4/3)
+
+
+def test_leave_one_actor_out_reads_a_new_persons_expressions_from_the_others():
+    rng = np.random.default_rng(2)
+    coords, takes = _population_coordinates(rng, person=0.5)
+    accuracy, confusion, order, per_actor = coding_population.leave_one_actor_out(coords, takes)
+    assert accuracy == 1.0 and confusion.sum() == len(takes) and set(per_actor) == {f"actor{a}" for a in range(1, 6)}
+    # People whose own ways outweigh what tells the expressions apart are not recognised: the test can fail.
+    coords, takes = _population_coordinates(rng, person=6.0)
+    assert coding_population.leave_one_actor_out(coords, takes)[0] < 0.8
+
+
+def test_population_takes_name_their_actor_or_are_refused():
+    coords = np.zeros((2, 3))
+    with pytest.raises(ValueError, match="names no actor"):
+        coding_population.spread(coords, ["smile/take1", "smile/take2"])
+
+
+def test_the_commands_write_the_correspondence_the_carried_takes_and_the_population(surfaces, capsys):
+    out, template, actor, _, _ = surfaces
+    sha = mesh_sha256(actor.vertices, actor.faces)
+    n = len(actor.vertices)
+    field = np.zeros((2, n, 3))
+    field[:, :, 1] = [[1.0], [2.0]]  # 1 and 2 mm along the camera's y: down the face (up is -y)
+    write_displacements(out / "takes.h5", Displacements(field, np.ones((2, n), bool), ["smile/take1", "sad/take1"],
+                                                        {"fe_mesh_sha256": sha}))
+    assert main(["register", str(out / "template.ply"), str(out / "actor.ply"), "--out", str(out / "a.h5")]) == 0
+    assert main(["carry", str(out / "a.h5"), str(out / "actor.ply"), str(out / "takes.h5"), "--actor", "ann",
+                 "--out", str(out / "ann.h5")]) == 0
+    carried = read_displacements(out / "ann.h5")
+    assert carried.takes == ["ann/smile/take1", "ann/sad/take1"] and carried.expressions == ["smile", "sad"]
+    moved = carried.displacement[1][carried.valid[1]]
+    assert np.allclose(moved[:, 1], -2.0, atol=0.15)  # down the face is -y in the template's frame
+    assert main(["info", str(out / "a.h5")]) == 0
+    assert "registered onto an actor's surface" in capsys.readouterr().out
+    # Two actors (the same face twice, the second under another name) make a population.
+    assert main(["carry", str(out / "a.h5"), str(out / "actor.ply"), str(out / "takes.h5"), "--actor", "bob",
+                 "--out", str(out / "bob.h5")]) == 0
+    assert main(["population", str(out / "template.ply"), "--correspondences", str(out / "a.h5"), str(out / "a.h5"),
+                 "--takes", str(out / "ann.h5"), str(out / "bob.h5"), "--out", str(out / "pop" / "face.ply"),
+                 "--takes-out", str(out / "pop" / "takes.h5")]) == 0
+    face, faces = meshlib.read_surface(out / "pop" / "face.ply")
+    assert np.array_equal(faces, template.faces)
+    assert np.array_equal(read_filled_flags(out / "pop" / "face.ply"), template.in_filled_hole)
+    takes = read_displacements(out / "pop" / "takes.h5", len(face), mesh_sha256(face, faces))
+    assert len(takes.takes) == 4
+
+
+def test_an_actor_surface_in_metres_is_refused_in_one_line_and_nothing_is_written(surfaces, capsys):
+    out, _, actor, _, _ = surfaces
+    meshlib.write_surface(out / "metres.ply", actor.vertices / 1000.0, actor.faces)
+    assert main(["register", str(out / "template.ply"), str(out / "metres.ply"), "--out", str(out / "m.h5")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "metres.ply" in err and "in metres?" in err and len(err.splitlines()) == 1
+    assert not (out / "m.h5").exists() and not (out / "m.ply").exists()
+
+
+def test_a_template_that_is_no_open_face_surface_is_refused(surfaces, capsys, tmp_path):
+    out = surfaces[0]
+    sphere = meshlib.structured_plate(150.0, 150.0, 8, 8)  # a flat plate: open, face-sized, but no face
+    meshlib.write_surface(tmp_path / "plate.ply", *sphere)
+    import pymeshlab
+
+    ms = pymeshlab.MeshSet()
+    ms.create_sphere(radius=80.0, subdiv=3)
+    meshlib.write_surface(tmp_path / "ball.ply", ms.current_mesh().vertex_matrix(), ms.current_mesh().face_matrix())
+    assert main(["register", str(tmp_path / "ball.ply"), str(out / "actor.ply"), "--out", str(tmp_path / "b.h5")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "ball.ply" in err and "closed surface" in err and len(err.splitlines()) == 1
+    # A plate has a frame but is no face: the registration does not converge, and says so.
+    assert main(["register", str(tmp_path / "plate.ply"), str(out / "actor.ply"), "--out", str(tmp_path / "p.h5")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "plate.ply" in err and len(err.splitlines()) == 1
+    assert not list(tmp_path.glob("*.h5"))
