@@ -3,6 +3,7 @@
 cost.
 
     python bench/population.py --results RESULTS --truth SESSION/truth.h5 [--softening 0.9] [--n-modes 200]
+    python bench/population.py --scale [--nodes 3000] [--takes 1000 2000 4000] [--directions 500]
 
 RESULTS is the results/ folder of a workflow run on the session (each actor's face.ply and displacements.h5: the
 real chain, rig calibrated from the session's boards). The figures in docs/population.md come from:
@@ -23,6 +24,12 @@ real chain, rig calibrated from the session's boards). The figures in docs/popul
 3. Transfer: each actor's takes (their coordinates in the population basis learned from all, synthesised on the
    template) carried onto the next actor's face, against that actor's true field for the same kit weights.
 4. A new actor: registration, carry and projection onto a fitted population basis, seconds.
+
+--scale: what the population fit costs as takes grow (no session needed): the takes' principal directions
+(modes.softening_directions of them: fem.modal_basis.principal_directions) and the projection of every take, timed
+and their peak memory traced at --takes counts of synthetic takes (low-rank fields on the default template's
+nodes), then projected linearly to 1,000 actors x 20 takes; and the softening itself, which depends on the number
+of directions only, timed once.
 """
 
 import argparse
@@ -213,10 +220,52 @@ def new_actor(args, base, template, corr, surfaces, takes, actors):
     print(f"{a}: {time.perf_counter() - t0:.1f} s for {len(own.takes)} takes")
 
 
+def scale(args):
+    import tracemalloc
+
+    with tempfile.TemporaryDirectory() as tmp:
+        template = registration.template_file(Path(tmp) / "template.ply", args.nodes)
+    base = cfg.validate({})
+    model, nat, K, M = natural(template.vertices, template.faces, base, args.n_modes)
+    n = len(template.vertices)
+    rng = np.random.default_rng(0)
+    shapes = rng.normal(size=(60, n * 3)) * np.geomspace(1.0, 0.01, 60)[:, None]
+    print(f"--scale: {n} nodes, softened along at most {args.directions} directions, {args.n_modes} modes")
+    rows = []
+    for r in args.takes:
+        takes = (rng.normal(size=(r, 60)) @ shapes).reshape(r, n, 3)
+        tracemalloc.start()
+        t0 = time.perf_counter()
+        directions, _ = fem.principal_directions(takes, nat.mass_translational, True, args.directions)
+        t1 = time.perf_counter()
+        projection.project(nat.shapes[:args.n_modes], nat.mass_translational, takes, np.ones(takes.shape[:2], bool))
+        t2 = time.perf_counter()
+        peak = tracemalloc.get_traced_memory()[1] / 2**20
+        tracemalloc.stop()
+        held = takes.nbytes / 2**20
+        rows.append((r, t1 - t0, t2 - t1, peak, held))
+        print(f"{r:6d} takes: principal directions {t1 - t0:6.1f} s, projection {t2 - t1:6.1f} s, peak traced "
+              f"memory {peak:7.0f} MiB (the takes themselves {held:6.0f} MiB)")
+    t0 = time.perf_counter()
+    fem.soften(nat, K, M, directions.reshape(-1, n, 3), [0.9], args.n_modes, model.held_dofs(), "uniform")
+    soften_s = time.perf_counter() - t0
+    r = np.array([x[0] for x in rows], float)
+    target = 1000 * 20
+    fit = lambda col: np.polyfit(r, [x[col] for x in rows], 1)
+    project_to = lambda col: float(np.polyval(fit(col), target))
+    print(f"softening along {len(directions)} directions: {soften_s:.1f} s (whatever the number of takes)")
+    print(f"projected to 1,000 actors x 20 takes ({target} takes), linear in the takes: principal directions "
+          f"{project_to(1):.0f} s, projection {project_to(2):.0f} s, peak memory {project_to(3) / 1024:.1f} GiB "
+          f"(takes {project_to(4) / 1024:.1f} GiB); each actor's registration and carry are its own SLURM jobs")
+
+
 def main():
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--results", required=True, help="a workflow run's results/ folder")
-    p.add_argument("--truth", required=True, help="the session's truth.h5")
+    p.add_argument("--results", help="a workflow run's results/ folder")
+    p.add_argument("--truth", help="the session's truth.h5")
+    p.add_argument("--scale", action="store_true", help="the population fit's cost against the number of takes")
+    p.add_argument("--takes", type=int, nargs="+", default=[1000, 2000, 4000])
+    p.add_argument("--directions", type=int, default=cfg.default("modes.softening_directions"))
     p.add_argument("--nodes", type=int, default=3000, help="template node count")
     p.add_argument("--shape-modes", type=int, default=cfg.default("registration.shape_modes"))
     p.add_argument("--n-modes", type=int, default=200)
@@ -224,6 +273,10 @@ def main():
     p.add_argument("--only", choices=["registration", "population", "transfer", "new-actor"], nargs="+",
                    default=["registration", "population", "transfer", "new-actor"])
     args = p.parse_args()
+    if args.scale:
+        return scale(args)
+    if not args.results or not args.truth:
+        p.error("--results and --truth, or --scale")
     base = cfg.validate({})
     actors = sorted(d.name for d in Path(args.results).iterdir() if (d / "face.ply").is_file()
                     and (d / "displacements.h5").is_file() and d.name != population.POPULATION)

@@ -166,7 +166,8 @@ DOORS = {"calibrate": "calibrate_folder", "reconstruct": "measure_neutral", "tra
          "calculix_deck": "deck_file", "project": "project_file", "statistics": "statistics_files",
          "recognition": "recognition_file", "synthesis": "avatar_files", "phantom": "write_dataset",
          "template": "template_file", "register": "register_file", "carry": "carry_file",
-         "population": "population_file", "population_coordinates": "project_file",
+         "population_face": "population_face_file", "population_takes": "population_takes_file",
+         "population_coordinates": "project_file",
          "population_recognition": "population_recognition_file"}
 
 

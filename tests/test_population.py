@@ -162,9 +162,10 @@ def test_the_commands_write_the_correspondence_the_carried_takes_and_the_populat
     # Two actors (the same face twice, the second under another name) make a population.
     assert main(["carry", str(out / "a.h5"), str(out / "actor.ply"), str(out / "takes.h5"), "--actor", "bob",
                  "--out", str(out / "bob.h5")]) == 0
-    assert main(["population", str(out / "template.ply"), "--correspondences", str(out / "a.h5"), str(out / "a.h5"),
-                 "--takes", str(out / "ann.h5"), str(out / "bob.h5"), "--out", str(out / "pop" / "face.ply"),
-                 "--takes-out", str(out / "pop" / "takes.h5")]) == 0
+    assert main(["population-face", str(out / "template.ply"), "--correspondences", str(out / "a.h5"),
+                 str(out / "a.h5"), "--out", str(out / "pop" / "face.ply")]) == 0
+    assert main(["population-takes", str(out / "template.ply"), str(out / "pop" / "face.ply"), "--takes",
+                 str(out / "ann.h5"), str(out / "bob.h5"), "--out", str(out / "pop" / "takes.h5")]) == 0
     face, faces = meshlib.read_surface(out / "pop" / "face.ply")
     assert np.array_equal(faces, template.faces)
     assert np.array_equal(read_filled_flags(out / "pop" / "face.ply"), template.in_filled_hole)
@@ -198,3 +199,27 @@ def test_a_template_that_is_no_open_face_surface_is_refused(surfaces, capsys, tm
     err = capsys.readouterr().err.strip()
     assert "plate.ply" in err and len(err.splitlines()) == 1
     assert not list(tmp_path.glob("*.h5"))
+
+
+def test_a_populations_many_takes_are_softened_along_their_largest_directions_found_without_their_gram_matrix():
+    """More takes than modes.softening_directions: the randomised range finder keeps the same largest principal
+    directions and variances as the exact eigendecomposition of the takes' Gram matrix."""
+    import scipy.sparse as sp
+
+    from facemodes.fem.modal_basis import principal_directions
+
+    rng = np.random.default_rng(0)
+    mass = rng.uniform(0.5, 2.0, 900)
+    Mt = sp.diags(mass).tocsr()
+    takes = (rng.normal(size=(600, 20)) * np.geomspace(10, 0.1, 20)) @ rng.normal(size=(20, 900))
+    takes += 1e-3 * rng.normal(size=takes.shape)
+    exact, exact_var = principal_directions(takes, Mt, True, None)
+    fast, fast_var = principal_directions(takes, Mt, True, 15)
+    order = np.argsort(exact_var)[::-1][:15]
+    assert len(fast) == 15 and np.allclose(np.sort(fast_var)[::-1], exact_var[order], rtol=1e-6)
+    assert np.allclose(fast @ (mass * fast).T, np.eye(15), atol=1e-10)  # unit mass norm, mass-orthogonal
+    overlap = np.linalg.svd(exact[order] @ (mass * fast).T, compute_uv=False)
+    assert overlap.min() > 0.999  # the same subspace
+    # Fewer takes than the limit: nothing changes.
+    few, few_var = principal_directions(takes[:10], Mt, True, 15)
+    assert np.allclose(few_var, principal_directions(takes[:10], Mt, True, None)[1])

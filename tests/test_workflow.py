@@ -133,7 +133,14 @@ def test_info_describes_every_file_the_workflow_writes(workflow_copy, capsys):
              r / "ann/recognition.csv": "recognition (confusion matrix)",
              r / "ann/face.ply": "FE surface (facemodes repair)",
              r / "ann/modes.vtu": "modal basis for ParaView",
-             ROOT / "config" / "takes.tsv": "sample sheet"}
+             ROOT / "config" / "takes.tsv": "sample sheet",
+             r / "ann/registration.h5": "correspondence (template registered onto an actor) "
+                                        "(facemodes-correspondence, version 1)",
+             r / "ann/on_template.h5": "displacements (facemodes-displacements, version 1)",
+             r / "population/face.ply": "FE surface (facemodes repair)",
+             r / "population/coordinates.csv": "coordinates table (one row per take)",
+             r / "population/recognition.csv": "leave-one-actor-out recognition (confusion matrix)",
+             r / "population/spread.csv": "between- and within-actor spread per expression"}
     for path, kind in kinds.items():
         capsys.readouterr()
         assert main(["info", str(path)]) == 0, path
@@ -223,12 +230,57 @@ def test_adding_a_take_reruns_only_that_take_and_its_actors_coding(workflow_copy
     d = "actors/bob/smile/take3"
     config = _sheet(workflow_copy, [f"bob\tsmile\ttake3\t{d}/left.png\t{d}/right.png"])
     jobs = planned_jobs(workflow_copy, "--configfile", str(config))
+    # With two actors the population route runs too: the take joins the population's takes and coding, and no
+    # face (the registrations and the population's face, hence its modes, stay).
     assert jobs == {"track": 1, "transfer": 1, "gather_displacements": 1, "project": 1, "gather_coordinates": 1,
-                    "statistics": 1, "recognition": 1, "synthesis": 1, "all": 1}
+                    "statistics": 2, "recognition": 1, "synthesis": 1, "carry": 1, "population_takes": 1,
+                    "population_coordinates": 1, "population_recognition": 1, "all": 1}
     out = snakemake(workflow_copy, "--dry-run", "--configfile", str(config)).stdout
     outputs = [line.split(":", 1)[1] for line in out.splitlines() if line.strip().startswith("output:")]
     assert any("results/bob/takes/smile/take3/track.h5" in o for o in outputs)
     assert not any("results/ann/" in o for o in outputs)
+
+
+def test_adding_an_actor_reruns_only_that_actors_stages_its_registration_and_the_population(workflow_copy):
+    new = workflow_copy / "resources" / "phantom" / "actors" / "cat"
+    shutil.copytree(workflow_copy / "resources" / "phantom" / "actors" / "ann", new, dirs_exist_ok=True)
+    rows = [f"cat\tneutral\t\tactors/cat/neutral/left.png\tactors/cat/neutral/right.png"] + [
+        f"cat\t{e}\t{t}\tactors/cat/{e}/{t}/left.png\tactors/cat/{e}/{t}/right.png"
+        for e in ("smile", "sad") for t in ("take1", "take2")]
+    config = _sheet(workflow_copy, rows)
+    jobs = planned_jobs(workflow_copy, "--configfile", str(config))
+    assert jobs == {"reconstruct": 1, "repair": 1, "track": 4, "transfer": 4, "gather_displacements": 1,
+                    "modes": 2, "calculix_deck": 1, "plot_modes": 2, "project": 4, "gather_coordinates": 1,
+                    "statistics": 2, "recognition": 1, "synthesis": 1, "register": 1, "carry": 1,
+                    "population_face": 1, "population_takes": 1, "population_coordinates": 1,
+                    "population_recognition": 1, "all": 1}
+    out = snakemake(workflow_copy, "--dry-run", "--configfile", str(config)).stdout
+    outputs = [line.split(":", 1)[1] for line in out.splitlines() if line.strip().startswith("output:")]
+    assert not any("results/ann/" in o or "results/bob/" in o for o in outputs)
+    assert any("results/population/modes.h5" in o for o in outputs)
+
+
+def test_the_population_codes_both_actors_in_one_basis(workflow_copy):
+    from facemodes.io.correspondence import read_correspondence
+    from facemodes.io.displacements import read_displacements
+
+    r = workflow_copy / "results"
+    p, takes = read_coordinates(r / "population" / "coordinates.h5")
+    assert sorted(takes) == sorted(f"{a}/{e}/take{t}" for a in ("ann", "bob") for e in ("smile", "sad")
+                                   for t in (1, 2))
+    population_basis = read_modes(r / "population" / "modes.h5")
+    assert p.coordinates.shape == (8, population_basis.n_modes)
+    face = read_displacements(r / "population" / "displacements.h5", len(population_basis.vertices),
+                              population_basis.provenance["mesh_sha256"])
+    assert face.valid.mean() > 0.3
+    for actor in ("ann", "bob"):
+        c = read_correspondence(r / actor / "registration.h5")
+        assert np.median(c.distance_mm[c.valid]) < 0.1 and c.valid.mean() > 0.3
+    recognition = (r / "population" / "recognition.csv").read_text()
+    assert recognition.startswith("# leave-one-actor-out accuracy")
+    spread = (r / "population" / "spread.csv").read_text().splitlines()
+    assert spread[1] == "expression,actors,takes,between_actor,within_actor,person_share" and len(spread) == 4
+    assert (r / "population" / "figures" / "mode_shapes.png").stat().st_size > 10000
 
 
 def test_a_bad_sample_sheet_is_refused_naming_its_line(workflow_copy):

@@ -131,14 +131,22 @@ def cmd_carry(args) -> None:
     _log(f"wrote {args.out}: {100 * share:.0f} % of the template's nodes measured over the takes")
 
 
-def cmd_population(args) -> None:
+def cmd_population_face(args) -> None:
     from .io.provenance import provenance
     from .surface import population
 
-    face, takes = population.population_file(args.template, args.correspondences, args.takes, args.out,
-                                             args.takes_out, attrs=provenance(args.settings))
-    _log(f"wrote {args.out} ({len(face)} nodes) and {args.takes_out}: {len(takes.takes)} takes of "
-         f"{len({t.split('/')[0] for t in takes.takes})} actors")
+    face = population.population_face_file(args.template, args.correspondences, args.out,
+                                           attrs=provenance(args.settings))
+    _log(f"wrote {args.out}: the mean of {len(args.correspondences)} registered actors, {len(face)} nodes")
+
+
+def cmd_population_takes(args) -> None:
+    from .io.provenance import provenance
+    from .surface import population
+
+    takes = population.population_takes_file(args.template, args.face, args.takes, args.out,
+                                             attrs=provenance(args.settings))
+    _log(f"wrote {args.out}: {len(takes.takes)} takes of {len({t.split('/')[0] for t in takes.takes})} actors")
 
 
 def cmd_recognize_population(args) -> None:
@@ -488,7 +496,8 @@ def _surface_commands(sub) -> None:
 
 
 def _population_commands(sub) -> None:
-    """The subcommands of the population route: template, register, carry, population."""
+    """The subcommands of the population route: template, register, carry, population-face, population-takes,
+    recognize-population."""
     s = _sub(sub, "template", help="the default template face: the face model's generic neutral remeshed (PLY, mm)")
     _output(s, "--out", required=True, beside=_beside_fe_surface,
             help="the template to write (PLY; its report and a VTU copy beside it)")
@@ -516,17 +525,22 @@ def _population_commands(sub) -> None:
     _config_option(s)
     s.set_defaults(run=cmd_carry)
 
-    s = _sub(sub, "population", help="the population's face (the registered actors' mean) and all their carried "
-             "takes on it")
+    s = _sub(sub, "population-face", help="the population's face: the mean of the registered actors (PLY, mm)")
     s.add_argument("template", type=Path, help="the template the actors were registered with")
     s.add_argument("--correspondences", type=Path, nargs="+", required=True, help="each actor's correspondence file")
-    s.add_argument("--takes", type=Path, nargs="+", required=True,
-                   help="each actor's carried takes (facemodes carry)")
     _output(s, "--out", required=True, beside=_beside_fe_surface,
             help="the population's face to write (PLY; its report and a VTU copy beside it)")
-    _output(s, "--takes-out", required=True, help="the population's takes to write (displacements HDF5)")
     _config_option(s)
-    s.set_defaults(run=cmd_population)
+    s.set_defaults(run=cmd_population_face)
+
+    s = _sub(sub, "population-takes", help="every actor's carried takes on the population's face (HDF5)")
+    s.add_argument("template", type=Path, help="the template the takes were carried onto")
+    s.add_argument("face", type=Path, help="the population's face (facemodes population-face)")
+    s.add_argument("--takes", type=Path, nargs="+", required=True,
+                   help="each actor's carried takes (facemodes carry)")
+    _output(s, "--out", required=True, help="the population's takes to write (displacements HDF5)")
+    _config_option(s)
+    s.set_defaults(run=cmd_population_takes)
 
     s = _sub(sub, "recognize-population", help="leave-one-actor-out recognition of a population's coordinates, and "
              "how much of each expression's spread is the person (CSV tables)")

@@ -226,6 +226,14 @@ properties:
         minimum: 1
         maximum: 15000
         default: null
+      softening_directions:
+        description: >-
+          the model is softened along at most this many principal directions of the takes (the largest; a
+          population's many takes: their number then bounds neither time nor memory); null: along all of them
+        type: [integer, "null"]
+        minimum: 1
+        maximum: 5000
+        default: 500
       fit:
         description: choose the model (thickness, the mouth region's thickness and stiffness, border) per actor from its takes first (facemodes fit-model)
         type: boolean

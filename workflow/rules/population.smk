@@ -73,20 +73,39 @@ rule carry:
         "../../scripts/carry.py"
 
 
-rule population:
-    """The population's face (the registered actors' mean, template frame) and every actor's takes on it."""
+rule population_face:
+    """The population's face: the mean of the registered actors, in the template's frame."""
     input:
         template="results/population/template.ply",
         correspondences=expand("results/{actor}/registration.h5", actor=ACTORS),
-        takes=expand("results/{actor}/on_template.h5", actor=ACTORS),
-        code=package_code("population"),
+        code=package_code("population_face"),
     output:
         mesh="results/population/face.ply",
         report="results/population/face.repair.json",
         view="results/population/face.vtu",
+    log:
+        "logs/population_face.log",
+    conda:
+        "../../envs/facemodes.yaml"
+    threads: 1
+    resources:
+        mem_mb=2000,
+        runtime=5,
+    script:
+        "../../scripts/population_face.py"
+
+
+rule population_takes:
+    """Every actor's takes on the population's face, named ACTOR/expression/take."""
+    input:
+        template="results/population/template.ply",
+        mesh="results/population/face.ply",
+        takes=expand("results/{actor}/on_template.h5", actor=ACTORS),
+        code=package_code("population_takes"),
+    output:
         displacements="results/population/displacements.h5",
     log:
-        "logs/population.log",
+        "logs/population_takes.log",
     conda:
         "../../envs/facemodes.yaml"
     threads: 1
@@ -94,7 +113,7 @@ rule population:
         mem_mb=4000,
         runtime=10,
     script:
-        "../../scripts/population.py"
+        "../../scripts/population_takes.py"
 
 
 rule population_coordinates:
@@ -148,6 +167,6 @@ rule population_recognition:
 
 
 # The population's folder holds what an actor's does, made by the rules above, not by the measurement's.
-ruleorder: population > repair
-ruleorder: population > gather_displacements
+ruleorder: population_face > repair
+ruleorder: population_takes > gather_displacements
 ruleorder: population_coordinates > gather_coordinates

@@ -90,7 +90,7 @@ def population_recognition_file(coordinates_path, table, spread_table):
     between- and within-actor spread (`spread_table`, CSV). Refused with fewer than two actors. Returns
     (accuracy, confusion, expression order, accuracy per actor, Spread)."""
     from ..io.coordinates import read_coordinates
-    from ..io.csv import write_table
+    from ..io.csv import POPULATION_RECOGNITION_COMMENT, SPREAD_COLUMNS, write_table
 
     p, takes = read_coordinates(coordinates_path)
     actors, _ = actors_and_expressions(takes)
@@ -100,9 +100,9 @@ def population_recognition_file(coordinates_path, table, spread_table):
     accuracy, confusion, order, per_actor = leave_one_actor_out(p.coordinates, takes)
     s = spread(p.coordinates, takes)
     write_table(table, ["true", *order], [[t, *row] for t, row in zip(order, confusion.tolist())],
-                comment=f"leave-one-actor-out accuracy {accuracy:.4f}; per held-out actor " + ", ".join(
+                comment=f"{POPULATION_RECOGNITION_COMMENT} {accuracy:.4f}; per held-out actor " + ", ".join(
                     f"{a} {v:.3f}" for a, v in per_actor.items()))
-    write_table(spread_table, ["expression", "actors", "takes", "between_actor", "within_actor", "person_share"],
+    write_table(spread_table, SPREAD_COLUMNS,
                 [[e, int(a), int(n), repr(b), repr(w), repr(float(ps))] for e, a, n, b, w, ps in
                  zip(s.expressions, s.actors, s.takes, s.between, s.within, s.person_share)],
                 comment="spread of each expression's coordinates, summed over the coordinates: between actors "

@@ -238,7 +238,7 @@ def softened_modal_basis(model: ShellModel, n_modes: int, deformations, solver: 
                     "softening_mirror_point_mm": json.dumps(plane.point.round(4).tolist()),
                     "softening_mirror_residual_mm": plane.residual_mm}
     basis = soften(natural, K, M, deformations, [model.softening], n_modes, model.held_dofs(),
-                   model.softening_weighting)[0]
+                   model.softening_weighting, model.softening_directions or None)[0]
     basis.provenance.update(softening_mirrored=model.softening_mirrored, **mirrored)
     basis.provenance["wall_time_s"] = time.perf_counter() - started
     return basis
@@ -397,8 +397,48 @@ def energy_minimising_rotations(K, translations, held=None) -> np.ndarray:
 SOFTENING_WEIGHTINGS = ("normalized", "variance", "uniform")
 
 
+def principal_directions(deformations, Mt, normalized: bool = True, limit: int | None = None, seed: int = 0):
+    """The deformations' principal directions in the translational mass Mt: (directions (k, 3n), each of unit mass
+    norm, and their variances (k,)), independent, none of round-off size; `normalized`: each deformation scaled to
+    unit mass norm first (a take that does not move dropped).
+
+    With more deformations than `limit` (a population's many takes) only the `limit` largest are kept, found by a
+    randomised range finder with two power iterations (Halko, Martinsson and Tropp 2011) over the rows in chunks, so
+    that time and memory grow with the number of takes, not with its square (bench/population.py --scale); a
+    lumped (diagonal) mass is needed then, as the package assembles."""
+    D = np.asarray(deformations, float).reshape(len(deformations), -1)
+    diagonal = Mt.diagonal() if sp.issparse(Mt) and Mt.nnz == Mt.shape[0] else None
+    if limit is None or len(D) <= limit or diagonal is None:
+        gram = D @ np.asarray(Mt @ D.T)
+        if normalized:  # each take scaled to unit mass norm: its Gram matrix scaled the same way
+            norms = np.sqrt(np.diag(gram))
+            moves = norms > 0  # a take that does not move teaches nothing
+            D = D[moves] / norms[moves, None]
+            gram = gram[np.ix_(moves, moves)] / np.outer(norms[moves], norms[moves])
+        mu, E = np.linalg.eigh(gram)
+        keep = mu > 1e-10 * max(mu.max(), 0.0)
+        if limit is not None:
+            keep &= np.arange(len(mu)) >= len(mu) - limit  # eigh: ascending
+        return (E[:, keep] / np.sqrt(mu[keep])).T @ D, mu[keep]
+    w = np.sqrt(diagonal)
+    X = D * w  # rows in the mass-weighted space, where the mass inner product is the plain one
+    if normalized:
+        norms = np.linalg.norm(X, axis=1)
+        X = X[norms > 0] / norms[norms > 0, None]
+    chunk = 2048
+    rows = lambda Y: np.concatenate([X[i:i + chunk] @ Y for i in range(0, len(X), chunk)])  # X Y
+    cols = lambda Z: sum(X[i:i + chunk].T @ Z[i:i + chunk] for i in range(0, len(X), chunk))  # X^T Z
+    Q = np.linalg.qr(cols(np.random.default_rng(seed).standard_normal((len(X), limit + 10))))[0]
+    for _ in range(2):
+        Q = np.linalg.qr(cols(rows(Q)))[0]
+    u, sigma, _ = np.linalg.svd(rows(Q).T, full_matrices=False)  # (X Q)^T = Q^T X^T: its left vectors span
+    directions = (Q @ u[:, :limit]).T  # the top of X's row space, unit norm in the weighted space
+    keep = sigma[:limit] ** 2 > 1e-10 * sigma[0] ** 2
+    return directions[keep] / w, sigma[:limit][keep] ** 2
+
+
 def soften(natural: ModalBasis, K, M, deformations, softenings, n_modes: int, held=None,
-           weighting: str = "normalized") -> list[ModalBasis]:
+           weighting: str = "normalized", max_directions: int | None = None) -> list[ModalBasis]:
     """The natural modes of the shell whose stiffness is lowered along the actor's own deformations, one basis
     per softening s in [0, 1].
 
@@ -419,7 +459,8 @@ def soften(natural: ModalBasis, K, M, deformations, softenings, n_modes: int, he
     the actor uses more, or that costs the shell more, is softened more, one barely used barely. So the directions
     an actor's takes share come before those one take alone moved along. "normalized" (the default) is "variance"
     over the deformations each scaled to unit mass norm: every take counts alike however far it moves, so an
-    expression of small motion (a gaze, a blink) is learned as much as a jaw drop (docs/modal-basis.md)."""
+    expression of small motion (a gaze, a blink) is learned as much as a jaw drop (docs/modal-basis.md).
+    `max_directions`: at most this many of the deformations' principal directions (principal_directions)."""
     softenings = [float(s) for s in np.atleast_1d(softenings)]
     bad = [s for s in softenings if not 0.0 <= s <= 1.0]
     if bad:
@@ -429,19 +470,8 @@ def soften(natural: ModalBasis, K, M, deformations, softenings, n_modes: int, he
     if natural.rotations is None:
         raise ValueError("soften needs the natural modes' rotations (the scipy solver's modes)")
     n = len(natural.vertices)
-    # The deformations' principal directions in the translational mass: independent, none of round-off size.
-    D = np.asarray(deformations, float).reshape(len(deformations), -1)
-    Mt = natural.mass_translational
-    gram = D @ np.asarray(Mt @ D.T)
-    if weighting == "normalized":  # each take scaled to unit mass norm: its Gram matrix scaled the same way
-        norms = np.sqrt(np.diag(gram))
-        moves = norms > 0  # a take that does not move teaches nothing
-        D = D[moves] / norms[moves, None]
-        gram = gram[np.ix_(moves, moves)] / np.outer(norms[moves], norms[moves])
-    mu, E = np.linalg.eigh(gram)
-    keep = mu > 1e-10 * max(mu.max(), 0.0)
-    variance = mu[keep]
-    D = (E[:, keep] / np.sqrt(variance)).T @ D
+    D, variance = principal_directions(deformations, natural.mass_translational, weighting == "normalized",
+                                       max_directions)
     t = D.reshape(-1, n, 3)
     P = np.concatenate([t, energy_minimising_rotations(K, t, held)], axis=2).reshape(len(t), -1)
     Z = np.concatenate([np.concatenate([natural.shapes, natural.rotations], axis=2).reshape(natural.n_modes, -1), P])

@@ -253,6 +253,7 @@ class ShellModel:
     softening_weighting: str = "normalized"
     softening_mirrored: bool = False
     softening_subspace_modes: int = 0  # 0: three times the modes asked
+    softening_directions: int = 0  # modes.softening_directions: at most this many of the takes' directions (0: all)
 
     @classmethod
     def from_config(cls, vertices, faces, config: dict) -> "ShellModel":
@@ -280,7 +281,8 @@ class ShellModel:
                    boundary, up, front, tcfg.get("up") is not None and tcfg.get("front") is not None,
                    mcfg["mass"], mcfg["drilling_factor"], mcfg["rotary_inertia"], mcfg.get("bending_factor", 1.0),
                    regions, entry is not None, mcfg["softening"], mcfg["softening_weighting"],
-                   bool(mcfg["softening_mirrored"]), mcfg["softening_subspace_modes"] or 0)
+                   bool(mcfg["softening_mirrored"]), mcfg["softening_subspace_modes"] or 0,
+                   mcfg["softening_directions"] or 0)
 
     def assemble(self):
         """The global stiffness and mass (6n x 6n CSR, no border condition applied)."""

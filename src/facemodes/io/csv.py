@@ -83,6 +83,8 @@ td.num {{ text-align: right; font-variant-numeric: tabular-nums; }}
 SAMPLE_SHEET_COLUMNS = ("actor", "expression", "take", "left", "right")  # tab-separated, one row per image pair
 ACCURACY_COLUMNS = ("quantity", "where", "n", "rms_mm", "max_mm")  # facemodes.report.accuracy.accuracy's rows
 RECOGNITION_COMMENT = "leave-one-take-out accuracy"  # the confusion matrix's comment line
+POPULATION_RECOGNITION_COMMENT = "leave-one-actor-out accuracy"  # the population's
+SPREAD_COLUMNS = ["expression", "actors", "takes", "between_actor", "within_actor", "person_share"]
 
 
 def _describe_sample_sheet(path) -> Description:
@@ -103,6 +105,13 @@ def _describe_recognition(path) -> Description:
         first = f.readline().strip()
     rows = read_table(path)
     return [first.lstrip("# "), f"{len(rows) - 1} expressions, true (rows) against predicted (columns)"], {}
+
+
+def _describe_spread(path) -> Description:
+    rows = read_table(path)[1:]
+    return [f"{len(rows)} expressions: how much of each one's spread is the person (between actors) and how much the "
+            "take (within)"] + [f"{r[0]}: {100 * float(r[5]):.0f} % the person ({r[1]} actors, {r[2]} takes)"
+                                for r in rows], {}
 
 
 def _is_table_page(path) -> bool:
@@ -132,5 +141,9 @@ FORMATS = (Format("sample-sheet", "sample sheet", _describe_sample_sheet, first_
                   first_line=",".join(ACCURACY_COLUMNS)),
            Format("recognition-table", "recognition (confusion matrix)", _describe_recognition,
                   first_line=f"# {RECOGNITION_COMMENT}"),
+           Format("population-recognition-table", "leave-one-actor-out recognition (confusion matrix)",
+                  _describe_recognition, first_line=f"# {POPULATION_RECOGNITION_COMMENT}"),
+           Format("spread-table", "between- and within-actor spread per expression", _describe_spread,
+                  first_line="# spread"),
            Format("table-page", "table page (HTML, for the Snakemake report)", _describe_table_page,
                   suffixes=(".html",), test=_is_table_page))

@@ -69,14 +69,9 @@ def population_face(correspondences) -> np.ndarray:
     return np.mean(shapes, axis=0)
 
 
-def population_file(template_path, correspondence_paths, carried_paths, out_surface, out_takes, attrs=None):
-    """`facemodes population`: the population's face (an FE surface set: PLY with the template's filled-hole
-    flags, report, VTU) and every actor's carried takes as one displacements file on it."""
-    from ..io.atomic import replacing_all
-    from ..io.correspondence import read_correspondence
-    from ..io.displacements import (MESH_KEY, gather_displacements, read_displacements, take_actor,
-                                    write_displacements)
-    from ..io.fe_surface import fe_surface_paths, read_filled_flags, write_fe_surface_files
+def _template(template_path):
+    """The template's vertices, triangles, filled-hole flags (none known: all False) and checksum."""
+    from ..io.fe_surface import read_filled_flags
     from ..io.modes import mesh_sha256
 
     tv, tf = meshlib.read_surface(template_path)
@@ -84,25 +79,42 @@ def population_file(template_path, correspondence_paths, carried_paths, out_surf
         filled = read_filled_flags(template_path)
     except (meshlib.MeshError, ValueError):
         filled = np.zeros(len(tv), bool)
-    sha = mesh_sha256(tv, tf)
+    return tv, tf, filled, mesh_sha256(tv, tf)
+
+
+def population_face_file(template_path, correspondence_paths, out, attrs=None) -> np.ndarray:
+    """`facemodes population-face`: the population's face (population_face) from every actor's correspondence
+    file, as an FE surface set (PLY with the template's filled-hole flags, report, VTU). Its own rule, apart from
+    the takes: a take added to an actor changes no face, and no modal basis."""
+    from ..io.correspondence import read_correspondence
+    from ..io.fe_surface import write_fe_surface
+
+    tv, tf, filled, sha = _template(template_path)
     cs = [read_correspondence(p) for p in correspondence_paths]
     for c, p in zip(cs, correspondence_paths):
         if c.attrs.get("template_sha256") != sha or not np.array_equal(c.faces, tf):
             raise PopulationError(f"{p}: registers another template than {template_path}")
-    parts = [read_displacements(p, len(tv), sha, str(template_path)) for p in carried_paths]
-    actors = sorted({take_actor(t) or "" for d in parts for t in d.takes})
-    if len(actors) != len(cs):
-        raise PopulationError(f"{len(cs)} correspondences but takes of {len(actors)} actors ({', '.join(actors)})")
     face = population_face(cs)
+    write_fe_surface(out, face, tf, filled, {"template": str(template_path), "nodes": len(face), **(attrs or {}),
+                                             "correspondences": [str(p) for p in correspondence_paths]})
+    return face
+
+
+def population_takes_file(template_path, face_path, carried_paths, out, attrs=None):
+    """`facemodes population-takes`: every actor's carried takes (facemodes carry, on the template) as one
+    displacements file on the population's face. Returns the Displacements written."""
+    from ..io.displacements import MESH_KEY, gather_displacements, read_displacements, write_displacements
+    from ..io.modes import mesh_sha256
+
+    tv, tf, _, sha = _template(template_path)
+    face, faces = meshlib.read_surface(face_path)
+    if not np.array_equal(faces, tf):
+        raise PopulationError(f"{face_path}: not a population face of {template_path} (other triangles)")
+    parts = [read_displacements(p, len(tv), sha, str(template_path)) for p in carried_paths]
     gathered = gather_displacements(parts, names=carried_paths)
-    gathered.attrs.update({MESH_KEY: mesh_sha256(face, tf), "template": str(template_path), **(attrs or {})})
-    report = {"population": actors, "template": str(template_path), "nodes": len(face),
-              "correspondences": [str(p) for p in correspondence_paths]}
-    surface_paths = fe_surface_paths(out_surface)
-    with replacing_all(*surface_paths, out_takes) as tmps:
-        write_fe_surface_files(tmps[:len(surface_paths)], face, tf, filled, report)
-        write_displacements(tmps[-1], gathered)
-    return face, gathered
+    gathered.attrs.update({MESH_KEY: mesh_sha256(face, faces), "template": str(template_path), **(attrs or {})})
+    write_displacements(out, gathered)
+    return gathered
 
 
 def onto_actor(correspondence, template_field, actor_vertices,
