@@ -117,6 +117,10 @@ def cmd_register(args) -> None:
 
     reg = registration.register_file(args.template, args.surface, args.out, attrs=provenance(args.settings),
                                      log=_log, **cfg.arguments(args.settings, "register_file"))
+    if args.figure:
+        from .report import figures
+
+        figures.plot_registration(reg, args.figure)
     ok = reg.valid
     _log(f"wrote {args.out} and {surface_path(args.out)}: {100 * ok.mean():.0f} % of the template's nodes on the "
          f"measured face, median distance {reg.report['median_distance_mm']:.3f} mm")
@@ -513,6 +517,8 @@ def _population_commands(sub) -> None:
             help="the correspondence file to write (HDF5; the registered template's PLY beside it)")
     _setting(s, "--shape-modes", key="registration.shape_modes", type=int,
              help="the default template's face-model identity modes fitted first (0: none)")
+    _output(s, "--figure", default=None, help="also draw the registered template by its distance to the surface "
+            "(PNG; default: not drawn)")
     _config_option(s, " (its registration section)")
     s.set_defaults(run=cmd_register)
 

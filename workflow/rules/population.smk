@@ -36,6 +36,13 @@ rule register:
     output:
         correspondence="results/{actor}/registration.h5",
         surface="results/{actor}/registration.ply",
+        figure=report(
+            "results/{actor}/figures/registration.png",
+            caption="../report/registration.rst",
+            category="Population",
+            subcategory="{actor}",
+            labels={"actor": "{actor}", "figure": "registration"},
+        ),
     log:
         "logs/register/{actor}.log",
     benchmark:
@@ -153,6 +160,12 @@ rule population_recognition:
             caption="../report/population_confusion.rst",
             category="Population",
             labels={"figure": "leave one actor out"},
+        ),
+        spread_figure=report(
+            "results/population/figures/spread.png",
+            caption="../report/spread.rst",
+            category="Population",
+            labels={"figure": "the person's share"},
         ),
     log:
         "logs/population_recognition.log",

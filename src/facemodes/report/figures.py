@@ -196,3 +196,52 @@ def plot_calibration(rig: Rig, path):
     save_figure(fig, path)
     plt.close(fig)
     return fig
+
+
+def plot_registration(registration, path, errors_mm=None, title: str = "Template registered onto the face"):
+    """The registered template, front view, coloured by its distance to the actor's surface (or, given
+    `errors_mm` (n,), by each node's error to its true corresponding point: the phantom's), mm; nodes past the
+    measured border or in filled holes in grey, as they carry no measurement."""
+    plt = pyplot()
+    v, f = np.asarray(registration.vertices), np.asarray(registration.faces)
+    frame = face_frame(v)
+    xy = (v - v.mean(axis=0)) @ frame[:2].T
+    drawn = front_to_back(v, f, frame)
+    valid = np.asarray(registration.valid, bool)
+    values = np.asarray(registration.distance_mm if errors_mm is None else errors_mm, float)
+    judged = valid & np.isfinite(values)
+    top = float(np.percentile(values[judged], 99)) if judged.any() else 1.0
+    measured = drawn[judged[drawn].all(axis=1)]
+    fig, ax = plt.subplots(figsize=(5, 5.6))
+    ax.triplot(xy[:, 0], xy[:, 1], drawn, color="0.8", lw=0.3)
+    tpc = ax.tripcolor(xy[:, 0], xy[:, 1], measured, np.where(judged, values, 0.0), shading="gouraud",
+                       cmap="viridis", vmin=0.0, vmax=max(top, 1e-6))
+    ax.set_aspect("equal")
+    ax.set_axis_off()
+    what = "distance to the measured surface" if errors_mm is None else "error to the true corresponding point"
+    fig.colorbar(tpc, ax=ax, shrink=0.7, label=f"{what}, mm")
+    shown = values[judged]
+    ax.set_title(f"{title}\n{what}: median {np.median(shown) if shown.size else 0:.3g} mm; grey: past the "
+                 f"measured border or in a filled hole ({100 * (1 - valid.mean()):.0f} % of the nodes)", fontsize=9)
+    save_figure(fig, path)
+    plt.close(fig)
+    return fig
+
+
+def plot_spread(spread, path):
+    """Per expression, how much of its spread in the population's coordinates is the person (between actors)
+    and how much the take (within one actor), as stacked bars of the two variances' shares."""
+    plt = pyplot()
+    share = np.nan_to_num(np.asarray(spread.person_share, float))
+    x = np.arange(len(spread.expressions))
+    fig, ax = plt.subplots(figsize=(1.0 + 0.7 * len(x), 3.8))
+    ax.bar(x, share, color="tab:orange", label="the person (between actors)")
+    ax.bar(x, 1 - share, bottom=share, color="tab:blue", label="the take (within an actor)")
+    ax.set_xticks(x, spread.expressions, rotation=45, ha="right")
+    ax.set_ylim(0, 1)
+    ax.set_ylabel("share of the expression's spread")
+    ax.set_title("How much of each expression is the person", fontsize=10)
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.35), ncol=2, fontsize=8, frameon=False)
+    save_figure(fig, path)
+    plt.close(fig)
+    return fig

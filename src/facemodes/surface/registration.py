@@ -142,6 +142,7 @@ class _Target:
         cross = np.cross(self.vertices[self.faces[:, 1]] - self.vertices[self.faces[:, 0]],
                          self.vertices[self.faces[:, 2]] - self.vertices[self.faces[:, 0]])
         self.face_normals = cross / np.maximum(np.linalg.norm(cross, axis=1, keepdims=True), 1e-12)
+        self.vertex_normals = meshlib.vertex_normals(self.vertices, self.faces)
 
     def closest(self, points):
         face_index, weights, distance = meshlib.closest_points(self.vertices, self.faces, points)
@@ -157,14 +158,6 @@ class _Target:
             lo, hi = np.minimum(corners[:, a], corners[:, b]), np.maximum(corners[:, a], corners[:, b])
             out |= on_edge & np.isin(lo * self._n + hi, self._border_edges)
         return out
-
-
-def vertex_normals(vertices, faces) -> np.ndarray:
-    cross = np.cross(vertices[faces[:, 1]] - vertices[faces[:, 0]], vertices[faces[:, 2]] - vertices[faces[:, 0]])
-    normals = np.zeros_like(vertices)
-    for k in range(3):
-        np.add.at(normals, faces[:, k], cross)
-    return normals / np.maximum(np.linalg.norm(normals, axis=1, keepdims=True), 1e-12)
 
 
 def _drawn(target: _Target, points, normals, trim_mm):
@@ -200,7 +193,7 @@ def rigid_icp(template_vertices, template_faces, target: "_Target", start: Simil
     """ICP from `start`: the rigid motion that brings the template's nodes onto the actor's surface, and how many
     of them it brings within TRIM_END_MM of it."""
     current = start
-    normals = vertex_normals(template_vertices, template_faces)
+    normals = meshlib.vertex_normals(template_vertices, template_faces)
     drawn = np.zeros(len(template_vertices), bool)
     for i in range(iterations):
         points = current.apply(template_vertices)
@@ -230,7 +223,7 @@ def fit_shape_model(mean, modes, faces, target: _Target, start: Similarity, iter
         shape = mean + (basis @ weights).reshape(-1, 3)
         points = current.apply(shape)
         trim = TRIM_START_MM * (1 - i / iterations) + TRIM_END_MM * (i / iterations)
-        points_on, drawn, _ = _drawn(target, points, vertex_normals(points, faces), trim)
+        points_on, drawn, _ = _drawn(target, points, meshlib.vertex_normals(points, faces), trim)
         if drawn.sum() < 10:
             break
         # The weights, with the closest points taken back into the template's frame.
@@ -255,7 +248,7 @@ def _stiffness_matrix(faces, n) -> sp.csr_matrix:
     return sp.csr_matrix((values.ravel(), (rows.ravel(), cols.ravel())), shape=(4 * e, 4 * n))
 
 
-def _pulled(target: _Target, points, faces, normals, trim_mm):
+def _pulled(target: _Target, points, faces, trim_mm):
     """The actor's side of the data term: each measured vertex (not in a filled hole) pulls the closest point of
     the template as it now lies, when that point is inside the template's border, near enough and the normals
     agree. Without it a node is only ever drawn along the surface's normal, and a face wider than the template
@@ -264,16 +257,10 @@ def _pulled(target: _Target, points, faces, normals, trim_mm):
     template = _Target(points, faces)
     keep = ~target.filled
     face_index, weights, distance, _ = template.closest(target.vertices[keep])
-    agree = np.einsum("ij,ij->i", template.face_normals[face_index], target_normals(target)[keep]) >= np.cos(
+    agree = np.einsum("ij,ij->i", template.face_normals[face_index], target.vertex_normals[keep]) >= np.cos(
         np.radians(MAX_NORMAL_ANGLE_DEG))
     ok = (~template.on_border(face_index, weights)) & (distance <= trim_mm) & agree
     return face_index[ok], weights[ok], target.vertices[keep][ok]
-
-
-def target_normals(target: _Target) -> np.ndarray:
-    if not hasattr(target, "_vertex_normals"):
-        target._vertex_normals = vertex_normals(target.vertices, target.faces)
-    return target._vertex_normals
 
 
 def nonrigid_icp(vertices, faces, target: _Target, stiffness=STIFFNESS, iterations=ITERATIONS_PER_STIFFNESS,
@@ -304,14 +291,15 @@ def nonrigid_icp(vertices, faces, target: _Target, stiffness=STIFFNESS, iteratio
         for i in range(iterations):
             done = (s * iterations + i) / max(total - 1, 1)
             trim = TRIM_START_MM * (1 - done) + TRIM_END_MM * done
-            points_on, drawn, distance = _drawn(target, centre + size * points, vertex_normals(points, faces), trim)
+            points_on, drawn, distance = _drawn(target, centre + size * points, meshlib.vertex_normals(points, faces),
+                                                trim)
             points_on = (points_on - centre) / size
             w = drawn.astype(float)
             W = sp.diags(w)
             A = alpha**2 * stiff_normal + (D.T @ W @ D)
             b = np.asarray(D.T @ (w[:, None] * points_on))
             if both_ways:
-                tri, bary, pulling = _pulled(target, centre + size * points, faces, vertex_normals(points, faces), trim)
+                tri, bary, pulling = _pulled(target, centre + size * points, faces, trim)
                 corners = faces[tri]  # (m, 3)
                 m = len(tri)
                 B = sp.csr_matrix(((bary[:, :, None] * homogeneous[corners]).ravel(),
@@ -331,7 +319,8 @@ def nonrigid_icp(vertices, faces, target: _Target, stiffness=STIFFNESS, iteratio
 
 
 def register(template_vertices, template_faces, actor_vertices, actor_faces, template_filled=None,
-             actor_filled=None, max_distance_mm: float = default("registration.max_distance_mm"), stiffness=STIFFNESS, both_ways: bool = True,
+             actor_filled=None, max_distance_mm: float = default("registration.max_distance_mm"),
+             stiffness=STIFFNESS, both_ways: bool = True,
              shape_modes=None, names=("template", "actor surface"), log=None) -> Registration:
     """The template registered onto the actor's surface (both in mm; template in any frame, actor in its own):
     rigid alignment, the template's shape modes when it has them ((k, n, 3) mm: fit_shape_model), then non-rigid
@@ -355,7 +344,8 @@ def register(template_vertices, template_faces, actor_vertices, actor_faces, tem
     median = float(np.median(distance[inside])) if inside.any() else float("inf")
     report.update(similarity_scale=similarity.scale, median_distance_mm=median, share_inside=float(inside.mean()))
     if inside.mean() < MIN_DRAWN_SHARE or median > CONVERGED_MEDIAN_MM:
-        raise RegistrationError(f"{names[0]} onto {names[1]}: the registration did not converge: {100 * inside.mean():.0f} % of the template's nodes on the actor's "
+        raise RegistrationError(f"{names[0]} onto {names[1]}: the registration did not converge: "
+                                f"{100 * inside.mean():.0f} % of the template's nodes on the actor's "
                                 f"surface, median distance {median:.2f} mm (needs at least "
                                 f"{100 * MIN_DRAWN_SHARE:.0f} % and at most {CONVERGED_MEDIAN_MM:g} mm)")
     return Registration(points, tf, face_index, weights, distance, filled, past, similarity, report)
