@@ -223,3 +223,47 @@ def test_a_populations_many_takes_are_softened_along_their_largest_directions_fo
     # Fewer takes than the limit: nothing changes.
     few, few_var = principal_directions(takes[:10], Mt, True, 15)
     assert np.allclose(few_var, principal_directions(takes[:10], Mt, True, None)[1])
+
+
+def test_one_actors_expression_transferred_onto_another_face_is_written_as_avatar_files(surfaces, tmp_path,
+                                                                                         capsys):
+    """A take's coordinates in the population's basis (a free shell: its rigid modes code a uniform shift
+    exactly), rebuilt on the template and carried onto a face through its correspondence: a 2 mm shift down the
+    face stays 2 mm down that face, in its own frame."""
+    from facemodes import config as cfg
+    from facemodes.coding.projection import project_file
+    from facemodes.fem.modal_basis import modes_file
+    from facemodes.io.avatar import read_avatar_ply
+    from facemodes.io.glb import read_glb
+
+    out, template, actor, _, _ = surfaces
+    n = len(actor.vertices)
+    field = np.zeros((1, n, 3))
+    field[0, :, 1] = 2.0  # down the face in the camera's frame
+    write_displacements(tmp_path / "takes.h5", Displacements(field, np.ones((1, n), bool), ["sad/take1"],
+                                                             {"fe_mesh_sha256": mesh_sha256(actor.vertices,
+                                                                                            actor.faces)}))
+    reg = registration.register_file(out / "template.ply", out / "actor.ply", tmp_path / "a.h5")
+    population.carry_file(tmp_path / "a.h5", out / "actor.ply", tmp_path / "takes.h5", tmp_path / "ann.h5", "ann")
+    population.population_face_file(out / "template.ply", [tmp_path / "a.h5"], tmp_path / "face.ply")
+    population.population_takes_file(out / "template.ply", tmp_path / "face.ply", [tmp_path / "ann.h5"],
+                                     tmp_path / "pop.h5")
+    config = cfg.validate({"modes": {"n_modes": 12, "boundary": "free"}})
+    modes_file(tmp_path / "face.ply", tmp_path / "modes.h5", config)
+    project_file(tmp_path / "modes.h5", [tmp_path / "pop.h5"], tmp_path / "x.h5", config)
+    assert main(["transfer-expression", str(tmp_path / "modes.h5"), str(tmp_path / "x.h5"), str(tmp_path / "a.h5"),
+                 str(out / "actor.ply"), "--expression", "ann/sad", "--out", str(tmp_path / "t")]) == 0
+    surface, faces, moved = read_avatar_ply(tmp_path / "t" / "ann_sad.ply")  # the expression's surface
+    assert np.allclose(surface - moved, actor.vertices, atol=1e-4) and np.array_equal(faces, actor.faces)
+    covered = reg.valid.mean() > 0.3
+    under = np.linalg.norm(moved - [0.0, 2.0, 0.0], axis=1)
+    assert covered and np.median(under) < 0.05, np.median(under)
+    gltf, _ = read_glb(tmp_path / "t" / "transfer.glb")
+    assert [t for t in gltf["meshes"][0]["extras"]["targetNames"]] == ["ann_sad"]
+    assert (tmp_path / "t" / "transfer.html").stat().st_size > 100000  # the page holds three.js and the .glb
+    # A take that is not in the coordinates is named, with what there is.
+    assert main(["transfer-expression", str(tmp_path / "modes.h5"), str(tmp_path / "x.h5"), str(tmp_path / "a.h5"),
+                 str(out / "actor.ply"), "--expression", "bob/smile", "--out", str(tmp_path / "u")]) == 2
+    err = capsys.readouterr().err
+    assert "no take 'bob/smile'" in err and "ann/sad/take1" in err
+    assert not (tmp_path / "u").exists() or not list((tmp_path / "u").iterdir())

@@ -162,6 +162,17 @@ def cmd_recognize_population(args) -> None:
         f"{a} {100 * v:.0f} %" for a, v in per_actor.items()) + ")")
 
 
+def cmd_transfer_expression(args) -> None:
+    from .report import transfer
+
+    if (args.rig is None) != (args.left is None) or (args.left is None) != (args.right is None):
+        raise ValueError("--rig, --left and --right go together (the texture: the target's neutral pair)")
+    _, covered = transfer.transfer_files(args.modes, args.coordinates, args.expression, args.correspondence,
+                                         args.surface, args.out, args.rig, args.left, args.right, log=_log)
+    _log(f"wrote {args.out}: {args.expression} on {args.surface} ({100 * covered:.0f} % of its nodes under the "
+         f"measured template)")
+
+
 def cmd_modes(args) -> None:
     from .fem.modal_basis import modes_file
 
@@ -501,7 +512,7 @@ def _surface_commands(sub) -> None:
 
 def _population_commands(sub) -> None:
     """The subcommands of the population route: template, register, carry, population-face, population-takes,
-    recognize-population."""
+    transfer-expression, recognize-population."""
     s = _sub(sub, "template", help="the default template face: the face model's generic neutral remeshed (PLY, mm)")
     _output(s, "--out", required=True, beside=_beside_fe_surface,
             help="the template to write (PLY; its report and a VTU copy beside it)")
@@ -547,6 +558,21 @@ def _population_commands(sub) -> None:
     _output(s, "--out", required=True, help="the population's takes to write (displacements HDF5)")
     _config_option(s)
     s.set_defaults(run=cmd_population_takes)
+
+    s = _sub(sub, "transfer-expression", help="one actor's expression (a take, or its mean) on another actor's "
+             "face, through the population's template: avatar PLY and VTU, glTF, viewer page")
+    s.add_argument("modes", type=Path, help="the population's modes (on its face)")
+    s.add_argument("coordinates", type=Path, help="the population's coordinates (facemodes project)")
+    s.add_argument("correspondence", type=Path, help="the target actor's correspondence file (facemodes register)")
+    s.add_argument("surface", type=Path, help="the target actor's FE surface")
+    s.add_argument("--expression", required=True,
+                   help="ACTOR/EXPRESSION/TAKE (a take), or ACTOR/EXPRESSION (the mean of that actor's takes)")
+    _output(s, "--out", folder=True, required=True,
+            help="folder for NAME.ply, NAME.vtu, transfer.glb, transfer.html (written as one set)")
+    s.add_argument("--rig", type=Path, default=None, help="the rig file, for the texture (default: untextured)")
+    s.add_argument("--left", type=Path, default=None, help="the target's neutral left image (the texture)")
+    s.add_argument("--right", type=Path, default=None, help="the target's neutral right image")
+    s.set_defaults(run=cmd_transfer_expression)
 
     s = _sub(sub, "recognize-population", help="leave-one-actor-out recognition of a population's coordinates, and "
              "how much of each expression's spread is the person (CSV tables)")
