@@ -124,8 +124,8 @@ def carried(args, corr, surfaces, actors):
 
 def leave_one_actor_out(args, base, template, corr, surfaces, takes, actors):
     ks = [k for k in KS if k <= args.n_modes]
-    print(f"\n2. leave one actor out: shell of the others' mean face, unsoftened and softened by {args.softening} along "
-          f"their takes; coded at k = {ks} (median relative error, area norm)")
+    print(f"\n2. leave one actor out: shell of the others' mean face, unsoftened and softened by {args.softening} "
+          f"along their takes; coded at k = {ks} (median relative error, area norm)")
     rows, recognised, total = [], 0, 0
     for h in actors:
         train = [a for a in actors if a != h]

@@ -281,6 +281,20 @@ def test_the_population_codes_both_actors_in_one_basis(workflow_copy):
     spread = (r / "population" / "spread.csv").read_text().splitlines()
     assert spread[1] == "expression,actors,takes,between_actor,within_actor,person_share" and len(spread) == 4
     assert (r / "population" / "figures" / "mode_shapes.png").stat().st_size > 10000
+    assert (r / "ann" / "figures" / "registration.png").stat().st_size > 10000
+    # Ann's smile on Bob's face, textured by his neutral.
+    from facemodes.cli import main
+    from facemodes.io.avatar import read_avatar_ply
+
+    neutral = workflow_copy / "resources" / "phantom" / "actors" / "bob" / "neutral"
+    out = workflow_copy / "transfer"
+    assert main(["transfer-expression", str(r / "population" / "modes.h5"), str(r / "population" / "coordinates.h5"),
+                 str(r / "bob" / "registration.h5"), str(r / "bob" / "face.ply"), "--expression", "ann/smile",
+                 "--out", str(out), "--rig", str(r / "rig.json"), "--left", str(neutral / "left.png"), "--right",
+                 str(neutral / "right.png")]) == 0
+    _, _, moved = read_avatar_ply(out / "ann_smile.ply")
+    assert 1.0 < np.linalg.norm(moved, axis=1).max() < 30.0
+    assert (out / "transfer.glb").stat().st_size > 10000 and (out / "transfer.html").exists()
 
 
 def test_a_bad_sample_sheet_is_refused_naming_its_line(workflow_copy):

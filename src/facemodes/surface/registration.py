@@ -167,7 +167,7 @@ def _drawn(target: _Target, points, normals, trim_mm):
     # A filled hole's surface is the repair's guess, not the face: nothing is drawn to it.
     measured = ~target.filled[target.faces[face_index]].any(axis=1)
     drawn = (~target.on_border(face_index, weights)) & (distance <= trim_mm) & agree & measured
-    return points_on, drawn, distance
+    return points_on, drawn, distance, target.face_normals[face_index]
 
 
 def initial_alignments(template_vertices, template_faces, actor_vertices, actor_faces,
@@ -198,7 +198,7 @@ def rigid_icp(template_vertices, template_faces, target: "_Target", start: Simil
     for i in range(iterations):
         points = current.apply(template_vertices)
         trim = trim_mm * (1.0 - i / iterations) + TRIM_END_MM * (i / iterations)
-        points_on, drawn, _ = _drawn(target, points, normals @ current.rotation.T, trim)
+        points_on, drawn, _, _ = _drawn(target, points, normals @ current.rotation.T, trim)
         if drawn.sum() < 10:
             break
         # Rigid: with its scale free, ICP on a template larger than the measured face shrinks it into the border
@@ -209,12 +209,14 @@ def rigid_icp(template_vertices, template_faces, target: "_Target", start: Simil
     return current, int(drawn.sum())
 
 
-def fit_shape_model(mean, modes, faces, target: _Target, start: Similarity, iterations: int = 10,
+def fit_shape_model(mean, modes, faces, target: _Target, start: Similarity, iterations: int = 20,
                     prior_mm: float = 1.0) -> tuple[np.ndarray, Similarity, np.ndarray]:
     """A template that comes with a shape model (its mean (n, 3) and identity modes (k, n, 3), mm, template frame)
     fitted to the actor's surface: alternately the rigid motion and the modes' weights (a Gaussian prior, weights
-    N(0, 1), against residuals of `prior_mm`), each from the closest points. Returns (the fitted template's
-    vertices in the template frame, the rigid motion, the weights)."""
+    N(0, 1), against residuals of `prior_mm`), each from the closest points. The weights are fitted point to
+    plane (the residual along the surface's normal there): a closest point says how far the surface is, not
+    which of its points corresponds, and point to point would pin the template where it first landed. Returns
+    (the fitted template's vertices in the template frame, the rigid motion, the weights)."""
     k = len(modes)
     weights = np.zeros(k)
     current = start
@@ -223,13 +225,15 @@ def fit_shape_model(mean, modes, faces, target: _Target, start: Similarity, iter
         shape = mean + (basis @ weights).reshape(-1, 3)
         points = current.apply(shape)
         trim = TRIM_START_MM * (1 - i / iterations) + TRIM_END_MM * (i / iterations)
-        points_on, drawn, _ = _drawn(target, points, meshlib.vertex_normals(points, faces), trim)
+        points_on, drawn, _, normals_on = _drawn(target, points, meshlib.vertex_normals(points, faces), trim)
         if drawn.sum() < 10:
             break
-        # The weights, with the closest points taken back into the template's frame.
+        # The weights, with the closest points and their normals taken back into the template's frame.
         back = current.inverse(points_on[drawn]) - mean[drawn]
-        rows = basis.reshape(-1, 3, k)[drawn].reshape(-1, k)
-        weights = np.linalg.solve(rows.T @ rows + prior_mm**2 * np.eye(k), rows.T @ back.ravel())
+        normals = normals_on[drawn] @ current.rotation
+        rows = np.einsum("nc,nck->nk", normals, basis.reshape(-1, 3, k)[drawn])
+        weights = np.linalg.solve(rows.T @ rows + prior_mm**2 * np.eye(k),
+                                  rows.T @ np.einsum("nc,nc->n", normals, back))
         shape = mean + (basis @ weights).reshape(-1, 3)
         points = current.apply(shape)
         step = umeyama(points[drawn], points_on[drawn], scaling=False)
@@ -291,8 +295,8 @@ def nonrigid_icp(vertices, faces, target: _Target, stiffness=STIFFNESS, iteratio
         for i in range(iterations):
             done = (s * iterations + i) / max(total - 1, 1)
             trim = TRIM_START_MM * (1 - done) + TRIM_END_MM * done
-            points_on, drawn, distance = _drawn(target, centre + size * points, meshlib.vertex_normals(points, faces),
-                                                trim)
+            points_on, drawn, distance, _ = _drawn(target, centre + size * points,
+                                                   meshlib.vertex_normals(points, faces), trim)
             points_on = (points_on - centre) / size
             w = drawn.astype(float)
             W = sp.diags(w)
