@@ -9,7 +9,7 @@ RESULTS is the results/ folder of a workflow run on the session (each actor's fa
 real chain, rig calibrated from the session's boards). The figures in docs/population.md come from:
 
     facemodes phantom --out SESSION --config bench/population.yaml
-    snakemake --directory RUN --configfile bench/population.yaml --config dataset=SESSION -j2 \\
+    snakemake -s Snakefile --directory RUN --configfile bench/population.yaml --config dataset=SESSION -j2 \\
         $(for a in 1 2 3 4 5 6; do echo results/actor$a/displacements.h5; done)
     python bench/population.py --results RUN/results --truth SESSION/truth.h5
 

@@ -267,3 +267,15 @@ def test_one_actors_expression_transferred_onto_another_face_is_written_as_avata
     err = capsys.readouterr().err
     assert "no take 'bob/smile'" in err and "ann/sad/take1" in err
     assert not (tmp_path / "u").exists() or not list((tmp_path / "u").iterdir())
+
+
+def test_a_registration_that_does_not_converge_is_refused_in_one_line_and_nothing_is_written(surfaces, capsys,
+                                                                                              monkeypatch, tmp_path):
+    """The check after the non-rigid ICP, reached here by asking for a median distance no registration makes."""
+    out = surfaces[0]
+    monkeypatch.setattr(registration, "CONVERGED_MEDIAN_MM", 1e-9)
+    assert main(["register", str(out / "template.ply"), str(out / "actor.ply"), "--out", str(tmp_path / "r.h5"),
+                 "--figure", str(tmp_path / "r.png")]) == 2
+    err = [line for line in capsys.readouterr().err.strip().splitlines() if "error" in line]  # after its progress
+    assert len(err) == 1 and "did not converge" in err[0] and "template.ply" in err[0] and "actor.ply" in err[0]
+    assert list(tmp_path.iterdir()) == []
