@@ -28,7 +28,8 @@ from ..io import mesh as meshlib
 # The stiffness schedule (Amberg's alpha, relative to the data term of one node): stiff first, so that the
 # template moves as a whole, then loose enough to follow the face's own shape.
 STIFFNESS = (100.0, 50.0, 20.0, 10.0, 5.0, 2.0, 1.0, 0.5)
-ITERATIONS_PER_STIFFNESS = 3
+ITERATIONS_PER_STIFFNESS = 2
+GUESS_ROUNDS = 8  # rigid ICP rounds that judge each first guess
 MAX_NORMAL_ANGLE_DEG = 60.0
 # How far a node's closest point may lie before the node is not drawn to it, mm: wide while the template is still
 # rigidly aligned, narrow at the end.
@@ -334,8 +335,10 @@ def register(template_vertices, template_faces, actor_vertices, actor_faces, tem
     check_surface(tv, tf, names[0])
     check_surface(av, af, names[1])
     target = _Target(av, af, actor_filled)
-    fits = [rigid_icp(tv, tf, target, guess) for guess in initial_alignments(tv, tf, av, af, names)]
-    similarity = max(fits, key=lambda fit: fit[1])[0]
+    # Each first guess a few rounds (enough to tell the right up from the wrong ones), the best one to the end.
+    fits = [rigid_icp(tv, tf, target, guess, iterations=GUESS_ROUNDS)
+            for guess in initial_alignments(tv, tf, av, af, names)]
+    similarity = rigid_icp(tv, tf, target, max(fits, key=lambda fit: fit[1])[0], trim_mm=TRIM_END_MM * 2)[0]
     if shape_modes is not None and len(shape_modes):
         tv, similarity, _ = fit_shape_model(tv, np.asarray(shape_modes, float), tf, target, similarity)
     points, report = nonrigid_icp(similarity.apply(tv), tf, target, stiffness=stiffness, both_ways=both_ways, log=log)
