@@ -170,15 +170,17 @@ def test_changing_the_thickness_reruns_only_the_modal_bases_and_what_reads_them(
     changed = workflow_copy / "thicker.yaml"
     changed.write_text("thickness: {upper_mm: 2.0}\n")
     jobs = planned_jobs(workflow_copy, "--configfile", str(changed))
-    assert jobs == {"modes": 2, "plot_modes": 2, "calculix_deck": 2, "project": 8, "gather_coordinates": 2,
-                    "statistics": 2, "recognition": 2, "synthesis": 2, "all": 1}  # not the measurement, repair or transfer
+    # Each actor's and the population's (no CalculiX deck for the population: not a face that was measured).
+    assert jobs == {"modes": 3, "plot_modes": 3, "calculix_deck": 2, "project": 8, "gather_coordinates": 2,
+                    "statistics": 3, "recognition": 2, "synthesis": 2, "population_coordinates": 1,
+                    "population_recognition": 1, "all": 1}  # not the measurement, repair, transfer or registration
 
 
 def test_fitting_the_model_adds_a_fit_per_actor_before_its_modes(workflow_copy):
     fit = workflow_copy / "fit.yaml"
     fit.write_text("modes: {fit: true}\n")
     jobs = planned_jobs(workflow_copy, "--configfile", str(fit))
-    assert jobs["fit_model"] == 2 and jobs["modes"] == 2 and jobs["calculix_deck"] == 2
+    assert jobs["fit_model"] == 3 and jobs["modes"] == 3 and jobs["calculix_deck"] == 2  # and the population's
     assert not {"repair", "transfer", "track", "reconstruct"} & set(jobs)  # the takes are already measured
 
 
@@ -186,20 +188,22 @@ def test_an_actor_who_gave_one_expression_gets_statistics_but_no_recognition(wor
     one = workflow_copy / "one.yaml"
     one.write_text("phantom: {expressions: [smile]}\n")
     jobs = planned_jobs(workflow_copy, "--configfile", str(one))
-    assert jobs["statistics"] == 2 and jobs["synthesis"] == 2 and "recognition" not in jobs
+    assert jobs["statistics"] == 3 and jobs["synthesis"] == 2 and "recognition" not in jobs
+    assert "population_recognition" not in jobs
 
 
 def test_softening_the_model_makes_each_actors_modes_read_its_takes(workflow_copy):
     soft = workflow_copy / "soft.yaml"
     soft.write_text("modes: {softening: 0.98}\n")
     jobs = planned_jobs(workflow_copy, "--configfile", str(soft))
-    assert jobs == {"modes": 2, "plot_modes": 2, "calculix_deck": 2, "project": 8, "gather_coordinates": 2,
-                    "statistics": 2, "recognition": 2, "synthesis": 2, "all": 1}  # the takes are measured already
+    assert jobs == {"modes": 3, "plot_modes": 3, "calculix_deck": 2, "project": 8, "gather_coordinates": 2,
+                    "statistics": 3, "recognition": 2, "synthesis": 2, "population_coordinates": 1,
+                    "population_recognition": 1, "all": 1}  # the takes are measured already
     out = snakemake(workflow_copy, "--dry-run", "--configfile", str(soft)).stdout
     modes_inputs = re.findall(r"rule modes:\s*\n\s*input: ([^\n]*)", out)
-    assert len(modes_inputs) == 2
-    assert all(f"results/{a}/displacements.h5" in line for a, line in
-               zip(sorted(("ann", "bob")), sorted(modes_inputs, key=lambda line: "bob" in line)))
+    assert len(modes_inputs) == 3
+    for a in ("ann", "bob", "population"):  # each basis softened along its own takes
+        assert sum(f"results/{a}/displacements.h5" in line for line in modes_inputs) == 1, a
 
 
 def _sheet(workdir, extra_rows=()):

@@ -28,7 +28,7 @@ from ..io import mesh as meshlib
 # The stiffness schedule (Amberg's alpha, relative to the data term of one node): stiff first, so that the
 # template moves as a whole, then loose enough to follow the face's own shape.
 STIFFNESS = (100.0, 50.0, 20.0, 10.0, 5.0, 2.0, 1.0, 0.5)
-ITERATIONS_PER_STIFFNESS = 2
+ITERATIONS_PER_STIFFNESS = 3
 GUESS_ROUNDS = 8  # rigid ICP rounds that judge each first guess
 MAX_NORMAL_ANGLE_DEG = 60.0
 # How far a node's closest point may lie before the node is not drawn to it, mm: wide while the template is still
