@@ -1,6 +1,5 @@
 from facemodes.config import arguments
 from facemodes.io.provenance import provenance
-from facemodes.report import figures
 from facemodes.surface import registration
 from facemodes.scripting import logged
 
@@ -8,6 +7,5 @@ with logged(snakemake.log[0]):
     reg = registration.register_file(snakemake.input.template, snakemake.input.mesh, snakemake.output.correspondence,
                                      attrs=provenance(snakemake.config), log=print,
                                      **arguments({"registration": snakemake.params.registration}, "register_file"))
-    figures.plot_registration(reg, snakemake.output.figure, title=f"Template registered onto {snakemake.wildcards.actor}")
     print(f"{100 * reg.valid.mean():.0f} % of the template's nodes on the measured face, median distance "
           f"{reg.report['median_distance_mm']:.3f} mm")

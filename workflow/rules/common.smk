@@ -493,7 +493,11 @@ def all_outputs():
                     else []
                 )
             ]
-            + expand("results/{actor}/registration.ply", actor=ACTORS)
+            + expand(
+                "results/{actor}/{name}",
+                actor=ACTORS,
+                name=["registration.ply", "figures/registration.png"],
+            )
             if POPULATION
             else []
         )

@@ -36,13 +36,6 @@ rule register:
     output:
         correspondence="results/{actor}/registration.h5",
         surface="results/{actor}/registration.ply",
-        figure=report(
-            "results/{actor}/figures/registration.png",
-            caption="../report/registration.rst",
-            category="Population",
-            subcategory="{actor}",
-            labels={"actor": "{actor}", "figure": "registration"},
-        ),
     log:
         "logs/register/{actor}.log",
     benchmark:
@@ -57,6 +50,31 @@ rule register:
         registration=config["registration"],
     script:
         "../../scripts/register.py"
+
+
+rule plot_registration:
+    """The registered template, front view, by its distance to the actor's measured surface."""
+    input:
+        correspondence="results/{actor}/registration.h5",
+        code=package_code("plot_registration"),
+    output:
+        figure=report(
+            "results/{actor}/figures/registration.png",
+            caption="../report/registration.rst",
+            category="Population",
+            subcategory="{actor}",
+            labels={"actor": "{actor}", "figure": "registration"},
+        ),
+    log:
+        "logs/plot_registration/{actor}.log",
+    conda:
+        "../../envs/facemodes.yaml"
+    threads: 1
+    resources:
+        mem_mb=1000,
+        runtime=5,
+    script:
+        "../../scripts/plot_registration.py"
 
 
 rule carry:
