@@ -570,8 +570,10 @@ def _population_commands(sub) -> None:
     _output(s, "--out", folder=True, required=True,
             help="folder for NAME.ply, NAME.vtu, transfer.glb, transfer.html (written as one set)")
     s.add_argument("--rig", type=Path, default=None, help="the rig file, for the texture (default: untextured)")
-    s.add_argument("--left", type=Path, default=None, help="the target's neutral left image (the texture)")
-    s.add_argument("--right", type=Path, default=None, help="the target's neutral right image")
+    s.add_argument("--left", type=Path, default=None,
+                   help="the target's neutral left image (the texture; default: none, untextured)")
+    s.add_argument("--right", type=Path, default=None,
+                   help="the target's neutral right image (default: none, untextured)")
     s.set_defaults(run=cmd_transfer_expression)
 
     s = _sub(sub, "recognize-population", help="leave-one-actor-out recognition of a population's coordinates, and "
