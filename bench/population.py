@@ -142,9 +142,9 @@ def leave_one_actor_out(args, base, template, corr, surfaces, takes, actors):
         coords = {a: projection.project(basis.shapes, basis.mass_translational, takes[a][0], takes[a][1]).coordinates
                   for a in actors}
         train_names = [n for a in train for n in takes[a][2]]
-        stats = projection.expression_statistics(np.concatenate([coords[a] for a in train]),
-                                                 [n.split("/")[1] for n in train_names])
-        predicted = projection.classify(coords[h], stats)
+        k = coding_population.RECOGNITION_COORDINATES
+        predicted = coding_population.classify_pooled(np.concatenate([coords[a][:, :k] for a in train]),
+                                                      [n.split("/")[1] for n in train_names], coords[h][:, :k])
         truth = np.array([n.split("/")[1] for n in names])
         recognised += int((predicted == truth).sum())
         total += len(truth)

@@ -99,6 +99,9 @@ FORMAT_FILES = {
     # not the workflow's: `facemodes animate`'s folder, a take as VTU point data, another program's XDMF
     "set-folder": "animate", "displacements-vtu": "other/take.vtu", "xdmf-heavy-data": "other/mesh.h5",
     "sample-sheet": str(ROOT / "config" / "takes.tsv"),
+    "facemodes-correspondence": "results/ann/registration.h5",
+    "population-recognition-table": "results/population/recognition.csv",
+    "spread-table": "results/population/spread.csv",
 }
 
 
@@ -247,6 +250,39 @@ def _write_avatar(root, basis):
         w.write_data(0.0, point_data={"u": d})
 
 
+def _write_population(root, basis):
+    """The population route's files: a correspondence (the template registered onto ann), the template and the
+    population's face (FE surface sets), takes on them, and the population's coordinates, recognition and spread."""
+    import shutil
+
+    from facemodes.coding import population, projection as coding
+    from facemodes.io.coordinates import write_coordinates, write_coordinates_csv
+    from facemodes.io.correspondence import Correspondence, write_correspondence
+    from facemodes.io.displacements import Displacements, write_displacements
+    from facemodes.io.fe_surface import write_fe_surface
+
+    v, f = basis.vertices, basis.faces
+    n = len(v)
+    write_correspondence(root / "results/ann/registration.h5", Correspondence(
+        v, f, np.arange(n) % len(f), np.full((n, 3), 1 / 3), np.zeros(n), np.arange(n) < 5, np.arange(n) > n - 5,
+        np.eye(3), np.zeros(3), {"template_sha256": "0" * 64, "actor_sha256": "1" * 64, "actor_nodes": n}))
+    for name in ("template", "face"):
+        write_fe_surface(root / f"results/population/{name}.ply", v, f, np.arange(n) < 10, {"nodes": n})
+    takes = [f"{a}/{e}/take{t}" for a in ("ann", "bob") for e in ("smile", "sad") for t in (1, 2)]
+    c = np.random.default_rng(2).standard_normal((len(takes), basis.n_modes))
+    c[:, 0] += [4.0 if "smile" in t else -4.0 for t in takes]
+    fields = coding.synthesize(basis.shapes, c)
+    write_displacements(root / "results/population/displacements.h5",
+                        Displacements(fields, np.ones((len(takes), n), bool), takes))
+    shutil.copy(root / "results/population/displacements.h5", root / "results/ann/on_template.h5")
+    p = coding.project(basis.shapes, basis.mass_translational, fields)
+    write_coordinates(root / "results/population/coordinates.h5", p, takes, basis.frequency_hz)
+    write_coordinates_csv(root / "results/population/coordinates.csv", p, takes)
+    population.population_recognition_file(root / "results/population/coordinates.h5",
+                                           root / "results/population/recognition.csv",
+                                           root / "results/population/spread.csv")
+
+
 @pytest.fixture(scope="module")
 def written(tmp_path_factory):
     """One file of every format, each written by its own writer, under the workflow's names where it writes it."""
@@ -255,6 +291,7 @@ def written(tmp_path_factory):
     _write_measurement(root, basis)
     _write_model_and_coding(root, basis)
     _write_avatar(root, basis)
+    _write_population(root, basis)
     return root
 
 
@@ -329,6 +366,16 @@ WORKFLOW_FILES = {
     "results/{actor}/avatar/{expression}.xdmf": "animation-xdmf",
     "results/{actor}/avatar/{expression}.h5": "facemodes-animation",
     "results/{actor}/avatar.glb": "glb", "results/{actor}/avatar.html": "viewer-page",
+    "results/{actor}/registration.h5": "facemodes-correspondence", "results/{actor}/registration.ply": "surface-mesh",
+    "results/{actor}/on_template.h5": "facemodes-displacements",
+    "results/population/template.ply": "fe-surface", "results/population/template.repair.json": "repair-report",
+    "results/population/template.vtu": "fe-surface",
+    "results/population/face.ply": "fe-surface", "results/population/face.repair.json": "repair-report",
+    "results/population/face.vtu": "fe-surface", "results/population/displacements.h5": "facemodes-displacements",
+    "results/population/coordinates.h5": "facemodes-coordinates",
+    "results/population/coordinates.csv": "coordinates-table",
+    "results/population/recognition.csv": "population-recognition-table",
+    "results/population/spread.csv": "spread-table",
 }
 # Where the fixture's file of that format is for an output it writes elsewhere (the per-take files are single takes).
 SAME_AS = {"results/{actor}/takes/{expression}/{take}/displacement.h5": "results/ann/displacements.h5",

@@ -5,7 +5,7 @@ coordinate means the same for everyone. What only a population can say:
   against the spread of each actor's takes about its own mean (within), summed over the coordinates; the person's
   share is between / (between + within);
 - a new person's expressions read from what the others taught: leave one actor out, each of its takes recognised
-  from the other actors' expression statistics (projection.classify).
+  from the other actors' takes (classify_pooled).
 
 Take names are ACTOR/EXPRESSION/TAKE (facemodes.io.displacements.take_actor, take_expression)."""
 
@@ -16,7 +16,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..io.displacements import take_actor, take_expression
-from .projection import classify, expression_statistics
 
 
 @dataclass
@@ -64,11 +63,35 @@ def spread(coordinates, takes) -> Spread:
     return Spread(names, np.array(n_actors), np.array(n_takes), np.array(between), np.array(within))
 
 
-def leave_one_actor_out(coordinates, takes) -> tuple[float, np.ndarray, list[str], dict[str, float]]:
-    """Each actor's takes recognised from the other actors' expression statistics: (accuracy, confusion (true x
-    predicted), expression order, accuracy per held-out actor). An expression no other actor made cannot be
-    recognised, and counts as wrong."""
-    coordinates = np.asarray(coordinates, float)
+# Across people the first coordinates carry the expression and the later ones mostly the person and the take:
+# recognition reads the first RECOGNITION_COORDINATES, with the expressions' pooled covariance shrunk by
+# RECOGNITION_SHRINKAGE toward its mean variance (bench/population.py prints the leave-one-actor-out accuracy).
+RECOGNITION_COORDINATES = 12
+RECOGNITION_SHRINKAGE = 0.1
+
+
+def classify_pooled(coordinates, expressions, queries, shrinkage: float = RECOGNITION_SHRINKAGE) -> np.ndarray:
+    """The expression of each query (rows of `queries`) by the smallest Mahalanobis distance to the expressions'
+    means of `coordinates` (labelled `expressions`), in their pooled within-expression covariance (full: across
+    people the coordinates of one expression move together), shrunk toward its mean variance."""
+    coordinates, queries = np.asarray(coordinates, float), np.asarray(queries, float)
+    labels = np.asarray(expressions)
+    names = list(dict.fromkeys(expressions))
+    means = np.array([coordinates[labels == e].mean(axis=0) for e in names])
+    residual = coordinates - means[[names.index(e) for e in labels]]
+    cov = residual.T @ residual / max(len(residual) - len(names), 1)
+    cov = (1 - shrinkage) * cov + shrinkage * np.trace(cov) / len(cov) * np.eye(len(cov))
+    inverse = np.linalg.pinv(cov)
+    d2 = np.stack([np.einsum("ij,jk,ik->i", queries - m, inverse, queries - m) for m in means], axis=1)
+    return np.array(names)[np.argmin(d2, axis=1)]
+
+
+def leave_one_actor_out(coordinates, takes, n_coordinates: int = RECOGNITION_COORDINATES
+                        ) -> tuple[float, np.ndarray, list[str], dict[str, float]]:
+    """Each actor's takes recognised from the other actors' (classify_pooled on the first `n_coordinates`):
+    (accuracy, confusion (true x predicted), expression order, accuracy per held-out actor). An expression no
+    other actor made cannot be recognised, and counts as wrong."""
+    coordinates = np.asarray(coordinates, float)[:, :n_coordinates]
     actors, expressions = actors_and_expressions(takes)
     actors, expressions = np.array(actors), np.array(expressions)
     names = list(dict.fromkeys(expressions))
@@ -76,8 +99,7 @@ def leave_one_actor_out(coordinates, takes) -> tuple[float, np.ndarray, list[str
     per_actor = {}
     for a in dict.fromkeys(actors):
         held = actors == a
-        stats = expression_statistics(coordinates[~held], list(expressions[~held]))
-        predicted = classify(coordinates[held], stats)
+        predicted = classify_pooled(coordinates[~held], list(expressions[~held]), coordinates[held])
         for true, guess in zip(expressions[held], predicted):
             confusion[names.index(true), names.index(guess)] += 1
         per_actor[str(a)] = float(np.mean(predicted == expressions[held]))
