@@ -1,14 +1,17 @@
 """Registration: a dense correspondence from a template face to an actor's FE surface, found with no hand-placed
 landmark, so that every actor's takes can be carried onto one face (the population route, docs/population.md).
 
-1. Similarity alignment. Each surface's own frame (facemodes.surface.face_frame: up, front) and nose tip give the
-   first guess; ICP with scale (Umeyama's closed form) then fits the template to the actor's surface.
-2. Non-rigid ICP after Amberg, Romdhani and Vetter (2007): an affine transform per template node, neighbours'
+1. Rigid alignment. Each surface's own frame (facemodes.surface.face_frame: up, front) and nose tip give the first
+   guesses, the actor's up taken in each of the four directions across its front; rigid ICP (Umeyama's closed form,
+   scale held at 1) from each, and the guess that brings most nodes onto the surface is continued.
+2. The template's shape modes, when it has them (the default template: the face model's identity modes), fitted
+   point to plane with a Gaussian prior on their weights (fit_shape_model).
+3. Non-rigid ICP after Amberg, Romdhani and Vetter (2007): an affine transform per template node, neighbours'
    transforms tied by a stiffness that falls along a schedule, each node drawn to its closest point on the actor's
-   surface. A node whose closest point lies on the actor's border (the template reaches past what was measured),
-   further than the trimming distance, or whose normal disagrees with the surface's, is not drawn: it follows its
-   neighbours.
-3. The correspondence: each registered template node's closest point on the actor's surface (triangle and
+   surface and each measured vertex pulling the template's closest point. A node whose closest point lies on the
+   actor's border (the template reaches past what was measured), in a filled hole, further than the trimming
+   distance, or whose normal disagrees with the surface's, is not drawn: it follows its neighbours.
+4. The correspondence: each registered template node's closest point on the actor's surface (triangle and
    barycentric weights), its distance, and whether it lies in a filled hole or past the measured border.
 
 All lengths in mm. The template is any open triangle surface of a face in mm; the default is the face model's
