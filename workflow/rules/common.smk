@@ -357,7 +357,10 @@ POPULATION = (
     if config["registration"]["population"] is None
     else bool(config["registration"]["population"])
 )
-POPULATION_RECOGNISED = POPULATION and len(set(r["expression"] for r in TAKES)) >= 2
+# Leave one actor out needs two actors, and two expressions to tell apart.
+POPULATION_RECOGNISED = (
+    POPULATION and len(ACTORS) >= 2 and len(set(r["expression"] for r in TAKES)) >= 2
+)
 
 
 wildcard_constraints:
