@@ -43,6 +43,7 @@ from facemodes import config as cfg
 from facemodes.capture import ict_face
 from facemodes.coding import model_fit, population as coding_population, projection
 from facemodes.fem import modal_basis as fem
+from facemodes.fem.laplace_beltrami import vertex_areas
 from facemodes.fem.shell_model import ShellModel
 from facemodes.io import mesh as meshlib
 from facemodes.io.displacements import read_displacements
@@ -52,14 +53,6 @@ from facemodes.report.accuracy import registration_errors
 from facemodes.surface import population, registration
 
 KS = (20, 50, 100, 200)
-
-
-def vertex_areas(vertices, faces):
-    cross = np.cross(vertices[faces[:, 1]] - vertices[faces[:, 0]], vertices[faces[:, 2]] - vertices[faces[:, 0]])
-    a = np.zeros(len(vertices))
-    for k in range(3):
-        np.add.at(a, faces[:, k], np.linalg.norm(cross, axis=1) / 6)
-    return a
 
 
 def natural(vertices, faces, base, n_modes):
