@@ -57,6 +57,14 @@ def read_filled_flags(path) -> np.ndarray:
     return np.asarray(mesh.point_data[FLAG]).astype(bool).ravel()
 
 
+def read_filled_flags_if_any(path):
+    """The surface's `in_filled_hole` flags, or None for a mesh that has none (a lab's own template)."""
+    try:
+        return read_filled_flags(path)
+    except (MeshError, ValueError):
+        return None
+
+
 def read_repair_report(path) -> dict:
     """A repair report (FACE.repair.json, or the report beside the FE surface at `path`)."""
     path = Path(path)

@@ -71,15 +71,12 @@ def population_face(correspondences) -> np.ndarray:
 
 def _template(template_path):
     """The template's vertices, triangles, filled-hole flags (none known: all False) and checksum."""
-    from ..io.fe_surface import read_filled_flags
+    from ..io.fe_surface import read_filled_flags_if_any
     from ..io.modes import mesh_sha256
 
     tv, tf = meshlib.read_surface(template_path)
-    try:
-        filled = read_filled_flags(template_path)
-    except (meshlib.MeshError, ValueError):
-        filled = np.zeros(len(tv), bool)
-    return tv, tf, filled, mesh_sha256(tv, tf)
+    filled = read_filled_flags_if_any(template_path)
+    return tv, tf, np.zeros(len(tv), bool) if filled is None else filled, mesh_sha256(tv, tf)
 
 
 def population_face_file(template_path, correspondence_paths, out, attrs=None) -> np.ndarray:

@@ -404,16 +404,13 @@ def template_file(out, target_nodes: int = default("repair.target_nodes")):
 
 
 def _read_surface_and_flags(path, what: str):
-    from ..io.fe_surface import read_filled_flags, read_repair_report, report_path
+    from ..io.fe_surface import read_filled_flags_if_any, read_repair_report, report_path
 
     try:
         vertices, faces = meshlib.read_surface(path)
     except meshlib.MeshError as exc:
         raise RegistrationError(str(exc)) from exc
-    try:
-        filled = read_filled_flags(path)
-    except (meshlib.MeshError, ValueError):
-        filled = None  # a lab's own mesh: no filled holes known
+    filled = read_filled_flags_if_any(path)
     report = read_repair_report(path) if report_path(path).is_file() else {}
     check_surface(vertices, faces, f"{path} ({what})")
     return vertices, faces, filled, report
