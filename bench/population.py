@@ -22,7 +22,10 @@ real chain, rig calibrated from the session's boards). The figures in docs/popul
    takes recognised from the others' statistics, and coded at k numbers (relative error, area norm); against the
    actor's own shell softened along only its other expressions' takes, each expression held out in turn.
 3. Transfer: each actor's takes (their coordinates in the population basis learned from all, synthesised on the
-   template) carried onto the next actor's face, against that actor's true field for the same kit weights.
+   template) carried onto the next actor's face, against that actor's true field for the same kit weights: coded
+   by least squares, and with the other actors' prior (report.transfer.population_prior, as `facemodes
+   transfer-expression --takes` codes them); over the target's whole measured face, over where the source take
+   was measured, and onto the source actor's own face.
 4. A new actor: registration, carry and projection onto a fitted population basis, seconds.
 
 --scale: what the population fit costs as takes grow (no session needed): the takes' principal directions
@@ -50,6 +53,7 @@ from facemodes.io.displacements import read_displacements
 from facemodes.io.fe_surface import read_filled_flags
 from facemodes.io.truth import read_actor, read_take
 from facemodes.report.accuracy import registration_errors
+from facemodes.report.transfer import population_prior
 from facemodes.surface import population, registration
 
 KS = (20, 50, 100, 200)
@@ -163,31 +167,52 @@ def leave_one_actor_out(args, base, template, corr, surfaces, takes, actors):
 
 def transfer(args, base, template, corr, surfaces, takes, actors):
     print("\n3. transfer: each actor's takes, their coordinates in the population basis (all actors, softened) "
-          "synthesised on the template, onto the next actor's face, against its true field for the same weights")
+          "synthesised on the template, onto the next actor's face (and onto its own), against that face's true "
+          "field for the same weights (relative error, area norm)")
     face = population.population_face([corr[a] for a in actors])
     d_all = np.concatenate([takes[a][0] for a in actors])
     basis = bases(face, template.faces, base, args.n_modes, {"softened": d_all}, args.softening)["softened"]
+    names = [n for a in actors for n in takes[a][2]]
+    ok_all = np.concatenate([takes[a][1] for a in actors])
+    coordinates = projection.project(basis.shapes, basis.mass_translational, d_all, ok_all).coordinates
     rig_face_R = read_actor_pose(args.truth)
     kit = ict_face.kit()
-    errs = []
+    cases = ("least squares", "with the other actors' prior")
+    wheres = ("the next actor's measured face", "it, where the source take was measured", "its own measured face")
+    errs = {(case, where): [] for case in cases for where in wheres}
+    shares = []
     for i, a in enumerate(actors):
-        b = actors[(i + 1) % len(actors)]
-        on, ok, names, _ = takes[a]
-        p = projection.project(basis.shapes, basis.mass_translational, on, ok)
-        field = projection.synthesize(basis.shapes, p.coordinates)
-        v, f, filled = surfaces[b]
-        moved, valid = population.onto_actor(corr[b], field, v)
-        true_b = read_actor(args.truth, b)["vertices"]
-        fi, w, _ = meshlib.closest_points(true_b, kit.faces, v)
-        areas = vertex_areas(v, f) * (valid & ~filled)
-        for t, name in enumerate(names):
-            expression, take = name.split("/")[1:]
-            weights = read_take(args.truth, a, expression, take)["expression_weights"]
-            field_b = ict_face.displacement(weights) @ rig_face_R.T
-            true = np.einsum("nj,njc->nc", w, field_b[kit.faces[fi]])
-            errs.append(np.sqrt((areas * ((moved[t] - true) ** 2).sum(1)).sum() / (areas * (true**2).sum(1)).sum()))
-    print(f"relative error (area norm) over {len(errs)} takes: median {100 * np.median(errs):.1f} %, p90 "
-          f"{100 * np.percentile(errs, 90):.1f} %")
+        on, ok, a_names, _ = takes[a]
+        prior = population_prior(basis.shapes, basis.mass_translational, basis.frequency_hz, names, d_all, ok_all, a)
+        fields = {cases[0]: projection.synthesize(basis.shapes, coordinates[[names.index(n) for n in a_names]]),
+                  cases[1]: projection.synthesize(basis.shapes, projection.project(
+                      basis.shapes, basis.mass_translational, on, ok, prior=prior).coordinates)}
+        for target in (actors[(i + 1) % len(actors)], a):
+            v, f, filled = surfaces[target]
+            true_b = read_actor(args.truth, target)["vertices"]
+            fi, w, _ = meshlib.closest_points(true_b, kit.faces, v)
+            areas = vertex_areas(v, f)
+            fi_t, w_t, _ = meshlib.closest_points(corr[target].vertices, corr[target].faces, v)
+            source_ok = np.einsum("nj,tnj->tn", w_t, ok[:, corr[target].faces[fi_t]].astype(float)) > 0.999
+            for case, field in fields.items():
+                moved, valid = population.onto_actor(corr[target], field, v)
+                for t, name in enumerate(a_names):
+                    expression, take = name.split("/")[1:]
+                    weights = read_take(args.truth, a, expression, take)["expression_weights"]
+                    true = np.einsum("nj,njc->nc", w, (ict_face.displacement(weights) @ rig_face_R.T)[kit.faces[fi]])
+                    where = {wheres[0]: valid & ~filled, wheres[1]: valid & ~filled & source_ok[t]}
+                    if target == a:
+                        where = {wheres[2]: valid & ~filled}
+                    elif case == cases[0]:
+                        shares.append((areas * where[wheres[1]]).sum() / (areas * where[wheres[0]]).sum())
+                    for key, judged in where.items():
+                        e2 = (areas * judged * ((moved[t] - true) ** 2).sum(1)).sum()
+                        errs[case, key].append(np.sqrt(e2 / (areas * judged * (true**2).sum(1)).sum()))
+    for (case, where), e in errs.items():
+        print(f"{case:30s} onto {where:38s}: median {100 * np.median(e):5.1f} %, p90 "
+              f"{100 * np.percentile(e, 90):5.1f} % ({len(e)} takes)")
+    print(f"the source take was measured on {100 * np.median(shares):.0f} % of the next actor's measured face "
+          f"(median over the takes, by area)")
 
 
 def read_actor_pose(truth):

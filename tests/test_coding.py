@@ -93,6 +93,42 @@ def test_tikhonov_tames_a_heavily_masked_take(actor):
     assert np.all(np.isfinite(blind.coordinates)) and blind.condition[0] > 1e12
 
 
+def test_the_other_takes_prior_fills_what_a_take_did_not_measure(actor):
+    """The takes as the 40 modes render them, plus 1 % of measurement noise; one take measured on its upper 40 %
+    only. Least squares alone lets the modes swing below; the prior of the other takes' coordinates rebuilds the
+    lower face close to the take's true field there, and barely moves a complete take's coordinates."""
+    basis, names, fields = actor
+    M = basis.mass_translational
+    fields = coding.synthesize(basis.shapes, coding.project(basis.shapes, M, fields).coordinates)
+    held = 1  # the smile's second take; the prior is learned from every other take
+    prior = coding.coordinate_prior(coding.project(basis.shapes, M, np.delete(fields, held, axis=0)).coordinates)
+    true = fields[held]
+    noisy = true + 0.01 * np.abs(true).max() * np.random.default_rng(1).standard_normal(true.shape)
+    y = basis.vertices[:, 1]
+    valid = y > np.quantile(y, 0.6)  # the lower 60 % of the nodes unmeasured
+
+    def error(fit, where):
+        field = coding.synthesize(basis.shapes, fit.coordinates)[0]
+        areas = M.diagonal()[::3] * where
+        return np.sqrt((areas * ((field - true) ** 2).sum(axis=1)).sum() / (areas * (true**2).sum(axis=1)).sum())
+
+    plain = error(coding.project(basis.shapes, M, noisy, valid=valid), ~valid)
+    filled = error(coding.project(basis.shapes, M, noisy, valid=valid, prior=prior), ~valid)
+    smoothest = error(coding.project(basis.shapes, M, noisy, valid=valid, energy=coding.PRIOR_ENERGY,
+                                     frequency_hz=basis.frequency_hz), ~valid)
+    assert filled < 0.15 and plain > 3 * filled and filled < smoothest < plain, (filled, smoothest, plain)
+    everywhere = np.ones(len(valid), bool)
+    complete = error(coding.project(basis.shapes, M, noisy), everywhere)
+    nudged = error(coding.project(basis.shapes, M, noisy, prior=prior), everywhere)
+    assert complete < 0.01 and nudged < 0.05, (nudged, complete)
+    with pytest.raises(ValueError, match="two takes or more"):
+        coding.coordinate_prior(prior.mean[None])
+    with pytest.raises(ValueError, match="a prior of 40 coordinates"):
+        coding.project(basis.shapes[:20], M, noisy, prior=prior)
+    with pytest.raises(ValueError, match="needs the frequencies of the 40 modes"):
+        coding.project(basis.shapes, M, noisy, energy=0.01)
+
+
 def test_statistics_and_semantic_basis(actor):
     basis, names, fields = actor
     p = coding.project(basis.shapes, basis.mass_translational, fields)

@@ -6,6 +6,8 @@ a displacement field V is (n, 3) mm, flattened in the same order. The mass inner
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 import scipy.linalg
 import scipy.sparse as sp
@@ -13,6 +15,37 @@ import scipy.sparse as sp
 from ..io.coordinates import Projection
 from ..io.displacements import take_expression
 from ..io.statistics import ExpressionStatistics
+
+
+# A take's gaps filled from other takes' coordinates (coordinate_prior): the prior's weight relative to the data
+# term's mean diagonal, and the ridge on its covariance (normalised to trace k); and the strain-energy weight that
+# codes the other takes before their statistics are taken, so that their own gaps do not widen the prior. Chosen
+# on the phantom population's transfer (docs/population.md), which changes little between prior weights of 0.001
+# and 0.1.
+PRIOR_WEIGHT = 1e-2
+PRIOR_RIDGE = 1e-3
+PRIOR_ENERGY = 1e-2
+
+
+@dataclass(frozen=True)
+class CoordinatePrior:
+    """A Gaussian prior on a take's coordinates, learned from other takes' coordinates."""
+
+    mean: np.ndarray  # (k,)
+    precision: np.ndarray  # (k, k): the inverse of their covariance, normalised to trace k and ridged
+    weight: float  # relative to the mean diagonal of the data term's normal matrix
+
+
+def coordinate_prior(coordinates, weight: float = PRIOR_WEIGHT, ridge: float = PRIOR_RIDGE) -> CoordinatePrior:
+    """The prior of coordinates (takes, k): their mean and covariance. Projected with it (project(prior=)), a
+    take's unmeasured nodes follow what the other takes did there, where the least-squares fit alone is free to
+    swing."""
+    c = np.asarray(coordinates, float)
+    if c.ndim != 2 or len(c) < 2:
+        raise ValueError(f"a coordinate prior needs the coordinates of two takes or more, not {len(c)}")
+    covariance = np.atleast_2d(np.cov(c.T))
+    covariance *= len(covariance) / max(np.trace(covariance), 1e-300)
+    return CoordinatePrior(c.mean(axis=0), np.linalg.inv(covariance + ridge * np.eye(len(covariance))), weight)
 
 
 def _flat(shapes: np.ndarray) -> np.ndarray:
@@ -245,12 +278,17 @@ def nested_errors(shapes, M, field, valid, ks) -> np.ndarray:
     return np.sqrt(np.clip(residual2 / norm2, 0.0, None))
 
 
-def project(shapes, M, displacement, valid=None, tikhonov=0.0, method="least-squares") -> Projection:
+def project(shapes, M, displacement, valid=None, tikhonov=0.0, method="least-squares",
+            prior: CoordinatePrior | None = None, energy: float = 0.0, frequency_hz=None) -> Projection:
     """Coordinates of displacement fields (takes, n, 3) in the basis `shapes` (k, n, 3).
 
     least-squares (default): minimise |V - Q c|_M over the valid nodes only (the mass matrix restricted to their
-    DOFs), plus tikhonov * mean(diag G) * |c|^2 when asked; for a complete field this is c = G^-1 Q^T M V, which
-    is the paper's l_i = V^T M Q_i when the translational parts are orthonormal (G = I).
+    DOFs), plus tikhonov * mean(diag G) * |c|^2 when asked, plus prior.weight * mean(diag G) * (c - mean)^T
+    precision (c - mean) with a prior, plus energy * mean(diag G) * sum(f_i^2 c_i^2) / mean(f^2) with the
+    modes' frequencies `frequency_hz`: the rebuilt field's strain energy, as a mass-orthonormal basis has
+    Q^T K Q = diag((2 pi f)^2), so that the gaps are filled as the shell would bend. For a complete field with none
+    of these, c = G^-1 Q^T M V, which is the paper's l_i = V^T M Q_i when the translational parts are orthonormal
+    (G = I). The residual is the data term's.
     inner: the paper's l_i = V^T M Q_i as it stands, with masked nodes counted as zero displacement.
     """
     displacement = np.asarray(displacement, float)
@@ -262,6 +300,15 @@ def project(shapes, M, displacement, valid=None, tikhonov=0.0, method="least-squ
     valid = np.ones((takes, n), bool) if valid is None else np.broadcast_to(np.asarray(valid, bool), (takes, n))
     Q = _flat(shapes)
     k = Q.shape[1]
+    if prior is not None and (method != "least-squares" or len(prior.mean) != k):
+        raise ValueError(f"a prior of {len(prior.mean)} coordinates serves a least-squares projection on as many "
+                         f"modes, not {method} on {k}")
+    stiffness = np.zeros(k)
+    if energy:
+        f2 = np.square(np.asarray(frequency_hz, float)[:k]) if frequency_hz is not None else None
+        if f2 is None or len(f2) != k or method != "least-squares":
+            raise ValueError(f"the strain-energy term needs the frequencies of the {k} modes and least squares")
+        stiffness = energy * f2 / max(f2.mean(), 1e-300)
     coords = np.zeros((takes, k))
     condition = np.ones(takes)
     if valid.all():
@@ -302,8 +349,15 @@ def project(shapes, M, displacement, valid=None, tikhonov=0.0, method="least-squ
             normal = G + tikhonov * np.mean(np.diag(G)) * np.eye(k) if tikhonov else G
             rows = V if len(members) == takes else V[members]
             rhs = (rows if complete else rows[:, dof]) @ MQ  # (takes in group, k)
-            if tikhonov or condition[members[0]] < 1e12:
-                c = scipy.linalg.solve(normal, rhs.T, assume_a="pos").T
+            pulled = rhs
+            if energy:
+                normal = normal + np.mean(np.diag(G)) * np.diag(stiffness)
+            if prior is not None:
+                scale = prior.weight * np.mean(np.diag(G))
+                normal = normal + scale * prior.precision
+                pulled = rhs + scale * (prior.precision @ prior.mean)
+            if tikhonov or energy or prior is not None or condition[members[0]] < 1e12:
+                c = scipy.linalg.solve(normal, pulled.T, assume_a="pos").T
             else:
                 # Modes the valid nodes do not see at all: the minimum-norm fit, and the condition says so.
                 c = scipy.linalg.lstsq(normal, rhs.T)[0].T

@@ -21,26 +21,62 @@ from ..io.avatar import write_avatar_ply, write_avatar_vtu
 from ..io.glb import write_glb
 
 
-def expression_coordinates(coordinates, takes, name: str, source=None) -> np.ndarray:
-    """The coordinates of take `name` (ACTOR/EXPRESSION/TAKE), or the mean of ACTOR/EXPRESSION's takes."""
+def expression_rows(takes, name: str, source=None) -> list[int]:
+    """The row of take `name` (ACTOR/EXPRESSION/TAKE), or the rows of ACTOR/EXPRESSION's takes."""
     takes = list(takes)
     if name in takes:
-        return np.asarray(coordinates)[takes.index(name)]
+        return [takes.index(name)]
     rows = [i for i, t in enumerate(takes) if t.startswith(name + "/") and t.count("/") == 2]
     if not rows or name.count("/") != 1:
         raise ValueError(f"{source or 'the coordinates'}: no take {name!r} (give ACTOR/EXPRESSION/TAKE, or "
                          f"ACTOR/EXPRESSION for the mean of its takes; the first takes are "
                          f"{', '.join(takes[:3])})")
-    return np.asarray(coordinates)[rows].mean(axis=0)
+    return rows
+
+
+def expression_coordinates(coordinates, takes, name: str, source=None) -> np.ndarray:
+    """The coordinates of take `name` (ACTOR/EXPRESSION/TAKE), or the mean of ACTOR/EXPRESSION's takes."""
+    return np.asarray(coordinates)[expression_rows(takes, name, source)].mean(axis=0)
+
+
+def population_prior(shapes, M, frequency_hz, takes, displacement, valid, actor: str, source=None):
+    """The prior on an actor's coordinates in the population's basis (shapes (k, n, 3), M, its frequencies) from
+    the other actors' takes (the population's take names, displacement (takes, n, 3) mm and valid): those takes
+    coded with the shell's strain energy filling their own gaps, and their coordinates' mean and covariance
+    (coding.projection.coordinate_prior)."""
+    from ..io.displacements import take_actor
+
+    others = [i for i, t in enumerate(takes) if take_actor(t) != actor]
+    if len(others) < 2:
+        raise ValueError(f"{source or 'the takes'}: the prior needs other actors' takes than {actor}'s, and there "
+                         f"are {len(others)}")
+    learned = coding.project(shapes, M, np.asarray(displacement)[others], np.asarray(valid)[others],
+                             energy=coding.PRIOR_ENERGY, frequency_hz=frequency_hz)
+    return coding.coordinate_prior(learned.coordinates)
+
+
+def recoded_with_prior(shapes, M, frequency_hz, takes, displacement, valid, name: str, source=None) -> np.ndarray:
+    """The coordinates of expression `name` (as expression_coordinates), its takes coded with the prior of the
+    other actors' takes (population_prior; the arguments are its)."""
+    from ..io.displacements import take_actor
+
+    takes = list(takes)
+    rows = expression_rows(takes, name, source)
+    prior = population_prior(shapes, M, frequency_hz, takes, displacement, valid, take_actor(takes[rows[0]]),
+                             source)
+    fit = coding.project(shapes, M, np.asarray(displacement)[rows], np.asarray(valid)[rows], prior=prior)
+    return fit.coordinates.mean(axis=0)
 
 
 def transfer_files(modes_path, coordinates_path, name: str, correspondence_path, surface_path, out_folder,
-                   rig_path=None, left_path=None, right_path=None, log=None):
+                   rig_path=None, left_path=None, right_path=None, takes_path=None, log=None):
     """`facemodes transfer-expression`: expression `name` of the population (a take, or an actor's expression
     mean) on the target actor's face (its FE surface `surface_path`, its correspondence `correspondence_path`),
     written in `out_folder` as NAME.ply, NAME.vtu (the avatar PLY and VTU: the target's face with the expression
     as displacement), transfer.glb (the expression as a morph target; textured by the target's neutral left image
     when `rig_path`, `left_path` and `right_path` are given) and transfer.html (the viewer page), as one set.
+    With `takes_path` (the population's takes on its face, facemodes population-takes), the expression's takes are
+    coded again with the other actors' coordinates as a prior (recoded_with_prior).
     Returns (the displacement on the target's nodes (n, 3) mm, the share of its nodes the template covers)."""
     from ..io.coordinates import read_coordinates
     from ..io.correspondence import read_correspondence
@@ -56,7 +92,21 @@ def transfer_files(modes_path, coordinates_path, name: str, correspondence_path,
     if projected.coordinates.shape[1] > basis.n_modes:
         raise ValueError(f"{coordinates_path}: {projected.coordinates.shape[1]} coordinates, but {modes_path} has "
                          f"{basis.n_modes} modes: not the population's basis they were projected in")
-    x = expression_coordinates(projected.coordinates, takes, name, coordinates_path)
+    if takes_path is None:
+        x = expression_coordinates(projected.coordinates, takes, name, coordinates_path)
+    else:
+        from ..io.displacements import read_displacements
+
+        fields = read_displacements(takes_path, len(basis.vertices), mesh_sha256(basis.vertices, basis.faces),
+                                    str(modes_path))
+        missing = sorted(set(takes) - set(fields.takes))
+        if missing:
+            raise ValueError(f"{takes_path}: has no take {missing[0]!r} of {coordinates_path} (not the takes they "
+                             f"were projected from)")
+        order = [list(fields.takes).index(t) for t in takes]
+        k = projected.coordinates.shape[1]
+        x = recoded_with_prior(basis.shapes[:k], basis.mass_translational, basis.frequency_hz[:k], takes,
+                               fields.displacement[order], fields.valid[order], name, takes_path)
     field = coding.synthesize(basis.shapes[:len(x)], x[None])[0]
     c = read_correspondence(correspondence_path)
     if len(c.vertices) != len(basis.vertices):
