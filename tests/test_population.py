@@ -199,6 +199,31 @@ def test_a_template_that_is_no_open_face_surface_is_refused(surfaces, capsys, tm
     err = capsys.readouterr().err.strip()
     assert "plate.ply" in err and len(err.splitlines()) == 1
     assert not list(tmp_path.glob("*.h5"))
+    # Nor is such a mesh made into a template.
+    assert main(["template", "--from", str(tmp_path / "ball.ply"), "--out", str(tmp_path / "t.ply")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "ball.ply" in err and "closed surface" in err and len(err.splitlines()) == 1
+    assert not (tmp_path / "t.ply").exists()
+
+
+def test_a_template_of_ones_own_is_remeshed_and_registered_without_the_face_models_modes(surfaces, tmp_path):
+    """Another person's face (the model's actor 5, uncropped) as a lab's template: remeshed to the node count,
+    its report naming the file and no face model, so that the registration fits no shape modes; it still
+    registers onto the actor."""
+    out = surfaces[0]
+    vertices, faces = ict_face.actor_mesh(0, 5)
+    meshlib.write_surface(tmp_path / "lab.obj", vertices, faces)
+    assert main(["template", "--from", str(tmp_path / "lab.obj"), "--nodes", str(NODES),
+                 "--out", str(tmp_path / "lab_template.ply")]) == 0
+    from facemodes.io.fe_surface import read_repair_report
+
+    report = read_repair_report(tmp_path / "lab_template.ply")
+    assert report["template"] == str(tmp_path / "lab.obj") and "shape_model" not in report
+    v, _ = meshlib.read_surface(tmp_path / "lab_template.ply")
+    assert abs(len(v) - NODES) < 0.1 * NODES
+    reg = registration.register_file(tmp_path / "lab_template.ply", out / "actor.ply", tmp_path / "r.h5")
+    assert read_correspondence(tmp_path / "r.h5").attrs["shape_modes"] == 0
+    assert np.median(reg.distance_mm[reg.valid]) < 0.1 and reg.valid.mean() > 0.3
 
 
 def test_a_populations_many_takes_are_softened_along_their_largest_directions_found_without_their_gram_matrix():
@@ -261,6 +286,24 @@ def test_one_actors_expression_transferred_onto_another_face_is_written_as_avata
     gltf, _ = read_glb(tmp_path / "t" / "transfer.glb")
     assert [t for t in gltf["meshes"][0]["extras"]["targetNames"]] == ["ann_sad"]
     assert (tmp_path / "t" / "transfer.html").stat().st_size > 100000  # the page holds three.js and the .glb
+    # Coded again with another actor's takes as the prior (their shifts of 1.8 and 2.2 mm): still 2 mm down.
+    pop = read_displacements(tmp_path / "pop.h5")
+    both = Displacements(np.concatenate([pop.displacement, 0.9 * pop.displacement, 1.1 * pop.displacement]),
+                         np.concatenate([pop.valid] * 3), ["ann/sad/take1", "bob/sad/take1", "bob/sad/take2"],
+                         pop.attrs)
+    write_displacements(tmp_path / "both.h5", both)
+    project_file(tmp_path / "modes.h5", [tmp_path / "both.h5"], tmp_path / "both_x.h5", config)
+    assert main(["transfer-expression", str(tmp_path / "modes.h5"), str(tmp_path / "both_x.h5"), str(tmp_path / "a.h5"),
+                 str(out / "actor.ply"), "--expression", "ann/sad", "--takes", str(tmp_path / "both.h5"),
+                 "--out", str(tmp_path / "p")]) == 0
+    _, _, with_prior = read_avatar_ply(tmp_path / "p" / "ann_sad.ply")
+    assert np.median(np.linalg.norm(with_prior - [0.0, 2.0, 0.0], axis=1)) < 0.05
+    # With no other actor's takes there is no prior: one line says so, and nothing is written.
+    assert main(["transfer-expression", str(tmp_path / "modes.h5"), str(tmp_path / "x.h5"), str(tmp_path / "a.h5"),
+                 str(out / "actor.ply"), "--expression", "ann/sad", "--takes", str(tmp_path / "pop.h5"),
+                 "--out", str(tmp_path / "q")]) == 2
+    assert "other actors' takes than ann's" in capsys.readouterr().err
+    assert not (tmp_path / "q").exists() or not list((tmp_path / "q").iterdir())
     # A take that is not in the coordinates is named, with what there is.
     assert main(["transfer-expression", str(tmp_path / "modes.h5"), str(tmp_path / "x.h5"), str(tmp_path / "a.h5"),
                  str(out / "actor.ply"), "--expression", "bob/smile", "--out", str(tmp_path / "u")]) == 2

@@ -105,8 +105,9 @@ def cmd_transfer(args) -> None:
 def cmd_template(args) -> None:
     from .surface import registration
 
-    t = registration.template_file(args.out, args.nodes)
-    _log(f"wrote {args.out}: the default template, {len(t.vertices)} nodes; report and VTU beside it")
+    t = registration.template_file(args.out, args.nodes, args.source)
+    _log(f"wrote {args.out}: {'the default template' if args.source is None else args.source} remeshed, "
+         f"{len(t.vertices)} nodes; report and VTU beside it")
 
 
 def cmd_register(args) -> None:
@@ -168,7 +169,8 @@ def cmd_transfer_expression(args) -> None:
     if (args.rig is None) != (args.left is None) or (args.left is None) != (args.right is None):
         raise ValueError("--rig, --left and --right go together (the texture: the target's neutral pair)")
     _, covered = transfer.transfer_files(args.modes, args.coordinates, args.expression, args.correspondence,
-                                         args.surface, args.out, args.rig, args.left, args.right, log=_log)
+                                         args.surface, args.out, args.rig, args.left, args.right, args.takes,
+                                         log=_log)
     _log(f"wrote {args.out}: {args.expression} on {args.surface} ({100 * covered:.0f} % of its nodes under the "
          f"measured template)")
 
@@ -513,9 +515,13 @@ def _surface_commands(sub) -> None:
 def _population_commands(sub) -> None:
     """The subcommands of the population route: template, register, carry, population-face, population-takes,
     transfer-expression, recognize-population."""
-    s = _sub(sub, "template", help="the default template face: the face model's generic neutral remeshed (PLY, mm)")
+    s = _sub(sub, "template", help="the template face: the face model's generic neutral, or one's own, remeshed "
+             "(PLY, mm)")
     _output(s, "--out", required=True, beside=_beside_fe_surface,
             help="the template to write (PLY; its report and a VTU copy beside it)")
+    s.add_argument("--from", dest="source", type=Path, default=None,
+                   help="a template of one's own: an open triangle surface of a face in mm, any mesh format "
+                   "meshio reads (default: the face model's generic neutral)")
     _setting(s, "--nodes", key="repair.target_nodes", type=int, help="node count of the template")
     _config_option(s, " (its repair section)")
     s.set_defaults(run=cmd_template)
@@ -569,6 +575,10 @@ def _population_commands(sub) -> None:
                    help="ACTOR/EXPRESSION/TAKE (a take), or ACTOR/EXPRESSION (the mean of that actor's takes)")
     _output(s, "--out", folder=True, required=True,
             help="folder for NAME.ply, NAME.vtu, transfer.glb, transfer.html (written as one set)")
+    s.add_argument("--takes", type=Path, default=None,
+                   help="the population's takes on its face (facemodes population-takes): the expression is coded "
+                   "again with the other actors' coordinates as a prior, which fills where the source was not "
+                   "measured (default: its coordinates as projected)")
     s.add_argument("--rig", type=Path, default=None, help="the rig file, for the texture (default: untextured)")
     s.add_argument("--left", type=Path, default=None,
                    help="the target's neutral left image (the texture; default: none, untextured)")

@@ -491,6 +491,13 @@ properties:
           there are two actors or more
         type: ["boolean", "null"]
         default: null
+      template:
+        description: >-
+          a template of one's own (an open triangle surface of a face in mm, any mesh format meshio reads; relative
+          to the run's directory), remeshed to repair.target_nodes as the default is; null (the default): the face
+          model's generic neutral
+        type: ["string", "null"]
+        default: null
       shape_modes:
         description: >-
           the default template's face-model identity modes fitted before the non-rigid registration (0: none;

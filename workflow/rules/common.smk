@@ -357,6 +357,10 @@ POPULATION = (
     if config["registration"]["population"] is None
     else bool(config["registration"]["population"])
 )
+# A template of one's own (registration.template) is an input of the template rule: changing it reruns the route.
+TEMPLATE_SOURCE = (
+    [config["registration"]["template"]] if config["registration"]["template"] else []
+)
 # Leave one actor out needs two actors, and two expressions to tell apart.
 POPULATION_RECOGNISED = (
     POPULATION and len(ACTORS) >= 2 and len(set(r["expression"] for r in TAKES)) >= 2

@@ -4,8 +4,10 @@
 
 
 rule template:
-    """The default template: the face model's generic neutral, its openings closed, remeshed as a measured face."""
+    """The template: the face model's generic neutral, or registration.template, its openings closed, remeshed as
+    a measured face."""
     input:
+        source=TEMPLATE_SOURCE,
         code=package_code("template"),
     output:
         mesh="results/population/template.ply",
@@ -21,6 +23,7 @@ rule template:
         runtime=10,
     params:
         repair=config["repair"],
+        source=config["registration"]["template"],
     script:
         "../../scripts/template.py"
 

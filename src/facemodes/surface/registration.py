@@ -367,15 +367,25 @@ def register(template_vertices, template_faces, actor_vertices, actor_faces, tem
 TEMPLATE_MODEL = "ict-facekit"
 
 
-def template(target_nodes: int = default("repair.target_nodes")):
-    """The default template: the face model's generic neutral (ICT-FaceKit's face area, vendored; face frame, mm),
-    its openings closed and remeshed to `target_nodes` as the repair stage remeshes a measured face
-    (facemodes.surface.repair.Repaired)."""
-    from ..capture import ict_face
+def template(target_nodes: int = default("repair.target_nodes"), source=None):
+    """The template, remeshed to `target_nodes` as the repair stage remeshes a measured face (its openings closed
+    and flagged; facemodes.surface.repair.Repaired): by default the face model's generic neutral (ICT-FaceKit's
+    face area, vendored; face frame, mm), else the mesh file `source` (a lab's own template: an open triangle
+    surface of a face in mm, refused in one line when it is not)."""
     from .repair import repair
 
-    kit = ict_face.kit()
-    return repair(kit.neutral, kit.faces, target_nodes=target_nodes, crop_radius_mm=None, name="the face model")
+    if source is None:
+        from ..capture import ict_face
+
+        kit = ict_face.kit()
+        return repair(kit.neutral, kit.faces, target_nodes=target_nodes, crop_radius_mm=None, name="the face model")
+    try:
+        vertices, faces = meshlib.read_surface(source)
+    except meshlib.MeshError as exc:
+        raise RegistrationError(str(exc)) from exc
+    check_surface(vertices, faces, f"{source} (template)")
+    _frame(vertices, faces, f"{source} (template)")
+    return repair(vertices, faces, target_nodes=target_nodes, crop_radius_mm=None, name=str(source))
 
 
 def template_shape_modes(vertices, n_modes: int) -> np.ndarray:
@@ -389,17 +399,18 @@ def template_shape_modes(vertices, n_modes: int) -> np.ndarray:
     return np.einsum("nj,knjc->knc", weights, kit.identity[:n_modes][:, corners])
 
 
-def template_file(out, target_nodes: int = default("repair.target_nodes")):
-    """`facemodes template`: the default template as an FE surface set (PLY with its filled-hole flags, report,
-    VTU; facemodes.io.fe_surface)."""
+def template_file(out, target_nodes: int = default("repair.target_nodes"), source=None):
+    """`facemodes template`: the template (:func:`template`) as an FE surface set (PLY with its filled-hole flags,
+    report, VTU; facemodes.io.fe_surface). Only the default template's report names the face model whose shape
+    modes the registration fits."""
     from dataclasses import asdict
 
     from ..io.fe_surface import write_fe_surface
 
-    t = template(target_nodes)
-    write_fe_surface(out, t.vertices, t.faces, t.in_filled_hole,
-                     {"template": "the face model's generic neutral (ICT-FaceKit face area)",
-                      "shape_model": TEMPLATE_MODEL, **asdict(t.report)})
+    t = template(target_nodes, source)
+    named = ({"template": "the face model's generic neutral (ICT-FaceKit face area)", "shape_model": TEMPLATE_MODEL}
+             if source is None else {"template": str(source)})
+    write_fe_surface(out, t.vertices, t.faces, t.in_filled_hole, {**named, **asdict(t.report)})
     return t
 
 
