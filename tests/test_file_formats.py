@@ -84,6 +84,7 @@ FORMAT_FILES = {
     "facemodes-colmap-workspace": "results/ann/neutral/colmap/facemodes-workspace.json",
     "colmap-workspace": "results/ann/neutral/colmap",
     "facemodes-take": "results/ann/takes/smile/take1/track.h5",
+    "facemodes-take-sequence": "other/sequence.h5",
     "fe-surface": "results/ann/face.ply", "repair-report": "results/ann/face.repair.json",
     "facemodes-displacements": "results/ann/displacements.h5",
     "facemodes-modes": "results/ann/modes.h5", "modes-vtu": "results/ann/modes.vtu",
@@ -148,7 +149,7 @@ def _write_measurement(root, basis):
     from facemodes.io.colmap import write_marker
     from facemodes.io.neutral import write_neutral
     from facemodes.io.rig import Rig, write_rig
-    from facemodes.io.take import Track, write_track
+    from facemodes.io.take import Track, write_sequence_track, write_track
     from facemodes.io.truth import writing_truth
 
     rig, spec = _rig()
@@ -173,6 +174,10 @@ def _write_measurement(root, basis):
     n = len(rec.valid)
     write_track(root / "results/ann/takes/smile/take1/track.h5",
                 Track(rec.points, np.full((n, 3), 0.5), np.full(n, 0.9), rec.valid.copy()), rec)
+    (root / "other").mkdir(exist_ok=True)
+    write_sequence_track(root / "other/sequence.h5", [Track(rec.points, np.full((n, 3), 0.1 * f), np.full(n, 0.9),
+                                                            rec.valid.copy()) for f in range(3)], [0.0, 0.04, 0.08],
+                         rec)
     with open(root / "results/ann/accuracy.csv", "w", newline="") as out:  # as scripts/accuracy.py writes it
         w = csv.DictWriter(out, fieldnames=["quantity", "where", "n", "rms_mm", "max_mm"])
         w.writeheader()

@@ -78,6 +78,7 @@ def test_the_code_a_module_depends_on_follows_its_imports():
 _ENTRY_POINTS = {
     "measure_neutral": ("facemodes.measure.reconstruct", "measure_neutral"),
     "measure_take": ("facemodes.measure.track", "measure_take"),
+    "measure_sequence": ("facemodes.measure.track", "measure_sequence"),
     "repair_file": ("facemodes.surface.repair", "repair_file"),
     "transfer_file": ("facemodes.surface.repair", "transfer_file"),
     "project": ("facemodes.coding.projection", "project"),

@@ -67,6 +67,16 @@ def cmd_reconstruct(args) -> None:
     _log(f"wrote {args.out}/neutral.ply and neutral.h5: {rec.valid.sum()} of {len(rec.valid)} grid points measured")
 
 
+def cmd_track_sequence(args) -> None:
+    from . import config as cfg
+    from .io.provenance import provenance
+    from .measure import track
+
+    n = track.measure_sequence(args.rig, args.neutral, args.sequence, args.out, args.fps, log=_log,
+                               attrs=provenance(args.settings), **cfg.arguments(args.settings, "measure_sequence"))
+    _log(f"wrote {args.out}: {n} frames")
+
+
 def cmd_track(args) -> None:
     import numpy as np
 
@@ -489,6 +499,17 @@ def _measure_commands(sub) -> None:
     _output(s, "--out", required=True, help="the take file to write (HDF5)")
     _config_option(s, " (its measure section)")
     s.set_defaults(run=cmd_track)
+
+    s = _sub(sub, "track-sequence", help="a sequence take's displacement at every measured neutral point, frame by "
+             "frame (HDF5)")
+    s.add_argument("rig", type=Path, help="rig file (facemodes calibrate), the one the neutral was measured with")
+    s.add_argument("neutral", type=Path, help="the folder facemodes reconstruct wrote")
+    s.add_argument("sequence", type=Path, help="the take's folder, with left/ and right/ folders of numbered "
+                   "frames (000001.png, ...), paired by number")
+    s.add_argument("--fps", type=float, required=True, help="the frame rate the sequence was recorded at, frames/s")
+    _output(s, "--out", required=True, help="the sequence take file to write (HDF5)")
+    _config_option(s, " (its measure section)")
+    s.set_defaults(run=cmd_track_sequence)
 
 
 def _surface_commands(sub) -> None:

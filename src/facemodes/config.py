@@ -215,6 +215,7 @@ ARGUMENTS = {
                         "zncc_min": "measure.zncc_min", "near_mm": "measure.near_mm", "far_mm": "measure.far_mm",
                         "min_coverage": "measure.min_coverage"},
     "measure_take": {"radius": "measure.subset_radius_px", "zncc_min": "measure.zncc_min"},
+    "measure_sequence": {"radius": "measure.subset_radius_px", "zncc_min": "measure.zncc_min"},
     "repair_file": {"target_nodes": "repair.target_nodes", "max_hole_fraction": "repair.max_hole_fraction",
                     "crop_radius_mm": "repair.crop_radius_mm"},
     "transfer_file": {"max_distance_mm": "repair.max_distance_mm"},

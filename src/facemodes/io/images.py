@@ -211,3 +211,36 @@ def read_image_pair(left_path, right_path, rig: Rig | None = None, rig_path="rig
         raise ImageFileError(f"{left_path} is {w1}x{h1} px but the rig file {rig_path} was calibrated at {w}x{h} px")
     return images[0], images[1]
 
+
+
+def sequence_frames(folder) -> list[tuple[Path, Path]]:
+    """A sequence take's folder: its left/ and right/ folders of numbered frames (any image suffix; the number is
+    the last run of digits in the name), paired by number in order. Refused in one line: a side missing or
+    empty, a frame number twice on a side, or a frame one side has and the other has not."""
+    import re
+
+    folder = Path(folder)
+    sides = []
+    for side in ("left", "right"):
+        if not (folder / side).is_dir():
+            raise ImageFileError(f"{folder}: no {side}/ folder of frames (a sequence take holds left/ and right/)")
+        numbered = {}
+        for p in sorted((folder / side).iterdir()):
+            found = re.findall(r"\d+", p.stem)
+            if p.suffix.lower() not in IMAGE_SUFFIXES or not found:
+                continue
+            number = int(found[-1])
+            if number in numbered:
+                raise ImageFileError(f"{folder / side}: frame {number} twice ({numbered[number].name}, {p.name})")
+            numbered[number] = p
+        if not numbered:
+            raise ImageFileError(f"{folder / side}: no numbered frames (000001.png, ...)")
+        sides.append(numbered)
+    left, right = sides
+    unpaired = sorted(set(left) ^ set(right))
+    if unpaired:
+        n = unpaired[0]
+        has, lacks = ("left", "right") if n in left else ("right", "left")
+        raise ImageFileError(f"{folder}: {len(left)} left and {len(right)} right frames; frame {n} is in {has}/ "
+                             f"but not in {lacks}/ ({len(unpaired)} unpaired)")
+    return [(left[n], right[n]) for n in sorted(left)]

@@ -8,6 +8,11 @@ or is far less certain than the take's others, or whose motion departs from its 
 median test), are masked, not guessed. All in rectified images; results in the
 left camera's frame, mm. Accuracy and time on the phantom: docs/benchmarks.md (`python bench/track.py`). The take
 file: docs/measurement-files.md.
+
+A sequence (track_sequence) is tracked frame by frame against the neutral, never against the frame before (so
+no drift adds up); each point starts from the earlier frame's matches (the quadratic stage only) where that frame
+tracked it, and a point they lose is re-seeded from the flow in the same frame. The Tracker holds what every frame
+shares: the rectified neutral, its subsets, their reference spline.
 """
 
 from __future__ import annotations
@@ -22,7 +27,7 @@ from . import correlation
 from ..config import default
 from ..progress import progress
 from ..io.neutral import MeasurementError, Reconstruction, read_neutral
-from ..io.take import Track, write_track
+from ..io.take import Track, write_sequence_track, write_track
 from ..io.rig import Rig
 from .validity import (EDGE_OPENING_AREA, EDGE_ROW_DRIFT_PX, REFINE_ITERATIONS, REFINE_ITERATIONS_SHARP,
                        TAKE_OPENING_AREA, UNCERTAINTY_FACTOR, across_opening, correlation_outliers,
@@ -62,29 +67,51 @@ class _Subsets:
                    correlation.knots_of(spline))
 
     def icgn(self, deformed, start, shape, iterations, among=slice(None)):
-        """IC-GN of these subsets (or those `among` them) in the `deformed` image from `start`."""
-        return correlation.icgn(self.reference, deformed, self.p[among], start, radius=self.radius, shape=shape,
-                                max_iterations=iterations, reference_spline=self.spline, reference_knots=self.knots,
-                                at=self.at[among], weights=None if self.weights is None else self.weights[among])
+        """IC-GN of these subsets (or those `among` them) in the `deformed` image (a _Frame) from `start`."""
+        return correlation.icgn(self.reference, deformed.image, self.p[among], start, radius=self.radius,
+                                shape=shape, max_iterations=iterations, reference_spline=self.spline,
+                                deformed_spline=deformed.spline, reference_knots=self.knots, at=self.at[among],
+                                weights=None if self.weights is None else self.weights[among])
 
-    def quadratic(self, deformed, affine):
-        """The quadratic stage, with the neutral's rule for slow matches (validity.sharp_pair): on a pair where few
-        are slow, those that did not converge within REFINE_ITERATIONS go on to REFINE_ITERATIONS_SHARP (noise and
-        low contrast slow IC-GN down; the uncertainty tests judge what they reach)."""
-        match = self.icgn(deformed, affine, "quadratic", REFINE_ITERATIONS)
+    def quadratic(self, deformed, affine, among=None):
+        """The quadratic stage (of the subsets `among`, default all), with the neutral's rule for slow matches
+        (validity.sharp_pair): on a pair where few are slow, those that did not converge within REFINE_ITERATIONS
+        go on to REFINE_ITERATIONS_SHARP (noise and low contrast slow IC-GN down; the uncertainty tests judge what
+        they reach)."""
+        rows = np.arange(len(self.p)) if among is None else np.asarray(among)
+        match = self.icgn(deformed, affine, "quadratic", REFINE_ITERATIONS, rows)
         slow = np.flatnonzero(~match.converged)
         if len(slow) and sharp_pair(match.converged):
-            fields = [f.name for f in dataclasses.fields(match)]
-            part = correlation.Match(*(getattr(match, k)[slow] for k in fields))
-            more = self.icgn(deformed, part, "quadratic", REFINE_ITERATIONS_SHARP - REFINE_ITERATIONS, slow)
+            part = _rows(match, slow)
+            more = self.icgn(deformed, part, "quadratic", REFINE_ITERATIONS_SHARP - REFINE_ITERATIONS, rows[slow])
             more.iterations += REFINE_ITERATIONS
-            for k in fields:
-                getattr(match, k)[slow] = getattr(more, k)
+            _put(match, slow, more)
         return match
 
     def landed_centres(self, m: correlation.Match) -> np.ndarray:
         """Where each subset's centre landed in a match's image."""
         return self.p + m.parameters[:, [0, m.parameters.shape[1] // 2]]
+
+
+def _rows(match: correlation.Match, rows) -> correlation.Match:
+    return correlation.Match(*(getattr(match, f.name)[rows] for f in dataclasses.fields(match)))
+
+
+def _put(match: correlation.Match, rows, part: correlation.Match) -> None:
+    for f in dataclasses.fields(match):
+        getattr(match, f.name)[rows] = getattr(part, f.name)
+
+
+@dataclasses.dataclass
+class _Frame:
+    """A take's rectified image and its spline, computed once for every match in it."""
+
+    image: np.ndarray
+    spline: np.ndarray
+
+    @classmethod
+    def of(cls, image: np.ndarray) -> "_Frame":
+        return cls(image, correlation.spline(image))
 
 
 def _across_opening(subsets: _Subsets, temporal, stereo, t_left, t_right, radius: int) -> np.ndarray:
@@ -127,6 +154,129 @@ def _matched(subsets: _Subsets, neutral: Reconstruction, temporal, stereo, zncc_
     return matched
 
 
+@dataclasses.dataclass
+class Matches:
+    """A frame's two quadratic matches of the tracked subsets (_Subsets.idx order), and which points were tracked:
+    where the next frame of a sequence starts."""
+
+    temporal: correlation.Match
+    stereo: correlation.Match
+    tracked: np.ndarray  # (k,) bool
+
+
+class Tracker:
+    """The neutral prepared once for tracking its takes, or a sequence's frames: its rectified left image, its
+    subsets and their reference spline. track(), track_sequence() and the live reader share it."""
+
+    def __init__(self, rig: Rig, neutral: Reconstruction, neutral_left: np.ndarray,
+                 radius: int = default("measure.subset_radius_px"), zncc_min: float = default("measure.zncc_min")):
+        self.rig, self.neutral, self.radius, self.zncc_min = rig, neutral, radius, zncc_min
+        self.rect = rectification(rig)
+        self.n_left = rectify(self.rect, neutral_left, "left")
+        self.subsets = _Subsets.of(neutral, self.n_left, radius)
+        self.dis = cv2.DISOpticalFlow_create(cv2.DISOPTICAL_FLOW_PRESET_MEDIUM)
+        idx = self.subsets.idx
+        self.disparity = neutral.pixels[idx] - neutral.matched[idx]
+
+    def _seeded(self, t_left: _Frame, among) -> correlation.Match:
+        """Temporal affine matches of the subsets `among` from a dense optical flow (DIS) of the neutral to the
+        take: what a take with no earlier frame starts from."""
+        to8 = lambda a: np.clip(a, 0, 255).astype(np.uint8)
+        flow = self.dis.calc(to8(self.n_left), to8(t_left.image), None)
+        p = self.subsets.p[among]
+        return self.subsets.icgn(t_left, p + flow[p[:, 1].astype(int), p[:, 0].astype(int)], "affine", 40, among)
+
+    def frame(self, take_left: np.ndarray, take_right: np.ndarray, previous: Matches | None = None,
+              log=None) -> tuple[Track, Matches]:
+        """One pair tracked: each subset's temporal and stereo matches, from the earlier frame's (`previous`) where
+        it tracked the point, else from the optical flow (a re-seeded point); then the validity tests."""
+        say = log or (lambda message: None)
+        s, rect = self.subsets, self.rect
+        bar = progress(total=5, desc="track", unit="stage")  # the flow, then four correlation passes
+        t_left = _Frame.of(rectify(rect, take_left, "left"))
+        t_right = _Frame.of(rectify(rect, take_right, "right"))
+        k = len(s.idx)
+        parts = []  # (rows, temporal, stereo)
+        cold = np.arange(k)
+        if previous is not None and previous.tracked.any():
+            # From the earlier frame's matches: a few iterations where the face moved little. A point they lose
+            # (not converged, or poorly correlated) is re-seeded below, in this same frame.
+            rows = np.flatnonzero(previous.tracked)
+            temporal = s.quadratic(t_left, _rows(previous.temporal, rows), rows)
+            stereo = s.quadratic(t_right, _rows(previous.stereo, rows), rows)
+            kept = (temporal.converged & stereo.converged & (temporal.zncc >= self.zncc_min)
+                    & (stereo.zncc >= self.zncc_min))
+            parts.append((rows[kept], _rows(temporal, kept), _rows(stereo, kept)))
+            cold = np.setdiff1d(cold, rows[kept])
+        bar.update(2)
+        if len(cold):
+            temporal = s.quadratic(t_left, self._seeded(t_left, cold), cold)
+            shifted = temporal.parameters.copy()
+            shifted[:, [0, 6]] -= self.disparity[cold]
+            # Stereo: the same neutral subsets found in the take's right image, from the temporal warp moved by the
+            # neutral's disparity. Both matches share one reference (whole-pixel centres), and no interpolated take
+            # image serves as a reference.
+            stereo = s.icgn(t_right, dataclasses.replace(temporal, parameters=shifted), "affine", 40, cold)
+            parts.append((cold, temporal, s.quadratic(t_right, stereo, cold)))
+        bar.update(3)
+        bar.close()
+        if len(parts) == 1:
+            temporal, stereo = parts[0][1], parts[0][2]
+        else:
+            temporal = _merged(k, [(rows, t) for rows, t, _ in parts])
+            stereo = _merged(k, [(rows, st) for rows, _, st in parts])
+        return self._validated(t_left.image, t_right.image, temporal, stereo, say)
+
+    def _validated(self, t_left, t_right, temporal, stereo, say) -> tuple[Track, Matches]:
+        neutral, s, idx, disparity = self.neutral, self.subsets, self.subsets.idx, self.disparity
+        q_left, q_right = temporal.position, stereo.position
+        across = _across_opening(s, temporal, stereo, t_left, t_right, self.radius)
+        matched = _matched(s, neutral, temporal, stereo, self.zncc_min)
+        # A match far poorer than its neighbours' (the take's steep skin): masked, as in the neutral.
+        n = len(neutral.pixels)
+        quality = np.zeros(n)
+        quality[idx] = np.minimum(temporal.zncc, stereo.zncc)
+        flagged = np.zeros(n, bool)
+        flagged[idx] = matched & ~across
+        poor = correlation_outliers(quality, flagged, neutral.grid_shape)[idx]
+        ok = matched & ~across & ~poor
+        # The motion in both images (the left point's, and the change of disparity: the displacement along the
+        # ray), tested against its neighbours'.
+        motion = np.zeros((n, 3))
+        motion[idx, :2] = q_left - neutral.pixels[idx]  # the point's, not its subset centre's
+        motion[idx, 2] = (q_left[:, 0] - q_right[:, 0]) - disparity[:, 0]
+        valid_so_far = np.zeros(n, bool)
+        valid_so_far[idx[ok]] = True
+        inconsistent = displacement_outliers(motion, valid_so_far, neutral.grid_shape)
+        ok &= ~inconsistent[idx]
+        vertices = np.full((n, 3), np.nan)
+        vertices[idx] = neutral.points[idx]
+        displacement = np.zeros((n, 3))
+        displacement[idx[ok]] = triangulate(self.rect, q_left[ok], q_right[ok]) - neutral.points[idx[ok]]
+
+        def on_grid(among):
+            out = np.zeros(n, bool)
+            out[idx[among]] = True
+            return out
+
+        valid, masked, outliers = on_grid(ok), on_grid(matched & across), on_grid(matched & ~across & poor)
+        say(f"{valid.sum()} of {len(idx)} neutral points tracked (and masked: {masked.sum()} matched across an "
+            f"opening, {outliers.sum()} far poorer than their neighbours, {inconsistent.sum()} moving unlike their "
+            f"neighbours)")
+        return (Track(vertices, displacement, quality, valid, masked, outliers, inconsistent),
+                Matches(temporal, stereo, ok))
+
+
+def _merged(k: int, parts) -> correlation.Match:
+    """Matches of disjoint subsets ([(rows, match)], the rows of k) as one, in subset order."""
+    first = parts[0][1]
+    out = correlation.Match(*(np.empty((k,) + getattr(first, f.name).shape[1:], getattr(first, f.name).dtype)
+                              for f in dataclasses.fields(first)))
+    for rows, match in parts:
+        _put(out, rows, match)
+    return out
+
+
 def track(rig: Rig, neutral: Reconstruction, neutral_left: np.ndarray, take_left: np.ndarray,
           take_right: np.ndarray, radius: int = default("measure.subset_radius_px"),
           zncc_min: float = default("measure.zncc_min"), log=None) -> Track:
@@ -135,61 +285,20 @@ def track(rig: Rig, neutral: Reconstruction, neutral_left: np.ndarray, take_left
     displacement that from the neutral point (mm); masked where the validity tests fail."""
     say = log or (lambda message: None)
     say(f"tracking {int(neutral.valid.sum())} neutral points")
-    bar = progress(total=5, desc="track", unit="stage")  # the flow, then four correlation passes
-    rect = rectification(rig)
-    n_left = rectify(rect, neutral_left, "left")
-    t_left, t_right = rectify(rect, take_left, "left"), rectify(rect, take_right, "right")
-    to8 = lambda a: np.clip(a, 0, 255).astype(np.uint8)
-    dis = cv2.DISOpticalFlow_create(cv2.DISOPTICAL_FLOW_PRESET_MEDIUM)
-    flow = dis.calc(to8(n_left), to8(t_left), None)
-    bar.update()
-    s = _Subsets.of(neutral, n_left, radius)
-    idx, p = s.idx, s.p
-    seed = p + flow[p[:, 1].astype(int), p[:, 0].astype(int)]
-    temporal = s.quadratic(t_left, s.icgn(t_left, seed, "affine", 40))
-    bar.update(2)
-    # Stereo: the same neutral subsets found in the take's right image, from the temporal warp moved by the
-    # neutral's disparity. Both matches share one reference (whole-pixel centres), and no interpolated take image
-    # serves as a reference.
-    disparity = neutral.pixels[idx] - neutral.matched[idx]
-    shifted = temporal.parameters.copy()  # (pu, pv), 6 coefficients each: their first is the translation
-    shifted[:, [0, 6]] -= disparity
-    stereo = s.quadratic(t_right, s.icgn(t_right, dataclasses.replace(temporal, parameters=shifted), "affine", 40))
-    bar.update(2)
-    bar.close()
-    q_left, q_right = temporal.position, stereo.position
-    across = _across_opening(s, temporal, stereo, t_left, t_right, radius)
-    matched = _matched(s, neutral, temporal, stereo, zncc_min)
-    # A match far poorer than its neighbours' (the take's steep skin): masked, as in the neutral.
-    n = len(neutral.pixels)
-    quality = np.zeros(n)
-    quality[idx] = np.minimum(temporal.zncc, stereo.zncc)
-    flagged = np.zeros(n, bool)
-    flagged[idx] = matched & ~across
-    poor = correlation_outliers(quality, flagged, neutral.grid_shape)[idx]
-    ok = matched & ~across & ~poor
-    # The motion in both images (the left point's, and the change of disparity: the displacement along the ray),
-    # tested against its neighbours'.
-    motion = np.zeros((n, 3))
-    motion[idx, :2] = q_left - neutral.pixels[idx]  # the point's, not its subset centre's
-    motion[idx, 2] = (q_left[:, 0] - q_right[:, 0]) - disparity[:, 0]
-    valid_so_far = np.zeros(n, bool)
-    valid_so_far[idx[ok]] = True
-    inconsistent = displacement_outliers(motion, valid_so_far, neutral.grid_shape)
-    ok &= ~inconsistent[idx]
-    vertices = np.full((n, 3), np.nan)
-    vertices[idx] = neutral.points[idx]
-    displacement = np.zeros((n, 3))
-    displacement[idx[ok]] = triangulate(rect, q_left[ok], q_right[ok]) - neutral.points[idx[ok]]
-    def on_grid(among):
-        out = np.zeros(n, bool)
-        out[idx[among]] = True
-        return out
+    return Tracker(rig, neutral, neutral_left, radius, zncc_min).frame(take_left, take_right, log=say)[0]
 
-    valid, masked, outliers = on_grid(ok), on_grid(matched & across), on_grid(matched & ~across & poor)
-    say(f"{valid.sum()} of {len(idx)} neutral points tracked (and masked: {masked.sum()} matched across an opening, "
-        f"{outliers.sum()} far poorer than their neighbours, {inconsistent.sum()} moving unlike their neighbours)")
-    return Track(vertices, displacement, quality, valid, masked, outliers, inconsistent)
+
+def track_sequence(rig: Rig, neutral: Reconstruction, neutral_left: np.ndarray, pairs,
+                   radius: int = default("measure.subset_radius_px"), zncc_min: float = default("measure.zncc_min"),
+                   log=None):
+    """A sequence's frames (`pairs`: an iterable of (left, right) images) tracked from the measured neutral, each
+    frame against the neutral itself (no drift), started from the earlier frame's matches where they tracked
+    the point (few iterations), the others re-seeded by the optical flow. Yields each frame's Track."""
+    tracker = Tracker(rig, neutral, neutral_left, radius, zncc_min)
+    previous = None
+    for left, right in pairs:
+        result, previous = tracker.frame(left, right, previous, log)
+        yield result
 
 
 def _check_same_rig(rig: Rig, rig_path, neutral_dir) -> None:
@@ -230,3 +339,52 @@ def measure_take(rig_path, neutral_dir, left_path, right_path, out, radius: int 
                                        "neutral": str(neutral_dir), "rig_file": str(rig_path),
                                        "subset_radius_px": radius, "zncc_min": zncc_min, **(attrs or {})})
     return result
+
+
+def measure_sequence(rig_path, neutral_dir, sequence_dir, out, fps: float,
+                     radius: int = default("measure.subset_radius_px"), zncc_min: float = default("measure.zncc_min"),
+                     attrs: dict | None = None, log=None) -> int:
+    """`facemodes track-sequence`: a sequence take's frames (left/ and right/ folders, io.images.sequence_frames)
+    tracked from the measured neutral (track_sequence) to the sequence take file, with each frame's time at `fps`
+    frames per second. A frame that cannot be read stops the sequence: the frames before it are written, and the
+    error says so. Returns the number of frames written."""
+    from ..io.images import ImageFileError, read_image_pair, sequence_frames
+    from ..io.rig import RigFileError, read_rig
+
+    if not fps > 0:
+        raise MeasurementError(f"{sequence_dir}: a frame rate of {fps} frames/s; it must be positive")
+    try:
+        rig = read_rig(rig_path)
+    except RigFileError as exc:
+        raise MeasurementError(str(exc)) from exc
+    frames = sequence_frames(sequence_dir)
+    neutral, neutral_left = read_neutral(neutral_dir)
+    _check_same_rig(rig, rig_path, neutral_dir)
+    stopped = []
+
+    def pairs():
+        for i, (left, right) in enumerate(frames):
+            try:
+                pair = read_image_pair(left, right, rig, rig_path)
+            except ImageFileError as exc:
+                stopped.append(f"frame {i + 1} of {len(frames)}: {exc}")
+                return
+            if pair[0].shape != neutral_left.shape:
+                stopped.append(f"frame {i + 1} of {len(frames)}: {left} is {pair[0].shape[1]}x{pair[0].shape[0]} "
+                               f"px, the neutral {neutral_left.shape[1]}x{neutral_left.shape[0]} px")
+                return
+            yield pair
+
+    tracked = []
+    for i, result in enumerate(track_sequence(rig, neutral, neutral_left, pairs(), radius, zncc_min)):
+        if log:
+            log(f"frame {i + 1} of {len(frames)}: {int(result.valid.sum())} of {int(neutral.valid.sum())} points")
+        tracked.append(result)
+    if tracked:
+        write_sequence_track(out, tracked, np.arange(len(tracked)) / fps, neutral, {
+            "sequence": str(sequence_dir), "neutral": str(neutral_dir), "rig_file": str(rig_path), "fps": fps,
+            "frames_in_sequence": len(frames), "subset_radius_px": radius, "zncc_min": zncc_min, **(attrs or {})})
+    if stopped:
+        kept = f"the {len(tracked)} frames before it are in {out}" if tracked else "nothing was written"
+        raise MeasurementError(f"{sequence_dir}: {stopped[0]}; {kept}")
+    return len(tracked)
