@@ -90,6 +90,7 @@ FORMAT_FILES = {
     "facemodes-modes": "results/ann/modes.h5", "modes-vtu": "results/ann/modes.vtu",
     "calculix-deck": "results/ann/calculix/ann.inp", "model-fragment": "results/ann/model.yaml",
     "facemodes-coordinates": "results/ann/coordinates.h5", "coordinates-table": "results/ann/coordinates.csv",
+    "coordinate-series-table": "other/series.csv",
     "facemodes-statistics": "results/ann/statistics.h5", "statistics-table": "results/ann/statistics.csv",
     "facemodes-semantic": "results/ann/semantic.h5", "recognition-table": "results/ann/recognition.csv",
     "accuracy-table": "results/ann/accuracy.csv", "table-page": "results/ann/accuracy.html",
@@ -213,6 +214,11 @@ def _write_model_and_coding(root, basis):
     p = coding.project(basis.shapes, basis.mass_translational, coding.synthesize(basis.shapes, c))
     write_coordinates(r / "coordinates.h5", p, takes, basis.frequency_hz)
     write_coordinates_csv(r / "coordinates.csv", p, takes)
+    from facemodes.io.coordinates import write_coordinate_series_csv
+
+    (root / "other").mkdir(exist_ok=True)
+    write_coordinate_series_csv(root / "other/series.csv", p, [f"smile/take1#{i + 1:06d}" for i in range(len(takes))],
+                                0.04 * np.arange(len(takes)))
     stats = coding.expression_statistics(p.coordinates, [t.split("/")[0] for t in takes])
     write_statistics(r / "statistics.h5", r / "statistics.csv", stats, basis.frequency_hz)
     write_semantic(r / "semantic.h5", stats.expressions, np.zeros((2, len(v), 3)), basis.shapes)

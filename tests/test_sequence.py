@@ -7,6 +7,8 @@ import numpy as np
 import pytest
 
 from facemodes.cli import main
+from facemodes.io.csv import read_table
+from facemodes.io.displacements import Displacements, read_displacements, write_displacements
 from facemodes.io.rig import rig_sha256, write_rig
 from facemodes.io.take import read_sequence_track
 from facemodes.measure import reconstruct
@@ -49,6 +51,35 @@ def test_a_sequence_is_tracked_frame_by_frame_against_the_neutral(session, measu
     assert main(["info", str(tmp_path / "seq.h5")]) == 0
     said = capsys.readouterr().out
     assert "3 frames over 0.08 s" in said and "25.0 frames/s" in said
+    # On the FE surface, one take per frame, and their coordinates as a time series.
+    assert main(["repair", str(tmp_path / "neutral" / "neutral.ply"), "--nodes", "800",
+                 "--out", str(tmp_path / "face.ply")]) == 0
+    assert main(["transfer", str(tmp_path / "face.ply"), str(tmp_path / "neutral" / "neutral.ply"),
+                 str(tmp_path / "seq.h5"), "--name", "smile/take1", "--out", str(tmp_path / "d.h5")]) == 0
+    d = read_displacements(tmp_path / "d.h5")
+    assert d.takes == [f"smile/take1#{i:06d}" for i in (1, 2, 3)] and d.expressions == ["smile"] * 3
+    assert main(["modes", str(tmp_path / "face.ply"), "--n-modes", "12", "--out", str(tmp_path / "modes.h5")]) == 0
+    assert main(["project", str(tmp_path / "modes.h5"), str(tmp_path / "d.h5"), "--out", str(tmp_path / "x.h5"),
+                 "--series", str(tmp_path / "series.csv")]) == 0
+    rows = read_table(tmp_path / "series.csv")
+    assert rows[0] == ["take", "frame", "time_s", "mode", "coordinate"] and len(rows) == 1 + 3 * 12
+    c = np.array([float(r[4]) for r in rows[1:]]).reshape(3, 12)
+    assert {r[0] for r in rows[1:]} == {"smile/take1"} and [float(rows[1 + 12 * f][2]) for f in range(3)] == [
+        0.0, 0.04, 0.08]
+    # The neutral frame codes as (almost) nothing, the two take frames as the same expression.
+    assert np.linalg.norm(c[0]) < 0.05 * np.linalg.norm(c[1])
+    assert np.linalg.norm(c[2] - c[1]) < 0.02 * np.linalg.norm(c[1])
+    capsys.readouterr()
+    assert main(["info", str(tmp_path / "series.csv")]) == 0
+    assert "1 sequence take (smile/take1), 3 frames over 0.08 s, 12 coordinates" in capsys.readouterr().out
+    # A still take's displacements have no frame times: no series, and nothing written.
+    still = read_displacements(tmp_path / "d.h5")
+    write_displacements(tmp_path / "still.h5", Displacements(still.displacement[1:2], still.valid[1:2],
+                                                             ["smile/take1"], {}))
+    assert main(["project", str(tmp_path / "modes.h5"), str(tmp_path / "still.h5"), "--out",
+                 str(tmp_path / "y.h5"), "--series", str(tmp_path / "s2.csv")]) == 2
+    assert "not one sequence take's frames" in capsys.readouterr().err
+    assert not (tmp_path / "y.h5").exists() and not (tmp_path / "s2.csv").exists()
 
 
 def test_frames_that_do_not_pair_are_refused_and_an_unreadable_frame_keeps_the_frames_before_it(session, capsys):
@@ -69,3 +100,27 @@ def test_frames_that_do_not_pair_are_refused_and_an_unreadable_frame_keeps_the_f
     assert read_sequence_track(out).displacement.shape[0] == 1
     assert main(args[:-4] + ["--fps", "0", "--out", str(tmp_path / "zero.h5")]) == 2
     assert "must be positive" in capsys.readouterr().err and not (tmp_path / "zero.h5").exists()
+
+
+def test_the_phantom_writes_a_sequence_take_from_neutral_through_the_apex_and_back_with_truth_per_frame(tmp_path):
+    from facemodes.capture import phantom
+    from facemodes.io.images import sequence_frames
+    from facemodes.io.truth import read_session, read_take
+
+    phantom.write_dataset(tmp_path / "s", seed=0, actors=1, takes=1, image_size=(640, 512), n_boards=3,
+                          chessboard=False, expression_names=("smile",), face_model="ict", head_motion_deg=2.0,
+                          frames_per_take=5, fps=30.0)
+    take = tmp_path / "s" / "actors" / "actor1" / "smile" / "take1"
+    assert [(a.name, b.name) for a, b in sequence_frames(take)] == [(f"frame{i:06d}.png",) * 2 for i in range(1, 6)]
+    assert read_session(tmp_path / "s" / "truth.h5")["fps"] == 30.0
+    frames = [read_take(tmp_path / "s" / "truth.h5", "actor1", "smile", f"take1/frame{i:06d}") for i in range(1, 6)]
+    size = [np.linalg.norm(f["displacement"], axis=1).max() for f in frames]
+    weights = [f["expression_weights"] for f in frames]
+    # Neutral, onset, apex (the middle frame), release, neutral: the weights and the head motion with them.
+    assert size[0] < 1e-9 and size[4] < 1e-9 and size[2] > 5.0 and 0.3 * size[2] < size[1] < 0.7 * size[2]
+    assert np.allclose(weights[1], 0.5 * weights[2]) and np.allclose(weights[1], weights[3])
+    assert np.allclose(frames[0]["head_R"], np.eye(3)) and not np.allclose(frames[2]["head_R"], np.eye(3))
+    with pytest.raises(ValueError, match="frames_per_take"):
+        phantom.write_dataset(tmp_path / "p", actors=1, face_model="procedural", frames_per_take=5)
+    with pytest.raises(ValueError, match="frames_per_take"):
+        phantom.write_dataset(tmp_path / "p", actors=1, frames_per_take=1)

@@ -228,7 +228,7 @@ def cmd_plot_modes(args) -> None:
 def cmd_project(args) -> None:
     from .coding import projection as coding
 
-    p, d, _ = coding.project_file(args.modes, args.displacements, args.out, args.settings)
+    p, d, _ = coding.project_file(args.modes, args.displacements, args.out, args.settings, series=args.series)
     for take, r, v, c in zip(d.takes, p.residual, p.valid_fraction, p.condition):
         _log(f"{take}: residual {100 * r:.1f} %, valid {100 * v:.0f} %, condition {c:.3g}")
 
@@ -452,6 +452,9 @@ def _capture_commands(sub) -> None:
     _setting(s, "--noise", key="phantom.noise", type=float, help="sensor noise, grey levels (standard deviation)")
     _setting(s, "--frames", key="phantom.frames", type=int,
              help="frames per image, each with its own noise (more than 1: multi-page TIFF, averaged when read)")
+    _setting(s, "--frames-per-take", key="phantom.frames_per_take", type=int,
+             help="every take a sequence of this many frames (onset, apex, release; the real face only; 0: still)")
+    _setting(s, "--fps", key="phantom.fps", type=float, help="the sequence takes' frame rate, frames/s")
     _setting(s, "--camera", key="phantom.camera", choices=["realistic"], default="none",
              help="camera options preset: realistic = vignetting 0.3, gamma 2.2, contrast 0.7, lens blur 0.7 px, 3 "
                   "more grey levels of noise, JPEG 85; the options below given on the command line override it, at "
@@ -526,7 +529,8 @@ def _surface_commands(sub) -> None:
     s = _sub(sub, "transfer", help="a tracked take's displacement on the FE surface's nodes (HDF5)")
     s.add_argument("surface", type=Path, help="the FE surface (facemodes repair)")
     s.add_argument("neutral", type=Path, help="the measured neutral mesh the take was tracked from")
-    s.add_argument("take_file", type=Path, help="the take file (facemodes track)")
+    s.add_argument("take_file", type=Path, help="the take file (facemodes track), or a sequence take file "
+                   "(facemodes track-sequence: one take per frame, TAKE#000001, ...)")
     _output(s, "--out", required=True, help="the displacements file to write (HDF5)")
     s.add_argument("--name", required=True, help="the take's name, e.g. smile/take1")
     _config_option(s, " (its repair section)")
@@ -696,6 +700,9 @@ def _coding_commands(sub) -> None:
                         "together, each file checked against the modes file's mesh")
     _output(s, "--out", required=True,
             help="coordinates file: .h5 (HDF5, every field and the frequencies) or .csv (one row per take)")
+    _output(s, "--series", default=None,
+            help="also a sequence take's coordinates as a time series (CSV, one row per frame and mode; the "
+            "displacements are its frames: facemodes transfer of a sequence take file; default: none)")
     _setting(s, "--tikhonov", key="coding.tikhonov", type=float,
              help="Tikhonov weight, relative to the mean diagonal of the normal matrix")
     _setting(s, "--method", key="coding.method", help="projection")

@@ -228,7 +228,8 @@ ARGUMENTS = {
                       "noise": "phantom.noise", "n_boards": "phantom.boards", "expression_names": "phantom.expressions",
                       "variation": "phantom.variation", "head_motion_deg": "phantom.head_motion_deg",
                       "head_motion_mm": "phantom.head_motion_mm", "face_model": "phantom.face",
-                      "expression_shapes": "phantom.expression_shapes", "frames": "phantom.frames"},
+                      "expression_shapes": "phantom.expression_shapes", "frames": "phantom.frames",
+                      "frames_per_take": "phantom.frames_per_take", "fps": "phantom.fps"},
 }
 
 

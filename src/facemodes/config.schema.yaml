@@ -102,6 +102,21 @@ properties:
         minimum: 1
         maximum: 1000
         default: 1
+      frames_per_take:
+        description: >-
+          0 (the default): every take a still pair; 2 or more: every take a sequence of that many frames (left/ and
+          right/ folders of numbered frames; the real face only): the expression's onset, apex (the middle frame)
+          and release, the head motion along with it, each frame with its own sensor noise, truth per frame
+        type: integer
+        minimum: 0
+        maximum: 10000
+        default: 0
+      fps:
+        description: the sequence takes' frame rate, frames/s (recorded in truth.h5)
+        type: number
+        exclusiveMinimum: 0
+        maximum: 1000
+        default: 25.0
       boards:
         description: calibration board poses per board type
         type: integer

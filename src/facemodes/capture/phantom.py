@@ -625,7 +625,8 @@ def write_dataset(out, seed=default("phantom.seed"), actors=2, takes=default("ph
                   variation=default("phantom.variation"), chessboard=True,
                   head_motion_deg=default("phantom.head_motion_deg"), head_motion_mm=default("phantom.head_motion_mm"),
                   log=None, face_model=default("phantom.face"), expression_shapes=None, camera=None,
-                  pixel_samples: int = PIXEL_SAMPLES, frames: int = default("phantom.frames")) -> None:
+                  pixel_samples: int = PIXEL_SAMPLES, frames: int = default("phantom.frames"),
+                  frames_per_take: int = default("phantom.frames_per_take"), fps: float = default("phantom.fps")) -> None:
     """A capture session as a real rig writes it (layout in docs/phantom.md) and DIR/truth.h5. `actors`: a count
     (actor1, actor2, ...) or a list of names. head_motion_deg/mm: a rigid head motion per take of that size (off
     by default); the truth's displacement then includes it, and the motion is stored beside it. face_model: "ict"
@@ -635,11 +636,21 @@ def write_dataset(out, seed=default("phantom.seed"), actors=2, takes=default("ph
     every image. pixel_samples: the real face's texture averaged over pixel_samples^2 points of every pixel (1: at
     its centre alone, as the phantom rendered it until this option: docs/benchmarks.md compares them). frames: the
     frames of every image (a board view, the neutral's, each take's), each with its own sensor noise and camera
-    effects; more than 1 writes each as a multi-page TIFF (left.tif, 01.tif, ...) that measurement averages."""
+    effects; more than 1 writes each as a multi-page TIFF (left.tif, 01.tif, ...) that measurement averages.
+    frames_per_take: 2 or more makes every take a sequence of that many frames (the real face only): TAKE/left/ and
+    TAKE/right/ folders of frame000001.png, ...; frame f's expression weights and head motion are the take's times
+    sin^2(pi f / (frames - 1)) (neutral, onset, apex at the middle frame, release, neutral), and its truth is the
+    take's group TAKE/frameNNNNNN in truth.h5; fps is recorded."""
     from ..progress import progress
     from .camera_effects import CameraEffects
 
     _check_options(face_model, expression_names, expression_shapes, noise, frames)
+    if frames_per_take == 1 or frames_per_take < 0 or (frames_per_take and face_model != "ict"):
+        raise ValueError(f"frames_per_take: 0 (still takes) or 2 or more on the real face (face ict), not "
+                         f"{frames_per_take} on the {face_model} face")
+    if frames_per_take and frames > 1:
+        raise ValueError("frames (a burst of a still scene per image) and frames_per_take (a sequence) do not go "
+                         "together")
     out = Path(out)
     say = log or (lambda message: None)
     camera = camera or CameraEffects()
@@ -650,11 +661,13 @@ def write_dataset(out, seed=default("phantom.seed"), actors=2, takes=default("ph
     for i, (_, board) in enumerate(boards):
         board_poses(rig, board, n_boards, seed + i)
     names = [f"actor{a}" for a in range(1, actors + 1)] if isinstance(actors, int) else list(actors)
-    bar = progress(total=len(boards) * n_boards + len(names) * (1 + len(expression_names) * takes),
+    bar = progress(total=len(boards) * n_boards + len(names) * (1 + len(expression_names) * takes
+                                                                * max(1, frames_per_take)),
                    desc="phantom", unit="pair")  # one step per image pair rendered
     attrs = {"seed": seed, "noise_grey_levels": noise, "variation": variation, "head_motion_deg": head_motion_deg,
              "head_motion_mm": head_motion_mm, "expressions": list(expression_names), "face": face_model,
              "pixel_samples": pixel_samples if face_model == "ict" else 1, "frames": frames,
+             "frames_per_take": frames_per_take, "fps": fps,
              # the camera effects the images carry (docs/phantom.md)
              **{f"camera_{key}": -1 if value is None else value for key, value in camera.as_dict().items()}}
     # The session is one set: written in a temporary folder that then takes out's place, so a killed run leaves
@@ -663,7 +676,8 @@ def write_dataset(out, seed=default("phantom.seed"), actors=2, takes=default("ph
         session = _Session(tmp, rig, {"left": rig.left, "right": rig.right},
                            {"left": rig.left.rays(image_size), "right": rig.right.rays(image_size)},
                            np.random.default_rng([seed, 5]), noise, frames, _view_writer(tmp, camera, seed), seed,
-                           tuple(expression_names), takes, variation, head_motion_deg, head_motion_mm)
+                           tuple(expression_names), takes, variation, head_motion_deg, head_motion_mm,
+                           frames_per_take)
         if face_model == "ict":
             truth.kit_names(ict_face.kit().identity_names, ict_face.kit().expression_names)
         truth.rig({side: (cam.K, cam.dist) for side, cam in session.cams.items()}, rig.right.R, rig.right.T,
@@ -756,6 +770,7 @@ class _Session:
     variation: float
     head_motion_deg: float
     head_motion_mm: float
+    frames_per_take: int = 0  # 0: still takes; else each take a sequence of this many frames
 
     def head_motion(self, a: int, name: str, take: int):
         return head_motion([self.seed, a, self.expression_names.index(name), take], self.head_motion_deg,
@@ -828,6 +843,26 @@ def _write_procedural_actor(truth, session: _Session, a: int, actor: str, bar) -
                        *_head_in_left_frame(rig, R_h, t_h))
 
 
+def _take_frames(frames_per_take: int, take_dir: Path):
+    """A take's frames: (the share of the take's expression and head motion, the path of a side's image, the
+    truth group under the take's): one still pair, or a sequence's frames from neutral through the apex (the
+    middle frame) back to neutral."""
+    if not frames_per_take:
+        return [(1.0, lambda side: take_dir / f"{side}.png", "")]
+    shares = np.sin(np.pi * np.arange(frames_per_take) / (frames_per_take - 1)) ** 2
+    return [(float(share), lambda side, f=f: take_dir / side / f"frame{f + 1:06d}.png", f"/frame{f + 1:06d}")
+            for f, share in enumerate(shares)]
+
+
+def _partial_motion(R, t, share: float):
+    """A share of a rigid motion: the rotation's angle and the translation scaled by `share`."""
+    from scipy.spatial.transform import Rotation
+
+    if share == 1.0:  # a still take's whole motion, exactly
+        return R, t
+    return Rotation.from_rotvec(share * Rotation.from_matrix(R).as_rotvec()).as_matrix(), share * np.asarray(t)
+
+
 def _write_ict_actor(truth, session: _Session, rays, a: int, actor: str, custom, bar) -> None:
     """One real-face actor: its neutral (kit neutral + identity modes), its images and every take's (`bar` counts
     the pairs). `rays`: per camera, the rays the real face is rendered with (PixelRays when the texture is averaged
@@ -852,13 +887,16 @@ def _write_ict_actor(truth, session: _Session, rays, a: int, actor: str, custom,
         for take in range(session.takes):
             R_h, t_h = session.head_motion(a, name, take)
             w = ict_face.expression_weights(name, seed, a, take, session.variation, index, custom)
-            moved = (vertices + ict_face.displacement(w)) @ R_h.T + t_h
-            surface = MeshSurface(moved, k.faces, neutral.material, neutral.material_normals)
             take_dir = out / "actors" / actor / name / f"take{take + 1}"
-            for side, cam in session.cams.items():
-                image = render_mesh(rig, cam, surface, speckle, rays[side], session.rng, session.noise,
-                                    session.frames)
-                session.write_view(image, take_dir / f"{side}.png")
-            bar.update()
-            truth.take(actor, name, f"take{take + 1}", (moved - vertices) @ rig.face_R.T,
-                       *_head_in_left_frame(rig, R_h, t_h), expression_weights=w)
+            for share, path, group in _take_frames(session.frames_per_take, take_dir):
+                R_f, t_f = _partial_motion(R_h, t_h, share)
+                w_f = share * w
+                moved = (vertices + ict_face.displacement(w_f)) @ R_f.T + t_f
+                surface = MeshSurface(moved, k.faces, neutral.material, neutral.material_normals)
+                for side, cam in session.cams.items():
+                    image = render_mesh(rig, cam, surface, speckle, rays[side], session.rng, session.noise,
+                                        session.frames)
+                    session.write_view(image, path(side))
+                bar.update()
+                truth.take(actor, name, f"take{take + 1}{group}", (moved - vertices) @ rig.face_R.T,
+                           *_head_in_left_frame(rig, R_f, t_f), expression_weights=w_f)

@@ -117,17 +117,27 @@ def coordinates_kind(path) -> str:
                      f"not {suffix or 'a name without an extension'}")
 
 
-def project_file(modes_path, displacements_paths, out, config: dict, table=None):
+def project_file(modes_path, displacements_paths, out, config: dict, table=None, series=None):
     """`facemodes project` and the workflow's project rule: project_files with the configuration's coding
     settings, written to `out`: the coordinates file with the run's provenance (.h5) or the per-take table
     (.csv), the kind checked before any work; with `table`, the per-take table too (the population's
-    coordinates). Returns project_files' result."""
+    coordinates); with `series`, a sequence take's coordinates as a time series (write_coordinate_series_csv; the
+    displacements are its frames, with their times: facemodes transfer of a sequence take). Returns
+    project_files' result."""
+    import json
+
     from .. import config as cfg
-    from ..io.coordinates import write_coordinates, write_coordinates_csv
+    from ..io.coordinates import write_coordinate_series_csv, write_coordinates, write_coordinates_csv
     from ..io.provenance import provenance
 
     kind = coordinates_kind(out)
     p, d, basis = project_files(modes_path, displacements_paths, **cfg.arguments(config, "project"))
+    if series is not None:
+        if "frame_time_s" not in d.attrs:
+            raise ValueError(f"{', '.join(str(x) for x in displacements_paths)}: not one sequence take's frames "
+                             f"(no frame times: facemodes transfer of a sequence take file writes them); no "
+                             f"time series for {series}")
+        write_coordinate_series_csv(series, p, d.takes, json.loads(d.attrs["frame_time_s"]))
     if kind == "csv":
         write_coordinates_csv(out, p, d.takes)
     else:

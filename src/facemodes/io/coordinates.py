@@ -92,6 +92,28 @@ def write_coordinates_csv(path, projection: Projection, takes: list[str]) -> Non
 
 
 
+SERIES_CSV_COLUMNS = ("take", "frame", "time_s", "mode", "coordinate")
+
+
+def write_coordinate_series_csv(path, projection: Projection, takes: list[str], time_s) -> None:
+    """A sequence's coordinates as a time series in long form (one row per frame and mode: take, frame, time_s,
+    mode, coordinate), which R, pandas and plotting tools read as it is; takes are frames (TAKE#000001, ...) and
+    time_s their times, s. Atomic; layout in docs/coding-files.md."""
+    from .displacements import take_frame
+
+    time_s = np.asarray(time_s, float)
+    if len(time_s) != len(takes):
+        raise ValueError(f"{path}: {len(time_s)} frame times for {len(takes)} frames")
+    rows = []
+    for t, name in enumerate(takes):
+        take, frame = take_frame(name)
+        if frame is None:
+            raise ValueError(f"{path}: {name!r} is a take, not a sequence's frame (TAKE#000001)")
+        rows += [[take, frame, repr(float(time_s[t])), m + 1, repr(float(c))]
+                 for m, c in enumerate(projection.coordinates[t])]
+    write_table(path, list(SERIES_CSV_COLUMNS), rows)
+
+
 def read_coordinates_csv(path, method: str = "unknown") -> tuple[Projection, list[str]]:
     """The table write_coordinates_csv writes (the projection's method is not in it: `method`)."""
     path = Path(path)
@@ -157,6 +179,18 @@ def _describe_table(path) -> Description:
         [f"provenance: in {beside.name} beside it"] if beside.exists() else []), {}
 
 
+def _describe_series(path) -> Description:
+    rows = read_table(path)[1:]
+    takes = list(dict.fromkeys(r[0] for r in rows))
+    frames = {(r[0], r[1]) for r in rows}
+    times = [float(r[2]) for r in rows]
+    return [f"{len(takes)} sequence take{'s' if len(takes) != 1 else ''} ({', '.join(takes)}), {len(frames)} frames "
+            f"over {max(times) - min(times):.2f} s, {max(int(r[3]) for r in rows)} coordinates per frame "
+            f"(mm sqrt(t))"], {}
+
+
 FORMATS = (Format(COORDINATES_FORMAT, "coordinates", _describe_coordinates, recorded="hdf5"),
            Format("coordinates-table", "coordinates table (one row per take)", _describe_table,
-                  first_line=",".join(TAKES_CSV_COLUMNS[:2]) + ","))
+                  first_line=",".join(TAKES_CSV_COLUMNS[:2]) + ","),
+           Format("coordinate-series-table", "coordinates as a time series (one row per frame and mode)",
+                  _describe_series, first_line=",".join(SERIES_CSV_COLUMNS)))

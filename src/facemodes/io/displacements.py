@@ -48,6 +48,17 @@ class Displacements:
         return [take_expression(t) for t in self.takes]
 
 
+# A sequence take's frame as a take of its own: smile/take1#000001 (its expression and actor parse as its take's).
+FRAME_MARK = "#"
+
+
+def take_frame(take: str) -> tuple[str, int | None]:
+    """A take name's take and frame number: smile/take1#000002 -> (smile/take1, 2); smile/take1 -> (smile/take1,
+    None)."""
+    name, mark, frame = take.rpartition(FRAME_MARK)
+    return (name, int(frame)) if mark and frame.isdigit() else (take, None)
+
+
 def take_expression(take: str) -> str:
     """The expression of a take's name: smile/take1 and actor2/smile/take1 (a population's take) -> smile."""
     parts = take.split("/")

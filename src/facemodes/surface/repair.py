@@ -387,12 +387,14 @@ def transfer(measured_vertices, measured_faces, displacement, valid, fe_vertices
     """A take's displacement carried from the measured neutral mesh to the FE nodes: each node takes the
     barycentric interpolation at its closest point on the measured mesh. A node is valid for the take only when it
     is not in a filled hole, lies within `max_distance_mm` of the measured surface, and all three measured
-    vertices around its closest point were tracked. Returns (displacement (n, 3) mm, valid (n,) bool)."""
+    vertices around its closest point were tracked. Returns (displacement (n, 3) mm, valid (n,) bool); a
+    sequence's frames at once with displacement (frames, m, 3) and valid (frames, m): (frames, n, 3), (frames, n)."""
     face_index, weights, distance = meshlib.closest_points(measured_vertices, measured_faces, fe_vertices)
     corners = measured_faces[face_index]
-    d = np.where(np.asarray(valid, bool)[:, None], displacement, 0.0)
-    out = np.einsum("ij,ijk->ik", weights, d[corners])
-    ok = (~np.asarray(in_filled_hole, bool)) & (distance <= max_distance_mm) & np.asarray(valid, bool)[corners].all(axis=1)
+    valid = np.asarray(valid, bool)
+    d = np.where(valid[..., None], displacement, 0.0)
+    out = np.einsum("ij,...ijk->...ik", weights, d[..., corners, :])
+    ok = (~np.asarray(in_filled_hole, bool)) & (distance <= max_distance_mm) & valid[..., corners].all(axis=-1)
     out[~ok] = 0.0
     return out, ok
 
@@ -418,21 +420,36 @@ def transfer_file(fe_surface, neutral_mesh, take_file, out, take_name: str,
                   max_distance_mm: float = default("repair.max_distance_mm"),
                   attrs: dict | None = None) -> float:
     """`facemodes transfer`: one take file (per measured vertex) to a displacements file of one take on the FE
-    surface's nodes. Returns the valid fraction."""
-    from ..io.displacements import MESH_KEY, Displacements, write_displacements
+    surface's nodes. A sequence take file gives one take per frame, named TAKE_NAME#000001, ..., with the frames'
+    times (attribute `frame_time_s`, JSON, s). Returns the valid fraction (over every frame)."""
+    import json
+
+    import h5py
+
+    from ..io.displacements import FRAME_MARK, MESH_KEY, Displacements, write_displacements
+    from ..io.header import is_format
     from ..io.modes import mesh_sha256
-    from ..io.take import read_track
+    from ..io.take import SEQUENCE_FORMAT, SEQUENCE_VERSION, read_sequence_track, read_track
 
     fe_vertices, fe_faces = meshlib.read_surface(fe_surface)
     filled = read_filled_flags(fe_surface)
     measured_vertices, measured_faces = meshlib.read_triangles(neutral_mesh)
-    take = read_track(take_file)
-    if len(take.displacement) != len(measured_vertices):
-        raise RepairError(f"{take_file}: {len(take.displacement)} vertices, but the neutral {neutral_mesh} has "
+    try:
+        with h5py.File(take_file, "r") as f:
+            sequence = is_format(f.attrs, SEQUENCE_FORMAT, SEQUENCE_VERSION)
+    except OSError:
+        sequence = False  # read_track names what is wrong with it
+    take = read_sequence_track(take_file) if sequence else read_track(take_file)
+    if take.displacement.shape[-2] != len(measured_vertices):
+        raise RepairError(f"{take_file}: {take.displacement.shape[-2]} vertices, but the neutral {neutral_mesh} has "
                           f"{len(measured_vertices)}: the take was tracked from another neutral")
     d, ok = transfer(measured_vertices, measured_faces, take.displacement, take.valid, fe_vertices, filled,
                      max_distance_mm)
-    write_displacements(out, Displacements(d, ok, [take_name], {
-        "take_file": str(take_file), "fe_surface": str(fe_surface), MESH_KEY: mesh_sha256(fe_vertices, fe_faces),
-        **(attrs or {})}))
+    named = {"take_file": str(take_file), "fe_surface": str(fe_surface), MESH_KEY: mesh_sha256(fe_vertices, fe_faces)}
+    if sequence:
+        names = [f"{take_name}{FRAME_MARK}{i + 1:06d}" for i in range(len(d))]
+        named["frame_time_s"] = json.dumps([float(t) for t in take.time_s])
+    else:
+        names = [take_name]
+    write_displacements(out, Displacements(d, ok, names, {**named, **(attrs or {})}))
     return float(ok.mean())
