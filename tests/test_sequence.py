@@ -10,6 +10,7 @@ from facemodes.cli import main
 from facemodes.io.csv import read_table
 from facemodes.io.displacements import Displacements, read_displacements, write_displacements
 from facemodes.io.rig import rig_sha256, write_rig
+from facemodes.io.statistics import ExpressionStatistics, write_statistics
 from facemodes.io.take import read_sequence_track
 from facemodes.measure import reconstruct
 
@@ -72,6 +73,15 @@ def test_a_sequence_is_tracked_frame_by_frame_against_the_neutral(session, measu
     capsys.readouterr()
     assert main(["info", str(tmp_path / "series.csv")]) == 0
     assert "1 sequence take (smile/take1), 3 frames over 0.08 s, 12 coordinates" in capsys.readouterr().out
+    # The figure, and each frame read among the actor's expressions and the neutral: a statistics file whose smile
+    # is the take's (its mean the second frame's coordinates) and a frown far from it.
+    stats = ExpressionStatistics(["smile", "frown"], np.array([3, 3]), np.vstack([c[1], -3 * c[1]]),
+                                 np.full((2, 12), 0.05 * np.abs(c[1]).max()), np.zeros(2))
+    write_statistics(tmp_path / "statistics.h5", tmp_path / "statistics.csv", stats)
+    assert main(["plot-series", str(tmp_path / "series.csv"), "--statistics", str(tmp_path / "statistics.h5"),
+                 "--out", str(tmp_path / "series.png")]) == 0
+    said = capsys.readouterr().err
+    assert "read as neutral from 0.00 s, smile from 0.04 s" in said and (tmp_path / "series.png").stat().st_size > 0
     # A still take's displacements have no frame times: no series, and nothing written.
     still = read_displacements(tmp_path / "d.h5")
     write_displacements(tmp_path / "still.h5", Displacements(still.displacement[1:2], still.valid[1:2],

@@ -264,6 +264,21 @@ def cmd_recognize(args) -> None:
         _log(f"  {name:<{width}} " + " ".join(f"{v:>{len(o)}}" for v, o in zip(row, order)))
 
 
+def cmd_plot_series(args) -> None:
+    import numpy as np
+
+    from .report import figures
+
+    time_s, labels, confidence = figures.series_figure_file(args.series, args.out, args.statistics, args.modes,
+                                                           args.take)
+    said = f"wrote {args.out}: {len(time_s)} frames over {time_s[-1] - time_s[0]:.2f} s"
+    if labels is not None:
+        runs = [(labels[0], time_s[0])] + [(b, t) for a, b, t in zip(labels, labels[1:], time_s[1:]) if a != b]
+        said += "; read as " + ", ".join(f"{name} from {t:.2f} s" for name, t in runs)
+        said += f" (median confidence {np.median(confidence):.2f})"
+    _log(said)
+
+
 def cmd_avatar(args) -> None:
     from .io.atomic import replacing_dir
     from .report import avatar
@@ -739,6 +754,18 @@ def _report_commands(sub) -> None:
              help="keep the first N coordinates only")
     _setting(s, "--scale", schema={"type": "number", "default": 1.0}, type=float, help="exaggerate the displacement")
     s.set_defaults(run=cmd_synthesize)
+
+    s = _sub(sub, "plot-series", help="a sequence take's coordinates against time, and with the actor's statistics "
+             "the expression read from each frame (PNG)")
+    s.add_argument("series", type=Path, help="the time series (facemodes project --series)")
+    _output(s, "--out", required=True, help="the figure to write (PNG)")
+    s.add_argument("--statistics", type=Path, default=None,
+                   help="the actor's statistics (facemodes statistics: statistics.h5), to read each frame's "
+                   "expression (default: coordinates only)")
+    s.add_argument("--take", default=None, help="the sequence take to draw (default: the table's only one)")
+    _setting(s, "--modes", schema={"type": "integer", "minimum": 1, "maximum": 20, "default": 6}, type=int,
+             help="how many modes' coordinates to draw")
+    s.set_defaults(run=cmd_plot_series)
 
     s = _sub(sub, "avatar", help="the actor's avatar from its semantic basis, textured by the neutral image "
              "(glTF with morph targets, an HTML viewer, per expression PLY, OBJ and animation), as the workflow's "

@@ -518,6 +518,23 @@ def classify(coordinates: np.ndarray, stats: ExpressionStatistics, shrinkage: fl
     return np.array(stats.expressions)[np.argmin(d2, axis=1)]
 
 
+NEUTRAL = "neutral"  # the face at rest: coordinates 0, a class of its own when frames of a sequence are read
+
+
+def recognize_frames(coordinates: np.ndarray, stats: ExpressionStatistics, shrinkage: float = 0.1):
+    """Each frame of a sequence (rows of `coordinates`) recognised among the actor's expressions and the neutral
+    (coordinates 0), as classify does (the pooled diagonal covariance, shrunk), on the coordinates both have.
+    Returns (labels (frames,), confidence (frames,): the winning class's posterior under equal priors, 0 to 1)."""
+    k = min(coordinates.shape[1], stats.mean.shape[1])
+    var = np.average(stats.std[:, :k] ** 2, axis=0, weights=np.maximum(stats.n_takes - 1, 0) + 1e-12)
+    var = (1 - shrinkage) * var + shrinkage * var.mean() + np.finfo(float).tiny
+    means = np.vstack([stats.mean[:, :k], np.zeros(k)])
+    d2 = (((coordinates[:, None, :k] - means[None]) ** 2) / var).sum(axis=2)
+    log_p = -0.5 * (d2 - d2.min(axis=1, keepdims=True))
+    posterior = np.exp(log_p) / np.exp(log_p).sum(axis=1, keepdims=True)
+    return np.array([*stats.expressions, NEUTRAL])[np.argmax(posterior, axis=1)], posterior.max(axis=1)
+
+
 def leave_one_take_out(coordinates: np.ndarray, expressions: list[str]) -> tuple[float, np.ndarray, list[str]]:
     """Leave-one-take-out accuracy, the confusion matrix (true x predicted) and the expression order."""
     labels = np.array(expressions)

@@ -114,6 +114,28 @@ def write_coordinate_series_csv(path, projection: Projection, takes: list[str], 
     write_table(path, list(SERIES_CSV_COLUMNS), rows)
 
 
+def read_coordinate_series_csv(path) -> tuple[list[str], np.ndarray, np.ndarray]:
+    """The table write_coordinate_series_csv writes: (per frame its take, its time (frames,) s, its coordinates
+    (frames, k)), frames in the table's order; refused in one line unless every frame has every mode."""
+    rows = read_table(path)
+    if not rows or tuple(rows[0]) != SERIES_CSV_COLUMNS:
+        raise ValueError(f"{path}: not a facemodes coordinate series table (expected the header "
+                         f"{','.join(SERIES_CSV_COLUMNS)})")
+    frames: dict = {}
+    try:
+        for row in rows[1:]:
+            frames.setdefault((row[0], int(row[1])), {"time": float(row[2]), "modes": {}})["modes"][int(row[3])] = (
+                float(row[4]))
+    except (ValueError, IndexError) as exc:
+        raise ValueError(f"{path}: a row that is not take, frame, time_s, mode, coordinate ({exc})") from exc
+    k = max((max(f["modes"]) for f in frames.values()), default=0)
+    if not frames or any(sorted(f["modes"]) != list(range(1, k + 1)) for f in frames.values()):
+        raise ValueError(f"{path}: not every frame has the coordinates of modes 1 to {k}")
+    keys = list(frames)
+    return ([t for t, _ in keys], np.array([frames[key]["time"] for key in keys]),
+            np.array([[frames[key]["modes"][m] for m in range(1, k + 1)] for key in keys]))
+
+
 def read_coordinates_csv(path, method: str = "unknown") -> tuple[Projection, list[str]]:
     """The table write_coordinates_csv writes (the projection's method is not in it: `method`)."""
     path = Path(path)

@@ -245,3 +245,56 @@ def plot_spread(spread, path):
     save_figure(fig, path)
     plt.close(fig)
     return fig
+
+
+def plot_coordinate_series(time_s, coordinates, path, n_modes: int = 6, recognised=None, confidence=None,
+                           title: str = ""):
+    """A sequence take's coordinates against time (s): its first `n_modes` modes; with `recognised` and
+    `confidence` (per frame, coding.projection.recognize_frames), the expression read from each frame and how sure
+    the reading is, below."""
+    plt = pyplot()
+    rows = 2 if recognised is not None else 1
+    fig, axes = plt.subplots(rows, 1, figsize=(7.5, 2.8 * rows), sharex=True, squeeze=False)
+    ax = axes[0, 0]
+    for m in range(min(n_modes, coordinates.shape[1])):
+        ax.plot(time_s, coordinates[:, m], label=f"mode {m + 1}")
+    ax.set_ylabel("coordinate, mm sqrt(t)")
+    ax.legend(fontsize=7, ncol=3, frameon=False)
+    ax.set_title(title or "Coordinates against time", fontsize=10)
+    if recognised is not None:
+        ax = axes[1, 0]
+        names = list(dict.fromkeys(recognised))
+        level = np.array([names.index(r) for r in recognised])
+        points = ax.scatter(time_s, level, c=confidence, cmap="viridis", vmin=0, vmax=1, s=14)
+        ax.set_yticks(range(len(names)), names)
+        ax.set_ylim(-0.5, len(names) - 0.5)
+        fig.colorbar(points, ax=list(axes[:, 0]), label="confidence", fraction=0.04)
+        ax.set_title("The expression read from each frame", fontsize=10)
+    axes[-1, 0].set_xlabel("time, s")
+    save_figure(fig, path)
+    plt.close(fig)
+    return fig
+
+
+def series_figure_file(series_path, out, statistics_path=None, n_modes: int = 6, take: str | None = None):
+    """`facemodes plot-series`: a sequence take's time series (facemodes project --series) as the figure
+    plot_coordinate_series draws; with the actor's statistics, each frame's expression and its confidence
+    (coding.projection.recognize_frames). Returns (time_s, labels or None, confidence or None)."""
+    from ..coding.projection import recognize_frames
+    from ..io.coordinates import read_coordinate_series_csv
+
+    takes, time_s, coordinates = read_coordinate_series_csv(series_path)
+    names = list(dict.fromkeys(takes))
+    if take is None and len(names) > 1:
+        raise ValueError(f"{series_path}: {len(names)} sequence takes ({', '.join(names[:3])}, ...): say which")
+    take = take or names[0]
+    if take not in names:
+        raise ValueError(f"{series_path}: no sequence take {take!r} (it has {', '.join(names[:3])})")
+    rows = [i for i, t in enumerate(takes) if t == take]
+    labels = confidence = None
+    if statistics_path is not None:
+        from ..io.statistics import read_statistics
+
+        labels, confidence = recognize_frames(coordinates[rows], read_statistics(statistics_path))
+    plot_coordinate_series(time_s[rows], coordinates[rows], out, n_modes, labels, confidence, take)
+    return time_s[rows], labels, confidence
