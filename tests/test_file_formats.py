@@ -387,10 +387,18 @@ WORKFLOW_FILES = {
     "results/population/coordinates.csv": "coordinates-table",
     "results/population/recognition.csv": "population-recognition-table",
     "results/population/spread.csv": "spread-table",
+    "results/{actor}/sequences/{expression}/{take}/track.h5": "facemodes-take-sequence",
+    "results/{actor}/sequences/{expression}/{take}/displacement.h5": "facemodes-displacements",
+    "results/{actor}/sequences/{expression}/{take}/coordinates.h5": "facemodes-coordinates",
+    "results/{actor}/sequences/{expression}/{take}/series.csv": "coordinate-series-table",
 }
 # Where the fixture's file of that format is for an output it writes elsewhere (the per-take files are single takes).
 SAME_AS = {"results/{actor}/takes/{expression}/{take}/displacement.h5": "results/ann/displacements.h5",
-           "results/{actor}/takes/{expression}/{take}/coordinates.h5": "results/ann/coordinates.h5"}
+           "results/{actor}/takes/{expression}/{take}/coordinates.h5": "results/ann/coordinates.h5",
+           "results/{actor}/sequences/{expression}/{take}/track.h5": "other/sequence.h5",
+           "results/{actor}/sequences/{expression}/{take}/displacement.h5": "results/ann/displacements.h5",
+           "results/{actor}/sequences/{expression}/{take}/coordinates.h5": "results/ann/coordinates.h5",
+           "results/{actor}/sequences/{expression}/{take}/series.csv": "other/series.csv"}
 
 
 def test_each_file_the_workflow_writes_is_found(written):

@@ -137,6 +137,28 @@ def test_a_discovered_take_with_a_right_image_but_no_left_is_refused_naming_it(w
     refused(run, str(Path("found_right", "actors", "ann", "smile", "take2")), "no left image")
 
 
+def _frames(folder, numbers):
+    for side in ("left", "right"):
+        (folder / side).mkdir(parents=True, exist_ok=True)
+        for n in numbers[side]:
+            (folder / side / f"frame{n:06d}.png").touch()
+
+
+def test_a_discovered_sequence_take_is_planned_and_one_whose_frames_do_not_pair_is_refused(workdir):
+    make_dataset(workdir / "found_seq", ["ann/neutral", "ann/smile/take1"])
+    _frames(workdir / "found_seq" / "actors" / "ann" / "smile" / "seq1", {"left": [1, 2, 3], "right": [1, 2, 3]})
+    run = dry_run(workdir, "found_seq", "dataset: found_seq\n")
+    assert run.returncode == 0, run.stdout[-2000:] + run.stderr[-2000:]
+    assert "results/ann/sequences/smile/seq1/series.png" in run.stdout
+    _frames(workdir / "found_seq" / "actors" / "ann" / "smile" / "seq1", {"left": [4], "right": []})
+    run = dry_run(workdir, "found_seq", "dataset: found_seq\n")
+    refused(run, str(Path("found_seq", "actors", "ann", "smile", "seq1")), "frame 4 is in left/ but not in right/")
+    # An actor with sequences but no still take has no statistics to read them with.
+    make_dataset(workdir / "only_seq", ["ann/neutral"])
+    _frames(workdir / "only_seq" / "actors" / "ann" / "smile" / "seq1", {"left": [1, 2], "right": [1, 2]})
+    refused(dry_run(workdir, "only_seq", "dataset: only_seq\n"), "seq1", "no still take")
+
+
 def _written(workdir, name, text, encoding="utf-8"):
     sheet = workdir / f"{name}.tsv"
     sheet.write_bytes(text.encode(encoding))
@@ -155,7 +177,7 @@ def test_a_spreadsheets_sheet_with_a_bom_crlf_trailing_tabs_and_empty_lines_is_r
     ("\n".join([HEADER, GOOD[0], "ann\tsmile\ttake1", *GOOD[3:]]), "utf-8",
      ("latin.tsv, line 3:", "3 fields, the header has 5")),
     ("\n".join([HEADER, GOOD[0], row("ann", "smile", "take1", left="actors/ann/smile"), *GOOD[3:]]), "utf-8",
-     ("latin.tsv, line 3:", "actors/ann/smile", "is a folder")),
+     ("latin.tsv, line 3:", "left actors/ann/smile is a folder", "but right")),
 ], ids=["not utf-8", "a column twice", "a short row", "a folder as image"])
 def test_a_sheet_that_cannot_be_read_as_written_is_named_with_why(workdir, text, encoding, says):
     refused(_written(workdir, "latin", text, encoding), *says)

@@ -428,6 +428,14 @@ properties:
     additionalProperties: false
     default: {}
     properties:
+      fps:
+        description: >-
+          the frame rate of the dataset's sequence takes (folders of frames), frames/s; the embedded phantom's is
+          phantom.fps
+        type: number
+        exclusiveMinimum: 0
+        maximum: 10000
+        default: 25.0
       step_px:
         description: spacing of the measured points on the rectified left image, px
         type: integer

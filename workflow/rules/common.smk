@@ -11,6 +11,7 @@ from snakemake.utils import validate
 from facemodes.config import SCHEMA_PATH
 from facemodes.config import validate as validate_config
 from facemodes.fem.modal_basis import needs_takes
+from facemodes.io.images import paired_frames
 from facemodes.layout import code_files, script_modules
 
 validate(config, schema=str(SCHEMA_PATH))
@@ -53,9 +54,10 @@ def _lines(numbers):
     return "lines " + ", ".join(map(str, numbers[:-1])) + f" and {numbers[-1]}"
 
 
-def _inside(path, dataset):
-    """A sheet's image path normalised, or why it is not a file inside the dataset. Judged as written, not
-    through symlinks: a folder inside the dataset linked to another disk is a normal set-up.
+def _inside(path, dataset, folder_ok=False):
+    """A sheet's image path normalised, or why it is not a file inside the dataset (or, with `folder_ok`, a
+    sequence take's folder of frames). Judged as written, not through symlinks: a folder inside the dataset
+    linked to another disk is a normal set-up.
     """
     norm = os.path.normpath(path)
     if os.path.isabs(path) or norm == os.pardir or norm.startswith(os.pardir + os.sep):
@@ -65,7 +67,7 @@ def _inside(path, dataset):
         )
     if norm == os.curdir:
         return None, "is the dataset folder itself, not an image"
-    if os.path.isdir(os.path.join(dataset, norm)):
+    if os.path.isdir(os.path.join(dataset, norm)) and not folder_ok:
         return None, "is a folder, not an image"
     return norm, None
 
@@ -85,11 +87,25 @@ def _sheet_problems(path, dataset, rows):
             takes.setdefault((r["actor"], r["expression"], r["take"]), []).append(n)
         sides = {}
         for side in ("left", "right"):
-            sides[side], why = _inside(r[side], dataset)
+            sides[side], why = _inside(
+                r[side], dataset, folder_ok=r["expression"] != "neutral"
+            )
             if why:
                 at([n], f"{side} image {r[side]} {why}")
         if sides["left"] is not None and sides["left"] == sides["right"]:
             at([n], f"left and right are the same image {r['left']}")
+        folders = {
+            side: os.path.isdir(os.path.join(dataset, p))
+            for side, p in sides.items()
+            if p is not None
+        }
+        if len(folders) == 2 and folders["left"] != folders["right"]:
+            folder, image = ("left", "right") if folders["left"] else ("right", "left")
+            at(
+                [n],
+                f"{folder} {r[folder]} is a folder (a sequence take's frames) but {image} {r[image]} an image: "
+                "give both as folders of frames, or both as images",
+            )
         for image in {p for p in sides.values() if p is not None}:
             images.setdefault(image, []).append(n)
     for actor, ns in neutrals.items():
@@ -263,6 +279,21 @@ def _discovered(dataset):
                 **_view(left),
             )
         )
+    # A sequence take: left/ and right/ folders of numbered frames in the take's folder.
+    for left in sorted(
+        glob.glob(os.path.join(dataset, "actors", "*", "*", "*", "left"))
+    ):
+        actor, expression, take = os.path.dirname(left).split(os.sep)[-3:]
+        if os.path.isdir(left) and expression != "neutral":
+            rows.append(
+                dict(
+                    actor=actor,
+                    expression=expression,
+                    take=take,
+                    left=left,
+                    right=os.path.join(os.path.dirname(left), "right"),
+                )
+            )
     for left in sorted(
         glob.glob(os.path.join(dataset, "actors", "*", "neutral", "left.*"))
     ):
@@ -326,7 +357,30 @@ else:
     ROWS = _sheet(config["takes"], DATASET) if config["takes"] else _discovered(DATASET)
 
 NEUTRALS = {r["actor"]: r for r in ROWS if r["expression"] == "neutral"}
-TAKES = [r for r in ROWS if r["expression"] != "neutral"]
+# A take whose sides are folders of numbered frames is a sequence take (docs/measurement-files.md): tracked frame
+# by frame, coded with its actor's basis, read with its actor's statistics; the still takes make those.
+SEQUENCES, TAKES = [], []
+for r in ROWS:
+    if r["expression"] != "neutral":
+        (SEQUENCES if os.path.isdir(r["left"]) else TAKES).append(r)
+
+
+def _frames(r):
+    try:
+        return paired_frames(r["left"], r["right"], os.path.dirname(r["left"]))
+    except ValueError as exc:
+        return str(exc)
+
+
+FRAMES = {(r["actor"], r["expression"], r["take"]): _frames(r) for r in SEQUENCES}
+_refuse(sorted(f for f in FRAMES.values() if isinstance(f, str)), DATASET)
+for r in SEQUENCES:
+    if not any(t["actor"] == r["actor"] for t in TAKES):
+        raise ValueError(
+            f"{os.path.dirname(r['left'])}: actor {r['actor']} has sequence takes but no still take; its "
+            "statistics, which read the sequences' frames, are made from still takes"
+        )
+FPS = config["phantom"]["fps"] if IS_PHANTOM else config["measure"]["fps"]
 ACTORS = sorted(NEUTRALS, key=lambda a: [r["actor"] for r in ROWS].index(a))
 if not ACTORS:
     raise ValueError(
@@ -369,8 +423,10 @@ POPULATION_RECOGNISED = (
 
 wildcard_constraints:
     actor="|".join(ACTORS + ([POPULATION_NAME] if POPULATION else [])),
-    expression="|".join(sorted({r["expression"] for r in TAKES}) or ["none"]),
-    take="|".join(sorted({r["take"] for r in TAKES}) or ["none"]),
+    expression="|".join(
+        sorted({r["expression"] for r in TAKES + SEQUENCES}) or ["none"]
+    ),
+    take="|".join(sorted({r["take"] for r in TAKES + SEQUENCES}) or ["none"]),
 
 
 def package_code(script):
@@ -406,6 +462,15 @@ def take_row(wildcards):
 def take_images(wildcards):
     r = take_row(wildcards)
     return {"left": r["left"], "right": r["right"]}
+
+
+def sequence_frames(wildcards):
+    """A sequence take's frames, each an input (a frame added or changed reruns the sequence)."""
+    pairs = FRAMES[(wildcards.actor, wildcards.expression, wildcards.take)]
+    return {
+        "left": [str(a) for a, _ in pairs],
+        "right": [str(b) for _, b in pairs],
+    }
 
 
 def actor_takes(actor):
@@ -470,6 +535,11 @@ def all_outputs():
             ],
             actor=ACTORS,
         )
+        + [
+            f"results/{r['actor']}/sequences/{r['expression']}/{r['take']}/{name}"
+            for r in SEQUENCES
+            for name in ("series.csv", "series.png")
+        ]
         # Recognition tells an actor's expressions apart: none for an actor who gave one.
         + expand("results/{actor}/figures/confusion.png", actor=RECOGNISED)
         + (

@@ -214,33 +214,40 @@ def read_image_pair(left_path, right_path, rig: Rig | None = None, rig_path="rig
 
 
 def sequence_frames(folder) -> list[tuple[Path, Path]]:
-    """A sequence take's folder: its left/ and right/ folders of numbered frames (any image suffix; the number is
-    the last run of digits in the name), paired by number in order. Refused in one line: a side missing or
-    empty, a frame number twice on a side, or a frame one side has and the other has not."""
-    import re
-
+    """A sequence take's folder: its left/ and right/ folders of numbered frames, paired (paired_frames)."""
     folder = Path(folder)
-    sides = []
     for side in ("left", "right"):
         if not (folder / side).is_dir():
             raise ImageFileError(f"{folder}: no {side}/ folder of frames (a sequence take holds left/ and right/)")
+    return paired_frames(folder / "left", folder / "right", folder)
+
+
+def paired_frames(left_folder, right_folder, name=None) -> list[tuple[Path, Path]]:
+    """Two folders of numbered frames (any image suffix; the number is the last run of digits in the name), paired
+    by number in order. Refused in one line (naming `name`, default the folders): a folder without numbered
+    frames, a frame number twice in a folder, or a frame one side has and the other has not."""
+    import re
+
+    sides = []
+    for folder in (Path(left_folder), Path(right_folder)):
         numbered = {}
-        for p in sorted((folder / side).iterdir()):
+        for p in sorted(folder.iterdir()) if folder.is_dir() else []:
             found = re.findall(r"\d+", p.stem)
             if p.suffix.lower() not in IMAGE_SUFFIXES or not found:
                 continue
             number = int(found[-1])
             if number in numbered:
-                raise ImageFileError(f"{folder / side}: frame {number} twice ({numbered[number].name}, {p.name})")
+                raise ImageFileError(f"{folder}: frame {number} twice ({numbered[number].name}, {p.name})")
             numbered[number] = p
         if not numbered:
-            raise ImageFileError(f"{folder / side}: no numbered frames (000001.png, ...)")
+            raise ImageFileError(f"{folder}: no numbered frames (frame000001.png, ...)")
         sides.append(numbered)
     left, right = sides
     unpaired = sorted(set(left) ^ set(right))
     if unpaired:
         n = unpaired[0]
         has, lacks = ("left", "right") if n in left else ("right", "left")
-        raise ImageFileError(f"{folder}: {len(left)} left and {len(right)} right frames; frame {n} is in {has}/ "
+        where = name or f"{left_folder} and {right_folder}"
+        raise ImageFileError(f"{where}: {len(left)} left and {len(right)} right frames; frame {n} is in {has}/ "
                              f"but not in {lacks}/ ({len(unpaired)} unpaired)")
     return [(left[n], right[n]) for n in sorted(left)]

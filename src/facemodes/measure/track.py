@@ -343,11 +343,12 @@ def measure_take(rig_path, neutral_dir, left_path, right_path, out, radius: int 
 
 def measure_sequence(rig_path, neutral_dir, sequence_dir, out, fps: float,
                      radius: int = default("measure.subset_radius_px"), zncc_min: float = default("measure.zncc_min"),
-                     attrs: dict | None = None, log=None) -> int:
-    """`facemodes track-sequence`: a sequence take's frames (left/ and right/ folders, io.images.sequence_frames)
-    tracked from the measured neutral (track_sequence) to the sequence take file, with each frame's time at `fps`
-    frames per second. A frame that cannot be read stops the sequence: the frames before it are written, and the
-    error says so. Returns the number of frames written."""
+                     attrs: dict | None = None, log=None, frames=None) -> int:
+    """`facemodes track-sequence` and the workflow's track_sequence rule: a sequence take's frames (its left/ and
+    right/ folders, io.images.sequence_frames, or the pairs `frames` when given) tracked from the measured neutral
+    (track_sequence) to the sequence take file, with each frame's time at `fps` frames per second. A frame that
+    cannot be read stops the sequence: the frames before it are written, and the error says so. Returns the number
+    of frames written."""
     from ..io.images import ImageFileError, read_image_pair, sequence_frames
     from ..io.rig import RigFileError, read_rig
 
@@ -357,7 +358,7 @@ def measure_sequence(rig_path, neutral_dir, sequence_dir, out, fps: float,
         rig = read_rig(rig_path)
     except RigFileError as exc:
         raise MeasurementError(str(exc)) from exc
-    frames = sequence_frames(sequence_dir)
+    frames = sequence_frames(sequence_dir) if frames is None else list(frames)
     neutral, neutral_left = read_neutral(neutral_dir)
     _check_same_rig(rig, rig_path, neutral_dir)
     stopped = []
