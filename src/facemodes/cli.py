@@ -720,6 +720,9 @@ def _coding_commands(sub) -> None:
             "displacements are its frames: facemodes transfer of a sequence take file; default: none)")
     _setting(s, "--tikhonov", key="coding.tikhonov", type=float,
              help="Tikhonov weight, relative to the mean diagonal of the normal matrix")
+    _setting(s, "--energy", key="coding.energy", type=float,
+             help="strain-energy weight that fills a take's unmeasured nodes, relative to the mean diagonal of the "
+             "normal matrix")
     _setting(s, "--method", key="coding.method", help="projection")
     _config_option(s, " (its coding section)")
     s.set_defaults(run=cmd_project)

@@ -220,7 +220,7 @@ ARGUMENTS = {
                     "crop_radius_mm": "repair.crop_radius_mm"},
     "transfer_file": {"max_distance_mm": "repair.max_distance_mm"},
     "register_file": {"shape_modes": "registration.shape_modes", "max_distance_mm": "registration.max_distance_mm"},
-    "project": {"tikhonov": "coding.tikhonov", "method": "coding.method"},
+    "project": {"tikhonov": "coding.tikhonov", "method": "coding.method", "energy": "coding.energy"},
     "fit_model_file": {"ks": "fit.k", "n_modes": "modes.n_modes", "boundaries": "fit.boundaries",
                        "max_evaluations": "fit.max_evaluations", "map_exponents": "fit.map_exponents",
                        "softenings": "fit.softenings"},

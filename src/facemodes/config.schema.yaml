@@ -591,6 +591,15 @@ properties:
         description: least-squares on the valid nodes (default) or the paper's inner product V^T M Q_i
         enum: [least-squares, inner]
         default: least-squares
+      energy:
+        description: >-
+          the strain-energy weight of the projection (relative to the mean diagonal of the normal matrix, the
+          modes' frequencies squared as the weights): a take's unmeasured nodes filled as the shell would bend
+          there, where least squares alone lets the modes swing (the mouth of an opened jaw); 0 = plain least
+          squares. python bench/sequence.py reads a sequence's frames with 0.01
+        type: number
+        minimum: 0
+        default: 0.0
   report:
     description: the figures of the Snakemake report
     type: object

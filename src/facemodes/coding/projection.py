@@ -83,12 +83,14 @@ def _mass_norm2(M, V, chunk=128):
     return out
 
 
-def project_files(modes_path, displacements_paths, tikhonov=0.0, method="least-squares"):
+def project_files(modes_path, displacements_paths, tikhonov=0.0, method="least-squares", energy=0.0):
     """`facemodes project` and the workflow's project rule: a modes file and a list of displacements files of its
     mesh (each checked against it: node count, and the FE surface's checksum where the file records it), their
-    takes projected (project). Returns (the Projection, the Displacements read, the modal basis)."""
+    takes projected (project; `energy` with the modes' frequencies). Returns (the Projection, the Displacements
+    read, the modal basis)."""
     basis, d = read_basis_and_takes(modes_path, displacements_paths)
-    p = project(basis.shapes, basis.mass_translational, d.displacement, d.valid, tikhonov=tikhonov, method=method)
+    p = project(basis.shapes, basis.mass_translational, d.displacement, d.valid, tikhonov=tikhonov, method=method,
+                energy=energy, frequency_hz=basis.frequency_hz if energy else None)
     return p, d, basis
 
 

@@ -166,7 +166,7 @@ class Matches:
 
 class Tracker:
     """The neutral prepared once for tracking its takes, or a sequence's frames: its rectified left image, its
-    subsets and their reference spline. track(), track_sequence() and the live reader share it."""
+    subsets and their reference spline. track() and track_sequence() share it."""
 
     def __init__(self, rig: Rig, neutral: Reconstruction, neutral_left: np.ndarray,
                  radius: int = default("measure.subset_radius_px"), zncc_min: float = default("measure.zncc_min")):
