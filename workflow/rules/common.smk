@@ -11,7 +11,6 @@ from snakemake.utils import validate
 from facemodes.config import SCHEMA_PATH
 from facemodes.config import validate as validate_config
 from facemodes.fem.modal_basis import needs_takes
-from facemodes.io.images import paired_frames
 from facemodes.layout import code_files, script_modules
 
 validate(config, schema=str(SCHEMA_PATH))
@@ -366,6 +365,9 @@ for r in ROWS:
 
 
 def _frames(r):
+    # Imported here: OpenCV, which the images module loads, costs every workflow's start-up otherwise.
+    from facemodes.io.images import paired_frames
+
     try:
         return paired_frames(r["left"], r["right"], os.path.dirname(r["left"]))
     except ValueError as exc:
