@@ -273,8 +273,7 @@ def cmd_plot_series(args) -> None:
                                                            args.take)
     said = f"wrote {args.out}: {len(time_s)} frames over {time_s[-1] - time_s[0]:.2f} s"
     if labels is not None:
-        runs = [(labels[0], time_s[0])] + [(b, t) for a, b, t in zip(labels, labels[1:], time_s[1:]) if a != b]
-        said += "; read as " + ", ".join(f"{name} from {t:.2f} s" for name, t in runs)
+        said += "; " + figures.readings(time_s, labels)
         said += f" (median confidence {np.median(confidence):.2f})"
     _log(said)
 

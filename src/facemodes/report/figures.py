@@ -276,6 +276,12 @@ def plot_coordinate_series(time_s, coordinates, path, n_modes: int = 6, recognis
     return fig
 
 
+def readings(time_s, labels) -> str:
+    """Which expression a sequence was read as from when: "read as neutral from 0.00 s, smile from 0.04 s"."""
+    runs = [(labels[0], time_s[0])] + [(b, t) for a, b, t in zip(labels, labels[1:], time_s[1:]) if a != b]
+    return "read as " + ", ".join(f"{name} from {t:.2f} s" for name, t in runs)
+
+
 def series_figure_file(series_path, out, statistics_path=None, n_modes: int = 6, take: str | None = None):
     """`facemodes plot-series`: a sequence take's time series (facemodes project --series) as the figure
     plot_coordinate_series draws; with the actor's statistics, each frame's expression and its confidence
