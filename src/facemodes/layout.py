@@ -2,13 +2,14 @@
 from the source (ast), for tests/test_layout.py and for the workflow's code inputs (workflow/rules/common.smk)."""
 
 import ast
+import functools
 from pathlib import Path
 
 PACKAGE = Path(__file__).resolve().parent
 
 # Data flows one way: a stage imports only from the stages before it and from io/ (the file formats), never from
 # a later one; io/ imports no stage.
-STAGES = ("io", "capture", "measure", "surface", "fem", "coding", "report")
+STAGES = ("io", "capture", "measure", "surface", "fem", "coding", "report", "live")
 # Imported by any stage (io/ included); they import no stage themselves.
 BASE = ("__init__", "config", "progress", "layout")
 # The adapters: they may import every stage, and no module of the package imports them.
@@ -51,7 +52,16 @@ def _resolve(name: str, known: dict, is_package: bool, node: ast.ImportFrom) -> 
 
 
 def imports(root: Path = PACKAGE) -> dict[str, set[str]]:
-    """{module: the package modules it imports}, from the source: module level and inside functions alike."""
+    """{module: the package modules it imports}, from the source: module level and inside functions alike. Read
+    once per state of the files (their paths, sizes and modification times): the workflow asks for every rule's
+    code at each start, and parsing the package each time cost Snakemake most of its start-up."""
+    known = modules(root)
+    state = tuple((name, path.stat().st_mtime_ns, path.stat().st_size) for name, path in known.items())
+    return {name: set(targets) for name, targets in _imports(Path(root), state).items()}
+
+
+@functools.lru_cache(maxsize=8)
+def _imports(root: Path, state: tuple) -> dict[str, frozenset[str]]:
     known = modules(root)
     graph = {}
     for name, path in known.items():
@@ -67,7 +77,7 @@ def imports(root: Path = PACKAGE) -> dict[str, set[str]]:
                         if sub in known:
                             targets.add(sub)
         targets.discard(name)
-        graph[name] = targets
+        graph[name] = frozenset(targets)
     return graph
 
 
