@@ -17,7 +17,7 @@ setup: $(STAMP) system
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet --editable '.[workflow,dev,fast]'
+	$(BIN)/python -m pip install --quiet --editable '.[workflow,dev,fast,live]'
 	rm -f $(VENV)/.installed-*
 	touch $@
 

@@ -8,7 +8,7 @@ from facemodes.scripting import logged
 with logged(snakemake.log[0]):
     frames = list(zip(snakemake.input.left, snakemake.input.right))
     n = track.measure_sequence(snakemake.input.rig, Path(snakemake.input.grid).parent,
-                               Path(snakemake.input.left[0]).parent.parent, snakemake.output.take,
-                               snakemake.params.fps, attrs=provenance(snakemake.config), log=print, frames=frames,
+                               Path(snakemake.input.left[0]).parent, snakemake.output.take, snakemake.params.fps,
+                               attrs=provenance(snakemake.config), log=print, frames=frames,
                                **arguments({"measure": snakemake.params.measure}, "measure_sequence"))
-    print(f"{n} frames tracked at {snakemake.params.fps:g} frames/s")
+    print(f"{n} frames tracked")

@@ -85,6 +85,7 @@ _ENTRY_POINTS = {
     "fit_model_file": ("facemodes.coding.model_fit", "fit_model_file"),
     "write_dataset": ("facemodes.capture.phantom", "write_dataset"),
     "register_file": ("facemodes.surface.registration", "register_file"),
+    "read_live": ("facemodes.live.session", "read_live"),
 }
 
 

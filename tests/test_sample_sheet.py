@@ -6,6 +6,7 @@ import os
 import shutil
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from test_workflow import ROOT, SMALL, snakemake
@@ -150,6 +151,21 @@ def test_a_discovered_sequence_take_is_planned_and_one_whose_frames_do_not_pair_
     run = dry_run(workdir, "found_seq", "dataset: found_seq\n")
     assert run.returncode == 0, run.stdout[-2000:] + run.stderr[-2000:]
     assert "results/ann/sequences/smile/seq1/series.png" in run.stdout
+    # Two videos make a sequence take too, found by their names; two that do not pair are refused at start.
+    from facemodes.io.video import write_video
+
+    seq2 = workdir / "found_seq" / "actors" / "ann" / "smile" / "seq2"
+    seq2.mkdir()
+    frame = np.zeros((16, 16), np.uint8)
+    for side in ("left", "right"):
+        write_video(seq2 / f"{side}.mkv", [frame] * 3, 25.0)
+    run = dry_run(workdir, "found_seq", "dataset: found_seq\n")
+    assert run.returncode == 0, run.stdout[-2000:] + run.stderr[-2000:]
+    assert "results/ann/sequences/smile/seq2/series.png" in run.stdout
+    write_video(seq2 / "right.mkv", [frame] * 2, 25.0)
+    refused(dry_run(workdir, "found_seq", "dataset: found_seq\n"),
+            str(Path("found_seq", "actors", "ann", "smile", "seq2", "left.mkv")), "3 frames against 2")
+    shutil.rmtree(seq2)
     _frames(workdir / "found_seq" / "actors" / "ann" / "smile" / "seq1", {"left": [4], "right": []})
     run = dry_run(workdir, "found_seq", "dataset: found_seq\n")
     refused(run, str(Path("found_seq", "actors", "ann", "smile", "seq1")), "frame 4 is in left/ but not in right/")

@@ -246,33 +246,49 @@ def test_adding_a_take_reruns_only_that_take_and_its_actors_coding(workflow_copy
 
 
 def test_a_sequence_take_is_tracked_coded_and_read_frame_by_frame_and_reruns_nothing_else(workflow_copy):
-    """A sequence take in the sample sheet (folders of frames: ann's neutral, then her two smile takes) runs its
-    own four stages and nothing else; its frames are read with ann's statistics: neutral, then smile. What it adds
-    is removed afterwards: the other tests compare the run's results with the default configuration's."""
+    """Sequence takes in the sample sheet (ann's neutral, then her two smile takes: as folders of frames, and the
+    same frames as two lossless videos at 20 frames/s) run their own four stages and nothing else; their frames are
+    read with ann's statistics: neutral, then smile, and the videos' alike. What it adds is removed afterwards: the
+    other tests compare the run's results with the default configuration's."""
+    import cv2
+
+    from facemodes.io.coordinates import read_coordinate_series_csv
+    from facemodes.io.video import write_video
+
     phantom = workflow_copy / "resources" / "phantom" / "actors" / "ann"
     series = workflow_copy / "results" / "ann" / "sequences"
+    sources = ("neutral", "smile/take1", "smile/take2")
     try:
+        (phantom / "smile" / "seq2").mkdir(parents=True, exist_ok=True)
         for side in ("left", "right"):
             frames = phantom / "smile" / "seq1" / side
             frames.mkdir(parents=True, exist_ok=True)
-            for i, source in enumerate(("neutral", "smile/take1", "smile/take2"), start=1):
+            for i, source in enumerate(sources, start=1):
                 shutil.copy(phantom / source / f"{side}.png", frames / f"frame{i:06d}.png")
-        d = "actors/ann/smile/seq1"
-        config = _sheet(workflow_copy, [f"ann\tsmile\tseq1\t{d}/left\t{d}/right"])
+            write_video(phantom / "smile" / "seq2" / f"{side}.mkv",
+                        [cv2.imread(str(phantom / s / f"{side}.png"), cv2.IMREAD_GRAYSCALE) for s in sources], 20.0)
+        d, v = "actors/ann/smile/seq1", "actors/ann/smile/seq2"
+        config = _sheet(workflow_copy, [f"ann\tsmile\tseq1\t{d}/left\t{d}/right",
+                                        f"ann\tsmile\tseq2\t{v}/left.mkv\t{v}/right.mkv"])
         assert planned_jobs(workflow_copy, "--configfile", str(config)) == {
-            "track_sequence": 1, "transfer_sequence": 1, "series": 1, "plot_series": 1, "all": 1}
+            "track_sequence": 2, "transfer_sequence": 2, "series": 2, "plot_series": 2, "all": 1}
         snakemake(workflow_copy, "--configfile", str(config))
-        from facemodes.io.coordinates import read_coordinate_series_csv
-
         takes, time_s, coordinates = read_coordinate_series_csv(series / "smile" / "seq1" / "series.csv")
         assert takes == ["smile/seq1"] * 3 and np.allclose(time_s, [0.0, 0.04, 0.08])
         assert np.linalg.norm(coordinates[0]) < 0.05 * np.linalg.norm(coordinates[1])
         log = (workflow_copy / "logs" / "plot_series" / "ann" / "smile" / "seq1.log").read_text()
         assert "read as neutral from 0.00 s, smile from 0.04 s" in log
         assert (series / "smile" / "seq1" / "series.png").stat().st_size > 0
+        # The videos: the same frames (lossless) at their own rate.
+        takes, time_s, from_video = read_coordinate_series_csv(series / "smile" / "seq2" / "series.csv")
+        assert takes == ["smile/seq2"] * 3 and np.allclose(time_s, [0.0, 0.05, 0.1])
+        assert np.allclose(from_video, coordinates, rtol=0, atol=1e-9 * np.abs(coordinates).max())
+        log = (workflow_copy / "logs" / "plot_series" / "ann" / "smile" / "seq2.log").read_text()
+        assert "read as neutral from 0.00 s, smile from 0.05 s" in log
     finally:
         shutil.rmtree(series, ignore_errors=True)
-        shutil.rmtree(phantom / "smile" / "seq1", ignore_errors=True)
+        for take in ("seq1", "seq2"):
+            shutil.rmtree(phantom / "smile" / take, ignore_errors=True)
 
 
 def test_adding_an_actor_reruns_only_that_actors_stages_its_registration_and_the_population(workflow_copy):

@@ -346,6 +346,21 @@ def cmd_animate(args) -> None:
              f"largest displacement {largest:.2f} mm")
 
 
+def cmd_live(args) -> None:
+    from . import config as cfg
+    from .live import session
+
+    cameras = args.left is not None
+    left, right = (args.left, args.right) if cameras else (args.left_video, args.right_video)
+    if right is None:
+        raise ValueError(f"{'--left' if cameras else '--left-video'} {left}: give "
+                         f"{'--right' if cameras else '--right-video'} too")
+    session.read_live(args.rig, args.neutral, args.modes, left, right, cameras=cameras, statistics_path=args.statistics,
+                      surface_path=args.surface, lsl_name=None if args.no_lsl else args.lsl,
+                      json_out=None if args.no_json else sys.stdout, paced=not args.as_fast, max_frames=args.frames,
+                      wait_s=args.wait, log=_log, **cfg.arguments(args.settings, "read_live"))
+
+
 class _UsageError(Exception):
     def __init__(self, prog: str, message: str):
         super().__init__(f"{prog}: error: {message}")
@@ -469,6 +484,9 @@ def _capture_commands(sub) -> None:
     _setting(s, "--frames-per-take", key="phantom.frames_per_take", type=int,
              help="every take a sequence of this many frames (onset, apex, release; the real face only; 0: still)")
     _setting(s, "--fps", key="phantom.fps", type=float, help="the sequence takes' frame rate, frames/s")
+    _setting(s, "--video", key="phantom.sequence_video",
+             help="a sequence take's frames as folders of PNG frames, or as one video a side (lossless: FFV1 in "
+             "Matroska; mp4: lossy)")
     _setting(s, "--camera", key="phantom.camera", choices=["realistic"], default="none",
              help="camera options preset: realistic = vignetting 0.3, gamma 2.2, contrast 0.7, lens blur 0.7 px, 3 "
                   "more grey levels of noise, JPEG 85; the options below given on the command line override it, at "
@@ -522,8 +540,10 @@ def _measure_commands(sub) -> None:
     s.add_argument("rig", type=Path, help="rig file (facemodes calibrate), the one the neutral was measured with")
     s.add_argument("neutral", type=Path, help="the folder facemodes reconstruct wrote")
     s.add_argument("sequence", type=Path, help="the take's folder, with left/ and right/ folders of numbered "
-                   "frames (000001.png, ...), paired by number")
-    s.add_argument("--fps", type=float, required=True, help="the frame rate the sequence was recorded at, frames/s")
+                   "frames (000001.png, ...), paired by number, or a left and a right video (left.mkv, right.mkv, "
+                   "any container FFmpeg reads), paired by frame index")
+    s.add_argument("--fps", type=float, default=None, help="the frame rate the frames were recorded at, frames/s "
+                   "(default: a video's own; folders of frames need it)")
     _output(s, "--out", required=True, help="the sequence take file to write (HDF5)")
     _config_option(s, " (its measure section)")
     s.set_defaults(run=cmd_track_sequence)
@@ -805,6 +825,40 @@ def _report_commands(sub) -> None:
     s.set_defaults(run=cmd_animate)
 
 
+def _live_commands(sub) -> None:
+    """The live reader."""
+    s = _sub(sub, "live", help="read a face live from a stereo stream (two cameras, or two video files played at "
+             "their rate): per frame its coordinates and expression, on a Lab Streaming Layer outlet and as JSON "
+             "lines on stdout")
+    s.add_argument("rig", type=Path, help="rig file (facemodes calibrate), the one the neutral was measured with")
+    s.add_argument("neutral", type=Path, help="the folder facemodes reconstruct wrote, at the stream's image size")
+    s.add_argument("modes", type=Path, help="the actor's modes file (facemodes modes or fit-model)")
+    source = s.add_mutually_exclusive_group(required=True)
+    source.add_argument("--left", help="the left camera: an OpenCV device index (0, 1, ...) or a stream URL")
+    source.add_argument("--left-video", type=Path, help="the left video file (any container FFmpeg reads)")
+    s.add_argument("--right", help="the right camera (with --left)")
+    s.add_argument("--right-video", type=Path, help="the right video file (with --left-video)")
+    s.add_argument("--surface", type=Path, default=None,
+                   help="the FE surface of the modes (default: face.ply beside the modes file)")
+    s.add_argument("--statistics", type=Path, default=None,
+                   help="the actor's statistics (statistics.h5), to recognise each frame's expression (default: "
+                   "coordinates only)")
+    s.add_argument("--lsl", default="facemodes", help="the LSL stream's name (default: facemodes)")
+    s.add_argument("--no-lsl", action="store_true", help="no LSL outlet: JSON lines only")
+    _setting(s, "--wait", schema={"type": "number", "minimum": 0, "default": 0}, type=float,
+             help="seconds to wait for an LSL inlet before reading (LSL keeps no samples for inlets that connect "
+             "later)")
+    s.add_argument("--no-json", action="store_true", help="no JSON lines on stdout: the LSL outlet only")
+    s.add_argument("--as-fast", action="store_true",
+                   help="read video files as fast as the reader goes, every frame, not at their rate")
+    _setting(s, "--frames", schema={"type": "integer", "minimum": 1}, type=int, default="until the source ends "
+             "or Ctrl-C", help="stop after this many frames of the source")
+    _setting(s, "--points", key="live.points", type=int, help="at most this many neutral points tracked per frame")
+    _setting(s, "--n-modes", key="live.n_modes", type=int, help="coordinates coded and published per frame")
+    _config_option(s, " (its live, measure, repair and coding sections)")
+    s.set_defaults(run=cmd_live)
+
+
 def parser() -> argparse.ArgumentParser:
     p = _Parser(prog="facemodes", description=__doc__)
     p.add_argument("--version", action="version", version=f"facemodes {__version__}")
@@ -817,6 +871,7 @@ def parser() -> argparse.ArgumentParser:
     _fem_commands(sub)
     _coding_commands(sub)
     _report_commands(sub)
+    _live_commands(sub)
     return p
 
 

@@ -221,6 +221,9 @@ ARGUMENTS = {
     "transfer_file": {"max_distance_mm": "repair.max_distance_mm"},
     "register_file": {"shape_modes": "registration.shape_modes", "max_distance_mm": "registration.max_distance_mm"},
     "project": {"tikhonov": "coding.tikhonov", "method": "coding.method", "energy": "coding.energy"},
+    "read_live": {"max_points": "live.points", "n_modes": "live.n_modes", "energy": "coding.energy",
+                  "radius": "measure.subset_radius_px", "zncc_min": "measure.zncc_min",
+                  "max_distance_mm": "repair.max_distance_mm"},
     "fit_model_file": {"ks": "fit.k", "n_modes": "modes.n_modes", "boundaries": "fit.boundaries",
                        "max_evaluations": "fit.max_evaluations", "map_exponents": "fit.map_exponents",
                        "softenings": "fit.softenings"},
@@ -229,7 +232,8 @@ ARGUMENTS = {
                       "variation": "phantom.variation", "head_motion_deg": "phantom.head_motion_deg",
                       "head_motion_mm": "phantom.head_motion_mm", "face_model": "phantom.face",
                       "expression_shapes": "phantom.expression_shapes", "frames": "phantom.frames",
-                      "frames_per_take": "phantom.frames_per_take", "fps": "phantom.fps"},
+                      "frames_per_take": "phantom.frames_per_take", "fps": "phantom.fps",
+                      "sequence_video": "phantom.sequence_video"},
 }
 
 

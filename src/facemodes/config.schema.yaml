@@ -111,6 +111,13 @@ properties:
         minimum: 0
         maximum: 10000
         default: 0
+      sequence_video:
+        description: >-
+          how a sequence take's frames are written: frames (left/ and right/ folders of PNG frames), lossless
+          (left.mkv and right.mkv, FFV1: every grey level kept) or mp4 (left.mp4 and right.mp4, MPEG-4 Part 2:
+          small, lossy)
+        enum: [frames, lossless, mp4]
+        default: frames
       fps:
         description: the sequence takes' frame rate, frames/s (recorded in truth.h5)
         type: number
@@ -600,6 +607,26 @@ properties:
         type: number
         minimum: 0
         default: 0.0
+  live:
+    description: reading a face live from a stereo stream (facemodes live)
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      points:
+        description: >-
+          at most this many neutral points tracked per frame: the neutral's grid taken every s-th row and column,
+          the smallest s that leaves this many or fewer (a frame's time grows with its points)
+        type: integer
+        minimum: 10
+        maximum: 10000000
+        default: 1500
+      n_modes:
+        description: the coordinates coded and published per frame, the basis's first ones; 0 = every mode
+        type: integer
+        minimum: 0
+        maximum: 5000
+        default: 50
   report:
     description: the figures of the Snakemake report
     type: object

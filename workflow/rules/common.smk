@@ -11,6 +11,7 @@ from snakemake.utils import validate
 from facemodes.config import SCHEMA_PATH
 from facemodes.config import validate as validate_config
 from facemodes.fem.modal_basis import needs_takes
+from facemodes.io.video import VIDEO_SUFFIXES
 from facemodes.layout import code_files, script_modules
 
 validate(config, schema=str(SCHEMA_PATH))
@@ -93,17 +94,20 @@ def _sheet_problems(path, dataset, rows):
                 at([n], f"{side} image {r[side]} {why}")
         if sides["left"] is not None and sides["left"] == sides["right"]:
             at([n], f"left and right are the same image {r['left']}")
-        folders = {
-            side: os.path.isdir(os.path.join(dataset, p))
+        kinds = {
+            side: (
+                "a folder of frames"
+                if os.path.isdir(os.path.join(dataset, p))
+                else "a video" if _is_video(p) else "an image"
+            )
             for side, p in sides.items()
             if p is not None
         }
-        if len(folders) == 2 and folders["left"] != folders["right"]:
-            folder, image = ("left", "right") if folders["left"] else ("right", "left")
+        if len(kinds) == 2 and kinds["left"] != kinds["right"]:
             at(
                 [n],
-                f"{folder} {r[folder]} is a folder (a sequence take's frames) but {image} {r[image]} an image: "
-                "give both as folders of frames, or both as images",
+                f"left {r['left']} is {kinds['left']} but right {r['right']} {kinds['right']}: give both "
+                "as folders of frames, both as videos, or both as images",
             )
         for image in {p for p in sides.values() if p is not None}:
             images.setdefault(image, []).append(n)
@@ -214,6 +218,22 @@ def _one_image(folder, side):
     return found[0] if found else None
 
 
+def _is_video(path):
+    return Path(path).suffix.lower() in VIDEO_SUFFIXES
+
+
+def _videos(left):
+    """A found left video's sequence take: its left and right video files (the right one any video suffix)."""
+    folder = os.path.dirname(left)
+    right = [p for p in glob.glob(os.path.join(folder, "right.*")) if _is_video(p)]
+    if len(right) > 1:
+        names = ", ".join(sorted(os.path.basename(p) for p in right))
+        raise ValueError(f"{folder}: more than one right video ({names}): keep one")
+    return dict(
+        left=left, right=right[0] if right else os.path.join(folder, "right.mkv")
+    )
+
+
 def _view(left):
     """A found left image's view: its left and right images (any suffix), each the only one of its side; a
     missing right one is reported when it is read."""
@@ -275,7 +295,7 @@ def _discovered(dataset):
                 actor=actor,
                 expression=expression,
                 take=take,
-                **_view(left),
+                **(_videos(left) if _is_video(left) else _view(left)),
             )
         )
     # A sequence take: left/ and right/ folders of numbered frames in the take's folder.
@@ -361,14 +381,21 @@ NEUTRALS = {r["actor"]: r for r in ROWS if r["expression"] == "neutral"}
 SEQUENCES, TAKES = [], []
 for r in ROWS:
     if r["expression"] != "neutral":
-        (SEQUENCES if os.path.isdir(r["left"]) else TAKES).append(r)
+        sequence = os.path.isdir(r["left"]) or _is_video(r["left"])
+        (SEQUENCES if sequence else TAKES).append(r)
 
 
 def _frames(r):
+    """A sequence take's frames as pairs of image files, or its two videos as one pair (opened and checked
+    against each other); or what is wrong with them."""
     # Imported here: OpenCV, which the images module loads, costs every workflow's start-up otherwise.
     from facemodes.io.images import paired_frames
+    from facemodes.io.video import StereoVideo
 
     try:
+        if _is_video(r["left"]):
+            StereoVideo(r["left"], r["right"]).close()
+            return [(r["left"], r["right"])]
         return paired_frames(r["left"], r["right"], os.path.dirname(r["left"]))
     except ValueError as exc:
         return str(exc)
@@ -464,6 +491,13 @@ def take_row(wildcards):
 def take_images(wildcards):
     r = take_row(wildcards)
     return {"left": r["left"], "right": r["right"]}
+
+
+def sequence_fps(wildcards):
+    """A sequence take's frame rate: measure.fps (the phantom's phantom.fps) for folders of frames; None, the
+    container's own, for videos."""
+    pairs = FRAMES[(wildcards.actor, wildcards.expression, wildcards.take)]
+    return None if _is_video(pairs[0][0]) else FPS
 
 
 def sequence_frames(wildcards):

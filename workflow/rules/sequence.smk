@@ -25,7 +25,7 @@ rule track_sequence:
         runtime=120,
     params:
         measure=config["measure"],
-        fps=FPS,
+        fps=sequence_fps,
     script:
         "../../scripts/track_sequence.py"
 

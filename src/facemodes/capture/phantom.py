@@ -626,7 +626,8 @@ def write_dataset(out, seed=default("phantom.seed"), actors=2, takes=default("ph
                   head_motion_deg=default("phantom.head_motion_deg"), head_motion_mm=default("phantom.head_motion_mm"),
                   log=None, face_model=default("phantom.face"), expression_shapes=None, camera=None,
                   pixel_samples: int = PIXEL_SAMPLES, frames: int = default("phantom.frames"),
-                  frames_per_take: int = default("phantom.frames_per_take"), fps: float = default("phantom.fps")) -> None:
+                  frames_per_take: int = default("phantom.frames_per_take"), fps: float = default("phantom.fps"),
+                  sequence_video: str = default("phantom.sequence_video")) -> None:
     """A capture session as a real rig writes it (layout in docs/phantom.md) and DIR/truth.h5. `actors`: a count
     (actor1, actor2, ...) or a list of names. head_motion_deg/mm: a rigid head motion per take of that size (off
     by default); the truth's displacement then includes it, and the motion is stored beside it. face_model: "ict"
@@ -640,7 +641,8 @@ def write_dataset(out, seed=default("phantom.seed"), actors=2, takes=default("ph
     frames_per_take: 2 or more makes every take a sequence of that many frames (the real face only): TAKE/left/ and
     TAKE/right/ folders of frame000001.png, ...; frame f's expression weights and head motion are the take's times
     sin^2(pi f / (frames - 1)) (neutral, onset, apex at the middle frame, release, neutral), and its truth is the
-    take's group TAKE/frameNNNNNN in truth.h5; fps is recorded."""
+    take's group TAKE/frameNNNNNN in truth.h5; fps is recorded. sequence_video 'lossless' or 'mp4' writes each
+    side's frames as one video instead (TAKE/left.mkv and right.mkv, or .mp4; io.video.write_video)."""
     from ..progress import progress
     from .camera_effects import CameraEffects
 
@@ -667,7 +669,7 @@ def write_dataset(out, seed=default("phantom.seed"), actors=2, takes=default("ph
     attrs = {"seed": seed, "noise_grey_levels": noise, "variation": variation, "head_motion_deg": head_motion_deg,
              "head_motion_mm": head_motion_mm, "expressions": list(expression_names), "face": face_model,
              "pixel_samples": pixel_samples if face_model == "ict" else 1, "frames": frames,
-             "frames_per_take": frames_per_take, "fps": fps,
+             "frames_per_take": frames_per_take, "fps": fps, "sequence_video": sequence_video,
              # the camera effects the images carry (docs/phantom.md)
              **{f"camera_{key}": -1 if value is None else value for key, value in camera.as_dict().items()}}
     # The session is one set: written in a temporary folder that then takes out's place, so a killed run leaves
@@ -696,6 +698,22 @@ def write_dataset(out, seed=default("phantom.seed"), actors=2, takes=default("ph
             say(f"{actor}: neutral and {len(expression_names) * takes} takes"
                 + (" (real face)" if face_model == "ict" else ""))
         bar.close()
+        if frames_per_take and sequence_video != "frames":
+            _frames_as_videos(tmp, fps, sequence_video)
+
+
+def _frames_as_videos(session: Path, fps: float, codec: str) -> None:
+    """Every sequence take's left/ and right/ folders of frames replaced by one video each (io.video)."""
+    import shutil
+
+    from ..io.video import CODECS, write_video
+
+    for folder in sorted(session.glob("actors/*/*/*/left")):
+        for side in ("left", "right"):
+            frames = sorted((folder.parent / side).glob("frame*.png"))
+            write_video(folder.parent / f"{side}{CODECS[codec][1]}",
+                        (cv2.imread(str(f), cv2.IMREAD_GRAYSCALE) for f in frames), fps, codec)
+            shutil.rmtree(folder.parent / side)
 
 
 def _check_replaceable(out: Path) -> bool:

@@ -55,7 +55,8 @@ def shape_basis(ex, ey, terms):
 
 
 def icgn(reference, deformed, centres, initial, radius=10, max_iterations=40, tol=1e-3, shape="affine",
-         reference_spline=None, deformed_spline=None, reference_knots=None, at=None, weights=None) -> Match:
+         reference_spline=None, deformed_spline=None, reference_knots=None, at=None, weights=None,
+         reference_terms=None, sample=None) -> Match:
     """Refine subset matches: `centres` (S, 2) in `reference`, `initial` (S, 2) guesses of where they are in
     `deformed` (e.g. from SGBM or a coarse flow), or an earlier Match of the same centres to go on from. Subsets
     are (2 radius + 1)^2 pixels.
@@ -75,6 +76,9 @@ def icgn(reference, deformed, centres, initial, radius=10, max_iterations=40, to
     weights: (S, (2 radius + 1)^2) 0 or 1 per subset pixel (subset_pixels' order), or None (every pixel): the
     pixels that count in the criterion, its means and its Hessian (a subset truncated to the skin at the skin's
     edge, as Ncorr truncates subsets at its region's boundary); the shape function still spans the whole subset.
+    reference_terms: reference_terms() of these subsets, for a caller that matches the same subsets in many images
+    (a live stream's frames). sample: the spline sampler (default scipy's; measure.compiled.sample, the live
+    reader's).
     """
     terms = {"affine": 3, "quadratic": 6}.get(shape)
     if terms is None:
@@ -98,9 +102,13 @@ def icgn(reference, deformed, centres, initial, radius=10, max_iterations=40, to
     at = np.zeros_like(centres) if at is None else np.asarray(at, float).reshape(-1, 2)
     if weights is not None:
         weights = np.asarray(weights, float).reshape(len(centres), (2 * radius + 1) ** 2)
-    chunks = [_icgn(f_coef, g_coef, centres[c], start[c], radius, max_iterations, tol, terms, knots, at[c],
-                    None if weights is None else weights[c])
-              for c in np.array_split(np.arange(len(centres)), max(1, -(-len(centres) // 2000)))]
+    chunks = []
+    for c in np.array_split(np.arange(len(centres)), max(1, -(-len(centres) // 2000))):
+        w = None if weights is None else weights[c]
+        ref = (reference_terms.rows(c) if reference_terms is not None
+               else _reference(f_coef, centres[c], radius, terms, knots, w))
+        chunks.append(_icgn(g_coef, centres[c], start[c], radius, max_iterations, tol, terms, ref, at[c], w,
+                            sample or _sample))
     return Match(*(np.concatenate([getattr(m, k) for m in chunks]) for k in
                    ("position", "warp", "znssd", "iterations", "converged", "parameters", "uncertainty")))
 
@@ -127,18 +135,42 @@ def _zero_mean(a, w=None):
     return (a - (a * w).sum(1, keepdims=True) / np.maximum(w.sum(1, keepdims=True), 1)) * w
 
 
-# A subset whose texture fixes no position (stripes, a flat patch) can iterate off to inf and NaN: it ends not
-# converged and is refused by name downstream, so numpy's warnings about it say nothing the result does not.
-@np.errstate(invalid="ignore", over="ignore")
-def _icgn(f_coef, g_coef, centres, start, radius, max_iterations, tol, terms, knots=None, at=None,
-          weights=None) -> Match:
-    S = len(centres)
+@dataclass
+class ReferenceTerms:
+    """What IC-GN needs of the reference subsets, computed once: their zero-mean grey levels and norms, the
+    steepest-descent images' transpose and the inverse Hessian (per subset)."""
+
+    f0: np.ndarray  # (S, P)
+    f_norm: np.ndarray  # (S, 1)
+    Jt: np.ndarray  # (S, 2 terms, P)
+    H_inv: np.ndarray  # (S, 2 terms, 2 terms)
+
+    def rows(self, rows) -> "ReferenceTerms":
+        """These terms of the subsets `rows` (indices or a slice); all of them in order: these, not a copy."""
+        n = len(self.f0)
+        if isinstance(rows, slice) and rows == slice(None) or (
+                not isinstance(rows, slice) and len(rows) == n and np.array_equal(rows, np.arange(n))):
+            return self
+        return ReferenceTerms(self.f0[rows], self.f_norm[rows], self.Jt[rows], self.H_inv[rows])
+
+
+def reference_terms(reference_spline, centres, radius, shape="affine", reference_knots=None,
+                    weights=None) -> ReferenceTerms:
+    """The reference side of icgn() for these subsets (icgn's arguments of the same names), to pass as its
+    `reference_terms` to every match of them."""
+    terms = {"affine": 3, "quadratic": 6}[shape]
+    centres = np.asarray(centres, float).reshape(-1, 2)
+    knots = None
+    if np.array_equal(centres, np.rint(centres)):
+        knots = knots_of(reference_spline) if reference_knots is None else reference_knots
+    if weights is not None:
+        weights = np.asarray(weights, float).reshape(len(centres), (2 * radius + 1) ** 2)
+    return _reference(reference_spline, centres, radius, terms, knots, weights)
+
+
+def _reference(f_coef, centres, radius, terms, knots=None, weights=None) -> ReferenceTerms:
     ex, ey = subset_pixels(radius)  # (P,) local coordinates
     basis = shape_basis(ex, ey, terms)  # (P, terms)
-    cx, cy = (v.ravel() for v in np.meshgrid(*2 * [np.linspace(-radius, radius, 5)]))
-    grid_basis = shape_basis(cx, cy, terms)
-    grid_fit = np.linalg.pinv(grid_basis)  # (terms, 25): a field's shape-function coefficients from the grid
-    reach = np.abs(basis).max(axis=0)  # how far each coefficient moves the subset's farthest pixel
     fx_pts, fy_pts = centres[:, :1] + ex, centres[:, 1:] + ey
     if knots is not None:
         rows, cols = fy_pts.astype(int), fx_pts.astype(int)
@@ -150,17 +182,32 @@ def _icgn(f_coef, g_coef, centres, start, radius, max_iterations, tol, terms, kn
         dfx = (_sample(f_coef, fx_pts + h, fy_pts) - _sample(f_coef, fx_pts - h, fy_pts)) / (2 * h)
         dfy = (_sample(f_coef, fx_pts, fy_pts + h) - _sample(f_coef, fx_pts, fy_pts - h)) / (2 * h)
     # Means and sums over the subset's pixels, or over those the weights keep (0 or 1, so w^2 = w).
-    w = weights
-    zero_mean = lambda a, rows=slice(None): _zero_mean(a, None if w is None else w[rows])
-    f0 = zero_mean(f)
+    f0 = _zero_mean(f, weights)
     f_norm = np.sqrt((f0**2).sum(axis=1, keepdims=True))
     # Steepest-descent images for p = (pu, pv); their zero-mean part is what the zero-normalised criterion sees.
     J = np.concatenate([dfx[..., None] * basis, dfy[..., None] * basis], axis=-1)  # (S, P, 2 terms)
-    J = zero_mean(J)
+    J = _zero_mean(J, weights)
     Jt = np.ascontiguousarray(np.swapaxes(J, 1, 2))
     # pinv: a subset whose higher terms its texture cannot tell apart still gets its best update.
     H_inv = np.linalg.pinv(Jt @ J, rcond=1e-10, hermitian=True)
-    del J, dfx, dfy
+    return ReferenceTerms(f0, f_norm, Jt, H_inv)
+
+
+# A subset whose texture fixes no position (stripes, a flat patch) can iterate off to inf and NaN: it ends not
+# converged and is refused by name downstream, so numpy's warnings about it say nothing the result does not.
+@np.errstate(invalid="ignore", over="ignore")
+def _icgn(g_coef, centres, start, radius, max_iterations, tol, terms, ref: ReferenceTerms, at=None,
+          weights=None, sample=_sample) -> Match:
+    S = len(centres)
+    ex, ey = subset_pixels(radius)  # (P,) local coordinates
+    basis = shape_basis(ex, ey, terms)  # (P, terms)
+    cx, cy = (v.ravel() for v in np.meshgrid(*2 * [np.linspace(-radius, radius, 5)]))
+    grid_basis = shape_basis(cx, cy, terms)
+    grid_fit = np.linalg.pinv(grid_basis)  # (terms, 25): a field's shape-function coefficients from the grid
+    reach = np.abs(basis).max(axis=0)  # how far each coefficient moves the subset's farthest pixel
+    w = weights
+    zero_mean = lambda a, rows=slice(None): _zero_mean(a, None if w is None else w[rows])
+    f0, f_norm, Jt, H_inv = ref.f0, ref.f_norm, ref.Jt, ref.H_inv
     pu, pv = start[:, 0].copy(), start[:, 1].copy()
     iterations = np.zeros(S, int)
     active = np.ones(S, bool)
@@ -175,7 +222,7 @@ def _icgn(f_coef, g_coef, centres, start, radius, max_iterations, tol, terms, kn
             keep = active[held]
             held, Jt_held = held[keep], Jt_held[keep]
         live = active[held]  # held[live] is idx
-        g = _sample(g_coef, centres[idx, :1] + ex + pu[idx] @ basis.T, centres[idx, 1:] + ey + pv[idx] @ basis.T)
+        g = sample(g_coef, centres[idx, :1] + ex + pu[idx] @ basis.T, centres[idx, 1:] + ey + pv[idx] @ basis.T)
         g0 = zero_mean(g, idx)
         error = np.zeros((len(held), g.shape[1]))
         error[live] = f0[idx] - f_norm[idx] / np.maximum(np.sqrt((g0**2).sum(axis=1, keepdims=True)), 1e-12) * g0
@@ -194,7 +241,7 @@ def _icgn(f_coef, g_coef, centres, start, radius, max_iterations, tol, terms, kn
         iterations[idx] += 1
         moved = np.abs(du) @ reach + np.abs(dv) @ reach
         active[idx[moved < tol]] = False
-    g = _sample(g_coef, centres[:, :1] + ex + pu @ basis.T, centres[:, 1:] + ey + pv @ basis.T)
+    g = sample(g_coef, centres[:, :1] + ex + pu @ basis.T, centres[:, 1:] + ey + pv @ basis.T)
     g0 = zero_mean(g)
     g_norm = np.maximum(np.sqrt((g0**2).sum(1, keepdims=True)), 1e-12)
     znssd = ((f0 / np.maximum(f_norm, 1e-12) - g0 / g_norm) ** 2).sum(1)

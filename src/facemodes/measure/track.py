@@ -30,7 +30,7 @@ from ..io.neutral import MeasurementError, Reconstruction, read_neutral
 from ..io.take import Track, write_sequence_track, write_track
 from ..io.rig import Rig
 from .validity import (EDGE_OPENING_AREA, EDGE_ROW_DRIFT_PX, REFINE_ITERATIONS, REFINE_ITERATIONS_SHARP,
-                       TAKE_OPENING_AREA, UNCERTAINTY_FACTOR, across_opening, correlation_outliers,
+                       TAKE_OPENING_AREA, UNCERTAINTY_FACTOR, UNCERTAINTY_FLOOR_PX, across_opening, correlation_outliers,
                        displacement_outliers, landed_off_skin, sharp_pair, skin_pixels, skin_subsets,
                        untextured_lines, wide_untextured)
 from .stereo import rectification, rectify, triangulate
@@ -51,6 +51,8 @@ class _Subsets:
     reference: np.ndarray  # the neutral's rectified left image
     spline: np.ndarray
     knots: tuple
+    cached: dict | None = None  # shape -> correlation.ReferenceTerms of every subset (compiled_for_live)
+    sample: object = None  # the deformed images' sampler: None, scipy's (correlation.icgn's default)
 
     @classmethod
     def of(cls, neutral: Reconstruction, n_left: np.ndarray, radius: int) -> "_Subsets":
@@ -68,10 +70,28 @@ class _Subsets:
 
     def icgn(self, deformed, start, shape, iterations, among=slice(None)):
         """IC-GN of these subsets (or those `among` them) in the `deformed` image (a _Frame) from `start`."""
+        terms = None
+        if self.cached is not None:  # the reference side once per shape, for every frame (compiled_for_live)
+            if shape not in self.cached:
+                self.cached[shape] = correlation.reference_terms(self.spline, self.p, self.radius, shape, self.knots,
+                                                                 self.weights)
+            terms = self.cached[shape].rows(among)
         return correlation.icgn(self.reference, deformed.image, self.p[among], start, radius=self.radius,
                                 shape=shape, max_iterations=iterations, reference_spline=self.spline,
                                 deformed_spline=deformed.spline, reference_knots=self.knots, at=self.at[among],
-                                weights=None if self.weights is None else self.weights[among])
+                                weights=None if self.weights is None else self.weights[among],
+                                reference_terms=terms, sample=self.sample)
+
+    def compiled_for_live(self) -> None:
+        """From now on: the reference side of every match computed once and kept (memory: 8 (2 radius + 1)^2 x 18
+        bytes a subset), and the deformed images sampled by the compiled kernel (measure.compiled) when numba is
+        there. Matches agree with the default's to rounding, not bit for bit: the offline stages keep the
+        default."""
+        from . import compiled
+
+        self.cached = {}
+        if compiled.available():
+            self.sample = compiled.sample
 
     def quadratic(self, deformed, affine, among=None):
         """The quadratic stage (of the subsets `among`, default all), with the neutral's rule for slow matches
@@ -150,7 +170,7 @@ def _matched(subsets: _Subsets, neutral: Reconstruction, temporal, stereo, zncc_
     along = np.sqrt(temporal.uncertainty[:, 0] ** 2 + stereo.uncertainty[:, 0] ** 2 + neutral_sigma ** 2)
     for spread in (np.linalg.norm(temporal.uncertainty, axis=1), np.linalg.norm(stereo.uncertainty, axis=1), along):
         if matched.any():
-            matched &= spread <= UNCERTAINTY_FACTOR * np.median(spread[matched])
+            matched &= spread <= max(UNCERTAINTY_FACTOR * np.median(spread[matched]), UNCERTAINTY_FLOOR_PX)
     return matched
 
 
@@ -177,6 +197,13 @@ class Tracker:
         self.dis = cv2.DISOpticalFlow_create(cv2.DISOPTICAL_FLOW_PRESET_MEDIUM)
         idx = self.subsets.idx
         self.disparity = neutral.pixels[idx] - neutral.matched[idx]
+        # Lost points are re-seeded by the flow in the frame that lost them (the default), or with a live stream's
+        # settings (reseeding_for_live) only when more than reseed_share of the points are lost, or reseed_every
+        # frames since the last flow.
+        self.reseed_share, self.reseed_every, self.unseeded = 0.0, 1, 0
+
+    def reseeding_for_live(self, share: float, every: int) -> None:
+        self.reseed_share, self.reseed_every = share, every
 
     def _seeded(self, t_left: _Frame, among) -> correlation.Match:
         """Temporal affine matches of the subsets `among` from a dense optical flow (DIS) of the neutral to the
@@ -208,8 +235,15 @@ class Tracker:
                     & (stereo.zncc >= self.zncc_min))
             parts.append((rows[kept], _rows(temporal, kept), _rows(stereo, kept)))
             cold = np.setdiff1d(cold, rows[kept])
+            self.unseeded += 1
+            if len(cold) and len(cold) <= self.reseed_share * k and self.unseeded < self.reseed_every:
+                # A few lost points wait for a later frame's flow (the flow costs as much as hundreds of points).
+                lost = lambda m: dataclasses.replace(_rows(m, cold), converged=np.zeros(len(cold), bool))
+                parts.append((cold, lost(previous.temporal), lost(previous.stereo)))
+                cold = cold[:0]
         bar.update(2)
         if len(cold):
+            self.unseeded = 0
             temporal = s.quadratic(t_left, self._seeded(t_left, cold), cold)
             shifted = temporal.parameters.copy()
             shifted[:, [0, 6]] -= self.disparity[cold]
@@ -301,7 +335,7 @@ def track_sequence(rig: Rig, neutral: Reconstruction, neutral_left: np.ndarray, 
         yield result
 
 
-def _check_same_rig(rig: Rig, rig_path, neutral_dir) -> None:
+def check_same_rig(rig: Rig, rig_path, neutral_dir) -> None:
     """A take is tracked with the rig its neutral was measured with (the neutral records the rig's checksum)."""
     import h5py
 
@@ -325,7 +359,7 @@ def measure_take(rig_path, neutral_dir, left_path, right_path, out, radius: int 
     except RigFileError as exc:
         raise MeasurementError(str(exc)) from exc
     neutral, neutral_left = read_neutral(neutral_dir)
-    _check_same_rig(rig, rig_path, neutral_dir)
+    check_same_rig(rig, rig_path, neutral_dir)
     take_left, take_right = read_image_pair(left_path, right_path, rig, rig_path)
     if neutral_left.shape != take_left.shape:
         raise MeasurementError(f"{left_path}: {take_left.shape[1]}x{take_left.shape[0]} px, but the neutral in "
@@ -341,50 +375,91 @@ def measure_take(rig_path, neutral_dir, left_path, right_path, out, radius: int 
     return result
 
 
-def measure_sequence(rig_path, neutral_dir, sequence_dir, out, fps: float,
+def measure_sequence(rig_path, neutral_dir, sequence_dir, out, fps: float | None = None,
                      radius: int = default("measure.subset_radius_px"), zncc_min: float = default("measure.zncc_min"),
-                     attrs: dict | None = None, log=None, frames=None) -> int:
-    """`facemodes track-sequence` and the workflow's track_sequence rule: a sequence take's frames (its left/ and
-    right/ folders, io.images.sequence_frames, or the pairs `frames` when given) tracked from the measured neutral
-    (track_sequence) to the sequence take file, with each frame's time at `fps` frames per second. A frame that
-    cannot be read stops the sequence: the frames before it are written, and the error says so. Returns the number
-    of frames written."""
+                     attrs: dict | None = None, log=None, frames=None, videos=None) -> int:
+    """`facemodes track-sequence` and the workflow's track_sequence rule: a sequence take's frames tracked from the
+    measured neutral (track_sequence) to the sequence take file, with each frame's time at `fps` frames per second.
+    The frames: the pairs of image files `frames` (one pair of video files: those videos), or the two video files
+    `videos`, or else what the take's folder
+    holds (left/ and right/ folders of numbered frames, io.images.sequence_frames; or left and right video files,
+    io.video.video_pair). A video's frame rate is its container's; `fps`, when given as well, must agree with it.
+    A frame that cannot be read stops the sequence: the frames before it are written, and the error says so.
+    Returns the number of frames written."""
     from ..io.images import ImageFileError, read_image_pair, sequence_frames
     from ..io.rig import RigFileError, read_rig
+    from ..io.video import RATE_TOLERANCE, VIDEO_SUFFIXES, StereoVideo, VideoFileError, video_pair
 
-    if not fps > 0:
-        raise MeasurementError(f"{sequence_dir}: a frame rate of {fps} frames/s; it must be positive")
     try:
         rig = read_rig(rig_path)
     except RigFileError as exc:
         raise MeasurementError(str(exc)) from exc
-    frames = sequence_frames(sequence_dir) if frames is None else list(frames)
+    if frames is None and videos is None:
+        videos = video_pair(sequence_dir)
+        if videos is None:
+            frames = sequence_frames(sequence_dir)
+    elif frames is not None:
+        frames = list(frames)
+        if len(frames) == 1 and all(Path(f).suffix.lower() in VIDEO_SUFFIXES for f in frames[0]):
+            frames, videos = None, tuple(frames[0])  # one pair of videos
+    stream = StereoVideo(*videos) if videos is not None else None
+    if stream is not None:
+        if fps is not None and abs(fps - stream.fps) > RATE_TOLERANCE:
+            stream.close()
+            raise MeasurementError(f"{videos[0]}: {stream.fps:g} frames/s in the container, but {fps:g} frames/s "
+                                   f"given; leave the rate to the videos")
+        fps, count = stream.fps, stream.frames
+    else:
+        frames = list(frames)
+        count = len(frames)
+    if fps is None or not fps > 0:
+        raise MeasurementError(f"{sequence_dir}: a frame rate of {fps} frames/s; it must be positive (--fps)")
     neutral, neutral_left = read_neutral(neutral_dir)
-    _check_same_rig(rig, rig_path, neutral_dir)
+    check_same_rig(rig, rig_path, neutral_dir)
     stopped = []
 
+    def checked(i, pair, name):
+        if (pair[0].shape, pair[1].shape) != (neutral_left.shape,) * 2:
+            stopped.append(f"frame {i + 1} of {count}: {name} is {pair[0].shape[1]}x{pair[0].shape[0]} px, the "
+                           f"neutral {neutral_left.shape[1]}x{neutral_left.shape[0]} px")
+            return False
+        return True
+
     def pairs():
+        if stream is not None:
+            try:
+                for i, pair in enumerate(stream):
+                    if not checked(i, pair, videos[0]):
+                        return
+                    yield pair
+            except VideoFileError as exc:
+                stopped.append(str(exc))
+            return
         for i, (left, right) in enumerate(frames):
             try:
                 pair = read_image_pair(left, right, rig, rig_path)
             except ImageFileError as exc:
-                stopped.append(f"frame {i + 1} of {len(frames)}: {exc}")
+                stopped.append(f"frame {i + 1} of {count}: {exc}")
                 return
-            if pair[0].shape != neutral_left.shape:
-                stopped.append(f"frame {i + 1} of {len(frames)}: {left} is {pair[0].shape[1]}x{pair[0].shape[0]} "
-                               f"px, the neutral {neutral_left.shape[1]}x{neutral_left.shape[0]} px")
+            if not checked(i, pair, left):
                 return
             yield pair
 
     tracked = []
-    for i, result in enumerate(track_sequence(rig, neutral, neutral_left, pairs(), radius, zncc_min)):
-        if log:
-            log(f"frame {i + 1} of {len(frames)}: {int(result.valid.sum())} of {int(neutral.valid.sum())} points")
-        tracked.append(result)
+    try:
+        for i, result in enumerate(track_sequence(rig, neutral, neutral_left, pairs(), radius, zncc_min)):
+            if log:
+                log(f"frame {i + 1} of {count}: {int(result.valid.sum())} of {int(neutral.valid.sum())} points")
+            tracked.append(result)
+    finally:
+        if stream is not None:
+            stream.close()
     if tracked:
+        source = {"videos": ", ".join(map(str, videos))} if videos is not None else {}
         write_sequence_track(out, tracked, np.arange(len(tracked)) / fps, neutral, {
-            "sequence": str(sequence_dir), "neutral": str(neutral_dir), "rig_file": str(rig_path), "fps": fps,
-            "frames_in_sequence": len(frames), "subset_radius_px": radius, "zncc_min": zncc_min, **(attrs or {})})
+            "sequence": str(sequence_dir), **source, "neutral": str(neutral_dir), "rig_file": str(rig_path),
+            "fps": fps, "frames_in_sequence": count, "subset_radius_px": radius, "zncc_min": zncc_min,
+            **(attrs or {})})
     if stopped:
         kept = f"the {len(tracked)} frames before it are in {out}" if tracked else "nothing was written"
         raise MeasurementError(f"{sequence_dir}: {stopped[0]}; {kept}")

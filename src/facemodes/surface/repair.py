@@ -389,12 +389,36 @@ def transfer(measured_vertices, measured_faces, displacement, valid, fe_vertices
     is not in a filled hole, lies within `max_distance_mm` of the measured surface, and all three measured
     vertices around its closest point were tracked. Returns (displacement (n, 3) mm, valid (n,) bool); a
     sequence's frames at once with displacement (frames, m, 3) and valid (frames, m): (frames, n, 3), (frames, n)."""
+    return carry(transfer_weights(measured_vertices, measured_faces, fe_vertices, in_filled_hole, max_distance_mm),
+                 displacement, valid)
+
+
+@dataclass
+class TransferWeights:
+    """Where each FE node reads a take of the measured mesh: the three measured vertices about its closest point,
+    their barycentric weights, and whether the node may be measured at all (not in a filled hole, near the
+    measured surface). Computed once for every take (or frame) of one neutral."""
+
+    corners: np.ndarray  # (n, 3) measured vertex indices
+    weights: np.ndarray  # (n, 3)
+    measurable: np.ndarray  # (n,) bool
+
+
+def transfer_weights(measured_vertices, measured_faces, fe_vertices, in_filled_hole,
+                     max_distance_mm: float = default("repair.max_distance_mm")) -> TransferWeights:
+    """The FE nodes' closest points on the measured neutral mesh, as transfer() reads takes through them."""
     face_index, weights, distance = meshlib.closest_points(measured_vertices, measured_faces, fe_vertices)
-    corners = measured_faces[face_index]
+    return TransferWeights(measured_faces[face_index], weights,
+                           ~np.asarray(in_filled_hole, bool) & (distance <= max_distance_mm))
+
+
+def carry(through: TransferWeights, displacement, valid):
+    """A take's (or frames') displacement on the measured vertices carried through `through` (transfer())."""
+    corners = through.corners
     valid = np.asarray(valid, bool)
     d = np.where(valid[..., None], displacement, 0.0)
-    out = np.einsum("ij,...ijk->...ik", weights, d[..., corners, :])
-    ok = (~np.asarray(in_filled_hole, bool)) & (distance <= max_distance_mm) & valid[..., corners].all(axis=-1)
+    out = np.einsum("ij,...ijk->...ik", through.weights, d[..., corners, :])
+    ok = through.measurable & valid[..., corners].all(axis=-1)
     out[~ok] = 0.0
     return out, ok
 

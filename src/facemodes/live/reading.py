@@ -1,0 +1,101 @@
+"""One stereo frame read: tracked against the actor's neutral, carried onto its FE surface, coded in its modes
+and recognised among its expressions. What every frame shares is prepared once (FrameReader): the neutral's grid
+thinned to keep the frame rate, the tracker, the FE nodes' closest points on the thinned mesh."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from ..coding import projection
+from ..config import default
+from ..io.modes import ModalBasis
+from ..io.neutral import Reconstruction, neutral_mesh
+from ..io.rig import Rig
+from ..io.statistics import ExpressionStatistics
+from ..measure.track import Tracker
+from ..surface.repair import carry, transfer_weights
+
+# A frame's lost points (no match to start from) are re-seeded by the optical flow, which costs a live frame as
+# much as a few hundred points, only when they are more than this share of the points, or this many frames after
+# the last flow.
+RESEED_SHARE = 0.05
+RESEED_EVERY = 10
+
+
+def thinned(neutral: Reconstruction, max_points: int) -> tuple[Reconstruction, int]:
+    """The neutral's grid taken every s-th row and column, with the smallest stride s that leaves at most
+    `max_points` measured points: (that grid, s). Tracking a frame costs about its points."""
+    rows, cols = neutral.grid_shape
+    for stride in range(1, max(rows, cols) + 1):
+        r, c = np.arange(0, rows, stride), np.arange(0, cols, stride)
+        idx = (r[:, None] * cols + c[None, :]).ravel()
+        if neutral.valid[idx].sum() <= max_points:
+            break
+    pick = lambda a: None if a is None else np.asarray(a)[idx].copy()
+    grid = dataclasses.replace(
+        neutral, pixels=pick(neutral.pixels), matched=pick(neutral.matched), points=pick(neutral.points),
+        zncc=pick(neutral.zncc), valid=pick(neutral.valid), grid_shape=(len(r), len(c)),
+        pixels_left=pick(neutral.pixels_left), status=pick(neutral.status), uncertainty=pick(neutral.uncertainty),
+        centres=pick(neutral.centres), truncated=pick(neutral.truncated))
+    return grid, stride
+
+
+@dataclasses.dataclass
+class Reading:
+    """What one frame says: its coordinates in the actor's modes, the expression recognised (None without
+    statistics) and its posterior, how many neutral points were tracked and the share of FE nodes measured."""
+
+    coordinates: np.ndarray  # (k,)
+    expression: str | None
+    confidence: float
+    tracked: int
+    measured_share: float
+
+
+class FrameReader:
+    """The actor's neutral, FE surface and modes prepared for reading frames one after another; each frame starts
+    from the one before (measure.track.Tracker)."""
+
+    def __init__(self, rig: Rig, neutral: Reconstruction, neutral_left: np.ndarray, basis: ModalBasis,
+                 in_filled_hole: np.ndarray, statistics: ExpressionStatistics | None = None,
+                 max_points: int = default("live.points"), n_modes: int = default("live.n_modes"),
+                 energy: float = default("coding.energy"), radius: int = default("measure.subset_radius_px"),
+                 zncc_min: float = default("measure.zncc_min"),
+                 max_distance_mm: float = default("repair.max_distance_mm")):
+        self.grid, self.stride = thinned(neutral, max_points)
+        vertices, faces = neutral_mesh(self.grid)  # (points in no triangle of the thinned grid: not tracked)
+        if not len(faces):
+            raise ValueError(f"the neutral thinned to {max_points} points (every {self.stride}th grid row and "
+                             "column) has no triangle left: allow more points")
+        self.measured = self.grid.valid.copy()
+        self.through = transfer_weights(vertices, faces, basis.vertices, in_filled_hole, max_distance_mm)
+        k = basis.shapes.shape[0] if not n_modes else min(n_modes, basis.shapes.shape[0])
+        self.shapes, self.mass = basis.shapes[:k], basis.mass_translational
+        self.frequency_hz = basis.frequency_hz[:k]
+        self.statistics, self.energy = statistics, energy
+        self.tracker = Tracker(rig, self.grid, neutral_left, radius, zncc_min)
+        self.tracker.subsets.compiled_for_live()
+        self.tracker.reseeding_for_live(RESEED_SHARE, RESEED_EVERY)
+        self.previous = None
+
+    @property
+    def points(self) -> int:
+        return int(self.measured.sum())
+
+    @property
+    def n_coordinates(self) -> int:
+        return len(self.shapes)
+
+    def read(self, left: np.ndarray, right: np.ndarray) -> Reading:
+        """One pair read, started from the pair before it."""
+        track, self.previous = self.tracker.frame(left, right, self.previous)
+        d, ok = carry(self.through, track.displacement[self.measured], track.valid[self.measured])
+        c = projection.project(self.shapes, self.mass, d, ok, energy=self.energy,
+                               frequency_hz=self.frequency_hz if self.energy else None).coordinates
+        label, confidence = None, float("nan")
+        if self.statistics is not None:
+            labels, confidences = projection.recognize_frames(c, self.statistics)
+            label, confidence = str(labels[0]), float(confidences[0])
+        return Reading(c[0], label, confidence, int(track.valid.sum()), float(ok.mean()))

@@ -1,0 +1,155 @@
+"""facemodes live: a stereo stream (two video files played at their rate) read frame by frame against the actor's
+neutral, coded in its modes, recognised with its statistics, published on a Lab Streaming Layer outlet that a
+pylsl inlet on this machine receives, and as JSON lines; and the refusals (videos that do not pair, a source that
+does not open, a frame that cannot be decoded in the middle)."""
+
+import json
+import os
+import threading
+
+import numpy as np
+import pytest
+
+from facemodes.cli import main
+from facemodes.io.rig import rig_sha256, write_rig
+from facemodes.io.statistics import ExpressionStatistics, write_statistics
+from facemodes.io.video import write_video
+from facemodes.live.outlets import channel_labels
+from facemodes.measure import reconstruct
+
+pylsl = pytest.importorskip("pylsl")
+
+N_MODES = 10
+
+
+@pytest.fixture(scope="module")
+def actor(tmp_path_factory, measured):
+    """The measured phantom's rig, neutral, FE surface and modes as files, and a stereo video of four frames: the
+    neutral, the smile take twice, the neutral again (lossless)."""
+    tmp = tmp_path_factory.mktemp("live")
+    write_rig(tmp / "rig.json", measured.rig)
+    reconstruct.write_neutral(tmp / "neutral", measured.rec, measured.neutral_left,
+                              {"rig_sha256": rig_sha256(measured.rig)})
+    assert main(["repair", str(tmp / "neutral" / "neutral.ply"), "--nodes", "600",
+                 "--out", str(tmp / "face.ply")]) == 0
+    assert main(["modes", str(tmp / "face.ply"), "--n-modes", str(N_MODES), "--out", str(tmp / "modes.h5")]) == 0
+    m = measured
+    for side, frames in (("left", [m.neutral_left, m.take_left, m.take_left, m.neutral_left]),
+                         ("right", [m.neutral_right, m.take_right, m.take_right, m.neutral_right])):
+        write_video(tmp / f"{side}.mkv", frames, 25.0)
+    return tmp
+
+
+def live(tmp, *extra, left="left.mkv", right="right.mkv"):
+    return ["live", str(tmp / "rig.json"), str(tmp / "neutral"), str(tmp / "modes.h5"), "--left-video",
+            str(tmp / left), "--right-video", str(tmp / right), *extra]
+
+
+def json_lines(text):
+    return [json.loads(line) for line in text.splitlines() if line.startswith("{")]
+
+
+def test_a_stereo_video_is_read_live_coded_recognised_and_received_by_an_lsl_inlet(actor, capsys):
+    # Coordinates alone first: the neutral frames code as (almost) nothing, the take's frames as one expression.
+    assert main(live(actor, "--no-lsl", "--points", "800", "--as-fast")) == 0
+    out, err = capsys.readouterr()
+    rows = json_lines(out)
+    assert [r["frame"] for r in rows] == [1, 2, 3, 4] and [r["time_s"] for r in rows] == [0.0, 0.04, 0.08, 0.12]
+    c = np.array([r["coordinates"] for r in rows])
+    assert c.shape == (4, N_MODES) and all(r["expression"] is None and r["confidence"] is None for r in rows)
+    # The grid thinned to 800 points at most (every third row and column): the FE nodes about its edge and its
+    # holes, which the full grid measures, go unmeasured.
+    assert 400 < rows[0]["tracked_points"] <= 800 and rows[1]["measured_share"] > 0.55
+    assert np.linalg.norm(c[0]) < 0.05 * np.linalg.norm(c[1]) and np.linalg.norm(c[3]) < 0.05 * np.linalg.norm(c[1])
+    assert np.linalg.norm(c[2] - c[1]) < 0.02 * np.linalg.norm(c[1])
+    assert "4 of 4 frames read and published" in err and "0 dropped" in err
+    assert "latency from frame read to publication" in err
+    # At the video's own rate (25 frames/s, faster than frames are read here), a frame the reader cannot keep up
+    # with is dropped and counted, never queued: the last frame is always read.
+    assert main(live(actor, "--no-lsl", "--points", "800")) == 0
+    out, err = capsys.readouterr()
+    paced = json_lines(out)
+    assert paced[0]["frame"] == 1 and paced[-1]["frame"] == 4
+    assert f"{len(paced)} of 4 frames read and published" in err and f"; {4 - len(paced)} dropped" in err
+    # With statistics (a smile whose mean is the take's, a frown far from it), on an LSL stream an inlet receives.
+    stats = ExpressionStatistics(["smile", "frown"], np.array([3, 3]), np.vstack([c[1], -3 * c[1]]),
+                                 np.full((2, N_MODES), 0.05 * np.abs(c[1]).max()), np.zeros(2))
+    write_statistics(actor / "statistics.h5", actor / "statistics.csv", stats)
+    name = f"facemodes-test-{os.getpid()}"
+    received = {}
+
+    def receive():
+        found = pylsl.resolve_byprop("name", name, timeout=30)
+        if not found:
+            return
+        inlet = pylsl.StreamInlet(found[0])
+        info = inlet.info(timeout=10)
+        received["info"] = info
+        samples, stamps = [], []
+        while len(samples) < 4:
+            chunk, times = inlet.pull_chunk(timeout=30)
+            if not chunk:
+                break
+            samples += chunk
+            stamps += times
+        received["samples"], received["stamps"] = np.array(samples), np.array(stamps)
+
+    thread = threading.Thread(target=receive)
+    thread.start()
+    assert main(live(actor, "--statistics", str(actor / "statistics.h5"), "--lsl", name, "--wait", "30",
+                     "--points", "800", "--as-fast")) == 0
+    thread.join(60)
+    out, err = capsys.readouterr()
+    rows = json_lines(out)
+    assert "an inlet connected" in err
+    assert [r["expression"] for r in rows] == ["neutral", "smile", "smile", "neutral"]
+    assert all(0.5 < r["confidence"] <= 1.0 for r in rows)
+    # The stream's layout: its channels by label, and the expressions by index.
+    info = received["info"]
+    labels = channel_labels(N_MODES)
+    assert (info.channel_count(), info.type(), info.channel_format()) == (len(labels), "facemodes", pylsl.cf_float32)
+    channel, found = info.desc().child("channels").child("channel"), []
+    while not channel.empty():
+        found.append(channel.child_value("label"))
+        channel = channel.next_sibling()
+    assert found == labels
+    entry, names = info.desc().child("expressions").child("expression"), {}
+    while not entry.empty():
+        names[int(entry.child_value("index"))] = entry.child_value("name")
+        entry = entry.next_sibling()
+    assert names == {0: "smile", 1: "frown", 2: "neutral"}
+    # Its content: what the JSON lines said, frame by frame (float32), stamped in order.
+    samples = received["samples"]
+    assert samples.shape == (4, len(labels)) and np.all(np.diff(received["stamps"]) > 0)
+    for r, sample in zip(rows, samples):
+        assert np.allclose(sample[:N_MODES], r["coordinates"], rtol=1e-6, atol=1e-6 * np.abs(c).max())
+        assert names[int(sample[N_MODES])] == r["expression"]
+        assert sample[N_MODES + 1] == pytest.approx(r["confidence"], rel=1e-6)
+        assert (sample[N_MODES + 2], sample[N_MODES + 3]) == pytest.approx((r["tracked_points"], r["measured_share"]),
+                                                                             rel=1e-6)
+
+
+def test_videos_that_do_not_pair_a_source_that_does_not_open_and_a_broken_frame_are_refused(actor, measured,
+                                                                                             capsys):
+    m = measured
+    write_video(actor / "short.mkv", [m.neutral_right, m.take_right], 25.0)
+    assert main(live(actor, "--no-lsl", right="short.mkv")) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.endswith("4 frames against 2 frames; a stereo pair's videos must match"), err
+    assert len(err.splitlines()) == 1 and "short.mkv" in err
+    write_video(actor / "slow.mkv", [m.neutral_right] * 4, 10.0)
+    assert main(live(actor, "--no-lsl", right="slow.mkv")) == 2
+    assert "25 frames/s against 10 frames/s" in capsys.readouterr().err
+    assert main(["live", str(actor / "rig.json"), str(actor / "neutral"), str(actor / "modes.h5"), "--left", "97",
+                 "--right", "98", "--no-lsl"]) == 2
+    err = capsys.readouterr().err
+    assert "97: does not open (not a camera, or no camera at that index)" in err and len(err.strip().splitlines()) == 1
+    # A file cut in the middle: the frames before the cut are read and published, then one line says where it broke.
+    data = (actor / "left.mkv").read_bytes()
+    (actor / "cut.mkv").write_bytes(data[: len(data) * 5 // 8])
+    code = main(live(actor, "--no-lsl", "--points", "800", "--as-fast", left="cut.mkv"))
+    out, err = capsys.readouterr()
+    published = len(json_lines(out))
+    assert code == 2 and 1 <= published < 4, (code, published, err)
+    last = err.strip().splitlines()[-1]
+    assert f"cannot be decoded; {published} frames were read and published before it" in last, last
