@@ -11,10 +11,11 @@ neutral (the default grid), the FE surface (repair), its default shell's modes a
 (track, transfer, statistics); a sequence session of the same seed (the same rig and face) gives each expression
 as --frames-per-expression frames (onset, apex, release), written one after the other as one lossless stereo video
 (FFV1): 5 x 60 = 300 frames at 25 frames/s by default. `facemodes live` then reads the video at its rate, with the
-LSL outlet on and the JSON lines kept; the bench prints its summary and, for the frames it published, the share
-of apex frames (90 % or more of their take's expression) read as their expression and of the first and last
+LSL outlet on and the JSON lines kept, and again with --as-fast (every frame, each read when the one before is
+published: the cost of a frame that follows its predecessor closely); the bench prints each run's summary and,
+for the frames it published, the share of apex frames (90 % or more of their take's expression) read as their expression and of the first and last
 frame of each expression read as neutral. The set-up's times are printed but are not the figure: the live run's
-are. Nothing else should run on the machine meanwhile.
+are. Nothing else should run on the machine meanwhile. With --keep DIR, a set-up already in DIR is reused.
 """
 
 import argparse
@@ -87,8 +88,9 @@ def one_video(args, root):
                 frames[side].append(cv2.cvtColor(image, cv2.COLOR_BGR2GRAY))
         labels += [e] * args.frames_per_expression
         shares += list(share)
-    for side in ("left", "right"):
-        write_video(root / f"{side}.mkv", frames[side], args.fps)
+    if not (root / "right.mkv").is_file():
+        for side in ("left", "right"):
+            write_video(root / f"{side}.mkv", frames[side], args.fps)
     return np.array(labels), np.array(shares)
 
 
@@ -107,26 +109,40 @@ def main():
     with tempfile.TemporaryDirectory() as tmp:
         root = args.keep or Path(tmp)
         root.mkdir(parents=True, exist_ok=True)
-        measured_actor(args, root, size)
+        if args.keep and (root / "statistics" / "statistics.h5").is_file() and (root / "right.mkv").is_file():
+            print(f"set-up: reused from {root} (delete it for a new one)")
+        else:
+            measured_actor(args, root, size)
         labels, shares = one_video(args, root)
-        out = io.StringIO()
         extra = ["--points", args.points] if args.points else []
-        print(f"live: {len(labels)} frames at {args.fps:g} frames/s, {size[0]} x {size[1]}, played at their rate")
-        with redirect_stdout(out):
-            run("live", root / "rig.json", root / "neutral", root / "modes.h5", "--left-video", root / "left.mkv",
-                "--right-video", root / "right.mkv", "--statistics", root / "statistics" / "statistics.h5",
-                "--lsl", "facemodes-bench", *extra)
-        rows = [json.loads(line) for line in out.getvalue().splitlines()]
-        frame = np.array([r["frame"] for r in rows]) - 1
-        read = np.array([r["expression"] for r in rows])
-        points = np.array([r["tracked_points"] for r in rows])
-        apex = shares[frame] >= APEX_SHARE
-        ends = np.isin(frame % args.frames_per_expression, [0, args.frames_per_expression - 1])
-        print(f"published {len(rows)} of {len(labels)} frames; tracked points per frame: median {np.median(points):.0f}, "
-              f"min {points.min()}")
-        print(f"apex frames read as their expression: {100 * np.mean(read[apex] == labels[frame][apex]):.1f} % of "
-              f"{apex.sum()} published; first and last frames read as neutral: "
-              f"{100 * np.mean(read[ends] == 'neutral'):.1f} % of {ends.sum()} published")
+        for paced in (True, False):
+            print(f"live: {len(labels)} frames at {args.fps:g} frames/s, {size[0]} x {size[1]}, "
+                  + ("played at their rate" if paced else "every frame, as fast as it reads them (--as-fast)"))
+            rows = live_run(root, extra + ([] if paced else ["--as-fast"]))
+            said(rows, labels, shares, args.frames_per_expression)
+
+
+def live_run(root, extra):
+    """`facemodes live` on the bench's video (the LSL outlet on): its JSON lines."""
+    out = io.StringIO()
+    with redirect_stdout(out):
+        run("live", root / "rig.json", root / "neutral", root / "modes.h5", "--left-video", root / "left.mkv",
+            "--right-video", root / "right.mkv", "--statistics", root / "statistics" / "statistics.h5",
+            "--lsl", "facemodes-bench", *extra)
+    return [json.loads(line) for line in out.getvalue().splitlines()]
+
+
+def said(rows, labels, shares, frames_per_expression):
+    frame = np.array([r["frame"] for r in rows]) - 1
+    read = np.array([r["expression"] for r in rows])
+    points = np.array([r["tracked_points"] for r in rows])
+    apex = shares[frame] >= APEX_SHARE
+    ends = np.isin(frame % frames_per_expression, [0, frames_per_expression - 1])
+    share = lambda hits, n: f"{100 * hits / n:.1f} % of {n}" if n else "none published"
+    print(f"published {len(rows)} of {len(labels)} frames; tracked points per frame: median {np.median(points):.0f}, "
+          f"min {points.min()}")
+    print(f"apex frames read as their expression: {share(int(np.sum(read[apex] == labels[frame][apex])), int(apex.sum()))}"
+          f"; first and last frames read as neutral: {share(int(np.sum(read[ends] == 'neutral')), int(ends.sum()))}")
 
 
 if __name__ == "__main__":

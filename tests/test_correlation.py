@@ -2,6 +2,7 @@
 
 import cv2
 import numpy as np
+import pytest
 import scipy.ndimage as ndi
 
 from facemodes.measure import correlation
@@ -114,3 +115,21 @@ def test_weights_keep_a_subset_to_the_surface_it_shows():
     assert np.abs(plain.position - centres - t).max() > 0.1
     assert kept.converged.all() and np.abs(kept.position - centres - t).max() < 0.02, kept.position - centres
     assert np.allclose(ones.position, plain.position, atol=1e-9) and np.allclose(ones.znssd, plain.znssd)
+
+
+def test_the_live_readers_compiled_kernels_sample_as_scipy_does_at_the_edges_too():
+    from facemodes.measure import compiled
+
+    if not compiled.available():
+        pytest.skip("numba is not installed (the live extra): the live reader samples with scipy")
+    rng = np.random.default_rng(3)
+    image = rng.uniform(0, 255, (60, 80))
+    coefficients = correlation.spline(image)
+    # Points inside, on the edges and past them (mirror, as correlation samples; constant 0, as rectify does).
+    x, y = rng.uniform(-4, 84, 20_000), rng.uniform(-4, 64, 20_000)
+    scipy_mirror = ndi.map_coordinates(coefficients, [y, x], order=3, mode="mirror", prefilter=False,
+                                       output=np.float64)
+    assert np.abs(compiled.sample(coefficients, x, y) - scipy_mirror).max() < 1e-9
+    c64 = ndi.spline_filter(image, order=3, mode="mirror")
+    scipy_constant = ndi.map_coordinates(c64, [y, x], order=3, mode="constant", cval=0.0, prefilter=False)
+    assert np.array_equal(compiled.remap(c64, x, y), scipy_constant.astype(np.float32))

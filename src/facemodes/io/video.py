@@ -55,7 +55,10 @@ class Source:
         if not live and not Path(name).is_file():
             raise VideoFileError(f"{name}: no such video file")
         target = int(name) if live and name.isdigit() else name
-        capture = cv2.VideoCapture(target) if isinstance(target, int) else cv2.VideoCapture(target, cv2.CAP_FFMPEG)
+        # One decoding thread: the reader shares two cores with the tracking, which uses both.
+        params = [cv2.CAP_PROP_N_THREADS, 1]
+        capture = (cv2.VideoCapture(target, cv2.CAP_ANY, params) if isinstance(target, int)
+                   else cv2.VideoCapture(target, cv2.CAP_FFMPEG, params))
         if not capture.isOpened():
             what = "camera" if isinstance(target, int) else ("stream" if live else "video FFmpeg reads")
             raise VideoFileError(f"{name}: does not open (not a {what}{', or no camera at that index' if live else ''})")

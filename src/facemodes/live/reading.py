@@ -17,11 +17,9 @@ from ..io.statistics import ExpressionStatistics
 from ..measure.track import Tracker
 from ..surface.repair import carry, transfer_weights
 
-# A frame's lost points (no match to start from) are re-seeded by the optical flow, which costs a live frame as
-# much as a few hundred points, only when they are more than this share of the points, or this many frames after
-# the last flow.
-RESEED_SHARE = 0.05
-RESEED_EVERY = 10
+# IC-GN stops when an update moves no subset pixel by more than this (px); the offline stages' 1e-3 px costs a
+# live frame a third more iterations for a change far below the matches' own uncertainty (about 0.01 px).
+TOL_PX = 1e-2
 
 
 def thinned(neutral: Reconstruction, max_points: int) -> tuple[Reconstruction, int]:
@@ -76,8 +74,7 @@ class FrameReader:
         self.frequency_hz = basis.frequency_hz[:k]
         self.statistics, self.energy = statistics, energy
         self.tracker = Tracker(rig, self.grid, neutral_left, radius, zncc_min)
-        self.tracker.subsets.compiled_for_live()
-        self.tracker.reseeding_for_live(RESEED_SHARE, RESEED_EVERY)
+        self.tracker.for_live(TOL_PX)
         self.previous = None
 
     @property

@@ -31,13 +31,19 @@ class _Slot:
 
     def __init__(self, keep_every: bool = False):
         self.frame, self.done, self.error, self.dropped = None, False, None, 0
-        self.keep_every = keep_every  # put() waits for the slot to be taken: no frame dropped
+        self.waiting = False  # the reading thread waits in take()
+        self.keep_every = keep_every  # the reader waits for the slot to be taken (wait_empty): no frame dropped
         self.cond = threading.Condition()
 
-    def put(self, frame: Frame, stop: threading.Event) -> None:
+    def wait_empty(self, stop: threading.Event) -> None:
+        """With keep_every: until the reading thread asks for a frame (the next is read only then, so that its
+        latency is its own reading's)."""
         with self.cond:
-            while self.keep_every and self.frame is not None and not stop.is_set():
+            while self.keep_every and (self.frame is not None or not self.waiting) and not stop.is_set():
                 self.cond.wait(0.1)
+
+    def put(self, frame: Frame) -> None:
+        with self.cond:
             if self.frame is not None:
                 self.dropped += 1
             self.frame = frame
@@ -51,10 +57,11 @@ class _Slot:
     def take(self) -> Frame | None:
         """The newest frame, waiting for one; None when the source has ended and every frame was taken."""
         with self.cond:
+            self.waiting = True
+            self.cond.notify_all()
             while self.frame is None and not self.done:
                 self.cond.wait()
-            frame, self.frame = self.frame, None
-            self.cond.notify_all()
+            frame, self.frame, self.waiting = self.frame, None, False
             return frame
 
 
@@ -93,12 +100,13 @@ def _read_source(stream: StereoVideo, slot: _Slot, paced: bool, max_frames: int 
                 wait = start + index / stream.fps - time.perf_counter()
                 if wait > 0:
                     time.sleep(wait)
+            slot.wait_empty(stop)
             pair = stream.read()
             if pair is None:
                 break
             now = time.perf_counter()
             time_s = index / stream.fps if not stream.live and stream.fps > 0 else now - start
-            slot.put(Frame(index, time_s, now, pair), stop)
+            slot.put(Frame(index, time_s, now, pair))
             index += 1
         slot.finish()
     except Exception as exc:  # a frame that cannot be decoded, a camera gone: the readings so far stand

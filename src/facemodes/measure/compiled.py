@@ -36,34 +36,59 @@ if numba is not None:
         j = abs(j) % period
         return period - j if j > n - 1 else j
 
-    @numba.njit(cache=True, parallel=True, fastmath=False)
+    @numba.njit(cache=True, inline="always")
+    def _weights(t):
+        # The cubic B-spline's four weights at fraction t of a pixel (products, not powers: no pow calls).
+        t2 = t * t
+        t3 = t2 * t
+        u = 1.0 - t
+        return u * u * u / 6.0, (3.0 * t3 - 6.0 * t2 + 4.0) / 6.0, (-3.0 * t3 + 3.0 * t2 + 3.0 * t + 1.0) / 6.0, t3 / 6.0
+
+    @numba.njit(cache=True, inline="always")
+    def _at(coefficients, x, y, rows, cols):
+        fx, fy = np.floor(x), np.floor(y)
+        wx0, wx1, wx2, wx3 = _weights(x - fx)
+        wy0, wy1, wy2, wy3 = _weights(y - fy)
+        ix, iy = int(fx) - 1, int(fy) - 1
+        if ix >= 0 and iy >= 0 and ix + 3 < cols and iy + 3 < rows:
+            total = 0.0
+            for b in range(4):
+                wy = wy0 if b == 0 else wy1 if b == 1 else wy2 if b == 2 else wy3
+                row = coefficients[iy + b]
+                total += wy * (wx0 * row[ix] + wx1 * row[ix + 1] + wx2 * row[ix + 2] + wx3 * row[ix + 3])
+            return total
+        c0, c1, c2, c3 = _mirror(ix, cols), _mirror(ix + 1, cols), _mirror(ix + 2, cols), _mirror(ix + 3, cols)
+        total = 0.0
+        for b in range(4):
+            wy = wy0 if b == 0 else wy1 if b == 1 else wy2 if b == 2 else wy3
+            row = coefficients[_mirror(iy + b, rows)]
+            total += wy * (wx0 * row[c0] + wx1 * row[c1] + wx2 * row[c2] + wx3 * row[c3])
+        return total
+
+    @numba.njit(cache=True, parallel=True)
     def _sample_points(coefficients, x, y, out):
         rows, cols = coefficients.shape
         for p in numba.prange(x.size):
-            fx, fy = np.floor(x[p]), np.floor(y[p])
-            tx, ty = x[p] - fx, y[p] - fy
-            wx0 = (1 - tx) ** 3 / 6.0
-            wx1 = (3 * tx**3 - 6 * tx**2 + 4) / 6.0
-            wx2 = (-3 * tx**3 + 3 * tx**2 + 3 * tx + 1) / 6.0
-            wx3 = tx**3 / 6.0
-            wy0 = (1 - ty) ** 3 / 6.0
-            wy1 = (3 * ty**3 - 6 * ty**2 + 4) / 6.0
-            wy2 = (-3 * ty**3 + 3 * ty**2 + 3 * ty + 1) / 6.0
-            wy3 = ty**3 / 6.0
-            ix, iy = int(fx) - 1, int(fy) - 1
-            inside = ix >= 0 and iy >= 0 and ix + 3 < cols and iy + 3 < rows
-            total = 0.0
-            for b in range(4):
-                r = iy + b if inside else _mirror(iy + b, rows)
-                wy = wy0 if b == 0 else wy1 if b == 1 else wy2 if b == 2 else wy3
-                c0 = ix if inside else _mirror(ix, cols)
-                c1 = ix + 1 if inside else _mirror(ix + 1, cols)
-                c2 = ix + 2 if inside else _mirror(ix + 2, cols)
-                c3 = ix + 3 if inside else _mirror(ix + 3, cols)
-                line = (wx0 * coefficients[r, c0] + wx1 * coefficients[r, c1] + wx2 * coefficients[r, c2]
-                        + wx3 * coefficients[r, c3])
-                total += wy * line
-            out[p] = total
+            out[p] = _at(coefficients, x[p], y[p], rows, cols)
+
+    @numba.njit(cache=True, parallel=True)
+    def _sample_inside(coefficients, x, y, out):
+        # mode="constant" with cval 0: a point outside the image is 0; inside, its taps mirror at the edges.
+        rows, cols = coefficients.shape
+        for p in numba.prange(x.size):
+            if 0.0 <= x[p] <= cols - 1 and 0.0 <= y[p] <= rows - 1:
+                out[p] = _at(coefficients, x[p], y[p], rows, cols)
+            else:
+                out[p] = 0.0
+
+
+def remap(coefficients: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """The spline `coefficients` at the points (x, y) px as map_coordinates(order=3, mode="constant", cval=0,
+    prefilter=False) gives it (stereo.rectify's resampling): float32, the points' shape."""
+    xs, ys = np.ascontiguousarray(x, np.float64).ravel(), np.ascontiguousarray(y, np.float64).ravel()
+    out = np.empty(xs.size)
+    _sample_inside(np.ascontiguousarray(coefficients), xs, ys, out)
+    return out.reshape(np.shape(x)).astype(np.float32)
 
 
 def sample(coefficients: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:

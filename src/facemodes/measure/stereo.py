@@ -58,12 +58,15 @@ def rectification(rig: Rig) -> Rectification:
     return Rectification(R1, R2, P1, P2, maps_left, maps_right, size)
 
 
-def rectify(rect: Rectification, image: np.ndarray, side: str) -> np.ndarray:
+def rectify(rect: Rectification, image: np.ndarray, side: str, remap=None) -> np.ndarray:
     """The image resampled on the rectified grid by cubic B-spline interpolation (0 outside). Not cv2.remap: its
     cubic kernel and its subpixel positions quantised to 1/32 px bias every match by up to a few hundredths of a
-    pixel, enough to double the neutral's error (docs/benchmarks.md)."""
+    pixel, enough to double the neutral's error (docs/benchmarks.md). remap: the same resampling by another
+    kernel (measure.compiled.remap, the live reader's; it gives the same pixels)."""
     maps = rect.maps_left if side == "left" else rect.maps_right
     coefficients = ndi.spline_filter(np.asarray(image, np.float64), order=3, mode="mirror")
+    if remap is not None:
+        return remap(coefficients, maps[0], maps[1])
     return ndi.map_coordinates(coefficients, [maps[1], maps[0]], order=3, mode="constant", cval=0.0,
                                prefilter=False).astype(np.float32)
 

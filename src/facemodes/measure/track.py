@@ -53,6 +53,7 @@ class _Subsets:
     knots: tuple
     cached: dict | None = None  # shape -> correlation.ReferenceTerms of every subset (compiled_for_live)
     sample: object = None  # the deformed images' sampler: None, scipy's (correlation.icgn's default)
+    tol: float = 1e-3  # px, correlation.icgn's convergence (Tracker.for_live)
 
     @classmethod
     def of(cls, neutral: Reconstruction, n_left: np.ndarray, radius: int) -> "_Subsets":
@@ -77,7 +78,7 @@ class _Subsets:
                                                                  self.weights)
             terms = self.cached[shape].rows(among)
         return correlation.icgn(self.reference, deformed.image, self.p[among], start, radius=self.radius,
-                                shape=shape, max_iterations=iterations, reference_spline=self.spline,
+                                shape=shape, max_iterations=iterations, tol=self.tol, reference_spline=self.spline,
                                 deformed_spline=deformed.spline, reference_knots=self.knots, at=self.at[among],
                                 weights=None if self.weights is None else self.weights[among],
                                 reference_terms=terms, sample=self.sample)
@@ -85,8 +86,7 @@ class _Subsets:
     def compiled_for_live(self) -> None:
         """From now on: the reference side of every match computed once and kept (memory: 8 (2 radius + 1)^2 x 18
         bytes a subset), and the deformed images sampled by the compiled kernel (measure.compiled) when numba is
-        there. Matches agree with the default's to rounding, not bit for bit: the offline stages keep the
-        default."""
+        there."""
         from . import compiled
 
         self.cached = {}
@@ -197,13 +197,18 @@ class Tracker:
         self.dis = cv2.DISOpticalFlow_create(cv2.DISOPTICAL_FLOW_PRESET_MEDIUM)
         idx = self.subsets.idx
         self.disparity = neutral.pixels[idx] - neutral.matched[idx]
-        # Lost points are re-seeded by the flow in the frame that lost them (the default), or with a live stream's
-        # settings (reseeding_for_live) only when more than reseed_share of the points are lost, or reseed_every
-        # frames since the last flow.
-        self.reseed_share, self.reseed_every, self.unseeded = 0.0, 1, 0
+        self.remap = None  # stereo.rectify's default resampling
 
-    def reseeding_for_live(self, share: float, every: int) -> None:
-        self.reseed_share, self.reseed_every = share, every
+    def for_live(self, tol_px: float) -> None:
+        """A live stream's settings: the reference side computed once and the compiled kernels
+        (_Subsets.compiled_for_live, and rectification by measure.compiled.remap); IC-GN stopped when an update
+        moves no pixel by more than `tol_px` (the default's 1e-3 px costs a live frame a third more iterations).
+        Matches agree with the default's to about tol_px, not bit for bit: the offline stages keep the default."""
+        from . import compiled
+
+        self.subsets.compiled_for_live()
+        self.subsets.tol = tol_px
+        self.remap = compiled.remap if compiled.available() else None
 
     def _seeded(self, t_left: _Frame, among) -> correlation.Match:
         """Temporal affine matches of the subsets `among` from a dense optical flow (DIS) of the neutral to the
@@ -220,8 +225,8 @@ class Tracker:
         say = log or (lambda message: None)
         s, rect = self.subsets, self.rect
         bar = progress(total=5, desc="track", unit="stage")  # the flow, then four correlation passes
-        t_left = _Frame.of(rectify(rect, take_left, "left"))
-        t_right = _Frame.of(rectify(rect, take_right, "right"))
+        t_left = _Frame.of(rectify(rect, take_left, "left", self.remap))
+        t_right = _Frame.of(rectify(rect, take_right, "right", self.remap))
         k = len(s.idx)
         parts = []  # (rows, temporal, stereo)
         cold = np.arange(k)
@@ -235,15 +240,8 @@ class Tracker:
                     & (stereo.zncc >= self.zncc_min))
             parts.append((rows[kept], _rows(temporal, kept), _rows(stereo, kept)))
             cold = np.setdiff1d(cold, rows[kept])
-            self.unseeded += 1
-            if len(cold) and len(cold) <= self.reseed_share * k and self.unseeded < self.reseed_every:
-                # A few lost points wait for a later frame's flow (the flow costs as much as hundreds of points).
-                lost = lambda m: dataclasses.replace(_rows(m, cold), converged=np.zeros(len(cold), bool))
-                parts.append((cold, lost(previous.temporal), lost(previous.stereo)))
-                cold = cold[:0]
         bar.update(2)
         if len(cold):
-            self.unseeded = 0
             temporal = s.quadratic(t_left, self._seeded(t_left, cold), cold)
             shifted = temporal.parameters.copy()
             shifted[:, [0, 6]] -= self.disparity[cold]
