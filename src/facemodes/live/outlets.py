@@ -24,8 +24,12 @@ class LslOutlet:
     the LSL clock when its frame was read, so that an inlet sees the latency itself."""
 
     def __init__(self, name: str, n_coordinates: int, expressions: list[str], rate_hz: float, source_id: str):
+        import os
+
         import pylsl
 
+        if "LSLAPICFG" not in os.environ:  # liblsl's own INFO lines off (its warnings and errors still show)
+            pylsl.set_config_content("[log]\nlevel = -1\n")
         self._pylsl = pylsl
         labels = channel_labels(n_coordinates)
         info = pylsl.StreamInfo(name, STREAM_TYPE, len(labels), rate_hz or pylsl.IRREGULAR_RATE, "float32",

@@ -27,7 +27,8 @@ class Frame:
 
 
 class _Slot:
-    """The newest frame read and not yet taken (one at most): put() replaces it and counts what it replaced."""
+    """The newest frame read and not yet taken (one at most): put() replaces it and counts what it replaced; with
+    keep_every, the reader reads a frame only when the reading thread asks for one, and none is replaced."""
 
     def __init__(self, keep_every: bool = False):
         self.frame, self.done, self.error, self.dropped = None, False, None, 0
@@ -81,7 +82,7 @@ class LiveSummary:
 
     def lines(self) -> list[str]:
         said = [f"{self.frames_coded} of {self.frames_read} frames read and published in {self.seconds:.1f} s: "
-                f"{self.rate_hz:.2f} frames/s; {self.dropped} dropped (the reader was busy)"
+                f"{self.rate_hz:.2f} frames/s; {self.dropped} dropped (newer ones came while they waited)"
                 + ("; ended by Ctrl-C" if self.interrupted else "")]
         if len(self.latency_s):
             ms = 1000 * self.latency_s
