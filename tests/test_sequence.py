@@ -92,6 +92,32 @@ def test_a_sequence_is_tracked_frame_by_frame_against_the_neutral(session, measu
     assert not (tmp_path / "y.h5").exists() and not (tmp_path / "s2.csv").exists()
 
 
+def test_a_sequence_as_two_videos_is_tracked_at_the_containers_rate_and_a_rate_that_disagrees_is_refused(
+        session, measured, capsys):
+    from facemodes.io.video import write_video
+
+    tmp_path, frames = session
+    videos = tmp_path / "smile_videos"
+    videos.mkdir()
+    m = measured
+    for side, pair in (("left", [m.neutral_left, m.take_left]), ("right", [m.neutral_right, m.take_right])):
+        write_video(videos / f"{side}.mkv", pair, 10.0)
+    args = ["track-sequence", str(tmp_path / "rig.json"), str(tmp_path / "neutral"), str(videos)]
+    assert main(args + ["--out", str(tmp_path / "v.h5")]) == 0
+    from_videos = read_sequence_track(tmp_path / "v.h5")
+    assert np.allclose(from_videos.time_s, [0.0, 0.1])
+    # The same images as frames: the same displacements.
+    assert main(["track-sequence", str(tmp_path / "rig.json"), str(tmp_path / "neutral"), str(frames), "--fps",
+                 "10", "--out", str(tmp_path / "f.h5")]) == 0
+    from_frames = read_sequence_track(tmp_path / "f.h5")
+    assert np.array_equal(from_videos.valid, from_frames.valid[:2])
+    assert np.array_equal(from_videos.displacement, from_frames.displacement[:2])
+    capsys.readouterr()
+    assert main(args + ["--fps", "25", "--out", str(tmp_path / "w.h5")]) == 2
+    err = capsys.readouterr().err
+    assert "10 frames/s in the container, but 25 frames/s given" in err and not (tmp_path / "w.h5").exists()
+
+
 def test_frames_that_do_not_pair_are_refused_and_an_unreadable_frame_keeps_the_frames_before_it(session, capsys):
     tmp_path, sequence = session
     out = tmp_path / "seq.h5"
@@ -130,6 +156,19 @@ def test_the_phantom_writes_a_sequence_take_from_neutral_through_the_apex_and_ba
     assert size[0] < 1e-9 and size[4] < 1e-9 and size[2] > 5.0 and 0.3 * size[2] < size[1] < 0.7 * size[2]
     assert np.allclose(weights[1], 0.5 * weights[2]) and np.allclose(weights[1], weights[3])
     assert np.allclose(frames[0]["head_R"], np.eye(3)) and not np.allclose(frames[2]["head_R"], np.eye(3))
+    # The same session with each side's frames as one lossless video: the same frames, every grey level.
+    from facemodes.io.video import StereoVideo
+
+    phantom.write_dataset(tmp_path / "v", seed=0, actors=1, takes=1, image_size=(640, 512), n_boards=3,
+                          chessboard=False, expression_names=("smile",), face_model="ict", head_motion_deg=2.0,
+                          frames_per_take=5, fps=30.0, sequence_video="lossless")
+    video_take = tmp_path / "v" / "actors" / "actor1" / "smile" / "take1"
+    assert sorted(p.name for p in video_take.iterdir()) == ["left.mkv", "right.mkv"]
+    with StereoVideo(video_take / "left.mkv", video_take / "right.mkv") as video:
+        assert (video.frames, video.fps, video.size) == (5, 30.0, (640, 512))
+        for (left, right), (lp, rp) in zip(video, sequence_frames(take)):
+            assert np.array_equal(left, cv2.imread(str(lp), cv2.IMREAD_GRAYSCALE))
+            assert np.array_equal(right, cv2.imread(str(rp), cv2.IMREAD_GRAYSCALE))
     with pytest.raises(ValueError, match="frames_per_take"):
         phantom.write_dataset(tmp_path / "p", actors=1, face_model="procedural", frames_per_take=5)
     with pytest.raises(ValueError, match="frames_per_take"):

@@ -834,23 +834,25 @@ def _live_commands(sub) -> None:
     s.add_argument("neutral", type=Path, help="the folder facemodes reconstruct wrote, at the stream's image size")
     s.add_argument("modes", type=Path, help="the actor's modes file (facemodes modes or fit-model)")
     source = s.add_mutually_exclusive_group(required=True)
-    source.add_argument("--left", help="the left camera: an OpenCV device index (0, 1, ...) or a stream URL")
-    source.add_argument("--left-video", type=Path, help="the left video file (any container FFmpeg reads)")
-    s.add_argument("--right", help="the right camera (with --left)")
-    s.add_argument("--right-video", type=Path, help="the right video file (with --left-video)")
+    source.add_argument("--left", help="the left camera: an OpenCV device index (0, 1, ...) or a stream URL (default: none; "
+                        "this or --left-video)")
+    source.add_argument("--left-video", type=Path, help="the left video file (any container FFmpeg reads; default: none, this or --left)")
+    s.add_argument("--right", help="the right camera (with --left; default: none)")
+    s.add_argument("--right-video", type=Path, help="the right video file (with --left-video; default: none)")
     s.add_argument("--surface", type=Path, default=None,
                    help="the FE surface of the modes (default: face.ply beside the modes file)")
     s.add_argument("--statistics", type=Path, default=None,
                    help="the actor's statistics (statistics.h5), to recognise each frame's expression (default: "
                    "coordinates only)")
     s.add_argument("--lsl", default="facemodes", help="the LSL stream's name (default: facemodes)")
-    s.add_argument("--no-lsl", action="store_true", help="no LSL outlet: JSON lines only")
+    s.add_argument("--no-lsl", action="store_true", help="no LSL outlet: JSON lines only (default: both)")
     _setting(s, "--wait", schema={"type": "number", "minimum": 0, "default": 0}, type=float,
              help="seconds to wait for an LSL inlet before reading (LSL keeps no samples for inlets that connect "
              "later)")
-    s.add_argument("--no-json", action="store_true", help="no JSON lines on stdout: the LSL outlet only")
+    s.add_argument("--no-json", action="store_true", help="no JSON lines on stdout: the LSL outlet only (default: both)")
     s.add_argument("--as-fast", action="store_true",
-                   help="read video files as fast as the reader goes, every frame, not at their rate")
+                   help="read video files' every frame, each when the one before is published (default: at "
+                   "their rate, dropping what the reader cannot keep up with)")
     _setting(s, "--frames", schema={"type": "integer", "minimum": 1}, type=int, default="until the source ends "
              "or Ctrl-C", help="stop after this many frames of the source")
     _setting(s, "--points", key="live.points", type=int, help="at most this many neutral points tracked per frame")
