@@ -433,6 +433,7 @@ def face_surface():
     return fixed.vertices, fixed.faces
 
 
+@pytest.mark.slow  # about 15 s: a 50 mm shell expanded and checked, then solved by scipy
 @needs_ccx
 def test_a_thick_shell_that_ccx_would_fold_is_refused_up_front_and_auto_takes_scipy(tmp_path, face_surface):
     from facemodes import config as cfg

@@ -206,6 +206,7 @@ def test_a_template_that_is_no_open_face_surface_is_refused(surfaces, capsys, tm
     assert not (tmp_path / "t.ply").exists()
 
 
+@pytest.mark.slow  # about 20 s: a second remesh and registration
 def test_a_template_of_ones_own_is_remeshed_and_registered_without_the_face_models_modes(surfaces, tmp_path):
     """Another person's face (the model's actor 5, uncropped) as a lab's template: remeshed to the node count,
     its report naming the file and no face model, so that the registration fits no shape modes; it still

@@ -286,6 +286,7 @@ def test_a_displacement_unlike_its_neighbours_fails_the_median_test_and_a_steep_
     assert not validity.displacement_outliers(spiked, alone, grid_shape).any()
 
 
+@pytest.mark.slow  # about 20 s: a calibration and a real-face neutral
 def test_the_real_face_at_the_workflows_size_with_its_calibrated_rig():
     """What make demo measures, against the real face's truth: the demo's rig (seed 0) at 640 x 512, calibrated
     from the session's 15 ChArUco views as the calibrate rule does it, grid step 4 px and 17 px subsets (the

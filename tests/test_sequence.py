@@ -92,6 +92,7 @@ def test_a_sequence_is_tracked_frame_by_frame_against_the_neutral(session, measu
     assert not (tmp_path / "y.h5").exists() and not (tmp_path / "s2.csv").exists()
 
 
+@pytest.mark.slow  # about 30 s: two sequences tracked
 def test_a_sequence_as_two_videos_is_tracked_at_the_containers_rate_and_a_rate_that_disagrees_is_refused(
         session, measured, capsys):
     from facemodes.io.video import write_video
@@ -156,12 +157,25 @@ def test_the_phantom_writes_a_sequence_take_from_neutral_through_the_apex_and_ba
     assert size[0] < 1e-9 and size[4] < 1e-9 and size[2] > 5.0 and 0.3 * size[2] < size[1] < 0.7 * size[2]
     assert np.allclose(weights[1], 0.5 * weights[2]) and np.allclose(weights[1], weights[3])
     assert np.allclose(frames[0]["head_R"], np.eye(3)) and not np.allclose(frames[2]["head_R"], np.eye(3))
+    with pytest.raises(ValueError, match="frames_per_take"):
+        phantom.write_dataset(tmp_path / "p", actors=1, face_model="procedural", frames_per_take=5)
+    with pytest.raises(ValueError, match="frames_per_take"):
+        phantom.write_dataset(tmp_path / "p", actors=1, frames_per_take=1)
+
+
+@pytest.mark.slow  # two phantom sessions rendered
+def test_the_phantom_writes_a_sequence_as_two_lossless_videos_holding_the_same_frames(tmp_path):
+    from facemodes.capture import phantom
+    from facemodes.io.images import sequence_frames
+
+    options = dict(seed=0, actors=1, takes=1, image_size=(640, 512), n_boards=3, chessboard=False,
+                   expression_names=("smile",), face_model="ict", head_motion_deg=2.0, frames_per_take=5, fps=30.0)
+    phantom.write_dataset(tmp_path / "s", **options)
+    take = tmp_path / "s" / "actors" / "actor1" / "smile" / "take1"
     # The same session with each side's frames as one lossless video: the same frames, every grey level.
     from facemodes.io.video import StereoVideo
 
-    phantom.write_dataset(tmp_path / "v", seed=0, actors=1, takes=1, image_size=(640, 512), n_boards=3,
-                          chessboard=False, expression_names=("smile",), face_model="ict", head_motion_deg=2.0,
-                          frames_per_take=5, fps=30.0, sequence_video="lossless")
+    phantom.write_dataset(tmp_path / "v", **options, sequence_video="lossless")
     video_take = tmp_path / "v" / "actors" / "actor1" / "smile" / "take1"
     assert sorted(p.name for p in video_take.iterdir()) == ["left.mkv", "right.mkv"]
     with StereoVideo(video_take / "left.mkv", video_take / "right.mkv") as video:
@@ -169,7 +183,3 @@ def test_the_phantom_writes_a_sequence_take_from_neutral_through_the_apex_and_ba
         for (left, right), (lp, rp) in zip(video, sequence_frames(take)):
             assert np.array_equal(left, cv2.imread(str(lp), cv2.IMREAD_GRAYSCALE))
             assert np.array_equal(right, cv2.imread(str(rp), cv2.IMREAD_GRAYSCALE))
-    with pytest.raises(ValueError, match="frames_per_take"):
-        phantom.write_dataset(tmp_path / "p", actors=1, face_model="procedural", frames_per_take=5)
-    with pytest.raises(ValueError, match="frames_per_take"):
-        phantom.write_dataset(tmp_path / "p", actors=1, frames_per_take=1)
