@@ -161,19 +161,13 @@ def read_live(rig_path, neutral_dir, modes_path, left, right, cameras: bool = Fa
 
     from ..io.fe_surface import read_filled_flags
     from ..io.modes import read_modes
-    from ..io.neutral import MeasurementError, read_neutral
-    from ..io.rig import RigFileError, read_rig
+    from ..io.neutral import MeasurementError
     from ..io.statistics import read_statistics
-    from ..measure.track import check_same_rig
+    from ..measure.track import rig_and_neutral
     from .outlets import LslOutlet, json_line
 
     say = log or (lambda message: None)
-    try:
-        rig = read_rig(rig_path)
-    except RigFileError as exc:
-        raise MeasurementError(str(exc)) from exc
-    neutral, neutral_left = read_neutral(neutral_dir)
-    check_same_rig(rig, rig_path, neutral_dir)
+    rig, neutral, neutral_left = rig_and_neutral(rig_path, neutral_dir)
     basis = read_modes(modes_path)
     surface_path = Path(modes_path).with_name("face.ply") if surface_path is None else Path(surface_path)
     filled = read_filled_flags(surface_path)

@@ -333,31 +333,32 @@ def track_sequence(rig: Rig, neutral: Reconstruction, neutral_left: np.ndarray, 
         yield result
 
 
-def check_same_rig(rig: Rig, rig_path, neutral_dir) -> None:
-    """A take is tracked with the rig its neutral was measured with (the neutral records the rig's checksum)."""
+def rig_and_neutral(rig_path, neutral_dir) -> tuple[Rig, Reconstruction, np.ndarray]:
+    """The rig file and the measured neutral a take (or a stream) is tracked with: (the rig, the neutral, its left
+    image); refused in one line when the neutral was measured with another rig (it records the rig's checksum)."""
     import h5py
 
-    from ..io.rig import rig_sha256
-
-    with h5py.File(Path(neutral_dir) / "neutral.h5", "r") as f:
-        recorded = f.attrs.get("rig_sha256")
-    if recorded is not None and recorded != rig_sha256(rig):
-        raise MeasurementError(f"{rig_path}: not the rig the neutral in {neutral_dir} was measured with (its "
-                               f"calibration differs); track with the same rig file")
-
-
-def measure_take(rig_path, neutral_dir, left_path, right_path, out, radius: int = default("measure.subset_radius_px"),
-                 zncc_min: float = default("measure.zncc_min"), attrs: dict | None = None, log=None) -> Track:
-    """`facemodes track`: one take's images tracked from the measured neutral to the take file."""
-    from ..io.rig import RigFileError, read_rig
-    from ..io.images import read_image_pair
+    from ..io.rig import RigFileError, read_rig, rig_sha256
 
     try:
         rig = read_rig(rig_path)
     except RigFileError as exc:
         raise MeasurementError(str(exc)) from exc
     neutral, neutral_left = read_neutral(neutral_dir)
-    check_same_rig(rig, rig_path, neutral_dir)
+    with h5py.File(Path(neutral_dir) / "neutral.h5", "r") as f:
+        recorded = f.attrs.get("rig_sha256")
+    if recorded is not None and recorded != rig_sha256(rig):
+        raise MeasurementError(f"{rig_path}: not the rig the neutral in {neutral_dir} was measured with (its "
+                               f"calibration differs); track with the same rig file")
+    return rig, neutral, neutral_left
+
+
+def measure_take(rig_path, neutral_dir, left_path, right_path, out, radius: int = default("measure.subset_radius_px"),
+                 zncc_min: float = default("measure.zncc_min"), attrs: dict | None = None, log=None) -> Track:
+    """`facemodes track`: one take's images tracked from the measured neutral to the take file."""
+    from ..io.images import read_image_pair
+
+    rig, neutral, neutral_left = rig_and_neutral(rig_path, neutral_dir)
     take_left, take_right = read_image_pair(left_path, right_path, rig, rig_path)
     if neutral_left.shape != take_left.shape:
         raise MeasurementError(f"{left_path}: {take_left.shape[1]}x{take_left.shape[0]} px, but the neutral in "
@@ -385,13 +386,9 @@ def measure_sequence(rig_path, neutral_dir, sequence_dir, out, fps: float | None
     A frame that cannot be read stops the sequence: the frames before it are written, and the error says so.
     Returns the number of frames written."""
     from ..io.images import ImageFileError, read_image_pair, sequence_frames
-    from ..io.rig import RigFileError, read_rig
     from ..io.video import RATE_TOLERANCE, VIDEO_SUFFIXES, StereoVideo, VideoFileError, video_pair
 
-    try:
-        rig = read_rig(rig_path)
-    except RigFileError as exc:
-        raise MeasurementError(str(exc)) from exc
+    rig, neutral, neutral_left = rig_and_neutral(rig_path, neutral_dir)
     if frames is None and videos is None:
         videos = video_pair(sequence_dir)
         if videos is None:
@@ -412,8 +409,6 @@ def measure_sequence(rig_path, neutral_dir, sequence_dir, out, fps: float | None
         count = len(frames)
     if fps is None or not fps > 0:
         raise MeasurementError(f"{sequence_dir}: a frame rate of {fps} frames/s; it must be positive (--fps)")
-    neutral, neutral_left = read_neutral(neutral_dir)
-    check_same_rig(rig, rig_path, neutral_dir)
     stopped = []
 
     def checked(i, pair, name):
