@@ -380,9 +380,9 @@ def measure_sequence(rig_path, neutral_dir, sequence_dir, out, fps: float | None
     """`facemodes track-sequence` and the workflow's track_sequence rule: a sequence take's frames tracked from the
     measured neutral (track_sequence) to the sequence take file, with each frame's time at `fps` frames per second.
     The frames: the pairs of image files `frames` (one pair of video files: those videos), or the two video files
-    `videos`, or else what the take's folder
-    holds (left/ and right/ folders of numbered frames, io.images.sequence_frames; or left and right video files,
-    io.video.video_pair). A video's frame rate is its container's; `fps`, when given as well, must agree with it.
+    `videos`, or else what the take's folder holds (left/ and right/ folders of numbered frames,
+    io.images.sequence_frames; or left and right video files, io.video.video_pair). A video's frame rate is its
+    container's; `fps`, when given as well, must agree with it.
     A frame that cannot be read stops the sequence: the frames before it are written, and the error says so.
     Returns the number of frames written."""
     from ..io.images import ImageFileError, read_image_pair, sequence_frames
