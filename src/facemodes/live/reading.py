@@ -18,7 +18,7 @@ from ..measure.track import Tracker
 from ..surface.repair import carry, transfer_weights
 
 # IC-GN stops when an update moves no subset pixel by more than this (px); the offline stages' 1e-3 px costs a
-# live frame a third more iterations for a change far below the matches' own uncertainty (about 0.01 px).
+# live frame more iterations for a change below the matches' own uncertainty.
 TOL_PX = 1e-2
 
 

@@ -202,7 +202,7 @@ class Tracker:
     def for_live(self, tol_px: float) -> None:
         """A live stream's settings: the reference side computed once and the compiled kernels
         (_Subsets.compiled_for_live, and rectification by measure.compiled.remap); IC-GN stopped when an update
-        moves no pixel by more than `tol_px` (the default's 1e-3 px costs a live frame a third more iterations).
+        moves no pixel by more than `tol_px` (the default's 1e-3 px costs a live frame more iterations).
         Matches agree with the default's to about tol_px, not bit for bit: the offline stages keep the default."""
         from . import compiled
 
