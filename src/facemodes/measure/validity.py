@@ -171,8 +171,8 @@ REFINE_ITERATIONS = 12
 # fixes, judged against the images' own noise.
 UNCERTAINTY_FACTOR = 3.5
 # A take's match this certain passes whatever its pair's median (px): a frame identical to the reference (the
-# neutral read again, noise and all) matches to ~1e-7 px, and a relative test there would mask by rounding.
-# Camera noise puts the median at about 0.01 px, far above it.
+# neutral read again, noise and all) matches almost exactly, and a relative test there would mask by rounding.
+# A take's own camera noise puts the median far above it.
 UNCERTAINTY_FLOOR_PX = 1e-3
 # The uncertainty judged is that of the surface point along the measured surface's normal (the row uncertainty
 # times how far a pixel of disparity moves the triangulated point along that normal: surface_uncertainty): steep
