@@ -26,11 +26,10 @@ import time
 from contextlib import redirect_stdout
 from pathlib import Path
 
-import cv2
 import numpy as np
 
 from facemodes.cli import main as facemodes
-from facemodes.io.video import write_video
+from facemodes.io.video import StereoVideo, write_video
 
 APEX_SHARE = 0.9
 
@@ -79,13 +78,10 @@ def one_video(args, root):
     frames = {"left": [], "right": []}
     for e in args.expressions:
         take = root / "sequence" / "actors" / "actor1" / e / "take1"
-        for side in ("left", "right"):
-            capture = cv2.VideoCapture(str(take / f"{side}.mkv"))
-            while True:
-                ok, image = capture.read()
-                if not ok:
-                    break
-                frames[side].append(cv2.cvtColor(image, cv2.COLOR_BGR2GRAY))
+        with StereoVideo(take / "left.mkv", take / "right.mkv") as video:
+            for left, right in video:
+                frames["left"].append(left)
+                frames["right"].append(right)
         labels += [e] * args.frames_per_expression
         shares += list(share)
     if not (root / "right.mkv").is_file():

@@ -33,10 +33,10 @@ class _Slot:
     def __init__(self, keep_every: bool = False):
         self.frame, self.done, self.error, self.dropped = None, False, None, 0
         self.waiting = False  # the reading thread waits in take()
-        self.keep_every = keep_every  # the reader waits for the slot to be taken (wait_empty): no frame dropped
+        self.keep_every = keep_every  # the reader waits to be asked (wait_for_request): no frame dropped
         self.cond = threading.Condition()
 
-    def wait_empty(self, stop: threading.Event) -> None:
+    def wait_for_request(self, stop: threading.Event) -> None:
         """With keep_every: until the reading thread asks for a frame (the next is read only then, so that its
         latency is its own reading's)."""
         with self.cond:
@@ -101,7 +101,7 @@ def _read_source(stream: StereoVideo, slot: _Slot, paced: bool, max_frames: int 
                 wait = start + index / stream.fps - time.perf_counter()
                 if wait > 0:
                     time.sleep(wait)
-            slot.wait_empty(stop)
+            slot.wait_for_request(stop)
             pair = stream.read()
             if pair is None:
                 break

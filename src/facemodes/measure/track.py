@@ -405,7 +405,6 @@ def measure_sequence(rig_path, neutral_dir, sequence_dir, out, fps: float | None
                                    f"given; leave the rate to the videos")
         fps, count = stream.fps, stream.frames
     else:
-        frames = list(frames)
         count = len(frames)
     if fps is None or not fps > 0:
         raise MeasurementError(f"{sequence_dir}: a frame rate of {fps} frames/s; it must be positive (--fps)")
