@@ -49,10 +49,9 @@ class Avatar:
         return coding.synthesize(self.targets, self.coordinates)
 
 
-def semantic_avatar(expressions, principal, semantic_shapes, M, displacement, valid, takes) -> Avatar:
-    """Each expression's coordinates on the first E semantic modes (E expressions): every take projected (least
-    squares over its valid nodes), then averaged over the expression's takes; compared with the measured mean
-    fields `principal` (E, n, 3). `takes` name the rows of `displacement` as `expression/take`."""
+def semantic_targets(expressions, principal, semantic_shapes, M) -> np.ndarray:
+    """The avatar's morph targets: the first E semantic modes (E expressions), (E, n, 3) mm per unit coordinate,
+    refused unless the e-th spans the e-th mean expression `principal[e]` with the ones before it."""
     E = len(expressions)
     targets = np.asarray(semantic_shapes[:E], float)
     principal = np.asarray(principal, float)
@@ -63,6 +62,16 @@ def semantic_avatar(expressions, principal, semantic_shapes, M, displacement, va
         if before < 1e-7 or coding.project(targets[: e + 1], M, principal[e]).residual[0] > 1e-6:
             raise ValueError(f"the semantic basis does not start with the mean expressions (expression "
                              f"{expressions[e]} is not in its first {e + 1} modes: it depends on the others)")
+    return targets
+
+
+def semantic_avatar(expressions, principal, semantic_shapes, M, displacement, valid, takes) -> Avatar:
+    """Each expression's coordinates on the first E semantic modes (E expressions; semantic_targets): every take
+    projected (least squares over its valid nodes), then averaged over the expression's takes; compared with the
+    measured mean fields `principal` (E, n, 3). `takes` name the rows of `displacement` as `expression/take`."""
+    E = len(expressions)
+    principal = np.asarray(principal, float)
+    targets = semantic_targets(expressions, principal, semantic_shapes, M)
     fit = coding.project(targets, M, displacement, valid)
     labels = [take_expression(t) for t in takes]
     missing = [e for e in expressions if e not in labels]
@@ -491,6 +500,17 @@ def _outline(faces) -> np.ndarray:
     return np.asarray(loops[0]) if loops else np.zeros(0, int)
 
 
+def neutral_texture(basis, rig_path, left_path, right_path):
+    """The avatar's texture: the neutral's left image and the FE surface's texture coordinates in it, through the
+    calibrated left camera (the FE mesh is in that camera's frame). Returns (image, uv (n, 2))."""
+    from ..io.rig import read_rig
+    from ..measure.reconstruct import read_image_pair
+
+    rig = read_rig(rig_path)
+    image, _ = read_image_pair(left_path, right_path, rig, rig_path)
+    return image, texture_coordinates(basis.vertices, rig.left.K, rig.left.dist, tuple(rig.image_size))
+
+
 def avatar_files(modes_path, semantic_path, displacements_path, rig_path, left_path, right_path, folder, glb,
                  viewer_page, figure, fields, title: str = "facemodes avatar", log=None) -> Avatar:
     """`facemodes avatar` and the workflow's synthesis rule: an actor's avatar from its modes, its semantic basis
@@ -498,9 +518,7 @@ def avatar_files(modes_path, semantic_path, displacements_path, rig_path, left_p
     FE mesh is in that camera's frame): in `folder` each expression's PLY, textured OBJ, animation and front view
     with the texture; `glb` (glTF morph targets), `viewer_page` (HTML playing it), `figure` (the avatars) and
     `fields` (coded against measured fields)."""
-    from ..io.rig import read_rig
     from ..io.semantic import read_semantic
-    from ..measure.reconstruct import read_image_pair
     from . import gltf, viewer
 
     say = log or (lambda message: None)
@@ -512,7 +530,6 @@ def avatar_files(modes_path, semantic_path, displacements_path, rig_path, left_p
     if clash:
         raise ValueError(f"{semantic_path}: expression {clash[0]!r} has the name of the avatar folder's own "
                          f"{clash[0]}.* files; rename it in the takes")
-    rig = read_rig(rig_path)
     M = basis.mass_translational
     # The best coding the actor has: its semantic basis, whose first E vectors span its E mean expressions.
     body = semantic_avatar(names, principal, semantic_shapes, M, d.displacement, d.valid, d.takes)
@@ -524,10 +541,9 @@ def avatar_files(modes_path, semantic_path, displacements_path, rig_path, left_p
             f"{np.linalg.norm(natural[e], axis=1).max():.2f} mm), error {100 * body.error[e]:.2f} %")
     say(f"takes coded with {body.n_coordinates} semantic coordinates: median error "
         f"{100 * np.median(body.take_residual):.1f} %")
-    image, _ = read_image_pair(left_path, right_path, rig, rig_path)
+    image, uv = neutral_texture(basis, rig_path, left_path, right_path)
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
-    uv = texture_coordinates(basis.vertices, rig.left.K, rig.left.dist, tuple(rig.image_size))
     write_texture(folder / "texture.png", image)
     grey = vertex_grey(uv, image)
     for e, name in enumerate(body.expressions):
