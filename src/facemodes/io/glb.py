@@ -75,6 +75,11 @@ def glb_summary(gltf: dict, blob: bytes) -> list[str]:
              f"targets ({', '.join(names)})",
              f"animations: {', '.join(animations) or 'none'}; {len(gltf.get('images', []))} texture image(s), "
              f"{len(blob)} bytes of binary data"]
+    sequence = facts.get("sequence")
+    if isinstance(sequence, dict) and len(sequence.get("time_s", [])) >= 2:  # a replay's (report.replay)
+        t = sequence["time_s"]
+        lines.append(f"sequence {sequence.get('take', '?')}: {len(t)} frames from {t[0]:.3f} s to {t[-1]:.3f} s"
+                     + (", each frame's expression named" if "expression" in sequence else ""))
     if facts.get("units"):
         lines.append(f"units: {facts['units']}")
     return lines

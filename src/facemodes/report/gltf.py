@@ -25,14 +25,17 @@ def _crop_texture(image, uv, margin_px: int = 8):
     return crop, np.column_stack([(px[:, 0] - x0) / (x1 - x0), (px[:, 1] - y0) / (y1 - y0)])
 
 
-def glb_bytes(vertices, faces, uv, texture_image, targets, target_names, expressions: dict, extras=None) -> bytes:
+def glb_bytes(vertices, faces, uv, texture_image, targets, target_names, expressions: dict, extras=None,
+              sequence=None) -> bytes:
     """The .glb of an avatar.
 
     vertices (n, 3) mm and targets (E, n, 3) mm per unit weight, in the measurement's frame (the left camera's:
     x right, y down, z forward); uv (n, 2) as in the OBJ (v upward); texture_image the neutral's image (grey or
     BGR); expressions: name -> weights (E,), each expression's semantic coordinates (the glTF animation of that
-    name runs from the neutral to it). The node's transform turns millimetres into glTF's metres, y up, the face
-    toward +z, centred on the origin."""
+    name runs from the neutral to it). With `sequence` (name, time_s (F,), weights (F, E), facts): one more
+    animation of that name, the weights keyed at the frames' times (s, linear between frames), and the facts in
+    extras.facemodes.sequence. The node's transform turns millimetres into glTF's metres, y up, the face toward +z,
+    centred on the origin."""
     vertices = np.asarray(vertices, float)
     faces = np.asarray(faces, np.int64)
     targets = np.asarray(targets, float)
@@ -71,11 +74,20 @@ def glb_bytes(vertices, faces, uv, texture_image, targets, target_names, express
     index_type = UNSIGNED_SHORT if n < 65536 else UNSIGNED_INT
     indices = accessor(faces.ravel(), "SCALAR", ELEMENT_ARRAY_BUFFER, component=index_type)
     weights = np.array([expressions[name] for name in expressions], float).reshape(len(expressions), E)
+    if sequence is not None:
+        sequence_name, sequence_time, sequence_weights, sequence_facts = sequence
+        sequence_time = np.asarray(sequence_time, float)
+        sequence_weights = np.asarray(sequence_weights, float).reshape(len(sequence_time), E)
+        if sequence_name in expressions:
+            raise ValueError(f"the sequence {sequence_name!r} has the name of an expression's animation")
+        if len(sequence_time) < 2 or np.any(np.diff(sequence_time) <= 0):
+            raise ValueError(f"the sequence's {len(sequence_time)} frame times do not increase")
     morphs = []
     for i in range(E):
         # Normal deltas linearised at the largest weight any expression gives this target, so that viewers that
         # take normals from the file (three.js, Blender) shade the expression, not the neutral.
-        scale = float(np.abs(weights[:, i]).max()) if len(weights) else 0.0
+        keyed = weights if sequence is None else np.vstack([weights, sequence_weights])
+        scale = float(np.abs(keyed[:, i]).max()) if len(keyed) else 0.0
         dn = (vertex_normals(vertices + scale * targets[i], faces) - normals) / scale if scale > 0 else 0 * normals
         morphs.append({"POSITION": accessor(targets[i], "VEC3", bounds=True), "NORMAL": accessor(dn, "VEC3")})
     image_view = view(png.tobytes())
@@ -87,6 +99,14 @@ def glb_bytes(vertices, faces, uv, texture_image, targets, target_names, express
             animations.append({"name": name, "samplers": [{"input": times, "output": output,
                                                            "interpolation": "LINEAR"}],
                                "channels": [{"sampler": 0, "target": {"node": 0, "path": "weights"}}]})
+    if sequence is not None:
+        # glTF keys a weights animation by time and frame in one flat output: F frames x E weights.
+        times = accessor(sequence_time - sequence_time[0], "SCALAR", target=None, bounds=True)
+        output = accessor(sequence_weights.ravel(), "SCALAR", target=None)
+        animations.append({"name": sequence_name, "samplers": [{"input": times, "output": output,
+                                                                "interpolation": "LINEAR"}],
+                           "channels": [{"sampler": 0, "target": {"node": 0, "path": "weights"}}]})
+        extras = {**(extras or {}), "sequence": sequence_facts}
     s = 1e-3  # mm -> m
     centre = vertices.mean(axis=0)
     gltf = {

@@ -1,7 +1,8 @@
 """The avatar's viewer page: a self-contained HTML page with the avatar's .glb embedded as base64 and three.js
 (vendored in facemodes/data/three/, MIT) inlined, so that it works from the file system with no network and no
 server. three.js's GLTFLoader reads the .glb, its renderer draws the textured mesh and plays the glTF animations;
-the page adds one slider per morph target. Layout and use: docs/avatar-files.md; the file is facemodes.io.viewer's."""
+the page adds one slider per morph target, and a time slider over a replayed sequence (facemodes.report.replay).
+Layout and use: docs/avatar-files.md; the file is facemodes.io.viewer's."""
 
 from __future__ import annotations
 
@@ -30,7 +31,7 @@ button { margin: 2px 4px 2px 0; background: #2f3640; color: #dde; border: 1px so
 <div id="panel"><h1>__TITLE__</h1>
 <div>weights: semantic coordinates (mm sqrt(t)); an expression's button plays its animation from the neutral;
 drag the face to turn it, scroll to zoom</div>
-<div id="presets"></div><div id="sliders"></div><div id="info"></div><div id="status">loading</div></div>
+<div id="presets"></div><div id="sequence"></div><div id="sliders"></div><div id="info"></div><div id="status">loading</div></div>
 <script id="glb" type="application/octet-stream">__GLB__</script>
 <script>__THREE__</script>
 <script>
@@ -93,10 +94,16 @@ async function main() {
   const redraw = () => { if (!pending) { pending = true; requestAnimationFrame(() => { pending = false; draw(); }); } };
   controls.addEventListener("change", redraw);
 
+  // Each target's slider spans the largest weight an expression or an animation (a replayed sequence) gives it.
+  const reach = names.map((_, k) => Math.max(0, ...Object.values(expressions).map((w) => Math.abs(w[k] || 0))));
+  for (const clip of gltf.animations) for (const track of clip.tracks) {
+    if (track.name.endsWith(".morphTargetInfluences")) {
+      track.values.forEach((x, j) => { reach[j % names.length] = Math.max(reach[j % names.length], Math.abs(x)); });
+    }
+  }
+  window.facemodes.weights = () => Array.from(influences);  // the weights the face is drawn with
   const sliders = names.map((name, k) => {
-    let span = 0;
-    for (const w of Object.values(expressions)) span = Math.max(span, Math.abs(w[k] || 0));
-    span = span > 0 ? 1.5 * span : 1;
+    const span = reach[k] > 0 ? 1.5 * reach[k] : 1;
     const row = document.createElement("div"); row.className = "row";
     const label = document.createElement("label"), input = document.createElement("input");
     input.type = "range"; input.id = "w-" + name; input.min = -span; input.max = span; input.step = span / 150;
@@ -120,17 +127,19 @@ async function main() {
     now.forEach((v, k) => { influences[k] = v; });
     playing = null;
   }
+  let ticked = () => {};  // what else follows the animation (the sequence's time slider)
   function tick(time) {
     if (!playing) return;
     mixer.update(Math.max(0, time - last) / 1000); last = time;
-    showWeights(); draw();
+    showWeights(); ticked(playing); draw();
     if (playing.isRunning()) requestAnimationFrame(tick); else stopAnimation();
   }
-  function play(clip) {
+  function play(clip, from = 0) {
     stopAnimation();
     playing = mixer.clipAction(clip).reset().setLoop(THREE.LoopOnce, 1);
     playing.clampWhenFinished = true;
     playing.play();
+    playing.time = from;
     last = performance.now();
     requestAnimationFrame(tick);
   }
@@ -144,8 +153,50 @@ async function main() {
   }
   document.getElementById("info").textContent = Object.values(facts.captions || {}).join("\n");
 
+  // A sequence take's replay (facemodes replay): its animation on a time slider, with each frame's reading.
+  const sequence = facts.sequence;
+  let seek = null;
+  if (sequence && clips[sequence.take]) {
+    const clip = clips[sequence.take], times = sequence.time_s, t0 = times[0];
+    const box = document.getElementById("sequence");
+    const head = document.createElement("div"); head.textContent = "sequence " + sequence.take;
+    const button = document.createElement("button"); button.id = "play-sequence"; button.textContent = "play";
+    const slider = document.createElement("input"); slider.type = "range"; slider.id = "time";
+    slider.min = 0; slider.max = clip.duration; slider.step = "any"; slider.value = 0; slider.style.width = "100%";
+    const label = document.createElement("div"); label.id = "time-label";
+    box.append(head, button, slider, label);
+    const frameAt = (t) => {  // the frame shown at t s after the first: the last one at or before it
+      let i = 0;
+      while (i + 1 < times.length && times[i + 1] - t0 <= t + 1e-9) i++;
+      return i;
+    };
+    const showTime = (t) => {
+      const i = frameAt(t);
+      slider.value = t;
+      let text = `t ${(t0 + t).toFixed(3)} s, frame ${i + 1} of ${times.length}`;
+      if (sequence.expression) text += `: ${sequence.expression[i]} (confidence ${sequence.confidence[i].toFixed(2)})`;
+      label.textContent = text + `\nreplay error ${(100 * sequence.residual[i]).toFixed(1)} %, `
+                          + `${(100 * sequence.coverage[i]).toFixed(0)} % of the face measured`;
+      window.facemodes.frame = i;
+    };
+    seek = (t) => {  // the weights at time t, held (an action played at t, then stopped with its weights kept)
+      play(clip, t);
+      mixer.update(0);
+      stopAnimation();
+      showWeights(); showTime(t); redraw();
+    };
+    ticked = (action) => { if (action.getClip() === clip) showTime(action.time); };
+    slider.addEventListener("input", () => seek(Number(slider.value)));
+    button.addEventListener("click", () => {
+      if (playing && playing.getClip() === clip) { stopAnimation(); return; }
+      const t = Number(slider.value);
+      play(clip, t >= clip.duration - 1e-6 ? 0 : t);
+    });
+    showTime(0);
+  }
+
   // The query string sets weights by target name (?smile=0.02), an expression (?expression=smile; ?play=smile
-  // plays its animation) or the view (?yaw=0.5&pitch=0.2).
+  // plays its animation), the view (?yaw=0.5&pitch=0.2) or a replay's time (?time=1.2, s after its first frame).
   const query = new URLSearchParams(location.search);
   if (query.has("expression") && expressions[query.get("expression")]) setWeights(expressions[query.get("expression")]);
   names.forEach((name, k) => { if (query.has(name)) influences[k] = Number(query.get(name)) || 0; });
@@ -153,6 +204,7 @@ async function main() {
   look(Number(query.get("yaw")) || 0, Number(query.get("pitch")) || 0);
   draw();
   if (query.has("play") && clips[query.get("play")]) play(clips[query.get("play")]);
+  if (seek && query.has("time")) seek(Number(query.get("time")) || 0);
   window.facemodes.ready = true;
   const triangles = (mesh.geometry.index ? mesh.geometry.index.count : mesh.geometry.attributes.position.count) / 3;
   status(`${mesh.geometry.attributes.position.count} vertices, ${triangles} triangles, ${names.length} morph targets, `
