@@ -171,7 +171,8 @@ DOORS = {"calibrate": "calibrate_folder", "reconstruct": "measure_neutral", "tra
          "population_face": "population_face_file", "population_takes": "population_takes_file",
          "population_coordinates": "project_file",
          "population_recognition": "population_recognition_file", "track_sequence": "measure_sequence",
-         "series": "project_file", "plot_series": "series_figure_file"}
+         "series": "project_file", "plot_series": "series_figure_file",
+         "replay": "replay_files"}
 
 
 def test_each_stage_has_one_door_that_the_command_line_and_its_workflow_script_both_call():

@@ -247,12 +247,13 @@ def test_adding_a_take_reruns_only_that_take_and_its_actors_coding(workflow_copy
 
 def test_a_sequence_take_is_tracked_coded_and_read_frame_by_frame_and_reruns_nothing_else(workflow_copy):
     """Sequence takes in the sample sheet (ann's neutral, then her two smile takes: as folders of frames, and the
-    same frames as two lossless videos at 20 frames/s) run their own four stages and nothing else; their frames are
-    read with ann's statistics: neutral, then smile, and the videos' alike. What it adds is removed afterwards: the
+    same frames as two lossless videos at 20 frames/s) run their own five stages and nothing else; their frames are
+    read with ann's statistics: neutral, then smile, and the videos' alike, and replayed on her avatar. What it adds is removed afterwards: the
     other tests compare the run's results with the default configuration's."""
     import cv2
 
     from facemodes.io.coordinates import read_coordinate_series_csv
+    from facemodes.io.glb import read_glb
     from facemodes.io.video import write_video
 
     phantom = workflow_copy / "resources" / "phantom" / "actors" / "ann"
@@ -271,7 +272,7 @@ def test_a_sequence_take_is_tracked_coded_and_read_frame_by_frame_and_reruns_not
         config = _sheet(workflow_copy, [f"ann\tsmile\tseq1\t{d}/left\t{d}/right",
                                         f"ann\tsmile\tseq2\t{v}/left.mkv\t{v}/right.mkv"])
         assert planned_jobs(workflow_copy, "--configfile", str(config)) == {
-            "track_sequence": 2, "transfer_sequence": 2, "series": 2, "plot_series": 2, "all": 1}
+            "track_sequence": 2, "transfer_sequence": 2, "series": 2, "plot_series": 2, "replay": 2, "all": 1}
         snakemake(workflow_copy, "--configfile", str(config))
         takes, time_s, coordinates = read_coordinate_series_csv(series / "smile" / "seq1" / "series.csv")
         assert takes == ["smile/seq1"] * 3 and np.allclose(time_s, [0.0, 0.04, 0.08])
@@ -285,6 +286,13 @@ def test_a_sequence_take_is_tracked_coded_and_read_frame_by_frame_and_reruns_not
         assert np.allclose(from_video, coordinates, rtol=0, atol=1e-9 * np.abs(coordinates).max())
         log = (workflow_copy / "logs" / "plot_series" / "ann" / "smile" / "seq2.log").read_text()
         assert "read as neutral from 0.00 s, smile from 0.05 s" in log
+        # The replay: the avatar's weights keyed at the frames' times, each frame's expression named.
+        gltf, _ = read_glb(series / "smile" / "seq1" / "replay.glb")
+        facts = gltf["extras"]["facemodes"]["sequence"]
+        assert facts["take"] == "smile/seq1" and np.allclose(facts["time_s"], [0.0, 0.04, 0.08])
+        assert facts["expression"] == ["neutral", "smile", "smile"]
+        assert "smile/seq1" in {a["name"] for a in gltf["animations"]}
+        assert (series / "smile" / "seq1" / "replay.html").stat().st_size > 0
     finally:
         shutil.rmtree(series, ignore_errors=True)
         for take in ("seq1", "seq2"):

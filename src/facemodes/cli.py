@@ -292,6 +292,18 @@ def cmd_avatar(args) -> None:
          "(avatar.glb, avatar.html; per expression PLY, OBJ, animation, front view)")
 
 
+def cmd_replay(args) -> None:
+    import numpy as np
+
+    from .report import replay
+
+    page = args.out.with_suffix(".html")
+    r = replay.replay_files(args.modes, args.semantic, args.sequence, args.rig, args.left, args.right, args.out, page,
+                            args.statistics, args.coordinates, title=f"facemodes replay: {args.sequence}", log=_log)
+    _log(f"wrote {args.out} and {page}: {len(r.time_s)} frames of {r.take}, replay error median "
+         f"{100 * np.median(r.residual):.1f} %")
+
+
 def cmd_synthesize(args) -> None:
     from .io.coordinates import read_coordinates
     from .coding import projection as coding
@@ -449,6 +461,12 @@ def _beside_fe_surface(path):
     from .io.fe_surface import report_path, view_path
 
     return [p for p in (report_path(path), view_path(path)) if p is not None]
+
+
+def _beside_replay(path):
+    if Path(path).suffix.lower() != ".glb":  # the page is named from it: X.glb beside X.html
+        raise ValueError(f"--out {path}: a replay is written as a .glb (its viewer page beside it, .html)")
+    return [Path(path).with_suffix(".html")]
 
 
 def _beside_rig(path):
@@ -800,6 +818,24 @@ def _report_commands(sub) -> None:
     s.add_argument("right", type=Path, help="the neutral's right image")
     _output(s, "--out", folder=True, required=True, help="the folder to write (new, empty, or an earlier avatar)")
     s.set_defaults(run=cmd_avatar)
+
+    s = _sub(sub, "replay", help="a sequence take played on the actor's avatar: glTF with its frames as an "
+             "animation of the morph weights, and the viewer page with a time slider, as the workflow's replay rule "
+             "makes them")
+    s.add_argument("modes", type=Path, help="the actor's modes file (facemodes modes)")
+    s.add_argument("semantic", type=Path, help="the actor's semantic basis (semantic.h5, facemodes statistics)")
+    s.add_argument("sequence", type=Path, help="the sequence take's frames on the FE surface (facemodes transfer of "
+                   "a sequence take: displacement.h5)")
+    s.add_argument("rig", type=Path, help="the calibrated rig (facemodes calibrate)")
+    s.add_argument("left", type=Path, help="the neutral's left image")
+    s.add_argument("right", type=Path, help="the neutral's right image")
+    _output(s, "--out", required=True, beside=_beside_replay,
+            help="the .glb to write; the viewer page is written beside it (.html)")
+    s.add_argument("--statistics", type=Path, default=None,
+                   help="the actor's statistics (statistics.h5), to name each frame's expression; with --coordinates")
+    s.add_argument("--coordinates", type=Path, default=None,
+                   help="the frames' coordinates (facemodes project of the sequence's displacements: .h5)")
+    s.set_defaults(run=cmd_replay)
 
     s = _sub(sub, "info", help="what a facemodes file is: format, version, contents and provenance")
     s.add_argument("files", type=Path, nargs="+", metavar="FILE",

@@ -574,7 +574,7 @@ def all_outputs():
         + [
             f"results/{r['actor']}/sequences/{r['expression']}/{r['take']}/{name}"
             for r in SEQUENCES
-            for name in ("series.csv", "series.png")
+            for name in ("series.csv", "series.png", "replay.glb", "replay.html")
         ]
         # Recognition tells an actor's expressions apart: none for an actor who gave one.
         + expand("results/{actor}/figures/confusion.png", actor=RECOGNISED)

@@ -103,3 +103,30 @@ rule plot_series:
         modes=config["report"]["coordinate_modes"],
     script:
         "../../scripts/plot_series.py"
+
+
+rule replay:
+    """A sequence take played on the actor's avatar: the frames as a glTF animation of the morph weights, and the
+    viewer page with a time slider and each frame's expression."""
+    input:
+        unpack(neutral_images),
+        modes="results/{actor}/modes.h5",
+        semantic="results/{actor}/semantic.h5",
+        statistics="results/{actor}/statistics.h5",
+        displacement="results/{actor}/sequences/{expression}/{take}/displacement.h5",
+        coordinates="results/{actor}/sequences/{expression}/{take}/coordinates.h5",
+        rig="results/rig.json",
+        code=package_code("replay"),
+    output:
+        glb="results/{actor}/sequences/{expression}/{take}/replay.glb",
+        viewer="results/{actor}/sequences/{expression}/{take}/replay.html",
+    log:
+        "logs/replay/{actor}/{expression}/{take}.log",
+    conda:
+        "../../envs/facemodes.yaml"
+    threads: 1
+    resources:
+        mem_mb=2000,
+        runtime=10,
+    script:
+        "../../scripts/replay.py"
