@@ -562,3 +562,18 @@ def test_the_real_face_targets_at_1280x1024_with_a_calibrated_rig():
     ok = result.valid
     error = np.linalg.norm(result.displacement[ok] - truth["fields"]["smile"](result.vertices[ok]), axis=1)
     assert np.sqrt(np.mean(error**2)) <= 0.03 and error.max() <= 0.3, (np.sqrt(np.mean(error**2)), error.max())
+
+
+def test_the_wide_untextured_regions_are_scipys_binary_opening():
+    """validity.wide_untextured opens with OpenCV (fast): the same pixels as scipy's binary_opening, at the image's
+    border too, on masks from sparse to dense."""
+    import scipy.ndimage as ndi
+
+    from facemodes.measure.validity import wide_untextured
+
+    rng = np.random.default_rng(0)
+    for share in (0.2, 0.5, 0.8):
+        mask = ndi.binary_dilation(rng.random((61, 83)) < share)
+        opened = wide_untextured(mask)
+        assert opened.any() and not opened.all()
+        assert np.array_equal(opened, ndi.binary_opening(mask, np.ones((5, 5), bool)))

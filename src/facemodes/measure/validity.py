@@ -55,8 +55,11 @@ def untextured_lines(image: np.ndarray) -> np.ndarray:
 
 def wide_untextured(untextured: np.ndarray) -> np.ndarray:
     """The untextured regions (untextured_lines) wider than 5 px: the outline's background, an open eye or mouth,
-    not the speckle's flat cores."""
-    return ndi.binary_opening(untextured, np.ones((5, 5), bool))
+    not the speckle's flat cores. scipy's binary_opening (5 x 5, nothing past the border), by OpenCV's erosion and
+    dilation with the border at 0 (the same pixels, some 70 times faster)."""
+    square = np.ones((5, 5), np.uint8)
+    morph = lambda op, a: op(a, square, borderType=cv2.BORDER_CONSTANT, borderValue=0)
+    return morph(cv2.dilate, morph(cv2.erode, np.asarray(untextured, np.uint8))).astype(bool)
 
 
 def across_opening(untextured: np.ndarray, centres: np.ndarray, radius: int, area: float = OPENING_AREA,
@@ -78,10 +81,13 @@ def across_opening(untextured: np.ndarray, centres: np.ndarray, radius: int, are
     # Only a subset with at least a band's worth of untextured pixels (its width) can be cut: counted by a box sum.
     count = box(untextured)
     idx = idx[(count[c[idx, 1], c[idx, 0]] >= n) & ~out[idx]]
+    textured = (~np.asarray(untextured, bool)).astype(np.uint8)
     for i in idx:
         x, y = c[i]
-        labels, parts = ndi.label(~untextured[y - radius : y + radius + 1, x - radius : x + radius + 1])
-        if parts >= 2:
+        # The textured parts, 4-connected (ndi.label's default; OpenCV's is a few times faster per subset).
+        count, labels = cv2.connectedComponents(textured[y - radius : y + radius + 1, x - radius : x + radius + 1],
+                                                connectivity=4)
+        if count - 1 >= 2:
             out[i] = np.sort(np.bincount(labels.ravel())[1:])[-2] >= OPENING_SHARE * n * n
     return out
 
