@@ -133,3 +133,37 @@ def test_the_live_readers_compiled_kernels_sample_as_scipy_does_at_the_edges_too
     c64 = ndi.spline_filter(image, order=3, mode="mirror")
     scipy_constant = ndi.map_coordinates(c64, [y, x], order=3, mode="constant", cval=0.0, prefilter=False)
     assert np.array_equal(compiled.remap(c64, x, y), scipy_constant.astype(np.float32))
+
+
+@pytest.mark.parametrize("shape", ["affine", "quadratic"])
+@pytest.mark.parametrize("truncated", [False, True])
+def test_the_compiled_iterations_match_as_numpys_do(shape, truncated):
+    """The live reader's fused IC-GN loop (measure.compiled.iterate) against numpy's steps: the same matches, to
+    rounding, on subsets whole or truncated (weights); and the same state where the iterations run out."""
+    from facemodes.measure import compiled
+
+    if not compiled.available():
+        pytest.skip("numba is not installed (the live extra): the live reader iterates with numpy")
+    f = speckle(seed=4)
+    q = lambda x, y: (1.7 + 3e-4 * (x - 80) ** 2, -0.9 + 2e-4 * (x - 80) * (y - 80))
+    g = warped(f, lambda x, y: (x - q(x, y)[0], y - q(x, y)[1]))
+    centres = np.array([[50.0, 50.0], [80.0, 80.0], [60.0, 100.0], [100.0, 55.0], [120.0, 120.0]])
+    radius = 10
+    weights = None
+    if truncated:
+        ex, ey = correlation.subset_pixels(radius)
+        weights = np.ones((len(centres), len(ex)))
+        weights[1] = ex < 4  # the subset's right part off the skin
+    start = centres + [2, -1]
+    if shape == "quadratic":
+        start = correlation.icgn(f, g, centres, start, radius=radius, weights=weights, max_iterations=3)
+    for iterations, all_converge in ((40, True), (2, False)):
+        match = lambda **kw: correlation.icgn(f, g, centres, start, radius=radius, shape=shape, weights=weights,
+                                              max_iterations=iterations, **kw)
+        plain, fused = match(), match(sample=compiled.sample, iterate=compiled.iterate)
+        assert plain.converged.all() == all_converge and np.array_equal(fused.converged, plain.converged)
+        assert np.array_equal(fused.iterations, plain.iterations)
+        assert np.abs(fused.position - plain.position).max() < 1e-9
+        assert np.abs(fused.parameters - plain.parameters).max() < 1e-9
+        assert np.abs(fused.znssd - plain.znssd).max() < 1e-12
+        assert np.abs(fused.uncertainty - plain.uncertainty).max() < 1e-9

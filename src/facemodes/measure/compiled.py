@@ -1,8 +1,9 @@
-"""The compiled kernel of the live reader's hot loop: a cubic B-spline image sampled at many points, as
-scipy.ndimage.map_coordinates(order=3, mode="mirror", prefilter=False) samples it, in parallel over the points
-(numba). Optional: without numba, `available()` is False and correlation samples with scipy. The offline stages
-(reconstruct, track, track-sequence) keep scipy's sampler, so their results stay exactly as they were; the two
-agree to rounding (tests/test_correlation.py)."""
+"""The compiled kernels of the live reader's hot loop (numba, in parallel over the points or subsets): a cubic
+B-spline image sampled at many points, as scipy.ndimage.map_coordinates(order=3, mode="mirror", prefilter=False)
+samples it; and IC-GN's iterations, each subset's sampling, zero-normalised error, update and composition in one
+loop (correlation._icgn's numpy steps, fused). Optional: without numba, `available()` is False and correlation
+runs with numpy and scipy. The offline stages (reconstruct, track, track-sequence) keep those, so their results
+stay exactly as they were; the two agree to rounding (tests/test_correlation.py)."""
 
 from __future__ import annotations
 
@@ -80,6 +81,132 @@ if numba is not None:
                 out[p] = _at(coefficients, x[p], y[p], rows, cols)
             else:
                 out[p] = 0.0
+
+
+    @numba.njit(cache=True, inline="always")
+    def _basis_at(x, y, terms, out):
+        # correlation.shape_basis at one point: 1, x, y, then x^2/2, xy, y^2/2.
+        out[0], out[1], out[2] = 1.0, x, y
+        if terms == 6:
+            out[3], out[4], out[5] = 0.5 * x * x, x * y, 0.5 * y * y
+
+    @numba.njit(cache=True, inline="always", fastmath={"reassoc", "contract", "nsz", "arcp"})
+    def _subset(coefficients, cx0, cy0, pu, pv, ex, ey, basis, weights, weighted, r, g):
+        # The deformed subset sampled under the warp (pu, pv), zero-mean over the pixels kept: g, and its norm.
+        rows, cols = coefficients.shape
+        terms = basis.shape[1]
+        total, count = 0.0, 0.0
+        for j in range(g.size):
+            x, y = cx0 + ex[j], cy0 + ey[j]
+            for t in range(terms):
+                x += pu[t] * basis[j, t]
+                y += pv[t] * basis[j, t]
+            # A diverged subset (inf, NaN) samples NaN and never converges, as in numpy.
+            g[j] = _at(coefficients, x, y, rows, cols) if abs(x) < 1e9 and abs(y) < 1e9 else np.nan
+            w = weights[r, j] if weighted else 1.0
+            total += w * g[j]
+            count += w
+        mean = total / max(count, 1.0)
+        norm = 0.0
+        for j in range(g.size):
+            g[j] = (g[j] - mean) * (weights[r, j] if weighted else 1.0)
+            norm += g[j] * g[j]
+        return np.sqrt(norm), count
+
+    # Sums reordered and multiply-adds fused (vectorised), but NaN and inf kept: a diverged subset must not pass
+    # for converged.
+    @numba.njit(cache=True, parallel=True, fastmath={"reassoc", "contract", "nsz", "arcp"})
+    def _iterate(coefficients, centres, pu, pv, index, f0, f_norm, Jt, H_inv, weights, ex, ey, basis, cx, cy,
+                 grid_basis, grid_fit, reach, max_iterations, tol, iterations, converged, znssd, variance):
+        S, P = len(centres), f0.shape[1]
+        terms = basis.shape[1]
+        weighted = weights.shape[0] == S
+        for s in numba.prange(S):
+            r = index[s]  # the subset's row of the reference terms
+            g = np.empty(P)
+            b = np.empty(2 * terms)
+            dp = np.empty(2 * terms)
+            b1 = np.empty(terms)
+            b2 = np.empty(terms)
+            nx = np.empty(cx.size)
+            ny = np.empty(cx.size)
+            for _ in range(max_iterations):
+                norm, _count = _subset(coefficients, centres[s, 0], centres[s, 1], pu[s], pv[s], ex, ey, basis,
+                                       weights, weighted, s, g)
+                scale = f_norm[r, 0] / max(norm, 1e-12)
+                for j in range(P):
+                    g[j] = f0[r, j] - scale * g[j]  # the error, in g's place
+                for i in range(2 * terms):  # Jt's rows are contiguous over the pixels
+                    acc = 0.0
+                    for j in range(P):
+                        acc += Jt[r, i, j] * g[j]
+                    b[i] = acc
+                for i in range(2 * terms):
+                    acc = 0.0
+                    for k in range(2 * terms):
+                        acc += H_inv[r, i, k] * b[k]
+                    dp[i] = -acc
+                # The update's inverse to first order, then the current warp on it, refitted on the 5 x 5 grid.
+                for q in range(cx.size):
+                    bx, by = cx[q], cy[q]
+                    for t in range(terms):
+                        bx -= dp[t] * grid_basis[q, t]
+                        by -= dp[terms + t] * grid_basis[q, t]
+                    _basis_at(bx, by, terms, b1)
+                    ix, iy = cx[q], cy[q]
+                    for t in range(terms):
+                        ix -= b1[t] * dp[t]
+                        iy -= b1[t] * dp[terms + t]
+                    _basis_at(ix, iy, terms, b2)
+                    nx[q], ny[q] = ix - cx[q], iy - cy[q]
+                    for t in range(terms):
+                        nx[q] += b2[t] * pu[s, t]
+                        ny[q] += b2[t] * pv[s, t]
+                moved = 0.0
+                for t in range(terms):
+                    u, v = 0.0, 0.0
+                    for q in range(cx.size):
+                        u += grid_fit[t, q] * nx[q]
+                        v += grid_fit[t, q] * ny[q]
+                    pu[s, t], pv[s, t] = u, v
+                    moved += (abs(dp[t]) + abs(dp[terms + t])) * reach[t]
+                iterations[s] += 1
+                if moved < tol:
+                    converged[s] = True
+                    break
+            # Where it ended: the ZNSSD and the residual's variance (correlation._icgn's, from the same sums).
+            norm, count = _subset(coefficients, centres[s, 0], centres[s, 1], pu[s], pv[s], ex, ey, basis, weights,
+                                  weighted, s, g)
+            norm = max(norm, 1e-12)
+            f_scale, scale = 1.0 / max(f_norm[r, 0], 1e-12), f_norm[r, 0] / norm
+            z, squares = 0.0, 0.0
+            for j in range(P):
+                d = f0[r, j] * f_scale - g[j] / norm
+                z += d * d
+                e = f0[r, j] - scale * g[j]
+                squares += e * e
+            znssd[s] = z
+            variance[s] = squares / max(1.0, count - 2 * terms - 2)
+
+
+def iterate(coefficients, centres, pu, pv, ref, weights, ex, ey, basis, cx, cy, grid_basis, grid_fit, reach,
+            max_iterations: int, tol: float):
+    """IC-GN's iterations of every subset (correlation._icgn's loop, its arguments of the same names; `ref` its
+    ReferenceTerms, or ReferenceRows of them, read in place), fused with the sampling where they end: pu, pv
+    (S, terms) updated in place; returns (iterations, converged, znssd, variance) per subset, variance the
+    residual's (grey levels^2) as _icgn computes it."""
+    S = len(centres)
+    iterations, converged = np.zeros(S, np.int64), np.zeros(S, bool)
+    znssd, variance = np.empty(S), np.empty(S)
+    full = getattr(ref, "terms", ref)
+    index = np.arange(S) if getattr(ref, "index", None) is None else ref.index
+    c = lambda a: np.ascontiguousarray(a, np.float64)
+    w = np.zeros((0, 0)) if weights is None else c(weights)
+    _iterate(np.ascontiguousarray(coefficients), c(centres), pu, pv, np.ascontiguousarray(index, np.int64),
+             c(full.f0), c(full.f_norm), c(full.Jt), c(full.H_inv), w, c(ex), c(ey), c(basis), c(cx), c(cy),
+             c(grid_basis), c(grid_fit), c(reach), int(max_iterations), float(tol), iterations, converged, znssd,
+             variance)
+    return iterations, converged, znssd, variance
 
 
 def remap(coefficients: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:

@@ -56,7 +56,7 @@ def shape_basis(ex, ey, terms):
 
 def icgn(reference, deformed, centres, initial, radius=10, max_iterations=40, tol=1e-3, shape="affine",
          reference_spline=None, deformed_spline=None, reference_knots=None, at=None, weights=None,
-         reference_terms=None, sample=None) -> Match:
+         reference_terms=None, sample=None, iterate=None) -> Match:
     """Refine subset matches: `centres` (S, 2) in `reference`, `initial` (S, 2) guesses of where they are in
     `deformed` (e.g. from SGBM or a coarse flow), or an earlier Match of the same centres to go on from. Subsets
     are (2 radius + 1)^2 pixels.
@@ -78,7 +78,8 @@ def icgn(reference, deformed, centres, initial, radius=10, max_iterations=40, to
     edge, as Ncorr truncates subsets at its region's boundary); the shape function still spans the whole subset.
     reference_terms: reference_terms() of these subsets, for a caller that matches the same subsets in many images
     (a live stream's frames). sample: the spline sampler (default scipy's; measure.compiled.sample, the live
-    reader's).
+    reader's). iterate: the iterations fused in one compiled loop (measure.compiled.iterate, the live reader's;
+    default numpy's steps).
     """
     terms = {"affine": 3, "quadratic": 6}.get(shape)
     if terms is None:
@@ -108,7 +109,7 @@ def icgn(reference, deformed, centres, initial, radius=10, max_iterations=40, to
         ref = (reference_terms.rows(c) if reference_terms is not None
                else _reference(f_coef, centres[c], radius, terms, knots, w))
         chunks.append(_icgn(g_coef, centres[c], start[c], radius, max_iterations, tol, terms, ref, at[c], w,
-                            sample or _sample))
+                            sample or _sample, iterate))
     return Match(*(np.concatenate([getattr(m, k) for m in chunks]) for k in
                    ("position", "warp", "znssd", "iterations", "converged", "parameters", "uncertainty")))
 
@@ -145,13 +146,31 @@ class ReferenceTerms:
     Jt: np.ndarray  # (S, 2 terms, P)
     H_inv: np.ndarray  # (S, 2 terms, 2 terms)
 
-    def rows(self, rows) -> "ReferenceTerms":
-        """These terms of the subsets `rows` (indices or a slice); all of them in order: these, not a copy."""
+    def rows(self, rows) -> "ReferenceTerms | ReferenceRows":
+        """These terms of the subsets `rows` (indices or a slice); all of them in order: these."""
         n = len(self.f0)
         if isinstance(rows, slice) and rows == slice(None) or (
                 not isinstance(rows, slice) and len(rows) == n and np.array_equal(rows, np.arange(n))):
             return self
-        return ReferenceTerms(self.f0[rows], self.f_norm[rows], self.Jt[rows], self.H_inv[rows])
+        return ReferenceRows(self, np.arange(n)[rows])
+
+
+@dataclass
+class ReferenceRows:
+    """Some subsets' rows of ReferenceTerms, not copied: the compiled iterations (measure.compiled.iterate) read
+    them in place; numpy's steps copy them out (the attributes). The steepest-descent images are 2 terms
+    (2 radius + 1)^2 doubles a subset: copying a frame's worth cost the live reader as much as iterating."""
+
+    terms: ReferenceTerms
+    index: np.ndarray  # (S,) rows of `terms`
+
+    f0 = property(lambda self: self.terms.f0[self.index])
+    f_norm = property(lambda self: self.terms.f_norm[self.index])
+    Jt = property(lambda self: self.terms.Jt[self.index])
+    H_inv = property(lambda self: self.terms.H_inv[self.index])
+
+    def rows(self, rows) -> "ReferenceRows":
+        return ReferenceRows(self.terms, self.index[rows])
 
 
 def reference_terms(reference_spline, centres, radius, shape="affine", reference_knots=None,
@@ -197,7 +216,7 @@ def _reference(f_coef, centres, radius, terms, knots=None, weights=None) -> Refe
 # converged and is refused by name downstream, so numpy's warnings about it say nothing the result does not.
 @np.errstate(invalid="ignore", over="ignore")
 def _icgn(g_coef, centres, start, radius, max_iterations, tol, terms, ref: ReferenceTerms, at=None,
-          weights=None, sample=_sample) -> Match:
+          weights=None, sample=_sample, iterate=None) -> Match:
     S = len(centres)
     ex, ey = subset_pixels(radius)  # (P,) local coordinates
     basis = shape_basis(ex, ey, terms)  # (P, terms)
@@ -206,9 +225,13 @@ def _icgn(g_coef, centres, start, radius, max_iterations, tol, terms, ref: Refer
     grid_fit = np.linalg.pinv(grid_basis)  # (terms, 25): a field's shape-function coefficients from the grid
     reach = np.abs(basis).max(axis=0)  # how far each coefficient moves the subset's farthest pixel
     w = weights
+    pu, pv = start[:, 0].copy(), start[:, 1].copy()
+    if iterate is not None:  # compiled: the loop and the final sampling below in one kernel
+        iterations, converged, znssd, variance = iterate(g_coef, centres, pu, pv, ref, w, ex, ey, basis, cx, cy,
+                                                         grid_basis, grid_fit, reach, max_iterations, tol)
+        return _ended(centres, pu, pv, znssd, variance, iterations, converged, ref.H_inv, at, terms)
     zero_mean = lambda a, rows=slice(None): _zero_mean(a, None if w is None else w[rows])
     f0, f_norm, Jt, H_inv = ref.f0, ref.f_norm, ref.Jt, ref.H_inv
-    pu, pv = start[:, 0].copy(), start[:, 1].copy()
     iterations = np.zeros(S, int)
     active = np.ones(S, bool)
     # The steepest-descent images of the subsets still iterating, held compacted: copying them out every
@@ -245,13 +268,20 @@ def _icgn(g_coef, centres, start, radius, max_iterations, tol, terms, ref: Refer
     g0 = zero_mean(g)
     g_norm = np.maximum(np.sqrt((g0**2).sum(1, keepdims=True)), 1e-12)
     znssd = ((f0 / np.maximum(f_norm, 1e-12) - g0 / g_norm) ** 2).sum(1)
+    residual = f0 - f_norm / g_norm * g0
+    count = len(ex) if w is None else w.sum(1)
+    variance = (residual**2).sum(1) / np.maximum(1, count - 2 * terms - 2)
+    return _ended(centres, pu, pv, znssd, variance, iterations, ~active, H_inv, at, terms)
+
+
+@np.errstate(invalid="ignore", over="ignore")
+def _ended(centres, pu, pv, znssd, variance, iterations, converged, H_inv, at, terms) -> Match:
+    """The match where IC-GN ended: the warp's coefficients pu, pv (S, terms), ZNSSD and the residual's variance."""
+    S = len(centres)
     # The centre's standard uncertainty (px) as least squares gives it: the residual's variance (grey levels^2,
     # both images' noise and what the warp does not fit) times the inverse Hessian's translation terms. It grows
     # with noise, low contrast or blur and on a subset whose shape terms its texture hardly fixes, whatever the
     # iteration count.
-    residual = f0 - f_norm / g_norm * g0
-    count = len(ex) if w is None else w.sum(1)
-    variance = (residual**2).sum(1) / np.maximum(1, count - 2 * terms - 2)
     # At an offset from the centre: the shape function's value there, b^T p, whose variance is b^T H^-1 b.
     at = np.zeros((S, 2)) if at is None else at
     b = shape_basis(at[:, 0], at[:, 1], terms)  # (S, terms)
@@ -262,5 +292,4 @@ def _icgn(g_coef, centres, start, radius, max_iterations, tol, terms, ref: Refer
     warp[:, 0, :] = np.stack([1 + pu[:, 1], pu[:, 2], pu[:, 0]], 1)
     warp[:, 1, :] = np.stack([pv[:, 1], 1 + pv[:, 2], pv[:, 0]], 1)
     position = centres + at + np.column_stack([(b * pu).sum(1), (b * pv).sum(1)])
-    return Match(position, warp, znssd, iterations, ~active,
-                 np.concatenate([pu, pv], axis=1), uncertainty)
+    return Match(position, warp, znssd, iterations, converged, np.concatenate([pu, pv], axis=1), uncertainty)
