@@ -153,3 +153,29 @@ def test_videos_that_do_not_pair_a_source_that_does_not_open_and_a_broken_frame_
     assert code == 2 and 1 <= published < 4, (code, published, err)
     last = err.strip().splitlines()[-1]
     assert f"cannot be decoded; {published} frames were read and published before it" in last, last
+
+
+def test_a_frames_start_is_predicted_at_constant_velocity_and_no_farther_than_icgn_converges_from():
+    from facemodes.live.reading import PREDICTED_PX, predicted
+    from facemodes.measure.correlation import Match
+    from facemodes.measure.track import Matches
+
+    def matches(parameters, tracked):
+        n = len(parameters)
+        m = Match(np.zeros((n, 2)), np.tile(np.eye(3), (n, 1, 1)), np.zeros(n), np.ones(n, int), np.ones(n, bool),
+                  np.array(parameters, float), np.zeros((n, 2)))
+        return Matches(m, m, np.array(tracked))
+
+    # Quadratic coefficients: u terms then v terms. Point 0 moves 0.5 px in x a frame, point 1 jumped 6 px (a
+    # face that moved and stops: capped), point 2 was not tracked in the first frame (kept where it is).
+    zero = np.zeros(12)
+    first = matches([zero, zero, zero], [True, True, False])
+    second = matches([[0.5, 0.01, 0, 0, 0, 0, 0.0, 0, 0, 0, 0, 0], [0, 0, 0, 0, 0, 0, 6.0, 0, 0, 0, 0, 0],
+                      [1.0, 0, 0, 0, 0, 0, 1.0, 0, 0, 0, 0, 0]], [True, True, True])
+    guess = predicted(0.0, first, 0.04, second, 0.08).temporal.parameters
+    assert np.allclose(guess[0], 2 * second.temporal.parameters[0])  # on at the same velocity, the slope too
+    assert np.isclose(guess[1, 6], 6.0 + PREDICTED_PX) and np.allclose(guess[1, :6], 0)
+    assert np.array_equal(guess[2], second.temporal.parameters[2])
+    # Three frames' gap after one: twice the step at most; times that do not increase: no prediction.
+    assert np.isclose(predicted(0.0, first, 0.04, second, 0.2).temporal.parameters[0, 0], 0.5 + 2 * 0.5)
+    assert predicted(0.04, first, 0.04, second, 0.08) is None

@@ -20,6 +20,9 @@ from ..surface.repair import carry, transfer_weights
 # IC-GN stops when an update moves no subset pixel by more than this (px); the offline stages' 1e-3 px costs a
 # live frame more iterations for a change below the matches' own uncertainty.
 TOL_PX = 1e-2
+# A frame's start predicted from the two before moves a point by this much at most (px): about as far as IC-GN
+# converges from with the default subsets.
+PREDICTED_PX = 2.0
 
 
 def thinned(neutral: Reconstruction, max_points: int) -> tuple[Reconstruction, int]:
@@ -52,6 +55,27 @@ class Reading:
     measured_share: float
 
 
+def predicted(t1: float, m1, t2: float, m2, t: float):
+    """The matches at time t (s) extrapolated from those at t1 < t2 (track.Matches), at constant velocity: each warp's
+    coefficients moved on as far as they moved from t1 to t2, the centre by PREDICTED_PX at most, for the points
+    both frames tracked; the others as at t2. Tracking starts from it (Tracker.frame): IC-GN then needs fewer
+    iterations where the face moves steadily, and a face that stops is started no farther from its match than
+    IC-GN converges from. None when the times do not increase."""
+    if not (t2 > t1 and t > t2):
+        return None
+    ratio = min((t - t2) / (t2 - t1), 2.0)  # a long gap (frames dropped) extrapolates no farther than this
+    both = m1.tracked & m2.tracked
+
+    def moved(a, b):
+        step = ratio * (b.parameters - a.parameters)
+        terms = step.shape[1] // 2
+        shift = np.hypot(step[:, 0], step[:, terms])
+        step *= np.minimum(1.0, PREDICTED_PX / np.maximum(shift, 1e-12))[:, None]
+        return dataclasses.replace(b, parameters=np.where(both[:, None], b.parameters + step, b.parameters))
+
+    return dataclasses.replace(m2, temporal=moved(m1.temporal, m2.temporal), stereo=moved(m1.stereo, m2.stereo))
+
+
 class FrameReader:
     """The actor's neutral, FE surface and modes prepared for reading frames one after another; each frame starts
     from the one before (measure.track.Tracker)."""
@@ -75,7 +99,8 @@ class FrameReader:
         self.statistics, self.energy = statistics, energy
         self.tracker = Tracker(rig, self.grid, neutral_left, radius, zncc_min)
         self.tracker.for_live(TOL_PX)
-        self.previous = None
+        self.previous, self.previous_at = None, None
+        self.earlier = None  # (time_s, Matches) of the two frames before: where the next starts (predicted)
 
     @property
     def points(self) -> int:
@@ -85,9 +110,16 @@ class FrameReader:
     def n_coordinates(self) -> int:
         return len(self.shapes)
 
-    def read(self, left: np.ndarray, right: np.ndarray) -> Reading:
-        """One pair read, started from the pair before it."""
-        track, self.previous = self.tracker.frame(left, right, self.previous)
+    def read(self, left: np.ndarray, right: np.ndarray, time_s: float | None = None) -> Reading:
+        """One pair read, started from the pair before it; with the frames' times (s), from where the two pairs
+        before it say each point is going (predicted)."""
+        guess = None
+        if time_s is not None and self.earlier is not None and self.previous is not None:
+            guess = predicted(*self.earlier, *self.previous_at, time_s)
+        track, matches = self.tracker.frame(left, right, self.previous, predicted=guess)
+        if time_s is not None and self.previous is not None:
+            self.earlier = self.previous_at
+        self.previous, self.previous_at = matches, (time_s, matches)
         d, ok = carry(self.through, track.displacement[self.measured], track.valid[self.measured])
         c = projection.project(self.shapes, self.mass, d, ok, energy=self.energy,
                                frequency_hz=self.frequency_hz if self.energy else None).coordinates

@@ -130,7 +130,7 @@ def run(stream: StereoVideo, reader: FrameReader, publish, paced: bool = True,
         while (frame := slot.take()) is not None:
             first = frame.read_at if first is None else first
             read = frame.index + 1
-            reading: Reading = reader.read(*frame.pair)
+            reading: Reading = reader.read(*frame.pair, frame.time_s)
             latency = time.perf_counter() - frame.read_at
             publish(frame, reading, latency)
             latencies.append(latency)

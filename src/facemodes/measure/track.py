@@ -11,8 +11,9 @@ file: docs/measurement-files.md.
 
 A sequence (track_sequence) is tracked frame by frame against the neutral, never against the frame before (so
 no drift adds up); each point starts from the earlier frame's matches (the quadratic stage only) where that frame
-tracked it, and a point they lose is re-seeded from the flow in the same frame. The Tracker holds what every frame
-shares: the rectified neutral, its subsets, their reference spline.
+tracked it, and a point they lose is re-seeded from the flow in the same frame (live: from the points about it
+that this frame tracked, the flow only where none is near). The Tracker holds what every frame shares: the
+rectified neutral, its subsets, their reference spline.
 """
 
 from __future__ import annotations
@@ -53,6 +54,7 @@ class _Subsets:
     knots: tuple
     cached: dict | None = None  # shape -> correlation.ReferenceTerms of every subset (compiled_for_live)
     sample: object = None  # the deformed images' sampler: None, scipy's (correlation.icgn's default)
+    iterate: object = None  # IC-GN's iterations: None, numpy's (correlation.icgn's default)
     tol: float = 1e-3  # px, correlation.icgn's convergence (Tracker.for_live)
 
     @classmethod
@@ -81,17 +83,17 @@ class _Subsets:
                                 shape=shape, max_iterations=iterations, tol=self.tol, reference_spline=self.spline,
                                 deformed_spline=deformed.spline, reference_knots=self.knots, at=self.at[among],
                                 weights=None if self.weights is None else self.weights[among],
-                                reference_terms=terms, sample=self.sample)
+                                reference_terms=terms, sample=self.sample, iterate=self.iterate)
 
     def compiled_for_live(self) -> None:
         """From now on: the reference side of every match computed once and kept (memory: 8 (2 radius + 1)^2 x 18
-        bytes a subset), and the deformed images sampled by the compiled kernel (measure.compiled) when numba is
-        there."""
+        bytes a subset), and the deformed images sampled and IC-GN iterated by the compiled kernels
+        (measure.compiled) when numba is there."""
         from . import compiled
 
         self.cached = {}
         if compiled.available():
-            self.sample = compiled.sample
+            self.sample, self.iterate = compiled.sample, compiled.iterate
 
     def quadratic(self, deformed, affine, among=None):
         """The quadratic stage (of the subsets `among`, default all), with the neutral's rule for slow matches
@@ -124,23 +126,27 @@ def _put(match: correlation.Match, rows, part: correlation.Match) -> None:
 
 @dataclasses.dataclass
 class _Frame:
-    """A take's rectified image and its spline, computed once for every match in it."""
+    """A take's rectified image, its spline and its untextured pixels (validity.untextured_lines, and those in
+    regions wider than 5 px), computed once for every match and test in it."""
 
     image: np.ndarray
     spline: np.ndarray
+    untextured: np.ndarray
+    wide: np.ndarray
 
     @classmethod
     def of(cls, image: np.ndarray) -> "_Frame":
-        return cls(image, correlation.spline(image))
+        untextured = untextured_lines(image)
+        return cls(image, correlation.spline(image), untextured, wide_untextured(untextured))
 
 
-def _across_opening(subsets: _Subsets, temporal, stereo, t_left, t_right, radius: int) -> np.ndarray:
+def _across_opening(subsets: _Subsets, temporal, stereo, t_left: _Frame, t_right: _Frame,
+                    radius: int) -> np.ndarray:
     """A neutral subset that the take's opening mouth or closing eye cuts in two (in either image) follows two
     surfaces at once: masked, as in the neutral (validity.across_opening); a truncated subset by its skin pixels
     alone, where they landed in either image."""
     s = subsets
-    open_left, open_right = untextured_lines(t_left), untextured_lines(t_right)
-    wide_left, wide_right = wide_untextured(open_left), wide_untextured(open_right)
+    open_left, open_right, wide_left, wide_right = t_left.untextured, t_right.untextured, t_left.wide, t_right.wide
     across = (across_opening(open_left, s.landed_centres(temporal), radius, TAKE_OPENING_AREA, wide_left)
               | across_opening(open_right, s.landed_centres(stereo), radius, TAKE_OPENING_AREA, wide_right))
     if s.truncated.any():
@@ -198,6 +204,7 @@ class Tracker:
         idx = self.subsets.idx
         self.disparity = neutral.pixels[idx] - neutral.matched[idx]
         self.remap = None  # stereo.rectify's default resampling
+        self.grown = False  # re-seeded points start from the optical flow (for_live: from their neighbours)
 
     def for_live(self, tol_px: float) -> None:
         """A live stream's settings: the reference side computed once and the compiled kernels
@@ -209,19 +216,48 @@ class Tracker:
         self.subsets.compiled_for_live()
         self.subsets.tol = tol_px
         self.remap = compiled.remap if compiled.available() else None
+        self.grown = True
+        from scipy.spatial import cKDTree
 
-    def _seeded(self, t_left: _Frame, among) -> correlation.Match:
-        """Temporal affine matches of the subsets `among` from a dense optical flow (DIS) of the neutral to the
-        take: what a take with no earlier frame starts from."""
-        to8 = lambda a: np.clip(a, 0, 255).astype(np.uint8)
-        flow = self.dis.calc(to8(self.n_left), to8(t_left.image), None)
+        p = self.subsets.p
+        self.grid_step_px = float(np.median(cKDTree(p).query(p, k=2)[0][:, 1])) if len(p) > 1 else 1.0
+
+    def _grown(self, rows, temporal, among) -> np.ndarray:
+        """Starts for the points `among` from this frame's temporal matches of the points `rows` about them: the
+        median motion of their tracked neighbours (up to 8, within 3 grid steps), as reliability-guided DIC grows
+        its matches from the sure ones; NaN for a point with none. The flow costs a live frame more than this."""
+        from scipy.spatial import cKDTree
+
+        p = self.subsets.p
+        if not len(rows):
+            return np.full((len(among), 2), np.nan)
+        moved = temporal.parameters[:, [0, temporal.parameters.shape[1] // 2]]  # each centre's motion
+        distance, near = cKDTree(p[rows]).query(p[among], k=min(8, len(rows)), distance_upper_bound=3 * self.grid_step_px)
+        distance, near = distance.reshape(len(among), -1), near.reshape(len(among), -1)
+        found = np.isfinite(distance)
+        padded = np.vstack([moved, np.full((1, 2), np.nan)])  # cKDTree marks "none" with index len(rows)
+        start = np.full((len(among), 2), np.nan)
+        some = found.any(axis=1)
+        start[some] = p[among][some] + np.nanmedian(padded[near[some]], axis=1)
+        return start
+
+    def _seeded(self, t_left: _Frame, among, start=None) -> correlation.Match:
+        """Temporal affine matches of the subsets `among` from `start` (positions, NaN where there is none) or a
+        dense optical flow (DIS) of the neutral to the take: what a take with no earlier frame starts from."""
         p = self.subsets.p[among]
-        return self.subsets.icgn(t_left, p + flow[p[:, 1].astype(int), p[:, 0].astype(int)], "affine", 40, among)
+        start = np.full((len(among), 2), np.nan) if start is None else np.array(start, float)
+        none = np.isnan(start).any(axis=1)
+        if none.any():
+            to8 = lambda a: np.clip(a, 0, 255).astype(np.uint8)
+            flow = self.dis.calc(to8(self.n_left), to8(t_left.image), None)
+            start[none] = p[none] + flow[p[none, 1].astype(int), p[none, 0].astype(int)]
+        return self.subsets.icgn(t_left, start, "affine", 40, among)
 
     def frame(self, take_left: np.ndarray, take_right: np.ndarray, previous: Matches | None = None,
-              log=None) -> tuple[Track, Matches]:
-        """One pair tracked: each subset's temporal and stereo matches, from the earlier frame's (`previous`) where
-        it tracked the point, else from the optical flow (a re-seeded point); then the validity tests."""
+              log=None, predicted: Matches | None = None) -> tuple[Track, Matches]:
+        """One pair tracked: each subset's temporal and stereo matches, from the earlier frame's (`previous`, or
+        as `predicted` from the frames before) where it tracked the point, else from the optical flow (a
+        re-seeded point); then the validity tests."""
         say = log or (lambda message: None)
         s, rect = self.subsets, self.rect
         bar = progress(total=5, desc="track", unit="stage")  # the flow, then four correlation passes
@@ -234,15 +270,21 @@ class Tracker:
             # From the earlier frame's matches: a few iterations where the face moved little. A point they lose
             # (not converged, or poorly correlated) is re-seeded below, in this same frame.
             rows = np.flatnonzero(previous.tracked)
-            temporal = s.quadratic(t_left, _rows(previous.temporal, rows), rows)
-            stereo = s.quadratic(t_right, _rows(previous.stereo, rows), rows)
+            start_temporal, start_stereo = _rows(previous.temporal, rows), _rows(previous.stereo, rows)
+            if predicted is not None:  # where the earlier frames say the point is going
+                start_temporal, start_stereo = _rows(predicted.temporal, rows), _rows(predicted.stereo, rows)
+            temporal = s.quadratic(t_left, start_temporal, rows)
+            stereo = s.quadratic(t_right, start_stereo, rows)
             kept = (temporal.converged & stereo.converged & (temporal.zncc >= self.zncc_min)
                     & (stereo.zncc >= self.zncc_min))
             parts.append((rows[kept], _rows(temporal, kept), _rows(stereo, kept)))
             cold = np.setdiff1d(cold, rows[kept])
         bar.update(2)
         if len(cold):
-            temporal = s.quadratic(t_left, self._seeded(t_left, cold), cold)
+            start = None
+            if self.grown and parts:  # from the neighbours this frame tracked (live)
+                start = self._grown(parts[0][0], parts[0][1], cold)
+            temporal = s.quadratic(t_left, self._seeded(t_left, cold, start), cold)
             shifted = temporal.parameters.copy()
             shifted[:, [0, 6]] -= self.disparity[cold]
             # Stereo: the same neutral subsets found in the take's right image, from the temporal warp moved by the
@@ -257,7 +299,7 @@ class Tracker:
         else:
             temporal = _merged(k, [(rows, t) for rows, t, _ in parts])
             stereo = _merged(k, [(rows, st) for rows, _, st in parts])
-        return self._validated(t_left.image, t_right.image, temporal, stereo, say)
+        return self._validated(t_left, t_right, temporal, stereo, say)
 
     def _validated(self, t_left, t_right, temporal, stereo, say) -> tuple[Track, Matches]:
         neutral, s, idx, disparity = self.neutral, self.subsets, self.subsets.idx, self.disparity
