@@ -391,6 +391,8 @@ WORKFLOW_FILES = {
     "results/{actor}/sequences/{expression}/{take}/displacement.h5": "facemodes-displacements",
     "results/{actor}/sequences/{expression}/{take}/coordinates.h5": "facemodes-coordinates",
     "results/{actor}/sequences/{expression}/{take}/series.csv": "coordinate-series-table",
+    "results/{actor}/sequences/{expression}/{take}/replay.glb": "glb",
+    "results/{actor}/sequences/{expression}/{take}/replay.html": "viewer-page",
 }
 # Where the fixture's file of that format is for an output it writes elsewhere (the per-take files are single takes).
 SAME_AS = {"results/{actor}/takes/{expression}/{take}/displacement.h5": "results/ann/displacements.h5",
@@ -398,7 +400,9 @@ SAME_AS = {"results/{actor}/takes/{expression}/{take}/displacement.h5": "results
            "results/{actor}/sequences/{expression}/{take}/track.h5": "other/sequence.h5",
            "results/{actor}/sequences/{expression}/{take}/displacement.h5": "results/ann/displacements.h5",
            "results/{actor}/sequences/{expression}/{take}/coordinates.h5": "results/ann/coordinates.h5",
-           "results/{actor}/sequences/{expression}/{take}/series.csv": "other/series.csv"}
+           "results/{actor}/sequences/{expression}/{take}/series.csv": "other/series.csv",
+           "results/{actor}/sequences/{expression}/{take}/replay.glb": "results/ann/avatar.glb",
+           "results/{actor}/sequences/{expression}/{take}/replay.html": "results/ann/avatar.html"}
 
 
 def test_each_file_the_workflow_writes_is_found(written):

@@ -832,9 +832,11 @@ def _report_commands(sub) -> None:
     _output(s, "--out", required=True, beside=_beside_replay,
             help="the .glb to write; the viewer page is written beside it (.html)")
     s.add_argument("--statistics", type=Path, default=None,
-                   help="the actor's statistics (statistics.h5), to name each frame's expression; with --coordinates")
+                   help="the actor's statistics (statistics.h5), to name each frame's expression; with "
+                   "--coordinates (default: none, the frames not named)")
     s.add_argument("--coordinates", type=Path, default=None,
-                   help="the frames' coordinates (facemodes project of the sequence's displacements: .h5)")
+                   help="the frames' coordinates (facemodes project of the sequence's displacements: .h5; default: "
+                   "none)")
     s.set_defaults(run=cmd_replay)
 
     s = _sub(sub, "info", help="what a facemodes file is: format, version, contents and provenance")
