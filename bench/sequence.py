@@ -59,9 +59,10 @@ def sessions(args, root, size):
           + f"; {time.perf_counter() - t0:.0f} s to render")
 
 
-def tracked_sequence(args, tracker, rig, neutral, truth_path, expression, take_dir, verbose):
-    """Every frame of a sequence take tracked: (the frames' Tracks, RMS errors, tracked shares, seconds, the apex
-    frame's seconds alone)."""
+def tracked_sequence(args, tracker, still_tracker, rig, neutral, truth_path, expression, take_dir, verbose):
+    """Every frame of a sequence take tracked (by `tracker`, as track-sequence tracks them): (the frames' Tracks,
+    RMS errors, tracked shares, seconds, the apex frame's seconds alone, by `still_tracker` as `facemodes track`
+    tracks a still take)."""
     frames = sequence_frames(take_dir)
     true_mesh = read_actor(truth_path, "actor1")
     rows = np.flatnonzero(neutral.valid)
@@ -85,7 +86,7 @@ def tracked_sequence(args, tracker, rig, neutral, truth_path, expression, take_d
             print(f"{i + 1:5d} {rms[-1]:8.4f} {100 * shares[-1]:7.1f}% {np.linalg.norm(true, axis=1).max():11.2f} "
                   f"{seconds[-1]:6.2f}")
     t0 = time.perf_counter()
-    tracker.frame(*read_image_pair(*frames[len(frames) // 2], rig))
+    still_tracker.frame(*read_image_pair(*frames[len(frames) // 2], rig))
     return results, rms, shares, seconds, time.perf_counter() - t0
 
 
@@ -152,12 +153,15 @@ def main():
                                     radius=args.radius, colmap=False)
         rig = read_rig(root / "rig.json")
         neutral, neutral_left = read_neutral(root / "neutral")
+        still_tracker = track.Tracker(rig, neutral, neutral_left, args.radius)
         tracker = track.Tracker(rig, neutral, neutral_left, args.radius)
+        tracker.compiled()  # as track_sequence
         print(f"{len(neutral.valid)} grid points, {int(neutral.valid.sum())} measured")
         sequences = {}
         for i, e in enumerate(args.expressions):
             tracks, rms, shares, seconds, still_s = tracked_sequence(
-                args, tracker, rig, neutral, root / "session" / "truth.h5", e, actor / e / "take1", i == 0)
+                args, tracker, still_tracker, rig, neutral, root / "session" / "truth.h5", e, actor / e / "take1",
+                i == 0)
             sequences[e] = tracks
             print(f"{e}: RMS median {np.median(rms):.4f} mm, max {np.max(rms):.4f} mm; last frame against the "
                   f"first {rms[-1] / rms[0]:.2f}x; tracked share min {100 * np.min(shares):.1f} %; time first "

@@ -2,8 +2,9 @@
 B-spline image sampled at many points, as scipy.ndimage.map_coordinates(order=3, mode="mirror", prefilter=False)
 samples it; and IC-GN's iterations, each subset's sampling, zero-normalised error, update and composition in one
 loop (correlation._icgn's numpy steps, fused). Optional: without numba, `available()` is False and correlation
-runs with numpy and scipy. The offline stages (reconstruct, track, track-sequence) keep those, so their results
-stay exactly as they were; the two agree to rounding (tests/test_correlation.py)."""
+runs with numpy and scipy. The live reader and track-sequence use them (measure.track.Tracker.compiled); the
+still stages (reconstruct, track) keep numpy and scipy, so that their results stay bit for bit as they were; the
+two agree to rounding (tests/test_correlation.py)."""
 
 from __future__ import annotations
 

@@ -52,7 +52,7 @@ class _Subsets:
     reference: np.ndarray  # the neutral's rectified left image
     spline: np.ndarray
     knots: tuple
-    cached: dict | None = None  # shape -> correlation.ReferenceTerms of every subset (compiled_for_live)
+    cached: dict | None = None  # shape -> correlation.ReferenceTerms of every subset (compiled)
     sample: object = None  # the deformed images' sampler: None, scipy's (correlation.icgn's default)
     iterate: object = None  # IC-GN's iterations: None, numpy's (correlation.icgn's default)
     tol: float = 1e-3  # px, correlation.icgn's convergence (Tracker.for_live)
@@ -74,7 +74,7 @@ class _Subsets:
     def icgn(self, deformed, start, shape, iterations, among=slice(None)):
         """IC-GN of these subsets (or those `among` them) in the `deformed` image (a _Frame) from `start`."""
         terms = None
-        if self.cached is not None:  # the reference side once per shape, for every frame (compiled_for_live)
+        if self.cached is not None:  # the reference side once per shape, for every frame (compiled)
             if shape not in self.cached:
                 self.cached[shape] = correlation.reference_terms(self.spline, self.p, self.radius, shape, self.knots,
                                                                  self.weights)
@@ -85,7 +85,7 @@ class _Subsets:
                                 weights=None if self.weights is None else self.weights[among],
                                 reference_terms=terms, sample=self.sample, iterate=self.iterate)
 
-    def compiled_for_live(self) -> None:
+    def compiled(self) -> None:
         """From now on: the reference side of every match computed once and kept (memory: 8 (2 radius + 1)^2 x 18
         bytes a subset), and the deformed images sampled and IC-GN iterated by the compiled kernels
         (measure.compiled) when numba is there."""
@@ -206,16 +206,21 @@ class Tracker:
         self.remap = None  # stereo.rectify's default resampling
         self.grown = False  # re-seeded points start from the optical flow (for_live: from their neighbours)
 
-    def for_live(self, tol_px: float) -> None:
-        """A live stream's settings: the reference side computed once and the compiled kernels
-        (_Subsets.compiled_for_live, and rectification by measure.compiled.remap); IC-GN stopped when an update
-        moves no pixel by more than `tol_px` (the default's 1e-3 px costs a live frame more iterations).
-        Matches agree with the default's to about tol_px, not bit for bit: the offline stages keep the default."""
+    def compiled(self) -> None:
+        """For many frames: the reference side computed once and the compiled kernels (_Subsets.compiled, and
+        rectification by measure.compiled.remap) when numba is there. The same matches as numpy's steps to
+        rounding (1e-12 mm in the displacement, the same points valid), not bit for bit."""
         from . import compiled
 
-        self.subsets.compiled_for_live()
-        self.subsets.tol = tol_px
+        self.subsets.compiled()
         self.remap = compiled.remap if compiled.available() else None
+
+    def for_live(self, tol_px: float) -> None:
+        """A live stream's settings: compiled(); IC-GN stopped when an update moves no pixel by more than `tol_px`
+        (the default's 1e-3 px costs a live frame more iterations), and lost points re-seeded from their
+        neighbours (_grown). Matches agree with the default's to about tol_px."""
+        self.compiled()
+        self.subsets.tol = tol_px
         self.grown = True
         from scipy.spatial import cKDTree
 
@@ -367,8 +372,10 @@ def track_sequence(rig: Rig, neutral: Reconstruction, neutral_left: np.ndarray, 
                    log=None):
     """A sequence's frames (`pairs`: an iterable of (left, right) images) tracked from the measured neutral, each
     frame against the neutral itself (no drift), started from the earlier frame's matches where they tracked
-    the point (few iterations), the others re-seeded by the optical flow. Yields each frame's Track."""
+    the point (few iterations), the others re-seeded by the optical flow; by the compiled kernels where numba
+    is there (Tracker.compiled). Yields each frame's Track."""
     tracker = Tracker(rig, neutral, neutral_left, radius, zncc_min)
+    tracker.compiled()
     previous = None
     for left, right in pairs:
         result, previous = tracker.frame(left, right, previous, log)
