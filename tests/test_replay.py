@@ -30,6 +30,12 @@ EXPRESSIONS = ("smile", "sad")
 FPS = 25.0
 
 
+def replay_files(folder, displacements, out, *extra):
+    """facemodes replay of the fixture actor's files with this displacements file, writing `out`: its exit code."""
+    files = ("modes.h5", "semantic.h5", displacements, "rig.json", "left.png", "right.png")
+    return main(["replay", *(str(folder / n) for n in files), *extra, "--out", str(out)])
+
+
 def accessor_values(gltf, blob, index):
     """An accessor's floats, as a viewer reads them."""
     a = gltf["accessors"][index]
@@ -99,10 +105,8 @@ def test_replay_writes_the_glb_with_the_sequence_keyed_at_its_frames_and_its_pag
     assert main(["project", str(folder / "modes.h5"), str(folder / "sequence.h5"),
                  "--out", str(folder / "coordinates.h5")]) == 0
     out = folder / "out" / "replay.glb"
-    assert main(["replay", *(str(folder / n) for n in ("modes.h5", "semantic.h5", "sequence.h5", "rig.json",
-                                                       "left.png", "right.png")),
-                 "--statistics", str(folder / "statistics.h5"), "--coordinates", str(folder / "coordinates.h5"),
-                 "--out", str(out)]) == 0
+    assert replay_files(folder, "sequence.h5", out, "--statistics", str(folder / "statistics.h5"),
+                        "--coordinates", str(folder / "coordinates.h5")) == 0
     assert "11 frames of smile/seq1" in capsys.readouterr().err
     gltf, blob = read_glb(out)
     animations = {a["name"]: a for a in gltf["animations"]}
@@ -128,8 +132,7 @@ def test_replay_writes_the_glb_with_the_sequence_keyed_at_its_frames_and_its_pag
 def test_a_still_takes_displacements_are_refused_and_nothing_is_written(actor, capsys):
     folder = actor["folder"]
     out = folder / "refused" / "replay.glb"
-    assert main(["replay", *(str(folder / n) for n in ("modes.h5", "semantic.h5", "still.h5", "rig.json",
-                                                       "left.png", "right.png")), "--out", str(out)]) == 2
+    assert replay_files(folder, "still.h5", out) == 2
     said = capsys.readouterr().err.strip().splitlines()
     assert len(said) == 1 and "still.h5" in said[0] and "not a sequence take's frames" in said[0], said
     assert not out.exists() and not out.with_suffix(".html").exists()
@@ -138,8 +141,7 @@ def test_a_still_takes_displacements_are_refused_and_nothing_is_written(actor, c
 def test_an_out_that_is_not_a_glb_is_refused(actor, capsys):
     folder = actor["folder"]
     out = folder / "refused" / "replay.html"
-    assert main(["replay", *(str(folder / n) for n in ("modes.h5", "semantic.h5", "sequence.h5", "rig.json",
-                                                       "left.png", "right.png")), "--out", str(out)]) == 2
+    assert replay_files(folder, "sequence.h5", out) == 2
     said = capsys.readouterr().err.strip().splitlines()
     assert len(said) == 1 and "replay.html" in said[0] and ".glb" in said[0], said
     assert not out.exists()
@@ -150,8 +152,7 @@ def test_an_out_that_is_not_a_glb_is_refused(actor, capsys):
 def test_the_time_slider_shows_each_frames_weights_and_play_runs_through_the_sequence(actor):
     folder = actor["folder"]
     out = folder / "page" / "replay.glb"
-    assert main(["replay", *(str(folder / n) for n in ("modes.h5", "semantic.h5", "sequence.h5", "rig.json",
-                                                       "left.png", "right.png")), "--out", str(out)]) == 0
+    assert replay_files(folder, "sequence.h5", out) == 0
     own = coding.project(actor["semantic"][:2], actor["M"], actor["means"]).coordinates
     weights = actor["amounts"] @ own
     browser = Browser(width=1000, height=700)
