@@ -23,6 +23,7 @@ from pathlib import Path
 
 import cv2
 import numpy as np
+from scipy.spatial import cKDTree
 
 from . import correlation
 from ..config import default
@@ -222,8 +223,6 @@ class Tracker:
         self.compiled()
         self.subsets.tol = tol_px
         self.grown = True
-        from scipy.spatial import cKDTree
-
         p = self.subsets.p
         self.grid_step_px = float(np.median(cKDTree(p).query(p, k=2)[0][:, 1])) if len(p) > 1 else 1.0
 
@@ -231,13 +230,12 @@ class Tracker:
         """Starts for the points `among` from this frame's temporal matches of the points `rows` about them: the
         median motion of their tracked neighbours (up to 8, within 3 grid steps), as reliability-guided DIC grows
         its matches from the sure ones; NaN for a point with none. The flow costs a live frame more than this."""
-        from scipy.spatial import cKDTree
-
         p = self.subsets.p
         if not len(rows):
             return np.full((len(among), 2), np.nan)
         moved = temporal.parameters[:, [0, temporal.parameters.shape[1] // 2]]  # each centre's motion
-        distance, near = cKDTree(p[rows]).query(p[among], k=min(8, len(rows)), distance_upper_bound=3 * self.grid_step_px)
+        distance, near = cKDTree(p[rows]).query(p[among], k=min(8, len(rows)),
+                                                distance_upper_bound=3 * self.grid_step_px)
         distance, near = distance.reshape(len(among), -1), near.reshape(len(among), -1)
         found = np.isfinite(distance)
         padded = np.vstack([moved, np.full((1, 2), np.nan)])  # cKDTree marks "none" with index len(rows)
