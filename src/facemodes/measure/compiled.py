@@ -92,7 +92,7 @@ if numba is not None:
             out[3], out[4], out[5] = 0.5 * x * x, x * y, 0.5 * y * y
 
     @numba.njit(cache=True, inline="always", fastmath={"reassoc", "contract", "nsz", "arcp"})
-    def _subset(coefficients, cx0, cy0, pu, pv, ex, ey, basis, weights, weighted, r, g):
+    def _subset(coefficients, cx0, cy0, pu, pv, ex, ey, basis, weights, weighted, row, g):
         # The deformed subset sampled under the warp (pu, pv), zero-mean over the pixels kept: g, and its norm.
         rows, cols = coefficients.shape
         terms = basis.shape[1]
@@ -104,13 +104,13 @@ if numba is not None:
                 y += pv[t] * basis[j, t]
             # A diverged subset (inf, NaN) samples NaN and never converges, as in numpy.
             g[j] = _at(coefficients, x, y, rows, cols) if abs(x) < 1e9 and abs(y) < 1e9 else np.nan
-            w = weights[r, j] if weighted else 1.0
+            w = weights[row, j] if weighted else 1.0
             total += w * g[j]
             count += w
         mean = total / max(count, 1.0)
         norm = 0.0
         for j in range(g.size):
-            g[j] = (g[j] - mean) * (weights[r, j] if weighted else 1.0)
+            g[j] = (g[j] - mean) * (weights[row, j] if weighted else 1.0)
             norm += g[j] * g[j]
         return np.sqrt(norm), count
 

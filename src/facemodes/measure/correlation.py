@@ -78,8 +78,8 @@ def icgn(reference, deformed, centres, initial, radius=10, max_iterations=40, to
     edge, as Ncorr truncates subsets at its region's boundary); the shape function still spans the whole subset.
     reference_terms: reference_terms() of these subsets, for a caller that matches the same subsets in many images
     (a live stream's frames). sample: the spline sampler (default scipy's; measure.compiled.sample, the live
-    reader's). iterate: the iterations fused in one compiled loop (measure.compiled.iterate, the live reader's;
-    default numpy's steps).
+    reader's). iterate: the iterations fused in one compiled loop (measure.compiled.iterate, as the live reader
+    and track-sequence iterate; default numpy's steps).
     """
     terms = {"affine": 3, "quadratic": 6}.get(shape)
     if terms is None:

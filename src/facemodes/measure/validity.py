@@ -56,7 +56,7 @@ def untextured_lines(image: np.ndarray) -> np.ndarray:
 def wide_untextured(untextured: np.ndarray) -> np.ndarray:
     """The untextured regions (untextured_lines) wider than 5 px: the outline's background, an open eye or mouth,
     not the speckle's flat cores. scipy's binary_opening (5 x 5, nothing past the border), by OpenCV's erosion and
-    dilation with the border at 0 (the same pixels, some 70 times faster)."""
+    dilation with the border at 0: the same pixels, faster."""
     square = np.ones((5, 5), np.uint8)
     morph = lambda op, a: op(a, square, borderType=cv2.BORDER_CONSTANT, borderValue=0)
     return morph(cv2.dilate, morph(cv2.erode, np.asarray(untextured, np.uint8))).astype(bool)
@@ -84,10 +84,10 @@ def across_opening(untextured: np.ndarray, centres: np.ndarray, radius: int, are
     textured = (~np.asarray(untextured, bool)).astype(np.uint8)
     for i in idx:
         x, y = c[i]
-        # The textured parts, 4-connected (ndi.label's default; OpenCV's is a few times faster per subset).
-        count, labels = cv2.connectedComponents(textured[y - radius : y + radius + 1, x - radius : x + radius + 1],
-                                                connectivity=4)
-        if count - 1 >= 2:
+        # The textured parts, 4-connected as ndi.label's default (OpenCV's labelling costs a subset less).
+        labelled, labels = cv2.connectedComponents(textured[y - radius : y + radius + 1, x - radius : x + radius + 1],
+                                                   connectivity=4)
+        if labelled - 1 >= 2:  # (label 0: the untextured pixels)
             out[i] = np.sort(np.bincount(labels.ravel())[1:])[-2] >= OPENING_SHARE * n * n
     return out
 
