@@ -210,7 +210,7 @@ class Tracker:
     def compiled(self) -> None:
         """For many frames: the reference side computed once and the compiled kernels (_Subsets.compiled, and
         rectification by measure.compiled.remap) when numba is there. The same matches as numpy's steps to
-        rounding (1e-12 mm in the displacement, the same points valid), not bit for bit."""
+        rounding (tests/test_correlation.py), not bit for bit."""
         from . import compiled
 
         self.subsets.compiled()
