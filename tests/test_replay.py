@@ -129,22 +129,17 @@ def test_replay_writes_the_glb_with_the_sequence_keyed_at_its_frames_and_its_pag
     assert "sequence smile/seq1: 11 frames from 2.000 s to 2.400 s" in capsys.readouterr().out
 
 
-def test_a_still_takes_displacements_are_refused_and_nothing_is_written(actor, capsys):
+@pytest.mark.parametrize("displacements, name, says", [
+    ("still.h5", "replay.glb", ["still.h5", "not a sequence take's frames"]),  # a still take's displacements
+    ("sequence.h5", "replay.html", ["replay.html", ".glb"]),  # an --out that is not a .glb
+])
+def test_bad_input_is_refused_in_one_line_and_nothing_is_written(actor, capsys, displacements, name, says):
     folder = actor["folder"]
-    out = folder / "refused" / "replay.glb"
-    assert replay_files(folder, "still.h5", out) == 2
+    out = folder / "refused" / name
+    assert replay_files(folder, displacements, out) == 2
     said = capsys.readouterr().err.strip().splitlines()
-    assert len(said) == 1 and "still.h5" in said[0] and "not a sequence take's frames" in said[0], said
+    assert len(said) == 1 and all(words in said[0] for words in says), said
     assert not out.exists() and not out.with_suffix(".html").exists()
-
-
-def test_an_out_that_is_not_a_glb_is_refused(actor, capsys):
-    folder = actor["folder"]
-    out = folder / "refused" / "replay.html"
-    assert replay_files(folder, "sequence.h5", out) == 2
-    said = capsys.readouterr().err.strip().splitlines()
-    assert len(said) == 1 and "replay.html" in said[0] and ".glb" in said[0], said
-    assert not out.exists()
 
 
 @pytest.mark.slow
