@@ -2,6 +2,8 @@
 correspondence), takes carried onto the template, the population's face, its statistics and leave-one-actor-out
 recognition, and the command line's doors with their refusals."""
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
@@ -14,8 +16,9 @@ from facemodes.io.correspondence import Correspondence, read_correspondence, sur
 from facemodes.io.displacements import Displacements, read_displacements, write_displacements
 from facemodes.io.fe_surface import read_filled_flags, write_fe_surface
 from facemodes.io.modes import mesh_sha256
-from facemodes.surface import population, registration, repair
+from facemodes.surface import facekit, population, registration, repair
 
+KIT = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "ict-facekit" / "face.npz"
 NODES = 1500  # template and actor surfaces: enough to judge a registration, quick to remesh
 
 
@@ -79,6 +82,28 @@ def test_without_the_face_models_shapes_registration_still_lands_on_the_surface(
     judged = on_model & reg.valid
     errors = np.linalg.norm(reg.vertices - true, axis=1)[judged]
     assert np.median(reg.distance_mm[reg.valid]) < 0.1 and np.median(errors) < 2.0
+
+
+@pytest.mark.skipif(not KIT.is_file(), reason="the ICT-FaceKit data (../shared/data) is absent")
+def test_a_face_beyond_the_face_models_modes_is_registered_closer_with_them_than_without(surfaces):
+    """A person the vendored face model does not span: weights on all the kit's 100 identity modes, of which the
+    package has the first 30 (the phantom's actors lie in their span). The modes still bring the template closer
+    to the true correspondence than non-rigid ICP alone."""
+    out, template, _, _, _ = surfaces
+    weights = np.random.default_rng(5).standard_normal(100)
+    true_vertices, _ = _camera_frame(ict_face.kit().neutral + np.tensordot(weights, facekit.load_identity(KIT), 1))
+    actor = repair.repair(true_vertices, ict_face.kit().faces, target_nodes=NODES, crop_radius_mm=80.0)
+    true, on_model = _true_points(template.vertices, true_vertices)
+    border = actor.vertices[meshlib.border_vertices(actor.faces)]
+    inside = np.linalg.norm(true[:, None] - border[None], axis=2).min(axis=1) > 10.0
+    medians = []
+    for modes in (registration.template_shape_modes(template.vertices, 30), None):
+        reg = registration.register(template.vertices, template.faces, actor.vertices, actor.faces,
+                                    template.in_filled_hole, actor.in_filled_hole, shape_modes=modes)
+        errors = np.linalg.norm(reg.vertices - true, axis=1)[on_model & reg.valid & inside]
+        medians.append(np.median(errors))
+        assert np.median(reg.distance_mm[reg.valid]) < 0.1
+    assert medians[0] < 1.5 and medians[0] < 0.8 * medians[1], medians
 
 
 def test_a_take_carried_onto_the_template_is_the_actors_field_in_the_templates_frame():

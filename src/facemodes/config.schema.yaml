@@ -535,7 +535,7 @@ properties:
         type: integer
         minimum: 0
         maximum: 30
-        default: 10
+        default: 30
       max_distance_mm:
         description: a registered template node further than this from the actor's surface lies past its border, mm
         type: number

@@ -77,6 +77,13 @@ def load_face_area(path):
             [str(s) for s in d["expression_names"]])
 
 
+def load_identity(path) -> np.ndarray:
+    """The kit's identity modes (all of them, 100) on its narrow face area, (k, n, 3) mm, in the order of
+    load_face_area's vertices (and of the vendored face model's, which keeps the first 30)."""
+    d = np.load(path)
+    return 10.0 * d["identity_deltas"][:, : int(d["narrow_vertices"])].astype(float)
+
+
 def fe_fields(path, target_nodes: int = 3000, takes: int = 3, variation: float = 0.1, singles: bool = True,
               combinations: dict | None = None, seed: int = 0, log=None) -> KitFields:
     """The kit's expressions on an FE surface made by the repair stage (see the module's docstring).

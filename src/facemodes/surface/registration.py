@@ -5,7 +5,7 @@ landmark, so that every actor's takes can be carried onto one face (the populati
    guesses, the actor's up taken in each of the four directions across its front; rigid ICP (Umeyama's closed form,
    scale held at 1) from each, and the guess that brings most nodes onto the surface is continued.
 2. The template's shape modes, when it has them (the default template: the face model's identity modes), fitted
-   point to plane with a Gaussian prior on their weights (fit_shape_model).
+   with the rigid motion, point to plane, with a Gaussian prior on their weights (fit_shape_model).
 3. Non-rigid ICP after Amberg, Romdhani and Vetter (2007): an affine transform per template node, neighbours'
    transforms tied by a stiffness that falls along a schedule, each node drawn to its closest point on the actor's
    surface and each measured vertex pulling the template's closest point. A node whose closest point lies on the
@@ -213,36 +213,44 @@ def rigid_icp(template_vertices, template_faces, target: "_Target", start: Simil
     return current, int(drawn.sum())
 
 
-def fit_shape_model(mean, modes, faces, target: _Target, start: Similarity, iterations: int = 20,
+def fit_shape_model(mean, modes, faces, target: _Target, start: Similarity, iterations: int = 30,
                     prior_mm: float = 1.0) -> tuple[np.ndarray, Similarity, np.ndarray]:
     """A template that comes with a shape model (its mean (n, 3) and identity modes (k, n, 3), mm, template frame)
-    fitted to the actor's surface: alternately the rigid motion and the modes' weights (a Gaussian prior, weights
-    N(0, 1), against residuals of `prior_mm`), each from the closest points. The weights are fitted point to
-    plane (the residual along the surface's normal there): a closest point says how far the surface is, not
-    which of its points corresponds, and point to point would pin the template where it first landed. Returns
-    (the fitted template's vertices in the template frame, the rigid motion, the weights)."""
+    fitted to the actor's surface: the rigid motion and the modes' weights together, by Gauss-Newton steps on the
+    point-to-plane distances to the closest points (a Gaussian prior on the weights, N(0, 1), against residuals
+    of `prior_mm`). Point to plane for the motion too: a closest point says how far the surface is, not which of
+    its points corresponds, and a point-to-point rigid step would pin the template where it first landed (the
+    face's shape, through the modes, is what says where along the surface it belongs). Returns (the fitted
+    template's vertices in the template frame, the rigid motion, the weights)."""
+    from scipy.spatial.transform import Rotation
+
     k = len(modes)
     weights = np.zeros(k)
     current = start
-    basis = modes.reshape(k, -1).T  # (3n, k)
+    basis = np.asarray(modes, float).reshape(k, -1).T  # (3n, k)
+    by_node = basis.reshape(-1, 3, k)
     for i in range(iterations):
-        shape = mean + (basis @ weights).reshape(-1, 3)
-        points = current.apply(shape)
+        points = current.apply(mean + (basis @ weights).reshape(-1, 3))
         trim = TRIM_START_MM * (1 - i / iterations) + TRIM_END_MM * (i / iterations)
         points_on, drawn, _, normals_on = _drawn(target, points, meshlib.vertex_normals(points, faces), trim)
         if drawn.sum() < 10:
             break
-        # The weights, with the closest points and their normals taken back into the template's frame.
-        back = current.inverse(points_on[drawn]) - mean[drawn]
-        normals = normals_on[drawn] @ current.rotation
-        rows = np.einsum("nc,nck->nk", normals, basis.reshape(-1, 3, k)[drawn])
-        weights = np.linalg.solve(rows.T @ rows + prior_mm**2 * np.eye(k),
-                                  rows.T @ np.einsum("nc,nc->n", normals, back))
-        shape = mean + (basis @ weights).reshape(-1, 3)
-        points = current.apply(shape)
-        step = umeyama(points[drawn], points_on[drawn], scaling=False)
-        current = Similarity(current.scale, step.rotation @ current.rotation,
-                             step.rotation @ current.translation + step.translation)
+        # Linearised about the drawn nodes' centroid: a small turn w moves a node by w x (p - c), a shift by t,
+        # the weights by R B dw; each row is that motion along the surface's normal at its closest point.
+        p, q, normal = points[drawn], points_on[drawn], normals_on[drawn]
+        centre = p.mean(axis=0)
+        turned_modes = np.einsum("ij,njk->nik", current.rotation, by_node[drawn])
+        jacobian = np.hstack([np.cross(p - centre, normal), normal, np.einsum("nc,nck->nk", normal, turned_modes)])
+        residual = np.einsum("nc,nc->n", normal, q - p)
+        normal_matrix = jacobian.T @ jacobian
+        normal_matrix[6:, 6:] += prior_mm**2 * np.eye(k)
+        rhs = jacobian.T @ residual
+        rhs[6:] -= prior_mm**2 * weights
+        step = np.linalg.solve(normal_matrix + 1e-9 * np.eye(6 + k), rhs)
+        turn = Rotation.from_rotvec(step[:3]).as_matrix()
+        current = Similarity(current.scale, turn @ current.rotation,
+                             turn @ (current.translation - centre) + centre + step[3:6])
+        weights = weights + step[6:]
     return mean + (basis @ weights).reshape(-1, 3), current, weights
 
 
@@ -315,7 +323,9 @@ def nonrigid_icp(vertices, faces, target: _Target, stiffness=STIFFNESS, iteratio
                                   shape=(m, 4 * n))
                 A = A + B.T @ B
                 b = b + np.asarray(B.T @ ((pulling - centre) / size))
-            X = splu(A.tocsc()).solve(b)
+            # A is symmetric positive definite: a symmetric ordering and no pivoting factor it several times faster.
+            X = splu(A.tocsc(), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+                     options={"SymmetricMode": True}).solve(b)
             moved = np.asarray(D @ X)
             change = size * float(np.sqrt(((moved - points) ** 2).sum(axis=1).mean()))
             points = moved
