@@ -135,6 +135,28 @@ def test_the_live_readers_compiled_kernels_sample_as_scipy_does_at_the_edges_too
     assert np.array_equal(compiled.remap(c64, x, y), scipy_constant.astype(np.float32))
 
 
+def test_a_jobs_thread_share_limits_the_compiled_kernels_and_leaves_their_results_as_they_were():
+    from facemodes.measure import compiled
+
+    if not compiled.available():
+        pytest.skip("numba is not installed (the live extra)")
+    import numba
+
+    rng = np.random.default_rng(4)
+    coefficients = correlation.spline(rng.uniform(0, 255, (60, 80)))
+    x, y = rng.uniform(0, 80, 5_000), rng.uniform(0, 60, 5_000)
+    everyone = compiled.sample(coefficients, x, y)
+    before = numba.get_num_threads()
+    try:
+        compiled.limit_threads(1)
+        assert numba.get_num_threads() == 1
+        assert np.array_equal(compiled.sample(coefficients, x, y), everyone)
+        compiled.limit_threads(10_000)  # more than there are: all there are
+        assert numba.get_num_threads() == numba.config.NUMBA_NUM_THREADS
+    finally:
+        numba.set_num_threads(before)
+
+
 @pytest.mark.parametrize("shape", ["affine", "quadratic"])
 @pytest.mark.parametrize("truncated", [False, True])
 def test_the_compiled_iterations_match_as_numpys_do(shape, truncated):

@@ -27,6 +27,13 @@ def available() -> bool:
     return numba is not None
 
 
+def limit_threads(n: int) -> None:
+    """Run the parallel kernels on at most `n` threads: a workflow job's share of the cores (Snakemake sets the
+    BLAS and OpenMP thread counts to the rule's threads, not numba's)."""
+    if numba is not None:
+        numba.set_num_threads(max(1, min(int(n), numba.config.NUMBA_NUM_THREADS)))
+
+
 if numba is not None:
 
     @numba.njit(cache=True, inline="always")
