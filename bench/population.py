@@ -17,6 +17,9 @@ real chain, rig calibrated from the session's boards). The figures in docs/popul
    with the face model's shape modes (--shape-modes) and without (a template of one's own); each node's registered
    position against its true corresponding point (report.accuracy.registration_errors: more than 10 mm inside the
    measured border), the registered template's distance to the surface, seconds.
+   1b. Faces beyond the face model (needs ../shared/data/ict-facekit, skipped without): on each measured face's
+   crop, a person drawn on all the kit's 100 identity modes (the phantom's actors lie in the span of the 30 the
+   package vendors and fits), registered with the shape modes and without.
 2. Leave one actor out, for each actor: the population's face from the other actors' registrations, its shell
    (the package's default model) unsoftened and softened by --softening along their takes; the held-out actor's
    takes recognised from the others' statistics, and coded at k numbers (relative error, area norm); against the
@@ -54,8 +57,9 @@ from facemodes.io.fe_surface import read_filled_flags
 from facemodes.io.truth import read_actor, read_take
 from facemodes.report.accuracy import registration_errors
 from facemodes.report.transfer import population_prior
-from facemodes.surface import population, registration
+from facemodes.surface import facekit, population, registration
 
+KIT = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "ict-facekit" / "face.npz"
 KS = (20, 50, 100, 200)
 
 
@@ -108,6 +112,50 @@ def register_all(args, template, actors, out):
     allerr = np.concatenate([e[j] for e, j in meds])
     print(f"all actors, with shape modes: median {np.median(allerr):.2f} mm, p95 {np.percentile(allerr, 95):.2f} mm")
     return corr, surfaces
+
+
+def beyond_the_model(args, template, actors, surfaces):
+    """Faces the vendored face model does not span, each on a measured face's crop: a new person (weights N(0, 1)
+    on all the kit's 100 identity modes; the package has the first 30, and the phantom's actors lie in their
+    span), the measured FE surface's vertices moved to their place on that person's face (their barycentric place
+    on the actor's true neutral), and its filled holes kept. The truth is then that person's face at the template
+    nodes' places, as for the phantom's actors."""
+    if not KIT.is_file():
+        print(f"\nfaces beyond the face model: skipped, {KIT} is absent")
+        return
+    kit = ict_face.kit()
+    identity = facekit.load_identity(KIT)
+    modes = registration.template_shape_modes(template.vertices, args.shape_modes)
+    on_kit, weights_on_kit, distance = meshlib.closest_points(kit.neutral, kit.faces, template.vertices)
+    print(f"\n1b. faces beyond the face model ({len(identity)} identity modes; {args.shape_modes} fitted), each on "
+          "an actor's measured crop; error to the true corresponding point, mm")
+    print(f"{'crop':8s} {'with shape modes: median p95 s':>32s}   {'without: median p95':>20s}")
+    together = []
+    for n, a in enumerate(actors):
+        v, f, filled = surfaces[a]
+        actor = read_actor(args.truth, a)
+        tri, bary, _ = meshlib.closest_points(actor["vertices"], kit.faces, v)
+        person_face_frame = kit.neutral + np.tensordot(np.random.default_rng([7, n]).standard_normal(len(identity)),
+                                                       identity, axes=1)
+        person = registration.umeyama(actor["vertices_face_frame"], actor["vertices"], scaling=False).apply(
+            person_face_frame)  # in the camera's frame, where the actor sat
+        moved = np.einsum("nj,njc->nc", bary, person[kit.faces[tri]])
+        true = np.einsum("nj,njc->nc", weights_on_kit, person[kit.faces[on_kit]])
+        border = moved[meshlib.border_vertices(f)]
+        inside = np.min(np.linalg.norm(true[:, None] - border[None], axis=2), axis=1) > 10.0
+        row = []
+        for shape_modes in (modes, None):
+            t0 = time.perf_counter()
+            reg = registration.register(template.vertices, template.faces, moved, f, template.in_filled_hole,
+                                        filled, shape_modes=shape_modes)
+            e = np.linalg.norm(reg.vertices - true, axis=1)[(distance < 0.5) & reg.valid & inside]
+            row.append((np.median(e), np.percentile(e, 95), time.perf_counter() - t0))
+            if shape_modes is not None:
+                together.append(e)
+        (m, p, s), (m0, p0, _) = row
+        print(f"{a:8s} {m:18.2f} {p:5.2f} {s:6.1f}   {m0:13.2f} {p0:5.2f}")
+    e = np.concatenate(together)
+    print(f"all crops, with shape modes: median {np.median(e):.2f} mm, p95 {np.percentile(e, 95):.2f} mm")
 
 
 def carried(args, corr, surfaces, actors):
@@ -288,8 +336,8 @@ def main():
     p.add_argument("--shape-modes", type=int, default=cfg.default("registration.shape_modes"))
     p.add_argument("--n-modes", type=int, default=200)
     p.add_argument("--softening", type=float, default=0.9)
-    p.add_argument("--only", choices=["registration", "population", "transfer", "new-actor"], nargs="+",
-                   default=["registration", "population", "transfer", "new-actor"])
+    p.add_argument("--only", choices=["registration", "beyond", "population", "transfer", "new-actor"], nargs="+",
+                   default=["registration", "beyond", "population", "transfer", "new-actor"])
     args = p.parse_args()
     if args.scale:
         return scale(args)
@@ -301,6 +349,8 @@ def main():
     with tempfile.TemporaryDirectory() as tmp:
         template = registration.template_file(Path(tmp) / "template.ply", args.nodes)
     corr, surfaces = register_all(args, template, actors, None)
+    if "beyond" in args.only:
+        beyond_the_model(args, template, actors, surfaces)
     takes = carried(args, corr, surfaces, actors)
     if "population" in args.only:
         leave_one_actor_out(args, base, template, corr, surfaces, takes, actors)
