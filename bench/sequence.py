@@ -99,9 +99,11 @@ def read_frames(args, root, rig, neutral, neutral_left, sequences):
     model = ShellModel.from_config(face.vertices, face.faces, base)
     basis = fem.natural_modal_basis(model, args.n_modes, "scipy", why="the bench's reference solver")
 
+    rows = neutral.valid  # a track's rows are the grid's; the measured mesh's vertices are its valid points
+
     def coded(tracks):
-        d, ok = repair.transfer(measured_vertices, measured_faces, np.stack([t.displacement for t in tracks]),
-                                np.stack([t.valid for t in tracks]), face.vertices, face.in_filled_hole)
+        d, ok = repair.transfer(measured_vertices, measured_faces, np.stack([t.displacement[rows] for t in tracks]),
+                                np.stack([t.valid[rows] for t in tracks]), face.vertices, face.in_filled_hole)
         return projection.project(basis.shapes, basis.mass_translational, d, ok, energy=args.energy,
                                   frequency_hz=basis.frequency_hz).coordinates
 
