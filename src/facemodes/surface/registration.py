@@ -323,7 +323,7 @@ def nonrigid_icp(vertices, faces, target: _Target, stiffness=STIFFNESS, iteratio
                                   shape=(m, 4 * n))
                 A = A + B.T @ B
                 b = b + np.asarray(B.T @ ((pulling - centre) / size))
-            # A is symmetric positive definite: a symmetric ordering and no pivoting factor it several times faster.
+            # A is symmetric positive definite: a symmetric ordering and no pivoting factor it faster than COLAMD.
             X = splu(A.tocsc(), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
                      options={"SymmetricMode": True}).solve(b)
             moved = np.asarray(D @ X)
