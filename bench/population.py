@@ -55,7 +55,7 @@ from facemodes.io import mesh as meshlib
 from facemodes.io.displacements import read_displacements
 from facemodes.io.fe_surface import read_filled_flags
 from facemodes.io.truth import read_actor, read_take
-from facemodes.report.accuracy import registration_errors
+from facemodes.report.accuracy import correspondence_errors, registration_errors
 from facemodes.report.transfer import population_prior
 from facemodes.surface import facekit, population, registration
 
@@ -126,7 +126,6 @@ def beyond_the_model(args, template, actors, surfaces):
     kit = ict_face.kit()
     identity = facekit.load_identity(KIT)
     modes = registration.template_shape_modes(template.vertices, args.shape_modes)
-    on_kit, weights_on_kit, distance = meshlib.closest_points(kit.neutral, kit.faces, template.vertices)
     print(f"\n1b. faces beyond the face model ({len(identity)} identity modes; {args.shape_modes} fitted), each on "
           "an actor's measured crop; error to the true corresponding point, mm")
     print(f"{'crop':8s} {'with shape modes: median p95 s':>32s}   {'without: median p95':>20s}")
@@ -140,18 +139,16 @@ def beyond_the_model(args, template, actors, surfaces):
         person = registration.umeyama(actor["vertices_face_frame"], actor["vertices"], scaling=False).apply(
             person_face_frame)  # in the camera's frame, where the actor sat
         moved = np.einsum("nj,njc->nc", bary, person[kit.faces[tri]])
-        true = np.einsum("nj,njc->nc", weights_on_kit, person[kit.faces[on_kit]])
-        border = moved[meshlib.border_vertices(f)]
-        inside = np.min(np.linalg.norm(true[:, None] - border[None], axis=2), axis=1) > 10.0
         row = []
         for shape_modes in (modes, None):
             t0 = time.perf_counter()
             reg = registration.register(template.vertices, template.faces, moved, f, template.in_filled_hole,
                                         filled, shape_modes=shape_modes)
-            e = np.linalg.norm(reg.vertices - true, axis=1)[(distance < 0.5) & reg.valid & inside]
-            row.append((np.median(e), np.percentile(e, 95), time.perf_counter() - t0))
+            seconds = time.perf_counter() - t0
+            errors, judged = correspondence_errors(person, reg, template.vertices, moved, f)
+            row.append((np.median(errors[judged]), np.percentile(errors[judged], 95), seconds))
             if shape_modes is not None:
-                together.append(e)
+                together.append(errors[judged])
         (m, p, s), (m0, p0, _) = row
         print(f"{a:8s} {m:18.2f} {p:5.2f} {s:6.1f}   {m0:13.2f} {p0:5.2f}")
     e = np.concatenate(together)

@@ -49,13 +49,18 @@ def _true_points(template_vertices, true_vertices):
     return np.einsum("nj,njc->nc", weights, true_vertices[kit.faces[face_index]]), distance < 0.5
 
 
+def _inside(actor, points, depth_mm=10.0):
+    """Whether each point lies more than `depth_mm` from the actor surface's border (as the bench judges)."""
+    border = actor.vertices[meshlib.border_vertices(actor.faces)]
+    return np.linalg.norm(points[:, None] - border[None], axis=2).min(axis=1) > depth_mm
+
+
 def test_the_template_registered_onto_a_real_face_finds_its_true_correspondence(surfaces):
     out, template, actor, true_camera, turn = surfaces
     reg = registration.register_file(out / "template.ply", out / "actor.ply", out / "reg.h5")
     true, on_model = _true_points(template.vertices, true_camera)
     depth = meshlib.closest_points(actor.vertices, actor.faces, true)[2]  # all on the actor's surface
-    border = actor.vertices[meshlib.border_vertices(actor.faces)]
-    inside = np.linalg.norm(true[:, None] - border[None], axis=2).min(axis=1) > 10.0
+    inside = _inside(actor, true)
     judged = on_model & reg.valid & inside & (depth < 1.0)
     errors = np.linalg.norm(reg.vertices - true, axis=1)[judged]
     assert judged.sum() > 0.3 * len(template.vertices)
@@ -94,8 +99,7 @@ def test_a_face_beyond_the_face_models_modes_is_registered_closer_with_them_than
     true_vertices, _ = _camera_frame(ict_face.kit().neutral + np.tensordot(weights, facekit.load_identity(KIT), 1))
     actor = repair.repair(true_vertices, ict_face.kit().faces, target_nodes=NODES, crop_radius_mm=80.0)
     true, on_model = _true_points(template.vertices, true_vertices)
-    border = actor.vertices[meshlib.border_vertices(actor.faces)]
-    inside = np.linalg.norm(true[:, None] - border[None], axis=2).min(axis=1) > 10.0
+    inside = _inside(actor, true)
     medians = []
     for modes in (registration.template_shape_modes(template.vertices, 30), None):
         reg = registration.register(template.vertices, template.faces, actor.vertices, actor.faces,

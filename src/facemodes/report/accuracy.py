@@ -218,11 +218,19 @@ def accuracy(truth_path, actor: str, neutral_points: np.ndarray, fe_vertices: np
 
 def registration_errors(truth_path, actor: str, correspondence, template_vertices, fe_vertices, fe_faces,
                         inside_mm: float = 10.0):
-    """The default template registered onto an actor's measured FE surface, against the truth: each node's
-    registered position to its true corresponding point (the node's place on the face model's neutral, the same
-    barycentric place on the actor's true neutral, which the truth holds in the model's vertex order). Returns
-    (errors (n,) mm, judged (n,) bool: nodes on the model's surface (not in its filled openings) whose
-    correspondence is a measured point more than `inside_mm` inside the measured border)."""
+    """The default template registered onto an actor's measured FE surface, against the truth file's actor
+    (correspondence_errors on its true neutral, which the truth holds in the model's vertex order)."""
+    return correspondence_errors(read_actor(truth_path, actor)["vertices"], correspondence, template_vertices,
+                                 fe_vertices, fe_faces, inside_mm)
+
+
+def correspondence_errors(true_vertices, correspondence, template_vertices, fe_vertices, fe_faces,
+                          inside_mm: float = 10.0):
+    """The default template registered onto a face of the face model's topology (`true_vertices`, in the model's
+    vertex order, the FE surface's frame): each node's registered position to its true corresponding point (the
+    node's place on the face model's neutral, the same barycentric place on that face). Returns (errors (n,) mm,
+    judged (n,) bool: nodes on the model's surface (not in its filled openings) whose correspondence is a
+    measured point more than `inside_mm` inside the FE surface's border)."""
     from scipy.spatial import cKDTree
 
     from ..capture import ict_face
@@ -231,8 +239,7 @@ def registration_errors(truth_path, actor: str, correspondence, template_vertice
 
     kit = ict_face.kit()
     face_index, weights, distance = closest_on_mesh(kit.neutral, kit.faces, template_vertices)
-    vertices = read_actor(truth_path, actor)["vertices"]
-    true = np.einsum("nj,njc->nc", weights, vertices[kit.faces[face_index]])
+    true = np.einsum("nj,njc->nc", weights, np.asarray(true_vertices, float)[kit.faces[face_index]])
     errors = np.linalg.norm(correspondence.vertices - true, axis=1)
     depth = cKDTree(fe_vertices[border_vertices(fe_faces)]).query(true)[0]
     return errors, (distance < 0.5) & correspondence.valid & (depth > inside_mm)

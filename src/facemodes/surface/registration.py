@@ -55,9 +55,6 @@ class Similarity:
     def apply(self, points) -> np.ndarray:
         return self.scale * np.asarray(points, float) @ self.rotation.T + self.translation
 
-    def inverse(self, points) -> np.ndarray:
-        return (np.asarray(points, float) - self.translation) @ self.rotation / self.scale
-
 
 @dataclass
 class Registration:
