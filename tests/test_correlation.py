@@ -189,3 +189,30 @@ def test_the_compiled_iterations_match_as_numpys_do(shape, truncated):
         assert np.abs(fused.parameters - plain.parameters).max() < 1e-9
         assert np.abs(fused.znssd - plain.znssd).max() < 1e-12
         assert np.abs(fused.uncertainty - plain.uncertainty).max() < 1e-9
+
+
+@pytest.mark.parametrize("truncated", [False, True])
+def test_the_compiled_hessians_are_numpys_and_need_no_steepest_descent_images(truncated):
+    """reference_terms with the compiled Hessians (as tracking computes them) against numpy's steps: the same
+    zero-mean subsets, gradients and inverse Hessians to rounding, and no steepest-descent images kept."""
+    from facemodes.measure import compiled
+
+    if not compiled.available():
+        pytest.skip("numba is not installed (the fast extra)")
+    f = speckle(seed=5)
+    coefficients = correlation.spline(f)
+    centres = np.array([[50.0, 50.0], [80.0, 80.0], [60.0, 100.0], [100.0, 55.0]])
+    radius = 10
+    weights = None
+    if truncated:
+        ex, ey = correlation.subset_pixels(radius)
+        weights = np.ones((len(centres), len(ex)))
+        weights[1] = ex < 4
+        weights[3] = (ex + ey) < 2
+    for shape in ("affine", "quadratic"):
+        plain = correlation.reference_terms(coefficients, centres, radius, shape, weights=weights)
+        fused = correlation.reference_terms(coefficients, centres, radius, shape, weights=weights,
+                                            hessians=compiled.hessians)
+        assert fused.Jt is None and plain.Jt is not None
+        assert np.array_equal(fused.f0, plain.f0) and np.array_equal(fused.gx, plain.gx)
+        assert np.abs(fused.H_inv - plain.H_inv).max() < 1e-9 * np.abs(plain.H_inv).max()

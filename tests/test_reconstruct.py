@@ -66,6 +66,22 @@ def test_tracking_a_take_recovers_the_true_displacement(measured):
     assert np.sqrt(np.mean(error**2)) < 0.1 and np.median(error) < 0.05, (np.sqrt(np.mean(error**2)), np.median(error))
 
 
+def test_a_still_take_tracked_by_the_compiled_kernels_is_numpys_to_rounding(measured):
+    """track() iterates with the compiled kernels where numba is there; numpy's steps give the same points to
+    rounding: the same points valid and masked, displacements within 1e-9 mm."""
+    from facemodes.measure import compiled, track
+
+    if not compiled.available():
+        pytest.skip("numba is not installed (the fast extra): track iterates with numpy")
+    numpys = track.Tracker(measured.rig, measured.rec, measured.neutral_left, 8).frame(
+        measured.take_left, measured.take_right)[0]
+    fused = measured.take
+    for flag in ("valid", "across", "poor", "inconsistent"):
+        assert np.array_equal(getattr(fused, flag), getattr(numpys, flag)), flag
+    assert fused.valid.sum() > 1000
+    assert np.abs(fused.displacement - numpys.displacement).max() < 1e-9
+
+
 def test_skin_the_seed_cannot_follow_comes_out_masked_not_wrong(measured):
     """A 60 x 60 px patch of the take's left image replaced by the skin 40 px beside it: there the tracked texture
     is not where any smooth motion puts it. Those points must be masked, and no valid point be worse than the

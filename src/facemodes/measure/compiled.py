@@ -1,10 +1,10 @@
-"""The compiled kernels of the live reader's hot loop (numba, in parallel over the points or subsets): a cubic
-B-spline image sampled at many points, as scipy.ndimage.map_coordinates(order=3, mode="mirror", prefilter=False)
-samples it; and IC-GN's iterations, each subset's sampling, zero-normalised error, update and composition in one
-loop (correlation._icgn's numpy steps, fused). Optional: without numba, `available()` is False and correlation
-runs with numpy and scipy. The live reader and track-sequence use them (measure.track.Tracker.compiled); the
-still stages (reconstruct, track) keep numpy and scipy, so that their results stay bit for bit as they were; the
-two agree to rounding (tests/test_correlation.py)."""
+"""The compiled kernels of tracking's hot loop (numba, in parallel over the points or subsets): a cubic B-spline
+image sampled at many points, as scipy.ndimage.map_coordinates(order=3, mode="mirror", prefilter=False) samples it;
+the reference subsets' Gauss-Newton Hessians; and IC-GN's iterations, each subset's sampling, zero-normalised
+error, update and composition in one loop (correlation._icgn's numpy steps, fused). Optional: without numba,
+`available()` is False and correlation runs with numpy and scipy. Tracking uses them (measure.track.Tracker.compiled:
+a still take, a sequence, the live reader); reconstruct keeps numpy and scipy. The two agree to rounding
+(tests/test_correlation.py), not bit for bit."""
 
 from __future__ import annotations
 
@@ -98,19 +98,49 @@ if numba is not None:
         if terms == 6:
             out[3], out[4], out[5] = 0.5 * x * x, x * y, 0.5 * y * y
 
+    @numba.njit(cache=True, inline="always")
+    def _inside(coefficients, x, y):
+        # _at for a point whose 4 x 4 taps all lie in the image: no branch, so that a subset's loop vectorises.
+        fx, fy = np.floor(x), np.floor(y)
+        wx0, wx1, wx2, wx3 = _weights(x - fx)
+        wy0, wy1, wy2, wy3 = _weights(y - fy)
+        ix, iy = int(fx) - 1, int(fy) - 1
+        r0 = wx0 * coefficients[iy, ix] + wx1 * coefficients[iy, ix + 1] + wx2 * coefficients[iy, ix + 2] \
+            + wx3 * coefficients[iy, ix + 3]
+        r1 = wx0 * coefficients[iy + 1, ix] + wx1 * coefficients[iy + 1, ix + 1] \
+            + wx2 * coefficients[iy + 1, ix + 2] + wx3 * coefficients[iy + 1, ix + 3]
+        r2 = wx0 * coefficients[iy + 2, ix] + wx1 * coefficients[iy + 2, ix + 1] \
+            + wx2 * coefficients[iy + 2, ix + 2] + wx3 * coefficients[iy + 2, ix + 3]
+        r3 = wx0 * coefficients[iy + 3, ix] + wx1 * coefficients[iy + 3, ix + 1] \
+            + wx2 * coefficients[iy + 3, ix + 2] + wx3 * coefficients[iy + 3, ix + 3]
+        return wy0 * r0 + wy1 * r1 + wy2 * r2 + wy3 * r3
+
     @numba.njit(cache=True, inline="always", fastmath={"reassoc", "contract", "nsz", "arcp"})
-    def _subset(coefficients, cx0, cy0, pu, pv, ex, ey, basis, weights, weighted, row, g):
+    def _subset(coefficients, cx0, cy0, pu, pv, ex, ey, basis, weights, weighted, row, g, xs, ys):
         # The deformed subset sampled under the warp (pu, pv), zero-mean over the pixels kept: g, and its norm.
+        # The pixels' positions first (xs, ys), then their samples: where every tap of the subset is in the image
+        # (the usual case), by the branchless _inside.
         rows, cols = coefficients.shape
         terms = basis.shape[1]
-        total, count = 0.0, 0.0
+        inside = True
         for j in range(g.size):
             x, y = cx0 + ex[j], cy0 + ey[j]
             for t in range(terms):
                 x += pu[t] * basis[j, t]
                 y += pv[t] * basis[j, t]
-            # A diverged subset (inf, NaN) samples NaN and never converges, as in numpy.
-            g[j] = _at(coefficients, x, y, rows, cols) if abs(x) < 1e9 and abs(y) < 1e9 else np.nan
+            xs[j], ys[j] = x, y
+            # Every tap in the image (NaN and inf fail these comparisons, and go the checked way below).
+            inside = inside and x >= 1.0 and y >= 1.0 and x < cols - 3.0 and y < rows - 3.0
+        if inside:
+            for j in range(g.size):
+                g[j] = _inside(coefficients, xs[j], ys[j])
+        else:
+            for j in range(g.size):
+                # A diverged subset (inf, NaN) samples NaN and never converges, as in numpy.
+                x, y = xs[j], ys[j]
+                g[j] = _at(coefficients, x, y, rows, cols) if abs(x) < 1e9 and abs(y) < 1e9 else np.nan
+        total, count = 0.0, 0.0
+        for j in range(g.size):
             w = weights[row, j] if weighted else 1.0
             total += w * g[j]
             count += w
@@ -121,10 +151,45 @@ if numba is not None:
             norm += g[j] * g[j]
         return np.sqrt(norm), count
 
+    @numba.njit(cache=True, parallel=True)
+    def _hessians(gx, gy, weights, basis, H):
+        # Each subset's Gauss-Newton Hessian J0^T J0, J0 the steepest-descent images (the gradients times the
+        # shape basis) less their mean over the pixels kept: two passes, the mean first, as numpy's steps.
+        S, P = gx.shape
+        terms = basis.shape[1]
+        n = 2 * terms
+        weighted = weights.shape[0] == S
+        for s in numba.prange(S):
+            mean = np.zeros(n)
+            J = np.empty(n)
+            count = 0.0
+            for j in range(P):
+                w = weights[s, j] if weighted else 1.0
+                for t in range(terms):
+                    mean[t] += w * gx[s, j] * basis[j, t]
+                    mean[terms + t] += w * gy[s, j] * basis[j, t]
+                count += w
+            for i in range(n):
+                mean[i] /= max(count, 1.0)
+            for j in range(P):
+                w = weights[s, j] if weighted else 1.0
+                if w == 0.0:
+                    continue
+                for t in range(terms):
+                    J[t] = gx[s, j] * basis[j, t] - mean[t]
+                    J[terms + t] = gy[s, j] * basis[j, t] - mean[terms + t]
+                for i in range(n):
+                    for k in range(i, n):
+                        H[s, i, k] += J[i] * J[k]
+            for i in range(n):
+                for k in range(i):
+                    H[s, i, k] = H[s, k, i]
+
     # Sums reordered and multiply-adds fused (vectorised), but NaN and inf kept: a diverged subset must not pass
-    # for converged.
+    # for converged. The steepest-descent images are formed from the reference's gradients pixel by pixel, not
+    # read (2 terms doubles a pixel): J0^T e = J^T e, since the error e sums to zero over the pixels kept.
     @numba.njit(cache=True, parallel=True, fastmath={"reassoc", "contract", "nsz", "arcp"})
-    def _iterate(coefficients, centres, pu, pv, index, f0, f_norm, Jt, H_inv, weights, ex, ey, basis, cx, cy,
+    def _iterate(coefficients, centres, pu, pv, index, f0, f_norm, gx, gy, H_inv, weights, ex, ey, basis, cx, cy,
                  grid_basis, grid_fit, reach, max_iterations, tol, iterations, converged, znssd, variance):
         S, P = len(centres), f0.shape[1]
         terms = basis.shape[1]
@@ -132,6 +197,7 @@ if numba is not None:
         for s in numba.prange(S):
             r = index[s]  # the subset's row of the reference terms
             g = np.empty(P)
+            xs, ys = np.empty(P), np.empty(P)
             b = np.empty(2 * terms)
             dp = np.empty(2 * terms)
             b1 = np.empty(terms)
@@ -140,15 +206,16 @@ if numba is not None:
             ny = np.empty(cx.size)
             for _ in range(max_iterations):
                 norm, _count = _subset(coefficients, centres[s, 0], centres[s, 1], pu[s], pv[s], ex, ey, basis,
-                                       weights, weighted, s, g)
+                                       weights, weighted, s, g, xs, ys)
                 scale = f_norm[r, 0] / max(norm, 1e-12)
+                for i in range(2 * terms):
+                    b[i] = 0.0
                 for j in range(P):
-                    g[j] = f0[r, j] - scale * g[j]  # the error, in g's place
-                for i in range(2 * terms):  # Jt's rows are contiguous over the pixels
-                    acc = 0.0
-                    for j in range(P):
-                        acc += Jt[r, i, j] * g[j]
-                    b[i] = acc
+                    e = f0[r, j] - scale * g[j]
+                    ux, uy = e * gx[r, j], e * gy[r, j]
+                    for t in range(terms):
+                        b[t] += ux * basis[j, t]
+                        b[terms + t] += uy * basis[j, t]
                 for i in range(2 * terms):
                     acc = 0.0
                     for k in range(2 * terms):
@@ -184,7 +251,7 @@ if numba is not None:
                     break
             # Where it ended: the ZNSSD and the residual's variance (correlation._icgn's, from the same sums).
             norm, count = _subset(coefficients, centres[s, 0], centres[s, 1], pu[s], pv[s], ex, ey, basis, weights,
-                                  weighted, s, g)
+                                  weighted, s, g, xs, ys)
             norm = max(norm, 1e-12)
             f_scale, scale = 1.0 / max(f_norm[r, 0], 1e-12), f_norm[r, 0] / norm
             z, squares = 0.0, 0.0
@@ -211,10 +278,20 @@ def iterate(coefficients, centres, pu, pv, ref, weights, ex, ey, basis, cx, cy, 
     c = lambda a: np.ascontiguousarray(a, np.float64)
     w = np.zeros((0, 0)) if weights is None else c(weights)
     _iterate(np.ascontiguousarray(coefficients), c(centres), pu, pv, np.ascontiguousarray(index, np.int64),
-             c(full.f0), c(full.f_norm), c(full.Jt), c(full.H_inv), w, c(ex), c(ey), c(basis), c(cx), c(cy),
+             c(full.f0), c(full.f_norm), c(full.gx), c(full.gy), c(full.H_inv), w, c(ex), c(ey), c(basis), c(cx), c(cy),
              c(grid_basis), c(grid_fit), c(reach), int(max_iterations), float(tol), iterations, converged, znssd,
              variance)
     return iterations, converged, znssd, variance
+
+
+def hessians(gx: np.ndarray, gy: np.ndarray, weights, basis: np.ndarray) -> np.ndarray:
+    """The Gauss-Newton Hessians (S, 2 terms, 2 terms) of subsets whose reference gradients at their pixels are
+    gx, gy (S, P), weights (S, P) of 0 or 1 or None, and shape basis (P, terms): correlation._reference's, without
+    forming the steepest-descent images (correlation.reference_terms' `hessians`)."""
+    c = lambda a: np.ascontiguousarray(a, np.float64)
+    H = np.zeros((len(gx), 2 * basis.shape[1], 2 * basis.shape[1]))
+    _hessians(c(gx), c(gy), np.zeros((0, 0)) if weights is None else c(weights), c(basis), H)
+    return H
 
 
 def remap(coefficients: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:

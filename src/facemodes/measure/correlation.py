@@ -138,13 +138,16 @@ def _zero_mean(a, w=None):
 
 @dataclass
 class ReferenceTerms:
-    """What IC-GN needs of the reference subsets, computed once: their zero-mean grey levels and norms, the
-    steepest-descent images' transpose and the inverse Hessian (per subset)."""
+    """What IC-GN needs of the reference subsets, computed once: their zero-mean grey levels and norms, their
+    grey-level gradients, the inverse Hessian (per subset), and the steepest-descent images' transpose for numpy's
+    steps (None where only the compiled kernel iterates: it forms them from the gradients, pixel by pixel)."""
 
     f0: np.ndarray  # (S, P)
     f_norm: np.ndarray  # (S, 1)
-    Jt: np.ndarray  # (S, 2 terms, P)
+    Jt: np.ndarray | None  # (S, 2 terms, P)
     H_inv: np.ndarray  # (S, 2 terms, 2 terms)
+    gx: np.ndarray  # (S, P) the reference's x and y derivatives at the subset's pixels, grey levels / px
+    gy: np.ndarray
 
     def rows(self, rows) -> "ReferenceTerms | ReferenceRows":
         """These terms of the subsets `rows` (indices or a slice); all of them in order: these."""
@@ -158,8 +161,7 @@ class ReferenceTerms:
 @dataclass
 class ReferenceRows:
     """Some subsets' rows of ReferenceTerms, not copied: the compiled iterations (measure.compiled.iterate) read
-    them in place; numpy's steps copy them out (the attributes). The steepest-descent images are 2 terms
-    (2 radius + 1)^2 doubles a subset: copying a frame's worth cost the live reader as much as iterating."""
+    them in place; numpy's steps copy them out (the attributes)."""
 
     terms: ReferenceTerms
     index: np.ndarray  # (S,) rows of `terms`
@@ -174,9 +176,11 @@ class ReferenceRows:
 
 
 def reference_terms(reference_spline, centres, radius, shape="affine", reference_knots=None,
-                    weights=None) -> ReferenceTerms:
+                    weights=None, hessians=None) -> ReferenceTerms:
     """The reference side of icgn() for these subsets (icgn's arguments of the same names), to pass as its
-    `reference_terms` to every match of them."""
+    `reference_terms` to every match of them. hessians: the compiled Hessians (measure.compiled.hessians), for
+    terms only the compiled kernel iterates with: the steepest-descent images (2 terms (2 radius + 1)^2 doubles
+    a subset) are then never formed."""
     terms = {"affine": 3, "quadratic": 6}[shape]
     centres = np.asarray(centres, float).reshape(-1, 2)
     knots = None
@@ -184,10 +188,10 @@ def reference_terms(reference_spline, centres, radius, shape="affine", reference
         knots = knots_of(reference_spline) if reference_knots is None else reference_knots
     if weights is not None:
         weights = np.asarray(weights, float).reshape(len(centres), (2 * radius + 1) ** 2)
-    return _reference(reference_spline, centres, radius, terms, knots, weights)
+    return _reference(reference_spline, centres, radius, terms, knots, weights, hessians)
 
 
-def _reference(f_coef, centres, radius, terms, knots=None, weights=None) -> ReferenceTerms:
+def _reference(f_coef, centres, radius, terms, knots=None, weights=None, hessians=None) -> ReferenceTerms:
     ex, ey = subset_pixels(radius)  # (P,) local coordinates
     basis = shape_basis(ex, ey, terms)  # (P, terms)
     fx_pts, fy_pts = centres[:, :1] + ex, centres[:, 1:] + ey
@@ -203,13 +207,16 @@ def _reference(f_coef, centres, radius, terms, knots=None, weights=None) -> Refe
     # Means and sums over the subset's pixels, or over those the weights keep (0 or 1, so w^2 = w).
     f0 = _zero_mean(f, weights)
     f_norm = np.sqrt((f0**2).sum(axis=1, keepdims=True))
+    if hessians is not None:
+        H = hessians(dfx, dfy, weights, basis)
+        return ReferenceTerms(f0, f_norm, None, np.linalg.pinv(H, rcond=1e-10, hermitian=True), dfx, dfy)
     # Steepest-descent images for p = (pu, pv); their zero-mean part is what the zero-normalised criterion sees.
     J = np.concatenate([dfx[..., None] * basis, dfy[..., None] * basis], axis=-1)  # (S, P, 2 terms)
     J = _zero_mean(J, weights)
     Jt = np.ascontiguousarray(np.swapaxes(J, 1, 2))
     # pinv: a subset whose higher terms its texture cannot tell apart still gets its best update.
     H_inv = np.linalg.pinv(Jt @ J, rcond=1e-10, hermitian=True)
-    return ReferenceTerms(f0, f_norm, Jt, H_inv)
+    return ReferenceTerms(f0, f_norm, Jt, H_inv, dfx, dfy)
 
 
 # A subset whose texture fixes no position (stripes, a flat patch) can iterate off to inf and NaN: it ends not

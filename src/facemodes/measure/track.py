@@ -56,6 +56,7 @@ class _Subsets:
     cached: dict | None = None  # shape -> correlation.ReferenceTerms of every subset (compiled)
     sample: object = None  # the deformed images' sampler: None, scipy's (correlation.icgn's default)
     iterate: object = None  # IC-GN's iterations: None, numpy's (correlation.icgn's default)
+    hessians: object = None  # the reference's Hessians: None, numpy's (correlation.reference_terms' default)
     tol: float = 1e-3  # px, correlation.icgn's convergence (Tracker.for_live)
 
     @classmethod
@@ -78,7 +79,7 @@ class _Subsets:
         if self.cached is not None:  # the reference side once per shape, for every frame (compiled)
             if shape not in self.cached:
                 self.cached[shape] = correlation.reference_terms(self.spline, self.p, self.radius, shape, self.knots,
-                                                                 self.weights)
+                                                                 self.weights, self.hessians)
             terms = self.cached[shape].rows(among)
         return correlation.icgn(self.reference, deformed.image, self.p[among], start, radius=self.radius,
                                 shape=shape, max_iterations=iterations, tol=self.tol, reference_spline=self.spline,
@@ -87,14 +88,14 @@ class _Subsets:
                                 reference_terms=terms, sample=self.sample, iterate=self.iterate)
 
     def compiled(self) -> None:
-        """From now on: the reference side of every match computed once and kept (memory: 8 (2 radius + 1)^2 x 18
-        bytes a subset), and the deformed images sampled and IC-GN iterated by the compiled kernels
+        """From now on: the reference side of every match computed once and kept (memory: 8 (2 radius + 1)^2 x 6
+        bytes a subset with numba, x 24 without), and the deformed images sampled and IC-GN iterated by the compiled kernels
         (measure.compiled) when numba is there."""
         from . import compiled
 
         self.cached = {}
         if compiled.available():
-            self.sample, self.iterate = compiled.sample, compiled.iterate
+            self.sample, self.iterate, self.hessians = compiled.sample, compiled.iterate, compiled.hessians
 
     def quadratic(self, deformed, affine, among=None):
         """The quadratic stage (of the subsets `among`, default all), with the neutral's rule for slow matches
@@ -359,10 +360,13 @@ def track(rig: Rig, neutral: Reconstruction, neutral_left: np.ndarray, take_left
           zncc_min: float = default("measure.zncc_min"), log=None) -> Track:
     """One take's images tracked from the measured neutral (its left image `neutral_left`): each valid neutral
     point's subset found in the take's left image (temporal) and right image (stereo), triangulated, the
-    displacement that from the neutral point (mm); masked where the validity tests fail."""
+    displacement that from the neutral point (mm); masked where the validity tests fail. By the compiled kernels
+    where numba is there (Tracker.compiled), as a sequence's frames are."""
     say = log or (lambda message: None)
     say(f"tracking {int(neutral.valid.sum())} neutral points")
-    return Tracker(rig, neutral, neutral_left, radius, zncc_min).frame(take_left, take_right, log=say)[0]
+    tracker = Tracker(rig, neutral, neutral_left, radius, zncc_min)
+    tracker.compiled()
+    return tracker.frame(take_left, take_right, log=say)[0]
 
 
 def track_sequence(rig: Rig, neutral: Reconstruction, neutral_left: np.ndarray, pairs,
