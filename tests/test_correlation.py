@@ -216,3 +216,29 @@ def test_the_compiled_hessians_are_numpys_and_need_no_steepest_descent_images(tr
         assert fused.Jt is None and plain.Jt is not None
         assert np.array_equal(fused.f0, plain.f0) and np.array_equal(fused.gx, plain.gx)
         assert np.abs(fused.H_inv - plain.H_inv).max() < 1e-9 * np.abs(plain.H_inv).max()
+
+
+def test_sparse_subsets_find_the_quadratic_motion_with_half_the_pixels():
+    """sparse (the live reader's subsets): the checkerboard pixels of the same subsets, half of them, find a curved
+    mapping's true motion to 0.025 px, against 0.015 px for the whole subsets; numpy's steps and the compiled
+    kernel agree to rounding."""
+    from facemodes.measure import compiled
+
+    f = speckle(seed=6)
+    q = lambda x, y: (1.6 + 3e-4 * (x - 80) ** 2 + 2e-4 * (x - 80) * (y - 80), -0.8 + 2e-4 * (y - 80) ** 2)
+    mapping = lambda x, y: (x - q(x, y)[0], y - q(x, y)[1])
+    g = warped(f, mapping)
+    centres = np.array([[60.0, 60.0], [80.0, 80.0], [100.0, 95.0], [70.0, 105.0]])
+    truth = np.array([forward(mapping, *c) for c in centres])
+    assert len(correlation.subset_pixels(8, sparse=True)[0]) == 145 and len(correlation.subset_pixels(8)[0]) == 289
+    errors = {}
+    for sparse in (False, True):
+        affine = correlation.icgn(f, g, centres, centres + [2, -1], radius=8, sparse=sparse)
+        m = correlation.icgn(f, g, centres, affine, radius=8, shape="quadratic", sparse=sparse)
+        assert m.converged.all() and m.zncc.min() > 0.99
+        errors[sparse] = np.abs(m.position - truth).max()
+        if sparse and compiled.available():
+            fused = correlation.icgn(f, g, centres, affine, radius=8, shape="quadratic", sparse=sparse,
+                                     sample=compiled.sample, iterate=compiled.iterate)
+            assert np.abs(fused.position - m.position).max() < 1e-9
+    assert errors[True] < 0.025 and errors[False] < 0.015, errors

@@ -593,3 +593,18 @@ def test_the_wide_untextured_regions_are_scipys_binary_opening():
         opened = wide_untextured(mask)
         assert opened.any() and not opened.all()
         assert np.array_equal(opened, ndi.binary_opening(mask, np.ones((5, 5), bool)))
+
+
+def test_the_validity_tests_median_is_numpys_nanmedian():
+    """validity.nanmedian_last: numpy's nanmedian over the last axis, the same values (NaN where a row has none)."""
+    import warnings
+
+    rng = np.random.default_rng(3)
+    for shape in [(400, 3, 8), (300, 25), (5, 24), (6, 1)]:
+        a = rng.normal(size=shape)
+        a[rng.random(shape) < 0.4] = np.nan
+        a[0] = np.nan
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)  # (numpy's, of the all-NaN row)
+            expected = np.nanmedian(a, axis=-1)
+        assert np.array_equal(validity.nanmedian_last(a), expected, equal_nan=True)

@@ -895,6 +895,8 @@ def _live_commands(sub) -> None:
              "or Ctrl-C", help="stop after this many frames of the source")
     _setting(s, "--points", key="live.points", type=int, help="at most this many neutral points tracked per frame")
     _setting(s, "--n-modes", key="live.n_modes", type=int, help="coordinates coded and published per frame")
+    _setting(s, "--sparse-subsets", key="live.sparse_subsets", action=argparse.BooleanOptionalAction,
+             help="each subset matched on half its pixels, a checkerboard's")
     _config_option(s, " (its live, measure, repair and coding sections)")
     s.set_defaults(run=cmd_live)
 

@@ -627,6 +627,12 @@ properties:
         minimum: 0
         maximum: 5000
         default: 50
+      sparse_subsets:
+        description: >-
+          each subset matched on half its pixels, a checkerboard's (as wide): a live frame's correlation costs
+          about its pixels; a match is less accurate (docs/live.md)
+        type: boolean
+        default: true
   report:
     description: the figures of the Snakemake report
     type: object

@@ -23,6 +23,10 @@ TOL_PX = 1e-2
 # A frame's start predicted from the two before moves a point by this much at most (px): about as far as IC-GN
 # converges from with the default subsets.
 PREDICTED_PX = 2.0
+# A frame's images are prepared only where its subsets can reach: this far (px) about where the frame before
+# found them (measure.track.Tracker.for_live). The face moves less than this between the frames a live reader
+# keeps up with; a point that moves farther is lost and re-seeded.
+WINDOW_MARGIN_PX = 32.0
 
 
 def thinned(neutral: Reconstruction, max_points: int) -> tuple[Reconstruction, int]:
@@ -85,7 +89,8 @@ class FrameReader:
                  max_points: int = default("live.points"), n_modes: int = default("live.n_modes"),
                  energy: float = default("coding.energy"), radius: int = default("measure.subset_radius_px"),
                  zncc_min: float = default("measure.zncc_min"),
-                 max_distance_mm: float = default("repair.max_distance_mm")):
+                 max_distance_mm: float = default("repair.max_distance_mm"),
+                 sparse: bool = default("live.sparse_subsets")):
         self.grid, self.stride = thinned(neutral, max_points)
         vertices, faces = neutral_mesh(self.grid)  # (points in no triangle of the thinned grid: not tracked)
         if not len(faces):
@@ -97,8 +102,8 @@ class FrameReader:
         self.shapes, self.mass = basis.shapes[:k], basis.mass_translational
         self.frequency_hz = basis.frequency_hz[:k]
         self.statistics, self.energy = statistics, energy
-        self.tracker = Tracker(rig, self.grid, neutral_left, radius, zncc_min)
-        self.tracker.for_live(TOL_PX)
+        self.tracker = Tracker(rig, self.grid, neutral_left, radius, zncc_min, sparse)
+        self.tracker.for_live(TOL_PX, WINDOW_MARGIN_PX)
         self.previous, self.previous_at = None, None
         self.earlier = None  # (time_s, Matches) of the two frames before: where the next starts (predicted)
 

@@ -147,7 +147,8 @@ def run(stream: StereoVideo, reader: FrameReader, publish, paced: bool = True,
 def read_live(rig_path, neutral_dir, modes_path, left, right, cameras: bool = False, statistics_path=None,
               surface_path=None, lsl_name: str | None = "facemodes", json_out=None, paced: bool = True,
               max_frames: int | None = None, max_points: int = default("live.points"),
-              n_modes: int = default("live.n_modes"), energy: float = default("coding.energy"),
+              n_modes: int = default("live.n_modes"), sparse: bool = default("live.sparse_subsets"),
+              energy: float = default("coding.energy"),
               radius: int = default("measure.subset_radius_px"), zncc_min: float = default("measure.zncc_min"),
               max_distance_mm: float = default("repair.max_distance_mm"), wait_s: float = 0.0,
               log=None) -> LiveSummary:
@@ -176,7 +177,7 @@ def read_live(rig_path, neutral_dir, modes_path, left, right, cameras: bool = Fa
                          f"{len(basis.vertices)}: not the FE surface of these modes")
     statistics = read_statistics(statistics_path) if statistics_path is not None else None
     reader = FrameReader(rig, neutral, neutral_left, basis, filled, statistics, max_points, n_modes, energy, radius,
-                         zncc_min, max_distance_mm)
+                         zncc_min, max_distance_mm, sparse)
     stream = StereoVideo(left, right, live=cameras)
     with stream:
         w, h = stream.size
@@ -184,7 +185,7 @@ def read_live(rig_path, neutral_dir, modes_path, left, right, cameras: bool = Fa
             raise MeasurementError(f"{left}: {w}x{h} px, but the neutral in {neutral_dir} is "
                                    f"{neutral_left.shape[1]}x{neutral_left.shape[0]} px")
         say(f"reading {reader.points} neutral points (the grid's rows and columns at stride {reader.stride}, for "
-            f"{max_points} at most), "
+            f"{max_points} at most{'; subsets on their checkerboard pixels' if sparse else ''}), "
             f"{reader.n_coordinates} coordinates"
             + (f", {len(statistics.expressions)} expressions and the neutral" if statistics else "")
             + f"; source {stream.size[0]}x{stream.size[1]} px at {stream.fps:g} frames/s"

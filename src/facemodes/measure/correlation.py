@@ -39,12 +39,16 @@ def _sample(coefficients, x, y):
                                output=np.float64).reshape(x.shape)
 
 
-def subset_pixels(radius: int) -> tuple[np.ndarray, np.ndarray]:
+def subset_pixels(radius: int, sparse: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """A (2 radius + 1)^2 px subset's pixels as offsets (x, y) from its centre, px, row by row: the order of
-    icgn's weights and of every per-pixel array of a subset."""
+    icgn's weights and of every per-pixel array of a subset. `sparse`: its checkerboard's pixels only, those
+    whose x + y is even (as wide, half the pixels, each row and column still sampled)."""
     r = np.arange(-radius, radius + 1, dtype=float)
-    ex, ey = np.meshgrid(r, r)
-    return ex.ravel(), ey.ravel()
+    ex, ey = (v.ravel() for v in np.meshgrid(r, r))
+    if sparse:
+        kept = (ex + ey) % 2 == 0
+        ex, ey = ex[kept], ey[kept]
+    return ex, ey
 
 
 def shape_basis(ex, ey, terms):
@@ -56,7 +60,7 @@ def shape_basis(ex, ey, terms):
 
 def icgn(reference, deformed, centres, initial, radius=10, max_iterations=40, tol=1e-3, shape="affine",
          reference_spline=None, deformed_spline=None, reference_knots=None, at=None, weights=None,
-         reference_terms=None, sample=None, iterate=None) -> Match:
+         reference_terms=None, sample=None, iterate=None, sparse=False) -> Match:
     """Refine subset matches: `centres` (S, 2) in `reference`, `initial` (S, 2) guesses of where they are in
     `deformed` (e.g. from SGBM or a coarse flow), or an earlier Match of the same centres to go on from. Subsets
     are (2 radius + 1)^2 pixels.
@@ -79,7 +83,8 @@ def icgn(reference, deformed, centres, initial, radius=10, max_iterations=40, to
     reference_terms: reference_terms() of these subsets, for a caller that matches the same subsets in many images
     (a live stream's frames). sample: the spline sampler (default scipy's; measure.compiled.sample, the live
     reader's). iterate: the iterations fused in one compiled loop (measure.compiled.iterate, as the live reader
-    and track-sequence iterate; default numpy's steps).
+    and track-sequence iterate; default numpy's steps). sparse: the subsets' checkerboard pixels only
+    (subset_pixels; weights then in that order): as wide, half the pixels, each match faster and less accurate.
     """
     terms = {"affine": 3, "quadratic": 6}.get(shape)
     if terms is None:
@@ -102,14 +107,14 @@ def icgn(reference, deformed, centres, initial, radius=10, max_iterations=40, to
     # In chunks: the steepest-descent images take 2 terms (2 radius + 1)^2 doubles per subset.
     at = np.zeros_like(centres) if at is None else np.asarray(at, float).reshape(-1, 2)
     if weights is not None:
-        weights = np.asarray(weights, float).reshape(len(centres), (2 * radius + 1) ** 2)
+        weights = np.asarray(weights, float).reshape(len(centres), len(subset_pixels(radius, sparse)[0]))
     chunks = []
     for c in np.array_split(np.arange(len(centres)), max(1, -(-len(centres) // 2000))):
         w = None if weights is None else weights[c]
         ref = (reference_terms.rows(c) if reference_terms is not None
-               else _reference(f_coef, centres[c], radius, terms, knots, w))
+               else _reference(f_coef, centres[c], radius, terms, knots, w, sparse=sparse))
         chunks.append(_icgn(g_coef, centres[c], start[c], radius, max_iterations, tol, terms, ref, at[c], w,
-                            sample or _sample, iterate))
+                            sample or _sample, iterate, sparse))
     return Match(*(np.concatenate([getattr(m, k) for m in chunks]) for k in
                    ("position", "warp", "znssd", "iterations", "converged", "parameters", "uncertainty")))
 
@@ -176,7 +181,7 @@ class ReferenceRows:
 
 
 def reference_terms(reference_spline, centres, radius, shape="affine", reference_knots=None,
-                    weights=None, hessians=None) -> ReferenceTerms:
+                    weights=None, hessians=None, sparse=False) -> ReferenceTerms:
     """The reference side of icgn() for these subsets (icgn's arguments of the same names), to pass as its
     `reference_terms` to every match of them. hessians: the compiled Hessians (measure.compiled.hessians), for
     terms only the compiled kernel iterates with: the steepest-descent images (2 terms (2 radius + 1)^2 doubles
@@ -187,12 +192,13 @@ def reference_terms(reference_spline, centres, radius, shape="affine", reference
     if np.array_equal(centres, np.rint(centres)):
         knots = knots_of(reference_spline) if reference_knots is None else reference_knots
     if weights is not None:
-        weights = np.asarray(weights, float).reshape(len(centres), (2 * radius + 1) ** 2)
-    return _reference(reference_spline, centres, radius, terms, knots, weights, hessians)
+        weights = np.asarray(weights, float).reshape(len(centres), len(subset_pixels(radius, sparse)[0]))
+    return _reference(reference_spline, centres, radius, terms, knots, weights, hessians, sparse)
 
 
-def _reference(f_coef, centres, radius, terms, knots=None, weights=None, hessians=None) -> ReferenceTerms:
-    ex, ey = subset_pixels(radius)  # (P,) local coordinates
+def _reference(f_coef, centres, radius, terms, knots=None, weights=None, hessians=None,
+               sparse=False) -> ReferenceTerms:
+    ex, ey = subset_pixels(radius, sparse)  # (P,) local coordinates
     basis = shape_basis(ex, ey, terms)  # (P, terms)
     fx_pts, fy_pts = centres[:, :1] + ex, centres[:, 1:] + ey
     if knots is not None:
@@ -223,9 +229,9 @@ def _reference(f_coef, centres, radius, terms, knots=None, weights=None, hessian
 # converged and is refused by name downstream, so numpy's warnings about it say nothing the result does not.
 @np.errstate(invalid="ignore", over="ignore")
 def _icgn(g_coef, centres, start, radius, max_iterations, tol, terms, ref: ReferenceTerms, at=None,
-          weights=None, sample=_sample, iterate=None) -> Match:
+          weights=None, sample=_sample, iterate=None, sparse=False) -> Match:
     S = len(centres)
-    ex, ey = subset_pixels(radius)  # (P,) local coordinates
+    ex, ey = subset_pixels(radius, sparse)  # (P,) local coordinates
     basis = shape_basis(ex, ey, terms)  # (P, terms)
     cx, cy = (v.ravel() for v in np.meshgrid(*2 * [np.linspace(-radius, radius, 5)]))
     grid_basis = shape_basis(cx, cy, terms)

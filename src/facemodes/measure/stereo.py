@@ -71,6 +71,34 @@ def rectify(rect: Rectification, image: np.ndarray, side: str, remap=None) -> np
                                prefilter=False).astype(np.float32)
 
 
+# A window's source region is prefiltered with this many pixels more on each side: the cubic B-spline's
+# prefilter (pole -0.268) forgets its mirrored edge by 0.268^12, about 1e-7, that far in.
+SPLINE_PAD_PX = 12
+
+
+def rectify_window(rect: Rectification, image: np.ndarray, side: str, rows: slice, cols: slice,
+                   remap=None) -> np.ndarray:
+    """rectify() of the rectified pixels [rows, cols] only, from the part of `image` they read (its spline
+    prefiltered there, SPLINE_PAD_PX more each side): the same pixels to about 1e-7 of a grey level, at the
+    window's share of the cost (the live reader's)."""
+    maps = rect.maps_left if side == "left" else rect.maps_right
+    mx, my = maps[0][rows, cols], maps[1][rows, cols]
+    h, w = image.shape[:2]
+    inside = (mx >= 0) & (mx <= w - 1) & (my >= 0) & (my <= h - 1)
+    if not inside.any():
+        return np.zeros(mx.shape, np.float32)
+    pad = SPLINE_PAD_PX + 2
+    x0, x1 = max(int(np.floor(mx[inside].min())) - pad, 0), min(int(np.ceil(mx[inside].max())) + pad + 1, w)
+    y0, y1 = max(int(np.floor(my[inside].min())) - pad, 0), min(int(np.ceil(my[inside].max())) + pad + 1, h)
+    coefficients = ndi.spline_filter(np.asarray(image[y0:y1, x0:x1], np.float64), order=3, mode="mirror")
+    # Shifted onto the crop; a pixel outside the image stays outside it (0), as rectify() leaves it.
+    sx, sy = np.where(inside, mx - x0, -1.0), np.where(inside, my - y0, -1.0)
+    if remap is not None:
+        return remap(coefficients, sx, sy)
+    return ndi.map_coordinates(coefficients, [sy, sx], order=3, mode="constant", cval=0.0,
+                               prefilter=False).astype(np.float32)
+
+
 def disparity_range(rect: Rectification, near_mm: float, far_mm: float) -> tuple[float, float]:
     """The disparities (px, rectified) of points near_mm..far_mm in front of the rig: disparity = f b / Z + the
     principal points' offset."""

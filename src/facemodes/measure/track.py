@@ -35,7 +35,7 @@ from .validity import (EDGE_OPENING_AREA, EDGE_ROW_DRIFT_PX, REFINE_ITERATIONS, 
                        TAKE_OPENING_AREA, UNCERTAINTY_FACTOR, UNCERTAINTY_FLOOR_PX, across_opening, correlation_outliers,
                        displacement_outliers, landed_off_skin, sharp_pair, skin_pixels, skin_subsets,
                        untextured_lines, wide_untextured)
-from .stereo import rectification, rectify, triangulate
+from .stereo import rectification, rectify, rectify_window, triangulate
 
 @dataclasses.dataclass
 class _Subsets:
@@ -58,20 +58,23 @@ class _Subsets:
     iterate: object = None  # IC-GN's iterations: None, numpy's (correlation.icgn's default)
     hessians: object = None  # the reference's Hessians: None, numpy's (correlation.reference_terms' default)
     tol: float = 1e-3  # px, correlation.icgn's convergence (Tracker.for_live)
+    sparse: bool = False  # correlation.icgn's: the subsets' checkerboard pixels only (weights in that order)
 
     @classmethod
-    def of(cls, neutral: Reconstruction, n_left: np.ndarray, radius: int) -> "_Subsets":
+    def of(cls, neutral: Reconstruction, n_left: np.ndarray, radius: int, sparse: bool = False) -> "_Subsets":
         idx = np.flatnonzero(neutral.valid)
         p = neutral.subset_centres()[idx]
         truncated = np.zeros(len(idx), bool) if neutral.truncated is None else np.asarray(neutral.truncated, bool)[idx]
         weights = masks = None
         if truncated.any():  # truncated the same way as in the neutral (the same neutral image)
             masks = skin_subsets(*skin_pixels(untextured_lines(n_left)), p[truncated], radius)
-            weights = np.ones((len(idx), masks.shape[1]))
-            weights[truncated] = masks
+            ex, ey = correlation.subset_pixels(radius)
+            kept = (ex + ey) % 2 == 0 if sparse else np.ones(len(ex), bool)  # subset_pixels(radius, sparse)'s
+            weights = np.ones((len(idx), int(kept.sum())))
+            weights[truncated] = masks[:, kept]
         spline = correlation.spline(n_left)
         return cls(idx, radius, p, neutral.pixels[idx] - p, truncated, masks, weights, n_left, spline,
-                   correlation.knots_of(spline))
+                   correlation.knots_of(spline), sparse=sparse)
 
     def icgn(self, deformed, start, shape, iterations, among=slice(None)):
         """IC-GN of these subsets (or those `among` them) in the `deformed` image (a _Frame) from `start`."""
@@ -79,13 +82,14 @@ class _Subsets:
         if self.cached is not None:  # the reference side once per shape, for every frame (compiled)
             if shape not in self.cached:
                 self.cached[shape] = correlation.reference_terms(self.spline, self.p, self.radius, shape, self.knots,
-                                                                 self.weights, self.hessians)
+                                                                 self.weights, self.hessians, self.sparse)
             terms = self.cached[shape].rows(among)
         return correlation.icgn(self.reference, deformed.image, self.p[among], start, radius=self.radius,
                                 shape=shape, max_iterations=iterations, tol=self.tol, reference_spline=self.spline,
                                 deformed_spline=deformed.spline, reference_knots=self.knots, at=self.at[among],
                                 weights=None if self.weights is None else self.weights[among],
-                                reference_terms=terms, sample=self.sample, iterate=self.iterate)
+                                reference_terms=terms, sample=self.sample, iterate=self.iterate,
+                                sparse=self.sparse)
 
     def compiled(self) -> None:
         """From now on: the reference side of every match computed once and kept (memory: 8 (2 radius + 1)^2 x 6
@@ -141,6 +145,20 @@ class _Frame:
         untextured = untextured_lines(image)
         return cls(image, correlation.spline(image), untextured, wide_untextured(untextured))
 
+    @classmethod
+    def windowed(cls, rect, image: np.ndarray, side: str, window: tuple, remap=None) -> "_Frame":
+        """of() the rectified image's `window` (rows, cols slices) only, the rest 0 and untextured: where no
+        subset of this frame reaches (Tracker.for_live)."""
+        rows, cols = window
+        shape = rect.maps_left[0].shape
+        part = rectify_window(rect, image, side, rows, cols, remap)
+        rectified, spline = np.zeros(shape, np.float32), np.zeros(shape, np.float32)
+        rectified[rows, cols] = part
+        spline[rows, cols] = correlation.spline(part)
+        untextured = np.ones(shape, bool)
+        untextured[rows, cols] = untextured_lines(part)
+        return cls(rectified, spline, untextured, wide_untextured(untextured))
+
 
 def _across_opening(subsets: _Subsets, temporal, stereo, t_left: _Frame, t_right: _Frame,
                     radius: int) -> np.ndarray:
@@ -194,19 +212,23 @@ class Matches:
 
 class Tracker:
     """The neutral prepared once for tracking its takes, or a sequence's frames: its rectified left image, its
-    subsets and their reference spline. track() and track_sequence() share it."""
+    subsets and their reference spline. track() and track_sequence() share it. sparse: the subsets' checkerboard
+    pixels matched, half of them (correlation.icgn's; the live reader's choice)."""
 
     def __init__(self, rig: Rig, neutral: Reconstruction, neutral_left: np.ndarray,
-                 radius: int = default("measure.subset_radius_px"), zncc_min: float = default("measure.zncc_min")):
+                 radius: int = default("measure.subset_radius_px"), zncc_min: float = default("measure.zncc_min"),
+                 sparse: bool = False):
         self.rig, self.neutral, self.radius, self.zncc_min = rig, neutral, radius, zncc_min
         self.rect = rectification(rig)
         self.n_left = rectify(self.rect, neutral_left, "left")
-        self.subsets = _Subsets.of(neutral, self.n_left, radius)
+        self.subsets = _Subsets.of(neutral, self.n_left, radius, sparse)
         self.dis = cv2.DISOpticalFlow_create(cv2.DISOPTICAL_FLOW_PRESET_MEDIUM)
         idx = self.subsets.idx
         self.disparity = neutral.pixels[idx] - neutral.matched[idx]
         self.remap = None  # stereo.rectify's default resampling
         self.grown = False  # re-seeded points start from the optical flow (for_live: from their neighbours)
+        self.margin_px = None  # for_live: a frame's images prepared only within this of where its subsets reach
+        self.window = None  # this frame's left window (rows, cols), for the flow
 
     def compiled(self) -> None:
         """For many frames: the reference side computed once and the compiled kernels (_Subsets.compiled, and
@@ -217,11 +239,14 @@ class Tracker:
         self.subsets.compiled()
         self.remap = compiled.remap if compiled.available() else None
 
-    def for_live(self, tol_px: float) -> None:
+    def for_live(self, tol_px: float, margin_px: float | None = None) -> None:
         """A live stream's settings: compiled(); IC-GN stopped when an update moves no pixel by more than `tol_px`
         (the default's 1e-3 px costs a live frame more iterations), and lost points re-seeded from their
-        neighbours (_grown). Matches agree with the default's to about tol_px."""
+        neighbours (_grown). Matches agree with the default's to about tol_px. With `margin_px`, each frame's
+        images are rectified, prefiltered and tested only in the windows its subsets reach, with that margin for
+        the face's motion since the frame before (_windows): a point that moves farther is lost and re-seeded."""
         self.compiled()
+        self.margin_px = margin_px
         self.subsets.tol = tol_px
         self.grown = True
         p = self.subsets.p
@@ -245,6 +270,22 @@ class Tracker:
         start[some] = p[among][some] + np.nanmedian(padded[near[some]], axis=1)
         return start
 
+    def _windows(self, previous: Matches | None) -> list[tuple]:
+        """The rectified images' windows (rows, cols) of a frame, left then right: about where the frame before
+        found its tracked subsets (or, with none, where the neutral's are), their radius and margin_px more."""
+        s, (w, h) = self.subsets, self.rect.size
+        ok = previous.tracked if previous is not None and previous.tracked.sum() >= 3 else None
+        out = []
+        for side in ("left", "right"):
+            if ok is not None:
+                centres = s.landed_centres(previous.temporal if side == "left" else previous.stereo)[ok]
+            else:
+                centres = s.p if side == "left" else s.p - self.disparity
+            reach = self.radius + 2 + self.margin_px
+            (x0, y0), (x1, y1) = np.floor(centres.min(0) - reach), np.ceil(centres.max(0) + reach) + 1
+            out.append((slice(int(max(y0, 0)), int(min(max(y1, 1), h))), slice(int(max(x0, 0)), int(min(max(x1, 1), w)))))
+        return out
+
     def _seeded(self, t_left: _Frame, among, start=None) -> correlation.Match:
         """Temporal affine matches of the subsets `among` from `start` (positions, NaN where there is none) or a
         dense optical flow (DIS) of the neutral to the take: what a take with no earlier frame starts from."""
@@ -253,8 +294,13 @@ class Tracker:
         none = np.isnan(start).any(axis=1)
         if none.any():
             to8 = lambda a: np.clip(a, 0, 255).astype(np.uint8)
-            flow = self.dis.calc(to8(self.n_left), to8(t_left.image), None)
-            start[none] = p[none] + flow[p[none, 1].astype(int), p[none, 0].astype(int)]
+            rows, cols = self.window or (slice(None), slice(None))  # (live: within the frame's window)
+            flow = self.dis.calc(to8(self.n_left[rows, cols]), to8(t_left.image[rows, cols]), None)
+            y, x = p[none, 1].astype(int) - (rows.start or 0), p[none, 0].astype(int) - (cols.start or 0)
+            inside = (y >= 0) & (y < flow.shape[0]) & (x >= 0) & (x < flow.shape[1])
+            seeds = np.full((len(y), 2), np.nan)  # a point outside the window: no start, not matched
+            seeds[inside] = p[none][inside] + flow[y[inside], x[inside]]
+            start[none] = seeds
         return self.subsets.icgn(t_left, start, "affine", 40, among)
 
     def frame(self, take_left: np.ndarray, take_right: np.ndarray, previous: Matches | None = None,
@@ -265,8 +311,13 @@ class Tracker:
         say = log or (lambda message: None)
         s, rect = self.subsets, self.rect
         bar = progress(total=5, desc="track", unit="stage")  # the flow, then four correlation passes
-        t_left = _Frame.of(rectify(rect, take_left, "left", self.remap))
-        t_right = _Frame.of(rectify(rect, take_right, "right", self.remap))
+        if self.margin_px is None:
+            t_left = _Frame.of(rectify(rect, take_left, "left", self.remap))
+            t_right = _Frame.of(rectify(rect, take_right, "right", self.remap))
+        else:
+            self.window, right = self._windows(previous)
+            t_left = _Frame.windowed(rect, take_left, "left", self.window, self.remap)
+            t_right = _Frame.windowed(rect, take_right, "right", right, self.remap)
         k = len(s.idx)
         parts = []  # (rows, temporal, stereo)
         cold = np.arange(k)

@@ -100,6 +100,18 @@ OUTLIER_FACTOR = 3.0
 OUTLIER_FLOOR = 0.01
 
 
+def nanmedian_last(a: np.ndarray) -> np.ndarray:
+    """np.nanmedian(a, axis=-1), the same values, from one sort (NaN sorts last): numpy's goes through masked
+    arrays for the many short rows these tests take medians of. All-NaN rows give NaN."""
+    a = np.sort(a, axis=-1)
+    count = np.sum(~np.isnan(a), axis=-1)
+    lower = np.take_along_axis(a, np.maximum((count - 1) // 2, 0)[..., None], -1)[..., 0]
+    upper = np.take_along_axis(a, np.maximum(count // 2, 0)[..., None], -1)[..., 0]
+    with np.errstate(invalid="ignore"):
+        middle = np.where(count % 2 == 1, lower, (lower + upper) / 2.0)
+    return np.where(count > 0, middle, np.nan)
+
+
 def correlation_outliers(zncc: np.ndarray, valid: np.ndarray, grid_shape: tuple) -> np.ndarray:
     """Valid grid points (n,) whose 1 - ZNCC exceeds OUTLIER_FACTOR times the median over the valid points of
     their 5 x 5 grid neighbourhood, and OUTLIER_FLOOR."""
@@ -108,7 +120,7 @@ def correlation_outliers(zncc: np.ndarray, valid: np.ndarray, grid_shape: tuple)
     bad = np.where(valid, 1.0 - np.asarray(zncc, float), np.nan).reshape(grid_shape)
     windows = sliding_window_view(np.pad(bad, 2, constant_values=np.nan), (5, 5)).reshape(*grid_shape, 25)
     count = np.isfinite(windows).sum(-1)
-    median = np.nanmedian(np.where(count[..., None] > 0, windows, 0.0), axis=-1).ravel()
+    median = nanmedian_last(np.where(count[..., None] > 0, windows, 0.0)).ravel()
     b = bad.ravel()
     return valid & (b > OUTLIER_FACTOR * median) & (b > OUTLIER_FLOOR)
 
@@ -154,7 +166,7 @@ def _plane_test(motion, valid, grid_shape, half, threshold, eps_px):
         u = np.nan_to_num(neighbours[judged])  # (j, k, m)
         plane = np.linalg.solve(normal[judged][:, None], np.einsum("jkm,ma->jka", u, basis)[..., None])[..., 0]
         fitted = np.einsum("jka,ma->jkm", plane, basis)
-        spread = np.nanmedian(np.where(present[judged][:, None], np.abs(u - fitted), np.nan), axis=2)
+        spread = nanmedian_last(np.where(present[judged][:, None], np.abs(u - fitted), np.nan))
         residual = np.abs(motion[judged] - plane[:, :, 0]) / (spread + eps_px)
         outlier[judged] = (residual > threshold).any(axis=1)
     return outlier, judged
