@@ -2,7 +2,7 @@
 and the expression read from each frame.
 
     python bench/sequence.py [--size 1280x1024] [--frames 60] [--fps 25] [--expressions smile ...] [--boards 15]
-                             [--step 8] [--radius 8] [--still-takes 3] [--n-modes 50] [--keep DIR]
+                             [--step 8] [--radius 8] [--sparse] [--still-takes 3] [--n-modes 50] [--keep DIR]
 
 One real-face actor, one take of each of --expressions as a sequence of --frames frames (phantom frames_per_take:
 neutral, onset, apex at the middle frame, release), the rig calibrated from --boards ChArUco views of the session
@@ -11,7 +11,9 @@ sequence tracked as `facemodes track-sequence` tracks it (measure.track.Tracker,
 before). Printed for the first expression: per frame, the displacement error at the validly tracked points (RMS,
 mm), the share of the neutral's measured points tracked, the largest true displacement and the frame's seconds;
 then per expression the median and largest RMS, the last frame's RMS against the first's (drift), the smallest
-tracked share, the first frame's and later frames' median time, and the apex frame tracked alone as a still take.
+tracked share, the first frame's and later frames' median time, and the apex frame tracked alone as a still take
+(track.track, as `facemodes track` tracks one; and, for the first expression, the `facemodes track` command itself
+on it, three times, each a process of its own as a workflow job is).
 
 With two expressions or more, the expressions are also read from every frame as the workflow's plot_series reads
 them: a session of still takes of the same actor (the same seed: the same rig, face and neutral images;
@@ -19,7 +21,8 @@ them: a session of still takes of the same actor (the same seed: the same rig, f
 repair) and coded in its default shell's --n-modes natural modes; their statistics read each frame
 (coding.projection.recognize_frames: the expressions and the neutral). Printed: the share of apex frames (those
 showing 90 % or more of the take's expression) read as their expression, and of the first and last frames read as
-neutral. --keep DIR keeps the sessions and the files.
+neutral. --sparse: the sequences tracked with the live reader's subsets (their checkerboard pixels,
+live.sparse_subsets), to measure what they cost in accuracy. --keep DIR keeps the sessions and the files.
 """
 
 import argparse
@@ -59,10 +62,10 @@ def sessions(args, root, size):
           + f"; {time.perf_counter() - t0:.0f} s to render")
 
 
-def tracked_sequence(args, tracker, still_tracker, rig, neutral, truth_path, expression, take_dir, verbose):
+def tracked_sequence(args, tracker, rig, neutral, neutral_left, truth_path, expression, take_dir, verbose):
     """Every frame of a sequence take tracked (by `tracker`, as track-sequence tracks them): (the frames' Tracks,
-    RMS errors, tracked shares, seconds, the apex frame's seconds alone, by `still_tracker` as `facemodes track`
-    tracks a still take)."""
+    RMS errors, tracked shares, seconds, the apex frame's seconds alone, by track.track as `facemodes track`
+    tracks a still take: the neutral prepared, then the pair tracked)."""
     frames = sequence_frames(take_dir)
     true_mesh = read_actor(truth_path, "actor1")
     rows = np.flatnonzero(neutral.valid)
@@ -85,9 +88,30 @@ def tracked_sequence(args, tracker, still_tracker, rig, neutral, truth_path, exp
         if verbose:
             print(f"{i + 1:5d} {rms[-1]:8.4f} {100 * shares[-1]:7.1f}% {np.linalg.norm(true, axis=1).max():11.2f} "
                   f"{seconds[-1]:6.2f}")
+    apex = read_image_pair(*frames[len(frames) // 2], rig)
     t0 = time.perf_counter()
-    still_tracker.frame(*read_image_pair(*frames[len(frames) // 2], rig))
+    track.track(rig, neutral, neutral_left, *apex, radius=args.radius)
     return results, rms, shares, seconds, time.perf_counter() - t0
+
+
+def still_take_command(root, take_dir):
+    """`facemodes track` of the sequence's apex frame as a still take (the schema's subsets), in a process of its
+    own as the workflow runs it (imports, numba's cached kernels, the files read and written): its wall time, s."""
+    import subprocess
+    import sys
+
+    import shutil
+
+    frames = sequence_frames(take_dir)
+    take = root / "still_take"
+    take.mkdir(exist_ok=True)
+    for side, frame in zip(("left", "right"), frames[len(frames) // 2]):
+        shutil.copyfile(frame, take / f"{side}{Path(frame).suffix}")
+    command = [str(Path(sys.executable).with_name("facemodes")), "track", str(root / "rig.json"),
+               str(root / "neutral"), str(take), "--out", str(root / "still_take.h5")]
+    t0 = time.perf_counter()
+    subprocess.run(command, check=True, capture_output=True)
+    return time.perf_counter() - t0
 
 
 def read_frames(args, root, rig, neutral, neutral_left, sequences):
@@ -142,6 +166,7 @@ def main():
     p.add_argument("--energy", type=float, default=projection.PRIOR_ENERGY,
                    help="the strain-energy weight that fills a frame's gaps when it is coded (coding.energy; 0: "
                         "plain least squares)")
+    p.add_argument("--sparse", action="store_true", help="subsets on their checkerboard pixels (the live reader's)")
     p.add_argument("--keep", type=Path, default=None)
     args = p.parse_args()
     size = tuple(int(v) for v in args.size.split("x"))
@@ -155,20 +180,23 @@ def main():
                                     radius=args.radius, colmap=False)
         rig = read_rig(root / "rig.json")
         neutral, neutral_left = read_neutral(root / "neutral")
-        still_tracker = track.Tracker(rig, neutral, neutral_left, args.radius)
-        tracker = track.Tracker(rig, neutral, neutral_left, args.radius)
+        tracker = track.Tracker(rig, neutral, neutral_left, args.radius, sparse=args.sparse)
         tracker.compiled()  # as track_sequence
         print(f"{len(neutral.valid)} grid points, {int(neutral.valid.sum())} measured")
         sequences = {}
         for i, e in enumerate(args.expressions):
             tracks, rms, shares, seconds, still_s = tracked_sequence(
-                args, tracker, still_tracker, rig, neutral, root / "session" / "truth.h5", e, actor / e / "take1",
+                args, tracker, rig, neutral, neutral_left, root / "session" / "truth.h5", e, actor / e / "take1",
                 i == 0)
             sequences[e] = tracks
             print(f"{e}: RMS median {np.median(rms):.4f} mm, max {np.max(rms):.4f} mm; last frame against the "
                   f"first {rms[-1] / rms[0]:.2f}x; tracked share min {100 * np.min(shares):.1f} %; time first "
                   f"{seconds[0]:.2f} s, later median {np.median(seconds[1:]):.2f} s, max {np.max(seconds[1:]):.2f} "
-                  f"s; the apex frame alone (a still take) {still_s:.2f} s")
+                  f"s; the apex frame alone (a still take, track.track) {still_s:.2f} s")
+            if i == 0:
+                runs = [still_take_command(root, actor / e / "take1") for _ in range(3)]
+                print(f"{e}: `facemodes track` of the apex frame, a process of its own: {np.median(runs):.2f} s "
+                      f"median of 3 ({min(runs):.2f}-{max(runs):.2f} s)")
         if len(args.expressions) > 1:
             right, apex, ends_right, ends = read_frames(args, root, rig, neutral, neutral_left, sequences)
             print(f"apex frames read as their expression: {100 * right / apex:.1f} % of {apex}; first and last "

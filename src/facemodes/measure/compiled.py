@@ -190,7 +190,8 @@ if numba is not None:
     # read (2 terms doubles a pixel): J0^T e = J^T e, since the error e sums to zero over the pixels kept.
     @numba.njit(cache=True, parallel=True, fastmath={"reassoc", "contract", "nsz", "arcp"})
     def _iterate(coefficients, centres, pu, pv, index, f0, f_norm, gx, gy, H_inv, weights, ex, ey, basis, cx, cy,
-                 grid_basis, grid_fit, reach, max_iterations, tol, iterations, converged, znssd, variance):
+                 grid_basis, grid_fit, reach, max_iterations, tol, resample, iterations, converged, znssd,
+                 variance):
         S, P = len(centres), f0.shape[1]
         terms = basis.shape[1]
         weighted = weights.shape[0] == S
@@ -204,9 +205,11 @@ if numba is not None:
             b2 = np.empty(terms)
             nx = np.empty(cx.size)
             ny = np.empty(cx.size)
+            norm, count, sampled = 0.0, 0.0, False
             for _ in range(max_iterations):
-                norm, _count = _subset(coefficients, centres[s, 0], centres[s, 1], pu[s], pv[s], ex, ey, basis,
-                                       weights, weighted, s, g, xs, ys)
+                norm, count = _subset(coefficients, centres[s, 0], centres[s, 1], pu[s], pv[s], ex, ey, basis,
+                                      weights, weighted, s, g, xs, ys)
+                sampled = True
                 scale = f_norm[r, 0] / max(norm, 1e-12)
                 for i in range(2 * terms):
                     b[i] = 0.0
@@ -249,9 +252,11 @@ if numba is not None:
                 if moved < tol:
                     converged[s] = True
                     break
-            # Where it ended: the ZNSSD and the residual's variance (correlation._icgn's, from the same sums).
-            norm, count = _subset(coefficients, centres[s, 0], centres[s, 1], pu[s], pv[s], ex, ey, basis, weights,
-                                  weighted, s, g, xs, ys)
+            # Where it ended: the ZNSSD and the residual's variance (correlation._icgn's, from the same sums); without
+            # `resample`, those of the last iteration's sampling (the warp before its last, smallest update).
+            if resample or not sampled:
+                norm, count = _subset(coefficients, centres[s, 0], centres[s, 1], pu[s], pv[s], ex, ey, basis,
+                                      weights, weighted, s, g, xs, ys)
             norm = max(norm, 1e-12)
             f_scale, scale = 1.0 / max(f_norm[r, 0], 1e-12), f_norm[r, 0] / norm
             z, squares = 0.0, 0.0
@@ -265,11 +270,13 @@ if numba is not None:
 
 
 def iterate(coefficients, centres, pu, pv, ref, weights, ex, ey, basis, cx, cy, grid_basis, grid_fit, reach,
-            max_iterations: int, tol: float):
+            max_iterations: int, tol: float, resample: bool = True):
     """IC-GN's iterations of every subset (correlation._icgn's loop, its arguments of the same names; `ref` its
     ReferenceTerms, or ReferenceRows of them, read in place), fused with the sampling where they end: pu, pv
     (S, terms) updated in place; returns (iterations, converged, znssd, variance) per subset, variance the
-    residual's (grey levels^2) as _icgn computes it."""
+    residual's (grey levels^2) as _icgn computes it. resample False (the live reader's): the ZNSSD and variance
+    of the last iteration's sampling, before its update (under the tolerance where it converged), which saves
+    a sampling of every subset (a quarter of a warm-started match's)."""
     S = len(centres)
     iterations, converged = np.zeros(S, np.int64), np.zeros(S, bool)
     znssd, variance = np.empty(S), np.empty(S)
@@ -279,8 +286,8 @@ def iterate(coefficients, centres, pu, pv, ref, weights, ex, ey, basis, cx, cy, 
     w = np.zeros((0, 0)) if weights is None else c(weights)
     _iterate(np.ascontiguousarray(coefficients), c(centres), pu, pv, np.ascontiguousarray(index, np.int64),
              c(full.f0), c(full.f_norm), c(full.gx), c(full.gy), c(full.H_inv), w, c(ex), c(ey), c(basis), c(cx), c(cy),
-             c(grid_basis), c(grid_fit), c(reach), int(max_iterations), float(tol), iterations, converged, znssd,
-             variance)
+             c(grid_basis), c(grid_fit), c(reach), int(max_iterations), float(tol), bool(resample), iterations,
+             converged, znssd, variance)
     return iterations, converged, znssd, variance
 
 

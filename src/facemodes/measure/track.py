@@ -19,6 +19,7 @@ rectified neutral, its subsets, their reference spline.
 from __future__ import annotations
 
 import dataclasses
+import functools
 from pathlib import Path
 
 import cv2
@@ -242,11 +243,16 @@ class Tracker:
     def for_live(self, tol_px: float, margin_px: float | None = None) -> None:
         """A live stream's settings: compiled(); IC-GN stopped when an update moves no pixel by more than `tol_px`
         (the default's 1e-3 px costs a live frame more iterations), and lost points re-seeded from their
-        neighbours (_grown). Matches agree with the default's to about tol_px. With `margin_px`, each frame's
+        neighbours (_grown), a match's ZNSSD from its last iteration's sampling. Matches agree with the default's
+        to about tol_px. With `margin_px`, each frame's
         images are rectified, prefiltered and tested only in the windows its subsets reach, with that margin for
         the face's motion since the frame before (_windows): a point that moves farther is lost and re-seeded."""
         self.compiled()
         self.margin_px = margin_px
+        from . import compiled
+
+        if compiled.available():  # a match's ZNSSD from its last iteration's sampling (compiled.iterate)
+            self.subsets.iterate = functools.partial(compiled.iterate, resample=False)
         self.subsets.tol = tol_px
         self.grown = True
         p = self.subsets.p
