@@ -2,7 +2,7 @@
 from a frame's read to its publication, frames dropped, points per frame; and the expression it reads against the
 phantom's truth.
 
-    python bench/live.py [--size 640x512] [--frames-per-expression 60] [--fps 25] [--points 1500]
+    python bench/live.py [--size 640x512] [--frames-per-expression 60] [--fps 25] [--points 1200]
                          [--expressions smile sad surprise jaw_drop pucker] [--still-takes 3] [--keep DIR]
 
 One real-face actor measured as a user measures one, with the package's commands: a still session (the neutral

@@ -57,8 +57,8 @@ def test_a_stereo_video_is_read_live_coded_recognised_and_received_by_an_lsl_inl
     assert [r["frame"] for r in rows] == [1, 2, 3, 4] and [r["time_s"] for r in rows] == [0.0, 0.04, 0.08, 0.12]
     c = np.array([r["coordinates"] for r in rows])
     assert c.shape == (4, N_MODES) and all(r["expression"] is None and r["confidence"] is None for r in rows)
-    # The grid thinned to 800 points at most (every third row and column): the FE nodes about its edge and its
-    # holes, which the full grid measures, go unmeasured.
+    # The grid thinned to 800 points at most (its rows and columns at a stride of about 3): the FE nodes about its
+    # edge and its holes, which the full grid measures, go unmeasured.
     assert 400 < rows[0]["tracked_points"] <= 800 and rows[1]["measured_share"] > 0.55
     assert np.linalg.norm(c[0]) < 0.05 * np.linalg.norm(c[1]) and np.linalg.norm(c[3]) < 0.05 * np.linalg.norm(c[1])
     assert np.linalg.norm(c[2] - c[1]) < 0.02 * np.linalg.norm(c[1])
@@ -179,3 +179,24 @@ def test_a_frames_start_is_predicted_at_constant_velocity_and_no_farther_than_ic
     # Three frames' gap after one: twice the step at most; times that do not increase: no prediction.
     assert np.isclose(predicted(0.0, first, 0.04, second, 0.2).temporal.parameters[0, 0], 0.5 + 2 * 0.5)
     assert predicted(0.04, first, 0.04, second, 0.08) is None
+
+
+def test_the_grid_is_thinned_to_about_the_points_asked_for_at_a_fractional_stride(measured):
+    """live.reading.thinned: the most points up to the number asked for, not only a quarter or a ninth of the
+    grid: its rows and columns at a stride in steps of 0.05, unevenly spaced, and its lines say where they are."""
+    from facemodes.live.reading import thinned
+
+    neutral = measured.rec
+    total = int(neutral.valid.sum())
+    counts = []
+    for asked in (total // 3, total // 2, total - 1):
+        grid, stride, (rows, cols) = thinned(neutral, asked)
+        counts.append(int(grid.valid.sum()))
+        assert 0.85 * asked < counts[-1] <= asked, (asked, counts[-1], stride)
+        assert grid.grid_shape == (len(rows), len(cols)) and 1 < stride < 2
+        assert np.all(np.diff(rows) >= 1) and np.all(np.diff(rows) <= 2) and rows[0] == 0
+        idx = (rows[:, None] * neutral.grid_shape[1] + cols[None, :]).ravel()
+        assert np.array_equal(grid.points, neutral.points[idx], equal_nan=True)
+    assert counts[0] < counts[1] < counts[2]
+    grid, stride, _ = thinned(neutral, total)
+    assert stride == 1.0 and int(grid.valid.sum()) == total

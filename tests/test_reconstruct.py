@@ -608,3 +608,28 @@ def test_the_validity_tests_median_is_numpys_nanmedian():
             warnings.simplefilter("ignore", RuntimeWarning)  # (numpy's, of the all-NaN row)
             expected = np.nanmedian(a, axis=-1)
         assert np.array_equal(validity.nanmedian_last(a), expected, equal_nan=True)
+
+
+def test_the_median_test_on_an_unevenly_spaced_grid_fits_where_its_rows_and_columns_are():
+    """displacement_outliers with `lines` (a grid thinned at a fractional stride): a steep smooth field on rows and
+    columns 1 and 2 steps apart passes, and a spike in it fails, where the planes fitted by grid index alone
+    flag the smooth field; on evenly spaced lines it is the plain test."""
+    rng = np.random.default_rng(1)
+    rows = np.unique(np.floor(np.arange(0, 48, 1.6)).astype(int))
+    cols = np.unique(np.floor(np.arange(0, 64, 1.6)).astype(int))
+    Y, X = np.meshgrid(rows, cols, indexing="ij")
+    field = np.stack([0.8 * X + 0.2 * Y, -0.4 * X + 1.0 * Y], -1).reshape(-1, 2)
+    field += rng.normal(size=field.shape) * 0.02
+    valid, shape = np.ones(len(field), bool), X.shape
+    assert validity.displacement_outliers(field, valid, shape).sum() > 20
+    assert not validity.displacement_outliers(field, valid, shape, lines=(rows, cols)).any()
+    spiked = field.copy()
+    spiked[200] += 2.0
+    assert np.flatnonzero(validity.displacement_outliers(spiked, valid, shape, lines=(rows, cols))).tolist() == [200]
+    noise = rng.normal(size=(30 * 40, 2)) * 0.02
+    noise[rng.choice(len(noise), 12, replace=False)] += 3.0
+    some = rng.random(len(noise)) > 0.15
+    plain = validity.displacement_outliers(noise, some, (30, 40))
+    assert plain.sum() >= 10
+    assert np.array_equal(validity.displacement_outliers(noise, some, (30, 40), lines=(np.arange(30), np.arange(40))),
+                          plain)

@@ -615,12 +615,13 @@ properties:
     properties:
       points:
         description: >-
-          at most this many neutral points tracked per frame: the neutral's grid taken every s-th row and column,
-          the smallest s that leaves this many or fewer (a frame's time grows with its points)
+          at most this many neutral points tracked per frame: the neutral's grid taken at every s-th row and
+          column (s fractional, in steps of 0.05), the smallest s that leaves this many or fewer (a frame's time
+          grows with its points)
         type: integer
         minimum: 10
         maximum: 10000000
-        default: 1500
+        default: 1200
       n_modes:
         description: the coordinates coded and published per frame, the basis's first ones; 0 = every mode
         type: integer

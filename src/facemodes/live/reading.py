@@ -29,12 +29,21 @@ PREDICTED_PX = 2.0
 WINDOW_MARGIN_PX = 32.0
 
 
-def thinned(neutral: Reconstruction, max_points: int) -> tuple[Reconstruction, int]:
-    """The neutral's grid taken every s-th row and column, with the smallest stride s that leaves at most
-    `max_points` measured points: (that grid, s). Tracking a frame costs about its points."""
+# Thinning tries strides from 1 up by this step: a grid of about any number of points, not only 1/4, 1/9, ...
+STRIDE_STEP = 0.05
+
+
+def thinned(neutral: Reconstruction, max_points: int) -> tuple[Reconstruction, float, tuple]:
+    """The neutral's grid taken at every s-th row and column (s fractional: rows floor(0, s, 2 s, ...)), with the
+    smallest stride s that leaves at most `max_points` measured points: (that grid, s, (its rows, its columns) in
+    the neutral's grid: unevenly spaced where s is fractional, as its validity tests know). Tracking a frame
+    costs about its points."""
     rows, cols = neutral.grid_shape
-    for stride in range(1, max(rows, cols) + 1):
-        r, c = np.arange(0, rows, stride), np.arange(0, cols, stride)
+    for step in range(0, int(max(rows, cols) / STRIDE_STEP) + 1):
+        stride = 1.0 + step * STRIDE_STEP
+        pick = lambda n: np.unique(np.minimum(np.floor(np.arange(int(np.ceil(n / stride))) * stride + 1e-9), n - 1)
+                                   .astype(int))
+        r, c = pick(rows), pick(cols)
         idx = (r[:, None] * cols + c[None, :]).ravel()
         if neutral.valid[idx].sum() <= max_points:
             break
@@ -44,7 +53,7 @@ def thinned(neutral: Reconstruction, max_points: int) -> tuple[Reconstruction, i
         zncc=pick(neutral.zncc), valid=pick(neutral.valid), grid_shape=(len(r), len(c)),
         pixels_left=pick(neutral.pixels_left), status=pick(neutral.status), uncertainty=pick(neutral.uncertainty),
         centres=pick(neutral.centres), truncated=pick(neutral.truncated))
-    return grid, stride
+    return grid, float(stride), (r, c)
 
 
 @dataclasses.dataclass
@@ -91,11 +100,11 @@ class FrameReader:
                  zncc_min: float = default("measure.zncc_min"),
                  max_distance_mm: float = default("repair.max_distance_mm"),
                  sparse: bool = default("live.sparse_subsets")):
-        self.grid, self.stride = thinned(neutral, max_points)
+        self.grid, self.stride, lines = thinned(neutral, max_points)
         vertices, faces = neutral_mesh(self.grid)  # (points in no triangle of the thinned grid: not tracked)
         if not len(faces):
-            raise ValueError(f"the neutral thinned to {max_points} points (every {self.stride}th grid row and "
-                             "column) has no triangle left: allow more points")
+            raise ValueError(f"the neutral thinned to {max_points} points (its grid's rows and columns at stride "
+                             f"{self.stride:.2f}) has no triangle left: allow more points")
         self.measured = self.grid.valid.copy()
         self.through = transfer_weights(vertices, faces, basis.vertices, in_filled_hole, max_distance_mm)
         k = basis.shapes.shape[0] if not n_modes else min(n_modes, basis.shapes.shape[0])
@@ -103,7 +112,7 @@ class FrameReader:
         self.frequency_hz = basis.frequency_hz[:k]
         self.statistics, self.energy = statistics, energy
         self.tracker = Tracker(rig, self.grid, neutral_left, radius, zncc_min, sparse)
-        self.tracker.for_live(TOL_PX, WINDOW_MARGIN_PX)
+        self.tracker.for_live(TOL_PX, WINDOW_MARGIN_PX, lines)
         self.previous, self.previous_at = None, None
         self.earlier = None  # (time_s, Matches) of the two frames before: where the next starts (predicted)
 

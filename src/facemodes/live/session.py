@@ -184,7 +184,7 @@ def read_live(rig_path, neutral_dir, modes_path, left, right, cameras: bool = Fa
         if (h, w) != neutral_left.shape:
             raise MeasurementError(f"{left}: {w}x{h} px, but the neutral in {neutral_dir} is "
                                    f"{neutral_left.shape[1]}x{neutral_left.shape[0]} px")
-        say(f"reading {reader.points} neutral points (the grid's rows and columns at stride {reader.stride}, for "
+        say(f"reading {reader.points} neutral points (the grid's rows and columns at stride {reader.stride:.2f}, for "
             f"{max_points} at most{'; subsets on their checkerboard pixels' if sparse else ''}), "
             f"{reader.n_coordinates} coordinates"
             + (f", {len(statistics.expressions)} expressions and the neutral" if statistics else "")

@@ -229,6 +229,7 @@ class Tracker:
         self.remap = None  # stereo.rectify's default resampling
         self.grown = False  # re-seeded points start from the optical flow (for_live: from their neighbours)
         self.margin_px = None  # for_live: a frame's images prepared only within this of where its subsets reach
+        self.lines = None  # for_live: the grid's rows and columns in the neutral's, where unevenly spaced
         self.window = None  # this frame's left window (rows, cols), for the flow
 
     def compiled(self) -> None:
@@ -240,15 +241,17 @@ class Tracker:
         self.subsets.compiled()
         self.remap = compiled.remap if compiled.available() else None
 
-    def for_live(self, tol_px: float, margin_px: float | None = None) -> None:
+    def for_live(self, tol_px: float, margin_px: float | None = None, lines: tuple | None = None) -> None:
         """A live stream's settings: compiled(); IC-GN stopped when an update moves no pixel by more than `tol_px`
         (the default's 1e-3 px costs a live frame more iterations), and lost points re-seeded from their
         neighbours (_grown), a match's ZNSSD from its last iteration's sampling. Matches agree with the default's
         to about tol_px. With `margin_px`, each frame's
         images are rectified, prefiltered and tested only in the windows its subsets reach, with that margin for
-        the face's motion since the frame before (_windows): a point that moves farther is lost and re-seeded."""
+        the face's motion since the frame before (_windows): a point that moves farther is lost and re-seeded.
+        lines: the neutral's grid rows and columns where unevenly spaced (a thinned grid: live.reading.thinned),
+        for the median test (validity.displacement_outliers)."""
         self.compiled()
-        self.margin_px = margin_px
+        self.margin_px, self.lines = margin_px, lines
         from . import compiled
 
         if compiled.available():  # a match's ZNSSD from its last iteration's sampling (compiled.iterate)
@@ -382,7 +385,7 @@ class Tracker:
         motion[idx, 2] = (q_left[:, 0] - q_right[:, 0]) - disparity[:, 0]
         valid_so_far = np.zeros(n, bool)
         valid_so_far[idx[ok]] = True
-        inconsistent = displacement_outliers(motion, valid_so_far, neutral.grid_shape)
+        inconsistent = displacement_outliers(motion, valid_so_far, neutral.grid_shape, lines=self.lines)
         ok &= ~inconsistent[idx]
         vertices = np.full((n, 3), np.nan)
         vertices[idx] = neutral.points[idx]

@@ -135,17 +135,20 @@ MEDIAN_TEST_EPS_PX = 0.1
 
 
 def displacement_outliers(motion: np.ndarray, valid: np.ndarray, grid_shape: tuple,
-                          threshold: float = MEDIAN_TEST_THRESHOLD, eps_px: float = MEDIAN_TEST_EPS_PX) -> np.ndarray:
+                          threshold: float = MEDIAN_TEST_THRESHOLD, eps_px: float = MEDIAN_TEST_EPS_PX,
+                          lines: tuple | None = None) -> np.ndarray:
     """Valid grid points (n,) whose motion (n, k) px fails the normalised median test in any component, against the
     least-squares plane through the valid points of their 3 x 3 grid neighbourhood (at least 3, not on one line),
     or of their 5 x 5 one where the 3 x 3 holds fewer (a point left almost alone at the edge of what was tracked,
-    where gross errors gather); a point with fewer in its 5 x 5 is not judged."""
-    outlier, judged = _plane_test(motion, valid, grid_shape, 1, threshold, eps_px)
-    wide, wide_judged = _plane_test(motion, valid, grid_shape, 2, threshold, eps_px)
+    where gross errors gather); a point with fewer in its 5 x 5 is not judged. lines: (row positions, column
+    positions) of a grid whose rows and columns are not evenly spaced (a neutral's grid thinned at a fractional
+    stride: live.reading.thinned), the planes then fitted where the neighbours are; None: evenly spaced."""
+    outlier, judged = _plane_test(motion, valid, grid_shape, 1, threshold, eps_px, lines)
+    wide, wide_judged = _plane_test(motion, valid, grid_shape, 2, threshold, eps_px, lines)
     return outlier | (wide & wide_judged & ~judged)
 
 
-def _plane_test(motion, valid, grid_shape, half, threshold, eps_px):
+def _plane_test(motion, valid, grid_shape, half, threshold, eps_px, lines=None):
     """displacement_outliers over the (2 half + 1)^2 neighbourhood: (outliers, judged), both (n,) bool."""
     from numpy.lib.stride_tricks import sliding_window_view
 
@@ -156,16 +159,32 @@ def _plane_test(motion, valid, grid_shape, half, threshold, eps_px):
     windows = sliding_window_view(np.pad(grid, pad, constant_values=np.nan), (size, size), (0, 1))
     centre = size * size // 2
     neighbours = np.delete(windows.reshape(-1, k, size * size), centre, axis=2)  # (n, k, m): those around each
-    dy, dx = np.delete(np.mgrid[-half : half + 1, -half : half + 1].reshape(2, -1), centre, axis=1)
-    basis = np.column_stack([np.ones(len(dx)), dx, dy])  # a plane over the neighbourhood: its value at the centre first
     present = np.isfinite(neighbours[:, 0])  # (n, m)
-    normal = np.einsum("nj,ja,jb->nab", present, basis, basis)
+    if lines is None:
+        dy, dx = np.delete(np.mgrid[-half : half + 1, -half : half + 1].reshape(2, -1), centre, axis=1)
+        basis = np.column_stack([np.ones(len(dx)), dx, dy])  # a plane about the centre: its value there first
+        normal = np.einsum("nj,ja,jb->nab", present, basis, basis)
+    else:  # each point's neighbours where its lines put them (grid steps of the unthinned grid)
+        ry, cx = (np.pad(np.asarray(v, float), half, mode="linear_ramp",
+                         end_values=(v[0] - half, v[-1] + half)) for v in lines)
+        r, c = np.arange(grid_shape[0]), np.arange(grid_shape[1])
+        offsets = np.delete(np.mgrid[0:size, 0:size].reshape(2, -1), centre, axis=1)  # (2, m) in the window
+        dy = (ry[r[:, None] + offsets[0][None]] - ry[r + half][:, None])[:, None, :]  # (rows, 1, m)
+        dx = (cx[c[:, None] + offsets[1][None]] - cx[c + half][:, None])[None, :, :]  # (1, cols, m)
+        dy, dx = (np.broadcast_to(a, (*grid_shape, len(offsets[0]))).reshape(-1, len(offsets[0])) for a in (dy, dx))
+        basis = np.stack([np.ones_like(dx), dx, dy], axis=-1)  # (n, m, 3)
+        normal = np.einsum("nj,nja,njb->nab", present, basis, basis)
     judged = valid & (present.sum(1) >= 3) & (np.abs(np.linalg.det(normal)) > 1e-6)
     outlier = np.zeros(len(valid), bool)
     if judged.any():
         u = np.nan_to_num(neighbours[judged])  # (j, k, m)
-        plane = np.linalg.solve(normal[judged][:, None], np.einsum("jkm,ma->jka", u, basis)[..., None])[..., 0]
-        fitted = np.einsum("jka,ma->jkm", plane, basis)
+        if basis.ndim == 2:
+            plane = np.linalg.solve(normal[judged][:, None], np.einsum("jkm,ma->jka", u, basis)[..., None])[..., 0]
+            fitted = np.einsum("jka,ma->jkm", plane, basis)
+        else:
+            b = basis[judged]
+            plane = np.linalg.solve(normal[judged][:, None], np.einsum("jkm,jma->jka", u, b)[..., None])[..., 0]
+            fitted = np.einsum("jka,jma->jkm", plane, b)
         spread = nanmedian_last(np.where(present[judged][:, None], np.abs(u - fitted), np.nan))
         residual = np.abs(motion[judged] - plane[:, :, 0]) / (spread + eps_px)
         outlier[judged] = (residual > threshold).any(axis=1)
