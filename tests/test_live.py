@@ -200,3 +200,22 @@ def test_the_grid_is_thinned_to_about_the_points_asked_for_at_a_fractional_strid
     assert counts[0] < counts[1] < counts[2]
     grid, stride, _ = thinned(neutral, total)
     assert stride == 1.0 and int(grid.valid.sum()) == total
+
+
+def test_a_window_of_the_rectified_image_is_the_whole_rectification_there(measured):
+    """stereo.rectify_window (the live reader's frames): the rectified pixels of a window, from the part of the
+    image they read, are rectify()'s there, to 1e-4 of a grey level, in the middle and at the image's border."""
+    from facemodes.measure import compiled
+    from facemodes.measure.stereo import rectification, rectify, rectify_window
+
+    rect = rectification(measured.rig)
+    for side, image in (("left", measured.take_left), ("right", measured.take_right)):
+        whole = rectify(rect, image, side)
+        h, w = whole.shape
+        for rows, cols in ((slice(100, 300), slice(150, 420)), (slice(0, 120), slice(w - 90, w))):
+            part = rectify_window(rect, image, side, rows, cols)
+            assert part.shape == whole[rows, cols].shape
+            assert np.abs(part - whole[rows, cols]).max() < 1e-4
+            if compiled.available():
+                fast = rectify_window(rect, image, side, rows, cols, compiled.remap)
+                assert np.abs(fast - whole[rows, cols]).max() < 1e-4

@@ -100,7 +100,7 @@ if numba is not None:
 
     @numba.njit(cache=True, inline="always")
     def _inside(coefficients, x, y):
-        # _at for a point whose 4 x 4 taps all lie in the image: no branch, so that a subset's loop vectorises.
+        # _at for a point whose 4 x 4 taps all lie in the image: no edge tests and no row views, fewer steps a pixel.
         fx, fy = np.floor(x), np.floor(y)
         wx0, wx1, wx2, wx3 = _weights(x - fx)
         wy0, wy1, wy2, wy3 = _weights(y - fy)

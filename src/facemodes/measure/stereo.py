@@ -79,8 +79,8 @@ SPLINE_PAD_PX = 12
 def rectify_window(rect: Rectification, image: np.ndarray, side: str, rows: slice, cols: slice,
                    remap=None) -> np.ndarray:
     """rectify() of the rectified pixels [rows, cols] only, from the part of `image` they read (its spline
-    prefiltered there, SPLINE_PAD_PX more each side): the same pixels to about 1e-7 of a grey level, at the
-    window's share of the cost (the live reader's)."""
+    prefiltered there, SPLINE_PAD_PX more each side): the same pixels to float32's rounding
+    (tests/test_live.py), at the window's share of the cost (the live reader's)."""
     maps = rect.maps_left if side == "left" else rect.maps_right
     mx, my = maps[0][rows, cols], maps[1][rows, cols]
     h, w = image.shape[:2]

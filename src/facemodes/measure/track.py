@@ -24,7 +24,6 @@ from pathlib import Path
 
 import cv2
 import numpy as np
-from scipy.spatial import cKDTree
 
 from . import correlation
 from ..config import default
@@ -94,8 +93,8 @@ class _Subsets:
 
     def compiled(self) -> None:
         """From now on: the reference side of every match computed once and kept (memory: 8 (2 radius + 1)^2 x 6
-        bytes a subset with numba, x 24 without), and the deformed images sampled and IC-GN iterated by the compiled kernels
-        (measure.compiled) when numba is there."""
+        bytes a subset with numba, x 24 without), and the deformed images sampled and IC-GN iterated by the
+        compiled kernels (measure.compiled) when numba is there."""
         from . import compiled
 
         self.cached = {}
@@ -245,9 +244,9 @@ class Tracker:
         """A live stream's settings: compiled(); IC-GN stopped when an update moves no pixel by more than `tol_px`
         (the default's 1e-3 px costs a live frame more iterations), and lost points re-seeded from their
         neighbours (_grown), a match's ZNSSD from its last iteration's sampling. Matches agree with the default's
-        to about tol_px. With `margin_px`, each frame's
-        images are rectified, prefiltered and tested only in the windows its subsets reach, with that margin for
-        the face's motion since the frame before (_windows): a point that moves farther is lost and re-seeded.
+        to about tol_px. With `margin_px`, each frame's images are rectified, prefiltered and tested only in the
+        windows its subsets reach, with that margin for the face's motion since the frame before (_windows): a
+        point that moves farther is lost and re-seeded.
         lines: the neutral's grid rows and columns where unevenly spaced (a thinned grid: live.reading.thinned),
         for the median test (validity.displacement_outliers)."""
         self.compiled()
@@ -256,6 +255,8 @@ class Tracker:
 
         if compiled.available():  # a match's ZNSSD from its last iteration's sampling (compiled.iterate)
             self.subsets.iterate = functools.partial(compiled.iterate, resample=False)
+        from scipy.spatial import cKDTree  # (here: a still take's process need not load scipy.spatial)
+
         self.subsets.tol = tol_px
         self.grown = True
         p = self.subsets.p
@@ -265,6 +266,8 @@ class Tracker:
         """Starts for the points `among` from this frame's temporal matches of the points `rows` about them: the
         median motion of their tracked neighbours (up to 8, within 3 grid steps), as reliability-guided DIC grows
         its matches from the sure ones; NaN for a point with none. The flow costs a live frame more than this."""
+        from scipy.spatial import cKDTree
+
         p = self.subsets.p
         if not len(rows):
             return np.full((len(among), 2), np.nan)
@@ -292,7 +295,8 @@ class Tracker:
                 centres = s.p if side == "left" else s.p - self.disparity
             reach = self.radius + 2 + self.margin_px
             (x0, y0), (x1, y1) = np.floor(centres.min(0) - reach), np.ceil(centres.max(0) + reach) + 1
-            out.append((slice(int(max(y0, 0)), int(min(max(y1, 1), h))), slice(int(max(x0, 0)), int(min(max(x1, 1), w)))))
+            out.append((slice(int(max(y0, 0)), int(min(max(y1, 1), h))),
+                        slice(int(max(x0, 0)), int(min(max(x1, 1), w)))))
         return out
 
     def _seeded(self, t_left: _Frame, among, start=None) -> correlation.Match:
