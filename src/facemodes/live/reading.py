@@ -41,9 +41,9 @@ def thinned(neutral: Reconstruction, max_points: int) -> tuple[Reconstruction, f
     rows, cols = neutral.grid_shape
     for step in range(0, int(max(rows, cols) / STRIDE_STEP) + 1):
         stride = 1.0 + step * STRIDE_STEP
-        pick = lambda n: np.unique(np.minimum(np.floor(np.arange(int(np.ceil(n / stride))) * stride + 1e-9), n - 1)
-                                   .astype(int))
-        r, c = pick(rows), pick(cols)
+        lines = lambda n: np.unique(np.minimum(np.floor(np.arange(int(np.ceil(n / stride))) * stride + 1e-9), n - 1)
+                                    .astype(int))
+        r, c = lines(rows), lines(cols)
         idx = (r[:, None] * cols + c[None, :]).ravel()
         if neutral.valid[idx].sum() <= max_points:
             break

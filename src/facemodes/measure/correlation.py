@@ -44,11 +44,15 @@ def subset_pixels(radius: int, sparse: bool = False) -> tuple[np.ndarray, np.nda
     icgn's weights and of every per-pixel array of a subset. `sparse`: its checkerboard's pixels only, those
     whose x + y is even (as wide, half the pixels, each row and column still sampled)."""
     r = np.arange(-radius, radius + 1, dtype=float)
-    ex, ey = (v.ravel() for v in np.meshgrid(r, r))
-    if sparse:
-        kept = (ex + ey) % 2 == 0
-        ex, ey = ex[kept], ey[kept]
+    ex, ey = (v.ravel()[subset_pixel_rows(radius, sparse)] for v in np.meshgrid(r, r))
     return ex, ey
+
+
+def subset_pixel_rows(radius: int, sparse: bool = False) -> np.ndarray:
+    """Which of the whole subset's pixels (subset_pixels(radius)'s order) subset_pixels(radius, sparse) keeps."""
+    r = np.arange(-radius, radius + 1)
+    total = (r[None, :] + r[:, None]).ravel()  # x + y of each pixel, row by row
+    return np.flatnonzero(total % 2 == 0) if sparse else np.arange(total.size)
 
 
 def shape_basis(ex, ey, terms):

@@ -33,7 +33,7 @@ from ..io.take import Track, write_sequence_track, write_track
 from ..io.rig import Rig
 from .validity import (EDGE_OPENING_AREA, EDGE_ROW_DRIFT_PX, REFINE_ITERATIONS, REFINE_ITERATIONS_SHARP,
                        TAKE_OPENING_AREA, UNCERTAINTY_FACTOR, UNCERTAINTY_FLOOR_PX, across_opening, correlation_outliers,
-                       displacement_outliers, landed_off_skin, sharp_pair, skin_pixels, skin_subsets,
+                       displacement_outliers, landed_off_skin, nanmedian_last, sharp_pair, skin_pixels, skin_subsets,
                        untextured_lines, wide_untextured)
 from .stereo import rectification, rectify, rectify_window, triangulate
 
@@ -68,9 +68,8 @@ class _Subsets:
         weights = masks = None
         if truncated.any():  # truncated the same way as in the neutral (the same neutral image)
             masks = skin_subsets(*skin_pixels(untextured_lines(n_left)), p[truncated], radius)
-            ex, ey = correlation.subset_pixels(radius)
-            kept = (ex + ey) % 2 == 0 if sparse else np.ones(len(ex), bool)  # subset_pixels(radius, sparse)'s
-            weights = np.ones((len(idx), int(kept.sum())))
+            kept = correlation.subset_pixel_rows(radius, sparse)  # the whole subset's masks, on its pixels
+            weights = np.ones((len(idx), len(kept)))
             weights[truncated] = masks[:, kept]
         spline = correlation.spline(n_left)
         return cls(idx, radius, p, neutral.pixels[idx] - p, truncated, masks, weights, n_left, spline,
@@ -139,6 +138,7 @@ class _Frame:
     spline: np.ndarray
     untextured: np.ndarray
     wide: np.ndarray
+    window: tuple = (slice(None), slice(None))  # (rows, cols) prepared: the whole image, or windowed()'s
 
     @classmethod
     def of(cls, image: np.ndarray) -> "_Frame":
@@ -157,7 +157,7 @@ class _Frame:
         spline[rows, cols] = correlation.spline(part)
         untextured = np.ones(shape, bool)
         untextured[rows, cols] = untextured_lines(part)
-        return cls(rectified, spline, untextured, wide_untextured(untextured))
+        return cls(rectified, spline, untextured, wide_untextured(untextured), window)
 
 
 def _across_opening(subsets: _Subsets, temporal, stereo, t_left: _Frame, t_right: _Frame,
@@ -229,7 +229,6 @@ class Tracker:
         self.grown = False  # re-seeded points start from the optical flow (for_live: from their neighbours)
         self.margin_px = None  # for_live: a frame's images prepared only within this of where its subsets reach
         self.lines = None  # for_live: the grid's rows and columns in the neutral's, where unevenly spaced
-        self.window = None  # this frame's left window (rows, cols), for the flow
 
     def compiled(self) -> None:
         """For many frames: the reference side computed once and the compiled kernels (_Subsets.compiled, and
@@ -279,7 +278,7 @@ class Tracker:
         padded = np.vstack([moved, np.full((1, 2), np.nan)])  # cKDTree marks "none" with index len(rows)
         start = np.full((len(among), 2), np.nan)
         some = found.any(axis=1)
-        start[some] = p[among][some] + np.nanmedian(padded[near[some]], axis=1)
+        start[some] = p[among][some] + nanmedian_last(np.swapaxes(padded[near[some]], 1, 2))
         return start
 
     def _windows(self, previous: Matches | None) -> list[tuple]:
@@ -307,7 +306,7 @@ class Tracker:
         none = np.isnan(start).any(axis=1)
         if none.any():
             to8 = lambda a: np.clip(a, 0, 255).astype(np.uint8)
-            rows, cols = self.window or (slice(None), slice(None))  # (live: within the frame's window)
+            rows, cols = t_left.window  # (live: the flow within the frame's window)
             flow = self.dis.calc(to8(self.n_left[rows, cols]), to8(t_left.image[rows, cols]), None)
             y, x = p[none, 1].astype(int) - (rows.start or 0), p[none, 0].astype(int) - (cols.start or 0)
             inside = (y >= 0) & (y < flow.shape[0]) & (x >= 0) & (x < flow.shape[1])
@@ -328,8 +327,8 @@ class Tracker:
             t_left = _Frame.of(rectify(rect, take_left, "left", self.remap))
             t_right = _Frame.of(rectify(rect, take_right, "right", self.remap))
         else:
-            self.window, right = self._windows(previous)
-            t_left = _Frame.windowed(rect, take_left, "left", self.window, self.remap)
+            left, right = self._windows(previous)
+            t_left = _Frame.windowed(rect, take_left, "left", left, self.remap)
             t_right = _Frame.windowed(rect, take_right, "right", right, self.remap)
         k = len(s.idx)
         parts = []  # (rows, temporal, stereo)

@@ -178,13 +178,9 @@ def _plane_test(motion, valid, grid_shape, half, threshold, eps_px, lines=None):
     outlier = np.zeros(len(valid), bool)
     if judged.any():
         u = np.nan_to_num(neighbours[judged])  # (j, k, m)
-        if basis.ndim == 2:
-            plane = np.linalg.solve(normal[judged][:, None], np.einsum("jkm,ma->jka", u, basis)[..., None])[..., 0]
-            fitted = np.einsum("jka,ma->jkm", plane, basis)
-        else:
-            b = basis[judged]
-            plane = np.linalg.solve(normal[judged][:, None], np.einsum("jkm,jma->jka", u, b)[..., None])[..., 0]
-            fitted = np.einsum("jka,jma->jkm", plane, b)
+        b, ma = (basis, "ma") if basis.ndim == 2 else (basis[judged], "jma")  # shared, or each point's
+        plane = np.linalg.solve(normal[judged][:, None], np.einsum(f"jkm,{ma}->jka", u, b)[..., None])[..., 0]
+        fitted = np.einsum(f"jka,{ma}->jkm", plane, b)
         spread = nanmedian_last(np.where(present[judged][:, None], np.abs(u - fitted), np.nan))
         residual = np.abs(motion[judged] - plane[:, :, 0]) / (spread + eps_px)
         outlier[judged] = (residual > threshold).any(axis=1)
