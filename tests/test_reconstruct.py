@@ -302,6 +302,33 @@ def test_a_displacement_unlike_its_neighbours_fails_the_median_test_and_a_steep_
     assert not validity.displacement_outliers(spiked, alone, grid_shape).any()
 
 
+def test_the_compiled_median_test_judges_and_masks_the_same_points_as_numpys():
+    """measure.compiled.plane_test (the live reader's) against validity._plane_test: on a bent field with noise,
+    spikes and masked points, on an even grid and on a thinned one's uneven rows and columns, both neighbourhoods:
+    the same points judged and the same outliers."""
+    from facemodes.measure import compiled
+
+    if not compiled.available():
+        pytest.skip("numba is not installed (the live extra)")
+    rng = np.random.default_rng(3)
+    grid_shape = (30, 40)
+    y, x = np.mgrid[:30, :40].astype(float)
+    motion = np.stack([0.5 * x + 0.004 * (y - 15) ** 2, 0.3 * y - 0.005 * x * y, 0.4 * np.sin(x / 8)], -1)
+    motion = motion.reshape(-1, 3) + rng.normal(0, 0.05, (x.size, 3))
+    motion[rng.choice(x.size, 30, replace=False), rng.integers(0, 3, 30)] += rng.choice([-0.5, 0.5], 30)
+    valid = rng.random(x.size) > 0.3
+    uneven = (np.unique(np.floor(np.arange(30) * 1.95).astype(int)), np.unique(np.floor(np.arange(40) * 1.3).astype(int)))
+    for lines in (None, uneven):
+        for half in (1, 2):
+            outlier, judged = validity._plane_test(motion, valid, grid_shape, half, 2.0, 0.1, lines)
+            fast_outlier, fast_judged = compiled.plane_test(motion, valid, grid_shape, half, 2.0, 0.1, lines)
+            assert np.array_equal(fast_judged, judged) and np.array_equal(fast_outlier, outlier), (half, lines)
+            assert 10 <= outlier.sum() and judged.sum() > 0.6 * valid.sum()
+    assert np.array_equal(validity.displacement_outliers(motion, valid, grid_shape, lines=uneven),
+                          validity.displacement_outliers(motion, valid, grid_shape, lines=uneven,
+                                                         plane_test=compiled.plane_test))
+
+
 @pytest.mark.slow  # about 20 s: a calibration and a real-face neutral
 def test_the_real_face_at_the_workflows_size_with_its_calibrated_rig():
     """What make demo measures, against the real face's truth: the demo's rig (seed 0) at 640 x 512, calibrated

@@ -1,7 +1,8 @@
 """The compiled kernels of tracking's hot loop (numba, in parallel over the points or subsets): a cubic B-spline
 image sampled at many points, as scipy.ndimage.map_coordinates(order=3, mode="mirror", prefilter=False) samples it;
 the reference subsets' Gauss-Newton Hessians; and IC-GN's iterations, each subset's sampling, zero-normalised
-error, update and composition in one loop (correlation._icgn's numpy steps, fused). Optional: without numba,
+error, update and composition in one loop (correlation._icgn's numpy steps, fused); and the live reader's median
+test (validity._plane_test's plane fits, point by point). Optional: without numba,
 `available()` is False and correlation runs with numpy and scipy. Tracking uses them (measure.track.Tracker.compiled:
 a still take, a sequence, the live reader); reconstruct keeps numpy and scipy. The two agree to rounding
 (tests/test_correlation.py), not bit for bit."""
@@ -267,6 +268,84 @@ if numba is not None:
                 squares += e * e
             znssd[s] = z
             variance[s] = squares / max(1.0, count - 2 * terms - 2)
+
+
+    @numba.njit(cache=True, inline="always")
+    def _det3(a00, a01, a02, a10, a11, a12, a20, a21, a22):
+        return a00 * (a11 * a22 - a12 * a21) - a01 * (a10 * a22 - a12 * a20) + a02 * (a10 * a21 - a11 * a20)
+
+    @numba.njit(cache=True, parallel=True)
+    def _plane_test(motion, valid, rows, cols, half, threshold, eps_px, ry, cx, outlier, judged):
+        # validity._plane_test point by point: the plane through the valid neighbours of each valid point, by its
+        # 3 x 3 normal equations (Cramer's rule), and the median of their residuals by a sort. In chunks, so that
+        # each allocates its scratch once.
+        k = motion.shape[1]
+        m = (2 * half + 1) ** 2 - 1
+        n_points = rows * cols
+        chunks = 64
+        for chunk in numba.prange(chunks):
+            dx, dy = np.empty(m), np.empty(m)
+            near = np.empty(m, np.int64)
+            residuals = np.empty(m)
+            for p in range(chunk * n_points // chunks, (chunk + 1) * n_points // chunks):
+                if not valid[p]:
+                    continue
+                r, c = p // cols, p % cols
+                count = 0
+                for rr in range(max(r - half, 0), min(r + half + 1, rows)):
+                    for cc in range(max(c - half, 0), min(c + half + 1, cols)):
+                        q = rr * cols + cc
+                        if q == p or not valid[q]:
+                            continue
+                        dx[count], dy[count], near[count] = cx[cc] - cx[c], ry[rr] - ry[r], q
+                        count += 1
+                if count < 3:
+                    continue
+                # The normal equations of the plane 1, dx, dy.
+                sx, sy, sxx, sxy, syy = 0.0, 0.0, 0.0, 0.0, 0.0
+                for j in range(count):
+                    sx += dx[j]
+                    sy += dy[j]
+                    sxx += dx[j] * dx[j]
+                    sxy += dx[j] * dy[j]
+                    syy += dy[j] * dy[j]
+                det = _det3(count, sx, sy, sx, sxx, sxy, sy, sxy, syy)
+                if not abs(det) > 1e-6:
+                    continue
+                judged[p] = True
+                for comp in range(k):
+                    b0, b1, b2 = 0.0, 0.0, 0.0
+                    for j in range(count):
+                        u = motion[near[j], comp]
+                        b0 += u
+                        b1 += u * dx[j]
+                        b2 += u * dy[j]
+                    p0 = _det3(b0, sx, sy, b1, sxx, sxy, b2, sxy, syy) / det
+                    p1 = _det3(count, b0, sy, sx, b1, sxy, sy, b2, syy) / det
+                    p2 = _det3(count, sx, b0, sx, sxx, b1, sy, sxy, b2) / det
+                    for j in range(count):  # sorted as they come (at most 24)
+                        e = abs(motion[near[j], comp] - (p0 + p1 * dx[j] + p2 * dy[j]))
+                        i = j
+                        while i > 0 and residuals[i - 1] > e:
+                            residuals[i] = residuals[i - 1]
+                            i -= 1
+                        residuals[i] = e
+                    spread = residuals[(count - 1) // 2] if count % 2 == 1 else 0.5 * (
+                        residuals[count // 2 - 1] + residuals[count // 2])
+                    if abs(motion[p, comp] - p0) / (spread + eps_px) > threshold:
+                        outlier[p] = True
+
+
+def plane_test(motion, valid, grid_shape, half, threshold, eps_px, lines=None):
+    """validity._plane_test compiled (its arguments and results): the same points to rounding, from the plane
+    fits' 3 x 3 normal equations solved by Cramer's rule rather than LAPACK's."""
+    rows, cols = grid_shape
+    ry, cx = (np.arange(rows, dtype=float), np.arange(cols, dtype=float)) if lines is None else (
+        np.asarray(lines[0], float), np.asarray(lines[1], float))
+    outlier, judged = np.zeros(rows * cols, bool), np.zeros(rows * cols, bool)
+    _plane_test(np.ascontiguousarray(motion, np.float64), np.ascontiguousarray(valid, bool), rows, cols, int(half),
+                float(threshold), float(eps_px), ry, cx, outlier, judged)
+    return outlier, judged
 
 
 def iterate(coefficients, centres, pu, pv, ref, weights, ex, ey, basis, cx, cy, grid_basis, grid_fit, reach,

@@ -229,6 +229,7 @@ class Tracker:
         self.grown = False  # re-seeded points start from the optical flow (for_live: from their neighbours)
         self.margin_px = None  # for_live: a frame's images prepared only within this of where its subsets reach
         self.lines = None  # for_live: the grid's rows and columns in the neutral's, where unevenly spaced
+        self.plane_test = None  # for_live: the median test's compiled planes (measure.compiled.plane_test)
 
     def compiled(self) -> None:
         """For many frames: the reference side computed once and the compiled kernels (_Subsets.compiled, and
@@ -242,7 +243,8 @@ class Tracker:
     def for_live(self, tol_px: float, margin_px: float | None = None, lines: tuple | None = None) -> None:
         """A live stream's settings: compiled(); IC-GN stopped when an update moves no pixel by more than `tol_px`
         (the default's 1e-3 px costs a live frame more iterations), and lost points re-seeded from their
-        neighbours (_grown), a match's ZNSSD from its last iteration's sampling. Matches agree with the default's
+        neighbours (_grown), a match's ZNSSD from its last iteration's sampling, the median test's planes fitted
+        by a compiled kernel (the same points). Matches agree with the default's
         to about tol_px. With `margin_px`, each frame's images are rectified, prefiltered and tested only in the
         windows its subsets reach, with that margin for the face's motion since the frame before (_windows): a
         point that moves farther is lost and re-seeded.
@@ -254,6 +256,7 @@ class Tracker:
 
         if compiled.available():  # a match's ZNSSD from its last iteration's sampling (compiled.iterate)
             self.subsets.iterate = functools.partial(compiled.iterate, resample=False)
+            self.plane_test = compiled.plane_test
         from scipy.spatial import cKDTree  # (here: a still take's process need not load scipy.spatial)
 
         self.subsets.tol = tol_px
@@ -388,7 +391,8 @@ class Tracker:
         motion[idx, 2] = (q_left[:, 0] - q_right[:, 0]) - disparity[:, 0]
         valid_so_far = np.zeros(n, bool)
         valid_so_far[idx[ok]] = True
-        inconsistent = displacement_outliers(motion, valid_so_far, neutral.grid_shape, lines=self.lines)
+        inconsistent = displacement_outliers(motion, valid_so_far, neutral.grid_shape, lines=self.lines,
+                                             plane_test=self.plane_test)
         ok &= ~inconsistent[idx]
         vertices = np.full((n, 3), np.nan)
         vertices[idx] = neutral.points[idx]

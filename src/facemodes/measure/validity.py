@@ -136,15 +136,17 @@ MEDIAN_TEST_EPS_PX = 0.1
 
 def displacement_outliers(motion: np.ndarray, valid: np.ndarray, grid_shape: tuple,
                           threshold: float = MEDIAN_TEST_THRESHOLD, eps_px: float = MEDIAN_TEST_EPS_PX,
-                          lines: tuple | None = None) -> np.ndarray:
+                          lines: tuple | None = None, plane_test=None) -> np.ndarray:
     """Valid grid points (n,) whose motion (n, k) px fails the normalised median test in any component, against the
     least-squares plane through the valid points of their 3 x 3 grid neighbourhood (at least 3, not on one line),
     or of their 5 x 5 one where the 3 x 3 holds fewer (a point left almost alone at the edge of what was tracked,
     where gross errors gather); a point with fewer in its 5 x 5 is not judged. lines: (row positions, column
     positions) of a grid whose rows and columns are not evenly spaced (a neutral's grid thinned at a fractional
-    stride: live.reading.thinned), the planes then fitted where the neighbours are; None: evenly spaced."""
-    outlier, judged = _plane_test(motion, valid, grid_shape, 1, threshold, eps_px, lines)
-    wide, wide_judged = _plane_test(motion, valid, grid_shape, 2, threshold, eps_px, lines)
+    stride: live.reading.thinned), the planes then fitted where the neighbours are; None: evenly spaced.
+    plane_test: _plane_test's compiled twin (measure.compiled.plane_test), or None for numpy's."""
+    test = plane_test or _plane_test
+    outlier, judged = test(motion, valid, grid_shape, 1, threshold, eps_px, lines)
+    wide, wide_judged = test(motion, valid, grid_shape, 2, threshold, eps_px, lines)
     return outlier | (wide & wide_judged & ~judged)
 
 
