@@ -219,3 +219,24 @@ def test_a_window_of_the_rectified_image_is_the_whole_rectification_there(measur
             if compiled.available():
                 fast = rectify_window(rect, image, side, rows, cols, compiled.remap)
                 assert np.abs(fast - whole[rows, cols]).max() < 1e-4
+
+
+def test_the_reading_keeps_numpys_and_opencvs_thread_pools_to_one_thread_and_gives_them_back():
+    """live.session.single_threaded_pools: while frames are read, OpenCV's pool and numpy's BLAS run on one thread
+    (numba's kernels have the cores); afterwards, and after an error, both are as they were."""
+    import cv2
+    from threadpoolctl import threadpool_info
+
+    from facemodes.live.session import single_threaded_pools
+
+    blas = lambda: [p["num_threads"] for p in threadpool_info() if p["user_api"] == "blas"]
+    cv2.setNumThreads(2)
+    before = blas()
+    assert before, "numpy's BLAS is not seen by threadpoolctl"
+    with single_threaded_pools():
+        assert cv2.getNumThreads() == 1 and all(n == 1 for n in blas())
+    assert cv2.getNumThreads() == 2 and blas() == before
+    with pytest.raises(RuntimeError):
+        with single_threaded_pools():
+            raise RuntimeError("a frame failed")
+    assert cv2.getNumThreads() == 2 and blas() == before

@@ -6,6 +6,7 @@ frame it cannot keep up with is replaced by the next one and counted as dropped,
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import threading
 import time
@@ -114,6 +115,26 @@ def _read_source(stream: StereoVideo, slot: _Slot, paced: bool, max_frames: int 
         slot.finish(exc)
 
 
+@contextlib.contextmanager
+def single_threaded_pools():
+    """numpy's BLAS and OpenCV's thread pools at one thread each, for the reading: numba's kernels use both cores,
+    a frame's BLAS and OpenCV calls are too small to share, and their pools' idle threads spin beside numba's
+    (docs/live.md). threadpoolctl (the fast extra) limits the BLAS; without it, only OpenCV's pool is."""
+    import cv2
+
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:
+        threadpool_limits = None
+    opencv_threads = cv2.getNumThreads()
+    cv2.setNumThreads(1)
+    try:
+        with threadpool_limits(1, "blas") if threadpool_limits else contextlib.nullcontext():
+            yield
+    finally:
+        cv2.setNumThreads(opencv_threads)
+
+
 def run(stream: StereoVideo, reader: FrameReader, publish, paced: bool = True,
         max_frames: int | None = None) -> LiveSummary:
     """Every frame the reader keeps up with, read and published (`publish(frame, reading, latency_s)`); the rest
@@ -207,7 +228,8 @@ def read_live(rig_path, neutral_dir, modes_path, left, right, cameras: bool = Fa
                 print(json_line(frame.index + 1, frame.time_s, reading, latency_s), file=json_out, flush=True)
 
         try:
-            summary = run(stream, reader, publish, paced=paced, max_frames=max_frames)
+            with single_threaded_pools():
+                summary = run(stream, reader, publish, paced=paced, max_frames=max_frames)
         finally:
             if outlet:
                 outlet.close()

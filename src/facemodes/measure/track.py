@@ -79,9 +79,7 @@ class _Subsets:
         """IC-GN of these subsets (or those `among` them) in the `deformed` image (a _Frame) from `start`."""
         terms = None
         if self.cached is not None:  # the reference side once per shape, for every frame (compiled)
-            if shape not in self.cached:
-                self.cached[shape] = correlation.reference_terms(self.spline, self.p, self.radius, shape, self.knots,
-                                                                 self.weights, self.hessians, self.sparse)
+            self.prepare(shape)
             terms = self.cached[shape].rows(among)
         return correlation.icgn(self.reference, deformed.image, self.p[among], start, radius=self.radius,
                                 shape=shape, max_iterations=iterations, tol=self.tol, reference_spline=self.spline,
@@ -89,6 +87,12 @@ class _Subsets:
                                 weights=None if self.weights is None else self.weights[among],
                                 reference_terms=terms, sample=self.sample, iterate=self.iterate,
                                 sparse=self.sparse)
+
+    def prepare(self, shape: str) -> None:
+        """The reference side of `shape`'s matches, kept for every frame (after compiled())."""
+        if shape not in self.cached:
+            self.cached[shape] = correlation.reference_terms(self.spline, self.p, self.radius, shape, self.knots,
+                                                             self.weights, self.hessians, self.sparse)
 
     def compiled(self) -> None:
         """From now on: the reference side of every match computed once and kept (memory: 8 (2 radius + 1)^2 x 6
@@ -251,6 +255,8 @@ class Tracker:
         lines: the neutral's grid rows and columns where unevenly spaced (a thinned grid: live.reading.thinned),
         for the median test (validity.displacement_outliers)."""
         self.compiled()
+        for shape in ("affine", "quadratic"):  # before the stream starts, not in its first frame
+            self.subsets.prepare(shape)
         self.margin_px, self.lines = margin_px, lines
         from . import compiled
 
