@@ -225,7 +225,7 @@ def test_the_reading_keeps_numpys_and_opencvs_thread_pools_to_one_thread_and_giv
     """live.session.single_threaded_pools: while frames are read, OpenCV's pool and numpy's BLAS run on one thread
     (numba's kernels have the cores); afterwards, and after an error, both are as they were."""
     import cv2
-    from threadpoolctl import threadpool_info
+    threadpool_info = pytest.importorskip("threadpoolctl").threadpool_info
 
     from facemodes.live.session import single_threaded_pools
 

@@ -119,7 +119,7 @@ def _read_source(stream: StereoVideo, slot: _Slot, paced: bool, max_frames: int 
 def single_threaded_pools():
     """numpy's BLAS and OpenCV's thread pools at one thread each, for the reading: numba's kernels use both cores,
     a frame's BLAS and OpenCV calls are too small to share, and their pools' idle threads spin beside numba's
-    (docs/live.md). threadpoolctl (the fast extra) limits the BLAS; without it, only OpenCV's pool is."""
+    (docs/live.md). threadpoolctl (the live and fast extras) limits the BLAS; without it, only OpenCV's pool is."""
     import cv2
 
     try:

@@ -248,10 +248,10 @@ class Tracker:
         """A live stream's settings: compiled(); IC-GN stopped when an update moves no pixel by more than `tol_px`
         (the default's 1e-3 px costs a live frame more iterations), and lost points re-seeded from their
         neighbours (_grown), a match's ZNSSD from its last iteration's sampling, the median test's planes fitted
-        by a compiled kernel (the same points). Matches agree with the default's
-        to about tol_px. With `margin_px`, each frame's images are rectified, prefiltered and tested only in the
-        windows its subsets reach, with that margin for the face's motion since the frame before (_windows): a
-        point that moves farther is lost and re-seeded.
+        by a compiled kernel (the same points), the reference terms of both shapes prepared now. Matches agree
+        with the default's to about tol_px. With `margin_px`, each frame's images are rectified, prefiltered and
+        tested only in the windows its subsets reach, with that margin for the face's motion since the frame
+        before (_windows): a point that moves farther is lost and re-seeded.
         lines: the neutral's grid rows and columns where unevenly spaced (a thinned grid: live.reading.thinned),
         for the median test (validity.displacement_outliers)."""
         self.compiled()
