@@ -317,7 +317,8 @@ def test_the_compiled_median_test_judges_and_masks_the_same_points_as_numpys():
     motion = motion.reshape(-1, 3) + rng.normal(0, 0.05, (x.size, 3))
     motion[rng.choice(x.size, 30, replace=False), rng.integers(0, 3, 30)] += rng.choice([-0.5, 0.5], 30)
     valid = rng.random(x.size) > 0.3
-    uneven = (np.unique(np.floor(np.arange(30) * 1.95).astype(int)), np.unique(np.floor(np.arange(40) * 1.3).astype(int)))
+    thinned_lines = lambda n, stride: np.unique(np.floor(np.arange(n) * stride).astype(int))
+    uneven = (thinned_lines(30, 1.95), thinned_lines(40, 1.3))  # a thinned grid's rows and columns
     for lines in (None, uneven):
         for half in (1, 2):
             outlier, judged = validity._plane_test(motion, valid, grid_shape, half, 2.0, 0.1, lines)
