@@ -11,7 +11,7 @@ PACKAGE = Path(__file__).resolve().parent
 # a later one; io/ imports no stage.
 STAGES = ("io", "capture", "measure", "surface", "fem", "coding", "report", "live")
 # Imported by any stage (io/ included); they import no stage themselves.
-BASE = ("__init__", "config", "progress", "layout")
+BASE = ("__init__", "config", "progress", "threads", "layout")
 # The adapters: they may import every stage, and no module of the package imports them.
 FRONT = ("cli", "info", "scripting")
 

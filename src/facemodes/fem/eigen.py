@@ -26,7 +26,8 @@ import scipy.linalg.blas
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from .pardiso import Pardiso, have_pardiso, openblas_on_one_thread
+from ..threads import openblas_on_one_thread
+from .pardiso import Pardiso, have_pardiso
 
 # Spectrum slicing, chosen as the fastest by bench/modes.py (docs/benchmarks.md): modes a window aims for, vectors
 # per block solve, a window's largest Krylov space in blocks (a window that needs more is halved, down to BLOCK

@@ -4,7 +4,6 @@ pypardiso is installed (the `fast` extra)."""
 
 from __future__ import annotations
 
-import contextlib
 import ctypes
 import glob
 import os
@@ -82,20 +81,6 @@ class Pardiso:
 
     def free(self):
         self._call(-1, np.zeros((self.n, 1), order="F"))
-
-
-def openblas_on_one_thread():
-    """numpy's OpenBLAS on one thread while PARDISO works (threadpoolctl, in the `fast` extra with pypardiso).
-
-    OpenBLAS's idle threads spin for a while after each product and take the cores from PARDISO's solves between
-    them; the products, bound by memory, lose less on one thread than the solves gain (`python bench/modes.py
-    --no-ccx --profile`, with and without --no-thread-limit; docs/benchmarks.md).
-    """
-    try:
-        from threadpoolctl import ThreadpoolController
-    except ImportError:
-        return contextlib.nullcontext()
-    return ThreadpoolController().select(internal_api="openblas").limit(limits=1)
 
 
 def _import_pypardiso():

@@ -119,17 +119,15 @@ def _read_source(stream: StereoVideo, slot: _Slot, paced: bool, max_frames: int 
 def single_threaded_pools():
     """numpy's BLAS and OpenCV's thread pools at one thread each, for the reading: numba's kernels use both cores,
     a frame's BLAS and OpenCV calls are too small to share, and their pools' idle threads spin beside numba's
-    (docs/live.md). threadpoolctl (the live and fast extras) limits the BLAS; without it, only OpenCV's pool is."""
+    (docs/live.md). Without threadpoolctl (threads.on_one_thread), only OpenCV's pool is."""
     import cv2
 
-    try:
-        from threadpoolctl import threadpool_limits
-    except ImportError:
-        threadpool_limits = None
+    from ..threads import on_one_thread
+
     opencv_threads = cv2.getNumThreads()
     cv2.setNumThreads(1)
     try:
-        with threadpool_limits(1, "blas") if threadpool_limits else contextlib.nullcontext():
+        with on_one_thread(user_api="blas"):
             yield
     finally:
         cv2.setNumThreads(opencv_threads)
